@@ -1,0 +1,7 @@
+find_package(benchmark REQUIRED)
+file(GLOB bench_srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+if(bench_srcs)
+  add_executable(mdt_bench ${bench_srcs})
+  target_link_libraries(mdt_bench PRIVATE mdt::mdt benchmark::benchmark)
+  target_compile_definitions(mdt_bench PRIVATE MDT_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
+endif()

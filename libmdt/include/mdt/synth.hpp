@@ -1,0 +1,38 @@
+// Synthetic volumes written by us for tests, the demo and benchmarks.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string_view>
+#include <vector>
+
+#include "mdt/error.hpp"
+#include "mdt/volume.hpp"
+
+namespace mdt {
+
+enum class SynthKind : uint8_t {
+  marschner_lobb,  // Marschner & Lobb 1994 test signal, fM = 6, alpha = 0.25, on [-1,1]^3
+  mandelbrot,      // 3-D escape-time field: z <- z^2 + c in the complex plane for c = (x, y),
+                   // with z0 = z-axis offset; value = smoothed escape count (the paper's data)
+  blobs,           // sum of Gaussian blobs at seeded positions (any k)
+  constant,        // every sample = `value`
+  noise,           // white noise, uniform in [0, 1) (integer types: full range), seeded
+  ramp,            // linear ramp: sum over axes of coordinate / extent
+  blobs4d,         // 4-D time series: blobs moving along seeded straight paths over t
+};
+
+std::optional<SynthKind> parse_synth_kind(std::string_view name) noexcept;  // "marschner-lobb", ...
+const char* synth_kind_name(SynthKind k) noexcept;
+
+struct SynthOptions {
+  std::vector<uint64_t> dims;             // sample extents; blobs4d needs 4 of them
+  SampleType type = SampleType::f32;      // integer types are scaled to the type's range
+  uint64_t seed = 1;
+  double value = 0.0;                     // constant: the value
+};
+
+// invalid_argument for dims the kind does not support.
+Result<Volume> synthesize(SynthKind kind, const SynthOptions& opt);
+
+}  // namespace mdt

@@ -1,0 +1,92 @@
+// Volume: a k-dimensional regular grid of samples (k = 1..8), kept at native width,
+// x (dimension 0) varying fastest, host byte order.
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <span>
+#include <string_view>
+#include <vector>
+
+#include "mdt/error.hpp"
+
+namespace mdt {
+
+inline constexpr int kMaxDims = 8;
+
+// Sample types. Numeric values are stored in .mdt headers and never change.
+enum class SampleType : uint8_t { u8 = 1, i8 = 2, u16 = 3, i16 = 4, u32 = 5, i32 = 6, f32 = 7, f64 = 8 };
+
+std::size_t sample_size(SampleType t) noexcept;        // bytes per sample
+bool is_float(SampleType t) noexcept;
+const char* sample_type_name(SampleType t) noexcept;   // "u8", "i16", "f32", ...
+// Accepts our names and the NRRD spellings teem writes ("uchar", "unsigned char", "short",
+// "int16", "float", "double", ...). Returns nullopt for anything else.
+std::optional<SampleType> parse_sample_type(std::string_view name) noexcept;
+// Smallest and largest representable value of an integer type (for floats: -/+max finite).
+double sample_type_min(SampleType t) noexcept;
+double sample_type_max(SampleType t) noexcept;
+
+// Default size limits applied when creating or reading volumes.
+struct VolumeLimits {
+  uint64_t max_samples = uint64_t{1} << 34;   // 16 Gi samples
+  uint64_t max_extent = uint64_t{1} << 31;    // per dimension
+};
+
+class Volume {
+ public:
+  Volume() = default;
+
+  // A zero-filled volume. Fails with invalid_argument for k outside 1..8 or a zero extent,
+  // size_overflow if the sample count or byte size overflows, limit_exceeded over `limits`.
+  static Result<Volume> create(SampleType type, std::span<const uint64_t> dims,
+                               const VolumeLimits& limits = {});
+
+  int rank() const noexcept { return static_cast<int>(dims_.size()); }
+  const std::vector<uint64_t>& dims() const noexcept { return dims_; }
+  uint64_t dim(int j) const noexcept { return dims_[static_cast<std::size_t>(j)]; }
+  uint64_t sample_count() const noexcept { return count_; }
+  std::size_t byte_size() const noexcept { return bytes_.size(); }
+  SampleType type() const noexcept { return type_; }
+
+  // Physical spacing per axis (defaults to 1). Size equals rank().
+  const std::vector<double>& spacing() const noexcept { return spacing_; }
+  void set_spacing(std::vector<double> s) { spacing_ = std::move(s); }
+
+  uint8_t* data() noexcept { return bytes_.data(); }
+  const uint8_t* data() const noexcept { return bytes_.data(); }
+  template <class T> T* as() noexcept { return reinterpret_cast<T*>(bytes_.data()); }
+  template <class T> const T* as() const noexcept { return reinterpret_cast<const T*>(bytes_.data()); }
+
+  // Sample at linear index i as double (exact for every type but u32/i32 > 2^53: none).
+  double get(uint64_t i) const noexcept;
+  // Stores v rounded to nearest (ties away from zero) and clamped to the type's range for
+  // integer types; converted for float types.
+  void set(uint64_t i, double v) noexcept;
+
+  // Linear index of a k-D coordinate (x fastest).
+  uint64_t index(std::span<const uint64_t> coord) const noexcept;
+
+ private:
+  SampleType type_ = SampleType::u8;
+  std::vector<uint64_t> dims_;
+  std::vector<double> spacing_;
+  uint64_t count_ = 0;
+  std::vector<uint8_t> bytes_;
+};
+
+// Population statistics over all samples, computed in one stable pass (Welford / pairwise
+// merging in double; no naive sum of squares).
+struct VolumeStats {
+  double min = 0, max = 0, mean = 0, stddev = 0;  // stddev: population (ddof = 0)
+  uint64_t count = 0;
+};
+VolumeStats compute_stats(const Volume& v) noexcept;
+
+// non_finite_sample naming the first NaN/Inf sample by index and coordinate, e.g.
+// "non_finite_sample: sample 1234 at (2, 18, 0) is NaN". Integer volumes always pass.
+Status check_finite(const Volume& v);
+
+}  // namespace mdt

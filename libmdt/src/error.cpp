@@ -1,0 +1,66 @@
+#include "mdt/error.hpp"
+
+#include "mdt/version.hpp"
+
+namespace mdt {
+
+const char* error_name(Error e) noexcept {
+  switch (e) {
+    case Error::ok: return "ok";
+    case Error::invalid_argument: return "invalid_argument";
+    case Error::io_open: return "io_open";
+    case Error::io_read: return "io_read";
+    case Error::io_write: return "io_write";
+    case Error::no_space: return "no_space";
+    case Error::truncated: return "truncated";
+    case Error::bad_magic: return "bad_magic";
+    case Error::unsupported_version: return "unsupported_version";
+    case Error::reserved_bits: return "reserved_bits";
+    case Error::checksum_mismatch: return "checksum_mismatch";
+    case Error::bad_link: return "bad_link";
+    case Error::size_overflow: return "size_overflow";
+    case Error::limit_exceeded: return "limit_exceeded";
+    case Error::corrupt_data: return "corrupt_data";
+    case Error::non_finite_sample: return "non_finite_sample";
+    case Error::parse_error: return "parse_error";
+    case Error::unsupported: return "unsupported";
+    case Error::short_data: return "short_data";
+    case Error::bound_violated: return "bound_violated";
+  }
+  return "unknown_error";
+}
+
+const char* error_description(Error e) noexcept {
+  switch (e) {
+    case Error::ok: return "no error";
+    case Error::invalid_argument: return "a parameter is out of range";
+    case Error::io_open: return "a file could not be opened";
+    case Error::io_read: return "a read failed";
+    case Error::io_write: return "a write failed";
+    case Error::no_space: return "no space left on the device";
+    case Error::truncated: return "the input ends early";
+    case Error::bad_magic: return "not an .mdt file";
+    case Error::unsupported_version: return "unsupported format version";
+    case Error::reserved_bits: return "a reserved field is non-zero";
+    case Error::checksum_mismatch: return "a checksum does not match";
+    case Error::bad_link: return "a tree link is out of range";
+    case Error::size_overflow: return "a declared size overflows";
+    case Error::limit_exceeded: return "a declared size exceeds the decode limits";
+    case Error::corrupt_data: return "the data is inconsistent";
+    case Error::non_finite_sample: return "a sample is NaN or infinite";
+    case Error::parse_error: return "a text header is malformed";
+    case Error::unsupported: return "an unsupported feature";
+    case Error::short_data: return "a data file is shorter than declared";
+    case Error::bound_violated: return "an internal error bound was violated";
+  }
+  return "unknown error";
+}
+
+std::string Status::to_string() const {
+  if (message_.empty()) return error_name(code_);
+  return std::string(error_name(code_)) + ": " + message_;
+}
+
+const char* version_string() noexcept { return MDT_VERSION_STRING; }
+
+}  // namespace mdt
