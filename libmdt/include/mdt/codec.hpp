@@ -1,0 +1,184 @@
+// Encoding volumes to .mdt and decoding them back (format: format-spec/mdt-format.md).
+//
+// Encoding = pruning the BON tree by a user criterion (§5 of the paper): a node becomes a
+// leaf, and the samples below it are dropped, when its nodal error (times its importance,
+// when importance weighting is on) is <= error x sigma AND the values a decoder reconstructs
+// from its stored model meet the bound on every sample it owns (L-infinity) or in the mean
+// (L2). Outputs: bytes in memory or a file written atomically.
+#pragma once
+
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <functional>
+#include <limits>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "mdt/error.hpp"
+#include "mdt/importance.hpp"
+#include "mdt/tree.hpp"
+#include "mdt/volume.hpp"
+
+namespace mdt {
+
+// A k-D box of sample indices, half-open [lo, hi) per axis. Axes beyond the box's rank are
+// unrestricted.
+struct Region {
+  std::vector<uint64_t> lo, hi;
+  // Parses "x0:x1,y0:y1,..." (half-open sample ranges); parse_error names the bad part.
+  static Result<Region> parse(std::string_view text, int rank);
+};
+
+// How retained samples of a page are coded (per page; recorded in the page).
+enum class SampleCodec : uint8_t { raw = 0, zlib = 1, zstd = 2, predictive = 3 };
+enum class CodecChoice : uint8_t { auto_select = 0, plain = 1, predictive = 2 };
+const char* sample_codec_name(SampleCodec c) noexcept;
+
+struct EncodeOptions {
+  Model model = Model::voxel_mean;
+  InnerProduct inner_product = InnerProduct::grid_sum;
+  // Error threshold, relative to the data's population standard deviation sigma:
+  // the absolute bound is eps = error * sigma. 0 = lossless (bit-exact decode).
+  double error = 0.0;
+  // Norm of the bound: 2 (RMSE per leaf, hence global RMSE <= eps) or infinity (every
+  // decoded sample within eps). Other q >= 1 prune by the Lq nodal error but guarantee only
+  // the L-infinity-free criterion of the paper (reported, not promised).
+  double norm_q = std::numeric_limits<double>::infinity();
+  std::optional<ImportanceFunction> importance;  // weight nodal errors by node importance
+  std::optional<Region> region;                  // outside: nodes become leaves at once
+  int max_depth = -1;                            // nodes at this depth become leaves (-1: none)
+  uint64_t max_nodes = 0;                        // record budget (0: none); see spec §Budget
+  int cluster = 27;                              // cell model: 27 (height 1) or 125 (height 2)
+  CodecChoice codec = CodecChoice::auto_select;
+  int record_height = 3;   // H: full node records for heights >= H (1 = every node, the paper)
+  int page_height = 5;     // P >= H: pages are subtrees rooted at height P (32^3 samples in 3-D)
+  int zlib_level = 6;      // plain codec back end levels
+  int zstd_level = 9;
+  bool prefer_zstd = true; // plain codec: zstd (true) or zlib (false) back end
+  // Named presets (zfp style).
+  static EncodeOptions lossless(Model m = Model::voxel_mean);
+  static EncodeOptions max_error(double relative_error, Model m = Model::voxel_mean);
+  static EncodeOptions rms_error(double relative_error, Model m = Model::voxel_mean);
+};
+
+// What the encoder achieved (zfp style: setters report what they achieved).
+struct EncodeReport {
+  uint64_t input_bytes = 0;      // native sample bytes
+  uint64_t output_bytes = 0;     // whole file
+  double ratio = 0;              // input_bytes / output_bytes
+  uint64_t nodes = 0;            // nodes kept in the pruned tree (records + implicit)
+  uint64_t leaves = 0;
+  uint64_t record_nodes = 0;     // nodes with full records (height >= H)
+  uint64_t retained_samples = 0; // samples stored (not represented by a leaf model)
+  uint64_t pages = 0;
+  std::array<uint64_t, 4> pages_by_codec{};  // indexed by SampleCodec
+  uint64_t record_bytes = 0;     // bytes of node records (top + page record blocks, stored)
+  double max_nodal_error = 0;    // over leaves, in data units
+  double rmse = 0;               // of the decoded volume against the input
+  double max_abs_error = 0;
+  double sigma = 0;
+  double eps = 0;                // absolute bound used = error * sigma
+};
+
+struct EncodeResult {
+  std::vector<uint8_t> bytes;
+  EncodeReport report;
+};
+
+// Encodes a volume. Errors: invalid_argument (options), non_finite_sample.
+Result<EncodeResult> encode(const Volume& v, const EncodeOptions& opt);
+// Encodes and writes `path` atomically.
+Result<EncodeReport> encode_to_file(const Volume& v, const EncodeOptions& opt, const std::string& path);
+
+// Decode limits (checked before any allocation). Defaults suit volumes up to 16 Gi samples.
+struct DecodeLimits {
+  uint64_t max_samples = uint64_t{1} << 34;
+  uint64_t max_extent = uint64_t{1} << 31;
+  uint64_t max_nodes = uint64_t{1} << 32;
+  uint64_t max_pages = uint64_t{1} << 24;
+  uint64_t max_section_bytes = uint64_t{1} << 36;
+  uint64_t max_page_bytes = uint64_t{1} << 30;  // a page's stored or inflated size
+};
+
+// Header fields of a file (format-spec §Header).
+struct FileInfo {
+  uint16_t format_version = 0;
+  int rank = 0;
+  std::vector<uint64_t> dims;
+  std::vector<double> spacing;
+  SampleType type = SampleType::u8;
+  Model model = Model::voxel_mean;
+  InnerProduct inner_product = InnerProduct::grid_sum;
+  double norm_q = 2;
+  double error = 0;       // relative threshold used
+  double eps = 0;         // absolute bound = error * sigma
+  double sigma = 0, min = 0, max = 0, mean = 0;
+  bool importance_weighted = false;
+  int cluster = 27;
+  int root_height = 0, record_height = 0, page_height = 0;
+  uint64_t top_nodes = 0;
+  uint64_t pages = 0;
+  uint64_t file_bytes = 0;
+  uint64_t input_bytes = 0;  // native bytes of the volume
+};
+
+struct PageStats {
+  uint64_t index = 0;
+  SampleCodec codec = SampleCodec::raw;
+  uint64_t record_bytes = 0, sample_bytes = 0, retained_samples = 0, page_samples = 0;
+};
+
+struct DecodeOptions {
+  // Coarser threshold (relative to sigma): nodes whose stored nodal error <= error * sigma
+  // are evaluated from their model instead of descending. < 0: the file's own threshold.
+  double error = -1;
+  std::optional<Region> region;  // decode only this box (output has the box's extents)
+  int max_depth = -1;            // nodes at this depth are evaluated from their model
+  // 3-D slice of higher-dimensional data: fixed coordinates of some axes (axis, index);
+  // the output drops those axes.
+  std::vector<std::pair<int, uint64_t>> fixed;
+};
+
+struct DecodeStats {
+  uint64_t bytes_read = 0;     // file bytes fetched (header, tables, pages touched)
+  uint64_t pages_decoded = 0;
+  uint64_t nodes_visited = 0;
+};
+
+class Reader {
+ public:
+  Reader();
+  ~Reader();
+  Reader(Reader&&) noexcept;
+  Reader& operator=(Reader&&) noexcept;
+
+  // Opens a file read-only (pread). Reads and verifies the header, section table, top node
+  // records and page index; pages are read only when needed.
+  static Result<Reader> open(const std::string& path, const DecodeLimits& limits = {});
+  // Same over caller-owned memory, which must outlive the Reader.
+  static Result<Reader> open_memory(std::span<const uint8_t> bytes, const DecodeLimits& limits = {});
+
+  const FileInfo& info() const noexcept;
+  Result<Volume> decode(const DecodeOptions& opt = {});
+  // Counters since open (cumulative across calls).
+  DecodeStats stats() const noexcept;
+  void reset_stats() noexcept;
+  // Per-page codec and sizes (reads nothing beyond the page index).
+  std::vector<PageStats> page_stats() const;
+
+  struct Impl;
+  Impl* impl() noexcept { return impl_; }
+
+ private:
+  Impl* impl_ = nullptr;
+};
+
+// Full verification shared by `mdtcodec check` and the fuzzers: header, every checksum,
+// every link, every page decoded, declared counts re-checked. ok() or the first problem.
+Status check_file(const std::string& path, const DecodeLimits& limits = {});
+Status check_memory(std::span<const uint8_t> bytes, const DecodeLimits& limits = {});
+
+}  // namespace mdt

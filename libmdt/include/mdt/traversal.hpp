@@ -1,0 +1,72 @@
+// Selective traversal (paper §5) over an open .mdt file: decides node by node whether to
+// draw a node as one object or descend, and hands the drawn nodes to a callback in
+// back-to-front order. Reads only the pages of nodes it visits; below the record height it
+// rebuilds models and errors from the decoded page by the same divide-and-conquer.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <vector>
+
+#include "mdt/codec.hpp"
+
+namespace mdt {
+
+// One drawn region, in the three imaged dimensions, in sample-index coordinates:
+// voxel models: the box [lo, hi] spans voxel edges (sample p occupies [p, p+1]);
+// cell model: the box spans sample positions (cell between samples p and p+1 is [p, p+1]).
+struct DrawNode {
+  std::array<double, 3> lo{}, hi{};
+  // Model values at the 8 box corners, corner c = (bit0: x hi, bit1: y hi, bit2: z hi).
+  std::array<float, 8> corner{};
+  bool constant = false;  // mean model: every corner equals corner[0]
+  int height = 0;         // 0 = a single voxel (mean) or cell (cell model)
+  int depth = 0;
+  float error = 0;        // nodal error in data units (0 for sample-level items)
+  uint8_t importance = 255;
+};
+
+struct TraversalOptions {
+  // 1. Model error threshold, relative to sigma: draw a node when its (weighted) nodal
+  //    error <= error * sigma. 0 = descend until a node with no error.
+  double error = 0;
+  // 2. Importance weighting: nodal error is multiplied by importance/255 first.
+  bool use_importance = false;
+  // 3. Pixel coverage weighting: nodes projecting to fewer than `coverage_pixels` pixels get
+  //    their error scaled by (pixels / coverage_pixels). 0 = off. Needs projected_pixels.
+  double coverage_pixels = 0;
+  // 4. Region restrict: only nodes intersecting this box of sample indices are visited.
+  std::optional<Region> region;
+  // 5. Dimension restrict: the three imaged axes and the fixed index of every other axis.
+  std::array<int, 3> imaged_axes{0, 1, 2};
+  std::vector<std::pair<int, uint64_t>> fixed;
+  // 6. Tree depth that traversal never exceeds (-1: none).
+  int max_depth = -1;
+  // 7. Allowed time in ms (0: none): the deepest max_depth whose estimated cost
+  //    (nodes drawn x cost_per_node_ms) fits is chosen by a counting pass first.
+  double time_budget_ms = 0;
+  double cost_per_node_ms = 0;  // calibrated by the caller (e.g. mdtrender), 0 = unknown
+  // 8. Clipping: nodes for which visible(lo, hi) is false are skipped (null = all visible).
+  std::function<bool(const std::array<double, 3>&, const std::array<double, 3>&)> visible;
+  // Projected area in pixels of a box, for coverage weighting (null = off).
+  std::function<double(const std::array<double, 3>&, const std::array<double, 3>&)> projected_pixels;
+  // Back-to-front order: direction from the eye into the scene, in imaged-axis coordinates.
+  // Zero vector = plain index order.
+  std::array<double, 3> view_dir{0, 0, 0};
+};
+
+struct TraversalStats {
+  uint64_t nodes_visited = 0;
+  uint64_t nodes_drawn = 0;
+  uint64_t bytes_read = 0;   // file bytes fetched during this traversal
+  uint64_t pages_decoded = 0;
+  int max_depth_used = -1;   // after applying time_budget_ms
+};
+
+// Visits the file's tree; calls draw(node) for each drawn node, back to front.
+Result<TraversalStats> traverse(Reader& reader, const TraversalOptions& opt,
+                                const std::function<void(const DrawNode&)>& draw);
+
+}  // namespace mdt

@@ -1,0 +1,329 @@
+// Volume: sample-type helpers, creation with checked sizes, typed access, statistics.
+#include "mdt/volume.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <string>
+
+namespace mdt {
+
+std::size_t sample_size(SampleType t) noexcept {
+  switch (t) {
+    case SampleType::u8:
+    case SampleType::i8: return 1;
+    case SampleType::u16:
+    case SampleType::i16: return 2;
+    case SampleType::u32:
+    case SampleType::i32:
+    case SampleType::f32: return 4;
+    case SampleType::f64: return 8;
+  }
+  return 0;
+}
+
+bool is_float(SampleType t) noexcept { return t == SampleType::f32 || t == SampleType::f64; }
+
+const char* sample_type_name(SampleType t) noexcept {
+  switch (t) {
+    case SampleType::u8: return "u8";
+    case SampleType::i8: return "i8";
+    case SampleType::u16: return "u16";
+    case SampleType::i16: return "i16";
+    case SampleType::u32: return "u32";
+    case SampleType::i32: return "i32";
+    case SampleType::f32: return "f32";
+    case SampleType::f64: return "f64";
+  }
+  return "unknown";
+}
+
+std::optional<SampleType> parse_sample_type(std::string_view n) noexcept {
+  // Our short names first, then every spelling teem writes or accepts (airEnum nrrdType).
+  struct Entry { std::string_view name; SampleType type; };
+  static constexpr Entry kNames[] = {
+      {"u8", SampleType::u8},   {"i8", SampleType::i8},   {"u16", SampleType::u16},
+      {"i16", SampleType::i16}, {"u32", SampleType::u32}, {"i32", SampleType::i32},
+      {"f32", SampleType::f32}, {"f64", SampleType::f64},
+      {"signed char", SampleType::i8}, {"int8", SampleType::i8}, {"int8_t", SampleType::i8},
+      {"uchar", SampleType::u8}, {"unsigned char", SampleType::u8}, {"uint8", SampleType::u8},
+      {"uint8_t", SampleType::u8},
+      {"short", SampleType::i16}, {"short int", SampleType::i16},
+      {"signed short", SampleType::i16}, {"signed short int", SampleType::i16},
+      {"int16", SampleType::i16}, {"int16_t", SampleType::i16},
+      {"ushort", SampleType::u16}, {"unsigned short", SampleType::u16},
+      {"unsigned short int", SampleType::u16}, {"uint16", SampleType::u16},
+      {"uint16_t", SampleType::u16},
+      {"int", SampleType::i32}, {"signed int", SampleType::i32}, {"int32", SampleType::i32},
+      {"int32_t", SampleType::i32},
+      {"uint", SampleType::u32}, {"unsigned int", SampleType::u32}, {"uint32", SampleType::u32},
+      {"uint32_t", SampleType::u32},
+      {"float", SampleType::f32}, {"double", SampleType::f64},
+  };
+  for (const auto& e : kNames)
+    if (e.name == n) return e.type;
+  return std::nullopt;
+}
+
+double sample_type_min(SampleType t) noexcept {
+  switch (t) {
+    case SampleType::u8: return 0.0;
+    case SampleType::i8: return -128.0;
+    case SampleType::u16: return 0.0;
+    case SampleType::i16: return -32768.0;
+    case SampleType::u32: return 0.0;
+    case SampleType::i32: return -2147483648.0;
+    case SampleType::f32: return -static_cast<double>(std::numeric_limits<float>::max());
+    case SampleType::f64: return -std::numeric_limits<double>::max();
+  }
+  return 0.0;
+}
+
+double sample_type_max(SampleType t) noexcept {
+  switch (t) {
+    case SampleType::u8: return 255.0;
+    case SampleType::i8: return 127.0;
+    case SampleType::u16: return 65535.0;
+    case SampleType::i16: return 32767.0;
+    case SampleType::u32: return 4294967295.0;
+    case SampleType::i32: return 2147483647.0;
+    case SampleType::f32: return static_cast<double>(std::numeric_limits<float>::max());
+    case SampleType::f64: return std::numeric_limits<double>::max();
+  }
+  return 0.0;
+}
+
+Result<Volume> Volume::create(SampleType type, std::span<const uint64_t> dims,
+                              const VolumeLimits& limits) {
+  if (sample_size(type) == 0)
+    return {Error::invalid_argument, "unknown sample type " + std::to_string(static_cast<int>(type))};
+  if (dims.empty() || dims.size() > static_cast<std::size_t>(kMaxDims))
+    return {Error::invalid_argument,
+            "rank " + std::to_string(dims.size()) + " is outside 1.." + std::to_string(kMaxDims)};
+  uint64_t count = 1;
+  for (std::size_t j = 0; j < dims.size(); ++j) {
+    if (dims[j] == 0)
+      return {Error::invalid_argument, "extent of dimension " + std::to_string(j) + " is zero"};
+    if (dims[j] > limits.max_extent)
+      return {Error::limit_exceeded, "extent " + std::to_string(dims[j]) + " of dimension " +
+                                         std::to_string(j) + " exceeds the limit " +
+                                         std::to_string(limits.max_extent)};
+    if (count > std::numeric_limits<uint64_t>::max() / dims[j])
+      return {Error::size_overflow, "sample count overflows 64 bits"};
+    count *= dims[j];
+  }
+  if (count > limits.max_samples)
+    return {Error::limit_exceeded, "sample count " + std::to_string(count) + " exceeds the limit " +
+                                       std::to_string(limits.max_samples)};
+  const uint64_t ss = sample_size(type);
+  if (count > std::numeric_limits<uint64_t>::max() / ss ||
+      count * ss > static_cast<uint64_t>(std::numeric_limits<std::ptrdiff_t>::max()))
+    return {Error::size_overflow, "byte size of " + std::to_string(count) + " samples overflows"};
+  Volume v;
+  v.type_ = type;
+  v.dims_.assign(dims.begin(), dims.end());
+  v.spacing_.assign(dims.size(), 1.0);
+  v.count_ = count;
+  v.bytes_.assign(static_cast<std::size_t>(count * ss), uint8_t{0});
+  return v;
+}
+
+namespace {
+
+template <class T>
+T load(const uint8_t* p, uint64_t i) noexcept {
+  T x;
+  std::memcpy(&x, p + i * sizeof(T), sizeof(T));
+  return x;
+}
+
+template <class T>
+void store(uint8_t* p, uint64_t i, T x) noexcept {
+  std::memcpy(p + i * sizeof(T), &x, sizeof(T));
+}
+
+// Round half away from zero and clamp to T's range; NaN stores 0.
+template <class T>
+T to_integer(double v) noexcept {
+  if (std::isnan(v)) return T{0};
+  const double r = std::round(v);
+  constexpr double lo = static_cast<double>(std::numeric_limits<T>::min());
+  constexpr double hi = static_cast<double>(std::numeric_limits<T>::max());
+  if (r <= lo) return std::numeric_limits<T>::min();
+  if (r >= hi) return std::numeric_limits<T>::max();
+  return static_cast<T>(r);
+}
+
+}  // namespace
+
+double Volume::get(uint64_t i) const noexcept {
+  const uint8_t* p = bytes_.data();
+  switch (type_) {
+    case SampleType::u8: return p[i];
+    case SampleType::i8: return load<int8_t>(p, i);
+    case SampleType::u16: return load<uint16_t>(p, i);
+    case SampleType::i16: return load<int16_t>(p, i);
+    case SampleType::u32: return load<uint32_t>(p, i);
+    case SampleType::i32: return load<int32_t>(p, i);
+    case SampleType::f32: return static_cast<double>(load<float>(p, i));
+    case SampleType::f64: return load<double>(p, i);
+  }
+  return 0.0;
+}
+
+void Volume::set(uint64_t i, double v) noexcept {
+  uint8_t* p = bytes_.data();
+  switch (type_) {
+    case SampleType::u8: store(p, i, to_integer<uint8_t>(v)); return;
+    case SampleType::i8: store(p, i, to_integer<int8_t>(v)); return;
+    case SampleType::u16: store(p, i, to_integer<uint16_t>(v)); return;
+    case SampleType::i16: store(p, i, to_integer<int16_t>(v)); return;
+    case SampleType::u32: store(p, i, to_integer<uint32_t>(v)); return;
+    case SampleType::i32: store(p, i, to_integer<int32_t>(v)); return;
+    case SampleType::f32: store(p, i, static_cast<float>(v)); return;
+    case SampleType::f64: store(p, i, v); return;
+  }
+}
+
+uint64_t Volume::index(std::span<const uint64_t> coord) const noexcept {
+  uint64_t idx = 0, stride = 1;
+  const std::size_t n = std::min(coord.size(), dims_.size());
+  for (std::size_t j = 0; j < n; ++j) {
+    idx += coord[j] * stride;
+    stride *= dims_[j];
+  }
+  return idx;
+}
+
+namespace {
+
+// Running moments of a block: count, mean and sum of squared deviations (M2).
+struct Moments {
+  double n = 0, mean = 0, m2 = 0;
+};
+
+// Chan et al.'s pairwise merge of two sets of moments.
+Moments merge(const Moments& a, const Moments& b) noexcept {
+  if (a.n == 0) return b;
+  if (b.n == 0) return a;
+  Moments r;
+  r.n = a.n + b.n;
+  const double delta = b.mean - a.mean;
+  r.mean = a.mean + delta * (b.n / r.n);
+  r.m2 = a.m2 + b.m2 + delta * delta * (a.n * b.n / r.n);
+  return r;
+}
+
+// Blocks of kBlock samples get an exact two-pass mean/M2 (the block is in cache); blocks are
+// combined as a binary counter so the merge tree is balanced (pairwise), O(log n) deep.
+template <class T>
+VolumeStats stats_typed(const uint8_t* p, uint64_t count) noexcept {
+  constexpr uint64_t kBlock = 1024;
+  Moments stack[64];
+  uint64_t levels[64];
+  int top = 0;
+  double mn = std::numeric_limits<double>::infinity();
+  double mx = -std::numeric_limits<double>::infinity();
+  bool saw_nan = false;
+  double buf[kBlock];
+  for (uint64_t start = 0; start < count; start += kBlock) {
+    const uint64_t n = std::min(kBlock, count - start);
+    double sum = 0;
+    for (uint64_t i = 0; i < n; ++i) {
+      const double x = static_cast<double>(load<T>(p, start + i));
+      buf[i] = x;
+      if (x < mn) mn = x;
+      if (x > mx) mx = x;
+      if (x != x) saw_nan = true;
+      sum += x;
+    }
+    Moments m;
+    m.n = static_cast<double>(n);
+    m.mean = sum / m.n;
+    double m2 = 0, corr = 0;
+    for (uint64_t i = 0; i < n; ++i) {
+      const double d = buf[i] - m.mean;
+      m2 += d * d;
+      corr += d;
+    }
+    // Corrected two-pass (Björck): removes the rounding error left in the block mean.
+    m.m2 = m2 - corr * corr / m.n;
+    m.mean += corr / m.n;
+    if (m.m2 < 0) m.m2 = 0;
+    uint64_t level = 0;
+    while (top > 0 && levels[top - 1] == level) {
+      m = merge(stack[top - 1], m);
+      --top;
+      ++level;
+    }
+    stack[top] = m;
+    levels[top] = level;
+    ++top;
+  }
+  Moments all;
+  while (top > 0) all = merge(stack[--top], all);
+  VolumeStats s;
+  s.count = count;
+  if (count == 0) return s;
+  s.min = mn;
+  s.max = mx;
+  s.mean = all.mean;
+  s.stddev = std::sqrt(all.m2 / all.n);
+  if (saw_nan) {
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    s.min = s.max = s.mean = s.stddev = nan;
+  }
+  return s;
+}
+
+}  // namespace
+
+VolumeStats compute_stats(const Volume& v) noexcept {
+  const uint8_t* p = v.data();
+  const uint64_t n = v.sample_count();
+  switch (v.type()) {
+    case SampleType::u8: return stats_typed<uint8_t>(p, n);
+    case SampleType::i8: return stats_typed<int8_t>(p, n);
+    case SampleType::u16: return stats_typed<uint16_t>(p, n);
+    case SampleType::i16: return stats_typed<int16_t>(p, n);
+    case SampleType::u32: return stats_typed<uint32_t>(p, n);
+    case SampleType::i32: return stats_typed<int32_t>(p, n);
+    case SampleType::f32: return stats_typed<float>(p, n);
+    case SampleType::f64: return stats_typed<double>(p, n);
+  }
+  return {};
+}
+
+namespace {
+
+template <class T>
+uint64_t first_non_finite(const uint8_t* p, uint64_t count) noexcept {
+  for (uint64_t i = 0; i < count; ++i)
+    if (!std::isfinite(load<T>(p, i))) return i;
+  return count;
+}
+
+}  // namespace
+
+Status check_finite(const Volume& v) {
+  if (!is_float(v.type())) return Status::ok();
+  const uint64_t n = v.sample_count();
+  const uint64_t i = v.type() == SampleType::f32 ? first_non_finite<float>(v.data(), n)
+                                                 : first_non_finite<double>(v.data(), n);
+  if (i == n) return Status::ok();
+  std::string coord = "(";
+  uint64_t rest = i;
+  for (int j = 0; j < v.rank(); ++j) {
+    if (j > 0) coord += ", ";
+    coord += std::to_string(rest % v.dim(j));
+    rest /= v.dim(j);
+  }
+  coord += ")";
+  const double x = v.get(i);
+  const char* what = std::isnan(x) ? "NaN" : (x > 0 ? "+Inf" : "-Inf");
+  return {Error::non_finite_sample,
+          "sample " + std::to_string(i) + " at " + coord + " is " + what};
+}
+
+}  // namespace mdt
