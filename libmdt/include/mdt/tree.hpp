@@ -143,6 +143,12 @@ class BonTree {
   }
   // Evaluates node i's model at global sample coordinate p (box = that node's box).
   double evaluate(std::size_t i, const NodeBox& box, std::span<const uint64_t> p) const noexcept;
+  // <b_i, b_i> over `box` in this tree's inner product (closed form: a product of per-axis
+  // moments, §3.2). Relates the stored scaled a_i to the paper's unscaled A_i = <g, b_i>:
+  // A_i = a_i <b_i, b_i>. i = 0 gives <1,1>, the normaliser of the L2 nodal error. A basis
+  // function that vanishes on the node (grid_sum, one sample along a factor's axis; cell
+  // model, a flat axis) has norm 0 and coefficient 0.
+  double basis_norm(const NodeBox& box, int i) const noexcept;
 
   // Preorder walk from the root: fn(index, box, depth) returns true to descend.
   template <class F> void walk(F&& fn) const;

@@ -17,12 +17,6 @@ Endian host_endian() noexcept;
 // Reverses the bytes of each `width`-byte sample in place (width 1: no-op).
 void byte_swap_samples(uint8_t* data, std::size_t bytes, std::size_t width) noexcept;
 
-// Inflates a gzip (or zlib: auto-detected) stream, concatenated members included, into
-// exactly out.size() bytes after discarding the first `skip` decompressed bytes.
-// short_data if the stream ends early; corrupt_data if it is malformed.
-Status gunzip_into(std::span<const uint8_t> in, uint64_t skip, std::span<uint8_t> out,
-                   const std::string& what);
-
 // A gzip stream (RFC 1952) of `in`.
 Result<std::vector<uint8_t>> gzip_bytes(std::span<const uint8_t> in);
 

@@ -1,0 +1,474 @@
+// Encoder: prune the BON tree (paper §5), lay it out coarse to fine, code each page's
+// retained samples, and assemble the file (format-spec/mdt-format.md).
+#include <algorithm>
+#include <cmath>
+#include <deque>
+#include <limits>
+
+#include "internal/format.hpp"
+#include "internal/grid.hpp"
+#include "internal/page.hpp"
+#include "mdt/codec.hpp"
+#include "mdt/io.hpp"
+
+#if __has_include("internal/predictive.hpp")
+#include "internal/predictive.hpp"
+#define MDT_HAVE_PREDICTIVE 1
+#endif
+
+namespace mdt {
+
+using namespace detail;
+
+EncodeOptions EncodeOptions::lossless(Model m) {
+  EncodeOptions o;
+  o.model = m;
+  return o;
+}
+EncodeOptions EncodeOptions::max_error(double e, Model m) {
+  EncodeOptions o;
+  o.model = m;
+  o.error = e;
+  return o;
+}
+EncodeOptions EncodeOptions::rms_error(double e, Model m) {
+  EncodeOptions o;
+  o.model = m;
+  o.error = e;
+  o.norm_q = 2;
+  return o;
+}
+
+const char* sample_codec_name(SampleCodec c) noexcept {
+  switch (c) {
+    case SampleCodec::raw: return "raw";
+    case SampleCodec::zlib: return "zlib";
+    case SampleCodec::zstd: return "zstd";
+    case SampleCodec::predictive: return "predictive";
+  }
+  return "unknown";
+}
+
+namespace {
+
+enum : uint8_t { kHidden = 0, kInterior = 1, kLeaf = 2 };
+
+Status validate(const Volume& v, const EncodeOptions& o) {
+  if (v.rank() < 1) return {Error::invalid_argument, "the volume is empty"};
+  if (!(o.error >= 0) || !std::isfinite(o.error))
+    return {Error::invalid_argument, "error threshold must be finite and >= 0"};
+  if (!(o.norm_q >= 1)) return {Error::invalid_argument, "norm exponent q must be >= 1 or inf"};
+  if (o.cluster != 27 && o.cluster != 125)
+    return {Error::invalid_argument, "cluster must be 27 or 125"};
+  if (o.record_height < 1 || o.page_height < o.record_height || o.page_height > 30)
+    return {Error::invalid_argument, "need 1 <= record height <= page height <= 30"};
+  if (o.max_depth < -1) return {Error::invalid_argument, "max depth must be >= 0 or -1"};
+  if (o.region && (static_cast<int>(o.region->lo.size()) > v.rank() ||
+                   o.region->lo.size() != o.region->hi.size()))
+    return {Error::invalid_argument, "region has more axes than the volume"};
+  return Status::ok();
+}
+
+struct Encoder {
+  const Volume& v;
+  const EncodeOptions& o;
+  BonTree tree;
+  Header h;
+  int k = 0, ncoef = 1;
+  double eps = 0;
+  Strides vstrides{};
+  std::array<uint64_t, kMaxDims> zero{};
+  LeafEvaluator eval{};
+  std::vector<uint8_t> state;
+  std::vector<double> qcoef;  // quantized coefficients of nodes that get records or leaf models
+  Volume dec;                  // what a decoder reconstructs
+  EncodeReport rep;
+
+  Encoder(const Volume& vol, const EncodeOptions& opt) : v(vol), o(opt) {}
+
+  double weight(const TreeNode& n) const {
+    return o.importance ? static_cast<double>(n.importance) / 255.0 : 1.0;
+  }
+
+  void quantized(std::size_t i, double* out) const {
+    auto c = tree.coefficients(i);
+    for (int m = 0; m < ncoef; ++m) out[m] = quantize_coefficient(h.coef_type, c[static_cast<std::size_t>(m)]);
+  }
+
+  bool outside_region(const NodeBox& b) const {
+    if (!o.region) return false;
+    const OwnedRange r = owned_samples(tree.geometry(), b);
+    for (std::size_t j = 0; j < o.region->lo.size(); ++j)
+      if (r.hi[j] <= o.region->lo[j] || r.lo[j] >= o.region->hi[j]) return true;
+    return false;
+  }
+
+  // Would node i, as a leaf, reconstruct its owned samples within the bound?
+  bool decoded_ok(std::size_t i, const NodeBox& b, double w) const {
+    double a[256];
+    quantized(i, a);
+    const OwnedRange r = owned_samples(tree.geometry(), b);
+    const bool linf = std::isinf(o.norm_q) || o.norm_q != 2;
+    double sse = 0, count = 0;
+    bool ok = true;
+    const double bound = w > 0 ? eps / w : std::numeric_limits<double>::infinity();
+    for_each_in(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off) {
+      if (!ok) return;
+      const double d = eval(a, b, c) - v.get(off);
+      if (linf) {
+        if (!(std::fabs(d) <= bound)) ok = false;
+      } else {
+        sse += d * d;
+        count += 1;
+      }
+    });
+    if (!linf) ok = std::isinf(bound) || sse <= bound * bound * count;
+    return ok;
+  }
+
+  void write_leaf(std::size_t i, const NodeBox& b) {
+    double a[256];
+    quantized(i, a);
+    const OwnedRange r = owned_samples(tree.geometry(), b);
+    for_each_in(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off) {
+      dec.set(off, eval(a, b, c));
+    });
+  }
+
+  // Leaves at height 1 of the voxel-linear model only pay when coefficients are smaller
+  // than the samples they replace.
+  bool leaf_pays(const NodeBox& b, int height) const {
+    if (height > 1 && o.model != Model::voxel_linear) return true;
+    const uint64_t samples = tree.geometry().sample_count(b);
+    return static_cast<uint64_t>(ncoef) * sample_size(h.coef_type) < samples * sample_size(v.type());
+  }
+
+  void prune() {
+    state.assign(tree.node_count(), kHidden);
+    const int c = h.prune_height;
+    tree.walk([&](std::size_t i, const NodeBox& b, int depth) {
+      const TreeNode& n = tree.node(i);
+      bool leaf = false;
+      if (o.max_depth >= 0 && depth >= o.max_depth) leaf = true;
+      else if (outside_region(b)) leaf = true;
+      else if (n.height >= c) {
+        const double w = weight(n);
+        const double e = static_cast<double>(n.error) * w;
+        if (e <= eps * (1 + 1e-12) + 0.0 && leaf_pays(b, n.height) && decoded_ok(i, b, w)) leaf = true;
+      }
+      if (leaf) {
+        state[i] = kLeaf;
+        write_leaf(i, b);
+        rep.leaves++;
+        rep.max_nodal_error = std::max(rep.max_nodal_error, static_cast<double>(n.error));
+        return false;
+      }
+      state[i] = kInterior;
+      return true;
+    });
+  }
+
+  Record make_record(std::size_t i) const {
+    Record r;
+    const TreeNode& n = tree.node(i);
+    r.branch = n.branch;
+    r.importance = n.importance;
+    r.error = n.error;
+    r.flags = state[i] == kLeaf ? kRecordLeaf : 0;
+    auto c = tree.coefficients(i);
+    for (int m = 0; m < ncoef; ++m) r.coef[static_cast<std::size_t>(m)] = c[static_cast<std::size_t>(m)];
+    return r;
+  }
+
+  struct Item {
+    std::size_t index;
+    NodeBox box;
+  };
+
+  std::vector<Item> children(const Item& it) const {
+    const TreeNode& n = tree.node(it.index);
+    std::vector<Item> out;
+    const int nc = BonGeometry::child_count(n.branch);
+    for (int cc = 0; cc < nc; ++cc)
+      out.push_back({n.first_child + static_cast<std::size_t>(cc),
+                     tree.geometry().child(it.box, n.height, n.branch, static_cast<unsigned>(cc))});
+    return out;
+  }
+
+  Status run(EncodeResult& out) {
+    k = v.rank();
+    const VolumeStats st = compute_stats(v);
+    MDT_RETURN_IF_ERROR(check_finite(v));
+    eps = o.error * st.stddev;
+    if (!std::isfinite(eps)) return {Error::invalid_argument, "error x sigma overflows"};
+    TreeOptions to;
+    to.model = o.model;
+    to.inner_product = o.inner_product;
+    to.norm_q = o.norm_q;
+    to.importance = o.importance ? &*o.importance : nullptr;
+    auto built = BonTree::build(v, to);
+    if (!built) return built.status();
+    tree = std::move(built.value());
+    ncoef = tree.coefficients_per_node();
+
+    const BonGeometry& g = tree.geometry();
+    h.rank = k;
+    h.type = v.type();
+    h.model = o.model;
+    h.convention = model_convention(o.model);
+    h.inner_product = o.model == Model::cell_linear ? InnerProduct::integral : o.inner_product;
+    h.coef_type = coefficient_type(o.model, v.type());
+    h.root_height = g.root_height();
+    h.page_height = std::min(o.page_height, h.root_height);
+    h.record_height = std::min(o.record_height, h.page_height);
+    h.prune_height = (o.model == Model::cell_linear && o.cluster == 125) ? 2 : 1;
+    h.flags = o.importance ? kHeaderFlagImportance : 0;
+    for (int j = 0; j < k; ++j) {
+      h.dims[static_cast<std::size_t>(j)] = v.dim(j);
+      h.spacing[static_cast<std::size_t>(j)] =
+          j < static_cast<int>(v.spacing().size()) && v.spacing()[static_cast<std::size_t>(j)] > 0
+              ? v.spacing()[static_cast<std::size_t>(j)]
+              : 1.0;
+    }
+    h.norm_q = o.norm_q;
+    h.error = o.error;
+    h.eps = eps;
+    h.sigma = st.stddev;
+    h.min = st.min;
+    h.max = st.max;
+    h.mean = st.mean;
+
+    vstrides = make_strides(v.dims().data(), k);
+    eval.conv = h.convention;
+    eval.k = k;
+    eval.ncoef = ncoef;
+    eval.out_type = v.type();
+    for (int j = 0; j < k; ++j) eval.flat[static_cast<std::size_t>(j)] = v.dim(j) == 1;
+
+    auto dv = Volume::create(v.type(), v.dims());
+    if (!dv) return dv.status();
+    dec = std::move(dv.value());
+    std::memcpy(dec.data(), v.data(), v.byte_size());
+
+    prune();
+    return layout(out);
+  }
+
+  Status layout(EncodeResult& out) {
+    const int P = h.page_height, H = h.record_height;
+    // ---- top records: BFS over kept nodes with height >= P ----
+    ByteWriter top;
+    std::vector<Item> page_roots;
+    std::deque<Item> q;
+    q.push_back({0, tree.geometry().root_box()});
+    uint64_t enqueued = 1, top_count = 0;
+    while (!q.empty()) {
+      Item it = q.front();
+      q.pop_front();
+      Record r = make_record(it.index);
+      const TreeNode& n = tree.node(it.index);
+      if (state[it.index] == kInterior) {
+        if (n.height > P) {
+          r.first_child = static_cast<uint32_t>(enqueued);
+          for (auto& c : children(it)) q.push_back(c);
+          enqueued += static_cast<uint64_t>(BonGeometry::child_count(n.branch));
+        } else {
+          r.first_child = static_cast<uint32_t>(page_roots.size());
+          page_roots.push_back(it);
+        }
+      }
+      write_record(top, h, r);
+      top_count++;
+    }
+    if (enqueued > std::numeric_limits<uint32_t>::max()) return {Error::invalid_argument, "too many nodes"};
+    rep.record_nodes += top_count;
+    rep.record_bytes += top.size();
+
+    // ---- pages ----
+    ByteWriter index, data;
+    PageCoder coder(tree.geometry(), h, v, dec, eval);
+    coder.choice = o.codec;
+    coder.zstd_level = o.zstd_level;
+    coder.zlib_level = o.zlib_level;
+    coder.prefer_zstd = o.prefer_zstd;
+    for (const Item& pr : page_roots) {
+      PageInput in;
+      in.root_box = pr.box;
+      // Records block (heights H..P-1) and the implicit structure (heights below H).
+      ByteWriter recs;
+      uint32_t rec_count = 0;
+      std::vector<Item> frontier;  // first implicit level
+      std::deque<Item> rq;
+      std::vector<Item> kids = children(pr);
+      if (P > H) {
+        for (auto& c : kids) rq.push_back(c);
+        uint64_t renq = kids.size();
+        while (!rq.empty()) {
+          Item it = rq.front();
+          rq.pop_front();
+          Record r = make_record(it.index);
+          const TreeNode& n = tree.node(it.index);
+          if (state[it.index] == kLeaf) {
+            PageLeaf pl;
+            pl.box = it.box;
+            quantized(it.index, pl.coef.data());
+            in.leaves.push_back(pl);
+          } else if (n.height > H) {
+            r.first_child = static_cast<uint32_t>(renq);
+            for (auto& c : children(it)) rq.push_back(c);
+            renq += static_cast<uint64_t>(BonGeometry::child_count(n.branch));
+          } else if (n.height > 1) {
+            for (auto& c : children(it)) frontier.push_back(c);
+          }
+          write_record(recs, h, r);
+          rec_count++;
+        }
+      } else if (tree.node(pr.index).height > 1) {
+        frontier = kids;
+      }
+      // Implicit part: BFS by level; one bit per node of height >= prune height.
+      std::vector<uint8_t> bits;
+      uint64_t nbits = 0;
+      ByteWriter models;
+      std::vector<Item> level = frontier;
+      while (!level.empty()) {
+        std::vector<Item> next;
+        for (const Item& it : level) {
+          const TreeNode& n = tree.node(it.index);
+          const bool is_leaf = state[it.index] == kLeaf;
+          if (n.height >= h.prune_height) {
+            if (nbits % 8 == 0) bits.push_back(0);
+            if (is_leaf) bits.back() = static_cast<uint8_t>(bits.back() | (1u << (nbits % 8)));
+            nbits++;
+          }
+          if (is_leaf) {
+            PageLeaf pl;
+            pl.box = it.box;
+            quantized(it.index, pl.coef.data());
+            Record r = make_record(it.index);
+            write_coefficients(models, h, r);
+            in.leaves.push_back(pl);
+          } else if (n.height > 1) {
+            for (auto& c : children(it)) next.push_back(c);
+          }
+          rep.nodes++;
+        }
+        level = std::move(next);
+      }
+      in.structure = bits;
+      in.structure.insert(in.structure.end(), models.bytes().begin(), models.bytes().end());
+      in.eps = eps;
+      PageOutput po;
+      MDT_RETURN_IF_ERROR(coder.encode(in, po));
+
+      PageIndexEntry e;
+      e.offset = data.size();
+      e.record_count = rec_count;
+      std::vector<uint8_t> rec_stored;
+      if (rec_count > 0) rec_stored = zlib_deflate(recs.bytes(), 9);
+      e.records_stored = static_cast<uint32_t>(rec_stored.size());
+      e.records_raw = static_cast<uint32_t>(recs.size());
+      e.records_crc = rec_count > 0 ? crc32(rec_stored) : 0;
+      e.samples_stored = static_cast<uint32_t>(po.block.size());
+      e.samples_crc = crc32(po.block);
+      data.raw(rec_stored.data(), rec_stored.size());
+      data.raw(po.block.data(), po.block.size());
+      index.u64(e.offset);
+      index.u32(e.records_stored);
+      index.u32(e.records_raw);
+      index.u32(e.samples_stored);
+      index.u32(e.record_count);
+      index.u32(e.records_crc);
+      index.u32(e.samples_crc);
+      rep.record_nodes += rec_count;
+      rep.record_bytes += rec_stored.size();
+      rep.retained_samples += po.retained;
+      rep.pages_by_codec[static_cast<std::size_t>(po.codec)]++;
+    }
+    rep.nodes += rep.record_nodes;
+    rep.pages = page_roots.size();
+
+    // ---- assemble: header | section table | top | page index | page data | optional ----
+    h.top_nodes = top_count;
+    h.pages = page_roots.size();
+    std::vector<uint8_t> imp_text;
+    if (o.importance) {
+      std::string s;
+      for (const auto& p : o.importance->points()) {
+        char buf[96];
+        std::snprintf(buf, sizeof buf, "%.17g %.17g\n", p.value, p.importance);
+        s += buf;
+      }
+      imp_text.assign(s.begin(), s.end());
+    }
+    std::vector<SectionEntry> secs;
+    const uint32_t nsec = imp_text.empty() ? 3 : 4;
+    h.section_count = nsec;
+    h.section_table_offset = kHeaderSize;
+    uint64_t off = kHeaderSize + nsec * kSectionEntrySize + 4;
+    auto add = [&](uint32_t type, uint32_t flags, const std::vector<uint8_t>& b, bool with_crc) {
+      secs.push_back({type, flags, off, b.size(), with_crc ? crc32(b) : 0u});
+      off += b.size();
+    };
+    add(kSectionTopNodes, 0, top.bytes(), true);
+    add(kSectionPageIndex, 0, index.bytes(), true);
+    add(kSectionPageData, 0, data.bytes(), false);  // covered by per-page checksums
+    if (!imp_text.empty()) add(kSectionImportance, kSectionFlagOptional, imp_text, true);
+
+    ByteWriter f;
+    write_header(f, h);
+    const std::size_t table_start = f.size();
+    for (const auto& s : secs) {
+      f.u32(s.type);
+      f.u32(s.flags);
+      f.u64(s.offset);
+      f.u64(s.size);
+      f.u32(s.crc);
+      f.u32(0);
+    }
+    f.u32(crc32(std::span<const uint8_t>(f.bytes().data() + table_start, nsec * kSectionEntrySize)));
+    f.raw(top.bytes().data(), top.size());
+    f.raw(index.bytes().data(), index.size());
+    f.raw(data.bytes().data(), data.size());
+    f.raw(imp_text.data(), imp_text.size());
+
+    // ---- achieved ----
+    rep.input_bytes = v.byte_size();
+    rep.output_bytes = f.size();
+    rep.ratio = rep.output_bytes ? static_cast<double>(rep.input_bytes) / static_cast<double>(rep.output_bytes) : 0;
+    rep.sigma = h.sigma;
+    rep.eps = eps;
+    long double sse = 0;
+    double maxe = 0;
+    const uint64_t n = v.sample_count();
+    for (uint64_t i = 0; i < n; ++i) {
+      const double d = dec.get(i) - v.get(i);
+      sse += static_cast<long double>(d) * d;
+      maxe = std::max(maxe, std::fabs(d));
+    }
+    rep.rmse = n ? static_cast<double>(std::sqrt(sse / static_cast<long double>(n))) : 0;
+    rep.max_abs_error = maxe;
+    out.bytes = std::move(f.bytes());
+    out.report = rep;
+    return Status::ok();
+  }
+};
+
+}  // namespace
+
+Result<EncodeResult> encode(const Volume& v, const EncodeOptions& opt) {
+  MDT_RETURN_IF_ERROR(validate(v, opt));
+  Encoder e(v, opt);
+  EncodeResult r;
+  MDT_RETURN_IF_ERROR(e.run(r));
+  return r;
+}
+
+Result<EncodeReport> encode_to_file(const Volume& v, const EncodeOptions& opt, const std::string& path) {
+  auto r = encode(v, opt);
+  if (!r) return r.status();
+  MDT_RETURN_IF_ERROR(write_file_atomic(path, r->bytes));
+  return r->report;
+}
+
+}  // namespace mdt

@@ -1,0 +1,287 @@
+// The .mdt v1 byte layout: header, records, checksums, page back ends (spec §3-§7).
+#include "internal/format.hpp"
+
+#include <zlib.h>
+#include <zstd.h>
+
+#include <limits>
+
+namespace mdt::detail {
+
+uint32_t crc32(std::span<const uint8_t> bytes) noexcept {
+  uLong c = ::crc32(0L, Z_NULL, 0);
+  std::size_t off = 0;
+  while (off < bytes.size()) {
+    const std::size_t n = std::min<std::size_t>(bytes.size() - off, 1u << 30);
+    c = ::crc32(c, bytes.data() + off, static_cast<uInt>(n));
+    off += n;
+  }
+  return static_cast<uint32_t>(c);
+}
+
+void write_header(ByteWriter& w, const Header& h) {
+  const std::size_t start = w.size();
+  w.raw(kMagic.data(), kMagic.size());
+  w.u16(h.version);
+  w.u16(static_cast<uint16_t>(kHeaderSize));
+  w.u32(h.flags);
+  w.u8(static_cast<uint8_t>(h.rank));
+  w.u8(static_cast<uint8_t>(h.type));
+  w.u8(static_cast<uint8_t>(h.model));
+  w.u8(static_cast<uint8_t>(h.convention));
+  w.u8(static_cast<uint8_t>(h.inner_product));
+  w.u8(static_cast<uint8_t>(h.coef_type));
+  w.u8(static_cast<uint8_t>(h.root_height));
+  w.u8(static_cast<uint8_t>(h.record_height));
+  w.u8(static_cast<uint8_t>(h.page_height));
+  w.u8(static_cast<uint8_t>(h.prune_height));
+  w.zeros(6);
+  for (int j = 0; j < kMaxDims; ++j) w.u64(h.dims[j]);
+  for (int j = 0; j < kMaxDims; ++j) w.f64(h.spacing[j]);
+  w.f64(h.norm_q);
+  w.f64(h.error);
+  w.f64(h.eps);
+  w.f64(h.sigma);
+  w.f64(h.min);
+  w.f64(h.max);
+  w.f64(h.mean);
+  w.u64(h.top_nodes);
+  w.u64(h.pages);
+  w.u64(h.section_table_offset);
+  w.u32(h.section_count);
+  w.zeros(8);
+  const uint32_t c = crc32(std::span<const uint8_t>(w.bytes().data() + start, kHeaderSize - 4));
+  w.u32(c);
+}
+
+namespace {
+bool valid_type(uint8_t t) { return t >= 1 && t <= 8; }
+std::string num(uint64_t v) { return std::to_string(v); }
+}  // namespace
+
+Status read_header(std::span<const uint8_t> bytes, const DecodeLimits& limits, Header& h) {
+  if (bytes.size() < kMagic.size() || std::memcmp(bytes.data(), kMagic.data(), kMagic.size()) != 0)
+    return {Error::bad_magic, "the file does not start with the .mdt magic"};
+  if (bytes.size() < kHeaderSize)
+    return {Error::truncated, "header needs " + num(kHeaderSize) + " bytes but the file has " +
+                                  num(bytes.size())};
+  ByteReader r(bytes.subspan(0, kHeaderSize));
+  r.take(8);
+  h.version = r.u16();
+  const uint16_t header_size = r.u16();
+  if (h.version == 0 || h.version > kFormatVersion)
+    return {Error::unsupported_version,
+            "format version " + num(h.version) + " (this library reads 1.." + num(kFormatVersion) + ")"};
+  if (header_size != kHeaderSize)
+    return {Error::corrupt_data, "header size " + num(header_size) + " is not " + num(kHeaderSize)};
+  const uint32_t stored_crc = [&] {
+    uint32_t v;
+    std::memcpy(&v, bytes.data() + kHeaderSize - 4, 4);
+    return v;
+  }();
+  if (crc32(bytes.subspan(0, kHeaderSize - 4)) != stored_crc)
+    return {Error::checksum_mismatch, "header checksum does not match"};
+  h.flags = r.u32();
+  if (h.flags & ~kHeaderFlagImportance) return {Error::reserved_bits, "reserved header flag bits are set"};
+  h.rank = r.u8();
+  const uint8_t type = r.u8(), model = r.u8(), conv = r.u8(), ip = r.u8(), ct = r.u8();
+  h.root_height = r.u8();
+  h.record_height = r.u8();
+  h.page_height = r.u8();
+  h.prune_height = r.u8();
+  for (int i = 0; i < 6; ++i)
+    if (r.u8() != 0) return {Error::reserved_bits, "reserved header bytes 26..31 are not zero"};
+  if (h.rank < 1 || h.rank > kMaxDims) return {Error::corrupt_data, "rank " + num(h.rank) + " is not 1..8"};
+  if (!valid_type(type)) return {Error::corrupt_data, "unknown sample type " + num(type)};
+  if (model > 2) return {Error::corrupt_data, "unknown model " + num(model)};
+  if (conv > 1 || conv != static_cast<uint8_t>(model_convention(static_cast<Model>(model))))
+    return {Error::corrupt_data, "convention " + num(conv) + " does not match the model"};
+  if (ip > 1) return {Error::corrupt_data, "unknown inner product " + num(ip)};
+  h.type = static_cast<SampleType>(type);
+  h.model = static_cast<Model>(model);
+  h.convention = static_cast<Convention>(conv);
+  h.inner_product = static_cast<InnerProduct>(ip);
+  if (!valid_type(ct) || static_cast<SampleType>(ct) != coefficient_type(h.model, h.type))
+    return {Error::corrupt_data, "coefficient type " + num(ct) + " does not match model and sample type"};
+  h.coef_type = static_cast<SampleType>(ct);
+  if (h.root_height < 1 || h.root_height > 40)
+    return {Error::corrupt_data, "root height " + num(h.root_height) + " is out of range"};
+  if (h.page_height < 1 || h.page_height > h.root_height || h.record_height < 1 ||
+      h.record_height > h.page_height)
+    return {Error::corrupt_data, "heights must satisfy 1 <= record " + num(h.record_height) +
+                                     " <= page " + num(h.page_height) + " <= root " + num(h.root_height)};
+  if (h.prune_height < 1 || h.prune_height > 2)
+    return {Error::corrupt_data, "prune height " + num(h.prune_height) + " is not 1 or 2"};
+  uint64_t total = 1;
+  for (int j = 0; j < kMaxDims; ++j) {
+    h.dims[j] = r.u64();
+    if (j < h.rank) {
+      if (h.dims[j] == 0) return {Error::corrupt_data, "extent of axis " + num(j) + " is zero"};
+      if (h.dims[j] > limits.max_extent)
+        return {Error::limit_exceeded, "extent " + num(h.dims[j]) + " of axis " + num(j) +
+                                           " exceeds the limit " + num(limits.max_extent)};
+      if (total > std::numeric_limits<uint64_t>::max() / h.dims[j])
+        return {Error::size_overflow, "the product of the extents overflows 64 bits"};
+      total *= h.dims[j];
+    } else if (h.dims[j] != 0) {
+      return {Error::reserved_bits, "extent of unused axis " + num(j) + " is not zero"};
+    }
+  }
+  if (total > limits.max_samples)
+    return {Error::limit_exceeded, num(total) + " samples exceed the limit " + num(limits.max_samples)};
+  for (int j = 0; j < kMaxDims; ++j) {
+    h.spacing[j] = r.f64();
+    if (j < h.rank && !(h.spacing[j] > 0 && std::isfinite(h.spacing[j])))
+      return {Error::corrupt_data, "spacing of axis " + num(j) + " is not positive and finite"};
+    if (j >= h.rank && h.spacing[j] != 0) return {Error::reserved_bits, "spacing of unused axis is not zero"};
+  }
+  h.norm_q = r.f64();
+  h.error = r.f64();
+  h.eps = r.f64();
+  h.sigma = r.f64();
+  h.min = r.f64();
+  h.max = r.f64();
+  h.mean = r.f64();
+  if (!(h.norm_q >= 1)) return {Error::corrupt_data, "norm exponent is below 1 or NaN"};
+  if (!(h.error >= 0 && std::isfinite(h.error)) || !(h.eps >= 0 && std::isfinite(h.eps)) ||
+      !(h.sigma >= 0 && std::isfinite(h.sigma)) || !std::isfinite(h.min) || !std::isfinite(h.max) ||
+      !std::isfinite(h.mean))
+    return {Error::corrupt_data, "a statistic in the header is negative, NaN or infinite"};
+  h.top_nodes = r.u64();
+  h.pages = r.u64();
+  h.section_table_offset = r.u64();
+  h.section_count = r.u32();
+  if (r.u64() != 0) return {Error::reserved_bits, "reserved header bytes 244..251 are not zero"};
+  if (h.top_nodes == 0) return {Error::corrupt_data, "the tree has no root record"};
+  if (h.top_nodes > limits.max_nodes)
+    return {Error::limit_exceeded, num(h.top_nodes) + " top records exceed the limit " + num(limits.max_nodes)};
+  if (h.pages > limits.max_pages)
+    return {Error::limit_exceeded, num(h.pages) + " pages exceed the limit " + num(limits.max_pages)};
+  if (h.section_count < 3 || h.section_count > 64)
+    return {Error::corrupt_data, "section count " + num(h.section_count) + " is not 3..64"};
+  return Status::ok();
+}
+
+SampleType coefficient_type(Model m, SampleType data) noexcept {
+  if (m == Model::voxel_mean && sample_size(data) < 4) return data;
+  return SampleType::f32;
+}
+
+double quantize_coefficient(SampleType t, double v) noexcept {
+  switch (t) {
+    case SampleType::f32: {
+      if (!(std::fabs(v) <= static_cast<double>(std::numeric_limits<float>::max())))
+        return v > 0 ? static_cast<double>(std::numeric_limits<float>::max())
+                     : -static_cast<double>(std::numeric_limits<float>::max());
+      return static_cast<double>(static_cast<float>(v));
+    }
+    case SampleType::f64: return v;
+    default: {
+      const double lo = sample_type_min(t), hi = sample_type_max(t);
+      double r = std::round(v);
+      if (r < lo) r = lo;
+      if (r > hi) r = hi;
+      return r;
+    }
+  }
+}
+
+std::size_t record_size(const Header& h) {
+  return 12 + static_cast<std::size_t>(coefficient_count(h.model, h.rank)) * sample_size(h.coef_type);
+}
+
+void write_record(ByteWriter& w, const Header& h, const Record& r) {
+  w.u32(r.first_child);
+  w.u8(r.branch);
+  w.u8(r.flags);
+  w.u8(r.importance);
+  w.u8(0);
+  w.f32(r.error);
+  const int n = coefficient_count(h.model, h.rank);
+  for (int i = 0; i < n; ++i) {
+    const double v = quantize_coefficient(h.coef_type, r.coef[static_cast<std::size_t>(i)]);
+    switch (h.coef_type) {
+      case SampleType::u8: w.u8(static_cast<uint8_t>(v)); break;
+      case SampleType::i8: w.u8(static_cast<uint8_t>(static_cast<int8_t>(v))); break;
+      case SampleType::u16: w.u16(static_cast<uint16_t>(v)); break;
+      case SampleType::i16: w.u16(static_cast<uint16_t>(static_cast<int16_t>(v))); break;
+      default: w.f32(static_cast<float>(v)); break;
+    }
+  }
+}
+
+bool read_record(ByteReader& rd, const Header& h, Record& r) {
+  r.first_child = rd.u32();
+  r.branch = rd.u8();
+  r.flags = rd.u8();
+  r.importance = rd.u8();
+  const uint8_t reserved = rd.u8();
+  r.error = rd.f32();
+  const int n = coefficient_count(h.model, h.rank);
+  for (int i = 0; i < n; ++i) {
+    double v = 0;
+    switch (h.coef_type) {
+      case SampleType::u8: v = rd.u8(); break;
+      case SampleType::i8: v = static_cast<int8_t>(rd.u8()); break;
+      case SampleType::u16: v = rd.u16(); break;
+      case SampleType::i16: v = static_cast<int16_t>(rd.u16()); break;
+      default: v = static_cast<double>(rd.f32()); break;
+    }
+    r.coef[static_cast<std::size_t>(i)] = v;
+  }
+  (void)reserved;
+  return rd.ok();
+}
+
+OwnedRange owned_samples(const BonGeometry& g, const NodeBox& b,
+                         const std::array<bool, kMaxDims>* closed_hi) {
+  OwnedRange o;
+  const int k = g.rank();
+  for (int j = 0; j < kMaxDims; ++j) {
+    if (j >= k) { o.lo[j] = 0; o.hi[j] = 1; continue; }
+    o.lo[j] = b.lo[j];
+    o.hi[j] = b.hi[j];
+    if (g.convention() == Convention::cell) {
+      if (g.sample_dims()[j] <= 1) { o.lo[j] = 0; o.hi[j] = 1; continue; }
+      const bool at_end = b.hi[j] >= g.units()[j];
+      if (at_end || (closed_hi && (*closed_hi)[j])) o.hi[j] = b.hi[j] + 1;
+    }
+  }
+  return o;
+}
+
+Status zlib_inflate(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out) {
+  out.resize(expected);
+  uLongf len = static_cast<uLongf>(expected);
+  const int rc = ::uncompress(out.data(), &len, in.data(), static_cast<uLong>(in.size()));
+  if (rc != Z_OK) return {Error::corrupt_data, std::string("zlib stream is invalid (") + zError(rc) + ")"};
+  if (len != expected)
+    return {Error::corrupt_data, "zlib stream inflates to " + num(len) + " bytes, expected " + num(expected)};
+  return Status::ok();
+}
+
+std::vector<uint8_t> zlib_deflate(std::span<const uint8_t> in, int level) {
+  uLongf cap = ::compressBound(static_cast<uLong>(in.size()));
+  std::vector<uint8_t> out(cap);
+  ::compress2(out.data(), &cap, in.data(), static_cast<uLong>(in.size()), level);
+  out.resize(cap);
+  return out;
+}
+
+Status zstd_decompress(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out) {
+  out.resize(expected);
+  const std::size_t rc = ZSTD_decompress(out.data(), expected, in.data(), in.size());
+  if (ZSTD_isError(rc)) return {Error::corrupt_data, std::string("zstd frame is invalid (") + ZSTD_getErrorName(rc) + ")"};
+  if (rc != expected)
+    return {Error::corrupt_data, "zstd frame decompresses to " + num(rc) + " bytes, expected " + num(expected)};
+  return Status::ok();
+}
+
+std::vector<uint8_t> zstd_compress(std::span<const uint8_t> in, int level) {
+  std::vector<uint8_t> out(ZSTD_compressBound(in.size()));
+  const std::size_t n = ZSTD_compress(out.data(), out.size(), in.data(), in.size(), level);
+  out.resize(ZSTD_isError(n) ? 0 : n);
+  return out;
+}
+
+}  // namespace mdt::detail

@@ -1,0 +1,186 @@
+// Private: the .mdt v1 byte layout (format-spec/mdt-format.md) shared by the writer, the
+// reader, check and traversal. Every multi-byte field is little-endian.
+#pragma once
+
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "mdt/codec.hpp"
+#include "mdt/error.hpp"
+#include "mdt/tree.hpp"
+#include "mdt/version.hpp"
+#include "mdt/volume.hpp"
+
+namespace mdt::detail {
+
+#define MDT_RETURN_IF_ERROR(expr)          \
+  do {                                     \
+    ::mdt::Status mdt_status_ = (expr);    \
+    if (!mdt_status_.is_ok()) return mdt_status_; \
+  } while (0)
+
+inline constexpr std::array<uint8_t, 8> kMagic{0x89, 'M', 'D', 'T', '\r', '\n', 0x1a, '\n'};
+inline constexpr std::size_t kHeaderSize = 256;
+inline constexpr std::size_t kSectionEntrySize = 32;
+inline constexpr std::size_t kPageIndexEntrySize = 32;
+inline constexpr std::size_t kSampleBlockHeaderSize = 16;
+
+enum SectionType : uint32_t {
+  kSectionTopNodes = 1,
+  kSectionPageIndex = 2,
+  kSectionPageData = 3,
+  kSectionImportance = 16,  // optional: the importance function, text
+};
+inline constexpr uint32_t kSectionFlagOptional = 1;
+
+inline constexpr uint8_t kRecordLeaf = 1;
+inline constexpr uint32_t kHeaderFlagImportance = 1;
+
+uint32_t crc32(std::span<const uint8_t> bytes) noexcept;
+
+// ---- little-endian byte writer / bounds-checked reader ----
+class ByteWriter {
+ public:
+  std::vector<uint8_t>& bytes() { return b_; }
+  std::size_t size() const { return b_.size(); }
+  void u8(uint8_t v) { b_.push_back(v); }
+  void u16(uint16_t v) { put(&v, 2); }
+  void u32(uint32_t v) { put(&v, 4); }
+  void u64(uint64_t v) { put(&v, 8); }
+  void f32(float v) { put(&v, 4); }
+  void f64(double v) { put(&v, 8); }
+  void raw(const void* p, std::size_t n) { put(p, n); }
+  void zeros(std::size_t n) { b_.insert(b_.end(), n, 0); }
+  void patch_u32(std::size_t at, uint32_t v) { std::memcpy(b_.data() + at, &v, 4); }
+  void patch_u64(std::size_t at, uint64_t v) { std::memcpy(b_.data() + at, &v, 8); }
+
+ private:
+  void put(const void* p, std::size_t n) {
+    const auto* c = static_cast<const uint8_t*>(p);
+    b_.insert(b_.end(), c, c + n);
+  }
+  std::vector<uint8_t> b_;
+};
+
+class ByteReader {
+ public:
+  explicit ByteReader(std::span<const uint8_t> b) : b_(b) {}
+  bool ok() const { return ok_; }
+  std::size_t pos() const { return pos_; }
+  std::size_t remaining() const { return b_.size() - pos_; }
+  uint8_t u8() { uint8_t v = 0; get(&v, 1); return v; }
+  uint16_t u16() { uint16_t v = 0; get(&v, 2); return v; }
+  uint32_t u32() { uint32_t v = 0; get(&v, 4); return v; }
+  uint64_t u64() { uint64_t v = 0; get(&v, 8); return v; }
+  float f32() { float v = 0; get(&v, 4); return v; }
+  double f64() { double v = 0; get(&v, 8); return v; }
+  std::span<const uint8_t> take(std::size_t n) {
+    if (!ok_ || n > remaining()) { ok_ = false; return {}; }
+    auto s = b_.subspan(pos_, n);
+    pos_ += n;
+    return s;
+  }
+
+ private:
+  void get(void* p, std::size_t n) {
+    if (!ok_ || n > remaining()) { ok_ = false; std::memset(p, 0, n); return; }
+    std::memcpy(p, b_.data() + pos_, n);
+    pos_ += n;
+  }
+  std::span<const uint8_t> b_;
+  std::size_t pos_ = 0;
+  bool ok_ = true;
+};
+
+// ---- header ----
+struct Header {
+  uint16_t version = 1;
+  uint32_t flags = 0;
+  int rank = 0;
+  SampleType type = SampleType::u8;
+  Model model = Model::voxel_mean;
+  Convention convention = Convention::voxel;
+  InnerProduct inner_product = InnerProduct::grid_sum;
+  SampleType coef_type = SampleType::f32;
+  int root_height = 0, record_height = 0, page_height = 0, prune_height = 1;
+  std::array<uint64_t, kMaxDims> dims{};
+  std::array<double, kMaxDims> spacing{};
+  double norm_q = 2, error = 0, eps = 0, sigma = 0, min = 0, max = 0, mean = 0;
+  uint64_t top_nodes = 0, pages = 0;
+  uint64_t section_table_offset = 0;
+  uint32_t section_count = 0;
+};
+void write_header(ByteWriter& w, const Header& h);
+// Parses and validates a header (magic, version, CRC, reserved fields, value ranges).
+Status read_header(std::span<const uint8_t> bytes, const DecodeLimits& limits, Header& h);
+
+struct SectionEntry {
+  uint32_t type = 0, flags = 0;
+  uint64_t offset = 0, size = 0;
+  uint32_t crc = 0;
+};
+
+struct PageIndexEntry {
+  uint64_t offset = 0;  // relative to the PAGE_DATA section start
+  uint32_t records_stored = 0, records_raw = 0, samples_stored = 0, record_count = 0;
+  uint32_t records_crc = 0, samples_crc = 0;
+};
+
+// One full node record (heights >= H). Coefficients decoded to double.
+struct Record {
+  uint32_t first_child = 0;
+  uint8_t branch = 0, flags = 0, importance = 255;
+  float error = 0;
+  std::array<double, 256> coef{};  // 2^8 at most
+  bool leaf() const { return (flags & kRecordLeaf) != 0; }
+};
+std::size_t record_size(const Header& h);
+void write_record(ByteWriter& w, const Header& h, const Record& r);
+bool read_record(ByteReader& r, const Header& h, Record& out);
+
+// Coefficient storage: the data type when it is shorter than 4 bytes (mean model only), else f32.
+SampleType coefficient_type(Model m, SampleType data) noexcept;
+// Rounds a coefficient to its storage type and back (what a reader will see).
+double quantize_coefficient(SampleType coef_type, double v) noexcept;
+
+// ---- model evaluation shared by encoder and decoder (bit-identical results) ----
+// Node-centred coordinate of sample p along axis j of box b.
+inline double centred(Convention c, const NodeBox& b, int j, uint64_t p, bool flat) {
+  if (flat) return 0.0;
+  const double centre = 0.5 * (static_cast<double>(b.lo[j]) + static_cast<double>(b.hi[j]));
+  return (c == Convention::voxel ? static_cast<double>(p) + 0.5 : static_cast<double>(p)) - centre;
+}
+// f(x) = sum_i a_i prod_{j in i} x_j
+inline double eval_klinear(const double* a, int k, const double* x) {
+  // Horner-like expansion by axis: fold highest axis first for a fixed operation order.
+  double tmp[256];
+  const int n = 1 << k;
+  for (int i = 0; i < n; ++i) tmp[i] = a[i];
+  for (int j = k - 1; j >= 0; --j) {
+    const int half = 1 << j;
+    for (int i = 0; i < half; ++i) tmp[i] = tmp[i] + tmp[i + half] * x[j];
+  }
+  return tmp[0];
+}
+
+// Iterates the samples of `box` owned by it (voxel: [lo,hi); cell: [lo,hi) plus hi where hi
+// is the last unit of the grid — or of the page when `closed_hi` is set for that axis),
+// clipped to [clip_lo, clip_hi). fn(coord array, x-centred array)
+struct OwnedRange {
+  std::array<uint64_t, kMaxDims> lo{}, hi{};  // half-open sample range
+  bool empty() const { for (int j = 0; j < kMaxDims; ++j) if (hi[j] <= lo[j]) return true; return false; }
+};
+OwnedRange owned_samples(const BonGeometry& g, const NodeBox& b, const std::array<bool, kMaxDims>* closed_hi = nullptr);
+
+// Decompress helpers.
+Status zlib_inflate(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out);
+std::vector<uint8_t> zlib_deflate(std::span<const uint8_t> in, int level);
+Status zstd_decompress(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out);
+std::vector<uint8_t> zstd_compress(std::span<const uint8_t> in, int level);
+
+}  // namespace mdt::detail

@@ -1,0 +1,78 @@
+// Private: one page's sample block (format-spec §7): known mask from the page's leaves,
+// retained samples coded by a per-page codec, shared by encoder, decoder and check.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "internal/format.hpp"
+#include "internal/grid.hpp"
+#include "mdt/codec.hpp"
+
+namespace mdt::detail {
+
+struct PageLeaf {
+  NodeBox box;
+  std::array<double, 256> coef{};
+};
+
+struct PageInput {
+  NodeBox root_box;
+  std::vector<PageLeaf> leaves;       // every leaf inside the page (record and implicit)
+  std::vector<uint8_t> structure;     // leaf bits then implicit leaf models (raw)
+  double eps = 0;
+};
+
+struct PageOutput {
+  std::vector<uint8_t> block;
+  uint64_t retained = 0;
+  SampleCodec codec = SampleCodec::raw;
+};
+
+struct SampleBlock {
+  SampleCodec codec = SampleCodec::raw;
+  std::vector<uint8_t> structure;  // inflated
+  std::span<const uint8_t> payload;
+  uint32_t retained = 0;
+};
+Status parse_sample_block(std::span<const uint8_t> block, const DecodeLimits& limits, SampleBlock& out);
+
+// Coefficients of one implicit leaf model, as stored in the structure block.
+void write_coefficients(ByteWriter& w, const Header& h, const Record& r);
+bool read_coefficients(ByteReader& r, const Header& h, double* coef);
+
+// The page grid: the page root's samples (voxel: [lo, hi); cell: [lo, hi] closed).
+OwnedRange page_grid_range(const BonGeometry& g, const NodeBox& root);
+
+class PageCoder {
+ public:
+  PageCoder(const BonGeometry& g, const Header& h, const Volume& original, Volume& decoded,
+            const LeafEvaluator& eval)
+      : g_(g), h_(h), v_(&original), dec_(&decoded), eval_(eval) {}
+  // Decoder-side constructor (no original volume).
+  PageCoder(const BonGeometry& g, const Header& h, const LeafEvaluator& eval)
+      : g_(g), h_(h), eval_(eval) {}
+
+  CodecChoice choice = CodecChoice::auto_select;
+  int zstd_level = 9, zlib_level = 6;
+  bool prefer_zstd = true;
+
+  Status encode(const PageInput& in, PageOutput& out);
+  // Rebuilds the page grid from leaves and the coded samples. grid is created here.
+  Status decode(const NodeBox& root, const std::vector<PageLeaf>& leaves, const SampleBlock& sb,
+                Volume& grid) const;
+
+ private:
+  // Fills grid values of leaves and the known mask; returns number of unknown samples.
+  uint64_t apply_leaves(const NodeBox& root, const std::vector<PageLeaf>& leaves, Volume& grid,
+                        std::vector<uint8_t>& known) const;
+  const BonGeometry& g_;
+  const Header& h_;
+  const Volume* v_ = nullptr;
+  Volume* dec_ = nullptr;
+  LeafEvaluator eval_;
+};
+
+}  // namespace mdt::detail

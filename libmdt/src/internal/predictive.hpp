@@ -1,0 +1,64 @@
+// Predictive sample codec for the retained samples of one page (format-spec/predictive-codec.md).
+//
+// Samples are predicted coarse to fine over dyadic levels (SZ3-style linear or cubic interpolation
+// along each axis in turn), residuals are quantized (floats: bin 2*eps; integers: odd bin
+// 2*floor(eps)+1 against the rounded prediction), and the codes are entropy coded with a static,
+// context-modelled rANS coder (contexts from the local activity of the prediction stencil), with
+// raw extra bits and an exact escape path. Internal API: not installed, may change.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "mdt/error.hpp"
+#include "mdt/volume.hpp"
+
+namespace mdt::detail {
+
+struct PredictiveParams {
+  int interpolation = 3;  // 1 = linear, 3 = cubic (SZ3-style interpolation predictor)
+  int zstd_level = 3;     // back-end level (sections that zstd shrinks, and the stored fallback)
+  // Encoder search (never changes what the decoder accepts):
+  bool try_both_interpolations = true;  // also code with the other predictor, keep the smaller
+  bool try_stored_fallback = true;      // also try zstd of the raw samples (exact), keep the smaller
+  // Level-wise error bound (lossy only): level l (stride 2^(l-1), l = 1 finest) is quantized with
+  // eps_l = eps / min(alpha^(l-1), beta); alpha = 1 + alpha_code/16, beta = 1 + beta_code/16.
+  // Any eps_l <= eps, so the bound always holds; a tighter bound on the few coarse samples makes the
+  // many fine predictions better. alpha_code = 0 disables it.
+  int alpha_code = 8;   // alpha = 1.5
+  int beta_code = 48;   // beta = 4
+};
+
+// A page block: dense k-D array (k = 1..8, x fastest) of native-typed samples.
+// known (may be null = nothing known): known[i] != 0 means the decoder already has values[i]; such
+// samples are not coded but ARE used as predictors.
+// eps: absolute L-infinity bound in data units (0 = lossless; negative or NaN is treated as 0).
+// On return `values` holds, at every unknown position, exactly what predictive_decode will
+// reconstruct. |decoded - original| <= eps for every unknown sample, evaluated in the output type.
+// Integers: eps < 1 means exact. Deterministic: the same input gives the same bytes on any x86-64.
+std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t> dims, void* values,
+                                       const uint8_t* known, double eps,
+                                       const PredictiveParams& p = {});
+
+// Decodes a payload made by predictive_encode for the same type, dims and known mask. Fills the
+// unknown positions of `values` (known positions must already hold the decoder's values). Malformed,
+// truncated or hostile payloads return truncated / corrupt_data / reserved_bits /
+// unsupported_version / invalid_argument / limit_exceeded with a message naming the problem; the
+// decoder never reads outside `payload` and allocates at most O(sample count) bytes.
+Status predictive_decode(SampleType type, std::span<const uint32_t> dims,
+                         std::span<const uint8_t> payload, void* values, const uint8_t* known);
+
+// What a payload says about itself (cheap header peek, for tools and tests).
+struct PredictiveInfo {
+  int version = 0;
+  int mode = 0;           // 0 empty, 1 predictive, 2 stored (zstd of exact samples)
+  int interpolation = 0;  // 1 or 3 (mode 1)
+  bool float_image = false;
+  double eps = 0;
+  uint64_t coded = 0;     // samples coded (unknown positions)
+};
+Result<PredictiveInfo> predictive_peek(std::span<const uint8_t> payload);
+
+}  // namespace mdt::detail

@@ -1,0 +1,232 @@
+// File I/O: the atomic writer, whole-file reads, headerless raw volumes, and the private
+// byte-order / gzip helpers shared with nrrd.cpp.
+#include "mdt/io.hpp"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <zlib.h>
+
+#include <algorithm>
+#include <atomic>
+#include <bit>
+#include <cctype>
+#include <cerrno>
+#include <climits>
+#include <cstring>
+#include <filesystem>
+#include <limits>
+
+#include "internal/volume_io.hpp"
+
+namespace mdt {
+namespace internal {
+
+Endian host_endian() noexcept {
+  return std::endian::native == std::endian::big ? Endian::big : Endian::little;
+}
+
+void byte_swap_samples(uint8_t* data, std::size_t bytes, std::size_t width) noexcept {
+  if (width <= 1) return;
+  for (std::size_t off = 0; off + width <= bytes; off += width) std::reverse(data + off, data + off + width);
+}
+
+std::vector<uint8_t> samples_in_order(const Volume& v, Endian endian) {
+  std::vector<uint8_t> out(v.data(), v.data() + v.byte_size());
+  if (endian != host_endian()) byte_swap_samples(out.data(), out.size(), sample_size(v.type()));
+  return out;
+}
+
+std::string errno_text(int err) { return std::strerror(err); }
+
+Result<std::vector<uint8_t>> gzip_bytes(std::span<const uint8_t> in) {
+  z_stream zs{};
+  // windowBits 15 + 16: a gzip (RFC 1952) wrapper rather than zlib's.
+  if (deflateInit2(&zs, Z_DEFAULT_COMPRESSION, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY) != Z_OK)
+    return {Error::invalid_argument, "zlib deflateInit2 failed"};
+  std::vector<uint8_t> out;
+  std::size_t pos = 0;
+  uint8_t chunk[1 << 16];
+  int rc = Z_OK;
+  do {
+    if (zs.avail_in == 0 && pos < in.size()) {
+      const std::size_t n = std::min<std::size_t>(in.size() - pos, std::size_t{1} << 30);
+      zs.next_in = const_cast<Bytef*>(in.data() + pos);
+      zs.avail_in = static_cast<uInt>(n);
+      pos += n;
+    }
+    const int flush = pos == in.size() ? Z_FINISH : Z_NO_FLUSH;
+    zs.next_out = chunk;
+    zs.avail_out = sizeof chunk;
+    rc = deflate(&zs, flush);
+    if (rc == Z_STREAM_ERROR) break;
+    out.insert(out.end(), chunk, chunk + (sizeof chunk - zs.avail_out));
+  } while (rc != Z_STREAM_END);
+  deflateEnd(&zs);
+  if (rc != Z_STREAM_END) return {Error::invalid_argument, "zlib deflate failed"};
+  return out;
+}
+
+}  // namespace internal
+
+namespace {
+
+Status write_error(int err, const std::string& what, const std::string& path) {
+  const Error code = (err == ENOSPC || err == EDQUOT) ? Error::no_space : Error::io_write;
+  return {code, what + " " + path + ": " + internal::errno_text(err)};
+}
+
+}  // namespace
+
+Status write_file_atomic(const std::string& path, std::span<const uint8_t> bytes) {
+  namespace fs = std::filesystem;
+  if (path.empty()) return {Error::invalid_argument, "empty output path"};
+  // Refuse to rename over a device, FIFO or directory (e.g. /dev/full as root).
+  struct stat st{};
+  if (::stat(path.c_str(), &st) == 0 && !S_ISREG(st.st_mode))
+    return {Error::io_write, "cannot write " + path + ": not a regular file"};
+
+  const fs::path target(path);
+  fs::path dir = target.parent_path();
+  if (dir.empty()) dir = ".";
+  static std::atomic<unsigned> counter{0};
+  std::string tmp;
+  int fd = -1;
+  for (int attempt = 0; attempt < 100 && fd < 0; ++attempt) {
+    tmp = (dir / ("." + target.filename().string() + ".tmp-" + std::to_string(::getpid()) + "-" +
+                  std::to_string(counter.fetch_add(1))))
+              .string();
+    // O_EXCL + mode 0666 lets the umask decide the final permissions, like a plain create.
+    fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+    if (fd < 0 && errno != EEXIST) return write_error(errno, "cannot create a temporary file for", path);
+  }
+  if (fd < 0) return {Error::io_write, "cannot create a unique temporary file for " + path};
+
+  auto fail = [&](int err, const char* what) {
+    if (fd >= 0) ::close(fd);
+    ::unlink(tmp.c_str());
+    return write_error(err, what, path);
+  };
+  std::size_t done = 0;
+  while (done < bytes.size()) {
+    const std::size_t n = std::min<std::size_t>(bytes.size() - done, std::size_t{1} << 30);
+    const ssize_t w = ::write(fd, bytes.data() + done, n);
+    if (w < 0) {
+      if (errno == EINTR) continue;
+      return fail(errno, "cannot write");
+    }
+    if (w == 0) return fail(ENOSPC, "cannot write");
+    done += static_cast<std::size_t>(w);
+  }
+  if (::fsync(fd) != 0) return fail(errno, "cannot fsync");
+  const int rc = ::close(fd);
+  fd = -1;
+  if (rc != 0) return fail(errno, "cannot close");
+  if (::rename(tmp.c_str(), path.c_str()) != 0) return fail(errno, "cannot rename a temporary file to");
+  // Best effort: make the rename itself durable.
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd >= 0) {
+    (void)::fsync(dfd);
+    ::close(dfd);
+  }
+  return Status::ok();
+}
+
+Result<std::vector<uint8_t>> read_file(const std::string& path, uint64_t max_bytes) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return {Error::io_open, "cannot open " + path + ": " + internal::errno_text(errno)};
+  struct stat st{};
+  if (::fstat(fd, &st) != 0) {
+    const int err = errno;
+    ::close(fd);
+    return {Error::io_read, "cannot stat " + path + ": " + internal::errno_text(err)};
+  }
+  if (S_ISDIR(st.st_mode)) {
+    ::close(fd);
+    return {Error::io_open, "cannot read " + path + ": is a directory"};
+  }
+  if (S_ISREG(st.st_mode) && static_cast<uint64_t>(st.st_size) > max_bytes) {
+    ::close(fd);
+    return {Error::limit_exceeded, path + " holds " + std::to_string(st.st_size) +
+                                       " bytes, over the limit of " + std::to_string(max_bytes)};
+  }
+  std::vector<uint8_t> out;
+  if (S_ISREG(st.st_mode)) out.reserve(static_cast<std::size_t>(st.st_size));
+  uint8_t chunk[1 << 16];
+  for (;;) {
+    const ssize_t r = ::read(fd, chunk, sizeof chunk);
+    if (r < 0) {
+      if (errno == EINTR) continue;
+      const int err = errno;
+      ::close(fd);
+      return {Error::io_read, "cannot read " + path + ": " + internal::errno_text(err)};
+    }
+    if (r == 0) break;
+    if (out.size() + static_cast<uint64_t>(r) > max_bytes) {
+      ::close(fd);
+      return {Error::limit_exceeded, path + " is longer than the limit of " + std::to_string(max_bytes) + " bytes"};
+    }
+    out.insert(out.end(), chunk, chunk + r);
+  }
+  ::close(fd);
+  return out;
+}
+
+Result<Volume> read_raw(const std::string& path, SampleType type, std::span<const uint64_t> dims,
+                        Endian endian, const VolumeLimits& limits) {
+  // Create first: the limits are checked before anything is read or allocated.
+  auto vol = Volume::create(type, dims, limits);
+  if (!vol) return vol.status();
+  Volume& v = vol.value();
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return {Error::io_open, "cannot open " + path + ": " + internal::errno_text(errno)};
+  struct stat st{};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    return {Error::io_open, "cannot read " + path + ": not a regular file"};
+  }
+  const uint64_t size = static_cast<uint64_t>(st.st_size);
+  if (size != v.byte_size()) {
+    ::close(fd);
+    const std::string msg = path + " holds " + std::to_string(size) + " bytes but " +
+                            std::to_string(v.sample_count()) + " " + sample_type_name(type) +
+                            " samples need " + std::to_string(v.byte_size());
+    return {size < v.byte_size() ? Error::short_data : Error::invalid_argument, msg};
+  }
+  std::size_t done = 0;
+  while (done < v.byte_size()) {
+    const std::size_t n = std::min<std::size_t>(v.byte_size() - done, std::size_t{1} << 30);
+    const ssize_t r = ::read(fd, v.data() + done, n);
+    if (r < 0 && errno == EINTR) continue;
+    if (r <= 0) {
+      const int err = r < 0 ? errno : 0;
+      ::close(fd);
+      if (r == 0)
+        return {Error::short_data, path + " ended after " + std::to_string(done) + " of " +
+                                       std::to_string(v.byte_size()) + " bytes"};
+      return {Error::io_read, "cannot read " + path + ": " + internal::errno_text(err)};
+    }
+    done += static_cast<std::size_t>(r);
+  }
+  ::close(fd);
+  if (endian != internal::host_endian()) internal::byte_swap_samples(v.data(), v.byte_size(), sample_size(type));
+  return vol;
+}
+
+Status write_raw(const Volume& v, const std::string& path, Endian endian) {
+  if (v.rank() == 0) return {Error::invalid_argument, "cannot write an empty volume"};
+  if (endian == internal::host_endian())
+    return write_file_atomic(path, std::span<const uint8_t>(v.data(), v.byte_size()));
+  const auto bytes = internal::samples_in_order(v, endian);
+  return write_file_atomic(path, bytes);
+}
+
+Result<Volume> read_volume(const std::string& path, const VolumeLimits& limits) {
+  std::string ext = std::filesystem::path(path).extension().string();
+  for (auto& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  if (ext == ".nhdr" || ext == ".nrrd") return read_nrrd(path, limits);
+  return {Error::unsupported, "cannot tell the format of " + path +
+                                  " from its extension (expected .nhdr or .nrrd; use read_raw for headerless data)"};
+}
+
+}  // namespace mdt

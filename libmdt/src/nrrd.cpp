@@ -1,0 +1,544 @@
+// NRRD reader and writer (http://teem.sourceforge.net/nrrd/format.html): the subset a
+// scalar volume needs. Detached (.nhdr + data file) and attached (.nrrd) headers, raw and
+// gzip encodings, either byte order. Anything else is refused with a named error.
+#include <sys/stat.h>
+#include <zlib.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cerrno>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "internal/volume_io.hpp"
+#include "mdt/io.hpp"
+#include "mdt/version.hpp"
+
+namespace mdt {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr std::size_t kMaxLineBytes = 1 << 16;
+constexpr std::size_t kMaxHeaderLines = 1 << 16;
+
+struct FileCloser {
+  void operator()(std::FILE* f) const noexcept { std::fclose(f); }
+};
+using File = std::unique_ptr<std::FILE, FileCloser>;
+
+std::string lower(std::string_view s) {
+  std::string r(s);
+  for (auto& c : r) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return r;
+}
+
+std::string_view trim(std::string_view s) {
+  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.front()))) s.remove_prefix(1);
+  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.back()))) s.remove_suffix(1);
+  return s;
+}
+
+// Lower case, runs of white space collapsed to one space: "Unsigned  Char" -> "unsigned char".
+std::string normalize(std::string_view s) {
+  std::string r;
+  for (char c : trim(s)) {
+    if (std::isspace(static_cast<unsigned char>(c))) {
+      if (!r.empty() && r.back() != ' ') r += ' ';
+    } else {
+      r += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    }
+  }
+  return r;
+}
+
+std::vector<std::string_view> split_ws(std::string_view s) {
+  std::vector<std::string_view> out;
+  std::size_t i = 0;
+  while (i < s.size()) {
+    while (i < s.size() && std::isspace(static_cast<unsigned char>(s[i]))) ++i;
+    const std::size_t b = i;
+    while (i < s.size() && !std::isspace(static_cast<unsigned char>(s[i]))) ++i;
+    if (i > b) out.push_back(s.substr(b, i - b));
+  }
+  return out;
+}
+
+template <class T>
+bool parse_int(std::string_view s, T& out) {
+  if (!s.empty() && s.front() == '+') s.remove_prefix(1);
+  const auto* end = s.data() + s.size();
+  const auto r = std::from_chars(s.data(), end, out);
+  return r.ec == std::errc() && r.ptr == end && !s.empty();
+}
+
+bool parse_double(std::string_view s, double& out) {
+  const std::string l = lower(s);
+  if (l == "nan") {
+    out = std::numeric_limits<double>::quiet_NaN();
+    return true;
+  }
+  const auto* end = s.data() + s.size();
+  const auto r = std::from_chars(s.data(), end, out);
+  return r.ec == std::errc() && r.ptr == end && !s.empty();
+}
+
+Status parse_err(std::size_t line, const std::string& what) {
+  return {Error::parse_error, "line " + std::to_string(line) + ": " + what};
+}
+
+enum class Encoding { raw, gzip };
+
+struct Header {
+  std::optional<SampleType> type;
+  int dimension = 0;
+  std::size_t dimension_line = 0;
+  std::vector<uint64_t> sizes;
+  std::size_t sizes_line = 0;
+  std::vector<double> spacings;
+  std::size_t spacings_line = 0;
+  std::optional<Endian> endian;
+  std::optional<Encoding> encoding;
+  std::string data_file;
+  int64_t byte_skip = 0;
+  uint64_t line_skip = 0;
+  std::size_t type_line = 0, encoding_line = 0, data_file_line = 0, byte_skip_line = 0,
+              line_skip_line = 0, endian_line = 0;
+};
+
+// Field names teem knows (nrrdField with its "equivalent" spellings) that carry nothing a
+// scalar volume needs here.
+bool is_ignored_field(const std::string& f) {
+  static constexpr std::string_view kIgnored[] = {
+      "content", "number", "block size", "blocksize", "space", "space dimension",
+      "spacedimension", "thicknesses", "axis mins", "axismins", "axis maxs", "axismaxs",
+      "space directions", "spacedirections", "centers", "centerings", "kinds", "labels",
+      "units", "min", "max", "old min", "oldmin", "old max", "oldmax", "sample units",
+      "sampleunits", "space units", "spaceunits", "space origin", "spaceorigin",
+      "measurement frame", "measurementframe"};
+  return std::find(std::begin(kIgnored), std::end(kIgnored), f) != std::end(kIgnored);
+}
+
+Status parse_type(std::string_view value, std::size_t line, Header& h) {
+  const std::string t = normalize(value);
+  static constexpr std::string_view k64[] = {
+      "long long", "long long int", "signed long long", "signed long long int", "int64",
+      "int64_t", "ulonglong", "unsigned long long", "unsigned long long int", "uint64",
+      "uint64_t"};
+  if (std::find(std::begin(k64), std::end(k64), t) != std::end(k64))
+    return {Error::unsupported, "line " + std::to_string(line) + ": type '" + t +
+                                    "' (64-bit integer) is not supported; convert to int32 or double"};
+  if (t == "block") return {Error::unsupported, "line " + std::to_string(line) + ": type 'block' is not supported"};
+  const auto st = parse_sample_type(t);
+  // Only NRRD spellings: our short names ("u8") are not NRRD and are refused here.
+  if (!st || t == sample_type_name(*st)) return parse_err(line, "unknown type '" + t + "'");
+  h.type = st;
+  h.type_line = line;
+  return Status::ok();
+}
+
+Status parse_field(const std::string& field, std::string_view value, std::size_t line, Header& h) {
+  auto dup = [&](std::size_t seen) { return seen != 0; };
+  if (field == "type") {
+    if (dup(h.type_line)) return parse_err(line, "duplicate field 'type'");
+    return parse_type(value, line, h);
+  }
+  if (field == "dimension") {
+    if (dup(h.dimension_line)) return parse_err(line, "duplicate field 'dimension'");
+    int d = 0;
+    if (!parse_int(value, d) || d < 1) return parse_err(line, "dimension '" + std::string(value) + "' is not a positive integer");
+    if (d > kMaxDims)
+      return {Error::unsupported, "line " + std::to_string(line) + ": dimension " + std::to_string(d) +
+                                      " exceeds the " + std::to_string(kMaxDims) + " this library supports"};
+    h.dimension = d;
+    h.dimension_line = line;
+    return Status::ok();
+  }
+  if (field == "sizes") {
+    if (dup(h.sizes_line)) return parse_err(line, "duplicate field 'sizes'");
+    for (auto tok : split_ws(value)) {
+      uint64_t n = 0;
+      if (!parse_int(tok, n)) return parse_err(line, "size '" + std::string(tok) + "' is not a non-negative integer");
+      if (n == 0) return parse_err(line, "a size of 0 is not allowed");
+      h.sizes.push_back(n);
+    }
+    if (h.sizes.empty()) return parse_err(line, "sizes has no values");
+    h.sizes_line = line;
+    return Status::ok();
+  }
+  if (field == "spacings") {
+    if (dup(h.spacings_line)) return parse_err(line, "duplicate field 'spacings'");
+    for (auto tok : split_ws(value)) {
+      double d = 0;
+      if (!parse_double(tok, d)) return parse_err(line, "spacing '" + std::string(tok) + "' is not a number");
+      h.spacings.push_back(d);
+    }
+    h.spacings_line = line;
+    return Status::ok();
+  }
+  if (field == "endian") {
+    if (dup(h.endian_line)) return parse_err(line, "duplicate field 'endian'");
+    const std::string e = normalize(value);
+    if (e == "little") h.endian = Endian::little;
+    else if (e == "big") h.endian = Endian::big;
+    else return parse_err(line, "endian '" + e + "' is neither little nor big");
+    h.endian_line = line;
+    return Status::ok();
+  }
+  if (field == "encoding") {
+    if (dup(h.encoding_line)) return parse_err(line, "duplicate field 'encoding'");
+    const std::string e = normalize(value);
+    if (e == "raw") h.encoding = Encoding::raw;
+    else if (e == "gzip" || e == "gz") h.encoding = Encoding::gzip;
+    else if (e == "ascii" || e == "text" || e == "txt" || e == "hex" || e == "bzip2" || e == "bz2" || e == "zrl")
+      return {Error::unsupported, "line " + std::to_string(line) + ": encoding '" + e +
+                                      "' is not supported (use raw or gzip)"};
+    else return parse_err(line, "unknown encoding '" + e + "'");
+    h.encoding_line = line;
+    return Status::ok();
+  }
+  if (field == "data file" || field == "datafile") {
+    if (dup(h.data_file_line)) return parse_err(line, "duplicate field 'data file'");
+    const std::string_view v = trim(value);
+    if (v.empty()) return parse_err(line, "data file is empty");
+    const auto toks = split_ws(v);
+    if (toks[0] == "LIST" || (v.find('%') != std::string_view::npos && toks.size() >= 4))
+      return {Error::unsupported, "line " + std::to_string(line) +
+                                      ": multi-file data (LIST or a format string) is not supported"};
+    h.data_file = std::string(v);
+    h.data_file_line = line;
+    return Status::ok();
+  }
+  if (field == "byte skip" || field == "byteskip") {
+    if (dup(h.byte_skip_line)) return parse_err(line, "duplicate field 'byte skip'");
+    int64_t b = 0;
+    if (!parse_int(trim(value), b) || b < -1) return parse_err(line, "byte skip '" + std::string(trim(value)) + "' is not an integer >= -1");
+    h.byte_skip = b;
+    h.byte_skip_line = line;
+    return Status::ok();
+  }
+  if (field == "line skip" || field == "lineskip") {
+    if (dup(h.line_skip_line)) return parse_err(line, "duplicate field 'line skip'");
+    uint64_t n = 0;
+    if (!parse_int(trim(value), n)) return parse_err(line, "line skip '" + std::string(trim(value)) + "' is not a non-negative integer");
+    h.line_skip = n;
+    h.line_skip_line = line;
+    return Status::ok();
+  }
+  if (is_ignored_field(field)) return Status::ok();
+  return parse_err(line, "unknown field '" + field + "'");
+}
+
+// Reads one line (without '\n' or a trailing '\r'). False at end of file with nothing read.
+Result<bool> read_line(std::FILE* f, std::string& line, std::size_t line_no, const std::string& path) {
+  line.clear();
+  int c;
+  bool any = false;
+  while ((c = std::fgetc(f)) != EOF) {
+    any = true;
+    if (c == '\n') break;
+    if (line.size() >= kMaxLineBytes)
+      return parse_err(line_no, "line is longer than " + std::to_string(kMaxLineBytes) + " bytes");
+    line += static_cast<char>(c);
+  }
+  if (std::ferror(f)) return {Error::io_read, "cannot read " + path};
+  if (!line.empty() && line.back() == '\r') line.pop_back();
+  return any;
+}
+
+Status parse_header(std::FILE* f, const std::string& path, Header& h) {
+  std::string line;
+  auto first = read_line(f, line, 1, path);
+  if (!first) return first.status();
+  if (!first.value()) return parse_err(1, "empty file, expected the NRRD magic");
+  if (line.size() != 8 || line.compare(0, 7, "NRRD000") != 0)
+    return parse_err(1, "'" + line.substr(0, 32) + "' is not a NRRD magic (NRRD0001..NRRD0005)");
+  if (line[7] < '1' || line[7] > '5')
+    return {Error::unsupported, "line 1: NRRD version " + line.substr(4) + " is not supported (up to NRRD0005)"};
+  for (std::size_t n = 2;; ++n) {
+    if (n > kMaxHeaderLines) return parse_err(n, "header has more than " + std::to_string(kMaxHeaderLines) + " lines");
+    auto got = read_line(f, line, n, path);
+    if (!got) return got.status();
+    if (!got.value()) break;     // end of file: a detached header without a blank line
+    if (line.empty()) break;     // blank line: end of header (attached data follows)
+    if (line[0] == '#') continue;
+    const std::size_t colon = line.find(':');
+    if (colon == std::string::npos) return parse_err(n, "expected 'field: value', got '" + line.substr(0, 64) + "'");
+    if (colon + 1 < line.size() && line[colon + 1] == '=') continue;  // key/value pair: ignored
+    const std::string field = normalize(std::string_view(line).substr(0, colon));
+    const std::string_view value = trim(std::string_view(line).substr(colon + 1));
+    if (auto st = parse_field(field, value, n, h); !st) return st;
+  }
+  // Required fields and their consistency.
+  if (!h.type) return parse_err(1, "header has no 'type' field");
+  if (h.dimension == 0) return parse_err(1, "header has no 'dimension' field");
+  if (h.sizes_line == 0) return parse_err(1, "header has no 'sizes' field");
+  if (!h.encoding) return parse_err(1, "header has no 'encoding' field");
+  if (h.sizes.size() != static_cast<std::size_t>(h.dimension))
+    return parse_err(h.sizes_line, "sizes has " + std::to_string(h.sizes.size()) + " values but dimension is " +
+                                       std::to_string(h.dimension));
+  if (h.spacings_line != 0 && h.spacings.size() != static_cast<std::size_t>(h.dimension))
+    return parse_err(h.spacings_line, "spacings has " + std::to_string(h.spacings.size()) +
+                                          " values but dimension is " + std::to_string(h.dimension));
+  if (!h.endian && sample_size(*h.type) > 1)
+    return parse_err(h.type_line, "type '" + std::string(sample_type_name(*h.type)) +
+                                      "' has more than one byte but the header has no 'endian' field");
+  if (h.byte_skip == -1 && *h.encoding != Encoding::raw)
+    return {Error::unsupported, "line " + std::to_string(h.byte_skip_line) + ": byte skip -1 needs raw encoding"};
+  return Status::ok();
+}
+
+Status skip_lines(std::FILE* f, uint64_t n, const std::string& what) {
+  for (uint64_t i = 0; i < n; ++i) {
+    int c;
+    while ((c = std::fgetc(f)) != EOF && c != '\n') {}
+    if (c == EOF) {
+      if (std::ferror(f)) return {Error::io_read, "cannot read " + what};
+      return {Error::short_data, what + " ends after " + std::to_string(i) + " of " + std::to_string(n) +
+                                     " skipped lines"};
+    }
+  }
+  return Status::ok();
+}
+
+Status skip_bytes(std::FILE* f, uint64_t n, const std::string& what) {
+  uint8_t buf[1 << 14];
+  uint64_t done = 0;
+  while (done < n) {
+    const std::size_t want = static_cast<std::size_t>(std::min<uint64_t>(n - done, sizeof buf));
+    const std::size_t got = std::fread(buf, 1, want, f);
+    done += got;
+    if (got < want) {
+      if (std::ferror(f)) return {Error::io_read, "cannot read " + what};
+      return {Error::short_data, what + " ends after " + std::to_string(done) + " of " + std::to_string(n) +
+                                     " skipped bytes"};
+    }
+  }
+  return Status::ok();
+}
+
+Status read_raw_data(std::FILE* f, const Header& h, Volume& v, const std::string& what) {
+  const uint64_t need = v.byte_size();
+  if (h.byte_skip == -1) {
+    // The data are the last `need` bytes of the file.
+    struct stat st{};
+    if (::fstat(::fileno(f), &st) != 0) return {Error::io_read, "cannot stat " + what};
+    const auto size = static_cast<uint64_t>(st.st_size);
+    const long pos = std::ftell(f);
+    const uint64_t here = pos < 0 ? 0 : static_cast<uint64_t>(pos);
+    if (size < here || size - here < need)
+      return {Error::short_data, what + " holds " + std::to_string(size < here ? 0 : size - here) +
+                                     " data bytes but " + std::to_string(need) + " are expected"};
+    if (fseeko(f, static_cast<off_t>(size - need), SEEK_SET) != 0) return {Error::io_read, "cannot seek in " + what};
+  } else if (auto st = skip_bytes(f, static_cast<uint64_t>(h.byte_skip), what); !st) {
+    return st;
+  }
+  const std::size_t got = std::fread(v.data(), 1, static_cast<std::size_t>(need), f);
+  if (got < need) {
+    if (std::ferror(f)) return {Error::io_read, "cannot read " + what};
+    return {Error::short_data, what + " holds " + std::to_string(got) + " data bytes but " + std::to_string(need) +
+                                   " are expected (" + std::to_string(v.sample_count()) + " " +
+                                   sample_type_name(v.type()) + " samples)"};
+  }
+  return Status::ok();
+}
+
+// Streams the rest of `f` through inflate: the first byte_skip decompressed bytes are
+// discarded (teem applies byte skip to decompressed data), then the volume is filled.
+// Concatenated gzip members are followed; bytes after the data are ignored.
+Status read_gzip_data(std::FILE* f, const Header& h, Volume& v, const std::string& what) {
+  z_stream zs{};
+  // 16 + MAX_WBITS: gzip wrapper; +32 instead would also take zlib, which teem never writes.
+  if (inflateInit2(&zs, 16 + MAX_WBITS) != Z_OK) return {Error::corrupt_data, "zlib inflateInit2 failed"};
+  struct Guard {
+    z_stream* z;
+    ~Guard() { inflateEnd(z); }
+  } guard{&zs};
+  const uint64_t skip = static_cast<uint64_t>(h.byte_skip);
+  const uint64_t need = v.byte_size();
+  uint64_t produced = 0;  // decompressed bytes so far, skipped ones included
+  std::vector<uint8_t> in(1 << 16);
+  uint8_t discard[1 << 14];
+  bool stream_end = false, any_input = false;
+  while (produced < skip + need) {
+    if (zs.avail_in == 0) {
+      const std::size_t got = std::fread(in.data(), 1, in.size(), f);
+      if (got == 0) {
+        if (std::ferror(f)) return {Error::io_read, "cannot read " + what};
+        break;
+      }
+      any_input = true;
+      zs.next_in = in.data();
+      zs.avail_in = static_cast<uInt>(got);
+    }
+    if (stream_end) {
+      // Another gzip member may follow; anything else ends the data.
+      if (zs.avail_in < 2 && !std::feof(f)) {
+        // Rare: refill so that the magic check sees two bytes.
+        std::memmove(in.data(), zs.next_in, zs.avail_in);
+        const std::size_t got = std::fread(in.data() + zs.avail_in, 1, in.size() - zs.avail_in, f);
+        zs.avail_in += static_cast<uInt>(got);
+        zs.next_in = in.data();
+      }
+      if (zs.avail_in < 2 || zs.next_in[0] != 0x1f || zs.next_in[1] != 0x8b) break;
+      if (inflateReset(&zs) != Z_OK) return {Error::corrupt_data, "zlib inflateReset failed"};
+      stream_end = false;
+    }
+    uint8_t* out;
+    uint64_t room;
+    if (produced < skip) {
+      out = discard;
+      room = std::min<uint64_t>(skip - produced, sizeof discard);
+    } else {
+      out = v.data() + (produced - skip);
+      room = std::min<uint64_t>(skip + need - produced, uint64_t{1} << 30);
+    }
+    zs.next_out = out;
+    zs.avail_out = static_cast<uInt>(room);
+    const int rc = inflate(&zs, Z_NO_FLUSH);
+    produced += room - zs.avail_out;
+    if (rc == Z_STREAM_END) {
+      stream_end = true;
+    } else if (rc == Z_DATA_ERROR || rc == Z_NEED_DICT) {
+      return {Error::corrupt_data, what + ": gzip data is corrupt (" + std::string(zs.msg ? zs.msg : "inflate error") + ")"};
+    } else if (rc == Z_MEM_ERROR) {
+      return {Error::corrupt_data, what + ": zlib ran out of memory"};
+    } else if (rc == Z_BUF_ERROR && zs.avail_in != 0) {
+      return {Error::corrupt_data, what + ": gzip stream made no progress"};
+    }
+  }
+  if (!any_input && need > 0) return {Error::short_data, what + " holds no gzip data but " + std::to_string(need) + " bytes are expected"};
+  if (produced < skip + need) {
+    const uint64_t data = produced > skip ? produced - skip : 0;
+    return {Error::short_data, what + " decompresses to " + std::to_string(data) + " data bytes but " +
+                                   std::to_string(need) + " are expected" +
+                                   (stream_end ? "" : " (the gzip stream is truncated)")};
+  }
+  return Status::ok();
+}
+
+}  // namespace
+
+Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
+  File hf(std::fopen(path.c_str(), "rb"));
+  if (!hf) return {Error::io_open, "cannot open " + path + ": " + internal::errno_text(errno)};
+  Header h;
+  if (auto st = parse_header(hf.get(), path, h); !st) return Status(st.code(), path + ": " + st.message());
+
+  // Limits are checked (by create) before the data are read or the volume allocated.
+  auto vol = Volume::create(*h.type, h.sizes, limits);
+  if (!vol) return Status(vol.code(), path + ": " + vol.status().message());
+  Volume& v = vol.value();
+  if (!h.spacings.empty()) {
+    std::vector<double> sp = h.spacings;
+    for (auto& s : sp)
+      if (!std::isfinite(s) || s == 0) s = 1.0;  // "nan" means unknown spacing
+    v.set_spacing(std::move(sp));
+  }
+
+  File df;
+  std::FILE* f = hf.get();
+  std::string what = path;
+  if (!h.data_file.empty()) {
+    fs::path dp(h.data_file);
+    if (dp.is_relative()) dp = fs::path(path).parent_path() / dp;
+    what = dp.string();
+    df.reset(std::fopen(what.c_str(), "rb"));
+    if (!df) return {Error::io_open, "cannot open data file " + what + " named by " + path + ": " + internal::errno_text(errno)};
+    f = df.get();
+  }
+  if (auto st = skip_lines(f, h.line_skip, what); !st) return st;
+  Status st = *h.encoding == Encoding::raw ? read_raw_data(f, h, v, what) : read_gzip_data(f, h, v, what);
+  if (!st) return st;
+  const Endian file_endian = h.endian.value_or(internal::host_endian());
+  if (file_endian != internal::host_endian())
+    internal::byte_swap_samples(v.data(), v.byte_size(), sample_size(v.type()));
+  return vol;
+}
+
+namespace {
+
+const char* nrrd_type_name(SampleType t) {
+  switch (t) {
+    case SampleType::u8: return "unsigned char";
+    case SampleType::i8: return "signed char";
+    case SampleType::u16: return "unsigned short";
+    case SampleType::i16: return "short";
+    case SampleType::u32: return "unsigned int";
+    case SampleType::i32: return "int";
+    case SampleType::f32: return "float";
+    case SampleType::f64: return "double";
+  }
+  return "unknown";
+}
+
+std::string shortest(double d) {
+  char buf[64];
+  const auto r = std::to_chars(buf, buf + sizeof buf, d);
+  return std::string(buf, r.ptr);
+}
+
+}  // namespace
+
+Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptions& opt) {
+  if (v.rank() == 0) return {Error::invalid_argument, "cannot write an empty volume"};
+  // Files are always little-endian so the bytes do not depend on the machine.
+  const Endian endian = Endian::little;
+  std::vector<uint8_t> payload;
+  std::span<const uint8_t> data(v.data(), v.byte_size());
+  if (endian != internal::host_endian()) {
+    payload = internal::samples_in_order(v, endian);
+    data = payload;
+  }
+  if (opt.gzip) {
+    auto z = internal::gzip_bytes(data);
+    if (!z) return z.status();
+    payload = std::move(z.value());
+    data = payload;
+  }
+
+  std::string hdr = "NRRD0004\n";
+  hdr += "# Complete NRRD file format specification at:\n";
+  hdr += "# http://teem.sourceforge.net/nrrd/format.html\n";
+  hdr += std::string("# written by mdt ") + version_string() + "\n";
+  hdr += std::string("type: ") + nrrd_type_name(v.type()) + "\n";
+  hdr += "dimension: " + std::to_string(v.rank()) + "\n";
+  hdr += "sizes:";
+  for (auto d : v.dims()) hdr += " " + std::to_string(d);
+  hdr += "\nspacings:";
+  for (int j = 0; j < v.rank(); ++j) {
+    const auto& sp = v.spacing();
+    hdr += " " + shortest(static_cast<std::size_t>(j) < sp.size() ? sp[static_cast<std::size_t>(j)] : 1.0);
+  }
+  hdr += "\n";
+  if (sample_size(v.type()) > 1) hdr += "endian: little\n";
+  hdr += opt.gzip ? "encoding: gzip\n" : "encoding: raw\n";
+
+  if (opt.detached) {
+    fs::path dp(path);
+    dp.replace_extension(opt.gzip ? ".raw.gz" : ".raw");
+    if (dp == fs::path(path))
+      return {Error::invalid_argument, "detached header " + path + " would overwrite its own data file"};
+    hdr += "data file: " + dp.filename().string() + "\n";
+    // Data first: a header never names a data file that is not there yet.
+    if (auto st = write_file_atomic(dp.string(), data); !st) return st;
+    return write_file_atomic(path, std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(hdr.data()), hdr.size()));
+  }
+  hdr += "\n";
+  std::vector<uint8_t> all;
+  all.reserve(hdr.size() + data.size());
+  all.insert(all.end(), hdr.begin(), hdr.end());
+  all.insert(all.end(), data.begin(), data.end());
+  return write_file_atomic(path, all);
+}
+
+}  // namespace mdt

@@ -1,0 +1,226 @@
+// One page's sample block (format-spec §7).
+#include "internal/page.hpp"
+
+#include <bit>
+#include <cstring>
+
+#if __has_include("internal/predictive.hpp")
+#include "internal/predictive.hpp"
+#define MDT_HAVE_PREDICTIVE 1
+#endif
+
+namespace mdt::detail {
+
+static_assert(std::endian::native == std::endian::little, "mdt assumes a little-endian host");
+
+void write_coefficients(ByteWriter& w, const Header& h, const Record& r) {
+  ByteWriter tmp;
+  write_record(tmp, h, r);
+  // A record is 12 bytes of fields followed by the coefficients.
+  w.raw(tmp.bytes().data() + 12, tmp.size() - 12);
+}
+
+bool read_coefficients(ByteReader& rd, const Header& h, double* coef) {
+  const int n = coefficient_count(h.model, h.rank);
+  for (int i = 0; i < n; ++i) {
+    switch (h.coef_type) {
+      case SampleType::u8: coef[i] = rd.u8(); break;
+      case SampleType::i8: coef[i] = static_cast<int8_t>(rd.u8()); break;
+      case SampleType::u16: coef[i] = rd.u16(); break;
+      case SampleType::i16: coef[i] = static_cast<int16_t>(rd.u16()); break;
+      default: coef[i] = static_cast<double>(rd.f32()); break;
+    }
+  }
+  return rd.ok();
+}
+
+OwnedRange page_grid_range(const BonGeometry& g, const NodeBox& root) {
+  std::array<bool, kMaxDims> closed{};
+  closed.fill(true);
+  return owned_samples(g, root, &closed);
+}
+
+Status parse_sample_block(std::span<const uint8_t> block, const DecodeLimits& limits, SampleBlock& out) {
+  ByteReader r(block);
+  const uint8_t codec = r.u8();
+  const uint8_t flags = r.u8();
+  const uint16_t reserved = r.u16();
+  const uint32_t struct_stored = r.u32();
+  const uint32_t struct_raw = r.u32();
+  out.retained = r.u32();
+  if (!r.ok()) return {Error::truncated, "sample block is shorter than its 16-byte header"};
+  if (codec > 3) return {Error::corrupt_data, "unknown sample codec " + std::to_string(codec)};
+  if (flags != 0 || reserved != 0) return {Error::reserved_bits, "reserved sample block bits are set"};
+  if (struct_raw > limits.max_page_bytes)
+    return {Error::limit_exceeded, "page structure of " + std::to_string(struct_raw) + " bytes exceeds the limit"};
+  auto s = r.take(struct_stored);
+  if (!r.ok()) return {Error::truncated, "page structure extends past its block"};
+  out.codec = static_cast<SampleCodec>(codec);
+  out.structure.clear();
+  if (struct_raw > 0) MDT_RETURN_IF_ERROR(zlib_inflate(s, struct_raw, out.structure));
+  else if (struct_stored != 0) return {Error::corrupt_data, "empty page structure has stored bytes"};
+  out.payload = block.subspan(r.pos());
+  return Status::ok();
+}
+
+uint64_t PageCoder::apply_leaves(const NodeBox& root, const std::vector<PageLeaf>& leaves, Volume& grid,
+                                 std::vector<uint8_t>& known) const {
+  const int k = g_.rank();
+  const OwnedRange pr = page_grid_range(g_, root);
+  std::array<uint64_t, kMaxDims> origin{}, gd{};
+  for (int j = 0; j < k; ++j) { origin[j] = pr.lo[j]; gd[j] = pr.hi[j] - pr.lo[j]; }
+  const Strides gs = make_strides(gd.data(), k);
+  known.assign(grid.sample_count(), 0);
+  for (const PageLeaf& l : leaves) {
+    std::array<bool, kMaxDims> closed{};
+    for (int j = 0; j < k; ++j) closed[j] = l.box.hi[j] == root.hi[j];
+    const OwnedRange r = owned_samples(g_, l.box, &closed);
+    for_each_in(r, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off) {
+      grid.set(off, eval_(l.coef.data(), l.box, c));
+      known[off] = 1;
+    });
+  }
+  uint64_t unknown = 0;
+  for (uint8_t m : known) unknown += m == 0;
+  return unknown;
+}
+
+Status PageCoder::encode(const PageInput& in, PageOutput& out) {
+  const int k = g_.rank();
+  const OwnedRange pr = page_grid_range(g_, in.root_box);
+  std::array<uint64_t, kMaxDims> origin{}, gd{};
+  for (int j = 0; j < k; ++j) { origin[j] = pr.lo[j]; gd[j] = pr.hi[j] - pr.lo[j]; }
+  auto gv = Volume::create(h_.type, std::span<const uint64_t>(gd.data(), static_cast<std::size_t>(k)));
+  if (!gv) return gv.status();
+  Volume grid = std::move(gv.value());
+  const Strides gs = make_strides(gd.data(), k);
+  const Strides vs = make_strides(v_->dims().data(), k);
+  const std::size_t ss = sample_size(h_.type);
+  // Copy the original samples of the page.
+  std::array<uint64_t, kMaxDims> zero{};
+  for_each_in(pr, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off) {
+    uint64_t vo = 0;
+    for (int j = 0; j < k; ++j) vo += c[j] * vs[j];
+    std::memcpy(grid.data() + off * ss, v_->data() + vo * ss, ss);
+  });
+  (void)zero;
+  std::vector<uint8_t> known;
+  const uint64_t unknown = apply_leaves(in.root_box, in.leaves, grid, known);
+
+  // Plain candidate: unknown samples in page raster order, native little-endian width.
+  std::vector<uint8_t> plain;
+  SampleCodec plain_codec = SampleCodec::raw;
+  if (unknown > 0) {
+    std::vector<uint8_t> raw(unknown * ss);
+    std::size_t w = 0;
+    const uint64_t n = grid.sample_count();
+    for (uint64_t i = 0; i < n; ++i)
+      if (!known[i]) { std::memcpy(raw.data() + w, grid.data() + i * ss, ss); w += ss; }
+    std::vector<uint8_t> z = prefer_zstd ? zstd_compress(raw, zstd_level) : zlib_deflate(raw, zlib_level);
+    if (!z.empty() && z.size() < raw.size()) {
+      plain = std::move(z);
+      plain_codec = prefer_zstd ? SampleCodec::zstd : SampleCodec::zlib;
+    } else {
+      plain = std::move(raw);
+    }
+  }
+  std::vector<uint8_t> chosen = std::move(plain);
+  SampleCodec codec = plain_codec;
+#ifdef MDT_HAVE_PREDICTIVE
+  if (unknown > 0 && choice != CodecChoice::plain) {
+    Volume pgrid = grid;
+    std::array<uint32_t, kMaxDims> d32{};
+    for (int j = 0; j < k; ++j) d32[j] = static_cast<uint32_t>(gd[j]);
+    std::vector<uint8_t> p = predictive_encode(h_.type, std::span<const uint32_t>(d32.data(), static_cast<std::size_t>(k)),
+                                               pgrid.data(), known.data(), in.eps);
+    if (choice == CodecChoice::predictive || p.size() < chosen.size()) {
+      chosen = std::move(p);
+      codec = SampleCodec::predictive;
+      grid = std::move(pgrid);
+    }
+  }
+#endif
+  // What the decoder sees for the samples this page owns globally.
+  const OwnedRange own = owned_samples(g_, in.root_box);
+  for_each_in(own, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off) {
+    if (known[off]) return;
+    uint64_t vo = 0;
+    for (int j = 0; j < k; ++j) vo += c[j] * vs[j];
+    std::memcpy(dec_->data() + vo * ss, grid.data() + off * ss, ss);
+  });
+
+  ByteWriter b;
+  std::vector<uint8_t> st;
+  if (!in.structure.empty()) st = zlib_deflate(in.structure, 9);
+  b.u8(static_cast<uint8_t>(codec));
+  b.u8(0);
+  b.u16(0);
+  b.u32(static_cast<uint32_t>(st.size()));
+  b.u32(static_cast<uint32_t>(in.structure.size()));
+  b.u32(static_cast<uint32_t>(unknown));
+  b.raw(st.data(), st.size());
+  b.raw(chosen.data(), chosen.size());
+  out.block = std::move(b.bytes());
+  out.retained = unknown;
+  out.codec = codec;
+  return Status::ok();
+}
+
+Status PageCoder::decode(const NodeBox& root, const std::vector<PageLeaf>& leaves, const SampleBlock& sb,
+                         Volume& grid) const {
+  const int k = g_.rank();
+  const OwnedRange pr = page_grid_range(g_, root);
+  std::array<uint64_t, kMaxDims> gd{};
+  for (int j = 0; j < k; ++j) gd[j] = pr.hi[j] - pr.lo[j];
+  auto gv = Volume::create(h_.type, std::span<const uint64_t>(gd.data(), static_cast<std::size_t>(k)));
+  if (!gv) return gv.status();
+  grid = std::move(gv.value());
+  std::vector<uint8_t> known;
+  const uint64_t unknown = apply_leaves(root, leaves, grid, known);
+  if (unknown != sb.retained)
+    return {Error::corrupt_data, "page declares " + std::to_string(sb.retained) + " retained samples, structure implies " +
+                                     std::to_string(unknown)};
+  const std::size_t ss = sample_size(h_.type);
+  const uint64_t n = grid.sample_count();
+  auto scatter = [&](const std::vector<uint8_t>& raw) {
+    std::size_t r = 0;
+    for (uint64_t i = 0; i < n; ++i)
+      if (!known[i]) { std::memcpy(grid.data() + i * ss, raw.data() + r, ss); r += ss; }
+  };
+  const std::size_t raw_size = unknown * ss;
+  switch (sb.codec) {
+    case SampleCodec::raw: {
+      if (sb.payload.size() != raw_size)
+        return {Error::corrupt_data, "raw page payload has " + std::to_string(sb.payload.size()) + " bytes, expected " +
+                                         std::to_string(raw_size)};
+      std::vector<uint8_t> raw(sb.payload.begin(), sb.payload.end());
+      scatter(raw);
+      return Status::ok();
+    }
+    case SampleCodec::zlib: {
+      std::vector<uint8_t> raw;
+      MDT_RETURN_IF_ERROR(zlib_inflate(sb.payload, raw_size, raw));
+      scatter(raw);
+      return Status::ok();
+    }
+    case SampleCodec::zstd: {
+      std::vector<uint8_t> raw;
+      MDT_RETURN_IF_ERROR(zstd_decompress(sb.payload, raw_size, raw));
+      scatter(raw);
+      return Status::ok();
+    }
+    case SampleCodec::predictive: {
+#ifdef MDT_HAVE_PREDICTIVE
+      std::array<uint32_t, kMaxDims> d32{};
+      for (int j = 0; j < k; ++j) d32[j] = static_cast<uint32_t>(gd[j]);
+      return predictive_decode(h_.type, std::span<const uint32_t>(d32.data(), static_cast<std::size_t>(k)), sb.payload,
+                               grid.data(), known.data());
+#else
+      return {Error::unsupported, "predictive sample codec is not built in"};
+#endif
+    }
+  }
+  return {Error::corrupt_data, "unknown sample codec"};
+}
+
+}  // namespace mdt::detail

@@ -1,0 +1,966 @@
+// Predictive sample codec (format-spec/predictive-codec.md). Section numbers below (§n) refer
+// to that document, which is normative: where this file and the spec disagree, the spec wins.
+#include "internal/predictive.hpp"
+
+#include <zstd.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstring>
+#include <limits>
+#include <string>
+#include <type_traits>
+
+namespace mdt::detail {
+namespace {
+
+__extension__ typedef __int128 i128;
+
+// ---- constants (§2, §6, §7) ----------------------------------------------------------------
+constexpr uint8_t kVersion = 1;
+constexpr int kBuckets = 16;                 // activity buckets (§6.3)
+constexpr int kBucketBias = 6;               // t in [1, 2) -> bucket 6
+constexpr int64_t kQLimit = int64_t{1} << 61;  // |q| below this is codable, else escape
+constexpr double kFloatQLimit = 1099511627776.0;  // 2^40: float-path |q| limit
+constexpr double kMaxEps = 1e300;
+
+enum Mode : uint8_t { kModeEmpty = 0, kModePredictive = 1, kModeStored = 2 };
+enum Flag : uint8_t { kFlagCubic = 1, kFlagFloatImage = 2 };
+
+// ---- small helpers ---------------------------------------------------------------------------
+bool type_valid(SampleType t) {
+  const auto v = static_cast<uint8_t>(t);
+  return v >= 1 && v <= 8;
+}
+std::size_t type_size(SampleType t) {
+  switch (t) {
+    case SampleType::u8: case SampleType::i8: return 1;
+    case SampleType::u16: case SampleType::i16: return 2;
+    case SampleType::u32: case SampleType::i32: case SampleType::f32: return 4;
+    case SampleType::f64: return 8;
+  }
+  return 0;
+}
+bool type_is_float(SampleType t) { return t == SampleType::f32 || t == SampleType::f64; }
+
+void put_varint(std::vector<uint8_t>& out, uint64_t v) {
+  while (v >= 0x80) {
+    out.push_back(static_cast<uint8_t>(v | 0x80));
+    v >>= 7;
+  }
+  out.push_back(static_cast<uint8_t>(v));
+}
+void put_u64le(std::vector<uint8_t>& out, uint64_t v) {
+  for (int i = 0; i < 8; ++i) out.push_back(static_cast<uint8_t>(v >> (8 * i)));
+}
+
+struct Reader {
+  const uint8_t* p;
+  const uint8_t* end;
+  std::size_t size() const { return static_cast<std::size_t>(end - p); }
+  bool u8(uint8_t& v) {
+    if (p >= end) return false;
+    v = *p++;
+    return true;
+  }
+  // LEB128, at most 10 bytes, value must fit 64 bits.
+  bool varint(uint64_t& v) {
+    v = 0;
+    for (int i = 0; i < 10; ++i) {
+      if (p >= end) return false;
+      const uint8_t b = *p++;
+      if (i == 9 && b > 1) return false;
+      v |= static_cast<uint64_t>(b & 0x7f) << (7 * i);
+      if (!(b & 0x80)) return true;
+    }
+    return false;
+  }
+};
+
+inline uint64_t zigzag(int64_t q) {
+  return (static_cast<uint64_t>(q) << 1) ^ static_cast<uint64_t>(q >> 63);
+}
+inline int64_t unzigzag(uint64_t u) {
+  return static_cast<int64_t>(u >> 1) ^ -static_cast<int64_t>(u & 1);
+}
+inline int floor_log2(uint64_t u) { return 63 - __builtin_clzll(u); }
+
+// Activity bucket (§6.3): t = activity / bin width.
+inline int bucket_of(double t) {
+  if (!(t > 0)) return 0;
+  uint64_t bits;
+  std::memcpy(&bits, &t, 8);
+  const int e = static_cast<int>((bits >> 52) & 0x7ff) - 1023;
+  const int b = e + kBucketBias;
+  return b < 1 ? 1 : (b > kBuckets - 1 ? kBuckets - 1 : b);
+}
+
+// ---- adaptive binary range coder (§7) -------------------------------------------------------
+// LZMA-style: 32-bit range, 64-bit low with carry cache, 16-bit probabilities of a 0 bit.
+constexpr int kAdaptShift = 5;
+constexpr uint32_t kTop = 1u << 24;
+
+inline void adapt0(uint16_t& p) { p = static_cast<uint16_t>(p + ((65536u - p) >> kAdaptShift)); }
+inline void adapt1(uint16_t& p) { p = static_cast<uint16_t>(p - (p >> kAdaptShift)); }
+
+struct RangeEncoder {
+  std::vector<uint8_t> out;
+  uint64_t low = 0;
+  uint32_t range = 0xffffffffu;
+  uint8_t cache = 0;
+  uint64_t cache_size = 1;
+  void shift_low() {
+    if (static_cast<uint32_t>(low) < 0xff000000u || (low >> 32) != 0) {
+      const uint8_t carry = static_cast<uint8_t>(low >> 32);
+      uint8_t temp = cache;
+      do {
+        out.push_back(static_cast<uint8_t>(temp + carry));
+        temp = 0xff;
+      } while (--cache_size != 0);
+      cache = static_cast<uint8_t>(low >> 24);
+    }
+    ++cache_size;
+    low = (low & 0x00ffffffu) << 8;
+  }
+  inline void bit(uint16_t& p, int b) {
+    const uint32_t bound = (range >> 16) * p;
+    if (b == 0) {
+      range = bound;
+      adapt0(p);
+    } else {
+      low += bound;
+      range -= bound;
+      adapt1(p);
+    }
+    while (range < kTop) {
+      range <<= 8;
+      shift_low();
+    }
+  }
+  inline void direct(uint64_t v, int nb) {  // nb raw bits, most significant first
+    for (int k = nb - 1; k >= 0; --k) {
+      range >>= 1;
+      if ((v >> k) & 1) low += range;
+      while (range < kTop) {
+        range <<= 8;
+        shift_low();
+      }
+    }
+  }
+  void finish() {
+    for (int k = 0; k < 5; ++k) shift_low();
+  }
+};
+
+struct RangeDecoder {
+  const uint8_t* p = nullptr;
+  const uint8_t* end = nullptr;
+  uint32_t range = 0xffffffffu;
+  uint32_t code = 0;
+  bool bad = false;
+  inline uint32_t next() {
+    if (p < end) return *p++;
+    bad = true;
+    return 0;
+  }
+  bool init(std::span<const uint8_t> in) {
+    p = in.data();
+    end = in.data() + in.size();
+    if (in.size() < 5 || in[0] != 0) return false;
+    ++p;
+    for (int k = 0; k < 4; ++k) code = (code << 8) | next();
+    return true;
+  }
+  inline int bit(uint16_t& pr) {
+    const uint32_t bound = (range >> 16) * pr;
+    int b;
+    if (code < bound) {
+      range = bound;
+      adapt0(pr);
+      b = 0;
+    } else {
+      code -= bound;
+      range -= bound;
+      adapt1(pr);
+      b = 1;
+    }
+    while (range < kTop) {
+      range <<= 8;
+      code = (code << 8) | next();
+    }
+    return b;
+  }
+  inline uint64_t direct(int nb) {
+    uint64_t v = 0;
+    for (int k = 0; k < nb; ++k) {
+      range >>= 1;
+      const uint32_t b = code >= range ? 1u : 0u;
+      code -= range & (0u - b);
+      v = (v << 1) | b;
+      while (range < kTop) {
+        range <<= 8;
+        code = (code << 8) | next();
+      }
+    }
+    return v;
+  }
+};
+
+// ---- residual model (§7.2) ----------------------------------------------------------------
+constexpr int kGroups = 3;         // level 1, level 2, levels >= 3 (and the origin)
+constexpr int kEscClass = 61;      // magnitude classes 0..60 are floor(log2 |q|); 61 = escape
+constexpr int kUnaryCtx = 24;
+constexpr uint8_t kStateEsc = 255;
+
+inline int cls3(uint8_t u) { return u == 0 ? 0 : (u <= 2 ? 1 : 2); }
+inline int sgn3(uint8_t u) { return (u == 0 || u == kStateEsc) ? 0 : ((u & 1) ? 2 : 1); }
+inline uint8_t state_of(uint64_t u) { return static_cast<uint8_t>(u < 254 ? u : 254); }
+
+struct Model {
+  std::array<uint16_t, kGroups * kBuckets * 9> zero;
+  std::array<uint16_t, kGroups * kBuckets * 3 * kUnaryCtx> cls;
+  std::array<uint16_t, kGroups * 9> sign;
+  std::array<uint16_t, kGroups * kEscClass> mant;
+  Model() {
+    zero.fill(32768);
+    cls.fill(32768);
+    sign.fill(32768);
+    mant.fill(32768);
+  }
+};
+
+// Context of one coded sample: level group, activity bucket, states of the two causal neighbours.
+struct Ctx {
+  int g, b;
+  uint8_t n1, n2;
+};
+// ---- geometry and traversal (§5) ------------------------------------------------------------
+struct Geom {
+  int k = 0;
+  std::array<int64_t, kMaxDims> n{}, st{};
+  int64_t total = 0;
+  int top = 0;
+};
+
+bool make_geom(std::span<const uint32_t> dims, Geom& g) {
+  if (dims.empty() || dims.size() > static_cast<std::size_t>(kMaxDims)) return false;
+  g.k = static_cast<int>(dims.size());
+  uint64_t total = 1;
+  int64_t maxn = 1;
+  for (int d = 0; d < g.k; ++d) {
+    g.n[d] = dims[std::size_t(d)];
+    g.st[d] = static_cast<int64_t>(total);
+    if (g.n[d] != 0 && total > (uint64_t{1} << 48) / static_cast<uint64_t>(g.n[d])) return false;
+    total *= static_cast<uint64_t>(g.n[d]);
+    maxn = std::max(maxn, g.n[d]);
+  }
+  g.total = static_cast<int64_t>(total);
+  g.top = 0;
+  while ((int64_t{1} << g.top) < maxn) ++g.top;
+  return true;
+}
+
+// Level parameters (§6.1): eps_l = eps / min(alpha^(l-1), beta) computed step by step.
+double level_eps(double eps, int alpha_code, int beta_code, int l) {
+  const double alpha = 1.0 + alpha_code / 16.0;
+  const double beta = 1.0 + beta_code / 16.0;
+  double f = 1.0;
+  for (int i = 1; i < l; ++i) {
+    f = f * alpha;
+    if (f > beta) f = beta;
+  }
+  return eps / f;
+}
+
+template <class Op>
+void traverse(const Geom& g, Op& op) {
+  op.level(g.top + 1);
+  op.sample_origin();
+  for (int l = g.top; l >= 1; --l) {
+    const int64_t s = int64_t{1} << (l - 1);
+    op.level(l);
+    for (int a = g.k - 1; a >= 0; --a) {
+      if (g.n[a] <= s) continue;
+      std::array<int64_t, kMaxDims> start{}, step{}, c{};
+      for (int d = 1; d < g.k; ++d) {
+        start[d] = d == a ? s : 0;
+        step[d] = d > a ? s : 2 * s;
+        c[d] = start[d];
+      }
+      // Causal neighbours in the same pass (§6.3): N1 two strides back along x, N2 one pass
+      // step back along dimension e.
+      const int e = g.k == 1 ? -1 : (a == 0 ? 1 : (a + 1 < g.k ? a + 1 : (a > 1 ? 1 : -1)));
+      const int64_t step_e = e < 0 ? 0 : (e > a ? s : 2 * s);
+      op.pass(2 * s, e < 0 ? 0 : step_e * g.st[e]);
+      const int64_t n0 = g.n[0];
+      for (;;) {
+        if (op.failed()) return;
+        int64_t base = 0;
+        for (int d = 1; d < g.k; ++d) base += c[d] * g.st[d];
+        const int has2 = (e >= 0 && c[e] >= step_e) ? 2 : 0;
+        if (a == 0) {
+          for (int64_t x = s; x < n0; x += 2 * s) {
+            const int cs = (x >= 3 * s ? 1 : 0) | (x + s < n0 ? 2 : 0) | (x + 3 * s < n0 ? 4 : 0);
+            op.sample(base + x, s, cs, (x >= 3 * s ? 1 : 0) | has2);
+          }
+        } else {
+          const int64_t xa = c[a], na = g.n[a];
+          const int cs = (xa >= 3 * s ? 1 : 0) | (xa + s < na ? 2 : 0) | (xa + 3 * s < na ? 4 : 0);
+          const int64_t ss = s * g.st[a];
+          for (int64_t x = 0; x < n0; x += 2 * s) op.sample(base + x, ss, cs, (x >= 2 * s ? 1 : 0) | has2);
+        }
+        int d = 1;
+        for (; d < g.k; ++d) {
+          c[d] += step[d];
+          if (c[d] < g.n[d]) break;
+          c[d] = start[d];
+        }
+        if (d >= g.k) break;
+      }
+    }
+  }
+}
+
+// ---- predictors (§6.2) ------------------------------------------------------------------------
+// cs bit 0: i-3s exists, bit 1: i+s exists, bit 2: i+3s exists (implies bit 1). i-s always exists.
+template <int Interp, class W, class T>
+inline W predict_int(const T* v, int64_t i, int64_t ss, int cs, W& act) {
+  const W b = static_cast<W>(v[i - ss]);
+  W mn = b, mx = b, a = 0, c = 0, d = 0;
+  if (cs & 1) { a = static_cast<W>(v[i - 3 * ss]); mn = std::min(mn, a); mx = std::max(mx, a); }
+  if (cs & 2) { c = static_cast<W>(v[i + ss]); mn = std::min(mn, c); mx = std::max(mx, c); }
+  if (cs & 4) { d = static_cast<W>(v[i + 3 * ss]); mn = std::min(mn, d); mx = std::max(mx, d); }
+  act = mx - mn;
+  W num;
+  int sh;
+  if (!(cs & 2)) return b;
+  if constexpr (Interp == 3) {
+    switch (cs) {
+      case 7: num = 9 * b + 9 * c - a - d; sh = 4; break;
+      case 6: num = 3 * b + 6 * c - d; sh = 3; break;
+      case 3: num = 6 * b + 3 * c - a; sh = 3; break;
+      default: num = b + c; sh = 1; break;
+    }
+  } else {
+    num = b + c;
+    sh = 1;
+  }
+  const W half = W{1} << (sh - 1);
+  return num >= 0 ? (num + half) >> sh : -((-num + half) >> sh);
+}
+
+template <int Interp, class T>
+inline double predict_float(const T* v, int64_t i, int64_t ss, int cs, double& act) {
+  const double b = static_cast<double>(v[i - ss]);
+  double mn = b, mx = b, a = 0, c = 0, d = 0;
+  if (cs & 1) { a = static_cast<double>(v[i - 3 * ss]); if (a < mn) mn = a; if (a > mx) mx = a; }
+  if (cs & 2) { c = static_cast<double>(v[i + ss]); if (c < mn) mn = c; if (c > mx) mx = c; }
+  if (cs & 4) { d = static_cast<double>(v[i + 3 * ss]); if (d < mn) mn = d; if (d > mx) mx = d; }
+  act = mx - mn;
+  double pr;
+  if (!(cs & 2)) {
+    pr = b;
+  } else if constexpr (Interp == 3) {
+    switch (cs) {
+      case 7: pr = (((9.0 * b - a) + 9.0 * c) - d) * 0.0625; break;
+      case 6: pr = ((3.0 * b + 6.0 * c) - d) * 0.125; break;
+      case 3: pr = ((6.0 * b - a) + 3.0 * c) * 0.125; break;
+      default: pr = (b + c) * 0.5; break;
+    }
+  } else {
+    pr = (b + c) * 0.5;
+  }
+  return std::isfinite(pr) ? pr : 0.0;
+}
+
+// ---- per-sample coding operators ---------------------------------------------------------------
+struct EncodeSink {
+  RangeEncoder rc;
+  Model m;
+  std::vector<uint8_t> esc;
+  // Codes q (|q| < 2^61), or an escape when esc_value != nullptr. Returns the neighbour state.
+  inline uint8_t put(const Ctx& c, int64_t q, const void* esc_value, std::size_t esc_size) {
+    const int zc = ((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2);
+    if (q == 0 && !esc_value) {
+      rc.bit(m.zero[zc], 0);
+      return 0;
+    }
+    rc.bit(m.zero[zc], 1);
+    const uint64_t mag = static_cast<uint64_t>(q < 0 ? -q : q);
+    const int j = esc_value ? kEscClass : floor_log2(mag);
+    uint16_t* cp = &m.cls[((c.g * kBuckets + c.b) * 3 + std::max(cls3(c.n1), cls3(c.n2))) * kUnaryCtx];
+    for (int t = 0; t < j; ++t) rc.bit(cp[std::min(t, kUnaryCtx - 1)], 1);
+    if (j < kEscClass) rc.bit(cp[std::min(j, kUnaryCtx - 1)], 0);
+    if (esc_value) {
+      const auto* b = static_cast<const uint8_t*>(esc_value);
+      esc.insert(esc.end(), b, b + esc_size);
+      return kStateEsc;
+    }
+    rc.bit(m.sign[c.g * 9 + sgn3(c.n1) * 3 + sgn3(c.n2)], q < 0 ? 1 : 0);
+    if (j >= 1) {
+      rc.bit(m.mant[c.g * kEscClass + j], static_cast<int>((mag >> (j - 1)) & 1));
+      if (j >= 2) rc.direct(mag, j - 1);
+    }
+    return state_of(zigzag(q));
+  }
+};
+
+struct DecodeSource {
+  RangeDecoder rc;
+  Model m;
+  const uint8_t* esc = nullptr;
+  const uint8_t* esc_end = nullptr;
+  bool bad = false;
+  std::string why;
+  // Returns false for an escape (value must be read with get_escape).
+  inline bool get(const Ctx& c, int64_t& q) {
+    const int zc = ((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2);
+    if (rc.bit(m.zero[zc]) == 0) {
+      q = 0;
+      return true;
+    }
+    uint16_t* cp = &m.cls[((c.g * kBuckets + c.b) * 3 + std::max(cls3(c.n1), cls3(c.n2))) * kUnaryCtx];
+    int j = 0;
+    while (j < kEscClass && rc.bit(cp[std::min(j, kUnaryCtx - 1)])) ++j;
+    if (j == kEscClass) return false;
+    const int neg = rc.bit(m.sign[c.g * 9 + sgn3(c.n1) * 3 + sgn3(c.n2)]);
+    uint64_t mag = 1;
+    if (j >= 1) {
+      mag = 2 | static_cast<uint64_t>(rc.bit(m.mant[c.g * kEscClass + j]));
+      if (j >= 2) mag = (mag << (j - 1)) | rc.direct(j - 1);
+    }
+    q = neg ? -static_cast<int64_t>(mag) : static_cast<int64_t>(mag);
+    return true;
+  }
+  template <class T>
+  T get_escape() {
+    T value{};
+    if (static_cast<std::size_t>(esc_end - esc) < sizeof(T)) {
+      fail("predictive: escape stream ends early");
+      return value;
+    }
+    std::memcpy(&value, esc, sizeof(T));
+    esc += sizeof(T);
+    return value;
+  }
+  void fail(const char* msg) {
+    if (!bad) why = msg;
+    bad = true;
+  }
+  bool failed() const { return bad || rc.bad; }
+};
+
+template <class T> struct IntTraits {
+  using W = int64_t;
+};
+template <> struct IntTraits<uint64_t> {
+  using W = i128;
+};
+
+// State shared by both paths: level group, neighbour offsets and the per-sample state array.
+struct CtxState {
+  uint8_t* state = nullptr;  // one byte per sample, 0 until the sample is coded
+  int64_t off1 = 0, off2 = 0;
+  int group = 0;
+  void pass(int64_t o1, int64_t o2) {
+    off1 = o1;
+    off2 = o2;
+  }
+  inline Ctx ctx(int64_t i, int b, int nb) const {
+    return Ctx{group, b, (nb & 1) ? state[i - off1] : uint8_t{0}, (nb & 2) ? state[i - off2] : uint8_t{0}};
+  }
+};
+inline int group_of(int l) { return l >= 3 ? 2 : l - 1; }
+
+// Integer path (§6.4): also used for the order-preserving images of lossless floats.
+template <class T, int Interp, bool HasKnown, bool Encode>
+struct IntOp : CtxState {
+  using W = typename IntTraits<T>::W;
+  T* v;
+  const uint8_t* known;
+  W tmin, tmax;
+  double eps;
+  int alpha_code, beta_code;
+  std::conditional_t<Encode, EncodeSink*, DecodeSource*> io;
+  // level state
+  W h = 0, w = 1, qmax = 0;
+  double inv_w = 1.0;
+
+  IntOp(T* v_, const uint8_t* k_, uint8_t* st_, W lo, W hi, double e_, int ac, int bc, decltype(io) io_)
+      : v(v_), known(k_), tmin(lo), tmax(hi), eps(e_), alpha_code(ac), beta_code(bc), io(io_) {
+    state = st_;
+  }
+  void level(int l) {
+    const double el = level_eps(eps, alpha_code, beta_code, l);
+    const double range = static_cast<double>(tmax - tmin);
+    const double hd = std::floor(std::min(el, range));
+    h = hd >= 1 ? static_cast<W>(hd) : 0;
+    w = 2 * h + 1;
+    inv_w = 1.0 / static_cast<double>(w);
+    qmax = (tmax - tmin + h) / w + 1;
+    group = group_of(l);
+  }
+  bool failed() const {
+    if constexpr (Encode) return false; else return io->failed();
+  }
+  inline void code(int64_t i, W P, const Ctx& c) {
+    if constexpr (Encode) {
+      const W x = static_cast<W>(v[i]);
+      const W r = x - P;
+      W q;
+      if (w == 1) q = r;
+      else q = r >= 0 ? (r + h) / w : -((-r + h) / w);
+      if (q >= kQLimit || q <= -kQLimit) {
+        state[i] = io->put(c, 0, &v[i], sizeof(T));
+        return;
+      }
+      W rec = P + q * w;
+      rec = rec < tmin ? tmin : (rec > tmax ? tmax : rec);
+      v[i] = static_cast<T>(rec);
+      state[i] = io->put(c, static_cast<int64_t>(q), nullptr, 0);
+    } else {
+      int64_t q64;
+      if (!io->get(c, q64)) {
+        v[i] = io->template get_escape<T>();
+        state[i] = kStateEsc;
+        return;
+      }
+      const W q = static_cast<W>(q64);
+      if (q > qmax || q < -qmax) {
+        io->fail("predictive: quantization code out of range for the sample type");
+        return;
+      }
+      W rec = P + q * w;
+      rec = rec < tmin ? tmin : (rec > tmax ? tmax : rec);
+      v[i] = static_cast<T>(rec);
+      state[i] = state_of(zigzag(q64));
+    }
+  }
+  void sample_origin() {
+    if constexpr (HasKnown) if (known[0]) return;
+    const W P = W{0} < tmin ? tmin : (W{0} > tmax ? tmax : W{0});
+    code(0, P, Ctx{group, kBuckets - 1, 0, 0});
+  }
+  inline void sample(int64_t i, int64_t ss, int cs, int nb) {
+    if constexpr (HasKnown) if (known[i]) return;
+    W act;
+    W P = predict_int<Interp, W>(v, i, ss, cs, act);
+    P = P < tmin ? tmin : (P > tmax ? tmax : P);
+    const int b = act == 0 ? 0 : bucket_of(static_cast<double>(act) * inv_w);
+    code(i, P, ctx(i, b, nb));
+  }
+};
+
+// Float path (§6.5): bin width 2*eps_l, reconstruction rounded to T, checked against eps.
+template <class T, int Interp, bool HasKnown, bool Encode>
+struct FloatOp : CtxState {
+  T* v;
+  const uint8_t* known;
+  double eps;
+  int alpha_code, beta_code;
+  std::conditional_t<Encode, EncodeSink*, DecodeSource*> io;
+  double binw = 0, inv_binw = 0;
+
+  FloatOp(T* v_, const uint8_t* k_, uint8_t* st_, double e_, int ac, int bc, decltype(io) io_)
+      : v(v_), known(k_), eps(e_), alpha_code(ac), beta_code(bc), io(io_) {
+    state = st_;
+  }
+  void level(int l) {
+    const double el = level_eps(eps, alpha_code, beta_code, l);
+    binw = 2.0 * el;
+    inv_binw = 1.0 / binw;
+    group = group_of(l);
+  }
+  bool failed() const {
+    if constexpr (Encode) return false; else return io->failed();
+  }
+  inline void code(int64_t i, double pr, const Ctx& c) {
+    if constexpr (Encode) {
+      const double x = static_cast<double>(v[i]);
+      const double qd = std::round((x - pr) / binw);
+      if (std::fabs(qd) < kFloatQLimit) {
+        const double rec = pr + qd * binw;
+        const T rt = static_cast<T>(rec);
+        if (std::fabs(static_cast<double>(rt) - x) <= eps) {
+          v[i] = rt;
+          state[i] = io->put(c, static_cast<int64_t>(qd), nullptr, 0);
+          return;
+        }
+      }
+      state[i] = io->put(c, 0, &v[i], sizeof(T));
+    } else {
+      int64_t q;
+      if (!io->get(c, q)) {
+        v[i] = io->template get_escape<T>();
+        state[i] = kStateEsc;
+        return;
+      }
+      if (q >= static_cast<int64_t>(kFloatQLimit) || q <= -static_cast<int64_t>(kFloatQLimit)) {
+        io->fail("predictive: quantization code out of range");
+        return;
+      }
+      const T rt = static_cast<T>(pr + static_cast<double>(q) * binw);
+      if (!std::isfinite(rt)) {
+        io->fail("predictive: reconstructed sample is not finite");
+        return;
+      }
+      v[i] = rt;
+      state[i] = state_of(zigzag(q));
+    }
+  }
+  void sample_origin() {
+    if constexpr (HasKnown) if (known[0]) return;
+    code(0, 0.0, Ctx{group, kBuckets - 1, 0, 0});
+  }
+  inline void sample(int64_t i, int64_t ss, int cs, int nb) {
+    if constexpr (HasKnown) if (known[i]) return;
+    double act;
+    const double pr = predict_float<Interp>(v, i, ss, cs, act);
+    code(i, pr, ctx(i, bucket_of(act * inv_binw), nb));
+  }
+};
+
+// Runs the traversal with the right template instance. Kind: 0 integer path, 1 float path.
+struct RunArgs {
+  const Geom* g;
+  void* v;
+  uint8_t* state;
+  const uint8_t* known;
+  double eps;
+  int alpha_code, beta_code;
+  int interp;
+};
+
+template <template <class, int, bool, bool> class OpT, class T, bool Encode, class IO, class... Extra>
+void run_op(const RunArgs& a, IO* io, Extra... extra) {
+  auto go = [&](auto interp_tag, auto known_tag) {
+    constexpr int I = decltype(interp_tag)::value;
+    constexpr bool K = decltype(known_tag)::value;
+    OpT<T, I, K, Encode> op(static_cast<T*>(a.v), a.known, a.state, extra..., a.eps, a.alpha_code, a.beta_code, io);
+    traverse(*a.g, op);
+  };
+  using I1 = std::integral_constant<int, 1>;
+  using I3 = std::integral_constant<int, 3>;
+  using KT = std::true_type;
+  using KF = std::false_type;
+  if (a.interp == 3) {
+    if (a.known) go(I3{}, KT{}); else go(I3{}, KF{});
+  } else {
+    if (a.known) go(I1{}, KT{}); else go(I1{}, KF{});
+  }
+}
+
+template <class T, bool Encode, class IO>
+void run_int(const RunArgs& a, IO* io) {
+  using W = typename IntTraits<T>::W;
+  const W lo = static_cast<W>(std::numeric_limits<T>::min());
+  const W hi = static_cast<W>(std::numeric_limits<T>::max());
+  run_op<IntOp, T, Encode>(a, io, lo, hi);
+}
+template <class T, bool Encode, class IO>
+void run_float(const RunArgs& a, IO* io) {
+  run_op<FloatOp, T, Encode>(a, io);
+}
+
+template <bool Encode, class IO>
+void dispatch(SampleType type, bool image, const RunArgs& a, IO* io) {
+  if (image) {
+    if (type == SampleType::f32) run_int<uint32_t, Encode>(a, io);
+    else run_int<uint64_t, Encode>(a, io);
+    return;
+  }
+  switch (type) {
+    case SampleType::u8: run_int<uint8_t, Encode>(a, io); break;
+    case SampleType::i8: run_int<int8_t, Encode>(a, io); break;
+    case SampleType::u16: run_int<uint16_t, Encode>(a, io); break;
+    case SampleType::i16: run_int<int16_t, Encode>(a, io); break;
+    case SampleType::u32: run_int<uint32_t, Encode>(a, io); break;
+    case SampleType::i32: run_int<int32_t, Encode>(a, io); break;
+    case SampleType::f32: run_float<float, Encode>(a, io); break;
+    case SampleType::f64: run_float<double, Encode>(a, io); break;
+  }
+}
+
+// Order-preserving integer image of float bits (§6.6).
+template <class F, class U>
+void to_image(const F* in, U* out, int64_t n) {
+  constexpr U sign = U{1} << (sizeof(U) * 8 - 1);
+  for (int64_t i = 0; i < n; ++i) {
+    U b;
+    std::memcpy(&b, &in[i], sizeof(U));
+    out[i] = (b & sign) ? static_cast<U>(~b) : static_cast<U>(b | sign);
+  }
+}
+template <class F, class U>
+void from_image(const U* in, F* out, int64_t n, const uint8_t* known) {
+  constexpr U sign = U{1} << (sizeof(U) * 8 - 1);
+  for (int64_t i = 0; i < n; ++i) {
+    if (known && known[i]) continue;
+    const U m = in[i];
+    const U b = (m & sign) ? static_cast<U>(m & ~sign) : static_cast<U>(~m);
+    std::memcpy(&out[i], &b, sizeof(U));
+  }
+}
+
+// ---- sections (§4) ------------------------------------------------------------------------
+void put_section(std::vector<uint8_t>& out, std::span<const uint8_t> data, int level, bool try_zstd) {
+  std::vector<uint8_t> z;
+  if (try_zstd && data.size() >= 32) {
+    z.resize(ZSTD_compressBound(data.size()));
+    const std::size_t r = ZSTD_compress(z.data(), z.size(), data.data(), data.size(), level);
+    if (ZSTD_isError(r)) z.clear(); else z.resize(r);
+  }
+  if (!z.empty() && z.size() + 4 < data.size()) {
+    out.push_back(1);
+    put_varint(out, data.size());
+    put_varint(out, z.size());
+    out.insert(out.end(), z.begin(), z.end());
+  } else {
+    out.push_back(0);
+    put_varint(out, data.size());
+    out.insert(out.end(), data.begin(), data.end());
+  }
+}
+
+// Reads one section; stored sections are returned in place, zstd ones are decompressed into buf.
+Status get_section(Reader& r, const char* name, uint64_t max_decoded, std::vector<uint8_t>& buf,
+                   std::span<const uint8_t>& out) {
+  uint8_t codec;
+  uint64_t dlen, slen = 0;
+  if (!r.u8(codec) || !r.varint(dlen)) return {Error::truncated, std::string("predictive: payload ends in the ") + name + " section header"};
+  if (codec > 1) return {Error::corrupt_data, std::string("predictive: unknown codec ") + std::to_string(codec) + " for the " + name + " section"};
+  if (dlen > max_decoded) return {Error::limit_exceeded, std::string("predictive: ") + name + " section declares " + std::to_string(dlen) + " bytes, bound is " + std::to_string(max_decoded)};
+  if (codec == 1 && !r.varint(slen)) return {Error::truncated, std::string("predictive: payload ends in the ") + name + " section header"};
+  if (codec == 0) slen = dlen;
+  if (slen > r.size()) return {Error::truncated, std::string("predictive: ") + name + " section needs " + std::to_string(slen) + " bytes, " + std::to_string(r.size()) + " left"};
+  if (codec == 0) {
+    out = {r.p, static_cast<std::size_t>(slen)};
+  } else {
+    buf.resize(static_cast<std::size_t>(dlen));
+    const std::size_t got = ZSTD_decompress(buf.data(), buf.size(), r.p, static_cast<std::size_t>(slen));
+    if (ZSTD_isError(got) || got != dlen) return {Error::corrupt_data, std::string("predictive: ") + name + " section does not inflate to its declared size"};
+    out = {buf.data(), buf.size()};
+  }
+  r.p += slen;
+  return Status::ok();
+}
+
+void put_header(std::vector<uint8_t>& out, uint8_t mode, SampleType type, uint8_t flags, double eps,
+                int alpha_code, int beta_code, uint64_t coded) {
+  out.push_back(kVersion);
+  out.push_back(mode);
+  out.push_back(static_cast<uint8_t>(type));
+  out.push_back(flags);
+  uint64_t eb;
+  std::memcpy(&eb, &eps, 8);
+  put_u64le(out, eb);
+  out.push_back(static_cast<uint8_t>(alpha_code));
+  out.push_back(static_cast<uint8_t>(beta_code));
+  put_varint(out, coded);
+}
+
+// One predictive encoding attempt with a fixed interpolation. `values` is updated in place.
+std::vector<uint8_t> encode_predictive(SampleType type, const Geom& g, void* values, const uint8_t* known,
+                                       double eps, int interp, int alpha_code, int beta_code,
+                                       uint64_t coded, int zlevel) {
+  const bool image = type_is_float(type) && eps == 0;
+  EncodeSink sink;
+  sink.rc.out.reserve(static_cast<std::size_t>(coded / 4) + 64);
+  std::vector<uint32_t> img32;
+  std::vector<uint64_t> img64;
+  void* work = values;
+  if (image) {
+    if (type == SampleType::f32) {
+      img32.resize(static_cast<std::size_t>(g.total));
+      to_image(static_cast<const float*>(values), img32.data(), g.total);
+      work = img32.data();
+    } else {
+      img64.resize(static_cast<std::size_t>(g.total));
+      to_image(static_cast<const double*>(values), img64.data(), g.total);
+      work = img64.data();
+    }
+  }
+  std::vector<uint8_t> state(static_cast<std::size_t>(g.total), 0);
+  RunArgs a{&g, work, state.data(), known, eps, alpha_code, beta_code, interp};
+  dispatch<true>(type, image, a, &sink);
+  sink.rc.finish();
+  // Lossless images reconstruct exactly: nothing to write back.
+
+  std::vector<uint8_t> out;
+  const uint8_t flags = static_cast<uint8_t>((interp == 3 ? kFlagCubic : 0) | (image ? kFlagFloatImage : 0));
+  put_header(out, kModePredictive, type, flags, eps, alpha_code, beta_code, coded);
+  put_section(out, sink.rc.out, zlevel, false);
+  put_section(out, sink.esc, zlevel, true);
+  return out;
+}
+
+}  // namespace
+
+// ---- public entry points ---------------------------------------------------------------------
+std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t> dims, void* values,
+                                       const uint8_t* known, double eps, const PredictiveParams& p) {
+  Geom g;
+  if (!type_valid(type) || !make_geom(dims, g) || (g.total > 0 && values == nullptr)) return {};
+  if (!(eps > 0)) eps = 0;  // negative and NaN mean lossless
+  if (eps > kMaxEps) eps = kMaxEps;
+  const bool is_f = type_is_float(type);
+  if (!is_f) eps = std::floor(eps);  // only floor(eps) matters for integers (§6.4)
+  const int alpha_code = eps > 0 ? std::clamp(p.alpha_code, 0, 255) : 0;
+  const int beta_code = eps > 0 ? std::clamp(p.beta_code, 0, 255) : 0;
+  const int zlevel = std::clamp(p.zstd_level, 1, 22);
+  uint64_t coded = 0;
+  for (int64_t i = 0; i < g.total; ++i) coded += (known && known[i]) ? 0 : 1;
+  std::vector<uint8_t> out;
+  if (coded == 0) {
+    put_header(out, kModeEmpty, type, 0, eps, 0, 0, 0);
+    return out;
+  }
+  const std::size_t bytes = static_cast<std::size_t>(g.total) * type_size(type);
+  std::vector<uint8_t> original(static_cast<const uint8_t*>(values), static_cast<const uint8_t*>(values) + bytes);
+
+  const int first = p.interpolation == 1 ? 1 : 3;
+  out = encode_predictive(type, g, values, known, eps, first, alpha_code, beta_code, coded, zlevel);
+  if (p.try_both_interpolations) {
+    std::vector<uint8_t> trial = original;
+    std::vector<uint8_t> other =
+        encode_predictive(type, g, trial.data(), known, eps, first == 3 ? 1 : 3, alpha_code, beta_code, coded, zlevel);
+    if (other.size() < out.size()) {
+      out = std::move(other);
+      std::memcpy(values, trial.data(), bytes);
+    }
+  }
+  if (p.try_stored_fallback) {
+    // Exact samples at unknown positions, in index order, zstd-compressed (§4.3).
+    const std::size_t sz = type_size(type);
+    std::vector<uint8_t> raw;
+    raw.reserve(static_cast<std::size_t>(coded) * sz);
+    for (int64_t i = 0; i < g.total; ++i)
+      if (!(known && known[i])) raw.insert(raw.end(), &original[std::size_t(i) * sz], &original[std::size_t(i) * sz] + sz);
+    std::vector<uint8_t> st;
+    put_header(st, kModeStored, type, 0, eps, 0, 0, coded);
+    put_section(st, raw, zlevel, true);
+    if (st.size() < out.size()) {
+      out = std::move(st);
+      std::memcpy(values, original.data(), bytes);
+    }
+  }
+  return out;
+}
+
+Result<PredictiveInfo> predictive_peek(std::span<const uint8_t> payload) {
+  Reader r{payload.data(), payload.data() + payload.size()};
+  PredictiveInfo info;
+  uint8_t ver, mode, type, flags, ac, bc;
+  if (!r.u8(ver)) return Status{Error::truncated, "predictive: empty payload"};
+  if (ver != kVersion) return Status{Error::unsupported_version, "predictive: payload version " + std::to_string(ver) + " (this library reads 1)"};
+  if (!r.u8(mode) || !r.u8(type) || !r.u8(flags) || r.size() < 8) return Status{Error::truncated, "predictive: payload header is truncated"};
+  uint64_t eb = 0;
+  for (int i = 0; i < 8; ++i) eb |= static_cast<uint64_t>(r.p[i]) << (8 * i);
+  r.p += 8;
+  std::memcpy(&info.eps, &eb, 8);
+  uint64_t coded;
+  if (!r.u8(ac) || !r.u8(bc) || !r.varint(coded)) return Status{Error::truncated, "predictive: payload header is truncated"};
+  if (mode > kModeStored) return Status{Error::corrupt_data, "predictive: unknown mode " + std::to_string(mode)};
+  if (flags & ~(kFlagCubic | kFlagFloatImage)) return Status{Error::reserved_bits, "predictive: reserved flag bits are set"};
+  info.version = ver;
+  info.mode = mode;
+  info.interpolation = (flags & kFlagCubic) ? 3 : 1;
+  info.float_image = (flags & kFlagFloatImage) != 0;
+  info.coded = coded;
+  return info;
+}
+
+Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::span<const uint8_t> payload,
+                         void* values, const uint8_t* known) {
+  Geom g;
+  if (!type_valid(type)) return {Error::invalid_argument, "predictive: invalid sample type"};
+  if (!make_geom(dims, g)) return {Error::invalid_argument, "predictive: dims must have 1..8 extents and at most 2^48 samples"};
+  if (g.total > 0 && values == nullptr) return {Error::invalid_argument, "predictive: null values"};
+  Reader r{payload.data(), payload.data() + payload.size()};
+  uint8_t ver, mode, ptype, flags, ac, bc;
+  if (!r.u8(ver)) return {Error::truncated, "predictive: empty payload"};
+  if (ver != kVersion) return {Error::unsupported_version, "predictive: payload version " + std::to_string(ver) + " (this library reads 1)"};
+  if (!r.u8(mode) || !r.u8(ptype) || !r.u8(flags) || r.size() < 8) return {Error::truncated, "predictive: payload header is truncated"};
+  uint64_t eb = 0;
+  for (int i = 0; i < 8; ++i) eb |= static_cast<uint64_t>(r.p[i]) << (8 * i);
+  r.p += 8;
+  double eps;
+  std::memcpy(&eps, &eb, 8);
+  uint64_t coded;
+  if (!r.u8(ac) || !r.u8(bc) || !r.varint(coded)) return {Error::truncated, "predictive: payload header is truncated"};
+  if (mode > kModeStored) return {Error::corrupt_data, "predictive: unknown mode " + std::to_string(mode)};
+  if (ptype != static_cast<uint8_t>(type)) return {Error::corrupt_data, "predictive: payload sample type " + std::to_string(ptype) + " differs from the page's " + std::to_string(static_cast<int>(type))};
+  if (flags & ~(kFlagCubic | kFlagFloatImage)) return {Error::reserved_bits, "predictive: reserved flag bits are set"};
+  const bool is_f = type_is_float(type);
+  const bool image = (flags & kFlagFloatImage) != 0;
+  if (!(eps >= 0 && eps <= kMaxEps)) return {Error::corrupt_data, "predictive: eps is negative, NaN or above 1e300"};
+  if (!is_f && eps != std::floor(eps)) return {Error::corrupt_data, "predictive: integer eps is not a whole number"};
+  if (image && (!is_f || eps != 0)) return {Error::corrupt_data, "predictive: float-image flag on a lossy or integer payload"};
+  if (mode == kModePredictive && is_f && eps == 0 && !image) return {Error::corrupt_data, "predictive: lossless float payload without the float-image flag"};
+  if (mode != kModePredictive && (flags != 0 || ac != 0 || bc != 0)) return {Error::reserved_bits, "predictive: flags and level codes must be zero outside predictive mode"};
+  if (eps == 0 && (ac != 0 || bc != 0)) return {Error::corrupt_data, "predictive: level codes must be zero when lossless"};
+  uint64_t expect = 0;
+  for (int64_t i = 0; i < g.total; ++i) expect += (known && known[i]) ? 0 : 1;
+  if (coded != expect) return {Error::corrupt_data, "predictive: payload codes " + std::to_string(coded) + " samples but the page has " + std::to_string(expect) + " unknown"};
+  const std::size_t sz = type_size(type);
+
+  if (mode == kModeEmpty) {
+    if (coded != 0) return {Error::corrupt_data, "predictive: empty mode with coded samples"};
+    if (r.p != r.end) return {Error::corrupt_data, "predictive: trailing bytes after the payload"};
+    return Status::ok();
+  }
+  if (coded == 0) return {Error::corrupt_data, "predictive: non-empty mode with no coded samples"};
+  std::vector<uint8_t> buf;
+  std::span<const uint8_t> sec;
+  if (mode == kModeStored) {
+    if (Status s = get_section(r, "samples", coded * sz, buf, sec); !s) return s;
+    if (sec.size() != coded * sz) return {Error::corrupt_data, "predictive: stored samples section has the wrong size"};
+    if (r.p != r.end) return {Error::corrupt_data, "predictive: trailing bytes after the payload"};
+    auto* out = static_cast<uint8_t*>(values);
+    std::size_t k = 0;
+    for (int64_t i = 0; i < g.total; ++i)
+      if (!(known && known[i])) { std::memcpy(out + std::size_t(i) * sz, sec.data() + k, sz); k += sz; }
+    return Status::ok();
+  }
+
+  // Predictive mode (§4.2): range-coder section, then escape section.
+  std::vector<uint8_t> ebuf, unused;
+  std::span<const uint8_t> rsec, esec;
+  if (Status s = get_section(r, "range coder", 16 * coded + 16, unused, rsec); !s) return s;
+  if (Status s = get_section(r, "escapes", coded * sz, ebuf, esec); !s) return s;
+  if (r.p != r.end) return {Error::corrupt_data, "predictive: trailing bytes after the payload"};
+  DecodeSource src;
+  if (!src.rc.init(rsec)) return {Error::corrupt_data, "predictive: range-coder stream is shorter than 5 bytes or does not start with 0"};
+  src.esc = esec.data();
+  src.esc_end = esec.data() + esec.size();
+
+  std::vector<uint32_t> img32;
+  std::vector<uint64_t> img64;
+  void* work = values;
+  if (image) {
+    if (type == SampleType::f32) {
+      img32.resize(static_cast<std::size_t>(g.total));
+      to_image(static_cast<const float*>(values), img32.data(), g.total);
+      work = img32.data();
+    } else {
+      img64.resize(static_cast<std::size_t>(g.total));
+      to_image(static_cast<const double*>(values), img64.data(), g.total);
+      work = img64.data();
+    }
+  }
+  std::vector<uint8_t> state(static_cast<std::size_t>(g.total), 0);
+  RunArgs a{&g, work, state.data(), known, eps, ac, bc, (flags & kFlagCubic) ? 3 : 1};
+  dispatch<false>(type, image, a, &src);
+  if (src.bad) return {Error::corrupt_data, src.why};
+  if (src.rc.bad) return {Error::truncated, "predictive: range-coder stream ends before the last sample"};
+  if (src.rc.p != src.rc.end) return {Error::corrupt_data, "predictive: range-coder stream has " + std::to_string(src.rc.end - src.rc.p) + " unused bytes"};
+  if (src.esc != src.esc_end) return {Error::corrupt_data, "predictive: escape stream has unused bytes"};
+  if (image) {
+    if (type == SampleType::f32) from_image(img32.data(), static_cast<float*>(values), g.total, known);
+    else from_image(img64.data(), static_cast<double*>(values), g.total, known);
+  }
+  return Status::ok();
+}
+
+}  // namespace mdt::detail

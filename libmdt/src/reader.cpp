@@ -1,0 +1,750 @@
+// Reader: open, validate and decode .mdt files (format-spec §3-§8); the shared walker.
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
+#include <deque>
+
+#include "internal/reader_impl.hpp"
+
+namespace mdt {
+
+using namespace detail;
+
+namespace {
+std::string num(uint64_t v) { return std::to_string(v); }
+}  // namespace
+
+Reader::Impl::~Impl() {
+  if (fd >= 0) ::close(fd);
+}
+
+Status Reader::Impl::read_at(uint64_t offset, std::size_t n, std::vector<uint8_t>& out) {
+  if (offset > file_size || n > file_size - offset)
+    return {Error::truncated, "read of " + num(n) + " bytes at offset " + num(offset) + " passes the end of the " +
+                                  num(file_size) + "-byte file"};
+  out.resize(n);
+  stats.bytes_read += n;
+  if (fd < 0) {
+    std::memcpy(out.data(), mem.data() + offset, n);
+    return Status::ok();
+  }
+  std::size_t done = 0;
+  while (done < n) {
+    const ssize_t got = ::pread(fd, out.data() + done, n - done, static_cast<off_t>(offset + done));
+    if (got < 0) {
+      if (errno == EINTR) continue;
+      return {Error::io_read, std::string("read failed: ") + std::strerror(errno)};
+    }
+    if (got == 0) return {Error::truncated, "the file ended while reading"};
+    done += static_cast<std::size_t>(got);
+  }
+  return Status::ok();
+}
+
+Status Reader::Impl::load(std::span<const uint8_t>) {
+  std::vector<uint8_t> head;
+  if (file_size < 8) {
+    MDT_RETURN_IF_ERROR(read_at(0, file_size, head));
+    if (std::memcmp(head.data(), kMagic.data(), head.size()) != 0 || head.empty())
+      return {Error::bad_magic, "the file does not start with the .mdt magic"};
+    return {Error::truncated, "the file has only " + num(file_size) + " bytes"};
+  }
+  MDT_RETURN_IF_ERROR(read_at(0, std::min<uint64_t>(file_size, kHeaderSize), head));
+  MDT_RETURN_IF_ERROR(read_header(head, limits, h));
+
+  // Section table.
+  const uint64_t tsize = uint64_t{h.section_count} * kSectionEntrySize + 4;
+  if (h.section_table_offset < kHeaderSize)
+    return {Error::bad_link, "section table offset points into the header"};
+  std::vector<uint8_t> tb;
+  MDT_RETURN_IF_ERROR(read_at(h.section_table_offset, tsize, tb));
+  {
+    uint32_t stored;
+    std::memcpy(&stored, tb.data() + tsize - 4, 4);
+    if (crc32(std::span<const uint8_t>(tb.data(), tsize - 4)) != stored)
+      return {Error::checksum_mismatch, "section table checksum does not match"};
+  }
+  ByteReader tr(tb);
+  const SectionEntry* top_s = nullptr;
+  const SectionEntry* idx_s = nullptr;
+  const SectionEntry* dat_s = nullptr;
+  std::vector<SectionEntry> secs(h.section_count);
+  uint64_t prev_end = h.section_table_offset + tsize;
+  for (auto& s : secs) {
+    s.type = tr.u32();
+    s.flags = tr.u32();
+    s.offset = tr.u64();
+    s.size = tr.u64();
+    s.crc = tr.u32();
+    if (tr.u32() != 0) return {Error::reserved_bits, "reserved field of a section entry is not zero"};
+    if (s.flags & ~kSectionFlagOptional) return {Error::reserved_bits, "reserved section flag bits are set"};
+    if (s.offset < prev_end) return {Error::bad_link, "section of type " + num(s.type) + " overlaps what precedes it"};
+    if (s.size > limits.max_section_bytes)
+      return {Error::limit_exceeded, "section of " + num(s.size) + " bytes exceeds the limit"};
+    if (s.offset > file_size || s.size > file_size - s.offset)
+      return {Error::truncated, "section of type " + num(s.type) + " ends at byte " + num(s.offset + s.size) +
+                                    " but the file has " + num(file_size)};
+    prev_end = s.offset + s.size;
+    const SectionEntry** slot = s.type == kSectionTopNodes ? &top_s
+                                : s.type == kSectionPageIndex ? &idx_s
+                                : s.type == kSectionPageData  ? &dat_s
+                                                              : nullptr;
+    if (slot) {
+      if (*slot) return {Error::corrupt_data, "section of type " + num(s.type) + " appears twice"};
+      if (s.flags & kSectionFlagOptional) return {Error::corrupt_data, "a required section is flagged optional"};
+      *slot = &s;
+    } else if (!(s.flags & kSectionFlagOptional)) {
+      return {Error::unsupported, "unknown required section type " + num(s.type)};
+    }
+  }
+  if (!top_s || !idx_s || !dat_s) return {Error::corrupt_data, "a required section is missing"};
+
+  // Top records.
+  const uint64_t rs = record_size(h);
+  if (h.top_nodes > UINT64_MAX / rs || top_s->size != h.top_nodes * rs)
+    return {Error::corrupt_data, "top node section has " + num(top_s->size) + " bytes, expected " +
+                                     num(h.top_nodes) + " records of " + num(rs)};
+  std::vector<uint8_t> tn;
+  MDT_RETURN_IF_ERROR(read_at(top_s->offset, top_s->size, tn));
+  if (crc32(tn) != top_s->crc) return {Error::checksum_mismatch, "top node section checksum does not match"};
+  ByteReader nr(tn);
+  top.resize(h.top_nodes);
+  for (auto& rec : top) {
+    if (!read_record(nr, h, rec)) return {Error::truncated, "top node record is truncated"};
+    if (rec.flags & ~kRecordLeaf) return {Error::reserved_bits, "reserved record flag bits are set"};
+  }
+  for (std::size_t i = 0; i < top.size(); ++i)
+    if (tn[i * rs + 7] != 0) return {Error::reserved_bits, "reserved byte of top record " + num(i) + " is not zero"};
+
+  // Page index.
+  if (idx_s->size != h.pages * kPageIndexEntrySize)
+    return {Error::corrupt_data, "page index has " + num(idx_s->size) + " bytes, expected " + num(h.pages) +
+                                     " entries of 32"};
+  std::vector<uint8_t> ib;
+  MDT_RETURN_IF_ERROR(read_at(idx_s->offset, idx_s->size, ib));
+  if (crc32(ib) != idx_s->crc) return {Error::checksum_mismatch, "page index checksum does not match"};
+  ByteReader ir(ib);
+  index.resize(h.pages);
+  uint64_t expect = 0;
+  for (std::size_t p = 0; p < index.size(); ++p) {
+    auto& e = index[p];
+    e.offset = ir.u64();
+    e.records_stored = ir.u32();
+    e.records_raw = ir.u32();
+    e.samples_stored = ir.u32();
+    e.record_count = ir.u32();
+    e.records_crc = ir.u32();
+    e.samples_crc = ir.u32();
+    if (e.offset != expect) return {Error::bad_link, "page " + num(p) + " does not start where page " + num(p) + "-1 ends"};
+    expect = e.offset + e.records_stored + e.samples_stored;
+    if (expect > dat_s->size) return {Error::bad_link, "page " + num(p) + " extends past the page data section"};
+    if (e.records_raw > limits.max_page_bytes || e.samples_stored > limits.max_page_bytes)
+      return {Error::limit_exceeded, "page " + num(p) + " exceeds the page size limit"};
+    if ((e.record_count == 0) != (e.records_raw == 0) || uint64_t{e.record_count} * rs != e.records_raw)
+      return {Error::corrupt_data, "page " + num(p) + " record count and size disagree"};
+  }
+  if (expect != dat_s->size) return {Error::corrupt_data, "page data section has bytes no page covers"};
+  page_data_offset = dat_s->offset;
+  page_data_size = dat_s->size;
+
+  auto geo = BonGeometry::create(std::span<const uint64_t>(h.dims.data(), static_cast<std::size_t>(h.rank)),
+                                 h.convention);
+  if (!geo) return geo.status();
+  geom = geo.value();
+  if (geom.root_height() != h.root_height)
+    return {Error::corrupt_data, "root height " + num(h.root_height) + " does not match the extents (" +
+                                     num(geom.root_height()) + ")"};
+  eval.conv = h.convention;
+  eval.k = h.rank;
+  eval.ncoef = coefficient_count(h.model, h.rank);
+  eval.out_type = h.type;
+  for (int j = 0; j < h.rank; ++j) eval.flat[j] = h.dims[j] == 1;
+  MDT_RETURN_IF_ERROR(validate_top());
+
+  info.format_version = h.version;
+  info.rank = h.rank;
+  info.dims.assign(h.dims.begin(), h.dims.begin() + h.rank);
+  info.spacing.assign(h.spacing.begin(), h.spacing.begin() + h.rank);
+  info.type = h.type;
+  info.model = h.model;
+  info.inner_product = h.inner_product;
+  info.norm_q = h.norm_q;
+  info.error = h.error;
+  info.eps = h.eps;
+  info.sigma = h.sigma;
+  info.min = h.min;
+  info.max = h.max;
+  info.mean = h.mean;
+  info.importance_weighted = (h.flags & kHeaderFlagImportance) != 0;
+  info.cluster = h.prune_height == 2 ? 125 : 27;
+  info.root_height = h.root_height;
+  info.record_height = h.record_height;
+  info.page_height = h.page_height;
+  info.top_nodes = h.top_nodes;
+  info.pages = h.pages;
+  info.file_bytes = file_size;
+  uint64_t n = 1;
+  for (int j = 0; j < h.rank; ++j) n *= h.dims[j];
+  info.input_bytes = n * sample_size(h.type);
+  return Status::ok();
+}
+
+// BFS over the top records: branch patterns follow the BON rule, links are exactly the BFS
+// numbering (hence forward and in range), pages are referenced once each, in order.
+Status Reader::Impl::validate_top() {
+  struct It { std::size_t i; NodeBox box; int height; };
+  std::deque<It> q;
+  q.push_back({0, geom.root_box(), h.root_height});
+  uint64_t enq = 1, pages = 0, seen = 0;
+  while (!q.empty()) {
+    It it = q.front();
+    q.pop_front();
+    seen++;
+    const Record& r = top[it.i];
+    if (r.branch != geom.branch(it.box, it.height))
+      return {Error::corrupt_data, "record " + num(it.i) + " has branch pattern " + num(r.branch) +
+                                       ", the BON rule gives " + num(geom.branch(it.box, it.height))};
+    if (!(r.error >= 0) || !std::isfinite(r.error))
+      return {Error::corrupt_data, "record " + num(it.i) + " has a negative or non-finite error"};
+    if (r.leaf()) {
+      if (r.first_child != 0) return {Error::bad_link, "leaf record " + num(it.i) + " has a child link"};
+      continue;
+    }
+    if (it.height > h.page_height) {
+      if (r.first_child != enq)
+        return {Error::bad_link, "record " + num(it.i) + " links to " + num(r.first_child) + ", expected " + num(enq)};
+      const int nc = BonGeometry::child_count(r.branch);
+      if (enq + static_cast<uint64_t>(nc) > top.size())
+        return {Error::bad_link, "children of record " + num(it.i) + " lie outside the top node section"};
+      for (int c = 0; c < nc; ++c)
+        q.push_back({static_cast<std::size_t>(enq) + static_cast<std::size_t>(c),
+                     geom.child(it.box, it.height, r.branch, static_cast<unsigned>(c)), it.height - 1});
+      enq += static_cast<uint64_t>(nc);
+    } else {
+      if (r.first_child != pages)
+        return {Error::bad_link, "record " + num(it.i) + " links to page " + num(r.first_child) + ", expected " + num(pages)};
+      pages++;
+    }
+  }
+  if (seen != top.size()) return {Error::corrupt_data, num(top.size() - seen) + " top records are unreachable"};
+  if (pages != h.pages) return {Error::corrupt_data, "the tree references " + num(pages) + " pages, the header " + num(h.pages)};
+  return Status::ok();
+}
+
+Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox& root, bool samples) {
+  auto it = cache.find(p);
+  std::shared_ptr<PageState> ps;
+  const PageIndexEntry& e = index[p];
+  const int P = h.page_height, H = h.record_height;
+  if (it != cache.end()) {
+    ps = it->second;
+  } else {
+    ps = std::make_shared<PageState>();
+    if (e.records_stored > 0) {
+      std::vector<uint8_t> st, raw;
+      MDT_RETURN_IF_ERROR(read_at(page_data_offset + e.offset, e.records_stored, st));
+      if (crc32(st) != e.records_crc) return Status(Error::checksum_mismatch, "records of page " + num(p) + " fail their checksum");
+      MDT_RETURN_IF_ERROR(zlib_inflate(st, e.records_raw, raw));
+      ByteReader rr(raw);
+      ps->records.resize(e.record_count);
+      for (auto& rec : ps->records) {
+        if (!read_record(rr, h, rec)) return Status(Error::truncated, "page " + num(p) + " records are truncated");
+        if (rec.flags & ~kRecordLeaf) return Status(Error::reserved_bits, "reserved record flag bits are set in page " + num(p));
+      }
+    }
+    // Validate the records' BFS structure and collect leaves.
+    struct It { std::size_t i; NodeBox box; int height; };
+    std::deque<It> q;
+    const Record& rootrec = top[0];
+    (void)rootrec;
+    const uint8_t rb = geom.branch(root, P);
+    const int nc = BonGeometry::child_count(rb);
+    if (P > H) {
+      if (ps->records.size() < static_cast<std::size_t>(nc)) return Status(Error::corrupt_data, "page " + num(p) + " has too few records");
+      for (int c = 0; c < nc; ++c) q.push_back({static_cast<std::size_t>(c), geom.child(root, P, rb, static_cast<unsigned>(c)), P - 1});
+    } else if (!ps->records.empty()) {
+      return Status(Error::corrupt_data, "page " + num(p) + " has records but the record height equals the page height");
+    }
+    uint64_t enq = static_cast<uint64_t>(P > H ? nc : 0), seen = 0;
+    ps->leaves.clear();
+    std::vector<It> frontier;
+    while (!q.empty()) {
+      It itm = q.front();
+      q.pop_front();
+      seen++;
+      const Record& r = ps->records[itm.i];
+      if (r.branch != geom.branch(itm.box, itm.height))
+        return Status(Error::corrupt_data, "page " + num(p) + " record " + num(itm.i) + " breaks the BON rule");
+      if (!(r.error >= 0) || !std::isfinite(r.error)) return Status(Error::corrupt_data, "page record error is not finite");
+      if (r.leaf()) {
+        if (r.first_child != 0) return Status(Error::bad_link, "leaf record in page " + num(p) + " has a child link");
+        PageLeaf l;
+        l.box = itm.box;
+        std::copy(r.coef.begin(), r.coef.end(), l.coef.begin());
+        ps->leaves.push_back(l);
+        continue;
+      }
+      if (itm.height > H) {
+        if (r.first_child != enq) return Status(Error::bad_link, "page " + num(p) + " record " + num(itm.i) + " links out of order");
+        const int cc = BonGeometry::child_count(r.branch);
+        if (enq + static_cast<uint64_t>(cc) > ps->records.size())
+          return Status(Error::bad_link, "page " + num(p) + " record links past its records");
+        for (int c = 0; c < cc; ++c)
+          q.push_back({static_cast<std::size_t>(enq) + static_cast<std::size_t>(c),
+                       geom.child(itm.box, itm.height, r.branch, static_cast<unsigned>(c)), itm.height - 1});
+        enq += static_cast<uint64_t>(cc);
+      } else {
+        if (r.first_child != 0) return Status(Error::bad_link, "height-H record in page " + num(p) + " has a link");
+        if (itm.height > 1)
+          for (int c = 0; c < BonGeometry::child_count(r.branch); ++c)
+            frontier.push_back({0, geom.child(itm.box, itm.height, r.branch, static_cast<unsigned>(c)), itm.height - 1});
+      }
+    }
+    if (seen != ps->records.size()) return Status(Error::corrupt_data, "page " + num(p) + " has unreachable records");
+    if (P == H && P > 1)
+      for (int c = 0; c < nc; ++c) frontier.push_back({0, geom.child(root, P, rb, static_cast<unsigned>(c)), P - 1});
+    ps->frontier.clear();
+    for (auto& f : frontier) ps->frontier.push_back({f.box, f.height});
+    cache[p] = ps;
+  }
+  if (samples && !ps->samples_loaded) {
+    std::vector<uint8_t> blk;
+    MDT_RETURN_IF_ERROR(read_at(page_data_offset + e.offset + e.records_stored, e.samples_stored, blk));
+    if (crc32(blk) != e.samples_crc) return Status(Error::checksum_mismatch, "samples of page " + num(p) + " fail their checksum");
+    SampleBlock sb;
+    MDT_RETURN_IF_ERROR(parse_sample_block(blk, limits, sb));
+    // Implicit structure: one bit per node of height >= prune height, BFS by level.
+    std::vector<PageLeaf> leaves = ps->leaves;
+    const uint64_t ncoef = static_cast<uint64_t>(coefficient_count(h.model, h.rank));
+    uint64_t bit = 0;
+    std::vector<std::pair<NodeBox, int>> level = ps->frontier, next;
+    std::vector<NodeBox> implicit_leaves;
+    const uint64_t max_bits = uint64_t{sb.structure.size()} * 8;
+    while (!level.empty()) {
+      next.clear();
+      for (auto& [box, height] : level) {
+        bool is_leaf = false;
+        if (height >= h.prune_height) {
+          if (bit >= max_bits) return Status(Error::corrupt_data, "page " + num(p) + " structure has too few leaf bits");
+          is_leaf = (sb.structure[bit / 8] >> (bit % 8)) & 1u;
+          bit++;
+        }
+        if (is_leaf) implicit_leaves.push_back(box);
+        else if (height > 1) {
+          const uint8_t br = geom.branch(box, height);
+          for (int c = 0; c < BonGeometry::child_count(br); ++c)
+            next.push_back({geom.child(box, height, br, static_cast<unsigned>(c)), height - 1});
+        }
+      }
+      std::swap(level, next);
+    }
+    const uint64_t bit_bytes = (bit + 7) / 8;
+    const uint64_t model_bytes = implicit_leaves.size() * ncoef * sample_size(h.coef_type);
+    if (bit_bytes + model_bytes != sb.structure.size())
+      return Status(Error::corrupt_data, "page " + num(p) + " structure has " + num(sb.structure.size()) +
+                                             " bytes, its tree implies " + num(bit_bytes + model_bytes));
+    for (uint64_t b = bit; b < bit_bytes * 8; ++b)
+      if ((sb.structure[b / 8] >> (b % 8)) & 1u) return Status(Error::reserved_bits, "padding bits of page " + num(p) + " are set");
+    ByteReader mr(std::span<const uint8_t>(sb.structure).subspan(bit_bytes));
+    for (const NodeBox& b : implicit_leaves) {
+      PageLeaf l;
+      l.box = b;
+      if (!read_coefficients(mr, h, l.coef.data())) return Status(Error::truncated, "page leaf models are truncated");
+      for (uint64_t m = 0; m < ncoef; ++m)
+        if (!std::isfinite(l.coef[m])) return Status(Error::corrupt_data, "a leaf model in page " + num(p) + " is not finite");
+      leaves.push_back(l);
+    }
+    PageCoder coder(geom, h, eval);
+    MDT_RETURN_IF_ERROR(coder.decode(root, leaves, sb, ps->grid));
+    if (is_float(h.type)) {
+      const Status fin = check_finite(ps->grid);
+      if (!fin) return Status(Error::corrupt_data, "page " + num(p) + " decodes to a non-finite sample");
+    }
+    ps->grid_range = page_grid_range(geom, root);
+    ps->samples_loaded = true;
+    stats.pages_decoded++;
+  }
+  return ps;
+}
+
+// ---------------------------------------------------------------- walker
+
+std::vector<unsigned> Walker::order(uint8_t branch) const {
+  const int nc = BonGeometry::child_count(branch);
+  unsigned mask = 0, b = 0;
+  for (int j = 0; j < kMaxDims; ++j)
+    if (branch & (1u << j)) {
+      if (flip[j]) mask |= 1u << b;
+      b++;
+    }
+  std::vector<unsigned> o(static_cast<std::size_t>(nc));
+  for (int c = 0; c < nc; ++c) o[static_cast<std::size_t>(c)] = static_cast<unsigned>(c) ^ mask;
+  return o;
+}
+
+Status Walker::run() {
+  struct Frame { std::size_t i; NodeBox box; int depth; };
+  // Recursive lambda over the top records.
+  std::function<Status(std::size_t, const NodeBox&, int)> top = [&](std::size_t i, const NodeBox& box, int depth) -> Status {
+    const Record& rec = r.top[i];
+    NodeView v;
+    v.box = box;
+    v.height = r.h.root_height - depth;
+    v.depth = depth;
+    v.coef = rec.coef.data();
+    v.error = rec.error;
+    v.importance = rec.importance;
+    v.file_leaf = rec.leaf();
+    int d = decide(v);
+    if (d == 0) return Status::ok();
+    if (d == 1 || v.file_leaf) { emit(v); return Status::ok(); }
+    if (v.height > r.h.page_height) {
+      for (unsigned c : order(rec.branch))
+        MDT_RETURN_IF_ERROR(top(rec.first_child + c, r.geom.child(box, v.height, rec.branch, c), depth + 1));
+      return Status::ok();
+    }
+    if (d == 3) {
+      auto ps = r.page(rec.first_child, box, true);
+      if (!ps) return ps.status();
+      v.page = ps.value().get();
+      v.from_grid = true;
+      emit(v);
+      return Status::ok();
+    }
+    return walk_page(rec.first_child, box, depth);
+  };
+  return top(0, r.geom.root_box(), 0);
+}
+
+Status Walker::walk_page(uint64_t p, const NodeBox& root, int depth) {
+  auto psr = r.page(p, root, false);
+  if (!psr) return psr.status();
+  std::shared_ptr<PageState> ps = psr.value();
+  const int P = r.h.page_height, H = r.h.record_height;
+  auto ensure_samples = [&]() -> Status {
+    if (ps->samples_loaded) return Status::ok();
+    auto s = r.page(p, root, true);
+    return s ? Status::ok() : s.status();
+  };
+  auto ensure_local = [&]() -> Status {
+    MDT_RETURN_IF_ERROR(ensure_samples());
+    if (ps->local) return Status::ok();
+    TreeOptions to;
+    to.model = r.h.model;
+    to.inner_product = r.h.inner_product;
+    to.norm_q = r.h.norm_q;
+    to.root_height = P;
+    auto t = BonTree::build(ps->grid, to);
+    if (!t) return t.status();
+    ps->local = std::move(t.value());
+    return Status::ok();
+  };
+  // Local tree index of the node with global box `box` at `height` (descends from the root).
+  auto find_local = [&](const NodeBox& box, int height) -> std::size_t {
+    std::size_t li = 0;
+    NodeBox cur = root;
+    for (int hh = P; hh > height; --hh) {
+      const TreeNode& n = ps->local->node(li);
+      const int nc = BonGeometry::child_count(n.branch);
+      for (int c = 0; c < nc; ++c) {
+        NodeBox cb = r.geom.child(cur, hh, n.branch, static_cast<unsigned>(c));
+        bool inside = true;
+        for (int j = 0; j < r.h.rank; ++j) inside = inside && cb.lo[j] <= box.lo[j] && box.lo[j] < cb.hi[j];
+        if (inside) { li = n.first_child + static_cast<std::size_t>(c); cur = cb; break; }
+      }
+    }
+    return li;
+  };
+
+  std::function<Status(std::size_t, const NodeBox&, int)> rec_walk = [&](std::size_t ri, const NodeBox& box, int d) -> Status {
+    const Record& rec = ps->records[ri];
+    NodeView v;
+    v.box = box;
+    v.height = r.h.root_height - d;
+    v.depth = d;
+    v.coef = rec.coef.data();
+    v.error = rec.error;
+    v.importance = rec.importance;
+    v.file_leaf = rec.leaf();
+    const bool exact_h1 = v.height == 1 && r.h.model == Model::voxel_linear && r.h.inner_product == InnerProduct::grid_sum;
+    if (exact_h1) v.file_leaf = true;
+    if (ps->samples_loaded) v.page = ps.get();
+    int dd = decide(v);
+    if (dd == 0) return Status::ok();
+    if (dd == 3) {
+      MDT_RETURN_IF_ERROR(ensure_samples());
+      v.page = ps.get();
+      v.from_grid = true;
+      emit(v);
+      return Status::ok();
+    }
+    if (dd == 1 || v.file_leaf) { emit(v); return Status::ok(); }
+    if (v.height > H) {
+      for (unsigned c : order(rec.branch))
+        MDT_RETURN_IF_ERROR(rec_walk(rec.first_child + c, r.geom.child(box, v.height, rec.branch, c), d + 1));
+      return Status::ok();
+    }
+    if (v.height == 1) {
+      MDT_RETURN_IF_ERROR(ensure_samples());
+      return walk_samples(*ps, box, 1, d + 1);
+    }
+    MDT_RETURN_IF_ERROR(ensure_local());
+    const std::size_t li = find_local(box, v.height);
+    const TreeNode& n = ps->local->node(li);
+    for (unsigned c : order(n.branch))
+      MDT_RETURN_IF_ERROR(walk_local(*ps, n.first_child + c, r.geom.child(box, v.height, n.branch, c), d + 1));
+    return Status::ok();
+  };
+
+  if (P > H) {
+    const uint8_t rb = r.geom.branch(root, P);
+    for (unsigned c : order(rb))
+      MDT_RETURN_IF_ERROR(rec_walk(c, r.geom.child(root, P, rb, c), depth + 1));
+    return Status::ok();
+  }
+  MDT_RETURN_IF_ERROR(ensure_local());
+  const TreeNode& n = ps->local->node(0);
+  if (P == 1) return walk_samples(*ps, root, 1, depth + 1);
+  for (unsigned c : order(n.branch))
+    MDT_RETURN_IF_ERROR(walk_local(*ps, n.first_child + c, r.geom.child(root, P, n.branch, c), depth + 1));
+  return Status::ok();
+}
+
+Status Walker::walk_local(PageState& ps, std::size_t li, const NodeBox& box, int depth) {
+  const TreeNode& n = ps.local->node(li);
+  NodeView v;
+  v.box = box;
+  v.height = r.h.root_height - depth;
+  v.depth = depth;
+  v.coef = ps.local->coefficients(li).data();
+  v.error = n.error;
+  v.importance = 255;
+  v.page = &ps;
+  v.file_leaf = v.height == 1 && r.h.model == Model::voxel_linear && r.h.inner_product == InnerProduct::grid_sum;
+  const int d = decide(v);
+  if (d == 0) return Status::ok();
+  if (d == 3) v.from_grid = true;
+  if (d == 1 || d == 3 || v.file_leaf) { emit(v); return Status::ok(); }
+  if (v.height == 1) return walk_samples(ps, box, 1, depth + 1);
+  for (unsigned c : order(n.branch))
+    MDT_RETURN_IF_ERROR(walk_local(ps, n.first_child + c, r.geom.child(box, v.height, n.branch, c), depth + 1));
+  return Status::ok();
+}
+
+Status Walker::walk_samples(const PageState& ps, const NodeBox& box, int height, int depth) {
+  const uint8_t br = r.geom.branch(box, height);
+  for (unsigned c : order(br)) {
+    NodeView v;
+    v.box = r.geom.child(box, height, br, c);
+    v.height = 0;
+    v.depth = depth;
+    v.sample_level = true;
+    v.from_grid = true;
+    v.file_leaf = true;
+    v.page = &ps;
+    const int d = decide(v);
+    if (d != 0) emit(v);
+  }
+  return Status::ok();
+}
+
+// ---------------------------------------------------------------- public API
+
+Reader::Reader() = default;
+Reader::~Reader() { delete impl_; }
+Reader::Reader(Reader&& o) noexcept : impl_(o.impl_) { o.impl_ = nullptr; }
+Reader& Reader::operator=(Reader&& o) noexcept {
+  std::swap(impl_, o.impl_);
+  return *this;
+}
+
+Result<Reader> Reader::open(const std::string& path, const DecodeLimits& limits) {
+  Reader rd;
+  rd.impl_ = new Impl();
+  rd.impl_->limits = limits;
+  rd.impl_->fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (rd.impl_->fd < 0) return Status(Error::io_open, path + ": " + std::strerror(errno));
+  struct stat st {};
+  if (::fstat(rd.impl_->fd, &st) != 0 || !S_ISREG(st.st_mode))
+    return Status(Error::io_open, path + ": not a regular file");
+  rd.impl_->file_size = static_cast<uint64_t>(st.st_size);
+  MDT_RETURN_IF_ERROR(rd.impl_->load({}));
+  return rd;
+}
+
+Result<Reader> Reader::open_memory(std::span<const uint8_t> bytes, const DecodeLimits& limits) {
+  Reader rd;
+  rd.impl_ = new Impl();
+  rd.impl_->limits = limits;
+  rd.impl_->mem = bytes;
+  rd.impl_->file_size = bytes.size();
+  MDT_RETURN_IF_ERROR(rd.impl_->load({}));
+  return rd;
+}
+
+const FileInfo& Reader::info() const noexcept { return impl_->info; }
+DecodeStats Reader::stats() const noexcept { return impl_->stats; }
+void Reader::reset_stats() noexcept { impl_->stats = {}; }
+
+std::vector<PageStats> Reader::page_stats() const {
+  std::vector<PageStats> out;
+  const Impl& m = *impl_;
+  for (std::size_t p = 0; p < m.index.size(); ++p) {
+    PageStats s;
+    s.index = p;
+    s.record_bytes = m.index[p].records_stored;
+    s.sample_bytes = m.index[p].samples_stored;
+    out.push_back(s);
+  }
+  // Codec and retained counts live in each sample block header (16 bytes): read them.
+  for (auto& s : out) {
+    std::vector<uint8_t> hb;
+    const auto& e = m.index[s.index];
+    if (e.samples_stored < kSampleBlockHeaderSize) continue;
+    if (!const_cast<Impl&>(m).read_at(m.page_data_offset + e.offset + e.records_stored, kSampleBlockHeaderSize, hb)) continue;
+    s.codec = static_cast<SampleCodec>(hb[0] <= 3 ? hb[0] : 0);
+    std::memcpy(&s.retained_samples, hb.data() + 12, 4);
+  }
+  return out;
+}
+
+Result<Region> Region::parse(std::string_view text, int rank) {
+  Region r;
+  std::size_t pos = 0;
+  int axis = 0;
+  while (pos <= text.size()) {
+    std::size_t comma = text.find(',', pos);
+    if (comma == std::string_view::npos) comma = text.size();
+    std::string_view part = text.substr(pos, comma - pos);
+    const std::size_t colon = part.find(':');
+    if (colon == std::string_view::npos)
+      return Status(Error::parse_error, "region part '" + std::string(part) + "' is not lo:hi");
+    auto parse_u = [](std::string_view s, uint64_t& out) {
+      if (s.empty()) return false;
+      uint64_t v = 0;
+      for (char ch : s) {
+        if (ch < '0' || ch > '9') return false;
+        if (v > (UINT64_MAX - 9) / 10) return false;
+        v = v * 10 + static_cast<uint64_t>(ch - '0');
+      }
+      out = v;
+      return true;
+    };
+    uint64_t lo = 0, hi = 0;
+    if (!parse_u(part.substr(0, colon), lo) || !parse_u(part.substr(colon + 1), hi) || hi <= lo)
+      return Status(Error::parse_error, "region part '" + std::string(part) + "' needs integers lo < hi");
+    r.lo.push_back(lo);
+    r.hi.push_back(hi);
+    axis++;
+    if (comma == text.size()) break;
+    pos = comma + 1;
+  }
+  if (axis > rank) return Status(Error::parse_error, "region has " + num(static_cast<uint64_t>(axis)) + " axes, the volume " + num(static_cast<uint64_t>(rank)));
+  return r;
+}
+
+Result<Volume> Reader::decode(const DecodeOptions& opt) {
+  Impl& m = *impl_;
+  const int k = m.h.rank;
+  // Output box.
+  std::array<uint64_t, kMaxDims> lo{}, hi{};
+  for (int j = 0; j < kMaxDims; ++j) { lo[j] = 0; hi[j] = j < k ? m.h.dims[j] : 1; }
+  if (opt.region) {
+    if (opt.region->lo.size() > static_cast<std::size_t>(k)) return Status(Error::invalid_argument, "region has more axes than the file");
+    for (std::size_t j = 0; j < opt.region->lo.size(); ++j) {
+      if (opt.region->lo[j] >= opt.region->hi[j] || opt.region->hi[j] > m.h.dims[j])
+        return Status(Error::invalid_argument, "region axis " + num(j) + " is empty or outside the volume");
+      lo[j] = opt.region->lo[j];
+      hi[j] = opt.region->hi[j];
+    }
+  }
+  std::array<bool, kMaxDims> fixed{};
+  for (auto [axis, value] : opt.fixed) {
+    if (axis < 0 || axis >= k || value >= m.h.dims[axis])
+      return Status(Error::invalid_argument, "slice axis " + std::to_string(axis) + "=" + num(value) + " is outside the volume");
+    lo[axis] = value;
+    hi[axis] = value + 1;
+    fixed[axis] = true;
+  }
+  std::vector<uint64_t> odims;
+  for (int j = 0; j < k; ++j)
+    if (!fixed[j]) odims.push_back(hi[j] - lo[j]);
+  if (odims.empty()) odims.push_back(1);
+  auto ov = Volume::create(m.h.type, odims, VolumeLimits{m.limits.max_samples, m.limits.max_extent});
+  if (!ov) return ov.status();
+  Volume out = std::move(ov.value());
+  std::vector<double> sp;
+  for (int j = 0; j < k; ++j)
+    if (!fixed[j]) sp.push_back(m.h.spacing[j]);
+  if (sp.size() == odims.size()) out.set_spacing(sp);
+  // Strides of the output over the full k axes (fixed axes have extent 1).
+  std::array<uint64_t, kMaxDims> ext{};
+  for (int j = 0; j < k; ++j) ext[j] = hi[j] - lo[j];
+  const Strides os = make_strides(ext.data(), k);
+  const std::size_t ss = sample_size(m.h.type);
+
+  const double t = opt.error < 0 ? m.h.error : std::max(opt.error, m.h.error);
+  const bool coarse = (opt.error >= 0 && opt.error > m.h.error) || opt.max_depth >= 0;
+  const double bound = t * m.h.sigma;
+  const bool weighted = (m.h.flags & kHeaderFlagImportance) != 0;
+
+  auto clip = [&](OwnedRange r) {
+    for (int j = 0; j < k; ++j) { r.lo[j] = std::max(r.lo[j], lo[j]); r.hi[j] = std::min(r.hi[j], hi[j]); }
+    return r;
+  };
+  Walker w{m, {}, {}, {}, true};
+  w.decide = [&](const NodeView& v) -> int {
+    const OwnedRange r = clip(owned_samples(m.geom, v.box));
+    if (r.empty()) return 0;
+    m.stats.nodes_visited++;
+    if (v.sample_level) return 3;
+    if (!coarse) return v.height == m.h.page_height && !v.file_leaf ? 3 : (v.file_leaf ? 1 : 2);
+    if (opt.max_depth >= 0 && v.depth >= opt.max_depth) return 1;
+    const double e = v.error * (weighted ? v.importance / 255.0 : 1.0);
+    if (e <= bound) return 1;
+    if (v.height == 1 && !v.file_leaf) return 3;
+    return 2;
+  };
+  w.emit = [&](const NodeView& v) {
+    const OwnedRange r = clip(owned_samples(m.geom, v.box));
+    if (!v.from_grid) {
+      for_each_in(r, k, lo, os, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off) {
+        out.set(off, m.eval(v.coef, v.box, c));
+      });
+      return;
+    }
+    const PageState& ps = *v.page;
+    std::array<uint64_t, kMaxDims> po{}, gd{};
+    for (int j = 0; j < k; ++j) { po[j] = ps.grid_range.lo[j]; gd[j] = ps.grid_range.hi[j] - ps.grid_range.lo[j]; }
+    const Strides gs = make_strides(gd.data(), k);
+    for_each_in(r, k, lo, os, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off) {
+      uint64_t go = 0;
+      for (int j = 0; j < k; ++j) go += (c[j] - po[j]) * gs[j];
+      std::memcpy(out.data() + off * ss, ps.grid.data() + go * ss, ss);
+    });
+  };
+  MDT_RETURN_IF_ERROR(w.run());
+  // Pages are cached per call only: drop them to bound memory.
+  m.cache.clear();
+  return out;
+}
+
+Status check_memory(std::span<const uint8_t> bytes, const DecodeLimits& limits) {
+  auto r = Reader::open_memory(bytes, limits);
+  if (!r) return r.status();
+  auto v = r->decode();
+  return v ? Status::ok() : v.status();
+}
+
+Status check_file(const std::string& path, const DecodeLimits& limits) {
+  auto r = Reader::open(path, limits);
+  if (!r) return r.status();
+  auto v = r->decode();
+  return v ? Status::ok() : v.status();
+}
+
+}  // namespace mdt

@@ -1,0 +1,184 @@
+// Selective traversal (paper §5) on top of the reader's walker.
+#include "mdt/traversal.hpp"
+
+#include <cmath>
+
+#include "internal/reader_impl.hpp"
+
+namespace mdt {
+
+using namespace detail;
+
+namespace {
+
+struct Setup {
+  int k = 0;
+  std::array<int, 3> axes{};
+  std::array<bool, 3> axis_present{};
+  std::array<uint64_t, kMaxDims> lo{}, hi{};
+  std::array<bool, kMaxDims> fixed{};
+  std::array<uint64_t, kMaxDims> fixed_value{};
+};
+
+Status make_setup(const Reader::Impl& m, const TraversalOptions& o, Setup& s) {
+  s.k = m.h.rank;
+  for (int j = 0; j < kMaxDims; ++j) { s.lo[j] = 0; s.hi[j] = j < s.k ? m.h.dims[j] : 1; }
+  std::array<bool, kMaxDims> imaged{};
+  for (int a = 0; a < 3; ++a) {
+    const int ax = o.imaged_axes[a];
+    if (ax < 0 || ax >= kMaxDims) return {Error::invalid_argument, "imaged axis " + std::to_string(ax) + " is out of range"};
+    s.axes[a] = ax;
+    s.axis_present[a] = ax < s.k;
+    if (ax < s.k) {
+      if (imaged[ax]) return {Error::invalid_argument, "imaged axis " + std::to_string(ax) + " is listed twice"};
+      imaged[ax] = true;
+    }
+  }
+  for (auto [axis, value] : o.fixed) {
+    if (axis < 0 || axis >= s.k || value >= m.h.dims[axis])
+      return {Error::invalid_argument, "fixed axis " + std::to_string(axis) + "=" + std::to_string(value) + " is outside the volume"};
+    if (imaged[axis]) return {Error::invalid_argument, "axis " + std::to_string(axis) + " is both imaged and fixed"};
+    s.fixed[axis] = true;
+    s.fixed_value[axis] = value;
+  }
+  for (int j = 0; j < s.k; ++j)
+    if (!imaged[j] && !s.fixed[j]) { s.fixed[j] = true; s.fixed_value[j] = 0; }
+  for (int j = 0; j < s.k; ++j)
+    if (s.fixed[j]) { s.lo[j] = s.fixed_value[j]; s.hi[j] = s.fixed_value[j] + 1; }
+  if (o.region) {
+    if (o.region->lo.size() > static_cast<std::size_t>(s.k)) return {Error::invalid_argument, "region has more axes than the file"};
+    for (std::size_t j = 0; j < o.region->lo.size(); ++j) {
+      s.lo[j] = std::max(s.lo[j], o.region->lo[j]);
+      s.hi[j] = std::min(s.hi[j], o.region->hi[j]);
+    }
+  }
+  if (!(o.error >= 0)) return {Error::invalid_argument, "error threshold must be >= 0"};
+  return Status::ok();
+}
+
+}  // namespace
+
+Result<TraversalStats> traverse(Reader& reader, const TraversalOptions& o,
+                                const std::function<void(const DrawNode&)>& draw) {
+  Reader::Impl& m = *reader.impl();
+  Setup s;
+  MDT_RETURN_IF_ERROR(make_setup(m, o, s));
+  m.cache.clear();
+  const DecodeStats before = m.stats;
+  TraversalStats ts;
+  const double bound = o.error * m.h.sigma;
+  const bool cell = m.h.convention == Convention::cell;
+
+  auto draw_box = [&](const NodeView& v, std::array<double, 3>& lo, std::array<double, 3>& hi) {
+    for (int a = 0; a < 3; ++a) {
+      if (!s.axis_present[a]) { lo[a] = 0; hi[a] = 1; continue; }
+      const int j = s.axes[a];
+      lo[a] = v.box.lo[j];
+      hi[a] = v.box.hi[j];
+      if (cell && m.h.dims[j] == 1) { lo[a] = 0; hi[a] = 1; }
+    }
+  };
+
+  auto run_pass = [&](int max_depth, bool count_only, uint64_t& drawn) -> Status {
+    Walker w{m, {}, {}, {}, true};
+    for (int a = 0; a < 3; ++a)
+      if (s.axis_present[a]) w.flip[s.axes[a]] = o.view_dir[a] > 0;
+    w.decide = [&](const NodeView& v) -> int {
+      OwnedRange r = owned_samples(m.geom, v.box);
+      for (int j = 0; j < s.k; ++j) { r.lo[j] = std::max(r.lo[j], s.lo[j]); r.hi[j] = std::min(r.hi[j], s.hi[j]); }
+      if (r.empty()) return 0;
+      if (!count_only) ts.nodes_visited++;
+      std::array<double, 3> lo{}, hi{};
+      draw_box(v, lo, hi);
+      if (o.visible && !o.visible(lo, hi)) return 0;
+      if (v.sample_level || v.file_leaf) return 1;
+      if (max_depth >= 0 && v.depth >= max_depth) return 1;
+      double e = v.error;
+      if (o.use_importance) e *= v.importance / 255.0;
+      if (o.coverage_pixels > 0 && o.projected_pixels) {
+        const double px = o.projected_pixels(lo, hi);
+        if (px < o.coverage_pixels) e *= std::max(0.0, px) / o.coverage_pixels;
+      }
+      return e <= bound ? 1 : 2;
+    };
+    w.emit = [&](const NodeView& v) {
+      drawn++;
+      if (count_only) return;
+      DrawNode d;
+      draw_box(v, d.lo, d.hi);
+      d.height = v.height;
+      d.depth = v.depth;
+      d.error = static_cast<float>(v.error);
+      d.importance = v.importance;
+      if (v.sample_level && v.page) {
+        const PageState& ps = *v.page;
+        std::array<uint64_t, kMaxDims> gd{};
+        for (int j = 0; j < s.k; ++j) gd[j] = ps.grid_range.hi[j] - ps.grid_range.lo[j];
+        const Strides gs = make_strides(gd.data(), s.k);
+        auto at = [&](unsigned corner) {
+          uint64_t off = 0;
+          for (int j = 0; j < s.k; ++j) {
+            uint64_t c = s.fixed[j] ? s.fixed_value[j] : v.box.lo[j];
+            if (cell && !s.fixed[j] && m.h.dims[j] > 1) {
+              for (int a = 0; a < 3; ++a)
+                if (s.axis_present[a] && s.axes[a] == j && (corner >> a) & 1u) c = v.box.hi[j];
+            }
+            off += (c - ps.grid_range.lo[j]) * gs[j];
+          }
+          return static_cast<float>(ps.grid.get(off));
+        };
+        if (!cell) {
+          d.constant = true;
+          d.corner.fill(at(0));
+        } else {
+          for (unsigned c = 0; c < 8; ++c) d.corner[c] = at(c);
+        }
+      } else if (m.h.model == Model::voxel_mean) {
+        d.constant = true;
+        d.corner.fill(static_cast<float>(v.coef[0]));
+      } else {
+        const NodeBox& b = v.box;
+        for (unsigned c = 0; c < 8; ++c) {
+          double x[kMaxDims] = {};
+          for (int j = 0; j < s.k; ++j) {
+            if (m.h.dims[j] == 1) { x[j] = 0; continue; }
+            const double centre = 0.5 * (static_cast<double>(b.lo[j]) + static_cast<double>(b.hi[j]));
+            if (s.fixed[j]) {
+              x[j] = centred(m.h.convention, b, j, s.fixed_value[j], false);
+              continue;
+            }
+            double pos = b.lo[j];
+            for (int a = 0; a < 3; ++a)
+              if (s.axis_present[a] && s.axes[a] == j && (c >> a) & 1u) pos = b.hi[j];
+            x[j] = pos - centre;
+          }
+          d.corner[c] = static_cast<float>(eval_klinear(v.coef, s.k, x));
+        }
+      }
+      draw(d);
+    };
+    return w.run();
+  };
+
+  int max_depth = o.max_depth;
+  if (o.time_budget_ms > 0 && o.cost_per_node_ms > 0) {
+    int chosen = 0;
+    for (int d = 0; d <= m.h.root_height + 1; ++d) {
+      if (max_depth >= 0 && d > max_depth) break;
+      uint64_t n = 0;
+      MDT_RETURN_IF_ERROR(run_pass(d, true, n));
+      if (static_cast<double>(n) * o.cost_per_node_ms > o.time_budget_ms && d > 0) break;
+      chosen = d;
+    }
+    max_depth = chosen;
+  }
+  ts.max_depth_used = max_depth;
+  uint64_t drawn = 0;
+  MDT_RETURN_IF_ERROR(run_pass(max_depth, false, drawn));
+  ts.nodes_drawn = drawn;
+  ts.bytes_read = m.stats.bytes_read - before.bytes_read;
+  ts.pages_decoded = m.stats.pages_decoded - before.pages_decoded;
+  return ts;
+}
+
+}  // namespace mdt

@@ -1,0 +1,898 @@
+// One-pass, bottom-up construction of the BON tree (paper §3.3, §4).
+//
+// Order. One depth-first, post-order recursion over the tree does everything: it assigns
+// level-order indices (a DFS meets the nodes of one depth left to right, exactly as level
+// order does, so a per-depth counter is each node's index and its children's first index),
+// computes height-1 nodes from their samples and every other node from its children in O(1)
+// (O(2^k * children)) work. Level sizes are known in closed form (bon_geometry.cpp), so no
+// breadth-first pass, box list or per-node allocation is needed. For k = 3, a height-2 node
+// with a full 4x4x4 box has its eight height-1 children computed by one typed kernel.
+//
+// What a node carries while building: its scaled coefficients a_i (in coef_) and its squared
+// residual e^2 = ||g - f||^2 (returned up the recursion), not <g,g>. Since
+// <g,g> = e^2 + sum_i A_i^2 / <b_i,b_i> the two are equivalent, but carrying e^2 avoids the
+// catastrophic difference <g,g> - sum A_i^2/<b_i,b_i> of §3.3. The parent's e^2 is
+//   e^2 = sum_c e_c^2 + sum_c ||f_c - f|_c||^2 = sum_c e_c^2 + sum_c sum_n (a_c,n - F_c,n)^2 <b_n,b_n>_c
+// (Pythagoras: the children's residuals are orthogonal to every parent basis function, since
+// b_i restricted to a child lies in the child's span), where F_c are the parent's coefficients
+// re-expanded about the child's centre. Every term is non-negative, so no cancellation occurs
+// except in forming the differences a_c - F_c, which are accurate to about eps |a| (and the
+// parent's own rounding enters only quadratically, because f is a least-squares optimum).
+// In addition every sample is taken relative to one per-volume reference (the mean of an
+// evenly strided subsample); a_0 gets it added back. Stated bound and its test: see
+// tests/unit/test_tree_numerics.cpp.
+#include <algorithm>
+#include <bit>
+#include <cfloat>
+#include <cmath>
+#include <new>
+#include <string>
+#include <vector>
+
+#include "internal/tree_builder.hpp"
+#include "internal/tree_math.hpp"
+
+namespace mdt {
+namespace {
+
+using detail::AxisMoments;
+using detail::axis_moments;
+using detail::basis_norms;
+
+constexpr int kMaxLevels = 40;
+
+struct Setup {
+  int k = 1;
+  Convention conv = Convention::voxel;
+  InnerProduct ip = InnerProduct::grid_sum;  // cell: integral
+  Model model = Model::voxel_mean;
+  int nc = 1;  // coefficients per node
+  std::array<uint32_t, kMaxDims> units{};
+  std::array<bool, kMaxDims> flat{};
+  std::array<uint64_t, kMaxDims> stride{};  // sample strides, x fastest
+  double shift = 0;                         // per-volume reference subtracted from samples
+  double* e2_out = nullptr;                 // test hook: every node's e^2
+};
+
+inline AxisMoments moments(const Setup& s, int j, uint32_t w) noexcept {
+  return axis_moments(w, s.flat[j], s.conv, s.ip);
+}
+
+// 12^-m: the norm of prod_{j in T} t_j over a unit cell, |T| = m.
+constexpr double kInv12Pow[9] = {1.0,
+                                 1.0 / 12,
+                                 1.0 / 144,
+                                 1.0 / 1728,
+                                 1.0 / 20736,
+                                 1.0 / 248832,
+                                 1.0 / 2985984,
+                                 1.0 / 35831808,
+                                 1.0 / 429981696};
+
+template <class T, int K>  // K = 3: compile-time rank with the typed fast path; K = 0: runtime
+class Builder {
+ public:
+  Builder(const Setup& s, const T* data, TreeNode* nodes, double* coef, const uint64_t* level_start,
+          int levels)
+      : s_(s), data_(data), nodes_(nodes), coef_(coef) {
+    for (int d = 0; d < levels; ++d) next_[d] = level_start[d];
+    const int k = rank();
+    if (s_.model != Model::voxel_mean)
+      child_norms_.resize(static_cast<std::size_t>(1) << (2 * k));
+    if (s_.conv == Convention::cell) {
+      std::size_t n = 1;
+      for (int j = 0; j < k; ++j) n *= 3;
+      gather_.resize(n);
+      tmp0_.resize(n);
+      tmp1_.resize(n);
+    }
+    // Basis norms of full height-1 nodes (2 units per axis) for the k = 3 kernels.
+    AxisMoments m[kMaxDims], mg[kMaxDims];
+    for (int j = 0; j < k; ++j) {
+      m[j] = axis_moments(2, false, s_.conv, s_.ip);
+      mg[j] = axis_moments(2, false, Convention::voxel, InnerProduct::grid_sum);
+    }
+    double B[256], Bg[256];
+    if (k <= 3) {
+      basis_norms(k, m, B);
+      basis_norms(k, mg, Bg);
+      for (int i = 0; i < (1 << k); ++i) {
+        inv_b2_[i] = 1.0 / B[i];
+        int_wt2_[i] = i == 0 ? 0.0 : 1.0 / Bg[i] - 1.0 / B[i];
+      }
+    }
+  }
+
+  // Builds the whole tree; returns the root's e^2 (root finalized too).
+  double run(int root_height) {
+    NodeBox root;
+    for (int j = 0; j < rank(); ++j) root.hi[j] = s_.units[j];
+    next_[0] = 1;
+    const double e2 = build(0, root, root_height, 0);
+    AxisMoments m[kMaxDims];
+    double b0 = 1;
+    for (int j = 0; j < rank(); ++j) {
+      m[j] = moments(s_, j, root.hi[j]);
+      b0 *= m[j].m0;
+    }
+    finalize(0, e2, b0);
+    return e2;
+  }
+
+  bool error_overflow() const noexcept { return overflow_; }
+
+ private:
+  int rank() const noexcept { return K > 0 ? K : s_.k; }
+
+  uint8_t branch_of(const NodeBox& b, int h) const noexcept {
+    const uint64_t half = uint64_t{1} << (h - 1);
+    unsigned bits = 0;
+    for (int j = 0; j < rank(); ++j)
+      if (uint64_t{b.hi[j]} - b.lo[j] > half) bits |= 1u << j;
+    return static_cast<uint8_t>(bits);
+  }
+
+  NodeBox child_box(const NodeBox& b, int h, uint8_t br, unsigned c) const noexcept {
+    NodeBox r = b;
+    const uint32_t half = static_cast<uint32_t>(uint64_t{1} << (h - 1));
+    int sb = 0;
+    for (int j = 0; j < rank(); ++j) {
+      if (!(br & (1u << j))) continue;
+      if (c & (1u << sb))
+        r.lo[j] = b.lo[j] + half;
+      else
+        r.hi[j] = b.lo[j] + half;
+      ++sb;
+    }
+    return r;
+  }
+
+  double* coef(uint64_t idx) noexcept { return coef_ + idx * static_cast<uint64_t>(s_.nc); }
+
+  // Adds the reference back to a_0 and stores the L2 nodal error sqrt(e^2 / <1,1>): the RMS
+  // of g - f over the node (§4.3; grid_sum: over the samples, integral: over the box).
+  void finalize(uint64_t idx, double e2, double b0) noexcept {
+    coef(idx)[0] += s_.shift;
+    if (s_.e2_out) s_.e2_out[idx] = e2;
+    const double e = std::sqrt(std::max(e2, 0.0) / b0);
+    if (!(e <= static_cast<double>(FLT_MAX))) {
+      overflow_ = true;
+      nodes_[idx].error = std::isnan(e) ? NAN : FLT_MAX;
+      return;
+    }
+    nodes_[idx].error = static_cast<float>(e);
+  }
+
+  double build(uint32_t idx, const NodeBox& box, int h, int depth) {
+    TreeNode& n = nodes_[idx];
+    const uint8_t br = branch_of(box, h);
+    n.branch = br;
+    n.height = static_cast<uint8_t>(h);
+    if (h == 1) {
+      n.first_child = 0;
+      return s_.conv == Convention::cell ? bottom_cell(idx, box) : bottom_voxel(idx, box);
+    }
+    const int nch = 1 << std::popcount(static_cast<unsigned>(br));
+    const uint32_t fc = static_cast<uint32_t>(next_[depth + 1]);
+    next_[depth + 1] += static_cast<uint64_t>(nch);
+    n.first_child = fc;
+    double e2c[256];
+    if (K == 3 && h == 2 && box.hi[0] - box.lo[0] == 4 && box.hi[1] - box.lo[1] == 4 &&
+        box.hi[2] - box.lo[2] == 4) {
+      if (s_.conv == Convention::cell)
+        fast8_cell(fc, box, e2c);
+      else
+        fast8_voxel(fc, box, e2c);
+    } else {
+      for (int c = 0; c < nch; ++c)
+        e2c[c] = build(fc + static_cast<uint32_t>(c), child_box(box, h, br, static_cast<unsigned>(c)),
+                       h - 1, depth + 1);
+    }
+    return combine(idx, box, h, br, fc, e2c);
+  }
+
+  // ---- parent from children (§3.3) -------------------------------------------------------
+
+  double combine(uint32_t idx, const NodeBox& box, int h, uint8_t br, uint32_t fc, const double* e2c) {
+    const int k = rank();
+    const int nc = s_.nc;
+    const uint32_t half = static_cast<uint32_t>(uint64_t{1} << (h - 1));
+    // Per axis: parent moments; for split axes the low/high child moments and the offsets
+    // child centre - parent centre: -w_R/2 (low child) and +w_L/2 (high child).
+    AxisMoments mp[kMaxDims], mlo[kMaxDims], mhi[kMaxDims];
+    double dlo[kMaxDims], dhi[kMaxDims];
+    int split[kMaxDims];
+    int ns = 0;
+    for (int j = 0; j < k; ++j) {
+      const uint32_t w = box.hi[j] - box.lo[j];
+      mp[j] = moments(s_, j, w);
+      if (br & (1u << j)) {
+        const uint32_t wl = half, wr = w - half;
+        mlo[j] = moments(s_, j, wl);
+        mhi[j] = moments(s_, j, wr);
+        dlo[j] = -0.5 * static_cast<double>(wr);
+        dhi[j] = 0.5 * static_cast<double>(wl);
+        split[ns++] = j;
+      } else {
+        mlo[j] = mhi[j] = mp[j];
+        dlo[j] = dhi[j] = 0;
+      }
+    }
+    const int nch = 1 << ns;
+    double* a = coef(idx);
+    double e2 = 0;
+    for (int c = 0; c < nch; ++c) e2 += e2c[c];
+
+    if (nc == 1) {  // voxel mean (Example 3.2): a = sum_c <1,1>_c a_c / <1,1>
+      double b0c[256];
+      double A = 0, b0 = 1;
+      for (int j = 0; j < k; ++j) b0 *= mp[j].m0;
+      for (int c = 0; c < nch; ++c) {
+        double bc = 1;
+        int sb = 0;
+        for (int j = 0; j < k; ++j) {
+          if (sb < ns && split[sb] == j) {
+            bc *= (c >> sb) & 1 ? mhi[j].m0 : mlo[j].m0;
+            ++sb;
+          } else {
+            bc *= mp[j].m0;
+          }
+        }
+        b0c[c] = bc;
+        A += bc * coef(fc + static_cast<uint32_t>(c))[0];
+      }
+      const double mean = A / b0;
+      a[0] = mean;
+      for (int c = 0; c < nch; ++c) {
+        const uint64_t ch = fc + static_cast<uint32_t>(c);
+        const double d = coef(ch)[0] - mean;
+        e2 += b0c[c] * d * d;
+        finalize(ch, e2c[c], b0c[c]);
+      }
+      return e2;
+    }
+
+    // k-linear: A = sum over children of the basis-shifted unscaled child coefficients,
+    // one split axis after another (Example 3.3).
+    double A[256], F[256], Bp[256];
+    basis_norms(k, mp, Bp);
+    for (int i = 0; i < nc; ++i) A[i] = 0;
+    for (int c = 0; c < nch; ++c) {
+      AxisMoments mc[kMaxDims];
+      for (int j = 0; j < k; ++j) mc[j] = mp[j];
+      for (int sb = 0; sb < ns; ++sb) mc[split[sb]] = (c >> sb) & 1 ? mhi[split[sb]] : mlo[split[sb]];
+      double* Bc = child_norms_.data() + static_cast<std::size_t>(c) * static_cast<std::size_t>(nc);
+      basis_norms(k, mc, Bc);
+      const double* ac = coef(fc + static_cast<uint32_t>(c));
+      for (int i = 0; i < nc; ++i) F[i] = ac[i] * Bc[i];
+      for (int sb = 0; sb < ns; ++sb)
+        detail::shift_up(F, nc, split[sb], (c >> sb) & 1 ? dhi[split[sb]] : dlo[split[sb]]);
+      for (int i = 0; i < nc; ++i) A[i] += F[i];
+    }
+    for (int i = 0; i < nc; ++i) a[i] = Bp[i] > 0 ? A[i] / Bp[i] : 0.0;
+    for (int c = 0; c < nch; ++c) {
+      const uint64_t ch = fc + static_cast<uint32_t>(c);
+      const double* Bc = child_norms_.data() + static_cast<std::size_t>(c) * static_cast<std::size_t>(nc);
+      for (int i = 0; i < nc; ++i) F[i] = a[i];
+      for (int sb = 0; sb < ns; ++sb)
+        detail::shift_down(F, nc, split[sb], (c >> sb) & 1 ? dhi[split[sb]] : dlo[split[sb]]);
+      const double* ac = coef(ch);
+      double extra = 0;
+      for (int i = 0; i < nc; ++i) {
+        const double d = ac[i] - F[i];
+        extra += d * d * Bc[i];
+      }
+      e2 += extra;
+      finalize(ch, e2c[c], Bc[0]);
+    }
+    return e2;
+  }
+
+  // ---- height-1 nodes from samples ------------------------------------------------------
+
+  uint64_t offset_of(const NodeBox& b) const noexcept {
+    uint64_t o = 0;
+    for (int j = 0; j < rank(); ++j) o += uint64_t{b.lo[j]} * s_.stride[j];
+    return o;
+  }
+
+  // Voxel convention: 1 or 2 voxels per axis.
+  double bottom_voxel(uint32_t idx, const NodeBox& box) {
+    const int k = rank();
+    const int nv = 1 << k;
+    const T* base = data_ + offset_of(box);
+    double v[256];
+    bool present[256];
+    int e[kMaxDims];
+    for (int j = 0; j < k; ++j) e[j] = static_cast<int>(box.hi[j] - box.lo[j]);
+    int count = 0;
+    double sum = 0;
+    for (int n = 0; n < nv; ++n) {
+      bool p = true;
+      uint64_t off = 0;
+      for (int j = 0; j < k; ++j) {
+        if (!((n >> j) & 1)) continue;
+        if (e[j] == 1) {
+          p = false;
+          break;
+        }
+        off += s_.stride[j];
+      }
+      present[n] = p;
+      v[n] = p ? static_cast<double>(base[off]) - s_.shift : 0.0;
+      if (p) {
+        ++count;
+        sum += v[n];
+      }
+    }
+    double* a = coef(idx);
+    if (s_.nc == 1) {  // mean and e^2 about it, two-pass (exact to rounding, no cancellation)
+      const double m = sum / count;
+      double e2 = 0;
+      for (int n = 0; n < nv; ++n)
+        if (present[n]) e2 += (v[n] - m) * (v[n] - m);
+      a[0] = m;
+      return e2;
+    }
+    // Orthogonal transform with the node-centred basis: x_j = -1/2, +1/2 on a 2-voxel axis.
+    for (int j = 0; j < k; ++j) {
+      if (e[j] != 2) continue;
+      const int bit = 1 << j;
+      for (int n = 0; n < nv; ++n) {
+        if (n & bit) continue;
+        const double u = v[n], w = v[n | bit];
+        v[n] = u + w;
+        v[n | bit] = 0.5 * (w - u);
+      }
+    }
+    AxisMoments m[kMaxDims], mg[kMaxDims];
+    for (int j = 0; j < k; ++j) {
+      m[j] = moments(s_, j, static_cast<uint32_t>(e[j]));
+      mg[j] = axis_moments(static_cast<uint32_t>(e[j]), false, Convention::voxel, InnerProduct::grid_sum);
+    }
+    double B[256], Bg[256];
+    basis_norms(k, m, B);
+    for (int i = 0; i < nv; ++i) a[i] = B[i] > 0 ? v[i] / B[i] : 0.0;
+    if (s_.ip == InnerProduct::grid_sum) return 0.0;  // as many samples as basis functions: exact
+    // Integral form: A_i are the same as for the grid sum (the integral of x over a voxel is
+    // its centre), and the grid fit is exact, so e^2 = sum_i A_i^2 (1/<b_i,b_i>_grid - 1/<b_i,b_i>).
+    basis_norms(k, mg, Bg);
+    double e2 = 0;
+    for (int i = 1; i < nv; ++i)
+      if (Bg[i] > 0) e2 += v[i] * v[i] * (1.0 / Bg[i] - 1.0 / B[i]);
+    return e2;
+  }
+
+  // Cell convention: 1 or 2 cells per axis (flat axes: one sample, zero width).
+  double bottom_cell(uint32_t idx, const NodeBox& box) {
+    const int k = rank();
+    const int nc = s_.nc;
+    int e[kMaxDims], len[kMaxDims];
+    uint64_t gs[kMaxDims];  // strides in the gathered block
+    uint64_t total = 1;
+    for (int j = 0; j < k; ++j) {
+      e[j] = static_cast<int>(box.hi[j] - box.lo[j]);
+      len[j] = s_.flat[j] ? 1 : e[j] + 1;
+      gs[j] = total;
+      total *= static_cast<uint64_t>(len[j]);
+    }
+    // Gather the (up to 3^k) samples, x fastest.
+    const T* base = data_ + offset_of(box);
+    {
+      int p[kMaxDims] = {};
+      for (uint64_t t = 0; t < total; ++t) {
+        uint64_t off = 0;
+        for (int j = 0; j < k; ++j) off += static_cast<uint64_t>(p[j]) * s_.stride[j];
+        gather_[t] = static_cast<double>(base[off]) - s_.shift;
+        for (int j = 0; j < k; ++j) {
+          if (++p[j] < len[j]) break;
+          p[j] = 0;
+        }
+      }
+    }
+    // A_i = integral of (interpolant * b_i): separable weights of the hat functions restricted
+    // to the node. Per axis: 2 cells -> samples at -1, 0, 1: w0 = (1/2, 1, 1/2),
+    // w1 = (-1/3, 0, 1/3); 1 cell -> samples at -1/2, 1/2: w0 = (1/2, 1/2), w1 = (-1/12, 1/12);
+    // flat -> w0 = (1), w1 = (0).
+    static constexpr double w0_2[3] = {0.5, 1.0, 0.5}, w1_2[3] = {-1.0 / 3, 0.0, 1.0 / 3};
+    static constexpr double w0_1[2] = {0.5, 0.5}, w1_1[2] = {-1.0 / 12, 1.0 / 12};
+    static constexpr double w0_f[1] = {1.0}, w1_f[1] = {0.0};
+    {
+      const double* src = gather_.data();
+      double* dst = tmp0_.data();
+      uint64_t inner = 1;
+      for (int j = 0; j < k; ++j) {
+        uint64_t outer = 1;
+        for (int i = j + 1; i < k; ++i) outer *= static_cast<uint64_t>(len[i]);
+        const int L = len[j];
+        const double* w0 = L == 3 ? w0_2 : L == 2 ? w0_1 : w0_f;
+        const double* w1 = L == 3 ? w1_2 : L == 2 ? w1_1 : w1_f;
+        for (uint64_t o = 0; o < outer; ++o)
+          for (uint64_t in = 0; in < inner; ++in) {
+            double s0 = 0, s1 = 0;
+            for (int p = 0; p < L; ++p) {
+              const double g = src[(o * static_cast<uint64_t>(L) + static_cast<uint64_t>(p)) * inner + in];
+              s0 += w0[p] * g;
+              s1 += w1[p] * g;
+            }
+            dst[(o * 2) * inner + in] = s0;
+            dst[(o * 2 + 1) * inner + in] = s1;
+          }
+        inner *= 2;
+        src = dst;
+        dst = (dst == tmp0_.data()) ? tmp1_.data() : tmp0_.data();
+      }
+      AxisMoments m[kMaxDims];
+      for (int j = 0; j < k; ++j) m[j] = moments(s_, j, static_cast<uint32_t>(e[j]));
+      double B[256];
+      basis_norms(k, m, B);
+      double* a = coef(idx);
+      for (int i = 0; i < nc; ++i) a[i] = B[i] > 0 ? src[i] / B[i] : 0.0;
+    }
+    // e^2 = integral of (g - f)^2, cell by cell: both are k-linear in a cell, so expand the
+    // difference in the cell-centred basis prod t_j (orthogonal, norm 12^-|T|).
+    const double* a = coef(idx);
+    unsigned flatmask = 0;
+    for (int j = 0; j < k; ++j)
+      if (s_.flat[j]) flatmask |= 1u << j;
+    int ncell[kMaxDims];
+    uint64_t cells = 1;
+    for (int j = 0; j < k; ++j) {
+      ncell[j] = s_.flat[j] ? 1 : e[j];
+      cells *= static_cast<uint64_t>(ncell[j]);
+    }
+    double e2 = 0;
+    int cp[kMaxDims] = {};
+    double G[256], F[256];
+    for (uint64_t t = 0; t < cells; ++t) {
+      uint64_t coff = 0;
+      for (int j = 0; j < k; ++j) coff += static_cast<uint64_t>(cp[j]) * gs[j];
+      for (int n = 0; n < nc; ++n) {
+        if (n & static_cast<int>(flatmask)) {
+          G[n] = 0;
+          continue;
+        }
+        uint64_t off = coff;
+        for (int j = 0; j < k; ++j)
+          if ((n >> j) & 1) off += gs[j];
+        G[n] = gather_[off];
+      }
+      for (int j = 0; j < k; ++j) {
+        if (s_.flat[j]) continue;
+        const int bit = 1 << j;
+        for (int n = 0; n < nc; ++n) {
+          if (n & bit) continue;
+          const double u = G[n], w = G[n | bit];
+          G[n] = 0.5 * (u + w);
+          G[n | bit] = w - u;
+        }
+      }
+      for (int n = 0; n < nc; ++n) F[n] = a[n];
+      for (int j = 0; j < k; ++j)
+        if (!s_.flat[j] && e[j] == 2) detail::shift_down(F, nc, j, cp[j] ? 0.5 : -0.5);
+      for (int n = 0; n < nc; ++n) {
+        if (n & static_cast<int>(flatmask)) continue;
+        const double d = G[n] - F[n];
+        e2 += d * d * kInv12Pow[std::popcount(static_cast<unsigned>(n))];
+      }
+      for (int j = 0; j < k; ++j) {
+        if (++cp[j] < ncell[j]) break;
+        cp[j] = 0;
+      }
+    }
+    return e2;
+  }
+
+  // ---- k = 3 kernels: the eight 2x2x2 children of a full 4x4x4 height-2 node ------------
+
+  void set_leaf(uint32_t i) noexcept {
+    TreeNode& n = nodes_[i];
+    n.first_child = 0;
+    n.branch = 7;
+    n.height = 1;
+  }
+
+  void fast8_voxel(uint32_t fc, const NodeBox& box, double* e2c) {
+    const uint64_t sy = s_.stride[1], sz = s_.stride[2];
+    const T* p0 = data_ + offset_of(box);
+    const double sh = s_.shift;
+    const bool mean = s_.nc == 1;
+    const bool grid = s_.ip == InnerProduct::grid_sum;
+    for (int c = 0; c < 8; ++c) {
+      const T* q = p0 + 2 * (c & 1) + ((c >> 1) & 1) * 2 * sy + ((c >> 2) & 1) * 2 * sz;
+      double v[8];
+      v[0] = static_cast<double>(q[0]) - sh;
+      v[1] = static_cast<double>(q[1]) - sh;
+      v[2] = static_cast<double>(q[sy]) - sh;
+      v[3] = static_cast<double>(q[sy + 1]) - sh;
+      v[4] = static_cast<double>(q[sz]) - sh;
+      v[5] = static_cast<double>(q[sz + 1]) - sh;
+      v[6] = static_cast<double>(q[sz + sy]) - sh;
+      v[7] = static_cast<double>(q[sz + sy + 1]) - sh;
+      const uint32_t ch = fc + static_cast<uint32_t>(c);
+      set_leaf(ch);
+      double* a = coef(ch);
+      if (mean) {
+        const double m = (((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]))) * 0.125;
+        double e2 = 0;
+        for (int i = 0; i < 8; ++i) e2 += (v[i] - m) * (v[i] - m);
+        a[0] = m;
+        e2c[c] = e2;
+        continue;
+      }
+      for (int bit = 1; bit < 8; bit <<= 1)
+        for (int n = 0; n < 8; ++n) {
+          if (n & bit) continue;
+          const double u = v[n], w = v[n | bit];
+          v[n] = u + w;
+          v[n | bit] = 0.5 * (w - u);
+        }
+      double e2 = 0;
+      for (int i = 0; i < 8; ++i) a[i] = v[i] * inv_b2_[i];
+      if (!grid)
+        for (int i = 1; i < 8; ++i) e2 += v[i] * v[i] * int_wt2_[i];
+      e2c[c] = e2;
+    }
+  }
+
+  void fast8_cell(uint32_t fc, const NodeBox& box, double* e2c) {
+    const uint64_t sy = s_.stride[1], sz = s_.stride[2];
+    const T* p0 = data_ + offset_of(box);
+    const double sh = s_.shift;
+    constexpr double third = 1.0 / 3.0;
+    for (int c = 0; c < 8; ++c) {
+      const int bx = c & 1, by = (c >> 1) & 1, bz = (c >> 2) & 1;
+      const T* q = p0 + 2 * bx + static_cast<uint64_t>(2 * by) * sy + static_cast<uint64_t>(2 * bz) * sz;
+      double v[27];
+      for (int z = 0; z < 3; ++z)
+        for (int y = 0; y < 3; ++y) {
+          const T* r = q + static_cast<uint64_t>(y) * sy + static_cast<uint64_t>(z) * sz;
+          double* o = v + 3 * y + 9 * z;
+          o[0] = static_cast<double>(r[0]) - sh;
+          o[1] = static_cast<double>(r[1]) - sh;
+          o[2] = static_cast<double>(r[2]) - sh;
+        }
+      // A: weights (1/2, 1, 1/2) and (-1/3, 0, 1/3) along x, then y, then z.
+      double X0[9], X1[9];
+      for (int r = 0; r < 9; ++r) {
+        X0[r] = 0.5 * v[3 * r] + v[3 * r + 1] + 0.5 * v[3 * r + 2];
+        X1[r] = (v[3 * r + 2] - v[3 * r]) * third;
+      }
+      double Y[2][2][3];  // [xo][yo][z]
+      for (int z = 0; z < 3; ++z) {
+        const double* s0 = X0 + 3 * z;
+        const double* s1 = X1 + 3 * z;
+        Y[0][0][z] = 0.5 * s0[0] + s0[1] + 0.5 * s0[2];
+        Y[0][1][z] = (s0[2] - s0[0]) * third;
+        Y[1][0][z] = 0.5 * s1[0] + s1[1] + 0.5 * s1[2];
+        Y[1][1][z] = (s1[2] - s1[0]) * third;
+      }
+      const uint32_t ch = fc + static_cast<uint32_t>(c);
+      set_leaf(ch);
+      double* a = coef(ch);
+      for (int xo = 0; xo < 2; ++xo)
+        for (int yo = 0; yo < 2; ++yo) {
+          const double* s = Y[xo][yo];
+          a[xo + 2 * yo] = (0.5 * s[0] + s[1] + 0.5 * s[2]) * inv_b2_[xo + 2 * yo];
+          a[xo + 2 * yo + 4] = (s[2] - s[0]) * third * inv_b2_[xo + 2 * yo + 4];
+        }
+      double e2 = 0;
+      for (int cz = 0; cz < 2; ++cz)
+        for (int cy = 0; cy < 2; ++cy)
+          for (int cx = 0; cx < 2; ++cx) {
+            const double* o = v + cx + 3 * cy + 9 * cz;
+            double G[8] = {o[0], o[1], o[3], o[4], o[9], o[10], o[12], o[13]};
+            for (int bit = 1; bit < 8; bit <<= 1)
+              for (int n = 0; n < 8; ++n) {
+                if (n & bit) continue;
+                const double u = G[n], w = G[n | bit];
+                G[n] = 0.5 * (u + w);
+                G[n | bit] = w - u;
+              }
+            double F[8];
+            for (int n = 0; n < 8; ++n) F[n] = a[n];
+            detail::shift_down(F, 8, 0, cx ? 0.5 : -0.5);
+            detail::shift_down(F, 8, 1, cy ? 0.5 : -0.5);
+            detail::shift_down(F, 8, 2, cz ? 0.5 : -0.5);
+            for (int n = 0; n < 8; ++n) {
+              const double d = G[n] - F[n];
+              e2 += d * d * kInv12Pow[std::popcount(static_cast<unsigned>(n))];
+            }
+          }
+      e2c[c] = e2;
+    }
+  }
+
+  const Setup& s_;
+  const T* data_;
+  TreeNode* nodes_;
+  double* coef_;
+  uint64_t next_[kMaxLevels] = {};
+  std::vector<double> child_norms_, gather_, tmp0_, tmp1_;
+  double inv_b2_[8] = {}, int_wt2_[8] = {};
+  bool overflow_ = false;
+};
+
+// ---- per-node passes over the samples: Lq errors and importance ----------------------
+
+double int_pow(double x, int q) noexcept {
+  double r = 1;
+  while (q) {
+    if (q & 1) r *= x;
+    x *= x;
+    q >>= 1;
+  }
+  return r;
+}
+
+// (mean over the node's samples of |g - f|^q)^(1/q), q = inf: max |g - f| (§4.3). Scaled by
+// the maximum so |g - f|^q cannot overflow.
+template <class T>
+double lq_node(const Setup& s, const BonGeometry& geo, const T* data, const double* a, const NodeBox& box,
+               double q) {
+  const int k = s.k;
+  const int nc = s.nc;
+  uint32_t lo[kMaxDims], hi[kMaxDims];
+  double centre[kMaxDims], posoff = s.conv == Convention::voxel ? 0.5 : 0.0;
+  uint64_t count = 1;
+  for (int j = 0; j < k; ++j) {
+    lo[j] = geo.sample_lo(box, j);
+    hi[j] = geo.sample_hi_inclusive(box, j);
+    centre[j] = 0.5 * (static_cast<double>(box.lo[j]) + static_cast<double>(box.hi[j]));
+    count *= uint64_t{hi[j]} - lo[j] + 1;
+  }
+  auto x_of = [&](int j, uint32_t p) {
+    if (s.flat[j]) return 0.0;
+    return static_cast<double>(p) + posoff - centre[j];
+  };
+  const bool finite_q = std::isfinite(q);
+  const bool integer_q = finite_q && q == std::floor(q) && q <= 64;
+  double maxabs = 0, sum = 0;
+  for (int pass = 0; pass < (finite_q ? 2 : 1); ++pass) {
+    if (pass == 1 && maxabs == 0) break;
+    const double inv = pass == 1 ? 1.0 / maxabs : 0.0;
+    uint32_t p[kMaxDims];
+    for (int j = 0; j < k; ++j) p[j] = lo[j];
+    while (true) {
+      // Row along x: f = P + Q x0 after folding the other axes.
+      double t[256];
+      for (int i = 0; i < nc; ++i) t[i] = a[i];
+      for (int j = k - 1; j >= 1 && nc > 1; --j) {
+        const int n = 1 << j;
+        const double xj = x_of(j, p[j]);
+        for (int i = 0; i < n; ++i) t[i] += xj * t[i + n];
+      }
+      const double P = t[0], Q = nc > 1 ? t[1] : 0.0;
+      uint64_t off = 0;
+      for (int j = 1; j < k; ++j) off += uint64_t{p[j]} * s.stride[j];
+      const T* row = data + off;
+      for (uint32_t x = lo[0]; x <= hi[0]; ++x) {
+        const double d = std::fabs(static_cast<double>(row[x]) - (P + Q * x_of(0, x)));
+        if (pass == 0) {
+          maxabs = std::max(maxabs, d);
+        } else {
+          const double r = d * inv;
+          sum += integer_q ? int_pow(r, static_cast<int>(q)) : std::pow(r, q);
+        }
+      }
+      int j = 1;
+      for (; j < k; ++j) {
+        if (++p[j] <= hi[j]) break;
+        p[j] = lo[j];
+      }
+      if (j >= k) break;
+    }
+  }
+  if (!finite_q || maxabs == 0) return maxabs;
+  return maxabs * std::pow(sum / static_cast<double>(count), 1.0 / q);
+}
+
+template <class T>
+uint8_t leaf_importance(const Setup& s, const BonGeometry& geo, const T* data, const NodeBox& box,
+                        const ImportanceFunction& f, const uint8_t* lut) {
+  const int k = s.k;
+  uint32_t lo[kMaxDims], hi[kMaxDims], p[kMaxDims];
+  for (int j = 0; j < k; ++j) {
+    lo[j] = geo.sample_lo(box, j);
+    hi[j] = geo.sample_hi_inclusive(box, j);
+    p[j] = lo[j];
+  }
+  uint8_t best = 0;
+  double best_f = -1;
+  while (true) {
+    uint64_t off = 0;
+    for (int j = 0; j < k; ++j) off += uint64_t{p[j]} * s.stride[j];
+    if (lut) {
+      best = std::max(best, lut[static_cast<uint8_t>(data[off])]);
+    } else {
+      best_f = std::max(best_f, f(static_cast<double>(data[off])));
+    }
+    int j = 0;
+    for (; j < k; ++j) {
+      if (++p[j] <= hi[j]) break;
+      p[j] = lo[j];
+    }
+    if (j >= k) break;
+  }
+  return lut ? best : ImportanceFunction::to_byte(best_f);
+}
+
+// The builder and the sample passes for one sample type.
+template <class T>
+Status run_typed(BonTree& t, const Volume& v, const TreeOptions& opt, const Setup& s,
+                 const uint64_t* level_start, int levels) {
+  std::vector<TreeNode>& nodes = TreeBuilder::nodes(t);
+  std::vector<double>& coef = TreeBuilder::coefs(t);
+  const T* data = v.as<T>();
+  double root_e2;
+  bool overflow;
+  if (s.k == 3) {
+    Builder<T, 3> b(s, data, nodes.data(), coef.data(), level_start, levels);
+    root_e2 = b.run(t.geometry().root_height());
+    overflow = b.error_overflow();
+  } else {
+    Builder<T, 0> b(s, data, nodes.data(), coef.data(), level_start, levels);
+    root_e2 = b.run(t.geometry().root_height());
+    overflow = b.error_overflow();
+  }
+  bool finite = std::isfinite(root_e2);
+  for (int i = 0; i < s.nc; ++i) finite = finite && std::isfinite(coef[static_cast<std::size_t>(i)]);
+  if (!finite || overflow) {
+    Status st = check_finite(v);
+    if (!st.is_ok()) return st;
+    return {Error::unsupported,
+            "sample magnitudes overflow the double-precision nodal error or coefficients "
+            "(|value| must stay well below 1e150); rescale the volume"};
+  }
+  const BonGeometry& geo = t.geometry();
+  if (opt.norm_q != 2.0) {
+    bool bad = false;
+    t.walk([&](std::size_t i, const NodeBox& box, int) {
+      const double e = lq_node<T>(s, geo, data, coef.data() + i * static_cast<std::size_t>(s.nc), box, opt.norm_q);
+      if (!(e <= static_cast<double>(FLT_MAX))) {
+        bad = true;
+        nodes[i].error = FLT_MAX;
+      } else {
+        nodes[i].error = static_cast<float>(e);
+      }
+      return true;
+    });
+    if (bad)
+      return {Error::unsupported, "an Lq nodal error exceeds the float range of the stored error "
+                                  "(samples near the float limits); rescale the volume"};
+  }
+  if (opt.importance && !opt.importance->empty()) {
+    const ImportanceFunction& f = *opt.importance;
+    uint8_t table[256];
+    const uint8_t* lut = nullptr;
+    if constexpr (sizeof(T) == 1) {
+      for (int b = 0; b < 256; ++b)
+        table[b] = ImportanceFunction::to_byte(f(static_cast<double>(static_cast<T>(static_cast<uint8_t>(b)))));
+      lut = table;
+    }
+    t.walk([&](std::size_t i, const NodeBox& box, int) {
+      if (nodes[i].height > 1) return true;
+      nodes[i].importance = leaf_importance<T>(s, geo, data, box, f, lut);
+      return false;
+    });
+    // Children follow their parent in level order: a reverse sweep sees them final.
+    for (std::size_t i = nodes.size(); i-- > 0;) {
+      TreeNode& n = nodes[i];
+      if (n.height <= 1) continue;
+      uint8_t m = 0;
+      const int nch = BonGeometry::child_count(n.branch);
+      for (int c = 0; c < nch; ++c) m = std::max(m, nodes[n.first_child + static_cast<std::size_t>(c)].importance);
+      n.importance = m;
+    }
+  }
+  return Status::ok();
+}
+
+// Per-volume reference: the mean of up to 4096 evenly strided samples (running mean: no
+// overflow). Any value near the data does; it only conditions the arithmetic.
+double reference_value(const Volume& v) {
+  const uint64_t n = v.sample_count();
+  const uint64_t m = std::min<uint64_t>(n, 4096);
+  double mean = 0;
+  for (uint64_t i = 0; i < m; ++i) {
+    const double x = v.get(i * n / m);
+    mean += (x - mean) / static_cast<double>(i + 1);
+  }
+  return mean;
+}
+
+}  // namespace
+
+namespace {
+Result<BonTree> build_impl(const Volume& v, const TreeOptions& opt, std::vector<double>* e2_out);
+}
+
+Result<BonTree> TreeBuilder::build(const Volume& v, const TreeOptions& opt) {
+  return build_impl(v, opt, nullptr);
+}
+
+Result<std::vector<double>> TreeBuilder::squared_errors(const Volume& v, const TreeOptions& opt) {
+  std::vector<double> e2;
+  Result<BonTree> t = build_impl(v, opt, &e2);
+  if (!t) return t.status();
+  return e2;
+}
+
+namespace {
+Result<BonTree> build_impl(const Volume& v, const TreeOptions& opt, std::vector<double>* e2_out) {
+  const int k = v.rank();
+  if (k < 1 || k > kMaxDims || v.sample_count() == 0)
+    return {Error::invalid_argument, "BonTree::build needs a volume of rank 1..8 with samples"};
+  if (opt.model != Model::voxel_mean && opt.model != Model::voxel_linear && opt.model != Model::cell_linear)
+    return {Error::invalid_argument, "unknown model"};
+  if (opt.inner_product != InnerProduct::grid_sum && opt.inner_product != InnerProduct::integral)
+    return {Error::invalid_argument, "unknown inner product"};
+  if (!(opt.norm_q >= 1.0))
+    return {Error::invalid_argument, "norm_q must be >= 1 or infinity, got " + std::to_string(opt.norm_q)};
+  const Convention conv = model_convention(opt.model);
+  Result<BonGeometry> geo = BonGeometry::create(v.dims(), conv, opt.root_height);
+  if (!geo) return geo.status();
+
+  BonTree t;
+  TreeBuilder::init(t, geo.value(), opt);
+
+  Setup s;
+  s.k = k;
+  s.conv = conv;
+  s.ip = t.inner_product();
+  s.model = opt.model;
+  s.nc = t.coefficients_per_node();
+  uint64_t stride = 1;
+  for (int j = 0; j < k; ++j) {
+    s.units[j] = t.geometry().units()[j];
+    s.flat[j] = conv == Convention::cell && v.dim(j) == 1;
+    s.stride[j] = stride;
+    stride *= v.dim(j);
+  }
+
+  // Level sizes: depth d holds prod_j ceil(units_j / 2^h) nodes, h = root_height - d.
+  const int H = t.geometry().root_height();
+  uint64_t level_start[kMaxLevels] = {};
+  uint64_t total = 0;
+  for (int d = 0; d < H; ++d) {
+    const int h = H - d;
+    uint64_t cnt = 1;
+    for (int j = 0; j < k; ++j) {
+      cnt *= (uint64_t{s.units[j]} + (uint64_t{1} << h) - 1) >> h;
+      if (cnt > UINT32_MAX) break;
+    }
+    level_start[d] = total;
+    total += cnt;
+    if (total > UINT32_MAX)
+      return {Error::limit_exceeded, "the tree would have more than 2^32 - 1 nodes"};
+  }
+  try {
+    TreeBuilder::nodes(t).resize(total);
+    TreeBuilder::coefs(t).resize(total * static_cast<uint64_t>(t.coefficients_per_node()));
+    if (e2_out) {
+      e2_out->assign(total, 0.0);
+      s.e2_out = e2_out->data();
+    }
+  } catch (const std::bad_alloc&) {
+    return {Error::limit_exceeded, "not enough memory for " + std::to_string(total) + " tree nodes"};
+  }
+  s.shift = reference_value(v);
+
+  Status st;
+  switch (v.type()) {
+    case SampleType::u8: st = run_typed<uint8_t>(t, v, opt, s, level_start, H); break;
+    case SampleType::i8: st = run_typed<int8_t>(t, v, opt, s, level_start, H); break;
+    case SampleType::u16: st = run_typed<uint16_t>(t, v, opt, s, level_start, H); break;
+    case SampleType::i16: st = run_typed<int16_t>(t, v, opt, s, level_start, H); break;
+    case SampleType::u32: st = run_typed<uint32_t>(t, v, opt, s, level_start, H); break;
+    case SampleType::i32: st = run_typed<int32_t>(t, v, opt, s, level_start, H); break;
+    case SampleType::f32: st = run_typed<float>(t, v, opt, s, level_start, H); break;
+    case SampleType::f64: st = run_typed<double>(t, v, opt, s, level_start, H); break;
+    default: return {Error::invalid_argument, "unknown sample type"};
+  }
+  if (!st.is_ok()) return st;
+  return t;
+}
+}  // namespace
+
+}  // namespace mdt

@@ -1,0 +1,44 @@
+// mdtcodec check FILE...: full verification by mdt::check_file (the same routine the fuzzers
+// use). One line per file on stdout; the exit status is the number of bad files (capped at
+// 125 so that it never wraps to 0 or collides with the shell's own statuses).
+#include <algorithm>
+#include <iostream>
+#include <memory>
+
+#include "common.hpp"
+
+namespace mdtcodec {
+namespace {
+
+struct CheckArgs {
+  std::vector<std::string> files;
+};
+
+int run_check(const CheckArgs& a) {
+  int bad = 0;
+  for (const auto& f : a.files) {
+    const mdt::Status s = mdt::check_file(f);
+    if (s.is_ok()) {
+      if (verbosity() >= 1) std::cout << f << ": ok\n";
+    } else {
+      ++bad;
+      std::string line = f + ": " + s.to_string();
+      std::replace(line.begin(), line.end(), '\n', ' ');
+      std::cout << line << '\n';
+    }
+  }
+  std::cout << std::flush;
+  return std::min(bad, 125);
+}
+
+}  // namespace
+
+Command add_check(CLI::App& app) {
+  auto a = std::make_shared<CheckArgs>();
+  CLI::App* c = app.add_subcommand(
+      "check", "Verify .mdt files completely (checksums, links, every page); exit status = bad files");
+  c->add_option("FILE", a->files, "Files to verify")->required();
+  return {c, [a] { return run_check(*a); }};
+}
+
+}  // namespace mdtcodec

@@ -1,0 +1,84 @@
+// mdtcodec compare A B: error of B against A (volumes or .mdt files, decoded in full).
+#include <cmath>
+#include <iostream>
+#include <memory>
+
+#include "common.hpp"
+
+namespace mdtcodec {
+namespace {
+
+struct CompareArgs {
+  std::string a, b;
+  RawInput raw;
+  bool json = false;
+};
+
+int run_compare(const CompareArgs& args) {
+  auto va = load_volume(args.a, args.raw, /*allow_mdt=*/true);
+  if (!va) return fail(args.a, va.status());
+  auto vb = load_volume(args.b, args.raw, /*allow_mdt=*/true);
+  if (!vb) return fail(args.b, vb.status());
+  const mdt::Volume& A = va.value();
+  const mdt::Volume& B = vb.value();
+  if (A.dims() != B.dims())
+    return fail(args.b, mdt::Status(mdt::Error::invalid_argument,
+                                    "dims " + dims_string(B.dims()) + " differ from " + args.a + "'s " +
+                                        dims_string(A.dims())),
+                kExitFailure);
+
+  // Neumaier-compensated sum of squared differences: stays accurate over billions of samples.
+  double sum = 0, comp = 0, max_abs = 0;
+  uint64_t worst = 0;
+  const uint64_t n = A.sample_count();
+  for (uint64_t i = 0; i < n; ++i) {
+    const double d = B.get(i) - A.get(i);
+    const double sq = d * d;
+    const double t = sum + sq;
+    comp += std::fabs(sum) >= sq ? (sum - t) + sq : (sq - t) + sum;
+    sum = t;
+    if (std::fabs(d) > max_abs || std::isnan(d)) {
+      max_abs = std::fabs(d);
+      worst = i;
+    }
+  }
+  const double rmse = n ? std::sqrt((sum + comp) / static_cast<double>(n)) : 0.0;
+  const mdt::VolumeStats st = mdt::compute_stats(A);
+  const double peak = st.max - st.min;
+  const double inf = std::numeric_limits<double>::infinity();
+  const double psnr = rmse > 0 ? 20.0 * std::log10(peak / rmse) : inf;
+  const double rmse_sigma = st.stddev > 0 ? rmse / st.stddev : (rmse > 0 ? inf : 0.0);
+  const double max_sigma = st.stddev > 0 ? max_abs / st.stddev : (max_abs > 0 ? inf : 0.0);
+
+  if (args.json) {
+    // JSON has no infinity: a lossless match gives "psnr": null and "identical": true.
+    print_json({{"a", args.a}, {"b", args.b}, {"dims", A.dims()}, {"samples", n},
+                {"identical", max_abs == 0}, {"rmse", number(rmse)}, {"max_abs_error", number(max_abs)},
+                {"max_abs_error_index", worst}, {"psnr", number(psnr)}, {"peak", number(peak)},
+                {"sigma", number(st.stddev)}, {"rmse_sigma", number(rmse_sigma)},
+                {"max_abs_error_sigma", number(max_sigma)}});
+  } else {
+    std::cout << Summary()
+                     .add("rmse", rmse).add("max_abs_error", max_abs).add("psnr", psnr)
+                     .add("rmse_sigma", rmse_sigma).add("max_abs_error_sigma", max_sigma)
+                     .add("peak", peak).add("sigma", st.stddev).add("samples", n)
+                     .str()
+              << '\n';
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+Command add_compare(CLI::App& app) {
+  auto a = std::make_shared<CompareArgs>();
+  CLI::App* c = app.add_subcommand(
+      "compare", "Error of B against A: rmse, max_abs_error, psnr (peak = max - min of A), also in sigma of A");
+  c->add_option("A", a->a, "Reference: a volume or an .mdt file")->required();
+  c->add_option("B", a->b, "Compared: a volume or an .mdt file")->required();
+  add_raw_options(c, a->raw);
+  c->add_flag("--json", a->json, "Print one JSON object on stdout");
+  return {c, [a] { return run_compare(*a); }};
+}
+
+}  // namespace mdtcodec

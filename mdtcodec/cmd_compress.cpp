@@ -1,0 +1,149 @@
+// mdtcodec compress IN OUT.mdt: prune the BON tree of a volume (paper §5) and write .mdt.
+#include <memory>
+
+#include "common.hpp"
+
+namespace mdtcodec {
+namespace {
+
+struct CompressArgs {
+  std::string in, out;
+  RawInput raw;
+  std::string model = "mean";
+  std::string inner_product = "grid-sum";
+  double error = 0;
+  std::string norm = "inf";
+  std::string importance;
+  std::string region;
+  int max_depth = -1;
+  uint64_t max_nodes = 0;
+  int cluster = 27;
+  std::string codec = "auto";
+  int record_height = mdt::EncodeOptions{}.record_height;
+  int page_height = mdt::EncodeOptions{}.page_height;
+  bool json = false;
+};
+
+nlohmann::json pages_by_codec(const mdt::EncodeReport& r) {
+  nlohmann::json j = nlohmann::json::object();
+  for (std::size_t c = 0; c < r.pages_by_codec.size(); ++c)
+    j[mdt::sample_codec_name(static_cast<mdt::SampleCodec>(c))] = r.pages_by_codec[c];
+  return j;
+}
+
+int run_compress(const CompressArgs& a) {
+  const auto t0 = std::chrono::steady_clock::now();
+  mdt::EncodeOptions opt;
+  auto model = parse_model_option(a.model);
+  if (!model) return fail("--model", model.status(), kExitUsage);
+  auto ip = parse_inner_product(a.inner_product);
+  if (!ip) return fail("--inner-product", ip.status(), kExitUsage);
+  auto q = parse_norm(a.norm);
+  if (!q) return fail("--norm", q.status(), kExitUsage);
+  if (!(a.error >= 0)) return usage_error("--error", "must be >= 0");
+  opt.model = *model;
+  opt.inner_product = *ip;
+  opt.norm_q = *q;
+  opt.error = a.error;
+  opt.max_depth = a.max_depth;
+  opt.max_nodes = a.max_nodes;
+  opt.cluster = a.cluster;
+  opt.codec = a.codec == "plain"        ? mdt::CodecChoice::plain
+              : a.codec == "predictive" ? mdt::CodecChoice::predictive
+                                        : mdt::CodecChoice::auto_select;
+  opt.record_height = a.record_height;
+  opt.page_height = a.page_height;
+  if (!a.importance.empty()) {
+    auto tf = mdt::ImportanceFunction::load(a.importance);
+    if (!tf) return fail(a.importance, tf.status());
+    opt.importance = std::move(tf.value());
+  }
+  if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);
+
+  auto vol = load_volume(a.in, a.raw, /*allow_mdt=*/false);
+  if (!vol) return fail(a.in, vol.status());
+  const mdt::Volume& v = vol.value();
+  if (!a.region.empty()) {
+    auto region = mdt::Region::parse(a.region, v.rank());
+    if (!region) return fail("--region", region.status(), kExitUsage);
+    opt.region = std::move(region.value());
+  }
+  note(2, "read " + a.in + ": " + dims_string(v.dims()) + " " + mdt::sample_type_name(v.type()) +
+              ", " + std::to_string(v.byte_size()) + " bytes");
+
+  mdt::Result<mdt::EncodeResult> enc = mdt::Status();
+  {
+    Progress progress(v.byte_size());
+    progress.stage("encoding " + a.in);
+    enc = mdt::encode(v, opt);
+    if (!enc) return fail(a.in, enc.status());
+    progress.stage("writing " + a.out);
+    if (auto s = mdt::write_file_atomic(a.out, enc->bytes); !s) return fail(a.out, s);
+  }
+  const mdt::EncodeReport& r = enc->report;
+  const double secs = seconds_since(t0);
+  const double bps = v.sample_count() ? 8.0 * static_cast<double>(r.output_bytes) /
+                                            static_cast<double>(v.sample_count())
+                                      : 0.0;
+  if (a.json) {
+    nlohmann::json j{
+        {"input", a.in}, {"output", a.out}, {"dims", v.dims()},
+        {"type", mdt::sample_type_name(v.type())}, {"model", mdt::model_name(opt.model)},
+        {"error", opt.error}, {"norm", norm_name(opt.norm_q)}, {"codec", a.codec},
+        {"input_bytes", r.input_bytes}, {"output_bytes", r.output_bytes}, {"ratio", number(r.ratio)},
+        {"bits_per_sample", number(bps)}, {"nodes", r.nodes}, {"leaves", r.leaves},
+        {"record_nodes", r.record_nodes}, {"retained_samples", r.retained_samples},
+        {"pages", r.pages}, {"pages_by_codec", pages_by_codec(r)}, {"record_bytes", r.record_bytes},
+        {"max_nodal_error", number(r.max_nodal_error)}, {"rmse", number(r.rmse)},
+        {"max_abs_error", number(r.max_abs_error)}, {"sigma", number(r.sigma)},
+        {"eps", number(r.eps)}, {"seconds", secs}};
+    print_json(j);
+  } else {
+    Summary()
+        .add("in", a.in).add("out", a.out).add("model", mdt::model_name(opt.model))
+        .add("error", opt.error).add("norm", norm_name(opt.norm_q))
+        .add("input_bytes", r.input_bytes).add("output_bytes", r.output_bytes)
+        .add("ratio", r.ratio).add("bits_per_sample", bps).add("nodes", r.nodes)
+        .add("retained_samples", r.retained_samples).add("max_nodal_error", r.max_nodal_error)
+        .add("rmse", r.rmse).add("max_abs_error", r.max_abs_error).add("seconds", secs)
+        .print();
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+Command add_compress(CLI::App& app) {
+  auto a = std::make_shared<CompressArgs>();
+  CLI::App* c = app.add_subcommand("compress", "Encode a volume (.nhdr, .nrrd, .raw) into an .mdt file");
+  c->add_option("IN", a->in, "Input volume")->required();
+  c->add_option("OUT", a->out, "Output .mdt file (written atomically)")->required();
+  add_raw_options(c, a->raw);
+  c->add_option("--model", a->model, "Node model: mean | voxel-linear | cell-linear")
+      ->capture_default_str();
+  c->add_option("--error", a->error, "Error bound relative to the data's standard deviation (0 = lossless)")
+      ->capture_default_str();
+  c->add_option("--norm", a->norm, "Norm of the bound: a number q >= 1 (2 = RMSE per leaf) or inf")
+      ->capture_default_str();
+  c->add_option("--inner-product", a->inner_product, "Voxel models: grid-sum | integral")
+      ->capture_default_str();
+  c->add_option("--importance", a->importance, "Importance transfer function file ('value importance' lines)");
+  c->add_option("--region", a->region, "Keep detail only in x0:x1,y0:y1,... (half-open sample ranges)");
+  c->add_option("--max-depth", a->max_depth, "Nodes at this depth become leaves (-1 = no limit)")
+      ->capture_default_str();
+  c->add_option("--max-nodes", a->max_nodes, "Node record budget (0 = none)")->capture_default_str();
+  c->add_option("--cluster", a->cluster, "Cell model cluster size: 27 or 125")
+      ->check(CLI::IsMember({27, 125}))
+      ->capture_default_str();
+  c->add_option("--codec", a->codec, "Retained-sample codec: auto | plain | predictive")
+      ->check(CLI::IsMember({"auto", "plain", "predictive"}))
+      ->capture_default_str();
+  c->add_option("--record-height", a->record_height, "Full node records for heights >= H")
+      ->capture_default_str();
+  c->add_option("--page-height", a->page_height, "Pages are subtrees rooted at height P (P >= H)")
+      ->capture_default_str();
+  c->add_flag("--json", a->json, "Print the encode report as one JSON object on stdout");
+  return {c, [a] { return run_compress(*a); }};
+}
+
+}  // namespace mdtcodec

@@ -1,0 +1,123 @@
+// mdtcodec decompress IN.mdt OUT: decode a whole file, a region, a coarser level or a slice.
+#include <cctype>
+#include <memory>
+
+#include "common.hpp"
+
+namespace mdtcodec {
+namespace {
+
+struct DecompressArgs {
+  std::string in, out;
+  double error = -1;
+  std::string region;
+  int max_depth = -1;
+  std::vector<std::string> slices;
+  std::string endian = "little";
+  bool gzip = false;
+  bool json = false;
+};
+
+// "DIM=VALUE" with DIM an axis number or one of x, y, z, t.
+mdt::Result<std::pair<int, uint64_t>> parse_slice(const std::string& text, const mdt::FileInfo& info) {
+  const auto eq = text.find('=');
+  auto bad = [&](const std::string& why) {
+    return mdt::Status(mdt::Error::invalid_argument, "'" + text + "': " + why);
+  };
+  if (eq == std::string::npos || eq == 0 || eq + 1 == text.size()) return bad("expected DIM=VALUE");
+  const std::string dim = text.substr(0, eq), value = text.substr(eq + 1);
+  int axis = -1;
+  if (dim.size() == 1 && std::string("xyzt").find(dim[0]) != std::string::npos)
+    axis = static_cast<int>(std::string("xyzt").find(dim[0]));
+  else if (dim.find_first_not_of("0123456789") == std::string::npos && dim.size() < 3)
+    axis = std::stoi(dim);
+  if (axis < 0) return bad("DIM must be an axis number or x, y, z, t");
+  if (axis >= info.rank) return bad("the file has " + std::to_string(info.rank) + " axes");
+  if (value.find_first_not_of("0123456789") != std::string::npos || value.size() > 19)
+    return bad("VALUE must be a sample index");
+  const uint64_t index = std::stoull(value);
+  if (index >= info.dims[static_cast<std::size_t>(axis)])
+    return bad("index " + value + " is outside 0.." + std::to_string(info.dims[static_cast<std::size_t>(axis)] - 1));
+  return std::pair<int, uint64_t>{axis, index};
+}
+
+int run_decompress(const DecompressArgs& a) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (kind_of(a.out) != FileKind::nrrd && kind_of(a.out) != FileKind::raw)
+    return usage_error(a.out, "the output must be .nhdr, .nrrd or .raw");
+  if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);
+  auto reader = mdt::Reader::open(a.in);
+  if (!reader) return fail(a.in, reader.status());
+  const mdt::FileInfo& info = reader->info();
+
+  mdt::DecodeOptions opt;
+  opt.error = a.error;
+  opt.max_depth = a.max_depth;
+  if (!a.region.empty()) {
+    auto region = mdt::Region::parse(a.region, info.rank);
+    if (!region) return fail("--region", region.status(), kExitUsage);
+    opt.region = std::move(region.value());
+  }
+  for (const auto& s : a.slices) {
+    auto fixed = parse_slice(s, info);
+    if (!fixed) return fail("--slice", fixed.status(), kExitUsage);
+    opt.fixed.push_back(fixed.value());
+  }
+
+  mdt::Result<mdt::Volume> vol = mdt::Status();
+  {
+    Progress progress(info.input_bytes);
+    progress.stage("decoding " + a.in);
+    vol = reader->decode(opt);
+    if (!vol) return fail(a.in, vol.status());
+    progress.stage("writing " + a.out);
+    OutputOptions out;
+    out.endian = a.endian == "big" ? mdt::Endian::big : mdt::Endian::little;
+    out.gzip = a.gzip;
+    if (auto s = save_volume(vol.value(), a.out, out); !s) return fail(a.out, s);
+  }
+  const mdt::Volume& v = vol.value();
+  const mdt::DecodeStats st = reader->stats();
+  const double secs = seconds_since(t0);
+  if (a.json) {
+    print_json({{"input", a.in}, {"output", a.out}, {"dims", v.dims()},
+                {"type", mdt::sample_type_name(v.type())}, {"output_bytes", v.byte_size()},
+                {"file_bytes", info.file_bytes}, {"bytes_read", st.bytes_read},
+                {"pages_decoded", st.pages_decoded}, {"pages", info.pages},
+                {"nodes_visited", st.nodes_visited}, {"seconds", secs}});
+  } else {
+    Summary()
+        .add("in", a.in).add("out", a.out).add("dims", dims_string(v.dims()))
+        .add("type", mdt::sample_type_name(v.type())).add("output_bytes", uint64_t{v.byte_size()})
+        .add("bytes_read", st.bytes_read).add("pages_decoded", st.pages_decoded)
+        .add("seconds", secs)
+        .print();
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+Command add_decompress(CLI::App& app) {
+  auto a = std::make_shared<DecompressArgs>();
+  CLI::App* c = app.add_subcommand("decompress", "Decode an .mdt file into a volume (.nhdr, .nrrd, .raw)");
+  c->add_option("IN", a->in, "Input .mdt file")->required();
+  c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd or .raw")->required();
+  c->add_option("--error", a->error,
+                "Coarser error relative to sigma: nodes within it are evaluated from their model "
+                "(< 0 = the file's own)")
+      ->capture_default_str();
+  c->add_option("--region", a->region, "Decode only x0:x1,y0:y1,... (half-open sample ranges)");
+  c->add_option("--max-depth", a->max_depth, "Nodes at this depth are evaluated from their model (-1 = none)")
+      ->capture_default_str();
+  c->add_option("--slice", a->slices, "Fix an axis: DIM=VALUE, DIM a number or x|y|z|t (repeatable); "
+                                      "the output drops that axis");
+  c->add_option("--endian", a->endian, "Byte order of a .raw output")
+      ->check(CLI::IsMember({"little", "big"}))
+      ->capture_default_str();
+  c->add_flag("--gzip", a->gzip, "NRRD output: gzip encoding");
+  c->add_flag("--json", a->json, "Print a JSON object (bytes_read, pages_decoded, ...) on stdout");
+  return {c, [a] { return run_decompress(*a); }};
+}
+
+}  // namespace mdtcodec

@@ -1,0 +1,66 @@
+// mdtcodec synth KIND OUT: write a synthetic volume (mdt::synthesize).
+#include <memory>
+
+#include "common.hpp"
+
+namespace mdtcodec {
+namespace {
+
+struct SynthArgs {
+  std::string kind, out;
+  std::vector<uint64_t> size;
+  std::string type = "f32";
+  uint64_t seed = 1;
+  double value = 0;
+  bool gzip = false;
+};
+
+int run_synth(const SynthArgs& a) {
+  const auto kind = mdt::parse_synth_kind(a.kind);
+  if (!kind)
+    return usage_error("KIND", "unknown kind '" + a.kind +
+                                   "' (marschner-lobb, mandelbrot, blobs, constant, noise, ramp, blobs4d)");
+  const auto type = mdt::parse_sample_type(a.type);
+  if (!type) return usage_error("--type", "unknown sample type '" + a.type + "'");
+  if (kind_of(a.out) != FileKind::nrrd && kind_of(a.out) != FileKind::raw)
+    return usage_error(a.out, "the output must be .nhdr, .nrrd or .raw");
+  mdt::SynthOptions opt;
+  opt.dims = a.size;
+  // One extent means a cube: N^3, or N^4 for the 4-D time series.
+  if (opt.dims.size() == 1) opt.dims.assign(*kind == mdt::SynthKind::blobs4d ? 4 : 3, a.size[0]);
+  opt.type = *type;
+  opt.seed = a.seed;
+  opt.value = a.value;
+  auto vol = mdt::synthesize(*kind, opt);
+  if (!vol) return fail(a.kind, vol.status());
+  OutputOptions out;
+  out.gzip = a.gzip;
+  if (auto s = save_volume(vol.value(), a.out, out); !s) return fail(a.out, s);
+  Summary()
+      .add("kind", mdt::synth_kind_name(*kind)).add("out", a.out)
+      .add("dims", dims_string(vol->dims())).add("type", mdt::sample_type_name(vol->type()))
+      .add("bytes", uint64_t{vol->byte_size()}).add("seed", a.seed)
+      .print();
+  return kExitOk;
+}
+
+}  // namespace
+
+Command add_synth(CLI::App& app) {
+  auto a = std::make_shared<SynthArgs>();
+  CLI::App* c = app.add_subcommand("synth", "Write a synthetic volume (.nhdr, .nrrd or .raw)");
+  c->add_option("KIND", a->kind,
+                "marschner-lobb | mandelbrot | blobs | constant | noise | ramp | blobs4d")
+      ->required();
+  c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd or .raw")->required();
+  c->add_option("--size", a->size, "Extents N[,N...]; one N means N^3 (N^4 for blobs4d)")
+      ->delimiter(',')
+      ->required();
+  c->add_option("--type", a->type, "Sample type: u8 i8 u16 i16 u32 i32 f32 f64")->capture_default_str();
+  c->add_option("--seed", a->seed, "Seed of the seeded kinds")->capture_default_str();
+  c->add_option("--value", a->value, "constant: the value")->capture_default_str();
+  c->add_flag("--gzip", a->gzip, "NRRD output: gzip encoding");
+  return {c, [a] { return run_synth(*a); }};
+}
+
+}  // namespace mdtcodec

@@ -1,0 +1,105 @@
+// mdtcodec tree IN: build the full (unpruned) BON tree of a volume and print, level by level,
+// the node count and the max and mean nodal error (BonTree::level_summary). For the demo and
+// for looking at how error falls with depth before choosing a bound.
+#include <cstdio>
+#include <iostream>
+#include <memory>
+
+#include "common.hpp"
+
+namespace mdtcodec {
+namespace {
+
+struct TreeArgs {
+  std::string in;
+  RawInput raw;
+  std::string model = "mean";
+  std::string inner_product = "grid-sum";
+  std::string norm = "2";
+  std::string importance;
+  bool json = false;
+};
+
+int run_tree(const TreeArgs& a) {
+  auto model = parse_model_option(a.model);
+  if (!model) return fail("--model", model.status(), kExitUsage);
+  auto ip = parse_inner_product(a.inner_product);
+  if (!ip) return fail("--inner-product", ip.status(), kExitUsage);
+  auto q = parse_norm(a.norm);
+  if (!q) return fail("--norm", q.status(), kExitUsage);
+  std::optional<mdt::ImportanceFunction> tf;
+  if (!a.importance.empty()) {
+    auto loaded = mdt::ImportanceFunction::load(a.importance);
+    if (!loaded) return fail(a.importance, loaded.status());
+    tf = std::move(loaded.value());
+  }
+  auto vol = load_volume(a.in, a.raw, /*allow_mdt=*/true);
+  if (!vol) return fail(a.in, vol.status());
+  const mdt::Volume& v = vol.value();
+
+  mdt::TreeOptions opt;
+  opt.model = *model;
+  opt.inner_product = *ip;
+  opt.norm_q = *q;
+  opt.importance = tf ? &*tf : nullptr;
+  const auto t0 = std::chrono::steady_clock::now();
+  mdt::Result<mdt::BonTree> built = mdt::Status();
+  {
+    Progress progress(v.byte_size());
+    progress.stage("building the tree of " + a.in);
+    built = mdt::BonTree::build(v, opt);
+  }
+  if (!built) return fail(a.in, built.status());
+  const double secs = seconds_since(t0);
+  const mdt::BonTree& t = built.value();
+  const std::vector<mdt::LevelSummary> levels = t.level_summary();
+  const int root = t.geometry().root_height();
+
+  if (a.json) {
+    nlohmann::json lv = nlohmann::json::array();
+    for (const auto& l : levels)
+      lv.push_back({{"depth", root - l.height}, {"height", l.height}, {"nodes", l.nodes},
+                    {"max_error", number(l.max_error)}, {"mean_error", number(l.mean_error)}});
+    print_json({{"input", a.in}, {"dims", v.dims()}, {"model", mdt::model_name(t.model())},
+                {"norm", norm_name(t.norm_q())}, {"nodes", t.node_count()}, {"depth", root},
+                {"root_height", root}, {"coefficients_per_node", t.coefficients_per_node()},
+                {"memory_bytes", t.memory_bytes()}, {"seconds", secs}, {"levels", lv}});
+    return kExitOk;
+  }
+  std::cout << "# " << a.in << ": " << dims_string(v.dims()) << ", model " << mdt::model_name(t.model())
+            << ", L" << norm_name(t.norm_q()) << " nodal error in data units\n"
+            << Summary()
+                   .add("model", mdt::model_name(t.model())).add("nodes", uint64_t{t.node_count()})
+                   .add("depth", root).add("coefficients_per_node", t.coefficients_per_node())
+                   .add("memory_bytes", uint64_t{t.memory_bytes()}).add("seconds", secs)
+                   .str()
+            << '\n';
+  char buf[160];
+  std::snprintf(buf, sizeof buf, "%5s %6s %12s %14s %14s\n", "depth", "height", "nodes", "max_error",
+                "mean_error");
+  std::cout << buf;
+  for (const auto& l : levels) {
+    std::snprintf(buf, sizeof buf, "%5d %6d %12llu %14s %14s\n", root - l.height, l.height,
+                  static_cast<unsigned long long>(l.nodes), fmt(l.max_error).c_str(),
+                  fmt(l.mean_error).c_str());
+    std::cout << buf;
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+Command add_tree(CLI::App& app) {
+  auto a = std::make_shared<TreeArgs>();
+  CLI::App* c = app.add_subcommand("tree", "Build a volume's full BON tree and print nodes and nodal error per level");
+  c->add_option("IN", a->in, "Input volume (.nhdr, .nrrd, .raw) or .mdt file")->required();
+  add_raw_options(c, a->raw);
+  c->add_option("--model", a->model, "Node model: mean | voxel-linear | cell-linear")->capture_default_str();
+  c->add_option("--inner-product", a->inner_product, "Voxel models: grid-sum | integral")->capture_default_str();
+  c->add_option("--norm", a->norm, "Nodal error norm: q >= 1 or inf")->capture_default_str();
+  c->add_option("--importance", a->importance, "Importance transfer function file");
+  c->add_flag("--json", a->json, "Print one JSON object on stdout");
+  return {c, [a] { return run_tree(*a); }};
+}
+
+}  // namespace mdtcodec

@@ -1,0 +1,258 @@
+#include "common.hpp"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <bit>
+#include <cctype>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+
+namespace mdtcodec {
+namespace fs = std::filesystem;
+
+namespace {
+std::atomic<int> g_verbosity{1};
+
+std::string lower(std::string s) {
+  for (auto& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+// The detached data file write_nrrd would write beside a .nhdr header.
+std::vector<fs::path> data_siblings(const fs::path& p) {
+  if (lower(p.extension().string()) != ".nhdr") return {};
+  fs::path raw = p, gz = p;
+  raw.replace_extension(".raw");
+  gz.replace_extension(".raw.gz");
+  return {raw, gz};
+}
+
+bool same_file(const fs::path& a, const fs::path& b) {
+  std::error_code ec;
+  if (!fs::exists(a, ec) || !fs::exists(b, ec)) return false;
+  const bool eq = fs::equivalent(a, b, ec);
+  return !ec && eq;
+}
+}  // namespace
+
+int verbosity() { return g_verbosity.load(); }
+void set_verbosity(int v) { g_verbosity.store(v); }
+
+void print_error(const std::string& subject, const mdt::Status& s) {
+  std::string line = "mdtcodec: " + subject + ": " + s.to_string();
+  // One line, whatever the message holds.
+  std::replace(line.begin(), line.end(), '\n', ' ');
+  std::cerr << line << '\n';
+}
+
+int fail(const std::string& subject, const mdt::Status& s, int code) {
+  print_error(subject, s);
+  if (code >= 0) return code;
+  return s.code() == mdt::Error::invalid_argument ? kExitUsage : kExitFailure;
+}
+
+int usage_error(const std::string& option, const std::string& message) {
+  return fail(option, mdt::Status(mdt::Error::invalid_argument, message), kExitUsage);
+}
+
+void note(int level, const std::string& line) {
+  if (verbosity() >= level) std::cerr << "mdtcodec: " << line << '\n';
+}
+
+// ---- Volumes ---------------------------------------------------------------------------
+
+FileKind kind_of(const std::string& path) {
+  const std::string ext = lower(fs::path(path).extension().string());
+  if (ext == ".nhdr" || ext == ".nrrd") return FileKind::nrrd;
+  if (ext == ".raw") return FileKind::raw;
+  if (ext == ".mdt") return FileKind::mdt;
+  return FileKind::unknown;
+}
+
+void add_raw_options(CLI::App* cmd, RawInput& raw) {
+  cmd->add_option("--dims", raw.dims, "Raw input: sample extents X,Y,Z[,T...] (x fastest)")
+      ->delimiter(',')
+      ->group("Raw input");
+  cmd->add_option("--type", raw.type, "Raw input: sample type u8|i8|u16|i16|u32|i32|f32|f64")
+      ->group("Raw input");
+  cmd->add_option("--endian", raw.endian, "Raw input: byte order (default little)")
+      ->check(CLI::IsMember({"little", "big"}))
+      ->group("Raw input");
+}
+
+mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& raw, bool allow_mdt) {
+  const FileKind kind = kind_of(path);
+  if (kind == FileKind::raw || (!raw.dims.empty() && kind == FileKind::unknown)) {
+    if (raw.dims.empty() || raw.type.empty())
+      return mdt::Status(mdt::Error::invalid_argument,
+                         "a .raw input needs --dims X,Y,Z[,...] and --type");
+    const auto type = mdt::parse_sample_type(raw.type);
+    if (!type) return mdt::Status(mdt::Error::invalid_argument, "unknown --type '" + raw.type + "'");
+    const mdt::Endian e = raw.endian == "big" ? mdt::Endian::big : mdt::Endian::little;
+    return mdt::read_raw(path, *type, raw.dims, e);
+  }
+  if (kind == FileKind::nrrd) return mdt::read_volume(path);
+  if (kind == FileKind::mdt && allow_mdt) {
+    auto reader = mdt::Reader::open(path);
+    if (!reader) return reader.status();
+    return reader->decode();
+  }
+  return mdt::Status(mdt::Error::unsupported,
+                     "unknown input type '" + fs::path(path).extension().string() +
+                         (allow_mdt ? "' (expected .nhdr, .nrrd, .mdt, or .raw with --dims and --type)"
+                                    : "' (expected .nhdr, .nrrd, or .raw with --dims and --type)"));
+}
+
+mdt::Status save_volume(const mdt::Volume& v, const std::string& path, const OutputOptions& opt) {
+  const std::string ext = lower(fs::path(path).extension().string());
+  if (ext == ".nhdr" || ext == ".nrrd") {
+    mdt::NrrdWriteOptions w;
+    w.gzip = opt.gzip;
+    w.detached = ext == ".nhdr";
+    return mdt::write_nrrd(v, path, w);
+  }
+  if (ext == ".raw") {
+    std::vector<uint8_t> bytes(v.data(), v.data() + v.byte_size());
+    const bool host_big = std::endian::native == std::endian::big;
+    const std::size_t width = mdt::sample_size(v.type());
+    if (host_big != (opt.endian == mdt::Endian::big) && width > 1)
+      for (std::size_t off = 0; off + width <= bytes.size(); off += width)
+        std::reverse(bytes.begin() + static_cast<std::ptrdiff_t>(off),
+                     bytes.begin() + static_cast<std::ptrdiff_t>(off + width));
+    return mdt::write_file_atomic(path, bytes);
+  }
+  return {mdt::Error::unsupported,
+          "unknown output type '" + fs::path(path).extension().string() + "' (expected .nhdr, .nrrd or .raw)"};
+}
+
+mdt::Status check_distinct(const std::string& in, const std::string& out) {
+  std::vector<fs::path> ins{in}, outs{out};
+  for (auto& p : data_siblings(in)) ins.push_back(p);
+  for (auto& p : data_siblings(out)) outs.push_back(p);
+  for (const auto& a : ins)
+    for (const auto& b : outs)
+      if (same_file(a, b))
+        return {mdt::Error::invalid_argument,
+                "writing " + b.string() + " would overwrite the input " + a.string()};
+  return {};
+}
+
+// ---- Option values ---------------------------------------------------------------------
+
+mdt::Result<double> parse_norm(const std::string& text) {
+  const std::string t = lower(text);
+  if (t == "inf" || t == "infinity" || t == "max") return std::numeric_limits<double>::infinity();
+  try {
+    std::size_t used = 0;
+    const double q = std::stod(t, &used);
+    if (used == t.size() && q >= 1 && std::isfinite(q)) return q;
+  } catch (const std::exception&) {
+  }
+  return mdt::Status(mdt::Error::invalid_argument, "'" + text + "' is not 'inf' or a number >= 1");
+}
+
+std::string norm_name(double q) { return std::isinf(q) ? "inf" : fmt(q); }
+
+mdt::Result<mdt::Model> parse_model_option(const std::string& text) {
+  if (auto m = mdt::parse_model(text)) return *m;
+  return mdt::Status(mdt::Error::invalid_argument,
+                     "unknown model '" + text + "' (expected mean, voxel-linear or cell-linear)");
+}
+
+mdt::Result<mdt::InnerProduct> parse_inner_product(const std::string& text) {
+  const std::string t = lower(text);
+  if (t == "grid-sum" || t == "grid_sum") return mdt::InnerProduct::grid_sum;
+  if (t == "integral") return mdt::InnerProduct::integral;
+  return mdt::Status(mdt::Error::invalid_argument,
+                     "unknown inner product '" + text + "' (expected grid-sum or integral)");
+}
+
+std::string dims_string(std::span<const uint64_t> dims) {
+  std::string s;
+  for (std::size_t j = 0; j < dims.size(); ++j) s += (j ? "x" : "") + std::to_string(dims[j]);
+  return s;
+}
+
+// ---- Output helpers --------------------------------------------------------------------
+
+std::string fmt(double x) {
+  if (std::isnan(x)) return "nan";
+  if (std::isinf(x)) return x > 0 ? "inf" : "-inf";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.6g", x);
+  return buf;
+}
+
+nlohmann::json number(double x) {
+  if (!std::isfinite(x)) return nullptr;
+  return x;
+}
+
+void print_json(const nlohmann::json& j) { std::cout << j.dump(2) << '\n' << std::flush; }
+
+Summary& Summary::add(const std::string& key, const std::string& value) {
+  if (!line_.empty()) line_ += ' ';
+  line_ += key + '=' + value;
+  return *this;
+}
+
+void Summary::print() const {
+  if (verbosity() >= 1) std::cerr << line_ << '\n';
+}
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// ---- Progress --------------------------------------------------------------------------
+
+namespace {
+constexpr uint64_t kProgressMinBytes = uint64_t{64} << 20;  // "large": 64 MiB of samples
+}
+
+Progress::Progress(uint64_t work_bytes) : t0_(std::chrono::steady_clock::now()) {
+  enabled_ = work_bytes >= kProgressMinBytes && verbosity() >= 1 && ::isatty(STDERR_FILENO) == 1;
+  if (enabled_) thread_ = std::thread([this] { loop(); });
+}
+
+Progress::~Progress() {
+  if (!enabled_) return;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
+  }
+  wake_.notify_all();
+  thread_.join();
+}
+
+void Progress::stage(const std::string& label) {
+  if (!enabled_) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  label_ = label;
+}
+
+void Progress::loop() {
+  static constexpr char kSpin[] = {'|', '/', '-', '\\'};
+  bool drawn = false;
+  unsigned tick = 0;
+  std::unique_lock<std::mutex> lock(mutex_);
+  while (!wake_.wait_for(lock, std::chrono::milliseconds(200), [this] { return stop_; })) {
+    const double t = seconds_since(t0_);
+    if (t < 0.5) continue;
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "\rmdtcodec: %s %c %.1f s\033[K", label_.c_str(), kSpin[tick++ % 4], t);
+    std::fputs(buf, stderr);
+    std::fflush(stderr);
+    drawn = true;
+  }
+  if (drawn) {
+    std::fputs("\r\033[K", stderr);
+    std::fflush(stderr);
+  }
+}
+
+}  // namespace mdtcodec

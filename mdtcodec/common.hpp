@@ -1,0 +1,140 @@
+// Pieces shared by the mdtcodec subcommands: messages and exit statuses, reading and writing
+// volumes by file extension, option parsing, key=value summaries, JSON helpers and the
+// terminal progress line. mdtcodec is a client of the public mdt API only (STYLE.md, layout).
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <mutex>
+#include <span>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "mdt/mdt.hpp"
+
+namespace mdtcodec {
+
+// Exit statuses. `check` is the exception: it exits with the number of bad files (max 125).
+inline constexpr int kExitOk = 0;
+inline constexpr int kExitUsage = 1;    // bad command line or option value
+inline constexpr int kExitFailure = 2;  // an input, output or library error
+
+// -q sets 0; the default is 1; each -v adds one.
+int verbosity();
+void set_verbosity(int v);
+
+// "mdtcodec: <subject>: <status>" on stderr, one line, printed even with -q.
+void print_error(const std::string& subject, const mdt::Status& s);
+// print_error, then return the exit status: `code`, or by default 1 (usage) for
+// invalid_argument, which always means a bad option or argument value, and 2 otherwise.
+int fail(const std::string& subject, const mdt::Status& s, int code = -1);
+// A bad option value: "mdtcodec: <option>: invalid_argument: <message>", exit status 1.
+int usage_error(const std::string& option, const std::string& message);
+// A message line on stderr shown when verbosity() >= level.
+void note(int level, const std::string& line);
+
+// A subcommand: its CLI11 app and what to run when it was chosen. Arguments live in the
+// closure, so `run` owns them.
+struct Command {
+  CLI::App* app = nullptr;
+  std::function<int()> run;
+};
+Command add_compress(CLI::App& app);
+Command add_decompress(CLI::App& app);
+Command add_info(CLI::App& app);
+Command add_check(CLI::App& app);
+Command add_compare(CLI::App& app);
+Command add_report(CLI::App& app);
+Command add_synth(CLI::App& app);
+Command add_tree(CLI::App& app);
+
+// ---- Volumes by file extension -------------------------------------------------------------
+
+enum class FileKind { nrrd, raw, mdt, unknown };
+// .nhdr and .nrrd: nrrd; .raw: raw; .mdt: mdt (case-insensitive).
+FileKind kind_of(const std::string& path);
+
+// Options describing a headerless raw input (--dims, --type, --endian).
+struct RawInput {
+  std::vector<uint64_t> dims;
+  std::string type;
+  std::string endian = "little";
+};
+void add_raw_options(CLI::App* cmd, RawInput& raw);
+
+// Reads a volume: .nhdr/.nrrd by header; .raw (or any name when --dims is given) as raw;
+// .mdt by decoding the whole file when allow_mdt. Messages do not repeat the path prefix.
+mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& raw, bool allow_mdt);
+
+struct OutputOptions {
+  mdt::Endian endian = mdt::Endian::little;  // .raw outputs
+  bool gzip = false;                         // .nhdr/.nrrd outputs
+};
+// Writes .nhdr (detached, data beside it), .nrrd (attached) or .raw, always atomically.
+mdt::Status save_volume(const mdt::Volume& v, const std::string& path, const OutputOptions& opt);
+// invalid_argument when writing `out` could overwrite the input `in`: the same file, or a
+// detached data file of either one.
+mdt::Status check_distinct(const std::string& in, const std::string& out);
+
+// ---- Option values -------------------------------------------------------------------------
+
+// "inf" (also "infinity", "max") or a number q >= 1.
+mdt::Result<double> parse_norm(const std::string& text);
+std::string norm_name(double q);  // "inf" or "%g"
+mdt::Result<mdt::Model> parse_model_option(const std::string& text);
+mdt::Result<mdt::InnerProduct> parse_inner_product(const std::string& text);  // grid-sum|integral
+std::string dims_string(std::span<const uint64_t> dims);  // "64x64x64"
+
+// ---- Output helpers ------------------------------------------------------------------------
+
+std::string fmt(double x);          // shortest of %.6g; "inf" / "nan" spelled out
+nlohmann::json number(double x);    // JSON has no inf or NaN: those become null
+void print_json(const nlohmann::json& j);  // stdout, indented, newline
+
+// One-line key=value summary, for stderr.
+class Summary {
+ public:
+  Summary& add(const std::string& key, const std::string& value);
+  Summary& add(const std::string& key, double value) { return add(key, fmt(value)); }
+  Summary& add(const std::string& key, uint64_t value) { return add(key, std::to_string(value)); }
+  Summary& add(const std::string& key, int value) { return add(key, std::to_string(value)); }
+  // Prints on stderr unless -q.
+  void print() const;
+  const std::string& str() const noexcept { return line_; }
+
+ private:
+  std::string line_;
+};
+
+double seconds_since(std::chrono::steady_clock::time_point t0);
+
+// A rate-limited progress line on stderr ("mdtcodec: encoding 4.2 s"): drawn only when stderr
+// is a terminal, verbosity() >= 1 and `work_bytes` is large, at most 5 times per second and
+// only after the first half second; erased when destroyed. The library's encode and decode
+// report no fractional progress, so this shows the stage and the elapsed time.
+class Progress {
+ public:
+  explicit Progress(uint64_t work_bytes);
+  ~Progress();
+  Progress(const Progress&) = delete;
+  Progress& operator=(const Progress&) = delete;
+  void stage(const std::string& label);
+
+ private:
+  void loop();
+  bool enabled_ = false;
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  bool stop_ = false;
+  std::string label_;
+  std::chrono::steady_clock::time_point t0_;
+  std::thread thread_;
+};
+
+}  // namespace mdtcodec

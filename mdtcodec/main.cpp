@@ -1,0 +1,40 @@
+// mdtcodec: the command-line codec for .mdt files (STYLE.md practice 11). Data goes to stdout,
+// messages to stderr; --help prints to stdout and exits 0; bad usage exits 1; any other
+// failure prints one line "mdtcodec: <file>: <error>" and exits 2.
+#include <iostream>
+
+#include "common.hpp"
+
+int main(int argc, char** argv) {
+  CLI::App app{"mdtcodec: compress volumes into .mdt files of pruned multi-dimensional BON trees\n"
+               "(Wilhelms & Van Gelder 1994), and decode, inspect and verify them.",
+               "mdtcodec"};
+  app.require_subcommand(1);
+  app.fallthrough();  // -q / -v also after the subcommand name
+  app.set_version_flag("--version", std::string("mdtcodec ") + mdt::version_string());
+  app.footer("Exit status: 0 success, 1 bad usage, 2 failure ('check': the number of bad files).");
+  bool quiet = false;
+  int verbose = 0;
+  app.add_flag("-q,--quiet", quiet, "Print only errors on stderr");
+  app.add_flag("-v,--verbose", verbose, "More messages on stderr (repeatable)");
+
+  const std::vector<mdtcodec::Command> commands{
+      mdtcodec::add_compress(app), mdtcodec::add_decompress(app), mdtcodec::add_info(app),
+      mdtcodec::add_check(app),    mdtcodec::add_compare(app),    mdtcodec::add_report(app),
+      mdtcodec::add_synth(app),    mdtcodec::add_tree(app)};
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    if (e.get_exit_code() == 0) return app.exit(e);  // --help, --version: stdout, status 0
+    std::string what = e.what();
+    for (auto& c : what)
+      if (c == '\n') c = ' ';
+    std::cerr << "mdtcodec: " << what << " (see 'mdtcodec --help')\n";
+    return mdtcodec::kExitUsage;
+  }
+  mdtcodec::set_verbosity(quiet ? 0 : 1 + verbose);
+  for (const auto& cmd : commands)
+    if (cmd.app->parsed()) return cmd.run();
+  return mdtcodec::kExitUsage;  // unreachable: require_subcommand(1)
+}

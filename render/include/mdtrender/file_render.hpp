@@ -1,0 +1,74 @@
+// Rendering an .mdt file: camera from the header, selective traversal (paper §5) with the
+// renderer's clipping and coverage callbacks, and the Table 3 error-level sweep (§8.2).
+#pragma once
+
+#include <optional>
+#include <vector>
+
+#include "mdt/codec.hpp"
+#include "mdt/traversal.hpp"
+#include "mdtrender/camera.hpp"
+#include "mdtrender/renderer.hpp"
+#include "mdtrender/transfer_function.hpp"
+
+namespace mdtrender {
+
+struct RenderOptions {
+  ViewSpec view;
+  std::optional<TransferFunction> tf;  // empty: TransferFunction::default_for(file range)
+  // Error threshold, importance, coverage, region, fixed axes, max depth and time budget.
+  // render_file fills in view_dir, visible and projected_pixels (it overwrites them).
+  mdt::TraversalOptions traversal;
+};
+
+struct RenderStats {
+  double render_ms = 0;    // traversal + vertex building + GL, until the pixels are ready
+  uint64_t nodes_visited = 0, nodes_drawn = 0, bytes_read = 0, pages_decoded = 0;
+  uint64_t file_bytes = 0;
+  int max_depth_used = -1;
+  FrameStats frame;
+};
+
+struct RenderResult {
+  FloatImage image;
+  RenderStats stats;
+};
+
+// Slice handling for `--slice`: turns (axis, index) pairs into the traversal's imaged axes
+// and fixed list. Imaged axes are the first three axes that are not fixed; when fewer than
+// three remain (e.g. a slice of a 3-D file) the lowest sliced axes stay imaged and are
+// restricted to a one-sample slab through `region` instead.
+// Files of rank < 3 get flat extra axes (extent 1). Errors: invalid_argument (axis out of
+// range, index beyond the extent, an axis sliced twice).
+mdt::Status apply_slices(const mdt::FileInfo& info,
+                         const std::vector<std::pair<int, uint64_t>>& slices,
+                         mdt::TraversalOptions& traversal);
+
+// The camera that fits the file's imaged domain (spacing included).
+mdt::Result<Camera> camera_for_file(const mdt::FileInfo& info, const mdt::TraversalOptions& t,
+                                    const ViewSpec& view);
+TransferFunction default_tf_for_file(const mdt::FileInfo& info, const mdt::TraversalOptions& t);
+
+// One frame. Errors: those of mdt::traverse (e.g. corrupt data), camera errors.
+mdt::Result<RenderResult> render_file(Renderer& renderer, mdt::Reader& reader,
+                                      const RenderOptions& opt);
+
+// Table 3 for one file and view.
+struct SweepLevel {
+  int level = 0;      // 0 = the standard image (error 0, all the way down)
+  double error = 0;   // traversal threshold found (relative to sigma)
+  int achieved_level = 0;  // error level of this threshold's image (<= level)
+  double render_ms = 0, speedup = 1, rme2 = 0, mae = 0;
+  uint64_t nodes_drawn = 0, bytes_read = 0;
+};
+struct SweepOptions {
+  int frames = 5;              // timed frames per level (median), after one warm-up frame
+  double max_error = 16;       // largest threshold tried (relative to sigma)
+  int bisection_steps = 7;     // per level, after a doubling scan 2^-10 .. max_error
+};
+// Level 0 first, then levels 1..4: for each, the largest threshold (found by a doubling
+// scan then bisection) whose image is within that level of the standard image.
+mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& reader,
+                                           const RenderOptions& opt, const SweepOptions& sw);
+
+}  // namespace mdtrender

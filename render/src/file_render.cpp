@@ -1,0 +1,235 @@
+#include "mdtrender/file_render.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <map>
+
+#include "mdtrender/grid_source.hpp"
+#include "mdtrender/image_difference.hpp"
+
+namespace mdtrender {
+namespace {
+
+double now_ms() {
+  using namespace std::chrono;
+  return duration<double, std::milli>(steady_clock::now().time_since_epoch()).count();
+}
+
+double spacing_of(const mdt::FileInfo& info, int axis) {
+  const auto a = static_cast<std::size_t>(axis);
+  return a < info.spacing.size() && info.spacing[a] > 0 ? info.spacing[a] : 1.0;
+}
+
+}  // namespace
+
+mdt::Status apply_slices(const mdt::FileInfo& info, const std::vector<std::pair<int, uint64_t>>& slices,
+                         mdt::TraversalOptions& t) {
+  std::vector<bool> sliced(static_cast<std::size_t>(info.rank), false);
+  for (const auto& [axis, index] : slices) {
+    if (axis < 0 || axis >= info.rank) {
+      return {mdt::Error::invalid_argument, "slice axis " + std::to_string(axis) + " outside 0.." +
+                                                std::to_string(info.rank - 1)};
+    }
+    if (index >= info.dims[static_cast<std::size_t>(axis)]) {
+      return {mdt::Error::invalid_argument, "slice index " + std::to_string(index) + " beyond extent " +
+                                                std::to_string(info.dims[static_cast<std::size_t>(axis)]) +
+                                                " of axis " + std::to_string(axis)};
+    }
+    if (sliced[static_cast<std::size_t>(axis)]) {
+      return {mdt::Error::invalid_argument, "axis " + std::to_string(axis) + " sliced twice"};
+    }
+    sliced[static_cast<std::size_t>(axis)] = true;
+  }
+  std::vector<int> imaged;
+  for (int a = 0; a < info.rank && imaged.size() < 3; ++a) {
+    if (!sliced[static_cast<std::size_t>(a)]) imaged.push_back(a);
+  }
+  t.fixed.clear();
+  std::vector<std::pair<int, uint64_t>> slabs;  // sliced axes kept imaged as one-sample slabs
+  for (const auto& s : slices) {
+    if (imaged.size() < 3) {
+      imaged.push_back(s.first);
+      slabs.push_back(s);
+    } else {
+      t.fixed.push_back(s);
+    }
+  }
+  // Fewer than 3 axes in the file: the missing imaged axes are flat (extent 1).
+  for (int a = info.rank; imaged.size() < 3; ++a) imaged.push_back(a);
+  // Axes beyond the third unsliced one that nobody fixed: fix them at 0.
+  for (int a = 0; a < info.rank; ++a) {
+    const bool used = std::find(imaged.begin(), imaged.end(), a) != imaged.end() ||
+                      std::any_of(t.fixed.begin(), t.fixed.end(), [&](auto& f) { return f.first == a; });
+    if (!used) t.fixed.push_back({a, 0});
+  }
+  std::sort(imaged.begin(), imaged.end());
+  std::sort(t.fixed.begin(), t.fixed.end());
+  t.imaged_axes = {imaged[0], imaged[1], imaged[2]};
+  if (!slabs.empty()) {
+    mdt::Region r = t.region.value_or(mdt::Region{});
+    if (r.lo.size() < static_cast<std::size_t>(info.rank)) {
+      for (std::size_t a = r.lo.size(); a < static_cast<std::size_t>(info.rank); ++a) {
+        r.lo.push_back(0);
+        r.hi.push_back(info.dims[a]);
+      }
+    }
+    for (const auto& [axis, index] : slabs) {
+      const auto a = static_cast<std::size_t>(axis);
+      r.lo[a] = std::max(r.lo[a], index);
+      r.hi[a] = std::min(r.hi[a], index + 1);
+    }
+    t.region = r;
+  }
+  return mdt::Status::ok();
+}
+
+mdt::Result<Camera> camera_for_file(const mdt::FileInfo& info, const mdt::TraversalOptions& t,
+                                    const ViewSpec& view) {
+  std::array<uint64_t, 3> dims{};
+  Vec3 sp{};
+  for (int m = 0; m < 3; ++m) {
+    const int a = t.imaged_axes[static_cast<std::size_t>(m)];
+    if (a < 0) return {mdt::Error::invalid_argument, "imaged axis out of range"};
+    // An imaged axis beyond the file's rank is flat: one sample, drawn as [0, 1].
+    dims[static_cast<std::size_t>(m)] = a < info.rank ? info.dims[static_cast<std::size_t>(a)] : 1;
+    sp[m] = a < info.rank ? spacing_of(info, a) : 1.0;
+  }
+  Vec3 lo, hi;
+  model_domain(info.model, dims, lo, hi);
+  for (int m = 0; m < 3; ++m) {
+    if (!(hi[m] > lo[m])) hi[m] = lo[m] + 1;  // a cell model with extent 1 on an axis
+  }
+  return Camera::orthographic(view, lo, hi, sp);
+}
+
+TransferFunction default_tf_for_file(const mdt::FileInfo& info, const mdt::TraversalOptions& t) {
+  double diag2 = 0;
+  for (int m = 0; m < 3; ++m) {
+    const int a = t.imaged_axes[static_cast<std::size_t>(m)];
+    if (a < 0 || a >= info.rank) continue;
+    const double e = static_cast<double>(info.dims[static_cast<std::size_t>(a)]) * spacing_of(info, a);
+    diag2 += e * e;
+  }
+  return TransferFunction::default_for(info.min, info.max, std::sqrt(diag2));
+}
+
+mdt::Result<RenderResult> render_file(Renderer& renderer, mdt::Reader& reader, const RenderOptions& opt) {
+  const mdt::FileInfo& info = reader.info();
+  auto cam = camera_for_file(info, opt.traversal, opt.view);
+  if (!cam) return cam.status();
+  const Camera& c = *cam;
+  const TransferFunction tf = opt.tf ? *opt.tf : default_tf_for_file(info, opt.traversal);
+  mdt::TraversalOptions t = opt.traversal;
+  t.view_dir = c.view_dir_index();
+  t.visible = [&c](const std::array<double, 3>& lo, const std::array<double, 3>& hi) {
+    return c.visible(lo, hi);
+  };
+  t.projected_pixels = [&c](const std::array<double, 3>& lo, const std::array<double, 3>& hi) {
+    return c.projected_pixels(lo, hi);
+  };
+  const double t0 = now_ms();
+  if (auto st = renderer.begin_frame(c, tf); !st) return st;
+  auto ts = mdt::traverse(reader, t, [&renderer](const mdt::DrawNode& n) { renderer.draw(n); });
+  auto img = renderer.end_frame();  // always end the frame, even when traversal failed
+  if (!ts) return ts.status();
+  if (!img) return img.status();
+  RenderResult r;
+  r.stats.render_ms = now_ms() - t0;
+  r.image = std::move(img.value());
+  r.stats.nodes_visited = ts->nodes_visited;
+  r.stats.nodes_drawn = ts->nodes_drawn;
+  r.stats.bytes_read = ts->bytes_read;
+  r.stats.pages_decoded = ts->pages_decoded;
+  r.stats.max_depth_used = ts->max_depth_used;
+  r.stats.file_bytes = info.file_bytes;
+  r.stats.frame = renderer.stats();
+  return r;
+}
+
+mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& reader, const RenderOptions& opt,
+                                           const SweepOptions& sw) {
+  RenderOptions o = opt;
+  o.traversal.error = 0;
+  o.traversal.time_budget_ms = 0;
+  auto standard = render_file(renderer, reader, o);  // also the warm-up frame
+  if (!standard) return standard.status();
+  const Image8 std8 = to_rgb8(standard->image);
+
+  struct Probe { int level; double rme2, mae; };
+  std::map<double, Probe> probes;
+  mdt::Status failure = mdt::Status::ok();
+  auto probe = [&](double e) -> Probe {
+    if (auto it = probes.find(e); it != probes.end()) return it->second;
+    RenderOptions p = o;
+    p.traversal.error = e;
+    auto r = render_file(renderer, reader, p);
+    if (!r) {
+      failure = r.status();
+      return {99, 0, 0};
+    }
+    auto d = image_difference(std8, to_rgb8(r->image));
+    Probe pr = d ? Probe{d->level, d->rme2, d->mae} : Probe{99, 0, 0};
+    probes[e] = pr;
+    return pr;
+  };
+
+  std::vector<double> scan;
+  for (double e = std::ldexp(1.0, -10); e <= sw.max_error * (1 + 1e-12); e *= 2) scan.push_back(e);
+  for (double e : scan) {
+    probe(e);
+    if (!failure) return failure;
+  }
+
+  std::vector<std::pair<int, double>> chosen{{0, 0.0}};
+  for (int level = 1; level <= 4; ++level) {
+    // Largest scanned threshold within the level; bisect towards the next scanned one.
+    int best = -1;
+    for (int i = 0; i < static_cast<int>(scan.size()); ++i) {
+      if (probe(scan[static_cast<std::size_t>(i)]).level <= level) best = i;
+    }
+    double lo = best >= 0 ? scan[static_cast<std::size_t>(best)] : 0.0;
+    if (best + 1 < static_cast<int>(scan.size())) {
+      double hi = scan[static_cast<std::size_t>(best + 1)];
+      for (int s = 0; s < sw.bisection_steps; ++s) {
+        const double mid = lo > 0 ? std::sqrt(lo * hi) : 0.5 * hi;
+        if (probe(mid).level <= level) lo = mid; else hi = mid;
+        if (!failure) return failure;
+      }
+    }
+    chosen.push_back({level, lo});
+  }
+
+  std::vector<SweepLevel> out;
+  double standard_ms = 0;
+  for (const auto& [level, e] : chosen) {
+    RenderOptions p = o;
+    p.traversal.error = e;
+    std::vector<double> ms;
+    RenderResult last;
+    for (int f = 0; f < 1 + std::max(1, sw.frames); ++f) {  // frame 0 is the warm-up
+      auto r = render_file(renderer, reader, p);
+      if (!r) return r.status();
+      if (f > 0) ms.push_back(r->stats.render_ms);
+      last = std::move(r.value());
+    }
+    std::sort(ms.begin(), ms.end());
+    SweepLevel l;
+    l.level = level;
+    l.error = e;
+    l.render_ms = ms.size() % 2 ? ms[ms.size() / 2] : 0.5 * (ms[ms.size() / 2 - 1] + ms[ms.size() / 2]);
+    if (level == 0) standard_ms = l.render_ms;
+    l.speedup = l.render_ms > 0 ? standard_ms / l.render_ms : 1;
+    auto d = image_difference(std8, to_rgb8(last.image));
+    if (!d) return d.status();
+    l.rme2 = d->rme2;
+    l.mae = d->mae;
+    l.achieved_level = d->level;
+    l.nodes_drawn = last.stats.nodes_drawn;
+    l.bytes_read = last.stats.bytes_read;
+    out.push_back(l);
+  }
+  return out;
+}
+
+}  // namespace mdtrender

@@ -1,0 +1,79 @@
+// OSMesa back end (renderer-notes Part 1). Only GL headers are used; every gl* symbol comes
+// from libOSMesa (never link libGL as well: pitfall 1).
+#define GL_GLEXT_PROTOTYPES 1
+#include <GL/osmesa.h>
+#include <GL/gl.h>
+#include <GL/glext.h>
+
+#include <cstdlib>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "mdtrender/gl_backend.hpp"
+
+namespace mdtrender {
+namespace {
+
+class OsMesaBackend final : public GlBackend {
+ public:
+  ~OsMesaBackend() override {
+    if (ctx_) OSMesaDestroyContext(ctx_);
+  }
+
+  mdt::Status init() {
+    // Pin the driver before the first context: softpipe gives different bits (notes 1.5).
+    setenv("GALLIUM_DRIVER", "llvmpipe", /*overwrite=*/0);
+    const int attribs[] = {OSMESA_FORMAT, OSMESA_RGBA,
+                           OSMESA_DEPTH_BITS, 0,
+                           OSMESA_STENCIL_BITS, 0,
+                           OSMESA_ACCUM_BITS, 0,
+                           OSMESA_PROFILE, OSMESA_COMPAT_PROFILE,
+                           OSMESA_CONTEXT_MAJOR_VERSION, 2,
+                           OSMESA_CONTEXT_MINOR_VERSION, 1,
+                           0};
+    ctx_ = OSMesaCreateContextAttribs(attribs, nullptr);
+    if (!ctx_) return {mdt::Error::unsupported, "OSMesaCreateContextAttribs failed (compat 2.1, RGBA)"};
+    return bind(1, 1);
+  }
+
+  mdt::Status bind(int width, int height) override {
+    if (width < 1 || height < 1 || width > max_size() || height > max_size()) {
+      return {mdt::Error::invalid_argument, "image size " + std::to_string(width) + "x" +
+                                                std::to_string(height) + " outside 1.." +
+                                                std::to_string(max_size())};
+    }
+    const std::size_t n = static_cast<std::size_t>(width) * static_cast<std::size_t>(height) * 4;
+    if (buffer_.size() != n || width != width_) buffer_.assign(n, 0.0f);
+    if (!OSMesaMakeCurrent(ctx_, buffer_.data(), GL_FLOAT, width, height)) {
+      return {mdt::Error::unsupported, "OSMesaMakeCurrent failed for a GL_FLOAT target"};
+    }
+    width_ = width;
+    height_ = height;
+    return mdt::Status::ok();
+  }
+
+  const float* pixels() const override { return buffer_.data(); }
+  int max_size() const override { return 16384; }  // OSMESA_MAX_WIDTH/HEIGHT (notes 1.2)
+
+  std::string describe() const override {
+    const auto* r = reinterpret_cast<const char*>(glGetString(GL_RENDERER));
+    const auto* v = reinterpret_cast<const char*>(glGetString(GL_VERSION));
+    return std::string(r ? r : "?") + " | " + (v ? v : "?");
+  }
+
+ private:
+  OSMesaContext ctx_ = nullptr;
+  std::vector<float> buffer_;
+  int width_ = 0, height_ = 0;
+};
+
+}  // namespace
+
+mdt::Result<std::unique_ptr<GlBackend>> create_osmesa_backend() {
+  auto b = std::make_unique<OsMesaBackend>();
+  if (auto st = b->init(); !st) return st;
+  return std::unique_ptr<GlBackend>(std::move(b));
+}
+
+}  // namespace mdtrender

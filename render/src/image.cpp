@@ -1,0 +1,121 @@
+#include "mdtrender/image.hpp"
+
+#include <png.h>
+
+#include <OpenEXR/ImfChannelList.h>
+#include <OpenEXR/ImfFrameBuffer.h>
+#include <OpenEXR/ImfHeader.h>
+#include <OpenEXR/ImfOutputFile.h>
+
+#include <algorithm>
+#include <cmath>
+#include <exception>
+
+namespace mdtrender {
+
+uint8_t quantise(float v) noexcept {
+  const double c = std::clamp(static_cast<double>(v), 0.0, 1.0);  // NaN -> 0 below
+  if (!(c >= 0)) return 0;
+  return static_cast<uint8_t>(std::floor(c * 255.0 + 0.5));
+}
+
+Image8 to_rgb8(const FloatImage& img) {
+  Image8 out{img.width, img.height, 3, {}};
+  const std::size_t n = static_cast<std::size_t>(img.width) * static_cast<std::size_t>(img.height);
+  out.data.resize(n * 3);
+  for (std::size_t i = 0; i < n; ++i) {
+    for (std::size_t c = 0; c < 3; ++c) out.data[i * 3 + c] = quantise(img.rgba[i * 4 + c]);
+  }
+  return out;
+}
+
+Image8 to_rgba8(const FloatImage& img) {
+  Image8 out{img.width, img.height, 4, {}};
+  const std::size_t n = static_cast<std::size_t>(img.width) * static_cast<std::size_t>(img.height);
+  out.data.resize(n * 4);
+  for (std::size_t i = 0; i < n; ++i) {
+    const float a = img.rgba[i * 4 + 3];
+    for (std::size_t c = 0; c < 3; ++c) {
+      out.data[i * 4 + c] = a > 0 ? quantise(img.rgba[i * 4 + c] / a) : 0;
+    }
+    out.data[i * 4 + 3] = quantise(a);
+  }
+  return out;
+}
+
+mdt::Status write_png(const std::string& path, const Image8& img) {
+  if (img.width < 1 || img.height < 1 || (img.channels != 3 && img.channels != 4) ||
+      img.data.size() != static_cast<std::size_t>(img.width) * img.height * img.channels) {
+    return {mdt::Error::invalid_argument, "write_png: inconsistent image"};
+  }
+  png_image pi{};
+  pi.version = PNG_IMAGE_VERSION;
+  pi.width = static_cast<png_uint_32>(img.width);
+  pi.height = static_cast<png_uint_32>(img.height);
+  pi.format = img.channels == 4 ? PNG_FORMAT_RGBA : PNG_FORMAT_RGB;
+  // The simplified API writes no tIME chunk, so identical pixels give identical files.
+  if (!png_image_write_to_file(&pi, path.c_str(), 0, img.data.data(), 0, nullptr)) {
+    std::string msg = pi.message;
+    png_image_free(&pi);
+    return {mdt::Error::io_write, "cannot write PNG " + path + ": " + msg};
+  }
+  return mdt::Status::ok();
+}
+
+mdt::Result<Image8> read_png_rgb(const std::string& path) {
+  png_image pi{};
+  pi.version = PNG_IMAGE_VERSION;
+  if (!png_image_begin_read_from_file(&pi, path.c_str())) {
+    std::string msg = pi.message;
+    png_image_free(&pi);
+    if (msg.find("open") != std::string::npos || msg.find("No such") != std::string::npos) {
+      return {mdt::Error::io_open, "cannot open PNG " + path + ": " + msg};
+    }
+    return {mdt::Error::parse_error, "cannot read PNG " + path + ": " + msg};
+  }
+  pi.format = PNG_FORMAT_RGBA;
+  std::vector<uint8_t> rgba(PNG_IMAGE_SIZE(pi));
+  if (!png_image_finish_read(&pi, nullptr, rgba.data(), 0, nullptr)) {
+    std::string msg = pi.message;
+    png_image_free(&pi);
+    return {mdt::Error::parse_error, "cannot decode PNG " + path + ": " + msg};
+  }
+  Image8 out{static_cast<int>(pi.width), static_cast<int>(pi.height), 3, {}};
+  const std::size_t n = static_cast<std::size_t>(pi.width) * pi.height;
+  out.data.resize(n * 3);
+  for (std::size_t i = 0; i < n; ++i) {
+    const unsigned a = rgba[i * 4 + 3];
+    for (std::size_t c = 0; c < 3; ++c) {
+      out.data[i * 3 + c] = static_cast<uint8_t>((rgba[i * 4 + c] * a + 127) / 255);  // over black
+    }
+  }
+  return out;
+}
+
+mdt::Status write_exr(const std::string& path, const FloatImage& img) {
+  if (img.width < 1 || img.height < 1 ||
+      img.rgba.size() != static_cast<std::size_t>(img.width) * img.height * 4) {
+    return {mdt::Error::invalid_argument, "write_exr: inconsistent image"};
+  }
+  try {
+    Imf::Header header(img.width, img.height);
+    header.compression() = Imf::ZIP_COMPRESSION;
+    const char* names[4] = {"R", "G", "B", "A"};
+    for (const char* nm : names) header.channels().insert(nm, Imf::Channel(Imf::FLOAT));
+    Imf::FrameBuffer fb;
+    const std::size_t xs = 4 * sizeof(float), ys = xs * static_cast<std::size_t>(img.width);
+    // EXR rows go top-down like ours; the pointer arithmetic is the library's (const cast).
+    char* base = reinterpret_cast<char*>(const_cast<float*>(img.rgba.data()));
+    for (int c = 0; c < 4; ++c) {
+      fb.insert(names[c], Imf::Slice(Imf::FLOAT, base + c * sizeof(float), xs, ys));
+    }
+    Imf::OutputFile file(path.c_str(), header);
+    file.setFrameBuffer(fb);
+    file.writePixels(img.height);
+  } catch (const std::exception& e) {
+    return {mdt::Error::io_write, "cannot write EXR " + path + ": " + e.what()};
+  }
+  return mdt::Status::ok();
+}
+
+}  // namespace mdtrender

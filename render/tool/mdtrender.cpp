@@ -1,0 +1,344 @@
+// mdtrender: render .mdt files with the reference renderer, compare images (the paper's
+// image error, §7) and make Table 3 (§8.2). A client of the public libmdt API only.
+//
+//   mdtrender IN.mdt -o OUT.png [options]     render one frame
+//   mdtrender diff A.png B.png [--json]        rme2, mae, error level
+//   mdtrender sweep IN.mdt [options] [--json]  error levels 0-4 with times and speedups
+//
+// Data goes to stdout, messages to stderr. Exit codes: 0 ok, 1 usage error (bad option or
+// option value), 2 the operation failed (unreadable or corrupt input, write failure).
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "mdt/codec.hpp"
+#include "mdt/traversal.hpp"
+#include "mdtrender/file_render.hpp"
+#include "mdtrender/image.hpp"
+#include "mdtrender/image_difference.hpp"
+#include "mdtrender/renderer.hpp"
+
+namespace {
+
+using json = nlohmann::ordered_json;
+using namespace mdtrender;
+
+constexpr int kUsage = 1;
+constexpr int kFailed = 2;
+
+struct UsageError {
+  std::string what;
+};
+
+int fail(const std::string& msg, int code = kFailed) {
+  std::fprintf(stderr, "mdtrender: %s\n", msg.c_str());
+  return code;
+}
+
+// "W" or "WxH", 1..16384.
+std::pair<int, int> parse_size(const std::string& s) {
+  int w = 0, h = 0;
+  char x = 0, extra = 0;
+  const int n = std::sscanf(s.c_str(), "%d%c%d%c", &w, &x, &h, &extra);
+  if (n == 1) h = w;
+  else if (n != 3 || (x != 'x' && x != 'X')) throw UsageError{"--size: expected W or WxH, got \"" + s + "\""};
+  if (w < 1 || h < 1 || w > 16384 || h > 16384) throw UsageError{"--size: " + s + " is outside 1..16384"};
+  return {w, h};
+}
+
+// "AZ,EL" in degrees; elevation in [-90, 90].
+std::pair<double, double> parse_view(const std::string& s) {
+  double az = 0, el = 0;
+  char comma = 0, extra = 0;
+  if (std::sscanf(s.c_str(), "%lf%c%lf%c", &az, &comma, &el, &extra) != 3 || comma != ',') {
+    throw UsageError{"--view: expected AZ,EL in degrees, got \"" + s + "\""};
+  }
+  if (!std::isfinite(az) || std::fabs(az) > 3600) throw UsageError{"--view: azimuth out of range"};
+  if (!(el >= -90 && el <= 90)) throw UsageError{"--view: elevation must be in [-90, 90]"};
+  return {az, el};
+}
+
+// "t=5", "z=10" or "3=5".
+std::pair<int, uint64_t> parse_slice(const std::string& s) {
+  const auto eq = s.find('=');
+  if (eq == std::string::npos || eq == 0 || eq + 1 == s.size()) {
+    throw UsageError{"--slice: expected DIM=VALUE, got \"" + s + "\""};
+  }
+  const std::string dim = s.substr(0, eq), val = s.substr(eq + 1);
+  int axis = -1;
+  if (dim == "x") axis = 0;
+  else if (dim == "y") axis = 1;
+  else if (dim == "z") axis = 2;
+  else if (dim == "t") axis = 3;
+  else if (dim.find_first_not_of("0123456789") == std::string::npos && dim.size() < 3) axis = std::stoi(dim);
+  else throw UsageError{"--slice: dimension must be x, y, z, t or an index, got \"" + dim + "\""};
+  if (val.find_first_not_of("0123456789") != std::string::npos || val.size() > 18) {
+    throw UsageError{"--slice: value must be a sample index, got \"" + val + "\""};
+  }
+  return {axis, std::stoull(val)};
+}
+
+// Options shared by render and sweep.
+struct Common {
+  std::string input;
+  std::string size = "512";
+  std::string view = "30,20";
+  std::string tf_path;
+  bool importance = false;
+  double coverage = 0;
+  std::string region;
+  std::vector<std::string> slices;
+  int max_depth = -1;
+  bool json = false;
+  bool quiet = false;
+  std::string opacity = "per-fragment";
+
+  void add_to(CLI::App& app) {
+    app.add_option("input", input, "input .mdt file")->required();
+    app.add_option("--size", size, "image size W or WxH (pixels, default 512)");
+    app.add_option("--view", view, "view azimuth,elevation in degrees (default 30,20)");
+    app.add_option("--tf", tf_path, "transfer function file (lines: value r g b tau; tau = extinction per world unit)");
+    app.add_flag("--importance", importance, "weight nodal errors by the stored importance");
+    app.add_option("--coverage", coverage, "pixel coverage weighting: nodes smaller than P pixels count less")
+        ->check(CLI::NonNegativeNumber);
+    app.add_option("--region", region, "region restrict x0:x1,y0:y1,z0:z1 (half-open sample ranges)");
+    app.add_option("--slice", slices, "fix a dimension: DIM=VALUE with DIM x, y, z, t or an index (repeatable)");
+    app.add_option("--max-depth", max_depth, "tree depth traversal never exceeds (-1: none)")
+        ->check(CLI::Range(-1, 64));
+    app.add_option("--opacity", opacity, "per-fragment (default) or per-vertex (Gouraud, for comparison)")
+        ->check(CLI::IsMember({"per-fragment", "per-vertex"}));
+    app.add_flag("--json", json, "print the result as JSON");
+    app.add_flag("-q,--quiet", quiet, "no summary line");
+  }
+};
+
+struct Setup {
+  mdt::Reader reader;
+  RenderOptions opt;
+};
+
+// Opens the file and builds RenderOptions. Throws UsageError for bad option values; returns
+// a failed Result for unreadable input.
+mdt::Result<Setup> setup(const Common& c) {
+  auto [w, h] = parse_size(c.size);
+  auto [az, el] = parse_view(c.view);
+  std::vector<std::pair<int, uint64_t>> slices;
+  for (const auto& s : c.slices) slices.push_back(parse_slice(s));
+  auto reader = mdt::Reader::open(c.input);
+  if (!reader) return reader.status();
+  Setup s{std::move(reader.value()), {}};
+  s.opt.view = {w, h, az, el};
+  if (!c.tf_path.empty()) {
+    auto tf = TransferFunction::load(c.tf_path);
+    if (!tf) return tf.status();
+    s.opt.tf = std::move(tf.value());
+  }
+  const mdt::FileInfo& info = s.reader.info();
+  mdt::TraversalOptions& t = s.opt.traversal;
+  t.use_importance = c.importance;
+  t.coverage_pixels = c.coverage;
+  t.max_depth = c.max_depth;
+  if (!c.region.empty()) {
+    auto r = mdt::Region::parse(c.region, info.rank);
+    if (!r) throw UsageError{"--region: " + r.status().message()};
+    t.region = std::move(r.value());
+  }
+  if (auto st = apply_slices(info, slices, t); !st) throw UsageError{"--slice: " + st.message()};
+  return s;
+}
+
+int run_render(int argc, char** argv) {
+  CLI::App app{"Render an .mdt file with the coherent-projection reference renderer.\n"
+               "Subcommands: 'mdtrender diff A.png B.png', 'mdtrender sweep IN.mdt'.",
+               "mdtrender"};
+  Common c;
+  c.add_to(app);
+  std::string out_png, out_exr;
+  double error = 0, budget = 0;
+  bool alpha = false;
+  app.add_option("-o,--output", out_png, "output PNG (8-bit RGB over black)")->required();
+  app.add_option("--exr", out_exr, "also write float RGBA (premultiplied) OpenEXR");
+  app.add_flag("--alpha", alpha, "write RGBA PNG (straight alpha) instead of RGB over black");
+  app.add_option("--error", error, "model error threshold, relative to the data's standard deviation")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--time-budget", budget, "allowed time in ms: picks the deepest level that fits")
+      ->check(CLI::NonNegativeNumber);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return kUsage;
+  }
+  try {
+    auto s = setup(c);
+    if (!s) return fail(s.status().to_string());
+    s->opt.traversal.error = error;
+    auto renderer = Renderer::create();
+    if (!renderer) return fail(renderer.status().to_string());
+    renderer->set_opacity_mode(c.opacity == "per-vertex" ? OpacityMode::per_vertex : OpacityMode::per_fragment);
+    double calibration_ms_per_node = 0;
+    if (budget > 0) {
+      // Calibrate the per-node cost on this machine with one frame at a moderate depth
+      // (it also serves as the warm-up frame), then let traversal pick the depth.
+      RenderOptions cal = s->opt;
+      cal.traversal.max_depth = std::max(1, s->reader.info().root_height - 2);
+      if (s->opt.traversal.max_depth >= 0) cal.traversal.max_depth = std::min(cal.traversal.max_depth, s->opt.traversal.max_depth);
+      auto r = render_file(*renderer, s->reader, cal);
+      if (!r) return fail(r.status().to_string());
+      calibration_ms_per_node = r->stats.render_ms / static_cast<double>(std::max<uint64_t>(1, r->stats.nodes_drawn));
+      s->opt.traversal.time_budget_ms = budget;
+      s->opt.traversal.cost_per_node_ms = calibration_ms_per_node;
+    }
+    auto r = render_file(*renderer, s->reader, s->opt);
+    if (!r) return fail(r.status().to_string());
+    const Image8 img8 = alpha ? to_rgba8(r->image) : to_rgb8(r->image);
+    if (auto st = write_png(out_png, img8); !st) return fail(st.to_string());
+    if (!out_exr.empty()) {
+      if (auto st = write_exr(out_exr, r->image); !st) return fail(st.to_string());
+    }
+    const RenderStats& st = r->stats;
+    if (c.json) {
+      json j;
+      j["output"] = out_png;
+      j["width"] = r->image.width;
+      j["height"] = r->image.height;
+      j["error"] = error;
+      j["render_ms"] = st.render_ms;
+      j["nodes_visited"] = st.nodes_visited;
+      j["nodes_drawn"] = st.nodes_drawn;
+      j["boxes_transparent"] = st.frame.boxes_transparent;
+      j["triangles"] = st.frame.triangles;
+      j["bytes_read"] = st.bytes_read;
+      j["pages_decoded"] = st.pages_decoded;
+      j["file_bytes"] = st.file_bytes;
+      j["max_depth_used"] = st.max_depth_used;
+      if (budget > 0) {
+        j["time_budget_ms"] = budget;
+        j["cost_per_node_ms"] = calibration_ms_per_node;
+      }
+      j["renderer"] = renderer->describe();
+      std::cout << j.dump(2) << "\n";
+    } else if (!c.quiet) {
+      std::printf("render_ms=%.2f nodes_drawn=%llu nodes_visited=%llu triangles=%llu bytes_read=%llu file_bytes=%llu max_depth_used=%d\n",
+                  st.render_ms, static_cast<unsigned long long>(st.nodes_drawn),
+                  static_cast<unsigned long long>(st.nodes_visited),
+                  static_cast<unsigned long long>(st.frame.triangles),
+                  static_cast<unsigned long long>(st.bytes_read), static_cast<unsigned long long>(st.file_bytes),
+                  st.max_depth_used);
+    }
+    return 0;
+  } catch (const UsageError& e) {
+    return fail(e.what, kUsage);
+  }
+}
+
+int run_diff(int argc, char** argv) {
+  CLI::App app{"Image error between two PNGs (paper §7): RMS (rme2) and max abs (mae) difference on\n"
+               "the 0-255 scale over pixels non-black in either image, and the Table 3 error level\n"
+               "(0 identical, 1-4, 5 = worse than level 4).",
+               "mdtrender diff"};
+  std::string a, b;
+  bool as_json = false;
+  app.add_option("A", a, "reference PNG (the standard image)")->required();
+  app.add_option("B", b, "PNG to compare")->required();
+  app.add_flag("--json", as_json, "print JSON");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return kUsage;
+  }
+  auto ia = read_png_rgb(a);
+  if (!ia) return fail(ia.status().to_string());
+  auto ib = read_png_rgb(b);
+  if (!ib) return fail(ib.status().to_string());
+  auto d = image_difference(*ia, *ib);
+  if (!d) return fail(d.status().to_string());
+  if (as_json) {
+    json j;
+    j["rme2"] = d->rme2;
+    j["mae"] = d->mae;
+    j["level"] = d->level;
+    j["pixels"] = d->pixels;
+    j["mask"] = "non-black in either image";
+    std::cout << j.dump(2) << "\n";
+  } else {
+    std::printf("rme2=%.4f mae=%.0f level=%d pixels=%llu\n", d->rme2, d->mae, d->level,
+                static_cast<unsigned long long>(d->pixels));
+  }
+  return 0;
+}
+
+int run_sweep(int argc, char** argv) {
+  CLI::App app{"Table 3 (paper §8.2) for one file and view: the standard image (error 0, all the way\n"
+               "down), then the largest error thresholds whose images reach error levels 1-4, with\n"
+               "render time (median of --frames after a warm-up frame), speedup, nodes and bytes.",
+               "mdtrender sweep"};
+  Common c;
+  c.add_to(app);
+  SweepOptions sw;
+  app.add_option("--frames", sw.frames, "timed frames per level (default 5)")->check(CLI::Range(1, 1000));
+  app.add_option("--max-error", sw.max_error, "largest threshold searched (default 16)")->check(CLI::PositiveNumber);
+  app.add_option("--steps", sw.bisection_steps, "bisection steps per level (default 7)")->check(CLI::Range(0, 40));
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::ParseError& e) {
+    app.exit(e);
+    return kUsage;
+  }
+  try {
+    auto s = setup(c);
+    if (!s) return fail(s.status().to_string());
+    auto renderer = Renderer::create();
+    if (!renderer) return fail(renderer.status().to_string());
+    renderer->set_opacity_mode(c.opacity == "per-vertex" ? OpacityMode::per_vertex : OpacityMode::per_fragment);
+    auto levels = sweep(*renderer, s->reader, s->opt, sw);
+    if (!levels) return fail(levels.status().to_string());
+    if (c.json) {
+      json j;
+      j["input"] = c.input;
+      j["width"] = s->opt.view.width;
+      j["height"] = s->opt.view.height;
+      j["view"] = {s->opt.view.azimuth_deg, s->opt.view.elevation_deg};
+      j["file_bytes"] = s->reader.info().file_bytes;
+      j["levels"] = json::array();
+      for (const auto& l : *levels) {
+        j["levels"].push_back({{"level", l.level}, {"error", l.error}, {"achieved_level", l.achieved_level},
+                               {"render_ms", l.render_ms}, {"speedup", l.speedup}, {"rme2", l.rme2},
+                               {"mae", l.mae}, {"nodes_drawn", l.nodes_drawn}, {"bytes_read", l.bytes_read}});
+      }
+      std::cout << j.dump(2) << "\n";
+    } else {
+      std::printf("%-5s %-10s %-8s %10s %8s %8s %6s %12s %12s\n", "level", "error", "achieved", "render_ms",
+                  "speedup", "rme2", "mae", "nodes_drawn", "bytes_read");
+      for (const auto& l : *levels) {
+        std::printf("%-5d %-10.5g %-8d %10.2f %8.2f %8.3f %6.0f %12llu %12llu\n", l.level, l.error,
+                    l.achieved_level, l.render_ms, l.speedup, l.rme2, l.mae,
+                    static_cast<unsigned long long>(l.nodes_drawn), static_cast<unsigned long long>(l.bytes_read));
+      }
+    }
+    return 0;
+  } catch (const UsageError& e) {
+    return fail(e.what, kUsage);
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc >= 2 && std::string(argv[1]) == "diff") return run_diff(argc - 1, argv + 1);
+  if (argc >= 2 && std::string(argv[1]) == "sweep") return run_sweep(argc - 1, argv + 1);
+  return run_render(argc, argv);
+}

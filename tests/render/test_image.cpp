@@ -1,0 +1,111 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+#include <iterator>
+
+#include "mdtrender/image.hpp"
+#include "mdtrender/image_difference.hpp"
+#include "test_support.hpp"
+
+using namespace mdtrender;
+
+namespace {
+Image8 rgb(int w, int h, std::vector<uint8_t> d) { return Image8{w, h, 3, std::move(d)}; }
+std::vector<char> slurp(const std::string& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), {}};
+}
+}  // namespace
+
+TEST(Quantise, RoundsOnceAndClamps) {
+  EXPECT_EQ(quantise(0.0f), 0);
+  EXPECT_EQ(quantise(1.0f), 255);
+  EXPECT_EQ(quantise(2.0f), 255);
+  EXPECT_EQ(quantise(-1.0f), 0);
+  EXPECT_EQ(quantise(std::nanf("")), 0);
+  EXPECT_EQ(quantise(0.49f / 255), 0);
+  EXPECT_EQ(quantise(0.51f / 255), 1);
+  EXPECT_EQ(quantise(127.5f / 255), 128);
+}
+
+TEST(ImageDifference, HandComputed) {
+  // Pixel 0 is black in both images and is not counted; |M| = 3.
+  const auto a = rgb(2, 2, {0, 0, 0, 10, 20, 30, 0, 0, 0, 100, 100, 100});
+  const auto b = rgb(2, 2, {0, 0, 0, 13, 20, 30, 0, 5, 0, 100, 100, 90});
+  auto d = image_difference(a, b);
+  ASSERT_TRUE(d.is_ok());
+  EXPECT_EQ(d->pixels, 3u);
+  EXPECT_NEAR(d->rme2, std::sqrt((9.0 + 25 + 100) / 9), 1e-12);  // 3.859
+  EXPECT_EQ(d->mae, 10);
+  EXPECT_EQ(d->level, 2);  // rme2 > 3 fails level 1
+  auto same = image_difference(a, a);
+  EXPECT_EQ(same->rme2, 0);
+  EXPECT_EQ(same->level, 0);
+  // All black: no pixels, level 0.
+  auto black = image_difference(rgb(1, 1, {0, 0, 0}), rgb(1, 1, {0, 0, 0}));
+  EXPECT_EQ(black->pixels, 0u);
+  EXPECT_EQ(black->level, 0);
+}
+
+TEST(ImageDifference, LevelsFollowTable3) {
+  EXPECT_EQ(error_level(0, 0), 0);
+  EXPECT_EQ(error_level(0, 1), 1);
+  EXPECT_EQ(error_level(3, 10), 1);
+  EXPECT_EQ(error_level(3.01, 10), 2);
+  EXPECT_EQ(error_level(1, 11), 2);
+  EXPECT_EQ(error_level(6, 20), 2);
+  EXPECT_EQ(error_level(9, 40), 3);
+  EXPECT_EQ(error_level(1, 41), 4);
+  EXPECT_EQ(error_level(12, 80), 4);
+  EXPECT_EQ(error_level(12.5, 1), 5);
+  EXPECT_EQ(error_level(1, 81), 5);
+}
+
+TEST(ImageDifference, RgbaIsCompositedOverBlackAndSizesMustMatch) {
+  const Image8 rgba{1, 1, 4, {200, 100, 50, 128}};
+  const auto over = rgb(1, 1, {100, 50, 25});  // 200*128/255 = 100.4 -> 100, ...
+  auto d = image_difference(rgba, over);
+  ASSERT_TRUE(d.is_ok());
+  EXPECT_EQ(d->mae, 0);
+  EXPECT_EQ(image_difference(rgb(1, 1, {0, 0, 0}), rgb(2, 1, {0, 0, 0, 0, 0, 0})).code(),
+            mdt::Error::invalid_argument);
+}
+
+TEST(ImageIo, PngRoundTripIsDeterministic) {
+  FloatImage f{3, 2, {}};
+  for (int i = 0; i < 24; ++i) f.rgba.push_back(static_cast<float>(i % 4 == 3 ? 1.0 : i / 24.0));
+  const auto q = to_rgb8(f);
+  const std::string dir = mdt_test::temp_dir();
+  ASSERT_TRUE(write_png(dir + "/a.png", q).is_ok());
+  ASSERT_TRUE(write_png(dir + "/b.png", q).is_ok());
+  EXPECT_EQ(slurp(dir + "/a.png"), slurp(dir + "/b.png"));  // no timestamp
+  auto back = read_png_rgb(dir + "/a.png");
+  ASSERT_TRUE(back.is_ok()) << back.status().to_string();
+  EXPECT_EQ(back->width, 3);
+  EXPECT_EQ(back->height, 2);
+  EXPECT_EQ(back->data, q.data);
+  // Row order: the first row of the FloatImage is the top row of the PNG.
+  EXPECT_EQ(back->data[0], quantise(f.rgba[0]));
+  // RGBA with straight alpha reads back as RGB over black.
+  FloatImage half{1, 1, {0.25f, 0.5f, 0.0f, 0.5f}};  // premultiplied
+  ASSERT_TRUE(write_png(dir + "/c.png", to_rgba8(half)).is_ok());
+  auto c = read_png_rgb(dir + "/c.png");
+  ASSERT_TRUE(c.is_ok());
+  EXPECT_NEAR(c->data[0], 64, 1);
+  EXPECT_NEAR(c->data[1], 128, 1);
+  EXPECT_EQ(read_png_rgb(dir + "/missing.png").is_ok(), false);
+  std::ofstream(dir + "/junk.png") << "not a png";
+  EXPECT_EQ(read_png_rgb(dir + "/junk.png").code(), mdt::Error::parse_error);
+}
+
+TEST(ImageIo, ExrIsWritten) {
+  FloatImage f{4, 4, std::vector<float>(64, 0.25f)};
+  const std::string p = mdt_test::temp_dir() + "/x.exr";
+  ASSERT_TRUE(write_exr(p, f).is_ok());
+  const auto bytes = slurp(p);
+  ASSERT_GT(bytes.size(), 4u);
+  EXPECT_EQ(static_cast<unsigned char>(bytes[0]), 0x76);  // EXR magic 76 2f 31 01
+  EXPECT_EQ(static_cast<unsigned char>(bytes[1]), 0x2f);
+  EXPECT_EQ(write_exr("/nonexistent-dir/x.exr", f).code(), mdt::Error::io_write);
+}

@@ -1,0 +1,572 @@
+// NRRD and raw I/O: round trips for every type and layout, hand-written headers in teem's
+// spellings, hostile headers with exact error codes, and the atomic writer's guarantees.
+#include <gtest/gtest.h>
+#include <zlib.h>
+
+#include <sched.h>
+#include <sys/mount.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "mdt/io.hpp"
+#include "mdt/synth.hpp"
+#include "mdt/volume.hpp"
+#include "test_support.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+using mdt::Error;
+using mdt::SampleType;
+using mdt::Volume;
+
+constexpr SampleType kAllTypes[] = {SampleType::u8,  SampleType::i8,  SampleType::u16, SampleType::i16,
+                                    SampleType::u32, SampleType::i32, SampleType::f32, SampleType::f64};
+
+void write_bytes(const std::string& path, const std::vector<uint8_t>& b) {
+  std::ofstream f(path, std::ios::binary | std::ios::trunc);
+  f.write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(b.size()));
+  ASSERT_TRUE(f.good()) << path;
+}
+void write_text(const std::string& path, const std::string& s) {
+  write_bytes(path, std::vector<uint8_t>(s.begin(), s.end()));
+}
+std::vector<uint8_t> slurp(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
+}
+std::vector<uint8_t> bytes_of(const Volume& v) { return {v.data(), v.data() + v.byte_size()}; }
+
+// Noise volume: every byte pattern exercised, seeded, deterministic.
+Volume noise(SampleType t, std::vector<uint64_t> dims, uint64_t seed = 3) {
+  mdt::SynthOptions o;
+  o.dims = std::move(dims);
+  o.type = t;
+  o.seed = seed;
+  auto r = mdt::synthesize(mdt::SynthKind::noise, o);
+  EXPECT_TRUE(r.is_ok()) << r.status().to_string();
+  return std::move(r).value();
+}
+
+std::vector<uint8_t> swapped(const Volume& v) {
+  auto b = bytes_of(v);
+  const std::size_t w = mdt::sample_size(v.type());
+  for (std::size_t i = 0; i + w <= b.size(); i += w) std::reverse(b.begin() + static_cast<long>(i), b.begin() + static_cast<long>(i + w));
+  return b;
+}
+
+std::vector<uint8_t> gzip(const std::vector<uint8_t>& in) {
+  z_stream zs{};
+  EXPECT_EQ(deflateInit2(&zs, 9, Z_DEFLATED, 16 + MAX_WBITS, 8, Z_DEFAULT_STRATEGY), Z_OK);
+  std::vector<uint8_t> out(deflateBound(&zs, static_cast<uLong>(in.size())) + 64);
+  zs.next_in = const_cast<Bytef*>(in.data());
+  zs.avail_in = static_cast<uInt>(in.size());
+  zs.next_out = out.data();
+  zs.avail_out = static_cast<uInt>(out.size());
+  EXPECT_EQ(deflate(&zs, Z_FINISH), Z_STREAM_END);
+  out.resize(zs.total_out);
+  deflateEnd(&zs);
+  return out;
+}
+
+std::string header(const std::string& type, const std::string& sizes, int dim, const std::string& extra) {
+  return "NRRD0004\ntype: " + type + "\ndimension: " + std::to_string(dim) + "\nsizes: " + sizes + "\n" + extra;
+}
+
+bool no_temp_files(const std::string& dir) {
+  for (const auto& e : fs::directory_iterator(dir))
+    if (e.path().filename().string().find(".tmp-") != std::string::npos) return false;
+  return true;
+}
+
+TEST(NrrdRoundTrip, EveryTypeRawGzipDetachedAttached) {
+  const std::string dir = mdt_test::temp_dir();
+  for (auto t : kAllTypes) {
+    for (bool gz : {false, true}) {
+      for (bool detached : {true, false}) {
+        SCOPED_TRACE(std::string(mdt::sample_type_name(t)) + (gz ? " gzip" : " raw") + (detached ? " detached" : " attached"));
+        Volume v = noise(t, {7, 5, 3});
+        v.set_spacing({0.5, 1.25, 3.0});
+        const std::string path = dir + "/v_" + mdt::sample_type_name(t) + (gz ? "_gz" : "") + (detached ? ".nhdr" : ".nrrd");
+        mdt::NrrdWriteOptions opt;
+        opt.gzip = gz;
+        opt.detached = detached;
+        ASSERT_TRUE(mdt::write_nrrd(v, path, opt).is_ok());
+        if (detached) {
+          const std::string data = (fs::path(path).replace_extension(gz ? ".raw.gz" : ".raw")).string();
+          EXPECT_TRUE(fs::exists(data)) << data;
+          if (!gz) EXPECT_EQ(fs::file_size(data), v.byte_size());
+        }
+        auto r = mdt::read_volume(path);
+        ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+        EXPECT_EQ(r->type(), t);
+        EXPECT_EQ(r->dims(), v.dims());
+        EXPECT_EQ(r->spacing(), v.spacing());
+        EXPECT_EQ(bytes_of(*r), bytes_of(v));
+      }
+    }
+  }
+  EXPECT_TRUE(no_temp_files(dir));
+}
+
+TEST(NrrdRoundTrip, RanksOneToEight) {
+  const std::string dir = mdt_test::temp_dir();
+  for (int k = 1; k <= 8; ++k) {
+    std::vector<uint64_t> dims(static_cast<std::size_t>(k), 2);
+    dims[0] = 3;
+    Volume v = noise(SampleType::i16, dims);
+    const std::string path = dir + "/r" + std::to_string(k) + ".nrrd";
+    ASSERT_TRUE(mdt::write_nrrd(v, path, {.gzip = true, .detached = false}).is_ok());
+    auto r = mdt::read_nrrd(path);
+    ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+    EXPECT_EQ(r->dims(), dims);
+    EXPECT_EQ(bytes_of(*r), bytes_of(v));
+  }
+}
+
+TEST(NrrdRoundTrip, WrittenHeaderIsPlainNrrd0004) {
+  const std::string dir = mdt_test::temp_dir();
+  Volume v = noise(SampleType::u16, {4, 3});
+  v.set_spacing({3.2, 1.5});
+  ASSERT_TRUE(mdt::write_nrrd(v, dir + "/h.nhdr").is_ok());
+  const auto b = slurp(dir + "/h.nhdr");
+  const std::string text(b.begin(), b.end());
+  EXPECT_EQ(text.rfind("NRRD0004\n", 0), 0u);
+  EXPECT_NE(text.find("type: unsigned short\n"), std::string::npos);
+  EXPECT_NE(text.find("dimension: 2\n"), std::string::npos);
+  EXPECT_NE(text.find("sizes: 4 3\n"), std::string::npos);
+  EXPECT_NE(text.find("spacings: 3.2 1.5\n"), std::string::npos);
+  EXPECT_NE(text.find("endian: little\n"), std::string::npos);
+  EXPECT_NE(text.find("encoding: raw\n"), std::string::npos);
+  EXPECT_NE(text.find("data file: h.raw\n"), std::string::npos);
+  // Detached .raw is exactly the little-endian samples: read_raw agrees.
+  std::vector<uint64_t> dims = {4, 3};
+  auto r = mdt::read_raw(dir + "/h.raw", SampleType::u16, dims);
+  ASSERT_TRUE(r.is_ok());
+  EXPECT_EQ(bytes_of(*r), bytes_of(v));
+}
+
+TEST(NrrdRead, BigEndianEveryType) {
+  const std::string dir = mdt_test::temp_dir();
+  const char* names[] = {"uchar", "signed char", "ushort", "short", "uint", "int", "float", "double"};
+  int n = 0;
+  for (auto t : kAllTypes) {
+    Volume v = noise(t, {6, 4, 2}, 11);
+    const std::string base = dir + "/be" + std::to_string(n);
+    write_bytes(base + ".raw", swapped(v));
+    write_text(base + ".nhdr", header(names[n], "6 4 2", 3, "endian: big\nencoding: raw\ndata file: be" + std::to_string(n) + ".raw\n"));
+    auto r = mdt::read_nrrd(base + ".nhdr");
+    ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+    EXPECT_EQ(r->type(), t);
+    EXPECT_EQ(bytes_of(*r), bytes_of(v)) << names[n];
+    // Same through gzip, attached.
+    auto gz = gzip(swapped(v));
+    std::string h = header(names[n], "6 4 2", 3, "endian: big\nencoding: gzip\n\n");
+    std::vector<uint8_t> file(h.begin(), h.end());
+    file.insert(file.end(), gz.begin(), gz.end());
+    write_bytes(base + ".nrrd", file);
+    auto g = mdt::read_nrrd(base + ".nrrd");
+    ASSERT_TRUE(g.is_ok()) << g.status().to_string();
+    EXPECT_EQ(bytes_of(*g), bytes_of(v)) << names[n];
+    ++n;
+  }
+}
+
+TEST(NrrdRead, EveryTeemTypeSpelling) {
+  struct Case { const char* name; SampleType type; };
+  const Case cases[] = {
+      {"signed char", SampleType::i8}, {"int8", SampleType::i8}, {"int8_t", SampleType::i8},
+      {"uchar", SampleType::u8}, {"unsigned char", SampleType::u8}, {"uint8", SampleType::u8},
+      {"uint8_t", SampleType::u8}, {"short", SampleType::i16}, {"short int", SampleType::i16},
+      {"signed short", SampleType::i16}, {"signed short int", SampleType::i16}, {"int16", SampleType::i16},
+      {"int16_t", SampleType::i16}, {"ushort", SampleType::u16}, {"unsigned short", SampleType::u16},
+      {"unsigned short int", SampleType::u16}, {"uint16", SampleType::u16}, {"uint16_t", SampleType::u16},
+      {"int", SampleType::i32}, {"signed int", SampleType::i32}, {"int32", SampleType::i32},
+      {"int32_t", SampleType::i32}, {"uint", SampleType::u32}, {"unsigned int", SampleType::u32},
+      {"uint32", SampleType::u32}, {"uint32_t", SampleType::u32}, {"float", SampleType::f32},
+      {"double", SampleType::f64}};
+  const std::string dir = mdt_test::temp_dir();
+  int n = 0;
+  for (const auto& c : cases) {
+    Volume v = noise(c.type, {3, 2}, static_cast<uint64_t>(n));
+    const std::string base = dir + "/t" + std::to_string(n++);
+    write_bytes(base + ".raw", bytes_of(v));
+    write_text(base + ".nhdr", header(c.name, "3 2", 2, "endian: little\nencoding: raw\ndata file: " +
+                                                          fs::path(base).filename().string() + ".raw\n"));
+    auto r = mdt::read_nrrd(base + ".nhdr");
+    ASSERT_TRUE(r.is_ok()) << c.name << ": " << r.status().to_string();
+    EXPECT_EQ(r->type(), c.type) << c.name;
+    EXPECT_EQ(bytes_of(*r), bytes_of(v)) << c.name;
+  }
+}
+
+TEST(NrrdRead, SixtyFourBitIntegersAreUnsupported) {
+  const std::string dir = mdt_test::temp_dir();
+  for (const char* t : {"long long", "int64", "int64_t", "unsigned long long int", "uint64", "ulonglong"}) {
+    write_text(dir + "/x.nrrd", header(t, "2", 1, "endian: little\nencoding: raw\n\n") + std::string(16, '\0'));
+    auto r = mdt::read_nrrd(dir + "/x.nrrd");
+    EXPECT_EQ(r.code(), Error::unsupported) << t;
+    EXPECT_NE(r.status().message().find("64-bit"), std::string::npos) << r.status().message();
+  }
+}
+
+TEST(NrrdRead, HeaderFeatures) {
+  const std::string dir = mdt_test::temp_dir();
+  Volume v = noise(SampleType::i16, {5, 4, 3}, 5);
+  const auto data = bytes_of(v);
+
+  // Comments, key/value pairs, ignored teem fields, "datafile" spelling, CRLF, NRRD0001,
+  // a data file in a subdirectory relative to the header, line skip and byte skip.
+  fs::create_directories(dir + "/sub");
+  std::vector<uint8_t> padded;
+  const std::string junk = "first junk line\nsecond\n";
+  padded.insert(padded.end(), junk.begin(), junk.end());
+  padded.insert(padded.end(), 7, 0xAB);
+  padded.insert(padded.end(), data.begin(), data.end());
+  padded.insert(padded.end(), 9, 0xCD);  // trailing bytes are ignored
+  write_bytes(dir + "/sub/data.bin", padded);
+  write_text(dir + "/a.nhdr",
+             "NRRD0001\r\n# a comment\r\ncontent: test volume\r\ntype: signed short int\r\n"
+             "dimension: 3\r\nsizes: 5  4\t3\r\nspacings: 2 nan 0.5\r\nkinds: domain domain domain\r\n"
+             "space directions: (1,0,0) (0,1,0) (0,0,1)\r\nmodality:=CT\r\nendian: little\r\n"
+             "encoding: raw\r\nline skip: 2\r\nbyte skip: 7\r\ndatafile: sub/data.bin\r\n");
+  auto r = mdt::read_nrrd(dir + "/a.nhdr");
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  EXPECT_EQ(bytes_of(*r), data);
+  EXPECT_EQ(r->spacing(), (std::vector<double>{2, 1, 0.5}));  // nan: unknown -> 1
+
+  // byte skip -1: the data are the last bytes of the file.
+  std::vector<uint8_t> tail(100, 0x11);
+  tail.insert(tail.end(), data.begin(), data.end());
+  write_bytes(dir + "/tail.raw", tail);
+  write_text(dir + "/b.nhdr", header("short", "5 4 3", 3, "endian: little\nencoding: raw\nbyte skip: -1\ndata file: tail.raw\n"));
+  auto b = mdt::read_nrrd(dir + "/b.nhdr");
+  ASSERT_TRUE(b.is_ok()) << b.status().to_string();
+  EXPECT_EQ(bytes_of(*b), data);
+
+  // Absolute data file path; "gz" spelling; byte skip applied to the decompressed stream.
+  std::vector<uint8_t> pre(13, 0x77);
+  pre.insert(pre.end(), data.begin(), data.end());
+  write_bytes(dir + "/c.raw.gz", gzip(pre));
+  write_text(dir + "/c.nhdr", header("int16", "5 4 3", 3, "endian: little\nencoding: gz\nbyte skip: 13\ndata file: " + dir + "/c.raw.gz\n"));
+  auto c = mdt::read_nrrd(dir + "/c.nhdr");
+  ASSERT_TRUE(c.is_ok()) << c.status().to_string();
+  EXPECT_EQ(bytes_of(*c), data);
+
+  // Concatenated gzip members (as `cat a.gz b.gz` makes).
+  std::vector<uint8_t> half1(data.begin(), data.begin() + 50), half2(data.begin() + 50, data.end());
+  auto m = gzip(half1);
+  auto m2 = gzip(half2);
+  m.insert(m.end(), m2.begin(), m2.end());
+  write_bytes(dir + "/d.raw.gz", m);
+  write_text(dir + "/d.nhdr", header("short", "5 4 3", 3, "endian: little\nencoding: gzip\ndata file: d.raw.gz\n"));
+  auto d = mdt::read_nrrd(dir + "/d.nhdr");
+  ASSERT_TRUE(d.is_ok()) << d.status().to_string();
+  EXPECT_EQ(bytes_of(*d), data);
+
+  // Attached with line skip after the blank line; 1-byte type needs no endian.
+  std::string h = header("uchar", "4", 1, "encoding: raw\nline skip: 1\n\nskip me\n");
+  std::vector<uint8_t> att(h.begin(), h.end());
+  for (uint8_t i = 1; i <= 4; ++i) att.push_back(i);
+  write_bytes(dir + "/e.nrrd", att);
+  auto e = mdt::read_nrrd(dir + "/e.nrrd");
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  EXPECT_EQ(bytes_of(*e), (std::vector<uint8_t>{1, 2, 3, 4}));
+}
+
+struct BadHeader {
+  const char* name;
+  std::string text;
+  Error code;
+  const char* message_part;
+};
+
+TEST(NrrdRead, MalformedHeadersGiveExactErrors) {
+  const std::string ok_tail = "endian: little\nencoding: raw\n\n";
+  const std::vector<BadHeader> cases = {
+      {"sizes count", "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 4 4\nencoding: raw\n\n", Error::parse_error,
+       "line 4: sizes has 2 values but dimension is 3"},
+      {"spacings count", header("uchar", "4 4", 2, "spacings: 1\nencoding: raw\n\n"), Error::parse_error,
+       "line 5: spacings has 1 values but dimension is 2"},
+      {"bad magic", "NRRX0004\ntype: uchar\n", Error::parse_error, "line 1:"},
+      {"empty", "", Error::parse_error, "line 1:"},
+      {"future version", "NRRD0009\ntype: uchar\n", Error::unsupported, "line 1:"},
+      {"no type", "NRRD0004\ndimension: 1\nsizes: 4\nencoding: raw\n\n", Error::parse_error, "no 'type'"},
+      {"no encoding", header("uchar", "4", 1, "\n"), Error::parse_error, "no 'encoding'"},
+      {"no sizes", "NRRD0004\ntype: uchar\ndimension: 1\nencoding: raw\n\n", Error::parse_error, "no 'sizes'"},
+      {"no dimension", "NRRD0004\ntype: uchar\nsizes: 4\nencoding: raw\n\n", Error::parse_error, "no 'dimension'"},
+      {"unknown type", header("quaternion", "4", 1, ok_tail), Error::parse_error, "line 2: unknown type"},
+      {"our short name is not NRRD", header("u8", "4", 1, ok_tail), Error::parse_error, "line 2: unknown type"},
+      {"block type", header("block", "4", 1, ok_tail), Error::unsupported, "line 2:"},
+      {"bad dimension", header("uchar", "4", 0, ok_tail), Error::parse_error, "line 3: dimension"},
+      {"dimension 9", header("uchar", "1 1 1 1 1 1 1 1 1", 9, ok_tail), Error::unsupported, "line 3: dimension 9"},
+      {"bad size", header("uchar", "4 x", 2, ok_tail), Error::parse_error, "line 4: size 'x'"},
+      {"negative size", header("uchar", "-4", 1, ok_tail), Error::parse_error, "line 4:"},
+      {"zero size", header("uchar", "0", 1, ok_tail), Error::parse_error, "line 4:"},
+      {"size overflow", header("uchar", "99999999999999999999999", 1, ok_tail), Error::parse_error, "line 4:"},
+      {"no colon", header("uchar", "4", 1, "this is not a field\n"), Error::parse_error, "line 5: expected 'field: value'"},
+      {"unknown field", header("uchar", "4", 1, "colour: blue\n"), Error::parse_error, "line 5: unknown field 'colour'"},
+      {"duplicate", header("uchar", "4", 1, "encoding: raw\nencoding: raw\n"), Error::parse_error, "line 6: duplicate"},
+      {"ascii", header("uchar", "4", 1, "encoding: ascii\n\n1 2 3 4\n"), Error::unsupported, "line 5: encoding 'ascii'"},
+      {"text", header("uchar", "4", 1, "encoding: text\n\n"), Error::unsupported, "encoding 'text'"},
+      {"txt", header("uchar", "4", 1, "encoding: txt\n\n"), Error::unsupported, "encoding 'txt'"},
+      {"hex", header("uchar", "4", 1, "encoding: hex\n\n"), Error::unsupported, "encoding 'hex'"},
+      {"bz2", header("uchar", "4", 1, "encoding: bz2\n\n"), Error::unsupported, "encoding 'bz2'"},
+      {"bzip2", header("uchar", "4", 1, "encoding: bzip2\n\n"), Error::unsupported, "encoding 'bzip2'"},
+      {"unknown encoding", header("uchar", "4", 1, "encoding: lz4\n\n"), Error::parse_error, "line 5: unknown encoding"},
+      {"bad endian", header("short", "4", 1, "endian: middle\nencoding: raw\n\n"), Error::parse_error, "line 5: endian"},
+      {"missing endian", header("short", "4", 1, "encoding: raw\n\n"), Error::parse_error, "line 2:"},
+      {"bad byte skip", header("uchar", "4", 1, "encoding: raw\nbyte skip: -2\n\n"), Error::parse_error, "line 6: byte skip"},
+      {"bad line skip", header("uchar", "4", 1, "encoding: raw\nline skip: two\n\n"), Error::parse_error, "line 6: line skip"},
+      {"byte skip -1 gzip", header("uchar", "4", 1, "encoding: gzip\nbyte skip: -1\n\n"), Error::unsupported, "byte skip -1"},
+      {"data file list", header("uchar", "4", 1, "encoding: raw\ndata file: LIST\na.raw\n"), Error::unsupported, "line 6:"},
+      {"data file format", header("uchar", "4 4", 2, "encoding: raw\ndata file: s%03d.raw 1 4 1\n"), Error::unsupported, "line 6:"},
+      {"huge declared size", header("uchar", "100000 100000 100000", 3, ok_tail), Error::limit_exceeded, ""},
+      {"missing data file", header("uchar", "4", 1, "encoding: raw\ndata file: nowhere.raw\n"), Error::io_open, "nowhere.raw"},
+  };
+  const std::string dir = mdt_test::temp_dir();
+  for (const auto& c : cases) {
+    const std::string path = dir + "/bad.nrrd";
+    write_text(path, c.text);
+    auto r = mdt::read_nrrd(path);
+    ASSERT_FALSE(r.is_ok()) << c.name;
+    EXPECT_EQ(r.code(), c.code) << c.name << ": " << r.status().to_string();
+    EXPECT_NE(r.status().message().find(c.message_part), std::string::npos)
+        << c.name << ": '" << r.status().message() << "' lacks '" << c.message_part << "'";
+  }
+}
+
+TEST(NrrdRead, ShortDataSaysExpectedAndFound) {
+  const std::string dir = mdt_test::temp_dir();
+  write_bytes(dir + "/s.raw", std::vector<uint8_t>(100, 1));
+  write_text(dir + "/s.nhdr", header("ushort", "10 10", 2, "endian: little\nencoding: raw\ndata file: s.raw\n"));
+  auto r = mdt::read_nrrd(dir + "/s.nhdr");
+  EXPECT_EQ(r.code(), Error::short_data);
+  EXPECT_NE(r.status().message().find("100"), std::string::npos) << r.status().message();
+  EXPECT_NE(r.status().message().find("200"), std::string::npos) << r.status().message();
+
+  // Attached raw with too few bytes after the blank line.
+  write_text(dir + "/a.nrrd", header("uchar", "8", 1, "encoding: raw\n\nabc"));
+  auto a = mdt::read_nrrd(dir + "/a.nrrd");
+  EXPECT_EQ(a.code(), Error::short_data);
+  EXPECT_NE(a.status().message().find("holds 3 data bytes but 8 are expected"), std::string::npos) << a.status().message();
+
+  // Attached without any blank line: no data at all.
+  write_text(dir + "/n.nrrd", header("uchar", "8", 1, "encoding: raw\n"));
+  EXPECT_EQ(mdt::read_nrrd(dir + "/n.nrrd").code(), Error::short_data);
+
+  // Line skip running past the end.
+  write_text(dir + "/l.nrrd", header("uchar", "8", 1, "encoding: raw\nline skip: 5\n\nonly one line\n"));
+  EXPECT_EQ(mdt::read_nrrd(dir + "/l.nrrd").code(), Error::short_data);
+
+  // byte skip -1 with too small a file.
+  write_text(dir + "/m.nrrd", header("uchar", "8", 1, "encoding: raw\nbyte skip: -1\n\n1234"));
+  EXPECT_EQ(mdt::read_nrrd(dir + "/m.nrrd").code(), Error::short_data);
+
+  // gzip that decompresses to too little, and a truncated gzip stream.
+  write_bytes(dir + "/g.raw.gz", gzip(std::vector<uint8_t>(150, 2)));
+  write_text(dir + "/g.nhdr", header("ushort", "10 10", 2, "endian: little\nencoding: gzip\ndata file: g.raw.gz\n"));
+  auto g = mdt::read_nrrd(dir + "/g.nhdr");
+  EXPECT_EQ(g.code(), Error::short_data);
+  EXPECT_NE(g.status().message().find("decompresses to 150 data bytes but 200 are expected"), std::string::npos)
+      << g.status().message();
+  auto full = gzip(std::vector<uint8_t>(200, 3));
+  full.resize(full.size() / 2);
+  write_bytes(dir + "/g.raw.gz", full);
+  EXPECT_EQ(mdt::read_nrrd(dir + "/g.nhdr").code(), Error::short_data);
+}
+
+TEST(NrrdRead, CorruptGzipIsCorruptData) {
+  const std::string dir = mdt_test::temp_dir();
+  std::vector<uint8_t> ramp(4000);
+  for (std::size_t i = 0; i < ramp.size(); ++i) ramp[i] = static_cast<uint8_t>(i * 7);
+  auto z = gzip(ramp);
+  for (std::size_t i = 12; i < z.size() - 8; i += 3) z[i] ^= 0x5A;
+  write_bytes(dir + "/z.raw.gz", z);
+  write_text(dir + "/z.nhdr", header("uchar", "4000", 1, "encoding: gzip\ndata file: z.raw.gz\n"));
+  auto r = mdt::read_nrrd(dir + "/z.nhdr");
+  EXPECT_EQ(r.code(), Error::corrupt_data) << r.status().to_string();
+  // Not gzip at all.
+  write_bytes(dir + "/z.raw.gz", ramp);
+  EXPECT_EQ(mdt::read_nrrd(dir + "/z.nhdr").code(), Error::corrupt_data);
+}
+
+TEST(NrrdRead, LimitsAreCheckedBeforeReading) {
+  const std::string dir = mdt_test::temp_dir();
+  Volume v = noise(SampleType::u8, {10, 10});
+  ASSERT_TRUE(mdt::write_nrrd(v, dir + "/v.nhdr").is_ok());
+  mdt::VolumeLimits lim;
+  lim.max_samples = 99;
+  EXPECT_EQ(mdt::read_nrrd(dir + "/v.nhdr", lim).code(), Error::limit_exceeded);
+  lim.max_samples = 100;
+  lim.max_extent = 9;
+  EXPECT_EQ(mdt::read_volume(dir + "/v.nhdr", lim).code(), Error::limit_exceeded);
+  lim.max_extent = 10;
+  EXPECT_TRUE(mdt::read_volume(dir + "/v.nhdr", lim).is_ok());
+}
+
+TEST(NrrdWrite, RejectsEmptyVolumeAndSelfOverwrite) {
+  const std::string dir = mdt_test::temp_dir();
+  EXPECT_EQ(mdt::write_nrrd(Volume{}, dir + "/e.nhdr").code(), Error::invalid_argument);
+  Volume v = noise(SampleType::u8, {4});
+  EXPECT_EQ(mdt::write_nrrd(v, dir + "/x.raw").code(), Error::invalid_argument);
+  EXPECT_FALSE(fs::exists(dir + "/x.raw"));
+}
+
+TEST(RawIo, RoundTripBothEndiansAndSizeChecks) {
+  const std::string dir = mdt_test::temp_dir();
+  for (auto t : kAllTypes) {
+    Volume v = noise(t, {9, 4});
+    std::vector<uint64_t> dims = {9, 4};
+    for (auto e : {mdt::Endian::little, mdt::Endian::big}) {
+      const std::string p = dir + "/r.raw";
+      ASSERT_TRUE(mdt::write_raw(v, p, e).is_ok());
+      const auto file = slurp(p);
+      EXPECT_EQ(file, e == mdt::Endian::little ? bytes_of(v) : swapped(v));
+      auto r = mdt::read_raw(p, t, dims, e);
+      ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+      EXPECT_EQ(bytes_of(*r), bytes_of(v));
+    }
+  }
+  write_bytes(dir + "/s.raw", std::vector<uint8_t>(35));
+  std::vector<uint64_t> dims = {9, 4};
+  EXPECT_EQ(mdt::read_raw(dir + "/s.raw", SampleType::u8, dims).code(), Error::short_data);
+  write_bytes(dir + "/s.raw", std::vector<uint8_t>(37));
+  EXPECT_EQ(mdt::read_raw(dir + "/s.raw", SampleType::u8, dims).code(), Error::invalid_argument);
+  EXPECT_EQ(mdt::read_raw(dir + "/none.raw", SampleType::u8, dims).code(), Error::io_open);
+  mdt::VolumeLimits lim;
+  lim.max_samples = 10;
+  EXPECT_EQ(mdt::read_raw(dir + "/s.raw", SampleType::u8, dims, mdt::Endian::little, lim).code(), Error::limit_exceeded);
+}
+
+TEST(ReadVolume, DispatchesByExtension) {
+  const std::string dir = mdt_test::temp_dir();
+  Volume v = noise(SampleType::f32, {3, 3});
+  ASSERT_TRUE(mdt::write_nrrd(v, dir + "/v.NRRD", {.gzip = false, .detached = false}).is_ok());
+  EXPECT_TRUE(mdt::read_volume(dir + "/v.NRRD").is_ok());
+  ASSERT_TRUE(mdt::write_raw(v, dir + "/v.raw").is_ok());
+  EXPECT_EQ(mdt::read_volume(dir + "/v.raw").code(), Error::unsupported);
+  EXPECT_EQ(mdt::read_volume(dir + "/missing.nhdr").code(), Error::io_open);
+}
+
+TEST(ReadFile, ErrorsAndLimit) {
+  const std::string dir = mdt_test::temp_dir();
+  EXPECT_EQ(mdt::read_file(dir + "/missing").code(), Error::io_open);
+  EXPECT_EQ(mdt::read_file(dir).code(), Error::io_open);
+  write_text(dir + "/f", "hello");
+  auto r = mdt::read_file(dir + "/f");
+  ASSERT_TRUE(r.is_ok());
+  EXPECT_EQ(r.value(), (std::vector<uint8_t>{'h', 'e', 'l', 'l', 'o'}));
+  EXPECT_EQ(mdt::read_file(dir + "/f", 4).code(), Error::limit_exceeded);
+  EXPECT_TRUE(mdt::read_file(dir + "/f", 5).is_ok());
+}
+
+TEST(AtomicWrite, ReplacesAndLeavesNoTemporary) {
+  const std::string dir = mdt_test::temp_dir();
+  const std::string p = dir + "/out.bin";
+  const std::vector<uint8_t> a = {1, 2, 3}, b(100000, 9);
+  ASSERT_TRUE(mdt::write_file_atomic(p, a).is_ok());
+  EXPECT_EQ(slurp(p), a);
+  ASSERT_TRUE(mdt::write_file_atomic(p, b).is_ok());
+  EXPECT_EQ(slurp(p), b);
+  ASSERT_TRUE(mdt::write_file_atomic(p, {}).is_ok());
+  EXPECT_TRUE(slurp(p).empty());
+  EXPECT_TRUE(no_temp_files(dir));
+}
+
+TEST(AtomicWrite, MissingDirectoryAndNonRegularTargets) {
+  const std::string dir = mdt_test::temp_dir();
+  const std::vector<uint8_t> a = {1, 2, 3};
+  auto st = mdt::write_file_atomic(dir + "/no/such/dir/out.bin", a);
+  EXPECT_EQ(st.code(), Error::io_write);
+  EXPECT_NE(st.message().find(dir + "/no/such/dir/out.bin"), std::string::npos) << st.message();
+  EXPECT_NE(st.message().find(std::strerror(ENOENT)), std::string::npos) << st.message();
+  // A directory in the way: rename cannot replace it, and the temporary is removed.
+  fs::create_directories(dir + "/adir");
+  EXPECT_EQ(mdt::write_file_atomic(dir + "/adir", a).code(), Error::io_write);
+  EXPECT_TRUE(fs::is_directory(dir + "/adir"));
+  EXPECT_TRUE(no_temp_files(dir));
+  EXPECT_EQ(mdt::write_file_atomic("", a).code(), Error::invalid_argument);
+  // A device is never replaced (as root, /dev would otherwise be writable).
+  EXPECT_EQ(mdt::write_file_atomic("/dev/null", a).code(), Error::io_write);
+  EXPECT_TRUE(fs::is_character_file("/dev/null"));
+}
+
+// Runs `body` in a child with a private mount namespace and a tmpfs at `mnt`; returns the
+// child's exit code, or -1 if the mount could not be made (not root, no namespaces).
+template <class F>
+int in_private_tmpfs(const std::string& mnt, const char* options, unsigned long flags, F body) {
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    if (::unshare(CLONE_NEWNS) != 0) ::_exit(77);
+    if (::mount("none", "/", nullptr, MS_REC | MS_PRIVATE, nullptr) != 0) ::_exit(77);
+    if (::mount("tmpfs", mnt.c_str(), "tmpfs", flags, options) != 0) ::_exit(77);
+    ::_exit(body());
+  }
+  int status = 0;
+  if (pid < 0 || ::waitpid(pid, &status, 0) != pid || !WIFEXITED(status)) return -2;
+  return WEXITSTATUS(status) == 77 ? -1 : WEXITSTATUS(status);
+}
+
+TEST(AtomicWrite, UnwritableDirectoryKeepsOldFile) {
+  const std::string dir = mdt_test::temp_dir();
+  const std::string ro = dir + "/ro";
+  fs::create_directories(ro);
+  const std::vector<uint8_t> old_bytes = {'o', 'l', 'd'}, fresh(64, 'n');
+  if (::geteuid() != 0) {
+    write_bytes(ro + "/f", old_bytes);
+    ::chmod(ro.c_str(), 0555);
+    auto st = mdt::write_file_atomic(ro + "/f", fresh);
+    ::chmod(ro.c_str(), 0755);
+    EXPECT_EQ(st.code(), Error::io_write) << st.to_string();
+    EXPECT_NE(st.message().find(ro + "/f"), std::string::npos);
+    EXPECT_EQ(slurp(ro + "/f"), old_bytes);
+    EXPECT_TRUE(no_temp_files(ro));
+    return;
+  }
+  // Root ignores permission bits: use a read-only tmpfs holding the old file instead. The
+  // child first fills a writable tmpfs, then remounts it read-only.
+  const int rc = in_private_tmpfs(ro, "size=1m", 0, [&]() -> int {
+    { std::ofstream f(ro + "/f", std::ios::binary); f << "old"; }
+    if (::mount("tmpfs", ro.c_str(), nullptr, MS_REMOUNT | MS_RDONLY, "size=1m") != 0) return 77;
+    auto st = mdt::write_file_atomic(ro + "/f", fresh);
+    if (st.code() != Error::io_write) return 10 + static_cast<int>(st.code());
+    if (st.message().find(ro + "/f") == std::string::npos) return 2;
+    if (slurp(ro + "/f") != old_bytes) return 3;
+    if (!no_temp_files(ro)) return 4;
+    return 0;
+  });
+  if (rc == -1) GTEST_SKIP() << "running as root and cannot mount a read-only tmpfs here";
+  EXPECT_EQ(rc, 0) << "child check failed (10+n: got error code n)";
+}
+
+TEST(AtomicWrite, DiskFullIsNoSpaceAndKeepsOldFile) {
+  const std::string dir = mdt_test::temp_dir();
+  const std::string mnt = dir + "/tiny";
+  fs::create_directories(mnt);
+  const int rc = in_private_tmpfs(mnt, "size=64k", 0, [&]() -> int {
+    { std::ofstream f(mnt + "/f", std::ios::binary); f << "old"; }
+    const std::vector<uint8_t> big(1 << 20, 0x42);
+    auto st = mdt::write_file_atomic(mnt + "/f", big);
+    if (st.code() != Error::no_space) return 10 + static_cast<int>(st.code());
+    if (slurp(mnt + "/f") != std::vector<uint8_t>{'o', 'l', 'd'}) return 3;
+    if (!no_temp_files(mnt)) return 4;
+    // write_nrrd surfaces the same code.
+    Volume v = noise(SampleType::f64, {128, 128});
+    if (mdt::write_nrrd(v, mnt + "/v.nhdr").code() != Error::no_space) return 5;
+    if (!no_temp_files(mnt)) return 6;
+    return 0;
+  });
+  if (rc == -1) GTEST_SKIP() << "cannot mount a tiny tmpfs here (needs root or user namespaces); disk-full path untested";
+  EXPECT_EQ(rc, 0) << "child check failed (10+n: got error code n)";
+}
+
+}  // namespace
