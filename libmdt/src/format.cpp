@@ -104,7 +104,7 @@ Status read_header(std::span<const uint8_t> bytes, const DecodeLimits& limits, H
   if (!valid_type(ct) || static_cast<SampleType>(ct) != coefficient_type(h.model, h.type))
     return {Error::corrupt_data, "coefficient type " + num(ct) + " does not match model and sample type"};
   h.coef_type = static_cast<SampleType>(ct);
-  if (h.root_height < 1 || h.root_height > 40)
+  if (h.root_height < 1 || h.root_height > 32)
     return {Error::corrupt_data, "root height " + num(h.root_height) + " is out of range"};
   if (h.page_height < 1 || h.page_height > h.root_height || h.record_height < 1 ||
       h.record_height > h.page_height)
