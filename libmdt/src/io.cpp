@@ -93,9 +93,13 @@ Status write_file_atomic(const std::string& path, std::span<const uint8_t> bytes
   std::string tmp;
   int fd = -1;
   for (int attempt = 0; attempt < 100 && fd < 0; ++attempt) {
-    tmp = (dir / ("." + target.filename().string() + ".tmp-" + std::to_string(::getpid()) + "-" +
-                  std::to_string(counter.fetch_add(1))))
-              .string();
+    std::string name(1, '.');
+    name += target.filename().string();
+    name += ".tmp-";
+    name += std::to_string(::getpid());
+    name += '-';
+    name += std::to_string(counter.fetch_add(1));
+    tmp = (dir / name).string();
     // O_EXCL + mode 0666 lets the umask decide the final permissions, like a plain create.
     fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
     if (fd < 0 && errno != EEXIST) return write_error(errno, "cannot create a temporary file for", path);

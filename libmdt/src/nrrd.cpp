@@ -511,13 +511,18 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
   hdr += "# http://teem.sourceforge.net/nrrd/format.html\n";
   hdr += std::string("# written by mdt ") + version_string() + "\n";
   hdr += std::string("type: ") + nrrd_type_name(v.type()) + "\n";
-  hdr += "dimension: " + std::to_string(v.rank()) + "\n";
-  hdr += "sizes:";
-  for (auto d : v.dims()) hdr += " " + std::to_string(d);
+  hdr += "dimension: ";
+  hdr += std::to_string(v.rank());
+  hdr += "\nsizes:";
+  for (auto d : v.dims()) {
+    hdr += ' ';
+    hdr += std::to_string(d);
+  }
   hdr += "\nspacings:";
-  for (int j = 0; j < v.rank(); ++j) {
-    const auto& sp = v.spacing();
-    hdr += " " + shortest(static_cast<std::size_t>(j) < sp.size() ? sp[static_cast<std::size_t>(j)] : 1.0);
+  const auto& sp = v.spacing();
+  for (std::size_t j = 0; j < static_cast<std::size_t>(v.rank()); ++j) {
+    hdr += ' ';
+    hdr += shortest(j < sp.size() ? sp[j] : 1.0);
   }
   hdr += "\n";
   if (sample_size(v.type()) > 1) hdr += "endian: little\n";

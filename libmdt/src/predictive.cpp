@@ -26,7 +26,8 @@ constexpr double kFloatQLimit = 1099511627776.0;  // 2^40: float-path |q| limit
 constexpr double kMaxEps = 1e300;
 
 enum Mode : uint8_t { kModeEmpty = 0, kModePredictive = 1, kModeStored = 2 };
-enum Flag : uint8_t { kFlagCubic = 1, kFlagFloatImage = 2 };
+enum Flag : uint8_t { kFlagCubic = 1, kFlagFloatImage = 2, kFlagCandidates = 4 };
+constexpr uint8_t kKnownFlags = kFlagCubic | kFlagFloatImage | kFlagCandidates;
 
 // ---- small helpers ---------------------------------------------------------------------------
 bool type_valid(SampleType t) {
@@ -222,7 +223,9 @@ struct Model {
   std::array<uint16_t, kGroups * kBuckets * 3 * kUnaryCtx> cls;
   std::array<uint16_t, kGroups * 9> sign;
   std::array<uint16_t, kGroups * kEscClass> mant;
+  std::array<uint16_t, 3 * kGroups * 9> cand;
   Model() {
+    cand.fill(32768);
     zero.fill(32768);
     cls.fill(32768);
     sign.fill(32768);
@@ -380,13 +383,17 @@ struct EncodeSink {
   Model m;
   std::vector<uint8_t> esc;
   // Codes q (|q| < 2^61), or an escape when esc_value != nullptr. Returns the neighbour state.
-  inline uint8_t put(const Ctx& c, int64_t q, const void* esc_value, std::size_t esc_size) {
-    const int zc = ((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2);
-    if (q == 0 && !esc_value) {
-      rc.bit(m.zero[zc], 0);
-      return 0;
+  // With nonzero_known the zero flag was already coded (candidate mode, §7.4).
+  inline uint8_t put(const Ctx& c, int64_t q, const void* esc_value, std::size_t esc_size,
+                     bool nonzero_known = false) {
+    if (!nonzero_known) {
+      const int zc = ((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2);
+      if (q == 0 && !esc_value) {
+        rc.bit(m.zero[zc], 0);
+        return 0;
+      }
+      rc.bit(m.zero[zc], 1);
     }
-    rc.bit(m.zero[zc], 1);
     const uint64_t mag = static_cast<uint64_t>(q < 0 ? -q : q);
     const int j = esc_value ? kEscClass : floor_log2(mag);
     uint16_t* cp = &m.cls[((c.g * kBuckets + c.b) * 3 + std::max(cls3(c.n1), cls3(c.n2))) * kUnaryCtx];
@@ -404,6 +411,12 @@ struct EncodeSink {
     }
     return state_of(zigzag(q));
   }
+  inline void zero_flag(const Ctx& c, int bit) {
+    rc.bit(m.zero[((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2)], bit);
+  }
+  inline void cand_flag(const Ctx& c, int kind, int bit) {
+    rc.bit(m.cand[((kind * kGroups + c.g) * 3 + cls3(c.n1)) * 3 + cls3(c.n2)], bit);
+  }
 };
 
 struct DecodeSource {
@@ -414,11 +427,13 @@ struct DecodeSource {
   bool bad = false;
   std::string why;
   // Returns false for an escape (value must be read with get_escape).
-  inline bool get(const Ctx& c, int64_t& q) {
-    const int zc = ((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2);
-    if (rc.bit(m.zero[zc]) == 0) {
-      q = 0;
-      return true;
+  inline bool get(const Ctx& c, int64_t& q, bool nonzero_known = false) {
+    if (!nonzero_known) {
+      const int zc = ((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2);
+      if (rc.bit(m.zero[zc]) == 0) {
+        q = 0;
+        return true;
+      }
     }
     uint16_t* cp = &m.cls[((c.g * kBuckets + c.b) * 3 + std::max(cls3(c.n1), cls3(c.n2))) * kUnaryCtx];
     int j = 0;
@@ -432,6 +447,12 @@ struct DecodeSource {
     }
     q = neg ? -static_cast<int64_t>(mag) : static_cast<int64_t>(mag);
     return true;
+  }
+  inline int zero_flag(const Ctx& c) {
+    return rc.bit(m.zero[((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2)]);
+  }
+  inline int cand_flag(const Ctx& c, int kind) {
+    return rc.bit(m.cand[((kind * kGroups + c.g) * 3 + cls3(c.n1)) * 3 + cls3(c.n2)]);
   }
   template <class T>
   T get_escape() {
@@ -463,6 +484,7 @@ struct CtxState {
   uint8_t* state = nullptr;  // one byte per sample, 0 until the sample is coded
   int64_t off1 = 0, off2 = 0;
   int group = 0;
+  bool candidates = false;  // candidate mode (flag bit 2), integer path only
   void pass(int64_t o1, int64_t o2) {
     off1 = o1;
     off2 = o2;
@@ -542,13 +564,72 @@ struct IntOp : CtxState {
     const W P = W{0} < tmin ? tmin : (W{0} > tmax ? tmax : W{0});
     code(0, P, Ctx{group, kBuckets - 1, 0, 0});
   }
+  // Candidate mode (§7.4): after "not the prediction", test the N2 neighbour, then i-s, then i+s.
+  inline void code_candidates(int64_t i, W P, const Ctx& c, int64_t ss, int cs, int nb) {
+    W cand[3];
+    int kinds[3];
+    int nc = 0;
+    auto add = [&](W x, int kind) {
+      if (x == P) return;
+      for (int k = 0; k < nc; ++k) if (cand[k] == x) return;
+      cand[nc] = x;
+      kinds[nc++] = kind;
+    };
+    if (nb & 2) add(static_cast<W>(v[i - off2]), 0);
+    add(static_cast<W>(v[i - ss]), 1);
+    if (cs & 2) add(static_cast<W>(v[i + ss]), 2);
+    if constexpr (Encode) {
+      const W x = static_cast<W>(v[i]);
+      if (x == P) {
+        io->zero_flag(c, 0);
+        state[i] = 0;
+        return;
+      }
+      io->zero_flag(c, 1);
+      for (int k = 0; k < nc; ++k) {
+        const int hit = x == cand[k] ? 1 : 0;
+        io->cand_flag(c, kinds[k], hit);
+        if (hit) {
+          state[i] = state_of(zigzag(static_cast<int64_t>(x - P)));
+          return;
+        }
+      }
+      state[i] = io->put(c, static_cast<int64_t>(x - P), nullptr, 0, true);
+    } else {
+      if (io->zero_flag(c) == 0) {
+        v[i] = static_cast<T>(P);
+        state[i] = 0;
+        return;
+      }
+      for (int k = 0; k < nc; ++k) {
+        if (io->cand_flag(c, kinds[k])) {
+          v[i] = static_cast<T>(cand[k]);
+          state[i] = state_of(zigzag(static_cast<int64_t>(cand[k] - P)));
+          return;
+        }
+      }
+      int64_t q64;
+      if (!io->get(c, q64, true)) {
+        io->fail("predictive: escape in a candidate-mode payload");
+        return;
+      }
+      const W rec = P + static_cast<W>(q64);
+      if (rec < tmin || rec > tmax) {
+        io->fail("predictive: decoded sample outside the type range");
+        return;
+      }
+      v[i] = static_cast<T>(rec);
+      state[i] = state_of(zigzag(q64));
+    }
+  }
   inline void sample(int64_t i, int64_t ss, int cs, int nb) {
     if constexpr (HasKnown) if (known[i]) return;
     W act;
     W P = predict_int<Interp, W>(v, i, ss, cs, act);
     P = P < tmin ? tmin : (P > tmax ? tmax : P);
     const int b = act == 0 ? 0 : bucket_of(static_cast<double>(act) * inv_w);
-    code(i, P, ctx(i, b, nb));
+    if (candidates) code_candidates(i, P, ctx(i, b, nb), ss, cs, nb);
+    else code(i, P, ctx(i, b, nb));
   }
 };
 
@@ -630,6 +711,7 @@ struct RunArgs {
   double eps;
   int alpha_code, beta_code;
   int interp;
+  bool candidates;
 };
 
 template <template <class, int, bool, bool> class OpT, class T, bool Encode, class IO, class... Extra>
@@ -638,6 +720,7 @@ void run_op(const RunArgs& a, IO* io, Extra... extra) {
     constexpr int I = decltype(interp_tag)::value;
     constexpr bool K = decltype(known_tag)::value;
     OpT<T, I, K, Encode> op(static_cast<T*>(a.v), a.known, a.state, extra..., a.eps, a.alpha_code, a.beta_code, io);
+    op.candidates = a.candidates;
     traverse(*a.g, op);
   };
   using I1 = std::integral_constant<int, 1>;
@@ -782,13 +865,15 @@ std::vector<uint8_t> encode_predictive(SampleType type, const Geom& g, void* val
     }
   }
   std::vector<uint8_t> state(static_cast<std::size_t>(g.total), 0);
-  RunArgs a{&g, work, state.data(), known, eps, alpha_code, beta_code, interp};
+  const bool cands = !type_is_float(type) && eps == 0;
+  RunArgs a{&g, work, state.data(), known, eps, alpha_code, beta_code, interp, cands};
   dispatch<true>(type, image, a, &sink);
   sink.rc.finish();
   // Lossless images reconstruct exactly: nothing to write back.
 
   std::vector<uint8_t> out;
-  const uint8_t flags = static_cast<uint8_t>((interp == 3 ? kFlagCubic : 0) | (image ? kFlagFloatImage : 0));
+  const uint8_t flags = static_cast<uint8_t>((interp == 3 ? kFlagCubic : 0) | (image ? kFlagFloatImage : 0) |
+                                             (cands ? kFlagCandidates : 0));
   put_header(out, kModePredictive, type, flags, eps, alpha_code, beta_code, coded);
   put_section(out, sink.rc.out, zlevel, false);
   put_section(out, sink.esc, zlevel, true);
@@ -862,7 +947,7 @@ Result<PredictiveInfo> predictive_peek(std::span<const uint8_t> payload) {
   uint64_t coded;
   if (!r.u8(ac) || !r.u8(bc) || !r.varint(coded)) return Status{Error::truncated, "predictive: payload header is truncated"};
   if (mode > kModeStored) return Status{Error::corrupt_data, "predictive: unknown mode " + std::to_string(mode)};
-  if (flags & ~(kFlagCubic | kFlagFloatImage)) return Status{Error::reserved_bits, "predictive: reserved flag bits are set"};
+  if (flags & ~kKnownFlags) return Status{Error::reserved_bits, "predictive: reserved flag bits are set"};
   info.version = ver;
   info.mode = mode;
   info.interpolation = (flags & kFlagCubic) ? 3 : 1;
@@ -891,7 +976,8 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   if (!r.u8(ac) || !r.u8(bc) || !r.varint(coded)) return {Error::truncated, "predictive: payload header is truncated"};
   if (mode > kModeStored) return {Error::corrupt_data, "predictive: unknown mode " + std::to_string(mode)};
   if (ptype != static_cast<uint8_t>(type)) return {Error::corrupt_data, "predictive: payload sample type " + std::to_string(ptype) + " differs from the page's " + std::to_string(static_cast<int>(type))};
-  if (flags & ~(kFlagCubic | kFlagFloatImage)) return {Error::reserved_bits, "predictive: reserved flag bits are set"};
+  if (flags & ~kKnownFlags) return {Error::reserved_bits, "predictive: reserved flag bits are set"};
+  if ((flags & kFlagCandidates) && (type_is_float(type) || eps != 0)) return {Error::corrupt_data, "predictive: candidate mode on a float or lossy payload"};
   const bool is_f = type_is_float(type);
   const bool image = (flags & kFlagFloatImage) != 0;
   if (!(eps >= 0 && eps <= kMaxEps)) return {Error::corrupt_data, "predictive: eps is negative, NaN or above 1e300"};
@@ -950,7 +1036,8 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
     }
   }
   std::vector<uint8_t> state(static_cast<std::size_t>(g.total), 0);
-  RunArgs a{&g, work, state.data(), known, eps, ac, bc, (flags & kFlagCubic) ? 3 : 1};
+  RunArgs a{&g, work, state.data(), known, eps, ac, bc, (flags & kFlagCubic) ? 3 : 1,
+            (flags & kFlagCandidates) != 0};
   dispatch<false>(type, image, a, &src);
   if (src.bad) return {Error::corrupt_data, src.why};
   if (src.rc.bad) return {Error::truncated, "predictive: range-coder stream ends before the last sample"};

@@ -103,7 +103,9 @@ TEST(NrrdRoundTrip, EveryTypeRawGzipDetachedAttached) {
         if (detached) {
           const std::string data = (fs::path(path).replace_extension(gz ? ".raw.gz" : ".raw")).string();
           EXPECT_TRUE(fs::exists(data)) << data;
-          if (!gz) EXPECT_EQ(fs::file_size(data), v.byte_size());
+          if (!gz) {
+            EXPECT_EQ(fs::file_size(data), v.byte_size());
+          }
         }
         auto r = mdt::read_volume(path);
         ASSERT_TRUE(r.is_ok()) << r.status().to_string();
@@ -244,8 +246,8 @@ TEST(NrrdRead, HeaderFeatures) {
   EXPECT_EQ(r->spacing(), (std::vector<double>{2, 1, 0.5}));  // nan: unknown -> 1
 
   // byte skip -1: the data are the last bytes of the file.
-  std::vector<uint8_t> tail(100, 0x11);
-  tail.insert(tail.end(), data.begin(), data.end());
+  std::vector<uint8_t> tail(100 + data.size(), 0x11);
+  std::copy(data.begin(), data.end(), tail.begin() + 100);
   write_bytes(dir + "/tail.raw", tail);
   write_text(dir + "/b.nhdr", header("short", "5 4 3", 3, "endian: little\nencoding: raw\nbyte skip: -1\ndata file: tail.raw\n"));
   auto b = mdt::read_nrrd(dir + "/b.nhdr");
@@ -253,8 +255,8 @@ TEST(NrrdRead, HeaderFeatures) {
   EXPECT_EQ(bytes_of(*b), data);
 
   // Absolute data file path; "gz" spelling; byte skip applied to the decompressed stream.
-  std::vector<uint8_t> pre(13, 0x77);
-  pre.insert(pre.end(), data.begin(), data.end());
+  std::vector<uint8_t> pre(13 + data.size(), 0x77);
+  std::copy(data.begin(), data.end(), pre.begin() + 13);
   write_bytes(dir + "/c.raw.gz", gzip(pre));
   write_text(dir + "/c.nhdr", header("int16", "5 4 3", 3, "endian: little\nencoding: gz\nbyte skip: 13\ndata file: " + dir + "/c.raw.gz\n"));
   auto c = mdt::read_nrrd(dir + "/c.nhdr");

@@ -229,7 +229,7 @@ TEST(Synth, RampIsSumOfNormalisedCoordinates) {
     for (uint64_t y = 0; y < 5; ++y)
       for (uint64_t x = 0; x < 4; ++x) {
         std::vector<uint64_t> c = {x, y, z};
-        const double want = x / 4.0 + y / 5.0 + z / 2.0;
+        const double want = static_cast<double>(x) / 4.0 + static_cast<double>(y) / 5.0 + static_cast<double>(z) / 2.0;
         EXPECT_DOUBLE_EQ(f.get(f.index(c)), want);
         EXPECT_EQ(u.get(u.index(c)), std::round(want / 3.0 * 255.0));
       }

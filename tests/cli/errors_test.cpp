@@ -1,0 +1,181 @@
+// Failures are one line "mdtcodec: <file>: <error_name>: ..." with a non-zero status; failed
+// writes leave nothing behind; inputs are never modified; `check` counts bad files.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+
+#include "cli_run.hpp"
+#include "test_support.hpp"
+
+using mdt_cli::run;
+
+namespace {
+
+// One line on stderr naming `subject` and the error code, status 2, nothing on stdout.
+void expect_failure(const mdt_cli::Run& r, const std::string& subject, const std::string& code) {
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  ASSERT_EQ(r.err_lines().size(), 1u) << r.err;
+  EXPECT_EQ(r.err.rfind("mdtcodec: " + subject + ": " + code, 0), 0u) << r.err;
+}
+
+TEST(CliErrors, MissingInputIsOneLineNamingTheFile) {
+  const auto dir = mdt_test::temp_dir();
+  const std::string missing = dir + "/missing.nhdr";
+  expect_failure(run(dir, {"compress", missing, dir + "/o.mdt"}), missing, "io_open");
+  expect_failure(run(dir, {"info", missing}), missing, "io_open");
+  expect_failure(run(dir, {"tree", missing}), missing, "io_open");
+  expect_failure(run(dir, {"report", missing}), missing, "io_open");
+  expect_failure(run(dir, {"compare", missing, missing}), missing, "io_open");
+  expect_failure(run(dir, {"decompress", dir + "/missing.mdt", dir + "/o.nhdr"}), dir + "/missing.mdt",
+                 "io_open");
+  EXPECT_FALSE(mdt_cli::exists(dir + "/o.mdt"));
+  EXPECT_FALSE(mdt_cli::exists(dir + "/o.nhdr"));
+}
+
+TEST(CliErrors, MalformedNrrdHeader) {
+  const auto dir = mdt_test::temp_dir();
+  const std::string bad = dir + "/bad.nhdr";
+  mdt_cli::write_text(bad, "NRRD0004\ntype: banana\ndimension: 3\n\n");
+  const auto r = run(dir, {"compress", bad, dir + "/o.mdt"});
+  EXPECT_NE(r.status, 0);
+  ASSERT_EQ(r.err_lines().size(), 1u) << r.err;
+  EXPECT_EQ(r.err.rfind("mdtcodec: " + bad + ": ", 0), 0u) << r.err;
+  EXPECT_FALSE(mdt_cli::exists(dir + "/o.mdt"));
+}
+
+TEST(CliErrors, RawFileOfTheWrongSize) {
+  const auto dir = mdt_test::temp_dir();
+  mdt_cli::write_text(dir + "/x.raw", std::string(100, '\0'));
+  const auto r = run(dir, {"compress", dir + "/x.raw", dir + "/x.mdt", "--dims", "4,4,4", "--type", "u8"});
+  EXPECT_NE(r.status, 0);
+  ASSERT_EQ(r.err_lines().size(), 1u) << r.err;
+  EXPECT_EQ(r.err.rfind("mdtcodec: " + dir + "/x.raw: ", 0), 0u) << r.err;
+}
+
+TEST(CliErrors, NotAnMdtFile) {
+  const auto dir = mdt_test::temp_dir();
+  const std::string junk = dir + "/junk.mdt";
+  mdt_cli::write_text(junk, std::string(4096, 'x'));
+  const uint64_t before = mdt_cli::file_hash(junk);
+  expect_failure(run(dir, {"decompress", junk, dir + "/o.nhdr"}), junk, "bad_magic");
+  expect_failure(run(dir, {"info", junk}), junk, "bad_magic");
+  EXPECT_EQ(mdt_cli::file_hash(junk), before);
+  EXPECT_FALSE(mdt_cli::exists(dir + "/o.nhdr"));
+  EXPECT_FALSE(mdt_cli::exists(dir + "/o.raw"));
+}
+
+TEST(CliErrors, UnwritableOutputDirectoryLeavesNothing) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir);
+  // A path under a regular file can never be created, even by root.
+  const std::string blocker = dir + "/not-a-dir";
+  mdt_cli::write_text(blocker, "x");
+  const std::vector<std::string> before = mdt_cli::list_dir(dir);
+
+  auto r = run(dir, {"synth", "ramp", blocker + "/v.nhdr", "--size", "8"});
+  expect_failure(r, blocker + "/v.nhdr", "io_write");
+  r = run(dir, {"synth", "ramp", dir + "/no/such/dir/v.nhdr", "--size", "8"});
+  expect_failure(r, dir + "/no/such/dir/v.nhdr", "io_write");
+  EXPECT_EQ(mdt_cli::list_dir(dir), before);
+
+  // Without write permission on the directory (meaningless for root, who may write anyway).
+  if (::geteuid() != 0) {
+    const std::string ro = dir + "/ro";
+    std::filesystem::create_directory(ro);
+    std::filesystem::permissions(ro, std::filesystem::perms::owner_read | std::filesystem::perms::owner_exec);
+    r = run(dir, {"synth", "ramp", ro + "/v.nhdr", "--size", "8"});
+    expect_failure(r, ro + "/v.nhdr", "io_write");
+    EXPECT_TRUE(mdt_cli::list_dir(ro).empty());
+    r = run(dir, {"compress", vol, ro + "/v.mdt"});
+    EXPECT_EQ(r.status, 2) << r.err;
+    EXPECT_TRUE(mdt_cli::list_dir(ro).empty());
+    std::filesystem::permissions(ro, std::filesystem::perms::owner_all);
+  }
+}
+
+TEST(CliErrors, CompressToAnUnwritablePathLeavesNothing) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir);
+  const std::string blocker = dir + "/not-a-dir";
+  mdt_cli::write_text(blocker, "x");
+  const auto before = mdt_cli::list_dir(dir);
+  const auto r = run(dir, {"compress", vol, blocker + "/o.mdt"});
+  EXPECT_NE(r.status, 0);
+  ASSERT_EQ(r.err_lines().size(), 1u) << r.err;
+  EXPECT_EQ(r.err.rfind("mdtcodec: " + blocker + "/o.mdt: io_write", 0), 0u) << r.err;
+  EXPECT_EQ(mdt_cli::list_dir(dir), before);
+}
+
+TEST(CliErrors, OutputMayNotOverwriteTheInput) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir);
+  const std::string data = dir + "/vol.raw";
+  const uint64_t h_hdr = mdt_cli::file_hash(vol), h_data = mdt_cli::file_hash(data);
+  for (const std::string& out : {vol, data}) {
+    const auto r = run(dir, {"compress", vol, out});
+    EXPECT_EQ(r.status, 1) << out << ": " << r.err;
+    ASSERT_EQ(r.err_lines().size(), 1u) << r.err;
+    EXPECT_NE(r.err.find("overwrite the input"), std::string::npos) << r.err;
+  }
+  EXPECT_EQ(mdt_cli::file_hash(vol), h_hdr);
+  EXPECT_EQ(mdt_cli::file_hash(data), h_data);
+}
+
+TEST(CliErrors, CheckExitStatusCountsBadFiles) {
+  const auto dir = mdt_test::temp_dir();
+  const std::string junk1 = dir + "/junk1.mdt", junk2 = dir + "/junk2.mdt", missing = dir + "/missing.mdt";
+  mdt_cli::write_text(junk1, std::string(4096, 'x'));
+  mdt_cli::write_text(junk2, "");
+  auto r = run(dir, {"check", junk1, junk2, missing});
+  EXPECT_EQ(r.status, 3) << r.out << r.err;
+  EXPECT_NE(r.out.find(junk1 + ": bad_magic"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(junk2 + ": "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(missing + ": io_open"), std::string::npos) << r.out;
+  r = run(dir, {"check", junk1});
+  EXPECT_EQ(r.status, 1);
+  EXPECT_EQ(r.out.rfind(junk1 + ": bad_magic", 0), 0u) << r.out;
+  EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
+}
+
+TEST(CliErrors, CheckMixedGoodAndBad) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir);
+  const std::string good = dir + "/good.mdt", junk = dir + "/junk.mdt";
+  ASSERT_EQ(run(dir, {"compress", vol, good, "-q"}).status, 0);
+  mdt_cli::write_text(junk, std::string(100, 'x'));
+  const auto r = run(dir, {"check", good, junk, good});
+  EXPECT_EQ(r.status, 1) << r.out << r.err;
+  EXPECT_NE(r.out.find(good + ": ok\n"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(junk + ": "), std::string::npos) << r.out;
+  // -q leaves only the bad ones.
+  const auto q = run(dir, {"check", "-q", good, junk});
+  EXPECT_EQ(q.status, 1);
+  EXPECT_EQ(q.out.find(": ok"), std::string::npos) << q.out;
+}
+
+TEST(CliErrors, CorruptedFileIsReportedByCheckAndDecompress) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir);
+  const std::string good = dir + "/good.mdt";
+  ASSERT_EQ(run(dir, {"compress", vol, good, "-q"}).status, 0);
+  // Flip one byte in the middle of the file.
+  std::string bytes;
+  {
+    std::ifstream f(good, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(f), {});
+  }
+  ASSERT_GT(bytes.size(), 64u);
+  bytes[bytes.size() / 2] = static_cast<char>(bytes[bytes.size() / 2] ^ 0x5a);
+  const std::string bad = dir + "/bad.mdt";
+  mdt_cli::write_text(bad, bytes);
+  const auto r = run(dir, {"check", bad});
+  EXPECT_EQ(r.status, 1) << r.out;
+  EXPECT_EQ(r.out.find(": ok"), std::string::npos) << r.out;
+}
+
+}  // namespace

@@ -1,0 +1,96 @@
+// CLI manners (STYLE.md practice 11): --help to stdout with status 0, bad usage to stderr
+// with status 1 and a one-line message, nothing on stdout when the command fails.
+#include <gtest/gtest.h>
+
+#include "cli_run.hpp"
+#include "test_support.hpp"
+
+using mdt_cli::run;
+
+namespace {
+
+void expect_usage_error(const mdt_cli::Run& r, const std::string& mentions = "") {
+  EXPECT_EQ(r.status, 1) << r.err;
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  ASSERT_EQ(r.err_lines().size(), 1u) << r.err;
+  EXPECT_EQ(r.err.rfind("mdtcodec: ", 0), 0u) << r.err;
+  if (!mentions.empty()) EXPECT_NE(r.err.find(mentions), std::string::npos) << r.err;
+}
+
+TEST(CliUsage, HelpGoesToStdoutWithStatusZero) {
+  const auto dir = mdt_test::temp_dir();
+  for (const std::vector<std::string>& args : std::vector<std::vector<std::string>>{{"--help"}, {"-h"}}) {
+    const auto r = run(dir, args);
+    EXPECT_EQ(r.status, 0);
+    EXPECT_TRUE(r.err.empty()) << r.err;
+    for (const char* sub : {"compress", "decompress", "info", "check", "compare", "report", "synth", "tree"})
+      EXPECT_NE(r.out.find(sub), std::string::npos) << sub;
+  }
+}
+
+TEST(CliUsage, EverySubcommandHasHelp) {
+  const auto dir = mdt_test::temp_dir();
+  const std::vector<std::pair<std::string, std::string>> subs{
+      {"compress", "--model"}, {"decompress", "--slice"}, {"info", "--json"}, {"check", "FILE"},
+      {"compare", "--json"},   {"report", "--codec"},     {"synth", "--size"}, {"tree", "--model"}};
+  for (const auto& [sub, option] : subs) {
+    const auto r = run(dir, {sub, "--help"});
+    EXPECT_EQ(r.status, 0) << sub;
+    EXPECT_TRUE(r.err.empty()) << sub << ": " << r.err;
+    EXPECT_NE(r.out.find(option), std::string::npos) << sub << " help lacks " << option;
+  }
+}
+
+TEST(CliUsage, VersionGoesToStdout) {
+  const auto r = run(mdt_test::temp_dir(), {"--version"});
+  EXPECT_EQ(r.status, 0);
+  EXPECT_NE(r.out.find("mdtcodec "), std::string::npos) << r.out;
+}
+
+TEST(CliUsage, NoSubcommandIsAUsageError) { expect_usage_error(run(mdt_test::temp_dir(), {})); }
+
+TEST(CliUsage, UnknownSubcommand) { expect_usage_error(run(mdt_test::temp_dir(), {"frobnicate"})); }
+
+TEST(CliUsage, UnknownOption) {
+  expect_usage_error(run(mdt_test::temp_dir(), {"compress", "a.nhdr", "b.mdt", "--bogus"}), "--bogus");
+}
+
+TEST(CliUsage, MissingPositional) { expect_usage_error(run(mdt_test::temp_dir(), {"compress", "a.nhdr"})); }
+
+TEST(CliUsage, BadOptionValuesNameTheOption) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir);
+  const std::string out = dir + "/o.mdt";
+  expect_usage_error(run(dir, {"compress", vol, out, "--model", "cubic"}), "--model");
+  expect_usage_error(run(dir, {"compress", vol, out, "--norm", "0.5"}), "--norm");
+  expect_usage_error(run(dir, {"compress", vol, out, "--error=-1"}), "--error");
+  expect_usage_error(run(dir, {"compress", vol, out, "--cluster", "8"}), "--cluster");
+  expect_usage_error(run(dir, {"compress", vol, out, "--codec", "lzma"}), "--codec");
+  expect_usage_error(run(dir, {"compress", vol, out, "--error", "abc"}), "--error");
+  expect_usage_error(run(dir, {"synth", "teapot", dir + "/t.nhdr", "--size", "8"}), "teapot");
+  expect_usage_error(run(dir, {"synth", "ramp", dir + "/t.nhdr", "--size", "8", "--type", "f16"}), "--type");
+  expect_usage_error(run(dir, {"tree", vol, "--model", "cubic"}), "--model");
+  EXPECT_FALSE(mdt_cli::exists(out));
+}
+
+TEST(CliUsage, RawInputNeedsDimsAndType) {
+  const auto dir = mdt_test::temp_dir();
+  mdt_cli::write_text(dir + "/x.raw", std::string(64, '\0'));
+  expect_usage_error(run(dir, {"compress", dir + "/x.raw", dir + "/x.mdt"}), "--dims");
+  expect_usage_error(run(dir, {"compress", dir + "/x.raw", dir + "/x.mdt", "--dims", "4,4,4"}), "--type");
+}
+
+TEST(CliUsage, QuietAndVerboseAreAcceptedAfterTheSubcommand) {
+  const auto dir = mdt_test::temp_dir();
+  auto r = run(dir, {"synth", "ramp", dir + "/a.nhdr", "--size", "4", "-q"});
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(r.err.empty()) << r.err;
+  r = run(dir, {"-q", "synth", "ramp", dir + "/b.nhdr", "--size", "4"});
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(r.err.empty()) << r.err;
+  r = run(dir, {"synth", "ramp", dir + "/c.nhdr", "--size", "4", "-v"});
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err_lines().size(), 1u) << r.err;
+}
+
+}  // namespace

@@ -1,0 +1,320 @@
+// Encode/decode round trips, error guarantees, partial decode and bad input for .mdt.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include "mdt/mdt.hpp"
+#include "test_support.hpp"
+
+namespace {
+
+using mdt::Model;
+using mdt::SampleType;
+using mdt::Volume;
+
+Volume make_blobs(SampleType t, std::vector<uint64_t> dims, uint64_t seed = 3) {
+  mdt::SynthOptions o;
+  o.dims = std::move(dims);
+  o.type = t;
+  o.seed = seed;
+  auto v = mdt::synthesize(mdt::SynthKind::blobs, o);
+  EXPECT_TRUE(v.is_ok()) << v.status().to_string();
+  return std::move(v.value());
+}
+
+// Independent check of the decoded samples: max abs and RMS error in long double.
+struct Err { long double max = 0, rms = 0; };
+Err compare(const Volume& a, const Volume& b) {
+  EXPECT_EQ(a.sample_count(), b.sample_count());
+  long double sse = 0, mx = 0;
+  for (uint64_t i = 0; i < a.sample_count(); ++i) {
+    const long double d = static_cast<long double>(a.get(i)) - static_cast<long double>(b.get(i));
+    sse += d * d;
+    mx = std::max(mx, std::fabs(d));
+  }
+  return {mx, std::sqrt(sse / static_cast<long double>(a.sample_count()))};
+}
+
+Volume decode_all(const std::vector<uint8_t>& bytes, mdt::DecodeOptions opt = {}) {
+  auto r = mdt::Reader::open_memory(bytes);
+  EXPECT_TRUE(r.is_ok()) << r.status().to_string();
+  auto v = r->decode(opt);
+  EXPECT_TRUE(v.is_ok()) << v.status().to_string();
+  return std::move(v.value());
+}
+
+struct Case { Model model; SampleType type; std::vector<uint64_t> dims; };
+
+class CodecRoundTrip : public ::testing::TestWithParam<Case> {};
+
+TEST_P(CodecRoundTrip, LosslessIsBitExact) {
+  const Case& c = GetParam();
+  Volume v = make_blobs(c.type, c.dims);
+  for (int H : {1, 2, 3}) {
+    auto o = mdt::EncodeOptions::lossless(c.model);
+    o.record_height = H;
+    o.page_height = 3;
+    auto e = mdt::encode(v, o);
+    ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+    Volume d = decode_all(e->bytes);
+    ASSERT_EQ(d.byte_size(), v.byte_size());
+    EXPECT_EQ(0, std::memcmp(d.data(), v.data(), v.byte_size())) << "H=" << H;
+    EXPECT_EQ(e->report.max_abs_error, 0.0);
+    EXPECT_EQ(e->report.output_bytes, e->bytes.size());
+    EXPECT_TRUE(mdt::check_memory(e->bytes).is_ok());
+  }
+}
+
+TEST_P(CodecRoundTrip, MaxNormBoundHoldsOnEverySample) {
+  const Case& c = GetParam();
+  Volume v = make_blobs(c.type, c.dims);
+  const double sigma = mdt::compute_stats(v).stddev;
+  for (double t : {0.01, 0.1, 0.5}) {
+    auto o = mdt::EncodeOptions::max_error(t, c.model);
+    o.page_height = 3;
+    auto e = mdt::encode(v, o);
+    ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+    Volume d = decode_all(e->bytes);
+    const Err err = compare(v, d);
+    EXPECT_LE(static_cast<double>(err.max), t * sigma) << "t=" << t;
+    EXPECT_NEAR(static_cast<double>(err.max), e->report.max_abs_error, 1e-9 * (1 + sigma));
+  }
+}
+
+TEST_P(CodecRoundTrip, RmsBoundHolds) {
+  const Case& c = GetParam();
+  Volume v = make_blobs(c.type, c.dims);
+  const double sigma = mdt::compute_stats(v).stddev;
+  for (double t : {0.01, 0.1, 0.5}) {
+    auto o = mdt::EncodeOptions::rms_error(t, c.model);
+    o.page_height = 3;
+    auto e = mdt::encode(v, o);
+    ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+    Volume d = decode_all(e->bytes);
+    const Err err = compare(v, d);
+    EXPECT_LE(static_cast<double>(err.rms), t * sigma * (1 + 1e-12)) << "t=" << t;
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Models, CodecRoundTrip,
+    ::testing::Values(Case{Model::voxel_mean, SampleType::u8, {23, 17, 9}},
+                      Case{Model::voxel_mean, SampleType::f32, {16, 16, 16}},
+                      Case{Model::voxel_mean, SampleType::i16, {5, 31, 2, 3}},
+                      Case{Model::voxel_linear, SampleType::u8, {19, 20, 7}},
+                      Case{Model::voxel_linear, SampleType::f64, {12, 9, 10}},
+                      Case{Model::cell_linear, SampleType::u16, {13, 11, 17}},
+                      Case{Model::cell_linear, SampleType::f32, {17, 17, 1}},
+                      Case{Model::voxel_mean, SampleType::u8, {1, 1, 1}},
+                      Case{Model::cell_linear, SampleType::u8, {2, 3}},
+                      Case{Model::voxel_mean, SampleType::i32, {100}}));
+
+TEST(Codec, RegionDecodeEqualsCropOfFullDecode) {
+  Volume v = make_blobs(SampleType::u8, {40, 33, 20});
+  for (Model m : {Model::voxel_mean, Model::voxel_linear, Model::cell_linear}) {
+    auto o = mdt::EncodeOptions::max_error(0.05, m);
+    o.page_height = 3;
+    auto e = mdt::encode(v, o);
+    ASSERT_TRUE(e.is_ok());
+    Volume full = decode_all(e->bytes);
+    mdt::DecodeOptions d;
+    d.region = mdt::Region{{5, 8, 3}, {30, 21, 19}};
+    auto r = mdt::Reader::open_memory(e->bytes);
+    ASSERT_TRUE(r.is_ok());
+    auto part = r->decode(d);
+    ASSERT_TRUE(part.is_ok()) << part.status().to_string();
+    ASSERT_EQ(part->dims(), (std::vector<uint64_t>{25, 13, 16}));
+    for (uint64_t z = 0; z < 16; ++z)
+      for (uint64_t y = 0; y < 13; ++y)
+        for (uint64_t x = 0; x < 25; ++x) {
+          const uint64_t a = x + 25 * (y + 13 * z);
+          const uint64_t b = (x + 5) + 40 * ((y + 8) + 33 * (z + 3));
+          ASSERT_EQ(part->get(a), full.get(b)) << mdt::model_name(m);
+        }
+    EXPECT_LT(r->stats().bytes_read, e->bytes.size());
+  }
+}
+
+TEST(Codec, EighthRegionReadsFarLessThanTheFile) {
+  Volume v = make_blobs(SampleType::f32, {64, 64, 64});
+  auto e = mdt::encode(v, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(e.is_ok());
+  auto r = mdt::Reader::open_memory(e->bytes);
+  ASSERT_TRUE(r.is_ok());
+  r->reset_stats();
+  mdt::DecodeOptions d;
+  d.region = mdt::Region{{0, 0, 0}, {32, 32, 32}};
+  ASSERT_TRUE(r->decode(d).is_ok());
+  EXPECT_LT(r->stats().bytes_read, e->bytes.size() / 4);
+}
+
+TEST(Codec, SliceOf4DEqualsExtracted3D) {
+  mdt::SynthOptions so;
+  so.dims = {12, 10, 9, 5};
+  so.type = SampleType::f32;
+  auto v4 = mdt::synthesize(mdt::SynthKind::blobs4d, so);
+  ASSERT_TRUE(v4.is_ok());
+  auto e = mdt::encode(v4.value(), mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(e.is_ok());
+  mdt::DecodeOptions d;
+  d.fixed = {{3, 2}};
+  Volume s = decode_all(e->bytes, d);
+  ASSERT_EQ(s.rank(), 3);
+  for (uint64_t i = 0; i < 12 * 10 * 9; ++i) ASSERT_EQ(s.get(i), v4->get(i + 2 * 12 * 10 * 9));
+}
+
+TEST(Codec, CoarserThresholdDecodeMeetsItsBound) {
+  Volume v = make_blobs(SampleType::f32, {32, 32, 32});
+  const double sigma = mdt::compute_stats(v).stddev;
+  auto e = mdt::encode(v, mdt::EncodeOptions::max_error(0.001, Model::voxel_mean));
+  ASSERT_TRUE(e.is_ok());
+  for (double t : {0.01, 0.05, 0.2}) {
+    mdt::DecodeOptions d;
+    d.error = t;
+    Volume c = decode_all(e->bytes, d);
+    // Stored nodal errors are L-infinity errors of the original data, so the decoded cut is
+    // within t*sigma of the original, plus the file's own bound.
+    EXPECT_LE(static_cast<double>(compare(v, c).max), (t + 0.001) * sigma * (1 + 1e-6) + 1e-6) << t;
+  }
+}
+
+TEST(Codec, ConstantVolumeIsTinyAndExact) {
+  mdt::SynthOptions so;
+  so.dims = {64, 64, 64};
+  so.type = SampleType::u8;
+  so.value = 77;
+  auto v = mdt::synthesize(mdt::SynthKind::constant, so);
+  ASSERT_TRUE(v.is_ok());
+  auto e = mdt::encode(v.value(), mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(e.is_ok());
+  EXPECT_LT(e->bytes.size(), 1024u);
+  Volume d = decode_all(e->bytes);
+  EXPECT_EQ(0, std::memcmp(d.data(), v->data(), v->byte_size()));
+}
+
+TEST(Codec, NaNSampleIsRejectedWithItsIndex) {
+  Volume v = make_blobs(SampleType::f32, {4, 4, 4});
+  v.as<float>()[21] = std::nanf("");
+  auto e = mdt::encode(v, mdt::EncodeOptions::lossless());
+  ASSERT_FALSE(e.is_ok());
+  EXPECT_EQ(e.code(), mdt::Error::non_finite_sample);
+  EXPECT_NE(e.status().message().find("21"), std::string::npos) << e.status().message();
+}
+
+// ---- bad input: each case asserts the exact error ----
+class BadFile : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    Volume v = make_blobs(SampleType::u8, {20, 20, 20});
+    auto o = mdt::EncodeOptions::lossless();
+    o.page_height = 3;
+    auto e = mdt::encode(v, o);
+    ASSERT_TRUE(e.is_ok());
+    good = e->bytes;
+  }
+  static void put32(std::vector<uint8_t>& b, std::size_t at, uint32_t v) { std::memcpy(b.data() + at, &v, 4); }
+  static void put64(std::vector<uint8_t>& b, std::size_t at, uint64_t v) { std::memcpy(b.data() + at, &v, 8); }
+  static void fix_header_crc(std::vector<uint8_t>& b) { put32(b, 252, crc(b.data(), 252)); }
+  static uint32_t crc(const uint8_t* p, std::size_t n) {
+    uint32_t c = 0xFFFFFFFFu;
+    for (std::size_t i = 0; i < n; ++i) {
+      c ^= p[i];
+      for (int k = 0; k < 8; ++k) c = (c >> 1) ^ (0xEDB88320u & (0u - (c & 1u)));
+    }
+    return ~c;
+  }
+  static mdt::Error open_error(const std::vector<uint8_t>& b) {
+    auto r = mdt::Reader::open_memory(b);
+    if (!r) return r.code();
+    auto v = r->decode();
+    return v.code();
+  }
+  std::vector<uint8_t> good;
+};
+
+TEST_F(BadFile, Truncated) {
+  for (std::size_t n : {std::size_t{0}, std::size_t{5}, std::size_t{100}, std::size_t{300}, good.size() - 1}) {
+    std::vector<uint8_t> b(good.begin(), good.begin() + static_cast<std::ptrdiff_t>(n));
+    const mdt::Error e = open_error(b);
+    EXPECT_TRUE(e == mdt::Error::truncated || e == mdt::Error::bad_magic) << n << " " << mdt::error_name(e);
+    if (n >= 8) EXPECT_EQ(e, mdt::Error::truncated) << n;
+  }
+}
+TEST_F(BadFile, WrongMagic) {
+  auto b = good;
+  b[1] = 'X';
+  EXPECT_EQ(open_error(b), mdt::Error::bad_magic);
+}
+TEST_F(BadFile, FutureVersion) {
+  auto b = good;
+  b[8] = 2;
+  fix_header_crc(b);
+  EXPECT_EQ(open_error(b), mdt::Error::unsupported_version);
+}
+TEST_F(BadFile, ReservedBits) {
+  auto b = good;
+  b[12] |= 0x80;
+  fix_header_crc(b);
+  EXPECT_EQ(open_error(b), mdt::Error::reserved_bits);
+}
+TEST_F(BadFile, HeaderChecksum) {
+  auto b = good;
+  b[200] ^= 1;
+  EXPECT_EQ(open_error(b), mdt::Error::checksum_mismatch);
+}
+TEST_F(BadFile, PageChecksum) {
+  auto b = good;
+  b[b.size() - 3] ^= 0x10;
+  EXPECT_EQ(open_error(b), mdt::Error::checksum_mismatch);
+}
+TEST_F(BadFile, DimsProductOverflows) {
+  auto b = good;
+  put64(b, 32, uint64_t{1} << 31);
+  put64(b, 40, uint64_t{1} << 31);
+  put64(b, 48, uint64_t{1} << 31);
+  fix_header_crc(b);
+  mdt::DecodeLimits lim;
+  lim.max_samples = UINT64_MAX;
+  auto r = mdt::Reader::open_memory(b, lim);
+  ASSERT_FALSE(r.is_ok());
+  EXPECT_EQ(r.code(), mdt::Error::size_overflow) << r.status().to_string();
+}
+TEST_F(BadFile, SizeOverLimit) {
+  mdt::DecodeLimits lim;
+  lim.max_samples = 1000;
+  auto r = mdt::Reader::open_memory(good, lim);
+  ASSERT_FALSE(r.is_ok());
+  EXPECT_EQ(r.code(), mdt::Error::limit_exceeded);
+}
+TEST_F(BadFile, LinkPointingBackwards) {
+  // The first top record is the root; make its child link point at itself and fix the CRC
+  // of the top-node section so only the structural check can catch it.
+  auto b = good;
+  uint64_t top_off;
+  std::memcpy(&top_off, b.data() + 256 + 8, 8);
+  uint64_t top_size;
+  std::memcpy(&top_size, b.data() + 256 + 16, 8);
+  put32(b, top_off, 0);
+  put32(b, 256 + 24, crc(b.data() + top_off, top_size));
+  // Section table CRC follows the entries.
+  uint32_t nsec;
+  std::memcpy(&nsec, b.data() + 240, 4);
+  put32(b, 256 + nsec * 32, crc(b.data() + 256, nsec * 32));
+  EXPECT_EQ(open_error(b), mdt::Error::bad_link);
+}
+TEST(BadFileIo, MissingFile) {
+  auto r = mdt::Reader::open("/nonexistent/dir/x.mdt");
+  ASSERT_FALSE(r.is_ok());
+  EXPECT_EQ(r.code(), mdt::Error::io_open);
+}
+TEST(BadFileIo, OutputNotWritable) {
+  Volume v = make_blobs(SampleType::u8, {8, 8, 8});
+  auto r = mdt::encode_to_file(v, mdt::EncodeOptions::lossless(), "/proc/mdt-not-writable/x.mdt");
+  ASSERT_FALSE(r.is_ok());
+  EXPECT_EQ(r.code(), mdt::Error::io_write);
+}
+}  // namespace
