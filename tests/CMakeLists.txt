@@ -20,3 +20,25 @@ mdt_test_binary(mdt_unit_tests unit)
 if(TARGET mdtrender_lib)
   mdt_test_binary(mdt_render_tests render mdtrender_lib)
 endif()
+
+# CLI tests run the real build/bin/mdtcodec, so they need it built first.
+if(TARGET mdtcodec)
+  find_package(nlohmann_json REQUIRED)
+  mdt_test_binary(mdt_cli_tests cli nlohmann_json::nlohmann_json)
+  if(TARGET mdt_cli_tests)
+    add_dependencies(mdt_cli_tests mdtcodec)
+  endif()
+endif()
+
+# The package works for an embedding project: install into a temporary prefix, then build
+# and run examples/ against it with find_package(mdt).
+set(mdt_example_flags "")
+if(MDT_SANITIZE)
+  set(mdt_example_flags "-fsanitize=address,undefined")
+endif()
+add_test(NAME install_example
+         COMMAND ${CMAKE_COMMAND} "-DMDT_BUILD_DIR=${CMAKE_BINARY_DIR}" "-DMDT_SOURCE_DIR=${PROJECT_SOURCE_DIR}"
+                 "-DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/install-example" "-DGENERATOR=${CMAKE_GENERATOR}"
+                 "-DCXX_COMPILER=${CMAKE_CXX_COMPILER}" "-DEXTRA_FLAGS=${mdt_example_flags}"
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/install/install_example.cmake)
+set_tests_properties(install_example PROPERTIES TIMEOUT 300)

@@ -109,30 +109,54 @@ struct Encoder {
     quantized(i, a);
     const OwnedRange r = owned_samples(tree.geometry(), b);
     const bool linf = std::isinf(o.norm_q) || o.norm_q != 2;
-    double sse = 0, count = 0;
-    bool ok = true;
     const double bound = w > 0 ? eps / w : std::numeric_limits<double>::infinity();
-    for_each_in(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off) {
-      if (!ok) return;
-      const double d = eval(a, b, c) - v.get(off);
-      if (linf) {
-        if (!(std::fabs(d) <= bound)) ok = false;
-      } else {
-        sse += d * d;
-        count += 1;
+    if (std::isinf(bound)) return true;
+    return dispatch_type(v.type(), [&]<class T>() -> bool {
+      const T* src = v.as<T>();
+      double sse = 0, count = 0;
+      bool ok = true;
+      if (ncoef == 1) {
+        const double cval = quantize_coefficient(v.type(), a[0]);
+        double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+        for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
+          const T* p = src + off;
+          if (linf) {
+            T mn = p[0], mx = p[0];
+            for (uint64_t x = 1; x < n; ++x) { mn = std::min(mn, p[x]); mx = std::max(mx, p[x]); }
+            lo = std::min(lo, static_cast<double>(mn));
+            hi = std::max(hi, static_cast<double>(mx));
+          } else {
+            for (uint64_t x = 0; x < n; ++x) { const double d = cval - static_cast<double>(p[x]); sse += d * d; }
+            count += static_cast<double>(n);
+          }
+        });
+        if (linf) return cval - lo <= bound && hi - cval <= bound;
+        return sse <= bound * bound * count;
       }
+      for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>& c0, uint64_t off, uint64_t n) {
+        if (!ok) return;
+        std::array<uint64_t, kMaxDims> c = c0;
+        for (uint64_t x = 0; x < n; ++x) {
+          c[0] = c0[0] + x;
+          const double d = eval(a, b, c) - static_cast<double>(src[off + x]);
+          if (linf) {
+            if (!(std::fabs(d) <= bound)) { ok = false; return; }
+          } else {
+            sse += d * d;
+          }
+        }
+        count += static_cast<double>(n);
+      });
+      if (!linf) ok = sse <= bound * bound * count;
+      return ok;
     });
-    if (!linf) ok = std::isinf(bound) || sse <= bound * bound * count;
-    return ok;
   }
 
   void write_leaf(std::size_t i, const NodeBox& b) {
     double a[256];
     quantized(i, a);
     const OwnedRange r = owned_samples(tree.geometry(), b);
-    for_each_in(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off) {
-      dec.set(off, eval(a, b, c));
-    });
+    dispatch_type(v.type(), [&]<class T>() { fill_leaf<T>(dec.as<T>(), r, k, zero, vstrides, eval, a, b); });
   }
 
   // Leaves at height 1 of the voxel-linear model only pay when coefficients are smaller
@@ -176,6 +200,7 @@ struct Encoder {
     r.error = n.error;
     r.flags = state[i] == kLeaf ? kRecordLeaf : 0;
     auto c = tree.coefficients(i);
+    r.coef.resize(static_cast<std::size_t>(ncoef));
     for (int m = 0; m < ncoef; ++m) r.coef[static_cast<std::size_t>(m)] = c[static_cast<std::size_t>(m)];
     return r;
   }
@@ -245,10 +270,7 @@ struct Encoder {
     eval.out_type = v.type();
     for (int j = 0; j < k; ++j) eval.flat[static_cast<std::size_t>(j)] = v.dim(j) == 1;
 
-    auto dv = Volume::create(v.type(), v.dims());
-    if (!dv) return dv.status();
-    dec = std::move(dv.value());
-    std::memcpy(dec.data(), v.data(), v.byte_size());
+    dec = v;
 
     prune();
     return layout(out);
@@ -311,6 +333,7 @@ struct Encoder {
           if (state[it.index] == kLeaf) {
             PageLeaf pl;
             pl.box = it.box;
+            pl.coef.resize(static_cast<std::size_t>(ncoef));
             quantized(it.index, pl.coef.data());
             in.leaves.push_back(pl);
           } else if (n.height > H) {
@@ -344,6 +367,7 @@ struct Encoder {
           if (is_leaf) {
             PageLeaf pl;
             pl.box = it.box;
+            pl.coef.resize(static_cast<std::size_t>(ncoef));
             quantized(it.index, pl.coef.data());
             Record r = make_record(it.index);
             write_coefficients(models, h, r);

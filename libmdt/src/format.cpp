@@ -218,6 +218,7 @@ bool read_record(ByteReader& rd, const Header& h, Record& r) {
   const uint8_t reserved = rd.u8();
   r.error = rd.f32();
   const int n = coefficient_count(h.model, h.rank);
+  r.coef.resize(static_cast<std::size_t>(n));
   for (int i = 0; i < n; ++i) {
     double v = 0;
     switch (h.coef_type) {

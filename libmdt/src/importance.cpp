@@ -12,12 +12,14 @@
 namespace mdt {
 namespace {
 
-// f on the segment [a, b] at value x, exact at both breakpoints (t = 0 gives a.importance,
-// t = 1 gives b.importance bit for bit) and never outside the two importances.
+// f on the segment [a, b] at value x. Every step (x - a, / width, * d, + a, clamp) is
+// monotone under correct rounding, so the computed f is monotone on each segment and its
+// maximum over a range is attained at an end or a breakpoint: max_over is exact for the
+// function as computed, not just for the ideal one. Breakpoints themselves are returned
+// verbatim by the caller; the clamp keeps the value between the two importances.
 double lerp_segment(const ImportanceFunction::Point& a, const ImportanceFunction::Point& b, double x) {
   const double t = (x - a.value) / (b.value - a.value);
-  const double d = b.importance - a.importance;
-  const double y = t <= 0.5 ? a.importance + t * d : b.importance - (1.0 - t) * d;
+  const double y = a.importance + t * (b.importance - a.importance);
   return std::clamp(y, std::min(a.importance, b.importance), std::max(a.importance, b.importance));
 }
 

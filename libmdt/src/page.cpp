@@ -75,9 +75,9 @@ uint64_t PageCoder::apply_leaves(const NodeBox& root, const std::vector<PageLeaf
     std::array<bool, kMaxDims> closed{};
     for (int j = 0; j < k; ++j) closed[j] = l.box.hi[j] == root.hi[j];
     const OwnedRange r = owned_samples(g_, l.box, &closed);
-    for_each_in(r, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off) {
-      grid.set(off, eval_(l.coef.data(), l.box, c));
-      known[off] = 1;
+    dispatch_type(h_.type, [&]<class T>() { fill_leaf<T>(grid.as<T>(), r, k, origin, gs, eval_, l.coef.data(), l.box); });
+    for_each_row(r, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
+      std::memset(known.data() + off, 1, n);
     });
   }
   uint64_t unknown = 0;
@@ -98,10 +98,10 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   const std::size_t ss = sample_size(h_.type);
   // Copy the original samples of the page.
   std::array<uint64_t, kMaxDims> zero{};
-  for_each_in(pr, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off) {
+  for_each_row(pr, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off, uint64_t n) {
     uint64_t vo = 0;
     for (int j = 0; j < k; ++j) vo += c[j] * vs[j];
-    std::memcpy(grid.data() + off * ss, v_->data() + vo * ss, ss);
+    std::memcpy(grid.data() + off * ss, v_->data() + vo * ss, n * ss);
   });
   (void)zero;
   std::vector<uint8_t> known;

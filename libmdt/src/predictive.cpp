@@ -16,6 +16,7 @@ namespace mdt::detail {
 namespace {
 
 __extension__ typedef __int128 i128;
+#define MDT_PRED_INLINE inline __attribute__((always_inline))
 
 // ---- constants (§2, §6, §7) ----------------------------------------------------------------
 constexpr uint8_t kVersion = 1;
@@ -88,7 +89,7 @@ inline int64_t unzigzag(uint64_t u) {
 inline int floor_log2(uint64_t u) { return 63 - __builtin_clzll(u); }
 
 // Activity bucket (§6.3): t = activity / bin width.
-inline int bucket_of(double t) {
+MDT_PRED_INLINE int bucket_of(double t) {
   if (!(t > 0)) return 0;
   uint64_t bits;
   std::memcpy(&bits, &t, 8);
@@ -102,8 +103,8 @@ inline int bucket_of(double t) {
 constexpr int kAdaptShift = 5;
 constexpr uint32_t kTop = 1u << 24;
 
-inline void adapt0(uint16_t& p) { p = static_cast<uint16_t>(p + ((65536u - p) >> kAdaptShift)); }
-inline void adapt1(uint16_t& p) { p = static_cast<uint16_t>(p - (p >> kAdaptShift)); }
+MDT_PRED_INLINE void adapt0(uint16_t& p) { p = static_cast<uint16_t>(p + ((65536u - p) >> kAdaptShift)); }
+MDT_PRED_INLINE void adapt1(uint16_t& p) { p = static_cast<uint16_t>(p - (p >> kAdaptShift)); }
 
 struct RangeEncoder {
   std::vector<uint8_t> out;
@@ -124,7 +125,7 @@ struct RangeEncoder {
     ++cache_size;
     low = (low & 0x00ffffffu) << 8;
   }
-  inline void bit(uint16_t& p, int b) {
+  MDT_PRED_INLINE void bit(uint16_t& p, int b) {
     const uint32_t bound = (range >> 16) * p;
     if (b == 0) {
       range = bound;
@@ -160,7 +161,7 @@ struct RangeDecoder {
   uint32_t range = 0xffffffffu;
   uint32_t code = 0;
   bool bad = false;
-  inline uint32_t next() {
+  MDT_PRED_INLINE uint32_t next() {
     if (p < end) return *p++;
     bad = true;
     return 0;
@@ -173,7 +174,7 @@ struct RangeDecoder {
     for (int k = 0; k < 4; ++k) code = (code << 8) | next();
     return true;
   }
-  inline int bit(uint16_t& pr) {
+  MDT_PRED_INLINE int bit(uint16_t& pr) {
     const uint32_t bound = (range >> 16) * pr;
     int b;
     if (code < bound) {
@@ -328,7 +329,7 @@ void traverse(const Geom& g, Op& op) {
 // ---- predictors (§6.2) ------------------------------------------------------------------------
 // cs bit 0: i-3s exists, bit 1: i+s exists, bit 2: i+3s exists (implies bit 1). i-s always exists.
 template <int Interp, class W, class T>
-inline W predict_int(const T* v, int64_t i, int64_t ss, int cs, W& act) {
+MDT_PRED_INLINE W predict_int(const T* v, int64_t i, int64_t ss, int cs, W& act) {
   const W b = static_cast<W>(v[i - ss]);
   W mn = b, mx = b, a = 0, c = 0, d = 0;
   if (cs & 1) { a = static_cast<W>(v[i - 3 * ss]); mn = std::min(mn, a); mx = std::max(mx, a); }
@@ -354,7 +355,7 @@ inline W predict_int(const T* v, int64_t i, int64_t ss, int cs, W& act) {
 }
 
 template <int Interp, class T>
-inline double predict_float(const T* v, int64_t i, int64_t ss, int cs, double& act) {
+MDT_PRED_INLINE double predict_float(const T* v, int64_t i, int64_t ss, int cs, double& act) {
   const double b = static_cast<double>(v[i - ss]);
   double mn = b, mx = b, a = 0, c = 0, d = 0;
   if (cs & 1) { a = static_cast<double>(v[i - 3 * ss]); if (a < mn) mn = a; if (a > mx) mx = a; }
@@ -384,7 +385,7 @@ struct EncodeSink {
   std::vector<uint8_t> esc;
   // Codes q (|q| < 2^61), or an escape when esc_value != nullptr. Returns the neighbour state.
   // With nonzero_known the zero flag was already coded (candidate mode, §7.4).
-  inline uint8_t put(const Ctx& c, int64_t q, const void* esc_value, std::size_t esc_size,
+  MDT_PRED_INLINE uint8_t put(const Ctx& c, int64_t q, const void* esc_value, std::size_t esc_size,
                      bool nonzero_known = false) {
     if (!nonzero_known) {
       const int zc = ((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2);
@@ -411,10 +412,10 @@ struct EncodeSink {
     }
     return state_of(zigzag(q));
   }
-  inline void zero_flag(const Ctx& c, int bit) {
+  MDT_PRED_INLINE void zero_flag(const Ctx& c, int bit) {
     rc.bit(m.zero[((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2)], bit);
   }
-  inline void cand_flag(const Ctx& c, int kind, int bit) {
+  MDT_PRED_INLINE void cand_flag(const Ctx& c, int kind, int bit) {
     rc.bit(m.cand[((kind * kGroups + c.g) * 3 + cls3(c.n1)) * 3 + cls3(c.n2)], bit);
   }
 };
@@ -427,7 +428,7 @@ struct DecodeSource {
   bool bad = false;
   std::string why;
   // Returns false for an escape (value must be read with get_escape).
-  inline bool get(const Ctx& c, int64_t& q, bool nonzero_known = false) {
+  MDT_PRED_INLINE bool get(const Ctx& c, int64_t& q, bool nonzero_known = false) {
     if (!nonzero_known) {
       const int zc = ((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2);
       if (rc.bit(m.zero[zc]) == 0) {
@@ -448,10 +449,10 @@ struct DecodeSource {
     q = neg ? -static_cast<int64_t>(mag) : static_cast<int64_t>(mag);
     return true;
   }
-  inline int zero_flag(const Ctx& c) {
+  MDT_PRED_INLINE int zero_flag(const Ctx& c) {
     return rc.bit(m.zero[((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2)]);
   }
-  inline int cand_flag(const Ctx& c, int kind) {
+  MDT_PRED_INLINE int cand_flag(const Ctx& c, int kind) {
     return rc.bit(m.cand[((kind * kGroups + c.g) * 3 + cls3(c.n1)) * 3 + cls3(c.n2)]);
   }
   template <class T>
@@ -489,7 +490,7 @@ struct CtxState {
     off1 = o1;
     off2 = o2;
   }
-  inline Ctx ctx(int64_t i, int b, int nb) const {
+  MDT_PRED_INLINE Ctx ctx(int64_t i, int b, int nb) const {
     return Ctx{group, b, (nb & 1) ? state[i - off1] : uint8_t{0}, (nb & 2) ? state[i - off2] : uint8_t{0}};
   }
 };
@@ -526,7 +527,7 @@ struct IntOp : CtxState {
   bool failed() const {
     if constexpr (Encode) return false; else return io->failed();
   }
-  inline void code(int64_t i, W P, const Ctx& c) {
+  MDT_PRED_INLINE void code(int64_t i, W P, const Ctx& c) {
     if constexpr (Encode) {
       const W x = static_cast<W>(v[i]);
       const W r = x - P;
@@ -565,7 +566,7 @@ struct IntOp : CtxState {
     code(0, P, Ctx{group, kBuckets - 1, 0, 0});
   }
   // Candidate mode (§7.4): after "not the prediction", test the N2 neighbour, then i-s, then i+s.
-  inline void code_candidates(int64_t i, W P, const Ctx& c, int64_t ss, int cs, int nb) {
+  MDT_PRED_INLINE void code_candidates(int64_t i, W P, const Ctx& c, int64_t ss, int cs, int nb) {
     W cand[3];
     int kinds[3];
     int nc = 0;
@@ -622,7 +623,7 @@ struct IntOp : CtxState {
       state[i] = state_of(zigzag(q64));
     }
   }
-  inline void sample(int64_t i, int64_t ss, int cs, int nb) {
+  MDT_PRED_INLINE void sample(int64_t i, int64_t ss, int cs, int nb) {
     if constexpr (HasKnown) if (known[i]) return;
     W act;
     W P = predict_int<Interp, W>(v, i, ss, cs, act);
@@ -656,7 +657,7 @@ struct FloatOp : CtxState {
   bool failed() const {
     if constexpr (Encode) return false; else return io->failed();
   }
-  inline void code(int64_t i, double pr, const Ctx& c) {
+  MDT_PRED_INLINE void code(int64_t i, double pr, const Ctx& c) {
     if constexpr (Encode) {
       const double x = static_cast<double>(v[i]);
       const double qd = std::round((x - pr) / binw);
@@ -694,7 +695,7 @@ struct FloatOp : CtxState {
     if constexpr (HasKnown) if (known[0]) return;
     code(0, 0.0, Ctx{group, kBuckets - 1, 0, 0});
   }
-  inline void sample(int64_t i, int64_t ss, int cs, int nb) {
+  MDT_PRED_INLINE void sample(int64_t i, int64_t ss, int cs, int nb) {
     if constexpr (HasKnown) if (known[i]) return;
     double act;
     const double pr = predict_float<Interp>(v, i, ss, cs, act);

@@ -284,7 +284,7 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
         if (r.first_child != 0) return Status(Error::bad_link, "leaf record in page " + num(p) + " has a child link");
         PageLeaf l;
         l.box = itm.box;
-        std::copy(r.coef.begin(), r.coef.end(), l.coef.begin());
+        l.coef = r.coef;
         ps->leaves.push_back(l);
         continue;
       }
@@ -353,6 +353,7 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
     for (const NodeBox& b : implicit_leaves) {
       PageLeaf l;
       l.box = b;
+      l.coef.resize(ncoef);
       if (!read_coefficients(mr, h, l.coef.data())) return Status(Error::truncated, "page leaf models are truncated");
       for (uint64_t m = 0; m < ncoef; ++m)
         if (!std::isfinite(l.coef[m])) return Status(Error::corrupt_data, "a leaf model in page " + num(p) + " is not finite");
@@ -712,19 +713,17 @@ Result<Volume> Reader::decode(const DecodeOptions& opt) {
   w.emit = [&](const NodeView& v) {
     const OwnedRange r = clip(owned_samples(m.geom, v.box));
     if (!v.from_grid) {
-      for_each_in(r, k, lo, os, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off) {
-        out.set(off, m.eval(v.coef, v.box, c));
-      });
+      dispatch_type(m.h.type, [&]<class T>() { fill_leaf<T>(out.as<T>(), r, k, lo, os, m.eval, v.coef, v.box); });
       return;
     }
     const PageState& ps = *v.page;
     std::array<uint64_t, kMaxDims> po{}, gd{};
     for (int j = 0; j < k; ++j) { po[j] = ps.grid_range.lo[j]; gd[j] = ps.grid_range.hi[j] - ps.grid_range.lo[j]; }
     const Strides gs = make_strides(gd.data(), k);
-    for_each_in(r, k, lo, os, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off) {
+    for_each_row(r, k, lo, os, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off, uint64_t n) {
       uint64_t go = 0;
       for (int j = 0; j < k; ++j) go += (c[j] - po[j]) * gs[j];
-      std::memcpy(out.data() + off * ss, ps.grid.data() + go * ss, ss);
+      std::memcpy(out.data() + off * ss, ps.grid.data() + go * ss, n * ss);
     });
   };
   MDT_RETURN_IF_ERROR(w.run());

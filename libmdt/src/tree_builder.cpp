@@ -656,13 +656,15 @@ double lq_node(const Setup& s, const BonGeometry& geo, const T* data, const doub
     while (true) {
       // Row along x: f = P + Q x0 after folding the other axes.
       double t[256];
-      for (int i = 0; i < nc; ++i) t[i] = a[i];
+      t[0] = a[0];
+      t[1] = nc > 1 ? a[1] : 0.0;
+      for (int i = 2; i < nc; ++i) t[i] = a[i];
       for (int j = k - 1; j >= 1 && nc > 1; --j) {
         const int n = 1 << j;
         const double xj = x_of(j, p[j]);
         for (int i = 0; i < n; ++i) t[i] += xj * t[i + n];
       }
-      const double P = t[0], Q = nc > 1 ? t[1] : 0.0;
+      const double P = t[0], Q = t[1];
       uint64_t off = 0;
       for (int j = 1; j < k; ++j) off += uint64_t{p[j]} * s.stride[j];
       const T* row = data + off;

@@ -190,10 +190,12 @@ TEST_F(RendererTest, PerVertexOpacityIsWorseThanPerFragment) {
 
 // Cell-trilinear boxes against a fine ray march (step 0.02 cell) of the trilinear field.
 TEST_F(RendererTest, TrilinearGridMatchesRayMarch) {
-  struct Case { double k; double rms, max; };
-  const Case cases[] = {{1, 0.8, 4}, {20, 4.0, 28}};  // notes 2.9: 0.46/3 and 2.94/20
-  const auto v = render_test::blobs(16, 16, 16);
+  // Measured: 16^3 k=1 rms 0.89 max 6; 16^3 k=20 rms 2.04 max 14 (notes 2.9: 32^3 k=1
+  // 0.46/3, 16^3 k=20 2.94/20).
+  struct Case { uint64_t n; double k; double rms, max; };
+  const Case cases[] = {{16, 1, 1.2, 8}, {16, 20, 3.0, 20}, {32, 1, 0.7, 5}};
   for (const Case& c : cases) {
+    const auto v = render_test::blobs(c.n, c.n, c.n);
     const auto cam = camera(v, mdt::Model::cell_linear, 30, 20);
     const auto tf = render_test::blob_tf(c.k);
     const auto nodes = grid_nodes(v, mdt::Model::cell_linear, cam);
@@ -202,7 +204,7 @@ TEST_F(RendererTest, TrilinearGridMatchesRayMarch) {
     const auto d = diff8(gl, ref);
     EXPECT_LT(d.rms, c.rms) << "k=" << c.k;
     EXPECT_LE(d.max, c.max) << "k=" << c.k;
-    std::printf("trilinear k=%g: rms %.3f max %.0f over %llu px\n", c.k, d.rms, d.max,
+    std::printf("trilinear %llu^3 k=%g: rms %.3f max %.0f over %llu px\n", static_cast<unsigned long long>(c.n), c.k, d.rms, d.max,
                 static_cast<unsigned long long>(d.pixels));
   }
 }

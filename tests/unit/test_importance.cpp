@@ -102,7 +102,20 @@ TEST(Importance, MaxOverIsExact) {
       if (p.value > lo && p.value < hi) ref = std::max(ref, p.importance);
     const double m = f.max_over(lo, hi);
     EXPECT_EQ(m, ref);
-    for (int k = 0; k <= 64; ++k) ASSERT_GE(m, f(lo + (hi - lo) * k / 64.0));
+    for (int k = 0; k <= 64; ++k) ASSERT_GE(m, f(std::min(hi, lo + (hi - lo) * k / 64.0))) << lo << " " << hi;
+    // Dense sampling next to the breakpoints, where rounding would show first.
+    for (const auto& p : f.points()) {
+      double x = p.value;
+      for (int k = 0; k < 50; ++k, x = std::nextafter(x, -INFINITY))
+        if (x >= lo && x <= hi) {
+          ASSERT_GE(m, f(x));
+        }
+      x = p.value;
+      for (int k = 0; k < 50; ++k, x = std::nextafter(x, INFINITY))
+        if (x >= lo && x <= hi) {
+          ASSERT_GE(m, f(x));
+        }
+    }
   }
 }
 

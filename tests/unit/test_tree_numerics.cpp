@@ -11,6 +11,7 @@
 
 #include <cfloat>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -29,6 +30,7 @@ using mdt::SampleType;
 using mdt::TreeOptions;
 using tree_ref::LD;
 
+constexpr double kInf = std::numeric_limits<double>::infinity();
 const Model kModels[] = {Model::voxel_mean, Model::voxel_linear, Model::cell_linear};
 
 template <class F>
@@ -113,7 +115,7 @@ TEST(TreeNumerics, ConstantVolumesHaveZeroErrorEverywhere) {
   for (SampleType ty : {SampleType::u8, SampleType::f32, SampleType::f64})
     for (double value : {0.0, 200.0, 7.25, -3.0e5})
       for (Model m : kModels)
-        for (double q : {2.0, 1.0, INFINITY}) {
+        for (double q : {2.0, 1.0, kInf}) {
           if (ty == SampleType::u8 && (value < 0 || value != std::floor(value))) continue;
           const mdt::Volume v = make_volume({9, 5, 6}, ty, [&](uint64_t) { return value; });
           TreeOptions o;
@@ -224,7 +226,7 @@ TEST(TreeNumerics, LqErrorsMatchBruteForce) {
   for (const mdt::Volume* v : {&v3, &v2, &v4})
     for (Model m : kModels)
       for (InnerProduct ip : {InnerProduct::grid_sum, InnerProduct::integral})
-        for (double q : {1.0, 3.0, 6.0, 12.0, 2.5, INFINITY}) {
+        for (double q : {1.0, 3.0, 6.0, 12.0, 2.5, kInf}) {
           if (m == Model::cell_linear && ip == InnerProduct::integral) continue;  // same as grid_sum
           TreeOptions o;
           o.model = m;

@@ -136,7 +136,7 @@ struct Record {
   uint32_t first_child = 0;
   uint8_t branch = 0, flags = 0, importance = 255;
   float error = 0;
-  std::array<double, 256> coef{};  // 2^8 at most
+  std::vector<double> coef;  // N_Coef values
   bool leaf() const { return (flags & kRecordLeaf) != 0; }
 };
 std::size_t record_size(const Header& h);

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <array>
+#include <algorithm>
 #include <cstdint>
 
 #include "internal/format.hpp"
@@ -57,5 +58,62 @@ struct LeafEvaluator {
     return quantize_coefficient(out_type, eval_klinear(coef, k, x));
   }
 };
+
+// Calls fn(coord_of_row_start, offset, length) for every x-run of range r (strides[0] == 1).
+template <class F>
+inline void for_each_row(const OwnedRange& r, int k, const std::array<uint64_t, kMaxDims>& origin,
+                         const Strides& strides, F&& fn) {
+  if (r.empty()) return;
+  std::array<uint64_t, kMaxDims> c{};
+  for (int j = 0; j < k; ++j) c[j] = r.lo[j];
+  const uint64_t len = r.hi[0] - r.lo[0];
+  for (;;) {
+    uint64_t off = (c[0] - origin[0]) * strides[0];
+    for (int j = 1; j < k; ++j) off += (c[j] - origin[j]) * strides[j];
+    fn(static_cast<const std::array<uint64_t, kMaxDims>&>(c), off, len);
+    int j = 1;
+    for (; j < k; ++j) {
+      if (++c[j] < r.hi[j]) break;
+      c[j] = r.lo[j];
+    }
+    if (j >= k) return;
+  }
+}
+
+// Calls f.template operator()<T>() with T the C++ type of sample type t.
+template <class F>
+inline decltype(auto) dispatch_type(SampleType t, F&& f) {
+  switch (t) {
+    case SampleType::u8: return f.template operator()<uint8_t>();
+    case SampleType::i8: return f.template operator()<int8_t>();
+    case SampleType::u16: return f.template operator()<uint16_t>();
+    case SampleType::i16: return f.template operator()<int16_t>();
+    case SampleType::u32: return f.template operator()<uint32_t>();
+    case SampleType::i32: return f.template operator()<int32_t>();
+    case SampleType::f32: return f.template operator()<float>();
+    case SampleType::f64: break;
+  }
+  return f.template operator()<double>();
+}
+
+// Writes a leaf model's values (rounded to T) into a dense grid over range r.
+template <class T>
+inline void fill_leaf(T* dst, const OwnedRange& r, int k, const std::array<uint64_t, kMaxDims>& origin,
+                      const Strides& strides, const LeafEvaluator& ev, const double* coef, const NodeBox& box) {
+  if (ev.ncoef == 1) {
+    const T v = static_cast<T>(quantize_coefficient(ev.out_type, coef[0]));
+    for_each_row(r, k, origin, strides, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
+      std::fill(dst + off, dst + off + n, v);
+    });
+    return;
+  }
+  for_each_row(r, k, origin, strides, [&](const std::array<uint64_t, kMaxDims>& c0, uint64_t off, uint64_t n) {
+    std::array<uint64_t, kMaxDims> c = c0;
+    for (uint64_t i = 0; i < n; ++i) {
+      c[0] = c0[0] + i;
+      dst[off + i] = static_cast<T>(ev(coef, box, c));
+    }
+  });
+}
 
 }  // namespace mdt::detail

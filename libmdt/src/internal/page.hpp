@@ -15,7 +15,7 @@ namespace mdt::detail {
 
 struct PageLeaf {
   NodeBox box;
-  std::array<double, 256> coef{};
+  std::vector<double> coef;  // N_Coef values
 };
 
 struct PageInput {

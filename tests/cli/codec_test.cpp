@@ -1,0 +1,217 @@
+// The codec subcommands end to end: JSON reports parse and carry their keys, lossless round
+// trips are exact, error bounds hold, key=value summaries go to stderr, inputs stay intact.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "cli_run.hpp"
+#include "test_support.hpp"
+
+using mdt_cli::run;
+using nlohmann::json;
+
+namespace {
+
+json parse_json(const mdt_cli::Run& r) {
+  EXPECT_EQ(r.status, 0) << r.err;
+  json j = json::parse(r.out, nullptr, /*allow_exceptions=*/false);
+  EXPECT_TRUE(j.is_object()) << "stdout is not one JSON object: " << r.out;
+  return j;
+}
+
+void expect_keys(const json& j, std::initializer_list<const char*> keys) {
+  for (const char* k : keys) EXPECT_TRUE(j.contains(k)) << "missing key " << k << " in " << j.dump();
+}
+
+TEST(CliCodec, SynthWritesAVolumeThatInfoDescribes) {
+  const auto dir = mdt_test::temp_dir();
+  auto r = run(dir, {"synth", "ramp", dir + "/r.nhdr", "--size", "8,4,2", "--type", "u16"});
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(r.out.empty());
+  ASSERT_EQ(r.err_lines().size(), 1u) << r.err;
+  EXPECT_NE(r.err.find("dims=8x4x2"), std::string::npos) << r.err;
+  EXPECT_TRUE(mdt_cli::exists(dir + "/r.raw"));
+  const json j = parse_json(run(dir, {"info", dir + "/r.nhdr", "--json"}));
+  EXPECT_EQ(j["dims"], json({8, 4, 2}));
+  EXPECT_EQ(j["type"], "u16");
+  EXPECT_EQ(j["samples"], 64);
+  // One extent means a cube.
+  ASSERT_EQ(run(dir, {"synth", "blobs", dir + "/c.nrrd", "--size", "6", "-q"}).status, 0);
+  EXPECT_EQ(parse_json(run(dir, {"info", dir + "/c.nrrd", "--json"}))["dims"], json({6, 6, 6}));
+}
+
+TEST(CliCodec, CompressJsonHasTheReportAndLeavesTheInputAlone) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir);
+  const uint64_t h_hdr = mdt_cli::file_hash(vol), h_data = mdt_cli::file_hash(dir + "/vol.raw");
+  const auto r = run(dir, {"compress", vol, dir + "/v.mdt", "--error", "0.01", "--json"});
+  const json j = parse_json(r);
+  expect_keys(j, {"input_bytes", "output_bytes", "ratio", "nodes", "max_nodal_error", "rmse",
+                  "max_abs_error", "leaves", "record_nodes", "retained_samples", "pages",
+                  "pages_by_codec", "record_bytes", "sigma", "eps"});
+  EXPECT_EQ(j["input_bytes"], 16 * 16 * 16 * 4);
+  EXPECT_GT(j["output_bytes"].get<uint64_t>(), 0u);
+  EXPECT_EQ(j["output_bytes"].get<uint64_t>(), std::filesystem::file_size(dir + "/v.mdt"));
+  EXPECT_EQ(mdt_cli::file_hash(vol), h_hdr);
+  EXPECT_EQ(mdt_cli::file_hash(dir + "/vol.raw"), h_data);
+  EXPECT_TRUE(r.err.empty()) << r.err;  // --json: the report is the output
+}
+
+TEST(CliCodec, PlainSummaryIsOneKeyValueLineOnStderr) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir);
+  auto r = run(dir, {"compress", vol, dir + "/v.mdt"});
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(r.out.empty()) << r.out;
+  ASSERT_EQ(r.err_lines().size(), 1u) << r.err;
+  for (const char* k : {"output_bytes=", "ratio=", "nodes=", "rmse=", "max_abs_error="})
+    EXPECT_NE(r.err.find(k), std::string::npos) << k << " in " << r.err;
+  EXPECT_EQ(r.err.find('\r'), std::string::npos) << "progress drawn on a non-terminal";
+  r = run(dir, {"compress", "-q", vol, dir + "/w.mdt"});
+  EXPECT_EQ(r.status, 0);
+  EXPECT_TRUE(r.err.empty()) << r.err;
+}
+
+TEST(CliCodec, LosslessRoundTripIsExact) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "mandelbrot", "16");
+  for (const char* model : {"mean", "voxel-linear", "cell-linear"}) {
+    SCOPED_TRACE(model);
+    const std::string mdt = dir + "/" + model + ".mdt", back = dir + "/" + model + ".nhdr";
+    ASSERT_EQ(run(dir, {"compress", vol, mdt, "--model", model, "-q"}).status, 0);
+    const uint64_t h_mdt = mdt_cli::file_hash(mdt);
+    const json d = parse_json(run(dir, {"decompress", mdt, back, "--json"}));
+    EXPECT_EQ(mdt_cli::file_hash(mdt), h_mdt);
+    expect_keys(d, {"bytes_read", "pages_decoded", "dims", "output_bytes"});
+    EXPECT_EQ(d["dims"], json({16, 16, 16}));
+    const json c = parse_json(run(dir, {"compare", vol, back, "--json"}));
+    expect_keys(c, {"rmse", "max_abs_error", "psnr", "rmse_sigma", "max_abs_error_sigma"});
+    EXPECT_EQ(c["max_abs_error"], 0.0);
+    EXPECT_EQ(c["rmse"], 0.0);
+    EXPECT_TRUE(c["psnr"].is_null());  // infinite
+    // compare also reads the .mdt directly.
+    EXPECT_EQ(parse_json(run(dir, {"compare", vol, mdt, "--json"}))["max_abs_error"], 0.0);
+  }
+}
+
+TEST(CliCodec, MaxErrorBoundHolds) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "marschner-lobb", "24");
+  for (const char* model : {"mean", "voxel-linear", "cell-linear"}) {
+    SCOPED_TRACE(model);
+    const std::string mdt = dir + "/" + model + ".mdt";
+    const json e = parse_json(run(dir, {"compress", vol, mdt, "--model", model, "--error", "0.05",
+                                        "--norm", "inf", "--json"}));
+    const json c = parse_json(run(dir, {"compare", vol, mdt, "--json"}));
+    EXPECT_LE(c["max_abs_error_sigma"].get<double>(), 0.05 * (1 + 1e-6));
+    EXPECT_NEAR(c["max_abs_error"].get<double>(), e["max_abs_error"].get<double>(),
+                1e-6 * (1 + e["max_abs_error"].get<double>()));
+    const json l = parse_json(run(dir, {"compress", vol, dir + "/l.mdt", "--model", model, "--json"}));
+    EXPECT_LT(e["output_bytes"].get<uint64_t>(), l["output_bytes"].get<uint64_t>());
+  }
+}
+
+TEST(CliCodec, CompareUnitsAndPsnr) {
+  const auto dir = mdt_test::temp_dir();
+  const auto a = mdt_cli::synth_volume(dir, "blobs", "8", "a.nhdr");
+  const auto b = mdt_cli::synth_volume(dir, "noise", "8", "b.nhdr");
+  const json c = parse_json(run(dir, {"compare", a, b, "--json"}));
+  const json ia = parse_json(run(dir, {"info", a, "--json"}));
+  const double rmse = c["rmse"].get<double>(), sigma = ia["sigma"].get<double>();
+  const double peak = ia["max"].get<double>() - ia["min"].get<double>();
+  EXPECT_GT(rmse, 0);
+  EXPECT_NEAR(c["rmse_sigma"].get<double>(), rmse / sigma, 1e-9 * rmse / sigma);
+  EXPECT_NEAR(c["psnr"].get<double>(), 20 * std::log10(peak / rmse), 1e-6);
+  // Plain output is one key=value line on stdout.
+  const auto r = run(dir, {"compare", a, b});
+  EXPECT_EQ(r.status, 0);
+  EXPECT_EQ(r.out.find("rmse="), 0u) << r.out;
+  // Different extents cannot be compared.
+  const auto s = mdt_cli::synth_volume(dir, "blobs", "4", "s.nhdr");
+  const auto bad = run(dir, {"compare", a, s});
+  EXPECT_EQ(bad.status, 2);
+  EXPECT_EQ(bad.err_lines().size(), 1u) << bad.err;
+}
+
+TEST(CliCodec, InfoJsonOfAnMdtFile) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "marschner-lobb", "20");
+  ASSERT_EQ(run(dir, {"compress", vol, dir + "/v.mdt", "--model", "voxel-linear", "--error", "0.01", "-q"}).status, 0);
+  const json j = parse_json(run(dir, {"info", dir + "/v.mdt", "--json", "--pages"}));
+  expect_keys(j, {"format_version", "dims", "type", "model", "error", "sigma", "pages", "file_bytes",
+                  "input_bytes", "bits_per_sample", "codec_mix", "page_list"});
+  EXPECT_EQ(j["dims"], json({20, 20, 20}));
+  EXPECT_EQ(j["model"], "voxel-linear");
+  EXPECT_EQ(j["file_bytes"].get<uint64_t>(), std::filesystem::file_size(dir + "/v.mdt"));
+  EXPECT_EQ(j["page_list"].size(), j["pages"].get<uint64_t>());
+  uint64_t pages = 0;
+  for (const auto& [codec, n] : j["codec_mix"].items()) pages += n.get<uint64_t>();
+  EXPECT_EQ(pages, j["pages"].get<uint64_t>());
+  const auto plain = run(dir, {"info", dir + "/v.mdt"});
+  EXPECT_EQ(plain.status, 0);
+  EXPECT_NE(plain.out.find("bits_per_sample:"), std::string::npos) << plain.out;
+}
+
+TEST(CliCodec, DecompressRegionAndSlice) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "blobs", "12");
+  ASSERT_EQ(run(dir, {"compress", vol, dir + "/v.mdt", "-q"}).status, 0);
+  json d = parse_json(run(dir, {"decompress", dir + "/v.mdt", dir + "/r.nhdr", "--region", "2:6,0:12,4:5", "--json"}));
+  EXPECT_EQ(d["dims"], json({4, 12, 1}));
+  d = parse_json(run(dir, {"decompress", dir + "/v.mdt", dir + "/s.raw", "--slice", "z=3", "--json"}));
+  EXPECT_EQ(d["dims"], json({12, 12}));
+  EXPECT_EQ(std::filesystem::file_size(dir + "/s.raw"), 12u * 12u * 4u);
+  const auto bad = run(dir, {"decompress", dir + "/v.mdt", dir + "/t.nhdr", "--slice", "z=12"});
+  EXPECT_EQ(bad.status, 1);
+  EXPECT_EQ(bad.err_lines().size(), 1u) << bad.err;
+  EXPECT_NE(bad.err.find("--slice"), std::string::npos) << bad.err;
+}
+
+TEST(CliCodec, RawInputWithDimsAndType) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "ramp", "8");
+  const auto r = run(dir, {"compress", dir + "/vol.raw", dir + "/v.mdt", "--dims", "8,8,8", "--type", "f32", "--json"});
+  const json j = parse_json(r);
+  EXPECT_EQ(j["input_bytes"], 8 * 8 * 8 * 4);
+  EXPECT_EQ(parse_json(run(dir, {"compare", vol, dir + "/v.mdt", "--json"}))["max_abs_error"], 0.0);
+}
+
+TEST(CliCodec, ReportHasARowPerModelErrorAndCodec) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "marschner-lobb", "12");
+  const json j = parse_json(run(dir, {"report", vol, "--json"}));
+  ASSERT_TRUE(j["rows"].is_array());
+  EXPECT_EQ(j["rows"].size(), 3u * 3u * 2u);
+  for (const auto& row : j["rows"]) {
+    expect_keys(row, {"model", "error", "codec", "paper_nodes", "paper_retained_samples", "node_bytes",
+                      "paper_fraction", "file_bytes", "file_fraction", "rmse", "max_abs_error"});
+    EXPECT_EQ(row["node_bytes"], row["model"] == "mean" ? 16 : 44);
+    EXPECT_GT(row["paper_fraction"].get<double>(), 0);
+  }
+  const auto plain = run(dir, {"report", vol, "--models", "mean", "--errors", "0,0.05", "--codec", "auto"});
+  EXPECT_EQ(plain.status, 0) << plain.err;
+  EXPECT_NE(plain.out.find("paper%"), std::string::npos) << plain.out;
+}
+
+TEST(CliCodec, TreeLevelSummary) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "mandelbrot", "16");
+  for (const char* model : {"mean", "voxel-linear", "cell-linear"}) {
+    SCOPED_TRACE(model);
+    const json j = parse_json(run(dir, {"tree", vol, "--model", model, "--json"}));
+    expect_keys(j, {"nodes", "depth", "memory_bytes", "levels"});
+    ASSERT_FALSE(j["levels"].empty());
+    uint64_t nodes = 0;
+    for (const auto& l : j["levels"]) {
+      expect_keys(l, {"height", "nodes", "max_error", "mean_error"});
+      nodes += l["nodes"].get<uint64_t>();
+      EXPECT_LE(l["mean_error"].get<double>(), l["max_error"].get<double>() * (1 + 1e-9) + 1e-12);
+    }
+    EXPECT_EQ(nodes, j["nodes"].get<uint64_t>());
+    EXPECT_EQ(j["levels"][0]["nodes"], 1);  // the root
+  }
+}
+
+}  // namespace
