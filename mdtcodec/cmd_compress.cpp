@@ -24,8 +24,8 @@ struct CompressArgs {
   bool json = false;
 };
 
-nlohmann::json pages_by_codec(const mdt::EncodeReport& r) {
-  nlohmann::json j = nlohmann::json::object();
+Json pages_by_codec(const mdt::EncodeReport& r) {
+  Json j = Json::object();
   for (std::size_t c = 0; c < r.pages_by_codec.size(); ++c)
     j[mdt::sample_codec_name(static_cast<mdt::SampleCodec>(c))] = r.pages_by_codec[c];
   return j;
@@ -86,7 +86,7 @@ int run_compress(const CompressArgs& a) {
                                             static_cast<double>(v.sample_count())
                                       : 0.0;
   if (a.json) {
-    nlohmann::json j{
+    Json j{
         {"input", a.in}, {"output", a.out}, {"dims", v.dims()},
         {"type", mdt::sample_type_name(v.type())}, {"model", mdt::model_name(opt.model)},
         {"error", opt.error}, {"norm", norm_name(opt.norm_q)}, {"codec", a.codec},

@@ -67,7 +67,7 @@ int info_mdt(const InfoArgs& a) {
   const double ratio = f.file_bytes ? static_cast<double>(f.input_bytes) / static_cast<double>(f.file_bytes) : 0.0;
 
   if (a.json) {
-    nlohmann::json j{{"file", a.file}, {"kind", "mdt"}, {"format_version", f.format_version},
+    Json j{{"file", a.file}, {"kind", "mdt"}, {"format_version", f.format_version},
                      {"rank", f.rank}, {"dims", f.dims}, {"spacing", f.spacing},
                      {"type", mdt::sample_type_name(f.type)}, {"model", mdt::model_name(f.model)},
                      {"inner_product", f.inner_product == mdt::InnerProduct::integral ? "integral" : "grid-sum"},
@@ -82,7 +82,7 @@ int info_mdt(const InfoArgs& a) {
                      {"page_sample_bytes", sample_bytes}, {"retained_samples", retained},
                      {"codec_mix", mix}};
     if (a.pages) {
-      nlohmann::json list = nlohmann::json::array();
+      Json list = Json::array();
       for (const auto& p : pages)
         list.push_back({{"index", p.index}, {"codec", mdt::sample_codec_name(p.codec)},
                         {"record_bytes", p.record_bytes}, {"sample_bytes", p.sample_bytes},

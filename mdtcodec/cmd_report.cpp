@@ -46,7 +46,7 @@ int run_report(const ReportArgs& a) {
   const uint64_t n = v.sample_count();
   const mdt::VolumeStats st = mdt::compute_stats(v);
 
-  nlohmann::json rows = nlohmann::json::array();
+  Json rows = Json::array();
   Progress progress(v.byte_size() / 4);  // dozens of encodes: show progress sooner
   for (mdt::Model m : models) {
     const uint64_t node_bytes = 12 + 4 * static_cast<uint64_t>(mdt::coefficient_count(m, v.rank()));
@@ -101,7 +101,7 @@ int run_report(const ReportArgs& a) {
                 "codec", "nodes", "retained", "paper%", "file_bytes", "file%", "rmse/sig", "maxabs/sig");
   std::cout << buf;
   for (const auto& r : rows) {
-    auto pct = [](const nlohmann::json& x) { return x.is_null() ? std::string("-") : fmt(100.0 * x.get<double>()); };
+    auto pct = [](const Json& x) { return x.is_null() ? std::string("-") : fmt(100.0 * x.get<double>()); };
     std::snprintf(buf, sizeof buf, "%-13s %6s %-10s %10llu %10llu %9s %11llu %8s %10s %12s\n",
                   r["model"].get<std::string>().c_str(), fmt(r["error"].get<double>()).c_str(),
                   r["codec"].get<std::string>().c_str(),

@@ -56,7 +56,7 @@ int run_tree(const TreeArgs& a) {
   const int root = t.geometry().root_height();
 
   if (a.json) {
-    nlohmann::json lv = nlohmann::json::array();
+    Json lv = Json::array();
     for (const auto& l : levels)
       lv.push_back({{"depth", root - l.height}, {"height", l.height}, {"nodes", l.nodes},
                     {"max_error", number(l.max_error)}, {"mean_error", number(l.mean_error)}});

@@ -187,12 +187,12 @@ std::string fmt(double x) {
   return buf;
 }
 
-nlohmann::json number(double x) {
+Json number(double x) {
   if (!std::isfinite(x)) return nullptr;
   return x;
 }
 
-void print_json(const nlohmann::json& j) { std::cout << j.dump(2) << '\n' << std::flush; }
+void print_json(const Json& j) { std::cout << j.dump(2) << '\n' << std::flush; }
 
 Summary& Summary::add(const std::string& key, const std::string& value) {
   if (!line_.empty()) line_ += ' ';

@@ -20,6 +20,9 @@
 
 namespace mdtcodec {
 
+// JSON objects keep the order keys were added in (the order of the reports' fields).
+using Json = nlohmann::ordered_json;
+
 // Exit statuses. `check` is the exception: it exits with the number of bad files (max 125).
 inline constexpr int kExitOk = 0;
 inline constexpr int kExitUsage = 1;    // bad command line or option value
@@ -94,8 +97,8 @@ std::string dims_string(std::span<const uint64_t> dims);  // "64x64x64"
 // ---- Output helpers ------------------------------------------------------------------------
 
 std::string fmt(double x);          // shortest of %.6g; "inf" / "nan" spelled out
-nlohmann::json number(double x);    // JSON has no inf or NaN: those become null
-void print_json(const nlohmann::json& j);  // stdout, indented, newline
+Json number(double x);    // JSON has no inf or NaN: those become null
+void print_json(const Json& j);  // stdout, indented, newline
 
 // One-line key=value summary, for stderr.
 class Summary {

@@ -42,3 +42,7 @@ add_test(NAME install_example
                  "-DCXX_COMPILER=${CMAKE_CXX_COMPILER}" "-DEXTRA_FLAGS=${mdt_example_flags}"
                  -P ${CMAKE_CURRENT_SOURCE_DIR}/install/install_example.cmake)
 set_tests_properties(install_example PROPERTIES TIMEOUT 300)
+mdt_test_binary(mdt_conformance_tests conformance)
+add_executable(mdt_conformance_gen ${CMAKE_CURRENT_SOURCE_DIR}/conformance/gen/conformance_gen.cpp)
+target_link_libraries(mdt_conformance_gen PRIVATE mdt::mdt)
+mdt_test_binary(mdt_corruption_tests corruption)

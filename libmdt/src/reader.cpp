@@ -102,6 +102,13 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
     }
   }
   if (!top_s || !idx_s || !dat_s) return {Error::corrupt_data, "a required section is missing"};
+  if (dat_s->crc != 0) return {Error::reserved_bits, "the page data section's CRC field must be zero"};
+  for (const auto& s : secs) {
+    if (&s == top_s || &s == idx_s || &s == dat_s) continue;
+    std::vector<uint8_t> ob;
+    MDT_RETURN_IF_ERROR(read_at(s.offset, s.size, ob));
+    if (crc32(ob) != s.crc) return {Error::checksum_mismatch, "section of type " + num(s.type) + " fails its checksum"};
+  }
 
   // Top records.
   const uint64_t rs = record_size(h);

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <string>
 #include <vector>
 
 #include "mdt/traversal.hpp"
@@ -199,6 +200,27 @@ inline Diff diff8(const FloatImage& a, const FloatImage& b) {
   }
   d.rms = d.pixels ? std::sqrt(s2 / (3.0 * static_cast<double>(d.pixels))) : 0.0;
   return d;
+}
+
+// Back-to-front check for disjoint axis-aligned boxes under orthographic view direction d:
+// for every pair drawn i before j, no separating axis may put i in front of j unless another
+// separating axis puts it behind (then no ray meets both). Returns the first offending pair
+// as "i,j", or "" when the order is valid.
+inline std::string back_to_front_violation(const std::vector<mdt::DrawNode>& nodes, const Vec3& d) {
+  for (std::size_t i = 0; i < nodes.size(); ++i) {
+    for (std::size_t j = i + 1; j < nodes.size(); ++j) {
+      bool front = false, behind = false;
+      for (int m = 0; m < 3; ++m) {
+        if (d[m] == 0) continue;
+        const bool i_low = nodes[i].hi[m] <= nodes[j].lo[m], i_high = nodes[j].hi[m] <= nodes[i].lo[m];
+        // Along +d the ray meets low coordinates first when d_m > 0.
+        if ((i_low && d[m] > 0) || (i_high && d[m] < 0)) front = true;
+        if ((i_high && d[m] > 0) || (i_low && d[m] < 0)) behind = true;
+      }
+      if (front && !behind) return std::to_string(i) + "," + std::to_string(j);
+    }
+  }
+  return "";
 }
 
 }  // namespace render_test

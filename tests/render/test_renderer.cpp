@@ -265,19 +265,7 @@ TEST(GridSource, BackToFrontInAllOctants) {
       std::vector<mdt::DrawNode> nodes;
       ASSERT_TRUE(for_each_grid_box(v, mdt::Model::voxel_mean, d, [&](const mdt::DrawNode& n) { nodes.push_back(n); }).is_ok());
       ASSERT_EQ(nodes.size(), 60u);
-      for (std::size_t i = 0; i < nodes.size(); ++i) {
-        for (std::size_t j = i + 1; j < nodes.size(); ++j) {
-          bool front = false, behind = false;
-          for (int m = 0; m < 3; ++m) {
-            if (d[m] == 0) continue;
-            const bool i_low = nodes[i].hi[m] <= nodes[j].lo[m], i_high = nodes[j].hi[m] <= nodes[i].lo[m];
-            // Along +d the ray meets low coordinates first when d_m > 0.
-            if ((i_low && d[m] > 0) || (i_high && d[m] < 0)) front = true;
-            if ((i_high && d[m] > 0) || (i_low && d[m] < 0)) behind = true;
-          }
-          ASSERT_FALSE(front && !behind) << "octant az " << az << " el " << el << ": " << i << " before " << j;
-        }
-      }
+      EXPECT_EQ(render_test::back_to_front_violation(nodes, d), "") << "az " << az << " el " << el;
     }
   }
 }

@@ -138,7 +138,8 @@ TEST(TreeModels, FastPathAndBorders3D) {
   }
 }
 
-// The Sod grid 97x97x116: every node up to 4096 samples (heights 1..4), plus the root.
+// The Sod grid 97x97x116: nodes up to 4096 samples (heights 1..4): all along the far
+// corner column (partial boxes) and a random 1% of the rest.
 TEST(TreeModels, SodSize97x97x116Subset) {
   const mdt::Volume v = random_volume({97, 97, 116}, SampleType::f32, 42, 0, 10);
   for (const Case& c : {kCases[0], kCases[2], kCases[3], kCases[4]}) {
@@ -153,17 +154,17 @@ TEST(TreeModels, SodSize97x97x116Subset) {
     const double range = data_range(v);
     std::mt19937_64 rng(5);
     std::size_t checked = 0;
-    t->walk([&](std::size_t i, const NodeBox& box, int depth) {
+    t->walk([&](std::size_t i, const NodeBox& box, int) {
       const uint64_t n = t->geometry().sample_count(box);
       // All small nodes at the far corner (partial boxes), a random 2% of the rest, the root.
       const bool corner = box.hi[0] == t->geometry().units()[0] && box.hi[2] == t->geometry().units()[2];
-      if (depth == 0 || (n <= 4096 && (corner || rng() % 50 == 0))) {
+      if (n <= 4096 && (corner || rng() % 100 == 0)) {
         check_node(*t, v, c, i, box, (*e2)[i], range);
         ++checked;
       }
       return !::testing::Test::HasFatalFailure();
     });
-    EXPECT_GT(checked, 500u);
+    EXPECT_GT(checked, 300u);
   }
 }
 

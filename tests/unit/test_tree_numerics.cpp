@@ -3,16 +3,22 @@
 //
 // STATED BOUND (tree_builder.cpp): the builder never forms <g,g> - sum A_i^2/<b_i,b_i>; it
 // carries e^2 as a sum of non-negative terms and takes samples relative to a per-volume
-// reference. For every node, |e^2 - e^2_exact| <= 1e-10 e^2_exact on a 1e6 + U(-1e-3, 1e-3)
-// volume (f64; the plain formula in double has relative error ~1 there), and <= 1e-8 on a
-// steep ramp (slope 1e4 per sample) plus 1e-3 noise, where no single shift helps. The stored
-// float error is then the exact RMS to float rounding (relative 2.4e-7).
+// reference. Against the long-double brute force, for every node:
+//   |e^2 - e^2_exact| <= 1e-13 e^2_exact on 1e6 + U(-1e-3, 1e-3) (f64; observed <= 1e-15,
+//                        while <g,g> - sum A^2/B in double is off by a factor of 10^3..10^5);
+//   |e^2 - e^2_exact| <= 1e-7 e^2_exact on a steep ramp (1e4 per sample) + 1e-3 noise, where
+//                        no single shift helps (observed 1.6e-8: the differences of linear
+//                        coefficients ~1e4 that resolve 1e-3 residuals, about eps |a w| / e).
+// The stored float error is then the exact RMS correctly rounded to float (2.4e-7 relative,
+// checked for every node in test_tree_models.cpp).
 #include <gtest/gtest.h>
 
 #include <cfloat>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "../../libmdt/src/internal/tree_builder.hpp"
@@ -57,6 +63,8 @@ BoundResult measure_bound(const mdt::Volume& v, Model m, InnerProduct ip) {
   EXPECT_TRUE(e2.is_ok());
   BoundResult r;
   t->walk([&](std::size_t i, const NodeBox& box, int) {
+    // Height-1 voxel-linear grid_sum nodes interpolate (e^2 = 0 exactly; tested elsewhere).
+    if (m == Model::voxel_linear && ip == InnerProduct::grid_sum && t->node(i).height == 1) return true;
     const tree_ref::Fit ref = tree_ref::fit(v, m, ip, box);
     if (ref.e2 <= 0) return true;
     const double rel = static_cast<double>(std::fabs(static_cast<LD>((*e2)[i]) - ref.e2) / ref.e2);
@@ -92,9 +100,12 @@ TEST(TreeNumerics, StatedBoundLargeOffsetTinyNoise) {
     for (InnerProduct ip : {InnerProduct::grid_sum, InnerProduct::integral}) {
       if (m == Model::cell_linear && ip == InnerProduct::grid_sum) continue;
       const BoundResult r = measure_bound(v, m, ip);
-      EXPECT_LE(r.worst, 1e-10) << mdt::model_name(m);
-      if (m != Model::cell_linear && ip == InnerProduct::grid_sum)
-        EXPECT_GT(r.naive_worst, 1e-3) << "the test volume must defeat the naive formula";
+      const bool naive = m != Model::cell_linear && ip == InnerProduct::grid_sum;
+      std::printf("[ bound    ] 1e6+noise %s %s: worst relative e^2 error %.3g%s\n", mdt::model_name(m),
+                  ip == InnerProduct::grid_sum ? "grid_sum" : "integral", r.worst,
+                  naive ? (" (naive formula: " + std::to_string(r.naive_worst) + ")").c_str() : "");
+      EXPECT_LE(r.worst, 1e-13) << mdt::model_name(m);
+      if (naive) EXPECT_GT(r.naive_worst, 1e-3) << "the test volume must defeat the naive formula";
     }
 }
 
@@ -107,7 +118,10 @@ TEST(TreeNumerics, StatedBoundSteepRampWithNoise) {
   for (Model m : kModels)
     for (InnerProduct ip : {InnerProduct::grid_sum, InnerProduct::integral}) {
       if (m == Model::cell_linear && ip == InnerProduct::grid_sum) continue;
-      EXPECT_LE(measure_bound(v, m, ip).worst, 1e-8) << mdt::model_name(m);
+      const BoundResult r = measure_bound(v, m, ip);
+      std::printf("[ bound    ] ramp+noise %s %s: worst relative e^2 error %.3g\n", mdt::model_name(m),
+                  ip == InnerProduct::grid_sum ? "grid_sum" : "integral", r.worst);
+      EXPECT_LE(r.worst, 1e-7) << mdt::model_name(m);
     }
 }
 

@@ -1,0 +1,130 @@
+// The conformance corpus: how each file in format-spec/conformance/ is made, shared by the
+// generator (mdt_conformance_gen) and the test that checks the committed files.
+#pragma once
+
+#include <cstdint>
+#include <cstring>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "mdt/mdt.hpp"
+
+namespace mdt_conf {
+
+// FNV-1a 64 of the decoded sample bytes (little-endian, x fastest): the recorded hash.
+inline uint64_t fnv1a64(const uint8_t* p, std::size_t n) {
+  uint64_t h = 1469598103934665603ull;
+  for (std::size_t i = 0; i < n; ++i) {
+    h ^= p[i];
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+struct ValidCase {
+  std::string name;
+  mdt::SynthKind kind;
+  std::vector<uint64_t> dims;
+  mdt::SampleType type;
+  mdt::EncodeOptions options;
+};
+
+inline std::vector<ValidCase> valid_cases() {
+  using mdt::Model;
+  using mdt::SampleType;
+  std::vector<ValidCase> v;
+  auto add = [&](std::string name, mdt::SynthKind kind, std::vector<uint64_t> dims, SampleType t,
+                 Model m, double error, double q, mdt::CodecChoice codec, int H, int P) {
+    mdt::EncodeOptions o;
+    o.model = m;
+    o.error = error;
+    o.norm_q = q;
+    o.codec = codec;
+    o.record_height = H;
+    o.page_height = P;
+    v.push_back({std::move(name), kind, std::move(dims), t, o});
+  };
+  const double inf = std::numeric_limits<double>::infinity();
+  using K = mdt::SynthKind;
+  using C = mdt::CodecChoice;
+  add("mean-u8-lossless-plain", K::blobs, {9, 7, 5}, SampleType::u8, Model::voxel_mean, 0, inf, C::plain, 1, 2);
+  add("mean-u8-lossless-predictive", K::blobs, {9, 7, 5}, SampleType::u8, Model::voxel_mean, 0, inf, C::predictive, 2, 3);
+  add("mean-i16-linf-0.1", K::marschner_lobb, {12, 12, 12}, SampleType::i16, Model::voxel_mean, 0.1, inf, C::auto_select, 2, 3);
+  add("mean-f32-l2-0.05", K::blobs, {10, 11, 6}, SampleType::f32, Model::voxel_mean, 0.05, 2, C::auto_select, 1, 2);
+  add("voxel-linear-f32-lossless", K::ramp, {8, 8, 8}, SampleType::f32, Model::voxel_linear, 0, inf, C::plain, 1, 3);
+  add("voxel-linear-u8-linf-0.1", K::blobs, {13, 9, 7}, SampleType::u8, Model::voxel_linear, 0.1, inf, C::auto_select, 2, 3);
+  add("cell-linear-u16-lossless", K::blobs, {9, 9, 9}, SampleType::u16, Model::cell_linear, 0, inf, C::plain, 1, 3);
+  add("cell-linear-f64-linf-0.05", K::marschner_lobb, {9, 10, 11}, SampleType::f64, Model::cell_linear, 0.05, inf, C::predictive, 2, 3);
+  add("mean-f32-4d-lossless", K::blobs4d, {6, 5, 4, 3}, SampleType::f32, Model::voxel_mean, 0, inf, C::auto_select, 1, 2);
+  add("mean-u8-2d-linf-0.2", K::blobs, {16, 11}, SampleType::u8, Model::voxel_mean, 0.2, inf, C::auto_select, 1, 3);
+  add("mean-i32-1d-lossless", K::noise, {37}, SampleType::i32, Model::voxel_mean, 0, inf, C::plain, 1, 4);
+  add("mean-u8-constant", K::constant, {16, 16, 16}, SampleType::u8, Model::voxel_mean, 0, inf, C::auto_select, 3, 4);
+  return v;
+}
+
+// Invalid files: a valid base file with one defect. `mutate` returns the bad bytes.
+struct InvalidCase {
+  std::string name;
+  mdt::Error expected;
+  std::function<void(std::vector<uint8_t>&)> mutate;
+};
+
+inline uint32_t crc32_ref(const uint8_t* p, std::size_t n) {
+  uint32_t c = 0xFFFFFFFFu;
+  for (std::size_t i = 0; i < n; ++i) {
+    c ^= p[i];
+    for (int k = 0; k < 8; ++k) c = (c >> 1) ^ (0xEDB88320u & (0u - (c & 1u)));
+  }
+  return ~c;
+}
+inline void put32(std::vector<uint8_t>& b, std::size_t at, uint32_t v) { std::memcpy(b.data() + at, &v, 4); }
+inline void put64(std::vector<uint8_t>& b, std::size_t at, uint64_t v) { std::memcpy(b.data() + at, &v, 8); }
+inline void fix_header(std::vector<uint8_t>& b) { put32(b, 252, crc32_ref(b.data(), 252)); }
+inline void fix_table(std::vector<uint8_t>& b) {
+  uint32_t n;
+  std::memcpy(&n, b.data() + 240, 4);
+  put32(b, 256 + n * 32, crc32_ref(b.data() + 256, n * 32));
+}
+
+inline std::vector<InvalidCase> invalid_cases() {
+  using E = mdt::Error;
+  return {
+      {"truncated-header", E::truncated, [](auto& b) { b.resize(100); }},
+      {"truncated-end", E::truncated, [](auto& b) { b.resize(b.size() - 1); }},
+      {"bad-magic", E::bad_magic, [](auto& b) { b[0] = 'P'; }},
+      {"future-version", E::unsupported_version, [](auto& b) { b[8] = 9; fix_header(b); }},
+      {"reserved-header-flag", E::reserved_bits, [](auto& b) { b[13] = 1; fix_header(b); }},
+      {"reserved-header-byte", E::reserved_bits, [](auto& b) { b[27] = 1; fix_header(b); }},
+      {"header-checksum", E::checksum_mismatch, [](auto& b) { b[190] ^= 0x40; }},
+      {"table-checksum", E::checksum_mismatch, [](auto& b) { b[256 + 8] ^= 1; }},
+      {"page-checksum", E::checksum_mismatch, [](auto& b) { b[b.size() - 2] ^= 0x01; }},
+      {"extent-overflow", E::size_overflow, [](auto& b) {
+         put64(b, 32, uint64_t{1} << 31); put64(b, 40, uint64_t{1} << 31); put64(b, 48, uint64_t{1} << 31);
+         fix_header(b); }},
+      {"extent-over-limit", E::limit_exceeded, [](auto& b) { put64(b, 32, uint64_t{1} << 40); fix_header(b); }},
+      {"unknown-required-section", E::unsupported, [](auto& b) {
+         uint32_t t = 99; std::memcpy(b.data() + 256 + 2 * 32, &t, 4);  // page data -> unknown type
+         fix_table(b); }},
+      {"link-backwards", E::bad_link, [](auto& b) {
+         uint64_t off, size;
+         std::memcpy(&off, b.data() + 256 + 8, 8);
+         std::memcpy(&size, b.data() + 256 + 16, 8);
+         put32(b, off, 0);  // root's first child -> itself
+         put32(b, 256 + 24, crc32_ref(b.data() + off, size));
+         fix_table(b); }},
+      {"section-outside-file", E::truncated, [](auto& b) {
+         put64(b, 256 + 32 * 2 + 16, uint64_t{1} << 33); fix_table(b); }},
+  };
+}
+
+// The base file for the invalid cases: 12x10x8 u8 blobs, lossless, mean, H=2, P=3.
+inline mdt::EncodeOptions invalid_base_options() {
+  mdt::EncodeOptions o;
+  o.record_height = 2;
+  o.page_height = 3;
+  o.codec = mdt::CodecChoice::plain;
+  return o;
+}
+
+}  // namespace mdt_conf

@@ -1,0 +1,145 @@
+// Regenerates format-spec/conformance/ and the annotated sample file. Run by hand after a
+// deliberate format change (then bump the version history in the spec):
+//   build/bin/mdt_conformance_gen format-spec
+#include <cinttypes>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include "../conformance_files.hpp"
+
+namespace {
+
+bool write(const std::string& path, const std::vector<uint8_t>& b) {
+  std::ofstream f(path, std::ios::binary);
+  f.write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(b.size()));
+  return static_cast<bool>(f);
+}
+
+mdt::Volume synth(mdt::SynthKind kind, std::vector<uint64_t> dims, mdt::SampleType t) {
+  mdt::SynthOptions o;
+  o.dims = std::move(dims);
+  o.type = t;
+  o.seed = 7;
+  o.value = 42;
+  return mdt::synthesize(kind, o).value();
+}
+
+std::string hex(const std::vector<uint8_t>& b, std::size_t off, std::size_t n) {
+  std::string s;
+  char buf[4];
+  for (std::size_t i = 0; i < n; ++i) {
+    std::snprintf(buf, sizeof buf, "%02x", b[off + i]);
+    if (i) s += ' ';
+    s += buf;
+  }
+  return s;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc != 2) {
+    std::fprintf(stderr, "usage: mdt_conformance_gen FORMAT_SPEC_DIR\n");
+    return 1;
+  }
+  const std::string dir = argv[1];
+  std::ostringstream valid_manifest, invalid_manifest;
+  valid_manifest << "# file fnv1a64-of-decoded-samples (little-endian, x fastest) dims type\n";
+  for (const auto& c : mdt_conf::valid_cases()) {
+    mdt::Volume v = synth(c.kind, c.dims, c.type);
+    auto e = mdt::encode(v, c.options);
+    if (!e) { std::fprintf(stderr, "%s: %s\n", c.name.c_str(), e.status().to_string().c_str()); return 1; }
+    auto r = mdt::Reader::open_memory(e->bytes);
+    auto d = r->decode();
+    if (!d) { std::fprintf(stderr, "%s: %s\n", c.name.c_str(), d.status().to_string().c_str()); return 1; }
+    const uint64_t h = mdt_conf::fnv1a64(d->data(), d->byte_size());
+    write(dir + "/conformance/valid/" + c.name + ".mdt", e->bytes);
+    char line[160];
+    std::snprintf(line, sizeof line, "%s.mdt %016" PRIx64 "\n", c.name.c_str(), h);
+    valid_manifest << line;
+  }
+  {
+    mdt::Volume v = synth(mdt::SynthKind::blobs, {12, 10, 8}, mdt::SampleType::u8);
+    const auto base = mdt::encode(v, mdt_conf::invalid_base_options()).value().bytes;
+    invalid_manifest << "# file expected-error\n";
+    for (const auto& c : mdt_conf::invalid_cases()) {
+      auto b = base;
+      c.mutate(b);
+      write(dir + "/conformance/invalid/" + c.name + ".mdt", b);
+      invalid_manifest << c.name << ".mdt " << mdt::error_name(c.expected) << "\n";
+    }
+  }
+  std::ofstream(dir + "/conformance/valid/MANIFEST") << valid_manifest.str();
+  std::ofstream(dir + "/conformance/invalid/MANIFEST") << invalid_manifest.str();
+
+  // The annotated sample: a 4x4 u8 image, mean model, lossless, H = 1, P = 2, raw samples.
+  mdt::Volume img = mdt::Volume::create(mdt::SampleType::u8, std::vector<uint64_t>{4, 4}).value();
+  const uint8_t px[16] = {7, 7, 7, 7, 7, 7, 7, 7, 1, 2, 9, 9, 3, 4, 9, 9};
+  std::memcpy(img.data(), px, 16);
+  mdt::EncodeOptions o;
+  o.record_height = 1;
+  o.page_height = 2;
+  o.codec = mdt::CodecChoice::plain;
+  o.prefer_zstd = false;
+  o.zlib_level = 0;
+  const auto b = mdt::encode(img, o).value().bytes;
+  write(dir + "/sample-4x4-mean.mdt", b);
+  std::ostringstream md;
+  md << "# Annotated sample: `sample-4x4-mean.mdt`\n\n"
+        "A 4×4 u8 image (k = 2), voxel mean model, lossless, Record_Height 1, Page_Height 2.\n"
+        "Samples (x fastest): rows `7 7 7 7`, `7 7 7 7`, `1 2 9 9`, `3 4 9 9`.\n"
+        "The two 2×2 blocks of rows 0-1 (all 7) and the block at x 2-3, y 2-3 (all 9) are exact\n"
+        "leaves; the block at x 0-1, y 2-3 (1 2 / 3 4) is interior and keeps its four samples. Every line `OFFSET: BYTES` below is checked against the file by\n"
+        "`tests/conformance` (test `Conformance.AnnotatedSampleMatchesFile`).\n\n";
+  auto row = [&](std::size_t off, std::size_t n, const std::string& what) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%06zx", off);
+    md << "    " << buf << ": " << hex(b, off, n) << "\n        " << what << "\n";
+  };
+  md << "## Header (§5)\n\n";
+  row(0, 8, "Magic");
+  row(8, 2, "Format_Version = 1");
+  row(10, 2, "Header_Size = 256");
+  row(12, 4, "Flags = 0");
+  row(16, 10, "Rank 2, Sample_Type 1 (u8), Model 0, Convention 0, Inner_Product 0, Coef_Type 1, Root_Height 2, Record_Height 1, Page_Height 2, Prune_Height 1");
+  row(26, 6, "Reserved");
+  row(32, 16, "Extent[0..1] = 4, 4 (Extent[2..7] are zero)");
+  row(96, 16, "Spacing[0..1] = 1.0, 1.0");
+  row(160, 8, "Norm_Q = +inf");
+  row(168, 16, "Error_Threshold = 0, Error_Bound = 0");
+  row(184, 32, "Sigma, Min = 1, Max = 9, Mean = 6.25");
+  row(216, 8, "Top_Node_Count = 1");
+  row(224, 8, "Page_Count = 1");
+  row(232, 8, "Section_Table_Offset = 256");
+  row(240, 4, "Section_Count = 3");
+  row(244, 8, "Reserved");
+  row(252, 4, "Header_CRC");
+  md << "\n## Section table (§6)\n\n";
+  for (int s = 0; s < 3; ++s) row(256 + 32 * static_cast<std::size_t>(s), 32, std::string("entry ") + std::to_string(s) + ": Type, Flags, Offset, Size, CRC, Reserved");
+  row(256 + 96, 4, "table CRC");
+  uint64_t top_off, idx_off, dat_off, dat_size;
+  std::memcpy(&top_off, b.data() + 256 + 8, 8);
+  std::memcpy(&idx_off, b.data() + 256 + 32 + 8, 8);
+  std::memcpy(&dat_off, b.data() + 256 + 64 + 8, 8);
+  std::memcpy(&dat_size, b.data() + 256 + 64 + 16, 8);
+  md << "\n## TOP_NODES (§6.1): the root record (height 2, the page root)\n\n";
+  row(top_off, 4, "First_Child = 0: page 0");
+  row(top_off + 4, 4, "Branch = 3 (splits x and y), Record_Flags = 0, Importance = 255, Reserved");
+  row(top_off + 8, 4, "Nodal_Error (f32)");
+  row(top_off + 12, 1, "Coefficient: the mean rounded to u8");
+  md << "\n## PAGE_INDEX (§6.2)\n\n";
+  row(idx_off, 32, "Page_Offset, Records_Stored, Records_Raw, Samples_Stored, Record_Count = 4, Records_CRC, Samples_CRC");
+  uint32_t rec_stored, smp_stored;
+  std::memcpy(&rec_stored, b.data() + idx_off + 8, 4);
+  std::memcpy(&smp_stored, b.data() + idx_off + 16, 4);
+  md << "\n## PAGE_DATA (§7)\n\n";
+  row(dat_off, rec_stored, "Record block: zlib stream (level 0, stored) of four 13-byte height-1 records; leaves have Record_Flags bit 0 set");
+  row(dat_off + rec_stored, 16, "Sample block header: Sample_Codec 0 (raw), reserved, Structure_Stored 0, Structure_Raw 0, Retained_Count 4");
+  row(dat_off + rec_stored + 16, smp_stored - 16, "Payload: the four retained samples 1 2 3 4 in page-grid raster order");
+  md << "\nEnd of file at byte " << b.size() << ".\n";
+  std::ofstream(dir + "/sample-4x4-mean.md") << md.str();
+  std::printf("wrote %zu valid, %zu invalid files and the annotated sample\n", mdt_conf::valid_cases().size(),
+              mdt_conf::invalid_cases().size());
+  return 0;
+}

@@ -1,0 +1,114 @@
+// The committed conformance files (format-spec/conformance) and the annotated sample.
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <sstream>
+
+#include "conformance_files.hpp"
+#include "test_support.hpp"
+
+namespace {
+
+std::string spec_dir() { return mdt_test::source_dir() + "/format-spec"; }
+
+std::vector<std::pair<std::string, std::string>> manifest(const std::string& path) {
+  std::ifstream f(path);
+  EXPECT_TRUE(f) << path;
+  std::vector<std::pair<std::string, std::string>> out;
+  std::string line;
+  while (std::getline(f, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream is(line);
+    std::string a, b;
+    is >> a >> b;
+    out.emplace_back(a, b);
+  }
+  return out;
+}
+
+TEST(Conformance, ValidFilesDecodeToRecordedHashes) {
+  const auto m = manifest(spec_dir() + "/conformance/valid/MANIFEST");
+  ASSERT_EQ(m.size(), mdt_conf::valid_cases().size());
+  for (const auto& [file, hash] : m) {
+    const std::string path = spec_dir() + "/conformance/valid/" + file;
+    EXPECT_TRUE(mdt::check_file(path).is_ok()) << file;
+    auto r = mdt::Reader::open(path);
+    ASSERT_TRUE(r.is_ok()) << file << ": " << r.status().to_string();
+    auto v = r->decode();
+    ASSERT_TRUE(v.is_ok()) << file << ": " << v.status().to_string();
+    char buf[20];
+    std::snprintf(buf, sizeof buf, "%016llx",
+                  static_cast<unsigned long long>(mdt_conf::fnv1a64(v->data(), v->byte_size())));
+    EXPECT_EQ(hash, buf) << file;
+  }
+}
+
+TEST(Conformance, LosslessValidFilesEqualTheirSource) {
+  for (const auto& c : mdt_conf::valid_cases()) {
+    if (c.options.error != 0) continue;
+    mdt::SynthOptions o;
+    o.dims = c.dims;
+    o.type = c.type;
+    o.seed = 7;
+    o.value = 42;
+    auto src = mdt::synthesize(c.kind, o);
+    ASSERT_TRUE(src.is_ok());
+    auto r = mdt::Reader::open(spec_dir() + "/conformance/valid/" + c.name + ".mdt");
+    ASSERT_TRUE(r.is_ok());
+    auto v = r->decode();
+    ASSERT_TRUE(v.is_ok());
+    ASSERT_EQ(v->byte_size(), src->byte_size());
+    EXPECT_EQ(0, std::memcmp(v->data(), src->data(), v->byte_size())) << c.name;
+  }
+}
+
+TEST(Conformance, InvalidFilesFailWithTheNamedError) {
+  const auto m = manifest(spec_dir() + "/conformance/invalid/MANIFEST");
+  ASSERT_EQ(m.size(), mdt_conf::invalid_cases().size());
+  for (const auto& [file, err] : m) {
+    const std::string path = spec_dir() + "/conformance/invalid/" + file;
+    const mdt::Status s = mdt::check_file(path);
+    ASSERT_FALSE(s.is_ok()) << file;
+    EXPECT_EQ(err, mdt::error_name(s.code())) << file << ": " << s.to_string();
+    EXPECT_EQ(s.to_string().find('\n'), std::string::npos) << "message must be one line";
+  }
+}
+
+TEST(Conformance, AnnotatedSampleMatchesFile) {
+  std::ifstream bf(spec_dir() + "/sample-4x4-mean.mdt", std::ios::binary);
+  ASSERT_TRUE(bf);
+  std::vector<uint8_t> bytes((std::istreambuf_iterator<char>(bf)), {});
+  std::ifstream md(spec_dir() + "/sample-4x4-mean.md");
+  ASSERT_TRUE(md);
+  std::string line;
+  std::vector<bool> covered(bytes.size(), false);
+  int rows = 0;
+  while (std::getline(md, line)) {
+    // "    OFFSET: aa bb cc"
+    if (line.size() < 12 || line.compare(0, 4, "    ") != 0 || line[10] != ':') continue;
+    const std::size_t off = std::stoul(line.substr(4, 6), nullptr, 16);
+    std::istringstream is(line.substr(11));
+    std::string byte;
+    std::size_t i = off;
+    while (is >> byte) {
+      ASSERT_LT(i, bytes.size()) << line;
+      EXPECT_EQ(std::stoul(byte, nullptr, 16), bytes[i]) << "byte " << i << " in: " << line;
+      covered[i++] = true;
+    }
+    rows++;
+  }
+  EXPECT_GT(rows, 20);
+  // Every byte of the header, tables and page is annotated except zero-filled reserved runs.
+  std::size_t uncovered = 0;
+  for (std::size_t i = 0; i < bytes.size(); ++i) uncovered += !covered[i] && bytes[i] != 0;
+  EXPECT_EQ(uncovered, 0u);
+  // And the file decodes to the pixels the annotation states.
+  auto r = mdt::Reader::open_memory(bytes);
+  ASSERT_TRUE(r.is_ok());
+  auto v = r->decode();
+  ASSERT_TRUE(v.is_ok());
+  const uint8_t px[16] = {7, 7, 7, 7, 7, 7, 7, 7, 1, 2, 9, 9, 3, 4, 9, 9};
+  EXPECT_EQ(0, std::memcmp(v->data(), px, 16));
+}
+
+}  // namespace

@@ -1,0 +1,97 @@
+// Deterministic corruption sweeps: every single-byte change (xor 0x01, xor 0x80, set 0, set 255)
+// and every truncation of a small valid file of each model. Either check() reports the damage
+// or the decoded volume is identical to the intact file's — never a crash, a hang, or
+// different data reported as fine.
+#include <gtest/gtest.h>
+
+#include <cstring>
+
+#include "mdt/mdt.hpp"
+#include "test_support.hpp"
+
+namespace {
+
+struct Small { const char* name; mdt::Model model; mdt::SampleType type; double error; mdt::CodecChoice codec; };
+
+std::vector<uint8_t> make_file(const Small& s, std::vector<uint8_t>& decoded) {
+  mdt::SynthOptions so;
+  so.dims = {7, 6, 5};
+  so.type = s.type;
+  so.seed = 11;
+  auto v = mdt::synthesize(mdt::SynthKind::blobs, so).value();
+  mdt::EncodeOptions o;
+  o.model = s.model;
+  o.error = s.error;
+  o.codec = s.codec;
+  o.record_height = 1;
+  o.page_height = 2;
+  mdt::ImportanceFunction imp = mdt::ImportanceFunction::from_points({{0, 0.5}, {1e9, 1}}).value();
+  o.importance = imp;  // exercises the optional IMPORTANCE section
+  auto e = mdt::encode(v, o);
+  EXPECT_TRUE(e.is_ok()) << e.status().to_string();
+  auto r = mdt::Reader::open_memory(e->bytes);
+  EXPECT_TRUE(r.is_ok());
+  auto d = r->decode();
+  EXPECT_TRUE(d.is_ok());
+  decoded.assign(d->data(), d->data() + d->byte_size());
+  return e->bytes;
+}
+
+// true if the damage was reported; false if the decode is identical. Fails the test otherwise.
+void expect_reported_or_identical(const std::vector<uint8_t>& bad, const std::vector<uint8_t>& good_decoded,
+                                  const std::string& what) {
+  const mdt::Status st = mdt::check_memory(bad);
+  auto r = mdt::Reader::open_memory(bad);
+  if (!st.is_ok()) {
+    EXPECT_EQ(st.to_string().find('\n'), std::string::npos);
+    return;
+  }
+  ASSERT_TRUE(r.is_ok()) << what << ": check passed but open failed";
+  auto d = r->decode();
+  ASSERT_TRUE(d.is_ok()) << what << ": check passed but decode failed";
+  ASSERT_EQ(d->byte_size(), good_decoded.size()) << what;
+  ASSERT_EQ(0, std::memcmp(d->data(), good_decoded.data(), good_decoded.size()))
+      << what << ": different data reported as fine";
+}
+
+class Corruption : public ::testing::TestWithParam<Small> {};
+
+TEST_P(Corruption, EverySingleByteChange) {
+  std::vector<uint8_t> decoded;
+  const auto good = make_file(GetParam(), decoded);
+  ASSERT_GT(good.size(), 300u);
+  int reported = 0;
+  for (std::size_t i = 0; i < good.size(); ++i) {
+    for (int kind = 0; kind < 4; ++kind) {
+      auto bad = good;
+      const uint8_t before = bad[i];
+      bad[i] = kind == 0 ? static_cast<uint8_t>(before ^ 0x01) : kind == 1 ? static_cast<uint8_t>(before ^ 0x80)
+             : kind == 2 ? uint8_t{0} : uint8_t{255};
+      if (bad[i] == before) continue;
+      expect_reported_or_identical(bad, decoded, "byte " + std::to_string(i) + " kind " + std::to_string(kind));
+      reported += !mdt::check_memory(bad).is_ok();
+      if (HasFatalFailure()) return;
+    }
+  }
+  EXPECT_GT(reported, 0);
+}
+
+TEST_P(Corruption, EveryTruncation) {
+  std::vector<uint8_t> decoded;
+  const auto good = make_file(GetParam(), decoded);
+  for (std::size_t n = 0; n < good.size(); ++n) {
+    std::vector<uint8_t> bad(good.begin(), good.begin() + static_cast<std::ptrdiff_t>(n));
+    const mdt::Status st = mdt::check_memory(bad);
+    EXPECT_FALSE(st.is_ok()) << "truncation to " << n << " bytes passed check";
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Models, Corruption,
+    ::testing::Values(Small{"mean_plain", mdt::Model::voxel_mean, mdt::SampleType::u8, 0, mdt::CodecChoice::plain},
+                      Small{"mean_pred", mdt::Model::voxel_mean, mdt::SampleType::i16, 0.05, mdt::CodecChoice::predictive},
+                      Small{"vlin", mdt::Model::voxel_linear, mdt::SampleType::f32, 0.05, mdt::CodecChoice::auto_select},
+                      Small{"cell", mdt::Model::cell_linear, mdt::SampleType::u16, 0.02, mdt::CodecChoice::auto_select}),
+    [](const auto& info) { return std::string(info.param.name); });
+
+}  // namespace

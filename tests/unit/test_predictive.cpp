@@ -1,0 +1,377 @@
+// Predictive sample codec (format-spec/predictive-codec.md): round trips, error bounds on the
+// shared volumes, extreme values, and hostile payloads.
+#include <gtest/gtest.h>
+
+#include <cfloat>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <limits>
+#include <numeric>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "internal/predictive.hpp"
+#include "test_support.hpp"
+
+using mdt::Error;
+using mdt::SampleType;
+using mdt::detail::PredictiveParams;
+using mdt::detail::predictive_decode;
+using mdt::detail::predictive_encode;
+
+namespace {
+
+std::size_t tsize(SampleType t) {
+  switch (t) {
+    case SampleType::u8: case SampleType::i8: return 1;
+    case SampleType::u16: case SampleType::i16: return 2;
+    case SampleType::f64: return 8;
+    default: return 4;
+  }
+}
+
+double get(SampleType t, const std::vector<uint8_t>& b, std::size_t i) {
+  const uint8_t* p = b.data() + i * tsize(t);
+  switch (t) {
+    case SampleType::u8: return *p;
+    case SampleType::i8: { int8_t v; std::memcpy(&v, p, 1); return v; }
+    case SampleType::u16: { uint16_t v; std::memcpy(&v, p, 2); return v; }
+    case SampleType::i16: { int16_t v; std::memcpy(&v, p, 2); return v; }
+    case SampleType::u32: { uint32_t v; std::memcpy(&v, p, 4); return v; }
+    case SampleType::i32: { int32_t v; std::memcpy(&v, p, 4); return v; }
+    case SampleType::f32: { float v; std::memcpy(&v, p, 4); return v; }
+    case SampleType::f64: { double v; std::memcpy(&v, p, 8); return v; }
+  }
+  return 0;
+}
+
+void set(SampleType t, std::vector<uint8_t>& b, std::size_t i, double x) {
+  uint8_t* p = b.data() + i * tsize(t);
+  auto clampr = [&](double lo, double hi) { return std::round(std::min(hi, std::max(lo, x))); };
+  switch (t) {
+    case SampleType::u8: { auto v = static_cast<uint8_t>(clampr(0, 255)); std::memcpy(p, &v, 1); break; }
+    case SampleType::i8: { auto v = static_cast<int8_t>(clampr(-128, 127)); std::memcpy(p, &v, 1); break; }
+    case SampleType::u16: { auto v = static_cast<uint16_t>(clampr(0, 65535)); std::memcpy(p, &v, 2); break; }
+    case SampleType::i16: { auto v = static_cast<int16_t>(clampr(-32768, 32767)); std::memcpy(p, &v, 2); break; }
+    case SampleType::u32: { auto v = static_cast<uint32_t>(clampr(0, 4294967295.0)); std::memcpy(p, &v, 4); break; }
+    case SampleType::i32: { auto v = static_cast<int32_t>(clampr(-2147483648.0, 2147483647.0)); std::memcpy(p, &v, 4); break; }
+    case SampleType::f32: { auto v = static_cast<float>(x); std::memcpy(p, &v, 4); break; }
+    case SampleType::f64: std::memcpy(p, &x, 8); break;
+  }
+}
+
+// Encodes, decodes into a buffer pre-filled with the known values only, and checks that the decode
+// equals the encoder's closed-loop output and that every unknown sample is within the bound.
+// Returns the payload size.
+std::size_t round_trip(SampleType t, const std::vector<uint32_t>& dims, const std::vector<uint8_t>& original,
+                       const uint8_t* known, double eps, const PredictiveParams& p = {}) {
+  std::vector<uint8_t> work = original;
+  const std::vector<uint8_t> payload = predictive_encode(t, dims, work.data(), known, eps, p);
+  EXPECT_FALSE(payload.empty());
+  std::size_t n = 1;
+  for (uint32_t d : dims) n *= d;
+  const std::size_t sz = tsize(t);
+  std::vector<uint8_t> out(original.size(), 0xA5);
+  for (std::size_t i = 0; i < n; ++i)
+    if (known && known[i]) std::memcpy(&out[i * sz], &original[i * sz], sz);
+  const mdt::Status st = predictive_decode(t, dims, payload, out.data(), known);
+  EXPECT_TRUE(st.is_ok()) << st.to_string();
+  EXPECT_EQ(out, work) << "decoder differs from the encoder's closed-loop reconstruction";
+  const bool is_f = t == SampleType::f32 || t == SampleType::f64;
+  const double bound = is_f ? (eps > 0 ? eps : 0) : (eps >= 1 ? std::floor(eps) : 0);
+  std::size_t bad = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (known && known[i]) {
+      if (std::memcmp(&out[i * sz], &original[i * sz], sz) != 0) ++bad;
+      continue;
+    }
+    if (bound == 0) {
+      if (std::memcmp(&out[i * sz], &original[i * sz], sz) != 0) ++bad;
+    } else if (!(std::fabs(get(t, out, i) - get(t, original, i)) <= bound)) {
+      ++bad;
+    }
+  }
+  EXPECT_EQ(bad, 0u) << "samples outside the bound " << bound;
+  return payload.size();
+}
+
+// Smooth field plus noise, scaled to a fraction of the type's range.
+std::vector<uint8_t> synth(SampleType t, const std::vector<uint32_t>& dims, double amp, double noise, uint32_t seed) {
+  std::size_t n = 1;
+  for (uint32_t d : dims) n *= d;
+  std::vector<uint8_t> b(n * tsize(t));
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g(0, 1);
+  for (std::size_t i = 0; i < n; ++i) {
+    std::size_t r = i;
+    double f = 0;
+    for (std::size_t d = 0; d < dims.size(); ++d) {
+      const double c = static_cast<double>(r % dims[d]);
+      r /= dims[d];
+      f += std::sin(0.3 * c + static_cast<double>(d));
+    }
+    set(t, b, i, amp * f + noise * g(rng));
+  }
+  return b;
+}
+
+const SampleType kAllTypes[] = {SampleType::u8, SampleType::i8, SampleType::u16, SampleType::i16,
+                                SampleType::u32, SampleType::i32, SampleType::f32, SampleType::f64};
+
+double type_amp(SampleType t) {
+  switch (t) {
+    case SampleType::u8: return 30;
+    case SampleType::i8: return 20;
+    case SampleType::u16: case SampleType::i16: return 3000;
+    case SampleType::u32: case SampleType::i32: return 1e8;
+    default: return 1.5;
+  }
+}
+
+TEST(Predictive, RoundTripEveryTypeAndRank) {
+  const std::vector<std::vector<uint32_t>> shapes = {{1}, {2}, {37}, {5, 7}, {1, 9}, {13, 3, 9}, {4, 1, 5}, {3, 5, 2, 7}};
+  for (SampleType t : kAllTypes) {
+    for (const auto& dims : shapes) {
+      std::size_t n = 1;
+      for (uint32_t d : dims) n *= d;
+      const double amp = type_amp(t);
+      const auto data = synth(t, dims, amp, amp * 0.05, static_cast<uint32_t>(n));
+      std::vector<uint8_t> known(n);
+      for (std::size_t i = 0; i < n; ++i) known[i] = (i * 7 + 3) % 5 == 0;
+      for (double eps : {0.0, 0.5, amp * 0.01, amp * 0.2}) {
+        for (int interp : {1, 3}) {
+          SCOPED_TRACE(std::string(mdt::sample_type_name(t)) + " rank " + std::to_string(dims.size()) +
+                       " n " + std::to_string(n) + " eps " + std::to_string(eps) + " interp " + std::to_string(interp));
+          PredictiveParams p;
+          p.interpolation = interp;
+          p.try_both_interpolations = false;
+          p.try_stored_fallback = false;
+          round_trip(t, dims, data, nullptr, eps, p);
+          round_trip(t, dims, data, known.data(), eps, p);
+          round_trip(t, dims, data, known.data(), eps);  // default search
+        }
+      }
+    }
+  }
+}
+
+TEST(Predictive, AllKnownAndNoneKnown) {
+  const std::vector<uint32_t> dims = {6, 5, 4};
+  const auto data = synth(SampleType::i16, dims, 100, 3, 1);
+  std::vector<uint8_t> all(120, 1);
+  std::vector<uint8_t> work = data;
+  const auto payload = predictive_encode(SampleType::i16, dims, work.data(), all.data(), 2.0);
+  EXPECT_LT(payload.size(), 20u);
+  EXPECT_EQ(work, data);
+  std::vector<uint8_t> out = data;
+  EXPECT_TRUE(predictive_decode(SampleType::i16, dims, payload, out.data(), all.data()).is_ok());
+  EXPECT_EQ(out, data);
+  // A payload made for "all known" does not decode against a mask with unknown samples.
+  EXPECT_EQ(predictive_decode(SampleType::i16, dims, payload, out.data(), nullptr).code(), Error::corrupt_data);
+}
+
+TEST(Predictive, LosslessIsBitExactAndDeterministic) {
+  const std::vector<uint32_t> dims = {17, 11, 9};
+  for (SampleType t : kAllTypes) {
+    const auto data = synth(t, dims, type_amp(t), type_amp(t) * 0.1, 7);
+    std::vector<uint8_t> a = data, b = data;
+    const auto pa = predictive_encode(t, dims, a.data(), nullptr, 0.0);
+    const auto pb = predictive_encode(t, dims, b.data(), nullptr, 0.0);
+    EXPECT_EQ(pa, pb) << mdt::sample_type_name(t);
+    EXPECT_EQ(a, data) << "lossless encode must leave the samples unchanged";
+    round_trip(t, dims, data, nullptr, 0.0);
+    round_trip(t, dims, data, nullptr, -1.0);  // negative eps means lossless
+    round_trip(t, dims, data, nullptr, std::nan(""));
+  }
+}
+
+TEST(Predictive, ExtremeValues) {
+  const std::vector<uint32_t> dims = {9, 7, 5};
+  const std::size_t n = 9 * 7 * 5;
+  std::mt19937 rng(3);
+  for (SampleType t : kAllTypes) {
+    const double lo = t == SampleType::f32 ? -FLT_MAX : t == SampleType::f64 ? -DBL_MAX : mdt::sample_type_min(t);
+    const double hi = t == SampleType::f32 ? FLT_MAX : t == SampleType::f64 ? DBL_MAX : mdt::sample_type_max(t);
+    std::vector<uint8_t> b(n * tsize(t));
+    for (std::size_t i = 0; i < n; ++i) {
+      const unsigned r = rng() % 6;
+      double x = r == 0 ? lo : r == 1 ? hi : r == 2 ? 0 : r == 3 ? (rng() & 1 ? lo : hi) * 0.5 : (double)(rng() % 7);
+      if (t == SampleType::f32 && r == 5) x = (rng() & 1 ? 1 : -1) * FLT_MIN / 8;   // denormals
+      if (t == SampleType::f64 && r == 5) x = (rng() & 1 ? 1 : -1) * DBL_MIN / 8;
+      set(t, b, i, x);
+    }
+    SCOPED_TRACE(mdt::sample_type_name(t));
+    for (double eps : {0.0, 1e-300, 1e-40, 0.25, 3.0, 1e6, 1e30, 1e300, DBL_MAX,
+                       std::numeric_limits<double>::infinity()}) {
+      SCOPED_TRACE(eps);
+      round_trip(t, dims, b, nullptr, eps);
+    }
+  }
+}
+
+TEST(Predictive, HugeEpsOnIntegersStaysInRange) {
+  // Decoded values must be clamped into the type: a u8 decode never wraps.
+  const std::vector<uint32_t> dims = {31, 3};
+  std::vector<uint8_t> b(93);
+  for (std::size_t i = 0; i < b.size(); ++i) b[i] = (i % 3 == 0) ? 255 : (i % 3 == 1 ? 0 : 250);
+  for (double eps : {1.0, 100.0, 254.0, 255.0, 1e9}) round_trip(SampleType::u8, dims, b, nullptr, eps);
+}
+
+TEST(Predictive, PiecewiseConstantCompressesWell) {
+  const std::vector<uint32_t> dims = {64, 64, 64};
+  std::vector<uint8_t> b(64 * 64 * 64);
+  for (int z = 0; z < 64; ++z)
+    for (int y = 0; y < 64; ++y)
+      for (int x = 0; x < 64; ++x) {
+        const int dx = x - 30, dy = y - 34, dz = z - 31;
+        b[(z * 64 + y) * 64 + x] = static_cast<uint8_t>(dx * dx + dy * dy + dz * dz < 400 ? 7 : (x > 50 ? 3 : 0));
+      }
+  const std::size_t bytes = round_trip(SampleType::u8, dims, b, nullptr, 0.0);
+  EXPECT_LT(bytes, b.size() / 100);
+}
+
+// ---- hostile payloads ----------------------------------------------------------------------------
+
+std::vector<uint8_t> small_payload(SampleType t, std::vector<uint32_t> dims, double eps, std::vector<uint8_t>* data) {
+  *data = synth(t, dims, type_amp(t), type_amp(t) * 0.3, 11);
+  std::vector<uint8_t> work = *data;
+  PredictiveParams p;
+  p.try_stored_fallback = false;
+  return predictive_encode(t, dims, work.data(), nullptr, eps, p);
+}
+
+TEST(Predictive, EveryTruncationFails) {
+  for (SampleType t : {SampleType::u8, SampleType::i16, SampleType::f32, SampleType::f64}) {
+    for (double eps : {0.0, type_amp(t) * 0.01}) {
+      const std::vector<uint32_t> dims = {7, 6, 5};
+      std::vector<uint8_t> data;
+      const auto payload = small_payload(t, dims, eps, &data);
+      std::vector<uint8_t> out(data.size());
+      ASSERT_TRUE(predictive_decode(t, dims, payload, out.data(), nullptr).is_ok());
+      for (std::size_t len = 0; len < payload.size(); ++len) {
+        const std::vector<uint8_t> cut(payload.begin(), payload.begin() + static_cast<std::ptrdiff_t>(len));
+        const mdt::Status st = predictive_decode(t, dims, cut, out.data(), nullptr);
+        EXPECT_FALSE(st.is_ok()) << "truncated to " << len << " of " << payload.size();
+        EXPECT_FALSE(st.message().empty());
+      }
+      std::vector<uint8_t> longer = payload;
+      longer.push_back(0);
+      EXPECT_EQ(predictive_decode(t, dims, longer, out.data(), nullptr).code(), Error::corrupt_data);
+    }
+  }
+}
+
+TEST(Predictive, ByteFlipsNeverCrash) {
+  for (SampleType t : {SampleType::u8, SampleType::i32, SampleType::f32, SampleType::f64}) {
+    for (double eps : {0.0, type_amp(t) * 0.05}) {
+      const std::vector<uint32_t> dims = {9, 5, 4};
+      std::vector<uint8_t> data;
+      const auto payload = small_payload(t, dims, eps, &data);
+      std::vector<uint8_t> out(data.size());
+      int failures = 0;
+      for (std::size_t i = 0; i < payload.size(); ++i) {
+        for (uint8_t mask : {uint8_t{0x01}, uint8_t{0x80}, uint8_t{0xff}, uint8_t{0x10}}) {
+          std::vector<uint8_t> bad = payload;
+          bad[i] ^= mask;
+          const mdt::Status st = predictive_decode(t, dims, bad, out.data(), nullptr);
+          if (!st.is_ok()) {
+            ++failures;
+            EXPECT_FALSE(st.message().empty());
+          } else if (t != SampleType::f32 && t != SampleType::f64) {
+            // A flip that slips through still yields in-range integers (nothing to check: the type
+            // itself bounds them); floats may decode to any value.
+          }
+        }
+      }
+      EXPECT_GT(failures, 0);
+    }
+  }
+}
+
+TEST(Predictive, HeaderErrorsAreNamed) {
+  const std::vector<uint32_t> dims = {8, 8};
+  std::vector<uint8_t> data;
+  const auto payload = small_payload(SampleType::u16, dims, 0.0, &data);
+  std::vector<uint8_t> out(data.size());
+  auto with = [&](std::size_t i, uint8_t v) {
+    std::vector<uint8_t> b = payload;
+    b[i] = v;
+    return predictive_decode(SampleType::u16, dims, b, out.data(), nullptr).code();
+  };
+  EXPECT_EQ(with(0, 2), Error::unsupported_version);
+  EXPECT_EQ(with(1, 9), Error::corrupt_data);                 // mode
+  EXPECT_EQ(with(2, 1), Error::corrupt_data);                 // sample type differs
+  EXPECT_EQ(with(3, payload[3] | 0x80), Error::reserved_bits);
+  EXPECT_EQ(predictive_decode(SampleType::u16, std::vector<uint32_t>{8, 9}, payload, out.data(), nullptr).code(),
+            Error::corrupt_data);  // coded count differs from the page
+  EXPECT_EQ(predictive_decode(SampleType::u16, std::vector<uint32_t>{}, payload, out.data(), nullptr).code(),
+            Error::invalid_argument);
+  EXPECT_EQ(predictive_decode(SampleType::u16, dims, std::span<const uint8_t>(), out.data(), nullptr).code(),
+            Error::truncated);
+  auto info = mdt::detail::predictive_peek(payload);
+  ASSERT_TRUE(info.is_ok());
+  EXPECT_EQ(info->version, 1);
+  EXPECT_EQ(info->coded, 64u);
+}
+
+// ---- shared volumes -----------------------------------------------------------------------------
+
+struct SharedVolume {
+  const char* name;
+  SampleType type;
+  uint32_t dims[3];
+  double stddev;
+};
+const SharedVolume kVolumes[] = {
+    {"ironProt", SampleType::u8, {68, 68, 68}, 39.6846},
+    {"neghip", SampleType::u8, {66, 66, 66}, 43.0719},
+    {"bolt", SampleType::u8, {70, 123, 66}, 81.4176},
+    {"embryo", SampleType::u8, {256, 256, 256}, 15.2715},
+    {"headsq_quarter", SampleType::i16, {64, 64, 93}, 579.966},
+    {"HeadMRVolume", SampleType::u8, {48, 62, 42}, 35.6058},
+    {"hydrogen", SampleType::f32, {64, 64, 64}, 0.0655666},
+    {"frogtissue_crop", SampleType::u8, {256, 256, 128}, 3.44597},
+};
+
+bool load(const SharedVolume& v, std::vector<uint8_t>& raw) {
+  const std::string path = mdt_test::shared_data_dir() + "/" + v.name + ".raw";
+  FILE* f = std::fopen(path.c_str(), "rb");
+  if (!f) return false;
+  raw.resize(std::size_t{v.dims[0]} * v.dims[1] * v.dims[2] * tsize(v.type));
+  const bool ok = std::fread(raw.data(), 1, raw.size(), f) == raw.size();
+  std::fclose(f);
+  return ok;
+}
+
+// Codes the volume in independent 64^3 tiles and asserts the bound on every sample.
+TEST(Predictive, SharedVolumesHonourTheBound) {
+  MDT_REQUIRE_SHARED_DATA();
+  for (const SharedVolume& v : kVolumes) {
+    std::vector<uint8_t> raw;
+    ASSERT_TRUE(load(v, raw)) << v.name;
+    const std::size_t sz = tsize(v.type);
+    for (double frac : {0.0, 0.001, 0.01, 0.1}) {
+      SCOPED_TRACE(std::string(v.name) + " eps " + std::to_string(frac) + " sigma");
+      std::size_t total = 0;
+      const uint32_t B = 64;
+      for (uint32_t z0 = 0; z0 < v.dims[2]; z0 += B)
+        for (uint32_t y0 = 0; y0 < v.dims[1]; y0 += B)
+          for (uint32_t x0 = 0; x0 < v.dims[0]; x0 += B) {
+            const std::vector<uint32_t> bd = {std::min(B, v.dims[0] - x0), std::min(B, v.dims[1] - y0),
+                                              std::min(B, v.dims[2] - z0)};
+            std::vector<uint8_t> blk(std::size_t{bd[0]} * bd[1] * bd[2] * sz);
+            for (uint32_t z = 0; z < bd[2]; ++z)
+              for (uint32_t y = 0; y < bd[1]; ++y)
+                std::memcpy(&blk[(std::size_t{z} * bd[1] + y) * bd[0] * sz],
+                            &raw[((std::size_t{z0 + z} * v.dims[1] + y0 + y) * v.dims[0] + x0) * sz], bd[0] * sz);
+            total += round_trip(v.type, bd, blk, nullptr, frac * v.stddev);
+            if (::testing::Test::HasFailure()) return;
+          }
+      EXPECT_LT(total, raw.size());
+    }
+  }
+}
+
+}  // namespace
