@@ -65,4 +65,4 @@ BENCHMARK(BM_Build_cell_linear) MDT_TYPES;
 
 }  // namespace
 
-BENCHMARK_MAIN();
+

@@ -46,7 +46,8 @@ int run_compare(const CompareArgs& args) {
   const mdt::VolumeStats st = mdt::compute_stats(A);
   const double peak = st.max - st.min;
   const double inf = std::numeric_limits<double>::infinity();
-  const double psnr = rmse > 0 ? 20.0 * std::log10(peak / rmse) : inf;
+  // Identical volumes have an infinite PSNR; NaN samples make every measure NaN.
+  const double psnr = rmse > 0 ? 20.0 * std::log10(peak / rmse) : rmse == 0 ? inf : std::nan("");
   const double rmse_sigma = st.stddev > 0 ? rmse / st.stddev : (rmse > 0 ? inf : 0.0);
   const double max_sigma = st.stddev > 0 ? max_abs / st.stddev : (max_abs > 0 ? inf : 0.0);
 

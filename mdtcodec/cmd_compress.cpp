@@ -60,6 +60,8 @@ int run_compress(const CompressArgs& a) {
   }
   if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);
 
+  Progress progress(input_size_hint(a.in));
+  progress.stage("reading " + a.in);
   auto vol = load_volume(a.in, a.raw, /*allow_mdt=*/false);
   if (!vol) return fail(a.in, vol.status());
   const mdt::Volume& v = vol.value();
@@ -68,18 +70,16 @@ int run_compress(const CompressArgs& a) {
     if (!region) return fail("--region", region.status(), kExitUsage);
     opt.region = std::move(region.value());
   }
-  note(2, "read " + a.in + ": " + dims_string(v.dims()) + " " + mdt::sample_type_name(v.type()) +
-              ", " + std::to_string(v.byte_size()) + " bytes");
 
   mdt::Result<mdt::EncodeResult> enc = mdt::Status();
   {
-    Progress progress(v.byte_size());
     progress.stage("encoding " + a.in);
     enc = mdt::encode(v, opt);
     if (!enc) return fail(a.in, enc.status());
     progress.stage("writing " + a.out);
     if (auto s = mdt::write_file_atomic(a.out, enc->bytes); !s) return fail(a.out, s);
   }
+  progress.done();
   const mdt::EncodeReport& r = enc->report;
   const double secs = seconds_since(t0);
   const double bps = v.sample_count() ? 8.0 * static_cast<double>(r.output_bytes) /

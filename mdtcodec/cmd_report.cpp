@@ -85,6 +85,7 @@ int run_report(const ReportArgs& a) {
     }
   }
 
+  progress.done();
   if (a.json) {
     print_json({{"input", a.in}, {"dims", v.dims()}, {"type", mdt::sample_type_name(v.type())},
                 {"samples", n}, {"sigma", number(st.stddev)}, {"norm", "2"},

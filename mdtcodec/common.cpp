@@ -43,6 +43,7 @@ int verbosity() { return g_verbosity.load(); }
 void set_verbosity(int v) { g_verbosity.store(v); }
 
 void print_error(const std::string& subject, const mdt::Status& s) {
+  Progress::done_active();
   std::string line = "mdtcodec: " + subject + ": " + s.to_string();
   // One line, whatever the message holds.
   std::replace(line.begin(), line.end(), '\n', ' ');
@@ -129,6 +130,18 @@ mdt::Status save_volume(const mdt::Volume& v, const std::string& path, const Out
           "unknown output type '" + fs::path(path).extension().string() + "' (expected .nhdr, .nrrd or .raw)"};
 }
 
+uint64_t input_size_hint(const std::string& path) {
+  uint64_t total = 0;
+  std::vector<fs::path> files{path};
+  for (auto& p : data_siblings(path)) files.push_back(p);
+  for (const auto& f : files) {
+    std::error_code ec;
+    const auto n = fs::file_size(f, ec);
+    if (!ec) total += n;
+  }
+  return total;
+}
+
 mdt::Status check_distinct(const std::string& in, const std::string& out) {
   std::vector<fs::path> ins{in}, outs{out};
   for (auto& p : data_siblings(in)) ins.push_back(p);
@@ -212,21 +225,32 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 
 namespace {
 constexpr uint64_t kProgressMinBytes = uint64_t{64} << 20;  // "large": 64 MiB of samples
-}
+std::atomic<Progress*> g_active_progress{nullptr};
+}  // namespace
 
 Progress::Progress(uint64_t work_bytes) : t0_(std::chrono::steady_clock::now()) {
   enabled_ = work_bytes >= kProgressMinBytes && verbosity() >= 1 && ::isatty(STDERR_FILENO) == 1;
-  if (enabled_) thread_ = std::thread([this] { loop(); });
+  if (!enabled_) return;
+  g_active_progress.store(this);
+  thread_ = std::thread([this] { loop(); });
 }
 
-Progress::~Progress() {
+Progress::~Progress() { done(); }
+
+void Progress::done() {
   if (!enabled_) return;
+  Progress* self = this;
+  g_active_progress.compare_exchange_strong(self, nullptr);
   {
     std::lock_guard<std::mutex> lock(mutex_);
     stop_ = true;
   }
   wake_.notify_all();
-  thread_.join();
+  if (thread_.joinable()) thread_.join();
+}
+
+void Progress::done_active() {
+  if (Progress* p = g_active_progress.load()) p->done();
 }
 
 void Progress::stage(const std::string& label) {

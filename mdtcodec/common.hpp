@@ -81,6 +81,9 @@ struct OutputOptions {
 };
 // Writes .nhdr (detached, data beside it), .nrrd (attached) or .raw, always atomically.
 mdt::Status save_volume(const mdt::Volume& v, const std::string& path, const OutputOptions& opt);
+// Bytes on disk of a volume file and of the detached data file beside a .nhdr (0 if absent):
+// enough to decide whether a progress line is worth drawing before reading it.
+uint64_t input_size_hint(const std::string& path);
 // invalid_argument when writing `out` could overwrite the input `in`: the same file, or a
 // detached data file of either one.
 mdt::Status check_distinct(const std::string& in, const std::string& out);
@@ -119,7 +122,7 @@ double seconds_since(std::chrono::steady_clock::time_point t0);
 
 // A rate-limited progress line on stderr ("mdtcodec: encoding 4.2 s"): drawn only when stderr
 // is a terminal, verbosity() >= 1 and `work_bytes` is large, at most 5 times per second and
-// only after the first half second; erased when destroyed. The library's encode and decode
+// only after the first half second; erased by done() or when destroyed. One at a time. The library's encode and decode
 // report no fractional progress, so this shows the stage and the elapsed time.
 class Progress {
  public:
@@ -128,6 +131,10 @@ class Progress {
   Progress(const Progress&) = delete;
   Progress& operator=(const Progress&) = delete;
   void stage(const std::string& label);
+  // Stops drawing and erases the line (idempotent; also done by the destructor and, for the
+  // live progress line, by print_error so that an error never lands mid-line).
+  void done();
+  static void done_active();
 
  private:
   void loop();

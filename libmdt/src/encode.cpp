@@ -60,8 +60,9 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   if (!(o.norm_q >= 1)) return {Error::invalid_argument, "norm exponent q must be >= 1 or inf"};
   if (o.cluster != 27 && o.cluster != 125)
     return {Error::invalid_argument, "cluster must be 27 or 125"};
-  if (o.record_height < 1 || o.page_height < o.record_height || o.page_height > 30)
-    return {Error::invalid_argument, "need 1 <= record height <= page height <= 30"};
+  if (o.record_height < 1 || o.record_height > 30 || o.page_height < 0 || o.page_height > 30 ||
+      (o.page_height > 0 && o.page_height < o.record_height))
+    return {Error::invalid_argument, "need 1 <= record height <= page height <= 30 (page height 0 = automatic)"};
   if (o.max_depth < -1) return {Error::invalid_argument, "max depth must be >= 0 or -1"};
   if (o.region && (static_cast<int>(o.region->lo.size()) > v.rank() ||
                    o.region->lo.size() != o.region->hi.size()))
@@ -244,7 +245,9 @@ struct Encoder {
     h.inner_product = o.model == Model::cell_linear ? InnerProduct::integral : o.inner_product;
     h.coef_type = coefficient_type(o.model, v.type());
     h.root_height = g.root_height();
-    h.page_height = std::min(o.page_height, h.root_height);
+    int P = o.page_height;
+    if (P == 0) P = std::max({1, std::min(18 / k, h.root_height - 1), std::min(o.record_height, h.root_height)});
+    h.page_height = std::min(P, h.root_height);
     h.record_height = std::min(o.record_height, h.page_height);
     h.prune_height = (o.model == Model::cell_linear && o.cluster == 125) ? 2 : 1;
     h.flags = o.importance ? kHeaderFlagImportance : 0;

@@ -434,6 +434,11 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
   Header h;
   if (auto st = parse_header(hf.get(), path, h); !st) return Status(st.code(), path + ": " + st.message());
 
+  // Bound the bytes skipped (and, for gzip, decompressed and thrown away) like the data.
+  const uint64_t max_skip = limits.max_samples > (uint64_t{1} << 60) ? uint64_t{1} << 63 : limits.max_samples * 8;
+  if (h.byte_skip > 0 && static_cast<uint64_t>(h.byte_skip) > max_skip)
+    return {Error::limit_exceeded, path + ": line " + std::to_string(h.byte_skip_line) + ": byte skip " +
+                                       std::to_string(h.byte_skip) + " exceeds the limit of " + std::to_string(max_skip)};
   // Limits are checked (by create) before the data are read or the volume allocated.
   auto vol = Volume::create(*h.type, h.sizes, limits);
   if (!vol) return Status(vol.code(), path + ": " + vol.status().message());
@@ -454,6 +459,10 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
     what = dp.string();
     df.reset(std::fopen(what.c_str(), "rb"));
     if (!df) return {Error::io_open, "cannot open data file " + what + " named by " + path + ": " + internal::errno_text(errno)};
+    // A header is untrusted: it must not point the reader at a FIFO or device that blocks.
+    struct stat st{};
+    if (::fstat(::fileno(df.get()), &st) != 0 || !S_ISREG(st.st_mode))
+      return {Error::io_open, "data file " + what + " named by " + path + " is not a regular file"};
     f = df.get();
   }
   if (auto st = skip_lines(f, h.line_skip, what); !st) return st;

@@ -22,7 +22,6 @@
 // evenly strided subsample); a_0 gets it added back. Stated bound and its test: see
 // tests/unit/test_tree_numerics.cpp.
 #include <algorithm>
-#include <bit>
 #include <cfloat>
 #include <cmath>
 #include <new>
@@ -31,6 +30,10 @@
 
 #include "internal/tree_builder.hpp"
 #include "internal/tree_math.hpp"
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 namespace mdt {
 namespace {
@@ -59,7 +62,7 @@ inline AxisMoments moments(const Setup& s, int j, uint32_t w) noexcept {
 }
 
 // 12^-m: the norm of prod_{j in T} t_j over a unit cell, |T| = m.
-constexpr double kInv12Pow[9] = {1.0,
+constexpr double kInv12PowTable[9] = {1.0,
                                  1.0 / 12,
                                  1.0 / 144,
                                  1.0 / 1728,
@@ -68,6 +71,22 @@ constexpr double kInv12Pow[9] = {1.0,
                                  1.0 / 2985984,
                                  1.0 / 35831808,
                                  1.0 / 429981696};
+
+// popcount without relying on a hardware instruction (the library is built for baseline x86-64).
+constexpr int bit_count(unsigned n) noexcept {
+  int c = 0;
+  for (; n; n &= n - 1) ++c;
+  return c;
+}
+
+// 12^-|n| for every basis index n < 256.
+struct CellWeights {
+  double w[256];
+  constexpr CellWeights() : w() {
+    for (unsigned n = 0; n < 256; ++n) w[n] = kInv12PowTable[bit_count(n)];
+  }
+};
+constexpr CellWeights kCellWeights{};
 
 template <class T, int K>  // K = 3: compile-time rank with the typed fast path; K = 0: runtime
 class Builder {
@@ -172,7 +191,7 @@ class Builder {
       n.first_child = 0;
       return s_.conv == Convention::cell ? bottom_cell(idx, box) : bottom_voxel(idx, box);
     }
-    const int nch = 1 << std::popcount(static_cast<unsigned>(br));
+    const int nch = 1 << bit_count(br);
     const uint32_t fc = static_cast<uint32_t>(next_[depth + 1]);
     next_[depth + 1] += static_cast<uint64_t>(nch);
     n.first_child = fc;
@@ -254,6 +273,16 @@ class Builder {
 
     // k-linear: A = sum over children of the basis-shifted unscaled child coefficients,
     // one split axis after another (Example 3.3).
+    return combine_linear(idx, mp, mlo, mhi, dlo, dhi, split, ns, fc, e2c, e2);
+  }
+
+  double combine_linear(uint32_t idx, const AxisMoments* mp, const AxisMoments* mlo, const AxisMoments* mhi,
+                        const double* dlo, const double* dhi, const int* split, int ns, uint32_t fc,
+                        const double* e2c, double e2) {
+    const int k = rank();
+    const int nc = K > 0 ? 1 << K : s_.nc;
+    const int nch = 1 << ns;
+    double* a = coef(idx);
     double A[256], F[256], Bp[256];
     basis_norms(k, mp, Bp);
     for (int i = 0; i < nc; ++i) A[i] = 0;
@@ -473,7 +502,7 @@ class Builder {
       for (int n = 0; n < nc; ++n) {
         if (n & static_cast<int>(flatmask)) continue;
         const double d = G[n] - F[n];
-        e2 += d * d * kInv12Pow[std::popcount(static_cast<unsigned>(n))];
+        e2 += d * d * kCellWeights.w[n];
       }
       for (int j = 0; j < k; ++j) {
         if (++cp[j] < ncell[j]) break;
@@ -535,11 +564,19 @@ class Builder {
     }
   }
 
+  // e^2 here is r^T (M x M x M) r with r = g - f at the 27 samples (f is trilinear, so it is
+  // its own cell-wise interpolant) and M the 1-D mass matrix of hat functions on two unit
+  // cells, [[1/3, 1/6, 0], [1/6, 2/3, 1/6], [0, 1/6, 1/3]]. With M = C C^T (Cholesky) this is
+  // ||(C^T x C^T x C^T) r||^2: a sum of squares again, and half the work of cell-by-cell.
   void fast8_cell(uint32_t fc, const NodeBox& box, double* e2c) {
     const uint64_t sy = s_.stride[1], sz = s_.stride[2];
     const T* p0 = data_ + offset_of(box);
     const double sh = s_.shift;
     constexpr double third = 1.0 / 3.0;
+    // C^T = [[c11, c21, 0], [0, c22, c32], [0, 0, c33]]: sqrt(1/3), sqrt(1/12), sqrt(7/12),
+    // sqrt(1/21), sqrt(2/7).
+    constexpr double c11 = 0.57735026918962576, c21 = 0.28867513459481288, c22 = 0.76376261582597333,
+                     c32 = 0.21821789023599238, c33 = 0.53452248382484876;
     for (int c = 0; c < 8; ++c) {
       const int bx = c & 1, by = (c >> 1) & 1, bz = (c >> 2) & 1;
       const T* q = p0 + 2 * bx + static_cast<uint64_t>(2 * by) * sy + static_cast<uint64_t>(2 * bz) * sz;
@@ -576,29 +613,39 @@ class Builder {
           a[xo + 2 * yo] = (0.5 * s[0] + s[1] + 0.5 * s[2]) * inv_b2_[xo + 2 * yo];
           a[xo + 2 * yo + 4] = (s[2] - s[0]) * third * inv_b2_[xo + 2 * yo + 4];
         }
+      // Residuals at x, y, z in {-1, 0, 1}: fold z, then y, then x.
+      double cz[4][3], dy[2][3][3];
+      for (int j = 0; j < 4; ++j) {
+        cz[j][0] = a[j] - a[j + 4];
+        cz[j][1] = a[j];
+        cz[j][2] = a[j] + a[j + 4];
+      }
+      for (int b = 0; b < 2; ++b)
+        for (int z = 0; z < 3; ++z) {
+          dy[b][0][z] = cz[b][z] - cz[b + 2][z];
+          dy[b][1][z] = cz[b][z];
+          dy[b][2][z] = cz[b][z] + cz[b + 2][z];
+        }
+      for (int z = 0; z < 3; ++z)
+        for (int y = 0; y < 3; ++y) {
+          double* o = v + 3 * y + 9 * z;
+          const double f0 = dy[0][y][z], f1 = dy[1][y][z];
+          o[0] -= f0 - f1;
+          o[1] -= f0;
+          o[2] -= f0 + f1;
+        }
+      auto chol = [&](double* o, int stride) {
+        const double r0 = o[0], r1 = o[stride], r2 = o[2 * stride];
+        o[0] = c11 * r0 + c21 * r1;
+        o[stride] = c22 * r1 + c32 * r2;
+        o[2 * stride] = c33 * r2;
+      };
+      for (int r = 0; r < 9; ++r) chol(v + 3 * r, 1);
+      for (int z = 0; z < 3; ++z)
+        for (int x = 0; x < 3; ++x) chol(v + 9 * z + x, 3);
+      for (int b = 0; b < 9; ++b) chol(v + b, 9);
       double e2 = 0;
-      for (int cz = 0; cz < 2; ++cz)
-        for (int cy = 0; cy < 2; ++cy)
-          for (int cx = 0; cx < 2; ++cx) {
-            const double* o = v + cx + 3 * cy + 9 * cz;
-            double G[8] = {o[0], o[1], o[3], o[4], o[9], o[10], o[12], o[13]};
-            for (int bit = 1; bit < 8; bit <<= 1)
-              for (int n = 0; n < 8; ++n) {
-                if (n & bit) continue;
-                const double u = G[n], w = G[n | bit];
-                G[n] = 0.5 * (u + w);
-                G[n | bit] = w - u;
-              }
-            double F[8];
-            for (int n = 0; n < 8; ++n) F[n] = a[n];
-            detail::shift_down(F, 8, 0, cx ? 0.5 : -0.5);
-            detail::shift_down(F, 8, 1, cy ? 0.5 : -0.5);
-            detail::shift_down(F, 8, 2, cz ? 0.5 : -0.5);
-            for (int n = 0; n < 8; ++n) {
-              const double d = G[n] - F[n];
-              e2 += d * d * kInv12Pow[std::popcount(static_cast<unsigned>(n))];
-            }
-          }
+      for (int i = 0; i < 27; ++i) e2 += v[i] * v[i];
       e2c[c] = e2;
     }
   }
@@ -790,6 +837,21 @@ Status run_typed(BonTree& t, const Volume& v, const TreeOptions& opt, const Setu
   return Status::ok();
 }
 
+// Large node and coefficient arrays are touched once, everywhere: ask for transparent huge
+// pages before the first touch (4 KiB page faults cost more than the build on some systems).
+template <class V>
+void reserve_huge(V& vec, std::size_t n) {
+  vec.reserve(n);
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  const std::size_t bytes = n * sizeof(typename V::value_type);
+  if (bytes < (std::size_t{8} << 20)) return;
+  const std::uintptr_t page = 4096;
+  const std::uintptr_t b = (reinterpret_cast<std::uintptr_t>(vec.data()) + page - 1) & ~(page - 1);
+  const std::uintptr_t e = (reinterpret_cast<std::uintptr_t>(vec.data()) + bytes) & ~(page - 1);
+  if (e > b) (void)madvise(reinterpret_cast<void*>(b), e - b, MADV_HUGEPAGE);
+#endif
+}
+
 // Per-volume reference: the mean of up to 4096 evenly strided samples (running mean: no
 // overflow). Any value near the data does; it only conditions the arithmetic.
 double reference_value(const Volume& v) {
@@ -869,8 +931,11 @@ Result<BonTree> build_impl(const Volume& v, const TreeOptions& opt, std::vector<
       return {Error::limit_exceeded, "the tree would have more than 2^32 - 1 nodes"};
   }
   try {
+    const std::size_t ncoef = total * static_cast<uint64_t>(t.coefficients_per_node());
+    reserve_huge(TreeBuilder::nodes(t), total);
+    reserve_huge(TreeBuilder::coefs(t), ncoef);
     TreeBuilder::nodes(t).resize(total);
-    TreeBuilder::coefs(t).resize(total * static_cast<uint64_t>(t.coefficients_per_node()));
+    TreeBuilder::coefs(t).resize(ncoef);
     if (e2_out) {
       e2_out->assign(total, 0.0);
       s.e2_out = e2_out->data();

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <map>
 
+#include "mdt/tree.hpp"
 #include "mdtrender/grid_source.hpp"
 #include "mdtrender/image_difference.hpp"
 
@@ -128,9 +129,56 @@ mdt::Result<RenderResult> render_file(Renderer& renderer, mdt::Reader& reader, c
   t.projected_pixels = [&c](const std::array<double, 3>& lo, const std::array<double, 3>& hi) {
     return c.projected_pixels(lo, hi);
   };
+  // Clip box in imaged-axis index coordinates (voxel models: samples [r0, r1) span
+  // [r0, r1]; cell model: sample positions r0 .. r1 - 1, at least one cell thick).
+  bool clip = false;
+  Vec3 clo{}, chi{};
+  if (opt.clip_to_region && t.region) {
+    const bool cellm = model_convention(info.model) == mdt::Convention::cell;
+    clip = true;
+    for (int m = 0; m < 3; ++m) {
+      const auto a = static_cast<std::size_t>(t.imaged_axes[static_cast<std::size_t>(m)]);
+      if (a >= t.region->lo.size() || a >= info.dims.size()) {
+        clo[m] = -1e300;
+        chi[m] = 1e300;
+        continue;
+      }
+      clo[m] = static_cast<double>(t.region->lo[a]);
+      chi[m] = static_cast<double>(t.region->hi[a]);
+      if (cellm) chi[m] = std::max(chi[m] - 1, clo[m] + 1);
+    }
+  }
+  auto draw = [&](const mdt::DrawNode& n) {
+    if (!clip) return renderer.draw(n);
+    mdt::DrawNode d = n;
+    bool changed = false;
+    for (int m = 0; m < 3; ++m) {
+      d.lo[m] = std::max(n.lo[m], clo[m]);
+      d.hi[m] = std::min(n.hi[m], chi[m]);
+      if (!(d.hi[m] > d.lo[m])) return;
+      changed = changed || d.lo[m] != n.lo[m] || d.hi[m] != n.hi[m];
+    }
+    if (changed && !n.constant) {
+      for (int corner = 0; corner < 8; ++corner) {
+        double u[3];
+        for (int m = 0; m < 3; ++m) {
+          const double p = (corner >> m) & 1 ? d.hi[m] : d.lo[m];
+          u[m] = (p - n.lo[m]) / (n.hi[m] - n.lo[m]);
+        }
+        double acc = 0;
+        for (int k = 0; k < 8; ++k) {
+          double w = 1;
+          for (int m = 0; m < 3; ++m) w *= (k >> m) & 1 ? u[m] : 1 - u[m];
+          acc += w * n.corner[static_cast<std::size_t>(k)];
+        }
+        d.corner[static_cast<std::size_t>(corner)] = static_cast<float>(acc);
+      }
+    }
+    renderer.draw(d);
+  };
   const double t0 = now_ms();
   if (auto st = renderer.begin_frame(c, tf); !st) return st;
-  auto ts = mdt::traverse(reader, t, [&renderer](const mdt::DrawNode& n) { renderer.draw(n); });
+  auto ts = mdt::traverse(reader, t, draw);
   auto img = renderer.end_frame();  // always end the frame, even when traversal failed
   if (!ts) return ts.status();
   if (!img) return img.status();

@@ -7,6 +7,7 @@
 //    (notes 2.8.3), bounds stated per test.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <memory>
@@ -266,6 +267,8 @@ TEST(GridSource, BackToFrontInAllOctants) {
       ASSERT_TRUE(for_each_grid_box(v, mdt::Model::voxel_mean, d, [&](const mdt::DrawNode& n) { nodes.push_back(n); }).is_ok());
       ASSERT_EQ(nodes.size(), 60u);
       EXPECT_EQ(render_test::back_to_front_violation(nodes, d), "") << "az " << az << " el " << el;
+      std::reverse(nodes.begin(), nodes.end());  // the checker does catch front-to-back
+      EXPECT_NE(render_test::back_to_front_violation(nodes, d), "");
     }
   }
 }

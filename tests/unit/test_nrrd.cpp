@@ -332,6 +332,8 @@ TEST(NrrdRead, MalformedHeadersGiveExactErrors) {
       {"data file list", header("uchar", "4", 1, "encoding: raw\ndata file: LIST\na.raw\n"), Error::unsupported, "line 6:"},
       {"data file format", header("uchar", "4 4", 2, "encoding: raw\ndata file: s%03d.raw 1 4 1\n"), Error::unsupported, "line 6:"},
       {"huge declared size", header("uchar", "100000 100000 100000", 3, ok_tail), Error::limit_exceeded, ""},
+      {"huge byte skip", header("uchar", "4", 1, "encoding: gzip\nbyte skip: 9000000000000000000\n\n"), Error::limit_exceeded, "byte skip"},
+      {"data file is a device", header("uchar", "4", 1, "encoding: raw\ndata file: /dev/zero\n"), Error::io_open, "not a regular file"},
       {"missing data file", header("uchar", "4", 1, "encoding: raw\ndata file: nowhere.raw\n"), Error::io_open, "nowhere.raw"},
   };
   const std::string dir = mdt_test::temp_dir();

@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-#include "internal/predictive.hpp"
+#include "../../libmdt/src/internal/predictive.hpp"
 #include "test_support.hpp"
 
 using mdt::Error;

@@ -54,7 +54,10 @@ struct EncodeOptions {
   int cluster = 27;                              // cell model: 27 (height 1) or 125 (height 2)
   CodecChoice codec = CodecChoice::auto_select;
   int record_height = 3;   // H: full node records for heights >= H (1 = every node, the paper)
-  int page_height = 5;     // P >= H: pages are subtrees rooted at height P (32^3 samples in 3-D)
+  // P >= H: pages are subtrees rooted at height P. 0 = automatic: the largest P with at most
+  // 2^18 samples per page (64^3 in 3-D, 16^4 in 4-D) that still leaves 2^k pages or more
+  // (P <= root height - 1), measured as the best size / random-access trade on our volumes.
+  int page_height = 0;
   int zlib_level = 6;      // plain codec back end levels
   int zstd_level = 9;
   bool prefer_zstd = true; // plain codec: zstd (true) or zlib (false) back end

@@ -19,6 +19,10 @@ struct RenderOptions {
   // Error threshold, importance, coverage, region, fixed axes, max depth and time budget.
   // render_file fills in view_dir, visible and projected_pixels (it overwrites them).
   mdt::TraversalOptions traversal;
+  // Traversal visits whole nodes that intersect traversal.region; clip their boxes to the
+  // region before drawing (exact: a constant or k-linear model restricted to a sub-box is
+  // the same model with re-evaluated corners).
+  bool clip_to_region = true;
 };
 
 struct RenderStats {

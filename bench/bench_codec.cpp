@@ -1,0 +1,159 @@
+// Codec benchmarks (issues 3 and 4): encode / decode MB/s per model, file ratios against
+// gzip -9 and zstd -19 measured in the same run on the same bytes, error-bounded ratios, the
+// cost of node records for H = 1..4 and of page independence, and region decode bytes.
+//
+//   build/bin/mdt_bench --benchmark_filter=Codec
+//
+// Volumes: every 3-D volume in ../shared/data (when present) plus generated ones.
+#include <benchmark/benchmark.h>
+#include <zlib.h>
+#include <zstd.h>
+
+#include <filesystem>
+#include <map>
+#include <string>
+
+#include "mdt/mdt.hpp"
+
+namespace {
+
+struct NamedVolume {
+  std::string name;
+  mdt::Volume v;
+};
+
+const std::vector<NamedVolume>& volumes() {
+  static std::vector<NamedVolume> vols = [] {
+    std::vector<NamedVolume> out;
+    const std::string dir = MDT_SHARED_DATA_DIR;
+    for (const char* n : {"ironProt", "neghip", "bolt", "headsq_quarter", "HeadMRVolume", "hydrogen",
+                          "frogtissue_crop", "embryo"}) {
+      auto v = mdt::read_nrrd(dir + "/" + n + ".nhdr");
+      if (v) out.push_back({n, std::move(v.value())});
+    }
+    mdt::SynthOptions so;
+    so.dims = {128, 128, 128};
+    so.type = mdt::SampleType::f32;
+    if (auto v = mdt::synthesize(mdt::SynthKind::marschner_lobb, so)) out.push_back({"marschner_lobb_128", std::move(v.value())});
+    return out;
+  }();
+  return vols;
+}
+
+std::size_t zstd19(const mdt::Volume& v) {
+  static std::map<const mdt::Volume*, std::size_t> memo;
+  if (auto it = memo.find(&v); it != memo.end()) return it->second;
+  std::vector<uint8_t> out(ZSTD_compressBound(v.byte_size()));
+  const std::size_t n = ZSTD_compress(out.data(), out.size(), v.data(), v.byte_size(), 19);
+  return memo[&v] = n;
+}
+
+std::size_t gzip9(const mdt::Volume& v) {
+  static std::map<const mdt::Volume*, std::size_t> memo;
+  if (auto it = memo.find(&v); it != memo.end()) return it->second;
+  uLongf cap = compressBound(static_cast<uLong>(v.byte_size()));
+  std::vector<uint8_t> out(cap);
+  compress2(out.data(), &cap, v.data(), static_cast<uLong>(v.byte_size()), 9);
+  return memo[&v] = cap + 18 - 6;  // gzip framing (18 bytes) instead of zlib's (6)
+}
+
+const char* model_tag(mdt::Model m) {
+  return m == mdt::Model::voxel_mean ? "mean" : m == mdt::Model::voxel_linear ? "vlin" : "cell";
+}
+
+void register_all() {
+  const double inf = std::numeric_limits<double>::infinity();
+  for (const auto& nv : volumes()) {
+    const mdt::Volume* v = &nv.v;
+    for (mdt::Model m : {mdt::Model::voxel_mean, mdt::Model::voxel_linear, mdt::Model::cell_linear}) {
+      for (double err : {0.0, 0.01, 0.05, 0.1}) {
+        for (mdt::CodecChoice codec : {mdt::CodecChoice::plain, mdt::CodecChoice::auto_select}) {
+          if (m != mdt::Model::voxel_mean && codec == mdt::CodecChoice::plain && err > 0.01) continue;
+          const std::string name = std::string("BM_Codec_Encode/") + nv.name + "/" + model_tag(m) + "/e" +
+                                   std::to_string(err).substr(0, 4) + (codec == mdt::CodecChoice::plain ? "/plain" : "/auto");
+          benchmark::RegisterBenchmark(name.c_str(), [v, m, err, codec, inf](benchmark::State& st) {
+            mdt::EncodeOptions o;
+            o.model = m;
+            o.error = err;
+            o.norm_q = inf;
+            o.codec = codec;
+            mdt::EncodeReport rep;
+            std::size_t bytes = 0;
+            for (auto _ : st) {
+              auto e = mdt::encode(*v, o);
+              if (!e) { st.SkipWithError(e.status().to_string().c_str()); return; }
+              rep = e->report;
+              bytes = e->bytes.size();
+              benchmark::DoNotOptimize(e->bytes.data());
+            }
+            st.SetBytesProcessed(static_cast<int64_t>(st.iterations() * v->byte_size()));
+            st.counters["ratio"] = rep.ratio;
+            st.counters["vs_zstd19"] = static_cast<double>(zstd19(*v)) / static_cast<double>(bytes);
+            st.counters["vs_gzip9"] = static_cast<double>(gzip9(*v)) / static_cast<double>(bytes);
+            st.counters["max_err_sigma"] = rep.sigma > 0 ? rep.max_abs_error / rep.sigma : 0;
+            st.counters["record_share"] = static_cast<double>(rep.record_bytes) / static_cast<double>(bytes);
+          })->Unit(benchmark::kMillisecond)->Iterations(1)->Repetitions(3)->ReportAggregatesOnly(true);
+        }
+        if (err == 0.0 || err == 0.05) {
+          const std::string dname = std::string("BM_Codec_Decode/") + nv.name + "/" + model_tag(m) + "/e" + std::to_string(err).substr(0, 4);
+          benchmark::RegisterBenchmark(dname.c_str(), [v, m, err, inf](benchmark::State& st) {
+            mdt::EncodeOptions o;
+            o.model = m;
+            o.error = err;
+            o.norm_q = inf;
+            auto e = mdt::encode(*v, o);
+            if (!e) { st.SkipWithError(e.status().to_string().c_str()); return; }
+            for (auto _ : st) {
+              auto r = mdt::Reader::open_memory(e->bytes);
+              auto d = r->decode();
+              benchmark::DoNotOptimize(d->data());
+            }
+            st.SetBytesProcessed(static_cast<int64_t>(st.iterations() * v->byte_size()));
+          })->Unit(benchmark::kMillisecond)->MinTime(0.5);
+        }
+      }
+    }
+    // Cost of node records for H = 1..4 (mean model, lossless): file bytes relative to H = 4.
+    const std::string hname = std::string("BM_Codec_RecordHeight/") + nv.name;
+    benchmark::RegisterBenchmark(hname.c_str(), [v](benchmark::State& st) {
+      std::array<double, 5> size{};
+      for (auto _ : st) {
+        for (int H = 1; H <= 4; ++H) {
+          mdt::EncodeOptions o;
+          o.record_height = H;
+          o.page_height = std::max(5, H);
+          auto e = mdt::encode(*v, o);
+          size[static_cast<std::size_t>(H)] = static_cast<double>(e->bytes.size());
+          st.counters["records_share_H" + std::to_string(H)] =
+              static_cast<double>(e->report.record_bytes) / static_cast<double>(e->bytes.size());
+        }
+      }
+      for (int H = 1; H <= 3; ++H) st.counters["size_H" + std::to_string(H) + "_over_H4"] = size[static_cast<std::size_t>(H)] / size[4];
+    })->Unit(benchmark::kMillisecond)->Iterations(1);
+    // Region decode: bytes read for 1/8 and 1/64 of the volume.
+    const std::string rname = std::string("BM_Codec_RegionDecode/") + nv.name;
+    benchmark::RegisterBenchmark(rname.c_str(), [v](benchmark::State& st) {
+      auto e = mdt::encode(*v, mdt::EncodeOptions::max_error(0.01));
+      if (!e || v->rank() < 3) { st.SkipWithError("needs a 3-D volume"); return; }
+      double frac8 = 0, frac64 = 0;
+      for (auto _ : st) {
+        for (int div : {2, 4}) {
+          auto r = mdt::Reader::open_memory(e->bytes);
+          r->reset_stats();
+          mdt::DecodeOptions d;
+          d.region = mdt::Region{{0, 0, 0}, {v->dim(0) / static_cast<uint64_t>(div), v->dim(1) / static_cast<uint64_t>(div),
+                                            v->dim(2) / static_cast<uint64_t>(div)}};
+          auto out = r->decode(d);
+          benchmark::DoNotOptimize(out->data());
+          (div == 2 ? frac8 : frac64) = static_cast<double>(r->stats().bytes_read) / static_cast<double>(e->bytes.size());
+        }
+      }
+      st.counters["read_frac_1_8"] = frac8;
+      st.counters["read_frac_1_64"] = frac64;
+    })->Unit(benchmark::kMillisecond)->Iterations(3);
+  }
+}
+
+const int registered = (register_all(), 0);
+
+}  // namespace

@@ -1,0 +1,287 @@
+// Rendering .mdt files through mdt::traverse (synthetic volumes encoded in memory).
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "mdt/codec.hpp"
+#include "mdt/synth.hpp"
+#include "mdt/traversal.hpp"
+#include "mdtrender/file_render.hpp"
+#include "mdtrender/grid_source.hpp"
+#include "mdtrender/image_difference.hpp"
+#include "render_reference.hpp"
+
+using namespace mdtrender;
+using render_test::diff8;
+
+namespace {
+
+struct File {
+  std::vector<uint8_t> bytes;
+  mdt::Reader reader;
+};
+
+class FileRenderTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    auto r = Renderer::create();
+    ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+    renderer_ = std::make_unique<Renderer>(std::move(r.value()));
+  }
+  static void TearDownTestSuite() { renderer_.reset(); }
+
+  static mdt::Volume synth(mdt::SynthKind kind, std::vector<uint64_t> dims) {
+    mdt::SynthOptions o;
+    o.dims = std::move(dims);
+    auto v = mdt::synthesize(kind, o);
+    EXPECT_TRUE(v.is_ok()) << v.status().to_string();
+    return std::move(v.value());
+  }
+
+  // Encodes into memory and opens a Reader over it (nullptr + skip message if unsupported).
+  static std::unique_ptr<File> encode(const mdt::Volume& v, mdt::EncodeOptions opt) {
+    auto e = mdt::encode(v, opt);
+    EXPECT_TRUE(e.is_ok()) << e.status().to_string();
+    if (!e) return nullptr;
+    auto f = std::make_unique<File>();
+    f->bytes = std::move(e->bytes);
+    auto r = mdt::Reader::open_memory(f->bytes);
+    EXPECT_TRUE(r.is_ok()) << r.status().to_string();
+    if (!r) return nullptr;
+    f->reader = std::move(r.value());
+    return f;
+  }
+
+  static RenderResult render(mdt::Reader& reader, const RenderOptions& opt) {
+    auto r = render_file(*renderer_, reader, opt);
+    EXPECT_TRUE(r.is_ok()) << r.status().to_string();
+    return r.is_ok() ? std::move(r.value()) : RenderResult{};
+  }
+
+  static std::vector<mdt::DrawNode> nodes_of(mdt::Reader& reader, const RenderOptions& opt) {
+    auto cam = camera_for_file(reader.info(), opt.traversal, opt.view).value();
+    mdt::TraversalOptions t = opt.traversal;
+    t.view_dir = cam.view_dir_index();
+    std::vector<mdt::DrawNode> out;
+    auto st = mdt::traverse(reader, t, [&](const mdt::DrawNode& n) { out.push_back(n); });
+    EXPECT_TRUE(st.is_ok()) << st.status().to_string();
+    return out;
+  }
+
+  static RenderOptions options(int size = 128, double az = 30, double el = 20) {
+    RenderOptions o;
+    o.view = {size, size, az, el};
+    return o;
+  }
+
+  static std::unique_ptr<Renderer> renderer_;
+};
+std::unique_ptr<Renderer> FileRenderTest::renderer_;
+
+}  // namespace
+
+// The standard image (error 0, all the way down) of a lossless file equals the dense grid
+// render: zero-error nodes are constant (mean) or exactly k-linear regions.
+TEST_F(FileRenderTest, StandardImageMatchesDenseGrid) {
+  const auto v = synth(mdt::SynthKind::blobs, {24, 20, 16});
+  for (mdt::Model model : {mdt::Model::voxel_mean, mdt::Model::cell_linear}) {
+    auto f = encode(v, mdt::EncodeOptions::lossless(model));
+    ASSERT_TRUE(f);
+    const auto opt = options(128, 30, 20);
+    const auto r = render(f->reader, opt);
+    const auto cam = camera_for_file(f->reader.info(), opt.traversal, opt.view).value();
+    const auto tf = default_tf_for_file(f->reader.info(), opt.traversal);
+    ASSERT_TRUE(renderer_->begin_frame(cam, tf).is_ok());
+    ASSERT_TRUE(for_each_grid_box(v, model, cam.view_dir_index(), [&](const mdt::DrawNode& n) { renderer_->draw(n); }).is_ok());
+    const auto dense = renderer_->end_frame().value();
+    const auto d = diff8(r.image, dense);
+    EXPECT_GT(d.pixels, 1000u);
+    EXPECT_LT(d.rms, model == mdt::Model::voxel_mean ? 0.05 : 0.5) << mdt::model_name(model);
+    EXPECT_LE(d.max, model == mdt::Model::voxel_mean ? 1 : 4) << mdt::model_name(model);
+    EXPECT_EQ(r.stats.file_bytes, f->reader.info().file_bytes);
+    EXPECT_GT(r.stats.bytes_read, 0u);
+  }
+}
+
+// mdt::traverse hands nodes back to front for views in all 8 octants (mixed node sizes).
+TEST_F(FileRenderTest, TraverseOrderIsBackToFrontInAllOctants) {
+  const auto v = synth(mdt::SynthKind::blobs, {14, 12, 10});
+  for (mdt::Model model : {mdt::Model::voxel_mean, mdt::Model::cell_linear}) {
+    auto f = encode(v, mdt::EncodeOptions::lossless(model));
+    ASSERT_TRUE(f);
+    for (double az : {45.0, 135.0, -45.0, -135.0}) {
+      for (double el : {30.0, -30.0}) {
+        auto opt = options(64, az, el);
+        opt.traversal.error = 0.05;
+        const auto nodes = nodes_of(f->reader, opt);
+        ASSERT_GT(nodes.size(), 50u);
+        const auto d = camera_for_file(f->reader.info(), opt.traversal, opt.view)->view_dir_index();
+        EXPECT_EQ(render_test::back_to_front_violation(nodes, d), "")
+            << mdt::model_name(model) << " az " << az << " el " << el;
+      }
+    }
+  }
+}
+
+// Level of detail: a larger threshold draws fewer nodes and reads no more bytes; a max
+// depth is respected.
+TEST_F(FileRenderTest, LevelOfDetailDrawsFewerNodesAndReadsFewerBytes) {
+  const auto v = synth(mdt::SynthKind::blobs, {48, 48, 48});
+  auto f = encode(v, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(f);
+  auto opt = options(128);
+  RenderStats prev;
+  const auto standard = render(f->reader, opt);
+  prev = standard.stats;
+  // (bytes only drop once drawn nodes stop needing pages: error 4 draws top records only)
+  for (double e : {0.05, 0.25, 1.0, 4.0}) {
+    opt.traversal.error = e;
+    const auto r = render(f->reader, opt);
+    EXPECT_LT(r.stats.nodes_drawn, prev.nodes_drawn) << "error " << e;
+    EXPECT_LE(r.stats.bytes_read, prev.bytes_read) << "error " << e;
+    prev = r.stats;
+  }
+  EXPECT_LT(prev.bytes_read, standard.stats.bytes_read);
+  opt.traversal.error = 0;
+  opt.traversal.max_depth = 2;
+  for (const auto& n : nodes_of(f->reader, opt)) EXPECT_LE(n.depth, 2);
+  const auto shallow = render(f->reader, opt);
+  EXPECT_LT(shallow.stats.nodes_drawn, standard.stats.nodes_drawn);
+  EXPECT_LT(shallow.stats.bytes_read, standard.stats.bytes_read);
+  EXPECT_EQ(shallow.stats.max_depth_used, 2);
+}
+
+// Region restrict: traversal only draws nodes meeting the region, the renderer clips them to
+// it, and the image equals the dense render of the sub-volume's boxes.
+TEST_F(FileRenderTest, RegionRestrictOnlyDrawsInside) {
+  const auto v = synth(mdt::SynthKind::blobs, {32, 32, 32});
+  auto f = encode(v, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(f);
+  auto opt = options(128);
+  auto region = mdt::Region::parse("4:20,8:30,0:16", 3);
+  ASSERT_TRUE(region.is_ok()) << region.status().to_string();
+  opt.traversal.region = region.value();
+  const auto nodes = nodes_of(f->reader, opt);
+  ASSERT_FALSE(nodes.empty());
+  for (const auto& n : nodes) {
+    for (int m = 0; m < 3; ++m) {
+      EXPECT_LT(n.lo[m], static_cast<double>(region->hi[m]));
+      EXPECT_GT(n.hi[m], static_cast<double>(region->lo[m]));
+    }
+  }
+  const auto r = render(f->reader, opt);
+  const auto full = render(f->reader, options(128));
+  EXPECT_LT(r.stats.nodes_drawn, full.stats.nodes_drawn);
+  // Reference: the constant voxels of the region, drawn by the exact CPU integrator.
+  std::vector<mdt::DrawNode> boxes;
+  for (uint64_t z = 0; z < 16; ++z)
+    for (uint64_t y = 8; y < 30; ++y)
+      for (uint64_t x = 4; x < 20; ++x) {
+        mdt::DrawNode n;
+        n.lo = {double(x), double(y), double(z)};
+        n.hi = {double(x + 1), double(y + 1), double(z + 1)};
+        n.corner.fill(static_cast<float>(v.get(x + 32 * (y + 32 * z))));
+        n.constant = true;
+        boxes.push_back(n);
+      }
+  const auto cam = camera_for_file(f->reader.info(), opt.traversal, opt.view).value();
+  const auto ref = render_test::integrate_constant_boxes(cam, default_tf_for_file(f->reader.info(), opt.traversal), boxes);
+  const auto d = diff8(r.image, ref);
+  EXPECT_LE(d.max, 1);
+  EXPECT_LT(d.rms, 0.05);
+}
+
+// A 4-D file rendered with slice t=K equals the render of the extracted 3-D volume.
+TEST_F(FileRenderTest, SliceOf4dEqualsExtracted3d) {
+  const auto v4 = synth(mdt::SynthKind::blobs4d, {20, 18, 16, 6});
+  const uint64_t K = 3, n3 = 20 * 18 * 16;
+  const uint64_t dims3[3] = {20, 18, 16};
+  auto v3 = mdt::Volume::create(v4.type(), dims3).value();
+  for (uint64_t i = 0; i < n3; ++i) v3.set(i, v4.get(i + K * n3));
+  auto f4 = encode(v4, mdt::EncodeOptions::lossless());
+  auto f3 = encode(v3, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(f4 && f3);
+  auto opt4 = options(128);
+  ASSERT_TRUE(apply_slices(f4->reader.info(), {{3, K}}, opt4.traversal).is_ok());
+  EXPECT_EQ(opt4.traversal.imaged_axes, (std::array<int, 3>{0, 1, 2}));
+  auto opt3 = options(128);
+  // Same colours: the 3-D file's data range differs from the 4-D one, so fix one TF.
+  const auto tf = default_tf_for_file(f4->reader.info(), opt4.traversal);
+  opt4.tf = tf;
+  opt3.tf = tf;
+  const auto a = render(f4->reader, opt4), b = render(f3->reader, opt3);
+  const auto d = diff8(a.image, b.image);
+  EXPECT_GT(d.pixels, 1000u);
+  EXPECT_LE(d.max, 1);
+  EXPECT_LT(d.rms, 0.05);
+}
+
+TEST_F(FileRenderTest, SliceArgumentsAreChecked) {
+  mdt::FileInfo info;
+  info.rank = 4;
+  info.dims = {8, 8, 8, 5};
+  mdt::TraversalOptions t;
+  EXPECT_EQ(apply_slices(info, {{3, 5}}, t).code(), mdt::Error::invalid_argument);
+  EXPECT_EQ(apply_slices(info, {{4, 0}}, t).code(), mdt::Error::invalid_argument);
+  EXPECT_EQ(apply_slices(info, {{3, 1}, {3, 2}}, t).code(), mdt::Error::invalid_argument);
+  ASSERT_TRUE(apply_slices(info, {{2, 4}}, t).is_ok());  // z fixed: image x, y, t
+  EXPECT_EQ(t.imaged_axes, (std::array<int, 3>{0, 1, 3}));
+  ASSERT_EQ(t.fixed.size(), 1u);
+  EXPECT_EQ(t.fixed[0], (std::pair<int, uint64_t>{2, 4}));
+  info.rank = 3;
+  info.dims = {8, 8, 8};
+  mdt::TraversalOptions t3;
+  ASSERT_TRUE(apply_slices(info, {{2, 4}}, t3).is_ok());  // 3-D: a one-sample slab
+  EXPECT_TRUE(t3.fixed.empty());
+  ASSERT_TRUE(t3.region.has_value());
+  EXPECT_EQ(t3.region->lo[2], 4u);
+  EXPECT_EQ(t3.region->hi[2], 5u);
+}
+
+// The Table 3 sweep: level 0 is the standard image; each level's threshold reaches at most
+// that level.
+TEST_F(FileRenderTest, SweepFindsErrorLevels) {
+  const auto v = synth(mdt::SynthKind::blobs, {32, 32, 32});
+  auto f = encode(v, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(f);
+  SweepOptions sw;
+  sw.frames = 1;
+  sw.bisection_steps = 4;
+  auto levels = sweep(*renderer_, f->reader, options(96), sw);
+  ASSERT_TRUE(levels.is_ok()) << levels.status().to_string();
+  ASSERT_EQ(levels->size(), 5u);
+  EXPECT_EQ((*levels)[0].level, 0);
+  EXPECT_EQ((*levels)[0].error, 0);
+  EXPECT_EQ((*levels)[0].rme2, 0);
+  EXPECT_EQ((*levels)[0].speedup, 1);
+  for (int l = 1; l <= 4; ++l) {
+    const auto& s = (*levels)[static_cast<std::size_t>(l)];
+    EXPECT_EQ(s.level, l);
+    EXPECT_LE(s.achieved_level, l);
+    EXPECT_LE(s.rme2, kRme2Bound[static_cast<std::size_t>(l)]);
+    EXPECT_LE(s.mae, kMaeBound[static_cast<std::size_t>(l)]);
+    EXPECT_LE(s.nodes_drawn, (*levels)[0].nodes_drawn);
+  }
+  EXPECT_GT((*levels)[4].error, 0);
+  EXPECT_LT((*levels)[4].nodes_drawn, (*levels)[0].nodes_drawn);
+}
+
+TEST_F(FileRenderTest, CorruptFileFailsCleanly) {
+  const auto v = synth(mdt::SynthKind::blobs, {16, 16, 16});
+  auto e = mdt::encode(v, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(e.is_ok());
+  int failures = 0;
+  for (std::size_t pos : {std::size_t{0}, std::size_t{20}, e->bytes.size() / 2, e->bytes.size() - 3}) {
+    auto bytes = e->bytes;
+    bytes[pos] ^= 0x5a;
+    auto r = mdt::Reader::open_memory(bytes);
+    if (!r) {
+      ++failures;
+      EXPECT_FALSE(r.status().to_string().empty());
+      continue;
+    }
+    auto img = render_file(*renderer_, r.value(), options(32));
+    if (!img) ++failures;
+  }
+  EXPECT_EQ(failures, 4);
+}
