@@ -46,3 +46,22 @@ mdt_test_binary(mdt_conformance_tests conformance)
 add_executable(mdt_conformance_gen ${CMAKE_CURRENT_SOURCE_DIR}/conformance/gen/conformance_gen.cpp)
 target_link_libraries(mdt_conformance_gen PRIVATE mdt::mdt)
 mdt_test_binary(mdt_corruption_tests corruption)
+
+# Fuzz targets (tests/fuzz): replay drivers always; libFuzzer binaries with MDT_FUZZ=ON (clang).
+option(MDT_FUZZ "Build libFuzzer targets (needs clang)" OFF)
+set(MDT_FUZZ_TARGETS header check decode traversal nrrd tf roundtrip)
+foreach(t ${MDT_FUZZ_TARGETS})
+  set(src ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/fuzz_${t}.cpp)
+  add_executable(mdt_fuzz_replay_${t} ${src} ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/replay_main.cpp)
+  target_link_libraries(mdt_fuzz_replay_${t} PRIVATE mdt::mdt)
+  add_test(NAME fuzz_replay_${t}
+           COMMAND mdt_fuzz_replay_${t} ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus/${t}
+                   ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/regressions/${t}
+                   ${PROJECT_SOURCE_DIR}/format-spec/conformance)
+  if(MDT_FUZZ)
+    add_executable(mdt_fuzz_${t} ${src})
+    target_compile_options(mdt_fuzz_${t} PRIVATE -fsanitize=fuzzer,address,undefined)
+    target_link_options(mdt_fuzz_${t} PRIVATE -fsanitize=fuzzer,address,undefined)
+    target_link_libraries(mdt_fuzz_${t} PRIVATE mdt::mdt)
+  endif()
+endforeach()

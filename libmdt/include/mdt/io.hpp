@@ -25,7 +25,8 @@ struct NrrdWriteOptions {
   bool detached = true;  // .nhdr + .raw beside it; false writes an attached .nrrd
 };
 // Writes `path` (.nhdr or .nrrd). For a detached header the data file is path with the
-// extension replaced by ".raw" (".raw.gz" when gzip). Both files written atomically.
+// extension replaced by ".raw" (".raw.gz" when gzip). Both files written atomically (data
+// first). Samples are always written little-endian, so the bytes do not depend on the host.
 Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptions& opt = {});
 
 // Headerless raw samples, x fastest. The file size must equal the declared size exactly.
@@ -38,7 +39,8 @@ Result<Volume> read_volume(const std::string& path, const VolumeLimits& limits =
 
 // Writes bytes to a temporary file in the target's directory, fsyncs it and renames it over
 // `path`. On any failure (unwritable directory: io_write; disk full: no_space) the temporary
-// is removed and `path` is untouched.
+// is removed and `path` is untouched. A `path` that exists but is not a regular file (a
+// directory, a device such as /dev/full) is refused with io_write and never replaced.
 Status write_file_atomic(const std::string& path, std::span<const uint8_t> bytes);
 
 // Reads a whole file. io_open / io_read on failure; limit_exceeded over max_bytes.

@@ -32,7 +32,12 @@ struct SynthOptions {
   double value = 0.0;                     // constant: the value
 };
 
-// invalid_argument for dims the kind does not support.
+// invalid_argument for dims the kind does not support (mandelbrot: 2 or 3 dims; blobs4d:
+// exactly 4; the rest: 1..8). marschner-lobb uses the first three axes (missing axes sit at
+// 0, extra axes repeat the field). Unit-range kinds store u in [0, 1] in float types and
+// round(u * type max) in integer types ([0, 255] for u8, [0, 32767] for i16); `constant`
+// stores `value` unscaled, `noise` spans the full integer range, and `ramp` in integer types
+// is scaled from sum / k. Deterministic: splitmix64 seeded by `seed`, no <random>.
 Result<Volume> synthesize(SynthKind kind, const SynthOptions& opt);
 
 }  // namespace mdt

@@ -1,0 +1,20 @@
+// Shared by the fuzz targets: the API limits used when decoding hostile bytes.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+
+#include "mdt/mdt.hpp"
+
+namespace mdt_fuzz {
+// Small limits so a fuzzer never allocates more than a few MB.
+inline mdt::DecodeLimits limits() {
+  mdt::DecodeLimits l;
+  l.max_samples = 1u << 20;
+  l.max_extent = 1u << 12;
+  l.max_nodes = 1u << 20;
+  l.max_pages = 1u << 12;
+  l.max_section_bytes = 1u << 24;
+  l.max_page_bytes = 1u << 24;
+  return l;
+}
+}  // namespace mdt_fuzz

@@ -1,0 +1,48 @@
+// Target: encode -> decode round trip of a small volume built from the input; asserts the
+// L-infinity bound (and bit-exactness at error 0) on every sample.
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+
+#include "fuzz_common.hpp"
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  if (size < 4) return 0;
+  const mdt::SampleType types[] = {mdt::SampleType::u8, mdt::SampleType::i16, mdt::SampleType::f32, mdt::SampleType::u16};
+  const mdt::SampleType t = types[data[0] % 4];
+  const mdt::Model m = static_cast<mdt::Model>(data[1] % 3);
+  const double err = (data[2] % 5) * 0.05;
+  const int k = 1 + data[3] % 3;
+  std::vector<uint64_t> dims(static_cast<size_t>(k), 1);
+  const size_t payload = size - 4;
+  const size_t n = std::max<size_t>(1, std::min<size_t>(payload / mdt::sample_size(t), 4096));
+  dims[0] = n;
+  if (k >= 2) { dims[0] = std::max<size_t>(1, static_cast<size_t>(std::sqrt(static_cast<double>(n)))); dims[1] = n / dims[0]; }
+  if (k == 3) { dims[1] = std::max<uint64_t>(1, dims[1] / 2); dims[2] = 2; }
+  auto vr = mdt::Volume::create(t, dims);
+  if (!vr) return 0;
+  mdt::Volume v = std::move(vr.value());
+  const size_t bytes = std::min(v.byte_size(), payload);
+  std::memcpy(v.data(), data + 4, bytes);
+  if (!mdt::check_finite(v)) return 0;
+  // Keep float magnitudes sane so sigma * error stays finite.
+  if (t == mdt::SampleType::f32)
+    for (uint64_t i = 0; i < v.sample_count(); ++i)
+      if (std::fabs(v.get(i)) > 1e30) v.set(i, 0);
+  mdt::EncodeOptions o;
+  o.model = m;
+  o.error = err;
+  o.page_height = 2;
+  o.record_height = 1 + data[3] / 128;
+  auto e = mdt::encode(v, o);
+  if (!e) std::abort();
+  auto r = mdt::Reader::open_memory(e->bytes);
+  if (!r) std::abort();
+  auto d = r->decode();
+  if (!d) std::abort();
+  const double eps = e->report.eps;
+  for (uint64_t i = 0; i < v.sample_count(); ++i) {
+    const double diff = std::fabs(d->get(i) - v.get(i));
+    if (err == 0 ? diff != 0 : diff > eps) std::abort();
+  }
+  return 0;
+}

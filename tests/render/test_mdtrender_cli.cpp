@@ -1,0 +1,158 @@
+// mdtrender's command-line contract: exit codes, one-line errors on stderr, data on stdout.
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+
+#include "mdt/codec.hpp"
+#include "mdt/synth.hpp"
+#include "mdtrender/image.hpp"
+#include "test_support.hpp"
+
+namespace {
+
+struct Run {
+  int code = -1;
+  std::string out, err;
+};
+
+std::string tool() { return mdt_test::bin_dir() + "/mdtrender"; }
+
+Run run(const std::string& args) {
+  const std::string err_path = mdt_test::temp_dir() + "/stderr.txt";
+  const std::string cmd = "env -u DISPLAY " + tool() + " " + args + " 2>" + err_path;
+  Run r;
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return r;
+  char buf[4096];
+  std::size_t n;
+  while ((n = fread(buf, 1, sizeof buf, p)) > 0) r.out.append(buf, n);
+  const int st = pclose(p);
+  r.code = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
+  std::ifstream e(err_path);
+  r.err.assign(std::istreambuf_iterator<char>(e), {});
+  return r;
+}
+
+int lines(const std::string& s) {
+  int n = 0;
+  for (char c : s) n += c == '\n';
+  return n;
+}
+
+class MdtrenderCli : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    if (!std::filesystem::exists(tool())) GTEST_SKIP() << "build the mdtrender target first: " << tool();
+    dir_ = mdt_test::temp_dir();
+  }
+  std::string file(mdt::SynthKind kind, std::vector<uint64_t> dims, const std::string& name) {
+    mdt::SynthOptions o;
+    o.dims = std::move(dims);
+    auto v = mdt::synthesize(kind, o);
+    EXPECT_TRUE(v.is_ok());
+    const std::string p = dir_ + "/" + name;
+    EXPECT_TRUE(mdt::encode_to_file(v.value(), mdt::EncodeOptions::lossless(), p).is_ok());
+    return p;
+  }
+  std::string dir_;
+};
+
+}  // namespace
+
+TEST_F(MdtrenderCli, HelpAndUsage) {
+  auto r = run("--help");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.out.find("--view"), std::string::npos);
+  EXPECT_EQ(run("").code, 1);
+  EXPECT_EQ(run("diff --help").code, 0);
+  EXPECT_EQ(run("sweep --help").code, 0);
+  EXPECT_EQ(run("x.mdt -o y.png --bogus").code, 1);
+}
+
+TEST_F(MdtrenderCli, RendersWithJsonSummary) {
+  const auto in = file(mdt::SynthKind::blobs, {20, 20, 20}, "b.mdt");
+  const auto png = dir_ + "/b.png", exr = dir_ + "/b.exr";
+  auto r = run(in + " -o " + png + " --exr " + exr + " --size 64x48 --view 10,30 --json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  auto j = nlohmann::json::parse(r.out);
+  for (const char* k : {"render_ms", "nodes_drawn", "bytes_read", "file_bytes"}) EXPECT_TRUE(j.contains(k)) << k;
+  EXPECT_GT(j["nodes_drawn"].get<int>(), 0);
+  auto img = mdtrender::read_png_rgb(png);
+  ASSERT_TRUE(img.is_ok());
+  EXPECT_EQ(img->width, 64);
+  EXPECT_EQ(img->height, 48);
+  EXPECT_TRUE(std::filesystem::exists(exr));
+  // The key=value line without --json; same pixels twice (deterministic).
+  r = run(in + " -o " + dir_ + "/c.png --size 64x48 --view 10,30");
+  ASSERT_EQ(r.code, 0);
+  EXPECT_NE(r.out.find("nodes_drawn="), std::string::npos);
+  r = run("diff " + png + " " + dir_ + "/c.png");
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.out.find("level=0"), std::string::npos) << r.out;
+}
+
+TEST_F(MdtrenderCli, BadInputIsOneLineAndNonZero) {
+  const auto in = file(mdt::SynthKind::blobs, {12, 12, 12}, "b.mdt");
+  const auto out = dir_ + "/o.png";
+  struct Case { std::string args; int code; const char* needle; };
+  const Case cases[] = {
+      {in + " -o " + out + " --view 0,95", 1, "elevation"},
+      {in + " -o " + out + " --view 30", 1, "--view"},
+      {in + " -o " + out + " --size 0", 1, "--size"},
+      {in + " -o " + out + " --size 20000", 1, "--size"},
+      {in + " -o " + out + " --slice q=3", 1, "--slice"},
+      {in + " -o " + out + " --slice z=99", 1, "--slice"},
+      {in + " -o " + out + " --tf /nonexistent.tf", 2, "io_open"},
+      {dir_ + "/missing.mdt -o " + out, 2, "io_open"},
+      {"diff " + dir_ + "/missing.png " + dir_ + "/missing.png", 2, "PNG"},
+  };
+  for (const Case& c : cases) {
+    const auto r = run(c.args);
+    EXPECT_EQ(r.code, c.code) << c.args << "\n" << r.err;
+    EXPECT_EQ(lines(r.err), 1) << c.args << "\n" << r.err;
+    EXPECT_NE(r.err.find(c.needle), std::string::npos) << c.args << "\n" << r.err;
+    EXPECT_TRUE(r.out.empty()) << c.args;
+  }
+  // A corrupt file: flip bytes in the middle.
+  std::fstream f(in, std::ios::in | std::ios::out | std::ios::binary);
+  f.seekp(static_cast<std::streamoff>(std::filesystem::file_size(in) / 2));
+  f.write("\xff\x00\xff\x00\xff\x00\xff\x00", 8);
+  f.close();
+  const auto r = run(in + " -o " + out);
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_EQ(lines(r.err), 1) << r.err;
+  // A TF parse error names the line.
+  std::ofstream(dir_ + "/bad.tf") << "0 0 0 0 0\n1 1 1\n";
+  const auto in2 = file(mdt::SynthKind::blobs, {12, 12, 12}, "c.mdt");
+  const auto t = run(in2 + " -o " + out + " --tf " + dir_ + "/bad.tf");
+  EXPECT_EQ(t.code, 2);
+  EXPECT_NE(t.err.find("line 2"), std::string::npos) << t.err;
+}
+
+TEST_F(MdtrenderCli, SweepJson) {
+  const auto in = file(mdt::SynthKind::blobs, {24, 24, 24}, "s.mdt");
+  auto r = run("sweep " + in + " --size 48 --frames 1 --steps 2 --json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  auto j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["levels"].size(), 5u);
+  for (int l = 0; l <= 4; ++l) {
+    const auto& e = j["levels"][static_cast<std::size_t>(l)];
+    EXPECT_EQ(e["level"].get<int>(), l);
+    for (const char* k : {"error", "render_ms", "speedup", "rme2", "mae", "nodes_drawn", "bytes_read"}) {
+      EXPECT_TRUE(e.contains(k)) << k;
+    }
+  }
+}
+
+TEST_F(MdtrenderCli, SliceOf4dFile) {
+  const auto in = file(mdt::SynthKind::blobs4d, {12, 12, 12, 4}, "t.mdt");
+  auto r = run(in + " -o " + dir_ + "/t.png --size 48 --slice t=2 --json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = run(in + " -o " + dir_ + "/t.png --size 48 --slice t=4");
+  EXPECT_EQ(r.code, 1);
+}
