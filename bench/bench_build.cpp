@@ -3,6 +3,7 @@
 #include <benchmark/benchmark.h>
 
 #include <cstdint>
+#include <limits>
 #include <map>
 #include <vector>
 
@@ -30,10 +31,11 @@ const mdt::Volume& volume(mdt::SampleType t) {
   return cache.emplace(t, std::move(v).value()).first->second;
 }
 
-void run(benchmark::State& state, mdt::Model m, mdt::SampleType t) {
+void run(benchmark::State& state, mdt::Model m, mdt::SampleType t, double q = 2.0) {
   const mdt::Volume& v = volume(t);
   mdt::TreeOptions o;
   o.model = m;
+  o.norm_q = q;
   std::size_t bytes = 0;
   for (auto _ : state) {
     auto tree = mdt::BonTree::build(v, o);
@@ -55,6 +57,17 @@ void BM_Build_voxel_linear(benchmark::State& s) {
 void BM_Build_cell_linear(benchmark::State& s) {
   run(s, mdt::Model::cell_linear, static_cast<mdt::SampleType>(s.range(0)));
 }
+// q = infinity (the L-infinity nodal error, the encoder's default).
+constexpr double kInf = std::numeric_limits<double>::infinity();
+void BM_Build_mean_linf(benchmark::State& s) {
+  run(s, mdt::Model::voxel_mean, static_cast<mdt::SampleType>(s.range(0)), kInf);
+}
+void BM_Build_voxel_linear_linf(benchmark::State& s) {
+  run(s, mdt::Model::voxel_linear, static_cast<mdt::SampleType>(s.range(0)), kInf);
+}
+void BM_Build_cell_linear_linf(benchmark::State& s) {
+  run(s, mdt::Model::cell_linear, static_cast<mdt::SampleType>(s.range(0)), kInf);
+}
 
 // Argument: the SampleType value (7 = f32, 1 = u8).
 #define MDT_TYPES ->Arg(static_cast<int>(mdt::SampleType::f32))->Arg(static_cast<int>(mdt::SampleType::u8)) \
@@ -62,6 +75,9 @@ void BM_Build_cell_linear(benchmark::State& s) {
 BENCHMARK(BM_Build_mean) MDT_TYPES;
 BENCHMARK(BM_Build_voxel_linear) MDT_TYPES;
 BENCHMARK(BM_Build_cell_linear) MDT_TYPES;
+BENCHMARK(BM_Build_mean_linf) MDT_TYPES;
+BENCHMARK(BM_Build_voxel_linear_linf) MDT_TYPES;
+BENCHMARK(BM_Build_cell_linear_linf) MDT_TYPES;
 
 }  // namespace
 

@@ -31,10 +31,12 @@ int main() {
   for (uint64_t i = 0; i < vol->sample_count(); ++i)
     max_abs = std::fmax(max_abs, std::fabs(dec->get(i) - vol->get(i)));
   const mdt::EncodeReport& r = enc->report;
-  std::printf("mdt %s: %llu bytes -> %llu bytes (ratio %.2f), %llu nodes, max abs error %.3g (bound %.3g)\n",
-              mdt::version_string(), static_cast<unsigned long long>(r.input_bytes),
-              static_cast<unsigned long long>(r.output_bytes), r.ratio,
-              static_cast<unsigned long long>(r.nodes), max_abs, r.eps);
+  std::printf(
+      "mdt %s: %llu bytes -> %llu bytes (ratio %.2f), %llu nodes, max abs error %.3g (bound "
+      "%.3g)\n",
+      mdt::version_string(), static_cast<unsigned long long>(r.input_bytes),
+      static_cast<unsigned long long>(r.output_bytes), r.ratio,
+      static_cast<unsigned long long>(r.nodes), max_abs, r.eps);
   if (max_abs > r.eps * (1 + 1e-6)) {
     std::fprintf(stderr, "roundtrip: max abs error %g exceeds the bound %g\n", max_abs, r.eps);
     return 1;

@@ -36,7 +36,8 @@ int run_check(const CheckArgs& a) {
 Command add_check(CLI::App& app) {
   auto a = std::make_shared<CheckArgs>();
   CLI::App* c = app.add_subcommand(
-      "check", "Verify .mdt files completely (checksums, links, every page); exit status = bad files");
+      "check",
+      "Verify .mdt files completely (checksums, links, every page); exit status = bad files");
   c->add_option("FILE", a->files, "Files to verify")->required();
   return {c, [a] { return run_check(*a); }};
 }

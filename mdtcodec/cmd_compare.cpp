@@ -22,9 +22,10 @@ int run_compare(const CompareArgs& args) {
   const mdt::Volume& A = va.value();
   const mdt::Volume& B = vb.value();
   if (A.dims() != B.dims())
-    return fail(args.b, mdt::Status(mdt::Error::invalid_argument,
-                                    "dims " + dims_string(B.dims()) + " differ from " + args.a + "'s " +
-                                        dims_string(A.dims())),
+    return fail(args.b,
+                mdt::Status(mdt::Error::invalid_argument, "dims " + dims_string(B.dims()) +
+                                                              " differ from " + args.a + "'s " +
+                                                              dims_string(A.dims())),
                 kExitFailure);
 
   // Neumaier-compensated sum of squared differences: stays accurate over billions of samples.
@@ -53,16 +54,29 @@ int run_compare(const CompareArgs& args) {
 
   if (args.json) {
     // JSON has no infinity: a lossless match gives "psnr": null and "identical": true.
-    print_json({{"a", args.a}, {"b", args.b}, {"dims", A.dims()}, {"samples", n},
-                {"identical", max_abs == 0}, {"rmse", number(rmse)}, {"max_abs_error", number(max_abs)},
-                {"max_abs_error_index", worst}, {"psnr", number(psnr)}, {"peak", number(peak)},
-                {"sigma", number(st.stddev)}, {"rmse_sigma", number(rmse_sigma)},
+    print_json({{"a", args.a},
+                {"b", args.b},
+                {"dims", A.dims()},
+                {"samples", n},
+                {"identical", max_abs == 0},
+                {"rmse", number(rmse)},
+                {"max_abs_error", number(max_abs)},
+                {"max_abs_error_index", worst},
+                {"psnr", number(psnr)},
+                {"peak", number(peak)},
+                {"sigma", number(st.stddev)},
+                {"rmse_sigma", number(rmse_sigma)},
                 {"max_abs_error_sigma", number(max_sigma)}});
   } else {
     std::cout << Summary()
-                     .add("rmse", rmse).add("max_abs_error", max_abs).add("psnr", psnr)
-                     .add("rmse_sigma", rmse_sigma).add("max_abs_error_sigma", max_sigma)
-                     .add("peak", peak).add("sigma", st.stddev).add("samples", n)
+                     .add("rmse", rmse)
+                     .add("max_abs_error", max_abs)
+                     .add("psnr", psnr)
+                     .add("rmse_sigma", rmse_sigma)
+                     .add("max_abs_error_sigma", max_sigma)
+                     .add("peak", peak)
+                     .add("sigma", st.stddev)
+                     .add("samples", n)
                      .str()
               << '\n';
   }
@@ -73,8 +87,9 @@ int run_compare(const CompareArgs& args) {
 
 Command add_compare(CLI::App& app) {
   auto a = std::make_shared<CompareArgs>();
-  CLI::App* c = app.add_subcommand(
-      "compare", "Error of B against A: rmse, max_abs_error, psnr (peak = max - min of A), also in sigma of A");
+  CLI::App* c = app.add_subcommand("compare",
+                                   "Error of B against A: rmse, max_abs_error, psnr (peak = max - "
+                                   "min of A), also in sigma of A");
   c->add_option("A", a->a, "Reference: a volume or an .mdt file")->required();
   c->add_option("B", a->b, "Compared: a volume or an .mdt file")->required();
   add_raw_options(c, a->raw);

@@ -71,14 +71,11 @@ int run_compress(const CompressArgs& a) {
     opt.region = std::move(region.value());
   }
 
-  mdt::Result<mdt::EncodeResult> enc = mdt::Status();
-  {
-    progress.stage("encoding " + a.in);
-    enc = mdt::encode(v, opt);
-    if (!enc) return fail(a.in, enc.status());
-    progress.stage("writing " + a.out);
-    if (auto s = mdt::write_file_atomic(a.out, enc->bytes); !s) return fail(a.out, s);
-  }
+  progress.stage("encoding " + a.in);
+  auto enc = mdt::encode(v, opt);
+  if (!enc) return fail(a.in, enc.status());
+  progress.stage("writing " + a.out);
+  if (auto s = mdt::write_file_atomic(a.out, enc->bytes); !s) return fail(a.out, s);
   progress.done();
   const mdt::EncodeReport& r = enc->report;
   const double secs = seconds_since(t0);
@@ -86,26 +83,49 @@ int run_compress(const CompressArgs& a) {
                                             static_cast<double>(v.sample_count())
                                       : 0.0;
   if (a.json) {
-    Json j{
-        {"input", a.in}, {"output", a.out}, {"dims", v.dims()},
-        {"type", mdt::sample_type_name(v.type())}, {"model", mdt::model_name(opt.model)},
-        {"error", opt.error}, {"norm", norm_name(opt.norm_q)}, {"codec", a.codec},
-        {"input_bytes", r.input_bytes}, {"output_bytes", r.output_bytes}, {"ratio", number(r.ratio)},
-        {"bits_per_sample", number(bps)}, {"nodes", r.nodes}, {"leaves", r.leaves},
-        {"record_nodes", r.record_nodes}, {"retained_samples", r.retained_samples},
-        {"pages", r.pages}, {"pages_by_codec", pages_by_codec(r)}, {"record_bytes", r.record_bytes},
-        {"max_nodal_error", number(r.max_nodal_error)}, {"rmse", number(r.rmse)},
-        {"max_abs_error", number(r.max_abs_error)}, {"sigma", number(r.sigma)},
-        {"eps", number(r.eps)}, {"seconds", secs}};
+    Json j{{"input", a.in},
+           {"output", a.out},
+           {"dims", v.dims()},
+           {"type", mdt::sample_type_name(v.type())},
+           {"model", mdt::model_name(opt.model)},
+           {"error", opt.error},
+           {"norm", norm_name(opt.norm_q)},
+           {"codec", a.codec},
+           {"input_bytes", r.input_bytes},
+           {"output_bytes", r.output_bytes},
+           {"ratio", number(r.ratio)},
+           {"bits_per_sample", number(bps)},
+           {"nodes", r.nodes},
+           {"leaves", r.leaves},
+           {"record_nodes", r.record_nodes},
+           {"retained_samples", r.retained_samples},
+           {"pages", r.pages},
+           {"pages_by_codec", pages_by_codec(r)},
+           {"record_bytes", r.record_bytes},
+           {"max_nodal_error", number(r.max_nodal_error)},
+           {"rmse", number(r.rmse)},
+           {"max_abs_error", number(r.max_abs_error)},
+           {"sigma", number(r.sigma)},
+           {"eps", number(r.eps)},
+           {"seconds", secs}};
     print_json(j);
   } else {
     Summary()
-        .add("in", a.in).add("out", a.out).add("model", mdt::model_name(opt.model))
-        .add("error", opt.error).add("norm", norm_name(opt.norm_q))
-        .add("input_bytes", r.input_bytes).add("output_bytes", r.output_bytes)
-        .add("ratio", r.ratio).add("bits_per_sample", bps).add("nodes", r.nodes)
-        .add("retained_samples", r.retained_samples).add("max_nodal_error", r.max_nodal_error)
-        .add("rmse", r.rmse).add("max_abs_error", r.max_abs_error).add("seconds", secs)
+        .add("in", a.in)
+        .add("out", a.out)
+        .add("model", mdt::model_name(opt.model))
+        .add("error", opt.error)
+        .add("norm", norm_name(opt.norm_q))
+        .add("input_bytes", r.input_bytes)
+        .add("output_bytes", r.output_bytes)
+        .add("ratio", r.ratio)
+        .add("bits_per_sample", bps)
+        .add("nodes", r.nodes)
+        .add("retained_samples", r.retained_samples)
+        .add("max_nodal_error", r.max_nodal_error)
+        .add("rmse", r.rmse)
+        .add("max_abs_error", r.max_abs_error)
+        .add("seconds", secs)
         .print();
   }
   return kExitOk;
@@ -115,23 +135,28 @@ int run_compress(const CompressArgs& a) {
 
 Command add_compress(CLI::App& app) {
   auto a = std::make_shared<CompressArgs>();
-  CLI::App* c = app.add_subcommand("compress", "Encode a volume (.nhdr, .nrrd, .raw) into an .mdt file");
+  CLI::App* c =
+      app.add_subcommand("compress", "Encode a volume (.nhdr, .nrrd, .raw) into an .mdt file");
   c->add_option("IN", a->in, "Input volume")->required();
   c->add_option("OUT", a->out, "Output .mdt file (written atomically)")->required();
   add_raw_options(c, a->raw);
   c->add_option("--model", a->model, "Node model: mean | voxel-linear | cell-linear")
       ->capture_default_str();
-  c->add_option("--error", a->error, "Error bound relative to the data's standard deviation (0 = lossless)")
+  c->add_option("--error", a->error,
+                "Error bound relative to the data's standard deviation (0 = lossless)")
       ->capture_default_str();
   c->add_option("--norm", a->norm, "Norm of the bound: a number q >= 1 (2 = RMSE per leaf) or inf")
       ->capture_default_str();
   c->add_option("--inner-product", a->inner_product, "Voxel models: grid-sum | integral")
       ->capture_default_str();
-  c->add_option("--importance", a->importance, "Importance transfer function file ('value importance' lines)");
-  c->add_option("--region", a->region, "Keep detail only in x0:x1,y0:y1,... (half-open sample ranges)");
+  c->add_option("--importance", a->importance,
+                "Importance transfer function file ('value importance' lines)");
+  c->add_option("--region", a->region,
+                "Keep detail only in x0:x1,y0:y1,... (half-open sample ranges)");
   c->add_option("--max-depth", a->max_depth, "Nodes at this depth become leaves (-1 = no limit)")
       ->capture_default_str();
-  c->add_option("--max-nodes", a->max_nodes, "Node record budget (0 = none)")->capture_default_str();
+  c->add_option("--max-nodes", a->max_nodes, "Node record budget (0 = none)")
+      ->capture_default_str();
   c->add_option("--cluster", a->cluster, "Cell model cluster size: 27 or 125")
       ->check(CLI::IsMember({27, 125}))
       ->capture_default_str();

@@ -19,7 +19,8 @@ struct DecompressArgs {
 };
 
 // "DIM=VALUE" with DIM an axis number or one of x, y, z, t.
-mdt::Result<std::pair<int, uint64_t>> parse_slice(const std::string& text, const mdt::FileInfo& info) {
+mdt::Result<std::pair<int, uint64_t>> parse_slice(const std::string& text,
+                                                  const mdt::FileInfo& info) {
   const auto eq = text.find('=');
   auto bad = [&](const std::string& why) {
     return mdt::Status(mdt::Error::invalid_argument, "'" + text + "': " + why);
@@ -37,7 +38,8 @@ mdt::Result<std::pair<int, uint64_t>> parse_slice(const std::string& text, const
     return bad("VALUE must be a sample index");
   const uint64_t index = std::stoull(value);
   if (index >= info.dims[static_cast<std::size_t>(axis)])
-    return bad("index " + value + " is outside 0.." + std::to_string(info.dims[static_cast<std::size_t>(axis)] - 1));
+    return bad("index " + value + " is outside 0.." +
+               std::to_string(info.dims[static_cast<std::size_t>(axis)] - 1));
   return std::pair<int, uint64_t>{axis, index};
 }
 
@@ -80,16 +82,26 @@ int run_decompress(const DecompressArgs& a) {
   const mdt::DecodeStats st = reader->stats();
   const double secs = seconds_since(t0);
   if (a.json) {
-    print_json({{"input", a.in}, {"output", a.out}, {"dims", v.dims()},
-                {"type", mdt::sample_type_name(v.type())}, {"output_bytes", v.byte_size()},
-                {"file_bytes", info.file_bytes}, {"bytes_read", st.bytes_read},
-                {"pages_decoded", st.pages_decoded}, {"pages", info.pages},
-                {"nodes_visited", st.nodes_visited}, {"seconds", secs}});
+    print_json({{"input", a.in},
+                {"output", a.out},
+                {"dims", v.dims()},
+                {"type", mdt::sample_type_name(v.type())},
+                {"output_bytes", v.byte_size()},
+                {"file_bytes", info.file_bytes},
+                {"bytes_read", st.bytes_read},
+                {"pages_decoded", st.pages_decoded},
+                {"pages", info.pages},
+                {"nodes_visited", st.nodes_visited},
+                {"seconds", secs}});
   } else {
     Summary()
-        .add("in", a.in).add("out", a.out).add("dims", dims_string(v.dims()))
-        .add("type", mdt::sample_type_name(v.type())).add("output_bytes", uint64_t{v.byte_size()})
-        .add("bytes_read", st.bytes_read).add("pages_decoded", st.pages_decoded)
+        .add("in", a.in)
+        .add("out", a.out)
+        .add("dims", dims_string(v.dims()))
+        .add("type", mdt::sample_type_name(v.type()))
+        .add("output_bytes", uint64_t{v.byte_size()})
+        .add("bytes_read", st.bytes_read)
+        .add("pages_decoded", st.pages_decoded)
         .add("seconds", secs)
         .print();
   }
@@ -100,18 +112,22 @@ int run_decompress(const DecompressArgs& a) {
 
 Command add_decompress(CLI::App& app) {
   auto a = std::make_shared<DecompressArgs>();
-  CLI::App* c = app.add_subcommand("decompress", "Decode an .mdt file into a volume (.nhdr, .nrrd, .raw)");
+  CLI::App* c =
+      app.add_subcommand("decompress", "Decode an .mdt file into a volume (.nhdr, .nrrd, .raw)");
   c->add_option("IN", a->in, "Input .mdt file")->required();
-  c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd or .raw")->required();
+  c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd or .raw")
+      ->required();
   c->add_option("--error", a->error,
                 "Coarser error relative to sigma: nodes within it are evaluated from their model "
                 "(< 0 = the file's own)")
       ->capture_default_str();
   c->add_option("--region", a->region, "Decode only x0:x1,y0:y1,... (half-open sample ranges)");
-  c->add_option("--max-depth", a->max_depth, "Nodes at this depth are evaluated from their model (-1 = none)")
+  c->add_option("--max-depth", a->max_depth,
+                "Nodes at this depth are evaluated from their model (-1 = none)")
       ->capture_default_str();
-  c->add_option("--slice", a->slices, "Fix an axis: DIM=VALUE, DIM a number or x|y|z|t (repeatable); "
-                                      "the output drops that axis");
+  c->add_option("--slice", a->slices,
+                "Fix an axis: DIM=VALUE, DIM a number or x|y|z|t (repeatable); "
+                "the output drops that axis");
   c->add_option("--endian", a->endian, "Byte order of a .raw output")
       ->check(CLI::IsMember({"little", "big"}))
       ->capture_default_str();

@@ -33,16 +33,30 @@ int info_volume(const InfoArgs& a) {
   const mdt::Volume& v = vol.value();
   const mdt::VolumeStats st = mdt::compute_stats(v);
   if (a.json) {
-    print_json({{"file", a.file}, {"kind", "volume"}, {"rank", v.rank()}, {"dims", v.dims()},
-                {"spacing", v.spacing()}, {"type", mdt::sample_type_name(v.type())},
-                {"samples", v.sample_count()}, {"bytes", v.byte_size()}, {"min", number(st.min)},
-                {"max", number(st.max)}, {"mean", number(st.mean)}, {"sigma", number(st.stddev)}});
+    print_json({{"file", a.file},
+                {"kind", "volume"},
+                {"rank", v.rank()},
+                {"dims", v.dims()},
+                {"spacing", v.spacing()},
+                {"type", mdt::sample_type_name(v.type())},
+                {"samples", v.sample_count()},
+                {"bytes", v.byte_size()},
+                {"min", number(st.min)},
+                {"max", number(st.max)},
+                {"mean", number(st.mean)},
+                {"sigma", number(st.stddev)}});
     return kExitOk;
   }
-  print_lines({{"file", a.file}, {"kind", "volume"}, {"dims", dims_string(v.dims())},
-               {"type", mdt::sample_type_name(v.type())}, {"samples", std::to_string(v.sample_count())},
-               {"bytes", std::to_string(v.byte_size())}, {"min", fmt(st.min)}, {"max", fmt(st.max)},
-               {"mean", fmt(st.mean)}, {"sigma", fmt(st.stddev)}});
+  print_lines({{"file", a.file},
+               {"kind", "volume"},
+               {"dims", dims_string(v.dims())},
+               {"type", mdt::sample_type_name(v.type())},
+               {"samples", std::to_string(v.sample_count())},
+               {"bytes", std::to_string(v.byte_size())},
+               {"min", fmt(st.min)},
+               {"max", fmt(st.max)},
+               {"mean", fmt(st.mean)},
+               {"sigma", fmt(st.stddev)}});
   return kExitOk;
 }
 
@@ -64,58 +78,84 @@ int info_mdt(const InfoArgs& a) {
     retained += p.retained_samples;
   }
   const double bps = bits_per(f.file_bytes, samples);
-  const double ratio = f.file_bytes ? static_cast<double>(f.input_bytes) / static_cast<double>(f.file_bytes) : 0.0;
+  const double ratio =
+      f.file_bytes ? static_cast<double>(f.input_bytes) / static_cast<double>(f.file_bytes) : 0.0;
 
   if (a.json) {
-    Json j{{"file", a.file}, {"kind", "mdt"}, {"format_version", f.format_version},
-                     {"rank", f.rank}, {"dims", f.dims}, {"spacing", f.spacing},
-                     {"type", mdt::sample_type_name(f.type)}, {"model", mdt::model_name(f.model)},
-                     {"inner_product", f.inner_product == mdt::InnerProduct::integral ? "integral" : "grid-sum"},
-                     {"norm", norm_name(f.norm_q)}, {"error", number(f.error)}, {"eps", number(f.eps)},
-                     {"sigma", number(f.sigma)}, {"min", number(f.min)}, {"max", number(f.max)},
-                     {"mean", number(f.mean)}, {"importance_weighted", f.importance_weighted},
-                     {"cluster", f.cluster}, {"root_height", f.root_height},
-                     {"record_height", f.record_height}, {"page_height", f.page_height},
-                     {"top_nodes", f.top_nodes}, {"pages", f.pages}, {"file_bytes", f.file_bytes},
-                     {"input_bytes", f.input_bytes}, {"ratio", number(ratio)},
-                     {"bits_per_sample", number(bps)}, {"page_record_bytes", record_bytes},
-                     {"page_sample_bytes", sample_bytes}, {"retained_samples", retained},
-                     {"codec_mix", mix}};
+    Json j{
+        {"file", a.file},
+        {"kind", "mdt"},
+        {"format_version", f.format_version},
+        {"rank", f.rank},
+        {"dims", f.dims},
+        {"spacing", f.spacing},
+        {"type", mdt::sample_type_name(f.type)},
+        {"model", mdt::model_name(f.model)},
+        {"inner_product", f.inner_product == mdt::InnerProduct::integral ? "integral" : "grid-sum"},
+        {"norm", norm_name(f.norm_q)},
+        {"error", number(f.error)},
+        {"eps", number(f.eps)},
+        {"sigma", number(f.sigma)},
+        {"min", number(f.min)},
+        {"max", number(f.max)},
+        {"mean", number(f.mean)},
+        {"importance_weighted", f.importance_weighted},
+        {"cluster", f.cluster},
+        {"root_height", f.root_height},
+        {"record_height", f.record_height},
+        {"page_height", f.page_height},
+        {"top_nodes", f.top_nodes},
+        {"pages", f.pages},
+        {"file_bytes", f.file_bytes},
+        {"input_bytes", f.input_bytes},
+        {"ratio", number(ratio)},
+        {"bits_per_sample", number(bps)},
+        {"page_record_bytes", record_bytes},
+        {"page_sample_bytes", sample_bytes},
+        {"retained_samples", retained},
+        {"codec_mix", mix}};
     if (a.pages) {
       Json list = Json::array();
       for (const auto& p : pages)
-        list.push_back({{"index", p.index}, {"codec", mdt::sample_codec_name(p.codec)},
-                        {"record_bytes", p.record_bytes}, {"sample_bytes", p.sample_bytes},
-                        {"retained_samples", p.retained_samples}, {"page_samples", p.page_samples},
-                        {"bits_per_sample", number(bits_per(p.record_bytes + p.sample_bytes, p.page_samples))}});
+        list.push_back({{"index", p.index},
+                        {"codec", mdt::sample_codec_name(p.codec)},
+                        {"record_bytes", p.record_bytes},
+                        {"sample_bytes", p.sample_bytes},
+                        {"retained_samples", p.retained_samples},
+                        {"page_samples", p.page_samples},
+                        {"bits_per_sample",
+                         number(bits_per(p.record_bytes + p.sample_bytes, p.page_samples))}});
       j["page_list"] = std::move(list);
     }
     print_json(j);
     return kExitOk;
   }
   std::string mix_text;
-  for (const auto& [name, n] : mix) mix_text += (mix_text.empty() ? "" : " ") + name + "=" + std::to_string(n);
-  print_lines({{"file", a.file},
-               {"kind", "mdt"},
-               {"format_version", std::to_string(f.format_version)},
-               {"dims", dims_string(f.dims)},
-               {"type", mdt::sample_type_name(f.type)},
-               {"model", mdt::model_name(f.model)},
-               {"inner_product", f.inner_product == mdt::InnerProduct::integral ? "integral" : "grid-sum"},
-               {"norm", norm_name(f.norm_q)},
-               {"error", fmt(f.error) + " (eps " + fmt(f.eps) + " = error x sigma)"},
-               {"stats", "min " + fmt(f.min) + " max " + fmt(f.max) + " mean " + fmt(f.mean) + " sigma " + fmt(f.sigma)},
-               {"importance", f.importance_weighted ? "weighted" : "off"},
-               {"cluster", std::to_string(f.cluster)},
-               {"heights", "root " + std::to_string(f.root_height) + " record " + std::to_string(f.record_height) +
-                               " page " + std::to_string(f.page_height)},
-               {"top_nodes", std::to_string(f.top_nodes)},
-               {"pages", std::to_string(f.pages)},
-               {"codec_mix", mix_text.empty() ? "-" : mix_text},
-               {"file_bytes", std::to_string(f.file_bytes)},
-               {"input_bytes", std::to_string(f.input_bytes)},
-               {"ratio", fmt(ratio)},
-               {"bits_per_sample", fmt(bps)}});
+  for (const auto& [name, n] : mix)
+    mix_text += (mix_text.empty() ? "" : " ") + name + "=" + std::to_string(n);
+  print_lines(
+      {{"file", a.file},
+       {"kind", "mdt"},
+       {"format_version", std::to_string(f.format_version)},
+       {"dims", dims_string(f.dims)},
+       {"type", mdt::sample_type_name(f.type)},
+       {"model", mdt::model_name(f.model)},
+       {"inner_product", f.inner_product == mdt::InnerProduct::integral ? "integral" : "grid-sum"},
+       {"norm", norm_name(f.norm_q)},
+       {"error", fmt(f.error) + " (eps " + fmt(f.eps) + " = error x sigma)"},
+       {"stats", "min " + fmt(f.min) + " max " + fmt(f.max) + " mean " + fmt(f.mean) + " sigma " +
+                     fmt(f.sigma)},
+       {"importance", f.importance_weighted ? "weighted" : "off"},
+       {"cluster", std::to_string(f.cluster)},
+       {"heights", "root " + std::to_string(f.root_height) + " record " +
+                       std::to_string(f.record_height) + " page " + std::to_string(f.page_height)},
+       {"top_nodes", std::to_string(f.top_nodes)},
+       {"pages", std::to_string(f.pages)},
+       {"codec_mix", mix_text.empty() ? "-" : mix_text},
+       {"file_bytes", std::to_string(f.file_bytes)},
+       {"input_bytes", std::to_string(f.input_bytes)},
+       {"ratio", fmt(ratio)},
+       {"bits_per_sample", fmt(bps)}});
   if (a.pages) {
     std::cout << "page  codec       record_bytes  sample_bytes  retained  samples  bits/sample\n";
     for (const auto& p : pages) {
@@ -137,7 +177,8 @@ int info_mdt(const InfoArgs& a) {
 
 Command add_info(CLI::App& app) {
   auto a = std::make_shared<InfoArgs>();
-  CLI::App* c = app.add_subcommand("info", "Describe an .mdt file (header, sizes, codec mix) or a volume");
+  CLI::App* c =
+      app.add_subcommand("info", "Describe an .mdt file (header, sizes, codec mix) or a volume");
   c->add_option("FILE", a->file, "An .mdt file, or a volume (.nhdr, .nrrd, .raw)")->required();
   add_raw_options(c, a->raw);
   c->add_flag("--pages", a->pages, "Also list every page (codec, sizes, bits per sample)");

@@ -58,10 +58,10 @@ int run_report(const ReportArgs& a) {
       auto rp = mdt::encode(v, paper);
       if (!rp) return fail(a.in, rp.status());
       const mdt::EncodeReport& P = rp->report;
-      const double paper_fraction =
-          n ? (static_cast<double>(P.retained_samples) * 4.0 + static_cast<double>(P.nodes * node_bytes)) /
-                  (static_cast<double>(n) * 4.0)
-            : 0.0;
+      const double paper_fraction = n ? (static_cast<double>(P.retained_samples) * 4.0 +
+                                         static_cast<double>(P.nodes * node_bytes)) /
+                                            (static_cast<double>(n) * 4.0)
+                                      : 0.0;
       for (const auto& c : a.codecs) {
         progress.stage("report: " + what + " codec " + c);
         mdt::EncodeOptions real = mdt::EncodeOptions::rms_error(e, m);
@@ -69,40 +69,58 @@ int run_report(const ReportArgs& a) {
         auto rf = mdt::encode(v, real);
         if (!rf) return fail(a.in, rf.status());
         const mdt::EncodeReport& F = rf->report;
-        rows.push_back({{"model", mdt::model_name(m)}, {"error", e}, {"codec", c},
-                        {"paper_nodes", P.nodes}, {"paper_retained_samples", P.retained_samples},
-                        {"node_bytes", node_bytes}, {"paper_fraction", number(paper_fraction)},
-                        {"file_bytes", F.output_bytes}, {"input_bytes", F.input_bytes},
-                        {"file_fraction", number(F.input_bytes ? static_cast<double>(F.output_bytes) /
-                                                                    static_cast<double>(F.input_bytes)
-                                                              : 0.0)},
-                        {"nodes", F.nodes}, {"retained_samples", F.retained_samples},
-                        {"max_nodal_error", number(F.max_nodal_error)}, {"rmse", number(F.rmse)},
-                        {"max_abs_error", number(F.max_abs_error)},
-                        {"rmse_sigma", number(st.stddev > 0 ? F.rmse / st.stddev : 0.0)},
-                        {"max_abs_error_sigma", number(st.stddev > 0 ? F.max_abs_error / st.stddev : 0.0)}});
+        rows.push_back(
+            {{"model", mdt::model_name(m)},
+             {"error", e},
+             {"codec", c},
+             {"paper_nodes", P.nodes},
+             {"paper_retained_samples", P.retained_samples},
+             {"node_bytes", node_bytes},
+             {"paper_fraction", number(paper_fraction)},
+             {"file_bytes", F.output_bytes},
+             {"input_bytes", F.input_bytes},
+             {"file_fraction", number(F.input_bytes ? static_cast<double>(F.output_bytes) /
+                                                          static_cast<double>(F.input_bytes)
+                                                    : 0.0)},
+             {"nodes", F.nodes},
+             {"retained_samples", F.retained_samples},
+             {"max_nodal_error", number(F.max_nodal_error)},
+             {"rmse", number(F.rmse)},
+             {"max_abs_error", number(F.max_abs_error)},
+             {"rmse_sigma", number(st.stddev > 0 ? F.rmse / st.stddev : 0.0)},
+             {"max_abs_error_sigma", number(st.stddev > 0 ? F.max_abs_error / st.stddev : 0.0)}});
       }
     }
   }
 
   progress.done();
   if (a.json) {
-    print_json({{"input", a.in}, {"dims", v.dims()}, {"type", mdt::sample_type_name(v.type())},
-                {"samples", n}, {"sigma", number(st.stddev)}, {"norm", "2"},
-                {"paper_accounting", "(retained_samples*4 + paper_nodes*node_bytes) / (samples*4), record_height 1"},
+    print_json({{"input", a.in},
+                {"dims", v.dims()},
+                {"type", mdt::sample_type_name(v.type())},
+                {"samples", n},
+                {"sigma", number(st.stddev)},
+                {"norm", "2"},
+                {"paper_accounting",
+                 "(retained_samples*4 + paper_nodes*node_bytes) / (samples*4), record_height 1"},
                 {"rows", rows}});
     return kExitOk;
   }
-  std::cout << "# " << a.in << ": " << dims_string(v.dims()) << ' ' << mdt::sample_type_name(v.type())
-            << ", " << n << " samples, sigma " << fmt(st.stddev) << "; L2 bound, error relative to sigma\n"
-            << "# paper%: (retained x 4 B + nodes x node_bytes) / (samples x 4 B), every node a record\n"
-            << "# file%:  .mdt file bytes / native sample bytes (default layout)\n";
+  std::cout
+      << "# " << a.in << ": " << dims_string(v.dims()) << ' ' << mdt::sample_type_name(v.type())
+      << ", " << n << " samples, sigma " << fmt(st.stddev)
+      << "; L2 bound, error relative to sigma\n"
+      << "# paper%: (retained x 4 B + nodes x node_bytes) / (samples x 4 B), every node a record\n"
+      << "# file%:  .mdt file bytes / native sample bytes (default layout)\n";
   char buf[256];
-  std::snprintf(buf, sizeof buf, "%-13s %6s %-10s %10s %10s %9s %11s %8s %10s %12s\n", "model", "error",
-                "codec", "nodes", "retained", "paper%", "file_bytes", "file%", "rmse/sig", "maxabs/sig");
+  std::snprintf(buf, sizeof buf, "%-13s %6s %-10s %10s %10s %9s %11s %8s %10s %12s\n", "model",
+                "error", "codec", "nodes", "retained", "paper%", "file_bytes", "file%", "rmse/sig",
+                "maxabs/sig");
   std::cout << buf;
   for (const auto& r : rows) {
-    auto pct = [](const Json& x) { return x.is_null() ? std::string("-") : fmt(100.0 * x.get<double>()); };
+    auto pct = [](const Json& x) {
+      return x.is_null() ? std::string("-") : fmt(100.0 * x.get<double>());
+    };
     std::snprintf(buf, sizeof buf, "%-13s %6s %-10s %10llu %10llu %9s %11llu %8s %10s %12s\n",
                   r["model"].get<std::string>().c_str(), fmt(r["error"].get<double>()).c_str(),
                   r["codec"].get<std::string>().c_str(),
@@ -112,7 +130,9 @@ int run_report(const ReportArgs& a) {
                   static_cast<unsigned long long>(r["file_bytes"].get<uint64_t>()),
                   pct(r["file_fraction"]).c_str(),
                   r["rmse_sigma"].is_null() ? "-" : fmt(r["rmse_sigma"].get<double>()).c_str(),
-                  r["max_abs_error_sigma"].is_null() ? "-" : fmt(r["max_abs_error_sigma"].get<double>()).c_str());
+                  r["max_abs_error_sigma"].is_null()
+                      ? "-"
+                      : fmt(r["max_abs_error_sigma"].get<double>()).c_str());
     std::cout << buf;
   }
   return kExitOk;
@@ -122,13 +142,17 @@ int run_report(const ReportArgs& a) {
 
 Command add_report(CLI::App& app) {
   auto a = std::make_shared<ReportArgs>();
-  CLI::App* c = app.add_subcommand(
-      "report", "The paper's Table 2 for a volume: models x error bounds, paper accounting and real file bytes");
+  CLI::App* c = app.add_subcommand("report",
+                                   "The paper's Table 2 for a volume: models x error bounds, paper "
+                                   "accounting and real file bytes");
   c->add_option("IN", a->in, "Input volume (.nhdr, .nrrd, .raw)")->required();
   add_raw_options(c, a->raw);
   c->add_option("--models", a->models, "Models to run")->delimiter(',')->capture_default_str();
-  c->add_option("--errors", a->errors, "L2 error bounds relative to sigma")->delimiter(',')->capture_default_str();
-  c->add_option("--codec", a->codecs, "Retained-sample codecs for the file rows: auto, plain, predictive")
+  c->add_option("--errors", a->errors, "L2 error bounds relative to sigma")
+      ->delimiter(',')
+      ->capture_default_str();
+  c->add_option("--codec", a->codecs,
+                "Retained-sample codecs for the file rows: auto, plain, predictive")
       ->delimiter(',')
       ->check(CLI::IsMember({"auto", "plain", "predictive"}))
       ->capture_default_str();

@@ -18,8 +18,9 @@ struct SynthArgs {
 int run_synth(const SynthArgs& a) {
   const auto kind = mdt::parse_synth_kind(a.kind);
   if (!kind)
-    return usage_error("KIND", "unknown kind '" + a.kind +
-                                   "' (marschner-lobb, mandelbrot, blobs, constant, noise, ramp, blobs4d)");
+    return usage_error("KIND",
+                       "unknown kind '" + a.kind +
+                           "' (marschner-lobb, mandelbrot, blobs, constant, noise, ramp, blobs4d)");
   const auto type = mdt::parse_sample_type(a.type);
   if (!type) return usage_error("--type", "unknown sample type '" + a.type + "'");
   if (kind_of(a.out) != FileKind::nrrd && kind_of(a.out) != FileKind::raw)
@@ -37,9 +38,12 @@ int run_synth(const SynthArgs& a) {
   out.gzip = a.gzip;
   if (auto s = save_volume(vol.value(), a.out, out); !s) return fail(a.out, s);
   Summary()
-      .add("kind", mdt::synth_kind_name(*kind)).add("out", a.out)
-      .add("dims", dims_string(vol->dims())).add("type", mdt::sample_type_name(vol->type()))
-      .add("bytes", uint64_t{vol->byte_size()}).add("seed", a.seed)
+      .add("kind", mdt::synth_kind_name(*kind))
+      .add("out", a.out)
+      .add("dims", dims_string(vol->dims()))
+      .add("type", mdt::sample_type_name(vol->type()))
+      .add("bytes", uint64_t{vol->byte_size()})
+      .add("seed", a.seed)
       .print();
   return kExitOk;
 }
@@ -52,11 +56,13 @@ Command add_synth(CLI::App& app) {
   c->add_option("KIND", a->kind,
                 "marschner-lobb | mandelbrot | blobs | constant | noise | ramp | blobs4d")
       ->required();
-  c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd or .raw")->required();
+  c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd or .raw")
+      ->required();
   c->add_option("--size", a->size, "Extents N[,N...]; one N means N^3 (N^4 for blobs4d)")
       ->delimiter(',')
       ->required();
-  c->add_option("--type", a->type, "Sample type: u8 i8 u16 i16 u32 i32 f32 f64")->capture_default_str();
+  c->add_option("--type", a->type, "Sample type: u8 i8 u16 i16 u32 i32 f32 f64")
+      ->capture_default_str();
   c->add_option("--seed", a->seed, "Seed of the seeded kinds")->capture_default_str();
   c->add_option("--value", a->value, "constant: the value")->capture_default_str();
   c->add_flag("--gzip", a->gzip, "NRRD output: gzip encoding");

@@ -58,25 +58,39 @@ int run_tree(const TreeArgs& a) {
   if (a.json) {
     Json lv = Json::array();
     for (const auto& l : levels)
-      lv.push_back({{"depth", root - l.height}, {"height", l.height}, {"nodes", l.nodes},
-                    {"max_error", number(l.max_error)}, {"mean_error", number(l.mean_error)}});
-    print_json({{"input", a.in}, {"dims", v.dims()}, {"model", mdt::model_name(t.model())},
-                {"norm", norm_name(t.norm_q())}, {"nodes", t.node_count()}, {"depth", root},
-                {"root_height", root}, {"coefficients_per_node", t.coefficients_per_node()},
-                {"memory_bytes", t.memory_bytes()}, {"seconds", secs}, {"levels", lv}});
+      lv.push_back({{"depth", root - l.height},
+                    {"height", l.height},
+                    {"nodes", l.nodes},
+                    {"max_error", number(l.max_error)},
+                    {"mean_error", number(l.mean_error)}});
+    print_json({{"input", a.in},
+                {"dims", v.dims()},
+                {"model", mdt::model_name(t.model())},
+                {"norm", norm_name(t.norm_q())},
+                {"nodes", t.node_count()},
+                {"depth", root},
+                {"root_height", root},
+                {"coefficients_per_node", t.coefficients_per_node()},
+                {"memory_bytes", t.memory_bytes()},
+                {"seconds", secs},
+                {"levels", lv}});
     return kExitOk;
   }
-  std::cout << "# " << a.in << ": " << dims_string(v.dims()) << ", model " << mdt::model_name(t.model())
-            << ", L" << norm_name(t.norm_q()) << " nodal error in data units\n"
+  std::cout << "# " << a.in << ": " << dims_string(v.dims()) << ", model "
+            << mdt::model_name(t.model()) << ", L" << norm_name(t.norm_q())
+            << " nodal error in data units\n"
             << Summary()
-                   .add("model", mdt::model_name(t.model())).add("nodes", uint64_t{t.node_count()})
-                   .add("depth", root).add("coefficients_per_node", t.coefficients_per_node())
-                   .add("memory_bytes", uint64_t{t.memory_bytes()}).add("seconds", secs)
+                   .add("model", mdt::model_name(t.model()))
+                   .add("nodes", uint64_t{t.node_count()})
+                   .add("depth", root)
+                   .add("coefficients_per_node", t.coefficients_per_node())
+                   .add("memory_bytes", uint64_t{t.memory_bytes()})
+                   .add("seconds", secs)
                    .str()
             << '\n';
   char buf[160];
-  std::snprintf(buf, sizeof buf, "%5s %6s %12s %14s %14s\n", "depth", "height", "nodes", "max_error",
-                "mean_error");
+  std::snprintf(buf, sizeof buf, "%5s %6s %12s %14s %14s\n", "depth", "height", "nodes",
+                "max_error", "mean_error");
   std::cout << buf;
   for (const auto& l : levels) {
     std::snprintf(buf, sizeof buf, "%5d %6d %12llu %14s %14s\n", root - l.height, l.height,
@@ -91,11 +105,14 @@ int run_tree(const TreeArgs& a) {
 
 Command add_tree(CLI::App& app) {
   auto a = std::make_shared<TreeArgs>();
-  CLI::App* c = app.add_subcommand("tree", "Build a volume's full BON tree and print nodes and nodal error per level");
+  CLI::App* c = app.add_subcommand(
+      "tree", "Build a volume's full BON tree and print nodes and nodal error per level");
   c->add_option("IN", a->in, "Input volume (.nhdr, .nrrd, .raw) or .mdt file")->required();
   add_raw_options(c, a->raw);
-  c->add_option("--model", a->model, "Node model: mean | voxel-linear | cell-linear")->capture_default_str();
-  c->add_option("--inner-product", a->inner_product, "Voxel models: grid-sum | integral")->capture_default_str();
+  c->add_option("--model", a->model, "Node model: mean | voxel-linear | cell-linear")
+      ->capture_default_str();
+  c->add_option("--inner-product", a->inner_product, "Voxel models: grid-sum | integral")
+      ->capture_default_str();
   c->add_option("--norm", a->norm, "Nodal error norm: q >= 1 or inf")->capture_default_str();
   c->add_option("--importance", a->importance, "Importance transfer function file");
   c->add_flag("--json", a->json, "Print one JSON object on stdout");

@@ -92,7 +92,8 @@ mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& ra
       return mdt::Status(mdt::Error::invalid_argument,
                          "a .raw input needs --dims X,Y,Z[,...] and --type");
     const auto type = mdt::parse_sample_type(raw.type);
-    if (!type) return mdt::Status(mdt::Error::invalid_argument, "unknown --type '" + raw.type + "'");
+    if (!type)
+      return mdt::Status(mdt::Error::invalid_argument, "unknown --type '" + raw.type + "'");
     const mdt::Endian e = raw.endian == "big" ? mdt::Endian::big : mdt::Endian::little;
     return mdt::read_raw(path, *type, raw.dims, e);
   }
@@ -102,10 +103,11 @@ mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& ra
     if (!reader) return reader.status();
     return reader->decode();
   }
-  return mdt::Status(mdt::Error::unsupported,
-                     "unknown input type '" + fs::path(path).extension().string() +
-                         (allow_mdt ? "' (expected .nhdr, .nrrd, .mdt, or .raw with --dims and --type)"
-                                    : "' (expected .nhdr, .nrrd, or .raw with --dims and --type)"));
+  return mdt::Status(
+      mdt::Error::unsupported,
+      "unknown input type '" + fs::path(path).extension().string() +
+          (allow_mdt ? "' (expected .nhdr, .nrrd, .mdt, or .raw with --dims and --type)"
+                     : "' (expected .nhdr, .nrrd, or .raw with --dims and --type)"));
 }
 
 mdt::Status save_volume(const mdt::Volume& v, const std::string& path, const OutputOptions& opt) {
@@ -126,8 +128,8 @@ mdt::Status save_volume(const mdt::Volume& v, const std::string& path, const Out
                      bytes.begin() + static_cast<std::ptrdiff_t>(off + width));
     return mdt::write_file_atomic(path, bytes);
   }
-  return {mdt::Error::unsupported,
-          "unknown output type '" + fs::path(path).extension().string() + "' (expected .nhdr, .nrrd or .raw)"};
+  return {mdt::Error::unsupported, "unknown output type '" + fs::path(path).extension().string() +
+                                       "' (expected .nhdr, .nrrd or .raw)"};
 }
 
 uint64_t input_size_hint(const std::string& path) {
@@ -268,7 +270,8 @@ void Progress::loop() {
     const double t = seconds_since(t0_);
     if (t < 0.5) continue;
     char buf[160];
-    std::snprintf(buf, sizeof buf, "\rmdtcodec: %s %c %.1f s\033[K", label_.c_str(), kSpin[tick++ % 4], t);
+    std::snprintf(buf, sizeof buf, "\rmdtcodec: %s %c %.1f s\033[K", label_.c_str(),
+                  kSpin[tick++ % 4], t);
     std::fputs(buf, stderr);
     std::fflush(stderr);
     drawn = true;

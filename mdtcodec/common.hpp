@@ -4,13 +4,12 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
-#include <nlohmann/json.hpp>
-
 #include <chrono>
 #include <condition_variable>
 #include <cstdint>
 #include <functional>
 #include <mutex>
+#include <nlohmann/json.hpp>
 #include <span>
 #include <string>
 #include <thread>
@@ -95,12 +94,12 @@ mdt::Result<double> parse_norm(const std::string& text);
 std::string norm_name(double q);  // "inf" or "%g"
 mdt::Result<mdt::Model> parse_model_option(const std::string& text);
 mdt::Result<mdt::InnerProduct> parse_inner_product(const std::string& text);  // grid-sum|integral
-std::string dims_string(std::span<const uint64_t> dims);  // "64x64x64"
+std::string dims_string(std::span<const uint64_t> dims);                      // "64x64x64"
 
 // ---- Output helpers ------------------------------------------------------------------------
 
-std::string fmt(double x);          // shortest of %.6g; "inf" / "nan" spelled out
-Json number(double x);    // JSON has no inf or NaN: those become null
+std::string fmt(double x);       // shortest of %.6g; "inf" / "nan" spelled out
+Json number(double x);           // JSON has no inf or NaN: those become null
 void print_json(const Json& j);  // stdout, indented, newline
 
 // One-line key=value summary, for stderr.
@@ -122,8 +121,9 @@ double seconds_since(std::chrono::steady_clock::time_point t0);
 
 // A rate-limited progress line on stderr ("mdtcodec: encoding 4.2 s"): drawn only when stderr
 // is a terminal, verbosity() >= 1 and `work_bytes` is large, at most 5 times per second and
-// only after the first half second; erased by done() or when destroyed. One at a time. The library's encode and decode
-// report no fractional progress, so this shows the stage and the elapsed time.
+// only after the first half second; erased by done() or when destroyed. One at a time. The
+// library's encode and decode report no fractional progress, so this shows the stage and the
+// elapsed time.
 class Progress {
  public:
   explicit Progress(uint64_t work_bytes);

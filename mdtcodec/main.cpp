@@ -6,9 +6,10 @@
 #include "common.hpp"
 
 int main(int argc, char** argv) {
-  CLI::App app{"mdtcodec: compress volumes into .mdt files of pruned multi-dimensional BON trees\n"
-               "(Wilhelms & Van Gelder 1994), and decode, inspect and verify them.",
-               "mdtcodec"};
+  CLI::App app{
+      "mdtcodec: compress volumes into .mdt files of pruned multi-dimensional BON trees\n"
+      "(Wilhelms & Van Gelder 1994), and decode, inspect and verify them.",
+      "mdtcodec"};
   app.require_subcommand(1);
   app.fallthrough();  // -q / -v also after the subcommand name
   app.set_version_flag("--version", std::string("mdtcodec ") + mdt::version_string());

@@ -119,13 +119,14 @@ mdt::Result<TransferFunction> TransferFunction::load(const std::string& path) {
 TransferFunction TransferFunction::default_for(double min, double max, double extent) {
   if (!(max > min)) max = min + 1;  // constant volume: any increasing range works
   const double r = max - min;
-  const float tm = static_cast<float>(8.0 / (extent > 0 ? extent : 1.0));
-  // value fraction, colour ramp (blue, cyan, green, yellow, red), tau fraction ~ f^2.
+  const float tm = static_cast<float>(16.0 / (extent > 0 ? extent : 1.0));
+  // value fraction, colour ramp (blue, cyan, green, yellow, red), tau fraction rising a
+  // little faster than linearly.
   struct K { double f; float r, g, b, t; };
-  const K keys[] = {{0.00, 0.00f, 0.00f, 0.00f, 0.000f}, {0.10, 0.00f, 0.00f, 1.00f, 0.000f},
-                    {0.30, 0.00f, 0.80f, 1.00f, 0.060f}, {0.50, 0.10f, 1.00f, 0.20f, 0.200f},
-                    {0.70, 1.00f, 1.00f, 0.00f, 0.450f}, {0.85, 1.00f, 0.50f, 0.00f, 0.700f},
-                    {1.00, 1.00f, 0.10f, 0.05f, 1.000f}};
+  const K keys[] = {{0.00, 0.00f, 0.00f, 0.00f, 0.000f}, {0.10, 0.00f, 0.20f, 1.00f, 0.000f},
+                    {0.30, 0.00f, 0.85f, 1.00f, 0.120f}, {0.50, 0.20f, 1.00f, 0.30f, 0.320f},
+                    {0.70, 1.00f, 1.00f, 0.10f, 0.580f}, {0.85, 1.00f, 0.55f, 0.05f, 0.800f},
+                    {1.00, 1.00f, 0.15f, 0.10f, 1.000f}};
   TransferFunction tf;
   for (const K& k : keys) tf.points_.push_back({min + k.f * r, {k.r, k.g, k.b, k.t * tm}});
   return tf;

@@ -22,7 +22,8 @@ json parse_json(const mdt_cli::Run& r) {
 }
 
 void expect_keys(const json& j, std::initializer_list<const char*> keys) {
-  for (const char* k : keys) EXPECT_TRUE(j.contains(k)) << "missing key " << k << " in " << j.dump();
+  for (const char* k : keys)
+    EXPECT_TRUE(j.contains(k)) << "missing key " << k << " in " << j.dump();
 }
 
 TEST(CliCodec, SynthWritesAVolumeThatInfoDescribes) {
@@ -108,7 +109,8 @@ TEST(CliCodec, MaxErrorBoundHolds) {
     EXPECT_LE(c["max_abs_error_sigma"].get<double>(), 0.05 * (1 + 1e-6));
     EXPECT_NEAR(c["max_abs_error"].get<double>(), e["max_abs_error"].get<double>(),
                 1e-6 * (1 + e["max_abs_error"].get<double>()));
-    const json l = parse_json(run(dir, {"compress", vol, dir + "/l.mdt", "--model", model, "--json"}));
+    const json l =
+        parse_json(run(dir, {"compress", vol, dir + "/l.mdt", "--model", model, "--json"}));
     EXPECT_LT(e["output_bytes"].get<uint64_t>(), l["output_bytes"].get<uint64_t>());
   }
 }
@@ -138,10 +140,13 @@ TEST(CliCodec, CompareUnitsAndPsnr) {
 TEST(CliCodec, InfoJsonOfAnMdtFile) {
   const auto dir = mdt_test::temp_dir();
   const auto vol = mdt_cli::synth_volume(dir, "marschner-lobb", "20");
-  ASSERT_EQ(run(dir, {"compress", vol, dir + "/v.mdt", "--model", "voxel-linear", "--error", "0.01", "-q"}).status, 0);
+  ASSERT_EQ(run(dir, {"compress", vol, dir + "/v.mdt", "--model", "voxel-linear", "--error", "0.01",
+                      "-q"})
+                .status,
+            0);
   const json j = parse_json(run(dir, {"info", dir + "/v.mdt", "--json", "--pages"}));
-  expect_keys(j, {"format_version", "dims", "type", "model", "error", "sigma", "pages", "file_bytes",
-                  "input_bytes", "bits_per_sample", "codec_mix", "page_list"});
+  expect_keys(j, {"format_version", "dims", "type", "model", "error", "sigma", "pages",
+                  "file_bytes", "input_bytes", "bits_per_sample", "codec_mix", "page_list"});
   EXPECT_EQ(j["dims"], json({20, 20, 20}));
   EXPECT_EQ(j["model"], "voxel-linear");
   EXPECT_EQ(j["file_bytes"].get<uint64_t>(), std::filesystem::file_size(dir + "/v.mdt"));
@@ -158,9 +163,11 @@ TEST(CliCodec, DecompressRegionAndSlice) {
   const auto dir = mdt_test::temp_dir();
   const auto vol = mdt_cli::synth_volume(dir, "blobs", "12");
   ASSERT_EQ(run(dir, {"compress", vol, dir + "/v.mdt", "-q"}).status, 0);
-  json d = parse_json(run(dir, {"decompress", dir + "/v.mdt", dir + "/r.nhdr", "--region", "2:6,0:12,4:5", "--json"}));
+  json d = parse_json(run(
+      dir, {"decompress", dir + "/v.mdt", dir + "/r.nhdr", "--region", "2:6,0:12,4:5", "--json"}));
   EXPECT_EQ(d["dims"], json({4, 12, 1}));
-  d = parse_json(run(dir, {"decompress", dir + "/v.mdt", dir + "/s.raw", "--slice", "z=3", "--json"}));
+  d = parse_json(
+      run(dir, {"decompress", dir + "/v.mdt", dir + "/s.raw", "--slice", "z=3", "--json"}));
   EXPECT_EQ(d["dims"], json({12, 12}));
   EXPECT_EQ(std::filesystem::file_size(dir + "/s.raw"), 12u * 12u * 4u);
   const auto bad = run(dir, {"decompress", dir + "/v.mdt", dir + "/t.nhdr", "--slice", "z=12"});
@@ -172,7 +179,8 @@ TEST(CliCodec, DecompressRegionAndSlice) {
 TEST(CliCodec, RawInputWithDimsAndType) {
   const auto dir = mdt_test::temp_dir();
   const auto vol = mdt_cli::synth_volume(dir, "ramp", "8");
-  const auto r = run(dir, {"compress", dir + "/vol.raw", dir + "/v.mdt", "--dims", "8,8,8", "--type", "f32", "--json"});
+  const auto r = run(dir, {"compress", dir + "/vol.raw", dir + "/v.mdt", "--dims", "8,8,8",
+                           "--type", "f32", "--json"});
   const json j = parse_json(r);
   EXPECT_EQ(j["input_bytes"], 8 * 8 * 8 * 4);
   EXPECT_EQ(parse_json(run(dir, {"compare", vol, dir + "/v.mdt", "--json"}))["max_abs_error"], 0.0);
@@ -185,12 +193,14 @@ TEST(CliCodec, ReportHasARowPerModelErrorAndCodec) {
   ASSERT_TRUE(j["rows"].is_array());
   EXPECT_EQ(j["rows"].size(), 3u * 3u * 2u);
   for (const auto& row : j["rows"]) {
-    expect_keys(row, {"model", "error", "codec", "paper_nodes", "paper_retained_samples", "node_bytes",
-                      "paper_fraction", "file_bytes", "file_fraction", "rmse", "max_abs_error"});
+    expect_keys(row,
+                {"model", "error", "codec", "paper_nodes", "paper_retained_samples", "node_bytes",
+                 "paper_fraction", "file_bytes", "file_fraction", "rmse", "max_abs_error"});
     EXPECT_EQ(row["node_bytes"], row["model"] == "mean" ? 16 : 44);
     EXPECT_GT(row["paper_fraction"].get<double>(), 0);
   }
-  const auto plain = run(dir, {"report", vol, "--models", "mean", "--errors", "0,0.05", "--codec", "auto"});
+  const auto plain =
+      run(dir, {"report", vol, "--models", "mean", "--errors", "0,0.05", "--codec", "auto"});
   EXPECT_EQ(plain.status, 0) << plain.err;
   EXPECT_NE(plain.out.find("paper%"), std::string::npos) << plain.out;
 }

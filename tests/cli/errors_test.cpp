@@ -31,8 +31,8 @@ TEST(CliErrors, MissingInputIsOneLineNamingTheFile) {
   expect_failure(run(dir, {"tree", missing}), missing, "io_open");
   expect_failure(run(dir, {"report", missing}), missing, "io_open");
   expect_failure(run(dir, {"compare", missing, missing}), missing, "io_open");
-  expect_failure(run(dir, {"decompress", dir + "/missing.mdt", dir + "/o.nhdr"}), dir + "/missing.mdt",
-                 "io_open");
+  expect_failure(run(dir, {"decompress", dir + "/missing.mdt", dir + "/o.nhdr"}),
+                 dir + "/missing.mdt", "io_open");
   EXPECT_FALSE(mdt_cli::exists(dir + "/o.mdt"));
   EXPECT_FALSE(mdt_cli::exists(dir + "/o.nhdr"));
 }
@@ -51,7 +51,8 @@ TEST(CliErrors, MalformedNrrdHeader) {
 TEST(CliErrors, RawFileOfTheWrongSize) {
   const auto dir = mdt_test::temp_dir();
   mdt_cli::write_text(dir + "/x.raw", std::string(100, '\0'));
-  const auto r = run(dir, {"compress", dir + "/x.raw", dir + "/x.mdt", "--dims", "4,4,4", "--type", "u8"});
+  const auto r =
+      run(dir, {"compress", dir + "/x.raw", dir + "/x.mdt", "--dims", "4,4,4", "--type", "u8"});
   EXPECT_NE(r.status, 0);
   ASSERT_EQ(r.err_lines().size(), 1u) << r.err;
   EXPECT_EQ(r.err.rfind("mdtcodec: " + dir + "/x.raw: ", 0), 0u) << r.err;
@@ -87,7 +88,8 @@ TEST(CliErrors, UnwritableOutputDirectoryLeavesNothing) {
   if (::geteuid() != 0) {
     const std::string ro = dir + "/ro";
     std::filesystem::create_directory(ro);
-    std::filesystem::permissions(ro, std::filesystem::perms::owner_read | std::filesystem::perms::owner_exec);
+    std::filesystem::permissions(
+        ro, std::filesystem::perms::owner_read | std::filesystem::perms::owner_exec);
     r = run(dir, {"synth", "ramp", ro + "/v.nhdr", "--size", "8"});
     expect_failure(r, ro + "/v.nhdr", "io_write");
     EXPECT_TRUE(mdt_cli::list_dir(ro).empty());
@@ -128,7 +130,8 @@ TEST(CliErrors, OutputMayNotOverwriteTheInput) {
 
 TEST(CliErrors, CheckExitStatusCountsBadFiles) {
   const auto dir = mdt_test::temp_dir();
-  const std::string junk1 = dir + "/junk1.mdt", junk2 = dir + "/junk2.mdt", missing = dir + "/missing.mdt";
+  const std::string junk1 = dir + "/junk1.mdt", junk2 = dir + "/junk2.mdt",
+                    missing = dir + "/missing.mdt";
   mdt_cli::write_text(junk1, std::string(4096, 'x'));
   mdt_cli::write_text(junk2, "");
   auto r = run(dir, {"check", junk1, junk2, missing});

@@ -19,11 +19,13 @@ void expect_usage_error(const mdt_cli::Run& r, const std::string& mentions = "")
 
 TEST(CliUsage, HelpGoesToStdoutWithStatusZero) {
   const auto dir = mdt_test::temp_dir();
-  for (const std::vector<std::string>& args : std::vector<std::vector<std::string>>{{"--help"}, {"-h"}}) {
+  for (const std::vector<std::string>& args :
+       std::vector<std::vector<std::string>>{{"--help"}, {"-h"}}) {
     const auto r = run(dir, args);
     EXPECT_EQ(r.status, 0);
     EXPECT_TRUE(r.err.empty()) << r.err;
-    for (const char* sub : {"compress", "decompress", "info", "check", "compare", "report", "synth", "tree"})
+    for (const char* sub :
+         {"compress", "decompress", "info", "check", "compare", "report", "synth", "tree"})
       EXPECT_NE(r.out.find(sub), std::string::npos) << sub;
   }
 }
@@ -31,7 +33,7 @@ TEST(CliUsage, HelpGoesToStdoutWithStatusZero) {
 TEST(CliUsage, EverySubcommandHasHelp) {
   const auto dir = mdt_test::temp_dir();
   const std::vector<std::pair<std::string, std::string>> subs{
-      {"compress", "--model"}, {"decompress", "--slice"}, {"info", "--json"}, {"check", "FILE"},
+      {"compress", "--model"}, {"decompress", "--slice"}, {"info", "--json"},  {"check", "FILE"},
       {"compare", "--json"},   {"report", "--codec"},     {"synth", "--size"}, {"tree", "--model"}};
   for (const auto& [sub, option] : subs) {
     const auto r = run(dir, {sub, "--help"});
@@ -52,10 +54,13 @@ TEST(CliUsage, NoSubcommandIsAUsageError) { expect_usage_error(run(mdt_test::tem
 TEST(CliUsage, UnknownSubcommand) { expect_usage_error(run(mdt_test::temp_dir(), {"frobnicate"})); }
 
 TEST(CliUsage, UnknownOption) {
-  expect_usage_error(run(mdt_test::temp_dir(), {"compress", "a.nhdr", "b.mdt", "--bogus"}), "--bogus");
+  expect_usage_error(run(mdt_test::temp_dir(), {"compress", "a.nhdr", "b.mdt", "--bogus"}),
+                     "--bogus");
 }
 
-TEST(CliUsage, MissingPositional) { expect_usage_error(run(mdt_test::temp_dir(), {"compress", "a.nhdr"})); }
+TEST(CliUsage, MissingPositional) {
+  expect_usage_error(run(mdt_test::temp_dir(), {"compress", "a.nhdr"}));
+}
 
 TEST(CliUsage, BadOptionValuesNameTheOption) {
   const auto dir = mdt_test::temp_dir();
@@ -68,7 +73,8 @@ TEST(CliUsage, BadOptionValuesNameTheOption) {
   expect_usage_error(run(dir, {"compress", vol, out, "--codec", "lzma"}), "--codec");
   expect_usage_error(run(dir, {"compress", vol, out, "--error", "abc"}), "--error");
   expect_usage_error(run(dir, {"synth", "teapot", dir + "/t.nhdr", "--size", "8"}), "teapot");
-  expect_usage_error(run(dir, {"synth", "ramp", dir + "/t.nhdr", "--size", "8", "--type", "f16"}), "--type");
+  expect_usage_error(run(dir, {"synth", "ramp", dir + "/t.nhdr", "--size", "8", "--type", "f16"}),
+                     "--type");
   expect_usage_error(run(dir, {"tree", vol, "--model", "cubic"}), "--model");
   EXPECT_FALSE(mdt_cli::exists(out));
 }
@@ -77,7 +83,8 @@ TEST(CliUsage, RawInputNeedsDimsAndType) {
   const auto dir = mdt_test::temp_dir();
   mdt_cli::write_text(dir + "/x.raw", std::string(64, '\0'));
   expect_usage_error(run(dir, {"compress", dir + "/x.raw", dir + "/x.mdt"}), "--dims");
-  expect_usage_error(run(dir, {"compress", dir + "/x.raw", dir + "/x.mdt", "--dims", "4,4,4"}), "--type");
+  expect_usage_error(run(dir, {"compress", dir + "/x.raw", dir + "/x.mdt", "--dims", "4,4,4"}),
+                     "--type");
 }
 
 TEST(CliUsage, QuietAndVerboseAreAcceptedAfterTheSubcommand) {

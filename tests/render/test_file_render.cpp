@@ -151,6 +151,26 @@ TEST_F(FileRenderTest, LevelOfDetailDrawsFewerNodesAndReadsFewerBytes) {
   EXPECT_EQ(shallow.stats.max_depth_used, 2);
 }
 
+// Pixel coverage weighting (paper §5 item 3) with the camera's projected area, and the
+// allowed-time option, reach traversal through render_file.
+TEST_F(FileRenderTest, CoverageAndTimeBudget) {
+  const auto v = synth(mdt::SynthKind::blobs, {48, 48, 48});
+  auto f = encode(v, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(f);
+  auto opt = options(64);
+  opt.traversal.error = 0.05;
+  const auto plain = render(f->reader, opt);
+  opt.traversal.coverage_pixels = 16;
+  const auto weighted = render(f->reader, opt);
+  EXPECT_LT(weighted.stats.nodes_drawn, plain.stats.nodes_drawn);
+  opt = options(64);
+  opt.traversal.time_budget_ms = 10;
+  opt.traversal.cost_per_node_ms = 0.01;  // at most ~1000 nodes
+  const auto budget = render(f->reader, opt);
+  EXPECT_GE(budget.stats.max_depth_used, 0);
+  EXPECT_LE(budget.stats.nodes_drawn, 1000u);
+}
+
 // Region restrict: traversal only draws nodes meeting the region, the renderer clips them to
 // it, and the image equals the dense render of the sub-volume's boxes.
 TEST_F(FileRenderTest, RegionRestrictOnlyDrawsInside) {

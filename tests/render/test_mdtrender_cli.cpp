@@ -87,6 +87,9 @@ TEST_F(MdtrenderCli, RendersWithJsonSummary) {
   EXPECT_EQ(img->width, 64);
   EXPECT_EQ(img->height, 48);
   EXPECT_TRUE(std::filesystem::exists(exr));
+  r = run(in + " -o " + dir_ + "/budget.png --size 32 --time-budget 5 --json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_GE(nlohmann::json::parse(r.out)["max_depth_used"].get<int>(), 0);
   // The key=value line without --json; same pixels twice (deterministic).
   r = run(in + " -o " + dir_ + "/c.png --size 64x48 --view 10,30");
   ASSERT_EQ(r.code, 0);

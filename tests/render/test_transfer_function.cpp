@@ -80,7 +80,7 @@ TEST(TransferFunction, DefaultIsTransparentLowAndOpaqueHigh) {
   const auto tf = TransferFunction::default_for(100, 300, 64);
   EXPECT_FLOAT_EQ(tf(100).tau, 0.0f);
   EXPECT_FLOAT_EQ(tf(115).tau, 0.0f);  // lowest 10 %
-  EXPECT_FLOAT_EQ(tf(300).tau, 8.0f / 64);
+  EXPECT_FLOAT_EQ(tf(300).tau, 16.0f / 64);
   float prev = -1;
   for (double v = 100; v <= 300; v += 5) {
     EXPECT_GE(tf(v).tau, prev);

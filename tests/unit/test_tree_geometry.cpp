@@ -173,7 +173,9 @@ TEST(TreeGeometry, SiblingsContiguousAndLevelOrder) {
   std::vector<int> parent_count(t->node_count(), 0);
   for (std::size_t i = 0; i < t->node_count(); ++i) {
     const auto& n = t->node(i);
-    if (i > 0) ASSERT_GE(t->node(i - 1).height, n.height);  // level order: heights never rise
+    if (i > 0) {
+      ASSERT_GE(t->node(i - 1).height, n.height);  // level order: heights never rise
+    }
     if (n.height <= 1) continue;
     ASSERT_GT(n.first_child, i);  // links only point forward
     for (int c = 0; c < BonGeometry::child_count(n.branch); ++c) {

@@ -6,6 +6,7 @@
 #include <cfloat>
 #include <cmath>
 #include <random>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -43,11 +44,11 @@ const Case kCases[] = {{Model::voxel_mean, InnerProduct::grid_sum},
                        {Model::cell_linear, InnerProduct::integral}};
 
 std::string describe(const mdt::Volume& v, const Case& c) {
-  std::string s = std::string(mdt::model_name(c.model)) +
-                  (c.ip == InnerProduct::grid_sum ? " grid_sum " : " integral ") +
-                  mdt::sample_type_name(v.type()) + " dims";
-  for (uint64_t d : v.dims()) s += " " + std::to_string(d);
-  return s;
+  std::ostringstream s;
+  s << mdt::model_name(c.model) << (c.ip == InnerProduct::grid_sum ? " grid_sum " : " integral ")
+    << mdt::sample_type_name(v.type()) << " dims";
+  for (uint64_t d : v.dims()) s << ' ' << d;
+  return s.str();
 }
 
 double data_range(const mdt::Volume& v) {
@@ -224,7 +225,9 @@ TEST(TreeModels, HeightOneVoxelLinearExactOnlyForGridSum) {
             const uint64_t p[3] = {x, y, z};
             worst = std::max(worst, std::fabs(t->evaluate(i, b, p) - v.get(v.index(p))));
           }
-      if (ip == InnerProduct::grid_sum) EXPECT_LE(t->node(i).error, 1e-14f);
+      if (ip == InnerProduct::grid_sum) {
+        EXPECT_LE(t->node(i).error, 1e-14f);
+      }
       return false;
     });
     if (ip == InnerProduct::grid_sum)

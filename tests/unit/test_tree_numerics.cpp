@@ -101,11 +101,13 @@ TEST(TreeNumerics, StatedBoundLargeOffsetTinyNoise) {
       if (m == Model::cell_linear && ip == InnerProduct::grid_sum) continue;
       const BoundResult r = measure_bound(v, m, ip);
       const bool naive = m != Model::cell_linear && ip == InnerProduct::grid_sum;
-      std::printf("[ bound    ] 1e6+noise %s %s: worst relative e^2 error %.3g%s\n", mdt::model_name(m),
-                  ip == InnerProduct::grid_sum ? "grid_sum" : "integral", r.worst,
-                  naive ? (" (naive formula: " + std::to_string(r.naive_worst) + ")").c_str() : "");
+      std::printf("[ bound    ] 1e6+noise %s %s: worst relative e^2 error %.3g (naive formula: %.3g)\n",
+                  mdt::model_name(m), ip == InnerProduct::grid_sum ? "grid_sum" : "integral", r.worst,
+                  naive ? r.naive_worst : 0.0);
       EXPECT_LE(r.worst, 1e-13) << mdt::model_name(m);
-      if (naive) EXPECT_GT(r.naive_worst, 1e-3) << "the test volume must defeat the naive formula";
+      if (naive) {
+        EXPECT_GT(r.naive_worst, 1e-3) << "the test volume must defeat the naive formula";
+      }
     }
 }
 

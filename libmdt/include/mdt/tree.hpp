@@ -26,6 +26,7 @@
 #include <optional>
 #include <span>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "mdt/error.hpp"
@@ -117,6 +118,22 @@ struct LevelSummary {
   double mean_error = 0;  // mean nodal error over the level
 };
 
+namespace detail {
+// Allocator whose value-initialisation is a no-op: the builder writes every element of the
+// big node/coefficient arrays, so resize() must not zero-fill them first (fresh pages are
+// zeroed by the kernel anyway). Only for trivially copyable element types.
+template <class T>
+struct UninitAllocator : std::allocator<T> {
+  using value_type = T;
+  template <class U> struct rebind { using other = UninitAllocator<U>; };
+  UninitAllocator() noexcept = default;
+  template <class U> UninitAllocator(const UninitAllocator<U>&) noexcept {}
+  template <class U, class... A> void construct(U* p, A&&... a) {
+    if constexpr (sizeof...(A) != 0) ::new (static_cast<void*>(p)) U(std::forward<A>(a)...);
+  }
+};
+}  // namespace detail
+
 class BonTree {
  public:
   BonTree() = default;
@@ -162,8 +179,8 @@ class BonTree {
   InnerProduct ip_ = InnerProduct::grid_sum;
   double q_ = 2.0;
   int ncoef_ = 1;
-  std::vector<TreeNode> nodes_;
-  std::vector<double> coef_;
+  std::vector<TreeNode, detail::UninitAllocator<TreeNode>> nodes_;
+  std::vector<double, detail::UninitAllocator<double>> coef_;
   friend struct TreeBuilder;
 };
 

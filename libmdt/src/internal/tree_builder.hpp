@@ -22,8 +22,10 @@ struct TreeBuilder {
     t.ncoef_ = coefficient_count(opt.model, g.rank());
   }
   // Access for the builder's kernels (the tree is under construction, not yet returned).
-  static std::vector<TreeNode>& nodes(BonTree& t) noexcept { return t.nodes_; }
-  static std::vector<double>& coefs(BonTree& t) noexcept { return t.coef_; }
+  using NodeVec = decltype(BonTree::nodes_);
+  using CoefVec = decltype(BonTree::coef_);
+  static NodeVec& nodes(BonTree& t) noexcept { return t.nodes_; }
+  static CoefVec& coefs(BonTree& t) noexcept { return t.coef_; }
 };
 
 }  // namespace mdt

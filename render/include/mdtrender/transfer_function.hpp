@@ -46,9 +46,9 @@ class TransferFunction {
   static mdt::Result<TransferFunction> load(const std::string& path);
 
   // A default that gives a useful image of any volume: a blue-cyan-green-yellow-red ramp
-  // over [min, max], transparent in the lowest 10 % of the range, extinction rising
-  // roughly quadratically to 8 / extent at max, so that a maximal feature a quarter of
-  // the volume across is about 86 % opaque. `extent` is the volume's world diagonal.
+  // over [min, max], transparent in the lowest 10 % of the range, extinction rising a
+  // little faster than linearly to 16 / extent at max, so that a maximal feature an eighth
+  // of the volume across is about 86 % opaque. `extent` is the volume's world diagonal.
   static TransferFunction default_for(double min, double max, double extent);
 
   TfSample operator()(double value) const noexcept;
