@@ -54,3 +54,17 @@ section "5. Decode one file, compare it with the original, verify every file"
 "$MDTCODEC" check "$OUT"/*.mdt
 
 # Rendering steps are appended below this line (the EXIT trap prints the closing line).
+
+MDTRENDER="$BUILD/bin/mdtrender"
+if [ -x "$MDTRENDER" ]; then
+  section "6. Render straight from the compressed file: error 0, and the cut that reaches image error level 2"
+  IMG_IN="$OUT/ml64-cell-linear-e0.mdt"
+  "$MDTRENDER" "$IMG_IN" -o "$OUT/render-error0.png" --size 512
+  # The sweep finds, for this file and view, the largest threshold whose image is still at level 2.
+  "$MDTRENDER" sweep "$IMG_IN" --size 256 --json > "$OUT/sweep.json"
+  L2=$(python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); print(next(l["error"] for l in d["levels"] if l["level"]==2))' "$OUT/sweep.json")
+  "$MDTRENDER" "$IMG_IN" -o "$OUT/render-level2.png" --size 512 --error "$L2"
+  echo "level-2 threshold: $L2 x sigma"
+  "$MDTRENDER" diff "$OUT/render-error0.png" "$OUT/render-level2.png"
+  "$MDTRENDER" sweep "$IMG_IN" --size 256
+fi

@@ -4,7 +4,7 @@
 set -euo pipefail
 pkgs=(cmake g++ make pkg-config zlib1g-dev libzstd-dev zstd libpng-dev libopenexr-dev
       libgtest-dev libgmock-dev libbenchmark-dev libosmesa6-dev libcli11-dev
-      nlohmann-json3-dev)
+      nlohmann-json3-dev python3)
 if [ "${1:-}" = "--tables" ]; then pkgs+=(zfp gnuplot-nox gzip); fi
 if [ "${1:-}" = "--fuzz" ]; then pkgs+=(clang libclang-rt-14-dev); fi
 missing=()

@@ -24,7 +24,9 @@
 #include <algorithm>
 #include <cfloat>
 #include <cmath>
+#include <cstring>
 #include <new>
+#include <type_traits>
 #include <string>
 #include <vector>
 
@@ -33,6 +35,9 @@
 
 #if defined(__linux__)
 #include <sys/mman.h>
+#endif
+#if defined(__SSE2__)
+#include <emmintrin.h>
 #endif
 
 namespace mdt {
@@ -55,6 +60,46 @@ struct Setup {
   std::array<uint64_t, kMaxDims> stride{};  // sample strides, x fastest
   double shift = 0;                         // per-volume reference subtracted from samples
   double* e2_out = nullptr;                 // test hook: every node's e^2
+  // Lq nodal errors (q != 2). minmax: voxel mean with q = inf, exact from per-node min/max.
+  bool lq = false;
+  bool minmax = false;
+  double q = 2.0;
+  bool q_inf = false;
+  int q_int = 0;  // integer q <= 64, else 0 (std::pow)
+};
+
+double int_pow(double x, int q) noexcept {
+  double r = 1;
+  while (q) {
+    if (q & 1) r *= x;
+    x *= x;
+    q >>= 1;
+  }
+  return r;
+}
+
+inline double pow_q(const Setup& s, double r) noexcept {
+  return s.q_int ? int_pow(r, s.q_int) : std::pow(r, s.q);
+}
+
+// (mean of |r|^q)^(1/q) over n residuals, scaled by the maximum (no overflow); q = inf: max.
+inline double lq_of(const Setup& s, const double* r, int n) noexcept {
+  double m = 0;
+  for (int i = 0; i < n; ++i) m = std::max(m, std::fabs(r[i]));
+  if (s.q_inf || m == 0) return m;
+  const double inv = 1.0 / m;
+  double sum = 0;
+  for (int i = 0; i < n; ++i) sum += pow_q(s, std::fabs(r[i]) * inv);
+  return m * std::pow(sum / n, 1.0 / s.q);
+}
+
+// What a node hands its parent while building: e^2, and for the Lq errors the min/max of its
+// samples (raw units; voxel mean, q = inf) or its Lq error if already known (else -1).
+struct NodeAcc {
+  double e2 = 0;
+  double mn = 0;
+  double mx = 0;
+  double lq = -1;
 };
 
 inline AxisMoments moments(const Setup& s, int j, uint32_t w) noexcept {
@@ -127,18 +172,19 @@ class Builder {
     NodeBox root;
     for (int j = 0; j < rank(); ++j) root.hi[j] = s_.units[j];
     next_[0] = 1;
-    const double e2 = build(0, root, root_height, 0);
+    const NodeAcc r = build(0, root, root_height, 0);
     AxisMoments m[kMaxDims];
     double b0 = 1;
     for (int j = 0; j < rank(); ++j) {
       m[j] = moments(s_, j, root.hi[j]);
       b0 *= m[j].m0;
     }
-    finalize(0, e2, b0);
-    return e2;
+    finalize(0, r, b0);
+    return r.e2;
   }
 
   bool error_overflow() const noexcept { return overflow_; }
+  bool lq_overflow() const noexcept { return lq_overflow_; }
 
  private:
   int rank() const noexcept { return K > 0 ? K : s_.k; }
@@ -170,8 +216,11 @@ class Builder {
 
   // Adds the reference back to a_0 and stores the L2 nodal error sqrt(e^2 / <1,1>): the RMS
   // of g - f over the node (§4.3; grid_sum: over the samples, integral: over the box).
-  void finalize(uint64_t idx, double e2, double b0) noexcept {
-    coef(idx)[0] += s_.shift;
+  // Lq mode: stores the Lq error instead when known here (min/max, or r.lq >= 0); the
+  // remaining nodes get theirs from the sample pass after the build.
+  void finalize(uint64_t idx, const NodeAcc& r, double b0) noexcept {
+    const double e2 = r.e2;
+    const double a0 = coef(idx)[0] += s_.shift;
     if (s_.e2_out) s_.e2_out[idx] = e2;
     const double e = std::sqrt(std::max(e2, 0.0) / b0);
     if (!(e <= static_cast<double>(FLT_MAX))) {
@@ -180,13 +229,29 @@ class Builder {
       return;
     }
     nodes_[idx].error = static_cast<float>(e);
+    if (!s_.lq) return;
+    double l;
+    if (s_.minmax)
+      l = std::max(r.mx - a0, a0 - r.mn);  // = max |g - mean| over the samples, exactly
+    else if (r.lq >= 0)
+      l = r.lq;
+    else
+      return;
+    if (!(l <= static_cast<double>(FLT_MAX))) {
+      lq_overflow_ = true;
+      nodes_[idx].error = FLT_MAX;
+      return;
+    }
+    nodes_[idx].error = static_cast<float>(l);
   }
 
-  double build(uint32_t idx, const NodeBox& box, int h, int depth) {
+  NodeAcc build(uint32_t idx, const NodeBox& box, int h, int depth) {
     TreeNode& n = nodes_[idx];
     const uint8_t br = branch_of(box, h);
     n.branch = br;
     n.height = static_cast<uint8_t>(h);
+    n.importance = 255;
+    n.reserved = 0;
     if (h == 1) {
       n.first_child = 0;
       return s_.conv == Convention::cell ? bottom_cell(idx, box) : bottom_voxel(idx, box);
@@ -195,7 +260,7 @@ class Builder {
     const uint32_t fc = static_cast<uint32_t>(next_[depth + 1]);
     next_[depth + 1] += static_cast<uint64_t>(nch);
     n.first_child = fc;
-    double e2c[256];
+    NodeAcc e2c[256];
     if (K == 3 && h == 2 && box.hi[0] - box.lo[0] == 4 && box.hi[1] - box.lo[1] == 4 &&
         box.hi[2] - box.lo[2] == 4) {
       if (s_.conv == Convention::cell)
@@ -212,7 +277,7 @@ class Builder {
 
   // ---- parent from children (§3.3) -------------------------------------------------------
 
-  double combine(uint32_t idx, const NodeBox& box, int h, uint8_t br, uint32_t fc, const double* e2c) {
+  NodeAcc combine(uint32_t idx, const NodeBox& box, int h, uint8_t br, uint32_t fc, const NodeAcc* e2c) {
     const int k = rank();
     const int nc = s_.nc;
     const uint32_t half = static_cast<uint32_t>(uint64_t{1} << (h - 1));
@@ -239,8 +304,17 @@ class Builder {
     }
     const int nch = 1 << ns;
     double* a = coef(idx);
+    NodeAcc res;
     double e2 = 0;
-    for (int c = 0; c < nch; ++c) e2 += e2c[c];
+    for (int c = 0; c < nch; ++c) e2 += e2c[c].e2;
+    if (s_.minmax) {
+      res.mn = e2c[0].mn;
+      res.mx = e2c[0].mx;
+      for (int c = 1; c < nch; ++c) {
+        res.mn = std::min(res.mn, e2c[c].mn);
+        res.mx = std::max(res.mx, e2c[c].mx);
+      }
+    }
 
     if (nc == 1) {  // voxel mean (Example 3.2): a = sum_c <1,1>_c a_c / <1,1>
       double b0c[256];
@@ -268,17 +342,19 @@ class Builder {
         e2 += b0c[c] * d * d;
         finalize(ch, e2c[c], b0c[c]);
       }
-      return e2;
+      res.e2 = e2;
+      return res;
     }
 
     // k-linear: A = sum over children of the basis-shifted unscaled child coefficients,
     // one split axis after another (Example 3.3).
-    return combine_linear(idx, mp, mlo, mhi, dlo, dhi, split, ns, fc, e2c, e2);
+    res.e2 = combine_linear(idx, mp, mlo, mhi, dlo, dhi, split, ns, fc, e2c, e2);
+    return res;
   }
 
   double combine_linear(uint32_t idx, const AxisMoments* mp, const AxisMoments* mlo, const AxisMoments* mhi,
                         const double* dlo, const double* dhi, const int* split, int ns, uint32_t fc,
-                        const double* e2c, double e2) {
+                        const NodeAcc* e2c, double e2) {
     const int k = rank();
     const int nc = K > 0 ? 1 << K : s_.nc;
     const int nch = 1 << ns;
@@ -326,7 +402,7 @@ class Builder {
   }
 
   // Voxel convention: 1 or 2 voxels per axis.
-  double bottom_voxel(uint32_t idx, const NodeBox& box) {
+  NodeAcc bottom_voxel(uint32_t idx, const NodeBox& box) {
     const int k = rank();
     const int nv = 1 << k;
     const T* base = data_ + offset_of(box);
@@ -336,6 +412,8 @@ class Builder {
     for (int j = 0; j < k; ++j) e[j] = static_cast<int>(box.hi[j] - box.lo[j]);
     int count = 0;
     double sum = 0;
+    NodeAcc res;
+    res.mn = res.mx = static_cast<double>(base[0]);
     for (int n = 0; n < nv; ++n) {
       bool p = true;
       uint64_t off = 0;
@@ -352,6 +430,9 @@ class Builder {
       if (p) {
         ++count;
         sum += v[n];
+        const double raw = static_cast<double>(base[off]);
+        res.mn = std::min(res.mn, raw);
+        res.mx = std::max(res.mx, raw);
       }
     }
     double* a = coef(idx);
@@ -361,7 +442,8 @@ class Builder {
       for (int n = 0; n < nv; ++n)
         if (present[n]) e2 += (v[n] - m) * (v[n] - m);
       a[0] = m;
-      return e2;
+      res.e2 = e2;
+      return res;
     }
     // Orthogonal transform with the node-centred basis: x_j = -1/2, +1/2 on a 2-voxel axis.
     for (int j = 0; j < k; ++j) {
@@ -382,18 +464,19 @@ class Builder {
     double B[256], Bg[256];
     basis_norms(k, m, B);
     for (int i = 0; i < nv; ++i) a[i] = B[i] > 0 ? v[i] / B[i] : 0.0;
-    if (s_.ip == InnerProduct::grid_sum) return 0.0;  // as many samples as basis functions: exact
+    if (s_.ip == InnerProduct::grid_sum) return res;  // as many samples as basis functions: exact
     // Integral form: A_i are the same as for the grid sum (the integral of x over a voxel is
     // its centre), and the grid fit is exact, so e^2 = sum_i A_i^2 (1/<b_i,b_i>_grid - 1/<b_i,b_i>).
     basis_norms(k, mg, Bg);
     double e2 = 0;
     for (int i = 1; i < nv; ++i)
       if (Bg[i] > 0) e2 += v[i] * v[i] * (1.0 / Bg[i] - 1.0 / B[i]);
-    return e2;
+    res.e2 = e2;
+    return res;
   }
 
   // Cell convention: 1 or 2 cells per axis (flat axes: one sample, zero width).
-  double bottom_cell(uint32_t idx, const NodeBox& box) {
+  NodeAcc bottom_cell(uint32_t idx, const NodeBox& box) {
     const int k = rank();
     const int nc = s_.nc;
     int e[kMaxDims], len[kMaxDims];
@@ -509,7 +592,9 @@ class Builder {
         cp[j] = 0;
       }
     }
-    return e2;
+    NodeAcc res;
+    res.e2 = e2;
+    return res;
   }
 
   // ---- k = 3 kernels: the eight 2x2x2 children of a full 4x4x4 height-2 node ------------
@@ -519,9 +604,11 @@ class Builder {
     n.first_child = 0;
     n.branch = 7;
     n.height = 1;
+    n.importance = 255;
+    n.reserved = 0;
   }
 
-  void fast8_voxel(uint32_t fc, const NodeBox& box, double* e2c) {
+  void fast8_voxel(uint32_t fc, const NodeBox& box, NodeAcc* e2c) {
     const uint64_t sy = s_.stride[1], sz = s_.stride[2];
     const T* p0 = data_ + offset_of(box);
     const double sh = s_.shift;
@@ -541,14 +628,30 @@ class Builder {
       const uint32_t ch = fc + static_cast<uint32_t>(c);
       set_leaf(ch);
       double* a = coef(ch);
+      NodeAcc& r = e2c[c];
       if (mean) {
         const double m = (((v[0] + v[1]) + (v[2] + v[3])) + ((v[4] + v[5]) + (v[6] + v[7]))) * 0.125;
         double e2 = 0;
         for (int i = 0; i < 8; ++i) e2 += (v[i] - m) * (v[i] - m);
         a[0] = m;
-        e2c[c] = e2;
+        r.e2 = e2;
+        r.lq = -1;
+        if (s_.minmax) {
+          const T m01 = std::min(q[0], q[1]), m23 = std::min(q[sy], q[sy + 1]);
+          const T m45 = std::min(q[sz], q[sz + 1]), m67 = std::min(q[sz + sy], q[sz + sy + 1]);
+          const T x01 = std::max(q[0], q[1]), x23 = std::max(q[sy], q[sy + 1]);
+          const T x45 = std::max(q[sz], q[sz + 1]), x67 = std::max(q[sz + sy], q[sz + sy + 1]);
+          r.mn = static_cast<double>(std::min(std::min(m01, m23), std::min(m45, m67)));
+          r.mx = static_cast<double>(std::max(std::max(x01, x23), std::max(x45, x67)));
+        } else if (s_.lq) {
+          double res[8];
+          for (int i = 0; i < 8; ++i) res[i] = v[i] - m;
+          r.lq = lq_of(s_, res, 8);
+        }
         continue;
       }
+      double g[8];
+      for (int i = 0; i < 8; ++i) g[i] = v[i];
       for (int bit = 1; bit < 8; bit <<= 1)
         for (int n = 0; n < 8; ++n) {
           if (n & bit) continue;
@@ -560,7 +663,22 @@ class Builder {
       for (int i = 0; i < 8; ++i) a[i] = v[i] * inv_b2_[i];
       if (!grid)
         for (int i = 1; i < 8; ++i) e2 += v[i] * v[i] * int_wt2_[i];
-      e2c[c] = e2;
+      r.e2 = e2;
+      r.lq = -1;
+      if (s_.lq) {
+        // The model at the 8 voxel centres (x_j = -1/2, +1/2), then the residuals.
+        double f[8];
+        for (int i = 0; i < 8; ++i) f[i] = a[i];
+        for (int bit = 1; bit < 8; bit <<= 1)
+          for (int n = 0; n < 8; ++n) {
+            if (n & bit) continue;
+            const double u = f[n], w = 0.5 * f[n | bit];
+            f[n] = u - w;
+            f[n | bit] = u + w;
+          }
+        for (int i = 0; i < 8; ++i) f[i] = g[i] - f[i];
+        r.lq = lq_of(s_, f, 8);
+      }
     }
   }
 
@@ -568,7 +686,7 @@ class Builder {
   // its own cell-wise interpolant) and M the 1-D mass matrix of hat functions on two unit
   // cells, [[1/3, 1/6, 0], [1/6, 2/3, 1/6], [0, 1/6, 1/3]]. With M = C C^T (Cholesky) this is
   // ||(C^T x C^T x C^T) r||^2: a sum of squares again, and half the work of cell-by-cell.
-  void fast8_cell(uint32_t fc, const NodeBox& box, double* e2c) {
+  void fast8_cell(uint32_t fc, const NodeBox& box, NodeAcc* e2c) {
     const uint64_t sy = s_.stride[1], sz = s_.stride[2];
     const T* p0 = data_ + offset_of(box);
     const double sh = s_.shift;
@@ -634,6 +752,7 @@ class Builder {
           o[1] -= f0;
           o[2] -= f0 + f1;
         }
+      e2c[c].lq = s_.lq ? lq_of(s_, v, 27) : -1.0;
       auto chol = [&](double* o, int stride) {
         const double r0 = o[0], r1 = o[stride], r2 = o[2 * stride];
         o[0] = c11 * r0 + c21 * r1;
@@ -646,7 +765,7 @@ class Builder {
       for (int b = 0; b < 9; ++b) chol(v + b, 9);
       double e2 = 0;
       for (int i = 0; i < 27; ++i) e2 += v[i] * v[i];
-      e2c[c] = e2;
+      e2c[c].e2 = e2;
     }
   }
 
@@ -658,83 +777,190 @@ class Builder {
   std::vector<double> child_norms_, gather_, tmp0_, tmp1_;
   double inv_b2_[8] = {}, int_wt2_[8] = {};
   bool overflow_ = false;
+  bool lq_overflow_ = false;
 };
 
 // ---- per-node passes over the samples: Lq errors and importance ----------------------
 
-double int_pow(double x, int q) noexcept {
-  double r = 1;
-  while (q) {
-    if (q & 1) r *= x;
-    x *= x;
-    q >>= 1;
+// max |g - (P + Q x)| over a row of n samples, x = x0, x0 + 1, ... (exact per sample: no
+// incremental drift; x0 is a half-integer, so x0 + i is exact).
+template <class T>
+inline double row_maxabs(const T* r, uint32_t n, double P, double Q, double x0) noexcept {
+  uint32_t i = 0;
+  double m = 0;
+#if defined(__SSE2__)
+  if (n >= 4) {
+    const __m128d vP = _mm_set1_pd(P), vQ = _mm_set1_pd(Q), four = _mm_set1_pd(4.0);
+    const __m128d absmask = _mm_castsi128_pd(_mm_set1_epi64x(0x7fffffffffffffffLL));
+    __m128d x01 = _mm_set_pd(x0 + 1, x0), x23 = _mm_set_pd(x0 + 3, x0 + 2);
+    __m128d m0 = _mm_setzero_pd(), m1 = _mm_setzero_pd();
+    for (; i + 4 <= n; i += 4) {
+      __m128d g0, g1;
+      if constexpr (std::is_same_v<T, float>) {
+        const __m128 f = _mm_loadu_ps(r + i);
+        g0 = _mm_cvtps_pd(f);
+        g1 = _mm_cvtps_pd(_mm_movehl_ps(f, f));
+      } else if constexpr (std::is_same_v<T, double>) {
+        g0 = _mm_loadu_pd(r + i);
+        g1 = _mm_loadu_pd(r + i + 2);
+      } else if constexpr (std::is_same_v<T, uint8_t>) {
+        uint32_t w;
+        std::memcpy(&w, r + i, 4);
+        const __m128i z = _mm_setzero_si128();
+        const __m128i w32 = _mm_unpacklo_epi16(_mm_unpacklo_epi8(_mm_cvtsi32_si128(static_cast<int>(w)), z), z);
+        g0 = _mm_cvtepi32_pd(w32);
+        g1 = _mm_cvtepi32_pd(_mm_shuffle_epi32(w32, _MM_SHUFFLE(3, 2, 3, 2)));
+      } else {
+        g0 = _mm_set_pd(static_cast<double>(r[i + 1]), static_cast<double>(r[i]));
+        g1 = _mm_set_pd(static_cast<double>(r[i + 3]), static_cast<double>(r[i + 2]));
+      }
+      const __m128d d0 = _mm_sub_pd(g0, _mm_add_pd(vP, _mm_mul_pd(vQ, x01)));
+      const __m128d d1 = _mm_sub_pd(g1, _mm_add_pd(vP, _mm_mul_pd(vQ, x23)));
+      m0 = _mm_max_pd(m0, _mm_and_pd(d0, absmask));
+      m1 = _mm_max_pd(m1, _mm_and_pd(d1, absmask));
+      x01 = _mm_add_pd(x01, four);
+      x23 = _mm_add_pd(x23, four);
+    }
+    m0 = _mm_max_pd(m0, m1);
+    m = std::max(_mm_cvtsd_f64(m0), _mm_cvtsd_f64(_mm_unpackhi_pd(m0, m0)));
   }
-  return r;
+#endif
+  for (; i < n; ++i) {
+    const double d = std::fabs(static_cast<double>(r[i]) - (P + Q * (x0 + static_cast<double>(i))));
+    m = d > m ? d : m;
+  }
+  return m;
 }
 
-// (mean over the node's samples of |g - f|^q)^(1/q), q = inf: max |g - f| (§4.3). Scaled by
-// the maximum so |g - f|^q cannot overflow.
 template <class T>
-double lq_node(const Setup& s, const BonGeometry& geo, const T* data, const double* a, const NodeBox& box,
-               double q) {
-  const int k = s.k;
-  const int nc = s.nc;
-  uint32_t lo[kMaxDims], hi[kMaxDims];
-  double centre[kMaxDims], posoff = s.conv == Convention::voxel ? 0.5 : 0.0;
-  uint64_t count = 1;
-  for (int j = 0; j < k; ++j) {
-    lo[j] = geo.sample_lo(box, j);
-    hi[j] = geo.sample_hi_inclusive(box, j);
-    centre[j] = 0.5 * (static_cast<double>(box.lo[j]) + static_cast<double>(box.hi[j]));
-    count *= uint64_t{hi[j]} - lo[j] + 1;
+inline double row_powsum(const Setup& s, const T* r, uint32_t n, double P, double Q, double x0,
+                         double inv) noexcept {
+  double sum = 0;
+  for (uint32_t i = 0; i < n; ++i) {
+    const double d = std::fabs(static_cast<double>(r[i]) - (P + Q * (x0 + static_cast<double>(i))));
+    sum += pow_q(s, d * inv);
   }
-  auto x_of = [&](int j, uint32_t p) {
-    if (s.flat[j]) return 0.0;
-    return static_cast<double>(p) + posoff - centre[j];
-  };
-  const bool finite_q = std::isfinite(q);
-  const bool integer_q = finite_q && q == std::floor(q) && q <= 64;
-  double maxabs = 0, sum = 0;
-  for (int pass = 0; pass < (finite_q ? 2 : 1); ++pass) {
-    if (pass == 1 && maxabs == 0) break;
-    const double inv = pass == 1 ? 1.0 / maxabs : 0.0;
-    uint32_t p[kMaxDims];
-    for (int j = 0; j < k; ++j) p[j] = lo[j];
-    while (true) {
-      // Row along x: f = P + Q x0 after folding the other axes.
-      double t[256];
-      t[0] = a[0];
-      t[1] = nc > 1 ? a[1] : 0.0;
-      for (int i = 2; i < nc; ++i) t[i] = a[i];
-      for (int j = k - 1; j >= 1 && nc > 1; --j) {
-        const int n = 1 << j;
-        const double xj = x_of(j, p[j]);
-        for (int i = 0; i < n; ++i) t[i] += xj * t[i + n];
+  return sum;
+}
+
+// Lq nodal errors of every node not already set by the builder: (mean over the node's
+// samples of |g - f|^q)^(1/q), q = inf: max |g - f| (§4.3). Scaled by the maximum so
+// |g - f|^q cannot overflow. Preorder, so a node's samples are still in cache for its
+// children. K = 3: the height-1 children of full 4x4x4 height-2 nodes were done by the
+// builder's kernels (same condition as there).
+template <class T, int K>
+class LqPass {
+ public:
+  LqPass(const Setup& s, const BonGeometry& geo, const T* data, TreeNode* nodes, const double* coef)
+      : s_(s), geo_(geo), data_(data), nodes_(nodes), coef_(coef) {}
+
+  bool run() {
+    visit(0, geo_.root_box(), false);
+    return !bad_;
+  }
+
+ private:
+  int rank() const noexcept { return K > 0 ? K : s_.k; }
+
+  void visit(uint32_t idx, const NodeBox& box, bool done) {
+    TreeNode& n = nodes_[idx];
+    if (!done) {
+      const double e = node_lq(coef_ + static_cast<std::size_t>(idx) * static_cast<std::size_t>(s_.nc), box);
+      if (!(e <= static_cast<double>(FLT_MAX))) {
+        bad_ = true;
+        n.error = FLT_MAX;
+      } else {
+        n.error = static_cast<float>(e);
       }
-      const double P = t[0], Q = t[1];
-      uint64_t off = 0;
-      for (int j = 1; j < k; ++j) off += uint64_t{p[j]} * s.stride[j];
-      const T* row = data + off;
-      for (uint32_t x = lo[0]; x <= hi[0]; ++x) {
-        const double d = std::fabs(static_cast<double>(row[x]) - (P + Q * x_of(0, x)));
-        if (pass == 0) {
-          maxabs = std::max(maxabs, d);
-        } else {
-          const double r = d * inv;
-          sum += integer_q ? int_pow(r, static_cast<int>(q)) : std::pow(r, q);
+    }
+    if (n.height <= 1) return;
+    const bool fast = K == 3 && n.height == 2 && box.hi[0] - box.lo[0] == 4 && box.hi[1] - box.lo[1] == 4 &&
+                      box.hi[2] - box.lo[2] == 4;
+    const int nch = BonGeometry::child_count(n.branch);
+    for (int c = 0; c < nch; ++c)
+      visit(n.first_child + static_cast<uint32_t>(c), geo_.child(box, n.height, n.branch, static_cast<unsigned>(c)),
+            fast);
+  }
+
+  // Calls fn(row pointer at x = lo_0, P, Q) for every x-row of the node: f = P + Q x_0.
+  template <class F>
+  void rows(const double* a, const uint32_t* lo, const uint32_t* hi, const double* x0, F&& fn) const {
+    const int k = rank();
+    const int nc = s_.nc;
+    if constexpr (K == 3) {
+      for (uint32_t z = lo[2]; z <= hi[2]; ++z) {
+        const double zv = x0[2] + static_cast<double>(z - lo[2]);
+        double u0 = a[0], u1 = 0, u2 = 0, u3 = 0;
+        if (nc > 1) {
+          u0 = a[0] + zv * a[4];
+          u1 = a[1] + zv * a[5];
+          u2 = a[2] + zv * a[6];
+          u3 = a[3] + zv * a[7];
+        }
+        for (uint32_t y = lo[1]; y <= hi[1]; ++y) {
+          const double yv = x0[1] + static_cast<double>(y - lo[1]);
+          const T* row = data_ + uint64_t{z} * s_.stride[2] + uint64_t{y} * s_.stride[1] + lo[0];
+          fn(row, u0 + yv * u2, u1 + yv * u3);
         }
       }
-      int j = 1;
-      for (; j < k; ++j) {
-        if (++p[j] <= hi[j]) break;
-        p[j] = lo[j];
+    } else {
+      uint32_t p[kMaxDims];
+      for (int j = 0; j < k; ++j) p[j] = lo[j];
+      double t[256];
+      while (true) {
+        for (int i = 0; i < nc; ++i) t[i] = a[i];
+        for (int j = k - 1; j >= 1 && nc > 1; --j) {
+          const int n = 1 << j;
+          const double xj = x0[j] + static_cast<double>(p[j] - lo[j]);
+          for (int i = 0; i < n; ++i) t[i] += xj * t[i + n];
+        }
+        uint64_t off = lo[0];
+        for (int j = 1; j < k; ++j) off += uint64_t{p[j]} * s_.stride[j];
+        fn(data_ + off, t[0], nc > 1 ? t[1] : 0.0);
+        int j = 1;
+        for (; j < k; ++j) {
+          if (++p[j] <= hi[j]) break;
+          p[j] = lo[j];
+        }
+        if (j >= k) break;
       }
-      if (j >= k) break;
     }
   }
-  if (!finite_q || maxabs == 0) return maxabs;
-  return maxabs * std::pow(sum / static_cast<double>(count), 1.0 / q);
-}
+
+  double node_lq(const double* a, const NodeBox& box) const {
+    const int k = rank();
+    uint32_t lo[kMaxDims], hi[kMaxDims];
+    double x0[kMaxDims];  // node-centred coordinate of sample lo_j (flat axes: 0)
+    const double posoff = s_.conv == Convention::voxel ? 0.5 : 0.0;
+    uint64_t count = 1;
+    for (int j = 0; j < k; ++j) {
+      lo[j] = geo_.sample_lo(box, j);
+      hi[j] = geo_.sample_hi_inclusive(box, j);
+      x0[j] = s_.flat[j] ? 0.0
+                         : static_cast<double>(lo[j]) + posoff -
+                               0.5 * (static_cast<double>(box.lo[j]) + static_cast<double>(box.hi[j]));
+      count *= uint64_t{hi[j]} - lo[j] + 1;
+    }
+    const uint32_t n0 = hi[0] - lo[0] + 1;
+    const double xs = x0[0];
+    double maxabs = 0;
+    rows(a, lo, hi, x0, [&](const T* row, double P, double Q) {
+      maxabs = std::max(maxabs, row_maxabs<T>(row, n0, P, Q, xs));
+    });
+    if (s_.q_inf || maxabs == 0) return maxabs;
+    const double inv = 1.0 / maxabs;
+    double sum = 0;
+    rows(a, lo, hi, x0, [&](const T* row, double P, double Q) { sum += row_powsum<T>(s_, row, n0, P, Q, xs, inv); });
+    return maxabs * std::pow(sum / static_cast<double>(count), 1.0 / s_.q);
+  }
+
+  const Setup& s_;
+  const BonGeometry& geo_;
+  const T* data_;
+  TreeNode* nodes_;
+  const double* coef_;
+  bool bad_ = false;
+};
 
 template <class T>
 uint8_t leaf_importance(const Setup& s, const BonGeometry& geo, const T* data, const NodeBox& box,
@@ -770,19 +996,21 @@ uint8_t leaf_importance(const Setup& s, const BonGeometry& geo, const T* data, c
 template <class T>
 Status run_typed(BonTree& t, const Volume& v, const TreeOptions& opt, const Setup& s,
                  const uint64_t* level_start, int levels) {
-  std::vector<TreeNode>& nodes = TreeBuilder::nodes(t);
-  std::vector<double>& coef = TreeBuilder::coefs(t);
+  TreeBuilder::NodeVec& nodes = TreeBuilder::nodes(t);
+  TreeBuilder::CoefVec& coef = TreeBuilder::coefs(t);
   const T* data = v.as<T>();
   double root_e2;
-  bool overflow;
+  bool overflow, lq_bad;
   if (s.k == 3) {
     Builder<T, 3> b(s, data, nodes.data(), coef.data(), level_start, levels);
     root_e2 = b.run(t.geometry().root_height());
     overflow = b.error_overflow();
+    lq_bad = b.lq_overflow();
   } else {
     Builder<T, 0> b(s, data, nodes.data(), coef.data(), level_start, levels);
     root_e2 = b.run(t.geometry().root_height());
     overflow = b.error_overflow();
+    lq_bad = b.lq_overflow();
   }
   bool finite = std::isfinite(root_e2);
   for (int i = 0; i < s.nc; ++i) finite = finite && std::isfinite(coef[static_cast<std::size_t>(i)]);
@@ -794,22 +1022,14 @@ Status run_typed(BonTree& t, const Volume& v, const TreeOptions& opt, const Setu
             "(|value| must stay well below 1e150); rescale the volume"};
   }
   const BonGeometry& geo = t.geometry();
-  if (opt.norm_q != 2.0) {
-    bool bad = false;
-    t.walk([&](std::size_t i, const NodeBox& box, int) {
-      const double e = lq_node<T>(s, geo, data, coef.data() + i * static_cast<std::size_t>(s.nc), box, opt.norm_q);
-      if (!(e <= static_cast<double>(FLT_MAX))) {
-        bad = true;
-        nodes[i].error = FLT_MAX;
-      } else {
-        nodes[i].error = static_cast<float>(e);
-      }
-      return true;
-    });
-    if (bad)
-      return {Error::unsupported, "an Lq nodal error exceeds the float range of the stored error "
-                                  "(samples near the float limits); rescale the volume"};
+  if (s.lq && !s.minmax) {
+    const bool ok = s.k == 3 ? LqPass<T, 3>(s, geo, data, nodes.data(), coef.data()).run()
+                             : LqPass<T, 0>(s, geo, data, nodes.data(), coef.data()).run();
+    lq_bad = lq_bad || !ok;
   }
+  if (lq_bad)
+    return {Error::unsupported, "an Lq nodal error exceeds the float range of the stored error "
+                                "(samples near the float limits); rescale the volume"};
   if (opt.importance && !opt.importance->empty()) {
     const ImportanceFunction& f = *opt.importance;
     uint8_t table[256];
@@ -906,6 +1126,11 @@ Result<BonTree> build_impl(const Volume& v, const TreeOptions& opt, std::vector<
   s.ip = t.inner_product();
   s.model = opt.model;
   s.nc = t.coefficients_per_node();
+  s.q = opt.norm_q;
+  s.lq = opt.norm_q != 2.0;
+  s.q_inf = std::isinf(opt.norm_q);
+  s.minmax = s.lq && s.q_inf && opt.model == Model::voxel_mean;
+  s.q_int = !s.q_inf && opt.norm_q == std::floor(opt.norm_q) && opt.norm_q <= 64 ? static_cast<int>(opt.norm_q) : 0;
   uint64_t stride = 1;
   for (int j = 0; j < k; ++j) {
     s.units[j] = t.geometry().units()[j];
