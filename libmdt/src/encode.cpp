@@ -193,6 +193,35 @@ struct Encoder {
     });
   }
 
+  uint64_t kept_nodes() const {
+    uint64_t n = 0;
+    for (uint8_t s : state) n += s != kHidden;
+    return n;
+  }
+
+  // Node budget (spec §9): the smallest bound, found by bisection on a log scale, whose
+  // pruned tree keeps at most max_nodes nodes. The file then records that bound.
+  Status fit_budget() {
+    double lo = std::max(eps, h.sigma * 1e-9), hi = 0;
+    for (std::size_t i = 0; i < tree.node_count(); ++i) hi = std::max(hi, static_cast<double>(tree.node(i).error));
+    hi = std::max(hi * 2 + (h.max - h.min), lo * 2);
+    auto try_eps = [&](double e) {
+      eps = e;
+      std::memcpy(dec.data(), v.data(), v.byte_size());
+      rep.leaves = 0;
+      rep.max_nodal_error = 0;
+      prune();
+      return kept_nodes() <= o.max_nodes;
+    };
+    if (!try_eps(hi)) return {Error::invalid_argument, "node budget " + std::to_string(o.max_nodes) + " is below the smallest tree"};
+    for (int it = 0; it < 40 && hi / lo > 1.0001; ++it) {
+      const double mid = std::sqrt(lo * hi);
+      if (try_eps(mid)) hi = mid; else lo = mid;
+    }
+    try_eps(hi);
+    return Status::ok();
+  }
+
   Record make_record(std::size_t i) const {
     Record r;
     const TreeNode& n = tree.node(i);
@@ -276,6 +305,9 @@ struct Encoder {
     dec = v;
 
     prune();
+    if (o.max_nodes > 0 && kept_nodes() > o.max_nodes) MDT_RETURN_IF_ERROR(fit_budget());
+    h.eps = eps;
+    h.error = h.sigma > 0 ? eps / h.sigma : o.error;
     return layout(out);
   }
 

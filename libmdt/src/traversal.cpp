@@ -63,7 +63,7 @@ Result<TraversalStats> traverse(Reader& reader, const TraversalOptions& o,
   Reader::Impl& m = *reader.impl();
   Setup s;
   MDT_RETURN_IF_ERROR(make_setup(m, o, s));
-  m.cache.clear();
+  if (!o.keep_page_cache) m.cache.clear();
   const DecodeStats before = m.stats;
   TraversalStats ts;
   const double bound = o.error * m.h.sigma;

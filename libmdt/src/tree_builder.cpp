@@ -929,8 +929,8 @@ class LqPass {
 
   double node_lq(const double* a, const NodeBox& box) const {
     const int k = rank();
-    uint32_t lo[kMaxDims], hi[kMaxDims];
-    double x0[kMaxDims];  // node-centred coordinate of sample lo_j (flat axes: 0)
+    uint32_t lo[kMaxDims] = {}, hi[kMaxDims] = {};
+    double x0[kMaxDims] = {};  // node-centred coordinate of sample lo_j (flat axes: 0)
     const double posoff = s_.conv == Convention::voxel ? 0.5 : 0.0;
     uint64_t count = 1;
     for (int j = 0; j < k; ++j) {

@@ -318,3 +318,22 @@ TEST(BadFileIo, OutputNotWritable) {
   EXPECT_EQ(r.code(), mdt::Error::io_write);
 }
 }  // namespace
+
+namespace {
+TEST(Codec, NodeBudgetIsRespectedAndReportsTheBoundItUsed) {
+  Volume v = make_blobs(SampleType::f32, {32, 32, 32});
+  auto full = mdt::encode(v, mdt::EncodeOptions::max_error(0.001));
+  ASSERT_TRUE(full.is_ok());
+  auto o = mdt::EncodeOptions::max_error(0.001);
+  o.max_nodes = full->report.nodes / 4;
+  auto e = mdt::encode(v, o);
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  EXPECT_LE(e->report.nodes, o.max_nodes);
+  EXPECT_GT(e->report.eps, full->report.eps);
+  // The raised bound is a real L-infinity bound of the decoded file.
+  Volume d = decode_all(e->bytes);
+  EXPECT_LE(static_cast<double>(compare(v, d).max), e->report.eps);
+  auto r = mdt::Reader::open_memory(e->bytes);
+  EXPECT_DOUBLE_EQ(r->info().eps, e->report.eps);
+}
+}  // namespace

@@ -50,7 +50,9 @@ struct EncodeOptions {
   std::optional<ImportanceFunction> importance;  // weight nodal errors by node importance
   std::optional<Region> region;                  // outside: nodes become leaves at once
   int max_depth = -1;                            // nodes at this depth become leaves (-1: none)
-  uint64_t max_nodes = 0;                        // record budget (0: none); see spec §Budget
+  // Node budget (0: none): if the pruned tree keeps more nodes, the bound is raised (by
+  // bisection) to the smallest that fits; the file records and the report returns that bound.
+  uint64_t max_nodes = 0;
   int cluster = 27;                              // cell model: 27 (height 1) or 125 (height 2)
   CodecChoice codec = CodecChoice::auto_select;
   int record_height = 3;   // H: full node records for heights >= H (1 = every node, the paper)

@@ -55,6 +55,13 @@ struct TraversalOptions {
   // Back-to-front order: direction from the eye into the scene, in imaged-axis coordinates.
   // Zero vector = plain index order.
   std::array<double, 3> view_dir{0, 0, 0};
+  // Keep the reader's decoded pages from earlier calls (and add this call's to them).
+  // false (default): the page cache is dropped first, so bytes_read / pages_decoded count
+  // everything this frame needs and memory stays bounded by one frame's pages. true: pages
+  // decoded by previous traversals are reused (a warm frame of an interactive viewer);
+  // bytes_read / pages_decoded then count only pages not cached yet, and the cache keeps
+  // every page decoded so far until a call with keep_page_cache = false.
+  bool keep_page_cache = false;
 };
 
 struct TraversalStats {
