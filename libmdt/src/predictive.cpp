@@ -925,7 +925,9 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
       if (!(known && known[i])) raw.insert(raw.end(), &original[std::size_t(i) * sz], &original[std::size_t(i) * sz] + sz);
     std::vector<uint8_t> st;
     put_header(st, kModeStored, type, 0, eps, 0, 0, coded);
-    put_section(st, raw, zlevel, true);
+    const int slevel = (is_f && eps == 0 && p.float_lossless_stored_level > 0)
+                           ? std::clamp(p.float_lossless_stored_level, 1, 22) : zlevel;
+    put_section(st, raw, slevel, true);
     if (st.size() < out.size()) {
       out = std::move(st);
       std::memcpy(values, original.data(), bytes);

@@ -95,12 +95,14 @@ inline double lq_of(const Setup& s, const double* r, int n) noexcept {
 
 // What a node hands its parent while building: e^2, and for the Lq errors the min/max of its
 // samples (raw units; voxel mean, q = inf) or its Lq error if already known (else -1).
+// Trivial on purpose: build() keeps an uninitialised array of 256 per frame.
 struct NodeAcc {
-  double e2 = 0;
-  double mn = 0;
-  double mx = 0;
-  double lq = -1;
+  double e2;
+  double mn;
+  double mx;
+  double lq;
 };
+constexpr NodeAcc kNoAcc{0, 0, 0, -1};
 
 inline AxisMoments moments(const Setup& s, int j, uint32_t w) noexcept {
   return axis_moments(w, s.flat[j], s.conv, s.ip);
@@ -304,7 +306,7 @@ class Builder {
     }
     const int nch = 1 << ns;
     double* a = coef(idx);
-    NodeAcc res;
+    NodeAcc res = kNoAcc;
     double e2 = 0;
     for (int c = 0; c < nch; ++c) e2 += e2c[c].e2;
     if (s_.minmax) {
@@ -412,7 +414,7 @@ class Builder {
     for (int j = 0; j < k; ++j) e[j] = static_cast<int>(box.hi[j] - box.lo[j]);
     int count = 0;
     double sum = 0;
-    NodeAcc res;
+    NodeAcc res = kNoAcc;
     res.mn = res.mx = static_cast<double>(base[0]);
     for (int n = 0; n < nv; ++n) {
       bool p = true;
@@ -592,7 +594,7 @@ class Builder {
         cp[j] = 0;
       }
     }
-    NodeAcc res;
+    NodeAcc res = kNoAcc;
     res.e2 = e2;
     return res;
   }

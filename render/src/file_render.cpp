@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <ctime>
 #include <map>
 
 #include "mdt/tree.hpp"
@@ -15,6 +16,19 @@ namespace {
 double now_ms() {
   using namespace std::chrono;
   return duration<double, std::milli>(steady_clock::now().time_since_epoch()).count();
+}
+
+// Process CPU time (every thread, so llvmpipe's rasterizer threads count too).
+double cpu_now_ms() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) * 1e3 + static_cast<double>(ts.tv_nsec) * 1e-6;
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
 }
 
 double spacing_of(const mdt::FileInfo& info, int axis) {
@@ -116,6 +130,13 @@ TransferFunction default_tf_for_file(const mdt::FileInfo& info, const mdt::Trave
 }
 
 mdt::Result<RenderResult> render_file(Renderer& renderer, mdt::Reader& reader, const RenderOptions& opt) {
+  RenderResult r;
+  if (auto st = render_file(renderer, reader, opt, r); !st) return st;
+  return r;
+}
+
+mdt::Status render_file(Renderer& renderer, mdt::Reader& reader, const RenderOptions& opt,
+                        RenderResult& r) {
   const mdt::FileInfo& info = reader.info();
   auto cam = camera_for_file(info, opt.traversal, opt.view);
   if (!cam) return cam.status();
@@ -176,15 +197,15 @@ mdt::Result<RenderResult> render_file(Renderer& renderer, mdt::Reader& reader, c
     }
     renderer.draw(d);
   };
-  const double t0 = now_ms();
+  const double t0 = now_ms(), c0 = cpu_now_ms();
   if (auto st = renderer.begin_frame(c, tf); !st) return st;
   auto ts = mdt::traverse(reader, t, draw);
-  auto img = renderer.end_frame();  // always end the frame, even when traversal failed
+  auto img = renderer.end_frame(r.image);  // always end the frame, even when traversal failed
   if (!ts) return ts.status();
-  if (!img) return img.status();
-  RenderResult r;
+  if (!img) return img;
+  r.stats = {};
   r.stats.render_ms = now_ms() - t0;
-  r.image = std::move(img.value());
+  r.stats.cpu_ms = cpu_now_ms() - c0;
   r.stats.nodes_visited = ts->nodes_visited;
   r.stats.nodes_drawn = ts->nodes_drawn;
   r.stats.bytes_read = ts->bytes_read;
@@ -192,7 +213,7 @@ mdt::Result<RenderResult> render_file(Renderer& renderer, mdt::Reader& reader, c
   r.stats.max_depth_used = ts->max_depth_used;
   r.stats.file_bytes = info.file_bytes;
   r.stats.frame = renderer.stats();
-  return r;
+  return mdt::Status::ok();
 }
 
 mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& reader, const RenderOptions& opt,
@@ -200,10 +221,14 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
   RenderOptions o = opt;
   o.traversal.error = 0;
   o.traversal.time_budget_ms = 0;
-  auto standard = render_file(renderer, reader, o);  // also the warm-up frame
-  if (!standard) return standard.status();
-  const Image8 std8 = to_rgb8(standard->image);
+  o.traversal.keep_page_cache = false;
+  RenderResult frame;  // reused by every frame: no per-frame image allocation
+  if (auto st = render_file(renderer, reader, o, frame); !st) return st;  // cold; also a warm-up
+  const Image8 std8 = to_rgb8(frame.image);
 
+  // Probes and timed frames reuse the decoded pages (keep_page_cache): the threshold
+  // search and the warm frames cost traversal + drawing only, not re-decoding the file.
+  o.traversal.keep_page_cache = true;
   struct Probe { int level; double rme2, mae; };
   std::map<double, Probe> probes;
   mdt::Status failure = mdt::Status::ok();
@@ -211,17 +236,19 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
     if (auto it = probes.find(e); it != probes.end()) return it->second;
     RenderOptions p = o;
     p.traversal.error = e;
-    auto r = render_file(renderer, reader, p);
-    if (!r) {
-      failure = r.status();
+    if (auto st = render_file(renderer, reader, p, frame); !st) {
+      failure = st;
       return {99, 0, 0};
     }
-    auto d = image_difference(std8, to_rgb8(r->image));
+    auto d = image_difference(std8, to_rgb8(frame.image));
     Probe pr = d ? Probe{d->level, d->rme2, d->mae} : Probe{99, 0, 0};
     probes[e] = pr;
     return pr;
   };
 
+  // Doubling scan 2^-10 .. max_error, then per level a bisection (geometric midpoints) between
+  // the largest scanned threshold that passes and the next scanned one, which fails: the
+  // largest threshold found whose image meets both the level's rme2 and mae bounds.
   std::vector<double> scan;
   for (double e = std::ldexp(1.0, -10); e <= sw.max_error * (1 + 1e-12); e *= 2) scan.push_back(e);
   for (double e : scan) {
@@ -231,7 +258,6 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
 
   std::vector<std::pair<int, double>> chosen{{0, 0.0}};
   for (int level = 1; level <= 4; ++level) {
-    // Largest scanned threshold within the level; bisect towards the next scanned one.
     int best = -1;
     for (int i = 0; i < static_cast<int>(scan.size()); ++i) {
       if (probe(scan[static_cast<std::size_t>(i)]).level <= level) best = i;
@@ -245,37 +271,56 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
         if (!failure) return failure;
       }
     }
+    // A higher level never takes a smaller threshold than a lower one (its bounds are looser).
+    if (lo < chosen.back().second) lo = chosen.back().second;
     chosen.push_back({level, lo});
   }
 
   std::vector<SweepLevel> out;
-  double standard_ms = 0;
+  double standard_ms = 0, standard_cpu = 0;
   for (const auto& [level, e] : chosen) {
     RenderOptions p = o;
     p.traversal.error = e;
-    std::vector<double> ms;
-    RenderResult last;
-    for (int f = 0; f < 1 + std::max(1, sw.frames); ++f) {  // frame 0 is the warm-up
-      auto r = render_file(renderer, reader, p);
-      if (!r) return r.status();
-      if (f > 0) ms.push_back(r->stats.render_ms);
-      last = std::move(r.value());
-    }
-    std::sort(ms.begin(), ms.end());
     SweepLevel l;
     l.level = level;
     l.error = e;
-    l.render_ms = ms.size() % 2 ? ms[ms.size() / 2] : 0.5 * (ms[ms.size() / 2 - 1] + ms[ms.size() / 2]);
-    if (level == 0) standard_ms = l.render_ms;
+    // Cold frame: the page cache dropped, so bytes_read is what this level reads of the file.
+    p.traversal.keep_page_cache = false;
+    if (auto st = render_file(renderer, reader, p, frame); !st) return st;
+    l.bytes_read = frame.stats.bytes_read;
+    l.pages_decoded = frame.stats.pages_decoded;
+    l.cold_ms = frame.stats.render_ms;
+    l.cold_cpu_ms = frame.stats.cpu_ms;
+    // Warm frames: one untimed, then the timed ones.
+    p.traversal.keep_page_cache = true;
+    std::vector<double> ms, cpu;
+    for (int f = 0; f < 1 + std::max(1, sw.frames); ++f) {
+      if (auto st = render_file(renderer, reader, p, frame); !st) return st;
+      if (f == 0) continue;
+      ms.push_back(frame.stats.render_ms);
+      cpu.push_back(frame.stats.cpu_ms);
+    }
+    l.render_ms = median(ms);
+    l.cpu_ms = median(cpu);
+    if (level == 0) {
+      standard_ms = l.render_ms;
+      standard_cpu = l.cpu_ms;
+    }
     l.speedup = l.render_ms > 0 ? standard_ms / l.render_ms : 1;
-    auto d = image_difference(std8, to_rgb8(last.image));
+    l.cpu_speedup = l.cpu_ms > 0 ? standard_cpu / l.cpu_ms : 1;
+    auto d = image_difference(std8, to_rgb8(frame.image));
     if (!d) return d.status();
     l.rme2 = d->rme2;
     l.mae = d->mae;
     l.achieved_level = d->level;
-    l.nodes_drawn = last.stats.nodes_drawn;
-    l.bytes_read = last.stats.bytes_read;
+    l.nodes_drawn = frame.stats.nodes_drawn;
     out.push_back(l);
+  }
+  // Memory: drop the pages the sweep kept.
+  {
+    mdt::TraversalOptions t;
+    t.max_depth = 0;
+    (void)mdt::traverse(reader, t, [](const mdt::DrawNode&) {});
   }
   return out;
 }

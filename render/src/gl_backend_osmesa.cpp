@@ -43,6 +43,9 @@ class OsMesaBackend final : public GlBackend {
                                                 std::to_string(height) + " outside 1.." +
                                                 std::to_string(max_size())};
     }
+    // Same target already current: nothing to do (OSMesaMakeCurrent revalidates the
+    // framebuffer, a per-frame cost worth skipping).
+    if (width == width_ && height == height_ && OSMesaGetCurrentContext() == ctx_) return mdt::Status::ok();
     const std::size_t n = static_cast<std::size_t>(width) * static_cast<std::size_t>(height) * 4;
     if (buffer_.size() != n || width != width_) buffer_.assign(n, 0.0f);
     if (!OSMesaMakeCurrent(ctx_, buffer_.data(), GL_FLOAT, width, height)) {

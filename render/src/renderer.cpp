@@ -303,6 +303,12 @@ void Renderer::draw(const mdt::DrawNode& node) {
 }
 
 mdt::Result<FloatImage> Renderer::end_frame() {
+  FloatImage img;
+  if (auto st = end_frame(img); !st) return st;
+  return img;
+}
+
+mdt::Status Renderer::end_frame(FloatImage& img) {
   Impl& s = *impl_;
   if (!s.in_frame) return {mdt::Error::invalid_argument, "end_frame without begin_frame"};
   s.flush();
@@ -315,7 +321,6 @@ mdt::Result<FloatImage> Renderer::end_frame() {
               return std::string(b);
             }()};
   }
-  FloatImage img;
   img.width = s.camera.width();
   img.height = s.camera.height();
   const std::size_t row = static_cast<std::size_t>(img.width) * 4;
@@ -325,7 +330,7 @@ mdt::Result<FloatImage> Renderer::end_frame() {
     std::memcpy(img.rgba.data() + static_cast<std::size_t>(img.height - 1 - y) * row,
                 src + static_cast<std::size_t>(y) * row, row * sizeof(float));
   }
-  return img;
+  return mdt::Status::ok();
 }
 
 }  // namespace mdtrender

@@ -23,6 +23,9 @@ struct PredictiveParams {
   // Encoder search (never changes what the decoder accepts):
   bool try_both_interpolations = true;  // also code with the other predictor, keep the smaller
   bool try_stored_fallback = true;      // also try zstd of the raw samples (exact), keep the smaller
+  // zstd level of the stored fallback for lossless floats, whose bit patterns often repeat
+  // exactly (symmetric fields) where LZ matching beats any predictor. 0 = use zstd_level.
+  int float_lossless_stored_level = 19;
   // Level-wise error bound (lossy only): level l (stride 2^(l-1), l = 1 finest) is quantized with
   // eps_l = eps / min(alpha^(l-1), beta); alpha = 1 + alpha_code/16, beta = 1 + beta_code/16.
   // Any eps_l <= eps, so the bound always holds; a tighter bound on the few coarse samples makes the

@@ -27,6 +27,8 @@ struct RenderOptions {
 
 struct RenderStats {
   double render_ms = 0;    // traversal + vertex building + GL, until the pixels are ready
+  double cpu_ms = 0;       // the same span in process CPU time (all threads, llvmpipe's too):
+                           // steadier than render_ms on a loaded machine
   uint64_t nodes_visited = 0, nodes_drawn = 0, bytes_read = 0, pages_decoded = 0;
   uint64_t file_bytes = 0;
   int max_depth_used = -1;
@@ -56,22 +58,32 @@ TransferFunction default_tf_for_file(const mdt::FileInfo& info, const mdt::Trave
 // One frame. Errors: those of mdt::traverse (e.g. corrupt data), camera errors.
 mdt::Result<RenderResult> render_file(Renderer& renderer, mdt::Reader& reader,
                                       const RenderOptions& opt);
+// The same into `out`, reusing out.image's storage (for repeated frames).
+mdt::Status render_file(Renderer& renderer, mdt::Reader& reader, const RenderOptions& opt,
+                        RenderResult& out);
 
 // Table 3 for one file and view.
 struct SweepLevel {
   int level = 0;      // 0 = the standard image (error 0, all the way down)
   double error = 0;   // traversal threshold found (relative to sigma)
   int achieved_level = 0;  // error level of this threshold's image (<= level)
+  // Warm frames (page cache kept from the cold frame): medians of SweepOptions::frames.
   double render_ms = 0, speedup = 1, rme2 = 0, mae = 0;
-  uint64_t nodes_drawn = 0, bytes_read = 0;
+  double cpu_ms = 0, cpu_speedup = 1;  // process CPU time, and level 0's cpu_ms / cpu_ms
+  double cold_ms = 0, cold_cpu_ms = 0; // the cold frame (empty page cache, bytes_read's frame)
+  uint64_t nodes_drawn = 0;
+  uint64_t bytes_read = 0, pages_decoded = 0;  // of the cold frame: what this level needs
 };
 struct SweepOptions {
-  int frames = 5;              // timed frames per level (median), after one warm-up frame
+  // Per level: one cold frame (page cache dropped: bytes_read), one warm-up frame, then
+  // `frames` timed warm frames (TraversalOptions::keep_page_cache; median).
+  int frames = 5;
   double max_error = 16;       // largest threshold tried (relative to sigma)
   int bisection_steps = 7;     // per level, after a doubling scan 2^-10 .. max_error
 };
 // Level 0 first, then levels 1..4: for each, the largest threshold (found by a doubling
-// scan then bisection) whose image is within that level of the standard image.
+// scan then bisection on a log scale) whose image is within that level (rme2 and mae
+// bounds) of the standard image.
 mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& reader,
                                            const RenderOptions& opt, const SweepOptions& sw);
 

@@ -54,6 +54,9 @@ class Renderer {
   void draw(const mdt::DrawNode& node);
   // Flushes, waits for GL and returns the image (premultiplied RGBA, rows top-down).
   mdt::Result<FloatImage> end_frame();
+  // The same into `out`, reusing its storage when the size is unchanged (no per-frame
+  // allocation of the W x H x 4 float image). Errors as end_frame.
+  mdt::Status end_frame(FloatImage& out);
   const FrameStats& stats() const noexcept;
   std::string describe() const;
 

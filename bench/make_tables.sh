@@ -1,0 +1,75 @@
+#!/usr/bin/env bash
+# `make tables`: regenerate bench/results/ from scratch — the paper's Tables 2 and 3, Figure 5,
+# rate-distortion against gzip / zstd / zfp, encode/decode speed and the 4-D comparison —
+# on ../shared/data plus generated volumes, using only the public tools (mdtcodec, mdtrender)
+# and the zfp, zstd, gzip and gnuplot command-line programs.
+#
+# Usage: bench/make_tables.sh BUILD_DIR
+# Environment (optional):
+#   MDT_DATA   shared volumes (default: <repo>/../shared/data)
+#   MDT_WORK   scratch directory (default: <repo>/out/tables; wiped at the start)
+#   MDT_REPS   repetitions of every timed figure, reported as the median (default 3, min 3)
+#   MDT_JOBS   parallel jobs for the untimed sections (default: nproc, at most 2)
+#   MDT_SECTIONS  subset to run, e.g. "prepare rd" (default: all; results are not wiped then)
+set -euo pipefail
+if [ $# -ne 1 ]; then
+  echo "usage: bench/make_tables.sh BUILD_DIR" >&2
+  exit 1
+fi
+die() { echo "make_tables: error: $*" >&2; exit 2; }
+[ -d "$1" ] || die "build directory '$1' does not exist; run 'make build' first"
+BUILD="$(cd "$1" && pwd)"
+ROOT="$(cd "$(dirname "$0")/.." && pwd)"
+cd "$ROOT"
+
+DATA="${MDT_DATA:-$ROOT/../shared/data}"
+[ -d "$DATA" ] || die "shared data directory '$DATA' is missing (expected ../shared/data next to the repository, with the *.nhdr/*.raw volumes; see its README)"
+DATA="$(cd "$DATA" && pwd)"
+ls "$DATA"/*.nhdr >/dev/null 2>&1 || die "no *.nhdr volumes in '$DATA'"
+for v in neghip hydrogen headsq_quarter; do
+  [ -f "$DATA/$v.nhdr" ] || die "'$DATA/$v.nhdr' is missing (used by the rate-distortion and importance tables)"
+done
+
+for t in "$BUILD/bin/mdtcodec" "$BUILD/bin/mdtrender"; do
+  [ -x "$t" ] || die "$t is missing; run 'make build' first"
+done
+for t in zfp zstd gzip gnuplot python3; do
+  command -v "$t" >/dev/null || die "'$t' is not installed; run './scripts/install-deps.sh --tables'"
+done
+gnuplot -e 'set terminal pngcairo' >/dev/null 2>&1 || die "gnuplot has no pngcairo terminal"
+
+WORK="${MDT_WORK:-$ROOT/out/tables}"
+RESULTS="$ROOT/bench/results"
+REPS="${MDT_REPS:-3}"
+[ "$REPS" -ge 3 ] || die "MDT_REPS must be at least 3 (figures are medians of repeated runs)"
+NPROC="$(nproc)"
+JOBS="${MDT_JOBS:-$(( NPROC < 2 ? NPROC : 2 ))}"
+SECTIONS="${MDT_SECTIONS:-prepare table2 fourd rd fig5 table3 speed}"
+export MDT_BUILD="$BUILD" MDT_DATA="$DATA" MDT_WORK="$WORK" MDT_RESULTS="$RESULTS" \
+       MDT_REPS="$REPS" MDT_JOBS="$JOBS"
+NICE=()
+# Be kind to the other users of the machine; the timed figures are ratios within one run.
+command -v nice >/dev/null && NICE=(nice -n "${MDT_NICE:-5}")
+
+if [ -z "${MDT_SECTIONS:-}" ]; then
+  rm -rf "$WORK" "$RESULTS"
+fi
+mkdir -p "$WORK/commands" "$RESULTS"
+: > "$WORK/timings.txt"
+T_ALL=$(date +%s.%N)
+for s in $SECTIONS; do
+  echo "make_tables: $s ..." >&2
+  : > "$WORK/commands/$s.txt"
+  t0=$(date +%s.%N)
+  "${NICE[@]}" python3 "$ROOT/bench/tables/tables.py" "$s" \
+    || die "section '$s' failed"
+  t1=$(date +%s.%N)
+  dt=$(awk -v a="$t0" -v b="$t1" 'BEGIN { printf "%.1f", b - a }')
+  echo "$s $dt" >> "$WORK/timings.txt"
+  echo "make_tables: $s done in $dt s" >&2
+done
+T_END=$(date +%s.%N)
+TOTAL=$(awk -v a="$T_ALL" -v b="$T_END" 'BEGIN { printf "%.1f", b - a }')
+echo "total $TOTAL" >> "$WORK/timings.txt"
+python3 "$ROOT/bench/tables/readme.py" || die "writing README.md failed"
+echo "make_tables: bench/results/ written in $TOTAL s" >&2
