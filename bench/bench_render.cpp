@@ -2,6 +2,8 @@
 // Run: env -u DISPLAY build/bin/mdt_bench --benchmark_filter=Render
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
+#include <cmath>
 #include <memory>
 
 #include "mdt/codec.hpp"
@@ -90,6 +92,51 @@ void BM_RenderFile(benchmark::State& state) {
   state.SetLabel(std::string(mdt::model_name(model)) + " error=" + std::to_string(opt.traversal.error));
 }
 BENCHMARK(BM_RenderFile)->Args({0, 0})->Args({0, 10})->Args({2, 0})->Args({2, 10})->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// The allowed-time option (TraversalOptions::time_budget_ms, `mdtrender --time-budget`):
+// calibrate the cost per drawn node with one frame at a moderate depth (as mdtrender does),
+// then render with the budget; reports achieved/budget. Stated slack: a frame meets its
+// budget when achieved <= 1.25 x budget (within_slack = 1). Frames are warm (page cache
+// kept), so the calibration and the budgeted frames measure the same work.
+void BM_Render_TimeBudget(benchmark::State& state) {
+  const auto model = static_cast<mdt::Model>(state.range(0));
+  const double budget = static_cast<double>(state.range(1));
+  auto& f = file64(model);
+  RenderOptions cal;
+  cal.view = {512, 512, 30, 20};
+  cal.traversal.keep_page_cache = true;
+  cal.traversal.max_depth = std::max(1, f.reader.info().root_height - 2);
+  RenderResult r;
+  (void)render_file(renderer(), f.reader, cal, r);  // warm-up (decodes the pages it needs)
+  (void)render_file(renderer(), f.reader, cal, r);
+  const double cost = r.stats.render_ms / static_cast<double>(std::max<uint64_t>(1, r.stats.nodes_drawn));
+  RenderOptions opt = cal;
+  opt.traversal.max_depth = -1;
+  opt.traversal.time_budget_ms = budget;
+  opt.traversal.cost_per_node_ms = cost;
+  (void)render_file(renderer(), f.reader, opt, r);  // warm-up at the chosen depth
+  double sum_ms = 0, max_ms = 0;
+  int n = 0;
+  for (auto _ : state) {
+    (void)render_file(renderer(), f.reader, opt, r);
+    sum_ms += r.stats.render_ms;
+    max_ms = std::max(max_ms, r.stats.render_ms);
+    ++n;
+  }
+  const double achieved = n ? sum_ms / n : 0;
+  state.counters["budget_ms"] = budget;
+  state.counters["achieved_ms"] = achieved;
+  state.counters["max_ms"] = max_ms;
+  state.counters["achieved_over_budget"] = achieved / budget;
+  state.counters["within_slack"] = achieved <= 1.25 * budget ? 1 : 0;
+  state.counters["depth"] = r.stats.max_depth_used;
+  state.counters["nodes_drawn"] = static_cast<double>(r.stats.nodes_drawn);
+  state.counters["cost_per_node_us"] = cost * 1e3;
+  state.SetLabel(std::string(mdt::model_name(model)) + " budget=" + std::to_string(state.range(1)) + "ms");
+}
+BENCHMARK(BM_Render_TimeBudget)
+    ->Args({0, 20})->Args({0, 50})->Args({0, 100})->Args({2, 50})
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
 
 // Traversal alone (no drawing): how much of a frame is the library's.
 void BM_TraverseOnly(benchmark::State& state) {

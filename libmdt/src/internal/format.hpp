@@ -61,8 +61,10 @@ class ByteWriter {
 
  private:
   void put(const void* p, std::size_t n) {
-    const auto* c = static_cast<const uint8_t*>(p);
-    b_.insert(b_.end(), c, c + n);
+    if (n == 0) return;
+    const std::size_t at = b_.size();
+    b_.resize(at + n);
+    std::memcpy(b_.data() + at, p, n);
   }
   std::vector<uint8_t> b_;
 };
