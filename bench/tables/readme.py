@@ -124,9 +124,23 @@ def main():
     L.append("| data | `%s` |" % c.data)
     L.append("| repetitions | every timed figure is the median of %d runs |" % c.reps)
     L.append("")
+    cpu = {}
+    cp = os.path.join(c.work, "cputimes.txt")
+    if os.path.exists(cp):
+        with open(cp) as f:
+            for l in f:
+                if l.strip():
+                    a, b = l.split()
+                    cpu[a] = float(b)
     if timings:
-        L.append("Wall-clock time per section of this run (s): " + ", ".join(
-            "%s %s" % (a, b) for a, b in timings) + ".\n")
+        L.append("Time per section of this run, wall clock / CPU (user + sys of every process "
+                 "it ran), in seconds. Wall time well above CPU time means the machine was "
+                 "busy with other work.\n")
+        L.append("| section | wall (s) | CPU (s) |\n|---|--:|--:|")
+        for a, b in timings:
+            cs = sum(cpu.values()) if a == "total" else cpu.get(a)
+            L.append("| %s | %s | %s |" % (a, b, "%.1f" % cs if cs is not None else "–"))
+        L.append("")
     L.append("## Method\n")
     L.append("- Sizes, node counts and errors are deterministic (one run each); every time is "
              "the median of %d repeated runs in this one `make tables` run, and every "

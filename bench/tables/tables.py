@@ -28,6 +28,10 @@ CODECS = ["plain", "predictive"]
 T2_ERRORS = [0.0, 0.01, 0.05]          # the paper's L2 bounds, relative to sigma
 BIG = 4_000_000                        # samples above which a volume counts as "large"
 
+# Table 3: the large volumes that are swept (voxel mean only); bisection steps per level.
+T3_LARGE = ["embryo", "mandelbrot256"]
+SWEEP_STEPS = int(os.environ.get("MDT_SWEEP_STEPS", "4"))
+
 # Volumes of the rate-distortion study; the large one gets a reduced grid.
 RD_VOLUMES = ["neghip", "hydrogen", "headsq_quarter", "marschner-lobb64", "mandelbrot256"]
 RD_ERRORS = [0.0, 0.001, 0.003, 0.01, 0.03, 0.1, 0.3]   # L-inf bounds, relative to sigma
@@ -237,7 +241,9 @@ def table2():
 # ====================================================================== table 3
 def table3():
     c = ctx()
-    vols = [v for v in load_volumes() if len(v["dims"]) == 3]
+    allv = [v for v in load_volumes() if len(v["dims"]) == 3]
+    vols = [v for v in allv if v["samples"] <= BIG or v["name"] in T3_LARGE]
+    skipped = [v["name"] for v in allv if v not in vols]
     os.makedirs(W("t3"), exist_ok=True)
     out = []
     for v in vols:
@@ -251,7 +257,8 @@ def table3():
             mdt = W("t3", "%s-%s.mdt" % (v["name"], m))
             cj = _compress_json("table3", v, mdt, ["--model", m, "--error", "0", "--norm", "2"])
             sw = run_json("table3", [c.mdtrender, "sweep", mdt, "--size", c.sweep_size,
-                                     "--frames", str(c.reps), "--json", "-q"])
+                                     "--frames", str(c.reps), "--steps", str(SWEEP_STEPS),
+                                     "--json", "-q"])
             out.append({"volume": v["name"], "model": m, "samples": v["samples"],
                         "build_s": median(secs), "build_runs": secs, "tree_nodes": j["nodes"],
                         "file_bytes": cj["output_bytes"], "sweep": sw})
@@ -287,10 +294,14 @@ def table3():
                 "way down = the paper's 'Go Deep') and of the largest thresholds whose images "
                 "stay within image error levels 1–4 (RME2 ≤ 3/6/9/12, MAE ≤ 10/20/40/80 on "
                 "0–255, non-black pixels), with the speedup over level 0 measured in the same "
-                "sweep. Volumes above %d samples are swept with the voxel mean model only. "
+                "sweep (`--steps %d` geometric bisection steps after the tool's doubling "
+                "scan, i.e. thresholds to within 2^(1/%d)). To keep `make tables` near 20 "
+                "minutes, of the volumes above %d samples only %s are swept, with the voxel "
+                "mean model only (not swept: %s). "
                 "The paper's 'No Tree' column has no counterpart here (the renderer always "
                 "walks the tree). Renderer: %s.\n\n"
-                % (c.reps, c.sweep_size, c.reps, c.reps, BIG,
+                % (c.reps, c.sweep_size, c.reps, c.reps, SWEEP_STEPS, 2 ** SWEEP_STEPS, BIG,
+                   " and ".join(T3_LARGE), ", ".join(skipped) or "none",
                    out[0]["sweep"].get("renderer", "mdtrender (OSMesa)") if out else ""))
         f.write(md_table(["volume", "model", "build (s)", "level 0 (ms)", "level 1",
                           "level 2", "level 3", "level 4", "nodes L0", "nodes L4"], md_rows))
@@ -767,3 +778,9 @@ if __name__ == "__main__":
     if fn is None:
         die("unknown section " + sys.argv[1])
     fn()
+    import resource
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    with open(W("cputimes.txt"), "a") as f:
+        f.write("%s %.1f\n" % (sys.argv[1], ru.ru_utime + ru.ru_stime + me.ru_utime +
+                                me.ru_stime))
