@@ -17,6 +17,7 @@ struct CompressArgs {
   std::string region;
   int max_depth = -1;
   uint64_t max_nodes = 0;
+  uint64_t max_bytes = 0;
   int cluster = 27;
   std::string codec = "auto";
   int record_height = mdt::EncodeOptions{}.record_height;
@@ -47,6 +48,7 @@ int run_compress(const CompressArgs& a) {
   opt.error = a.error;
   opt.max_depth = a.max_depth;
   opt.max_nodes = a.max_nodes;
+  opt.max_bytes = a.max_bytes;
   opt.cluster = a.cluster;
   opt.codec = a.codec == "plain"        ? mdt::CodecChoice::plain
               : a.codec == "predictive" ? mdt::CodecChoice::predictive
@@ -155,8 +157,9 @@ Command add_compress(CLI::App& app) {
                 "Keep detail only in x0:x1,y0:y1,... (half-open sample ranges)");
   c->add_option("--max-depth", a->max_depth, "Nodes at this depth become leaves (-1 = no limit)")
       ->capture_default_str();
-  c->add_option("--max-nodes", a->max_nodes, "Node record budget (0 = none)")
+  c->add_option("--max-nodes", a->max_nodes, "Node budget: raise the bound until the pruned tree keeps at most N nodes (0 = none)")
       ->capture_default_str();
+  c->add_option("--max-bytes", a->max_bytes, "File size budget in bytes: raise the error threshold until the file fits (0 = none)");
   c->add_option("--cluster", a->cluster, "Cell model cluster size: 27 or 125")
       ->check(CLI::IsMember({27, 125}))
       ->capture_default_str();

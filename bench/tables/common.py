@@ -57,7 +57,8 @@ def rel(p):
 
 
 def _log(section, cmd, note=""):
-    line = " ".join(shlex.quote(rel(c) if os.path.isabs(str(c)) else str(c)) for c in cmd)
+    line = " ".join(c if c in (">", "<") else
+                    shlex.quote(rel(c) if os.path.isabs(str(c)) else str(c)) for c in cmd)
     with open(os.path.join(ctx().work, "commands", section + ".txt"), "a") as f:
         f.write(line + (("   # " + note) if note else "") + "\n")
 

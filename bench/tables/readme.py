@@ -11,10 +11,11 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from common import ctx, ROOT  # noqa: E402
 
 
-def sh(cmd):
+def sh(cmd, strip=True):
     try:
-        return subprocess.run(cmd, shell=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                              cwd=ROOT).stdout.decode().strip()
+        out = subprocess.run(cmd, shell=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             cwd=ROOT).stdout.decode()
+        return out.strip() if strip else out
     except OSError:
         return "?"
 
@@ -94,7 +95,10 @@ def main():
         with open(tp) as f:
             timings = [l.split() for l in f if l.strip()]
     commit = sh("git rev-parse HEAD")
-    dirty = sh("git status --porcelain --untracked-files=no")
+    # modified tracked files outside bench/ (the sources the measured binaries were built from)
+    dirty = [l[3:] for l in sh("git status --porcelain --untracked-files=no",
+                               strip=False).splitlines()
+             if len(l) > 3 and not l[3:].startswith("bench/")]
     now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
     vers = {
         "mdtcodec": sh("'%s' --version" % c.mdtcodec).splitlines()[0:1],
@@ -113,8 +117,9 @@ def main():
     L.append("## Machine and run\n")
     L.append("| | |\n|---|---|")
     L.append("| date | %s |" % now)
-    L.append("| commit | `%s`%s |" % (commit, " (working tree modified: %s)" % ", ".join(
-        "`%s`" % l[3:] for l in dirty.splitlines()) if dirty else ""))
+    L.append("| commit | `%s`%s |" % (commit, " — working tree differs outside bench/: %s" %
+                                       ", ".join("`%s`" % d for d in dirty) if dirty else
+                                       " (no changes outside bench/)"))
     L.append("| nproc | %d |" % os.cpu_count())
     L.append("| CPU | %s |" % cpu_model())
     L.append("| load average at the end | %s |" % load)

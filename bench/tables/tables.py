@@ -263,6 +263,14 @@ def table3():
                         "build_s": median(secs), "build_runs": secs, "tree_nodes": j["nodes"],
                         "file_bytes": cj["output_bytes"], "sweep": sw})
             print("table3: %s %s done" % (v["name"], m), file=sys.stderr)
+    renderer = "mdtrender (OSMesa)"
+    if out:
+        probe = W("t3", "renderer-probe.png")
+        j = run_json("table3", [c.mdtrender, W("t3", "%s-%s.mdt" % (out[0]["volume"],
+                                                               out[0]["model"])),
+                                "-o", probe, "--size", "64", "--error", "16", "--json", "-q"])
+        renderer = j.get("renderer", renderer)
+        os.remove(probe)
     save_json("table3.json", out)
 
     csv_rows, md_rows = [], []
@@ -302,7 +310,7 @@ def table3():
                 "walks the tree). Renderer: %s.\n\n"
                 % (c.reps, c.sweep_size, c.reps, c.reps, SWEEP_STEPS, 2 ** SWEEP_STEPS, BIG,
                    " and ".join(T3_LARGE), ", ".join(skipped) or "none",
-                   out[0]["sweep"].get("renderer", "mdtrender (OSMesa)") if out else ""))
+                   renderer))
         f.write(md_table(["volume", "model", "build (s)", "level 0 (ms)", "level 1",
                           "level 2", "level 3", "level 4", "nodes L0", "nodes L4"], md_rows))
         f.write("\nPaper, for reference (Table 3, Hipip, c.p.u. seconds on a Reality Engine II): "
@@ -437,31 +445,34 @@ def rd():
         for kind, key, lo, hi in (("psnr", "psnr", min(ps) - 5, max(ps) + 10),
                                   ("maxerr", "max_abs_sigma", min(es) / 2, max(es) * 2)):
             dat = W("rd_%s_%s.dat" % (kind, v["name"]))
-            nb = 0
+            lld = W("rd_%s_%s_lossless.dat" % (kind, v["name"]))
+            nb = nll = 0
             with open(dat, "w") as f:
                 for s in series:
-                    pts = sorted([r for r in rows if r["label"] == s],
+                    fin = sorted([r for r in rows if r["label"] == s and not r["lossless"]],
                                  key=lambda r: r["bits_per_sample"])
-                    fin = [r for r in pts if not r["lossless"]]
+                    if not fin:
+                        continue
                     f.write('"%s"\n' % s)
                     for r in fin:
                         f.write("%.6g %.6g\n" % (r["bits_per_sample"], r[key]))
-                    if not fin:
-                        f.write("NaN NaN\n")
                     f.write("\n\n")
                     nb += 1
-                # lossless points as vertical lines (they have no finite error to plot)
-                for r in sorted([r for r in rows if r["lossless"]],
-                                key=lambda r: r["bits_per_sample"]):
-                    if r["tool"] == "mdt" and r["label"] not in ("mdt mean predictive",
-                                                                 "mdt cell-linear predictive"):
-                        continue
-                    f.write('"%s lossless"\n%.6g %.6g\n%.6g %.6g\n\n\n'
+            # lossless points (no finite error to plot) as vertical lines: the smallest
+            # lossless mdt file (error 0), zfp -R, zstd -19, gzip -9
+            ll = [r for r in rows if r["lossless"] and r["tool"] != "mdt"]
+            m0 = [r for r in rows if r["tool"] == "mdt" and r["param"] == 0]
+            if m0:
+                ll.append(min(m0, key=lambda r: r["bytes"]))
+            with open(lld, "w") as f:
+                for r in sorted(ll, key=lambda r: r["bits_per_sample"]):
+                    f.write('"%s, lossless"\n%.6g %.6g\n%.6g %.6g\n\n\n'
                             % (r["label"].replace(" (lossless)", ""), r["bits_per_sample"], lo,
                                r["bits_per_sample"], hi))
-                    nb += 1
-            gnuplot("rd.gp", {"datafile": dat, "outfile": R("rd_%s_%s.png" % (kind, v["name"])),
-                              "nblocks": nb, "vol": v["name"], "kind": kind,
+                    nll += 1
+            gnuplot("rd.gp", {"datafile": dat, "llfile": lld,
+                              "outfile": R("rd_%s_%s.png" % (kind, v["name"])),
+                              "nblocks": nb, "nll": nll, "vol": v["name"], "kind": kind,
                               "ylo": lo, "yhi": hi})
     headline(res, vols)
 
@@ -513,7 +524,7 @@ def headline(res, vols):
 # ====================================================================== speed
 def speed():
     c = ctx()
-    v = vol_by_name("mandelbrot256")
+    v = vol_by_name(os.environ.get("MDT_SPEED_VOLUME", "mandelbrot256"))
     os.makedirs(W("speed"), exist_ok=True)
     S = lambda *p: W("speed", *p)  # noqa: E731
     n_mb = v["bytes"] / 1e6
@@ -567,13 +578,13 @@ def speed():
     zs = [r for r in out if r["codec"].startswith("zstd")][0]
     with open(R("speed.md"), "w") as f:
         f.write("# Speed: encode / decode throughput\n\n"
-                "Volume: mandelbrot256 (256³ float32, %.1f MB). Each figure is the median "
+                "Volume: %s (%s %s, %.1f MB). Each figure is the median "
                 "wall-clock time of %d runs of the whole command (process start, reading the "
                 "input file, writing the output file to disk) in the same run; MB/s = "
                 "native volume bytes (10⁶) / median seconds, for every tool. mdtcodec decodes "
                 "to a headerless .raw. zfp reads and writes float32 raw; zstd and gzip stream "
                 "through stdout. The last columns are ratios to zstd -19 within this run.\n\n"
-                % (n_mb, c.reps))
+                % (v["name"], "×".join(map(str, v["dims"])), v["type"], n_mb, c.reps))
         f.write(md_table(["codec", "ratio", "encode (MB/s)", "decode (MB/s)",
                           "encode vs zstd -19", "decode vs zstd -19"],
                          [[r["codec"], "%.2f" % r["ratio"], "%.1f" % r["encode_mbs"],
@@ -695,14 +706,28 @@ def fig5():
     for q in FIG5_QS[1:]:
         # nodes_drawn falls as the threshold rises; the Lq error of a node is >= its L2 error,
         # so the threshold for q is at least t2. Bracket, then bisect on log scale.
-        lo, hi = t2, t2
-        n_hi = render(q, hi, tmp)["nodes_drawn"]
+        n0 = render(q, t2, tmp)["nodes_drawn"]
         steps = 1
-        while n_hi > target and steps < 30:
-            lo, hi = hi, hi * 2
-            n_hi = render(q, hi, tmp)["nodes_drawn"]
-            steps += 1
-        best = (hi, n_hi)
+        best = (t2, n0)
+        lo = hi = t2
+        if n0 > target:          # usual case: raise the threshold until too few nodes
+            while steps < 30:
+                lo, hi = hi, hi * 2
+                n = render(q, hi, tmp)["nodes_drawn"]
+                steps += 1
+                if abs(n - target) < abs(best[1] - target):
+                    best = (hi, n)
+                if n <= target:
+                    break
+        elif n0 < target:        # lower it until too many nodes
+            while steps < 30:
+                hi, lo = lo, lo / 2
+                n = render(q, lo, tmp)["nodes_drawn"]
+                steps += 1
+                if abs(n - target) < abs(best[1] - target):
+                    best = (lo, n)
+                if n >= target:
+                    break
         while abs(best[1] - target) > FIG5_TOL * target and steps < 40:
             mid = math.sqrt(lo * hi)
             n = render(q, mid, tmp)["nodes_drawn"]

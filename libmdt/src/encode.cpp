@@ -517,10 +517,31 @@ struct Encoder {
 
 Result<EncodeResult> encode(const Volume& v, const EncodeOptions& opt) {
   MDT_RETURN_IF_ERROR(validate(v, opt));
-  Encoder e(v, opt);
+  auto once = [&](const EncodeOptions& o, EncodeResult& r) {
+    Encoder e(v, o);
+    return e.run(r);
+  };
   EncodeResult r;
-  MDT_RETURN_IF_ERROR(e.run(r));
-  return r;
+  MDT_RETURN_IF_ERROR(once(opt, r));
+  if (opt.max_bytes == 0 || r.bytes.size() <= opt.max_bytes) return r;
+  // Byte budget: bisection on the relative threshold over whole encodes.
+  const double sigma = r.report.sigma;
+  if (!(sigma > 0)) return Status(Error::invalid_argument, "byte budget cannot be met: the volume is constant");
+  EncodeOptions o = opt;
+  double lo = std::max(opt.error, 1e-6), hi = std::max(lo * 2, (compute_stats(v).max - compute_stats(v).min) / sigma);
+  o.error = hi;
+  EncodeResult best;
+  MDT_RETURN_IF_ERROR(once(o, best));
+  if (best.bytes.size() > opt.max_bytes)
+    return Status(Error::invalid_argument, "byte budget " + std::to_string(opt.max_bytes) + " is below the smallest file (" +
+                                               std::to_string(best.bytes.size()) + " bytes)");
+  for (int it = 0; it < 16 && hi / lo > 1.01; ++it) {
+    o.error = std::sqrt(lo * hi);
+    EncodeResult t;
+    MDT_RETURN_IF_ERROR(once(o, t));
+    if (t.bytes.size() <= opt.max_bytes) { hi = o.error; best = std::move(t); } else { lo = o.error; }
+  }
+  return best;
 }
 
 Result<EncodeReport> encode_to_file(const Volume& v, const EncodeOptions& opt, const std::string& path) {

@@ -67,16 +67,22 @@ std::array<double, 2> Camera::project_world(const Vec3& w) const noexcept {
 }
 
 bool Camera::visible(const Vec3& lo, const Vec3& hi) const noexcept {
-  double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
-  for (int corner = 0; corner < 8; ++corner) {
-    const Vec3 p{corner & 1 ? hi[0] : lo[0], corner & 2 ? hi[1] : lo[1], corner & 4 ? hi[2] : lo[2]};
-    auto s = project_index(p);
-    x0 = std::min(x0, s[0]);
-    x1 = std::max(x1, s[0]);
-    y0 = std::min(y0, s[1]);
-    y1 = std::max(y1, s[1]);
+  // Screen bounding rectangle of the 8 projected corners, from the centre and half extents
+  // (one projection instead of eight: this runs for every visited node).
+  double cx = 0, cy = 0, hx = 0, hy = 0;
+  for (int m = 0; m < 3; ++m) {
+    const double c = 0.5 * (lo[m] + hi[m]) * spacing_[m] - centre_[m];
+    const double h = 0.5 * std::fabs(hi[m] - lo[m]) * spacing_[m];
+    cx += c * right_[m];
+    cy += c * up_[m];
+    hx += h * std::fabs(right_[m]);
+    hy += h * std::fabs(up_[m]);
   }
-  return x1 >= 0 && y1 >= 0 && x0 <= width_ && y0 <= height_;
+  cx = scale_ * cx + 0.5 * width_;
+  cy = scale_ * cy + 0.5 * height_;
+  hx *= scale_;
+  hy *= scale_;
+  return cx + hx >= 0 && cy + hy >= 0 && cx - hx <= width_ && cy - hy <= height_;
 }
 
 double Camera::projected_pixels(const Vec3& lo, const Vec3& hi) const noexcept {

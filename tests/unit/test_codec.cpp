@@ -337,3 +337,23 @@ TEST(Codec, NodeBudgetIsRespectedAndReportsTheBoundItUsed) {
   EXPECT_DOUBLE_EQ(r->info().eps, e->report.eps);
 }
 }  // namespace
+
+namespace {
+TEST(Codec, ByteBudgetIsRespected) {
+  Volume v = make_blobs(SampleType::f32, {32, 32, 32});
+  auto full = mdt::encode(v, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(full.is_ok());
+  auto o = mdt::EncodeOptions::lossless();
+  o.max_bytes = full->bytes.size() / 5;
+  auto e = mdt::encode(v, o);
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  EXPECT_LE(e->bytes.size(), o.max_bytes);
+  EXPECT_GT(e->report.eps, 0.0);
+  Volume d = decode_all(e->bytes);
+  EXPECT_LE(static_cast<double>(compare(v, d).max), e->report.eps);
+  o.max_bytes = 100;  // below the smallest possible file
+  auto bad = mdt::encode(v, o);
+  ASSERT_FALSE(bad.is_ok());
+  EXPECT_EQ(bad.code(), mdt::Error::invalid_argument);
+}
+}  // namespace

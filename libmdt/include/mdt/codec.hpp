@@ -53,6 +53,9 @@ struct EncodeOptions {
   // Node budget (0: none): if the pruned tree keeps more nodes, the bound is raised (by
   // bisection) to the smallest that fits; the file records and the report returns that bound.
   uint64_t max_nodes = 0;
+  // Byte budget (0: none): if the file is larger, the error threshold is raised (bisection
+  // over whole encodes, at most 16) to the smallest tried that fits; the report says which.
+  uint64_t max_bytes = 0;
   int cluster = 27;                              // cell model: 27 (height 1) or 125 (height 2)
   CodecChoice codec = CodecChoice::auto_select;
   int record_height = 3;   // H: full node records for heights >= H (1 = every node, the paper)
