@@ -1,0 +1,53 @@
+// The error guarantees on every real volume in ../shared/data, through the public API:
+// L-infinity (every decoded sample within t*sigma) and L2 (RMSE <= t*sigma), for
+// t = 0.001, 0.01, 0.1, with the default (auto: plain or predictive per page) codec.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "mdt/mdt.hpp"
+#include "test_support.hpp"
+
+namespace {
+
+class SharedBounds : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(SharedBounds, BoundsHoldOnEveryDecodedSample) {
+  MDT_REQUIRE_SHARED_DATA();
+  auto v = mdt::read_nrrd(mdt_test::shared_data_dir() + "/" + GetParam() + ".nhdr");
+  ASSERT_TRUE(v.is_ok()) << v.status().to_string();
+  const double sigma = mdt::compute_stats(v.value()).stddev;
+  for (double q : {std::numeric_limits<double>::infinity(), 2.0}) {
+    for (double t : {0.001, 0.01, 0.1}) {
+      mdt::EncodeOptions o;
+      o.error = t;
+      o.norm_q = q;
+      auto e = mdt::encode(v.value(), o);
+      ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+      auto r = mdt::Reader::open_memory(e->bytes);
+      ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+      auto d = r->decode();
+      ASSERT_TRUE(d.is_ok()) << d.status().to_string();
+      long double sse = 0, mx = 0;
+      for (uint64_t i = 0; i < v->sample_count(); ++i) {
+        const long double diff = static_cast<long double>(d->get(i)) - static_cast<long double>(v->get(i));
+        sse += diff * diff;
+        mx = std::max(mx, std::fabs(diff));
+      }
+      const double eps = t * sigma;
+      if (std::isinf(q)) {
+        EXPECT_LE(static_cast<double>(mx), eps) << GetParam() << " t=" << t;
+      } else {
+        EXPECT_LE(static_cast<double>(std::sqrt(sse / static_cast<long double>(v->sample_count()))), eps)
+            << GetParam() << " t=" << t;
+      }
+      if (std::isinf(q) && !mdt::is_float(v->type()) && eps < 1) EXPECT_EQ(mx, 0) << "integer bound below 1 must be exact";
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Volumes, SharedBounds,
+                         ::testing::Values("ironProt", "neghip", "bolt", "embryo", "headsq_quarter",
+                                           "HeadMRVolume", "hydrogen", "foot", "frogtissue_crop"));
+
+}  // namespace
