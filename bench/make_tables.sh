@@ -55,6 +55,15 @@ if [ -z "${MDT_SECTIONS:-}" ]; then
   rm -rf "$WORK" "$RESULTS"
 fi
 mkdir -p "$WORK/commands" "$RESULTS"
+
+# Smoke test of the tools before spending minutes on them: a lossless round trip.
+SMOKE="$WORK/smoke"
+mkdir -p "$SMOKE"
+"$BUILD/bin/mdtcodec" synth blobs "$SMOKE/b.nhdr" --size 16 -q \
+  && "$BUILD/bin/mdtcodec" compress "$SMOKE/b.nhdr" "$SMOKE/b.mdt" -q \
+  && "$BUILD/bin/mdtcodec" compare "$SMOKE/b.nhdr" "$SMOKE/b.mdt" --json | grep -q '"identical": true' \
+  || die "smoke test failed: '$BUILD/bin/mdtcodec' cannot round-trip a 16^3 volume (stale or broken build? try 'make clean build')"
+rm -rf "$SMOKE"
 : > "$WORK/timings.txt"
 T_ALL=$(date +%s.%N)
 for s in $SECTIONS; do
