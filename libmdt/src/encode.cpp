@@ -60,9 +60,9 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   if (!(o.norm_q >= 1)) return {Error::invalid_argument, "norm exponent q must be >= 1 or inf"};
   if (o.cluster != 27 && o.cluster != 125)
     return {Error::invalid_argument, "cluster must be 27 or 125"};
-  if (o.record_height < 1 || o.record_height > 30 || o.page_height < 0 || o.page_height > 30 ||
-      (o.page_height > 0 && o.page_height < o.record_height))
-    return {Error::invalid_argument, "need 1 <= record height <= page height <= 30 (page height 0 = automatic)"};
+  // The record height is capped at the page height (and both at the root height).
+  if (o.record_height < 1 || o.record_height > 30 || o.page_height < 0 || o.page_height > 30)
+    return {Error::invalid_argument, "need 1 <= record height <= 30 and 0 <= page height <= 30 (0 = automatic)"};
   if (o.max_depth < -1) return {Error::invalid_argument, "max depth must be >= 0 or -1"};
   if (o.region && (static_cast<int>(o.region->lo.size()) > v.rank() ||
                    o.region->lo.size() != o.region->hi.size()))

@@ -58,7 +58,10 @@ struct EncodeOptions {
   uint64_t max_bytes = 0;
   int cluster = 27;                              // cell model: 27 (height 1) or 125 (height 2)
   CodecChoice codec = CodecChoice::auto_select;
-  int record_height = 3;   // H: full node records for heights >= H (1 = every node, the paper)
+  // H: full node records for heights >= H (1 = every node, the paper). 4 by measurement:
+  // on the shared volumes H = 3 files are 3-14 % larger (bench BM_Codec_RecordHeight).
+  // Capped at the page height.
+  int record_height = 4;
   // P >= H: pages are subtrees rooted at height P. 0 = automatic: the largest P with at most
   // 2^18 samples per page (64^3 in 3-D, 16^4 in 4-D) that still leaves 2^k pages or more
   // (P <= root height - 1), measured as the best size / random-access trade on our volumes.
