@@ -94,11 +94,17 @@ def main():
     if os.path.exists(tp):
         with open(tp) as f:
             timings = [l.split() for l in f if l.strip()]
-    commit = sh("git rev-parse HEAD")
+    head_end = sh("git rev-parse HEAD")
+    rc = os.path.join(c.work, "run_commit.txt")
+    if os.path.exists(rc):   # recorded by make_tables.sh before the run
+        with open(rc) as f:
+            lines = f.read().splitlines()
+        commit, status = (lines[0] if lines else "unknown"), lines[1:]
+    else:
+        commit = head_end
+        status = sh("git status --porcelain --untracked-files=no", strip=False).splitlines()
     # modified tracked files outside bench/ (the sources the measured binaries were built from)
-    dirty = [l[3:] for l in sh("git status --porcelain --untracked-files=no",
-                               strip=False).splitlines()
-             if len(l) > 3 and not l[3:].startswith("bench/")]
+    dirty = [l[3:] for l in status if len(l) > 3 and not l[3:].startswith("bench/")]
     now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
     vers = {
         "mdtcodec": sh("'%s' --version" % c.mdtcodec).splitlines()[0:1],
@@ -120,6 +126,10 @@ def main():
     L.append("| commit | `%s`%s |" % (commit, " — working tree differs outside bench/: %s" %
                                        ", ".join("`%s`" % d for d in dirty) if dirty else
                                        " (no changes outside bench/)"))
+    if head_end != commit:
+        L.append("| HEAD at the end of the run | `%s` — commits landed while it ran; the "
+                 "figures are from the binaries built at the start: `git log %s..%s` |"
+                 % (head_end, commit[:7], head_end[:7]))
     L.append("| nproc | %d |" % os.cpu_count())
     L.append("| CPU | %s |" % cpu_model())
     L.append("| load average at the end | %s |" % load)

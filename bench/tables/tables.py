@@ -312,7 +312,8 @@ def table3():
                    " and ".join(T3_LARGE), ", ".join(skipped) or "none",
                    renderer))
         f.write(md_table(["volume", "model", "build (s)", "level 0 (ms)", "level 1",
-                          "level 2", "level 3", "level 4", "nodes L0", "nodes L4"], md_rows))
+                          "level 2", "level 3", "level 4", "nodes L0", "nodes L4"], md_rows,
+                         ["---", "---"] + ["--:"] * 8))
         f.write("\nPaper, for reference (Table 3, Hipip, c.p.u. seconds on a Reality Engine II): "
                 "voxel mean 8.81 s at level 0 → 1.11 s at level 2 (7.9×) and 0.17 s at level 4 "
                 "(52×); cell trilinear 18.30 → 1.78 (10×) → 0.28 (65×).\n")
