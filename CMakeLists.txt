@@ -23,6 +23,7 @@ option(MDT_BUILD_RENDER "Build the OSMesa reference renderer and mdtrender" ${MD
 option(MDT_BUILD_TESTS "Build the GoogleTest suite" ${MDT_TOP_LEVEL})
 option(MDT_BUILD_BENCH "Build the Google Benchmark programs" ${MDT_TOP_LEVEL})
 option(MDT_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(MDT_FUZZ "Build libFuzzer targets (needs clang); instruments the whole build for coverage" OFF)
 
 # Deterministic floating point (renderer-notes 2.10): no FMA contraction, no fast-math.
 add_compile_options(-ffp-contract=off)
@@ -30,11 +31,17 @@ if(MDT_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=address,undefined)
 endif()
+if(MDT_FUZZ)
+  # Coverage instrumentation for the library too, or libFuzzer only sees the harness.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 set(MDT_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
 
 find_package(ZLIB REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
+pkg_check_modules(LZMA REQUIRED IMPORTED_TARGET liblzma)
 
 add_subdirectory(libmdt)
 if(MDT_BUILD_TOOLS)

@@ -48,7 +48,6 @@ target_link_libraries(mdt_conformance_gen PRIVATE mdt::mdt)
 mdt_test_binary(mdt_corruption_tests corruption)
 
 # Fuzz targets (tests/fuzz): replay drivers always; libFuzzer binaries with MDT_FUZZ=ON (clang).
-option(MDT_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 set(MDT_FUZZ_TARGETS header check decode traversal nrrd tf roundtrip)
 foreach(t ${MDT_FUZZ_TARGETS})
   set(src ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/fuzz_${t}.cpp)

@@ -45,6 +45,7 @@ const char* sample_codec_name(SampleCodec c) noexcept {
     case SampleCodec::zlib: return "zlib";
     case SampleCodec::zstd: return "zstd";
     case SampleCodec::predictive: return "predictive";
+    case SampleCodec::lzma: return "lzma";
   }
   return "unknown";
 }
@@ -64,11 +65,15 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   if (o.record_height < 1 || o.record_height > 30 || o.page_height < 0 || o.page_height > 30)
     return {Error::invalid_argument, "need 1 <= record height <= 30 and 0 <= page height <= 30 (0 = automatic)"};
   if (o.max_depth < -1) return {Error::invalid_argument, "max depth must be >= 0 or -1"};
+  if (o.lzma_preset < -1 || o.lzma_preset > 9) return {Error::invalid_argument, "LZMA preset must be -1..9"};
   if (o.region && (static_cast<int>(o.region->lo.size()) > v.rank() ||
                    o.region->lo.size() != o.region->hi.size()))
     return {Error::invalid_argument, "region has more axes than the volume"};
   return Status::ok();
 }
+
+// Volumes up to this many samples get the page-height search of Encoder::layout_auto.
+constexpr uint64_t kPageSearchSamples = uint64_t{1} << 21;
 
 struct Encoder {
   const Volume& v;
@@ -308,7 +313,32 @@ struct Encoder {
     if (o.max_nodes > 0 && kept_nodes() > o.max_nodes) MDT_RETURN_IF_ERROR(fit_budget());
     h.eps = eps;
     h.error = h.sigma > 0 ? eps / h.sigma : o.error;
+    if (o.page_height == 0 && v.sample_count() <= kPageSearchSamples && h.page_height < h.root_height)
+      return layout_auto(out);
     return layout(out);
+  }
+
+  // Automatic page height on small volumes: page independence may cost far more than the
+  // 15 % we allow (a mirror-symmetric field whose repeats lie in different pages). Lay the
+  // file out as one page, then take the finest page height, from the default up, whose file
+  // is within 15 % of that. The chosen layout runs last, so `dec` and the report are its own.
+  Status layout_auto(EncodeResult& out) {
+    const EncodeReport base = rep;
+    const int first = h.page_height, root = h.root_height;
+    auto run_at = [&](int P, EncodeResult& r) {
+      h.page_height = P;
+      h.record_height = std::min(o.record_height, P);
+      rep = base;
+      return layout(r);
+    };
+    EncodeResult one;
+    MDT_RETURN_IF_ERROR(run_at(root, one));
+    const double limit = 1.15 * static_cast<double>(one.bytes.size());
+    for (int P = first; P < root; ++P) {
+      MDT_RETURN_IF_ERROR(run_at(P, out));
+      if (static_cast<double>(out.bytes.size()) <= limit) return Status::ok();
+    }
+    return run_at(root, out);
   }
 
   Status layout(EncodeResult& out) {
@@ -346,6 +376,7 @@ struct Encoder {
     PageCoder coder(tree.geometry(), h, v, dec, eval);
     coder.choice = o.codec;
     coder.zstd_level = o.zstd_level;
+    coder.lzma_preset = o.lzma_preset;
     coder.zlib_level = o.zlib_level;
     coder.prefer_zstd = o.prefer_zstd;
     for (const Item& pr : page_roots) {

@@ -2,6 +2,8 @@
 #include "internal/format.hpp"
 
 #include <zlib.h>
+#include <algorithm>
+#include <lzma.h>
 #include <zstd.h>
 
 #include <limits>
@@ -79,7 +81,7 @@ Status read_header(std::span<const uint8_t> bytes, const DecodeLimits& limits, H
     std::memcpy(&v, bytes.data() + kHeaderSize - 4, 4);
     return v;
   }();
-  if (crc32(bytes.subspan(0, kHeaderSize - 4)) != stored_crc)
+  if (limits.verify_checksums && crc32(bytes.subspan(0, kHeaderSize - 4)) != stored_crc)
     return {Error::checksum_mismatch, "header checksum does not match"};
   h.flags = r.u32();
   if (h.flags & ~kHeaderFlagImportance) return {Error::reserved_bits, "reserved header flag bits are set"};
@@ -252,6 +254,10 @@ OwnedRange owned_samples(const BonGeometry& g, const NodeBox& b,
 }
 
 Status zlib_inflate(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out) {
+  // Deflate expands at most 1032:1 (RFC 1951 maximal run coding), so a declared size beyond
+  // that is damage; refusing it first keeps a few hostile bytes from costing a large buffer.
+  if (expected / 1032 > in.size() + 64)
+    return {Error::corrupt_data, "zlib stream of " + num(in.size()) + " bytes cannot inflate to " + num(expected)};
   out.resize(expected);
   uLongf len = static_cast<uLongf>(expected);
   const int rc = ::uncompress(out.data(), &len, in.data(), static_cast<uLong>(in.size()));
@@ -270,6 +276,11 @@ std::vector<uint8_t> zlib_deflate(std::span<const uint8_t> in, int level) {
 }
 
 Status zstd_decompress(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out) {
+  // Frames written by this library declare their content size; check it before allocating.
+  const unsigned long long declared = ZSTD_getFrameContentSize(in.data(), in.size());
+  if (declared == ZSTD_CONTENTSIZE_ERROR) return {Error::corrupt_data, "zstd frame header is invalid"};
+  if (declared != ZSTD_CONTENTSIZE_UNKNOWN && declared != expected)
+    return {Error::corrupt_data, "zstd frame declares " + num(declared) + " bytes, expected " + num(expected)};
   out.resize(expected);
   const std::size_t rc = ZSTD_decompress(out.data(), expected, in.data(), in.size());
   if (ZSTD_isError(rc)) return {Error::corrupt_data, std::string("zstd frame is invalid (") + ZSTD_getErrorName(rc) + ")"};
@@ -282,6 +293,78 @@ std::vector<uint8_t> zstd_compress(std::span<const uint8_t> in, int level) {
   std::vector<uint8_t> out(ZSTD_compressBound(in.size()));
   const std::size_t n = ZSTD_compress(out.data(), out.size(), in.data(), in.size(), level);
   out.resize(ZSTD_isError(n) ? 0 : n);
+  return out;
+}
+
+// LZMA2 raw stream (format-spec §7.3, codec 4). The decoder needs only the dictionary size,
+// which both sides derive from the raw size; lc/lp/pb travel in the stream's chunk headers.
+uint32_t lzma_dict_size(std::size_t raw_size) {
+  uint32_t d = 4096;
+  while (d < raw_size && d < (uint32_t{1} << 26)) d <<= 1;
+  return d;
+}
+
+Status lzma_decompress(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out) {
+  lzma_options_lzma opt{};
+  if (lzma_lzma_preset(&opt, 0)) return {Error::unsupported, "liblzma has no preset 0"};
+  opt.dict_size = lzma_dict_size(expected);
+  const lzma_filter filters[2] = {{LZMA_FILTER_LZMA2, &opt}, {LZMA_VLI_UNKNOWN, nullptr}};
+  // Streamed into a buffer that grows with the output, so a damaged stream cannot make a
+  // short payload cost its whole declared size before failing.
+  lzma_stream st = LZMA_STREAM_INIT;
+  if (lzma_raw_decoder(&st, filters) != LZMA_OK) return {Error::corrupt_data, "lzma decoder cannot start"};
+  struct End { lzma_stream* s; ~End() { lzma_end(s); } } end{&st};
+  out.resize(std::min<std::size_t>(expected, 4 * in.size() + 65536));
+  st.next_in = in.data();
+  st.avail_in = in.size();
+  st.next_out = out.data();
+  st.avail_out = out.size();
+  lzma_ret rc = LZMA_OK;
+  for (;;) {
+    rc = lzma_code(&st, LZMA_FINISH);
+    if (rc != LZMA_OK) break;
+    if (st.avail_out == 0) {
+      if (out.size() >= expected) {  // full: the stream must end now, with nothing after it
+        uint8_t extra = 0;
+        st.next_out = &extra;
+        st.avail_out = 1;
+        rc = lzma_code(&st, LZMA_FINISH);
+        if (rc == LZMA_STREAM_END && st.avail_out == 1) break;
+        return {Error::corrupt_data, "lzma stream decodes to more than " + num(expected) + " bytes"};
+      }
+      const std::size_t done = out.size();
+      out.resize(std::min(expected, 2 * done));
+      st.next_out = out.data() + done;
+      st.avail_out = out.size() - done;
+    } else if (st.avail_in == 0) {
+      rc = LZMA_BUF_ERROR;
+      break;
+    }
+  }
+  if (rc != LZMA_STREAM_END)
+    return {Error::corrupt_data, rc == LZMA_MEM_ERROR ? std::string("lzma decoder is out of memory")
+                                                      : std::string("lzma stream is invalid or ends early")};
+  if (st.total_out != expected)
+    return {Error::corrupt_data, "lzma stream decodes to " + num(st.total_out) + " bytes, expected " + num(expected)};
+  if (st.avail_in != 0) return {Error::corrupt_data, "lzma stream has trailing bytes"};
+  return Status::ok();
+}
+
+std::vector<uint8_t> lzma_compress(std::span<const uint8_t> in, std::size_t sample_bytes, int preset) {
+  lzma_options_lzma opt{};
+  if (lzma_lzma_preset(&opt, static_cast<uint32_t>(preset))) return {};
+  opt.dict_size = lzma_dict_size(in.size());
+  // Position bits follow the sample width (as xz's --lzma2=lp=,pb= advice for aligned data).
+  const uint32_t align = sample_bytes >= 4 ? 2 : (sample_bytes == 2 ? 1 : 0);
+  opt.pb = align;
+  opt.lp = align;
+  opt.lc = align ? 0 : 3;
+  const lzma_filter filters[2] = {{LZMA_FILTER_LZMA2, &opt}, {LZMA_VLI_UNKNOWN, nullptr}};
+  std::vector<uint8_t> out(in.size() + in.size() / 16 + 1024);
+  std::size_t pos = 0;
+  if (lzma_raw_buffer_encode(filters, nullptr, in.data(), in.size(), out.data(), &pos, out.size()) != LZMA_OK)
+    return {};
+  out.resize(pos);
   return out;
 }
 

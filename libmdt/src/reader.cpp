@@ -65,7 +65,7 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
   {
     uint32_t stored;
     std::memcpy(&stored, tb.data() + tsize - 4, 4);
-    if (crc32(std::span<const uint8_t>(tb.data(), tsize - 4)) != stored)
+    if (limits.verify_checksums && crc32(std::span<const uint8_t>(tb.data(), tsize - 4)) != stored)
       return {Error::checksum_mismatch, "section table checksum does not match"};
   }
   ByteReader tr(tb);
@@ -107,7 +107,7 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
     if (&s == top_s || &s == idx_s || &s == dat_s) continue;
     std::vector<uint8_t> ob;
     MDT_RETURN_IF_ERROR(read_at(s.offset, s.size, ob));
-    if (crc32(ob) != s.crc) return {Error::checksum_mismatch, "section of type " + num(s.type) + " fails its checksum"};
+    if (limits.verify_checksums && crc32(ob) != s.crc) return {Error::checksum_mismatch, "section of type " + num(s.type) + " fails its checksum"};
   }
 
   // Top records.
@@ -117,7 +117,7 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
                                      num(h.top_nodes) + " records of " + num(rs)};
   std::vector<uint8_t> tn;
   MDT_RETURN_IF_ERROR(read_at(top_s->offset, top_s->size, tn));
-  if (crc32(tn) != top_s->crc) return {Error::checksum_mismatch, "top node section checksum does not match"};
+  if (limits.verify_checksums && crc32(tn) != top_s->crc) return {Error::checksum_mismatch, "top node section checksum does not match"};
   ByteReader nr(tn);
   top.resize(h.top_nodes);
   for (auto& rec : top) {
@@ -133,7 +133,7 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
                                      " entries of 32"};
   std::vector<uint8_t> ib;
   MDT_RETURN_IF_ERROR(read_at(idx_s->offset, idx_s->size, ib));
-  if (crc32(ib) != idx_s->crc) return {Error::checksum_mismatch, "page index checksum does not match"};
+  if (limits.verify_checksums && crc32(ib) != idx_s->crc) return {Error::checksum_mismatch, "page index checksum does not match"};
   ByteReader ir(ib);
   index.resize(h.pages);
   uint64_t expect = 0;
@@ -254,7 +254,7 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
     if (e.records_stored > 0) {
       std::vector<uint8_t> st, raw;
       MDT_RETURN_IF_ERROR(read_at(page_data_offset + e.offset, e.records_stored, st));
-      if (crc32(st) != e.records_crc) return Status(Error::checksum_mismatch, "records of page " + num(p) + " fail their checksum");
+      if (limits.verify_checksums && crc32(st) != e.records_crc) return Status(Error::checksum_mismatch, "records of page " + num(p) + " fail their checksum");
       MDT_RETURN_IF_ERROR(zlib_inflate(st, e.records_raw, raw));
       ByteReader rr(raw);
       ps->records.resize(e.record_count);
@@ -321,7 +321,7 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
   if (samples && !ps->samples_loaded) {
     std::vector<uint8_t> blk;
     MDT_RETURN_IF_ERROR(read_at(page_data_offset + e.offset + e.records_stored, e.samples_stored, blk));
-    if (crc32(blk) != e.samples_crc) return Status(Error::checksum_mismatch, "samples of page " + num(p) + " fail their checksum");
+    if (limits.verify_checksums && crc32(blk) != e.samples_crc) return Status(Error::checksum_mismatch, "samples of page " + num(p) + " fail their checksum");
     SampleBlock sb;
     MDT_RETURN_IF_ERROR(parse_sample_block(blk, limits, sb));
     // Implicit structure: one bit per node of height >= prune height, BFS by level.
@@ -614,7 +614,7 @@ std::vector<PageStats> Reader::page_stats() const {
     const auto& e = m.index[s.index];
     if (e.samples_stored < kSampleBlockHeaderSize) continue;
     if (!const_cast<Impl&>(m).read_at(m.page_data_offset + e.offset + e.records_stored, kSampleBlockHeaderSize, hb)) continue;
-    s.codec = static_cast<SampleCodec>(hb[0] <= 3 ? hb[0] : 0);
+    s.codec = static_cast<SampleCodec>(hb[0] <= kSampleCodecMax ? hb[0] : 0);
     std::memcpy(&s.retained_samples, hb.data() + 12, 4);
   }
   return out;

@@ -43,6 +43,7 @@ inline std::vector<ValidCase> valid_cases() {
     o.codec = codec;
     o.record_height = H;
     o.page_height = P;
+    o.lzma_preset = -1;  // the files from before codec 4 stay byte-identical
     v.push_back({std::move(name), kind, std::move(dims), t, o});
   };
   const double inf = std::numeric_limits<double>::infinity();
@@ -60,6 +61,10 @@ inline std::vector<ValidCase> valid_cases() {
   add("mean-u8-2d-linf-0.2", K::blobs, {16, 11}, SampleType::u8, Model::voxel_mean, 0.2, inf, C::auto_select, 1, 3);
   add("mean-i32-1d-lossless", K::noise, {37}, SampleType::i32, Model::voxel_mean, 0, inf, C::plain, 1, 4);
   add("mean-u8-constant", K::constant, {16, 16, 16}, SampleType::u8, Model::voxel_mean, 0, inf, C::auto_select, 3, 4);
+  add("mean-u8-lossless-lzma", K::mandelbrot, {32, 32, 32}, SampleType::u8, Model::voxel_mean, 0, inf, C::plain, 2, 5);
+  v.back().options.lzma_preset = 6;
+  add("mean-i16-lossless-zlib", K::blobs, {11, 6, 5}, SampleType::i16, Model::voxel_mean, 0, inf, C::plain, 1, 3);
+  v.back().options.prefer_zstd = false;
   return v;
 }
 

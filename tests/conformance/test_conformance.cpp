@@ -1,6 +1,7 @@
 // The committed conformance files (format-spec/conformance) and the annotated sample.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <fstream>
 #include <sstream>
 
@@ -112,3 +113,15 @@ TEST(Conformance, AnnotatedSampleMatchesFile) {
 }
 
 }  // namespace
+
+// Every sample codec of format-spec §7.3 is exercised by at least one valid file.
+TEST(Conformance, ValidFilesCoverEverySampleCodec) {
+  std::array<int, 5> seen{};
+  for (const auto& c : mdt_conf::valid_cases()) {
+    auto r = mdt::Reader::open(spec_dir() + "/conformance/valid/" + c.name + ".mdt");
+    ASSERT_TRUE(r.is_ok()) << c.name;
+    for (const auto& p : r->page_stats()) seen.at(static_cast<std::size_t>(p.codec))++;
+  }
+  for (std::size_t c = 0; c < seen.size(); ++c)
+    EXPECT_GT(seen[c], 0) << "no valid file uses sample codec " << mdt::sample_codec_name(static_cast<mdt::SampleCodec>(c));
+}

@@ -4,6 +4,7 @@
 // different data reported as fine.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cstring>
 
 #include "mdt/mdt.hpp"
@@ -93,5 +94,55 @@ INSTANTIATE_TEST_SUITE_P(
                       Small{"vlin", mdt::Model::voxel_linear, mdt::SampleType::f32, 0.05, mdt::CodecChoice::auto_select},
                       Small{"cell", mdt::Model::cell_linear, mdt::SampleType::u16, 0.02, mdt::CodecChoice::auto_select}),
     [](const auto& info) { return std::string(info.param.name); });
+
+}  // namespace
+
+namespace {
+
+// With checksums off, damage reaches the decoders themselves (the fuzzers' view). Every
+// single-byte change of a file of each sample codec must then give an error or a decode:
+// never a crash, a hang or a sample outside the type's range (ASan/UBSan builds check the rest).
+TEST(CorruptionWithoutChecksums, EverySampleCodecSurvivesEveryByteChange) {
+  mdt::SynthOptions so;
+  so.dims = {16, 12, 10};
+  so.type = mdt::SampleType::u8;
+  auto v = mdt::synthesize(mdt::SynthKind::mandelbrot, so).value();
+  mdt::DecodeLimits lim;
+  lim.verify_checksums = false;
+  lim.max_samples = 1u << 16;  // a damaged extent must not make each decode allocate megabytes
+  const std::pair<mdt::CodecChoice, int> variants[] = {
+      {mdt::CodecChoice::plain, 9}, {mdt::CodecChoice::plain, -1}, {mdt::CodecChoice::predictive, -1}};
+  std::array<int, 5> codecs_seen{};
+  for (const auto& [choice, lzma] : variants) {
+    mdt::EncodeOptions o;
+    o.codec = choice;
+    o.lzma_preset = lzma;
+    o.record_height = 2;
+    o.page_height = 3;
+    const auto good = mdt::encode(v, o).value().bytes;
+    for (const auto& p : mdt::Reader::open_memory(good).value().page_stats())
+      codecs_seen.at(static_cast<std::size_t>(p.codec))++;
+    int decoded_ok = 0, failed = 0;
+    for (std::size_t i = 0; i < good.size(); ++i) {
+      auto bad = good;
+      bad[i] = static_cast<uint8_t>(bad[i] ^ (i % 2 ? 0x10 : 0x01));
+      auto r = mdt::Reader::open_memory(bad, lim);
+      if (!r) { ++failed; continue; }
+      auto d = r->decode();
+      if (d) ++decoded_ok;
+      else ++failed;
+    }
+    EXPECT_GT(failed, 0);
+    EXPECT_GT(decoded_ok, 0);  // the checksums were skipped: some damage decodes (to other data)
+  }
+  EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::lzma)], 0);
+  EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::predictive)], 0);
+  EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::zstd)] +
+                codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::raw)], 0);
+}
+
+TEST(CorruptionWithoutChecksums, DefaultLimitsVerifyChecksums) {
+  EXPECT_TRUE(mdt::DecodeLimits{}.verify_checksums);
+}
 
 }  // namespace

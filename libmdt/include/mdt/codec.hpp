@@ -33,7 +33,7 @@ struct Region {
 };
 
 // How retained samples of a page are coded (per page; recorded in the page).
-enum class SampleCodec : uint8_t { raw = 0, zlib = 1, zstd = 2, predictive = 3 };
+enum class SampleCodec : uint8_t { raw = 0, zlib = 1, zstd = 2, predictive = 3, lzma = 4 };
 enum class CodecChoice : uint8_t { auto_select = 0, plain = 1, predictive = 2 };
 const char* sample_codec_name(SampleCodec c) noexcept;
 
@@ -65,10 +65,16 @@ struct EncodeOptions {
   // P >= H: pages are subtrees rooted at height P. 0 = automatic: the largest P with at most
   // 2^18 samples per page (64^3 in 3-D, 16^4 in 4-D) that still leaves 2^k pages or more
   // (P <= root height - 1), measured as the best size / random-access trade on our volumes.
+  // On volumes of at most 2^21 samples the encoder also lays the file out as one page and
+  // raises P from that default until the file is within 15 % of the one-page size: page
+  // independence never costs more than 15 % there (a mirror-symmetric field can lose 4x).
   int page_height = 0;
   int zlib_level = 6;      // plain codec back end levels
   int zstd_level = 9;
   bool prefer_zstd = true; // plain codec: zstd (true) or zlib (false) back end
+  // Lossless pages also try LZMA2 (sample codec 4) at this preset, 0-9 (-1 = never). It wins
+  // on piecewise-constant and symmetric volumes; it costs encode time, never decode accuracy.
+  int lzma_preset = 9;
   // Named presets (zfp style).
   static EncodeOptions lossless(Model m = Model::voxel_mean);
   static EncodeOptions max_error(double relative_error, Model m = Model::voxel_mean);
@@ -85,7 +91,7 @@ struct EncodeReport {
   uint64_t record_nodes = 0;     // nodes with full records (height >= H)
   uint64_t retained_samples = 0; // samples stored (not represented by a leaf model)
   uint64_t pages = 0;
-  std::array<uint64_t, 4> pages_by_codec{};  // indexed by SampleCodec
+  std::array<uint64_t, 5> pages_by_codec{};  // indexed by SampleCodec
   uint64_t record_bytes = 0;     // bytes of node records (top + page record blocks, stored)
   double max_nodal_error = 0;    // over leaves, in data units
   double rmse = 0;               // of the decoded volume against the input
@@ -112,6 +118,10 @@ struct DecodeLimits {
   uint64_t max_pages = uint64_t{1} << 24;
   uint64_t max_section_bytes = uint64_t{1} << 36;
   uint64_t max_page_bytes = uint64_t{1} << 30;  // a page's stored or inflated size
+  // false skips every CRC-32 comparison, so damaged bytes reach the parsers and decoders
+  // behind them (as ZSTD_d_forceIgnoreChecksum and libspng's CRC actions do). For fuzzing and
+  // salvage only: every other check still runs, but damage may then decode to wrong data.
+  bool verify_checksums = true;
 };
 
 // Header fields of a file (format-spec §Header).

@@ -57,6 +57,7 @@ class PageCoder {
 
   CodecChoice choice = CodecChoice::auto_select;
   int zstd_level = 9, zlib_level = 6;
+  int lzma_preset = 9;  // lossless pages: LZMA2 candidate preset (-1 = never try LZMA)
   bool prefer_zstd = true;
 
   Status encode(const PageInput& in, PageOutput& out);
