@@ -130,6 +130,35 @@ void register_all() {
       }
       for (int H = 1; H <= 3; ++H) st.counters["size_H" + std::to_string(H) + "_over_H4"] = size[static_cast<std::size_t>(H)] / size[4];
     })->Unit(benchmark::kMillisecond)->Iterations(1);
+    // Issue 4's random-access budget, default options, lossless and L-inf 0.01 sigma: what page
+    // independence costs (file bytes over the same encode as one page, minus 1), the share of
+    // node records in the file, and the share of the file a 1/8-volume region decode reads.
+    for (double err : {0.0, 0.01}) {
+      const std::string pname = std::string("BM_Codec_PageCost/") + nv.name + "/e" + std::to_string(err).substr(0, 4);
+      benchmark::RegisterBenchmark(pname.c_str(), [v, err](benchmark::State& st) {
+        if (v->rank() < 3) { st.SkipWithError("needs a 3-D volume"); return; }
+        mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+        for (auto _ : st) {
+          auto a = mdt::encode(*v, o);
+          mdt::EncodeOptions one = o;
+          one.page_height = 30;  // capped at the root height: a single page
+          auto b = mdt::encode(*v, one);
+          if (!a || !b) { st.SkipWithError("encode failed"); return; }
+          auto r = mdt::Reader::open_memory(a->bytes);
+          r->reset_stats();
+          mdt::DecodeOptions d;
+          d.region = mdt::Region{{0, 0, 0}, {v->dim(0) / 2, v->dim(1) / 2, v->dim(2) / 2}};
+          auto out = r->decode(d);
+          benchmark::DoNotOptimize(out->data());
+          const double size = static_cast<double>(a->bytes.size());
+          st.counters["pages"] = static_cast<double>(a->report.pages);
+          st.counters["independence_cost"] = size / static_cast<double>(b->bytes.size()) - 1.0;
+          st.counters["record_share"] = static_cast<double>(a->report.record_bytes) / size;
+          st.counters["read_frac_1_8"] = static_cast<double>(r->stats().bytes_read) / size;
+          st.counters["vs_zstd19"] = static_cast<double>(zstd19(*v)) / size;
+        }
+      })->Unit(benchmark::kMillisecond)->Iterations(1);
+    }
     // Region decode: bytes read for 1/8 and 1/64 of the volume.
     const std::string rname = std::string("BM_Codec_RegionDecode/") + nv.name;
     benchmark::RegisterBenchmark(rname.c_str(), [v](benchmark::State& st) {

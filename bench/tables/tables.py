@@ -29,7 +29,7 @@ T2_ERRORS = [0.0, 0.01, 0.05]          # the paper's L2 bounds, relative to sigm
 BIG = 4_000_000                        # samples above which a volume counts as "large"
 
 # Table 3: the large volumes that are swept (voxel mean only); bisection steps per level.
-T3_LARGE = ["embryo", "mandelbrot256"]
+T3_LARGE = ["embryo", "frogtissue_crop", "mandelbrot256"]
 SWEEP_STEPS = int(os.environ.get("MDT_SWEEP_STEPS", "4"))
 
 # Volumes of the rate-distortion study; the large one gets a reduced grid.
@@ -289,7 +289,9 @@ def table3():
                              l["mae"], l["nodes_drawn"], l["bytes_read"]])
         md_rows.append([r["volume"], short_model(r["model"]), "%.3f" % r["build_s"]] + cells +
                        [lv[0]["nodes_drawn"] if 0 in lv else "–",
-                        lv[4]["nodes_drawn"] if 4 in lv else "–"])
+                        lv[4]["nodes_drawn"] if 4 in lv else "–",
+                        "%.0f %%" % (100.0 * lv[4]["bytes_read"] / r["file_bytes"])
+                        if 4 in lv and r["file_bytes"] else "–"])
     write_csv(R("table3.csv"), ["volume", "model", "build_s", "level", "threshold_sigma",
                                 "achieved_level", "render_ms", "speedup", "rme2", "mae",
                                 "nodes_drawn", "bytes_read"], csv_rows)
@@ -312,8 +314,9 @@ def table3():
                    " and ".join(T3_LARGE), ", ".join(skipped) or "none",
                    renderer))
         f.write(md_table(["volume", "model", "build (s)", "level 0 (ms)", "level 1",
-                          "level 2", "level 3", "level 4", "nodes L0", "nodes L4"], md_rows,
-                         ["---", "---"] + ["--:"] * 8))
+                          "level 2", "level 3", "level 4", "nodes L0", "nodes L4",
+                          "file read at L4"], md_rows,
+                         ["---", "---"] + ["--:"] * 9))
         f.write("\nPaper, for reference (Table 3, Hipip, c.p.u. seconds on a Reality Engine II): "
                 "voxel mean 8.81 s at level 0 → 1.11 s at level 2 (7.9×) and 0.17 s at level 4 "
                 "(52×); cell trilinear 18.30 → 1.78 (10×) → 0.28 (65×).\n")
@@ -340,10 +343,13 @@ def _cmp(section, v, b, raw_dims=None):
 def rd():
     c = ctx()
     os.makedirs(W("rd"), exist_ok=True)
-    vols = [vol_by_name(n) for n in RD_VOLUMES if selected(n)]
+    # Every 3-D volume gets the headline bounds; the plotted ones (RD_VOLUMES) the full grid.
+    plotted = [vol_by_name(n) for n in RD_VOLUMES if selected(n)]
+    vols = plotted + [v for v in load_volumes() if len(v["dims"]) == 3 and v["name"] not in RD_VOLUMES
+                      and selected(v["name"])]
     jobs = []
     for v in vols:
-        errs = RD_ERRORS if v["samples"] <= BIG else RD_ERRORS_BIG
+        errs = RD_ERRORS if v["samples"] <= BIG and v["name"] in RD_VOLUMES else RD_ERRORS_BIG
         for m in MODELS:
             for cd in CODECS:
                 for e in errs:
@@ -434,7 +440,7 @@ def rd():
                               for r in rows],
                              ["---", "--:", "--:", "--:", "--:", "--:", "--:"]))
     # plot data
-    for v in vols:
+    for v in plotted:
         rows = [r for r in res if r["volume"] == v["name"]]
         series = []
         for r in rows:
@@ -478,6 +484,14 @@ def rd():
     headline(res, vols)
 
 
+# SZ3 3.3.2 ratios at L-inf 0.01 sigma / 0.1 sigma on the shared volumes, as quoted in issue 4
+# (measured by the issue's author; SZ3 is not a Debian package, so not rerun here).
+SZ3_QUOTED = {"ironProt": (4.17, 14.6), "neghip": (4.05, 15.7), "bolt": (10.3, 25.0),
+              "embryo": (4.86, 9.90), "headsq_quarter": (5.30, 14.9),
+              "HeadMRVolume": (1.53, 3.74), "hydrogen": (72.2, 155.0),
+              "frogtissue_crop": (20.4, 21.6)}
+
+
 def headline(res, vols):
     rows = []
     csv_rows = []
@@ -495,11 +509,14 @@ def headline(res, vols):
             else:
                 z = [r for r in rs if r["tool"] == "zfp" and r["label"].startswith("zfp -a")
                      and abs(r["param"] - b) < 1e-12][0]
+            sz3 = SZ3_QUOTED.get(v["name"], (None, None))[{0.01: 0, 0.1: 1}[b]] if b else None
             rows.append([v["name"], "lossless" if b == 0 else "%gσ" % b,
                          "%.2f (%s)" % (best["ratio"], best["label"][4:]),
                          "%.2f" % zstd["ratio"], "%.2f" % gz["ratio"], "%.2f" % z["ratio"],
+                         "%.2f" % sz3 if sz3 else "–",
                          "%.2f×" % (best["ratio"] / zstd["ratio"]),
                          "%.2f×" % (best["ratio"] / z["ratio"]),
+                         "%.2f×" % (best["ratio"] / sz3) if sz3 else "–",
                          g3(best["max_abs_sigma"]), g3(z["max_abs_sigma"])])
             csv_rows.append([v["name"], b, best["label"], best["ratio"], zstd["ratio"],
                              gz["ratio"], z["ratio"], best["max_abs_sigma"], z["max_abs_sigma"]])
@@ -515,11 +532,13 @@ def headline(res, vols):
                 "winning model and codec in brackets). zstd -19 and gzip -9 are lossless, so "
                 "their ratio is the same at every bound. zfp: `-R` for lossless, `-a E·σ` "
                 "(fixed accuracy at the same absolute tolerance) otherwise, on a float32 copy. "
-                "The last two columns are the measured maximum errors (in σ). Full data: "
-                "[rd.md](rd.md).\n\n")
-        f.write(md_table(["volume", "bound", "mdt", "zstd -19", "gzip -9", "zfp",
-                          "mdt / zstd", "mdt / zfp", "mdt max err (σ)", "zfp max err (σ)"],
-                         rows, ["---", "---"] + ["--:"] * 8))
+                "SZ3: the SZ3 3.3.2 ratios quoted in issue 4 (not rerun here: SZ3 is not "
+                "packaged by Debian). The last two columns are the measured maximum errors (in "
+                "σ). Full data: [rd.md](rd.md).\n\n")
+        f.write(md_table(["volume", "bound", "mdt", "zstd -19", "gzip -9", "zfp", "SZ3 (quoted)",
+                          "mdt / zstd", "mdt / zfp", "mdt / SZ3", "mdt max err (σ)",
+                          "zfp max err (σ)"],
+                         rows, ["---", "---"] + ["--:"] * 10))
 
 
 # ====================================================================== speed

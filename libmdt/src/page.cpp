@@ -130,9 +130,11 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     } else {
       plain = std::move(raw);
     }
-    // Lossless pages also try LZMA2: its longer matches and literal modelling beat zstd -19
-    // by 10-25 % on piecewise-constant and mirror-symmetric volumes, at some encode time.
-    if (in.eps == 0 && lzma_preset >= 0) {
+    // Exactly coded pages (no error, or integers with a bound below 1) also try LZMA2: its
+    // longer matches and literal modelling beat zstd -19 by 10-25 % on piecewise-constant and
+    // mirror-symmetric volumes. Lossy pages skip it (predictive wins there) to save time.
+    const bool is_int = h_.type != SampleType::f32 && h_.type != SampleType::f64;
+    if ((in.eps == 0 || (is_int && in.eps < 1)) && lzma_preset >= 0) {
       std::vector<uint8_t> x = lzma_compress(raw_view(grid, known, ss, unknown), ss, lzma_preset);
       if (!x.empty() && x.size() < plain.size()) {
         plain = std::move(x);
