@@ -22,6 +22,7 @@ struct CompressArgs {
   std::string codec = "auto";
   int record_height = mdt::EncodeOptions{}.record_height;
   int page_height = mdt::EncodeOptions{}.page_height;
+  int lzma_preset = mdt::EncodeOptions{}.lzma_preset;
   bool json = false;
 };
 
@@ -55,6 +56,7 @@ int run_compress(const CompressArgs& a) {
                                         : mdt::CodecChoice::auto_select;
   opt.record_height = a.record_height;
   opt.page_height = a.page_height;
+  opt.lzma_preset = a.lzma_preset;
   if (!a.importance.empty()) {
     auto tf = mdt::ImportanceFunction::load(a.importance);
     if (!tf) return fail(a.importance, tf.status());
@@ -168,6 +170,9 @@ Command add_compress(CLI::App& app) {
       ->capture_default_str();
   c->add_option("--record-height", a->record_height, "Full node records for heights >= H")
       ->capture_default_str();
+  c->add_option("--lzma-preset", a->lzma_preset,
+                "Exactly coded pages also try LZMA2 at this preset, 0-9 (-1 = never: about 3x faster lossless encodes, 10-25 % larger on some volumes)")
+      ->check(CLI::Range(-1, 9));
   c->add_option("--page-height", a->page_height, "Pages are subtrees rooted at height P (P >= H)")
       ->capture_default_str();
   c->add_flag("--json", a->json, "Print the encode report as one JSON object on stdout");
