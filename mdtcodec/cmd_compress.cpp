@@ -70,7 +70,7 @@ int run_compress(const CompressArgs& a) {
   if (!vol) return fail(a.in, vol.status());
   const mdt::Volume& v = vol.value();
   if (!a.region.empty()) {
-    auto region = mdt::Region::parse(a.region, v.rank());
+    auto region = mdt::Region::parse(a.region, v.dims());
     if (!region) return fail("--region", region.status(), kExitUsage);
     opt.region = std::move(region.value());
   }

@@ -56,7 +56,7 @@ int run_decompress(const DecompressArgs& a) {
   opt.error = a.error;
   opt.max_depth = a.max_depth;
   if (!a.region.empty()) {
-    auto region = mdt::Region::parse(a.region, info.rank);
+    auto region = mdt::Region::parse(a.region, info.dims);
     if (!region) return fail("--region", region.status(), kExitUsage);
     opt.region = std::move(region.value());
   }

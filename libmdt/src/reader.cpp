@@ -655,6 +655,18 @@ Result<Region> Region::parse(std::string_view text, int rank) {
   return r;
 }
 
+Result<Region> Region::parse(std::string_view text, std::span<const uint64_t> dims) {
+  auto r = parse(text, static_cast<int>(dims.size()));
+  if (!r) return r;
+  static const char* const names[] = {"x", "y", "z", "t"};
+  for (std::size_t j = 0; j < r->lo.size(); ++j)
+    if (r->hi[j] > dims[j])
+      return Status(Error::invalid_argument, std::string("region ") + (j < 4 ? names[j] : ("axis " + num(j)).c_str()) +
+                                                 " range " + num(r->lo[j]) + ":" + num(r->hi[j]) +
+                                                 " exceeds the extent " + num(dims[j]));
+  return r;
+}
+
 Result<Volume> Reader::decode(const DecodeOptions& opt) {
   Impl& m = *impl_;
   const int k = m.h.rank;

@@ -145,7 +145,7 @@ mdt::Result<Setup> setup(const Common& c) {
   t.coverage_pixels = c.coverage;
   t.max_depth = c.max_depth;
   if (!c.region.empty()) {
-    auto r = mdt::Region::parse(c.region, info.rank);
+    auto r = mdt::Region::parse(c.region, info.dims);
     if (!r) throw UsageError{"--region: " + r.status().message()};
     t.region = std::move(r.value());
   }

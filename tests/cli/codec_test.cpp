@@ -174,6 +174,17 @@ TEST(CliCodec, DecompressRegionAndSlice) {
   EXPECT_EQ(bad.status, 1);
   EXPECT_EQ(bad.err_lines().size(), 1u) << bad.err;
   EXPECT_NE(bad.err.find("--slice"), std::string::npos) << bad.err;
+  // A region outside the volume is a usage error naming --region and the axis, for both tools.
+  for (const auto& args : {std::vector<std::string>{"decompress", dir + "/v.mdt", dir + "/u.nhdr", "--region", "0:4,0:13"},
+                           std::vector<std::string>{"compress", vol, dir + "/u.mdt", "--region", "0:4,0:4,5:40"}}) {
+    const auto out = run(dir, args);
+    EXPECT_EQ(out.status, 1) << out.err;
+    EXPECT_EQ(out.err_lines().size(), 1u) << out.err;
+    EXPECT_NE(out.err.find("--region"), std::string::npos) << out.err;
+    EXPECT_NE(out.err.find("exceeds the extent 12"), std::string::npos) << out.err;
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir + "/u.nhdr"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/u.mdt"));
 }
 
 TEST(CliCodec, RawInputWithDimsAndType) {

@@ -30,6 +30,8 @@ struct Region {
   std::vector<uint64_t> lo, hi;
   // Parses "x0:x1,y0:y1,..." (half-open sample ranges); parse_error names the bad part.
   static Result<Region> parse(std::string_view text, int rank);
+  // The same, and every range must lie inside the extents (invalid_argument names the axis).
+  static Result<Region> parse(std::string_view text, std::span<const uint64_t> dims);
 };
 
 // How retained samples of a page are coded (per page; recorded in the page).
