@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <new>
 #include <limits>
 #include <string>
 
@@ -125,7 +126,12 @@ Result<Volume> Volume::create(SampleType type, std::span<const uint64_t> dims,
   v.dims_.assign(dims.begin(), dims.end());
   v.spacing_.assign(dims.size(), 1.0);
   v.count_ = count;
-  v.bytes_.assign(static_cast<std::size_t>(count * ss), uint8_t{0});
+  try {
+    v.bytes_.assign(static_cast<std::size_t>(count * ss), uint8_t{0});
+  } catch (const std::bad_alloc&) {
+    return {Error::limit_exceeded, "cannot allocate " + std::to_string(count * ss) + " bytes for " +
+                                       std::to_string(count) + " samples"};
+  }
   return v;
 }
 

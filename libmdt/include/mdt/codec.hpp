@@ -114,7 +114,7 @@ Result<EncodeReport> encode_to_file(const Volume& v, const EncodeOptions& opt, c
 
 // Decode limits (checked before any allocation). Defaults suit volumes up to 16 Gi samples.
 struct DecodeLimits {
-  uint64_t max_samples = uint64_t{1} << 34;
+  uint64_t max_samples = uint64_t{1} << 32;  // 4 Gi samples: a file claiming more is refused
   uint64_t max_extent = uint64_t{1} << 31;
   uint64_t max_nodes = uint64_t{1} << 32;
   uint64_t max_pages = uint64_t{1} << 24;
