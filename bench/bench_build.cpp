@@ -9,6 +9,7 @@
 
 #include "mdt/synth.hpp"
 #include "mdt/tree.hpp"
+#include "peak_memory.hpp"
 
 namespace {
 
@@ -37,6 +38,7 @@ void run(benchmark::State& state, mdt::Model m, mdt::SampleType t, double q = 2.
   o.model = m;
   o.norm_q = q;
   std::size_t bytes = 0;
+  mdt_bench::peak_reset();
   for (auto _ : state) {
     auto tree = mdt::BonTree::build(v, o);
     if (!tree.is_ok()) {
@@ -48,6 +50,7 @@ void run(benchmark::State& state, mdt::Model m, mdt::SampleType t, double q = 2.
   }
   state.SetBytesProcessed(static_cast<int64_t>(state.iterations()) * static_cast<int64_t>(v.byte_size()));
   state.counters["tree_bytes_per_sample"] = static_cast<double>(bytes) / static_cast<double>(v.sample_count());
+  state.counters["peak_MB"] = static_cast<double>(mdt_bench::peak_bytes()) / 1e6;
 }
 
 void BM_Build_mean(benchmark::State& s) { run(s, mdt::Model::voxel_mean, static_cast<mdt::SampleType>(s.range(0))); }

@@ -14,6 +14,7 @@
 #include <string>
 
 #include "mdt/mdt.hpp"
+#include "peak_memory.hpp"
 
 namespace {
 
@@ -79,6 +80,7 @@ void register_all() {
             o.codec = codec;
             mdt::EncodeReport rep;
             std::size_t bytes = 0;
+            mdt_bench::peak_reset();
             for (auto _ : st) {
               auto e = mdt::encode(*v, o);
               if (!e) { st.SkipWithError(e.status().to_string().c_str()); return; }
@@ -92,6 +94,7 @@ void register_all() {
             st.counters["vs_gzip9"] = static_cast<double>(gzip9(*v)) / static_cast<double>(bytes);
             st.counters["max_err_sigma"] = rep.sigma > 0 ? rep.max_abs_error / rep.sigma : 0;
             st.counters["record_share"] = static_cast<double>(rep.record_bytes) / static_cast<double>(bytes);
+            st.counters["peak_MB"] = static_cast<double>(mdt_bench::peak_bytes()) / 1e6;
           })->Unit(benchmark::kMillisecond)->Iterations(1)->Repetitions(3)->ReportAggregatesOnly(true);
         }
         if (err == 0.0 || err == 0.05) {
@@ -103,13 +106,40 @@ void register_all() {
             o.norm_q = inf;
             auto e = mdt::encode(*v, o);
             if (!e) { st.SkipWithError(e.status().to_string().c_str()); return; }
+            mdt_bench::peak_reset();
             for (auto _ : st) {
               auto r = mdt::Reader::open_memory(e->bytes);
               auto d = r->decode();
               benchmark::DoNotOptimize(d->data());
             }
             st.SetBytesProcessed(static_cast<int64_t>(st.iterations() * v->byte_size()));
+            st.counters["peak_MB"] = static_cast<double>(mdt_bench::peak_bytes()) / 1e6;
           })->Unit(benchmark::kMillisecond)->MinTime(0.5);
+          if (err == 0.0) {
+            // Coarser-threshold decode of the lossless file: nodes whose stored error is within
+            // E sigma are evaluated from their models (DecodeOptions::error).
+            for (double coarse : {0.05, 0.2}) {
+              const std::string cname = std::string("BM_Codec_CoarseDecode/") + nv.name + "/" + model_tag(m) +
+                                        "/e" + std::to_string(coarse).substr(0, 4);
+              benchmark::RegisterBenchmark(cname.c_str(), [v, m, coarse](benchmark::State& st) {
+                mdt::EncodeOptions o;
+                o.model = m;
+                auto e = mdt::encode(*v, o);
+                if (!e) { st.SkipWithError(e.status().to_string().c_str()); return; }
+                double frac = 0;
+                for (auto _ : st) {
+                  auto r = mdt::Reader::open_memory(e->bytes);
+                  mdt::DecodeOptions d;
+                  d.error = coarse;
+                  auto out = r->decode(d);
+                  benchmark::DoNotOptimize(out->data());
+                  frac = static_cast<double>(r->stats().bytes_read) / static_cast<double>(e->bytes.size());
+                }
+                st.SetBytesProcessed(static_cast<int64_t>(st.iterations() * v->byte_size()));
+                st.counters["read_frac"] = frac;
+              })->Unit(benchmark::kMillisecond)->MinTime(0.5);
+            }
+          }
         }
       }
     }
@@ -165,6 +195,7 @@ void register_all() {
       auto e = mdt::encode(*v, mdt::EncodeOptions::max_error(0.01));
       if (!e || v->rank() < 3) { st.SkipWithError("needs a 3-D volume"); return; }
       double frac8 = 0, frac64 = 0;
+      uint64_t samples = 0;
       for (auto _ : st) {
         for (int div : {2, 4}) {
           auto r = mdt::Reader::open_memory(e->bytes);
@@ -174,11 +205,14 @@ void register_all() {
                                             v->dim(2) / static_cast<uint64_t>(div)}};
           auto out = r->decode(d);
           benchmark::DoNotOptimize(out->data());
+          samples += out->sample_count();
           (div == 2 ? frac8 : frac64) = static_cast<double>(r->stats().bytes_read) / static_cast<double>(e->bytes.size());
         }
       }
       st.counters["read_frac_1_8"] = frac8;
       st.counters["read_frac_1_64"] = frac64;
+      // Output samples of both regions per second (native bytes).
+      st.SetBytesProcessed(static_cast<int64_t>(samples * (v->byte_size() / v->sample_count())));
     })->Unit(benchmark::kMillisecond)->Iterations(3);
   }
 }
