@@ -290,6 +290,8 @@ def table3():
         md_rows.append([r["volume"], short_model(r["model"]), "%.3f" % r["build_s"]] + cells +
                        [lv[0]["nodes_drawn"] if 0 in lv else "–",
                         lv[4]["nodes_drawn"] if 4 in lv else "–",
+                        "%.1f×" % (lv[0]["nodes_drawn"] / max(1, lv[4]["nodes_drawn"]))
+                        if 0 in lv and 4 in lv else "–",
                         "%.0f %%" % (100.0 * lv[4]["bytes_read"] / r["file_bytes"])
                         if 4 in lv and r["file_bytes"] else "–"])
     write_csv(R("table3.csv"), ["volume", "model", "build_s", "level", "threshold_sigma",
@@ -315,8 +317,8 @@ def table3():
                    renderer))
         f.write(md_table(["volume", "model", "build (s)", "level 0 (ms)", "level 1",
                           "level 2", "level 3", "level 4", "nodes L0", "nodes L4",
-                          "file read at L4"], md_rows,
-                         ["---", "---"] + ["--:"] * 9))
+                          "nodes L0/L4", "file read at L4"], md_rows,
+                         ["---", "---"] + ["--:"] * 10))
         f.write("\nPaper, for reference (Table 3, Hipip, c.p.u. seconds on a Reality Engine II): "
                 "voxel mean 8.81 s at level 0 → 1.11 s at level 2 (7.9×) and 0.17 s at level 4 "
                 "(52×); cell trilinear 18.30 → 1.78 (10×) → 0.28 (65×).\n")
