@@ -382,6 +382,7 @@ struct Encoder {
     for (const Item& pr : page_roots) {
       PageInput in;
       in.root_box = pr.box;
+      in.leaves.ncoef = static_cast<std::size_t>(ncoef);
       // Records block (heights H..P-1) and the implicit structure (heights below H).
       ByteWriter recs;
       uint32_t rec_count = 0;
@@ -397,11 +398,7 @@ struct Encoder {
           Record r = make_record(it.index);
           const TreeNode& n = tree.node(it.index);
           if (state[it.index] == kLeaf) {
-            PageLeaf pl;
-            pl.box = it.box;
-            pl.coef.resize(static_cast<std::size_t>(ncoef));
-            quantized(it.index, pl.coef.data());
-            in.leaves.push_back(pl);
+            quantized(it.index, in.leaves.add(it.box));
           } else if (n.height > H) {
             r.first_child = static_cast<uint32_t>(renq);
             for (auto& c : children(it)) rq.push_back(c);
@@ -431,13 +428,9 @@ struct Encoder {
             nbits++;
           }
           if (is_leaf) {
-            PageLeaf pl;
-            pl.box = it.box;
-            pl.coef.resize(static_cast<std::size_t>(ncoef));
-            quantized(it.index, pl.coef.data());
+            quantized(it.index, in.leaves.add(it.box));
             Record r = make_record(it.index);
             write_coefficients(models, h, r);
-            in.leaves.push_back(pl);
           } else if (n.height > 1) {
             for (auto& c : children(it)) next.push_back(c);
           }

@@ -74,7 +74,7 @@ static std::vector<uint8_t> raw_view(const Volume& grid, const std::vector<uint8
   return raw;
 }
 
-uint64_t PageCoder::apply_leaves(const NodeBox& root, const std::vector<PageLeaf>& leaves, Volume& grid,
+uint64_t PageCoder::apply_leaves(const NodeBox& root, const PageLeaves& leaves, Volume& grid,
                                  std::vector<uint8_t>& known) const {
   const int k = g_.rank();
   const OwnedRange pr = page_grid_range(g_, root);
@@ -82,11 +82,13 @@ uint64_t PageCoder::apply_leaves(const NodeBox& root, const std::vector<PageLeaf
   for (int j = 0; j < k; ++j) { origin[j] = pr.lo[j]; gd[j] = pr.hi[j] - pr.lo[j]; }
   const Strides gs = make_strides(gd.data(), k);
   known.assign(grid.sample_count(), 0);
-  for (const PageLeaf& l : leaves) {
+  for (std::size_t i = 0; i < leaves.size(); ++i) {
+    const NodeBox& box = leaves.box[i];
     std::array<bool, kMaxDims> closed{};
-    for (int j = 0; j < k; ++j) closed[j] = l.box.hi[j] == root.hi[j];
-    const OwnedRange r = owned_samples(g_, l.box, &closed);
-    dispatch_type(h_.type, [&]<class T>() { fill_leaf<T>(grid.as<T>(), r, k, origin, gs, eval_, l.coef.data(), l.box); });
+    for (int j = 0; j < k; ++j) closed[j] = box.hi[j] == root.hi[j];
+    const OwnedRange r = owned_samples(g_, box, &closed);
+    const double* coef = leaves.coef_of(i);
+    dispatch_type(h_.type, [&]<class T>() { fill_leaf<T>(grid.as<T>(), r, k, origin, gs, eval_, coef, box); });
     for_each_row(r, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
       std::memset(known.data() + off, 1, n);
     });
@@ -189,7 +191,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   return Status::ok();
 }
 
-Status PageCoder::decode(const NodeBox& root, const std::vector<PageLeaf>& leaves, const SampleBlock& sb,
+Status PageCoder::decode(const NodeBox& root, const PageLeaves& leaves, const SampleBlock& sb,
                          Volume& grid) const {
   const int k = g_.rank();
   const OwnedRange pr = page_grid_range(g_, root);

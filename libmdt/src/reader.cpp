@@ -277,7 +277,8 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
       return Status(Error::corrupt_data, "page " + num(p) + " has records but the record height equals the page height");
     }
     uint64_t enq = static_cast<uint64_t>(P > H ? nc : 0), seen = 0;
-    ps->leaves.clear();
+    ps->leaves = PageLeaves{};
+    ps->leaves.ncoef = static_cast<std::size_t>(coefficient_count(h.model, h.rank));
     std::vector<It> frontier;
     while (!q.empty()) {
       It itm = q.front();
@@ -289,10 +290,8 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
       if (!(r.error >= 0) || !std::isfinite(r.error)) return Status(Error::corrupt_data, "page record error is not finite");
       if (r.leaf()) {
         if (r.first_child != 0) return Status(Error::bad_link, "leaf record in page " + num(p) + " has a child link");
-        PageLeaf l;
-        l.box = itm.box;
-        l.coef = r.coef;
-        ps->leaves.push_back(l);
+        if (r.coef.size() != ps->leaves.ncoef) return Status(Error::corrupt_data, "page leaf record has the wrong coefficient count");
+        std::copy(r.coef.begin(), r.coef.end(), ps->leaves.add(itm.box));
         continue;
       }
       if (itm.height > H) {
@@ -325,7 +324,7 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
     SampleBlock sb;
     MDT_RETURN_IF_ERROR(parse_sample_block(blk, limits, sb));
     // Implicit structure: one bit per node of height >= prune height, BFS by level.
-    std::vector<PageLeaf> leaves = ps->leaves;
+    PageLeaves leaves = ps->leaves;
     const uint64_t ncoef = static_cast<uint64_t>(coefficient_count(h.model, h.rank));
     uint64_t bit = 0;
     std::vector<std::pair<NodeBox, int>> level = ps->frontier, next;
@@ -357,14 +356,13 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
     for (uint64_t b = bit; b < bit_bytes * 8; ++b)
       if ((sb.structure[b / 8] >> (b % 8)) & 1u) return Status(Error::reserved_bits, "padding bits of page " + num(p) + " are set");
     ByteReader mr(std::span<const uint8_t>(sb.structure).subspan(bit_bytes));
+    leaves.box.reserve(leaves.size() + implicit_leaves.size());
+    leaves.coef.reserve(leaves.coef.size() + implicit_leaves.size() * ncoef);
     for (const NodeBox& b : implicit_leaves) {
-      PageLeaf l;
-      l.box = b;
-      l.coef.resize(ncoef);
-      if (!read_coefficients(mr, h, l.coef.data())) return Status(Error::truncated, "page leaf models are truncated");
+      double* c = leaves.add(b);
+      if (!read_coefficients(mr, h, c)) return Status(Error::truncated, "page leaf models are truncated");
       for (uint64_t m = 0; m < ncoef; ++m)
-        if (!std::isfinite(l.coef[m])) return Status(Error::corrupt_data, "a leaf model in page " + num(p) + " is not finite");
-      leaves.push_back(l);
+        if (!std::isfinite(c[m])) return Status(Error::corrupt_data, "a leaf model in page " + num(p) + " is not finite");
     }
     PageCoder coder(geom, h, eval);
     MDT_RETURN_IF_ERROR(coder.decode(root, leaves, sb, ps->grid));

@@ -13,14 +13,25 @@
 
 namespace mdt::detail {
 
-struct PageLeaf {
-  NodeBox box;
-  std::vector<double> coef;  // N_Coef values
+// The leaves of one page: their boxes and N_Coef coefficients each, flat (a page can hold
+// tens of thousands of leaves; one allocation per leaf was a tenth of the decode time).
+struct PageLeaves {
+  std::size_t ncoef = 1;
+  std::vector<NodeBox> box;
+  std::vector<double> coef;
+  std::size_t size() const noexcept { return box.size(); }
+  const double* coef_of(std::size_t i) const noexcept { return coef.data() + i * ncoef; }
+  // Appends a leaf and returns where its coefficients go.
+  double* add(const NodeBox& b) {
+    box.push_back(b);
+    coef.resize(coef.size() + ncoef);
+    return coef.data() + coef.size() - ncoef;
+  }
 };
 
 struct PageInput {
   NodeBox root_box;
-  std::vector<PageLeaf> leaves;       // every leaf inside the page (record and implicit)
+  PageLeaves leaves;                  // every leaf inside the page (record and implicit)
   std::vector<uint8_t> structure;     // leaf bits then implicit leaf models (raw)
   double eps = 0;
 };
@@ -62,12 +73,12 @@ class PageCoder {
 
   Status encode(const PageInput& in, PageOutput& out);
   // Rebuilds the page grid from leaves and the coded samples. grid is created here.
-  Status decode(const NodeBox& root, const std::vector<PageLeaf>& leaves, const SampleBlock& sb,
+  Status decode(const NodeBox& root, const PageLeaves& leaves, const SampleBlock& sb,
                 Volume& grid) const;
 
  private:
   // Fills grid values of leaves and the known mask; returns number of unknown samples.
-  uint64_t apply_leaves(const NodeBox& root, const std::vector<PageLeaf>& leaves, Volume& grid,
+  uint64_t apply_leaves(const NodeBox& root, const PageLeaves& leaves, Volume& grid,
                         std::vector<uint8_t>& known) const;
   const BonGeometry& g_;
   const Header& h_;

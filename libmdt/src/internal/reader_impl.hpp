@@ -20,7 +20,7 @@ namespace detail {
 // A page once loaded: its records, leaves and (lazily) its decoded grid and rebuilt tree.
 struct PageState {
   std::vector<Record> records;          // heights H..P-1, BFS order
-  std::vector<PageLeaf> leaves;         // every leaf inside the page
+  PageLeaves leaves;                    // every leaf inside the page
   bool samples_loaded = false;
   Volume grid;                          // page grid (decoded)
   OwnedRange grid_range;                // global sample range of the grid
