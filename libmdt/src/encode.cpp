@@ -324,11 +324,16 @@ struct Encoder {
   // is within 15 % of that. The chosen layout runs last, so `dec` and the report are its own.
   Status layout_auto(EncodeResult& out) {
     const EncodeReport base = rep;
+    // A layout changes node states (unpruned pages) and decoded values: each starts afresh.
+    const std::vector<uint8_t> state0 = state;
+    const Volume dec0 = dec;
     const int first = h.page_height, root = h.root_height;
     auto run_at = [&](int P, EncodeResult& r) {
       h.page_height = P;
       h.record_height = std::min(o.record_height, P);
       rep = base;
+      state = state0;
+      std::memcpy(dec.data(), dec0.data(), dec.byte_size());
       return layout(r);
     };
     EncodeResult one;
@@ -341,45 +346,18 @@ struct Encoder {
     return run_at(root, out);
   }
 
-  Status layout(EncodeResult& out) {
-    const int P = h.page_height, H = h.record_height;
-    // ---- top records: BFS over kept nodes with height >= P ----
-    ByteWriter top;
-    std::vector<Item> page_roots;
-    std::deque<Item> q;
-    q.push_back({0, tree.geometry().root_box()});
-    uint64_t enqueued = 1, top_count = 0;
-    while (!q.empty()) {
-      Item it = q.front();
-      q.pop_front();
-      Record r = make_record(it.index);
-      const TreeNode& n = tree.node(it.index);
-      if (state[it.index] == kInterior) {
-        if (n.height > P) {
-          r.first_child = static_cast<uint32_t>(enqueued);
-          for (auto& c : children(it)) q.push_back(c);
-          enqueued += static_cast<uint64_t>(BonGeometry::child_count(n.branch));
-        } else {
-          r.first_child = static_cast<uint32_t>(page_roots.size());
-          page_roots.push_back(it);
-        }
-      }
-      write_record(top, h, r);
-      top_count++;
-    }
-    if (enqueued > std::numeric_limits<uint32_t>::max()) return {Error::invalid_argument, "too many nodes"};
-    rep.record_nodes += top_count;
-    rep.record_bytes += top.size();
+  struct PageBuilt {
+    std::vector<uint8_t> rec_stored;
+    uint32_t rec_count = 0, rec_raw = 0;
+    PageOutput po;
+    uint64_t implicit_nodes = 0;
+    std::size_t bytes() const { return rec_stored.size() + po.block.size(); }
+  };
 
-    // ---- pages ----
-    ByteWriter index, data;
-    PageCoder coder(tree.geometry(), h, v, dec, eval);
-    coder.choice = o.codec;
-    coder.zstd_level = o.zstd_level;
-    coder.lzma_preset = o.lzma_preset;
-    coder.zlib_level = o.zlib_level;
-    coder.prefer_zstd = o.prefer_zstd;
-    for (const Item& pr : page_roots) {
+  // One page: its record block (heights H..P-1), implicit structure and sample block, from
+  // the current node states. Writes the decoded samples of the page into `dec`.
+  Status build_page(const Item& pr, PageCoder& coder, PageBuilt& out) {
+    const int P = h.page_height, H = h.record_height;
       PageInput in;
       in.root_box = pr.box;
       in.leaves.ncoef = static_cast<std::size_t>(ncoef);
@@ -434,7 +412,7 @@ struct Encoder {
           } else if (n.height > 1) {
             for (auto& c : children(it)) next.push_back(c);
           }
-          rep.nodes++;
+          out.implicit_nodes++;
         }
         level = std::move(next);
       }
@@ -443,14 +421,121 @@ struct Encoder {
       in.eps = eps;
       PageOutput po;
       MDT_RETURN_IF_ERROR(coder.encode(in, po));
+      out.rec_count = rec_count;
+      out.rec_raw = static_cast<uint32_t>(recs.size());
+      if (rec_count > 0) out.rec_stored = zlib_deflate(recs.bytes(), 9);
+      out.po = std::move(po);
+      return Status::ok();
+  }
+
+  // The decoded values of the samples a page owns, saved and put back around a candidate.
+  std::vector<uint8_t> save_owned(const NodeBox& box) const {
+    const OwnedRange r = owned_samples(tree.geometry(), box);
+    const std::size_t ss = sample_size(h.type);
+    std::vector<uint8_t> out;
+    for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
+      out.insert(out.end(), dec.data() + off * ss, dec.data() + (off + n) * ss);
+    });
+    return out;
+  }
+  void restore_owned(const NodeBox& box, const std::vector<uint8_t>& b) {
+    const OwnedRange r = owned_samples(tree.geometry(), box);
+    const std::size_t ss = sample_size(h.type);
+    std::size_t at = 0;
+    for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
+      std::memcpy(dec.data() + off * ss, b.data() + at, n * ss);
+      at += n * ss;
+    });
+  }
+
+  Status layout(EncodeResult& out) {
+    const int P = h.page_height;
+    // ---- top records: BFS over kept nodes with height >= P ----
+    ByteWriter top;
+    std::vector<Item> page_roots;
+    std::deque<Item> q;
+    q.push_back({0, tree.geometry().root_box()});
+    uint64_t enqueued = 1, top_count = 0;
+    while (!q.empty()) {
+      Item it = q.front();
+      q.pop_front();
+      Record r = make_record(it.index);
+      const TreeNode& n = tree.node(it.index);
+      if (state[it.index] == kInterior) {
+        if (n.height > P) {
+          r.first_child = static_cast<uint32_t>(enqueued);
+          for (auto& c : children(it)) q.push_back(c);
+          enqueued += static_cast<uint64_t>(BonGeometry::child_count(n.branch));
+        } else {
+          r.first_child = static_cast<uint32_t>(page_roots.size());
+          page_roots.push_back(it);
+        }
+      }
+      write_record(top, h, r);
+      top_count++;
+    }
+    if (enqueued > std::numeric_limits<uint32_t>::max()) return {Error::invalid_argument, "too many nodes"};
+    rep.record_nodes += top_count;
+    rep.record_bytes += top.size();
+
+    // ---- pages ----
+    ByteWriter index, data;
+    PageCoder coder(tree.geometry(), h, v, dec, eval);
+    coder.choice = o.codec;
+    coder.zstd_level = o.zstd_level;
+    coder.lzma_preset = o.lzma_preset;
+    coder.zlib_level = o.zlib_level;
+    coder.prefer_zstd = o.prefer_zstd;
+    const bool try_unpruned = !o.region && o.max_depth < 0 && !o.importance && o.max_nodes == 0 &&
+                              o.try_unpruned_pages;
+    for (const Item& pr : page_roots) {
+      PageBuilt pb;
+      MDT_RETURN_IF_ERROR(build_page(pr, coder, pb));
+      if (try_unpruned) {
+        // Candidate B: the page without leaves below its root, every sample left to the
+        // sample codec. Interpolating predictors do better on smooth fields than a leaf's
+        // constant, and leaf bits and models cost bytes: keep whichever page is smaller.
+        std::vector<std::pair<std::size_t, uint8_t>> saved;
+        uint64_t leaves_in_page = 0;
+        std::vector<Item> stack;
+        if (tree.node(pr.index).height > 1) stack = children(pr);  // height-1 nodes have none
+        while (!stack.empty()) {
+          Item it = stack.back();
+          stack.pop_back();
+          saved.emplace_back(it.index, state[it.index]);
+          leaves_in_page += state[it.index] == kLeaf;
+          state[it.index] = kInterior;
+          if (tree.node(it.index).height > 1)
+            for (auto& c : children(it)) stack.push_back(c);
+        }
+        if (leaves_in_page > 0 && pb.po.codec != SampleCodec::raw) {
+          const std::vector<uint8_t> dec_a = save_owned(pr.box);
+          PageBuilt pu;
+          coder.only = pb.po.codec;
+          const Status built = build_page(pr, coder, pu);
+          coder.only.reset();
+          MDT_RETURN_IF_ERROR(built);
+          if (pu.bytes() < pb.bytes()) {
+            pb = std::move(pu);
+            rep.leaves -= leaves_in_page;
+          } else {
+            for (const auto& [i, st] : saved) state[i] = st;
+            restore_owned(pr.box, dec_a);
+          }
+        } else {
+          for (const auto& [i, st] : saved) state[i] = st;
+        }
+      }
+      const uint32_t rec_count = pb.rec_count;
+      const std::vector<uint8_t>& rec_stored = pb.rec_stored;
+      const PageOutput& po = pb.po;
+      rep.nodes += pb.implicit_nodes;
 
       PageIndexEntry e;
       e.offset = data.size();
       e.record_count = rec_count;
-      std::vector<uint8_t> rec_stored;
-      if (rec_count > 0) rec_stored = zlib_deflate(recs.bytes(), 9);
       e.records_stored = static_cast<uint32_t>(rec_stored.size());
-      e.records_raw = static_cast<uint32_t>(recs.size());
+      e.records_raw = pb.rec_raw;
       e.records_crc = rec_count > 0 ? crc32(rec_stored) : 0;
       e.samples_stored = static_cast<uint32_t>(po.block.size());
       e.samples_crc = crc32(po.block);

@@ -351,8 +351,11 @@ Status lzma_decompress(std::span<const uint8_t> in, std::size_t expected, std::v
 }
 
 std::vector<uint8_t> lzma_compress(std::span<const uint8_t> in, std::size_t sample_bytes, int preset) {
+  // The dictionary is sized by the page, so presets 7-9 would equal 6: they select xz's
+  // extreme variants (6e for 9, 5e for 8, 4e for 7) instead, 0.5-1 % smaller and slower.
   lzma_options_lzma opt{};
-  if (lzma_lzma_preset(&opt, static_cast<uint32_t>(preset))) return {};
+  const uint32_t p = preset >= 7 ? static_cast<uint32_t>(preset - 3) | LZMA_PRESET_EXTREME : static_cast<uint32_t>(preset);
+  if (lzma_lzma_preset(&opt, p)) return {};
   opt.dict_size = lzma_dict_size(in.size());
   // Position bits follow the sample width (as xz's --lzma2=lp=,pb= advice for aligned data).
   const uint32_t align = sample_bytes >= 4 ? 2 : (sample_bytes == 2 ? 1 : 0);

@@ -125,7 +125,9 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   SampleCodec plain_codec = SampleCodec::raw;
   if (unknown > 0) {
     const std::vector<uint8_t> raw = raw_view(grid, known, ss, unknown);
-    std::vector<uint8_t> z = prefer_zstd ? zstd_compress(raw, zstd_level) : zlib_deflate(raw, zlib_level);
+    const bool want_lz = !only || *only == SampleCodec::zstd || *only == SampleCodec::zlib;
+    std::vector<uint8_t> z;
+    if (want_lz) z = prefer_zstd ? zstd_compress(raw, zstd_level) : zlib_deflate(raw, zlib_level);
     if (!z.empty() && z.size() < raw.size()) {
       plain = std::move(z);
       plain_codec = prefer_zstd ? SampleCodec::zstd : SampleCodec::zlib;
@@ -137,7 +139,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   std::vector<uint8_t> chosen = std::move(plain);
   SampleCodec codec = plain_codec;
 #ifdef MDT_HAVE_PREDICTIVE
-  if (unknown > 0 && choice != CodecChoice::plain) {
+  if (unknown > 0 && choice != CodecChoice::plain && (!only || *only == SampleCodec::predictive)) {
     Volume pgrid = grid;
     std::array<uint32_t, kMaxDims> d32{};
     for (int j = 0; j < k; ++j) d32[j] = static_cast<uint32_t>(gd[j]);
@@ -158,7 +160,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   const bool is_int = h_.type != SampleType::f32 && h_.type != SampleType::f64;
   const bool exact = in.eps == 0 || (is_int && in.eps < 1);
   if (unknown > 0 && exact && lzma_preset >= 0 && choice != CodecChoice::predictive &&
-      static_cast<double>(chosen.size()) > 0.72 * static_cast<double>(plain_size)) {
+      (only ? *only == SampleCodec::lzma : static_cast<double>(chosen.size()) > 0.72 * static_cast<double>(plain_size))) {
     std::vector<uint8_t> x = lzma_compress(raw_view(grid, known, ss, unknown), ss, lzma_preset);
     if (!x.empty() && x.size() < chosen.size()) {
       chosen = std::move(x);

@@ -44,6 +44,7 @@ inline std::vector<ValidCase> valid_cases() {
     o.record_height = H;
     o.page_height = P;
     o.lzma_preset = -1;  // the files from before codec 4 stay byte-identical
+    o.try_unpruned_pages = false;  // and keep their leaves: they exercise the page structure
     v.push_back({std::move(name), kind, std::move(dims), t, o});
   };
   const double inf = std::numeric_limits<double>::infinity();
@@ -129,6 +130,8 @@ inline mdt::EncodeOptions invalid_base_options() {
   o.record_height = 2;
   o.page_height = 3;
   o.codec = mdt::CodecChoice::plain;
+  o.lzma_preset = -1;
+  o.try_unpruned_pages = false;
   return o;
 }
 

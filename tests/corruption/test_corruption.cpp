@@ -26,6 +26,7 @@ std::vector<uint8_t> make_file(const Small& s, std::vector<uint8_t>& decoded) {
   o.codec = s.codec;
   o.record_height = 1;
   o.page_height = 2;
+  o.try_unpruned_pages = false;  // keep the leaves: the sweeps should hit leaf bits and models
   mdt::ImportanceFunction imp = mdt::ImportanceFunction::from_points({{0, 0.5}, {1e9, 1}}).value();
   o.importance = imp;  // exercises the optional IMPORTANCE section
   auto e = mdt::encode(v, o);

@@ -357,3 +357,36 @@ TEST(Codec, ByteBudgetIsRespected) {
   EXPECT_EQ(bad.code(), mdt::Error::invalid_argument);
 }
 }  // namespace
+
+namespace {
+
+// The encoder's second candidate of every page, without leaves (EncodeOptions::
+// try_unpruned_pages): never a larger file, the bound still holds on every sample, and it is
+// off whenever the caller asked for pruning beyond the error bound (here: a region).
+TEST(Codec, UnprunedPagesNeverGrowTheFileAndKeepTheBound) {
+  mdt::SynthOptions so;
+  so.dims = {40, 36, 30};
+  so.type = SampleType::f32;
+  const Volume v = mdt::synthesize(mdt::SynthKind::marschner_lobb, so).value();
+  for (double err : {0.0, 0.02, 0.2}) {
+    mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+    o.page_height = 4;  // fixed, so both files have the same pages
+    mdt::EncodeOptions pruned = o;
+    pruned.try_unpruned_pages = false;
+    auto a = mdt::encode(v, o), b = mdt::encode(v, pruned);
+    ASSERT_TRUE(a.is_ok() && b.is_ok());
+    EXPECT_LE(a->bytes.size(), b->bytes.size()) << "error " << err;
+    EXPECT_LE(a->report.leaves, b->report.leaves);
+    const Err e = compare(decode_all(a->bytes), v);
+    EXPECT_LE(e.max, static_cast<long double>(err * a->report.sigma)) << "error " << err;
+    if (err == 0.2) EXPECT_LT(a->bytes.size(), b->bytes.size()) << "smooth data: unpruned pages should win";
+  }
+  mdt::EncodeOptions r = mdt::EncodeOptions::max_error(0.2);
+  r.page_height = 4;
+  r.region = mdt::Region{{0, 0, 0}, {10, 10, 10}};
+  mdt::EncodeOptions r2 = r;
+  r2.try_unpruned_pages = false;
+  EXPECT_EQ(mdt::encode(v, r)->bytes, mdt::encode(v, r2)->bytes);
+}
+
+}  // namespace

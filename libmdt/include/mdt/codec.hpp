@@ -77,6 +77,11 @@ struct EncodeOptions {
   // Lossless pages also try LZMA2 (sample codec 4) at this preset, 0-9 (-1 = never). It wins
   // on piecewise-constant and symmetric volumes; it costs encode time, never decode accuracy.
   int lzma_preset = 9;
+  // Each page is also encoded without leaves below its root (every sample to the sample
+  // codec) and the smaller version is kept: the predictors beat a leaf's constant model on
+  // smooth data. Off, or with region / importance / depth / node-budget pruning, the pruned
+  // tree is stored as pruned. Costs a second encode of every page.
+  bool try_unpruned_pages = true;
   // Named presets (zfp style).
   static EncodeOptions lossless(Model m = Model::voxel_mean);
   static EncodeOptions max_error(double relative_error, Model m = Model::voxel_mean);

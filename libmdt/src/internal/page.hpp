@@ -4,6 +4,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -67,6 +68,9 @@ class PageCoder {
       : g_(g), h_(h), eval_(eval) {}
 
   CodecChoice choice = CodecChoice::auto_select;
+  // When set, only this codec is tried (raw remains the fallback): the encoder's second,
+  // unpruned candidate of a page tries just the codec that won the first.
+  std::optional<SampleCodec> only;
   int zstd_level = 9, zlib_level = 6;
   int lzma_preset = 9;  // lossless pages: LZMA2 candidate preset (-1 = never try LZMA)
   bool prefer_zstd = true;
