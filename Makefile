@@ -24,10 +24,12 @@ demo: build
 test: build
 	@cd $(BUILD) && ctest --output-on-failure -j$(JOBS)
 
+# The whole suite under ASan + UBSan (CMakePresets.json "asan": Debug, MDT_SANITIZE=ON; leaks
+# inside Mesa are suppressed by tests/sanitizer/lsan.supp, nothing of ours).
 test-asan: deps
-	@cmake -S . -B build-asan -DCMAKE_BUILD_TYPE=Debug -DMDT_SANITIZE=ON >/dev/null
-	@cmake --build build-asan -j$(JOBS)
-	@cd build-asan && ctest --output-on-failure -j$(JOBS)
+	@cmake --preset asan >/dev/null
+	@cmake --build --preset asan -j$(JOBS)
+	@ctest --preset asan -j$(JOBS)
 
 bench: build
 	@$(BUILD)/bin/mdt_bench

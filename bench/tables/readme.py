@@ -51,6 +51,9 @@ FILES = [
     ("headline.csv", "rd", "the same as CSV"),
     ("speed.md", "speed", "encode/decode MB/s, mdt vs zfp, zstd, gzip"),
     ("speed.csv", "speed", "the same with every timed run"),
+    ("speed_all.md", "speed", "mdt encode/decode MB/s on every 3-D volume at each headline bound, "
+     "with zstd -19"),
+    ("speed_all.csv", "speed", "the same as CSV"),
     ("fourd.md", "fourd", "one 4-D tree vs one 3-D tree per time step"),
     ("fourd.csv", "fourd", "the same with both codecs"),
     ("fig5.md", "fig5", "Figure 5: nodal error exponent q = 2, 6, 12 at equal node count"),

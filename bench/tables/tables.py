@@ -545,6 +545,11 @@ def headline(res, vols):
 
 # ====================================================================== speed
 def speed():
+    speed_one()
+    speed_all()
+
+
+def speed_one():
     c = ctx()
     v = vol_by_name(os.environ.get("MDT_SPEED_VOLUME", "mandelbrot256"))
     os.makedirs(W("speed"), exist_ok=True)
@@ -612,6 +617,57 @@ def speed():
                          [[r["codec"], "%.2f" % r["ratio"], "%.1f" % r["encode_mbs"],
                            "%.1f" % r["decode_mbs"], "%.2f×" % (r["encode_mbs"] / zs["encode_mbs"]),
                            "%.2f×" % (r["decode_mbs"] / zs["decode_mbs"])] for r in out]))
+
+
+def speed_all():
+    """mdt encode/decode MB/s on every 3-D volume at the headline bounds, with zstd -19."""
+    c = ctx()
+    os.makedirs(W("speed"), exist_ok=True)
+    S = lambda *p: W("speed", *p)  # noqa: E731
+    vols = [v for v in load_volumes() if len(v["dims"]) == 3 and selected(v["name"])]
+    out = []
+    for v in vols:
+        n_mb = v["bytes"] / 1e6
+        zs = S("all-%s.zst" % v["name"])
+        tze, _ = timed("speed", ["zstd", "-19", "-T1", "-q", "-c", raw_of(v)], c.reps,
+                       stdout_path=zs)
+        tzd, _ = timed("speed", ["zstd", "-d", "-q", "-c", zs], c.reps, stdout_path=S("all.raw"))
+        zsize = os.path.getsize(zs)
+        for b in HEADLINE_BOUNDS:
+            f = S("all-%s-e%g.mdt" % (v["name"], b))
+            te, te_all = timed("speed", [c.mdtcodec, "compress", v["path"], f, "-q", "--norm", "inf",
+                                         "--error", repr(b)], c.reps)
+            td, td_all = timed("speed", [c.mdtcodec, "decompress", f, S("all.raw"), "-q"], c.reps)
+            size = os.path.getsize(f)
+            out.append({"volume": v["name"], "bound": b, "bytes": size, "ratio": v["bytes"] / size,
+                        "encode_mbs": n_mb / te, "decode_mbs": n_mb / td,
+                        "zstd_ratio": v["bytes"] / zsize, "zstd_encode_mbs": n_mb / tze,
+                        "zstd_decode_mbs": n_mb / tzd, "encode_runs": te_all, "decode_runs": td_all})
+        print("speed: all-volumes %s done" % v["name"], file=sys.stderr)
+    for f_ in glob.glob(S("*.raw")) + glob.glob(S("all-*")):
+        os.remove(f_)
+    save_json("speed_all.json", out)
+    write_csv(R("speed_all.csv"), ["volume", "bound_linf_sigma", "bytes", "ratio", "encode_MB_s",
+                                   "decode_MB_s", "zstd19_ratio", "zstd19_encode_MB_s",
+                                   "zstd19_decode_MB_s"],
+              [[r["volume"], r["bound"], r["bytes"], r["ratio"], r["encode_mbs"], r["decode_mbs"],
+                r["zstd_ratio"], r["zstd_encode_mbs"], r["zstd_decode_mbs"]] for r in out])
+    with open(R("speed_all.md"), "w") as f:
+        f.write("# Speed on every volume\n\n"
+                "mdt with default options (voxel mean model, automatic page codecs and page "
+                "height) at the headline L∞ bounds, `mdtcodec compress --norm inf --error E` "
+                "and `mdtcodec decompress` to a .raw; zstd -19 -T1 on the same native bytes. "
+                "Median wall-clock time of %d runs of each whole command (process start and "
+                "file I/O included), in this one run; MB/s = native bytes (10⁶) / seconds. "
+                "Small volumes are dominated by process start.\n\n" % c.reps)
+        f.write(md_table(["volume", "bound", "mdt ratio", "mdt encode (MB/s)",
+                          "mdt decode (MB/s)", "zstd -19 ratio", "zstd encode (MB/s)",
+                          "zstd decode (MB/s)"],
+                         [[r["volume"], "lossless" if r["bound"] == 0 else "%gσ" % r["bound"],
+                           "%.2f" % r["ratio"], "%.1f" % r["encode_mbs"], "%.1f" % r["decode_mbs"],
+                           "%.2f" % r["zstd_ratio"], "%.1f" % r["zstd_encode_mbs"],
+                           "%.1f" % r["zstd_decode_mbs"]] for r in out],
+                         ["---", "---"] + ["--:"] * 6))
 
 
 # ====================================================================== 4-D

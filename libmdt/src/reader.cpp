@@ -29,7 +29,7 @@ Status Reader::Impl::read_at(uint64_t offset, std::size_t n, std::vector<uint8_t
   out.resize(n);
   stats.bytes_read += n;
   if (fd < 0) {
-    std::memcpy(out.data(), mem.data() + offset, n);
+    if (n > 0) std::memcpy(out.data(), mem.data() + offset, n);  // empty spans may be null
     return Status::ok();
   }
   std::size_t done = 0;
@@ -49,7 +49,7 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
   std::vector<uint8_t> head;
   if (file_size < 8) {
     MDT_RETURN_IF_ERROR(read_at(0, file_size, head));
-    if (std::memcmp(head.data(), kMagic.data(), head.size()) != 0 || head.empty())
+    if (head.empty() || std::memcmp(head.data(), kMagic.data(), head.size()) != 0)
       return {Error::bad_magic, "the file does not start with the .mdt magic"};
     return {Error::truncated, "the file has only " + num(file_size) + " bytes"};
   }
