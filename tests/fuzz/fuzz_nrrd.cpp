@@ -6,7 +6,10 @@
 
 #include "fuzz_common.hpp"
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  static const std::string path = "/tmp/mdt-fuzz-nrrd-" + std::to_string(::getpid()) + ".nrrd";
+  // read_nrrd takes a path: write the input to a file, in memory (/dev/shm) when there is one,
+  // so the fuzzer spends its time parsing rather than in the kernel.
+  static const std::string path = (::access("/dev/shm", W_OK) == 0 ? "/dev/shm" : "/tmp") +
+                                  std::string("/mdt-fuzz-nrrd-") + std::to_string(::getpid()) + ".nrrd";
   if (std::FILE* f = std::fopen(path.c_str(), "wb")) {
     std::fwrite(data, 1, size, f);
     std::fclose(f);
