@@ -181,7 +181,7 @@ double quantize_coefficient(SampleType t, double v) noexcept {
     default: {
       const double lo = sample_type_min(t), hi = sample_type_max(t);
       double r = std::round(v);
-      if (r < lo) r = lo;
+      if (!(r >= lo)) r = lo;  // also NaN: a hostile model can evaluate to inf - inf (fuzz finding)
       if (r > hi) r = hi;
       return r;
     }
