@@ -352,10 +352,17 @@ def rd():
     jobs = []
     for v in vols:
         errs = RD_ERRORS if v["samples"] <= BIG and v["name"] in RD_VOLUMES else RD_ERRORS_BIG
-        for m in MODELS:
-            for cd in CODECS:
-                for e in errs:
-                    jobs.append(("mdt", v, (m, cd, e)))
+        big = v["samples"] > BIG
+        if v["name"] in RD_VOLUMES:  # the plotted grid: every model x forced codec
+            for m in MODELS:
+                for cd in CODECS:
+                    for e in errs:
+                        jobs.append(("mdt", v, (m, cd, e)))
+        # The default per-page codec choice (auto: any codec per page, LZMA2 on exact pages)
+        # at the headline bounds; on large volumes with the mean model only, to bound the time.
+        for m in (["mean"] if big else MODELS):
+            for e in HEADLINE_BOUNDS:
+                jobs.append(("mdt", v, (m, "auto", e)))
         for e in errs:
             jobs.append(("zfp", v, ("R",) if e == 0 else ("a", e)))
         for r in ZFP_RATES:
@@ -424,12 +431,14 @@ def rd():
                 "PSNR (peak = max − min of the original) and maximum absolute error in units "
                 "of σ, all measured in one run by `mdtcodec compare` against the original. "
                 "mdt: `mdtcodec compress --norm inf --error E` (an L∞ bound of E·σ) per model "
-                "and sample codec (`--codec plain|predictive`). zfp 1.0 CLI on a float32 copy "
+                "and sample codec (`--codec plain|predictive` on the plotted volumes; the default "
+                "`--codec auto` at the headline bounds on every volume, mean model only on "
+                "volumes above %d samples). zfp 1.0 CLI on a float32 copy "
                 "of the samples: `-R` (lossless), `-a E·σ` at the same absolute tolerances, "
                 "`-r 2/4/8`; decoded with `-z … -o …` and compared as raw f32. gzip -9 and "
                 "zstd -19 (-T1) on the native sample bytes (lossless). Ratio = native sample "
                 "bytes / compressed bytes. Plots: `rd_psnr_<volume>.png`, "
-                "`rd_maxerr_<volume>.png`.\n")
+                "`rd_maxerr_<volume>.png`.\n" % BIG)
         for v in vols:
             rows = [r for r in res if r["volume"] == v["name"]]
             f.write("\n## %s (%s %s, σ = %.6g)\n\n" % (v["name"], "×".join(map(str, v["dims"])),

@@ -135,7 +135,6 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
       plain = std::move(raw);
     }
   }
-  const std::size_t plain_size = plain.size();
   std::vector<uint8_t> chosen = std::move(plain);
   SampleCodec codec = plain_codec;
 #ifdef MDT_HAVE_PREDICTIVE
@@ -154,13 +153,12 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
 #endif
   // Exactly coded pages (no error, or integers with a bound below 1) also try LZMA2: its
   // longer matches and literal modelling beat zstd by 10-25 % on piecewise-constant and
-  // mirror-symmetric volumes. It is the slowest candidate (about 2 MB/s), so it is skipped
-  // for lossy pages and where the best so far is already 28 % below zstd, a margin LZMA2 did
-  // not beat on any page of our volumes. Exact coding leaves `grid` at the original samples.
+  // mirror-symmetric volumes, and the predictor on some lossless floats. It is the slowest
+  // candidate (about 2 MB/s), so lossy pages skip it. Exact coding leaves `grid` unchanged.
   const bool is_int = h_.type != SampleType::f32 && h_.type != SampleType::f64;
   const bool exact = in.eps == 0 || (is_int && in.eps < 1);
   if (unknown > 0 && exact && lzma_preset >= 0 && choice != CodecChoice::predictive &&
-      (only ? *only == SampleCodec::lzma : static_cast<double>(chosen.size()) > 0.72 * static_cast<double>(plain_size))) {
+      (!only || *only == SampleCodec::lzma)) {
     std::vector<uint8_t> x = lzma_compress(raw_view(grid, known, ss, unknown), ss, lzma_preset);
     if (!x.empty() && x.size() < chosen.size()) {
       chosen = std::move(x);
