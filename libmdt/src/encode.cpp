@@ -358,74 +358,74 @@ struct Encoder {
   // the current node states. Writes the decoded samples of the page into `dec`.
   Status build_page(const Item& pr, PageCoder& coder, PageBuilt& out) {
     const int P = h.page_height, H = h.record_height;
-      PageInput in;
-      in.root_box = pr.box;
-      in.leaves.ncoef = static_cast<std::size_t>(ncoef);
-      // Records block (heights H..P-1) and the implicit structure (heights below H).
-      ByteWriter recs;
-      uint32_t rec_count = 0;
-      std::vector<Item> frontier;  // first implicit level
-      std::deque<Item> rq;
-      std::vector<Item> kids = children(pr);
-      if (P > H) {
-        for (auto& c : kids) rq.push_back(c);
-        uint64_t renq = kids.size();
-        while (!rq.empty()) {
-          Item it = rq.front();
-          rq.pop_front();
+    PageInput in;
+    in.root_box = pr.box;
+    in.leaves.ncoef = static_cast<std::size_t>(ncoef);
+    // Records block (heights H..P-1) and the implicit structure (heights below H).
+    ByteWriter recs;
+    uint32_t rec_count = 0;
+    std::vector<Item> frontier;  // first implicit level
+    std::deque<Item> rq;
+    std::vector<Item> kids = children(pr);
+    if (P > H) {
+      for (auto& c : kids) rq.push_back(c);
+      uint64_t renq = kids.size();
+      while (!rq.empty()) {
+        Item it = rq.front();
+        rq.pop_front();
+        Record r = make_record(it.index);
+        const TreeNode& n = tree.node(it.index);
+        if (state[it.index] == kLeaf) {
+          quantized(it.index, in.leaves.add(it.box));
+        } else if (n.height > H) {
+          r.first_child = static_cast<uint32_t>(renq);
+          for (auto& c : children(it)) rq.push_back(c);
+          renq += static_cast<uint64_t>(BonGeometry::child_count(n.branch));
+        } else if (n.height > 1) {
+          for (auto& c : children(it)) frontier.push_back(c);
+        }
+        write_record(recs, h, r);
+        rec_count++;
+      }
+    } else if (tree.node(pr.index).height > 1) {
+      frontier = kids;
+    }
+    // Implicit part: BFS by level; one bit per node of height >= prune height.
+    std::vector<uint8_t> bits;
+    uint64_t nbits = 0;
+    ByteWriter models;
+    std::vector<Item> level = frontier;
+    while (!level.empty()) {
+      std::vector<Item> next;
+      for (const Item& it : level) {
+        const TreeNode& n = tree.node(it.index);
+        const bool is_leaf = state[it.index] == kLeaf;
+        if (n.height >= h.prune_height) {
+          if (nbits % 8 == 0) bits.push_back(0);
+          if (is_leaf) bits.back() = static_cast<uint8_t>(bits.back() | (1u << (nbits % 8)));
+          nbits++;
+        }
+        if (is_leaf) {
+          quantized(it.index, in.leaves.add(it.box));
           Record r = make_record(it.index);
-          const TreeNode& n = tree.node(it.index);
-          if (state[it.index] == kLeaf) {
-            quantized(it.index, in.leaves.add(it.box));
-          } else if (n.height > H) {
-            r.first_child = static_cast<uint32_t>(renq);
-            for (auto& c : children(it)) rq.push_back(c);
-            renq += static_cast<uint64_t>(BonGeometry::child_count(n.branch));
-          } else if (n.height > 1) {
-            for (auto& c : children(it)) frontier.push_back(c);
-          }
-          write_record(recs, h, r);
-          rec_count++;
+          write_coefficients(models, h, r);
+        } else if (n.height > 1) {
+          for (auto& c : children(it)) next.push_back(c);
         }
-      } else if (tree.node(pr.index).height > 1) {
-        frontier = kids;
+        out.implicit_nodes++;
       }
-      // Implicit part: BFS by level; one bit per node of height >= prune height.
-      std::vector<uint8_t> bits;
-      uint64_t nbits = 0;
-      ByteWriter models;
-      std::vector<Item> level = frontier;
-      while (!level.empty()) {
-        std::vector<Item> next;
-        for (const Item& it : level) {
-          const TreeNode& n = tree.node(it.index);
-          const bool is_leaf = state[it.index] == kLeaf;
-          if (n.height >= h.prune_height) {
-            if (nbits % 8 == 0) bits.push_back(0);
-            if (is_leaf) bits.back() = static_cast<uint8_t>(bits.back() | (1u << (nbits % 8)));
-            nbits++;
-          }
-          if (is_leaf) {
-            quantized(it.index, in.leaves.add(it.box));
-            Record r = make_record(it.index);
-            write_coefficients(models, h, r);
-          } else if (n.height > 1) {
-            for (auto& c : children(it)) next.push_back(c);
-          }
-          out.implicit_nodes++;
-        }
-        level = std::move(next);
-      }
-      in.structure = bits;
-      in.structure.insert(in.structure.end(), models.bytes().begin(), models.bytes().end());
-      in.eps = eps;
-      PageOutput po;
-      MDT_RETURN_IF_ERROR(coder.encode(in, po));
-      out.rec_count = rec_count;
-      out.rec_raw = static_cast<uint32_t>(recs.size());
-      if (rec_count > 0) out.rec_stored = zlib_deflate(recs.bytes(), 9);
-      out.po = std::move(po);
-      return Status::ok();
+      level = std::move(next);
+    }
+    in.structure = bits;
+    in.structure.insert(in.structure.end(), models.bytes().begin(), models.bytes().end());
+    in.eps = eps;
+    PageOutput po;
+    MDT_RETURN_IF_ERROR(coder.encode(in, po));
+    out.rec_count = rec_count;
+    out.rec_raw = static_cast<uint32_t>(recs.size());
+    if (rec_count > 0) out.rec_stored = zlib_deflate(recs.bytes(), 9);
+    out.po = std::move(po);
+    return Status::ok();
   }
 
   // The decoded values of the samples a page owns, saved and put back around a candidate.

@@ -123,8 +123,9 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   // Plain candidate: unknown samples in page raster order, native little-endian width.
   std::vector<uint8_t> plain;
   SampleCodec plain_codec = SampleCodec::raw;
+  std::vector<uint8_t> raw;  // the raw layout, input of every plain codec and of LZMA2 below
   if (unknown > 0) {
-    const std::vector<uint8_t> raw = raw_view(grid, known, ss, unknown);
+    raw = raw_view(grid, known, ss, unknown);
     const bool want_lz = !only || *only == SampleCodec::zstd || *only == SampleCodec::zlib;
     std::vector<uint8_t> z;
     if (want_lz) z = prefer_zstd ? zstd_compress(raw, zstd_level) : zlib_deflate(raw, zlib_level);
@@ -132,7 +133,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
       plain = std::move(z);
       plain_codec = prefer_zstd ? SampleCodec::zstd : SampleCodec::zlib;
     } else {
-      plain = std::move(raw);
+      plain = raw;
     }
   }
   std::vector<uint8_t> chosen = std::move(plain);
@@ -159,7 +160,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   const bool exact = in.eps == 0 || (is_int && in.eps < 1);
   if (unknown > 0 && exact && lzma_preset >= 0 && choice != CodecChoice::predictive &&
       (!only || *only == SampleCodec::lzma)) {
-    std::vector<uint8_t> x = lzma_compress(raw_view(grid, known, ss, unknown), ss, lzma_preset);
+    std::vector<uint8_t> x = lzma_compress(raw, ss, lzma_preset);
     if (!x.empty() && x.size() < chosen.size()) {
       chosen = std::move(x);
       codec = SampleCodec::lzma;
