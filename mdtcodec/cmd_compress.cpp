@@ -23,6 +23,7 @@ struct CompressArgs {
   int record_height = mdt::EncodeOptions{}.record_height;
   int page_height = mdt::EncodeOptions{}.page_height;
   int lzma_preset = mdt::EncodeOptions{}.lzma_preset;
+  std::string effort = mdt::effort_name(mdt::EncodeOptions{}.effort);
   bool json = false;
 };
 
@@ -57,6 +58,7 @@ int run_compress(const CompressArgs& a) {
   opt.record_height = a.record_height;
   opt.page_height = a.page_height;
   opt.lzma_preset = a.lzma_preset;
+  opt.effort = a.effort == "fast" ? mdt::Effort::fast : a.effort == "balanced" ? mdt::Effort::balanced : mdt::Effort::best;
   if (!a.importance.empty()) {
     auto tf = mdt::ImportanceFunction::load(a.importance);
     if (!tf) return fail(a.importance, tf.status());
@@ -95,6 +97,7 @@ int run_compress(const CompressArgs& a) {
            {"error", opt.error},
            {"norm", norm_name(opt.norm_q)},
            {"codec", a.codec},
+           {"effort", a.effort},
            {"input_bytes", r.input_bytes},
            {"output_bytes", r.output_bytes},
            {"ratio", number(r.ratio)},
@@ -173,6 +176,10 @@ Command add_compress(CLI::App& app) {
   c->add_option("--lzma-preset", a->lzma_preset,
                 "Exactly coded pages also try LZMA2 at this preset, 0-9 (-1 = never: about 3x faster lossless encodes, 10-25 % larger on some volumes)")
       ->check(CLI::Range(-1, 9));
+  c->add_option("--effort", a->effort,
+                "Encoder search: fast | balanced | best (smaller files, slower encodes; decoding is unaffected)")
+      ->check(CLI::IsMember({"fast", "balanced", "best"}))
+      ->capture_default_str();
   c->add_option("--page-height", a->page_height, "Pages are subtrees rooted at height P (P >= H)")
       ->capture_default_str();
   c->add_flag("--json", a->json, "Print the encode report as one JSON object on stdout");

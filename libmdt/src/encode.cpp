@@ -50,6 +50,15 @@ const char* sample_codec_name(SampleCodec c) noexcept {
   return "unknown";
 }
 
+const char* effort_name(Effort e) noexcept {
+  switch (e) {
+    case Effort::fast: return "fast";
+    case Effort::balanced: return "balanced";
+    case Effort::best: return "best";
+  }
+  return "unknown";
+}
+
 namespace {
 
 enum : uint8_t { kHidden = 0, kInterior = 1, kLeaf = 2 };
@@ -65,6 +74,8 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   if (o.record_height < 1 || o.record_height > 30 || o.page_height < 0 || o.page_height > 30)
     return {Error::invalid_argument, "need 1 <= record height <= 30 and 0 <= page height <= 30 (0 = automatic)"};
   if (o.max_depth < -1) return {Error::invalid_argument, "max depth must be >= 0 or -1"};
+  if (o.effort != Effort::fast && o.effort != Effort::balanced && o.effort != Effort::best)
+    return {Error::invalid_argument, "unknown encoder effort"};
   if (o.lzma_preset < -1 || o.lzma_preset > 9) return {Error::invalid_argument, "LZMA preset must be -1..9"};
   if (o.region && (static_cast<int>(o.region->lo.size()) > v.rank() ||
                    o.region->lo.size() != o.region->hi.size()))
@@ -245,14 +256,19 @@ struct Encoder {
     NodeBox box;
   };
 
-  std::vector<Item> children(const Item& it) const {
+  // Calls f(child) for each child of `it`, in child order (no allocation: pages visit
+  // every node).
+  template <class F>
+  void for_children(const Item& it, F&& f) const {
     const TreeNode& n = tree.node(it.index);
-    std::vector<Item> out;
     const int nc = BonGeometry::child_count(n.branch);
     for (int cc = 0; cc < nc; ++cc)
-      out.push_back({n.first_child + static_cast<std::size_t>(cc),
-                     tree.geometry().child(it.box, n.height, n.branch, static_cast<unsigned>(cc))});
-    return out;
+      f(Item{n.first_child + static_cast<std::size_t>(cc),
+             tree.geometry().child(it.box, n.height, n.branch, static_cast<unsigned>(cc))});
+  }
+  template <class C>
+  void push_children(const Item& it, C& out) const {
+    for_children(it, [&](const Item& c) { out.push_back(c); });
   }
 
   Status run(EncodeResult& out) {
@@ -346,6 +362,8 @@ struct Encoder {
     return run_at(root, out);
   }
 
+  std::vector<Item> bfs_frontier, bfs_level, bfs_next;  // build_page buffers, reused
+
   struct PageBuilt {
     std::vector<uint8_t> rec_stored;
     uint32_t rec_count = 0, rec_raw = 0;
@@ -364,9 +382,11 @@ struct Encoder {
     // Records block (heights H..P-1) and the implicit structure (heights below H).
     ByteWriter recs;
     uint32_t rec_count = 0;
-    std::vector<Item> frontier;  // first implicit level
+    std::vector<Item>& frontier = bfs_frontier;  // first implicit level
+    frontier.clear();
     std::deque<Item> rq;
-    std::vector<Item> kids = children(pr);
+    std::vector<Item> kids;
+    push_children(pr, kids);
     if (P > H) {
       for (auto& c : kids) rq.push_back(c);
       uint64_t renq = kids.size();
@@ -379,10 +399,10 @@ struct Encoder {
           quantized(it.index, in.leaves.add(it.box));
         } else if (n.height > H) {
           r.first_child = static_cast<uint32_t>(renq);
-          for (auto& c : children(it)) rq.push_back(c);
+          push_children(it, rq);
           renq += static_cast<uint64_t>(BonGeometry::child_count(n.branch));
         } else if (n.height > 1) {
-          for (auto& c : children(it)) frontier.push_back(c);
+          push_children(it, frontier);
         }
         write_record(recs, h, r);
         rec_count++;
@@ -394,9 +414,11 @@ struct Encoder {
     std::vector<uint8_t> bits;
     uint64_t nbits = 0;
     ByteWriter models;
-    std::vector<Item> level = frontier;
+    std::vector<Item>& level = bfs_level;
+    std::vector<Item>& next = bfs_next;
+    level.assign(frontier.begin(), frontier.end());
     while (!level.empty()) {
-      std::vector<Item> next;
+      next.clear();
       for (const Item& it : level) {
         const TreeNode& n = tree.node(it.index);
         const bool is_leaf = state[it.index] == kLeaf;
@@ -410,11 +432,11 @@ struct Encoder {
           Record r = make_record(it.index);
           write_coefficients(models, h, r);
         } else if (n.height > 1) {
-          for (auto& c : children(it)) next.push_back(c);
+          push_children(it, next);
         }
         out.implicit_nodes++;
       }
-      level = std::move(next);
+      std::swap(level, next);
     }
     in.structure = bits;
     in.structure.insert(in.structure.end(), models.bytes().begin(), models.bytes().end());
@@ -464,7 +486,7 @@ struct Encoder {
       if (state[it.index] == kInterior) {
         if (n.height > P) {
           r.first_child = static_cast<uint32_t>(enqueued);
-          for (auto& c : children(it)) q.push_back(c);
+          push_children(it, q);
           enqueued += static_cast<uint64_t>(BonGeometry::child_count(n.branch));
         } else {
           r.first_child = static_cast<uint32_t>(page_roots.size());
@@ -486,8 +508,9 @@ struct Encoder {
     coder.lzma_preset = o.lzma_preset;
     coder.zlib_level = o.zlib_level;
     coder.prefer_zstd = o.prefer_zstd;
+    coder.effort = o.effort;
     const bool try_unpruned = !o.region && o.max_depth < 0 && !o.importance && o.max_nodes == 0 &&
-                              o.try_unpruned_pages;
+                              o.try_unpruned_pages && o.effort != Effort::fast;
     for (const Item& pr : page_roots) {
       PageBuilt pb;
       MDT_RETURN_IF_ERROR(build_page(pr, coder, pb));
@@ -498,7 +521,7 @@ struct Encoder {
         std::vector<std::pair<std::size_t, uint8_t>> saved;
         uint64_t leaves_in_page = 0;
         std::vector<Item> stack;
-        if (tree.node(pr.index).height > 1) stack = children(pr);  // height-1 nodes have none
+        if (tree.node(pr.index).height > 1) push_children(pr, stack);  // height-1 nodes have none
         while (!stack.empty()) {
           Item it = stack.back();
           stack.pop_back();
@@ -506,14 +529,16 @@ struct Encoder {
           leaves_in_page += state[it.index] == kLeaf;
           state[it.index] = kInterior;
           if (tree.node(it.index).height > 1)
-            for (auto& c : children(it)) stack.push_back(c);
+            push_children(it, stack);
         }
         if (leaves_in_page > 0 && pb.po.codec != SampleCodec::raw) {
           const std::vector<uint8_t> dec_a = save_owned(pr.box);
           PageBuilt pu;
           coder.only = pb.po.codec;
+          if (o.effort != Effort::best) coder.interp_hint = pb.po.interpolation;
           const Status built = build_page(pr, coder, pu);
           coder.only.reset();
+          coder.interp_hint = 0;
           MDT_RETURN_IF_ERROR(built);
           if (pu.bytes() < pb.bytes()) {
             pb = std::move(pu);
@@ -609,11 +634,20 @@ struct Encoder {
     long double sse = 0;
     double maxe = 0;
     const uint64_t n = v.sample_count();
-    for (uint64_t i = 0; i < n; ++i) {
-      const double d = dec.get(i) - v.get(i);
-      sse += static_cast<long double>(d) * d;
-      maxe = std::max(maxe, std::fabs(d));
-    }
+    dispatch_type(v.type(), [&]<class T>() {
+      const T* a = dec.as<T>();
+      const T* b = v.as<T>();
+      for (uint64_t i0 = 0; i0 < n; i0 += 4096) {  // blocks in double, summed in long double
+        double block = 0;
+        const uint64_t i1 = std::min(n, i0 + 4096);
+        for (uint64_t i = i0; i < i1; ++i) {
+          const double d = static_cast<double>(a[i]) - static_cast<double>(b[i]);
+          block += d * d;
+          maxe = std::max(maxe, std::fabs(d));
+        }
+        sse += block;
+      }
+    });
     rep.rmse = n ? static_cast<double>(std::sqrt(sse / static_cast<long double>(n))) : 0;
     rep.max_abs_error = maxe;
     out.bytes = std::move(f.bytes());

@@ -64,14 +64,33 @@ Status parse_sample_block(std::span<const uint8_t> block, const DecodeLimits& li
 }
 
 // The retained samples in page-grid raster order: the raw layout of codecs 0-2 and 4.
-static std::vector<uint8_t> raw_view(const Volume& grid, const std::vector<uint8_t>& known, std::size_t ss,
-                                     uint64_t unknown) {
-  std::vector<uint8_t> raw(unknown * ss);
+static void raw_view(const Volume& grid, const std::vector<uint8_t>& known, std::size_t ss, uint64_t unknown,
+                     std::vector<uint8_t>& raw) {
+  raw.resize(unknown * ss);
   std::size_t w = 0;
   const uint64_t n = grid.sample_count();
   for (uint64_t i = 0; i < n; ++i)
     if (!known[i]) { std::memcpy(raw.data() + w, grid.data() + i * ss, ss); w += ss; }
-  return raw;
+}
+
+Status reshape_volume(Volume& v, SampleType type, std::span<const uint64_t> dims) {
+  if (v.type() == type && v.dims().size() == dims.size() && std::equal(dims.begin(), dims.end(), v.dims().begin()) &&
+      v.byte_size() > 0)
+    return Status::ok();
+  auto gv = Volume::create(type, dims);
+  if (!gv) return gv.status();
+  v = std::move(gv.value());
+  return Status::ok();
+}
+
+// Puts the exact retained samples back into the page grid (a plain codec won after the
+// predictor had rewritten them with their lossy reconstruction).
+static void restore_raw(Volume& grid, const std::vector<uint8_t>& known, const std::vector<uint8_t>& raw,
+                        std::size_t ss) {
+  std::size_t r = 0;
+  const uint64_t n = grid.sample_count();
+  for (uint64_t i = 0; i < n; ++i)
+    if (!known[i]) { std::memcpy(grid.data() + i * ss, raw.data() + r, ss); r += ss; }
 }
 
 uint64_t PageCoder::apply_leaves(const NodeBox& root, const PageLeaves& leaves, Volume& grid,
@@ -103,9 +122,8 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   const OwnedRange pr = page_grid_range(g_, in.root_box);
   std::array<uint64_t, kMaxDims> origin{}, gd{};
   for (int j = 0; j < k; ++j) { origin[j] = pr.lo[j]; gd[j] = pr.hi[j] - pr.lo[j]; }
-  auto gv = Volume::create(h_.type, std::span<const uint64_t>(gd.data(), static_cast<std::size_t>(k)));
-  if (!gv) return gv.status();
-  Volume grid = std::move(gv.value());
+  MDT_RETURN_IF_ERROR(reshape_volume(grid_, h_.type, std::span<const uint64_t>(gd.data(), static_cast<std::size_t>(k))));
+  Volume& grid = grid_;
   const Strides gs = make_strides(gd.data(), k);
   const Strides vs = make_strides(v_->dims().data(), k);
   const std::size_t ss = sample_size(h_.type);
@@ -117,55 +135,82 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     std::memcpy(grid.data() + off * ss, v_->data() + vo * ss, n * ss);
   });
   (void)zero;
-  std::vector<uint8_t> known;
+  std::vector<uint8_t>& known = scratch_.known;
   const uint64_t unknown = apply_leaves(in.root_box, in.leaves, grid, known);
 
-  // Plain candidate: unknown samples in page raster order, native little-endian width.
-  std::vector<uint8_t> plain;
-  SampleCodec plain_codec = SampleCodec::raw;
-  std::vector<uint8_t> raw;  // the raw layout, input of every plain codec and of LZMA2 below
-  if (unknown > 0) {
-    raw = raw_view(grid, known, ss, unknown);
-    const bool want_lz = !only || *only == SampleCodec::zstd || *only == SampleCodec::zlib;
-    std::vector<uint8_t> z;
-    if (want_lz) z = prefer_zstd ? zstd_compress(raw, zstd_level) : zlib_deflate(raw, zlib_level);
-    if (!z.empty() && z.size() < raw.size()) {
-      plain = std::move(z);
-      plain_codec = prefer_zstd ? SampleCodec::zstd : SampleCodec::zlib;
-    } else {
-      plain = raw;
-    }
-  }
-  std::vector<uint8_t> chosen = std::move(plain);
-  SampleCodec codec = plain_codec;
+  // Exactly coded pages: no error, or integers with a bound below 1.
+  const bool is_int = h_.type != SampleType::f32 && h_.type != SampleType::f64;
+  const bool exact = in.eps == 0 || (is_int && in.eps < 1);
+  const bool searching = effort != Effort::best;  // cheaper candidate search (Effort)
+  std::vector<uint8_t>& raw = scratch_.raw;  // the raw layout, input of every plain codec and of LZMA2
+  raw.clear();
+  if (unknown > 0) raw_view(grid, known, ss, unknown, raw);
+  std::vector<uint8_t> chosen = raw;
+  SampleCodec codec = SampleCodec::raw;
+  auto offer = [&](std::vector<uint8_t>&& bytes, SampleCodec c) {
+    if (bytes.empty() || bytes.size() >= chosen.size()) return false;
+    chosen = std::move(bytes);
+    codec = c;
+    return true;
+  };
+  const bool want_lz = !only || *only == SampleCodec::zstd || *only == SampleCodec::zlib;
+  auto plain_at = [&](int zstd_lvl) {
+    return prefer_zstd ? zstd_compress(raw, zstd_lvl) : zlib_deflate(raw, zlib_level);
+  };
+  const SampleCodec lz_codec = prefer_zstd ? SampleCodec::zstd : SampleCodec::zlib;
+  // best tries plain first (the predictor must beat it); the cheaper efforts try the
+  // predictor first and plain only when a fast probe says it may win.
+  if (unknown > 0 && want_lz && !searching) offer(plain_at(zstd_level), lz_codec);
+  std::size_t predictive_size = 0;
+  int interpolation = 0;
 #ifdef MDT_HAVE_PREDICTIVE
   if (unknown > 0 && choice != CodecChoice::plain && (!only || *only == SampleCodec::predictive)) {
-    Volume pgrid = grid;
+    Volume& pgrid = scratch_.trial;
+    pgrid = grid;  // reuses the storage of the previous page's trial
     std::array<uint32_t, kMaxDims> d32{};
     for (int j = 0; j < k; ++j) d32[j] = static_cast<uint32_t>(gd[j]);
+    PredictiveParams pp;
+    if (interp_hint != 0) {
+      pp.interpolation = interp_hint;
+      pp.try_both_interpolations = false;
+    } else if (effort == Effort::fast) {
+      pp.interpolation = 0;
+    }
+    const bool lossless_float = !is_int && in.eps == 0;
+    if (effort == Effort::fast || (searching && (!exact || lossless_float))) pp.try_stored_fallback = false;
     std::vector<uint8_t> p = predictive_encode(h_.type, std::span<const uint32_t>(d32.data(), static_cast<std::size_t>(k)),
-                                               pgrid.data(), known.data(), in.eps);
-    if (choice == CodecChoice::predictive || p.size() < chosen.size()) {
-      chosen = std::move(p);
-      codec = SampleCodec::predictive;
-      grid = std::move(pgrid);
+                                               pgrid.data(), known.data(), in.eps, pp, &scratch_.state);
+    predictive_size = p.size();
+    if (auto info = predictive_peek(p); info && info->mode == 1) interpolation = info->interpolation;
+    const bool forced = choice == CodecChoice::predictive;
+    if (forced || offer(std::move(p), SampleCodec::predictive)) {
+      if (forced) { chosen = std::move(p); codec = SampleCodec::predictive; }
+      std::swap(grid, pgrid);
+    } else {
+      interpolation = 0;
     }
   }
 #endif
-  // Exactly coded pages (no error, or integers with a bound below 1) also try LZMA2: its
-  // longer matches and literal modelling beat zstd by 10-25 % on piecewise-constant and
-  // mirror-symmetric volumes, and the predictor on some lossless floats. It is the slowest
-  // candidate (about 2 MB/s), so lossy pages skip it. Exact coding leaves `grid` unchanged.
-  const bool is_int = h_.type != SampleType::f32 && h_.type != SampleType::f64;
-  const bool exact = in.eps == 0 || (is_int && in.eps < 1);
-  if (unknown > 0 && exact && lzma_preset >= 0 && choice != CodecChoice::predictive &&
-      (!only || *only == SampleCodec::lzma)) {
-    std::vector<uint8_t> x = lzma_compress(raw, ss, lzma_preset);
-    if (!x.empty() && x.size() < chosen.size()) {
-      chosen = std::move(x);
-      codec = SampleCodec::lzma;
-    }
+  // An exact codec that beats the predictor puts the exact samples back into the grid.
+  auto offer_exact = [&](std::vector<uint8_t>&& bytes, SampleCodec c) {
+    const bool was_pred = codec == SampleCodec::predictive;
+    if (!offer(std::move(bytes), c)) return;
+    if (was_pred) restore_raw(grid, known, raw, ss);
+    interpolation = 0;
+  };
+  if (unknown > 0 && want_lz && searching && choice != CodecChoice::predictive) {
+    std::vector<uint8_t> probe = prefer_zstd ? zstd_compress(raw, 1) : std::vector<uint8_t>{};
+    const bool close = probe.empty() || predictive_size == 0 ||
+                       static_cast<double>(probe.size()) < 1.25 * static_cast<double>(chosen.size());
+    if (effort == Effort::fast || !close) offer_exact(std::move(probe), lz_codec);
+    else offer_exact(plain_at(zstd_level), lz_codec);
   }
+  // Exactly coded pages also try LZMA2: its longer matches and literal modelling beat zstd by
+  // 10-25 % on piecewise-constant and mirror-symmetric volumes, and the predictor on some
+  // lossless floats. It is the slowest candidate (about 2 MB/s), so lossy pages skip it.
+  if (unknown > 0 && exact && lzma_preset >= 0 && effort != Effort::fast && choice != CodecChoice::predictive &&
+      (!only || *only == SampleCodec::lzma))
+    offer_exact(lzma_compress(raw, ss, lzma_preset), SampleCodec::lzma);
   // What the decoder sees for the samples this page owns globally.
   const OwnedRange own = owned_samples(g_, in.root_box);
   for_each_in(own, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off) {
@@ -189,19 +234,21 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   out.block = std::move(b.bytes());
   out.retained = unknown;
   out.codec = codec;
+  out.interpolation = interpolation;
   return Status::ok();
 }
 
 Status PageCoder::decode(const NodeBox& root, const PageLeaves& leaves, const SampleBlock& sb,
-                         Volume& grid) const {
+                         Volume& grid, PageScratch* scratch) const {
   const int k = g_.rank();
   const OwnedRange pr = page_grid_range(g_, root);
   std::array<uint64_t, kMaxDims> gd{};
   for (int j = 0; j < k; ++j) gd[j] = pr.hi[j] - pr.lo[j];
-  auto gv = Volume::create(h_.type, std::span<const uint64_t>(gd.data(), static_cast<std::size_t>(k)));
-  if (!gv) return gv.status();
-  grid = std::move(gv.value());
-  std::vector<uint8_t> known;
+  // Every sample is written below: by a leaf model (known) or by the sample codec.
+  MDT_RETURN_IF_ERROR(reshape_volume(grid, h_.type, std::span<const uint64_t>(gd.data(), static_cast<std::size_t>(k))));
+  PageScratch local;
+  PageScratch& sc = scratch ? *scratch : local;
+  std::vector<uint8_t>& known = sc.known;
   const uint64_t unknown = apply_leaves(root, leaves, grid, known);
   if (unknown != sb.retained)
     return {Error::corrupt_data, "page declares " + std::to_string(sb.retained) + " retained samples, structure implies " +
@@ -246,7 +293,7 @@ Status PageCoder::decode(const NodeBox& root, const PageLeaves& leaves, const Sa
       std::array<uint32_t, kMaxDims> d32{};
       for (int j = 0; j < k; ++j) d32[j] = static_cast<uint32_t>(gd[j]);
       return predictive_decode(h_.type, std::span<const uint32_t>(d32.data(), static_cast<std::size_t>(k)), sb.payload,
-                               grid.data(), known.data());
+                               grid.data(), known.data(), &sc.state);
 #else
       return {Error::unsupported, "predictive sample codec is not built in"};
 #endif

@@ -45,6 +45,8 @@ std::size_t type_size(SampleType t) {
   return 0;
 }
 bool type_is_float(SampleType t) { return t == SampleType::f32 || t == SampleType::f64; }
+template <class T>
+constexpr bool type_is_float_v = std::is_floating_point_v<T>;
 
 void put_varint(std::vector<uint8_t>& out, uint64_t v) {
   while (v >= 0x80) {
@@ -703,6 +705,91 @@ struct FloatOp : CtxState {
   }
 };
 
+// Interpolation choice without coding (encoder search only, never in the format): the cost
+// proxy of a residual r at bin width w is log2(1 + |r| / w), summed over every fourth unknown
+// sample whose two predictors differ, for linear and cubic at once, on the original values.
+// About a fifth of the time of one coding pass.
+MDT_PRED_INLINE double fast_log2_1p(double t) {  // log2(1 + t), t >= 0, within 0.09
+  const double x = 1.0 + t;
+  uint64_t bits;
+  std::memcpy(&bits, &x, 8);
+  const int e = static_cast<int>((bits >> 52) & 0x7ff) - 1023;
+  bits = (bits & ((uint64_t{1} << 52) - 1)) | (uint64_t{1023} << 52);
+  double m;
+  std::memcpy(&m, &bits, 8);
+  return e + (m - 1.0);
+}
+
+template <class T, bool HasKnown>
+struct EstimateOp {
+  const T* v;
+  const uint8_t* known;
+  double eps;
+  int alpha_code, beta_code;
+  bool is_float;
+  double inv_w = 1.0;
+  double cost1 = 0, cost3 = 0;
+  uint32_t tick = 0;
+  void level(int l) {
+    const double el = level_eps(eps, alpha_code, beta_code, l);
+    const double w = is_float ? 2.0 * el : 2.0 * std::floor(el) + 1.0;
+    inv_w = w > 0 ? 1.0 / w : 0.0;
+  }
+  void sample_origin() {}
+  void pass(int64_t, int64_t) {}
+  bool failed() const { return false; }
+  MDT_PRED_INLINE void sample(int64_t i, int64_t ss, int cs, int) {
+    if constexpr (HasKnown) if (known[i]) return;
+    if (cs == 2 || !(cs & 2)) return;  // both predictors agree
+    if ((++tick & 3) != 0) return;
+    const double b = static_cast<double>(v[i - ss]), c = static_cast<double>(v[i + ss]);
+    const double a = (cs & 1) ? static_cast<double>(v[i - 3 * ss]) : 0.0;
+    const double d = (cs & 4) ? static_cast<double>(v[i + 3 * ss]) : 0.0;
+    double p3;
+    switch (cs) {
+      case 7: p3 = (9.0 * (b + c) - a - d) * 0.0625; break;
+      case 6: p3 = (3.0 * b + 6.0 * c - d) * 0.125; break;
+      default: p3 = (6.0 * b + 3.0 * c - a) * 0.125; break;
+    }
+    const double x = static_cast<double>(v[i]);
+    double iw = inv_w;
+    if (iw == 0) {  // lossless float: residual in units of the sample's last mantissa bit
+      const double mag = std::max(std::fabs(x), std::numeric_limits<double>::min());
+      iw = (sizeof(T) == 4 ? 8388608.0 : 4503599627370496.0) / mag;
+    }
+    const double r1 = std::fabs(x - 0.5 * (b + c)) * iw, r3 = std::fabs(x - p3) * iw;
+    if (!(r1 < 1e300) || !(r3 < 1e300)) return;  // non-finite samples do not vote
+    cost1 += fast_log2_1p(r1);
+    cost3 += fast_log2_1p(r3);
+  }
+};
+
+template <class T>
+int estimate_interp(const Geom& g, const void* values, const uint8_t* known, double eps, int ac, int bc) {
+  auto go = [&](auto known_tag) {
+    constexpr bool K = decltype(known_tag)::value;
+    EstimateOp<T, K> op{static_cast<const T*>(values), known, eps, ac, bc, type_is_float_v<T>};
+    traverse(g, op);
+    return op.cost1 < op.cost3 ? 1 : 3;
+  };
+  return known ? go(std::true_type{}) : go(std::false_type{});
+}
+
+int estimate_interpolation(SampleType type, const Geom& g, const void* values, const uint8_t* known, double eps,
+                           int ac, int bc) {
+  switch (type) {
+    case SampleType::u8: return estimate_interp<uint8_t>(g, values, known, eps, ac, bc);
+    case SampleType::i8: return estimate_interp<int8_t>(g, values, known, eps, ac, bc);
+    case SampleType::u16: return estimate_interp<uint16_t>(g, values, known, eps, ac, bc);
+    case SampleType::i16: return estimate_interp<int16_t>(g, values, known, eps, ac, bc);
+    case SampleType::u32: return estimate_interp<uint32_t>(g, values, known, eps, ac, bc);
+    case SampleType::i32: return estimate_interp<int32_t>(g, values, known, eps, ac, bc);
+    case SampleType::f32: return estimate_interp<float>(g, values, known, eps, ac, bc);
+    case SampleType::f64: return estimate_interp<double>(g, values, known, eps, ac, bc);
+  }
+  return 3;
+}
+
 // Runs the traversal with the right template instance. Kind: 0 integer path, 1 float path.
 struct RunArgs {
   const Geom* g;
@@ -847,7 +934,7 @@ void put_header(std::vector<uint8_t>& out, uint8_t mode, SampleType type, uint8_
 // One predictive encoding attempt with a fixed interpolation. `values` is updated in place.
 std::vector<uint8_t> encode_predictive(SampleType type, const Geom& g, void* values, const uint8_t* known,
                                        double eps, int interp, int alpha_code, int beta_code,
-                                       uint64_t coded, int zlevel) {
+                                       uint64_t coded, int zlevel, std::vector<uint8_t>* state_scratch) {
   const bool image = type_is_float(type) && eps == 0;
   EncodeSink sink;
   sink.rc.out.reserve(static_cast<std::size_t>(coded / 4) + 64);
@@ -865,7 +952,9 @@ std::vector<uint8_t> encode_predictive(SampleType type, const Geom& g, void* val
       work = img64.data();
     }
   }
-  std::vector<uint8_t> state(static_cast<std::size_t>(g.total), 0);
+  std::vector<uint8_t> local;
+  std::vector<uint8_t>& state = state_scratch ? *state_scratch : local;
+  state.assign(static_cast<std::size_t>(g.total), 0);
   const bool cands = !type_is_float(type) && eps == 0;
   RunArgs a{&g, work, state.data(), known, eps, alpha_code, beta_code, interp, cands};
   dispatch<true>(type, image, a, &sink);
@@ -885,7 +974,8 @@ std::vector<uint8_t> encode_predictive(SampleType type, const Geom& g, void* val
 
 // ---- public entry points ---------------------------------------------------------------------
 std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t> dims, void* values,
-                                       const uint8_t* known, double eps, const PredictiveParams& p) {
+                                       const uint8_t* known, double eps, const PredictiveParams& p,
+                                       std::vector<uint8_t>* state_scratch) {
   Geom g;
   if (!type_valid(type) || !make_geom(dims, g) || (g.total > 0 && values == nullptr)) return {};
   if (!(eps > 0)) eps = 0;  // negative and NaN mean lossless
@@ -903,14 +993,20 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
     return out;
   }
   const std::size_t bytes = static_cast<std::size_t>(g.total) * type_size(type);
-  std::vector<uint8_t> original(static_cast<const uint8_t*>(values), static_cast<const uint8_t*>(values) + bytes);
+  // The exact input, for a second candidate (none when one pass decides).
+  const bool both = p.try_both_interpolations && p.interpolation != 0;
+  std::vector<uint8_t> original;
+  if (both || p.try_stored_fallback)
+    original.assign(static_cast<const uint8_t*>(values), static_cast<const uint8_t*>(values) + bytes);
 
-  const int first = p.interpolation == 1 ? 1 : 3;
-  out = encode_predictive(type, g, values, known, eps, first, alpha_code, beta_code, coded, zlevel);
-  if (p.try_both_interpolations) {
+  const int first = p.interpolation == 0 ? estimate_interpolation(type, g, values, known, eps, alpha_code, beta_code)
+                                          : (p.interpolation == 1 ? 1 : 3);
+  out = encode_predictive(type, g, values, known, eps, first, alpha_code, beta_code, coded, zlevel, state_scratch);
+  if (both) {
     std::vector<uint8_t> trial = original;
     std::vector<uint8_t> other =
-        encode_predictive(type, g, trial.data(), known, eps, first == 3 ? 1 : 3, alpha_code, beta_code, coded, zlevel);
+        encode_predictive(type, g, trial.data(), known, eps, first == 3 ? 1 : 3, alpha_code, beta_code, coded, zlevel,
+                          state_scratch);
     if (other.size() < out.size()) {
       out = std::move(other);
       std::memcpy(values, trial.data(), bytes);
@@ -960,7 +1056,7 @@ Result<PredictiveInfo> predictive_peek(std::span<const uint8_t> payload) {
 }
 
 Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::span<const uint8_t> payload,
-                         void* values, const uint8_t* known) {
+                         void* values, const uint8_t* known, std::vector<uint8_t>* state_scratch) {
   Geom g;
   if (!type_valid(type)) return {Error::invalid_argument, "predictive: invalid sample type"};
   if (!make_geom(dims, g)) return {Error::invalid_argument, "predictive: dims must have 1..8 extents and at most 2^48 samples"};
@@ -1038,7 +1134,9 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
       work = img64.data();
     }
   }
-  std::vector<uint8_t> state(static_cast<std::size_t>(g.total), 0);
+  std::vector<uint8_t> local;
+  std::vector<uint8_t>& state = state_scratch ? *state_scratch : local;
+  state.assign(static_cast<std::size_t>(g.total), 0);
   RunArgs a{&g, work, state.data(), known, eps, ac, bc, (flags & kFlagCubic) ? 3 : 1,
             (flags & kFlagCandidates) != 0};
   dispatch<false>(type, image, a, &src);

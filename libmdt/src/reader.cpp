@@ -324,11 +324,18 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
     SampleBlock sb;
     MDT_RETURN_IF_ERROR(parse_sample_block(blk, limits, sb));
     // Implicit structure: one bit per node of height >= prune height, BFS by level.
-    PageLeaves leaves = ps->leaves;
+    PageLeaves& leaves = scratch_leaves;
+    leaves.ncoef = ps->leaves.ncoef;
+    leaves.box.assign(ps->leaves.box.begin(), ps->leaves.box.end());
+    leaves.coef.assign(ps->leaves.coef.begin(), ps->leaves.coef.end());
     const uint64_t ncoef = static_cast<uint64_t>(coefficient_count(h.model, h.rank));
     uint64_t bit = 0;
-    std::vector<std::pair<NodeBox, int>> level = ps->frontier, next;
-    std::vector<NodeBox> implicit_leaves;
+    // BFS buffers live in the reader: a page level holds tens of thousands of boxes.
+    auto& level = bfs_level;
+    auto& next = bfs_next;
+    auto& implicit_leaves = bfs_leaves;
+    level.assign(ps->frontier.begin(), ps->frontier.end());
+    implicit_leaves.clear();
     const uint64_t max_bits = uint64_t{sb.structure.size()} * 8;
     while (!level.empty()) {
       next.clear();
@@ -365,7 +372,8 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
         if (!std::isfinite(c[m])) return Status(Error::corrupt_data, "a leaf model in page " + num(p) + " is not finite");
     }
     PageCoder coder(geom, h, eval);
-    MDT_RETURN_IF_ERROR(coder.decode(root, leaves, sb, ps->grid));
+    if (ps->grid.byte_size() == 0 && spare_grid.byte_size() > 0) ps->grid = std::move(spare_grid);
+    MDT_RETURN_IF_ERROR(coder.decode(root, leaves, sb, ps->grid, &scratch));
     if (is_float(h.type)) {
       const Status fin = check_finite(ps->grid);
       if (!fin) return Status(Error::corrupt_data, "page " + num(p) + " decodes to a non-finite sample");
@@ -392,6 +400,14 @@ std::vector<unsigned> Walker::order(uint8_t branch) const {
   return o;
 }
 
+void Walker::release(uint64_t p) {
+  if (!release_pages) return;
+  auto it = r.cache.find(p);
+  if (it == r.cache.end()) return;
+  if (it->second.use_count() == 1 && it->second->grid.byte_size() > 0) r.spare_grid = std::move(it->second->grid);
+  r.cache.erase(it);
+}
+
 Status Walker::run() {
   struct Frame { std::size_t i; NodeBox box; int depth; };
   // Recursive lambda over the top records.
@@ -414,14 +430,19 @@ Status Walker::run() {
       return Status::ok();
     }
     if (d == 3) {
-      auto ps = r.page(rec.first_child, box, true);
-      if (!ps) return ps.status();
-      v.page = ps.value().get();
-      v.from_grid = true;
-      emit(v);
+      {
+        auto ps = r.page(rec.first_child, box, true);
+        if (!ps) return ps.status();
+        v.page = ps.value().get();
+        v.from_grid = true;
+        emit(v);
+      }
+      release(rec.first_child);
       return Status::ok();
     }
-    return walk_page(rec.first_child, box, depth);
+    MDT_RETURN_IF_ERROR(walk_page(rec.first_child, box, depth));
+    release(rec.first_child);
+    return Status::ok();
   };
   return top(0, r.geom.root_box(), 0);
 }
@@ -715,6 +736,7 @@ Result<Volume> Reader::decode(const DecodeOptions& opt) {
     return r;
   };
   Walker w{m, {}, {}, {}, true};
+  w.release_pages = true;
   w.decide = [&](const NodeView& v) -> int {
     const OwnedRange r = clip(owned_samples(m.geom, v.box));
     if (r.empty()) return 0;

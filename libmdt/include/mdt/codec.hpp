@@ -39,6 +39,20 @@ enum class SampleCodec : uint8_t { raw = 0, zlib = 1, zstd = 2, predictive = 3, 
 enum class CodecChoice : uint8_t { auto_select = 0, plain = 1, predictive = 2 };
 const char* sample_codec_name(SampleCodec c) noexcept;
 
+// How hard the encoder searches for a smaller file. Never changes what a decoder accepts,
+// the error bound, or the tree: only which per-page codec settings are tried.
+//   best     every page tries both interpolating predictors, plain zstd, LZMA2 (exact pages)
+//            and, when pruning allows, a second encode without leaves (the sizes of the
+//            headline tables).
+//   balanced the unpruned second encode reuses the first one's predictor, lossy pages try
+//            plain zstd only when a fast zstd probe comes within 25 % of the predictive
+//            size, and lossless floats skip the zstd-19 stored fallback (LZMA2 covers it).
+//   fast     one predictor chosen by a cost estimate on a subsample, no second encode, no
+//            LZMA2, plain zstd at level 1 only when it beats the predictor.
+// bench/bench_speed.cpp measures each against the others (speed and size).
+enum class Effort : uint8_t { fast = 0, balanced = 1, best = 2 };
+const char* effort_name(Effort e) noexcept;
+
 struct EncodeOptions {
   Model model = Model::voxel_mean;
   InnerProduct inner_product = InnerProduct::grid_sum;
@@ -82,6 +96,7 @@ struct EncodeOptions {
   // smooth data. Off, or with region / importance / depth / node-budget pruning, the pruned
   // tree is stored as pruned. Costs a second encode of every page.
   bool try_unpruned_pages = true;
+  Effort effort = Effort::best;
   // Named presets (zfp style).
   static EncodeOptions lossless(Model m = Model::voxel_mean);
   static EncodeOptions max_error(double relative_error, Model m = Model::voxel_mean);

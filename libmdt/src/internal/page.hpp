@@ -41,6 +41,7 @@ struct PageOutput {
   std::vector<uint8_t> block;
   uint64_t retained = 0;
   SampleCodec codec = SampleCodec::raw;
+  int interpolation = 0;  // predictive pages: the predictor used (1 or 3), else 0
 };
 
 struct SampleBlock {
@@ -58,6 +59,19 @@ bool read_coefficients(ByteReader& r, const Header& h, double* coef);
 // The page grid: the page root's samples (voxel: [lo, hi); cell: [lo, hi] closed).
 OwnedRange page_grid_range(const BonGeometry& g, const NodeBox& root);
 
+// Buffers reused from page to page: a page grid holds up to 2^18 samples and more, and fresh
+// allocations of that size cost a fifth of the decode time in page faults and zero fills.
+struct PageScratch {
+  std::vector<uint8_t> known;  // 1 = the sample is given by a leaf model
+  std::vector<uint8_t> raw;    // retained samples in raw layout
+  std::vector<uint8_t> state;  // predictive codec context state
+  Volume trial;                // encoder: the predictive candidate's grid
+};
+
+// Makes `v` a volume of this type and these extents, reusing its storage when it already is
+// one. The contents are unspecified (callers overwrite every sample).
+Status reshape_volume(Volume& v, SampleType type, std::span<const uint64_t> dims);
+
 class PageCoder {
  public:
   PageCoder(const BonGeometry& g, const Header& h, const Volume& original, Volume& decoded,
@@ -74,11 +88,16 @@ class PageCoder {
   int zstd_level = 9, zlib_level = 6;
   int lzma_preset = 9;  // lossless pages: LZMA2 candidate preset (-1 = never try LZMA)
   bool prefer_zstd = true;
+  Effort effort = Effort::best;
+  // When non-zero, the predictive codec uses only this interpolation (1 or 3).
+  int interp_hint = 0;
 
   Status encode(const PageInput& in, PageOutput& out);
   // Rebuilds the page grid from leaves and the coded samples. grid is created here.
+  // `grid` keeps its storage when it already has the page's extents; `scratch` (optional)
+  // lends its buffers.
   Status decode(const NodeBox& root, const PageLeaves& leaves, const SampleBlock& sb,
-                Volume& grid) const;
+                Volume& grid, PageScratch* scratch = nullptr) const;
 
  private:
   // Fills grid values of leaves and the known mask; returns number of unknown samples.
@@ -89,6 +108,8 @@ class PageCoder {
   const Volume* v_ = nullptr;
   Volume* dec_ = nullptr;
   LeafEvaluator eval_;
+  PageScratch scratch_;  // encoder buffers
+  Volume grid_;          // encoder page grid
 };
 
 }  // namespace mdt::detail

@@ -18,7 +18,9 @@
 namespace mdt::detail {
 
 struct PredictiveParams {
-  int interpolation = 3;  // 1 = linear, 3 = cubic (SZ3-style interpolation predictor)
+  // 1 = linear, 3 = cubic (SZ3-style interpolation predictor), 0 = pick one by a cost
+  // estimate on a subsample (one coding pass; try_both_interpolations is then ignored).
+  int interpolation = 3;
   int zstd_level = 3;     // back-end level (sections that zstd shrinks, and the stored fallback)
   // Encoder search (never changes what the decoder accepts):
   bool try_both_interpolations = true;  // also code with the other predictor, keep the smaller
@@ -43,15 +45,18 @@ struct PredictiveParams {
 // Integers: eps < 1 means exact. Deterministic: the same input gives the same bytes on any x86-64.
 std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t> dims, void* values,
                                        const uint8_t* known, double eps,
-                                       const PredictiveParams& p = {});
+                                       const PredictiveParams& p = {},
+                                       std::vector<uint8_t>* state_scratch = nullptr);
 
 // Decodes a payload made by predictive_encode for the same type, dims and known mask. Fills the
 // unknown positions of `values` (known positions must already hold the decoder's values). Malformed,
 // truncated or hostile payloads return truncated / corrupt_data / reserved_bits /
 // unsupported_version / invalid_argument / limit_exceeded with a message naming the problem; the
 // decoder never reads outside `payload` and allocates at most O(sample count) bytes.
+// state_scratch (optional): a buffer of one byte per sample lent from page to page.
 Status predictive_decode(SampleType type, std::span<const uint32_t> dims,
-                         std::span<const uint8_t> payload, void* values, const uint8_t* known);
+                         std::span<const uint8_t> payload, void* values, const uint8_t* known,
+                         std::vector<uint8_t>* state_scratch = nullptr);
 
 // What a payload says about itself (cheap header peek, for tools and tests).
 struct PredictiveInfo {

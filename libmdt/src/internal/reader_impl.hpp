@@ -60,6 +60,11 @@ struct Reader::Impl {
   std::map<uint64_t, std::shared_ptr<detail::PageState>> cache;
   DecodeStats stats;
   detail::LeafEvaluator eval;
+  detail::PageScratch scratch;  // decode buffers lent from page to page
+  Volume spare_grid;            // a released page grid, reused by the next page
+  detail::PageLeaves scratch_leaves;
+  std::vector<std::pair<NodeBox, int>> bfs_level, bfs_next;
+  std::vector<NodeBox> bfs_leaves;
 
   ~Impl();
   Status read_at(uint64_t offset, std::size_t n, std::vector<uint8_t>& out);
@@ -80,6 +85,9 @@ struct Walker {
   std::function<void(const NodeView&)> emit;
   std::array<bool, kMaxDims> flip{};  // visit the high child first along these axes
   bool need_samples_below_h = true;   // descending below H needs the page grid
+  // Drop each page from the cache once its subtree is walked (a DFS never returns to it),
+  // keeping its grid's storage for the next page: one-pass decodes hold one page at a time.
+  bool release_pages = false;
 
   Status run();
 
@@ -88,6 +96,7 @@ struct Walker {
   Status walk_local(PageState& ps, std::size_t li, const NodeBox& box, int depth);
   Status walk_samples(const PageState& ps, const NodeBox& box, int height, int depth);
   std::vector<unsigned> order(uint8_t branch) const;
+  void release(uint64_t p);
 };
 
 }  // namespace detail

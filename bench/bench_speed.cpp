@@ -1,0 +1,102 @@
+// Issue 4 speed target: encode >= 60 MB/s and decode >= 120 MB/s of native samples, one core,
+// on the 256^3-class volumes (embryo 256^3 u8, frogtissue_crop 256x256x128 u8, and the
+// generated mandelbrot 256^3 f32), in memory (no file I/O, no process start), at lossless,
+// 0.01 sigma and 0.1 sigma (L-infinity), for each encoder effort. Counters: ratio and the
+// ratio against the default effort's file measured in the same run.
+//
+//   build/bin/mdt_bench --benchmark_filter=BM_Speed
+#include <benchmark/benchmark.h>
+
+#include <limits>
+#include <map>
+#include <string>
+
+#include "mdt/mdt.hpp"
+
+namespace {
+
+struct NamedVolume {
+  std::string name;
+  mdt::Volume v;
+};
+
+const std::vector<NamedVolume>& volumes() {
+  static std::vector<NamedVolume> vols = [] {
+    std::vector<NamedVolume> out;
+    const std::string dir = MDT_SHARED_DATA_DIR;
+    for (const char* n : {"embryo", "frogtissue_crop"}) {
+      auto v = mdt::read_nrrd(dir + "/" + n + ".nhdr");
+      if (v) out.push_back({n, std::move(v.value())});
+    }
+    mdt::SynthOptions so;
+    so.dims = {256, 256, 256};
+    so.type = mdt::SampleType::f32;
+    if (auto v = mdt::synthesize(mdt::SynthKind::mandelbrot, so)) out.push_back({"mandelbrot256", std::move(v.value())});
+    return out;
+  }();
+  return vols;
+}
+
+const char* effort_tag(mdt::Effort e) {
+  return e == mdt::Effort::fast ? "fast" : e == mdt::Effort::balanced ? "balanced" : "best";
+}
+
+mdt::EncodeOptions options(double err, mdt::Effort e) {
+  mdt::EncodeOptions o;
+  o.error = err;
+  o.norm_q = std::numeric_limits<double>::infinity();
+  o.effort = e;
+  return o;
+}
+
+// Encoded files, one per (volume, bound, effort), shared by the decode benchmarks.
+const std::vector<uint8_t>& encoded(const NamedVolume& nv, double err, mdt::Effort e) {
+  static std::map<std::string, std::vector<uint8_t>> memo;
+  const std::string key = nv.name + "/" + std::to_string(err) + "/" + effort_tag(e);
+  auto it = memo.find(key);
+  if (it != memo.end()) return it->second;
+  auto r = mdt::encode(nv.v, options(err, e));
+  return memo[key] = r ? std::move(r->bytes) : std::vector<uint8_t>{};
+}
+
+void register_all() {
+  for (const auto& nv : volumes()) {
+    const NamedVolume* p = &nv;
+    for (double err : {0.0, 0.01, 0.1}) {
+      const std::string bound = err == 0 ? "lossless" : (err == 0.01 ? "e0.01" : "e0.1");
+      for (mdt::Effort e : {mdt::Effort::fast, mdt::Effort::balanced, mdt::Effort::best}) {
+        const std::string tail = nv.name + "/" + bound + "/" + effort_tag(e);
+        benchmark::RegisterBenchmark(("BM_Speed_Encode/" + tail).c_str(), [p, err, e](benchmark::State& st) {
+          std::size_t bytes = 0;
+          for (auto _ : st) {
+            auto r = mdt::encode(p->v, options(err, e));
+            if (!r) { st.SkipWithError(r.status().to_string().c_str()); return; }
+            bytes = r->bytes.size();
+            benchmark::DoNotOptimize(r->bytes.data());
+          }
+          st.SetBytesProcessed(static_cast<int64_t>(st.iterations() * p->v.byte_size()));
+          st.counters["ratio"] = static_cast<double>(p->v.byte_size()) / static_cast<double>(bytes);
+          const auto& ref = encoded(*p, err, mdt::Effort::balanced);
+          st.counters["size_vs_balanced"] = static_cast<double>(bytes) / static_cast<double>(ref.size());
+        })->Unit(benchmark::kMillisecond)->Iterations(1)->Repetitions(3)->ReportAggregatesOnly(true);
+        benchmark::RegisterBenchmark(("BM_Speed_Decode/" + tail).c_str(), [p, err, e](benchmark::State& st) {
+          const auto& bytes = encoded(*p, err, e);
+          if (bytes.empty()) { st.SkipWithError("encode failed"); return; }
+          for (auto _ : st) {
+            auto r = mdt::Reader::open_memory(bytes);
+            if (!r) { st.SkipWithError(r.status().to_string().c_str()); return; }
+            auto d = r->decode();
+            if (!d) { st.SkipWithError(d.status().to_string().c_str()); return; }
+            benchmark::DoNotOptimize(d->data());
+          }
+          st.SetBytesProcessed(static_cast<int64_t>(st.iterations() * p->v.byte_size()));
+          st.counters["ratio"] = static_cast<double>(p->v.byte_size()) / static_cast<double>(bytes.size());
+        })->Unit(benchmark::kMillisecond)->MinTime(1.0)->Repetitions(3)->ReportAggregatesOnly(true);
+      }
+    }
+  }
+}
+
+const int registered = (register_all(), 0);
+
+}  // namespace
