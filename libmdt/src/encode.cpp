@@ -445,7 +445,7 @@ struct Encoder {
     MDT_RETURN_IF_ERROR(coder.encode(in, po));
     out.rec_count = rec_count;
     out.rec_raw = static_cast<uint32_t>(recs.size());
-    if (rec_count > 0) out.rec_stored = zlib_deflate(recs.bytes(), 9);
+    if (rec_count > 0) out.rec_stored = zlib_deflate(recs.bytes(), o.effort == Effort::fast ? 6 : 9);
     out.po = std::move(po);
     return Status::ok();
   }

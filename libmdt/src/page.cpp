@@ -222,7 +222,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
 
   ByteWriter b;
   std::vector<uint8_t> st;
-  if (!in.structure.empty()) st = zlib_deflate(in.structure, 9);
+  if (!in.structure.empty()) st = zlib_deflate(in.structure, effort == Effort::fast ? 6 : 9);
   b.u8(static_cast<uint8_t>(codec));
   b.u8(0);
   b.u16(0);
