@@ -134,6 +134,13 @@ struct Encoder {
       bool ok = true;
       if (ncoef == 1) {
         const double cval = quantize_coefficient(v.type(), a[0]);
+        // Sufficient without a scan: |decoded - x| <= |decoded - mean| + max |mean - x|. The
+        // stored error is a float (relative rounding < 2^-24): the margin covers it.
+        if (std::isinf(o.norm_q)) {  // the stored error is the L-infinity one
+          const double mean = tree.coefficients(i)[0];
+          const double e = static_cast<double>(tree.node(i).error);
+          if ((e + std::fabs(cval - mean)) * (1 + 1e-6) <= bound) return true;
+        }
         double lo = std::numeric_limits<double>::infinity(), hi = -lo;
         for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
           const T* p = src + off;

@@ -211,13 +211,13 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   if (unknown > 0 && exact && lzma_preset >= 0 && effort != Effort::fast && choice != CodecChoice::predictive &&
       (!only || *only == SampleCodec::lzma))
     offer_exact(lzma_compress(raw, ss, lzma_preset), SampleCodec::lzma);
-  // What the decoder sees for the samples this page owns globally.
+  // What the decoder sees for the samples this page owns globally: it copies these rows of
+  // the page grid (known samples hold the same leaf values the encoder already wrote).
   const OwnedRange own = owned_samples(g_, in.root_box);
-  for_each_in(own, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off) {
-    if (known[off]) return;
+  for_each_row(own, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off, uint64_t n) {
     uint64_t vo = 0;
     for (int j = 0; j < k; ++j) vo += c[j] * vs[j];
-    std::memcpy(dec_->data() + vo * ss, grid.data() + off * ss, ss);
+    std::memcpy(dec_->data() + vo * ss, grid.data() + off * ss, n * ss);
   });
 
   ByteWriter b;
