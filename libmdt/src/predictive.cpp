@@ -775,8 +775,22 @@ int estimate_interp(const Geom& g, const void* values, const uint8_t* known, dou
   return known ? go(std::true_type{}) : go(std::false_type{});
 }
 
+template <class F, class U>
+void to_image(const F* in, U* out, int64_t n);
+
 int estimate_interpolation(SampleType type, const Geom& g, const void* values, const uint8_t* known, double eps,
                            int ac, int bc) {
+  // Lossless floats are coded on their order-preserving integer image (§6.6): estimate there.
+  if (eps == 0 && type == SampleType::f32) {
+    std::vector<uint32_t> img(static_cast<std::size_t>(g.total));
+    to_image(static_cast<const float*>(values), img.data(), g.total);
+    return estimate_interp<uint32_t>(g, img.data(), known, 0, 0, 0);
+  }
+  if (eps == 0 && type == SampleType::f64) {
+    std::vector<uint64_t> img(static_cast<std::size_t>(g.total));
+    to_image(static_cast<const double*>(values), img.data(), g.total);
+    return estimate_interp<uint64_t>(g, img.data(), known, 0, 0, 0);
+  }
   switch (type) {
     case SampleType::u8: return estimate_interp<uint8_t>(g, values, known, eps, ac, bc);
     case SampleType::i8: return estimate_interp<int8_t>(g, values, known, eps, ac, bc);

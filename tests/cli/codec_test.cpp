@@ -115,6 +115,26 @@ TEST(CliCodec, MaxErrorBoundHolds) {
   }
 }
 
+// --effort changes only the encoder's search: every level gives a file that meets the bound,
+// the JSON report names the effort, and best is never larger than balanced.
+TEST(CliCodec, EffortLevelsAllMeetTheBound) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "marschner-lobb", "24");
+  uint64_t bytes[3] = {};
+  int i = 0;
+  for (const char* effort : {"fast", "balanced", "best"}) {
+    SCOPED_TRACE(effort);
+    const std::string mdt = dir + "/" + effort + ".mdt";
+    const json e = parse_json(run(dir, {"compress", vol, mdt, "--error", "0.05", "--page-height", "3",
+                                        "--effort", effort, "--json"}));
+    EXPECT_EQ(e["effort"], effort);
+    bytes[i++] = e["output_bytes"].get<uint64_t>();
+    const json c = parse_json(run(dir, {"compare", vol, mdt, "--json"}));
+    EXPECT_LE(c["max_abs_error_sigma"].get<double>(), 0.05 * (1 + 1e-6));
+  }
+  EXPECT_LE(bytes[2], bytes[1]);
+}
+
 TEST(CliCodec, CompareUnitsAndPsnr) {
   const auto dir = mdt_test::temp_dir();
   const auto a = mdt_cli::synth_volume(dir, "blobs", "8", "a.nhdr");

@@ -390,3 +390,69 @@ TEST(Codec, UnprunedPagesNeverGrowTheFileAndKeepTheBound) {
 }
 
 }  // namespace
+
+namespace {
+
+// EncodeOptions::effort: every level decodes within the bound (bit-exact when lossless) with
+// the same tree; best tries a superset of balanced's candidates on every page, so its file is
+// never larger at a fixed page height; fast stays within 1.6x of best on these smooth and
+// blobby volumes (measured: 1.12x lossless without LZMA2, 1.49x on blobs at 0.2 sigma without
+// the unpruned second encode).
+TEST(Codec, EffortLevelsKeepTheBoundAndOrderTheSizes) {
+  mdt::SynthOptions so;
+  so.dims = {40, 36, 30};
+  so.type = SampleType::f32;
+  const Volume ml = mdt::synthesize(mdt::SynthKind::marschner_lobb, so).value();
+  const Volume blobs = make_blobs(SampleType::u8, {48, 40, 36});
+  for (const Volume* v : {&ml, &blobs}) {
+    for (double err : {0.0, 0.02, 0.2}) {
+      std::size_t size[3] = {};
+      for (mdt::Effort eff : {mdt::Effort::fast, mdt::Effort::balanced, mdt::Effort::best}) {
+        mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+        o.page_height = 4;
+        o.effort = eff;
+        auto r = mdt::encode(*v, o);
+        ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+        size[static_cast<int>(eff)] = r->bytes.size();
+        const Err e = compare(decode_all(r->bytes), *v);
+        EXPECT_LE(e.max, static_cast<long double>(err * r->report.sigma))
+            << mdt::effort_name(eff) << " error " << err;
+      }
+      EXPECT_LE(size[2], size[1]) << "error " << err;
+      EXPECT_LE(static_cast<double>(size[0]), 1.6 * static_cast<double>(size[2])) << "error " << err;
+    }
+  }
+  mdt::EncodeOptions bad;
+  bad.effort = static_cast<mdt::Effort>(7);
+  EXPECT_EQ(mdt::encode(blobs, bad).code(), mdt::Error::invalid_argument);
+}
+
+// Decoding twice from one Reader (pages are released and their buffers reused) and a region
+// decode after a full one give the same samples as a fresh Reader.
+TEST(Codec, RepeatedDecodesFromOneReaderAgree) {
+  const Volume v = make_blobs(SampleType::i16, {50, 44, 38});
+  mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.05);
+  o.page_height = 4;
+  auto r = mdt::encode(v, o);
+  ASSERT_TRUE(r.is_ok());
+  auto rd = mdt::Reader::open_memory(r->bytes);
+  ASSERT_TRUE(rd.is_ok());
+  const Volume a = rd->decode().value();
+  const Volume b = rd->decode().value();
+  ASSERT_EQ(a.byte_size(), b.byte_size());
+  EXPECT_EQ(std::memcmp(a.data(), b.data(), a.byte_size()), 0);
+  mdt::DecodeOptions reg;
+  reg.region = mdt::Region{{3, 5, 7}, {41, 30, 33}};
+  const Volume c = rd->decode(reg).value();
+  const Volume fresh = decode_all(r->bytes, reg);
+  ASSERT_EQ(c.byte_size(), fresh.byte_size());
+  EXPECT_EQ(std::memcmp(c.data(), fresh.data(), c.byte_size()), 0);
+  for (uint64_t z = 7; z < 33; z += 5)
+    for (uint64_t y = 5; y < 30; y += 3)
+      for (uint64_t x = 3; x < 41; x += 2) {
+        const uint64_t full[3] = {x, y, z}, sub[3] = {x - 3, y - 5, z - 7};
+        ASSERT_EQ(c.get(c.index(sub)), a.get(a.index(full)));
+      }
+}
+
+}  // namespace

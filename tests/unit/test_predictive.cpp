@@ -232,6 +232,56 @@ TEST(Predictive, PiecewiseConstantCompressesWell) {
   EXPECT_LT(bytes, b.size() / 100);
 }
 
+// The one-pass interpolation choice (PredictiveParams::interpolation = 0) against the exhaustive
+// one (code with each predictor, keep the smaller), on a smooth field and on a triangle wave
+// whose kinks the cubic stencil straddles, for a float and an integer type, lossy and lossless.
+// Wherever the two predictors differ by more than 5 % the estimate must pick the smaller (a
+// near tie may go either way: the estimate is a proxy on a subsample); most cases must be
+// such clear ones, with cubic winning lossy smooth data and linear the triangle wave; and every
+// estimated payload round trips within the bound.
+TEST(Predictive, InterpolationEstimateMatchesTheExhaustiveChoice) {
+  const std::vector<uint32_t> dims = {40, 36, 28};
+  const std::size_t n = 40 * 36 * 28;
+  int clear = 0;
+  for (SampleType t : {SampleType::f32, SampleType::i16}) {
+    for (int field = 0; field < 2; ++field) {
+      std::vector<uint8_t> b(n * tsize(t));
+      for (std::size_t i = 0; i < n; ++i) {
+        const double x = static_cast<double>(i % 40), y = static_cast<double>(i / 40 % 36), z = static_cast<double>(i / 1440);
+        const double f = field == 0 ? std::sin(0.21 * x) * std::cos(0.17 * y) + 0.5 * std::sin(0.13 * z)
+                                    : std::fabs(std::fmod(x + y + z, 6.0) - 3.0) / 3.0;
+        set(t, b, i, (t == SampleType::f32 ? 1.0 : 2000.0) * f);
+      }
+      for (double eps : {0.0, t == SampleType::f32 ? 1e-3 : 2.0}) {
+        auto coded = [&](int interp, bool both) {
+          PredictiveParams p;
+          p.interpolation = interp;
+          p.try_both_interpolations = both;
+          p.try_stored_fallback = false;
+          std::vector<uint8_t> w = b;
+          return predictive_encode(t, dims, w.data(), nullptr, eps, p);
+        };
+        const double lin = static_cast<double>(coded(1, false).size()), cub = static_cast<double>(coded(3, false).size());
+        const int best = lin < cub ? 1 : 3;
+        const std::string what = "field " + std::to_string(field) + " type " + std::to_string(static_cast<int>(t)) +
+                                 " eps " + std::to_string(eps) + ": linear " + std::to_string(lin) + " cubic " +
+                                 std::to_string(cub);
+        if (eps > 0 || t == SampleType::i16) EXPECT_EQ(best, field == 0 ? 3 : 1) << what;
+        auto info = mdt::detail::predictive_peek(coded(0, true));
+        ASSERT_TRUE(info.is_ok());
+        if (std::max(lin, cub) > 1.05 * std::min(lin, cub)) {
+          ++clear;
+          EXPECT_EQ(info->interpolation, best) << what;
+        }
+        PredictiveParams p;
+        p.interpolation = 0;
+        round_trip(t, dims, b, nullptr, eps, p);
+      }
+    }
+  }
+  EXPECT_GE(clear, 6) << "the fields no longer separate the predictors";
+}
+
 // ---- hostile payloads ----------------------------------------------------------------------------
 
 std::vector<uint8_t> small_payload(SampleType t, std::vector<uint32_t> dims, double eps, std::vector<uint8_t>* data) {
