@@ -3,7 +3,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 CMAKE_FLAGS ?=
 
-.PHONY: all deps configure build demo test test-asan tables bench clean
+.PHONY: all deps configure build demo test test-asan tables bench speed clean
 
 all: build
 
@@ -33,6 +33,10 @@ test-asan: deps
 
 bench: build
 	@$(BUILD)/bin/mdt_bench
+
+# Issue 4 library speed table (bench/results/speed_library.md), about 15 minutes.
+speed: build
+	@./bench/tables/speed_library.py $(BUILD)
 
 tables: build
 	@./scripts/install-deps.sh --tables

@@ -4,8 +4,11 @@
 // 0.01 sigma and 0.1 sigma (L-infinity), for each encoder effort. Counters: ratio and the
 // ratio against the default effort's file measured in the same run.
 //
-//   build/bin/mdt_bench --benchmark_filter=BM_Speed
+// Baseline in the same run: zstd at levels 3 and 19 on the same native bytes (one thread).
+//
+//   build/bin/mdt_bench --benchmark_filter=BM_Speed     (bench/tables/speed_library.py tabulates it)
 #include <benchmark/benchmark.h>
+#include <zstd.h>
 
 #include <limits>
 #include <map>
@@ -62,6 +65,30 @@ const std::vector<uint8_t>& encoded(const NamedVolume& nv, double err, mdt::Effo
 void register_all() {
   for (const auto& nv : volumes()) {
     const NamedVolume* p = &nv;
+    for (int level : {3, 19}) {
+      const std::string tail = nv.name + "/zstd" + std::to_string(level);
+      benchmark::RegisterBenchmark(("BM_Speed_Baseline_Encode/" + tail).c_str(), [p, level](benchmark::State& st) {
+        std::vector<uint8_t> out(ZSTD_compressBound(p->v.byte_size()));
+        std::size_t n = 0;
+        for (auto _ : st) {
+          n = ZSTD_compress(out.data(), out.size(), p->v.data(), p->v.byte_size(), level);
+          benchmark::DoNotOptimize(out.data());
+        }
+        st.SetBytesProcessed(static_cast<int64_t>(st.iterations() * p->v.byte_size()));
+        st.counters["ratio"] = static_cast<double>(p->v.byte_size()) / static_cast<double>(n);
+      })->Unit(benchmark::kMillisecond)->Iterations(1)->Repetitions(3)->ReportAggregatesOnly(true);
+      benchmark::RegisterBenchmark(("BM_Speed_Baseline_Decode/" + tail).c_str(), [p, level](benchmark::State& st) {
+        std::vector<uint8_t> z(ZSTD_compressBound(p->v.byte_size()));
+        z.resize(ZSTD_compress(z.data(), z.size(), p->v.data(), p->v.byte_size(), level));
+        std::vector<uint8_t> back(p->v.byte_size());
+        for (auto _ : st) {
+          ZSTD_decompress(back.data(), back.size(), z.data(), z.size());
+          benchmark::DoNotOptimize(back.data());
+        }
+        st.SetBytesProcessed(static_cast<int64_t>(st.iterations() * p->v.byte_size()));
+        st.counters["ratio"] = static_cast<double>(p->v.byte_size()) / static_cast<double>(z.size());
+      })->Unit(benchmark::kMillisecond)->MinTime(1.0)->Repetitions(3)->ReportAggregatesOnly(true);
+    }
     for (double err : {0.0, 0.01, 0.1}) {
       const std::string bound = err == 0 ? "lossless" : (err == 0.01 ? "e0.01" : "e0.1");
       for (mdt::Effort e : {mdt::Effort::fast, mdt::Effort::balanced, mdt::Effort::best}) {

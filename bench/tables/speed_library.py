@@ -1,0 +1,79 @@
+#!/usr/bin/env python3
+"""Issue 4 speed target, in memory: runs `mdt_bench --benchmark_filter=BM_Speed` (bench/
+bench_speed.cpp) once and writes bench/results/speed_library.{md,json}: per 256^3-class volume,
+bound and encoder effort, the ratio and the median encode / decode MB/s of 3 repetitions, next
+to zstd -3 and -19 measured in the same run on the same bytes.
+
+    bench/tables/speed_library.py BUILD_DIR      (make speed)
+"""
+import datetime
+import json
+import os
+import platform
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def median_rows(bench_json):
+    """name (without the aggregate suffix) -> (MB/s, counters) of the median aggregate."""
+    out = {}
+    for b in bench_json["benchmarks"]:
+        if b.get("aggregate_name") != "median":
+            continue
+        name = b["run_name"].split("/iterations:")[0].split("/min_time:")[0]
+        out[name] = (b.get("bytes_per_second", 0) / 1e6, b)
+    return out
+
+
+def main():
+    if len(sys.argv) != 2:
+        sys.exit("usage: speed_library.py BUILD_DIR")
+    build = sys.argv[1]
+    res = os.path.join(ROOT, "bench", "results")
+    os.makedirs(res, exist_ok=True)
+    raw = os.path.join(res, "speed_library.json")
+    cmd = [os.path.join(build, "bin", "mdt_bench"), "--benchmark_filter=BM_Speed",
+           "--benchmark_format=json", "--benchmark_out=" + raw, "--benchmark_out_format=json"]
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    with open(raw) as f:
+        rows = median_rows(json.load(f))
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, stdout=subprocess.PIPE,
+                            text=True).stdout.strip()
+    vols = []
+    for name in rows:
+        v = name.split("/")[1]
+        if v not in vols:
+            vols.append(v)
+    L = ["# Library speed (issue 4 target: encode >= 60 MB/s, decode >= 120 MB/s, one core)", "",
+         "In memory (`mdt::encode`, `Reader::open_memory` + `decode`), one thread, L-infinity bounds, "
+         "voxel mean model, default options but the encoder effort. Median of 3 repetitions; MB/s = "
+         "native bytes (10^6) / second. zstd rows: the same bytes in the same run. "
+         "`size vs best`: this file over the `best` file of the same bound.", "",
+         "Run: `%s` at commit %s on %s, %s." % (" ".join(["bench/tables/speed_library.py", "build"]), commit,
+                                                  platform.node() or "?", datetime.date.today().isoformat()),
+         "", "| volume | bound | effort | ratio | size vs best | encode MB/s | decode MB/s |",
+         "|---|---|---|--:|--:|--:|--:|"]
+    for v in vols:
+        for lvl in ("3", "19"):
+            e = rows.get("BM_Speed_Baseline_Encode/%s/zstd%s" % (v, lvl))
+            d = rows.get("BM_Speed_Baseline_Decode/%s/zstd%s" % (v, lvl))
+            if e and d:
+                L.append("| %s | lossless | zstd -%s | %.2f | | %.1f | %.1f |" % (v, lvl, e[1]["ratio"], e[0], d[0]))
+        for bound in ("lossless", "e0.01", "e0.1"):
+            best = rows.get("BM_Speed_Encode/%s/%s/best" % (v, bound))
+            for eff in ("fast", "balanced", "best"):
+                e = rows.get("BM_Speed_Encode/%s/%s/%s" % (v, bound, eff))
+                d = rows.get("BM_Speed_Decode/%s/%s/%s" % (v, bound, eff))
+                if not e or not d:
+                    continue
+                rel = best[1]["ratio"] / e[1]["ratio"] if best else float("nan")
+                label = bound if bound == "lossless" else bound[1:] + "σ"
+                L.append("| %s | %s | %s | %.2f | %.3f | %.1f | %.1f |" % (v, label, eff, e[1]["ratio"], rel, e[0], d[0]))
+    with open(os.path.join(res, "speed_library.md"), "w") as f:
+        f.write("\n".join(L) + "\n")
+
+
+if __name__ == "__main__":
+    main()
