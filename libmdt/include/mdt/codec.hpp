@@ -42,14 +42,16 @@ const char* sample_codec_name(SampleCodec c) noexcept;
 // How hard the encoder searches for a smaller file. Never changes what a decoder accepts,
 // the error bound, or the tree: only which per-page codec settings are tried.
 //   best     every page tries both interpolating predictors, plain zstd, LZMA2 (exact pages)
-//            and, when pruning allows, a second encode without leaves (the sizes of the
-//            headline tables).
-//   balanced the unpruned second encode reuses the first one's predictor, lossy pages try
-//            plain zstd only when a fast zstd probe comes within 25 % of the predictive
-//            size, and lossless floats skip the zstd-19 stored fallback (LZMA2 covers it).
+//            and, when pruning allows, a second encode without leaves.
+//   balanced (default) as best, but the unpruned second encode reuses the first one's
+//            predictor, lossy pages try plain zstd only when a zstd -1 probe comes within
+//            25 % of the predictive size, and lossless floats skip the zstd -19 stored
+//            fallback (LZMA2 covers it). Same sizes as best to 0.05 % on every volume we
+//            measured, encodes up to 2x faster.
 //   fast     one predictor chosen by a cost estimate on a subsample, no second encode, no
-//            LZMA2, plain zstd at level 1 only when it beats the predictor.
-// bench/bench_speed.cpp measures each against the others (speed and size).
+//            LZMA2, plain zstd at level 1 only when it beats the predictor: 3-20x faster
+//            encodes, files 0-80 % larger (most on smooth data at large bounds).
+// bench/bench_speed.cpp measures each (bench/results/speed_library.md).
 enum class Effort : uint8_t { fast = 0, balanced = 1, best = 2 };
 const char* effort_name(Effort e) noexcept;
 
@@ -96,7 +98,7 @@ struct EncodeOptions {
   // smooth data. Off, or with region / importance / depth / node-budget pruning, the pruned
   // tree is stored as pruned. Costs a second encode of every page.
   bool try_unpruned_pages = true;
-  Effort effort = Effort::best;
+  Effort effort = Effort::balanced;
   // Named presets (zfp style).
   static EncodeOptions lossless(Model m = Model::voxel_mean);
   static EncodeOptions max_error(double relative_error, Model m = Model::voxel_mean);
