@@ -2,7 +2,8 @@
 # `make tables`: regenerate bench/results/ from scratch — the paper's Tables 2 and 3, Figure 5,
 # rate-distortion against gzip / zstd / zfp, encode/decode speed and the 4-D comparison —
 # on ../shared/data plus generated volumes, using only the public tools (mdtcodec, mdtrender)
-# and the zfp, zstd, gzip and gnuplot command-line programs.
+# and the zfp, zstd, gzip and gnuplot command-line programs; the last section ("library")
+# runs the in-memory speed benchmark (build/bin/mdt_bench --benchmark_filter=BM_Speed).
 #
 # Usage: bench/make_tables.sh BUILD_DIR
 # Environment (optional):
@@ -44,7 +45,7 @@ REPS="${MDT_REPS:-3}"
 [ "$REPS" -ge 3 ] || die "MDT_REPS must be at least 3 (figures are medians of repeated runs)"
 NPROC="$(nproc)"
 JOBS="${MDT_JOBS:-$(( NPROC < 2 ? NPROC : 2 ))}"
-SECTIONS="${MDT_SECTIONS:-prepare table2 fourd rd fig5 table3 speed}"
+SECTIONS="${MDT_SECTIONS:-prepare table2 fourd rd fig5 table3 speed library}"
 export MDT_BUILD="$BUILD" MDT_DATA="$DATA" MDT_WORK="$WORK" MDT_RESULTS="$RESULTS" \
        MDT_REPS="$REPS" MDT_JOBS="$JOBS"
 NICE=()
@@ -74,8 +75,12 @@ for s in $SECTIONS; do
   echo "make_tables: $s ..." >&2
   : > "$WORK/commands/$s.txt"
   t0=$(date +%s.%N)
-  "${NICE[@]}" python3 "$ROOT/bench/tables/tables.py" "$s" \
-    || die "section '$s' failed"
+  if [ "$s" = library ]; then  # in-memory library speed (mdt_bench BM_Speed): speed_library.md
+    "${NICE[@]}" python3 "$ROOT/bench/tables/speed_library.py" "$BUILD" || die "section '$s' failed"
+  else
+    "${NICE[@]}" python3 "$ROOT/bench/tables/tables.py" "$s" \
+      || die "section '$s' failed"
+  fi
   t1=$(date +%s.%N)
   dt=$(awk -v a="$t0" -v b="$t1" 'BEGIN { printf "%.1f", b - a }')
   echo "$s $dt" >> "$WORK/timings.txt"

@@ -54,6 +54,9 @@ FILES = [
     ("speed_all.md", "speed", "mdt encode/decode MB/s on every 3-D volume at each headline bound, "
      "with zstd -19"),
     ("speed_all.csv", "speed", "the same as CSV"),
+    ("speed_library.md", "library", "in-memory encode/decode MB/s per encoder effort on the 256³-class "
+     "volumes, with zstd -3 / -19 (`mdt_bench --benchmark_filter=BM_Speed`)"),
+    ("speed_library.json", "library", "the benchmark's JSON output"),
     ("fourd.md", "fourd", "one 4-D tree vs one 3-D tree per time step"),
     ("fourd.csv", "fourd", "the same with both codecs"),
     ("fig5.md", "fig5", "Figure 5: nodal error exponent q = 2, 6, 12 at equal node count"),

@@ -36,7 +36,17 @@ def main():
     raw = os.path.join(res, "speed_library.json")
     cmd = [os.path.join(build, "bin", "mdt_bench"), "--benchmark_filter=BM_Speed",
            "--benchmark_format=json", "--benchmark_out=" + raw, "--benchmark_out_format=json"]
+    work = os.environ.get("MDT_WORK")  # set by make_tables.sh: log the command and CPU time
+    if work:
+        os.makedirs(os.path.join(work, "commands"), exist_ok=True)
+        with open(os.path.join(work, "commands", "library.txt"), "a") as f:
+            f.write(" ".join(cmd) + "\n")
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    if work:
+        import resource
+        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+        with open(os.path.join(work, "cputimes.txt"), "a") as f:
+            f.write("library %.1f\n" % (ru.ru_utime + ru.ru_stime))
     with open(raw) as f:
         rows = median_rows(json.load(f))
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, stdout=subprocess.PIPE,
