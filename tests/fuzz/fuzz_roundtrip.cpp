@@ -1,5 +1,5 @@
 // Target: encode -> decode round trip of a small volume built from the input; asserts the
-// L-infinity bound (and bit-exactness at error 0) on every sample.
+// L-infinity bound (and bit-exactness at error 0) on every sample, at every encoder effort.
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -33,6 +33,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   o.error = err;
   o.page_height = 2;
   o.record_height = 1 + data[3] / 128;
+  o.effort = static_cast<mdt::Effort>((data[2] / 5) % 3);  // fast, balanced, best
   auto e = mdt::encode(v, o);
   if (!e) std::abort();
   auto r = mdt::Reader::open_memory(e->bytes);

@@ -49,8 +49,9 @@ const char* sample_codec_name(SampleCodec c) noexcept;
 //            fallback (LZMA2 covers it). Same sizes as best to 0.05 % on every volume we
 //            measured, encodes up to 2x faster.
 //   fast     one predictor chosen by a cost estimate on a subsample, no second encode, no
-//            LZMA2, plain zstd at level 1 only when it beats the predictor: 3-20x faster
-//            encodes, files 0-80 % larger (most on smooth data at large bounds).
+//            LZMA2, plain zstd at level 1 only when it beats the predictor: encodes
+//            1.2-13x faster than balanced (most when lossless), files 0-82 % larger (most
+//            on smooth data at large bounds).
 // bench/bench_speed.cpp measures each (bench/results/speed_library.md).
 enum class Effort : uint8_t { fast = 0, balanced = 1, best = 2 };
 const char* effort_name(Effort e) noexcept;
@@ -193,6 +194,8 @@ struct DecodeStats {
   uint64_t nodes_visited = 0;
 };
 
+// An open .mdt file. One Reader serves one thread at a time (it caches decoded pages and
+// reuses page buffers between calls); open one Reader per thread to decode in parallel.
 class Reader {
  public:
   Reader();
