@@ -516,10 +516,25 @@ struct Encoder {
     coder.zlib_level = o.zlib_level;
     coder.prefer_zstd = o.prefer_zstd;
     coder.effort = o.effort;
-    const bool try_unpruned = !o.region && o.max_depth < 0 && !o.importance && o.max_nodes == 0 &&
-                              o.try_unpruned_pages && o.effort != Effort::fast;
+    const bool unprune_ok = !o.region && o.max_depth < 0 && !o.importance && o.max_nodes == 0 && o.try_unpruned_pages;
+    const bool try_unpruned = unprune_ok && o.effort != Effort::fast;
+    // fast, float samples: one encode, of the unpruned page (the interpolating predictor wins
+    // on smooth float fields, where leaves of constants cost the most; measured on the
+    // generated and shared float volumes).
+    const bool only_unpruned = unprune_ok && o.effort == Effort::fast && is_float(h.type);
     for (const Item& pr : page_roots) {
       PageBuilt pb;
+      if (only_unpruned && tree.node(pr.index).height > 1) {
+        std::vector<Item> stack;
+        push_children(pr, stack);
+        while (!stack.empty()) {
+          Item it = stack.back();
+          stack.pop_back();
+          rep.leaves -= state[it.index] == kLeaf;
+          state[it.index] = kInterior;
+          if (tree.node(it.index).height > 1) push_children(it, stack);
+        }
+      }
       MDT_RETURN_IF_ERROR(build_page(pr, coder, pb));
       if (try_unpruned) {
         // Candidate B: the page without leaves below its root, every sample left to the
