@@ -48,10 +48,11 @@ const char* sample_codec_name(SampleCodec c) noexcept;
 //            25 % of the predictive size, and lossless floats skip the zstd -19 stored
 //            fallback (LZMA2 covers it). Same sizes as best to 0.05 % on every volume we
 //            measured, encodes up to 2x faster.
-//   fast     one predictor chosen by a cost estimate on a subsample, no second encode, no
-//            LZMA2, plain zstd at level 1 only when it beats the predictor: encodes
-//            1.2-13x faster than balanced (most when lossless), files 0-82 % larger (most
-//            on smooth data at large bounds).
+//   fast     one predictor chosen by a cost estimate on a subsample, one encode per page
+//            (float samples: of the unpruned page, integers: of the pruned one), no LZMA2,
+//            plain zstd at level 1 only when it beats the predictor. Encodes several times
+//            faster; files up to 1.5x larger on smooth integer data at large bounds and
+//            up to 3.6x on lossless floats that LZMA2 compresses well (mirror symmetry).
 // bench/bench_speed.cpp measures each (bench/results/speed_library.md).
 enum class Effort : uint8_t { fast = 0, balanced = 1, best = 2 };
 const char* effort_name(Effort e) noexcept;
