@@ -477,6 +477,23 @@ struct Encoder {
     });
   }
 
+  // Makes every node below page root `pr` interior (no leaves: all samples to the sample
+  // codec). Returns how many leaves it removed; `saved` (optional) gets the previous states.
+  uint64_t unprune(const Item& pr, std::vector<std::pair<std::size_t, uint8_t>>* saved) {
+    uint64_t leaves = 0;
+    std::vector<Item> stack;
+    if (tree.node(pr.index).height > 1) push_children(pr, stack);  // height-1 nodes have none
+    while (!stack.empty()) {
+      const Item it = stack.back();
+      stack.pop_back();
+      if (saved) saved->emplace_back(it.index, state[it.index]);
+      leaves += state[it.index] == kLeaf;
+      state[it.index] = kInterior;
+      if (tree.node(it.index).height > 1) push_children(it, stack);
+    }
+    return leaves;
+  }
+
   Status layout(EncodeResult& out) {
     const int P = h.page_height;
     // ---- top records: BFS over kept nodes with height >= P ----
@@ -524,35 +541,14 @@ struct Encoder {
     const bool only_unpruned = unprune_ok && o.effort == Effort::fast && is_float(h.type);
     for (const Item& pr : page_roots) {
       PageBuilt pb;
-      if (only_unpruned && tree.node(pr.index).height > 1) {
-        std::vector<Item> stack;
-        push_children(pr, stack);
-        while (!stack.empty()) {
-          Item it = stack.back();
-          stack.pop_back();
-          rep.leaves -= state[it.index] == kLeaf;
-          state[it.index] = kInterior;
-          if (tree.node(it.index).height > 1) push_children(it, stack);
-        }
-      }
+      if (only_unpruned) rep.leaves -= unprune(pr, nullptr);
       MDT_RETURN_IF_ERROR(build_page(pr, coder, pb));
       if (try_unpruned) {
         // Candidate B: the page without leaves below its root, every sample left to the
         // sample codec. Interpolating predictors do better on smooth fields than a leaf's
         // constant, and leaf bits and models cost bytes: keep whichever page is smaller.
         std::vector<std::pair<std::size_t, uint8_t>> saved;
-        uint64_t leaves_in_page = 0;
-        std::vector<Item> stack;
-        if (tree.node(pr.index).height > 1) push_children(pr, stack);  // height-1 nodes have none
-        while (!stack.empty()) {
-          Item it = stack.back();
-          stack.pop_back();
-          saved.emplace_back(it.index, state[it.index]);
-          leaves_in_page += state[it.index] == kLeaf;
-          state[it.index] = kInterior;
-          if (tree.node(it.index).height > 1)
-            push_children(it, stack);
-        }
+        const uint64_t leaves_in_page = unprune(pr, &saved);
         if (leaves_in_page > 0 && pb.po.codec != SampleCodec::raw) {
           const std::vector<uint8_t> dec_a = save_owned(pr.box);
           PageBuilt pu;

@@ -83,9 +83,10 @@ Status reshape_volume(Volume& v, SampleType type, std::span<const uint64_t> dims
   return Status::ok();
 }
 
-// Puts the exact retained samples back into the page grid (a plain codec won after the
-// predictor had rewritten them with their lossy reconstruction).
-static void restore_raw(Volume& grid, const std::vector<uint8_t>& known, const std::vector<uint8_t>& raw,
+// Puts the exact retained samples (raw layout) into the page grid: in the encoder when a
+// plain codec won after the predictor had rewritten them with their lossy reconstruction.
+// Also the decoder's scatter of a plain codec's samples.
+static void restore_raw(Volume& grid, const std::vector<uint8_t>& known, std::span<const uint8_t> raw,
                         std::size_t ss) {
   std::size_t r = 0;
   const uint64_t n = grid.sample_count();
@@ -257,40 +258,28 @@ Status PageCoder::decode(const NodeBox& root, const PageLeaves& leaves, const Sa
     return {Error::corrupt_data, "page declares " + std::to_string(sb.retained) + " retained samples, structure implies " +
                                      std::to_string(unknown)};
   const std::size_t ss = sample_size(h_.type);
-  const uint64_t n = grid.sample_count();
-  auto scatter = [&](const std::vector<uint8_t>& raw) {
-    std::size_t r = 0;
-    for (uint64_t i = 0; i < n; ++i)
-      if (!known[i]) { std::memcpy(grid.data() + i * ss, raw.data() + r, ss); r += ss; }
-  };
   const std::size_t raw_size = unknown * ss;
+  std::vector<uint8_t>& raw = sc.raw;
   switch (sb.codec) {
     case SampleCodec::raw: {
       if (sb.payload.size() != raw_size)
         return {Error::corrupt_data, "raw page payload has " + std::to_string(sb.payload.size()) + " bytes, expected " +
                                          std::to_string(raw_size)};
-      std::vector<uint8_t> raw(sb.payload.begin(), sb.payload.end());
-      scatter(raw);
+      restore_raw(grid, known, sb.payload, ss);
       return Status::ok();
     }
-    case SampleCodec::zlib: {
-      std::vector<uint8_t> raw;
+    case SampleCodec::zlib:
       MDT_RETURN_IF_ERROR(zlib_inflate(sb.payload, raw_size, raw));
-      scatter(raw);
+      restore_raw(grid, known, raw, ss);
       return Status::ok();
-    }
-    case SampleCodec::zstd: {
-      std::vector<uint8_t> raw;
+    case SampleCodec::zstd:
       MDT_RETURN_IF_ERROR(zstd_decompress(sb.payload, raw_size, raw));
-      scatter(raw);
+      restore_raw(grid, known, raw, ss);
       return Status::ok();
-    }
-    case SampleCodec::lzma: {
-      std::vector<uint8_t> raw;
+    case SampleCodec::lzma:
       MDT_RETURN_IF_ERROR(lzma_decompress(sb.payload, raw_size, raw));
-      scatter(raw);
+      restore_raw(grid, known, raw, ss);
       return Status::ok();
-    }
     case SampleCodec::predictive: {
 #ifdef MDT_HAVE_PREDICTIVE
       std::array<uint32_t, kMaxDims> d32{};

@@ -26,6 +26,14 @@ Volume make_blobs(SampleType t, std::vector<uint64_t> dims, uint64_t seed = 3) {
   return std::move(v.value());
 }
 
+// The Marschner-Lobb test signal, float32: smooth, where unpruned pages pay.
+Volume make_ml(std::vector<uint64_t> dims) {
+  mdt::SynthOptions o;
+  o.dims = std::move(dims);
+  o.type = SampleType::f32;
+  return mdt::synthesize(mdt::SynthKind::marschner_lobb, o).value();
+}
+
 // Independent check of the decoded samples: max abs and RMS error in long double.
 struct Err { long double max = 0, rms = 0; };
 Err compare(const Volume& a, const Volume& b) {
@@ -364,10 +372,7 @@ namespace {
 // try_unpruned_pages): never a larger file, the bound still holds on every sample, and it is
 // off whenever the caller asked for pruning beyond the error bound (here: a region).
 TEST(Codec, UnprunedPagesNeverGrowTheFileAndKeepTheBound) {
-  mdt::SynthOptions so;
-  so.dims = {40, 36, 30};
-  so.type = SampleType::f32;
-  const Volume v = mdt::synthesize(mdt::SynthKind::marschner_lobb, so).value();
+  const Volume v = make_ml({40, 36, 30});
   for (double err : {0.0, 0.02, 0.2}) {
     mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
     o.page_height = 4;  // fixed, so both files have the same pages
@@ -396,13 +401,10 @@ namespace {
 // EncodeOptions::effort: every level decodes within the bound (bit-exact when lossless) with
 // the same tree; best tries a superset of balanced's candidates on every page, so its file is
 // never larger at a fixed page height; fast stays within 1.6x of best on these smooth and
-// blobby volumes (measured: 1.12x lossless without LZMA2, 1.49x on blobs at 0.2 sigma without
-// the unpruned second encode).
+// blobby volumes (measured: 1.12x on Marschner-Lobb lossless without LZMA2, 1.49x on u8 blobs
+// at 0.2 sigma, whose integer pages fast keeps pruned).
 TEST(Codec, EffortLevelsKeepTheBoundAndOrderTheSizes) {
-  mdt::SynthOptions so;
-  so.dims = {40, 36, 30};
-  so.type = SampleType::f32;
-  const Volume ml = mdt::synthesize(mdt::SynthKind::marschner_lobb, so).value();
+  const Volume ml = make_ml({40, 36, 30});
   const Volume blobs = make_blobs(SampleType::u8, {48, 40, 36});
   for (const Volume* v : {&ml, &blobs}) {
     for (double err : {0.0, 0.02, 0.2}) {
