@@ -42,6 +42,13 @@ find_package(ZLIB REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 pkg_check_modules(LZMA REQUIRED IMPORTED_TARGET liblzma)
+# htscodecs (Debian libhtscodecs-dev): the rANS-Nx16 entropy coder of CRAM 3.1, used for the
+# predictive codec's symbol streams. It ships no pkg-config file.
+find_path(HTSCODECS_INCLUDE_DIR htscodecs/rANS_static4x16.h REQUIRED)
+find_library(HTSCODECS_LIBRARY htscodecs REQUIRED)
+add_library(htscodecs::htscodecs UNKNOWN IMPORTED)
+set_target_properties(htscodecs::htscodecs PROPERTIES IMPORTED_LOCATION ${HTSCODECS_LIBRARY}
+                      INTERFACE_INCLUDE_DIRECTORIES ${HTSCODECS_INCLUDE_DIR})
 
 add_subdirectory(libmdt)
 if(MDT_BUILD_TOOLS)

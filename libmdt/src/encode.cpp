@@ -553,10 +553,14 @@ struct Encoder {
           const std::vector<uint8_t> dec_a = save_owned(pr.box);
           PageBuilt pu;
           coder.only = pb.po.codec;
-          if (o.effort != Effort::best) coder.interp_hint = pb.po.interpolation;
+          if (o.effort != Effort::best) {
+            coder.interp_hint = pb.po.interpolation;
+            coder.entropy_hint = pb.po.predictive_mode == 2 ? 0 : pb.po.predictive_mode;
+          }
           const Status built = build_page(pr, coder, pu);
           coder.only.reset();
           coder.interp_hint = 0;
+          coder.entropy_hint = 0;
           MDT_RETURN_IF_ERROR(built);
           if (pu.bytes() < pb.bytes()) {
             pb = std::move(pu);

@@ -11,6 +11,11 @@
 
 namespace mdt::detail {
 
+// The fast effort codes pages with at least this many unknown samples as symbol streams
+// (predictive mode 3), smaller ones with the range coder (mode 1): below it the streams'
+// rANS tables cost more than the adaptive coder's learning.
+static constexpr uint64_t kStreamsMinSamples = uint64_t{1} << 16;
+
 static_assert(std::endian::native == std::endian::little, "mdt assumes a little-endian host");
 
 void write_coefficients(ByteWriter& w, const Header& h, const Record& r) {
@@ -163,7 +168,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   // predictor first and plain only when a fast probe says it may win.
   if (unknown > 0 && want_lz && !searching) offer(plain_at(zstd_level), lz_codec);
   std::size_t predictive_size = 0;
-  int interpolation = 0;
+  int interpolation = 0, pmode = 0;
 #ifdef MDT_HAVE_PREDICTIVE
   if (unknown > 0 && choice != CodecChoice::plain && (!only || *only == SampleCodec::predictive)) {
     Volume& pgrid = scratch_.trial;
@@ -171,6 +176,12 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     std::array<uint32_t, kMaxDims> d32{};
     for (int j = 0; j < k; ++j) d32[j] = static_cast<uint32_t>(gd[j]);
     PredictiveParams pp;
+    // Entropy back end: mode 3 (symbol streams) decodes several times faster than mode 1 (range
+    // coder) and is as small on large pages, but its per-stream tables cost too much on small
+    // ones. fast guesses by size, the others code both and keep the smaller.
+    if (entropy_hint != 0) pp.entropy = entropy_hint == 3 ? 1 : 0;
+    else if (effort == Effort::fast) pp.entropy = unknown >= kStreamsMinSamples ? 3 : 0;
+    else pp.entropy = 2;
     if (interp_hint != 0) {
       pp.interpolation = interp_hint;
       pp.try_both_interpolations = false;
@@ -185,13 +196,17 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     std::vector<uint8_t> p = predictive_encode(h_.type, std::span<const uint32_t>(d32.data(), static_cast<std::size_t>(k)),
                                                pgrid.data(), known.data(), in.eps, pp, &scratch_.state);
     predictive_size = p.size();
-    if (auto info = predictive_peek(p); info && info->mode == 1) interpolation = info->interpolation;
+    if (auto info = predictive_peek(p); info) {
+      pmode = info->mode;
+      if (info->mode == 1 || info->mode == 3) interpolation = info->interpolation;
+    }
     const bool forced = choice == CodecChoice::predictive;
     if (forced || offer(std::move(p), SampleCodec::predictive)) {
       if (forced) { chosen = std::move(p); codec = SampleCodec::predictive; }
       std::swap(grid, pgrid);
     } else {
       interpolation = 0;
+      pmode = 0;
     }
   }
 #endif
@@ -201,6 +216,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     if (!offer(std::move(bytes), c)) return;
     if (was_pred) restore_raw(grid, known, raw, ss);
     interpolation = 0;
+    pmode = 0;
   };
   if (unknown > 0 && want_lz && searching && choice != CodecChoice::predictive) {
     std::vector<uint8_t> probe = prefer_zstd ? zstd_compress(raw, 1) : std::vector<uint8_t>{};
@@ -237,6 +253,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   b.raw(chosen.data(), chosen.size());
   out.block = std::move(b.bytes());
   out.retained = unknown;
+  out.predictive_mode = pmode;
   out.codec = codec;
   out.interpolation = interpolation;
   return Status::ok();

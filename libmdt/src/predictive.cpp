@@ -2,6 +2,7 @@
 // to that document, which is normative: where this file and the spec disagree, the spec wins.
 #include "internal/predictive.hpp"
 
+#include <htscodecs/rANS_static4x16.h>
 #include <zstd.h>
 
 #include <algorithm>
@@ -25,8 +26,11 @@ constexpr int kBucketBias = 6;               // t in [1, 2) -> bucket 6
 constexpr int64_t kQLimit = int64_t{1} << 61;  // |q| below this is codable, else escape
 constexpr double kFloatQLimit = 1099511627776.0;  // 2^40: float-path |q| limit
 constexpr double kMaxEps = 1e300;
+// PredictiveParams::entropy = 3: a mode 3 payload below this many bits per coded sample is also
+// coded with the range coder (mode 1), and the smaller kept.
+constexpr double kStreamsRetryBits = 1.5;
 
-enum Mode : uint8_t { kModeEmpty = 0, kModePredictive = 1, kModeStored = 2 };
+enum Mode : uint8_t { kModeEmpty = 0, kModePredictive = 1, kModeStored = 2, kModeStreams = 3 };
 enum Flag : uint8_t { kFlagCubic = 1, kFlagFloatImage = 2, kFlagCandidates = 4 };
 constexpr uint8_t kKnownFlags = kFlagCubic | kFlagFloatImage | kFlagCandidates;
 
@@ -382,6 +386,7 @@ MDT_PRED_INLINE double predict_float(const T* v, int64_t i, int64_t ss, int cs, 
 
 // ---- per-sample coding operators ---------------------------------------------------------------
 struct EncodeSink {
+  static constexpr bool kUsesState = true;
   RangeEncoder rc;
   Model m;
   std::vector<uint8_t> esc;
@@ -423,6 +428,7 @@ struct EncodeSink {
 };
 
 struct DecodeSource {
+  static constexpr bool kUsesState = true;
   RangeDecoder rc;
   Model m;
   const uint8_t* esc = nullptr;
@@ -475,6 +481,139 @@ struct DecodeSource {
   bool failed() const { return bad || rc.bad; }
 };
 
+// ---- static symbol streams (§7.5, mode 3) ---------------------------------------------------
+// Each code becomes one byte symbol in the stream of its context (level group x activity
+// bucket); the streams are then compressed independently (rANS-Nx16, zstd or stored), so the
+// decoder's per-sample work is a table-free byte read instead of ~4 adaptive binary decisions.
+constexpr int kStreams = kGroups * kBuckets;  // 48
+constexpr uint64_t kDirectSyms = 192;         // symbols 0..191: zigzag(q) itself
+constexpr int kClassBase = 185;               // symbol 185 + J (J = 7..61): 2^J <= zigzag(q) < 2^(J+1)
+constexpr uint8_t kSymEscape = 255;
+
+struct StreamSink {
+  static constexpr bool kUsesState = false;
+  std::array<std::vector<uint8_t>, kStreams> sym;
+  std::vector<uint8_t> esc, extra;
+  uint64_t acc = 0;
+  int nacc = 0;
+  void put_bits(uint64_t v, int nb) {  // LSB-first bit packing
+    while (nb > 0) {
+      const int take = std::min(nb, 56 - nacc);
+      acc |= (v & ((uint64_t{1} << take) - 1)) << nacc;
+      nacc += take;
+      v >>= take;
+      nb -= take;
+      while (nacc >= 8) {
+        extra.push_back(static_cast<uint8_t>(acc));
+        acc >>= 8;
+        nacc -= 8;
+      }
+    }
+  }
+  void finish() {
+    if (nacc > 0) extra.push_back(static_cast<uint8_t>(acc));
+    acc = 0;
+    nacc = 0;
+  }
+  MDT_PRED_INLINE uint8_t put(const Ctx& c, int64_t q, const void* esc_value, std::size_t esc_size,
+                              bool = false) {
+    auto& s = sym[static_cast<std::size_t>(c.g * kBuckets + c.b)];
+    if (esc_value) {
+      s.push_back(kSymEscape);
+      const auto* b = static_cast<const uint8_t*>(esc_value);
+      esc.insert(esc.end(), b, b + esc_size);
+      return kStateEsc;
+    }
+    const uint64_t u = zigzag(q);
+    if (u < kDirectSyms) {
+      s.push_back(static_cast<uint8_t>(u));
+    } else {
+      const int j = floor_log2(u);
+      s.push_back(static_cast<uint8_t>(kClassBase + j));
+      put_bits(u, j);
+    }
+    return state_of(u);
+  }
+  // Candidate mode is never used with symbol streams.
+  void zero_flag(const Ctx&, int) {}
+  void cand_flag(const Ctx&, int, int) {}
+};
+
+struct StreamSource {
+  static constexpr bool kUsesState = false;
+  std::array<const uint8_t*, kStreams> cur{}, end{};
+  const uint8_t* esc = nullptr;
+  const uint8_t* esc_end = nullptr;
+  const uint8_t* xp = nullptr;
+  const uint8_t* xend = nullptr;
+  uint64_t acc = 0;
+  int nacc = 0;
+  bool bad = false;
+  std::string why;
+  MDT_PRED_INLINE uint64_t get_bits(int nb) {
+    uint64_t v = 0;
+    int have = 0;
+    while (have < nb) {
+      if (nacc == 0) {
+        if (xp == xend) {
+          fail("predictive: extra-bits stream ends early");
+          return 0;
+        }
+        acc = *xp++;
+        nacc = 8;
+      }
+      const int take = std::min(nb - have, nacc);
+      v |= (acc & ((uint64_t{1} << take) - 1)) << have;
+      acc >>= take;
+      nacc -= take;
+      have += take;
+    }
+    return v;
+  }
+  MDT_PRED_INLINE bool get(const Ctx& c, int64_t& q, bool = false) {
+    const int s = c.g * kBuckets + c.b;
+    q = 0;
+    if (cur[std::size_t(s)] == end[std::size_t(s)]) {
+      fail("predictive: a symbol stream ends before its last sample");
+      return true;
+    }
+    const uint8_t y = *cur[std::size_t(s)]++;
+    if (y < kDirectSyms) {
+      q = unzigzag(y);
+      return true;
+    }
+    if (y == kSymEscape) return false;
+    const int j = y - kClassBase;
+    if (j < 7 || j > 61) {
+      fail("predictive: invalid symbol in a symbol stream");
+      return true;
+    }
+    q = unzigzag((uint64_t{1} << j) | get_bits(j));
+    return true;
+  }
+  int zero_flag(const Ctx&) {
+    fail("predictive: candidate mode in a symbol-stream payload");
+    return 0;
+  }
+  int cand_flag(const Ctx&, int) { return 0; }
+  template <class T>
+  T get_escape() {
+    T value{};
+    if (static_cast<std::size_t>(esc_end - esc) < sizeof(T)) {
+      fail("predictive: escape stream ends early");
+      return value;
+    }
+    std::memcpy(&value, esc, sizeof(T));
+    esc += sizeof(T);
+    return value;
+  }
+  void fail(const char* msg) {
+    if (!bad) why = msg;
+    bad = true;
+  }
+  bool failed() const { return bad; }
+};
+
 template <class T> struct IntTraits {
   using W = int64_t;
 };
@@ -499,20 +638,28 @@ struct CtxState {
 inline int group_of(int l) { return l >= 3 ? 2 : l - 1; }
 
 // Integer path (§6.4): also used for the order-preserving images of lossless floats.
-template <class T, int Interp, bool HasKnown, bool Encode>
+template <class T, int Interp, bool HasKnown, bool Encode, class IO>
 struct IntOp : CtxState {
+  // Mode 3 (symbol streams) has no neighbour contexts: no state is read or written.
+  MDT_PRED_INLINE void set_state(int64_t i, uint8_t u) {
+    if constexpr (IO::kUsesState) state[i] = u;
+  }
+  MDT_PRED_INLINE Ctx mk_ctx(int64_t i, int b, int nb) const {
+    if constexpr (IO::kUsesState) return ctx(i, b, nb);
+    else return Ctx{group, b, 0, 0};
+  }
   using W = typename IntTraits<T>::W;
   T* v;
   const uint8_t* known;
   W tmin, tmax;
   double eps;
   int alpha_code, beta_code;
-  std::conditional_t<Encode, EncodeSink*, DecodeSource*> io;
+  IO* io;
   // level state
   W h = 0, w = 1, qmax = 0;
   double inv_w = 1.0;
 
-  IntOp(T* v_, const uint8_t* k_, uint8_t* st_, W lo, W hi, double e_, int ac, int bc, decltype(io) io_)
+  IntOp(T* v_, const uint8_t* k_, uint8_t* st_, W lo, W hi, double e_, int ac, int bc, IO* io_)
       : v(v_), known(k_), tmin(lo), tmax(hi), eps(e_), alpha_code(ac), beta_code(bc), io(io_) {
     state = st_;
   }
@@ -537,18 +684,18 @@ struct IntOp : CtxState {
       if (w == 1) q = r;
       else q = r >= 0 ? (r + h) / w : -((-r + h) / w);
       if (q >= kQLimit || q <= -kQLimit) {
-        state[i] = io->put(c, 0, &v[i], sizeof(T));
+        set_state(i, io->put(c, 0, &v[i], sizeof(T)));
         return;
       }
       W rec = P + q * w;
       rec = rec < tmin ? tmin : (rec > tmax ? tmax : rec);
       v[i] = static_cast<T>(rec);
-      state[i] = io->put(c, static_cast<int64_t>(q), nullptr, 0);
+      set_state(i, io->put(c, static_cast<int64_t>(q), nullptr, 0));
     } else {
       int64_t q64;
       if (!io->get(c, q64)) {
         v[i] = io->template get_escape<T>();
-        state[i] = kStateEsc;
+        set_state(i, kStateEsc);
         return;
       }
       const W q = static_cast<W>(q64);
@@ -559,7 +706,7 @@ struct IntOp : CtxState {
       W rec = P + q * w;
       rec = rec < tmin ? tmin : (rec > tmax ? tmax : rec);
       v[i] = static_cast<T>(rec);
-      state[i] = state_of(zigzag(q64));
+      set_state(i, state_of(zigzag(q64)));
     }
   }
   void sample_origin() {
@@ -585,7 +732,7 @@ struct IntOp : CtxState {
       const W x = static_cast<W>(v[i]);
       if (x == P) {
         io->zero_flag(c, 0);
-        state[i] = 0;
+        set_state(i, 0);
         return;
       }
       io->zero_flag(c, 1);
@@ -593,21 +740,21 @@ struct IntOp : CtxState {
         const int hit = x == cand[k] ? 1 : 0;
         io->cand_flag(c, kinds[k], hit);
         if (hit) {
-          state[i] = state_of(zigzag(static_cast<int64_t>(x - P)));
+          set_state(i, state_of(zigzag(static_cast<int64_t>(x - P))));
           return;
         }
       }
-      state[i] = io->put(c, static_cast<int64_t>(x - P), nullptr, 0, true);
+      set_state(i, io->put(c, static_cast<int64_t>(x - P), nullptr, 0, true));
     } else {
       if (io->zero_flag(c) == 0) {
         v[i] = static_cast<T>(P);
-        state[i] = 0;
+        set_state(i, 0);
         return;
       }
       for (int k = 0; k < nc; ++k) {
         if (io->cand_flag(c, kinds[k])) {
           v[i] = static_cast<T>(cand[k]);
-          state[i] = state_of(zigzag(static_cast<int64_t>(cand[k] - P)));
+          set_state(i, state_of(zigzag(static_cast<int64_t>(cand[k] - P))));
           return;
         }
       }
@@ -622,7 +769,7 @@ struct IntOp : CtxState {
         return;
       }
       v[i] = static_cast<T>(rec);
-      state[i] = state_of(zigzag(q64));
+      set_state(i, state_of(zigzag(q64)));
     }
   }
   MDT_PRED_INLINE void sample(int64_t i, int64_t ss, int cs, int nb) {
@@ -631,22 +778,30 @@ struct IntOp : CtxState {
     W P = predict_int<Interp, W>(v, i, ss, cs, act);
     P = P < tmin ? tmin : (P > tmax ? tmax : P);
     const int b = act == 0 ? 0 : bucket_of(static_cast<double>(act) * inv_w);
-    if (candidates) code_candidates(i, P, ctx(i, b, nb), ss, cs, nb);
-    else code(i, P, ctx(i, b, nb));
+    if (candidates) code_candidates(i, P, mk_ctx(i, b, nb), ss, cs, nb);
+    else code(i, P, mk_ctx(i, b, nb));
   }
 };
 
 // Float path (§6.5): bin width 2*eps_l, reconstruction rounded to T, checked against eps.
-template <class T, int Interp, bool HasKnown, bool Encode>
+template <class T, int Interp, bool HasKnown, bool Encode, class IO>
 struct FloatOp : CtxState {
+  // Mode 3 (symbol streams) has no neighbour contexts: no state is read or written.
+  MDT_PRED_INLINE void set_state(int64_t i, uint8_t u) {
+    if constexpr (IO::kUsesState) state[i] = u;
+  }
+  MDT_PRED_INLINE Ctx mk_ctx(int64_t i, int b, int nb) const {
+    if constexpr (IO::kUsesState) return ctx(i, b, nb);
+    else return Ctx{group, b, 0, 0};
+  }
   T* v;
   const uint8_t* known;
   double eps;
   int alpha_code, beta_code;
-  std::conditional_t<Encode, EncodeSink*, DecodeSource*> io;
+  IO* io;
   double binw = 0, inv_binw = 0;
 
-  FloatOp(T* v_, const uint8_t* k_, uint8_t* st_, double e_, int ac, int bc, decltype(io) io_)
+  FloatOp(T* v_, const uint8_t* k_, uint8_t* st_, double e_, int ac, int bc, IO* io_)
       : v(v_), known(k_), eps(e_), alpha_code(ac), beta_code(bc), io(io_) {
     state = st_;
   }
@@ -668,16 +823,16 @@ struct FloatOp : CtxState {
         const T rt = static_cast<T>(rec);
         if (std::fabs(static_cast<double>(rt) - x) <= eps) {
           v[i] = rt;
-          state[i] = io->put(c, static_cast<int64_t>(qd), nullptr, 0);
+          set_state(i, io->put(c, static_cast<int64_t>(qd), nullptr, 0));
           return;
         }
       }
-      state[i] = io->put(c, 0, &v[i], sizeof(T));
+      set_state(i, io->put(c, 0, &v[i], sizeof(T)));
     } else {
       int64_t q;
       if (!io->get(c, q)) {
         v[i] = io->template get_escape<T>();
-        state[i] = kStateEsc;
+        set_state(i, kStateEsc);
         return;
       }
       if (q >= static_cast<int64_t>(kFloatQLimit) || q <= -static_cast<int64_t>(kFloatQLimit)) {
@@ -690,7 +845,7 @@ struct FloatOp : CtxState {
         return;
       }
       v[i] = rt;
-      state[i] = state_of(zigzag(q));
+      set_state(i, state_of(zigzag(q)));
     }
   }
   void sample_origin() {
@@ -701,7 +856,7 @@ struct FloatOp : CtxState {
     if constexpr (HasKnown) if (known[i]) return;
     double act;
     const double pr = predict_float<Interp>(v, i, ss, cs, act);
-    code(i, pr, ctx(i, bucket_of(act * inv_binw), nb));
+    code(i, pr, mk_ctx(i, bucket_of(act * inv_binw), nb));
   }
 };
 
@@ -816,12 +971,12 @@ struct RunArgs {
   bool candidates;
 };
 
-template <template <class, int, bool, bool> class OpT, class T, bool Encode, class IO, class... Extra>
+template <template <class, int, bool, bool, class> class OpT, class T, bool Encode, class IO, class... Extra>
 void run_op(const RunArgs& a, IO* io, Extra... extra) {
   auto go = [&](auto interp_tag, auto known_tag) {
     constexpr int I = decltype(interp_tag)::value;
     constexpr bool K = decltype(known_tag)::value;
-    OpT<T, I, K, Encode> op(static_cast<T*>(a.v), a.known, a.state, extra..., a.eps, a.alpha_code, a.beta_code, io);
+    OpT<T, I, K, Encode, IO> op(static_cast<T*>(a.v), a.known, a.state, extra..., a.eps, a.alpha_code, a.beta_code, io);
     op.candidates = a.candidates;
     traverse(*a.g, op);
   };
@@ -909,18 +1064,28 @@ void put_section(std::vector<uint8_t>& out, std::span<const uint8_t> data, int l
 }
 
 // Reads one section; stored sections are returned in place, zstd ones are decompressed into buf.
+// allow_rans: section codec 2 (rANS-Nx16) is allowed (symbol streams of mode 3 only).
 Status get_section(Reader& r, const char* name, uint64_t max_decoded, std::vector<uint8_t>& buf,
-                   std::span<const uint8_t>& out) {
+                   std::span<const uint8_t>& out, bool allow_rans = false) {
   uint8_t codec;
   uint64_t dlen, slen = 0;
   if (!r.u8(codec) || !r.varint(dlen)) return {Error::truncated, std::string("predictive: payload ends in the ") + name + " section header"};
-  if (codec > 1) return {Error::corrupt_data, std::string("predictive: unknown codec ") + std::to_string(codec) + " for the " + name + " section"};
+  if (codec > (allow_rans ? 2 : 1)) return {Error::corrupt_data, std::string("predictive: unknown codec ") + std::to_string(codec) + " for the " + name + " section"};
   if (dlen > max_decoded) return {Error::limit_exceeded, std::string("predictive: ") + name + " section declares " + std::to_string(dlen) + " bytes, bound is " + std::to_string(max_decoded)};
-  if (codec == 1 && !r.varint(slen)) return {Error::truncated, std::string("predictive: payload ends in the ") + name + " section header"};
+  if (codec != 0 && !r.varint(slen)) return {Error::truncated, std::string("predictive: payload ends in the ") + name + " section header"};
   if (codec == 0) slen = dlen;
   if (slen > r.size()) return {Error::truncated, std::string("predictive: ") + name + " section needs " + std::to_string(slen) + " bytes, " + std::to_string(r.size()) + " left"};
   if (codec == 0) {
     out = {r.p, static_cast<std::size_t>(slen)};
+  } else if (codec == 2) {
+    // rANS-Nx16: the stream carries its own length, which must equal Decoded_Length.
+    if (dlen == 0 || slen > 0xffffffffu || dlen > 0xffffffffu) return {Error::corrupt_data, std::string("predictive: ") + name + " rANS section has an invalid length"};
+    buf.resize(static_cast<std::size_t>(dlen));
+    unsigned int got = static_cast<unsigned int>(dlen);
+    if (!rans_uncompress_to_4x16(const_cast<uint8_t*>(r.p), static_cast<unsigned int>(slen), buf.data(), &got) ||
+        got != dlen)
+      return {Error::corrupt_data, std::string("predictive: ") + name + " rANS section does not decode to its declared size"};
+    out = {buf.data(), buf.size()};
   } else {
     buf.resize(static_cast<std::size_t>(dlen));
     const std::size_t got = ZSTD_decompress(buf.data(), buf.size(), r.p, static_cast<std::size_t>(slen));
@@ -945,13 +1110,52 @@ void put_header(std::vector<uint8_t>& out, uint8_t mode, SampleType type, uint8_
   put_varint(out, coded);
 }
 
+// Section codec 2 (§4.1): one rANS-Nx16 stream (htscodecs, the CRAM 3.1 codec). The encoder
+// writes order 0 or order 1 with 4-way interleaving (no SIMD-dependent layout), whichever is
+// smaller, against zstd and stored.
+void put_symbol_section(std::vector<uint8_t>& out, std::span<const uint8_t> data, int zlevel, bool try_zstd) {
+  std::vector<uint8_t> best_body;
+  int best_codec = 0;
+  std::size_t best = data.size();
+  if (data.size() >= 16) {
+    std::vector<uint8_t> r(rans_compress_bound_4x16(static_cast<unsigned>(data.size()), 1));
+    for (int order : {0, 1}) {
+      unsigned int osz = static_cast<unsigned int>(r.size());
+      if (rans_compress_to_4x16(const_cast<uint8_t*>(data.data()), static_cast<unsigned>(data.size()), r.data(),
+                                &osz, order) &&
+          osz + 4 < best) {
+        best = osz + 4;
+        best_codec = 2;
+        best_body.assign(r.begin(), r.begin() + osz);
+      }
+    }
+    if (try_zstd) {
+      std::vector<uint8_t> z(ZSTD_compressBound(data.size()));
+      const std::size_t n = ZSTD_compress(z.data(), z.size(), data.data(), data.size(), zlevel);
+      if (!ZSTD_isError(n) && n + 4 < best) {
+        best = n + 4;
+        best_codec = 1;
+        best_body.assign(z.begin(), z.begin() + n);
+      }
+    }
+  }
+  out.push_back(static_cast<uint8_t>(best_codec));
+  put_varint(out, data.size());
+  if (best_codec == 0) {
+    out.insert(out.end(), data.begin(), data.end());
+  } else {
+    put_varint(out, best_body.size());
+    out.insert(out.end(), best_body.begin(), best_body.end());
+  }
+}
+
 // One predictive encoding attempt with a fixed interpolation. `values` is updated in place.
+// streams = false: mode 1 (adaptive range coder); true: mode 3 (static symbol streams).
 std::vector<uint8_t> encode_predictive(SampleType type, const Geom& g, void* values, const uint8_t* known,
                                        double eps, int interp, int alpha_code, int beta_code,
-                                       uint64_t coded, int zlevel, std::vector<uint8_t>* state_scratch) {
+                                       uint64_t coded, int zlevel, std::vector<uint8_t>* state_scratch,
+                                       bool streams) {
   const bool image = type_is_float(type) && eps == 0;
-  EncodeSink sink;
-  sink.rc.out.reserve(static_cast<std::size_t>(coded / 4) + 64);
   std::vector<uint32_t> img32;
   std::vector<uint64_t> img64;
   void* work = values;
@@ -968,18 +1172,34 @@ std::vector<uint8_t> encode_predictive(SampleType type, const Geom& g, void* val
   }
   std::vector<uint8_t> local;
   std::vector<uint8_t>& state = state_scratch ? *state_scratch : local;
-  state.assign(static_cast<std::size_t>(g.total), 0);
-  const bool cands = !type_is_float(type) && eps == 0;
+  if (!streams) state.assign(static_cast<std::size_t>(g.total), 0);  // mode 3 keeps no state
+  const bool cands = !streams && !type_is_float(type) && eps == 0;
   RunArgs a{&g, work, state.data(), known, eps, alpha_code, beta_code, interp, cands};
-  dispatch<true>(type, image, a, &sink);
-  sink.rc.finish();
   // Lossless images reconstruct exactly: nothing to write back.
-
   std::vector<uint8_t> out;
   const uint8_t flags = static_cast<uint8_t>((interp == 3 ? kFlagCubic : 0) | (image ? kFlagFloatImage : 0) |
                                              (cands ? kFlagCandidates : 0));
-  put_header(out, kModePredictive, type, flags, eps, alpha_code, beta_code, coded);
-  put_section(out, sink.rc.out, zlevel, false);
+  if (!streams) {
+    EncodeSink sink;
+    sink.rc.out.reserve(static_cast<std::size_t>(coded / 4) + 64);
+    dispatch<true>(type, image, a, &sink);
+    sink.rc.finish();
+    put_header(out, kModePredictive, type, flags, eps, alpha_code, beta_code, coded);
+    put_section(out, sink.rc.out, zlevel, false);
+    put_section(out, sink.esc, zlevel, true);
+    return out;
+  }
+  StreamSink sink;
+  dispatch<true>(type, image, a, &sink);
+  sink.finish();
+  put_header(out, kModeStreams, type, flags, eps, alpha_code, beta_code, coded);
+  uint64_t mask = 0;
+  for (int k = 0; k < kStreams; ++k)
+    if (!sink.sym[std::size_t(k)].empty()) mask |= uint64_t{1} << k;
+  put_varint(out, mask);
+  for (int k = 0; k < kStreams; ++k)
+    if (!sink.sym[std::size_t(k)].empty()) put_symbol_section(out, sink.sym[std::size_t(k)], zlevel, false);
+  put_section(out, sink.extra, zlevel, true);
   put_section(out, sink.esc, zlevel, true);
   return out;
 }
@@ -1015,16 +1235,29 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
 
   const int first = p.interpolation == 0 ? estimate_interpolation(type, g, values, known, eps, alpha_code, beta_code)
                                           : (p.interpolation == 1 ? 1 : 3);
-  out = encode_predictive(type, g, values, known, eps, first, alpha_code, beta_code, coded, zlevel, state_scratch);
-  if (both) {
+  const int entropy = std::clamp(p.entropy, 0, 3);
+  if (entropy >= 2 && original.empty())
+    original.assign(static_cast<const uint8_t*>(values), static_cast<const uint8_t*>(values) + bytes);
+  out = encode_predictive(type, g, values, known, eps, first, alpha_code, beta_code, coded, zlevel, state_scratch,
+                          entropy == 1 || entropy == 3);
+  // Further candidates, each coded from the exact input; the smallest payload wins.
+  auto consider = [&](int interp, bool streams) {
     std::vector<uint8_t> trial = original;
-    std::vector<uint8_t> other =
-        encode_predictive(type, g, trial.data(), known, eps, first == 3 ? 1 : 3, alpha_code, beta_code, coded, zlevel,
-                          state_scratch);
+    std::vector<uint8_t> other = encode_predictive(type, g, trial.data(), known, eps, interp, alpha_code, beta_code,
+                                                   coded, zlevel, state_scratch, streams);
     if (other.size() < out.size()) {
       out = std::move(other);
       std::memcpy(values, trial.data(), bytes);
     }
+  };
+  if (entropy == 2) consider(first, true);
+  // Highly compressible pages are where the range coder's neighbour contexts pay most.
+  if (entropy == 3 && static_cast<double>(out.size()) * 8.0 < kStreamsRetryBits * static_cast<double>(coded))
+    consider(first, false);
+  if (both) {
+    const int second = first == 3 ? 1 : 3;
+    if (entropy != 1) consider(second, false);
+    if (entropy != 0) consider(second, true);
   }
   if (p.try_stored_fallback) {
     // Exact samples at unknown positions, in index order, zstd-compressed (§4.3).
@@ -1059,7 +1292,7 @@ Result<PredictiveInfo> predictive_peek(std::span<const uint8_t> payload) {
   std::memcpy(&info.eps, &eb, 8);
   uint64_t coded;
   if (!r.u8(ac) || !r.u8(bc) || !r.varint(coded)) return Status{Error::truncated, "predictive: payload header is truncated"};
-  if (mode > kModeStored) return Status{Error::corrupt_data, "predictive: unknown mode " + std::to_string(mode)};
+  if (mode > kModeStreams) return Status{Error::corrupt_data, "predictive: unknown mode " + std::to_string(mode)};
   if (flags & ~kKnownFlags) return Status{Error::reserved_bits, "predictive: reserved flag bits are set"};
   info.version = ver;
   info.mode = mode;
@@ -1087,7 +1320,7 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   std::memcpy(&eps, &eb, 8);
   uint64_t coded;
   if (!r.u8(ac) || !r.u8(bc) || !r.varint(coded)) return {Error::truncated, "predictive: payload header is truncated"};
-  if (mode > kModeStored) return {Error::corrupt_data, "predictive: unknown mode " + std::to_string(mode)};
+  if (mode > kModeStreams) return {Error::corrupt_data, "predictive: unknown mode " + std::to_string(mode)};
   if (ptype != static_cast<uint8_t>(type)) return {Error::corrupt_data, "predictive: payload sample type " + std::to_string(ptype) + " differs from the page's " + std::to_string(static_cast<int>(type))};
   if (flags & ~kKnownFlags) return {Error::reserved_bits, "predictive: reserved flag bits are set"};
   if ((flags & kFlagCandidates) && (type_is_float(type) || eps != 0)) return {Error::corrupt_data, "predictive: candidate mode on a float or lossy payload"};
@@ -1095,9 +1328,11 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   const bool image = (flags & kFlagFloatImage) != 0;
   if (!(eps >= 0 && eps <= kMaxEps)) return {Error::corrupt_data, "predictive: eps is negative, NaN or above 1e300"};
   if (!is_f && eps != std::floor(eps)) return {Error::corrupt_data, "predictive: integer eps is not a whole number"};
-  if (image && (!is_f || eps != 0)) return {Error::corrupt_data, "predictive: float-image flag on a lossy or integer payload"};
+  if (image && (!is_f || eps != 0 || (mode != kModePredictive && mode != kModeStreams))) return {Error::corrupt_data, "predictive: float-image flag on a lossy or integer payload"};
   if (mode == kModePredictive && is_f && eps == 0 && !image) return {Error::corrupt_data, "predictive: lossless float payload without the float-image flag"};
-  if (mode != kModePredictive && (flags != 0 || ac != 0 || bc != 0)) return {Error::reserved_bits, "predictive: flags and level codes must be zero outside predictive mode"};
+  if (mode == kModeStreams && (flags & kFlagCandidates)) return {Error::corrupt_data, "predictive: candidate mode in a symbol-stream payload"};
+  if (mode == kModeStreams && is_f && eps == 0 && !image) return {Error::corrupt_data, "predictive: lossless float payload without the float-image flag"};
+  if (mode != kModePredictive && mode != kModeStreams && (flags != 0 || ac != 0 || bc != 0)) return {Error::reserved_bits, "predictive: flags and level codes must be zero outside predictive mode"};
   if (eps == 0 && (ac != 0 || bc != 0)) return {Error::corrupt_data, "predictive: level codes must be zero when lossless"};
   uint64_t expect = 0;
   for (int64_t i = 0; i < g.total; ++i) expect += (known && known[i]) ? 0 : 1;
@@ -1123,16 +1358,47 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
     return Status::ok();
   }
 
-  // Predictive mode (§4.2): range-coder section, then escape section.
-  std::vector<uint8_t> ebuf, unused;
-  std::span<const uint8_t> rsec, esec;
-  if (Status s = get_section(r, "range coder", 16 * coded + 16, unused, rsec); !s) return s;
+  // Predictive mode (§4.2): range-coder section, then escape section. Streams mode (§4.4):
+  // stream mask, one section per present symbol stream, extra bits, escapes.
+  std::vector<uint8_t> ebuf, xbuf, unused;
+  std::span<const uint8_t> rsec, esec, xsec;
+  DecodeSource src;
+  StreamSource ssrc;
+  std::vector<std::vector<uint8_t>> sbufs;
+  if (mode == kModePredictive) {
+    if (Status s = get_section(r, "range coder", 16 * coded + 16, unused, rsec); !s) return s;
+  } else {
+    uint64_t mask;
+    if (!r.varint(mask)) return {Error::truncated, "predictive: payload ends in the stream mask"};
+    if (mask == 0 || (mask >> kStreams) != 0) return {Error::corrupt_data, "predictive: stream mask is zero or names a stream above 47"};
+    sbufs.resize(static_cast<std::size_t>(__builtin_popcountll(mask)));
+    uint64_t total = 0;
+    std::size_t at = 0;
+    for (int k = 0; k < kStreams; ++k) {
+      if (!((mask >> k) & 1)) continue;
+      std::span<const uint8_t> ssec;
+      if (Status s = get_section(r, "symbol stream", coded, sbufs[at++], ssec, true); !s) return s;
+      if (ssec.empty()) return {Error::corrupt_data, "predictive: a present symbol stream is empty"};
+      total += ssec.size();
+      if (total > coded) return {Error::corrupt_data, "predictive: symbol streams hold more symbols than coded samples"};
+      ssrc.cur[std::size_t(k)] = ssec.data();
+      ssrc.end[std::size_t(k)] = ssec.data() + ssec.size();
+    }
+    if (total != coded) return {Error::corrupt_data, "predictive: symbol streams hold fewer symbols than coded samples"};
+    if (Status s = get_section(r, "extra bits", 8 * coded, xbuf, xsec); !s) return s;
+    ssrc.xp = xsec.data();
+    ssrc.xend = xsec.data() + xsec.size();
+  }
   if (Status s = get_section(r, "escapes", coded * sz, ebuf, esec); !s) return s;
   if (r.p != r.end) return {Error::corrupt_data, "predictive: trailing bytes after the payload"};
-  DecodeSource src;
-  if (!src.rc.init(rsec)) return {Error::corrupt_data, "predictive: range-coder stream is shorter than 5 bytes or does not start with 0"};
-  src.esc = esec.data();
-  src.esc_end = esec.data() + esec.size();
+  if (mode == kModePredictive) {
+    if (!src.rc.init(rsec)) return {Error::corrupt_data, "predictive: range-coder stream is shorter than 5 bytes or does not start with 0"};
+    src.esc = esec.data();
+    src.esc_end = esec.data() + esec.size();
+  } else {
+    ssrc.esc = esec.data();
+    ssrc.esc_end = esec.data() + esec.size();
+  }
 
   std::vector<uint32_t> img32;
   std::vector<uint64_t> img64;
@@ -1150,14 +1416,23 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   }
   std::vector<uint8_t> local;
   std::vector<uint8_t>& state = state_scratch ? *state_scratch : local;
-  state.assign(static_cast<std::size_t>(g.total), 0);
+  if (mode == kModePredictive) state.assign(static_cast<std::size_t>(g.total), 0);  // mode 3 keeps no state
   RunArgs a{&g, work, state.data(), known, eps, ac, bc, (flags & kFlagCubic) ? 3 : 1,
             (flags & kFlagCandidates) != 0};
-  dispatch<false>(type, image, a, &src);
-  if (src.bad) return {Error::corrupt_data, src.why};
-  if (src.rc.bad) return {Error::truncated, "predictive: range-coder stream ends before the last sample"};
-  if (src.rc.p != src.rc.end) return {Error::corrupt_data, "predictive: range-coder stream has " + std::to_string(src.rc.end - src.rc.p) + " unused bytes"};
-  if (src.esc != src.esc_end) return {Error::corrupt_data, "predictive: escape stream has unused bytes"};
+  if (mode == kModePredictive) {
+    dispatch<false>(type, image, a, &src);
+    if (src.bad) return {Error::corrupt_data, src.why};
+    if (src.rc.bad) return {Error::truncated, "predictive: range-coder stream ends before the last sample"};
+    if (src.rc.p != src.rc.end) return {Error::corrupt_data, "predictive: range-coder stream has " + std::to_string(src.rc.end - src.rc.p) + " unused bytes"};
+    if (src.esc != src.esc_end) return {Error::corrupt_data, "predictive: escape stream has unused bytes"};
+  } else {
+    dispatch<false>(type, image, a, &ssrc);
+    if (ssrc.bad) return {Error::corrupt_data, ssrc.why};
+    for (int k = 0; k < kStreams; ++k)
+      if (ssrc.cur[std::size_t(k)] != ssrc.end[std::size_t(k)]) return {Error::corrupt_data, "predictive: a symbol stream has unused symbols"};
+    if (ssrc.xp != ssrc.xend) return {Error::corrupt_data, "predictive: extra-bits stream has unused bytes"};
+    if (ssrc.esc != ssrc.esc_end) return {Error::corrupt_data, "predictive: escape stream has unused bytes"};
+  }
   if (image) {
     if (type == SampleType::f32) from_image(img32.data(), static_cast<float*>(values), g.total, known);
     else from_image(img64.data(), static_cast<double*>(values), g.total, known);

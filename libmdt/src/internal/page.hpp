@@ -42,6 +42,7 @@ struct PageOutput {
   uint64_t retained = 0;
   SampleCodec codec = SampleCodec::raw;
   int interpolation = 0;  // predictive pages: the predictor used (1 or 3), else 0
+  int predictive_mode = 0;  // predictive pages: payload mode (1 range coder, 2 stored, 3 streams)
 };
 
 struct SampleBlock {
@@ -91,6 +92,8 @@ class PageCoder {
   Effort effort = Effort::best;
   // When non-zero, the predictive codec uses only this interpolation (1 or 3).
   int interp_hint = 0;
+  // When non-zero, the predictive codec uses only this payload mode (1 range coder, 3 streams).
+  int entropy_hint = 0;
 
   Status encode(const PageInput& in, PageOutput& out);
   // Rebuilds the page grid from leaves and the coded samples. grid is created here.

@@ -21,6 +21,11 @@ struct PredictiveParams {
   // 1 = linear, 3 = cubic (SZ3-style interpolation predictor), 0 = pick one by a cost
   // estimate on a subsample (one coding pass; try_both_interpolations is then ignored).
   int interpolation = 3;
+  // Entropy back end: 0 = adaptive binary range coder (payload mode 1, smallest), 1 = static
+  // symbol streams under rANS-Nx16 (mode 3, several times faster to decode), 2 = both, keep the
+  // smaller payload; 3 = streams, and also the range coder when the streams come out below 1.5
+  // bits per coded sample (where the range coder's neighbour contexts gain most).
+  int entropy = 0;
   int zstd_level = 3;     // back-end level (sections that zstd shrinks, and the stored fallback)
   // Encoder search (never changes what the decoder accepts):
   bool try_both_interpolations = true;  // also code with the other predictor, keep the smaller
@@ -61,7 +66,7 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims,
 // What a payload says about itself (cheap header peek, for tools and tests).
 struct PredictiveInfo {
   int version = 0;
-  int mode = 0;           // 0 empty, 1 predictive, 2 stored (zstd of exact samples)
+  int mode = 0;           // 0 empty, 1 predictive, 2 stored (zstd of exact samples), 3 streams
   int interpolation = 0;  // 1 or 3 (mode 1)
   bool float_image = false;
   double eps = 0;
