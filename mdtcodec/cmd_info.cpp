@@ -69,10 +69,13 @@ int info_mdt(const InfoArgs& a) {
   uint64_t samples = 1;
   for (auto d : f.dims) samples *= d;
   if (f.dims.empty()) samples = 0;
-  std::map<std::string, uint64_t> mix;
+  std::map<std::string, uint64_t> mix, pmix;
   uint64_t record_bytes = 0, sample_bytes = 0, retained = 0;
   for (const auto& p : pages) {
     ++mix[mdt::sample_codec_name(p.codec)];
+    if (p.predictive_mode == 1) ++pmix["range_coder"];
+    if (p.predictive_mode == 2) ++pmix["exact"];
+    if (p.predictive_mode == 3) ++pmix["rans_streams"];
     record_bytes += p.record_bytes;
     sample_bytes += p.sample_bytes;
     retained += p.retained_samples;
@@ -113,7 +116,8 @@ int info_mdt(const InfoArgs& a) {
         {"page_record_bytes", record_bytes},
         {"page_sample_bytes", sample_bytes},
         {"retained_samples", retained},
-        {"codec_mix", mix}};
+        {"codec_mix", mix},
+        {"predictive_modes", pmix}};
     if (a.pages) {
       Json list = Json::array();
       for (const auto& p : pages)
@@ -122,17 +126,19 @@ int info_mdt(const InfoArgs& a) {
                         {"record_bytes", p.record_bytes},
                         {"sample_bytes", p.sample_bytes},
                         {"retained_samples", p.retained_samples},
-                        {"page_samples", p.page_samples},
-                        {"bits_per_sample",
-                         number(bits_per(p.record_bytes + p.sample_bytes, p.page_samples))}});
+                        {"predictive_mode", p.predictive_mode},
+                        {"bits_per_retained_sample",
+                         number(bits_per(p.record_bytes + p.sample_bytes, p.retained_samples))}});
       j["page_list"] = std::move(list);
     }
     print_json(j);
     return kExitOk;
   }
-  std::string mix_text;
+  std::string mix_text, pmix_text;
   for (const auto& [name, n] : mix)
     mix_text += (mix_text.empty() ? "" : " ") + name + "=" + std::to_string(n);
+  for (const auto& [name, n] : pmix)
+    pmix_text += (pmix_text.empty() ? "" : " ") + name + "=" + std::to_string(n);
   print_lines(
       {{"file", a.file},
        {"kind", "mdt"},
@@ -152,21 +158,25 @@ int info_mdt(const InfoArgs& a) {
        {"top_nodes", std::to_string(f.top_nodes)},
        {"pages", std::to_string(f.pages)},
        {"codec_mix", mix_text.empty() ? "-" : mix_text},
+       {"predictive_modes", pmix_text.empty() ? "-" : pmix_text},
        {"file_bytes", std::to_string(f.file_bytes)},
        {"input_bytes", std::to_string(f.input_bytes)},
        {"ratio", fmt(ratio)},
        {"bits_per_sample", fmt(bps)}});
   if (a.pages) {
-    std::cout << "page  codec       record_bytes  sample_bytes  retained  samples  bits/sample\n";
+    std::cout << "page  codec         record_bytes  sample_bytes  retained  bits/retained\n";
     for (const auto& p : pages) {
       char buf[160];
-      std::snprintf(buf, sizeof buf, "%-5llu %-11s %12llu  %12llu  %8llu  %7llu  %s\n",
-                    static_cast<unsigned long long>(p.index), mdt::sample_codec_name(p.codec),
+      std::string codec = mdt::sample_codec_name(p.codec);
+      if (p.predictive_mode == 1) codec += "/rc";
+      if (p.predictive_mode == 2) codec += "/exact";
+      if (p.predictive_mode == 3) codec += "/rans";
+      std::snprintf(buf, sizeof buf, "%-5llu %-13s %12llu  %12llu  %8llu  %s\n",
+                    static_cast<unsigned long long>(p.index), codec.c_str(),
                     static_cast<unsigned long long>(p.record_bytes),
                     static_cast<unsigned long long>(p.sample_bytes),
                     static_cast<unsigned long long>(p.retained_samples),
-                    static_cast<unsigned long long>(p.page_samples),
-                    fmt(bits_per(p.record_bytes + p.sample_bytes, p.page_samples)).c_str());
+                    fmt(bits_per(p.record_bytes + p.sample_bytes, p.retained_samples)).c_str());
       std::cout << buf;
     }
   }

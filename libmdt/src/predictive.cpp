@@ -20,7 +20,8 @@ __extension__ typedef __int128 i128;
 #define MDT_PRED_INLINE inline __attribute__((always_inline))
 
 // ---- constants (§2, §6, §7) ----------------------------------------------------------------
-constexpr uint8_t kVersion = 1;
+constexpr uint8_t kVersion = 1;        // modes 0-2
+constexpr uint8_t kVersionStreams = 2;  // mode 3 (and section codec 2)
 constexpr int kBuckets = 16;                 // activity buckets (§6.3)
 constexpr int kBucketBias = 6;               // t in [1, 2) -> bucket 6
 constexpr int64_t kQLimit = int64_t{1} << 61;  // |q| below this is codable, else escape
@@ -1098,7 +1099,7 @@ Status get_section(Reader& r, const char* name, uint64_t max_decoded, std::vecto
 
 void put_header(std::vector<uint8_t>& out, uint8_t mode, SampleType type, uint8_t flags, double eps,
                 int alpha_code, int beta_code, uint64_t coded) {
-  out.push_back(kVersion);
+  out.push_back(mode == kModeStreams ? kVersionStreams : kVersion);
   out.push_back(mode);
   out.push_back(static_cast<uint8_t>(type));
   out.push_back(flags);
@@ -1284,7 +1285,7 @@ Result<PredictiveInfo> predictive_peek(std::span<const uint8_t> payload) {
   PredictiveInfo info;
   uint8_t ver, mode, type, flags, ac, bc;
   if (!r.u8(ver)) return Status{Error::truncated, "predictive: empty payload"};
-  if (ver != kVersion) return Status{Error::unsupported_version, "predictive: payload version " + std::to_string(ver) + " (this library reads 1)"};
+  if (ver != kVersion && ver != kVersionStreams) return Status{Error::unsupported_version, "predictive: payload version " + std::to_string(ver) + " (this library reads 1 and 2)"};
   if (!r.u8(mode) || !r.u8(type) || !r.u8(flags) || r.size() < 8) return Status{Error::truncated, "predictive: payload header is truncated"};
   uint64_t eb = 0;
   for (int i = 0; i < 8; ++i) eb |= static_cast<uint64_t>(r.p[i]) << (8 * i);
@@ -1311,7 +1312,7 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   Reader r{payload.data(), payload.data() + payload.size()};
   uint8_t ver, mode, ptype, flags, ac, bc;
   if (!r.u8(ver)) return {Error::truncated, "predictive: empty payload"};
-  if (ver != kVersion) return {Error::unsupported_version, "predictive: payload version " + std::to_string(ver) + " (this library reads 1)"};
+  if (ver != kVersion && ver != kVersionStreams) return {Error::unsupported_version, "predictive: payload version " + std::to_string(ver) + " (this library reads 1 and 2)"};
   if (!r.u8(mode) || !r.u8(ptype) || !r.u8(flags) || r.size() < 8) return {Error::truncated, "predictive: payload header is truncated"};
   uint64_t eb = 0;
   for (int i = 0; i < 8; ++i) eb |= static_cast<uint64_t>(r.p[i]) << (8 * i);
@@ -1330,6 +1331,7 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   if (!is_f && eps != std::floor(eps)) return {Error::corrupt_data, "predictive: integer eps is not a whole number"};
   if (image && (!is_f || eps != 0 || (mode != kModePredictive && mode != kModeStreams))) return {Error::corrupt_data, "predictive: float-image flag on a lossy or integer payload"};
   if (mode == kModePredictive && is_f && eps == 0 && !image) return {Error::corrupt_data, "predictive: lossless float payload without the float-image flag"};
+  if (mode == kModeStreams && ver < kVersionStreams) return {Error::corrupt_data, "predictive: symbol-stream mode in a version 1 payload"};
   if (mode == kModeStreams && (flags & kFlagCandidates)) return {Error::corrupt_data, "predictive: candidate mode in a symbol-stream payload"};
   if (mode == kModeStreams && is_f && eps == 0 && !image) return {Error::corrupt_data, "predictive: lossless float payload without the float-image flag"};
   if (mode != kModePredictive && mode != kModeStreams && (flags != 0 || ac != 0 || bc != 0)) return {Error::reserved_bits, "predictive: flags and level codes must be zero outside predictive mode"};
@@ -1431,6 +1433,7 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
     for (int k = 0; k < kStreams; ++k)
       if (ssrc.cur[std::size_t(k)] != ssrc.end[std::size_t(k)]) return {Error::corrupt_data, "predictive: a symbol stream has unused symbols"};
     if (ssrc.xp != ssrc.xend) return {Error::corrupt_data, "predictive: extra-bits stream has unused bytes"};
+    if (ssrc.acc != 0) return {Error::corrupt_data, "predictive: unused bits of the last extra-bits byte are not zero"};
     if (ssrc.esc != ssrc.esc_end) return {Error::corrupt_data, "predictive: escape stream has unused bytes"};
   }
   if (image) {

@@ -635,6 +635,14 @@ std::vector<PageStats> Reader::page_stats() const {
     if (!const_cast<Impl&>(m).read_at(m.page_data_offset + e.offset + e.records_stored, kSampleBlockHeaderSize, hb)) continue;
     s.codec = static_cast<SampleCodec>(hb[0] <= kSampleCodecMax ? hb[0] : 0);
     std::memcpy(&s.retained_samples, hb.data() + 12, 4);
+    uint32_t struct_stored = 0;
+    std::memcpy(&struct_stored, hb.data() + 4, 4);
+    std::vector<uint8_t> ph;
+    if (s.codec == SampleCodec::predictive &&
+        uint64_t{kSampleBlockHeaderSize} + struct_stored + 2 <= e.samples_stored &&
+        const_cast<Impl&>(m).read_at(m.page_data_offset + e.offset + e.records_stored + kSampleBlockHeaderSize +
+                                         struct_stored, 2, ph))
+      s.predictive_mode = ph[1];
   }
   return out;
 }

@@ -66,6 +66,12 @@ inline std::vector<ValidCase> valid_cases() {
   v.back().options.lzma_preset = 6;
   add("mean-i16-lossless-zlib", K::blobs, {11, 6, 5}, SampleType::i16, Model::voxel_mean, 0, inf, C::plain, 1, 3);
   v.back().options.prefer_zstd = false;
+  // Predictive payload mode 3 (symbol streams, rANS-Nx16 sections): the fast effort codes a page
+  // of at least 2^16 unknown samples that way.
+  add("mean-u8-lossless-streams", K::marschner_lobb, {48, 48, 40}, SampleType::u8, Model::voxel_mean, 0, inf, C::predictive, 2, 6);
+  v.back().options.effort = mdt::Effort::fast;
+  add("mean-f32-linf-0.01-streams", K::marschner_lobb, {48, 44, 40}, SampleType::f32, Model::voxel_mean, 0.01, inf, C::predictive, 2, 6);
+  v.back().options.effort = mdt::Effort::fast;
   return v;
 }
 

@@ -151,6 +151,9 @@ TEST(Predictive, RoundTripEveryTypeAndRank) {
           round_trip(t, dims, data, nullptr, eps, p);
           round_trip(t, dims, data, known.data(), eps, p);
           round_trip(t, dims, data, known.data(), eps);  // default search
+          p.entropy = 1;  // mode 3, symbol streams
+          round_trip(t, dims, data, nullptr, eps, p);
+          round_trip(t, dims, data, known.data(), eps, p);
         }
       }
     }
@@ -207,6 +210,9 @@ TEST(Predictive, ExtremeValues) {
                        std::numeric_limits<double>::infinity()}) {
       SCOPED_TRACE(eps);
       round_trip(t, dims, b, nullptr, eps);
+      PredictiveParams streams;
+      streams.entropy = 1;  // huge codes take the extra-bits path, the rest escapes
+      round_trip(t, dims, b, nullptr, eps, streams);
     }
   }
 }
@@ -284,20 +290,24 @@ TEST(Predictive, InterpolationEstimateMatchesTheExhaustiveChoice) {
 
 // ---- hostile payloads ----------------------------------------------------------------------------
 
-std::vector<uint8_t> small_payload(SampleType t, std::vector<uint32_t> dims, double eps, std::vector<uint8_t>* data) {
+std::vector<uint8_t> small_payload(SampleType t, std::vector<uint32_t> dims, double eps, std::vector<uint8_t>* data,
+                                   int entropy = 0) {
   *data = synth(t, dims, type_amp(t), type_amp(t) * 0.3, 11);
   std::vector<uint8_t> work = *data;
   PredictiveParams p;
   p.try_stored_fallback = false;
+  p.entropy = entropy;
   return predictive_encode(t, dims, work.data(), nullptr, eps, p);
 }
 
 TEST(Predictive, EveryTruncationFails) {
-  for (SampleType t : {SampleType::u8, SampleType::i16, SampleType::f32, SampleType::f64}) {
+  for (SampleType t : {SampleType::u8, SampleType::i16, SampleType::f32, SampleType::f64})
+  for (int entropy : {0, 1}) {
     for (double eps : {0.0, type_amp(t) * 0.01}) {
+      SCOPED_TRACE(std::string(mdt::sample_type_name(t)) + " mode " + (entropy ? "3" : "1"));
       const std::vector<uint32_t> dims = {7, 6, 5};
       std::vector<uint8_t> data;
-      const auto payload = small_payload(t, dims, eps, &data);
+      const auto payload = small_payload(t, dims, eps, &data, entropy);
       std::vector<uint8_t> out(data.size());
       ASSERT_TRUE(predictive_decode(t, dims, payload, out.data(), nullptr).is_ok());
       for (std::size_t len = 0; len < payload.size(); ++len) {
@@ -314,11 +324,12 @@ TEST(Predictive, EveryTruncationFails) {
 }
 
 TEST(Predictive, ByteFlipsNeverCrash) {
-  for (SampleType t : {SampleType::u8, SampleType::i32, SampleType::f32, SampleType::f64}) {
+  for (SampleType t : {SampleType::u8, SampleType::i32, SampleType::f32, SampleType::f64})
+  for (int entropy : {0, 1}) {
     for (double eps : {0.0, type_amp(t) * 0.05}) {
       const std::vector<uint32_t> dims = {9, 5, 4};
       std::vector<uint8_t> data;
-      const auto payload = small_payload(t, dims, eps, &data);
+      const auto payload = small_payload(t, dims, eps, &data, entropy);
       std::vector<uint8_t> out(data.size());
       int failures = 0;
       for (std::size_t i = 0; i < payload.size(); ++i) {
@@ -350,7 +361,8 @@ TEST(Predictive, HeaderErrorsAreNamed) {
     b[i] = v;
     return predictive_decode(SampleType::u16, dims, b, out.data(), nullptr).code();
   };
-  EXPECT_EQ(with(0, 2), Error::unsupported_version);
+  EXPECT_EQ(with(0, 3), Error::unsupported_version);
+  EXPECT_EQ(with(0, 0), Error::unsupported_version);
   EXPECT_EQ(with(1, 9), Error::corrupt_data);                 // mode
   EXPECT_EQ(with(2, 1), Error::corrupt_data);                 // sample type differs
   EXPECT_EQ(with(3, payload[3] | 0x80), Error::reserved_bits);
@@ -364,6 +376,141 @@ TEST(Predictive, HeaderErrorsAreNamed) {
   ASSERT_TRUE(info.is_ok());
   EXPECT_EQ(info->version, 1);
   EXPECT_EQ(info->coded, 64u);
+}
+
+// ---- mode 3 (symbol streams) ----------------------------------------------------------------------
+
+// The payload of format-spec/predictive-codec.md §9.2, written by hand from the spec: u8, extents
+// {2}, values 200 10, lossless, linear. The origin (group 1, bucket 15: stream 31) has P = 0,
+// q = 200, u = 400 = 2^8 + 144: symbol 185 + 8, extra bits 0x90. Index 1 (group 0, activity 0:
+// stream 0) has P = 200, q = -190, u = 379 = 2^8 + 123: symbol 193, extra bits 0x7b.
+const std::vector<uint8_t> kHandStreams = {
+    0x02, 0x03, 0x01, 0x00, 0, 0, 0, 0, 0, 0, 0, 0, 0x00, 0x00, 0x02,  // header
+    0x81, 0x80, 0x80, 0x80, 0x08,                                       // Stream_Mask bits 0, 31
+    0x00, 0x01, 0xc1,                                                   // stream 0
+    0x00, 0x01, 0xc1,                                                   // stream 31
+    0x00, 0x02, 0x90, 0x7b,                                             // Extra_Bits
+    0x00, 0x00};                                                        // Escapes
+
+TEST(PredictiveStreams, HandWrittenPayloadFromTheSpec) {
+  const std::vector<uint32_t> dims = {2};
+  std::vector<uint8_t> out(2, 0);
+  const mdt::Status st = predictive_decode(SampleType::u8, dims, kHandStreams, out.data(), nullptr);
+  ASSERT_TRUE(st.is_ok()) << st.to_string();
+  EXPECT_EQ(out, (std::vector<uint8_t>{200, 10}));
+  // The encoder, restricted to linear prediction and symbol streams, writes exactly these bytes.
+  std::vector<uint8_t> in = {200, 10};
+  PredictiveParams p;
+  p.interpolation = 1;
+  p.try_both_interpolations = false;
+  p.try_stored_fallback = false;
+  p.entropy = 1;
+  EXPECT_EQ(predictive_encode(SampleType::u8, dims, in.data(), nullptr, 0.0, p), kHandStreams);
+  auto info = mdt::detail::predictive_peek(kHandStreams);
+  ASSERT_TRUE(info.is_ok());
+  EXPECT_EQ(info->version, 2);
+  EXPECT_EQ(info->mode, 3);
+}
+
+TEST(PredictiveStreams, MalformedStreamsAreNamed) {
+  const std::vector<uint32_t> dims = {2};
+  std::vector<uint8_t> out(2);
+  auto code = [&](std::vector<uint8_t> b) { return predictive_decode(SampleType::u8, dims, b, out.data(), nullptr); };
+  auto edit = [&](std::size_t i, uint8_t v) {
+    std::vector<uint8_t> b = kHandStreams;
+    b[i] = v;
+    return code(b).code();
+  };
+  EXPECT_EQ(edit(0, 1), Error::corrupt_data);   // mode 3 needs payload version 2
+  EXPECT_EQ(edit(3, 4), Error::corrupt_data);   // candidate mode is not allowed in mode 3
+  EXPECT_EQ(edit(22, 250), Error::corrupt_data);  // symbol 250 is invalid
+  EXPECT_EQ(edit(22, 0xff), Error::corrupt_data);  // an escape with no escape bytes
+  EXPECT_EQ(edit(20, 3), Error::corrupt_data);  // unknown section codec
+  EXPECT_FALSE(code([&] { auto b = kHandStreams; b[21] = 2; return b; }()).is_ok());  // stream 0 claims 2 symbols
+  {
+    std::vector<uint8_t> b = kHandStreams;
+    b[16] = 0x00, b[17] = 0x00, b[18] = 0x00, b[19] = 0x00;  // mask 0x01 | ... -> invalid varint tail
+    EXPECT_FALSE(code(b).is_ok());
+  }
+  {
+    std::vector<uint8_t> b = kHandStreams;  // mask with bit 48: 7 varint bytes
+    b.erase(b.begin() + 15, b.begin() + 20);
+    const uint8_t mask48[] = {0x81, 0x80, 0x80, 0x80, 0x80, 0x80, 0x80, 0x01};
+    b.insert(b.begin() + 15, std::begin(mask48), std::end(mask48));
+    EXPECT_EQ(code(b).code(), Error::corrupt_data);
+  }
+  {
+    std::vector<uint8_t> b = kHandStreams;  // an extra-bits byte too many
+    b[27] = 0x03;
+    b.insert(b.begin() + 30, uint8_t{0});
+    EXPECT_EQ(code(b).code(), Error::corrupt_data);
+  }
+}
+
+TEST(PredictiveStreams, UnusedExtraBitsMustBeZero) {
+  // u16 {3}, lossless: the codes carry 16, 15 and 11 extra bits (42 in all), so the last
+  // extra-bits byte has unused high bits, which the spec requires to be zero.
+  const std::vector<uint32_t> dims = {3};
+  std::vector<uint16_t> in = {50000, 1000, 2000};
+  PredictiveParams p;
+  p.interpolation = 1;
+  p.try_both_interpolations = false;
+  p.try_stored_fallback = false;
+  p.entropy = 1;
+  std::vector<uint16_t> work = in;
+  auto payload = predictive_encode(SampleType::u16, dims, work.data(), nullptr, 0.0, p);
+  std::vector<uint16_t> out(3);
+  ASSERT_TRUE(predictive_decode(SampleType::u16, dims, payload, out.data(), nullptr).is_ok());
+  EXPECT_EQ(out, in);
+  // The Extra_Bits section (stored) is the one before Escapes (00 00): set each unused high bit
+  // of its last byte in turn.
+  const std::size_t esc_at = payload.size() - 2;
+  ASSERT_EQ(payload[esc_at], 0);
+  ASSERT_EQ(payload[esc_at + 1], 0);
+  int rejected = 0;
+  for (int bit = 7; bit >= 1; --bit) {
+    std::vector<uint8_t> b = payload;
+    if (b[esc_at - 1] & (1u << bit)) break;  // a used bit: stop
+    b[esc_at - 1] = static_cast<uint8_t>(b[esc_at - 1] | (1u << bit));
+    EXPECT_EQ(predictive_decode(SampleType::u16, dims, b, out.data(), nullptr).code(), Error::corrupt_data);
+    ++rejected;
+  }
+  EXPECT_GT(rejected, 0) << "the test volume must leave unused bits in the last extra byte";
+}
+
+// Large blocks: mode 3 stays within 1.6x of mode 1 even on these highly compressible smooth
+// fields (0.3-0.6 bits per sample, where the range coder's neighbour contexts gain most; on the
+// shared volumes' large pages the two are within a few percent), its rANS sections compress
+// well below a byte per sample, and the default search (entropy = 2) never does worse than
+// either back end alone.
+TEST(PredictiveStreams, LargeBlocksStayCloseToTheRangeCoder) {
+  const std::vector<uint32_t> dims = {64, 64, 48};
+  for (SampleType t : {SampleType::u8, SampleType::i16, SampleType::f32}) {
+    const double amp = type_amp(t);
+    const auto data = synth(t, dims, amp, amp * 0.02, 5);
+    for (double eps : {0.0, amp * 0.01, amp * 0.1}) {
+      if (t == SampleType::f32 && eps == 0) continue;  // float images: compared elsewhere
+      SCOPED_TRACE(std::string(mdt::sample_type_name(t)) + " eps " + std::to_string(eps));
+      PredictiveParams p;
+      p.try_stored_fallback = false;
+      p.entropy = 0;
+      const std::size_t rc = round_trip(t, dims, data, nullptr, eps, p);
+      p.entropy = 1;
+      const std::size_t st = round_trip(t, dims, data, nullptr, eps, p);
+      p.entropy = 2;
+      const std::size_t both = round_trip(t, dims, data, nullptr, eps, p);
+      EXPECT_LT(static_cast<double>(st), 1.6 * static_cast<double>(rc));
+      EXPECT_LE(both, std::min(st, rc));
+      std::vector<uint8_t> work = data;
+      p.entropy = 1;
+      const auto payload = predictive_encode(t, dims, work.data(), nullptr, eps, p);
+      auto info = mdt::detail::predictive_peek(payload);
+      ASSERT_TRUE(info.is_ok());
+      EXPECT_EQ(info->mode, 3);
+      // 1 symbol per sample uncompressed: the streams must be entropy coded well below that.
+      if (eps > 0) EXPECT_LT(payload.size(), data.size() / tsize(t) / 2);
+    }
+  }
 }
 
 // ---- shared volumes -----------------------------------------------------------------------------

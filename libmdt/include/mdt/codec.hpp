@@ -175,7 +175,10 @@ struct FileInfo {
 struct PageStats {
   uint64_t index = 0;
   SampleCodec codec = SampleCodec::raw;
-  uint64_t record_bytes = 0, sample_bytes = 0, retained_samples = 0, page_samples = 0;
+  uint64_t record_bytes = 0, sample_bytes = 0, retained_samples = 0;
+  // Predictive pages: the payload mode (1 range coder, 2 stored exactly, 3 symbol streams under
+  // rANS; format-spec/predictive-codec.md), else 0.
+  int predictive_mode = 0;
 };
 
 struct DecodeOptions {
