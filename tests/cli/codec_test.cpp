@@ -174,6 +174,17 @@ TEST(CliCodec, InfoJsonOfAnMdtFile) {
   uint64_t pages = 0;
   for (const auto& [codec, n] : j["codec_mix"].items()) pages += n.get<uint64_t>();
   EXPECT_EQ(pages, j["pages"].get<uint64_t>());
+  // Every predictive page names its payload mode, and the modes add up to the predictive pages.
+  uint64_t modes = 0;
+  for (const auto& [mode, n] : j["predictive_modes"].items()) modes += n.get<uint64_t>();
+  EXPECT_EQ(modes, j["codec_mix"].value("predictive", uint64_t{0}));
+  for (const auto& p : j["page_list"]) {
+    if (p["codec"] == "predictive") {
+      const int m = p["predictive_mode"].get<int>();
+      EXPECT_TRUE(m == 1 || m == 2 || m == 3) << m;
+    }
+    EXPECT_GT(p["bits_per_retained_sample"].get<double>(), 0.0);
+  }
   const auto plain = run(dir, {"info", dir + "/v.mdt"});
   EXPECT_EQ(plain.status, 0);
   EXPECT_NE(plain.out.find("bits_per_sample:"), std::string::npos) << plain.out;

@@ -429,6 +429,54 @@ TEST(Codec, EffortLevelsKeepTheBoundAndOrderTheSizes) {
   EXPECT_EQ(mdt::encode(blobs, bad).code(), mdt::Error::invalid_argument);
 }
 
+// Effort fast codes large pages as predictive mode 3 (symbol streams) unless they come out very
+// compressible (then the range coder is tried too); balanced keeps whichever is smaller, so its
+// file is never larger than fast's. Smooth fields with measurement-like noise, as in scanned
+// data. Every page decodes within the bound, and a region read equals the same region of the
+// full decode.
+TEST(Codec, FastEffortUsesSymbolStreamsOnLargePages) {
+  auto noisy = [](Volume v, double amp) {
+    std::mt19937 rng(17);
+    std::normal_distribution<double> g(0, amp);
+    for (uint64_t i = 0; i < v.sample_count(); ++i) v.set(i, v.get(i) + g(rng));
+    return v;
+  };
+  const Volume ml = noisy(make_ml({80, 72, 64}), 0.01);
+  const Volume blobs = noisy(make_blobs(SampleType::i16, {80, 70, 66}), 40);
+  for (const Volume* v : {&ml, &blobs}) {
+    for (double err : {0.0, 0.01, 0.1}) {
+      SCOPED_TRACE(std::string(mdt::sample_type_name(v->type())) + " error " + std::to_string(err));
+      mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+      o.page_height = 6;
+      o.effort = mdt::Effort::fast;
+      auto fast = mdt::encode(*v, o);
+      ASSERT_TRUE(fast.is_ok()) << fast.status().to_string();
+      o.effort = mdt::Effort::balanced;
+      auto bal = mdt::encode(*v, o);
+      ASSERT_TRUE(bal.is_ok());
+      auto rd = mdt::Reader::open_memory(fast->bytes);
+      ASSERT_TRUE(rd.is_ok());
+      int streams = 0;
+      for (const auto& ps : rd->page_stats()) streams += ps.predictive_mode == 3;
+      // At 0.1 sigma the noise is below the bound and the pages very compressible: range coder.
+      if (err < 0.1) EXPECT_GT(streams, 0) << "no page coded as symbol streams";
+      EXPECT_LE(bal->bytes.size(), fast->bytes.size());
+      const Volume full = rd->decode().value();
+      const Err e = compare(full, *v);
+      EXPECT_LE(e.max, static_cast<long double>(err * fast->report.sigma));
+      mdt::DecodeOptions reg;
+      reg.region = mdt::Region{{5, 9, 13}, {70, 61, 60}};
+      const Volume part = rd->decode(reg).value();
+      for (uint64_t z = 13; z < 60; z += 7)
+        for (uint64_t y = 9; y < 61; y += 5)
+          for (uint64_t x = 5; x < 70; x += 3) {
+            const uint64_t at[3] = {x, y, z}, sub[3] = {x - 5, y - 9, z - 13};
+            ASSERT_EQ(part.get(part.index(sub)), full.get(full.index(at)));
+          }
+    }
+  }
+}
+
 // Decoding twice from one Reader (pages are released and their buffers reused) and a region
 // decode after a full one give the same samples as a fresh Reader.
 TEST(Codec, RepeatedDecodesFromOneReaderAgree) {
