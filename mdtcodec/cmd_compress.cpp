@@ -24,6 +24,7 @@ struct CompressArgs {
   int page_height = mdt::EncodeOptions{}.page_height;
   int lzma_preset = mdt::EncodeOptions{}.lzma_preset;
   std::string effort = mdt::effort_name(mdt::EncodeOptions{}.effort);
+  std::string entropy = mdt::entropy_name(mdt::EncodeOptions{}.entropy);
   bool json = false;
 };
 
@@ -59,6 +60,7 @@ int run_compress(const CompressArgs& a) {
   opt.page_height = a.page_height;
   opt.lzma_preset = a.lzma_preset;
   opt.effort = a.effort == "fast" ? mdt::Effort::fast : a.effort == "balanced" ? mdt::Effort::balanced : mdt::Effort::best;
+  opt.entropy = a.entropy == "range" ? mdt::Entropy::range : a.entropy == "streams" ? mdt::Entropy::streams : mdt::Entropy::auto_select;
   if (!a.importance.empty()) {
     auto tf = mdt::ImportanceFunction::load(a.importance);
     if (!tf) return fail(a.importance, tf.status());
@@ -98,6 +100,7 @@ int run_compress(const CompressArgs& a) {
            {"norm", norm_name(opt.norm_q)},
            {"codec", a.codec},
            {"effort", a.effort},
+           {"entropy", a.entropy},
            {"input_bytes", r.input_bytes},
            {"output_bytes", r.output_bytes},
            {"ratio", number(r.ratio)},
@@ -177,8 +180,12 @@ Command add_compress(CLI::App& app) {
                 "Exactly coded pages also try LZMA2 at this preset, 0-9 (-1 = never: about 3x faster lossless encodes, 10-25 % larger on some volumes)")
       ->check(CLI::Range(-1, 9));
   c->add_option("--effort", a->effort,
-                "Encoder search: fast | balanced | best (smaller files, slower encodes; decoding is unaffected)")
+                "Encoder search: fast | balanced | best (smaller files, slower encodes)")
       ->check(CLI::IsMember({"fast", "balanced", "best"}))
+      ->capture_default_str();
+  c->add_option("--entropy", a->entropy,
+                "Predictive entropy back end: auto | range (smallest) | streams (2-3x faster decodes; with --lzma-preset -1 for the fastest)")
+      ->check(CLI::IsMember({"auto", "range", "streams"}))
       ->capture_default_str();
   c->add_option("--page-height", a->page_height, "Pages are subtrees rooted at height P (P >= H)")
       ->capture_default_str();

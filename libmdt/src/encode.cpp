@@ -58,6 +58,14 @@ const char* effort_name(Effort e) noexcept {
   }
   return "unknown";
 }
+const char* entropy_name(Entropy e) noexcept {
+  switch (e) {
+    case Entropy::auto_select: return "auto";
+    case Entropy::range: return "range";
+    case Entropy::streams: return "streams";
+  }
+  return "unknown";
+}
 
 namespace {
 
@@ -76,6 +84,8 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   if (o.max_depth < -1) return {Error::invalid_argument, "max depth must be >= 0 or -1"};
   if (o.effort != Effort::fast && o.effort != Effort::balanced && o.effort != Effort::best)
     return {Error::invalid_argument, "unknown encoder effort"};
+  if (o.entropy != Entropy::auto_select && o.entropy != Entropy::range && o.entropy != Entropy::streams)
+    return {Error::invalid_argument, "unknown entropy back end"};
   if (o.lzma_preset < -1 || o.lzma_preset > 9) return {Error::invalid_argument, "LZMA preset must be -1..9"};
   if (o.region && (static_cast<int>(o.region->lo.size()) > v.rank() ||
                    o.region->lo.size() != o.region->hi.size()))
@@ -533,6 +543,7 @@ struct Encoder {
     coder.zlib_level = o.zlib_level;
     coder.prefer_zstd = o.prefer_zstd;
     coder.effort = o.effort;
+    coder.entropy = o.entropy;
     const bool unprune_ok = !o.region && o.max_depth < 0 && !o.importance && o.max_nodes == 0 && o.try_unpruned_pages;
     const bool try_unpruned = unprune_ok && o.effort != Effort::fast;
     // fast, float samples: one encode, of the unpruned page (the interpolating predictor wins

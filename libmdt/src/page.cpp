@@ -179,7 +179,9 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     // Entropy back end: mode 3 (symbol streams) decodes several times faster than mode 1 (range
     // coder) and is as small on large pages, but its per-stream tables cost too much on small
     // ones. fast guesses by size, the others code both and keep the smaller.
-    if (entropy_hint != 0) pp.entropy = entropy_hint == 3 ? 1 : 0;
+    if (entropy == Entropy::range) pp.entropy = 0;
+    else if (entropy == Entropy::streams) pp.entropy = 1;
+    else if (entropy_hint != 0) pp.entropy = entropy_hint == 3 ? 1 : 0;
     else if (effort == Effort::fast) pp.entropy = unknown >= kStreamsMinSamples ? 3 : 0;
     else pp.entropy = 2;
     if (interp_hint != 0) {

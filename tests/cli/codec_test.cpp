@@ -135,6 +135,20 @@ TEST(CliCodec, EffortLevelsAllMeetTheBound) {
   EXPECT_LE(bytes[2], bytes[1]);
 }
 
+TEST(CliCodec, EntropyStreamsMeetsTheBoundAndShowsInInfo) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "marschner-lobb", "24");
+  const std::string mdt = dir + "/s.mdt";
+  const json e = parse_json(run(dir, {"compress", vol, mdt, "--error", "0.05", "--page-height", "3",
+                                      "--codec", "predictive", "--entropy", "streams", "--json"}));
+  EXPECT_EQ(e["entropy"], "streams");
+  const json c = parse_json(run(dir, {"compare", vol, mdt, "--json"}));
+  EXPECT_LE(c["max_abs_error_sigma"].get<double>(), 0.05 * (1 + 1e-6));
+  const json i = parse_json(run(dir, {"info", mdt, "--json"}));
+  EXPECT_GT(i["predictive_modes"].value("rans_streams", 0), 0) << i.dump();
+  EXPECT_EQ(i["predictive_modes"].value("range_coder", 0), 0) << i.dump();
+}
+
 TEST(CliCodec, CompareUnitsAndPsnr) {
   const auto dir = mdt_test::temp_dir();
   const auto a = mdt_cli::synth_volume(dir, "blobs", "8", "a.nhdr");

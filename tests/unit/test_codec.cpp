@@ -477,6 +477,42 @@ TEST(Codec, FastEffortUsesSymbolStreamsOnLargePages) {
   }
 }
 
+// EncodeOptions::entropy forces the predictive back end: range gives no mode 3 page, streams no
+// mode 1 page (mode 2, the exact fallback, may appear under either); the bound holds under each.
+TEST(Codec, EntropyOptionForcesTheBackEnd) {
+  const Volume v = make_blobs(SampleType::u16, {40, 36, 30});
+  for (double err : {0.0, 0.05}) {
+    for (mdt::Entropy en : {mdt::Entropy::range, mdt::Entropy::streams}) {
+      SCOPED_TRACE(std::string(mdt::entropy_name(en)) + " error " + std::to_string(err));
+      mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+      o.page_height = 4;
+      o.entropy = en;
+      o.codec = mdt::CodecChoice::predictive;
+      auto r = mdt::encode(v, o);
+      ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+      auto rd = mdt::Reader::open_memory(r->bytes);
+      ASSERT_TRUE(rd.is_ok());
+      int m1 = 0, m3 = 0;
+      for (const auto& ps : rd->page_stats()) {
+        m1 += ps.predictive_mode == 1;
+        m3 += ps.predictive_mode == 3;
+      }
+      if (en == mdt::Entropy::range) {
+        EXPECT_EQ(m3, 0);
+        EXPECT_GT(m1, 0);
+      } else {
+        EXPECT_EQ(m1, 0);
+        EXPECT_GT(m3, 0);
+      }
+      const Err e = compare(decode_all(r->bytes), v);
+      EXPECT_LE(e.max, static_cast<long double>(err * r->report.sigma));
+    }
+  }
+  mdt::EncodeOptions bad;
+  bad.entropy = static_cast<mdt::Entropy>(9);
+  EXPECT_EQ(mdt::encode(v, bad).code(), mdt::Error::invalid_argument);
+}
+
 // Decoding twice from one Reader (pages are released and their buffers reused) and a region
 // decode after a full one give the same samples as a fresh Reader.
 TEST(Codec, RepeatedDecodesFromOneReaderAgree) {

@@ -57,6 +57,20 @@ const char* sample_codec_name(SampleCodec c) noexcept;
 enum class Effort : uint8_t { fast = 0, balanced = 1, best = 2 };
 const char* effort_name(Effort e) noexcept;
 
+// Entropy back end of the predictive sample codec (format-spec/predictive-codec.md). Never
+// changes the bound or what a decoder accepts; trades file size against decode speed.
+//   auto     by effort: best and balanced code each predictive page both ways and keep the
+//            smaller; fast uses symbol streams on pages of at least 2^16 unknown samples
+//            (and also tries the range coder where the streams spend under 1.5 bits per
+//            sample), the range coder on smaller pages.
+//   range    payload mode 1, the adaptive binary range coder: smallest, slowest to decode.
+//   streams  payload mode 3, 48 static symbol streams under rANS-Nx16: two to three times
+//            faster to decode, within a few percent on large noisy pages, up to 1.5x larger
+//            on very compressible ones. For the fastest decodes also set lzma_preset = -1
+//            (LZMA2 pages decode at a few tens of MB/s).
+enum class Entropy : uint8_t { auto_select = 0, range = 1, streams = 2 };
+const char* entropy_name(Entropy e) noexcept;
+
 struct EncodeOptions {
   Model model = Model::voxel_mean;
   InnerProduct inner_product = InnerProduct::grid_sum;
@@ -101,6 +115,7 @@ struct EncodeOptions {
   // tree is stored as pruned. Costs a second encode of every page.
   bool try_unpruned_pages = true;
   Effort effort = Effort::balanced;
+  Entropy entropy = Entropy::auto_select;
   // Named presets (zfp style).
   static EncodeOptions lossless(Model m = Model::voxel_mean);
   static EncodeOptions max_error(double relative_error, Model m = Model::voxel_mean);

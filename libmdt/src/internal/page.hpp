@@ -90,6 +90,7 @@ class PageCoder {
   int lzma_preset = 9;  // lossless pages: LZMA2 candidate preset (-1 = never try LZMA)
   bool prefer_zstd = true;
   Effort effort = Effort::best;
+  Entropy entropy = Entropy::auto_select;
   // When non-zero, the predictive codec uses only this interpolation (1 or 3).
   int interp_hint = 0;
   // When non-zero, the predictive codec uses only this payload mode (1 range coder, 3 streams).
