@@ -1,8 +1,8 @@
 // Issue 4 speed target: encode >= 60 MB/s and decode >= 120 MB/s of native samples, one core,
 // on the 256^3-class volumes (embryo 256^3 u8, frogtissue_crop 256x256x128 u8, and the
 // generated mandelbrot 256^3 f32), in memory (no file I/O, no process start), at lossless,
-// 0.01 sigma and 0.1 sigma (L-infinity), for each encoder effort. Counters: ratio and the
-// ratio against the default effort's file measured in the same run.
+// 0.01 sigma and 0.1 sigma (L-infinity), for each encoder effort and two decode-oriented
+// settings. Counters: ratio and the ratio against the default effort's file in the same run.
 //
 // Baseline in the same run: zstd at levels 3 and 19 on the same native bytes (one thread).
 //
@@ -40,22 +40,36 @@ const std::vector<NamedVolume>& volumes() {
   return vols;
 }
 
-const char* effort_tag(mdt::Effort e) {
-  return e == mdt::Effort::fast ? "fast" : e == mdt::Effort::balanced ? "balanced" : "best";
-}
+// Encoder settings measured: the three efforts with the default entropy back end, and two
+// decode-oriented ones (symbol streams everywhere; LZMA2 off, as its pages decode slowly).
+struct Config {
+  const char* tag;
+  mdt::Effort effort;
+  mdt::Entropy entropy;
+  int lzma_preset;
+};
+const Config kConfigs[] = {
+    {"fast", mdt::Effort::fast, mdt::Entropy::auto_select, 9},
+    {"balanced", mdt::Effort::balanced, mdt::Entropy::auto_select, 9},
+    {"best", mdt::Effort::best, mdt::Entropy::auto_select, 9},
+    {"fast-streams", mdt::Effort::fast, mdt::Entropy::streams, -1},
+    {"balanced-streams", mdt::Effort::balanced, mdt::Entropy::streams, -1},
+};
 
-mdt::EncodeOptions options(double err, mdt::Effort e) {
+mdt::EncodeOptions options(double err, const Config& c) {
   mdt::EncodeOptions o;
   o.error = err;
   o.norm_q = std::numeric_limits<double>::infinity();
-  o.effort = e;
+  o.effort = c.effort;
+  o.entropy = c.entropy;
+  o.lzma_preset = c.lzma_preset;
   return o;
 }
 
-// Encoded files, one per (volume, bound, effort), shared by the decode benchmarks.
-const std::vector<uint8_t>& encoded(const NamedVolume& nv, double err, mdt::Effort e) {
+// Encoded files, one per (volume, bound, config), shared by the decode benchmarks.
+const std::vector<uint8_t>& encoded(const NamedVolume& nv, double err, const Config& e) {
   static std::map<std::string, std::vector<uint8_t>> memo;
-  const std::string key = nv.name + "/" + std::to_string(err) + "/" + effort_tag(e);
+  const std::string key = nv.name + "/" + std::to_string(err) + "/" + e.tag;
   auto it = memo.find(key);
   if (it != memo.end()) return it->second;
   auto r = mdt::encode(nv.v, options(err, e));
@@ -91,9 +105,9 @@ void register_all() {
     }
     for (double err : {0.0, 0.01, 0.1}) {
       const std::string bound = err == 0 ? "lossless" : (err == 0.01 ? "e0.01" : "e0.1");
-      for (mdt::Effort e : {mdt::Effort::fast, mdt::Effort::balanced, mdt::Effort::best}) {
-        const std::string tail = nv.name + "/" + bound + "/" + effort_tag(e);
-        benchmark::RegisterBenchmark(("BM_Speed_Encode/" + tail).c_str(), [p, err, e](benchmark::State& st) {
+      for (const Config& e : kConfigs) {
+        const std::string tail = nv.name + "/" + bound + "/" + e.tag;
+        benchmark::RegisterBenchmark(("BM_Speed_Encode/" + tail).c_str(), [p, err, &e](benchmark::State& st) {
           std::size_t bytes = 0;
           for (auto _ : st) {
             auto r = mdt::encode(p->v, options(err, e));
@@ -103,10 +117,10 @@ void register_all() {
           }
           st.SetBytesProcessed(static_cast<int64_t>(st.iterations() * p->v.byte_size()));
           st.counters["ratio"] = static_cast<double>(p->v.byte_size()) / static_cast<double>(bytes);
-          const auto& ref = encoded(*p, err, mdt::Effort::balanced);
+          const auto& ref = encoded(*p, err, kConfigs[1]);
           st.counters["size_vs_balanced"] = static_cast<double>(bytes) / static_cast<double>(ref.size());
         })->Unit(benchmark::kMillisecond)->Iterations(1)->Repetitions(3)->ReportAggregatesOnly(true);
-        benchmark::RegisterBenchmark(("BM_Speed_Decode/" + tail).c_str(), [p, err, e](benchmark::State& st) {
+        benchmark::RegisterBenchmark(("BM_Speed_Decode/" + tail).c_str(), [p, err, &e](benchmark::State& st) {
           const auto& bytes = encoded(*p, err, e);
           if (bytes.empty()) { st.SkipWithError("encode failed"); return; }
           for (auto _ : st) {

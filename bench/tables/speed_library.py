@@ -58,7 +58,8 @@ def main():
             vols.append(v)
     L = ["# Library speed (issue 4 target: encode >= 60 MB/s, decode >= 120 MB/s, one core)", "",
          "In memory (`mdt::encode`, `Reader::open_memory` + `decode`), one thread, L-infinity bounds, "
-         "voxel mean model, default options but the encoder effort. Median of 3 repetitions; MB/s = "
+         "voxel mean model, default options but the encoder effort; `-streams`: `--entropy streams "
+         "--lzma-preset -1` (decode-oriented). Median of 3 repetitions; MB/s = "
          "native bytes (10^6) / second. zstd rows: the same bytes in the same run. "
          "`size vs best`: this file over the `best` file of the same bound.", "",
          "Run: `%s` at commit %s on %s, %s." % (" ".join(["bench/tables/speed_library.py", "build"]), commit,
@@ -73,7 +74,7 @@ def main():
                 L.append("| %s | lossless | zstd -%s | %.2f | | %.1f | %.1f |" % (v, lvl, e[1]["ratio"], e[0], d[0]))
         for bound in ("lossless", "e0.01", "e0.1"):
             best = rows.get("BM_Speed_Encode/%s/%s/best" % (v, bound))
-            for eff in ("fast", "balanced", "best"):
+            for eff in ("fast", "balanced", "best", "fast-streams", "balanced-streams"):
                 e = rows.get("BM_Speed_Encode/%s/%s/%s" % (v, bound, eff))
                 d = rows.get("BM_Speed_Decode/%s/%s/%s" % (v, bound, eff))
                 if not e or not d:
