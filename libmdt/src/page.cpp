@@ -304,7 +304,7 @@ Status PageCoder::decode(const NodeBox& root, const PageLeaves& leaves, const Sa
       std::array<uint32_t, kMaxDims> d32{};
       for (int j = 0; j < k; ++j) d32[j] = static_cast<uint32_t>(gd[j]);
       return predictive_decode(h_.type, std::span<const uint32_t>(d32.data(), static_cast<std::size_t>(k)), sb.payload,
-                               grid.data(), known.data(), &sc.state);
+                               grid.data(), known.data(), &sc.state, unknown);
 #else
       return {Error::unsupported, "predictive sample codec is not built in"};
 #endif

@@ -1304,7 +1304,8 @@ Result<PredictiveInfo> predictive_peek(std::span<const uint8_t> payload) {
 }
 
 Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::span<const uint8_t> payload,
-                         void* values, const uint8_t* known, std::vector<uint8_t>* state_scratch) {
+                         void* values, const uint8_t* known, std::vector<uint8_t>* state_scratch,
+                         uint64_t unknown_count) {
   Geom g;
   if (!type_valid(type)) return {Error::invalid_argument, "predictive: invalid sample type"};
   if (!make_geom(dims, g)) return {Error::invalid_argument, "predictive: dims must have 1..8 extents and at most 2^48 samples"};
@@ -1336,8 +1337,11 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   if (mode == kModeStreams && is_f && eps == 0 && !image) return {Error::corrupt_data, "predictive: lossless float payload without the float-image flag"};
   if (mode != kModePredictive && mode != kModeStreams && (flags != 0 || ac != 0 || bc != 0)) return {Error::reserved_bits, "predictive: flags and level codes must be zero outside predictive mode"};
   if (eps == 0 && (ac != 0 || bc != 0)) return {Error::corrupt_data, "predictive: level codes must be zero when lossless"};
-  uint64_t expect = 0;
-  for (int64_t i = 0; i < g.total; ++i) expect += (known && known[i]) ? 0 : 1;
+  uint64_t expect = unknown_count;
+  if (expect == UINT64_MAX) {
+    expect = 0;
+    for (int64_t i = 0; i < g.total; ++i) expect += (known && known[i]) ? 0 : 1;
+  }
   if (coded != expect) return {Error::corrupt_data, "predictive: payload codes " + std::to_string(coded) + " samples but the page has " + std::to_string(expect) + " unknown"};
   const std::size_t sz = type_size(type);
 

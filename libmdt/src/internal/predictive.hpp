@@ -59,9 +59,12 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
 // unsupported_version / invalid_argument / limit_exceeded with a message naming the problem; the
 // decoder never reads outside `payload` and allocates at most O(sample count) bytes.
 // state_scratch (optional): a buffer of one byte per sample lent from page to page.
+// unknown_count (optional): the number of unknown samples in `known`, when the caller has
+// counted them already (saves a pass over the mask); must be exact.
 Status predictive_decode(SampleType type, std::span<const uint32_t> dims,
                          std::span<const uint8_t> payload, void* values, const uint8_t* known,
-                         std::vector<uint8_t>* state_scratch = nullptr);
+                         std::vector<uint8_t>* state_scratch = nullptr,
+                         uint64_t unknown_count = UINT64_MAX);
 
 // What a payload says about itself (cheap header peek, for tools and tests).
 struct PredictiveInfo {
