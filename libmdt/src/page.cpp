@@ -15,6 +15,9 @@ namespace mdt::detail {
 // (predictive mode 3), smaller ones with the range coder (mode 1): below it the streams'
 // rANS tables cost more than the adaptive coder's learning.
 static constexpr uint64_t kStreamsMinSamples = uint64_t{1} << 16;
+// The balanced effort keeps a symbol-stream payload unless the range coder's is smaller by
+// more than this factor: about 1.7x faster decodes of embryo for 0.3 % more bytes.
+static constexpr double kBalancedStreamSlack = 1.03;
 
 static_assert(std::endian::native == std::endian::little, "mdt assumes a little-endian host");
 
@@ -184,6 +187,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     else if (entropy_hint != 0) pp.entropy = entropy_hint == 3 ? 1 : 0;
     else if (effort == Effort::fast) pp.entropy = unknown >= kStreamsMinSamples ? 3 : 0;
     else pp.entropy = 2;
+    if (effort == Effort::balanced) pp.stream_slack = kBalancedStreamSlack;
     if (interp_hint != 0) {
       pp.interpolation = interp_hint;
       pp.try_both_interpolations = false;

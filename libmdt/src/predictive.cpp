@@ -1242,11 +1242,16 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   out = encode_predictive(type, g, values, known, eps, first, alpha_code, beta_code, coded, zlevel, state_scratch,
                           entropy == 1 || entropy == 3);
   // Further candidates, each coded from the exact input; the smallest payload wins.
+  // A mode 3 payload counts as smaller by stream_slack (it decodes two to three times faster).
+  const double slack = std::isfinite(p.stream_slack) ? std::clamp(p.stream_slack, 1.0, 2.0) : 1.0;
+  auto weight = [&](const std::vector<uint8_t>& b) {
+    return static_cast<double>(b.size()) / (b.size() > 1 && b[1] == kModeStreams ? slack : 1.0);
+  };
   auto consider = [&](int interp, bool streams) {
     std::vector<uint8_t> trial = original;
     std::vector<uint8_t> other = encode_predictive(type, g, trial.data(), known, eps, interp, alpha_code, beta_code,
                                                    coded, zlevel, state_scratch, streams);
-    if (other.size() < out.size()) {
+    if (weight(other) < weight(out)) {
       out = std::move(other);
       std::memcpy(values, trial.data(), bytes);
     }

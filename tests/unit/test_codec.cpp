@@ -430,8 +430,8 @@ TEST(Codec, EffortLevelsKeepTheBoundAndOrderTheSizes) {
 }
 
 // Effort fast codes large pages as predictive mode 3 (symbol streams) unless they come out very
-// compressible (then the range coder is tried too); balanced keeps whichever is smaller, so its
-// file is never larger than fast's. Smooth fields with measurement-like noise, as in scanned
+// compressible (then the range coder is tried too); balanced codes both and keeps the streams
+// unless the range coder is more than 3 % smaller, so its file is at most 3 % larger than fast's. Smooth fields with measurement-like noise, as in scanned
 // data. Every page decodes within the bound, and a region read equals the same region of the
 // full decode.
 TEST(Codec, FastEffortUsesSymbolStreamsOnLargePages) {
@@ -460,7 +460,8 @@ TEST(Codec, FastEffortUsesSymbolStreamsOnLargePages) {
       for (const auto& ps : rd->page_stats()) streams += ps.predictive_mode == 3;
       // At 0.1 sigma the noise is below the bound and the pages very compressible: range coder.
       if (err < 0.1) EXPECT_GT(streams, 0) << "no page coded as symbol streams";
-      EXPECT_LE(bal->bytes.size(), fast->bytes.size());
+      // balanced keeps streams within 3 % of the range coder (kBalancedStreamSlack).
+      EXPECT_LE(static_cast<double>(bal->bytes.size()), 1.03 * static_cast<double>(fast->bytes.size()));
       const Volume full = rd->decode().value();
       const Err e = compare(full, *v);
       EXPECT_LE(e.max, static_cast<long double>(err * fast->report.sigma));

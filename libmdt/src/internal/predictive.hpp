@@ -26,6 +26,9 @@ struct PredictiveParams {
   // smaller payload; 3 = streams, and also the range coder when the streams come out below 1.5
   // bits per coded sample (where the range coder's neighbour contexts gain most).
   int entropy = 0;
+  // With entropy 2 or 3: a mode 3 payload is kept unless mode 1 is smaller by more than this
+  // factor (1 = strictly the smaller; clamped to 1..2).
+  double stream_slack = 1.0;
   int zstd_level = 3;     // back-end level (sections that zstd shrinks, and the stored fallback)
   // Encoder search (never changes what the decoder accepts):
   bool try_both_interpolations = true;  // also code with the other predictor, keep the smaller
