@@ -46,8 +46,9 @@ const char* sample_codec_name(SampleCodec c) noexcept;
 //   balanced (default) as best, but the unpruned second encode reuses the first one's
 //            predictor, lossy pages try plain zstd only when a zstd -1 probe comes within
 //            25 % of the predictive size, and lossless floats skip the zstd -19 stored
-//            fallback (LZMA2 covers it). Same sizes as best to 0.05 % on every volume we
-//            measured, encodes up to 2x faster.
+//            fallback (LZMA2 covers it); a symbol-stream predictive page is kept unless the
+//            range coder's is more than 3 % smaller (faster decodes). Sizes within 1.5 % of
+//            best on every shared volume (0.3 % on embryo), encodes up to 2x faster.
 //   fast     one predictor chosen by a cost estimate on a subsample, one encode per page
 //            (float samples: of the unpruned page, integers: of the pruned one), no LZMA2,
 //            plain zstd at level 1 only when it beats the predictor. Encodes several times
@@ -61,7 +62,7 @@ const char* effort_name(Effort e) noexcept;
 // Entropy back end of the predictive sample codec (format-spec/predictive-codec.md). Never
 // changes the bound or what a decoder accepts; trades file size against decode speed.
 //   auto     by effort: best and balanced code each predictive page both ways and keep the
-//            smaller; fast uses symbol streams on pages of at least 2^16 unknown samples
+//            smaller (balanced: the streams unless 3 % larger); fast uses symbol streams on pages of at least 2^16 unknown samples
 //            (and also tries the range coder where the streams spend under 1.5 bits per
 //            sample), the range coder on smaller pages.
 //   range    payload mode 1, the adaptive binary range coder: smallest, slowest to decode.
