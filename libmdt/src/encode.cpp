@@ -566,7 +566,7 @@ struct Encoder {
           coder.only = pb.po.codec;
           if (o.effort != Effort::best) {
             coder.interp_hint = pb.po.interpolation;
-            coder.entropy_hint = pb.po.predictive_mode == 2 ? 0 : pb.po.predictive_mode;
+            coder.entropy_hint = pb.po.predictive_mode;
           }
           const Status built = build_page(pr, coder, pu);
           coder.only.reset();

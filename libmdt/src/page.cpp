@@ -16,7 +16,7 @@ namespace mdt::detail {
 // rANS tables cost more than the adaptive coder's learning.
 static constexpr uint64_t kStreamsMinSamples = uint64_t{1} << 16;
 // The balanced effort keeps a symbol-stream payload unless the range coder's is smaller by
-// more than this factor: about 1.7x faster decodes of embryo for 0.3 % more bytes.
+// more than this factor (embryo 0.1 sigma: 0.3 % more bytes, much faster decodes).
 static constexpr double kBalancedStreamSlack = 1.03;
 
 static_assert(std::endian::native == std::endian::little, "mdt assumes a little-endian host");
@@ -179,12 +179,13 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     std::array<uint32_t, kMaxDims> d32{};
     for (int j = 0; j < k; ++j) d32[j] = static_cast<uint32_t>(gd[j]);
     PredictiveParams pp;
-    // Entropy back end: mode 3 (symbol streams) decodes several times faster than mode 1 (range
-    // coder) and is as small on large pages, but its per-stream tables cost too much on small
-    // ones. fast guesses by size, the others code both and keep the smaller.
+    // Entropy back end: mode 3 (symbol streams) decodes two to three times faster than mode 1
+    // (range coder) and is about as small on large noisy pages, but loses on small or very
+    // compressible ones. fast guesses by page size, balanced and best code both (balanced
+    // prefers the streams within kBalancedStreamSlack); a hint repeats the first encode's mode.
     if (entropy == Entropy::range) pp.entropy = 0;
     else if (entropy == Entropy::streams) pp.entropy = 1;
-    else if (entropy_hint != 0) pp.entropy = entropy_hint == 3 ? 1 : 0;
+    else if (entropy_hint == 1 || entropy_hint == 3) pp.entropy = entropy_hint == 3 ? 1 : 0;
     else if (effort == Effort::fast) pp.entropy = unknown >= kStreamsMinSamples ? 3 : 0;
     else pp.entropy = 2;
     if (effort == Effort::balanced) pp.stream_slack = kBalancedStreamSlack;

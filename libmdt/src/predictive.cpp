@@ -428,14 +428,37 @@ struct EncodeSink {
   }
 };
 
-struct DecodeSource {
-  static constexpr bool kUsesState = true;
-  RangeDecoder rc;
-  Model m;
+// Escaped values and the first error, shared by both decoders.
+struct EscapeReader {
   const uint8_t* esc = nullptr;
   const uint8_t* esc_end = nullptr;
   bool bad = false;
   std::string why;
+  void set_escapes(std::span<const uint8_t> e) {
+    esc = e.data();
+    esc_end = e.data() + e.size();
+  }
+  template <class T>
+  T get_escape() {
+    T value{};
+    if (static_cast<std::size_t>(esc_end - esc) < sizeof(T)) {
+      fail("predictive: escape stream ends early");
+      return value;
+    }
+    std::memcpy(&value, esc, sizeof(T));
+    esc += sizeof(T);
+    return value;
+  }
+  void fail(const char* msg) {
+    if (!bad) why = msg;
+    bad = true;
+  }
+};
+
+struct DecodeSource : EscapeReader {
+  static constexpr bool kUsesState = true;
+  RangeDecoder rc;
+  Model m;
   // Returns false for an escape (value must be read with get_escape).
   MDT_PRED_INLINE bool get(const Ctx& c, int64_t& q, bool nonzero_known = false) {
     if (!nonzero_known) {
@@ -463,21 +486,6 @@ struct DecodeSource {
   }
   MDT_PRED_INLINE int cand_flag(const Ctx& c, int kind) {
     return rc.bit(m.cand[((kind * kGroups + c.g) * 3 + cls3(c.n1)) * 3 + cls3(c.n2)]);
-  }
-  template <class T>
-  T get_escape() {
-    T value{};
-    if (static_cast<std::size_t>(esc_end - esc) < sizeof(T)) {
-      fail("predictive: escape stream ends early");
-      return value;
-    }
-    std::memcpy(&value, esc, sizeof(T));
-    esc += sizeof(T);
-    return value;
-  }
-  void fail(const char* msg) {
-    if (!bad) why = msg;
-    bad = true;
   }
   bool failed() const { return bad || rc.bad; }
 };
@@ -540,17 +548,13 @@ struct StreamSink {
   void cand_flag(const Ctx&, int, int) {}
 };
 
-struct StreamSource {
+struct StreamSource : EscapeReader {
   static constexpr bool kUsesState = false;
   std::array<const uint8_t*, kStreams> cur{}, end{};
-  const uint8_t* esc = nullptr;
-  const uint8_t* esc_end = nullptr;
   const uint8_t* xp = nullptr;
   const uint8_t* xend = nullptr;
   uint64_t acc = 0;
   int nacc = 0;
-  bool bad = false;
-  std::string why;
   MDT_PRED_INLINE uint64_t get_bits(int nb) {
     uint64_t v = 0;
     int have = 0;
@@ -597,21 +601,6 @@ struct StreamSource {
     return 0;
   }
   int cand_flag(const Ctx&, int) { return 0; }
-  template <class T>
-  T get_escape() {
-    T value{};
-    if (static_cast<std::size_t>(esc_end - esc) < sizeof(T)) {
-      fail("predictive: escape stream ends early");
-      return value;
-    }
-    std::memcpy(&value, esc, sizeof(T));
-    esc += sizeof(T);
-    return value;
-  }
-  void fail(const char* msg) {
-    if (!bad) why = msg;
-    bad = true;
-  }
   bool failed() const { return bad; }
 };
 
@@ -1402,14 +1391,9 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   }
   if (Status s = get_section(r, "escapes", coded * sz, ebuf, esec); !s) return s;
   if (r.p != r.end) return {Error::corrupt_data, "predictive: trailing bytes after the payload"};
-  if (mode == kModePredictive) {
-    if (!src.rc.init(rsec)) return {Error::corrupt_data, "predictive: range-coder stream is shorter than 5 bytes or does not start with 0"};
-    src.esc = esec.data();
-    src.esc_end = esec.data() + esec.size();
-  } else {
-    ssrc.esc = esec.data();
-    ssrc.esc_end = esec.data() + esec.size();
-  }
+  if (mode == kModePredictive && !src.rc.init(rsec)) return {Error::corrupt_data, "predictive: range-coder stream is shorter than 5 bytes or does not start with 0"};
+  src.set_escapes(esec);
+  ssrc.set_escapes(esec);
 
   std::vector<uint32_t> img32;
   std::vector<uint64_t> img64;

@@ -429,8 +429,9 @@ TEST(PredictiveStreams, MalformedStreamsAreNamed) {
   EXPECT_FALSE(code([&] { auto b = kHandStreams; b[21] = 2; return b; }()).is_ok());  // stream 0 claims 2 symbols
   {
     std::vector<uint8_t> b = kHandStreams;
-    b[16] = 0x00, b[17] = 0x00, b[18] = 0x00, b[19] = 0x00;  // mask 0x01 | ... -> invalid varint tail
-    EXPECT_FALSE(code(b).is_ok());
+    // The mask now reads 81 00 = stream 0 only, and stream 0's section (00 00) holds no symbol.
+    b[16] = 0x00, b[17] = 0x00, b[18] = 0x00, b[19] = 0x00;
+    EXPECT_EQ(code(b).code(), Error::corrupt_data);
   }
   {
     std::vector<uint8_t> b = kHandStreams;  // mask with bit 48: 7 varint bytes

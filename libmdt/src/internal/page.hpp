@@ -93,7 +93,8 @@ class PageCoder {
   Entropy entropy = Entropy::auto_select;
   // When non-zero, the predictive codec uses only this interpolation (1 or 3).
   int interp_hint = 0;
-  // When non-zero, the predictive codec uses only this payload mode (1 range coder, 3 streams).
+  // 1 or 3: the predictive codec uses only this payload mode (1 range coder, 3 streams);
+  // anything else (0, or 2 = the first encode stored exactly) is no hint.
   int entropy_hint = 0;
 
   Status encode(const PageInput& in, PageOutput& out);
