@@ -314,6 +314,8 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
     l.mae = d->mae;
     l.achieved_level = d->level;
     l.nodes_drawn = frame.stats.nodes_drawn;
+    l.triangles = frame.stats.frame.triangles;
+    l.fragments = frame.stats.frame.fragments;
     out.push_back(l);
   }
   // Memory: drop the pages the sweep kept.

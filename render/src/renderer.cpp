@@ -126,6 +126,7 @@ struct Renderer::Impl {
   std::unique_ptr<GlBackend> backend;
   GLuint program[2] = {0, 0};
   GLint u_scale[2] = {-1, -1};
+  GLuint fragment_query = 0;
   OpacityMode mode = OpacityMode::per_fragment;
   Camera camera;
   TransferFunction tf;
@@ -179,6 +180,7 @@ mdt::Result<Renderer> Renderer::create(std::unique_ptr<GlBackend> backend) {
   impl->program[0] = *p0;
   impl->program[1] = *p1;
   for (int i = 0; i < 2; ++i) impl->u_scale[i] = glGetUniformLocation(impl->program[i], "u_scale");
+  glGenQueries(1, &impl->fragment_query);
   // One fixed index pattern per box, offset by 10 vertices per box.
   impl->indices.resize(kBatchBoxes * kBoxTriangles.size());
   for (std::size_t b = 0; b < kBatchBoxes; ++b) {
@@ -218,6 +220,7 @@ mdt::Status Renderer::begin_frame(const Camera& camera, const TransferFunction& 
               2.0f / static_cast<float>(camera.height()));
   glBindBuffer(GL_ARRAY_BUFFER, 0);
   for (GLuint a = 0; a < 4; ++a) glEnableVertexAttribArray(a);
+  glBeginQuery(GL_SAMPLES_PASSED, s.fragment_query);
   s.in_frame = true;
   return mdt::Status::ok();
 }
@@ -312,8 +315,14 @@ mdt::Status Renderer::end_frame(FloatImage& img) {
   Impl& s = *impl_;
   if (!s.in_frame) return {mdt::Error::invalid_argument, "end_frame without begin_frame"};
   s.flush();
+  glEndQuery(GL_SAMPLES_PASSED);
   glFinish();
   s.in_frame = false;
+  // GL 1.5's 32-bit result (the 64-bit query is not exported by libOSMesa): exact below
+  // 4 Gi fragments, e.g. a 4096 x 4096 frame 256 boxes deep.
+  GLuint fragments = 0;
+  glGetQueryObjectuiv(s.fragment_query, GL_QUERY_RESULT, &fragments);
+  s.stats.fragments = fragments;
   if (GLenum e = glGetError(); e != GL_NO_ERROR) {
     return {mdt::Error::unsupported, "GL error 0x" + [&] {
               char b[16];

@@ -216,6 +216,7 @@ int run_render(int argc, char** argv) {
       j["nodes_drawn"] = st.nodes_drawn;
       j["boxes_transparent"] = st.frame.boxes_transparent;
       j["triangles"] = st.frame.triangles;
+      j["fragments"] = st.frame.fragments;
       j["bytes_read"] = st.bytes_read;
       j["pages_decoded"] = st.pages_decoded;
       j["file_bytes"] = st.file_bytes;
@@ -317,7 +318,8 @@ int run_sweep(int argc, char** argv) {
       for (const auto& l : *levels) {
         j["levels"].push_back({{"level", l.level}, {"error", l.error}, {"achieved_level", l.achieved_level},
                                {"render_ms", l.render_ms}, {"speedup", l.speedup}, {"rme2", l.rme2},
-                               {"mae", l.mae}, {"nodes_drawn", l.nodes_drawn}, {"bytes_read", l.bytes_read},
+                               {"mae", l.mae}, {"nodes_drawn", l.nodes_drawn}, {"triangles", l.triangles},
+                               {"fragments", l.fragments}, {"bytes_read", l.bytes_read},
                                {"cpu_ms", l.cpu_ms}, {"cpu_speedup", l.cpu_speedup}, {"cold_ms", l.cold_ms},
                                {"cold_cpu_ms", l.cold_cpu_ms}, {"pages_decoded", l.pages_decoded},
                                {"bytes_fraction", static_cast<double>(l.bytes_read) /
@@ -325,13 +327,15 @@ int run_sweep(int argc, char** argv) {
       }
       std::cout << j.dump(2) << "\n";
     } else {
-      std::printf("%-5s %-10s %-8s %10s %8s %9s %8s %8s %6s %12s %12s %6s\n", "level", "error", "achieved",
-                  "render_ms", "speedup", "cpu_ms", "cpu_spd", "rme2", "mae", "nodes_drawn", "bytes_read", "frac");
+      std::printf("%-5s %-10s %-8s %10s %8s %9s %8s %8s %6s %12s %12s %12s %6s\n", "level", "error", "achieved",
+                  "render_ms", "speedup", "cpu_ms", "cpu_spd", "rme2", "mae", "nodes_drawn", "fragments", "bytes_read",
+                  "frac");
       const double fb = static_cast<double>(std::max<uint64_t>(1, s->reader.info().file_bytes));
       for (const auto& l : *levels) {
-        std::printf("%-5d %-10.5g %-8d %10.2f %8.2f %9.2f %8.2f %8.3f %6.0f %12llu %12llu %6.3f\n", l.level, l.error,
-                    l.achieved_level, l.render_ms, l.speedup, l.cpu_ms, l.cpu_speedup, l.rme2, l.mae,
-                    static_cast<unsigned long long>(l.nodes_drawn), static_cast<unsigned long long>(l.bytes_read),
+        std::printf("%-5d %-10.5g %-8d %10.2f %8.2f %9.2f %8.2f %8.3f %6.0f %12llu %12llu %12llu %6.3f\n", l.level,
+                    l.error, l.achieved_level, l.render_ms, l.speedup, l.cpu_ms, l.cpu_speedup, l.rme2, l.mae,
+                    static_cast<unsigned long long>(l.nodes_drawn), static_cast<unsigned long long>(l.fragments),
+                    static_cast<unsigned long long>(l.bytes_read),
                     static_cast<double>(l.bytes_read) / fb);
       }
     }

@@ -80,8 +80,9 @@ TEST_F(MdtrenderCli, RendersWithJsonSummary) {
   auto r = run(in + " -o " + png + " --exr " + exr + " --size 64x48 --view 10,30 --json");
   ASSERT_EQ(r.code, 0) << r.err;
   auto j = nlohmann::json::parse(r.out);
-  for (const char* k : {"render_ms", "nodes_drawn", "bytes_read", "file_bytes"}) EXPECT_TRUE(j.contains(k)) << k;
+  for (const char* k : {"render_ms", "nodes_drawn", "bytes_read", "file_bytes", "fragments"}) EXPECT_TRUE(j.contains(k)) << k;
   EXPECT_GT(j["nodes_drawn"].get<int>(), 0);
+  EXPECT_GT(j["fragments"].get<uint64_t>(), 0u);
   auto img = mdtrender::read_png_rgb(png);
   ASSERT_TRUE(img.is_ok());
   EXPECT_EQ(img->width, 64);
@@ -146,10 +147,12 @@ TEST_F(MdtrenderCli, SweepJson) {
   for (int l = 0; l <= 4; ++l) {
     const auto& e = j["levels"][static_cast<std::size_t>(l)];
     EXPECT_EQ(e["level"].get<int>(), l);
-    for (const char* k : {"error", "render_ms", "speedup", "rme2", "mae", "nodes_drawn", "bytes_read"}) {
+    for (const char* k : {"error", "render_ms", "speedup", "rme2", "mae", "nodes_drawn", "bytes_read", "fragments"}) {
       EXPECT_TRUE(e.contains(k)) << k;
     }
   }
+  // Coarser levels never draw more boxes than the standard image does.
+  EXPECT_LE(j["levels"][4]["nodes_drawn"].get<uint64_t>(), j["levels"][0]["nodes_drawn"].get<uint64_t>());
 }
 
 TEST_F(MdtrenderCli, SliceOf4dFile) {

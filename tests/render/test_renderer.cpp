@@ -88,12 +88,13 @@ TEST_F(RendererTest, ConstantBoxAxisViewClosedForm) {
   const auto img = render(cam, tf, {box({0, 0, 0}, {4, 2, 3}, 0.5f)});
   const double a = 1 - std::exp(-0.2 * 3);
   const auto lo = cam.project_index({0, 0, 0}), hi = cam.project_index({4, 2, 0});
-  int inside = 0;
+  int inside = 0, edge = 0;
   for (int y = 0; y < img.height; ++y) {
     for (int x = 0; x < img.width; ++x) {
       const double cx = x + 0.5, cy = y + 0.5;
       const bool in = cx > lo[0] + 0.01 && cx < hi[0] - 0.01 && cy > lo[1] + 0.01 && cy < hi[1] - 0.01;
       const bool out = cx < lo[0] - 0.01 || cx > hi[0] + 0.01 || cy < lo[1] - 0.01 || cy > hi[1] + 0.01;
+      edge += !in && !out;
       const float* p = px(img, x, y);
       if (in) {
         ++inside;
@@ -107,6 +108,10 @@ TEST_F(RendererTest, ConstantBoxAxisViewClosedForm) {
     }
   }
   EXPECT_GT(inside, 1000);
+  // The fill counter: the 12 triangles tile the footprint, so one fragment per covered pixel
+  // (pixels whose centre lies on an edge may go either way).
+  EXPECT_GE(renderer_->stats().fragments, static_cast<uint64_t>(inside));
+  EXPECT_LE(renderer_->stats().fragments, static_cast<uint64_t>(inside + edge));
 }
 
 // A cube seen along its diagonal and in a generic view: per pixel, alpha equals
@@ -117,13 +122,18 @@ TEST_F(RendererTest, ConstantBoxGenericViewsClosedForm) {
     const float tau = 0.7f;
     const auto img = render(cam, flat_tf(1, 1, 1, tau), {box({0, 0, 0}, {2, 3, 1.5}, 0.5f)});
     double max_err = 0;
+    uint64_t covered = 0;
     for (int y = 0; y < img.height; ++y) {
       for (int x = 0; x < img.width; ++x) {
         const double c = render_test::chord(cam, x, y, {0, 0, 0}, {2, 3, 1.5});
         max_err = std::max(max_err, std::fabs(px(img, x, y)[3] - (1 - std::exp(-tau * c))));
+        covered += c > 0;
       }
     }
     EXPECT_LT(max_err, 2e-4) << "view " << az << "," << el;
+    // One fragment per pixel whose centre ray crosses the box, up to the silhouette's pixels.
+    const double f = static_cast<double>(renderer_->stats().fragments);
+    EXPECT_NEAR(f, static_cast<double>(covered), 0.02 * static_cast<double>(covered)) << "view " << az << "," << el;
   }
 }
 
@@ -253,6 +263,8 @@ TEST_F(RendererTest, TransparentBoxesAreSkipped) {
   EXPECT_EQ(renderer_->stats().boxes, 3u);
   EXPECT_EQ(renderer_->stats().boxes_transparent, 2u);
   EXPECT_EQ(renderer_->stats().triangles, 12u);
+  EXPECT_GT(renderer_->stats().fragments, 0u);  // only the one drawn box: its footprint
+  EXPECT_LT(renderer_->stats().fragments, 32u * 32u / 2);
 }
 
 // The grid source's order is back to front for views in all 8 octants: for every pair drawn

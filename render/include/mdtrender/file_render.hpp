@@ -72,6 +72,7 @@ struct SweepLevel {
   double cpu_ms = 0, cpu_speedup = 1;  // process CPU time, and level 0's cpu_ms / cpu_ms
   double cold_ms = 0, cold_cpu_ms = 0; // the cold frame (empty page cache, bytes_read's frame)
   uint64_t nodes_drawn = 0;
+  uint64_t triangles = 0, fragments = 0;       // the frame's geometry and fill (FrameStats)
   uint64_t bytes_read = 0, pages_decoded = 0;  // of the cold frame: what this level needs
 };
 struct SweepOptions {

@@ -35,6 +35,10 @@ struct FrameStats {
   uint64_t boxes_transparent = 0;// skipped because tau * thickness ~ 0 everywhere
   uint64_t triangles = 0;
   uint64_t batches = 0;          // glDrawRangeElements calls
+  // Fragments rasterised and blended in the frame (a GL_SAMPLES_PASSED query; no depth test,
+  // so every covered pixel of every drawn triangle): the renderer's fill, which under
+  // llvmpipe sets the cost of a frame more than the box count does. Exact below 2^32.
+  uint64_t fragments = 0;
 };
 
 class Renderer {
