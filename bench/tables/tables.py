@@ -239,26 +239,6 @@ def table2():
 
 
 # ====================================================================== table 3
-def _least_squares(rows, y):
-    """Solves min |X b - y| by the normal equations (Gaussian elimination, partial pivoting);
-    None when singular."""
-    n = len(rows[0])
-    scale = [max(abs(r[i]) for r in rows) or 1.0 for i in range(n)]  # columns to unit size
-    rows = [[r[i] / scale[i] for i in range(n)] for r in rows]
-    a = [[sum(r[i] * r[j] for r in rows) for j in range(n)] +
-         [sum(r[i] * t for r, t in zip(rows, y))] for i in range(n)]
-    for col in range(n):
-        piv = max(range(col, n), key=lambda i: abs(a[i][col]))
-        if abs(a[piv][col]) < 1e-300:
-            return None
-        a[col], a[piv] = a[piv], a[col]
-        for i in range(n):
-            if i != col:
-                f_ = a[i][col] / a[col][col]
-                a[i] = [x - f_ * z for x, z in zip(a[i], a[col])]
-    return [a[i][n] / a[i][i] / scale[i] for i in range(n)]
-
-
 def table3():
     c = ctx()
     allv = [v for v in load_volumes() if len(v["dims"]) == 3]
@@ -293,31 +273,22 @@ def table3():
         os.remove(probe)
     save_json("table3.json", out)
 
-    # Cost model per model, fitted over every timed frame of the table (least squares):
-    # render_ms ~ c + a * nodes_drawn + b * fragments. It says what limits the speedups: with
-    # boxes free (a = 0) level L could at best reach t0 / (c + b * fragments_L).
-    fits = {}
-    for m in sorted({r["model"] for r in out}):
-        pts = [(1.0, l["nodes_drawn"], l.get("fragments", 0), l["render_ms"])
-               for r in out if r["model"] == m for l in r["sweep"]["levels"]]
-        coef = _least_squares([p[:3] for p in pts], [p[3] for p in pts])
-        if coef is None:
-            continue
-        pred = [sum(c_ * x for c_, x in zip(coef, p[:3])) for p in pts]
-        mean_t = sum(p[3] for p in pts) / len(pts)
-        ss_res = sum((p[3] - q) ** 2 for p, q in zip(pts, pred))
-        ss_tot = sum((p[3] - mean_t) ** 2 for p in pts) or 1.0
-        fits[m] = {"c_ms": coef[0], "ms_per_node": coef[1], "ms_per_fragment": coef[2],
-                   "r2": 1 - ss_res / ss_tot, "frames": len(pts)}
-    save_json("table3_fit.json", fits)
-
-    def fill_bound(r, k):
-        f = fits.get(r["model"])
+    def ratios(r, k):
+        """Level 0 over level k: nodes drawn, fragments, and the work bound: the largest ratio
+        of nodes visited, nodes drawn, triangles and fragments. A frame whose cost is a fixed
+        part plus a cost per visited node, drawn node, triangle and fragment (each >= 0)
+        cannot speed up by more than the largest of these ratios (the mediant inequality)."""
         lv = {l["level"]: l for l in r["sweep"]["levels"]}
-        if f is None or 0 not in lv or k not in lv:
-            return "–"
-        t = f["c_ms"] + f["ms_per_fragment"] * lv[k].get("fragments", 0)
-        return "%.1f×" % (lv[0]["render_ms"] / t) if t > 0 else "–"
+        if 0 not in lv or k not in lv or "fragments" not in lv[k]:
+            return None
+        a_, b_ = lv[0], lv[k]
+        q = lambda key: a_[key] / max(1, b_[key])
+        return {"nodes": q("nodes_drawn"), "fragments": q("fragments"),
+                "bound": max(q("nodes_visited"), q("nodes_drawn"), q("triangles"), q("fragments"))}
+
+    def ratio_cell(r, key):
+        x, y = ratios(r, 2), ratios(r, 4)
+        return "%.1f× / %.1f×" % (x[key], y[key]) if x and y else "–"
 
     csv_rows, md_rows = [], []
     for r in out:
@@ -332,21 +303,19 @@ def table3():
                          "%.1f (%.1f×)" % (l["render_ms"], l["speedup"]))
             csv_rows.append([r["volume"], r["model"], r["build_s"], k, l["error"],
                              l.get("achieved_level"), l["render_ms"], l["speedup"], l["rme2"],
-                             l["mae"], l["nodes_drawn"], l.get("fragments", 0), l["bytes_read"]])
+                             l["mae"], l.get("nodes_visited", 0), l["nodes_drawn"],
+                             l.get("triangles", 0), l.get("fragments", 0), l["bytes_read"]])
         md_rows.append([r["volume"], short_model(r["model"]), "%.3f" % r["build_s"]] + cells +
                        [lv[0]["nodes_drawn"] if 0 in lv else "–",
                         lv[4]["nodes_drawn"] if 4 in lv else "–",
-                        "%.1f×" % (lv[0]["nodes_drawn"] / max(1, lv[4]["nodes_drawn"]))
-                        if 0 in lv and 4 in lv else "–",
-                        "%.1f× / %.1f×" % (lv[0].get("fragments", 0) / max(1, lv[2].get("fragments", 0)),
-                                           lv[0].get("fragments", 0) / max(1, lv[4].get("fragments", 0)))
-                        if all(k in lv for k in (0, 2, 4)) else "–",
-                        fill_bound(r, 2) + " / " + fill_bound(r, 4),
+                        ratio_cell(r, "nodes"), ratio_cell(r, "fragments"),
+                        ratio_cell(r, "bound"),
                         "%.0f %%" % (100.0 * lv[4]["bytes_read"] / r["file_bytes"])
                         if 4 in lv and r["file_bytes"] else "–"])
     write_csv(R("table3.csv"), ["volume", "model", "build_s", "level", "threshold_sigma",
                                 "achieved_level", "render_ms", "speedup", "rme2", "mae",
-                                "nodes_drawn", "fragments", "bytes_read"], csv_rows)
+                                "nodes_visited", "nodes_drawn", "triangles", "fragments",
+                                "bytes_read"], csv_rows)
     with open(R("table3.md"), "w") as f:
         f.write("# Table 3 reproduced: time versus image error level\n\n"
                 "Per 3-D volume and model: tree build time (`mdtcodec tree --json` `seconds`, "
@@ -367,24 +336,22 @@ def table3():
                    renderer))
         f.write(md_table(["volume", "model", "build (s)", "level 0 (ms)", "level 1",
                           "level 2", "level 3", "level 4", "nodes L0", "nodes L4",
-                          "nodes L0/L4", "fragments L0/L2 / L0/L4",
-                          "fill bound L2 / L4", "file read at L4"], md_rows,
-                         ["---", "---"] + ["--:"] * 12))
-        f.write("\n**What limits the speedups.** `fragments` is the frame's fill (a "
-                "GL_SAMPLES_PASSED query: every pixel of every drawn triangle). Fitted over "
-                "every timed frame of this table, per model (least squares, "
-                "`table3_fit.json`):\n\n")
-        f.write(md_table(["model", "frames", "fixed (ms)", "per node (µs)",
-                          "per fragment (ns)", "R²"],
-                         [[short_model(m), f_["frames"], "%.2f" % f_["c_ms"],
-                           "%.3f" % (1e3 * f_["ms_per_node"]),
-                           "%.2f" % (1e6 * f_["ms_per_fragment"]), "%.3f" % f_["r2"]]
-                          for m, f_ in fits.items()], ["---"] + ["--:"] * 5))
-        f.write("\nThe 'fill bound' column is the speedup a level would reach if its nodes "
-                "cost nothing: level 0's time over the fixed cost plus the level's fragments at "
-                "the fitted cost. Where it is below the target (10× at level 2, 50× at level "
-                "4), no cheaper drawing of nodes can meet the target with this renderer: the "
-                "coarse boxes of the level cover too many pixels, each blended in float.\n")
+                          "nodes L0/L2 / L0/L4", "fragments L0/L2 / L0/L4",
+                          "work bound L2 / L4", "file read at L4"],
+                         md_rows, ["---", "---"] + ["--:"] * 11))
+        f.write("\n**What limits the speedups.** `fragments` is a frame's fill (a "
+                "GL_SAMPLES_PASSED query: every pixel of every drawn triangle). From level 0 "
+                "to level L it falls far less than the node count, because a coarse box covers "
+                "the pixels of the boxes it replaces. 'work bound' is the largest of the "
+                "level-0-to-level-L ratios of nodes visited, nodes drawn, triangles and "
+                "fragments. A frame that costs a fixed part plus a non-negative cost per "
+                "visited node, drawn node, triangle and fragment cannot speed up by more than "
+                "that ratio, whatever the costs are (the mediant inequality). Where the bound "
+                "is below the target (10× at level 2, 50× at level 4), no faster drawing of "
+                "the same cut meets it. The cut is what the image error allows at that "
+                "level: the limit is the data and the image error metric, not the "
+                "renderer's speed. Measured speedups can exceed the bound by the timing "
+                "noise.\n")
         f.write("\nPaper, for reference (Table 3, Hipip, c.p.u. seconds on a Reality Engine II): "
                 "voxel mean 8.81 s at level 0 → 1.11 s at level 2 (7.9×) and 0.17 s at level 4 "
                 "(52×); cell trilinear 18.30 → 1.78 (10×) → 0.28 (65×).\n")

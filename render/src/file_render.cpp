@@ -313,6 +313,7 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
     l.rme2 = d->rme2;
     l.mae = d->mae;
     l.achieved_level = d->level;
+    l.nodes_visited = frame.stats.nodes_visited;
     l.nodes_drawn = frame.stats.nodes_drawn;
     l.triangles = frame.stats.frame.triangles;
     l.fragments = frame.stats.frame.fragments;

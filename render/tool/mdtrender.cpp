@@ -10,12 +10,17 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <iostream>
 #include <optional>
 #include <string>
 #include <vector>
+
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 
 #include "mdt/codec.hpp"
 #include "mdt/traversal.hpp"
@@ -161,6 +166,7 @@ int run_render(int argc, char** argv) {
   c.add_to(app);
   std::string out_png, out_exr;
   double error = 0, budget = 0;
+  int frames = 1;
   bool alpha = false;
   app.add_option("-o,--output", out_png, "output PNG (8-bit RGB over black)")->required();
   app.add_option("--exr", out_exr, "also write float RGBA (premultiplied) OpenEXR");
@@ -169,6 +175,10 @@ int run_render(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   app.add_option("--time-budget", budget, "allowed time in ms: picks the deepest level that fits")
       ->check(CLI::NonNegativeNumber);
+  app.add_option("--frames", frames,
+                 "N > 1: after the first (cold) frame, render N warm frames (decoded pages kept) and "
+                 "report their median render_ms")
+      ->check(CLI::Range(1, 10000));
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -199,6 +209,26 @@ int run_render(int argc, char** argv) {
     }
     auto r = render_file(*renderer, s->reader, s->opt);
     if (!r) return fail(r.status().to_string());
+    const double cold_ms = r->stats.render_ms;
+    const uint64_t cold_bytes = r->stats.bytes_read, cold_pages = r->stats.pages_decoded;
+    if (frames > 1) {
+      // Warm frames: the page cache of the first frame is kept, so they time traversal and
+      // drawing only (as the sweep does). The image is the last frame's (identical).
+      RenderOptions warm = s->opt;
+      warm.traversal.keep_page_cache = true;
+      std::vector<double> ms;
+      RenderResult f;
+      for (int i = 0; i < frames; ++i) {
+        if (auto st = render_file(*renderer, s->reader, warm, f); !st) return fail(st.to_string());
+        ms.push_back(f.stats.render_ms);
+      }
+      std::sort(ms.begin(), ms.end());
+      f.stats.render_ms = ms.size() % 2 ? ms[ms.size() / 2] : 0.5 * (ms[ms.size() / 2 - 1] + ms[ms.size() / 2]);
+      f.stats.bytes_read = cold_bytes;  // what the render needs of the file
+      f.stats.pages_decoded = cold_pages;
+      r->stats = f.stats;
+      r->image = std::move(f.image);
+    }
     const Image8 img8 = alpha ? to_rgba8(r->image) : to_rgb8(r->image);
     if (auto st = write_png(out_png, img8); !st) return fail(st.to_string());
     if (!out_exr.empty()) {
@@ -212,6 +242,10 @@ int run_render(int argc, char** argv) {
       j["height"] = r->image.height;
       j["error"] = error;
       j["render_ms"] = st.render_ms;
+      if (frames > 1) {
+        j["frames"] = frames;
+        j["cold_ms"] = cold_ms;
+      }
       j["nodes_visited"] = st.nodes_visited;
       j["nodes_drawn"] = st.nodes_drawn;
       j["boxes_transparent"] = st.frame.boxes_transparent;
@@ -319,7 +353,8 @@ int run_sweep(int argc, char** argv) {
         j["levels"].push_back({{"level", l.level}, {"error", l.error}, {"achieved_level", l.achieved_level},
                                {"render_ms", l.render_ms}, {"speedup", l.speedup}, {"rme2", l.rme2},
                                {"mae", l.mae}, {"nodes_drawn", l.nodes_drawn}, {"triangles", l.triangles},
-                               {"fragments", l.fragments}, {"bytes_read", l.bytes_read},
+                               {"fragments", l.fragments}, {"nodes_visited", l.nodes_visited},
+                               {"bytes_read", l.bytes_read},
                                {"cpu_ms", l.cpu_ms}, {"cpu_speedup", l.cpu_speedup}, {"cold_ms", l.cold_ms},
                                {"cold_cpu_ms", l.cold_cpu_ms}, {"pages_decoded", l.pages_decoded},
                                {"bytes_fraction", static_cast<double>(l.bytes_read) /
@@ -348,6 +383,14 @@ int run_sweep(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
+#if defined(__GLIBC__)
+  // llvmpipe allocates and frees its binned scene memory every frame. With glibc's default
+  // trim and mmap thresholds each frame hands megabytes back to the kernel and faults them in
+  // again, which doubled the time of coarse (level 4) frames here (perf: ~2,250 page faults
+  // per frame). Keep freed memory in the process instead; a frame's peak is unchanged.
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+#endif
   if (argc >= 2 && std::string(argv[1]) == "diff") return run_diff(argc - 1, argv + 1);
   if (argc >= 2 && std::string(argv[1]) == "sweep") return run_sweep(argc - 1, argv + 1);
   return run_render(argc, argv);

@@ -71,8 +71,11 @@ struct SweepLevel {
   double render_ms = 0, speedup = 1, rme2 = 0, mae = 0;
   double cpu_ms = 0, cpu_speedup = 1;  // process CPU time, and level 0's cpu_ms / cpu_ms
   double cold_ms = 0, cold_cpu_ms = 0; // the cold frame (empty page cache, bytes_read's frame)
-  uint64_t nodes_drawn = 0;
-  uint64_t triangles = 0, fragments = 0;       // the frame's geometry and fill (FrameStats)
+  // The frame's work: nodes traversal visited and handed to the renderer, triangles sent and
+  // fragments blended (FrameStats). A frame's cost grows with each of them, so level 0's
+  // time over this level's can exceed none of their ratios by much (bench/results/table3.md).
+  uint64_t nodes_visited = 0, nodes_drawn = 0;
+  uint64_t triangles = 0, fragments = 0;
   uint64_t bytes_read = 0, pages_decoded = 0;  // of the cold frame: what this level needs
 };
 struct SweepOptions {
