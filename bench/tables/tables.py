@@ -339,19 +339,32 @@ def table3():
                           "nodes L0/L2 / L0/L4", "fragments L0/L2 / L0/L4",
                           "work bound L2 / L4", "file read at L4"],
                          md_rows, ["---", "---"] + ["--:"] * 11))
+        cal = [l for r in out for l in r["sweep"]["levels"] if l.get("fragment_ns")]
+        eff = [(l["render_ms"] * 1e6 / l["fragments"]) for r in out for l in r["sweep"]["levels"]
+               if l["level"] == 4 and l.get("fragments")]
         f.write("\n**What limits the speedups.** `fragments` is a frame's fill (a "
                 "GL_SAMPLES_PASSED query: every pixel of every drawn triangle). From level 0 "
                 "to level L it falls far less than the node count, because a coarse box covers "
                 "the pixels of the boxes it replaces. 'work bound' is the largest of the "
                 "level-0-to-level-L ratios of nodes visited, nodes drawn, triangles and "
-                "fragments. A frame that costs a fixed part plus a non-negative cost per "
-                "visited node, drawn node, triangle and fragment cannot speed up by more than "
-                "that ratio, whatever the costs are (the mediant inequality). Where the bound "
-                "is below the target (10× at level 2, 50× at level 4), no faster drawing of "
-                "the same cut meets it. The cut is what the image error allows at that "
-                "level: the limit is the data and the image error metric, not the "
-                "renderer's speed. Measured speedups can exceed the bound by the timing "
-                "noise.\n")
+                "fragments. A frame that costs a fixed part plus a cost per visited node, drawn "
+                "node, triangle and fragment, the same at both levels, cannot speed up by more "
+                "than that ratio (the mediant inequality). Where the bound is below the target "
+                "(10× at level 2, 50× at level 4), no faster drawing of the same cut meets it: "
+                "the cut is what the image error allows at that level, so the limit is the "
+                "data and the image error metric. Where the bound is above the target and the "
+                "measured speedup is not, the coarse boxes' pixels are the cost: ")
+        if cal and eff:
+            f.write("the sweep's calibration frames (64 layers of one domain-sized box) cost "
+                    "%.2f ns per fragment over an empty frame of %.2f ms (median over the "
+                    "sweeps), while level-4 frames cost %.0f–%.0f ns per fragment in all "
+                    "(render_ms / fragments): llvmpipe pays per triangle and per partially "
+                    "covered tile, and coarse boxes of a level-4 cut leave few tiles fully "
+                    "covered.\n" % (median([l["fragment_ns"] for l in cal]),
+                                     median([l["frame_fixed_ms"] for l in cal]),
+                                     min(eff), max(eff)))
+        else:
+            f.write("see the sweep JSON.\n")
         f.write("\nPaper, for reference (Table 3, Hipip, c.p.u. seconds on a Reality Engine II): "
                 "voxel mean 8.81 s at level 0 → 1.11 s at level 2 (7.9×) and 0.17 s at level 4 "
                 "(52×); cell trilinear 18.30 → 1.78 (10×) → 0.28 (65×).\n")

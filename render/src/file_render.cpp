@@ -276,6 +276,47 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
     chosen.push_back({level, lo});
   }
 
+  // The renderer's cheapest fragments: frames of 64 layers of a box as large as the domain
+  // (big triangles, whole tiles covered) against empty frames, medians of 5 after a warm-up.
+  double fixed_ms = 0, fragment_ns = 0;
+  {
+    auto cam = camera_for_file(reader.info(), o.traversal, o.view);
+    if (!cam) return cam.status();
+    auto flat = TransferFunction::from_points({{0, {1, 1, 1, 0.01f}}, {1, {1, 1, 1, 0.01f}}});
+    if (!flat) return flat.status();
+    mdt::DrawNode big;
+    const auto& ax = o.traversal.imaged_axes;
+    for (int m = 0; m < 3; ++m) {
+      const int a = ax[static_cast<std::size_t>(m)];
+      big.lo[m] = 0;
+      big.hi[m] = a >= 0 && a < reader.info().rank ? static_cast<double>(reader.info().dims[static_cast<std::size_t>(a)]) : 1.0;
+    }
+    big.corner.fill(0.5f);
+    big.constant = true;
+    FloatImage img;
+    auto time_frame = [&](int layers, uint64_t& fragments) -> mdt::Result<double> {
+      const double t0 = now_ms();
+      if (auto st = renderer.begin_frame(*cam, *flat); !st) return st;
+      for (int i = 0; i < layers; ++i) renderer.draw(big);
+      if (auto st = renderer.end_frame(img); !st) return st;
+      fragments = renderer.stats().fragments;
+      return now_ms() - t0;
+    };
+    std::vector<double> empty, full;
+    uint64_t frags = 0, none = 0;
+    for (int f = 0; f < 6; ++f) {
+      auto e = time_frame(0, none);
+      if (!e) return e.status();
+      auto b = time_frame(64, frags);
+      if (!b) return b.status();
+      if (f == 0) continue;
+      empty.push_back(*e);
+      full.push_back(*b);
+    }
+    fixed_ms = median(empty);
+    if (frags > 0) fragment_ns = std::max(0.0, median(full) - fixed_ms) * 1e6 / static_cast<double>(frags);
+  }
+
   std::vector<SweepLevel> out;
   double standard_ms = 0, standard_cpu = 0;
   for (const auto& [level, e] : chosen) {
@@ -317,6 +358,9 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
     l.nodes_drawn = frame.stats.nodes_drawn;
     l.triangles = frame.stats.frame.triangles;
     l.fragments = frame.stats.frame.fragments;
+    l.frame_fixed_ms = fixed_ms;
+    l.fragment_ns = fragment_ns;
+    l.fill_floor_ms = fixed_ms + fragment_ns * 1e-6 * static_cast<double>(l.fragments);
     out.push_back(l);
   }
   // Memory: drop the pages the sweep kept.

@@ -354,6 +354,8 @@ int run_sweep(int argc, char** argv) {
                                {"render_ms", l.render_ms}, {"speedup", l.speedup}, {"rme2", l.rme2},
                                {"mae", l.mae}, {"nodes_drawn", l.nodes_drawn}, {"triangles", l.triangles},
                                {"fragments", l.fragments}, {"nodes_visited", l.nodes_visited},
+                               {"fill_floor_ms", l.fill_floor_ms}, {"frame_fixed_ms", l.frame_fixed_ms},
+                               {"fragment_ns", l.fragment_ns},
                                {"bytes_read", l.bytes_read},
                                {"cpu_ms", l.cpu_ms}, {"cpu_speedup", l.cpu_speedup}, {"cold_ms", l.cold_ms},
                                {"cold_cpu_ms", l.cold_cpu_ms}, {"pages_decoded", l.pages_decoded},

@@ -76,6 +76,12 @@ struct SweepLevel {
   // time over this level's can exceed none of their ratios by much (bench/results/table3.md).
   uint64_t nodes_visited = 0, nodes_drawn = 0;
   uint64_t triangles = 0, fragments = 0;
+  // The least time this level's fill can take: an empty frame (clear and read-back) plus its
+  // fragments at the cheapest cost per fragment this renderer reaches (full-frame layers of
+  // large boxes, measured once per sweep: frame_fixed_ms, fragment_ns, equal in every level).
+  // level 0's render_ms / fill_floor_ms bounds this level's speedup from above for any
+  // drawing of its nodes that still rasterises their boxes.
+  double fill_floor_ms = 0, frame_fixed_ms = 0, fragment_ns = 0;
   uint64_t bytes_read = 0, pages_decoded = 0;  // of the cold frame: what this level needs
 };
 struct SweepOptions {
