@@ -36,7 +36,8 @@ bench: build
 
 # Issue 4 library speed table (bench/results/speed_library.md), about 15 minutes.
 speed: build
-	@./bench/tables/speed_library.py $(BUILD)
+	@./scripts/install-deps.sh --tables
+	@MDT_SECTIONS=library ./bench/make_tables.sh $(BUILD)
 
 tables: build
 	@./scripts/install-deps.sh --tables

@@ -66,6 +66,7 @@ mkdir -p "$SMOKE"
   || die "smoke test failed: '$BUILD/bin/mdtcodec' cannot round-trip a 16^3 volume (stale or broken build? try 'make clean build')"
 rm -rf "$SMOKE"
 : > "$WORK/timings.txt"
+: > "$WORK/cputimes.txt"
 # The commit (and modified files) the binaries are built from, before the long run starts:
 # other people may commit while it runs.
 { git rev-parse HEAD 2>/dev/null || echo unknown; git status --porcelain --untracked-files=no 2>/dev/null || true; } \

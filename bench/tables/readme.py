@@ -2,6 +2,7 @@
 """Write bench/results/README.md: machine, date, commit, run times, and for every table and
 plot the commands that made it (copied in full to bench/results/commands/)."""
 import datetime
+import json
 import os
 import shutil
 import subprocess
@@ -62,6 +63,7 @@ FILES = [
     ("fig5.md", "fig5", "Figure 5: nodal error exponent q = 2, 6, 12 at equal node count"),
     ("fig5.csv", "fig5", "the same as CSV"),
     ("fig5_*.png", "fig5", "images: standard, q = 2 / 6 / 12, and the montage"),
+    ("runs.json", "all", "which run (date, commit, time) made each section's files"),
 ]
 
 
@@ -128,7 +130,28 @@ def main():
              "(`make tables`); no figure is typed by hand. Do not edit; rerun instead.\n")
     L.append("## Machine and run\n")
     L.append("| | |\n|---|---|")
-    L.append("| date | %s |" % now)
+    # Which run made each section's files: a full `make tables` starts this record afresh, a
+    # partial one (MDT_SECTIONS) updates only the sections it ran.
+    runs_path = os.path.join(res, "runs.json")
+    runs = {}
+    if os.path.exists(runs_path):
+        with open(runs_path) as f:
+            runs = json.load(f)
+    cpu_now = {}
+    cp0 = os.path.join(c.work, "cputimes.txt")
+    if os.path.exists(cp0):
+        with open(cp0) as f:
+            for l in f:
+                if l.strip():
+                    a, b = l.split()
+                    cpu_now[a] = cpu_now.get(a, 0.0) + float(b)
+    for a, b in timings:
+        if a != "total":
+            runs[a] = {"date": now, "commit": commit[:12], "dirty": dirty,
+                       "wall_s": float(b), "cpu_s": cpu_now.get(a)}
+    with open(runs_path, "w") as f:
+        json.dump(runs, f, indent=1, sort_keys=True)
+    L.append("| date of this run | %s |" % now)
     L.append("| commit | `%s`%s |" % (commit, " — working tree differs outside bench/: %s" %
                                        ", ".join("`%s`" % d for d in dirty) if dirty else
                                        " (no changes outside bench/)"))
@@ -145,22 +168,20 @@ def main():
     L.append("| data | `%s` |" % c.data)
     L.append("| repetitions | every timed figure is the median of %d runs |" % c.reps)
     L.append("")
-    cpu = {}
-    cp = os.path.join(c.work, "cputimes.txt")
-    if os.path.exists(cp):
-        with open(cp) as f:
-            for l in f:
-                if l.strip():
-                    a, b = l.split()
-                    cpu[a] = float(b)
-    if timings:
-        L.append("Time per section of this run, wall clock / CPU (user + sys of every process "
-                 "it ran), in seconds. Wall time well above CPU time means the machine was "
-                 "busy with other work.\n")
-        L.append("| section | wall (s) | CPU (s) |\n|---|--:|--:|")
-        for a, b in timings:
-            cs = sum(cpu.values()) if a == "total" else cpu.get(a)
-            L.append("| %s | %s | %s |" % (a, b, "%.1f" % cs if cs is not None else "–"))
+    if runs:
+        L.append("The run that made each section's files (`runs.json`): a partial rerun "
+                 "(`MDT_SECTIONS=...`) replaces only its sections, so the sections can come "
+                 "from different commits. Wall clock / CPU (user + sys of every process the "
+                 "section ran), in seconds; wall time well above CPU time means the machine "
+                 "was busy with other work.\n")
+        L.append("| section | date | commit | wall (s) | CPU (s) |\n|---|---|---|--:|--:|")
+        order = ["prepare", "table2", "fourd", "rd", "fig5", "table3", "speed", "library"]
+        for a in sorted(runs, key=lambda k: order.index(k) if k in order else 99):
+            r = runs[a]
+            L.append("| %s | %s | `%s`%s | %s | %s |" % (
+                a, r["date"], r["commit"][:7], " (+ local changes)" if r.get("dirty") else "",
+                "%.1f" % r["wall_s"] if r.get("wall_s") else "–",
+                "%.1f" % r["cpu_s"] if r.get("cpu_s") is not None else "–"))
         L.append("")
     L.append("## Method\n")
     L.append("- Sizes, node counts and errors are deterministic (one run each); every time is "
@@ -188,7 +209,8 @@ def main():
     L.append("| file | what | section |\n|---|---|---|")
     for name, sec, what in FILES:
         link = name if "*" in name else "[%s](%s)" % (name, name)
-        L.append("| %s | %s | `%s` ([commands](commands/%s.txt)) |" % (link, what, sec, sec))
+        L.append("| %s | %s | %s |" % (link, what, "every section" if sec == "all" else
+                                        "`%s` ([commands](commands/%s.txt))" % (sec, sec)))
     L.append("")
     for sec in ["prepare", "table2", "table3", "rd", "speed", "fourd", "fig5", "plots"]:
         ex, n = examples(sec)
