@@ -247,7 +247,9 @@ def table3():
     os.makedirs(W("t3"), exist_ok=True)
     out = []
     for v in vols:
-        models = MODELS if v["samples"] <= BIG else ["mean"]
+        # Every model on every shared volume (issue 5); the generated large one, mean only.
+        shared = os.path.abspath(v["path"]).startswith(os.path.abspath(c.data) + os.sep)
+        models = MODELS if v["samples"] <= BIG or shared else ["mean"]
         for m in models:
             secs = []
             for _ in range(c.reps):
@@ -326,13 +328,14 @@ def table3():
                 "stay within image error levels 1–4 (RME2 ≤ 3/6/9/12, MAE ≤ 10/20/40/80 on "
                 "0–255, non-black pixels), with the speedup over level 0 measured in the same "
                 "sweep (`--steps %d` geometric bisection steps after the tool's doubling "
-                "scan, i.e. thresholds to within 2^(1/%d)). To keep `make tables` near 20 "
-                "minutes, of the volumes above %d samples only %s are swept, with the voxel "
-                "mean model only (not swept: %s). "
+                "scan, i.e. thresholds to within 2^(1/%d)). Every shared 3-D volume is swept "
+                "with every model; of the generated volumes above %d samples only %s, with the "
+                "voxel mean model only, to bound the run time (not swept: %s). "
                 "The paper's 'No Tree' column has no counterpart here (the renderer always "
                 "walks the tree). Renderer: %s.\n\n"
                 % (c.reps, c.sweep_size, c.reps, c.reps, SWEEP_STEPS, 2 ** SWEEP_STEPS, BIG,
-                   " and ".join(T3_LARGE), ", ".join(skipped) or "none",
+                   " and ".join(n for n in T3_LARGE if n == "mandelbrot256"),
+                   ", ".join(skipped) or "none",
                    renderer))
         f.write(md_table(["volume", "model", "build (s)", "level 0 (ms)", "level 1",
                           "level 2", "level 3", "level 4", "nodes L0", "nodes L4",
