@@ -239,6 +239,44 @@ def table2():
 
 
 # ====================================================================== table 3
+T3_LAYOUT_VOLUMES = ["headsq_quarter", "neghip"]
+T3_LAYOUTS = [("default (H = 4, automatic P)", []),
+              ("H = 2, P = 4", ["--record-height", "2", "--page-height", "4"]),
+              ("H = 2, P = 3", ["--record-height", "2", "--page-height", "3"])]
+
+
+def _table3_layouts(c):
+    """The share of the file a level-4 frame reads against the file layout: node records down
+    to height H and pages of height P (cell trilinear, lossless, L2 nodal error)."""
+    rows = []
+    for name in T3_LAYOUT_VOLUMES:
+        v = next((x for x in load_volumes() if x["name"] == name), None)
+        if v is None:
+            continue
+        for label, args in T3_LAYOUTS:
+            mdt = W("t3", "%s-layout-%s.mdt" % (name, "-".join(args[1::2]) or "default"))
+            cj = _compress_json("table3", v, mdt, ["--model", "cell-linear", "--error", "0",
+                                                   "--norm", "2"] + args)
+            sw = run_json("table3", [c.mdtrender, "sweep", mdt, "--size", c.sweep_size,
+                                     "--frames", str(c.reps), "--steps", str(SWEEP_STEPS),
+                                     "--json", "-q"])
+            lv = {l["level"]: l for l in sw["levels"]}
+            rows.append([name, label, cj["output_bytes"],
+                         "%.1f×" % lv[2]["speedup"], "%.1f×" % lv[4]["speedup"],
+                         "%.0f %%" % (100.0 * lv[4]["bytes_read"] / cj["output_bytes"])])
+    if not rows:
+        return
+    with open(R("table3.md"), "a") as f:
+        f.write("\n## File layout and the share read at level 4\n\n"
+                "A level-4 cut of these small volumes goes below the record height H into "
+                "nearly every page, and a page (height P) is read whole. Records further down "
+                "and smaller pages let the frame read less, for a larger file (cell trilinear, "
+                "lossless, `mdtcodec compress --record-height H --page-height P`, then the "
+                "same sweep):\n\n")
+        f.write(md_table(["volume", "layout", "file bytes", "level 2", "level 4",
+                          "file read at L4"], rows, ["---", "---", "--:", "--:", "--:", "--:"]))
+
+
 def table3():
     c = ctx()
     allv = [v for v in load_volumes() if len(v["dims"]) == 3]
@@ -378,6 +416,7 @@ def table3():
             for l in r["sweep"]["levels"]:
                 f.write("%d %.6g\n" % (l["level"], l["speedup"]))
             f.write("\n\n")
+    _table3_layouts(c)
     gnuplot("speedup.gp", {"datafile": W("t3_speedup.dat"), "outfile": R("table3_speedup.png"),
                            "nblocks": len(out)})
 
