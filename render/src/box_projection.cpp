@@ -43,6 +43,20 @@ BoxTemplate make_box_template(const Camera& camera, const Vec3& L) noexcept {
     t.thickness[v] = v < 4 ? T : 0.0;
   }
   t.plateau = T;
+  for (int v = 0; v < 6; ++v) {
+    const Vec3& w = t.entry[static_cast<std::size_t>(v + 4)];  // a box corner, near corner = 0
+    for (int m = 0; m < 3; ++m) {
+      // Below this the slab's crossings lie beyond 1e9 box lengths: it bounds no chord.
+      if (std::fabs(d[m]) * 1e9 <= 1.0) {
+        t.slab_entry[static_cast<std::size_t>(v)][m] = -1e30;
+        t.slab_exit[static_cast<std::size_t>(v)][m] = 1e30;
+        continue;
+      }
+      // Local axis m runs from 0 (near side) to sigma_m L_m; sigma_m d_m > 0.
+      t.slab_entry[static_cast<std::size_t>(v)][m] = -w[m] / d[m];
+      t.slab_exit[static_cast<std::size_t>(v)][m] = (sigma[m] * L[m] - w[m]) / d[m];
+    }
+  }
   return t;
 }
 

@@ -15,6 +15,8 @@ namespace mdtrender {
 namespace {
 
 constexpr int kFloatsPerVertex = 7;   // x y (pixels), t (world), tau, r g b (straight)
+// Constant boxes: x y, slab entries (3), slab exits (3), tau, r g b; 6 silhouette vertices.
+constexpr int kFloatsPerSilhouetteVertex = 12;
 constexpr std::size_t kBatchBoxes = 32768;
 // alpha below this contributes < 1e-4 of a 8-bit level: treat the box as empty space.
 constexpr double kTransparentOpticalDepth = 1e-7;
@@ -43,6 +45,42 @@ varying float v_tau;
 varying vec3 v_rgb;
 void main() {
   float x = max(v_tau * v_t, 0.0);
+  float a = x < 1.0e-3 ? x * (1.0 - 0.5 * x) : 1.0 - exp(-x);
+  gl_FragColor = vec4(v_rgb * a, a);
+}
+)";
+
+// Constant boxes (the mean model, and k-linear boxes whose corners agree): the silhouette
+// hexagon only, 4 triangles; the chord is min(exit) - max(entry) of the three slabs per
+// fragment, exact like the 7-region template (the slab parameters are affine on screen).
+const char* kVertexShaderSilhouette = R"(#version 120
+attribute vec2 a_pos;
+attribute vec3 a_entry;
+attribute vec3 a_exit;
+attribute float a_tau;
+attribute vec3 a_rgb;
+uniform vec2 u_scale;
+varying vec3 v_entry;
+varying vec3 v_exit;
+varying float v_tau;
+varying vec3 v_rgb;
+void main() {
+  gl_Position = vec4(a_pos * u_scale - 1.0, 0.0, 1.0);
+  v_entry = a_entry;
+  v_exit = a_exit;
+  v_tau = a_tau;
+  v_rgb = a_rgb;
+}
+)";
+
+const char* kFragmentShaderSilhouette = R"(#version 120
+varying vec3 v_entry;
+varying vec3 v_exit;
+varying float v_tau;
+varying vec3 v_rgb;
+void main() {
+  float t = min(min(v_exit.x, v_exit.y), v_exit.z) - max(max(v_entry.x, v_entry.y), v_entry.z);
+  float x = max(v_tau * t, 0.0);
   float a = x < 1.0e-3 ? x * (1.0 - 0.5 * x) : 1.0 - exp(-x);
   gl_FragColor = vec4(v_rgb * a, a);
 }
@@ -83,7 +121,7 @@ mdt::Result<GLuint> compile(GLenum type, const char* src) {
   return s;
 }
 
-mdt::Result<GLuint> link(const char* vs_src, const char* fs_src) {
+mdt::Result<GLuint> link(const char* vs_src, const char* fs_src, bool silhouette = false) {
   auto vs = compile(GL_VERTEX_SHADER, vs_src);
   if (!vs) return vs.status();
   auto fs = compile(GL_FRAGMENT_SHADER, fs_src);
@@ -92,9 +130,16 @@ mdt::Result<GLuint> link(const char* vs_src, const char* fs_src) {
   glAttachShader(p, *vs);
   glAttachShader(p, *fs);
   glBindAttribLocation(p, 0, "a_pos");
-  glBindAttribLocation(p, 1, "a_t");
-  glBindAttribLocation(p, 2, "a_tau");
-  glBindAttribLocation(p, 3, "a_rgb");
+  if (silhouette) {
+    glBindAttribLocation(p, 1, "a_entry");
+    glBindAttribLocation(p, 2, "a_exit");
+    glBindAttribLocation(p, 3, "a_tau");
+    glBindAttribLocation(p, 4, "a_rgb");
+  } else {
+    glBindAttribLocation(p, 1, "a_t");
+    glBindAttribLocation(p, 2, "a_tau");
+    glBindAttribLocation(p, 3, "a_rgb");
+  }
   glLinkProgram(p);
   glDeleteShader(*vs);
   glDeleteShader(*fs);
@@ -124,16 +169,21 @@ double trilinear(const std::array<float, 8>& c, const Vec3& u) noexcept {
 
 struct Renderer::Impl {
   std::unique_ptr<GlBackend> backend;
-  GLuint program[2] = {0, 0};
-  GLint u_scale[2] = {-1, -1};
+  // 0 per-fragment template, 1 per-vertex (Gouraud) template, 2 per-fragment silhouette.
+  GLuint program[3] = {0, 0, 0};
+  GLint u_scale[3] = {-1, -1, -1};
   GLuint fragment_query = 0;
   OpacityMode mode = OpacityMode::per_fragment;
   Camera camera;
   TransferFunction tf;
   bool in_frame = false;
   std::vector<float> verts;
-  std::vector<GLuint> indices;
+  std::vector<GLuint> indices, silhouette_indices;
   std::size_t batch_boxes = 0;
+  // What the pending batch holds: template boxes (10 vertices, 12 triangles) or constant
+  // boxes (6 silhouette vertices, 4 triangles). Boxes are drawn in call order, so a change of
+  // kind flushes the batch.
+  bool batch_silhouette = false;
   FrameStats stats;
   // Coherence (notes 2.2): boxes of equal extents share one template.
   bool have_template = false;
@@ -142,19 +192,44 @@ struct Renderer::Impl {
 
   void flush() {
     if (batch_boxes == 0) return;
-    const GLsizei stride = kFloatsPerVertex * sizeof(float);
     const float* base = verts.data();
-    glVertexAttribPointer(0, 2, GL_FLOAT, GL_FALSE, stride, base);
-    glVertexAttribPointer(1, 1, GL_FLOAT, GL_FALSE, stride, base + 2);
-    glVertexAttribPointer(2, 1, GL_FLOAT, GL_FALSE, stride, base + 3);
-    glVertexAttribPointer(3, 3, GL_FLOAT, GL_FALSE, stride, base + 4);
-    glDrawRangeElements(GL_TRIANGLES, 0, static_cast<GLuint>(batch_boxes * 10 - 1),
-                        static_cast<GLsizei>(batch_boxes * kBoxTriangles.size()), GL_UNSIGNED_INT,
-                        indices.data());
+    if (batch_silhouette) {
+      const GLsizei stride = kFloatsPerSilhouetteVertex * sizeof(float);
+      glUseProgram(program[2]);
+      glEnableVertexAttribArray(4);
+      glVertexAttribPointer(0, 2, GL_FLOAT, GL_FALSE, stride, base);
+      glVertexAttribPointer(1, 3, GL_FLOAT, GL_FALSE, stride, base + 2);
+      glVertexAttribPointer(2, 3, GL_FLOAT, GL_FALSE, stride, base + 5);
+      glVertexAttribPointer(3, 1, GL_FLOAT, GL_FALSE, stride, base + 8);
+      glVertexAttribPointer(4, 3, GL_FLOAT, GL_FALSE, stride, base + 9);
+      glDrawRangeElements(GL_TRIANGLES, 0, static_cast<GLuint>(batch_boxes * 6 - 1),
+                          static_cast<GLsizei>(batch_boxes * kSilhouetteTriangles.size()), GL_UNSIGNED_INT,
+                          silhouette_indices.data());
+      stats.triangles += batch_boxes * kSilhouetteTriangles.size() / 3;
+    } else {
+      const GLsizei stride = kFloatsPerVertex * sizeof(float);
+      glUseProgram(program[mode == OpacityMode::per_vertex ? 1 : 0]);
+      glDisableVertexAttribArray(4);
+      glVertexAttribPointer(0, 2, GL_FLOAT, GL_FALSE, stride, base);
+      glVertexAttribPointer(1, 1, GL_FLOAT, GL_FALSE, stride, base + 2);
+      glVertexAttribPointer(2, 1, GL_FLOAT, GL_FALSE, stride, base + 3);
+      glVertexAttribPointer(3, 3, GL_FLOAT, GL_FALSE, stride, base + 4);
+      glDrawRangeElements(GL_TRIANGLES, 0, static_cast<GLuint>(batch_boxes * 10 - 1),
+                          static_cast<GLsizei>(batch_boxes * kBoxTriangles.size()), GL_UNSIGNED_INT,
+                          indices.data());
+      stats.triangles += batch_boxes * kBoxTriangles.size() / 3;
+    }
     stats.batches++;
-    stats.triangles += batch_boxes * 12;
     batch_boxes = 0;
     verts.clear();
+  }
+
+  // Starts a batch of the given kind, flushing a pending batch of the other kind first.
+  void use_kind(bool silhouette) {
+    if (batch_silhouette != silhouette) {
+      flush();
+      batch_silhouette = silhouette;
+    }
   }
 };
 
@@ -177,9 +252,12 @@ mdt::Result<Renderer> Renderer::create(std::unique_ptr<GlBackend> backend) {
   if (!p0) return p0.status();
   auto p1 = link(kVertexShaderGouraud, kFragmentShaderGouraud);
   if (!p1) return p1.status();
+  auto p2 = link(kVertexShaderSilhouette, kFragmentShaderSilhouette, /*silhouette=*/true);
+  if (!p2) return p2.status();
   impl->program[0] = *p0;
   impl->program[1] = *p1;
-  for (int i = 0; i < 2; ++i) impl->u_scale[i] = glGetUniformLocation(impl->program[i], "u_scale");
+  impl->program[2] = *p2;
+  for (int i = 0; i < 3; ++i) impl->u_scale[i] = glGetUniformLocation(impl->program[i], "u_scale");
   glGenQueries(1, &impl->fragment_query);
   // One fixed index pattern per box, offset by 10 vertices per box.
   impl->indices.resize(kBatchBoxes * kBoxTriangles.size());
@@ -188,7 +266,14 @@ mdt::Result<Renderer> Renderer::create(std::unique_ptr<GlBackend> backend) {
       impl->indices[b * kBoxTriangles.size() + i] = static_cast<GLuint>(b * 10 + kBoxTriangles[i]);
     }
   }
-  impl->verts.reserve(kBatchBoxes * 10 * kFloatsPerVertex);
+  impl->silhouette_indices.resize(kBatchBoxes * kSilhouetteTriangles.size());
+  for (std::size_t b = 0; b < kBatchBoxes; ++b) {
+    for (std::size_t i = 0; i < kSilhouetteTriangles.size(); ++i) {
+      impl->silhouette_indices[b * kSilhouetteTriangles.size() + i] =
+          static_cast<GLuint>(b * 6 + kSilhouetteTriangles[i]);
+    }
+  }
+  impl->verts.reserve(kBatchBoxes * std::max(10 * kFloatsPerVertex, 6 * kFloatsPerSilhouetteVertex));
   return Renderer(std::move(impl));
 }
 
@@ -214,10 +299,12 @@ mdt::Status Renderer::begin_frame(const Camera& camera, const TransferFunction& 
   glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA);
   glClearColor(0, 0, 0, 0);
   glClear(GL_COLOR_BUFFER_BIT);
-  const int p = s.mode == OpacityMode::per_vertex ? 1 : 0;
-  glUseProgram(s.program[p]);
-  glUniform2f(s.u_scale[p], 2.0f / static_cast<float>(camera.width()),
-              2.0f / static_cast<float>(camera.height()));
+  for (int p = 0; p < 3; ++p) {
+    glUseProgram(s.program[p]);
+    glUniform2f(s.u_scale[p], 2.0f / static_cast<float>(camera.width()),
+                2.0f / static_cast<float>(camera.height()));
+  }
+  s.batch_silhouette = false;
   glBindBuffer(GL_ARRAY_BUFFER, 0);
   for (GLuint a = 0; a < 4; ++a) glEnableVertexAttribArray(a);
   glBeginQuery(GL_SAMPLES_PASSED, s.fragment_query);
@@ -257,6 +344,26 @@ void Renderer::draw(const mdt::DrawNode& node) {
       s.stats.boxes_transparent++;
       return;
     }
+    if (s.mode == OpacityMode::per_fragment) {  // the silhouette path: 6 vertices, 4 triangles
+      s.use_kind(true);
+      const std::size_t at = s.verts.size();
+      s.verts.resize(at + 6 * kFloatsPerSilhouetteVertex);
+      float* o = s.verts.data() + at;
+      for (std::size_t v = 0; v < 6; ++v, o += kFloatsPerSilhouetteVertex) {
+        o[0] = static_cast<float>(n[0] + t.offset[v + 4][0]);
+        o[1] = static_cast<float>(n[1] + t.offset[v + 4][1]);
+        for (int m = 0; m < 3; ++m) {
+          o[2 + m] = static_cast<float>(t.slab_entry[v][m]);
+          o[5 + m] = static_cast<float>(t.slab_exit[v][m]);
+        }
+        o[8] = c.tau;
+        o[9] = c.r;
+        o[10] = c.g;
+        o[11] = c.b;
+      }
+      if (++s.batch_boxes == kBatchBoxes) s.flush();
+      return;
+    }
     vs.fill(c);
   } else {
     // Entry and exit points in box-normalised coordinates (renderer-notes 2.3).
@@ -290,6 +397,7 @@ void Renderer::draw(const mdt::DrawNode& node) {
       return;
     }
   }
+  s.use_kind(false);
   const std::size_t at = s.verts.size();
   s.verts.resize(at + 10 * kFloatsPerVertex);
   float* o = s.verts.data() + at;

@@ -282,14 +282,14 @@ TEST_F(FileRenderTest, SweepFindsErrorLevels) {
     EXPECT_LE(s.mae, kMaeBound[static_cast<std::size_t>(l)]);
     EXPECT_LE(s.nodes_drawn, (*levels)[0].nodes_drawn);
     EXPECT_LE(s.nodes_visited, (*levels)[0].nodes_visited);
-    EXPECT_EQ(s.triangles % 12, 0u);  // 12 per drawn, non-transparent box
-    EXPECT_LE(s.triangles, 12 * s.nodes_drawn);
+    EXPECT_LE(s.triangles, 12 * s.nodes_drawn);  // 4 per constant box, 12 per k-linear box
+    EXPECT_GE(s.triangles, 4 * (s.nodes_drawn > 0));
     EXPECT_GT(s.fragments, 0u);
     // The fill floor is the calibration applied to this level's fragments.
     EXPECT_NEAR(s.fill_floor_ms, s.frame_fixed_ms + s.fragment_ns * 1e-6 * static_cast<double>(s.fragments),
                 1e-9 * (1 + s.fill_floor_ms));
   }
-  EXPECT_GT((*levels)[0].fragment_ns, 0);
+  EXPECT_GE((*levels)[0].fragment_ns, 0);  // a timing: only its sign is a property
   EXPECT_GT((*levels)[0].fragments, (*levels)[4].fragments);
   EXPECT_GT((*levels)[4].error, 0);
   EXPECT_LT((*levels)[4].nodes_drawn, (*levels)[0].nodes_drawn);

@@ -117,7 +117,9 @@ TEST_F(RendererTest, ConstantBoxAxisViewClosedForm) {
 // A cube seen along its diagonal and in a generic view: per pixel, alpha equals
 // 1 - exp(-tau * chord) with the exact chord of the pixel-centre ray.
 TEST_F(RendererTest, ConstantBoxGenericViewsClosedForm) {
-  for (auto [az, el] : {std::pair{45.0, 35.26438968}, std::pair{30.0, 20.0}, std::pair{-120.0, -50.0}}) {
+  // Includes views a hair off an axis, where one slab's crossings run off to ~1e9 lengths.
+  for (auto [az, el] : {std::pair{45.0, 35.26438968}, std::pair{30.0, 20.0}, std::pair{-120.0, -50.0},
+                        std::pair{1e-7, 0.0}, std::pair{90.0, 1e-5}, std::pair{0.3, -0.2}}) {
     const auto cam = Camera::orthographic({80, 80, az, el}, {0, 0, 0}, {2, 3, 1.5}, {1, 1, 1}).value();
     const float tau = 0.7f;
     const auto img = render(cam, flat_tf(1, 1, 1, tau), {box({0, 0, 0}, {2, 3, 1.5}, 0.5f)});
@@ -131,6 +133,7 @@ TEST_F(RendererTest, ConstantBoxGenericViewsClosedForm) {
       }
     }
     EXPECT_LT(max_err, 2e-4) << "view " << az << "," << el;
+    EXPECT_EQ(renderer_->stats().triangles, 4u);  // drawn by the silhouette path
     // One fragment per pixel whose centre ray crosses the box, up to the silhouette's pixels.
     const double f = static_cast<double>(renderer_->stats().fragments);
     EXPECT_NEAR(f, static_cast<double>(covered), 0.02 * static_cast<double>(covered)) << "view " << az << "," << el;
@@ -252,6 +255,27 @@ TEST_F(RendererTest, MisorderedPairGivesDifferentImage) {
   EXPECT_GT(diff8(wrong, ref).max, 50);
 }
 
+// Constant boxes go through the silhouette path and k-linear ones through the 7-region
+// template, in separate batches: a frame that alternates them must still composite in call
+// order. Three layers, far to near: constant, k-linear (corners equal up to 1e-6, so the same
+// colour), constant; against the exact integrator of three constant boxes.
+TEST_F(RendererTest, AlternatingBoxKindsKeepTheirOrder) {
+  const auto cam = Camera::orthographic({64, 64, 20, 10}, {0, 0, 0}, {2, 2, 3}, {1, 1, 1}).value();
+  const auto tf = TransferFunction::from_points({{0, {1, 0, 0, 1.5f}}, {1, {0, 0, 1, 1.5f}}}).value();
+  const auto far = box({0, 0, 0}, {2, 2, 1}, 0.0f), near = box({0, 0, 2}, {2, 2, 3}, 1.0f);
+  auto mid = box({0, 0, 1}, {2, 2, 2}, 0.5f);
+  auto mid_linear = mid;
+  mid_linear.constant = false;
+  mid_linear.corner[7] = 0.5f + 1e-6f;
+  const auto img = render(cam, tf, {far, mid_linear, near});
+  EXPECT_EQ(renderer_->stats().batches, 3u);  // one per change of kind
+  EXPECT_EQ(renderer_->stats().triangles, 4u + 12u + 4u);
+  const auto ref = render_test::integrate_constant_boxes(cam, tf, {far, mid, near});
+  EXPECT_LE(diff8(img, ref).max, 1);
+  const auto wrong = render(cam, tf, {far, near, mid_linear});
+  EXPECT_GT(diff8(wrong, ref).max, 20);
+}
+
 TEST_F(RendererTest, TransparentBoxesAreSkipped) {
   const auto cam = Camera::orthographic({32, 32, 30, 20}, {0, 0, 0}, {2, 1, 1}, {1, 1, 1}).value();
   const auto tf = TransferFunction::from_points({{0, {1, 1, 1, 0}}, {0.5, {1, 1, 1, 0}}, {1, {1, 1, 1, 1}}}).value();
@@ -262,7 +286,7 @@ TEST_F(RendererTest, TransparentBoxesAreSkipped) {
   render(cam, tf, {box({0, 0, 0}, {1, 1, 1}, 0.2f), lin, box({1, 0, 0}, {2, 1, 1}, 0.9f)});
   EXPECT_EQ(renderer_->stats().boxes, 3u);
   EXPECT_EQ(renderer_->stats().boxes_transparent, 2u);
-  EXPECT_EQ(renderer_->stats().triangles, 12u);
+  EXPECT_EQ(renderer_->stats().triangles, 4u);  // the constant box: its silhouette hexagon
   EXPECT_GT(renderer_->stats().fragments, 0u);  // only the one drawn box: its footprint
   EXPECT_LT(renderer_->stats().fragments, 32u * 32u / 2);
 }

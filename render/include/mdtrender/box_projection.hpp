@@ -21,6 +21,13 @@ struct BoxTemplate {
   // Per axis, which side the near corner is on (0 = lo, 1 = hi).
   std::array<int, 3> near_side{};
   double plateau = 0;  // T, the longest chord
+  // The constant-box path: at each silhouette vertex (4..9), per axis m, the ray parameters
+  // (world length along the view direction, from that vertex) where the ray enters and leaves
+  // the box's slab of axis m. Both are affine across the screen, so linear interpolation over
+  // the silhouette hexagon is exact, and per pixel the chord is
+  // max(0, min_m slab_exit - max_m slab_entry). An axis the view runs (nearly) parallel to
+  // bounds nothing: -/+1e30.
+  std::array<Vec3, 6> slab_entry{}, slab_exit{};
 };
 
 // Vertices: 0 n, 1 x1, 2 f, 3 x2 (plateau, thickness T), 4 hA, 5 hAB, 6 hB, 7 hBC, 8 hC,
@@ -34,6 +41,10 @@ inline constexpr std::array<uint8_t, 36> kBoxTriangles = {
     1, 9, 4,           // R5
     0, 8, 9, 0, 9, 1,  // R6
 };
+
+// The silhouette hexagon (vertices 4..9, in order around it) as a fan of 4 triangles, for
+// the constant-box path (indices into the 6 silhouette vertices).
+inline constexpr std::array<uint8_t, 12> kSilhouetteTriangles = {0, 1, 2, 0, 2, 3, 0, 3, 4, 0, 4, 5};
 
 // Template for a box of world extents `extent` (all > 0) under `camera`'s view.
 BoxTemplate make_box_template(const Camera& camera, const Vec3& extent) noexcept;

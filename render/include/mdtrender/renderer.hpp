@@ -1,6 +1,10 @@
 // The reference renderer: coherent projection of each drawn box (box_projection.hpp) as
 // 12 triangles carrying thickness, composited back to front with premultiplied "over"
-// (glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA)) into a float RGBA target.
+// (glBlendFunc(GL_ONE, GL_ONE_MINUS_SRC_ALPHA)) into a float RGBA target. Constant boxes in
+// per-fragment mode take a shorter path: the 4 triangles of their silhouette hexagon, with
+// the chord computed per fragment from the three slabs' entry and exit parameters (exact
+// likewise; BoxTemplate::slab_entry). A change between the two kinds flushes the batch, so
+// call order is drawing order.
 //
 // Per vertex the renderer sends thickness t, extinction tau and straight colour c; the
 // fragment shader computes alpha = 1 - exp(-tau t) and writes (c alpha, alpha). For a
