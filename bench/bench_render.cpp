@@ -73,13 +73,15 @@ void BM_RenderDenseGrid(benchmark::State& state) {
 }
 BENCHMARK(BM_RenderDenseGrid)->Arg(0)->Arg(2)->Unit(benchmark::kMillisecond)->UseRealTime();
 
-// A lossless 64^3 .mdt file through mdt::traverse, at error thresholds 0 and 0.1 sigma.
+// A lossless 64^3 .mdt file through mdt::traverse, at error thresholds 0 and 0.1 sigma; warm
+// frames (decoded pages kept), as mdtrender --frames and the sweep time them.
 void BM_RenderFile(benchmark::State& state) {
   const auto model = static_cast<mdt::Model>(state.range(0));
   auto& f = file64(model);
   RenderOptions opt;
   opt.view = {512, 512, 30, 20};
   opt.traversal.error = static_cast<double>(state.range(1)) / 100.0;
+  opt.traversal.keep_page_cache = true;  // warm frames: the first one decodes the pages
   RenderStats st;
   auto frame = [&] {
     auto r = render_file(renderer(), f.reader, opt);
