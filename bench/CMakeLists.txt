@@ -7,6 +7,8 @@ if(bench_srcs)
   add_executable(mdt_bench ${bench_srcs})
   target_link_libraries(mdt_bench PRIVATE mdt::mdt benchmark::benchmark benchmark::benchmark_main PkgConfig::ZSTD ZLIB::ZLIB)
   target_compile_definitions(mdt_bench PRIVATE MDT_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data")
+  # bench_predictive times the internal predictive coder directly ("internal/predictive.hpp").
+  target_include_directories(mdt_bench PRIVATE ${PROJECT_SOURCE_DIR}/libmdt/src)
   if(TARGET mdtrender_lib)
     target_link_libraries(mdt_bench PRIVATE mdtrender_lib)
   endif()

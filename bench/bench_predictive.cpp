@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-#include "../libmdt/src/internal/predictive.hpp"
+#include "internal/predictive.hpp"
 
 namespace {
 

@@ -10,7 +10,7 @@
 #include <string>
 #include <vector>
 
-#include "../../libmdt/src/internal/tree_builder.hpp"
+#include "internal/tree_builder.hpp"
 #include "mdt/tree.hpp"
 #include "test_tree_reference.hpp"
 

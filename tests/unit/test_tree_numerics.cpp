@@ -21,7 +21,7 @@
 #include <string>
 #include <vector>
 
-#include "../../libmdt/src/internal/tree_builder.hpp"
+#include "internal/tree_builder.hpp"
 #include "mdt/importance.hpp"
 #include "mdt/tree.hpp"
 #include "test_tree_reference.hpp"
