@@ -445,9 +445,9 @@ struct Encoder {
           nbits++;
         }
         if (is_leaf) {
-          quantized(it.index, in.leaves.add(it.box));
-          Record r = make_record(it.index);
-          write_coefficients(models, h, r);
+          double* q = in.leaves.add(it.box);
+          quantized(it.index, q);
+          write_coefficients(models, h, q);  // already quantized: written as they are
         } else if (n.height > 1) {
           push_children(it, next);
         }

@@ -192,16 +192,10 @@ std::size_t record_size(const Header& h) {
   return 12 + static_cast<std::size_t>(coefficient_count(h.model, h.rank)) * sample_size(h.coef_type);
 }
 
-void write_record(ByteWriter& w, const Header& h, const Record& r) {
-  w.u32(r.first_child);
-  w.u8(r.branch);
-  w.u8(r.flags);
-  w.u8(r.importance);
-  w.u8(0);
-  w.f32(r.error);
+void write_coefficients(ByteWriter& w, const Header& h, const double* coef) {
   const int n = coefficient_count(h.model, h.rank);
   for (int i = 0; i < n; ++i) {
-    const double v = quantize_coefficient(h.coef_type, r.coef[static_cast<std::size_t>(i)]);
+    const double v = quantize_coefficient(h.coef_type, coef[i]);
     switch (h.coef_type) {
       case SampleType::u8: w.u8(static_cast<uint8_t>(v)); break;
       case SampleType::i8: w.u8(static_cast<uint8_t>(static_cast<int8_t>(v))); break;
@@ -212,6 +206,30 @@ void write_record(ByteWriter& w, const Header& h, const Record& r) {
   }
 }
 
+bool read_coefficients(ByteReader& rd, const Header& h, double* coef) {
+  const int n = coefficient_count(h.model, h.rank);
+  for (int i = 0; i < n; ++i) {
+    switch (h.coef_type) {
+      case SampleType::u8: coef[i] = rd.u8(); break;
+      case SampleType::i8: coef[i] = static_cast<int8_t>(rd.u8()); break;
+      case SampleType::u16: coef[i] = rd.u16(); break;
+      case SampleType::i16: coef[i] = static_cast<int16_t>(rd.u16()); break;
+      default: coef[i] = static_cast<double>(rd.f32()); break;
+    }
+  }
+  return rd.ok();
+}
+
+void write_record(ByteWriter& w, const Header& h, const Record& r) {
+  w.u32(r.first_child);
+  w.u8(r.branch);
+  w.u8(r.flags);
+  w.u8(r.importance);
+  w.u8(0);
+  w.f32(r.error);
+  write_coefficients(w, h, r.coef.data());
+}
+
 bool read_record(ByteReader& rd, const Header& h, Record& r) {
   r.first_child = rd.u32();
   r.branch = rd.u8();
@@ -219,21 +237,9 @@ bool read_record(ByteReader& rd, const Header& h, Record& r) {
   r.importance = rd.u8();
   const uint8_t reserved = rd.u8();
   r.error = rd.f32();
-  const int n = coefficient_count(h.model, h.rank);
-  r.coef.resize(static_cast<std::size_t>(n));
-  for (int i = 0; i < n; ++i) {
-    double v = 0;
-    switch (h.coef_type) {
-      case SampleType::u8: v = rd.u8(); break;
-      case SampleType::i8: v = static_cast<int8_t>(rd.u8()); break;
-      case SampleType::u16: v = rd.u16(); break;
-      case SampleType::i16: v = static_cast<int16_t>(rd.u16()); break;
-      default: v = static_cast<double>(rd.f32()); break;
-    }
-    r.coef[static_cast<std::size_t>(i)] = v;
-  }
+  r.coef.resize(static_cast<std::size_t>(coefficient_count(h.model, h.rank)));
   (void)reserved;
-  return rd.ok();
+  return read_coefficients(rd, h, r.coef.data());
 }
 
 OwnedRange owned_samples(const BonGeometry& g, const NodeBox& b,

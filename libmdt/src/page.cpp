@@ -21,27 +21,6 @@ static constexpr double kBalancedStreamSlack = 1.03;
 
 static_assert(std::endian::native == std::endian::little, "mdt assumes a little-endian host");
 
-void write_coefficients(ByteWriter& w, const Header& h, const Record& r) {
-  ByteWriter tmp;
-  write_record(tmp, h, r);
-  // A record is 12 bytes of fields followed by the coefficients.
-  w.raw(tmp.bytes().data() + 12, tmp.size() - 12);
-}
-
-bool read_coefficients(ByteReader& rd, const Header& h, double* coef) {
-  const int n = coefficient_count(h.model, h.rank);
-  for (int i = 0; i < n; ++i) {
-    switch (h.coef_type) {
-      case SampleType::u8: coef[i] = rd.u8(); break;
-      case SampleType::i8: coef[i] = static_cast<int8_t>(rd.u8()); break;
-      case SampleType::u16: coef[i] = rd.u16(); break;
-      case SampleType::i16: coef[i] = static_cast<int16_t>(rd.u16()); break;
-      default: coef[i] = static_cast<double>(rd.f32()); break;
-    }
-  }
-  return rd.ok();
-}
-
 OwnedRange page_grid_range(const BonGeometry& g, const NodeBox& root) {
   std::array<bool, kMaxDims> closed{};
   closed.fill(true);

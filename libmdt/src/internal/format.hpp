@@ -144,6 +144,10 @@ struct Record {
 std::size_t record_size(const Header& h);
 void write_record(ByteWriter& w, const Header& h, const Record& r);
 bool read_record(ByteReader& r, const Header& h, Record& out);
+// A record's coefficient field alone (coefficient_count values of the header's coef_type,
+// quantized on write): the leaf models of a page's implicit structure (format-spec §7).
+void write_coefficients(ByteWriter& w, const Header& h, const double* coef);
+bool read_coefficients(ByteReader& r, const Header& h, double* coef);
 
 // Coefficient storage: the data type when it is shorter than 4 bytes (mean model only), else f32.
 SampleType coefficient_type(Model m, SampleType data) noexcept;
