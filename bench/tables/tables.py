@@ -284,10 +284,12 @@ def table3():
     skipped = [v["name"] for v in allv if v not in vols]
     os.makedirs(W("t3"), exist_ok=True)
     out = []
+    def shared(v):
+        return os.path.abspath(v["path"]).startswith(os.path.abspath(c.data) + os.sep)
+    # Every model on every shared volume (issue 5); large generated ones, mean only.
+    mean_only = [v["name"] for v in vols if v["samples"] > BIG and not shared(v)]
     for v in vols:
-        # Every model on every shared volume (issue 5); the generated large one, mean only.
-        shared = os.path.abspath(v["path"]).startswith(os.path.abspath(c.data) + os.sep)
-        models = MODELS if v["samples"] <= BIG or shared else ["mean"]
+        models = ["mean"] if v["name"] in mean_only else MODELS
         for m in models:
             secs = []
             for _ in range(c.reps):
@@ -372,7 +374,7 @@ def table3():
                 "The paper's 'No Tree' column has no counterpart here (the renderer always "
                 "walks the tree). Renderer: %s.\n\n"
                 % (c.reps, c.sweep_size, c.reps, c.reps, SWEEP_STEPS, 2 ** SWEEP_STEPS, BIG,
-                   " and ".join(n for n in T3_LARGE if n == "mandelbrot256"),
+                   " and ".join(mean_only) or "none",
                    ", ".join(skipped) or "none",
                    renderer))
         f.write(md_table(["volume", "model", "build (s)", "level 0 (ms)", "level 1",

@@ -21,7 +21,17 @@ constexpr std::size_t kBatchBoxes = 32768;
 // alpha below this contributes < 1e-4 of a 8-bit level: treat the box as empty space.
 constexpr double kTransparentOpticalDepth = 1e-7;
 
-const char* kVertexShader = R"(#version 120
+// alpha = 1 - exp(-x) for optical depth x = tau t, shared by every program; the series avoids
+// cancellation for thin layers. compile() puts the version line and this before every body.
+const char* kGlslVersion = "#version 120\n";
+const char* kGlslAlpha = R"(
+float layer_alpha(float x) {
+  x = max(x, 0.0);
+  return x < 1.0e-3 ? x * (1.0 - 0.5 * x) : 1.0 - exp(-x);
+}
+)";
+
+const char* kVertexShader = R"(
 attribute vec2 a_pos;
 attribute float a_t;
 attribute float a_tau;
@@ -38,14 +48,13 @@ void main() {
 }
 )";
 
-// alpha = 1 - exp(-tau t) per fragment; the series avoids cancellation for thin layers.
-const char* kFragmentShader = R"(#version 120
+// alpha per fragment.
+const char* kFragmentShader = R"(
 varying float v_t;
 varying float v_tau;
 varying vec3 v_rgb;
 void main() {
-  float x = max(v_tau * v_t, 0.0);
-  float a = x < 1.0e-3 ? x * (1.0 - 0.5 * x) : 1.0 - exp(-x);
+  float a = layer_alpha(v_tau * v_t);
   gl_FragColor = vec4(v_rgb * a, a);
 }
 )";
@@ -53,7 +62,7 @@ void main() {
 // Constant boxes (the mean model, and k-linear boxes whose corners agree): the silhouette
 // hexagon only, 4 triangles; the chord is min(exit) - max(entry) of the three slabs per
 // fragment, exact like the 7-region template (the slab parameters are affine on screen).
-const char* kVertexShaderSilhouette = R"(#version 120
+const char* kVertexShaderSilhouette = R"(
 attribute vec2 a_pos;
 attribute vec3 a_entry;
 attribute vec3 a_exit;
@@ -73,20 +82,20 @@ void main() {
 }
 )";
 
-const char* kFragmentShaderSilhouette = R"(#version 120
+const char* kFragmentShaderSilhouette = R"(
 varying vec3 v_entry;
 varying vec3 v_exit;
 varying float v_tau;
 varying vec3 v_rgb;
 void main() {
   float t = min(min(v_exit.x, v_exit.y), v_exit.z) - max(max(v_entry.x, v_entry.y), v_entry.z);
-  float x = max(v_tau * t, 0.0);
-  float a = x < 1.0e-3 ? x * (1.0 - 0.5 * x) : 1.0 - exp(-x);
+  float a = layer_alpha(v_tau * t);
   gl_FragColor = vec4(v_rgb * a, a);
 }
 )";
 
-const char* kVertexShaderGouraud = R"(#version 120
+// alpha per vertex, interpolated: the Gouraud comparison mode.
+const char* kVertexShaderGouraud = R"(
 attribute vec2 a_pos;
 attribute float a_t;
 attribute float a_tau;
@@ -95,20 +104,21 @@ uniform vec2 u_scale;
 varying vec4 v_rgba;
 void main() {
   gl_Position = vec4(a_pos * u_scale - 1.0, 0.0, 1.0);
-  float x = max(a_tau * a_t, 0.0);
-  float a = x < 1.0e-3 ? x * (1.0 - 0.5 * x) : 1.0 - exp(-x);
+  float a = layer_alpha(a_tau * a_t);
   v_rgba = vec4(a_rgb * a, a);
 }
 )";
 
-const char* kFragmentShaderGouraud = R"(#version 120
+const char* kFragmentShaderGouraud = R"(
 varying vec4 v_rgba;
 void main() { gl_FragColor = v_rgba; }
 )";
 
+// Compiles a shader from the version line, layer_alpha and `src`.
 mdt::Result<GLuint> compile(GLenum type, const char* src) {
   GLuint s = glCreateShader(type);
-  glShaderSource(s, 1, &src, nullptr);
+  const char* parts[3] = {kGlslVersion, kGlslAlpha, src};
+  glShaderSource(s, 3, parts, nullptr);
   glCompileShader(s);
   GLint ok = 0;
   glGetShaderiv(s, GL_COMPILE_STATUS, &ok);

@@ -207,19 +207,19 @@ int run_render(int argc, char** argv) {
       s->opt.traversal.time_budget_ms = budget;
       s->opt.traversal.cost_per_node_ms = calibration_ms_per_node;
     }
+    // With --frames the first (cold) frame keeps the pages it decodes, so the frames after it
+    // time traversal and drawing only, as the sweep does.
+    if (frames > 1) s->opt.traversal.keep_page_cache = true;
     auto r = render_file(*renderer, s->reader, s->opt);
     if (!r) return fail(r.status().to_string());
     const double cold_ms = r->stats.render_ms;
     const uint64_t cold_bytes = r->stats.bytes_read, cold_pages = r->stats.pages_decoded;
     if (frames > 1) {
-      // Warm frames: the page cache of the first frame is kept, so they time traversal and
-      // drawing only (as the sweep does). The image is the last frame's (identical).
-      RenderOptions warm = s->opt;
-      warm.traversal.keep_page_cache = true;
+      // The image is the last frame's (identical: rendering is deterministic).
       std::vector<double> ms;
       RenderResult f;
       for (int i = 0; i < frames; ++i) {
-        if (auto st = render_file(*renderer, s->reader, warm, f); !st) return fail(st.to_string());
+        if (auto st = render_file(*renderer, s->reader, s->opt, f); !st) return fail(st.to_string());
         ms.push_back(f.stats.render_ms);
       }
       std::sort(ms.begin(), ms.end());

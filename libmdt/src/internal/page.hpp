@@ -53,8 +53,6 @@ struct SampleBlock {
 };
 Status parse_sample_block(std::span<const uint8_t> block, const DecodeLimits& limits, SampleBlock& out);
 
-// Coefficients of one implicit leaf model, as stored in the structure block.
-
 // The page grid: the page root's samples (voxel: [lo, hi); cell: [lo, hi] closed).
 OwnedRange page_grid_range(const BonGeometry& g, const NodeBox& root);
 
