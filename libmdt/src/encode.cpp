@@ -108,7 +108,6 @@ struct Encoder {
   LeafEvaluator eval{};
   std::vector<uint8_t> state;
   std::vector<double> qcoef;  // quantized coefficients of nodes that get records or leaf models
-  Volume dec;                  // what a decoder reconstructs
   EncodeReport rep;
 
   Encoder(const Volume& vol, const EncodeOptions& opt) : v(vol), o(opt) {}
@@ -186,11 +185,28 @@ struct Encoder {
     });
   }
 
-  void write_leaf(std::size_t i, const NodeBox& b) {
+  // Adds the error of what a decoder reconstructs from leaf i (above the pages) to `err`.
+  void leaf_error(std::size_t i, const NodeBox& b, ErrorSum& err) const {
     double a[256];
     quantized(i, a);
     const OwnedRange r = owned_samples(tree.geometry(), b);
-    dispatch_type(v.type(), [&]<class T>() { fill_leaf<T>(dec.as<T>(), r, k, zero, vstrides, eval, a, b); });
+    dispatch_type(v.type(), [&]<class T>() {
+      const T* src = v.as<T>();
+      std::vector<T> row;
+      for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>& c0, uint64_t off, uint64_t n) {
+        if (ncoef == 1) {
+          err.add_constant(static_cast<T>(eval(a, b, c0)), src + off, n);
+          return;
+        }
+        row.resize(n);
+        std::array<uint64_t, kMaxDims> c = c0;
+        for (uint64_t x = 0; x < n; ++x) {
+          c[0] = c0[0] + x;
+          row[x] = static_cast<T>(eval(a, b, c));
+        }
+        err.add(row.data(), src + off, n);
+      });
+    });
   }
 
   // Leaves at height 1 of the voxel-linear model only pay when coefficients are smaller
@@ -216,7 +232,6 @@ struct Encoder {
       }
       if (leaf) {
         state[i] = kLeaf;
-        write_leaf(i, b);
         rep.leaves++;
         rep.max_nodal_error = std::max(rep.max_nodal_error, static_cast<double>(n.error));
         return false;
@@ -240,7 +255,6 @@ struct Encoder {
     hi = std::max(hi * 2 + (h.max - h.min), lo * 2);
     auto try_eps = [&](double e) {
       eps = e;
-      std::memcpy(dec.data(), v.data(), v.byte_size());
       rep.leaves = 0;
       rep.max_nodal_error = 0;
       prune();
@@ -340,8 +354,6 @@ struct Encoder {
     eval.out_type = v.type();
     for (int j = 0; j < k; ++j) eval.flat[static_cast<std::size_t>(j)] = v.dim(j) == 1;
 
-    dec = v;
-
     prune();
     if (o.max_nodes > 0 && kept_nodes() > o.max_nodes) MDT_RETURN_IF_ERROR(fit_budget());
     h.eps = eps;
@@ -354,19 +366,17 @@ struct Encoder {
   // Automatic page height on small volumes: page independence may cost far more than the
   // 15 % we allow (a mirror-symmetric field whose repeats lie in different pages). Lay the
   // file out as one page, then take the finest page height, from the default up, whose file
-  // is within 15 % of that. The chosen layout runs last, so `dec` and the report are its own.
+  // is within 15 % of that. The chosen layout runs last, so the report is its own.
   Status layout_auto(EncodeResult& out) {
     const EncodeReport base = rep;
-    // A layout changes node states (unpruned pages) and decoded values: each starts afresh.
+    // A layout changes node states (unpruned pages): each starts afresh.
     const std::vector<uint8_t> state0 = state;
-    const Volume dec0 = dec;
     const int first = h.page_height, root = h.root_height;
     auto run_at = [&](int P, EncodeResult& r) {
       h.page_height = P;
       h.record_height = std::min(o.record_height, P);
       rep = base;
       state = state0;
-      std::memcpy(dec.data(), dec0.data(), dec.byte_size());
       return layout(r);
     };
     EncodeResult one;
@@ -390,7 +400,7 @@ struct Encoder {
   };
 
   // One page: its record block (heights H..P-1), implicit structure and sample block, from
-  // the current node states. Writes the decoded samples of the page into `dec`.
+  // the current node states.
   Status build_page(const Item& pr, PageCoder& coder, PageBuilt& out) {
     const int P = h.page_height, H = h.record_height;
     PageInput in;
@@ -467,26 +477,6 @@ struct Encoder {
     return Status::ok();
   }
 
-  // The decoded values of the samples a page owns, saved and put back around a candidate.
-  std::vector<uint8_t> save_owned(const NodeBox& box) const {
-    const OwnedRange r = owned_samples(tree.geometry(), box);
-    const std::size_t ss = sample_size(h.type);
-    std::vector<uint8_t> out;
-    for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
-      out.insert(out.end(), dec.data() + off * ss, dec.data() + (off + n) * ss);
-    });
-    return out;
-  }
-  void restore_owned(const NodeBox& box, const std::vector<uint8_t>& b) {
-    const OwnedRange r = owned_samples(tree.geometry(), box);
-    const std::size_t ss = sample_size(h.type);
-    std::size_t at = 0;
-    for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
-      std::memcpy(dec.data() + off * ss, b.data() + at, n * ss);
-      at += n * ss;
-    });
-  }
-
   // Makes every node below page root `pr` interior (no leaves: all samples to the sample
   // codec). Returns how many leaves it removed; `saved` (optional) gets the previous states.
   uint64_t unprune(const Item& pr, std::vector<std::pair<std::size_t, uint8_t>>* saved) {
@@ -508,6 +498,7 @@ struct Encoder {
     const int P = h.page_height;
     // ---- top records: BFS over kept nodes with height >= P ----
     ByteWriter top;
+    ErrorSum err;  // of the decoded volume: leaves above the pages, then every page
     std::vector<Item> page_roots;
     std::deque<Item> q;
     q.push_back({0, tree.geometry().root_box()});
@@ -526,6 +517,8 @@ struct Encoder {
           r.first_child = static_cast<uint32_t>(page_roots.size());
           page_roots.push_back(it);
         }
+      } else {
+        leaf_error(it.index, it.box, err);
       }
       write_record(top, h, r);
       top_count++;
@@ -536,7 +529,7 @@ struct Encoder {
 
     // ---- pages ----
     ByteWriter index, data;
-    PageCoder coder(tree.geometry(), h, v, dec, eval);
+    PageCoder coder(tree.geometry(), h, v, eval);
     coder.choice = o.codec;
     coder.zstd_level = o.zstd_level;
     coder.lzma_preset = o.lzma_preset;
@@ -561,7 +554,6 @@ struct Encoder {
         std::vector<std::pair<std::size_t, uint8_t>> saved;
         const uint64_t leaves_in_page = unprune(pr, &saved);
         if (leaves_in_page > 0 && pb.po.codec != SampleCodec::raw) {
-          const std::vector<uint8_t> dec_a = save_owned(pr.box);
           PageBuilt pu;
           coder.only = pb.po.codec;
           if (o.effort != Effort::best) {
@@ -578,7 +570,6 @@ struct Encoder {
             rep.leaves -= leaves_in_page;
           } else {
             for (const auto& [i, st] : saved) state[i] = st;
-            restore_owned(pr.box, dec_a);
           }
         } else {
           for (const auto& [i, st] : saved) state[i] = st;
@@ -588,6 +579,8 @@ struct Encoder {
       const std::vector<uint8_t>& rec_stored = pb.rec_stored;
       const PageOutput& po = pb.po;
       rep.nodes += pb.implicit_nodes;
+      err.sse += po.sse;
+      err.max_abs = std::max(err.max_abs, po.max_abs);
 
       PageIndexEntry e;
       e.offset = data.size();
@@ -664,25 +657,9 @@ struct Encoder {
     rep.ratio = rep.output_bytes ? static_cast<double>(rep.input_bytes) / static_cast<double>(rep.output_bytes) : 0;
     rep.sigma = h.sigma;
     rep.eps = eps;
-    long double sse = 0;
-    double maxe = 0;
     const uint64_t n = v.sample_count();
-    dispatch_type(v.type(), [&]<class T>() {
-      const T* a = dec.as<T>();
-      const T* b = v.as<T>();
-      for (uint64_t i0 = 0; i0 < n; i0 += 4096) {  // blocks in double, summed in long double
-        double block = 0;
-        const uint64_t i1 = std::min(n, i0 + 4096);
-        for (uint64_t i = i0; i < i1; ++i) {
-          const double d = static_cast<double>(a[i]) - static_cast<double>(b[i]);
-          block += d * d;
-          maxe = std::max(maxe, std::fabs(d));
-        }
-        sse += block;
-      }
-    });
-    rep.rmse = n ? static_cast<double>(std::sqrt(sse / static_cast<long double>(n))) : 0;
-    rep.max_abs_error = maxe;
+    rep.rmse = n ? static_cast<double>(std::sqrt(err.sse / static_cast<long double>(n))) : 0;
+    rep.max_abs_error = err.max_abs;
     out.bytes = std::move(f.bytes());
     out.report = rep;
     return Status::ok();

@@ -54,10 +54,23 @@ Status parse_sample_block(std::span<const uint8_t> block, const DecodeLimits& li
 static void raw_view(const Volume& grid, const std::vector<uint8_t>& known, std::size_t ss, uint64_t unknown,
                      std::vector<uint8_t>& raw) {
   raw.resize(unknown * ss);
-  std::size_t w = 0;
   const uint64_t n = grid.sample_count();
-  for (uint64_t i = 0; i < n; ++i)
-    if (!known[i]) { std::memcpy(raw.data() + w, grid.data() + i * ss, ss); w += ss; }
+  if (unknown == n) {  // no leaves: the whole grid
+    std::memcpy(raw.data(), grid.data(), n * ss);
+    return;
+  }
+  auto gather = [&]<class U>() {
+    const U* g = reinterpret_cast<const U*>(grid.data());
+    U* w = reinterpret_cast<U*>(raw.data());
+    for (uint64_t i = 0; i < n; ++i)
+      if (!known[i]) *w++ = g[i];
+  };
+  switch (ss) {
+    case 1: gather.template operator()<uint8_t>(); break;
+    case 2: gather.template operator()<uint16_t>(); break;
+    case 4: gather.template operator()<uint32_t>(); break;
+    default: gather.template operator()<uint64_t>(); break;
+  }
 }
 
 Status reshape_volume(Volume& v, SampleType type, std::span<const uint64_t> dims) {
@@ -75,10 +88,19 @@ Status reshape_volume(Volume& v, SampleType type, std::span<const uint64_t> dims
 // Also the decoder's scatter of a plain codec's samples.
 static void restore_raw(Volume& grid, const std::vector<uint8_t>& known, std::span<const uint8_t> raw,
                         std::size_t ss) {
-  std::size_t r = 0;
   const uint64_t n = grid.sample_count();
-  for (uint64_t i = 0; i < n; ++i)
-    if (!known[i]) { std::memcpy(grid.data() + i * ss, raw.data() + r, ss); r += ss; }
+  auto scatter = [&]<class U>() {
+    U* g = reinterpret_cast<U*>(grid.data());
+    const uint8_t* r = raw.data();
+    for (uint64_t i = 0; i < n; ++i)
+      if (!known[i]) { std::memcpy(g + i, r, sizeof(U)); r += sizeof(U); }
+  };
+  switch (ss) {
+    case 1: scatter.template operator()<uint8_t>(); break;
+    case 2: scatter.template operator()<uint16_t>(); break;
+    case 4: scatter.template operator()<uint32_t>(); break;
+    default: scatter.template operator()<uint64_t>(); break;
+  }
 }
 
 uint64_t PageCoder::apply_leaves(const NodeBox& root, const PageLeaves& leaves, Volume& grid,
@@ -133,10 +155,11 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   std::vector<uint8_t>& raw = scratch_.raw;  // the raw layout, input of every plain codec and of LZMA2
   raw.clear();
   if (unknown > 0) raw_view(grid, known, ss, unknown, raw);
-  std::vector<uint8_t> chosen = raw;
+  std::vector<uint8_t> chosen;  // the winner's bytes; raw (the start) is `raw` itself
   SampleCodec codec = SampleCodec::raw;
+  auto chosen_size = [&] { return codec == SampleCodec::raw ? raw.size() : chosen.size(); };
   auto offer = [&](std::vector<uint8_t>&& bytes, SampleCodec c) {
-    if (bytes.empty() || bytes.size() >= chosen.size()) return false;
+    if (bytes.empty() || bytes.size() >= chosen_size()) return false;
     chosen = std::move(bytes);
     codec = c;
     return true;
@@ -153,8 +176,11 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   int interpolation = 0, pmode = 0;
 #ifdef MDT_HAVE_PREDICTIVE
   if (unknown > 0 && choice != CodecChoice::plain && (!only || *only == SampleCodec::predictive)) {
-    Volume& pgrid = scratch_.trial;
-    pgrid = grid;  // reuses the storage of the previous page's trial
+    // The predictor rewrites lossy samples with their reconstruction: it works on a copy
+    // (reusing the previous page's storage), except exactly coded integers, which stay as they are.
+    const bool keeps_input = is_int && exact;
+    Volume& pgrid = keeps_input ? grid : scratch_.trial;
+    if (!keeps_input) pgrid = grid;
     std::array<uint32_t, kMaxDims> d32{};
     for (int j = 0; j < k; ++j) d32[j] = static_cast<uint32_t>(gd[j]);
     PredictiveParams pp;
@@ -189,7 +215,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     const bool forced = choice == CodecChoice::predictive;
     if (forced || offer(std::move(p), SampleCodec::predictive)) {
       if (forced) { chosen = std::move(p); codec = SampleCodec::predictive; }
-      std::swap(grid, pgrid);
+      if (!keeps_input) std::swap(grid, pgrid);
     } else {
       interpolation = 0;
       pmode = 0;
@@ -207,7 +233,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   if (unknown > 0 && want_lz && searching && choice != CodecChoice::predictive) {
     std::vector<uint8_t> probe = prefer_zstd ? zstd_compress(raw, 1) : std::vector<uint8_t>{};
     const bool close = probe.empty() || predictive_size == 0 ||
-                       static_cast<double>(probe.size()) < 1.25 * static_cast<double>(chosen.size());
+                       static_cast<double>(probe.size()) < 1.25 * static_cast<double>(chosen_size());
     if (effort == Effort::fast || !close) offer_exact(std::move(probe), lz_codec);
     else offer_exact(plain_at(zstd_level), lz_codec);
   }
@@ -217,13 +243,18 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   if (unknown > 0 && exact && lzma_preset >= 0 && effort != Effort::fast && choice != CodecChoice::predictive &&
       (!only || *only == SampleCodec::lzma))
     offer_exact(lzma_compress(raw, ss, lzma_preset), SampleCodec::lzma);
-  // What the decoder sees for the samples this page owns globally: it copies these rows of
-  // the page grid (known samples hold the same leaf values the encoder already wrote).
+  // What the decoder reconstructs for the samples this page owns globally (it copies these
+  // rows of the page grid), against the original.
   const OwnedRange own = owned_samples(g_, in.root_box);
-  for_each_row(own, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off, uint64_t n) {
-    uint64_t vo = 0;
-    for (int j = 0; j < k; ++j) vo += c[j] * vs[j];
-    std::memcpy(dec_->data() + vo * ss, grid.data() + off * ss, n * ss);
+  ErrorSum err;
+  dispatch_type(h_.type, [&]<class T>() {
+    const T* gp = grid.as<T>();
+    const T* vp = v_->as<T>();
+    for_each_row(own, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off, uint64_t n) {
+      uint64_t vo = 0;
+      for (int j = 0; j < k; ++j) vo += c[j] * vs[j];
+      err.add(gp + off, vp + vo, n);
+    });
   });
 
   ByteWriter b;
@@ -236,12 +267,15 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   b.u32(static_cast<uint32_t>(in.structure.size()));
   b.u32(static_cast<uint32_t>(unknown));
   b.raw(st.data(), st.size());
-  b.raw(chosen.data(), chosen.size());
+  const std::vector<uint8_t>& payload = codec == SampleCodec::raw ? raw : chosen;
+  b.raw(payload.data(), payload.size());
   out.block = std::move(b.bytes());
   out.retained = unknown;
   out.predictive_mode = pmode;
   out.codec = codec;
   out.interpolation = interpolation;
+  out.sse = err.sse;
+  out.max_abs = err.max_abs;
   return Status::ok();
 }
 

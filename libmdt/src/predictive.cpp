@@ -310,7 +310,11 @@ void traverse(const Geom& g, Op& op) {
         int64_t base = 0;
         for (int d = 1; d < g.k; ++d) base += c[d] * g.st[d];
         const int has2 = (e >= 0 && c[e] >= step_e) ? 2 : 0;
-        if (a == 0) {
+        // An op with row() (the estimate) may skip whole rows: it samples, it does not code.
+        bool visit = true;
+        if constexpr (requires { op.row(); }) visit = op.row();
+        if (!visit) {
+        } else if (a == 0) {
           for (int64_t x = s; x < n0; x += 2 * s) {
             const int cs = (x >= 3 * s ? 1 : 0) | (x + s < n0 ? 2 : 0) | (x + 3 * s < n0 ? 4 : 0);
             op.sample(base + x, s, cs, (x >= 3 * s ? 1 : 0) | has2);
@@ -874,19 +878,20 @@ struct EstimateOp {
   bool is_float;
   double inv_w = 1.0;
   double cost1 = 0, cost3 = 0;
-  uint32_t tick = 0;
+  uint32_t rows = 0;
+  // Rows 0, 4, 8, ... of each pass, every sample in them: traversing the others was the cost.
+  bool row() { return (rows++ & 3) == 0; }
   void level(int l) {
     const double el = level_eps(eps, alpha_code, beta_code, l);
     const double w = is_float ? 2.0 * el : 2.0 * std::floor(el) + 1.0;
     inv_w = w > 0 ? 1.0 / w : 0.0;
   }
   void sample_origin() {}
-  void pass(int64_t, int64_t) {}
+  void pass(int64_t, int64_t) { rows = 0; }
   bool failed() const { return false; }
   MDT_PRED_INLINE void sample(int64_t i, int64_t ss, int cs, int) {
     if constexpr (HasKnown) if (known[i]) return;
     if (cs == 2 || !(cs & 2)) return;  // both predictors agree
-    if ((++tick & 3) != 0) return;
     const double b = static_cast<double>(v[i - ss]), c = static_cast<double>(v[i + ss]);
     const double a = (cs & 1) ? static_cast<double>(v[i - 3 * ss]) : 0.0;
     const double d = (cs & 4) ? static_cast<double>(v[i + 3 * ss]) : 0.0;
@@ -1217,16 +1222,18 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
     return out;
   }
   const std::size_t bytes = static_cast<std::size_t>(g.total) * type_size(type);
-  // The exact input, for a second candidate (none when one pass decides).
+  // The exact input, for a second candidate (none when one pass decides). Exactly coded
+  // integers decode to themselves, so the input stays exact and needs no copy.
   const bool both = p.try_both_interpolations && p.interpolation != 0;
+  const bool keeps_input = !is_f && eps == 0;
   std::vector<uint8_t> original;
-  if (both || p.try_stored_fallback)
+  if ((both || p.try_stored_fallback) && !keeps_input)
     original.assign(static_cast<const uint8_t*>(values), static_cast<const uint8_t*>(values) + bytes);
 
   const int first = p.interpolation == 0 ? estimate_interpolation(type, g, values, known, eps, alpha_code, beta_code)
                                           : (p.interpolation == 1 ? 1 : 3);
   const int entropy = std::clamp(p.entropy, 0, 3);
-  if (entropy >= 2 && original.empty())
+  if (entropy >= 2 && original.empty() && !keeps_input)
     original.assign(static_cast<const uint8_t*>(values), static_cast<const uint8_t*>(values) + bytes);
   out = encode_predictive(type, g, values, known, eps, first, alpha_code, beta_code, coded, zlevel, state_scratch,
                           entropy == 1 || entropy == 3);
@@ -1237,6 +1244,12 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
     return static_cast<double>(b.size()) / (b.size() > 1 && b[1] == kModeStreams ? slack : 1.0);
   };
   auto consider = [&](int interp, bool streams) {
+    if (keeps_input) {
+      std::vector<uint8_t> other = encode_predictive(type, g, values, known, eps, interp, alpha_code, beta_code,
+                                                     coded, zlevel, state_scratch, streams);
+      if (weight(other) < weight(out)) out = std::move(other);
+      return;
+    }
     std::vector<uint8_t> trial = original;
     std::vector<uint8_t> other = encode_predictive(type, g, trial.data(), known, eps, interp, alpha_code, beta_code,
                                                    coded, zlevel, state_scratch, streams);
@@ -1257,10 +1270,11 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   if (p.try_stored_fallback) {
     // Exact samples at unknown positions, in index order, zstd-compressed (§4.3).
     const std::size_t sz = type_size(type);
+    const uint8_t* exact = keeps_input ? static_cast<const uint8_t*>(values) : original.data();
     std::vector<uint8_t> raw;
     raw.reserve(static_cast<std::size_t>(coded) * sz);
     for (int64_t i = 0; i < g.total; ++i)
-      if (!(known && known[i])) raw.insert(raw.end(), &original[std::size_t(i) * sz], &original[std::size_t(i) * sz] + sz);
+      if (!(known && known[i])) raw.insert(raw.end(), exact + std::size_t(i) * sz, exact + std::size_t(i) * sz + sz);
     std::vector<uint8_t> st;
     put_header(st, kModeStored, type, 0, eps, 0, 0, coded);
     const int slevel = (is_f && eps == 0 && p.float_lossless_stored_level > 0)
@@ -1268,7 +1282,7 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
     put_section(st, raw, slevel, true);
     if (st.size() < out.size()) {
       out = std::move(st);
-      std::memcpy(values, original.data(), bytes);
+      if (!keeps_input) std::memcpy(values, original.data(), bytes);
     }
   }
   return out;

@@ -283,16 +283,59 @@ VolumeStats stats_typed(const uint8_t* p, uint64_t count) noexcept {
   return s;
 }
 
+// Integers of at most 16 bits: sums of d = x - x0 (x0 the first sample: shifted data, so
+// the squares do not cancel). |d| < 2^16, so a block of 2^16 samples sums d and d^2 exactly
+// in 64 bits, the block sums add exactly in long double up to 2^64, and the variance is
+// rounded once. Vectorizes; several times faster than the floating-point path.
+template <class T>
+VolumeStats stats_small_int(const uint8_t* bytes, uint64_t count) noexcept {
+  static_assert(std::is_integral_v<T> && sizeof(T) <= 2);
+  VolumeStats s;
+  s.count = count;
+  if (count == 0) return s;
+  const T* p = reinterpret_cast<const T*>(bytes);
+  const int64_t x0 = p[0];
+  int64_t sum = 0;          // |sum| < 2^16 * count
+  long double sumsq = 0;
+  T mn = p[0], mx = p[0];
+  constexpr uint64_t kBlock = uint64_t{1} << 16;
+  for (uint64_t start = 0; start < count; start += kBlock) {
+    const uint64_t n = std::min(kBlock, count - start);
+    int64_t s1 = 0, s2 = 0;
+    T bmn = mn, bmx = mx;
+    for (uint64_t i = 0; i < n; ++i) {
+      const T x = p[start + i];
+      const int64_t d = static_cast<int64_t>(x) - x0;
+      s1 += d;
+      s2 += d * d;
+      bmn = std::min(bmn, x);
+      bmx = std::max(bmx, x);
+    }
+    sum += s1;
+    sumsq += static_cast<long double>(s2);
+    mn = bmn;
+    mx = bmx;
+  }
+  const long double n = static_cast<long double>(count);
+  const long double dmean = static_cast<long double>(sum) / n;
+  const long double m2 = std::max(0.0L, sumsq - dmean * static_cast<long double>(sum));
+  s.min = static_cast<double>(mn);
+  s.max = static_cast<double>(mx);
+  s.mean = static_cast<double>(static_cast<long double>(x0) + dmean);
+  s.stddev = static_cast<double>(std::sqrt(m2 / n));
+  return s;
+}
+
 }  // namespace
 
 VolumeStats compute_stats(const Volume& v) noexcept {
   const uint8_t* p = v.data();
   const uint64_t n = v.sample_count();
   switch (v.type()) {
-    case SampleType::u8: return stats_typed<uint8_t>(p, n);
-    case SampleType::i8: return stats_typed<int8_t>(p, n);
-    case SampleType::u16: return stats_typed<uint16_t>(p, n);
-    case SampleType::i16: return stats_typed<int16_t>(p, n);
+    case SampleType::u8: return stats_small_int<uint8_t>(p, n);
+    case SampleType::i8: return stats_small_int<int8_t>(p, n);
+    case SampleType::u16: return stats_small_int<uint16_t>(p, n);
+    case SampleType::i16: return stats_small_int<int16_t>(p, n);
     case SampleType::u32: return stats_typed<uint32_t>(p, n);
     case SampleType::i32: return stats_typed<int32_t>(p, n);
     case SampleType::f32: return stats_typed<float>(p, n);

@@ -90,6 +90,7 @@ TEST_P(CodecRoundTrip, MaxNormBoundHoldsOnEverySample) {
     const Err err = compare(v, d);
     EXPECT_LE(static_cast<double>(err.max), t * sigma) << "t=" << t;
     EXPECT_NEAR(static_cast<double>(err.max), e->report.max_abs_error, 1e-9 * (1 + sigma));
+    EXPECT_NEAR(static_cast<double>(err.rms), e->report.rmse, 1e-9 * (1 + sigma));
   }
 }
 
@@ -105,6 +106,8 @@ TEST_P(CodecRoundTrip, RmsBoundHolds) {
     Volume d = decode_all(e->bytes);
     const Err err = compare(v, d);
     EXPECT_LE(static_cast<double>(err.rms), t * sigma * (1 + 1e-12)) << "t=" << t;
+    EXPECT_NEAR(static_cast<double>(err.rms), e->report.rmse, 1e-9 * (1 + sigma));
+    EXPECT_NEAR(static_cast<double>(err.max), e->report.max_abs_error, 1e-9 * (1 + sigma));
   }
 }
 
@@ -202,6 +205,36 @@ TEST(Codec, ConstantVolumeIsTinyAndExact) {
   EXPECT_LT(e->bytes.size(), 1024u);
   Volume d = decode_all(e->bytes);
   EXPECT_EQ(0, std::memcmp(d.data(), v->data(), v->byte_size()));
+}
+
+// The report's errors are those of the decoded volume, also when whole subtrees above the
+// pages are leaves (half the volume is a ramp plus a checkerboard of +-1, the other half blobs).
+TEST(Codec, ReportedErrorsAreThoseOfTheDecodedVolume) {
+  Volume blobs = make_blobs(SampleType::u8, {32, 32, 32});
+  const std::vector<uint64_t> dims{32, 32, 32};
+  Volume v = Volume::create(SampleType::u16, dims).value();
+  for (uint64_t z = 0; z < 32; ++z)
+    for (uint64_t y = 0; y < 32; ++y)
+      for (uint64_t x = 0; x < 32; ++x) {
+        const uint64_t i = x + 32 * (y + 32 * z);
+        v.set(i, x < 16 ? 1000.0 + 3.0 * static_cast<double>(y) + ((x + y + z) % 2 ? 1 : -1) : 1000.0 + 4.0 * blobs.get(i));
+      }
+  for (Model m : {Model::voxel_mean, Model::voxel_linear, Model::cell_linear})
+    for (double q : {2.0, std::numeric_limits<double>::infinity()}) {
+      mdt::EncodeOptions o;
+      o.model = m;
+      o.norm_q = q;
+      o.error = 1.5 / mdt::compute_stats(v).stddev * (m == Model::voxel_mean ? 50 : 1);
+      o.page_height = 2;
+      o.record_height = 1;
+      auto e = mdt::encode(v, o);
+      ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+      EXPECT_GT(e->report.leaves, 0u);
+      const Err err = compare(v, decode_all(e->bytes));
+      EXPECT_NEAR(static_cast<double>(err.rms), e->report.rmse, 1e-9) << model_name(m) << " q=" << q;
+      EXPECT_NEAR(static_cast<double>(err.max), e->report.max_abs_error, 1e-9) << model_name(m) << " q=" << q;
+      EXPECT_GT(err.max, 0) << model_name(m) << " q=" << q;
+    }
 }
 
 TEST(Codec, NaNSampleIsRejectedWithItsIndex) {

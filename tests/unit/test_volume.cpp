@@ -251,6 +251,25 @@ TEST(VolumeStats, ConstantHasZeroStddevAndSingleSample) {
   EXPECT_EQ(s1.max, -5.0);
 }
 
+// Integers of up to 16 bits are summed exactly: extremes over several 2^16-sample blocks.
+TEST(VolumeStats, SixteenBitExtremesAreExactAcrossBlocks) {
+  Volume v = make(SampleType::u16, {300, 300, 3});  // 270,000 samples: five blocks
+  for (uint64_t i = 0; i < v.sample_count(); ++i) v.set(i, 65535);
+  auto s = mdt::compute_stats(v);
+  EXPECT_EQ(s.mean, 65535.0);
+  EXPECT_EQ(s.stddev, 0.0);
+  for (uint64_t i = 0; i < v.sample_count(); ++i) v.set(i, i % 2 ? 65535 : 0);
+  s = mdt::compute_stats(v);
+  EXPECT_EQ(s.mean, 32767.5);
+  EXPECT_EQ(s.stddev, 32767.5);
+  EXPECT_EQ(s.min, 0.0);
+  EXPECT_EQ(s.max, 65535.0);
+  Volume w = make(SampleType::i16, {300, 300, 3});
+  uint64_t seed = 5;
+  for (uint64_t i = 0; i < w.sample_count(); ++i) w.set(i, -32768.0 + 65535.0 * uniform01(seed));
+  expect_stats_match(w, 1e-15);
+}
+
 TEST(VolumeStats, KnownSmallCase) {
   Volume v = make(SampleType::u8, {8});
   const double x[] = {2, 4, 4, 4, 5, 5, 7, 9};  // population stddev exactly 2

@@ -3,7 +3,9 @@
 
 #include <array>
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
+#include <type_traits>
 
 #include "internal/format.hpp"
 
@@ -95,6 +97,53 @@ inline decltype(auto) dispatch_type(SampleType t, F&& f) {
   }
   return f.template operator()<double>();
 }
+
+// Error of decoded values against the original: adds the squared errors (summed exactly in
+// 64-bit integers for samples of up to 16 bits, else in double over at most 4096 samples,
+// then in long double) and raises the largest absolute error.
+struct ErrorSum {
+  long double sse = 0;
+  double max_abs = 0;
+  template <class T>
+  void add(const T* decoded, const T* original, uint64_t n) {
+    block_loop(n, [&](uint64_t i) { return decoded[i]; }, original);
+  }
+  // n samples decoded as the constant c.
+  template <class T>
+  void add_constant(T c, const T* original, uint64_t n) {
+    block_loop(n, [c](uint64_t) { return c; }, original);
+  }
+
+ private:
+  template <class T, class D>
+  void block_loop(uint64_t n, D&& decoded, const T* original) {
+    for (uint64_t i0 = 0; i0 < n; i0 += 4096) {
+      const uint64_t i1 = std::min(n, i0 + 4096);
+      if constexpr (std::is_integral_v<T> && sizeof(T) <= 2) {
+        uint64_t block = 0;
+        int32_t m = 0;
+        for (uint64_t i = i0; i < i1; ++i) {
+          const int32_t d = static_cast<int32_t>(decoded(i)) - static_cast<int32_t>(original[i]);
+          const int32_t a = d < 0 ? -d : d;
+          block += static_cast<uint64_t>(static_cast<uint32_t>(a) * static_cast<uint64_t>(a));
+          m = a > m ? a : m;
+        }
+        sse += static_cast<long double>(block);
+        max_abs = std::max(max_abs, static_cast<double>(m));
+      } else {
+        double block = 0, m = 0;
+        for (uint64_t i = i0; i < i1; ++i) {
+          const double d = static_cast<double>(decoded(i)) - static_cast<double>(original[i]);
+          block += d * d;
+          const double a = std::fabs(d);
+          m = a > m ? a : m;
+        }
+        sse += block;
+        max_abs = std::max(max_abs, m);
+      }
+    }
+  }
+};
 
 // Writes a leaf model's values (rounded to T) into a dense grid over range r.
 template <class T>

@@ -43,6 +43,10 @@ struct PageOutput {
   SampleCodec codec = SampleCodec::raw;
   int interpolation = 0;  // predictive pages: the predictor used (1 or 3), else 0
   int predictive_mode = 0;  // predictive pages: payload mode (1 range coder, 2 stored, 3 streams)
+  // What a decoder reconstructs for the samples the page owns, against the original:
+  // the sum of squared errors and the largest absolute error.
+  long double sse = 0;
+  double max_abs = 0;
 };
 
 struct SampleBlock {
@@ -71,9 +75,8 @@ Status reshape_volume(Volume& v, SampleType type, std::span<const uint64_t> dims
 
 class PageCoder {
  public:
-  PageCoder(const BonGeometry& g, const Header& h, const Volume& original, Volume& decoded,
-            const LeafEvaluator& eval)
-      : g_(g), h_(h), v_(&original), dec_(&decoded), eval_(eval) {}
+  PageCoder(const BonGeometry& g, const Header& h, const Volume& original, const LeafEvaluator& eval)
+      : g_(g), h_(h), v_(&original), eval_(eval) {}
   // Decoder-side constructor (no original volume).
   PageCoder(const BonGeometry& g, const Header& h, const LeafEvaluator& eval)
       : g_(g), h_(h), eval_(eval) {}
@@ -107,7 +110,6 @@ class PageCoder {
   const BonGeometry& g_;
   const Header& h_;
   const Volume* v_ = nullptr;
-  Volume* dec_ = nullptr;
   LeafEvaluator eval_;
   PageScratch scratch_;  // encoder buffers
   Volume grid_;          // encoder page grid
