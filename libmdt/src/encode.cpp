@@ -131,25 +131,26 @@ struct Encoder {
 
   // Would node i, as a leaf, reconstruct its owned samples within the bound?
   bool decoded_ok(std::size_t i, const NodeBox& b, double w) const {
-    double a[256];
-    quantized(i, a);
-    const OwnedRange r = owned_samples(tree.geometry(), b);
     const bool linf = std::isinf(o.norm_q) || o.norm_q != 2;
     const double bound = w > 0 ? eps / w : std::numeric_limits<double>::infinity();
     if (std::isinf(bound)) return true;
+    double a[256];
+    if (ncoef == 1 && std::isinf(o.norm_q)) {
+      // Sufficient without a scan: |decoded - x| <= |decoded - mean| + max |mean - x|. The
+      // stored error is a float (relative rounding < 2^-24): the margin covers it.
+      const double mean = tree.coefficients(i)[0];
+      const double cval = quantize_coefficient(v.type(), quantize_coefficient(h.coef_type, mean));
+      const double e = static_cast<double>(tree.node(i).error);
+      if ((e + std::fabs(cval - mean)) * (1 + 1e-6) <= bound) return true;
+    }
+    quantized(i, a);
+    const OwnedRange r = owned_samples(tree.geometry(), b);
     return dispatch_type(v.type(), [&]<class T>() -> bool {
       const T* src = v.as<T>();
       double sse = 0, count = 0;
       bool ok = true;
       if (ncoef == 1) {
         const double cval = quantize_coefficient(v.type(), a[0]);
-        // Sufficient without a scan: |decoded - x| <= |decoded - mean| + max |mean - x|. The
-        // stored error is a float (relative rounding < 2^-24): the margin covers it.
-        if (std::isinf(o.norm_q)) {  // the stored error is the L-infinity one
-          const double mean = tree.coefficients(i)[0];
-          const double e = static_cast<double>(tree.node(i).error);
-          if ((e + std::fabs(cval - mean)) * (1 + 1e-6) <= bound) return true;
-        }
         double lo = std::numeric_limits<double>::infinity(), hi = -lo;
         for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
           const T* p = src + off;
@@ -390,6 +391,7 @@ struct Encoder {
   }
 
   std::vector<Item> bfs_frontier, bfs_level, bfs_next;  // build_page buffers, reused
+  PageInput page_in;
 
   struct PageBuilt {
     std::vector<uint8_t> rec_stored;
@@ -403,7 +405,10 @@ struct Encoder {
   // the current node states.
   Status build_page(const Item& pr, PageCoder& coder, PageBuilt& out) {
     const int P = h.page_height, H = h.record_height;
-    PageInput in;
+    PageInput& in = page_in;  // reused: its leaf lists hold up to a leaf per 8 samples
+    in.leaves.box.clear();
+    in.leaves.coef.clear();
+    in.structure.clear();
     in.root_box = pr.box;
     in.leaves.ncoef = static_cast<std::size_t>(ncoef);
     // Records block (heights H..P-1) and the implicit structure (heights below H).
@@ -465,7 +470,7 @@ struct Encoder {
       }
       std::swap(level, next);
     }
-    in.structure = bits;
+    in.structure.assign(bits.begin(), bits.end());
     in.structure.insert(in.structure.end(), models.bytes().begin(), models.bytes().end());
     in.eps = eps;
     PageOutput po;
