@@ -303,6 +303,10 @@ struct Encoder {
     for_children(it, [&](const Item& c) { out.push_back(c); });
   }
 
+  // Leaves reproduce their samples exactly: pruned by the bound alone, and the bound (L-infinity
+  // after rounding to integers) admits no error.
+  bool leaves_exact = false;
+
   Status run(EncodeResult& out) {
     k = v.rank();
     const VolumeStats st = compute_stats(v);
@@ -359,6 +363,8 @@ struct Encoder {
     if (o.max_nodes > 0 && kept_nodes() > o.max_nodes) MDT_RETURN_IF_ERROR(fit_budget());
     h.eps = eps;
     h.error = h.sigma > 0 ? eps / h.sigma : o.error;
+    leaves_exact = !o.importance && !o.region && o.max_depth < 0 &&
+                   (eps == 0 || (!is_float(v.type()) && eps < 1 && o.norm_q != 2));
     if (o.page_height == 0 && v.sample_count() <= kPageSearchSamples && h.page_height < h.root_height)
       return layout_auto(out);
     return layout(out);
@@ -473,6 +479,7 @@ struct Encoder {
     in.structure.assign(bits.begin(), bits.end());
     in.structure.insert(in.structure.end(), models.bytes().begin(), models.bytes().end());
     in.eps = eps;
+    in.leaves_exact = leaves_exact;
     PageOutput po;
     MDT_RETURN_IF_ERROR(coder.encode(in, po));
     out.rec_count = rec_count;

@@ -59,11 +59,16 @@ static void raw_view(const Volume& grid, const std::vector<uint8_t>& known, std:
     std::memcpy(raw.data(), grid.data(), n * ss);
     return;
   }
+  // Branch-free: every sample is stored, the cursor advances past retained ones only (one
+  // slot of slack at the end).
+  raw.resize((unknown + 1) * ss);
   auto gather = [&]<class U>() {
     const U* g = reinterpret_cast<const U*>(grid.data());
     U* w = reinterpret_cast<U*>(raw.data());
-    for (uint64_t i = 0; i < n; ++i)
-      if (!known[i]) *w++ = g[i];
+    for (uint64_t i = 0; i < n; ++i) {
+      *w = g[i];
+      w += known[i] == 0;
+    }
   };
   switch (ss) {
     case 1: gather.template operator()<uint8_t>(); break;
@@ -71,6 +76,7 @@ static void raw_view(const Volume& grid, const std::vector<uint8_t>& known, std:
     case 4: gather.template operator()<uint32_t>(); break;
     default: gather.template operator()<uint64_t>(); break;
   }
+  raw.resize(unknown * ss);
 }
 
 Status reshape_volume(Volume& v, SampleType type, std::span<const uint64_t> dims) {
@@ -246,8 +252,9 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   // What the decoder reconstructs for the samples this page owns globally (it copies these
   // rows of the page grid), against the original.
   const OwnedRange own = owned_samples(g_, in.root_box);
+  // Exactly coded pages whose leaves are exact decode without error.
   ErrorSum err;
-  dispatch_type(h_.type, [&]<class T>() {
+  if (!(exact && in.leaves_exact)) dispatch_type(h_.type, [&]<class T>() {
     const T* gp = grid.as<T>();
     const T* vp = v_->as<T>();
     for_each_row(own, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off, uint64_t n) {

@@ -235,6 +235,16 @@ TEST(Codec, ReportedErrorsAreThoseOfTheDecodedVolume) {
       EXPECT_NEAR(static_cast<double>(err.max), e->report.max_abs_error, 1e-9) << model_name(m) << " q=" << q;
       EXPECT_GT(err.max, 0) << model_name(m) << " q=" << q;
     }
+  // Lossless inside a region, leaves outside it: the report must still see their error.
+  mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+  o.region = mdt::Region::parse("0:16,0:32,0:32", 3).value();
+  o.page_height = 2;
+  auto e = mdt::encode(v, o);
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  const Err err = compare(v, decode_all(e->bytes));
+  EXPECT_GT(err.max, 0);
+  EXPECT_NEAR(static_cast<double>(err.rms), e->report.rmse, 1e-9);
+  EXPECT_NEAR(static_cast<double>(err.max), e->report.max_abs_error, 1e-9);
 }
 
 TEST(Codec, NaNSampleIsRejectedWithItsIndex) {

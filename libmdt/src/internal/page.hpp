@@ -35,6 +35,9 @@ struct PageInput {
   PageLeaves leaves;                  // every leaf inside the page (record and implicit)
   std::vector<uint8_t> structure;     // leaf bits then implicit leaf models (raw)
   double eps = 0;
+  // Every leaf reproduces its samples exactly (set by the encoder: no lossy pruning); with an
+  // exact codec the page then decodes without error and its error sum is skipped.
+  bool leaves_exact = false;
 };
 
 struct PageOutput {
