@@ -224,9 +224,12 @@ struct Encoder {
     tree.walk([&](std::size_t i, const NodeBox& b, int depth) {
       const TreeNode& n = tree.node(i);
       bool leaf = false;
-      if (o.max_depth >= 0 && depth >= o.max_depth) leaf = true;
+      // Nodes below the prune height have no leaf bit in the format (format-spec §7): they
+      // never become leaves, whatever the depth or region.
+      if (n.height < c) leaf = false;
+      else if (o.max_depth >= 0 && depth >= o.max_depth) leaf = true;
       else if (outside_region(b)) leaf = true;
-      else if (n.height >= c) {
+      else {
         const double w = weight(n);
         const double e = static_cast<double>(n.error) * w;
         if (e <= eps * (1 + 1e-12) + 0.0 && leaf_pays(b, n.height) && decoded_ok(i, b, w)) leaf = true;
@@ -397,6 +400,7 @@ struct Encoder {
   }
 
   std::vector<Item> bfs_frontier, bfs_level, bfs_next;  // build_page buffers, reused
+  std::vector<uint8_t> bfs_child_bits;
   PageInput page_in;
 
   struct PageBuilt {
@@ -454,24 +458,54 @@ struct Encoder {
     ByteWriter models;
     std::vector<Item>& level = bfs_level;
     std::vector<Item>& next = bfs_next;
+    auto put_bit = [&](bool leaf) {
+      if (nbits % 8 == 0) bits.push_back(0);
+      if (leaf) bits.back() = static_cast<uint8_t>(bits.back() | (1u << (nbits % 8)));
+      nbits++;
+    };
+    auto put_leaf = [&](const Item& it) {
+      double* q = in.leaves.add(it.box);
+      quantized(it.index, q);
+      write_coefficients(models, h, q);  // already quantized: written as they are
+    };
     level.assign(frontier.begin(), frontier.end());
     while (!level.empty()) {
       next.clear();
+      if (tree.node(level.front().index).height == 2) {
+        // The last two levels at once (height-1 nodes have no children): their bits follow
+        // this level's and their models this level's leaves', as in a plain BFS, but only
+        // the leaves among them get a box.
+        std::vector<uint8_t>& child_leaf = bfs_child_bits;
+        child_leaf.clear();
+        for (const Item& it : level) {
+          const bool is_leaf = state[it.index] == kLeaf;
+          put_bit(is_leaf);
+          out.implicit_nodes++;
+          if (is_leaf) {
+            put_leaf(it);
+            continue;
+          }
+          const TreeNode& n = tree.node(it.index);
+          const int nc = BonGeometry::child_count(n.branch);
+          for (int cc = 0; cc < nc; ++cc) {
+            const std::size_t ci = n.first_child + static_cast<std::size_t>(cc);
+            const bool leaf = state[ci] == kLeaf;
+            child_leaf.push_back(leaf);
+            if (leaf) next.push_back(Item{ci, tree.geometry().child(it.box, 2, n.branch, static_cast<unsigned>(cc))});
+          }
+          out.implicit_nodes += static_cast<uint64_t>(nc);
+        }
+        if (h.prune_height == 1)
+          for (uint8_t leaf : child_leaf) put_bit(leaf != 0);
+        for (const Item& it : next) put_leaf(it);
+        break;
+      }
       for (const Item& it : level) {
         const TreeNode& n = tree.node(it.index);
         const bool is_leaf = state[it.index] == kLeaf;
-        if (n.height >= h.prune_height) {
-          if (nbits % 8 == 0) bits.push_back(0);
-          if (is_leaf) bits.back() = static_cast<uint8_t>(bits.back() | (1u << (nbits % 8)));
-          nbits++;
-        }
-        if (is_leaf) {
-          double* q = in.leaves.add(it.box);
-          quantized(it.index, q);
-          write_coefficients(models, h, q);  // already quantized: written as they are
-        } else if (n.height > 1) {
-          push_children(it, next);
-        }
+        if (n.height >= h.prune_height) put_bit(is_leaf);
+        if (is_leaf) put_leaf(it);
+        else if (n.height > 1) push_children(it, next);
         out.implicit_nodes++;
       }
       std::swap(level, next);

@@ -95,11 +95,25 @@ Status reshape_volume(Volume& v, SampleType type, std::span<const uint64_t> dims
 static void restore_raw(Volume& grid, const std::vector<uint8_t>& known, std::span<const uint8_t> raw,
                         std::size_t ss) {
   const uint64_t n = grid.sample_count();
+  const uint64_t retained = raw.size() / ss;
+  if (retained == 0) return;
+  if (retained == n) {  // no leaves: the whole grid
+    std::memcpy(grid.data(), raw.data(), n * ss);
+    return;
+  }
+  // Branch-free: a select per sample, the cursor advancing past retained ones only and
+  // clamped to the last retained sample.
   auto scatter = [&]<class U>() {
     U* g = reinterpret_cast<U*>(grid.data());
     const uint8_t* r = raw.data();
-    for (uint64_t i = 0; i < n; ++i)
-      if (!known[i]) { std::memcpy(g + i, r, sizeof(U)); r += sizeof(U); }
+    uint64_t j = 0;
+    for (uint64_t i = 0; i < n; ++i) {
+      U x;
+      std::memcpy(&x, r + std::min(j, retained - 1) * sizeof(U), sizeof(U));
+      const bool keep = known[i] != 0;
+      g[i] = keep ? g[i] : x;
+      j += keep ? 0 : 1;
+    }
   };
   switch (ss) {
     case 1: scatter.template operator()<uint8_t>(); break;

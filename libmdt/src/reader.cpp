@@ -339,6 +339,33 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
     const uint64_t max_bits = uint64_t{sb.structure.size()} * 8;
     while (!level.empty()) {
       next.clear();
+      if (level.front().second == 2) {
+        // The last two levels at once: height-1 nodes have no children, so of them only the
+        // leaves are kept (their bits follow this level's, in order; their models follow
+        // this level's leaves'). Height-1 nodes carry bits only when the prune height is 1.
+        const bool child_bits = h.prune_height == 1;
+        uint64_t cbit = bit + level.size();
+        for (auto& [box, height] : level) {
+          if (bit >= max_bits) return Status(Error::corrupt_data, "page " + num(p) + " structure has too few leaf bits");
+          const bool is_leaf = (sb.structure[bit / 8] >> (bit % 8)) & 1u;
+          bit++;
+          if (is_leaf) {
+            implicit_leaves.push_back(box);
+            continue;
+          }
+          if (!child_bits) continue;
+          const uint8_t br = geom.branch(box, 2);
+          const int cc = BonGeometry::child_count(br);
+          if (cbit + static_cast<uint64_t>(cc) > max_bits)
+            return Status(Error::corrupt_data, "page " + num(p) + " structure has too few leaf bits");
+          for (int c = 0; c < cc; ++c, ++cbit)
+            if ((sb.structure[cbit / 8] >> (cbit % 8)) & 1u)
+              next.push_back({geom.child(box, 2, br, static_cast<unsigned>(c)), 1});
+        }
+        if (child_bits) bit = cbit;
+        for (const auto& [box, height] : next) implicit_leaves.push_back(box);
+        break;
+      }
       for (auto& [box, height] : level) {
         bool is_leaf = false;
         if (height >= h.prune_height) {

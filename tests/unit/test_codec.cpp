@@ -150,6 +150,40 @@ TEST(Codec, RegionDecodeEqualsCropOfFullDecode) {
   }
 }
 
+// Region and depth pruning make leaves whatever their error: for every model and cluster
+// size the file must check and decode, within the bound inside the region. (Cell models
+// with 125-sample clusters have no leaf bits at height 1: such nodes must stay interior.)
+TEST(Codec, RegionAndDepthPruningWriteValidFilesForEveryModel) {
+  Volume v = make_blobs(SampleType::u8, {33, 30, 21});
+  const double sigma = mdt::compute_stats(v).stddev;
+  struct C { Model m; int cluster; };
+  for (C c : {C{Model::voxel_mean, 27}, C{Model::voxel_linear, 27}, C{Model::cell_linear, 27},
+              C{Model::cell_linear, 125}})
+    for (int variant = 0; variant < 2; ++variant) {
+      auto o = mdt::EncodeOptions::max_error(0.05, c.m);
+      o.cluster = c.cluster;
+      o.page_height = 3;
+      if (variant == 0) o.region = mdt::Region{{0, 0, 0}, {17, 15, 11}};  // odd cuts: height-1 nodes straddle
+      else o.max_depth = 4;
+      SCOPED_TRACE(std::string(model_name(c.m)) + " cluster " + std::to_string(c.cluster) +
+                   (variant == 0 ? " region" : " depth"));
+      auto e = mdt::encode(v, o);
+      ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+      const mdt::Status st = mdt::check_memory(e->bytes);
+      ASSERT_TRUE(st.is_ok()) << st.to_string();
+      Volume d = decode_all(e->bytes);
+      if (variant == 1) continue;
+      long double mx = 0;
+      for (uint64_t z = 0; z < 11; ++z)
+        for (uint64_t y = 0; y < 15; ++y)
+          for (uint64_t x = 0; x < 17; ++x) {
+            const uint64_t i = x + 33 * (y + 30 * z);
+            mx = std::max(mx, std::fabs(static_cast<long double>(d.get(i)) - static_cast<long double>(v.get(i))));
+          }
+      EXPECT_LE(static_cast<double>(mx), 0.05 * sigma * (1 + 1e-9));
+    }
+}
+
 TEST(Codec, EighthRegionReadsFarLessThanTheFile) {
   Volume v = make_blobs(SampleType::f32, {64, 64, 64});
   auto e = mdt::encode(v, mdt::EncodeOptions::lossless());
