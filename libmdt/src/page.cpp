@@ -137,6 +137,22 @@ uint64_t PageCoder::apply_leaves(const NodeBox& root, const PageLeaves& leaves, 
     for (int j = 0; j < k; ++j) closed[j] = box.hi[j] == root.hi[j];
     const OwnedRange r = owned_samples(g_, box, &closed);
     const double* coef = leaves.coef_of(i);
+    if (eval_.ncoef == 1) {  // constant: fill and mark in one pass over the rows
+      dispatch_type(h_.type, [&]<class T>() {
+        const T c = static_cast<T>(quantize_coefficient(eval_.out_type, coef[0]));
+        T* g = grid.as<T>();
+        uint8_t* kn = known.data();
+        for_each_row(r, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
+          if (n <= 8) {  // most leaves are small: no library call per short row
+            for (uint64_t x = 0; x < n; ++x) { g[off + x] = c; kn[off + x] = 1; }
+          } else {
+            std::fill(g + off, g + off + n, c);
+            std::memset(kn + off, 1, n);
+          }
+        });
+      });
+      continue;
+    }
     dispatch_type(h_.type, [&]<class T>() { fill_leaf<T>(grid.as<T>(), r, k, origin, gs, eval_, coef, box); });
     for_each_row(r, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
       std::memset(known.data() + off, 1, n);
