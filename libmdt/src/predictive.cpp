@@ -105,6 +105,15 @@ MDT_PRED_INLINE int bucket_of(double t) {
   return b < 1 ? 1 : (b > kBuckets - 1 ? kBuckets - 1 : b);
 }
 
+// std::round (half away from zero) without the libm call the baseline x86-64 ISA needs (no
+// SSE4.1 roundsd): a - trunc(a) is exact below 2^52, so the result is the same for every input.
+MDT_PRED_INLINE double round_half_away(double v) {
+  const double a = std::fabs(v);
+  if (!(a < 4503599627370496.0)) return std::round(v);  // >= 2^52 (already integral), or NaN
+  const double f = static_cast<double>(static_cast<int64_t>(a));
+  return std::copysign(a - f >= 0.5 ? f + 1.0 : f, v);
+}
+
 // ---- adaptive binary range coder (§7) -------------------------------------------------------
 // LZMA-style: 32-bit range, 64-bit low with carry cache, 16-bit probabilities of a 0 bit.
 constexpr int kAdaptShift = 5;
@@ -811,7 +820,7 @@ struct FloatOp : CtxState {
   MDT_PRED_INLINE void code(int64_t i, double pr, const Ctx& c) {
     if constexpr (Encode) {
       const double x = static_cast<double>(v[i]);
-      const double qd = std::round((x - pr) / binw);
+      const double qd = round_half_away((x - pr) / binw);
       if (std::fabs(qd) < kFloatQLimit) {
         const double rec = pr + qd * binw;
         const T rt = static_cast<T>(rec);
