@@ -224,15 +224,16 @@ struct Encoder {
     tree.walk([&](std::size_t i, const NodeBox& b, int depth) {
       const TreeNode& n = tree.node(i);
       bool leaf = false;
-      // Nodes below the prune height have no leaf bit in the format (format-spec §7): they
-      // never become leaves, whatever the depth or region.
-      if (n.height < c) leaf = false;
-      else if (o.max_depth >= 0 && depth >= o.max_depth) leaf = true;
-      else if (outside_region(b)) leaf = true;
-      else {
-        const double w = weight(n);
-        const double e = static_cast<double>(n.error) * w;
-        if (e <= eps * (1 + 1e-12) + 0.0 && leaf_pays(b, n.height) && decoded_ok(i, b, w)) leaf = true;
+      // Nodes below the prune height have no leaf bit in the format (header Prune_Height):
+      // they never become leaves, whatever the depth or region.
+      if (n.height >= c) {
+        if (o.max_depth >= 0 && depth >= o.max_depth) leaf = true;
+        else if (outside_region(b)) leaf = true;
+        else {
+          const double w = weight(n);
+          const double e = static_cast<double>(n.error) * w;
+          leaf = e <= eps * (1 + 1e-12) && leaf_pays(b, n.height) && decoded_ok(i, b, w);
+        }
       }
       if (leaf) {
         state[i] = kLeaf;

@@ -286,7 +286,8 @@ VolumeStats stats_typed(const uint8_t* p, uint64_t count) noexcept {
 // Integers of at most 16 bits: sums of d = x - x0 (x0 the first sample: shifted data, so
 // the squares do not cancel). |d| < 2^16, so a block of 2^16 samples sums d and d^2 exactly
 // in 64 bits, the block sums add exactly in long double up to 2^64, and the variance is
-// rounded once. Vectorizes; several times faster than the floating-point path.
+// rounded once. Exact, and about twice as fast as the floating-point path (the 64-bit
+// products do not vectorize on the baseline x86-64 ISA).
 template <class T>
 VolumeStats stats_small_int(const uint8_t* bytes, uint64_t count) noexcept {
   static_assert(std::is_integral_v<T> && sizeof(T) <= 2);
