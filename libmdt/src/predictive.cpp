@@ -261,7 +261,30 @@ struct Geom {
   std::array<int64_t, kMaxDims> n{}, st{};
   int64_t total = 0;
   int top = 0;
+  // Optional, one byte per x-row (total / n[0] rows): 1 when every sample of the row is known.
+  // Traversals skip those rows: known samples are neither coded nor leave a neighbour state.
+  const uint8_t* full_rows = nullptr;
 };
+
+// Fills rows with the full-row flags of `known` (see Geom::full_rows).
+void mark_full_rows(const Geom& g, const uint8_t* known, std::vector<uint8_t>& rows) {
+  const int64_t n0 = g.n[0];
+  const int64_t nr = n0 > 0 ? g.total / n0 : 0;
+  rows.resize(static_cast<std::size_t>(nr));
+  for (int64_t r = 0; r < nr; ++r) {
+    const uint8_t* p = known + r * n0;
+    int64_t x = 0;
+    uint64_t all = ~uint64_t{0};
+    for (; x + 8 <= n0; x += 8) {
+      uint64_t w;
+      std::memcpy(&w, p + x, 8);
+      all &= w;
+    }
+    bool full = n0 < 8 || all == 0x0101010101010101ull;
+    for (; x < n0 && full; ++x) full = p[x] != 0;
+    rows[std::size_t(r)] = full ? 1 : 0;
+  }
+}
 
 bool make_geom(std::span<const uint32_t> dims, Geom& g) {
   if (dims.empty() || dims.size() > static_cast<std::size_t>(kMaxDims)) return false;
@@ -295,6 +318,8 @@ double level_eps(double eps, int alpha_code, int beta_code, int l) {
 
 template <class Op>
 void traverse(const Geom& g, Op& op) {
+  std::array<int64_t, kMaxDims> rst{};  // x-row index strides
+  for (int d = 1; d < g.k; ++d) rst[d] = g.n[0] > 0 ? g.st[d] / g.n[0] : 0;
   op.level(g.top + 1);
   op.sample_origin();
   for (int l = g.top; l >= 1; --l) {
@@ -322,6 +347,12 @@ void traverse(const Geom& g, Op& op) {
         // An op with row() (the estimate) may skip whole rows: it samples, it does not code.
         bool visit = true;
         if constexpr (requires { op.row(); }) visit = op.row();
+        // Rows whose samples are all known have nothing to code (known samples leave no state).
+        if (g.full_rows) {
+          int64_t row = 0;
+          for (int d = 1; d < g.k; ++d) row += c[d] * rst[d];
+          if (g.full_rows[row]) visit = false;
+        }
         if (!visit) {
         } else if (a == 0) {
           for (int64_t x = s; x < n0; x += 2 * s) {
@@ -780,7 +811,14 @@ struct IntOp : CtxState {
     W act;
     W P = predict_int<Interp, W>(v, i, ss, cs, act);
     P = P < tmin ? tmin : (P > tmax ? tmax : P);
-    const int b = act == 0 ? 0 : bucket_of(static_cast<double>(act) * inv_w);
+    int b = 0;
+    if constexpr (sizeof(T) <= 4) {
+      // Bin width 1 (exact coding): t = act exactly, so the bucket is floor(log2 act) + bias.
+      if (act != 0) b = w == 1 ? std::min(floor_log2(static_cast<uint64_t>(act)) + kBucketBias, kBuckets - 1)
+                               : bucket_of(static_cast<double>(act) * inv_w);
+    } else {
+      if (act != 0) b = bucket_of(static_cast<double>(act) * inv_w);
+    }
     if (candidates) code_candidates(i, P, mk_ctx(i, b, nb), ss, cs, nb);
     else code(i, P, mk_ctx(i, b, nb));
   }
@@ -1225,6 +1263,11 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   const int zlevel = std::clamp(p.zstd_level, 1, 22);
   uint64_t coded = 0;
   for (int64_t i = 0; i < g.total; ++i) coded += (known && known[i]) ? 0 : 1;
+  std::vector<uint8_t> rows;
+  if (known && coded < static_cast<uint64_t>(g.total)) {
+    mark_full_rows(g, known, rows);
+    g.full_rows = rows.data();
+  }
   std::vector<uint8_t> out;
   if (coded == 0) {
     put_header(out, kModeEmpty, type, 0, eps, 0, 0, 0);
@@ -1431,6 +1474,11 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
       to_image(static_cast<const double*>(values), img64.data(), g.total);
       work = img64.data();
     }
+  }
+  std::vector<uint8_t> rows;
+  if (known && coded < static_cast<uint64_t>(g.total)) {
+    mark_full_rows(g, known, rows);
+    g.full_rows = rows.data();
   }
   std::vector<uint8_t> local;
   std::vector<uint8_t>& state = state_scratch ? *state_scratch : local;
