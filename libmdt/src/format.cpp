@@ -180,7 +180,7 @@ double quantize_coefficient(SampleType t, double v) noexcept {
     case SampleType::f64: return v;
     default: {
       const double lo = sample_type_min(t), hi = sample_type_max(t);
-      double r = std::round(v);
+      double r = round_half_away(v);
       if (!(r >= lo)) r = lo;  // also NaN: a hostile model can evaluate to inf - inf (fuzz finding)
       if (r > hi) r = hi;
       return r;
@@ -242,22 +242,6 @@ bool read_record(ByteReader& rd, const Header& h, Record& r) {
   return read_coefficients(rd, h, r.coef.data());
 }
 
-OwnedRange owned_samples(const BonGeometry& g, const NodeBox& b,
-                         const std::array<bool, kMaxDims>* closed_hi) {
-  OwnedRange o;
-  const int k = g.rank();
-  for (int j = 0; j < kMaxDims; ++j) {
-    if (j >= k) { o.lo[j] = 0; o.hi[j] = 1; continue; }
-    o.lo[j] = b.lo[j];
-    o.hi[j] = b.hi[j];
-    if (g.convention() == Convention::cell) {
-      if (g.sample_dims()[j] <= 1) { o.lo[j] = 0; o.hi[j] = 1; continue; }
-      const bool at_end = b.hi[j] >= g.units()[j];
-      if (at_end || (closed_hi && (*closed_hi)[j])) o.hi[j] = b.hi[j] + 1;
-    }
-  }
-  return o;
-}
 
 Status zlib_inflate(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out) {
   // Deflate expands at most 1032:1 (RFC 1951 maximal run coding), so a declared size beyond

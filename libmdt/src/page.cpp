@@ -130,8 +130,34 @@ uint64_t PageCoder::apply_leaves(const NodeBox& root, const PageLeaves& leaves, 
   std::array<uint64_t, kMaxDims> origin{}, gd{};
   for (int j = 0; j < k; ++j) { origin[j] = pr.lo[j]; gd[j] = pr.hi[j] - pr.lo[j]; }
   const Strides gs = make_strides(gd.data(), k);
+  bool leaves_done = false;
   known.assign(grid.sample_count(), 0);
-  for (std::size_t i = 0; i < leaves.size(); ++i) {
+  if (eval_.ncoef == 1 && k == 3) {  // constant leaves in 3-D (most pages): one typed loop
+    dispatch_type(h_.type, [&]<class T>() {
+      T* g = grid.as<T>();
+      uint8_t* kn = known.data();
+      for (std::size_t i = 0; i < leaves.size(); ++i) {
+        const NodeBox& box = leaves.box[i];
+        std::array<bool, kMaxDims> closed{};
+        for (int j = 0; j < 3; ++j) closed[j] = box.hi[j] == root.hi[j];
+        const OwnedRange r = owned_samples(g_, box, &closed);
+        const T c = static_cast<T>(quantize_coefficient(eval_.out_type, leaves.coef_of(i)[0]));
+        const uint64_t n = r.hi[0] - r.lo[0];
+        for (uint64_t z = r.lo[2]; z < r.hi[2]; ++z)
+          for (uint64_t y = r.lo[1]; y < r.hi[1]; ++y) {
+            const uint64_t off = (r.lo[0] - origin[0]) + (y - origin[1]) * gs[1] + (z - origin[2]) * gs[2];
+            if (n <= 8) {  // most leaves are small: no library call per short row
+              for (uint64_t x = 0; x < n; ++x) { g[off + x] = c; kn[off + x] = 1; }
+            } else {
+              std::fill(g + off, g + off + n, c);
+              std::memset(kn + off, 1, n);
+            }
+          }
+      }
+    });
+    leaves_done = true;
+  }
+  for (std::size_t i = 0; i < leaves.size() && !leaves_done; ++i) {
     const NodeBox& box = leaves.box[i];
     std::array<bool, kMaxDims> closed{};
     for (int j = 0; j < k; ++j) closed[j] = box.hi[j] == root.hi[j];

@@ -2,6 +2,8 @@
 // to that document, which is normative: where this file and the spec disagree, the spec wins.
 #include "internal/predictive.hpp"
 
+#include "internal/format.hpp"  // round_half_away
+
 #include <htscodecs/rANS_static4x16.h>
 #include <zstd.h>
 
@@ -105,14 +107,6 @@ MDT_PRED_INLINE int bucket_of(double t) {
   return b < 1 ? 1 : (b > kBuckets - 1 ? kBuckets - 1 : b);
 }
 
-// std::round (half away from zero) without the libm call the baseline x86-64 ISA needs (no
-// SSE4.1 roundsd): a - trunc(a) is exact below 2^52, so the result is the same for every input.
-MDT_PRED_INLINE double round_half_away(double v) {
-  const double a = std::fabs(v);
-  if (!(a < 4503599627370496.0)) return std::round(v);  // >= 2^52 (already integral), or NaN
-  const double f = static_cast<double>(static_cast<int64_t>(a));
-  return std::copysign(a - f >= 0.5 ? f + 1.0 : f, v);
-}
 
 // ---- adaptive binary range coder (§7) -------------------------------------------------------
 // LZMA-style: 32-bit range, 64-bit low with carry cache, 16-bit probabilities of a 0 bit.

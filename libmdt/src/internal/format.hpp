@@ -154,6 +154,15 @@ SampleType coefficient_type(Model m, SampleType data) noexcept;
 // Rounds a coefficient to its storage type and back (what a reader will see).
 double quantize_coefficient(SampleType coef_type, double v) noexcept;
 
+// std::round (half away from zero) without the libm call the baseline x86-64 ISA needs (no
+// SSE4.1 roundsd): a - trunc(a) is exact below 2^52, so the result is the same for every input.
+inline double round_half_away(double v) noexcept {
+  const double a = std::fabs(v);
+  if (!(a < 4503599627370496.0)) return std::round(v);  // >= 2^52 (already integral), or NaN
+  const double f = static_cast<double>(static_cast<int64_t>(a));
+  return std::copysign(a - f >= 0.5 ? f + 1.0 : f, v);
+}
+
 // ---- model evaluation shared by encoder and decoder (bit-identical results) ----
 // Node-centred coordinate of sample p along axis j of box b.
 inline double centred(Convention c, const NodeBox& b, int j, uint64_t p, bool flat) {
@@ -181,7 +190,22 @@ struct OwnedRange {
   std::array<uint64_t, kMaxDims> lo{}, hi{};  // half-open sample range
   bool empty() const { for (int j = 0; j < kMaxDims; ++j) if (hi[j] <= lo[j]) return true; return false; }
 };
-OwnedRange owned_samples(const BonGeometry& g, const NodeBox& b, const std::array<bool, kMaxDims>* closed_hi = nullptr);
+inline OwnedRange owned_samples(const BonGeometry& g, const NodeBox& b,
+                                const std::array<bool, kMaxDims>* closed_hi = nullptr) {
+  OwnedRange o;
+  const int k = g.rank();
+  for (int j = 0; j < kMaxDims; ++j) {
+    if (j >= k) { o.lo[j] = 0; o.hi[j] = 1; continue; }
+    o.lo[j] = b.lo[j];
+    o.hi[j] = b.hi[j];
+    if (g.convention() == Convention::cell) {
+      if (g.sample_dims()[j] <= 1) { o.lo[j] = 0; o.hi[j] = 1; continue; }
+      const bool at_end = b.hi[j] >= g.units()[j];
+      if (at_end || (closed_hi && (*closed_hi)[j])) o.hi[j] = b.hi[j] + 1;
+    }
+  }
+  return o;
+}
 
 // Decompress helpers.
 Status zlib_inflate(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out);
