@@ -255,28 +255,31 @@ struct Geom {
   std::array<int64_t, kMaxDims> n{}, st{};
   int64_t total = 0;
   int top = 0;
-  // Optional, one byte per x-row (total / n[0] rows): 1 when every sample of the row is known.
-  // Traversals skip those rows: known samples are neither coded nor leave a neighbour state.
-  const uint8_t* full_rows = nullptr;
+  // Optional, two per x-row (total / n[0] rows): the half-open x range [lo, hi) outside which
+  // every sample of the row is known (lo >= hi: all known). Traversals visit only that range:
+  // known samples are neither coded nor leave a neighbour state.
+  const uint32_t* row_span = nullptr;
 };
 
-// Fills rows with the full-row flags of `known` (see Geom::full_rows).
-void mark_full_rows(const Geom& g, const uint8_t* known, std::vector<uint8_t>& rows) {
+// Fills spans with the unknown x range of every row of `known` (see Geom::row_span).
+void mark_row_spans(const Geom& g, const uint8_t* known, std::vector<uint32_t>& spans) {
   const int64_t n0 = g.n[0];
   const int64_t nr = n0 > 0 ? g.total / n0 : 0;
-  rows.resize(static_cast<std::size_t>(nr));
+  spans.resize(static_cast<std::size_t>(2 * nr));
+  constexpr uint64_t kAll = 0x0101010101010101ull;  // eight known bytes (the page marks 1)
   for (int64_t r = 0; r < nr; ++r) {
     const uint8_t* p = known + r * n0;
-    int64_t x = 0;
-    uint64_t all = ~uint64_t{0};
-    for (; x + 8 <= n0; x += 8) {
-      uint64_t w;
-      std::memcpy(&w, p + x, 8);
-      all &= w;
+    int64_t lo = 0, hi = n0;
+    for (uint64_t w; lo + 8 <= n0 && (std::memcpy(&w, p + lo, 8), w == kAll);) lo += 8;
+    while (lo < n0 && p[lo]) ++lo;
+    if (lo < n0) {
+      for (uint64_t w; hi - 8 >= lo && (std::memcpy(&w, p + hi - 8, 8), w == kAll);) hi -= 8;
+      while (hi > lo && p[hi - 1]) --hi;
+    } else {
+      lo = hi = 0;
     }
-    bool full = n0 < 8 || all == 0x0101010101010101ull;
-    for (; x < n0 && full; ++x) full = p[x] != 0;
-    rows[std::size_t(r)] = full ? 1 : 0;
+    spans[std::size_t(2 * r)] = static_cast<uint32_t>(lo);
+    spans[std::size_t(2 * r + 1)] = static_cast<uint32_t>(hi);
   }
 }
 
@@ -341,23 +344,42 @@ void traverse(const Geom& g, Op& op) {
         // An op with row() (the estimate) may skip whole rows: it samples, it does not code.
         bool visit = true;
         if constexpr (requires { op.row(); }) visit = op.row();
-        // Rows whose samples are all known have nothing to code (known samples leave no state).
-        if (g.full_rows) {
+        // Only the unknown span of the row is visited (known samples leave no state).
+        int64_t xlo = 0, xhi = n0;  // samples outside [xlo, xhi) are known
+        if (g.row_span) {
           int64_t row = 0;
           for (int d = 1; d < g.k; ++d) row += c[d] * rst[d];
-          if (g.full_rows[row]) visit = false;
+          xlo = g.row_span[2 * row];
+          xhi = g.row_span[2 * row + 1];
+          if (xlo >= xhi) visit = false;
         }
         if (!visit) {
         } else if (a == 0) {
-          for (int64_t x = s; x < n0; x += 2 * s) {
+          // x = s, 3s, 5s, ...: the first of them >= xlo.
+          const int64_t x0 = xlo <= s ? s : s + (xlo - s + 2 * s - 1) / (2 * s) * (2 * s);
+          auto edge = [&](int64_t x) {
             const int cs = (x >= 3 * s ? 1 : 0) | (x + s < n0 ? 2 : 0) | (x + 3 * s < n0 ? 4 : 0);
             op.sample(base + x, s, cs, (x >= 3 * s ? 1 : 0) | has2);
-          }
+          };
+          int64_t x = x0;
+          for (; x < xhi && x < 3 * s; x += 2 * s) edge(x);
+          // Interior (all four neighbours, both causal ones): constant flags, one loop each.
+          const int64_t xe = std::min(xhi, n0 - 3 * s);
+          if (has2) for (; x < xe; x += 2 * s) op.sample(base + x, s, 7, 3);
+          else for (; x < xe; x += 2 * s) op.sample(base + x, s, 7, 1);
+          for (; x < xhi; x += 2 * s) edge(x);
         } else {
           const int64_t xa = c[a], na = g.n[a];
           const int cs = (xa >= 3 * s ? 1 : 0) | (xa + s < na ? 2 : 0) | (xa + 3 * s < na ? 4 : 0);
           const int64_t ss = s * g.st[a];
-          for (int64_t x = 0; x < n0; x += 2 * s) op.sample(base + x, ss, cs, (x >= 2 * s ? 1 : 0) | has2);
+          int64_t x = (xlo + 2 * s - 1) / (2 * s) * (2 * s);
+          if (x == 0 && x < xhi) {
+            op.sample(base, ss, cs, has2);
+            x = 2 * s;
+          }
+          if (cs == 7 && has2) for (; x < xhi; x += 2 * s) op.sample(base + x, ss, 7, 3);
+          else if (cs == 7) for (; x < xhi; x += 2 * s) op.sample(base + x, ss, 7, 1);
+          else for (; x < xhi; x += 2 * s) op.sample(base + x, ss, cs, 1 | has2);
         }
         int d = 1;
         for (; d < g.k; ++d) {
@@ -1257,10 +1279,10 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   const int zlevel = std::clamp(p.zstd_level, 1, 22);
   uint64_t coded = 0;
   for (int64_t i = 0; i < g.total; ++i) coded += (known && known[i]) ? 0 : 1;
-  std::vector<uint8_t> rows;
+  std::vector<uint32_t> spans;
   if (known && coded < static_cast<uint64_t>(g.total)) {
-    mark_full_rows(g, known, rows);
-    g.full_rows = rows.data();
+    mark_row_spans(g, known, spans);
+    g.row_span = spans.data();
   }
   std::vector<uint8_t> out;
   if (coded == 0) {
@@ -1469,10 +1491,10 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
       work = img64.data();
     }
   }
-  std::vector<uint8_t> rows;
+  std::vector<uint32_t> spans;
   if (known && coded < static_cast<uint64_t>(g.total)) {
-    mark_full_rows(g, known, rows);
-    g.full_rows = rows.data();
+    mark_row_spans(g, known, spans);
+    g.row_span = spans.data();
   }
   std::vector<uint8_t> local;
   std::vector<uint8_t>& state = state_scratch ? *state_scratch : local;

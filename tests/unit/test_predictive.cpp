@@ -160,6 +160,42 @@ TEST(Predictive, RoundTripEveryTypeAndRank) {
   }
 }
 
+// Known runs at the ends of x-rows and fully known rows (leaf boxes make these): the coder
+// visits only each row's unknown span, so spans of every length around the 8-byte scan width
+// and both mask values the API allows (1 and other nonzero bytes) must round-trip.
+TEST(Predictive, KnownRowEndsAndFullRowsRoundTrip) {
+  const std::vector<std::vector<uint32_t>> shapes = {{19}, {8, 5}, {17, 6, 5}, {24, 3, 4, 3}, {33, 9, 2}};
+  for (const auto& dims : shapes) {
+    std::size_t n = 1;
+    for (uint32_t d : dims) n *= d;
+    const std::size_t n0 = dims[0];
+    std::vector<uint8_t> known(n, 0);
+    for (std::size_t r = 0; r < n / n0; ++r) {
+      const std::size_t pre = (r * 3) % (n0 + 1), suf = (r * 5 + 1) % (n0 + 1);
+      const uint8_t mark = (r % 3 == 2) ? 7 : 1;
+      for (std::size_t x = 0; x < n0; ++x) {
+        const bool full = r % 4 == 1;
+        const bool k = full || x < pre || x + suf >= n0 || (x * 11 + r) % 9 == 0;
+        known[r * n0 + x] = k ? mark : 0;
+      }
+    }
+    for (SampleType t : {SampleType::u8, SampleType::i16, SampleType::f32}) {
+      const double amp = type_amp(t);
+      const auto data = synth(t, dims, amp, amp * 0.05, static_cast<uint32_t>(n));
+      for (double eps : {0.0, amp * 0.01}) {
+        for (int entropy : {0, 1}) {
+          SCOPED_TRACE(std::string(mdt::sample_type_name(t)) + " n0 " + std::to_string(n0) + " rank " +
+                       std::to_string(dims.size()) + " eps " + std::to_string(eps) + " entropy " + std::to_string(entropy));
+          PredictiveParams p;
+          p.entropy = entropy;
+          p.try_stored_fallback = false;
+          round_trip(t, dims, data, known.data(), eps, p);
+        }
+      }
+    }
+  }
+}
+
 TEST(Predictive, AllKnownAndNoneKnown) {
   const std::vector<uint32_t> dims = {6, 5, 4};
   const auto data = synth(SampleType::i16, dims, 100, 3, 1);
