@@ -338,10 +338,11 @@ class Builder {
       }
       const double mean = A / b0;
       a[0] = mean;
+      const bool want_e2 = !minmax_only();
       for (int c = 0; c < nch; ++c) {
         const uint64_t ch = fc + static_cast<uint32_t>(c);
         const double d = coef(ch)[0] - mean;
-        e2 += b0c[c] * d * d;
+        if (want_e2) e2 += b0c[c] * d * d;
         finalize(ch, e2c[c], b0c[c]);
       }
       res.e2 = e2;
@@ -610,7 +611,38 @@ class Builder {
     n.reserved = 0;
   }
 
+  // Voxel mean with the L-infinity error (min/max) on 8- and 16-bit samples: e^2 is not needed
+  // (the node error is max |g - mean| and integers are finite), and sums of 8 samples are exact
+  // in integers, so the means are exact too.
+  static constexpr bool kSmallInt = std::is_integral_v<T> && sizeof(T) <= 2;
+  bool minmax_only() const noexcept { return kSmallInt && s_.nc == 1 && s_.minmax && !s_.e2_out; }
+
+  void fast8_mean_minmax(uint32_t fc, const NodeBox& box, NodeAcc* e2c)
+    requires kSmallInt {
+    const uint64_t sy = s_.stride[1], sz = s_.stride[2];
+    const T* p0 = data_ + offset_of(box);
+    const double sh = s_.shift;
+    for (int c = 0; c < 8; ++c) {
+      const T* q = p0 + 2 * (c & 1) + ((c >> 1) & 1) * 2 * sy + ((c >> 2) & 1) * 2 * sz;
+      const T v0 = q[0], v1 = q[1], v2 = q[sy], v3 = q[sy + 1];
+      const T v4 = q[sz], v5 = q[sz + 1], v6 = q[sz + sy], v7 = q[sz + sy + 1];
+      const int32_t sum = (int32_t{v0} + v1 + v2 + v3) + (int32_t{v4} + v5 + v6 + v7);
+      const T mn = std::min(std::min(std::min(v0, v1), std::min(v2, v3)), std::min(std::min(v4, v5), std::min(v6, v7)));
+      const T mx = std::max(std::max(std::max(v0, v1), std::max(v2, v3)), std::max(std::max(v4, v5), std::max(v6, v7)));
+      const uint32_t ch = fc + static_cast<uint32_t>(c);
+      set_leaf(ch);
+      coef(ch)[0] = static_cast<double>(sum) * 0.125 - sh;
+      e2c[c] = NodeAcc{0, static_cast<double>(mn), static_cast<double>(mx), -1};
+    }
+  }
+
   void fast8_voxel(uint32_t fc, const NodeBox& box, NodeAcc* e2c) {
+    if constexpr (kSmallInt) {
+      if (minmax_only()) {
+        fast8_mean_minmax(fc, box, e2c);
+        return;
+      }
+    }
     const uint64_t sy = s_.stride[1], sz = s_.stride[2];
     const T* p0 = data_ + offset_of(box);
     const double sh = s_.shift;

@@ -239,7 +239,11 @@ TEST(TreeNumerics, LqErrorsMatchBruteForce) {
   const mdt::Volume v3 = make_volume({11, 7, 6}, SampleType::f32, [&](uint64_t) { return u(rng); });
   const mdt::Volume v2 = make_volume({11, 4}, SampleType::u8, [&](uint64_t i) { return static_cast<double>((i * 37) % 256); });
   const mdt::Volume v4 = make_volume({5, 3, 4, 3}, SampleType::f64, [&](uint64_t) { return u(rng); });
-  for (const mdt::Volume* v : {&v3, &v2, &v4})
+  // 3-D 8- and 16-bit samples with full 4x4x4 blocks and partial borders: the integer kernel
+  // of the voxel mean with q = inf.
+  const mdt::Volume v5 = make_volume({13, 9, 6}, SampleType::u8, [&](uint64_t i) { return static_cast<double>((i * 73 + i / 7) % 256); });
+  const mdt::Volume v6 = make_volume({12, 8, 9}, SampleType::i16, [&](uint64_t i) { return static_cast<double>(static_cast<int64_t>((i * 7919) % 65536) - 32768); });
+  for (const mdt::Volume* v : {&v3, &v2, &v4, &v5, &v6})
     for (Model m : kModels)
       for (InnerProduct ip : {InnerProduct::grid_sum, InnerProduct::integral})
         for (double q : {1.0, 3.0, 6.0, 12.0, 2.5, kInf}) {
@@ -256,6 +260,9 @@ TEST(TreeNumerics, LqErrorsMatchBruteForce) {
             const double want = static_cast<double>(tree_ref::lq_error(*v, m, box, ref.a, q));
             EXPECT_NEAR(t->node(i).error, want, 1e-6 * want + 1e-9)
                 << mdt::model_name(m) << " q " << q << " node " << i;
+            if (m == Model::voxel_mean)
+              EXPECT_NEAR(t->coefficients(i)[0], static_cast<double>(ref.a[0]), 1e-9 * (1 + std::fabs(static_cast<double>(ref.a[0]))))
+                  << " q " << q << " node " << i;
             return !HasFailure();
           });
           if (HasFailure()) return;
