@@ -221,7 +221,8 @@ struct Encoder {
   void prune() {
     state.assign(tree.node_count(), kHidden);
     const int c = h.prune_height;
-    tree.walk([&](std::size_t i, const NodeBox& b, int depth) {
+    // Leaf or interior (state and report); returns true for a leaf.
+    auto decide = [&](std::size_t i, const NodeBox& b, int depth) {
       const TreeNode& n = tree.node(i);
       bool leaf = false;
       // Nodes below the prune height have no leaf bit in the format (header Prune_Height):
@@ -239,11 +240,42 @@ struct Encoder {
         state[i] = kLeaf;
         rep.leaves++;
         rep.max_nodal_error = std::max(rep.max_nodal_error, static_cast<double>(n.error));
-        return false;
+        return true;
       }
       state[i] = kInterior;
-      return true;
-    });
+      return false;
+    };
+    // Preorder from the root. Height-1 nodes (most of the tree) are decided from their parent,
+    // and get a box only when they pass the error test (without region or depth limits, the
+    // test every leaf needs first).
+    const BonGeometry& geo = tree.geometry();
+    const bool cheap_h1 = !o.region && o.max_depth < 0;
+    struct Todo { std::size_t index; NodeBox box; int depth; };
+    std::vector<Todo> stack;
+    stack.push_back({0, geo.root_box(), 0});
+    while (!stack.empty()) {
+      const Todo it = stack.back();
+      stack.pop_back();
+      if (decide(it.index, it.box, it.depth)) continue;
+      const TreeNode& n = tree.node(it.index);
+      if (n.height <= 1) continue;
+      const int nc = BonGeometry::child_count(n.branch);
+      if (n.height == 2 && cheap_h1) {
+        for (int cc = 0; cc < nc; ++cc) {
+          const std::size_t ci = n.first_child + static_cast<std::size_t>(cc);
+          const TreeNode& cn = tree.node(ci);
+          if (1 < c || !(static_cast<double>(cn.error) * weight(cn) <= eps * (1 + 1e-12))) {
+            state[ci] = kInterior;
+            continue;
+          }
+          decide(ci, geo.child(it.box, 2, n.branch, static_cast<unsigned>(cc)), it.depth + 1);
+        }
+        continue;
+      }
+      for (int cc = nc - 1; cc >= 0; --cc)
+        stack.push_back({n.first_child + static_cast<std::size_t>(cc),
+                         geo.child(it.box, n.height, n.branch, static_cast<unsigned>(cc)), it.depth + 1});
+    }
   }
 
   uint64_t kept_nodes() const {

@@ -169,24 +169,6 @@ SampleType coefficient_type(Model m, SampleType data) noexcept {
   return SampleType::f32;
 }
 
-double quantize_coefficient(SampleType t, double v) noexcept {
-  switch (t) {
-    case SampleType::f32: {
-      if (!(std::fabs(v) <= static_cast<double>(std::numeric_limits<float>::max())))
-        return v > 0 ? static_cast<double>(std::numeric_limits<float>::max())
-                     : -static_cast<double>(std::numeric_limits<float>::max());
-      return static_cast<double>(static_cast<float>(v));
-    }
-    case SampleType::f64: return v;
-    default: {
-      const double lo = sample_type_min(t), hi = sample_type_max(t);
-      double r = round_half_away(v);
-      if (!(r >= lo)) r = lo;  // also NaN: a hostile model can evaluate to inf - inf (fuzz finding)
-      if (r > hi) r = hi;
-      return r;
-    }
-  }
-}
 
 std::size_t record_size(const Header& h) {
   return 12 + static_cast<std::size_t>(coefficient_count(h.model, h.rank)) * sample_size(h.coef_type);

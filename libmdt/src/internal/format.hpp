@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <limits>
 #include <span>
 #include <string>
 #include <vector>
@@ -151,8 +152,6 @@ bool read_coefficients(ByteReader& r, const Header& h, double* coef);
 
 // Coefficient storage: the data type when it is shorter than 4 bytes (mean model only), else f32.
 SampleType coefficient_type(Model m, SampleType data) noexcept;
-// Rounds a coefficient to its storage type and back (what a reader will see).
-double quantize_coefficient(SampleType coef_type, double v) noexcept;
 
 // std::round (half away from zero) without the libm call the baseline x86-64 ISA needs (no
 // SSE4.1 roundsd): a - trunc(a) is exact below 2^52, so the result is the same for every input.
@@ -161,6 +160,34 @@ inline double round_half_away(double v) noexcept {
   if (!(a < 4503599627370496.0)) return std::round(v);  // >= 2^52 (already integral), or NaN
   const double f = static_cast<double>(static_cast<int64_t>(a));
   return std::copysign(a - f >= 0.5 ? f + 1.0 : f, v);
+}
+
+// Rounds a coefficient to its storage type and back (what a reader will see).
+inline double quantize_coefficient(SampleType t, double v) noexcept {
+  switch (t) {
+    case SampleType::f32: {
+      if (!(std::fabs(v) <= static_cast<double>(std::numeric_limits<float>::max())))
+        return v > 0 ? static_cast<double>(std::numeric_limits<float>::max())
+                     : -static_cast<double>(std::numeric_limits<float>::max());
+      return static_cast<double>(static_cast<float>(v));
+    }
+    case SampleType::f64: return v;
+    default: {
+      double lo, hi;
+      switch (t) {
+        case SampleType::u8: lo = 0; hi = 255; break;
+        case SampleType::i8: lo = -128; hi = 127; break;
+        case SampleType::u16: lo = 0; hi = 65535; break;
+        case SampleType::i16: lo = -32768; hi = 32767; break;
+        case SampleType::u32: lo = 0; hi = 4294967295.0; break;
+        default: lo = -2147483648.0; hi = 2147483647.0; break;  // i32
+      }
+      double r = round_half_away(v);
+      if (!(r >= lo)) r = lo;  // also NaN: a hostile model can evaluate to inf - inf (fuzz finding)
+      if (r > hi) r = hi;
+      return r;
+    }
+  }
 }
 
 // ---- model evaluation shared by encoder and decoder (bit-identical results) ----
