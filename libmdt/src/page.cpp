@@ -136,16 +136,21 @@ uint64_t PageCoder::apply_leaves(const NodeBox& root, const PageLeaves& leaves, 
     dispatch_type(h_.type, [&]<class T>() {
       T* g = grid.as<T>();
       uint8_t* kn = known.data();
+      const bool voxel = g_.convention() == Convention::voxel;
       for (std::size_t i = 0; i < leaves.size(); ++i) {
         const NodeBox& box = leaves.box[i];
-        std::array<bool, kMaxDims> closed{};
-        for (int j = 0; j < 3; ++j) closed[j] = box.hi[j] == root.hi[j];
-        const OwnedRange r = owned_samples(g_, box, &closed);
+        std::array<uint64_t, 3> lo{box.lo[0], box.lo[1], box.lo[2]}, hi{box.hi[0], box.hi[1], box.hi[2]};
+        if (!voxel) {  // cell: owned samples include the far face at the page's far faces
+          std::array<bool, kMaxDims> closed{};
+          for (int j = 0; j < 3; ++j) closed[j] = box.hi[j] == root.hi[j];
+          const OwnedRange r = owned_samples(g_, box, &closed);
+          for (int j = 0; j < 3; ++j) { lo[j] = r.lo[j]; hi[j] = r.hi[j]; }
+        }
         const T c = static_cast<T>(quantize_coefficient(eval_.out_type, leaves.coef_of(i)[0]));
-        const uint64_t n = r.hi[0] - r.lo[0];
-        for (uint64_t z = r.lo[2]; z < r.hi[2]; ++z)
-          for (uint64_t y = r.lo[1]; y < r.hi[1]; ++y) {
-            const uint64_t off = (r.lo[0] - origin[0]) + (y - origin[1]) * gs[1] + (z - origin[2]) * gs[2];
+        const uint64_t n = hi[0] - lo[0];
+        for (uint64_t z = lo[2]; z < hi[2]; ++z)
+          for (uint64_t y = lo[1]; y < hi[1]; ++y) {
+            const uint64_t off = (lo[0] - origin[0]) + (y - origin[1]) * gs[1] + (z - origin[2]) * gs[2];
             if (n <= 8) {  // most leaves are small: no library call per short row
               for (uint64_t x = 0; x < n; ++x) { g[off + x] = c; kn[off + x] = 1; }
             } else {
