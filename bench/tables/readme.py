@@ -70,6 +70,8 @@ FILES = [
 def examples(section, limit=6):
     """The first command of each distinct tool/subcommand in a section's log."""
     path = os.path.join(ctx().work, "commands", section + ".txt")
+    if not os.path.exists(path):  # a partial rerun: the copy kept from the run that made it
+        path = os.path.join(ctx().results, "commands", section + ".txt")
     if not os.path.exists(path):
         return [], 0
     with open(path) as f:
