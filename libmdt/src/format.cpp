@@ -169,7 +169,6 @@ SampleType coefficient_type(Model m, SampleType data) noexcept {
   return SampleType::f32;
 }
 
-
 std::size_t record_size(const Header& h) {
   return 12 + static_cast<std::size_t>(coefficient_count(h.model, h.rank)) * sample_size(h.coef_type);
 }
@@ -223,7 +222,6 @@ bool read_record(ByteReader& rd, const Header& h, Record& r) {
   (void)reserved;
   return read_coefficients(rd, h, r.coef.data());
 }
-
 
 Status zlib_inflate(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out) {
   // Deflate expands at most 1032:1 (RFC 1951 maximal run coding), so a declared size beyond

@@ -123,6 +123,17 @@ static void restore_raw(Volume& grid, const std::vector<uint8_t>& known, std::sp
   }
 }
 
+// Sets n samples of a row to a leaf's constant and marks them known.
+template <class T>
+static inline void fill_known_row(T* g, uint8_t* kn, uint64_t off, uint64_t n, T c) {
+  if (n <= 8) {  // most leaves are small: no library call per short row
+    for (uint64_t x = 0; x < n; ++x) { g[off + x] = c; kn[off + x] = 1; }
+  } else {
+    std::fill(g + off, g + off + n, c);
+    std::memset(kn + off, 1, n);
+  }
+}
+
 uint64_t PageCoder::apply_leaves(const NodeBox& root, const PageLeaves& leaves, Volume& grid,
                                  std::vector<uint8_t>& known) const {
   const int k = g_.rank();
@@ -130,64 +141,43 @@ uint64_t PageCoder::apply_leaves(const NodeBox& root, const PageLeaves& leaves, 
   std::array<uint64_t, kMaxDims> origin{}, gd{};
   for (int j = 0; j < k; ++j) { origin[j] = pr.lo[j]; gd[j] = pr.hi[j] - pr.lo[j]; }
   const Strides gs = make_strides(gd.data(), k);
-  bool leaves_done = false;
   known.assign(grid.sample_count(), 0);
-  if (eval_.ncoef == 1 && k == 3) {  // constant leaves in 3-D (most pages): one typed loop
+  uint8_t* kn = known.data();
+  if (eval_.ncoef == 1 && k == 3 && g_.convention() == Convention::voxel) {
+    // Constant 3-D voxel leaves (most pages): one typed loop; a voxel leaf owns its box.
     dispatch_type(h_.type, [&]<class T>() {
       T* g = grid.as<T>();
-      uint8_t* kn = known.data();
-      const bool voxel = g_.convention() == Convention::voxel;
       for (std::size_t i = 0; i < leaves.size(); ++i) {
         const NodeBox& box = leaves.box[i];
-        std::array<uint64_t, 3> lo{box.lo[0], box.lo[1], box.lo[2]}, hi{box.hi[0], box.hi[1], box.hi[2]};
-        if (!voxel) {  // cell: owned samples include the far face at the page's far faces
-          std::array<bool, kMaxDims> closed{};
-          for (int j = 0; j < 3; ++j) closed[j] = box.hi[j] == root.hi[j];
-          const OwnedRange r = owned_samples(g_, box, &closed);
-          for (int j = 0; j < 3; ++j) { lo[j] = r.lo[j]; hi[j] = r.hi[j]; }
-        }
         const T c = static_cast<T>(quantize_coefficient(eval_.out_type, leaves.coef_of(i)[0]));
-        const uint64_t n = hi[0] - lo[0];
-        for (uint64_t z = lo[2]; z < hi[2]; ++z)
-          for (uint64_t y = lo[1]; y < hi[1]; ++y) {
-            const uint64_t off = (lo[0] - origin[0]) + (y - origin[1]) * gs[1] + (z - origin[2]) * gs[2];
-            if (n <= 8) {  // most leaves are small: no library call per short row
-              for (uint64_t x = 0; x < n; ++x) { g[off + x] = c; kn[off + x] = 1; }
-            } else {
-              std::fill(g + off, g + off + n, c);
-              std::memset(kn + off, 1, n);
-            }
-          }
+        const uint64_t n = box.hi[0] - box.lo[0];
+        for (uint64_t z = box.lo[2]; z < box.hi[2]; ++z)
+          for (uint64_t y = box.lo[1]; y < box.hi[1]; ++y)
+            fill_known_row(g, kn, (box.lo[0] - origin[0]) + (y - origin[1]) * gs[1] + (z - origin[2]) * gs[2], n, c);
       }
     });
-    leaves_done = true;
-  }
-  for (std::size_t i = 0; i < leaves.size() && !leaves_done; ++i) {
-    const NodeBox& box = leaves.box[i];
-    std::array<bool, kMaxDims> closed{};
-    for (int j = 0; j < k; ++j) closed[j] = box.hi[j] == root.hi[j];
-    const OwnedRange r = owned_samples(g_, box, &closed);
-    const double* coef = leaves.coef_of(i);
-    if (eval_.ncoef == 1) {  // constant: fill and mark in one pass over the rows
-      dispatch_type(h_.type, [&]<class T>() {
-        const T c = static_cast<T>(quantize_coefficient(eval_.out_type, coef[0]));
-        T* g = grid.as<T>();
-        uint8_t* kn = known.data();
-        for_each_row(r, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
-          if (n <= 8) {  // most leaves are small: no library call per short row
-            for (uint64_t x = 0; x < n; ++x) { g[off + x] = c; kn[off + x] = 1; }
-          } else {
-            std::fill(g + off, g + off + n, c);
-            std::memset(kn + off, 1, n);
-          }
+  } else {
+    for (std::size_t i = 0; i < leaves.size(); ++i) {
+      const NodeBox& box = leaves.box[i];
+      std::array<bool, kMaxDims> closed{};
+      for (int j = 0; j < k; ++j) closed[j] = box.hi[j] == root.hi[j];
+      const OwnedRange r = owned_samples(g_, box, &closed);
+      const double* coef = leaves.coef_of(i);
+      if (eval_.ncoef == 1) {  // constant: fill and mark in one pass over the rows
+        dispatch_type(h_.type, [&]<class T>() {
+          const T c = static_cast<T>(quantize_coefficient(eval_.out_type, coef[0]));
+          T* g = grid.as<T>();
+          for_each_row(r, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
+            fill_known_row(g, kn, off, n, c);
+          });
         });
+        continue;
+      }
+      dispatch_type(h_.type, [&]<class T>() { fill_leaf<T>(grid.as<T>(), r, k, origin, gs, eval_, coef, box); });
+      for_each_row(r, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
+        std::memset(kn + off, 1, n);
       });
-      continue;
     }
-    dispatch_type(h_.type, [&]<class T>() { fill_leaf<T>(grid.as<T>(), r, k, origin, gs, eval_, coef, box); });
-    for_each_row(r, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
-      std::memset(known.data() + off, 1, n);
-    });
   }
   uint64_t unknown = 0;
   for (uint8_t m : known) unknown += m == 0;

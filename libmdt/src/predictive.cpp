@@ -107,7 +107,6 @@ MDT_PRED_INLINE int bucket_of(double t) {
   return b < 1 ? 1 : (b > kBuckets - 1 ? kBuckets - 1 : b);
 }
 
-
 // ---- adaptive binary range coder (§7) -------------------------------------------------------
 // LZMA-style: 32-bit range, 64-bit low with carry cache, 16-bit probabilities of a 0 bit.
 constexpr int kAdaptShift = 5;
@@ -827,14 +826,13 @@ struct IntOp : CtxState {
     W act;
     W P = predict_int<Interp, W>(v, i, ss, cs, act);
     P = P < tmin ? tmin : (P > tmax ? tmax : P);
+    // Bin width 1 (exact coding) with act < 2^32: t = act exactly, so the bucket is
+    // floor(log2 act) + bias without the double conversion.
+    constexpr bool kExactAct = sizeof(T) <= 4;
     int b = 0;
-    if constexpr (sizeof(T) <= 4) {
-      // Bin width 1 (exact coding): t = act exactly, so the bucket is floor(log2 act) + bias.
-      if (act != 0) b = w == 1 ? std::min(floor_log2(static_cast<uint64_t>(act)) + kBucketBias, kBuckets - 1)
-                               : bucket_of(static_cast<double>(act) * inv_w);
-    } else {
-      if (act != 0) b = bucket_of(static_cast<double>(act) * inv_w);
-    }
+    if (act != 0)
+      b = kExactAct && w == 1 ? std::min(floor_log2(static_cast<uint64_t>(act)) + kBucketBias, kBuckets - 1)
+                              : bucket_of(static_cast<double>(act) * inv_w);
     if (candidates) code_candidates(i, P, mk_ctx(i, b, nb), ss, cs, nb);
     else code(i, P, mk_ctx(i, b, nb));
   }
@@ -1279,15 +1277,15 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   const int zlevel = std::clamp(p.zstd_level, 1, 22);
   uint64_t coded = 0;
   for (int64_t i = 0; i < g.total; ++i) coded += (known && known[i]) ? 0 : 1;
-  std::vector<uint32_t> spans;
-  if (known && coded < static_cast<uint64_t>(g.total)) {
-    mark_row_spans(g, known, spans);
-    g.row_span = spans.data();
-  }
   std::vector<uint8_t> out;
   if (coded == 0) {
     put_header(out, kModeEmpty, type, 0, eps, 0, 0, 0);
     return out;
+  }
+  std::vector<uint32_t> spans;
+  if (known && coded < static_cast<uint64_t>(g.total)) {
+    mark_row_spans(g, known, spans);
+    g.row_span = spans.data();
   }
   const std::size_t bytes = static_cast<std::size_t>(g.total) * type_size(type);
   // The exact input, for a second candidate (none when one pass decides). Exactly coded

@@ -173,15 +173,7 @@ inline double quantize_coefficient(SampleType t, double v) noexcept {
     }
     case SampleType::f64: return v;
     default: {
-      double lo, hi;
-      switch (t) {
-        case SampleType::u8: lo = 0; hi = 255; break;
-        case SampleType::i8: lo = -128; hi = 127; break;
-        case SampleType::u16: lo = 0; hi = 65535; break;
-        case SampleType::i16: lo = -32768; hi = 32767; break;
-        case SampleType::u32: lo = 0; hi = 4294967295.0; break;
-        default: lo = -2147483648.0; hi = 2147483647.0; break;  // i32
-      }
+      const double lo = sample_type_min(t), hi = sample_type_max(t);
       double r = round_half_away(v);
       if (!(r >= lo)) r = lo;  // also NaN: a hostile model can evaluate to inf - inf (fuzz finding)
       if (r > hi) r = hi;
