@@ -257,6 +257,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     } else if (effort == Effort::fast) {
       pp.interpolation = 0;
     }
+    pp.screen_order1 = effort == Effort::fast;
     const bool lossless_float = !is_int && in.eps == 0;
     // The stored fallback (zstd of the exact samples) duplicates the plain candidates below;
     // for lossless floats it is zstd -19, which LZMA2 (when on) supersedes.

@@ -32,6 +32,10 @@ constexpr double kMaxEps = 1e300;
 // PredictiveParams::entropy = 3: a mode 3 payload below this many bits per coded sample is also
 // coded with the range coder (mode 1), and the smaller kept.
 constexpr double kStreamsRetryBits = 1.5;
+// ... and a page whose interpolation estimate (mean proxy per voting sample) is below this skips
+// the streams and is coded with the range coder only. On the shared and synthetic volumes, pages
+// below 0.35 came out under 1.5 bits per sample with the streams and smaller with the range coder.
+constexpr double kRangeOnlyCost = 0.35;
 
 enum Mode : uint8_t { kModeEmpty = 0, kModePredictive = 1, kModeStored = 2, kModeStreams = 3 };
 enum Flag : uint8_t { kFlagCubic = 1, kFlagFloatImage = 2, kFlagCandidates = 4 };
@@ -939,6 +943,7 @@ struct EstimateOp {
   bool is_float;
   double inv_w = 1.0;
   double cost1 = 0, cost3 = 0;
+  uint64_t voters = 0;
   uint32_t rows = 0;
   // Rows 0, 4, 8, ... of each pass, every sample in them: traversing the others was the cost.
   bool row() { return (rows++ & 3) == 0; }
@@ -972,16 +977,27 @@ struct EstimateOp {
     if (!(r1 < 1e300) || !(r3 < 1e300)) return;  // non-finite samples do not vote
     cost1 += fast_log2_1p(r1);
     cost3 += fast_log2_1p(r3);
+    ++voters;
   }
 };
 
+// The interpolation the estimate prefers, and that predictor's mean proxy per voting sample
+// (log2(1 + |r| / w): roughly the bits a residual's magnitude needs).
+struct Estimate {
+  int interp = 3;
+  double cost = 0;
+};
+
 template <class T>
-int estimate_interp(const Geom& g, const void* values, const uint8_t* known, double eps, int ac, int bc) {
+Estimate estimate_interp(const Geom& g, const void* values, const uint8_t* known, double eps, int ac, int bc) {
   auto go = [&](auto known_tag) {
     constexpr bool K = decltype(known_tag)::value;
     EstimateOp<T, K> op{static_cast<const T*>(values), known, eps, ac, bc, type_is_float_v<T>};
     traverse(g, op);
-    return op.cost1 < op.cost3 ? 1 : 3;
+    Estimate e;
+    e.interp = op.cost1 < op.cost3 ? 1 : 3;
+    if (op.voters > 0) e.cost = std::min(op.cost1, op.cost3) / static_cast<double>(op.voters);
+    return e;
   };
   return known ? go(std::true_type{}) : go(std::false_type{});
 }
@@ -989,8 +1005,8 @@ int estimate_interp(const Geom& g, const void* values, const uint8_t* known, dou
 template <class F, class U>
 void to_image(const F* in, U* out, int64_t n);
 
-int estimate_interpolation(SampleType type, const Geom& g, const void* values, const uint8_t* known, double eps,
-                           int ac, int bc) {
+Estimate estimate_interpolation(SampleType type, const Geom& g, const void* values, const uint8_t* known,
+                                double eps, int ac, int bc) {
   // Lossless floats are coded on their order-preserving integer image (§6.6): estimate there.
   if (eps == 0 && type == SampleType::f32) {
     std::vector<uint32_t> img(static_cast<std::size_t>(g.total));
@@ -1012,7 +1028,7 @@ int estimate_interpolation(SampleType type, const Geom& g, const void* values, c
     case SampleType::f32: return estimate_interp<float>(g, values, known, eps, ac, bc);
     case SampleType::f64: return estimate_interp<double>(g, values, known, eps, ac, bc);
   }
-  return 3;
+  return {};
 }
 
 // Runs the traversal with the right template instance. Kind: 0 integer path, 1 float path.
@@ -1169,13 +1185,66 @@ void put_header(std::vector<uint8_t>& out, uint8_t mode, SampleType type, uint8_
 // Section codec 2 (§4.1): one rANS-Nx16 stream (htscodecs, the CRAM 3.1 codec). The encoder
 // writes order 0 or order 1 with 4-way interleaving (no SIMD-dependent layout), whichever is
 // smaller, against zstd and stored.
-void put_symbol_section(std::vector<uint8_t>& out, std::span<const uint8_t> data, int zlevel, bool try_zstd) {
+// sum of c log2 c over counts, by table below 1024 (most cells of a context table are small).
+double xlog2x(uint32_t c) {
+  static const std::array<float, 1024> table = [] {
+    std::array<float, 1024> t{};
+    for (uint32_t i = 1; i < t.size(); ++i) t[i] = static_cast<float>(i * std::log2(static_cast<double>(i)));
+    return t;
+  }();
+  return c < table.size() ? static_cast<double>(table[c]) : static_cast<double>(c) * std::log2(static_cast<double>(c));
+}
+
+// Whether order-1 rANS may beat order 0 on a symbol stream: the bytes that conditioning each
+// symbol on its predecessor saves in empirical entropy must exceed one byte per (previous, symbol)
+// pair the order-1 tables describe. Symbols are folded into 76 classes for the estimate: 0..15
+// as themselves, the other direct codes by octave, each magnitude class J = 7..61, the escape.
+// On the shared and synthetic volumes this ruled order 1 out on 30-100 % of the streams (all of
+// them on embryo), never on one where it was smaller.
+bool order1_may_pay(std::span<const uint8_t> data) {
+  constexpr int kCap = 76;
+  auto fold = [](uint8_t x) -> int {
+    if (x < 16) return x;
+    if (x == kSymEscape) return kCap - 1;
+    if (x < kClassBase + 7) return 16 + std::min(floor_log2(x) - 4, 3);  // 16..191: 16..19
+    return std::min(20 + (x - (kClassBase + 7)), kCap - 1);               // J = 7..61: 20..74
+  };
+  std::array<uint32_t, kCap * kCap> pair{};
+  std::array<uint32_t, kCap> ctx{}, sym{};
+  int prev = 0;
+  for (uint8_t x : data) {
+    const int v = fold(x);
+    ++pair[std::size_t(prev * kCap + v)];
+    prev = v;
+  }
+  double h1 = 0;  // n H(X | prev) = sum_c n_c log n_c - sum_{c,x} n_cx log n_cx
+  uint32_t cells = 0;
+  for (int c = 0; c < kCap; ++c)
+    for (int v = 0; v < kCap; ++v) {
+      const uint32_t n = pair[std::size_t(c * kCap + v)];
+      if (n == 0) continue;
+      ctx[std::size_t(c)] += n;
+      sym[std::size_t(v)] += n;
+      h1 -= xlog2x(n);
+      ++cells;
+    }
+  double h0 = xlog2x(static_cast<uint32_t>(data.size()));  // n H(X) = n log n - sum_x n_x log n_x
+  for (int c = 0; c < kCap; ++c) {
+    h1 += xlog2x(ctx[std::size_t(c)]);
+    h0 -= xlog2x(sym[std::size_t(c)]);
+  }
+  return (h0 - h1) / 8.0 > static_cast<double>(cells);
+}
+
+void put_symbol_section(std::vector<uint8_t>& out, std::span<const uint8_t> data, int zlevel, bool try_zstd,
+                        bool screen_order1) {
   std::vector<uint8_t> best_body;
   int best_codec = 0;
   std::size_t best = data.size();
   if (data.size() >= 16) {
     std::vector<uint8_t> r(rans_compress_bound_4x16(static_cast<unsigned>(data.size()), 1));
     for (int order : {0, 1}) {
+      if (order == 1 && screen_order1 && !order1_may_pay(data)) break;
       unsigned int osz = static_cast<unsigned int>(r.size());
       if (rans_compress_to_4x16(const_cast<uint8_t*>(data.data()), static_cast<unsigned>(data.size()), r.data(),
                                 &osz, order) &&
@@ -1210,7 +1279,7 @@ void put_symbol_section(std::vector<uint8_t>& out, std::span<const uint8_t> data
 std::vector<uint8_t> encode_predictive(SampleType type, const Geom& g, void* values, const uint8_t* known,
                                        double eps, int interp, int alpha_code, int beta_code,
                                        uint64_t coded, int zlevel, std::vector<uint8_t>* state_scratch,
-                                       bool streams) {
+                                       bool streams, bool screen_order1) {
   const bool image = type_is_float(type) && eps == 0;
   std::vector<uint32_t> img32;
   std::vector<uint64_t> img64;
@@ -1254,7 +1323,7 @@ std::vector<uint8_t> encode_predictive(SampleType type, const Geom& g, void* val
     if (!sink.sym[std::size_t(k)].empty()) mask |= uint64_t{1} << k;
   put_varint(out, mask);
   for (int k = 0; k < kStreams; ++k)
-    if (!sink.sym[std::size_t(k)].empty()) put_symbol_section(out, sink.sym[std::size_t(k)], zlevel, false);
+    if (!sink.sym[std::size_t(k)].empty()) put_symbol_section(out, sink.sym[std::size_t(k)], zlevel, false, screen_order1);
   put_section(out, sink.extra, zlevel, true);
   put_section(out, sink.esc, zlevel, true);
   return out;
@@ -1296,13 +1365,17 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   if ((both || p.try_stored_fallback) && !keeps_input)
     original.assign(static_cast<const uint8_t*>(values), static_cast<const uint8_t*>(values) + bytes);
 
-  const int first = p.interpolation == 0 ? estimate_interpolation(type, g, values, known, eps, alpha_code, beta_code)
-                                          : (p.interpolation == 1 ? 1 : 3);
-  const int entropy = std::clamp(p.entropy, 0, 3);
+  Estimate est;
+  if (p.interpolation == 0) est = estimate_interpolation(type, g, values, known, eps, alpha_code, beta_code);
+  const int first = p.interpolation == 0 ? est.interp : (p.interpolation == 1 ? 1 : 3);
+  int entropy = std::clamp(p.entropy, 0, 3);
+  // A page the estimate finds this predictable codes below kStreamsRetryBits with the streams,
+  // and the range coder would be tried anyway: go to it directly.
+  if (entropy == 3 && p.interpolation == 0 && est.cost < kRangeOnlyCost) entropy = 0;
   if (entropy >= 2 && original.empty() && !keeps_input)
     original.assign(static_cast<const uint8_t*>(values), static_cast<const uint8_t*>(values) + bytes);
   out = encode_predictive(type, g, values, known, eps, first, alpha_code, beta_code, coded, zlevel, state_scratch,
-                          entropy == 1 || entropy == 3);
+                          entropy == 1 || entropy == 3, p.screen_order1);
   // Further candidates, each coded from the exact input; the smallest payload wins.
   // A mode 3 payload counts as smaller by stream_slack (it decodes two to three times faster).
   const double slack = std::isfinite(p.stream_slack) ? std::clamp(p.stream_slack, 1.0, 2.0) : 1.0;
@@ -1312,13 +1385,15 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   auto consider = [&](int interp, bool streams) {
     if (keeps_input) {
       std::vector<uint8_t> other = encode_predictive(type, g, values, known, eps, interp, alpha_code, beta_code,
-                                                     coded, zlevel, state_scratch, streams);
+                                                     coded, zlevel, state_scratch, streams,
+                                                     p.screen_order1);
       if (weight(other) < weight(out)) out = std::move(other);
       return;
     }
     std::vector<uint8_t> trial = original;
     std::vector<uint8_t> other = encode_predictive(type, g, trial.data(), known, eps, interp, alpha_code, beta_code,
-                                                   coded, zlevel, state_scratch, streams);
+                                                   coded, zlevel, state_scratch, streams,
+                                                     p.screen_order1);
     if (weight(other) < weight(out)) {
       out = std::move(other);
       std::memcpy(values, trial.data(), bytes);

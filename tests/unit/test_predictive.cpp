@@ -550,6 +550,32 @@ TEST(PredictiveStreams, LargeBlocksStayCloseToTheRangeCoder) {
   }
 }
 
+// PredictiveParams::screen_order1 (effort fast) skips order-1 rANS where its entropy estimate says
+// it cannot pay. It must still let order 1 through where it wins: on lossless float images order 1
+// is 10-30 % smaller than order 0, so a screen that blocked it would fail here. Screened payloads
+// decode exactly as the unscreened ones (same values), within 0.5 % of their size.
+TEST(PredictiveStreams, OrderOneScreenLosesAlmostNothing) {
+  const std::vector<uint32_t> dims = {48, 40, 36};
+  for (SampleType t : {SampleType::u8, SampleType::i16, SampleType::f32, SampleType::f64}) {
+    const double amp = type_amp(t);
+    for (double noise : {0.0, 0.02}) {
+      const auto data = synth(t, dims, amp, amp * noise, 9);
+      for (double eps : {0.0, amp * 0.01}) {
+        SCOPED_TRACE(std::string(mdt::sample_type_name(t)) + " noise " + std::to_string(noise) + " eps " +
+                     std::to_string(eps));
+        PredictiveParams p;
+        p.try_stored_fallback = false;
+        p.try_both_interpolations = false;
+        p.entropy = 1;
+        const std::size_t plain = round_trip(t, dims, data, nullptr, eps, p);
+        p.screen_order1 = true;
+        const std::size_t screened = round_trip(t, dims, data, nullptr, eps, p);
+        EXPECT_LE(static_cast<double>(screened), 1.005 * static_cast<double>(plain));
+      }
+    }
+  }
+}
+
 // ---- shared volumes -----------------------------------------------------------------------------
 
 struct SharedVolume {

@@ -33,6 +33,7 @@ struct PredictiveParams {
   // Encoder search (never changes what the decoder accepts):
   bool try_both_interpolations = true;  // also code with the other predictor, keep the smaller
   bool try_stored_fallback = true;      // also try zstd of the raw samples (exact), keep the smaller
+  bool screen_order1 = false;  // streams: order-1 rANS only where an entropy estimate says it may pay
   // zstd level of the stored fallback for lossless floats, whose bit patterns often repeat
   // exactly (symmetric fields) where LZ matching beats any predictor. 0 = use zstd_level.
   int float_lossless_stored_level = 19;
