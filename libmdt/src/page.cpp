@@ -62,12 +62,13 @@ static void raw_view(const Volume& grid, const std::vector<uint8_t>& known, std:
   // Branch-free: every sample is stored, the cursor advances past retained ones only (one
   // slot of slack at the end).
   raw.resize((unknown + 1) * ss);
+  const uint8_t* kn = known.data();  // a local: byte stores through w may alias the vector
   auto gather = [&]<class U>() {
     const U* g = reinterpret_cast<const U*>(grid.data());
     U* w = reinterpret_cast<U*>(raw.data());
     for (uint64_t i = 0; i < n; ++i) {
       *w = g[i];
-      w += known[i] == 0;
+      w += kn[i] == 0;
     }
   };
   switch (ss) {

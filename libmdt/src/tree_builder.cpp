@@ -221,6 +221,13 @@ class Builder {
   // Lq mode: stores the Lq error instead when known here (min/max, or r.lq >= 0); the
   // remaining nodes get theirs from the sample pass after the build.
   void finalize(uint64_t idx, const NodeAcc& r, double b0) noexcept {
+    if constexpr (kSmallInt) {
+      if (minmax_only()) {  // e^2 is not kept; the error is max |g - mean|, finite for integers
+        const double a0 = coef(idx)[0] += s_.shift;
+        nodes_[idx].error = static_cast<float>(std::max(r.mx - a0, a0 - r.mn));
+        return;
+      }
+    }
     const double e2 = r.e2;
     const double a0 = coef(idx)[0] += s_.shift;
     if (s_.e2_out) s_.e2_out[idx] = e2;
