@@ -33,7 +33,7 @@ constexpr double kMaxEps = 1e300;
 // coded with the range coder (mode 1), and the smaller kept.
 constexpr double kStreamsRetryBits = 1.5;
 // ... and a page whose interpolation estimate (mean proxy per voting sample) is below this skips
-// the streams and is coded with the range coder only. On the shared and synthetic volumes, pages
+// the streams and is coded with the range coder only. On the shared volumes and mandelbrot, pages
 // below 0.35 came out under 1.5 bits per sample with the streams and smaller with the range coder.
 constexpr double kRangeOnlyCost = 0.35;
 
@@ -1182,10 +1182,7 @@ void put_header(std::vector<uint8_t>& out, uint8_t mode, SampleType type, uint8_
   put_varint(out, coded);
 }
 
-// Section codec 2 (§4.1): one rANS-Nx16 stream (htscodecs, the CRAM 3.1 codec). The encoder
-// writes order 0 or order 1 with 4-way interleaving (no SIMD-dependent layout), whichever is
-// smaller, against zstd and stored.
-// sum of c log2 c over counts, by table below 1024 (most cells of a context table are small).
+// c log2 c, by table below 1024 (most cells of a context table are small).
 double xlog2x(uint32_t c) {
   static const std::array<float, 1024> table = [] {
     std::array<float, 1024> t{};
@@ -1199,8 +1196,8 @@ double xlog2x(uint32_t c) {
 // symbol on its predecessor saves in empirical entropy must exceed one byte per (previous, symbol)
 // pair the order-1 tables describe. Symbols are folded into 76 classes for the estimate: 0..15
 // as themselves, the other direct codes by octave, each magnitude class J = 7..61, the escape.
-// On the shared and synthetic volumes this ruled order 1 out on 30-100 % of the streams (all of
-// them on embryo), never on one where it was smaller.
+// On the shared volumes and mandelbrot this ruled order 1 out on 30-100 % of the streams (all
+// of them on embryo) and left every file the same size.
 bool order1_may_pay(std::span<const uint8_t> data) {
   constexpr int kCap = 76;
   auto fold = [](uint8_t x) -> int {
@@ -1236,6 +1233,9 @@ bool order1_may_pay(std::span<const uint8_t> data) {
   return (h0 - h1) / 8.0 > static_cast<double>(cells);
 }
 
+// Section codec 2 (§4.1): one rANS-Nx16 stream (htscodecs, the CRAM 3.1 codec). The encoder
+// writes order 0 or order 1 with 4-way interleaving (no SIMD-dependent layout), whichever is
+// smaller, against zstd and stored; with screen_order1, order 1 only where order1_may_pay.
 void put_symbol_section(std::vector<uint8_t>& out, std::span<const uint8_t> data, int zlevel, bool try_zstd,
                         bool screen_order1) {
   std::vector<uint8_t> best_body;
@@ -1385,15 +1385,13 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   auto consider = [&](int interp, bool streams) {
     if (keeps_input) {
       std::vector<uint8_t> other = encode_predictive(type, g, values, known, eps, interp, alpha_code, beta_code,
-                                                     coded, zlevel, state_scratch, streams,
-                                                     p.screen_order1);
+                                                     coded, zlevel, state_scratch, streams, p.screen_order1);
       if (weight(other) < weight(out)) out = std::move(other);
       return;
     }
     std::vector<uint8_t> trial = original;
     std::vector<uint8_t> other = encode_predictive(type, g, trial.data(), known, eps, interp, alpha_code, beta_code,
-                                                   coded, zlevel, state_scratch, streams,
-                                                     p.screen_order1);
+                                                   coded, zlevel, state_scratch, streams, p.screen_order1);
     if (weight(other) < weight(out)) {
       out = std::move(other);
       std::memcpy(values, trial.data(), bytes);

@@ -508,10 +508,10 @@ TEST(Codec, EffortLevelsKeepTheBoundAndOrderTheSizes) {
 
 // Effort fast codes large pages as predictive mode 3 (symbol streams) unless they come out very
 // compressible (then the range coder is tried too, or alone when the interpolation estimate
-// already says so); balanced codes both and keeps the streams
-// unless the range coder is more than 3 % smaller, so its file is at most 3 % larger than fast's. Smooth fields with measurement-like noise, as in scanned
-// data. Every page decodes within the bound, and a region read equals the same region of the
-// full decode.
+// already says so); balanced codes both and keeps the streams unless the range coder is more
+// than 3 % smaller, so its file is at most 3 % larger than fast's. Smooth fields with
+// measurement-like noise, as in scanned data. Every page decodes within the bound, and a region
+// read equals the same region of the full decode.
 TEST(Codec, FastEffortUsesSymbolStreamsOnLargePages) {
   auto noisy = [](Volume v, double amp) {
     std::mt19937 rng(17);

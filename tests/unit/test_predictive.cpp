@@ -551,9 +551,9 @@ TEST(PredictiveStreams, LargeBlocksStayCloseToTheRangeCoder) {
 }
 
 // PredictiveParams::screen_order1 (effort fast) skips order-1 rANS where its entropy estimate says
-// it cannot pay. It must still let order 1 through where it wins: on lossless float images order 1
-// is 10-30 % smaller than order 0, so a screen that blocked it would fail here. Screened payloads
-// decode exactly as the unscreened ones (same values), within 0.5 % of their size.
+// it cannot pay. It must still let order 1 through where it wins, as on lossless float images: a
+// screen that pooled every symbol above 63 came out 1.3 % larger on the f32 blocks here and failed.
+// Screened payloads round-trip exactly, within 0.5 % of the unscreened size.
 TEST(PredictiveStreams, OrderOneScreenLosesAlmostNothing) {
   const std::vector<uint32_t> dims = {48, 40, 36};
   for (SampleType t : {SampleType::u8, SampleType::i16, SampleType::f32, SampleType::f64}) {
