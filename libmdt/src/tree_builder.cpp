@@ -272,6 +272,9 @@ class Builder {
     NodeAcc e2c[256];
     if (K == 3 && h == 2 && box.hi[0] - box.lo[0] == 4 && box.hi[1] - box.lo[1] == 4 &&
         box.hi[2] - box.lo[2] == 4) {
+      if constexpr (kSmallInt) {
+        if (minmax_only()) return fast8_mean_minmax(idx, fc, box);
+      }
       if (s_.conv == Convention::cell)
         fast8_cell(fc, box, e2c);
       else
@@ -624,32 +627,44 @@ class Builder {
   static constexpr bool kSmallInt = std::is_integral_v<T> && sizeof(T) <= 2;
   bool minmax_only() const noexcept { return kSmallInt && s_.nc == 1 && s_.minmax && !s_.e2_out; }
 
-  void fast8_mean_minmax(uint32_t fc, const NodeBox& box, NodeAcc* e2c)
+  // The whole 4x4x4 height-2 node idx and its eight children, with combine()'s arithmetic
+  // in its order (so the coefficients are the same doubles) but none of its generic set-up.
+  NodeAcc fast8_mean_minmax(uint32_t idx, uint32_t fc, const NodeBox& box)
     requires kSmallInt {
     const uint64_t sy = s_.stride[1], sz = s_.stride[2];
     const T* p0 = data_ + offset_of(box);
     const double sh = s_.shift;
+    double bc = 1, b0 = 1;  // <1,1> of a child and of the node, as combine() multiplies them
+    for (int j = 0; j < 3; ++j) {
+      bc *= moments(s_, j, 2).m0;
+      b0 *= moments(s_, j, 4).m0;
+    }
+    double a[8], mn[8], mx[8], A = 0;
     for (int c = 0; c < 8; ++c) {
       const T* q = p0 + 2 * (c & 1) + ((c >> 1) & 1) * 2 * sy + ((c >> 2) & 1) * 2 * sz;
       const T v0 = q[0], v1 = q[1], v2 = q[sy], v3 = q[sy + 1];
       const T v4 = q[sz], v5 = q[sz + 1], v6 = q[sz + sy], v7 = q[sz + sy + 1];
       const int32_t sum = (int32_t{v0} + v1 + v2 + v3) + (int32_t{v4} + v5 + v6 + v7);
-      const T mn = std::min(std::min(std::min(v0, v1), std::min(v2, v3)), std::min(std::min(v4, v5), std::min(v6, v7)));
-      const T mx = std::max(std::max(std::max(v0, v1), std::max(v2, v3)), std::max(std::max(v4, v5), std::max(v6, v7)));
+      mn[c] = std::min(std::min(std::min(v0, v1), std::min(v2, v3)), std::min(std::min(v4, v5), std::min(v6, v7)));
+      mx[c] = std::max(std::max(std::max(v0, v1), std::max(v2, v3)), std::max(std::max(v4, v5), std::max(v6, v7)));
+      a[c] = static_cast<double>(sum) * 0.125 - sh;
+      A += bc * a[c];
+    }
+    coef(idx)[0] = A / b0;
+    NodeAcc res{0, mn[0], mx[0], -1};
+    for (int c = 0; c < 8; ++c) {
       const uint32_t ch = fc + static_cast<uint32_t>(c);
       set_leaf(ch);
-      coef(ch)[0] = static_cast<double>(sum) * 0.125 - sh;
-      e2c[c] = NodeAcc{0, static_cast<double>(mn), static_cast<double>(mx), -1};
+      const double a0 = a[c] + sh;  // finalize(): the reference added back, error max |g - mean|
+      coef(ch)[0] = a0;
+      nodes_[ch].error = static_cast<float>(std::max(mx[c] - a0, a0 - mn[c]));
+      res.mn = std::min(res.mn, mn[c]);
+      res.mx = std::max(res.mx, mx[c]);
     }
+    return res;
   }
 
   void fast8_voxel(uint32_t fc, const NodeBox& box, NodeAcc* e2c) {
-    if constexpr (kSmallInt) {
-      if (minmax_only()) {
-        fast8_mean_minmax(fc, box, e2c);
-        return;
-      }
-    }
     const uint64_t sy = s_.stride[1], sz = s_.stride[2];
     const T* p0 = data_ + offset_of(box);
     const double sh = s_.shift;

@@ -270,6 +270,24 @@ TEST(VolumeStats, SixteenBitExtremesAreExactAcrossBlocks) {
   expect_stats_match(w, 1e-15);
 }
 
+// 8-bit samples are summed in 32-bit lanes over 2^15-sample blocks: the largest |d| = 255 in
+// every sample of several blocks (first sample at one extreme, the rest at the other).
+TEST(VolumeStats, EightBitExtremesAreExactAcrossBlocks) {
+  for (SampleType t : {SampleType::u8, SampleType::i8}) {
+    SCOPED_TRACE(mdt::sample_type_name(t));
+    const double lo = mdt::sample_type_min(t), hi = mdt::sample_type_max(t);
+    Volume v = make(t, {300, 300, 3});  // 270,000 samples: nine blocks
+    for (uint64_t i = 0; i < v.sample_count(); ++i) v.set(i, i == 0 ? lo : hi);
+    // The sums are exact; the one-pass variance then cancels 255^2 n against 255^2 (n - 1)
+    // in long double (64-bit mantissa), about 1e-14 relative here.
+    expect_stats_match(v, 1e-13);
+    for (uint64_t i = 0; i < v.sample_count(); ++i) v.set(i, i % 2 ? hi : lo);
+    const auto s = mdt::compute_stats(v);
+    EXPECT_EQ(s.mean, (lo + hi) / 2);
+    EXPECT_EQ(s.stddev, (hi - lo) / 2);
+  }
+}
+
 TEST(VolumeStats, KnownSmallCase) {
   Volume v = make(SampleType::u8, {8});
   const double x[] = {2, 4, 4, 4, 5, 5, 7, 9};  // population stddev exactly 2
