@@ -627,6 +627,52 @@ class Builder {
   static constexpr bool kSmallInt = std::is_integral_v<T> && sizeof(T) <= 2;
   bool minmax_only() const noexcept { return kSmallInt && s_.nc == 1 && s_.minmax && !s_.e2_out; }
 
+#if defined(__SSE2__)
+  // Sums, minima and maxima of the eight 2x2x2 children of the 4x4x4 u8 block at p0 (child
+  // c = bx + 2 by + 4 bz, as in the scalar loop). One vector per z holds rows y = 0..3 of
+  // four bytes each; z, y and x pairs are folded by shifts, sums in 16 bits (8 * 255 < 2^16).
+  static void block8_u8(const uint8_t* p0, uint64_t sy, uint64_t sz, int32_t* sum, double* mn, double* mx) {
+    auto row = [](const uint8_t* p) {
+      int32_t w;
+      std::memcpy(&w, p, 4);
+      return w;
+    };
+    const __m128i zero = _mm_setzero_si128();
+    for (int bz = 0; bz < 2; ++bz) {
+      const uint8_t* q0 = p0 + static_cast<uint64_t>(2 * bz) * sz;
+      const uint8_t* q1 = q0 + sz;
+      const __m128i a = _mm_setr_epi32(row(q0), row(q0 + sy), row(q0 + 2 * sy), row(q0 + 3 * sy));
+      const __m128i b = _mm_setr_epi32(row(q1), row(q1 + sy), row(q1 + 2 * sy), row(q1 + 3 * sy));
+      __m128i lo = _mm_min_epu8(a, b), hi = _mm_max_epu8(a, b);
+      lo = _mm_min_epu8(lo, _mm_srli_si128(lo, 4));  // y pairs: bytes 0-3 (y 0, 1), 8-11 (y 2, 3)
+      hi = _mm_max_epu8(hi, _mm_srli_si128(hi, 4));
+      lo = _mm_min_epu8(lo, _mm_srli_si128(lo, 1));  // x pairs: bytes 0, 2, 8, 10
+      hi = _mm_max_epu8(hi, _mm_srli_si128(hi, 1));
+      __m128i s01 = _mm_add_epi16(_mm_unpacklo_epi8(a, zero), _mm_unpacklo_epi8(b, zero));  // y 0 | y 1
+      __m128i s23 = _mm_add_epi16(_mm_unpackhi_epi8(a, zero), _mm_unpackhi_epi8(b, zero));  // y 2 | y 3
+      s01 = _mm_add_epi16(s01, _mm_srli_si128(s01, 8));
+      s23 = _mm_add_epi16(s23, _mm_srli_si128(s23, 8));
+      s01 = _mm_add_epi16(s01, _mm_srli_si128(s01, 2));  // 16-bit lanes 0 and 2
+      s23 = _mm_add_epi16(s23, _mm_srli_si128(s23, 2));
+      int32_t* cs = sum + 4 * bz;
+      double* cn = mn + 4 * bz;
+      double* cx = mx + 4 * bz;
+      cs[0] = _mm_extract_epi16(s01, 0);
+      cs[1] = _mm_extract_epi16(s01, 2);
+      cs[2] = _mm_extract_epi16(s23, 0);
+      cs[3] = _mm_extract_epi16(s23, 2);
+      cn[0] = _mm_extract_epi16(lo, 0) & 0xff;
+      cn[1] = _mm_extract_epi16(lo, 1) & 0xff;
+      cn[2] = _mm_extract_epi16(lo, 4) & 0xff;
+      cn[3] = _mm_extract_epi16(lo, 5) & 0xff;
+      cx[0] = _mm_extract_epi16(hi, 0) & 0xff;
+      cx[1] = _mm_extract_epi16(hi, 1) & 0xff;
+      cx[2] = _mm_extract_epi16(hi, 4) & 0xff;
+      cx[3] = _mm_extract_epi16(hi, 5) & 0xff;
+    }
+  }
+#endif
+
   // The whole 4x4x4 height-2 node idx and its eight children, with combine()'s arithmetic
   // in its order (so the coefficients are the same doubles) but none of its generic set-up.
   NodeAcc fast8_mean_minmax(uint32_t idx, uint32_t fc, const NodeBox& box)
@@ -639,15 +685,25 @@ class Builder {
       bc *= moments(s_, j, 2).m0;
       b0 *= moments(s_, j, 4).m0;
     }
+    int32_t sum[8];
     double a[8], mn[8], mx[8], A = 0;
+#if defined(__SSE2__)
+    if constexpr (std::is_same_v<T, uint8_t>) {
+      block8_u8(p0, sy, sz, sum, mn, mx);
+    } else
+#endif
+    {
+      for (int c = 0; c < 8; ++c) {
+        const T* q = p0 + 2 * (c & 1) + ((c >> 1) & 1) * 2 * sy + ((c >> 2) & 1) * 2 * sz;
+        const T v0 = q[0], v1 = q[1], v2 = q[sy], v3 = q[sy + 1];
+        const T v4 = q[sz], v5 = q[sz + 1], v6 = q[sz + sy], v7 = q[sz + sy + 1];
+        sum[c] = (int32_t{v0} + v1 + v2 + v3) + (int32_t{v4} + v5 + v6 + v7);
+        mn[c] = std::min(std::min(std::min(v0, v1), std::min(v2, v3)), std::min(std::min(v4, v5), std::min(v6, v7)));
+        mx[c] = std::max(std::max(std::max(v0, v1), std::max(v2, v3)), std::max(std::max(v4, v5), std::max(v6, v7)));
+      }
+    }
     for (int c = 0; c < 8; ++c) {
-      const T* q = p0 + 2 * (c & 1) + ((c >> 1) & 1) * 2 * sy + ((c >> 2) & 1) * 2 * sz;
-      const T v0 = q[0], v1 = q[1], v2 = q[sy], v3 = q[sy + 1];
-      const T v4 = q[sz], v5 = q[sz + 1], v6 = q[sz + sy], v7 = q[sz + sy + 1];
-      const int32_t sum = (int32_t{v0} + v1 + v2 + v3) + (int32_t{v4} + v5 + v6 + v7);
-      mn[c] = std::min(std::min(std::min(v0, v1), std::min(v2, v3)), std::min(std::min(v4, v5), std::min(v6, v7)));
-      mx[c] = std::max(std::max(std::max(v0, v1), std::max(v2, v3)), std::max(std::max(v4, v5), std::max(v6, v7)));
-      a[c] = static_cast<double>(sum) * 0.125 - sh;
+      a[c] = static_cast<double>(sum[c]) * 0.125 - sh;
       A += bc * a[c];
     }
     coef(idx)[0] = A / b0;
