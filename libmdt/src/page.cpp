@@ -261,8 +261,11 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     pp.screen_order1 = effort == Effort::fast;
     const bool lossless_float = !is_int && in.eps == 0;
     // The stored fallback (zstd of the exact samples) duplicates the plain candidates below;
-    // for lossless floats it is zstd -19, which LZMA2 (when on) supersedes.
-    if (effort == Effort::fast || (searching && (!exact || (lossless_float && lzma_preset >= 0))))
+    // for lossless floats it is zstd -19, which LZMA2 (when on) supersedes. With the predictive
+    // codec forced neither follows, and the fallback is what keeps an unpredictable page small.
+    const bool plain_follows = choice != CodecChoice::predictive;
+    if (effort == Effort::fast ||
+        (searching && plain_follows && (!exact || (lossless_float && lzma_preset >= 0))))
       pp.try_stored_fallback = false;
     std::vector<uint8_t> p = predictive_encode(h_.type, std::span<const uint32_t>(d32.data(), static_cast<std::size_t>(k)),
                                                pgrid.data(), known.data(), in.eps, pp, &scratch_.state);

@@ -592,6 +592,35 @@ TEST(Codec, EntropyOptionForcesTheBackEnd) {
   EXPECT_EQ(mdt::encode(v, bad).code(), mdt::Error::invalid_argument);
 }
 
+// With the predictive codec forced, balanced still tries the exact fallback inside it (no plain
+// codec or LZMA2 follows to catch an unpredictable page): lossless floats the predictor cannot
+// model but zstd can (a row pattern repeating with a shift) stay within 2 % of best, and far
+// below the raw samples.
+TEST(Codec, ForcedPredictiveKeepsTheExactFallback) {
+  auto vr = Volume::create(SampleType::f32, std::vector<uint64_t>{48, 40, 36});
+  ASSERT_TRUE(vr.is_ok());
+  Volume v = std::move(vr.value());
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> u(-1e6f, 1e6f);
+  std::vector<float> table(97);
+  for (float& t : table) t = u(rng);
+  for (uint64_t z = 0, i = 0; z < 36; ++z)
+    for (uint64_t y = 0; y < 40; ++y)
+      for (uint64_t x = 0; x < 48; ++x, ++i) v.as<float>()[i] = table[(x + 5 * y + 11 * z) % table.size()];
+  std::size_t sizes[2] = {};
+  for (mdt::Effort eff : {mdt::Effort::balanced, mdt::Effort::best}) {
+    mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+    o.codec = mdt::CodecChoice::predictive;
+    o.effort = eff;
+    auto r = mdt::encode(v, o);
+    ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+    EXPECT_EQ(compare(decode_all(r->bytes), v).max, 0.0L);
+    sizes[eff == mdt::Effort::best] = r->bytes.size();
+  }
+  EXPECT_LE(static_cast<double>(sizes[0]), 1.02 * static_cast<double>(sizes[1]));
+  EXPECT_LT(sizes[0], v.byte_size() / 4);
+}
+
 // Decoding twice from one Reader (pages are released and their buffers reused) and a region
 // decode after a full one give the same samples as a fresh Reader.
 TEST(Codec, RepeatedDecodesFromOneReaderAgree) {
