@@ -150,7 +150,7 @@ uint64_t PageCoder::apply_leaves(const NodeBox& root, const PageLeaves& leaves, 
       T* g = grid.as<T>();
       for (std::size_t i = 0; i < leaves.size(); ++i) {
         const NodeBox& box = leaves.box[i];
-        const T c = static_cast<T>(quantize_coefficient(eval_.out_type, leaves.coef_of(i)[0]));
+        const T c = quantize_to<T>(leaves.coef_of(i)[0]);  // out_type is the sample type T
         const uint64_t n = box.hi[0] - box.lo[0];
         for (uint64_t z = box.lo[2]; z < box.hi[2]; ++z)
           for (uint64_t y = box.lo[1]; y < box.hi[1]; ++y)
@@ -166,7 +166,7 @@ uint64_t PageCoder::apply_leaves(const NodeBox& root, const PageLeaves& leaves, 
       const double* coef = leaves.coef_of(i);
       if (eval_.ncoef == 1) {  // constant: fill and mark in one pass over the rows
         dispatch_type(h_.type, [&]<class T>() {
-          const T c = static_cast<T>(quantize_coefficient(eval_.out_type, coef[0]));
+          const T c = quantize_to<T>(coef[0]);
           T* g = grid.as<T>();
           for_each_row(r, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
             fill_known_row(g, kn, off, n, c);

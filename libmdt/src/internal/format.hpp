@@ -9,6 +9,7 @@
 #include <limits>
 #include <span>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "mdt/codec.hpp"
@@ -162,24 +163,42 @@ inline double round_half_away(double v) noexcept {
   return std::copysign(a - f >= 0.5 ? f + 1.0 : f, v);
 }
 
+// A coefficient rounded to sample type T: integers to nearest (ties away from zero) and
+// clamped to T's range (NaN to the minimum: a hostile model can evaluate to inf - inf, a fuzz
+// finding), floats clamped to +-FLT_MAX. Typed, for per-leaf loops; quantize_coefficient below
+// is the same by run-time type.
+template <class T>
+inline T quantize_to(double v) noexcept {
+  if constexpr (std::is_same_v<T, double>) {
+    return v;
+  } else if constexpr (std::is_same_v<T, float>) {
+    constexpr double m = static_cast<double>(std::numeric_limits<float>::max());
+    if (!(std::fabs(v) <= m)) return static_cast<float>(v > 0 ? m : -m);
+    return static_cast<float>(v);
+  } else {
+    static_assert(std::is_integral_v<T> && sizeof(T) <= 4);
+    constexpr double lo = static_cast<double>(std::numeric_limits<T>::min());
+    constexpr double hi = static_cast<double>(std::numeric_limits<T>::max());
+    double r = round_half_away(v);
+    if (!(r >= lo)) r = lo;
+    if (r > hi) r = hi;
+    return static_cast<T>(r);
+  }
+}
+
 // Rounds a coefficient to its storage type and back (what a reader will see).
 inline double quantize_coefficient(SampleType t, double v) noexcept {
   switch (t) {
-    case SampleType::f32: {
-      if (!(std::fabs(v) <= static_cast<double>(std::numeric_limits<float>::max())))
-        return v > 0 ? static_cast<double>(std::numeric_limits<float>::max())
-                     : -static_cast<double>(std::numeric_limits<float>::max());
-      return static_cast<double>(static_cast<float>(v));
-    }
+    case SampleType::u8: return quantize_to<uint8_t>(v);
+    case SampleType::i8: return quantize_to<int8_t>(v);
+    case SampleType::u16: return quantize_to<uint16_t>(v);
+    case SampleType::i16: return quantize_to<int16_t>(v);
+    case SampleType::u32: return quantize_to<uint32_t>(v);
+    case SampleType::i32: return quantize_to<int32_t>(v);
+    case SampleType::f32: return quantize_to<float>(v);
     case SampleType::f64: return v;
-    default: {
-      const double lo = sample_type_min(t), hi = sample_type_max(t);
-      double r = round_half_away(v);
-      if (!(r >= lo)) r = lo;  // also NaN: a hostile model can evaluate to inf - inf (fuzz finding)
-      if (r > hi) r = hi;
-      return r;
-    }
   }
+  return v;
 }
 
 // ---- model evaluation shared by encoder and decoder (bit-identical results) ----
