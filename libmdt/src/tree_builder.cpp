@@ -680,11 +680,9 @@ class Builder {
     const uint64_t sy = s_.stride[1], sz = s_.stride[2];
     const T* p0 = data_ + offset_of(box);
     const double sh = s_.shift;
-    double bc = 1, b0 = 1;  // <1,1> of a child and of the node, as combine() multiplies them
-    for (int j = 0; j < 3; ++j) {
-      bc *= moments(s_, j, 2).m0;
-      b0 *= moments(s_, j, 4).m0;
-    }
+    // <1,1> of a child and of the node: voxel moments m0 are the widths (2 and 4 per axis),
+    // so combine()'s products are exactly 8 and 64.
+    constexpr double bc = 8, b0 = 64;
     int32_t sum[8];
     double a[8], mn[8], mx[8], A = 0;
 #if defined(__SSE2__)
@@ -711,9 +709,8 @@ class Builder {
     for (int c = 0; c < 8; ++c) {
       const uint32_t ch = fc + static_cast<uint32_t>(c);
       set_leaf(ch);
-      const double a0 = a[c] + sh;  // finalize(): the reference added back, error max |g - mean|
-      coef(ch)[0] = a0;
-      nodes_[ch].error = static_cast<float>(std::max(mx[c] - a0, a0 - mn[c]));
+      coef(ch)[0] = a[c];
+      finalize(ch, NodeAcc{0, mn[c], mx[c], -1}, bc);
       res.mn = std::min(res.mn, mn[c]);
       res.mx = std::max(res.mx, mx[c]);
     }

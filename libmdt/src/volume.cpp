@@ -284,11 +284,11 @@ VolumeStats stats_typed(const uint8_t* p, uint64_t count) noexcept {
 }
 
 // Integers of at most 16 bits: sums of d = x - x0 (x0 the first sample: shifted data, so
-// the squares do not cancel). |d| < 2^16, so each d^2 fits in 32 bits and a block of 2^16
-// samples sums d and d^2 exactly in 64 bits (8-bit types: in 32 bits, since |d| < 2^8); the
-// block sums add exactly in long double up to 2^64, and the variance is rounded once. Exact,
-// and faster than the floating-point path (32-bit products vectorise on baseline x86-64,
-// 64-bit ones do not).
+// the squares do not cancel), summed exactly per block, the block sums added exactly in long
+// double up to 2^64, and the variance rounded once. 16-bit types: |d| < 2^16, so each d^2 fits
+// in 32 bits and a block of 2^16 samples sums in 64 bits. 8-bit types: |d| < 2^8, so a block
+// of 2^15 samples sums d^2 < 2^31 in 32 bits. Exact, and faster than the floating-point path
+// (32-bit products vectorise on baseline x86-64, 64-bit ones do not).
 template <class T>
 VolumeStats stats_small_int(const uint8_t* bytes, uint64_t count) noexcept {
   static_assert(std::is_integral_v<T> && sizeof(T) <= 2);
@@ -300,8 +300,6 @@ VolumeStats stats_small_int(const uint8_t* bytes, uint64_t count) noexcept {
   int64_t sum = 0;          // |sum| < 2^16 * count
   long double sumsq = 0;
   T mn = p[0], mx = p[0];
-  // 8-bit types: blocks of 2^15 in 32-bit lanes (|d| < 2^8: sum d^2 < 2^31), multiplied as
-  // 16-bit products; wider types: blocks of 2^16 with 32-bit products summed in 64 bits.
   constexpr bool k8 = sizeof(T) == 1;
   using S = std::conditional_t<k8, int32_t, int64_t>;
   constexpr uint64_t kBlock = uint64_t{1} << (k8 ? 15 : 16);
