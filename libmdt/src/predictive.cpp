@@ -711,6 +711,9 @@ struct IntOp : CtxState {
   // level state
   W h = 0, w = 1, qmax = 0;
   double inv_w = 1.0;
+  // 8-bit samples: the activity bucket (§6.3) of every possible act, per level. A table load
+  // instead of a conversion to double per sample (decode 0.90x the time on embryo 0.1 sigma).
+  std::array<uint8_t, 256> act_bucket{};
 
   IntOp(T* v_, const uint8_t* k_, uint8_t* st_, W lo, W hi, double e_, int ac, int bc, IO* io_)
       : v(v_), known(k_), tmin(lo), tmax(hi), eps(e_), alpha_code(ac), beta_code(bc), io(io_) {
@@ -725,6 +728,9 @@ struct IntOp : CtxState {
     inv_w = 1.0 / static_cast<double>(w);
     qmax = (tmax - tmin + h) / w + 1;
     group = group_of(l);
+    if constexpr (sizeof(T) == 1)
+      for (std::size_t a = 1; a < act_bucket.size(); ++a)
+        act_bucket[a] = static_cast<uint8_t>(bucket_of(static_cast<double>(a) * inv_w));
   }
   bool failed() const {
     if constexpr (Encode) return false; else return io->failed();
@@ -834,7 +840,9 @@ struct IntOp : CtxState {
     // floor(log2 act) + bias without the double conversion.
     constexpr bool kExactAct = sizeof(T) <= 4;
     int b = 0;
-    if (act != 0)
+    if constexpr (sizeof(T) == 1)
+      b = act_bucket[static_cast<std::size_t>(act)];
+    else if (act != 0)
       b = kExactAct && w == 1 ? std::min(floor_log2(static_cast<uint64_t>(act)) + kBucketBias, kBuckets - 1)
                               : bucket_of(static_cast<double>(act) * inv_w);
     if (candidates) code_candidates(i, P, mk_ctx(i, b, nb), ss, cs, nb);
