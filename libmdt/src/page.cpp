@@ -146,15 +146,23 @@ uint64_t PageCoder::apply_leaves(const NodeBox& root, const PageLeaves& leaves, 
   uint8_t* kn = known.data();
   if (eval_.ncoef == 1 && k == 3 && g_.convention() == Convention::voxel) {
     // Constant 3-D voxel leaves (most pages): one typed loop; a voxel leaf owns its box.
+    // Everything the loops read is copied to locals first: the byte stores may alias memory,
+    // so the compiler would otherwise reload the box, origin and strides after each one.
     dispatch_type(h_.type, [&]<class T>() {
       T* g = grid.as<T>();
-      for (std::size_t i = 0; i < leaves.size(); ++i) {
-        const NodeBox& box = leaves.box[i];
-        const T c = quantize_to<T>(leaves.coef_of(i)[0]);  // out_type is the sample type T
-        const uint64_t n = box.hi[0] - box.lo[0];
-        for (uint64_t z = box.lo[2]; z < box.hi[2]; ++z)
-          for (uint64_t y = box.lo[1]; y < box.hi[1]; ++y)
-            fill_known_row(g, kn, (box.lo[0] - origin[0]) + (y - origin[1]) * gs[1] + (z - origin[2]) * gs[2], n, c);
+      const uint64_t o0 = origin[0], o1 = origin[1], o2 = origin[2], s1 = gs[1], s2 = gs[2];
+      const NodeBox* boxes = leaves.box.data();
+      const double* coef = leaves.coef.data();  // one coefficient per leaf
+      const std::size_t count = leaves.size();
+      for (std::size_t i = 0; i < count; ++i) {
+        const NodeBox box = boxes[i];
+        const T c = quantize_to<T>(coef[i]);  // out_type is the sample type T
+        const uint64_t n = box.hi[0] - box.lo[0], ny = box.hi[1] - box.lo[1], nz = box.hi[2] - box.lo[2];
+        uint64_t plane = (box.lo[0] - o0) + (box.lo[1] - o1) * s1 + (box.lo[2] - o2) * s2;
+        for (uint64_t z = 0; z < nz; ++z, plane += s2) {
+          uint64_t off = plane;
+          for (uint64_t y = 0; y < ny; ++y, off += s1) fill_known_row(g, kn, off, n, c);
+        }
       }
     });
   } else {

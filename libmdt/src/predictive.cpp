@@ -286,6 +286,18 @@ void mark_row_spans(const Geom& g, const uint8_t* known, std::vector<uint32_t>& 
   }
 }
 
+// Zero bytes of known[0, n), in blocks whose byte-wide counts cannot overflow (vectorises).
+uint64_t count_unknown(const uint8_t* known, int64_t n) {
+  uint64_t total = 0;
+  for (int64_t i0 = 0; i0 < n; i0 += 255) {
+    const int64_t i1 = std::min(n, i0 + 255);
+    uint8_t c = 0;
+    for (int64_t i = i0; i < i1; ++i) c = static_cast<uint8_t>(c + (known[i] == 0));
+    total += c;
+  }
+  return total;
+}
+
 bool make_geom(std::span<const uint32_t> dims, Geom& g) {
   if (dims.empty() || dims.size() > static_cast<std::size_t>(kMaxDims)) return false;
   g.k = static_cast<int>(dims.size());
@@ -1352,8 +1364,8 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   const int alpha_code = eps > 0 ? std::clamp(p.alpha_code, 0, 255) : 0;
   const int beta_code = eps > 0 ? std::clamp(p.beta_code, 0, 255) : 0;
   const int zlevel = std::clamp(p.zstd_level, 1, 22);
-  uint64_t coded = 0;
-  for (int64_t i = 0; i < g.total; ++i) coded += (known && known[i]) ? 0 : 1;
+  uint64_t coded = static_cast<uint64_t>(g.total);
+  if (known) coded = count_unknown(known, g.total);
   std::vector<uint8_t> out;
   if (coded == 0) {
     put_header(out, kModeEmpty, type, 0, eps, 0, 0, 0);
@@ -1493,10 +1505,7 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   if (mode != kModePredictive && mode != kModeStreams && (flags != 0 || ac != 0 || bc != 0)) return {Error::reserved_bits, "predictive: flags and level codes must be zero outside predictive mode"};
   if (eps == 0 && (ac != 0 || bc != 0)) return {Error::corrupt_data, "predictive: level codes must be zero when lossless"};
   uint64_t expect = unknown_count;
-  if (expect == UINT64_MAX) {
-    expect = 0;
-    for (int64_t i = 0; i < g.total; ++i) expect += (known && known[i]) ? 0 : 1;
-  }
+  if (expect == UINT64_MAX) expect = known ? count_unknown(known, g.total) : static_cast<uint64_t>(g.total);
   if (coded != expect) return {Error::corrupt_data, "predictive: payload codes " + std::to_string(coded) + " samples but the page has " + std::to_string(expect) + " unknown"};
   const std::size_t sz = type_size(type);
 

@@ -333,9 +333,9 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
     // BFS buffers live in the reader: a page level holds tens of thousands of boxes.
     auto& level = bfs_level;
     auto& next = bfs_next;
-    auto& implicit_leaves = bfs_leaves;
+    // Implicit leaves go straight into `leaves` (their models are read once the bits are done).
+    const std::size_t first_implicit = leaves.size();
     level.assign(ps->frontier.begin(), ps->frontier.end());
-    implicit_leaves.clear();
     const uint64_t max_bits = uint64_t{sb.structure.size()} * 8;
     while (!level.empty()) {
       next.clear();
@@ -350,7 +350,7 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
           const bool is_leaf = (sb.structure[bit / 8] >> (bit % 8)) & 1u;
           bit++;
           if (is_leaf) {
-            implicit_leaves.push_back(box);
+            leaves.box.push_back(box);
             continue;
           }
           if (!child_bits) continue;
@@ -360,10 +360,10 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
             return Status(Error::corrupt_data, "page " + num(p) + " structure has too few leaf bits");
           for (int c = 0; c < cc; ++c, ++cbit)
             if ((sb.structure[cbit / 8] >> (cbit % 8)) & 1u)
-              next.push_back({geom.child(box, 2, br, static_cast<unsigned>(c)), 1});
+              next.emplace_back(geom.child(box, 2, br, static_cast<unsigned>(c)), 1);
         }
         if (child_bits) bit = cbit;
-        for (const auto& [box, height] : next) implicit_leaves.push_back(box);
+        for (const auto& [box, height] : next) leaves.box.push_back(box);  // models in this order
         break;
       }
       for (auto& [box, height] : level) {
@@ -373,27 +373,27 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
           is_leaf = (sb.structure[bit / 8] >> (bit % 8)) & 1u;
           bit++;
         }
-        if (is_leaf) implicit_leaves.push_back(box);
+        if (is_leaf) leaves.box.push_back(box);
         else if (height > 1) {
           const uint8_t br = geom.branch(box, height);
           for (int c = 0; c < BonGeometry::child_count(br); ++c)
-            next.push_back({geom.child(box, height, br, static_cast<unsigned>(c)), height - 1});
+            next.emplace_back(geom.child(box, height, br, static_cast<unsigned>(c)), height - 1);
         }
       }
       std::swap(level, next);
     }
     const uint64_t bit_bytes = (bit + 7) / 8;
-    const uint64_t model_bytes = implicit_leaves.size() * ncoef * sample_size(h.coef_type);
+    const std::size_t implicit = leaves.size() - first_implicit;
+    const uint64_t model_bytes = implicit * ncoef * sample_size(h.coef_type);
     if (bit_bytes + model_bytes != sb.structure.size())
       return Status(Error::corrupt_data, "page " + num(p) + " structure has " + num(sb.structure.size()) +
                                              " bytes, its tree implies " + num(bit_bytes + model_bytes));
     for (uint64_t b = bit; b < bit_bytes * 8; ++b)
       if ((sb.structure[b / 8] >> (b % 8)) & 1u) return Status(Error::reserved_bits, "padding bits of page " + num(p) + " are set");
     ByteReader mr(std::span<const uint8_t>(sb.structure).subspan(bit_bytes));
-    leaves.box.reserve(leaves.size() + implicit_leaves.size());
-    leaves.coef.reserve(leaves.coef.size() + implicit_leaves.size() * ncoef);
-    for (const NodeBox& b : implicit_leaves) {
-      double* c = leaves.add(b);
+    leaves.coef.resize(leaves.size() * ncoef);
+    for (std::size_t j = first_implicit; j < leaves.size(); ++j) {
+      double* c = leaves.coef.data() + j * ncoef;
       if (!read_coefficients(mr, h, c)) return Status(Error::truncated, "page leaf models are truncated");
       for (uint64_t m = 0; m < ncoef; ++m)
         if (!std::isfinite(c[m])) return Status(Error::corrupt_data, "a leaf model in page " + num(p) + " is not finite");

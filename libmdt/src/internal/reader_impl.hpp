@@ -64,7 +64,6 @@ struct Reader::Impl {
   Volume spare_grid;            // a released page grid, reused by the next page
   detail::PageLeaves scratch_leaves;
   std::vector<std::pair<NodeBox, int>> bfs_level, bfs_next;
-  std::vector<NodeBox> bfs_leaves;
 
   ~Impl();
   Status read_at(uint64_t offset, std::size_t n, std::vector<uint8_t>& out);
