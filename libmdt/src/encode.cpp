@@ -658,8 +658,7 @@ struct Encoder {
       const std::vector<uint8_t>& rec_stored = pb.rec_stored;
       const PageOutput& po = pb.po;
       rep.nodes += pb.implicit_nodes;
-      err.sse += po.sse;
-      err.max_abs = std::max(err.max_abs, po.max_abs);
+      err.merge(po.sse, po.max_abs);
 
       PageIndexEntry e;
       e.offset = data.size();
@@ -737,8 +736,8 @@ struct Encoder {
     rep.sigma = h.sigma;
     rep.eps = eps;
     const uint64_t n = v.sample_count();
-    rep.rmse = n ? static_cast<double>(std::sqrt(err.sse / static_cast<long double>(n))) : 0;
-    rep.max_abs_error = err.max_abs;
+    rep.rmse = n ? static_cast<double>(std::sqrt(err.sse() / static_cast<long double>(n))) : 0;
+    rep.max_abs_error = err.max_abs();
     out.bytes = std::move(f.bytes());
     out.report = rep;
     return Status::ok();

@@ -345,8 +345,8 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   out.predictive_mode = pmode;
   out.codec = codec;
   out.interpolation = interpolation;
-  out.sse = err.sse;
-  out.max_abs = err.max_abs;
+  out.sse = err.sse();
+  out.max_abs = err.max_abs();
   return Status::ok();
 }
 

@@ -576,7 +576,15 @@ constexpr uint8_t kSymEscape = 255;
 
 struct StreamSink {
   static constexpr bool kUsesState = false;
-  std::array<std::vector<uint8_t>, kStreams> sym;
+  std::array<std::vector<uint8_t>, kStreams> sym;  // sized by finish(); written through wp
+  std::array<std::size_t, kStreams> fill{};
+  // One symbol to stream s: an inline store (vector::push_back was an out-of-line call per
+  // sample), growing the stream by doubling.
+  MDT_PRED_INLINE void push(std::size_t s, uint8_t y) {
+    std::vector<uint8_t>& v = sym[s];
+    if (fill[s] == v.size()) [[unlikely]] v.resize(std::max<std::size_t>(256, 2 * v.size()));
+    v[fill[s]++] = y;
+  }
   std::vector<uint8_t> esc, extra;
   uint64_t acc = 0;
   int nacc = 0;
@@ -598,22 +606,23 @@ struct StreamSink {
     if (nacc > 0) extra.push_back(static_cast<uint8_t>(acc));
     acc = 0;
     nacc = 0;
+    for (int k = 0; k < kStreams; ++k) sym[std::size_t(k)].resize(fill[std::size_t(k)]);
   }
   MDT_PRED_INLINE uint8_t put(const Ctx& c, int64_t q, const void* esc_value, std::size_t esc_size,
                               bool = false) {
-    auto& s = sym[static_cast<std::size_t>(c.g * kBuckets + c.b)];
+    const auto s = static_cast<std::size_t>(c.g * kBuckets + c.b);
     if (esc_value) {
-      s.push_back(kSymEscape);
+      push(s, kSymEscape);
       const auto* b = static_cast<const uint8_t*>(esc_value);
       esc.insert(esc.end(), b, b + esc_size);
       return kStateEsc;
     }
     const uint64_t u = zigzag(q);
     if (u < kDirectSyms) {
-      s.push_back(static_cast<uint8_t>(u));
+      push(s, static_cast<uint8_t>(u));
     } else {
       const int j = floor_log2(u);
-      s.push_back(static_cast<uint8_t>(kClassBase + j));
+      push(s, static_cast<uint8_t>(kClassBase + j));
       put_bits(u, j);
     }
     return state_of(u);

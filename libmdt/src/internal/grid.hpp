@@ -98,12 +98,12 @@ inline decltype(auto) dispatch_type(SampleType t, F&& f) {
   return f.template operator()<double>();
 }
 
-// Error of decoded values against the original: adds the squared errors (summed exactly in
-// 64-bit integers for samples of up to 16 bits, else in double over at most 4096 samples,
-// then in long double) and raises the largest absolute error.
+// Error of decoded values against the original: adds the squared errors and raises the
+// largest absolute error. Samples of up to 16 bits are summed exactly in integers across
+// calls (most calls are one short row: a long double sum per call cost more than the row),
+// moved into the long double total before they could overflow; others in double over at
+// most 4096 samples, then in long double.
 struct ErrorSum {
-  long double sse = 0;
-  double max_abs = 0;
   template <class T>
   void add(const T* decoded, const T* original, uint64_t n) {
     block_loop(n, [&](uint64_t i) { return decoded[i]; }, original);
@@ -113,23 +113,44 @@ struct ErrorSum {
   void add_constant(T c, const T* original, uint64_t n) {
     block_loop(n, [c](uint64_t) { return c; }, original);
   }
+  // Adds another sum (a page's).
+  void merge(long double sse, double max_abs) {
+    sse_ += sse;
+    max_ = std::max(max_, max_abs);
+  }
+  long double sse() const { return sse_ + static_cast<long double>(isse_); }
+  double max_abs() const { return std::max(max_, static_cast<double>(imax_)); }
 
  private:
+  long double sse_ = 0;
+  double max_ = 0;
+  uint64_t isse_ = 0;      // exact part, below 2^62: at most 2^30 samples of at most 2^32 each
+  uint64_t icount_ = 0;    // samples in isse_
+  int32_t imax_ = 0;
+
   template <class T, class D>
   void block_loop(uint64_t n, D&& decoded, const T* original) {
     for (uint64_t i0 = 0; i0 < n; i0 += 4096) {
       const uint64_t i1 = std::min(n, i0 + 4096);
       if constexpr (std::is_integral_v<T> && sizeof(T) <= 2) {
-        uint64_t block = 0;
-        int32_t m = 0;
+        // 8-bit: at most 4096 * 255^2 < 2^32 per block, so 32-bit lanes (they vectorise).
+        using Acc = std::conditional_t<sizeof(T) == 1, uint32_t, uint64_t>;
+        Acc block = 0;
+        int32_t m = imax_;
         for (uint64_t i = i0; i < i1; ++i) {
           const int32_t d = static_cast<int32_t>(decoded(i)) - static_cast<int32_t>(original[i]);
           const int32_t a = d < 0 ? -d : d;
-          block += static_cast<uint64_t>(static_cast<uint32_t>(a) * static_cast<uint64_t>(a));
+          block += static_cast<Acc>(static_cast<Acc>(static_cast<uint32_t>(a)) * static_cast<uint32_t>(a));
           m = a > m ? a : m;
         }
-        sse += static_cast<long double>(block);
-        max_abs = std::max(max_abs, static_cast<double>(m));
+        imax_ = m;
+        isse_ += block;
+        icount_ += i1 - i0;
+        if (icount_ >= (uint64_t{1} << 30)) {
+          sse_ += static_cast<long double>(isse_);
+          isse_ = 0;
+          icount_ = 0;
+        }
       } else {
         double block = 0, m = 0;
         for (uint64_t i = i0; i < i1; ++i) {
@@ -138,8 +159,8 @@ struct ErrorSum {
           const double a = std::fabs(d);
           m = a > m ? a : m;
         }
-        sse += block;
-        max_abs = std::max(max_abs, m);
+        sse_ += block;
+        max_ = std::max(max_, m);
       }
     }
   }
