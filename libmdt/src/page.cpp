@@ -152,11 +152,11 @@ uint64_t PageCoder::apply_leaves(const NodeBox& root, const PageLeaves& leaves, 
       T* g = grid.as<T>();
       const uint64_t o0 = origin[0], o1 = origin[1], o2 = origin[2], s1 = gs[1], s2 = gs[2];
       const NodeBox* boxes = leaves.box.data();
-      const double* coef = leaves.coef.data();  // one coefficient per leaf
-      const std::size_t count = leaves.size();
+      const double* coef = leaves.coef.data();
+      const std::size_t count = leaves.size(), stride = leaves.ncoef;
       for (std::size_t i = 0; i < count; ++i) {
         const NodeBox box = boxes[i];
-        const T c = quantize_to<T>(coef[i]);  // out_type is the sample type T
+        const T c = quantize_to<T>(coef[i * stride]);  // out_type is the sample type T
         const uint64_t n = box.hi[0] - box.lo[0], ny = box.hi[1] - box.lo[1], nz = box.hi[2] - box.lo[2];
         uint64_t plane = (box.lo[0] - o0) + (box.lo[1] - o1) * s1 + (box.lo[2] - o2) * s2;
         for (uint64_t z = 0; z < nz; ++z, plane += s2) {
