@@ -576,8 +576,8 @@ constexpr uint8_t kSymEscape = 255;
 
 struct StreamSink {
   static constexpr bool kUsesState = false;
-  std::array<std::vector<uint8_t>, kStreams> sym;  // sized by finish(); written through wp
-  std::array<std::size_t, kStreams> fill{};
+  std::array<std::vector<uint8_t>, kStreams> sym;  // written by push(), cut to fill[] by finish()
+  std::array<std::size_t, kStreams> fill{};      // symbols in each stream
   // One symbol to stream s: an inline store (vector::push_back was an out-of-line call per
   // sample), growing the stream by doubling.
   MDT_PRED_INLINE void push(std::size_t s, uint8_t y) {
@@ -857,8 +857,8 @@ struct IntOp : CtxState {
     W act;
     W P = predict_int<Interp, W>(v, i, ss, cs, act);
     P = P < tmin ? tmin : (P > tmax ? tmax : P);
-    // Bin width 1 (exact coding) with act < 2^32: t = act exactly, so the bucket is
-    // floor(log2 act) + bias without the double conversion.
+    // 8-bit samples: the level's table. Otherwise, bin width 1 (exact coding) with act < 2^32:
+    // t = act exactly, so the bucket is floor(log2 act) + bias without the double conversion.
     constexpr bool kExactAct = sizeof(T) <= 4;
     int b = 0;
     if constexpr (sizeof(T) == 1)

@@ -124,7 +124,7 @@ struct ErrorSum {
  private:
   long double sse_ = 0;
   double max_ = 0;
-  uint64_t isse_ = 0;      // exact part, below 2^62: at most 2^30 samples of at most 2^32 each
+  uint64_t isse_ = 0;      // exact part: under 2^30 + 4096 samples below 2^32 each, so below 2^63
   uint64_t icount_ = 0;    // samples in isse_
   int32_t imax_ = 0;
 
