@@ -276,7 +276,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
         (searching && plain_follows && (!exact || (lossless_float && lzma_preset >= 0))))
       pp.try_stored_fallback = false;
     std::vector<uint8_t> p = predictive_encode(h_.type, std::span<const uint32_t>(d32.data(), static_cast<std::size_t>(k)),
-                                               pgrid.data(), known.data(), in.eps, pp, &scratch_.state);
+                                               pgrid.data(), known.data(), in.eps, pp, &scratch_.state, unknown);
     predictive_size = p.size();
     if (auto info = predictive_peek(p); info) {
       pmode = info->mode;

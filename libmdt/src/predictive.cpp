@@ -1363,7 +1363,7 @@ std::vector<uint8_t> encode_predictive(SampleType type, const Geom& g, void* val
 // ---- public entry points ---------------------------------------------------------------------
 std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t> dims, void* values,
                                        const uint8_t* known, double eps, const PredictiveParams& p,
-                                       std::vector<uint8_t>* state_scratch) {
+                                       std::vector<uint8_t>* state_scratch, uint64_t unknown_count) {
   Geom g;
   if (!type_valid(type) || !make_geom(dims, g) || (g.total > 0 && values == nullptr)) return {};
   if (!(eps > 0)) eps = 0;  // negative and NaN mean lossless
@@ -1373,8 +1373,8 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   const int alpha_code = eps > 0 ? std::clamp(p.alpha_code, 0, 255) : 0;
   const int beta_code = eps > 0 ? std::clamp(p.beta_code, 0, 255) : 0;
   const int zlevel = std::clamp(p.zstd_level, 1, 22);
-  uint64_t coded = static_cast<uint64_t>(g.total);
-  if (known) coded = count_unknown(known, g.total);
+  uint64_t coded = unknown_count;
+  if (coded == UINT64_MAX) coded = known ? count_unknown(known, g.total) : static_cast<uint64_t>(g.total);
   std::vector<uint8_t> out;
   if (coded == 0) {
     put_header(out, kModeEmpty, type, 0, eps, 0, 0, 0);

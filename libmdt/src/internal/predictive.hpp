@@ -52,10 +52,12 @@ struct PredictiveParams {
 // On return `values` holds, at every unknown position, exactly what predictive_decode will
 // reconstruct. |decoded - original| <= eps for every unknown sample, evaluated in the output type.
 // Integers: eps < 1 means exact. Deterministic: the same input gives the same bytes on any x86-64.
+// state_scratch and unknown_count (optional): as for predictive_decode below.
 std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t> dims, void* values,
                                        const uint8_t* known, double eps,
                                        const PredictiveParams& p = {},
-                                       std::vector<uint8_t>* state_scratch = nullptr);
+                                       std::vector<uint8_t>* state_scratch = nullptr,
+                                       uint64_t unknown_count = UINT64_MAX);
 
 // Decodes a payload made by predictive_encode for the same type, dims and known mask. Fills the
 // unknown positions of `values` (known positions must already hold the decoder's values). Malformed,
