@@ -9,6 +9,7 @@
 #include <zlib.h>
 #include <zstd.h>
 
+#include <cstring>
 #include <filesystem>
 #include <map>
 #include <string>
@@ -41,12 +42,31 @@ const std::vector<NamedVolume>& volumes() {
   return vols;
 }
 
+std::size_t zstd19_bytes(const mdt::Volume& v) {
+  std::vector<uint8_t> out(ZSTD_compressBound(v.byte_size()));
+  return ZSTD_compress(out.data(), out.size(), v.data(), v.byte_size(), 19);
+}
+
+// Of the long-lived volumes() only: the memo is keyed by address.
 std::size_t zstd19(const mdt::Volume& v) {
   static std::map<const mdt::Volume*, std::size_t> memo;
   if (auto it = memo.find(&v); it != memo.end()) return it->second;
-  std::vector<uint8_t> out(ZSTD_compressBound(v.byte_size()));
-  const std::size_t n = ZSTD_compress(out.data(), out.size(), v.data(), v.byte_size(), 19);
-  return memo[&v] = n;
+  return memo[&v] = zstd19_bytes(v);
+}
+
+// The lower orthant [0, n/2) of every axis as a volume of its own (a copy, row by row).
+mdt::Volume lower_orthant(const mdt::Volume& v) {
+  std::vector<uint64_t> half(v.dims());
+  for (auto& n : half) n = std::max<uint64_t>(1, n / 2);
+  auto o = mdt::Volume::create(v.type(), half);
+  const std::size_t ss = v.byte_size() / v.sample_count();
+  const std::size_t row = static_cast<std::size_t>(half[0]) * ss;
+  std::vector<uint64_t> c(half.size(), 0);
+  for (uint8_t* dst = o->data(); dst < o->data() + o->byte_size(); dst += row) {
+    std::memcpy(dst, v.data() + v.index(c) * ss, row);
+    for (std::size_t j = 1; j < c.size() && ++c[j] == half[j]; ++j) c[j] = 0;
+  }
+  return std::move(o.value());
 }
 
 std::size_t gzip9(const mdt::Volume& v) {
@@ -186,6 +206,46 @@ void register_all() {
           st.counters["record_share"] = static_cast<double>(a->report.record_bytes) / size;
           st.counters["read_frac_1_8"] = static_cast<double>(r->stats().bytes_read) / size;
           st.counters["vs_zstd19"] = static_cast<double>(zstd19(*v)) / size;
+          // What any layout must read for that region, estimated by coding the region alone:
+          // its file (same options) and its zstd -19 size over the whole volume's.
+          const mdt::Volume oct = lower_orthant(*v);
+          auto c = mdt::encode(oct, o);
+          if (!c) { st.SkipWithError("encode failed"); return; }
+          st.counters["region_alone_frac"] = static_cast<double>(c->bytes.size()) / size;
+          st.counters["region_alone_zstd19_frac"] = static_cast<double>(zstd19_bytes(oct)) / static_cast<double>(zstd19(*v));
+        }
+      })->Unit(benchmark::kMillisecond)->Iterations(1);
+      // The same budget at every page height from two below the default to one page: file
+      // size over the one-page file, and the share a 1/8 region decode reads.
+      const std::string sname = std::string("BM_Codec_PageHeightSweep/") + nv.name + "/e" + std::to_string(err).substr(0, 4);
+      benchmark::RegisterBenchmark(sname.c_str(), [v, err](benchmark::State& st) {
+        if (v->rank() < 3) { st.SkipWithError("needs a 3-D volume"); return; }
+        mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+        for (auto _ : st) {
+          auto dflt = mdt::encode(*v, o);
+          if (!dflt) { st.SkipWithError("encode failed"); return; }
+          const mdt::FileInfo info = mdt::Reader::open_memory(dflt->bytes)->info();
+          std::vector<std::pair<int, std::vector<uint8_t>>> files;
+          for (int P = std::max(info.record_height, info.page_height - 2); P <= info.root_height; ++P) {
+            mdt::EncodeOptions op = o;
+            op.page_height = P;
+            auto e = mdt::encode(*v, op);
+            if (!e) { st.SkipWithError("encode failed"); return; }
+            files.emplace_back(P, std::move(e->bytes));
+          }
+          const double one = static_cast<double>(files.back().second.size());
+          st.counters["default_P"] = info.page_height;
+          for (const auto& [P, bytes] : files) {
+            auto r = mdt::Reader::open_memory(bytes);
+            r->reset_stats();
+            mdt::DecodeOptions d;
+            d.region = mdt::Region{{0, 0, 0}, {v->dim(0) / 2, v->dim(1) / 2, v->dim(2) / 2}};
+            auto out = r->decode(d);
+            benchmark::DoNotOptimize(out->data());
+            const std::string tag = "P" + std::to_string(P);
+            st.counters[tag + "_size_over_one_page"] = static_cast<double>(bytes.size()) / one;
+            st.counters[tag + "_read_frac_1_8"] = static_cast<double>(r->stats().bytes_read) / static_cast<double>(bytes.size());
+          }
         }
       })->Unit(benchmark::kMillisecond)->Iterations(1);
     }

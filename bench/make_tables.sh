@@ -2,8 +2,9 @@
 # `make tables`: regenerate bench/results/ from scratch — the paper's Tables 2 and 3, Figure 5,
 # rate-distortion against gzip / zstd / zfp, encode/decode speed and the 4-D comparison —
 # on ../shared/data plus generated volumes, using only the public tools (mdtcodec, mdtrender)
-# and the zfp, zstd, gzip and gnuplot command-line programs; the last section ("library")
-# runs the in-memory speed benchmark (build/bin/mdt_bench --benchmark_filter=BM_Speed).
+# and the zfp, zstd, gzip and gnuplot command-line programs; the last sections run in-memory
+# benchmarks of build/bin/mdt_bench: "library" the speed table (--benchmark_filter=BM_Speed),
+# "random" the region reads and page costs (--benchmark_filter='BM_Codec_Page(Cost|HeightSweep)/').
 #
 # Usage: bench/make_tables.sh BUILD_DIR
 # Environment (optional):
@@ -45,7 +46,7 @@ REPS="${MDT_REPS:-3}"
 [ "$REPS" -ge 3 ] || die "MDT_REPS must be at least 3 (figures are medians of repeated runs)"
 NPROC="$(nproc)"
 JOBS="${MDT_JOBS:-$(( NPROC < 2 ? NPROC : 2 ))}"
-SECTIONS="${MDT_SECTIONS:-prepare table2 fourd rd fig5 table3 speed library}"
+SECTIONS="${MDT_SECTIONS:-prepare table2 fourd rd fig5 table3 speed library random}"
 export MDT_BUILD="$BUILD" MDT_DATA="$DATA" MDT_WORK="$WORK" MDT_RESULTS="$RESULTS" \
        MDT_REPS="$REPS" MDT_JOBS="$JOBS"
 NICE=()
@@ -78,6 +79,8 @@ for s in $SECTIONS; do
   t0=$(date +%s.%N)
   if [ "$s" = library ]; then  # in-memory library speed (mdt_bench BM_Speed): speed_library.md
     "${NICE[@]}" python3 "$ROOT/bench/tables/speed_library.py" "$BUILD" || die "section '$s' failed"
+  elif [ "$s" = random ]; then  # region reads and page costs (mdt_bench BM_Codec_Page*): random_access.md
+    "${NICE[@]}" python3 "$ROOT/bench/tables/random_access.py" "$BUILD" || die "section '$s' failed"
   else
     "${NICE[@]}" python3 "$ROOT/bench/tables/tables.py" "$s" \
       || die "section '$s' failed"

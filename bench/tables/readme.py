@@ -58,6 +58,10 @@ FILES = [
     ("speed_library.md", "library", "in-memory encode/decode MB/s per encoder effort on the 256³-class "
      "volumes, with zstd -3 / -19 (`mdt_bench --benchmark_filter=BM_Speed`)"),
     ("speed_library.json", "library", "the benchmark's JSON output"),
+    ("random_access.md", "random", "1/8 region decode: share of the file read, page independence and "
+     "record costs, the region coded alone, every page height "
+     "(`mdt_bench`, BM_Codec_PageCost and BM_Codec_PageHeightSweep)"),
+    ("random_access.json", "random", "the benchmark's JSON output"),
     ("fourd.md", "fourd", "one 4-D tree vs one 3-D tree per time step"),
     ("fourd.csv", "fourd", "the same with both codecs"),
     ("fig5.md", "fig5", "Figure 5: nodal error exponent q = 2, 6, 12 at equal node count"),

@@ -35,7 +35,10 @@ def main():
     os.makedirs(res, exist_ok=True)
     raw = os.path.join(res, "speed_library.json")
     cmd = [os.path.join(build, "bin", "mdt_bench"), "--benchmark_filter=BM_Speed",
-           "--benchmark_format=json", "--benchmark_out=" + raw, "--benchmark_out_format=json"]
+           "--benchmark_format=json", "--benchmark_out=" + raw, "--benchmark_out_format=json",
+           # Repetitions run in random order across all rows, so a slow phase of the machine
+           # spreads over every row instead of the first ones.
+           "--benchmark_enable_random_interleaving=true"]
     work = os.environ.get("MDT_WORK")  # set by make_tables.sh: log the command and CPU time
     if work:
         os.makedirs(os.path.join(work, "commands"), exist_ok=True)
@@ -59,7 +62,7 @@ def main():
     L = ["# Library speed (issue 4 target: encode >= 60 MB/s, decode >= 120 MB/s, one core)", "",
          "In memory (`mdt::encode`, `Reader::open_memory` + `decode`), one thread, L-infinity bounds, "
          "voxel mean model, default options but the encoder effort; `-streams`: `--entropy streams "
-         "--lzma-preset -1` (decode-oriented). Median of 3 repetitions; MB/s = "
+         "--lzma-preset -1` (decode-oriented). Median of 3 repetitions, run in random order across all rows; MB/s = "
          "native bytes (10^6) / second. zstd rows: the same bytes in the same run. "
          "`size vs best`: this file over the `best` file of the same bound.", "",
          "Run: `%s` at commit %s on %s, %s." % (" ".join(["bench/tables/speed_library.py", "build"]), commit,

@@ -1,0 +1,83 @@
+#!/usr/bin/env python3
+"""Issue 4 random-access budget: runs `mdt_bench --benchmark_filter=BM_Codec_Page(Cost|HeightSweep)/`
+(bench/bench_codec.cpp) once and writes bench/results/random_access.{md,json}: per volume and
+bound (lossless, L-inf 0.01 sigma), the share of the file a decode of the lower 1/8 region
+[0, n/2) reads, what page independence and node records cost, what the region costs coded on
+its own (the least any layout can read for it), and the same figures at every page height.
+
+    bench/tables/random_access.py BUILD_DIR      (make tables, section 'random')
+"""
+import datetime
+import json
+import os
+import platform
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def main():
+    if len(sys.argv) != 2:
+        sys.exit("usage: random_access.py BUILD_DIR")
+    build = sys.argv[1]
+    res = os.path.join(ROOT, "bench", "results")
+    os.makedirs(res, exist_ok=True)
+    raw = os.path.join(res, "random_access.json")
+    cmd = [os.path.join(build, "bin", "mdt_bench"), "--benchmark_filter=BM_Codec_Page(Cost|HeightSweep)/",
+           "--benchmark_format=json", "--benchmark_out=" + raw, "--benchmark_out_format=json"]
+    work = os.environ.get("MDT_WORK")  # set by make_tables.sh: log the command and CPU time
+    if work:
+        os.makedirs(os.path.join(work, "commands"), exist_ok=True)
+        with open(os.path.join(work, "commands", "random.txt"), "a") as f:
+            f.write(" ".join(cmd) + "\n")
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    if work:
+        import resource
+        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+        with open(os.path.join(work, "cputimes.txt"), "a") as f:
+            f.write("random %.1f\n" % (ru.ru_utime + ru.ru_stime))
+    with open(raw) as f:
+        data = json.load(f)
+    cost, sweep = {}, {}
+    for b in data["benchmarks"]:
+        if b.get("error_occurred"):
+            continue
+        parts = b["name"].split("/")
+        key = (parts[1], parts[2])
+        (cost if parts[0] == "BM_Codec_PageCost" else sweep)[key] = b
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, stdout=subprocess.PIPE,
+                            text=True).stdout.strip()
+    label = {"e0.00": "lossless", "e0.01": "0.01σ"}
+    L = ["# Random access (issue 4 budget: a 1/8 region decode reads <= 30 % of the file; page "
+         "independence and node records cost <= 15 %)", "",
+         "Default options (`balanced`, mean model), lossless and L∞ 0.01σ. `read`: bytes a decode of "
+         "the region [0, n/2) in every axis reads (header, top records, page index and every page it "
+         "touches), over the file. `alone`: that region coded as a volume of its own with the same "
+         "options, over the file: an estimate of the least any layout must read for it. `zstd alone`: "
+         "the same with zstd -19 (region over whole volume). `independence`: the file over the same "
+         "encode as one page, minus 1. `records`: node records' share of the file.", "",
+         "Run: `bench/tables/random_access.py build` at commit %s on %s, %s." % (
+             commit, platform.node() or "?", datetime.date.today().isoformat()), "",
+         "| volume | bound | pages | read | alone | zstd alone | independence | records |",
+         "|---|---|--:|--:|--:|--:|--:|--:|"]
+    for (v, e), b in cost.items():
+        L.append("| %s | %s | %d | %.1f %% | %.1f %% | %.1f %% | %+.1f %% | %.1f %% |" % (
+            v, label.get(e, e), b["pages"], 100 * b["read_frac_1_8"], 100 * b["region_alone_frac"],
+            100 * b["region_alone_zstd19_frac"], 100 * b["independence_cost"], 100 * b["record_share"]))
+    L += ["", "## Every page height", "",
+          "Pages are BON subtrees of height P (edge 2^P samples); the default is marked *. Each cell: "
+          "file size over the one-page file / share of the file the 1/8 region decode reads.", "",
+          "| volume | bound | P | size / one page | read |", "|---|---|--:|--:|--:|"]
+    for (v, e), b in sweep.items():
+        ps = sorted({int(k[1:].split("_")[0]) for k in b if k.startswith("P") and k.endswith("_read_frac_1_8")})
+        for P in ps:
+            mark = "*" if P == int(b["default_P"]) else ""
+            L.append("| %s | %s | %d%s | %.3f | %.1f %% |" % (
+                v, label.get(e, e), P, mark, b["P%d_size_over_one_page" % P], 100 * b["P%d_read_frac_1_8" % P]))
+    with open(os.path.join(res, "random_access.md"), "w") as f:
+        f.write("\n".join(L) + "\n")
+
+
+if __name__ == "__main__":
+    main()
