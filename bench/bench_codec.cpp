@@ -186,7 +186,7 @@ void register_all() {
     for (double err : {0.0, 0.01}) {
       const std::string pname = std::string("BM_Codec_PageCost/") + nv.name + "/e" + std::to_string(err).substr(0, 4);
       benchmark::RegisterBenchmark(pname.c_str(), [v, err](benchmark::State& st) {
-        if (v->rank() < 3) { st.SkipWithError("needs a 3-D volume"); return; }
+        if (v->rank() != 3) { st.SkipWithError("needs a 3-D volume"); return; }
         mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
         for (auto _ : st) {
           auto a = mdt::encode(*v, o);
@@ -199,6 +199,7 @@ void register_all() {
           mdt::DecodeOptions d;
           d.region = mdt::Region{{0, 0, 0}, {v->dim(0) / 2, v->dim(1) / 2, v->dim(2) / 2}};
           auto out = r->decode(d);
+          if (!out) { st.SkipWithError("region decode failed"); return; }
           benchmark::DoNotOptimize(out->data());
           const double size = static_cast<double>(a->bytes.size());
           st.counters["pages"] = static_cast<double>(a->report.pages);
@@ -219,7 +220,7 @@ void register_all() {
       // size over the one-page file, and the share a 1/8 region decode reads.
       const std::string sname = std::string("BM_Codec_PageHeightSweep/") + nv.name + "/e" + std::to_string(err).substr(0, 4);
       benchmark::RegisterBenchmark(sname.c_str(), [v, err](benchmark::State& st) {
-        if (v->rank() < 3) { st.SkipWithError("needs a 3-D volume"); return; }
+        if (v->rank() != 3) { st.SkipWithError("needs a 3-D volume"); return; }
         mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
         for (auto _ : st) {
           auto dflt = mdt::encode(*v, o);
@@ -241,6 +242,7 @@ void register_all() {
             mdt::DecodeOptions d;
             d.region = mdt::Region{{0, 0, 0}, {v->dim(0) / 2, v->dim(1) / 2, v->dim(2) / 2}};
             auto out = r->decode(d);
+            if (!out) { st.SkipWithError("region decode failed"); return; }
             benchmark::DoNotOptimize(out->data());
             const std::string tag = "P" + std::to_string(P);
             st.counters[tag + "_size_over_one_page"] = static_cast<double>(bytes.size()) / one;
