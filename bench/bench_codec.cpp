@@ -69,6 +69,20 @@ mdt::Volume lower_orthant(const mdt::Volume& v) {
   return std::move(o.value());
 }
 
+// Share of the file `bytes` that a decode of the lower 1/8 region [0, n/2)^3 of the 3-D
+// volume `v` reads (header, top records, page index and the pages it touches); < 0 on failure.
+double lower_region_read_fraction(const std::vector<uint8_t>& bytes, const mdt::Volume& v) {
+  auto r = mdt::Reader::open_memory(bytes);
+  if (!r) return -1;
+  r->reset_stats();
+  mdt::DecodeOptions d;
+  d.region = mdt::Region{{0, 0, 0}, {v.dim(0) / 2, v.dim(1) / 2, v.dim(2) / 2}};
+  auto out = r->decode(d);
+  if (!out) return -1;
+  benchmark::DoNotOptimize(out->data());
+  return static_cast<double>(r->stats().bytes_read) / static_cast<double>(bytes.size());
+}
+
 std::size_t gzip9(const mdt::Volume& v) {
   static std::map<const mdt::Volume*, std::size_t> memo;
   if (auto it = memo.find(&v); it != memo.end()) return it->second;
@@ -194,18 +208,13 @@ void register_all() {
           one.page_height = 30;  // capped at the root height: a single page
           auto b = mdt::encode(*v, one);
           if (!a || !b) { st.SkipWithError("encode failed"); return; }
-          auto r = mdt::Reader::open_memory(a->bytes);
-          r->reset_stats();
-          mdt::DecodeOptions d;
-          d.region = mdt::Region{{0, 0, 0}, {v->dim(0) / 2, v->dim(1) / 2, v->dim(2) / 2}};
-          auto out = r->decode(d);
-          if (!out) { st.SkipWithError("region decode failed"); return; }
-          benchmark::DoNotOptimize(out->data());
+          const double read = lower_region_read_fraction(a->bytes, *v);
+          if (read < 0) { st.SkipWithError("region decode failed"); return; }
           const double size = static_cast<double>(a->bytes.size());
           st.counters["pages"] = static_cast<double>(a->report.pages);
           st.counters["independence_cost"] = size / static_cast<double>(b->bytes.size()) - 1.0;
           st.counters["record_share"] = static_cast<double>(a->report.record_bytes) / size;
-          st.counters["read_frac_1_8"] = static_cast<double>(r->stats().bytes_read) / size;
+          st.counters["read_frac_1_8"] = read;
           st.counters["vs_zstd19"] = static_cast<double>(zstd19(*v)) / size;
           // What any layout must read for that region, estimated by coding the region alone:
           // its file (same options) and its zstd -19 size over the whole volume's.
@@ -237,16 +246,11 @@ void register_all() {
           const double one = static_cast<double>(files.back().second.size());
           st.counters["default_P"] = info.page_height;
           for (const auto& [P, bytes] : files) {
-            auto r = mdt::Reader::open_memory(bytes);
-            r->reset_stats();
-            mdt::DecodeOptions d;
-            d.region = mdt::Region{{0, 0, 0}, {v->dim(0) / 2, v->dim(1) / 2, v->dim(2) / 2}};
-            auto out = r->decode(d);
-            if (!out) { st.SkipWithError("region decode failed"); return; }
-            benchmark::DoNotOptimize(out->data());
+            const double read = lower_region_read_fraction(bytes, *v);
+            if (read < 0) { st.SkipWithError("region decode failed"); return; }
             const std::string tag = "P" + std::to_string(P);
             st.counters[tag + "_size_over_one_page"] = static_cast<double>(bytes.size()) / one;
-            st.counters[tag + "_read_frac_1_8"] = static_cast<double>(r->stats().bytes_read) / static_cast<double>(bytes.size());
+            st.counters[tag + "_read_frac_1_8"] = read;
           }
         }
       })->Unit(benchmark::kMillisecond)->Iterations(1);

@@ -14,6 +14,8 @@ import platform
 import subprocess
 import sys
 
+from benchrun import run_mdt_bench
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
@@ -24,19 +26,7 @@ def main():
     res = os.path.join(ROOT, "bench", "results")
     os.makedirs(res, exist_ok=True)
     raw = os.path.join(res, "random_access.json")
-    cmd = [os.path.join(build, "bin", "mdt_bench"), "--benchmark_filter=BM_Codec_Page(Cost|HeightSweep)/",
-           "--benchmark_format=json", "--benchmark_out=" + raw, "--benchmark_out_format=json"]
-    work = os.environ.get("MDT_WORK")  # set by make_tables.sh: log the command and CPU time
-    if work:
-        os.makedirs(os.path.join(work, "commands"), exist_ok=True)
-        with open(os.path.join(work, "commands", "random.txt"), "a") as f:
-            f.write(" ".join(cmd) + "\n")
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-    if work:
-        import resource
-        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
-        with open(os.path.join(work, "cputimes.txt"), "a") as f:
-            f.write("random %.1f\n" % (ru.ru_utime + ru.ru_stime))
+    run_mdt_bench(build, "random", "BM_Codec_Page(Cost|HeightSweep)/", raw)
     with open(raw) as f:
         data = json.load(f)
     cost, sweep = {}, {}

@@ -13,6 +13,8 @@ import platform
 import subprocess
 import sys
 
+from benchrun import run_mdt_bench
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
@@ -34,22 +36,9 @@ def main():
     res = os.path.join(ROOT, "bench", "results")
     os.makedirs(res, exist_ok=True)
     raw = os.path.join(res, "speed_library.json")
-    cmd = [os.path.join(build, "bin", "mdt_bench"), "--benchmark_filter=BM_Speed",
-           "--benchmark_format=json", "--benchmark_out=" + raw, "--benchmark_out_format=json",
-           # Repetitions run in random order across all rows, so a slow phase of the machine
-           # spreads over every row instead of the first ones.
-           "--benchmark_enable_random_interleaving=true"]
-    work = os.environ.get("MDT_WORK")  # set by make_tables.sh: log the command and CPU time
-    if work:
-        os.makedirs(os.path.join(work, "commands"), exist_ok=True)
-        with open(os.path.join(work, "commands", "library.txt"), "a") as f:
-            f.write(" ".join(cmd) + "\n")
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-    if work:
-        import resource
-        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
-        with open(os.path.join(work, "cputimes.txt"), "a") as f:
-            f.write("library %.1f\n" % (ru.ru_utime + ru.ru_stime))
+    # Repetitions run in random order across all rows, so a slow phase of the machine
+    # spreads over every row instead of the first ones.
+    run_mdt_bench(build, "library", "BM_Speed", raw, ["--benchmark_enable_random_interleaving=true"])
     with open(raw) as f:
         rows = median_rows(json.load(f))
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, stdout=subprocess.PIPE,
