@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -1229,32 +1230,44 @@ double xlog2x(uint32_t c) {
 // of them on embryo) and left every file the same size.
 bool order1_may_pay(std::span<const uint8_t> data) {
   constexpr int kCap = 76;
-  auto fold = [](uint8_t x) -> int {
-    if (x < 16) return x;
-    if (x == kSymEscape) return kCap - 1;
-    if (x < kClassBase + 7) return 16 + std::min(floor_log2(x) - 4, 3);  // 16..191: 16..19
-    return std::min(20 + (x - (kClassBase + 7)), kCap - 1);               // J = 7..61: 20..74
-  };
+  static constexpr std::array<uint8_t, 256> kFold = [] {
+    std::array<uint8_t, 256> t{};
+    for (int x = 0; x < 256; ++x) {
+      int f;
+      if (x < 16) f = x;
+      else if (x == kSymEscape) f = kCap - 1;
+      else if (x < kClassBase + 7) f = 16 + std::min(static_cast<int>(std::bit_width(static_cast<unsigned>(x))) - 5, 3);  // 16..191
+      else f = std::min(20 + (x - (kClassBase + 7)), kCap - 1);  // J = 7..61: 20..74
+      t[std::size_t(x)] = static_cast<uint8_t>(f);
+    }
+    return t;
+  }();
   std::array<uint32_t, kCap * kCap> pair{};
-  std::array<uint32_t, kCap> ctx{}, sym{};
+  std::array<uint8_t, kCap> seen{};  // symbols that occur: the only contexts but 0
+  const uint8_t* d = data.data();
+  const std::size_t n = data.size();
   int prev = 0;
-  for (uint8_t x : data) {
-    const int v = fold(x);
+  for (std::size_t i = 0; i < n; ++i) {
+    const int v = kFold[d[i]];
     ++pair[std::size_t(prev * kCap + v)];
+    seen[std::size_t(v)] = 1;
     prev = v;
   }
+  std::array<uint32_t, kCap> ctx{}, sym{};
   double h1 = 0;  // n H(X | prev) = sum_c n_c log n_c - sum_{c,x} n_cx log n_cx
   uint32_t cells = 0;
-  for (int c = 0; c < kCap; ++c)
+  for (int c = 0; c < kCap; ++c) {
+    if (c != 0 && !seen[std::size_t(c)]) continue;  // a context that never occurs has no cells
     for (int v = 0; v < kCap; ++v) {
-      const uint32_t n = pair[std::size_t(c * kCap + v)];
-      if (n == 0) continue;
-      ctx[std::size_t(c)] += n;
-      sym[std::size_t(v)] += n;
-      h1 -= xlog2x(n);
+      const uint32_t m = pair[std::size_t(c * kCap + v)];
+      if (m == 0) continue;
+      ctx[std::size_t(c)] += m;
+      sym[std::size_t(v)] += m;
+      h1 -= xlog2x(m);
       ++cells;
     }
-  double h0 = xlog2x(static_cast<uint32_t>(data.size()));  // n H(X) = n log n - sum_x n_x log n_x
+  }
+  double h0 = xlog2x(static_cast<uint32_t>(n));  // n H(X) = n log n - sum_x n_x log n_x
   for (int c = 0; c < kCap; ++c) {
     h1 += xlog2x(ctx[std::size_t(c)]);
     h0 -= xlog2x(sym[std::size_t(c)]);
