@@ -30,12 +30,10 @@
 #include <string>
 #include <vector>
 
+#include "internal/memory.hpp"
 #include "internal/tree_builder.hpp"
 #include "internal/tree_math.hpp"
 
-#if defined(__linux__)
-#include <sys/mman.h>
-#endif
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
@@ -1171,14 +1169,7 @@ Status run_typed(BonTree& t, const Volume& v, const TreeOptions& opt, const Setu
 template <class V>
 void reserve_huge(V& vec, std::size_t n) {
   vec.reserve(n);
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-  const std::size_t bytes = n * sizeof(typename V::value_type);
-  if (bytes < (std::size_t{8} << 20)) return;
-  const std::uintptr_t page = 4096;
-  const std::uintptr_t b = (reinterpret_cast<std::uintptr_t>(vec.data()) + page - 1) & ~(page - 1);
-  const std::uintptr_t e = (reinterpret_cast<std::uintptr_t>(vec.data()) + bytes) & ~(page - 1);
-  if (e > b) (void)madvise(reinterpret_cast<void*>(b), e - b, MADV_HUGEPAGE);
-#endif
+  detail::advise_huge_pages(vec.data(), n * sizeof(typename V::value_type));
 }
 
 // Per-volume reference: the mean of up to 4096 evenly strided samples (running mean: no
