@@ -281,6 +281,27 @@ TEST(Codec, ReportedErrorsAreThoseOfTheDecodedVolume) {
   EXPECT_NEAR(static_cast<double>(err.max), e->report.max_abs_error, 1e-9);
 }
 
+// 8-bit errors take 16-bit lanes in the error sums: the largest error (255) and rows longer
+// than their 4096-sample blocks must still report what a brute-force comparison finds.
+TEST(Codec, ReportedErrorsOfEightBitExtremes) {
+  for (SampleType t : {SampleType::u8, SampleType::i8}) {
+    const std::vector<uint64_t> dims{9000, 3, 2};
+    Volume v = Volume::create(t, dims).value();
+    const double lo = t == SampleType::u8 ? 0.0 : -128.0, hi = t == SampleType::u8 ? 255.0 : 127.0;
+    for (uint64_t i = 0; i < v.sample_count(); ++i) v.set(i, i % 997 == 5 ? hi : lo);
+    for (int depth : {0, 1, 2}) {
+      mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+      o.max_depth = depth;  // leaves of the mean, near lo, over the whole rows
+      auto e = mdt::encode(v, o);
+      ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+      const Err err = compare(v, decode_all(e->bytes));
+      EXPECT_EQ(err.max, 255) << sample_type_name(t) << " depth " << depth;
+      EXPECT_EQ(e->report.max_abs_error, 255.0) << sample_type_name(t) << " depth " << depth;
+      EXPECT_NEAR(static_cast<double>(err.rms), e->report.rmse, 1e-12 * (1 + e->report.rmse)) << sample_type_name(t);
+    }
+  }
+}
+
 TEST(Codec, NaNSampleIsRejectedWithItsIndex) {
   Volume v = make_blobs(SampleType::f32, {4, 4, 4});
   v.as<float>()[21] = std::nanf("");

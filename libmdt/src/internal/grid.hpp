@@ -128,29 +128,45 @@ struct ErrorSum {
   uint64_t icount_ = 0;    // samples in isse_
   int32_t imax_ = 0;
 
+  // Adds an exact block sum of n samples, moving the total into sse_ before it could overflow.
+  void add_exact(uint64_t block, uint64_t n) {
+    isse_ += block;
+    icount_ += n;
+    if (icount_ >= (uint64_t{1} << 30)) {
+      sse_ += static_cast<long double>(isse_);
+      isse_ = 0;
+      icount_ = 0;
+    }
+  }
+
   template <class T, class D>
   void block_loop(uint64_t n, D&& decoded, const T* original) {
     for (uint64_t i0 = 0; i0 < n; i0 += 4096) {
       const uint64_t i1 = std::min(n, i0 + 4096);
-      if constexpr (std::is_integral_v<T> && sizeof(T) <= 2) {
-        // 8-bit: at most 4096 * 255^2 < 2^32 per block, so 32-bit lanes (they vectorise).
-        using Acc = std::conditional_t<sizeof(T) == 1, uint32_t, uint64_t>;
-        Acc block = 0;
-        int32_t m = imax_;
+      if constexpr (std::is_integral_v<T> && sizeof(T) == 1) {
+        // 8-bit: |d| <= 255 and d^2 <= 65025 fit 16-bit lanes (SSE2 multiplies and maxima of
+        // 16-bit lanes; 32-bit ones need SSE4.1), summed into 32 bits: at most 4096 * 65025.
+        uint32_t block = 0;
+        int16_t m = 0;
+        for (uint64_t i = i0; i < i1; ++i) {
+          const int16_t d = static_cast<int16_t>(static_cast<int16_t>(decoded(i)) - static_cast<int16_t>(original[i]));
+          const int16_t a = d < 0 ? static_cast<int16_t>(-d) : d;
+          block += static_cast<uint16_t>(static_cast<uint16_t>(a) * static_cast<uint16_t>(a));
+          m = a > m ? a : m;
+        }
+        imax_ = std::max<int32_t>(imax_, m);
+        add_exact(block, i1 - i0);
+      } else if constexpr (std::is_integral_v<T> && sizeof(T) == 2) {
+        uint64_t block = 0;
+        int32_t m = 0;
         for (uint64_t i = i0; i < i1; ++i) {
           const int32_t d = static_cast<int32_t>(decoded(i)) - static_cast<int32_t>(original[i]);
           const int32_t a = d < 0 ? -d : d;
-          block += static_cast<Acc>(static_cast<Acc>(static_cast<uint32_t>(a)) * static_cast<uint32_t>(a));
+          block += static_cast<uint64_t>(static_cast<uint32_t>(a)) * static_cast<uint32_t>(a);
           m = a > m ? a : m;
         }
-        imax_ = m;
-        isse_ += block;
-        icount_ += i1 - i0;
-        if (icount_ >= (uint64_t{1} << 30)) {
-          sse_ += static_cast<long double>(isse_);
-          isse_ = 0;
-          icount_ = 0;
-        }
+        imax_ = std::max(imax_, m);
+        add_exact(block, i1 - i0);
       } else {
         double block = 0, m = 0;
         for (uint64_t i = i0; i < i1; ++i) {
