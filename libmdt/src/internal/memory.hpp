@@ -14,7 +14,7 @@ namespace mdt::detail {
 inline constexpr std::size_t kHugePageAdviceBytes = std::size_t{8} << 20;
 
 // Asks the kernel to back the whole 4 KiB pages of [p, p + bytes) with transparent huge pages,
-// before the first touch. On a system whose THP mode is "madvise" (Debian's default) a large
+// before the first touch. On a system whose THP mode is "madvise" (as on our CI VM) a large
 // buffer otherwise takes one fault per 4 KiB page, which can cost more than the work that fills
 // it (a 64 MB decode output: a third of the decode on our VM). Advice only: errors are ignored,
 // and other systems do nothing.
