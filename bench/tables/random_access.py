@@ -8,27 +8,14 @@ its own (the least any layout can read for it), and the same figures at every pa
     bench/tables/random_access.py BUILD_DIR      (make tables, section 'random')
 """
 import datetime
-import json
 import os
 import platform
-import subprocess
-import sys
 
-from benchrun import run_mdt_bench
-
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from benchrun import RESULTS, bench_section
 
 
 def main():
-    if len(sys.argv) != 2:
-        sys.exit("usage: random_access.py BUILD_DIR")
-    build = sys.argv[1]
-    res = os.path.join(ROOT, "bench", "results")
-    os.makedirs(res, exist_ok=True)
-    raw = os.path.join(res, "random_access.json")
-    run_mdt_bench(build, "random", "BM_Codec_Page(Cost|HeightSweep)/", raw)
-    with open(raw) as f:
-        data = json.load(f)
+    data, commit = bench_section("random_access.py", "random", "BM_Codec_Page(Cost|HeightSweep)/", "random_access")
     cost, sweep = {}, {}
     for b in data["benchmarks"]:
         if b.get("error_occurred"):
@@ -36,8 +23,6 @@ def main():
         parts = b["name"].split("/")
         key = (parts[1], parts[2])
         (cost if parts[0] == "BM_Codec_PageCost" else sweep)[key] = b
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, stdout=subprocess.PIPE,
-                            text=True).stdout.strip()
     label = {"e0.00": "lossless", "e0.01": "0.01σ"}
     L = ["# Random access (issue 4 budget: a 1/8 region decode reads <= 30 % of the file; page "
          "independence and node records cost <= 15 %)", "",
@@ -65,7 +50,7 @@ def main():
             mark = "*" if P == int(b["default_P"]) else ""
             L.append("| %s | %s | %d%s | %.3f | %.1f %% |" % (
                 v, label.get(e, e), P, mark, b["P%d_size_over_one_page" % P], 100 * b["P%d_read_frac_1_8" % P]))
-    with open(os.path.join(res, "random_access.md"), "w") as f:
+    with open(os.path.join(RESULTS, "random_access.md"), "w") as f:
         f.write("\n".join(L) + "\n")
 
 

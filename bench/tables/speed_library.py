@@ -7,15 +7,10 @@ to zstd -3 and -19 measured in the same run on the same bytes.
     bench/tables/speed_library.py BUILD_DIR      (make speed)
 """
 import datetime
-import json
 import os
 import platform
-import subprocess
-import sys
 
-from benchrun import run_mdt_bench
-
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from benchrun import RESULTS, bench_section
 
 
 def median_rows(bench_json):
@@ -30,19 +25,11 @@ def median_rows(bench_json):
 
 
 def main():
-    if len(sys.argv) != 2:
-        sys.exit("usage: speed_library.py BUILD_DIR")
-    build = sys.argv[1]
-    res = os.path.join(ROOT, "bench", "results")
-    os.makedirs(res, exist_ok=True)
-    raw = os.path.join(res, "speed_library.json")
     # Repetitions run in random order across all rows, so a slow phase of the machine
     # spreads over every row instead of the first ones.
-    run_mdt_bench(build, "library", "BM_Speed", raw, ["--benchmark_enable_random_interleaving=true"])
-    with open(raw) as f:
-        rows = median_rows(json.load(f))
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, stdout=subprocess.PIPE,
-                            text=True).stdout.strip()
+    data, commit = bench_section("speed_library.py", "library", "BM_Speed", "speed_library",
+                                 ["--benchmark_enable_random_interleaving=true"])
+    rows = median_rows(data)
     vols = []
     for name in rows:
         v = name.split("/")[1]
@@ -74,7 +61,7 @@ def main():
                 rel = best[1]["ratio"] / e[1]["ratio"] if best else float("nan")
                 label = bound if bound == "lossless" else bound[1:] + "σ"
                 L.append("| %s | %s | %s | %.2f | %.3f | %.1f | %.1f |" % (v, label, eff, e[1]["ratio"], rel, e[0], d[0]))
-    with open(os.path.join(res, "speed_library.md"), "w") as f:
+    with open(os.path.join(RESULTS, "speed_library.md"), "w") as f:
         f.write("\n".join(L) + "\n")
 
 
