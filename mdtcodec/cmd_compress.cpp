@@ -25,6 +25,7 @@ struct CompressArgs {
   int lzma_preset = mdt::EncodeOptions{}.lzma_preset;
   std::string effort = mdt::effort_name(mdt::EncodeOptions{}.effort);
   std::string entropy = mdt::entropy_name(mdt::EncodeOptions{}.entropy);
+  unsigned threads = mdt::EncodeOptions{}.threads;
   bool json = false;
 };
 
@@ -61,6 +62,7 @@ int run_compress(const CompressArgs& a) {
   opt.lzma_preset = a.lzma_preset;
   opt.effort = a.effort == "fast" ? mdt::Effort::fast : a.effort == "balanced" ? mdt::Effort::balanced : mdt::Effort::best;
   opt.entropy = a.entropy == "range" ? mdt::Entropy::range : a.entropy == "streams" ? mdt::Entropy::streams : mdt::Entropy::auto_select;
+  opt.threads = a.threads;
   if (!a.importance.empty()) {
     auto tf = mdt::ImportanceFunction::load(a.importance);
     if (!tf) return fail(a.importance, tf.status());
@@ -188,6 +190,10 @@ Command add_compress(CLI::App& app) {
       ->check(CLI::IsMember({"auto", "range", "streams"}))
       ->capture_default_str();
   c->add_option("--page-height", a->page_height, "Pages are subtrees rooted at height P (P >= H)")
+      ->capture_default_str();
+  c->add_option("-T,--threads", a->threads,
+                "Threads for the page encodes (0 = one per hardware thread); the file is the same for any count")
+      ->check(CLI::Range(0u, 256u))
       ->capture_default_str();
   c->add_flag("--json", a->json, "Print the encode report as one JSON object on stdout");
   return {c, [a] { return run_compress(*a); }};

@@ -1,13 +1,18 @@
 // Encoder: prune the BON tree (paper §5), lay it out coarse to fine, code each page's
 // retained samples, and assemble the file (format-spec/mdt-format.md).
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <deque>
+#include <exception>
 #include <limits>
+#include <memory>
+#include <thread>
 
 #include "internal/format.hpp"
 #include "internal/grid.hpp"
 #include "internal/page.hpp"
+#include "internal/threads.hpp"
 #include "mdt/codec.hpp"
 #include "mdt/io.hpp"
 
@@ -432,9 +437,15 @@ struct Encoder {
     return run_at(root, out);
   }
 
-  std::vector<Item> bfs_frontier, bfs_level, bfs_next;  // build_page buffers, reused
-  std::vector<uint8_t> bfs_child_bits;
-  PageInput page_in;
+  // One page encoder's buffers and coder: one per thread, reused from page to page.
+  struct PageWork {
+    PageCoder coder;
+    PageInput in;  // its leaf lists hold up to a leaf per 8 samples
+    std::vector<Item> frontier, level, next;
+    std::vector<uint8_t> child_bits;
+    PageWork(const BonGeometry& g, const Header& hh, const Volume& vol, const LeafEvaluator& ev)
+        : coder(g, hh, vol, ev) {}
+  };
 
   struct PageBuilt {
     std::vector<uint8_t> rec_stored;
@@ -446,9 +457,9 @@ struct Encoder {
 
   // One page: its record block (heights H..P-1), implicit structure and sample block, from
   // the current node states.
-  Status build_page(const Item& pr, PageCoder& coder, PageBuilt& out) {
+  Status build_page(const Item& pr, PageWork& w, PageBuilt& out) {
     const int P = h.page_height, H = h.record_height;
-    PageInput& in = page_in;  // reused: its leaf lists hold up to a leaf per 8 samples
+    PageInput& in = w.in;
     in.leaves.box.clear();
     in.leaves.coef.clear();
     in.structure.clear();
@@ -457,7 +468,7 @@ struct Encoder {
     // Records block (heights H..P-1) and the implicit structure (heights below H).
     ByteWriter recs;
     uint32_t rec_count = 0;
-    std::vector<Item>& frontier = bfs_frontier;  // first implicit level
+    std::vector<Item>& frontier = w.frontier;  // first implicit level
     frontier.clear();
     std::deque<Item> rq;
     std::vector<Item> kids;
@@ -489,8 +500,8 @@ struct Encoder {
     std::vector<uint8_t> bits;
     uint64_t nbits = 0;
     ByteWriter models;
-    std::vector<Item>& level = bfs_level;
-    std::vector<Item>& next = bfs_next;
+    std::vector<Item>& level = w.level;
+    std::vector<Item>& next = w.next;
     auto put_bit = [&](bool leaf) {
       if (nbits % 8 == 0) bits.push_back(0);
       if (leaf) bits.back() = static_cast<uint8_t>(bits.back() | (1u << (nbits % 8)));
@@ -508,7 +519,7 @@ struct Encoder {
         // The last two levels at once (height-1 nodes have no children): their bits follow
         // this level's and their models this level's leaves', as in a plain BFS, but only
         // the leaves among them get a box.
-        std::vector<uint8_t>& child_leaf = bfs_child_bits;
+        std::vector<uint8_t>& child_leaf = w.child_bits;
         child_leaf.clear();
         for (const Item& it : level) {
           const bool is_leaf = state[it.index] == kLeaf;
@@ -548,7 +559,7 @@ struct Encoder {
     in.eps = eps;
     in.leaves_exact = leaves_exact;
     PageOutput po;
-    MDT_RETURN_IF_ERROR(coder.encode(in, po));
+    MDT_RETURN_IF_ERROR(w.coder.encode(in, po));
     out.rec_count = rec_count;
     out.rec_raw = static_cast<uint32_t>(recs.size());
     if (rec_count > 0) out.rec_stored = zlib_deflate(recs.bytes(), o.effort == Effort::fast ? 6 : 9);
@@ -608,52 +619,97 @@ struct Encoder {
 
     // ---- pages ----
     ByteWriter index, data;
-    PageCoder coder(tree.geometry(), h, v, eval);
-    coder.choice = o.codec;
-    coder.zstd_level = o.zstd_level;
-    coder.lzma_preset = o.lzma_preset;
-    coder.zlib_level = o.zlib_level;
-    coder.prefer_zstd = o.prefer_zstd;
-    coder.effort = o.effort;
-    coder.entropy = o.entropy;
     const bool unprune_ok = !o.region && o.max_depth < 0 && !o.importance && o.max_nodes == 0 && o.try_unpruned_pages;
     const bool try_unpruned = unprune_ok && o.effort != Effort::fast;
     // fast, float samples: one encode, of the unpruned page (the interpolating predictor wins
     // on smooth float fields, where leaves of constants cost the most; measured on the
     // generated and shared float volumes).
     const bool only_unpruned = unprune_ok && o.effort == Effort::fast && is_float(h.type);
-    for (const Item& pr : page_roots) {
-      PageBuilt pb;
-      if (only_unpruned) rep.leaves -= unprune(pr, nullptr);
-      MDT_RETURN_IF_ERROR(build_page(pr, coder, pb));
-      if (try_unpruned) {
-        // Candidate B: the page without leaves below its root, every sample left to the
-        // sample codec. Interpolating predictors do better on smooth fields than a leaf's
-        // constant, and leaf bits and models cost bytes: keep whichever page is smaller.
-        std::vector<std::pair<std::size_t, uint8_t>> saved;
-        const uint64_t leaves_in_page = unprune(pr, &saved);
-        if (leaves_in_page > 0 && pb.po.codec != SampleCodec::raw) {
-          PageBuilt pu;
-          coder.only = pb.po.codec;
-          if (o.effort != Effort::best) {
-            coder.interp_hint = pb.po.interpolation;
-            coder.entropy_hint = pb.po.predictive_mode;
-          }
-          const Status built = build_page(pr, coder, pu);
-          coder.only.reset();
-          coder.interp_hint = 0;
-          coder.entropy_hint = 0;
-          MDT_RETURN_IF_ERROR(built);
-          if (pu.bytes() < pb.bytes()) {
-            pb = std::move(pu);
-            rep.leaves -= leaves_in_page;
-          } else {
-            for (const auto& [i, st] : saved) state[i] = st;
-          }
-        } else {
-          for (const auto& [i, st] : saved) state[i] = st;
+    auto new_work = [&] {
+      auto w = std::make_unique<PageWork>(tree.geometry(), h, v, eval);
+      PageCoder& c = w->coder;
+      c.choice = o.codec;
+      c.zstd_level = o.zstd_level;
+      c.lzma_preset = o.lzma_preset;
+      c.zlib_level = o.zlib_level;
+      c.prefer_zstd = o.prefer_zstd;
+      c.effort = o.effort;
+      c.entropy = o.entropy;
+      return w;
+    };
+    // One page, from the node states below its root (which only it changes): the pruned
+    // encode and, where allowed, the unpruned candidate. `removed`: the leaves it dropped.
+    auto encode_page = [&](const Item& pr, PageWork& w, PageBuilt& pb, uint64_t& removed) -> Status {
+      PageCoder& coder = w.coder;
+      if (only_unpruned) removed += unprune(pr, nullptr);
+      MDT_RETURN_IF_ERROR(build_page(pr, w, pb));
+      if (!try_unpruned) return Status::ok();
+      // Candidate B: the page without leaves below its root, every sample left to the
+      // sample codec. Interpolating predictors do better on smooth fields than a leaf's
+      // constant, and leaf bits and models cost bytes: keep whichever page is smaller.
+      std::vector<std::pair<std::size_t, uint8_t>> saved;
+      const uint64_t leaves_in_page = unprune(pr, &saved);
+      if (leaves_in_page > 0 && pb.po.codec != SampleCodec::raw) {
+        PageBuilt pu;
+        coder.only = pb.po.codec;
+        if (o.effort != Effort::best) {
+          coder.interp_hint = pb.po.interpolation;
+          coder.entropy_hint = pb.po.predictive_mode;
+        }
+        const Status built = build_page(pr, w, pu);
+        coder.only.reset();
+        coder.interp_hint = 0;
+        coder.entropy_hint = 0;
+        MDT_RETURN_IF_ERROR(built);
+        if (pu.bytes() < pb.bytes()) {
+          pb = std::move(pu);
+          removed += leaves_in_page;
+          return Status::ok();
         }
       }
+      for (const auto& [i, st] : saved) state[i] = st;
+      return Status::ok();
+    };
+    // Pages are independent: with threads, each worker takes the next page not yet taken.
+    // The file is the same for every thread count (each page's bytes depend on it alone, and
+    // they are assembled in page order below).
+    const std::size_t npages = page_roots.size();
+    std::vector<PageBuilt> built(npages);
+    std::vector<uint64_t> removed(npages, 0);
+    const unsigned nthreads = static_cast<unsigned>(std::min<std::size_t>(worker_threads(o.threads), npages));
+    if (nthreads <= 1) {
+      auto w = new_work();
+      for (std::size_t i = 0; i < npages; ++i) MDT_RETURN_IF_ERROR(encode_page(page_roots[i], *w, built[i], removed[i]));
+    } else {
+      std::vector<Status> status(npages);
+      std::atomic<std::size_t> next{0};
+      std::atomic<bool> stop{false};
+      std::vector<std::exception_ptr> thrown(nthreads);
+      auto worker = [&](unsigned t) {
+        try {
+          auto w = new_work();
+          for (std::size_t i; !stop.load(std::memory_order_relaxed) && (i = next.fetch_add(1)) < npages;) {
+            status[i] = encode_page(page_roots[i], *w, built[i], removed[i]);
+            if (!status[i]) stop = true;
+          }
+        } catch (...) {
+          thrown[t] = std::current_exception();
+          stop = true;
+        }
+      };
+      std::vector<std::thread> pool;
+      for (unsigned t = 1; t < nthreads; ++t) pool.emplace_back(worker, t);
+      worker(0);
+      for (auto& th : pool) th.join();
+      for (auto& e : thrown)
+        if (e) std::rethrow_exception(e);
+      // Pages are taken in order, so every page before the first failure has been coded:
+      // the error reported is the one a single thread would report.
+      for (const Status& st : status) MDT_RETURN_IF_ERROR(st);
+    }
+    for (std::size_t pi = 0; pi < npages; ++pi) {
+      PageBuilt& pb = built[pi];
+      rep.leaves -= removed[pi];
       const uint32_t rec_count = pb.rec_count;
       const std::vector<uint8_t>& rec_stored = pb.rec_stored;
       const PageOutput& po = pb.po;
@@ -681,6 +737,7 @@ struct Encoder {
       rep.record_bytes += rec_stored.size();
       rep.retained_samples += po.retained;
       rep.pages_by_codec[static_cast<std::size_t>(po.codec)]++;
+      pb = PageBuilt{};  // its bytes are in `data` now
     }
     rep.nodes += rep.record_nodes;
     rep.pages = page_roots.size();

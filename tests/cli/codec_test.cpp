@@ -149,6 +149,27 @@ TEST(CliCodec, EntropyStreamsMeetsTheBoundAndShowsInInfo) {
   EXPECT_EQ(i["predictive_modes"].value("range_coder", 0), 0) << i.dump();
 }
 
+// -T/--threads encodes pages on worker threads; the file does not depend on the count.
+TEST(CliCodec, ThreadsGiveTheSameFile) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "blobs", "40");
+  uint64_t hash = 0;
+  for (const char* t : {"1", "2", "0"}) {
+    SCOPED_TRACE(t);
+    const std::string mdt = dir + "/t" + t + ".mdt";
+    const json e = parse_json(run(dir, {"compress", vol, mdt, "--error", "0.02", "--page-height", "3",
+                                        "--threads", t, "--json"}));
+    EXPECT_GT(e["pages"].get<uint64_t>(), 8u);
+    const uint64_t h = mdt_cli::file_hash(mdt);
+    ASSERT_NE(h, 0u);
+    if (hash == 0) hash = h;
+    EXPECT_EQ(h, hash);
+  }
+  const json e = parse_json(run(dir, {"compress", vol, dir + "/s.mdt", "-T", "3", "--error", "0.02",
+                                      "--page-height", "3", "--json"}));
+  EXPECT_EQ(mdt_cli::file_hash(dir + "/s.mdt"), hash);
+}
+
 TEST(CliCodec, CompareUnitsAndPsnr) {
   const auto dir = mdt_test::temp_dir();
   const auto a = mdt_cli::synth_volume(dir, "blobs", "8", "a.nhdr");

@@ -671,3 +671,51 @@ TEST(Codec, RepeatedDecodesFromOneReaderAgree) {
 }
 
 }  // namespace
+
+namespace {
+
+// Pages are encoded by worker threads when asked: the file and the report are the same for
+// every thread count (1, 2, 3, more threads than pages, one per hardware thread), across the
+// effort levels (balanced and best try unpruned pages, fast unprunes float pages), bounds,
+// sample types and a 4-D volume, and the decoded samples keep the bound.
+TEST(Codec, ThreadCountDoesNotChangeTheFile) {
+  const Volume ml = make_ml({40, 36, 30});
+  const Volume blobs = make_blobs(SampleType::i16, {50, 44, 38});
+  mdt::SynthOptions so;
+  so.dims = {12, 10, 9, 7};
+  so.type = SampleType::f32;
+  const Volume four = mdt::synthesize(mdt::SynthKind::blobs4d, so).value();
+  int compared = 0;
+  for (const Volume* v : {&ml, &blobs, &four}) {
+    for (double err : {0.0, 0.05}) {
+      for (mdt::Effort eff : {mdt::Effort::fast, mdt::Effort::balanced, mdt::Effort::best}) {
+        mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+        o.page_height = v->rank() == 4 ? 2 : 3;
+        o.record_height = 2;
+        o.effort = eff;
+        o.lzma_preset = -1;  // the slowest candidate; the thread split does not depend on it
+        o.threads = 1;
+        auto one = mdt::encode(*v, o);
+        ASSERT_TRUE(one.is_ok()) << one.status().to_string();
+        ASSERT_GT(one->report.pages, 8u);
+        for (unsigned t : {2u, 3u, 0u, 1000u}) {
+          o.threads = t;
+          auto r = mdt::encode(*v, o);
+          ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+          ASSERT_EQ(r->bytes, one->bytes) << "threads " << t << " effort " << mdt::effort_name(eff) << " error " << err;
+          EXPECT_EQ(r->report.leaves, one->report.leaves);
+          EXPECT_EQ(r->report.nodes, one->report.nodes);
+          EXPECT_EQ(r->report.retained_samples, one->report.retained_samples);
+          EXPECT_EQ(r->report.rmse, one->report.rmse);
+          EXPECT_EQ(r->report.max_abs_error, one->report.max_abs_error);
+          compared++;
+        }
+        const Err e = compare(decode_all(one->bytes), *v);
+        EXPECT_LE(e.max, static_cast<long double>(err * one->report.sigma));
+      }
+    }
+  }
+  EXPECT_EQ(compared, 3 * 2 * 3 * 4);
+}
+
+}  // namespace
