@@ -40,13 +40,16 @@ const std::vector<NamedVolume>& volumes() {
   return vols;
 }
 
-// Encoder settings measured: the three efforts with the default entropy back end, and two
-// decode-oriented ones (symbol streams everywhere; LZMA2 off, as its pages decode slowly).
+// Encoder settings measured: the three efforts with the default entropy back end, two
+// decode-oriented ones (symbol streams everywhere; LZMA2 off, as its pages decode slowly), and
+// `fast` with one thread per hardware thread for the page encodes and decodes (the same file
+// as `fast`; every other row is one thread).
 struct Config {
   const char* tag;
   mdt::Effort effort;
   mdt::Entropy entropy;
   int lzma_preset;
+  unsigned threads = 1;
 };
 const Config kConfigs[] = {
     {"fast", mdt::Effort::fast, mdt::Entropy::auto_select, 9},
@@ -54,6 +57,7 @@ const Config kConfigs[] = {
     {"best", mdt::Effort::best, mdt::Entropy::auto_select, 9},
     {"fast-streams", mdt::Effort::fast, mdt::Entropy::streams, -1},
     {"balanced-streams", mdt::Effort::balanced, mdt::Entropy::streams, -1},
+    {"fast-threads", mdt::Effort::fast, mdt::Entropy::auto_select, 9, 0},
 };
 
 mdt::EncodeOptions options(double err, const Config& c) {
@@ -63,6 +67,7 @@ mdt::EncodeOptions options(double err, const Config& c) {
   o.effort = c.effort;
   o.entropy = c.entropy;
   o.lzma_preset = c.lzma_preset;
+  o.threads = c.threads;
   return o;
 }
 
@@ -107,7 +112,7 @@ void register_all() {
       const std::string bound = err == 0 ? "lossless" : (err == 0.01 ? "e0.01" : "e0.1");
       for (const Config& e : kConfigs) {
         const std::string tail = nv.name + "/" + bound + "/" + e.tag;
-        benchmark::RegisterBenchmark(("BM_Speed_Encode/" + tail).c_str(), [p, err, &e](benchmark::State& st) {
+        auto* enc = benchmark::RegisterBenchmark(("BM_Speed_Encode/" + tail).c_str(), [p, err, &e](benchmark::State& st) {
           std::size_t bytes = 0;
           for (auto _ : st) {
             auto r = mdt::encode(p->v, options(err, e));
@@ -119,20 +124,28 @@ void register_all() {
           st.counters["ratio"] = static_cast<double>(p->v.byte_size()) / static_cast<double>(bytes);
           const auto& ref = encoded(*p, err, kConfigs[1]);
           st.counters["size_vs_balanced"] = static_cast<double>(bytes) / static_cast<double>(ref.size());
-        })->Unit(benchmark::kMillisecond)->Iterations(1)->Repetitions(3)->ReportAggregatesOnly(true);
-        benchmark::RegisterBenchmark(("BM_Speed_Decode/" + tail).c_str(), [p, err, &e](benchmark::State& st) {
+        });
+        enc->Unit(benchmark::kMillisecond)->Iterations(1)->Repetitions(3)->ReportAggregatesOnly(true);
+        // Rates from wall time where other threads work too (the calling thread's CPU time
+        // would leave theirs out).
+        if (e.threads != 1) enc->UseRealTime();
+        auto* dec = benchmark::RegisterBenchmark(("BM_Speed_Decode/" + tail).c_str(), [p, err, &e](benchmark::State& st) {
           const auto& bytes = encoded(*p, err, e);
           if (bytes.empty()) { st.SkipWithError("encode failed"); return; }
           for (auto _ : st) {
             auto r = mdt::Reader::open_memory(bytes);
             if (!r) { st.SkipWithError(r.status().to_string().c_str()); return; }
-            auto d = r->decode();
+            mdt::DecodeOptions dopt;
+            dopt.threads = e.threads;
+            auto d = r->decode(dopt);
             if (!d) { st.SkipWithError(d.status().to_string().c_str()); return; }
             benchmark::DoNotOptimize(d->data());
           }
           st.SetBytesProcessed(static_cast<int64_t>(st.iterations() * p->v.byte_size()));
           st.counters["ratio"] = static_cast<double>(p->v.byte_size()) / static_cast<double>(bytes.size());
-        })->Unit(benchmark::kMillisecond)->MinTime(1.0)->Repetitions(3)->ReportAggregatesOnly(true);
+        });
+        dec->Unit(benchmark::kMillisecond)->MinTime(1.0)->Repetitions(3)->ReportAggregatesOnly(true);
+        if (e.threads != 1) dec->UseRealTime();
       }
     }
   }

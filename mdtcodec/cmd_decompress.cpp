@@ -15,6 +15,7 @@ struct DecompressArgs {
   std::vector<std::string> slices;
   std::string endian = "little";
   bool gzip = false;
+  unsigned threads = mdt::DecodeOptions{}.threads;
   bool json = false;
 };
 
@@ -55,6 +56,7 @@ int run_decompress(const DecompressArgs& a) {
   mdt::DecodeOptions opt;
   opt.error = a.error;
   opt.max_depth = a.max_depth;
+  opt.threads = a.threads;
   if (!a.region.empty()) {
     auto region = mdt::Region::parse(a.region, info.dims);
     if (!region) return fail("--region", region.status(), kExitUsage);
@@ -132,6 +134,10 @@ Command add_decompress(CLI::App& app) {
       ->check(CLI::IsMember({"little", "big"}))
       ->capture_default_str();
   c->add_flag("--gzip", a->gzip, "NRRD output: gzip encoding");
+  c->add_option("-T,--threads", a->threads,
+                "Threads for the page decodes at the file's bound (0 = one per hardware thread)")
+      ->check(CLI::Range(0u, 256u))
+      ->capture_default_str();
   c->add_flag("--json", a->json, "Print a JSON object (bytes_read, pages_decoded, ...) on stdout");
   return {c, [a] { return run_decompress(*a); }};
 }

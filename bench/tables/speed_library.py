@@ -36,11 +36,13 @@ def main():
         if v not in vols:
             vols.append(v)
     L = ["# Library speed (issue 4 target: encode >= 60 MB/s, decode >= 120 MB/s, one core)", "",
-         "In memory (`mdt::encode`, `Reader::open_memory` + `decode`), one thread, L-infinity bounds, "
+         "In memory (`mdt::encode`, `Reader::open_memory` + `decode`), one thread but `fast-threads`, L-infinity bounds, "
          "voxel mean model, default options but the encoder effort; `-streams`: `--entropy streams "
          "--lzma-preset -1` (decode-oriented). Median of 3 repetitions, run in random order across all rows; MB/s = "
          "native bytes (10^6) / second. zstd rows: the same bytes in the same run. "
-         "`size vs best`: this file over the `best` file of the same bound.", "",
+         "`size vs best`: this file over the `best` file of the same bound. `fast-threads`: `fast` "
+         "with `threads = 0` for the encode and the decode (one per hardware thread: %d here; the "
+         "same file as `fast`)." % (os.cpu_count() or 1), "",
          "Run: `%s` at commit %s on %s, %s." % (" ".join(["bench/tables/speed_library.py", "build"]), commit,
                                                   platform.node() or "?", datetime.date.today().isoformat()),
          "", "| volume | bound | effort | ratio | size vs best | encode MB/s | decode MB/s |",
@@ -53,7 +55,7 @@ def main():
                 L.append("| %s | lossless | zstd -%s | %.2f | | %.1f | %.1f |" % (v, lvl, e[1]["ratio"], e[0], d[0]))
         for bound in ("lossless", "e0.01", "e0.1"):
             best = rows.get("BM_Speed_Encode/%s/%s/best" % (v, bound))
-            for eff in ("fast", "balanced", "best", "fast-streams", "balanced-streams"):
+            for eff in ("fast", "balanced", "best", "fast-streams", "balanced-streams", "fast-threads"):
                 e = rows.get("BM_Speed_Encode/%s/%s/%s" % (v, bound, eff))
                 d = rows.get("BM_Speed_Decode/%s/%s/%s" % (v, bound, eff))
                 if not e or not d:

@@ -4,11 +4,15 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cerrno>
 #include <cstring>
 #include <deque>
+#include <exception>
+#include <thread>
 
 #include "internal/reader_impl.hpp"
+#include "internal/threads.hpp"
 
 namespace mdt {
 
@@ -22,12 +26,12 @@ Reader::Impl::~Impl() {
   if (fd >= 0) ::close(fd);
 }
 
-Status Reader::Impl::read_at(uint64_t offset, std::size_t n, std::vector<uint8_t>& out) {
+Status Reader::Impl::fetch(uint64_t offset, std::size_t n, std::vector<uint8_t>& out, uint64_t& fetched) const {
   if (offset > file_size || n > file_size - offset)
     return {Error::truncated, "read of " + num(n) + " bytes at offset " + num(offset) + " passes the end of the " +
                                   num(file_size) + "-byte file"};
   out.resize(n);
-  stats.bytes_read += n;
+  fetched += n;
   if (fd < 0) {
     if (n > 0) std::memcpy(out.data(), mem.data() + offset, n);  // empty spans may be null
     return Status::ok();
@@ -242,174 +246,250 @@ Status Reader::Impl::validate_top() {
   return Status::ok();
 }
 
-Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox& root, bool samples) {
-  auto it = cache.find(p);
-  std::shared_ptr<PageState> ps;
+Status Reader::Impl::load_records(uint64_t p, const NodeBox& root, PageState& ps, uint64_t& fetched) const {
   const PageIndexEntry& e = index[p];
   const int P = h.page_height, H = h.record_height;
-  if (it != cache.end()) {
+  if (e.records_stored > 0) {
+    std::vector<uint8_t> st, raw;
+    MDT_RETURN_IF_ERROR(fetch(page_data_offset + e.offset, e.records_stored, st, fetched));
+    if (limits.verify_checksums && crc32(st) != e.records_crc) return Status(Error::checksum_mismatch, "records of page " + num(p) + " fail their checksum");
+    MDT_RETURN_IF_ERROR(zlib_inflate(st, e.records_raw, raw));
+    ByteReader rr(raw);
+    ps.records.resize(e.record_count);
+    for (auto& rec : ps.records) {
+      if (!read_record(rr, h, rec)) return Status(Error::truncated, "page " + num(p) + " records are truncated");
+      if (rec.flags & ~kRecordLeaf) return Status(Error::reserved_bits, "reserved record flag bits are set in page " + num(p));
+    }
+  }
+  // Validate the records' BFS structure and collect leaves.
+  struct It { std::size_t i; NodeBox box; int height; };
+  std::deque<It> q;
+  const Record& rootrec = top[0];
+  (void)rootrec;
+  const uint8_t rb = geom.branch(root, P);
+  const int nc = BonGeometry::child_count(rb);
+  if (P > H) {
+    if (ps.records.size() < static_cast<std::size_t>(nc)) return Status(Error::corrupt_data, "page " + num(p) + " has too few records");
+    for (int c = 0; c < nc; ++c) q.push_back({static_cast<std::size_t>(c), geom.child(root, P, rb, static_cast<unsigned>(c)), P - 1});
+  } else if (!ps.records.empty()) {
+    return Status(Error::corrupt_data, "page " + num(p) + " has records but the record height equals the page height");
+  }
+  uint64_t enq = static_cast<uint64_t>(P > H ? nc : 0), seen = 0;
+  ps.leaves = PageLeaves{};
+  ps.leaves.ncoef = static_cast<std::size_t>(coefficient_count(h.model, h.rank));
+  std::vector<It> frontier;
+  while (!q.empty()) {
+    It itm = q.front();
+    q.pop_front();
+    seen++;
+    const Record& r = ps.records[itm.i];
+    if (r.branch != geom.branch(itm.box, itm.height))
+      return Status(Error::corrupt_data, "page " + num(p) + " record " + num(itm.i) + " breaks the BON rule");
+    if (!(r.error >= 0) || !std::isfinite(r.error)) return Status(Error::corrupt_data, "page record error is not finite");
+    if (r.leaf()) {
+      if (r.first_child != 0) return Status(Error::bad_link, "leaf record in page " + num(p) + " has a child link");
+      if (r.coef.size() != ps.leaves.ncoef) return Status(Error::corrupt_data, "page leaf record has the wrong coefficient count");
+      std::copy(r.coef.begin(), r.coef.end(), ps.leaves.add(itm.box));
+      continue;
+    }
+    if (itm.height > H) {
+      if (r.first_child != enq) return Status(Error::bad_link, "page " + num(p) + " record " + num(itm.i) + " links out of order");
+      const int cc = BonGeometry::child_count(r.branch);
+      if (enq + static_cast<uint64_t>(cc) > ps.records.size())
+        return Status(Error::bad_link, "page " + num(p) + " record links past its records");
+      for (int c = 0; c < cc; ++c)
+        q.push_back({static_cast<std::size_t>(enq) + static_cast<std::size_t>(c),
+                     geom.child(itm.box, itm.height, r.branch, static_cast<unsigned>(c)), itm.height - 1});
+      enq += static_cast<uint64_t>(cc);
+    } else {
+      if (r.first_child != 0) return Status(Error::bad_link, "height-H record in page " + num(p) + " has a link");
+      if (itm.height > 1)
+        for (int c = 0; c < BonGeometry::child_count(r.branch); ++c)
+          frontier.push_back({0, geom.child(itm.box, itm.height, r.branch, static_cast<unsigned>(c)), itm.height - 1});
+    }
+  }
+  if (seen != ps.records.size()) return Status(Error::corrupt_data, "page " + num(p) + " has unreachable records");
+  if (P == H && P > 1)
+    for (int c = 0; c < nc; ++c) frontier.push_back({0, geom.child(root, P, rb, static_cast<unsigned>(c)), P - 1});
+  ps.frontier.clear();
+  for (auto& f : frontier) ps.frontier.push_back({f.box, f.height});
+  return Status::ok();
+}
+
+Status Reader::Impl::load_samples(uint64_t p, const NodeBox& root, PageState& ps, PageWorkspace& w,
+                                  uint64_t& fetched) const {
+  const PageIndexEntry& e = index[p];
+  std::vector<uint8_t> blk;
+  MDT_RETURN_IF_ERROR(fetch(page_data_offset + e.offset + e.records_stored, e.samples_stored, blk, fetched));
+  if (limits.verify_checksums && crc32(blk) != e.samples_crc) return Status(Error::checksum_mismatch, "samples of page " + num(p) + " fail their checksum");
+  SampleBlock sb;
+  MDT_RETURN_IF_ERROR(parse_sample_block(blk, limits, sb));
+  // Implicit structure: one bit per node of height >= prune height, BFS by level.
+  PageLeaves& leaves = w.leaves;
+  leaves.ncoef = ps.leaves.ncoef;
+  leaves.box.assign(ps.leaves.box.begin(), ps.leaves.box.end());
+  leaves.coef.assign(ps.leaves.coef.begin(), ps.leaves.coef.end());
+  const uint64_t ncoef = static_cast<uint64_t>(coefficient_count(h.model, h.rank));
+  uint64_t bit = 0;
+  auto& level = w.level;
+  auto& next = w.next;
+  // Implicit leaves go straight into `leaves` (their models are read once the bits are done).
+  const std::size_t first_implicit = leaves.size();
+  level.assign(ps.frontier.begin(), ps.frontier.end());
+  const uint64_t max_bits = uint64_t{sb.structure.size()} * 8;
+  while (!level.empty()) {
+    next.clear();
+    if (level.front().second == 2) {
+      // The last two levels at once: height-1 nodes have no children, so of them only the
+      // leaves are kept (their bits follow this level's, in order; their models follow
+      // this level's leaves'). Height-1 nodes carry bits only when the prune height is 1.
+      const bool child_bits = h.prune_height == 1;
+      uint64_t cbit = bit + level.size();
+      for (auto& [box, height] : level) {
+        if (bit >= max_bits) return Status(Error::corrupt_data, "page " + num(p) + " structure has too few leaf bits");
+        const bool is_leaf = (sb.structure[bit / 8] >> (bit % 8)) & 1u;
+        bit++;
+        if (is_leaf) {
+          leaves.box.push_back(box);
+          continue;
+        }
+        if (!child_bits) continue;
+        const uint8_t br = geom.branch(box, 2);
+        const int cc = BonGeometry::child_count(br);
+        if (cbit + static_cast<uint64_t>(cc) > max_bits)
+          return Status(Error::corrupt_data, "page " + num(p) + " structure has too few leaf bits");
+        for (int c = 0; c < cc; ++c, ++cbit)
+          if ((sb.structure[cbit / 8] >> (cbit % 8)) & 1u)
+            next.emplace_back(geom.child(box, 2, br, static_cast<unsigned>(c)), 1);
+      }
+      if (child_bits) bit = cbit;
+      for (const auto& [box, height] : next) leaves.box.push_back(box);  // models in this order
+      break;
+    }
+    for (auto& [box, height] : level) {
+      bool is_leaf = false;
+      if (height >= h.prune_height) {
+        if (bit >= max_bits) return Status(Error::corrupt_data, "page " + num(p) + " structure has too few leaf bits");
+        is_leaf = (sb.structure[bit / 8] >> (bit % 8)) & 1u;
+        bit++;
+      }
+      if (is_leaf) leaves.box.push_back(box);
+      else if (height > 1) {
+        const uint8_t br = geom.branch(box, height);
+        for (int c = 0; c < BonGeometry::child_count(br); ++c)
+          next.emplace_back(geom.child(box, height, br, static_cast<unsigned>(c)), height - 1);
+      }
+    }
+    std::swap(level, next);
+  }
+  const uint64_t bit_bytes = (bit + 7) / 8;
+  const std::size_t implicit = leaves.size() - first_implicit;
+  const uint64_t model_bytes = implicit * ncoef * sample_size(h.coef_type);
+  if (bit_bytes + model_bytes != sb.structure.size())
+    return Status(Error::corrupt_data, "page " + num(p) + " structure has " + num(sb.structure.size()) +
+                                           " bytes, its tree implies " + num(bit_bytes + model_bytes));
+  for (uint64_t b = bit; b < bit_bytes * 8; ++b)
+    if ((sb.structure[b / 8] >> (b % 8)) & 1u) return Status(Error::reserved_bits, "padding bits of page " + num(p) + " are set");
+  ByteReader mr(std::span<const uint8_t>(sb.structure).subspan(bit_bytes));
+  leaves.coef.resize(leaves.size() * ncoef);
+  for (std::size_t j = first_implicit; j < leaves.size(); ++j) {
+    double* c = leaves.coef.data() + j * ncoef;
+    if (!read_coefficients(mr, h, c)) return Status(Error::truncated, "page leaf models are truncated");
+    for (uint64_t m = 0; m < ncoef; ++m)
+      if (!std::isfinite(c[m])) return Status(Error::corrupt_data, "a leaf model in page " + num(p) + " is not finite");
+  }
+  PageCoder coder(geom, h, eval);
+  MDT_RETURN_IF_ERROR(coder.decode(root, leaves, sb, ps.grid, &w.scratch));
+  if (is_float(h.type)) {
+    const Status fin = check_finite(ps.grid);
+    if (!fin) return Status(Error::corrupt_data, "page " + num(p) + " decodes to a non-finite sample");
+  }
+  ps.grid_range = page_grid_range(geom, root);
+  ps.samples_loaded = true;
+  return Status::ok();
+}
+
+void Reader::Impl::keep_spare(Volume&& grid) {
+  // One spare per page a batch decodes at once (one, decoding on the calling thread).
+  const std::size_t keep = plan.empty() ? 1 : 4 * static_cast<std::size_t>(plan_threads);
+  if (grid.byte_size() > 0 && spare_grids.size() < keep) spare_grids.push_back(std::move(grid));
+}
+
+Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox& root, bool samples) {
+  std::shared_ptr<PageState> ps;
+  if (auto it = cache.find(p); it != cache.end()) {
     ps = it->second;
   } else {
     ps = std::make_shared<PageState>();
-    if (e.records_stored > 0) {
-      std::vector<uint8_t> st, raw;
-      MDT_RETURN_IF_ERROR(read_at(page_data_offset + e.offset, e.records_stored, st));
-      if (limits.verify_checksums && crc32(st) != e.records_crc) return Status(Error::checksum_mismatch, "records of page " + num(p) + " fail their checksum");
-      MDT_RETURN_IF_ERROR(zlib_inflate(st, e.records_raw, raw));
-      ByteReader rr(raw);
-      ps->records.resize(e.record_count);
-      for (auto& rec : ps->records) {
-        if (!read_record(rr, h, rec)) return Status(Error::truncated, "page " + num(p) + " records are truncated");
-        if (rec.flags & ~kRecordLeaf) return Status(Error::reserved_bits, "reserved record flag bits are set in page " + num(p));
-      }
-    }
-    // Validate the records' BFS structure and collect leaves.
-    struct It { std::size_t i; NodeBox box; int height; };
-    std::deque<It> q;
-    const Record& rootrec = top[0];
-    (void)rootrec;
-    const uint8_t rb = geom.branch(root, P);
-    const int nc = BonGeometry::child_count(rb);
-    if (P > H) {
-      if (ps->records.size() < static_cast<std::size_t>(nc)) return Status(Error::corrupt_data, "page " + num(p) + " has too few records");
-      for (int c = 0; c < nc; ++c) q.push_back({static_cast<std::size_t>(c), geom.child(root, P, rb, static_cast<unsigned>(c)), P - 1});
-    } else if (!ps->records.empty()) {
-      return Status(Error::corrupt_data, "page " + num(p) + " has records but the record height equals the page height");
-    }
-    uint64_t enq = static_cast<uint64_t>(P > H ? nc : 0), seen = 0;
-    ps->leaves = PageLeaves{};
-    ps->leaves.ncoef = static_cast<std::size_t>(coefficient_count(h.model, h.rank));
-    std::vector<It> frontier;
-    while (!q.empty()) {
-      It itm = q.front();
-      q.pop_front();
-      seen++;
-      const Record& r = ps->records[itm.i];
-      if (r.branch != geom.branch(itm.box, itm.height))
-        return Status(Error::corrupt_data, "page " + num(p) + " record " + num(itm.i) + " breaks the BON rule");
-      if (!(r.error >= 0) || !std::isfinite(r.error)) return Status(Error::corrupt_data, "page record error is not finite");
-      if (r.leaf()) {
-        if (r.first_child != 0) return Status(Error::bad_link, "leaf record in page " + num(p) + " has a child link");
-        if (r.coef.size() != ps->leaves.ncoef) return Status(Error::corrupt_data, "page leaf record has the wrong coefficient count");
-        std::copy(r.coef.begin(), r.coef.end(), ps->leaves.add(itm.box));
-        continue;
-      }
-      if (itm.height > H) {
-        if (r.first_child != enq) return Status(Error::bad_link, "page " + num(p) + " record " + num(itm.i) + " links out of order");
-        const int cc = BonGeometry::child_count(r.branch);
-        if (enq + static_cast<uint64_t>(cc) > ps->records.size())
-          return Status(Error::bad_link, "page " + num(p) + " record links past its records");
-        for (int c = 0; c < cc; ++c)
-          q.push_back({static_cast<std::size_t>(enq) + static_cast<std::size_t>(c),
-                       geom.child(itm.box, itm.height, r.branch, static_cast<unsigned>(c)), itm.height - 1});
-        enq += static_cast<uint64_t>(cc);
-      } else {
-        if (r.first_child != 0) return Status(Error::bad_link, "height-H record in page " + num(p) + " has a link");
-        if (itm.height > 1)
-          for (int c = 0; c < BonGeometry::child_count(r.branch); ++c)
-            frontier.push_back({0, geom.child(itm.box, itm.height, r.branch, static_cast<unsigned>(c)), itm.height - 1});
-      }
-    }
-    if (seen != ps->records.size()) return Status(Error::corrupt_data, "page " + num(p) + " has unreachable records");
-    if (P == H && P > 1)
-      for (int c = 0; c < nc; ++c) frontier.push_back({0, geom.child(root, P, rb, static_cast<unsigned>(c)), P - 1});
-    ps->frontier.clear();
-    for (auto& f : frontier) ps->frontier.push_back({f.box, f.height});
+    MDT_RETURN_IF_ERROR(load_records(p, root, *ps, stats.bytes_read));
     cache[p] = ps;
   }
   if (samples && !ps->samples_loaded) {
-    std::vector<uint8_t> blk;
-    MDT_RETURN_IF_ERROR(read_at(page_data_offset + e.offset + e.records_stored, e.samples_stored, blk));
-    if (limits.verify_checksums && crc32(blk) != e.samples_crc) return Status(Error::checksum_mismatch, "samples of page " + num(p) + " fail their checksum");
-    SampleBlock sb;
-    MDT_RETURN_IF_ERROR(parse_sample_block(blk, limits, sb));
-    // Implicit structure: one bit per node of height >= prune height, BFS by level.
-    PageLeaves& leaves = scratch_leaves;
-    leaves.ncoef = ps->leaves.ncoef;
-    leaves.box.assign(ps->leaves.box.begin(), ps->leaves.box.end());
-    leaves.coef.assign(ps->leaves.coef.begin(), ps->leaves.coef.end());
-    const uint64_t ncoef = static_cast<uint64_t>(coefficient_count(h.model, h.rank));
-    uint64_t bit = 0;
-    // BFS buffers live in the reader: a page level holds tens of thousands of boxes.
-    auto& level = bfs_level;
-    auto& next = bfs_next;
-    // Implicit leaves go straight into `leaves` (their models are read once the bits are done).
-    const std::size_t first_implicit = leaves.size();
-    level.assign(ps->frontier.begin(), ps->frontier.end());
-    const uint64_t max_bits = uint64_t{sb.structure.size()} * 8;
-    while (!level.empty()) {
-      next.clear();
-      if (level.front().second == 2) {
-        // The last two levels at once: height-1 nodes have no children, so of them only the
-        // leaves are kept (their bits follow this level's, in order; their models follow
-        // this level's leaves'). Height-1 nodes carry bits only when the prune height is 1.
-        const bool child_bits = h.prune_height == 1;
-        uint64_t cbit = bit + level.size();
-        for (auto& [box, height] : level) {
-          if (bit >= max_bits) return Status(Error::corrupt_data, "page " + num(p) + " structure has too few leaf bits");
-          const bool is_leaf = (sb.structure[bit / 8] >> (bit % 8)) & 1u;
-          bit++;
-          if (is_leaf) {
-            leaves.box.push_back(box);
-            continue;
-          }
-          if (!child_bits) continue;
-          const uint8_t br = geom.branch(box, 2);
-          const int cc = BonGeometry::child_count(br);
-          if (cbit + static_cast<uint64_t>(cc) > max_bits)
-            return Status(Error::corrupt_data, "page " + num(p) + " structure has too few leaf bits");
-          for (int c = 0; c < cc; ++c, ++cbit)
-            if ((sb.structure[cbit / 8] >> (cbit % 8)) & 1u)
-              next.emplace_back(geom.child(box, 2, br, static_cast<unsigned>(c)), 1);
-        }
-        if (child_bits) bit = cbit;
-        for (const auto& [box, height] : next) leaves.box.push_back(box);  // models in this order
-        break;
-      }
-      for (auto& [box, height] : level) {
-        bool is_leaf = false;
-        if (height >= h.prune_height) {
-          if (bit >= max_bits) return Status(Error::corrupt_data, "page " + num(p) + " structure has too few leaf bits");
-          is_leaf = (sb.structure[bit / 8] >> (bit % 8)) & 1u;
-          bit++;
-        }
-        if (is_leaf) leaves.box.push_back(box);
-        else if (height > 1) {
-          const uint8_t br = geom.branch(box, height);
-          for (int c = 0; c < BonGeometry::child_count(br); ++c)
-            next.emplace_back(geom.child(box, height, br, static_cast<unsigned>(c)), height - 1);
-        }
-      }
-      std::swap(level, next);
+    if (auto pos = plan_pos.find(p); pos != plan_pos.end() && plan_threads > 1) {
+      MDT_RETURN_IF_ERROR(decode_batch(pos->second));
+      return ps;
     }
-    const uint64_t bit_bytes = (bit + 7) / 8;
-    const std::size_t implicit = leaves.size() - first_implicit;
-    const uint64_t model_bytes = implicit * ncoef * sample_size(h.coef_type);
-    if (bit_bytes + model_bytes != sb.structure.size())
-      return Status(Error::corrupt_data, "page " + num(p) + " structure has " + num(sb.structure.size()) +
-                                             " bytes, its tree implies " + num(bit_bytes + model_bytes));
-    for (uint64_t b = bit; b < bit_bytes * 8; ++b)
-      if ((sb.structure[b / 8] >> (b % 8)) & 1u) return Status(Error::reserved_bits, "padding bits of page " + num(p) + " are set");
-    ByteReader mr(std::span<const uint8_t>(sb.structure).subspan(bit_bytes));
-    leaves.coef.resize(leaves.size() * ncoef);
-    for (std::size_t j = first_implicit; j < leaves.size(); ++j) {
-      double* c = leaves.coef.data() + j * ncoef;
-      if (!read_coefficients(mr, h, c)) return Status(Error::truncated, "page leaf models are truncated");
-      for (uint64_t m = 0; m < ncoef; ++m)
-        if (!std::isfinite(c[m])) return Status(Error::corrupt_data, "a leaf model in page " + num(p) + " is not finite");
+    if (ps->grid.byte_size() == 0 && !spare_grids.empty()) {
+      ps->grid = std::move(spare_grids.back());
+      spare_grids.pop_back();
     }
-    PageCoder coder(geom, h, eval);
-    if (ps->grid.byte_size() == 0 && spare_grid.byte_size() > 0) ps->grid = std::move(spare_grid);
-    MDT_RETURN_IF_ERROR(coder.decode(root, leaves, sb, ps->grid, &scratch));
-    if (is_float(h.type)) {
-      const Status fin = check_finite(ps->grid);
-      if (!fin) return Status(Error::corrupt_data, "page " + num(p) + " decodes to a non-finite sample");
-    }
-    ps->grid_range = page_grid_range(geom, root);
-    ps->samples_loaded = true;
+    MDT_RETURN_IF_ERROR(load_samples(p, root, *ps, ws, stats.bytes_read));
     stats.pages_decoded++;
   }
   return ps;
+}
+
+Status Reader::Impl::decode_batch(std::size_t first) {
+  const std::size_t n = std::min(plan.size() - first, 4 * static_cast<std::size_t>(plan_threads));
+  std::vector<std::shared_ptr<PageState>> st(n);
+  for (std::size_t j = 0; j < n; ++j) {
+    auto it = cache.find(plan[first + j].first);
+    st[j] = it != cache.end() ? it->second : std::make_shared<PageState>();
+    if (st[j]->samples_loaded) continue;
+    if (st[j]->grid.byte_size() == 0 && !spare_grids.empty()) {
+      st[j]->grid = std::move(spare_grids.back());
+      spare_grids.pop_back();
+    }
+  }
+  std::vector<Status> status(n);
+  std::vector<uint64_t> fetched(n, 0);
+  std::vector<char> loaded(n, 0), had_records(n, 0);
+  for (std::size_t j = 0; j < n; ++j) had_records[j] = cache.count(plan[first + j].first) != 0;
+  const unsigned nthreads = static_cast<unsigned>(std::min<std::size_t>(plan_threads, n));
+  if (worker_ws.size() + 1 < nthreads) worker_ws.resize(nthreads - 1);
+  std::atomic<std::size_t> next{0};
+  std::vector<std::exception_ptr> thrown(nthreads);
+  auto work = [&](unsigned t) {
+    PageWorkspace& w = t == 0 ? ws : worker_ws[t - 1];
+    try {
+      for (std::size_t j; (j = next.fetch_add(1)) < n;) {
+        PageState& s = *st[j];
+        if (s.samples_loaded) continue;
+        const auto& [p, root] = plan[first + j];
+        if (!had_records[j]) status[j] = load_records(p, root, s, fetched[j]);
+        if (status[j]) status[j] = load_samples(p, root, s, w, fetched[j]);
+        loaded[j] = status[j].is_ok();
+      }
+    } catch (...) {
+      thrown[t] = std::current_exception();
+    }
+  };
+  std::vector<std::thread> pool;
+  for (unsigned t = 1; t < nthreads; ++t) pool.emplace_back(work, t);
+  work(0);
+  for (auto& th : pool) th.join();
+  for (auto& e : thrown)
+    if (e) std::rethrow_exception(e);
+  // What the one-thread decode would count: every page read, in plan order. A failed page is
+  // not kept: the walk reaches it later, asks again and gets its error then, as it would
+  // without threads (the first page's error is returned now: the walk is asking for it).
+  for (std::size_t j = 0; j < n; ++j) {
+    stats.bytes_read += fetched[j];
+    if (!loaded[j]) continue;
+    stats.pages_decoded++;
+    if (!had_records[j]) cache[plan[first + j].first] = st[j];
+  }
+  return status[0];
 }
 
 // ---------------------------------------------------------------- walker
@@ -431,7 +511,7 @@ void Walker::release(uint64_t p) {
   if (!release_pages) return;
   auto it = r.cache.find(p);
   if (it == r.cache.end()) return;
-  if (it->second.use_count() == 1 && it->second->grid.byte_size() > 0) r.spare_grid = std::move(it->second->grid);
+  if (it->second.use_count() == 1) r.keep_spare(std::move(it->second->grid));
   r.cache.erase(it);
 }
 
@@ -770,6 +850,32 @@ Result<Volume> Reader::decode(const DecodeOptions& opt) {
     for (int j = 0; j < k; ++j) { r.lo[j] = std::max(r.lo[j], lo[j]); r.hi[j] = std::min(r.hi[j], hi[j]); }
     return r;
   };
+  // With threads, the pages the walk below decodes whole, in its order (children in order:
+  // it flips no axis): at the file's bound, every page root that overlaps the output.
+  struct PlanReset {
+    Reader::Impl& m;
+    ~PlanReset() {
+      m.plan.clear();
+      m.plan_pos.clear();
+      m.plan_threads = 1;
+    }
+  } plan_reset{m};
+  if (const unsigned nthreads = worker_threads(opt.threads); nthreads > 1 && !coarse) {
+    std::function<void(std::size_t, const NodeBox&, int)> visit = [&](std::size_t i, const NodeBox& box, int height) {
+      const Record& rec = m.top[i];
+      if (rec.leaf() || clip(owned_samples(m.geom, box)).empty()) return;
+      if (height == m.h.page_height) {
+        m.plan_pos.emplace(rec.first_child, m.plan.size());
+        m.plan.emplace_back(rec.first_child, box);
+        return;
+      }
+      for (int c = 0; c < BonGeometry::child_count(rec.branch); ++c)
+        visit(rec.first_child + static_cast<std::size_t>(c),
+              m.geom.child(box, height, rec.branch, static_cast<unsigned>(c)), height - 1);
+    };
+    visit(0, m.geom.root_box(), m.h.root_height);
+    m.plan_threads = nthreads;
+  }
   Walker w{m, {}, {}, {}, true};
   w.release_pages = true;
   w.decide = [&](const NodeView& v) -> int {

@@ -168,6 +168,13 @@ TEST(CliCodec, ThreadsGiveTheSameFile) {
   const json e = parse_json(run(dir, {"compress", vol, dir + "/s.mdt", "-T", "3", "--error", "0.02",
                                       "--page-height", "3", "--json"}));
   EXPECT_EQ(mdt_cli::file_hash(dir + "/s.mdt"), hash);
+  // decompress -T: the same volume and the same read counts.
+  const json d1 = parse_json(run(dir, {"decompress", dir + "/s.mdt", dir + "/d1.raw", "--json"}));
+  const json d2 = parse_json(run(dir, {"decompress", dir + "/s.mdt", dir + "/d2.raw", "-T", "2", "--json"}));
+  EXPECT_EQ(mdt_cli::file_hash(dir + "/d1.raw"), mdt_cli::file_hash(dir + "/d2.raw"));
+  EXPECT_NE(mdt_cli::file_hash(dir + "/d1.raw"), 0u);
+  EXPECT_EQ(d1["bytes_read"], d2["bytes_read"]);
+  EXPECT_EQ(d1["pages_decoded"], d2["pages_decoded"]);
 }
 
 TEST(CliCodec, CompareUnitsAndPsnr) {

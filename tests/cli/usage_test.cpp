@@ -76,6 +76,7 @@ TEST(CliUsage, BadOptionValuesNameTheOption) {
   expect_usage_error(run(dir, {"compress", vol, out, "--error", "abc"}), "--error");
   expect_usage_error(run(dir, {"compress", vol, out, "--threads", "257"}), "--threads");
   expect_usage_error(run(dir, {"compress", vol, out, "--threads", "-1"}), "--threads");
+  expect_usage_error(run(dir, {"decompress", out, dir + "/d.raw", "--threads", "x"}), "--threads");
   expect_usage_error(run(dir, {"synth", "teapot", dir + "/t.nhdr", "--size", "8"}), "teapot");
   expect_usage_error(run(dir, {"synth", "ramp", dir + "/t.nhdr", "--size", "8", "--type", "f16"}),
                      "--type");

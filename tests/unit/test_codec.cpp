@@ -719,3 +719,78 @@ TEST(Codec, ThreadCountDoesNotChangeTheFile) {
 }
 
 }  // namespace
+
+namespace {
+
+// Page decodes on worker threads give the same samples, the same read counts and the same
+// error as one thread: full, region and 4-D slice decodes, with more threads than pages, and
+// a file whose page in the middle fails its checksum.
+TEST(Codec, DecodeThreadsGiveTheSameSamplesCountsAndErrors) {
+  const Volume blobs = make_blobs(SampleType::i16, {50, 44, 38});
+  mdt::SynthOptions so;
+  so.dims = {12, 10, 9, 7};
+  so.type = SampleType::f32;
+  const Volume four = mdt::synthesize(mdt::SynthKind::blobs4d, so).value();
+  for (const Volume* v : {&blobs, &four}) {
+    mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.05);
+    o.page_height = v->rank() == 4 ? 2 : 3;
+    o.record_height = 2;
+    auto enc = mdt::encode(*v, o);
+    ASSERT_TRUE(enc.is_ok()) << enc.status().to_string();
+    ASSERT_GT(enc->report.pages, 16u);
+    std::vector<mdt::DecodeOptions> cases(3);
+    cases[1].region = v->rank() == 4 ? mdt::Region{{1, 2, 0, 3}, {11, 7, 9, 6}} : mdt::Region{{3, 5, 7}, {41, 30, 33}};
+    if (v->rank() == 4) cases[2].fixed = {{3, 4}};
+    else cases[2].region = mdt::Region{{0, 0, 0}, {25, 22, 19}};
+    for (const mdt::DecodeOptions& base : cases) {
+      auto r1 = mdt::Reader::open_memory(enc->bytes);
+      ASSERT_TRUE(r1.is_ok());
+      const Volume a = r1->decode(base).value();
+      const mdt::DecodeStats s1 = r1->stats();
+      for (unsigned t : {2u, 3u, 0u, 1000u}) {
+        mdt::DecodeOptions d = base;
+        d.threads = t;
+        auto rt = mdt::Reader::open_memory(enc->bytes);
+        ASSERT_TRUE(rt.is_ok());
+        auto b = rt->decode(d);
+        ASSERT_TRUE(b.is_ok()) << b.status().to_string();
+        ASSERT_EQ(b->byte_size(), a.byte_size());
+        EXPECT_EQ(std::memcmp(b->data(), a.data(), a.byte_size()), 0) << "threads " << t;
+        EXPECT_EQ(rt->stats().bytes_read, s1.bytes_read) << "threads " << t;
+        EXPECT_EQ(rt->stats().pages_decoded, s1.pages_decoded) << "threads " << t;
+        // The same Reader again (cached records, reused page buffers).
+        auto c = rt->decode(d);
+        ASSERT_TRUE(c.is_ok());
+        EXPECT_EQ(std::memcmp(c->data(), a.data(), a.byte_size()), 0) << "threads " << t;
+      }
+    }
+    // One corrupt page in the middle of the file: the same error with and without threads.
+    std::vector<uint8_t> bad = enc->bytes;
+    auto rd = mdt::Reader::open_memory(enc->bytes);
+    ASSERT_TRUE(rd.is_ok());
+    const auto ps = rd->page_stats();
+    ASSERT_GT(ps.size(), 16u);
+    // Page data runs to the end of the file (no optional sections here), page after page.
+    uint64_t at = bad.size();
+    for (const auto& p : ps) at -= p.record_bytes + p.sample_bytes;
+    std::size_t victim = ps.size() / 2;
+    while (victim < ps.size() && ps[victim].sample_bytes < 8) ++victim;
+    ASSERT_LT(victim, ps.size());
+    for (std::size_t i = 0; i < victim; ++i) at += ps[i].record_bytes + ps[i].sample_bytes;
+    bad[static_cast<std::size_t>(at + ps[victim].record_bytes + ps[victim].sample_bytes / 2)] ^= 0x40;
+    std::string message;
+    for (unsigned t : {1u, 2u, 3u}) {
+      auto rb = mdt::Reader::open_memory(bad);
+      ASSERT_TRUE(rb.is_ok());
+      mdt::DecodeOptions d;
+      d.threads = t;
+      auto r = rb->decode(d);
+      ASSERT_FALSE(r.is_ok()) << "threads " << t;
+      EXPECT_EQ(r.code(), mdt::Error::checksum_mismatch);
+      if (t == 1) message = r.status().to_string();
+      EXPECT_EQ(r.status().to_string(), message) << "threads " << t;
+    }
+  }
+}
+
+}  // namespace

@@ -42,6 +42,13 @@ struct NodeView {
   const PageState* page = nullptr;  // set when inside a page whose grid is loaded
 };
 
+// Buffers one page decode borrows: one set per decoding thread.
+struct PageWorkspace {
+  PageScratch scratch;  // decode buffers lent from page to page
+  PageLeaves leaves;
+  std::vector<std::pair<NodeBox, int>> level, next;  // BFS: a page level holds tens of thousands of boxes
+};
+
 }  // namespace detail
 
 struct Reader::Impl {
@@ -60,17 +67,34 @@ struct Reader::Impl {
   std::map<uint64_t, std::shared_ptr<detail::PageState>> cache;
   DecodeStats stats;
   detail::LeafEvaluator eval;
-  detail::PageScratch scratch;  // decode buffers lent from page to page
-  Volume spare_grid;            // a released page grid, reused by the next page
-  detail::PageLeaves scratch_leaves;
-  std::vector<std::pair<NodeBox, int>> bfs_level, bfs_next;
+  detail::PageWorkspace ws;         // the calling thread's page buffers
+  std::vector<Volume> spare_grids;  // released page grids, reused by the next pages
+  // Parallel decode (DecodeOptions::threads): the pages a decode will need whole, in the
+  // order it needs them, and each one's place in that list. When the walk asks for the samples
+  // of a planned page, it and the next pages of the plan are decoded at once, one per thread.
+  std::vector<std::pair<uint64_t, NodeBox>> plan;
+  std::map<uint64_t, std::size_t> plan_pos;
+  unsigned plan_threads = 1;
+  std::vector<detail::PageWorkspace> worker_ws;
 
   ~Impl();
-  Status read_at(uint64_t offset, std::size_t n, std::vector<uint8_t>& out);
+  // Reads file bytes [offset, offset + n); `fetched` counts them (also when the read fails).
+  Status fetch(uint64_t offset, std::size_t n, std::vector<uint8_t>& out, uint64_t& fetched) const;
+  Status read_at(uint64_t offset, std::size_t n, std::vector<uint8_t>& out) {
+    return fetch(offset, n, out, stats.bytes_read);
+  }
   Status load(std::span<const uint8_t> head_probe);
   Status validate_top();
   // Loads a page's records (and, when `samples`, its decoded grid and rebuilt tree).
   Result<std::shared_ptr<detail::PageState>> page(uint64_t p, const NodeBox& root, bool samples);
+  // The two halves of a page load. They change nothing in the Reader: threads may run them on
+  // different pages at once, each with its own workspace.
+  Status load_records(uint64_t p, const NodeBox& root, detail::PageState& ps, uint64_t& fetched) const;
+  Status load_samples(uint64_t p, const NodeBox& root, detail::PageState& ps, detail::PageWorkspace& w,
+                      uint64_t& fetched) const;
+  // Decodes planned pages from plan position `first` on, in parallel, into the cache.
+  Status decode_batch(std::size_t first);
+  void keep_spare(Volume&& grid);
 };
 
 namespace detail {
