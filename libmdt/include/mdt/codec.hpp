@@ -223,7 +223,8 @@ struct DecodeStats {
 };
 
 // An open .mdt file. One Reader serves one thread at a time (it caches decoded pages and
-// reuses page buffers between calls); open one Reader per thread to decode in parallel.
+// reuses page buffers between calls); open one Reader per thread to run decodes in parallel.
+// One decode can also spread its pages over threads of its own (DecodeOptions::threads).
 class Reader {
  public:
   Reader();
