@@ -4,10 +4,8 @@
 #include <atomic>
 #include <cmath>
 #include <deque>
-#include <exception>
 #include <limits>
 #include <memory>
-#include <thread>
 
 #include "internal/format.hpp"
 #include "internal/grid.hpp"
@@ -684,25 +682,13 @@ struct Encoder {
       std::vector<Status> status(npages);
       std::atomic<std::size_t> next{0};
       std::atomic<bool> stop{false};
-      std::vector<std::exception_ptr> thrown(nthreads);
-      auto worker = [&](unsigned t) {
-        try {
-          auto w = new_work();
-          for (std::size_t i; !stop.load(std::memory_order_relaxed) && (i = next.fetch_add(1)) < npages;) {
-            status[i] = encode_page(page_roots[i], *w, built[i], removed[i]);
-            if (!status[i]) stop = true;
-          }
-        } catch (...) {
-          thrown[t] = std::current_exception();
-          stop = true;
+      run_on_threads(nthreads, [&](unsigned) {
+        auto w = new_work();
+        for (std::size_t i; !stop.load(std::memory_order_relaxed) && (i = next.fetch_add(1)) < npages;) {
+          status[i] = encode_page(page_roots[i], *w, built[i], removed[i]);
+          if (!status[i]) stop = true;
         }
-      };
-      std::vector<std::thread> pool;
-      for (unsigned t = 1; t < nthreads; ++t) pool.emplace_back(worker, t);
-      worker(0);
-      for (auto& th : pool) th.join();
-      for (auto& e : thrown)
-        if (e) std::rethrow_exception(e);
+      });
       // Pages are taken in order, so every page before the first failure has been coded:
       // the error reported is the one a single thread would report.
       for (const Status& st : status) MDT_RETURN_IF_ERROR(st);

@@ -8,8 +8,6 @@
 #include <cerrno>
 #include <cstring>
 #include <deque>
-#include <exception>
-#include <thread>
 
 #include "internal/reader_impl.hpp"
 #include "internal/threads.hpp"
@@ -458,31 +456,21 @@ Status Reader::Impl::decode_batch(std::size_t first) {
   const unsigned nthreads = static_cast<unsigned>(std::min<std::size_t>(plan_threads, n));
   if (worker_ws.size() + 1 < nthreads) worker_ws.resize(nthreads - 1);
   std::atomic<std::size_t> next{0};
-  std::vector<std::exception_ptr> thrown(nthreads);
-  auto work = [&](unsigned t) {
+  run_on_threads(nthreads, [&](unsigned t) {
     PageWorkspace& w = t == 0 ? ws : worker_ws[t - 1];
-    try {
-      for (std::size_t j; (j = next.fetch_add(1)) < n;) {
-        PageState& s = *st[j];
-        if (s.samples_loaded) continue;
-        const auto& [p, root] = plan[first + j];
-        if (!had_records[j]) status[j] = load_records(p, root, s, fetched[j]);
-        if (status[j]) status[j] = load_samples(p, root, s, w, fetched[j]);
-        loaded[j] = status[j].is_ok();
-      }
-    } catch (...) {
-      thrown[t] = std::current_exception();
+    for (std::size_t j; (j = next.fetch_add(1)) < n;) {
+      PageState& s = *st[j];
+      if (s.samples_loaded) continue;
+      const auto& [p, root] = plan[first + j];
+      if (!had_records[j]) status[j] = load_records(p, root, s, fetched[j]);
+      if (status[j]) status[j] = load_samples(p, root, s, w, fetched[j]);
+      loaded[j] = status[j].is_ok();
     }
-  };
-  std::vector<std::thread> pool;
-  for (unsigned t = 1; t < nthreads; ++t) pool.emplace_back(work, t);
-  work(0);
-  for (auto& th : pool) th.join();
-  for (auto& e : thrown)
-    if (e) std::rethrow_exception(e);
-  // What the one-thread decode would count: every page read, in plan order. A failed page is
-  // not kept: the walk reaches it later, asks again and gets its error then, as it would
-  // without threads (the first page's error is returned now: the walk is asking for it).
+  });
+  // Counts in plan order: what the one-thread decode counts when the decode succeeds (after an
+  // error, what was read). A failed page is not kept: the walk reaches it later, asks again
+  // and gets its error then, as it would without threads (the first page's error is returned
+  // now: the walk is asking for it).
   for (std::size_t j = 0; j < n; ++j) {
     stats.bytes_read += fetched[j];
     if (!loaded[j]) continue;

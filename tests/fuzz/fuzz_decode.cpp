@@ -1,5 +1,5 @@
-// Target: full decode, then region, coarse-threshold and max-depth decodes picked from the
-// last input bytes.
+// Target: full decode, then region (on one or two threads), coarse-threshold and max-depth
+// decodes picked from the last input bytes.
 #include "fuzz_common.hpp"
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   auto r = mdt::Reader::open_memory({data, size}, mdt_fuzz::limits());
@@ -15,6 +15,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     d.region->lo.push_back(lo);
     d.region->hi.push_back(lo + 1 + (b % (n - lo)));
   }
+  d.threads = 1 + (b & 1u);  // half of the inputs take the threaded page decode
   (void)r->decode(d);
   mdt::DecodeOptions c;
   c.error = (a % 16) * 0.05;
