@@ -110,7 +110,6 @@ struct Encoder {
   std::array<uint64_t, kMaxDims> zero{};
   LeafEvaluator eval{};
   std::vector<uint8_t> state;
-  std::vector<double> qcoef;  // quantized coefficients of nodes that get records or leaf models
   EncodeReport rep;
 
   Encoder(const Volume& vol, const EncodeOptions& opt) : v(vol), o(opt) {}

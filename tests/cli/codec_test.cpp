@@ -167,6 +167,7 @@ TEST(CliCodec, ThreadsGiveTheSameFile) {
   }
   const json e = parse_json(run(dir, {"compress", vol, dir + "/s.mdt", "-T", "3", "--error", "0.02",
                                       "--page-height", "3", "--json"}));
+  EXPECT_GT(e["pages"].get<uint64_t>(), 8u);
   EXPECT_EQ(mdt_cli::file_hash(dir + "/s.mdt"), hash);
   // decompress -T: the same volume and the same read counts.
   const json d1 = parse_json(run(dir, {"decompress", dir + "/s.mdt", dir + "/d1.raw", "--json"}));
