@@ -413,6 +413,12 @@ void Reader::Impl::keep_spare(Volume&& grid) {
   if (grid.byte_size() > 0 && spare_grids.size() < keep) spare_grids.push_back(std::move(grid));
 }
 
+void Reader::Impl::take_spare(Volume& grid) {
+  if (grid.byte_size() > 0 || spare_grids.empty()) return;
+  grid = std::move(spare_grids.back());
+  spare_grids.pop_back();
+}
+
 Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox& root, bool samples) {
   std::shared_ptr<PageState> ps;
   if (auto it = cache.find(p); it != cache.end()) {
@@ -427,10 +433,7 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
       MDT_RETURN_IF_ERROR(decode_batch(pos->second));
       return ps;
     }
-    if (ps->grid.byte_size() == 0 && !spare_grids.empty()) {
-      ps->grid = std::move(spare_grids.back());
-      spare_grids.pop_back();
-    }
+    take_spare(ps->grid);
     MDT_RETURN_IF_ERROR(load_samples(p, root, *ps, ws, stats.bytes_read));
     stats.pages_decoded++;
   }
@@ -440,19 +443,15 @@ Result<std::shared_ptr<PageState>> Reader::Impl::page(uint64_t p, const NodeBox&
 Status Reader::Impl::decode_batch(std::size_t first) {
   const std::size_t n = std::min(plan.size() - first, 4 * static_cast<std::size_t>(plan_threads));
   std::vector<std::shared_ptr<PageState>> st(n);
+  std::vector<char> loaded(n, 0), had_records(n, 0);
   for (std::size_t j = 0; j < n; ++j) {
     auto it = cache.find(plan[first + j].first);
-    st[j] = it != cache.end() ? it->second : std::make_shared<PageState>();
-    if (st[j]->samples_loaded) continue;
-    if (st[j]->grid.byte_size() == 0 && !spare_grids.empty()) {
-      st[j]->grid = std::move(spare_grids.back());
-      spare_grids.pop_back();
-    }
+    had_records[j] = it != cache.end();
+    st[j] = had_records[j] ? it->second : std::make_shared<PageState>();
+    if (!st[j]->samples_loaded) take_spare(st[j]->grid);
   }
   std::vector<Status> status(n);
   std::vector<uint64_t> fetched(n, 0);
-  std::vector<char> loaded(n, 0), had_records(n, 0);
-  for (std::size_t j = 0; j < n; ++j) had_records[j] = cache.count(plan[first + j].first) != 0;
   const unsigned nthreads = static_cast<unsigned>(std::min<std::size_t>(plan_threads, n));
   if (worker_ws.size() + 1 < nthreads) worker_ws.resize(nthreads - 1);
   std::atomic<std::size_t> next{0};

@@ -94,7 +94,9 @@ struct Reader::Impl {
                       uint64_t& fetched) const;
   // Decodes planned pages from plan position `first` on, in parallel, into the cache.
   Status decode_batch(std::size_t first);
+  // A released page grid back to the spares, and a spare's storage for an empty grid.
   void keep_spare(Volume&& grid);
+  void take_spare(Volume& grid);
 };
 
 namespace detail {
