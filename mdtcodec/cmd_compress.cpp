@@ -192,7 +192,7 @@ Command add_compress(CLI::App& app) {
   c->add_option("--page-height", a->page_height, "Pages are subtrees rooted at height P (P >= H)")
       ->capture_default_str();
   c->add_option("-T,--threads", a->threads,
-                "Threads for the page encodes (0 = one per hardware thread); the file is the same for any count")
+                "Threads for the tree build, pruning and page encodes (0 = one per hardware thread); the file is the same for any count")
       ->check(CLI::Range(0u, 256u))
       ->capture_default_str();
   c->add_flag("--json", a->json, "Print the encode report as one JSON object on stdout");

@@ -220,11 +220,15 @@ struct Encoder {
     return static_cast<uint64_t>(ncoef) * sample_size(h.coef_type) < samples * sample_size(v.type());
   }
 
+  // Leaf or interior for every node the pruned tree keeps (state), with the report's leaf
+  // count and largest leaf error. Decisions depend on the node alone, so disjoint subtrees
+  // are decided side by side (EncodeOptions::threads) with the same result.
   void prune() {
     state.assign(tree.node_count(), kHidden);
     const int c = h.prune_height;
-    // Leaf or interior (state and report); returns true for a leaf.
-    auto decide = [&](std::size_t i, const NodeBox& b, int depth) {
+    struct Acc { uint64_t leaves = 0; double max_err = 0; };
+    // Leaf or interior (state and acc); returns true for a leaf.
+    auto decide = [&](std::size_t i, const NodeBox& b, int depth, Acc& acc) {
       const TreeNode& n = tree.node(i);
       bool leaf = false;
       // Nodes below the prune height have no leaf bit in the format (header Prune_Height):
@@ -240,44 +244,81 @@ struct Encoder {
       }
       if (leaf) {
         state[i] = kLeaf;
-        rep.leaves++;
-        rep.max_nodal_error = std::max(rep.max_nodal_error, static_cast<double>(n.error));
+        acc.leaves++;
+        acc.max_err = std::max(acc.max_err, static_cast<double>(n.error));
         return true;
       }
       state[i] = kInterior;
       return false;
     };
-    // Preorder from the root. Height-1 nodes (most of the tree) are decided from their parent,
-    // and get a box only when they pass the error test (without region or depth limits, the
-    // test every leaf needs first).
+    // Preorder. Height-1 nodes (most of the tree) are decided from their parent, and get a
+    // box only when they pass the error test (without region or depth limits, the test every
+    // leaf needs first). Nodes at depth `defer_depth` go to `deferred` undecided.
     const BonGeometry& geo = tree.geometry();
     const bool cheap_h1 = !o.region && o.max_depth < 0;
     struct Todo { std::size_t index; NodeBox box; int depth; };
-    std::vector<Todo> stack;
-    stack.push_back({0, geo.root_box(), 0});
-    while (!stack.empty()) {
-      const Todo it = stack.back();
-      stack.pop_back();
-      if (decide(it.index, it.box, it.depth)) continue;
-      const TreeNode& n = tree.node(it.index);
-      if (n.height <= 1) continue;
-      const int nc = BonGeometry::child_count(n.branch);
-      if (n.height == 2 && cheap_h1) {
-        for (int cc = 0; cc < nc; ++cc) {
-          const std::size_t ci = n.first_child + static_cast<std::size_t>(cc);
-          const TreeNode& cn = tree.node(ci);
-          if (1 < c || !(static_cast<double>(cn.error) * weight(cn) <= eps * (1 + 1e-12))) {
-            state[ci] = kInterior;
-            continue;
-          }
-          decide(ci, geo.child(it.box, 2, n.branch, static_cast<unsigned>(cc)), it.depth + 1);
+    auto walk = [&](std::vector<Todo>& stack, Acc& acc, int defer_depth, std::vector<Todo>* deferred) {
+      while (!stack.empty()) {
+        const Todo it = stack.back();
+        stack.pop_back();
+        if (it.depth == defer_depth) {
+          deferred->push_back(it);
+          continue;
         }
-        continue;
+        if (decide(it.index, it.box, it.depth, acc)) continue;
+        const TreeNode& n = tree.node(it.index);
+        if (n.height <= 1) continue;
+        const int nc = BonGeometry::child_count(n.branch);
+        if (n.height == 2 && cheap_h1) {
+          for (int cc = 0; cc < nc; ++cc) {
+            const std::size_t ci = n.first_child + static_cast<std::size_t>(cc);
+            const TreeNode& cn = tree.node(ci);
+            if (1 < c || !(static_cast<double>(cn.error) * weight(cn) <= eps * (1 + 1e-12))) {
+              state[ci] = kInterior;
+              continue;
+            }
+            decide(ci, geo.child(it.box, 2, n.branch, static_cast<unsigned>(cc)), it.depth + 1, acc);
+          }
+          continue;
+        }
+        for (int cc = nc - 1; cc >= 0; --cc)
+          stack.push_back({n.first_child + static_cast<std::size_t>(cc),
+                           geo.child(it.box, n.height, n.branch, static_cast<unsigned>(cc)), it.depth + 1});
       }
-      for (int cc = nc - 1; cc >= 0; --cc)
-        stack.push_back({n.first_child + static_cast<std::size_t>(cc),
-                         geo.child(it.box, n.height, n.branch, static_cast<unsigned>(cc)), it.depth + 1});
+    };
+    // The shallowest depth with at least 8 nodes per thread (of height >= 2) is split off.
+    const unsigned threads = tree.node_count() >= (uint64_t{1} << 16) ? worker_threads(o.threads) : 1;
+    int defer_depth = -1;
+    if (threads > 1) {
+      const int H = geo.root_height();
+      for (int d = 1; d <= H - 2 && defer_depth < 0; ++d) {
+        uint64_t cnt = 1;
+        for (int j = 0; j < k; ++j) cnt *= (uint64_t{geo.units()[j]} + (uint64_t{1} << (H - d)) - 1) >> (H - d);
+        if (cnt >= 8 * uint64_t{threads}) defer_depth = d;
+      }
     }
+    std::vector<Todo> stack, deferred;
+    stack.push_back({0, geo.root_box(), 0});
+    Acc total;
+    walk(stack, total, defer_depth, &deferred);
+    if (!deferred.empty()) {
+      const unsigned n = static_cast<unsigned>(std::min<std::size_t>(threads, deferred.size()));
+      std::vector<Acc> accs(n);
+      std::atomic<std::size_t> taken{0};
+      run_on_threads(n, [&](unsigned t) {
+        std::vector<Todo> st;
+        for (std::size_t i; (i = taken.fetch_add(1)) < deferred.size();) {
+          st.push_back(deferred[i]);
+          walk(st, accs[t], -1, nullptr);
+        }
+      });
+      for (const Acc& a : accs) {
+        total.leaves += a.leaves;
+        total.max_err = std::max(total.max_err, a.max_err);
+      }
+    }
+    rep.leaves += total.leaves;
+    rep.max_nodal_error = std::max(rep.max_nodal_error, total.max_err);
   }
 
   uint64_t kept_nodes() const {
@@ -356,6 +397,7 @@ struct Encoder {
     to.inner_product = o.inner_product;
     to.norm_q = o.norm_q;
     to.importance = o.importance ? &*o.importance : nullptr;
+    to.threads = o.threads;
     auto built = BonTree::build(v, to);
     if (!built) return built.status();
     tree = std::move(built.value());

@@ -22,6 +22,7 @@
 // evenly strided subsample); a_0 gets it added back. Stated bound and its test: see
 // tests/unit/test_tree_numerics.cpp.
 #include <algorithm>
+#include <atomic>
 #include <cfloat>
 #include <cmath>
 #include <cstring>
@@ -31,6 +32,7 @@
 #include <vector>
 
 #include "internal/memory.hpp"
+#include "internal/threads.hpp"
 #include "internal/tree_builder.hpp"
 #include "internal/tree_math.hpp"
 
@@ -182,6 +184,35 @@ class Builder {
     finalize(0, r, b0);
     return r.e2;
   }
+
+  // Parallel build, step 2: the subtree of node idx (box, height h, at depth `depth`), its
+  // descendants at depth d numbered from starts[d] on. Returns the subtree root's
+  // accumulator; its parent's combine finalizes it.
+  NodeAcc run_subtree(uint32_t idx, const NodeBox& box, int h, int depth, const uint64_t* starts, int levels) {
+    for (int d = depth + 1; d < levels; ++d) next_[d] = starts[d];
+    return build(idx, box, h, depth);
+  }
+  // Parallel build, step 3: node idx of height h >= 2 from its built children (first at fc),
+  // as build() would do it. The root (idx 0) is finalized here too.
+  NodeAcc run_top(uint32_t idx, const NodeBox& box, int h, uint32_t fc, const NodeAcc* e2c) {
+    TreeNode& n = nodes_[idx];
+    const uint8_t br = branch_of(box, h);
+    n.branch = br;
+    n.height = static_cast<uint8_t>(h);
+    n.importance = 255;
+    n.reserved = 0;
+    n.first_child = fc;
+    const NodeAcc r = combine(idx, box, h, br, fc, e2c);
+    if (idx == 0) {
+      double b0 = 1;
+      for (int j = 0; j < rank(); ++j) b0 *= moments(s_, j, box.hi[j]).m0;
+      finalize(0, r, b0);
+    }
+    return r;
+  }
+
+  uint8_t branch(const NodeBox& b, int h) const noexcept { return branch_of(b, h); }
+  NodeBox child(const NodeBox& b, int h, uint8_t br, unsigned c) const noexcept { return child_box(b, h, br, c); }
 
   bool error_overflow() const noexcept { return overflow_; }
   bool lq_overflow() const noexcept { return lq_overflow_; }
@@ -1099,6 +1130,99 @@ uint8_t leaf_importance(const Setup& s, const BonGeometry& geo, const T* data, c
   return lut ? best : ImportanceFunction::to_byte(best_f);
 }
 
+// The tree built by disjoint subtrees side by side (TreeOptions::threads), then the levels
+// above them on the calling thread. Same arithmetic per node as Builder::run, so the same tree.
+// The subtrees are the nodes of the shallowest depth D holding at least 8 per thread: in
+// level order, the nodes of one depth in D's subtree r come after those of subtrees 0..r-1,
+// and their number is geometry alone (prod_j ceil(width_j / 2^h)). Returns false, having
+// written nothing, when the tree is too small to be worth it (the caller builds it whole).
+template <class T, int K>
+bool build_parallel(const Setup& s, const T* data, TreeNode* nodes, double* coef, const uint64_t* level_start,
+                    uint64_t total, int H, unsigned threads, double& root_e2, bool& overflow, bool& lq_bad) {
+  constexpr uint64_t kMinNodes = uint64_t{1} << 16;
+  if (threads < 2 || total < kMinNodes || H < 3) return false;
+  auto level_size = [&](int d) { return (d + 1 < H ? level_start[d + 1] : total) - level_start[d]; };
+  int D = 1;
+  while (D <= H - 2 && level_size(D) < 8 * uint64_t{threads}) ++D;
+  if (D > H - 2) return false;  // subtrees of height >= 2 only
+  Builder<T, K> top(s, data, nodes, coef, level_start, H);
+  const int k = s.k;
+  // Boxes of depths 0..D in level order.
+  std::vector<std::vector<NodeBox>> boxes(static_cast<std::size_t>(D) + 1);
+  NodeBox root;
+  for (int j = 0; j < k; ++j) root.hi[j] = s.units[j];
+  boxes[0].push_back(root);
+  for (int d = 0; d < D; ++d) {
+    const int h = H - d;
+    for (const NodeBox& b : boxes[std::size_t(d)]) {
+      const uint8_t br = top.branch(b, h);
+      const unsigned nch = 1u << bit_count(br);
+      for (unsigned c = 0; c < nch; ++c) boxes[std::size_t(d) + 1].push_back(top.child(b, h, br, c));
+    }
+  }
+  const std::vector<NodeBox>& sub = boxes[std::size_t(D)];
+  if (sub.size() != level_size(D)) return false;
+  // starts[r * H + d]: the first index subtree r uses at depth d > D.
+  const std::size_t nsub = sub.size();
+  std::vector<uint64_t> starts(nsub * static_cast<std::size_t>(H));
+  std::vector<uint64_t> next(level_start, level_start + H);
+  for (std::size_t r = 0; r < nsub; ++r) {
+    for (int d = D + 1; d < H; ++d) {
+      const int h = H - d;
+      uint64_t cnt = 1;
+      for (int j = 0; j < k; ++j) cnt *= (uint64_t{sub[r].hi[j] - sub[r].lo[j]} + (uint64_t{1} << h) - 1) >> h;
+      starts[r * std::size_t(H) + std::size_t(d)] = next[std::size_t(d)];
+      next[std::size_t(d)] += cnt;
+    }
+  }
+  for (int d = D + 1; d < H; ++d)
+    if (next[std::size_t(d)] != level_start[d] + level_size(d)) return false;
+  std::vector<NodeAcc> acc(nsub);
+  const unsigned nthreads = static_cast<unsigned>(std::min<std::size_t>(threads, nsub));
+  std::vector<char> ovf(nthreads, 0), lqb(nthreads, 0);
+  std::atomic<std::size_t> taken{0};
+  detail::run_on_threads(nthreads, [&](unsigned t) {
+    Builder<T, K> b(s, data, nodes, coef, level_start, H);
+    for (std::size_t r; (r = taken.fetch_add(1)) < nsub;)
+      acc[r] = b.run_subtree(static_cast<uint32_t>(level_start[D] + r), sub[r], H - D, D,
+                             starts.data() + r * std::size_t(H), H);
+    ovf[t] = b.error_overflow();
+    lqb[t] = b.lq_overflow();
+  });
+  // Depths D-1 .. 0, each node from its children's accumulators.
+  for (int d = D - 1; d >= 0; --d) {
+    const int h = H - d;
+    std::vector<NodeAcc> up(boxes[std::size_t(d)].size());
+    uint64_t fc = level_start[d + 1];
+    for (std::size_t r = 0; r < up.size(); ++r) {
+      const NodeBox& b = boxes[std::size_t(d)][r];
+      const uint64_t nch = uint64_t{1} << bit_count(top.branch(b, h));
+      up[r] = top.run_top(static_cast<uint32_t>(level_start[d] + r), b, h, static_cast<uint32_t>(fc),
+                          acc.data() + (fc - level_start[d + 1]));
+      fc += nch;
+    }
+    acc = std::move(up);
+  }
+  root_e2 = acc[0].e2;
+  overflow = top.error_overflow();
+  lq_bad = top.lq_overflow();
+  for (unsigned t = 0; t < nthreads; ++t) {
+    overflow = overflow || ovf[t];
+    lq_bad = lq_bad || lqb[t];
+  }
+  return true;
+}
+
+template <class T, int K>
+void build_tree(const Setup& s, const T* data, TreeNode* nodes, double* coef, const uint64_t* level_start,
+                uint64_t total, int H, unsigned threads, double& root_e2, bool& overflow, bool& lq_bad) {
+  if (build_parallel<T, K>(s, data, nodes, coef, level_start, total, H, threads, root_e2, overflow, lq_bad)) return;
+  Builder<T, K> b(s, data, nodes, coef, level_start, H);
+  root_e2 = b.run(H);
+  overflow = b.error_overflow();
+  lq_bad = b.lq_overflow();
+}
+
 // The builder and the sample passes for one sample type.
 template <class T>
 Status run_typed(BonTree& t, const Volume& v, const TreeOptions& opt, const Setup& s,
@@ -1108,17 +1232,13 @@ Status run_typed(BonTree& t, const Volume& v, const TreeOptions& opt, const Setu
   const T* data = v.as<T>();
   double root_e2;
   bool overflow, lq_bad;
-  if (s.k == 3) {
-    Builder<T, 3> b(s, data, nodes.data(), coef.data(), level_start, levels);
-    root_e2 = b.run(t.geometry().root_height());
-    overflow = b.error_overflow();
-    lq_bad = b.lq_overflow();
-  } else {
-    Builder<T, 0> b(s, data, nodes.data(), coef.data(), level_start, levels);
-    root_e2 = b.run(t.geometry().root_height());
-    overflow = b.error_overflow();
-    lq_bad = b.lq_overflow();
-  }
+  const unsigned threads = detail::worker_threads(opt.threads);
+  if (s.k == 3)
+    build_tree<T, 3>(s, data, nodes.data(), coef.data(), level_start, nodes.size(), levels, threads, root_e2,
+                     overflow, lq_bad);
+  else
+    build_tree<T, 0>(s, data, nodes.data(), coef.data(), level_start, nodes.size(), levels, threads, root_e2,
+                     overflow, lq_bad);
   bool finite = std::isfinite(root_e2);
   for (int i = 0; i < s.nc; ++i) finite = finite && std::isfinite(coef[static_cast<std::size_t>(i)]);
   if (!finite || overflow) {

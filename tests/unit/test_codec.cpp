@@ -718,6 +718,62 @@ TEST(Codec, ThreadCountDoesNotChangeTheFile) {
   EXPECT_EQ(compared, 3 * 2 * 3 * 4);
 }
 
+// Trees of 2^16 nodes and more are built and pruned by subtrees side by side: the same file
+// and report for every thread count, under every pruning control (L-infinity and L2 bounds,
+// region, importance, depth limit, node budget) and for the linear models.
+TEST(Codec, ThreadedTreeBuildAndPruneGiveTheSameFile) {
+  const Volume blobs = make_blobs(SampleType::i16, {81, 77, 79});
+  const Volume ml = make_ml({90, 83, 70});
+  struct Variant { const char* name; const Volume* v; mdt::EncodeOptions o; };
+  std::vector<Variant> variants;
+  auto add = [&](const char* name, const Volume* v, mdt::EncodeOptions o) {
+    o.lzma_preset = -1;
+    o.effort = mdt::Effort::fast;
+    o.try_unpruned_pages = false;  // the file keeps the pruned tree as pruned
+    variants.push_back({name, v, std::move(o)});
+  };
+  add("linf", &blobs, mdt::EncodeOptions::max_error(0.02));
+  add("lossless", &blobs, mdt::EncodeOptions::lossless());
+  mdt::EncodeOptions l2 = mdt::EncodeOptions::max_error(0.05);
+  l2.norm_q = 2;
+  add("l2", &ml, l2);
+  mdt::EncodeOptions region = mdt::EncodeOptions::max_error(0.01);
+  region.region = mdt::Region{{7, 0, 13}, {61, 40, 79}};
+  add("region", &blobs, region);
+  mdt::EncodeOptions imp = mdt::EncodeOptions::max_error(0.02);
+  imp.importance = mdt::ImportanceFunction::from_points({{0.0, 0.1}, {500.0, 1.0}}).value();
+  add("importance", &blobs, imp);
+  mdt::EncodeOptions depth = mdt::EncodeOptions::max_error(0.01);
+  depth.max_depth = 4;
+  add("max_depth", &ml, depth);
+  mdt::EncodeOptions budget = mdt::EncodeOptions::max_error(0.001);
+  budget.max_nodes = 5000;
+  add("max_nodes", &blobs, budget);
+  mdt::EncodeOptions vl = mdt::EncodeOptions::max_error(0.02);
+  vl.model = mdt::Model::voxel_linear;
+  add("voxel_linear", &ml, vl);
+  mdt::EncodeOptions cl = mdt::EncodeOptions::max_error(0.02);
+  cl.model = mdt::Model::cell_linear;
+  add("cell_linear", &blobs, cl);
+  for (Variant& x : variants) {
+    SCOPED_TRACE(x.name);
+    x.o.threads = 1;
+    auto one = mdt::encode(*x.v, x.o);
+    ASSERT_TRUE(one.is_ok()) << one.status().to_string();
+    ASSERT_GE(one->report.leaves, 1u);
+    for (unsigned t : {2u, 0u, 7u}) {
+      x.o.threads = t;
+      auto r = mdt::encode(*x.v, x.o);
+      ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+      ASSERT_EQ(r->bytes, one->bytes) << "threads " << t;
+      EXPECT_EQ(r->report.leaves, one->report.leaves);
+      EXPECT_EQ(r->report.nodes, one->report.nodes);
+      EXPECT_EQ(r->report.max_nodal_error, one->report.max_nodal_error);
+      EXPECT_EQ(r->report.eps, one->report.eps);
+    }
+  }
+}
+
 }  // namespace
 
 namespace {

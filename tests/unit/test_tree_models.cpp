@@ -5,6 +5,7 @@
 
 #include <cfloat>
 #include <cmath>
+#include <cstring>
 #include <random>
 #include <sstream>
 #include <string>
@@ -283,6 +284,61 @@ TEST(TreeModels, RankEight) {
   auto ti = BonTree::build(*lin, o);
   ASSERT_TRUE(ti.is_ok());
   for (std::size_t i = 0; i < ti->node_count(); ++i) EXPECT_LT(ti->node(i).error, 1e-9f) << i;
+}
+
+// Subtrees built side by side (TreeOptions::threads) give the one-thread tree bit for bit:
+// every node's fields, stored error and coefficients, and the builder's double e^2. The
+// volumes are large enough (>= 2^16 nodes) for the parallel build to run, with partial
+// borders, in ranks 1 to 4, every model and inner product, and the L2, L-infinity and L1 norms.
+TEST(TreeModels, ThreadCountDoesNotChangeTheTree) {
+  struct Shape { std::vector<uint64_t> dims; SampleType type; };
+  const Shape shapes[] = {{{200003}, SampleType::f64},
+                          {{613, 401}, SampleType::i16},
+                          {{97, 83, 75}, SampleType::u8},
+                          {{80, 76, 78}, SampleType::f32},
+                          {{40, 36, 32, 31}, SampleType::f32}};
+  uint64_t seed = 900;
+  for (const Shape& sh : shapes) {
+    const double hi = sh.type == SampleType::u8 ? 255 : 1000;
+    const mdt::Volume v = random_volume(sh.dims, sh.type, seed++, 0, hi);
+    for (const Case& c : kCases) {
+      for (double q : {2.0, static_cast<double>(INFINITY), 1.0}) {
+        if (q == 1.0 && c.model != Model::voxel_mean) continue;  // the sample pass, once is enough
+        SCOPED_TRACE(describe(v, c) + " q " + std::to_string(q));
+        TreeOptions o;
+        o.model = c.model;
+        o.inner_product = c.ip;
+        o.norm_q = q;
+        auto one = BonTree::build(v, o);
+        ASSERT_TRUE(one.is_ok()) << one.status().to_string();
+        ASSERT_GE(one->node_count(), 1u << 16);
+        auto e2_one = mdt::TreeBuilder::squared_errors(v, o);
+        ASSERT_TRUE(e2_one.is_ok());
+        for (unsigned threads : {2u, 3u, 0u, 64u}) {
+          o.threads = threads;
+          auto many = BonTree::build(v, o);
+          ASSERT_TRUE(many.is_ok()) << many.status().to_string();
+          ASSERT_EQ(many->node_count(), one->node_count());
+          for (std::size_t i = 0; i < one->node_count(); ++i) {
+            const mdt::TreeNode& a = one->node(i);
+            const mdt::TreeNode& b = many->node(i);
+            ASSERT_TRUE(a.first_child == b.first_child && a.branch == b.branch && a.height == b.height &&
+                        a.importance == b.importance)
+                << "threads " << threads << " node " << i;
+            ASSERT_EQ(std::memcmp(&a.error, &b.error, sizeof a.error), 0) << "threads " << threads << " node " << i;
+            const auto ca = one->coefficients(i), cb = many->coefficients(i);
+            ASSERT_EQ(std::memcmp(ca.data(), cb.data(), ca.size_bytes()), 0) << "threads " << threads << " node " << i;
+          }
+          if (q == 2.0) {
+            auto e2_many = mdt::TreeBuilder::squared_errors(v, o);
+            ASSERT_TRUE(e2_many.is_ok());
+            ASSERT_EQ(std::memcmp(e2_one->data(), e2_many->data(), e2_one->size() * sizeof(double)), 0)
+                << "threads " << threads;
+          }
+        }
+      }
+    }
+  }
 }
 
 }  // namespace

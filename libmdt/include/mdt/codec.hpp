@@ -118,8 +118,9 @@ struct EncodeOptions {
   bool try_unpruned_pages = true;
   Effort effort = Effort::balanced;
   Entropy entropy = Entropy::auto_select;
-  // Worker threads for the page encodes (the tree build and pruning stay on one): 1 = the
-  // calling thread only, 0 = one per hardware thread. The file is the same for every count.
+  // Worker threads for the tree build, the pruning and the page encodes (trees of 2^16 nodes
+  // or more are split into subtrees): 1 = the calling thread only, 0 = one per hardware
+  // thread. The file is the same for every count.
   unsigned threads = 1;
   // Named presets (zfp style).
   static EncodeOptions lossless(Model m = Model::voxel_mean);

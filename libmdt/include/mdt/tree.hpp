@@ -98,6 +98,9 @@ struct TreeOptions {
   // Importance transfer function; null means importance 1 (byte 255) everywhere. Copied.
   const ImportanceFunction* importance = nullptr;
   int root_height = 0;  // see BonGeometry::create
+  // Threads for the build: 0 = one per hardware thread. Disjoint subtrees are built side by
+  // side, with the same arithmetic as one thread, so the tree is the same for any count.
+  unsigned threads = 1;
 };
 
 // One node. 12 bytes; coefficients live in a parallel array.
