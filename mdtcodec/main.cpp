@@ -1,11 +1,16 @@
 // mdtcodec: the command-line codec for .mdt files (STYLE.md practice 11). Data goes to stdout,
 // messages to stderr; --help prints to stdout and exits 0; bad usage exits 1; any other
 // failure prints one line "mdtcodec: <file>: <error>" and exits 2.
+#include <csignal>
 #include <iostream>
 
 #include "common.hpp"
 
 int main(int argc, char** argv) {
+  // Past a file size limit (ulimit -f) the kernel sends SIGXFSZ, whose default action ends the
+  // process and leaves the temporary output behind. Ignored, the write fails with EFBIG and the
+  // usual one-line error follows, with the temporary file removed.
+  std::signal(SIGXFSZ, SIG_IGN);
   CLI::App app{
       "mdtcodec: compress volumes into .mdt files of pruned multi-dimensional BON trees\n"
       "(Wilhelms & Van Gelder 1994), and decode, inspect and verify them.",

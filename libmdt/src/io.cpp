@@ -72,7 +72,8 @@ Result<std::vector<uint8_t>> gzip_bytes(std::span<const uint8_t> in) {
 namespace {
 
 Status write_error(int err, const std::string& what, const std::string& path) {
-  const Error code = (err == ENOSPC || err == EDQUOT) ? Error::no_space : Error::io_write;
+  // EFBIG: past the process's file size limit (ulimit -f) or the file system's largest file.
+  const Error code = (err == ENOSPC || err == EDQUOT || err == EFBIG) ? Error::no_space : Error::io_write;
   return {code, what + " " + path + ": " + internal::errno_text(err)};
 }
 

@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <iostream>
 #include <optional>
@@ -385,6 +386,9 @@ int run_sweep(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // A file size limit (ulimit -f) fails the write (EFBIG: one-line error, no temporary file
+  // left) instead of ending the process with SIGXFSZ.
+  std::signal(SIGXFSZ, SIG_IGN);
 #if defined(__GLIBC__)
   // llvmpipe allocates and frees its binned scene memory every frame. With glibc's default
   // trim and mmap thresholds each frame hands megabytes back to the kernel and faults them in

@@ -1,9 +1,11 @@
 // Failures are one line "mdtcodec: <file>: <error_name>: ..." with a non-zero status; failed
 // writes leave nothing behind; inputs are never modified; `check` counts bad files.
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -110,6 +112,39 @@ TEST(CliErrors, CompressToAnUnwritablePathLeavesNothing) {
   EXPECT_NE(r.status, 0);
   ASSERT_EQ(r.err_lines().size(), 1u) << r.err;
   EXPECT_EQ(r.err.rfind("mdtcodec: " + blocker + "/o.mdt: io_write", 0), 0u) << r.err;
+  EXPECT_EQ(mdt_cli::list_dir(dir), before);
+}
+
+// Past a file size limit (ulimit -f) a write fails like a full disk: one line, status 2, no
+// temporary file left, an existing output untouched (not the SIGXFSZ default: killed).
+TEST(CliErrors, FileSizeLimitIsNoSpaceAndLeavesNothing) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "noise", "40");  // 256 kB of float noise
+  const std::string out = dir + "/o.mdt";
+  mdt_cli::write_text(out, "old");
+  const std::string dec = dir + "/o.nhdr";
+  auto good = run(dir, {"compress", vol, dir + "/whole.mdt"});
+  ASSERT_EQ(good.status, 0) << good.err;
+  const auto before = mdt_cli::list_dir(dir);
+  const uint64_t old_hash = mdt_cli::file_hash(out);
+  // 16 blocks: 8 kB in dash's 512-byte blocks, 16 kB in bash's; both far below the files.
+  auto limited = [&](const std::string& args) {
+    const std::string tag = dir + "/.limited";
+    const std::string cmd = "ulimit -f 16 && exec '" + mdt_cli::mdtcodec() + "' " + args + " </dev/null >'" + tag +
+                            ".out' 2>'" + tag + ".err'";
+    const int rc = std::system(cmd.c_str());
+    mdt_cli::Run r;
+    r.status = (rc != -1 && WIFEXITED(rc)) ? WEXITSTATUS(rc) : -1;
+    std::ifstream fo(tag + ".out"), fe(tag + ".err");
+    r.out.assign(std::istreambuf_iterator<char>(fo), {});
+    r.err.assign(std::istreambuf_iterator<char>(fe), {});
+    std::filesystem::remove(tag + ".out");
+    std::filesystem::remove(tag + ".err");
+    return r;
+  };
+  expect_failure(limited("compress '" + vol + "' '" + out + "'"), out, "no_space");
+  EXPECT_EQ(mdt_cli::file_hash(out), old_hash);
+  expect_failure(limited("decompress '" + dir + "/whole.mdt' '" + dec + "'"), dec, "no_space");
   EXPECT_EQ(mdt_cli::list_dir(dir), before);
 }
 
