@@ -1,7 +1,10 @@
 // mdtcodec: the command-line codec for .mdt files (STYLE.md practice 11). Data goes to stdout,
 // messages to stderr; --help prints to stdout and exits 0; bad usage exits 1; any other
 // failure prints one line "mdtcodec: <file>: <error>" and exits 2.
+#include <cerrno>
 #include <csignal>
+#include <cstdio>
+#include <cstring>
 #include <iostream>
 
 #include "common.hpp"
@@ -40,7 +43,21 @@ int main(int argc, char** argv) {
     return mdtcodec::kExitUsage;
   }
   mdtcodec::set_verbosity(quiet ? 0 : 1 + verbose);
+  int status = mdtcodec::kExitUsage;  // stays so only if no subcommand ran (require_subcommand(1))
   for (const auto& cmd : commands)
-    if (cmd.app->parsed()) return cmd.run();
-  return mdtcodec::kExitUsage;  // unreachable: require_subcommand(1)
+    if (cmd.app->parsed()) {
+      status = cmd.run();
+      break;
+    }
+  // Data on stdout that did not all arrive (a full disk behind a redirection, a closed pipe
+  // when SIGPIPE is ignored) is a failure, not a success with a truncated answer.
+  errno = 0;
+  std::cout.flush();
+  if (!std::cout || std::fflush(stdout) != 0 || std::ferror(stdout)) {
+    const int err = errno;
+    std::cerr << "mdtcodec: standard output: io_write: cannot write"
+              << (err != 0 ? std::string(": ") + std::strerror(err) : std::string()) << "\n";
+    return status == 0 ? mdtcodec::kExitFailure : status;
+  }
+  return status;
 }

@@ -11,8 +11,10 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <csignal>
+#include <cstring>
 #include <cstdio>
 #include <iostream>
 #include <optional>
@@ -397,7 +399,17 @@ int main(int argc, char** argv) {
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
   mallopt(M_MMAP_THRESHOLD, 32 << 20);
 #endif
-  if (argc >= 2 && std::string(argv[1]) == "diff") return run_diff(argc - 1, argv + 1);
-  if (argc >= 2 && std::string(argv[1]) == "sweep") return run_sweep(argc - 1, argv + 1);
-  return run_render(argc, argv);
+  int status;
+  if (argc >= 2 && std::string(argv[1]) == "diff") status = run_diff(argc - 1, argv + 1);
+  else if (argc >= 2 && std::string(argv[1]) == "sweep") status = run_sweep(argc - 1, argv + 1);
+  else status = run_render(argc, argv);
+  // Output on stdout that did not all arrive (a full disk behind a redirection) is a failure.
+  errno = 0;
+  std::cout.flush();
+  if (!std::cout || std::fflush(stdout) != 0 || std::ferror(stdout)) {
+    const int err = errno;
+    fail(std::string("standard output: io_write: cannot write") + (err != 0 ? std::string(": ") + std::strerror(err) : ""));
+    return status == 0 ? kFailed : status;
+  }
+  return status;
 }

@@ -148,6 +148,28 @@ TEST(CliErrors, FileSizeLimitIsNoSpaceAndLeavesNothing) {
   EXPECT_EQ(mdt_cli::list_dir(dir), before);
 }
 
+// Data on stdout that cannot be written (stdout on /dev/full, a disk that is full) fails the
+// command with one line on stderr, not exit 0 with a truncated answer.
+TEST(CliErrors, UnwritableStdoutIsAFailure) {
+  if (!mdt_cli::exists("/dev/full")) GTEST_SKIP() << "no /dev/full here";
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir);
+  ASSERT_EQ(run(dir, {"compress", vol, dir + "/v.mdt"}).status, 0);
+  for (const std::string args : {"info --json '" + dir + "/v.mdt'", "info '" + dir + "/v.mdt'", "tree '" + vol + "'",
+                                 "compare '" + vol + "' '" + vol + "' --json"}) {
+    SCOPED_TRACE(args);
+    const std::string err = dir + "/.full.err";
+    const std::string cmd = "'" + mdt_cli::mdtcodec() + "' " + args + " </dev/null >/dev/full 2>'" + err + "'";
+    const int rc = std::system(cmd.c_str());
+    ASSERT_TRUE(rc != -1 && WIFEXITED(rc));
+    EXPECT_EQ(WEXITSTATUS(rc), 2);
+    std::ifstream fe(err);
+    const std::string text((std::istreambuf_iterator<char>(fe)), {});
+    EXPECT_EQ(text.rfind("mdtcodec: standard output: io_write: cannot write", 0), 0u) << text;
+    EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 1) << text;
+  }
+}
+
 TEST(CliErrors, OutputMayNotOverwriteTheInput) {
   const auto dir = mdt_test::temp_dir();
   const auto vol = mdt_cli::synth_volume(dir);
