@@ -137,6 +137,14 @@ Status write_file_atomic(const std::string& path, std::span<const uint8_t> bytes
   return Status::ok();
 }
 
+int internal::open_read_nowait(const std::string& path) noexcept {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC | O_NONBLOCK);
+  if (fd < 0) return -1;
+  const int fl = ::fcntl(fd, F_GETFL);
+  if (fl != -1) (void)::fcntl(fd, F_SETFL, fl & ~O_NONBLOCK);
+  return fd;
+}
+
 Result<std::vector<uint8_t>> read_file(const std::string& path, uint64_t max_bytes) {
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) return {Error::io_open, "cannot open " + path + ": " + internal::errno_text(errno)};
@@ -183,7 +191,7 @@ Result<Volume> read_raw(const std::string& path, SampleType type, std::span<cons
   auto vol = Volume::create(type, dims, limits);
   if (!vol) return vol.status();
   Volume& v = vol.value();
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  const int fd = internal::open_read_nowait(path);
   if (fd < 0) return {Error::io_open, "cannot open " + path + ": " + internal::errno_text(errno)};
   struct stat st{};
   if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {

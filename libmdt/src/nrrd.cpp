@@ -2,6 +2,7 @@
 // scalar volume needs. Detached (.nhdr + data file) and attached (.nrrd) headers, raw and
 // gzip encodings, either byte order. Anything else is refused with a named error.
 #include <sys/stat.h>
+#include <unistd.h>
 #include <zlib.h>
 
 #include <algorithm>
@@ -457,12 +458,21 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
     fs::path dp(h.data_file);
     if (dp.is_relative()) dp = fs::path(path).parent_path() / dp;
     what = dp.string();
-    df.reset(std::fopen(what.c_str(), "rb"));
-    if (!df) return {Error::io_open, "cannot open data file " + what + " named by " + path + ": " + internal::errno_text(errno)};
-    // A header is untrusted: it must not point the reader at a FIFO or device that blocks.
+    // A header is untrusted: it must not point the reader at a FIFO or device that blocks,
+    // on open (hence no waiting there) or on read.
+    const int fd = internal::open_read_nowait(what);
+    if (fd < 0) return {Error::io_open, "cannot open data file " + what + " named by " + path + ": " + internal::errno_text(errno)};
     struct stat st{};
-    if (::fstat(::fileno(df.get()), &st) != 0 || !S_ISREG(st.st_mode))
+    if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+      ::close(fd);
       return {Error::io_open, "data file " + what + " named by " + path + " is not a regular file"};
+    }
+    df.reset(::fdopen(fd, "rb"));
+    if (!df) {
+      const int err = errno;
+      ::close(fd);
+      return {Error::io_open, "cannot open data file " + what + " named by " + path + ": " + internal::errno_text(err)};
+    }
     f = df.get();
   }
   if (auto st = skip_lines(f, h.line_skip, what); !st) return st;

@@ -10,6 +10,7 @@
 #include <deque>
 
 #include "internal/reader_impl.hpp"
+#include "internal/volume_io.hpp"
 #include "internal/threads.hpp"
 
 namespace mdt {
@@ -687,7 +688,7 @@ Result<Reader> Reader::open(const std::string& path, const DecodeLimits& limits)
   Reader rd;
   rd.impl_ = new Impl();
   rd.impl_->limits = limits;
-  rd.impl_->fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  rd.impl_->fd = internal::open_read_nowait(path);  // a FIFO is refused below, not waited on
   if (rd.impl_->fd < 0) return Status(Error::io_open, path + ": " + std::strerror(errno));
   struct stat st {};
   if (::fstat(rd.impl_->fd, &st) != 0 || !S_ISREG(st.st_mode))

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <zlib.h>
 
+#include <fcntl.h>
 #include <sched.h>
 #include <sys/mount.h>
 #include <sys/stat.h>
@@ -10,12 +11,16 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
+#include <future>
+#include <chrono>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <string>
 #include <vector>
 
+#include "mdt/codec.hpp"
 #include "mdt/io.hpp"
 #include "mdt/synth.hpp"
 #include "mdt/volume.hpp"
@@ -571,6 +576,30 @@ TEST(AtomicWrite, DiskFullIsNoSpaceAndKeepsOldFile) {
   });
   if (rc == -1) GTEST_SKIP() << "cannot mount a tiny tmpfs here (needs root or user namespaces); disk-full path untested";
   EXPECT_EQ(rc, 0) << "child check failed (10+n: got error code n)";
+}
+
+// A FIFO (or any file that is not regular) is refused at once, not waited on: named by a
+// header as its data file, given as a raw input, or opened as an .mdt file. Should a call
+// wait, the test opens the FIFO's other end to release it, then fails.
+TEST(RawIo, FifoInputsAreRefusedWithoutWaiting) {
+  const std::string dir = mdt_test::temp_dir();
+  const std::string fifo = dir + "/pipe.raw";
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0) << std::strerror(errno);
+  { std::ofstream h(dir + "/v.nhdr"); h << "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 4 4 4\nencoding: raw\ndata file: pipe.raw\n"; }
+  auto refused_at_once = [&](auto&& call) {
+    auto fut = std::async(std::launch::async, call);
+    if (fut.wait_for(std::chrono::seconds(20)) != std::future_status::ready) {
+      const int fd = ::open(fifo.c_str(), O_WRONLY | O_NONBLOCK);
+      if (fd >= 0) ::close(fd);
+      fut.wait();
+      return Error::ok;  // waited: reported below as not io_open
+    }
+    return fut.get();
+  };
+  EXPECT_EQ(refused_at_once([&] { return mdt::read_nrrd(dir + "/v.nhdr").code(); }), Error::io_open);
+  const uint64_t dims[3] = {4, 4, 4};
+  EXPECT_EQ(refused_at_once([&] { return mdt::read_raw(fifo, SampleType::u8, dims).code(); }), Error::io_open);
+  EXPECT_EQ(refused_at_once([&] { return mdt::Reader::open(fifo).status().code(); }), Error::io_open);
 }
 
 }  // namespace

@@ -26,4 +26,9 @@ std::vector<uint8_t> samples_in_order(const Volume& v, Endian endian);
 // "message (strerror)" for errno `err`.
 std::string errno_text(int err);
 
+// open(path, O_RDONLY) that never waits: a FIFO without a writer (or a device that blocks on
+// open) returns at once, for the caller's regular-file check to reject. O_NONBLOCK is
+// cleared again on what was opened. -1 with errno on failure.
+int open_read_nowait(const std::string& path) noexcept;
+
 }  // namespace mdt::internal
