@@ -44,7 +44,13 @@ void set_verbosity(int v) { g_verbosity.store(v); }
 
 void print_error(const std::string& subject, const mdt::Status& s) {
   Progress::done_active();
-  std::string line = "mdtcodec: " + subject + ": " + s.to_string();
+  // The library names the file in its messages too: say it once ("x.nhdr: code: line 5: ...",
+  // not "x.nhdr: code: x.nhdr: line 5: ...").
+  std::string msg = s.message();
+  if (!subject.empty() && msg.size() > subject.size() + 2 && msg.compare(0, subject.size(), subject) == 0 &&
+      msg.compare(subject.size(), 2, ": ") == 0)
+    msg.erase(0, subject.size() + 2);
+  std::string line = "mdtcodec: " + subject + ": " + mdt::error_name(s.code()) + (msg.empty() ? "" : ": " + msg);
   // One line, whatever the message holds.
   std::replace(line.begin(), line.end(), '\n', ' ');
   std::cerr << line << '\n';
