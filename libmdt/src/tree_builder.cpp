@@ -997,20 +997,46 @@ class LqPass {
     return !bad_;
   }
 
+  // Subtree-parallel pass: the work in preorder (each node's error depends on it alone). A
+  // node above depth `stop` (of height >= 3) is one task of its own; a node at `stop` is the
+  // task of its whole subtree (its parent is not a fast node).
+  struct Task {
+    uint32_t idx;
+    NodeBox box;
+    bool subtree;
+  };
+  void list_tasks(uint32_t idx, const NodeBox& box, int depth, int stop, std::vector<Task>& out) const {
+    out.push_back({idx, box, depth == stop});
+    if (depth == stop) return;
+    const TreeNode& n = nodes_[idx];
+    const int nch = BonGeometry::child_count(n.branch);
+    for (int c = 0; c < nch; ++c)
+      list_tasks(n.first_child + static_cast<uint32_t>(c), geo_.child(box, n.height, n.branch, static_cast<unsigned>(c)),
+                 depth + 1, stop, out);
+  }
+  void run_task(const Task& t) {
+    if (t.subtree) visit(t.idx, t.box, false);
+    else own(t.idx, t.box);
+  }
+  bool ok() const noexcept { return !bad_; }
+
  private:
   int rank() const noexcept { return K > 0 ? K : s_.k; }
 
+  void own(uint32_t idx, const NodeBox& box) {
+    TreeNode& n = nodes_[idx];
+    const double e = node_lq(coef_ + static_cast<std::size_t>(idx) * static_cast<std::size_t>(s_.nc), box);
+    if (!(e <= static_cast<double>(FLT_MAX))) {
+      bad_ = true;
+      n.error = FLT_MAX;
+    } else {
+      n.error = static_cast<float>(e);
+    }
+  }
+
   void visit(uint32_t idx, const NodeBox& box, bool done) {
     TreeNode& n = nodes_[idx];
-    if (!done) {
-      const double e = node_lq(coef_ + static_cast<std::size_t>(idx) * static_cast<std::size_t>(s_.nc), box);
-      if (!(e <= static_cast<double>(FLT_MAX))) {
-        bad_ = true;
-        n.error = FLT_MAX;
-      } else {
-        n.error = static_cast<float>(e);
-      }
-    }
+    if (!done) own(idx, box);
     if (n.height <= 1) return;
     const bool fast = K == 3 && n.height == 2 && box.hi[0] - box.lo[0] == 4 && box.hi[1] - box.lo[1] == 4 &&
                       box.hi[2] - box.lo[2] == 4;
@@ -1213,6 +1239,33 @@ bool build_parallel(const Setup& s, const T* data, TreeNode* nodes, double* coef
   return true;
 }
 
+// The Lq errors from the samples (LqPass), by subtrees side by side as in build_parallel.
+template <class T, int K>
+bool lq_pass(const Setup& s, const BonGeometry& geo, const T* data, TreeNode* nodes, const double* coef,
+             const uint64_t* level_start, uint64_t total, int H, unsigned threads) {
+  auto level_size = [&](int d) { return (d + 1 < H ? level_start[d + 1] : total) - level_start[d]; };
+  int D = 1;
+  if (threads >= 2 && total >= (uint64_t{1} << 16) && H >= 3)
+    while (D <= H - 2 && level_size(D) < 8 * uint64_t{threads}) ++D;
+  if (threads < 2 || total < (uint64_t{1} << 16) || H < 3 || D > H - 2)
+    return LqPass<T, K>(s, geo, data, nodes, coef).run();
+  // Every node above D costs a pass over its samples, the root one over all of them: those are
+  // tasks too, taken first (preorder puts the root first), so no thread waits on them alone.
+  std::vector<typename LqPass<T, K>::Task> tasks;
+  LqPass<T, K>(s, geo, data, nodes, coef).list_tasks(0, geo.root_box(), 0, D, tasks);
+  const unsigned n = static_cast<unsigned>(std::min<std::size_t>(threads, tasks.size()));
+  std::vector<char> ok(n, 1);
+  std::atomic<std::size_t> taken{0};
+  detail::run_on_threads(n, [&](unsigned t) {
+    LqPass<T, K> p(s, geo, data, nodes, coef);
+    for (std::size_t r; (r = taken.fetch_add(1)) < tasks.size();) p.run_task(tasks[r]);
+    ok[t] = p.ok();
+  });
+  bool all = true;
+  for (char o : ok) all = all && o;
+  return all;
+}
+
 template <class T, int K>
 void build_tree(const Setup& s, const T* data, TreeNode* nodes, double* coef, const uint64_t* level_start,
                 uint64_t total, int H, unsigned threads, double& root_e2, bool& overflow, bool& lq_bad) {
@@ -1250,8 +1303,8 @@ Status run_typed(BonTree& t, const Volume& v, const TreeOptions& opt, const Setu
   }
   const BonGeometry& geo = t.geometry();
   if (s.lq && !s.minmax) {
-    const bool ok = s.k == 3 ? LqPass<T, 3>(s, geo, data, nodes.data(), coef.data()).run()
-                             : LqPass<T, 0>(s, geo, data, nodes.data(), coef.data()).run();
+    const bool ok = s.k == 3 ? lq_pass<T, 3>(s, geo, data, nodes.data(), coef.data(), level_start, nodes.size(), levels, threads)
+                             : lq_pass<T, 0>(s, geo, data, nodes.data(), coef.data(), level_start, nodes.size(), levels, threads);
     lq_bad = lq_bad || !ok;
   }
   if (lq_bad)

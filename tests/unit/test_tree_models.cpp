@@ -289,7 +289,8 @@ TEST(TreeModels, RankEight) {
 // Subtrees built side by side (TreeOptions::threads) give the one-thread tree bit for bit:
 // every node's fields, stored error and coefficients, and the builder's double e^2. The
 // volumes are large enough (>= 2^16 nodes) for the parallel build to run, with partial
-// borders, in ranks 1 to 4, every model and inner product, and the L2, L-infinity and L1 norms.
+// borders, in ranks 1 to 4, every model and inner product, and the L2, L-infinity and L1
+// norms (L1: the errors come from the samples, by subtrees side by side too).
 TEST(TreeModels, ThreadCountDoesNotChangeTheTree) {
   struct Shape { std::vector<uint64_t> dims; SampleType type; };
   const Shape shapes[] = {{{200003}, SampleType::f64},
@@ -303,7 +304,6 @@ TEST(TreeModels, ThreadCountDoesNotChangeTheTree) {
     const mdt::Volume v = random_volume(sh.dims, sh.type, seed++, 0, hi);
     for (const Case& c : kCases) {
       for (double q : {2.0, static_cast<double>(INFINITY), 1.0}) {
-        if (q == 1.0 && c.model != Model::voxel_mean) continue;  // the sample pass, once is enough
         SCOPED_TRACE(describe(v, c) + " q " + std::to_string(q));
         TreeOptions o;
         o.model = c.model;
@@ -314,7 +314,7 @@ TEST(TreeModels, ThreadCountDoesNotChangeTheTree) {
         ASSERT_GE(one->node_count(), 1u << 16);
         auto e2_one = mdt::TreeBuilder::squared_errors(v, o);
         ASSERT_TRUE(e2_one.is_ok());
-        for (unsigned threads : {2u, 3u, 0u, 64u}) {
+        for (unsigned threads : {2u, 3u, 64u}) {
           o.threads = threads;
           auto many = BonTree::build(v, o);
           ASSERT_TRUE(many.is_ok()) << many.status().to_string();
