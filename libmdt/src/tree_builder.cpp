@@ -175,13 +175,7 @@ class Builder {
     for (int j = 0; j < rank(); ++j) root.hi[j] = s_.units[j];
     next_[0] = 1;
     const NodeAcc r = build(0, root, root_height, 0);
-    AxisMoments m[kMaxDims];
-    double b0 = 1;
-    for (int j = 0; j < rank(); ++j) {
-      m[j] = moments(s_, j, root.hi[j]);
-      b0 *= m[j].m0;
-    }
-    finalize(0, r, b0);
+    finalize_root(root, r);
     return r.e2;
   }
 
@@ -195,19 +189,10 @@ class Builder {
   // Parallel build, step 3: node idx of height h >= 2 from its built children (first at fc),
   // as build() would do it. The root (idx 0) is finalized here too.
   NodeAcc run_top(uint32_t idx, const NodeBox& box, int h, uint32_t fc, const NodeAcc* e2c) {
-    TreeNode& n = nodes_[idx];
-    const uint8_t br = branch_of(box, h);
-    n.branch = br;
-    n.height = static_cast<uint8_t>(h);
-    n.importance = 255;
-    n.reserved = 0;
-    n.first_child = fc;
+    const uint8_t br = start_node(idx, box, h);
+    nodes_[idx].first_child = fc;
     const NodeAcc r = combine(idx, box, h, br, fc, e2c);
-    if (idx == 0) {
-      double b0 = 1;
-      for (int j = 0; j < rank(); ++j) b0 *= moments(s_, j, box.hi[j]).m0;
-      finalize(0, r, b0);
-    }
+    if (idx == 0) finalize_root(box, r);
     return r;
   }
 
@@ -283,13 +268,27 @@ class Builder {
     nodes_[idx].error = static_cast<float>(l);
   }
 
-  NodeAcc build(uint32_t idx, const NodeBox& box, int h, int depth) {
+  // The fields of node idx that do not depend on the data; returns its branch bits.
+  uint8_t start_node(uint32_t idx, const NodeBox& box, int h) noexcept {
     TreeNode& n = nodes_[idx];
     const uint8_t br = branch_of(box, h);
     n.branch = br;
     n.height = static_cast<uint8_t>(h);
     n.importance = 255;
     n.reserved = 0;
+    return br;
+  }
+
+  // The root has no parent to finalize it (combine() finalizes the children).
+  void finalize_root(const NodeBox& root, const NodeAcc& r) noexcept {
+    double b0 = 1;
+    for (int j = 0; j < rank(); ++j) b0 *= moments(s_, j, root.hi[j]).m0;
+    finalize(0, r, b0);
+  }
+
+  NodeAcc build(uint32_t idx, const NodeBox& box, int h, int depth) {
+    TreeNode& n = nodes_[idx];
+    const uint8_t br = start_node(idx, box, h);
     if (h == 1) {
       n.first_child = 0;
       return s_.conv == Convention::cell ? bottom_cell(idx, box) : bottom_voxel(idx, box);
