@@ -9,6 +9,22 @@
 
 #include "common.hpp"
 
+namespace {
+
+// Data on stdout that did not all arrive (a full disk behind a redirection, a closed pipe when
+// SIGPIPE is ignored) is a failure, not a success with a truncated answer.
+int finish_stdout(int status) {
+  errno = 0;
+  std::cout.flush();
+  if (std::cout && std::fflush(stdout) == 0 && !std::ferror(stdout)) return status;
+  const int err = errno;
+  std::cerr << "mdtcodec: standard output: io_write: cannot write"
+            << (err != 0 ? std::string(": ") + std::strerror(err) : std::string()) << "\n";
+  return status == 0 ? mdtcodec::kExitFailure : status;
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
   // Past a file size limit (ulimit -f) the kernel sends SIGXFSZ, whose default action ends the
   // process and leaves the temporary output behind. Ignored, the write fails with EFBIG and the
@@ -35,7 +51,7 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    if (e.get_exit_code() == 0) return app.exit(e);  // --help, --version: stdout, status 0
+    if (e.get_exit_code() == 0) return finish_stdout(app.exit(e));  // --help, --version: stdout, status 0
     std::string what = e.what();
     for (auto& c : what)
       if (c == '\n') c = ' ';
@@ -49,15 +65,5 @@ int main(int argc, char** argv) {
       status = cmd.run();
       break;
     }
-  // Data on stdout that did not all arrive (a full disk behind a redirection, a closed pipe
-  // when SIGPIPE is ignored) is a failure, not a success with a truncated answer.
-  errno = 0;
-  std::cout.flush();
-  if (!std::cout || std::fflush(stdout) != 0 || std::ferror(stdout)) {
-    const int err = errno;
-    std::cerr << "mdtcodec: standard output: io_write: cannot write"
-              << (err != 0 ? std::string(": ") + std::strerror(err) : std::string()) << "\n";
-    return status == 0 ? mdtcodec::kExitFailure : status;
-  }
-  return status;
+  return finish_stdout(status);
 }

@@ -156,7 +156,8 @@ TEST(CliErrors, UnwritableStdoutIsAFailure) {
   const auto vol = mdt_cli::synth_volume(dir);
   ASSERT_EQ(run(dir, {"compress", vol, dir + "/v.mdt"}).status, 0);
   for (const std::string args : {"info --json '" + dir + "/v.mdt'", "info '" + dir + "/v.mdt'", "tree '" + vol + "'",
-                                 "compare '" + vol + "' '" + vol + "' --json"}) {
+                                 "compare '" + vol + "' '" + vol + "' --json", std::string("--help"),
+                                 std::string("compress --help")}) {
     SCOPED_TRACE(args);
     const std::string err = dir + "/.full.err";
     const std::string cmd = "'" + mdt_cli::mdtcodec() + "' " + args + " </dev/null >/dev/full 2>'" + err + "'";
