@@ -109,6 +109,9 @@ mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& ra
     if (!reader) return reader.status();
     return reader->decode();
   }
+  std::error_code ec;
+  if (fs::is_directory(path, ec)) return mdt::Status(mdt::Error::io_open, "is a directory, not a volume file");
+  if (!fs::exists(path, ec)) return mdt::Status(mdt::Error::io_open, "no such file");
   return mdt::Status(
       mdt::Error::unsupported,
       "unknown input type '" + fs::path(path).extension().string() +

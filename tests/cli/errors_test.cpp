@@ -35,6 +35,16 @@ TEST(CliErrors, MissingInputIsOneLineNamingTheFile) {
   expect_failure(run(dir, {"compare", missing, missing}), missing, "io_open");
   expect_failure(run(dir, {"decompress", dir + "/missing.mdt", dir + "/o.nhdr"}),
                  dir + "/missing.mdt", "io_open");
+  // A directory, or a missing file without an extension, is named as such (not "unknown type").
+  for (const std::string& cmd : {std::string("compress"), std::string("info"), std::string("tree")}) {
+    std::vector<std::string> args{cmd, dir};
+    if (cmd == "compress") args.push_back(dir + "/o.mdt");
+    const auto r = run(dir, args);
+    expect_failure(r, dir, "io_open");
+    EXPECT_NE(r.err.find("is a directory"), std::string::npos) << r.err;
+  }
+  const auto r = run(dir, {"compress", dir + "/noext", dir + "/o.mdt"});
+  expect_failure(r, dir + "/noext", "io_open");
   EXPECT_FALSE(mdt_cli::exists(dir + "/o.mdt"));
   EXPECT_FALSE(mdt_cli::exists(dir + "/o.nhdr"));
 }
