@@ -1,15 +1,21 @@
 #include "mdtrender/image.hpp"
 
+#include "mdt/io.hpp"
+
 #include <png.h>
 
 #include <OpenEXR/ImfChannelList.h>
 #include <OpenEXR/ImfFrameBuffer.h>
 #include <OpenEXR/ImfHeader.h>
 #include <OpenEXR/ImfOutputFile.h>
+#include <OpenEXR/ImfStdIO.h>
 
 #include <algorithm>
 #include <cmath>
 #include <exception>
+#include <span>
+#include <string>
+#include <vector>
 
 namespace mdtrender {
 
@@ -53,13 +59,22 @@ mdt::Status write_png(const std::string& path, const Image8& img) {
   pi.width = static_cast<png_uint_32>(img.width);
   pi.height = static_cast<png_uint_32>(img.height);
   pi.format = img.channels == 4 ? PNG_FORMAT_RGBA : PNG_FORMAT_RGB;
-  // The simplified API writes no tIME chunk, so identical pixels give identical files.
-  if (!png_image_write_to_file(&pi, path.c_str(), 0, img.data.data(), 0, nullptr)) {
+  // The simplified API writes no tIME chunk, so identical pixels give identical files. The
+  // PNG is made in memory, then written atomically (an old file survives a failed write).
+  png_alloc_size_t size = 0;
+  std::vector<uint8_t> bytes;
+  bool ok = png_image_write_get_memory_size(pi, size, 0, img.data.data(), 0, nullptr) != 0;
+  if (ok) {
+    bytes.resize(static_cast<std::size_t>(size));
+    ok = png_image_write_to_memory(&pi, bytes.data(), &size, 0, img.data.data(), 0, nullptr) != 0;
+    bytes.resize(static_cast<std::size_t>(size));
+  }
+  if (!ok) {
     std::string msg = pi.message;
     png_image_free(&pi);
-    return {mdt::Error::io_write, "cannot write PNG " + path + ": " + msg};
+    return {mdt::Error::io_write, "cannot make PNG " + path + ": " + msg};
   }
-  return mdt::Status::ok();
+  return mdt::write_file_atomic(path, bytes);
 }
 
 mdt::Result<Image8> read_png_rgb(const std::string& path) {
@@ -109,13 +124,19 @@ mdt::Status write_exr(const std::string& path, const FloatImage& img) {
     for (int c = 0; c < 4; ++c) {
       fb.insert(names[c], Imf::Slice(Imf::FLOAT, base + c * sizeof(float), xs, ys));
     }
-    Imf::OutputFile file(path.c_str(), header);
-    file.setFrameBuffer(fb);
-    file.writePixels(img.height);
+    // Made in memory, then written atomically (an old file survives a failed write).
+    Imf::StdOSStream os;
+    {
+      Imf::OutputFile file(os, header);
+      file.setFrameBuffer(fb);
+      file.writePixels(img.height);
+    }
+    const std::string bytes = os.str();
+    return mdt::write_file_atomic(
+        path, std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()));
   } catch (const std::exception& e) {
-    return {mdt::Error::io_write, "cannot write EXR " + path + ": " + e.what()};
+    return {mdt::Error::io_write, "cannot make EXR " + path + ": " + e.what()};
   }
-  return mdt::Status::ok();
 }
 
 }  // namespace mdtrender

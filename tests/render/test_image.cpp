@@ -1,6 +1,11 @@
 #include <gtest/gtest.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
+#include <csignal>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <iterator>
 
@@ -109,3 +114,36 @@ TEST(ImageIo, ExrIsWritten) {
   EXPECT_EQ(static_cast<unsigned char>(bytes[1]), 0x2f);
   EXPECT_EQ(write_exr("/nonexistent-dir/x.exr", f).code(), mdt::Error::io_write);
 }
+
+// PNG and EXR outputs are written atomically: when the write fails (here: past a file size
+// limit, in a child process), an existing file keeps its bytes and no temporary file is left.
+TEST(ImageIo, FailedWritesKeepTheOldFile) {
+  const std::string dir = mdt_test::temp_dir();
+  std::ofstream(dir + "/a.png") << "old png";
+  std::ofstream(dir + "/a.exr") << "old exr";
+  FloatImage f{200, 200, std::vector<float>(200 * 200 * 4, 0.0f)};
+  for (std::size_t i = 0; i < f.rgba.size(); ++i) f.rgba[i] = static_cast<float>((i * 7919) % 1000) / 1000.0f;
+  const pid_t pid = ::fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    std::signal(SIGXFSZ, SIG_IGN);
+    struct rlimit rl{};
+    rl.rlim_cur = rl.rlim_max = 1024;  // bytes: far below either image
+    if (::setrlimit(RLIMIT_FSIZE, &rl) != 0) ::_exit(77);
+    const auto png = write_png(dir + "/a.png", to_rgb8(f));
+    const auto exr = write_exr(dir + "/a.exr", f);
+    ::_exit(png.code() == mdt::Error::no_space && exr.code() == mdt::Error::no_space ? 0 : 1);
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFEXITED(status));
+  ASSERT_NE(WEXITSTATUS(status), 77) << "setrlimit failed";
+  EXPECT_EQ(WEXITSTATUS(status), 0) << "a write did not fail with no_space";
+  const std::string png_old = "old png", exr_old = "old exr";
+  EXPECT_EQ(slurp(dir + "/a.png"), std::vector<char>(png_old.begin(), png_old.end()));
+  EXPECT_EQ(slurp(dir + "/a.exr"), std::vector<char>(exr_old.begin(), exr_old.end()));
+  int files = 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) files += e.is_regular_file();
+  EXPECT_EQ(files, 2);  // no temporary file left
+}
+
