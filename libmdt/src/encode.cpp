@@ -11,6 +11,7 @@
 #include "internal/grid.hpp"
 #include "internal/page.hpp"
 #include "internal/threads.hpp"
+#include "internal/tree_builder.hpp"
 #include "mdt/codec.hpp"
 #include "mdt/io.hpp"
 
@@ -286,17 +287,9 @@ struct Encoder {
                            geo.child(it.box, n.height, n.branch, static_cast<unsigned>(cc)), it.depth + 1});
       }
     };
-    // The shallowest depth with at least 8 nodes per thread (of height >= 2) is split off.
-    const unsigned threads = tree.node_count() >= (uint64_t{1} << 16) ? worker_threads(o.threads) : 1;
-    int defer_depth = -1;
-    if (threads > 1) {
-      const int H = geo.root_height();
-      for (int d = 1; d <= H - 2 && defer_depth < 0; ++d) {
-        uint64_t cnt = 1;
-        for (int j = 0; j < k; ++j) cnt *= (uint64_t{geo.units()[j]} + (uint64_t{1} << (H - d)) - 1) >> (H - d);
-        if (cnt >= 8 * uint64_t{threads}) defer_depth = d;
-      }
-    }
+    // Subtrees at the tree builder's split depth are decided side by side.
+    const unsigned threads = worker_threads(o.threads);
+    const int defer_depth = split_depth(geo.units(), k, geo.root_height(), tree.node_count(), threads);
     std::vector<Todo> stack, deferred;
     stack.push_back({0, geo.root_box(), 0});
     Acc total;

@@ -1164,12 +1164,9 @@ uint8_t leaf_importance(const Setup& s, const BonGeometry& geo, const T* data, c
 template <class T, int K>
 bool build_parallel(const Setup& s, const T* data, TreeNode* nodes, double* coef, const uint64_t* level_start,
                     uint64_t total, int H, unsigned threads, double& root_e2, bool& overflow, bool& lq_bad) {
-  constexpr uint64_t kMinNodes = uint64_t{1} << 16;
-  if (threads < 2 || total < kMinNodes || H < 3) return false;
+  const int D = detail::split_depth(s.units, s.k, H, total, threads);
+  if (D < 0) return false;
   auto level_size = [&](int d) { return (d + 1 < H ? level_start[d + 1] : total) - level_start[d]; };
-  int D = 1;
-  while (D <= H - 2 && level_size(D) < 8 * uint64_t{threads}) ++D;
-  if (D > H - 2) return false;  // subtrees of height >= 2 only
   Builder<T, K> top(s, data, nodes, coef, level_start, H);
   const int k = s.k;
   // Boxes of depths 0..D in level order.
@@ -1192,12 +1189,11 @@ bool build_parallel(const Setup& s, const T* data, TreeNode* nodes, double* coef
   std::vector<uint64_t> starts(nsub * static_cast<std::size_t>(H));
   std::vector<uint64_t> next(level_start, level_start + H);
   for (std::size_t r = 0; r < nsub; ++r) {
+    uint32_t w[kMaxDims];
+    for (int j = 0; j < k; ++j) w[j] = sub[r].hi[j] - sub[r].lo[j];
     for (int d = D + 1; d < H; ++d) {
-      const int h = H - d;
-      uint64_t cnt = 1;
-      for (int j = 0; j < k; ++j) cnt *= (uint64_t{sub[r].hi[j] - sub[r].lo[j]} + (uint64_t{1} << h) - 1) >> h;
       starts[r * std::size_t(H) + std::size_t(d)] = next[std::size_t(d)];
-      next[std::size_t(d)] += cnt;
+      next[std::size_t(d)] += detail::nodes_at_height(w, k, H - d);
     }
   }
   for (int d = D + 1; d < H; ++d)
@@ -1241,13 +1237,9 @@ bool build_parallel(const Setup& s, const T* data, TreeNode* nodes, double* coef
 // The Lq errors from the samples (LqPass), by subtrees side by side as in build_parallel.
 template <class T, int K>
 bool lq_pass(const Setup& s, const BonGeometry& geo, const T* data, TreeNode* nodes, const double* coef,
-             const uint64_t* level_start, uint64_t total, int H, unsigned threads) {
-  auto level_size = [&](int d) { return (d + 1 < H ? level_start[d + 1] : total) - level_start[d]; };
-  int D = 1;
-  if (threads >= 2 && total >= (uint64_t{1} << 16) && H >= 3)
-    while (D <= H - 2 && level_size(D) < 8 * uint64_t{threads}) ++D;
-  if (threads < 2 || total < (uint64_t{1} << 16) || H < 3 || D > H - 2)
-    return LqPass<T, K>(s, geo, data, nodes, coef).run();
+             uint64_t total, int H, unsigned threads) {
+  const int D = detail::split_depth(s.units, s.k, H, total, threads);
+  if (D < 0) return LqPass<T, K>(s, geo, data, nodes, coef).run();
   // Every node above D costs a pass over its samples, the root one over all of them: those are
   // tasks too, taken first (preorder puts the root first), so no thread waits on them alone.
   std::vector<typename LqPass<T, K>::Task> tasks;
@@ -1302,8 +1294,8 @@ Status run_typed(BonTree& t, const Volume& v, const TreeOptions& opt, const Setu
   }
   const BonGeometry& geo = t.geometry();
   if (s.lq && !s.minmax) {
-    const bool ok = s.k == 3 ? lq_pass<T, 3>(s, geo, data, nodes.data(), coef.data(), level_start, nodes.size(), levels, threads)
-                             : lq_pass<T, 0>(s, geo, data, nodes.data(), coef.data(), level_start, nodes.size(), levels, threads);
+    const bool ok = s.k == 3 ? lq_pass<T, 3>(s, geo, data, nodes.data(), coef.data(), nodes.size(), levels, threads)
+                             : lq_pass<T, 0>(s, geo, data, nodes.data(), coef.data(), nodes.size(), levels, threads);
     lq_bad = lq_bad || !ok;
   }
   if (lq_bad)

@@ -1,11 +1,34 @@
 // The BON tree builder (friend of BonTree). Implementation in tree_builder.cpp.
 #pragma once
 
+#include <array>
+#include <cstdint>
 #include <vector>
 
 #include "mdt/tree.hpp"
 
 namespace mdt {
+
+namespace detail {
+// Nodes at height h of the BON (sub)tree over a box of `widths` units per axis, aligned to
+// 2^h: prod_j ceil(width_j / 2^h).
+inline uint64_t nodes_at_height(const uint32_t* widths, int k, int h) noexcept {
+  uint64_t n = 1;
+  for (int j = 0; j < k; ++j) n *= (uint64_t{widths[j]} + (uint64_t{1} << h) - 1) >> h;
+  return n;
+}
+
+// Where the tree build, the Lq pass and the pruning split a tree into subtrees for `threads`
+// workers: the shallowest depth d <= H - 2 (subtrees of height >= 2) holding at least 8
+// nodes per thread. -1: work on one thread (one thread asked, under 2^16 nodes, or no such d).
+inline int split_depth(const std::array<uint32_t, kMaxDims>& units, int k, int H, uint64_t nodes,
+                       unsigned threads) noexcept {
+  if (threads < 2 || nodes < (uint64_t{1} << 16)) return -1;
+  for (int d = 1; d <= H - 2; ++d)
+    if (nodes_at_height(units.data(), k, H - d) >= 8 * uint64_t{threads}) return d;
+  return -1;
+}
+}  // namespace detail
 
 struct TreeBuilder {
   // Everything BonTree::build does, after option validation.
