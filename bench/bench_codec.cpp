@@ -9,6 +9,7 @@
 #include <zlib.h>
 #include <zstd.h>
 
+#include <chrono>
 #include <cstring>
 #include <filesystem>
 #include <map>
@@ -283,6 +284,53 @@ void register_all() {
   }
 }
 
-const int registered = (register_all(), 0);
+// Thin volumes (generated): the automatic page height counts the volume's extents, so a slab
+// of a few slices or a short 4-D series gets pages of about as many samples as a cube. Each:
+// the default file against the same encode at the cube height floor(18/k) (64^3 in 3-D, 16^4
+// in 4-D), in bytes and in encode seconds; max_err_sigma checks the bound of both.
+void register_thin() {
+  struct Thin { const char* name; mdt::SynthKind kind; mdt::SampleType type; std::vector<uint64_t> dims; };
+  static const Thin thin[] = {
+      {"slab_blobs_u16_1024x1024x6", mdt::SynthKind::blobs, mdt::SampleType::u16, {1024, 1024, 6}},
+      {"slab_noise_u8_1024x1024x6", mdt::SynthKind::noise, mdt::SampleType::u8, {1024, 1024, 6}},
+      {"series_blobs4d_u8_128x128x128x2", mdt::SynthKind::blobs4d, mdt::SampleType::u8, {128, 128, 128, 2}},
+      {"strip_marschner_lobb_f32_4096x4096x1", mdt::SynthKind::marschner_lobb, mdt::SampleType::f32, {4096, 4096, 1}},
+  };
+  for (const Thin& t : thin) {
+    for (double err : {0.0, 0.01}) {
+      const std::string name = std::string("BM_Codec_ThinVolume/") + t.name + "/e" + std::to_string(err).substr(0, 4);
+      benchmark::RegisterBenchmark(name.c_str(), [&t, err](benchmark::State& st) {
+        mdt::SynthOptions so;
+        so.dims = t.dims;
+        so.type = t.type;
+        auto v = mdt::synthesize(t.kind, so);
+        if (!v) { st.SkipWithError(v.status().to_string().c_str()); return; }
+        mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+        mdt::EncodeOptions cube = o;
+        cube.page_height = 18 / static_cast<int>(t.dims.size());
+        for (auto _ : st) {
+          const auto t0 = std::chrono::steady_clock::now();
+          auto a = mdt::encode(*v, o);
+          const auto t1 = std::chrono::steady_clock::now();
+          auto b = mdt::encode(*v, cube);
+          const auto t2 = std::chrono::steady_clock::now();
+          if (!a || !b) { st.SkipWithError("encode failed"); return; }
+          st.counters["default_P"] = mdt::Reader::open_memory(a->bytes)->info().page_height;
+          st.counters["cube_P"] = cube.page_height;
+          st.counters["default_ratio"] = a->report.ratio;
+          st.counters["cube_ratio"] = b->report.ratio;
+          st.counters["default_over_cube_bytes"] =
+              static_cast<double>(a->bytes.size()) / static_cast<double>(b->bytes.size());
+          st.counters["default_over_cube_seconds"] =
+              std::chrono::duration<double>(t1 - t0).count() / std::chrono::duration<double>(t2 - t1).count();
+          const double sigma = a->report.sigma > 0 ? a->report.sigma : 1;
+          st.counters["max_err_sigma"] = std::max(a->report.max_abs_error, b->report.max_abs_error) / sigma;
+        }
+      })->Unit(benchmark::kMillisecond)->Iterations(1)->Repetitions(3);
+    }
+  }
+}
+
+const int registered = (register_all(), register_thin(), 0);
 
 }  // namespace

@@ -100,6 +100,27 @@ Status validate(const Volume& v, const EncodeOptions& o) {
 // Volumes up to this many samples get the page-height search of Encoder::layout_auto.
 constexpr uint64_t kPageSearchSamples = uint64_t{1} << 21;
 
+// The automatic page height (EncodeOptions::page_height = 0): from floor(18/k) (64^3 samples in
+// 3-D, 16^4 in 4-D), raised while a page would hold less than half that many samples of this
+// volume, counted over its extents, so that a thin axis (a slab of a few slices, a short time
+// series, a 2-D strip) does not shrink every page; at most root height - 1 (2 pages or more),
+// at least the record height. A 1024x1024x6 u16 slab at 0.01 sigma: its 64x64x6 pages made the
+// file 1.6x larger than 256x256x6 pages (bench BM_Codec_ThinVolume).
+int auto_page_height(const BonGeometry& g, int record_height) {
+  const int k = g.rank(), root = g.root_height();
+  int P = std::max({1, std::min(18 / k, root - 1), std::min(record_height, root)});
+  const double half_target = static_cast<double>(k * (18 / k) - 1);  // log2 of half the samples
+  auto page_samples_log2 = [&](int p) {
+    double bits = 0;
+    for (int j = 0; j < k; ++j)
+      bits += std::min(static_cast<double>(p),
+                       std::log2(static_cast<double>(std::max<uint32_t>(1, g.sample_dims()[static_cast<std::size_t>(j)]))));
+    return bits;
+  };
+  while (P < root - 1 && page_samples_log2(P) < half_target) ++P;
+  return P;
+}
+
 struct Encoder {
   const Volume& v;
   const EncodeOptions& o;
@@ -405,7 +426,7 @@ struct Encoder {
     h.coef_type = coefficient_type(o.model, v.type());
     h.root_height = g.root_height();
     int P = o.page_height;
-    if (P == 0) P = std::max({1, std::min(18 / k, h.root_height - 1), std::min(o.record_height, h.root_height)});
+    if (P == 0) P = auto_page_height(g, o.record_height);
     h.page_height = std::min(P, h.root_height);
     h.record_height = std::min(o.record_height, h.page_height);
     h.prune_height = (o.model == Model::cell_linear && o.cluster == 125) ? 2 : 1;

@@ -197,6 +197,69 @@ TEST(Codec, EighthRegionReadsFarLessThanTheFile) {
   EXPECT_LT(r->stats().bytes_read, e->bytes.size() / 4);
 }
 
+// The automatic page height (EncodeOptions::page_height = 0), on volumes above the 2^21-sample
+// search: floor(18/k), raised while a page would hold less than half of 2^(k floor(18/k))
+// samples of the volume. Expected heights worked by hand from the extents.
+TEST(Codec, AutomaticPageHeightCountsTheVolumesExtents) {
+  struct Want { std::vector<uint64_t> dims; int page_height; };
+  const Want cases[] = {
+      {{136, 136, 136}, 6},     // 64^3 pages, as for every cube
+      {{1024, 1024, 3}, 8},     // 64x64x3 = 2^13.6 samples, 128x128x3 2^15.6, 256x256x3 2^17.6
+      {{40, 40, 40, 40}, 4},    // 16^4
+      {{128, 128, 128, 2}, 5},  // 16^3 x 2 = 2^13, 32^3 x 2 = 2^16 >= 2^15
+      {{100000, 30}, 13},       // 512 x 30 = 2^13.9, ..., 8192 x 30 = 2^17.9
+  };
+  for (const Want& w : cases) {
+    mdt::SynthOptions so;
+    so.dims = w.dims;
+    so.type = SampleType::u8;
+    so.value = 7;
+    Volume v = mdt::synthesize(mdt::SynthKind::constant, so).value();
+    ASSERT_GT(v.sample_count(), uint64_t{1} << 21);
+    auto e = mdt::encode(v, mdt::EncodeOptions::lossless());
+    ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+    EXPECT_EQ(mdt::Reader::open_memory(e->bytes)->info().page_height, w.page_height) << v.sample_count();
+    mdt::EncodeOptions fixed = mdt::EncodeOptions::lossless();
+    fixed.page_height = 6;  // an explicit height is kept
+    auto f = mdt::encode(v, fixed);
+    ASSERT_TRUE(f.is_ok());
+    EXPECT_EQ(mdt::Reader::open_memory(f->bytes)->info().page_height, 6);
+  }
+}
+
+// What the rule is for: on a slab of 3 slices, 64x64x3 pages cost far more than 256x256x3
+// (0.60x the bytes here, 0.01 sigma; the bound holds either way).
+TEST(Codec, ThinSlabGetsLargerPagesAndASmallerFile) {
+  const Volume v = make_blobs(SampleType::u16, {1024, 1024, 3});
+  mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.01);
+  auto a = mdt::encode(v, o);
+  o.page_height = 6;
+  auto b = mdt::encode(v, o);
+  ASSERT_TRUE(a.is_ok() && b.is_ok());
+  EXPECT_LT(static_cast<double>(a->bytes.size()), 0.8 * static_cast<double>(b->bytes.size()));
+  const mdt::FileInfo info = mdt::Reader::open_memory(a->bytes)->info();
+  EXPECT_LE(compare(v, decode_all(a->bytes)).max, static_cast<long double>(info.eps));
+}
+
+// On volumes of at most 2^21 samples the automatic layout is within 15 % of one page.
+TEST(Codec, AutomaticPagesCostAtMost15PercentOnSmallVolumes) {
+  std::vector<std::pair<const char*, Volume>> vols;
+  vols.emplace_back("marschner-lobb 64^3", make_ml({64, 64, 64}));
+  vols.emplace_back("blobs u8 96x80x70", make_blobs(SampleType::u8, {96, 80, 70}));
+  vols.emplace_back("blobs u16 512x512x4", make_blobs(SampleType::u16, {512, 512, 4}));
+  for (auto& [name, v] : vols) {
+    for (double err : {0.0, 0.01}) {
+      mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+      auto a = mdt::encode(v, o);
+      o.page_height = 30;  // capped at the root height: one page
+      auto one = mdt::encode(v, o);
+      ASSERT_TRUE(a.is_ok() && one.is_ok());
+      EXPECT_LE(static_cast<double>(a->bytes.size()), 1.15 * static_cast<double>(one->bytes.size()))
+          << name << " error " << err;
+    }
+  }
+}
+
 TEST(Codec, SliceOf4DEqualsExtracted3D) {
   mdt::SynthOptions so;
   so.dims = {12, 10, 9, 5};
