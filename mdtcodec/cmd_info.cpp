@@ -27,6 +27,39 @@ void print_lines(const std::vector<std::pair<std::string, std::string>>& rows) {
     std::cout << r.first << ':' << std::string(w + 1 - r.first.size(), ' ') << r.second << '\n';
 }
 
+std::string spacing_text(const std::vector<double>& sp) {
+  std::string r;
+  for (double x : sp) r += (r.empty() ? "" : " ") + fmt(x);
+  return r;
+}
+
+std::string vector_text(const std::vector<double>& x) {
+  if (x.empty()) return "none";
+  std::string r = "(";
+  for (std::size_t i = 0; i < x.size(); ++i) r += (i ? "," : "") + fmt(x[i]);
+  return r + ")";
+}
+
+// The NRRD-style space fields, as text rows or as one JSON value (null without a frame).
+void add_frame_rows(const std::optional<mdt::SpaceFrame>& f, std::vector<std::pair<std::string, std::string>>& rows) {
+  if (!f) return;
+  rows.emplace_back("space", f->space.empty() ? "dimension " + std::to_string(f->dimension) : f->space);
+  std::string dirs;
+  for (const auto& d : f->directions) dirs += (dirs.empty() ? "" : " ") + vector_text(d);
+  rows.emplace_back("space_directions", dirs);
+  if (!f->origin.empty()) rows.emplace_back("space_origin", vector_text(f->origin));
+}
+
+Json frame_json(const std::optional<mdt::SpaceFrame>& f) {
+  if (!f) return nullptr;
+  Json dirs = Json::array();
+  for (const auto& d : f->directions) dirs.push_back(d.empty() ? Json(nullptr) : Json(d));
+  return Json{{"name", f->space.empty() ? Json(nullptr) : Json(f->space)},
+              {"dimension", f->dimension},
+              {"origin", f->origin.empty() ? Json(nullptr) : Json(f->origin)},
+              {"directions", dirs}};
+}
+
 int info_volume(const InfoArgs& a) {
   auto vol = load_volume(a.file, a.raw, /*allow_mdt=*/false);
   if (!vol) return fail(a.file, vol.status());
@@ -38,6 +71,7 @@ int info_volume(const InfoArgs& a) {
                 {"rank", v.rank()},
                 {"dims", v.dims()},
                 {"spacing", v.spacing()},
+                {"space", frame_json(v.frame())},
                 {"type", mdt::sample_type_name(v.type())},
                 {"samples", v.sample_count()},
                 {"bytes", v.byte_size()},
@@ -47,16 +81,19 @@ int info_volume(const InfoArgs& a) {
                 {"sigma", number(st.stddev)}});
     return kExitOk;
   }
-  print_lines({{"file", a.file},
-               {"kind", "volume"},
-               {"dims", dims_string(v.dims())},
-               {"type", mdt::sample_type_name(v.type())},
-               {"samples", std::to_string(v.sample_count())},
-               {"bytes", std::to_string(v.byte_size())},
-               {"min", fmt(st.min)},
-               {"max", fmt(st.max)},
-               {"mean", fmt(st.mean)},
-               {"sigma", fmt(st.stddev)}});
+  std::vector<std::pair<std::string, std::string>> rows{{"file", a.file},
+                                                        {"kind", "volume"},
+                                                        {"dims", dims_string(v.dims())},
+                                                        {"spacing", spacing_text(v.spacing())}};
+  add_frame_rows(v.frame(), rows);
+  rows.insert(rows.end(), {{"type", mdt::sample_type_name(v.type())},
+                           {"samples", std::to_string(v.sample_count())},
+                           {"bytes", std::to_string(v.byte_size())},
+                           {"min", fmt(st.min)},
+                           {"max", fmt(st.max)},
+                           {"mean", fmt(st.mean)},
+                           {"sigma", fmt(st.stddev)}});
+  print_lines(rows);
   return kExitOk;
 }
 
@@ -92,6 +129,7 @@ int info_mdt(const InfoArgs& a) {
         {"rank", f.rank},
         {"dims", f.dims},
         {"spacing", f.spacing},
+        {"space", frame_json(f.frame)},
         {"type", mdt::sample_type_name(f.type)},
         {"model", mdt::model_name(f.model)},
         {"inner_product", f.inner_product == mdt::InnerProduct::integral ? "integral" : "grid-sum"},
@@ -139,12 +177,14 @@ int info_mdt(const InfoArgs& a) {
     mix_text += (mix_text.empty() ? "" : " ") + name + "=" + std::to_string(n);
   for (const auto& [name, n] : pmix)
     pmix_text += (pmix_text.empty() ? "" : " ") + name + "=" + std::to_string(n);
-  print_lines(
-      {{"file", a.file},
-       {"kind", "mdt"},
-       {"format_version", std::to_string(f.format_version)},
-       {"dims", dims_string(f.dims)},
-       {"type", mdt::sample_type_name(f.type)},
+  std::vector<std::pair<std::string, std::string>> rows{{"file", a.file},
+                                                        {"kind", "mdt"},
+                                                        {"format_version", std::to_string(f.format_version)},
+                                                        {"dims", dims_string(f.dims)},
+                                                        {"spacing", spacing_text(f.spacing)}};
+  add_frame_rows(f.frame, rows);
+  rows.insert(rows.end(),
+      {{"type", mdt::sample_type_name(f.type)},
        {"model", mdt::model_name(f.model)},
        {"inner_product", f.inner_product == mdt::InnerProduct::integral ? "integral" : "grid-sum"},
        {"norm", norm_name(f.norm_q)},
@@ -163,6 +203,7 @@ int info_mdt(const InfoArgs& a) {
        {"input_bytes", std::to_string(f.input_bytes)},
        {"ratio", fmt(ratio)},
        {"bits_per_sample", fmt(bps)}});
+  print_lines(rows);
   if (a.pages) {
     std::cout << "page  codec         record_bytes  sample_bytes  retained  bits/retained\n";
     for (const auto& p : pages) {

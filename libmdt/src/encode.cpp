@@ -77,6 +77,7 @@ enum : uint8_t { kHidden = 0, kInterior = 1, kLeaf = 2 };
 
 Status validate(const Volume& v, const EncodeOptions& o) {
   if (v.rank() < 1) return {Error::invalid_argument, "the volume is empty"};
+  if (v.frame()) MDT_RETURN_IF_ERROR(check_space_frame(*v.frame(), v.rank()));
   if (!(o.error >= 0) || !std::isfinite(o.error))
     return {Error::invalid_argument, "error threshold must be finite and >= 0"};
   if (!(o.norm_q >= 1)) return {Error::invalid_argument, "norm exponent q must be >= 1 or inf"};
@@ -796,8 +797,9 @@ struct Encoder {
       }
       imp_text.assign(s.begin(), s.end());
     }
+    const std::vector<uint8_t> frame = v.frame() ? write_space_frame(*v.frame()) : std::vector<uint8_t>{};
     std::vector<SectionEntry> secs;
-    const uint32_t nsec = imp_text.empty() ? 3 : 4;
+    const uint32_t nsec = 3 + (imp_text.empty() ? 0 : 1) + (frame.empty() ? 0 : 1);
     h.section_count = nsec;
     h.section_table_offset = kHeaderSize;
     uint64_t off = kHeaderSize + nsec * kSectionEntrySize + 4;
@@ -809,6 +811,7 @@ struct Encoder {
     add(kSectionPageIndex, 0, index.bytes(), true);
     add(kSectionPageData, 0, data.bytes(), false);  // covered by per-page checksums
     if (!imp_text.empty()) add(kSectionImportance, kSectionFlagOptional, imp_text, true);
+    if (!frame.empty()) add(kSectionSpaceFrame, kSectionFlagOptional, frame, true);
 
     ByteWriter f;
     write_header(f, h);
@@ -826,6 +829,7 @@ struct Encoder {
     f.raw(index.bytes().data(), index.size());
     f.raw(data.bytes().data(), data.size());
     f.raw(imp_text.data(), imp_text.size());
+    f.raw(frame.data(), frame.size());
 
     // ---- achieved ----
     rep.input_bytes = v.byte_size();

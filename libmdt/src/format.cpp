@@ -169,6 +169,54 @@ SampleType coefficient_type(Model m, SampleType data) noexcept {
   return SampleType::f32;
 }
 
+std::vector<uint8_t> write_space_frame(const SpaceFrame& f) {
+  ByteWriter w;
+  uint8_t mask = 0;
+  for (std::size_t j = 0; j < f.directions.size(); ++j)
+    if (!f.directions[j].empty()) mask = static_cast<uint8_t>(mask | (1u << j));
+  w.u8(static_cast<uint8_t>(f.dimension));
+  w.u8(f.origin.empty() ? 0 : 1);
+  w.u8(mask);
+  w.u8(static_cast<uint8_t>(f.space.size()));
+  for (char c : f.space) w.u8(static_cast<uint8_t>(c));
+  for (double x : f.origin) w.f64(x);
+  for (const auto& d : f.directions)
+    for (double x : d) w.f64(x);
+  return std::move(w.bytes());
+}
+
+Status read_space_frame(std::span<const uint8_t> bytes, int rank, SpaceFrame& out) {
+  ByteReader r(bytes);
+  SpaceFrame f;
+  f.dimension = r.u8();
+  const uint8_t flags = r.u8();
+  const uint8_t mask = r.u8();
+  const uint8_t name_len = r.u8();
+  const auto name = r.take(name_len);
+  if (!r.ok()) return {Error::corrupt_data, "space frame section is truncated"};
+  if (flags & ~1u) return {Error::reserved_bits, "reserved space frame flag bits are set"};
+  if (rank < 8 && (mask >> rank) != 0) return {Error::reserved_bits, "space frame names directions of axes the volume does not have"};
+  f.space.assign(name.begin(), name.end());
+  const auto s = static_cast<std::size_t>(f.dimension);
+  if (s < 1 || s > static_cast<std::size_t>(kMaxDims)) return {Error::corrupt_data, "space frame dimension " + std::to_string(s) + " is not 1..8"};
+  if (flags & 1) {
+    f.origin.resize(s);
+    for (auto& x : f.origin) x = r.f64();
+  }
+  f.directions.resize(static_cast<std::size_t>(rank));
+  for (int j = 0; j < rank; ++j) {
+    if (!((mask >> j) & 1)) continue;
+    auto& d = f.directions[static_cast<std::size_t>(j)];
+    d.resize(s);
+    for (auto& x : d) x = r.f64();
+  }
+  if (!r.ok()) return {Error::corrupt_data, "space frame section is truncated"};
+  if (r.remaining() != 0) return {Error::corrupt_data, "space frame section has " + std::to_string(r.remaining()) + " bytes after its last field"};
+  if (auto st = check_space_frame(f, rank); !st) return {Error::corrupt_data, st.message()};
+  out = std::move(f);
+  return Status::ok();
+}
+
 std::size_t record_size(const Header& h) {
   return 12 + static_cast<std::size_t>(coefficient_count(h.model, h.rank)) * sample_size(h.coef_type);
 }

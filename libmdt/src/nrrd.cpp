@@ -97,6 +97,44 @@ Status parse_err(std::size_t line, const std::string& what) {
   return {Error::parse_error, "line " + std::to_string(line) + ": " + what};
 }
 
+// NRRD vectors: "(x,y,z)" (white space allowed around the numbers), and with allow_none the
+// word "none" for an axis without one. Every value must be finite.
+Status parse_vectors(std::string_view v, std::size_t line, const char* what, bool allow_none,
+                     std::vector<std::vector<double>>& out) {
+  std::size_t i = 0;
+  auto skip_ws = [&] { while (i < v.size() && std::isspace(static_cast<unsigned char>(v[i]))) ++i; };
+  for (skip_ws(); i < v.size(); skip_ws()) {
+    if (v[i] != '(') {
+      const std::size_t b = i;
+      while (i < v.size() && !std::isspace(static_cast<unsigned char>(v[i]))) ++i;
+      const std::string tok = lower(v.substr(b, i - b));
+      if (allow_none && tok == "none") {
+        out.emplace_back();
+        continue;
+      }
+      return parse_err(line, std::string(what) + ": expected '(' or 'none', got '" + tok.substr(0, 32) + "'");
+    }
+    const std::size_t close = v.find(')', i);
+    if (close == std::string_view::npos) return parse_err(line, std::string(what) + ": a vector has no ')'");
+    std::vector<double> vec;
+    std::string_view body = v.substr(i + 1, close - i - 1);
+    for (std::size_t b = 0;;) {
+      const std::size_t comma = body.find(',', b);
+      const std::string_view tok = trim(body.substr(b, comma == std::string_view::npos ? std::string_view::npos : comma - b));
+      double d = 0;
+      if (!parse_double(tok, d)) return parse_err(line, std::string(what) + ": '" + std::string(tok.substr(0, 32)) + "' is not a number");
+      if (!std::isfinite(d)) return parse_err(line, std::string(what) + ": '" + std::string(tok.substr(0, 32)) + "' is not finite");
+      vec.push_back(d);
+      if (comma == std::string_view::npos) break;
+      b = comma + 1;
+    }
+    out.push_back(std::move(vec));
+    i = close + 1;
+  }
+  if (out.empty()) return parse_err(line, std::string(what) + " has no values");
+  return Status::ok();
+}
+
 enum class Encoding { raw, gzip };
 
 struct Header {
@@ -107,6 +145,12 @@ struct Header {
   std::size_t sizes_line = 0;
   std::vector<double> spacings;
   std::size_t spacings_line = 0;
+  std::string space;  // canonical name
+  int space_dimension = 0;
+  std::size_t space_line = 0, space_dimension_line = 0;
+  std::vector<std::vector<double>> directions;  // per axis; empty = "none"
+  std::vector<double> origin;
+  std::size_t directions_line = 0, origin_line = 0;
   std::optional<Endian> endian;
   std::optional<Encoding> encoding;
   std::string data_file;
@@ -120,12 +164,10 @@ struct Header {
 // scalar volume needs here.
 bool is_ignored_field(const std::string& f) {
   static constexpr std::string_view kIgnored[] = {
-      "content", "number", "block size", "blocksize", "space", "space dimension",
-      "spacedimension", "thicknesses", "axis mins", "axismins", "axis maxs", "axismaxs",
-      "space directions", "spacedirections", "centers", "centerings", "kinds", "labels",
-      "units", "min", "max", "old min", "oldmin", "old max", "oldmax", "sample units",
-      "sampleunits", "space units", "spaceunits", "space origin", "spaceorigin",
-      "measurement frame", "measurementframe"};
+      "content", "number", "block size", "blocksize", "thicknesses", "axis mins", "axismins",
+      "axis maxs", "axismaxs", "centers", "centerings", "kinds", "labels", "units", "min", "max",
+      "old min", "oldmin", "old max", "oldmax", "sample units", "sampleunits", "space units",
+      "spaceunits", "measurement frame", "measurementframe"};
   return std::find(std::begin(kIgnored), std::end(kIgnored), f) != std::end(kIgnored);
 }
 
@@ -235,6 +277,38 @@ Status parse_field(const std::string& field, std::string_view value, std::size_t
     h.line_skip_line = line;
     return Status::ok();
   }
+  if (field == "space") {
+    if (dup(h.space_line)) return parse_err(line, "duplicate field 'space'");
+    const auto c = canonical_space(normalize(value));
+    if (!c) return {Error::unsupported, "line " + std::to_string(line) + ": unknown space '" + std::string(value.substr(0, 64)) + "'"};
+    h.space = c->first;
+    h.space_dimension = c->second;
+    h.space_line = line;
+    return Status::ok();
+  }
+  if (field == "space dimension" || field == "spacedimension") {
+    if (dup(h.space_dimension_line)) return parse_err(line, "duplicate field 'space dimension'");
+    int d = 0;
+    if (!parse_int(trim(value), d) || d < 1 || d > kMaxDims)
+      return parse_err(line, "space dimension '" + std::string(trim(value)) + "' is not an integer 1..8");
+    h.space_dimension = d;
+    h.space_dimension_line = line;
+    return Status::ok();
+  }
+  if (field == "space directions" || field == "spacedirections") {
+    if (dup(h.directions_line)) return parse_err(line, "duplicate field 'space directions'");
+    h.directions_line = line;
+    return parse_vectors(value, line, "space directions", true, h.directions);
+  }
+  if (field == "space origin" || field == "spaceorigin") {
+    if (dup(h.origin_line)) return parse_err(line, "duplicate field 'space origin'");
+    std::vector<std::vector<double>> o;
+    if (auto st = parse_vectors(value, line, "space origin", false, o); !st) return st;
+    if (o.size() != 1) return parse_err(line, "space origin has " + std::to_string(o.size()) + " vectors, not one");
+    h.origin = std::move(o[0]);
+    h.origin_line = line;
+    return Status::ok();
+  }
   if (is_ignored_field(field)) return Status::ok();
   return parse_err(line, "unknown field '" + field + "'");
 }
@@ -290,6 +364,43 @@ Status parse_header(std::FILE* f, const std::string& path, Header& h) {
   if (h.spacings_line != 0 && h.spacings.size() != static_cast<std::size_t>(h.dimension))
     return parse_err(h.spacings_line, "spacings has " + std::to_string(h.spacings.size()) +
                                           " values but dimension is " + std::to_string(h.dimension));
+  // The space fields (NRRD: 'space' or 'space dimension' first, then per-axis directions).
+  if (h.space_line != 0 && h.space_dimension_line != 0)
+    return parse_err(h.space_dimension_line, "'space' and 'space dimension' are both given");
+  std::size_t space_at = std::max(h.space_line, h.space_dimension_line);
+  if (space_at == 0 && h.directions_line != 0) {
+    // No 'space' or 'space dimension' (teem requires one): the vectors' length is the dimension.
+    for (const auto& d : h.directions)
+      if (!d.empty()) { h.space_dimension = static_cast<int>(d.size()); break; }
+    if (h.space_dimension < 1 || h.space_dimension > kMaxDims)
+      return parse_err(h.directions_line, "space directions have " + std::to_string(h.space_dimension) + " components, not 1..8");
+    space_at = h.directions_line;
+  }
+  if (space_at == 0 && h.origin_line != 0) return parse_err(h.origin_line, "space origin without 'space directions'");
+  if (space_at != 0) {
+    const auto sd = static_cast<std::size_t>(h.space_dimension);
+    if (h.directions_line == 0) return parse_err(space_at, "a space is given without 'space directions'");
+    if (h.directions.size() != static_cast<std::size_t>(h.dimension))
+      return parse_err(h.directions_line, "space directions has " + std::to_string(h.directions.size()) +
+                                              " entries but dimension is " + std::to_string(h.dimension));
+    bool any = false;
+    for (std::size_t j = 0; j < h.directions.size(); ++j) {
+      const auto& d = h.directions[j];
+      if (d.empty()) continue;
+      any = true;
+      if (d.size() != sd)
+        return parse_err(h.directions_line, "direction of axis " + std::to_string(j) + " has " + std::to_string(d.size()) +
+                                                " values but the space dimension is " + std::to_string(sd));
+      if (std::all_of(d.begin(), d.end(), [](double x) { return x == 0; }))
+        return parse_err(h.directions_line, "direction of axis " + std::to_string(j) + " is zero");
+      if (h.spacings_line != 0 && std::isfinite(h.spacings[j]))
+        return parse_err(h.spacings_line, "axis " + std::to_string(j) + " has both a spacing and a space direction");
+    }
+    if (!any) return parse_err(h.directions_line, "space directions are all 'none'");
+    if (h.origin_line != 0 && h.origin.size() != sd)
+      return parse_err(h.origin_line, "space origin has " + std::to_string(h.origin.size()) +
+                                          " values but the space dimension is " + std::to_string(sd));
+  }
   if (!h.endian && sample_size(*h.type) > 1)
     return parse_err(h.type_line, "type '" + std::string(sample_type_name(*h.type)) +
                                       "' has more than one byte but the header has no 'endian' field");
@@ -444,11 +555,23 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
   auto vol = Volume::create(*h.type, h.sizes, limits);
   if (!vol) return Status(vol.code(), path + ": " + vol.status().message());
   Volume& v = vol.value();
-  if (!h.spacings.empty()) {
+  if (!h.spacings.empty() || !h.directions.empty()) {
     std::vector<double> sp = h.spacings;
+    sp.resize(static_cast<std::size_t>(h.dimension), 1.0);
     for (auto& s : sp)
       if (!std::isfinite(s) || s == 0) s = 1.0;  // "nan" means unknown spacing
+    for (std::size_t j = 0; j < h.directions.size(); ++j)
+      if (!h.directions[j].empty()) sp[j] = direction_length(h.directions[j]);
     v.set_spacing(std::move(sp));
+  }
+  if (!h.directions.empty()) {
+    SpaceFrame fr;
+    fr.space = h.space;
+    fr.dimension = h.space_dimension;
+    fr.origin = h.origin;
+    fr.directions = h.directions;
+    if (auto st = check_space_frame(fr, h.dimension); !st) return {Error::parse_error, path + ": " + st.message()};
+    v.set_frame(std::move(fr));
   }
 
   File df;
@@ -537,11 +660,37 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
     hdr += ' ';
     hdr += std::to_string(d);
   }
-  hdr += "\nspacings:";
   const auto& sp = v.spacing();
-  for (std::size_t j = 0; j < static_cast<std::size_t>(v.rank()); ++j) {
-    hdr += ' ';
-    hdr += shortest(j < sp.size() ? sp[j] : 1.0);
+  const std::optional<SpaceFrame>& fr = v.frame();
+  if (fr) {
+    if (auto st = check_space_frame(*fr, v.rank()); !st) return st;
+  }
+  const bool framed = fr.has_value();
+  auto vec = [](const std::vector<double>& x) {
+    std::string r = "(";
+    for (std::size_t i = 0; i < x.size(); ++i) {
+      if (i) r += ',';
+      r += shortest(x[i]);
+    }
+    return r + ")";
+  };
+  bool any_none = !framed;
+  if (framed) {
+    hdr += fr->space.empty() ? "\nspace dimension: " + std::to_string(fr->dimension) : "\nspace: " + fr->space;
+    hdr += "\nspace directions:";
+    for (const auto& d : fr->directions) {
+      hdr += ' ';
+      hdr += d.empty() ? std::string("none") : vec(d);
+      any_none = any_none || d.empty();
+    }
+    if (!fr->origin.empty()) hdr += "\nspace origin: " + vec(fr->origin);
+  }
+  if (any_none) {  // NRRD: an axis with a space direction has no spacing ("nan")
+    hdr += "\nspacings:";
+    for (std::size_t j = 0; j < static_cast<std::size_t>(v.rank()); ++j) {
+      hdr += ' ';
+      hdr += framed && !fr->directions[j].empty() ? std::string("nan") : shortest(j < sp.size() ? sp[j] : 1.0);
+    }
   }
   hdr += "\n";
   if (sample_size(v.type()) > 1) hdr += "endian: little\n";

@@ -111,6 +111,12 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
     std::vector<uint8_t> ob;
     MDT_RETURN_IF_ERROR(read_at(s.offset, s.size, ob));
     if (limits.verify_checksums && crc32(ob) != s.crc) return {Error::checksum_mismatch, "section of type " + num(s.type) + " fails its checksum"};
+    if (s.type == kSectionSpaceFrame) {
+      if (info.frame) return {Error::corrupt_data, "space frame section appears twice"};
+      SpaceFrame f;
+      MDT_RETURN_IF_ERROR(read_space_frame(ob, h.rank, f));
+      info.frame = std::move(f);
+    }
   }
 
   // Top records.
@@ -823,6 +829,22 @@ Result<Volume> Reader::decode(const DecodeOptions& opt) {
   for (int j = 0; j < k; ++j)
     if (!fixed[j]) sp.push_back(m.h.spacing[j]);
   if (sp.size() == odims.size()) out.set_spacing(sp);
+  if (m.info.frame) {
+    // The output's first sample sits at origin + sum_j lo_j * direction_j; sliced axes go.
+    SpaceFrame f = *m.info.frame;
+    for (int j = 0; j < k; ++j) {
+      const auto& d = f.directions[static_cast<std::size_t>(j)];
+      if (lo[j] == 0 || d.empty()) continue;
+      if (f.origin.empty()) f.origin.assign(static_cast<std::size_t>(f.dimension), 0.0);
+      for (std::size_t c = 0; c < d.size(); ++c) f.origin[c] += static_cast<double>(lo[j]) * d[c];
+    }
+    std::vector<std::vector<double>> dirs;
+    for (int j = 0; j < k; ++j)
+      if (!fixed[j]) dirs.push_back(f.directions[static_cast<std::size_t>(j)]);
+    if (odims.size() > dirs.size()) dirs.resize(odims.size());  // every axis sliced: one sample
+    f.directions = std::move(dirs);
+    if (check_space_frame(f, out.rank()).is_ok()) out.set_frame(std::move(f));
+  }
   // Strides of the output over the full k axes (fixed axes have extent 1).
   std::array<uint64_t, kMaxDims> ext{};
   for (int j = 0; j < k; ++j) ext[j] = hi[j] - lo[j];

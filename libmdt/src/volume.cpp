@@ -97,6 +97,66 @@ double sample_type_max(SampleType t) noexcept {
   return 0.0;
 }
 
+double direction_length(std::span<const double> d) noexcept {
+  double s = 0;
+  for (double x : d) s += x * x;
+  return std::sqrt(s);
+}
+
+std::optional<std::pair<std::string, int>> canonical_space(std::string_view name) {
+  struct Space { const char* full; const char* abbrev; int dim; };
+  static constexpr Space kSpaces[] = {
+      {"right-anterior-superior", "ras", 3},          {"left-anterior-superior", "las", 3},
+      {"left-posterior-superior", "lps", 3},          {"right-anterior-superior-time", "rast", 4},
+      {"left-anterior-superior-time", "last", 4},     {"left-posterior-superior-time", "lpst", 4},
+      {"scanner-xyz", nullptr, 3},                    {"scanner-xyz-time", nullptr, 4},
+      {"3D-right-handed", nullptr, 3},                {"3D-left-handed", nullptr, 3},
+      {"3D-right-handed-time", nullptr, 4},           {"3D-left-handed-time", nullptr, 4},
+  };
+  std::string l(name);
+  for (auto& c : l) c = static_cast<char>(c >= 'A' && c <= 'Z' ? c - 'A' + 'a' : c);
+  for (const Space& sp : kSpaces) {
+    std::string full(sp.full);
+    for (auto& c : full) c = static_cast<char>(c >= 'A' && c <= 'Z' ? c - 'A' + 'a' : c);
+    if (l == full || (sp.abbrev && l == sp.abbrev)) return std::make_pair(std::string(sp.full), sp.dim);
+  }
+  return std::nullopt;
+}
+
+Status check_space_frame(const SpaceFrame& f, int rank) {
+  auto bad = [](const std::string& m) { return Status(Error::invalid_argument, "space frame: " + m); };
+  if (f.dimension < 1 || f.dimension > kMaxDims) return bad("space dimension " + std::to_string(f.dimension) + " is not 1..8");
+  if (!f.space.empty()) {
+    const auto c = canonical_space(f.space);
+    if (!c || c->first != f.space) return bad("unknown space '" + f.space + "'");
+    if (c->second != f.dimension)
+      return bad("space '" + f.space + "' has dimension " + std::to_string(c->second) + ", not " + std::to_string(f.dimension));
+  }
+  const auto s = static_cast<std::size_t>(f.dimension);
+  if (!f.origin.empty()) {
+    if (f.origin.size() != s) return bad("origin has " + std::to_string(f.origin.size()) + " values, not " + std::to_string(s));
+    for (double x : f.origin)
+      if (!std::isfinite(x)) return bad("origin is not finite");
+  }
+  if (f.directions.size() != static_cast<std::size_t>(rank))
+    return bad(std::to_string(f.directions.size()) + " axis directions for " + std::to_string(rank) + " axes");
+  bool any = false;
+  for (std::size_t j = 0; j < f.directions.size(); ++j) {
+    const auto& d = f.directions[j];
+    if (d.empty()) continue;
+    any = true;
+    if (d.size() != s) return bad("direction of axis " + std::to_string(j) + " has " + std::to_string(d.size()) + " values, not " + std::to_string(s));
+    bool nonzero = false;
+    for (double x : d) {
+      if (!std::isfinite(x)) return bad("direction of axis " + std::to_string(j) + " is not finite");
+      nonzero = nonzero || x != 0;
+    }
+    if (!nonzero) return bad("direction of axis " + std::to_string(j) + " is zero");
+  }
+  if (!any) return bad("no axis has a direction");
+  return Status::ok();
+}
+
 Result<Volume> Volume::create(SampleType type, std::span<const uint64_t> dims,
                               const VolumeLimits& limits) {
   if (sample_size(type) == 0)

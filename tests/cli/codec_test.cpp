@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <nlohmann/json.hpp>
 
 #include "cli_run.hpp"
@@ -259,6 +260,33 @@ TEST(CliCodec, DecompressRegionAndSlice) {
   }
   EXPECT_FALSE(std::filesystem::exists(dir + "/u.nhdr"));
   EXPECT_FALSE(std::filesystem::exists(dir + "/u.mdt"));
+}
+
+// A 3D Slicer style header (space, space directions, space origin, no spacings): the placement
+// survives compress and decompress, a region's origin moves to its first sample, and info shows it.
+TEST(CliCodec, SpaceFieldsSurviveCompressAndDecompress) {
+  const auto dir = mdt_test::temp_dir();
+  ASSERT_EQ(run(dir, {"synth", "blobs", dir + "/b.raw", "--size", "12,10,8", "--type", "i16", "-q"}).status, 0);
+  {
+    std::ofstream h(dir + "/lps.nhdr");
+    h << "NRRD0004\ntype: short\ndimension: 3\nspace: left-posterior-superior\nsizes: 12 10 8\n"
+         "space directions: (0.75,0,0) (0,0.75,0) (0,0,2.5)\nkinds: domain domain domain\n"
+         "endian: little\nencoding: raw\nspace origin: (-90,-120.5,40)\ndata file: b.raw\n";
+  }
+  ASSERT_EQ(run(dir, {"compress", dir + "/lps.nhdr", dir + "/v.mdt", "-q"}).status, 0);
+  const json i = parse_json(run(dir, {"info", dir + "/v.mdt", "--json"}));
+  EXPECT_EQ(i["spacing"], json({0.75, 0.75, 2.5}));
+  EXPECT_EQ(i["space"]["name"], "left-posterior-superior");
+  EXPECT_EQ(i["space"]["origin"], json({-90, -120.5, 40}));
+  ASSERT_EQ(run(dir, {"decompress", dir + "/v.mdt", dir + "/out.nhdr", "-q"}).status, 0);
+  const json o = parse_json(run(dir, {"info", dir + "/out.nhdr", "--json"}));
+  EXPECT_EQ(o["space"], i["space"]);
+  EXPECT_EQ(o["spacing"], i["spacing"]);
+  ASSERT_EQ(run(dir, {"decompress", dir + "/v.mdt", dir + "/reg.nhdr", "--region", "4:12,0:10,2:8", "-q"}).status, 0);
+  const json r = parse_json(run(dir, {"info", dir + "/reg.nhdr", "--json"}));
+  EXPECT_EQ(r["space"]["origin"], json({-87, -120.5, 45}));  // + 4 x 0.75, + 2 x 2.5
+  const auto text = run(dir, {"info", dir + "/v.mdt"});
+  EXPECT_NE(text.out.find("space_directions: (0.75,0,0) (0,0.75,0) (0,0,2.5)"), std::string::npos) << text.out;
 }
 
 TEST(CliCodec, RawInputWithDimsAndType) {

@@ -6,6 +6,7 @@
 #include <cstring>
 #include <functional>
 #include <string>
+#include <optional>
 #include <vector>
 
 #include "mdt/mdt.hpp"
@@ -28,7 +29,18 @@ struct ValidCase {
   std::vector<uint64_t> dims;
   mdt::SampleType type;
   mdt::EncodeOptions options;
+  std::optional<mdt::SpaceFrame> frame;  // written as a SPACE_FRAME section (spec §6.3)
 };
+
+// The volume of a valid case: its frame set, and each spatial axis' spacing its direction's length.
+inline void apply_frame(const ValidCase& c, mdt::Volume& v) {
+  if (!c.frame) return;
+  v.set_frame(c.frame);
+  std::vector<double> sp(v.spacing());
+  for (std::size_t j = 0; j < c.frame->directions.size() && j < sp.size(); ++j)
+    if (!c.frame->directions[j].empty()) sp[j] = mdt::direction_length(c.frame->directions[j]);
+  v.set_spacing(sp);
+}
 
 inline std::vector<ValidCase> valid_cases() {
   using mdt::Model;
@@ -72,6 +84,9 @@ inline std::vector<ValidCase> valid_cases() {
   v.back().options.effort = mdt::Effort::fast;
   add("mean-f32-linf-0.01-streams", K::marschner_lobb, {48, 44, 40}, SampleType::f32, Model::voxel_mean, 0.01, inf, C::predictive, 2, 6);
   v.back().options.effort = mdt::Effort::fast;
+  // The optional SPACE_FRAME section: a 4-D series whose time axis has no direction.
+  add("mean-f32-4d-space-frame", K::blobs4d, {6, 5, 4, 3}, SampleType::f32, Model::voxel_mean, 0, inf, C::auto_select, 1, 2);
+  v.back().frame = mdt::SpaceFrame{"right-anterior-superior", 3, {-12.5, 30, 4.75}, {{-0.5, 0, 0}, {0, 0.5, 0}, {0, 0, 1.25}, {}}};
   return v;
 }
 

@@ -63,6 +63,21 @@ TEST(Conformance, LosslessValidFilesEqualTheirSource) {
   }
 }
 
+TEST(Conformance, ValidFilesCarryTheirSpaceFrame) {
+  int framed = 0;
+  for (const auto& c : mdt_conf::valid_cases()) {
+    auto r = mdt::Reader::open(spec_dir() + "/conformance/valid/" + c.name + ".mdt");
+    ASSERT_TRUE(r.is_ok()) << c.name;
+    EXPECT_EQ(r->info().frame, c.frame) << c.name;
+    if (!c.frame) continue;
+    ++framed;
+    mdt::Volume src = mdt::Volume::create(c.type, c.dims).value();
+    mdt_conf::apply_frame(c, src);
+    EXPECT_EQ(r->info().spacing, src.spacing()) << c.name;
+  }
+  EXPECT_GT(framed, 0);
+}
+
 TEST(Conformance, InvalidFilesFailWithTheNamedError) {
   const auto m = manifest(spec_dir() + "/conformance/invalid/MANIFEST");
   ASSERT_EQ(m.size(), mdt_conf::invalid_cases().size());

@@ -475,6 +475,137 @@ TEST_F(BadFile, LinkPointingBackwards) {
   put32(b, 256 + nsec * 32, crc(b.data() + 256, nsec * 32));
   EXPECT_EQ(open_error(b), mdt::Error::bad_link);
 }
+// ---- the optional SPACE_FRAME section (format-spec §6.3) ----
+class SpaceFrameFile : public BadFile {
+ protected:
+  void SetUp() override {
+    v = make_blobs(SampleType::u8, {20, 12, 10});
+    frame = mdt::SpaceFrame{"left-posterior-superior", 3, {1, 2, 3}, {{0.5, 0, 0}, {0, 0, -2}, {0, 1.5, 0}}};
+    v.set_frame(frame);
+    v.set_spacing({0.5, 2, 1.5});
+    auto o = mdt::EncodeOptions::lossless();
+    o.page_height = 3;
+    auto e = mdt::encode(v, o);
+    ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+    good = e->bytes;
+  }
+  // Byte offset of the section table entry of `type`, or 0.
+  std::size_t entry_of(const std::vector<uint8_t>& b, uint32_t type) const {
+    uint32_t n;
+    std::memcpy(&n, b.data() + 240, 4);
+    for (uint32_t i = 0; i < n; ++i) {
+      uint32_t t;
+      std::memcpy(&t, b.data() + 256 + i * 32, 4);
+      if (t == type) return 256 + i * 32;
+    }
+    return 0;
+  }
+  // Rewrites a byte of the frame section and fixes its CRC and the table's.
+  std::vector<uint8_t> with_frame_byte(std::size_t at, uint8_t value) const {
+    auto b = good;
+    const std::size_t e = entry_of(b, 17);
+    uint64_t off, size;
+    std::memcpy(&off, b.data() + e + 8, 8);
+    std::memcpy(&size, b.data() + e + 16, 8);
+    b[off + at] = value;
+    put32(b, e + 24, crc(b.data() + off, size));
+    uint32_t n;
+    std::memcpy(&n, b.data() + 240, 4);
+    put32(b, 256 + n * 32, crc(b.data() + 256, n * 32));
+    return b;
+  }
+  Volume v;
+  mdt::SpaceFrame frame;
+};
+
+TEST_F(SpaceFrameFile, IsKeptAndMovedWithRegionsAndSlices) {
+  auto r = mdt::Reader::open_memory(good);
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  ASSERT_TRUE(r->info().frame.has_value());
+  EXPECT_EQ(*r->info().frame, frame);
+  EXPECT_EQ(r->info().spacing, (std::vector<double>{0.5, 2, 1.5}));
+  Volume all = decode_all(good);
+  EXPECT_EQ(all.frame(), frame);
+  EXPECT_EQ(all.spacing(), (std::vector<double>{0.5, 2, 1.5}));
+
+  // The region's first sample (4, 2, 5) lies at origin + 4 d0 + 2 d1 + 5 d2, worked by hand.
+  mdt::DecodeOptions d;
+  d.region = mdt::Region{{4, 2, 5}, {9, 12, 10}};
+  Volume reg = decode_all(good, d);
+  ASSERT_TRUE(reg.frame().has_value());
+  EXPECT_EQ(reg.frame()->origin, (std::vector<double>{3, 9.5, -1}));
+  EXPECT_EQ(reg.frame()->directions, frame.directions);
+
+  // A slice drops the fixed axis' direction and moves the origin along it.
+  mdt::DecodeOptions sl;
+  sl.fixed = {{2, 5}};
+  Volume s = decode_all(good, sl);
+  ASSERT_EQ(s.rank(), 2);
+  ASSERT_TRUE(s.frame().has_value());
+  EXPECT_EQ(s.frame()->origin, (std::vector<double>{1, 9.5, 3}));
+  EXPECT_EQ(s.frame()->directions, (std::vector<std::vector<double>>{{0.5, 0, 0}, {0, 0, -2}}));
+  EXPECT_EQ(s.spacing(), (std::vector<double>{0.5, 2}));
+
+  // No origin in the file: a region's origin is its offset alone.
+  Volume w = v;
+  mdt::SpaceFrame nf = frame;
+  nf.origin.clear();
+  w.set_frame(nf);
+  auto e = mdt::encode(w, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(e.is_ok());
+  EXPECT_TRUE(decode_all(e->bytes).frame()->origin.empty());
+  EXPECT_EQ(decode_all(e->bytes, d).frame()->origin, (std::vector<double>{2, 7.5, -4}));
+
+  // A volume without a frame writes no section.
+  Volume plain = make_blobs(SampleType::u8, {20, 12, 10});
+  auto p = mdt::encode(plain, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(p.is_ok());
+  EXPECT_EQ(entry_of(p->bytes, 17), 0u);
+  EXPECT_FALSE(mdt::Reader::open_memory(p->bytes)->info().frame.has_value());
+}
+
+TEST_F(SpaceFrameFile, IsOptionalAndChecked) {
+  const std::size_t e = entry_of(good, 17);
+  ASSERT_NE(e, 0u);
+  uint32_t flags;
+  std::memcpy(&flags, good.data() + e + 4, 4);
+  EXPECT_EQ(flags, 1u);  // optional: a reader that does not know type 17 skips it
+  {  // as such a reader sees it: an unknown optional type opens, without a frame
+    auto b = good;
+    put32(b, e, 99);
+    uint32_t n;
+    std::memcpy(&n, b.data() + 240, 4);
+    put32(b, 256 + n * 32, crc(b.data() + 256, n * 32));
+    auto r = mdt::Reader::open_memory(b);
+    ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+    EXPECT_FALSE(r->info().frame.has_value());
+    EXPECT_TRUE(r->decode().is_ok());
+  }
+  {  // a flipped byte fails the section's CRC
+    auto b = good;
+    uint64_t off;
+    std::memcpy(&off, b.data() + e + 8, 8);
+    b[off + 5] ^= 1;
+    EXPECT_EQ(open_error(b), mdt::Error::checksum_mismatch);
+  }
+  EXPECT_EQ(open_error(with_frame_byte(0, 9)), mdt::Error::corrupt_data);     // dimension 9
+  EXPECT_EQ(open_error(with_frame_byte(0, 2)), mdt::Error::corrupt_data);     // not the name's dimension
+  EXPECT_EQ(open_error(with_frame_byte(1, 3)), mdt::Error::reserved_bits);    // reserved flag bit
+  EXPECT_EQ(open_error(with_frame_byte(2, 0x0f)), mdt::Error::reserved_bits); // axis 3 of a 3-D file
+  EXPECT_EQ(open_error(with_frame_byte(2, 0x03)), mdt::Error::corrupt_data);  // one direction short: bytes left over
+  EXPECT_EQ(open_error(with_frame_byte(4, 'X')), mdt::Error::corrupt_data);   // not a NRRD space name
+
+  // The encoder refuses a frame that does not fit the volume.
+  Volume bad = v;
+  mdt::SpaceFrame f = frame;
+  f.directions[1] = {0, 0, 0};
+  bad.set_frame(f);
+  auto enc = mdt::encode(bad, mdt::EncodeOptions::lossless());
+  ASSERT_FALSE(enc.is_ok());
+  EXPECT_EQ(enc.code(), mdt::Error::invalid_argument);
+  EXPECT_NE(enc.status().message().find("direction of axis 1 is zero"), std::string::npos) << enc.status().message();
+}
+
 TEST(BadFileIo, MissingFile) {
   auto r = mdt::Reader::open("/nonexistent/dir/x.mdt");
   ASSERT_FALSE(r.is_ok());

@@ -243,7 +243,7 @@ TEST(NrrdRead, HeaderFeatures) {
   write_text(dir + "/a.nhdr",
              "NRRD0001\r\n# a comment\r\ncontent: test volume\r\ntype: signed short int\r\n"
              "dimension: 3\r\nsizes: 5  4\t3\r\nspacings: 2 nan 0.5\r\nkinds: domain domain domain\r\n"
-             "space directions: (1,0,0) (0,1,0) (0,0,1)\r\nmodality:=CT\r\nendian: little\r\n"
+             "space units: \"mm\" \"mm\" \"mm\"\r\nmodality:=CT\r\nendian: little\r\n"
              "encoding: raw\r\nline skip: 2\r\nbyte skip: 7\r\ndatafile: sub/data.bin\r\n");
   auto r = mdt::read_nrrd(dir + "/a.nhdr");
   ASSERT_TRUE(r.is_ok()) << r.status().to_string();
@@ -287,6 +287,72 @@ TEST(NrrdRead, HeaderFeatures) {
   auto e = mdt::read_nrrd(dir + "/e.nrrd");
   ASSERT_TRUE(e.is_ok()) << e.status().to_string();
   EXPECT_EQ(bytes_of(*e), (std::vector<uint8_t>{1, 2, 3, 4}));
+}
+
+// NRRD space fields (3D Slicer and ITK write these rather than spacings): the frame is kept,
+// each spatial axis' spacing is its direction's length, and a non-spatial axis keeps its spacing.
+TEST(NrrdRead, SpaceFieldsGiveTheFrameAndTheSpacing) {
+  const std::string dir = mdt_test::temp_dir();
+  Volume v = noise(SampleType::i16, {5, 4, 3, 2}, 6);
+  write_bytes(dir + "/s.raw", bytes_of(v));
+  write_text(dir + "/s.nhdr",
+             header("short", "5 4 3 2", 4,
+                    "space: LPS\nspace directions: (0.6, 0.8, 0) (0,-2,0)   (0,0,2.5) none\n"
+                    "space origin: (-18.25,20.5,33)\nspacings: nan nan nan 1.5\n"
+                    "endian: little\nencoding: raw\ndata file: s.raw\n"));
+  auto r = mdt::read_nrrd(dir + "/s.nhdr");
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  EXPECT_EQ(bytes_of(*r), bytes_of(v));
+  EXPECT_EQ(r->spacing(), (std::vector<double>{1, 2, 2.5, 1.5}));
+  ASSERT_TRUE(r->frame().has_value());
+  const mdt::SpaceFrame& f = *r->frame();
+  EXPECT_EQ(f.space, "left-posterior-superior");
+  EXPECT_EQ(f.dimension, 3);
+  EXPECT_EQ(f.origin, (std::vector<double>{-18.25, 20.5, 33}));
+  ASSERT_EQ(f.directions.size(), 4u);
+  EXPECT_EQ(f.directions[0], (std::vector<double>{0.6, 0.8, 0}));
+  EXPECT_EQ(f.directions[1], (std::vector<double>{0, -2, 0}));
+  EXPECT_TRUE(f.directions[3].empty());
+
+  // Written back: the same frame and spacings, NRRD's rules kept (nan spacing on spatial axes).
+  ASSERT_TRUE(mdt::write_nrrd(*r, dir + "/w.nhdr").is_ok());
+  const std::vector<uint8_t> wb = slurp(dir + "/w.nhdr");
+  const std::string text(wb.begin(), wb.end());
+  EXPECT_NE(text.find("space: left-posterior-superior\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("space directions: (0.6,0.8,0) (0,-2,0) (0,0,2.5) none\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("space origin: (-18.25,20.5,33)\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("spacings: nan nan nan 1.5\n"), std::string::npos) << text;
+  auto back = mdt::read_nrrd(dir + "/w.nhdr");
+  ASSERT_TRUE(back.is_ok()) << back.status().to_string();
+  EXPECT_EQ(back->frame(), r->frame());
+  EXPECT_EQ(back->spacing(), r->spacing());
+
+  // 'space dimension' instead of a name, and no 'space' at all (the vectors' length).
+  for (const char* first : {"space dimension: 2\n", ""}) {
+    write_text(dir + "/d.nhdr", header("short", "5 4 3 2", 4,
+                                       std::string(first) + "space directions: (3,0) (0,4) none none\n"
+                                       "endian: little\nencoding: raw\ndata file: s.raw\n"));
+    auto d = mdt::read_nrrd(dir + "/d.nhdr");
+    ASSERT_TRUE(d.is_ok()) << d.status().to_string();
+    EXPECT_EQ(d->spacing(), (std::vector<double>{3, 4, 1, 1}));
+    ASSERT_TRUE(d->frame().has_value());
+    EXPECT_EQ(d->frame()->space, "");
+    EXPECT_EQ(d->frame()->dimension, 2);
+    EXPECT_TRUE(d->frame()->origin.empty());
+  }
+
+  // A volume without space fields has no frame.
+  write_text(dir + "/n.nhdr", header("short", "5 4 3 2", 4, "endian: little\nencoding: raw\ndata file: s.raw\n"));
+  EXPECT_FALSE(mdt::read_nrrd(dir + "/n.nhdr")->frame().has_value());
+}
+
+TEST(NrrdWrite, RefusesAFrameThatDoesNotFitTheVolume) {
+  const std::string dir = mdt_test::temp_dir();
+  Volume v = noise(SampleType::u8, {4, 4}, 1);
+  v.set_frame(mdt::SpaceFrame{"left-posterior-superior", 3, {}, {{1, 0, 0}}});  // one direction, two axes
+  const mdt::Status st = mdt::write_nrrd(v, dir + "/x.nhdr");
+  EXPECT_EQ(st.code(), Error::invalid_argument) << st.to_string();
+  EXPECT_FALSE(fs::exists(dir + "/x.nhdr"));
 }
 
 struct BadHeader {
@@ -340,6 +406,21 @@ TEST(NrrdRead, MalformedHeadersGiveExactErrors) {
       {"huge byte skip", header("uchar", "4", 1, "encoding: gzip\nbyte skip: 9000000000000000000\n\n"), Error::limit_exceeded, "byte skip"},
       {"data file is a device", header("uchar", "4", 1, "encoding: raw\ndata file: /dev/zero\n"), Error::io_open, "not a regular file"},
       {"missing data file", header("uchar", "4", 1, "encoding: raw\ndata file: nowhere.raw\n"), Error::io_open, "nowhere.raw"},
+      {"unknown space", header("uchar", "4 4", 2, "space: upside-down\nencoding: raw\n\n"), Error::unsupported, "line 5: unknown space 'upside-down'"},
+      {"space and space dimension", header("uchar", "4 4", 2, "space: RAS\nspace dimension: 3\nencoding: raw\n\n"), Error::parse_error, "line 6: 'space' and 'space dimension'"},
+      {"space without directions", header("uchar", "4 4", 2, "space: RAS\nencoding: raw\n\n"), Error::parse_error, "line 5: a space is given without"},
+      {"directions count", header("uchar", "4 4", 2, "space: RAS\nspace directions: (1,0,0)\nencoding: raw\n\n"), Error::parse_error, "line 6: space directions has 1 entries but dimension is 2"},
+      {"direction length", header("uchar", "4 4", 2, "space: RAS\nspace directions: (1,0,0) (0,1)\nencoding: raw\n\n"), Error::parse_error, "line 6: direction of axis 1 has 2 values"},
+      {"zero direction", header("uchar", "4 4", 2, "space: RAS\nspace directions: (1,0,0) (0,0,0)\nencoding: raw\n\n"), Error::parse_error, "line 6: direction of axis 1 is zero"},
+      {"nan direction", header("uchar", "4 4", 2, "space: RAS\nspace directions: (1,0,0) (0,nan,0)\nencoding: raw\n\n"), Error::parse_error, "line 6: space directions: 'nan' is not finite"},
+      {"bad number", header("uchar", "4 4", 2, "space: RAS\nspace directions: (1,0,0) (0,1,x)\nencoding: raw\n\n"), Error::parse_error, "line 6: space directions: 'x' is not a number"},
+      {"unclosed vector", header("uchar", "4 4", 2, "space: RAS\nspace directions: (1,0,0) (0,1,0\nencoding: raw\n\n"), Error::parse_error, "line 6: space directions: a vector has no ')'"},
+      {"all none", header("uchar", "4 4", 2, "space: RAS\nspace directions: none none\nencoding: raw\n\n"), Error::parse_error, "line 6: space directions are all 'none'"},
+      {"spacing and direction", header("uchar", "4 4", 2, "space: RAS\nspace directions: (1,0,0) (0,1,0)\nspacings: 1 nan\nencoding: raw\n\n"), Error::parse_error, "line 7: axis 0 has both a spacing and a space direction"},
+      {"origin length", header("uchar", "4 4", 2, "space: RAS\nspace directions: (1,0,0) (0,1,0)\nspace origin: (1,2)\nencoding: raw\n\n"), Error::parse_error, "line 7: space origin has 2 values"},
+      {"two origins", header("uchar", "4 4", 2, "space: RAS\nspace directions: (1,0,0) (0,1,0)\nspace origin: (1,2,3) (4,5,6)\nencoding: raw\n\n"), Error::parse_error, "line 7: space origin has 2 vectors"},
+      {"origin alone", header("uchar", "4 4", 2, "space origin: (1,2,3)\nencoding: raw\n\n"), Error::parse_error, "line 5: space origin without"},
+      {"none in origin", header("uchar", "4 4", 2, "space: RAS\nspace directions: (1,0,0) (0,1,0)\nspace origin: none\nencoding: raw\n\n"), Error::parse_error, "line 7: space origin: expected '('"},
   };
   const std::string dir = mdt_test::temp_dir();
   for (const auto& c : cases) {

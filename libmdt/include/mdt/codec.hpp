@@ -193,6 +193,7 @@ struct FileInfo {
   uint64_t pages = 0;
   uint64_t file_bytes = 0;
   uint64_t input_bytes = 0;  // native bytes of the volume
+  std::optional<SpaceFrame> frame;  // placement in physical space, when the file has one
 };
 
 struct PageStats {

@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <optional>
 #include <span>
+#include <string>
 #include <string_view>
 #include <vector>
 
@@ -35,6 +36,30 @@ struct VolumeLimits {
   uint64_t max_extent = uint64_t{1} << 31;    // per dimension
 };
 
+// Where the grid lies in physical space: NRRD's "space" (or "space dimension"), "space
+// origin" and "space directions". Sample (i_0, ..., i_{k-1}) sits at
+// origin + sum_j i_j * directions[j] (axes without a direction do not move it).
+struct SpaceFrame {
+  std::string space;   // a NRRD space name in full ("left-posterior-superior", "3D-right-handed",
+                       // "scanner-xyz-time", ...), or empty when only the dimension is known
+  int dimension = 0;   // space dimension s, 1..8
+  std::vector<double> origin;                   // s values, or empty when none was given
+  std::vector<std::vector<double>> directions;  // one per volume axis: s values, or empty for
+                                                // an axis that is not spatial (time, ...)
+  bool operator==(const SpaceFrame&) const = default;
+};
+
+// The length of a direction vector (the spacing along its axis): sqrt of the sum of squares,
+// summed in order, in double.
+double direction_length(std::span<const double> d) noexcept;
+// The full NRRD name and space dimension of a space name or its abbreviation ("LPS", "RAS",
+// "left-posterior-superior", "3D-left-handed-time", ...; case-insensitive); nullopt if unknown.
+std::optional<std::pair<std::string, int>> canonical_space(std::string_view name);
+// invalid_argument unless the frame fits a volume of this rank: 1 <= dimension <= 8, space
+// empty or a known name of that dimension, origin empty or of s finite values, one direction
+// entry per axis, each empty or of s finite values, not all zero, and at least one direction.
+Status check_space_frame(const SpaceFrame& f, int rank);
+
 class Volume {
  public:
   Volume() = default;
@@ -54,6 +79,10 @@ class Volume {
   // Physical spacing per axis (defaults to 1). Size equals rank().
   const std::vector<double>& spacing() const noexcept { return spacing_; }
   void set_spacing(std::vector<double> s) { spacing_ = std::move(s); }
+  // Placement in physical space, when known (read from NRRD space fields, kept in .mdt
+  // files). The caller keeps spacing() consistent: the length of each axis' direction.
+  const std::optional<SpaceFrame>& frame() const noexcept { return frame_; }
+  void set_frame(std::optional<SpaceFrame> f) { frame_ = std::move(f); }
 
   uint8_t* data() noexcept { return bytes_.data(); }
   const uint8_t* data() const noexcept { return bytes_.data(); }
@@ -73,6 +102,7 @@ class Volume {
   SampleType type_ = SampleType::u8;
   std::vector<uint64_t> dims_;
   std::vector<double> spacing_;
+  std::optional<SpaceFrame> frame_;
   uint64_t count_ = 0;
   std::vector<uint8_t> bytes_;
 };

@@ -37,6 +37,7 @@ enum SectionType : uint32_t {
   kSectionPageIndex = 2,
   kSectionPageData = 3,
   kSectionImportance = 16,  // optional: the importance function, text
+  kSectionSpaceFrame = 17,  // optional: placement in physical space (SpaceFrame)
 };
 inline constexpr uint32_t kSectionFlagOptional = 1;
 
@@ -143,6 +144,11 @@ struct Record {
   std::vector<double> coef;  // N_Coef values
   bool leaf() const { return (flags & kRecordLeaf) != 0; }
 };
+// The SPACE_FRAME section (format-spec §6.3). The frame must pass check_space_frame.
+std::vector<uint8_t> write_space_frame(const SpaceFrame& f);
+// corrupt_data / reserved_bits naming what is wrong.
+Status read_space_frame(std::span<const uint8_t> bytes, int rank, SpaceFrame& out);
+
 std::size_t record_size(const Header& h);
 void write_record(ByteWriter& w, const Header& h, const Record& r);
 bool read_record(ByteReader& r, const Header& h, Record& out);

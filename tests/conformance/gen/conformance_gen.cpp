@@ -48,6 +48,7 @@ int main(int argc, char** argv) {
   valid_manifest << "# file fnv1a64-of-decoded-samples (little-endian, x fastest) dims type\n";
   for (const auto& c : mdt_conf::valid_cases()) {
     mdt::Volume v = synth(c.kind, c.dims, c.type);
+    mdt_conf::apply_frame(c, v);
     auto e = mdt::encode(v, c.options);
     if (!e) { std::fprintf(stderr, "%s: %s\n", c.name.c_str(), e.status().to_string().c_str()); return 1; }
     auto r = mdt::Reader::open_memory(e->bytes);
