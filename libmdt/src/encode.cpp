@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdio>
 #include <deque>
 #include <limits>
 #include <memory>
@@ -405,6 +406,15 @@ struct Encoder {
     k = v.rank();
     const VolumeStats st = compute_stats(v);
     MDT_RETURN_IF_ERROR(check_finite(v));
+    // Coefficients and nodal errors are float32 (spec §4, §6.1): f64 samples beyond its range
+    // cannot be modelled (their variance may not even be finite in double).
+    const double magnitude = std::max(std::fabs(st.min), std::fabs(st.max));
+    if (v.type() == SampleType::f64 && magnitude > static_cast<double>(std::numeric_limits<float>::max())) {
+      char buf[160];
+      std::snprintf(buf, sizeof buf, "sample magnitude %.6g exceeds %.6g, the float32 range of the stored coefficients and nodal errors; rescale the volume",
+                    magnitude, static_cast<double>(std::numeric_limits<float>::max()));
+      return {Error::unsupported, buf};
+    }
     eps = o.error * st.stddev;
     if (!std::isfinite(eps)) return {Error::invalid_argument, "error x sigma overflows"};
     TreeOptions to;

@@ -1289,8 +1289,8 @@ Status run_typed(BonTree& t, const Volume& v, const TreeOptions& opt, const Setu
     Status st = check_finite(v);
     if (!st.is_ok()) return st;
     return {Error::unsupported,
-            "sample magnitudes overflow the double-precision nodal error or coefficients "
-            "(|value| must stay well below 1e150); rescale the volume"};
+            "a coefficient or nodal error overflows (float32 coefficients and errors: sample "
+            "magnitudes near 1e38; double sums: near 1e150); rescale the volume"};
   }
   const BonGeometry& geo = t.geometry();
   if (s.lq && !s.minmax) {

@@ -365,6 +365,29 @@ TEST(Codec, ReportedErrorsOfEightBitExtremes) {
   }
 }
 
+// f64 samples beyond the float32 range of the stored coefficients and errors: one clear error
+// naming the magnitude, for every bound (lossless too: before, 1e300 data said "error x sigma
+// overflows"); within it, lossless is exact.
+TEST(Codec, HugeDoubleSamplesAreRefusedWithTheirMagnitude) {
+  for (double mag : {1e40, 1e300, 1.7e308}) {
+    Volume v = Volume::create(SampleType::f64, std::vector<uint64_t>{6, 5, 4}).value();
+    for (uint64_t i = 0; i < v.sample_count(); ++i) v.as<double>()[i] = (i % 3 == 0 ? -mag : mag) * (1.0 - 0.01 * static_cast<double>(i % 7));
+    v.as<double>()[0] = -mag;
+    for (double err : {0.0, 0.1}) {
+      mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+      auto e = mdt::encode(v, o);
+      ASSERT_FALSE(e.is_ok()) << mag;
+      EXPECT_EQ(e.code(), mdt::Error::unsupported) << e.status().to_string();
+      EXPECT_NE(e.status().message().find("exceeds 3.40282e+38"), std::string::npos) << e.status().message();
+    }
+  }
+  Volume ok = Volume::create(SampleType::f64, std::vector<uint64_t>{6, 5, 4}).value();
+  for (uint64_t i = 0; i < ok.sample_count(); ++i) ok.as<double>()[i] = (i % 2 ? -1e37 : 1e37) * (1.0 + 1e-3 * static_cast<double>(i));
+  auto e = mdt::encode(ok, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  EXPECT_EQ(compare(ok, decode_all(e->bytes)).max, 0.0L);
+}
+
 TEST(Codec, NaNSampleIsRejectedWithItsIndex) {
   Volume v = make_blobs(SampleType::f32, {4, 4, 4});
   v.as<float>()[21] = std::nanf("");
