@@ -1,5 +1,5 @@
 // NRRD reader and writer (http://teem.sourceforge.net/nrrd/format.html): the subset a
-// scalar volume needs. Detached (.nhdr + data file) and attached (.nrrd) headers, raw and
+// scalar volume needs, and its placement in space (space, space directions, space origin). Detached (.nhdr + data file) and attached (.nrrd) headers, raw and
 // gzip encodings, either byte order. Anything else is refused with a named error.
 #include <sys/stat.h>
 #include <unistd.h>

@@ -18,6 +18,9 @@ enum class Endian : uint8_t { little = 0, big = 1 };
 // Reads a .nhdr (with its detached data file) or an attached .nrrd. Errors: io_open,
 // parse_error (malformed header line, named), unsupported (encoding other than raw/gzip,
 // a type we do not keep), short_data (data file shorter than declared), limit_exceeded.
+// 'spacings' give Volume::spacing(); 'space' (or 'space dimension'), 'space directions' and
+// 'space origin' give Volume::frame(), and each spatial axis' spacing is its direction's
+// length. write_nrrd writes a frame back the same way.
 Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits = {});
 
 struct NrrdWriteOptions {
