@@ -286,8 +286,9 @@ void register_all() {
 
 // Thin volumes (generated): the automatic page height counts the volume's extents, so a slab
 // of a few slices or a short 4-D series gets pages of about as many samples as a cube. Each:
-// the default file against the same encode at the cube height floor(18/k) (64^3 in 3-D, 16^4
-// in 4-D), in bytes and in encode seconds; max_err_sigma checks the bound of both.
+// the default file against the same encode at the height floor(18/k) the rule starts from
+// (64^3 pages in 3-D, 16^4 in 4-D), in bytes and in encode seconds; max_err_sigma checks the
+// bound of both.
 void register_thin() {
   struct Thin { const char* name; mdt::SynthKind kind; mdt::SampleType type; std::vector<uint64_t> dims; };
   static const Thin thin[] = {

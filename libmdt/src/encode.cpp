@@ -102,16 +102,17 @@ Status validate(const Volume& v, const EncodeOptions& o) {
 // Volumes up to this many samples get the page-height search of Encoder::layout_auto.
 constexpr uint64_t kPageSearchSamples = uint64_t{1} << 21;
 
-// The automatic page height (EncodeOptions::page_height = 0): from floor(18/k) (64^3 samples in
-// 3-D, 16^4 in 4-D), raised while a page would hold less than half that many samples of this
-// volume, counted over its extents, so that a thin axis (a slab of a few slices, a short time
-// series, a 2-D strip) does not shrink every page; at most root height - 1 (2 pages or more),
-// at least the record height. A 1024x1024x6 u16 slab at 0.01 sigma: its 64x64x6 pages made the
-// file 1.6x larger than 256x256x6 pages (bench BM_Codec_ThinVolume).
+// The automatic page height (EncodeOptions::page_height = 0): pages of about 2^18 samples.
+// From floor(18/k) (64^3 in 3-D), P is raised while a page would hold fewer than 2^17 samples
+// of this volume, counted over its extents; at most root height - 1 (2 pages or more), at
+// least the record height. So 4-D gets 32^4 pages, not 16^4 (blobs4d 64^3 x 16 at 1 % RMS:
+// 0.59x the bytes; a time step of it still reads every page either way), and a thin axis (a
+// slab of a few slices, a short series) does not shrink every page (a 1024x1024x6 u16 slab at
+// 0.01 sigma: 0.62x the bytes of 64x64x6 pages; bench BM_Codec_ThinVolume).
 int auto_page_height(const BonGeometry& g, int record_height) {
   const int k = g.rank(), root = g.root_height();
   int P = std::max({1, std::min(18 / k, root - 1), std::min(record_height, root)});
-  const double half_target = static_cast<double>(k * (18 / k) - 1);  // log2 of half the samples
+  constexpr double kHalfTarget = 17;  // log2 of half the samples of a page
   auto page_samples_log2 = [&](int p) {
     double bits = 0;
     for (int j = 0; j < k; ++j)
@@ -119,7 +120,7 @@ int auto_page_height(const BonGeometry& g, int record_height) {
                        std::log2(static_cast<double>(std::max<uint32_t>(1, g.sample_dims()[static_cast<std::size_t>(j)]))));
     return bits;
   };
-  while (P < root - 1 && page_samples_log2(P) < half_target) ++P;
+  while (P < root - 1 && page_samples_log2(P) < kHalfTarget) ++P;
   return P;
 }
 

@@ -198,16 +198,17 @@ TEST(Codec, EighthRegionReadsFarLessThanTheFile) {
 }
 
 // The automatic page height (EncodeOptions::page_height = 0), on volumes above the 2^21-sample
-// search: floor(18/k), raised while a page would hold less than half of 2^(k floor(18/k))
-// samples of the volume. Expected heights worked by hand from the extents.
+// search: floor(18/k), raised while a page would hold fewer than 2^17 samples of the volume.
+// Expected heights worked by hand from the extents.
 TEST(Codec, AutomaticPageHeightCountsTheVolumesExtents) {
   struct Want { std::vector<uint64_t> dims; int page_height; };
   const Want cases[] = {
-      {{136, 136, 136}, 6},     // 64^3 pages, as for every cube
+      {{136, 136, 136}, 6},     // 64^3 = 2^18 samples, as for every cube
       {{1024, 1024, 3}, 8},     // 64x64x3 = 2^13.6 samples, 128x128x3 2^15.6, 256x256x3 2^17.6
-      {{40, 40, 40, 40}, 4},    // 16^4
-      {{128, 128, 128, 2}, 5},  // 16^3 x 2 = 2^13, 32^3 x 2 = 2^16 >= 2^15
+      {{40, 40, 40, 40}, 5},    // 16^4 = 2^16, 32^4 = 2^20
+      {{128, 128, 128, 2}, 6},  // 16^3 x 2 = 2^13, 32^3 x 2 = 2^16, 64^3 x 2 = 2^19
       {{100000, 30}, 13},       // 512 x 30 = 2^13.9, ..., 8192 x 30 = 2^17.9
+      {{3000, 2000}, 9},        // 512^2 = 2^18
   };
   for (const Want& w : cases) {
     mdt::SynthOptions so;

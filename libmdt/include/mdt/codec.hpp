@@ -98,11 +98,11 @@ struct EncodeOptions {
   // on the shared volumes H = 3 files are 3-14 % larger (bench BM_Codec_RecordHeight).
   // Capped at the page height.
   int record_height = 4;
-  // P >= H: pages are subtrees rooted at height P. 0 = automatic: P = floor(18/k), pages of
-  // 2^(k floor(18/k)) samples (64^3 in 3-D, 16^4 in 4-D), measured as the best size /
-  // random-access trade on our volumes; raised while a page would hold less than half that
-  // many of the volume's samples (thin axes: a slab of a few slices, a short time series),
-  // and at most root height - 1 (2 pages or more).
+  // P >= H: pages are subtrees rooted at height P. 0 = automatic: pages of about 2^18
+  // samples (64^3 in 3-D, measured as the best size / random-access trade on our volumes):
+  // from floor(18/k), P is raised while a page would hold fewer than 2^17 of the volume's
+  // samples (32^4 in 4-D; more for thin axes: a slab of a few slices, a short series), and
+  // is at most root height - 1 (2 pages or more).
   // On volumes of at most 2^21 samples the encoder also lays the file out as one page and
   // raises P from that default until the file is within 15 % of the one-page size: page
   // independence never costs more than 15 % there (a mirror-symmetric field can lose 4x).
