@@ -50,6 +50,17 @@ void add_frame_rows(const std::optional<mdt::SpaceFrame>& f, std::vector<std::pa
   if (!f->origin.empty()) rows.emplace_back("space_origin", vector_text(f->origin));
 }
 
+void add_metadata_rows(const std::vector<std::pair<std::string, std::string>>& m,
+                       std::vector<std::pair<std::string, std::string>>& rows) {
+  for (const auto& [k, v] : m) rows.emplace_back("metadata", k + ":=" + v);
+}
+
+Json metadata_json(const std::vector<std::pair<std::string, std::string>>& m) {
+  Json a = Json::array();
+  for (const auto& [k, v] : m) a.push_back(Json::array({k, v}));
+  return a;
+}
+
 Json frame_json(const std::optional<mdt::SpaceFrame>& f) {
   if (!f) return nullptr;
   Json dirs = Json::array();
@@ -72,6 +83,7 @@ int info_volume(const InfoArgs& a) {
                 {"dims", v.dims()},
                 {"spacing", v.spacing()},
                 {"space", frame_json(v.frame())},
+                {"metadata", metadata_json(v.metadata())},
                 {"type", mdt::sample_type_name(v.type())},
                 {"samples", v.sample_count()},
                 {"bytes", v.byte_size()},
@@ -86,6 +98,7 @@ int info_volume(const InfoArgs& a) {
                                                         {"dims", dims_string(v.dims())},
                                                         {"spacing", spacing_text(v.spacing())}};
   add_frame_rows(v.frame(), rows);
+  add_metadata_rows(v.metadata(), rows);
   rows.insert(rows.end(), {{"type", mdt::sample_type_name(v.type())},
                            {"samples", std::to_string(v.sample_count())},
                            {"bytes", std::to_string(v.byte_size())},
@@ -130,6 +143,7 @@ int info_mdt(const InfoArgs& a) {
         {"dims", f.dims},
         {"spacing", f.spacing},
         {"space", frame_json(f.frame)},
+        {"metadata", metadata_json(f.metadata)},
         {"type", mdt::sample_type_name(f.type)},
         {"model", mdt::model_name(f.model)},
         {"inner_product", f.inner_product == mdt::InnerProduct::integral ? "integral" : "grid-sum"},
@@ -183,6 +197,7 @@ int info_mdt(const InfoArgs& a) {
                                                         {"dims", dims_string(f.dims)},
                                                         {"spacing", spacing_text(f.spacing)}};
   add_frame_rows(f.frame, rows);
+  add_metadata_rows(f.metadata, rows);
   rows.insert(rows.end(),
       {{"type", mdt::sample_type_name(f.type)},
        {"model", mdt::model_name(f.model)},

@@ -217,6 +217,38 @@ Status read_space_frame(std::span<const uint8_t> bytes, int rank, SpaceFrame& ou
   return Status::ok();
 }
 
+std::vector<uint8_t> write_metadata(const std::vector<std::pair<std::string, std::string>>& m) {
+  ByteWriter w;
+  w.u32(static_cast<uint32_t>(m.size()));
+  for (const auto& [k, v] : m) {
+    for (const std::string* t : {&k, &v}) {
+      w.u32(static_cast<uint32_t>(t->size()));
+      for (char c : *t) w.u8(static_cast<uint8_t>(c));
+    }
+  }
+  return std::move(w.bytes());
+}
+
+Status read_metadata(std::span<const uint8_t> bytes, std::vector<std::pair<std::string, std::string>>& out) {
+  ByteReader r(bytes);
+  const uint32_t n = r.u32();
+  if (!r.ok()) return {Error::corrupt_data, "metadata section is truncated"};
+  if (n > bytes.size() / 8) return {Error::corrupt_data, "metadata section declares " + std::to_string(n) + " entries, more than its bytes hold"};
+  std::vector<std::pair<std::string, std::string>> m(n);
+  for (auto& [k, v] : m) {
+    for (std::string* t : {&k, &v}) {
+      const uint32_t len = r.u32();
+      const auto b = r.take(len);
+      if (!r.ok()) return {Error::corrupt_data, "metadata section is truncated"};
+      t->assign(b.begin(), b.end());
+    }
+  }
+  if (r.remaining() != 0) return {Error::corrupt_data, "metadata section has " + std::to_string(r.remaining()) + " bytes after its last entry"};
+  if (auto st = check_metadata(m); !st) return {Error::corrupt_data, st.message()};
+  out = std::move(m);
+  return Status::ok();
+}
+
 std::size_t record_size(const Header& h) {
   return 12 + static_cast<std::size_t>(coefficient_count(h.model, h.rank)) * sample_size(h.coef_type);
 }

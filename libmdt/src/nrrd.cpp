@@ -151,6 +151,7 @@ struct Header {
   std::vector<std::vector<double>> directions;  // per axis; empty = "none"
   std::vector<double> origin;
   std::size_t directions_line = 0, origin_line = 0;
+  std::vector<std::pair<std::string, std::string>> key_values;  // "key:=value" lines
   std::optional<Endian> endian;
   std::optional<Encoding> encoding;
   std::string data_file;
@@ -346,9 +347,14 @@ Status parse_header(std::FILE* f, const std::string& path, Header& h) {
     if (!got.value()) break;     // end of file: a detached header without a blank line
     if (line.empty()) break;     // blank line: end of header (attached data follows)
     if (line[0] == '#') continue;
+    // "key:=value" (a key may hold ':' but not ":="), unless a "field: " comes first.
+    const std::size_t kv = line.find(":=");
+    if (kv != std::string::npos && kv > 0 && line.substr(0, kv).find(": ") == std::string::npos) {
+      h.key_values.emplace_back(line.substr(0, kv), line.substr(kv + 2));
+      continue;
+    }
     const std::size_t colon = line.find(':');
     if (colon == std::string::npos) return parse_err(n, "expected 'field: value', got '" + line.substr(0, 64) + "'");
-    if (colon + 1 < line.size() && line[colon + 1] == '=') continue;  // key/value pair: ignored
     const std::string field = normalize(std::string_view(line).substr(0, colon));
     const std::string_view value = trim(std::string_view(line).substr(colon + 1));
     if (auto st = parse_field(field, value, n, h); !st) return st;
@@ -564,6 +570,7 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
       if (!h.directions[j].empty()) sp[j] = direction_length(h.directions[j]);
     v.set_spacing(std::move(sp));
   }
+  v.set_metadata(std::move(h.key_values));
   if (!h.directions.empty()) {
     SpaceFrame fr;
     fr.space = h.space;
@@ -695,6 +702,8 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
   hdr += "\n";
   if (sample_size(v.type()) > 1) hdr += "endian: little\n";
   hdr += opt.gzip ? "encoding: gzip\n" : "encoding: raw\n";
+  if (auto st = check_metadata(v.metadata()); !st) return st;
+  for (const auto& [key, value] : v.metadata()) hdr += key + ":=" + value + "\n";
 
   if (opt.detached) {
     fs::path dp(path);

@@ -106,6 +106,7 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
   }
   if (!top_s || !idx_s || !dat_s) return {Error::corrupt_data, "a required section is missing"};
   if (dat_s->crc != 0) return {Error::reserved_bits, "the page data section's CRC field must be zero"};
+  bool seen_metadata = false;
   for (const auto& s : secs) {
     if (&s == top_s || &s == idx_s || &s == dat_s) continue;
     std::vector<uint8_t> ob;
@@ -116,6 +117,10 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
       SpaceFrame f;
       MDT_RETURN_IF_ERROR(read_space_frame(ob, h.rank, f));
       info.frame = std::move(f);
+    } else if (s.type == kSectionMetadata) {
+      if (seen_metadata) return {Error::corrupt_data, "metadata section appears twice"};
+      seen_metadata = true;
+      MDT_RETURN_IF_ERROR(read_metadata(ob, info.metadata));
     }
   }
 
@@ -829,6 +834,7 @@ Result<Volume> Reader::decode(const DecodeOptions& opt) {
   for (int j = 0; j < k; ++j)
     if (!fixed[j]) sp.push_back(m.h.spacing[j]);
   if (sp.size() == odims.size()) out.set_spacing(sp);
+  out.set_metadata(m.info.metadata);
   if (m.info.frame) {
     // The output's first sample sits at origin + sum_j lo_j * direction_j; sliced axes go.
     SpaceFrame f = *m.info.frame;

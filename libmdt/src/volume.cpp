@@ -157,6 +157,18 @@ Status check_space_frame(const SpaceFrame& f, int rank) {
   return Status::ok();
 }
 
+Status check_metadata(const std::vector<std::pair<std::string, std::string>>& m) {
+  auto clean = [](const std::string& t) { return t.find_first_of(std::string("\n\r\0", 3)) == std::string::npos; };
+  for (std::size_t i = 0; i < m.size(); ++i) {
+    const auto& [k, v] = m[i];
+    if (k.empty()) return {Error::invalid_argument, "metadata entry " + std::to_string(i) + " has an empty key"};
+    if (!clean(k) || !clean(v) || k.find(":=") != std::string::npos)
+      return {Error::invalid_argument, "metadata entry " + std::to_string(i) + " ('" + k.substr(0, 32) +
+                                           "') holds a line break, NUL or a ':=' in its key"};
+  }
+  return Status::ok();
+}
+
 Result<Volume> Volume::create(SampleType type, std::span<const uint64_t> dims,
                               const VolumeLimits& limits) {
   if (sample_size(type) == 0)

@@ -630,6 +630,58 @@ TEST_F(SpaceFrameFile, IsOptionalAndChecked) {
   EXPECT_NE(enc.status().message().find("direction of axis 1 is zero"), std::string::npos) << enc.status().message();
 }
 
+// ---- the optional METADATA section (format-spec §6.4) ----
+TEST_F(SpaceFrameFile, MetadataIsKeptThroughEncodeAndEveryDecode) {
+  const std::vector<std::pair<std::string, std::string>> meta = {
+      {"modality", "DWMRI"}, {"DWMRI_b-value", "1000"}, {"itk:key", ""}, {"unicode", "\xce\xbc" "m"}};
+  Volume w = v;
+  w.set_metadata(meta);
+  auto e = mdt::encode(w, mdt::EncodeOptions::max_error(0.05));
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  auto r = mdt::Reader::open_memory(e->bytes);
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  EXPECT_EQ(r->info().metadata, meta);
+  EXPECT_EQ(decode_all(e->bytes).metadata(), meta);
+  mdt::DecodeOptions d;
+  d.region = mdt::Region{{1, 1, 1}, {5, 5, 5}};
+  d.fixed = {{0, 2}};
+  EXPECT_EQ(decode_all(e->bytes, d).metadata(), meta);
+  EXPECT_TRUE(mdt::Reader::open_memory(good)->info().metadata.empty());  // none given: none stored
+  EXPECT_EQ(entry_of(good, 18), 0u);
+
+  // Optional, checksummed and checked.
+  const std::size_t en = entry_of(e->bytes, 18);
+  ASSERT_NE(en, 0u);
+  uint32_t flags;
+  std::memcpy(&flags, e->bytes.data() + en + 4, 4);
+  EXPECT_EQ(flags, 1u);
+  uint64_t off, size;
+  std::memcpy(&off, e->bytes.data() + en + 8, 8);
+  std::memcpy(&size, e->bytes.data() + en + 16, 8);
+  auto mutate = [&](std::size_t at, uint8_t value) {
+    auto b = e->bytes;
+    b[off + at] = value;
+    put32(b, en + 24, crc(b.data() + off, size));
+    uint32_t n;
+    std::memcpy(&n, b.data() + 240, 4);
+    put32(b, 256 + n * 32, crc(b.data() + 256, n * 32));
+    return open_error(b);
+  };
+  EXPECT_EQ(mutate(0, 200), mdt::Error::corrupt_data);   // more entries than bytes
+  EXPECT_EQ(mutate(0, 3), mdt::Error::corrupt_data);     // bytes left after the third entry
+  EXPECT_EQ(mutate(4, 0), mdt::Error::corrupt_data);     // first key empty: its bytes misread
+  EXPECT_EQ(mutate(8, '\n'), mdt::Error::corrupt_data);  // a line break in a key
+  {
+    auto b = e->bytes;
+    b[off + 9] ^= 1;
+    EXPECT_EQ(open_error(b), mdt::Error::checksum_mismatch);
+  }
+  // The encoder refuses entries the section cannot hold.
+  Volume bad = v;
+  bad.set_metadata({{"", "x"}});
+  EXPECT_EQ(mdt::encode(bad, mdt::EncodeOptions::lossless()).code(), mdt::Error::invalid_argument);
+}
+
 TEST(BadFileIo, MissingFile) {
   auto r = mdt::Reader::open("/nonexistent/dir/x.mdt");
   ASSERT_FALSE(r.is_ok());

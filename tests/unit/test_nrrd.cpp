@@ -346,6 +346,35 @@ TEST(NrrdRead, SpaceFieldsGiveTheFrameAndTheSpacing) {
   EXPECT_FALSE(mdt::read_nrrd(dir + "/n.nhdr")->frame().has_value());
 }
 
+// NRRD "key:=value" lines are kept in order (a key may hold ':'; a "field: " before ":=" makes
+// the line a field) and written back as they were read.
+TEST(NrrdRead, KeyValuePairsAreKeptInOrder) {
+  const std::string dir = mdt_test::temp_dir();
+  Volume v = noise(SampleType::u8, {4, 3}, 2);
+  write_bytes(dir + "/k.raw", bytes_of(v));
+  write_text(dir + "/k.nhdr", header("uchar", "4 3", 2,
+                                     "modality:=DWMRI\nDWMRI_gradient_0001:= 0.707 0.707 0\nitk:Origin:=a:=b\n"
+                                     "content: x:=y\nempty:=\nencoding: raw\ndata file: k.raw\n"));
+  auto r = mdt::read_nrrd(dir + "/k.nhdr");
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  const std::vector<std::pair<std::string, std::string>> want = {
+      {"modality", "DWMRI"}, {"DWMRI_gradient_0001", " 0.707 0.707 0"}, {"itk:Origin", "a:=b"}, {"empty", ""}};
+  EXPECT_EQ(r->metadata(), want);
+  ASSERT_TRUE(mdt::write_nrrd(*r, dir + "/w.nhdr").is_ok());
+  const std::vector<uint8_t> wb = slurp(dir + "/w.nhdr");
+  const std::string text(wb.begin(), wb.end());
+  EXPECT_NE(text.find("modality:=DWMRI\nDWMRI_gradient_0001:= 0.707 0.707 0\nitk:Origin:=a:=b\nempty:=\n"), std::string::npos) << text;
+  EXPECT_EQ(mdt::read_nrrd(dir + "/w.nhdr")->metadata(), want);
+
+  // An entry the format cannot hold is refused, and nothing is written.
+  Volume bad = *r;
+  bad.set_metadata({{"a:=b", "c"}});
+  EXPECT_EQ(mdt::write_nrrd(bad, dir + "/x.nhdr").code(), Error::invalid_argument);
+  bad.set_metadata({{"note", "two\nlines"}});
+  EXPECT_EQ(mdt::write_nrrd(bad, dir + "/x.nhdr").code(), Error::invalid_argument);
+  EXPECT_FALSE(fs::exists(dir + "/x.nhdr"));
+}
+
 TEST(NrrdWrite, RefusesAFrameThatDoesNotFitTheVolume) {
   const std::string dir = mdt_test::temp_dir();
   Volume v = noise(SampleType::u8, {4, 4}, 1);

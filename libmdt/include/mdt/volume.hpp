@@ -9,6 +9,7 @@
 #include <span>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include "mdt/error.hpp"
@@ -60,6 +61,9 @@ std::optional<std::pair<std::string, int>> canonical_space(std::string_view name
 // entry per axis, each empty or of s finite values, not all zero, and at least one direction.
 Status check_space_frame(const SpaceFrame& f, int rank);
 
+// invalid_argument naming the first bad entry of Volume::metadata() (see there).
+Status check_metadata(const std::vector<std::pair<std::string, std::string>>& m);
+
 class Volume {
  public:
   Volume() = default;
@@ -83,6 +87,11 @@ class Volume {
   // files). The caller keeps spacing() consistent: the length of each axis' direction.
   const std::optional<SpaceFrame>& frame() const noexcept { return frame_; }
   void set_frame(std::optional<SpaceFrame> f) { frame_ = std::move(f); }
+  // Key/value metadata in order (NRRD "key:=value" lines: modality, DWI gradients, ...),
+  // kept in .mdt files. Keys are nonempty; neither keys nor values hold '\n', '\r' or NUL,
+  // and keys do not hold ":=" (check_metadata).
+  const std::vector<std::pair<std::string, std::string>>& metadata() const noexcept { return metadata_; }
+  void set_metadata(std::vector<std::pair<std::string, std::string>> m) { metadata_ = std::move(m); }
 
   uint8_t* data() noexcept { return bytes_.data(); }
   const uint8_t* data() const noexcept { return bytes_.data(); }
@@ -103,6 +112,7 @@ class Volume {
   std::vector<uint64_t> dims_;
   std::vector<double> spacing_;
   std::optional<SpaceFrame> frame_;
+  std::vector<std::pair<std::string, std::string>> metadata_;
   uint64_t count_ = 0;
   std::vector<uint8_t> bytes_;
 };

@@ -38,6 +38,7 @@ enum SectionType : uint32_t {
   kSectionPageData = 3,
   kSectionImportance = 16,  // optional: the importance function, text
   kSectionSpaceFrame = 17,  // optional: placement in physical space (SpaceFrame)
+  kSectionMetadata = 18,    // optional: key/value metadata (Volume::metadata)
 };
 inline constexpr uint32_t kSectionFlagOptional = 1;
 
@@ -148,6 +149,10 @@ struct Record {
 std::vector<uint8_t> write_space_frame(const SpaceFrame& f);
 // corrupt_data / reserved_bits naming what is wrong.
 Status read_space_frame(std::span<const uint8_t> bytes, int rank, SpaceFrame& out);
+
+// The METADATA section (format-spec §6.4). Entries must pass check_metadata.
+std::vector<uint8_t> write_metadata(const std::vector<std::pair<std::string, std::string>>& m);
+Status read_metadata(std::span<const uint8_t> bytes, std::vector<std::pair<std::string, std::string>>& out);
 
 std::size_t record_size(const Header& h);
 void write_record(ByteWriter& w, const Header& h, const Record& r);
