@@ -55,6 +55,24 @@ void add_metadata_rows(const std::vector<std::pair<std::string, std::string>>& m
   for (const auto& [k, v] : m) rows.emplace_back("metadata", k + ":=" + v);
 }
 
+void add_axes_rows(const std::vector<mdt::AxisInfo>& axes, std::vector<std::pair<std::string, std::string>>& rows) {
+  for (std::size_t j = 0; j < axes.size(); ++j) {
+    const mdt::AxisInfo& a = axes[j];
+    std::string t;
+    for (auto [name, val] : {std::pair<const char*, const std::string*>{"kind", &a.kind}, {"label", &a.label},
+                             {"unit", &a.unit}, {"center", &a.center}})
+      if (!val->empty()) t += (t.empty() ? "" : " ") + std::string(name) + "=" + *val;
+    rows.emplace_back("axis " + std::to_string(j), t.empty() ? "-" : t);
+  }
+}
+
+Json axes_json(const std::vector<mdt::AxisInfo>& axes) {
+  Json a = Json::array();
+  for (const mdt::AxisInfo& x : axes)
+    a.push_back({{"kind", x.kind}, {"label", x.label}, {"unit", x.unit}, {"center", x.center}});
+  return a;
+}
+
 Json metadata_json(const std::vector<std::pair<std::string, std::string>>& m) {
   Json a = Json::array();
   for (const auto& [k, v] : m) a.push_back(Json::array({k, v}));
@@ -84,6 +102,7 @@ int info_volume(const InfoArgs& a) {
                 {"spacing", v.spacing()},
                 {"space", frame_json(v.frame())},
                 {"metadata", metadata_json(v.metadata())},
+                {"axes", axes_json(v.axes())},
                 {"type", mdt::sample_type_name(v.type())},
                 {"samples", v.sample_count()},
                 {"bytes", v.byte_size()},
@@ -98,6 +117,7 @@ int info_volume(const InfoArgs& a) {
                                                         {"dims", dims_string(v.dims())},
                                                         {"spacing", spacing_text(v.spacing())}};
   add_frame_rows(v.frame(), rows);
+  add_axes_rows(v.axes(), rows);
   add_metadata_rows(v.metadata(), rows);
   rows.insert(rows.end(), {{"type", mdt::sample_type_name(v.type())},
                            {"samples", std::to_string(v.sample_count())},
@@ -144,6 +164,7 @@ int info_mdt(const InfoArgs& a) {
         {"spacing", f.spacing},
         {"space", frame_json(f.frame)},
         {"metadata", metadata_json(f.metadata)},
+        {"axes", axes_json(f.axes)},
         {"type", mdt::sample_type_name(f.type)},
         {"model", mdt::model_name(f.model)},
         {"inner_product", f.inner_product == mdt::InnerProduct::integral ? "integral" : "grid-sum"},
@@ -197,6 +218,7 @@ int info_mdt(const InfoArgs& a) {
                                                         {"dims", dims_string(f.dims)},
                                                         {"spacing", spacing_text(f.spacing)}};
   add_frame_rows(f.frame, rows);
+  add_axes_rows(f.axes, rows);
   add_metadata_rows(f.metadata, rows);
   rows.insert(rows.end(),
       {{"type", mdt::sample_type_name(f.type)},

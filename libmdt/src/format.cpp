@@ -249,6 +249,36 @@ Status read_metadata(std::span<const uint8_t> bytes, std::vector<std::pair<std::
   return Status::ok();
 }
 
+std::vector<uint8_t> write_axes(const std::vector<AxisInfo>& axes) {
+  ByteWriter w;
+  w.u8(static_cast<uint8_t>(axes.size()));
+  for (const AxisInfo& a : axes)
+    for (const std::string* t : {&a.kind, &a.label, &a.unit, &a.center}) {
+      w.u32(static_cast<uint32_t>(t->size()));
+      for (char c : *t) w.u8(static_cast<uint8_t>(c));
+    }
+  return std::move(w.bytes());
+}
+
+Status read_axes(std::span<const uint8_t> bytes, int rank, std::vector<AxisInfo>& out) {
+  ByteReader r(bytes);
+  const uint8_t n = r.u8();
+  if (!r.ok()) return {Error::corrupt_data, "axes section is truncated"};
+  if (n != rank) return {Error::corrupt_data, "axes section describes " + std::to_string(n) + " axes of a rank " + std::to_string(rank) + " file"};
+  std::vector<AxisInfo> axes(n);
+  for (AxisInfo& a : axes)
+    for (std::string* t : {&a.kind, &a.label, &a.unit, &a.center}) {
+      const uint32_t len = r.u32();
+      const auto b = r.take(len);
+      if (!r.ok()) return {Error::corrupt_data, "axes section is truncated"};
+      t->assign(b.begin(), b.end());
+    }
+  if (r.remaining() != 0) return {Error::corrupt_data, "axes section has " + std::to_string(r.remaining()) + " bytes after its last axis"};
+  if (auto st = check_axis_info(axes, rank); !st) return {Error::corrupt_data, st.message()};
+  out = std::move(axes);
+  return Status::ok();
+}
+
 std::size_t record_size(const Header& h) {
   return 12 + static_cast<std::size_t>(coefficient_count(h.model, h.rank)) * sample_size(h.coef_type);
 }

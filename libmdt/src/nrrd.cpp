@@ -18,6 +18,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <tuple>
 #include <vector>
 
 #include "internal/volume_io.hpp"
@@ -97,6 +98,26 @@ Status parse_err(std::size_t line, const std::string& what) {
   return {Error::parse_error, "line " + std::to_string(line) + ": " + what};
 }
 
+// NRRD per-axis strings: "x" "y" "z", with \" and \\ escapes inside the quotes.
+Status parse_quoted(std::string_view v, std::size_t line, const char* what, std::vector<std::string>& out) {
+  std::size_t i = 0;
+  while (true) {
+    while (i < v.size() && std::isspace(static_cast<unsigned char>(v[i]))) ++i;
+    if (i == v.size()) break;
+    if (v[i] != '"') return parse_err(line, std::string(what) + ": expected a quoted string");
+    std::string t;
+    for (++i;; ++i) {
+      if (i == v.size()) return parse_err(line, std::string(what) + ": a string has no closing quote");
+      if (v[i] == '\\' && i + 1 < v.size()) t += v[++i];
+      else if (v[i] == '"') break;
+      else t += v[i];
+    }
+    ++i;
+    out.push_back(std::move(t));
+  }
+  return Status::ok();
+}
+
 // NRRD vectors: "(x,y,z)" (white space allowed around the numbers), and with allow_none the
 // word "none" for an axis without one. Every value must be finite.
 Status parse_vectors(std::string_view v, std::size_t line, const char* what, bool allow_none,
@@ -152,6 +173,8 @@ struct Header {
   std::vector<double> origin;
   std::size_t directions_line = 0, origin_line = 0;
   std::vector<std::pair<std::string, std::string>> key_values;  // "key:=value" lines
+  std::vector<std::string> kinds, labels, units, centers;        // per axis; "" = not given
+  std::size_t kinds_line = 0, labels_line = 0, units_line = 0, centers_line = 0;
   std::optional<Endian> endian;
   std::optional<Encoding> encoding;
   std::string data_file;
@@ -166,7 +189,7 @@ struct Header {
 bool is_ignored_field(const std::string& f) {
   static constexpr std::string_view kIgnored[] = {
       "content", "number", "block size", "blocksize", "thicknesses", "axis mins", "axismins",
-      "axis maxs", "axismaxs", "centers", "centerings", "kinds", "labels", "units", "min", "max",
+      "axis maxs", "axismaxs", "min", "max",
       "old min", "oldmin", "old max", "oldmax", "sample units", "sampleunits", "space units",
       "spaceunits", "measurement frame", "measurementframe"};
   return std::find(std::begin(kIgnored), std::end(kIgnored), f) != std::end(kIgnored);
@@ -310,6 +333,30 @@ Status parse_field(const std::string& field, std::string_view value, std::size_t
     h.origin_line = line;
     return Status::ok();
   }
+  if (field == "kinds" || field == "centers" || field == "centerings") {
+    const bool kinds = field == "kinds";
+    std::size_t& at = kinds ? h.kinds_line : h.centers_line;
+    if (dup(at)) return parse_err(line, "duplicate field '" + field + "'");
+    at = line;
+    std::vector<std::string>& out = kinds ? h.kinds : h.centers;
+    for (auto tok : split_ws(value)) {
+      std::string t(tok);
+      if (t == "???" || t == "none") t.clear();
+      if (!kinds) {
+        t = lower(t);
+        if (!t.empty() && t != "cell" && t != "node") return parse_err(line, "centering '" + t.substr(0, 32) + "' is neither cell nor node");
+      }
+      out.push_back(std::move(t));
+    }
+    return Status::ok();
+  }
+  if (field == "labels" || field == "units") {
+    const bool labels = field == "labels";
+    std::size_t& at = labels ? h.labels_line : h.units_line;
+    if (dup(at)) return parse_err(line, "duplicate field '" + field + "'");
+    at = line;
+    return parse_quoted(value, line, labels ? "labels" : "units", labels ? h.labels : h.units);
+  }
   if (is_ignored_field(field)) return Status::ok();
   return parse_err(line, "unknown field '" + field + "'");
 }
@@ -370,6 +417,11 @@ Status parse_header(std::FILE* f, const std::string& path, Header& h) {
   if (h.spacings_line != 0 && h.spacings.size() != static_cast<std::size_t>(h.dimension))
     return parse_err(h.spacings_line, "spacings has " + std::to_string(h.spacings.size()) +
                                           " values but dimension is " + std::to_string(h.dimension));
+  for (auto [vals, at, name] : {std::make_tuple(&h.kinds, h.kinds_line, "kinds"), std::make_tuple(&h.labels, h.labels_line, "labels"),
+                                 std::make_tuple(&h.units, h.units_line, "units"), std::make_tuple(&h.centers, h.centers_line, "centerings")})
+    if (at != 0 && vals->size() != static_cast<std::size_t>(h.dimension))
+      return parse_err(at, std::string(name) + " has " + std::to_string(vals->size()) + " values but dimension is " +
+                               std::to_string(h.dimension));
   // The space fields (NRRD: 'space' or 'space dimension' first, then per-axis directions).
   if (h.space_line != 0 && h.space_dimension_line != 0)
     return parse_err(h.space_dimension_line, "'space' and 'space dimension' are both given");
@@ -571,6 +623,17 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
     v.set_spacing(std::move(sp));
   }
   v.set_metadata(std::move(h.key_values));
+  if (h.kinds_line || h.labels_line || h.units_line || h.centers_line) {
+    std::vector<AxisInfo> axes(static_cast<std::size_t>(h.dimension));
+    for (std::size_t j = 0; j < axes.size(); ++j) {
+      if (h.kinds_line) axes[j].kind = h.kinds[j];
+      if (h.labels_line) axes[j].label = h.labels[j];
+      if (h.units_line) axes[j].unit = h.units[j];
+      if (h.centers_line) axes[j].center = h.centers[j];
+    }
+    if (auto st = check_axis_info(axes, h.dimension); !st) return {Error::parse_error, path + ": " + st.message()};
+    v.set_axes(std::move(axes));
+  }
   if (!h.directions.empty()) {
     SpaceFrame fr;
     fr.space = h.space;
@@ -703,6 +766,33 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
   if (sample_size(v.type()) > 1) hdr += "endian: little\n";
   hdr += opt.gzip ? "encoding: gzip\n" : "encoding: raw\n";
   if (auto st = check_metadata(v.metadata()); !st) return st;
+  if (auto st = check_axis_info(v.axes(), v.rank()); !st) return st;
+  auto quoted = [](const std::string& t) {
+    std::string r = "\"";
+    for (char c : t) {
+      if (c == '"' || c == '\\') r += '\\';
+      r += c;
+    }
+    return r + "\"";
+  };
+  const std::vector<AxisInfo>& ax = v.axes();
+  auto any = [&](std::string AxisInfo::*f) {
+    return std::any_of(ax.begin(), ax.end(), [&](const AxisInfo& a) { return !(a.*f).empty(); });
+  };
+  auto put = [&](const char* name, std::string AxisInfo::*f, bool quote) {
+    if (!any(f)) return;
+    hdr += name;
+    hdr += ':';
+    for (const AxisInfo& a : ax) {
+      hdr += ' ';
+      hdr += quote ? quoted(a.*f) : ((a.*f).empty() ? std::string("???") : a.*f);
+    }
+    hdr += '\n';
+  };
+  put("kinds", &AxisInfo::kind, false);
+  put("centerings", &AxisInfo::center, false);
+  put("labels", &AxisInfo::label, true);
+  put("units", &AxisInfo::unit, true);
   for (const auto& [key, value] : v.metadata()) hdr += key + ":=" + value + "\n";
 
   if (opt.detached) {

@@ -121,6 +121,9 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
       if (seen_metadata) return {Error::corrupt_data, "metadata section appears twice"};
       seen_metadata = true;
       MDT_RETURN_IF_ERROR(read_metadata(ob, info.metadata));
+    } else if (s.type == kSectionAxes) {
+      if (!info.axes.empty()) return {Error::corrupt_data, "axes section appears twice"};
+      MDT_RETURN_IF_ERROR(read_axes(ob, h.rank, info.axes));
     }
   }
 
@@ -835,6 +838,12 @@ Result<Volume> Reader::decode(const DecodeOptions& opt) {
     if (!fixed[j]) sp.push_back(m.h.spacing[j]);
   if (sp.size() == odims.size()) out.set_spacing(sp);
   out.set_metadata(m.info.metadata);
+  if (!m.info.axes.empty()) {  // a slice drops its fixed axes' descriptions
+    std::vector<AxisInfo> axes;
+    for (int j = 0; j < k; ++j)
+      if (!fixed[j]) axes.push_back(m.info.axes[static_cast<std::size_t>(j)]);
+    if (axes.size() == odims.size()) out.set_axes(std::move(axes));
+  }
   if (m.info.frame) {
     // The output's first sample sits at origin + sum_j lo_j * direction_j; sliced axes go.
     SpaceFrame f = *m.info.frame;

@@ -157,6 +157,23 @@ Status check_space_frame(const SpaceFrame& f, int rank) {
   return Status::ok();
 }
 
+Status check_axis_info(const std::vector<AxisInfo>& axes, int rank) {
+  if (axes.empty()) return Status::ok();
+  if (axes.size() != static_cast<std::size_t>(rank))
+    return {Error::invalid_argument, "axis info has " + std::to_string(axes.size()) + " entries for " + std::to_string(rank) + " axes"};
+  auto clean = [](const std::string& t) { return t.find_first_of(std::string("\n\r\0", 3)) == std::string::npos; };
+  for (std::size_t j = 0; j < axes.size(); ++j) {
+    const AxisInfo& a = axes[j];
+    const std::string at = "axis info of axis " + std::to_string(j) + ": ";
+    if (!clean(a.kind) || !clean(a.label) || !clean(a.unit) || !clean(a.center))
+      return {Error::invalid_argument, at + "a line break or NUL"};
+    if (a.kind.find_first_of(" \t\"") != std::string::npos) return {Error::invalid_argument, at + "kind '" + a.kind.substr(0, 32) + "' is not one word"};
+    if (!a.center.empty() && a.center != "cell" && a.center != "node")
+      return {Error::invalid_argument, at + "center '" + a.center.substr(0, 32) + "' is neither cell nor node"};
+  }
+  return Status::ok();
+}
+
 Status check_metadata(const std::vector<std::pair<std::string, std::string>>& m) {
   auto clean = [](const std::string& t) { return t.find_first_of(std::string("\n\r\0", 3)) == std::string::npos; };
   for (std::size_t i = 0; i < m.size(); ++i) {

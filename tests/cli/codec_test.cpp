@@ -264,13 +264,13 @@ TEST(CliCodec, DecompressRegionAndSlice) {
 
 // A 3D Slicer style header (space, space directions, space origin, no spacings): the placement
 // survives compress and decompress, a region's origin moves to its first sample, and info shows it.
-TEST(CliCodec, SpaceFieldsAndKeyValuesSurviveCompressAndDecompress) {
+TEST(CliCodec, SpaceFieldsKeyValuesAndAxesSurviveCompressAndDecompress) {
   const auto dir = mdt_test::temp_dir();
   ASSERT_EQ(run(dir, {"synth", "blobs", dir + "/b.raw", "--size", "12,10,8", "--type", "i16", "-q"}).status, 0);
   {
     std::ofstream h(dir + "/lps.nhdr");
     h << "NRRD0004\ntype: short\ndimension: 3\nspace: left-posterior-superior\nsizes: 12 10 8\n"
-         "space directions: (0.75,0,0) (0,0.75,0) (0,0,2.5)\nkinds: domain domain domain\n"
+         "space directions: (0.75,0,0) (0,0.75,0) (0,0,2.5)\nkinds: domain domain space\nunits: \"mm\" \"mm\" \"mm\"\n"
          "endian: little\nencoding: raw\nspace origin: (-90,-120.5,40)\nmodality:=CT\ndata file: b.raw\n";
   }
   ASSERT_EQ(run(dir, {"compress", dir + "/lps.nhdr", dir + "/v.mdt", "-q"}).status, 0);
@@ -283,6 +283,9 @@ TEST(CliCodec, SpaceFieldsAndKeyValuesSurviveCompressAndDecompress) {
   EXPECT_EQ(o["space"], i["space"]);
   EXPECT_EQ(i["metadata"], json::parse(R"([["modality", "CT"]])"));
   EXPECT_EQ(o["metadata"], i["metadata"]);
+  EXPECT_EQ(i["axes"][2]["kind"], "space");
+  EXPECT_EQ(i["axes"][1]["unit"], "mm");
+  EXPECT_EQ(o["axes"], i["axes"]);
   EXPECT_EQ(o["spacing"], i["spacing"]);
   ASSERT_EQ(run(dir, {"decompress", dir + "/v.mdt", dir + "/reg.nhdr", "--region", "4:12,0:10,2:8", "-q"}).status, 0);
   const json r = parse_json(run(dir, {"info", dir + "/reg.nhdr", "--json"}));

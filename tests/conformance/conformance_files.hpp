@@ -31,11 +31,13 @@ struct ValidCase {
   mdt::EncodeOptions options;
   std::optional<mdt::SpaceFrame> frame;  // written as a SPACE_FRAME section (spec §6.3)
   std::vector<std::pair<std::string, std::string>> metadata;  // a METADATA section (spec §6.4)
+  std::vector<mdt::AxisInfo> axes;                             // an AXES section (spec §6.5)
 };
 
 // The volume of a valid case: its frame set, and each spatial axis' spacing its direction's length.
 inline void apply_frame(const ValidCase& c, mdt::Volume& v) {
   v.set_metadata(c.metadata);
+  v.set_axes(c.axes);
   if (!c.frame) return;
   v.set_frame(c.frame);
   std::vector<double> sp(v.spacing());
@@ -86,10 +88,11 @@ inline std::vector<ValidCase> valid_cases() {
   v.back().options.effort = mdt::Effort::fast;
   add("mean-f32-linf-0.01-streams", K::marschner_lobb, {48, 44, 40}, SampleType::f32, Model::voxel_mean, 0.01, inf, C::predictive, 2, 6);
   v.back().options.effort = mdt::Effort::fast;
-  // The optional SPACE_FRAME and METADATA sections: a 4-D series whose time axis has no direction.
-  add("mean-f32-4d-space-frame-metadata", K::blobs4d, {6, 5, 4, 3}, SampleType::f32, Model::voxel_mean, 0, inf, C::auto_select, 1, 2);
+  // The optional SPACE_FRAME, METADATA and AXES sections: a 4-D series whose time axis has no direction.
+  add("mean-f32-4d-space-frame-metadata-axes", K::blobs4d, {6, 5, 4, 3}, SampleType::f32, Model::voxel_mean, 0, inf, C::auto_select, 1, 2);
   v.back().frame = mdt::SpaceFrame{"right-anterior-superior", 3, {-12.5, 30, 4.75}, {{-0.5, 0, 0}, {0, 0.5, 0}, {0, 0, 1.25}, {}}};
   v.back().metadata = {{"modality", "DWMRI"}, {"DWMRI_gradient_0001", "0.707 0.707 0"}};
+  v.back().axes = {{"domain", "x", "mm", "cell"}, {"domain", "y", "mm", "cell"}, {"domain", "z", "mm", "cell"}, {"time", "", "s", ""}};
   return v;
 }
 

@@ -63,13 +63,14 @@ TEST(Conformance, LosslessValidFilesEqualTheirSource) {
   }
 }
 
-TEST(Conformance, ValidFilesCarryTheirSpaceFrameAndMetadata) {
+TEST(Conformance, ValidFilesCarryTheirSpaceFrameMetadataAndAxes) {
   int framed = 0;
   for (const auto& c : mdt_conf::valid_cases()) {
     auto r = mdt::Reader::open(spec_dir() + "/conformance/valid/" + c.name + ".mdt");
     ASSERT_TRUE(r.is_ok()) << c.name;
     EXPECT_EQ(r->info().frame, c.frame) << c.name;
     EXPECT_EQ(r->info().metadata, c.metadata) << c.name;
+    EXPECT_EQ(r->info().axes, c.axes) << c.name;
     if (!c.frame) continue;
     ++framed;
     mdt::Volume src = mdt::Volume::create(c.type, c.dims).value();

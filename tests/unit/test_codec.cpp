@@ -682,6 +682,49 @@ TEST_F(SpaceFrameFile, MetadataIsKeptThroughEncodeAndEveryDecode) {
   EXPECT_EQ(mdt::encode(bad, mdt::EncodeOptions::lossless()).code(), mdt::Error::invalid_argument);
 }
 
+// ---- the optional AXES section (format-spec §6.5) ----
+TEST_F(SpaceFrameFile, AxisInfoIsKeptAndSlicesDropTheirAxes) {
+  const std::vector<mdt::AxisInfo> axes = {{"domain", "x", "mm", "cell"}, {"", "depth \"z\"", "", ""}, {"time", "", "s", "node"}};
+  Volume w = v;
+  w.set_axes(axes);
+  auto e = mdt::encode(w, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  EXPECT_EQ(mdt::Reader::open_memory(e->bytes)->info().axes, axes);
+  mdt::DecodeOptions d;
+  d.region = mdt::Region{{1, 1, 1}, {5, 5, 5}};
+  EXPECT_EQ(decode_all(e->bytes, d).axes(), axes);
+  d.fixed = {{1, 2}};
+  EXPECT_EQ(decode_all(e->bytes, d).axes(), (std::vector<mdt::AxisInfo>{axes[0], axes[2]}));
+  EXPECT_TRUE(mdt::Reader::open_memory(good)->info().axes.empty());
+  EXPECT_EQ(entry_of(good, 19), 0u);
+
+  const std::size_t en = entry_of(e->bytes, 19);
+  ASSERT_NE(en, 0u);
+  uint32_t flags;
+  std::memcpy(&flags, e->bytes.data() + en + 4, 4);
+  EXPECT_EQ(flags, 1u);
+  uint64_t off, size;
+  std::memcpy(&off, e->bytes.data() + en + 8, 8);
+  std::memcpy(&size, e->bytes.data() + en + 16, 8);
+  auto mutate = [&](std::size_t at, uint8_t value) {
+    auto b = e->bytes;
+    b[off + at] = value;
+    put32(b, en + 24, crc(b.data() + off, size));
+    uint32_t n;
+    std::memcpy(&n, b.data() + 240, 4);
+    put32(b, 256 + n * 32, crc(b.data() + 256, n * 32));
+    return open_error(b);
+  };
+  EXPECT_EQ(mutate(0, 2), mdt::Error::corrupt_data);    // not the file's rank
+  EXPECT_EQ(mutate(5, ' '), mdt::Error::corrupt_data);  // a space in a kind
+  EXPECT_EQ(mutate(1, 7), mdt::Error::corrupt_data);    // a string length one too long
+  Volume bad = v;
+  bad.set_axes({{"domain", "", "", "middle"}, {}, {}});
+  EXPECT_EQ(mdt::encode(bad, mdt::EncodeOptions::lossless()).code(), mdt::Error::invalid_argument);
+  bad.set_axes({{}, {}});
+  EXPECT_EQ(mdt::encode(bad, mdt::EncodeOptions::lossless()).code(), mdt::Error::invalid_argument);
+}
+
 TEST(BadFileIo, MissingFile) {
   auto r = mdt::Reader::open("/nonexistent/dir/x.mdt");
   ASSERT_FALSE(r.is_ok());

@@ -375,6 +375,42 @@ TEST(NrrdRead, KeyValuePairsAreKeptInOrder) {
   EXPECT_FALSE(fs::exists(dir + "/x.nhdr"));
 }
 
+// Per-axis kinds, labels, units and centerings are kept ("???" and "none": not given) and
+// written back; labels and units are quoted strings with \" and \\ escapes.
+TEST(NrrdRead, PerAxisFieldsAreKept) {
+  const std::string dir = mdt_test::temp_dir();
+  Volume v = noise(SampleType::u8, {4, 3, 2}, 2);
+  write_bytes(dir + "/a.raw", bytes_of(v));
+  write_text(dir + "/a.nhdr", header("uchar", "4 3 2", 3,
+                                     "kinds: list domain ???\nlabels: \"grad\" \"y \\\"in\\\" \\\\ mm\"  \"\"\n"
+                                     "units: \"\" \"mm\" \"s\"\ncenterings: none Cell node\nencoding: raw\ndata file: a.raw\n"));
+  auto r = mdt::read_nrrd(dir + "/a.nhdr");
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  const std::vector<mdt::AxisInfo> want = {{"list", "grad", "", ""}, {"domain", "y \"in\" \\ mm", "mm", "cell"}, {"", "", "s", "node"}};
+  EXPECT_EQ(r->axes(), want);
+  ASSERT_TRUE(mdt::write_nrrd(*r, dir + "/w.nhdr").is_ok());
+  const std::vector<uint8_t> wb = slurp(dir + "/w.nhdr");
+  const std::string text(wb.begin(), wb.end());
+  EXPECT_NE(text.find("kinds: list domain ???\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("labels: \"grad\" \"y \\\"in\\\" \\\\ mm\" \"\"\n"), std::string::npos) << text;
+  EXPECT_EQ(mdt::read_nrrd(dir + "/w.nhdr")->axes(), want);
+  // No per-axis fields: none kept, none written.
+  write_text(dir + "/b.nhdr", header("uchar", "4 3 2", 3, "encoding: raw\ndata file: a.raw\n"));
+  EXPECT_TRUE(mdt::read_nrrd(dir + "/b.nhdr")->axes().empty());
+  // Malformed.
+  for (const auto& [extra, part] : std::vector<std::pair<std::string, std::string>>{
+           {"kinds: domain domain\n", "line 5: kinds has 2 values but dimension is 3"},
+           {"centerings: cell middle cell\n", "line 5: centering 'middle' is neither cell nor node"},
+           {"labels: \"a\" \"b\n", "line 5: labels: a string has no closing quote"},
+           {"units: mm mm mm\n", "line 5: units: expected a quoted string"}}) {
+    write_text(dir + "/c.nhdr", header("uchar", "4 3 2", 3, extra + "encoding: raw\ndata file: a.raw\n"));
+    auto c = mdt::read_nrrd(dir + "/c.nhdr");
+    ASSERT_FALSE(c.is_ok()) << extra;
+    EXPECT_EQ(c.code(), Error::parse_error);
+    EXPECT_NE(c.status().message().find(part), std::string::npos) << c.status().message();
+  }
+}
+
 TEST(NrrdWrite, RefusesAFrameThatDoesNotFitTheVolume) {
   const std::string dir = mdt_test::temp_dir();
   Volume v = noise(SampleType::u8, {4, 4}, 1);

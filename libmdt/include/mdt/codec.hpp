@@ -195,6 +195,7 @@ struct FileInfo {
   uint64_t input_bytes = 0;  // native bytes of the volume
   std::optional<SpaceFrame> frame;  // placement in physical space, when the file has one
   std::vector<std::pair<std::string, std::string>> metadata;  // key/value metadata, in order
+  std::vector<AxisInfo> axes;  // per-axis descriptions, empty when the file has none
 };
 
 struct PageStats {

@@ -61,6 +61,18 @@ std::optional<std::pair<std::string, int>> canonical_space(std::string_view name
 // entry per axis, each empty or of s finite values, not all zero, and at least one direction.
 Status check_space_frame(const SpaceFrame& f, int rank);
 
+// Per-axis descriptions (NRRD's "kinds", "labels", "units", "centerings"); empty = not given.
+struct AxisInfo {
+  std::string kind;    // "domain", "space", "time", "list", "RGB-color", ... (one word)
+  std::string label;   // free text
+  std::string unit;    // free text ("mm", "s", ...)
+  std::string center;  // "cell" or "node"
+  bool operator==(const AxisInfo&) const = default;
+};
+// invalid_argument unless `axes` is empty or has one entry per axis, with no line break or
+// NUL in any string, no white space in kinds, and centers empty, "cell" or "node".
+Status check_axis_info(const std::vector<AxisInfo>& axes, int rank);
+
 // invalid_argument naming the first bad entry of Volume::metadata() (see there).
 Status check_metadata(const std::vector<std::pair<std::string, std::string>>& m);
 
@@ -92,6 +104,9 @@ class Volume {
   // and keys do not hold ":=" (check_metadata).
   const std::vector<std::pair<std::string, std::string>>& metadata() const noexcept { return metadata_; }
   void set_metadata(std::vector<std::pair<std::string, std::string>> m) { metadata_ = std::move(m); }
+  // Per-axis descriptions, empty or one per axis (check_axis_info), kept in .mdt files.
+  const std::vector<AxisInfo>& axes() const noexcept { return axes_; }
+  void set_axes(std::vector<AxisInfo> a) { axes_ = std::move(a); }
 
   uint8_t* data() noexcept { return bytes_.data(); }
   const uint8_t* data() const noexcept { return bytes_.data(); }
@@ -113,6 +128,7 @@ class Volume {
   std::vector<double> spacing_;
   std::optional<SpaceFrame> frame_;
   std::vector<std::pair<std::string, std::string>> metadata_;
+  std::vector<AxisInfo> axes_;
   uint64_t count_ = 0;
   std::vector<uint8_t> bytes_;
 };

@@ -39,6 +39,7 @@ enum SectionType : uint32_t {
   kSectionImportance = 16,  // optional: the importance function, text
   kSectionSpaceFrame = 17,  // optional: placement in physical space (SpaceFrame)
   kSectionMetadata = 18,    // optional: key/value metadata (Volume::metadata)
+  kSectionAxes = 19,        // optional: per-axis descriptions (Volume::axes)
 };
 inline constexpr uint32_t kSectionFlagOptional = 1;
 
@@ -153,6 +154,10 @@ Status read_space_frame(std::span<const uint8_t> bytes, int rank, SpaceFrame& ou
 // The METADATA section (format-spec §6.4). Entries must pass check_metadata.
 std::vector<uint8_t> write_metadata(const std::vector<std::pair<std::string, std::string>>& m);
 Status read_metadata(std::span<const uint8_t> bytes, std::vector<std::pair<std::string, std::string>>& out);
+
+// The AXES section (format-spec §6.5). The entries must pass check_axis_info (non-empty).
+std::vector<uint8_t> write_axes(const std::vector<AxisInfo>& axes);
+Status read_axes(std::span<const uint8_t> bytes, int rank, std::vector<AxisInfo>& out);
 
 std::size_t record_size(const Header& h);
 void write_record(ByteWriter& w, const Header& h, const Record& r);
