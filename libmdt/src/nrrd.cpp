@@ -1,6 +1,8 @@
 // NRRD reader and writer (http://teem.sourceforge.net/nrrd/format.html): the subset a
-// scalar volume needs, and its placement in space (space, space directions, space origin). Detached (.nhdr + data file) and attached (.nrrd) headers, raw and
-// gzip encodings, either byte order. Anything else is refused with a named error.
+// scalar volume needs, and its description: placement in space (space, space directions,
+// space origin), per-axis kinds, labels, units and centerings, and key:=value lines.
+// Detached (.nhdr + data file) and attached (.nrrd) headers, raw and gzip encodings, either
+// byte order. Anything else is refused with a named error.
 #include <sys/stat.h>
 #include <unistd.h>
 #include <zlib.h>

@@ -524,10 +524,10 @@ class SpaceFrameFile : public BadFile {
     }
     return 0;
   }
-  // Rewrites a byte of the frame section and fixes its CRC and the table's.
-  std::vector<uint8_t> with_frame_byte(std::size_t at, uint8_t value) const {
-    auto b = good;
-    const std::size_t e = entry_of(b, 17);
+  // `file` with byte `at` of its section of `type` rewritten, that section's CRC and the
+  // table's fixed, so that only the section's own checks can catch it.
+  std::vector<uint8_t> with_section_byte(std::vector<uint8_t> b, uint32_t type, std::size_t at, uint8_t value) const {
+    const std::size_t e = entry_of(b, type);
     uint64_t off, size;
     std::memcpy(&off, b.data() + e + 8, 8);
     std::memcpy(&size, b.data() + e + 16, 8);
@@ -537,6 +537,14 @@ class SpaceFrameFile : public BadFile {
     std::memcpy(&n, b.data() + 240, 4);
     put32(b, 256 + n * 32, crc(b.data() + 256, n * 32));
     return b;
+  }
+  std::vector<uint8_t> with_frame_byte(std::size_t at, uint8_t value) const { return with_section_byte(good, 17, at, value); }
+  // The section entry of `type` has the optional flag (bit 0) and nothing else.
+  bool flagged_optional(const std::vector<uint8_t>& b, uint32_t type) const {
+    const std::size_t e = entry_of(b, type);
+    uint32_t flags = 0;
+    if (e != 0) std::memcpy(&flags, b.data() + e + 4, 4);
+    return e != 0 && flags == 1u;
   }
   Volume v;
   mdt::SpaceFrame frame;
@@ -591,9 +599,7 @@ TEST_F(SpaceFrameFile, IsKeptAndMovedWithRegionsAndSlices) {
 TEST_F(SpaceFrameFile, IsOptionalAndChecked) {
   const std::size_t e = entry_of(good, 17);
   ASSERT_NE(e, 0u);
-  uint32_t flags;
-  std::memcpy(&flags, good.data() + e + 4, 4);
-  EXPECT_EQ(flags, 1u);  // optional: a reader that does not know type 17 skips it
+  EXPECT_TRUE(flagged_optional(good, 17));  // optional: a reader that does not know type 17 skips it
   {  // as such a reader sees it: an unknown optional type opens, without a frame
     auto b = good;
     put32(b, e, 99);
@@ -650,29 +656,16 @@ TEST_F(SpaceFrameFile, MetadataIsKeptThroughEncodeAndEveryDecode) {
   EXPECT_EQ(entry_of(good, 18), 0u);
 
   // Optional, checksummed and checked.
-  const std::size_t en = entry_of(e->bytes, 18);
-  ASSERT_NE(en, 0u);
-  uint32_t flags;
-  std::memcpy(&flags, e->bytes.data() + en + 4, 4);
-  EXPECT_EQ(flags, 1u);
-  uint64_t off, size;
-  std::memcpy(&off, e->bytes.data() + en + 8, 8);
-  std::memcpy(&size, e->bytes.data() + en + 16, 8);
-  auto mutate = [&](std::size_t at, uint8_t value) {
-    auto b = e->bytes;
-    b[off + at] = value;
-    put32(b, en + 24, crc(b.data() + off, size));
-    uint32_t n;
-    std::memcpy(&n, b.data() + 240, 4);
-    put32(b, 256 + n * 32, crc(b.data() + 256, n * 32));
-    return open_error(b);
-  };
+  EXPECT_TRUE(flagged_optional(e->bytes, 18));
+  auto mutate = [&](std::size_t at, uint8_t value) { return open_error(with_section_byte(e->bytes, 18, at, value)); };
   EXPECT_EQ(mutate(0, 200), mdt::Error::corrupt_data);   // more entries than bytes
   EXPECT_EQ(mutate(0, 3), mdt::Error::corrupt_data);     // bytes left after the third entry
   EXPECT_EQ(mutate(4, 0), mdt::Error::corrupt_data);     // first key empty: its bytes misread
   EXPECT_EQ(mutate(8, '\n'), mdt::Error::corrupt_data);  // a line break in a key
   {
     auto b = e->bytes;
+    uint64_t off;
+    std::memcpy(&off, b.data() + entry_of(b, 18) + 8, 8);
     b[off + 9] ^= 1;
     EXPECT_EQ(open_error(b), mdt::Error::checksum_mismatch);
   }
@@ -698,23 +691,8 @@ TEST_F(SpaceFrameFile, AxisInfoIsKeptAndSlicesDropTheirAxes) {
   EXPECT_TRUE(mdt::Reader::open_memory(good)->info().axes.empty());
   EXPECT_EQ(entry_of(good, 19), 0u);
 
-  const std::size_t en = entry_of(e->bytes, 19);
-  ASSERT_NE(en, 0u);
-  uint32_t flags;
-  std::memcpy(&flags, e->bytes.data() + en + 4, 4);
-  EXPECT_EQ(flags, 1u);
-  uint64_t off, size;
-  std::memcpy(&off, e->bytes.data() + en + 8, 8);
-  std::memcpy(&size, e->bytes.data() + en + 16, 8);
-  auto mutate = [&](std::size_t at, uint8_t value) {
-    auto b = e->bytes;
-    b[off + at] = value;
-    put32(b, en + 24, crc(b.data() + off, size));
-    uint32_t n;
-    std::memcpy(&n, b.data() + 240, 4);
-    put32(b, 256 + n * 32, crc(b.data() + 256, n * 32));
-    return open_error(b);
-  };
+  EXPECT_TRUE(flagged_optional(e->bytes, 19));
+  auto mutate = [&](std::size_t at, uint8_t value) { return open_error(with_section_byte(e->bytes, 19, at, value)); };
   EXPECT_EQ(mutate(0, 2), mdt::Error::corrupt_data);    // not the file's rank
   EXPECT_EQ(mutate(5, ' '), mdt::Error::corrupt_data);  // a space in a kind
   EXPECT_EQ(mutate(1, 7), mdt::Error::corrupt_data);    // a string length one too long

@@ -20,7 +20,8 @@ enum class Endian : uint8_t { little = 0, big = 1 };
 // a type we do not keep), short_data (data file shorter than declared), limit_exceeded.
 // 'spacings' give Volume::spacing(); 'space' (or 'space dimension'), 'space directions' and
 // 'space origin' give Volume::frame(), and each spatial axis' spacing is its direction's
-// length. write_nrrd writes a frame back the same way.
+// length; 'kinds', 'labels', 'units' and 'centerings' give Volume::axes(), and "key:=value"
+// lines Volume::metadata(). write_nrrd writes all of them back the same way.
 Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits = {});
 
 struct NrrdWriteOptions {
