@@ -48,6 +48,11 @@ void add_frame_rows(const std::optional<mdt::SpaceFrame>& f, std::vector<std::pa
   for (const auto& d : f->directions) dirs += (dirs.empty() ? "" : " ") + vector_text(d);
   rows.emplace_back("space_directions", dirs);
   if (!f->origin.empty()) rows.emplace_back("space_origin", vector_text(f->origin));
+  if (!f->measurement_frame.empty()) {
+    std::string m;
+    for (const auto& v : f->measurement_frame) m += (m.empty() ? "" : " ") + vector_text(v);
+    rows.emplace_back("measurement_frame", m);
+  }
 }
 
 void add_metadata_rows(const std::vector<std::pair<std::string, std::string>>& m,
@@ -86,7 +91,8 @@ Json frame_json(const std::optional<mdt::SpaceFrame>& f) {
   return Json{{"name", f->space.empty() ? Json(nullptr) : Json(f->space)},
               {"dimension", f->dimension},
               {"origin", f->origin.empty() ? Json(nullptr) : Json(f->origin)},
-              {"directions", dirs}};
+              {"directions", dirs},
+              {"measurement_frame", f->measurement_frame.empty() ? Json(nullptr) : Json(f->measurement_frame)}};
 }
 
 int info_volume(const InfoArgs& a) {

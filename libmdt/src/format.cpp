@@ -175,13 +175,15 @@ std::vector<uint8_t> write_space_frame(const SpaceFrame& f) {
   for (std::size_t j = 0; j < f.directions.size(); ++j)
     if (!f.directions[j].empty()) mask = static_cast<uint8_t>(mask | (1u << j));
   w.u8(static_cast<uint8_t>(f.dimension));
-  w.u8(f.origin.empty() ? 0 : 1);
+  w.u8(static_cast<uint8_t>((f.origin.empty() ? 0 : 1) | (f.measurement_frame.empty() ? 0 : 2)));
   w.u8(mask);
   w.u8(static_cast<uint8_t>(f.space.size()));
   for (char c : f.space) w.u8(static_cast<uint8_t>(c));
   for (double x : f.origin) w.f64(x);
   for (const auto& d : f.directions)
     for (double x : d) w.f64(x);
+  for (const auto& m : f.measurement_frame)
+    for (double x : m) w.f64(x);
   return std::move(w.bytes());
 }
 
@@ -194,7 +196,7 @@ Status read_space_frame(std::span<const uint8_t> bytes, int rank, SpaceFrame& ou
   const uint8_t name_len = r.u8();
   const auto name = r.take(name_len);
   if (!r.ok()) return {Error::corrupt_data, "space frame section is truncated"};
-  if (flags & ~1u) return {Error::reserved_bits, "reserved space frame flag bits are set"};
+  if (flags & ~3u) return {Error::reserved_bits, "reserved space frame flag bits are set"};
   if (rank < 8 && (mask >> rank) != 0) return {Error::reserved_bits, "space frame names directions of axes the volume does not have"};
   f.space.assign(name.begin(), name.end());
   const auto s = static_cast<std::size_t>(f.dimension);
@@ -209,6 +211,11 @@ Status read_space_frame(std::span<const uint8_t> bytes, int rank, SpaceFrame& ou
     auto& d = f.directions[static_cast<std::size_t>(j)];
     d.resize(s);
     for (auto& x : d) x = r.f64();
+  }
+  if (flags & 2) {
+    f.measurement_frame.assign(s, std::vector<double>(s));
+    for (auto& m : f.measurement_frame)
+      for (auto& x : m) x = r.f64();
   }
   if (!r.ok()) return {Error::corrupt_data, "space frame section is truncated"};
   if (r.remaining() != 0) return {Error::corrupt_data, "space frame section has " + std::to_string(r.remaining()) + " bytes after its last field"};

@@ -174,6 +174,8 @@ struct Header {
   std::vector<std::vector<double>> directions;  // per axis; empty = "none"
   std::vector<double> origin;
   std::size_t directions_line = 0, origin_line = 0;
+  std::vector<std::vector<double>> measurement_frame;
+  std::size_t measurement_line = 0;
   std::vector<std::pair<std::string, std::string>> key_values;  // "key:=value" lines
   std::vector<std::string> kinds, labels, units, centers;        // per axis; "" = not given
   std::size_t kinds_line = 0, labels_line = 0, units_line = 0, centers_line = 0;
@@ -193,7 +195,7 @@ bool is_ignored_field(const std::string& f) {
       "content", "number", "block size", "blocksize", "thicknesses", "axis mins", "axismins",
       "axis maxs", "axismaxs", "min", "max",
       "old min", "oldmin", "old max", "oldmax", "sample units", "sampleunits", "space units",
-      "spaceunits", "measurement frame", "measurementframe"};
+      "spaceunits"};
   return std::find(std::begin(kIgnored), std::end(kIgnored), f) != std::end(kIgnored);
 }
 
@@ -335,6 +337,11 @@ Status parse_field(const std::string& field, std::string_view value, std::size_t
     h.origin_line = line;
     return Status::ok();
   }
+  if (field == "measurement frame" || field == "measurementframe") {
+    if (dup(h.measurement_line)) return parse_err(line, "duplicate field 'measurement frame'");
+    h.measurement_line = line;
+    return parse_vectors(value, line, "measurement frame", false, h.measurement_frame);
+  }
   if (field == "kinds" || field == "centers" || field == "centerings") {
     const bool kinds = field == "kinds";
     std::size_t& at = kinds ? h.kinds_line : h.centers_line;
@@ -437,6 +444,8 @@ Status parse_header(std::FILE* f, const std::string& path, Header& h) {
     space_at = h.directions_line;
   }
   if (space_at == 0 && h.origin_line != 0) return parse_err(h.origin_line, "space origin without 'space directions'");
+  if (space_at == 0 && h.measurement_line != 0)
+    return parse_err(h.measurement_line, "measurement frame without 'space directions'");
   if (space_at != 0) {
     const auto sd = static_cast<std::size_t>(h.space_dimension);
     if (h.directions_line == 0) return parse_err(space_at, "a space is given without 'space directions'");
@@ -460,6 +469,15 @@ Status parse_header(std::FILE* f, const std::string& path, Header& h) {
     if (h.origin_line != 0 && h.origin.size() != sd)
       return parse_err(h.origin_line, "space origin has " + std::to_string(h.origin.size()) +
                                           " values but the space dimension is " + std::to_string(sd));
+    if (h.measurement_line != 0) {
+      if (h.measurement_frame.size() != sd)
+        return parse_err(h.measurement_line, "measurement frame has " + std::to_string(h.measurement_frame.size()) +
+                                                 " vectors but the space dimension is " + std::to_string(sd));
+      for (const auto& m : h.measurement_frame)
+        if (m.size() != sd)
+          return parse_err(h.measurement_line, "a measurement frame vector has " + std::to_string(m.size()) +
+                                                   " values but the space dimension is " + std::to_string(sd));
+    }
   }
   if (!h.endian && sample_size(*h.type) > 1)
     return parse_err(h.type_line, "type '" + std::string(sample_type_name(*h.type)) +
@@ -642,6 +660,7 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
     fr.dimension = h.space_dimension;
     fr.origin = h.origin;
     fr.directions = h.directions;
+    fr.measurement_frame = h.measurement_frame;
     if (auto st = check_space_frame(fr, h.dimension); !st) return {Error::parse_error, path + ": " + st.message()};
     v.set_frame(std::move(fr));
   }
@@ -756,6 +775,10 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
       any_none = any_none || d.empty();
     }
     if (!fr->origin.empty()) hdr += "\nspace origin: " + vec(fr->origin);
+    if (!fr->measurement_frame.empty()) {
+      hdr += "\nmeasurement frame:";
+      for (const auto& m : fr->measurement_frame) hdr += " " + vec(m);
+    }
   }
   if (any_none) {  // NRRD: an axis with a space direction has no spacing ("nan")
     hdr += "\nspacings:";

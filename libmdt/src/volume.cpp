@@ -154,6 +154,14 @@ Status check_space_frame(const SpaceFrame& f, int rank) {
     if (!nonzero) return bad("direction of axis " + std::to_string(j) + " is zero");
   }
   if (!any) return bad("no axis has a direction");
+  if (!f.measurement_frame.empty()) {
+    if (f.measurement_frame.size() != s) return bad("measurement frame has " + std::to_string(f.measurement_frame.size()) + " vectors, not " + std::to_string(s));
+    for (const auto& m : f.measurement_frame) {
+      if (m.size() != s) return bad("a measurement frame vector has " + std::to_string(m.size()) + " values, not " + std::to_string(s));
+      for (double x : m)
+        if (!std::isfinite(x)) return bad("measurement frame is not finite");
+    }
+  }
   return Status::ok();
 }
 

@@ -90,7 +90,8 @@ inline std::vector<ValidCase> valid_cases() {
   v.back().options.effort = mdt::Effort::fast;
   // The optional SPACE_FRAME, METADATA and AXES sections: a 4-D series whose time axis has no direction.
   add("mean-f32-4d-space-frame-metadata-axes", K::blobs4d, {6, 5, 4, 3}, SampleType::f32, Model::voxel_mean, 0, inf, C::auto_select, 1, 2);
-  v.back().frame = mdt::SpaceFrame{"right-anterior-superior", 3, {-12.5, 30, 4.75}, {{-0.5, 0, 0}, {0, 0.5, 0}, {0, 0, 1.25}, {}}};
+  v.back().frame = mdt::SpaceFrame{"right-anterior-superior", 3, {-12.5, 30, 4.75}, {{-0.5, 0, 0}, {0, 0.5, 0}, {0, 0, 1.25}, {}},
+                                   {{-1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};
   v.back().metadata = {{"modality", "DWMRI"}, {"DWMRI_gradient_0001", "0.707 0.707 0"}};
   v.back().axes = {{"domain", "x", "mm", "cell"}, {"domain", "y", "mm", "cell"}, {"domain", "z", "mm", "cell"}, {"time", "", "s", ""}};
   return v;

@@ -504,7 +504,8 @@ class SpaceFrameFile : public BadFile {
  protected:
   void SetUp() override {
     v = make_blobs(SampleType::u8, {20, 12, 10});
-    frame = mdt::SpaceFrame{"left-posterior-superior", 3, {1, 2, 3}, {{0.5, 0, 0}, {0, 0, -2}, {0, 1.5, 0}}};
+    frame = mdt::SpaceFrame{"left-posterior-superior", 3, {1, 2, 3}, {{0.5, 0, 0}, {0, 0, -2}, {0, 1.5, 0}},
+                            {{1, 0, 0}, {0, 0, 1}, {0, -1, 0}}};
     v.set_frame(frame);
     v.set_spacing({0.5, 2, 1.5});
     auto o = mdt::EncodeOptions::lossless();
@@ -567,6 +568,7 @@ TEST_F(SpaceFrameFile, IsKeptAndMovedWithRegionsAndSlices) {
   ASSERT_TRUE(reg.frame().has_value());
   EXPECT_EQ(reg.frame()->origin, (std::vector<double>{3, 9.5, -1}));
   EXPECT_EQ(reg.frame()->directions, frame.directions);
+  EXPECT_EQ(reg.frame()->measurement_frame, frame.measurement_frame);
 
   // A slice drops the fixed axis' direction and moves the origin along it.
   mdt::DecodeOptions sl;
@@ -620,7 +622,8 @@ TEST_F(SpaceFrameFile, IsOptionalAndChecked) {
   }
   EXPECT_EQ(open_error(with_frame_byte(0, 9)), mdt::Error::corrupt_data);     // dimension 9
   EXPECT_EQ(open_error(with_frame_byte(0, 2)), mdt::Error::corrupt_data);     // not the name's dimension
-  EXPECT_EQ(open_error(with_frame_byte(1, 3)), mdt::Error::reserved_bits);    // reserved flag bit
+  EXPECT_EQ(open_error(with_frame_byte(1, 7)), mdt::Error::reserved_bits);    // reserved flag bit
+  EXPECT_EQ(open_error(with_frame_byte(1, 1)), mdt::Error::corrupt_data);     // no measurement frame: bytes left over
   EXPECT_EQ(open_error(with_frame_byte(2, 0x0f)), mdt::Error::reserved_bits); // axis 3 of a 3-D file
   EXPECT_EQ(open_error(with_frame_byte(2, 0x03)), mdt::Error::corrupt_data);  // one direction short: bytes left over
   EXPECT_EQ(open_error(with_frame_byte(4, 'X')), mdt::Error::corrupt_data);   // not a NRRD space name

@@ -299,6 +299,7 @@ TEST(NrrdRead, SpaceFieldsGiveTheFrameAndTheSpacing) {
              header("short", "5 4 3 2", 4,
                     "space: LPS\nspace directions: (0.6, 0.8, 0) (0,-2,0)   (0,0,2.5) none\n"
                     "space origin: (-18.25,20.5,33)\nspacings: nan nan nan 1.5\n"
+                    "measurement frame: (1,0,0) (0,0,-1) (0,1,0)\n"
                     "endian: little\nencoding: raw\ndata file: s.raw\n"));
   auto r = mdt::read_nrrd(dir + "/s.nhdr");
   ASSERT_TRUE(r.is_ok()) << r.status().to_string();
@@ -313,6 +314,7 @@ TEST(NrrdRead, SpaceFieldsGiveTheFrameAndTheSpacing) {
   EXPECT_EQ(f.directions[0], (std::vector<double>{0.6, 0.8, 0}));
   EXPECT_EQ(f.directions[1], (std::vector<double>{0, -2, 0}));
   EXPECT_TRUE(f.directions[3].empty());
+  EXPECT_EQ(f.measurement_frame, (std::vector<std::vector<double>>{{1, 0, 0}, {0, 0, -1}, {0, 1, 0}}));
 
   // Written back: the same frame and spacings, NRRD's rules kept (nan spacing on spatial axes).
   ASSERT_TRUE(mdt::write_nrrd(*r, dir + "/w.nhdr").is_ok());
@@ -322,6 +324,7 @@ TEST(NrrdRead, SpaceFieldsGiveTheFrameAndTheSpacing) {
   EXPECT_NE(text.find("space directions: (0.6,0.8,0) (0,-2,0) (0,0,2.5) none\n"), std::string::npos) << text;
   EXPECT_NE(text.find("space origin: (-18.25,20.5,33)\n"), std::string::npos) << text;
   EXPECT_NE(text.find("spacings: nan nan nan 1.5\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("measurement frame: (1,0,0) (0,0,-1) (0,1,0)\n"), std::string::npos) << text;
   auto back = mdt::read_nrrd(dir + "/w.nhdr");
   ASSERT_TRUE(back.is_ok()) << back.status().to_string();
   EXPECT_EQ(back->frame(), r->frame());
@@ -485,6 +488,8 @@ TEST(NrrdRead, MalformedHeadersGiveExactErrors) {
       {"origin length", header("uchar", "4 4", 2, "space: RAS\nspace directions: (1,0,0) (0,1,0)\nspace origin: (1,2)\nencoding: raw\n\n"), Error::parse_error, "line 7: space origin has 2 values"},
       {"two origins", header("uchar", "4 4", 2, "space: RAS\nspace directions: (1,0,0) (0,1,0)\nspace origin: (1,2,3) (4,5,6)\nencoding: raw\n\n"), Error::parse_error, "line 7: space origin has 2 vectors"},
       {"origin alone", header("uchar", "4 4", 2, "space origin: (1,2,3)\nencoding: raw\n\n"), Error::parse_error, "line 5: space origin without"},
+      {"measurement frame count", header("uchar", "4 4", 2, "space: RAS\nspace directions: (1,0,0) (0,1,0)\nmeasurement frame: (1,0,0) (0,1,0)\nencoding: raw\n\n"), Error::parse_error, "line 7: measurement frame has 2 vectors"},
+      {"measurement frame alone", header("uchar", "4 4", 2, "measurement frame: (1,0) (0,1)\nencoding: raw\n\n"), Error::parse_error, "line 5: measurement frame without"},
       {"none in origin", header("uchar", "4 4", 2, "space: RAS\nspace directions: (1,0,0) (0,1,0)\nspace origin: none\nencoding: raw\n\n"), Error::parse_error, "line 7: space origin: expected '('"},
   };
   const std::string dir = mdt_test::temp_dir();

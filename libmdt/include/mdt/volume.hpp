@@ -47,6 +47,9 @@ struct SpaceFrame {
   std::vector<double> origin;                   // s values, or empty when none was given
   std::vector<std::vector<double>> directions;  // one per volume axis: s values, or empty for
                                                 // an axis that is not spatial (time, ...)
+  // NRRD's "measurement frame" (the frame of vector or tensor sample values, e.g. diffusion
+  // gradients): empty, or s vectors of s finite values.
+  std::vector<std::vector<double>> measurement_frame;
   bool operator==(const SpaceFrame&) const = default;
 };
 
