@@ -224,14 +224,26 @@ Status read_space_frame(std::span<const uint8_t> bytes, int rank, SpaceFrame& ou
   return Status::ok();
 }
 
+namespace {
+// The strings of the METADATA and AXES sections: a u32 length, then the bytes.
+void put_string32(ByteWriter& w, const std::string& t) {
+  w.u32(static_cast<uint32_t>(t.size()));
+  for (char c : t) w.u8(static_cast<uint8_t>(c));
+}
+bool get_string32(ByteReader& r, std::string& t) {
+  const uint32_t len = r.u32();
+  const auto b = r.take(len);
+  t.assign(b.begin(), b.end());
+  return r.ok();
+}
+}  // namespace
+
 std::vector<uint8_t> write_metadata(const std::vector<std::pair<std::string, std::string>>& m) {
   ByteWriter w;
   w.u32(static_cast<uint32_t>(m.size()));
   for (const auto& [k, v] : m) {
-    for (const std::string* t : {&k, &v}) {
-      w.u32(static_cast<uint32_t>(t->size()));
-      for (char c : *t) w.u8(static_cast<uint8_t>(c));
-    }
+    put_string32(w, k);
+    put_string32(w, v);
   }
   return std::move(w.bytes());
 }
@@ -242,14 +254,8 @@ Status read_metadata(std::span<const uint8_t> bytes, std::vector<std::pair<std::
   if (!r.ok()) return {Error::corrupt_data, "metadata section is truncated"};
   if (n > bytes.size() / 8) return {Error::corrupt_data, "metadata section declares " + std::to_string(n) + " entries, more than its bytes hold"};
   std::vector<std::pair<std::string, std::string>> m(n);
-  for (auto& [k, v] : m) {
-    for (std::string* t : {&k, &v}) {
-      const uint32_t len = r.u32();
-      const auto b = r.take(len);
-      if (!r.ok()) return {Error::corrupt_data, "metadata section is truncated"};
-      t->assign(b.begin(), b.end());
-    }
-  }
+  for (auto& [k, v] : m)
+    if (!get_string32(r, k) || !get_string32(r, v)) return {Error::corrupt_data, "metadata section is truncated"};
   if (r.remaining() != 0) return {Error::corrupt_data, "metadata section has " + std::to_string(r.remaining()) + " bytes after its last entry"};
   if (auto st = check_metadata(m); !st) return {Error::corrupt_data, st.message()};
   out = std::move(m);
@@ -260,10 +266,7 @@ std::vector<uint8_t> write_axes(const std::vector<AxisInfo>& axes) {
   ByteWriter w;
   w.u8(static_cast<uint8_t>(axes.size()));
   for (const AxisInfo& a : axes)
-    for (const std::string* t : {&a.kind, &a.label, &a.unit, &a.center}) {
-      w.u32(static_cast<uint32_t>(t->size()));
-      for (char c : *t) w.u8(static_cast<uint8_t>(c));
-    }
+    for (const std::string* t : {&a.kind, &a.label, &a.unit, &a.center}) put_string32(w, *t);
   return std::move(w.bytes());
 }
 
@@ -274,12 +277,8 @@ Status read_axes(std::span<const uint8_t> bytes, int rank, std::vector<AxisInfo>
   if (n != rank) return {Error::corrupt_data, "axes section describes " + std::to_string(n) + " axes of a rank " + std::to_string(rank) + " file"};
   std::vector<AxisInfo> axes(n);
   for (AxisInfo& a : axes)
-    for (std::string* t : {&a.kind, &a.label, &a.unit, &a.center}) {
-      const uint32_t len = r.u32();
-      const auto b = r.take(len);
-      if (!r.ok()) return {Error::corrupt_data, "axes section is truncated"};
-      t->assign(b.begin(), b.end());
-    }
+    for (std::string* t : {&a.kind, &a.label, &a.unit, &a.center})
+      if (!get_string32(r, *t)) return {Error::corrupt_data, "axes section is truncated"};
   if (r.remaining() != 0) return {Error::corrupt_data, "axes section has " + std::to_string(r.remaining()) + " bytes after its last axis"};
   if (auto st = check_axis_info(axes, rank); !st) return {Error::corrupt_data, st.message()};
   out = std::move(axes);

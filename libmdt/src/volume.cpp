@@ -165,11 +165,15 @@ Status check_space_frame(const SpaceFrame& f, int rank) {
   return Status::ok();
 }
 
+namespace {
+// Metadata and axis strings travel as NRRD header text: one line each, no NUL.
+bool clean(const std::string& t) { return t.find_first_of(std::string("\n\r\0", 3)) == std::string::npos; }
+}  // namespace
+
 Status check_axis_info(const std::vector<AxisInfo>& axes, int rank) {
   if (axes.empty()) return Status::ok();
   if (axes.size() != static_cast<std::size_t>(rank))
     return {Error::invalid_argument, "axis info has " + std::to_string(axes.size()) + " entries for " + std::to_string(rank) + " axes"};
-  auto clean = [](const std::string& t) { return t.find_first_of(std::string("\n\r\0", 3)) == std::string::npos; };
   for (std::size_t j = 0; j < axes.size(); ++j) {
     const AxisInfo& a = axes[j];
     const std::string at = "axis info of axis " + std::to_string(j) + ": ";
@@ -183,7 +187,6 @@ Status check_axis_info(const std::vector<AxisInfo>& axes, int rank) {
 }
 
 Status check_metadata(const std::vector<std::pair<std::string, std::string>>& m) {
-  auto clean = [](const std::string& t) { return t.find_first_of(std::string("\n\r\0", 3)) == std::string::npos; };
   for (std::size_t i = 0; i < m.size(); ++i) {
     const auto& [k, v] = m[i];
     if (k.empty()) return {Error::invalid_argument, "metadata entry " + std::to_string(i) + " has an empty key"};
