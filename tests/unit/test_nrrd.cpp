@@ -414,12 +414,21 @@ TEST(NrrdRead, PerAxisFieldsAreKept) {
   }
 }
 
-TEST(NrrdWrite, RefusesAFrameThatDoesNotFitTheVolume) {
+TEST(NrrdWrite, RefusesAFrameOrAxesThatDoNotFitTheVolume) {
   const std::string dir = mdt_test::temp_dir();
   Volume v = noise(SampleType::u8, {4, 4}, 1);
   v.set_frame(mdt::SpaceFrame{"left-posterior-superior", 3, {}, {{1, 0, 0}}});  // one direction, two axes
   const mdt::Status st = mdt::write_nrrd(v, dir + "/x.nhdr");
   EXPECT_EQ(st.code(), Error::invalid_argument) << st.to_string();
+  EXPECT_FALSE(fs::exists(dir + "/x.nhdr"));
+  // Axis descriptions that do not fit: one entry for two axes, or a centering NRRD lacks.
+  v.set_frame(std::nullopt);
+  v.set_axes({{"domain", "", "", ""}});
+  const mdt::Status sa = mdt::write_nrrd(v, dir + "/x.nhdr");
+  EXPECT_EQ(sa.code(), Error::invalid_argument) << sa.to_string();
+  EXPECT_NE(sa.message().find("axis info has 1 entries for 2 axes"), std::string::npos) << sa.message();
+  v.set_axes({{"domain", "", "", "middle"}, {}});
+  EXPECT_EQ(mdt::write_nrrd(v, dir + "/x.nhdr").code(), Error::invalid_argument);
   EXPECT_FALSE(fs::exists(dir + "/x.nhdr"));
 }
 
