@@ -154,9 +154,140 @@ void BM_PredictiveRatio(benchmark::State& state) {
   state.SetLabel(v.name);
 }
 
+// Design study for issue 4's random-access budget on the 64^3-class volumes: what would sub-page
+// tiles cost if a page coded its coarse levels once and its fine levels per tile of edge E = 2^m?
+// The volume is one block (the baseline: one payload, as a one-page file). Tiled: the samples whose
+// coordinates are all multiples of E are coded first (one payload over that subsampled grid); then,
+// per tile, its edges (samples with two coordinates multiples of E, predicted along their line),
+// its low faces (one coordinate) and its interior, each given every coarser stratum as known
+// values, which the cubic stencil of predictive-codec.md §6.2 then never crosses: a tile needs only
+// its own interior plus the edges and faces of the tiles one step above it. Every payload's fixed
+// header (measured: a payload of one predictable sample, minus one byte) is taken off and 7 bytes
+// per tile chunk (range-coder flush and a length) are charged for two chunks per tile (boundary,
+// interior): an optimistic estimate of the file a tiled payload would give. `read` is the share a
+// decode of [0, n/2) in every axis would read: coarse grid + interiors of the tiles it touches +
+// boundaries of those and of the next tile up on every axis.
+// args: volume index, bound code (as above), log2 E
+void BM_PredictiveTiledStudy(benchmark::State& state) {
+  const Vol& v = kVols[state.range(0)];
+  const double eps = eps_of(v, static_cast<int>(state.range(1)));
+  const int64_t E = int64_t{1} << state.range(2);
+  const std::size_t sz = tsize(v.type);
+  const int64_t N[3] = {v.dims[0], v.dims[1], v.dims[2]};
+  std::vector<uint8_t> raw(static_cast<std::size_t>(N[0] * N[1] * N[2]) * sz);
+  {
+    const std::string path = std::string(MDT_SHARED_DATA_DIR) + "/" + v.name + ".raw";
+    FILE* f = std::fopen(path.c_str(), "rb");
+    const bool ok = f && std::fread(raw.data(), 1, raw.size(), f) == raw.size();
+    if (f) std::fclose(f);
+    if (!ok) { state.SkipWithError("shared data missing"); return; }
+  }
+  constexpr std::size_t kChunk = 7;
+  for (auto _ : state) {
+    std::vector<uint8_t> work = raw;
+    const std::size_t base = mdt::detail::predictive_encode(v.type, v.dims, work.data(), nullptr, eps).size();
+    std::size_t header;
+    {
+      std::vector<uint8_t> two(2 * sz, 0);
+      const uint8_t known[2] = {1, 0};
+      const uint32_t d2[1] = {2};
+      header = mdt::detail::predictive_encode(v.type, d2, two.data(), known, eps).size() - 1;
+    }
+    std::vector<uint8_t> rec = raw;  // reconstructed values, the known values of later payloads
+    auto at = [&](int64_t x, int64_t y, int64_t z) { return static_cast<std::size_t>((z * N[1] + y) * N[0] + x) * sz; };
+    auto stratum = [&](int64_t x, int64_t y, int64_t z) { return (x % E == 0) + (y % E == 0) + (z % E == 0); };
+    // Codes the samples of stratum `want` in the box [lo, hi] (inclusive), the box's samples of
+    // higher strata known; returns the payload bytes without the fixed header.
+    auto code_box = [&](const int64_t lo[3], const int64_t hi[3], int want) -> std::size_t {
+      int64_t bn[3];
+      std::vector<uint32_t> dims;
+      for (int a = 0; a < 3; ++a) {
+        bn[a] = hi[a] - lo[a] + 1;
+        if (bn[a] > 1) dims.push_back(static_cast<uint32_t>(bn[a]));
+      }
+      if (dims.empty()) return 0;
+      const std::size_t n = static_cast<std::size_t>(bn[0] * bn[1] * bn[2]);
+      std::vector<uint8_t> buf(n * sz), known(n);
+      std::size_t coded = 0, i = 0;
+      for (int64_t z = 0; z < bn[2]; ++z)
+        for (int64_t y = 0; y < bn[1]; ++y)
+          for (int64_t x = 0; x < bn[0]; ++x, ++i) {
+            std::memcpy(&buf[i * sz], &rec[at(lo[0] + x, lo[1] + y, lo[2] + z)], sz);
+            const int s = stratum(lo[0] + x, lo[1] + y, lo[2] + z);
+            known[i] = s > want;
+            coded += s == want;
+          }
+      if (coded == 0) return 0;
+      const std::size_t bytes = mdt::detail::predictive_encode(v.type, dims, buf.data(), known.data(), eps).size();
+      i = 0;
+      for (int64_t z = 0; z < bn[2]; ++z)
+        for (int64_t y = 0; y < bn[1]; ++y)
+          for (int64_t x = 0; x < bn[0]; ++x, ++i) std::memcpy(&rec[at(lo[0] + x, lo[1] + y, lo[2] + z)], &buf[i * sz], sz);
+      return bytes > header ? bytes - header : 0;
+    };
+    int64_t C[3], T[3];
+    for (int a = 0; a < 3; ++a) {
+      C[a] = (N[a] - 1) / E + 1;
+      T[a] = (N[a] + E - 1) / E;
+    }
+    std::size_t coarse;
+    {
+      std::vector<uint8_t> grid(static_cast<std::size_t>(C[0] * C[1] * C[2]) * sz);
+      const uint32_t cd[3] = {static_cast<uint32_t>(C[0]), static_cast<uint32_t>(C[1]), static_cast<uint32_t>(C[2])};
+      for (int pass = 0; pass < 2; ++pass) {
+        std::size_t i = 0;
+        for (int64_t z = 0; z < C[2]; ++z)
+          for (int64_t y = 0; y < C[1]; ++y)
+            for (int64_t x = 0; x < C[0]; ++x, ++i) {
+              uint8_t* g = &grid[i * sz];
+              uint8_t* r = &rec[at(x * E, y * E, z * E)];
+              pass == 0 ? std::memcpy(g, r, sz) : std::memcpy(r, g, sz);
+            }
+        if (pass == 0) coarse = mdt::detail::predictive_encode(v.type, cd, grid.data(), nullptr, eps).size();
+      }
+    }
+    const std::size_t ntiles = static_cast<std::size_t>(T[0] * T[1] * T[2]);
+    std::vector<std::size_t> boundary(ntiles, kChunk), interior(ntiles, kChunk);
+    for (int want = 2; want >= 0; --want)
+      for (int64_t tz = 0; tz < T[2]; ++tz)
+        for (int64_t ty = 0; ty < T[1]; ++ty)
+          for (int64_t tx = 0; tx < T[0]; ++tx) {
+            const std::size_t t = static_cast<std::size_t>((tz * T[1] + ty) * T[0] + tx);
+            const int64_t lo[3] = {tx * E, ty * E, tz * E};
+            for (int free = 0; free < 8; ++free) {  // bit a set: the box spans the tile along axis a
+              if (__builtin_popcount(static_cast<unsigned>(free)) != 3 - want) continue;
+              int64_t hi[3];
+              for (int a = 0; a < 3; ++a) hi[a] = (free >> a & 1) ? std::min(lo[a] + E, N[a] - 1) : lo[a];
+              (want == 0 ? interior : boundary)[t] += code_box(lo, hi, want);
+            }
+          }
+    std::size_t total = coarse, read = coarse;
+    int64_t R[3], R1[3];
+    for (int a = 0; a < 3; ++a) {
+      R[a] = (N[a] / 2 - 1) / E + 1;
+      R1[a] = std::min(R[a] + 1, T[a]);
+    }
+    for (int64_t tz = 0; tz < T[2]; ++tz)
+      for (int64_t ty = 0; ty < T[1]; ++ty)
+        for (int64_t tx = 0; tx < T[0]; ++tx) {
+          const std::size_t t = static_cast<std::size_t>((tz * T[1] + ty) * T[0] + tx);
+          total += boundary[t] + interior[t];
+          if (tx < R1[0] && ty < R1[1] && tz < R1[2]) read += boundary[t];
+          if (tx < R[0] && ty < R[1] && tz < R[2]) read += interior[t];
+        }
+    state.counters["one_block"] = static_cast<double>(base);
+    state.counters["tiled"] = static_cast<double>(total);
+    state.counters["tiled_over_one_block"] = static_cast<double>(total) / static_cast<double>(base);
+    state.counters["read_frac_1_8"] = static_cast<double>(read) / static_cast<double>(total);
+  }
+  state.SetLabel(v.name);
+}
+
 }  // namespace
 
 // embryo (3) and frogtissue_crop (7) are the 256^3-class volumes of the speed targets.
 BENCHMARK(BM_PredictiveEncode)->ArgsProduct({{3, 7}, {0, 1, 2}})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_PredictiveDecode)->ArgsProduct({{3, 7}, {0, 1, 2}})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_PredictiveRatio)->DenseRange(0, 7)->Iterations(1)->Unit(benchmark::kMillisecond);
+// The 64^3-class volumes (ironProt, neghip, bolt, headsq_quarter, hydrogen), 3 bounds, E = 8, 16.
+BENCHMARK(BM_PredictiveTiledStudy)->ArgsProduct({{0, 1, 2, 4, 6}, {0, 1, 2}, {3, 4}})->Iterations(1)->Unit(benchmark::kMillisecond);

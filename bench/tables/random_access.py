@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
-"""Issue 4 random-access budget: runs `mdt_bench --benchmark_filter=BM_Codec_Page(Cost|HeightSweep)/`
-(bench/bench_codec.cpp) once and writes bench/results/random_access.{md,json}: per volume and
+"""Issue 4 random-access budget: runs `mdt_bench --benchmark_filter=BM_Codec_Page(Cost|HeightSweep)/|BM_PredictiveTiledStudy/`
+(bench/bench_codec.cpp, bench/bench_predictive.cpp) once and writes bench/results/random_access.{md,json}: per volume and
 bound (lossless, L-inf 0.01 sigma), the share of the file a decode of the lower 1/8 region
 [0, n/2) reads, what page independence and node records cost, what the region costs coded on
-its own (the least any layout can read for it), and the same figures at every page height.
+its own (the least any layout can read for it), the same figures at every page height, and the
+design study of sub-page tiles with shared coarse levels on the 64^3-class volumes.
 
     bench/tables/random_access.py BUILD_DIR      (make tables, section 'random')
 """
@@ -15,12 +16,15 @@ from benchrun import RESULTS, bench_section
 
 
 def main():
-    data, commit = bench_section("random_access.py", "random", "BM_Codec_Page(Cost|HeightSweep)/", "random_access")
-    cost, sweep = {}, {}
+    data, commit = bench_section("random_access.py", "random", "BM_Codec_Page(Cost|HeightSweep)/|BM_PredictiveTiledStudy/", "random_access")
+    cost, sweep, tiled = {}, {}, []
     for b in data["benchmarks"]:
         if b.get("error_occurred"):
             continue
         parts = b["name"].split("/")
+        if parts[0] == "BM_PredictiveTiledStudy":
+            tiled.append((b["label"], ["lossless", "0.01σ", "0.1σ"][int(parts[2])], 1 << int(parts[3]), b))
+            continue
         key = (parts[1], parts[2])
         (cost if parts[0] == "BM_Codec_PageCost" else sweep)[key] = b
     label = {"e0.00": "lossless", "e0.01": "0.01σ"}
@@ -50,6 +54,19 @@ def main():
             mark = "*" if P == int(b["default_P"]) else ""
             L.append("| %s | %s | %d%s | %.3f | %.1f %% |" % (
                 v, label.get(e, e), P, mark, b["P%d_size_over_one_page" % P], 100 * b["P%d_read_frac_1_8" % P]))
+    L += ["", "## Design study: sub-page tiles with shared coarse levels", "",
+          "What the 64³-class volumes would cost if a page coded its coarse samples (every coordinate a "
+          "multiple of E) once and the rest per tile of edge E, each tile's edges, low faces and interior "
+          "predicted with every coarser stratum known, so that a region decode needs only its tiles and "
+          "the boundaries of the next tile up (`BM_PredictiveTiledStudy`, bench/bench_predictive.cpp: the "
+          "whole volume as one predictive block against the tiled payloads, fixed payload headers taken "
+          "off and 7 bytes charged per tile chunk, an optimistic estimate). `tiled / one block`: file "
+          "growth; `read`: share of the tiled file a decode of [0, n/2) reads. The budget needs both "
+          "≤ 1.15 and ≤ 30 %.", "",
+          "| volume | bound | E | one block (bytes) | tiled / one block | read |", "|---|---|--:|--:|--:|--:|"]
+    for v, bound, E, b in sorted(tiled, key=lambda r: (r[0], r[2])):
+        L.append("| %s | %s | %d | %d | %.2f | %.1f %% |" % (
+            v, bound, E, b["one_block"], b["tiled_over_one_block"], 100 * b["read_frac_1_8"]))
     with open(os.path.join(RESULTS, "random_access.md"), "w") as f:
         f.write("\n".join(L) + "\n")
 
