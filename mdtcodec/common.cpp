@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 
 namespace mdtcodec {
@@ -29,6 +30,42 @@ std::vector<fs::path> data_siblings(const fs::path& p) {
   raw.replace_extension(".raw");
   gz.replace_extension(".raw.gz");
   return {raw, gz};
+}
+
+// The data file a detached NRRD header names in its 'data file' field (relative to the
+// header's directory), if it names one: the header alone does not say it is the .raw beside
+// it. Best effort: an unreadable or malformed header names nothing here (reading it will
+// report the problem), and multi-file forms (LIST, format strings) are not read anyway.
+std::vector<fs::path> named_data_file(const fs::path& p) {
+  const std::string ext = lower(p.extension().string());
+  if (ext != ".nhdr" && ext != ".nrrd") return {};
+  std::ifstream in(p, std::ios::binary);
+  if (!in) return {};
+  std::string line;
+  for (int n = 0; n < (1 << 16) && std::getline(in, line); ++n) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (n == 0) {
+      if (line.rfind("NRRD", 0) != 0) return {};
+      continue;
+    }
+    if (line.empty()) break;  // end of the header
+    if (line[0] == '#') continue;
+    const auto colon = line.find(':');
+    if (colon == std::string::npos || line.compare(colon, 2, ":=") == 0) continue;
+    std::string field;
+    for (char c : line.substr(0, colon))
+      if (!std::isspace(static_cast<unsigned char>(c))) field += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    if (field != "datafile") continue;
+    std::string v = line.substr(colon + 1);
+    const auto b = v.find_first_not_of(" \t"), e = v.find_last_not_of(" \t");
+    if (b == std::string::npos) return {};
+    v = v.substr(b, e - b + 1);
+    if (v.rfind("LIST", 0) == 0 && (v.size() == 4 || std::isspace(static_cast<unsigned char>(v[4])))) return {};
+    fs::path d(v);
+    if (d.is_relative()) d = p.parent_path() / d;
+    return {d};
+  }
+  return {};
 }
 
 bool same_file(const fs::path& a, const fs::path& b) {
@@ -156,6 +193,7 @@ uint64_t input_size_hint(const std::string& path) {
 mdt::Status check_distinct(const std::string& in, const std::string& out) {
   std::vector<fs::path> ins{in}, outs{out};
   for (auto& p : data_siblings(in)) ins.push_back(p);
+  for (auto& p : named_data_file(in)) ins.push_back(p);
   for (auto& p : data_siblings(out)) outs.push_back(p);
   for (const auto& a : ins)
     for (const auto& b : outs)

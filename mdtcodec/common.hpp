@@ -84,7 +84,8 @@ mdt::Status save_volume(const mdt::Volume& v, const std::string& path, const Out
 // enough to decide whether a progress line is worth drawing before reading it.
 uint64_t input_size_hint(const std::string& path);
 // invalid_argument when writing `out` could overwrite the input `in`: the same file, or a
-// detached data file of either one.
+// detached data file of either one (the .raw beside a .nhdr, or the file the input's
+// header names in 'data file').
 mdt::Status check_distinct(const std::string& in, const std::string& out);
 
 // ---- Option values -------------------------------------------------------------------------

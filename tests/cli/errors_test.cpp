@@ -196,6 +196,29 @@ TEST(CliErrors, OutputMayNotOverwriteTheInput) {
   EXPECT_EQ(mdt_cli::file_hash(data), h_data);
 }
 
+// The data file a header names need not be the .raw beside it: writing over that one is
+// refused too (it used to be replaced by the .mdt output, destroying the input's samples).
+TEST(CliErrors, OutputMayNotOverwriteTheDataFileTheHeaderNames) {
+  const auto dir = mdt_test::temp_dir();
+  mdt_cli::synth_volume(dir);  // vol.nhdr + vol.raw
+  std::filesystem::create_directory(dir + "/d");
+  std::filesystem::rename(dir + "/vol.raw", dir + "/d/samples.bin");
+  const std::string hdr = dir + "/other.nhdr";
+  mdt_cli::write_text(hdr, "NRRD0004\ntype: float\ndimension: 3\nsizes: 16 16 16\nendian: little\n"
+                           "encoding: raw\n# a comment\nDataFile:  d/samples.bin  \n");
+  const std::string data = dir + "/d/samples.bin";
+  const uint64_t h_data = mdt_cli::file_hash(data);
+  ASSERT_EQ(run(dir, {"info", hdr}).status, 0);
+  for (const std::string& out : {data, dir + "/d/../d/samples.bin"}) {
+    const auto r = run(dir, {"compress", hdr, out});
+    EXPECT_EQ(r.status, 1) << out << ": " << r.err;
+    ASSERT_EQ(r.err_lines().size(), 1u) << r.err;
+    EXPECT_NE(r.err.find("overwrite the input"), std::string::npos) << r.err;
+  }
+  EXPECT_EQ(mdt_cli::file_hash(data), h_data);
+  EXPECT_EQ(run(dir, {"compress", hdr, dir + "/o.mdt"}).status, 0);
+}
+
 TEST(CliErrors, CheckExitStatusCountsBadFiles) {
   const auto dir = mdt_test::temp_dir();
   const std::string junk1 = dir + "/junk1.mdt", junk2 = dir + "/junk2.mdt",
