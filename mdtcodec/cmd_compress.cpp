@@ -168,8 +168,10 @@ Command add_compress(CLI::App& app) {
   c->add_option("--max-depth", a->max_depth, "Nodes at this depth become leaves (-1 = no limit)")
       ->capture_default_str();
   c->add_option("--max-nodes", a->max_nodes, "Node budget: raise the bound until the pruned tree keeps at most N nodes (0 = none)")
+      ->check(non_negative_integer())
       ->capture_default_str();
-  c->add_option("--max-bytes", a->max_bytes, "File size budget in bytes: raise the error threshold until the file fits (0 = none)");
+  c->add_option("--max-bytes", a->max_bytes, "File size budget in bytes: raise the error threshold until the file fits (0 = none)")
+      ->check(non_negative_integer());
   c->add_option("--cluster", a->cluster, "Cell model cluster size: 27 or 125")
       ->check(CLI::IsMember({27, 125}))
       ->capture_default_str();

@@ -120,6 +120,7 @@ FileKind kind_of(const std::string& path) {
 void add_raw_options(CLI::App* cmd, RawInput& raw) {
   cmd->add_option("--dims", raw.dims, "Raw input: sample extents X,Y,Z[,T...] (x fastest)")
       ->delimiter(',')
+      ->check(non_negative_integer())
       ->group("Raw input");
   cmd->add_option("--type", raw.type, "Raw input: sample type u8|i8|u16|i16|u32|i32|f32|f64")
       ->group("Raw input");
@@ -237,6 +238,16 @@ std::string dims_string(std::span<const uint64_t> dims) {
   std::string s;
   for (std::size_t j = 0; j < dims.size(); ++j) s += (j ? "x" : "") + std::to_string(dims[j]);
   return s;
+}
+
+CLI::Validator non_negative_integer() {
+  return CLI::Validator(
+      [](std::string& v) -> std::string {
+        const auto b = v.find_first_not_of(" \t");
+        if (b != std::string::npos && v[b] == '-') return "Value " + v + ": must not be negative";
+        return {};
+      },
+      "");
 }
 
 // ---- Output helpers --------------------------------------------------------------------

@@ -97,6 +97,10 @@ mdt::Result<mdt::Model> parse_model_option(const std::string& text);
 mdt::Result<mdt::InnerProduct> parse_inner_product(const std::string& text);  // grid-sum|integral
 std::string dims_string(std::span<const uint64_t> dims);                      // "64x64x64"
 
+// For unsigned integer options: CLI11 converts "-1" to 2^64 - 1 without complaint, so a
+// value with a minus sign is refused ("Value -1: must not be negative").
+CLI::Validator non_negative_integer();
+
 // ---- Output helpers ------------------------------------------------------------------------
 
 std::string fmt(double x);       // shortest of %.6g; "inf" / "nan" spelled out

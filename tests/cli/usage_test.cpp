@@ -84,6 +84,21 @@ TEST(CliUsage, BadOptionValuesNameTheOption) {
   EXPECT_FALSE(mdt_cli::exists(out));
 }
 
+// Unsigned options used to take "-1" as 2^64 - 1: a negative budget silently meant no budget,
+// a negative extent a limit_exceeded failure about 18446744073709551615.
+TEST(CliUsage, NegativeValuesOfUnsignedOptionsAreUsageErrors) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir);
+  const std::string out = dir + "/o.mdt";
+  expect_usage_error(run(dir, {"compress", vol, out, "--max-nodes", "-1"}), "--max-nodes");
+  expect_usage_error(run(dir, {"compress", vol, out, "--max-bytes=-5"}), "--max-bytes");
+  mdt_cli::write_text(dir + "/x.raw", std::string(64, '\0'));
+  expect_usage_error(run(dir, {"compress", dir + "/x.raw", out, "--dims=-1,4", "--type", "u8"}), "--dims");
+  expect_usage_error(run(dir, {"synth", "ramp", dir + "/t.nhdr", "--size=-4"}), "--size");
+  EXPECT_FALSE(mdt_cli::exists(out));
+  EXPECT_FALSE(mdt_cli::exists(dir + "/t.nhdr"));
+}
+
 TEST(CliUsage, RawInputNeedsDimsAndType) {
   const auto dir = mdt_test::temp_dir();
   mdt_cli::write_text(dir + "/x.raw", std::string(64, '\0'));
