@@ -479,6 +479,8 @@ Status Reader::Impl::decode_batch(std::size_t first) {
       if (!had_records[j]) status[j] = load_records(p, root, s, fetched[j]);
       if (status[j]) status[j] = load_samples(p, root, s, w, fetched[j]);
       loaded[j] = status[j].is_ok();
+      // A tree that fails to build is left unbuilt: the walk builds it and meets the error.
+      if (loaded[j] && !plan_local.empty() && plan_local[first + j] && !s.local) (void)build_local(s);
     }
   });
   // Counts in plan order: what the one-thread decode counts when the decode succeeds (after an
@@ -507,6 +509,59 @@ std::vector<unsigned> Walker::order(uint8_t branch) const {
   std::vector<unsigned> o(static_cast<std::size_t>(nc));
   for (int c = 0; c < nc; ++c) o[static_cast<std::size_t>(c)] = static_cast<unsigned>(c) ^ mask;
   return o;
+}
+
+void Reader::Impl::clear_plan() {
+  plan.clear();
+  plan_local.clear();
+  plan_pos.clear();
+  plan_threads = 1;
+}
+
+void Reader::Impl::plan_by_dry_run(Walker w, unsigned nthreads) {
+  clear_plan();
+  if (nthreads <= 1) return;
+  const auto cache0 = cache;
+  const DecodeStats stats0 = stats;
+  std::vector<std::pair<uint64_t, NodeBox>> pages;
+  std::vector<char> local;
+  w.emit = [](const NodeView&) {};
+  w.release_pages = false;
+  w.dry_run_pages = &pages;
+  w.dry_run_local = &local;
+  const Status s = w.run();
+  const uint64_t bytes = stats.bytes_read;
+  stats = stats0;
+  if (!s) {
+    cache = cache0;
+    return;
+  }
+  stats.bytes_read = bytes;
+  for (auto& [p, root] : pages) {
+    plan_pos.emplace(p, plan.size());
+    plan.emplace_back(p, root);
+  }
+  plan_local = std::move(local);
+  plan_threads = nthreads;
+}
+
+void Walker::list_page(uint64_t p, const NodeBox& root, bool local) {
+  left_page_ = true;
+  if (auto it = r.cache.find(p); it != r.cache.end() && it->second->samples_loaded && (!local || it->second->local)) return;
+  dry_run_pages->emplace_back(p, root);
+  dry_run_local->push_back(local);
+}
+
+Status Reader::Impl::build_local(PageState& ps) const {
+  TreeOptions to;
+  to.model = h.model;
+  to.inner_product = h.inner_product;
+  to.norm_q = h.norm_q;
+  to.root_height = h.page_height;
+  auto t = BonTree::build(ps.grid, to);
+  if (!t) return t.status();
+  ps.local = std::move(t.value());
+  return Status::ok();
 }
 
 void Walker::release(uint64_t p) {
@@ -539,6 +594,11 @@ Status Walker::run() {
       return Status::ok();
     }
     if (d == 3) {
+      if (dry_run_pages) {
+        list_page(rec.first_child, box, false);
+        left_page_ = false;
+        return Status::ok();
+      }
       {
         auto ps = r.page(rec.first_child, box, true);
         if (!ps) return ps.status();
@@ -549,10 +609,13 @@ Status Walker::run() {
       release(rec.first_child);
       return Status::ok();
     }
-    MDT_RETURN_IF_ERROR(walk_page(rec.first_child, box, depth));
+    const Status ws = walk_page(rec.first_child, box, depth);
+    left_page_ = false;
+    MDT_RETURN_IF_ERROR(ws);
     release(rec.first_child);
     return Status::ok();
   };
+  left_page_ = false;
   return top(0, r.geom.root_box(), 0);
 }
 
@@ -561,23 +624,24 @@ Status Walker::walk_page(uint64_t p, const NodeBox& root, int depth) {
   if (!psr) return psr.status();
   std::shared_ptr<PageState> ps = psr.value();
   const int P = r.h.page_height, H = r.h.record_height;
+  // In a dry run, the first need of the samples lists the page and leaves it (left_page_:
+  // every caller returns at once).
   auto ensure_samples = [&]() -> Status {
+    if (dry_run_pages) {
+      list_page(p, root, false);
+      return Status::ok();
+    }
     if (ps->samples_loaded) return Status::ok();
     auto s = r.page(p, root, true);
     return s ? Status::ok() : s.status();
   };
   auto ensure_local = [&]() -> Status {
+    if (dry_run_pages) {
+      list_page(p, root, true);
+      return Status::ok();
+    }
     MDT_RETURN_IF_ERROR(ensure_samples());
-    if (ps->local) return Status::ok();
-    TreeOptions to;
-    to.model = r.h.model;
-    to.inner_product = r.h.inner_product;
-    to.norm_q = r.h.norm_q;
-    to.root_height = P;
-    auto t = BonTree::build(ps->grid, to);
-    if (!t) return t.status();
-    ps->local = std::move(t.value());
-    return Status::ok();
+    return ps->local ? Status::ok() : r.build_local(*ps);
   };
   // Local tree index of the node with global box `box` at `height` (descends from the root).
   auto find_local = [&](const NodeBox& box, int height) -> std::size_t {
@@ -613,6 +677,7 @@ Status Walker::walk_page(uint64_t p, const NodeBox& root, int depth) {
     if (dd == 0) return Status::ok();
     if (dd == 3) {
       MDT_RETURN_IF_ERROR(ensure_samples());
+      if (left_page_) return Status::ok();
       v.page = ps.get();
       v.from_grid = true;
       emit(v);
@@ -620,15 +685,18 @@ Status Walker::walk_page(uint64_t p, const NodeBox& root, int depth) {
     }
     if (dd == 1 || v.file_leaf) { emit(v); return Status::ok(); }
     if (v.height > H) {
-      for (unsigned c : order(rec.branch))
+      for (unsigned c : order(rec.branch)) {
         MDT_RETURN_IF_ERROR(rec_walk(rec.first_child + c, r.geom.child(box, v.height, rec.branch, c), d + 1));
+        if (left_page_) break;
+      }
       return Status::ok();
     }
     if (v.height == 1) {
       MDT_RETURN_IF_ERROR(ensure_samples());
-      return walk_samples(*ps, box, 1, d + 1);
+      return left_page_ ? Status::ok() : walk_samples(*ps, box, 1, d + 1);
     }
     MDT_RETURN_IF_ERROR(ensure_local());
+    if (left_page_) return Status::ok();
     const std::size_t li = find_local(box, v.height);
     const TreeNode& n = ps->local->node(li);
     for (unsigned c : order(n.branch))
@@ -638,11 +706,14 @@ Status Walker::walk_page(uint64_t p, const NodeBox& root, int depth) {
 
   if (P > H) {
     const uint8_t rb = r.geom.branch(root, P);
-    for (unsigned c : order(rb))
+    for (unsigned c : order(rb)) {
       MDT_RETURN_IF_ERROR(rec_walk(c, r.geom.child(root, P, rb, c), depth + 1));
+      if (left_page_) break;
+    }
     return Status::ok();
   }
   MDT_RETURN_IF_ERROR(ensure_local());
+  if (left_page_) return Status::ok();
   const TreeNode& n = ps->local->node(0);
   if (P == 1) return walk_samples(*ps, root, 1, depth + 1);
   for (unsigned c : order(n.branch))
@@ -879,13 +950,10 @@ Result<Volume> Reader::decode(const DecodeOptions& opt) {
   // it flips no axis): at the file's bound, every page root that overlaps the output.
   struct PlanReset {
     Reader::Impl& m;
-    ~PlanReset() {
-      m.plan.clear();
-      m.plan_pos.clear();
-      m.plan_threads = 1;
-    }
+    ~PlanReset() { m.clear_plan(); }
   } plan_reset{m};
-  if (const unsigned nthreads = worker_threads(opt.threads); nthreads > 1 && !coarse) {
+  const unsigned nthreads = worker_threads(opt.threads);
+  if (nthreads > 1 && !coarse) {
     std::function<void(std::size_t, const NodeBox&, int)> visit = [&](std::size_t i, const NodeBox& box, int height) {
       const Record& rec = m.top[i];
       if (rec.leaf() || clip(owned_samples(m.geom, box)).empty()) return;
@@ -931,6 +999,8 @@ Result<Volume> Reader::decode(const DecodeOptions& opt) {
       std::memcpy(out.data() + off * ss, ps.grid.data() + go * ss, n * ss);
     });
   };
+  // A coarser decode's pages depend on the nodal errors inside them: a dry run lists them.
+  if (nthreads > 1 && coarse) m.plan_by_dry_run(w, nthreads);
   MDT_RETURN_IF_ERROR(w.run());
   // Pages are cached per call only: drop them to bound memory.
   m.cache.clear();

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "internal/reader_impl.hpp"
+#include "internal/threads.hpp"
 
 namespace mdt {
 
@@ -79,7 +80,7 @@ Result<TraversalStats> traverse(Reader& reader, const TraversalOptions& o,
     }
   };
 
-  auto run_pass = [&](int max_depth, bool count_only, uint64_t& drawn) -> Status {
+  auto make_walker = [&](int max_depth, bool count_only, uint64_t& drawn) {
     Walker w{m, {}, {}, {}, true};
     for (int a = 0; a < 3; ++a)
       if (s.axis_present[a]) w.flip[s.axes[a]] = o.view_dir[a] > 0;
@@ -157,7 +158,10 @@ Result<TraversalStats> traverse(Reader& reader, const TraversalOptions& o,
       }
       draw(d);
     };
-    return w.run();
+    return w;
+  };
+  auto run_pass = [&](int max_depth, bool count_only, uint64_t& drawn) -> Status {
+    return make_walker(max_depth, count_only, drawn).run();
   };
 
   int max_depth = o.max_depth;
@@ -174,6 +178,14 @@ Result<TraversalStats> traverse(Reader& reader, const TraversalOptions& o,
   }
   ts.max_depth_used = max_depth;
   uint64_t drawn = 0;
+  struct PlanReset {
+    Reader::Impl& m;
+    ~PlanReset() { m.clear_plan(); }
+  } plan_reset{m};
+  if (const unsigned nthreads = worker_threads(o.threads); nthreads > 1) {
+    uint64_t counted = 0;
+    m.plan_by_dry_run(make_walker(max_depth, true, counted), nthreads);
+  }
   MDT_RETURN_IF_ERROR(run_pass(max_depth, false, drawn));
   ts.nodes_drawn = drawn;
   ts.bytes_read = m.stats.bytes_read - before.bytes_read;

@@ -106,6 +106,7 @@ struct Common {
   bool json = false;
   bool quiet = false;
   std::string opacity = "per-fragment";
+  unsigned threads = 1;
 
   void add_to(CLI::App& app) {
     app.add_option("input", input, "input .mdt file")->required();
@@ -121,6 +122,9 @@ struct Common {
         ->check(CLI::Range(-1, 64));
     app.add_option("--opacity", opacity, "per-fragment (default) or per-vertex (Gouraud, for comparison)")
         ->check(CLI::IsMember({"per-fragment", "per-vertex"}));
+    app.add_option("-T,--threads", threads,
+                   "threads for the page decodes (0 = one per hardware thread); the image is the same for any count")
+        ->check(CLI::Range(0u, 256u));
     app.add_flag("--json", json, "print the result as JSON");
     app.add_flag("-q,--quiet", quiet, "no summary line");
   }
@@ -152,6 +156,7 @@ mdt::Result<Setup> setup(const Common& c) {
   t.use_importance = c.importance;
   t.coverage_pixels = c.coverage;
   t.max_depth = c.max_depth;
+  t.threads = c.threads;
   if (!c.region.empty()) {
     auto r = mdt::Region::parse(c.region, info.dims);
     if (!r) throw UsageError{"--region: " + r.status().message()};

@@ -151,6 +151,64 @@ TEST_F(FileRenderTest, LevelOfDetailDrawsFewerNodesAndReadsFewerBytes) {
   EXPECT_EQ(shallow.stats.max_depth_used, 2);
 }
 
+// Page decodes on worker threads (TraversalOptions::threads) draw the same nodes in the same
+// order with the same counters as one thread: thresholds, a depth limit, a region, coverage
+// weighting, a cold and a warm (kept) page cache, cell and mean models.
+TEST_F(FileRenderTest, TraversalThreadsDrawTheSameNodesInTheSameOrder) {
+  const auto v = synth(mdt::SynthKind::blobs, {40, 36, 33});
+  for (mdt::Model model : {mdt::Model::voxel_mean, mdt::Model::cell_linear}) {
+    mdt::EncodeOptions eo = mdt::EncodeOptions::max_error(0.01, model);
+    eo.page_height = 3;
+    eo.record_height = 2;
+    auto f = encode(v, eo);
+    ASSERT_TRUE(f);
+    ASSERT_GT(f->reader.info().pages, 40u);
+    std::vector<mdt::TraversalOptions> cases(6);
+    cases[1].error = 0.05;
+    cases[2].error = 0.3;
+    cases[3].max_depth = 5;  // height 1: below the records
+    cases[4].region = mdt::Region{{5, 0, 9}, {30, 17, 33}};
+    cases[4].error = 0.02;
+    cases[4].view_dir = {0.3, -0.5, 0.8};
+    cases[5].error = 0.02;
+    cases[5].coverage_pixels = 4;
+    cases[5].projected_pixels = [](const std::array<double, 3>& lo, const std::array<double, 3>& hi) {
+      return (hi[0] - lo[0]) * (hi[1] - lo[1]);
+    };
+    auto same = [](const mdt::DrawNode& a, const mdt::DrawNode& b) {
+      return a.lo == b.lo && a.hi == b.hi && a.corner == b.corner && a.constant == b.constant &&
+             a.height == b.height && a.depth == b.depth && a.error == b.error && a.importance == b.importance;
+    };
+    for (std::size_t c = 0; c < cases.size(); ++c) {
+      std::vector<mdt::DrawNode> one;
+      auto r1 = mdt::Reader::open_memory(f->bytes);
+      ASSERT_TRUE(r1.is_ok());
+      auto s1 = mdt::traverse(*r1, cases[c], [&](const mdt::DrawNode& n) { one.push_back(n); });
+      ASSERT_TRUE(s1.is_ok()) << s1.status().to_string();
+      ASSERT_GT(s1->pages_decoded, 0u) << "case " << c;
+      for (unsigned t : {2u, 3u, 0u}) {
+        mdt::TraversalOptions o = cases[c];
+        o.threads = t;
+        auto rt = mdt::Reader::open_memory(f->bytes);
+        ASSERT_TRUE(rt.is_ok());
+        for (bool warm : {false, true}) {  // warm: every page cached by the cold call
+          o.keep_page_cache = warm;
+          std::vector<mdt::DrawNode> got;
+          auto st = mdt::traverse(*rt, o, [&](const mdt::DrawNode& n) { got.push_back(n); });
+          ASSERT_TRUE(st.is_ok()) << st.status().to_string();
+          ASSERT_EQ(got.size(), one.size()) << "case " << c << " threads " << t;
+          for (std::size_t i = 0; i < got.size(); ++i)
+            ASSERT_TRUE(same(got[i], one[i])) << "case " << c << " threads " << t << " node " << i;
+          EXPECT_EQ(st->nodes_visited, s1->nodes_visited) << "case " << c << " threads " << t;
+          EXPECT_EQ(st->nodes_drawn, s1->nodes_drawn);
+          EXPECT_EQ(st->bytes_read, warm ? 0u : s1->bytes_read) << "case " << c << " threads " << t;
+          EXPECT_EQ(st->pages_decoded, warm ? 0u : s1->pages_decoded) << "case " << c << " threads " << t;
+        }
+      }
+    }
+  }
+}
+
 // Pixel coverage weighting (paper §5 item 3) with the camera's projected area, and the
 // allowed-time option, reach traversal through render_file.
 TEST_F(FileRenderTest, CoverageAndTimeBudget) {
@@ -256,6 +314,20 @@ TEST_F(FileRenderTest, SliceArgumentsAreChecked) {
   ASSERT_TRUE(t3.region.has_value());
   EXPECT_EQ(t3.region->lo[2], 4u);
   EXPECT_EQ(t3.region->hi[2], 5u);
+  // A slice outside the region's range on its axis used to give an empty slab (a black image
+  // and status 0 from mdtrender); a fixed axis of a 4-D file likewise drew nothing.
+  mdt::TraversalOptions tr;
+  tr.region = mdt::Region{{0, 0, 2}, {8, 8, 3}};
+  EXPECT_EQ(apply_slices(info, {{2, 1}}, tr).code(), mdt::Error::invalid_argument);
+  ASSERT_TRUE(apply_slices(info, {{2, 2}}, tr).is_ok());
+  EXPECT_EQ(tr.region->lo[2], 2u);
+  EXPECT_EQ(tr.region->hi[2], 3u);
+  info.rank = 4;
+  info.dims = {8, 8, 8, 5};
+  mdt::TraversalOptions t4;
+  t4.region = mdt::Region{{0, 0, 0, 1}, {8, 8, 8, 3}};
+  EXPECT_EQ(apply_slices(info, {{3, 4}}, t4).code(), mdt::Error::invalid_argument);
+  EXPECT_TRUE(apply_slices(info, {{3, 2}}, t4).is_ok());
 }
 
 // The Table 3 sweep: level 0 is the standard image; each level's threshold reaches at most

@@ -1073,8 +1073,9 @@ TEST(Codec, ThreadedTreeBuildAndPruneGiveTheSameFile) {
 namespace {
 
 // Page decodes on worker threads give the same samples, the same read counts and the same
-// error as one thread: full, region and 4-D slice decodes, with more threads than pages, and
-// a file whose page in the middle fails its checksum.
+// error as one thread: full, region and 4-D slice decodes, coarser ones (a threshold above the
+// file's, a depth limit: their pages are listed by a dry run), with more threads than pages,
+// and a file whose page in the middle fails its checksum.
 TEST(Codec, DecodeThreadsGiveTheSameSamplesCountsAndErrors) {
   const Volume blobs = make_blobs(SampleType::i16, {50, 44, 38});
   mdt::SynthOptions so;
@@ -1088,10 +1089,15 @@ TEST(Codec, DecodeThreadsGiveTheSameSamplesCountsAndErrors) {
     auto enc = mdt::encode(*v, o);
     ASSERT_TRUE(enc.is_ok()) << enc.status().to_string();
     ASSERT_GT(enc->report.pages, 16u);
-    std::vector<mdt::DecodeOptions> cases(3);
+    std::vector<mdt::DecodeOptions> cases(7);
     cases[1].region = v->rank() == 4 ? mdt::Region{{1, 2, 0, 3}, {11, 7, 9, 6}} : mdt::Region{{3, 5, 7}, {41, 30, 33}};
     if (v->rank() == 4) cases[2].fixed = {{3, 4}};
     else cases[2].region = mdt::Region{{0, 0, 0}, {25, 22, 19}};
+    cases[3].error = 0.2;
+    cases[4].max_depth = 4;
+    cases[5] = cases[1];
+    cases[5].error = 0.12;
+    cases[6].max_depth = 100;  // coarse only in name: the walk of a full decode, planned by a dry run
     for (const mdt::DecodeOptions& base : cases) {
       auto r1 = mdt::Reader::open_memory(enc->bytes);
       ASSERT_TRUE(r1.is_ok());
@@ -1108,6 +1114,7 @@ TEST(Codec, DecodeThreadsGiveTheSameSamplesCountsAndErrors) {
         EXPECT_EQ(std::memcmp(b->data(), a.data(), a.byte_size()), 0) << "threads " << t;
         EXPECT_EQ(rt->stats().bytes_read, s1.bytes_read) << "threads " << t;
         EXPECT_EQ(rt->stats().pages_decoded, s1.pages_decoded) << "threads " << t;
+        EXPECT_EQ(rt->stats().nodes_visited, s1.nodes_visited) << "threads " << t;
         // The same Reader again (cached records, reused page buffers).
         auto c = rt->decode(d);
         ASSERT_TRUE(c.is_ok());
@@ -1128,17 +1135,35 @@ TEST(Codec, DecodeThreadsGiveTheSameSamplesCountsAndErrors) {
     ASSERT_LT(victim, ps.size());
     for (std::size_t i = 0; i < victim; ++i) at += ps[i].record_bytes + ps[i].sample_bytes;
     bad[static_cast<std::size_t>(at + ps[victim].record_bytes + ps[victim].sample_bytes / 2)] ^= 0x40;
-    std::string message;
-    for (unsigned t : {1u, 2u, 3u}) {
-      auto rb = mdt::Reader::open_memory(bad);
-      ASSERT_TRUE(rb.is_ok());
-      mdt::DecodeOptions d;
-      d.threads = t;
-      auto r = rb->decode(d);
-      ASSERT_FALSE(r.is_ok()) << "threads " << t;
-      EXPECT_EQ(r.code(), mdt::Error::checksum_mismatch);
-      if (t == 1) message = r.status().to_string();
-      EXPECT_EQ(r.status().to_string(), message) << "threads " << t;
+    auto first_error = [&](const std::vector<uint8_t>& file, int max_depth) {
+      std::string message;
+      for (unsigned t : {1u, 2u, 3u}) {
+        auto rb = mdt::Reader::open_memory(file);
+        EXPECT_TRUE(rb.is_ok());
+        if (!rb) return message;
+        mdt::DecodeOptions d;
+        d.threads = t;
+        d.max_depth = max_depth;
+        auto r = rb->decode(d);
+        EXPECT_FALSE(r.is_ok()) << "threads " << t;
+        if (r) return message;
+        EXPECT_EQ(r.code(), mdt::Error::checksum_mismatch);
+        if (t == 1) message = r.status().to_string();
+        EXPECT_EQ(r.status().to_string(), message) << "threads " << t << " max depth " << max_depth;
+      }
+      return message;
+    };
+    const std::string one_bad = first_error(bad, -1);
+    EXPECT_EQ(first_error(bad, 100), one_bad);
+    // A second fault further on, in a page's records, which a dry run meets first: the decode
+    // still reports the samples of the earlier page, as on one thread.
+    std::size_t later = victim + (ps.size() - victim) / 2;
+    while (later < ps.size() && ps[later].record_bytes < 8) ++later;
+    if (later < ps.size()) {
+      uint64_t at2 = at;
+      for (std::size_t i = victim; i < later; ++i) at2 += ps[i].record_bytes + ps[i].sample_bytes;
+      bad[static_cast<std::size_t>(at2 + ps[later].record_bytes / 2)] ^= 0x40;
+      EXPECT_EQ(first_error(bad, 100), one_bad);
     }
   }
 }

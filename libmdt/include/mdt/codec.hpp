@@ -216,9 +216,10 @@ struct DecodeOptions {
   // 3-D slice of higher-dimensional data: fixed coordinates of some axes (axis, index);
   // the output drops those axes.
   std::vector<std::pair<int, uint64_t>> fixed;
-  // Threads for the page decodes of a full, region or slice decode at the file's own bound
-  // (coarser decodes stay on one): 1 = the calling thread only, 0 = one per hardware
-  // thread. The samples are the same for every count.
+  // Threads for the page decodes: 1 = the calling thread only, 0 = one per hardware thread.
+  // The samples, the counters and the first error are the same for every count. A decode
+  // coarser than the file's bound (error, max_depth) first lists the pages it will decode by a
+  // pass over the stored records.
   unsigned threads = 1;
 };
 

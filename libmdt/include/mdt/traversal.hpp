@@ -62,6 +62,12 @@ struct TraversalOptions {
   // bytes_read / pages_decoded then count only pages not cached yet, and the cache keeps
   // every page decoded so far until a call with keep_page_cache = false.
   bool keep_page_cache = false;
+  // Threads for the page decodes (as DecodeOptions::threads: 1 = the calling thread only,
+  // 0 = one per hardware thread). A first pass over the stored records lists the pages whose
+  // samples the traversal needs; they are then decoded side by side. The drawn nodes, their
+  // order and the counters are the same for every count; `visible` and `projected_pixels`
+  // are called twice per node they judge (once by the listing pass), from the calling thread.
+  unsigned threads = 1;
 };
 
 struct TraversalStats {

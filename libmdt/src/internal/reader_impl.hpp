@@ -49,6 +49,8 @@ struct PageWorkspace {
   std::vector<std::pair<NodeBox, int>> level, next;  // BFS: a page level holds tens of thousands of boxes
 };
 
+struct Walker;
+
 }  // namespace detail
 
 struct Reader::Impl {
@@ -73,6 +75,7 @@ struct Reader::Impl {
   // order it needs them, and each one's place in that list. When the walk asks for the samples
   // of a planned page, it and the next pages of the plan are decoded at once, one per thread.
   std::vector<std::pair<uint64_t, NodeBox>> plan;
+  std::vector<char> plan_local;  // per planned page: the walk also needs its rebuilt tree
   std::map<uint64_t, std::size_t> plan_pos;
   unsigned plan_threads = 1;
   std::vector<detail::PageWorkspace> worker_ws;
@@ -92,8 +95,20 @@ struct Reader::Impl {
   Status load_records(uint64_t p, const NodeBox& root, detail::PageState& ps, uint64_t& fetched) const;
   Status load_samples(uint64_t p, const NodeBox& root, detail::PageState& ps, detail::PageWorkspace& w,
                       uint64_t& fetched) const;
+  // The tree rebuilt over a page's decoded grid (root height P), for the nodes below H.
+  Status build_local(detail::PageState& ps) const;
   // Decodes planned pages from plan position `first` on, in parallel, into the cache.
   Status decode_batch(std::size_t first);
+  // Plans a walk's page decodes on `nthreads` threads (no plan for one) by a dry run of `w`
+  // (decide as given; nothing emitted, no samples decoded): the pages whose samples the walk
+  // will need, in its order. For decodes and traversals whose walk cannot be foreseen from the
+  // top records alone (coarser bounds, depth limits, selective traversal). The record blocks
+  // the dry run loads stay cached, so the walk reads every byte once, as without threads; `w`'s
+  // decide may count into `stats`: every counter but bytes_read is restored. A dry run that
+  // fails leaves the cache and the counters as they were, and no plan: the walk then meets the
+  // error itself, in its order.
+  void plan_by_dry_run(detail::Walker w, unsigned nthreads);
+  void clear_plan();
   // A released page grid back to the spares, and a spare's storage for an empty grid.
   void keep_spare(Volume&& grid);
   void take_spare(Volume& grid);
@@ -113,10 +128,19 @@ struct Walker {
   // Drop each page from the cache once its subtree is walked (a DFS never returns to it),
   // keeping its grid's storage for the next page: one-pass decodes hold one page at a time.
   bool release_pages = false;
+  // Dry run (Reader::Impl::plan_by_dry_run): where the walk would need a page's samples, the
+  // page is listed here (unless its samples are cached) and the walk leaves the page.
+  std::vector<std::pair<uint64_t, NodeBox>>* dry_run_pages = nullptr;
+  std::vector<char>* dry_run_local = nullptr;  // and whether the walk needs its rebuilt tree
+  bool left_page_ = false;  // dry run: the current page is listed, walk no further inside it
+                            // (public only to keep the walker an aggregate; run() resets it)
 
   Status run();
 
  private:
+  // Dry run: lists page p (unless its samples, and its tree when `local`, are loaded) and
+  // leaves it.
+  void list_page(uint64_t p, const NodeBox& root, bool local);
   Status walk_page(uint64_t p, const NodeBox& root, int depth);
   Status walk_local(PageState& ps, std::size_t li, const NodeBox& box, int depth);
   Status walk_samples(const PageState& ps, const NodeBox& box, int height, int depth);
