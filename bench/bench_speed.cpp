@@ -148,6 +148,44 @@ void register_all() {
         if (e.threads != 1) dec->UseRealTime();
       }
     }
+    // Walks coarser than the file's bound on one thread and on one per hardware thread (pages
+    // listed by a dry run first): a decode at 0.05 sigma and a selective traversal at 0.05 sigma
+    // handing its nodes to a callback that keeps nothing, of the `fast` 0.01 sigma file.
+    for (unsigned threads : {1u, 0u}) {
+      const std::string tail = nv.name + "/e0.01/coarse0.05/threads" + std::to_string(threads);
+      benchmark::RegisterBenchmark(("BM_Speed_CoarseDecode/" + tail).c_str(), [p, threads](benchmark::State& st) {
+        const auto& bytes = encoded(*p, 0.01, kConfigs[0]);
+        if (bytes.empty()) { st.SkipWithError("encode failed"); return; }
+        for (auto _ : st) {
+          auto r = mdt::Reader::open_memory(bytes);
+          if (!r) { st.SkipWithError(r.status().to_string().c_str()); return; }
+          mdt::DecodeOptions dopt;
+          dopt.error = 0.05;
+          dopt.threads = threads;
+          auto d = r->decode(dopt);
+          if (!d) { st.SkipWithError(d.status().to_string().c_str()); return; }
+          benchmark::DoNotOptimize(d->data());
+        }
+        st.SetBytesProcessed(static_cast<int64_t>(st.iterations() * p->v.byte_size()));
+      })->Unit(benchmark::kMillisecond)->MinTime(1.0)->Repetitions(3)->ReportAggregatesOnly(true)->UseRealTime();
+      benchmark::RegisterBenchmark(("BM_Speed_Traverse/" + tail).c_str(), [p, threads](benchmark::State& st) {
+        const auto& bytes = encoded(*p, 0.01, kConfigs[0]);
+        if (bytes.empty()) { st.SkipWithError("encode failed"); return; }
+        uint64_t drawn = 0;
+        for (auto _ : st) {
+          auto r = mdt::Reader::open_memory(bytes);
+          if (!r) { st.SkipWithError(r.status().to_string().c_str()); return; }
+          mdt::TraversalOptions t;
+          t.error = 0.05;
+          t.threads = threads;
+          auto s = mdt::traverse(*r, t, [](const mdt::DrawNode& n) { benchmark::DoNotOptimize(&n); });
+          if (!s) { st.SkipWithError(s.status().to_string().c_str()); return; }
+          drawn = s->nodes_drawn;
+        }
+        st.SetBytesProcessed(static_cast<int64_t>(st.iterations() * p->v.byte_size()));
+        st.counters["nodes_drawn"] = static_cast<double>(drawn);
+      })->Unit(benchmark::kMillisecond)->MinTime(1.0)->Repetitions(3)->ReportAggregatesOnly(true)->UseRealTime();
+    }
   }
 }
 
