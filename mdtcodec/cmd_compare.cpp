@@ -29,28 +29,40 @@ int run_compare(const CompareArgs& args) {
                 kExitFailure);
 
   // Neumaier-compensated sum of squared differences: stays accurate over billions of samples.
+  // Non-finite samples (compare reads any volume): equal values, infinities included, are no
+  // difference; a NaN makes every error measure NaN (max_abs_error_index: the first NaN); an
+  // infinite difference makes rmse and max_abs_error infinite.
   double sum = 0, comp = 0, max_abs = 0;
   uint64_t worst = 0;
   const uint64_t n = A.sample_count();
   for (uint64_t i = 0; i < n; ++i) {
-    const double d = B.get(i) - A.get(i);
+    const double x = A.get(i), y = B.get(i);
+    const double d = x == y ? 0.0 : y - x;
     const double sq = d * d;
     const double t = sum + sq;
-    comp += std::fabs(sum) >= sq ? (sum - t) + sq : (sq - t) + sum;
+    if (std::isfinite(t)) comp += std::fabs(sum) >= sq ? (sum - t) + sq : (sq - t) + sum;
     sum = t;
-    if (std::fabs(d) > max_abs || std::isnan(d)) {
+    if (!std::isnan(max_abs) && (std::fabs(d) > max_abs || std::isnan(d))) {
       max_abs = std::fabs(d);
       worst = i;
     }
   }
-  const double rmse = n ? std::sqrt((sum + comp) / static_cast<double>(n)) : 0.0;
+  const double rmse = n ? std::sqrt(std::isfinite(sum) ? (sum + comp) / static_cast<double>(n) : sum) : 0.0;
   const mdt::VolumeStats st = mdt::compute_stats(A);
   const double peak = st.max - st.min;
   const double inf = std::numeric_limits<double>::infinity();
-  // Identical volumes have an infinite PSNR; NaN samples make every measure NaN.
-  const double psnr = rmse > 0 ? 20.0 * std::log10(peak / rmse) : rmse == 0 ? inf : std::nan("");
-  const double rmse_sigma = st.stddev > 0 ? rmse / st.stddev : (rmse > 0 ? inf : 0.0);
-  const double max_sigma = st.stddev > 0 ? max_abs / st.stddev : (max_abs > 0 ? inf : 0.0);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  // Identical volumes have an infinite PSNR.
+  const double psnr = std::isnan(rmse) ? nan : rmse > 0 ? 20.0 * std::log10(peak / rmse) : inf;
+  // In units of sigma: NaN when a nonzero error or sigma is NaN (a NaN sample), never 0 then.
+  auto in_sigma = [&](double e) {
+    if (e == 0) return 0.0;
+    if (std::isnan(e) || std::isnan(st.stddev)) return nan;
+    if (st.stddev > 0) return e / st.stddev;
+    return e > 0 ? inf : 0.0;
+  };
+  const double rmse_sigma = in_sigma(rmse);
+  const double max_sigma = in_sigma(max_abs);
 
   if (args.json) {
     // JSON has no infinity: a lossless match gives "psnr": null and "identical": true.

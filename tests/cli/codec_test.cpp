@@ -201,6 +201,48 @@ TEST(CliCodec, CompareUnitsAndPsnr) {
   EXPECT_EQ(bad.err_lines().size(), 1u) << bad.err;
 }
 
+// Non-finite samples (compare reads any volume, not only what the codec wrote): a NaN makes
+// every error measure NaN, in units of sigma too (it used to give rmse_sigma 0 when the
+// reference held the NaN); an infinite difference is an infinite error, not NaN; equal
+// infinities at the same sample are no difference.
+TEST(CliCodec, CompareWithNonFiniteSamples) {
+  const auto dir = mdt_test::temp_dir();
+  auto write_f32 = [&](const std::string& name, std::vector<float> v) {
+    std::ofstream(dir + "/" + name, std::ios::binary)
+        .write(reinterpret_cast<const char*>(v.data()), static_cast<std::streamsize>(v.size() * 4));
+    return dir + "/" + name;
+  };
+  const float nan = std::nanf(""), inf = INFINITY;
+  const auto fin = write_f32("fin.raw", {1, 2, 3, 4});
+  const auto has_nan = write_f32("nan.raw", {1, 2, nan, 4});
+  const auto has_inf = write_f32("inf.raw", {1, 2, 3, inf});
+  const auto has_inf2 = write_f32("inf2.raw", {1, 2, 3, inf});
+  auto cmp = [&](const std::string& a, const std::string& b, bool as_json) {
+    std::vector<std::string> args{"compare", a, b, "--dims", "2,2", "--type", "f32"};
+    if (as_json) args.push_back("--json");
+    return run(dir, args);
+  };
+  for (const auto& [a, b] : {std::pair{fin, has_nan}, std::pair{has_nan, fin}, std::pair{has_nan, has_nan}}) {
+    const json c = parse_json(cmp(a, b, true));
+    EXPECT_FALSE(c["identical"].get<bool>()) << a << " " << b;
+    for (const char* k : {"rmse", "max_abs_error", "psnr", "rmse_sigma", "max_abs_error_sigma"})
+      EXPECT_TRUE(c[k].is_null()) << k << " of " << a << " against " << b << ": " << c.dump();
+    const auto t = cmp(a, b, false);
+    EXPECT_NE(t.out.find("rmse=nan max_abs_error=nan psnr=nan rmse_sigma=nan max_abs_error_sigma=nan"),
+              std::string::npos) << t.out;
+  }
+  // An infinite difference: rmse and max_abs_error are inf.
+  for (const auto& [a, b] : {std::pair{fin, has_inf}, std::pair{has_inf, fin}}) {
+    const auto t = cmp(a, b, false);
+    EXPECT_EQ(t.out.find("rmse=inf max_abs_error=inf"), 0u) << a << " " << b << ": " << t.out;
+  }
+  const json same = parse_json(cmp(has_inf, has_inf2, true));
+  EXPECT_TRUE(same["identical"].get<bool>()) << same.dump();
+  EXPECT_EQ(same["rmse"], 0.0) << same.dump();
+  EXPECT_EQ(same["max_abs_error"], 0.0) << same.dump();
+  EXPECT_EQ(same["rmse_sigma"], 0.0) << same.dump();
+}
+
 TEST(CliCodec, InfoJsonOfAnMdtFile) {
   const auto dir = mdt_test::temp_dir();
   const auto vol = mdt_cli::synth_volume(dir, "marschner-lobb", "20");
