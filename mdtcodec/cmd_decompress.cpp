@@ -65,6 +65,18 @@ int run_decompress(const DecompressArgs& a) {
   for (const auto& s : a.slices) {
     auto fixed = parse_slice(s, info);
     if (!fixed) return fail("--slice", fixed.status(), kExitUsage);
+    const auto [axis, index] = fixed.value();
+    // The library lets a later entry for the same axis, or a fixed index outside the region's
+    // range on that axis, win silently: refuse both rather than guess.
+    for (const auto& [seen, at] : opt.fixed)
+      if (seen == axis)
+        return usage_error("--slice", "'" + s + "': axis " + std::to_string(axis) + " is already fixed at " +
+                                          std::to_string(at));
+    const auto j = static_cast<std::size_t>(axis);
+    if (opt.region && j < opt.region->lo.size() && (index < opt.region->lo[j] || index >= opt.region->hi[j]))
+      return usage_error("--slice", "'" + s + "': index " + std::to_string(index) + " is outside the --region range " +
+                                        std::to_string(opt.region->lo[j]) + ":" + std::to_string(opt.region->hi[j]) +
+                                        " of axis " + std::to_string(axis));
     opt.fixed.push_back(fixed.value());
   }
 

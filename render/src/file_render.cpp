@@ -54,6 +54,12 @@ mdt::Status apply_slices(const mdt::FileInfo& info, const std::vector<std::pair<
     if (sliced[static_cast<std::size_t>(axis)]) {
       return {mdt::Error::invalid_argument, "axis " + std::to_string(axis) + " sliced twice"};
     }
+    const auto a = static_cast<std::size_t>(axis);
+    if (t.region && a < t.region->lo.size() && (index < t.region->lo[a] || index >= t.region->hi[a])) {
+      return {mdt::Error::invalid_argument, "slice index " + std::to_string(index) + " is outside the region range " +
+                                                std::to_string(t.region->lo[a]) + ":" + std::to_string(t.region->hi[a]) +
+                                                " of axis " + std::to_string(axis)};
+    }
     sliced[static_cast<std::size_t>(axis)] = true;
   }
   std::vector<int> imaged;

@@ -304,6 +304,32 @@ TEST(CliCodec, DecompressRegionAndSlice) {
   EXPECT_FALSE(std::filesystem::exists(dir + "/u.mdt"));
 }
 
+// A slice must say one thing: the same axis fixed twice, or fixed outside the --region range
+// of that axis, is a usage error naming --slice (both used to decode silently: the last
+// index won, and the slice replaced the region's range). mdtrender refuses the first too.
+TEST(CliCodec, DecompressSliceConflictsAreUsageErrors) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "blobs", "8");
+  ASSERT_EQ(run(dir, {"compress", vol, dir + "/v.mdt", "-q"}).status, 0);
+  const std::string out = dir + "/o.nhdr";
+  for (const auto& extra : {std::vector<std::string>{"--slice", "z=4", "--slice", "z=3"},
+                            std::vector<std::string>{"--slice", "z=4", "--slice", "2=4"},
+                            std::vector<std::string>{"--slice", "z=1", "--region", "0:8,0:8,2:3"},
+                            std::vector<std::string>{"--slice", "x=7", "--region", "0:7"}}) {
+    std::vector<std::string> args{"decompress", dir + "/v.mdt", out};
+    args.insert(args.end(), extra.begin(), extra.end());
+    const auto r = run(dir, args);
+    EXPECT_EQ(r.status, 1) << extra[1] << " " << extra[3] << ": " << r.err;
+    ASSERT_EQ(r.err_lines().size(), 1u) << r.err;
+    EXPECT_EQ(r.err.rfind("mdtcodec: --slice: invalid_argument: ", 0), 0u) << r.err;
+    EXPECT_FALSE(mdt_cli::exists(out));
+  }
+  // A slice inside the region's range of its axis is fine: the region's other axes apply.
+  const json d = parse_json(run(dir, {"decompress", dir + "/v.mdt", out, "--slice", "z=2", "--region",
+                                      "1:3,0:8,2:3", "--json"}));
+  EXPECT_EQ(d["dims"], json({2, 8}));
+}
+
 // A 3D Slicer style header (space, space directions, space origin, no spacings): the placement
 // survives compress and decompress, a region's origin moves to its first sample, and info shows it.
 TEST(CliCodec, SpaceFieldsKeyValuesAndAxesSurviveCompressAndDecompress) {

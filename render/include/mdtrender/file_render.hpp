@@ -45,7 +45,8 @@ struct RenderResult {
 // three remain (e.g. a slice of a 3-D file) the lowest sliced axes stay imaged and are
 // restricted to a one-sample slab through `region` instead.
 // Files of rank < 3 get flat extra axes (extent 1). Errors: invalid_argument (axis out of
-// range, index beyond the extent, an axis sliced twice).
+// range, index beyond the extent, an axis sliced twice, an index outside t.region's range
+// on its axis).
 mdt::Status apply_slices(const mdt::FileInfo& info,
                          const std::vector<std::pair<int, uint64_t>>& slices,
                          mdt::TraversalOptions& traversal);
