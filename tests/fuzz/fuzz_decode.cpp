@@ -1,5 +1,5 @@
-// Target: full decode, then region (on one or two threads), coarse-threshold and max-depth
-// decodes picked from the last input bytes.
+// Target: full decode, then region, coarse-threshold and max-depth decodes (each on one or
+// two threads) picked from the last input bytes.
 #include "fuzz_common.hpp"
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   auto r = mdt::Reader::open_memory({data, size}, mdt_fuzz::limits());
@@ -20,6 +20,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   mdt::DecodeOptions c;
   c.error = (a % 16) * 0.05;
   c.max_depth = b % 8 == 0 ? -1 : b % 8;
+  c.threads = 1 + ((b >> 1) & 1u);  // and of the coarse decodes, their dry run
   (void)r->decode(c);
   if (info.rank >= 4) {
     mdt::DecodeOptions s;

@@ -10,6 +10,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   o.max_depth = b % 10 == 0 ? -1 : b % 10;
   o.view_dir = {(a & 1) ? 1.0 : -1.0, (a & 2) ? 1.0 : -1.0, (a & 4) ? 1.0 : -1.0};
   o.coverage_pixels = (b & 0x40) ? 4 : 0;
+  o.threads = 1 + ((b >> 7) & 1u);  // half of the inputs plan their pages by a dry run
   o.projected_pixels = [](const std::array<double, 3>& lo, const std::array<double, 3>& hi) {
     return (hi[0] - lo[0]) * (hi[1] - lo[1]);
   };
