@@ -474,13 +474,15 @@ Status Reader::Impl::decode_batch(std::size_t first) {
     PageWorkspace& w = t == 0 ? ws : worker_ws[t - 1];
     for (std::size_t j; (j = next.fetch_add(1)) < n;) {
       PageState& s = *st[j];
-      if (s.samples_loaded) continue;
-      const auto& [p, root] = plan[first + j];
-      if (!had_records[j]) status[j] = load_records(p, root, s, fetched[j]);
-      if (status[j]) status[j] = load_samples(p, root, s, w, fetched[j]);
-      loaded[j] = status[j].is_ok();
+      if (!s.samples_loaded) {
+        const auto& [p, root] = plan[first + j];
+        if (!had_records[j]) status[j] = load_records(p, root, s, fetched[j]);
+        if (status[j]) status[j] = load_samples(p, root, s, w, fetched[j]);
+        loaded[j] = status[j].is_ok();
+        if (!loaded[j]) continue;
+      }
       // A tree that fails to build is left unbuilt: the walk builds it and meets the error.
-      if (loaded[j] && !plan_local.empty() && plan_local[first + j] && !s.local) (void)build_local(s);
+      if (!plan_local.empty() && plan_local[first + j] && !s.local) (void)build_local(s);
     }
   });
   // Counts in plan order: what the one-thread decode counts when the decode succeeds (after an
