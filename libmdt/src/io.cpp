@@ -79,13 +79,13 @@ Status write_error(int err, const std::string& what, const std::string& path) {
 
 }  // namespace
 
-Status write_file_atomic(const std::string& path, std::span<const uint8_t> bytes) {
+Result<std::string> internal::write_temp_file(const std::string& path, std::span<const uint8_t> bytes) {
   namespace fs = std::filesystem;
-  if (path.empty()) return {Error::invalid_argument, "empty output path"};
+  if (path.empty()) return Status{Error::invalid_argument, "empty output path"};
   // Refuse to rename over a device, FIFO or directory (e.g. /dev/full as root).
   struct stat st{};
   if (::stat(path.c_str(), &st) == 0 && !S_ISREG(st.st_mode))
-    return {Error::io_write, "cannot write " + path + ": not a regular file"};
+    return Status{Error::io_write, "cannot write " + path + ": not a regular file"};
 
   const fs::path target(path);
   fs::path dir = target.parent_path();
@@ -105,7 +105,7 @@ Status write_file_atomic(const std::string& path, std::span<const uint8_t> bytes
     fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
     if (fd < 0 && errno != EEXIST) return write_error(errno, "cannot create a temporary file for", path);
   }
-  if (fd < 0) return {Error::io_write, "cannot create a unique temporary file for " + path};
+  if (fd < 0) return Status{Error::io_write, "cannot create a unique temporary file for " + path};
 
   auto fail = [&](int err, const char* what) {
     if (fd >= 0) ::close(fd);
@@ -127,14 +127,30 @@ Status write_file_atomic(const std::string& path, std::span<const uint8_t> bytes
   const int rc = ::close(fd);
   fd = -1;
   if (rc != 0) return fail(errno, "cannot close");
-  if (::rename(tmp.c_str(), path.c_str()) != 0) return fail(errno, "cannot rename a temporary file to");
+  return tmp;
+}
+
+Status internal::commit_temp_file(const std::string& tmp, const std::string& path) {
+  if (::rename(tmp.c_str(), path.c_str()) != 0) {
+    const int err = errno;
+    ::unlink(tmp.c_str());
+    return write_error(err, "cannot rename a temporary file to", path);
+  }
   // Best effort: make the rename itself durable.
+  std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  if (dir.empty()) dir = ".";
   const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (dfd >= 0) {
     (void)::fsync(dfd);
     ::close(dfd);
   }
   return Status::ok();
+}
+
+Status write_file_atomic(const std::string& path, std::span<const uint8_t> bytes) {
+  auto tmp = internal::write_temp_file(path, bytes);
+  if (!tmp) return tmp.status();
+  return internal::commit_temp_file(tmp.value(), path);
 }
 
 int internal::open_read_nowait(const std::string& path) noexcept {

@@ -826,9 +826,22 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
     if (dp == fs::path(path))
       return {Error::invalid_argument, "detached header " + path + " would overwrite its own data file"};
     hdr += "data file: " + dp.filename().string() + "\n";
-    // Data first: a header never names a data file that is not there yet.
-    if (auto st = write_file_atomic(dp.string(), data); !st) return st;
-    return write_file_atomic(path, std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(hdr.data()), hdr.size()));
+    // Both files are written to temporaries before either is replaced, so a failure (a
+    // header path that is a directory, a full disk) leaves neither file behind and an old
+    // pair as it was. Data renamed first: a header never names a data file not there yet.
+    auto data_tmp = internal::write_temp_file(dp.string(), data);
+    if (!data_tmp) return data_tmp.status();
+    auto hdr_tmp = internal::write_temp_file(
+        path, std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(hdr.data()), hdr.size()));
+    if (!hdr_tmp) {
+      ::unlink(data_tmp.value().c_str());
+      return hdr_tmp.status();
+    }
+    if (auto st = internal::commit_temp_file(data_tmp.value(), dp.string()); !st) {
+      ::unlink(hdr_tmp.value().c_str());
+      return st;
+    }
+    return internal::commit_temp_file(hdr_tmp.value(), path);
   }
   hdr += "\n";
   std::vector<uint8_t> all;

@@ -432,6 +432,37 @@ TEST(NrrdWrite, RefusesAFrameOrAxesThatDoNotFitTheVolume) {
   EXPECT_FALSE(fs::exists(dir + "/x.nhdr"));
 }
 
+// A detached write is one operation: when the header cannot be written (here its path is a
+// directory) the data file is not left behind, and an old pair is left as it was. The data
+// file used to be written (and an old one replaced) before the header failed.
+TEST(NrrdWrite, FailedDetachedWriteLeavesNoDataFile) {
+  const std::string dir = mdt_test::temp_dir();
+  const Volume v = noise(SampleType::u8, {4, 4}, 1);
+  fs::create_directory(dir + "/x.nhdr");
+  const mdt::Status st = mdt::write_nrrd(v, dir + "/x.nhdr");
+  EXPECT_EQ(st.code(), Error::io_write) << st.to_string();
+  EXPECT_FALSE(fs::exists(dir + "/x.raw"));
+  const mdt::Status sg = mdt::write_nrrd(v, dir + "/x.nhdr", {.gzip = true});
+  EXPECT_EQ(sg.code(), Error::io_write) << sg.to_string();
+  EXPECT_FALSE(fs::exists(dir + "/x.raw.gz"));
+  // An existing data file whose header cannot be replaced keeps its bytes.
+  fs::remove(dir + "/x.nhdr");
+  ASSERT_TRUE(mdt::write_nrrd(v, dir + "/x.nhdr").is_ok());
+  const auto old_raw = mdt::read_file(dir + "/x.raw");
+  ASSERT_TRUE(old_raw.is_ok());
+  fs::remove(dir + "/x.nhdr");
+  fs::create_directory(dir + "/x.nhdr");
+  EXPECT_EQ(mdt::write_nrrd(noise(SampleType::u8, {4, 4}, 2), dir + "/x.nhdr").code(), Error::io_write);
+  const auto raw = mdt::read_file(dir + "/x.raw");
+  ASSERT_TRUE(raw.is_ok());
+  EXPECT_EQ(raw.value(), old_raw.value());
+  // Nothing else (no temporary) is left in the directory.
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  EXPECT_EQ(names, (std::vector<std::string>{"x.nhdr", "x.raw"}));
+}
+
 struct BadHeader {
   const char* name;
   std::string text;

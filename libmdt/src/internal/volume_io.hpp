@@ -1,4 +1,4 @@
-// Private helpers shared by io.cpp and nrrd.cpp: byte order and gzip streams.
+// Private helpers shared by io.cpp and nrrd.cpp: byte order, gzip streams, two-step writes.
 #pragma once
 
 #include <cstdint>
@@ -30,5 +30,12 @@ std::string errno_text(int err);
 // open) returns at once, for the caller's regular-file check to reject. O_NONBLOCK is
 // cleared again on what was opened. -1 with errno on failure.
 int open_read_nowait(const std::string& path) noexcept;
+
+// write_file_atomic in two steps, so that a writer of two files (a detached NRRD header and
+// its data) can write both before replacing either. write_temp_file: the same checks on
+// `path`, then the bytes in a new fsynced temporary file beside it (removed on failure);
+// returns its name. commit_temp_file: renames it over `path` (removing it on failure).
+Result<std::string> write_temp_file(const std::string& path, std::span<const uint8_t> bytes);
+Status commit_temp_file(const std::string& tmp, const std::string& path);
 
 }  // namespace mdt::internal
