@@ -126,9 +126,31 @@ int auto_page_height(const BonGeometry& g, int record_height) {
   return P;
 }
 
+// EncodeOptions::progress over a share [lo, hi] of the whole encode, never decreasing.
+struct ProgressShare {
+  const std::function<void(double)>* fn = nullptr;
+  double* last = nullptr;  // the largest share reported so far (one per encode() call)
+  double lo = 0, hi = 1;
+  void at(double f) const {
+    if (!fn || !*fn) return;
+    const double x = std::min(1.0, lo + (hi - lo) * std::clamp(f, 0.0, 1.0));
+    if (x <= *last) return;
+    *last = x;
+    (*fn)(x);
+  }
+  ProgressShare part(double a, double b) const { return {fn, last, lo + (hi - lo) * a, lo + (hi - lo) * b}; }
+  // The j-th of an open-ended series of runs (j = 0, 1, ...): half of what the earlier left.
+  ProgressShare run(int j) const { return part(1 - std::ldexp(1.0, -j), 1 - std::ldexp(1.0, -j - 1)); }
+};
+
+// Shares of one encode: the tree build, the pruning, then the pages.
+constexpr double kProgressBuilt = 0.2, kProgressPruned = 0.25;
+
 struct Encoder {
   const Volume& v;
   const EncodeOptions& o;
+  ProgressShare progress;
+  ProgressShare page_progress;  // the share the pages of the current layout fill
   BonTree tree;
   Header h;
   int k = 0, ncoef = 1;
@@ -139,7 +161,8 @@ struct Encoder {
   std::vector<uint8_t> state;
   EncodeReport rep;
 
-  Encoder(const Volume& vol, const EncodeOptions& opt) : v(vol), o(opt) {}
+  Encoder(const Volume& vol, const EncodeOptions& opt, ProgressShare pr)
+      : v(vol), o(opt), progress(pr), page_progress(pr.part(kProgressPruned, 1)) {}
 
   double weight(const TreeNode& n) const {
     return o.importance ? static_cast<double>(n.importance) / 255.0 : 1.0;
@@ -430,6 +453,7 @@ struct Encoder {
     if (!built) return built.status();
     tree = std::move(built.value());
     ncoef = tree.coefficients_per_node();
+    progress.at(kProgressBuilt);
 
     const BonGeometry& g = tree.geometry();
     h.rank = k;
@@ -469,6 +493,7 @@ struct Encoder {
 
     prune();
     if (o.max_nodes > 0 && kept_nodes() > o.max_nodes) MDT_RETURN_IF_ERROR(fit_budget());
+    progress.at(kProgressPruned);
     h.eps = eps;
     h.error = h.sigma > 0 ? eps / h.sigma : o.error;
     leaves_exact = !o.importance && !o.region && o.max_depth < 0 &&
@@ -487,7 +512,10 @@ struct Encoder {
     // A layout changes node states (unpruned pages): each starts afresh.
     const std::vector<uint8_t> state0 = state;
     const int first = h.page_height, root = h.root_height;
+    const ProgressShare pages = page_progress;
+    int runs = 0;
     auto run_at = [&](int P, EncodeResult& r) {
+      page_progress = pages.run(runs++);
       h.page_height = P;
       h.record_height = std::min(o.record_height, P);
       rep = base;
@@ -744,18 +772,24 @@ struct Encoder {
     std::vector<PageBuilt> built(npages);
     std::vector<uint64_t> removed(npages, 0);
     const unsigned nthreads = static_cast<unsigned>(std::min<std::size_t>(worker_threads(o.threads), npages));
+    const double per_page = npages > 0 ? 1.0 / static_cast<double>(npages) : 1.0;
     if (nthreads <= 1) {
       auto w = new_work();
-      for (std::size_t i = 0; i < npages; ++i) MDT_RETURN_IF_ERROR(encode_page(page_roots[i], *w, built[i], removed[i]));
+      for (std::size_t i = 0; i < npages; ++i) {
+        MDT_RETURN_IF_ERROR(encode_page(page_roots[i], *w, built[i], removed[i]));
+        page_progress.at(static_cast<double>(i + 1) * per_page);
+      }
     } else {
       std::vector<Status> status(npages);
-      std::atomic<std::size_t> next{0};
+      std::atomic<std::size_t> next{0}, finished{0};
       std::atomic<bool> stop{false};
-      run_on_threads(nthreads, [&](unsigned) {
+      run_on_threads(nthreads, [&](unsigned t) {
         auto w = new_work();
         for (std::size_t i; !stop.load(std::memory_order_relaxed) && (i = next.fetch_add(1)) < npages;) {
           status[i] = encode_page(page_roots[i], *w, built[i], removed[i]);
           if (!status[i]) stop = true;
+          const std::size_t done = finished.fetch_add(1) + 1;
+          if (t == 0) page_progress.at(static_cast<double>(done) * per_page);  // the calling thread only
         }
       });
       // Pages are taken in order, so every page before the first failure has been coded:
@@ -870,13 +904,21 @@ struct Encoder {
 
 Result<EncodeResult> encode(const Volume& v, const EncodeOptions& opt) {
   MDT_RETURN_IF_ERROR(validate(v, opt));
+  double reported = 0;
+  const ProgressShare whole{&opt.progress, &reported, 0, 1};
+  int runs = 0;
   auto once = [&](const EncodeOptions& o, EncodeResult& r) {
-    Encoder e(v, o);
+    // A byte budget runs an open-ended series of encodes; otherwise one takes the whole.
+    Encoder e(v, o, opt.max_bytes == 0 ? whole : whole.run(runs++));
     return e.run(r);
+  };
+  auto finished = [&](EncodeResult&& r) -> Result<EncodeResult> {
+    whole.at(1);
+    return std::move(r);
   };
   EncodeResult r;
   MDT_RETURN_IF_ERROR(once(opt, r));
-  if (opt.max_bytes == 0 || r.bytes.size() <= opt.max_bytes) return r;
+  if (opt.max_bytes == 0 || r.bytes.size() <= opt.max_bytes) return finished(std::move(r));
   // Byte budget: bisection on the relative threshold over whole encodes.
   const double sigma = r.report.sigma;
   if (!(sigma > 0)) return Status(Error::invalid_argument, "byte budget cannot be met: the volume is constant");
@@ -894,7 +936,7 @@ Result<EncodeResult> encode(const Volume& v, const EncodeOptions& opt) {
     MDT_RETURN_IF_ERROR(once(o, t));
     if (t.bytes.size() <= opt.max_bytes) { hi = o.error; best = std::move(t); } else { lo = o.error; }
   }
-  return best;
+  return finished(std::move(best));
 }
 
 Result<EncodeReport> encode_to_file(const Volume& v, const EncodeOptions& opt, const std::string& path) {

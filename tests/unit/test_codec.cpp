@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <thread>
 
 #include "mdt/mdt.hpp"
 #include "test_support.hpp"
@@ -1071,6 +1072,60 @@ TEST(Codec, ThreadedTreeBuildAndPruneGiveTheSameFile) {
 }  // namespace
 
 namespace {
+
+// EncodeOptions::progress: called on the calling thread only, rising strictly within (0, 1],
+// at least once per page on one thread, ending at exactly 1 on success and below 1 on
+// failure; the file does not depend on it. Also over a byte-budget search (several encodes)
+// and the page search of a small volume.
+TEST(Codec, ProgressRisesToOneOnTheCallingThread) {
+  const Volume v = make_blobs(SampleType::u16, {70, 66, 60});
+  struct Case {
+    const char* name;
+    mdt::EncodeOptions o;
+  };
+  std::vector<Case> cases;
+  {
+    mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.01);
+    o.page_height = 4;
+    cases.push_back({"pages of 16^3", o});
+    o.threads = 3;
+    cases.push_back({"3 threads", o});
+    o.threads = 1;
+    o.page_height = 0;
+    cases.push_back({"automatic pages (page search)", o});
+    o.max_bytes = 60000;
+    cases.push_back({"byte budget", o});
+  }
+  for (Case& c : cases) {
+    auto plain = mdt::encode(v, c.o);
+    ASSERT_TRUE(plain.is_ok()) << c.name << ": " << plain.status().to_string();
+    std::vector<double> seen;
+    bool other_thread = false;
+    const auto caller = std::this_thread::get_id();
+    c.o.progress = [&](double f) {
+      seen.push_back(f);
+      other_thread = other_thread || std::this_thread::get_id() != caller;
+    };
+    auto r = mdt::encode(v, c.o);
+    ASSERT_TRUE(r.is_ok()) << c.name;
+    EXPECT_EQ(r->bytes, plain->bytes) << c.name;
+    EXPECT_FALSE(other_thread) << c.name;
+    ASSERT_GE(seen.size(), 3u) << c.name;
+    EXPECT_GT(seen.front(), 0.0) << c.name;
+    for (std::size_t i = 1; i < seen.size(); ++i) EXPECT_LT(seen[i - 1], seen[i]) << c.name << " call " << i;
+    EXPECT_EQ(seen.back(), 1.0) << c.name;
+    if (c.o.threads == 1 && c.o.page_height == 4)
+      EXPECT_GE(seen.size(), r->report.pages) << c.name;  // one call per page at least
+  }
+  // A budget below the smallest file fails: progress never reaches 1.
+  mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.01);
+  o.max_bytes = 100;
+  double last = 0;
+  o.progress = [&](double f) { last = f; };
+  EXPECT_FALSE(mdt::encode(v, o).is_ok());
+  EXPECT_GT(last, 0.0);
+  EXPECT_LT(last, 1.0);
+}
 
 // Page decodes on worker threads give the same samples, the same read counts and the same
 // error as one thread: full, region and 4-D slice decodes, coarser ones (a threshold above the

@@ -124,6 +124,12 @@ struct EncodeOptions {
   // or more are split into subtrees): 1 = the calling thread only, 0 = one per hardware
   // thread. The file is the same for every count.
   unsigned threads = 1;
+  // Progress (optional): called on the calling thread with the share of the encode done so
+  // far, 0 < f <= 1, never decreasing: after the tree build, the pruning and each page it
+  // codes, and 1 at the end of a successful encode. A byte budget (max_bytes) or the page
+  // search of small volumes runs several encodes: each takes a share of what is left. It must
+  // not call into the same encode.
+  std::function<void(double)> progress;
   // Named presets (zfp style).
   static EncodeOptions lossless(Model m = Model::voxel_mean);
   static EncodeOptions max_error(double relative_error, Model m = Model::voxel_mean);
