@@ -49,6 +49,28 @@ int fail(const std::string& msg, int code = kFailed) {
   return code;
 }
 
+// A CLI11 parse error as one line, status 1 (app.exit prints its message and a second
+// "Run with --help" line).
+int parse_failure(const CLI::ParseError& e) {
+  std::string what = e.what();
+  for (auto& ch : what)
+    if (ch == '\n') ch = ' ';
+  return fail(what + " (see --help)", kUsage);
+}
+
+// Finite numbers >= 0 (> 0 with `positive`). CLI::NonNegativeNumber lets NaN through (no
+// comparison with NaN fails) and spells out a range up to 1.8e308 for inf.
+CLI::Validator finite_number(bool positive) {
+  return CLI::Validator(
+      [positive](std::string& v) -> std::string {
+        double d = 0;
+        if (!CLI::detail::lexical_cast(v, d) || !std::isfinite(d)) return "Value " + v + " is not a finite number";
+        if (positive ? !(d > 0) : !(d >= 0)) return "Value " + v + (positive ? " must be > 0" : " must be >= 0");
+        return {};
+      },
+      "");
+}
+
 // "W" or "WxH", 1..16384.
 std::pair<int, int> parse_size(const std::string& s) {
   int w = 0, h = 0;
@@ -115,7 +137,7 @@ struct Common {
     app.add_option("--tf", tf_path, "transfer function file (lines: value r g b tau; tau = extinction per world unit)");
     app.add_flag("--importance", importance, "weight nodal errors by the stored importance");
     app.add_option("--coverage", coverage, "pixel coverage weighting: nodes smaller than P pixels count less")
-        ->check(CLI::NonNegativeNumber);
+        ->check(finite_number(false));
     app.add_option("--region", region, "region restrict x0:x1,y0:y1,z0:z1 (half-open sample ranges)");
     app.add_option("--slice", slices, "fix a dimension: DIM=VALUE with DIM x, y, z, t or an index (repeatable)");
     app.add_option("--max-depth", max_depth, "tree depth traversal never exceeds (-1: none)")
@@ -180,9 +202,9 @@ int run_render(int argc, char** argv) {
   app.add_option("--exr", out_exr, "also write float RGBA (premultiplied) OpenEXR");
   app.add_flag("--alpha", alpha, "write RGBA PNG (straight alpha) instead of RGB over black");
   app.add_option("--error", error, "model error threshold, relative to the data's standard deviation")
-      ->check(CLI::NonNegativeNumber);
+      ->check(finite_number(false));
   app.add_option("--time-budget", budget, "allowed time in ms: picks the deepest level that fits")
-      ->check(CLI::NonNegativeNumber);
+      ->check(finite_number(false));
   app.add_option("--frames", frames,
                  "N > 1: after the first (cold) frame, render N warm frames (decoded pages kept) and "
                  "report their median render_ms")
@@ -192,8 +214,7 @@ int run_render(int argc, char** argv) {
   } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    app.exit(e);
-    return kUsage;
+    return parse_failure(e);
   }
   try {
     auto s = setup(c);
@@ -298,8 +319,7 @@ int run_diff(int argc, char** argv) {
   } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    app.exit(e);
-    return kUsage;
+    return parse_failure(e);
   }
   auto ia = read_png_rgb(a);
   if (!ia) return fail(ia.status().to_string());
@@ -331,15 +351,14 @@ int run_sweep(int argc, char** argv) {
   c.add_to(app);
   SweepOptions sw;
   app.add_option("--frames", sw.frames, "timed frames per level (default 5)")->check(CLI::Range(1, 1000));
-  app.add_option("--max-error", sw.max_error, "largest threshold searched (default 16)")->check(CLI::PositiveNumber);
+  app.add_option("--max-error", sw.max_error, "largest threshold searched (default 16)")->check(finite_number(true));
   app.add_option("--steps", sw.bisection_steps, "bisection steps per level (default 7)")->check(CLI::Range(0, 40));
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    app.exit(e);
-    return kUsage;
+    return parse_failure(e);
   }
   try {
     auto s = setup(c);

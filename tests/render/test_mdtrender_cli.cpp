@@ -114,6 +114,16 @@ TEST_F(MdtrenderCli, BadInputIsOneLineAndNonZero) {
       {in + " -o " + out + " --tf /nonexistent.tf", 2, "io_open"},
       {dir_ + "/missing.mdt -o " + out, 2, "io_open"},
       {"diff " + dir_ + "/missing.png " + dir_ + "/missing.png", 2, "PNG"},
+      // Option errors CLI11 finds are one line too (they were two, with a range up to
+      // 1.8e308 spelled out), and NaN is no number: it used to pass as --coverage and
+      // --time-budget, and to fail --error with status 2.
+      {in + " -o " + out + " --bogus", 1, "--bogus"},
+      {in + " -o " + out + " --error=-1", 1, "--error"},
+      {in + " -o " + out + " --error inf", 1, "--error"},
+      {in + " -o " + out + " --error nan", 1, "--error"},
+      {in + " -o " + out + " --coverage nan", 1, "--coverage"},
+      {in + " -o " + out + " --time-budget nan", 1, "--time-budget"},
+      {"sweep " + in + " --max-error nan", 1, "--max-error"},
   };
   for (const Case& c : cases) {
     const auto r = run(c.args);
