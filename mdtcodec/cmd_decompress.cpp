@@ -1,5 +1,6 @@
 // mdtcodec decompress IN.mdt OUT: decode a whole file, a region, a coarser level or a slice.
 #include <cctype>
+#include <cmath>
 #include <memory>
 
 #include "common.hpp"
@@ -46,6 +47,7 @@ mdt::Result<std::pair<int, uint64_t>> parse_slice(const std::string& text,
 
 int run_decompress(const DecompressArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
+  if (std::isnan(a.error)) return usage_error("--error", "must be a number (< 0: the file's own bound)");
   if (kind_of(a.out) != FileKind::nrrd && kind_of(a.out) != FileKind::raw)
     return usage_error(a.out, "the output must be .nhdr, .nrrd or .raw");
   if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);

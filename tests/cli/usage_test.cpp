@@ -77,6 +77,9 @@ TEST(CliUsage, BadOptionValuesNameTheOption) {
   expect_usage_error(run(dir, {"compress", vol, out, "--threads", "257"}), "--threads");
   expect_usage_error(run(dir, {"compress", vol, out, "--threads", "-1"}), "--threads");
   expect_usage_error(run(dir, {"decompress", out, dir + "/d.raw", "--threads", "x"}), "--threads");
+  // NaN is no threshold (it used to decode silently at the file's own bound).
+  expect_usage_error(run(dir, {"decompress", out, dir + "/d.raw", "--error", "nan"}), "--error");
+  EXPECT_FALSE(mdt_cli::exists(dir + "/d.raw"));
   expect_usage_error(run(dir, {"synth", "teapot", dir + "/t.nhdr", "--size", "8"}), "teapot");
   expect_usage_error(run(dir, {"synth", "ramp", dir + "/t.nhdr", "--size", "8", "--type", "f16"}),
                      "--type");
