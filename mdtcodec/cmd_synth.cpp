@@ -1,4 +1,5 @@
 // mdtcodec synth KIND OUT: write a synthetic volume (mdt::synthesize).
+#include <cmath>
 #include <memory>
 
 #include "common.hpp"
@@ -32,6 +33,16 @@ int run_synth(const SynthArgs& a) {
   opt.type = *type;
   opt.seed = a.seed;
   opt.value = a.value;
+  if (*kind == mdt::SynthKind::constant) {
+    // synthesize converts the value to the type, clamping and rounding: refuse a value the
+    // type does not hold (integers exactly, floats finite) instead of writing another one.
+    mdt::SynthOptions one = opt;
+    one.dims.assign(1, 1);
+    auto probe = mdt::synthesize(*kind, one);
+    const double got = probe ? probe->get(0) : std::nan("");
+    if (!std::isfinite(a.value) || !std::isfinite(got) || (!mdt::is_float(*type) && got != a.value))
+      return usage_error("--value", fmt(a.value) + " is not a value of type " + mdt::sample_type_name(*type));
+  }
   auto vol = mdt::synthesize(*kind, opt);
   if (!vol) return fail(a.kind, vol.status());
   OutputOptions out;

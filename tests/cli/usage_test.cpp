@@ -87,6 +87,25 @@ TEST(CliUsage, BadOptionValuesNameTheOption) {
   EXPECT_FALSE(mdt_cli::exists(out));
 }
 
+// synth constant --value must be a value of --type: 300 as u8 used to give 255, 1.5 as i16 2,
+// 1e39 as f32 inf, all with status 0 (and NaN a volume compress refuses).
+TEST(CliUsage, SynthConstantValueMustFitTheType) {
+  const auto dir = mdt_test::temp_dir();
+  const std::string out = dir + "/c.nhdr";
+  for (const auto& [value, type] : std::vector<std::pair<std::string, std::string>>{
+           {"300", "u8"}, {"-1", "u8"}, {"1.5", "i16"}, {"40000", "i16"}, {"1e39", "f32"}, {"nan", "f32"},
+           {"inf", "f64"}, {"4294967296", "u32"}}) {
+    expect_usage_error(run(dir, {"synth", "constant", out, "--size", "2", "--type", type, "--value", value}),
+                       "--value");
+    EXPECT_FALSE(mdt_cli::exists(out)) << value << " " << type;
+  }
+  for (const auto& [value, type] : std::vector<std::pair<std::string, std::string>>{
+           {"255", "u8"}, {"-32768", "i16"}, {"0.1", "f32"}, {"-1e300", "f64"}, {"4294967295", "u32"}}) {
+    const auto r = run(dir, {"synth", "constant", out, "--size", "2", "--type", type, "--value", value, "-q"});
+    EXPECT_EQ(r.status, 0) << value << " " << type << ": " << r.err;
+  }
+}
+
 // Unsigned options used to take "-1" as 2^64 - 1: a negative budget silently meant no budget,
 // a negative extent a limit_exceeded failure about 18446744073709551615.
 TEST(CliUsage, NegativeValuesOfUnsignedOptionsAreUsageErrors) {
