@@ -82,6 +82,7 @@ int run_compress(const CompressArgs& a) {
   }
 
   progress.stage("encoding " + a.in);
+  opt.progress = [&progress](double f) { progress.fraction(f); };
   auto enc = mdt::encode(v, opt);
   if (!enc) return fail(a.in, enc.status());
   progress.stage("writing " + a.out);

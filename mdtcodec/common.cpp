@@ -317,6 +317,13 @@ void Progress::stage(const std::string& label) {
   if (!enabled_) return;
   std::lock_guard<std::mutex> lock(mutex_);
   label_ = label;
+  fraction_ = -1;
+}
+
+void Progress::fraction(double f) {
+  if (!enabled_) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  fraction_ = f;
 }
 
 void Progress::loop() {
@@ -327,9 +334,11 @@ void Progress::loop() {
   while (!wake_.wait_for(lock, std::chrono::milliseconds(200), [this] { return stop_; })) {
     const double t = seconds_since(t0_);
     if (t < 0.5) continue;
-    char buf[160];
-    std::snprintf(buf, sizeof buf, "\rmdtcodec: %s %c %.1f s\033[K", label_.c_str(),
-                  kSpin[tick++ % 4], t);
+    char buf[200];
+    if (fraction_ >= 0)
+      std::snprintf(buf, sizeof buf, "\rmdtcodec: %s %3.0f %% %.1f s\033[K", label_.c_str(), 100 * fraction_, t);
+    else
+      std::snprintf(buf, sizeof buf, "\rmdtcodec: %s %c %.1f s\033[K", label_.c_str(), kSpin[tick++ % 4], t);
     std::fputs(buf, stderr);
     std::fflush(stderr);
     drawn = true;

@@ -126,16 +126,17 @@ double seconds_since(std::chrono::steady_clock::time_point t0);
 
 // A rate-limited progress line on stderr ("mdtcodec: encoding 4.2 s"): drawn only when stderr
 // is a terminal, verbosity() >= 1 and `work_bytes` is large, at most 5 times per second and
-// only after the first half second; erased by done() or when destroyed. One at a time. The
-// library's encode and decode report no fractional progress, so this shows the stage and the
-// elapsed time.
+// only after the first half second; erased by done() or when destroyed. One at a time. It
+// shows the stage, the share done when the stage reports one (an encode's
+// EncodeOptions::progress) and the elapsed time.
 class Progress {
  public:
   explicit Progress(uint64_t work_bytes);
   ~Progress();
   Progress(const Progress&) = delete;
   Progress& operator=(const Progress&) = delete;
-  void stage(const std::string& label);
+  void stage(const std::string& label);  // a new stage: its share done is unknown
+  void fraction(double f);               // the current stage's share done, 0..1
   // Stops drawing and erases the line (idempotent; also done by the destructor and, for the
   // live progress line, by print_error so that an error never lands mid-line).
   void done();
@@ -148,6 +149,7 @@ class Progress {
   std::condition_variable wake_;
   bool stop_ = false;
   std::string label_;
+  double fraction_ = -1;  // < 0: unknown
   std::chrono::steady_clock::time_point t0_;
   std::thread thread_;
 };
