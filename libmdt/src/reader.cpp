@@ -985,8 +985,21 @@ Result<Volume> Reader::decode(const DecodeOptions& opt) {
     if (v.height == 1 && !v.file_leaf) return 3;
     return 2;
   };
+  // Progress: the share of the output's samples written, reported every 1/256 of them.
+  const uint64_t total = out.sample_count();
+  uint64_t written = 0, next_report = 0;
+  auto written_more = [&](const OwnedRange& r) {
+    if (!opt.progress) return;
+    uint64_t n = 1;
+    for (int j = 0; j < k; ++j) n *= r.hi[j] - r.lo[j];
+    written += n;
+    if (written < next_report || written >= total) return;
+    opt.progress(static_cast<double>(written) / static_cast<double>(total));
+    next_report = written + std::max<uint64_t>(1, total / 256);
+  };
   w.emit = [&](const NodeView& v) {
     const OwnedRange r = clip(owned_samples(m.geom, v.box));
+    written_more(r);
     if (!v.from_grid) {
       dispatch_type(m.h.type, [&]<class T>() { fill_leaf<T>(out.as<T>(), r, k, lo, os, m.eval, v.coef, v.box); });
       return;
@@ -1006,6 +1019,7 @@ Result<Volume> Reader::decode(const DecodeOptions& opt) {
   MDT_RETURN_IF_ERROR(w.run());
   // Pages are cached per call only: drop them to bound memory.
   m.cache.clear();
+  if (opt.progress) opt.progress(1);
   return out;
 }
 

@@ -1127,6 +1127,45 @@ TEST(Codec, ProgressRisesToOneOnTheCallingThread) {
   EXPECT_LT(last, 1.0);
 }
 
+// DecodeOptions::progress: on the calling thread, strictly rising within (0, 1], ending at 1,
+// for full, region, coarse and threaded decodes; the samples do not depend on it.
+TEST(Codec, DecodeProgressRisesToOneOnTheCallingThread) {
+  const Volume v = make_blobs(SampleType::f32, {70, 66, 60});
+  mdt::EncodeOptions eo = mdt::EncodeOptions::max_error(0.01);
+  eo.page_height = 4;
+  auto enc = mdt::encode(v, eo);
+  ASSERT_TRUE(enc.is_ok());
+  std::vector<mdt::DecodeOptions> cases(4);
+  cases[1].region = mdt::Region{{3, 10, 0}, {50, 66, 31}};
+  cases[2].error = 0.1;
+  cases[3].threads = 2;
+  cases[3].error = 0.05;
+  for (std::size_t c = 0; c < cases.size(); ++c) {
+    auto r0 = mdt::Reader::open_memory(enc->bytes);
+    ASSERT_TRUE(r0.is_ok());
+    const Volume plain = r0->decode(cases[c]).value();
+    std::vector<double> seen;
+    bool other_thread = false;
+    const auto caller = std::this_thread::get_id();
+    mdt::DecodeOptions d = cases[c];
+    d.progress = [&](double f) {
+      seen.push_back(f);
+      other_thread = other_thread || std::this_thread::get_id() != caller;
+    };
+    auto r1 = mdt::Reader::open_memory(enc->bytes);
+    ASSERT_TRUE(r1.is_ok());
+    auto got = r1->decode(d);
+    ASSERT_TRUE(got.is_ok()) << "case " << c;
+    ASSERT_EQ(got->byte_size(), plain.byte_size());
+    EXPECT_EQ(std::memcmp(got->data(), plain.data(), plain.byte_size()), 0) << "case " << c;
+    EXPECT_FALSE(other_thread) << "case " << c;
+    ASSERT_GE(seen.size(), 10u) << "case " << c;
+    EXPECT_GT(seen.front(), 0.0);
+    for (std::size_t i = 1; i < seen.size(); ++i) EXPECT_LT(seen[i - 1], seen[i]) << "case " << c << " call " << i;
+    EXPECT_EQ(seen.back(), 1.0) << "case " << c;
+  }
+}
+
 // Page decodes on worker threads give the same samples, the same read counts and the same
 // error as one thread: full, region and 4-D slice decodes, coarser ones (a threshold above the
 // file's, a depth limit: their pages are listed by a dry run), with more threads than pages,

@@ -227,6 +227,10 @@ struct DecodeOptions {
   // coarser than the file's bound (error, max_depth) first lists the pages it will decode by a
   // pass over the stored records.
   unsigned threads = 1;
+  // Progress (optional): called on the calling thread with the share of the output's samples
+  // written so far, 0 < f <= 1, rising (every 1/256 of them at most), and 1 at the end of a
+  // successful decode. It must not call into the same Reader.
+  std::function<void(double)> progress;
 };
 
 struct DecodeStats {
