@@ -16,6 +16,7 @@
 #include <csignal>
 #include <cstring>
 #include <cstdio>
+#include <filesystem>
 #include <iostream>
 #include <optional>
 #include <string>
@@ -217,6 +218,11 @@ int run_render(int argc, char** argv) {
     return parse_failure(e);
   }
   try {
+    if (!out_exr.empty()) {
+      std::error_code ec;
+      const auto a = std::filesystem::weakly_canonical(out_png, ec), b = std::filesystem::weakly_canonical(out_exr, ec);
+      if (!ec && a == b) throw UsageError{"--exr: " + out_exr + " is also the PNG output"};
+    }
     auto s = setup(c);
     if (!s) return fail(s.status().to_string());
     s->opt.traversal.error = error;
@@ -259,9 +265,27 @@ int run_render(int argc, char** argv) {
       r->image = std::move(f.image);
     }
     const Image8 img8 = alpha ? to_rgba8(r->image) : to_rgb8(r->image);
+    // The PNG and the EXR are one output: check both paths before writing either, and take
+    // a new PNG back when the EXR fails after all (an old PNG has been replaced by then).
+    for (const std::string* p : {&out_png, &out_exr}) {
+      if (p->empty()) continue;
+      std::error_code ec;
+      const auto st = std::filesystem::status(*p, ec);
+      if (std::filesystem::exists(st) && !std::filesystem::is_regular_file(st))
+        return fail(mdt::Status(mdt::Error::io_write, "cannot write " + *p + ": not a regular file").to_string());
+      std::filesystem::path dir = std::filesystem::path(*p).parent_path();
+      if (dir.empty()) dir = ".";
+      if (!std::filesystem::is_directory(dir, ec))
+        return fail(mdt::Status(mdt::Error::io_write, "cannot write " + *p + ": " + dir.string() + " is not a directory").to_string());
+    }
+    std::error_code ec;
+    const bool png_existed = std::filesystem::exists(out_png, ec);
     if (auto st = write_png(out_png, img8); !st) return fail(st.to_string());
     if (!out_exr.empty()) {
-      if (auto st = write_exr(out_exr, r->image); !st) return fail(st.to_string());
+      if (auto st = write_exr(out_exr, r->image); !st) {
+        if (!png_existed) std::filesystem::remove(out_png, ec);
+        return fail(st.to_string());
+      }
     }
     const RenderStats& st = r->stats;
     if (c.json) {

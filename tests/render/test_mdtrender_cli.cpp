@@ -148,6 +148,33 @@ TEST_F(MdtrenderCli, BadInputIsOneLineAndNonZero) {
   EXPECT_NE(t.err.find("line 2"), std::string::npos) << t.err;
 }
 
+// The PNG and the EXR are one output: when the EXR cannot be written (its path is a
+// directory) no PNG is left behind (it used to be written first and kept, status 2), and
+// one path for both is a usage error (the EXR used to replace the PNG silently).
+TEST_F(MdtrenderCli, FailedExrLeavesNoPng) {
+  const auto in = file(mdt::SynthKind::blobs, {8, 8, 8}, "b.mdt");
+  const auto png = dir_ + "/o.png", exr_dir = dir_ + "/o.exr";
+  std::filesystem::create_directory(exr_dir);
+  auto r = run(in + " -o " + png + " --exr " + exr_dir + " --size 8");
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_EQ(lines(r.err), 1) << r.err;
+  EXPECT_NE(r.err.find("io_write"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(png));
+  r = run(in + " -o " + png + " --exr " + dir_ + "/missing/o.exr --size 8");
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(png));
+  r = run(in + " -o " + png + " --exr " + dir_ + "/../" + std::filesystem::path(dir_).filename().string() +
+          "/o.png --size 8");
+  EXPECT_EQ(r.code, 1) << r.err;
+  EXPECT_EQ(lines(r.err), 1) << r.err;
+  EXPECT_NE(r.err.find("--exr"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(png));
+  r = run(in + " -o " + png + " --exr " + dir_ + "/o2.exr --size 8");
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(std::filesystem::exists(png));
+  EXPECT_TRUE(std::filesystem::exists(dir_ + "/o2.exr"));
+}
+
 TEST_F(MdtrenderCli, SweepJson) {
   const auto in = file(mdt::SynthKind::blobs, {24, 24, 24}, "s.mdt");
   auto r = run("sweep " + in + " --size 48 --frames 1 --steps 2 --json");
