@@ -86,6 +86,7 @@ int run_decompress(const DecompressArgs& a) {
   {
     Progress progress(info.input_bytes);
     progress.stage("decoding " + a.in);
+    opt.progress = [&progress](double f) { progress.fraction(f); };
     vol = reader->decode(opt);
     if (!vol) return fail(a.in, vol.status());
     progress.stage("writing " + a.out);

@@ -127,8 +127,8 @@ double seconds_since(std::chrono::steady_clock::time_point t0);
 // A rate-limited progress line on stderr ("mdtcodec: encoding 4.2 s"): drawn only when stderr
 // is a terminal, verbosity() >= 1 and `work_bytes` is large, at most 5 times per second and
 // only after the first half second; erased by done() or when destroyed. One at a time. It
-// shows the stage, the share done when the stage reports one (an encode's
-// EncodeOptions::progress) and the elapsed time.
+// shows the stage, the share done when the stage reports one (EncodeOptions::progress,
+// DecodeOptions::progress) and the elapsed time.
 class Progress {
  public:
   explicit Progress(uint64_t work_bytes);
