@@ -2,7 +2,8 @@
 """Issue 4 speed target, in memory: runs `mdt_bench --benchmark_filter=BM_Speed` (bench/
 bench_speed.cpp) once and writes bench/results/speed_library.{md,json}: per 256^3-class volume,
 bound and encoder effort, the ratio and the median encode / decode MB/s of 3 repetitions, next
-to zstd -3 and -19 measured in the same run on the same bytes.
+to zstd -3 and -19 measured in the same run on the same bytes; and coarse decodes and
+traversals on one thread and on all.
 
     bench/tables/speed_library.py BUILD_DIR      (make speed)
 """
@@ -63,6 +64,18 @@ def main():
                 rel = best[1]["ratio"] / e[1]["ratio"] if best else float("nan")
                 label = bound if bound == "lossless" else bound[1:] + "σ"
                 L.append("| %s | %s | %s | %.2f | %.3f | %.1f | %.1f |" % (v, label, eff, e[1]["ratio"], rel, e[0], d[0]))
+    L += ["", "## Coarse decodes and traversals on threads", "",
+          "The `fast` 0.01σ file walked at 0.05σ: `Reader::decode` with `error = 0.05` and `mdt::traverse` "
+          "with `error = 0.05` (nodes handed to a callback that keeps nothing), on one thread and on one per "
+          "hardware thread (pages listed by a dry run of the walk, then decoded side by side). Wall-time "
+          "medians of 3; MB/s of native samples.", "",
+          "| volume | walk | 1 thread MB/s | all threads MB/s | speed-up |", "|---|---|--:|--:|--:|"]
+    for v in vols:
+        for walk, label in (("CoarseDecode", "decode"), ("Traverse", "traverse")):
+            one = rows.get("BM_Speed_%s/%s/e0.01/coarse0.05/threads1" % (walk, v))
+            allt = rows.get("BM_Speed_%s/%s/e0.01/coarse0.05/threads0" % (walk, v))
+            if one and allt and one[0] > 0:
+                L.append("| %s | %s | %.1f | %.1f | %.2f× |" % (v, label, one[0], allt[0], allt[0] / one[0]))
     with open(os.path.join(RESULTS, "speed_library.md"), "w") as f:
         f.write("\n".join(L) + "\n")
 
