@@ -218,11 +218,23 @@ int run_render(int argc, char** argv) {
     return parse_failure(e);
   }
   try {
-    if (!out_exr.empty()) {
+    // Outputs that are the input (or one another) are refused before anything is written.
+    auto same = [](const std::string& x, const std::string& y) {
       std::error_code ec;
-      const auto a = std::filesystem::weakly_canonical(out_png, ec), b = std::filesystem::weakly_canonical(out_exr, ec);
-      if (!ec && a == b) throw UsageError{"--exr: " + out_exr + " is also the PNG output"};
+      if (std::filesystem::exists(x, ec) && std::filesystem::exists(y, ec))
+        return std::filesystem::equivalent(x, y, ec) && !ec;  // also hard links
+      const auto a = std::filesystem::weakly_canonical(x, ec);
+      if (ec) return false;
+      const auto b = std::filesystem::weakly_canonical(y, ec);
+      return !ec && a == b;
+    };
+    for (const std::string* in : {&c.input, &c.tf_path}) {
+      if (in->empty()) continue;
+      if (same(out_png, *in)) throw UsageError{"--output: writing " + out_png + " would overwrite the input " + *in};
+      if (!out_exr.empty() && same(out_exr, *in))
+        throw UsageError{"--exr: writing " + out_exr + " would overwrite the input " + *in};
     }
+    if (!out_exr.empty() && same(out_exr, out_png)) throw UsageError{"--exr: " + out_exr + " is also the PNG output"};
     auto s = setup(c);
     if (!s) return fail(s.status().to_string());
     s->opt.traversal.error = error;

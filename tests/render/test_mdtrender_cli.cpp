@@ -175,6 +175,26 @@ TEST_F(MdtrenderCli, FailedExrLeavesNoPng) {
   EXPECT_TRUE(std::filesystem::exists(dir_ + "/o2.exr"));
 }
 
+// As for mdtcodec, an output that would overwrite the input is refused (the PNG or EXR used
+// to replace the .mdt file, status 0). A hard link to the input is the same file.
+TEST_F(MdtrenderCli, OutputMayNotOverwriteTheInput) {
+  const auto in = file(mdt::SynthKind::blobs, {8, 8, 8}, "b.mdt");
+  std::filesystem::create_hard_link(in, dir_ + "/link.png");
+  std::ofstream(dir_ + "/t.tf") << "0 0 0 0 0\n1 1 1 1 1\n";
+  const auto size = std::filesystem::file_size(in);
+  for (const std::string& args : {in + " -o " + in, in + " -o " + dir_ + "/o.png --exr " + in,
+                                  in + " -o " + dir_ + "/link.png", in + " -o " + dir_ + "/./b.mdt",
+                                  in + " -o " + dir_ + "/t.tf --tf " + dir_ + "/t.tf"}) {
+    const auto r = run(args + " --size 8");
+    EXPECT_EQ(r.code, 1) << args << "\n" << r.err;
+    EXPECT_EQ(lines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find("input"), std::string::npos) << r.err;
+  }
+  EXPECT_EQ(std::filesystem::file_size(in), size);
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/o.png"));
+  EXPECT_EQ(run("--size 8 " + in + " -o " + dir_ + "/o.png").code, 0);
+}
+
 TEST_F(MdtrenderCli, SweepJson) {
   const auto in = file(mdt::SynthKind::blobs, {24, 24, 24}, "s.mdt");
   auto r = run("sweep " + in + " --size 48 --frames 1 --steps 2 --json");
