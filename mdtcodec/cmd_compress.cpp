@@ -69,6 +69,8 @@ int run_compress(const CompressArgs& a) {
     opt.importance = std::move(tf.value());
   }
   if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);
+  if (!a.importance.empty())
+    if (auto s = check_distinct(a.importance, a.out); !s) return fail(a.out, s, kExitUsage);
 
   Progress progress(input_size_hint(a.in));
   progress.stage("reading " + a.in);

@@ -219,6 +219,20 @@ TEST(CliErrors, OutputMayNotOverwriteTheDataFileTheHeaderNames) {
   EXPECT_EQ(run(dir, {"compress", hdr, dir + "/o.mdt"}).status, 0);
 }
 
+// The importance file is an input too: compress used to write the .mdt over it.
+TEST(CliErrors, OutputMayNotOverwriteTheImportanceFile) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir);
+  const std::string imp = dir + "/imp.txt";
+  mdt_cli::write_text(imp, "0 1\n1 0.5\n");
+  const uint64_t h = mdt_cli::file_hash(imp);
+  const auto r = run(dir, {"compress", vol, imp, "--importance", imp});
+  EXPECT_EQ(r.status, 1) << r.err;
+  ASSERT_EQ(r.err_lines().size(), 1u) << r.err;
+  EXPECT_NE(r.err.find("overwrite the input"), std::string::npos) << r.err;
+  EXPECT_EQ(mdt_cli::file_hash(imp), h);
+}
+
 TEST(CliErrors, CheckExitStatusCountsBadFiles) {
   const auto dir = mdt_test::temp_dir();
   const std::string junk1 = dir + "/junk1.mdt", junk2 = dir + "/junk2.mdt",
