@@ -144,7 +144,8 @@ Command add_decompress(CLI::App& app) {
       ->capture_default_str();
   c->add_option("--slice", a->slices,
                 "Fix an axis: DIM=VALUE, DIM a number or x|y|z|t (repeatable); "
-                "the output drops that axis");
+                "the output drops that axis")
+      ->allow_extra_args(false);  // one value per --slice: never the positionals after it
   c->add_option("--endian", a->endian, "Byte order of a .raw output")
       ->check(CLI::IsMember({"little", "big"}))
       ->capture_default_str();

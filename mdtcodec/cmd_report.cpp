@@ -147,13 +147,17 @@ Command add_report(CLI::App& app) {
                                    "accounting and real file bytes");
   c->add_option("IN", a->in, "Input volume (.nhdr, .nrrd, .raw)")->required();
   add_raw_options(c, a->raw);
-  c->add_option("--models", a->models, "Models to run")->delimiter(',')->capture_default_str();
+  // Lists are one comma-separated argument each (allow_extra_args(false)), so that the input
+  // after them is never taken for another list item.
+  c->add_option("--models", a->models, "Models to run")->delimiter(',')->allow_extra_args(false)->capture_default_str();
   c->add_option("--errors", a->errors, "L2 error bounds relative to sigma")
       ->delimiter(',')
+      ->allow_extra_args(false)
       ->capture_default_str();
   c->add_option("--codec", a->codecs,
                 "Retained-sample codecs for the file rows: auto, plain, predictive")
       ->delimiter(',')
+      ->allow_extra_args(false)
       ->check(CLI::IsMember({"auto", "plain", "predictive"}))
       ->capture_default_str();
   c->add_flag("--json", a->json, "Print one JSON object with a row per model, error and codec");

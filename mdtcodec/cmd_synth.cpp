@@ -71,6 +71,7 @@ Command add_synth(CLI::App& app) {
       ->required();
   c->add_option("--size", a->size, "Extents N[,N...]; one N means N^3 (N^4 for blobs4d)")
       ->delimiter(',')
+      ->allow_extra_args(false)  // one argument: the positionals after it stay positionals
       ->check(non_negative_integer())
       ->required();
   c->add_option("--type", a->type, "Sample type: u8 i8 u16 i16 u32 i32 f32 f64")

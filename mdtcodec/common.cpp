@@ -120,6 +120,7 @@ FileKind kind_of(const std::string& path) {
 void add_raw_options(CLI::App* cmd, RawInput& raw) {
   cmd->add_option("--dims", raw.dims, "Raw input: sample extents X,Y,Z[,T...] (x fastest)")
       ->delimiter(',')
+      ->allow_extra_args(false)  // one argument: the positionals after it stay positionals
       ->check(non_negative_integer())
       ->group("Raw input");
   cmd->add_option("--type", raw.type, "Raw input: sample type u8|i8|u16|i16|u32|i32|f32|f64")

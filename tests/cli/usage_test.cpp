@@ -129,6 +129,29 @@ TEST(CliUsage, RawInputNeedsDimsAndType) {
                      "--type");
 }
 
+// A list option (--slice, --size, --dims, --models, --errors, --codec) takes one argument per
+// occurrence: the positionals after it stay positionals, also when an option follows them
+// (CLI11 would otherwise take IN and OUT as more list items and report "OUT is required").
+TEST(CliUsage, ListOptionsBeforeThePositionalsTakeOneArgument) {
+  const auto dir = mdt_test::temp_dir();
+  auto r = run(dir, {"synth", "--size", "6,5,4,3", "blobs4d", dir + "/s.nhdr", "-q"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run(dir, {"compress", dir + "/s.nhdr", dir + "/s.mdt"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run(dir, {"decompress", "--slice", "t=2", "--slice", "z=1", dir + "/s.mdt", dir + "/d.nhdr", "--json"});
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("\"dims\""), std::string::npos) << r.out;
+  mdt_cli::write_text(dir + "/x.raw", std::string(64, '\0'));
+  r = run(dir, {"compress", "--dims", "4,4,4", "--type", "u8", dir + "/x.raw", dir + "/x.mdt", "--json"});
+  EXPECT_EQ(r.status, 0) << r.err;
+  r = run(dir, {"synth", "ramp", dir + "/r.nhdr", "--size", "6"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  r = run(dir, {"report", "--models", "mean", "--errors", "0", "--codec", "plain", dir + "/r.nhdr", "--json"});
+  EXPECT_EQ(r.status, 0) << r.err;
+  // Two values after one --slice: the second is an unexpected argument, a usage error.
+  expect_usage_error(run(dir, {"decompress", "--slice", "t=2", "z=1", dir + "/s.mdt", dir + "/e.nhdr"}));
+}
+
 TEST(CliUsage, QuietAndVerboseAreAcceptedAfterTheSubcommand) {
   const auto dir = mdt_test::temp_dir();
   auto r = run(dir, {"synth", "ramp", dir + "/a.nhdr", "--size", "4", "-q"});
