@@ -18,6 +18,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <new>
 #include <optional>
 #include <string>
 #include <vector>
@@ -140,7 +141,8 @@ struct Common {
     app.add_option("--coverage", coverage, "pixel coverage weighting: nodes smaller than P pixels count less")
         ->check(finite_number(false));
     app.add_option("--region", region, "region restrict x0:x1,y0:y1,z0:z1 (half-open sample ranges)");
-    app.add_option("--slice", slices, "fix a dimension: DIM=VALUE with DIM x, y, z, t or an index (repeatable)");
+    app.add_option("--slice", slices, "fix a dimension: DIM=VALUE with DIM x, y, z, t or an index (repeatable)")
+        ->allow_extra_args(false);  // one value per --slice: never the input after it
     app.add_option("--max-depth", max_depth, "tree depth traversal never exceeds (-1: none)")
         ->check(CLI::Range(-1, 64));
     app.add_option("--opacity", opacity, "per-fragment (default) or per-vertex (Gouraud, for comparison)")
@@ -460,9 +462,15 @@ int main(int argc, char** argv) {
   mallopt(M_MMAP_THRESHOLD, 32 << 20);
 #endif
   int status;
-  if (argc >= 2 && std::string(argv[1]) == "diff") status = run_diff(argc - 1, argv + 1);
-  else if (argc >= 2 && std::string(argv[1]) == "sweep") status = run_sweep(argc - 1, argv + 1);
-  else status = run_render(argc, argv);
+  try {
+    if (argc >= 2 && std::string(argv[1]) == "diff") status = run_diff(argc - 1, argv + 1);
+    else if (argc >= 2 && std::string(argv[1]) == "sweep") status = run_sweep(argc - 1, argv + 1);
+    else status = run_render(argc, argv);
+  } catch (const std::bad_alloc&) {
+    // The image, the GL context or a decode too large for the memory the system grants:
+    // one line and status 2, as the library's own limit_exceeded, not an abort.
+    return fail(mdt::Status(mdt::Error::limit_exceeded, "out of memory (an allocation was refused)").to_string());
+  }
   // Output on stdout that did not all arrive (a full disk behind a redirection) is a failure.
   errno = 0;
   std::cout.flush();
