@@ -523,6 +523,10 @@ void Reader::Impl::clear_plan() {
 void Reader::Impl::plan_by_dry_run(Walker w, unsigned nthreads) {
   clear_plan();
   if (nthreads <= 1) return;
+  // A warm frame of a viewer (every page cached with its samples and tree) has nothing to plan.
+  if (cache.size() == index.size() &&
+      std::all_of(cache.begin(), cache.end(), [](const auto& e) { return e.second->samples_loaded && e.second->local; }))
+    return;
   const auto cache0 = cache;
   const DecodeStats stats0 = stats;
   std::vector<std::pair<uint64_t, NodeBox>> pages;
