@@ -4,6 +4,7 @@
 #include <sys/wait.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -193,6 +194,30 @@ TEST_F(MdtrenderCli, OutputMayNotOverwriteTheInput) {
   EXPECT_EQ(std::filesystem::file_size(in), size);
   EXPECT_FALSE(std::filesystem::exists(dir_ + "/o.png"));
   EXPECT_EQ(run("--size 8 " + in + " -o " + dir_ + "/o.png").code, 0);
+}
+
+// An allocation the system refuses (here a 16384^2 float image under a 3 GB address-space
+// limit) is a one-line failure with status 2, not an uncaught std::bad_alloc (abort, 134).
+TEST_F(MdtrenderCli, OutOfMemoryIsOneLineFailure) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "an address-space limit and ASan's shadow memory do not mix";
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+  GTEST_SKIP() << "an address-space limit and ASan's shadow memory do not mix";
+#endif
+#endif
+  const auto in = file(mdt::SynthKind::blobs, {4, 4, 4}, "b.mdt");
+  const std::string err_path = dir_ + "/oom.txt";
+  const std::string cmd = "ulimit -v 3000000 && env -u DISPLAY " + tool() + " " + in + " -o " + dir_ +
+                          "/big.png --size 16384 2>" + err_path + " >/dev/null";
+  const int st = std::system(("sh -c '" + cmd + "'").c_str());
+  ASSERT_TRUE(WIFEXITED(st)) << st;
+  std::ifstream e(err_path);
+  const std::string err((std::istreambuf_iterator<char>(e)), {});
+  EXPECT_EQ(WEXITSTATUS(st), 2) << err;
+  EXPECT_EQ(lines(err), 1) << err;
+  EXPECT_EQ(err.rfind("mdtrender: limit_exceeded: ", 0), 0u) << err;
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/big.png"));
 }
 
 TEST_F(MdtrenderCli, SweepJson) {
