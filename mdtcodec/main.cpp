@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <cstring>
 #include <iostream>
+#include <new>
 
 #include "common.hpp"
 
@@ -62,7 +63,15 @@ int main(int argc, char** argv) {
   int status = mdtcodec::kExitUsage;  // stays so only if no subcommand ran (require_subcommand(1))
   for (const auto& cmd : commands)
     if (cmd.app->parsed()) {
-      status = cmd.run();
+      try {
+        status = cmd.run();
+      } catch (const std::bad_alloc&) {
+        // An allocation the system refused that reached here (the library reports most as
+        // limit_exceeded itself): one line and status 2, not an abort.
+        mdtcodec::print_error(cmd.app->get_name(), mdt::Status(mdt::Error::limit_exceeded,
+                                                               "out of memory (an allocation was refused)"));
+        status = mdtcodec::kExitFailure;
+      }
       break;
     }
   return finish_stdout(status);

@@ -158,6 +158,43 @@ TEST(CliErrors, FileSizeLimitIsNoSpaceAndLeavesNothing) {
   EXPECT_EQ(mdt_cli::list_dir(dir), before);
 }
 
+// Under an address-space limit (ulimit -v) a refused allocation is a one-line failure with
+// status 2 at every limit, never an uncaught std::bad_alloc (abort, status 134): between
+// about 50 and 100 MB a 128^3 float encode used to abort (the throw comes from mdt::encode;
+// main catches what the library and the tool let through). Nothing is left behind.
+TEST(CliErrors, OutOfMemoryIsOneLineFailure) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "an address-space limit and ASan's shadow memory do not mix";
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+  GTEST_SKIP() << "an address-space limit and ASan's shadow memory do not mix";
+#endif
+#endif
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "blobs", "128");  // 8 MiB of f32
+  const auto before = mdt_cli::list_dir(dir);
+  for (int limit_kb : {40000, 50000, 60000, 70000, 80000, 90000, 100000}) {
+    const std::string tag = dir + "/.oom";
+    const std::string cmd = "ulimit -v " + std::to_string(limit_kb) + " && exec '" + mdt_cli::mdtcodec() +
+                            "' compress '" + vol + "' '" + dir + "/o.mdt' --effort fast </dev/null >'" + tag +
+                            ".out' 2>'" + tag + ".err'";
+    const int rc = std::system(cmd.c_str());
+    std::ifstream fe(tag + ".err");
+    const std::string err((std::istreambuf_iterator<char>(fe)), {});
+    std::filesystem::remove(tag + ".out");
+    std::filesystem::remove(tag + ".err");
+    ASSERT_TRUE(rc != -1 && WIFEXITED(rc)) << limit_kb;
+    if (WEXITSTATUS(rc) == 0) {
+      std::filesystem::remove(dir + "/o.mdt");
+      continue;
+    }
+    EXPECT_EQ(WEXITSTATUS(rc), 2) << limit_kb << " kB: " << err;
+    EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << limit_kb << " kB: " << err;
+    EXPECT_NE(err.find("limit_exceeded"), std::string::npos) << limit_kb << " kB: " << err;
+    EXPECT_EQ(mdt_cli::list_dir(dir), before) << limit_kb;
+  }
+}
+
 // Data on stdout that cannot be written (stdout on /dev/full, a disk that is full) fails the
 // command with one line on stderr, not exit 0 with a truncated answer.
 TEST(CliErrors, UnwritableStdoutIsAFailure) {
