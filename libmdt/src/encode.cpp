@@ -10,6 +10,7 @@
 
 #include "internal/format.hpp"
 #include "internal/grid.hpp"
+#include "internal/out_of_memory.hpp"
 #include "internal/page.hpp"
 #include "internal/threads.hpp"
 #include "internal/tree_builder.hpp"
@@ -902,7 +903,8 @@ struct Encoder {
 
 }  // namespace
 
-Result<EncodeResult> encode(const Volume& v, const EncodeOptions& opt) {
+namespace {
+Result<EncodeResult> encode_unguarded(const Volume& v, const EncodeOptions& opt) {
   MDT_RETURN_IF_ERROR(validate(v, opt));
   double reported = 0;
   const ProgressShare whole{&opt.progress, &reported, 0, 1};
@@ -937,6 +939,11 @@ Result<EncodeResult> encode(const Volume& v, const EncodeOptions& opt) {
     if (t.bytes.size() <= opt.max_bytes) { hi = o.error; best = std::move(t); } else { lo = o.error; }
   }
   return finished(std::move(best));
+}
+}  // namespace
+
+Result<EncodeResult> encode(const Volume& v, const EncodeOptions& opt) {
+  return out_of_memory_is_an_error("encoding", [&] { return encode_unguarded(v, opt); });
 }
 
 Result<EncodeReport> encode_to_file(const Volume& v, const EncodeOptions& opt, const std::string& path) {

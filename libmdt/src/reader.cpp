@@ -9,6 +9,7 @@
 #include <cstring>
 #include <deque>
 
+#include "internal/out_of_memory.hpp"
 #include "internal/reader_impl.hpp"
 #include "internal/volume_io.hpp"
 #include "internal/threads.hpp"
@@ -776,6 +777,14 @@ Reader& Reader::operator=(Reader&& o) noexcept {
 }
 
 Result<Reader> Reader::open(const std::string& path, const DecodeLimits& limits) {
+  return out_of_memory_is_an_error("opening the file", [&]() -> Result<Reader> { return open_unguarded(path, limits); });
+}
+
+Result<Reader> Reader::open_memory(std::span<const uint8_t> bytes, const DecodeLimits& limits) {
+  return out_of_memory_is_an_error("opening the file", [&]() -> Result<Reader> { return open_memory_unguarded(bytes, limits); });
+}
+
+Result<Reader> Reader::open_unguarded(const std::string& path, const DecodeLimits& limits) {
   Reader rd;
   rd.impl_ = new Impl();
   rd.impl_->limits = limits;
@@ -789,7 +798,7 @@ Result<Reader> Reader::open(const std::string& path, const DecodeLimits& limits)
   return rd;
 }
 
-Result<Reader> Reader::open_memory(std::span<const uint8_t> bytes, const DecodeLimits& limits) {
+Result<Reader> Reader::open_memory_unguarded(std::span<const uint8_t> bytes, const DecodeLimits& limits) {
   Reader rd;
   rd.impl_ = new Impl();
   rd.impl_->limits = limits;
@@ -881,6 +890,12 @@ Result<Region> Region::parse(std::string_view text, std::span<const uint64_t> di
 }
 
 Result<Volume> Reader::decode(const DecodeOptions& opt) {
+  auto r = out_of_memory_is_an_error("decoding", [&] { return decode_unguarded(opt); });
+  if (!r && r.code() == Error::limit_exceeded) impl_->cache.clear();  // whatever a failed load left behind
+  return r;
+}
+
+Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
   Impl& m = *impl_;
   const int k = m.h.rank;
   // Output box.

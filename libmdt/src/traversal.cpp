@@ -3,6 +3,7 @@
 
 #include <cmath>
 
+#include "internal/out_of_memory.hpp"
 #include "internal/reader_impl.hpp"
 #include "internal/threads.hpp"
 
@@ -59,8 +60,9 @@ Status make_setup(const Reader::Impl& m, const TraversalOptions& o, Setup& s) {
 
 }  // namespace
 
-Result<TraversalStats> traverse(Reader& reader, const TraversalOptions& o,
-                                const std::function<void(const DrawNode&)>& draw) {
+namespace {
+Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions& o,
+                                          const std::function<void(const DrawNode&)>& draw) {
   Reader::Impl& m = *reader.impl();
   Setup s;
   MDT_RETURN_IF_ERROR(make_setup(m, o, s));
@@ -191,6 +193,14 @@ Result<TraversalStats> traverse(Reader& reader, const TraversalOptions& o,
   ts.bytes_read = m.stats.bytes_read - before.bytes_read;
   ts.pages_decoded = m.stats.pages_decoded - before.pages_decoded;
   return ts;
+}
+}  // namespace
+
+Result<TraversalStats> traverse(Reader& reader, const TraversalOptions& o,
+                                const std::function<void(const DrawNode&)>& draw) {
+  auto r = out_of_memory_is_an_error("traversing", [&] { return traverse_unguarded(reader, o, draw); });
+  if (!r && r.code() == Error::limit_exceeded) reader.impl()->cache.clear();
+  return r;
 }
 
 }  // namespace mdt

@@ -191,6 +191,8 @@ TEST(CliErrors, OutOfMemoryIsOneLineFailure) {
     EXPECT_EQ(WEXITSTATUS(rc), 2) << limit_kb << " kB: " << err;
     EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << limit_kb << " kB: " << err;
     EXPECT_NE(err.find("limit_exceeded"), std::string::npos) << limit_kb << " kB: " << err;
+    // The library reports it (the input named), not the tool's last-resort catch.
+    EXPECT_NE(err.find(vol + ": limit_exceeded"), std::string::npos) << limit_kb << " kB: " << err;
     EXPECT_EQ(mdt_cli::list_dir(dir), before) << limit_kb;
   }
 }

@@ -267,6 +267,11 @@ class Reader {
   Impl* impl() noexcept { return impl_; }
 
  private:
+  // The bodies of open, open_memory and decode, which turn a refused allocation into
+  // limit_exceeded around them.
+  static Result<Reader> open_unguarded(const std::string& path, const DecodeLimits& limits);
+  static Result<Reader> open_memory_unguarded(std::span<const uint8_t> bytes, const DecodeLimits& limits);
+  Result<Volume> decode_unguarded(const DecodeOptions& opt);
   Impl* impl_ = nullptr;
 };
 
