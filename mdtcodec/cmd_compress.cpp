@@ -69,6 +69,10 @@ int run_compress(const CompressArgs& a) {
     opt.importance = std::move(tf.value());
   }
   if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);
+  // An .mdt file under a volume's name is a swapped or mistyped argument, and would pass for a
+  // volume later.
+  if (kind_of(a.out) == FileKind::nrrd || kind_of(a.out) == FileKind::raw)
+    return usage_error(a.out, "is a volume file name (.nhdr, .nrrd, .raw); compress writes an .mdt file");
   if (!a.importance.empty())
     if (auto s = check_distinct(a.importance, a.out); !s) return fail(a.out, s, kExitUsage);
 

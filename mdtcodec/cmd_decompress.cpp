@@ -50,6 +50,11 @@ int run_decompress(const DecompressArgs& a) {
   if (std::isnan(a.error)) return usage_error("--error", "must be a number (< 0: the file's own bound)");
   if (kind_of(a.out) != FileKind::nrrd && kind_of(a.out) != FileKind::raw)
     return usage_error(a.out, "the output must be .nhdr, .nrrd or .raw");
+  // Options the output would silently ignore.
+  if (a.gzip && kind_of(a.out) == FileKind::raw)
+    return usage_error("--gzip", "applies to NRRD outputs (.nhdr, .nrrd); a .raw output is written uncompressed");
+  if (a.endian == "big" && kind_of(a.out) != FileKind::raw)
+    return usage_error("--endian", "applies to .raw outputs; NRRD outputs are little-endian and say so in their header");
   if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);
   auto reader = mdt::Reader::open(a.in);
   if (!reader) return fail(a.in, reader.status());

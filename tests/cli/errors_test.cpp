@@ -287,6 +287,34 @@ TEST(CliErrors, CheckExitStatusCountsBadFiles) {
   EXPECT_EQ(r.status, 1);
   EXPECT_EQ(r.out.rfind(junk1 + ": bad_magic", 0), 0u) << r.out;
   EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << r.out;
+  // The path once per line, though the library's message names it too.
+  r = run(dir, {"check", missing});
+  EXPECT_EQ(r.out.rfind(missing + ": io_open: ", 0), 0u) << r.out;
+  EXPECT_EQ(r.out.find(missing, 1), std::string::npos) << r.out;
+}
+
+// Options an output would silently ignore, and an .mdt under a volume's name, are usage
+// errors that write nothing.
+TEST(CliErrors, OptionsTheOutputWouldIgnoreAreUsageErrors) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "blobs", "12");
+  const std::string mdt = dir + "/v.mdt";
+  ASSERT_EQ(run(dir, {"compress", vol, mdt}).status, 0);
+  const auto before = mdt_cli::list_dir(dir);
+  auto expect_usage = [&](const mdt_cli::Run& r, const std::string& mentions) {
+    EXPECT_EQ(r.status, 1) << r.err;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+    EXPECT_NE(r.err.find(mentions), std::string::npos) << r.err;
+    EXPECT_EQ(mdt_cli::list_dir(dir), before);
+  };
+  expect_usage(run(dir, {"decompress", mdt, dir + "/o.raw", "--gzip"}), "--gzip");
+  expect_usage(run(dir, {"decompress", mdt, dir + "/o.nhdr", "--endian", "big"}), "--endian");
+  expect_usage(run(dir, {"decompress", mdt, dir + "/o.nrrd", "--endian", "big"}), "--endian");
+  expect_usage(run(dir, {"compress", vol, dir + "/o.raw"}), "compress writes an .mdt file");
+  expect_usage(run(dir, {"compress", vol, dir + "/o.nhdr"}), "compress writes an .mdt file");
+  // What the options do apply to still works.
+  EXPECT_EQ(run(dir, {"decompress", mdt, dir + "/b.raw", "--endian", "big"}).status, 0);
+  EXPECT_EQ(run(dir, {"decompress", mdt, dir + "/g.nhdr", "--gzip"}).status, 0);
 }
 
 TEST(CliErrors, CheckMixedGoodAndBad) {
