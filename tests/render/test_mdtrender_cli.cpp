@@ -243,4 +243,17 @@ TEST_F(MdtrenderCli, SliceOf4dFile) {
   ASSERT_EQ(r.code, 0) << r.err;
   r = run(in + " -o " + dir_ + "/t.png --size 48 --slice t=4");
   EXPECT_EQ(r.code, 1);
+  // --slice before the input takes one value: the input stays the input.
+  r = run("--slice t=2 " + in + " -o " + dir_ + "/u.png --size 48 --json");
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(std::filesystem::exists(dir_ + "/u.png"));
+  // And -T: the same image on two threads.
+  r = run(in + " -o " + dir_ + "/v.png --size 48 --slice t=2 --error 0.05 -T 2");
+  ASSERT_EQ(r.code, 0) << r.err;
+  r = run(in + " -o " + dir_ + "/w.png --size 48 --slice t=2 --error 0.05 -T 1");
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::ifstream a(dir_ + "/v.png", std::ios::binary), b(dir_ + "/w.png", std::ios::binary);
+  const std::string va((std::istreambuf_iterator<char>(a)), {}), vb((std::istreambuf_iterator<char>(b)), {});
+  EXPECT_FALSE(va.empty());
+  EXPECT_EQ(va, vb);
 }
