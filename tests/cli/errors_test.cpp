@@ -163,13 +163,7 @@ TEST(CliErrors, FileSizeLimitIsNoSpaceAndLeavesNothing) {
 // about 50 and 100 MB a 128^3 float encode used to abort (the throw comes from mdt::encode;
 // main catches what the library and the tool let through). Nothing is left behind.
 TEST(CliErrors, OutOfMemoryIsOneLineFailure) {
-#if defined(__SANITIZE_ADDRESS__)
-  GTEST_SKIP() << "an address-space limit and ASan's shadow memory do not mix";
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-  GTEST_SKIP() << "an address-space limit and ASan's shadow memory do not mix";
-#endif
-#endif
+  MDT_SKIP_UNDER_ADDRESS_LIMIT_IF_ASAN();
   const auto dir = mdt_test::temp_dir();
   const auto vol = mdt_cli::synth_volume(dir, "blobs", "128");  // 8 MiB of f32
   const auto before = mdt_cli::list_dir(dir);

@@ -199,13 +199,7 @@ TEST_F(MdtrenderCli, OutputMayNotOverwriteTheInput) {
 // An allocation the system refuses (here a 16384^2 float image under a 3 GB address-space
 // limit) is a one-line failure with status 2, not an uncaught std::bad_alloc (abort, 134).
 TEST_F(MdtrenderCli, OutOfMemoryIsOneLineFailure) {
-#if defined(__SANITIZE_ADDRESS__)
-  GTEST_SKIP() << "an address-space limit and ASan's shadow memory do not mix";
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-  GTEST_SKIP() << "an address-space limit and ASan's shadow memory do not mix";
-#endif
-#endif
+  MDT_SKIP_UNDER_ADDRESS_LIMIT_IF_ASAN();
   const auto in = file(mdt::SynthKind::blobs, {4, 4, 4}, "b.mdt");
   const std::string err_path = dir_ + "/oom.txt";
   const std::string cmd = "ulimit -v 3000000 && env -u DISPLAY " + tool() + " " + in + " -o " + dir_ +

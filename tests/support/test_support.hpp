@@ -27,3 +27,22 @@ std::string temp_dir();
                    << " (clone with ../shared beside the checkout to run this test)";   \
     }                                                                                   \
   } while (0)
+
+// True when built with AddressSanitizer (GCC's __SANITIZE_ADDRESS__ or clang's feature test).
+#if defined(__SANITIZE_ADDRESS__)
+#define MDT_TEST_UNDER_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define MDT_TEST_UNDER_ASAN 1
+#endif
+#endif
+#ifndef MDT_TEST_UNDER_ASAN
+#define MDT_TEST_UNDER_ASAN 0
+#endif
+
+// Tests that run a tool under an address-space limit (ulimit -v) skip under ASan, whose shadow
+// memory needs far more address space than any such limit allows.
+#define MDT_SKIP_UNDER_ADDRESS_LIMIT_IF_ASAN()                                                 \
+  do {                                                                                         \
+    if (MDT_TEST_UNDER_ASAN) GTEST_SKIP() << "an address-space limit and ASan's shadow memory do not mix"; \
+  } while (0)
