@@ -1,5 +1,6 @@
 // mdtcodec info FILE: header fields, sizes and the per-page codec mix of an .mdt file (read
 // from the header and page index only), or the header and statistics of a volume.
+#include <cmath>
 #include <iostream>
 #include <map>
 #include <memory>
@@ -100,6 +101,12 @@ int info_volume(const InfoArgs& a) {
   if (!vol) return fail(a.file, vol.status());
   const mdt::Volume& v = vol.value();
   const mdt::VolumeStats st = mdt::compute_stats(v);
+  // NaN or Inf samples make the statistics NaN: say how many and where the first is (compress
+  // refuses such a volume with the same words).
+  uint64_t non_finite = 0;
+  if (v.type() == mdt::SampleType::f32 || v.type() == mdt::SampleType::f64)
+    for (uint64_t i = 0; i < v.sample_count(); ++i) non_finite += !std::isfinite(v.get(i));
+  const mdt::Status first_bad = mdt::check_finite(v);
   if (a.json) {
     print_json({{"file", a.file},
                 {"kind", "volume"},
@@ -115,7 +122,9 @@ int info_volume(const InfoArgs& a) {
                 {"min", number(st.min)},
                 {"max", number(st.max)},
                 {"mean", number(st.mean)},
-                {"sigma", number(st.stddev)}});
+                {"sigma", number(st.stddev)},
+                {"non_finite_samples", non_finite},
+                {"first_non_finite", first_bad ? Json(nullptr) : Json(first_bad.message())}});
     return kExitOk;
   }
   std::vector<std::pair<std::string, std::string>> rows{{"file", a.file},
@@ -132,6 +141,8 @@ int info_volume(const InfoArgs& a) {
                            {"max", fmt(st.max)},
                            {"mean", fmt(st.mean)},
                            {"sigma", fmt(st.stddev)}});
+  if (non_finite > 0)
+    rows.emplace_back("non_finite", std::to_string(non_finite) + " samples; first: " + first_bad.message());
   print_lines(rows);
   return kExitOk;
 }

@@ -205,6 +205,28 @@ TEST(CliCodec, CompareUnitsAndPsnr) {
 // every error measure NaN, in units of sigma too (it used to give rmse_sigma 0 when the
 // reference held the NaN); an infinite difference is an infinite error, not NaN; equal
 // infinities at the same sample are no difference.
+// info of a volume with NaN or Inf samples counts them and names the first (its statistics
+// are NaN); a finite volume says 0 and null.
+TEST(CliCodec, InfoNamesNonFiniteSamples) {
+  const auto dir = mdt_test::temp_dir();
+  const float nan = std::nanf(""), inf = INFINITY;
+  const std::vector<float> v{0, 1, 2, 3, 4, nan, 6, 7, 8, -inf, 10, 11};
+  std::ofstream(dir + "/v.raw", std::ios::binary)
+      .write(reinterpret_cast<const char*>(v.data()), static_cast<std::streamsize>(v.size() * 4));
+  const std::vector<std::string> base{"info", dir + "/v.raw", "--dims", "3,2,2", "--type", "f32"};
+  auto args = base;
+  args.push_back("--json");
+  const json j = parse_json(run(dir, args));
+  EXPECT_EQ(j["non_finite_samples"], 2);
+  EXPECT_EQ(j["first_non_finite"], "sample 5 at (2, 1, 0) is NaN");
+  const auto t = run(dir, base);
+  EXPECT_EQ(t.status, 0) << t.err;
+  EXPECT_NE(t.out.find("2 samples; first: sample 5 at (2, 1, 0) is NaN"), std::string::npos) << t.out;
+  const json f = parse_json(run(dir, {"info", mdt_cli::synth_volume(dir, "blobs", "6"), "--json"}));
+  EXPECT_EQ(f["non_finite_samples"], 0);
+  EXPECT_TRUE(f["first_non_finite"].is_null());
+}
+
 TEST(CliCodec, CompareWithNonFiniteSamples) {
   const auto dir = mdt_test::temp_dir();
   auto write_f32 = [&](const std::string& name, std::vector<float> v) {
