@@ -9,7 +9,6 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <iostream>
 
 namespace mdtcodec {
@@ -32,40 +31,15 @@ std::vector<fs::path> data_siblings(const fs::path& p) {
   return {raw, gz};
 }
 
-// The data file a detached NRRD header names in its 'data file' field (relative to the
-// header's directory), if it names one: the header alone does not say it is the .raw beside
-// it. Best effort: an unreadable or malformed header names nothing here (reading it will
-// report the problem), and multi-file forms (LIST, format strings) are not read anyway.
+// The data file a detached NRRD header names in its 'data file' field, if it names one: the
+// header alone does not say it is the .raw beside it. Best effort: a header the library cannot
+// read names nothing here (reading it will report the problem).
 std::vector<fs::path> named_data_file(const fs::path& p) {
   const std::string ext = lower(p.extension().string());
   if (ext != ".nhdr" && ext != ".nrrd") return {};
-  std::ifstream in(p, std::ios::binary);
-  if (!in) return {};
-  std::string line;
-  for (int n = 0; n < (1 << 16) && std::getline(in, line); ++n) {
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    if (n == 0) {
-      if (line.rfind("NRRD", 0) != 0) return {};
-      continue;
-    }
-    if (line.empty()) break;  // end of the header
-    if (line[0] == '#') continue;
-    const auto colon = line.find(':');
-    if (colon == std::string::npos || line.compare(colon, 2, ":=") == 0) continue;
-    std::string field;
-    for (char c : line.substr(0, colon))
-      if (!std::isspace(static_cast<unsigned char>(c))) field += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-    if (field != "datafile") continue;
-    std::string v = line.substr(colon + 1);
-    const auto b = v.find_first_not_of(" \t"), e = v.find_last_not_of(" \t");
-    if (b == std::string::npos) return {};
-    v = v.substr(b, e - b + 1);
-    if (v.rfind("LIST", 0) == 0 && (v.size() == 4 || std::isspace(static_cast<unsigned char>(v[4])))) return {};
-    fs::path d(v);
-    if (d.is_relative()) d = p.parent_path() / d;
-    return {d};
-  }
-  return {};
+  auto d = mdt::nrrd_data_file(p.string());
+  if (!d || d->empty()) return {};
+  return {fs::path(*d)};
 }
 
 bool same_file(const fs::path& a, const fs::path& b) {

@@ -616,7 +616,22 @@ Status read_gzip_data(std::FILE* f, const Header& h, Volume& v, const std::strin
   return Status::ok();
 }
 
+// The data file a header names, relative to the header's directory unless absolute.
+std::string data_file_path(const Header& h, const std::string& header_path) {
+  fs::path dp(h.data_file);
+  if (dp.is_relative()) dp = fs::path(header_path).parent_path() / dp;
+  return dp.string();
+}
+
 }  // namespace
+
+Result<std::string> nrrd_data_file(const std::string& path) {
+  File hf(std::fopen(path.c_str(), "rb"));
+  if (!hf) return Status{Error::io_open, "cannot open " + path + ": " + internal::errno_text(errno)};
+  Header h;
+  if (auto st = parse_header(hf.get(), path, h); !st) return Status(st.code(), path + ": " + st.message());
+  return h.data_file.empty() ? std::string() : data_file_path(h, path);
+}
 
 Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
   File hf(std::fopen(path.c_str(), "rb"));
@@ -669,9 +684,7 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
   std::FILE* f = hf.get();
   std::string what = path;
   if (!h.data_file.empty()) {
-    fs::path dp(h.data_file);
-    if (dp.is_relative()) dp = fs::path(path).parent_path() / dp;
-    what = dp.string();
+    what = data_file_path(h, path);
     // A header is untrusted: it must not point the reader at a FIFO or device that blocks,
     // on open (hence no waiting there) or on read.
     const int fd = internal::open_read_nowait(what);

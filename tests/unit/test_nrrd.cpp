@@ -414,6 +414,27 @@ TEST(NrrdRead, PerAxisFieldsAreKept) {
   }
 }
 
+// nrrd_data_file: the data file a header names, resolved against the header's directory (an
+// absolute path as given), "" for an attached header; a malformed or multi-file header is the
+// read's own error.
+TEST(NrrdRead, DataFileTheHeaderNames) {
+  const std::string dir = mdt_test::temp_dir();
+  fs::create_directories(dir + "/sub");
+  write_text(dir + "/sub/a.nhdr", header("uchar", "2 2", 2, "encoding: raw\ndata file: ../data/a.bin\n"));
+  auto a = mdt::nrrd_data_file(dir + "/sub/a.nhdr");
+  ASSERT_TRUE(a.is_ok()) << a.status().to_string();
+  EXPECT_EQ(fs::path(*a), fs::path(dir + "/sub/../data/a.bin"));
+  write_text(dir + "/b.nhdr", header("uchar", "2 2", 2, "encoding: raw\ndatafile: /somewhere/b.raw\n"));
+  EXPECT_EQ(mdt::nrrd_data_file(dir + "/b.nhdr").value(), "/somewhere/b.raw");
+  write_text(dir + "/c.nrrd", header("uchar", "2 2", 2, "encoding: raw\n\n") + std::string(4, '\0'));
+  EXPECT_EQ(mdt::nrrd_data_file(dir + "/c.nrrd").value(), "");
+  write_text(dir + "/d.nhdr", header("uchar", "2 2", 2, "encoding: raw\ndata file: LIST\nd0.raw\n"));
+  EXPECT_EQ(mdt::nrrd_data_file(dir + "/d.nhdr").code(), Error::unsupported);
+  write_text(dir + "/e.nhdr", "NRRD0004\ntype: uchar\n");
+  EXPECT_EQ(mdt::nrrd_data_file(dir + "/e.nhdr").code(), mdt::read_nrrd(dir + "/e.nhdr").code());
+  EXPECT_EQ(mdt::nrrd_data_file(dir + "/missing.nhdr").code(), Error::io_open);
+}
+
 TEST(NrrdWrite, RefusesAFrameOrAxesThatDoNotFitTheVolume) {
   const std::string dir = mdt_test::temp_dir();
   Volume v = noise(SampleType::u8, {4, 4}, 1);

@@ -24,6 +24,11 @@ enum class Endian : uint8_t { little = 0, big = 1 };
 // lines Volume::metadata(). write_nrrd writes all of them back the same way.
 Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits = {});
 
+// The data file a detached header names ('data file', resolved against the header's
+// directory), or "" when the header holds its own data. Reads and checks the header only,
+// with the errors of read_nrrd; multi-file forms (LIST, format strings) are unsupported.
+Result<std::string> nrrd_data_file(const std::string& path);
+
 struct NrrdWriteOptions {
   bool gzip = false;     // encoding: gzip instead of raw
   bool detached = true;  // .nhdr + .raw beside it; false writes an attached .nrrd
