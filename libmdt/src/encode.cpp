@@ -745,10 +745,13 @@ struct Encoder {
       // constant, and leaf bits and models cost bytes: keep whichever page is smaller.
       std::vector<std::pair<std::size_t, uint8_t>> saved;
       const uint64_t leaves_in_page = unprune(pr, &saved);
-      if (leaves_in_page > 0 && pb.po.codec != SampleCodec::raw) {
+      // A pruned page with no retained samples (every sample from leaves) has no codec or
+      // predictor to repeat: its unpruned candidate searches like a first encode.
+      if (leaves_in_page > 0) {
         PageBuilt pu;
-        coder.only = pb.po.codec;
-        if (o.effort != Effort::best) {
+        const bool all_leaves = pb.po.retained == 0;
+        if (!all_leaves) coder.only = pb.po.codec;
+        if (o.effort != Effort::best && !all_leaves) {
           coder.interp_hint = pb.po.interpolation;
           coder.entropy_hint = pb.po.predictive_mode;
         }

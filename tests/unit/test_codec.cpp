@@ -787,6 +787,43 @@ TEST(Codec, UnprunedPagesNeverGrowTheFileAndKeepTheBound) {
   EXPECT_EQ(mdt::encode(v, r)->bytes, mdt::encode(v, r2)->bytes);
 }
 
+// A page whose pruned form is leaves only (no retained sample) still gets its unpruned
+// candidate: on a smooth float field the predictor codes a whole 16^3 page in a few hundred
+// bytes where its leaves' records cost thousands. (Found on mandelbrot 256^3 at 0.01 sigma,
+// where balanced and best wrote files 7 % larger than fast.) Every effort that tries unpruned
+// pages must keep retained samples on every page here, and decode within the bound.
+TEST(Codec, AllLeafPagesStillTryTheUnprunedCandidate) {
+  Volume v = Volume::create(SampleType::f32, std::vector<uint64_t>{64, 64, 64}).value();
+  for (uint64_t z = 0; z < 64; ++z)
+    for (uint64_t y = 0; y < 64; ++y)
+      for (uint64_t x = 0; x < 64; ++x) {
+        const uint64_t at[3] = {x, y, z};
+        v.set(v.index(at), std::sin(0.05 * static_cast<double>(x)) + std::cos(0.043 * static_cast<double>(y)) +
+                               0.02 * static_cast<double>(z));
+      }
+  for (mdt::Effort eff : {mdt::Effort::balanced, mdt::Effort::best}) {
+    SCOPED_TRACE(mdt::effort_name(eff));
+    mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.05);
+    o.page_height = 4;
+    o.effort = eff;
+    mdt::EncodeOptions pruned = o;
+    pruned.try_unpruned_pages = false;
+    auto a = mdt::encode(v, o), b = mdt::encode(v, pruned);
+    ASSERT_TRUE(a.is_ok() && b.is_ok());
+    auto rb = mdt::Reader::open_memory(b->bytes);
+    ASSERT_TRUE(rb.is_ok());
+    uint64_t all_leaf = 0;
+    for (const auto& ps : rb->page_stats()) all_leaf += ps.retained_samples == 0;
+    ASSERT_GT(all_leaf, 0u) << "the pruned encode should have pages of leaves only";
+    auto ra = mdt::Reader::open_memory(a->bytes);
+    ASSERT_TRUE(ra.is_ok());
+    for (const auto& ps : ra->page_stats()) EXPECT_GT(ps.retained_samples, 0u) << "page " << ps.index;
+    EXPECT_LT(2 * a->bytes.size(), b->bytes.size());
+    const Err e = compare(decode_all(a->bytes), v);
+    EXPECT_LE(e.max, static_cast<long double>(0.05 * a->report.sigma));
+  }
+}
+
 }  // namespace
 
 namespace {
