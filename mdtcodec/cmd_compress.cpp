@@ -56,6 +56,7 @@ int run_compress(const CompressArgs& a) {
   opt.cluster = a.cluster;
   opt.codec = a.codec == "plain"        ? mdt::CodecChoice::plain
               : a.codec == "predictive" ? mdt::CodecChoice::predictive
+              : a.codec == "context"    ? mdt::CodecChoice::context
                                         : mdt::CodecChoice::auto_select;
   opt.record_height = a.record_height;
   opt.page_height = a.page_height;
@@ -182,8 +183,9 @@ Command add_compress(CLI::App& app) {
   c->add_option("--cluster", a->cluster, "Cell model cluster size: 27 or 125")
       ->check(CLI::IsMember({27, 125}))
       ->capture_default_str();
-  c->add_option("--codec", a->codec, "Retained-sample codec: auto | plain | predictive")
-      ->check(CLI::IsMember({"auto", "plain", "predictive"}))
+  c->add_option("--codec", a->codec,
+                 "Retained-sample codec: auto | plain | predictive | context (exact integer pages of at most 256 values)")
+      ->check(CLI::IsMember({"auto", "plain", "predictive", "context"}))
       ->capture_default_str();
   c->add_option("--record-height", a->record_height, "Full node records for heights >= H")
       ->capture_default_str();

@@ -52,6 +52,7 @@ const char* sample_codec_name(SampleCodec c) noexcept {
     case SampleCodec::zstd: return "zstd";
     case SampleCodec::predictive: return "predictive";
     case SampleCodec::lzma: return "lzma";
+    case SampleCodec::context: return "context";
   }
   return "unknown";
 }
@@ -96,6 +97,9 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   if (o.entropy != Entropy::auto_select && o.entropy != Entropy::range && o.entropy != Entropy::streams)
     return {Error::invalid_argument, "unknown entropy back end"};
   if (o.lzma_preset < -1 || o.lzma_preset > 9) return {Error::invalid_argument, "LZMA preset must be -1..9"};
+  if (o.codec != CodecChoice::auto_select && o.codec != CodecChoice::plain && o.codec != CodecChoice::predictive &&
+      o.codec != CodecChoice::context)
+    return {Error::invalid_argument, "unknown sample codec choice"};
   if (o.region && (static_cast<int>(o.region->lo.size()) > v.rank() ||
                    o.region->lo.size() != o.region->hi.size()))
     return {Error::invalid_argument, "region has more axes than the volume"};

@@ -1,6 +1,8 @@
 // One page's sample block (format-spec §7).
 #include "internal/page.hpp"
 
+#include "internal/context_codec.hpp"
+
 #include <bit>
 #include <cstring>
 
@@ -18,6 +20,10 @@ static constexpr uint64_t kStreamsMinSamples = uint64_t{1} << 16;
 // The balanced effort keeps a symbol-stream payload unless the range coder's is smaller by
 // more than this factor (embryo 0.1 sigma: 0.3 % more bytes, much faster decodes).
 static constexpr double kBalancedStreamSlack = 1.03;
+// The fast effort keeps a context-codec page only if at most 1 in this many retained samples
+// is coded as a new value (decoded with about 8 adaptive binary decisions each, against one or
+// two for a neighbour hit). Tissue label maps: under 1 in 20 on every page.
+static constexpr uint64_t kContextFastNewShare = 16;
 
 static_assert(std::endian::native == std::endian::little, "mdt assumes a little-endian host");
 
@@ -235,13 +241,25 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     return prefer_zstd ? zstd_compress(raw, zstd_lvl) : zlib_deflate(raw, zlib_level);
   };
   const SampleCodec lz_codec = prefer_zstd ? SampleCodec::zstd : SampleCodec::zlib;
+  const std::array<uint64_t, kMaxDims> gd64 = gd;
+  const std::span<const uint64_t> gdims(gd64.data(), static_cast<std::size_t>(k));
+  // CodecChoice::context: the context codec wherever it applies, nothing else tried there.
+  const bool context_ok = unknown > 0 && exact && is_int && (!only || *only == SampleCodec::context);
+  if (context_ok && choice == CodecChoice::context) {
+    std::vector<uint8_t> c = context_encode(h_.type, gdims, grid.data(), known.data(), unknown);
+    if (!c.empty()) {
+      chosen = std::move(c);
+      codec = SampleCodec::context;
+    }
+  }
+  const bool search = codec == SampleCodec::raw;
   // best tries plain first (the predictor must beat it); the cheaper efforts try the
   // predictor first and plain only when a fast probe says it may win.
-  if (unknown > 0 && want_lz && !searching) offer(plain_at(zstd_level), lz_codec);
+  if (search && unknown > 0 && want_lz && !searching) offer(plain_at(zstd_level), lz_codec);
   std::size_t predictive_size = 0;
   int interpolation = 0, pmode = 0;
 #ifdef MDT_HAVE_PREDICTIVE
-  if (unknown > 0 && choice != CodecChoice::plain && (!only || *only == SampleCodec::predictive)) {
+  if (search && unknown > 0 && choice != CodecChoice::plain && (!only || *only == SampleCodec::predictive)) {
     // The predictor rewrites lossy samples with their reconstruction: it works on a copy
     // (reusing the previous page's storage), except exactly coded integers, which stay as they are.
     const bool keeps_input = is_int && exact;
@@ -300,7 +318,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     interpolation = 0;
     pmode = 0;
   };
-  if (unknown > 0 && want_lz && searching && choice != CodecChoice::predictive) {
+  if (search && unknown > 0 && want_lz && searching && choice != CodecChoice::predictive) {
     std::vector<uint8_t> probe = prefer_zstd ? zstd_compress(raw, 1) : std::vector<uint8_t>{};
     const bool close = probe.empty() || predictive_size == 0 ||
                        static_cast<double>(probe.size()) < 1.25 * static_cast<double>(chosen_size());
@@ -310,7 +328,17 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   // Exactly coded pages also try LZMA2: its longer matches and literal modelling beat zstd by
   // 10-25 % on piecewise-constant and mirror-symmetric volumes, and the predictor on some
   // lossless floats. It is the slowest candidate (about 2 MB/s), so lossy pages skip it.
-  if (unknown > 0 && exact && lzma_preset >= 0 && effort != Effort::fast && choice != CodecChoice::predictive &&
+  // Exact integer pages of at most 256 distinct values (label maps, segmentations) also try
+  // the context codec: a fast raster pass that codes "equal to which neighbour", about half
+  // the size of LZMA2 on tissue label maps.
+  // fast keeps it only where few samples are new values (label maps: under 5 %), whose
+  // decodes stay fast; on noisy scans (embryo: 12-75 % new) it would halve the decode speed.
+  if (search && context_ok && choice == CodecChoice::auto_select) {
+    const uint64_t max_new = effort == Effort::fast ? unknown / kContextFastNewShare : UINT64_MAX;
+    offer_exact(context_encode(h_.type, gdims, grid.data(), known.data(), unknown, nullptr, max_new),
+                SampleCodec::context);
+  }
+  if (search && unknown > 0 && exact && lzma_preset >= 0 && effort != Effort::fast && choice != CodecChoice::predictive &&
       (!only || *only == SampleCodec::lzma))
     offer_exact(lzma_compress(raw, ss, lzma_preset), SampleCodec::lzma);
   // What the decoder reconstructs for the samples this page owns globally (it copies these
@@ -388,6 +416,11 @@ Status PageCoder::decode(const NodeBox& root, const PageLeaves& leaves, const Sa
       MDT_RETURN_IF_ERROR(lzma_decompress(sb.payload, raw_size, raw));
       restore_raw(grid, known, raw, ss);
       return Status::ok();
+    case SampleCodec::context: {
+      const std::array<uint64_t, kMaxDims> gd64 = gd;
+      return context_decode(h_.type, std::span<const uint64_t>(gd64.data(), static_cast<std::size_t>(k)), sb.payload,
+                            grid.data(), known.data(), unknown);
+    }
     case SampleCodec::predictive: {
 #ifdef MDT_HAVE_PREDICTIVE
       std::array<uint32_t, kMaxDims> d32{};

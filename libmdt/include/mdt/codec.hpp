@@ -35,8 +35,12 @@ struct Region {
 };
 
 // How retained samples of a page are coded (per page; recorded in the page).
-enum class SampleCodec : uint8_t { raw = 0, zlib = 1, zstd = 2, predictive = 3, lzma = 4 };
-enum class CodecChoice : uint8_t { auto_select = 0, plain = 1, predictive = 2 };
+enum class SampleCodec : uint8_t { raw = 0, zlib = 1, zstd = 2, predictive = 3, lzma = 4, context = 5 };
+// auto_select: the smallest of every codec that applies (per page). plain: zstd or zlib, and
+// LZMA2 on exact pages. predictive: the predictive codec only. context: the context codec
+// (exact integer pages of at most 256 distinct retained values: label maps, segmentations)
+// on every page it can code, the automatic choice on the others.
+enum class CodecChoice : uint8_t { auto_select = 0, plain = 1, predictive = 2, context = 3 };
 const char* sample_codec_name(SampleCodec c) noexcept;
 
 // How hard the encoder searches for a smaller file. Never changes what a decoder accepts,
@@ -146,7 +150,7 @@ struct EncodeReport {
   uint64_t record_nodes = 0;     // nodes with full records (height >= H)
   uint64_t retained_samples = 0; // samples stored (not represented by a leaf model)
   uint64_t pages = 0;
-  std::array<uint64_t, 5> pages_by_codec{};  // indexed by SampleCodec
+  std::array<uint64_t, 6> pages_by_codec{};  // indexed by SampleCodec
   uint64_t record_bytes = 0;     // bytes of node records (top + page record blocks, stored)
   double max_nodal_error = 0;    // over leaves, in data units
   double rmse = 0;               // of the decoded volume against the input

@@ -267,7 +267,7 @@ std::vector<uint8_t> zlib_deflate(std::span<const uint8_t> in, int level);
 Status zstd_decompress(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out);
 std::vector<uint8_t> zstd_compress(std::span<const uint8_t> in, int level);
 // Highest Sample_Codec value of format-spec §7.3 (4: lzma).
-constexpr uint8_t kSampleCodecMax = 4;
+constexpr uint8_t kSampleCodecMax = 5;
 uint32_t lzma_dict_size(std::size_t raw_size);
 Status lzma_decompress(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out);
 // Raw LZMA2 at `preset` (0-9, | LZMA_PRESET_EXTREME), tuned to the sample width; empty on failure.

@@ -1,0 +1,315 @@
+// Context sample codec (format-spec/mdt-format.md §7.4, which is normative: where this file and
+// the spec disagree, the spec wins).
+#include "internal/context_codec.hpp"
+
+#include "internal/range_coder.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cstring>
+#include <limits>
+#include <memory>
+#include <string>
+#include <type_traits>
+
+namespace mdt::detail {
+namespace {
+
+constexpr int kMaxRank = 8;
+constexpr int kHitContexts = 256;  // 5 equality bits and min(m, 7) (§7.4)
+constexpr int kHitSlots = 8;       // candidate position min(j, 7)
+constexpr int kPalRows = 257;      // palette index of the first axis neighbour, or 256
+
+struct Tables {
+  uint16_t hit[kHitContexts][kHitSlots];
+  uint16_t pal[kPalRows][256];
+  Tables() {
+    std::fill(&hit[0][0], &hit[0][0] + kHitContexts * kHitSlots, uint16_t{32768});
+    std::fill(&pal[0][0], &pal[0][0] + kPalRows * 256, uint16_t{32768});
+  }
+};
+
+template <class T>
+constexpr bool kIntType = std::is_integral_v<T>;
+
+void put_varint(std::vector<uint8_t>& out, uint64_t v) {
+  while (v >= 0x80) {
+    out.push_back(static_cast<uint8_t>(v | 0x80));
+    v >>= 7;
+  }
+  out.push_back(static_cast<uint8_t>(v));
+}
+bool get_varint(const uint8_t*& p, const uint8_t* end, uint64_t& v) {
+  v = 0;
+  for (int i = 0; i < 10; ++i) {
+    if (p >= end) return false;
+    const uint8_t b = *p++;
+    if (i == 9 && b > 1) return false;
+    v |= static_cast<uint64_t>(b & 0x7f) << (7 * i);
+    if (!(b & 0x80)) return true;
+  }
+  return false;
+}
+uint64_t zigzag(int64_t v) { return (static_cast<uint64_t>(v) << 1) ^ static_cast<uint64_t>(v >> 63); }
+int64_t unzigzag(uint64_t u) { return static_cast<int64_t>(u >> 1) ^ -static_cast<int64_t>(u & 1); }
+
+int bits_for(std::size_t p) {  // smallest B with 2^B >= p
+  int b = 0;
+  while ((std::size_t{1} << b) < p) ++b;
+  return b;
+}
+
+// Palette lookup: the index of v, or -1.
+int palette_index(const std::vector<int64_t>& pal, int64_t v) {
+  const auto it = std::lower_bound(pal.begin(), pal.end(), v);
+  return it != pal.end() && *it == v ? static_cast<int>(it - pal.begin()) : -1;
+}
+
+// The neighbours of one sample (§7.4): candidates in order, deduplicated, and the context.
+struct Neighbours {
+  int64_t cand[kMaxRank + 2];
+  int m = 0;
+  int ctx = 0;
+  bool has_a0 = false;
+  int64_t a0 = 0;
+};
+
+// Visits every sample of the grid in raster order; for each unknown one calls
+// f(index, neighbours), stopping early when f returns false. `get(i)` reads the (known or
+// already coded) value at index i.
+template <class Get, class F>
+void walk(int k, const uint64_t* n, const uint8_t* known, Get&& get, F&& f) {
+  uint64_t s[kMaxRank];
+  s[0] = 1;
+  for (int j = 1; j < k; ++j) s[j] = s[j - 1] * n[j - 1];
+  uint64_t rows = 1;
+  for (int j = 1; j < k; ++j) rows *= n[j];
+  uint64_t c[kMaxRank] = {};
+  uint64_t base = 0;
+  for (uint64_t row = 0; row < rows; ++row) {
+    // Which axis neighbours of this row exist (axes >= 1 are fixed along the row).
+    const bool has1 = k >= 2 && c[1] > 0;
+    const bool has2 = k >= 3 && c[2] > 0;
+    for (uint64_t x = 0; x < n[0]; ++x) {
+      const uint64_t i = base + x;
+      if (known[i]) continue;
+      Neighbours nb;
+      bool hv[kMaxRank] = {};
+      int64_t av[kMaxRank] = {};
+      auto push = [&](int64_t v) {
+        for (int q = 0; q < nb.m; ++q)
+          if (nb.cand[q] == v) return;
+        nb.cand[nb.m++] = v;
+      };
+      if (x > 0) { hv[0] = true; av[0] = get(i - 1); push(av[0]); }
+      if (has1) { hv[1] = true; av[1] = get(i - s[1]); push(av[1]); }
+      if (has2) { hv[2] = true; av[2] = get(i - s[2]); push(av[2]); }
+      for (int j = 3; j < k; ++j)
+        if (c[j] > 0) push(get(i - s[j]));
+      bool hnw = false, hne = false;
+      int64_t nw = 0, ne = 0;
+      if (has1 && x > 0) { hnw = true; nw = get(i - s[1] - 1); push(nw); }
+      if (has1 && x + 1 < n[0]) { hne = true; ne = get(i - s[1] + 1); push(ne); }
+      const int e01 = hv[0] && hv[1] && av[0] == av[1];
+      const int e12 = hv[1] && hv[2] && av[1] == av[2];
+      const int e02 = hv[0] && hv[2] && av[0] == av[2];
+      const int enw = hnw && hv[1] && nw == av[1];
+      const int ene = hne && hv[1] && ne == av[1];
+      nb.ctx = e01 | (e12 << 1) | (e02 << 2) | (enw << 3) | (ene << 4) | (std::min(nb.m, 7) << 5);
+      nb.has_a0 = hv[0];
+      nb.a0 = av[0];
+      if (!f(i, nb)) return;
+    }
+    base += n[0];
+    for (int j = 1; j < k; ++j) {  // next row
+      if (++c[j] < n[j]) break;
+      c[j] = 0;
+    }
+  }
+}
+
+template <class T>
+std::vector<uint8_t> encode_typed(int k, const uint64_t* n, const T* v, const uint8_t* known, uint64_t total,
+                                  uint64_t max_new, uint64_t& news) {
+  // The palette: the distinct values of the unknown samples, ascending.
+  std::vector<int64_t> pal;
+  if constexpr (sizeof(T) == 1) {
+    bool seen[256] = {};
+    for (uint64_t i = 0; i < total; ++i)
+      if (!known[i]) seen[static_cast<uint8_t>(v[i])] = true;
+    for (int b = 0; b < 256; ++b)
+      if (seen[b]) {
+        uint8_t byte = static_cast<uint8_t>(b);
+        T t;
+        std::memcpy(&t, &byte, 1);
+        pal.push_back(static_cast<int64_t>(t));
+      }
+    std::sort(pal.begin(), pal.end());
+  } else {
+    // Open addressing over 1024 slots, stopping at the first value past the limit.
+    std::array<int64_t, 1024> slot{};
+    std::array<bool, 1024> used{};
+    for (uint64_t i = 0; i < total; ++i) {
+      if (known[i]) continue;
+      const int64_t x = static_cast<int64_t>(v[i]);
+      uint64_t h = (static_cast<uint64_t>(x) * 0x9E3779B97F4A7C15ull) >> 54;
+      while (used[h] && slot[h] != x) h = (h + 1) & 1023;
+      if (used[h]) continue;
+      if (pal.size() == kContextMaxPalette) return {};
+      used[h] = true;
+      slot[h] = x;
+      pal.push_back(x);
+    }
+    std::sort(pal.begin(), pal.end());
+  }
+  if (pal.empty() || pal.size() > kContextMaxPalette) return {};
+  std::vector<uint8_t> out;
+  put_varint(out, pal.size());
+  put_varint(out, zigzag(pal[0]));
+  for (std::size_t q = 1; q < pal.size(); ++q) put_varint(out, static_cast<uint64_t>(pal[q] - pal[q - 1] - 1));
+  const int nbits = bits_for(pal.size());
+  auto tables = std::make_unique<Tables>();
+  RangeEncoder rc;
+  rc.out.reserve(total / 8 + 64);
+  walk(k, n, known, [&](uint64_t i) { return static_cast<int64_t>(v[i]); }, [&](uint64_t i, const Neighbours& nb) {
+    const int64_t x = static_cast<int64_t>(v[i]);
+    for (int j = 0; j < nb.m; ++j) {
+      const int hit = nb.cand[j] == x;
+      rc.bit(tables->hit[nb.ctx][std::min(j, kHitSlots - 1)], hit);
+      if (hit) return true;
+    }
+    if (++news > max_new) return false;
+    const int row = nb.has_a0 ? palette_index(pal, nb.a0) : -1;
+    uint16_t* pr = tables->pal[row < 0 ? 256 : row];
+    const int idx = palette_index(pal, x);
+    unsigned node = 1;
+    for (int b = nbits - 1; b >= 0; --b) {
+      const int bit = (idx >> b) & 1;
+      rc.bit(pr[node], bit);
+      node = 2 * node + static_cast<unsigned>(bit);
+    }
+    return true;
+  });
+  if (news > max_new) return {};
+  rc.finish();
+  out.insert(out.end(), rc.out.begin(), rc.out.end());
+  return out;
+}
+
+template <class T>
+Status decode_typed(int k, const uint64_t* n, std::span<const uint8_t> payload, T* v, const uint8_t* known,
+                    uint64_t total) {
+  const uint8_t* p = payload.data();
+  const uint8_t* end = p + payload.size();
+  uint64_t count = 0;
+  if (!get_varint(p, end, count)) return {Error::truncated, "context payload: palette size is cut off"};
+  if (count == 0 || count > kContextMaxPalette)
+    return {Error::corrupt_data, "context payload: palette of " + std::to_string(count) + " values (1.." +
+                                     std::to_string(kContextMaxPalette) + " allowed)"};
+  constexpr int64_t tmin = static_cast<int64_t>(std::numeric_limits<T>::min());
+  constexpr int64_t tmax = static_cast<int64_t>(std::numeric_limits<T>::max());
+  std::vector<int64_t> pal(static_cast<std::size_t>(count));
+  for (std::size_t q = 0; q < pal.size(); ++q) {
+    uint64_t u = 0;
+    if (!get_varint(p, end, u)) return {Error::truncated, "context payload: palette is cut off"};
+    if (q == 0) {
+      const int64_t x = unzigzag(u);
+      if (x < tmin || x > tmax) return {Error::corrupt_data, "context payload: palette value outside the sample type"};
+      pal[0] = x;
+    } else {
+      if (u >= static_cast<uint64_t>(tmax - pal[q - 1]))
+        return {Error::corrupt_data, "context payload: palette value outside the sample type"};
+      pal[q] = pal[q - 1] + static_cast<int64_t>(u) + 1;
+    }
+  }
+  RangeDecoder rc;
+  if (!rc.init(std::span<const uint8_t>(p, static_cast<std::size_t>(end - p))))
+    return {Error::corrupt_data, "context payload: range-coder stream shorter than 5 bytes or not starting with 0"};
+  const int nbits = bits_for(pal.size());
+  auto tables = std::make_unique<Tables>();
+  const char* why = nullptr;
+  walk(k, n, known, [&](uint64_t i) { return static_cast<int64_t>(v[i]); }, [&](uint64_t i, const Neighbours& nb) {
+    if (rc.bad) return false;  // the error is reported below
+    for (int j = 0; j < nb.m; ++j)
+      if (rc.bit(tables->hit[nb.ctx][std::min(j, kHitSlots - 1)])) {
+        v[i] = static_cast<T>(nb.cand[j]);
+        return true;
+      }
+    const int row = nb.has_a0 ? palette_index(pal, nb.a0) : -1;
+    uint16_t* pr = tables->pal[row < 0 ? 256 : row];
+    unsigned node = 1;
+    for (int b = 0; b < nbits; ++b) node = 2 * node + static_cast<unsigned>(rc.bit(pr[node]));
+    const std::size_t idx = node - (1u << nbits);
+    if (idx >= pal.size()) {
+      why = "context payload: palette index past the palette";
+      return false;
+    }
+    const int64_t x = pal[idx];
+    for (int j = 0; j < nb.m; ++j)
+      if (nb.cand[j] == x) {
+        why = "context payload: a value coded as new equals a neighbour";
+        return false;
+      }
+    v[i] = static_cast<T>(x);
+    return true;
+  });
+  (void)total;
+  if (rc.bad) return {Error::truncated, "context payload: range-coder stream ends before the last sample"};
+  if (why) return {Error::corrupt_data, why};
+  if (rc.p != rc.end)
+    return {Error::corrupt_data, "context payload: range-coder stream has " + std::to_string(rc.end - rc.p) + " unused bytes"};
+  return Status::ok();
+}
+
+template <class F>
+auto dispatch_int(SampleType t, F&& f) {
+  switch (t) {
+    case SampleType::u8: return f.template operator()<uint8_t>();
+    case SampleType::i8: return f.template operator()<int8_t>();
+    case SampleType::u16: return f.template operator()<uint16_t>();
+    case SampleType::i16: return f.template operator()<int16_t>();
+    case SampleType::u32: return f.template operator()<uint32_t>();
+    case SampleType::i32: return f.template operator()<int32_t>();
+    default: break;
+  }
+  return f.template operator()<void>();
+}
+
+}  // namespace
+
+std::vector<uint8_t> context_encode(SampleType type, std::span<const uint64_t> dims, const void* values,
+                                    const uint8_t* known, uint64_t unknown, uint64_t* new_values, uint64_t max_new) {
+  const int k = static_cast<int>(dims.size());
+  uint64_t news = 0;
+  if (new_values) *new_values = 0;
+  if (unknown == 0 || k < 1 || k > kMaxRank) return {};
+  uint64_t total = 1;
+  for (uint64_t d : dims) total *= d;
+  return dispatch_int(type, [&]<class T>() -> std::vector<uint8_t> {
+    if constexpr (std::is_void_v<T>) {
+      return {};
+    } else {
+      std::vector<uint8_t> out = encode_typed<T>(k, dims.data(), static_cast<const T*>(values), known, total, max_new, news);
+      if (new_values) *new_values = news;
+      return out;
+    }
+  });
+}
+
+Status context_decode(SampleType type, std::span<const uint64_t> dims, std::span<const uint8_t> payload, void* values,
+                      const uint8_t* known, uint64_t unknown) {
+  const int k = static_cast<int>(dims.size());
+  if (k < 1 || k > kMaxRank) return {Error::corrupt_data, "context payload: bad rank"};
+  if (unknown == 0) return {Error::corrupt_data, "context payload on a page without retained samples"};
+  uint64_t total = 1;
+  for (uint64_t d : dims) total *= d;
+  return dispatch_int(type, [&]<class T>() -> Status {
+    if constexpr (std::is_void_v<T>) {
+      return {Error::corrupt_data, "context sample codec on floating-point samples (integers only)"};
+    } else {
+      return decode_typed<T>(k, dims.data(), payload, static_cast<T*>(values), known, total);
+    }
+  });
+}
+
+}  // namespace mdt::detail
