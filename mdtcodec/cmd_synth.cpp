@@ -21,7 +21,7 @@ int run_synth(const SynthArgs& a) {
   if (!kind)
     return usage_error("KIND",
                        "unknown kind '" + a.kind +
-                           "' (marschner-lobb, mandelbrot, blobs, constant, noise, ramp, blobs4d)");
+                           "' (marschner-lobb, mandelbrot, blobs, constant, noise, ramp, blobs4d, labels)");
   const auto type = mdt::parse_sample_type(a.type);
   if (!type) return usage_error("--type", "unknown sample type '" + a.type + "'");
   if (kind_of(a.out) != FileKind::nrrd && kind_of(a.out) != FileKind::raw)
@@ -65,7 +65,7 @@ Command add_synth(CLI::App& app) {
   auto a = std::make_shared<SynthArgs>();
   CLI::App* c = app.add_subcommand("synth", "Write a synthetic volume (.nhdr, .nrrd or .raw)");
   c->add_option("KIND", a->kind,
-                "marschner-lobb | mandelbrot | blobs | constant | noise | ramp | blobs4d")
+                "marschner-lobb | mandelbrot | blobs | constant | noise | ramp | blobs4d | labels")
       ->required();
   c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd or .raw")
       ->required();

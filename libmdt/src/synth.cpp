@@ -174,6 +174,37 @@ void blobs4d(Volume& v, uint64_t seed) {
   });
 }
 
+// 0 outside a body (the sum of eight blobs below 0.3), inside it 1 + the index of the nearest
+// of 12 seeded sites: piecewise-constant "organs" with curved outer and planar inner borders.
+void labels(Volume& v, uint64_t seed) {
+  SplitMix64 rng{seed ^ 0x1ABE15ull};
+  const int k = v.rank();
+  const auto body = make_blobs(rng, k, 8, 0.3, 0.7, 0.1, 0.2, false);
+  constexpr int kSites = 12;
+  std::array<std::array<double, kMaxDims>, kSites> site{};
+  for (auto& s : site)
+    for (int j = 0; j < k; ++j) s[static_cast<std::size_t>(j)] = rng.uniform(0.15, 0.85);
+  double x[kMaxDims];
+  for_each_sample(v, [&](uint64_t i, const std::array<uint64_t, kMaxDims>& c) {
+    for (int j = 0; j < k; ++j) x[j] = unit_coord(c[static_cast<std::size_t>(j)], v.dim(j));
+    if (blob_sum(body, x, k, 0.0) < 0.3) {
+      v.set(i, 0.0);
+      return;
+    }
+    int best = 0;
+    double best_d2 = 0.0;
+    for (int s = 0; s < kSites; ++s) {
+      double d2 = 0.0;
+      for (int j = 0; j < k; ++j) {
+        const double d = x[j] - site[static_cast<std::size_t>(s)][static_cast<std::size_t>(j)];
+        d2 += d * d;
+      }
+      if (s == 0 || d2 < best_d2) { best = s; best_d2 = d2; }
+    }
+    v.set(i, static_cast<double>(1 + best));
+  });
+}
+
 void noise(Volume& v, uint64_t seed) {
   SplitMix64 rng{seed};
   const uint64_t n = v.sample_count();
@@ -201,7 +232,7 @@ void ramp(Volume& v) {
 
 std::optional<SynthKind> parse_synth_kind(std::string_view name) noexcept {
   for (auto k : {SynthKind::marschner_lobb, SynthKind::mandelbrot, SynthKind::blobs, SynthKind::constant,
-                 SynthKind::noise, SynthKind::ramp, SynthKind::blobs4d})
+                 SynthKind::noise, SynthKind::ramp, SynthKind::blobs4d, SynthKind::labels})
     if (name == synth_kind_name(k)) return k;
   return std::nullopt;
 }
@@ -215,6 +246,7 @@ const char* synth_kind_name(SynthKind k) noexcept {
     case SynthKind::noise: return "noise";
     case SynthKind::ramp: return "ramp";
     case SynthKind::blobs4d: return "blobs4d";
+    case SynthKind::labels: return "labels";
   }
   return "unknown";
 }
@@ -238,6 +270,7 @@ Result<Volume> synthesize(SynthKind kind, const SynthOptions& opt) {
     case SynthKind::noise: noise(v, opt.seed); break;
     case SynthKind::ramp: ramp(v); break;
     case SynthKind::blobs4d: blobs4d(v, opt.seed); break;
+    case SynthKind::labels: labels(v, opt.seed); break;
     default: return {Error::invalid_argument, "unknown synth kind " + std::to_string(static_cast<int>(kind))};
   }
   return vol;

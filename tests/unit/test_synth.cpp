@@ -38,7 +38,7 @@ uint64_t fnv1a(const Volume& v) {
 }
 
 TEST(SynthKindNames, RoundTrip) {
-  const char* names[] = {"marschner-lobb", "mandelbrot", "blobs", "constant", "noise", "ramp", "blobs4d"};
+  const char* names[] = {"marschner-lobb", "mandelbrot", "blobs", "constant", "noise", "ramp", "blobs4d", "labels"};
   for (const char* n : names) {
     auto k = mdt::parse_synth_kind(n);
     ASSERT_TRUE(k) << n;
@@ -142,6 +142,35 @@ TEST(Synth, BlobsAnyRankSeededDeterministic) {
   Volume f = synth(SynthKind::blobs, {24, 24, 24}, SampleType::f64, 4);
   Volume u = synth(SynthKind::blobs, {24, 24, 24}, SampleType::u16, 4);
   for (uint64_t i = 0; i < f.sample_count(); ++i) ASSERT_EQ(u.get(i), std::round(f.get(i) * 65535.0));
+}
+
+// labels: whole values 0..12 (0 = background), the same in every type, seeded, and piecewise
+// constant: most samples equal their x neighbour, several labels and the background occur.
+TEST(Synth, LabelsArePiecewiseConstantWholeValues) {
+  for (std::vector<uint64_t> dims : {std::vector<uint64_t>{300}, {50, 40}, {40, 36, 30}, {10, 9, 8, 7}}) {
+    Volume a = synth(SynthKind::labels, dims, SampleType::u8, 5);
+    Volume b = synth(SynthKind::labels, dims, SampleType::u8, 5);
+    Volume c = synth(SynthKind::labels, dims, SampleType::u8, 6);
+    Volume f = synth(SynthKind::labels, dims, SampleType::f32, 5);
+    EXPECT_EQ(bytes_of(a), bytes_of(b));
+    EXPECT_NE(bytes_of(a), bytes_of(c));
+    bool seen[13] = {};
+    uint64_t same = 0;
+    for (uint64_t i = 0; i < a.sample_count(); ++i) {
+      const double x = a.get(i);
+      ASSERT_EQ(x, std::floor(x));
+      ASSERT_GE(x, 0.0);
+      ASSERT_LE(x, 12.0);
+      ASSERT_EQ(f.get(i), x);
+      seen[static_cast<int>(x)] = true;
+      if (i % dims[0] != 0) same += a.get(i - 1) == x;
+    }
+    int labels = 0;
+    for (int l = 1; l <= 12; ++l) labels += seen[l];
+    EXPECT_TRUE(seen[0]) << "no background";
+    EXPECT_GE(labels, dims.size() == 1 ? 2 : 4);
+    EXPECT_GT(static_cast<double>(same), 0.85 * static_cast<double>(a.sample_count() - a.sample_count() / dims[0]));
+  }
 }
 
 TEST(Synth, Blobs4dMoveOverTime) {

@@ -20,6 +20,8 @@ enum class SynthKind : uint8_t {
   noise,           // white noise, uniform in [0, 1) (integer types: full range), seeded
   ramp,            // linear ramp: sum over axes of coordinate / extent
   blobs4d,         // 4-D time series: blobs moving along seeded straight paths over t
+  labels,          // segmentation-like label map (any k): 0 outside a blobby body, inside it
+                   // 1 + the index of the nearest of 12 seeded sites (values 0..12, unscaled)
 };
 
 std::optional<SynthKind> parse_synth_kind(std::string_view name) noexcept;  // "marschner-lobb", ...
