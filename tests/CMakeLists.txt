@@ -17,7 +17,7 @@ function(mdt_test_binary name dir)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 mdt_test_binary(mdt_unit_tests unit)
-# The unit tests of the tree builder and of the predictive coder are white-box: they include
+# The unit tests of the tree builder and of the predictive and context coders are white-box: they include
 # the library's internal headers ("internal/..."). Every other test binary, the tools, the
 # renderer and the benches (but bench_predictive) use the public headers only.
 if(TARGET mdt_unit_tests)

@@ -107,14 +107,20 @@ TEST(CorruptionWithoutChecksums, EverySampleCodecSurvivesEveryByteChange) {
   mdt::SynthOptions so;
   so.dims = {16, 12, 10};
   so.type = mdt::SampleType::u8;
-  auto v = mdt::synthesize(mdt::SynthKind::mandelbrot, so).value();
+  const auto mandel = mdt::synthesize(mdt::SynthKind::mandelbrot, so).value();
   mdt::DecodeLimits lim;
   lim.verify_checksums = false;
   lim.max_samples = 1u << 16;  // a damaged extent must not make each decode allocate megabytes
-  const std::pair<mdt::CodecChoice, int> variants[] = {
-      {mdt::CodecChoice::plain, 9}, {mdt::CodecChoice::plain, -1}, {mdt::CodecChoice::predictive, -1}};
-  std::array<int, 5> codecs_seen{};
+  // The context codec needs few distinct values: a label map.
+  so.seed = 4;
+  const auto labels = mdt::synthesize(mdt::SynthKind::labels, so).value();
+  const std::pair<mdt::CodecChoice, int> variants[] = {{mdt::CodecChoice::plain, 9},
+                                                       {mdt::CodecChoice::plain, -1},
+                                                       {mdt::CodecChoice::predictive, -1},
+                                                       {mdt::CodecChoice::context, -1}};
+  std::array<int, 6> codecs_seen{};
   for (const auto& [choice, lzma] : variants) {
+    const mdt::Volume& v = choice == mdt::CodecChoice::context ? labels : mandel;
     mdt::EncodeOptions o;
     o.codec = choice;
     o.lzma_preset = lzma;
@@ -138,6 +144,7 @@ TEST(CorruptionWithoutChecksums, EverySampleCodecSurvivesEveryByteChange) {
   }
   EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::lzma)], 0);
   EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::predictive)], 0);
+  EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::context)], 0);
   EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::zstd)] +
                 codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::raw)], 0);
 }
