@@ -88,6 +88,10 @@ inline std::vector<ValidCase> valid_cases() {
   v.back().options.effort = mdt::Effort::fast;
   add("mean-f32-linf-0.01-streams", K::marschner_lobb, {48, 44, 40}, SampleType::f32, Model::voxel_mean, 0.01, inf, C::predictive, 2, 6);
   v.back().options.effort = mdt::Effort::fast;
+  // Sample_Codec 5 (context, spec §7.4): label maps, a 3-D one with pages that keep leaves and a
+  // 4-D one (neighbours along the fourth axis).
+  add("context-u8-labels-lossless", K::labels, {24, 20, 18}, SampleType::u8, Model::voxel_mean, 0, inf, C::context, 2, 4);
+  add("context-i16-4d-labels-lossless", K::labels, {10, 9, 8, 6}, SampleType::i16, Model::voxel_mean, 0, inf, C::context, 1, 3);
   // The optional SPACE_FRAME, METADATA and AXES sections: a 4-D series whose time axis has no direction.
   add("mean-f32-4d-space-frame-metadata-axes", K::blobs4d, {6, 5, 4, 3}, SampleType::f32, Model::voxel_mean, 0, inf, C::auto_select, 1, 2);
   v.back().frame = mdt::SpaceFrame{"right-anterior-superior", 3, {-12.5, 30, 4.75}, {{-0.5, 0, 0}, {0, 0.5, 0}, {0, 0, 1.25}, {}},

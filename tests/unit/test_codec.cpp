@@ -787,6 +787,76 @@ TEST(Codec, UnprunedPagesNeverGrowTheFileAndKeepTheBound) {
   EXPECT_EQ(mdt::encode(v, r)->bytes, mdt::encode(v, r2)->bytes);
 }
 
+// Label maps (few distinct values, piecewise constant): exact integer pages go to the context
+// codec (Sample_Codec 5), bit-exact, well below what LZMA2 and zstd give them (--codec plain);
+// fast uses it too. Where it does not apply (floats, lossy integer bounds) or loses (noise) it
+// is absent, and forcing it there falls back to the automatic choice.
+TEST(Codec, LabelMapsUseTheContextCodec) {
+  auto labels = [](SampleType t, std::vector<uint64_t> dims) {
+    mdt::SynthOptions so;
+    so.dims = std::move(dims);
+    so.type = t;
+    so.seed = 7;
+    return mdt::synthesize(mdt::SynthKind::labels, so).value();
+  };
+  auto pages_with = [](const std::vector<uint8_t>& bytes, mdt::SampleCodec c) {
+    uint64_t n = 0, retained_pages = 0;
+    for (const auto& ps : mdt::Reader::open_memory(bytes).value().page_stats()) {
+      n += ps.codec == c;
+      retained_pages += ps.retained_samples > 0;
+    }
+    return std::pair{n, retained_pages};
+  };
+  for (SampleType t : {SampleType::u8, SampleType::u16, SampleType::i32}) {
+    SCOPED_TRACE(mdt::sample_type_name(t));
+    const Volume v = labels(t, {96, 80, 70});
+    mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+    auto a = mdt::encode(v, o);
+    ASSERT_TRUE(a.is_ok()) << a.status().to_string();
+    EXPECT_EQ(compare(decode_all(a->bytes), v).max, 0);
+    const auto [ctx, with_samples] = pages_with(a->bytes, mdt::SampleCodec::context);
+    EXPECT_GT(with_samples, 0u);
+    EXPECT_EQ(ctx, with_samples) << "every page with retained samples should be context-coded";
+    mdt::EncodeOptions plain = o;
+    plain.codec = mdt::CodecChoice::plain;  // zstd and LZMA2
+    auto b = mdt::encode(v, plain);
+    ASSERT_TRUE(b.is_ok());
+    EXPECT_LT(1.3 * static_cast<double>(a->bytes.size()), static_cast<double>(b->bytes.size()));
+    mdt::EncodeOptions fast = o;
+    fast.effort = mdt::Effort::fast;
+    auto f = mdt::encode(v, fast);
+    ASSERT_TRUE(f.is_ok());
+    EXPECT_EQ(compare(decode_all(f->bytes), v).max, 0);
+    EXPECT_GT(pages_with(f->bytes, mdt::SampleCodec::context).first, 0u);
+    // A bound below 1 is exact on integers: still the context codec. At 0.5 sigma it is not.
+    mdt::EncodeOptions lossy = mdt::EncodeOptions::max_error(0.5);
+    lossy.codec = mdt::CodecChoice::context;
+    auto l = mdt::encode(v, lossy);
+    ASSERT_TRUE(l.is_ok());
+    ASSERT_GE(0.5 * l->report.sigma, 1.0);
+    EXPECT_EQ(pages_with(l->bytes, mdt::SampleCodec::context).first, 0u);
+    EXPECT_LE(compare(decode_all(l->bytes), v).max, static_cast<long double>(0.5 * l->report.sigma));
+  }
+  // Floats: forcing the codec falls back; noise: auto never keeps it (it loses).
+  const Volume fl = labels(SampleType::f32, {40, 36, 30});
+  mdt::EncodeOptions forced = mdt::EncodeOptions::lossless();
+  forced.codec = mdt::CodecChoice::context;
+  auto ff = mdt::encode(fl, forced);
+  ASSERT_TRUE(ff.is_ok());
+  EXPECT_EQ(pages_with(ff->bytes, mdt::SampleCodec::context).first, 0u);
+  EXPECT_EQ(compare(decode_all(ff->bytes), fl).max, 0);
+  mdt::SynthOptions no;
+  no.dims = {40, 36, 30};
+  no.type = SampleType::u8;
+  const Volume noise = mdt::synthesize(mdt::SynthKind::noise, no).value();
+  auto nn = mdt::encode(noise, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(nn.is_ok());
+  EXPECT_EQ(pages_with(nn->bytes, mdt::SampleCodec::context).first, 0u);
+  mdt::EncodeOptions bad;
+  bad.codec = static_cast<mdt::CodecChoice>(9);
+  EXPECT_EQ(mdt::encode(noise, bad).code(), mdt::Error::invalid_argument);
+}
+
 // A page whose pruned form is leaves only (no retained sample) still gets its unpruned
 // candidate: on a smooth float field the predictor codes a whole 16^3 page in a few hundred
 // bytes where its leaves' records cost thousands. (Found on mandelbrot 256^3 at 0.01 sigma,
