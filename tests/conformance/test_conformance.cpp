@@ -133,7 +133,7 @@ TEST(Conformance, AnnotatedSampleMatchesFile) {
 
 // Every sample codec of format-spec §7.3 is exercised by at least one valid file.
 TEST(Conformance, ValidFilesCoverEverySampleCodec) {
-  std::array<int, 5> seen{};
+  std::array<int, std::tuple_size_v<decltype(mdt::EncodeReport::pages_by_codec)>> seen{};  // one per SampleCodec
   for (const auto& c : mdt_conf::valid_cases()) {
     auto r = mdt::Reader::open(spec_dir() + "/conformance/valid/" + c.name + ".mdt");
     ASSERT_TRUE(r.is_ok()) << c.name;
