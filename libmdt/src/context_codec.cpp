@@ -90,10 +90,29 @@ void walk(int k, const uint64_t* n, const uint8_t* known, Get&& get, F&& f) {
     // Which axis neighbours of this row exist (axes >= 1 are fixed along the row).
     const bool has1 = k >= 2 && c[1] > 0;
     const bool has2 = k >= 3 && c[2] > 0;
+    bool higher = true;  // every axis >= 3 has its neighbour on this row
+    for (int j = 3; j < k; ++j) higher = higher && c[j] > 0;
+    const bool flat_row = has1 && has2 && higher;
     for (uint64_t x = 0; x < n[0]; ++x) {
       const uint64_t i = base + x;
       if (known[i]) continue;
       Neighbours nb;
+      // The common case of a label map, taken first: every neighbour exists and all are equal,
+      // so m = 1 and every equality bit is set (ctx 63). The same result as the general path.
+      if (flat_row && x > 0 && x + 1 < n[0]) {
+        const int64_t a0 = get(i - 1);
+        bool flat = get(i - s[1]) == a0 && get(i - s[2]) == a0 && get(i - s[1] - 1) == a0 && get(i - s[1] + 1) == a0;
+        for (int j = 3; flat && j < k; ++j) flat = get(i - s[j]) == a0;
+        if (flat) {
+          nb.cand[0] = a0;
+          nb.m = 1;
+          nb.ctx = 63;
+          nb.has_a0 = true;
+          nb.a0 = a0;
+          if (!f(i, nb)) return;
+          continue;
+        }
+      }
       bool hv[kMaxRank] = {};
       int64_t av[kMaxRank] = {};
       auto push = [&](int64_t v) {
