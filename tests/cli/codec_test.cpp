@@ -150,6 +150,29 @@ TEST(CliCodec, EntropyStreamsMeetsTheBoundAndShowsInInfo) {
   EXPECT_EQ(i["predictive_modes"].value("range_coder", 0), 0) << i.dump();
 }
 
+// --codec context on a label map: every page with samples is context-coded (info and the JSON
+// report say so), the decode is exact; a float volume falls back and stays exact.
+TEST(CliCodec, ContextCodecOnALabelMap) {
+  const auto dir = mdt_test::temp_dir();
+  const std::string vol = dir + "/lab.nhdr";
+  ASSERT_EQ(run(dir, {"synth", "labels", vol, "--size", "40", "--type", "u16", "-q"}).status, 0);
+  const std::string mdt = dir + "/lab.mdt";
+  const json e = parse_json(run(dir, {"compress", vol, mdt, "--codec", "context", "--json"}));
+  EXPECT_GT(e["pages_by_codec"].value("context", 0), 0) << e.dump();
+  const json i = parse_json(run(dir, {"info", mdt, "--json"}));
+  EXPECT_EQ(i["codec_mix"].value("context", 0), e["pages_by_codec"].value("context", 0)) << i.dump();
+  const json c = parse_json(run(dir, {"compare", vol, mdt, "--json"}));
+  EXPECT_EQ(c["max_abs_error"].get<double>(), 0.0);
+  // The default (auto) picks it too.
+  const json a = parse_json(run(dir, {"compress", vol, dir + "/auto.mdt", "--json"}));
+  EXPECT_GT(a["pages_by_codec"].value("context", 0), 0) << a.dump();
+  const std::string fvol = dir + "/labf.nhdr";
+  ASSERT_EQ(run(dir, {"synth", "labels", fvol, "--size", "24", "--type", "f32", "-q"}).status, 0);
+  const json f = parse_json(run(dir, {"compress", fvol, dir + "/f.mdt", "--codec", "context", "--json"}));
+  EXPECT_EQ(f["pages_by_codec"].value("context", 0), 0) << f.dump();
+  EXPECT_EQ(parse_json(run(dir, {"compare", fvol, dir + "/f.mdt", "--json"}))["max_abs_error"].get<double>(), 0.0);
+}
+
 // -T/--threads encodes pages on worker threads; the file does not depend on the count.
 TEST(CliCodec, ThreadsGiveTheSameFile) {
   const auto dir = mdt_test::temp_dir();
