@@ -55,7 +55,8 @@ const char* sample_codec_name(SampleCodec c) noexcept;
 //            best on every shared volume (0.3 % on embryo), encodes up to 2x faster.
 //   fast     one predictor chosen by a cost estimate on a subsample, one encode per page
 //            (float samples: of the unpruned page, integers: of the pruned one), no LZMA2,
-//            plain zstd at level 1 only when it beats the predictor. Encodes several times
+//            plain zstd at level 1 only when it beats the predictor, the context codec only
+//            where at most 1 retained sample in 16 is a new value (its slow decode case). Encodes several times
 //            faster; files up to 1.5x larger on smooth integer data at large bounds and
 //            up to 3.6x on lossless floats that LZMA2 compresses well (mirror symmetry).
 // Effort also picks the predictive entropy back end unless EncodeOptions::entropy says (below).
