@@ -20,13 +20,28 @@ constexpr int kHitContexts = 256;  // 5 equality bits and min(m, 7) (§7.4)
 constexpr int kHitSlots = 8;       // candidate position min(j, 7)
 constexpr int kPalRows = 257;      // palette index of the first axis neighbour, or 256
 
+// A probability with the number of times it has been adapted: its first updates take larger
+// steps (shift 1, 2, 2, 3, 3, 3, 4, 4, 4, 4, then 5), so the many contexts of a small page
+// learn quickly (frogtissue: 3-4 % fewer bytes than a fixed shift of 5).
+struct Prob {
+  uint16_t p = 32768;
+  uint8_t n = 0;
+};
+constexpr uint8_t kShiftOf[10] = {1, 2, 2, 3, 3, 3, 4, 4, 4, 4};
+constexpr uint8_t kLearned = 10;  // from here on the coder's own shift 5 (kAdaptShift)
+static_assert(kAdaptShift == 5);
+MDT_RC_INLINE void code_bit(RangeEncoder& rc, Prob& q, int b) {
+  if (q.n >= kLearned) return rc.bit(q.p, b);  // the common case: a constant shift
+  rc.bit(q.p, b, kShiftOf[q.n++]);
+}
+MDT_RC_INLINE int code_bit(RangeDecoder& rc, Prob& q) {
+  if (q.n >= kLearned) return rc.bit(q.p);
+  return rc.bit(q.p, kShiftOf[q.n++]);
+}
+
 struct Tables {
-  uint16_t hit[kHitContexts][kHitSlots];
-  uint16_t pal[kPalRows][256];
-  Tables() {
-    std::fill(&hit[0][0], &hit[0][0] + kHitContexts * kHitSlots, uint16_t{32768});
-    std::fill(&pal[0][0], &pal[0][0] + kPalRows * 256, uint16_t{32768});
-  }
+  Prob hit[kHitContexts][kHitSlots];
+  Prob pal[kPalRows][256];
 };
 
 template <class T>
@@ -194,17 +209,17 @@ std::vector<uint8_t> encode_typed(int k, const uint64_t* n, const T* v, const ui
     const int64_t x = static_cast<int64_t>(v[i]);
     for (int j = 0; j < nb.m; ++j) {
       const int hit = nb.cand[j] == x;
-      rc.bit(tables->hit[nb.ctx][std::min(j, kHitSlots - 1)], hit);
+      code_bit(rc, tables->hit[nb.ctx][std::min(j, kHitSlots - 1)], hit);
       if (hit) return true;
     }
     if (++news > max_new) return false;
     const int row = nb.has_a0 ? palette_index(pal, nb.a0) : -1;
-    uint16_t* pr = tables->pal[row < 0 ? 256 : row];
+    Prob* pr = tables->pal[row < 0 ? 256 : row];
     const int idx = palette_index(pal, x);
     unsigned node = 1;
     for (int b = nbits - 1; b >= 0; --b) {
       const int bit = (idx >> b) & 1;
-      rc.bit(pr[node], bit);
+      code_bit(rc, pr[node], bit);
       node = 2 * node + static_cast<unsigned>(bit);
     }
     return true;
@@ -249,15 +264,16 @@ Status decode_typed(int k, const uint64_t* n, std::span<const uint8_t> payload, 
   const char* why = nullptr;
   walk(k, n, known, [&](uint64_t i) { return static_cast<int64_t>(v[i]); }, [&](uint64_t i, const Neighbours& nb) {
     if (rc.bad) return false;  // the error is reported below
-    for (int j = 0; j < nb.m; ++j)
-      if (rc.bit(tables->hit[nb.ctx][std::min(j, kHitSlots - 1)])) {
+    for (int j = 0; j < nb.m; ++j) {
+      if (code_bit(rc, tables->hit[nb.ctx][std::min(j, kHitSlots - 1)])) {
         v[i] = static_cast<T>(nb.cand[j]);
         return true;
       }
+    }
     const int row = nb.has_a0 ? palette_index(pal, nb.a0) : -1;
-    uint16_t* pr = tables->pal[row < 0 ? 256 : row];
+    Prob* pr = tables->pal[row < 0 ? 256 : row];
     unsigned node = 1;
-    for (int b = 0; b < nbits; ++b) node = 2 * node + static_cast<unsigned>(rc.bit(pr[node]));
+    for (int b = 0; b < nbits; ++b) node = 2 * node + static_cast<unsigned>(code_bit(rc, pr[node]));
     const std::size_t idx = node - (1u << nbits);
     if (idx >= pal.size()) {
       why = "context payload: palette index past the palette";

@@ -114,6 +114,14 @@ RefResult reference_decode(const Grid& shape, const std::vector<uint8_t>& payloa
   mdt::detail::RangeDecoder rc;
   if (!rc.init(std::span<const uint8_t>(payload.data() + pos, payload.size() - pos))) return res;
   std::vector<uint16_t> hit(256 * 8, 32768), ptab(257 * 256, 32768);
+  std::vector<int> hit_n(256 * 8, 0), ptab_n(257 * 256, 0);  // updates so far
+  // One adaptive bit: the k-th update of a probability uses shift 1 (k = 0), 2 (1..2),
+  // 3 (3..5), 4 (6..9), 5 (10 on).
+  auto bit = [&](uint16_t& p, int& k) {
+    const int shift = k == 0 ? 1 : k <= 2 ? 2 : k <= 5 ? 3 : k <= 9 ? 4 : 5;
+    ++k;
+    return rc.bit(p, shift);
+  };
   int B = 0;
   while ((uint64_t{1} << B) < P) ++B;
   // Coordinates -> index, the plain way.
@@ -160,7 +168,7 @@ RefResult reference_decode(const Grid& shape, const std::vector<uint8_t>& payloa
     const int ctx = eq(A0, A1) | eq(A1, A2) << 1 | eq(A0, A2) << 2 | eq(NW, A1) << 3 | eq(NE, A1) << 4 | std::min(m, 7) << 5;
     bool done = false;
     for (int j = 0; j < m && !done; ++j)
-      if (rc.bit(hit[static_cast<std::size_t>(ctx * 8 + std::min(j, 7))])) {
+      if (bit(hit[static_cast<std::size_t>(ctx * 8 + std::min(j, 7))], hit_n[static_cast<std::size_t>(ctx * 8 + std::min(j, 7))])) {
         res.values[lin] = cand[static_cast<std::size_t>(j)];
         done = true;
       }
@@ -171,7 +179,10 @@ RefResult reference_decode(const Grid& shape, const std::vector<uint8_t>& payloa
       for (std::size_t q = 0; q < pal.size(); ++q)
         if (pal[q] == A0.v) w = static_cast<int>(q);
     unsigned node = 1;
-    for (int b = 0; b < B; ++b) node = 2 * node + static_cast<unsigned>(rc.bit(ptab[static_cast<std::size_t>(w * 256) + node]));
+    for (int b = 0; b < B; ++b) {
+      const std::size_t at = static_cast<std::size_t>(w * 256) + node;
+      node = 2 * node + static_cast<unsigned>(bit(ptab[at], ptab_n[at]));
+    }
     const uint64_t idx = node - (1u << B);
     if (idx >= P) return res;
     for (int64_t x : cand) if (x == pal[idx]) return res;

@@ -52,6 +52,22 @@ struct RangeEncoder {
       shift_low();
     }
   }
+  // The same with the caller's adaptation shift (1..15).
+  MDT_RC_INLINE void bit(uint16_t& p, int b, int shift) {
+    const uint32_t bound = (range >> 16) * p;
+    if (b == 0) {
+      range = bound;
+      p = static_cast<uint16_t>(p + ((65536u - p) >> shift));
+    } else {
+      low += bound;
+      range -= bound;
+      p = static_cast<uint16_t>(p - (p >> shift));
+    }
+    while (range < kTop) {
+      range <<= 8;
+      shift_low();
+    }
+  }
   inline void direct(uint64_t v, int nb) {  // nb raw bits, most significant first
     for (int k = nb - 1; k >= 0; --k) {
       range >>= 1;
@@ -97,6 +113,26 @@ struct RangeDecoder {
       code -= bound;
       range -= bound;
       adapt1(pr);
+      b = 1;
+    }
+    while (range < kTop) {
+      range <<= 8;
+      code = (code << 8) | next();
+    }
+    return b;
+  }
+  // The same with the caller's adaptation shift (1..15).
+  MDT_RC_INLINE int bit(uint16_t& pr, int shift) {
+    const uint32_t bound = (range >> 16) * pr;
+    int b;
+    if (code < bound) {
+      range = bound;
+      pr = static_cast<uint16_t>(pr + ((65536u - pr) >> shift));
+      b = 0;
+    } else {
+      code -= bound;
+      range -= bound;
+      pr = static_cast<uint16_t>(pr - (pr >> shift));
       b = 1;
     }
     while (range < kTop) {
