@@ -743,7 +743,11 @@ struct Encoder {
       PageCoder& coder = w.coder;
       if (only_unpruned) removed += unprune(pr, nullptr);
       MDT_RETURN_IF_ERROR(build_page(pr, w, pb));
-      if (!try_unpruned) return Status::ok();
+      // fast tries the unpruned page only where the context codec won: on label maps its
+      // raster pass codes uniform regions for almost nothing, cheaper than their leaves, and
+      // it is fast enough to run twice.
+      const bool context_retry = unprune_ok && o.effort == Effort::fast && pb.po.codec == SampleCodec::context;
+      if (!try_unpruned && !context_retry) return Status::ok();
       // Candidate B: the page without leaves below its root, every sample left to the
       // sample codec. Interpolating predictors do better on smooth fields than a leaf's
       // constant, and leaf bits and models cost bytes: keep whichever page is smaller.

@@ -828,6 +828,8 @@ TEST(Codec, LabelMapsUseTheContextCodec) {
     ASSERT_TRUE(f.is_ok());
     EXPECT_EQ(compare(decode_all(f->bytes), v).max, 0);
     EXPECT_GT(pages_with(f->bytes, mdt::SampleCodec::context).first, 0u);
+    // fast also codes those pages unpruned (uniform regions cost less than their leaves).
+    EXPECT_LE(static_cast<double>(f->bytes.size()), 1.05 * static_cast<double>(a->bytes.size()));
     // A bound below 1 is exact on integers: still the context codec. At 0.5 sigma it is not.
     mdt::EncodeOptions lossy = mdt::EncodeOptions::max_error(0.5);
     lossy.codec = mdt::CodecChoice::context;
