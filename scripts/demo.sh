@@ -5,6 +5,7 @@
 #   3. compress it with each model at error 0, 1 % and 5 % of sigma (L2 bound, as the paper)
 #   4. print the paper's Table 2 for it (paper accounting and real file bytes)
 #   5. decode one file, compare it with the original, and verify every file written
+#   5b. a label map: the context sample codec against zstd and LZMA2 (--codec plain)
 # Usage: scripts/demo.sh BUILD_DIR
 set -euo pipefail
 if [ $# -ne 1 ]; then
@@ -52,6 +53,13 @@ section "5. Decode one file, compare it with the original, verify every file"
 "$MDTCODEC" decompress "$OUT/ml64-voxel-linear-e0.05.mdt" "$OUT/ml64-voxel-linear-e0.05.decoded.nhdr" 2>&1
 "$MDTCODEC" compare "$VOL" "$OUT/ml64-voxel-linear-e0.05.decoded.nhdr"
 "$MDTCODEC" check "$OUT"/*.mdt
+
+section "5b. A segmentation-like label map (96^3 u8), lossless: plain codecs (zstd, LZMA2) vs auto (context codec)"
+"$MDTCODEC" synth labels "$OUT/labels-96.nhdr" --size 96 --type u8
+"$MDTCODEC" compress "$OUT/labels-96.nhdr" "$OUT/labels-96-plain.mdt" --codec plain 2>&1
+"$MDTCODEC" compress "$OUT/labels-96.nhdr" "$OUT/labels-96.mdt" 2>&1
+"$MDTCODEC" info "$OUT/labels-96.mdt" | grep -E '^(codec_mix|ratio|bits_per_sample):'
+"$MDTCODEC" check "$OUT/labels-96.mdt" "$OUT/labels-96-plain.mdt"
 
 # Rendering steps are appended below this line (the EXIT trap prints the closing line).
 

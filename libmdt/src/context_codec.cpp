@@ -12,6 +12,9 @@
 #include <string>
 #include <type_traits>
 
+// The per-sample bodies passed to walk() are inlined into it (GCC left them as calls).
+#define MDT_RC_INLINE_LAMBDA __attribute__((always_inline))
+
 namespace mdt::detail {
 namespace {
 
@@ -162,9 +165,13 @@ void walk(int k, const uint64_t* n, const uint8_t* known, Get&& get, F&& f) {
   }
 }
 
+// The early look of a budgeted encode: after this many retained samples, a share of new values
+// above twice the budget's gives up (noisy scans: after a few thousand samples, not half a page).
+constexpr uint64_t kEarlyLook = 2048;
+
 template <class T>
 std::vector<uint8_t> encode_typed(int k, const uint64_t* n, const T* v, const uint8_t* known, uint64_t total,
-                                  uint64_t max_new, uint64_t& news) {
+                                  uint64_t max_new, uint64_t early_rate, uint64_t& news) {
   // The palette: the distinct values of the unknown samples, ascending.
   std::vector<int64_t> pal;
   if constexpr (sizeof(T) == 1) {
@@ -205,14 +212,22 @@ std::vector<uint8_t> encode_typed(int k, const uint64_t* n, const T* v, const ui
   auto tables = std::make_unique<Tables>();
   RangeEncoder rc;
   rc.out.reserve(total / 8 + 64);
-  walk(k, n, known, [&](uint64_t i) { return static_cast<int64_t>(v[i]); }, [&](uint64_t i, const Neighbours& nb) {
+  // With a budget of 1 new value in `early_rate` samples, also give up early where the share of
+  // new values is clearly above it.
+  uint64_t visited = 0;
+  bool over = false;
+  walk(k, n, known, [&](uint64_t i) { return static_cast<int64_t>(v[i]); }, [&](uint64_t i, const Neighbours& nb) MDT_RC_INLINE_LAMBDA {
     const int64_t x = static_cast<int64_t>(v[i]);
+    ++visited;
     for (int j = 0; j < nb.m; ++j) {
       const int hit = nb.cand[j] == x;
       code_bit(rc, tables->hit[nb.ctx][std::min(j, kHitSlots - 1)], hit);
       if (hit) return true;
     }
-    if (++news > max_new) return false;
+    if (++news > max_new || (early_rate > 0 && visited >= kEarlyLook && news * early_rate > 2 * visited)) {
+      over = true;
+      return false;
+    }
     const int row = nb.has_a0 ? palette_index(pal, nb.a0) : -1;
     Prob* pr = tables->pal[row < 0 ? 256 : row];
     const int idx = palette_index(pal, x);
@@ -224,7 +239,7 @@ std::vector<uint8_t> encode_typed(int k, const uint64_t* n, const T* v, const ui
     }
     return true;
   });
-  if (news > max_new) return {};
+  if (over) return {};
   rc.finish();
   out.insert(out.end(), rc.out.begin(), rc.out.end());
   return out;
@@ -262,7 +277,7 @@ Status decode_typed(int k, const uint64_t* n, std::span<const uint8_t> payload, 
   const int nbits = bits_for(pal.size());
   auto tables = std::make_unique<Tables>();
   const char* why = nullptr;
-  walk(k, n, known, [&](uint64_t i) { return static_cast<int64_t>(v[i]); }, [&](uint64_t i, const Neighbours& nb) {
+  walk(k, n, known, [&](uint64_t i) { return static_cast<int64_t>(v[i]); }, [&](uint64_t i, const Neighbours& nb) MDT_RC_INLINE_LAMBDA {
     if (rc.bad) return false;  // the error is reported below
     for (int j = 0; j < nb.m; ++j) {
       if (code_bit(rc, tables->hit[nb.ctx][std::min(j, kHitSlots - 1)])) {
@@ -318,13 +333,14 @@ std::vector<uint8_t> context_encode(SampleType type, std::span<const uint64_t> d
   uint64_t news = 0;
   if (new_values) *new_values = 0;
   if (unknown == 0 || k < 1 || k > kMaxRank) return {};
+  const uint64_t early_rate = max_new >= unknown ? 0 : (max_new == 0 ? unknown : unknown / max_new);
   uint64_t total = 1;
   for (uint64_t d : dims) total *= d;
   return dispatch_int(type, [&]<class T>() -> std::vector<uint8_t> {
     if constexpr (std::is_void_v<T>) {
       return {};
     } else {
-      std::vector<uint8_t> out = encode_typed<T>(k, dims.data(), static_cast<const T*>(values), known, total, max_new, news);
+      std::vector<uint8_t> out = encode_typed<T>(k, dims.data(), static_cast<const T*>(values), known, total, max_new, early_rate, news);
       if (new_values) *new_values = news;
       return out;
     }

@@ -252,7 +252,15 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
       codec = SampleCodec::context;
     }
   }
-  const bool search = codec == SampleCodec::raw;
+  bool search = codec == SampleCodec::raw;
+  // fast tries the context codec first: where it spends under 1 bit per sample (label maps)
+  // nothing else could save more than that, and the predictor is not tried.
+  const bool context_first = search && context_ok && choice == CodecChoice::auto_select && effort == Effort::fast;
+  if (context_first &&
+      offer(context_encode(h_.type, gdims, grid.data(), known.data(), unknown, nullptr, unknown / kContextFastNewShare),
+            SampleCodec::context) &&
+      chosen.size() * 8 < unknown)
+    search = false;
   // best tries plain first (the predictor must beat it); the cheaper efforts try the
   // predictor first and plain only when a fast probe says it may win.
   if (search && unknown > 0 && want_lz && !searching) offer(plain_at(zstd_level), lz_codec);
@@ -325,19 +333,16 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     if (effort == Effort::fast || !close) offer_exact(std::move(probe), lz_codec);
     else offer_exact(plain_at(zstd_level), lz_codec);
   }
+  // Exact integer pages of at most 256 distinct values (label maps, segmentations) also try
+  // the context codec: a fast raster pass that codes "equal to which neighbour", about half
+  // the size of LZMA2 on tissue label maps. (fast tried it above, keeping it only where few
+  // samples are new values, label maps: under 5 %, whose decodes stay fast; on noisy scans,
+  // embryo: 12-75 % new, it would halve the decode speed.)
   // Exactly coded pages also try LZMA2: its longer matches and literal modelling beat zstd by
   // 10-25 % on piecewise-constant and mirror-symmetric volumes, and the predictor on some
   // lossless floats. It is the slowest candidate (about 2 MB/s), so lossy pages skip it.
-  // Exact integer pages of at most 256 distinct values (label maps, segmentations) also try
-  // the context codec: a fast raster pass that codes "equal to which neighbour", about half
-  // the size of LZMA2 on tissue label maps.
-  // fast keeps it only where few samples are new values (label maps: under 5 %), whose
-  // decodes stay fast; on noisy scans (embryo: 12-75 % new) it would halve the decode speed.
-  if (search && context_ok && choice == CodecChoice::auto_select) {
-    const uint64_t max_new = effort == Effort::fast ? unknown / kContextFastNewShare : UINT64_MAX;
-    offer_exact(context_encode(h_.type, gdims, grid.data(), known.data(), unknown, nullptr, max_new),
-                SampleCodec::context);
-  }
+  if (search && context_ok && choice == CodecChoice::auto_select && !context_first)
+    offer_exact(context_encode(h_.type, gdims, grid.data(), known.data(), unknown), SampleCodec::context);
   if (search && unknown > 0 && exact && lzma_preset >= 0 && effort != Effort::fast && choice != CodecChoice::predictive &&
       (!only || *only == SampleCodec::lzma))
     offer_exact(lzma_compress(raw, ss, lzma_preset), SampleCodec::lzma);

@@ -329,6 +329,31 @@ TEST(ContextCodec, DamagedPayloadsAgreeWithTheReferenceAndTruncationsFail) {
   }
 }
 
+// The budget's early look: with max_new below the sample count, an encode whose first 2048+
+// samples hold new values at more than twice the budgeted share gives up even though the
+// whole grid would fit; spread evenly at the budgeted share it codes.
+TEST(ContextCodec, BudgetGivesUpEarlyOnANoisyStart) {
+  const uint64_t n = 64 * 64 * 16;  // 65536 samples, one row of 64 per (y, z)
+  std::vector<uint8_t> known(n, 0);
+  const uint64_t dims[] = {64, 64, 16};
+  std::vector<uint8_t> v(n, 7);
+  // Noisy start: the first 4096 samples cycle through 200 values (almost all new values).
+  for (uint64_t i = 0; i < 4096; ++i) v[i] = static_cast<uint8_t>((i * 37) % 200);
+  uint64_t news = 0;
+  ASSERT_FALSE(context_encode(SampleType::u8, dims, v.data(), known.data(), n, &news).empty());
+  ASSERT_LT(news, n / 8);
+  EXPECT_TRUE(context_encode(SampleType::u8, dims, v.data(), known.data(), n, nullptr, n / 8).empty());
+  EXPECT_FALSE(context_encode(SampleType::u8, dims, v.data(), known.data(), n, nullptr, n).empty());  // no budget
+  // The same number of noisy samples spread over the grid: 1 in 16 rows noisy.
+  std::vector<uint8_t> w(n, 7);
+  for (uint64_t r = 0; r < n / 64; r += 16)
+    for (uint64_t x = 0; x < 64; ++x) w[r * 64 + x] = static_cast<uint8_t>((r * 64 + x) * 37 % 200);
+  uint64_t wnews = 0;
+  ASSERT_FALSE(context_encode(SampleType::u8, dims, w.data(), known.data(), n, &wnews).empty());
+  ASSERT_LE(wnews, n / 8);
+  EXPECT_FALSE(context_encode(SampleType::u8, dims, w.data(), known.data(), n, nullptr, n / 8).empty());
+}
+
 TEST(ContextCodec, PaletteLimitFloatsAndHostileHeaders) {
   // 256 distinct values code; 257 do not (the encoder gives up, nothing to decode).
   Grid g{SampleType::u16, {300}, {}, std::vector<uint8_t>(300, 0), 300};

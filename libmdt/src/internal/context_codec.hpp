@@ -26,7 +26,9 @@ constexpr std::size_t kContextMaxPalette = 256;
 // kContextMaxPalette distinct values among them.
 // `new_values` (optional) receives how many samples were coded as palette indices rather
 // than as a neighbour: the decoder's costly case (about 8 binary decisions each). The encode
-// gives up (returns empty) as soon as more than `max_new` samples are new values.
+// gives up (returns empty) as soon as more than `max_new` samples are new values, or, when
+// max_new < unknown, once 2048 or more samples have been coded and the share of new values
+// among them is above twice max_new / unknown.
 std::vector<uint8_t> context_encode(SampleType type, std::span<const uint64_t> dims, const void* values,
                                     const uint8_t* known, uint64_t unknown, uint64_t* new_values = nullptr,
                                     uint64_t max_new = UINT64_MAX);
