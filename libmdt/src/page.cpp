@@ -341,8 +341,12 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   // Exactly coded pages also try LZMA2: its longer matches and literal modelling beat zstd by
   // 10-25 % on piecewise-constant and mirror-symmetric volumes, and the predictor on some
   // lossless floats. It is the slowest candidate (about 2 MB/s), so lossy pages skip it.
+  // The decode-oriented setting (Entropy::streams) keeps fast's budget: the context codec
+  // only where few samples are new values, so noisy scans keep their fast predictive decodes.
   if (search && context_ok && choice == CodecChoice::auto_select && !context_first)
-    offer_exact(context_encode(h_.type, gdims, grid.data(), known.data(), unknown), SampleCodec::context);
+    offer_exact(context_encode(h_.type, gdims, grid.data(), known.data(), unknown, nullptr,
+                               entropy == Entropy::streams ? unknown / kContextFastNewShare : UINT64_MAX),
+                SampleCodec::context);
   if (search && unknown > 0 && exact && lzma_preset >= 0 && effort != Effort::fast && choice != CodecChoice::predictive &&
       (!only || *only == SampleCodec::lzma))
     offer_exact(lzma_compress(raw, ss, lzma_preset), SampleCodec::lzma);

@@ -4,6 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
+#include <string>
+#include <vector>
 
 #include "mdt/mdt.hpp"
 #include "test_support.hpp"
@@ -49,5 +52,46 @@ TEST_P(SharedBounds, BoundsHoldOnEveryDecodedSample) {
 INSTANTIATE_TEST_SUITE_P(Volumes, SharedBounds,
                          ::testing::Values("ironProt", "neghip", "bolt", "embryo", "headsq_quarter",
                                            "HeadMRVolume", "hydrogen", "foot", "frogtissue_crop"));
+
+// The decode-oriented setting (symbol streams, no LZMA2) keeps the context codec only where
+// few samples are new values: on the noisy embryo scan, where balanced picks it for most
+// pages (and decodes about 2x slower for it), it leaves those pages to the faster decoders;
+// on the frog tissue label map it keeps it on every page and the file stays the same.
+TEST(SharedData, DecodeOrientedSettingKeepsTheContextCodecForLabelMaps) {
+  MDT_REQUIRE_SHARED_DATA();
+  auto context_pages = [](const std::vector<uint8_t>& bytes) {
+    auto r = mdt::Reader::open_memory(bytes);
+    EXPECT_TRUE(r.is_ok());
+    uint64_t n = 0;
+    for (const auto& ps : r->page_stats()) n += ps.codec == mdt::SampleCodec::context;
+    return n;
+  };
+  for (const char* name : {"embryo", "frogtissue_crop"}) {
+    SCOPED_TRACE(name);
+    auto v = mdt::read_nrrd(mdt_test::shared_data_dir() + "/" + name + ".nhdr");
+    ASSERT_TRUE(v.is_ok()) << v.status().to_string();
+    mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+    o.lzma_preset = -1;
+    o.threads = 0;
+    auto a = mdt::encode(v.value(), o);
+    ASSERT_TRUE(a.is_ok()) << a.status().to_string();
+    o.entropy = mdt::Entropy::streams;
+    auto s = mdt::encode(v.value(), o);
+    ASSERT_TRUE(s.is_ok()) << s.status().to_string();
+    auto d = mdt::Reader::open_memory(s->bytes)->decode();
+    ASSERT_TRUE(d.is_ok()) << d.status().to_string();
+    ASSERT_EQ(d->byte_size(), v->byte_size());
+    EXPECT_EQ(std::memcmp(d->data(), v->data(), v->byte_size()), 0);
+    const uint64_t pages = a->report.pages;
+    if (std::string(name) == "embryo") {
+      EXPECT_GT(context_pages(a->bytes), pages / 2);
+      EXPECT_LT(context_pages(s->bytes), pages / 8);
+      EXPECT_LT(static_cast<double>(s->bytes.size()), 1.2 * static_cast<double>(a->bytes.size()));
+    } else {
+      EXPECT_EQ(context_pages(s->bytes), context_pages(a->bytes));
+      EXPECT_EQ(s->bytes.size(), a->bytes.size());
+    }
+  }
+}
 
 }  // namespace

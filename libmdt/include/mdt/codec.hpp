@@ -74,7 +74,9 @@ const char* effort_name(Effort e) noexcept;
 //   streams  payload mode 3, 48 static symbol streams under rANS-Nx16: two to three times
 //            faster to decode, within a few percent on large noisy pages, up to 1.5x larger
 //            on very compressible ones. For the fastest decodes also set lzma_preset = -1
-//            (LZMA2 pages decode at a few tens of MB/s).
+//            (LZMA2 pages decode at a few tens of MB/s). Like fast, it keeps the context
+//            codec only where at most one retained sample in 16 is a new value (label maps;
+//            on noisy scans it decodes at about half the predictor's speed).
 enum class Entropy : uint8_t { auto_select = 0, range = 1, streams = 2 };
 const char* entropy_name(Entropy e) noexcept;
 
