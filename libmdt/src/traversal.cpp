@@ -82,11 +82,14 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
     }
   };
 
-  auto make_walker = [&](int max_depth, bool count_only, uint64_t& drawn) {
+  // The walker's callbacks outlive this call (the walker is returned, then run): they take
+  // the parameters by value and the counter by address, never references to this frame.
+  auto make_walker = [&](int max_depth, bool count_only, uint64_t& drawn_ref) {
+    uint64_t* const counter = &drawn_ref;
     Walker w{m, {}, {}, {}, true};
     for (int a = 0; a < 3; ++a)
       if (s.axis_present[a]) w.flip[s.axes[a]] = o.view_dir[a] > 0;
-    w.decide = [&](const NodeView& v) -> int {
+    w.decide = [&, max_depth, count_only](const NodeView& v) -> int {
       OwnedRange r = owned_samples(m.geom, v.box);
       for (int j = 0; j < s.k; ++j) { r.lo[j] = std::max(r.lo[j], s.lo[j]); r.hi[j] = std::min(r.hi[j], s.hi[j]); }
       if (r.empty()) return 0;
@@ -104,8 +107,8 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
       }
       return e <= bound ? 1 : 2;
     };
-    w.emit = [&](const NodeView& v) {
-      drawn++;
+    w.emit = [&, counter, count_only](const NodeView& v) {
+      ++*counter;
       if (count_only) return;
       DrawNode d;
       draw_box(v, d.lo, d.hi);
