@@ -61,7 +61,8 @@ TEST(SharedData, DecodeOrientedSettingKeepsTheContextCodecForLabelMaps) {
   MDT_REQUIRE_SHARED_DATA();
   auto context_pages = [](const std::vector<uint8_t>& bytes) {
     auto r = mdt::Reader::open_memory(bytes);
-    EXPECT_TRUE(r.is_ok());
+    EXPECT_TRUE(r.is_ok()) << r.status().to_string();
+    if (!r) return uint64_t{0};
     uint64_t n = 0;
     for (const auto& ps : r->page_stats()) n += ps.codec == mdt::SampleCodec::context;
     return n;
@@ -78,7 +79,9 @@ TEST(SharedData, DecodeOrientedSettingKeepsTheContextCodecForLabelMaps) {
     o.entropy = mdt::Entropy::streams;
     auto s = mdt::encode(v.value(), o);
     ASSERT_TRUE(s.is_ok()) << s.status().to_string();
-    auto d = mdt::Reader::open_memory(s->bytes)->decode();
+    auto sr = mdt::Reader::open_memory(s->bytes);
+    ASSERT_TRUE(sr.is_ok()) << sr.status().to_string();
+    auto d = sr->decode();
     ASSERT_TRUE(d.is_ok()) << d.status().to_string();
     ASSERT_EQ(d->byte_size(), v->byte_size());
     EXPECT_EQ(std::memcmp(d->data(), v->data(), v->byte_size()), 0);
