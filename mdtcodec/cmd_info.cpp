@@ -163,6 +163,7 @@ int info_mdt(const InfoArgs& a) {
     if (p.predictive_mode == 1) ++pmix["range_coder"];
     if (p.predictive_mode == 2) ++pmix["exact"];
     if (p.predictive_mode == 3) ++pmix["rans_streams"];
+    if (p.predictive_multi_axis) ++pmix["multi_axis"];
     record_bytes += p.record_bytes;
     sample_bytes += p.sample_bytes;
     retained += p.retained_samples;
@@ -217,6 +218,7 @@ int info_mdt(const InfoArgs& a) {
                         {"sample_bytes", p.sample_bytes},
                         {"retained_samples", p.retained_samples},
                         {"predictive_mode", p.predictive_mode},
+                        {"predictive_multi_axis", p.predictive_multi_axis},
                         {"bits_per_retained_sample",
                          number(bits_per(p.record_bytes + p.sample_bytes, p.retained_samples))}});
       j["page_list"] = std::move(list);
@@ -266,6 +268,7 @@ int info_mdt(const InfoArgs& a) {
       if (p.predictive_mode == 1) codec += "/rc";
       if (p.predictive_mode == 2) codec += "/exact";
       if (p.predictive_mode == 3) codec += "/rans";
+      if (p.predictive_multi_axis) codec += "+multi";
       std::snprintf(buf, sizeof buf, "%-5llu %-13s %12llu  %12llu  %8llu  %s\n",
                     static_cast<unsigned long long>(p.index), codec.c_str(),
                     static_cast<unsigned long long>(p.record_bytes),

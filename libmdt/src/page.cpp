@@ -289,8 +289,10 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     if (interp_hint != 0) {
       pp.interpolation = interp_hint;
       pp.try_both_interpolations = false;
+      pp.try_multi = false;
     } else if (effort == Effort::fast) {
       pp.interpolation = 0;
+      pp.try_multi = false;
     }
     pp.screen_order1 = effort == Effort::fast;
     const bool lossless_float = !is_int && in.eps == 0;
@@ -306,7 +308,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     predictive_size = p.size();
     if (auto info = predictive_peek(p); info) {
       pmode = info->mode;
-      if (info->mode == 1 || info->mode == 3) interpolation = info->interpolation;
+      if (info->mode == 1 || info->mode == 3) interpolation = info->multi ? (info->interpolation == 3 ? 5 : 4) : info->interpolation;
     }
     const bool forced = choice == CodecChoice::predictive;
     if (forced || offer(std::move(p), SampleCodec::predictive)) {

@@ -26,6 +26,7 @@ __extension__ typedef __int128 i128;
 // ---- constants (§2, §6, §7) ----------------------------------------------------------------
 constexpr uint8_t kVersion = 1;        // modes 0-2
 constexpr uint8_t kVersionStreams = 2;  // mode 3 (and section codec 2)
+constexpr uint8_t kVersionMulti = 3;    // the Multi flag (multi-axis order, §5.2)
 constexpr int kBuckets = 16;                 // activity buckets (§6.3)
 constexpr int kBucketBias = 6;               // t in [1, 2) -> bucket 6
 constexpr int64_t kQLimit = int64_t{1} << 61;  // |q| below this is codable, else escape
@@ -40,8 +41,11 @@ constexpr double kStreamsRetryBits = 1.5;
 constexpr double kRangeOnlyCost = 0.35;
 
 enum Mode : uint8_t { kModeEmpty = 0, kModePredictive = 1, kModeStored = 2, kModeStreams = 3 };
-enum Flag : uint8_t { kFlagCubic = 1, kFlagFloatImage = 2, kFlagCandidates = 4 };
-constexpr uint8_t kKnownFlags = kFlagCubic | kFlagFloatImage | kFlagCandidates;
+enum Flag : uint8_t { kFlagCubic = 1, kFlagFloatImage = 2, kFlagCandidates = 4, kFlagMulti = 8 };
+constexpr uint8_t kKnownFlags = kFlagCubic | kFlagFloatImage | kFlagCandidates | kFlagMulti;
+// PredictiveParams::interpolation value of the multi-axis order (§5.2) with cubic stencils.
+constexpr int kInterpMulti = 5;
+constexpr int kInterpMultiLinear = 4;  // ... with linear stencils
 
 // ---- small helpers ---------------------------------------------------------------------------
 bool type_valid(SampleType t) {
@@ -301,6 +305,79 @@ void traverse(const Geom& g, Op& op) {
   }
 }
 
+// Multi-axis order (§5.2, flag Multi): per level, the passes are the non-empty axis sets M in
+// order of size, then of bitmask; a pass visits the positions odd (multiples of s) exactly on
+// the axes of M, every other coordinate a multiple of 2s, and each is predicted from the
+// stencils along every axis of M, all of whose samples lie in earlier passes.
+template <class Op>
+void traverse_multi(const Geom& g, Op& op) {
+  std::array<int64_t, kMaxDims> rst{};  // x-row index strides
+  for (int d = 1; d < g.k; ++d) rst[d] = g.n[0] > 0 ? g.st[d] / g.n[0] : 0;
+  op.level(g.top + 1);
+  op.sample_origin();
+  const unsigned nsets = 1u << g.k;
+  for (int l = g.top; l >= 1; --l) {
+    const int64_t s = int64_t{1} << (l - 1);
+    op.level(l);
+    for (int m = 1; m <= g.k; ++m)
+      for (unsigned M = 1; M < nsets; ++M) {
+        if (std::popcount(M) != m) continue;
+        bool empty = false;
+        for (int d = 0; d < g.k; ++d) if ((M >> d & 1) && g.n[d] <= s) empty = true;
+        if (empty) continue;
+        // Axes of M: their strides; cs of the axes >= 1 is fixed per row, axis 0's per sample.
+        int na = 0;
+        std::array<int, kMaxDims> ax{};
+        std::array<int64_t, kMaxDims> ss{};
+        std::array<int, kMaxDims> cs{};
+        for (int d = 0; d < g.k; ++d)
+          if (M >> d & 1) { ax[std::size_t(na)] = d; ss[std::size_t(na)] = s * g.st[d]; ++na; }
+        const bool x_odd = M & 1;
+        std::array<int64_t, kMaxDims> c{};
+        for (int d = 1; d < g.k; ++d) c[d] = (M >> d & 1) ? s : 0;
+        const int64_t n0 = g.n[0];
+        const int64_t off2 = g.k > 1 ? 2 * s * g.st[1] : 0;
+        op.pass(2 * s, off2);
+        const int64_t x_start = x_odd ? s : 0;
+        for (;;) {
+          if (op.failed()) return;
+          int64_t base = 0;
+          for (int d = 1; d < g.k; ++d) base += c[d] * g.st[d];
+          const int has2 = (g.k > 1 && c[1] >= ((M & 2) ? 3 * s : 2 * s)) ? 2 : 0;
+          for (int j = x_odd ? 1 : 0; j < na; ++j) {
+            const int64_t xa = c[ax[std::size_t(j)]], nd = g.n[ax[std::size_t(j)]];
+            cs[std::size_t(j)] = (xa >= 3 * s ? 1 : 0) | (xa + s < nd ? 2 : 0) | (xa + 3 * s < nd ? 4 : 0);
+          }
+          int64_t xlo = 0, xhi = n0;  // samples outside [xlo, xhi) are known
+          bool visit = true;
+          if (g.row_span) {
+            int64_t row = 0;
+            for (int d = 1; d < g.k; ++d) row += c[d] * rst[d];
+            xlo = g.row_span[2 * row];
+            xhi = g.row_span[2 * row + 1];
+            if (xlo >= xhi) visit = false;
+          }
+          if (visit) {
+            // The first x >= xlo on the lattice x_start + 2s·j.
+            int64_t x = xlo <= x_start ? x_start : x_start + (xlo - x_start + 2 * s - 1) / (2 * s) * (2 * s);
+            for (; x < xhi; x += 2 * s) {
+              if (x_odd) cs[0] = (x >= 3 * s ? 1 : 0) | (x + s < n0 ? 2 : 0) | (x + 3 * s < n0 ? 4 : 0);
+              const int nb = (x >= x_start + 2 * s ? 1 : 0) | has2;
+              op.sample_multi(base + x, na, ss.data(), cs.data(), nb);
+            }
+          }
+          int d = 1;
+          for (; d < g.k; ++d) {
+            c[d] += 2 * s;
+            if (c[d] < g.n[d]) break;
+            c[d] = (M >> d & 1) ? s : 0;
+          }
+          if (d >= g.k) break;
+        }
+      }
+  }
+}
+
 // ---- predictors (§6.2) ------------------------------------------------------------------------
 // cs bit 0: i-3s exists, bit 1: i+s exists, bit 2: i+3s exists (implies bit 1). i-s always exists.
 template <int Interp, class W, class T>
@@ -351,6 +428,79 @@ MDT_PRED_INLINE double predict_float(const T* v, int64_t i, int64_t ss, int cs, 
     pr = (b + c) * 0.5;
   }
   return std::isfinite(pr) ? pr : 0.0;
+}
+
+// Multi-axis combination (§6.2): the per-axis predictions P_j of the axes whose C exists are
+// averaged with weights 1 / (|C_j - B_j| + hw) in binary64, in axis order; with one such axis
+// it is that axis's prediction, with none the first axis's. `act` spans every stencil value.
+template <int Interp, class W, class T>
+MDT_PRED_INLINE W predict_multi_int(const T* v, int64_t i, int na, const int64_t* ss, const int* cs, W& act,
+                                    W tmin, W tmax, double hw) {
+  W mn = 0, mx = 0, lo = 0, hi = 0, first = 0, only = 0;
+  double num = 0, den = 0;
+  int two = 0;
+  for (int j = 0; j < na; ++j) {
+    W a;
+    W P = predict_int<Interp, W>(v, i, ss[j], cs[j], a);
+    P = P < tmin ? tmin : (P > tmax ? tmax : P);
+    // min and max of this axis's stencil: B plus or minus the part act spans on each side
+    const W b = static_cast<W>(v[i - ss[j]]);
+    W amn = b, amx = b;
+    if (cs[j] & 1) { const W x = static_cast<W>(v[i - 3 * ss[j]]); amn = std::min(amn, x); amx = std::max(amx, x); }
+    if (cs[j] & 2) { const W x = static_cast<W>(v[i + ss[j]]); amn = std::min(amn, x); amx = std::max(amx, x); }
+    if (cs[j] & 4) { const W x = static_cast<W>(v[i + 3 * ss[j]]); amn = std::min(amn, x); amx = std::max(amx, x); }
+    if (j == 0) { mn = amn; mx = amx; first = P; }
+    else { mn = std::min(mn, amn); mx = std::max(mx, amx); }
+    if (cs[j] & 2) {
+      const W c = static_cast<W>(v[i + ss[j]]);
+      const W gd = c > b ? c - b : b - c;
+      const double wgt = 1.0 / (static_cast<double>(gd) + hw);
+      num += wgt * static_cast<double>(P);
+      den += wgt;
+      if (two == 0) { lo = hi = only = P; }
+      else { lo = std::min(lo, P); hi = std::max(hi, P); }
+      ++two;
+    }
+  }
+  act = mx - mn;
+  if (two == 0) return first;
+  if (two == 1) return only;
+  const double q = num / den;
+  if (!(q > static_cast<double>(lo))) return lo;
+  if (!(q < static_cast<double>(hi))) return hi;
+  const double r = round_half_away(q);
+  W P = static_cast<W>(r);
+  return P < lo ? lo : (P > hi ? hi : P);
+}
+
+template <int Interp, class T>
+MDT_PRED_INLINE double predict_multi_float(const T* v, int64_t i, int na, const int64_t* ss, const int* cs,
+                                           double& act, double hw) {
+  double mn = 0, mx = 0, first = 0, only = 0, num = 0, den = 0;
+  int two = 0;
+  for (int j = 0; j < na; ++j) {
+    double a;
+    const double P = predict_float<Interp>(v, i, ss[j], cs[j], a);
+    const double b = static_cast<double>(v[i - ss[j]]);
+    double amn = b, amx = b;
+    if (cs[j] & 1) { const double x = static_cast<double>(v[i - 3 * ss[j]]); if (x < amn) amn = x; if (x > amx) amx = x; }
+    if (cs[j] & 2) { const double x = static_cast<double>(v[i + ss[j]]); if (x < amn) amn = x; if (x > amx) amx = x; }
+    if (cs[j] & 4) { const double x = static_cast<double>(v[i + 3 * ss[j]]); if (x < amn) amn = x; if (x > amx) amx = x; }
+    if (j == 0) { mn = amn; mx = amx; first = P; }
+    else { if (amn < mn) mn = amn; if (amx > mx) mx = amx; }
+    if (cs[j] & 2) {
+      const double wgt = 1.0 / (std::fabs(static_cast<double>(v[i + ss[j]]) - b) + hw);
+      num += wgt * P;
+      den += wgt;
+      if (two == 0) only = P;
+      ++two;
+    }
+  }
+  act = mx - mn;
+  if (two == 0) return first;
+  if (two == 1) return only;
+  const double q = num / den;
+  return std::isfinite(q) ? q : only;
 }
 
 // ---- per-sample coding operators ---------------------------------------------------------------
@@ -745,11 +895,7 @@ struct IntOp : CtxState {
       set_state(i, state_of(zigzag(q64)));
     }
   }
-  MDT_PRED_INLINE void sample(int64_t i, int64_t ss, int cs, int nb) {
-    if constexpr (HasKnown) if (known[i]) return;
-    W act;
-    W P = predict_int<Interp, W>(v, i, ss, cs, act);
-    P = P < tmin ? tmin : (P > tmax ? tmax : P);
+  MDT_PRED_INLINE int bucket(W act) const {
     // 8-bit samples: the level's table. Otherwise, bin width 1 (exact coding) with act < 2^32:
     // t = act exactly, so the bucket is floor(log2 act) + bias without the double conversion.
     constexpr bool kExactAct = sizeof(T) <= 4;
@@ -759,7 +905,25 @@ struct IntOp : CtxState {
     else if (act != 0)
       b = kExactAct && w == 1 ? std::min(floor_log2(static_cast<uint64_t>(act)) + kBucketBias, kBuckets - 1)
                               : bucket_of(static_cast<double>(act) * inv_w);
+    return b;
+  }
+  MDT_PRED_INLINE void sample(int64_t i, int64_t ss, int cs, int nb) {
+    if constexpr (HasKnown) if (known[i]) return;
+    W act;
+    W P = predict_int<Interp, W>(v, i, ss, cs, act);
+    P = P < tmin ? tmin : (P > tmax ? tmax : P);
+    const int b = bucket(act);
     if (candidates) code_candidates(i, P, mk_ctx(i, b, nb), ss, cs, nb);
+    else code(i, P, mk_ctx(i, b, nb));
+  }
+  // Multi-axis order (§5.2): candidates, when on, come from the first axis of the set.
+  MDT_PRED_INLINE void sample_multi(int64_t i, int na, const int64_t* ss, const int* cs, int nb) {
+    if (na == 1) return sample(i, ss[0], cs[0], nb);
+    if constexpr (HasKnown) if (known[i]) return;
+    W act;
+    const W P = predict_multi_int<Interp, W>(v, i, na, ss, cs, act, tmin, tmax, 0.5 * static_cast<double>(w));
+    const int b = bucket(act);
+    if (candidates) code_candidates(i, P, mk_ctx(i, b, nb), ss[0], cs[0], nb);
     else code(i, P, mk_ctx(i, b, nb));
   }
 };
@@ -837,6 +1001,13 @@ struct FloatOp : CtxState {
     if constexpr (HasKnown) if (known[i]) return;
     double act;
     const double pr = predict_float<Interp>(v, i, ss, cs, act);
+    code(i, pr, mk_ctx(i, bucket_of(act * inv_binw), nb));
+  }
+  MDT_PRED_INLINE void sample_multi(int64_t i, int na, const int64_t* ss, const int* cs, int nb) {
+    if (na == 1) return sample(i, ss[0], cs[0], nb);
+    if constexpr (HasKnown) if (known[i]) return;
+    double act;
+    const double pr = predict_multi_float<Interp>(v, i, na, ss, cs, act, 0.5 * binw);
     code(i, pr, mk_ctx(i, bucket_of(act * inv_binw), nb));
   }
 };
@@ -961,8 +1132,9 @@ struct RunArgs {
   const uint8_t* known;
   double eps;
   int alpha_code, beta_code;
-  int interp;
+  int interp;  // 1 or 3
   bool candidates;
+  bool multi;  // the multi-axis order (§5.2)
 };
 
 template <template <class, int, bool, bool, class> class OpT, class T, bool Encode, class IO, class... Extra>
@@ -972,7 +1144,8 @@ void run_op(const RunArgs& a, IO* io, Extra... extra) {
     constexpr bool K = decltype(known_tag)::value;
     OpT<T, I, K, Encode, IO> op(static_cast<T*>(a.v), a.known, a.state, extra..., a.eps, a.alpha_code, a.beta_code, io);
     op.candidates = a.candidates;
-    traverse(*a.g, op);
+    if (a.multi) traverse_multi(*a.g, op);
+    else traverse(*a.g, op);
   };
   using I1 = std::integral_constant<int, 1>;
   using I3 = std::integral_constant<int, 3>;
@@ -1092,7 +1265,7 @@ Status get_section(Reader& r, const char* name, uint64_t max_decoded, std::vecto
 
 void put_header(std::vector<uint8_t>& out, uint8_t mode, SampleType type, uint8_t flags, double eps,
                 int alpha_code, int beta_code, uint64_t coded) {
-  out.push_back(mode == kModeStreams ? kVersionStreams : kVersion);
+  out.push_back((flags & kFlagMulti) ? kVersionMulti : (mode == kModeStreams ? kVersionStreams : kVersion));
   out.push_back(mode);
   out.push_back(static_cast<uint8_t>(type));
   out.push_back(flags);
@@ -1233,11 +1406,13 @@ std::vector<uint8_t> encode_predictive(SampleType type, const Geom& g, void* val
   std::vector<uint8_t>& state = state_scratch ? *state_scratch : local;
   if (!streams) state.assign(static_cast<std::size_t>(g.total), 0);  // mode 3 keeps no state
   const bool cands = !streams && !type_is_float(type) && eps == 0;
-  RunArgs a{&g, work, state.data(), known, eps, alpha_code, beta_code, interp, cands};
+  const bool multi = interp == kInterpMulti || interp == kInterpMultiLinear;
+  if (multi) interp = interp == kInterpMulti ? 3 : 1;
+  RunArgs a{&g, work, state.data(), known, eps, alpha_code, beta_code, interp, cands, multi};
   // Lossless images reconstruct exactly: nothing to write back.
   std::vector<uint8_t> out;
   const uint8_t flags = static_cast<uint8_t>((interp == 3 ? kFlagCubic : 0) | (image ? kFlagFloatImage : 0) |
-                                             (cands ? kFlagCandidates : 0));
+                                             (cands ? kFlagCandidates : 0) | (multi ? kFlagMulti : 0));
   if (!streams) {
     EncodeSink sink;
     sink.rc.out.reserve(static_cast<std::size_t>(coded / 4) + 64);
@@ -1294,14 +1469,19 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   // The exact input, for a second candidate (none when one pass decides). Exactly coded
   // integers decode to themselves, so the input stays exact and needs no copy.
   const bool both = p.try_both_interpolations && p.interpolation != 0;
+  const bool try_m = p.try_multi && p.interpolation != 0 && p.interpolation != kInterpMulti &&
+                     p.interpolation != kInterpMultiLinear && g.k > 1;
   const bool keeps_input = !is_f && eps == 0;
   std::vector<uint8_t> original;
-  if ((both || p.try_stored_fallback) && !keeps_input)
+  if ((both || try_m || p.try_stored_fallback) && !keeps_input)
     original.assign(static_cast<const uint8_t*>(values), static_cast<const uint8_t*>(values) + bytes);
 
   Estimate est;
   if (p.interpolation == 0) est = estimate_interpolation(type, g, values, known, eps, alpha_code, beta_code);
-  const int first = p.interpolation == 0 ? est.interp : (p.interpolation == 1 ? 1 : 3);
+  int first = p.interpolation == 0 ? est.interp : p.interpolation;
+  if (first != 1 && first != kInterpMultiLinear && first != kInterpMulti) first = 3;
+  if (g.k == 1 && first == kInterpMultiLinear) first = 1;  // one axis: the same as the classic order
+  if (g.k == 1 && first == kInterpMulti) first = 3;
   int entropy = std::clamp(p.entropy, 0, 3);
   // A page the estimate finds this predictable codes below kStreamsRetryBits with the streams,
   // and the range coder would be tried anyway: go to it directly.
@@ -1340,6 +1520,14 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
     if (entropy != 1) consider(second, false);
     if (entropy != 0) consider(second, true);
   }
+  // The multi-axis order (§5.2): better on smooth and noisy fields alike, worse across sharp
+  // edges (CT); a second full pass decides.
+  // It is tried with the stencil that won in the classic order (byte 3 of the header: Flags).
+  if (try_m) {
+    const int m = out.size() > 3 && (out[3] & kFlagCubic) ? kInterpMulti : kInterpMultiLinear;
+    if (entropy != 1) consider(m, false);
+    if (entropy != 0) consider(m, true);
+  }
   if (p.try_stored_fallback) {
     // Exact samples at unknown positions, in index order, zstd-compressed (§4.3).
     const std::size_t sz = type_size(type);
@@ -1366,7 +1554,7 @@ Result<PredictiveInfo> predictive_peek(std::span<const uint8_t> payload) {
   PredictiveInfo info;
   uint8_t ver, mode, type, flags, ac, bc;
   if (!r.u8(ver)) return Status{Error::truncated, "predictive: empty payload"};
-  if (ver != kVersion && ver != kVersionStreams) return Status{Error::unsupported_version, "predictive: payload version " + std::to_string(ver) + " (this library reads 1 and 2)"};
+  if (ver != kVersion && ver != kVersionStreams && ver != kVersionMulti) return Status{Error::unsupported_version, "predictive: payload version " + std::to_string(ver) + " (this library reads 1 to 3)"};
   if (!r.u8(mode) || !r.u8(type) || !r.u8(flags) || r.size() < 8) return Status{Error::truncated, "predictive: payload header is truncated"};
   uint64_t eb = 0;
   for (int i = 0; i < 8; ++i) eb |= static_cast<uint64_t>(r.p[i]) << (8 * i);
@@ -1379,6 +1567,7 @@ Result<PredictiveInfo> predictive_peek(std::span<const uint8_t> payload) {
   info.version = ver;
   info.mode = mode;
   info.interpolation = (flags & kFlagCubic) ? 3 : 1;
+  info.multi = (flags & kFlagMulti) != 0;
   info.float_image = (flags & kFlagFloatImage) != 0;
   info.coded = coded;
   return info;
@@ -1394,7 +1583,7 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   Reader r{payload.data(), payload.data() + payload.size()};
   uint8_t ver, mode, ptype, flags, ac, bc;
   if (!r.u8(ver)) return {Error::truncated, "predictive: empty payload"};
-  if (ver != kVersion && ver != kVersionStreams) return {Error::unsupported_version, "predictive: payload version " + std::to_string(ver) + " (this library reads 1 and 2)"};
+  if (ver != kVersion && ver != kVersionStreams && ver != kVersionMulti) return {Error::unsupported_version, "predictive: payload version " + std::to_string(ver) + " (this library reads 1 to 3)"};
   if (!r.u8(mode) || !r.u8(ptype) || !r.u8(flags) || r.size() < 8) return {Error::truncated, "predictive: payload header is truncated"};
   uint64_t eb = 0;
   for (int i = 0; i < 8; ++i) eb |= static_cast<uint64_t>(r.p[i]) << (8 * i);
@@ -1414,6 +1603,7 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   if (image && (!is_f || eps != 0 || (mode != kModePredictive && mode != kModeStreams))) return {Error::corrupt_data, "predictive: float-image flag on a lossy or integer payload"};
   if (mode == kModePredictive && is_f && eps == 0 && !image) return {Error::corrupt_data, "predictive: lossless float payload without the float-image flag"};
   if (mode == kModeStreams && ver < kVersionStreams) return {Error::corrupt_data, "predictive: symbol-stream mode in a version 1 payload"};
+  if (((flags & kFlagMulti) != 0) != (ver == kVersionMulti)) return {Error::corrupt_data, "predictive: the multi-axis flag and payload version 3 go together"};
   if (mode == kModeStreams && (flags & kFlagCandidates)) return {Error::corrupt_data, "predictive: candidate mode in a symbol-stream payload"};
   if (mode == kModeStreams && is_f && eps == 0 && !image) return {Error::corrupt_data, "predictive: lossless float payload without the float-image flag"};
   if (mode != kModePredictive && mode != kModeStreams && (flags != 0 || ac != 0 || bc != 0)) return {Error::reserved_bits, "predictive: flags and level codes must be zero outside predictive mode"};
@@ -1502,7 +1692,7 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   std::vector<uint8_t>& state = state_scratch ? *state_scratch : local;
   if (mode == kModePredictive) state.assign(static_cast<std::size_t>(g.total), 0);  // mode 3 keeps no state
   RunArgs a{&g, work, state.data(), known, eps, ac, bc, (flags & kFlagCubic) ? 3 : 1,
-            (flags & kFlagCandidates) != 0};
+            (flags & kFlagCandidates) != 0, (flags & kFlagMulti) != 0};
   if (mode == kModePredictive) {
     dispatch<false>(type, image, a, &src);
     if (src.bad) return {Error::corrupt_data, src.why};

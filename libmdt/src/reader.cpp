@@ -834,10 +834,13 @@ std::vector<PageStats> Reader::page_stats() const {
     std::memcpy(&struct_stored, hb.data() + 4, 4);
     std::vector<uint8_t> ph;
     if (s.codec == SampleCodec::predictive &&
-        uint64_t{kSampleBlockHeaderSize} + struct_stored + 2 <= e.samples_stored &&
+        uint64_t{kSampleBlockHeaderSize} + struct_stored + 4 <= e.samples_stored &&
         const_cast<Impl&>(m).read_at(m.page_data_offset + e.offset + e.records_stored + kSampleBlockHeaderSize +
-                                         struct_stored, 2, ph))
+                                         struct_stored, 4, ph)) {
+      // Payload header (predictive-codec.md §3): Version, Mode, Sample_Type, Flags (bit 3 Multi).
       s.predictive_mode = ph[1];
+      s.predictive_multi_axis = ph[0] == 3 && (ph[3] & 8) != 0;
+    }
   }
   return out;
 }

@@ -2,6 +2,8 @@
 // shared volumes, extreme values, and hostile payloads.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <bit>
 #include <cfloat>
 #include <cmath>
 #include <cstdio>
@@ -141,7 +143,7 @@ TEST(Predictive, RoundTripEveryTypeAndRank) {
       std::vector<uint8_t> known(n);
       for (std::size_t i = 0; i < n; ++i) known[i] = (i * 7 + 3) % 5 == 0;
       for (double eps : {0.0, 0.5, amp * 0.01, amp * 0.2}) {
-        for (int interp : {1, 3}) {
+        for (int interp : {1, 3, 4, 5}) {  // 4, 5: the multi-axis order (§5.2)
           SCOPED_TRACE(std::string(mdt::sample_type_name(t)) + " rank " + std::to_string(dims.size()) +
                        " n " + std::to_string(n) + " eps " + std::to_string(eps) + " interp " + std::to_string(interp));
           PredictiveParams p;
@@ -299,6 +301,7 @@ TEST(Predictive, InterpolationEstimateMatchesTheExhaustiveChoice) {
           PredictiveParams p;
           p.interpolation = interp;
           p.try_both_interpolations = both;
+          p.try_multi = false;  // the estimate chooses within the classic order
           p.try_stored_fallback = false;
           std::vector<uint8_t> w = b;
           return predictive_encode(t, dims, w.data(), nullptr, eps, p);
@@ -326,24 +329,28 @@ TEST(Predictive, InterpolationEstimateMatchesTheExhaustiveChoice) {
 
 // ---- hostile payloads ----------------------------------------------------------------------------
 
+// interpolation 5: the multi-axis order (payload version 3).
 std::vector<uint8_t> small_payload(SampleType t, std::vector<uint32_t> dims, double eps, std::vector<uint8_t>* data,
-                                   int entropy = 0) {
+                                   int entropy = 0, int interpolation = 3) {
   *data = synth(t, dims, type_amp(t), type_amp(t) * 0.3, 11);
   std::vector<uint8_t> work = *data;
   PredictiveParams p;
   p.try_stored_fallback = false;
+  p.try_multi = false;
+  p.interpolation = interpolation;
   p.entropy = entropy;
   return predictive_encode(t, dims, work.data(), nullptr, eps, p);
 }
 
 TEST(Predictive, EveryTruncationFails) {
   for (SampleType t : {SampleType::u8, SampleType::i16, SampleType::f32, SampleType::f64})
-  for (int entropy : {0, 1}) {
+  for (int entropy : {0, 1})
+  for (int interp : {3, 5}) {
     for (double eps : {0.0, type_amp(t) * 0.01}) {
-      SCOPED_TRACE(std::string(mdt::sample_type_name(t)) + " mode " + (entropy ? "3" : "1"));
+      SCOPED_TRACE(std::string(mdt::sample_type_name(t)) + " mode " + (entropy ? "3" : "1") + " interp " + std::to_string(interp));
       const std::vector<uint32_t> dims = {7, 6, 5};
       std::vector<uint8_t> data;
-      const auto payload = small_payload(t, dims, eps, &data, entropy);
+      const auto payload = small_payload(t, dims, eps, &data, entropy, interp);
       std::vector<uint8_t> out(data.size());
       ASSERT_TRUE(predictive_decode(t, dims, payload, out.data(), nullptr).is_ok());
       for (std::size_t len = 0; len < payload.size(); ++len) {
@@ -361,11 +368,12 @@ TEST(Predictive, EveryTruncationFails) {
 
 TEST(Predictive, ByteFlipsNeverCrash) {
   for (SampleType t : {SampleType::u8, SampleType::i32, SampleType::f32, SampleType::f64})
-  for (int entropy : {0, 1}) {
+  for (int entropy : {0, 1})
+  for (int interp : {3, 5}) {
     for (double eps : {0.0, type_amp(t) * 0.05}) {
       const std::vector<uint32_t> dims = {9, 5, 4};
       std::vector<uint8_t> data;
-      const auto payload = small_payload(t, dims, eps, &data, entropy);
+      const auto payload = small_payload(t, dims, eps, &data, entropy, interp);
       std::vector<uint8_t> out(data.size());
       int failures = 0;
       for (std::size_t i = 0; i < payload.size(); ++i) {
@@ -397,7 +405,9 @@ TEST(Predictive, HeaderErrorsAreNamed) {
     b[i] = v;
     return predictive_decode(SampleType::u16, dims, b, out.data(), nullptr).code();
   };
-  EXPECT_EQ(with(0, 3), Error::unsupported_version);
+  EXPECT_EQ(with(0, 3), Error::corrupt_data);         // version 3 requires the Multi flag
+  EXPECT_EQ(with(3, payload[3] | 8), Error::corrupt_data);  // Multi requires version 3
+  EXPECT_EQ(with(0, 4), Error::unsupported_version);
   EXPECT_EQ(with(0, 0), Error::unsupported_version);
   EXPECT_EQ(with(1, 9), Error::corrupt_data);                 // mode
   EXPECT_EQ(with(2, 1), Error::corrupt_data);                 // sample type differs
@@ -412,6 +422,211 @@ TEST(Predictive, HeaderErrorsAreNamed) {
   ASSERT_TRUE(info.is_ok());
   EXPECT_EQ(info->version, 1);
   EXPECT_EQ(info->coded, 64u);
+  // A multi-axis payload is version 3; as version 1 or 2 it is refused.
+  const auto multi = small_payload(SampleType::u16, dims, 0.0, &data, 0, 5);
+  auto minfo = mdt::detail::predictive_peek(multi);
+  ASSERT_TRUE(minfo.is_ok());
+  EXPECT_EQ(minfo->version, 3);
+  EXPECT_TRUE(minfo->multi);
+  ASSERT_TRUE(predictive_decode(SampleType::u16, dims, multi, out.data(), nullptr).is_ok());
+  for (uint8_t ver : {uint8_t{1}, uint8_t{2}}) {
+    std::vector<uint8_t> b = multi;
+    b[0] = ver;
+    EXPECT_EQ(predictive_decode(SampleType::u16, dims, b, out.data(), nullptr).code(), Error::corrupt_data);
+  }
+}
+
+// ---- the multi-axis order (§5.2, flag Multi) ------------------------------------------------------
+
+// An implementation of §5.2 and §6.2 written from the spec, on a block whose even lattice is known:
+// only level 1 is coded, each unknown sample's original is set to the spec's prediction, and a
+// lossy bound keeps the code at 0 wherever the codec predicts the same value. So the decode
+// equals the original exactly iff every prediction is the spec's (a different one within the
+// bound decodes to itself, a farther one to another value).
+struct SpecBlock {
+  std::vector<uint32_t> n;
+  std::vector<double> v;  // the block, row-major, dimension 0 fastest
+  std::vector<uint8_t> known;
+};
+
+double spec_axis(const SpecBlock& b, std::vector<int64_t> c, int d, bool cubic, bool is_int, bool& two_sided,
+                 double& gap) {
+  const int64_t x = c[std::size_t(d)], nd = b.n[std::size_t(d)];
+  auto at = [&](int64_t off) {
+    std::vector<int64_t> q = c;
+    q[std::size_t(d)] = x + off;
+    std::size_t i = 0, st = 1;
+    for (std::size_t e = 0; e < b.n.size(); ++e) { i += static_cast<std::size_t>(q[e]) * st; st *= b.n[e]; }
+    return b.v[i];
+  };
+  const bool hasA = x >= 3, hasC = x + 1 < nd, hasD = x + 3 < nd;
+  const double B = at(-1);
+  two_sided = hasC;
+  if (!hasC) return B;
+  const double C = at(1);
+  gap = std::fabs(C - B);
+  double num, den;
+  if (cubic && hasA && hasD) { num = -at(-3) + 9 * B + 9 * C - at(3); den = 16; }
+  else if (cubic && hasD) { num = 3 * B + 6 * C - at(3); den = 8; }
+  else if (cubic && hasA) { num = -at(-3) + 6 * B + 3 * C; den = 8; }
+  else { num = B + C; den = 2; }
+  if (!is_int) {  // the float path's binary64 expressions, in the spec's order
+    const double a = hasA ? at(-3) : 0, dd = hasD ? at(3) : 0;
+    if (cubic && hasA && hasD) return (((9.0 * B - a) + 9.0 * C) - dd) * 0.0625;
+    if (cubic && hasD) return ((3.0 * B + 6.0 * C) - dd) * 0.125;
+    if (cubic && hasA) return ((6.0 * B - a) + 3.0 * C) * 0.125;
+    return (B + C) * 0.5;
+  }
+  // round_half_away(num / den) on exact integers
+  const double r = num >= 0 ? std::floor((num + den / 2) / den) : -std::floor((-num + den / 2) / den);
+  return std::clamp(r, 0.0, 65535.0);
+}
+
+// w: the bin width (integer path 2h + 1, float path binw); hw: the weights' offset (spec: w / 2).
+SpecBlock spec_block(const std::vector<uint32_t>& n, bool cubic, bool is_int, double w, double hw) {
+  SpecBlock b;
+  b.n = n;
+  std::size_t total = 1;
+  for (uint32_t e : n) total *= e;
+  b.v.assign(total, 0);
+  b.known.assign(total, 0);
+  const int k = static_cast<int>(n.size());
+  std::vector<int64_t> c(n.size());
+  for (std::size_t i = 0; i < total; ++i) {  // the known even lattice: uneven gradients per axis
+    std::size_t r = i;
+    bool even = true;
+    for (int d = 0; d < k; ++d) { c[std::size_t(d)] = static_cast<int64_t>(r % n[std::size_t(d)]); r /= n[std::size_t(d)]; even &= c[std::size_t(d)] % 2 == 0; }
+    if (!even) continue;
+    b.known[i] = 1;
+    const double x = static_cast<double>(c[0]), y = static_cast<double>(c[1]), z = k > 2 ? static_cast<double>(c[2]) : 0;
+    // a pseudo-random part, so that the axes disagree and the weights matter
+    const int64_t h = c[0] * 13 + c[1] * 7 + (k > 2 ? c[2] * 5 : 0);
+    const double rnd = static_cast<double>(h * h % 17);
+    b.v[i] = is_int ? 1000 + 310 * x + 23 * y * y + 700 * z * (x > 1 ? 1 : 0) + rnd * 60
+                    : 0.37 + 0.11 * x - 0.013 * y * y + 0.6 * z * (x > 1 ? 1 : 0) + 0.02 * rnd;
+  }
+  // Level 1 (every coarser position is even, so known): sets M by size, then bitmask.
+  for (int m = 1; m <= k; ++m)
+    for (unsigned M = 1; M < (1u << k); ++M) {
+      if (std::popcount(M) != m) continue;
+      for (std::size_t i = 0; i < total; ++i) {  // index order = the spec's lexicographic order
+        std::size_t r = i;
+        bool in = true;
+        for (int d = 0; d < k; ++d) {
+          c[std::size_t(d)] = static_cast<int64_t>(r % n[std::size_t(d)]);
+          r /= n[std::size_t(d)];
+          in &= (c[std::size_t(d)] % 2 == 1) == ((M >> d & 1) != 0);
+        }
+        if (!in) continue;
+        double P1 = 0, num = 0, den = 0, lo = 0, hi = 0, first_two = 0;
+        int two = 0, j = 0;
+        for (int d = 0; d < k; ++d) {
+          if (!(M >> d & 1)) continue;
+          bool ts = false;
+          double gap = 0;
+          const double P = spec_axis(b, c, d, cubic, is_int, ts, gap);
+          if (j++ == 0) P1 = P;
+          if (!ts) continue;
+          const double wt = 1.0 / (gap + hw);
+          num = num + wt * P;
+          den = den + wt;
+          if (two++ == 0) { lo = hi = first_two = P; } else { lo = std::min(lo, P); hi = std::max(hi, P); }
+        }
+        double P = two == 0 ? P1 : first_two;
+        if (two >= 2) {
+          const double q = num / den;
+          if (!is_int) P = q;
+          else if (!(q > lo)) P = lo;
+          else if (!(q < hi)) P = hi;
+          else P = std::clamp(std::copysign(std::floor(std::fabs(q) + 0.5), q), lo, hi);
+        }
+        // The original: the prediction plus a small nonzero code now and then, which the codec
+        // reconstructs exactly (P + q * w), so that the axes of later sets disagree.
+        const int64_t q = static_cast<int64_t>((i * 2654435761u) >> 7 & 0xffff) % 5 - 2;
+        b.v[i] = is_int ? std::clamp(P + static_cast<double>(q) * w, 0.0, 65535.0) : P + static_cast<double>(q) * w;
+      }
+    }
+  return b;
+}
+
+TEST(PredictiveMulti, PredictionsFollowTheSpec) {
+  // {4, 5, 3}: x = 3 has no C (one-sided), every other axis both kinds; 3-D: sets of 1, 2, 3 axes.
+  for (const auto& dims : {std::vector<uint32_t>{4, 5, 3}, std::vector<uint32_t>{7, 6}, std::vector<uint32_t>{5, 3, 3, 3}}) {
+    for (bool cubic : {false, true}) {
+      for (int entropy : {0, 1}) {
+        SCOPED_TRACE("rank " + std::to_string(dims.size()) + (cubic ? " cubic" : " linear") + " entropy " + std::to_string(entropy));
+        PredictiveParams p;
+        p.interpolation = cubic ? 5 : 4;
+        p.try_both_interpolations = false;
+        p.try_multi = false;
+        p.try_stored_fallback = false;
+        p.entropy = entropy;
+        p.alpha_code = 0;
+        // u16, bound 40: w = 81, hw = 40.5.
+        {
+          const SpecBlock b = spec_block(dims, cubic, true, 81, 40.5);
+          std::vector<uint8_t> data(b.v.size() * 2);
+          for (std::size_t i = 0; i < b.v.size(); ++i) set(SampleType::u16, data, i, b.v[i]);
+          std::vector<uint8_t> work = data;
+          const auto payload = predictive_encode(SampleType::u16, dims, work.data(), b.known.data(), 40.0, p);
+          auto info = mdt::detail::predictive_peek(payload);
+          ASSERT_TRUE(info.is_ok());
+          EXPECT_EQ(info->mode, entropy == 0 ? 1 : 3);
+          EXPECT_TRUE(info->multi);
+          EXPECT_EQ(info->version, 3);
+          std::vector<uint8_t> out(data.size(), 0);
+          for (std::size_t i = 0; i < b.v.size(); ++i) if (b.known[i]) std::memcpy(&out[i * 2], &data[i * 2], 2);
+          ASSERT_TRUE(predictive_decode(SampleType::u16, dims, payload, out.data(), b.known.data()).is_ok());
+          EXPECT_EQ(out, data) << "a u16 prediction differs from the spec's";
+          EXPECT_EQ(work, data);
+        }
+        // f64, bound 0.5: binw = 1, hw = 0.5; the decode is P + 0 * binw, bit for bit.
+        {
+          const SpecBlock b = spec_block(dims, cubic, false, 1.0, 0.5);
+          std::vector<uint8_t> data(b.v.size() * 8);
+          std::memcpy(data.data(), b.v.data(), data.size());
+          std::vector<uint8_t> work = data;
+          const auto payload = predictive_encode(SampleType::f64, dims, work.data(), b.known.data(), 0.5, p);
+          std::vector<uint8_t> out(data.size(), 0);
+          for (std::size_t i = 0; i < b.v.size(); ++i) if (b.known[i]) std::memcpy(&out[i * 8], &data[i * 8], 8);
+          ASSERT_TRUE(predictive_decode(SampleType::f64, dims, payload, out.data(), b.known.data()).is_ok());
+          EXPECT_EQ(out, data) << "an f64 prediction differs from the spec's";
+        }
+      }
+    }
+  }
+}
+
+// The weights matter: with plain averaging (hw huge) the same block's predictions differ, so the
+// test above would notice an unweighted implementation.
+TEST(PredictiveMulti, TheSpecBlockDependsOnTheWeights) {
+  const SpecBlock a = spec_block({4, 5, 3}, true, true, 81, 40.5), b = spec_block({4, 5, 3}, true, true, 81, 1e12);
+  std::size_t differ = 0;
+  for (std::size_t i = 0; i < a.v.size(); ++i) differ += a.v[i] != b.v[i];
+  EXPECT_GT(differ, 3u);
+}
+
+// The encoder keeps the multi-axis order only where it is smaller, and a forced one round-trips
+// within the bound on every type (RoundTripEveryTypeAndRank). On a noise-dominated 3-D field it
+// wins: the mean of two or three one-axis predictions has less noise than any one of them.
+TEST(PredictiveMulti, DefaultSearchKeepsTheSmallerOrder) {
+  const std::vector<uint32_t> dims = {40, 36, 30};
+  for (SampleType t : {SampleType::u16, SampleType::f32}) {
+    const double amp = type_amp(t);
+    const auto data = synth(t, dims, amp, amp * 0.2, 7);  // noise-dominated, as in MRI
+    for (double eps : {amp * 0.001, amp * 0.02}) {
+      SCOPED_TRACE(std::string(mdt::sample_type_name(t)) + " eps " + std::to_string(eps));
+      PredictiveParams classic;
+      classic.try_multi = false;
+      classic.try_stored_fallback = false;
+      PredictiveParams any = classic;
+      any.try_multi = true;
+      const std::size_t c = round_trip(t, dims, data, nullptr, eps, classic);
+      const std::size_t m = round_trip(t, dims, data, nullptr, eps, any);
+      EXPECT_LE(m, c);
+      EXPECT_LT(m, c) << "the multi-axis order should win on this field";
+    }
+  }
 }
 
 // ---- mode 3 (symbol streams) ----------------------------------------------------------------------

@@ -218,6 +218,8 @@ struct PageStats {
   // Predictive pages: the payload mode (1 range coder, 2 stored exactly, 3 symbol streams under
   // rANS; format-spec/predictive-codec.md), else 0.
   int predictive_mode = 0;
+  // Predictive pages coded in the multi-axis order (payload version 3, predictive-codec.md §5.2).
+  bool predictive_multi_axis = false;
 };
 
 struct DecodeOptions {

@@ -44,7 +44,7 @@ struct PageOutput {
   std::vector<uint8_t> block;
   uint64_t retained = 0;
   SampleCodec codec = SampleCodec::raw;
-  int interpolation = 0;  // predictive pages: the predictor used (1 or 3), else 0
+  int interpolation = 0;  // predictive pages: the predictor used (1, 3; 4, 5 multi-axis), else 0
   int predictive_mode = 0;  // predictive pages: payload mode (1 range coder, 2 stored, 3 streams)
   // What a decoder reconstructs for the samples the page owns, against the original:
   // the sum of squared errors and the largest absolute error.
@@ -93,7 +93,7 @@ class PageCoder {
   bool prefer_zstd = true;
   Effort effort = Effort::best;
   Entropy entropy = Entropy::auto_select;
-  // When non-zero, the predictive codec uses only this interpolation (1 or 3).
+  // When non-zero, the predictive codec uses only this interpolation (1, 3, 4 or 5).
   int interp_hint = 0;
   // 1 or 3: the predictive codec uses only this payload mode (1 range coder, 3 streams);
   // anything else (0, or 2 = the first encode stored exactly) is no hint.

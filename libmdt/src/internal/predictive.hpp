@@ -18,8 +18,11 @@
 namespace mdt::detail {
 
 struct PredictiveParams {
-  // 1 = linear, 3 = cubic (SZ3-style interpolation predictor), 0 = pick one by a cost
-  // estimate on a subsample (one coding pass; try_both_interpolations is then ignored).
+  // 1 = linear, 3 = cubic (SZ3-style interpolation predictor), 4 / 5 = linear / cubic in the
+  // multi-axis order (predictive-codec.md §5.2: each sample predicted along every axis on which
+  // it is odd, the predictions weighted by the local smoothness; payload version 3), 0 = pick 1
+  // or 3 by a cost estimate on a subsample (one coding pass; try_both_interpolations and
+  // try_multi are then ignored).
   int interpolation = 3;
   // Entropy back end: 0 = adaptive binary range coder (payload mode 1, smallest), 1 = static
   // symbol streams under rANS-Nx16 (mode 3, several times faster to decode), 2 = both, keep the
@@ -32,6 +35,8 @@ struct PredictiveParams {
   int zstd_level = 3;     // back-end level (sections that zstd shrinks, and the stored fallback)
   // Encoder search (never changes what the decoder accepts):
   bool try_both_interpolations = true;  // also code with the other predictor, keep the smaller
+  // also code in the multi-axis order (k > 1) with the stencil that won, keep the smaller
+  bool try_multi = true;
   bool try_stored_fallback = true;      // also try zstd of the raw samples (exact), keep the smaller
   bool screen_order1 = false;  // streams: order-1 rANS only where an entropy estimate says it may pay
   // zstd level of the stored fallback for lossless floats, whose bit patterns often repeat
@@ -76,7 +81,8 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims,
 struct PredictiveInfo {
   int version = 0;
   int mode = 0;           // 0 empty, 1 predictive, 2 stored (zstd of exact samples), 3 streams
-  int interpolation = 0;  // 1 or 3 (mode 1)
+  int interpolation = 0;  // 1 or 3 (modes 1 and 3)
+  bool multi = false;     // the multi-axis order (flag Multi, payload version 3)
   bool float_image = false;
   double eps = 0;
   uint64_t coded = 0;     // samples coded (unknown positions)
