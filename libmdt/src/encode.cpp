@@ -511,7 +511,11 @@ struct Encoder {
   // Automatic page height on small volumes: page independence may cost far more than the
   // 15 % we allow (a mirror-symmetric field whose repeats lie in different pages). Lay the
   // file out as one page, then take the finest page height, from the default up, whose file
-  // is within 15 % of that. The chosen layout runs last, so the report is its own.
+  // is within 15 % of that. Where that is the default and it gives fewer than 8 pages, a
+  // region decode reads most of the file whatever the region (a 1/8 region of a 64x64x93
+  // volume in two 64^3 pages: 74 %): one step finer is taken if it too stays within the 15 %
+  // (headsq_quarter: 12 pages instead of 2, 2-9 % larger, the 1/8 region reads about 19 %).
+  // The chosen layout runs last, so the report is its own.
   Status layout_auto(EncodeResult& out) {
     const EncodeReport base = rep;
     // A layout changes node states (unpruned pages): each starts afresh.
@@ -532,10 +536,19 @@ struct Encoder {
     const double limit = 1.15 * static_cast<double>(one.bytes.size());
     for (int P = first; P < root; ++P) {
       MDT_RETURN_IF_ERROR(run_at(P, out));
-      if (static_cast<double>(out.bytes.size()) <= limit) return Status::ok();
+      if (static_cast<double>(out.bytes.size()) > limit) continue;
+      if (P != first || P - 1 < 1 || rep.pages >= kFewPages) return Status::ok();
+      EncodeResult finer;
+      MDT_RETURN_IF_ERROR(run_at(P - 1, finer));
+      if (static_cast<double>(finer.bytes.size()) <= limit) {
+        out = std::move(finer);
+        return Status::ok();
+      }
+      return run_at(P, out);
     }
     return run_at(root, out);
   }
+  static constexpr uint64_t kFewPages = 8;
 
   // One page encoder's buffers and coder: one per thread, reused from page to page.
   struct PageWork {

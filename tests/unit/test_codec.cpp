@@ -262,6 +262,56 @@ TEST(Codec, AutomaticPagesCostAtMost15PercentOnSmallVolumes) {
   }
 }
 
+// Fewer than 8 pages at the default height: one step finer, if that too is within 15 % of one
+// page. A noisy 64x64x93 field gets 32^3 pages (12, not 2), and its 1/8 region decode reads
+// under 30 % of the file instead of most of it; a field whose noise repeats with period 32 in x
+// (LZ matches that 32-wide pages would cut apart) keeps the default.
+TEST(Codec, FewPagesTakeOneStepFinerWithinTheBudget) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> noise(0, 40);
+  const std::vector<uint64_t> dims = {64, 64, 93};
+  Volume smooth = Volume::create(SampleType::i16, dims).value();
+  Volume periodic = Volume::create(SampleType::u8, dims).value();
+  std::vector<uint8_t> tile(32 * 64 * 93);
+  for (auto& b : tile) b = static_cast<uint8_t>(rng());
+  for (uint64_t z = 0, i = 0; z < 93; ++z)
+    for (uint64_t y = 0; y < 64; ++y)
+      for (uint64_t x = 0; x < 64; ++x, ++i) {
+        const double f = 1000 * std::sin(0.09 * static_cast<double>(x)) * std::cos(0.07 * static_cast<double>(y)) +
+                         8 * static_cast<double>(z);
+        smooth.set(i, std::round(f + noise(rng)));
+        periodic.set(i, tile[(z * 64 + y) * 32 + x % 32]);
+      }
+  auto page_height = [](const std::vector<uint8_t>& b) { return mdt::Reader::open_memory(b)->info().page_height; };
+  for (double err : {0.0, 0.01}) {
+    SCOPED_TRACE("error " + std::to_string(err));
+    mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+    auto a = mdt::encode(smooth, o);
+    mdt::EncodeOptions one_page = o;
+    one_page.page_height = 30;
+    auto one = mdt::encode(smooth, one_page);
+    mdt::EncodeOptions p6 = o;
+    p6.page_height = 6;
+    auto b = mdt::encode(smooth, p6);
+    ASSERT_TRUE(a.is_ok() && one.is_ok() && b.is_ok());
+    EXPECT_EQ(b->report.pages, 2u);
+    EXPECT_EQ(page_height(a->bytes), 5);
+    EXPECT_EQ(a->report.pages, 12u);
+    EXPECT_LE(static_cast<double>(a->bytes.size()), 1.15 * static_cast<double>(one->bytes.size()));
+    auto r = mdt::Reader::open_memory(a->bytes);
+    ASSERT_TRUE(r.is_ok());
+    mdt::DecodeOptions d;
+    d.region = mdt::Region{{0, 0, 0}, {32, 32, 46}};
+    ASSERT_TRUE(r->decode(d).is_ok());
+    EXPECT_LT(static_cast<double>(r->stats().bytes_read), 0.30 * static_cast<double>(a->bytes.size()));
+    const mdt::FileInfo info = r->info();
+    EXPECT_LE(compare(smooth, decode_all(a->bytes)).max, static_cast<long double>(info.eps));
+    auto c = mdt::encode(periodic, o);
+    ASSERT_TRUE(c.is_ok());
+    EXPECT_EQ(page_height(c->bytes), 6) << "32-wide pages would split the repeats";
+  }
+}
+
 TEST(Codec, SliceOf4DEqualsExtracted3D) {
   mdt::SynthOptions so;
   so.dims = {12, 10, 9, 5};
