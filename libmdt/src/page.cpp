@@ -20,6 +20,8 @@ static constexpr uint64_t kStreamsMinSamples = uint64_t{1} << 16;
 // The balanced effort keeps a symbol-stream payload unless the range coder's is smaller by
 // more than this factor (embryo 0.1 sigma: 0.3 % more bytes, much faster decodes).
 static constexpr double kBalancedStreamSlack = 1.03;
+// balanced keeps a multi-axis predictive payload only where it is this much smaller.
+static constexpr double kBalancedMultiSlack = 1.03;
 // The fast effort keeps a context-codec page only if at most 1 in this many retained samples
 // is coded as a new value (decoded with about 8 adaptive binary decisions each, against one or
 // two for a neighbour hit). Tissue label maps: under 1 in 20 on every page.
@@ -286,6 +288,10 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     else if (effort == Effort::fast) pp.entropy = unknown >= kStreamsMinSamples ? 3 : 0;
     else pp.entropy = 2;
     if (effort == Effort::balanced) pp.stream_slack = kBalancedStreamSlack;
+    // The multi-axis order decodes about half as fast: balanced keeps it where it saves more
+    // than kBalancedMultiSlack, and the decode-oriented setting (streams forced) never tries it.
+    if (effort == Effort::balanced) pp.multi_slack = kBalancedMultiSlack;
+    if (entropy == Entropy::streams) pp.try_multi = false;
     if (interp_hint != 0) {
       pp.interpolation = interp_hint;
       pp.try_both_interpolations = false;

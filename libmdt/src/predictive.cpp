@@ -1496,17 +1496,19 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   auto weight = [&](const std::vector<uint8_t>& b) {
     return static_cast<double>(b.size()) / (b.size() > 1 && b[1] == kModeStreams ? slack : 1.0);
   };
-  auto consider = [&](int interp, bool streams) {
+  // `penalty` (>= 1): the candidate must be smaller by this factor (the multi-axis order
+  // decodes about half as fast).
+  auto consider = [&](int interp, bool streams, double penalty = 1.0) {
     if (keeps_input) {
       std::vector<uint8_t> other = encode_predictive(type, g, values, known, eps, interp, alpha_code, beta_code,
                                                      coded, zlevel, state_scratch, streams, p.screen_order1);
-      if (weight(other) < weight(out)) out = std::move(other);
+      if (weight(other) * penalty < weight(out)) out = std::move(other);
       return;
     }
     std::vector<uint8_t> trial = original;
     std::vector<uint8_t> other = encode_predictive(type, g, trial.data(), known, eps, interp, alpha_code, beta_code,
                                                    coded, zlevel, state_scratch, streams, p.screen_order1);
-    if (weight(other) < weight(out)) {
+    if (weight(other) * penalty < weight(out)) {
       out = std::move(other);
       std::memcpy(values, trial.data(), bytes);
     }
@@ -1525,8 +1527,9 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   // It is tried with the stencil that won in the classic order (byte 3 of the header: Flags).
   if (try_m) {
     const int m = out.size() > 3 && (out[3] & kFlagCubic) ? kInterpMulti : kInterpMultiLinear;
-    if (entropy != 1) consider(m, false);
-    if (entropy != 0) consider(m, true);
+    const double penalty = std::isfinite(p.multi_slack) ? std::clamp(p.multi_slack, 1.0, 2.0) : 1.0;
+    if (entropy != 1) consider(m, false, penalty);
+    if (entropy != 0) consider(m, true, penalty);
   }
   if (p.try_stored_fallback) {
     // Exact samples at unknown positions, in index order, zstd-compressed (§4.3).

@@ -309,6 +309,26 @@ TEST(Codec, FewPagesTakeOneStepFinerWithinTheBudget) {
     auto c = mdt::encode(periodic, o);
     ASSERT_TRUE(c.is_ok());
     EXPECT_EQ(page_height(c->bytes), 6) << "32-wide pages would split the repeats";
+    // The multi-axis predictor order (predictive-codec.md §5.2) wins on this noisy field with
+    // best (balanced asks for 3 % and gets less here); the decode-oriented setting (streams
+    // forced) never uses it: it decodes about half as fast.
+    auto multi_pages = [](const std::vector<uint8_t>& b) {
+      int n = 0;
+      for (const mdt::PageStats& p : mdt::Reader::open_memory(b)->page_stats()) n += p.predictive_multi_axis;
+      return n;
+    };
+    mdt::EncodeOptions best = o;
+    best.effort = mdt::Effort::best;
+    auto be = mdt::encode(smooth, best);
+    ASSERT_TRUE(be.is_ok());
+    EXPECT_GT(multi_pages(be->bytes), 0);
+    EXPECT_LE(be->bytes.size(), a->bytes.size());
+    mdt::EncodeOptions streams = o;
+    streams.entropy = mdt::Entropy::streams;
+    auto st = mdt::encode(smooth, streams);
+    ASSERT_TRUE(st.is_ok());
+    EXPECT_EQ(multi_pages(st->bytes), 0);
+    EXPECT_LE(compare(smooth, decode_all(be->bytes)).max, static_cast<long double>(info.eps));
   }
 }
 

@@ -37,6 +37,9 @@ struct PredictiveParams {
   bool try_both_interpolations = true;  // also code with the other predictor, keep the smaller
   // also code in the multi-axis order (k > 1) with the stencil that won, keep the smaller
   bool try_multi = true;
+  // ... kept only if smaller by this factor (clamped to 1..2): it decodes about half as fast
+  // (its passes sweep the block more often: 2^k - 1 per level against k).
+  double multi_slack = 1.0;
   bool try_stored_fallback = true;      // also try zstd of the raw samples (exact), keep the smaller
   bool screen_order1 = false;  // streams: order-1 rANS only where an entropy estimate says it may pay
   // zstd level of the stored fallback for lossless floats, whose bit patterns often repeat
