@@ -225,10 +225,30 @@ double level_eps(double eps, int alpha_code, int beta_code, int l) {
   return eps / f;
 }
 
+// x-row index strides, for Geom::row_span.
+std::array<int64_t, kMaxDims> row_strides(const Geom& g) {
+  std::array<int64_t, kMaxDims> rst{};
+  for (int d = 1; d < g.k; ++d) rst[d] = g.n[0] > 0 ? g.st[d] / g.n[0] : 0;
+  return rst;
+}
+
+// The unknown x range [xlo, xhi) of the row at coordinates c[1..k-1] (the whole row without a
+// mask); false when every sample of the row is known.
+inline bool row_range(const Geom& g, const std::array<int64_t, kMaxDims>& rst,
+                      const std::array<int64_t, kMaxDims>& c, int64_t& xlo, int64_t& xhi) {
+  xlo = 0;
+  xhi = g.n[0];
+  if (!g.row_span) return true;
+  int64_t row = 0;
+  for (int d = 1; d < g.k; ++d) row += c[d] * rst[d];
+  xlo = g.row_span[2 * row];
+  xhi = g.row_span[2 * row + 1];
+  return xlo < xhi;
+}
+
 template <class Op>
 void traverse(const Geom& g, Op& op) {
-  std::array<int64_t, kMaxDims> rst{};  // x-row index strides
-  for (int d = 1; d < g.k; ++d) rst[d] = g.n[0] > 0 ? g.st[d] / g.n[0] : 0;
+  const std::array<int64_t, kMaxDims> rst = row_strides(g);
   op.level(g.top + 1);
   op.sample_origin();
   for (int l = g.top; l >= 1; --l) {
@@ -257,14 +277,8 @@ void traverse(const Geom& g, Op& op) {
         bool visit = true;
         if constexpr (requires { op.row(); }) visit = op.row();
         // Only the unknown span of the row is visited (known samples leave no state).
-        int64_t xlo = 0, xhi = n0;  // samples outside [xlo, xhi) are known
-        if (g.row_span) {
-          int64_t row = 0;
-          for (int d = 1; d < g.k; ++d) row += c[d] * rst[d];
-          xlo = g.row_span[2 * row];
-          xhi = g.row_span[2 * row + 1];
-          if (xlo >= xhi) visit = false;
-        }
+        int64_t xlo, xhi;  // samples outside [xlo, xhi) are known
+        if (!row_range(g, rst, c, xlo, xhi)) visit = false;
         if (!visit) {
         } else if (a == 0) {
           // x = s, 3s, 5s, ...: the first of them >= xlo.
@@ -311,8 +325,7 @@ void traverse(const Geom& g, Op& op) {
 // stencils along every axis of M, all of whose samples lie in earlier passes.
 template <class Op>
 void traverse_multi(const Geom& g, Op& op) {
-  std::array<int64_t, kMaxDims> rst{};  // x-row index strides
-  for (int d = 1; d < g.k; ++d) rst[d] = g.n[0] > 0 ? g.st[d] / g.n[0] : 0;
+  const std::array<int64_t, kMaxDims> rst = row_strides(g);
   op.level(g.top + 1);
   op.sample_origin();
   const unsigned nsets = 1u << g.k;
@@ -348,16 +361,8 @@ void traverse_multi(const Geom& g, Op& op) {
             const int64_t xa = c[ax[std::size_t(j)]], nd = g.n[ax[std::size_t(j)]];
             cs[std::size_t(j)] = (xa >= 3 * s ? 1 : 0) | (xa + s < nd ? 2 : 0) | (xa + 3 * s < nd ? 4 : 0);
           }
-          int64_t xlo = 0, xhi = n0;  // samples outside [xlo, xhi) are known
-          bool visit = true;
-          if (g.row_span) {
-            int64_t row = 0;
-            for (int d = 1; d < g.k; ++d) row += c[d] * rst[d];
-            xlo = g.row_span[2 * row];
-            xhi = g.row_span[2 * row + 1];
-            if (xlo >= xhi) visit = false;
-          }
-          if (visit) {
+          int64_t xlo, xhi;  // samples outside [xlo, xhi) are known
+          if (row_range(g, rst, c, xlo, xhi)) {
             // The first x >= xlo on the lattice x_start + 2s·j.
             int64_t x = xlo <= x_start ? x_start : x_start + (xlo - x_start + 2 * s - 1) / (2 * s) * (2 * s);
             for (; x < xhi; x += 2 * s) {
@@ -380,14 +385,16 @@ void traverse_multi(const Geom& g, Op& op) {
 
 // ---- predictors (§6.2) ------------------------------------------------------------------------
 // cs bit 0: i-3s exists, bit 1: i+s exists, bit 2: i+3s exists (implies bit 1). i-s always exists.
+// Each predictor also gives the least and greatest existing stencil value (activity = mx - mn).
 template <int Interp, class W, class T>
-MDT_PRED_INLINE W predict_int(const T* v, int64_t i, int64_t ss, int cs, W& act) {
+MDT_PRED_INLINE W predict_int(const T* v, int64_t i, int64_t ss, int cs, W& mn, W& mx) {
   const W b = static_cast<W>(v[i - ss]);
-  W mn = b, mx = b, a = 0, c = 0, d = 0;
+  W a = 0, c = 0, d = 0;
+  mn = b;
+  mx = b;
   if (cs & 1) { a = static_cast<W>(v[i - 3 * ss]); mn = std::min(mn, a); mx = std::max(mx, a); }
   if (cs & 2) { c = static_cast<W>(v[i + ss]); mn = std::min(mn, c); mx = std::max(mx, c); }
   if (cs & 4) { d = static_cast<W>(v[i + 3 * ss]); mn = std::min(mn, d); mx = std::max(mx, d); }
-  act = mx - mn;
   W num;
   int sh;
   if (!(cs & 2)) return b;
@@ -405,15 +412,23 @@ MDT_PRED_INLINE W predict_int(const T* v, int64_t i, int64_t ss, int cs, W& act)
   const W half = W{1} << (sh - 1);
   return num >= 0 ? (num + half) >> sh : -((-num + half) >> sh);
 }
+template <int Interp, class W, class T>
+MDT_PRED_INLINE W predict_int(const T* v, int64_t i, int64_t ss, int cs, W& act) {
+  W mn, mx;
+  const W P = predict_int<Interp, W>(v, i, ss, cs, mn, mx);
+  act = mx - mn;
+  return P;
+}
 
 template <int Interp, class T>
-MDT_PRED_INLINE double predict_float(const T* v, int64_t i, int64_t ss, int cs, double& act) {
+MDT_PRED_INLINE double predict_float(const T* v, int64_t i, int64_t ss, int cs, double& mn, double& mx) {
   const double b = static_cast<double>(v[i - ss]);
-  double mn = b, mx = b, a = 0, c = 0, d = 0;
+  double a = 0, c = 0, d = 0;
+  mn = b;
+  mx = b;
   if (cs & 1) { a = static_cast<double>(v[i - 3 * ss]); if (a < mn) mn = a; if (a > mx) mx = a; }
   if (cs & 2) { c = static_cast<double>(v[i + ss]); if (c < mn) mn = c; if (c > mx) mx = c; }
   if (cs & 4) { d = static_cast<double>(v[i + 3 * ss]); if (d < mn) mn = d; if (d > mx) mx = d; }
-  act = mx - mn;
   double pr;
   if (!(cs & 2)) {
     pr = b;
@@ -429,6 +444,13 @@ MDT_PRED_INLINE double predict_float(const T* v, int64_t i, int64_t ss, int cs, 
   }
   return std::isfinite(pr) ? pr : 0.0;
 }
+template <int Interp, class T>
+MDT_PRED_INLINE double predict_float(const T* v, int64_t i, int64_t ss, int cs, double& act) {
+  double mn, mx;
+  const double pr = predict_float<Interp>(v, i, ss, cs, mn, mx);
+  act = mx - mn;
+  return pr;
+}
 
 // Multi-axis combination (§6.2): the per-axis predictions P_j of the axes whose C exists are
 // averaged with weights 1 / (|C_j - B_j| + hw) in binary64, in axis order; with one such axis
@@ -440,19 +462,13 @@ MDT_PRED_INLINE W predict_multi_int(const T* v, int64_t i, int na, const int64_t
   double num = 0, den = 0;
   int two = 0;
   for (int j = 0; j < na; ++j) {
-    W a;
-    W P = predict_int<Interp, W>(v, i, ss[j], cs[j], a);
+    W amn, amx;
+    W P = predict_int<Interp, W>(v, i, ss[j], cs[j], amn, amx);
     P = P < tmin ? tmin : (P > tmax ? tmax : P);
-    // min and max of this axis's stencil: B plus or minus the part act spans on each side
-    const W b = static_cast<W>(v[i - ss[j]]);
-    W amn = b, amx = b;
-    if (cs[j] & 1) { const W x = static_cast<W>(v[i - 3 * ss[j]]); amn = std::min(amn, x); amx = std::max(amx, x); }
-    if (cs[j] & 2) { const W x = static_cast<W>(v[i + ss[j]]); amn = std::min(amn, x); amx = std::max(amx, x); }
-    if (cs[j] & 4) { const W x = static_cast<W>(v[i + 3 * ss[j]]); amn = std::min(amn, x); amx = std::max(amx, x); }
     if (j == 0) { mn = amn; mx = amx; first = P; }
     else { mn = std::min(mn, amn); mx = std::max(mx, amx); }
     if (cs[j] & 2) {
-      const W c = static_cast<W>(v[i + ss[j]]);
+      const W b = static_cast<W>(v[i - ss[j]]), c = static_cast<W>(v[i + ss[j]]);
       const W gd = c > b ? c - b : b - c;
       const double wgt = 1.0 / (static_cast<double>(gd) + hw);
       num += wgt * static_cast<double>(P);
@@ -479,16 +495,12 @@ MDT_PRED_INLINE double predict_multi_float(const T* v, int64_t i, int na, const 
   double mn = 0, mx = 0, first = 0, only = 0, num = 0, den = 0;
   int two = 0;
   for (int j = 0; j < na; ++j) {
-    double a;
-    const double P = predict_float<Interp>(v, i, ss[j], cs[j], a);
-    const double b = static_cast<double>(v[i - ss[j]]);
-    double amn = b, amx = b;
-    if (cs[j] & 1) { const double x = static_cast<double>(v[i - 3 * ss[j]]); if (x < amn) amn = x; if (x > amx) amx = x; }
-    if (cs[j] & 2) { const double x = static_cast<double>(v[i + ss[j]]); if (x < amn) amn = x; if (x > amx) amx = x; }
-    if (cs[j] & 4) { const double x = static_cast<double>(v[i + 3 * ss[j]]); if (x < amn) amn = x; if (x > amx) amx = x; }
+    double amn, amx;
+    const double P = predict_float<Interp>(v, i, ss[j], cs[j], amn, amx);
     if (j == 0) { mn = amn; mx = amx; first = P; }
     else { if (amn < mn) mn = amn; if (amx > mx) mx = amx; }
     if (cs[j] & 2) {
+      const double b = static_cast<double>(v[i - ss[j]]);
       const double wgt = 1.0 / (std::fabs(static_cast<double>(v[i + ss[j]]) - b) + hw);
       num += wgt * P;
       den += wgt;
