@@ -26,7 +26,8 @@ __extension__ typedef __int128 i128;
 // ---- constants (§2, §6, §7) ----------------------------------------------------------------
 constexpr uint8_t kVersion = 1;        // modes 0-2
 constexpr uint8_t kVersionStreams = 2;  // mode 3 (and section codec 2)
-constexpr uint8_t kVersionMulti = 3;    // the Multi flag (multi-axis order, §5.2)
+constexpr uint8_t kVersionMulti = 3;    // the Multi flag (multi-axis order, §5.2), mode 3
+constexpr uint8_t kVersionCounted = 4;  // mode 1 with counted adaptation (§7.1), Multi optional
 constexpr int kBuckets = 16;                 // activity buckets (§6.3)
 constexpr int kBucketBias = 6;               // t in [1, 2) -> bucket 6
 constexpr int64_t kQLimit = int64_t{1} << 61;  // |q| below this is codable, else escape
@@ -129,21 +130,20 @@ inline int cls3(uint8_t u) { return u == 0 ? 0 : (u <= 2 ? 1 : 2); }
 inline int sgn3(uint8_t u) { return (u == 0 || u == kStateEsc) ? 0 : ((u & 1) ? 2 : 1); }
 inline uint8_t state_of(uint64_t u) { return static_cast<uint8_t>(u < 254 ? u : 254); }
 
+// The probabilities of §7.2 in one array (table offsets below), each with its use count for
+// the counted adaptation of payload version 4 (§7.1); `shifts` picks the version's schedule.
+constexpr int kZeroAt = 0;
+constexpr int kClsAt = kZeroAt + kGroups * kBuckets * 9;
+constexpr int kSignAt = kClsAt + kGroups * kBuckets * 3 * kUnaryCtx;
+constexpr int kMantAt = kSignAt + kGroups * 9;
+constexpr int kCandAt = kMantAt + kGroups * kEscClass;
+constexpr int kProbs = kCandAt + 3 * kGroups * 9;
 struct Model {
-  std::array<uint16_t, kGroups * kBuckets * 9> zero;
-  std::array<uint16_t, kGroups * kBuckets * 3 * kUnaryCtx> cls;
-  std::array<uint16_t, kGroups * 9> sign;
-  std::array<uint16_t, kGroups * kEscClass> mant;
-  std::array<uint16_t, 3 * kGroups * 9> cand;
-  Model() {
-    cand.fill(32768);
-    zero.fill(32768);
-    cls.fill(32768);
-    sign.fill(32768);
-    mant.fill(32768);
-  }
+  std::array<uint16_t, kProbs> p;
+  std::array<uint8_t, kProbs> uses{};
+  const uint8_t* shifts;
+  explicit Model(bool counted) : shifts(counted ? kCountedShifts.data() : kFixedShifts.data()) { p.fill(32768); }
 };
-
 // Context of one coded sample: level group, activity bucket, states of the two causal neighbours.
 struct Ctx {
   int g, b;
@@ -516,46 +516,54 @@ MDT_PRED_INLINE double predict_multi_float(const T* v, int64_t i, int na, const 
 }
 
 // ---- per-sample coding operators ---------------------------------------------------------------
+// Table indices of §7.2 (offsets into Model::p).
+MDT_PRED_INLINE int zero_index(const Ctx& c) { return kZeroAt + ((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2); }
+MDT_PRED_INLINE int class_base(const Ctx& c) {
+  return kClsAt + ((c.g * kBuckets + c.b) * 3 + std::max(cls3(c.n1), cls3(c.n2))) * kUnaryCtx;
+}
+MDT_PRED_INLINE int sign_index(const Ctx& c) { return kSignAt + c.g * 9 + sgn3(c.n1) * 3 + sgn3(c.n2); }
+MDT_PRED_INLINE int cand_index(const Ctx& c, int kind) {
+  return kCandAt + ((kind * kGroups + c.g) * 3 + cls3(c.n1)) * 3 + cls3(c.n2);
+}
+
 struct EncodeSink {
   static constexpr bool kUsesState = true;
   RangeEncoder rc;
   Model m;
   std::vector<uint8_t> esc;
+  explicit EncodeSink(bool counted) : m(counted) {}
+  MDT_PRED_INLINE void put_bit(int i, int b) { rc.bit(m.p[std::size_t(i)], m.uses[std::size_t(i)], b, m.shifts); }
   // Codes q (|q| < 2^61), or an escape when esc_value != nullptr. Returns the neighbour state.
   // With nonzero_known the zero flag was already coded (candidate mode, §7.4).
   MDT_PRED_INLINE uint8_t put(const Ctx& c, int64_t q, const void* esc_value, std::size_t esc_size,
                      bool nonzero_known = false) {
     if (!nonzero_known) {
-      const int zc = ((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2);
+      const int zc = zero_index(c);
       if (q == 0 && !esc_value) {
-        rc.bit(m.zero[zc], 0);
+        put_bit(zc, 0);
         return 0;
       }
-      rc.bit(m.zero[zc], 1);
+      put_bit(zc, 1);
     }
     const uint64_t mag = static_cast<uint64_t>(q < 0 ? -q : q);
     const int j = esc_value ? kEscClass : floor_log2(mag);
-    uint16_t* cp = &m.cls[((c.g * kBuckets + c.b) * 3 + std::max(cls3(c.n1), cls3(c.n2))) * kUnaryCtx];
-    for (int t = 0; t < j; ++t) rc.bit(cp[std::min(t, kUnaryCtx - 1)], 1);
-    if (j < kEscClass) rc.bit(cp[std::min(j, kUnaryCtx - 1)], 0);
+    const int cb = class_base(c);
+    for (int t = 0; t < j; ++t) put_bit(cb + std::min(t, kUnaryCtx - 1), 1);
+    if (j < kEscClass) put_bit(cb + std::min(j, kUnaryCtx - 1), 0);
     if (esc_value) {
       const auto* b = static_cast<const uint8_t*>(esc_value);
       esc.insert(esc.end(), b, b + esc_size);
       return kStateEsc;
     }
-    rc.bit(m.sign[c.g * 9 + sgn3(c.n1) * 3 + sgn3(c.n2)], q < 0 ? 1 : 0);
+    put_bit(sign_index(c), q < 0 ? 1 : 0);
     if (j >= 1) {
-      rc.bit(m.mant[c.g * kEscClass + j], static_cast<int>((mag >> (j - 1)) & 1));
+      put_bit(kMantAt + c.g * kEscClass + j, static_cast<int>((mag >> (j - 1)) & 1));
       if (j >= 2) rc.direct(mag, j - 1);
     }
     return state_of(zigzag(q));
   }
-  MDT_PRED_INLINE void zero_flag(const Ctx& c, int bit) {
-    rc.bit(m.zero[((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2)], bit);
-  }
-  MDT_PRED_INLINE void cand_flag(const Ctx& c, int kind, int bit) {
-    rc.bit(m.cand[((kind * kGroups + c.g) * 3 + cls3(c.n1)) * 3 + cls3(c.n2)], bit);
-  }
+  MDT_PRED_INLINE void zero_flag(const Ctx& c, int bit) { put_bit(zero_index(c), bit); }
+  MDT_PRED_INLINE void cand_flag(const Ctx& c, int kind, int bit) { put_bit(cand_index(c, kind), bit); }
 };
 
 // Escaped values and the first error, shared by both decoders.
@@ -589,34 +597,29 @@ struct DecodeSource : EscapeReader {
   static constexpr bool kUsesState = true;
   RangeDecoder rc;
   Model m;
+  explicit DecodeSource(bool counted) : m(counted) {}
+  MDT_PRED_INLINE int get_bit(int i) { return rc.bit(m.p[std::size_t(i)], m.uses[std::size_t(i)], m.shifts); }
   // Returns false for an escape (value must be read with get_escape).
   MDT_PRED_INLINE bool get(const Ctx& c, int64_t& q, bool nonzero_known = false) {
-    if (!nonzero_known) {
-      const int zc = ((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2);
-      if (rc.bit(m.zero[zc]) == 0) {
-        q = 0;
-        return true;
-      }
+    if (!nonzero_known && get_bit(zero_index(c)) == 0) {
+      q = 0;
+      return true;
     }
-    uint16_t* cp = &m.cls[((c.g * kBuckets + c.b) * 3 + std::max(cls3(c.n1), cls3(c.n2))) * kUnaryCtx];
+    const int cb = class_base(c);
     int j = 0;
-    while (j < kEscClass && rc.bit(cp[std::min(j, kUnaryCtx - 1)])) ++j;
+    while (j < kEscClass && get_bit(cb + std::min(j, kUnaryCtx - 1))) ++j;
     if (j == kEscClass) return false;
-    const int neg = rc.bit(m.sign[c.g * 9 + sgn3(c.n1) * 3 + sgn3(c.n2)]);
+    const int neg = get_bit(sign_index(c));
     uint64_t mag = 1;
     if (j >= 1) {
-      mag = 2 | static_cast<uint64_t>(rc.bit(m.mant[c.g * kEscClass + j]));
+      mag = 2 | static_cast<uint64_t>(get_bit(kMantAt + c.g * kEscClass + j));
       if (j >= 2) mag = (mag << (j - 1)) | rc.direct(j - 1);
     }
     q = neg ? -static_cast<int64_t>(mag) : static_cast<int64_t>(mag);
     return true;
   }
-  MDT_PRED_INLINE int zero_flag(const Ctx& c) {
-    return rc.bit(m.zero[((c.g * kBuckets + c.b) * 3 + cls3(c.n1)) * 3 + cls3(c.n2)]);
-  }
-  MDT_PRED_INLINE int cand_flag(const Ctx& c, int kind) {
-    return rc.bit(m.cand[((kind * kGroups + c.g) * 3 + cls3(c.n1)) * 3 + cls3(c.n2)]);
-  }
+  MDT_PRED_INLINE int zero_flag(const Ctx& c) { return get_bit(zero_index(c)); }
+  MDT_PRED_INLINE int cand_flag(const Ctx& c, int kind) { return get_bit(cand_index(c, kind)); }
   bool failed() const { return bad || rc.bad; }
 };
 
@@ -1277,7 +1280,8 @@ Status get_section(Reader& r, const char* name, uint64_t max_decoded, std::vecto
 
 void put_header(std::vector<uint8_t>& out, uint8_t mode, SampleType type, uint8_t flags, double eps,
                 int alpha_code, int beta_code, uint64_t coded) {
-  out.push_back((flags & kFlagMulti) ? kVersionMulti : (mode == kModeStreams ? kVersionStreams : kVersion));
+  out.push_back(mode == kModePredictive ? kVersionCounted
+                                        : ((flags & kFlagMulti) ? kVersionMulti : (mode == kModeStreams ? kVersionStreams : kVersion)));
   out.push_back(mode);
   out.push_back(static_cast<uint8_t>(type));
   out.push_back(flags);
@@ -1426,7 +1430,7 @@ std::vector<uint8_t> encode_predictive(SampleType type, const Geom& g, void* val
   const uint8_t flags = static_cast<uint8_t>((interp == 3 ? kFlagCubic : 0) | (image ? kFlagFloatImage : 0) |
                                              (cands ? kFlagCandidates : 0) | (multi ? kFlagMulti : 0));
   if (!streams) {
-    EncodeSink sink;
+    EncodeSink sink(true);  // version 4: counted adaptation
     sink.rc.out.reserve(static_cast<std::size_t>(coded / 4) + 64);
     dispatch<true>(type, image, a, &sink);
     sink.rc.finish();
@@ -1569,7 +1573,7 @@ Result<PredictiveInfo> predictive_peek(std::span<const uint8_t> payload) {
   PredictiveInfo info;
   uint8_t ver, mode, type, flags, ac, bc;
   if (!r.u8(ver)) return Status{Error::truncated, "predictive: empty payload"};
-  if (ver != kVersion && ver != kVersionStreams && ver != kVersionMulti) return Status{Error::unsupported_version, "predictive: payload version " + std::to_string(ver) + " (this library reads 1 to 3)"};
+  if (ver < kVersion || ver > kVersionCounted) return Status{Error::unsupported_version, "predictive: payload version " + std::to_string(ver) + " (this library reads 1 to 4)"};
   if (!r.u8(mode) || !r.u8(type) || !r.u8(flags) || r.size() < 8) return Status{Error::truncated, "predictive: payload header is truncated"};
   uint64_t eb = 0;
   for (int i = 0; i < 8; ++i) eb |= static_cast<uint64_t>(r.p[i]) << (8 * i);
@@ -1598,7 +1602,7 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   Reader r{payload.data(), payload.data() + payload.size()};
   uint8_t ver, mode, ptype, flags, ac, bc;
   if (!r.u8(ver)) return {Error::truncated, "predictive: empty payload"};
-  if (ver != kVersion && ver != kVersionStreams && ver != kVersionMulti) return {Error::unsupported_version, "predictive: payload version " + std::to_string(ver) + " (this library reads 1 to 3)"};
+  if (ver < kVersion || ver > kVersionCounted) return {Error::unsupported_version, "predictive: payload version " + std::to_string(ver) + " (this library reads 1 to 4)"};
   if (!r.u8(mode) || !r.u8(ptype) || !r.u8(flags) || r.size() < 8) return {Error::truncated, "predictive: payload header is truncated"};
   uint64_t eb = 0;
   for (int i = 0; i < 8; ++i) eb |= static_cast<uint64_t>(r.p[i]) << (8 * i);
@@ -1618,7 +1622,8 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   if (image && (!is_f || eps != 0 || (mode != kModePredictive && mode != kModeStreams))) return {Error::corrupt_data, "predictive: float-image flag on a lossy or integer payload"};
   if (mode == kModePredictive && is_f && eps == 0 && !image) return {Error::corrupt_data, "predictive: lossless float payload without the float-image flag"};
   if (mode == kModeStreams && ver < kVersionStreams) return {Error::corrupt_data, "predictive: symbol-stream mode in a version 1 payload"};
-  if (((flags & kFlagMulti) != 0) != (ver == kVersionMulti)) return {Error::corrupt_data, "predictive: the multi-axis flag and payload version 3 go together"};
+  if (ver == kVersionCounted && mode != kModePredictive) return {Error::corrupt_data, "predictive: payload version 4 is only for the range-coder mode"};
+  if (ver != kVersionCounted && ((flags & kFlagMulti) != 0) != (ver == kVersionMulti)) return {Error::corrupt_data, "predictive: the multi-axis flag needs payload version 3 or 4, and version 3 needs it"};
   if (mode == kModeStreams && (flags & kFlagCandidates)) return {Error::corrupt_data, "predictive: candidate mode in a symbol-stream payload"};
   if (mode == kModeStreams && is_f && eps == 0 && !image) return {Error::corrupt_data, "predictive: lossless float payload without the float-image flag"};
   if (mode != kModePredictive && mode != kModeStreams && (flags != 0 || ac != 0 || bc != 0)) return {Error::reserved_bits, "predictive: flags and level codes must be zero outside predictive mode"};
@@ -1651,7 +1656,7 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   // stream mask, one section per present symbol stream, extra bits, escapes.
   std::vector<uint8_t> ebuf, xbuf, unused;
   std::span<const uint8_t> rsec, esec, xsec;
-  DecodeSource src;
+  DecodeSource src(ver == kVersionCounted);
   StreamSource ssrc;
   std::vector<std::vector<uint8_t>> sbufs;
   if (mode == kModePredictive) {

@@ -839,7 +839,7 @@ std::vector<PageStats> Reader::page_stats() const {
                                          struct_stored, 4, ph)) {
       // Payload header (predictive-codec.md §3): Version, Mode, Sample_Type, Flags (bit 3 Multi).
       s.predictive_mode = ph[1];
-      s.predictive_multi_axis = ph[0] == 3 && (ph[3] & 8) != 0;
+      s.predictive_multi_axis = (ph[0] == 3 || ph[0] == 4) && (ph[3] & 8) != 0;  // versions 3, 4
     }
   }
   return out;

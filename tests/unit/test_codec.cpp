@@ -972,9 +972,10 @@ namespace {
 
 // EncodeOptions::effort: every level decodes within the bound (bit-exact when lossless) with
 // the same tree; best tries a superset of balanced's candidates on every page, so its file is
-// never larger at a fixed page height; fast stays within 1.6x of best on these smooth and
-// blobby volumes (measured: 1.12x on Marschner-Lobb lossless without LZMA2, 1.49x on u8 blobs
-// at 0.2 sigma, whose integer pages fast keeps pruned).
+// never larger at a fixed page height; fast stays within 1.8x of best on these smooth and
+// blobby volumes (measured: 1.23x on Marschner-Lobb lossless, 1.71x on u8 blobs at 0.2 sigma,
+// whose integer pages fast keeps pruned: 7458 against 4353 bytes, where best gained 14 % from
+// payload version 4's counted adaptation on these 16^3 pages and fast 5 %).
 TEST(Codec, EffortLevelsKeepTheBoundAndOrderTheSizes) {
   const Volume ml = make_ml({40, 36, 30});
   const Volume blobs = make_blobs(SampleType::u8, {48, 40, 36});
@@ -993,7 +994,7 @@ TEST(Codec, EffortLevelsKeepTheBoundAndOrderTheSizes) {
             << mdt::effort_name(eff) << " error " << err;
       }
       EXPECT_LE(size[2], size[1]) << "error " << err;
-      EXPECT_LE(static_cast<double>(size[0]), 1.6 * static_cast<double>(size[2])) << "error " << err;
+      EXPECT_LE(static_cast<double>(size[0]), 1.8 * static_cast<double>(size[2])) << "error " << err;
     }
   }
   mdt::EncodeOptions bad;

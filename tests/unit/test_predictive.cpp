@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "internal/predictive.hpp"
+#include "internal/range_coder.hpp"
 #include "test_support.hpp"
 
 using mdt::Error;
@@ -405,10 +406,18 @@ TEST(Predictive, HeaderErrorsAreNamed) {
     b[i] = v;
     return predictive_decode(SampleType::u16, dims, b, out.data(), nullptr).code();
   };
+  ASSERT_EQ(payload[0], 4);  // mode 1: counted adaptation
   EXPECT_EQ(with(0, 3), Error::corrupt_data);         // version 3 requires the Multi flag
-  EXPECT_EQ(with(3, payload[3] | 8), Error::corrupt_data);  // Multi requires version 3
-  EXPECT_EQ(with(0, 4), Error::unsupported_version);
+  EXPECT_EQ(with(0, 5), Error::unsupported_version);
   EXPECT_EQ(with(0, 0), Error::unsupported_version);
+  {
+    std::vector<uint8_t> b = payload;  // Multi in a version 1 or 2 payload
+    b[3] |= 8;
+    for (uint8_t ver : {uint8_t{1}, uint8_t{2}}) {
+      b[0] = ver;
+      EXPECT_EQ(predictive_decode(SampleType::u16, dims, b, out.data(), nullptr).code(), Error::corrupt_data);
+    }
+  }
   EXPECT_EQ(with(1, 9), Error::corrupt_data);                 // mode
   EXPECT_EQ(with(2, 1), Error::corrupt_data);                 // sample type differs
   EXPECT_EQ(with(3, payload[3] | 0x80), Error::reserved_bits);
@@ -420,13 +429,13 @@ TEST(Predictive, HeaderErrorsAreNamed) {
             Error::truncated);
   auto info = mdt::detail::predictive_peek(payload);
   ASSERT_TRUE(info.is_ok());
-  EXPECT_EQ(info->version, 1);
+  EXPECT_EQ(info->version, 4);
   EXPECT_EQ(info->coded, 64u);
-  // A multi-axis payload is version 3; as version 1 or 2 it is refused.
+  // A multi-axis payload in mode 1 is version 4 too; as version 1 or 2 it is refused.
   const auto multi = small_payload(SampleType::u16, dims, 0.0, &data, 0, 5);
   auto minfo = mdt::detail::predictive_peek(multi);
   ASSERT_TRUE(minfo.is_ok());
-  EXPECT_EQ(minfo->version, 3);
+  EXPECT_EQ(minfo->version, 4);
   EXPECT_TRUE(minfo->multi);
   ASSERT_TRUE(predictive_decode(SampleType::u16, dims, multi, out.data(), nullptr).is_ok());
   for (uint8_t ver : {uint8_t{1}, uint8_t{2}}) {
@@ -573,7 +582,7 @@ TEST(PredictiveMulti, PredictionsFollowTheSpec) {
           ASSERT_TRUE(info.is_ok());
           EXPECT_EQ(info->mode, entropy == 0 ? 1 : 3);
           EXPECT_TRUE(info->multi);
-          EXPECT_EQ(info->version, 3);
+          EXPECT_EQ(info->version, entropy == 0 ? 4 : 3);
           std::vector<uint8_t> out(data.size(), 0);
           for (std::size_t i = 0; i < b.v.size(); ++i) if (b.known[i]) std::memcpy(&out[i * 2], &data[i * 2], 2);
           ASSERT_TRUE(predictive_decode(SampleType::u16, dims, payload, out.data(), b.known.data()).is_ok());
@@ -673,6 +682,7 @@ TEST(PredictiveStreams, MalformedStreamsAreNamed) {
     return code(b).code();
   };
   EXPECT_EQ(edit(0, 1), Error::corrupt_data);   // mode 3 needs payload version 2
+  EXPECT_EQ(edit(0, 4), Error::corrupt_data);   // version 4 is for mode 1 only
   EXPECT_EQ(edit(3, 4), Error::corrupt_data);   // candidate mode is not allowed in mode 3
   EXPECT_EQ(edit(22, 250), Error::corrupt_data);  // symbol 250 is invalid
   EXPECT_EQ(edit(22, 0xff), Error::corrupt_data);  // an escape with no escape bytes
@@ -850,3 +860,133 @@ TEST(Predictive, SharedVolumesHonourTheBound) {
 }
 
 }  // namespace
+
+// ---- counted adaptation (§7.1, payload version 4) -------------------------------------------------
+namespace {
+
+// §9.1's payload in version 4: header, range coder (stored, 11 bytes), escapes (stored, empty).
+const std::vector<uint8_t> kAnnotatedV4 = {0x04, 0x01, 0x01, 0x05, 0, 0, 0, 0, 0, 0, 0, 0, 0x00, 0x00, 0x05, 0x00, 0x0b,
+                                           0x00, 0xf1, 0x7c, 0xf6, 0xc8, 0xc8, 0xed, 0x00, 0x00, 0x00, 0x00, 0x00, 0x00};
+
+// The range encoder of predictive-codec.md §7.1, written from the text: one probability and use
+// count per context; version 4's shift r = min(5, floor(log2(n + 2))), then the clamp to
+// [31, 65505]; versions 1-3 shift by 5.
+struct SpecCoder {
+  std::vector<uint8_t> out;
+  uint64_t low = 0;
+  uint32_t range = 0xFFFFFFFFu;
+  uint32_t cache = 0;
+  uint64_t cache_size = 1;
+  void shift_low() {
+    if ((low % (uint64_t{1} << 32)) < 0xFF000000u || low >= (uint64_t{1} << 32)) {
+      out.push_back(static_cast<uint8_t>((cache + (low >> 32)) % 256));
+      for (uint64_t i = 1; i < cache_size; ++i) out.push_back(static_cast<uint8_t>((0xFF + (low >> 32)) % 256));
+      cache_size = 0;
+      cache = static_cast<uint32_t>((low >> 24) & 0xFF);
+    }
+    cache_size += 1;
+    low = (low & 0x00FFFFFFu) << 8;
+  }
+  static int shift_of(bool counted, uint64_t n) {
+    if (!counted) return 5;
+    int log2 = 0;
+    while ((uint64_t{2} << log2) <= n + 2) ++log2;  // floor(log2(n + 2))
+    return std::min(5, log2);
+  }
+  void bit(uint32_t& p, uint64_t& n, int y, bool counted) {
+    const uint32_t bound = (range >> 16) * p;
+    if (y == 0) range = bound;
+    else low += bound, range -= bound;
+    const int r = shift_of(counted, n);
+    p = y == 0 ? p + ((65536 - p) >> r) : p - (p >> r);
+    p = std::clamp<uint32_t>(p, 31, 65505);
+    n += 1;
+    while (range < (1u << 24)) {
+      range <<= 8;
+      shift_low();
+    }
+  }
+  void finish() {
+    for (int k = 0; k < 5; ++k) shift_low();
+  }
+};
+
+}  // namespace
+
+TEST(PredictiveAdaptation, CountedScheduleMatchesTheSpec) {
+  // The schedule itself: 2 updates at shift 1, 4 at 2, 8 at 3, 16 at 4, then 5.
+  const std::vector<int> expect = {1, 1, 2, 2, 2, 2, 3, 3, 3, 3, 3, 3, 3, 3, 4, 4};
+  for (std::size_t n = 0; n < expect.size(); ++n) EXPECT_EQ(mdt::detail::kCountedShifts[n], expect[n]) << n;
+  for (int n = 30; n < mdt::detail::kUseCap; ++n) EXPECT_EQ(mdt::detail::kCountedShifts[std::size_t(n)], 5) << n;
+  EXPECT_EQ(mdt::detail::kCountedShifts[29], 4);
+  // Skewed bits over a few contexts, some of them used thousands of times (counts past the cap,
+  // probabilities at the clamp): the library's coder writes the spec coder's bytes and reads its
+  // bits back, in both schedules.
+  std::mt19937_64 rng(11);
+  for (bool counted : {false, true}) {
+    SCOPED_TRACE(counted ? "counted" : "fixed");
+    constexpr int kContexts = 7;
+    std::vector<int> ctx, bits;
+    for (int i = 0; i < 20000; ++i) {
+      const int c = static_cast<int>(rng() % 97) % kContexts;  // context 0 most frequent
+      const double p1 = c == 0 ? 0.0005 : (c == 1 ? 0.9995 : 0.1 * c);
+      ctx.push_back(c);
+      bits.push_back(std::uniform_real_distribution<double>(0, 1)(rng) < p1 ? 1 : 0);
+    }
+    SpecCoder spec;
+    std::vector<uint32_t> sp(kContexts, 32768);
+    std::vector<uint64_t> sn(kContexts, 0);
+    mdt::detail::RangeEncoder enc;
+    std::vector<uint16_t> lp(kContexts, 32768);
+    std::vector<uint8_t> ln(kContexts, 0);
+    const uint8_t* shifts = counted ? mdt::detail::kCountedShifts.data() : mdt::detail::kFixedShifts.data();
+    for (std::size_t i = 0; i < bits.size(); ++i) {
+      spec.bit(sp[std::size_t(ctx[i])], sn[std::size_t(ctx[i])], bits[i], counted);
+      enc.bit(lp[std::size_t(ctx[i])], ln[std::size_t(ctx[i])], bits[i], shifts);
+    }
+    spec.finish();
+    enc.finish();
+    EXPECT_EQ(enc.out, spec.out);
+    mdt::detail::RangeDecoder dec;
+    ASSERT_TRUE(dec.init(spec.out));
+    std::vector<uint16_t> dp(kContexts, 32768);
+    std::vector<uint8_t> dn(kContexts, 0);
+    int wrong = 0;
+    for (std::size_t i = 0; i < bits.size(); ++i)
+      wrong += dec.bit(dp[std::size_t(ctx[i])], dn[std::size_t(ctx[i])], shifts) != bits[i];
+    EXPECT_EQ(wrong, 0);
+    EXPECT_FALSE(dec.bad);
+    EXPECT_EQ(dp[0], 65505) << "a run of zeros ends at the clamp";
+  }
+}
+
+// The mode 1 payload of §9.1 (u8, extents {5}, values 10 12 13 40 41, lossless, cubic, no
+// search) as version 4 writes it, and as version 1 wrote it before: both decode to the values,
+// each with its own schedule, and the encoder writes the version 4 bytes.
+TEST(PredictiveAdaptation, AnnotatedPayloadsOfBothSchedules) {
+  const std::vector<uint8_t> v1 = {0x01, 0x01, 0x01, 0x05, 0, 0, 0, 0, 0, 0, 0, 0, 0x00, 0x00, 0x05, 0x00, 0x0b,
+                                   0x00, 0xf1, 0x7c, 0x81, 0xaa, 0x0a, 0x22, 0xf0, 0x00, 0x00, 0x00, 0x00, 0x00};
+  const std::vector<uint8_t> v4 = kAnnotatedV4;
+  const std::vector<uint32_t> dims = {5};
+  const std::vector<uint8_t> values = {10, 12, 13, 40, 41};
+  for (const auto* b : {&v1, &v4}) {
+    std::vector<uint8_t> out(5, 0);
+    const mdt::Status st = predictive_decode(SampleType::u8, dims, *b, out.data(), nullptr);
+    ASSERT_TRUE(st.is_ok()) << st.to_string();
+    EXPECT_EQ(out, values) << "version " << int((*b)[0]);
+  }
+  PredictiveParams p;
+  p.interpolation = 3;
+  p.try_both_interpolations = false;
+  p.try_multi = false;
+  p.try_stored_fallback = false;
+  p.entropy = 0;
+  std::vector<uint8_t> in = values;
+  EXPECT_EQ(predictive_encode(SampleType::u8, dims, in.data(), nullptr, 0.0, p), v4);
+  // The same range-coder bytes under the other schedule do not decode to the values.
+  std::vector<uint8_t> swapped = v4;
+  swapped[0] = 1;
+  std::vector<uint8_t> out(5, 0);
+  const mdt::Status st = predictive_decode(SampleType::u8, dims, swapped, out.data(), nullptr);
+  EXPECT_TRUE(!st.is_ok() || out != values);
+}

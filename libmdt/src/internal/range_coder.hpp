@@ -4,6 +4,7 @@
 // adapted with shift 5. Internal API: not installed, may change.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -14,6 +15,39 @@ namespace mdt::detail {
 
 constexpr int kAdaptShift = 5;
 constexpr uint32_t kTop = 1u << 24;
+
+// Counted adaptation (predictive payload version 4, format-spec/predictive-codec.md §7.1): a
+// probability updated for the (n+1)-th time moves by 1/2^s with s = min(5, floor(log2(n + 2))),
+// so a fresh context learns about as fast as a count would (1/2, 1/2, 1/4 x4, 1/8 x8, ...), then
+// settles at shift 5; the result is clamped to [31, 65505], the range shift 5 alone never
+// leaves. kFixedShifts is the schedule of versions 1-3 (shift 5 from the first update). Uses
+// saturate at kUseCap - 1: every later update shifts by 5.
+constexpr int kUseCap = 32;
+using ShiftTable = std::array<uint8_t, kUseCap>;
+constexpr ShiftTable kCountedShifts = [] {
+  ShiftTable t{};
+  for (int n = 0; n < kUseCap; ++n) {
+    int s = 0;
+    while (s < kAdaptShift && (2 << s) <= n + 2) ++s;  // s = min(5, floor(log2(n + 2)))
+    t[static_cast<std::size_t>(n)] = static_cast<uint8_t>(s);
+  }
+  return t;
+}();
+constexpr ShiftTable kFixedShifts = [] {
+  ShiftTable t{};
+  t.fill(kAdaptShift);
+  return t;
+}();
+constexpr uint16_t kProbMin = 31, kProbMax = 65505;
+
+// One counted update of p after bit b (both coder sides).
+MDT_RC_INLINE void adapt_counted(uint16_t& p, uint8_t& uses, int b, const uint8_t* shifts) {
+  const int s = shifts[uses];
+  uses = static_cast<uint8_t>(uses + (uses < kUseCap - 1));
+  uint32_t q = b == 0 ? p + ((65536u - p) >> s) : p - (p >> s);
+  q = q < kProbMin ? kProbMin : (q > kProbMax ? kProbMax : q);
+  p = static_cast<uint16_t>(q);
+}
 
 MDT_RC_INLINE void adapt0(uint16_t& p) { p = static_cast<uint16_t>(p + ((65536u - p) >> kAdaptShift)); }
 MDT_RC_INLINE void adapt1(uint16_t& p) { p = static_cast<uint16_t>(p - (p >> kAdaptShift)); }
@@ -47,6 +81,21 @@ struct RangeEncoder {
       range -= bound;
       adapt1(p);
     }
+    while (range < kTop) {
+      range <<= 8;
+      shift_low();
+    }
+  }
+  // The same with counted adaptation (adapt_counted).
+  MDT_RC_INLINE void bit(uint16_t& p, uint8_t& uses, int b, const uint8_t* shifts) {
+    const uint32_t bound = (range >> 16) * p;
+    if (b == 0) {
+      range = bound;
+    } else {
+      low += bound;
+      range -= bound;
+    }
+    adapt_counted(p, uses, b, shifts);
     while (range < kTop) {
       range <<= 8;
       shift_low();
@@ -115,6 +164,25 @@ struct RangeDecoder {
       adapt1(pr);
       b = 1;
     }
+    while (range < kTop) {
+      range <<= 8;
+      code = (code << 8) | next();
+    }
+    return b;
+  }
+  // The same with counted adaptation (adapt_counted).
+  MDT_RC_INLINE int bit(uint16_t& pr, uint8_t& uses, const uint8_t* shifts) {
+    const uint32_t bound = (range >> 16) * pr;
+    int b;
+    if (code < bound) {
+      range = bound;
+      b = 0;
+    } else {
+      code -= bound;
+      range -= bound;
+      b = 1;
+    }
+    adapt_counted(pr, uses, b, shifts);
     while (range < kTop) {
       range <<= 8;
       code = (code << 8) | next();
