@@ -162,7 +162,9 @@ int internal::open_read_nowait(const std::string& path) noexcept {
 }
 
 Result<std::vector<uint8_t>> read_file(const std::string& path, uint64_t max_bytes) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  // Not waiting on open: a FIFO with no writer reads as empty at once; a pipe with one (a shell's
+  // <(...)) reads to its end.
+  const int fd = internal::open_read_nowait(path);
   if (fd < 0) return {Error::io_open, "cannot open " + path + ": " + internal::errno_text(errno)};
   struct stat st{};
   if (::fstat(fd, &st) != 0) {

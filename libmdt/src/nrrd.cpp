@@ -40,6 +40,25 @@ struct FileCloser {
 };
 using File = std::unique_ptr<std::FILE, FileCloser>;
 
+// Opens a NRRD header (or attached-data .nrrd) for reading. Like a data file, it must be a
+// regular file: a FIFO is refused at once rather than waited on.
+Result<File> open_header(const std::string& path) {
+  const int fd = internal::open_read_nowait(path);
+  if (fd < 0) return {Error::io_open, "cannot open " + path + ": " + internal::errno_text(errno)};
+  struct stat st{};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    return {Error::io_open, "cannot read " + path + ": not a regular file"};
+  }
+  File f(::fdopen(fd, "rb"));
+  if (!f) {
+    const int err = errno;
+    ::close(fd);
+    return {Error::io_open, "cannot open " + path + ": " + internal::errno_text(err)};
+  }
+  return f;
+}
+
 std::string lower(std::string_view s) {
   std::string r(s);
   for (auto& c : r) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
@@ -626,16 +645,18 @@ std::string data_file_path(const Header& h, const std::string& header_path) {
 }  // namespace
 
 Result<std::string> nrrd_data_file(const std::string& path) {
-  File hf(std::fopen(path.c_str(), "rb"));
-  if (!hf) return Status{Error::io_open, "cannot open " + path + ": " + internal::errno_text(errno)};
+  auto opened = open_header(path);
+  if (!opened) return opened.status();
+  File hf = std::move(opened.value());
   Header h;
   if (auto st = parse_header(hf.get(), path, h); !st) return Status(st.code(), path + ": " + st.message());
   return h.data_file.empty() ? std::string() : data_file_path(h, path);
 }
 
 Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
-  File hf(std::fopen(path.c_str(), "rb"));
-  if (!hf) return {Error::io_open, "cannot open " + path + ": " + internal::errno_text(errno)};
+  auto opened = open_header(path);
+  if (!opened) return opened.status();
+  File hf = std::move(opened.value());
   Header h;
   if (auto st = parse_header(hf.get(), path, h); !st) return Status(st.code(), path + ": " + st.message());
 

@@ -791,11 +791,12 @@ TEST(AtomicWrite, DiskFullIsNoSpaceAndKeepsOldFile) {
 }
 
 // A FIFO (or any file that is not regular) is refused at once, not waited on: named by a
-// header as its data file, given as a raw input, or opened as an .mdt file. Should a call
-// wait, the test opens the FIFO's other end to release it, then fails.
+// header as its data file, given as the header itself, given as a raw input, or opened as an
+// .mdt file; read_file (transfer functions) reads a FIFO with no writer as empty, at once.
+// Should a call wait, the test opens the FIFO's other end to release it, then fails.
 TEST(RawIo, FifoInputsAreRefusedWithoutWaiting) {
   const std::string dir = mdt_test::temp_dir();
-  const std::string fifo = dir + "/pipe.raw";
+  std::string fifo = dir + "/pipe.raw";  // the FIFO refused_at_once releases
   ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0) << std::strerror(errno);
   { std::ofstream h(dir + "/v.nhdr"); h << "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 4 4 4\nencoding: raw\ndata file: pipe.raw\n"; }
   auto refused_at_once = [&](auto&& call) {
@@ -812,6 +813,17 @@ TEST(RawIo, FifoInputsAreRefusedWithoutWaiting) {
   const uint64_t dims[3] = {4, 4, 4};
   EXPECT_EQ(refused_at_once([&] { return mdt::read_raw(fifo, SampleType::u8, dims).code(); }), Error::io_open);
   EXPECT_EQ(refused_at_once([&] { return mdt::Reader::open(fifo).status().code(); }), Error::io_open);
+  const std::string fifo_header = dir + "/pipe.nhdr";
+  ASSERT_EQ(::mkfifo(fifo_header.c_str(), 0600), 0) << std::strerror(errno);
+  fifo = fifo_header;
+  EXPECT_EQ(refused_at_once([&] { return mdt::read_nrrd(fifo_header).code(); }), Error::io_open);
+  EXPECT_EQ(refused_at_once([&] { return mdt::nrrd_data_file(fifo_header).status().code(); }), Error::io_open);
+  EXPECT_EQ(refused_at_once([&] { return mdt::read_volume(fifo_header).code(); }), Error::io_open);
+  EXPECT_EQ(refused_at_once([&] {
+              auto r = mdt::read_file(fifo_header);
+              return r.is_ok() && r->empty() ? Error::io_open : Error::ok;
+            }),
+            Error::io_open);
 }
 
 }  // namespace
