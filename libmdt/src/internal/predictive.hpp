@@ -20,7 +20,7 @@ namespace mdt::detail {
 struct PredictiveParams {
   // 1 = linear, 3 = cubic (SZ3-style interpolation predictor), 4 / 5 = linear / cubic in the
   // multi-axis order (predictive-codec.md §5.2: each sample predicted along every axis on which
-  // it is odd, the predictions weighted by the local smoothness; payload version 3), 0 = pick 1
+  // it is odd, the predictions weighted by the local smoothness; flag Multi: payload version 3, or 4 in mode 1), 0 = pick 1
   // or 3 by a cost estimate on a subsample (one coding pass; try_both_interpolations and
   // try_multi are then ignored).
   int interpolation = 3;
@@ -85,7 +85,7 @@ struct PredictiveInfo {
   int version = 0;
   int mode = 0;           // 0 empty, 1 predictive, 2 stored (zstd of exact samples), 3 streams
   int interpolation = 0;  // 1 or 3 (modes 1 and 3)
-  bool multi = false;     // the multi-axis order (flag Multi, payload version 3)
+  bool multi = false;     // the multi-axis order (flag Multi: payload version 3, or 4 in mode 1)
   bool float_image = false;
   double eps = 0;
   uint64_t coded = 0;     // samples coded (unknown positions)
