@@ -161,6 +161,18 @@ int internal::open_read_nowait(const std::string& path) noexcept {
   return fd;
 }
 
+Result<int> internal::open_regular_nowait(const std::string& path, uint64_t* size) {
+  const int fd = open_read_nowait(path);
+  if (fd < 0) return {Error::io_open, "cannot open " + path + ": " + errno_text(errno)};
+  struct stat st{};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    return {Error::io_open, "cannot read " + path + ": not a regular file"};
+  }
+  if (size) *size = static_cast<uint64_t>(st.st_size);
+  return fd;
+}
+
 Result<std::vector<uint8_t>> read_file(const std::string& path, uint64_t max_bytes) {
   // Not waiting on open: a FIFO with no writer reads as empty at once; a pipe with one (a shell's
   // <(...)) reads to its end.
@@ -209,14 +221,10 @@ Result<Volume> read_raw(const std::string& path, SampleType type, std::span<cons
   auto vol = Volume::create(type, dims, limits);
   if (!vol) return vol.status();
   Volume& v = vol.value();
-  const int fd = internal::open_read_nowait(path);
-  if (fd < 0) return {Error::io_open, "cannot open " + path + ": " + internal::errno_text(errno)};
-  struct stat st{};
-  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-    ::close(fd);
-    return {Error::io_open, "cannot read " + path + ": not a regular file"};
-  }
-  const uint64_t size = static_cast<uint64_t>(st.st_size);
+  uint64_t size = 0;
+  auto opened = internal::open_regular_nowait(path, &size);
+  if (!opened) return opened.status();
+  const int fd = opened.value();
   if (size != v.byte_size()) {
     ::close(fd);
     const std::string msg = path + " holds " + std::to_string(size) + " bytes but " +

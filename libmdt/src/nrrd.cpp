@@ -43,13 +43,9 @@ using File = std::unique_ptr<std::FILE, FileCloser>;
 // Opens a NRRD header (or attached-data .nrrd) for reading. Like a data file, it must be a
 // regular file: a FIFO is refused at once rather than waited on.
 Result<File> open_header(const std::string& path) {
-  const int fd = internal::open_read_nowait(path);
-  if (fd < 0) return {Error::io_open, "cannot open " + path + ": " + internal::errno_text(errno)};
-  struct stat st{};
-  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-    ::close(fd);
-    return {Error::io_open, "cannot read " + path + ": not a regular file"};
-  }
+  auto opened = internal::open_regular_nowait(path);
+  if (!opened) return opened.status();
+  const int fd = opened.value();
   File f(::fdopen(fd, "rb"));
   if (!f) {
     const int err = errno;

@@ -532,7 +532,7 @@ struct EncodeSink {
   Model m;
   std::vector<uint8_t> esc;
   explicit EncodeSink(bool counted) : m(counted) {}
-  MDT_PRED_INLINE void put_bit(int i, int b) { rc.bit(m.p[std::size_t(i)], m.uses[std::size_t(i)], b, m.shifts); }
+  MDT_PRED_INLINE void put_bit(int i, int b) { bit_counted(rc, m.p[std::size_t(i)], m.uses[std::size_t(i)], b, m.shifts); }
   // Codes q (|q| < 2^61), or an escape when esc_value != nullptr. Returns the neighbour state.
   // With nonzero_known the zero flag was already coded (candidate mode, §7.4).
   MDT_PRED_INLINE uint8_t put(const Ctx& c, int64_t q, const void* esc_value, std::size_t esc_size,
@@ -598,7 +598,7 @@ struct DecodeSource : EscapeReader {
   RangeDecoder rc;
   Model m;
   explicit DecodeSource(bool counted) : m(counted) {}
-  MDT_PRED_INLINE int get_bit(int i) { return rc.bit(m.p[std::size_t(i)], m.uses[std::size_t(i)], m.shifts); }
+  MDT_PRED_INLINE int get_bit(int i) { return bit_counted(rc, m.p[std::size_t(i)], m.uses[std::size_t(i)], m.shifts); }
   // Returns false for an escape (value must be read with get_escape).
   MDT_PRED_INLINE bool get(const Ctx& c, int64_t& q, bool nonzero_known = false) {
     if (!nonzero_known && get_bit(zero_index(c)) == 0) {

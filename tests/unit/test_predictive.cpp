@@ -942,7 +942,7 @@ TEST(PredictiveAdaptation, CountedScheduleMatchesTheSpec) {
     const uint8_t* shifts = counted ? mdt::detail::kCountedShifts.data() : mdt::detail::kFixedShifts.data();
     for (std::size_t i = 0; i < bits.size(); ++i) {
       spec.bit(sp[std::size_t(ctx[i])], sn[std::size_t(ctx[i])], bits[i], counted);
-      enc.bit(lp[std::size_t(ctx[i])], ln[std::size_t(ctx[i])], bits[i], shifts);
+      mdt::detail::bit_counted(enc, lp[std::size_t(ctx[i])], ln[std::size_t(ctx[i])], bits[i], shifts);
     }
     spec.finish();
     enc.finish();
@@ -953,7 +953,7 @@ TEST(PredictiveAdaptation, CountedScheduleMatchesTheSpec) {
     std::vector<uint8_t> dn(kContexts, 0);
     int wrong = 0;
     for (std::size_t i = 0; i < bits.size(); ++i)
-      wrong += dec.bit(dp[std::size_t(ctx[i])], dn[std::size_t(ctx[i])], shifts) != bits[i];
+      wrong += mdt::detail::bit_counted(dec, dp[std::size_t(ctx[i])], dn[std::size_t(ctx[i])], shifts) != bits[i];
     EXPECT_EQ(wrong, 0);
     EXPECT_FALSE(dec.bad);
     EXPECT_EQ(dp[0], 65505) << "a run of zeros ends at the clamp";

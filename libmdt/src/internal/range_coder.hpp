@@ -21,7 +21,8 @@ constexpr uint32_t kTop = 1u << 24;
 // so a fresh context learns about as fast as a count would (1/2, 1/2, 1/4 x4, 1/8 x8, ...), then
 // settles at shift 5; the result is clamped to [31, 65505], the range shift 5 alone never
 // leaves. kFixedShifts is the schedule of versions 1-3 (shift 5 from the first update). Uses
-// saturate at kUseCap - 1: every later update shifts by 5.
+// saturate at kUseCap - 1: every later update shifts by 5. Both go through the coders'
+// shift-r bit() (bit_counted below), as the context codec's own schedule does (context_codec.cpp).
 constexpr int kUseCap = 32;
 using ShiftTable = std::array<uint8_t, kUseCap>;
 constexpr ShiftTable kCountedShifts = [] {
@@ -39,15 +40,6 @@ constexpr ShiftTable kFixedShifts = [] {
   return t;
 }();
 constexpr uint16_t kProbMin = 31, kProbMax = 65505;
-
-// One counted update of p after bit b (both coder sides).
-MDT_RC_INLINE void adapt_counted(uint16_t& p, uint8_t& uses, int b, const uint8_t* shifts) {
-  const int s = shifts[uses];
-  uses = static_cast<uint8_t>(uses + (uses < kUseCap - 1));
-  uint32_t q = b == 0 ? p + ((65536u - p) >> s) : p - (p >> s);
-  q = q < kProbMin ? kProbMin : (q > kProbMax ? kProbMax : q);
-  p = static_cast<uint16_t>(q);
-}
 
 MDT_RC_INLINE void adapt0(uint16_t& p) { p = static_cast<uint16_t>(p + ((65536u - p) >> kAdaptShift)); }
 MDT_RC_INLINE void adapt1(uint16_t& p) { p = static_cast<uint16_t>(p - (p >> kAdaptShift)); }
@@ -81,21 +73,6 @@ struct RangeEncoder {
       range -= bound;
       adapt1(p);
     }
-    while (range < kTop) {
-      range <<= 8;
-      shift_low();
-    }
-  }
-  // The same with counted adaptation (adapt_counted).
-  MDT_RC_INLINE void bit(uint16_t& p, uint8_t& uses, int b, const uint8_t* shifts) {
-    const uint32_t bound = (range >> 16) * p;
-    if (b == 0) {
-      range = bound;
-    } else {
-      low += bound;
-      range -= bound;
-    }
-    adapt_counted(p, uses, b, shifts);
     while (range < kTop) {
       range <<= 8;
       shift_low();
@@ -170,25 +147,6 @@ struct RangeDecoder {
     }
     return b;
   }
-  // The same with counted adaptation (adapt_counted).
-  MDT_RC_INLINE int bit(uint16_t& pr, uint8_t& uses, const uint8_t* shifts) {
-    const uint32_t bound = (range >> 16) * pr;
-    int b;
-    if (code < bound) {
-      range = bound;
-      b = 0;
-    } else {
-      code -= bound;
-      range -= bound;
-      b = 1;
-    }
-    adapt_counted(pr, uses, b, shifts);
-    while (range < kTop) {
-      range <<= 8;
-      code = (code << 8) | next();
-    }
-    return b;
-  }
   // The same with the caller's adaptation shift (1..15).
   MDT_RC_INLINE int bit(uint16_t& pr, int shift) {
     const uint32_t bound = (range >> 16) * pr;
@@ -224,5 +182,22 @@ struct RangeDecoder {
     return v;
   }
 };
+
+// One bit with counted adaptation: the coders' shift-r update, then the clamp (§7.1).
+MDT_RC_INLINE int counted_shift(uint8_t& uses, const uint8_t* shifts) {
+  const int r = shifts[uses];
+  uses = static_cast<uint8_t>(uses + (uses < kUseCap - 1));
+  return r;
+}
+MDT_RC_INLINE void clamp_prob(uint16_t& p) { p = p < kProbMin ? kProbMin : (p > kProbMax ? kProbMax : p); }
+MDT_RC_INLINE void bit_counted(RangeEncoder& rc, uint16_t& p, uint8_t& uses, int b, const uint8_t* shifts) {
+  rc.bit(p, b, counted_shift(uses, shifts));
+  clamp_prob(p);
+}
+MDT_RC_INLINE int bit_counted(RangeDecoder& rc, uint16_t& p, uint8_t& uses, const uint8_t* shifts) {
+  const int b = rc.bit(p, counted_shift(uses, shifts));
+  clamp_prob(p);
+  return b;
+}
 
 }  // namespace mdt::detail

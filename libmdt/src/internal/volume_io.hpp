@@ -31,6 +31,10 @@ std::string errno_text(int err);
 // cleared again on what was opened. -1 with errno on failure.
 int open_read_nowait(const std::string& path) noexcept;
 
+// open_read_nowait, then the regular-file check: the descriptor, or io_open naming `path`
+// ("cannot open P: reason" or "cannot read P: not a regular file"); its size in *size if given.
+Result<int> open_regular_nowait(const std::string& path, uint64_t* size = nullptr);
+
 // write_file_atomic in two steps, so that a writer of two files (a detached NRRD header and
 // its data) can write both before replacing either. write_temp_file: the same checks on
 // `path`, then the bytes in a new fsynced temporary file beside it (removed on failure);
