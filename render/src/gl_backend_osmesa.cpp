@@ -5,6 +5,8 @@
 #include <GL/gl.h>
 #include <GL/glext.h>
 
+#include <sys/resource.h>
+
 #include <cstdlib>
 #include <memory>
 #include <string>
@@ -24,6 +26,12 @@ class OsMesaBackend final : public GlBackend {
   mdt::Status init() {
     // Pin the driver before the first context: softpipe gives different bits (notes 1.5).
     setenv("GALLIUM_DRIVER", "llvmpipe", /*overwrite=*/0);
+    // Under an address-space limit (ulimit -v, 250 MB to 1 GB here) llvmpipe's rasterizer
+    // threads crash inside Mesa (SIGSEGV) when their allocations are refused; rasterizing
+    // in the calling thread does not, and gives the same bits (notes 1.5: the thread count
+    // never changes the image). Only when the limit is set and the user has not chosen.
+    if (struct rlimit rl{}; getrlimit(RLIMIT_AS, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY)
+      setenv("LP_NUM_THREADS", "0", /*overwrite=*/0);
     const int attribs[] = {OSMESA_FORMAT, OSMESA_RGBA,
                            OSMESA_DEPTH_BITS, 0,
                            OSMESA_STENCIL_BITS, 0,

@@ -214,6 +214,41 @@ TEST_F(MdtrenderCli, OutOfMemoryIsOneLineFailure) {
   EXPECT_FALSE(std::filesystem::exists(dir_ + "/big.png"));
 }
 
+// Under an address-space limit below about 1 GB, llvmpipe's rasterizer threads used to crash
+// inside Mesa (SIGSEGV, status 139, at 500 MB on 2 cores). At every limit the render now either
+// succeeds with the same image as without a limit, or fails with one line and status 2.
+TEST_F(MdtrenderCli, AddressSpaceLimitNeverCrashesTheRasterizer) {
+  MDT_SKIP_UNDER_ADDRESS_LIMIT_IF_ASAN();
+  const auto in = file(mdt::SynthKind::blobs, {64, 64, 64}, "l.mdt");  // 260k boxes to draw
+  ASSERT_EQ(run(in + " -o " + dir_ + "/ref.png --size 128 -q").code, 0);
+  auto bytes = [](const std::string& path) {
+    std::ifstream f(path, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(f)), {});
+  };
+  const std::string ref = bytes(dir_ + "/ref.png");
+  ASSERT_FALSE(ref.empty());
+  int rendered = 0;
+  for (int limit_kb : {300000, 400000, 450000, 500000, 550000, 600000, 800000}) {
+    const std::string err_path = dir_ + "/lim.txt", png = dir_ + "/lim.png";
+    std::filesystem::remove(png);
+    const std::string cmd = "ulimit -v " + std::to_string(limit_kb) + " && exec env -u DISPLAY -u LP_NUM_THREADS " +
+                            tool() + " " + in + " -o " + png + " --size 128 -q 2>" + err_path + " >/dev/null";
+    const int st = std::system(("sh -c '" + cmd + "'").c_str());
+    std::ifstream e(err_path);
+    const std::string err((std::istreambuf_iterator<char>(e)), {});
+    ASSERT_TRUE(WIFEXITED(st)) << limit_kb << " kB: " << st;
+    const int code = WEXITSTATUS(st);
+    if (code == 0) {
+      EXPECT_TRUE(bytes(png) == ref) << limit_kb << " kB: the image differs from the unlimited render";
+      ++rendered;
+    } else {
+      EXPECT_EQ(code, 2) << limit_kb << " kB: " << err;
+      EXPECT_EQ(lines(err), 1) << limit_kb << " kB: " << err;
+    }
+  }
+  EXPECT_GT(rendered, 0) << "no limit left room for a 128x128 render";
+}
+
 TEST_F(MdtrenderCli, SweepJson) {
   const auto in = file(mdt::SynthKind::blobs, {24, 24, 24}, "s.mdt");
   auto r = run("sweep " + in + " --size 48 --frames 1 --steps 2 --json");
