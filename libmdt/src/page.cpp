@@ -291,6 +291,9 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     // The multi-axis order decodes about half as fast: balanced keeps it where it saves more
     // than kBalancedMultiSlack, and the decode-oriented setting (streams forced) never tries it.
     if (effort == Effort::balanced) pp.multi_slack = kBalancedMultiSlack;
+    // best: both multi-axis stencils. The classic winner's stencil is a good guess, but with
+    // balanced's slacks the classic winner can differ, and best must not end larger.
+    pp.try_multi_both_stencils = effort == Effort::best;
     if (entropy == Entropy::streams) pp.try_multi = false;
     if (interp_hint != 0) {
       pp.interpolation = interp_hint;

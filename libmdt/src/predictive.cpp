@@ -1544,8 +1544,11 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   if (try_m) {
     const int m = out.size() > 3 && (out[3] & kFlagCubic) ? kInterpMulti : kInterpMultiLinear;
     const double penalty = std::isfinite(p.multi_slack) ? std::clamp(p.multi_slack, 1.0, 2.0) : 1.0;
-    if (entropy != 1) consider(m, false, penalty);
-    if (entropy != 0) consider(m, true, penalty);
+    for (int stencil : {m, m == kInterpMulti ? kInterpMultiLinear : kInterpMulti}) {
+      if (stencil != m && !p.try_multi_both_stencils) break;
+      if (entropy != 1) consider(stencil, false, penalty);
+      if (entropy != 0) consider(stencil, true, penalty);
+    }
   }
   if (p.try_stored_fallback) {
     // Exact samples at unknown positions, in index order, zstd-compressed (§4.3).

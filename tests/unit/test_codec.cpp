@@ -1002,6 +1002,31 @@ TEST(Codec, EffortLevelsKeepTheBoundAndOrderTheSizes) {
   EXPECT_EQ(mdt::encode(blobs, bad).code(), mdt::Error::invalid_argument);
 }
 
+// best searches every candidate balanced does. balanced weighs the multi-axis order down
+// (it decodes more slowly), so its classic winner, whose stencil the multi-axis attempt
+// takes, can differ from best's: best tries both stencils. On this field best was 94 bytes
+// larger (243,750 against 243,656) when it tried only its own winner's stencil.
+TEST(Codec, BestIsNeverLargerThanBalanced) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> noise(0, 5);
+  const std::vector<uint64_t> dims = {64, 64, 93};
+  Volume v = Volume::create(SampleType::i16, dims).value();
+  for (uint64_t z = 0, i = 0; z < 93; ++z)
+    for (uint64_t y = 0; y < 64; ++y)
+      for (uint64_t x = 0; x < 64; ++x, ++i)
+        v.set(i, std::round(1000 * std::sin(0.09 * static_cast<double>(x)) * std::cos(0.07 * static_cast<double>(y)) +
+                            8 * static_cast<double>(z) + noise(rng)));
+  mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+  o.effort = mdt::Effort::balanced;
+  auto bal = mdt::encode(v, o);
+  o.effort = mdt::Effort::best;
+  auto best = mdt::encode(v, o);
+  ASSERT_TRUE(bal.is_ok() && best.is_ok());
+  EXPECT_EQ(best->report.pages, bal->report.pages);
+  EXPECT_LE(best->bytes.size(), bal->bytes.size());
+  EXPECT_EQ(compare(decode_all(best->bytes), v).max, 0);
+}
+
 // Effort fast codes large pages as predictive mode 3 (symbol streams) unless they come out very
 // compressible (then the range coder is tried too, or alone when the interpolation estimate
 // already says so); balanced codes both and keeps the streams unless the range coder is more
