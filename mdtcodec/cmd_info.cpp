@@ -54,6 +54,11 @@ void add_frame_rows(const std::optional<mdt::SpaceFrame>& f, std::vector<std::pa
     for (const auto& v : f->measurement_frame) m += (m.empty() ? "" : " ") + vector_text(v);
     rows.emplace_back("measurement_frame", m);
   }
+  if (!f->units.empty()) {
+    std::string u;
+    for (const auto& x : f->units) u += (u.empty() ? "" : " ") + ("\"" + x + "\"");
+    rows.emplace_back("space_units", u);
+  }
 }
 
 void add_metadata_rows(const std::vector<std::pair<std::string, std::string>>& m,
@@ -68,6 +73,8 @@ void add_axes_rows(const std::vector<mdt::AxisInfo>& axes, std::vector<std::pair
     for (auto [name, val] : {std::pair<const char*, const std::string*>{"kind", &a.kind}, {"label", &a.label},
                              {"unit", &a.unit}, {"center", &a.center}})
       if (!val->empty()) t += (t.empty() ? "" : " ") + std::string(name) + "=" + *val;
+    if (a.min) t += (t.empty() ? "" : " ") + std::string("min=") + fmt(*a.min);
+    if (a.thickness) t += (t.empty() ? "" : " ") + std::string("thickness=") + fmt(*a.thickness);
     rows.emplace_back("axis " + std::to_string(j), t.empty() ? "-" : t);
   }
 }
@@ -75,7 +82,9 @@ void add_axes_rows(const std::vector<mdt::AxisInfo>& axes, std::vector<std::pair
 Json axes_json(const std::vector<mdt::AxisInfo>& axes) {
   Json a = Json::array();
   for (const mdt::AxisInfo& x : axes)
-    a.push_back({{"kind", x.kind}, {"label", x.label}, {"unit", x.unit}, {"center", x.center}});
+    a.push_back({{"kind", x.kind}, {"label", x.label}, {"unit", x.unit}, {"center", x.center},
+                 {"min", x.min ? Json(*x.min) : Json(nullptr)},
+                 {"thickness", x.thickness ? Json(*x.thickness) : Json(nullptr)}});
   return a;
 }
 
@@ -93,7 +102,8 @@ Json frame_json(const std::optional<mdt::SpaceFrame>& f) {
               {"dimension", f->dimension},
               {"origin", f->origin.empty() ? Json(nullptr) : Json(f->origin)},
               {"directions", dirs},
-              {"measurement_frame", f->measurement_frame.empty() ? Json(nullptr) : Json(f->measurement_frame)}};
+              {"measurement_frame", f->measurement_frame.empty() ? Json(nullptr) : Json(f->measurement_frame)},
+              {"units", f->units.empty() ? Json(nullptr) : Json(f->units)}};
 }
 
 int info_volume(const InfoArgs& a) {

@@ -6,6 +6,7 @@
 #include <lzma.h>
 #include <zstd.h>
 
+#include <cmath>
 #include <limits>
 
 namespace mdt::detail {
@@ -169,13 +170,28 @@ SampleType coefficient_type(Model m, SampleType data) noexcept {
   return SampleType::f32;
 }
 
+namespace {
+// The strings of the SPACE_FRAME, METADATA and AXES sections: a u32 length, then the bytes.
+void put_string32(ByteWriter& w, const std::string& t) {
+  w.u32(static_cast<uint32_t>(t.size()));
+  for (char c : t) w.u8(static_cast<uint8_t>(c));
+}
+bool get_string32(ByteReader& r, std::string& t) {
+  const uint32_t len = r.u32();
+  const auto b = r.take(len);
+  t.assign(b.begin(), b.end());
+  return r.ok();
+}
+}  // namespace
+
 std::vector<uint8_t> write_space_frame(const SpaceFrame& f) {
   ByteWriter w;
   uint8_t mask = 0;
   for (std::size_t j = 0; j < f.directions.size(); ++j)
     if (!f.directions[j].empty()) mask = static_cast<uint8_t>(mask | (1u << j));
   w.u8(static_cast<uint8_t>(f.dimension));
-  w.u8(static_cast<uint8_t>((f.origin.empty() ? 0 : 1) | (f.measurement_frame.empty() ? 0 : 2)));
+  w.u8(static_cast<uint8_t>((f.origin.empty() ? 0 : 1) | (f.measurement_frame.empty() ? 0 : 2) |
+                            (f.units.empty() ? 0 : 4)));
   w.u8(mask);
   w.u8(static_cast<uint8_t>(f.space.size()));
   for (char c : f.space) w.u8(static_cast<uint8_t>(c));
@@ -184,6 +200,7 @@ std::vector<uint8_t> write_space_frame(const SpaceFrame& f) {
     for (double x : d) w.f64(x);
   for (const auto& m : f.measurement_frame)
     for (double x : m) w.f64(x);
+  for (const auto& u : f.units) put_string32(w, u);
   return std::move(w.bytes());
 }
 
@@ -196,7 +213,7 @@ Status read_space_frame(std::span<const uint8_t> bytes, int rank, SpaceFrame& ou
   const uint8_t name_len = r.u8();
   const auto name = r.take(name_len);
   if (!r.ok()) return {Error::corrupt_data, "space frame section is truncated"};
-  if (flags & ~3u) return {Error::reserved_bits, "reserved space frame flag bits are set"};
+  if (flags & ~7u) return {Error::reserved_bits, "reserved space frame flag bits are set"};
   if (rank < 8 && (mask >> rank) != 0) return {Error::reserved_bits, "space frame names directions of axes the volume does not have"};
   f.space.assign(name.begin(), name.end());
   const auto s = static_cast<std::size_t>(f.dimension);
@@ -217,26 +234,17 @@ Status read_space_frame(std::span<const uint8_t> bytes, int rank, SpaceFrame& ou
     for (auto& m : f.measurement_frame)
       for (auto& x : m) x = r.f64();
   }
+  if (flags & 4) {
+    f.units.resize(s);
+    for (auto& u : f.units)
+      if (!get_string32(r, u)) return {Error::corrupt_data, "space frame section is truncated"};
+  }
   if (!r.ok()) return {Error::corrupt_data, "space frame section is truncated"};
   if (r.remaining() != 0) return {Error::corrupt_data, "space frame section has " + std::to_string(r.remaining()) + " bytes after its last field"};
   if (auto st = check_space_frame(f, rank); !st) return {Error::corrupt_data, st.message()};
   out = std::move(f);
   return Status::ok();
 }
-
-namespace {
-// The strings of the METADATA and AXES sections: a u32 length, then the bytes.
-void put_string32(ByteWriter& w, const std::string& t) {
-  w.u32(static_cast<uint32_t>(t.size()));
-  for (char c : t) w.u8(static_cast<uint8_t>(c));
-}
-bool get_string32(ByteReader& r, std::string& t) {
-  const uint32_t len = r.u32();
-  const auto b = r.take(len);
-  t.assign(b.begin(), b.end());
-  return r.ok();
-}
-}  // namespace
 
 std::vector<uint8_t> write_metadata(const std::vector<std::pair<std::string, std::string>>& m) {
   ByteWriter w;
@@ -267,6 +275,17 @@ std::vector<uint8_t> write_axes(const std::vector<AxisInfo>& axes) {
   w.u8(static_cast<uint8_t>(axes.size()));
   for (const AxisInfo& a : axes)
     for (const std::string* t : {&a.kind, &a.label, &a.unit, &a.center}) put_string32(w, *t);
+  // Extension (mdt-format §6.5): per-axis mins and thicknesses, only when one is given.
+  const bool mins = std::any_of(axes.begin(), axes.end(), [](const AxisInfo& a) { return a.min.has_value(); });
+  const bool thick = std::any_of(axes.begin(), axes.end(), [](const AxisInfo& a) { return a.thickness.has_value(); });
+  if (mins || thick) {
+    w.u8(static_cast<uint8_t>((mins ? 1 : 0) | (thick ? 2 : 0)));
+    const double none = std::numeric_limits<double>::quiet_NaN();
+    if (mins)
+      for (const AxisInfo& a : axes) w.f64(a.min.value_or(none));
+    if (thick)
+      for (const AxisInfo& a : axes) w.f64(a.thickness.value_or(none));
+  }
   return std::move(w.bytes());
 }
 
@@ -279,7 +298,20 @@ Status read_axes(std::span<const uint8_t> bytes, int rank, std::vector<AxisInfo>
   for (AxisInfo& a : axes)
     for (std::string* t : {&a.kind, &a.label, &a.unit, &a.center})
       if (!get_string32(r, *t)) return {Error::corrupt_data, "axes section is truncated"};
-  if (r.remaining() != 0) return {Error::corrupt_data, "axes section has " + std::to_string(r.remaining()) + " bytes after its last axis"};
+  if (r.remaining() != 0) {
+    const uint8_t ext = r.u8();
+    if (ext == 0 || (ext & ~3u)) return {Error::reserved_bits, "axes section extension flags " + std::to_string(ext) + " are zero or reserved"};
+    for (int bit = 0; bit < 2; ++bit) {
+      if (!((ext >> bit) & 1)) continue;
+      for (AxisInfo& a : axes) {
+        const double x = r.f64();
+        if (std::isnan(x)) continue;  // not given for this axis
+        (bit == 0 ? a.min : a.thickness) = x;
+      }
+    }
+    if (!r.ok()) return {Error::corrupt_data, "axes section is truncated"};
+    if (r.remaining() != 0) return {Error::corrupt_data, "axes section has " + std::to_string(r.remaining()) + " bytes after its last field"};
+  }
   if (auto st = check_axis_info(axes, rank); !st) return {Error::corrupt_data, st.message()};
   out = std::move(axes);
   return Status::ok();

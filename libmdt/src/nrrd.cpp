@@ -194,6 +194,10 @@ struct Header {
   std::vector<std::pair<std::string, std::string>> key_values;  // "key:=value" lines
   std::vector<std::string> kinds, labels, units, centers;        // per axis; "" = not given
   std::size_t kinds_line = 0, labels_line = 0, units_line = 0, centers_line = 0;
+  std::vector<double> axis_mins, thicknesses;  // per axis; NaN = not given
+  std::size_t axis_mins_line = 0, thicknesses_line = 0;
+  std::vector<std::string> space_units;  // per space axis
+  std::size_t space_units_line = 0;
   std::optional<Endian> endian;
   std::optional<Encoding> encoding;
   std::string data_file;
@@ -207,10 +211,9 @@ struct Header {
 // scalar volume needs here.
 bool is_ignored_field(const std::string& f) {
   static constexpr std::string_view kIgnored[] = {
-      "content", "number", "block size", "blocksize", "thicknesses", "axis mins", "axismins",
+      "content", "number", "block size", "blocksize",
       "axis maxs", "axismaxs", "min", "max",
-      "old min", "oldmin", "old max", "oldmax", "sample units", "sampleunits", "space units",
-      "spaceunits"};
+      "old min", "oldmin", "old max", "oldmax", "sample units", "sampleunits"};
   return std::find(std::begin(kIgnored), std::end(kIgnored), f) != std::end(kIgnored);
 }
 
@@ -381,6 +384,24 @@ Status parse_field(const std::string& field, std::string_view value, std::size_t
     at = line;
     return parse_quoted(value, line, labels ? "labels" : "units", labels ? h.labels : h.units);
   }
+  if (field == "space units" || field == "spaceunits") {
+    if (dup(h.space_units_line)) return parse_err(line, "duplicate field 'space units'");
+    h.space_units_line = line;
+    return parse_quoted(value, line, "space units", h.space_units);
+  }
+  if (field == "axis mins" || field == "axismins" || field == "thicknesses") {
+    const bool mins = field != "thicknesses";
+    std::size_t& at = mins ? h.axis_mins_line : h.thicknesses_line;
+    if (dup(at)) return parse_err(line, "duplicate field '" + std::string(mins ? "axis mins" : "thicknesses") + "'");
+    at = line;
+    for (auto tok : split_ws(value)) {
+      double x = 0;
+      if (!parse_double(tok, x) || std::isinf(x))
+        return parse_err(line, std::string(mins ? "axis min" : "thickness") + " '" + std::string(tok).substr(0, 32) + "' is not a finite number or nan");
+      (mins ? h.axis_mins : h.thicknesses).push_back(x);
+    }
+    return Status::ok();
+  }
   if (is_ignored_field(field)) return Status::ok();
   return parse_err(line, "unknown field '" + field + "'");
 }
@@ -446,6 +467,11 @@ Status parse_header(std::FILE* f, const std::string& path, Header& h) {
     if (at != 0 && vals->size() != static_cast<std::size_t>(h.dimension))
       return parse_err(at, std::string(name) + " has " + std::to_string(vals->size()) + " values but dimension is " +
                                std::to_string(h.dimension));
+  for (auto [vals, at, name] : {std::make_tuple(&h.axis_mins, h.axis_mins_line, "axis mins"),
+                                 std::make_tuple(&h.thicknesses, h.thicknesses_line, "thicknesses")})
+    if (at != 0 && vals->size() != static_cast<std::size_t>(h.dimension))
+      return parse_err(at, std::string(name) + " has " + std::to_string(vals->size()) + " values but dimension is " +
+                               std::to_string(h.dimension));
   // The space fields (NRRD: 'space' or 'space dimension' first, then per-axis directions).
   if (h.space_line != 0 && h.space_dimension_line != 0)
     return parse_err(h.space_dimension_line, "'space' and 'space dimension' are both given");
@@ -459,6 +485,8 @@ Status parse_header(std::FILE* f, const std::string& path, Header& h) {
     space_at = h.directions_line;
   }
   if (space_at == 0 && h.origin_line != 0) return parse_err(h.origin_line, "space origin without 'space directions'");
+  // Space units without a space (teem refuses them; other writers emit them) have no frame to
+  // belong to: they are ignored.
   if (space_at == 0 && h.measurement_line != 0)
     return parse_err(h.measurement_line, "measurement frame without 'space directions'");
   if (space_at != 0) {
@@ -479,8 +507,13 @@ Status parse_header(std::FILE* f, const std::string& path, Header& h) {
         return parse_err(h.directions_line, "direction of axis " + std::to_string(j) + " is zero");
       if (h.spacings_line != 0 && std::isfinite(h.spacings[j]))
         return parse_err(h.spacings_line, "axis " + std::to_string(j) + " has both a spacing and a space direction");
+      if (h.axis_mins_line != 0 && !std::isnan(h.axis_mins[j]))  // as teem: the origin places it
+        return parse_err(h.axis_mins_line, "axis " + std::to_string(j) + " has both an axis min and a space direction");
     }
     if (!any) return parse_err(h.directions_line, "space directions are all 'none'");
+    if (h.space_units_line != 0 && h.space_units.size() != sd)
+      return parse_err(h.space_units_line, "space units has " + std::to_string(h.space_units.size()) +
+                                               " values but the space dimension is " + std::to_string(sd));
     if (h.origin_line != 0 && h.origin.size() != sd)
       return parse_err(h.origin_line, "space origin has " + std::to_string(h.origin.size()) +
                                           " values but the space dimension is " + std::to_string(sd));
@@ -675,13 +708,15 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
     v.set_spacing(std::move(sp));
   }
   v.set_metadata(std::move(h.key_values));
-  if (h.kinds_line || h.labels_line || h.units_line || h.centers_line) {
+  if (h.kinds_line || h.labels_line || h.units_line || h.centers_line || h.axis_mins_line || h.thicknesses_line) {
     std::vector<AxisInfo> axes(static_cast<std::size_t>(h.dimension));
     for (std::size_t j = 0; j < axes.size(); ++j) {
       if (h.kinds_line) axes[j].kind = h.kinds[j];
       if (h.labels_line) axes[j].label = h.labels[j];
       if (h.units_line) axes[j].unit = h.units[j];
       if (h.centers_line) axes[j].center = h.centers[j];
+      if (h.axis_mins_line && !std::isnan(h.axis_mins[j])) axes[j].min = h.axis_mins[j];
+      if (h.thicknesses_line && !std::isnan(h.thicknesses[j])) axes[j].thickness = h.thicknesses[j];
     }
     if (auto st = check_axis_info(axes, h.dimension); !st) return {Error::parse_error, path + ": " + st.message()};
     v.set_axes(std::move(axes));
@@ -693,6 +728,9 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
     fr.origin = h.origin;
     fr.directions = h.directions;
     fr.measurement_frame = h.measurement_frame;
+    // All-empty units say nothing: kept as none, so a frame compares equal after a round trip.
+    if (std::any_of(h.space_units.begin(), h.space_units.end(), [](const std::string& u) { return !u.empty(); }))
+      fr.units = h.space_units;
     if (auto st = check_space_frame(fr, h.dimension); !st) return {Error::parse_error, path + ": " + st.message()};
     v.set_frame(std::move(fr));
   }
@@ -769,6 +807,14 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
     data = payload;
   }
 
+  auto quoted = [](const std::string& t) {
+    std::string r = "\"";
+    for (char c : t) {
+      if (c == '"' || c == '\\') r += '\\';
+      r += c;
+    }
+    return r + "\"";
+  };
   std::string hdr = "NRRD0004\n";
   hdr += "# Complete NRRD file format specification at:\n";
   hdr += "# http://teem.sourceforge.net/nrrd/format.html\n";
@@ -809,6 +855,10 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
       hdr += "\nmeasurement frame:";
       for (const auto& m : fr->measurement_frame) hdr += " " + vec(m);
     }
+    if (!fr->units.empty()) {
+      hdr += "\nspace units:";
+      for (const auto& u : fr->units) hdr += " " + quoted(u);
+    }
   }
   if (any_none) {  // NRRD: an axis with a space direction has no spacing ("nan")
     hdr += "\nspacings:";
@@ -822,14 +872,9 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
   hdr += opt.gzip ? "encoding: gzip\n" : "encoding: raw\n";
   if (auto st = check_metadata(v.metadata()); !st) return st;
   if (auto st = check_axis_info(v.axes(), v.rank()); !st) return st;
-  auto quoted = [](const std::string& t) {
-    std::string r = "\"";
-    for (char c : t) {
-      if (c == '"' || c == '\\') r += '\\';
-      r += c;
-    }
-    return r + "\"";
-  };
+  for (std::size_t j = 0; j < v.axes().size(); ++j)  // teem refuses both on one axis
+    if (v.axes()[j].min && fr && !fr->directions[j].empty())
+      return {Error::invalid_argument, "axis " + std::to_string(j) + " has both an axis min and a space direction"};
   const std::vector<AxisInfo>& ax = v.axes();
   auto any = [&](std::string AxisInfo::*f) {
     return std::any_of(ax.begin(), ax.end(), [&](const AxisInfo& a) { return !(a.*f).empty(); });
@@ -848,6 +893,15 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
   put("centerings", &AxisInfo::center, false);
   put("labels", &AxisInfo::label, true);
   put("units", &AxisInfo::unit, true);
+  auto put_number = [&](const char* name, std::optional<double> AxisInfo::*f) {
+    if (std::none_of(ax.begin(), ax.end(), [&](const AxisInfo& a) { return (a.*f).has_value(); })) return;
+    hdr += name;
+    hdr += ':';
+    for (const AxisInfo& a : ax) hdr += ' ' + ((a.*f) ? shortest(*(a.*f)) : std::string("nan"));
+    hdr += '\n';
+  };
+  put_number("axis mins", &AxisInfo::min);
+  put_number("thicknesses", &AxisInfo::thickness);
   for (const auto& [key, value] : v.metadata()) hdr += key + ":=" + value + "\n";
 
   if (opt.detached) {

@@ -935,8 +935,12 @@ Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
   out.set_metadata(m.info.metadata);
   if (!m.info.axes.empty()) {  // a slice drops its fixed axes' descriptions
     std::vector<AxisInfo> axes;
-    for (int j = 0; j < k; ++j)
-      if (!fixed[j]) axes.push_back(m.info.axes[static_cast<std::size_t>(j)]);
+    for (int j = 0; j < k; ++j) {
+      if (fixed[j]) continue;
+      axes.push_back(m.info.axes[static_cast<std::size_t>(j)]);
+      // A region starts lo samples further along: its first sample's position.
+      if (std::optional<double>& mn = axes.back().min; mn && lo[j] > 0) *mn += static_cast<double>(lo[j]) * m.h.spacing[j];
+    }
     if (axes.size() == odims.size()) out.set_axes(std::move(axes));
   }
   if (m.info.frame) {

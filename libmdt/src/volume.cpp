@@ -162,6 +162,11 @@ Status check_space_frame(const SpaceFrame& f, int rank) {
         if (!std::isfinite(x)) return bad("measurement frame is not finite");
     }
   }
+  if (!f.units.empty()) {
+    if (f.units.size() != s) return bad(std::to_string(f.units.size()) + " space units, not " + std::to_string(s));
+    for (const auto& u : f.units)
+      if (u.find_first_of(std::string("\n\r\0", 3)) != std::string::npos) return bad("a space unit holds a line break or NUL");
+  }
   return Status::ok();
 }
 
@@ -182,6 +187,8 @@ Status check_axis_info(const std::vector<AxisInfo>& axes, int rank) {
     if (a.kind.find_first_of(" \t\"") != std::string::npos) return {Error::invalid_argument, at + "kind '" + a.kind.substr(0, 32) + "' is not one word"};
     if (!a.center.empty() && a.center != "cell" && a.center != "node")
       return {Error::invalid_argument, at + "center '" + a.center.substr(0, 32) + "' is neither cell nor node"};
+    if ((a.min && !std::isfinite(*a.min)) || (a.thickness && !std::isfinite(*a.thickness)))
+      return {Error::invalid_argument, at + "min or thickness is not finite"};
   }
   return Status::ok();
 }

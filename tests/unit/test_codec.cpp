@@ -693,7 +693,8 @@ TEST_F(SpaceFrameFile, IsOptionalAndChecked) {
   }
   EXPECT_EQ(open_error(with_frame_byte(0, 9)), mdt::Error::corrupt_data);     // dimension 9
   EXPECT_EQ(open_error(with_frame_byte(0, 2)), mdt::Error::corrupt_data);     // not the name's dimension
-  EXPECT_EQ(open_error(with_frame_byte(1, 7)), mdt::Error::reserved_bits);    // reserved flag bit
+  EXPECT_EQ(open_error(with_frame_byte(1, 11)), mdt::Error::reserved_bits);   // reserved flag bit 3
+  EXPECT_EQ(open_error(with_frame_byte(1, 7)), mdt::Error::corrupt_data);     // space units flagged, none there
   EXPECT_EQ(open_error(with_frame_byte(1, 1)), mdt::Error::corrupt_data);     // no measurement frame: bytes left over
   EXPECT_EQ(open_error(with_frame_byte(2, 0x0f)), mdt::Error::reserved_bits); // axis 3 of a 3-D file
   EXPECT_EQ(open_error(with_frame_byte(2, 0x03)), mdt::Error::corrupt_data);  // one direction short: bytes left over
@@ -774,6 +775,68 @@ TEST_F(SpaceFrameFile, AxisInfoIsKeptAndSlicesDropTheirAxes) {
   bad.set_axes({{"domain", "", "", "middle"}, {}, {}});
   EXPECT_EQ(mdt::encode(bad, mdt::EncodeOptions::lossless()).code(), mdt::Error::invalid_argument);
   bad.set_axes({{}, {}});
+  EXPECT_EQ(mdt::encode(bad, mdt::EncodeOptions::lossless()).code(), mdt::Error::invalid_argument);
+}
+
+// Space units (SPACE_FRAME flag bit 2), axis mins and thicknesses (the AXES extension): kept
+// through encode and decode; a region moves each axis min to its first sample (min + lo x
+// spacing, worked by hand below); a slice drops the fixed axis' entry.
+TEST_F(SpaceFrameFile, SpaceUnitsAxisMinsAndThicknessesAreKept) {
+  Volume w = v;
+  mdt::SpaceFrame f = frame;
+  f.units = {"mm", "mm", ""};
+  w.set_frame(f);
+  const std::vector<mdt::AxisInfo> axes = {{"domain", "x", "mm", "cell", 10.0, 1.5},
+                                           {"", "", "", "", std::nullopt, 2.0},
+                                           {"time", "", "s", "node", 0.25, std::nullopt}};
+  w.set_axes(axes);
+  auto e = mdt::encode(w, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  auto r = mdt::Reader::open_memory(e->bytes);
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  EXPECT_EQ(r->info().frame, f);
+  EXPECT_EQ(r->info().axes, axes);
+  EXPECT_EQ(decode_all(e->bytes).axes(), axes);
+  mdt::DecodeOptions d;
+  d.region = mdt::Region{{4, 2, 5}, {9, 12, 10}};  // spacing 0.5, 2, 1.5
+  Volume reg = decode_all(e->bytes, d);
+  ASSERT_EQ(reg.axes().size(), 3u);
+  EXPECT_EQ(reg.axes()[0].min, 12.0);  // 10 + 4 x 0.5
+  EXPECT_EQ(reg.axes()[1].min, std::nullopt);
+  EXPECT_EQ(reg.axes()[2].min, 7.75);  // 0.25 + 5 x 1.5
+  EXPECT_EQ(reg.axes()[0].thickness, 1.5);
+  EXPECT_EQ(reg.axes()[1].thickness, 2.0);
+  ASSERT_TRUE(reg.frame().has_value());
+  EXPECT_EQ(reg.frame()->units, f.units);
+  mdt::DecodeOptions sl;
+  sl.fixed = {{0, 3}};
+  Volume s = decode_all(e->bytes, sl);
+  EXPECT_EQ(s.axes(), (std::vector<mdt::AxisInfo>{axes[1], axes[2]}));
+  EXPECT_EQ(s.frame()->units, f.units);  // units belong to the space, not to an axis
+
+  // Checked: extension flags zero or reserved, values cut short, a non-finite min.
+  const uint64_t sec = [&] {
+    uint64_t size;
+    std::memcpy(&size, e->bytes.data() + entry_of(e->bytes, 19) + 16, 8);
+    return size;
+  }();
+  const std::size_t ext = static_cast<std::size_t>(sec) - 1 - 2 * 3 * 8;  // flags byte, mins, thicknesses
+  auto mutate = [&](std::size_t at, uint8_t value) { return open_error(with_section_byte(e->bytes, 19, at, value)); };
+  EXPECT_EQ(mutate(ext, 0), mdt::Error::reserved_bits);
+  EXPECT_EQ(mutate(ext, 7), mdt::Error::reserved_bits);
+  EXPECT_EQ(mutate(ext, 1), mdt::Error::corrupt_data);                 // thicknesses' bytes left over
+  // Axis 0's min made +inf (its two high bytes 0x7f 0xf0): not finite. A NaN means not given.
+  EXPECT_EQ(open_error(with_section_byte(with_section_byte(e->bytes, 19, ext + 7, 0xf0), 19, ext + 8, 0x7f)),
+            mdt::Error::corrupt_data);
+  Volume bad = w;
+  std::vector<mdt::AxisInfo> inf_axes = axes;
+  inf_axes[1].thickness = std::numeric_limits<double>::infinity();
+  bad.set_axes(inf_axes);
+  EXPECT_EQ(mdt::encode(bad, mdt::EncodeOptions::lossless()).code(), mdt::Error::invalid_argument);
+  mdt::SpaceFrame two_units = f;
+  two_units.units = {"mm", "mm"};
+  bad = w;
+  bad.set_frame(two_units);
   EXPECT_EQ(mdt::encode(bad, mdt::EncodeOptions::lossless()).code(), mdt::Error::invalid_argument);
 }
 

@@ -414,6 +414,61 @@ TEST(NrrdRead, PerAxisFieldsAreKept) {
   }
 }
 
+// "space units" (with a space), "axis mins" and "thicknesses" are kept ("nan": not given) and
+// written back; an axis min on an axis with a space direction is refused, as teem does.
+TEST(NrrdRead, SpaceUnitsAxisMinsAndThicknessesAreKept) {
+  const std::string dir = mdt_test::temp_dir();
+  Volume v = noise(SampleType::u8, {4, 3, 2}, 2);
+  write_bytes(dir + "/a.raw", bytes_of(v));
+  write_text(dir + "/a.nhdr", header("uchar", "4 3 2", 3,
+                                     "space: RAS\nspace directions: (0.5,0,0) (0,0.5,0) none\n"
+                                     "space units: \"mm\" \"\\\"um\\\"\" \"mm\"\n"
+                                     "axis mins: nan nan -3.25\nthicknesses: 1.2 nan 4\nspacings: nan nan 2\n"
+                                     "encoding: raw\ndata file: a.raw\n"));
+  auto r = mdt::read_nrrd(dir + "/a.nhdr");
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  ASSERT_TRUE(r->frame().has_value());
+  EXPECT_EQ(r->frame()->units, (std::vector<std::string>{"mm", "\"um\"", "mm"}));
+  ASSERT_EQ(r->axes().size(), 3u);
+  EXPECT_EQ(r->axes()[0].min, std::nullopt);
+  EXPECT_EQ(r->axes()[2].min, -3.25);
+  EXPECT_EQ(r->axes()[0].thickness, 1.2);
+  EXPECT_EQ(r->axes()[1].thickness, std::nullopt);
+  EXPECT_EQ(r->axes()[2].thickness, 4.0);
+  ASSERT_TRUE(mdt::write_nrrd(*r, dir + "/w.nhdr").is_ok());
+  const std::vector<uint8_t> wb = slurp(dir + "/w.nhdr");
+  const std::string text(wb.begin(), wb.end());
+  EXPECT_NE(text.find("space units: \"mm\" \"\\\"um\\\"\" \"mm\"\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("axis mins: nan nan -3.25\n"), std::string::npos) << text;
+  EXPECT_NE(text.find("thicknesses: 1.2 nan 4\n"), std::string::npos) << text;
+  auto back = mdt::read_nrrd(dir + "/w.nhdr");
+  ASSERT_TRUE(back.is_ok()) << back.status().to_string();
+  EXPECT_EQ(back->frame(), r->frame());
+  EXPECT_EQ(back->axes(), r->axes());
+  // The writer refuses what teem would refuse to read.
+  Volume bad = *r;
+  std::vector<mdt::AxisInfo> ax = r->axes();
+  ax[0].min = 1.0;
+  bad.set_axes(ax);
+  EXPECT_EQ(mdt::write_nrrd(bad, dir + "/x.nhdr").code(), Error::invalid_argument);
+  EXPECT_FALSE(fs::exists(dir + "/x.nhdr"));
+  // Malformed.
+  for (const auto& [extra, part] : std::vector<std::pair<std::string, std::string>>{
+           {"axis mins: 1 2\n", "line 5: axis mins has 2 values but dimension is 3"},
+           {"thicknesses: 1 x 2\n", "line 5: thickness 'x' is not a finite number or nan"},
+           {"axis mins: 1 inf 2\n", "line 5: axis min 'inf' is not a finite number or nan"},
+           {"space: RAS\nspace directions: (1,0,0) (0,1,0) (0,0,1)\naxis mins: 0 nan nan\n",
+            "line 7: axis 0 has both an axis min and a space direction"},
+           {"space: RAS\nspace directions: (1,0,0) (0,1,0) (0,0,1)\nspace units: \"mm\" \"mm\"\n",
+            "line 7: space units has 2 values but the space dimension is 3"}}) {
+    write_text(dir + "/c.nhdr", header("uchar", "4 3 2", 3, extra + "encoding: raw\ndata file: a.raw\n"));
+    auto c = mdt::read_nrrd(dir + "/c.nhdr");
+    ASSERT_FALSE(c.is_ok()) << extra;
+    EXPECT_EQ(c.code(), Error::parse_error);
+    EXPECT_NE(c.status().message().find(part), std::string::npos) << c.status().message();
+  }
+}
+
 // nrrd_data_file: the data file a header names, resolved against the header's directory (an
 // absolute path as given), "" for an attached header; a malformed or multi-file header is the
 // read's own error.

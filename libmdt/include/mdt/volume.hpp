@@ -50,6 +50,8 @@ struct SpaceFrame {
   // NRRD's "measurement frame" (the frame of vector or tensor sample values, e.g. diffusion
   // gradients): empty, or s vectors of s finite values.
   std::vector<std::vector<double>> measurement_frame;
+  // NRRD's "space units": empty, or s strings ("mm", ...; an empty string: not given).
+  std::vector<std::string> units;
   bool operator==(const SpaceFrame&) const = default;
 };
 
@@ -61,19 +63,26 @@ double direction_length(std::span<const double> d) noexcept;
 std::optional<std::pair<std::string, int>> canonical_space(std::string_view name);
 // invalid_argument unless the frame fits a volume of this rank: 1 <= dimension <= 8, space
 // empty or a known name of that dimension, origin empty or of s finite values, one direction
-// entry per axis, each empty or of s finite values, not all zero, and at least one direction.
+// entry per axis, each empty or of s finite values, not all zero, and at least one direction;
+// units empty or s strings without line breaks or NUL.
 Status check_space_frame(const SpaceFrame& f, int rank);
 
-// Per-axis descriptions (NRRD's "kinds", "labels", "units", "centerings"); empty = not given.
+// Per-axis descriptions (NRRD's "kinds", "labels", "units", "centerings", "axis mins",
+// "thicknesses"); empty = not given.
 struct AxisInfo {
   std::string kind;    // "domain", "space", "time", "list", "RGB-color", ... (one word)
   std::string label;   // free text
   std::string unit;    // free text ("mm", "s", ...)
   std::string center;  // "cell" or "node"
+  // Position of the axis' first sample (NRRD "axis mins"; for axes without a space direction).
+  // A region decode moves it to the region's first sample: min + lo * spacing.
+  std::optional<double> min;
+  std::optional<double> thickness;  // slice thickness (NRRD "thicknesses")
   bool operator==(const AxisInfo&) const = default;
 };
 // invalid_argument unless `axes` is empty or has one entry per axis, with no line break or
-// NUL in any string, no white space in kinds, and centers empty, "cell" or "node".
+// NUL in any string, no white space in kinds, centers empty, "cell" or "node", and every
+// given min and thickness finite.
 Status check_axis_info(const std::vector<AxisInfo>& axes, int rank);
 
 // invalid_argument naming the first bad entry of Volume::metadata() (see there).
