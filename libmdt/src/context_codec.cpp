@@ -83,6 +83,25 @@ int palette_index(const std::vector<int64_t>& pal, int64_t v) {
   return it != pal.end() && *it == v ? static_cast<int>(it - pal.begin()) : -1;
 }
 
+// The same for the samples of one page: a table over every value of an 8-bit type (each sample
+// looks up its neighbour's row: a binary search per sample was a tenth of a noisy page's
+// decode), the search for wider types.
+template <class T>
+struct PaletteIndex {
+  explicit PaletteIndex(const std::vector<int64_t>& p) : pal(p) {
+    if constexpr (sizeof(T) == 1) {
+      row.fill(-1);
+      for (std::size_t q = 0; q < pal.size(); ++q) row[static_cast<uint8_t>(static_cast<T>(pal[q]))] = static_cast<int16_t>(q);
+    }
+  }
+  int operator()(int64_t v) const {
+    if constexpr (sizeof(T) == 1) return row[static_cast<uint8_t>(static_cast<T>(v))];
+    else return palette_index(pal, v);
+  }
+  const std::vector<int64_t>& pal;
+  std::array<int16_t, sizeof(T) == 1 ? 256 : 1> row{};
+};
+
 // The neighbours of one sample (§7.4): candidates in order, deduplicated, and the context.
 struct Neighbours {
   int64_t cand[kMaxRank + 2];
@@ -210,6 +229,7 @@ std::vector<uint8_t> encode_typed(int k, const uint64_t* n, const T* v, const ui
   for (std::size_t q = 1; q < pal.size(); ++q) put_varint(out, static_cast<uint64_t>(pal[q] - pal[q - 1] - 1));
   const int nbits = bits_for(pal.size());
   auto tables = std::make_unique<Tables>();
+  const PaletteIndex<T> index_of(pal);
   RangeEncoder rc;
   rc.out.reserve(total / 8 + 64);
   // With a budget of 1 new value in `early_rate` samples, also give up early where the share of
@@ -228,9 +248,9 @@ std::vector<uint8_t> encode_typed(int k, const uint64_t* n, const T* v, const ui
       over = true;
       return false;
     }
-    const int row = nb.has_a0 ? palette_index(pal, nb.a0) : -1;
+    const int row = nb.has_a0 ? index_of(nb.a0) : -1;
     Prob* pr = tables->pal[row < 0 ? 256 : row];
-    const int idx = palette_index(pal, x);
+    const int idx = index_of(x);
     unsigned node = 1;
     for (int b = nbits - 1; b >= 0; --b) {
       const int bit = (idx >> b) & 1;
@@ -276,6 +296,7 @@ Status decode_typed(int k, const uint64_t* n, std::span<const uint8_t> payload, 
     return {Error::corrupt_data, "context payload: range-coder stream shorter than 5 bytes or not starting with 0"};
   const int nbits = bits_for(pal.size());
   auto tables = std::make_unique<Tables>();
+  const PaletteIndex<T> index_of(pal);
   const char* why = nullptr;
   walk(k, n, known, [&](uint64_t i) { return static_cast<int64_t>(v[i]); }, [&](uint64_t i, const Neighbours& nb) MDT_RC_INLINE_LAMBDA {
     if (rc.bad) return false;  // the error is reported below
@@ -285,7 +306,7 @@ Status decode_typed(int k, const uint64_t* n, std::span<const uint8_t> payload, 
         return true;
       }
     }
-    const int row = nb.has_a0 ? palette_index(pal, nb.a0) : -1;
+    const int row = nb.has_a0 ? index_of(nb.a0) : -1;
     Prob* pr = tables->pal[row < 0 ? 256 : row];
     unsigned node = 1;
     for (int b = 0; b < nbits; ++b) node = 2 * node + static_cast<unsigned>(code_bit(rc, pr[node]));
