@@ -84,6 +84,32 @@ double lower_region_read_fraction(const std::vector<uint8_t>& bytes, const mdt::
   return static_cast<double>(r->stats().bytes_read) / static_cast<double>(bytes.size());
 }
 
+// The same for each of the eight 1/8 regions of the volume halved on every axis ([0, n/2) or
+// [n/2, n) per axis): {mean, largest} share read; {-1, -1} on failure.
+std::pair<double, double> corner_region_read_fractions(const std::vector<uint8_t>& bytes, const mdt::Volume& v) {
+  auto r = mdt::Reader::open_memory(bytes);
+  if (!r) return {-1, -1};
+  double sum = 0, worst = 0;
+  for (unsigned c = 0; c < 8; ++c) {
+    mdt::DecodeOptions d;
+    mdt::Region g{{0, 0, 0}, {0, 0, 0}};
+    for (int j = 0; j < 3; ++j) {
+      const uint64_t half = v.dim(j) / 2;
+      g.lo[static_cast<std::size_t>(j)] = (c >> j & 1) ? half : 0;
+      g.hi[static_cast<std::size_t>(j)] = (c >> j & 1) ? v.dim(j) : half;
+    }
+    d.region = g;
+    r->reset_stats();
+    auto out = r->decode(d);
+    if (!out) return {-1, -1};
+    benchmark::DoNotOptimize(out->data());
+    const double f = static_cast<double>(r->stats().bytes_read) / static_cast<double>(bytes.size());
+    sum += f;
+    worst = std::max(worst, f);
+  }
+  return {sum / 8, worst};
+}
+
 std::size_t gzip9(const mdt::Volume& v) {
   static std::map<const mdt::Volume*, std::size_t> memo;
   if (auto it = memo.find(&v); it != memo.end()) return it->second;
@@ -216,6 +242,10 @@ void register_all() {
           st.counters["independence_cost"] = size / static_cast<double>(b->bytes.size()) - 1.0;
           st.counters["record_share"] = static_cast<double>(a->report.record_bytes) / size;
           st.counters["read_frac_1_8"] = read;
+          const auto [corner_mean, corner_max] = corner_region_read_fractions(a->bytes, *v);
+          if (corner_mean < 0) { st.SkipWithError("region decode failed"); return; }
+          st.counters["read_frac_corner_mean"] = corner_mean;
+          st.counters["read_frac_corner_max"] = corner_max;
           st.counters["vs_zstd19"] = static_cast<double>(zstd19(*v)) / size;
           // What any layout must read for that region, estimated by coding the region alone:
           // its file (same options) and its zstd -19 size over the whole volume's.

@@ -35,14 +35,17 @@ def main():
          "touches), over the file. `alone`: that region coded as a volume of its own with the same "
          "options, over the file: an estimate of the least any layout must read for it. `zstd alone`: "
          "the same with zstd -19 (region over whole volume). `independence`: the file over the same "
-         "encode as one page, minus 1. `records`: node records' share of the file.", "",
+         "encode as one page, minus 1. `records`: node records' share of the file. `corners mean` / "
+         "`worst corner`: the same read for each of the eight 1/8 regions of the volume halved on "
+         "every axis ([0, n/2) or [n/2, n) per axis), their mean and largest.", "",
          "Run: `bench/tables/random_access.py build` at commit %s on %s, %s." % (
              commit, platform.node() or "?", datetime.date.today().isoformat()), "",
-         "| volume | bound | pages | read | alone | zstd alone | independence | records |",
-         "|---|---|--:|--:|--:|--:|--:|--:|"]
+         "| volume | bound | pages | read | corners mean | worst corner | alone | zstd alone | independence | records |",
+         "|---|---|--:|--:|--:|--:|--:|--:|--:|--:|"]
     for (v, e), b in cost.items():
-        L.append("| %s | %s | %d | %.1f %% | %.1f %% | %.1f %% | %+.1f %% | %.1f %% |" % (
-            v, label.get(e, e), b["pages"], 100 * b["read_frac_1_8"], 100 * b["region_alone_frac"],
+        L.append("| %s | %s | %d | %.1f %% | %.1f %% | %.1f %% | %.1f %% | %.1f %% | %+.1f %% | %.1f %% |" % (
+            v, label.get(e, e), b["pages"], 100 * b["read_frac_1_8"], 100 * b["read_frac_corner_mean"],
+            100 * b["read_frac_corner_max"], 100 * b["region_alone_frac"],
             100 * b["region_alone_zstd19_frac"], 100 * b["independence_cost"], 100 * b["record_share"]))
     L += ["", "## Every page height", "",
           "Pages are BON subtrees of height P (edge 2^P samples); the default is marked *. Each cell: "
