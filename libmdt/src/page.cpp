@@ -292,7 +292,8 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     // than kBalancedMultiSlack, and the decode-oriented setting (streams forced) never tries it.
     if (effort == Effort::balanced) pp.multi_slack = kBalancedMultiSlack;
     // best: both multi-axis stencils. The classic winner's stencil is a good guess, but with
-    // balanced's slacks the classic winner can differ, and best must not end larger.
+    // balanced's slacks the classic winner can differ, and best's page must not be the larger.
+    // (At the automatic page height the two may still choose different heights.)
     pp.try_multi_both_stencils = effort == Effort::best;
     if (entropy == Entropy::streams) pp.try_multi = false;
     if (interp_hint != 0) {

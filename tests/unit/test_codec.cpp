@@ -1065,11 +1065,12 @@ TEST(Codec, EffortLevelsKeepTheBoundAndOrderTheSizes) {
   EXPECT_EQ(mdt::encode(blobs, bad).code(), mdt::Error::invalid_argument);
 }
 
-// best searches every candidate balanced does. balanced weighs the multi-axis order down
-// (it decodes more slowly), so its classic winner, whose stencil the multi-axis attempt
-// takes, can differ from best's: best tries both stencils. On this field best was 94 bytes
-// larger (243,750 against 243,656) when it tried only its own winner's stencil.
-TEST(Codec, BestIsNeverLargerThanBalanced) {
+// best searches every candidate balanced does, so at one page height its pages are never the
+// larger (here both take the same automatic height: 12 pages). balanced weighs the multi-axis
+// order down (it decodes more slowly), so its classic winner, whose stencil the multi-axis
+// attempt takes, can differ from best's: best tries both stencils. On this field best was 94
+// bytes larger (243,750 against 243,656) when it tried only its own winner's stencil.
+TEST(Codec, BestIsNotLargerThanBalanced) {
   std::mt19937 rng(5);
   std::normal_distribution<double> noise(0, 5);
   const std::vector<uint64_t> dims = {64, 64, 93};

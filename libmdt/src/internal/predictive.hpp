@@ -37,8 +37,8 @@ struct PredictiveParams {
   bool try_both_interpolations = true;  // also code with the other predictor, keep the smaller
   // also code in the multi-axis order (k > 1) with the stencil that won, keep the smaller
   bool try_multi = true;
-  // ... with both stencils, not only the one that won (a search that includes every candidate
-  // a slack-weighted search would try, so it never ends larger)
+  // ... with both stencils, not only the one that won (then the search includes every candidate
+  // a slack-weighted search tries, so its payload is never the larger of the two)
   bool try_multi_both_stencils = false;
   // ... kept only if smaller by this factor (clamped to 1..2): it decodes about half as fast
   // (its passes sweep the block more often: 2^k - 1 per level against k).
