@@ -79,6 +79,22 @@ void add_axes_rows(const std::vector<mdt::AxisInfo>& axes, std::vector<std::pair
   }
 }
 
+void add_sample_info_rows(const mdt::SampleInfo& s, std::vector<std::pair<std::string, std::string>>& rows) {
+  if (!s.units.empty()) rows.emplace_back("sample_units", s.units);
+  if (!s.content.empty()) rows.emplace_back("content", s.content);
+  if (s.old_min || s.old_max)
+    rows.emplace_back("old_range", (s.old_min ? fmt(*s.old_min) : std::string("?")) + " .. " +
+                                       (s.old_max ? fmt(*s.old_max) : std::string("?")));
+}
+
+Json sample_info_json(const mdt::SampleInfo& s) {
+  auto opt = [](const std::optional<double>& x) { return x ? Json(*x) : Json(nullptr); };
+  return Json{{"units", s.units.empty() ? Json(nullptr) : Json(s.units)},
+              {"content", s.content.empty() ? Json(nullptr) : Json(s.content)},
+              {"old_min", opt(s.old_min)},
+              {"old_max", opt(s.old_max)}};
+}
+
 Json axes_json(const std::vector<mdt::AxisInfo>& axes) {
   Json a = Json::array();
   for (const mdt::AxisInfo& x : axes)
@@ -126,6 +142,7 @@ int info_volume(const InfoArgs& a) {
                 {"space", frame_json(v.frame())},
                 {"metadata", metadata_json(v.metadata())},
                 {"axes", axes_json(v.axes())},
+                {"sample_info", sample_info_json(v.sample_info())},
                 {"type", mdt::sample_type_name(v.type())},
                 {"samples", v.sample_count()},
                 {"bytes", v.byte_size()},
@@ -143,6 +160,7 @@ int info_volume(const InfoArgs& a) {
                                                         {"spacing", spacing_text(v.spacing())}};
   add_frame_rows(v.frame(), rows);
   add_axes_rows(v.axes(), rows);
+  add_sample_info_rows(v.sample_info(), rows);
   add_metadata_rows(v.metadata(), rows);
   rows.insert(rows.end(), {{"type", mdt::sample_type_name(v.type())},
                            {"samples", std::to_string(v.sample_count())},
@@ -193,6 +211,7 @@ int info_mdt(const InfoArgs& a) {
         {"space", frame_json(f.frame)},
         {"metadata", metadata_json(f.metadata)},
         {"axes", axes_json(f.axes)},
+        {"sample_info", sample_info_json(f.sample_info)},
         {"type", mdt::sample_type_name(f.type)},
         {"model", mdt::model_name(f.model)},
         {"inner_product", f.inner_product == mdt::InnerProduct::integral ? "integral" : "grid-sum"},
@@ -248,6 +267,7 @@ int info_mdt(const InfoArgs& a) {
                                                         {"spacing", spacing_text(f.spacing)}};
   add_frame_rows(f.frame, rows);
   add_axes_rows(f.axes, rows);
+  add_sample_info_rows(f.sample_info, rows);
   add_metadata_rows(f.metadata, rows);
   rows.insert(rows.end(),
       {{"type", mdt::sample_type_name(f.type)},

@@ -83,6 +83,7 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   if (v.frame()) MDT_RETURN_IF_ERROR(check_space_frame(*v.frame(), v.rank()));
   MDT_RETURN_IF_ERROR(check_metadata(v.metadata()));
   MDT_RETURN_IF_ERROR(check_axis_info(v.axes(), v.rank()));
+  MDT_RETURN_IF_ERROR(check_sample_info(v.sample_info()));
   if (!(o.error >= 0) || !std::isfinite(o.error))
     return {Error::invalid_argument, "error threshold must be finite and >= 0"};
   if (!(o.norm_q >= 1)) return {Error::invalid_argument, "norm exponent q must be >= 1 or inf"};
@@ -872,9 +873,10 @@ struct Encoder {
     const std::vector<uint8_t> frame = v.frame() ? write_space_frame(*v.frame()) : std::vector<uint8_t>{};
     const std::vector<uint8_t> meta = v.metadata().empty() ? std::vector<uint8_t>{} : write_metadata(v.metadata());
     const std::vector<uint8_t> axes = v.axes().empty() ? std::vector<uint8_t>{} : write_axes(v.axes());
+    const std::vector<uint8_t> sinfo = v.sample_info().empty() ? std::vector<uint8_t>{} : write_sample_info(v.sample_info());
     std::vector<SectionEntry> secs;
     const uint32_t nsec = 3 + (imp_text.empty() ? 0 : 1) + (frame.empty() ? 0 : 1) + (meta.empty() ? 0 : 1) +
-                          (axes.empty() ? 0 : 1);
+                          (axes.empty() ? 0 : 1) + (sinfo.empty() ? 0 : 1);
     h.section_count = nsec;
     h.section_table_offset = kHeaderSize;
     uint64_t off = kHeaderSize + nsec * kSectionEntrySize + 4;
@@ -889,6 +891,7 @@ struct Encoder {
     if (!frame.empty()) add(kSectionSpaceFrame, kSectionFlagOptional, frame, true);
     if (!meta.empty()) add(kSectionMetadata, kSectionFlagOptional, meta, true);
     if (!axes.empty()) add(kSectionAxes, kSectionFlagOptional, axes, true);
+    if (!sinfo.empty()) add(kSectionSampleInfo, kSectionFlagOptional, sinfo, true);
 
     ByteWriter f;
     write_header(f, h);
@@ -909,6 +912,7 @@ struct Encoder {
     f.raw(frame.data(), frame.size());
     f.raw(meta.data(), meta.size());
     f.raw(axes.data(), axes.size());
+    f.raw(sinfo.data(), sinfo.size());
 
     // ---- achieved ----
     rep.input_bytes = v.byte_size();

@@ -317,6 +317,33 @@ Status read_axes(std::span<const uint8_t> bytes, int rank, std::vector<AxisInfo>
   return Status::ok();
 }
 
+std::vector<uint8_t> write_sample_info(const SampleInfo& s) {
+  ByteWriter w;
+  put_string32(w, s.units);
+  put_string32(w, s.content);
+  w.u8(static_cast<uint8_t>((s.old_min ? 1 : 0) | (s.old_max ? 2 : 0)));
+  if (s.old_min) w.f64(*s.old_min);
+  if (s.old_max) w.f64(*s.old_max);
+  return std::move(w.bytes());
+}
+
+Status read_sample_info(std::span<const uint8_t> bytes, SampleInfo& out) {
+  ByteReader r(bytes);
+  SampleInfo s;
+  if (!get_string32(r, s.units) || !get_string32(r, s.content)) return {Error::corrupt_data, "sample info section is truncated"};
+  const uint8_t flags = r.u8();
+  if (!r.ok()) return {Error::corrupt_data, "sample info section is truncated"};
+  if (flags & ~3u) return {Error::reserved_bits, "reserved sample info flag bits are set"};
+  if (flags & 1) s.old_min = r.f64();
+  if (flags & 2) s.old_max = r.f64();
+  if (!r.ok()) return {Error::corrupt_data, "sample info section is truncated"};
+  if (r.remaining() != 0) return {Error::corrupt_data, "sample info section has " + std::to_string(r.remaining()) + " bytes after its last field"};
+  if (s.empty()) return {Error::corrupt_data, "sample info section says nothing (an encoder writes none then)"};
+  if (auto st = check_sample_info(s); !st) return {Error::corrupt_data, st.message()};
+  out = std::move(s);
+  return Status::ok();
+}
+
 std::size_t record_size(const Header& h) {
   return 12 + static_cast<std::size_t>(coefficient_count(h.model, h.rank)) * sample_size(h.coef_type);
 }

@@ -198,6 +198,8 @@ struct Header {
   std::size_t axis_mins_line = 0, thicknesses_line = 0;
   std::vector<std::string> space_units;  // per space axis
   std::size_t space_units_line = 0;
+  SampleInfo sample;  // sample units, content, old min / max
+  std::size_t sample_units_line = 0, content_line = 0, old_min_line = 0, old_max_line = 0;
   std::optional<Endian> endian;
   std::optional<Encoding> encoding;
   std::string data_file;
@@ -211,9 +213,7 @@ struct Header {
 // scalar volume needs here.
 bool is_ignored_field(const std::string& f) {
   static constexpr std::string_view kIgnored[] = {
-      "content", "number", "block size", "blocksize",
-      "axis maxs", "axismaxs", "min", "max",
-      "old min", "oldmin", "old max", "oldmax", "sample units", "sampleunits"};
+      "number", "block size", "blocksize", "axis maxs", "axismaxs", "min", "max"};
   return std::find(std::begin(kIgnored), std::end(kIgnored), f) != std::end(kIgnored);
 }
 
@@ -383,6 +383,25 @@ Status parse_field(const std::string& field, std::string_view value, std::size_t
     if (dup(at)) return parse_err(line, "duplicate field '" + field + "'");
     at = line;
     return parse_quoted(value, line, labels ? "labels" : "units", labels ? h.labels : h.units);
+  }
+  if (field == "sample units" || field == "sampleunits" || field == "content") {
+    const bool units = field != "content";
+    std::size_t& at = units ? h.sample_units_line : h.content_line;
+    if (dup(at)) return parse_err(line, "duplicate field '" + std::string(units ? "sample units" : "content") + "'");
+    at = line;
+    (units ? h.sample.units : h.sample.content) = std::string(value);
+    return Status::ok();
+  }
+  if (field == "old min" || field == "oldmin" || field == "old max" || field == "oldmax") {
+    const bool mn = field == "old min" || field == "oldmin";
+    std::size_t& at = mn ? h.old_min_line : h.old_max_line;
+    if (dup(at)) return parse_err(line, "duplicate field '" + std::string(mn ? "old min" : "old max") + "'");
+    at = line;
+    double x = 0;
+    if (!parse_double(value, x) || std::isinf(x))
+      return parse_err(line, std::string(mn ? "old min" : "old max") + " '" + std::string(value).substr(0, 32) + "' is not a finite number or nan");
+    if (!std::isnan(x)) (mn ? h.sample.old_min : h.sample.old_max) = x;
+    return Status::ok();
   }
   if (field == "space units" || field == "spaceunits") {
     if (dup(h.space_units_line)) return parse_err(line, "duplicate field 'space units'");
@@ -708,6 +727,9 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
     v.set_spacing(std::move(sp));
   }
   v.set_metadata(std::move(h.key_values));
+  if (auto st = check_sample_info(h.sample); !st)
+    return {Error::parse_error, path + ": line " + std::to_string(std::max(h.old_min_line, h.old_max_line)) + ": " + st.message()};
+  v.set_sample_info(std::move(h.sample));
   if (h.kinds_line || h.labels_line || h.units_line || h.centers_line || h.axis_mins_line || h.thicknesses_line) {
     std::vector<AxisInfo> axes(static_cast<std::size_t>(h.dimension));
     for (std::size_t j = 0; j < axes.size(); ++j) {
@@ -902,6 +924,12 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
   };
   put_number("axis mins", &AxisInfo::min);
   put_number("thicknesses", &AxisInfo::thickness);
+  if (auto st = check_sample_info(v.sample_info()); !st) return st;
+  const SampleInfo& si = v.sample_info();
+  if (!si.content.empty()) hdr += "content: " + si.content + "\n";
+  if (!si.units.empty()) hdr += "sample units: " + si.units + "\n";
+  if (si.old_min) hdr += "old min: " + shortest(*si.old_min) + "\n";
+  if (si.old_max) hdr += "old max: " + shortest(*si.old_max) + "\n";
   for (const auto& [key, value] : v.metadata()) hdr += key + ":=" + value + "\n";
 
   if (opt.detached) {

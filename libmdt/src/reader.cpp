@@ -125,6 +125,9 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
     } else if (s.type == kSectionAxes) {
       if (!info.axes.empty()) return {Error::corrupt_data, "axes section appears twice"};
       MDT_RETURN_IF_ERROR(read_axes(ob, h.rank, info.axes));
+    } else if (s.type == kSectionSampleInfo) {
+      if (!info.sample_info.empty()) return {Error::corrupt_data, "sample info section appears twice"};
+      MDT_RETURN_IF_ERROR(read_sample_info(ob, info.sample_info));
     }
   }
 
@@ -933,6 +936,7 @@ Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
     if (!fixed[j]) sp.push_back(m.h.spacing[j]);
   if (sp.size() == odims.size()) out.set_spacing(sp);
   out.set_metadata(m.info.metadata);
+  out.set_sample_info(m.info.sample_info);
   if (!m.info.axes.empty()) {  // a slice drops its fixed axes' descriptions
     std::vector<AxisInfo> axes;
     for (int j = 0; j < k; ++j) {

@@ -193,6 +193,15 @@ Status check_axis_info(const std::vector<AxisInfo>& axes, int rank) {
   return Status::ok();
 }
 
+Status check_sample_info(const SampleInfo& s) {
+  if (!clean(s.units) || !clean(s.content)) return {Error::invalid_argument, "sample info: a line break or NUL in the units or content"};
+  if ((s.old_min && !std::isfinite(*s.old_min)) || (s.old_max && !std::isfinite(*s.old_max)))
+    return {Error::invalid_argument, "sample info: old min or old max is not finite"};
+  if (s.old_min && s.old_max && *s.old_min > *s.old_max)
+    return {Error::invalid_argument, "sample info: old min is above old max"};
+  return Status::ok();
+}
+
 Status check_metadata(const std::vector<std::pair<std::string, std::string>>& m) {
   for (std::size_t i = 0; i < m.size(); ++i) {
     const auto& [k, v] = m[i];

@@ -840,6 +840,35 @@ TEST_F(SpaceFrameFile, SpaceUnitsAxisMinsAndThicknessesAreKept) {
   EXPECT_EQ(mdt::encode(bad, mdt::EncodeOptions::lossless()).code(), mdt::Error::invalid_argument);
 }
 
+// ---- the optional SAMPLE_INFO section (format-spec §6.6) ----
+TEST_F(SpaceFrameFile, SampleInfoIsKeptThroughEveryDecode) {
+  const mdt::SampleInfo si{"HU", "CT, rescaled", -1024.0, std::nullopt};
+  Volume w = v;
+  w.set_sample_info(si);
+  auto e = mdt::encode(w, mdt::EncodeOptions::max_error(0.05));
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  EXPECT_EQ(mdt::Reader::open_memory(e->bytes)->info().sample_info, si);
+  EXPECT_EQ(decode_all(e->bytes).sample_info(), si);
+  mdt::DecodeOptions d;
+  d.region = mdt::Region{{1, 1, 1}, {5, 5, 5}};
+  d.fixed = {{0, 2}};
+  EXPECT_EQ(decode_all(e->bytes, d).sample_info(), si);
+  EXPECT_EQ(entry_of(good, 20), 0u);  // none given: none stored
+  EXPECT_TRUE(mdt::Reader::open_memory(good)->info().sample_info.empty());
+
+  EXPECT_TRUE(flagged_optional(e->bytes, 20));
+  // Layout: u32 2, "HU", u32 12, "CT, rescaled", flags at 4 + 2 + 4 + 12 = 22, then old min.
+  auto mutate = [&](std::size_t at, uint8_t value) { return open_error(with_section_byte(e->bytes, 20, at, value)); };
+  EXPECT_EQ(mutate(22, 1 | 4), mdt::Error::reserved_bits);
+  EXPECT_EQ(mutate(22, 3), mdt::Error::corrupt_data);   // old max flagged, not there
+  EXPECT_EQ(mutate(22, 0), mdt::Error::corrupt_data);   // bytes left after the flags
+  EXPECT_EQ(mutate(0, 3), mdt::Error::corrupt_data);    // units length one too long
+  EXPECT_EQ(mutate(5, '\n'), mdt::Error::corrupt_data); // a line break in the units
+  Volume bad = v;
+  bad.set_sample_info({"", "", 2.0, 1.0});
+  EXPECT_EQ(mdt::encode(bad, mdt::EncodeOptions::lossless()).code(), mdt::Error::invalid_argument);
+}
+
 TEST(BadFileIo, MissingFile) {
   auto r = mdt::Reader::open("/nonexistent/dir/x.mdt");
   ASSERT_FALSE(r.is_ok());

@@ -469,6 +469,41 @@ TEST(NrrdRead, SpaceUnitsAxisMinsAndThicknessesAreKept) {
   }
 }
 
+// "sample units", "content", "old min" and "old max" are kept and written back.
+TEST(NrrdRead, SampleInfoIsKept) {
+  const std::string dir = mdt_test::temp_dir();
+  Volume v = noise(SampleType::u8, {4, 3, 2}, 2);
+  write_bytes(dir + "/a.raw", bytes_of(v));
+  write_text(dir + "/a.nhdr", header("uchar", "4 3 2", 3,
+                                     "sample units:  HU \ncontent: CT head, quantized\noldmin: -1024\nold max: 3071.5\n"
+                                     "encoding: raw\ndata file: a.raw\n"));
+  auto r = mdt::read_nrrd(dir + "/a.nhdr");
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  const mdt::SampleInfo want{"HU", "CT head, quantized", -1024.0, 3071.5};
+  EXPECT_EQ(r->sample_info(), want);
+  ASSERT_TRUE(mdt::write_nrrd(*r, dir + "/w.nhdr").is_ok());
+  const std::vector<uint8_t> wb = slurp(dir + "/w.nhdr");
+  const std::string text(wb.begin(), wb.end());
+  EXPECT_NE(text.find("content: CT head, quantized\nsample units: HU\nold min: -1024\nold max: 3071.5\n"), std::string::npos) << text;
+  EXPECT_EQ(mdt::read_nrrd(dir + "/w.nhdr")->sample_info(), want);
+  // None given: none kept, none written.
+  write_text(dir + "/b.nhdr", header("uchar", "4 3 2", 3, "old min: nan\nencoding: raw\ndata file: a.raw\n"));
+  auto b = mdt::read_nrrd(dir + "/b.nhdr");
+  ASSERT_TRUE(b.is_ok()) << b.status().to_string();
+  EXPECT_TRUE(b->sample_info().empty());
+  for (const auto& [extra, part] : std::vector<std::pair<std::string, std::string>>{
+           {"old min: low\n", "line 5: old min 'low' is not a finite number or nan"},
+           {"old max: -inf\n", "line 5: old max '-inf' is not a finite number or nan"},
+           {"old min: 5\nold max: 1\n", "line 6: sample info: old min is above old max"},
+           {"content: a\ncontent: b\n", "line 6: duplicate field 'content'"}}) {
+    write_text(dir + "/c.nhdr", header("uchar", "4 3 2", 3, extra + "encoding: raw\ndata file: a.raw\n"));
+    auto c = mdt::read_nrrd(dir + "/c.nhdr");
+    ASSERT_FALSE(c.is_ok()) << extra;
+    EXPECT_EQ(c.code(), Error::parse_error);
+    EXPECT_NE(c.status().message().find(part), std::string::npos) << c.status().message();
+  }
+}
+
 // nrrd_data_file: the data file a header names, resolved against the header's directory (an
 // absolute path as given), "" for an attached header; a malformed or multi-file header is the
 // read's own error.

@@ -209,6 +209,7 @@ struct FileInfo {
   std::optional<SpaceFrame> frame;  // placement in physical space, when the file has one
   std::vector<std::pair<std::string, std::string>> metadata;  // key/value metadata, in order
   std::vector<AxisInfo> axes;  // per-axis descriptions, empty when the file has none
+  SampleInfo sample_info;      // what the samples are, empty when the file says nothing
 };
 
 struct PageStats {

@@ -85,6 +85,20 @@ struct AxisInfo {
 // given min and thickness finite.
 Status check_axis_info(const std::vector<AxisInfo>& axes, int rank);
 
+// What the sample values are (NRRD's "sample units", "content", "old min", "old max");
+// empty = not given.
+struct SampleInfo {
+  std::string units;    // free text ("HU", "mm^2/s", ...)
+  std::string content;  // free text: what the volume shows or how it was made
+  // The range the values had before a quantization (finite; old_min <= old_max when both).
+  std::optional<double> old_min, old_max;
+  bool empty() const noexcept { return units.empty() && content.empty() && !old_min && !old_max; }
+  bool operator==(const SampleInfo&) const = default;
+};
+// invalid_argument unless no string holds a line break or NUL, the old range is finite and
+// old_min <= old_max when both are given.
+Status check_sample_info(const SampleInfo& s);
+
 // invalid_argument naming the first bad entry of Volume::metadata() (see there).
 Status check_metadata(const std::vector<std::pair<std::string, std::string>>& m);
 
@@ -119,6 +133,9 @@ class Volume {
   // Per-axis descriptions, empty or one per axis (check_axis_info), kept in .mdt files.
   const std::vector<AxisInfo>& axes() const noexcept { return axes_; }
   void set_axes(std::vector<AxisInfo> a) { axes_ = std::move(a); }
+  // What the samples are (check_sample_info), kept in .mdt files and by every decode.
+  const SampleInfo& sample_info() const noexcept { return sample_info_; }
+  void set_sample_info(SampleInfo s) { sample_info_ = std::move(s); }
 
   uint8_t* data() noexcept { return bytes_.data(); }
   const uint8_t* data() const noexcept { return bytes_.data(); }
@@ -141,6 +158,7 @@ class Volume {
   std::optional<SpaceFrame> frame_;
   std::vector<std::pair<std::string, std::string>> metadata_;
   std::vector<AxisInfo> axes_;
+  SampleInfo sample_info_;
   uint64_t count_ = 0;
   std::vector<uint8_t> bytes_;
 };

@@ -40,6 +40,7 @@ enum SectionType : uint32_t {
   kSectionSpaceFrame = 17,  // optional: placement in physical space (SpaceFrame)
   kSectionMetadata = 18,    // optional: key/value metadata (Volume::metadata)
   kSectionAxes = 19,        // optional: per-axis descriptions (Volume::axes)
+  kSectionSampleInfo = 20,  // optional: what the samples are (Volume::sample_info)
 };
 inline constexpr uint32_t kSectionFlagOptional = 1;
 
@@ -158,6 +159,9 @@ Status read_metadata(std::span<const uint8_t> bytes, std::vector<std::pair<std::
 // The AXES section (format-spec §6.5). The entries must pass check_axis_info (non-empty).
 std::vector<uint8_t> write_axes(const std::vector<AxisInfo>& axes);
 Status read_axes(std::span<const uint8_t> bytes, int rank, std::vector<AxisInfo>& out);
+// SAMPLE_INFO section (§6.6).
+std::vector<uint8_t> write_sample_info(const SampleInfo& s);
+Status read_sample_info(std::span<const uint8_t> bytes, SampleInfo& out);
 
 std::size_t record_size(const Header& h);
 void write_record(ByteWriter& w, const Header& h, const Record& r);
