@@ -389,6 +389,8 @@ Status parse_field(const std::string& field, std::string_view value, std::size_t
     std::size_t& at = units ? h.sample_units_line : h.content_line;
     if (dup(at)) return parse_err(line, "duplicate field '" + std::string(units ? "sample units" : "content") + "'");
     at = line;
+    if (value.find_first_of(std::string_view("\r\0", 2)) != std::string_view::npos)
+      return parse_err(line, std::string(units ? "sample units" : "content") + " holds a carriage return or NUL");
     (units ? h.sample.units : h.sample.content) = std::string(value);
     return Status::ok();
   }
@@ -481,15 +483,15 @@ Status parse_header(std::FILE* f, const std::string& path, Header& h) {
   if (h.spacings_line != 0 && h.spacings.size() != static_cast<std::size_t>(h.dimension))
     return parse_err(h.spacings_line, "spacings has " + std::to_string(h.spacings.size()) +
                                           " values but dimension is " + std::to_string(h.dimension));
-  for (auto [vals, at, name] : {std::make_tuple(&h.kinds, h.kinds_line, "kinds"), std::make_tuple(&h.labels, h.labels_line, "labels"),
-                                 std::make_tuple(&h.units, h.units_line, "units"), std::make_tuple(&h.centers, h.centers_line, "centerings")})
-    if (at != 0 && vals->size() != static_cast<std::size_t>(h.dimension))
-      return parse_err(at, std::string(name) + " has " + std::to_string(vals->size()) + " values but dimension is " +
-                               std::to_string(h.dimension));
-  for (auto [vals, at, name] : {std::make_tuple(&h.axis_mins, h.axis_mins_line, "axis mins"),
-                                 std::make_tuple(&h.thicknesses, h.thicknesses_line, "thicknesses")})
-    if (at != 0 && vals->size() != static_cast<std::size_t>(h.dimension))
-      return parse_err(at, std::string(name) + " has " + std::to_string(vals->size()) + " values but dimension is " +
+  // Per-axis fields: one value per axis.
+  for (auto [count, at, name] : {std::make_tuple(h.kinds.size(), h.kinds_line, "kinds"),
+                                  std::make_tuple(h.labels.size(), h.labels_line, "labels"),
+                                  std::make_tuple(h.units.size(), h.units_line, "units"),
+                                  std::make_tuple(h.centers.size(), h.centers_line, "centerings"),
+                                  std::make_tuple(h.axis_mins.size(), h.axis_mins_line, "axis mins"),
+                                  std::make_tuple(h.thicknesses.size(), h.thicknesses_line, "thicknesses")})
+    if (at != 0 && count != static_cast<std::size_t>(h.dimension))
+      return parse_err(at, std::string(name) + " has " + std::to_string(count) + " values but dimension is " +
                                std::to_string(h.dimension));
   // The space fields (NRRD: 'space' or 'space dimension' first, then per-axis directions).
   if (h.space_line != 0 && h.space_dimension_line != 0)
@@ -727,6 +729,7 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
     v.set_spacing(std::move(sp));
   }
   v.set_metadata(std::move(h.key_values));
+  // Units and content were checked per line: only the old range (the later of its lines) is left.
   if (auto st = check_sample_info(h.sample); !st)
     return {Error::parse_error, path + ": line " + std::to_string(std::max(h.old_min_line, h.old_max_line)) + ": " + st.message()};
   v.set_sample_info(std::move(h.sample));

@@ -123,6 +123,11 @@ std::optional<std::pair<std::string, int>> canonical_space(std::string_view name
   return std::nullopt;
 }
 
+namespace {
+// Metadata, axis, unit and sample strings travel as NRRD header text: one line each, no NUL.
+bool clean(const std::string& t) { return t.find_first_of(std::string("\n\r\0", 3)) == std::string::npos; }
+}  // namespace
+
 Status check_space_frame(const SpaceFrame& f, int rank) {
   auto bad = [](const std::string& m) { return Status(Error::invalid_argument, "space frame: " + m); };
   if (f.dimension < 1 || f.dimension > kMaxDims) return bad("space dimension " + std::to_string(f.dimension) + " is not 1..8");
@@ -165,15 +170,10 @@ Status check_space_frame(const SpaceFrame& f, int rank) {
   if (!f.units.empty()) {
     if (f.units.size() != s) return bad(std::to_string(f.units.size()) + " space units, not " + std::to_string(s));
     for (const auto& u : f.units)
-      if (u.find_first_of(std::string("\n\r\0", 3)) != std::string::npos) return bad("a space unit holds a line break or NUL");
+      if (!clean(u)) return bad("a space unit holds a line break or NUL");
   }
   return Status::ok();
 }
-
-namespace {
-// Metadata and axis strings travel as NRRD header text: one line each, no NUL.
-bool clean(const std::string& t) { return t.find_first_of(std::string("\n\r\0", 3)) == std::string::npos; }
-}  // namespace
 
 Status check_axis_info(const std::vector<AxisInfo>& axes, int rank) {
   if (axes.empty()) return Status::ok();

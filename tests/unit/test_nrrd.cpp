@@ -495,7 +495,9 @@ TEST(NrrdRead, SampleInfoIsKept) {
            {"old min: low\n", "line 5: old min 'low' is not a finite number or nan"},
            {"old max: -inf\n", "line 5: old max '-inf' is not a finite number or nan"},
            {"old min: 5\nold max: 1\n", "line 6: sample info: old min is above old max"},
-           {"content: a\ncontent: b\n", "line 6: duplicate field 'content'"}}) {
+           {"content: a\ncontent: b\n", "line 6: duplicate field 'content'"},
+           {std::string("sample units: a\rb\n"), "line 5: sample units holds a carriage return or NUL"},
+           {std::string("content: a\0b\n", 13), "line 5: content holds a carriage return or NUL"}}) {
     write_text(dir + "/c.nhdr", header("uchar", "4 3 2", 3, extra + "encoding: raw\ndata file: a.raw\n"));
     auto c = mdt::read_nrrd(dir + "/c.nhdr");
     ASSERT_FALSE(c.is_ok()) << extra;
