@@ -22,6 +22,7 @@ struct CompressArgs {
   std::string codec = "auto";
   int record_height = mdt::EncodeOptions{}.record_height;
   int page_height = mdt::EncodeOptions{}.page_height;
+  double page_budget = 0;  // percent
   int lzma_preset = mdt::EncodeOptions{}.lzma_preset;
   std::string effort = mdt::effort_name(mdt::EncodeOptions{}.effort);
   std::string entropy = mdt::entropy_name(mdt::EncodeOptions{}.entropy);
@@ -60,6 +61,7 @@ int run_compress(const CompressArgs& a) {
                                         : mdt::CodecChoice::auto_select;
   opt.record_height = a.record_height;
   opt.page_height = a.page_height;
+  opt.page_budget = a.page_budget / 100.0;
   opt.lzma_preset = a.lzma_preset;
   opt.effort = a.effort == "fast" ? mdt::Effort::fast : a.effort == "balanced" ? mdt::Effort::balanced : mdt::Effort::best;
   opt.entropy = a.entropy == "range" ? mdt::Entropy::range : a.entropy == "streams" ? mdt::Entropy::streams : mdt::Entropy::auto_select;
@@ -120,6 +122,7 @@ int run_compress(const CompressArgs& a) {
            {"record_nodes", r.record_nodes},
            {"retained_samples", r.retained_samples},
            {"pages", r.pages},
+           {"page_height", r.page_height},
            {"pages_by_codec", pages_by_codec(r)},
            {"record_bytes", r.record_bytes},
            {"max_nodal_error", number(r.max_nodal_error)},
@@ -142,6 +145,7 @@ int run_compress(const CompressArgs& a) {
         .add("bits_per_sample", bps)
         .add("nodes", r.nodes)
         .add("retained_samples", r.retained_samples)
+        .add("pages", std::to_string(r.pages) + " (height " + std::to_string(r.page_height) + ")")
         .add("max_nodal_error", r.max_nodal_error)
         .add("rmse", r.rmse)
         .add("max_abs_error", r.max_abs_error)
@@ -200,7 +204,11 @@ Command add_compress(CLI::App& app) {
                 "Predictive entropy back end: auto | range (smallest) | streams (2-3x faster decodes; with --lzma-preset -1 for the fastest)")
       ->check(CLI::IsMember({"auto", "range", "streams"}))
       ->capture_default_str();
-  c->add_option("--page-height", a->page_height, "Pages are subtrees rooted at height P (P >= H)")
+  c->add_option("--page-height", a->page_height, "Pages are subtrees rooted at height P (P >= H; 0 = automatic)")
+      ->capture_default_str();
+  c->add_option("--page-budget", a->page_budget,
+                "Automatic page height: take finer pages (faster region decodes) while the file grows at most PCT % over the automatic choice; each height tried costs about one more encode")
+      ->check(CLI::Range(0.0, 1000.0))
       ->capture_default_str();
   c->add_option("-T,--threads", a->threads,
                 "Threads for the tree build, pruning and page encodes (0 = one per hardware thread); the file is the same for any count")

@@ -92,6 +92,8 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   // The record height is capped at the page height (and both at the root height).
   if (o.record_height < 1 || o.record_height > 30 || o.page_height < 0 || o.page_height > 30)
     return {Error::invalid_argument, "need 1 <= record height <= 30 and 0 <= page height <= 30 (0 = automatic)"};
+  if (!(o.page_budget >= 0 && o.page_budget <= 10))
+    return {Error::invalid_argument, "page budget must be 0..10 (a fraction of the file size)"};
   if (o.max_depth < -1) return {Error::invalid_argument, "max depth must be >= 0 or -1"};
   if (o.effort != Effort::fast && o.effort != Effort::balanced && o.effort != Effort::best)
     return {Error::invalid_argument, "unknown encoder effort"};
@@ -504,9 +506,44 @@ struct Encoder {
     h.error = h.sigma > 0 ? eps / h.sigma : o.error;
     leaves_exact = !o.importance && !o.region && o.max_depth < 0 &&
                    (eps == 0 || (!is_float(v.type()) && eps < 1 && o.norm_q != 2));
+    // A layout changes the report and the node states (unpruned pages): the finer layouts of
+    // the page budget start from these, as layout_auto's do.
+    const EncodeReport rep0 = rep;
+    const std::vector<uint8_t> state0 = o.page_height == 0 && o.page_budget > 0 ? state : std::vector<uint8_t>{};
     if (o.page_height == 0 && v.sample_count() <= kPageSearchSamples && h.page_height < h.root_height)
-      return layout_auto(out);
-    return layout(out);
+      MDT_RETURN_IF_ERROR(layout_auto(out));
+    else
+      MDT_RETURN_IF_ERROR(layout(out));
+    if (o.page_height == 0 && o.page_budget > 0) return layout_finer(out, rep0, state0);
+    return Status::ok();
+  }
+
+  // EncodeOptions::page_budget: from the automatic layout in `out`, lays the file out one page
+  // height finer at a time while the file stays within the budget, and keeps the finest that
+  // does (file and report). Sizes grow as pages shrink, so the first height over the budget
+  // ends the search; pages stay at least 2 high (4^3 in 3-D).
+  Status layout_finer(EncodeResult& out, const EncodeReport& base, const std::vector<uint8_t>& state0) {
+    const double limit = (1.0 + o.page_budget) * static_cast<double>(out.bytes.size());
+    Header best_h = h;
+    EncodeReport best_rep = rep;
+    std::vector<uint8_t> best_state = state;
+    for (int P = h.page_height - 1; P >= 2; --P) {
+      h.page_height = P;
+      h.record_height = std::min(o.record_height, P);
+      rep = base;
+      state = state0;
+      EncodeResult r;
+      MDT_RETURN_IF_ERROR(layout(r));
+      if (static_cast<double>(r.bytes.size()) > limit) break;
+      out = std::move(r);
+      best_h = h;
+      best_rep = rep;
+      best_state = state;
+    }
+    h = best_h;
+    rep = best_rep;
+    state = std::move(best_state);
+    return Status::ok();
   }
 
   // Automatic page height on small volumes: page independence may cost far more than the
@@ -856,6 +893,7 @@ struct Encoder {
     }
     rep.nodes += rep.record_nodes;
     rep.pages = page_roots.size();
+    rep.page_height = h.page_height;
 
     // ---- assemble: header | section table | top | page index | page data | optional ----
     h.top_nodes = top_count;

@@ -136,6 +136,26 @@ TEST(CliCodec, EffortLevelsAllMeetTheBound) {
   EXPECT_LE(bytes[2], bytes[1]);
 }
 
+// --page-budget: the JSON report and info give the page height laid out; a budget that lets
+// any height through takes finer pages than the automatic choice, and the file stays exact;
+// a negative budget is a usage error.
+TEST(CliCodec, PageBudgetTakesFinerPages) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "marschner-lobb", "40");
+  const std::string a = dir + "/a.mdt", b = dir + "/b.mdt";
+  const json ea = parse_json(run(dir, {"compress", vol, a, "--json"}));
+  const json eb = parse_json(run(dir, {"compress", vol, b, "--page-budget", "1000", "--json"}));
+  EXPECT_EQ(parse_json(run(dir, {"info", a, "--json"}))["page_height"], ea["page_height"]);
+  EXPECT_EQ(parse_json(run(dir, {"info", b, "--json"}))["page_height"], eb["page_height"]);
+  EXPECT_LT(eb["page_height"].get<int>(), ea["page_height"].get<int>());
+  EXPECT_GT(eb["pages"].get<uint64_t>(), ea["pages"].get<uint64_t>());
+  EXPECT_LE(eb["output_bytes"].get<double>(), 11.0 * ea["output_bytes"].get<double>());
+  EXPECT_TRUE(parse_json(run(dir, {"compare", vol, b, "--json"}))["identical"].get<bool>());
+  const auto bad = run(dir, {"compress", vol, dir + "/c.mdt", "--page-budget", "-5"});
+  EXPECT_EQ(bad.status, 1);
+  EXPECT_NE(bad.err.find("--page-budget"), std::string::npos) << bad.err;
+}
+
 TEST(CliCodec, EntropyStreamsMeetsTheBoundAndShowsInInfo) {
   const auto dir = mdt_test::temp_dir();
   const auto vol = mdt_cli::synth_volume(dir, "marschner-lobb", "24");

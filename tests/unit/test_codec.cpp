@@ -229,6 +229,80 @@ TEST(Codec, AutomaticPageHeightCountsTheVolumesExtents) {
   }
 }
 
+// EncodeOptions::page_budget: finer pages while the file stays within the budget over the
+// automatic layout. On 130^3 blobs the default 64^3 pages put every 1/8 region across the split
+// at 64 (its [0, 65) corner touches the eight largest pages). The budget is set just above what
+// 32^3 pages cost here (measured by an explicit encode), below what 16^3 pages cost: the encoder
+// must take 32^3 pages, and the corner decode reads less.
+TEST(Codec, PageBudgetTakesTheFinestPagesWithinIt) {
+  const Volume v = make_blobs(SampleType::u8, {130, 130, 130});
+  ASSERT_GT(v.sample_count(), uint64_t{1} << 21);  // above the small-volume search
+  const mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.01);
+  auto a = mdt::encode(v, o);
+  ASSERT_TRUE(a.is_ok());
+  auto sized = [&](int P) {
+    mdt::EncodeOptions e = o;
+    e.page_height = P;
+    auto r = mdt::encode(v, e);
+    EXPECT_TRUE(r.is_ok());
+    return static_cast<double>(r->bytes.size());
+  };
+  const double base = static_cast<double>(a->bytes.size());
+  ASSERT_EQ(a->report.page_height, 6);
+  const double s5 = sized(5), s4 = sized(4);
+  mdt::EncodeOptions ob = o;
+  ob.page_budget = s5 / base - 1 + 0.002;
+  ASSERT_GT(s4, (1 + ob.page_budget) * base) << "16^3 pages should be over the budget";
+  auto b = mdt::encode(v, ob);
+  ASSERT_TRUE(b.is_ok());
+  const mdt::FileInfo ia = mdt::Reader::open_memory(a->bytes)->info();
+  const mdt::FileInfo ib = mdt::Reader::open_memory(b->bytes)->info();
+  EXPECT_EQ(a->report.page_height, ia.page_height);
+  EXPECT_EQ(b->report.page_height, ib.page_height);
+  EXPECT_EQ(b->report.output_bytes, b->bytes.size());
+  EXPECT_LT(ib.page_height, ia.page_height);
+  EXPECT_GT(b->report.pages, a->report.pages);
+  EXPECT_EQ(ib.page_height, 5);
+  EXPECT_EQ(static_cast<double>(b->bytes.size()), s5);
+  // An explicit page height ignores the budget; a zero budget is the automatic layout.
+  mdt::EncodeOptions fixed = ob;
+  fixed.page_height = ia.page_height;
+  auto f = mdt::encode(v, fixed);
+  mdt::EncodeOptions zero = o;
+  zero.page_budget = 0;
+  auto z = mdt::encode(v, zero);
+  ASSERT_TRUE(f.is_ok() && z.is_ok());
+  EXPECT_EQ(f->bytes, a->bytes);
+  EXPECT_EQ(z->bytes, a->bytes);
+  // The bound holds and the [0, 65) corner decode reads less of the finer file.
+  EXPECT_LE(compare(v, decode_all(b->bytes)).max, static_cast<long double>(ib.eps));
+  auto share = [](const std::vector<uint8_t>& bytes) {
+    auto r = mdt::Reader::open_memory(bytes);
+    mdt::DecodeOptions d;
+    d.region = mdt::Region{{0, 0, 0}, {65, 65, 65}};
+    EXPECT_TRUE(r->decode(d).is_ok());
+    return static_cast<double>(r->stats().bytes_read) / static_cast<double>(bytes.size());
+  };
+  EXPECT_LT(share(b->bytes), 0.5 * share(a->bytes));
+  // On a small volume the budget counts from the automatic layout's own search.
+  const Volume s = make_blobs(SampleType::u8, {96, 80, 70});
+  mdt::EncodeOptions os = mdt::EncodeOptions::lossless();
+  auto sa = mdt::encode(s, os);
+  os.page_budget = 10;
+  auto sb = mdt::encode(s, os);
+  ASSERT_TRUE(sa.is_ok() && sb.is_ok());
+  EXPECT_LT(mdt::Reader::open_memory(sb->bytes)->info().page_height, mdt::Reader::open_memory(sa->bytes)->info().page_height);
+  EXPECT_LE(static_cast<double>(sb->bytes.size()), 11.0 * static_cast<double>(sa->bytes.size()));
+  EXPECT_EQ(compare(s, decode_all(sb->bytes)).max, 0);
+  for (double bad : {-0.1, 10.5, std::nan("")}) {
+    mdt::EncodeOptions ox = o;
+    ox.page_budget = bad;
+    auto x = mdt::encode(v, ox);
+    ASSERT_FALSE(x.is_ok());
+    EXPECT_EQ(x.code(), mdt::Error::invalid_argument);
+  }
+}
+
 // What the rule is for: on a slab of 3 slices, 64x64x3 pages cost far more than 256x256x3
 // (0.60x the bytes here, 0.01 sigma; the bound holds either way).
 TEST(Codec, ThinSlabGetsLargerPagesAndASmallerFile) {

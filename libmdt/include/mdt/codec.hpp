@@ -114,6 +114,13 @@ struct EncodeOptions {
   // raises P from that default until the file is within 15 % of the one-page size: page
   // independence never costs more than 15 % there (a mirror-symmetric field can lose 4x).
   int page_height = 0;
+  // The size / random-access trade of the automatic page height (page_height = 0): when > 0,
+  // the encoder also lays the file out with finer pages, one height at a time, and keeps the
+  // finest whose file is at most (1 + page_budget) times the automatic choice's (0.1: up to
+  // 10 % larger files). Finer pages let a region decode read less: 32^3 instead of 64^3 pages
+  // take the mean 1/8-region read of a 300x300x120 u8 volume from 33 % to 23 % for 7 % more
+  // bytes (bench/corner_reads.py). Each height tried costs about one more encode. 0..10.
+  double page_budget = 0;
   int zlib_level = 6;      // plain codec back end levels
   int zstd_level = 9;
   bool prefer_zstd = true; // plain codec: zstd (true) or zlib (false) back end
@@ -153,6 +160,7 @@ struct EncodeReport {
   uint64_t record_nodes = 0;     // nodes with full records (height >= H)
   uint64_t retained_samples = 0; // samples stored (not represented by a leaf model)
   uint64_t pages = 0;
+  int page_height = 0;           // the page height laid out (the automatic choice, if asked)
   std::array<uint64_t, 6> pages_by_codec{};  // indexed by SampleCodec
   uint64_t record_bytes = 0;     // bytes of node records (top + page record blocks, stored)
   double max_nodal_error = 0;    // over leaves, in data units
