@@ -86,6 +86,18 @@ std::string header(const std::string& type, const std::string& sizes, int dim, c
   return "NRRD0004\ntype: " + type + "\ndimension: " + std::to_string(dim) + "\nsizes: " + sizes + "\n" + extra;
 }
 
+// Each (extra header lines, message part): a 4x3x2 uchar header with those lines (and a.raw as
+// its data file) is a parse_error whose message holds the part.
+void expect_parse_errors(const std::string& dir, const std::vector<std::pair<std::string, std::string>>& cases) {
+  for (const auto& [extra, part] : cases) {
+    write_text(dir + "/c.nhdr", header("uchar", "4 3 2", 3, extra + "encoding: raw\ndata file: a.raw\n"));
+    auto c = mdt::read_nrrd(dir + "/c.nhdr");
+    ASSERT_FALSE(c.is_ok()) << extra;
+    EXPECT_EQ(c.code(), Error::parse_error);
+    EXPECT_NE(c.status().message().find(part), std::string::npos) << c.status().message();
+  }
+}
+
 bool no_temp_files(const std::string& dir) {
   for (const auto& e : fs::directory_iterator(dir))
     if (e.path().filename().string().find(".tmp-") != std::string::npos) return false;
@@ -401,17 +413,11 @@ TEST(NrrdRead, PerAxisFieldsAreKept) {
   write_text(dir + "/b.nhdr", header("uchar", "4 3 2", 3, "encoding: raw\ndata file: a.raw\n"));
   EXPECT_TRUE(mdt::read_nrrd(dir + "/b.nhdr")->axes().empty());
   // Malformed.
-  for (const auto& [extra, part] : std::vector<std::pair<std::string, std::string>>{
+  expect_parse_errors(dir, {
            {"kinds: domain domain\n", "line 5: kinds has 2 values but dimension is 3"},
            {"centerings: cell middle cell\n", "line 5: centering 'middle' is neither cell nor node"},
            {"labels: \"a\" \"b\n", "line 5: labels: a string has no closing quote"},
-           {"units: mm mm mm\n", "line 5: units: expected a quoted string"}}) {
-    write_text(dir + "/c.nhdr", header("uchar", "4 3 2", 3, extra + "encoding: raw\ndata file: a.raw\n"));
-    auto c = mdt::read_nrrd(dir + "/c.nhdr");
-    ASSERT_FALSE(c.is_ok()) << extra;
-    EXPECT_EQ(c.code(), Error::parse_error);
-    EXPECT_NE(c.status().message().find(part), std::string::npos) << c.status().message();
-  }
+           {"units: mm mm mm\n", "line 5: units: expected a quoted string"}});
 }
 
 // "space units" (with a space), "axis mins" and "thicknesses" are kept ("nan": not given) and
@@ -453,20 +459,14 @@ TEST(NrrdRead, SpaceUnitsAxisMinsAndThicknessesAreKept) {
   EXPECT_EQ(mdt::write_nrrd(bad, dir + "/x.nhdr").code(), Error::invalid_argument);
   EXPECT_FALSE(fs::exists(dir + "/x.nhdr"));
   // Malformed.
-  for (const auto& [extra, part] : std::vector<std::pair<std::string, std::string>>{
+  expect_parse_errors(dir, {
            {"axis mins: 1 2\n", "line 5: axis mins has 2 values but dimension is 3"},
            {"thicknesses: 1 x 2\n", "line 5: thickness 'x' is not a finite number or nan"},
            {"axis mins: 1 inf 2\n", "line 5: axis min 'inf' is not a finite number or nan"},
            {"space: RAS\nspace directions: (1,0,0) (0,1,0) (0,0,1)\naxis mins: 0 nan nan\n",
             "line 7: axis 0 has both an axis min and a space direction"},
            {"space: RAS\nspace directions: (1,0,0) (0,1,0) (0,0,1)\nspace units: \"mm\" \"mm\"\n",
-            "line 7: space units has 2 values but the space dimension is 3"}}) {
-    write_text(dir + "/c.nhdr", header("uchar", "4 3 2", 3, extra + "encoding: raw\ndata file: a.raw\n"));
-    auto c = mdt::read_nrrd(dir + "/c.nhdr");
-    ASSERT_FALSE(c.is_ok()) << extra;
-    EXPECT_EQ(c.code(), Error::parse_error);
-    EXPECT_NE(c.status().message().find(part), std::string::npos) << c.status().message();
-  }
+            "line 7: space units has 2 values but the space dimension is 3"}});
 }
 
 // "sample units", "content", "old min" and "old max" are kept and written back.
@@ -491,19 +491,13 @@ TEST(NrrdRead, SampleInfoIsKept) {
   auto b = mdt::read_nrrd(dir + "/b.nhdr");
   ASSERT_TRUE(b.is_ok()) << b.status().to_string();
   EXPECT_TRUE(b->sample_info().empty());
-  for (const auto& [extra, part] : std::vector<std::pair<std::string, std::string>>{
+  expect_parse_errors(dir, {
            {"old min: low\n", "line 5: old min 'low' is not a finite number or nan"},
            {"old max: -inf\n", "line 5: old max '-inf' is not a finite number or nan"},
            {"old min: 5\nold max: 1\n", "line 6: sample info: old min is above old max"},
            {"content: a\ncontent: b\n", "line 6: duplicate field 'content'"},
            {std::string("sample units: a\rb\n"), "line 5: sample units holds a carriage return or NUL"},
-           {std::string("content: a\0b\n", 13), "line 5: content holds a carriage return or NUL"}}) {
-    write_text(dir + "/c.nhdr", header("uchar", "4 3 2", 3, extra + "encoding: raw\ndata file: a.raw\n"));
-    auto c = mdt::read_nrrd(dir + "/c.nhdr");
-    ASSERT_FALSE(c.is_ok()) << extra;
-    EXPECT_EQ(c.code(), Error::parse_error);
-    EXPECT_NE(c.status().message().find(part), std::string::npos) << c.status().message();
-  }
+           {std::string("content: a\0b\n", 13), "line 5: content holds a carriage return or NUL"}});
 }
 
 // nrrd_data_file: the data file a header names, resolved against the header's directory (an
