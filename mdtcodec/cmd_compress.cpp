@@ -23,6 +23,7 @@ struct CompressArgs {
   int record_height = mdt::EncodeOptions{}.record_height;
   int page_height = mdt::EncodeOptions{}.page_height;
   double page_budget = 0;  // percent
+  int format_version = mdt::kFormatVersion;
   int lzma_preset = mdt::EncodeOptions{}.lzma_preset;
   std::string effort = mdt::effort_name(mdt::EncodeOptions{}.effort);
   std::string entropy = mdt::entropy_name(mdt::EncodeOptions{}.entropy);
@@ -62,6 +63,7 @@ int run_compress(const CompressArgs& a) {
   opt.record_height = a.record_height;
   opt.page_height = a.page_height;
   opt.page_budget = a.page_budget / 100.0;
+  opt.format_version = static_cast<uint16_t>(a.format_version);
   opt.lzma_preset = a.lzma_preset;
   opt.effort = a.effort == "fast" ? mdt::Effort::fast : a.effort == "balanced" ? mdt::Effort::balanced : mdt::Effort::best;
   opt.entropy = a.entropy == "range" ? mdt::Entropy::range : a.entropy == "streams" ? mdt::Entropy::streams : mdt::Entropy::auto_select;
@@ -210,6 +212,10 @@ Command add_compress(CLI::App& app) {
   c->add_option("--page-budget", a->page_budget,
                 "Automatic page height: take finer pages (faster region decodes) while the file grows at most PCT % over the automatic choice; each height tried costs about one more encode")
       ->check(CLI::Range(0.0, 1000.0))
+      ->capture_default_str();
+  c->add_option("--format-version", a->format_version,
+                "The .mdt format version to write: 2 (compact page index) or 1, for readers that predate version 2; the decoded volume is the same")
+      ->check(CLI::Range(1, static_cast<int>(mdt::kFormatVersion)))
       ->capture_default_str();
   c->add_option("-T,--threads", a->threads,
                 "Threads for the tree build, pruning and page encodes (0 = one per hardware thread); the file is the same for any count")

@@ -92,6 +92,8 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   // The record height is capped at the page height (and both at the root height).
   if (o.record_height < 1 || o.record_height > 30 || o.page_height < 0 || o.page_height > 30)
     return {Error::invalid_argument, "need 1 <= record height <= 30 and 0 <= page height <= 30 (0 = automatic)"};
+  if (o.format_version < 1 || o.format_version > kFormatVersion)
+    return {Error::invalid_argument, "format version must be 1.." + std::to_string(kFormatVersion)};
   if (!(o.page_budget >= 0 && o.page_budget <= 10))
     return {Error::invalid_argument, "page budget must be 0..10 (a fraction of the file size)"};
   if (o.max_depth < -1) return {Error::invalid_argument, "max depth must be >= 0 or -1"};
@@ -477,6 +479,7 @@ struct Encoder {
     h.record_height = std::min(o.record_height, h.page_height);
     h.prune_height = (o.model == Model::cell_linear && o.cluster == 125) ? 2 : 1;
     h.flags = o.importance ? kHeaderFlagImportance : 0;
+    h.version = o.format_version;
     for (int j = 0; j < k; ++j) {
       h.dims[static_cast<std::size_t>(j)] = v.dim(j);
       h.spacing[static_cast<std::size_t>(j)] =
@@ -765,6 +768,11 @@ struct Encoder {
       top_count++;
     }
     if (enqueued > std::numeric_limits<uint32_t>::max()) return {Error::invalid_argument, "too many nodes"};
+    // Version 2 stores the top records as one zlib stream (format-spec §6.1).
+    if (h.version >= 2) {
+      std::vector<uint8_t> z = zlib_deflate(top.bytes(), 9);
+      top.bytes() = std::move(z);
+    }
     rep.record_nodes += top_count;
     rep.record_bytes += top.size();
 
@@ -878,13 +886,21 @@ struct Encoder {
       e.samples_crc = crc32(po.block);
       data.raw(rec_stored.data(), rec_stored.size());
       data.raw(po.block.data(), po.block.size());
-      index.u64(e.offset);
-      index.u32(e.records_stored);
-      index.u32(e.records_raw);
-      index.u32(e.samples_stored);
-      index.u32(e.record_count);
-      index.u32(e.records_crc);
-      index.u32(e.samples_crc);
+      if (h.version >= 2) {  // compact entry (format-spec §6.2): offsets and raw sizes implied
+        index.varint(e.records_stored);
+        index.varint(e.samples_stored);
+        index.varint(e.record_count);
+        if (e.records_stored > 0) index.u32(e.records_crc);
+        index.u32(e.samples_crc);
+      } else {
+        index.u64(e.offset);
+        index.u32(e.records_stored);
+        index.u32(e.records_raw);
+        index.u32(e.samples_stored);
+        index.u32(e.record_count);
+        index.u32(e.records_crc);
+        index.u32(e.samples_crc);
+      }
       rep.record_nodes += rec_count;
       rep.record_bytes += rec_stored.size();
       rep.retained_samples += po.retained;

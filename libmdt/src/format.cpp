@@ -405,10 +405,13 @@ Status zlib_inflate(std::span<const uint8_t> in, std::size_t expected, std::vect
     return {Error::corrupt_data, "zlib stream of " + num(in.size()) + " bytes cannot inflate to " + num(expected)};
   out.resize(expected);
   uLongf len = static_cast<uLongf>(expected);
-  const int rc = ::uncompress(out.data(), &len, in.data(), static_cast<uLong>(in.size()));
+  uLong used = static_cast<uLong>(in.size());
+  const int rc = ::uncompress2(out.data(), &len, in.data(), &used);
   if (rc != Z_OK) return {Error::corrupt_data, std::string("zlib stream is invalid (") + zError(rc) + ")"};
   if (len != expected)
     return {Error::corrupt_data, "zlib stream inflates to " + num(len) + " bytes, expected " + num(expected)};
+  if (used != in.size())
+    return {Error::corrupt_data, num(in.size() - used) + " bytes follow the end of a zlib stream"};
   return Status::ok();
 }
 

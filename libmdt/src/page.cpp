@@ -35,17 +35,30 @@ OwnedRange page_grid_range(const BonGeometry& g, const NodeBox& root) {
   return owned_samples(g, root, &closed);
 }
 
-Status parse_sample_block(std::span<const uint8_t> block, const DecodeLimits& limits, SampleBlock& out) {
+Status parse_sample_block(std::span<const uint8_t> block, int version, const DecodeLimits& limits, SampleBlock& out) {
   ByteReader r(block);
   const uint8_t codec = r.u8();
-  const uint8_t flags = r.u8();
-  const uint16_t reserved = r.u16();
-  const uint32_t struct_stored = r.u32();
-  const uint32_t struct_raw = r.u32();
-  out.retained = r.u32();
-  if (!r.ok()) return {Error::truncated, "sample block is shorter than its 16-byte header"};
+  uint64_t struct_stored = 0, struct_raw = 0, retained = 0;
+  if (version >= 2) {
+    // Version 2 (format-spec §7.2): the codec byte, then three varints.
+    if (!r.ok()) return {Error::truncated, "sample block is empty"};
+    struct_stored = r.varint();
+    struct_raw = r.varint();
+    retained = r.varint();
+    if (!r.ok()) return {Error::truncated, "sample block header is cut off or malformed"};
+    if (struct_stored > UINT32_MAX || struct_raw > UINT32_MAX || retained > UINT32_MAX)
+      return {Error::corrupt_data, "sample block header field exceeds 32 bits"};
+  } else {
+    const uint8_t flags = r.u8();
+    const uint16_t reserved = r.u16();
+    struct_stored = r.u32();
+    struct_raw = r.u32();
+    retained = r.u32();
+    if (!r.ok()) return {Error::truncated, "sample block is shorter than its 16-byte header"};
+    if (flags != 0 || reserved != 0) return {Error::reserved_bits, "reserved sample block bits are set"};
+  }
+  out.retained = static_cast<uint32_t>(retained);
   if (codec > kSampleCodecMax) return {Error::corrupt_data, "unknown sample codec " + std::to_string(codec)};
-  if (flags != 0 || reserved != 0) return {Error::reserved_bits, "reserved sample block bits are set"};
   if (struct_raw > limits.max_page_bytes)
     return {Error::limit_exceeded, "page structure of " + std::to_string(struct_raw) + " bytes exceeds the limit"};
   auto s = r.take(struct_stored);
@@ -381,11 +394,17 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   std::vector<uint8_t> st;
   if (!in.structure.empty()) st = zlib_deflate(in.structure, effort == Effort::fast ? 6 : 9);
   b.u8(static_cast<uint8_t>(codec));
-  b.u8(0);
-  b.u16(0);
-  b.u32(static_cast<uint32_t>(st.size()));
-  b.u32(static_cast<uint32_t>(in.structure.size()));
-  b.u32(static_cast<uint32_t>(unknown));
+  if (h_.version >= 2) {
+    b.varint(st.size());
+    b.varint(in.structure.size());
+    b.varint(unknown);
+  } else {
+    b.u8(0);
+    b.u16(0);
+    b.u32(static_cast<uint32_t>(st.size()));
+    b.u32(static_cast<uint32_t>(in.structure.size()));
+    b.u32(static_cast<uint32_t>(unknown));
+  }
   b.raw(st.data(), st.size());
   const std::vector<uint8_t>& payload = codec == SampleCodec::raw ? raw : chosen;
   b.raw(payload.data(), payload.size());

@@ -131,14 +131,24 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
     }
   }
 
-  // Top records.
+  // Top records: version 1 stores them as they are, version 2 as one zlib stream.
   const uint64_t rs = record_size(h);
-  if (h.top_nodes > UINT64_MAX / rs || top_s->size != h.top_nodes * rs)
+  if (h.top_nodes > UINT64_MAX / rs)
+    return {Error::corrupt_data, num(h.top_nodes) + " top records of " + num(rs) + " bytes overflow"};
+  const uint64_t top_raw = h.top_nodes * rs;
+  if (h.version < 2 && top_s->size != top_raw)
     return {Error::corrupt_data, "top node section has " + num(top_s->size) + " bytes, expected " +
                                      num(h.top_nodes) + " records of " + num(rs)};
   std::vector<uint8_t> tn;
   MDT_RETURN_IF_ERROR(read_at(top_s->offset, top_s->size, tn));
   if (limits.verify_checksums && crc32(tn) != top_s->crc) return {Error::checksum_mismatch, "top node section checksum does not match"};
+  if (h.version >= 2) {
+    if (top_raw > limits.max_section_bytes)
+      return {Error::limit_exceeded, "top records of " + num(top_raw) + " bytes exceed the section limit"};
+    std::vector<uint8_t> raw;
+    MDT_RETURN_IF_ERROR(zlib_inflate(tn, static_cast<std::size_t>(top_raw), raw));
+    tn = std::move(raw);
+  }
   ByteReader nr(tn);
   top.resize(h.top_nodes);
   for (auto& rec : top) {
@@ -148,10 +158,14 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
   for (std::size_t i = 0; i < top.size(); ++i)
     if (tn[i * rs + 7] != 0) return {Error::reserved_bits, "reserved byte of top record " + num(i) + " is not zero"};
 
-  // Page index.
-  if (idx_s->size != h.pages * kPageIndexEntrySize)
+  // Page index: 32-byte entries (version 1) or compact varint entries (version 2).
+  if (h.version < 2 && idx_s->size != h.pages * kPageIndexEntrySize)
     return {Error::corrupt_data, "page index has " + num(idx_s->size) + " bytes, expected " + num(h.pages) +
                                      " entries of 32"};
+  // A compact entry has at least 7 bytes: refuse a page count the section cannot hold
+  // before allocating for it.
+  if (h.version >= 2 && idx_s->size / 7 < h.pages)
+    return {Error::corrupt_data, "page index of " + num(idx_s->size) + " bytes cannot hold " + num(h.pages) + " pages"};
   std::vector<uint8_t> ib;
   MDT_RETURN_IF_ERROR(read_at(idx_s->offset, idx_s->size, ib));
   if (limits.verify_checksums && crc32(ib) != idx_s->crc) return {Error::checksum_mismatch, "page index checksum does not match"};
@@ -160,13 +174,31 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
   uint64_t expect = 0;
   for (std::size_t p = 0; p < index.size(); ++p) {
     auto& e = index[p];
-    e.offset = ir.u64();
-    e.records_stored = ir.u32();
-    e.records_raw = ir.u32();
-    e.samples_stored = ir.u32();
-    e.record_count = ir.u32();
-    e.records_crc = ir.u32();
-    e.samples_crc = ir.u32();
+    if (h.version >= 2) {
+      const uint64_t rstored = ir.varint(), sstored = ir.varint(), count = ir.varint();
+      if (!ir.ok()) return {Error::corrupt_data, "page index entry " + num(p) + " is cut off or malformed"};
+      if (rstored > UINT32_MAX || sstored > UINT32_MAX || count > UINT32_MAX)
+        return {Error::corrupt_data, "page index entry " + num(p) + " has a field beyond 32 bits"};
+      if ((rstored == 0) != (count == 0))
+        return {Error::corrupt_data, "page " + num(p) + " record count and size disagree"};
+      if (count * rs > UINT32_MAX) return {Error::corrupt_data, "page " + num(p) + " declares too many records"};
+      e.offset = expect;
+      e.records_stored = static_cast<uint32_t>(rstored);
+      e.samples_stored = static_cast<uint32_t>(sstored);
+      e.record_count = static_cast<uint32_t>(count);
+      e.records_raw = static_cast<uint32_t>(count * rs);
+      e.records_crc = rstored > 0 ? ir.u32() : 0;
+      e.samples_crc = ir.u32();
+      if (!ir.ok()) return {Error::corrupt_data, "page index entry " + num(p) + " is cut off"};
+    } else {
+      e.offset = ir.u64();
+      e.records_stored = ir.u32();
+      e.records_raw = ir.u32();
+      e.samples_stored = ir.u32();
+      e.record_count = ir.u32();
+      e.records_crc = ir.u32();
+      e.samples_crc = ir.u32();
+    }
     if (e.offset != expect) return {Error::bad_link, "page " + num(p) + " does not start where page " + num(p) + "-1 ends"};
     expect = e.offset + e.records_stored + e.samples_stored;
     if (expect > dat_s->size) return {Error::bad_link, "page " + num(p) + " extends past the page data section"};
@@ -175,6 +207,8 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
     if ((e.record_count == 0) != (e.records_raw == 0) || uint64_t{e.record_count} * rs != e.records_raw)
       return {Error::corrupt_data, "page " + num(p) + " record count and size disagree"};
   }
+  if (h.version >= 2 && ir.remaining() != 0)
+    return {Error::corrupt_data, "page index has " + num(ir.remaining()) + " bytes after its last entry"};
   if (expect != dat_s->size) return {Error::corrupt_data, "page data section has bytes no page covers"};
   page_data_offset = dat_s->offset;
   page_data_size = dat_s->size;
@@ -340,7 +374,7 @@ Status Reader::Impl::load_samples(uint64_t p, const NodeBox& root, PageState& ps
   MDT_RETURN_IF_ERROR(fetch(page_data_offset + e.offset + e.records_stored, e.samples_stored, blk, fetched));
   if (limits.verify_checksums && crc32(blk) != e.samples_crc) return Status(Error::checksum_mismatch, "samples of page " + num(p) + " fail their checksum");
   SampleBlock sb;
-  MDT_RETURN_IF_ERROR(parse_sample_block(blk, limits, sb));
+  MDT_RETURN_IF_ERROR(parse_sample_block(blk, h.version, limits, sb));
   // Implicit structure: one bit per node of height >= prune height, BFS by level.
   PageLeaves& leaves = w.leaves;
   leaves.ncoef = ps.leaves.ncoef;
@@ -825,21 +859,36 @@ std::vector<PageStats> Reader::page_stats() const {
     s.sample_bytes = m.index[p].samples_stored;
     out.push_back(s);
   }
-  // Codec and retained counts live in each sample block header (16 bytes): read them.
+  // Codec and retained counts live in each sample block header: read them.
   for (auto& s : out) {
     std::vector<uint8_t> hb;
     const auto& e = m.index[s.index];
-    if (e.samples_stored < kSampleBlockHeaderSize) continue;
-    if (!const_cast<Impl&>(m).read_at(m.page_data_offset + e.offset + e.records_stored, kSampleBlockHeaderSize, hb)) continue;
+    const uint64_t block_at = m.page_data_offset + e.offset + e.records_stored;
+    const std::size_t head = m.h.version >= 2 ? std::min<std::size_t>(e.samples_stored, kSampleBlockHeaderMaxV2)
+                                              : kSampleBlockHeaderSize;
+    if (e.samples_stored < head || head == 0) continue;
+    if (!const_cast<Impl&>(m).read_at(block_at, head, hb)) continue;
     s.codec = static_cast<SampleCodec>(hb[0] <= kSampleCodecMax ? hb[0] : 0);
-    std::memcpy(&s.retained_samples, hb.data() + 12, 4);
-    uint32_t struct_stored = 0;
-    std::memcpy(&struct_stored, hb.data() + 4, 4);
+    uint64_t struct_stored = 0, header_bytes = kSampleBlockHeaderSize;
+    if (m.h.version >= 2) {
+      ByteReader r(hb);
+      r.u8();
+      struct_stored = r.varint();
+      r.varint();
+      const uint64_t retained = r.varint();
+      if (!r.ok()) continue;
+      s.retained_samples = retained;
+      header_bytes = r.pos();
+    } else {
+      uint32_t rc = 0, ss32 = 0;
+      std::memcpy(&rc, hb.data() + 12, 4);
+      std::memcpy(&ss32, hb.data() + 4, 4);
+      s.retained_samples = rc;
+      struct_stored = ss32;
+    }
     std::vector<uint8_t> ph;
-    if (s.codec == SampleCodec::predictive &&
-        uint64_t{kSampleBlockHeaderSize} + struct_stored + 4 <= e.samples_stored &&
-        const_cast<Impl&>(m).read_at(m.page_data_offset + e.offset + e.records_stored + kSampleBlockHeaderSize +
-                                         struct_stored, 4, ph)) {
+    if (s.codec == SampleCodec::predictive && header_bytes + struct_stored + 4 <= e.samples_stored &&
+        const_cast<Impl&>(m).read_at(block_at + header_bytes + struct_stored, 4, ph)) {
       // Payload header (predictive-codec.md §3): Version, Mode, Sample_Type, Flags (bit 3 Multi).
       s.predictive_mode = ph[1];
       s.predictive_multi_axis = (ph[0] == 3 || ph[0] == 4) && (ph[3] & 8) != 0;  // versions 3, 4

@@ -156,6 +156,30 @@ TEST(CliCodec, PageBudgetTakesFinerPages) {
   EXPECT_NE(bad.err.find("--page-budget"), std::string::npos) << bad.err;
 }
 
+// --format-version: 1 writes the version 1 layout (info says so), larger by its 32-byte page
+// index entries and 16-byte sample block headers, and both decode to the input exactly; a
+// version this tool does not write is a usage error naming the option.
+TEST(CliCodec, FormatVersionOneIsWrittenOnRequest) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "blobs", "40");
+  const std::string a = dir + "/v2.mdt", b = dir + "/v1.mdt";
+  const json e2 = parse_json(run(dir, {"compress", vol, a, "--page-height", "3", "--json"}));
+  const json e1 = parse_json(run(dir, {"compress", vol, b, "--page-height", "3", "--format-version", "1", "--json"}));
+  EXPECT_EQ(parse_json(run(dir, {"info", a, "--json"}))["format_version"], 2);
+  EXPECT_EQ(parse_json(run(dir, {"info", b, "--json"}))["format_version"], 1);
+  ASSERT_EQ(e1["pages"], e2["pages"]);
+  // An index entry of 7-13 bytes instead of 32, a block header of 4-8 instead of 16: at
+  // least 25 bytes a page.
+  EXPECT_GE(e1["output_bytes"].get<double>() - e2["output_bytes"].get<double>(), 25.0 * e2["pages"].get<double>());
+  for (const std::string& f : {a, b})
+    EXPECT_TRUE(parse_json(run(dir, {"compare", vol, f, "--json"}))["identical"].get<bool>()) << f;
+  for (const char* v : {"0", "3"}) {
+    const auto bad = run(dir, {"compress", vol, dir + "/c.mdt", "--format-version", v});
+    EXPECT_EQ(bad.status, 1) << v;
+    EXPECT_NE(bad.err.find("--format-version"), std::string::npos) << bad.err;
+  }
+}
+
 TEST(CliCodec, EntropyStreamsMeetsTheBoundAndShowsInInfo) {
   const auto dir = mdt_test::temp_dir();
   const auto vol = mdt_cli::synth_volume(dir, "marschner-lobb", "24");

@@ -98,6 +98,20 @@ inline std::vector<ValidCase> valid_cases() {
                                    {{-1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};
   v.back().metadata = {{"modality", "DWMRI"}, {"DWMRI_gradient_0001", "0.707 0.707 0"}};
   v.back().axes = {{"domain", "x", "mm", "cell"}, {"domain", "y", "mm", "cell"}, {"domain", "z", "mm", "cell"}, {"time", "", "s", ""}};
+  // Format version 1 (32-byte page index entries, 16-byte sample block headers, top records as
+  // they are): the same cases written by a version 1 encoder, byte-identical to the files of
+  // before version 2, so that readers keep reading them.
+  for (const char* name : {"mean-u8-lossless-plain", "mean-i16-linf-0.1", "cell-linear-u16-lossless",
+                           "mean-u8-lossless-streams", "context-u8-labels-lossless"}) {
+    for (std::size_t i = 0; i < v.size(); ++i) {
+      if (v[i].name != name) continue;
+      ValidCase c = v[i];
+      c.name = std::string("v1-") + name;
+      c.options.format_version = 1;
+      v.push_back(std::move(c));
+      break;
+    }
+  }
   return v;
 }
 
@@ -106,6 +120,7 @@ struct InvalidCase {
   std::string name;
   mdt::Error expected;
   std::function<void(std::vector<uint8_t>&)> mutate;
+  uint16_t base_version = 1;  // the base file's format version (1: fixed fields, patched in place)
 };
 
 inline uint32_t crc32_ref(const uint8_t* p, std::size_t n) {
@@ -153,12 +168,30 @@ inline std::vector<InvalidCase> invalid_cases() {
          fix_table(b); }},
       {"section-outside-file", E::truncated, [](auto& b) {
          put64(b, 256 + 32 * 2 + 16, uint64_t{1} << 33); fix_table(b); }},
+      // Version 2: the top section's zlib header damaged (its CRC fixed), and the first page
+      // index entry's Records_Stored set to 0 while its Record_Count is not (the CRC fixed).
+      {"v2-top-not-zlib", E::corrupt_data, [](auto& b) {
+         uint64_t off, size;
+         std::memcpy(&off, b.data() + 256 + 8, 8);
+         std::memcpy(&size, b.data() + 256 + 16, 8);
+         b[off] ^= 0x0f;
+         put32(b, 256 + 24, crc32_ref(b.data() + off, size));
+         fix_table(b); }, 2},
+      {"v2-records-without-size", E::corrupt_data, [](auto& b) {
+         uint64_t off, size;
+         std::memcpy(&off, b.data() + 256 + 32 + 8, 8);
+         std::memcpy(&size, b.data() + 256 + 32 + 16, 8);
+         b[off] = 0;  // Records_Stored of page 0 (a one-byte varint in the base file)
+         put32(b, 256 + 32 + 24, crc32_ref(b.data() + off, size));
+         fix_table(b); }, 2},
   };
 }
 
-// The base file for the invalid cases: 12x10x8 u8 blobs, lossless, mean, H=2, P=3.
-inline mdt::EncodeOptions invalid_base_options() {
+// The base file for the invalid cases: 12x10x8 u8 blobs, lossless, mean, H=2, P=3, in the
+// given format version.
+inline mdt::EncodeOptions invalid_base_options(uint16_t version = 1) {
   mdt::EncodeOptions o;
+  o.format_version = version;
   o.record_height = 2;
   o.page_height = 3;
   o.codec = mdt::CodecChoice::plain;

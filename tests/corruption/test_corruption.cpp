@@ -12,7 +12,14 @@
 
 namespace {
 
-struct Small { const char* name; mdt::Model model; mdt::SampleType type; double error; mdt::CodecChoice codec; };
+struct Small {
+  const char* name;
+  mdt::Model model;
+  mdt::SampleType type;
+  double error;
+  mdt::CodecChoice codec;
+  uint16_t format_version = mdt::kFormatVersion;  // 2: compact index; 1: the 32-byte entries
+};
 
 std::vector<uint8_t> make_file(const Small& s, std::vector<uint8_t>& decoded) {
   mdt::SynthOptions so;
@@ -24,6 +31,7 @@ std::vector<uint8_t> make_file(const Small& s, std::vector<uint8_t>& decoded) {
   o.model = s.model;
   o.error = s.error;
   o.codec = s.codec;
+  o.format_version = s.format_version;
   o.record_height = 1;
   o.page_height = 2;
   o.try_unpruned_pages = false;  // keep the leaves: the sweeps should hit leaf bits and models
@@ -93,7 +101,9 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(Small{"mean_plain", mdt::Model::voxel_mean, mdt::SampleType::u8, 0, mdt::CodecChoice::plain},
                       Small{"mean_pred", mdt::Model::voxel_mean, mdt::SampleType::i16, 0.05, mdt::CodecChoice::predictive},
                       Small{"vlin", mdt::Model::voxel_linear, mdt::SampleType::f32, 0.05, mdt::CodecChoice::auto_select},
-                      Small{"cell", mdt::Model::cell_linear, mdt::SampleType::u16, 0.02, mdt::CodecChoice::auto_select}),
+                      Small{"cell", mdt::Model::cell_linear, mdt::SampleType::u16, 0.02, mdt::CodecChoice::auto_select},
+                      Small{"mean_plain_v1", mdt::Model::voxel_mean, mdt::SampleType::u8, 0, mdt::CodecChoice::plain, 1},
+                      Small{"mean_pred_v1", mdt::Model::voxel_mean, mdt::SampleType::i16, 0.05, mdt::CodecChoice::predictive, 1}),
     [](const auto& info) { return std::string(info.param.name); });
 
 }  // namespace

@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <stdexcept>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -304,7 +305,8 @@ TEST(Codec, PageBudgetTakesTheFinestPagesWithinIt) {
 }
 
 // What the rule is for: on a slab of 3 slices, 64x64x3 pages cost far more than 256x256x3
-// (0.60x the bytes here, 0.01 sigma; the bound holds either way).
+// (0.80x the bytes here, 0.01 sigma, format version 2; 0.78x with version 1's larger page
+// index entries; the bound holds either way).
 TEST(Codec, ThinSlabGetsLargerPagesAndASmallerFile) {
   const Volume v = make_blobs(SampleType::u16, {1024, 1024, 3});
   mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.01);
@@ -312,7 +314,7 @@ TEST(Codec, ThinSlabGetsLargerPagesAndASmallerFile) {
   o.page_height = 6;
   auto b = mdt::encode(v, o);
   ASSERT_TRUE(a.is_ok() && b.is_ok());
-  EXPECT_LT(static_cast<double>(a->bytes.size()), 0.8 * static_cast<double>(b->bytes.size()));
+  EXPECT_LT(static_cast<double>(a->bytes.size()), 0.85 * static_cast<double>(b->bytes.size()));
   const mdt::FileInfo info = mdt::Reader::open_memory(a->bytes)->info();
   EXPECT_LE(compare(v, decode_all(a->bytes)).max, static_cast<long double>(info.eps));
 }
@@ -550,6 +552,7 @@ class BadFile : public ::testing::Test {
     Volume v = make_blobs(SampleType::u8, {20, 20, 20});
     auto o = mdt::EncodeOptions::lossless();
     o.page_height = 3;
+    o.format_version = 1;  // the hand-placed patches below use version 1's fixed-size fields
     auto e = mdt::encode(v, o);
     ASSERT_TRUE(e.is_ok());
     good = e->bytes;
@@ -589,7 +592,10 @@ TEST_F(BadFile, WrongMagic) {
 }
 TEST_F(BadFile, FutureVersion) {
   auto b = good;
-  b[8] = 2;
+  b[8] = static_cast<uint8_t>(mdt::kFormatVersion + 1);
+  fix_header_crc(b);
+  EXPECT_EQ(open_error(b), mdt::Error::unsupported_version);
+  b[8] = 0;
   fix_header_crc(b);
   EXPECT_EQ(open_error(b), mdt::Error::unsupported_version);
 }
@@ -644,6 +650,286 @@ TEST_F(BadFile, LinkPointingBackwards) {
   put32(b, 256 + nsec * 32, crc(b.data() + 256, nsec * 32));
   EXPECT_EQ(open_error(b), mdt::Error::bad_link);
 }
+// ---- format version 2 (format-spec §6.1, §6.2, §7.2): compressed top records, compact
+// page index entries and sample block headers ----
+
+// Both versions hold the same tree and samples: the same pages, the same decode (whole and
+// region), the same page codecs; version 2 is smaller by its compact page index entries and
+// sample block headers (at least 25 bytes a page). Versions outside 1..kFormatVersion are refused.
+TEST(FormatVersions, BothDecodeTheSameAndVersionTwoIsSmaller) {
+  const Volume v = make_blobs(SampleType::u8, {40, 36, 30});
+  for (double err : {0.0, 0.05}) {
+    SCOPED_TRACE(err);
+    std::vector<uint8_t> file[3];
+    for (int ver : {1, 2}) {
+      mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+      o.page_height = 3;
+      // Each page keeps its leaves: the unpruned candidate is kept by size, and the sizes of
+      // the two versions differ, so it could be kept in one and not the other.
+      o.try_unpruned_pages = false;
+      o.format_version = static_cast<uint16_t>(ver);
+      auto e = mdt::encode(v, o);
+      ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+      file[ver] = e->bytes;
+      EXPECT_EQ(mdt::Reader::open_memory(file[ver])->info().format_version, ver);
+    }
+    auto r1 = mdt::Reader::open_memory(file[1]);
+    auto r2 = mdt::Reader::open_memory(file[2]);
+    ASSERT_TRUE(r1.is_ok() && r2.is_ok());
+    const uint64_t pages = r2->info().pages;
+    ASSERT_EQ(r1->info().pages, pages);
+    ASSERT_GE(pages, 60u);
+    const auto d1 = decode_all(file[1]), d2 = decode_all(file[2]);
+    ASSERT_EQ(d1.byte_size(), d2.byte_size());
+    EXPECT_EQ(0, std::memcmp(d1.data(), d2.data(), d1.byte_size()));
+    EXPECT_LE(compare(v, d2).max, static_cast<long double>(r2->info().eps));
+    const auto s1 = r1->page_stats(), s2 = r2->page_stats();
+    ASSERT_EQ(s1.size(), s2.size());
+    for (std::size_t p = 0; p < s1.size(); ++p) {
+      EXPECT_EQ(s1[p].codec, s2[p].codec) << p;
+      EXPECT_EQ(s1[p].retained_samples, s2[p].retained_samples) << p;
+      EXPECT_EQ(s1[p].record_bytes, s2[p].record_bytes) << p;
+      // The block header: 16 bytes against the codec byte and three varints.
+      EXPECT_GE(s1[p].sample_bytes, s2[p].sample_bytes + 8) << p;
+    }
+    mdt::DecodeOptions dop;
+    dop.region = mdt::Region::parse("5:23,0:17,11:30", 3).value();
+    const auto g1 = decode_all(file[1], dop), g2 = decode_all(file[2], dop);
+    ASSERT_EQ(g1.byte_size(), g2.byte_size());
+    EXPECT_EQ(0, std::memcmp(g1.data(), g2.data(), g1.byte_size()));
+    EXPECT_GE(static_cast<double>(file[1].size() - file[2].size()), 25.0 * static_cast<double>(pages));
+  }
+  for (int bad : {0, mdt::kFormatVersion + 1}) {
+    mdt::EncodeOptions o;
+    o.format_version = static_cast<uint16_t>(bad);
+    EXPECT_EQ(mdt::encode(v, o).code(), mdt::Error::invalid_argument) << bad;
+  }
+}
+
+// Hand-built version 2 files: the sections of a valid file rewritten, every offset, size and
+// checksum fixed, so that only the structural checks can object.
+class CompactFile : public BadFile {
+ protected:
+  void SetUp() override {
+    const Volume v = make_blobs(SampleType::u8, {20, 20, 20});
+    auto o = mdt::EncodeOptions::lossless();
+    o.page_height = 3;
+    o.record_height = 2;  // pages with records and without
+    good = mdt::encode(v, o).value().bytes;
+    o.format_version = 1;
+    v1 = mdt::encode(v, o).value().bytes;
+    decoded = decode_all(good);
+  }
+  struct Sec { uint32_t type, flags; std::vector<uint8_t> bytes; };
+  static std::vector<Sec> sections(const std::vector<uint8_t>& b) {
+    uint32_t n;
+    std::memcpy(&n, b.data() + 240, 4);
+    std::vector<Sec> out;
+    for (uint32_t i = 0; i < n; ++i) {
+      const uint8_t* e = b.data() + 256 + i * 32;
+      Sec s;
+      uint64_t off, size;
+      std::memcpy(&s.type, e, 4);
+      std::memcpy(&s.flags, e + 4, 4);
+      std::memcpy(&off, e + 8, 8);
+      std::memcpy(&size, e + 16, 8);
+      s.bytes.assign(b.begin() + static_cast<std::ptrdiff_t>(off), b.begin() + static_cast<std::ptrdiff_t>(off + size));
+      out.push_back(std::move(s));
+    }
+    return out;
+  }
+  static std::vector<uint8_t>& section(std::vector<Sec>& s, uint32_t type) {
+    for (auto& x : s)
+      if (x.type == type) return x.bytes;
+    throw std::runtime_error("no section");
+  }
+  // The file laid out again from `good`'s header and these sections (format-spec §5, §6).
+  std::vector<uint8_t> assemble(const std::vector<Sec>& secs) const {
+    std::vector<uint8_t> b(good.begin(), good.begin() + 256);
+    const std::size_t n = secs.size();
+    b.resize(256 + n * 32 + 4);
+    uint64_t off = b.size();
+    for (std::size_t i = 0; i < n; ++i) {
+      uint8_t* e = b.data() + 256 + i * 32;
+      const uint64_t size = secs[i].bytes.size();
+      const uint32_t c = secs[i].type == 3 ? 0 : crc(secs[i].bytes.data(), size), zero = 0;
+      std::memcpy(e, &secs[i].type, 4);
+      std::memcpy(e + 4, &secs[i].flags, 4);
+      std::memcpy(e + 8, &off, 8);
+      std::memcpy(e + 16, &size, 8);
+      std::memcpy(e + 24, &c, 4);
+      std::memcpy(e + 28, &zero, 4);
+      off += size;
+    }
+    put32(b, 256 + n * 32, crc(b.data() + 256, n * 32));
+    for (const auto& s : secs) b.insert(b.end(), s.bytes.begin(), s.bytes.end());
+    return b;
+  }
+  // A zlib stream (RFC 1950) of stored deflate blocks: written here, not by zlib.
+  static std::vector<uint8_t> stored_zlib(const std::vector<uint8_t>& raw) {
+    std::vector<uint8_t> z{0x78, 0x01};
+    std::size_t at = 0;
+    do {
+      const std::size_t len = std::min<std::size_t>(raw.size() - at, 65535);
+      z.push_back(at + len == raw.size() ? 1 : 0);
+      z.push_back(static_cast<uint8_t>(len));
+      z.push_back(static_cast<uint8_t>(len >> 8));
+      z.push_back(static_cast<uint8_t>(~len));
+      z.push_back(static_cast<uint8_t>(~len >> 8));
+      z.insert(z.end(), raw.begin() + static_cast<std::ptrdiff_t>(at), raw.begin() + static_cast<std::ptrdiff_t>(at + len));
+      at += len;
+    } while (at < raw.size());
+    uint32_t a = 1, bb = 0;
+    for (uint8_t c : raw) { a = (a + c) % 65521; bb = (bb + a) % 65521; }
+    const uint32_t adler = (bb << 16) | a;
+    for (int i = 3; i >= 0; --i) z.push_back(static_cast<uint8_t>(adler >> (8 * i)));
+    return z;
+  }
+  struct Entry { uint64_t rstored, sstored, count; uint32_t rcrc, scrc; };
+  static uint64_t get_varint(const std::vector<uint8_t>& b, std::size_t& at) {
+    uint64_t v = 0;
+    for (int sh = 0;; sh += 7) {
+      const uint8_t c = b.at(at++);
+      v |= uint64_t{c & 0x7fu} << sh;
+      if (!(c & 0x80)) return v;
+    }
+  }
+  static void put_varint(std::vector<uint8_t>& b, uint64_t v) {
+    for (; v >= 0x80; v >>= 7) b.push_back(static_cast<uint8_t>(v | 0x80));
+    b.push_back(static_cast<uint8_t>(v));
+  }
+  static std::vector<Entry> entries(const std::vector<uint8_t>& idx) {
+    std::vector<Entry> out;
+    for (std::size_t at = 0; at < idx.size();) {
+      Entry e{};
+      e.rstored = get_varint(idx, at);
+      e.sstored = get_varint(idx, at);
+      e.count = get_varint(idx, at);
+      if (e.rstored > 0) { std::memcpy(&e.rcrc, idx.data() + at, 4); at += 4; }
+      std::memcpy(&e.scrc, idx.data() + at, 4);
+      at += 4;
+      out.push_back(e);
+    }
+    return out;
+  }
+  static std::vector<uint8_t> index_bytes(const std::vector<Entry>& es) {
+    std::vector<uint8_t> b;
+    for (const auto& e : es) {
+      put_varint(b, e.rstored);
+      put_varint(b, e.sstored);
+      put_varint(b, e.count);
+      auto put = [&](uint32_t v) { for (int i = 0; i < 4; ++i) b.push_back(static_cast<uint8_t>(v >> (8 * i))); };
+      if (e.rstored > 0) put(e.rcrc);
+      put(e.scrc);
+    }
+    return b;
+  }
+  std::vector<uint8_t> v1;
+  Volume decoded;
+};
+
+// The version 2 top section is version 1's records as one zlib stream, and the index entries
+// hold what this test reads from them: rebuilt from those readings the file is unchanged,
+// and a top section of stored deflate blocks (not zlib's own output) decodes the same.
+TEST_F(CompactFile, SectionsAreWhatTheSpecSays) {
+  auto secs = sections(good);
+  EXPECT_EQ(assemble(secs), good);
+  auto idx = section(secs, 2);
+  EXPECT_EQ(index_bytes(entries(idx)), idx);
+  uint64_t pages;
+  std::memcpy(&pages, good.data() + 224, 8);
+  EXPECT_EQ(entries(idx).size(), pages);
+  uint64_t covered = 0;
+  for (const auto& e : entries(idx)) covered += e.rstored + e.sstored;
+  EXPECT_EQ(covered, section(secs, 3).size());
+  auto v1secs = sections(v1);
+  section(secs, 1) = stored_zlib(section(v1secs, 1));
+  const auto b = assemble(secs);
+  ASSERT_TRUE(mdt::check_memory(b).is_ok()) << mdt::check_memory(b).to_string();
+  const Volume d = decode_all(b);
+  EXPECT_EQ(0, std::memcmp(d.data(), decoded.data(), d.byte_size()));
+}
+
+TEST_F(CompactFile, TopRecordsAreCheckedAfterInflating) {
+  auto v1secs = sections(v1);
+  const std::vector<uint8_t> raw = section(v1secs, 1);
+  {  // the root's child link pointing at itself
+    auto secs = sections(good);
+    auto r = raw;
+    put32(r, 0, 0);
+    section(secs, 1) = stored_zlib(r);
+    EXPECT_EQ(open_error(assemble(secs)), mdt::Error::bad_link);
+  }
+  {  // a record short, or a byte more
+    auto secs = sections(good);
+    section(secs, 1) = stored_zlib(std::vector<uint8_t>(raw.begin(), raw.end() - 13));
+    EXPECT_EQ(open_error(assemble(secs)), mdt::Error::corrupt_data);
+    auto longer = raw;
+    longer.push_back(0);
+    section(secs, 1) = stored_zlib(longer);
+    EXPECT_EQ(open_error(assemble(secs)), mdt::Error::corrupt_data);
+  }
+  {  // bytes after the stream, or no zlib stream at all
+    auto secs = sections(good);
+    section(secs, 1).push_back(0);
+    EXPECT_EQ(open_error(assemble(secs)), mdt::Error::corrupt_data);
+    section(secs, 1) = raw;
+    EXPECT_EQ(open_error(assemble(secs)), mdt::Error::corrupt_data);
+  }
+}
+
+TEST_F(CompactFile, MalformedIndexEntriesAreRefused) {
+  const auto secs0 = sections(good);
+  auto with_index = [&](const std::vector<uint8_t>& idx) {
+    auto secs = secs0;
+    section(secs, 2) = idx;
+    return open_error(assemble(secs));
+  };
+  const auto idx = section(const_cast<std::vector<Sec>&>(secs0), 2);
+  const auto es = entries(idx);
+  ASSERT_GE(es.size(), 8u);
+  auto tail = idx;
+  tail.push_back(0);
+  EXPECT_EQ(with_index(tail), mdt::Error::corrupt_data);
+  EXPECT_EQ(with_index(std::vector<uint8_t>(idx.begin(), idx.end() - 1)), mdt::Error::corrupt_data);
+  EXPECT_EQ(with_index({}), mdt::Error::corrupt_data);
+  {  // the same value spelled one byte longer: its last group gets 0x80 and a zero group follows
+    auto b = idx;
+    std::size_t at = 0;
+    get_varint(b, at);  // records stored
+    get_varint(b, at);  // samples stored: ends at `at`
+    b[at - 1] |= 0x80;
+    b.insert(b.begin() + static_cast<std::ptrdiff_t>(at), uint8_t{0});
+    EXPECT_EQ(with_index(b), mdt::Error::corrupt_data);
+  }
+  {  // records without a size, and a size without records
+    auto e = es;
+    std::size_t with_records = 0;
+    while (with_records < e.size() && e[with_records].rstored == 0) ++with_records;
+    ASSERT_LT(with_records, e.size()) << "the test file needs a page with records";
+    e[with_records].sstored += e[with_records].rstored;
+    e[with_records].rstored = 0;
+    EXPECT_EQ(with_index(index_bytes(e)), mdt::Error::corrupt_data);
+    e = es;
+    e[with_records].count = 0;
+    EXPECT_EQ(with_index(index_bytes(e)), mdt::Error::corrupt_data);
+  }
+  {  // a page moved by a byte: it no longer matches its checksum
+    auto e = es;
+    e[0].sstored += 1;
+    e[1].sstored -= 1;
+    EXPECT_EQ(with_index(index_bytes(e)), mdt::Error::checksum_mismatch);
+    e = es;
+    e.back().sstored += 1;  // past the page data
+    EXPECT_EQ(with_index(index_bytes(e)), mdt::Error::bad_link);
+  }
+  {  // a field beyond 32 bits
+    auto e = es;
+    e[0].count = uint64_t{1} << 33;
+    EXPECT_EQ(with_index(index_bytes(e)), mdt::Error::corrupt_data);
+  }
+}
+
 // ---- the optional SPACE_FRAME section (format-spec §6.3) ----
 class SpaceFrameFile : public BadFile {
  protected:
@@ -1138,10 +1424,11 @@ namespace {
 
 // EncodeOptions::effort: every level decodes within the bound (bit-exact when lossless) with
 // the same tree; best tries a superset of balanced's candidates on every page, so its file is
-// never larger at a fixed page height; fast stays within 1.8x of best on these smooth and
-// blobby volumes (measured: 1.23x on Marschner-Lobb lossless, 1.71x on u8 blobs at 0.2 sigma,
-// whose integer pages fast keeps pruned: 7458 against 4353 bytes, where best gained 14 % from
-// payload version 4's counted adaptation on these 16^3 pages and fast 5 %).
+// never larger at a fixed page height; fast stays within 2x of best on these smooth and
+// blobby volumes (measured: 1.23x on Marschner-Lobb lossless, 1.94x on u8 blobs at 0.2 sigma,
+// whose integer pages fast keeps pruned: 6485 against 3337 bytes, where best gained 14 % from
+// payload version 4's counted adaptation on these 16^3 pages and fast 5 %; with format
+// version 1's larger page headers, 7458 against 4353, 1.71x).
 TEST(Codec, EffortLevelsKeepTheBoundAndOrderTheSizes) {
   const Volume ml = make_ml({40, 36, 30});
   const Volume blobs = make_blobs(SampleType::u8, {48, 40, 36});
@@ -1160,7 +1447,7 @@ TEST(Codec, EffortLevelsKeepTheBoundAndOrderTheSizes) {
             << mdt::effort_name(eff) << " error " << err;
       }
       EXPECT_LE(size[2], size[1]) << "error " << err;
-      EXPECT_LE(static_cast<double>(size[0]), 1.8 * static_cast<double>(size[2])) << "error " << err;
+      EXPECT_LE(static_cast<double>(size[0]), 2.0 * static_cast<double>(size[2])) << "error " << err;
     }
   }
   mdt::EncodeOptions bad;

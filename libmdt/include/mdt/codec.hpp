@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "mdt/error.hpp"
+#include "mdt/version.hpp"
 #include "mdt/importance.hpp"
 #include "mdt/tree.hpp"
 #include "mdt/volume.hpp"
@@ -121,6 +122,10 @@ struct EncodeOptions {
   // take the mean 1/8-region read of a 300x300x120 u8 volume from 33 % to 23 % for 7 % more
   // bytes (bench/corner_reads.py). Each height tried costs about one more encode. 0..10.
   double page_budget = 0;
+  // The .mdt format version written: kFormatVersion (2: compact page index, compressed top
+  // records and sample block headers, about 40 bytes less per page), or 1 for readers that
+  // predate version 2. The samples, tree and decoded values are the same in both.
+  uint16_t format_version = kFormatVersion;
   int zlib_level = 6;      // plain codec back end levels
   int zstd_level = 9;
   bool prefer_zstd = true; // plain codec: zstd (true) or zlib (false) back end

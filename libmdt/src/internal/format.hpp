@@ -30,7 +30,10 @@ inline constexpr std::array<uint8_t, 8> kMagic{0x89, 'M', 'D', 'T', '\r', '\n', 
 inline constexpr std::size_t kHeaderSize = 256;
 inline constexpr std::size_t kSectionEntrySize = 32;
 inline constexpr std::size_t kPageIndexEntrySize = 32;
-inline constexpr std::size_t kSampleBlockHeaderSize = 16;
+inline constexpr std::size_t kSampleBlockHeaderSize = 16;  // version 1
+// Version 2's sample block header: the codec byte and three varints of at most 5 bytes each
+// (the fields are u32 values), so at most this many bytes.
+inline constexpr std::size_t kSampleBlockHeaderMaxV2 = 16;
 
 enum SectionType : uint32_t {
   kSectionTopNodes = 1,
@@ -61,6 +64,11 @@ class ByteWriter {
   void f32(float v) { put(&v, 4); }
   void f64(double v) { put(&v, 8); }
   void raw(const void* p, std::size_t n) { put(p, n); }
+  // Unsigned LEB128 (format-spec §1): 7 bits per byte, least significant group first.
+  void varint(uint64_t v) {
+    while (v >= 0x80) { b_.push_back(static_cast<uint8_t>(v | 0x80)); v >>= 7; }
+    b_.push_back(static_cast<uint8_t>(v));
+  }
   void zeros(std::size_t n) { b_.insert(b_.end(), n, 0); }
   void patch_u32(std::size_t at, uint32_t v) { std::memcpy(b_.data() + at, &v, 4); }
   void patch_u64(std::size_t at, uint64_t v) { std::memcpy(b_.data() + at, &v, 8); }
@@ -87,6 +95,21 @@ class ByteReader {
   uint64_t u64() { uint64_t v = 0; get(&v, 8); return v; }
   float f32() { float v = 0; get(&v, 4); return v; }
   double f64() { double v = 0; get(&v, 8); return v; }
+  // Unsigned LEB128 in its shortest form: at most 10 bytes, the 10th 0 or 1, and no final
+  // zero group after the first byte (a longer spelling of the same value). Anything else,
+  // or the end of the bytes, clears ok() and returns 0.
+  uint64_t varint() {
+    uint64_t v = 0;
+    for (int i = 0; i < 10 && ok_; ++i) {
+      if (pos_ >= b_.size()) break;
+      const uint8_t b = b_[pos_++];
+      if ((i == 9 && b > 1) || (i > 0 && b == 0)) break;
+      v |= static_cast<uint64_t>(b & 0x7f) << (7 * i);
+      if (!(b & 0x80)) return v;
+    }
+    ok_ = false;
+    return 0;
+  }
   std::span<const uint8_t> take(std::size_t n) {
     if (!ok_ || n > remaining()) { ok_ = false; return {}; }
     auto s = b_.subspan(pos_, n);

@@ -58,7 +58,8 @@ struct SampleBlock {
   std::span<const uint8_t> payload;
   uint32_t retained = 0;
 };
-Status parse_sample_block(std::span<const uint8_t> block, const DecodeLimits& limits, SampleBlock& out);
+// The block's header layout depends on the file's format version (format-spec §7.2).
+Status parse_sample_block(std::span<const uint8_t> block, int version, const DecodeLimits& limits, SampleBlock& out);
 
 // The page grid: the page root's samples (voxel: [lo, hi); cell: [lo, hi] closed).
 OwnedRange page_grid_range(const BonGeometry& g, const NodeBox& root);

@@ -62,10 +62,11 @@ int main(int argc, char** argv) {
   }
   {
     mdt::Volume v = synth(mdt::SynthKind::blobs, {12, 10, 8}, mdt::SampleType::u8);
-    const auto base = mdt::encode(v, mdt_conf::invalid_base_options()).value().bytes;
+    const std::vector<uint8_t> base[3] = {{}, mdt::encode(v, mdt_conf::invalid_base_options(1)).value().bytes,
+                                          mdt::encode(v, mdt_conf::invalid_base_options(2)).value().bytes};
     invalid_manifest << "# file expected-error\n";
     for (const auto& c : mdt_conf::invalid_cases()) {
-      auto b = base;
+      auto b = base[c.base_version];
       c.mutate(b);
       write(dir + "/conformance/invalid/" + c.name + ".mdt", b);
       invalid_manifest << c.name << ".mdt " << mdt::error_name(c.expected) << "\n";
@@ -100,7 +101,7 @@ int main(int argc, char** argv) {
   };
   md << "## Header (§5)\n\n";
   row(0, 8, "Magic");
-  row(8, 2, "Format_Version = 1");
+  row(8, 2, "Format_Version = 2");
   row(10, 2, "Header_Size = 256");
   row(12, 4, "Flags = 0");
   row(16, 10, "Rank 2, Sample_Type 1 (u8), Model 0, Convention 0, Inner_Product 0, Coef_Type 1, Root_Height 2, Record_Height 1, Page_Height 2, Prune_Height 1");
@@ -124,20 +125,41 @@ int main(int argc, char** argv) {
   std::memcpy(&idx_off, b.data() + 256 + 32 + 8, 8);
   std::memcpy(&dat_off, b.data() + 256 + 64 + 8, 8);
   std::memcpy(&dat_size, b.data() + 256 + 64 + 16, 8);
-  md << "\n## TOP_NODES (§6.1): the root record (height 2, the page root)\n\n";
-  row(top_off, 4, "First_Child = 0: page 0");
-  row(top_off + 4, 4, "Branch = 3 (splits x and y), Record_Flags = 0, Importance = 255, Reserved");
-  row(top_off + 8, 4, "Nodal_Error (f32)");
-  row(top_off + 12, 1, "Coefficient: the mean rounded to u8");
-  md << "\n## PAGE_INDEX (§6.2)\n\n";
-  row(idx_off, 32, "Page_Offset, Records_Stored, Records_Raw, Samples_Stored, Record_Count = 4, Records_CRC, Samples_CRC");
-  uint32_t rec_stored, smp_stored;
-  std::memcpy(&rec_stored, b.data() + idx_off + 8, 4);
-  std::memcpy(&smp_stored, b.data() + idx_off + 16, 4);
+  uint64_t top_size, idx_size;
+  std::memcpy(&top_size, b.data() + 256 + 16, 8);
+  std::memcpy(&idx_size, b.data() + 256 + 32 + 16, 8);
+  md << "\n## TOP_NODES (§6.1): one zlib stream of the root record (height 2, the page root)\n\n";
+  row(top_off, top_size,
+      "zlib (level 9) of the 13-byte record: First_Child = 0 (page 0), Branch = 3 (splits x and y), Record_Flags = 0, "
+      "Importance = 255, Reserved = 0, Nodal_Error (f32), the mean rounded to u8");
+  // The index entry: three varints, then the two CRCs (Records_Stored > 0).
+  auto varint_at = [&](std::size_t at, std::size_t& len) {
+    uint64_t v = 0;
+    len = 0;
+    for (int sh = 0;; sh += 7) {
+      const uint8_t c = b[at + len++];
+      v |= uint64_t{c & 0x7fu} << sh;
+      if (!(c & 0x80)) return v;
+    }
+  };
+  md << "\n## PAGE_INDEX (§6.2): one entry\n\n";
+  std::size_t at = idx_off, len = 0;
+  const uint64_t rec_stored = varint_at(at, len);
+  row(at, len, "Records_Stored = " + std::to_string(rec_stored) + " (varint)");
+  at += len;
+  const uint64_t smp_stored = varint_at(at, len);
+  row(at, len, "Samples_Stored = " + std::to_string(smp_stored) + " (varint)");
+  at += len;
+  varint_at(at, len);
+  row(at, len, "Record_Count = 4 (varint)");
+  at += len;
+  row(at, 4, "Records_CRC");
+  row(at + 4, 4, "Samples_CRC");
+  if (at + 8 != idx_off + idx_size) { std::fprintf(stderr, "sample: the index entry is not as annotated\n"); return 1; }
   md << "\n## PAGE_DATA (§7)\n\n";
-  row(dat_off, rec_stored, "Record block: zlib stream (level 0, stored) of four 13-byte height-1 records; leaves have Record_Flags bit 0 set");
-  row(dat_off + rec_stored, 16, "Sample block header: Sample_Codec 0 (raw), reserved, Structure_Stored 0, Structure_Raw 0, Retained_Count 4");
-  row(dat_off + rec_stored + 16, smp_stored - 16, "Payload: the four retained samples 1 2 3 4 in page-grid raster order");
+  row(dat_off, rec_stored, "Record block: zlib stream (level 9) of four 13-byte height-1 records; leaves have Record_Flags bit 0 set");
+  row(dat_off + rec_stored, 4, "Sample block header: Sample_Codec 0 (raw), then the varints Structure_Stored 0, Structure_Raw 0, Retained_Count 4");
+  row(dat_off + rec_stored + 4, smp_stored - 4, "Payload: the four retained samples 1 2 3 4 in page-grid raster order");
   md << "\nEnd of file at byte " << b.size() << ".\n";
   std::ofstream(dir + "/sample-4x4-mean.md") << md.str();
   std::printf("wrote %zu valid, %zu invalid files and the annotated sample\n", mdt_conf::valid_cases().size(),
