@@ -552,11 +552,13 @@ struct Encoder {
   // Automatic page height on small volumes: page independence may cost far more than the
   // 15 % we allow (a mirror-symmetric field whose repeats lie in different pages). Lay the
   // file out as one page, then take the finest page height, from the default up, whose file
-  // is within 15 % of that. Where that is the default and it gives fewer than 8 pages, a
-  // region decode reads most of the file whatever the region (a 1/8 region of a 64x64x93
-  // volume in two 64^3 pages: 74 %): one step finer is taken if it too stays within the 15 %
-  // (headsq_quarter: 12 pages instead of 2, 2-9 % larger, the 1/8 region reads about 19 %).
-  // The chosen layout runs last, so the report is its own.
+  // is within 15 % of that. Where that is the default, one step finer is also laid out: it is
+  // taken when it too stays within the 15 % and the default gives fewer than 8 pages (then a
+  // region decode reads most of the file whatever the region: a 1/8 region of a 64x64x93
+  // volume in two 64^3 pages reads 74 %; headsq_quarter gets 12 pages instead of 2, 2-9 %
+  // larger, and the 1/8 region reads about 19 %), or when it is no larger (Marschner-Lobb
+  // 96^3 at 0.01 sigma: 27 pages of 32^3, 1.8 % smaller than 8 of 64^3).
+  // The report and node states are those of the layout kept.
   Status layout_auto(EncodeResult& out) {
     const EncodeReport base = rep;
     // A layout changes node states (unpruned pages): each starts afresh.
@@ -578,14 +580,21 @@ struct Encoder {
     for (int P = first; P < root; ++P) {
       MDT_RETURN_IF_ERROR(run_at(P, out));
       if (static_cast<double>(out.bytes.size()) > limit) continue;
-      if (P != first || P - 1 < 1 || rep.pages >= kFewPages) return Status::ok();
+      if (P != first || P - 1 < 1) return Status::ok();
+      const bool few = rep.pages < kFewPages;
+      const Header kept_h = h;
+      EncodeReport kept_rep = rep;
+      std::vector<uint8_t> kept_state = state;
       EncodeResult finer;
       MDT_RETURN_IF_ERROR(run_at(P - 1, finer));
-      if (static_cast<double>(finer.bytes.size()) <= limit) {
+      if (static_cast<double>(finer.bytes.size()) <= limit && (few || finer.bytes.size() <= out.bytes.size())) {
         out = std::move(finer);
         return Status::ok();
       }
-      return run_at(P, out);
+      h = kept_h;
+      rep = std::move(kept_rep);
+      state = std::move(kept_state);
+      return Status::ok();
     }
     return run_at(root, out);
   }

@@ -338,6 +338,35 @@ TEST(Codec, AutomaticPagesCostAtMost15PercentOnSmallVolumes) {
   }
 }
 
+// Eight pages or more at the default height: one step finer is also laid out and kept when
+// its file is no larger (finer pages cost nothing then, and a region decode reads less).
+// Marschner-Lobb i16 96^3 at 0.01 sigma: 27 pages of 32^3, smaller than 8 of 64^3; a volume
+// whose finer pages cost more keeps the default.
+TEST(Codec, ManyPagesTakeOneStepFinerWhenItIsNoLarger) {
+  mdt::SynthOptions so;
+  so.dims = {96, 96, 96};
+  so.type = SampleType::i16;
+  const Volume ml = mdt::synthesize(mdt::SynthKind::marschner_lobb, so).value();
+  const Volume blobs = make_blobs(SampleType::u8, {96, 96, 96});
+  for (const Volume* v : {&ml, &blobs}) {
+    mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.01);
+    auto a = mdt::encode(*v, o);
+    o.page_height = 6;
+    auto p6 = mdt::encode(*v, o);
+    o.page_height = 5;
+    auto p5 = mdt::encode(*v, o);
+    ASSERT_TRUE(a.is_ok() && p6.is_ok() && p5.is_ok());
+    ASSERT_GE(p6->report.pages, 8u);
+    const bool finer = p5->bytes.size() <= p6->bytes.size();
+    EXPECT_EQ(finer, v == &ml) << "the test volumes no longer show both cases";
+    EXPECT_EQ(a->report.page_height, finer ? 5 : 6);
+    EXPECT_EQ(a->bytes, finer ? p5->bytes : p6->bytes);  // the report is the layout's own too
+    EXPECT_EQ(a->report.pages, finer ? p5->report.pages : p6->report.pages);
+    EXPECT_EQ(a->report.output_bytes, a->bytes.size());
+    EXPECT_LE(compare(*v, decode_all(a->bytes)).max, static_cast<long double>(a->report.eps));
+  }
+}
+
 // Fewer than 8 pages at the default height: one step finer, if that too is within 15 % of one
 // page. A noisy 64x64x93 field gets 32^3 pages (12, not 2), and its 1/8 region decode reads
 // under 30 % of the file instead of most of it; a field whose noise repeats with period 32 in x
