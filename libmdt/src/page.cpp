@@ -4,6 +4,7 @@
 #include "internal/context_codec.hpp"
 
 #include <bit>
+#include <cmath>
 #include <cstring>
 
 #if __has_include("internal/predictive.hpp")
@@ -68,6 +69,51 @@ Status parse_sample_block(std::span<const uint8_t> block, int version, const Dec
   if (struct_raw > 0) MDT_RETURN_IF_ERROR(zlib_inflate(s, struct_raw, out.structure));
   else if (struct_stored != 0) return {Error::corrupt_data, "empty page structure has stored bytes"};
   out.payload = block.subspan(r.pos());
+  return Status::ok();
+}
+
+double predictive_page_eps(const Header& h) noexcept {
+  double e = h.eps;
+  if (!(e > 0)) e = 0;
+  if (e > 1e300) e = 1e300;
+  if (!is_float(h.type)) e = std::floor(e);
+  return e;
+}
+
+// predictive-codec.md §3: Version, Mode, Sample_Type, Flags, Eps (8), Alpha_Code, Beta_Code,
+// Coded_Count (varint), then the sections. The compact form: Version, Mode, Flags,
+// Alpha_Code, Beta_Code, then the sections.
+bool compact_predictive_payload(const Header& h, uint64_t retained, std::vector<uint8_t>& payload) {
+  ByteReader r(payload);
+  const uint8_t version = r.u8(), mode = r.u8(), type = r.u8(), flags = r.u8();
+  const double eps = r.f64();
+  const uint8_t alpha = r.u8(), beta = r.u8();
+  const uint64_t coded = r.varint();
+  if (!r.ok() || type != static_cast<uint8_t>(h.type) || coded != retained) return false;
+  const double want = predictive_page_eps(h);
+  if (std::memcmp(&eps, &want, 8) != 0) return false;
+  std::vector<uint8_t> out{version, mode, flags, alpha, beta};
+  out.insert(out.end(), payload.begin() + static_cast<std::ptrdiff_t>(r.pos()), payload.end());
+  payload = std::move(out);
+  return true;
+}
+
+Status expand_predictive_payload(const Header& h, uint64_t retained, std::span<const uint8_t> compact,
+                                 std::vector<uint8_t>& out) {
+  if (compact.size() < 5) return {Error::truncated, "predictive payload is shorter than its 5-byte header"};
+  ByteWriter w;
+  w.bytes().swap(out);
+  w.bytes().clear();
+  w.u8(compact[0]);
+  w.u8(compact[1]);
+  w.u8(static_cast<uint8_t>(h.type));
+  w.u8(compact[2]);
+  w.f64(predictive_page_eps(h));
+  w.u8(compact[3]);
+  w.u8(compact[4]);
+  w.varint(retained);
+  w.raw(compact.data() + 5, compact.size() - 5);
+  w.bytes().swap(out);
   return Status::ok();
 }
 
@@ -406,6 +452,8 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     b.u32(static_cast<uint32_t>(unknown));
   }
   b.raw(st.data(), st.size());
+  if (codec == SampleCodec::predictive && h_.version >= 2 && !compact_predictive_payload(h_, unknown, chosen))
+    return {Error::bound_violated, "predictive payload header disagrees with the file header (a bug)"};
   const std::vector<uint8_t>& payload = codec == SampleCodec::raw ? raw : chosen;
   b.raw(payload.data(), payload.size());
   out.block = std::move(b.bytes());
@@ -465,7 +513,12 @@ Status PageCoder::decode(const NodeBox& root, const PageLeaves& leaves, const Sa
 #ifdef MDT_HAVE_PREDICTIVE
       std::array<uint32_t, kMaxDims> d32{};
       for (int j = 0; j < k; ++j) d32[j] = static_cast<uint32_t>(gd[j]);
-      return predictive_decode(h_.type, std::span<const uint32_t>(d32.data(), static_cast<std::size_t>(k)), sb.payload,
+      std::span<const uint8_t> payload = sb.payload;
+      if (h_.version >= 2) {
+        MDT_RETURN_IF_ERROR(expand_predictive_payload(h_, unknown, sb.payload, sc.payload));
+        payload = sc.payload;
+      }
+      return predictive_decode(h_.type, std::span<const uint32_t>(d32.data(), static_cast<std::size_t>(k)), payload,
                                grid.data(), known.data(), &sc.state, unknown);
 #else
       return {Error::unsupported, "predictive sample codec is not built in"};

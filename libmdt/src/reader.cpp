@@ -889,9 +889,11 @@ std::vector<PageStats> Reader::page_stats() const {
     std::vector<uint8_t> ph;
     if (s.codec == SampleCodec::predictive && header_bytes + struct_stored + 4 <= e.samples_stored &&
         const_cast<Impl&>(m).read_at(block_at + header_bytes + struct_stored, 4, ph)) {
-      // Payload header (predictive-codec.md §3): Version, Mode, Sample_Type, Flags (bit 3 Multi).
+      // Payload header (predictive-codec.md §3): Version, Mode, Sample_Type, Flags (bit 3 Multi);
+      // version 2 files leave out Sample_Type (mdt-format.md §7.3).
+      const uint8_t flags = m.h.version >= 2 ? ph[2] : ph[3];
       s.predictive_mode = ph[1];
-      s.predictive_multi_axis = (ph[0] == 3 || ph[0] == 4) && (ph[3] & 8) != 0;  // versions 3, 4
+      s.predictive_multi_axis = (ph[0] == 3 || ph[0] == 4) && (flags & 8) != 0;  // versions 3, 4
     }
   }
   return out;

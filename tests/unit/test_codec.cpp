@@ -879,6 +879,71 @@ TEST_F(CompactFile, SectionsAreWhatTheSpecSays) {
   EXPECT_EQ(0, std::memcmp(d.data(), decoded.data(), d.byte_size()));
 }
 
+// A version 2 predictive payload is the version 1 payload without Sample_Type, Eps and
+// Coded_Count (mdt-format.md §7.3), which version 1 files show to be the file's sample type,
+// its Error_Bound (floored for integers) and the page's Retained_Count.
+TEST_F(CompactFile, PredictivePayloadsLeaveOutWhatTheFileGives) {
+  for (double err : {0.0, 0.03}) {
+    SCOPED_TRACE(err);
+    const Volume v = make_blobs(SampleType::i16, {20, 18, 16});
+    mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+    o.page_height = 3;
+    o.codec = mdt::CodecChoice::predictive;
+    o.try_unpruned_pages = false;
+    o.format_version = 2;
+    const auto f2 = mdt::encode(v, o).value().bytes;
+    o.format_version = 1;
+    const auto f1 = mdt::encode(v, o).value().bytes;
+    auto s1 = sections(f1), s2 = sections(f2);
+    const auto& idx1 = section(s1, 2);
+    const auto es2 = entries(section(s2, 2));
+    const auto& dat1 = section(s1, 3);
+    const auto& dat2 = section(s2, 3);
+    double eps;
+    std::memcpy(&eps, f1.data() + 176, 8);
+    ASSERT_EQ(idx1.size(), es2.size() * 32);
+    uint64_t at2 = 0;
+    int predictive = 0;
+    for (std::size_t p = 0; p < es2.size(); ++p) {
+      uint64_t off1;
+      uint32_t rs1, ss1;
+      std::memcpy(&off1, idx1.data() + p * 32, 8);
+      std::memcpy(&rs1, idx1.data() + p * 32 + 8, 4);
+      std::memcpy(&ss1, idx1.data() + p * 32 + 16, 4);
+      const uint8_t* b1 = dat1.data() + off1 + rs1;
+      uint32_t st1, retained;
+      std::memcpy(&st1, b1 + 4, 4);
+      std::memcpy(&retained, b1 + 12, 4);
+      const std::vector<uint8_t> pay1(b1 + 16 + st1, b1 + ss1);
+      std::size_t q = at2 + es2[p].rstored;
+      const std::size_t block2 = q;
+      ASSERT_EQ(dat2[q], b1[0]) << "page " << p << ": the same codec";
+      ++q;
+      const uint64_t st2 = get_varint(dat2, q);
+      get_varint(dat2, q);
+      EXPECT_EQ(get_varint(dat2, q), retained);
+      q += st2;
+      const std::vector<uint8_t> pay2(dat2.begin() + static_cast<std::ptrdiff_t>(q),
+                                      dat2.begin() + static_cast<std::ptrdiff_t>(block2 + es2[p].sstored));
+      at2 += es2[p].rstored + es2[p].sstored;
+      if (b1[0] != 3) continue;
+      ++predictive;
+      ASSERT_GE(pay1.size(), 15u);
+      EXPECT_EQ(pay1[2], 4) << "Sample_Type i16";
+      double e;
+      std::memcpy(&e, pay1.data() + 4, 8);
+      EXPECT_EQ(e, std::floor(eps)) << p;
+      std::size_t c = 14;
+      EXPECT_EQ(get_varint(pay1, c), retained) << p;
+      std::vector<uint8_t> want{pay1[0], pay1[1], pay1[3], pay1[12], pay1[13]};
+      want.insert(want.end(), pay1.begin() + static_cast<std::ptrdiff_t>(c), pay1.end());
+      EXPECT_EQ(pay2, want) << "page " << p;
+    }
+    EXPECT_GT(predictive, 0);
+    EXPECT_EQ(0, std::memcmp(decode_all(f1).data(), decode_all(f2).data(), v.byte_size()));
+  }
+}
+
 TEST_F(CompactFile, TopRecordsAreCheckedAfterInflating) {
   auto v1secs = sections(v1);
   const std::vector<uint8_t> raw = section(v1secs, 1);
@@ -1453,11 +1518,12 @@ namespace {
 
 // EncodeOptions::effort: every level decodes within the bound (bit-exact when lossless) with
 // the same tree; best tries a superset of balanced's candidates on every page, so its file is
-// never larger at a fixed page height; fast stays within 2x of best on these smooth and
-// blobby volumes (measured: 1.23x on Marschner-Lobb lossless, 1.94x on u8 blobs at 0.2 sigma,
-// whose integer pages fast keeps pruned: 6485 against 3337 bytes, where best gained 14 % from
-// payload version 4's counted adaptation on these 16^3 pages and fast 5 %; with format
-// version 1's larger page headers, 7458 against 4353, 1.71x).
+// never larger at a fixed page height; fast stays within 2.1x of best on these smooth and
+// blobby volumes (measured: 1.23x on Marschner-Lobb lossless, 2.02x on u8 blobs at 0.2 sigma,
+// whose integer pages fast keeps pruned: 6256 against 3104 bytes, where best gained 14 % from
+// payload version 4's counted adaptation on these 16^3 pages and fast 5 %; the ratio grew as
+// format version 2 took about 50 bytes off each page of both: 7458 against 4353, 1.71x, in
+// version 1).
 TEST(Codec, EffortLevelsKeepTheBoundAndOrderTheSizes) {
   const Volume ml = make_ml({40, 36, 30});
   const Volume blobs = make_blobs(SampleType::u8, {48, 40, 36});
@@ -1476,7 +1542,7 @@ TEST(Codec, EffortLevelsKeepTheBoundAndOrderTheSizes) {
             << mdt::effort_name(eff) << " error " << err;
       }
       EXPECT_LE(size[2], size[1]) << "error " << err;
-      EXPECT_LE(static_cast<double>(size[0]), 2.0 * static_cast<double>(size[2])) << "error " << err;
+      EXPECT_LE(static_cast<double>(size[0]), 2.1 * static_cast<double>(size[2])) << "error " << err;
     }
   }
   mdt::EncodeOptions bad;

@@ -122,9 +122,11 @@ struct EncodeOptions {
   // take the mean 1/8-region read of a 300x300x120 u8 volume from 33 % to 23 % for 7 % more
   // bytes (bench/corner_reads.py). Each height tried costs about one more encode. 0..10.
   double page_budget = 0;
-  // The .mdt format version written: kFormatVersion (2: compact page index, compressed top
-  // records and sample block headers, about 40 bytes less per page), or 1 for readers that
-  // predate version 2. The samples, tree and decoded values are the same in both.
+  // The .mdt format version written: kFormatVersion (2: compact page index entries, compressed
+  // top records, compact sample block and predictive payload headers; about 50 bytes less per
+  // page), or 1 for readers that predate version 2. The tree and samples they hold are the
+  // same (the encoder's per-page choices compare sizes, so they can differ where two
+  // candidates are within those bytes of each other); the error bound holds in both.
   uint16_t format_version = kFormatVersion;
   int zlib_level = 6;      // plain codec back end levels
   int zstd_level = 9;

@@ -70,8 +70,21 @@ struct PageScratch {
   std::vector<uint8_t> known;  // 1 = the sample is given by a leaf model
   std::vector<uint8_t> raw;    // retained samples in raw layout
   std::vector<uint8_t> state;  // predictive codec context state
+  std::vector<uint8_t> payload;  // decoder: a version 2 predictive payload made whole again
   Volume trial;                // encoder: the predictive candidate's grid
 };
+
+// Format version 2 stores a predictive payload (predictive-codec.md §3) without the header
+// fields the file already gives (mdt-format.md §7.3): Sample_Type (the file's), Eps (the
+// file's Error_Bound as the codec stores it) and Coded_Count (the page's Retained_Count).
+// The payload's Eps for a page of a file with this header and sample type.
+double predictive_page_eps(const Header& h) noexcept;
+// Drops the three fields; false if the payload's values are not the ones implied (the caller
+// then keeps the page out of the predictive codec).
+bool compact_predictive_payload(const Header& h, uint64_t retained, std::vector<uint8_t>& payload);
+// The whole payload again, in `out`; corrupt_data / truncated if the compact header is cut off.
+Status expand_predictive_payload(const Header& h, uint64_t retained, std::span<const uint8_t> compact,
+                                 std::vector<uint8_t>& out);
 
 // Makes `v` a volume of this type and these extents, reusing its storage when it already is
 // one. The contents are unspecified (callers overwrite every sample).
