@@ -36,28 +36,38 @@ OwnedRange page_grid_range(const BonGeometry& g, const NodeBox& root) {
   return owned_samples(g, root, &closed);
 }
 
-Status parse_sample_block(std::span<const uint8_t> block, int version, const DecodeLimits& limits, SampleBlock& out) {
+Status read_sample_block_header(std::span<const uint8_t> block, int version, SampleBlockHeader& out) {
   ByteReader r(block);
-  const uint8_t codec = r.u8();
-  uint64_t struct_stored = 0, struct_raw = 0, retained = 0;
+  out.codec = r.u8();
   if (version >= 2) {
-    // Version 2 (format-spec §7.2): the codec byte, then three varints.
+    // Version 2: the codec byte, then three varints.
     if (!r.ok()) return {Error::truncated, "sample block is empty"};
-    struct_stored = r.varint();
-    struct_raw = r.varint();
-    retained = r.varint();
+    out.structure_stored = r.varint();
+    out.structure_raw = r.varint();
+    out.retained = r.varint();
     if (!r.ok()) return {Error::truncated, "sample block header is cut off or malformed"};
-    if (struct_stored > UINT32_MAX || struct_raw > UINT32_MAX || retained > UINT32_MAX)
+    if (out.structure_stored > UINT32_MAX || out.structure_raw > UINT32_MAX || out.retained > UINT32_MAX)
       return {Error::corrupt_data, "sample block header field exceeds 32 bits"};
   } else {
     const uint8_t flags = r.u8();
     const uint16_t reserved = r.u16();
-    struct_stored = r.u32();
-    struct_raw = r.u32();
-    retained = r.u32();
+    out.structure_stored = r.u32();
+    out.structure_raw = r.u32();
+    out.retained = r.u32();
     if (!r.ok()) return {Error::truncated, "sample block is shorter than its 16-byte header"};
     if (flags != 0 || reserved != 0) return {Error::reserved_bits, "reserved sample block bits are set"};
   }
+  out.size = r.pos();
+  return Status::ok();
+}
+
+Status parse_sample_block(std::span<const uint8_t> block, int version, const DecodeLimits& limits, SampleBlock& out) {
+  SampleBlockHeader hd;
+  MDT_RETURN_IF_ERROR(read_sample_block_header(block, version, hd));
+  const uint8_t codec = hd.codec;
+  const uint64_t struct_stored = hd.structure_stored, struct_raw = hd.structure_raw, retained = hd.retained;
+  ByteReader r(block);
+  r.take(hd.size);
   out.retained = static_cast<uint32_t>(retained);
   if (codec > kSampleCodecMax) return {Error::corrupt_data, "unknown sample codec " + std::to_string(codec)};
   if (struct_raw > limits.max_page_bytes)
@@ -102,18 +112,17 @@ Status expand_predictive_payload(const Header& h, uint64_t retained, std::span<c
                                  std::vector<uint8_t>& out) {
   if (compact.size() < 5) return {Error::truncated, "predictive payload is shorter than its 5-byte header"};
   ByteWriter w;
-  w.bytes().swap(out);
+  w.bytes().swap(out);  // reuse the caller's buffer from page to page
   w.bytes().clear();
-  w.u8(compact[0]);
-  w.u8(compact[1]);
+  w.bytes().reserve(24 + compact.size());
+  w.raw(compact.data(), 2);  // Version, Mode
   w.u8(static_cast<uint8_t>(h.type));
-  w.u8(compact[2]);
+  w.u8(compact[2]);  // Flags
   w.f64(predictive_page_eps(h));
-  w.u8(compact[3]);
-  w.u8(compact[4]);
+  w.raw(compact.data() + 3, 2);  // Alpha_Code, Beta_Code
   w.varint(retained);
   w.raw(compact.data() + 5, compact.size() - 5);
-  w.bytes().swap(out);
+  out.swap(w.bytes());
   return Status::ok();
 }
 

@@ -864,28 +864,14 @@ std::vector<PageStats> Reader::page_stats() const {
     std::vector<uint8_t> hb;
     const auto& e = m.index[s.index];
     const uint64_t block_at = m.page_data_offset + e.offset + e.records_stored;
-    const std::size_t head = m.h.version >= 2 ? std::min<std::size_t>(e.samples_stored, kSampleBlockHeaderMaxV2)
-                                              : kSampleBlockHeaderSize;
-    if (e.samples_stored < head || head == 0) continue;
-    if (!const_cast<Impl&>(m).read_at(block_at, head, hb)) continue;
-    s.codec = static_cast<SampleCodec>(hb[0] <= kSampleCodecMax ? hb[0] : 0);
-    uint64_t struct_stored = 0, header_bytes = kSampleBlockHeaderSize;
-    if (m.h.version >= 2) {
-      ByteReader r(hb);
-      r.u8();
-      struct_stored = r.varint();
-      r.varint();
-      const uint64_t retained = r.varint();
-      if (!r.ok()) continue;
-      s.retained_samples = retained;
-      header_bytes = r.pos();
-    } else {
-      uint32_t rc = 0, ss32 = 0;
-      std::memcpy(&rc, hb.data() + 12, 4);
-      std::memcpy(&ss32, hb.data() + 4, 4);
-      s.retained_samples = rc;
-      struct_stored = ss32;
-    }
+    const std::size_t max_head = m.h.version >= 2 ? kSampleBlockHeaderMaxV2 : kSampleBlockHeaderSize;
+    const std::size_t head = std::min<std::size_t>(e.samples_stored, max_head);
+    if (head == 0 || !const_cast<Impl&>(m).read_at(block_at, head, hb)) continue;
+    SampleBlockHeader hd;
+    if (!read_sample_block_header(hb, m.h.version, hd)) continue;
+    s.codec = static_cast<SampleCodec>(hd.codec <= kSampleCodecMax ? hd.codec : 0);
+    s.retained_samples = hd.retained;
+    const uint64_t struct_stored = hd.structure_stored, header_bytes = hd.size;
     std::vector<uint8_t> ph;
     if (s.codec == SampleCodec::predictive && header_bytes + struct_stored + 4 <= e.samples_stored &&
         const_cast<Impl&>(m).read_at(block_at + header_bytes + struct_stored, 4, ph)) {

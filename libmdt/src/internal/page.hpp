@@ -60,6 +60,14 @@ struct SampleBlock {
 };
 // The block's header layout depends on the file's format version (format-spec §7.2).
 Status parse_sample_block(std::span<const uint8_t> block, int version, const DecodeLimits& limits, SampleBlock& out);
+// The header alone (format-spec §7.2, both versions): its fields and its size in bytes. Checks
+// only the header's own layout (reserved bytes, 32-bit fields), not the codec's value.
+struct SampleBlockHeader {
+  uint8_t codec = 0;
+  uint64_t structure_stored = 0, structure_raw = 0, retained = 0;
+  std::size_t size = 0;
+};
+Status read_sample_block_header(std::span<const uint8_t> block, int version, SampleBlockHeader& out);
 
 // The page grid: the page root's samples (voxel: [lo, hi); cell: [lo, hi] closed).
 OwnedRange page_grid_range(const BonGeometry& g, const NodeBox& root);
