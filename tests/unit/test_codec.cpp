@@ -1024,6 +1024,67 @@ TEST_F(CompactFile, MalformedIndexEntriesAreRefused) {
   }
 }
 
+// A malformed version 2 sample block (mdt-format.md §7.3) is refused with an error that says
+// what is wrong; each case replaces one page's block and fixes its size and checksum.
+TEST_F(CompactFile, MalformedSampleBlocksSayWhatIsWrong) {
+  const auto secs0 = sections(good);
+  const auto es0 = entries(section(const_cast<std::vector<Sec>&>(secs0), 2));
+  const auto dat0 = section(const_cast<std::vector<Sec>&>(secs0), 3);
+  std::vector<std::vector<uint8_t>> blocks;
+  for (uint64_t at = 0; const auto& e : es0) {
+    const auto b = dat0.begin() + static_cast<std::ptrdiff_t>(at + e.rstored);
+    blocks.emplace_back(b, b + static_cast<std::ptrdiff_t>(e.sstored));
+    at += e.rstored + e.sstored;
+  }
+  auto with_block = [&](std::size_t p, const std::vector<uint8_t>& block) {
+    auto secs = secs0;
+    auto es = es0;
+    std::vector<uint8_t> dat;
+    for (uint64_t at = 0, i = 0; i < es.size(); ++i) {
+      const auto r = dat0.begin() + static_cast<std::ptrdiff_t>(at);
+      dat.insert(dat.end(), r, r + static_cast<std::ptrdiff_t>(es[i].rstored));
+      const auto& b = i == p ? block : blocks[i];
+      dat.insert(dat.end(), b.begin(), b.end());
+      at += es[i].rstored + es[i].sstored;
+      es[i].sstored = b.size();
+      es[i].scrc = crc(b.data(), b.size());
+    }
+    section(secs, 2) = index_bytes(es);
+    section(secs, 3) = dat;
+    const auto f = assemble(secs);
+    auto r = mdt::Reader::open_memory(f);
+    if (!r) return r.status();
+    return r->decode().status();
+  };
+  EXPECT_TRUE(with_block(0, blocks[0]).is_ok()) << "the file rebuilt unchanged decodes";
+  std::size_t pred = 0;  // a page the predictive codec coded (codec 3), with a non-empty payload
+  while (pred < blocks.size() && blocks[pred][0] != 3) ++pred;
+  ASSERT_LT(pred, blocks.size()) << "the test file needs a predictive page";
+  auto expect = [&](const std::vector<uint8_t>& block, mdt::Error code, const std::string& words) {
+    const mdt::Status st = with_block(pred, block);
+    EXPECT_EQ(st.code(), code) << st.to_string();
+    EXPECT_NE(st.message().find(words), std::string::npos) << st.to_string();
+  };
+  const uint8_t codec = blocks[pred][0];
+  expect({}, mdt::Error::truncated, "sample block is empty");
+  expect({codec}, mdt::Error::truncated, "sample block header is cut off");
+  expect({codec, 0, 0x80}, mdt::Error::truncated, "sample block header is cut off");
+  std::vector<uint8_t> big{codec};
+  put_varint(big, uint64_t{1} << 33);
+  big.insert(big.end(), {0, 0});
+  expect(big, mdt::Error::corrupt_data, "sample block header field exceeds 32 bits");
+  // The header as it is, then only four payload bytes.
+  std::size_t q = 1;
+  const uint64_t st = get_varint(blocks[pred], q);
+  get_varint(blocks[pred], q);
+  get_varint(blocks[pred], q);
+  std::vector<uint8_t> shortp(blocks[pred].begin(), blocks[pred].begin() + static_cast<std::ptrdiff_t>(q + st));
+  ASSERT_GE(blocks[pred].size(), shortp.size() + 5);
+  shortp.insert(shortp.end(), blocks[pred].begin() + static_cast<std::ptrdiff_t>(q + st),
+                blocks[pred].begin() + static_cast<std::ptrdiff_t>(q + st + 4));
+  expect(shortp, mdt::Error::truncated, "predictive payload is shorter than its 5-byte header");
+}
+
 // ---- the optional SPACE_FRAME section (format-spec §6.3) ----
 class SpaceFrameFile : public BadFile {
  protected:
