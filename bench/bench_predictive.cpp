@@ -6,6 +6,7 @@
 #include <benchmark/benchmark.h>
 #include <zstd.h>
 
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <map>
@@ -13,6 +14,7 @@
 #include <vector>
 
 #include "internal/predictive.hpp"
+#include "mdt/synth.hpp"
 
 namespace {
 
@@ -283,6 +285,68 @@ void BM_PredictiveTiledStudy(benchmark::State& state) {
   state.SetLabel(v.name);
 }
 
+// Design study for 3-D views of 4-D data (bench/results/slice_reads.md: one time step reads every
+// page that spans it, 32 steps at the default height): what if a 4-D page coded, once, the
+// samples whose spatial coordinates are all even (every time step; the classic order's coarse
+// levels and its time passes, predictive-codec.md §5.1), then each time step's remaining samples
+// (the finest level's spatial passes, which never leave their time step) as a 3-D payload of its
+// own with the coarse samples known? One time step would then read the coarse payload and its own.
+// Series: `mdtcodec synth blobs4d` 64^3 x 32 f32 in 32^4 pages (the default height). Each payload
+// is a whole predictive payload (its header included), as the naive layout would store it.
+// args: bound code (0 lossless, 1 = 0.01 sigma, 2 = 0.1 sigma)
+void BM_PredictiveSlicedStudy(benchmark::State& state) {
+  mdt::SynthOptions so;
+  so.dims = {64, 64, 64, 32};
+  so.type = SampleType::f32;
+  auto vol = mdt::synthesize(mdt::SynthKind::blobs4d, so);
+  if (!vol) { state.SkipWithError(vol.status().to_string().c_str()); return; }
+  const float* v = vol->as<float>();
+  const std::size_t n = vol->sample_count();
+  double mean = 0, var = 0;
+  for (std::size_t i = 0; i < n; ++i) mean += v[i];
+  mean /= static_cast<double>(n);
+  for (std::size_t i = 0; i < n; ++i) var += (v[i] - mean) * (v[i] - mean);
+  const double sigma = std::sqrt(var / static_cast<double>(n));
+  const double eps = state.range(0) == 0 ? 0.0 : (state.range(0) == 1 ? 0.01 : 0.1) * sigma;
+  constexpr int P = 32, H = P / 2;
+  for (auto _ : state) {
+    std::size_t joint = 0, coarse = 0, slices = 0;
+    for (int z0 = 0; z0 < 64; z0 += P)
+      for (int y0 = 0; y0 < 64; y0 += P)
+        for (int x0 = 0; x0 < 64; x0 += P) {
+          std::vector<float> page(std::size_t{P} * P * P * P), lattice(std::size_t{H} * H * H * P);
+          std::size_t o = 0, q = 0;
+          for (int t = 0; t < P; ++t)
+            for (int z = 0; z < P; ++z)
+              for (int y = 0; y < P; ++y)
+                for (int x = 0; x < P; ++x) {
+                  const float s = v[((std::size_t(t) * 64 + z0 + z) * 64 + y0 + y) * 64 + x0 + x];
+                  page[o++] = s;
+                  if (!(x & 1) && !(y & 1) && !(z & 1)) lattice[q++] = s;
+                }
+          const uint32_t d4[4] = {P, P, P, P}, dl[4] = {H, H, H, P}, d3[3] = {P, P, P};
+          std::vector<float> work = page;
+          joint += mdt::detail::predictive_encode(SampleType::f32, d4, work.data(), nullptr, eps).size();
+          coarse += mdt::detail::predictive_encode(SampleType::f32, dl, lattice.data(), nullptr, eps).size();
+          std::vector<uint8_t> known(std::size_t{P} * P * P);
+          for (std::size_t i = 0; i < known.size(); ++i) known[i] = !(i & 1) && !((i / P) & 1) && !((i / (P * P)) & 1);
+          for (int t = 0; t < P; ++t) {  // the coarse samples as the coarse payload reconstructs them
+            std::vector<float> step(page.begin() + std::ptrdiff_t(t) * P * P * P, page.begin() + std::ptrdiff_t(t + 1) * P * P * P);
+            for (std::size_t i = 0, c = std::size_t(t) * H * H * H; i < step.size(); ++i)
+              if (known[i]) step[i] = lattice[c++];
+            slices += mdt::detail::predictive_encode(SampleType::f32, d3, step.data(), known.data(), eps).size();
+          }
+        }
+    const double sliced = static_cast<double>(coarse + slices);
+    state.counters["one_payload"] = static_cast<double>(joint);
+    state.counters["sliced"] = sliced;
+    state.counters["sliced_over_one_payload"] = sliced / static_cast<double>(joint);
+    state.counters["coarse_share"] = static_cast<double>(coarse) / sliced;
+    state.counters["read_frac_one_step"] = (static_cast<double>(coarse) + static_cast<double>(slices) / P) / sliced;
+  }
+  state.SetLabel("blobs4d 64x64x64x32 f32");
+}
+
 }  // namespace
 
 // embryo (3) and frogtissue_crop (7) are the 256^3-class volumes of the speed targets.
@@ -291,3 +355,5 @@ BENCHMARK(BM_PredictiveDecode)->ArgsProduct({{3, 7}, {0, 1, 2}})->Unit(benchmark
 BENCHMARK(BM_PredictiveRatio)->DenseRange(0, 7)->Iterations(1)->Unit(benchmark::kMillisecond);
 // The 64^3-class volumes (ironProt, neghip, bolt, headsq_quarter, hydrogen), 3 bounds, E = 8, 16.
 BENCHMARK(BM_PredictiveTiledStudy)->ArgsProduct({{0, 1, 2, 4, 6}, {0, 1, 2}, {3, 4}})->Iterations(1)->Unit(benchmark::kMillisecond);
+// The 4-D sliced-page study: lossless, 0.01 sigma, 0.1 sigma.
+BENCHMARK(BM_PredictiveSlicedStudy)->DenseRange(0, 2)->Iterations(1)->Unit(benchmark::kMillisecond);

@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
-"""Issue 4 random-access budget: runs `mdt_bench --benchmark_filter=BM_Codec_Page(Cost|HeightSweep)/|BM_PredictiveTiledStudy/`
+"""Issue 4 random-access budget: runs `mdt_bench --benchmark_filter=BM_Codec_Page(Cost|HeightSweep)/|BM_Predictive(Tiled|Sliced)Study/`
 (bench/bench_codec.cpp, bench/bench_predictive.cpp) once and writes bench/results/random_access.{md,json}: per volume and
 bound (lossless, L-inf 0.01 sigma), the share of the file a decode of the lower 1/8 region
 [0, n/2) reads, what page independence and node records cost, what the region costs coded on
 its own (the least any layout can read for it), the same figures at every page height, and the
-design study of sub-page tiles with shared coarse levels on the 64^3-class volumes.
+design study of sub-page tiles with shared coarse levels on the 64^3-class volumes, and the
+study of 4-D pages coded per time step.
 
     bench/tables/random_access.py BUILD_DIR      (make tables, section 'random')
 """
@@ -16,12 +17,15 @@ from benchrun import RESULTS, bench_section
 
 
 def main():
-    data, commit = bench_section("random_access.py", "random", "BM_Codec_Page(Cost|HeightSweep)/|BM_PredictiveTiledStudy/", "random_access")
-    cost, sweep, tiled = {}, {}, []
+    data, commit = bench_section("random_access.py", "random", "BM_Codec_Page(Cost|HeightSweep)/|BM_Predictive(Tiled|Sliced)Study/", "random_access")
+    cost, sweep, tiled, sliced = {}, {}, [], []
     for b in data["benchmarks"]:
         if b.get("error_occurred"):
             continue
         parts = b["name"].split("/")
+        if parts[0] == "BM_PredictiveSlicedStudy":
+            sliced.append((["lossless", "0.01σ", "0.1σ"][int(parts[1])], b))
+            continue
         if parts[0] == "BM_PredictiveTiledStudy":
             tiled.append((b["label"], ["lossless", "0.01σ", "0.1σ"][int(parts[2])], 1 << int(parts[3]), b))
             continue
@@ -70,6 +74,20 @@ def main():
     for v, bound, E, b in sorted(tiled, key=lambda r: (r[0], r[2])):
         L.append("| %s | %s | %d | %d | %.2f | %.1f %% |" % (
             v, bound, E, b["one_block"], b["tiled_over_one_block"], 100 * b["read_frac_1_8"]))
+    L += ["", "## Design study: 4-D pages coded per time step", "",
+          "One time step of a 4-D series reads every page that spans it: all 32 steps at the default "
+          "height ([slice_reads.md](slice_reads.md)). What if a 32⁴ page coded its samples with even "
+          "spatial coordinates (every step) as one payload, then each time step's other samples, which "
+          "the finest level predicts within the step, as a 3-D payload of its own with those known "
+          "(`BM_PredictiveSlicedStudy`, bench/bench_predictive.cpp; `mdtcodec synth blobs4d` "
+          "64³×32 f32, whole payloads with their headers, the naive layout)? `sliced / one payload`: "
+          "growth of the pages' payloads; `coarse`: the shared payload's share; `read`: share one time "
+          "step would read (the shared payload and its own).", "",
+          "| series | bound | one payload (bytes) | sliced / one payload | coarse | read |", "|---|---|--:|--:|--:|--:|"]
+    for bound, b in sliced:
+        L.append("| %s | %s | %d | %.2f | %.1f %% | %.1f %% |" % (
+            b["label"], bound, b["one_payload"], b["sliced_over_one_payload"], 100 * b["coarse_share"],
+            100 * b["read_frac_one_step"]))
     with open(os.path.join(RESULTS, "random_access.md"), "w") as f:
         f.write("\n".join(L) + "\n")
 
