@@ -292,7 +292,9 @@ void BM_PredictiveTiledStudy(benchmark::State& state) {
 // (the finest level's spatial passes, which never leave their time step) as a 3-D payload of its
 // own with the coarse samples known? One time step would then read the coarse payload and its own.
 // Series: `mdtcodec synth blobs4d` 64^3 x 32 f32 in 32^4 pages (the default height). Each payload
-// is a whole predictive payload (its header included), as the naive layout would store it.
+// is a whole predictive payload (its header included), as the naive layout would store it. Also
+// measured: the joint pages in the classic order only, whose finest level, like the slices',
+// predicts along one axis at a time (the multi-axis order, §5.2, also predicts along time there).
 // args: bound code (0 lossless, 1 = 0.01 sigma, 2 = 0.1 sigma)
 void BM_PredictiveSlicedStudy(benchmark::State& state) {
   mdt::SynthOptions so;
@@ -310,7 +312,7 @@ void BM_PredictiveSlicedStudy(benchmark::State& state) {
   const double eps = state.range(0) == 0 ? 0.0 : (state.range(0) == 1 ? 0.01 : 0.1) * sigma;
   constexpr int P = 32, H = P / 2;
   for (auto _ : state) {
-    std::size_t joint = 0, coarse = 0, slices = 0;
+    std::size_t joint = 0, joint_classic = 0, coarse = 0, slices = 0;
     for (int z0 = 0; z0 < 64; z0 += P)
       for (int y0 = 0; y0 < 64; y0 += P)
         for (int x0 = 0; x0 < 64; x0 += P) {
@@ -327,6 +329,10 @@ void BM_PredictiveSlicedStudy(benchmark::State& state) {
           const uint32_t d4[4] = {P, P, P, P}, dl[4] = {H, H, H, P}, d3[3] = {P, P, P};
           std::vector<float> work = page;
           joint += mdt::detail::predictive_encode(SampleType::f32, d4, work.data(), nullptr, eps).size();
+          work = page;
+          mdt::detail::PredictiveParams classic;  // the classic order only (§5.1), as the slices use
+          classic.try_multi = false;
+          joint_classic += mdt::detail::predictive_encode(SampleType::f32, d4, work.data(), nullptr, eps, classic).size();
           coarse += mdt::detail::predictive_encode(SampleType::f32, dl, lattice.data(), nullptr, eps).size();
           std::vector<uint8_t> known(std::size_t{P} * P * P);
           for (std::size_t i = 0; i < known.size(); ++i) known[i] = !(i & 1) && !((i / P) & 1) && !((i / (P * P)) & 1);
@@ -341,6 +347,7 @@ void BM_PredictiveSlicedStudy(benchmark::State& state) {
     state.counters["one_payload"] = static_cast<double>(joint);
     state.counters["sliced"] = sliced;
     state.counters["sliced_over_one_payload"] = sliced / static_cast<double>(joint);
+    state.counters["classic_over_one_payload"] = static_cast<double>(joint_classic) / static_cast<double>(joint);
     state.counters["coarse_share"] = static_cast<double>(coarse) / sliced;
     state.counters["read_frac_one_step"] = (static_cast<double>(coarse) + static_cast<double>(slices) / P) / sliced;
   }

@@ -81,12 +81,16 @@ def main():
           "the finest level predicts within the step, as a 3-D payload of its own with those known "
           "(`BM_PredictiveSlicedStudy`, bench/bench_predictive.cpp; `mdtcodec synth blobs4d` "
           "64³×32 f32, whole payloads with their headers, the naive layout)? `sliced / one payload`: "
-          "growth of the pages' payloads; `coarse`: the shared payload's share; `read`: share one time "
-          "step would read (the shared payload and its own).", "",
-          "| series | bound | one payload (bytes) | sliced / one payload | coarse | read |", "|---|---|--:|--:|--:|--:|"]
+          "growth of the pages' payloads; `classic / one payload`: the same pages coded whole in the "
+          "classic order only, whose finest level, like the slices', predicts along one axis at a time "
+          "(the multi-axis order also predicts along time there); `coarse`: the shared payload's share "
+          "of the sliced pages; `read`: share one time step would read (the shared payload and its own).", "",
+          "| series | bound | one payload (bytes) | sliced / one payload | classic / one payload | coarse | read |",
+          "|---|---|--:|--:|--:|--:|--:|"]
     for bound, b in sliced:
-        L.append("| %s | %s | %d | %.2f | %.1f %% | %.1f %% |" % (
-            b["label"], bound, b["one_payload"], b["sliced_over_one_payload"], 100 * b["coarse_share"],
+        L.append("| %s | %s | %d | %.2f | %.2f | %.1f %% | %.1f %% |" % (
+            b["label"], bound, b["one_payload"], b["sliced_over_one_payload"], b["classic_over_one_payload"],
+            100 * b["coarse_share"],
             100 * b["read_frac_one_step"]))
     with open(os.path.join(RESULTS, "random_access.md"), "w") as f:
         f.write("\n".join(L) + "\n")
