@@ -62,6 +62,12 @@ FILES = [
      "record costs, the region coded alone, every page height "
      "(`mdt_bench`, BM_Codec_PageCost and BM_Codec_PageHeightSweep)"),
     ("random_access.json", "random", "the benchmark's JSON output"),
+    ("corner_reads.md", "corners", "each of the eight 1/8 regions' read at every page height, shared "
+     "volumes (`bench/corner_reads.py`)"),
+    ("corner_reads_synthetic.md", "corners", "the same on generated volumes of awkward sizes, automatic "
+     "pages and `--page-budget 10`"),
+    ("slice_reads.md", "slices", "3-D views of a 4-D series: a time step's and a z plane's read per "
+     "bound and page height (`bench/slice_reads.py`)"),
     ("fourd.md", "fourd", "one 4-D tree vs one 3-D tree per time step"),
     ("fourd.csv", "fourd", "the same with both codecs"),
     ("fig5.md", "fig5", "Figure 5: nodal error exponent q = 2, 6, 12 at equal node count"),

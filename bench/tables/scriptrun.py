@@ -1,0 +1,53 @@
+"""For the stand-alone table scripts (bench/corner_reads.py, bench/slice_reads.py): runs the
+tools, logging each command under $MDT_WORK/commands/$MDT_SECTION.txt when make_tables.sh
+runs the script as a section, and writes a results file with a header naming the command,
+the commit and the date."""
+import datetime
+import json
+import os
+import resource
+import shlex
+import subprocess
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+RESULTS = os.path.join(ROOT, "bench", "results")
+
+
+def _log(cmd):
+    work, section = os.environ.get("MDT_WORK"), os.environ.get("MDT_SECTION")
+    if work and section:
+        os.makedirs(os.path.join(work, "commands"), exist_ok=True)
+        with open(os.path.join(work, "commands", section + ".txt"), "a") as f:
+            f.write(" ".join(shlex.quote(c) for c in cmd) + "\n")
+
+
+def run(cmd):
+    """Runs cmd (a list), failing loudly; returns its stdout."""
+    cmd = [str(c) for c in cmd]
+    _log(cmd)
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        raise SystemExit("command failed (exit %d): %s\n%s" % (p.returncode, " ".join(cmd), p.stderr))
+    return p.stdout
+
+
+def run_json(cmd):
+    return json.loads(run(cmd))
+
+
+def commit():
+    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                          text=True).stdout.strip() or "unknown"
+
+
+def write_results(name, title, command, intro, lines):
+    """bench/results/<name>: '# title (`command` at COMMIT, DATE)', the intro, then lines."""
+    os.makedirs(RESULTS, exist_ok=True)
+    head = "# %s (`%s` at %s, %s)" % (title, command, commit(), datetime.date.today().isoformat())
+    with open(os.path.join(RESULTS, name), "w") as f:
+        f.write("\n".join([head, "", intro, ""] + lines) + "\n")
+    work, section = os.environ.get("MDT_WORK"), os.environ.get("MDT_SECTION")
+    if work and section:
+        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+        with open(os.path.join(work, "cputimes.txt"), "a") as f:
+            f.write("%s %.1f\n" % (section, ru.ru_utime + ru.ru_stime))
