@@ -5,8 +5,9 @@
 # and the zfp, zstd, gzip and gnuplot command-line programs; the last sections run in-memory
 # benchmarks of build/bin/mdt_bench: "library" the speed table (--benchmark_filter=BM_Speed),
 # "random" the region reads and page costs (--benchmark_filter='BM_Codec_Page(Cost|HeightSweep)/');
-# "corners" and "slices" run bench/corner_reads.py and bench/slice_reads.py (region and time-step
-# reads through the command line).
+# "corners", "slices" and "aligned" run bench/corner_reads.py, bench/slice_reads.py and
+# bench/aligned_reads.py (region and time-step reads through the command line; the last a design
+# study of a tree centred on the volume).
 #
 # Usage: bench/make_tables.sh BUILD_DIR
 # Environment (optional):
@@ -48,7 +49,7 @@ REPS="${MDT_REPS:-3}"
 [ "$REPS" -ge 3 ] || die "MDT_REPS must be at least 3 (figures are medians of repeated runs)"
 NPROC="$(nproc)"
 JOBS="${MDT_JOBS:-$(( NPROC < 2 ? NPROC : 2 ))}"
-SECTIONS="${MDT_SECTIONS:-prepare table2 fourd rd fig5 table3 speed library random corners slices}"
+SECTIONS="${MDT_SECTIONS:-prepare table2 fourd rd fig5 table3 speed library random corners slices aligned}"
 export MDT_BUILD="$BUILD" MDT_DATA="$DATA" MDT_WORK="$WORK" MDT_RESULTS="$RESULTS" \
        MDT_REPS="$REPS" MDT_JOBS="$JOBS"
 NICE=()
@@ -86,6 +87,10 @@ for s in $SECTIONS; do
   elif [ "$s" = corners ]; then  # every 1/8 region's read per page height: corner_reads*.md
     { MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/corner_reads.py" "$BUILD" --write >/dev/null &&
       MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/corner_reads.py" "$BUILD" --synthetic --write >/dev/null; } \
+      || die "section '$s' failed"
+  elif [ "$s" = aligned ]; then  # design study, a BON tree centred on the volume: aligned_reads*.md
+    { MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/aligned_reads.py" "$BUILD" --write >/dev/null &&
+      MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/aligned_reads.py" "$BUILD" --synthetic --write >/dev/null; } \
       || die "section '$s' failed"
   elif [ "$s" = slices ]; then  # 3-D views of a 4-D series: slice_reads.md
     MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/slice_reads.py" "$BUILD" --write >/dev/null \
