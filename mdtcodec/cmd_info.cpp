@@ -205,6 +205,7 @@ int info_mdt(const InfoArgs& a) {
         {"file", a.file},
         {"kind", "mdt"},
         {"format_version", f.format_version},
+        {"centred_tree", f.centred_tree},
         {"rank", f.rank},
         {"dims", f.dims},
         {"spacing", f.spacing},
@@ -263,6 +264,7 @@ int info_mdt(const InfoArgs& a) {
   std::vector<std::pair<std::string, std::string>> rows{{"file", a.file},
                                                         {"kind", "mdt"},
                                                         {"format_version", std::to_string(f.format_version)},
+                                                        {"tree", f.centred_tree ? "centred" : "origin"},
                                                         {"dims", dims_string(f.dims)},
                                                         {"spacing", spacing_text(f.spacing)}};
   add_frame_rows(f.frame, rows);

@@ -1,8 +1,10 @@
 // BON geometry (paper §4.1, ref [18]) and the model name table.
 //
 // Along every axis the BON rule is independent of the other axes: at height h the nodes'
-// ranges are the aligned blocks [m 2^h, min((m + 1) 2^h, units)), so a level is a regular
-// grid of ceil(units / 2^h) nodes per axis. The builder relies on that (tree_builder.cpp).
+// ranges are the aligned blocks [m 2^h - pad, (m + 1) 2^h - pad) clipped to [0, units), so a
+// level is a regular grid of nodes per axis (pad = 0 unless the lattice is centred). The
+// builder relies on that (tree_builder.cpp).
+#include <algorithm>
 #include <string>
 
 #include "mdt/tree.hpp"
@@ -38,8 +40,22 @@ namespace {
 constexpr int kMaxRootHeight = 32;
 }  // namespace
 
+std::array<uint32_t, kMaxDims> BonGeometry::centred_pads(std::span<const uint64_t> sample_dims,
+                                                        Convention c) noexcept {
+  std::array<uint32_t, kMaxDims> pads{};
+  for (std::size_t j = 0; j < sample_dims.size() && j < static_cast<std::size_t>(kMaxDims); ++j) {
+    const uint64_t d = sample_dims[j];
+    const uint64_t u = (c == Convention::cell && d > 1) ? d - 1 : d;
+    const uint64_t half = u / 2, upper = u - half;  // floor(u/2), ceil(u/2)
+    uint64_t p2 = 1;
+    while (p2 < upper) p2 <<= 1;
+    pads[j] = half > 0 && u <= (uint64_t{1} << 31) ? static_cast<uint32_t>(p2 - half) : 0;
+  }
+  return pads;
+}
+
 Result<BonGeometry> BonGeometry::create(std::span<const uint64_t> sample_dims, Convention c,
-                                        int root_height) {
+                                        int root_height, std::span<const uint32_t> pads) {
   const std::size_t k = sample_dims.size();
   if (k < 1 || k > static_cast<std::size_t>(kMaxDims))
     return {Error::invalid_argument, "BON geometry needs 1..8 dimensions, got " + std::to_string(k)};
@@ -60,8 +76,15 @@ Result<BonGeometry> BonGeometry::create(std::span<const uint64_t> sample_dims, C
     g.units_[j] = static_cast<uint32_t>(u);
     if (u > max_units) max_units = u;
   }
+  if (!pads.empty() && pads.size() != k)
+    return {Error::invalid_argument, "BON geometry needs one lattice offset per axis"};
+  uint64_t max_span = max_units;  // units plus offset: what the root's lattice cell must cover
+  for (std::size_t j = 0; j < pads.size(); ++j) {
+    g.pad_[j] = pads[j];
+    max_span = std::max(max_span, uint64_t{g.units_[j]} + pads[j]);
+  }
   int h = 1;  // height-1 nodes hold up to 2 units per axis; the root is at least height 1
-  while ((uint64_t{1} << h) < max_units) ++h;
+  while ((uint64_t{1} << h) < max_span) ++h;
   if (root_height != 0) {
     if (root_height < h || root_height > kMaxRootHeight)
       return {Error::invalid_argument, "root height " + std::to_string(root_height) +
@@ -81,24 +104,24 @@ NodeBox BonGeometry::root_box() const noexcept {
 
 uint8_t BonGeometry::branch(const NodeBox& box, int height) const noexcept {
   if (height < 1) return 0;
-  const uint64_t half = uint64_t{1} << (height - 1);
   unsigned bits = 0;
-  for (int j = 0; j < k_; ++j)
-    if (uint64_t{box.hi[j]} - box.lo[j] > half) bits |= 1u << j;
+  for (int j = 0; j < k_; ++j) {
+    const uint32_t s = split_at(box, j, height);
+    if (box.lo[j] < s && s < box.hi[j]) bits |= 1u << j;
+  }
   return static_cast<uint8_t>(bits);
 }
 
 NodeBox BonGeometry::child(const NodeBox& box, int height, uint8_t branch, unsigned c) const noexcept {
   NodeBox r = box;
   if (height < 1) return r;
-  const uint32_t half = static_cast<uint32_t>(uint64_t{1} << (height - 1));
   int b = 0;  // index of the split axis among the split axes
   for (int j = 0; j < k_; ++j) {
     if (!(branch & (1u << j))) continue;
     if (c & (1u << b))
-      r.lo[j] = box.lo[j] + half;
+      r.lo[j] = split_at(box, j, height);
     else
-      r.hi[j] = box.lo[j] + half;
+      r.hi[j] = split_at(box, j, height);
     ++b;
   }
   return r;

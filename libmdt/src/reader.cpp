@@ -213,8 +213,10 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
   page_data_offset = dat_s->offset;
   page_data_size = dat_s->size;
 
-  auto geo = BonGeometry::create(std::span<const uint64_t>(h.dims.data(), static_cast<std::size_t>(h.rank)),
-                                 h.convention);
+  const std::span<const uint64_t> dims(h.dims.data(), static_cast<std::size_t>(h.rank));
+  const auto pads = (h.flags & kHeaderFlagCentred) ? BonGeometry::centred_pads(dims, h.convention)
+                                                   : std::array<uint32_t, kMaxDims>{};
+  auto geo = BonGeometry::create(dims, h.convention, 0, std::span<const uint32_t>(pads.data(), dims.size()));
   if (!geo) return geo.status();
   geom = geo.value();
   if (geom.root_height() != h.root_height)
@@ -242,6 +244,7 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
   info.max = h.max;
   info.mean = h.mean;
   info.importance_weighted = (h.flags & kHeaderFlagImportance) != 0;
+  info.centred_tree = (h.flags & kHeaderFlagCentred) != 0;
   info.cluster = h.prune_height == 2 ? 125 : 27;
   info.root_height = h.root_height;
   info.record_height = h.record_height;
@@ -602,6 +605,11 @@ Status Reader::Impl::build_local(PageState& ps) const {
   to.inner_product = h.inner_product;
   to.norm_q = h.norm_q;
   to.root_height = h.page_height;
+  // The page's subtree is one lattice cell of its height: the part of that cell before the
+  // grid (nonzero only for pages at the low faces of a centred tree) is the local offset.
+  for (int j = 0; j < h.rank; ++j)
+    to.pads[static_cast<std::size_t>(j)] = static_cast<uint32_t>(
+        (uint64_t{ps.grid_range.lo[j]} + geom.pads()[static_cast<std::size_t>(j)]) & ((uint64_t{1} << h.page_height) - 1));
   auto t = BonTree::build(ps.grid, to);
   if (!t) return t.status();
   ps.local = std::move(t.value());

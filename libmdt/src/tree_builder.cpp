@@ -56,6 +56,7 @@ struct Setup {
   Model model = Model::voxel_mean;
   int nc = 1;  // coefficients per node
   std::array<uint32_t, kMaxDims> units{};
+  std::array<uint32_t, kMaxDims> pad{};  // lattice offset (BonGeometry::pads)
   std::array<bool, kMaxDims> flat{};
   std::array<uint64_t, kMaxDims> stride{};  // sample strides, x fastest
   double shift = 0;                         // per-volume reference subtracted from samples
@@ -205,24 +206,30 @@ class Builder {
  private:
   int rank() const noexcept { return K > 0 ? K : s_.k; }
 
+  // BonGeometry::split_at, branch and child, on the builder's copy of the geometry.
+  uint32_t split_at(const NodeBox& b, int j, int h) const noexcept {
+    const uint64_t cell = ((uint64_t{b.lo[j]} + s_.pad[j]) >> h) << h;
+    return static_cast<uint32_t>(cell + (uint64_t{1} << (h - 1)) - s_.pad[j]);
+  }
+
   uint8_t branch_of(const NodeBox& b, int h) const noexcept {
-    const uint64_t half = uint64_t{1} << (h - 1);
     unsigned bits = 0;
-    for (int j = 0; j < rank(); ++j)
-      if (uint64_t{b.hi[j]} - b.lo[j] > half) bits |= 1u << j;
+    for (int j = 0; j < rank(); ++j) {
+      const uint32_t sp = split_at(b, j, h);
+      if (b.lo[j] < sp && sp < b.hi[j]) bits |= 1u << j;
+    }
     return static_cast<uint8_t>(bits);
   }
 
   NodeBox child_box(const NodeBox& b, int h, uint8_t br, unsigned c) const noexcept {
     NodeBox r = b;
-    const uint32_t half = static_cast<uint32_t>(uint64_t{1} << (h - 1));
     int sb = 0;
     for (int j = 0; j < rank(); ++j) {
       if (!(br & (1u << j))) continue;
       if (c & (1u << sb))
-        r.lo[j] = b.lo[j] + half;
+        r.lo[j] = split_at(b, j, h);
       else
-        r.hi[j] = b.lo[j] + half;
+        r.hi[j] = split_at(b, j, h);
       ++sb;
     }
     return r;
@@ -320,7 +327,6 @@ class Builder {
   NodeAcc combine(uint32_t idx, const NodeBox& box, int h, uint8_t br, uint32_t fc, const NodeAcc* e2c) {
     const int k = rank();
     const int nc = s_.nc;
-    const uint32_t half = static_cast<uint32_t>(uint64_t{1} << (h - 1));
     // Per axis: parent moments; for split axes the low/high child moments and the offsets
     // child centre - parent centre: -w_R/2 (low child) and +w_L/2 (high child).
     AxisMoments mp[kMaxDims], mlo[kMaxDims], mhi[kMaxDims];
@@ -331,7 +337,7 @@ class Builder {
       const uint32_t w = box.hi[j] - box.lo[j];
       mp[j] = moments(s_, j, w);
       if (br & (1u << j)) {
-        const uint32_t wl = half, wr = w - half;
+        const uint32_t wl = split_at(box, j, h) - box.lo[j], wr = w - wl;
         mlo[j] = moments(s_, j, wl);
         mhi[j] = moments(s_, j, wr);
         dlo[j] = -0.5 * static_cast<double>(wr);
@@ -1189,11 +1195,11 @@ bool build_parallel(const Setup& s, const T* data, TreeNode* nodes, double* coef
   std::vector<uint64_t> starts(nsub * static_cast<std::size_t>(H));
   std::vector<uint64_t> next(level_start, level_start + H);
   for (std::size_t r = 0; r < nsub; ++r) {
-    uint32_t w[kMaxDims];
-    for (int j = 0; j < k; ++j) w[j] = sub[r].hi[j] - sub[r].lo[j];
     for (int d = D + 1; d < H; ++d) {
       starts[r * std::size_t(H) + std::size_t(d)] = next[std::size_t(d)];
-      next[std::size_t(d)] += detail::nodes_at_height(w, k, H - d);
+      uint64_t n = 1;
+      for (int j = 0; j < k; ++j) n *= detail::cells_at_height(sub[r].lo[j], sub[r].hi[j], s.pad[j], H - d);
+      next[std::size_t(d)] += n;
     }
   }
   for (int d = D + 1; d < H; ++d)
@@ -1378,7 +1384,8 @@ Result<BonTree> build_impl(const Volume& v, const TreeOptions& opt, std::vector<
   if (!(opt.norm_q >= 1.0))
     return {Error::invalid_argument, "norm_q must be >= 1 or infinity, got " + std::to_string(opt.norm_q)};
   const Convention conv = model_convention(opt.model);
-  Result<BonGeometry> geo = BonGeometry::create(v.dims(), conv, opt.root_height);
+  Result<BonGeometry> geo = BonGeometry::create(v.dims(), conv, opt.root_height,
+                                                std::span<const uint32_t>(opt.pads.data(), v.dims().size()));
   if (!geo) return geo.status();
 
   BonTree t;
@@ -1398,12 +1405,14 @@ Result<BonTree> build_impl(const Volume& v, const TreeOptions& opt, std::vector<
   uint64_t stride = 1;
   for (int j = 0; j < k; ++j) {
     s.units[j] = t.geometry().units()[j];
+    s.pad[j] = t.geometry().pads()[j];
     s.flat[j] = conv == Convention::cell && v.dim(j) == 1;
     s.stride[j] = stride;
     stride *= v.dim(j);
   }
 
-  // Level sizes: depth d holds prod_j ceil(units_j / 2^h) nodes, h = root_height - d.
+  // Level sizes: depth d holds prod_j (lattice cells of height h = root_height - d meeting
+  // [0, units_j)) nodes: ceil(units_j / 2^h) when pad is 0.
   const int H = t.geometry().root_height();
   uint64_t level_start[kMaxLevels] = {};
   uint64_t total = 0;
@@ -1411,7 +1420,7 @@ Result<BonTree> build_impl(const Volume& v, const TreeOptions& opt, std::vector<
     const int h = H - d;
     uint64_t cnt = 1;
     for (int j = 0; j < k; ++j) {
-      cnt *= (uint64_t{s.units[j]} + (uint64_t{1} << h) - 1) >> h;
+      cnt *= detail::cells_at_height(0, s.units[j], s.pad[j], h);
       if (cnt > UINT32_MAX) break;
     }
     level_start[d] = total;

@@ -180,6 +180,21 @@ TEST(CliCodec, FormatVersionOneIsWrittenOnRequest) {
   }
 }
 
+TEST(CliCodec, CentredTreeShowsInInfoAndKeepsOctantsToTheirPages) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "blobs", "66");
+  const std::string c = dir + "/c.mdt", raw = dir + "/o.raw";
+  const json e = parse_json(run(dir, {"compress", vol, c, "--centred-tree", "--page-height", "5", "--json"}));
+  EXPECT_TRUE(parse_json(run(dir, {"info", c, "--json"}))["centred_tree"].get<bool>());
+  EXPECT_NE(run(dir, {"info", c}).out.find("centred"), std::string::npos);
+  EXPECT_TRUE(parse_json(run(dir, {"compare", vol, c, "--json"}))["identical"].get<bool>());
+  const json d = parse_json(run(dir, {"decompress", c, raw, "--region", "33:66,0:33,33:66", "--json"}));
+  EXPECT_LE(d["bytes_read"].get<double>(), 0.3 * e["output_bytes"].get<double>());
+  const auto bad = run(dir, {"compress", vol, dir + "/v1.mdt", "--centred-tree", "--format-version", "1"});
+  EXPECT_NE(bad.status, 0);
+  EXPECT_NE(bad.err.find("centred"), std::string::npos) << bad.err;
+}
+
 TEST(CliCodec, EntropyStreamsMeetsTheBoundAndShowsInInfo) {
   const auto dir = mdt_test::temp_dir();
   const auto vol = mdt_cli::synth_volume(dir, "marschner-lobb", "24");

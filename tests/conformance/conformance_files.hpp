@@ -98,6 +98,11 @@ inline std::vector<ValidCase> valid_cases() {
                                    {{-1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};
   v.back().metadata = {{"modality", "DWMRI"}, {"DWMRI_gradient_0001", "0.707 0.707 0"}};
   v.back().axes = {{"domain", "x", "mm", "cell"}, {"domain", "y", "mm", "cell"}, {"domain", "z", "mm", "cell"}, {"time", "", "s", ""}};
+  // Header flag 2, the centred lattice (spec §3.1): pads 7, 3, 1 (voxel) and 2, 4, 0 (cells).
+  add("mean-u8-centred-lossless", K::blobs, {18, 11, 7}, SampleType::u8, Model::voxel_mean, 0, inf, C::predictive, 1, 3);
+  v.back().options.centred_tree = true;
+  add("cell-linear-u8-centred-linf-0.1", K::blobs, {13, 10, 9}, SampleType::u8, Model::cell_linear, 0.1, inf, C::auto_select, 2, 3);
+  v.back().options.centred_tree = true;
   // Format version 1 (32-byte page index entries, 16-byte sample block headers, top records as
   // they are): the same cases written by a version 1 encoder, byte-identical to the files of
   // before version 2, so that readers keep reading them.
@@ -144,6 +149,7 @@ inline std::vector<InvalidCase> invalid_cases() {
   using E = mdt::Error;
   return {
       {"truncated-header", E::truncated, [](auto& b) { b.resize(100); }},
+      {"v1-centred-flag", E::reserved_bits, [](auto& b) { b[12] |= 2; fix_header(b); }},
       {"truncated-end", E::truncated, [](auto& b) { b.resize(b.size() - 1); }},
       {"bad-magic", E::bad_magic, [](auto& b) { b[0] = 'P'; }},
       {"future-version", E::unsupported_version, [](auto& b) { b[8] = 9; fix_header(b); }},

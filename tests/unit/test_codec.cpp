@@ -574,6 +574,70 @@ TEST(Codec, NaNSampleIsRejectedWithItsIndex) {
   EXPECT_NE(e.status().message().find("21"), std::string::npos) << e.status().message();
 }
 
+// A centred tree (EncodeOptions::centred_tree, header flag 2): on a 66^3 volume, whose halves
+// fall one sample past the plain tree's split at 32, every 1/8 region [0, 33) or [33, 66) per
+// axis is made of whole pages, and so reads little of the file; the plain file's [0, 33)^3 reads
+// nearly all of it. Round trips, regions, coarser thresholds, threads and the flag hold.
+TEST(Codec, CentredTreeMakesEveryOctantWholePages) {
+  const Volume v = make_blobs(SampleType::u8, {66, 66, 66});
+  const double sigma = mdt::compute_stats(v).stddev;
+  for (double err : {0.0, 0.05}) {
+    SCOPED_TRACE(err);
+    mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+    o.page_height = 5;
+    auto plain = mdt::encode(v, o);
+    o.centred_tree = true;
+    auto e = mdt::encode(v, o);
+    ASSERT_TRUE(plain.is_ok() && e.is_ok()) << e.status().to_string();
+    auto r = mdt::Reader::open_memory(e->bytes);
+    ASSERT_TRUE(r.is_ok());
+    EXPECT_TRUE(r->info().centred_tree);
+    EXPECT_FALSE(mdt::Reader::open_memory(plain->bytes)->info().centred_tree);
+    const Volume full = decode_all(e->bytes);
+    EXPECT_LE(compare(v, full).max, std::floor(err * sigma)) << "the bound";
+    auto octant = [](const std::vector<uint8_t>& bytes, unsigned c, Volume* out) {
+      auto rr = mdt::Reader::open_memory(bytes);
+      mdt::DecodeOptions d;
+      mdt::Region reg;
+      for (int j = 0; j < 3; ++j) {
+        reg.lo.push_back((c >> j) & 1 ? 33 : 0);
+        reg.hi.push_back((c >> j) & 1 ? 66 : 33);
+      }
+      d.region = reg;
+      auto part = rr->decode(d);
+      EXPECT_TRUE(part.is_ok()) << part.status().to_string();
+      if (out) *out = std::move(part.value());
+      return static_cast<double>(rr->stats().bytes_read) / static_cast<double>(bytes.size());
+    };
+    for (unsigned c = 0; c < 8; ++c) {
+      Volume part;
+      EXPECT_LE(octant(e->bytes, c, &part), 0.30) << "octant " << c;
+      ASSERT_EQ(part.dims(), (std::vector<uint64_t>{33, 33, 33}));
+      for (uint64_t z = 0; z < 33; ++z)
+        for (uint64_t y = 0; y < 33; ++y)
+          for (uint64_t x = 0; x < 33; ++x) {
+            const uint64_t ox = (c & 1) ? 33 : 0, oy = (c & 2) ? 33 : 0, oz = (c & 4) ? 33 : 0;
+            ASSERT_EQ(part.get(x + 33 * (y + 33 * z)), full.get((x + ox) + 66 * ((y + oy) + 66 * (z + oz))));
+          }
+    }
+    EXPECT_GE(octant(plain->bytes, 0, nullptr), 0.60) << "the plain tree's [0, 33)^3";
+    // A coarser threshold decodes from the page trees rebuilt over the decoded samples (their
+    // nodal errors are against those, already within the file's bound): within the sum of the
+    // two bounds, plus 0.5 for rounding a model to u8.
+    mdt::DecodeOptions coarse;
+    coarse.error = 0.2;
+    EXPECT_LE(compare(v, decode_all(e->bytes, coarse)).max, (0.2 + err) * sigma + 0.5);
+    o.threads = 2;
+    auto t2 = mdt::encode(v, o);
+    ASSERT_TRUE(t2.is_ok());
+    EXPECT_EQ(t2->bytes, e->bytes) << "the same file on two threads";
+  }
+  mdt::EncodeOptions v1 = mdt::EncodeOptions::lossless();
+  v1.centred_tree = true;
+  v1.format_version = 1;
+  EXPECT_EQ(mdt::encode(v, v1).code(), mdt::Error::invalid_argument);
+}
+
 // ---- bad input: each case asserts the exact error ----
 class BadFile : public ::testing::Test {
  protected:
@@ -634,6 +698,15 @@ TEST_F(BadFile, ReservedBits) {
   fix_header_crc(b);
   EXPECT_EQ(open_error(b), mdt::Error::reserved_bits);
 }
+// Header flag 2 (a centred tree) exists from format version 2 on: in a version 1 file it is a
+// reserved bit.
+TEST_F(BadFile, CentredFlagInVersionOne) {
+  auto b = good;
+  b[12] |= 2;
+  fix_header_crc(b);
+  EXPECT_EQ(open_error(b), mdt::Error::reserved_bits);
+}
+
 TEST_F(BadFile, HeaderChecksum) {
   auto b = good;
   b[200] ^= 1;

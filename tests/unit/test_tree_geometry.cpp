@@ -2,6 +2,9 @@
 // shapes, node counts (~n/7 in 3-D, ~n/15 in 4-D), depth, level order and contiguity.
 #include <gtest/gtest.h>
 
+#include <functional>
+#include <random>
+#include <span>
 #include <vector>
 
 #include "mdt/tree.hpp"
@@ -225,6 +228,75 @@ TEST(TreeGeometry, EdgeShapesAndErrors) {
   EXPECT_EQ(BonTree::build(ramp_volume({4, 4}), bad).code(), mdt::Error::invalid_argument);
   bad.norm_q = std::nan("");
   EXPECT_EQ(BonTree::build(ramp_volume({4, 4}), bad).code(), mdt::Error::invalid_argument);
+}
+
+// The centred lattice (format-spec §3.1): pad = 2^ceil(log2(ceil(u/2))) - floor(u/2) units per
+// axis, worked by hand; the root is no taller; every node is its lattice cell clipped to the
+// grid and its children tile it; and the highest node that splits an axis spans the whole axis
+// and splits it at floor(u/2), so the halves of every axis are unions of whole subtrees.
+TEST(TreeGeometry, CentredLatticeSplitsEveryAxisAtItsHalf) {
+  struct Pad { uint64_t samples; Convention c; uint32_t pad; };
+  const Pad pads[] = {{66, Convention::voxel, 31}, {68, Convention::voxel, 30}, {70, Convention::voxel, 29},
+                      {64, Convention::voxel, 0},  {65, Convention::voxel, 32}, {129, Convention::voxel, 64},  {48, Convention::voxel, 8},
+                      {62, Convention::voxel, 1},  {42, Convention::voxel, 11}, {123, Convention::voxel, 3},
+                      {1, Convention::voxel, 0},   {2, Convention::voxel, 0},   {3, Convention::voxel, 1},
+                      {6, Convention::voxel, 1},   {67, Convention::cell, 31},  {2, Convention::cell, 0},
+                      {1, Convention::cell, 0}};
+  for (const Pad& p : pads) {
+    const uint64_t d[1] = {p.samples};
+    EXPECT_EQ(BonGeometry::centred_pads(d, p.c)[0], p.pad) << p.samples;
+  }
+  std::mt19937 rng(7);
+  for (int trial = 0; trial < 60; ++trial) {
+    const int k = 1 + trial % 3;
+    std::vector<uint64_t> dims(static_cast<std::size_t>(k));
+    for (auto& n : dims) n = 1 + rng() % 140;
+    const Convention c = trial % 2 ? Convention::cell : Convention::voxel;
+    const auto pads = BonGeometry::centred_pads(dims, c);
+    auto plain = BonGeometry::create(dims, c);
+    auto g = BonGeometry::create(dims, c, 0, std::span<const uint32_t>(pads.data(), dims.size()));
+    ASSERT_TRUE(plain.is_ok() && g.is_ok());
+    ASSERT_EQ(g->root_height(), plain->root_height());
+    std::array<int, mdt::kMaxDims> first_split{};  // height of the highest node splitting each axis
+    std::function<void(const NodeBox&, int)> visit = [&](const NodeBox& b, int h) {
+      for (int j = 0; j < k; ++j) {  // the box is its lattice cell clipped to [0, units)
+        const int64_t cell = ((static_cast<int64_t>(b.lo[j]) + pads[j]) >> h << h) - pads[j];
+        ASSERT_EQ(b.lo[j], std::max<int64_t>(cell, 0));
+        ASSERT_EQ(b.hi[j], std::min<int64_t>(cell + (int64_t{1} << h), g->units()[j]));
+      }
+      if (h == 0) return;
+      const uint8_t br = g->branch(b, h);
+      std::vector<NodeBox> kids;
+      for (int cc = 0; cc < BonGeometry::child_count(br); ++cc) kids.push_back(g->child(b, h, br, cc));
+      uint64_t vol = 0, cvol = 0;
+      vol = 1;
+      for (int j = 0; j < k; ++j) vol *= b.hi[j] - b.lo[j];
+      for (const NodeBox& kb : kids) {
+        uint64_t n = 1;
+        for (int j = 0; j < k; ++j) {
+          ASSERT_LT(kb.lo[j], kb.hi[j]);
+          ASSERT_GE(kb.lo[j], b.lo[j]);
+          ASSERT_LE(kb.hi[j], b.hi[j]);
+          n *= kb.hi[j] - kb.lo[j];
+        }
+        cvol += n;
+      }
+      ASSERT_EQ(cvol, vol);  // disjoint (below) and covering
+      for (int j = 0; j < k; ++j)
+        if (br & (1u << j) && first_split[j] == 0) {
+          first_split[j] = h;
+          EXPECT_EQ(b.lo[j], 0u);
+          EXPECT_EQ(b.hi[j], g->units()[j]);
+          EXPECT_EQ(g->split_at(b, j, h), g->units()[j] / 2) << "axis " << j << " of " << dims[j];
+        }
+      for (const NodeBox& kb : kids) visit(kb, h - 1);
+    };
+    visit(g->root_box(), g->root_height());
+    for (int j = 0; j < k; ++j) EXPECT_EQ(first_split[j] > 0, g->units()[j] >= 2) << "axis " << j;
+  }
+  const uint32_t too_far[1] = {64};
+  const uint64_t d64[1] = {64};
+  EXPECT_EQ(BonGeometry::create(d64, Convention::voxel, 6, too_far).code(), mdt::Error::invalid_argument);
 }
 
 TEST(TreeGeometry, ModelNames) {

@@ -17,6 +17,7 @@
 
 namespace {
 
+using mdt::BonGeometry;
 using mdt::BonTree;
 using mdt::InnerProduct;
 using mdt::Model;
@@ -87,11 +88,13 @@ void check_node(const BonTree& t, const mdt::Volume& v, const Case& c, std::size
   ASSERT_NEAR(t.node(i).error, want, 2.4e-7 * want + abs_tol) << "node " << i;
 }
 
-void check_all_nodes(const mdt::Volume& v, const Case& c, std::size_t max_samples_per_node = SIZE_MAX) {
-  SCOPED_TRACE(describe(v, c));
+void check_all_nodes(const mdt::Volume& v, const Case& c, std::size_t max_samples_per_node = SIZE_MAX,
+                     bool centred = false) {
+  SCOPED_TRACE(describe(v, c) + (centred ? " centred" : ""));
   TreeOptions o;
   o.model = c.model;
   o.inner_product = c.ip;
+  if (centred) o.pads = BonGeometry::centred_pads(v.dims(), mdt::model_convention(c.model));
   auto t = BonTree::build(v, o);
   ASSERT_TRUE(t.is_ok()) << t.status().to_string();
   auto e2 = mdt::TreeBuilder::squared_errors(v, o);
@@ -117,6 +120,19 @@ TEST(TreeModels, EveryNodeMatchesBruteForceRanks1To5) {
   for (const auto& dims : shapes)
     for (const Case& c : kCases) {
       check_all_nodes(random_volume(dims, SampleType::f64, seed++), c);
+      if (HasFatalFailure()) return;
+    }
+}
+
+// A centred lattice (BonGeometry::centred_pads) clips nodes on the low side too, so low children
+// are no longer always full: every node still matches the brute-force fit over its box.
+TEST(TreeModels, CentredTreeMatchesBruteForce) {
+  const std::vector<std::vector<uint64_t>> shapes = {
+      {13}, {66}, {11, 4}, {13, 6}, {17, 17}, {5, 3, 7}, {11, 9, 6}, {12, 10, 7}, {5, 3, 2, 3}, {3, 3, 2, 2, 3}};
+  uint64_t seed = 5000;
+  for (const auto& dims : shapes)
+    for (const Case& c : kCases) {
+      check_all_nodes(random_volume(dims, SampleType::f64, seed++), c, SIZE_MAX, true);
       if (HasFatalFailure()) return;
     }
 }
@@ -342,3 +358,37 @@ TEST(TreeModels, ThreadCountDoesNotChangeTheTree) {
 }
 
 }  // namespace
+
+// The parallel build counts each subtree's nodes from its box and the lattice offset: a centred
+// tree comes out the same on any thread count.
+TEST(TreeModels, CentredTreeIsTheSameOnAnyThreadCount) {
+  struct Shape { std::vector<uint64_t> dims; SampleType type; };
+  const Shape shapes[] = {{{97, 83, 75}, SampleType::u8}, {{40, 36, 33, 31}, SampleType::f32}};
+  uint64_t seed = 7000;
+  for (const Shape& sh : shapes) {
+    const mdt::Volume v = random_volume(sh.dims, sh.type, seed++, 0, 200);
+    for (const Case& c : {kCases[0], kCases[4]}) {
+      SCOPED_TRACE(describe(v, c));
+      TreeOptions o;
+      o.model = c.model;
+      o.inner_product = c.ip;
+      o.pads = BonGeometry::centred_pads(v.dims(), mdt::model_convention(c.model));
+      ASSERT_NE(o.pads[0], 0u);
+      auto one = BonTree::build(v, o);
+      ASSERT_TRUE(one.is_ok()) << one.status().to_string();
+      ASSERT_GE(one->node_count(), 1u << 16);
+      o.threads = 3;
+      auto many = BonTree::build(v, o);
+      ASSERT_TRUE(many.is_ok()) << many.status().to_string();
+      ASSERT_EQ(many->node_count(), one->node_count());
+      for (std::size_t i = 0; i < one->node_count(); ++i) {
+        const mdt::TreeNode& a = one->node(i);
+        const mdt::TreeNode& b = many->node(i);
+        ASSERT_TRUE(a.first_child == b.first_child && a.branch == b.branch && a.height == b.height) << i;
+        ASSERT_EQ(std::memcmp(&a.error, &b.error, sizeof a.error), 0) << i;
+        const auto ca = one->coefficients(i), cb = many->coefficients(i);
+        ASSERT_EQ(std::memcmp(ca.data(), cb.data(), ca.size_bytes()), 0) << i;
+      }
+    }
+  }
+}

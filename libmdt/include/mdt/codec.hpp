@@ -128,6 +128,12 @@ struct EncodeOptions {
   // same (the encoder's per-page choices compare sizes, so they can differ where two
   // candidates are within those bytes of each other); the error bound holds in both.
   uint16_t format_version = kFormatVersion;
+  // Centre the BON tree on the volume (header flag 2, format version 2; format-spec §3.1):
+  // every axis' lattice is shifted so that the root splits it at its half, so each 1/8 region
+  // [0, n/2) or [n/2, n) per axis is made of whole subtrees, and so of whole pages, whatever
+  // the extents. Without it the splits fall at powers of two from the origin, and a half a
+  // little past one (66 = 64 + 2) touches the pages on both sides.
+  bool centred_tree = false;
   int zlib_level = 6;      // plain codec back end levels
   int zstd_level = 9;
   bool prefer_zstd = true; // plain codec: zstd (true) or zlib (false) back end
@@ -204,6 +210,7 @@ struct DecodeLimits {
 // Header fields of a file (format-spec §Header).
 struct FileInfo {
   uint16_t format_version = 0;
+  bool centred_tree = false;  // EncodeOptions::centred_tree
   int rank = 0;
   std::vector<uint64_t> dims;
   std::vector<double> spacing;

@@ -63,8 +63,16 @@ class BonGeometry {
   // sample_dims: sample extents. Cell convention: units are cells (extent - 1); an axis with
   // a single sample is "flat" and counts as one unit of zero width. root_height 0 picks the
   // smallest height whose 2^h covers every axis; a larger value is allowed (page subtrees).
+  // pads (optional, one per axis): the lattice offset, in units: at height h the nodes of axis
+  // j are the blocks [m 2^h - pads[j], (m + 1) 2^h - pads[j]) clipped to [0, units) (format-spec
+  // §3.1). Empty: all zero, the paper's BON tree. The root's lattice cell must cover the grid.
   static Result<BonGeometry> create(std::span<const uint64_t> sample_dims, Convention c,
-                                    int root_height = 0);
+                                    int root_height = 0, std::span<const uint32_t> pads = {});
+  // The centred lattice: pad = 2^ceil(log2(ceil(u/2))) - floor(u/2) on an axis of u >= 2 units
+  // (0 for u = 1), so that the highest node splitting an axis spans it and splits it at
+  // floor(u/2), and each 1/8 region [0, u/2) or [u/2, u) per axis is a union of whole
+  // subtrees. It never needs a taller root: pad + u <= 2 * 2^ceil(log2(ceil(u/2))) <= 2^ceil(log2 u).
+  static std::array<uint32_t, kMaxDims> centred_pads(std::span<const uint64_t> sample_dims, Convention c) noexcept;
 
   int rank() const noexcept { return k_; }
   Convention convention() const noexcept { return conv_; }
@@ -80,9 +88,18 @@ class BonGeometry {
   uint32_t sample_lo(const NodeBox& b, int j) const noexcept { return b.lo[j]; }
   uint32_t sample_hi_inclusive(const NodeBox& b, int j) const noexcept;
   uint64_t sample_count(const NodeBox& b) const noexcept;
+  // Units of lattice before the grid on each axis (all zero for the paper's tree).
+  const std::array<uint32_t, kMaxDims>& pads() const noexcept { return pad_; }
+  // Where a node of height h >= 1 with box b splits along axis j (its children's common face;
+  // the axis is split when that lies strictly inside the box).
+  uint32_t split_at(const NodeBox& b, int j, int h) const noexcept {
+    const uint64_t cell = ((uint64_t{b.lo[j]} + pad_[j]) >> h) << h;
+    return static_cast<uint32_t>(cell + (uint64_t{1} << (h - 1)) - pad_[j]);
+  }
 
  private:
   int k_ = 0;
+  std::array<uint32_t, kMaxDims> pad_{};
   Convention conv_ = Convention::voxel;
   int root_height_ = 0;
   std::array<uint32_t, kMaxDims> units_{};
@@ -98,6 +115,7 @@ struct TreeOptions {
   // Importance transfer function; null means importance 1 (byte 255) everywhere. Copied.
   const ImportanceFunction* importance = nullptr;
   int root_height = 0;  // see BonGeometry::create
+  std::array<uint32_t, kMaxDims> pads{};  // lattice offset per axis: see BonGeometry::create
   // Threads for the build: 0 = one per hardware thread. Disjoint subtrees are built side by
   // side, with the same arithmetic as one thread, so the tree is the same for any count.
   unsigned threads = 1;

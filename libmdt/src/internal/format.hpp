@@ -49,6 +49,7 @@ inline constexpr uint32_t kSectionFlagOptional = 1;
 
 inline constexpr uint8_t kRecordLeaf = 1;
 inline constexpr uint32_t kHeaderFlagImportance = 1;
+inline constexpr uint32_t kHeaderFlagCentred = 2;  // format version 2: centred BON lattice (§3.1)
 
 uint32_t crc32(std::span<const uint8_t> bytes) noexcept;
 

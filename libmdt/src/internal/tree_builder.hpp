@@ -18,6 +18,11 @@ inline uint64_t nodes_at_height(const uint32_t* widths, int k, int h) noexcept {
   return n;
 }
 
+// Lattice cells of height h (blocks [m 2^h - pad, (m + 1) 2^h - pad)) meeting [lo, hi), lo < hi.
+inline uint64_t cells_at_height(uint32_t lo, uint32_t hi, uint32_t pad, int h) noexcept {
+  return ((uint64_t{hi} - 1 + pad) >> h) - ((uint64_t{lo} + pad) >> h) + 1;
+}
+
 // Where the tree build, the Lq pass and the pruning split a tree into subtrees for `threads`
 // workers: the shallowest depth d <= H - 2 (subtrees of height >= 2) holding at least 8
 // nodes per thread. -1: work on one thread (one thread asked, under 2^16 nodes, or no such d).
