@@ -1,29 +1,21 @@
 #!/usr/bin/env python3
-"""Design study: a BON tree centred on the volume. The tree splits at powers of two from the
-origin, so a volume's half n/2 falls just past a split when n is a little over a power of two
-(neghip: 66 = 64 + 2), and a 1/8 region then touches the pages on both sides of the split. If the
-grid were shifted by pad = 2^ceil(log2(n/2)) - floor(n/2) samples on each axis, the tree's split
-would fall exactly at the volume's half, and every 1/8 region [0, n/2) or [n/2, n) per axis would
-be made of whole pages (the root's height never grows: pad + n <= 2^R).
-
-This script emulates that layout with the current format: it writes the volume into a larger grid
-with `pad` zero samples before it on each axis, compresses that (`--dims`, `--type`, and for lossy
-bounds the error scaled so that the absolute bound is the original's), decodes each of the eight
-1/8 regions of the original volume (shifted by pad) and prints the file size over the file of the
-unpadded volume, and the mean and largest share of the file a region decode reads. The padded
-file codes the zero samples too (as pruned constant nodes), so its size over-estimates what a
-format with a stored origin offset would cost.
+"""A BON tree centred on the volume (`mdtcodec compress --centred-tree`, format-spec §3.1)
+against the plain tree: the plain tree splits at powers of two from the origin, so a volume's
+half falls just past a split when an extent is a little over a power of two (neghip: 66 = 64 +
+2), and a 1/8 region then touches the pages on both sides of the split; the centred tree splits
+every axis at its half first. For each volume and bound (lossless, L-inf 0.01 sigma), compress
+both ways at the automatic page height (the shared volumes also at heights 6 and 5), decode
+each of the eight 1/8 regions ([0, n/2) or [n/2, n) per axis) and print the file sizes and the
+mean and largest share of the file a region decode reads (bytes_read over the file size).
 
     bench/aligned_reads.py BUILD_DIR [DATA_DIR] [--write]   (DATA_DIR: $MDT_DATA or ../shared/data)
     bench/aligned_reads.py BUILD_DIR --synthetic [--write]
 
-The shared volumes are tried at the automatic page height and at heights 6 and 5; --synthetic
-takes the generated volumes of bench/corner_reads.py --synthetic at the automatic height.
---write writes bench/results/aligned_reads.md (aligned_reads_synthetic.md).
+--synthetic takes the generated volumes of bench/corner_reads.py --synthetic. --write writes
+bench/results/aligned_reads.md (aligned_reads_synthetic.md); `make tables` runs both as its
+section 'aligned'.
 """
-import math
 import os
-import struct
 import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "tables"))
@@ -31,34 +23,33 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from scriptrun import run, run_json, write_results  # noqa: E402
 from corner_reads import SYNTHETIC  # noqa: E402
 
-VOLUMES = [("HeadMRVolume", (48, 62, 42), "u8"), ("neghip", (66, 66, 66), "u8"), ("ironProt", (68, 68, 68), "u8"),
-           ("bolt", (70, 123, 66), "u8"), ("headsq_quarter", (64, 64, 93), "i16"), ("hydrogen", (64, 64, 64), "f32"),
-           ("frogtissue_crop", (256, 256, 128), "u8")]
-FMT = {"u8": ("B", 1), "i16": ("h", 2), "f32": ("f", 4)}
-SYNTH_INTRO = ("The study above on the generated volumes of corner_reads_synthetic.md (automatic page "
-               "height on both sides). ")
+VOLUMES = [("HeadMRVolume", (48, 62, 42)), ("neghip", (66, 66, 66)), ("ironProt", (68, 68, 68)),
+           ("bolt", (70, 123, 66)), ("headsq_quarter", (64, 64, 93)), ("hydrogen", (64, 64, 64)),
+           ("embryo", (256, 256, 256)), ("frogtissue_crop", (256, 256, 128))]
 
 INTRO = (
-    "A BON tree splits at powers of two from the origin; this study shifts the grid so that its "
-    "split falls at the volume's half on every axis (pad = 2^ceil(log2(n/2)) - floor(n/2) zero "
-    "samples before the volume; the root's height never grows), emulated with today's format by "
-    "compressing the zero-padded grid. `padded / plain`: that file over the plain file at the same "
-    "absolute bound (the zeros are coded too, as pruned constant nodes, so this over-estimates a "
-    "stored origin offset); the reads are each of the eight 1/8 regions of the original volume, "
-    "bytes_read over the padded file. `plain` columns: the same reads of the plain file. The issue "
-    "4 budget: a 1/8 region reads <= 30 %, page independence <= 15 %.")
+    "Each row: the file from `mdtcodec compress --error E --page-height P` (plain) and with "
+    "`--centred-tree` (centred: the tree splits every axis at its half first, format-spec §3.1), "
+    "and each of the eight 1/8 regions' decode (`decompress --region ... --json`: bytes_read over "
+    "the file size). `pad`: the centred lattice's offset per axis (0: the plain tree already "
+    "splits there). The issue 4 budget: a 1/8 region reads <= 30 %, page independence <= 15 %.")
 
 
-def pstdev(vals):
-    m = math.fsum(vals) / len(vals)
-    return math.sqrt(math.fsum((v - m) * (v - m) for v in vals) / len(vals))
+def pads(dims):
+    out = []
+    for n in dims:
+        half, upper = n // 2, n - n // 2
+        p2 = 1
+        while p2 < upper:
+            p2 *= 2
+        out.append(p2 - half if half > 0 else 0)
+    return out
 
 
-def corners(tool, mdt, out, dims, offs, size):
+def corners(tool, mdt, out, dims, size):
     reads = []
     for c in range(8):
-        reg = ",".join(("%d:%d" % (o + n // 2, o + n)) if (c >> j) & 1 else ("%d:%d" % (o, o + n // 2))
-                       for j, (n, o) in enumerate(zip(dims, offs)))
+        reg = ",".join(("%d:%d" % (n // 2, n)) if (c >> j) & 1 else ("0:%d" % (n // 2)) for j, n in enumerate(dims))
         reads.append(run_json([tool, "decompress", mdt, out, "--region", reg, "--json"])["bytes_read"] / size)
     return reads
 
@@ -69,88 +60,61 @@ def main():
     if not args:
         sys.exit(__doc__)
     tool = os.path.join(args[0], "bin", "mdtcodec")
-    data = args[1] if len(args) > 1 and args[1] != "--synthetic" else os.environ.get(
+    synthetic = len(args) > 1 and args[1] == "--synthetic"
+    data = args[1] if len(args) > 1 and not synthetic else os.environ.get(
         "MDT_DATA", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "data"))
     tmp = os.path.join(os.environ.get("TMPDIR", "/tmp"), "mdt-aligned-reads-%d" % os.getpid())
     os.makedirs(tmp, exist_ok=True)
-    padded, plain, out = (os.path.join(tmp, f) for f in ("padded.raw", "plain.mdt", "out.raw"))
-    mdt = os.path.join(tmp, "padded.mdt")
-    lines = ["| volume | bound | pad | plain: pages | plain: worst corner | padded: P | padded: pages | "
-             "padded / plain | padded: corners mean | padded: worst corner |",
-             "|---|---|---|--:|--:|--:|--:|--:|--:|--:|"]
+    plain, centred, out, gen = (os.path.join(tmp, f) for f in ("plain.mdt", "centred.mdt", "out.raw", "gen.nhdr"))
+    lines = ["| volume | bound | pad | P | plain: pages | plain: bytes | plain: worst corner | centred: pages | "
+             "centred: bytes | centred / plain | centred: corners mean | centred: worst corner |",
+             "|---|---|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|"]
     for l in lines:
         print(l)
-    synthetic = len(args) > 1 and args[1] == "--synthetic"
     if synthetic:
-        gen = os.path.join(tmp, "gen.nhdr")
-        todo = [("%s %s %s" % (kind, typ, "×".join(map(str, dims))), dims, typ, (kind, gen))
-                for kind, typ, dims in SYNTHETIC]
+        todo = [("%s %s %s" % (kind, typ, "×".join(map(str, dims))), dims, (kind, typ)) for kind, typ, dims in SYNTHETIC]
     else:
-        todo = [(name, dims, typ, None) for name, dims, typ in VOLUMES]
-    for name, dims, typ, synth in todo:
+        todo = [(name, dims, None) for name, dims in VOLUMES]
+    rows = []
+    for name, dims, synth in todo:
         if synth:
-            run([tool, "synth", synth[0], synth[1], "--size", ",".join(map(str, dims)), "--type", typ, "-q"])
-            src = synth[1]
-            raw = open(src[:-5] + ".raw", "rb").read()
+            run([tool, "synth", synth[0], gen, "--size", ",".join(map(str, dims)), "--type", synth[1], "-q"])
+            src = gen
         else:
             src = os.path.join(data, name + ".nhdr")
-            raw = open(os.path.join(data, name + ".raw"), "rb").read()
-        code, sz = FMT[typ]
-        offs = []
-        for n in dims:
-            p2 = 1
-            while p2 < n // 2:
-                p2 *= 2
-            offs.append(p2 - n // 2)
-        nx, ny, nz = dims
-        X, Y, Z = (n + o for n, o in zip(dims, offs))
-        grid = bytearray(X * Y * Z * sz)
-        for z in range(nz):
-            for y in range(ny):
-                s = (z * ny + y) * nx * sz
-                d = (((z + offs[2]) * Y + y + offs[1]) * X + offs[0]) * sz
-                grid[d:d + nx * sz] = raw[s:s + nx * sz]
-        with open(padded, "wb") as f:
-            f.write(grid)
-        vals = struct.unpack("<%d%s" % (len(raw) // sz, code), raw)
-        s_plain = pstdev(vals)
-        s_pad = pstdev(list(vals) + [0] * (X * Y * Z - len(vals)))
         for err in ("0", "0.01"):
-            p = run_json([tool, "compress", "--error", err, src, plain, "--json"])
-            pr = corners(tool, plain, out, dims, [0, 0, 0], p["output_bytes"])
-            e2 = "0" if err == "0" else repr(float(err) * s_plain / s_pad)
-            for P in ((0,) if synthetic else (0, 6, 5)):
-                d = run_json([tool, "compress", "--error", e2, "--page-height", str(P), padded, mdt,
-                              "--dims", "%d,%d,%d" % (X, Y, Z), "--type", typ, "--json"])
-                reads = corners(tool, mdt, out, dims, offs, d["output_bytes"])
-                lines.append("| %s | %s | %s | %d | %.1f %% | %s | %d | %.3f | %.1f %% | %.1f %% |" % (
-                    name, "lossless" if err == "0" else "0.01σ", ",".join(map(str, offs)), p["pages"],
-                    100 * max(pr), "auto (%d)" % d["page_height"] if P == 0 else str(P), d["pages"],
-                    d["output_bytes"] / p["output_bytes"], 100 * sum(reads) / 8, 100 * max(reads)))
+            for P in ((0,) if synthetic or name in ("embryo", "frogtissue_crop") else (0, 6, 5)):
+                base = [tool, "compress", "--error", err, "--page-height", str(P), src]
+                p = run_json(base + [plain, "--json"])
+                c = run_json(base + [centred, "--centred-tree", "--json"])
+                pr = corners(tool, plain, out, dims, p["output_bytes"])
+                cr = corners(tool, centred, out, dims, c["output_bytes"])
+                rows.append((max(pr), max(cr), c["output_bytes"] / p["output_bytes"]))
+                lines.append("| %s | %s | %s | %s | %d | %d | %.1f %% | %d | %d | %.3f | %.1f %% | %.1f %% |" % (
+                    name, "lossless" if err == "0" else "0.01σ", ",".join(map(str, pads(dims))),
+                    "auto (%d / %d)" % (p["page_height"], c["page_height"]) if P == 0 else str(P),
+                    p["pages"], p["output_bytes"], 100 * max(pr), c["pages"], c["output_bytes"],
+                    c["output_bytes"] / p["output_bytes"], 100 * sum(cr) / 8, 100 * max(cr)))
                 print(lines[-1], flush=True)
-    if synthetic:
-        lines.append("")
-        rows = [l.split("|") for l in lines[2:] if l.startswith("|")]
-        worst_plain = [float(r[5].strip(" %")) for r in rows]
-        worst_pad = [float(r[10].strip(" %")) for r in rows]
-        growth = sorted(float(r[8]) for r in rows)
-        lines.append("worst corner over 30 %%: %d of %d rows plain, %d padded; padded / plain %.3f–%.3f "
-                     "(median %.3f)" % (sum(w > 30 for w in worst_plain), len(rows), sum(w > 30 for w in worst_pad),
-                                        growth[0], growth[-1], growth[len(growth) // 2]))
-        print(lines[-1])
-        for f in (gen, gen[:-5] + ".raw"):
-            if os.path.exists(f):
-                os.remove(f)
-    for f in (padded, plain, out, mdt):
+    lines.append("")
+    auto = rows if synthetic else [r for r, l in zip(rows, lines[2:]) if "auto" in l]
+    growth = sorted(r[2] for r in auto)
+    lines.append("automatic page height: worst corner over 30 %% in %d of %d rows plain, %d centred; centred / "
+                 "plain %.3f–%.3f (median %.3f)" % (sum(r[0] > 0.30 for r in auto), len(auto),
+                                                    sum(r[1] > 0.30 for r in auto), growth[0], growth[-1],
+                                                    growth[len(growth) // 2]))
+    print(lines[-1])
+    for f in (plain, centred, out, gen, gen[:-5] + ".raw"):
         if os.path.exists(f):
             os.remove(f)
     os.rmdir(tmp)
-    if write and synthetic:
-        write_results("aligned_reads_synthetic.md", "Design study: a BON tree centred on generated volumes",
-                      "bench/aligned_reads.py build --synthetic", SYNTH_INTRO + INTRO, lines)
-    elif write:
-        write_results("aligned_reads.md", "Design study: a BON tree centred on the volume",
-                      "bench/aligned_reads.py build", INTRO, lines)
+    if write:
+        if synthetic:
+            write_results("aligned_reads_synthetic.md", "The centred tree on generated volumes of awkward sizes",
+                          "bench/aligned_reads.py build --synthetic", INTRO, lines)
+        else:
+            write_results("aligned_reads.md", "The centred tree against the plain one",
+                          "bench/aligned_reads.py build", INTRO, lines)
 
 
 if __name__ == "__main__":

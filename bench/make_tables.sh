@@ -6,8 +6,8 @@
 # benchmarks of build/bin/mdt_bench: "library" the speed table (--benchmark_filter=BM_Speed),
 # "random" the region reads and page costs (--benchmark_filter='BM_Codec_Page(Cost|HeightSweep)/');
 # "corners", "slices" and "aligned" run bench/corner_reads.py, bench/slice_reads.py and
-# bench/aligned_reads.py (region and time-step reads through the command line; the last a design
-# study of a tree centred on the volume).
+# bench/aligned_reads.py (region and time-step reads through the command line; the last compares
+# the centred tree with the plain one).
 #
 # Usage: bench/make_tables.sh BUILD_DIR
 # Environment (optional):
@@ -88,7 +88,7 @@ for s in $SECTIONS; do
     { MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/corner_reads.py" "$BUILD" --write >/dev/null &&
       MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/corner_reads.py" "$BUILD" --synthetic --write >/dev/null; } \
       || die "section '$s' failed"
-  elif [ "$s" = aligned ]; then  # design study, a BON tree centred on the volume: aligned_reads*.md
+  elif [ "$s" = aligned ]; then  # the centred tree against the plain one: aligned_reads*.md
     { MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/aligned_reads.py" "$BUILD" --write >/dev/null &&
       MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/aligned_reads.py" "$BUILD" --synthetic --write >/dev/null; } \
       || die "section '$s' failed"

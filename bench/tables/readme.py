@@ -66,8 +66,8 @@ FILES = [
      "volumes (`bench/corner_reads.py`)"),
     ("corner_reads_synthetic.md", "corners", "the same on generated volumes of awkward sizes, automatic "
      "pages and `--page-budget 10`"),
-    ("aligned_reads.md", "aligned", "design study: every 1/8 region's read if the BON tree were centred "
-     "on the volume (emulated by zero padding; `bench/aligned_reads.py`)"),
+    ("aligned_reads.md", "aligned", "the centred tree (`--centred-tree`) against the plain one: sizes and "
+     "every 1/8 region's read (`bench/aligned_reads.py`)"),
     ("aligned_reads_synthetic.md", "aligned", "the same on the generated volumes"),
     ("slice_reads.md", "slices", "3-D views of a 4-D series: a time step's and a z plane's read per "
      "bound and page height (`bench/slice_reads.py`)"),
