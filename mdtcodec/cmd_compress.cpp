@@ -24,7 +24,7 @@ struct CompressArgs {
   int page_height = mdt::EncodeOptions{}.page_height;
   double page_budget = 0;  // percent
   int format_version = mdt::kFormatVersion;
-  bool centred_tree = false;
+  bool centred_tree = mdt::EncodeOptions{}.centred_tree;
   int lzma_preset = mdt::EncodeOptions{}.lzma_preset;
   std::string effort = mdt::effort_name(mdt::EncodeOptions{}.effort);
   std::string entropy = mdt::entropy_name(mdt::EncodeOptions{}.entropy);
@@ -219,8 +219,8 @@ Command add_compress(CLI::App& app) {
                 "The .mdt format version to write: 2 (compact page index) or 1, for readers that predate version 2; the decoded volume is the same")
       ->check(CLI::Range(1, static_cast<int>(mdt::kFormatVersion)))
       ->capture_default_str();
-  c->add_flag("--centred-tree", a->centred_tree,
-              "Centre the BON tree on the volume: the root splits every axis at its half, so each 1/8 region is made of whole pages (format version 2)");
+  c->add_flag("--centred-tree,!--plain-tree", a->centred_tree,
+              "Centre the BON tree on the volume (the default): each axis' first split falls at its half, so each 1/8 region is made of whole pages; --plain-tree: the paper's tree, split at powers of two from the origin (format version 1 files always are)");
   c->add_option("-T,--threads", a->threads,
                 "Threads for the tree build, pruning and page encodes (0 = one per hardware thread); the file is the same for any count")
       ->check(CLI::Range(0u, 256u))

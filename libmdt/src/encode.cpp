@@ -94,8 +94,6 @@ Status validate(const Volume& v, const EncodeOptions& o) {
     return {Error::invalid_argument, "need 1 <= record height <= 30 and 0 <= page height <= 30 (0 = automatic)"};
   if (o.format_version < 1 || o.format_version > kFormatVersion)
     return {Error::invalid_argument, "format version must be 1.." + std::to_string(kFormatVersion)};
-  if (o.centred_tree && o.format_version < 2)
-    return {Error::invalid_argument, "a centred tree needs format version 2"};
   if (!(o.page_budget >= 0 && o.page_budget <= 10))
     return {Error::invalid_argument, "page budget must be 0..10 (a fraction of the file size)"};
   if (o.max_depth < -1) return {Error::invalid_argument, "max depth must be >= 0 or -1"};
@@ -461,7 +459,8 @@ struct Encoder {
     to.norm_q = o.norm_q;
     to.importance = o.importance ? &*o.importance : nullptr;
     to.threads = o.threads;
-    if (o.centred_tree) to.pads = BonGeometry::centred_pads(v.dims(), model_convention(o.model));
+    const bool centred = o.centred_tree && o.format_version >= 2;  // version 1: the paper's tree
+    if (centred) to.pads = BonGeometry::centred_pads(v.dims(), model_convention(o.model));
     auto built = BonTree::build(v, to);
     if (!built) return built.status();
     tree = std::move(built.value());
@@ -481,7 +480,7 @@ struct Encoder {
     h.page_height = std::min(P, h.root_height);
     h.record_height = std::min(o.record_height, h.page_height);
     h.prune_height = (o.model == Model::cell_linear && o.cluster == 125) ? 2 : 1;
-    h.flags = (o.importance ? kHeaderFlagImportance : 0) | (o.centred_tree ? kHeaderFlagCentred : 0);
+    h.flags = (o.importance ? kHeaderFlagImportance : 0) | (centred ? kHeaderFlagCentred : 0);
     h.version = o.format_version;
     for (int j = 0; j < k; ++j) {
       h.dims[static_cast<std::size_t>(j)] = v.dim(j);

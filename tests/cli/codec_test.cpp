@@ -163,7 +163,7 @@ TEST(CliCodec, FormatVersionOneIsWrittenOnRequest) {
   const auto dir = mdt_test::temp_dir();
   const auto vol = mdt_cli::synth_volume(dir, "blobs", "40");
   const std::string a = dir + "/v2.mdt", b = dir + "/v1.mdt";
-  const json e2 = parse_json(run(dir, {"compress", vol, a, "--page-height", "3", "--json"}));
+  const json e2 = parse_json(run(dir, {"compress", vol, a, "--page-height", "3", "--plain-tree", "--json"}));
   const json e1 = parse_json(run(dir, {"compress", vol, b, "--page-height", "3", "--format-version", "1", "--json"}));
   EXPECT_EQ(parse_json(run(dir, {"info", a, "--json"}))["format_version"], 2);
   EXPECT_EQ(parse_json(run(dir, {"info", b, "--json"}))["format_version"], 1);
@@ -190,9 +190,15 @@ TEST(CliCodec, CentredTreeShowsInInfoAndKeepsOctantsToTheirPages) {
   EXPECT_TRUE(parse_json(run(dir, {"compare", vol, c, "--json"}))["identical"].get<bool>());
   const json d = parse_json(run(dir, {"decompress", c, raw, "--region", "33:66,0:33,33:66", "--json"}));
   EXPECT_LE(d["bytes_read"].get<double>(), 0.3 * e["output_bytes"].get<double>());
-  const auto bad = run(dir, {"compress", vol, dir + "/v1.mdt", "--centred-tree", "--format-version", "1"});
-  EXPECT_NE(bad.status, 0);
-  EXPECT_NE(bad.err.find("centred"), std::string::npos) << bad.err;
+  const std::string d2 = dir + "/d.mdt", p = dir + "/p.mdt", v1 = dir + "/v1.mdt";
+  run(dir, {"compress", vol, d2, "--page-height", "5"});
+  run(dir, {"compress", vol, p, "--plain-tree", "--page-height", "5"});
+  run(dir, {"compress", vol, v1, "--format-version", "1"});
+  EXPECT_TRUE(parse_json(run(dir, {"info", d2, "--json"}))["centred_tree"].get<bool>()) << "the default";
+  EXPECT_FALSE(parse_json(run(dir, {"info", p, "--json"}))["centred_tree"].get<bool>());
+  EXPECT_FALSE(parse_json(run(dir, {"info", v1, "--json"}))["centred_tree"].get<bool>());
+  EXPECT_NE(run(dir, {"info", p}).out.find("origin"), std::string::npos);
+  EXPECT_TRUE(parse_json(run(dir, {"compare", vol, p, "--json"}))["identical"].get<bool>());
 }
 
 TEST(CliCodec, EntropyStreamsMeetsTheBoundAndShowsInInfo) {

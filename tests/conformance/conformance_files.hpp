@@ -98,11 +98,14 @@ inline std::vector<ValidCase> valid_cases() {
                                    {{-1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};
   v.back().metadata = {{"modality", "DWMRI"}, {"DWMRI_gradient_0001", "0.707 0.707 0"}};
   v.back().axes = {{"domain", "x", "mm", "cell"}, {"domain", "y", "mm", "cell"}, {"domain", "z", "mm", "cell"}, {"time", "", "s", ""}};
-  // Header flag 2, the centred lattice (spec §3.1): pads 7, 3, 1 (voxel) and 2, 4, 0 (cells).
+  // Header flag 2, the centred lattice (spec §3.1; the encoder's default, so most files above
+  // have it): pads 7, 3, 1 (voxel) and 2, 4, 0 (cells); and a version 2 file of the paper's tree.
   add("mean-u8-centred-lossless", K::blobs, {18, 11, 7}, SampleType::u8, Model::voxel_mean, 0, inf, C::predictive, 1, 3);
   v.back().options.centred_tree = true;
   add("cell-linear-u8-centred-linf-0.1", K::blobs, {13, 10, 9}, SampleType::u8, Model::cell_linear, 0.1, inf, C::auto_select, 2, 3);
   v.back().options.centred_tree = true;
+  add("mean-u8-lossless-origin-tree", K::blobs, {18, 11, 7}, SampleType::u8, Model::voxel_mean, 0, inf, C::predictive, 1, 3);
+  v.back().options.centred_tree = false;
   // Format version 1 (32-byte page index entries, 16-byte sample block headers, top records as
   // they are): the same cases written by a version 1 encoder, byte-identical to the files of
   // before version 2, so that readers keep reading them.

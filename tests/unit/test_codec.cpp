@@ -238,7 +238,8 @@ TEST(Codec, AutomaticPageHeightCountsTheVolumesExtents) {
 TEST(Codec, PageBudgetTakesTheFinestPagesWithinIt) {
   const Volume v = make_blobs(SampleType::u8, {130, 130, 130});
   ASSERT_GT(v.sample_count(), uint64_t{1} << 21);  // above the small-volume search
-  const mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.01);
+  mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.01);
+  o.centred_tree = false;  // the paper's tree, which the expectations were worked out for
   auto a = mdt::encode(v, o);
   ASSERT_TRUE(a.is_ok());
   auto sized = [&](int P) {
@@ -288,6 +289,7 @@ TEST(Codec, PageBudgetTakesTheFinestPagesWithinIt) {
   // On a small volume the budget counts from the automatic layout's own search.
   const Volume s = make_blobs(SampleType::u8, {96, 80, 70});
   mdt::EncodeOptions os = mdt::EncodeOptions::lossless();
+  os.centred_tree = false;  // the paper's tree, which the expectations were worked out for
   auto sa = mdt::encode(s, os);
   os.page_budget = 10;
   auto sb = mdt::encode(s, os);
@@ -350,6 +352,7 @@ TEST(Codec, ManyPagesTakeOneStepFinerWhenItIsNoLarger) {
   const Volume blobs = make_blobs(SampleType::u8, {96, 96, 96});
   for (const Volume* v : {&ml, &blobs}) {
     mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.01);
+    o.centred_tree = false;  // the paper's tree, which the expectations were worked out for
     auto a = mdt::encode(*v, o);
     o.page_height = 6;
     auto p6 = mdt::encode(*v, o);
@@ -391,6 +394,7 @@ TEST(Codec, FewPagesTakeOneStepFinerWithinTheBudget) {
   for (double err : {0.0, 0.01}) {
     SCOPED_TRACE("error " + std::to_string(err));
     mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+    o.centred_tree = false;  // the paper's tree, which the expectations were worked out for
     auto a = mdt::encode(smooth, o);
     mdt::EncodeOptions one_page = o;
     one_page.page_height = 30;
@@ -574,10 +578,11 @@ TEST(Codec, NaNSampleIsRejectedWithItsIndex) {
   EXPECT_NE(e.status().message().find("21"), std::string::npos) << e.status().message();
 }
 
-// A centred tree (EncodeOptions::centred_tree, header flag 2): on a 66^3 volume, whose halves
+// A centred tree (EncodeOptions::centred_tree, the default; header flag 2): on a 66^3 volume, whose halves
 // fall one sample past the plain tree's split at 32, every 1/8 region [0, 33) or [33, 66) per
 // axis is made of whole pages, and so reads little of the file; the plain file's [0, 33)^3 reads
-// nearly all of it. Round trips, regions, coarser thresholds, threads and the flag hold.
+// nearly all of it. Round trips, regions, coarser thresholds, threads and the flag hold;
+// format version 1 keeps the paper's tree.
 TEST(Codec, CentredTreeMakesEveryOctantWholePages) {
   const Volume v = make_blobs(SampleType::u8, {66, 66, 66});
   const double sigma = mdt::compute_stats(v).stddev;
@@ -585,9 +590,11 @@ TEST(Codec, CentredTreeMakesEveryOctantWholePages) {
     SCOPED_TRACE(err);
     mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
     o.page_height = 5;
+    o.centred_tree = false;
     auto plain = mdt::encode(v, o);
-    o.centred_tree = true;
+    o.centred_tree = true;  // the default
     auto e = mdt::encode(v, o);
+    EXPECT_EQ(e->bytes, mdt::encode(v, [&] { auto d = o; d.centred_tree = mdt::EncodeOptions{}.centred_tree; return d; }())->bytes);
     ASSERT_TRUE(plain.is_ok() && e.is_ok()) << e.status().to_string();
     auto r = mdt::Reader::open_memory(e->bytes);
     ASSERT_TRUE(r.is_ok());
@@ -633,9 +640,11 @@ TEST(Codec, CentredTreeMakesEveryOctantWholePages) {
     EXPECT_EQ(t2->bytes, e->bytes) << "the same file on two threads";
   }
   mdt::EncodeOptions v1 = mdt::EncodeOptions::lossless();
-  v1.centred_tree = true;
-  v1.format_version = 1;
-  EXPECT_EQ(mdt::encode(v, v1).code(), mdt::Error::invalid_argument);
+  v1.format_version = 1;  // version 1 files hold the paper's tree whatever centred_tree says
+  auto f1 = mdt::encode(v, v1);
+  ASSERT_TRUE(f1.is_ok());
+  EXPECT_FALSE(mdt::Reader::open_memory(f1->bytes)->info().centred_tree);
+  EXPECT_EQ(compare(v, decode_all(f1->bytes)).max, 0.0L);
 }
 
 // ---- bad input: each case asserts the exact error ----
@@ -765,6 +774,7 @@ TEST(FormatVersions, BothDecodeTheSameAndVersionTwoIsSmaller) {
     std::vector<uint8_t> file[3];
     for (int ver : {1, 2}) {
       mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+      o.centred_tree = false;  // the paper's tree, which the expectations were worked out for
       o.page_height = 3;
       // Each page keeps its leaves: the unpruned candidate is kept by size, and the sizes of
       // the two versions differ, so it could be kept in one and not the other.
@@ -817,6 +827,7 @@ class CompactFile : public BadFile {
     auto o = mdt::EncodeOptions::lossless();
     o.page_height = 3;
     o.record_height = 2;  // pages with records and without
+    o.centred_tree = false;  // version 1 holds the paper's tree: the same tree in both files
     good = mdt::encode(v, o).value().bytes;
     o.format_version = 1;
     v1 = mdt::encode(v, o).value().bytes;
@@ -964,6 +975,7 @@ TEST_F(CompactFile, PredictivePayloadsLeaveOutWhatTheFileGives) {
     o.codec = mdt::CodecChoice::predictive;
     o.try_unpruned_pages = false;
     o.format_version = 2;
+    o.centred_tree = false;  // the tree of the version 1 file
     const auto f2 = mdt::encode(v, o).value().bytes;
     o.format_version = 1;
     const auto f1 = mdt::encode(v, o).value().bytes;
@@ -1729,6 +1741,7 @@ TEST(Codec, FastEffortUsesSymbolStreamsOnLargePages) {
     for (double err : {0.0, 0.01, 0.1}) {
       SCOPED_TRACE(std::string(mdt::sample_type_name(v->type())) + " error " + std::to_string(err));
       mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+      o.centred_tree = false;  // the paper's tree, which the expectations were worked out for
       o.page_height = 6;
       o.effort = mdt::Effort::fast;
       auto fast = mdt::encode(*v, o);

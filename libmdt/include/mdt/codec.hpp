@@ -129,11 +129,12 @@ struct EncodeOptions {
   // candidates are within those bytes of each other); the error bound holds in both.
   uint16_t format_version = kFormatVersion;
   // Centre the BON tree on the volume (header flag 2, format version 2; format-spec §3.1):
-  // every axis' lattice is shifted so that the root splits it at its half, so each 1/8 region
-  // [0, n/2) or [n/2, n) per axis is made of whole subtrees, and so of whole pages, whatever
-  // the extents. Without it the splits fall at powers of two from the origin, and a half a
-  // little past one (66 = 64 + 2) touches the pages on both sides.
-  bool centred_tree = false;
+  // every axis' lattice is shifted so that its first split falls at its half, so each 1/8
+  // region [0, n/2) or [n/2, n) per axis is made of whole subtrees, and so of whole pages,
+  // whatever the extents. false: the paper's tree, whose splits fall at powers of two from
+  // the origin, so that a half a little past one (66 = 64 + 2) touches the pages on both
+  // sides. Format version 1 files always hold the paper's tree (the option is ignored).
+  bool centred_tree = true;
   int zlib_level = 6;      // plain codec back end levels
   int zstd_level = 9;
   bool prefer_zstd = true; // plain codec: zstd (true) or zlib (false) back end

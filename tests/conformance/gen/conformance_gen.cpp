@@ -85,6 +85,7 @@ int main(int argc, char** argv) {
   o.codec = mdt::CodecChoice::plain;
   o.prefer_zstd = false;
   o.zlib_level = 0;
+  o.centred_tree = false;  // the paper's tree (4 x 4: the same splits; Flags stays 0)
   const auto b = mdt::encode(img, o).value().bytes;
   write(dir + "/sample-4x4-mean.mdt", b);
   std::ostringstream md;
