@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""A BON tree centred on the volume (`mdtcodec compress --centred-tree`, format-spec §3.1)
-against the plain tree: the plain tree splits at powers of two from the origin, so a volume's
+"""A BON tree centred on the volume (`mdtcodec compress --centred-tree`, the default,
+format-spec §3.1) against the plain tree (`--plain-tree`, the paper's): the plain tree splits at powers of two from the origin, so a volume's
 half falls just past a split when an extent is a little over a power of two (neghip: 66 = 64 +
 2), and a 1/8 region then touches the pages on both sides of the split; the centred tree splits
 every axis at its half first. For each volume and bound (lossless, L-inf 0.01 sigma), compress
@@ -28,8 +28,9 @@ VOLUMES = [("HeadMRVolume", (48, 62, 42)), ("neghip", (66, 66, 66)), ("ironProt"
            ("embryo", (256, 256, 256)), ("frogtissue_crop", (256, 256, 128))]
 
 INTRO = (
-    "Each row: the file from `mdtcodec compress --error E --page-height P` (plain) and with "
-    "`--centred-tree` (centred: the tree splits every axis at its half first, format-spec §3.1), "
+    "Each row: the file from `mdtcodec compress --error E --page-height P --plain-tree` (plain: the "
+    "paper's tree) and with `--centred-tree` (centred, the default: the tree splits every axis at its "
+    "half first, format-spec §3.1), "
     "and each of the eight 1/8 regions' decode (`decompress --region ... --json`: bytes_read over "
     "the file size). `pad`: the centred lattice's offset per axis (0: the plain tree already "
     "splits there). The issue 4 budget: a 1/8 region reads <= 30 %, page independence <= 15 %.")
@@ -85,7 +86,7 @@ def main():
         for err in ("0", "0.01"):
             for P in ((0,) if synthetic or name in ("embryo", "frogtissue_crop") else (0, 6, 5)):
                 base = [tool, "compress", "--error", err, "--page-height", str(P), src]
-                p = run_json(base + [plain, "--json"])
+                p = run_json(base + [plain, "--plain-tree", "--json"])
                 c = run_json(base + [centred, "--centred-tree", "--json"])
                 pr = corners(tool, plain, out, dims, p["output_bytes"])
                 cr = corners(tool, centred, out, dims, c["output_bytes"])
