@@ -20,7 +20,7 @@ import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "tables"))
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from scriptrun import run, run_json, write_results  # noqa: E402
+from scriptrun import command_line, run, run_json, scratch, shared_data, write_results  # noqa: E402
 from corner_reads import SYNTHETIC  # noqa: E402
 
 VOLUMES = [("HeadMRVolume", (48, 62, 42)), ("neghip", (66, 66, 66)), ("ironProt", (68, 68, 68)),
@@ -56,16 +56,10 @@ def corners(tool, mdt, out, dims, size):
 
 
 def main():
-    args = [a for a in sys.argv[1:] if a != "--write"]
-    write = len(args) < len(sys.argv) - 1
-    if not args:
-        sys.exit(__doc__)
-    tool = os.path.join(args[0], "bin", "mdtcodec")
+    args, write, tool = command_line(__doc__)
     synthetic = len(args) > 1 and args[1] == "--synthetic"
-    data = args[1] if len(args) > 1 and not synthetic else os.environ.get(
-        "MDT_DATA", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "data"))
-    tmp = os.path.join(os.environ.get("TMPDIR", "/tmp"), "mdt-aligned-reads-%d" % os.getpid())
-    os.makedirs(tmp, exist_ok=True)
+    data = args[1] if len(args) > 1 and not synthetic else shared_data()
+    tmp = scratch("aligned-reads")
     plain, centred, out, gen = (os.path.join(tmp, f) for f in ("plain.mdt", "centred.mdt", "out.raw", "gen.nhdr"))
     lines = ["| volume | bound | pad | P | plain: pages | plain: bytes | plain: worst corner | centred: pages | "
              "centred: bytes | centred / plain | centred: corners mean | centred: worst corner |",

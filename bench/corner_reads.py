@@ -19,7 +19,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "tables"))
-from scriptrun import run, run_json, write_results  # noqa: E402
+from scriptrun import command_line, run, run_json, scratch, shared_data, write_results  # noqa: E402
 
 VOLUMES = [("HeadMRVolume", (48, 62, 42)), ("neghip", (66, 66, 66)), ("ironProt", (68, 68, 68)),
            ("bolt", (70, 123, 66)), ("frogtissue_crop", (256, 256, 128))]
@@ -62,16 +62,10 @@ def corner_row(tool, src, dims, err, P, out, raw, name, lines, budget=0):
 
 
 def main():
-    args = [a for a in sys.argv[1:] if a != "--write"]
-    write = len(args) < len(sys.argv) - 1
-    if not args:
-        sys.exit(__doc__)
-    tool = os.path.join(args[0], "bin", "mdtcodec")
+    args, write, tool = command_line(__doc__)
     synthetic = len(args) > 1 and args[1] == "--synthetic"
-    data = args[1] if len(args) > 1 and not synthetic else os.environ.get(
-        "MDT_DATA", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "data"))
-    tmp = os.path.join(os.environ.get("TMPDIR", "/tmp"), "mdt-corner-reads-%d" % os.getpid())
-    os.makedirs(tmp, exist_ok=True)
+    data = args[1] if len(args) > 1 and not synthetic else shared_data()
+    tmp = scratch("corner-reads")
     out, raw = os.path.join(tmp, "c.mdt"), os.path.join(tmp, "c.raw")
     gen = os.path.join(tmp, "g.nhdr")
     lines = ["| volume | bound | P | pages | bytes | corners mean | worst corner | [0, n/2) |",

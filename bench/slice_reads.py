@@ -14,7 +14,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "tables"))
-from scriptrun import run, run_json, write_results  # noqa: E402
+from scriptrun import command_line, run, run_json, scratch, write_results  # noqa: E402
 
 INTRO = (
     "Series: `mdtcodec synth blobs4d --size %s` (f32). Each row: the file from `mdtcodec compress "
@@ -28,15 +28,10 @@ INTRO = (
 
 
 def main():
-    args = [a for a in sys.argv[1:] if a != "--write"]
-    write = len(args) < len(sys.argv) - 1
-    if not args:
-        sys.exit(__doc__)
-    tool = os.path.join(args[0], "bin", "mdtcodec")
+    args, write, tool = command_line(__doc__)
     size = args[1] if len(args) > 1 else "64,64,64,32"
     dims = [int(s) for s in size.split(",")]
-    tmp = os.path.join(os.environ.get("TMPDIR", "/tmp"), "mdt-slice-reads-%d" % os.getpid())
-    os.makedirs(tmp, exist_ok=True)
+    tmp = scratch("slice-reads")
     src, out, raw = (os.path.join(tmp, f) for f in ("series.nhdr", "series.mdt", "view.raw"))
     run([tool, "synth", "blobs4d", src, "--size", size, "-q"])
     lines = ["| series | bound | P | pages | bytes | time step: mean | time step: largest | z plane |",

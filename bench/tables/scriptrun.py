@@ -8,9 +8,31 @@ import os
 import resource
 import shlex
 import subprocess
+import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 RESULTS = os.path.join(ROOT, "bench", "results")
+
+
+def command_line(doc):
+    """sys.argv without --write, whether --write was given, and BUILD_DIR/bin/mdtcodec; exits with
+    the script's doc when BUILD_DIR is missing."""
+    args = [a for a in sys.argv[1:] if a != "--write"]
+    if not args:
+        sys.exit(doc)
+    return args, len(args) < len(sys.argv) - 1, os.path.join(args[0], "bin", "mdtcodec")
+
+
+def shared_data():
+    """$MDT_DATA, else ../shared/data beside the repository."""
+    return os.environ.get("MDT_DATA", os.path.join(ROOT, "..", "shared", "data"))
+
+
+def scratch(name):
+    """A fresh scratch directory under $TMPDIR for one run of a script."""
+    d = os.path.join(os.environ.get("TMPDIR", "/tmp"), "mdt-%s-%d" % (name, os.getpid()))
+    os.makedirs(d, exist_ok=True)
+    return d
 
 
 def _log(cmd):

@@ -208,8 +208,7 @@ class Builder {
 
   // BonGeometry::split_at, branch and child, on the builder's copy of the geometry.
   uint32_t split_at(const NodeBox& b, int j, int h) const noexcept {
-    const uint64_t cell = ((uint64_t{b.lo[j]} + s_.pad[j]) >> h) << h;
-    return static_cast<uint32_t>(cell + (uint64_t{1} << (h - 1)) - s_.pad[j]);
+    return BonGeometry::split_point(b.lo[j], s_.pad[j], h);
   }
 
   uint8_t branch_of(const NodeBox& b, int h) const noexcept {

@@ -307,6 +307,20 @@ TEST(TreeModels, RankEight) {
 // volumes are large enough (>= 2^16 nodes) for the parallel build to run, with partial
 // borders, in ranks 1 to 4, every model and inner product, and the L2, L-infinity and L1
 // norms (L1: the errors come from the samples, by subtrees side by side too).
+// Node for node, bit for bit: links, branch, height, importance, error and coefficients.
+void expect_same_nodes(const BonTree& one, const BonTree& many, unsigned threads) {
+  for (std::size_t i = 0; i < one.node_count(); ++i) {
+    const mdt::TreeNode& a = one.node(i);
+    const mdt::TreeNode& b = many.node(i);
+    ASSERT_TRUE(a.first_child == b.first_child && a.branch == b.branch && a.height == b.height &&
+                a.importance == b.importance)
+        << "threads " << threads << " node " << i;
+    ASSERT_EQ(std::memcmp(&a.error, &b.error, sizeof a.error), 0) << "threads " << threads << " node " << i;
+    const auto ca = one.coefficients(i), cb = many.coefficients(i);
+    ASSERT_EQ(std::memcmp(ca.data(), cb.data(), ca.size_bytes()), 0) << "threads " << threads << " node " << i;
+  }
+}
+
 TEST(TreeModels, ThreadCountDoesNotChangeTheTree) {
   struct Shape { std::vector<uint64_t> dims; SampleType type; };
   const Shape shapes[] = {{{200003}, SampleType::f64},
@@ -335,16 +349,8 @@ TEST(TreeModels, ThreadCountDoesNotChangeTheTree) {
           auto many = BonTree::build(v, o);
           ASSERT_TRUE(many.is_ok()) << many.status().to_string();
           ASSERT_EQ(many->node_count(), one->node_count());
-          for (std::size_t i = 0; i < one->node_count(); ++i) {
-            const mdt::TreeNode& a = one->node(i);
-            const mdt::TreeNode& b = many->node(i);
-            ASSERT_TRUE(a.first_child == b.first_child && a.branch == b.branch && a.height == b.height &&
-                        a.importance == b.importance)
-                << "threads " << threads << " node " << i;
-            ASSERT_EQ(std::memcmp(&a.error, &b.error, sizeof a.error), 0) << "threads " << threads << " node " << i;
-            const auto ca = one->coefficients(i), cb = many->coefficients(i);
-            ASSERT_EQ(std::memcmp(ca.data(), cb.data(), ca.size_bytes()), 0) << "threads " << threads << " node " << i;
-          }
+          expect_same_nodes(*one, *many, threads);
+          if (HasFatalFailure()) return;
           if (q == 2.0) {
             auto e2_many = mdt::TreeBuilder::squared_errors(v, o);
             ASSERT_TRUE(e2_many.is_ok());
@@ -381,14 +387,8 @@ TEST(TreeModels, CentredTreeIsTheSameOnAnyThreadCount) {
       auto many = BonTree::build(v, o);
       ASSERT_TRUE(many.is_ok()) << many.status().to_string();
       ASSERT_EQ(many->node_count(), one->node_count());
-      for (std::size_t i = 0; i < one->node_count(); ++i) {
-        const mdt::TreeNode& a = one->node(i);
-        const mdt::TreeNode& b = many->node(i);
-        ASSERT_TRUE(a.first_child == b.first_child && a.branch == b.branch && a.height == b.height) << i;
-        ASSERT_EQ(std::memcmp(&a.error, &b.error, sizeof a.error), 0) << i;
-        const auto ca = one->coefficients(i), cb = many->coefficients(i);
-        ASSERT_EQ(std::memcmp(ca.data(), cb.data(), ca.size_bytes()), 0) << i;
-      }
+      expect_same_nodes(*one, *many, 3);
+      if (HasFatalFailure()) return;
     }
   }
 }

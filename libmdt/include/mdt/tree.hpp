@@ -92,9 +92,11 @@ class BonGeometry {
   const std::array<uint32_t, kMaxDims>& pads() const noexcept { return pad_; }
   // Where a node of height h >= 1 with box b splits along axis j (its children's common face;
   // the axis is split when that lies strictly inside the box).
-  uint32_t split_at(const NodeBox& b, int j, int h) const noexcept {
-    const uint64_t cell = ((uint64_t{b.lo[j]} + pad_[j]) >> h) << h;
-    return static_cast<uint32_t>(cell + (uint64_t{1} << (h - 1)) - pad_[j]);
+  uint32_t split_at(const NodeBox& b, int j, int h) const noexcept { return split_point(b.lo[j], pad_[j], h); }
+  // The same from a box's low end on one axis and that axis' offset (the tree builder's copy).
+  static uint32_t split_point(uint32_t lo, uint32_t pad, int h) noexcept {
+    const uint64_t cell = ((uint64_t{lo} + pad) >> h) << h;
+    return static_cast<uint32_t>(cell + (uint64_t{1} << (h - 1)) - pad);
   }
 
  private:
