@@ -140,8 +140,8 @@ Command add_decompress(CLI::App& app) {
   c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd or .raw")
       ->required();
   c->add_option("--error", a->error,
-                "Coarser error relative to sigma: nodes within it are evaluated from their model "
-                "(< 0 = the file's own)")
+                "Coarser error relative to sigma: nodes whose model is within it of the original are "
+                "evaluated from it, so the output keeps the file's bound at this error (< 0 = the file's own)")
       ->capture_default_str();
   c->add_option("--region", a->region, "Decode only x0:x1,y0:y1,... (half-open sample ranges)");
   c->add_option("--max-depth", a->max_depth,

@@ -599,6 +599,35 @@ void Walker::list_page(uint64_t p, const NodeBox& root, bool local) {
   dry_run_local->push_back(local);
 }
 
+double Reader::Impl::cut_error(const NodeView& v, double bound, bool rounding) const {
+  // A stored error is an f32 rounding of the computed one.
+  double e = v.rebuilt ? v.error : v.error * (1 + 0x1p-23);
+  // Rebuilt errors are against the decoded samples, each within Error_Bound of the original
+  // (L2 files: RMS within it over every leaf), so the model is within their sum (Minkowski).
+  // (Integer L-infinity files decode integers, so within floor(Error_Bound).)
+  if (v.rebuilt) e += std::min(!is_float(h.type) && h.norm_q != 2 ? std::floor(h.eps) : h.eps, std::max(bound, 0.0));
+  if (!rounding || !v.coef) return e;
+  // S bounds every term a_i * b_i(x) of the evaluation (§4) over the node's box.
+  const int k = h.rank;
+  const int nc = eval.ncoef;
+  double s = 0;
+  for (int i = 0; i < nc; ++i) {
+    double t = std::fabs(v.coef[i]);
+    for (int j = 0; j < k; ++j)
+      if (i & (1 << j)) t *= 0.5 * static_cast<double>(v.box.hi[j] - v.box.lo[j]);
+    s += t;
+  }
+  const bool int_coef = !v.rebuilt && !is_float(h.coef_type);
+  // Storing the coefficients: rounding to the sample type (narrow integer means), or to f32;
+  // rebuilt ones are used as computed.
+  double m = v.rebuilt ? 0 : (int_coef ? 0.5 : 0x1p-23 * s);
+  // Rounding the value to the sample type: an integer mean already is one.
+  if (!is_float(h.type)) m += int_coef ? 0 : 0.5;
+  else m += (h.type == SampleType::f32 ? 0x1p-23 : 0x1p-52) * s;
+  // The binary64 evaluation itself.
+  return e + m + 0x1p-45 * s;
+}
+
 Status Reader::Impl::build_local(PageState& ps) const {
   TreeOptions to;
   to.model = h.model;
@@ -783,6 +812,7 @@ Status Walker::walk_local(PageState& ps, std::size_t li, const NodeBox& box, int
   v.error = n.error;
   v.importance = 255;
   v.page = &ps;
+  v.rebuilt = true;
   v.file_leaf = v.height == 1 && r.h.model == Model::voxel_linear && r.h.inner_product == InnerProduct::grid_sum;
   const int d = decide(v);
   if (d == 0) return Status::ok();
@@ -1055,7 +1085,7 @@ Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
     if (v.sample_level) return 3;
     if (!coarse) return v.height == m.h.page_height && !v.file_leaf ? 3 : (v.file_leaf ? 1 : 2);
     if (opt.max_depth >= 0 && v.depth >= opt.max_depth) return 1;
-    const double e = v.error * (weighted ? v.importance / 255.0 : 1.0);
+    const double e = m.cut_error(v, bound, true) * (weighted ? v.importance / 255.0 : 1.0);
     if (e <= bound) return 1;
     if (v.height == 1 && !v.file_leaf) return 3;
     return 2;

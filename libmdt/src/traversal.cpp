@@ -99,7 +99,7 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
       if (o.visible && !o.visible(lo, hi)) return 0;
       if (v.sample_level || v.file_leaf) return 1;
       if (max_depth >= 0 && v.depth >= max_depth) return 1;
-      double e = v.error;
+      double e = m.cut_error(v, bound, false);
       if (o.use_importance) e *= v.importance / 255.0;
       if (o.coverage_pixels > 0 && o.projected_pixels) {
         const double px = o.projected_pixels(lo, hi);

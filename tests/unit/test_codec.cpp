@@ -456,19 +456,39 @@ TEST(Codec, SliceOf4DEqualsExtracted3D) {
   for (uint64_t i = 0; i < 12 * 10 * 9; ++i) ASSERT_EQ(s.get(i), v4->get(i + 2 * 12 * 10 * 9));
 }
 
+// A decode at a coarser threshold t (DecodeOptions::error) is within t*sigma of the original
+// samples (L-infinity files: every sample; L2 files of the voxel models: the RMS), although the
+// page trees below the record height are rebuilt from samples that are themselves only within
+// the file's bound, and models are rounded to the sample type: every model, integer and float
+// samples, small pages (most nodes rebuilt) and the default layout.
 TEST(Codec, CoarserThresholdDecodeMeetsItsBound) {
-  Volume v = make_blobs(SampleType::f32, {32, 32, 32});
-  const double sigma = mdt::compute_stats(v).stddev;
-  auto e = mdt::encode(v, mdt::EncodeOptions::max_error(0.001, Model::voxel_mean));
-  ASSERT_TRUE(e.is_ok());
-  for (double t : {0.01, 0.05, 0.2}) {
-    mdt::DecodeOptions d;
-    d.error = t;
-    Volume c = decode_all(e->bytes, d);
-    // Stored nodal errors are L-infinity errors of the original data, so the decoded cut is
-    // within t*sigma of the original, plus the file's own bound.
-    EXPECT_LE(static_cast<double>(compare(v, c).max), (t + 0.001) * sigma * (1 + 1e-6) + 1e-6) << t;
-  }
+  for (Model model : {Model::voxel_mean, Model::voxel_linear, Model::cell_linear})
+    for (SampleType type : {SampleType::u8, SampleType::i16, SampleType::f32})
+      for (double q : {std::numeric_limits<double>::infinity(), 2.0}) {
+        if (q == 2 && model == Model::cell_linear) continue;  // RMS over closed node ranges: see §8
+        Volume v = make_blobs(type, {37, 32, 29});
+        const double sigma = mdt::compute_stats(v).stddev;
+        for (int P : {0, 3}) {
+          mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.02, model);
+          o.norm_q = q;
+          o.page_height = P;
+          o.record_height = std::min(P == 0 ? 4 : P, 2);
+          auto e = mdt::encode(v, o);
+          ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+          const Volume full = decode_all(e->bytes);
+          bool coarser_differs = false;
+          for (double t : {0.03, 0.1, 0.3, 1.0}) {
+            mdt::DecodeOptions d;
+            d.error = t;
+            const Volume c = decode_all(e->bytes, d);
+            const Err err = compare(v, c);
+            EXPECT_LE(static_cast<double>(std::isinf(q) ? err.max : err.rms), t * sigma)
+                << mdt::model_name(model) << " " << mdt::sample_type_name(type) << " q=" << q << " P=" << P << " t=" << t;
+            coarser_differs = coarser_differs || std::memcmp(c.data(), full.data(), full.byte_size()) != 0;
+          }
+          EXPECT_TRUE(coarser_differs) << "the cuts are coarser than the file";
+        }
+      }
 }
 
 TEST(Codec, ConstantVolumeIsTinyAndExact) {
@@ -628,12 +648,11 @@ TEST(Codec, CentredTreeMakesEveryOctantWholePages) {
           }
     }
     EXPECT_GE(octant(plain->bytes, 0, nullptr), 0.60) << "the plain tree's [0, 33)^3";
-    // A coarser threshold decodes from the page trees rebuilt over the decoded samples (their
-    // nodal errors are against those, already within the file's bound): within the sum of the
-    // two bounds, plus 0.5 for rounding a model to u8.
+    // A coarser threshold decodes from the page trees rebuilt over the decoded samples, and
+    // stays within its own bound of the original.
     mdt::DecodeOptions coarse;
     coarse.error = 0.2;
-    EXPECT_LE(compare(v, decode_all(e->bytes, coarse)).max, (0.2 + err) * sigma + 0.5);
+    EXPECT_LE(compare(v, decode_all(e->bytes, coarse)).max, 0.2 * sigma);
     o.threads = 2;
     auto t2 = mdt::encode(v, o);
     ASSERT_TRUE(t2.is_ok());

@@ -1,6 +1,7 @@
 // The error guarantees on every real volume in ../shared/data, through the public API:
 // L-infinity (every decoded sample within t*sigma) and L2 (RMSE <= t*sigma), for
-// t = 0.001, 0.01, 0.1, with the default (auto: plain or predictive per page) codec.
+// t = 0.001, 0.01, 0.1, with the default (auto: plain or predictive per page) codec; and the
+// same of decodes of each file at the coarser thresholds 3t and 10t.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -29,22 +30,29 @@ TEST_P(SharedBounds, BoundsHoldOnEveryDecodedSample) {
       ASSERT_TRUE(e.is_ok()) << e.status().to_string();
       auto r = mdt::Reader::open_memory(e->bytes);
       ASSERT_TRUE(r.is_ok()) << r.status().to_string();
-      auto d = r->decode();
-      ASSERT_TRUE(d.is_ok()) << d.status().to_string();
-      long double sse = 0, mx = 0;
-      for (uint64_t i = 0; i < v->sample_count(); ++i) {
-        const long double diff = static_cast<long double>(d->get(i)) - static_cast<long double>(v->get(i));
-        sse += diff * diff;
-        mx = std::max(mx, std::fabs(diff));
+      // The file's own bound, then coarser cuts of it (DecodeOptions::error): each holds the
+      // same norm's guarantee at its own threshold, against the original samples.
+      for (double cut : {0.0, 3 * t, 10 * t}) {
+        mdt::DecodeOptions dopt;
+        if (cut > 0) dopt.error = cut;
+        auto d = r->decode(dopt);
+        ASSERT_TRUE(d.is_ok()) << d.status().to_string();
+        long double sse = 0, mx = 0;
+        for (uint64_t i = 0; i < v->sample_count(); ++i) {
+          const long double diff = static_cast<long double>(d->get(i)) - static_cast<long double>(v->get(i));
+          sse += diff * diff;
+          mx = std::max(mx, std::fabs(diff));
+        }
+        const double eps = (cut > 0 ? cut : t) * sigma;
+        if (std::isinf(q)) {
+          EXPECT_LE(static_cast<double>(mx), eps) << GetParam() << " t=" << t << " cut=" << cut;
+        } else {
+          EXPECT_LE(static_cast<double>(std::sqrt(sse / static_cast<long double>(v->sample_count()))), eps)
+              << GetParam() << " t=" << t << " cut=" << cut;
+        }
+        if (cut == 0 && std::isinf(q) && !mdt::is_float(v->type()) && eps < 1)
+          EXPECT_EQ(mx, 0) << "integer bound below 1 must be exact";
       }
-      const double eps = t * sigma;
-      if (std::isinf(q)) {
-        EXPECT_LE(static_cast<double>(mx), eps) << GetParam() << " t=" << t;
-      } else {
-        EXPECT_LE(static_cast<double>(std::sqrt(sse / static_cast<long double>(v->sample_count()))), eps)
-            << GetParam() << " t=" << t;
-      }
-      if (std::isinf(q) && !mdt::is_float(v->type()) && eps < 1) EXPECT_EQ(mx, 0) << "integer bound below 1 must be exact";
     }
   }
 }

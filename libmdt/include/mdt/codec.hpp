@@ -247,8 +247,13 @@ struct PageStats {
 };
 
 struct DecodeOptions {
-  // Coarser threshold (relative to sigma): nodes whose stored nodal error <= error * sigma
-  // are evaluated from their model instead of descending. < 0: the file's own threshold.
+  // Coarser threshold (relative to sigma): nodes whose model is within error * sigma of the
+  // original samples are evaluated from it instead of descending. < 0: the file's own
+  // threshold. The cut keeps the file's guarantee at the coarser bound (L-infinity: every
+  // sample within it; L2, voxel models: the RMS), although the page trees below the record
+  // height are rebuilt from decoded samples (their errors count the file's own bound on top)
+  // and models are rounded to the sample type (format-spec/mdt-format.md §8, §9). Files
+  // pruned with importance weights compare the weighted error, and get no such bound.
   double error = -1;
   std::optional<Region> region;  // decode only this box (output has the box's extents)
   int max_depth = -1;            // nodes at this depth are evaluated from their model

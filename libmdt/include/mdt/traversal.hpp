@@ -30,7 +30,10 @@ struct DrawNode {
 
 struct TraversalOptions {
   // 1. Model error threshold, relative to sigma: draw a node when its (weighted) nodal
-  //    error <= error * sigma. 0 = descend until a node with no error.
+  //    error <= error * sigma. 0 = descend until a node with no error. Nodes rebuilt from a
+  //    lossy page's decoded samples count their error against those plus the part of the
+  //    file's bound that error * sigma covers (format-spec/mdt-format.md §8), so above the
+  //    file's threshold a drawn node's model is within error * sigma of the original.
   double error = 0;
   // 2. Importance weighting: nodal error is multiplied by importance/255 first.
   bool use_importance = false;

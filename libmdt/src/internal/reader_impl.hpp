@@ -39,6 +39,7 @@ struct NodeView {
   bool file_leaf = false;        // cannot descend: the file stores no detail below
   bool sample_level = false;     // height 0: a single voxel (voxel models) or cell (cell model)
   bool from_grid = false;        // emit the decoded page samples rather than the model
+  bool rebuilt = false;          // a node of a page tree rebuilt from the decoded samples
   const PageState* page = nullptr;  // set when inside a page whose grid is loaded
 };
 
@@ -81,6 +82,13 @@ struct Reader::Impl {
   std::vector<detail::PageWorkspace> worker_ws;
 
   ~Impl();
+  // What a coarser cut at `bound` (data units) compares with it for node v, so that a node it
+  // evaluates is within `bound` of the original samples (format-spec/mdt-format.md §8.3): the
+  // stored nodal error (against the original), or for a node rebuilt from a lossy page's
+  // decoded samples its rebuilt error plus the part of the file's bound Error_Bound that
+  // `bound` covers; `rounding` (decodes) adds what storing the coefficients and rounding the
+  // model to the sample type can add.
+  double cut_error(const detail::NodeView& v, double bound, bool rounding) const;
   // Reads file bytes [offset, offset + n); `fetched` counts them (also when the read fails).
   Status fetch(uint64_t offset, std::size_t n, std::vector<uint8_t>& out, uint64_t& fetched) const;
   Status read_at(uint64_t offset, std::size_t n, std::vector<uint8_t>& out) {
