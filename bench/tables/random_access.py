@@ -39,28 +39,32 @@ def main():
          "touches), over the file. `alone`: that region coded as a volume of its own with the same "
          "options, over the file: an estimate of the least any layout must read for it. `zstd alone`: "
          "the same with zstd -19 (region over whole volume). `independence`: the file over the same "
-         "encode as one page, minus 1. `records`: node records' share of the file. `corners mean` / "
+         "encode as one page, minus 1; `of the file`: the bytes that costs over the file (the issue's "
+         "measure, 1 - one page / file). `records`: node records' share of the file. `corners mean` / "
          "`worst corner`: the same read for each of the eight 1/8 regions of the volume halved on "
          "every axis ([0, n/2) or [n/2, n) per axis), their mean and largest.", "",
          "Run: `bench/tables/random_access.py build` at commit %s on %s, %s." % (
              commit, platform.node() or "?", datetime.date.today().isoformat()), "",
-         "| volume | bound | pages | read | corners mean | worst corner | alone | zstd alone | independence | records |",
-         "|---|---|--:|--:|--:|--:|--:|--:|--:|--:|"]
+         "| volume | bound | pages | read | corners mean | worst corner | alone | zstd alone | independence | of the file | records |",
+         "|---|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|"]
     for (v, e), b in cost.items():
-        L.append("| %s | %s | %d | %.1f %% | %.1f %% | %.1f %% | %.1f %% | %.1f %% | %+.1f %% | %.1f %% |" % (
+        L.append("| %s | %s | %d | %.1f %% | %.1f %% | %.1f %% | %.1f %% | %.1f %% | %+.1f %% | %+.1f %% | %.1f %% |" % (
             v, label.get(e, e), b["pages"], 100 * b["read_frac_1_8"], 100 * b["read_frac_corner_mean"],
             100 * b["read_frac_corner_max"], 100 * b["region_alone_frac"],
-            100 * b["region_alone_zstd19_frac"], 100 * b["independence_cost"], 100 * b["record_share"]))
+            100 * b["region_alone_zstd19_frac"], 100 * b["independence_cost"],
+            100 * (1 - 1 / (1 + b["independence_cost"])), 100 * b["record_share"]))
     L += ["", "## Every page height", "",
           "Pages are BON subtrees of height P (edge 2^P samples); the default is marked *. Each cell: "
-          "file size over the one-page file / share of the file the 1/8 region decode reads.", "",
-          "| volume | bound | P | size / one page | read |", "|---|---|--:|--:|--:|"]
+          "file size over the one-page file (and the independence cost that is, over the file) / share of "
+          "the file the 1/8 region decode reads.", "",
+          "| volume | bound | P | size / one page | of the file | read |", "|---|---|--:|--:|--:|--:|"]
     for (v, e), b in sweep.items():
         ps = sorted({int(k[1:].split("_")[0]) for k in b if k.startswith("P") and k.endswith("_read_frac_1_8")})
         for P in ps:
             mark = "*" if P == int(b["default_P"]) else ""
-            L.append("| %s | %s | %d%s | %.3f | %.1f %% |" % (
-                v, label.get(e, e), P, mark, b["P%d_size_over_one_page" % P], 100 * b["P%d_read_frac_1_8" % P]))
+            ratio = b["P%d_size_over_one_page" % P]
+            L.append("| %s | %s | %d%s | %.3f | %.1f %% | %.1f %% |" % (
+                v, label.get(e, e), P, mark, ratio, 100 * (1 - 1 / ratio), 100 * b["P%d_read_frac_1_8" % P]))
     L += ["", "## Design study: sub-page tiles with shared coarse levels", "",
           "What the 64³-class volumes would cost if a page coded its coarse samples (every coordinate a "
           "multiple of E) once and the rest per tile of edge E, each tile's edges, low faces and interior "

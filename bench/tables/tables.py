@@ -794,11 +794,11 @@ def fourd():
         inf = volume_info(p, "fourd")
         # the same absolute bound as the 4-D tree: E * sigma_4D, relative to this slice's sigma
         e_rel = [repr(e * sig4 / inf["sigma"]) if inf["sigma"] > 0 else "0" for e in errs]
-        j = run_json("fourd", [c.mdtcodec, "report", p, "--json", "-q", "--errors"] + e_rel)
+        j = run_json("fourd", [c.mdtcodec, "report", p, "--json", "-q", "--errors", ",".join(e_rel)])
         return {"path": p, "sigma": inf["sigma"], "samples": inf["samples"], "report": j,
                 "e_rel": e_rel}
-    rep4 = run_json("fourd", [c.mdtcodec, "report", vol4, "--json", "-q", "--errors"] +
-                    [repr(e) for e in errs])
+    rep4 = run_json("fourd", [c.mdtcodec, "report", vol4, "--json", "-q", "--errors",
+                              ",".join(repr(e) for e in errs)])
     reps3 = pmap(rep, slices)
     res = []
     for m in MODELS:
