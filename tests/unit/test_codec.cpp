@@ -491,6 +491,40 @@ TEST(Codec, CoarserThresholdDecodeMeetsItsBound) {
       }
 }
 
+// The selective traversal over a lossy file: above the file's threshold, every node it draws
+// has a model within error * sigma of the original samples in its box, also the nodes rebuilt
+// from a page's decoded samples (mean model: the drawn value is the box's constant).
+TEST(Codec, TraversalDrawsNodesWithinItsThresholdOfTheOriginal) {
+  const Volume v = make_blobs(SampleType::f32, {37, 32, 29});
+  const double sigma = mdt::compute_stats(v).stddev;
+  mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.02, Model::voxel_mean);
+  o.page_height = 3;
+  o.record_height = 2;
+  auto e = mdt::encode(v, o);
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  auto r = mdt::Reader::open_memory(e->bytes);
+  ASSERT_TRUE(r.is_ok());
+  for (double t : {0.05, 0.2, 1.0}) {
+    mdt::TraversalOptions to;
+    to.error = t;
+    uint64_t boxes = 0, rebuilt_height = 0;
+    long double worst = 0;
+    auto st = mdt::traverse(*r, to, [&](const mdt::DrawNode& n) {
+      if (n.height == 0) return;  // a single decoded sample: within the file's bound
+      ++boxes;
+      if (n.height < 2) ++rebuilt_height;  // below the record height: rebuilt from the page
+      for (uint64_t z = static_cast<uint64_t>(n.lo[2]); z < static_cast<uint64_t>(n.hi[2]); ++z)
+        for (uint64_t y = static_cast<uint64_t>(n.lo[1]); y < static_cast<uint64_t>(n.hi[1]); ++y)
+          for (uint64_t x = static_cast<uint64_t>(n.lo[0]); x < static_cast<uint64_t>(n.hi[0]); ++x)
+            worst = std::max(worst, std::fabs(static_cast<long double>(v.get(x + 37 * (y + 32 * z))) - n.corner[0]));
+    });
+    ASSERT_TRUE(st.is_ok()) << st.status().to_string();
+    EXPECT_GT(rebuilt_height, 0u) << "t=" << t << ": some drawn nodes are rebuilt ones";
+    // The drawn value is an f32 of the model: 2^-24 relative more.
+    EXPECT_LE(static_cast<double>(worst), t * sigma * (1 + 1e-6)) << "t=" << t << " over " << boxes << " boxes";
+  }
+}
+
 TEST(Codec, ConstantVolumeIsTinyAndExact) {
   mdt::SynthOptions so;
   so.dims = {64, 64, 64};
