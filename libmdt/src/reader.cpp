@@ -625,7 +625,9 @@ double Reader::Impl::cut_error(const NodeView& v, double bound, bool rounding) c
   if (!is_float(h.type)) m += int_coef ? 0 : 0.5;
   else m += (h.type == SampleType::f32 ? 0x1p-23 : 0x1p-52) * s;
   // The binary64 evaluation itself.
-  return e + m + 0x1p-45 * s;
+  const double total = e + m + 0x1p-45 * s;
+  // Integer samples decoded to integers: their L-infinity error is a whole number.
+  return !is_float(h.type) && std::isinf(h.norm_q) ? std::floor(total) : total;
 }
 
 Status Reader::Impl::build_local(PageState& ps) const {
