@@ -55,19 +55,39 @@ std::size_t zstd19(const mdt::Volume& v) {
   return memo[&v] = zstd19_bytes(v);
 }
 
-// The lower orthant [0, n/2) of every axis as a volume of its own (a copy, row by row).
-mdt::Volume lower_orthant(const mdt::Volume& v) {
-  std::vector<uint64_t> half(v.dims());
-  for (auto& n : half) n = std::max<uint64_t>(1, n / 2);
-  auto o = mdt::Volume::create(v.type(), half);
+// The orthant `corner` of the volume halved on every axis as a volume of its own (a copy, row
+// by row): axis j spans [0, n/2) if bit j of `corner` is clear, else [n/2, n).
+mdt::Volume orthant(const mdt::Volume& v, unsigned corner) {
+  std::vector<uint64_t> lo(v.dims().size()), ext(v.dims());
+  for (std::size_t j = 0; j < ext.size(); ++j) {
+    const uint64_t half = std::max<uint64_t>(1, v.dim(static_cast<int>(j)) / 2);
+    const bool upper = (corner >> j & 1) && half < ext[j];
+    lo[j] = upper ? half : 0;
+    ext[j] = upper ? ext[j] - half : half;
+  }
+  auto o = mdt::Volume::create(v.type(), ext);
   const std::size_t ss = v.byte_size() / v.sample_count();
-  const std::size_t row = static_cast<std::size_t>(half[0]) * ss;
-  std::vector<uint64_t> c(half.size(), 0);
+  const std::size_t row = static_cast<std::size_t>(ext[0]) * ss;
+  std::vector<uint64_t> c(ext.size(), 0), at(ext.size());
   for (uint8_t* dst = o->data(); dst < o->data() + o->byte_size(); dst += row) {
-    std::memcpy(dst, v.data() + v.index(c) * ss, row);
-    for (std::size_t j = 1; j < c.size() && ++c[j] == half[j]; ++j) c[j] = 0;
+    for (std::size_t j = 0; j < c.size(); ++j) at[j] = lo[j] + c[j];
+    std::memcpy(dst, v.data() + v.index(at) * ss, row);
+    for (std::size_t j = 1; j < c.size() && ++c[j] == ext[j]; ++j) c[j] = 0;
   }
   return std::move(o.value());
+}
+
+// The lower orthant [0, n/2) of every axis.
+mdt::Volume lower_orthant(const mdt::Volume& v) { return orthant(v, 0); }
+
+// Bytes of a file's pages (record and sample blocks): the file without its header, section
+// table, top records and page index; 0 on failure.
+uint64_t page_content_bytes(const std::vector<uint8_t>& bytes) {
+  auto r = mdt::Reader::open_memory(bytes);
+  if (!r) return 0;
+  uint64_t n = 0;
+  for (const mdt::PageStats& p : r->page_stats()) n += p.record_bytes + p.sample_bytes;
+  return n;
 }
 
 // Share of the file `bytes` that a decode of the lower 1/8 region [0, n/2)^3 of the 3-D
@@ -254,6 +274,21 @@ void register_all() {
           if (!c) { st.SkipWithError("encode failed"); return; }
           st.counters["region_alone_frac"] = static_cast<double>(c->bytes.size()) / size;
           st.counters["region_alone_zstd19_frac"] = static_cast<double>(zstd19_bytes(oct)) / static_cast<double>(zstd19(*v));
+          // Eight independent pages, one per orthant, cost at least about what the eight orthants
+          // coded alone cost: their pages' bytes summed over the one-page file's (each alone file's
+          // header and index left out), minus 1. And the largest orthant's pages over the file:
+          // about the least a decode of that 1/8 region can read in any layout of independent pages.
+          double octants = 0, worst = 0;
+          for (unsigned corner = 0; corner < 8; ++corner) {
+            auto q = mdt::encode(orthant(*v, corner), o);
+            const uint64_t n = q ? page_content_bytes(q->bytes) : 0;
+            if (n == 0) { st.SkipWithError("orthant encode failed"); return; }
+            octants += static_cast<double>(n);
+            worst = std::max(worst, static_cast<double>(n));
+          }
+          const double one_content = static_cast<double>(page_content_bytes(b->bytes));
+          st.counters["octants_alone_cost"] = octants / one_content - 1.0;
+          st.counters["worst_octant_alone_frac"] = worst / size;
         }
       })->Unit(benchmark::kMillisecond)->Iterations(1);
       // The same budget at every page height from two below the default to one page: file

@@ -42,17 +42,23 @@ def main():
          "encode as one page, minus 1; `of the file`: the bytes that costs over the file (the issue's "
          "measure, 1 - one page / file). `records`: node records' share of the file. `corners mean` / "
          "`worst corner`: the same read for each of the eight 1/8 regions of the volume halved on "
-         "every axis ([0, n/2) or [n/2, n) per axis), their mean and largest.", "",
+         "every axis ([0, n/2) or [n/2, n) per axis), their mean and largest. `8 alone`: the eight "
+         "orthants each coded as a volume of its own, their pages' bytes summed over the one-page "
+         "file's, minus 1: about the least independence costs when every 1/8 region must be its own "
+         "pages, whatever the layout (a region coded alone loses the matches, symmetry and context it "
+         "shares with the rest); `worst alone`: the largest orthant's pages over the file, about the "
+         "least a decode of that region reads.", "",
          "Run: `bench/tables/random_access.py build` at commit %s on %s, %s." % (
              commit, platform.node() or "?", datetime.date.today().isoformat()), "",
-         "| volume | bound | pages | read | corners mean | worst corner | alone | zstd alone | independence | of the file | records |",
-         "|---|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|"]
+         "| volume | bound | pages | read | corners mean | worst corner | alone | zstd alone | independence | of the file | records | 8 alone | worst alone |",
+         "|---|---|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|"]
     for (v, e), b in cost.items():
-        L.append("| %s | %s | %d | %.1f %% | %.1f %% | %.1f %% | %.1f %% | %.1f %% | %+.1f %% | %+.1f %% | %.1f %% |" % (
+        L.append("| %s | %s | %d | %.1f %% | %.1f %% | %.1f %% | %.1f %% | %.1f %% | %+.1f %% | %+.1f %% | %.1f %% | %+.1f %% | %.1f %% |" % (
             v, label.get(e, e), b["pages"], 100 * b["read_frac_1_8"], 100 * b["read_frac_corner_mean"],
             100 * b["read_frac_corner_max"], 100 * b["region_alone_frac"],
             100 * b["region_alone_zstd19_frac"], 100 * b["independence_cost"],
-            100 * (1 - 1 / (1 + b["independence_cost"])), 100 * b["record_share"]))
+            100 * (1 - 1 / (1 + b["independence_cost"])), 100 * b["record_share"],
+            100 * b["octants_alone_cost"], 100 * b["worst_octant_alone_frac"]))
     L += ["", "## Every page height", "",
           "Pages are BON subtrees of height P (edge 2^P samples); the default is marked *. Each cell: "
           "file size over the one-page file (and the independence cost that is, over the file) / share of "
