@@ -80,6 +80,16 @@ mdt::Volume orthant(const mdt::Volume& v, unsigned corner) {
 // The lower orthant [0, n/2) of every axis.
 mdt::Volume lower_orthant(const mdt::Volume& v) { return orthant(v, 0); }
 
+// Options coding `part` of `whole` on its own as `o` codes the whole: one page, and the same
+// absolute bound (the relative error scaled by the ratio of the standard deviations).
+mdt::EncodeOptions alone_options(const mdt::EncodeOptions& o, const mdt::Volume& whole, const mdt::Volume& part) {
+  mdt::EncodeOptions a = o;
+  a.page_height = 30;  // capped at the root height: a single page
+  const double s = mdt::compute_stats(part).stddev;
+  if (o.error > 0 && s > 0) a.error = o.error * mdt::compute_stats(whole).stddev / s;
+  return a;
+}
+
 // Bytes of a file's pages (record and sample blocks): the file without its header, section
 // table, top records and page index; 0 on failure.
 uint64_t page_content_bytes(const std::vector<uint8_t>& bytes) {
@@ -268,9 +278,10 @@ void register_all() {
           st.counters["read_frac_corner_max"] = corner_max;
           st.counters["vs_zstd19"] = static_cast<double>(zstd19(*v)) / size;
           // What any layout must read for that region, estimated by coding the region alone:
-          // its file (same options) and its zstd -19 size over the whole volume's.
+          // its file (same options and bound, one page) and its zstd -19 size over the whole
+          // volume's.
           const mdt::Volume oct = lower_orthant(*v);
-          auto c = mdt::encode(oct, o);
+          auto c = mdt::encode(oct, alone_options(o, *v, oct));
           if (!c) { st.SkipWithError("encode failed"); return; }
           st.counters["region_alone_frac"] = static_cast<double>(c->bytes.size()) / size;
           st.counters["region_alone_zstd19_frac"] = static_cast<double>(zstd19_bytes(oct)) / static_cast<double>(zstd19(*v));
@@ -280,7 +291,8 @@ void register_all() {
           // about the least a decode of that 1/8 region can read in any layout of independent pages.
           double octants = 0, worst = 0;
           for (unsigned corner = 0; corner < 8; ++corner) {
-            auto q = mdt::encode(orthant(*v, corner), o);
+            const mdt::Volume part = orthant(*v, corner);
+            auto q = mdt::encode(part, alone_options(o, *v, part));
             const uint64_t n = q ? page_content_bytes(q->bytes) : 0;
             if (n == 0) { st.SkipWithError("orthant encode failed"); return; }
             octants += static_cast<double>(n);

@@ -44,10 +44,12 @@ def main():
          "`worst corner`: the same read for each of the eight 1/8 regions of the volume halved on "
          "every axis ([0, n/2) or [n/2, n) per axis), their mean and largest. `8 alone`: the eight "
          "orthants each coded as a volume of its own, their pages' bytes summed over the one-page "
-         "file's, minus 1: about the least independence costs when every 1/8 region must be its own "
-         "pages, whatever the layout (a region coded alone loses the matches, symmetry and context it "
-         "shares with the rest); `worst alone`: the largest orthant's pages over the file, about the "
-         "least a decode of that region reads.", "",
+         "file's, minus 1 (each one page, at the whole volume's absolute bound): an estimate of what "
+         "independence costs when each 1/8 region is pages of its own, whatever the layout, since a "
+         "region coded alone loses the matches, symmetry and context it shares with the rest (an "
+         "estimate from above: pages inside one file share its header, lattice and upper tree, and "
+         "may cost less, as ironProt's do); `worst alone`: the largest orthant's pages over the file, "
+         "about the least a decode of that region reads. `alone` is coded the same way.", "",
          "Run: `bench/tables/random_access.py build` at commit %s on %s, %s." % (
              commit, platform.node() or "?", datetime.date.today().isoformat()), "",
          "| volume | bound | pages | read | corners mean | worst corner | alone | zstd alone | independence | of the file | records | 8 alone | worst alone |",

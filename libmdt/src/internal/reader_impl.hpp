@@ -83,7 +83,7 @@ struct Reader::Impl {
 
   ~Impl();
   // What a coarser cut at `bound` (data units) compares with it for node v, so that a node it
-  // evaluates is within `bound` of the original samples (format-spec/mdt-format.md §8.3): the
+  // evaluates is within `bound` of the original samples (format-spec/mdt-format.md §8 step 3): the
   // stored nodal error (against the original), or for a node rebuilt from a lossy page's
   // decoded samples its rebuilt error plus the part of the file's bound Error_Bound that
   // `bound` covers; `rounding` (decodes) adds what storing the coefficients and rounding the
