@@ -7,7 +7,8 @@
 # "random" the region reads and page costs (--benchmark_filter='BM_Codec_Page(Cost|HeightSweep)/');
 # "corners", "slices" and "aligned" run bench/corner_reads.py, bench/slice_reads.py and
 # bench/aligned_reads.py (region and time-step reads through the command line; the last compares
-# the centred tree with the plain one).
+# the centred tree with the plain one); "lz" runs bench/orthant_lz.py (what splitting a volume
+# into halves and orthants costs xz -9e, no mdt involved).
 #
 # Usage: bench/make_tables.sh BUILD_DIR
 # Environment (optional):
@@ -49,7 +50,7 @@ REPS="${MDT_REPS:-3}"
 [ "$REPS" -ge 3 ] || die "MDT_REPS must be at least 3 (figures are medians of repeated runs)"
 NPROC="$(nproc)"
 JOBS="${MDT_JOBS:-$(( NPROC < 2 ? NPROC : 2 ))}"
-SECTIONS="${MDT_SECTIONS:-prepare table2 fourd rd fig5 table3 speed library random corners slices aligned}"
+SECTIONS="${MDT_SECTIONS:-prepare table2 fourd rd fig5 table3 speed library random corners slices aligned lz}"
 export MDT_BUILD="$BUILD" MDT_DATA="$DATA" MDT_WORK="$WORK" MDT_RESULTS="$RESULTS" \
        MDT_REPS="$REPS" MDT_JOBS="$JOBS"
 NICE=()
@@ -92,6 +93,8 @@ for s in $SECTIONS; do
     { MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/aligned_reads.py" "$BUILD" --write >/dev/null &&
       MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/aligned_reads.py" "$BUILD" --synthetic --write >/dev/null; } \
       || die "section '$s' failed"
+  elif [ "$s" = lz ]; then  # what splitting a volume costs xz -9e: orthant_lz.md
+    MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/orthant_lz.py" --write >/dev/null || die "section '$s' failed"
   elif [ "$s" = slices ]; then  # 3-D views of a 4-D series: slice_reads.md
     MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/slice_reads.py" "$BUILD" --write >/dev/null \
       || die "section '$s' failed"

@@ -71,6 +71,8 @@ FILES = [
     ("aligned_reads_synthetic.md", "aligned", "the same on the generated volumes"),
     ("slice_reads.md", "slices", "3-D views of a 4-D series: a time step's and a z plane's read per "
      "bound and page height (`bench/slice_reads.py`)"),
+    ("orthant_lz.md", "lz", "what splitting a volume into halves and orthants costs `xz -9e`, no mdt "
+     "involved (`bench/orthant_lz.py`)"),
     ("fourd.md", "fourd", "one 4-D tree vs one 3-D tree per time step"),
     ("fourd.csv", "fourd", "the same with both codecs"),
     ("fig5.md", "fig5", "Figure 5: nodal error exponent q = 2, 6, 12 at equal node count"),
