@@ -70,6 +70,7 @@ def write_results(name, title, command, intro, lines):
         f.write("\n".join([head, "", intro, ""] + lines) + "\n")
     work, section = os.environ.get("MDT_WORK"), os.environ.get("MDT_SECTION")
     if work and section:
-        ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = sum(r.ru_utime + r.ru_stime for r in (resource.getrusage(resource.RUSAGE_CHILDREN),
+                                                     resource.getrusage(resource.RUSAGE_SELF)))
         with open(os.path.join(work, "cputimes.txt"), "a") as f:
-            f.write("%s %.1f\n" % (section, ru.ru_utime + ru.ru_stime))
+            f.write("%s %.1f\n" % (section, cpu))

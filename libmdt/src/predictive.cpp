@@ -1225,6 +1225,29 @@ void from_image(const U* in, F* out, int64_t n, const uint8_t* known) {
   }
 }
 
+// Lossless float samples as the codec works on them: their integer image (§6.6), in a buffer of
+// its own that restore() writes back (known samples left as they are); every other case works
+// on the samples in place.
+struct FloatImage {
+  std::vector<uint32_t> i32;
+  std::vector<uint64_t> i64;
+  void* make(bool image, SampleType type, void* values, int64_t n) {
+    if (!image) return values;
+    if (type == SampleType::f32) {
+      i32.resize(static_cast<std::size_t>(n));
+      to_image(static_cast<const float*>(values), i32.data(), n);
+      return i32.data();
+    }
+    i64.resize(static_cast<std::size_t>(n));
+    to_image(static_cast<const double*>(values), i64.data(), n);
+    return i64.data();
+  }
+  void restore(SampleType type, void* values, int64_t n, const uint8_t* known) const {
+    if (type == SampleType::f32) from_image(i32.data(), static_cast<float*>(values), n, known);
+    else from_image(i64.data(), static_cast<double*>(values), n, known);
+  }
+};
+
 // ---- sections (§4) ------------------------------------------------------------------------
 void put_section(std::vector<uint8_t>& out, std::span<const uint8_t> data, int level, bool try_zstd) {
   std::vector<uint8_t> z;
@@ -1404,20 +1427,8 @@ std::vector<uint8_t> encode_predictive(SampleType type, const Geom& g, void* val
                                        uint64_t coded, int zlevel, std::vector<uint8_t>* state_scratch,
                                        bool streams, bool screen_order1) {
   const bool image = type_is_float(type) && eps == 0;
-  std::vector<uint32_t> img32;
-  std::vector<uint64_t> img64;
-  void* work = values;
-  if (image) {
-    if (type == SampleType::f32) {
-      img32.resize(static_cast<std::size_t>(g.total));
-      to_image(static_cast<const float*>(values), img32.data(), g.total);
-      work = img32.data();
-    } else {
-      img64.resize(static_cast<std::size_t>(g.total));
-      to_image(static_cast<const double*>(values), img64.data(), g.total);
-      work = img64.data();
-    }
-  }
+  FloatImage img;
+  void* work = img.make(image, type, values, g.total);
   std::vector<uint8_t> local;
   std::vector<uint8_t>& state = state_scratch ? *state_scratch : local;
   if (!streams) state.assign(static_cast<std::size_t>(g.total), 0);  // mode 3 keeps no state
@@ -1692,20 +1703,8 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
   src.set_escapes(esec);
   ssrc.set_escapes(esec);
 
-  std::vector<uint32_t> img32;
-  std::vector<uint64_t> img64;
-  void* work = values;
-  if (image) {
-    if (type == SampleType::f32) {
-      img32.resize(static_cast<std::size_t>(g.total));
-      to_image(static_cast<const float*>(values), img32.data(), g.total);
-      work = img32.data();
-    } else {
-      img64.resize(static_cast<std::size_t>(g.total));
-      to_image(static_cast<const double*>(values), img64.data(), g.total);
-      work = img64.data();
-    }
-  }
+  FloatImage img;
+  void* work = img.make(image, type, values, g.total);
   std::vector<uint32_t> spans;
   if (known && coded < static_cast<uint64_t>(g.total)) {
     mark_row_spans(g, known, spans);
@@ -1731,10 +1730,7 @@ Status predictive_decode(SampleType type, std::span<const uint32_t> dims, std::s
     if (ssrc.acc != 0) return {Error::corrupt_data, "predictive: unused bits of the last extra-bits byte are not zero"};
     if (ssrc.esc != ssrc.esc_end) return {Error::corrupt_data, "predictive: escape stream has unused bytes"};
   }
-  if (image) {
-    if (type == SampleType::f32) from_image(img32.data(), static_cast<float*>(values), g.total, known);
-    else from_image(img64.data(), static_cast<double*>(values), g.total, known);
-  }
+  if (image) img.restore(type, values, g.total, known);
   return Status::ok();
 }
 
