@@ -28,7 +28,9 @@ option(MDT_FUZZ "Build libFuzzer targets (needs clang); instruments the whole bu
 # Deterministic floating point (renderer-notes 2.10): no FMA contraction, no fast-math.
 add_compile_options(-ffp-contract=off)
 if(MDT_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  # -O1, as the AddressSanitizer documentation advises: the Debug build's -O0 ran the suite's
+  # largest cases (embryo's bounds, the page-budget search) past ctest's 600 s timeout.
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all -O1)
   add_link_options(-fsanitize=address,undefined)
 endif()
 if(MDT_FUZZ)

@@ -854,7 +854,7 @@ struct IntOp : CtxState {
   }
   // Candidate mode (§7.4): after "not the prediction", test the N2 neighbour, then i-s, then i+s.
   MDT_PRED_INLINE void code_candidates(int64_t i, W P, const Ctx& c, int64_t ss, int cs, int nb) {
-    W cand[3];
+    W cand[3]{};  // (zeroed only to quiet -Wmaybe-uninitialized at -O1: just the first nc are read)
     int kinds[3];
     int nc = 0;
     auto add = [&](W x, int kind) {
