@@ -285,10 +285,11 @@ void register_all() {
           if (!c) { st.SkipWithError("encode failed"); return; }
           st.counters["region_alone_frac"] = static_cast<double>(c->bytes.size()) / size;
           st.counters["region_alone_zstd19_frac"] = static_cast<double>(zstd19_bytes(oct)) / static_cast<double>(zstd19(*v));
-          // Eight independent pages, one per orthant, cost at least about what the eight orthants
-          // coded alone cost: their pages' bytes summed over the one-page file's (each alone file's
-          // header and index left out), minus 1. And the largest orthant's pages over the file:
-          // about the least a decode of that 1/8 region can read in any layout of independent pages.
+          // Eight independent pages, one per orthant, cost about what the eight orthants coded
+          // alone cost: their pages' bytes summed over the one-page file's (each alone file's
+          // header and index left out), minus 1; an estimate from above, since pages inside one
+          // file share its header, lattice and upper tree. And the largest orthant's pages over
+          // the file: about the least a decode of that 1/8 region reads in any such layout.
           double octants = 0, worst = 0;
           for (unsigned corner = 0; corner < 8; ++corner) {
             const mdt::Volume part = orthant(*v, corner);
