@@ -77,16 +77,13 @@ mdt::Volume orthant(const mdt::Volume& v, unsigned corner) {
   return std::move(o.value());
 }
 
-// The lower orthant [0, n/2) of every axis.
-mdt::Volume lower_orthant(const mdt::Volume& v) { return orthant(v, 0); }
-
-// Options coding `part` of `whole` on its own as `o` codes the whole: one page, and the same
-// absolute bound (the relative error scaled by the ratio of the standard deviations).
-mdt::EncodeOptions alone_options(const mdt::EncodeOptions& o, const mdt::Volume& whole, const mdt::Volume& part) {
+// Options coding `part` of a volume of standard deviation `sigma` on its own as `o` codes the
+// whole: one page, and the same absolute bound (the relative error rescaled to part's sigma).
+mdt::EncodeOptions alone_options(const mdt::EncodeOptions& o, double sigma, const mdt::Volume& part) {
   mdt::EncodeOptions a = o;
   a.page_height = 30;  // capped at the root height: a single page
   const double s = mdt::compute_stats(part).stddev;
-  if (o.error > 0 && s > 0) a.error = o.error * mdt::compute_stats(whole).stddev / s;
+  if (o.error > 0 && s > 0) a.error = o.error * sigma / s;
   return a;
 }
 
@@ -277,27 +274,27 @@ void register_all() {
           st.counters["read_frac_corner_mean"] = corner_mean;
           st.counters["read_frac_corner_max"] = corner_max;
           st.counters["vs_zstd19"] = static_cast<double>(zstd19(*v)) / size;
-          // What any layout must read for that region, estimated by coding the region alone:
-          // its file (same options and bound, one page) and its zstd -19 size over the whole
-          // volume's.
-          const mdt::Volume oct = lower_orthant(*v);
-          auto c = mdt::encode(oct, alone_options(o, *v, oct));
-          if (!c) { st.SkipWithError("encode failed"); return; }
-          st.counters["region_alone_frac"] = static_cast<double>(c->bytes.size()) / size;
-          st.counters["region_alone_zstd19_frac"] = static_cast<double>(zstd19_bytes(oct)) / static_cast<double>(zstd19(*v));
-          // Eight independent pages, one per orthant, cost about what the eight orthants coded
-          // alone cost: their pages' bytes summed over the one-page file's (each alone file's
-          // header and index left out), minus 1; an estimate from above, since pages inside one
-          // file share its header, lattice and upper tree. And the largest orthant's pages over
-          // the file: about the least a decode of that 1/8 region reads in any such layout.
+          // What any layout must read for the region [0, n/2) (orthant 0), estimated by coding it
+          // alone: its file (same options and bound, one page) and its zstd -19 size over the
+          // whole volume's. And eight independent pages, one per orthant, cost about what the
+          // eight orthants coded alone cost: their pages' bytes summed over the one-page file's
+          // (each alone file's header and index left out), minus 1; an estimate from above, since
+          // pages inside one file share its header, lattice and upper tree. The largest orthant's
+          // pages over the file: about the least a decode of that 1/8 region reads in any such layout.
+          const double sigma = mdt::compute_stats(*v).stddev;
           double octants = 0, worst = 0;
           for (unsigned corner = 0; corner < 8; ++corner) {
             const mdt::Volume part = orthant(*v, corner);
-            auto q = mdt::encode(part, alone_options(o, *v, part));
+            auto q = mdt::encode(part, alone_options(o, sigma, part));
             const uint64_t n = q ? page_content_bytes(q->bytes) : 0;
             if (n == 0) { st.SkipWithError("orthant encode failed"); return; }
             octants += static_cast<double>(n);
             worst = std::max(worst, static_cast<double>(n));
+            if (corner == 0) {
+              st.counters["region_alone_frac"] = static_cast<double>(q->bytes.size()) / size;
+              st.counters["region_alone_zstd19_frac"] =
+                  static_cast<double>(zstd19_bytes(part)) / static_cast<double>(zstd19(*v));
+            }
           }
           const double one_content = static_cast<double>(page_content_bytes(b->bytes));
           st.counters["octants_alone_cost"] = octants / one_content - 1.0;
