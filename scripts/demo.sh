@@ -75,4 +75,7 @@ if [ -x "$MDTRENDER" ]; then
   echo "level-2 threshold: $L2 x sigma"
   "$MDTRENDER" diff "$OUT/render-error0.png" "$OUT/render-level2.png"
   "$MDTRENDER" sweep "$IMG_IN" --size 256
+  # A close-up: nodes whose projection misses the image are clipped (fewer nodes drawn, and
+  # the pages below them are never decoded; compare with the first render's line).
+  "$MDTRENDER" "$IMG_IN" -o "$OUT/render-zoom4.png" --size 512 --zoom 4 --focus 16,16,16
 fi

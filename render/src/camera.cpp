@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <numbers>
 
 namespace mdtrender {
@@ -19,9 +20,19 @@ mdt::Result<Camera> Camera::orthographic(const ViewSpec& view, const Vec3& lo, c
   if (!(view.elevation_deg >= -90 && view.elevation_deg <= 90)) {
     return {mdt::Error::invalid_argument, "view elevation must be in [-90, 90] degrees"};
   }
+  if (!(view.zoom >= ViewSpec::kMinZoom && view.zoom <= ViewSpec::kMaxZoom)) {
+    return {mdt::Error::invalid_argument, "zoom must be in [0.01, 1000]"};
+  }
+  static constexpr char kAxis[3] = {'x', 'y', 'z'};
   for (int m = 0; m < 3; ++m) {
     if (!(spacing[m] > 0) || !std::isfinite(spacing[m])) return {mdt::Error::invalid_argument, "spacing must be > 0"};
     if (!(hi[m] > lo[m])) return {mdt::Error::invalid_argument, "empty domain box"};
+    const auto& f = view.focus[static_cast<std::size_t>(m)];
+    if (f && !(*f >= lo[m] && *f <= hi[m])) {
+      char msg[160];
+      std::snprintf(msg, sizeof msg, "focus %c = %g lies outside the imaged domain [%g, %g]", kAxis[m], *f, lo[m], hi[m]);
+      return {mdt::Error::invalid_argument, msg};
+    }
   }
   Camera c;
   c.width_ = view.width;
@@ -45,7 +56,11 @@ mdt::Result<Camera> Camera::orthographic(const ViewSpec& view, const Vec3& lo, c
     hy = std::max(hy, std::fabs(dot(w, c.up_)));
   }
   const double margin = 1.04;
-  c.scale_ = std::min(view.width / (2 * hx * margin), view.height / (2 * hy * margin));
+  c.scale_ = view.zoom * std::min(view.width / (2 * hx * margin), view.height / (2 * hy * margin));
+  for (int m = 0; m < 3; ++m) {
+    const auto& f = view.focus[static_cast<std::size_t>(m)];
+    if (f) c.centre_[m] = *f * spacing[m];
+  }
   return c;
 }
 

@@ -96,6 +96,29 @@ std::pair<double, double> parse_view(const std::string& s) {
   return {az, el};
 }
 
+// "X,Y,Z": the index point at the image centre; an empty entry (or a missing trailing
+// one) keeps the domain centre on that axis.
+std::array<std::optional<double>, 3> parse_focus(const std::string& s) {
+  std::array<std::optional<double>, 3> f{};
+  std::size_t at = 0;
+  for (int m = 0; m <= 3; ++m) {
+    const std::size_t comma = s.find(',', at);
+    const std::string part = s.substr(at, comma == std::string::npos ? std::string::npos : comma - at);
+    if (m == 3) throw UsageError{"--focus: expected at most 3 coordinates X,Y,Z, got \"" + s + "\""};
+    if (!part.empty()) {
+      char* end = nullptr;
+      const double d = std::strtod(part.c_str(), &end);
+      if (end == part.c_str() || *end != 0 || !std::isfinite(d)) {
+        throw UsageError{"--focus: \"" + part + "\" is not a finite number"};
+      }
+      f[static_cast<std::size_t>(m)] = d;
+    }
+    if (comma == std::string::npos) break;
+    at = comma + 1;
+  }
+  return f;
+}
+
 // "t=5", "z=10" or "3=5".
 std::pair<int, uint64_t> parse_slice(const std::string& s) {
   const auto eq = s.find('=');
@@ -121,6 +144,8 @@ struct Common {
   std::string input;
   std::string size = "512";
   std::string view = "30,20";
+  double zoom = 1;
+  std::string focus;
   std::string tf_path;
   bool importance = false;
   double coverage = 0;
@@ -136,6 +161,13 @@ struct Common {
     app.add_option("input", input, "input .mdt file")->required();
     app.add_option("--size", size, "image size W or WxH (pixels, default 512)");
     app.add_option("--view", view, "view azimuth,elevation in degrees (default 30,20)");
+    app.add_option("--zoom", zoom,
+                   "magnify the fitted view about the focus (0.01-1000, default 1); nodes off the image are clipped and their pages never decoded")
+        ->check(finite_number(true))
+        ->check(CLI::Range(ViewSpec::kMinZoom, ViewSpec::kMaxZoom));
+    app.add_option("--focus", focus,
+                   "index point X,Y,Z drawn at the image centre, in sample coordinates of the imaged axes (voxel models: sample i spans [i, i+1]); "
+                   "an empty entry keeps the domain centre (default)");
     app.add_option("--tf", tf_path, "transfer function file (lines: value r g b tau; tau = extinction per world unit)");
     app.add_flag("--importance", importance, "weight nodal errors by the stored importance");
     app.add_option("--coverage", coverage, "pixel coverage weighting: nodes smaller than P pixels count less")
@@ -155,6 +187,15 @@ struct Common {
   }
 };
 
+// "view": [azimuth, elevation], "zoom", and "focus" (null where the domain centre is kept).
+void add_view_json(json& j, const ViewSpec& v) {
+  j["view"] = {v.azimuth_deg, v.elevation_deg};
+  j["zoom"] = v.zoom;
+  json f = json::array();
+  for (const auto& x : v.focus) f.push_back(x ? json(*x) : json(nullptr));
+  j["focus"] = f;
+}
+
 struct Setup {
   mdt::Reader reader;
   RenderOptions opt;
@@ -171,6 +212,8 @@ mdt::Result<Setup> setup(const Common& c) {
   if (!reader) return reader.status();
   Setup s{std::move(reader.value()), {}};
   s.opt.view = {w, h, az, el};
+  s.opt.view.zoom = c.zoom;
+  if (!c.focus.empty()) s.opt.view.focus = parse_focus(c.focus);
   if (!c.tf_path.empty()) {
     auto tf = TransferFunction::load(c.tf_path);
     if (!tf) return tf.status();
@@ -188,6 +231,10 @@ mdt::Result<Setup> setup(const Common& c) {
     t.region = std::move(r.value());
   }
   if (auto st = apply_slices(info, slices, t); !st) throw UsageError{"--slice: " + st.message()};
+  // The view's own checks (zoom range, a focus inside the imaged domain) are usage errors.
+  if (auto cam = camera_for_file(info, t, s.opt.view); !cam) {
+    throw UsageError{(c.focus.empty() ? "--zoom: " : "--focus: ") + cam.status().message()};
+  }
   return s;
 }
 
@@ -307,6 +354,7 @@ int run_render(int argc, char** argv) {
       j["output"] = out_png;
       j["width"] = r->image.width;
       j["height"] = r->image.height;
+      add_view_json(j, s->opt.view);
       j["error"] = error;
       j["render_ms"] = st.render_ms;
       if (frames > 1) {
@@ -411,7 +459,7 @@ int run_sweep(int argc, char** argv) {
       j["input"] = c.input;
       j["width"] = s->opt.view.width;
       j["height"] = s->opt.view.height;
-      j["view"] = {s->opt.view.azimuth_deg, s->opt.view.elevation_deg};
+      add_view_json(j, s->opt.view);
       j["file_bytes"] = s->reader.info().file_bytes;
       j["levels"] = json::array();
       for (const auto& l : *levels) {

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <optional>
 #include <random>
 
 #include "mdtrender/box_projection.hpp"
@@ -69,6 +70,67 @@ TEST(Camera, VisibilityAndErrors) {
             mdt::Error::invalid_argument);
   EXPECT_EQ(Camera::orthographic({64, 64, 0, 0}, {0, 0, 0}, {1, 1, 1}, {1, -1, 1}).code(),
             mdt::Error::invalid_argument);
+}
+
+// Zoom magnifies the fitted scale about the focus, which lands on the image centre; the
+// clipping test follows the magnified view.
+TEST(Camera, ZoomAndFocusClosedForm) {
+  const double s = 64 / (4 * 1.04);  // the zoom-1 fit of the 4 x 2 x 3 domain (front view)
+  ViewSpec v{64, 64, 0, 0};
+  v.zoom = 2.5;
+  v.focus = {1.0, 0.5, 2.0};
+  auto c = Camera::orthographic(v, {0, 0, 0}, {4, 2, 3}, {1, 1, 1});
+  ASSERT_TRUE(c.is_ok()) << c.status().to_string();
+  EXPECT_DOUBLE_EQ(c->pixels_per_unit(), 2.5 * s);
+  auto p = c->project_index({1, 0.5, 2});
+  EXPECT_NEAR(p[0], 32, 1e-9);
+  EXPECT_NEAR(p[1], 32, 1e-9);
+  p = c->project_index({0, 0, 0});
+  EXPECT_NEAR(p[0], 32 - 1 * 2.5 * s, 1e-9);
+  EXPECT_NEAR(p[1], 32 - 0.5 * 2.5 * s, 1e-9);
+  EXPECT_NEAR(c->projected_pixels({0, 0, 0}, {1, 2, 5}), 2 * 6.25 * s * s, 1e-9);
+  // At 2.5x about (1, 0.5) the image spans x in [1 -/+ 32 / (2.5 s)] = [0.17, 1.83].
+  EXPECT_TRUE(c->visible({1.5, 0, 0}, {2, 1, 1}));
+  EXPECT_FALSE(c->visible({2, 0, 0}, {2.5, 1, 1}));
+  EXPECT_FALSE(c->visible({0, 0, 0}, {0.1, 1, 1}));
+  EXPECT_TRUE(make(0, 0).visible({2, 0, 0}, {2.5, 1, 1}));
+  // One focus axis given: the others keep the domain centre; spacing applies to the focus.
+  ViewSpec w{64, 64, 0, 0};
+  w.focus[0] = 3.0;
+  c = Camera::orthographic(w, {0, 0, 0}, {4, 4, 4}, {2, 1, 0.5});
+  ASSERT_TRUE(c.is_ok());
+  p = c->project_index({3, 2, 0});
+  EXPECT_NEAR(p[0], 32, 1e-9);
+  EXPECT_NEAR(p[1], 32, 1e-9);
+  // Zoom 1 with the focus at the domain centre is the default camera.
+  ViewSpec d{64, 64, 30, 20};
+  d.focus = {2.0, 1.0, 1.5};
+  c = Camera::orthographic(d, {0, 0, 0}, {4, 2, 3}, {1, 1, 1});
+  ASSERT_TRUE(c.is_ok());
+  const Camera ref = make(30, 20);
+  for (const Vec3 q : {Vec3{0, 0, 0}, Vec3{4, 2, 3}, Vec3{1, 2, 0.5}}) {
+    EXPECT_NEAR(c->project_index(q)[0], ref.project_index(q)[0], 1e-12);
+    EXPECT_NEAR(c->project_index(q)[1], ref.project_index(q)[1], 1e-12);
+  }
+}
+
+TEST(Camera, ZoomAndFocusErrors) {
+  using Focus = std::array<std::optional<double>, 3>;
+  auto code = [](double zoom, Focus focus) {
+    ViewSpec v{64, 64, 30, 20};
+    v.zoom = zoom;
+    v.focus = focus;
+    return Camera::orthographic(v, {0, 0, 0}, {4, 2, 3}, {1, 1, 1}).code();
+  };
+  const double nan = std::nan("");
+  EXPECT_EQ(code(1, Focus{}), mdt::Error::ok);
+  EXPECT_EQ(code(ViewSpec::kMinZoom, Focus{}), mdt::Error::ok);
+  EXPECT_EQ(code(ViewSpec::kMaxZoom, Focus{4.0, 2.0, 0.0}), mdt::Error::ok);  // the box's corner
+  const double bad_zooms[] = {0.0, -1.0, nan, 0.5 * ViewSpec::kMinZoom, 2 * ViewSpec::kMaxZoom, INFINITY};
+  for (double z : bad_zooms) EXPECT_EQ(code(z, Focus{}), mdt::Error::invalid_argument) << z;
+  EXPECT_EQ(code(2, Focus{4.5, std::nullopt, std::nullopt}), mdt::Error::invalid_argument);
+  EXPECT_EQ(code(2, Focus{std::nullopt, -0.1, std::nullopt}), mdt::Error::invalid_argument);
+  EXPECT_EQ(code(2, Focus{std::nullopt, std::nullopt, nan}), mdt::Error::invalid_argument);
 }
 
 // The integral of the thickness over the 12 triangles equals the box volume times S^2

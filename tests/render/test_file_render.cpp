@@ -269,6 +269,55 @@ TEST_F(FileRenderTest, RegionRestrictOnlyDrawsInside) {
   EXPECT_LT(d.rms, 0.05);
 }
 
+// Zoom and focus (paper §5 item 8, clipping): a close-up of one corner draws what the exact
+// integrator draws through the same camera, while the traversal skips the nodes off the
+// image, so it decodes fewer pages and reads fewer bytes than the whole view.
+TEST_F(FileRenderTest, ZoomClipsAndDecodesOnlyWhatIsDrawn) {
+  const auto v = synth(mdt::SynthKind::blobs, {24, 24, 24});
+  auto eo = mdt::EncodeOptions::lossless();
+  eo.record_height = 3;
+  eo.page_height = 3;  // pages of 8^3 on the centred lattice: 4 per axis (4 + 8 + 8 + 4 samples)
+  auto f = encode(v, eo);
+  ASSERT_TRUE(f);
+  auto opt = options(96);
+  const auto full = render(f->reader, opt);
+  opt.view.zoom = 3;
+  opt.view.focus = {5.0, 6.0, 4.0};
+  const auto r = render(f->reader, opt);
+  EXPECT_LT(r.stats.nodes_visited, full.stats.nodes_visited);
+  EXPECT_LT(r.stats.nodes_drawn, full.stats.nodes_drawn);
+  EXPECT_LT(r.stats.pages_decoded, full.stats.pages_decoded);
+  EXPECT_LT(r.stats.bytes_read, full.stats.bytes_read);
+  ASSERT_EQ(f->reader.info().pages, 64u);
+  EXPECT_EQ(full.stats.pages_decoded, 64u);
+  std::vector<mdt::DrawNode> boxes;
+  for (uint64_t z = 0; z < 24; ++z)
+    for (uint64_t y = 0; y < 24; ++y)
+      for (uint64_t x = 0; x < 24; ++x) {
+        mdt::DrawNode n;
+        n.lo = {double(x), double(y), double(z)};
+        n.hi = {double(x + 1), double(y + 1), double(z + 1)};
+        n.corner.fill(static_cast<float>(v.get(x + 24 * (y + 24 * z))));
+        n.constant = true;
+        boxes.push_back(n);
+      }
+  const auto cam = camera_for_file(f->reader.info(), opt.traversal, opt.view).value();
+  EXPECT_NEAR(cam.project_index({5, 6, 4})[0], 48, 1e-9);
+  const auto ref = render_test::integrate_constant_boxes(cam, default_tf_for_file(f->reader.info(), opt.traversal), boxes);
+  const auto d = diff8(r.image, ref);
+  EXPECT_GT(d.pixels, 96u * 96u / 2);  // the close-up fills most of the image
+  EXPECT_LE(d.max, 1);
+  EXPECT_LT(d.rms, 0.05);
+  // Zoom 1 about the domain centre is the default view, pixel for pixel.
+  opt.view.zoom = 1;
+  opt.view.focus = {12.0, 12.0, 12.0};
+  const auto same = render(f->reader, opt);
+  EXPECT_EQ(same.image.rgba, full.image.rgba);
+  // A focus outside the domain fails cleanly.
+  opt.view.focus = {12.0, 25.0, 12.0};
+  EXPECT_EQ(render_file(*renderer_, f->reader, opt).code(), mdt::Error::invalid_argument);
+}
+
 // A 4-D file rendered with slice t=K equals the render of the extracted 3-D volume.
 TEST_F(FileRenderTest, SliceOf4dEqualsExtracted3d) {
   const auto v4 = synth(mdt::SynthKind::blobs4d, {20, 18, 16, 6});

@@ -92,6 +92,15 @@ TEST_F(MdtrenderCli, RendersWithJsonSummary) {
   r = run(in + " -o " + dir_ + "/budget.png --size 32 --time-budget 5 --json");
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_GE(nlohmann::json::parse(r.out)["max_depth_used"].get<int>(), 0);
+  // --zoom and --focus reach the JSON; a close-up of one corner decodes fewer bytes.
+  r = run(in + " -o " + dir_ + "/z.png --size 64 --zoom 4 --focus 2,,3 --json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto jz = nlohmann::json::parse(r.out);
+  EXPECT_EQ(jz["zoom"].get<double>(), 4.0);
+  EXPECT_EQ(jz["focus"][0].get<double>(), 2.0);
+  EXPECT_TRUE(jz["focus"][1].is_null());
+  EXPECT_EQ(jz["focus"][2].get<double>(), 3.0);
+  EXPECT_LT(jz["nodes_visited"].get<uint64_t>(), j["nodes_visited"].get<uint64_t>());
   // The key=value line without --json; same pixels twice (deterministic).
   r = run(in + " -o " + dir_ + "/c.png --size 64x48 --view 10,30");
   ASSERT_EQ(r.code, 0);
@@ -125,6 +134,15 @@ TEST_F(MdtrenderCli, BadInputIsOneLineAndNonZero) {
       {in + " -o " + out + " --coverage nan", 1, "--coverage"},
       {in + " -o " + out + " --time-budget nan", 1, "--time-budget"},
       {"sweep " + in + " --max-error nan", 1, "--max-error"},
+      // The view's zoom and focus: range, number syntax, a focus inside the imaged domain.
+      {in + " -o " + out + " --zoom 0", 1, "--zoom"},
+      {in + " -o " + out + " --zoom 5000", 1, "--zoom"},
+      {in + " -o " + out + " --zoom nan", 1, "--zoom"},
+      {in + " -o " + out + " --focus 1,2,3,4", 1, "--focus"},
+      {in + " -o " + out + " --focus 1,x", 1, "--focus"},
+      {in + " -o " + out + " --focus ,inf", 1, "--focus"},
+      {in + " -o " + out + " --zoom 2 --focus 6,6,13", 1, "focus z = 13 lies outside"},
+      {"sweep " + in + " --focus=-1", 1, "focus x = -1 lies outside"},
   };
   for (const Case& c : cases) {
     const auto r = run(c.args);
