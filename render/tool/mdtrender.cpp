@@ -208,12 +208,13 @@ mdt::Result<Setup> setup(const Common& c) {
   auto [az, el] = parse_view(c.view);
   std::vector<std::pair<int, uint64_t>> slices;
   for (const auto& s : c.slices) slices.push_back(parse_slice(s));
+  const auto focus = c.focus.empty() ? std::array<std::optional<double>, 3>{} : parse_focus(c.focus);
   auto reader = mdt::Reader::open(c.input);
   if (!reader) return reader.status();
   Setup s{std::move(reader.value()), {}};
   s.opt.view = {w, h, az, el};
   s.opt.view.zoom = c.zoom;
-  if (!c.focus.empty()) s.opt.view.focus = parse_focus(c.focus);
+  s.opt.view.focus = focus;
   if (!c.tf_path.empty()) {
     auto tf = TransferFunction::load(c.tf_path);
     if (!tf) return tf.status();
@@ -233,7 +234,7 @@ mdt::Result<Setup> setup(const Common& c) {
   if (auto st = apply_slices(info, slices, t); !st) throw UsageError{"--slice: " + st.message()};
   // The view's own checks (zoom range, a focus inside the imaged domain) are usage errors.
   if (auto cam = camera_for_file(info, t, s.opt.view); !cam) {
-    throw UsageError{(c.focus.empty() ? "--zoom: " : "--focus: ") + cam.status().message()};
+    throw UsageError{(c.focus.empty() ? "view: " : "--focus: ") + cam.status().message()};
   }
   return s;
 }
