@@ -2,6 +2,7 @@
 // the spec disagree, the spec wins).
 #include "internal/context_codec.hpp"
 
+#include "internal/payload_bytes.hpp"
 #include "internal/range_coder.hpp"
 
 #include <algorithm>
@@ -49,27 +50,6 @@ struct Tables {
 
 template <class T>
 constexpr bool kIntType = std::is_integral_v<T>;
-
-void put_varint(std::vector<uint8_t>& out, uint64_t v) {
-  while (v >= 0x80) {
-    out.push_back(static_cast<uint8_t>(v | 0x80));
-    v >>= 7;
-  }
-  out.push_back(static_cast<uint8_t>(v));
-}
-bool get_varint(const uint8_t*& p, const uint8_t* end, uint64_t& v) {
-  v = 0;
-  for (int i = 0; i < 10; ++i) {
-    if (p >= end) return false;
-    const uint8_t b = *p++;
-    if (i == 9 && b > 1) return false;
-    v |= static_cast<uint64_t>(b & 0x7f) << (7 * i);
-    if (!(b & 0x80)) return true;
-  }
-  return false;
-}
-uint64_t zigzag(int64_t v) { return (static_cast<uint64_t>(v) << 1) ^ static_cast<uint64_t>(v >> 63); }
-int64_t unzigzag(uint64_t u) { return static_cast<int64_t>(u >> 1) ^ -static_cast<int64_t>(u & 1); }
 
 int bits_for(std::size_t p) {  // smallest B with 2^B >= p
   int b = 0;

@@ -3,6 +3,7 @@
 #include "internal/predictive.hpp"
 
 #include "internal/format.hpp"  // round_half_away
+#include "internal/payload_bytes.hpp"
 #include "internal/range_coder.hpp"
 
 #include <htscodecs/rANS_static4x16.h>
@@ -66,13 +67,6 @@ bool type_is_float(SampleType t) { return t == SampleType::f32 || t == SampleTyp
 template <class T>
 constexpr bool type_is_float_v = std::is_floating_point_v<T>;
 
-void put_varint(std::vector<uint8_t>& out, uint64_t v) {
-  while (v >= 0x80) {
-    out.push_back(static_cast<uint8_t>(v | 0x80));
-    v >>= 7;
-  }
-  out.push_back(static_cast<uint8_t>(v));
-}
 void put_u64le(std::vector<uint8_t>& out, uint64_t v) {
   for (int i = 0; i < 8; ++i) out.push_back(static_cast<uint8_t>(v >> (8 * i)));
 }
@@ -86,26 +80,10 @@ struct Reader {
     v = *p++;
     return true;
   }
-  // LEB128, at most 10 bytes, value must fit 64 bits.
-  bool varint(uint64_t& v) {
-    v = 0;
-    for (int i = 0; i < 10; ++i) {
-      if (p >= end) return false;
-      const uint8_t b = *p++;
-      if (i == 9 && b > 1) return false;
-      v |= static_cast<uint64_t>(b & 0x7f) << (7 * i);
-      if (!(b & 0x80)) return true;
-    }
-    return false;
-  }
+  // LEB128, at most 10 bytes, value must fit 64 bits (§1).
+  bool varint(uint64_t& v) { return get_varint(p, end, v); }
 };
 
-inline uint64_t zigzag(int64_t q) {
-  return (static_cast<uint64_t>(q) << 1) ^ static_cast<uint64_t>(q >> 63);
-}
-inline int64_t unzigzag(uint64_t u) {
-  return static_cast<int64_t>(u >> 1) ^ -static_cast<int64_t>(u & 1);
-}
 inline int floor_log2(uint64_t u) { return 63 - __builtin_clzll(u); }
 
 // Activity bucket (§6.3): t = activity / bin width.
