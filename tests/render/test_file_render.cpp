@@ -68,6 +68,23 @@ class FileRenderTest : public ::testing::Test {
     return out;
   }
 
+  // The voxels [lo, hi) of a 3-D volume as constant unit boxes (the exact integrator's input).
+  static std::vector<mdt::DrawNode> voxel_boxes(const mdt::Volume& v, std::array<uint64_t, 3> lo,
+                                                std::array<uint64_t, 3> hi) {
+    std::vector<mdt::DrawNode> boxes;
+    for (uint64_t z = lo[2]; z < hi[2]; ++z)
+      for (uint64_t y = lo[1]; y < hi[1]; ++y)
+        for (uint64_t x = lo[0]; x < hi[0]; ++x) {
+          mdt::DrawNode n;
+          n.lo = {double(x), double(y), double(z)};
+          n.hi = {double(x + 1), double(y + 1), double(z + 1)};
+          n.corner.fill(static_cast<float>(v.get(x + v.dim(0) * (y + v.dim(1) * z))));
+          n.constant = true;
+          boxes.push_back(n);
+        }
+    return boxes;
+  }
+
   static RenderOptions options(int size = 128, double az = 30, double el = 20) {
     RenderOptions o;
     o.view = {size, size, az, el};
@@ -251,17 +268,7 @@ TEST_F(FileRenderTest, RegionRestrictOnlyDrawsInside) {
   const auto full = render(f->reader, options(128));
   EXPECT_LT(r.stats.nodes_drawn, full.stats.nodes_drawn);
   // Reference: the constant voxels of the region, drawn by the exact CPU integrator.
-  std::vector<mdt::DrawNode> boxes;
-  for (uint64_t z = 0; z < 16; ++z)
-    for (uint64_t y = 8; y < 30; ++y)
-      for (uint64_t x = 4; x < 20; ++x) {
-        mdt::DrawNode n;
-        n.lo = {double(x), double(y), double(z)};
-        n.hi = {double(x + 1), double(y + 1), double(z + 1)};
-        n.corner.fill(static_cast<float>(v.get(x + 32 * (y + 32 * z))));
-        n.constant = true;
-        boxes.push_back(n);
-      }
+  const auto boxes = voxel_boxes(v, {4, 8, 0}, {20, 30, 16});
   const auto cam = camera_for_file(f->reader.info(), opt.traversal, opt.view).value();
   const auto ref = render_test::integrate_constant_boxes(cam, default_tf_for_file(f->reader.info(), opt.traversal), boxes);
   const auto d = diff8(r.image, ref);
@@ -290,17 +297,7 @@ TEST_F(FileRenderTest, ZoomClipsAndDecodesOnlyWhatIsDrawn) {
   EXPECT_LT(r.stats.bytes_read, full.stats.bytes_read);
   ASSERT_EQ(f->reader.info().pages, 64u);
   EXPECT_EQ(full.stats.pages_decoded, 64u);
-  std::vector<mdt::DrawNode> boxes;
-  for (uint64_t z = 0; z < 24; ++z)
-    for (uint64_t y = 0; y < 24; ++y)
-      for (uint64_t x = 0; x < 24; ++x) {
-        mdt::DrawNode n;
-        n.lo = {double(x), double(y), double(z)};
-        n.hi = {double(x + 1), double(y + 1), double(z + 1)};
-        n.corner.fill(static_cast<float>(v.get(x + 24 * (y + 24 * z))));
-        n.constant = true;
-        boxes.push_back(n);
-      }
+  const auto boxes = voxel_boxes(v, {0, 0, 0}, {24, 24, 24});
   const auto cam = camera_for_file(f->reader.info(), opt.traversal, opt.view).value();
   EXPECT_NEAR(cam.project_index({5, 6, 4})[0], 48, 1e-9);
   const auto ref = render_test::integrate_constant_boxes(cam, default_tf_for_file(f->reader.info(), opt.traversal), boxes);
