@@ -30,7 +30,7 @@ mdt::Result<Camera> Camera::orthographic(const ViewSpec& view, const Vec3& lo, c
     const auto& f = view.focus[static_cast<std::size_t>(m)];
     if (f && !(*f >= lo[m] && *f <= hi[m])) {
       char msg[160];
-      std::snprintf(msg, sizeof msg, "focus %c = %g lies outside the imaged domain [%g, %g]", kAxis[m], *f, lo[m], hi[m]);
+      std::snprintf(msg, sizeof msg, "focus %c = %g lies outside the box the view fits, [%g, %g]", kAxis[m], *f, lo[m], hi[m]);
       return {mdt::Error::invalid_argument, msg};
     }
   }

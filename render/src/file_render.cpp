@@ -105,8 +105,13 @@ mdt::Status apply_slices(const mdt::FileInfo& info, const std::vector<std::pair<
   return mdt::Status::ok();
 }
 
-mdt::Result<Camera> camera_for_file(const mdt::FileInfo& info, const mdt::TraversalOptions& t,
-                                    const ViewSpec& view) {
+namespace {
+
+// The imaged domain in index coordinates, and the spacing of the imaged axes; with `fit` and
+// a region, the region's box instead (voxel models: samples [r0, r1) span [r0, r1]; the cell
+// model: sample positions r0 .. r1 - 1, at least one cell thick, as render_file clips).
+mdt::Result<Camera> fitted_camera(const mdt::FileInfo& info, const mdt::TraversalOptions& t,
+                                  const ViewSpec& view, bool fit) {
   std::array<uint64_t, 3> dims{};
   Vec3 sp{};
   for (int m = 0; m < 3; ++m) {
@@ -121,7 +126,31 @@ mdt::Result<Camera> camera_for_file(const mdt::FileInfo& info, const mdt::Traver
   for (int m = 0; m < 3; ++m) {
     if (!(hi[m] > lo[m])) hi[m] = lo[m] + 1;  // a cell model with extent 1 on an axis
   }
+  if (fit && t.region) {
+    const bool cellm = model_convention(info.model) == mdt::Convention::cell;
+    for (int m = 0; m < 3; ++m) {
+      const auto a = static_cast<std::size_t>(t.imaged_axes[static_cast<std::size_t>(m)]);
+      if (a >= t.region->lo.size() || a >= static_cast<std::size_t>(info.rank)) continue;
+      const double r0 = static_cast<double>(t.region->lo[a]);
+      double r1 = static_cast<double>(t.region->hi[a]);
+      if (cellm) r1 = std::max(r1 - 1, r0 + 1);
+      lo[m] = std::max(lo[m], r0);
+      hi[m] = std::min(hi[m], r1);
+      if (!(hi[m] > lo[m])) hi[m] = lo[m] + 1;
+    }
+  }
   return Camera::orthographic(view, lo, hi, sp);
+}
+
+}  // namespace
+
+mdt::Result<Camera> camera_for_file(const mdt::FileInfo& info, const mdt::TraversalOptions& t,
+                                    const ViewSpec& view) {
+  return fitted_camera(info, t, view, false);
+}
+
+mdt::Result<Camera> camera_for_file(const mdt::FileInfo& info, const RenderOptions& opt) {
+  return fitted_camera(info, opt.traversal, opt.view, opt.fit_to_region);
 }
 
 TransferFunction default_tf_for_file(const mdt::FileInfo& info, const mdt::TraversalOptions& t) {
@@ -144,7 +173,7 @@ mdt::Result<RenderResult> render_file(Renderer& renderer, mdt::Reader& reader, c
 mdt::Status render_file(Renderer& renderer, mdt::Reader& reader, const RenderOptions& opt,
                         RenderResult& r) {
   const mdt::FileInfo& info = reader.info();
-  auto cam = camera_for_file(info, opt.traversal, opt.view);
+  auto cam = camera_for_file(info, opt);
   if (!cam) return cam.status();
   const Camera& c = *cam;
   const TransferFunction tf = opt.tf ? *opt.tf : default_tf_for_file(info, opt.traversal);
@@ -286,7 +315,7 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
   // (big triangles, whole tiles covered) against empty frames, medians of 5 after a warm-up.
   double fixed_ms = 0, fragment_ns = 0;
   {
-    auto cam = camera_for_file(reader.info(), o.traversal, o.view);
+    auto cam = camera_for_file(reader.info(), o);
     if (!cam) return cam.status();
     auto flat = TransferFunction::from_points({{0, {1, 1, 1, 0.01f}}, {1, {1, 1, 1, 0.01f}}});
     if (!flat) return flat.status();

@@ -146,6 +146,7 @@ struct Common {
   std::string view = "30,20";
   double zoom = 1;
   std::string focus;
+  std::string fit = "volume";
   std::string tf_path;
   bool importance = false;
   double coverage = 0;
@@ -168,6 +169,10 @@ struct Common {
     app.add_option("--focus", focus,
                    "index point X,Y,Z drawn at the image centre, in sample coordinates of the imaged axes (voxel models: sample i spans [i, i+1]); "
                    "an empty entry keeps the domain centre (default)");
+    app.add_option("--fit", fit,
+                   "what the view fits before the zoom: the whole volume (default) or the --region box, which then fills the image "
+                   "(and bounds --focus)")
+        ->check(CLI::IsMember({"volume", "region"}));
     app.add_option("--tf", tf_path, "transfer function file (lines: value r g b tau; tau = extinction per world unit)");
     app.add_flag("--importance", importance, "weight nodal errors by the stored importance");
     app.add_option("--coverage", coverage, "pixel coverage weighting: nodes smaller than P pixels count less")
@@ -187,9 +192,11 @@ struct Common {
   }
 };
 
-// "view": [azimuth, elevation], "zoom", and "focus" (null where the domain centre is kept).
-void add_view_json(json& j, const ViewSpec& v) {
+// "view": [azimuth, elevation], "zoom", "focus" (null where the centre is kept) and "fit".
+void add_view_json(json& j, const RenderOptions& o) {
+  const ViewSpec& v = o.view;
   j["view"] = {v.azimuth_deg, v.elevation_deg};
+  j["fit"] = o.fit_to_region && o.traversal.region ? "region" : "volume";
   j["zoom"] = v.zoom;
   json f = json::array();
   for (const auto& x : v.focus) f.push_back(x ? json(*x) : json(nullptr));
@@ -233,7 +240,8 @@ mdt::Result<Setup> setup(const Common& c) {
   }
   if (auto st = apply_slices(info, slices, t); !st) throw UsageError{"--slice: " + st.message()};
   // The view's own checks (zoom range, a focus inside the imaged domain) are usage errors.
-  if (auto cam = camera_for_file(info, t, s.opt.view); !cam) {
+  s.opt.fit_to_region = c.fit == "region";
+  if (auto cam = camera_for_file(info, s.opt); !cam) {
     throw UsageError{(c.focus.empty() ? "view: " : "--focus: ") + cam.status().message()};
   }
   return s;
@@ -355,7 +363,7 @@ int run_render(int argc, char** argv) {
       j["output"] = out_png;
       j["width"] = r->image.width;
       j["height"] = r->image.height;
-      add_view_json(j, s->opt.view);
+      add_view_json(j, s->opt);
       j["error"] = error;
       j["render_ms"] = st.render_ms;
       if (frames > 1) {
@@ -460,7 +468,7 @@ int run_sweep(int argc, char** argv) {
       j["input"] = c.input;
       j["width"] = s->opt.view.width;
       j["height"] = s->opt.view.height;
-      add_view_json(j, s->opt.view);
+      add_view_json(j, s->opt);
       j["file_bytes"] = s->reader.info().file_bytes;
       j["levels"] = json::array();
       for (const auto& l : *levels) {

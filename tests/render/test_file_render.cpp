@@ -274,6 +274,27 @@ TEST_F(FileRenderTest, RegionRestrictOnlyDrawsInside) {
   const auto d = diff8(r.image, ref);
   EXPECT_LE(d.max, 1);
   EXPECT_LT(d.rms, 0.05);
+  // Fitted to the region (--fit region): the camera fits the region's box, the region's
+  // centre lands on the image centre, and the image still matches the exact integrator.
+  opt.fit_to_region = true;
+  const auto fcam = camera_for_file(f->reader.info(), opt).value();
+  const auto box_cam = Camera::orthographic(opt.view, {4, 8, 0}, {20, 30, 16}, {1, 1, 1}).value();
+  EXPECT_DOUBLE_EQ(fcam.pixels_per_unit(), box_cam.pixels_per_unit());
+  EXPECT_GT(fcam.pixels_per_unit(), 1.3 * cam.pixels_per_unit());
+  EXPECT_NEAR(fcam.project_index({12, 19, 8})[0], 64, 1e-9);
+  EXPECT_NEAR(fcam.project_index({12, 19, 8})[1], 64, 1e-9);
+  const auto rf = render(f->reader, opt);
+  EXPECT_EQ(rf.stats.nodes_drawn, r.stats.nodes_drawn);
+  const auto reff = render_test::integrate_constant_boxes(fcam, default_tf_for_file(f->reader.info(), opt.traversal), boxes);
+  const auto df = diff8(rf.image, reff);
+  EXPECT_GT(df.pixels, d.pixels);
+  EXPECT_LE(df.max, 1);
+  EXPECT_LT(df.rms, 0.05);
+  // Without a region the fit is the whole domain.
+  RenderOptions whole = options(128);
+  whole.fit_to_region = true;
+  EXPECT_DOUBLE_EQ(camera_for_file(f->reader.info(), whole)->pixels_per_unit(),
+                   camera_for_file(f->reader.info(), whole.traversal, whole.view)->pixels_per_unit());
 }
 
 // Zoom and focus (paper §5 item 8, clipping): a close-up of one corner draws what the exact

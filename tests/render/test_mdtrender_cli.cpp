@@ -100,6 +100,10 @@ TEST_F(MdtrenderCli, RendersWithJsonSummary) {
   EXPECT_EQ(jz["focus"][0].get<double>(), 2.0);
   EXPECT_TRUE(jz["focus"][1].is_null());
   EXPECT_EQ(jz["focus"][2].get<double>(), 3.0);
+  EXPECT_EQ(jz["fit"].get<std::string>(), "volume");
+  r = run(in + " -o " + dir_ + "/zr.png --size 64 --region 0:10,0:10,0:10 --fit region --json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(nlohmann::json::parse(r.out)["fit"].get<std::string>(), "region");
   EXPECT_LT(jz["nodes_visited"].get<uint64_t>(), j["nodes_visited"].get<uint64_t>());
   // The key=value line without --json; same pixels twice (deterministic).
   r = run(in + " -o " + dir_ + "/c.png --size 64x48 --view 10,30");
@@ -143,6 +147,8 @@ TEST_F(MdtrenderCli, BadInputIsOneLineAndNonZero) {
       {in + " -o " + out + " --focus ,inf", 1, "--focus"},
       {in + " -o " + out + " --zoom 2 --focus 6,6,13", 1, "focus z = 13 lies outside"},
       {"sweep " + in + " --focus=-1", 1, "focus x = -1 lies outside"},
+      {in + " -o " + out + " --fit bogus", 1, "--fit"},
+      {in + " -o " + out + " --region 2:8,2:8,2:8 --fit region --focus 9", 1, "focus x = 9 lies outside"},
   };
   for (const Case& c : cases) {
     const auto r = run(c.args);

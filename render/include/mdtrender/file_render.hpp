@@ -23,6 +23,9 @@ struct RenderOptions {
   // region before drawing (exact: a constant or k-linear model restricted to a sub-box is
   // the same model with re-evaluated corners).
   bool clip_to_region = true;
+  // Fit the camera to traversal.region's box (its imaged axes) instead of the whole domain,
+  // so that the region fills the image (`mdtrender --fit region`); no region: the domain.
+  bool fit_to_region = false;
 };
 
 struct RenderStats {
@@ -54,6 +57,9 @@ mdt::Status apply_slices(const mdt::FileInfo& info,
 // The camera that fits the file's imaged domain (spacing included).
 mdt::Result<Camera> camera_for_file(const mdt::FileInfo& info, const mdt::TraversalOptions& t,
                                     const ViewSpec& view);
+// The camera render_file and sweep use: opt.view fitted to the domain, or to the region's
+// box with opt.fit_to_region (then a focus must lie inside that box).
+mdt::Result<Camera> camera_for_file(const mdt::FileInfo& info, const RenderOptions& opt);
 TransferFunction default_tf_for_file(const mdt::FileInfo& info, const mdt::TraversalOptions& t);
 
 // One frame. Errors: those of mdt::traverse (e.g. corrupt data), camera errors.
