@@ -99,10 +99,11 @@ uint64_t page_content_bytes(const std::vector<uint8_t>& bytes) {
 
 // Share of the file `bytes` that a decode of the lower 1/8 region [0, n/2)^3 of the 3-D
 // volume `v` reads (header, top records, page index and the pages it touches); < 0 on failure.
+// The counters start at open, so they include what the open reads (header, section table,
+// top records, page index).
 double lower_region_read_fraction(const std::vector<uint8_t>& bytes, const mdt::Volume& v) {
   auto r = mdt::Reader::open_memory(bytes);
   if (!r) return -1;
-  r->reset_stats();
   mdt::DecodeOptions d;
   d.region = mdt::Region{{0, 0, 0}, {v.dim(0) / 2, v.dim(1) / 2, v.dim(2) / 2}};
   auto out = r->decode(d);
@@ -113,9 +114,11 @@ double lower_region_read_fraction(const std::vector<uint8_t>& bytes, const mdt::
 
 // The same for each of the eight 1/8 regions of the volume halved on every axis ([0, n/2) or
 // [n/2, n) per axis): {mean, largest} share read; {-1, -1} on failure.
+// Each decode counts what the open read (one open serves the eight) plus its own reads.
 std::pair<double, double> corner_region_read_fractions(const std::vector<uint8_t>& bytes, const mdt::Volume& v) {
   auto r = mdt::Reader::open_memory(bytes);
   if (!r) return {-1, -1};
+  const uint64_t at_open = r->stats().bytes_read;
   double sum = 0, worst = 0;
   for (unsigned c = 0; c < 8; ++c) {
     mdt::DecodeOptions d;
@@ -130,7 +133,7 @@ std::pair<double, double> corner_region_read_fractions(const std::vector<uint8_t
     auto out = r->decode(d);
     if (!out) return {-1, -1};
     benchmark::DoNotOptimize(out->data());
-    const double f = static_cast<double>(r->stats().bytes_read) / static_cast<double>(bytes.size());
+    const double f = static_cast<double>(at_open + r->stats().bytes_read) / static_cast<double>(bytes.size());
     sum += f;
     worst = std::max(worst, f);
   }
@@ -340,8 +343,7 @@ void register_all() {
       uint64_t samples = 0;
       for (auto _ : st) {
         for (int div : {2, 4}) {
-          auto r = mdt::Reader::open_memory(e->bytes);
-          r->reset_stats();
+          auto r = mdt::Reader::open_memory(e->bytes);  // counts from open: header and tables too
           mdt::DecodeOptions d;
           d.region = mdt::Region{{0, 0, 0}, {v->dim(0) / static_cast<uint64_t>(div), v->dim(1) / static_cast<uint64_t>(div),
                                             v->dim(2) / static_cast<uint64_t>(div)}};

@@ -192,11 +192,13 @@ TEST(Codec, EighthRegionReadsFarLessThanTheFile) {
   ASSERT_TRUE(e.is_ok());
   auto r = mdt::Reader::open_memory(e->bytes);
   ASSERT_TRUE(r.is_ok());
-  r->reset_stats();
+  const uint64_t at_open = r->stats().bytes_read;  // header, section table, top records, index
+  EXPECT_GE(at_open, 256u);
   mdt::DecodeOptions d;
   d.region = mdt::Region{{0, 0, 0}, {32, 32, 32}};
   ASSERT_TRUE(r->decode(d).is_ok());
-  EXPECT_LT(r->stats().bytes_read, e->bytes.size() / 4);
+  EXPECT_GT(r->stats().bytes_read, at_open);
+  EXPECT_LT(r->stats().bytes_read, e->bytes.size() / 4);  // open included
 }
 
 // The automatic page height (EncodeOptions::page_height = 0), on volumes above the 2^21-sample
