@@ -17,8 +17,12 @@ namespace {
 // maximum over a range is attained at an end or a breakpoint: max_over is exact for the
 // function as computed, not just for the ideal one. Breakpoints themselves are returned
 // verbatim by the caller; the clamp keeps the value between the two importances.
+// A segment wider than the largest double (breakpoints near -1.8e308 and +1.8e308) is taken at
+// half scale: halving is exact there, and x - a and b - a no longer overflow to inf / inf.
 double lerp_segment(const ImportanceFunction::Point& a, const ImportanceFunction::Point& b, double x) {
-  const double t = (x - a.value) / (b.value - a.value);
+  const bool wide = !std::isfinite(b.value - a.value);
+  const double t = wide ? (0.5 * x - 0.5 * a.value) / (0.5 * b.value - 0.5 * a.value)
+                        : (x - a.value) / (b.value - a.value);
   const double y = a.importance + t * (b.importance - a.importance);
   return std::clamp(y, std::min(a.importance, b.importance), std::max(a.importance, b.importance));
 }

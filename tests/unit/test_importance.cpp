@@ -76,6 +76,22 @@ TEST(Importance, PiecewiseLinearConstantOutside) {
   EXPECT_EQ(c(99), 0.25);
 }
 
+// A segment spanning nearly the whole double range (its width overflows) still interpolates:
+// it used to give inf / inf = NaN between the breakpoints (to_byte then said 255).
+TEST(Importance, SegmentWiderThanTheDoubleRange) {
+  const double big = 1.7e308;
+  auto f = make({{-big, 0.0}, {big, 1.0}});
+  EXPECT_DOUBLE_EQ(f(0.0), 0.5);
+  EXPECT_DOUBLE_EQ(f(big / 2), 0.75);
+  EXPECT_DOUBLE_EQ(f(-big / 2), 0.25);
+  const double near_end = f(std::nextafter(big, 0.0));
+  EXPECT_FALSE(std::isnan(near_end));
+  EXPECT_LE(near_end, 1.0);
+  EXPECT_GE(near_end, 0.99);
+  EXPECT_EQ(mdt::ImportanceFunction::to_byte(f(0.0)), 128);
+  EXPECT_DOUBLE_EQ(f.max_over(-1.0, 1.0), f(1.0));
+}
+
 TEST(Importance, MaxOverIsExact) {
   auto f = make({{10, 0.0}, {20, 1.0}, {40, 0.5}, {50, 0.9}, {60, 0.2}});
   EXPECT_EQ(f.max_over(0, 5), 0.0);
