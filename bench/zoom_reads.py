@@ -26,7 +26,8 @@ INTRO = (
     "projection misses the image, so the pages below it are never decoded: `pages` and `read` "
     "(bytes_read over the file, header and page index included) are what the frame needed. "
     "`cold ms`: the first frame, with its page decodes; `warm ms`: the median of the 3 frames "
-    "after it (decoded pages kept), on one thread of this 2-core machine under llvmpipe.")
+    "after it (decoded pages kept); pages decode on one thread (`-T 1`, the default), and llvmpipe "
+    "rasterizes with its own threads, on this 2-core machine.")
 
 
 def main():
