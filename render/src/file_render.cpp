@@ -107,9 +107,21 @@ mdt::Status apply_slices(const mdt::FileInfo& info, const std::vector<std::pair<
 
 namespace {
 
-// The imaged domain in index coordinates, and the spacing of the imaged axes; with `fit` and
-// a region, the region's box instead (voxel models: samples [r0, r1) span [r0, r1]; the cell
-// model: sample positions r0 .. r1 - 1, at least one cell thick, as render_file clips).
+// The region's extent on imaged axis m in index coordinates (voxel models: samples [r0, r1)
+// span [r0, r1]; cell model: sample positions r0 .. r1 - 1, at least one cell thick); false
+// when t has no region or the region does not reach that axis.
+bool region_extent(const mdt::FileInfo& info, const mdt::TraversalOptions& t, int m, double& r0, double& r1) {
+  if (!t.region) return false;
+  const auto a = static_cast<std::size_t>(t.imaged_axes[static_cast<std::size_t>(m)]);
+  if (a >= t.region->lo.size() || a >= info.dims.size()) return false;
+  r0 = static_cast<double>(t.region->lo[a]);
+  r1 = static_cast<double>(t.region->hi[a]);
+  if (model_convention(info.model) == mdt::Convention::cell) r1 = std::max(r1 - 1, r0 + 1);
+  return true;
+}
+
+// The camera fitting the imaged domain (index coordinates, spacing of the imaged axes), or
+// with `fit` the region's box within it (region_extent).
 mdt::Result<Camera> fitted_camera(const mdt::FileInfo& info, const mdt::TraversalOptions& t,
                                   const ViewSpec& view, bool fit) {
   std::array<uint64_t, 3> dims{};
@@ -126,18 +138,12 @@ mdt::Result<Camera> fitted_camera(const mdt::FileInfo& info, const mdt::Traversa
   for (int m = 0; m < 3; ++m) {
     if (!(hi[m] > lo[m])) hi[m] = lo[m] + 1;  // a cell model with extent 1 on an axis
   }
-  if (fit && t.region) {
-    const bool cellm = model_convention(info.model) == mdt::Convention::cell;
-    for (int m = 0; m < 3; ++m) {
-      const auto a = static_cast<std::size_t>(t.imaged_axes[static_cast<std::size_t>(m)]);
-      if (a >= t.region->lo.size() || a >= static_cast<std::size_t>(info.rank)) continue;
-      const double r0 = static_cast<double>(t.region->lo[a]);
-      double r1 = static_cast<double>(t.region->hi[a]);
-      if (cellm) r1 = std::max(r1 - 1, r0 + 1);
-      lo[m] = std::max(lo[m], r0);
-      hi[m] = std::min(hi[m], r1);
-      if (!(hi[m] > lo[m])) hi[m] = lo[m] + 1;
-    }
+  for (int m = 0; fit && m < 3; ++m) {
+    double r0 = 0, r1 = 0;
+    if (!region_extent(info, t, m, r0, r1)) continue;
+    lo[m] = std::max(lo[m], r0);
+    hi[m] = std::min(hi[m], r1);
+    if (!(hi[m] > lo[m])) hi[m] = lo[m] + 1;
   }
   return Camera::orthographic(view, lo, hi, sp);
 }
@@ -185,23 +191,14 @@ mdt::Status render_file(Renderer& renderer, mdt::Reader& reader, const RenderOpt
   t.projected_pixels = [&c](const std::array<double, 3>& lo, const std::array<double, 3>& hi) {
     return c.projected_pixels(lo, hi);
   };
-  // Clip box in imaged-axis index coordinates (voxel models: samples [r0, r1) span
-  // [r0, r1]; cell model: sample positions r0 .. r1 - 1, at least one cell thick).
-  bool clip = false;
+  // Clip box in imaged-axis index coordinates (region_extent; unbounded on axes the region
+  // does not reach).
+  const bool clip = opt.clip_to_region && t.region;
   Vec3 clo{}, chi{};
-  if (opt.clip_to_region && t.region) {
-    const bool cellm = model_convention(info.model) == mdt::Convention::cell;
-    clip = true;
-    for (int m = 0; m < 3; ++m) {
-      const auto a = static_cast<std::size_t>(t.imaged_axes[static_cast<std::size_t>(m)]);
-      if (a >= t.region->lo.size() || a >= info.dims.size()) {
-        clo[m] = -1e300;
-        chi[m] = 1e300;
-        continue;
-      }
-      clo[m] = static_cast<double>(t.region->lo[a]);
-      chi[m] = static_cast<double>(t.region->hi[a]);
-      if (cellm) chi[m] = std::max(chi[m] - 1, clo[m] + 1);
+  for (int m = 0; clip && m < 3; ++m) {
+    if (!region_extent(info, t, m, clo[m], chi[m])) {
+      clo[m] = -1e300;
+      chi[m] = 1e300;
     }
   }
   auto draw = [&](const mdt::DrawNode& n) {
