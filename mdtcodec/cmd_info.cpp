@@ -1,6 +1,8 @@
 // mdtcodec info FILE: header fields, sizes and the per-page codec mix of an .mdt file (read
 // from the header and page index only), or the header and statistics of a volume.
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <iostream>
 #include <map>
 #include <memory>
@@ -293,16 +295,26 @@ int info_mdt(const InfoArgs& a) {
        {"bits_per_sample", fmt(bps)}});
   print_lines(rows);
   if (a.pages) {
-    std::cout << "page  codec         record_bytes  sample_bytes  retained  bits/retained\n";
-    for (const auto& p : pages) {
-      char buf[160];
+    // Codec labels: the codec name, its predictive mode and "+multi" (at most 22 characters).
+    auto label = [](const auto& p) {
       std::string codec = mdt::sample_codec_name(p.codec);
       if (p.predictive_mode == 1) codec += "/rc";
       if (p.predictive_mode == 2) codec += "/exact";
       if (p.predictive_mode == 3) codec += "/rans";
       if (p.predictive_multi_axis) codec += "+multi";
-      std::snprintf(buf, sizeof buf, "%-5llu %-13s %12llu  %12llu  %8llu  %s\n",
-                    static_cast<unsigned long long>(p.index), codec.c_str(),
+      return codec;
+    };
+    int width = 5;  // "codec"
+    for (const auto& p : pages) width = std::max(width, static_cast<int>(label(p).size()));
+    char head[200];
+    std::snprintf(head, sizeof head, "%-5s %-*s %12s  %12s  %8s  %s\n", "page", width, "codec", "record_bytes",
+                  "sample_bytes", "retained", "bits/retained");
+    std::cout << head;
+    for (const auto& p : pages) {
+      char buf[200];
+      const std::string codec = label(p);
+      std::snprintf(buf, sizeof buf, "%-5llu %-*s %12llu  %12llu  %8llu  %s\n",
+                    static_cast<unsigned long long>(p.index), width, codec.c_str(),
                     static_cast<unsigned long long>(p.record_bytes),
                     static_cast<unsigned long long>(p.sample_bytes),
                     static_cast<unsigned long long>(p.retained_samples),

@@ -6,6 +6,9 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <vector>
 
 #include "cli_run.hpp"
 #include "test_support.hpp"
@@ -384,6 +387,44 @@ TEST(CliCodec, InfoJsonOfAnMdtFile) {
   const auto plain = run(dir, {"info", dir + "/v.mdt"});
   EXPECT_EQ(plain.status, 0);
   EXPECT_NE(plain.out.find("bits_per_sample:"), std::string::npos) << plain.out;
+}
+
+// `info --pages` is a table: every row's columns end where the header's do, whatever the
+// codec labels (the longest, such as "predictive/rc+multi", once pushed the numbers right).
+TEST(CliCodec, InfoPagesIsAnAlignedTable) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "marschner-lobb", "40");
+  ASSERT_EQ(run(dir, {"compress", vol, dir + "/v.mdt", "--error", "0.01", "--page-height", "4", "--codec",
+                      "predictive", "-q"})
+                .status,
+            0);
+  const auto t = run(dir, {"info", dir + "/v.mdt", "--pages"});
+  ASSERT_EQ(t.status, 0) << t.err;
+  std::vector<std::string> lines;
+  std::istringstream in(t.out);
+  for (std::string l; std::getline(in, l);) lines.push_back(l);
+  std::size_t head = 0;
+  while (head < lines.size() && lines[head].rfind("page ", 0) != 0) ++head;
+  ASSERT_LT(head + 1, lines.size()) << t.out;
+  // The end of each column: the last character before a run of spaces, and the line's end.
+  auto ends = [](const std::string& l) {
+    std::vector<std::size_t> e;
+    for (std::size_t i = 0; i + 1 < l.size(); ++i)
+      if (l[i] != ' ' && l[i + 1] == ' ') e.push_back(i);
+    return e;
+  };
+  const auto h = ends(lines[head]);
+  ASSERT_EQ(h.size(), 5u) << lines[head];
+  std::size_t rows = 0;
+  for (std::size_t i = head + 1; i < lines.size(); ++i, ++rows) {
+    const auto e = ends(lines[i]);
+    ASSERT_EQ(e.size(), 5u) << lines[i];
+    // Numbers are right-aligned under their headers (record_bytes, sample_bytes, retained).
+    for (std::size_t c = 2; c < 5; ++c) EXPECT_EQ(e[c], h[c]) << "column " << c << ":\n" << lines[head] << "\n" << lines[i];
+    // The codec column is left-aligned: the record_bytes column starts after it in every row.
+    EXPECT_LT(e[1], h[2] - std::string("record_bytes").size() + 1) << lines[i];
+  }
+  EXPECT_GT(rows, 1u) << t.out;
 }
 
 TEST(CliCodec, DecompressRegionAndSlice) {
