@@ -255,7 +255,24 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
   o.traversal.time_budget_ms = 0;
   o.traversal.keep_page_cache = false;
   RenderResult frame;  // reused by every frame: no per-frame image allocation
+  // Progress: frames done over the most the sweep can draw (the standard frame, the scan, the
+  // bisections, the fill-rate frames, then each level's cold, warm-up and timed frames);
+  // cached probes draw nothing, so the share may jump, and it ends at 1.
+  std::vector<double> scan;  // the doubling scan's thresholds, 2^-10 .. max_error
+  for (double e = std::ldexp(1.0, -10); e <= sw.max_error * (1 + 1e-12); e *= 2) scan.push_back(e);
+  const double total_frames = 1.0 + static_cast<double>(scan.size()) + 4.0 * sw.bisection_steps + 12.0 + 5.0 * (2 + std::max(1, sw.frames));
+  double frames_done = 0, reported = 0;
+  auto frame_done = [&](double n = 1) {
+    frames_done += n;
+    if (!sw.progress) return;
+    const double f = std::min(1.0, frames_done / total_frames);
+    if (f > reported) {
+      reported = f;
+      sw.progress(f);
+    }
+  };
   if (auto st = render_file(renderer, reader, o, frame); !st) return st;  // cold; also a warm-up
+  frame_done();
   const Image8 std8 = to_rgb8(frame.image);
 
   // Probes and timed frames reuse the decoded pages (keep_page_cache): the threshold
@@ -272,6 +289,7 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
       failure = st;
       return {99, 0, 0};
     }
+    frame_done();
     auto d = image_difference(std8, to_rgb8(frame.image));
     Probe pr = d ? Probe{d->level, d->rme2, d->mae} : Probe{99, 0, 0};
     probes[e] = pr;
@@ -281,8 +299,6 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
   // Doubling scan 2^-10 .. max_error, then per level a bisection (geometric midpoints) between
   // the largest scanned threshold that passes and the next scanned one, which fails: the
   // largest threshold found whose image meets both the level's rme2 and mae bounds.
-  std::vector<double> scan;
-  for (double e = std::ldexp(1.0, -10); e <= sw.max_error * (1 + 1e-12); e *= 2) scan.push_back(e);
   for (double e : scan) {
     probe(e);
     if (!failure) return failure;
@@ -341,6 +357,7 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
       if (!e) return e.status();
       auto b = time_frame(64, frags);
       if (!b) return b.status();
+      frame_done(2);
       if (f == 0) continue;
       empty.push_back(*e);
       full.push_back(*b);
@@ -360,6 +377,7 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
     // Cold frame: the page cache dropped, so bytes_read is what this level reads of the file.
     p.traversal.keep_page_cache = false;
     if (auto st = render_file(renderer, reader, p, frame); !st) return st;
+    frame_done();
     l.bytes_read = frame.stats.bytes_read;
     l.pages_decoded = frame.stats.pages_decoded;
     l.cold_ms = frame.stats.render_ms;
@@ -369,6 +387,7 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
     std::vector<double> ms, cpu;
     for (int f = 0; f < 1 + std::max(1, sw.frames); ++f) {
       if (auto st = render_file(renderer, reader, p, frame); !st) return st;
+      frame_done();
       if (f == 0) continue;
       ms.push_back(frame.stats.render_ms);
       cpu.push_back(frame.stats.cpu_ms);
@@ -401,6 +420,7 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
     t.max_depth = 0;
     (void)mdt::traverse(reader, t, [](const mdt::DrawNode&) {});
   }
+  if (sw.progress && reported < 1) sw.progress(1.0);
   return out;
 }
 

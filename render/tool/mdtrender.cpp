@@ -14,14 +14,16 @@
 #include <cerrno>
 #include <cmath>
 #include <csignal>
-#include <cstring>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <iostream>
 #include <new>
 #include <optional>
 #include <string>
 #include <vector>
+
+#include <unistd.h>
 
 #if defined(__GLIBC__)
 #include <malloc.h>
@@ -461,7 +463,24 @@ int run_sweep(int argc, char** argv) {
     auto renderer = Renderer::create();
     if (!renderer) return fail(renderer.status().to_string());
     renderer->set_opacity_mode(c.opacity == "per-vertex" ? OpacityMode::per_vertex : OpacityMode::per_fragment);
+    // A sweep draws some 80 frames (about a minute on a 256^3 file): on a terminal, a
+    // progress line on stderr, erased before anything else is printed.
+    const bool show = !c.quiet && ::isatty(STDERR_FILENO) == 1;
+    int shown = -1;  // the percentage on the line
+    if (show) {
+      sw.progress = [&shown](double f) {
+        const int pct = static_cast<int>(f * 100);
+        if (pct == shown) return;
+        shown = pct;
+        std::fprintf(stderr, "\rmdtrender sweep: %3d %%", pct);
+        std::fflush(stderr);
+      };
+    }
     auto levels = sweep(*renderer, s->reader, s->opt, sw);
+    if (show) {
+      std::fputs("\r\033[K", stderr);
+      std::fflush(stderr);
+    }
     if (!levels) return fail(levels.status().to_string());
     if (c.json) {
       json j;

@@ -406,9 +406,16 @@ TEST_F(FileRenderTest, SweepFindsErrorLevels) {
   SweepOptions sw;
   sw.frames = 1;
   sw.bisection_steps = 4;
+  std::vector<double> shares;  // the progress callback's calls
+  sw.progress = [&](double f) { shares.push_back(f); };
   auto levels = sweep(*renderer_, f->reader, options(96), sw);
   ASSERT_TRUE(levels.is_ok()) << levels.status().to_string();
   ASSERT_EQ(levels->size(), 5u);
+  // Progress: more than a few calls, strictly increasing, within (0, 1], the last exactly 1.
+  ASSERT_GT(shares.size(), 10u);
+  EXPECT_GT(shares.front(), 0);
+  for (std::size_t i = 1; i < shares.size(); ++i) EXPECT_GT(shares[i], shares[i - 1]) << i;
+  EXPECT_EQ(shares.back(), 1.0);
   EXPECT_EQ((*levels)[0].level, 0);
   EXPECT_EQ((*levels)[0].error, 0);
   EXPECT_EQ((*levels)[0].rme2, 0);

@@ -2,6 +2,7 @@
 // renderer's clipping and coverage callbacks, and the Table 3 error-level sweep (§8.2).
 #pragma once
 
+#include <functional>
 #include <optional>
 #include <vector>
 
@@ -97,6 +98,9 @@ struct SweepOptions {
   int frames = 5;
   double max_error = 16;       // largest threshold tried (relative to sigma)
   int bisection_steps = 7;     // per level, after a doubling scan 2^-10 .. max_error
+  // Called after each frame with the share of the sweep's frames done (0..1, never
+  // decreasing; 1 once at the end): for a progress line. Empty: not called.
+  std::function<void(double)> progress;
 };
 // Level 0 first, then levels 1..4: for each, the largest threshold (found by a doubling
 // scan then bisection on a log scale) whose image is within that level (rme2 and mae
