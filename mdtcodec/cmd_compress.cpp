@@ -78,8 +78,8 @@ int run_compress(const CompressArgs& a) {
   if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);
   // An .mdt file under a volume's name is a swapped or mistyped argument, and would pass for a
   // volume later.
-  if (kind_of(a.out) == FileKind::nrrd || kind_of(a.out) == FileKind::raw)
-    return usage_error(a.out, "is a volume file name (.nhdr, .nrrd, .raw); compress writes an .mdt file");
+  if (kind_of(a.out) == FileKind::volume || kind_of(a.out) == FileKind::raw)
+    return usage_error(a.out, "is a volume file name (" + std::string(kVolumeNames) + ", .raw); compress writes an .mdt file");
   if (!a.importance.empty())
     if (auto s = check_distinct(a.importance, a.out); !s) return fail(a.out, s, kExitUsage);
 
@@ -165,7 +165,7 @@ int run_compress(const CompressArgs& a) {
 Command add_compress(CLI::App& app) {
   auto a = std::make_shared<CompressArgs>();
   CLI::App* c =
-      app.add_subcommand("compress", "Encode a volume (.nhdr, .nrrd, .raw) into an .mdt file");
+      app.add_subcommand("compress", "Encode a volume (" + std::string(kVolumeNames) + ", .raw) into an .mdt file");
   c->add_option("IN", a->in, "Input volume")->required();
   c->add_option("OUT", a->out, "Output .mdt file (written atomically)")->required();
   add_raw_options(c, a->raw);

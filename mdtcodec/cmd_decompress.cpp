@@ -48,13 +48,11 @@ mdt::Result<std::pair<int, uint64_t>> parse_slice(const std::string& text,
 int run_decompress(const DecompressArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
   if (std::isnan(a.error)) return usage_error("--error", "must be a number (< 0: the file's own bound)");
-  if (kind_of(a.out) != FileKind::nrrd && kind_of(a.out) != FileKind::raw)
-    return usage_error(a.out, "the output must be .nhdr, .nrrd or .raw");
-  // Options the output would silently ignore.
-  if (a.gzip && kind_of(a.out) == FileKind::raw)
-    return usage_error("--gzip", "applies to NRRD outputs (.nhdr, .nrrd); a .raw output is written uncompressed");
+  if (kind_of(a.out) != FileKind::volume && kind_of(a.out) != FileKind::raw)
+    return usage_error(a.out, "the output must be " + std::string(kVolumeNames) + " or .raw");
+  if (auto s = check_output_options(a.out, a.gzip); !s) return fail(a.gzip ? "--gzip" : a.out, s, kExitUsage);
   if (a.endian == "big" && kind_of(a.out) != FileKind::raw)
-    return usage_error("--endian", "applies to .raw outputs; NRRD outputs are little-endian and say so in their header");
+    return usage_error("--endian", "applies to .raw outputs; volume files are little-endian and say so in their header");
   if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);
   auto reader = mdt::Reader::open(a.in);
   if (!reader) return fail(a.in, reader.status());
@@ -135,9 +133,9 @@ int run_decompress(const DecompressArgs& a) {
 Command add_decompress(CLI::App& app) {
   auto a = std::make_shared<DecompressArgs>();
   CLI::App* c =
-      app.add_subcommand("decompress", "Decode an .mdt file into a volume (.nhdr, .nrrd, .raw)");
+      app.add_subcommand("decompress", "Decode an .mdt file into a volume (" + std::string(kVolumeNames) + ", .raw)");
   c->add_option("IN", a->in, "Input .mdt file")->required();
-  c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd or .raw")
+  c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd, .nii, .nii.gz, .mha, .mhd (+ .raw beside it) or .raw")
       ->required();
   c->add_option("--error", a->error,
                 "Coarser error relative to sigma: nodes whose model is within it of the original are "
@@ -154,7 +152,7 @@ Command add_decompress(CLI::App& app) {
   c->add_option("--endian", a->endian, "Byte order of a .raw output")
       ->check(CLI::IsMember({"little", "big"}))
       ->capture_default_str();
-  c->add_flag("--gzip", a->gzip, "NRRD output: gzip encoding");
+  c->add_flag("--gzip", a->gzip, "Compressed output: NRRD gzip encoding, MetaImage CompressedData (for NIfTI, name it .nii.gz)");
   c->add_option("-T,--threads", a->threads,
                 "Threads for the page decodes at the file's bound (0 = one per hardware thread)")
       ->check(CLI::Range(0u, 256u))

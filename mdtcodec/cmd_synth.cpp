@@ -24,8 +24,9 @@ int run_synth(const SynthArgs& a) {
                            "' (marschner-lobb, mandelbrot, blobs, constant, noise, ramp, blobs4d, labels)");
   const auto type = mdt::parse_sample_type(a.type);
   if (!type) return usage_error("--type", "unknown sample type '" + a.type + "'");
-  if (kind_of(a.out) != FileKind::nrrd && kind_of(a.out) != FileKind::raw)
-    return usage_error(a.out, "the output must be .nhdr, .nrrd or .raw");
+  if (kind_of(a.out) != FileKind::volume && kind_of(a.out) != FileKind::raw)
+    return usage_error(a.out, "the output must be " + std::string(kVolumeNames) + " or .raw");
+  if (auto s = check_output_options(a.out, a.gzip); !s) return fail(a.gzip ? "--gzip" : a.out, s, kExitUsage);
   mdt::SynthOptions opt;
   opt.dims = a.size;
   // One extent means a cube: N^3, or N^4 for the 4-D time series.
@@ -63,11 +64,11 @@ int run_synth(const SynthArgs& a) {
 
 Command add_synth(CLI::App& app) {
   auto a = std::make_shared<SynthArgs>();
-  CLI::App* c = app.add_subcommand("synth", "Write a synthetic volume (.nhdr, .nrrd or .raw)");
+  CLI::App* c = app.add_subcommand("synth", "Write a synthetic volume (" + std::string(kVolumeNames) + " or .raw)");
   c->add_option("KIND", a->kind,
                 "marschner-lobb | mandelbrot | blobs | constant | noise | ramp | blobs4d | labels")
       ->required();
-  c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd or .raw")
+  c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd, .nii, .nii.gz, .mha, .mhd (+ .raw beside it) or .raw")
       ->required();
   c->add_option("--size", a->size, "Extents N[,N...]; one N means N^3 (N^4 for blobs4d)")
       ->delimiter(',')
@@ -78,7 +79,7 @@ Command add_synth(CLI::App& app) {
       ->capture_default_str();
   c->add_option("--seed", a->seed, "Seed of the seeded kinds")->capture_default_str();
   c->add_option("--value", a->value, "constant: the value")->capture_default_str();
-  c->add_flag("--gzip", a->gzip, "NRRD output: gzip encoding");
+  c->add_flag("--gzip", a->gzip, "Compressed output: NRRD gzip encoding, MetaImage CompressedData (for NIfTI, name it .nii.gz)");
   return {c, [a] { return run_synth(*a); }};
 }
 

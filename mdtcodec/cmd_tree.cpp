@@ -107,7 +107,7 @@ Command add_tree(CLI::App& app) {
   auto a = std::make_shared<TreeArgs>();
   CLI::App* c = app.add_subcommand(
       "tree", "Build a volume's full BON tree and print nodes and nodal error per level");
-  c->add_option("IN", a->in, "Input volume (.nhdr, .nrrd, .raw) or .mdt file")->required();
+  c->add_option("IN", a->in, "Input volume (" + std::string(kVolumeNames) + ", .raw) or .mdt file")->required();
   add_raw_options(c, a->raw);
   c->add_option("--model", a->model, "Node model: mean | voxel-linear | cell-linear")
       ->capture_default_str();

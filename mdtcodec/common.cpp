@@ -22,22 +22,29 @@ std::string lower(std::string s) {
   return s;
 }
 
-// The detached data file write_nrrd would write beside a .nhdr header.
+// The detached data file write_nrrd (.nhdr) or write_metaimage (.mhd) would write beside a
+// header, and the image file of a NIfTI .hdr.
 std::vector<fs::path> data_siblings(const fs::path& p) {
-  if (lower(p.extension().string()) != ".nhdr") return {};
-  fs::path raw = p, gz = p;
-  raw.replace_extension(".raw");
-  gz.replace_extension(".raw.gz");
-  return {raw, gz};
+  const std::string ext = lower(p.extension().string());
+  auto with = [&](const char* e) {
+    fs::path q = p;
+    q.replace_extension(e);
+    return q;
+  };
+  if (ext == ".nhdr") return {with(".raw"), with(".raw.gz")};
+  if (ext == ".mhd") return {with(".raw"), with(".zraw")};
+  if (ext == ".hdr") return {with(".img"), with(".img.gz")};
+  return {};
 }
 
-// The data file a detached NRRD header names in its 'data file' field, if it names one: the
-// header alone does not say it is the .raw beside it. Best effort: a header the library cannot
-// read names nothing here (reading it will report the problem).
+// The data file a detached NRRD or MetaImage header names ('data file', ElementDataFile), if
+// it names one: the header alone does not say it is the .raw beside it. Best effort: a header
+// the library cannot read names nothing here (reading it will report the problem).
 std::vector<fs::path> named_data_file(const fs::path& p) {
   const std::string ext = lower(p.extension().string());
-  if (ext != ".nhdr" && ext != ".nrrd") return {};
-  auto d = mdt::nrrd_data_file(p.string());
+  mdt::Result<std::string> d = std::string{};
+  if (ext == ".nhdr" || ext == ".nrrd") d = mdt::nrrd_data_file(p.string());
+  else if (ext == ".mhd" || ext == ".mha") d = mdt::metaimage_data_file(p.string());
   if (!d || d->empty()) return {};
   return {fs::path(*d)};
 }
@@ -84,10 +91,14 @@ void note(int level, const std::string& line) {
 // ---- Volumes ---------------------------------------------------------------------------
 
 FileKind kind_of(const std::string& path) {
-  const std::string ext = lower(fs::path(path).extension().string());
-  if (ext == ".nhdr" || ext == ".nrrd") return FileKind::nrrd;
-  if (ext == ".raw") return FileKind::raw;
-  if (ext == ".mdt") return FileKind::mdt;
+  switch (mdt::volume_format_of(path)) {
+    case mdt::VolumeFormat::nrrd:
+    case mdt::VolumeFormat::nifti:
+    case mdt::VolumeFormat::metaimage: return FileKind::volume;
+    case mdt::VolumeFormat::raw: return FileKind::raw;
+    default: break;
+  }
+  if (lower(fs::path(path).extension().string()) == ".mdt") return FileKind::mdt;
   return FileKind::unknown;
 }
 
@@ -116,7 +127,7 @@ mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& ra
     const mdt::Endian e = raw.endian == "big" ? mdt::Endian::big : mdt::Endian::little;
     return mdt::read_raw(path, *type, raw.dims, e);
   }
-  if (kind == FileKind::nrrd) return mdt::read_volume(path);
+  if (kind == FileKind::volume) return mdt::read_volume(path);
   if (kind == FileKind::mdt && allow_mdt) {
     auto reader = mdt::Reader::open(path);
     if (!reader) return reader.status();
@@ -128,17 +139,23 @@ mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& ra
   return mdt::Status(
       mdt::Error::unsupported,
       "unknown input type '" + fs::path(path).extension().string() +
-          (allow_mdt ? "' (expected .nhdr, .nrrd, .mdt, or .raw with --dims and --type)"
-                     : "' (expected .nhdr, .nrrd, or .raw with --dims and --type)"));
+          "' (expected " + kVolumeNames + (allow_mdt ? ", .mdt" : "") + ", or .raw with --dims and --type)");
 }
 
 mdt::Status save_volume(const mdt::Volume& v, const std::string& path, const OutputOptions& opt) {
   const std::string ext = lower(fs::path(path).extension().string());
-  if (ext == ".nhdr" || ext == ".nrrd") {
+  const mdt::VolumeFormat format = mdt::volume_format_of(path);
+  if (format == mdt::VolumeFormat::nrrd) {
     mdt::NrrdWriteOptions w;
     w.gzip = opt.gzip;
     w.detached = ext == ".nhdr";
     return mdt::write_nrrd(v, path, w);
+  }
+  if (format == mdt::VolumeFormat::nifti) return mdt::write_nifti(v, path);
+  if (format == mdt::VolumeFormat::metaimage) {
+    mdt::MetaImageWriteOptions w;
+    w.compress = opt.gzip;
+    return mdt::write_metaimage(v, path, w);
   }
   if (ext == ".raw") {
     std::vector<uint8_t> bytes(v.data(), v.data() + v.byte_size());
@@ -151,7 +168,19 @@ mdt::Status save_volume(const mdt::Volume& v, const std::string& path, const Out
     return mdt::write_file_atomic(path, bytes);
   }
   return {mdt::Error::unsupported, "unknown output type '" + fs::path(path).extension().string() +
-                                       "' (expected .nhdr, .nrrd or .raw)"};
+                                       "' (expected " + kVolumeNames + " or .raw)"};
+}
+
+mdt::Status check_output_options(const std::string& path, bool gzip) {
+  const std::string ext = lower(fs::path(path).extension().string());
+  if (mdt::volume_format_of(path) == mdt::VolumeFormat::nifti && ext == ".hdr")
+    return {mdt::Error::invalid_argument, "NIfTI output is a single file: name it .nii or .nii.gz, not .hdr"};
+  if (!gzip) return {};
+  if (kind_of(path) == FileKind::raw)
+    return {mdt::Error::invalid_argument, "applies to volume files with a header; a .raw output is written uncompressed"};
+  if (mdt::volume_format_of(path) == mdt::VolumeFormat::nifti)
+    return {mdt::Error::invalid_argument, ext == ".gz" ? "a .nii.gz output is gzipped already" : "a NIfTI output is gzipped by its name: write .nii.gz"};
+  return {};
 }
 
 uint64_t input_size_hint(const std::string& path) {

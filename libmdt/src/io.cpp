@@ -67,6 +67,68 @@ Result<std::vector<uint8_t>> gzip_bytes(std::span<const uint8_t> in) {
   return out;
 }
 
+Result<GzReader> GzReader::open(const std::string& path, const std::string& what) {
+  auto opened = open_regular_nowait(path);
+  if (!opened) return opened.status();
+  gzFile gz = ::gzdopen(opened.value(), "rb");
+  if (!gz) {
+    ::close(opened.value());
+    return {Error::io_open, "cannot open " + path + ": zlib could not start reading it"};
+  }
+  ::gzbuffer(gz, 1 << 17);
+  GzReader r(gz, what);
+  // gzdirect tells a plain file from a gzip one only after the first read: look ahead one byte.
+  const int c = gzgetc(gz);  // a macro in zlib.h
+  if (c >= 0) ::gzungetc(c, gz);
+  r.compressed_ = ::gzdirect(gz) == 0;
+  return r;
+}
+
+GzReader::GzReader(GzReader&& o) noexcept : gz_(o.gz_), what_(std::move(o.what_)), pos_(o.pos_), compressed_(o.compressed_) {
+  o.gz_ = nullptr;
+}
+
+GzReader::~GzReader() {
+  if (gz_) ::gzclose_r(static_cast<gzFile>(gz_));
+}
+
+Status GzReader::read(uint8_t* dst, uint64_t n, const std::string& part) {
+  gzFile gz = static_cast<gzFile>(gz_);
+  uint64_t done = 0;
+  while (done < n) {
+    const unsigned chunk = static_cast<unsigned>(std::min<uint64_t>(n - done, uint64_t{1} << 30));
+    const int got = ::gzread(gz, dst + done, chunk);
+    if (got < 0) {
+      int err = 0;
+      const char* msg = ::gzerror(gz, &err);
+      if (err == Z_ERRNO) return {Error::io_read, "cannot read " + what_ + ": " + errno_text(errno)};
+      return {Error::corrupt_data, what_ + ": gzip data is corrupt (" + std::string(msg ? msg : "inflate error") + ")"};
+    }
+    if (got == 0) {
+      int err = 0;
+      const char* msg = ::gzerror(gz, &err);
+      if (err == Z_BUF_ERROR || (err != Z_OK && err != Z_STREAM_END))
+        return {Error::short_data, what_ + ": the gzip stream ends early, in " + part + " (" +
+                                       std::string(msg ? msg : "unexpected end") + ")"};
+      return {Error::short_data, what_ + " ends in " + part + ": " + std::to_string(done) + " of " +
+                                     std::to_string(n) + " bytes are there"};
+    }
+    done += static_cast<uint64_t>(got);
+    pos_ += static_cast<uint64_t>(got);
+  }
+  return Status::ok();
+}
+
+Status GzReader::skip(uint64_t n, const std::string& part) {
+  uint8_t buf[1 << 14];
+  while (n > 0) {
+    const uint64_t m = std::min<uint64_t>(n, sizeof buf);
+    if (auto st = read(buf, m, part); !st) return st;
+    n -= m;
+  }
+  return Status::ok();
+}
+
 }  // namespace internal
 
 namespace {
@@ -260,12 +322,32 @@ Status write_raw(const Volume& v, const std::string& path, Endian endian) {
   return write_file_atomic(path, bytes);
 }
 
+VolumeFormat volume_format_of(const std::string& path) noexcept {
+  std::string name;
+  try {
+    name = std::filesystem::path(path).filename().string();
+  } catch (...) {
+    return VolumeFormat::unknown;
+  }
+  for (auto& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  auto ends = [&](std::string_view s) { return name.size() > s.size() && name.ends_with(s); };
+  if (ends(".nhdr") || ends(".nrrd")) return VolumeFormat::nrrd;
+  if (ends(".nii") || ends(".nii.gz") || ends(".hdr") || ends(".hdr.gz")) return VolumeFormat::nifti;
+  if (ends(".mha") || ends(".mhd")) return VolumeFormat::metaimage;
+  if (ends(".raw")) return VolumeFormat::raw;
+  return VolumeFormat::unknown;
+}
+
 Result<Volume> read_volume(const std::string& path, const VolumeLimits& limits) {
-  std::string ext = std::filesystem::path(path).extension().string();
-  for (auto& c : ext) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  if (ext == ".nhdr" || ext == ".nrrd") return read_nrrd(path, limits);
+  switch (volume_format_of(path)) {
+    case VolumeFormat::nrrd: return read_nrrd(path, limits);
+    case VolumeFormat::nifti: return read_nifti(path, limits);
+    case VolumeFormat::metaimage: return read_metaimage(path, limits);
+    default: break;
+  }
   return {Error::unsupported, "cannot tell the format of " + path +
-                                  " from its extension (expected .nhdr or .nrrd; use read_raw for headerless data)"};
+                                  " from its name (expected .nhdr, .nrrd, .nii, .nii.gz, .hdr, .mha or .mhd; use "
+                                  "read_raw for headerless data)"};
 }
 
 }  // namespace mdt

@@ -1,5 +1,5 @@
 // Reading and writing volumes: NRRD (detached .nhdr + data file, attached .nrrd; raw and
-// gzip encodings; either endianness) and headerless raw. Also the atomic file writer used
+// gzip encodings; either endianness), NIfTI-1, MetaImage and headerless raw. Also the atomic file writer used
 // by every tool: nothing is ever left half-written.
 #pragma once
 
@@ -38,12 +38,66 @@ struct NrrdWriteOptions {
 // first). Samples are always written little-endian, so the bytes do not depend on the host.
 Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptions& opt = {});
 
+// NIfTI-1 (.nii, .nii.gz; a .hdr + .img pair, either gzipped): scalar u8, i8, u16, i16,
+// u32, i32, f32 and f64 samples, either byte order, 1-7 axes (trailing extents of 1 past the
+// third axis are dropped). The sform (else the qform; sform_code or qform_code > 0) gives
+// Volume::frame() in "right-anterior-superior" space for the first three axes, and their
+// spacings; otherwise pixdim gives the spacing (0 reads as 1). Axes 0-2 get kind "space",
+// axis 3 kind "time"; xyzt_units give the units, descrip SampleInfo::content, and a
+// non-trivial scl_slope / scl_inter and intent the metadata keys "nifti.scl_slope",
+// "nifti.scl_inter", "nifti.intent_code", "nifti.intent_name" (the samples are kept as
+// stored). Errors: io_open, parse_error (not NIfTI-1: bad sizeof_hdr or magic),
+// unsupported (NIfTI-2, complex, RGB or 64-bit integer datatypes), corrupt_data (bad dim,
+// bitpix, vox_offset, non-finite transform), short_data, limit_exceeded.
+Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits = {});
+// Writes a single-file NIfTI-1 (.nii, or gzipped .nii.gz by the name), little-endian,
+// vox_offset 352, no extensions. A 3-D RAS or LPS frame of the first three axes is written
+// as the sform (sform_code 1, converted to RAS); other frames are not expressible and only
+// the spacings (pixdim) are kept. Metadata keys of read_nifti are written back. Errors:
+// invalid_argument (another name), unsupported (more than 7 axes, an extent over 32767),
+// and those of write_file_atomic.
+Status write_nifti(const Volume& v, const std::string& path);
+
+// MetaImage (ITK MetaIO: .mha with ElementDataFile = LOCAL, .mhd naming a data file beside
+// it; HeaderSize honoured, -1 = the data end the file): ElementType MET_UCHAR, MET_CHAR,
+// MET_USHORT, MET_SHORT, MET_UINT, MET_INT, MET_FLOAT, MET_DOUBLE, one channel, binary,
+// either byte order, raw or zlib CompressedData. Offset and TransformMatrix (row j: axis j's
+// direction; aliases Origin, Position, Rotation, Orientation) with ElementSpacing give
+// Volume::frame() (3-D: "left-posterior-superior", ITK's world space; otherwise an unnamed
+// space of the volume's rank); fields it does not interpret (Modality, Comment, ...) become
+// metadata. Errors: io_open, parse_error (malformed or missing field, named with its line),
+// unsupported (LIST or numbered data files, ASCII data, other element types, several
+// channels), corrupt_data (damaged compressed data), short_data, limit_exceeded.
+Result<Volume> read_metaimage(const std::string& path, const VolumeLimits& limits = {});
+// The data file a .mhd header names (resolved against its directory), or "" for LOCAL data.
+Result<std::string> metaimage_data_file(const std::string& path);
+
+struct MetaImageWriteOptions {
+  bool compress = false;  // CompressedData = True (zlib)
+};
+// Writes .mha (data inside) or .mhd with its data beside it (name.raw, or name.zraw when
+// compressed), little-endian, both files atomically (data first). A frame whose space has
+// the volume's rank and gives every axis a direction is written as Offset and
+// TransformMatrix (3-D RAS converted to LPS); otherwise only ElementSpacing. Metadata whose
+// keys are plain words (letters, digits, '_', '.', '-') are written as fields.
+Status write_metaimage(const Volume& v, const std::string& path, const MetaImageWriteOptions& opt = {});
+
 // Headerless raw samples, x fastest. The file size must equal the declared size exactly.
 Result<Volume> read_raw(const std::string& path, SampleType type, std::span<const uint64_t> dims,
                         Endian endian = Endian::little, const VolumeLimits& limits = {});
 Status write_raw(const Volume& v, const std::string& path, Endian endian = Endian::little);
 
-// Reads .nhdr/.nrrd by extension. (Raw needs dims and type: use read_raw.)
+// Volume file formats, told by the file name (case-insensitive).
+enum class VolumeFormat : uint8_t {
+  unknown = 0,
+  nrrd,       // .nhdr, .nrrd
+  nifti,      // .nii, .nii.gz, .hdr (+ .img)
+  metaimage,  // .mha, .mhd
+  raw,        // .raw (headerless: needs dims and type)
+};
+VolumeFormat volume_format_of(const std::string& path) noexcept;
+
+// Reads a NRRD, NIfTI-1 or MetaImage file by its name. (Raw needs dims and type: use read_raw.)
 Result<Volume> read_volume(const std::string& path, const VolumeLimits& limits = {});
 
 // Writes bytes to a temporary file in the target's directory, fsyncs it and renames it over

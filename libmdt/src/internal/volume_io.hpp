@@ -35,6 +35,32 @@ int open_read_nowait(const std::string& path) noexcept;
 // ("cannot open P: reason" or "cannot read P: not a regular file"); its size in *size if given.
 Result<int> open_regular_nowait(const std::string& path, uint64_t* size = nullptr);
 
+// A file read through zlib's gz interface, which also reads an uncompressed file as it is
+// (gzip is recognised by its magic, not by the name). Opened like a data file (regular files
+// only, never waiting on a FIFO). `what` names it in messages.
+class GzReader {
+ public:
+  static Result<GzReader> open(const std::string& path, const std::string& what);
+  GzReader(GzReader&& o) noexcept;
+  GzReader& operator=(GzReader&&) = delete;
+  GzReader(const GzReader&) = delete;
+  ~GzReader();
+  // Exactly n bytes into dst: short_data when the (decompressed) file ends first, naming
+  // `part` ("the header", "the samples") and how many bytes there were; corrupt_data for a
+  // damaged gzip stream; io_read on a read error.
+  Status read(uint8_t* dst, uint64_t n, const std::string& part);
+  Status skip(uint64_t n, const std::string& part);
+  uint64_t position() const noexcept { return pos_; }
+  bool compressed() const noexcept { return compressed_; }
+
+ private:
+  GzReader(void* gz, std::string what) : gz_(gz), what_(std::move(what)) {}
+  void* gz_ = nullptr;  // gzFile
+  std::string what_;
+  uint64_t pos_ = 0;
+  bool compressed_ = false;
+};
+
 // write_file_atomic in two steps, so that a writer of two files (a detached NRRD header and
 // its data) can write both before replacing either. write_temp_file: the same checks on
 // `path`, then the bytes in a new fsynced temporary file beside it (removed on failure);

@@ -1,0 +1,485 @@
+// MetaImage reader and writer (ITK's MetaIO text header, https://itk.org/Wiki/ITK/MetaIO):
+// .mha (the data after the header, ElementDataFile = LOCAL) and .mhd (a data file named by
+// ElementDataFile), raw or zlib-compressed (CompressedData), either byte order, scalar
+// sample types. Offset, TransformMatrix and ElementSpacing give Volume::frame() in ITK's
+// LPS space (3-D) or an unnamed space of the volume's rank.
+#include <sys/stat.h>
+#include <unistd.h>
+#include <zlib.h>
+
+#include <algorithm>
+#include <array>
+#include <cctype>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "internal/volume_io.hpp"
+#include "mdt/io.hpp"
+
+namespace mdt {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr std::size_t kMaxLineBytes = 1 << 16;
+constexpr std::size_t kMaxHeaderBytes = 1 << 20;
+constexpr const char* kLps = "left-posterior-superior";
+constexpr const char* kRas = "right-anterior-superior";
+
+struct FileCloser {
+  void operator()(std::FILE* f) const noexcept { std::fclose(f); }
+};
+using File = std::unique_ptr<std::FILE, FileCloser>;
+
+Result<File> open_file(const std::string& path) {
+  auto fd = internal::open_regular_nowait(path);
+  if (!fd) return fd.status();
+  File f(::fdopen(fd.value(), "rb"));
+  if (!f) {
+    ::close(fd.value());
+    return {Error::io_open, "cannot open " + path};
+  }
+  return f;
+}
+
+struct ElementType {
+  const char* name;
+  SampleType type;
+};
+constexpr std::array<ElementType, 8> kTypes{{{"MET_UCHAR", SampleType::u8},
+                                             {"MET_CHAR", SampleType::i8},
+                                             {"MET_USHORT", SampleType::u16},
+                                             {"MET_SHORT", SampleType::i16},
+                                             {"MET_UINT", SampleType::u32},
+                                             {"MET_INT", SampleType::i32},
+                                             {"MET_FLOAT", SampleType::f32},
+                                             {"MET_DOUBLE", SampleType::f64}}};
+
+std::string_view trim(std::string_view s) {
+  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.front()))) s.remove_prefix(1);
+  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.back()))) s.remove_suffix(1);
+  return s;
+}
+
+std::string lower(std::string_view s) {
+  std::string r(s);
+  for (auto& c : r) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return r;
+}
+
+std::vector<std::string_view> words(std::string_view s) {
+  std::vector<std::string_view> w;
+  std::size_t i = 0;
+  while (i < s.size()) {
+    while (i < s.size() && std::isspace(static_cast<unsigned char>(s[i]))) ++i;
+    std::size_t j = i;
+    while (j < s.size() && !std::isspace(static_cast<unsigned char>(s[j]))) ++j;
+    if (j > i) w.push_back(s.substr(i, j - i));
+    i = j;
+  }
+  return w;
+}
+
+struct Header {
+  int ndims = 0;
+  std::vector<uint64_t> dims;
+  std::optional<SampleType> type;
+  std::vector<double> spacing, offset, matrix;
+  bool msb = false, compressed = false;
+  int64_t header_size = 0;  // for a data file: bytes before the data (-1: the data end the file)
+  std::string data_file;    // "LOCAL" or a file name
+  std::vector<std::pair<std::string, std::string>> extra;  // fields we do not interpret
+};
+
+Status parse_err(const std::string& what, std::size_t line, const std::string& msg) {
+  return {Error::parse_error, what + ": line " + std::to_string(line) + ": " + msg};
+}
+
+Status parse_numbers(const std::string& what, std::size_t line, std::string_view key, std::string_view value,
+                     std::size_t count, std::vector<double>& out) {
+  out.clear();
+  for (auto w : words(value)) {
+    double d = 0;
+    const auto r = std::from_chars(w.data(), w.data() + w.size(), d);
+    if (r.ec != std::errc() || r.ptr != w.data() + w.size() || !std::isfinite(d))
+      return parse_err(what, line, std::string(key) + ": '" + std::string(w.substr(0, 40)) + "' is not a finite number");
+    out.push_back(d);
+  }
+  if (count && out.size() != count)
+    return parse_err(what, line, std::string(key) + " has " + std::to_string(out.size()) + " values, not " +
+                                     std::to_string(count));
+  return Status::ok();
+}
+
+Result<bool> parse_bool(const std::string& what, std::size_t line, std::string_view key, std::string_view value) {
+  const std::string v = lower(value);
+  if (v == "true" || v == "1") return true;
+  if (v == "false" || v == "0") return false;
+  return parse_err(what, line, std::string(key) + " is '" + std::string(value.substr(0, 40)) + "', not True or False");
+}
+
+// Reads header lines up to and including ElementDataFile; `f` is left at the byte after it.
+Result<Header> read_header(std::FILE* f, const std::string& what) {
+  Header h;
+  std::size_t line_no = 0, total = 0;
+  std::string line;
+  bool have_dims = false, have_type = false, have_ndims = false;
+  while (true) {
+    line.clear();
+    int c;
+    while ((c = std::fgetc(f)) != EOF && c != '\n') {
+      if (line.size() >= kMaxLineBytes) return parse_err(what, line_no + 1, "line longer than 64 KiB");
+      line.push_back(static_cast<char>(c));
+    }
+    if (c == EOF && std::ferror(f)) return Status{Error::io_read, "cannot read " + what};
+    if (c == EOF && line.empty()) return Status{Error::parse_error, what + ": the header ends without ElementDataFile"};
+    ++line_no;
+    total += line.size() + 1;
+    if (total > kMaxHeaderBytes) return Status{Error::parse_error, what + ": header longer than 1 MiB (no ElementDataFile?)"};
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    std::string_view l = trim(line);
+    if (l.empty()) continue;
+    const auto eq = l.find('=');
+    if (eq == std::string_view::npos) {
+      if (line_no == 1) return Status{Error::parse_error, what + ": not a MetaImage header (no 'Key = Value' first line)"};
+      return parse_err(what, line_no, "no '=' in '" + std::string(l.substr(0, 40)) + "'");
+    }
+    const std::string_view key = trim(l.substr(0, eq)), value = trim(l.substr(eq + 1));
+    const std::string k = lower(key);
+    if (line_no == 1 && k != "objecttype" && k != "ndims")
+      return Status{Error::parse_error, what + ": not a MetaImage header (starts with '" + std::string(key.substr(0, 40)) +
+                                            "', not ObjectType or NDims)"};
+    if (k == "objecttype") {
+      if (lower(value) != "image")
+        return Status{Error::unsupported, what + ": ObjectType " + std::string(value.substr(0, 40)) + " (only Image is read)"};
+    } else if (k == "ndims") {
+      const auto w = words(value);
+      int n = 0;
+      if (w.size() != 1 || std::from_chars(w[0].data(), w[0].data() + w[0].size(), n).ptr != w[0].data() + w[0].size() ||
+          n < 1 || n > kMaxDims)
+        return parse_err(what, line_no, "NDims '" + std::string(value.substr(0, 40)) + "' is not 1..8");
+      h.ndims = n;
+      have_ndims = true;
+    } else if (k == "dimsize") {
+      if (!have_ndims) return parse_err(what, line_no, "DimSize before NDims");
+      h.dims.clear();
+      for (auto w : words(value)) {
+        uint64_t n = 0;
+        if (std::from_chars(w.data(), w.data() + w.size(), n).ptr != w.data() + w.size() || n == 0)
+          return parse_err(what, line_no, "DimSize '" + std::string(w.substr(0, 40)) + "' is not a positive integer");
+        h.dims.push_back(n);
+      }
+      if (h.dims.size() != static_cast<std::size_t>(h.ndims))
+        return parse_err(what, line_no, "DimSize has " + std::to_string(h.dims.size()) + " values, not NDims = " +
+                                            std::to_string(h.ndims));
+      have_dims = true;
+    } else if (k == "elementtype") {
+      const std::string v(value);
+      for (const auto& t : kTypes)
+        if (v == t.name) h.type = t.type;
+      if (!h.type)
+        return Status{Error::unsupported, what + ": ElementType " + v.substr(0, 40) +
+                                              " (MET_UCHAR, MET_CHAR, MET_USHORT, MET_SHORT, MET_UINT, MET_INT, "
+                                              "MET_FLOAT and MET_DOUBLE are read)"};
+      have_type = true;
+    } else if (k == "elementnumberofchannels") {
+      if (trim(value) != "1")
+        return Status{Error::unsupported, what + ": ElementNumberOfChannels " + std::string(value.substr(0, 40)) +
+                                              " (scalar volumes only)"};
+    } else if (k == "binarydata") {
+      auto b = parse_bool(what, line_no, key, value);
+      if (!b) return b.status();
+      if (!*b) return Status{Error::unsupported, what + ": BinaryData = False (ASCII samples are not read)"};
+    } else if (k == "binarydatabyteordermsb" || k == "elementbyteordermsb") {
+      auto b = parse_bool(what, line_no, key, value);
+      if (!b) return b.status();
+      h.msb = *b;
+    } else if (k == "compresseddata") {
+      auto b = parse_bool(what, line_no, key, value);
+      if (!b) return b.status();
+      h.compressed = *b;
+    } else if (k == "elementspacing") {
+      if (!have_ndims) return parse_err(what, line_no, "ElementSpacing before NDims");
+      if (auto st = parse_numbers(what, line_no, key, value, static_cast<std::size_t>(h.ndims), h.spacing); !st) return st;
+      for (double s : h.spacing)
+        if (!(s > 0)) return parse_err(what, line_no, "ElementSpacing values must be positive");
+    } else if (k == "offset" || k == "origin" || k == "position") {
+      if (!have_ndims) return parse_err(what, line_no, std::string(key) + " before NDims");
+      if (auto st = parse_numbers(what, line_no, key, value, static_cast<std::size_t>(h.ndims), h.offset); !st) return st;
+    } else if (k == "transformmatrix" || k == "rotation" || k == "orientation") {
+      if (!have_ndims) return parse_err(what, line_no, std::string(key) + " before NDims");
+      if (auto st = parse_numbers(what, line_no, key, value, static_cast<std::size_t>(h.ndims * h.ndims), h.matrix); !st)
+        return st;
+    } else if (k == "headersize") {
+      int64_t n = 0;
+      const auto w = trim(value);
+      if (std::from_chars(w.data(), w.data() + w.size(), n).ptr != w.data() + w.size() || n < -1 || n > (int64_t{1} << 50))
+        return parse_err(what, line_no, "HeaderSize '" + std::string(w.substr(0, 40)) + "' is not -1 or a byte count");
+      h.header_size = n;
+    } else if (k == "elementdatafile") {
+      h.data_file = std::string(value);
+      if (h.data_file.empty()) return parse_err(what, line_no, "ElementDataFile is empty");
+      break;
+    } else if (k == "compresseddatasize" || k == "centerofrotation" || k == "anatomicalorientation" ||
+               k == "elementsize" || k == "elementmin" || k == "elementmax") {
+      // Derived or advisory: not kept (the writer derives what it writes).
+    } else {
+      if (key.empty() || key.find(":=") != std::string_view::npos) return parse_err(what, line_no, "bad key");
+      h.extra.emplace_back(std::string(key), std::string(value));
+    }
+  }
+  if (!have_ndims || !have_dims) return Status{Error::parse_error, what + ": NDims and DimSize are required"};
+  if (!have_type) return Status{Error::parse_error, what + ": ElementType is required"};
+  return h;
+}
+
+Status inflate_into(std::FILE* f, uint8_t* dst, uint64_t need, const std::string& what) {
+  z_stream zs{};
+  if (inflateInit2(&zs, 15 + 32) != Z_OK) return {Error::corrupt_data, "zlib inflateInit2 failed"};
+  struct Guard {
+    z_stream* z;
+    ~Guard() { inflateEnd(z); }
+  } guard{&zs};
+  std::vector<uint8_t> in(1 << 16);
+  uint64_t produced = 0;
+  bool end = false;
+  while (produced < need && !end) {
+    if (zs.avail_in == 0) {
+      const std::size_t got = std::fread(in.data(), 1, in.size(), f);
+      if (got == 0) {
+        if (std::ferror(f)) return {Error::io_read, "cannot read " + what};
+        break;
+      }
+      zs.next_in = in.data();
+      zs.avail_in = static_cast<uInt>(got);
+    }
+    const uint64_t room = std::min<uint64_t>(need - produced, uint64_t{1} << 30);
+    zs.next_out = dst + produced;
+    zs.avail_out = static_cast<uInt>(room);
+    const int rc = inflate(&zs, Z_NO_FLUSH);
+    produced += room - zs.avail_out;
+    if (rc == Z_STREAM_END) end = true;
+    else if (rc == Z_DATA_ERROR || rc == Z_NEED_DICT || rc == Z_MEM_ERROR)
+      return {Error::corrupt_data, what + ": compressed data is corrupt (" + std::string(zs.msg ? zs.msg : "inflate error") + ")"};
+    else if (rc == Z_BUF_ERROR && zs.avail_in != 0)
+      return {Error::corrupt_data, what + ": compressed data made no progress"};
+  }
+  if (produced < need)
+    return {Error::short_data, what + ": compressed data inflates to " + std::to_string(produced) + " bytes but " +
+                                   std::to_string(need) + " are expected" + (end ? "" : " (the stream is truncated)")};
+  return Status::ok();
+}
+
+Status read_exact(std::FILE* f, uint8_t* dst, uint64_t need, const std::string& what) {
+  uint64_t done = 0;
+  while (done < need) {
+    const std::size_t n = static_cast<std::size_t>(std::min<uint64_t>(need - done, uint64_t{1} << 30));
+    const std::size_t got = std::fread(dst + done, 1, n, f);
+    done += got;
+    if (got < n) {
+      if (std::ferror(f)) return {Error::io_read, "cannot read " + what};
+      return {Error::short_data, what + " holds " + std::to_string(done) + " data bytes but " + std::to_string(need) +
+                                     " are expected"};
+    }
+  }
+  return Status::ok();
+}
+
+std::string data_path(const std::string& header_path, const std::string& name) {
+  fs::path p(name);
+  if (p.is_relative()) p = fs::path(header_path).parent_path() / p;
+  return p.string();
+}
+
+Status check_data_file_name(const Header& h, const std::string& what) {
+  const std::string l = lower(h.data_file);
+  if (l == "local") return Status::ok();
+  if (l.rfind("list", 0) == 0 && (l.size() == 4 || std::isspace(static_cast<unsigned char>(l[4]))))
+    return {Error::unsupported, what + ": ElementDataFile = LIST (one file per slice) is not read"};
+  if (h.data_file.find('%') != std::string::npos && words(h.data_file).size() > 1)
+    return {Error::unsupported, what + ": ElementDataFile names a numbered file series, which is not read"};
+  return Status::ok();
+}
+
+std::string number(double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
+}
+
+bool plain_key(const std::string& k) {
+  if (k.empty() || k.size() > 64) return false;
+  return std::all_of(k.begin(), k.end(), [](char c) {
+    return std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '.' || c == '-';
+  });
+}
+
+}  // namespace
+
+Result<std::string> metaimage_data_file(const std::string& path) {
+  auto f = open_file(path);
+  if (!f) return f.status();
+  auto h = read_header(f->get(), path);
+  if (!h) return h.status();
+  if (lower(h->data_file) == "local") return std::string{};
+  if (auto st = check_data_file_name(*h, path); !st) return st;
+  return data_path(path, h->data_file);
+}
+
+Result<Volume> read_metaimage(const std::string& path, const VolumeLimits& limits) {
+  auto opened = open_file(path);
+  if (!opened) return opened.status();
+  auto parsed = read_header(opened->get(), path);
+  if (!parsed) return parsed.status();
+  const Header& h = parsed.value();
+  if (auto st = check_data_file_name(h, path); !st) return st;
+
+  auto made = Volume::create(*h.type, h.dims, limits);
+  if (!made) return made.status();
+  Volume v = std::move(made.value());
+  const int k = h.ndims;
+  std::vector<double> spacing = h.spacing.empty() ? std::vector<double>(static_cast<std::size_t>(k), 1.0) : h.spacing;
+  if (!h.offset.empty() || !h.matrix.empty()) {
+    SpaceFrame fr;
+    fr.space = k == 3 ? kLps : "";
+    fr.dimension = k;
+    fr.origin = h.offset.empty() ? std::vector<double>(static_cast<std::size_t>(k), 0.0) : h.offset;
+    for (int j = 0; j < k; ++j) {
+      std::vector<double> d(static_cast<std::size_t>(k));
+      for (int r = 0; r < k; ++r) {
+        const double m = h.matrix.empty() ? (r == j ? 1.0 : 0.0) : h.matrix[static_cast<std::size_t>(j * k + r)];
+        d[static_cast<std::size_t>(r)] = m * spacing[static_cast<std::size_t>(j)];
+      }
+      if (std::all_of(d.begin(), d.end(), [](double x) { return x == 0; }))
+        return Status{Error::corrupt_data, path + ": TransformMatrix row " + std::to_string(j) + " is zero"};
+      spacing[static_cast<std::size_t>(j)] = direction_length(d);
+      fr.directions.push_back(std::move(d));
+    }
+    if (auto st = check_space_frame(fr, k); !st) return Status{Error::corrupt_data, path + ": " + st.message()};
+    v.set_frame(std::move(fr));
+  }
+  v.set_spacing(std::move(spacing));
+  if (auto st = check_metadata(h.extra); !st) return Status{Error::parse_error, path + ": " + st.message()};
+  v.set_metadata(h.extra);
+
+  const std::string what = lower(h.data_file) == "local" ? path : data_path(path, h.data_file);
+  File data;
+  std::FILE* f = opened->get();
+  if (lower(h.data_file) != "local") {
+    auto d = open_file(what);
+    if (!d) return d.status();
+    data = std::move(d.value());
+    f = data.get();
+    if (h.header_size == -1 && !h.compressed) {
+      struct stat st{};
+      if (::fstat(::fileno(f), &st) != 0) return Status{Error::io_read, "cannot stat " + what};
+      const auto size = static_cast<uint64_t>(st.st_size);
+      if (size < v.byte_size())
+        return Status{Error::short_data, what + " holds " + std::to_string(size) + " bytes but " +
+                                             std::to_string(v.byte_size()) + " are expected"};
+      if (fseeko(f, static_cast<off_t>(size - v.byte_size()), SEEK_SET) != 0) return Status{Error::io_read, "cannot seek in " + what};
+    } else if (h.header_size > 0) {
+      if (fseeko(f, static_cast<off_t>(h.header_size), SEEK_SET) != 0) return Status{Error::io_read, "cannot seek in " + what};
+    }
+  }
+  if (h.compressed) {
+    if (auto st = inflate_into(f, v.data(), v.byte_size(), what); !st) return st;
+  } else if (auto st = read_exact(f, v.data(), v.byte_size(), what); !st) {
+    return st;
+  }
+  if ((h.msb ? Endian::big : Endian::little) != internal::host_endian())
+    internal::byte_swap_samples(v.data(), v.byte_size(), sample_size(v.type()));
+  return v;
+}
+
+Status write_metaimage(const Volume& v, const std::string& path, const MetaImageWriteOptions& opt) {
+  if (v.rank() == 0) return {Error::invalid_argument, "cannot write an empty volume"};
+  const std::string ext = lower(fs::path(path).extension().string());
+  if (ext != ".mha" && ext != ".mhd") return {Error::invalid_argument, path + ": a MetaImage file is written as .mha or .mhd"};
+  const int k = v.rank();
+  std::vector<uint8_t> samples = internal::samples_in_order(v, Endian::little);
+  if (opt.compress) {
+    uLongf n = compressBound(static_cast<uLong>(samples.size()));
+    if (samples.size() > (uint64_t{1} << 32)) return {Error::unsupported, "compressed MetaImage data over 4 GiB"};
+    std::vector<uint8_t> z(n);
+    if (compress2(z.data(), &n, samples.data(), static_cast<uLong>(samples.size()), Z_DEFAULT_COMPRESSION) != Z_OK)
+      return {Error::invalid_argument, "zlib compress2 failed"};
+    z.resize(n);
+    samples = std::move(z);
+  }
+  std::string hd = "ObjectType = Image\nNDims = " + std::to_string(k) + "\nBinaryData = True\n" +
+                   "BinaryDataByteOrderMSB = False\nCompressedData = " + (opt.compress ? "True" : "False") + "\n";
+  if (opt.compress) hd += "CompressedDataSize = " + std::to_string(samples.size()) + "\n";
+  std::vector<double> spacing = v.spacing();
+  // The frame: every axis spatial, in a space of the volume's rank (3-D: LPS, or RAS flipped).
+  if (const auto& f = v.frame(); f && f->dimension == k &&
+                                 std::all_of(f->directions.begin(), f->directions.end(), [](const auto& d) { return !d.empty(); }) &&
+                                 (f->space.empty() || f->space == kLps || f->space == kRas ||
+                                  (k != 3 && canonical_space(f->space).has_value()))) {
+    const bool ras = f->space == kRas;
+    auto flip = [&](int r) { return ras && r < 2 ? -1.0 : 1.0; };
+    std::string tm = "TransformMatrix =", off = "Offset =";
+    for (int j = 0; j < k; ++j) {
+      const auto& d = f->directions[static_cast<std::size_t>(j)];
+      const double len = direction_length(d);
+      spacing[static_cast<std::size_t>(j)] = len;
+      for (int r = 0; r < k; ++r) tm.append(" ").append(number(flip(r) * d[static_cast<std::size_t>(r)] / len));
+    }
+    for (int r = 0; r < k; ++r)
+      off.append(" ").append(number(f->origin.empty() ? 0.0 : flip(r) * f->origin[static_cast<std::size_t>(r)]));
+    hd += tm + "\n" + off + "\n";
+  }
+  hd += "ElementSpacing =";
+  for (double s : spacing) hd.append(" ").append(number(s));
+  hd += "\nDimSize =";
+  for (int j = 0; j < k; ++j) hd.append(" ").append(std::to_string(v.dim(j)));
+  hd += "\n";
+  for (const auto& [key, value] : v.metadata()) {
+    static const char* reserved[] = {"objecttype", "ndims", "dimsize", "elementtype", "elementdatafile", "binarydata",
+                                     "binarydatabyteordermsb", "elementbyteordermsb", "compresseddata",
+                                     "compresseddatasize", "elementspacing", "offset", "origin", "position",
+                                     "transformmatrix", "rotation", "orientation", "headersize",
+                                     "elementnumberofchannels", "centerofrotation", "anatomicalorientation"};
+    if (!plain_key(key) || std::any_of(std::begin(reserved), std::end(reserved), [&](const char* r) { return lower(key) == r; }))
+      continue;
+    hd += key + " = " + value + "\n";
+  }
+  const char* type_name = nullptr;
+  for (const auto& t : kTypes)
+    if (t.type == v.type()) type_name = t.name;
+  hd += std::string("ElementType = ") + type_name + "\n";
+  if (ext == ".mha") {
+    hd += "ElementDataFile = LOCAL\n";
+    std::vector<uint8_t> bytes(hd.begin(), hd.end());
+    bytes.insert(bytes.end(), samples.begin(), samples.end());
+    return write_file_atomic(path, bytes);
+  }
+  fs::path data = path;
+  data.replace_extension(opt.compress ? ".zraw" : ".raw");
+  hd += "ElementDataFile = " + data.filename().string() + "\n";
+  // Data first, then the header: both replace their files only once both are written.
+  auto tmp_data = internal::write_temp_file(data.string(), samples);
+  if (!tmp_data) return tmp_data.status();
+  auto tmp_head = internal::write_temp_file(path, std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(hd.data()), hd.size()));
+  if (!tmp_head) {
+    std::error_code ec;
+    fs::remove(tmp_data.value(), ec);
+    return tmp_head.status();
+  }
+  if (auto st = internal::commit_temp_file(tmp_data.value(), data.string()); !st) {
+    std::error_code ec;
+    fs::remove(tmp_head.value(), ec);
+    return st;
+  }
+  return internal::commit_temp_file(tmp_head.value(), path);
+}
+
+}  // namespace mdt
