@@ -427,6 +427,41 @@ TEST(CliCodec, InfoPagesIsAnAlignedTable) {
   EXPECT_GT(rows, 1u) << t.out;
 }
 
+// NIfTI and MetaImage volumes go through every command like NRRD ones: a .nii.gz in, the
+// same samples out as .mha, .mhd and .nii, compared exactly by `compare`.
+TEST(CliCodec, NiftiAndMetaImageInAndOut) {
+  const auto dir = mdt_test::temp_dir();
+  ASSERT_EQ(run(dir, {"synth", "blobs", dir + "/v.nii.gz", "--size", "18", "--type", "i16", "-q"}).status, 0);
+  const json info = parse_json(run(dir, {"info", dir + "/v.nii.gz", "--json"}));
+  EXPECT_EQ(info["dims"], json({18, 18, 18}));
+  EXPECT_EQ(info["type"], "i16");
+  ASSERT_EQ(run(dir, {"compress", dir + "/v.nii.gz", dir + "/v.mdt", "-q"}).status, 0);
+  for (const char* out : {"o.mha", "o.mhd", "o.nii", "o2.nii.gz"}) {
+    ASSERT_EQ(run(dir, {"decompress", dir + "/v.mdt", dir + "/" + out, "-q"}).status, 0) << out;
+    const json c = parse_json(run(dir, {"compare", dir + "/v.nii.gz", dir + "/" + out, "--json"}));
+    EXPECT_TRUE(c["identical"].get<bool>()) << out << ": " << c.dump();
+  }
+  EXPECT_TRUE(std::filesystem::exists(dir + "/o.raw"));  // the .mhd's data file
+  ASSERT_EQ(run(dir, {"decompress", dir + "/v.mdt", dir + "/z.mhd", "--gzip", "-q"}).status, 0);
+  EXPECT_TRUE(std::filesystem::exists(dir + "/z.zraw"));
+  // Options an output would ignore, and outputs we do not write: usage errors, nothing written.
+  for (const auto& [args, text] : std::vector<std::pair<std::vector<std::string>, std::string>>{
+           {{"decompress", dir + "/v.mdt", dir + "/g.nii", "--gzip"}, "write .nii.gz"},
+           {{"decompress", dir + "/v.mdt", dir + "/g.hdr"}, "single file"},
+           {{"synth", "blobs", dir + "/g.nii.gz", "--size", "4", "--gzip"}, "gzipped already"}}) {
+    const auto r = run(dir, args);
+    EXPECT_EQ(r.status, 1) << r.err;
+    ASSERT_EQ(r.err_lines().size(), 1u) << r.err;
+    EXPECT_NE(r.err.find(text), std::string::npos) << r.err;
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir + "/g.nii"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/g.hdr"));
+  // A .mhd with its data file is an input like any other.
+  ASSERT_EQ(run(dir, {"compress", dir + "/o.mhd", dir + "/o.mdt", "-q"}).status, 0);
+  const json c = parse_json(run(dir, {"compare", dir + "/o.mdt", dir + "/v.nii.gz", "--json"}));
+  EXPECT_TRUE(c["identical"].get<bool>()) << c.dump();
+}
+
 TEST(CliCodec, DecompressRegionAndSlice) {
   const auto dir = mdt_test::temp_dir();
   const auto vol = mdt_cli::synth_volume(dir, "blobs", "12");

@@ -1,0 +1,491 @@
+// NIfTI-1 and MetaImage I/O: headers built byte by byte here from the format descriptions
+// (nifti1.h's field offsets, MetaIO's key list), not by the library's writers, read with
+// hand-computed frames; round trips of every sample type through the writers; hostile
+// headers with their error codes.
+#include <gtest/gtest.h>
+#include <zlib.h>
+
+#include <algorithm>
+#include <array>
+#include <bit>
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "mdt/io.hpp"
+#include "mdt/synth.hpp"
+#include "mdt/volume.hpp"
+#include "test_support.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+using mdt::Error;
+using mdt::SampleType;
+using mdt::Volume;
+
+constexpr SampleType kAllTypes[] = {SampleType::u8,  SampleType::i8,  SampleType::u16, SampleType::i16,
+                                    SampleType::u32, SampleType::i32, SampleType::f32, SampleType::f64};
+
+void write_bytes(const std::string& path, const std::vector<uint8_t>& b) {
+  std::ofstream f(path, std::ios::binary | std::ios::trunc);
+  f.write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(b.size()));
+  ASSERT_TRUE(f.good()) << path;
+}
+std::vector<uint8_t> slurp(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
+}
+std::vector<uint8_t> bytes_of(const Volume& v) { return {v.data(), v.data() + v.byte_size()}; }
+
+Volume noise(SampleType t, std::vector<uint64_t> dims, uint64_t seed = 5) {
+  mdt::SynthOptions o;
+  o.dims = std::move(dims);
+  o.type = t;
+  o.seed = seed;
+  auto r = mdt::synthesize(mdt::SynthKind::noise, o);
+  EXPECT_TRUE(r.is_ok()) << r.status().to_string();
+  return std::move(r).value();
+}
+
+std::vector<uint8_t> gzip(const std::vector<uint8_t>& in) {
+  z_stream zs{};
+  EXPECT_EQ(deflateInit2(&zs, 9, Z_DEFLATED, 16 + MAX_WBITS, 8, Z_DEFAULT_STRATEGY), Z_OK);
+  std::vector<uint8_t> out(deflateBound(&zs, static_cast<uLong>(in.size())) + 64);
+  zs.next_in = const_cast<Bytef*>(in.data());
+  zs.avail_in = static_cast<uInt>(in.size());
+  zs.next_out = out.data();
+  zs.avail_out = static_cast<uInt>(out.size());
+  EXPECT_EQ(deflate(&zs, Z_FINISH), Z_STREAM_END);
+  out.resize(zs.total_out);
+  deflateEnd(&zs);
+  return out;
+}
+
+// ---- A NIfTI-1 header, field by field (nifti1.h offsets) --------------------------------
+
+struct Nifti {
+  std::vector<uint8_t> b = std::vector<uint8_t>(352, 0);
+  bool big = false;
+  template <class T>
+  void put(std::size_t off, T v) {
+    auto raw = std::bit_cast<std::array<uint8_t, sizeof(T)>>(v);
+    if (big != (std::endian::native == std::endian::big)) std::reverse(raw.begin(), raw.end());
+    std::memcpy(b.data() + off, raw.data(), sizeof(T));
+  }
+  Nifti(std::vector<int16_t> dims, int16_t datatype, int16_t bitpix, bool big_endian = false) : big(big_endian) {
+    put<int32_t>(0, 348);
+    put<int16_t>(40, static_cast<int16_t>(dims.size()));
+    for (std::size_t j = 0; j < 7; ++j) put<int16_t>(42 + 2 * j, j < dims.size() ? dims[j] : int16_t{1});
+    put<int16_t>(70, datatype);
+    put<int16_t>(72, bitpix);
+    for (std::size_t j = 0; j < 8; ++j) put<float>(76 + 4 * j, 1.0f);
+    put<float>(108, 352.0f);
+    std::memcpy(b.data() + 344, "n+1\0", 4);
+  }
+  void pixdim(std::size_t j, float v) { put<float>(76 + 4 * j, v); }
+  void srow(int r, float a, float c1, float c2, float o) {
+    const std::size_t base = 280 + 16 * static_cast<std::size_t>(r);
+    put<float>(base, a), put<float>(base + 4, c1), put<float>(base + 8, c2), put<float>(base + 12, o);
+  }
+  std::vector<uint8_t> with(const std::vector<uint8_t>& data) const {
+    auto out = b;
+    out.insert(out.end(), data.begin(), data.end());
+    return out;
+  }
+};
+
+std::vector<uint8_t> le_i16(std::initializer_list<int16_t> v, bool big = false) {
+  std::vector<uint8_t> out;
+  for (int16_t x : v) {
+    const auto u = static_cast<uint16_t>(x);
+    if (big) out.push_back(static_cast<uint8_t>(u >> 8)), out.push_back(static_cast<uint8_t>(u & 0xff));
+    else out.push_back(static_cast<uint8_t>(u & 0xff)), out.push_back(static_cast<uint8_t>(u >> 8));
+  }
+  return out;
+}
+
+TEST(Nifti, HandBuiltHeaderWithSformBothByteOrders) {
+  const auto dir = mdt_test::temp_dir();
+  for (bool big : {false, true}) {
+    // 3 x 2 x 1 i16 samples -1..4 (dim[0] = 4 with a trailing extent of 1), an sform that
+    // swaps the first two axes and scales z, xyzt_units mm + s, a description, a slope.
+    Nifti h({3, 2, 1, 1}, 4, 16, big);
+    h.srow(0, 0, 2, 0, 10);   // x = 2 j + 10
+    h.srow(1, -1, 0, 0, 20);  // y = -i + 20
+    h.srow(2, 0, 0, 3, 30);   // z = 3 k + 30
+    h.put<int16_t>(254, 1);   // sform_code
+    h.b[123] = 2 | 8;         // mm, s
+    std::memcpy(h.b.data() + 148, "hand made", 9);
+    h.put<float>(112, 0.5f);   // scl_slope
+    h.put<float>(116, -1.0f);  // scl_inter
+    const std::string path = dir + (big ? "/big.nii" : "/little.nii");
+    write_bytes(path, h.with(le_i16({-1, 0, 1, 2, 3, 4}, big)));
+    auto r = mdt::read_nifti(path);
+    ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+    const Volume& v = r.value();
+    EXPECT_EQ(v.dims(), (std::vector<uint64_t>{3, 2, 1}));  // the 4th extent of 1 is dropped
+    ASSERT_EQ(v.type(), SampleType::i16);
+    for (int i = 0; i < 6; ++i) EXPECT_EQ(v.as<int16_t>()[i], i - 1) << i;
+    ASSERT_TRUE(v.frame().has_value());
+    const auto& f = *v.frame();
+    EXPECT_EQ(f.space, "right-anterior-superior");
+    EXPECT_EQ(f.origin, (std::vector<double>{10, 20, 30}));
+    ASSERT_EQ(f.directions.size(), 3u);
+    EXPECT_EQ(f.directions[0], (std::vector<double>{0, -1, 0}));  // column 0 of the sform
+    EXPECT_EQ(f.directions[1], (std::vector<double>{2, 0, 0}));
+    EXPECT_EQ(f.directions[2], (std::vector<double>{0, 0, 3}));
+    EXPECT_EQ(v.spacing(), (std::vector<double>{1, 2, 3}));
+    EXPECT_EQ(f.units, (std::vector<std::string>{"mm", "mm", "mm"}));
+    EXPECT_EQ(v.sample_info().content, "hand made");
+    const auto& m = v.metadata();
+    ASSERT_EQ(m.size(), 2u);
+    EXPECT_EQ(m[0], (std::pair<std::string, std::string>{"nifti.scl_slope", "0.5"}));
+    EXPECT_EQ(m[1], (std::pair<std::string, std::string>{"nifti.scl_inter", "-1"}));
+  }
+}
+
+TEST(Nifti, QformQuaternionGivesTheRotation) {
+  // A rotation by 90 degrees about z: quaternion (a, b, c, d) = (cos 45, 0, 0, sin 45), so
+  // b = c = 0, d = sqrt(1/2). R maps x to y and y to -x. pixdim 2, 3, 4 and qfac -1 (the
+  // third axis flipped). Hand-computed: axis 0 -> (0, 2, 0), axis 1 -> (-3, 0, 0),
+  // axis 2 -> (0, 0, -4), origin (qoffset) (1, 2, 3).
+  Nifti h({2, 2, 2}, 2, 8);
+  h.pixdim(0, -1.0f);
+  h.pixdim(1, 2.0f), h.pixdim(2, 3.0f), h.pixdim(3, 4.0f);
+  h.put<int16_t>(252, 1);  // qform_code
+  h.put<float>(264, static_cast<float>(std::sqrt(0.5)));
+  h.put<float>(268, 1.0f), h.put<float>(272, 2.0f), h.put<float>(276, 3.0f);
+  const auto path = mdt_test::temp_dir() + "/q.nii";
+  write_bytes(path, h.with({1, 2, 3, 4, 5, 6, 7, 8}));
+  auto r = mdt::read_nifti(path);
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  const auto& f = *r->frame();
+  const std::vector<std::vector<double>> want{{0, 2, 0}, {-3, 0, 0}, {0, 0, -4}};
+  for (std::size_t j = 0; j < 3; ++j)
+    for (std::size_t c = 0; c < 3; ++c) EXPECT_NEAR(f.directions[j][c], want[j][c], 1e-6) << j << "," << c;
+  EXPECT_EQ(f.origin, (std::vector<double>{1, 2, 3}));
+  for (std::size_t j = 0; j < 3; ++j) EXPECT_NEAR(r->spacing()[j], 2.0 + static_cast<double>(j), 1e-6);
+  for (int i = 0; i < 8; ++i) EXPECT_EQ(r->as<uint8_t>()[i], i + 1);
+}
+
+TEST(Nifti, NoTransformKeepsPixdimAsSpacingAndTimeAxis) {
+  Nifti h({2, 1, 1, 3}, 16, 32);
+  h.pixdim(1, 0.5f), h.pixdim(2, 0.0f) /* unset: 1 */, h.pixdim(3, -2.0f), h.pixdim(4, 1.5f);
+  h.b[123] = 3 | 16;  // um, ms
+  std::vector<uint8_t> data;
+  for (float x : {1.f, 2.f, 3.f, 4.f, 5.f, 6.f}) {
+    const auto raw = std::bit_cast<std::array<uint8_t, 4>>(x);
+    data.insert(data.end(), raw.begin(), raw.end());
+  }
+  const auto path = mdt_test::temp_dir() + "/t.nii.gz";
+  write_bytes(path, gzip(h.with(data)));
+  auto r = mdt::read_nifti(path);
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  EXPECT_EQ(r->dims(), (std::vector<uint64_t>{2, 1, 1, 3}));
+  EXPECT_FALSE(r->frame().has_value());
+  EXPECT_EQ(r->spacing(), (std::vector<double>{0.5, 1, 2, 1.5}));
+  ASSERT_EQ(r->axes().size(), 4u);
+  EXPECT_EQ(r->axes()[0].unit, "um");
+  EXPECT_EQ(r->axes()[3].kind, "time");
+  EXPECT_EQ(r->axes()[3].unit, "ms");
+  for (int i = 0; i < 6; ++i) EXPECT_EQ(r->as<float>()[i], static_cast<float>(i + 1));
+}
+
+TEST(Nifti, HeaderAndImagePair) {
+  const auto dir = mdt_test::temp_dir();
+  Nifti h({2, 2}, 512, 16);
+  std::memcpy(h.b.data() + 344, "ni1\0", 4);
+  h.put<float>(108, 0.0f);
+  auto hdr = h.b;
+  hdr.resize(348);
+  write_bytes(dir + "/p.hdr", hdr);
+  write_bytes(dir + "/p.img", le_i16({1, 2, 3, -1}));  // u16: 65535 last
+  auto r = mdt::read_volume(dir + "/p.hdr");
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  ASSERT_EQ(r->type(), SampleType::u16);
+  EXPECT_EQ(r->as<uint16_t>()[3], 65535);
+  // The same header as a single file is refused: its magic says the data are elsewhere.
+  write_bytes(dir + "/p.nii", h.with({}));
+  EXPECT_EQ(mdt::read_nifti(dir + "/p.nii").code(), Error::parse_error);
+}
+
+TEST(Nifti, EveryTypeRoundTripsWithItsFrame) {
+  const auto dir = mdt_test::temp_dir();
+  for (SampleType t : kAllTypes) {
+    for (const char* ext : {".nii", ".nii.gz"}) {
+      Volume v = noise(t, {5, 4, 3, 2});
+      mdt::SpaceFrame f;
+      f.space = "left-posterior-superior";
+      f.dimension = 3;
+      f.origin = {-1.5, 2.25, 8};
+      f.directions = {{0.5, 0, 0}, {0, 0.75, 0}, {0, 0, 2}, {}};
+      f.units = {"mm", "mm", "mm"};
+      v.set_frame(f);
+      v.set_spacing({0.5, 0.75, 2, 3});
+      std::vector<mdt::AxisInfo> axes(4);
+      axes[3].unit = "s";
+      v.set_axes(axes);
+      mdt::SampleInfo si;
+      si.content = "round trip";
+      v.set_sample_info(si);
+      const std::string path = dir + "/rt" + ext;
+      ASSERT_TRUE(mdt::write_nifti(v, path).is_ok());
+      if (std::string(ext) == ".nii") {
+        // The header fields at their offsets, little-endian.
+        const auto b = slurp(path);
+        ASSERT_EQ(b.size(), 352 + v.byte_size());
+        EXPECT_EQ(b[0] | b[1] << 8, 348);
+        EXPECT_EQ(std::memcmp(b.data() + 344, "n+1\0", 4), 0);
+        EXPECT_EQ(b[40], 4);
+      }
+      auto r = mdt::read_nifti(path);
+      ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+      EXPECT_EQ(r->type(), t);
+      EXPECT_EQ(r->dims(), v.dims());
+      EXPECT_EQ(bytes_of(*r), bytes_of(v)) << mdt::sample_type_name(t) << ext;
+      EXPECT_EQ(r->spacing(), v.spacing());
+      // Read back in RAS: x and y negated.
+      ASSERT_TRUE(r->frame().has_value());
+      EXPECT_EQ(r->frame()->space, "right-anterior-superior");
+      EXPECT_EQ(r->frame()->origin, (std::vector<double>{1.5, -2.25, 8}));
+      EXPECT_EQ(r->frame()->directions[0], (std::vector<double>{-0.5, 0, 0}));
+      EXPECT_EQ(r->frame()->directions[1], (std::vector<double>{0, -0.75, 0}));
+      EXPECT_TRUE(r->frame()->directions[3].empty());
+      EXPECT_EQ(r->axes()[3].unit, "s");
+      EXPECT_EQ(r->sample_info().content, "round trip");
+    }
+  }
+}
+
+TEST(Nifti, HostileHeadersFailWithNamedErrors) {
+  const auto dir = mdt_test::temp_dir();
+  struct Case {
+    const char* name;
+    std::function<void(Nifti&)> edit;
+    std::size_t data_bytes;
+    Error code;
+    const char* text;
+  };
+  const std::vector<Case> cases{
+      {"rank0", [](Nifti& h) { h.put<int16_t>(40, 0); }, 8, Error::corrupt_data, "dim[0] = 0"},
+      {"rank8", [](Nifti& h) { h.put<int16_t>(40, 8); }, 8, Error::corrupt_data, "not 1..7"},
+      {"negdim", [](Nifti& h) { h.put<int16_t>(44, -2); }, 8, Error::corrupt_data, "dim[2] = -2"},
+      {"complex", [](Nifti& h) { h.put<int16_t>(70, 32); }, 8, Error::unsupported, "complex64"},
+      {"bitpix", [](Nifti& h) { h.put<int16_t>(72, 16); }, 8, Error::corrupt_data, "bitpix 16"},
+      {"voxoff", [](Nifti& h) { h.put<float>(108, 100.0f); }, 8, Error::corrupt_data, "inside the 348-byte header"},
+      {"voxnan", [](Nifti& h) { h.put<float>(108, std::nanf("")); }, 8, Error::corrupt_data, "vox_offset"},
+      {"short", [](Nifti&) {}, 5, Error::short_data, "samples"},
+      {"magic", [](Nifti& h) { std::memcpy(h.b.data() + 344, "abc\0", 4); }, 8, Error::parse_error, "magic"},
+      {"size", [](Nifti& h) { h.put<int32_t>(0, 1234); }, 8, Error::parse_error, "sizeof_hdr"},
+      {"nifti2", [](Nifti& h) { h.put<int32_t>(0, 540); }, 8, Error::unsupported, "NIfTI-2"},
+      {"srownan", [](Nifti& h) { h.put<int16_t>(254, 1); h.put<float>(280, std::nanf("")); }, 8, Error::corrupt_data, "srow"},
+      {"srowzero", [](Nifti& h) { h.put<int16_t>(254, 1); }, 8, Error::corrupt_data, "zero vector"},
+      {"huge", [](Nifti& h) { h.put<int16_t>(40, 4); for (std::size_t j = 0; j < 4; ++j) h.put<int16_t>(42 + 2 * j, 32767); },
+       8, Error::limit_exceeded, ""},
+      {"overflow", [](Nifti& h) { h.put<int16_t>(40, 7); for (std::size_t j = 0; j < 7; ++j) h.put<int16_t>(42 + 2 * j, 32767); },
+       8, Error::size_overflow, "overflows"},
+  };
+  for (const auto& c : cases) {
+    Nifti h({2, 2, 2}, 2, 8);
+    c.edit(h);
+    const std::string path = dir + "/" + c.name + ".nii";
+    write_bytes(path, h.with(std::vector<uint8_t>(c.data_bytes, 7)));
+    const auto before = slurp(path);
+    auto r = mdt::read_nifti(path);
+    ASSERT_FALSE(r.is_ok()) << c.name;
+    EXPECT_EQ(r.code(), c.code) << c.name << ": " << r.status().to_string();
+    EXPECT_NE(r.status().message().find(c.text), std::string::npos) << c.name << ": " << r.status().to_string();
+    EXPECT_EQ(r.status().message().find('\n'), std::string::npos);
+    EXPECT_EQ(slurp(path), before) << c.name;  // the input is never modified
+  }
+  // A truncated header, and a truncated or damaged gzip stream.
+  Nifti h({2, 2, 2}, 2, 8);
+  auto whole = h.with(std::vector<uint8_t>(8, 1));
+  write_bytes(dir + "/cut.nii", std::vector<uint8_t>(whole.begin(), whole.begin() + 200));
+  EXPECT_EQ(mdt::read_nifti(dir + "/cut.nii").code(), Error::short_data);
+  auto z = gzip(whole);
+  write_bytes(dir + "/cut.nii.gz", std::vector<uint8_t>(z.begin(), z.begin() + static_cast<long>(z.size() / 2)));
+  EXPECT_EQ(mdt::read_nifti(dir + "/cut.nii.gz").code(), Error::short_data);
+  z[z.size() / 2] ^= 0xff;
+  z[z.size() / 2 + 1] ^= 0xff;
+  write_bytes(dir + "/bad.nii.gz", z);
+  const auto bad = mdt::read_nifti(dir + "/bad.nii.gz");
+  EXPECT_TRUE(bad.code() == Error::corrupt_data || bad.code() == Error::short_data) << bad.status().to_string();
+  EXPECT_EQ(mdt::read_nifti(dir + "/missing.nii").code(), Error::io_open);
+  // Not expressible in NIfTI-1.
+  EXPECT_EQ(mdt::write_nifti(noise(SampleType::u8, {40000, 1}), dir + "/w.nii").code(), Error::unsupported);
+  EXPECT_EQ(mdt::write_nifti(noise(SampleType::u8, {1, 1, 1, 1, 1, 1, 1, 2}), dir + "/w.nii").code(), Error::unsupported);
+  EXPECT_EQ(mdt::write_nifti(noise(SampleType::u8, {2, 2}), dir + "/w.hdr").code(), Error::invalid_argument);
+  EXPECT_FALSE(fs::exists(dir + "/w.nii"));
+}
+
+// ---- MetaImage ----------------------------------------------------------------------------
+
+std::vector<uint8_t> text_then(const std::string& header, const std::vector<uint8_t>& data) {
+  std::vector<uint8_t> out(header.begin(), header.end());
+  out.insert(out.end(), data.begin(), data.end());
+  return out;
+}
+
+TEST(MetaImage, HandWrittenMhaWithTransformAndByteOrder) {
+  const auto dir = mdt_test::temp_dir();
+  for (bool msb : {false, true}) {
+    // Axis 0 along world y, axis 1 along world -x (rows of TransformMatrix), spacing 2 and 3.
+    const std::string head = std::string("ObjectType = Image\r\nNDims = 2\nBinaryData = True\n") +
+                             "BinaryDataByteOrderMSB = " + (msb ? "True" : "False") + "\n" +
+                             "TransformMatrix = 0 1 -1 0\nOffset = 5 -7\nElementSpacing = 2 3\n" +
+                             "Modality = MET_MOD_CT\nDimSize = 3 1\nElementType = MET_SHORT\nElementDataFile = LOCAL\n";
+    const std::string path = dir + (msb ? "/b.mha" : "/l.mha");
+    write_bytes(path, text_then(head, le_i16({-300, 0, 300}, msb)));
+    auto r = mdt::read_volume(path);
+    ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+    EXPECT_EQ(r->dims(), (std::vector<uint64_t>{3, 1}));
+    EXPECT_EQ(r->as<int16_t>()[0], -300);
+    EXPECT_EQ(r->as<int16_t>()[2], 300);
+    ASSERT_TRUE(r->frame().has_value());
+    EXPECT_EQ(r->frame()->space, "");
+    EXPECT_EQ(r->frame()->dimension, 2);
+    EXPECT_EQ(r->frame()->origin, (std::vector<double>{5, -7}));
+    EXPECT_EQ(r->frame()->directions[0], (std::vector<double>{0, 2}));
+    EXPECT_EQ(r->frame()->directions[1], (std::vector<double>{-3, 0}));
+    EXPECT_EQ(r->spacing(), (std::vector<double>{2, 3}));
+    ASSERT_EQ(r->metadata().size(), 1u);
+    EXPECT_EQ(r->metadata()[0], (std::pair<std::string, std::string>{"Modality", "MET_MOD_CT"}));
+  }
+}
+
+TEST(MetaImage, MhdWithDataFileHeaderSizeAndZlib) {
+  const auto dir = mdt_test::temp_dir();
+  const std::vector<uint8_t> data{10, 20, 30, 40, 50, 60};
+  // HeaderSize: bytes to skip in the data file; -1: the data end it.
+  write_bytes(dir + "/d.raw", text_then("JUNK", data));
+  write_bytes(dir + "/a.mhd", text_then("NDims = 3\nDimSize = 1 2 3\nElementType = MET_UCHAR\nHeaderSize = 4\n"
+                                        "ElementDataFile = d.raw\n", {}));
+  auto a = mdt::read_volume(dir + "/a.mhd");
+  ASSERT_TRUE(a.is_ok()) << a.status().to_string();
+  EXPECT_EQ(bytes_of(*a), data);
+  EXPECT_FALSE(a->frame().has_value());
+  write_bytes(dir + "/b.mhd", text_then("NDims = 3\nDimSize = 1 2 3\nElementType = MET_UCHAR\nHeaderSize = -1\n"
+                                        "ElementDataFile = d.raw\n", {}));
+  auto b = mdt::read_volume(dir + "/b.mhd");
+  ASSERT_TRUE(b.is_ok()) << b.status().to_string();
+  EXPECT_EQ(bytes_of(*b), data);
+  auto named = mdt::metaimage_data_file(dir + "/b.mhd");
+  ASSERT_TRUE(named.is_ok());
+  EXPECT_EQ(fs::path(*named).filename(), "d.raw");
+  // zlib CompressedData inside an .mha (compress2: the zlib wrapper, as ITK writes).
+  uLongf n = compressBound(6);
+  std::vector<uint8_t> z(n);
+  ASSERT_EQ(compress2(z.data(), &n, data.data(), 6, 9), Z_OK);
+  z.resize(n);
+  write_bytes(dir + "/c.mha", text_then("NDims = 2\nDimSize = 3 2\nElementType = MET_UCHAR\nCompressedData = True\n"
+                                        "CompressedDataSize = " + std::to_string(n) + "\nElementDataFile = LOCAL\n", z));
+  auto c = mdt::read_volume(dir + "/c.mha");
+  ASSERT_TRUE(c.is_ok()) << c.status().to_string();
+  EXPECT_EQ(bytes_of(*c), data);
+}
+
+TEST(MetaImage, EveryTypeRoundTripsWithItsFrame) {
+  const auto dir = mdt_test::temp_dir();
+  for (SampleType t : kAllTypes) {
+    for (const char* ext : {".mha", ".mhd"}) {
+      for (bool compress : {false, true}) {
+        Volume v = noise(t, {4, 3, 5});
+        mdt::SpaceFrame f;
+        f.space = "right-anterior-superior";
+        f.dimension = 3;
+        f.origin = {1, 2, 3};
+        f.directions = {{0.5, 0, 0}, {0, 0, 1.25}, {0, -2, 0}};
+        v.set_frame(f);
+        v.set_spacing({0.5, 1.25, 2});
+        v.set_metadata({{"Modality", "MET_MOD_MR"}, {"key with spaces", "dropped"}});
+        const std::string path = dir + "/rt" + ext;
+        mdt::MetaImageWriteOptions o;
+        o.compress = compress;
+        ASSERT_TRUE(mdt::write_metaimage(v, path, o).is_ok());
+        auto r = mdt::read_metaimage(path);
+        ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+        EXPECT_EQ(r->type(), t);
+        EXPECT_EQ(bytes_of(*r), bytes_of(v)) << mdt::sample_type_name(t) << ext << compress;
+        EXPECT_EQ(r->spacing(), v.spacing());
+        // Read back in LPS: x and y negated.
+        EXPECT_EQ(r->frame()->space, "left-posterior-superior");
+        EXPECT_EQ(r->frame()->origin, (std::vector<double>{-1, -2, 3}));
+        EXPECT_EQ(r->frame()->directions[1], (std::vector<double>{-0, -0, 1.25}));
+        EXPECT_EQ(r->frame()->directions[2], (std::vector<double>{-0, 2, 0}));
+        ASSERT_EQ(r->metadata().size(), 1u);
+        EXPECT_EQ(r->metadata()[0].first, "Modality");
+        if (std::string(ext) == ".mhd") EXPECT_TRUE(fs::exists(dir + (compress ? "/rt.zraw" : "/rt.raw")));
+      }
+    }
+  }
+}
+
+TEST(MetaImage, HostileHeadersFailWithNamedErrors) {
+  const auto dir = mdt_test::temp_dir();
+  const std::string ok = "NDims = 2\nDimSize = 2 2\nElementType = MET_UCHAR\n";
+  struct Case {
+    const char* name;
+    std::string header;
+    std::size_t data_bytes;
+    Error code;
+    const char* text;
+  };
+  const std::vector<Case> cases{
+      {"nokey", "hello world\n", 4, Error::parse_error, "not a MetaImage header"},
+      {"first", "DimSize = 2 2\n", 4, Error::parse_error, "not ObjectType or NDims"},
+      {"ndims", "NDims = 9\n", 4, Error::parse_error, "not 1..8"},
+      {"dimcount", "NDims = 2\nDimSize = 2\n", 4, Error::parse_error, "DimSize has 1 values"},
+      {"dimzero", "NDims = 2\nDimSize = 2 0\n", 4, Error::parse_error, "not a positive integer"},
+      {"type", "NDims = 2\nDimSize = 2 2\nElementType = MET_LONG_LONG\nElementDataFile = LOCAL\n", 4, Error::unsupported,
+       "MET_LONG_LONG"},
+      {"notype", "NDims = 2\nDimSize = 2 2\nElementDataFile = LOCAL\n", 4, Error::parse_error, "ElementType is required"},
+      {"channels", ok + "ElementNumberOfChannels = 3\nElementDataFile = LOCAL\n", 4, Error::unsupported, "scalar"},
+      {"ascii", ok + "BinaryData = False\nElementDataFile = LOCAL\n", 4, Error::unsupported, "ASCII"},
+      {"spacing", ok + "ElementSpacing = 1 nan\nElementDataFile = LOCAL\n", 4, Error::parse_error, "finite"},
+      {"list", ok + "ElementDataFile = LIST\n", 4, Error::unsupported, "LIST"},
+      {"noend", ok, 0, Error::parse_error, "without ElementDataFile"},
+      {"short", ok + "ElementDataFile = LOCAL\n", 3, Error::short_data, "expected"},
+      {"zlib", ok + "CompressedData = True\nElementDataFile = LOCAL\n", 4, Error::corrupt_data, "corrupt"},
+      {"zeromatrix", ok + "TransformMatrix = 1 0 0 0\nElementDataFile = LOCAL\n", 4, Error::corrupt_data, "row 1"},
+      {"missing", ok + "ElementDataFile = nothere.raw\n", 0, Error::io_open, "nothere.raw"},
+      {"huge", "NDims = 3\nDimSize = 100000 100000 100000\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n", 4,
+       Error::limit_exceeded, ""},
+  };
+  for (const auto& c : cases) {
+    const std::string path = dir + "/" + c.name + ".mha";
+    write_bytes(path, text_then(c.header, std::vector<uint8_t>(c.data_bytes, 9)));
+    const auto before = slurp(path);
+    auto r = mdt::read_metaimage(path);
+    ASSERT_FALSE(r.is_ok()) << c.name;
+    EXPECT_EQ(r.code(), c.code) << c.name << ": " << r.status().to_string();
+    EXPECT_NE(r.status().message().find(c.text), std::string::npos) << c.name << ": " << r.status().to_string();
+    EXPECT_EQ(r.status().message().find('\n'), std::string::npos) << c.name;
+    EXPECT_EQ(slurp(path), before) << c.name;
+  }
+  // A header line without end (no newline at all, over 64 KiB) is refused, not read forever.
+  write_bytes(dir + "/long.mha", std::vector<uint8_t>(100000, 'N'));
+  EXPECT_EQ(mdt::read_metaimage(dir + "/long.mha").code(), Error::parse_error);
+}
+
+TEST(VolumeFormat, ToldByTheName) {
+  using mdt::VolumeFormat;
+  EXPECT_EQ(mdt::volume_format_of("a/b.NHDR"), VolumeFormat::nrrd);
+  EXPECT_EQ(mdt::volume_format_of("b.nrrd"), VolumeFormat::nrrd);
+  EXPECT_EQ(mdt::volume_format_of("b.nii"), VolumeFormat::nifti);
+  EXPECT_EQ(mdt::volume_format_of("b.Nii.Gz"), VolumeFormat::nifti);
+  EXPECT_EQ(mdt::volume_format_of("b.hdr"), VolumeFormat::nifti);
+  EXPECT_EQ(mdt::volume_format_of("b.mha"), VolumeFormat::metaimage);
+  EXPECT_EQ(mdt::volume_format_of("b.mhd"), VolumeFormat::metaimage);
+  EXPECT_EQ(mdt::volume_format_of("b.raw"), VolumeFormat::raw);
+  EXPECT_EQ(mdt::volume_format_of("b.gz"), VolumeFormat::unknown);
+  EXPECT_EQ(mdt::volume_format_of(".nii"), VolumeFormat::unknown);  // a name that is all extension
+  EXPECT_EQ(mdt::read_volume("x.tif").code(), Error::unsupported);
+}
+
+}  // namespace
