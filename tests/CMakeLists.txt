@@ -54,7 +54,7 @@ target_link_libraries(mdt_conformance_gen PRIVATE mdt::mdt)
 mdt_test_binary(mdt_corruption_tests corruption)
 
 # Fuzz targets (tests/fuzz): replay drivers always; libFuzzer binaries with MDT_FUZZ=ON (clang).
-set(MDT_FUZZ_TARGETS header check decode traversal nrrd tf roundtrip)
+set(MDT_FUZZ_TARGETS header check decode traversal nrrd tf roundtrip volfmt)
 foreach(t ${MDT_FUZZ_TARGETS})
   set(src ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/fuzz_${t}.cpp)
   add_executable(mdt_fuzz_replay_${t} ${src} ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/replay_main.cpp)
