@@ -448,7 +448,8 @@ Status write_metaimage(const Volume& v, const std::string& path, const MetaImage
                                      "compresseddatasize", "elementspacing", "offset", "origin", "position",
                                      "transformmatrix", "rotation", "orientation", "headersize",
                                      "elementnumberofchannels", "centerofrotation", "anatomicalorientation"};
-    if (!plain_key(key) || std::any_of(std::begin(reserved), std::end(reserved), [&](const char* r) { return lower(key) == r; }))
+    const std::string k = lower(key);
+    if (!plain_key(key) || std::any_of(std::begin(reserved), std::end(reserved), [&k](const char* r) { return k == r; }))
       continue;
     hd += key + " = " + value + "\n";
   }
