@@ -448,8 +448,8 @@ Status write_metaimage(const Volume& v, const std::string& path, const MetaImage
                                      "compresseddatasize", "elementspacing", "offset", "origin", "position",
                                      "transformmatrix", "rotation", "orientation", "headersize",
                                      "elementnumberofchannels", "centerofrotation", "anatomicalorientation"};
-    const std::string k = lower(key);
-    if (!plain_key(key) || std::any_of(std::begin(reserved), std::end(reserved), [&k](const char* r) { return k == r; }))
+    const std::string lkey = lower(key);
+    if (!plain_key(key) || std::any_of(std::begin(reserved), std::end(reserved), [&lkey](const char* r) { return lkey == r; }))
       continue;
     hd += key + " = " + value + "\n";
   }
