@@ -154,9 +154,6 @@ Result<Header> read_header(std::FILE* f, const std::string& what) {
     }
     const std::string_view key = trim(l.substr(0, eq)), value = trim(l.substr(eq + 1));
     const std::string k = lower(key);
-    if (line_no == 1 && k != "objecttype" && k != "ndims")
-      return Status{Error::parse_error, what + ": not a MetaImage header (starts with '" + std::string(key.substr(0, 40)) +
-                                            "', not ObjectType or NDims)"};
     if (k == "objecttype") {
       if (lower(value) != "image")
         return Status{Error::unsupported, what + ": ObjectType " + std::string(value.substr(0, 40)) + " (only Image is read)"};
@@ -422,8 +419,7 @@ Status write_metaimage(const Volume& v, const std::string& path, const MetaImage
   // The frame: every axis spatial, in a space of the volume's rank (3-D: LPS, or RAS flipped).
   if (const auto& f = v.frame(); f && f->dimension == k &&
                                  std::all_of(f->directions.begin(), f->directions.end(), [](const auto& d) { return !d.empty(); }) &&
-                                 (f->space.empty() || f->space == kLps || f->space == kRas ||
-                                  (k != 3 && canonical_space(f->space).has_value()))) {
+                                 (f->space.empty() || f->space == kLps || f->space == kRas)) {
     const bool ras = f->space == kRas;
     auto flip = [&](int r) { return ras && r < 2 ? -1.0 : 1.0; };
     std::string tm = "TransformMatrix =", off = "Offset =";

@@ -195,6 +195,7 @@ Result<std::optional<SpaceFrame>> frame_of(const Hdr& h, int rank, const std::st
                                              " maps axis " + std::to_string(j) + " to a zero vector"};
   }
   if (const char* u = space_unit(h.b[kXyztUnits])) f.units.assign(3, u);
+  if (auto st = check_space_frame(f, rank); !st) return Status{Error::corrupt_data, what + ": " + st.message()};
   return std::optional<SpaceFrame>{std::move(f)};
 }
 

@@ -438,7 +438,7 @@ TEST(MetaImage, HostileHeadersFailWithNamedErrors) {
   };
   const std::vector<Case> cases{
       {"nokey", "hello world\n", 4, Error::parse_error, "not a MetaImage header"},
-      {"first", "DimSize = 2 2\n", 4, Error::parse_error, "not ObjectType or NDims"},
+      {"first", "DimSize = 2 2\n", 4, Error::parse_error, "DimSize before NDims"},
       {"ndims", "NDims = 9\n", 4, Error::parse_error, "not 1..8"},
       {"dimcount", "NDims = 2\nDimSize = 2\n", 4, Error::parse_error, "DimSize has 1 values"},
       {"dimzero", "NDims = 2\nDimSize = 2 0\n", 4, Error::parse_error, "not a positive integer"},
