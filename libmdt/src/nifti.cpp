@@ -23,17 +23,11 @@ namespace {
 
 namespace fs = std::filesystem;
 
-constexpr std::size_t kHeaderBytes = 348;
-constexpr std::size_t kSingleFileOffset = 352;  // header + the 4-byte extension flag
+constexpr std::size_t kV1Bytes = 348, kV2Bytes = 540;
+// Where a single file's data start: the header and the 4-byte extension flag.
+constexpr std::size_t kV1DataOffset = 352, kV2DataOffset = 544;
 constexpr const char* kRas = "right-anterior-superior";
 constexpr const char* kLps = "left-posterior-superior";
-
-// Offsets of the fields we use (nifti1.h).
-enum Off : std::size_t {
-  kSizeofHdr = 0, kDimInfo = 39, kDim = 40, kIntentCode = 68, kDatatype = 70, kBitpix = 72, kPixdim = 76,
-  kVoxOffset = 108, kSclSlope = 112, kSclInter = 116, kXyztUnits = 123, kDescrip = 148, kQformCode = 252,
-  kSformCode = 254, kQuaternB = 256, kQoffsetX = 268, kSrowX = 280, kIntentName = 328, kMagic = 344,
-};
 
 struct TypeCode {
   int16_t code;
@@ -65,15 +59,15 @@ const char* unsupported_type_name(int code) {
   }
 }
 
-// The header's bytes with typed, byte-order-aware access.
-struct Hdr {
-  std::array<uint8_t, kHeaderBytes> b{};
-  bool swap = false;
+// Header bytes with typed, byte-order-aware access.
+struct Bytes {
+  std::vector<uint8_t> b;
+  bool big = false;  // the file's byte order
   template <class T>
   T get(std::size_t off) const {
     std::array<uint8_t, sizeof(T)> raw;
     std::memcpy(raw.data(), b.data() + off, sizeof(T));
-    if (swap != (std::endian::native == std::endian::big)) std::reverse(raw.begin(), raw.end());
+    if (big != (std::endian::native == std::endian::big)) std::reverse(raw.begin(), raw.end());
     return std::bit_cast<T>(raw);
   }
   template <class T>
@@ -88,6 +82,58 @@ struct Hdr {
     return s;
   }
 };
+
+// The fields this library uses, in the wider NIfTI-2 types whichever version was read.
+struct Fields {
+  int version = 1;
+  bool single = true;  // data in this file ("n+1" / "n+2"), else a .hdr + .img pair
+  int64_t dim[8]{};
+  int16_t datatype = 0, bitpix = 0;
+  double pixdim[8]{};
+  double vox_offset = 0;
+  double slope = 0, inter = 0;
+  int32_t xyzt_units = 0, intent_code = 0, qform_code = 0, sform_code = 0;
+  double quatern[3]{}, qoffset[3]{}, srow[3][4]{};
+  std::string descrip, intent_name;
+};
+
+// NIfTI-1 offsets (nifti1.h) and NIfTI-2 offsets (nifti2.h) of each field.
+struct Layout {
+  std::size_t size, dim, datatype, bitpix, pixdim, vox_offset, slope, inter, xyzt, descrip, qform, sform, quatern,
+      qoffset, srow, intent_code, intent_name, magic;
+};
+constexpr Layout kV1{348, 40, 70, 72, 76, 108, 112, 116, 123, 148, 252, 254, 256, 268, 280, 68, 328, 344};
+constexpr Layout kV2{540, 16, 12, 14, 104, 168, 176, 184, 500, 240, 344, 348, 352, 376, 400, 504, 508, 4};
+
+Fields fields_of(const Bytes& h, int version) {
+  Fields f;
+  f.version = version;
+  const Layout& L = version == 1 ? kV1 : kV2;
+  const bool v1 = version == 1;
+  for (std::size_t j = 0; j < 8; ++j) {
+    f.dim[j] = v1 ? h.get<int16_t>(L.dim + 2 * j) : h.get<int64_t>(L.dim + 8 * j);
+    f.pixdim[j] = v1 ? h.get<float>(L.pixdim + 4 * j) : h.get<double>(L.pixdim + 8 * j);
+  }
+  f.datatype = h.get<int16_t>(L.datatype);
+  f.bitpix = h.get<int16_t>(L.bitpix);
+  f.vox_offset = v1 ? h.get<float>(L.vox_offset) : static_cast<double>(h.get<int64_t>(L.vox_offset));
+  f.slope = v1 ? h.get<float>(L.slope) : h.get<double>(L.slope);
+  f.inter = v1 ? h.get<float>(L.inter) : h.get<double>(L.inter);
+  f.xyzt_units = v1 ? h.b[L.xyzt] : h.get<int32_t>(L.xyzt);
+  f.intent_code = v1 ? h.get<int16_t>(L.intent_code) : h.get<int32_t>(L.intent_code);
+  f.qform_code = v1 ? h.get<int16_t>(L.qform) : h.get<int32_t>(L.qform);
+  f.sform_code = v1 ? h.get<int16_t>(L.sform) : h.get<int32_t>(L.sform);
+  const std::size_t w = v1 ? 4 : 8;
+  auto real = [&](std::size_t off) { return v1 ? static_cast<double>(h.get<float>(off)) : h.get<double>(off); };
+  for (std::size_t i = 0; i < 3; ++i) {
+    f.quatern[i] = real(L.quatern + w * i);
+    f.qoffset[i] = real(L.qoffset + w * i);
+    for (std::size_t c = 0; c < 4; ++c) f.srow[i][c] = real(L.srow + w * (4 * i + c));
+  }
+  f.descrip = h.text(L.descrip, 80);
+  f.intent_name = h.text(L.intent_name, 16);
+  return f;
+}
 
 bool ends_with(const std::string& s, const char* suffix) {
   const std::size_t n = std::strlen(suffix);
@@ -132,40 +178,39 @@ const char* time_unit(int code) {
 
 // The voxel-to-world frame of the spatial axes (the first min(rank, 3)), or nullopt when the
 // header gives none (sform_code and qform_code 0: NIfTI's "method 1", spacing only).
-Result<std::optional<SpaceFrame>> frame_of(const Hdr& h, int rank, const std::string& what) {
+Result<std::optional<SpaceFrame>> frame_of(const Fields& h, int rank, const std::string& what) {
   const int spatial = std::min(rank, 3);
-  const int16_t sform = h.get<int16_t>(kSformCode), qform = h.get<int16_t>(kQformCode);
-  if (sform < 0 || sform > 4 || qform < 0 || qform > 4)
-    return Status{Error::corrupt_data, what + ": sform_code " + std::to_string(sform) + " / qform_code " +
-                                           std::to_string(qform) + " is not 0..4"};
-  if (sform == 0 && qform == 0) return std::optional<SpaceFrame>{};
+  if (h.sform_code < 0 || h.sform_code > 4 || h.qform_code < 0 || h.qform_code > 4)
+    return Status{Error::corrupt_data, what + ": sform_code " + std::to_string(h.sform_code) + " / qform_code " +
+                                           std::to_string(h.qform_code) + " is not 0..4"};
+  if (h.sform_code == 0 && h.qform_code == 0) return std::optional<SpaceFrame>{};
   SpaceFrame f;
   f.space = kRas;
   f.dimension = 3;
   f.origin.assign(3, 0.0);
   f.directions.assign(static_cast<std::size_t>(rank), {});
-  auto finite = [&](double v, const char* field) -> Status {
+  auto finite = [&what](double v, const char* field) -> Status {
     if (std::isfinite(v)) return Status::ok();
     return {Error::corrupt_data, what + ": " + field + " is not finite"};
   };
-  if (sform > 0) {
-    for (int r = 0; r < 3; ++r) {
-      for (int c = 0; c < 4; ++c) {
-        const double v = h.get<float>(kSrowX + static_cast<std::size_t>(16 * r + 4 * c));
+  if (h.sform_code > 0) {
+    for (std::size_t r = 0; r < 3; ++r) {
+      for (std::size_t c = 0; c < 4; ++c) {
+        const double v = h.srow[r][c];
         if (auto st = finite(v, "srow"); !st) return st;
-        if (c == 3) f.origin[static_cast<std::size_t>(r)] = v;
-        else if (c < spatial) f.directions[static_cast<std::size_t>(c)].push_back(v);
+        if (c == 3) f.origin[r] = v;
+        else if (static_cast<int>(c) < spatial) f.directions[c].push_back(v);
       }
     }
   } else {
-    const double b = h.get<float>(kQuaternB), c = h.get<float>(kQuaternB + 4), d = h.get<float>(kQuaternB + 8);
+    const double b = h.quatern[0], c = h.quatern[1], d = h.quatern[2];
     for (double v : {b, c, d})
       if (auto st = finite(v, "quatern_b/c/d"); !st) return st;
     double a2 = 1 - (b * b + c * c + d * d);
     double bb = b, cc = c, dd = d;
     if (a2 < 1e-7) {  // a rotation by 180 degrees: (b, c, d) is the axis; normalise it
       const double n = std::sqrt(b * b + c * c + d * d);
-      if (n <= 0) return Status{Error::corrupt_data, what + ": the qform quaternion is zero"};
+      if (!(n > 0)) return Status{Error::corrupt_data, what + ": the qform quaternion is zero"};
       bb /= n, cc /= n, dd /= n;
       a2 = 0;
     }
@@ -173,30 +218,67 @@ Result<std::optional<SpaceFrame>> frame_of(const Hdr& h, int rank, const std::st
     const double R[3][3] = {{a * a + bb * bb - cc * cc - dd * dd, 2 * (bb * cc - a * dd), 2 * (bb * dd + a * cc)},
                             {2 * (bb * cc + a * dd), a * a + cc * cc - bb * bb - dd * dd, 2 * (cc * dd - a * bb)},
                             {2 * (bb * dd - a * cc), 2 * (cc * dd + a * bb), a * a + dd * dd - cc * cc - bb * bb}};
-    double qfac = h.get<float>(kPixdim);
-    qfac = qfac < 0 ? -1.0 : 1.0;  // nifti1.h: 0 is read as 1
+    const double qfac = h.pixdim[0] < 0 ? -1.0 : 1.0;  // nifti1.h: 0 is read as 1
     for (int j = 0; j < spatial; ++j) {
-      double s = h.get<float>(kPixdim + static_cast<std::size_t>(4 * (j + 1)));
-      if (!std::isfinite(s)) return Status{Error::corrupt_data, what + ": pixdim[" + std::to_string(j + 1) + "] is not finite"};
-      s = s > 0 ? s : (s < 0 ? -s : 1.0);
-      if (j == 2) s *= qfac;
-      for (int r = 0; r < 3; ++r) f.directions[static_cast<std::size_t>(j)].push_back(R[r][j] * s);
+      double sp = h.pixdim[j + 1];
+      if (!std::isfinite(sp)) return Status{Error::corrupt_data, what + ": pixdim[" + std::to_string(j + 1) + "] is not finite"};
+      sp = sp > 0 ? sp : (sp < 0 ? -sp : 1.0);
+      if (j == 2) sp *= qfac;
+      for (int r = 0; r < 3; ++r) f.directions[static_cast<std::size_t>(j)].push_back(R[r][j] * sp);
     }
-    for (int r = 0; r < 3; ++r) {
-      const double v = h.get<float>(kQoffsetX + static_cast<std::size_t>(4 * r));
-      if (auto st = finite(v, "qoffset"); !st) return st;
-      f.origin[static_cast<std::size_t>(r)] = v;
+    for (std::size_t r = 0; r < 3; ++r) {
+      if (auto st = finite(h.qoffset[r], "qoffset"); !st) return st;
+      f.origin[r] = h.qoffset[r];
     }
   }
   for (int j = 0; j < spatial; ++j) {
     const auto& d = f.directions[static_cast<std::size_t>(j)];
     if (std::all_of(d.begin(), d.end(), [](double v) { return v == 0; }))
-      return Status{Error::corrupt_data, what + ": the " + std::string(sform > 0 ? "sform" : "qform") +
+      return Status{Error::corrupt_data, what + ": the " + std::string(h.sform_code > 0 ? "sform" : "qform") +
                                              " maps axis " + std::to_string(j) + " to a zero vector"};
   }
-  if (const char* u = space_unit(h.b[kXyztUnits])) f.units.assign(3, u);
+  if (const char* u = space_unit(h.xyzt_units)) f.units.assign(3, u);
   if (auto st = check_space_frame(f, rank); !st) return Status{Error::corrupt_data, what + ": " + st.message()};
   return std::optional<SpaceFrame>{std::move(f)};
+}
+
+// The quaternion (b, c, d) and qfac of the rotation whose columns are the unit directions
+// `u` (3 x 3, u[j] = axis j), when they are orthonormal; nullopt otherwise. With det < 0 the
+// third column is negated first and qfac is -1 (nifti1.h's convention).
+std::optional<std::array<double, 4>> quaternion_of(std::array<std::array<double, 3>, 3> u) {
+  auto dot = [](const std::array<double, 3>& x, const std::array<double, 3>& y) {
+    return x[0] * y[0] + x[1] * y[1] + x[2] * y[2];
+  };
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      if (std::fabs(dot(u[static_cast<std::size_t>(i)], u[static_cast<std::size_t>(j)]) - (i == j ? 1.0 : 0.0)) > 1e-6)
+        return std::nullopt;
+  const double det = u[0][0] * (u[1][1] * u[2][2] - u[2][1] * u[1][2]) - u[1][0] * (u[0][1] * u[2][2] - u[2][1] * u[0][2]) +
+                     u[2][0] * (u[0][1] * u[1][2] - u[1][1] * u[0][2]);
+  double qfac = 1;
+  if (det < 0) {
+    qfac = -1;
+    for (auto& x : u[2]) x = -x;
+  }
+  // R[r][c] = u[c][r]; the largest of the four squared components sets the branch (stable).
+  auto R = [&](int r, int c) { return u[static_cast<std::size_t>(c)][static_cast<std::size_t>(r)]; };
+  const double tr = R(0, 0) + R(1, 1) + R(2, 2);
+  double a, b, c, d;
+  if (tr > 0) {
+    a = 0.5 * std::sqrt(1 + tr);
+    b = (R(2, 1) - R(1, 2)) / (4 * a), c = (R(0, 2) - R(2, 0)) / (4 * a), d = (R(1, 0) - R(0, 1)) / (4 * a);
+  } else if (R(0, 0) >= R(1, 1) && R(0, 0) >= R(2, 2)) {
+    b = 0.5 * std::sqrt(1 + R(0, 0) - R(1, 1) - R(2, 2));
+    a = (R(2, 1) - R(1, 2)) / (4 * b), c = (R(0, 1) + R(1, 0)) / (4 * b), d = (R(0, 2) + R(2, 0)) / (4 * b);
+  } else if (R(1, 1) >= R(2, 2)) {
+    c = 0.5 * std::sqrt(1 - R(0, 0) + R(1, 1) - R(2, 2));
+    a = (R(0, 2) - R(2, 0)) / (4 * c), b = (R(0, 1) + R(1, 0)) / (4 * c), d = (R(1, 2) + R(2, 1)) / (4 * c);
+  } else {
+    d = 0.5 * std::sqrt(1 - R(0, 0) - R(1, 1) + R(2, 2));
+    a = (R(1, 0) - R(0, 1)) / (4 * d), b = (R(0, 2) + R(2, 0)) / (4 * d), c = (R(1, 2) + R(2, 1)) / (4 * d);
+  }
+  if (a < 0) a = -a, b = -b, c = -c, d = -d;  // the same rotation with a >= 0, as NIfTI stores it
+  return std::array<double, 4>{b, c, d, qfac};
 }
 
 }  // namespace
@@ -206,30 +288,45 @@ Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits) {
   auto opened = internal::GzReader::open(path, path);
   if (!opened) return opened.status();
   internal::GzReader& in = opened.value();
-  Hdr h;
-  if (auto st = in.read(h.b.data(), kHeaderBytes, "the 348-byte NIfTI-1 header"); !st) return st;
-  // sizeof_hdr tells the byte order: 348 one way or the other (540: NIfTI-2).
-  const int32_t size = h.get<int32_t>(kSizeofHdr);
-  if (size != 348) h.swap = true;
-  const int32_t swapped = h.get<int32_t>(kSizeofHdr);
-  if (size == 540 || swapped == 540)
-    return {Error::unsupported, path + ": a NIfTI-2 file (540-byte header); this reader takes NIfTI-1"};
-  if (size != 348 && swapped != 348)
-    return {Error::parse_error, path + ": not a NIfTI-1 file (sizeof_hdr is neither 348 nor 348 byte-swapped)"};
-  const std::string magic(reinterpret_cast<const char*>(h.b.data() + kMagic), 4);
-  const bool single = magic == std::string("n+1\0", 4);
-  if (!single && magic != std::string("ni1\0", 4))
-    return {Error::parse_error, path + ": no NIfTI-1 magic (\"n+1\" or \"ni1\") at byte 344: an Analyze 7.5 header "
-                                       "or not NIfTI at all"};
+  Bytes h;
+  h.b.resize(kV1Bytes);
+  if (auto st = in.read(h.b.data(), 4, "the NIfTI header"); !st) return st;
+  // sizeof_hdr tells the version and the byte order: 348 (NIfTI-1) or 540 (NIfTI-2), either way.
+  int version = 0;
+  for (bool big : {false, true}) {
+    h.big = big;
+    const int32_t size = h.get<int32_t>(0);
+    if (size == 348 || size == 540) {
+      version = size == 348 ? 1 : 2;
+      break;
+    }
+  }
+  if (version == 0)
+    return {Error::parse_error, path + ": not a NIfTI file (sizeof_hdr is neither 348 nor 540, in either byte order)"};
+  const std::size_t header_bytes = version == 1 ? kV1Bytes : kV2Bytes;
+  h.b.resize(header_bytes);
+  if (auto st = in.read(h.b.data() + 4, header_bytes - 4,
+                        std::string("the ") + std::to_string(header_bytes) + "-byte NIfTI-" + std::to_string(version) + " header");
+      !st)
+    return st;
+  const std::size_t magic_at = version == 1 ? kV1.magic : kV2.magic;
+  const std::string magic(reinterpret_cast<const char*>(h.b.data() + magic_at), 4);
+  const std::string v = std::to_string(version);
+  const bool single = magic == std::string("n+", 2) + v + std::string(1, '\0');
+  if (!single && magic != std::string("ni", 2) + v + std::string(1, '\0'))
+    return {Error::parse_error, path + ": no NIfTI-" + v + " magic (\"n+" + v + "\" or \"ni" + v + "\") at byte " +
+                                    std::to_string(magic_at) + (version == 1 ? ": an Analyze 7.5 header or not NIfTI at all" : "")};
   if (single == pair)
-    return {Error::parse_error, path + (single ? ": magic \"n+1\" (data in this file) but the name is a .hdr of a pair"
-                                               : ": magic \"ni1\" (data in a separate .img) but the name is not .hdr")};
+    return {Error::parse_error, path + (single ? ": magic \"n+" + v + "\" (data in this file) but the name is a .hdr of a pair"
+                                               : ": magic \"ni" + v + "\" (data in a separate .img) but the name is not .hdr")};
+  Fields f = fields_of(h, version);
+  f.single = single;
 
-  const int16_t rank = h.get<int16_t>(kDim);
+  const int64_t rank = f.dim[0];
   if (rank < 1 || rank > 7) return {Error::corrupt_data, path + ": dim[0] = " + std::to_string(rank) + ", not 1..7"};
   std::vector<uint64_t> dims;
   for (int j = 1; j <= rank; ++j) {
-    const int16_t n = h.get<int16_t>(kDim + static_cast<std::size_t>(2 * j));
+    const int64_t n = f.dim[j];
     if (n < 1) return {Error::corrupt_data, path + ": dim[" + std::to_string(j) + "] = " + std::to_string(n) + ", not >= 1"};
     dims.push_back(static_cast<uint64_t>(n));
   }
@@ -237,170 +334,191 @@ Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits) {
   while (dims.size() > 3 && dims.back() == 1) dims.pop_back();
   const int k = static_cast<int>(dims.size());
 
-  const int16_t dt = h.get<int16_t>(kDatatype), bits = h.get<int16_t>(kBitpix);
   const TypeCode* tc = nullptr;
   for (const auto& t : kTypes)
-    if (t.code == dt) tc = &t;
+    if (t.code == f.datatype) tc = &t;
   if (!tc) {
-    const char* name = unsupported_type_name(dt);
-    return {Error::unsupported, path + ": datatype " + (name ? std::string(name) : std::to_string(dt)) +
+    const char* name = unsupported_type_name(f.datatype);
+    return {Error::unsupported, path + ": datatype " + (name ? std::string(name) : std::to_string(f.datatype)) +
                                     " (scalar u8, i8, u16, i16, u32, i32, f32 and f64 are read)"};
   }
-  if (bits != tc->bits)
-    return {Error::corrupt_data, path + ": bitpix " + std::to_string(bits) + " does not match datatype " +
-                                     std::to_string(dt) + " (" + std::to_string(tc->bits) + " bits)"};
+  if (f.bitpix != tc->bits)
+    return {Error::corrupt_data, path + ": bitpix " + std::to_string(f.bitpix) + " does not match datatype " +
+                                     std::to_string(f.datatype) + " (" + std::to_string(tc->bits) + " bits)"};
 
-  const double vox = h.get<float>(kVoxOffset);
+  const double vox = f.vox_offset;
   if (!std::isfinite(vox) || vox < 0 || vox != std::floor(vox) || vox > 1e15)
     return {Error::corrupt_data, path + ": vox_offset " + number(vox) + " is not a byte offset"};
-  if (single && vox < static_cast<double>(kHeaderBytes))
-    return {Error::corrupt_data, path + ": vox_offset " + number(vox) + " lies inside the 348-byte header"};
+  if (single && vox < static_cast<double>(header_bytes))
+    return {Error::corrupt_data, path + ": vox_offset " + number(vox) + " lies inside the " + std::to_string(header_bytes) +
+                                     "-byte header"};
 
   auto made = Volume::create(tc->type, dims, limits);
   if (!made) return made.status();
-  Volume v = std::move(made.value());
+  Volume vol = std::move(made.value());
 
   // Spacing: pixdim[1..]; 0 (unset) reads as 1, a negative one by its size.
   std::vector<double> spacing;
   for (int j = 0; j < k; ++j) {
-    const double s = h.get<float>(kPixdim + static_cast<std::size_t>(4 * (j + 1)));
-    if (!std::isfinite(s)) return {Error::corrupt_data, path + ": pixdim[" + std::to_string(j + 1) + "] is not finite"};
-    spacing.push_back(s == 0 ? 1.0 : std::fabs(s));
+    const double sp = f.pixdim[j + 1];
+    if (!std::isfinite(sp)) return {Error::corrupt_data, path + ": pixdim[" + std::to_string(j + 1) + "] is not finite"};
+    spacing.push_back(sp == 0 ? 1.0 : std::fabs(sp));
   }
-  auto frame = frame_of(h, k, path);
+  auto frame = frame_of(f, k, path);
   if (!frame) return frame.status();
   if (frame->has_value()) {
     for (int j = 0; j < std::min(k, 3); ++j)
       spacing[static_cast<std::size_t>(j)] = direction_length((*frame)->directions[static_cast<std::size_t>(j)]);
   }
-  v.set_spacing(std::move(spacing));
-  v.set_frame(std::move(frame.value()));
+  vol.set_spacing(std::move(spacing));
+  vol.set_frame(std::move(frame.value()));
 
   // Axes: spatial, then time (the fourth axis), with their units.
   std::vector<AxisInfo> axes(static_cast<std::size_t>(k));
   for (int j = 0; j < std::min(k, 3); ++j) axes[static_cast<std::size_t>(j)].kind = "space";
   if (k >= 4) {
     axes[3].kind = "time";
-    if (const char* u = time_unit(h.b[kXyztUnits])) axes[3].unit = u;
+    if (const char* u = time_unit(f.xyzt_units)) axes[3].unit = u;
   }
-  if (!v.frame()) {
-    if (const char* u = space_unit(h.b[kXyztUnits]))
+  if (!vol.frame()) {
+    if (const char* u = space_unit(f.xyzt_units))
       for (int j = 0; j < std::min(k, 3); ++j) axes[static_cast<std::size_t>(j)].unit = u;
   }
-  v.set_axes(std::move(axes));
+  vol.set_axes(std::move(axes));
 
   SampleInfo info;
-  info.content = clean(h.text(kDescrip, 80));
-  v.set_sample_info(std::move(info));
+  info.content = clean(f.descrip);
+  vol.set_sample_info(std::move(info));
   // What the samples mean beyond their values: kept as metadata, written back by write_nifti.
   std::vector<std::pair<std::string, std::string>> meta;
-  const double slope = h.get<float>(kSclSlope), inter = h.get<float>(kSclInter);
-  if (std::isfinite(slope) && slope != 0 && std::isfinite(inter) && (slope != 1 || inter != 0)) {
-    meta.emplace_back("nifti.scl_slope", number(slope));
-    meta.emplace_back("nifti.scl_inter", number(inter));
+  if (std::isfinite(f.slope) && f.slope != 0 && std::isfinite(f.inter) && (f.slope != 1 || f.inter != 0)) {
+    meta.emplace_back("nifti.scl_slope", number(f.slope));
+    meta.emplace_back("nifti.scl_inter", number(f.inter));
   }
-  if (const int16_t ic = h.get<int16_t>(kIntentCode); ic != 0) meta.emplace_back("nifti.intent_code", std::to_string(ic));
-  if (auto name = clean(h.text(kIntentName, 16)); !name.empty()) meta.emplace_back("nifti.intent_name", name);
-  v.set_metadata(std::move(meta));
+  if (f.intent_code != 0) meta.emplace_back("nifti.intent_code", std::to_string(f.intent_code));
+  if (auto name = clean(f.intent_name); !name.empty()) meta.emplace_back("nifti.intent_name", name);
+  vol.set_metadata(std::move(meta));
 
-  const std::string part = std::to_string(v.sample_count()) + " " + sample_type_name(v.type()) + " samples";
+  const std::string part = "the " + std::to_string(vol.sample_count()) + " " + sample_type_name(vol.type()) + " samples";
   if (single) {
-    if (auto st = in.skip(static_cast<uint64_t>(vox) - kHeaderBytes, "the bytes before vox_offset"); !st) return st;
-    if (auto st = in.read(v.data(), v.byte_size(), "the " + part); !st) return st;
+    if (auto st = in.skip(static_cast<uint64_t>(vox) - header_bytes, "the bytes before vox_offset"); !st) return st;
+    if (auto st = in.read(vol.data(), vol.byte_size(), part); !st) return st;
   } else {
     // The image file beside the header: name.img, or name.img.gz.
-    std::string base = path.substr(0, path.size() - (ends_with(path, ".gz") ? 7 : 4));
+    const std::string base = path.substr(0, path.size() - (ends_with(path, ".gz") ? 7 : 4));
     std::string img = base + ".img";
     std::error_code ec;
     if (!fs::exists(img, ec) && fs::exists(base + ".img.gz", ec)) img = base + ".img.gz";
     auto data = internal::GzReader::open(img, img);
     if (!data) return data.status();
     if (auto st = data->skip(static_cast<uint64_t>(vox), "the bytes before vox_offset"); !st) return st;
-    if (auto st = data->read(v.data(), v.byte_size(), "the " + part); !st) return st;
+    if (auto st = data->read(vol.data(), vol.byte_size(), part); !st) return st;
   }
-  if (h.swap) internal::byte_swap_samples(v.data(), v.byte_size(), sample_size(v.type()));
-  return v;
+  if (h.big != (std::endian::native == std::endian::big))
+    internal::byte_swap_samples(vol.data(), vol.byte_size(), sample_size(vol.type()));
+  return vol;
 }
 
 Status write_nifti(const Volume& v, const std::string& path) {
   if (v.rank() == 0) return {Error::invalid_argument, "cannot write an empty volume"};
   const bool gz = ends_with(path, ".nii.gz");
   if (!gz && !ends_with(path, ".nii"))
-    return {Error::invalid_argument, path + ": a NIfTI-1 file is written as .nii or .nii.gz"};
-  if (v.rank() > 7) return {Error::unsupported, "NIfTI-1 holds at most 7 axes; this volume has " + std::to_string(v.rank())};
-  for (int j = 0; j < v.rank(); ++j)
-    if (v.dim(j) > 32767)
-      return {Error::unsupported, "NIfTI-1 extents are at most 32767; axis " + std::to_string(j) + " has " +
-                                      std::to_string(v.dim(j))};
-  Hdr h;
-  h.put<int32_t>(kSizeofHdr, 348);
-  h.b[38] = 'r';  // "regular", as nifti1.h asks for compatibility
-  h.put<int16_t>(kDim, static_cast<int16_t>(v.rank()));
-  for (int j = 0; j < 7; ++j)
-    h.put<int16_t>(kDim + static_cast<std::size_t>(2 * (j + 1)), static_cast<int16_t>(j < v.rank() ? v.dim(j) : 1));
+    return {Error::invalid_argument, path + ": a NIfTI file is written as .nii or .nii.gz"};
+  if (v.rank() > 7) return {Error::unsupported, "NIfTI holds at most 7 axes; this volume has " + std::to_string(v.rank())};
+  // NIfTI-1 when every extent fits its 16-bit dim[], else NIfTI-2.
+  bool v2 = false;
+  for (int j = 0; j < v.rank(); ++j) v2 = v2 || v.dim(j) > 32767;
+  const Layout& L = v2 ? kV2 : kV1;
+  Bytes h;
+  h.b.assign(v2 ? kV2DataOffset : kV1DataOffset, 0);  // the header, then the extension flag 0: no extensions
+  const std::size_t w = v2 ? 8 : 4;
+  auto put_real = [&](std::size_t off, double x) {
+    if (v2) h.put<double>(off, x);
+    else h.put<float>(off, static_cast<float>(x));
+  };
+  auto put_int = [&](std::size_t off, int64_t x, bool wide) {  // wide: int64/int32 in NIfTI-2
+    if (!v2) h.put<int16_t>(off, static_cast<int16_t>(x));
+    else if (wide) h.put<int64_t>(off, x);
+    else h.put<int32_t>(off, static_cast<int32_t>(x));
+  };
+  h.put<int32_t>(0, v2 ? 540 : 348);
+  if (!v2) h.b[38] = 'r';  // "regular", as nifti1.h asks for compatibility
+  put_int(L.dim, v.rank(), true);
+  for (std::size_t j = 0; j < 7; ++j)
+    put_int(L.dim + (v2 ? 8 : 2) * (j + 1), j < static_cast<std::size_t>(v.rank()) ? static_cast<int64_t>(v.dim(static_cast<int>(j))) : 1, true);
   const TypeCode* tc = nullptr;
   for (const auto& t : kTypes)
     if (t.type == v.type()) tc = &t;
-  h.put<int16_t>(kDatatype, tc->code);
-  h.put<int16_t>(kBitpix, tc->bits);
-  h.put<float>(kPixdim, 1.0f);  // qfac
-  for (int j = 0; j < 7; ++j) {
-    const double s = j < v.rank() ? v.spacing()[static_cast<std::size_t>(j)] : 1.0;
-    h.put<float>(kPixdim + static_cast<std::size_t>(4 * (j + 1)), static_cast<float>(s));
-  }
-  h.put<float>(kVoxOffset, static_cast<float>(kSingleFileOffset));
+  h.put<int16_t>(L.datatype, tc->code);
+  h.put<int16_t>(L.bitpix, tc->bits);
+  put_real(L.pixdim, 1.0);  // qfac, set below with a qform
+  for (std::size_t j = 0; j < 7; ++j)
+    put_real(L.pixdim + w * (j + 1), j < static_cast<std::size_t>(v.rank()) ? v.spacing()[j] : 1.0);
+  if (v2) h.put<int64_t>(L.vox_offset, static_cast<int64_t>(kV2DataOffset));
+  else h.put<float>(L.vox_offset, static_cast<float>(kV1DataOffset));
   // Units: the frame's (or the spatial axes') length unit and the time axis' unit.
-  uint8_t units = 0;
-  auto unit_code = [](const std::string& u) -> uint8_t {
+  auto unit_code = [](const std::string& u) -> int {
     if (u == "m") return 1;
     if (u == "mm") return 2;
     if (u == "um" || u == "micron") return 3;
     return 0;
   };
+  int units = 0;
   if (v.frame() && !v.frame()->units.empty()) units = unit_code(v.frame()->units[0]);
   else if (!v.axes().empty()) units = unit_code(v.axes()[0].unit);
   if (v.rank() >= 4 && !v.axes().empty()) {
     const std::string& t = v.axes()[3].unit;
-    const int code = t == "s" ? 8 : t == "ms" ? 16 : t == "us" ? 24 : t == "Hz" ? 32 : t == "ppm" ? 40 : t == "rad/s" ? 48 : 0;
-    units = static_cast<uint8_t>(units | code);
+    units |= t == "s" ? 8 : t == "ms" ? 16 : t == "us" ? 24 : t == "Hz" ? 32 : t == "ppm" ? 40 : t == "rad/s" ? 48 : 0;
   }
-  h.b[kXyztUnits] = units;
+  if (v2) h.put<int32_t>(L.xyzt, units);
+  else h.b[L.xyzt] = static_cast<uint8_t>(units);
   // Scaling and intent kept from a NIfTI input.
   for (const auto& [key, value] : v.metadata()) {
     char* end = nullptr;
-    if (key == "nifti.scl_slope") h.put<float>(kSclSlope, std::strtof(value.c_str(), &end));
-    if (key == "nifti.scl_inter") h.put<float>(kSclInter, std::strtof(value.c_str(), &end));
-    if (key == "nifti.intent_code") h.put<int16_t>(kIntentCode, static_cast<int16_t>(std::strtol(value.c_str(), &end, 10)));
-    if (key == "nifti.intent_name") std::memcpy(h.b.data() + kIntentName, value.data(), std::min<std::size_t>(value.size(), 15));
+    if (key == "nifti.scl_slope") put_real(L.slope, std::strtod(value.c_str(), &end));
+    if (key == "nifti.scl_inter") put_real(L.inter, std::strtod(value.c_str(), &end));
+    if (key == "nifti.intent_code") put_int(L.intent_code, std::strtol(value.c_str(), &end, 10), false);
+    if (key == "nifti.intent_name") std::memcpy(h.b.data() + L.intent_name, value.data(), std::min<std::size_t>(value.size(), 15));
   }
   const std::string& content = v.sample_info().content;
-  std::memcpy(h.b.data() + kDescrip, content.data(), std::min<std::size_t>(content.size(), 79));
-  // The frame as an sform, when it is a 3-D RAS or LPS frame of the first three axes only.
+  std::memcpy(h.b.data() + L.descrip, content.data(), std::min<std::size_t>(content.size(), 79));
+  // The frame, when it is a 3-D RAS or LPS frame of the first three axes only: the sform
+  // (sform_code 1), and the qform too when the directions are orthogonal.
   if (const auto& f = v.frame(); f && f->dimension == 3 && (f->space == kRas || f->space == kLps)) {
     const int spatial = std::min(v.rank(), 3);
     bool ok = true;
-    for (int j = 0; j < v.rank(); ++j) {
-      const bool has = !f->directions[static_cast<std::size_t>(j)].empty();
-      ok = ok && has == (j < spatial);
-    }
+    for (int j = 0; j < v.rank(); ++j) ok = ok && f->directions[static_cast<std::size_t>(j)].empty() == (j >= spatial);
     if (ok) {
       const double flip = f->space == kLps ? -1.0 : 1.0;  // LPS -> RAS: negate x and y
-      for (int r = 0; r < 3; ++r) {
-        const double sgn = r < 2 ? flip : 1.0;
-        for (int c = 0; c < 3; ++c) {
-          const double d = c < spatial ? f->directions[static_cast<std::size_t>(c)][static_cast<std::size_t>(r)] : (r == c ? 1.0 : 0.0);
-          h.put<float>(kSrowX + static_cast<std::size_t>(16 * r + 4 * c), static_cast<float>(sgn * d));
+      std::array<std::array<double, 3>, 3> unit{};        // unit[c]: axis c's direction in RAS
+      std::array<double, 3> len{1, 1, 1}, origin{};
+      for (std::size_t c = 0; c < 3; ++c) {
+        if (static_cast<int>(c) < spatial) {
+          const auto& d = f->directions[c];
+          len[c] = direction_length(d);
+          for (std::size_t r = 0; r < 3; ++r) unit[c][r] = (r < 2 ? flip : 1.0) * d[r] / len[c];
+        } else {
+          unit[c][c] = 1;  // a missing third axis: along z
         }
-        const double o = f->origin.empty() ? 0.0 : f->origin[static_cast<std::size_t>(r)];
-        h.put<float>(kSrowX + static_cast<std::size_t>(16 * r + 12), static_cast<float>(sgn * o));
       }
-      h.put<int16_t>(kSformCode, 1);  // NIFTI_XFORM_SCANNER_ANAT
+      for (std::size_t r = 0; r < 3; ++r) origin[r] = f->origin.empty() ? 0.0 : (r < 2 ? flip : 1.0) * f->origin[r];
+      for (std::size_t r = 0; r < 3; ++r) {
+        for (std::size_t c = 0; c < 3; ++c) put_real(L.srow + w * (4 * r + c), unit[c][r] * len[c]);
+        put_real(L.srow + w * (4 * r + 3), origin[r]);
+      }
+      put_int(L.sform, 1, false);  // NIFTI_XFORM_SCANNER_ANAT
+      if (auto q = quaternion_of(unit)) {
+        for (std::size_t i = 0; i < 3; ++i) put_real(L.quatern + w * i, (*q)[i]);
+        for (std::size_t i = 0; i < 3; ++i) put_real(L.qoffset + w * i, origin[i]);
+        put_real(L.pixdim, (*q)[3]);  // qfac
+        for (std::size_t j = 0; j < static_cast<std::size_t>(spatial); ++j) put_real(L.pixdim + w * (j + 1), len[j]);
+        put_int(L.qform, 1, false);
+      }
     }
   }
-  std::memcpy(h.b.data() + kMagic, "n+1\0", 4);
+  std::memcpy(h.b.data() + L.magic, v2 ? "n+2\0\r\n\032\n" : "n+1\0", v2 ? 8 : 4);
 
-  std::vector<uint8_t> bytes(h.b.begin(), h.b.end());
-  bytes.resize(kSingleFileOffset, 0);  // the extension flag: no extensions
+  std::vector<uint8_t> bytes = std::move(h.b);
   const auto samples = internal::samples_in_order(v, Endian::little);
   bytes.insert(bytes.end(), samples.begin(), samples.end());
   if (!gz) return write_file_atomic(path, bytes);

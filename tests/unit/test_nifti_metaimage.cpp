@@ -262,6 +262,119 @@ TEST(Nifti, EveryTypeRoundTripsWithItsFrame) {
   }
 }
 
+// The qform the writer adds beside the sform: with the sform switched off (sform_code 0),
+// the reader's quaternion path gives back the same frame, for rotations with and without a
+// reflection (qfac -1) and for each branch of the matrix-to-quaternion conversion.
+TEST(Nifti, WrittenQformMatchesTheSform) {
+  const auto dir = mdt_test::temp_dir();
+  const double c30 = std::sqrt(3.0) / 2, s30 = 0.5;
+  const std::vector<std::vector<std::vector<double>>> frames{
+      {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}},              // identity (trace branch)
+      {{c30, s30, 0}, {-s30, c30, 0}, {0, 0, 1}},     // 30 degrees about z
+      {{1, 0, 0}, {0, -1, 0}, {0, 0, -1}},            // 180 degrees about x (b branch)
+      {{-1, 0, 0}, {0, 1, 0}, {0, 0, -1}},            // 180 degrees about y (c branch)
+      {{-1, 0, 0}, {0, -1, 0}, {0, 0, 1}},            // 180 degrees about z (d branch)
+      {{0, 1, 0}, {1, 0, 0}, {0, 0, 1}},              // axes swapped: a reflection, qfac -1
+      {{0, 0, 1}, {c30, s30, 0}, {s30, -c30, 0}},     // oblique, left-handed
+  };
+  const std::vector<double> scale{0.7, 1.3, 2.5};
+  for (std::size_t n = 0; n < frames.size(); ++n) {
+    Volume v = noise(SampleType::u8, {3, 4, 5});
+    mdt::SpaceFrame f;
+    f.space = "right-anterior-superior";
+    f.dimension = 3;
+    f.origin = {4, -5, 6};
+    for (std::size_t j = 0; j < 3; ++j) {
+      std::vector<double> d = frames[n][j];
+      for (auto& x : d) x *= scale[j];
+      f.directions.push_back(d);
+    }
+    v.set_frame(f);
+    v.set_spacing(scale);
+    const std::string path = dir + "/q" + std::to_string(n) + ".nii";
+    ASSERT_TRUE(mdt::write_nifti(v, path).is_ok());
+    auto bytes = slurp(path);
+    EXPECT_EQ(bytes[252] | bytes[253] << 8, 1) << n;  // qform_code written
+    bytes[254] = bytes[255] = 0;                        // sform_code 0: the qform is used
+    write_bytes(path, bytes);
+    auto r = mdt::read_nifti(path);
+    ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+    ASSERT_TRUE(r->frame().has_value());
+    for (std::size_t j = 0; j < 3; ++j)
+      for (std::size_t c = 0; c < 3; ++c)
+        EXPECT_NEAR(r->frame()->directions[j][c], f.directions[j][c], 2e-6) << "frame " << n << " axis " << j;
+    EXPECT_EQ(r->frame()->origin, f.origin);
+  }
+  // Directions that are not orthogonal have no qform: only the sform is written.
+  Volume v = noise(SampleType::u8, {2, 2, 2});
+  mdt::SpaceFrame f;
+  f.space = "right-anterior-superior";
+  f.dimension = 3;
+  f.origin = {0, 0, 0};
+  f.directions = {{1, 0, 0}, {0.5, 1, 0}, {0, 0, 1}};
+  v.set_frame(f);
+  v.set_spacing({1, std::sqrt(1.25), 1});
+  ASSERT_TRUE(mdt::write_nifti(v, dir + "/shear.nii").is_ok());
+  const auto b = slurp(dir + "/shear.nii");
+  EXPECT_EQ(b[252] | b[253] << 8, 0);
+  EXPECT_EQ(b[254] | b[255] << 8, 1);
+  auto r = mdt::read_nifti(dir + "/shear.nii");
+  ASSERT_TRUE(r.is_ok());
+  EXPECT_EQ(r->frame()->directions[1], (std::vector<double>{0.5, 1, 0}));
+}
+
+// NIfTI-2: a header built by hand from nifti2.h's offsets (540 bytes, 64-bit dims, double
+// fields), big-endian; and the writer's choice of NIfTI-2 for an extent over 32767.
+TEST(Nifti, Version2ReadByHandAndWrittenForLongAxes) {
+  const auto dir = mdt_test::temp_dir();
+  std::vector<uint8_t> h(544, 0);
+  auto put = [&](std::size_t off, auto x) {
+    auto raw = std::bit_cast<std::array<uint8_t, sizeof(x)>>(x);
+    if (std::endian::native == std::endian::little) std::reverse(raw.begin(), raw.end());  // big-endian file
+    std::memcpy(h.data() + off, raw.data(), sizeof(x));
+  };
+  put(0, int32_t{540});
+  std::memcpy(h.data() + 4, "n+2\0\r\n\032\n", 8);
+  put(12, int16_t{512});  // u16
+  put(14, int16_t{16});
+  put(16, int64_t{2});
+  put(24, int64_t{3}), put(32, int64_t{2});
+  for (std::size_t j = 0; j < 8; ++j) put(104 + 8 * j, 1.0);
+  put(112, 0.25);  // pixdim[1]
+  put(168, int64_t{544});
+  put(176, 2.0), put(184, 100.0);  // scl_slope, scl_inter
+  put(348, int32_t{2});            // sform_code
+  put(400, 0.0), put(408, 0.5), put(424, 7.0);   // srow_x: x = 0.5 j + 7
+  put(432, 0.25), put(440, 0.0), put(456, 8.0);  // srow_y: y = 0.25 i + 8
+  put(488, 9.0);                                 // srow_z: z = 9
+  put(500, int32_t{2});                          // mm
+  std::memcpy(h.data() + 240, "version two", 11);
+  for (uint16_t x : {1, 2, 3, 400, 500, 65535}) h.push_back(static_cast<uint8_t>(x >> 8)), h.push_back(static_cast<uint8_t>(x & 0xff));
+  write_bytes(dir + "/v2.nii", h);
+  auto r = mdt::read_volume(dir + "/v2.nii");
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  EXPECT_EQ(r->dims(), (std::vector<uint64_t>{3, 2}));
+  ASSERT_EQ(r->type(), SampleType::u16);
+  EXPECT_EQ(r->as<uint16_t>()[3], 400);
+  EXPECT_EQ(r->as<uint16_t>()[5], 65535);
+  EXPECT_EQ(r->frame()->directions[0], (std::vector<double>{0, 0.25, 0}));
+  EXPECT_EQ(r->frame()->directions[1], (std::vector<double>{0.5, 0, 0}));
+  EXPECT_EQ(r->frame()->origin, (std::vector<double>{7, 8, 9}));
+  EXPECT_EQ(r->sample_info().content, "version two");
+  ASSERT_GE(r->metadata().size(), 2u);
+  EXPECT_EQ(r->metadata()[0].second, "2");
+  EXPECT_EQ(r->metadata()[1].second, "100");
+  // An extent over 32767: NIfTI-2, read back the same.
+  Volume big = noise(SampleType::i16, {40000, 2});
+  big.set_spacing({0.125, 3});
+  ASSERT_TRUE(mdt::write_nifti(big, dir + "/long.nii.gz").is_ok());
+  auto back = mdt::read_nifti(dir + "/long.nii.gz");
+  ASSERT_TRUE(back.is_ok()) << back.status().to_string();
+  EXPECT_EQ(back->dims(), big.dims());
+  EXPECT_EQ(bytes_of(*back), bytes_of(big));
+  EXPECT_EQ(back->spacing(), big.spacing());
+}
+
 TEST(Nifti, HostileHeadersFailWithNamedErrors) {
   const auto dir = mdt_test::temp_dir();
   struct Case {
@@ -282,7 +395,7 @@ TEST(Nifti, HostileHeadersFailWithNamedErrors) {
       {"short", [](Nifti&) {}, 5, Error::short_data, "samples"},
       {"magic", [](Nifti& h) { std::memcpy(h.b.data() + 344, "abc\0", 4); }, 8, Error::parse_error, "magic"},
       {"size", [](Nifti& h) { h.put<int32_t>(0, 1234); }, 8, Error::parse_error, "sizeof_hdr"},
-      {"nifti2", [](Nifti& h) { h.put<int32_t>(0, 540); }, 8, Error::unsupported, "NIfTI-2"},
+      {"nifti2", [](Nifti& h) { h.put<int32_t>(0, 540); }, 300, Error::parse_error, "no NIfTI-2 magic"},
       {"srownan", [](Nifti& h) { h.put<int16_t>(254, 1); h.put<float>(280, std::nanf("")); }, 8, Error::corrupt_data, "srow"},
       {"srowzero", [](Nifti& h) { h.put<int16_t>(254, 1); }, 8, Error::corrupt_data, "zero vector"},
       {"huge", [](Nifti& h) { h.put<int16_t>(40, 4); for (std::size_t j = 0; j < 4; ++j) h.put<int16_t>(42 + 2 * j, 32767); },
@@ -317,8 +430,7 @@ TEST(Nifti, HostileHeadersFailWithNamedErrors) {
   const auto bad = mdt::read_nifti(dir + "/bad.nii.gz");
   EXPECT_TRUE(bad.code() == Error::corrupt_data || bad.code() == Error::short_data) << bad.status().to_string();
   EXPECT_EQ(mdt::read_nifti(dir + "/missing.nii").code(), Error::io_open);
-  // Not expressible in NIfTI-1.
-  EXPECT_EQ(mdt::write_nifti(noise(SampleType::u8, {40000, 1}), dir + "/w.nii").code(), Error::unsupported);
+  // Not expressible in NIfTI.
   EXPECT_EQ(mdt::write_nifti(noise(SampleType::u8, {1, 1, 1, 1, 1, 1, 1, 2}), dir + "/w.nii").code(), Error::unsupported);
   EXPECT_EQ(mdt::write_nifti(noise(SampleType::u8, {2, 2}), dir + "/w.hdr").code(), Error::invalid_argument);
   EXPECT_FALSE(fs::exists(dir + "/w.nii"));

@@ -1,5 +1,5 @@
 // Reading and writing volumes: NRRD (detached .nhdr + data file, attached .nrrd; raw and
-// gzip encodings; either endianness), NIfTI-1, MetaImage and headerless raw. Also the atomic file writer used
+// gzip encodings; either endianness), NIfTI-1 and -2, MetaImage and headerless raw. Also the atomic file writer used
 // by every tool: nothing is ever left half-written.
 #pragma once
 
@@ -38,23 +38,24 @@ struct NrrdWriteOptions {
 // first). Samples are always written little-endian, so the bytes do not depend on the host.
 Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptions& opt = {});
 
-// NIfTI-1 (.nii, .nii.gz; a .hdr + .img pair, either gzipped): scalar u8, i8, u16, i16,
-// u32, i32, f32 and f64 samples, either byte order, 1-7 axes (trailing extents of 1 past the
-// third axis are dropped). The sform (else the qform; sform_code or qform_code > 0) gives
-// Volume::frame() in "right-anterior-superior" space for the first three axes, and their
-// spacings; otherwise pixdim gives the spacing (0 reads as 1). Axes 0-2 get kind "space",
-// axis 3 kind "time"; xyzt_units give the units, descrip SampleInfo::content, and a
-// non-trivial scl_slope / scl_inter and intent the metadata keys "nifti.scl_slope",
+// NIfTI-1 and NIfTI-2 (.nii, .nii.gz; a .hdr + .img pair, either gzipped): scalar u8, i8,
+// u16, i16, u32, i32, f32 and f64 samples, either byte order, 1-7 axes (trailing extents of
+// 1 past the third axis are dropped). The sform (else the qform; sform_code or qform_code >
+// 0) gives Volume::frame() in "right-anterior-superior" space for the first three axes, and
+// their spacings; otherwise pixdim gives the spacing (0 reads as 1). Axes 0-2 get kind
+// "space", axis 3 kind "time"; xyzt_units give the units, descrip SampleInfo::content, and
+// a non-trivial scl_slope / scl_inter and intent the metadata keys "nifti.scl_slope",
 // "nifti.scl_inter", "nifti.intent_code", "nifti.intent_name" (the samples are kept as
-// stored). Errors: io_open, parse_error (not NIfTI-1: bad sizeof_hdr or magic),
-// unsupported (NIfTI-2, complex, RGB or 64-bit integer datatypes), corrupt_data (bad dim,
-// bitpix, vox_offset, non-finite transform), short_data, limit_exceeded.
+// stored). Extensions are skipped. Errors: io_open, parse_error (not NIfTI: bad
+// sizeof_hdr or magic), unsupported (complex, RGB or 64-bit integer datatypes),
+// corrupt_data (bad dim, bitpix, vox_offset, transform), short_data, limit_exceeded.
 Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits = {});
-// Writes a single-file NIfTI-1 (.nii, or gzipped .nii.gz by the name), little-endian,
-// vox_offset 352, no extensions. A 3-D RAS or LPS frame of the first three axes is written
-// as the sform (sform_code 1, converted to RAS); other frames are not expressible and only
-// the spacings (pixdim) are kept. Metadata keys of read_nifti are written back. Errors:
-// invalid_argument (another name), unsupported (more than 7 axes, an extent over 32767),
+// Writes a single-file NIfTI (.nii, or gzipped .nii.gz by the name): NIfTI-1, or NIfTI-2
+// when an extent exceeds 32767; little-endian, no extensions. A 3-D RAS or LPS frame of the
+// first three axes is written, converted to RAS, as the sform (sform_code 1) and, when its
+// directions are orthogonal, also as the qform (qform_code 1); other frames are not
+// expressible and only the spacings (pixdim) are kept. Metadata keys of read_nifti are
+// written back. Errors: invalid_argument (another name), unsupported (more than 7 axes),
 // and those of write_file_atomic.
 Status write_nifti(const Volume& v, const std::string& path);
 
@@ -97,7 +98,7 @@ enum class VolumeFormat : uint8_t {
 };
 VolumeFormat volume_format_of(const std::string& path) noexcept;
 
-// Reads a NRRD, NIfTI-1 or MetaImage file by its name. (Raw needs dims and type: use read_raw.)
+// Reads a NRRD, NIfTI or MetaImage file by its name. (Raw needs dims and type: use read_raw.)
 Result<Volume> read_volume(const std::string& path, const VolumeLimits& limits = {});
 
 // Writes bytes to a temporary file in the target's directory, fsyncs it and renames it over
