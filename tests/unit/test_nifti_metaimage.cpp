@@ -585,6 +585,31 @@ TEST(MetaImage, HostileHeadersFailWithNamedErrors) {
   EXPECT_EQ(mdt::read_metaimage(dir + "/long.mha").code(), Error::parse_error);
 }
 
+// Nothing is lost on a failed write: a header that cannot be replaced leaves no new data file
+// and keeps an old one; a full disk leaves nothing; no temporary is left behind.
+TEST(MetaImage, FailedWritesLeaveNothingBehind) {
+  const std::string dir = mdt_test::temp_dir();
+  const Volume v = noise(SampleType::u8, {4, 4}, 1);
+  fs::create_directory(dir + "/x.mhd");  // the header's name is taken by a directory
+  EXPECT_EQ(mdt::write_metaimage(v, dir + "/x.mhd").code(), Error::io_write);
+  EXPECT_FALSE(fs::exists(dir + "/x.raw"));
+  EXPECT_EQ(mdt::write_metaimage(v, dir + "/x.mhd", {.compress = true}).code(), Error::io_write);
+  EXPECT_FALSE(fs::exists(dir + "/x.zraw"));
+  fs::remove(dir + "/x.mhd");
+  ASSERT_TRUE(mdt::write_metaimage(v, dir + "/x.mhd").is_ok());
+  const auto old_raw = slurp(dir + "/x.raw");
+  fs::remove(dir + "/x.mhd");
+  fs::create_directory(dir + "/x.mhd");
+  EXPECT_EQ(mdt::write_metaimage(noise(SampleType::u8, {4, 4}, 2), dir + "/x.mhd").code(), Error::io_write);
+  EXPECT_EQ(slurp(dir + "/x.raw"), old_raw);
+  fs::create_directory(dir + "/y.nii");
+  EXPECT_EQ(mdt::write_nifti(v, dir + "/y.nii").code(), Error::io_write);
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  EXPECT_EQ(names, (std::vector<std::string>{"x.mhd", "x.raw", "y.nii"}));
+}
+
 TEST(VolumeFormat, ToldByTheName) {
   using mdt::VolumeFormat;
   EXPECT_EQ(mdt::volume_format_of("a/b.NHDR"), VolumeFormat::nrrd);
