@@ -76,15 +76,10 @@ Result<GzReader> GzReader::open(const std::string& path, const std::string& what
     return {Error::io_open, "cannot open " + path + ": zlib could not start reading it"};
   }
   ::gzbuffer(gz, 1 << 17);
-  GzReader r(gz, what);
-  // gzdirect tells a plain file from a gzip one only after the first read: look ahead one byte.
-  const int c = gzgetc(gz);  // a macro in zlib.h
-  if (c >= 0) ::gzungetc(c, gz);
-  r.compressed_ = ::gzdirect(gz) == 0;
-  return r;
+  return GzReader(gz, what);
 }
 
-GzReader::GzReader(GzReader&& o) noexcept : gz_(o.gz_), what_(std::move(o.what_)), pos_(o.pos_), compressed_(o.compressed_) {
+GzReader::GzReader(GzReader&& o) noexcept : gz_(o.gz_), what_(std::move(o.what_)) {
   o.gz_ = nullptr;
 }
 
@@ -114,7 +109,6 @@ Status GzReader::read(uint8_t* dst, uint64_t n, const std::string& part) {
                                      std::to_string(n) + " bytes are there"};
     }
     done += static_cast<uint64_t>(got);
-    pos_ += static_cast<uint64_t>(got);
   }
   return Status::ok();
 }

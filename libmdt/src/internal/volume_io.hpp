@@ -49,16 +49,12 @@ class GzReader {
   // `part` ("the header", "the samples") and how many bytes there were; corrupt_data for a
   // damaged gzip stream; io_read on a read error.
   Status read(uint8_t* dst, uint64_t n, const std::string& part);
-  Status skip(uint64_t n, const std::string& part);
-  uint64_t position() const noexcept { return pos_; }
-  bool compressed() const noexcept { return compressed_; }
+  Status skip(uint64_t n, const std::string& part);  // reads and drops n bytes
 
  private:
   GzReader(void* gz, std::string what) : gz_(gz), what_(std::move(what)) {}
   void* gz_ = nullptr;  // gzFile
   std::string what_;
-  uint64_t pos_ = 0;
-  bool compressed_ = false;
 };
 
 // write_file_atomic in two steps, so that a writer of two files (a detached NRRD header and
