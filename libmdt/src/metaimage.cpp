@@ -308,7 +308,7 @@ Status check_data_file_name(const Header& h, const std::string& what) {
 
 std::string number(double v) {
   char buf[40];
-  std::snprintf(buf, sizeof buf, "%.17g", v);
+  std::snprintf(buf, sizeof buf, "%.17g", v == 0 ? 0.0 : v);  // never "-0"
   return buf;
 }
 
