@@ -870,6 +870,11 @@ TEST(AtomicWrite, DiskFullIsNoSpaceAndKeepsOldFile) {
     Volume v = noise(SampleType::f64, {128, 128});
     if (mdt::write_nrrd(v, mnt + "/v.nhdr").code() != Error::no_space) return 5;
     if (!no_temp_files(mnt)) return 6;
+    // So do the NIfTI and MetaImage writers (the .mhd pair writes its data file first).
+    if (mdt::write_nifti(v, mnt + "/v.nii").code() != Error::no_space) return 7;
+    if (mdt::write_metaimage(v, mnt + "/v.mhd").code() != Error::no_space) return 8;
+    if (mdt::write_metaimage(v, mnt + "/v.mha").code() != Error::no_space) return 9;
+    if (!no_temp_files(mnt) || fs::exists(mnt + "/v.raw") || fs::exists(mnt + "/v.nii")) return 6;
     return 0;
   });
   if (rc == -1) GTEST_SKIP() << "cannot mount a tiny tmpfs here (needs root or user namespaces); disk-full path untested";
