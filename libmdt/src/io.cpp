@@ -67,6 +67,18 @@ Result<std::vector<uint8_t>> gzip_bytes(std::span<const uint8_t> in) {
   return out;
 }
 
+Result<File> open_regular_file(const std::string& path) {
+  auto opened = open_regular_nowait(path);
+  if (!opened) return opened.status();
+  File f(::fdopen(opened.value(), "rb"));
+  if (!f) {
+    const int err = errno;
+    ::close(opened.value());
+    return {Error::io_open, "cannot open " + path + ": " + errno_text(err)};
+  }
+  return f;
+}
+
 Result<GzReader> GzReader::open(const std::string& path, const std::string& what) {
   auto opened = open_regular_nowait(path);
   if (!opened) return opened.status();

@@ -34,21 +34,8 @@ constexpr std::size_t kMaxHeaderBytes = 1 << 20;
 constexpr const char* kLps = "left-posterior-superior";
 constexpr const char* kRas = "right-anterior-superior";
 
-struct FileCloser {
-  void operator()(std::FILE* f) const noexcept { std::fclose(f); }
-};
-using File = std::unique_ptr<std::FILE, FileCloser>;
-
-Result<File> open_file(const std::string& path) {
-  auto fd = internal::open_regular_nowait(path);
-  if (!fd) return fd.status();
-  File f(::fdopen(fd.value(), "rb"));
-  if (!f) {
-    ::close(fd.value());
-    return {Error::io_open, "cannot open " + path};
-  }
-  return f;
-}
+using internal::File;
+Result<File> open_file(const std::string& path) { return internal::open_regular_file(path); }
 
 struct ElementType {
   const char* name;

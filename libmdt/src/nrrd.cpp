@@ -35,25 +35,11 @@ namespace fs = std::filesystem;
 constexpr std::size_t kMaxLineBytes = 1 << 16;
 constexpr std::size_t kMaxHeaderLines = 1 << 16;
 
-struct FileCloser {
-  void operator()(std::FILE* f) const noexcept { std::fclose(f); }
-};
-using File = std::unique_ptr<std::FILE, FileCloser>;
+using internal::File;
 
 // Opens a NRRD header (or attached-data .nrrd) for reading. Like a data file, it must be a
 // regular file: a FIFO is refused at once rather than waited on.
-Result<File> open_header(const std::string& path) {
-  auto opened = internal::open_regular_nowait(path);
-  if (!opened) return opened.status();
-  const int fd = opened.value();
-  File f(::fdopen(fd, "rb"));
-  if (!f) {
-    const int err = errno;
-    ::close(fd);
-    return {Error::io_open, "cannot open " + path + ": " + internal::errno_text(err)};
-  }
-  return f;
-}
+Result<File> open_header(const std::string& path) { return internal::open_regular_file(path); }
 
 std::string lower(std::string_view s) {
   std::string r(s);

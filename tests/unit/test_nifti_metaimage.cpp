@@ -20,6 +20,7 @@
 #include "mdt/synth.hpp"
 #include "mdt/volume.hpp"
 #include "test_support.hpp"
+#include "volume_files.hpp"
 
 namespace {
 
@@ -28,43 +29,7 @@ using mdt::Error;
 using mdt::SampleType;
 using mdt::Volume;
 
-constexpr SampleType kAllTypes[] = {SampleType::u8,  SampleType::i8,  SampleType::u16, SampleType::i16,
-                                    SampleType::u32, SampleType::i32, SampleType::f32, SampleType::f64};
-
-void write_bytes(const std::string& path, const std::vector<uint8_t>& b) {
-  std::ofstream f(path, std::ios::binary | std::ios::trunc);
-  f.write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(b.size()));
-  ASSERT_TRUE(f.good()) << path;
-}
-std::vector<uint8_t> slurp(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  return {std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
-}
-std::vector<uint8_t> bytes_of(const Volume& v) { return {v.data(), v.data() + v.byte_size()}; }
-
-Volume noise(SampleType t, std::vector<uint64_t> dims, uint64_t seed = 5) {
-  mdt::SynthOptions o;
-  o.dims = std::move(dims);
-  o.type = t;
-  o.seed = seed;
-  auto r = mdt::synthesize(mdt::SynthKind::noise, o);
-  EXPECT_TRUE(r.is_ok()) << r.status().to_string();
-  return std::move(r).value();
-}
-
-std::vector<uint8_t> gzip(const std::vector<uint8_t>& in) {
-  z_stream zs{};
-  EXPECT_EQ(deflateInit2(&zs, 9, Z_DEFLATED, 16 + MAX_WBITS, 8, Z_DEFAULT_STRATEGY), Z_OK);
-  std::vector<uint8_t> out(deflateBound(&zs, static_cast<uLong>(in.size())) + 64);
-  zs.next_in = const_cast<Bytef*>(in.data());
-  zs.avail_in = static_cast<uInt>(in.size());
-  zs.next_out = out.data();
-  zs.avail_out = static_cast<uInt>(out.size());
-  EXPECT_EQ(deflate(&zs, Z_FINISH), Z_STREAM_END);
-  out.resize(zs.total_out);
-  deflateEnd(&zs);
-  return out;
-}
+using namespace mdt_test_files;
 
 // ---- A NIfTI-1 header, field by field (nifti1.h offsets) --------------------------------
 

@@ -25,6 +25,7 @@
 #include "mdt/synth.hpp"
 #include "mdt/volume.hpp"
 #include "test_support.hpp"
+#include "volume_files.hpp"
 
 namespace {
 
@@ -33,53 +34,13 @@ using mdt::Error;
 using mdt::SampleType;
 using mdt::Volume;
 
-constexpr SampleType kAllTypes[] = {SampleType::u8,  SampleType::i8,  SampleType::u16, SampleType::i16,
-                                    SampleType::u32, SampleType::i32, SampleType::f32, SampleType::f64};
-
-void write_bytes(const std::string& path, const std::vector<uint8_t>& b) {
-  std::ofstream f(path, std::ios::binary | std::ios::trunc);
-  f.write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(b.size()));
-  ASSERT_TRUE(f.good()) << path;
-}
-void write_text(const std::string& path, const std::string& s) {
-  write_bytes(path, std::vector<uint8_t>(s.begin(), s.end()));
-}
-std::vector<uint8_t> slurp(const std::string& path) {
-  std::ifstream f(path, std::ios::binary);
-  return {std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
-}
-std::vector<uint8_t> bytes_of(const Volume& v) { return {v.data(), v.data() + v.byte_size()}; }
-
-// Noise volume: every byte pattern exercised, seeded, deterministic.
-Volume noise(SampleType t, std::vector<uint64_t> dims, uint64_t seed = 3) {
-  mdt::SynthOptions o;
-  o.dims = std::move(dims);
-  o.type = t;
-  o.seed = seed;
-  auto r = mdt::synthesize(mdt::SynthKind::noise, o);
-  EXPECT_TRUE(r.is_ok()) << r.status().to_string();
-  return std::move(r).value();
-}
+using namespace mdt_test_files;
 
 std::vector<uint8_t> swapped(const Volume& v) {
   auto b = bytes_of(v);
   const std::size_t w = mdt::sample_size(v.type());
   for (std::size_t i = 0; i + w <= b.size(); i += w) std::reverse(b.begin() + static_cast<long>(i), b.begin() + static_cast<long>(i + w));
   return b;
-}
-
-std::vector<uint8_t> gzip(const std::vector<uint8_t>& in) {
-  z_stream zs{};
-  EXPECT_EQ(deflateInit2(&zs, 9, Z_DEFLATED, 16 + MAX_WBITS, 8, Z_DEFAULT_STRATEGY), Z_OK);
-  std::vector<uint8_t> out(deflateBound(&zs, static_cast<uLong>(in.size())) + 64);
-  zs.next_in = const_cast<Bytef*>(in.data());
-  zs.avail_in = static_cast<uInt>(in.size());
-  zs.next_out = out.data();
-  zs.avail_out = static_cast<uInt>(out.size());
-  EXPECT_EQ(deflate(&zs, Z_FINISH), Z_STREAM_END);
-  out.resize(zs.total_out);
-  deflateEnd(&zs);
-  return out;
 }
 
 std::string header(const std::string& type, const std::string& sizes, int dim, const std::string& extra) {

@@ -2,6 +2,8 @@
 #pragma once
 
 #include <cstdint>
+#include <cstdio>
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
@@ -34,6 +36,14 @@ int open_read_nowait(const std::string& path) noexcept;
 // open_read_nowait, then the regular-file check: the descriptor, or io_open naming `path`
 // ("cannot open P: reason" or "cannot read P: not a regular file"); its size in *size if given.
 Result<int> open_regular_nowait(const std::string& path, uint64_t* size = nullptr);
+
+// A stdio stream closed on destruction, opened by open_regular_file: open_regular_nowait, then
+// fdopen (io_open naming `path` on failure).
+struct FileCloser {
+  void operator()(std::FILE* f) const noexcept { std::fclose(f); }
+};
+using File = std::unique_ptr<std::FILE, FileCloser>;
+Result<File> open_regular_file(const std::string& path);
 
 // A file read through zlib's gz interface, which also reads an uncompressed file as it is
 // (gzip is recognised by its magic, not by the name). Opened like a data file (regular files
