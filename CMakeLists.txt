@@ -41,6 +41,8 @@ endif()
 set(MDT_WARNINGS -Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
 
 find_package(ZLIB REQUIRED)
+# libtiff: TIFF stacks (mdt::read_tiff / write_tiff), as microscopy writes them.
+find_package(TIFF REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 pkg_check_modules(LZMA REQUIRED IMPORTED_TARGET liblzma)

@@ -5,7 +5,7 @@ target_include_directories(mdt
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_compile_options(mdt PRIVATE ${MDT_WARNINGS})
-target_link_libraries(mdt PRIVATE ZLIB::ZLIB PkgConfig::ZSTD PkgConfig::LZMA htscodecs::htscodecs)
+target_link_libraries(mdt PRIVATE ZLIB::ZLIB TIFF::TIFF PkgConfig::ZSTD PkgConfig::LZMA htscodecs::htscodecs)
 target_compile_definitions(mdt PRIVATE MDT_VERSION_STRING="${PROJECT_VERSION}")
 
 include(GNUInstallDirs)

@@ -135,7 +135,7 @@ Command add_decompress(CLI::App& app) {
   CLI::App* c =
       app.add_subcommand("decompress", "Decode an .mdt file into a volume (" + std::string(kVolumeNames) + ", .raw)");
   c->add_option("IN", a->in, "Input .mdt file")->required();
-  c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd, .nii, .nii.gz, .mha, .mhd (+ .raw beside it) or .raw")
+  c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd, .nii, .nii.gz, .mha, .mhd (+ .raw beside it), .tif or .raw")
       ->required();
   c->add_option("--error", a->error,
                 "Coarser error relative to sigma: nodes whose model is within it of the original are "
@@ -152,7 +152,7 @@ Command add_decompress(CLI::App& app) {
   c->add_option("--endian", a->endian, "Byte order of a .raw output")
       ->check(CLI::IsMember({"little", "big"}))
       ->capture_default_str();
-  c->add_flag("--gzip", a->gzip, "Compressed output: NRRD gzip encoding, MetaImage CompressedData (for NIfTI, name it .nii.gz)");
+  c->add_flag("--gzip", a->gzip, "Compressed output: NRRD gzip encoding, MetaImage CompressedData, TIFF Deflate (for NIfTI, name it .nii.gz)");
   c->add_option("-T,--threads", a->threads,
                 "Threads for the page decodes at the file's bound (0 = one per hardware thread)")
       ->check(CLI::Range(0u, 256u))

@@ -68,7 +68,7 @@ Command add_synth(CLI::App& app) {
   c->add_option("KIND", a->kind,
                 "marschner-lobb | mandelbrot | blobs | constant | noise | ramp | blobs4d | labels")
       ->required();
-  c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd, .nii, .nii.gz, .mha, .mhd (+ .raw beside it) or .raw")
+  c->add_option("OUT", a->out, "Output volume: .nhdr (+ .raw beside it), .nrrd, .nii, .nii.gz, .mha, .mhd (+ .raw beside it), .tif or .raw")
       ->required();
   c->add_option("--size", a->size, "Extents N[,N...]; one N means N^3 (N^4 for blobs4d)")
       ->delimiter(',')
@@ -79,7 +79,7 @@ Command add_synth(CLI::App& app) {
       ->capture_default_str();
   c->add_option("--seed", a->seed, "Seed of the seeded kinds")->capture_default_str();
   c->add_option("--value", a->value, "constant: the value")->capture_default_str();
-  c->add_flag("--gzip", a->gzip, "Compressed output: NRRD gzip encoding, MetaImage CompressedData (for NIfTI, name it .nii.gz)");
+  c->add_flag("--gzip", a->gzip, "Compressed output: NRRD gzip encoding, MetaImage CompressedData, TIFF Deflate (for NIfTI, name it .nii.gz)");
   return {c, [a] { return run_synth(*a); }};
 }
 

@@ -94,7 +94,8 @@ FileKind kind_of(const std::string& path) {
   switch (mdt::volume_format_of(path)) {
     case mdt::VolumeFormat::nrrd:
     case mdt::VolumeFormat::nifti:
-    case mdt::VolumeFormat::metaimage: return FileKind::volume;
+    case mdt::VolumeFormat::metaimage:
+    case mdt::VolumeFormat::tiff: return FileKind::volume;
     case mdt::VolumeFormat::raw: return FileKind::raw;
     default: break;
   }
@@ -152,6 +153,11 @@ mdt::Status save_volume(const mdt::Volume& v, const std::string& path, const Out
     return mdt::write_nrrd(v, path, w);
   }
   if (format == mdt::VolumeFormat::nifti) return mdt::write_nifti(v, path);
+  if (format == mdt::VolumeFormat::tiff) {
+    mdt::TiffWriteOptions w;
+    w.deflate = opt.gzip;
+    return mdt::write_tiff(v, path, w);
+  }
   if (format == mdt::VolumeFormat::metaimage) {
     mdt::MetaImageWriteOptions w;
     w.compress = opt.gzip;

@@ -58,12 +58,12 @@ Command add_tree(CLI::App& app);
 
 // ---- Volumes by file extension -------------------------------------------------------------
 
-// volume: a volume file with a header (NRRD .nhdr/.nrrd, NIfTI-1 .nii/.nii.gz/.hdr,
-// MetaImage .mha/.mhd); raw: .raw; mdt: .mdt (case-insensitive).
+// volume: a volume file with a header (NRRD .nhdr/.nrrd, NIfTI .nii/.nii.gz/.hdr, MetaImage
+// .mha/.mhd, TIFF stacks .tif/.tiff); raw: .raw; mdt: .mdt (case-insensitive).
 enum class FileKind { volume, raw, mdt, unknown };
 FileKind kind_of(const std::string& path);
 // The volume file names the tools read and write, for help texts and messages.
-inline constexpr const char* kVolumeNames = ".nhdr, .nrrd, .nii, .nii.gz, .mha, .mhd";
+inline constexpr const char* kVolumeNames = ".nhdr, .nrrd, .nii, .nii.gz, .mha, .mhd, .tif";
 // invalid_argument when --gzip (`gzip`) would be ignored by the output `path`: a .raw, or a
 // NIfTI file (compressed by its .nii.gz name), or a NIfTI .hdr pair (not written).
 mdt::Status check_output_options(const std::string& path, bool gzip);

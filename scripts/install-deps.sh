@@ -2,7 +2,7 @@
 # Installs the Debian packages mdt needs, only when something is missing.
 # Quiet when everything is present. Idempotent. Needs root (or sudo) to install.
 set -euo pipefail
-pkgs=(cmake g++ make pkg-config zlib1g-dev libzstd-dev zstd liblzma-dev libhtscodecs-dev libpng-dev libopenexr-dev
+pkgs=(cmake g++ make pkg-config zlib1g-dev libzstd-dev zstd liblzma-dev libtiff-dev libhtscodecs-dev libpng-dev libopenexr-dev
       libgtest-dev libgmock-dev libbenchmark-dev libosmesa6-dev libcli11-dev
       nlohmann-json3-dev python3)
 if [ "${1:-}" = "--tables" ]; then pkgs+=(zfp gnuplot-nox gzip); fi

@@ -22,6 +22,8 @@ mdt_test_binary(mdt_unit_tests unit)
 # renderer and the benches (but bench_predictive) use the public headers only.
 if(TARGET mdt_unit_tests)
   target_include_directories(mdt_unit_tests PRIVATE ${PROJECT_SOURCE_DIR}/libmdt/src)
+  # test_tiff.cpp writes its inputs with libtiff directly, independently of mdt::write_tiff.
+  target_link_libraries(mdt_unit_tests PRIVATE TIFF::TIFF)
 endif()
 if(TARGET mdtrender_lib)
   mdt_test_binary(mdt_render_tests render mdtrender_lib)

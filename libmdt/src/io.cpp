@@ -340,6 +340,7 @@ VolumeFormat volume_format_of(const std::string& path) noexcept {
   if (ends(".nhdr") || ends(".nrrd")) return VolumeFormat::nrrd;
   if (ends(".nii") || ends(".nii.gz") || ends(".hdr") || ends(".hdr.gz")) return VolumeFormat::nifti;
   if (ends(".mha") || ends(".mhd")) return VolumeFormat::metaimage;
+  if (ends(".tif") || ends(".tiff")) return VolumeFormat::tiff;
   if (ends(".raw")) return VolumeFormat::raw;
   return VolumeFormat::unknown;
 }
@@ -349,10 +350,11 @@ Result<Volume> read_volume(const std::string& path, const VolumeLimits& limits) 
     case VolumeFormat::nrrd: return read_nrrd(path, limits);
     case VolumeFormat::nifti: return read_nifti(path, limits);
     case VolumeFormat::metaimage: return read_metaimage(path, limits);
+    case VolumeFormat::tiff: return read_tiff(path, limits);
     default: break;
   }
   return {Error::unsupported, "cannot tell the format of " + path +
-                                  " from its name (expected .nhdr, .nrrd, .nii, .nii.gz, .hdr, .mha or .mhd; use "
+                                  " from its name (expected .nhdr, .nrrd, .nii, .nii.gz, .hdr, .mha, .mhd, .tif or .tiff; use "
                                   "read_raw for headerless data)"};
 }
 

@@ -1,6 +1,6 @@
-// Target: the NIfTI-1 and MetaImage readers. The first input byte picks the file name
-// (bit 0: NIfTI or MetaImage; bit 1: .nii.gz, read through zlib's gzip reader), the rest is
-// the file. A .hdr pair and a .mhd data file are not exercised here (the readers open
+// Target: the NIfTI, MetaImage and TIFF readers. The first input byte picks the file name
+// (its low two bits: 0 .nii, 1 .mha, 2 .nii.gz, read through zlib's gzip reader, 3 .tif),
+// the rest is the file. A .hdr pair and a .mhd data file are not exercised here (the readers open
 // them with the same code as their single-file forms).
 #include <unistd.h>
 
@@ -17,12 +17,13 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     static std::string to_remove;
     to_remove = p;
     std::atexit([] {
-      for (const char* e : {".nii", ".nii.gz", ".mha"}) std::remove((to_remove + e).c_str());
+      for (const char* e : {".nii", ".nii.gz", ".mha", ".tif"}) std::remove((to_remove + e).c_str());
     });
     return p;
   }();
-  const bool meta = data[0] & 1, gz = data[0] & 2;
-  const std::string path = base + (meta ? ".mha" : gz ? ".nii.gz" : ".nii");
+  static const char* const kNames[] = {".nii", ".mha", ".nii.gz", ".tif"};
+  const int kind = data[0] & 3;
+  const std::string path = base + kNames[kind];
   if (std::FILE* f = std::fopen(path.c_str(), "wb")) {
     std::fwrite(data + 1, 1, size - 1, f);
     std::fclose(f);
@@ -30,6 +31,6 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   mdt::VolumeLimits lim;
   lim.max_samples = 1u << 20;
   lim.max_extent = 1u << 12;
-  (void)(meta ? mdt::read_metaimage(path, lim) : mdt::read_nifti(path, lim));
+  (void)mdt::read_volume(path, lim);
   return 0;
 }

@@ -587,7 +587,9 @@ TEST(VolumeFormat, ToldByTheName) {
   EXPECT_EQ(mdt::volume_format_of("b.raw"), VolumeFormat::raw);
   EXPECT_EQ(mdt::volume_format_of("b.gz"), VolumeFormat::unknown);
   EXPECT_EQ(mdt::volume_format_of(".nii"), VolumeFormat::unknown);  // a name that is all extension
-  EXPECT_EQ(mdt::read_volume("x.tif").code(), Error::unsupported);
+  EXPECT_EQ(mdt::volume_format_of("b.TIF"), VolumeFormat::tiff);
+  EXPECT_EQ(mdt::volume_format_of("b.tiff"), VolumeFormat::tiff);
+  EXPECT_EQ(mdt::read_volume("x.png").code(), Error::unsupported);
 }
 
 }  // namespace

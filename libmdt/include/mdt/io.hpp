@@ -83,6 +83,25 @@ struct MetaImageWriteOptions {
 // keys are plain words (letters, digits, '_', '.', '-') are written as fields.
 Status write_metaimage(const Volume& v, const std::string& path, const MetaImageWriteOptions& opt = {});
 
+// TIFF stacks (.tif, .tiff; libtiff: any compression it decodes, strips or tiles, either
+// byte order, BigTIFF): every page one z slice of the same size, one sample per pixel of 8-,
+// 16- or 32-bit integers or 32- or 64-bit floats. One page is a 2-D volume; an ImageJ
+// hyperstack description with frames=F > 1 (and one channel) makes x, y, z, t. Spacing: 1 /
+// XResolution and 1 / YResolution, ImageJ's spacing= (z) and finterval= (t); the unit
+// (ImageJ's unit=, else the ResolutionUnit) is the spatial axes' AxisInfo::unit. Placement
+// in space is not part of TIFF. libtiff's messages are never printed: its first error is
+// part of ours. Errors: io_open, parse_error (not TIFF), unsupported (RGB or multi-channel
+// pages, other sample formats, pages of different sizes), corrupt_data, short_data,
+// limit_exceeded.
+Result<Volume> read_tiff(const std::string& path, const VolumeLimits& limits = {});
+struct TiffWriteOptions {
+  bool deflate = false;  // Compression = Adobe Deflate (else none)
+};
+// Writes a 2-D, 3-D (pages along z) or 4-D (an ImageJ hyperstack, frames along t) volume as
+// a TIFF stack (BigTIFF past 4 GB) with an ImageJ description giving the shape, z spacing and
+// unit, atomically. Errors: unsupported (1 or more than 4 axes), those of write_file_atomic.
+Status write_tiff(const Volume& v, const std::string& path, const TiffWriteOptions& opt = {});
+
 // Headerless raw samples, x fastest. The file size must equal the declared size exactly.
 Result<Volume> read_raw(const std::string& path, SampleType type, std::span<const uint64_t> dims,
                         Endian endian = Endian::little, const VolumeLimits& limits = {});
@@ -94,11 +113,12 @@ enum class VolumeFormat : uint8_t {
   nrrd,       // .nhdr, .nrrd
   nifti,      // .nii, .nii.gz, .hdr (+ .img)
   metaimage,  // .mha, .mhd
+  tiff,       // .tif, .tiff
   raw,        // .raw (headerless: needs dims and type)
 };
 VolumeFormat volume_format_of(const std::string& path) noexcept;
 
-// Reads a NRRD, NIfTI or MetaImage file by its name. (Raw needs dims and type: use read_raw.)
+// Reads a NRRD, NIfTI, MetaImage or TIFF file by its name. (Raw needs dims and type: use read_raw.)
 Result<Volume> read_volume(const std::string& path, const VolumeLimits& limits = {});
 
 // Writes bytes to a temporary file in the target's directory, fsyncs it and renames it over
