@@ -37,6 +37,12 @@ std::vector<uint8_t> samples_in_order(const Volume& v, Endian endian) {
   return out;
 }
 
+std::span<const uint8_t> samples_little_endian(const Volume& v, std::vector<uint8_t>& scratch) {
+  if (host_endian() == Endian::little) return {v.data(), v.byte_size()};
+  scratch = samples_in_order(v, Endian::little);
+  return scratch;
+}
+
 std::string errno_text(int err) { return std::strerror(err); }
 
 Result<std::vector<uint8_t>> gzip_bytes(std::span<const uint8_t> in) {

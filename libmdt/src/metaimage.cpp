@@ -389,15 +389,19 @@ Status write_metaimage(const Volume& v, const std::string& path, const MetaImage
   const std::string ext = lower(fs::path(path).extension().string());
   if (ext != ".mha" && ext != ".mhd") return {Error::invalid_argument, path + ": a MetaImage file is written as .mha or .mhd"};
   const int k = v.rank();
-  std::vector<uint8_t> samples = internal::samples_in_order(v, Endian::little);
+  // The data: the samples little-endian (no copy on a little-endian host), or their zlib stream.
+  std::vector<uint8_t> scratch, z;
+  std::span<const uint8_t> samples = internal::samples_little_endian(v, scratch);
   if (opt.compress) {
-    uLongf n = compressBound(static_cast<uLong>(samples.size()));
     if (samples.size() > (uint64_t{1} << 32)) return {Error::unsupported, "compressed MetaImage data over 4 GiB"};
-    std::vector<uint8_t> z(n);
+    uLongf n = compressBound(static_cast<uLong>(samples.size()));
+    z.resize(n);
     if (compress2(z.data(), &n, samples.data(), static_cast<uLong>(samples.size()), Z_DEFAULT_COMPRESSION) != Z_OK)
       return {Error::invalid_argument, "zlib compress2 failed"};
     z.resize(n);
-    samples = std::move(z);
+    scratch.clear();
+    scratch.shrink_to_fit();
+    samples = z;
   }
   std::string hd = "ObjectType = Image\nNDims = " + std::to_string(k) + "\nBinaryData = True\n" +
                    "BinaryDataByteOrderMSB = False\nCompressedData = " + (opt.compress ? "True" : "False") + "\n";
@@ -442,7 +446,9 @@ Status write_metaimage(const Volume& v, const std::string& path, const MetaImage
   hd += std::string("ElementType = ") + type_name + "\n";
   if (ext == ".mha") {
     hd += "ElementDataFile = LOCAL\n";
-    std::vector<uint8_t> bytes(hd.begin(), hd.end());
+    std::vector<uint8_t> bytes;
+    bytes.reserve(hd.size() + samples.size());
+    bytes.assign(hd.begin(), hd.end());
     bytes.insert(bytes.end(), samples.begin(), samples.end());
     return write_file_atomic(path, bytes);
   }

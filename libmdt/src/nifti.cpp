@@ -519,7 +519,9 @@ Status write_nifti(const Volume& v, const std::string& path) {
   std::memcpy(h.b.data() + L.magic, v2 ? "n+2\0\r\n\032\n" : "n+1\0", v2 ? 8 : 4);
 
   std::vector<uint8_t> bytes = std::move(h.b);
-  const auto samples = internal::samples_in_order(v, Endian::little);
+  std::vector<uint8_t> scratch;
+  const auto samples = internal::samples_little_endian(v, scratch);
+  bytes.reserve(bytes.size() + samples.size());
   bytes.insert(bytes.end(), samples.begin(), samples.end());
   if (!gz) return write_file_atomic(path, bytes);
   auto z = internal::gzip_bytes(bytes);

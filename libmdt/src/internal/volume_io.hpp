@@ -24,6 +24,9 @@ Result<std::vector<uint8_t>> gzip_bytes(std::span<const uint8_t> in);
 
 // The volume's samples in the requested byte order (a copy).
 std::vector<uint8_t> samples_in_order(const Volume& v, Endian endian);
+// The volume's samples little-endian without a copy on a little-endian host (else a swapped
+// copy in `scratch`): for writers that would otherwise hold the volume three times.
+std::span<const uint8_t> samples_little_endian(const Volume& v, std::vector<uint8_t>& scratch);
 
 // "message (strerror)" for errno `err`.
 std::string errno_text(int err);
