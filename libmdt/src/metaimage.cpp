@@ -145,6 +145,8 @@ Result<Header> read_header(std::FILE* f, const std::string& what) {
       if (lower(value) != "image")
         return Status{Error::unsupported, what + ": ObjectType " + std::string(value.substr(0, 40)) + " (only Image is read)"};
     } else if (k == "ndims") {
+      // Once only: the fields sized by it (DimSize, ElementSpacing, ...) were checked against it.
+      if (have_ndims) return parse_err(what, line_no, "NDims is given twice");
       const auto w = words(value);
       int n = 0;
       if (w.size() != 1 || std::from_chars(w[0].data(), w[0].data() + w[0].size(), n).ptr != w[0].data() + w[0].size() ||
@@ -221,6 +223,11 @@ Result<Header> read_header(std::FILE* f, const std::string& what) {
     }
   }
   if (!have_ndims || !have_dims) return Status{Error::parse_error, what + ": NDims and DimSize are required"};
+  // Every sized field has NDims (NDims^2) values: each was checked when read, and NDims is set once.
+  const auto n = static_cast<std::size_t>(h.ndims);
+  if (h.dims.size() != n || (!h.spacing.empty() && h.spacing.size() != n) || (!h.offset.empty() && h.offset.size() != n) ||
+      (!h.matrix.empty() && h.matrix.size() != n * n))
+    return Status{Error::bound_violated, what + ": header fields disagree with NDims (a bug)"};
   if (!have_type) return Status{Error::parse_error, what + ": ElementType is required"};
   return h;
 }

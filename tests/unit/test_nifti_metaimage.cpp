@@ -517,6 +517,9 @@ TEST(MetaImage, HostileHeadersFailWithNamedErrors) {
       {"nokey", "hello world\n", 4, Error::parse_error, "not a MetaImage header"},
       {"first", "DimSize = 2 2\n", 4, Error::parse_error, "DimSize before NDims"},
       {"ndims", "NDims = 9\n", 4, Error::parse_error, "not 1..8"},
+      // Found by the volfmt fuzzer: a matrix sized by a first NDims, read past by a second one.
+      {"ndims2", "NDims = 1\nOrientation = 1\nNDims = 3\nDimSize = 1 1 1\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n",
+       4, Error::parse_error, "NDims is given twice"},
       {"dimcount", "NDims = 2\nDimSize = 2\n", 4, Error::parse_error, "DimSize has 1 values"},
       {"dimzero", "NDims = 2\nDimSize = 2 0\n", 4, Error::parse_error, "not a positive integer"},
       {"type", "NDims = 2\nDimSize = 2 2\nElementType = MET_LONG_LONG\nElementDataFile = LOCAL\n", 4, Error::unsupported,
