@@ -462,6 +462,30 @@ TEST(CliCodec, NiftiAndMetaImageInAndOut) {
   EXPECT_TRUE(c["identical"].get<bool>()) << c.dump();
 }
 
+// A TIFF stack through the tools: a 4-D series in (an ImageJ hyperstack), Deflate out with
+// --gzip, the same samples both ways.
+TEST(CliCodec, TiffStacksInAndOut) {
+  const auto dir = mdt_test::temp_dir();
+  ASSERT_EQ(run(dir, {"synth", "blobs4d", dir + "/s.tif", "--size", "12,10,6,3", "-q"}).status, 0);
+  const json info = parse_json(run(dir, {"info", dir + "/s.tif", "--json"}));
+  EXPECT_EQ(info["dims"], json({12, 10, 6, 3}));
+  ASSERT_EQ(run(dir, {"compress", dir + "/s.tif", dir + "/s.mdt", "-q"}).status, 0);
+  ASSERT_EQ(run(dir, {"decompress", dir + "/s.mdt", dir + "/o.tif", "--gzip", "-q"}).status, 0);
+  const json c = parse_json(run(dir, {"compare", dir + "/s.tif", dir + "/o.tif", "--json"}));
+  EXPECT_TRUE(c["identical"].get<bool>()) << c.dump();
+  // One time step as a 3-D stack.
+  ASSERT_EQ(run(dir, {"decompress", dir + "/s.mdt", dir + "/t1.tif", "--slice", "t=1", "-q"}).status, 0);
+  const json t1 = parse_json(run(dir, {"info", dir + "/t1.tif", "--json"}));
+  EXPECT_EQ(t1["dims"], json({12, 10, 6}));
+  // A 1-D volume (a row: three axes fixed) has no TIFF form: a one-line failure, nothing written.
+  const auto row = run(dir, {"decompress", dir + "/s.mdt", dir + "/row.tif", "--slice", "t=1", "--slice", "z=2",
+                             "--slice", "y=3"});
+  EXPECT_EQ(row.status, 2) << row.err;
+  ASSERT_EQ(row.err_lines().size(), 1u) << row.err;
+  EXPECT_NE(row.err.find("2 to 4 axes"), std::string::npos) << row.err;
+  EXPECT_FALSE(std::filesystem::exists(dir + "/row.tif"));
+}
+
 TEST(CliCodec, DecompressRegionAndSlice) {
   const auto dir = mdt_test::temp_dir();
   const auto vol = mdt_cli::synth_volume(dir, "blobs", "12");
