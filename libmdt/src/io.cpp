@@ -17,6 +17,7 @@
 #include <filesystem>
 #include <limits>
 
+#include "internal/text.hpp"
 #include "internal/volume_io.hpp"
 
 namespace mdt {
@@ -341,7 +342,7 @@ VolumeFormat volume_format_of(const std::string& path) noexcept {
   } catch (...) {
     return VolumeFormat::unknown;
   }
-  for (auto& c : name) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  name = internal::lower(name);
   auto ends = [&](std::string_view s) { return name.size() > s.size() && name.ends_with(s); };
   if (ends(".nhdr") || ends(".nrrd")) return VolumeFormat::nrrd;
   if (ends(".nii") || ends(".nii.gz") || ends(".hdr") || ends(".hdr.gz")) return VolumeFormat::nifti;

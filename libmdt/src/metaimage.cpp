@@ -21,6 +21,7 @@
 #include <string_view>
 #include <vector>
 
+#include "internal/text.hpp"
 #include "internal/volume_io.hpp"
 #include "mdt/io.hpp"
 
@@ -35,6 +36,10 @@ constexpr const char* kLps = "left-posterior-superior";
 constexpr const char* kRas = "right-anterior-superior";
 
 using internal::File;
+using internal::format_double;
+using internal::lower;
+using internal::split_ws;
+using internal::trim;
 Result<File> open_file(const std::string& path) { return internal::open_regular_file(path); }
 
 struct ElementType {
@@ -49,31 +54,6 @@ constexpr std::array<ElementType, 8> kTypes{{{"MET_UCHAR", SampleType::u8},
                                              {"MET_INT", SampleType::i32},
                                              {"MET_FLOAT", SampleType::f32},
                                              {"MET_DOUBLE", SampleType::f64}}};
-
-std::string_view trim(std::string_view s) {
-  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.front()))) s.remove_prefix(1);
-  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.back()))) s.remove_suffix(1);
-  return s;
-}
-
-std::string lower(std::string_view s) {
-  std::string r(s);
-  for (auto& c : r) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return r;
-}
-
-std::vector<std::string_view> words(std::string_view s) {
-  std::vector<std::string_view> w;
-  std::size_t i = 0;
-  while (i < s.size()) {
-    while (i < s.size() && std::isspace(static_cast<unsigned char>(s[i]))) ++i;
-    std::size_t j = i;
-    while (j < s.size() && !std::isspace(static_cast<unsigned char>(s[j]))) ++j;
-    if (j > i) w.push_back(s.substr(i, j - i));
-    i = j;
-  }
-  return w;
-}
 
 struct Header {
   int ndims = 0;
@@ -93,7 +73,7 @@ Status parse_err(const std::string& what, std::size_t line, const std::string& m
 Status parse_numbers(const std::string& what, std::size_t line, std::string_view key, std::string_view value,
                      std::size_t count, std::vector<double>& out) {
   out.clear();
-  for (auto w : words(value)) {
+  for (auto w : split_ws(value)) {
     double d = 0;
     const auto r = std::from_chars(w.data(), w.data() + w.size(), d);
     if (r.ec != std::errc() || r.ptr != w.data() + w.size() || !std::isfinite(d))
@@ -147,7 +127,7 @@ Result<Header> read_header(std::FILE* f, const std::string& what) {
     } else if (k == "ndims") {
       // Once only: the fields sized by it (DimSize, ElementSpacing, ...) were checked against it.
       if (have_ndims) return parse_err(what, line_no, "NDims is given twice");
-      const auto w = words(value);
+      const auto w = split_ws(value);
       int n = 0;
       if (w.size() != 1 || std::from_chars(w[0].data(), w[0].data() + w[0].size(), n).ptr != w[0].data() + w[0].size() ||
           n < 1 || n > kMaxDims)
@@ -157,7 +137,7 @@ Result<Header> read_header(std::FILE* f, const std::string& what) {
     } else if (k == "dimsize") {
       if (!have_ndims) return parse_err(what, line_no, "DimSize before NDims");
       h.dims.clear();
-      for (auto w : words(value)) {
+      for (auto w : split_ws(value)) {
         uint64_t n = 0;
         if (std::from_chars(w.data(), w.data() + w.size(), n).ptr != w.data() + w.size() || n == 0)
           return parse_err(what, line_no, "DimSize '" + std::string(w.substr(0, 40)) + "' is not a positive integer");
@@ -295,15 +275,9 @@ Status check_data_file_name(const Header& h, const std::string& what) {
   if (l == "local") return Status::ok();
   if (l.rfind("list", 0) == 0 && (l.size() == 4 || std::isspace(static_cast<unsigned char>(l[4]))))
     return {Error::unsupported, what + ": ElementDataFile = LIST (one file per slice) is not read"};
-  if (h.data_file.find('%') != std::string::npos && words(h.data_file).size() > 1)
+  if (h.data_file.find('%') != std::string::npos && split_ws(h.data_file).size() > 1)
     return {Error::unsupported, what + ": ElementDataFile names a numbered file series, which is not read"};
   return Status::ok();
-}
-
-std::string number(double v) {
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%.17g", v == 0 ? 0.0 : v);  // never "-0"
-  return buf;
 }
 
 bool plain_key(const std::string& k) {
@@ -425,14 +399,14 @@ Status write_metaimage(const Volume& v, const std::string& path, const MetaImage
       const auto& d = f->directions[static_cast<std::size_t>(j)];
       const double len = direction_length(d);
       spacing[static_cast<std::size_t>(j)] = len;
-      for (int r = 0; r < k; ++r) tm.append(" ").append(number(flip(r) * d[static_cast<std::size_t>(r)] / len));
+      for (int r = 0; r < k; ++r) tm.append(" ").append(format_double(flip(r) * d[static_cast<std::size_t>(r)] / len));
     }
     for (int r = 0; r < k; ++r)
-      off.append(" ").append(number(f->origin.empty() ? 0.0 : flip(r) * f->origin[static_cast<std::size_t>(r)]));
+      off.append(" ").append(format_double(f->origin.empty() ? 0.0 : flip(r) * f->origin[static_cast<std::size_t>(r)]));
     hd += tm + "\n" + off + "\n";
   }
   hd += "ElementSpacing =";
-  for (double s : spacing) hd.append(" ").append(number(s));
+  for (double s : spacing) hd.append(" ").append(format_double(s));
   hd += "\nDimSize =";
   for (int j = 0; j < k; ++j) hd.append(" ").append(std::to_string(v.dim(j)));
   hd += "\n";

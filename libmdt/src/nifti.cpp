@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "internal/text.hpp"
 #include "internal/volume_io.hpp"
 #include "mdt/io.hpp"
 
@@ -135,13 +136,8 @@ Fields fields_of(const Bytes& h, int version) {
   return f;
 }
 
-bool ends_with(const std::string& s, const char* suffix) {
-  const std::size_t n = std::strlen(suffix);
-  if (s.size() < n) return false;
-  for (std::size_t i = 0; i < n; ++i)
-    if (std::tolower(static_cast<unsigned char>(s[s.size() - n + i])) != suffix[i]) return false;
-  return true;
-}
+// Whether the file name ends with `suffix` (lower case), in any case.
+bool ends_with(const std::string& s, const char* suffix) { return internal::lower(s).ends_with(suffix); }
 
 // Printable text of a header string (descrip, intent_name): control bytes dropped.
 std::string clean(std::string s) {
@@ -150,11 +146,8 @@ std::string clean(std::string s) {
   return s;
 }
 
-std::string number(double v) {
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%.9g", v);
-  return buf;
-}
+// Header floats in messages and metadata: nine digits are a float exactly.
+std::string number(double v) { return internal::format_double(v, 9); }
 
 const char* space_unit(int code) {
   switch (code & 7) {

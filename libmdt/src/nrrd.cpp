@@ -23,6 +23,7 @@
 #include <tuple>
 #include <vector>
 
+#include "internal/text.hpp"
 #include "internal/volume_io.hpp"
 #include "mdt/io.hpp"
 #include "mdt/version.hpp"
@@ -36,22 +37,13 @@ constexpr std::size_t kMaxLineBytes = 1 << 16;
 constexpr std::size_t kMaxHeaderLines = 1 << 16;
 
 using internal::File;
+using internal::lower;
+using internal::split_ws;
+using internal::trim;
 
 // Opens a NRRD header (or attached-data .nrrd) for reading. Like a data file, it must be a
 // regular file: a FIFO is refused at once rather than waited on.
 Result<File> open_header(const std::string& path) { return internal::open_regular_file(path); }
-
-std::string lower(std::string_view s) {
-  std::string r(s);
-  for (auto& c : r) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return r;
-}
-
-std::string_view trim(std::string_view s) {
-  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.front()))) s.remove_prefix(1);
-  while (!s.empty() && std::isspace(static_cast<unsigned char>(s.back()))) s.remove_suffix(1);
-  return s;
-}
 
 // Lower case, runs of white space collapsed to one space: "Unsigned  Char" -> "unsigned char".
 std::string normalize(std::string_view s) {
@@ -64,18 +56,6 @@ std::string normalize(std::string_view s) {
     }
   }
   return r;
-}
-
-std::vector<std::string_view> split_ws(std::string_view s) {
-  std::vector<std::string_view> out;
-  std::size_t i = 0;
-  while (i < s.size()) {
-    while (i < s.size() && std::isspace(static_cast<unsigned char>(s[i]))) ++i;
-    const std::size_t b = i;
-    while (i < s.size() && !std::isspace(static_cast<unsigned char>(s[i]))) ++i;
-    if (i > b) out.push_back(s.substr(b, i - b));
-  }
-  return out;
 }
 
 template <class T>

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "internal/text.hpp"
 #include "internal/volume_io.hpp"
 #include "mdt/io.hpp"
 
@@ -89,12 +90,6 @@ uint64_t imagej_count(const std::string& desc, const std::string& key) {
   const std::string v = imagej_value(desc, key);
   if (v.empty() || v.size() > 12 || !std::all_of(v.begin(), v.end(), [](char c) { return c >= '0' && c <= '9'; })) return 0;
   return std::stoull(v);
-}
-
-std::string number(double v) {
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%.17g", v);
-  return buf;
 }
 
 // ---- An in-memory file for libtiff's writer (so the result goes through write_file_atomic).
@@ -189,24 +184,19 @@ Result<Volume> read_tiff(const std::string& path, const VolumeLimits& limits) {
   std::string unit;
   uint16_t res_unit = RESUNIT_INCH;
   TIFFGetFieldDefaulted(t.get(), TIFFTAG_RESOLUTIONUNIT, &res_unit);
-  if (res_unit == RESUNIT_CENTIMETER) unit = "cm";
-  else if (res_unit == RESUNIT_INCH && (xr > 0 || yr > 0)) unit = "in";
+  // The ResolutionUnit names a unit only when there is a resolution to measure.
+  if (xr > 0 || yr > 0) unit = res_unit == RESUNIT_CENTIMETER ? "cm" : res_unit == RESUNIT_INCH ? "in" : "";
   if (imagej) {
     if (std::string u = imagej_value(desc, "unit"); !u.empty() && u.size() < 32) unit = u == "\\u00B5m" ? "um" : u;
-    if (dims.size() >= 3) {
-      char* end = nullptr;
-      const std::string sz = imagej_value(desc, "spacing");
-      const double z = sz.empty() ? 0 : std::strtod(sz.c_str(), &end);
-      if (std::isfinite(z) && z > 0) spacing[2] = z;
-    }
-    if (dims.size() == 4) {
-      char* end = nullptr;
-      const std::string ft = imagej_value(desc, "finterval");
-      const double f = ft.empty() ? 0 : std::strtod(ft.c_str(), &end);
-      if (std::isfinite(f) && f > 0) spacing[3] = f;
-    }
+    // A positive finite number under `key`, else 0.
+    auto positive = [&desc](const char* key) {
+      const std::string text = imagej_value(desc, key);
+      const double x = text.empty() ? 0 : std::strtod(text.c_str(), nullptr);
+      return std::isfinite(x) && x > 0 ? x : 0.0;
+    };
+    if (const double z = positive("spacing"); dims.size() >= 3 && z > 0) spacing[2] = z;
+    if (const double f = positive("finterval"); dims.size() == 4 && f > 0) spacing[3] = f;
   }
-  if (!xr && !yr && !imagej) unit.clear();
   v.set_spacing(spacing);
   std::vector<AxisInfo> axes(dims.size());
   for (std::size_t j = 0; j < std::min<std::size_t>(dims.size(), 3); ++j) {
@@ -224,13 +214,12 @@ Result<Volume> read_tiff(const std::string& path, const VolumeLimits& limits) {
     if (p > 0 && !TIFFReadDirectory(t.get()))
       return {Error::corrupt_data, with_libtiff(path + ": cannot read page " + std::to_string(p), msg)};
     uint32_t pw = 0, ph = 0;
-    uint16_t pspp = 1, pbits = 8, pformat = SAMPLEFORMAT_UINT, planar = PLANARCONFIG_CONTIG;
+    uint16_t pspp = 1, pbits = 8, pformat = SAMPLEFORMAT_UINT;
     TIFFGetField(t.get(), TIFFTAG_IMAGEWIDTH, &pw);
     TIFFGetField(t.get(), TIFFTAG_IMAGELENGTH, &ph);
     TIFFGetFieldDefaulted(t.get(), TIFFTAG_SAMPLESPERPIXEL, &pspp);
     TIFFGetFieldDefaulted(t.get(), TIFFTAG_BITSPERSAMPLE, &pbits);
     TIFFGetFieldDefaulted(t.get(), TIFFTAG_SAMPLEFORMAT, &pformat);
-    TIFFGetFieldDefaulted(t.get(), TIFFTAG_PLANARCONFIG, &planar);
     if (pw != w || ph != h || pspp != spp || pbits != bits || pformat != format)
       return {Error::unsupported, path + ": page " + std::to_string(p) + " is " + std::to_string(pw) + "x" +
                                       std::to_string(ph) + " of " + std::to_string(pbits) + "-bit samples, page 0 is " +
@@ -272,7 +261,6 @@ Result<Volume> read_tiff(const std::string& path, const VolumeLimits& limits) {
                                    (got < 0 ? " cannot be decoded" : " is short"), msg)};
       }
     }
-    (void)planar;  // one sample per pixel: contiguous and planar are the same
   }
   return v;
 }
@@ -315,8 +303,8 @@ Status write_tiff(const Volume& v, const std::string& path, const TiffWriteOptio
   if (nt > 1) desc += "slices=" + std::to_string(nz) + "\nframes=" + std::to_string(nt) + "\nhyperstack=true\n";
   else if (nz > 1) desc += "slices=" + std::to_string(nz) + "\n";
   if (!unit.empty()) desc += "unit=" + unit + "\n";
-  if (v.rank() >= 3) desc += "spacing=" + number(v.spacing()[2]) + "\n";
-  if (v.rank() == 4) desc += "finterval=" + number(v.spacing()[3]) + "\n";
+  if (v.rank() >= 3) desc += "spacing=" + internal::format_double(v.spacing()[2]) + "\n";
+  if (v.rank() == 4) desc += "finterval=" + internal::format_double(v.spacing()[3]) + "\n";
   desc += "loop=false\n";
   for (uint64_t p = 0; p < nz * nt; ++p) {
     TIFFSetField(t.get(), TIFFTAG_IMAGEWIDTH, w);
