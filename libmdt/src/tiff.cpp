@@ -74,6 +74,22 @@ Result<SampleType> type_of(uint16_t bits, uint16_t format, const std::string& wh
                                         " samples (8/16/32-bit integers and 32/64-bit floats are read)"};
 }
 
+// What a stack's pages must share: extents and sample layout (libtiff's defaults where absent).
+struct PageShape {
+  uint32_t w = 0, h = 0;
+  uint16_t spp = 1, bits = 8, format = SAMPLEFORMAT_UINT;
+  bool operator==(const PageShape&) const = default;
+};
+PageShape shape_of(TIFF* t) {
+  PageShape s;
+  TIFFGetField(t, TIFFTAG_IMAGEWIDTH, &s.w);
+  TIFFGetField(t, TIFFTAG_IMAGELENGTH, &s.h);
+  TIFFGetFieldDefaulted(t, TIFFTAG_SAMPLESPERPIXEL, &s.spp);
+  TIFFGetFieldDefaulted(t, TIFFTAG_BITSPERSAMPLE, &s.bits);
+  TIFFGetFieldDefaulted(t, TIFFTAG_SAMPLEFORMAT, &s.format);
+  return s;
+}
+
 // One value of ImageJ's description ("key=value" lines), or "" when absent.
 std::string imagej_value(const std::string& desc, const std::string& key) {
   std::size_t at = 0;
@@ -142,13 +158,9 @@ Result<Volume> read_tiff(const std::string& path, const VolumeLimits& limits) {
   // The pages: every directory, each one slice of the same size and type.
   const tdir_t pages = TIFFNumberOfDirectories(t.get());
   if (pages == 0) return {Error::parse_error, with_libtiff(path + ": the TIFF file has no image", msg)};
-  uint32_t w = 0, h = 0;
-  uint16_t spp = 1, bits = 8, format = SAMPLEFORMAT_UINT;
-  TIFFGetField(t.get(), TIFFTAG_IMAGEWIDTH, &w);
-  TIFFGetField(t.get(), TIFFTAG_IMAGELENGTH, &h);
-  TIFFGetFieldDefaulted(t.get(), TIFFTAG_SAMPLESPERPIXEL, &spp);
-  TIFFGetFieldDefaulted(t.get(), TIFFTAG_BITSPERSAMPLE, &bits);
-  TIFFGetFieldDefaulted(t.get(), TIFFTAG_SAMPLEFORMAT, &format);
+  const PageShape first = shape_of(t.get());
+  const uint32_t w = first.w, h = first.h;
+  const uint16_t spp = first.spp, bits = first.bits, format = first.format;
   if (w == 0 || h == 0) return {Error::corrupt_data, with_libtiff(path + ": page 0 has no width or height", msg)};
   if (spp != 1)
     return {Error::unsupported, path + ": " + std::to_string(spp) + " samples per pixel (RGB or multi-channel); scalar "
@@ -213,16 +225,9 @@ Result<Volume> read_tiff(const std::string& path, const VolumeLimits& limits) {
   for (tdir_t p = 0; p < pages; ++p) {
     if (p > 0 && !TIFFReadDirectory(t.get()))
       return {Error::corrupt_data, with_libtiff(path + ": cannot read page " + std::to_string(p), msg)};
-    uint32_t pw = 0, ph = 0;
-    uint16_t pspp = 1, pbits = 8, pformat = SAMPLEFORMAT_UINT;
-    TIFFGetField(t.get(), TIFFTAG_IMAGEWIDTH, &pw);
-    TIFFGetField(t.get(), TIFFTAG_IMAGELENGTH, &ph);
-    TIFFGetFieldDefaulted(t.get(), TIFFTAG_SAMPLESPERPIXEL, &pspp);
-    TIFFGetFieldDefaulted(t.get(), TIFFTAG_BITSPERSAMPLE, &pbits);
-    TIFFGetFieldDefaulted(t.get(), TIFFTAG_SAMPLEFORMAT, &pformat);
-    if (pw != w || ph != h || pspp != spp || pbits != bits || pformat != format)
-      return {Error::unsupported, path + ": page " + std::to_string(p) + " is " + std::to_string(pw) + "x" +
-                                      std::to_string(ph) + " of " + std::to_string(pbits) + "-bit samples, page 0 is " +
+    if (const PageShape ps = shape_of(t.get()); ps != first)
+      return {Error::unsupported, path + ": page " + std::to_string(p) + " is " + std::to_string(ps.w) + "x" +
+                                      std::to_string(ps.h) + " of " + std::to_string(ps.bits) + "-bit samples, page 0 is " +
                                       std::to_string(w) + "x" + std::to_string(h) + " of " + std::to_string(bits) +
                                       "-bit samples: a stack needs pages alike"};
     uint8_t* dst = v.data() + page_bytes * p;
