@@ -499,9 +499,32 @@ Status lzma_decompress(std::span<const uint8_t> in, std::size_t expected, std::v
   return Status::ok();
 }
 
-std::vector<uint8_t> lzma_compress(std::span<const uint8_t> in, std::size_t sample_bytes, int preset) {
+namespace {
+// LZMA2 settings by sample width: the default first, then the variants an encoder may also
+// try. Literal context bits (lc), bytes: 3 suits smooth and piecewise-constant data, 4 noisy
+// scans (1-1.5 % smaller on ironProt, neghip, HeadMRVolume whole), 2 small pages of few values
+// (bolt's orthants: up to 0.9 %); a shorter nice_len (96) changes the optimal parse, up to
+// 2 % either way on such pages. 16-bit samples: the high byte's context (lc 1) is 0.5-0.8 %
+// smaller on CT (headsq_quarter). Wider samples keep lc 0: their low bytes are noise.
+struct LcList {
+  int n;
+  uint32_t lc[5];
+  uint32_t nice[5];  // 0: the preset's
+};
+LcList lc_list(std::size_t sample_bytes) {
+  if (sample_bytes == 1) return {5, {3, 4, 2, 3, 2}, {0, 0, 0, 96, 96}};
+  if (sample_bytes == 2) return {2, {0, 1}, {0, 0}};
+  return {1, {0}, {0}};
+}
+}  // namespace
+
+int lzma_variants(std::size_t sample_bytes) { return lc_list(sample_bytes).n - 1; }
+
+std::vector<uint8_t> lzma_compress(std::span<const uint8_t> in, std::size_t sample_bytes, int preset, int variant) {
   // The dictionary is sized by the page, so presets 7-9 would equal 6: they select xz's
   // extreme variants (6e for 9, 5e for 8, 4e for 7) instead, 0.5-1 % smaller and slower.
+  const LcList lcs = lc_list(sample_bytes);
+  if (variant < 0 || variant >= lcs.n) return {};
   lzma_options_lzma opt{};
   const uint32_t p = preset >= 7 ? static_cast<uint32_t>(preset - 3) | LZMA_PRESET_EXTREME : static_cast<uint32_t>(preset);
   if (lzma_lzma_preset(&opt, p)) return {};
@@ -510,7 +533,8 @@ std::vector<uint8_t> lzma_compress(std::span<const uint8_t> in, std::size_t samp
   const uint32_t align = sample_bytes >= 4 ? 2 : (sample_bytes == 2 ? 1 : 0);
   opt.pb = align;
   opt.lp = align;
-  opt.lc = align ? 0 : 3;
+  opt.lc = lcs.lc[variant];
+  if (lcs.nice[variant] != 0) opt.nice_len = lcs.nice[variant];
   const lzma_filter filters[2] = {{LZMA_FILTER_LZMA2, &opt}, {LZMA_VLI_UNKNOWN, nullptr}};
   std::vector<uint8_t> out(in.size() + in.size() / 16 + 1024);
   std::size_t pos = 0;

@@ -428,8 +428,14 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
                                entropy == Entropy::streams ? unknown / kContextFastNewShare : UINT64_MAX),
                 SampleCodec::context);
   if (search && unknown > 0 && exact && lzma_preset >= 0 && effort != Effort::fast && choice != CodecChoice::predictive &&
-      (!only || *only == SampleCodec::lzma))
+      (!only || *only == SampleCodec::lzma)) {
     offer_exact(lzma_compress(raw, ss, lzma_preset), SampleCodec::lzma);
+    // best: where LZMA2 wins, its other literal-context and match-length settings too (0.3-2 %
+    // of such pages: embryo's six LZMA2 pages make the file 0.55 % smaller; each costs one more
+    // LZMA2 encode, the slowest candidate: balanced would take 1.5x as long on embryo).
+    for (int var = 1; effort == Effort::best && codec == SampleCodec::lzma && var <= lzma_variants(ss); ++var)
+      offer_exact(lzma_compress(raw, ss, lzma_preset, var), SampleCodec::lzma);
+  }
   // What the decoder reconstructs for the samples this page owns globally (it copies these
   // rows of the page grid), against the original.
   const OwnedRange own = owned_samples(g_, in.root_box);

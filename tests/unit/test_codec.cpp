@@ -1676,6 +1676,55 @@ TEST(Codec, LabelMapsUseTheContextCodec) {
   EXPECT_EQ(mdt::encode(noise, bad).code(), mdt::Error::invalid_argument);
 }
 
+// Effort::best also tries LZMA2's other settings (literal context bits, a shorter nice_len) on
+// the pages LZMA2 wins: a volume of exactly repeated random 8^3 tiles (LZMA2's case: long
+// matches, incompressible literals), in bytes and in 16-bit samples, decodes bit-exactly at
+// every effort, and best is never the larger (the encoder keeps the smallest it tried; the
+// u8 case is smaller by a few bytes with the Debian liblzma this was measured with, so only
+// "never larger" is asserted).
+TEST(Codec, BestTriesLzmaVariantsWhereLzmaWins) {
+  for (SampleType t : {SampleType::u8, SampleType::i16}) {
+    SCOPED_TRACE(mdt::sample_type_name(t));
+    constexpr uint64_t n = 48;
+    std::mt19937 rng(7);
+    std::vector<std::vector<int>> tiles(6, std::vector<int>(512));
+    for (auto& tile : tiles)
+      for (int& x : tile) x = static_cast<int>(rng() % (t == SampleType::u8 ? 256u : 4000u));
+    Volume v = Volume::create(t, std::vector<uint64_t>{n, n, n}).value();
+    for (uint64_t bz = 0; bz < n / 8; ++bz)
+      for (uint64_t by = 0; by < n / 8; ++by)
+        for (uint64_t bx = 0; bx < n / 8; ++bx) {
+          const auto& tile = tiles[rng() % tiles.size()];
+          for (uint64_t z = 0; z < 8; ++z)
+            for (uint64_t y = 0; y < 8; ++y)
+              for (uint64_t x = 0; x < 8; ++x) {
+                const uint64_t i = bx * 8 + x + n * (by * 8 + y + n * (bz * 8 + z));
+                const int val = tile[x + 8 * (y + 8 * z)];
+                if (t == SampleType::u8) v.as<uint8_t>()[i] = static_cast<uint8_t>(val);
+                else v.as<int16_t>()[i] = static_cast<int16_t>(val);
+              }
+        }
+    std::size_t size[3] = {};
+    for (mdt::Effort e : {mdt::Effort::fast, mdt::Effort::balanced, mdt::Effort::best}) {
+      SCOPED_TRACE(mdt::effort_name(e));
+      mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+      o.effort = e;
+      auto r = mdt::encode(v, o);
+      ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+      EXPECT_EQ(compare(decode_all(r->bytes), v).max, 0);
+      size[static_cast<int>(e)] = r->bytes.size();
+      if (e != mdt::Effort::fast) {
+        uint64_t lzma_pages = 0;
+        for (const auto& ps : mdt::Reader::open_memory(r->bytes).value().page_stats())
+          lzma_pages += ps.codec == mdt::SampleCodec::lzma;
+        EXPECT_GT(lzma_pages, 0u) << "the tiles should be LZMA2's";
+      }
+    }
+    EXPECT_LE(size[2], size[1]);
+    EXPECT_LT(size[1], size[0]);
+  }
+}
+
 // A page whose pruned form is leaves only (no retained sample) still gets its unpruned
 // candidate: on a smooth float field the predictor codes a whole 16^3 page in a few hundred
 // bytes where its leaves' records cost thousands. (Found on mandelbrot 256^3 at 0.01 sigma,

@@ -298,7 +298,12 @@ std::vector<uint8_t> zstd_compress(std::span<const uint8_t> in, int level);
 constexpr uint8_t kSampleCodecMax = 5;
 uint32_t lzma_dict_size(std::size_t raw_size);
 Status lzma_decompress(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out);
-// Raw LZMA2 at `preset` (0-9, | LZMA_PRESET_EXTREME), tuned to the sample width; empty on failure.
-std::vector<uint8_t> lzma_compress(std::span<const uint8_t> in, std::size_t sample_bytes, int preset);
+// Raw LZMA2 at `preset` (0-9; 7-9 select xz's extreme variants), its literal context bits
+// tuned to the sample width; empty on failure. `variant` > 0 picks one of
+// lzma_variants(sample_bytes) other literal-context settings (a decoder needs none of this:
+// lc, lp and pb travel in the stream).
+std::vector<uint8_t> lzma_compress(std::span<const uint8_t> in, std::size_t sample_bytes, int preset, int variant = 0);
+// How many variants lzma_compress has for this sample width beyond the default (0).
+int lzma_variants(std::size_t sample_bytes);
 
 }  // namespace mdt::detail
