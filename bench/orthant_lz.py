@@ -64,6 +64,28 @@ def part(raw, dims, size, lo, hi):
     return bytes(out)
 
 
+def mirror_axes(raw, dims, size):
+    """The axes along which the volume equals its mirror image, sample for sample (bytes)."""
+    X, Y, Z = dims
+    row = X * size
+
+    def sample_row(y, z):
+        o = (z * Y + y) * row
+        return raw[o:o + row]
+
+    def reversed_row(r):
+        return b"".join(r[i:i + size] for i in range(len(r) - size, -1, -size))
+
+    found = []
+    if all(sample_row(y, z) == reversed_row(sample_row(y, z)) for z in range(Z) for y in range(Y)):
+        found.append("x")
+    if all(sample_row(y, z) == sample_row(Y - 1 - y, z) for z in range(Z) for y in range(Y // 2)):
+        found.append("y")
+    if all(sample_row(y, z) == sample_row(y, Z - 1 - z) for z in range(Z // 2) for y in range(Y)):
+        found.append("z")
+    return found
+
+
 def halves(n, split):
     return [(0, n // 2), (n // 2, n)] if split else [(0, n)]
 
@@ -83,7 +105,10 @@ INTRO = ("What splitting a volume costs a general-purpose LZ coder, independent 
          "along one axis, and the eight orthants ([0, n/2) or [n/2, n) per axis). A part loses the "
          "matches it shares with the rest (a repeating structure, a mirror symmetry), so `orthants` "
          "estimates what eight independent pages cost any coder of that kind (mdt's own figure is the "
-         "`8 alone` column of [random_access.md](random_access.md)).")
+         "`8 alone` column of [random_access.md](random_access.md)). `mirror axes`: the axes along "
+         "which the volume equals its mirror image exactly, sample for sample; where every axis is one, "
+         "each orthant determines the whole volume, so a decode of any 1/8 region must read about "
+         "as much as a coder that exploits the symmetry needs for all of it.")
 
 
 def main():
@@ -92,7 +117,8 @@ def main():
     paths = args or sorted(glob.glob(os.path.join(shared_data(), "*.nhdr")))
     if not paths:
         sys.exit("orthant_lz: no volumes given and none in %s" % shared_data())
-    lines = ["| volume | whole (bytes) | halves x | halves y | halves z | orthants |", "|---|--:|--:|--:|--:|--:|"]
+    lines = ["| volume | whole (bytes) | halves x | halves y | halves z | orthants | mirror axes |",
+             "|---|--:|--:|--:|--:|--:|---|"]
     for l in lines:
         print(l)
     for path in paths:
@@ -103,7 +129,9 @@ def main():
         dims, size, raw = vol
         whole = xz(raw)
         row = [cost(raw, dims, size, s) / whole - 1 for s in ((1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1))]
-        lines.append("| %s | %d | %s |" % (os.path.basename(path)[:-5], whole, " | ".join("%+.1f %%" % (100 * r) for r in row)))
+        mirrors = " ".join(mirror_axes(raw, dims, size)) or "none"
+        lines.append("| %s | %d | %s | %s |" % (os.path.basename(path)[:-5], whole,
+                                               " | ".join("%+.1f %%" % (100 * r) for r in row), mirrors))
         print(lines[-1])
     if write:
         write_results("orthant_lz.md", "What splitting a volume costs an LZ coder", "bench/orthant_lz.py", INTRO, lines)
