@@ -210,6 +210,13 @@ Result<Volume> read_tiff(const std::string& path, const VolumeLimits& limits) {
     if (const double f = positive("finterval"); dims.size() == 4 && f > 0) spacing[3] = f;
   }
   v.set_spacing(spacing);
+  // The Orientation tag (where row 0 and column 0 lie on a display) is kept, not applied: the
+  // samples stay in stored order, as ImageJ, Fiji and tifffile read them, and write_tiff
+  // writes the tag back.
+  uint16_t orientation = ORIENTATION_TOPLEFT;
+  if (TIFFGetField(t.get(), TIFFTAG_ORIENTATION, &orientation) && orientation != ORIENTATION_TOPLEFT &&
+      orientation >= ORIENTATION_TOPLEFT && orientation <= ORIENTATION_LEFTBOT)
+    v.set_metadata({{"tiff.orientation", std::to_string(orientation)}});
   std::vector<AxisInfo> axes(dims.size());
   for (std::size_t j = 0; j < std::min<std::size_t>(dims.size(), 3); ++j) {
     axes[j].kind = "space";
@@ -311,6 +318,10 @@ Status write_tiff(const Volume& v, const std::string& path, const TiffWriteOptio
   if (v.rank() >= 3) desc += "spacing=" + internal::format_double(v.spacing()[2]) + "\n";
   if (v.rank() == 4) desc += "finterval=" + internal::format_double(v.spacing()[3]) + "\n";
   desc += "loop=false\n";
+  uint16_t orientation = ORIENTATION_TOPLEFT;  // kept by read_tiff from a TIFF input
+  for (const auto& [key, value] : v.metadata())
+    if (key == "tiff.orientation" && value.size() == 1 && value[0] >= '2' && value[0] <= '8')
+      orientation = static_cast<uint16_t>(value[0] - '0');
   for (uint64_t p = 0; p < nz * nt; ++p) {
     TIFFSetField(t.get(), TIFFTAG_IMAGEWIDTH, w);
     TIFFSetField(t.get(), TIFFTAG_IMAGELENGTH, h);
@@ -323,6 +334,7 @@ Status write_tiff(const Volume& v, const std::string& path, const TiffWriteOptio
     TIFFSetField(t.get(), TIFFTAG_XRESOLUTION, static_cast<float>(1.0 / v.spacing()[0]));
     TIFFSetField(t.get(), TIFFTAG_YRESOLUTION, static_cast<float>(1.0 / v.spacing()[1]));
     TIFFSetField(t.get(), TIFFTAG_RESOLUTIONUNIT, uint16_t{RESUNIT_NONE});
+    if (orientation != ORIENTATION_TOPLEFT) TIFFSetField(t.get(), TIFFTAG_ORIENTATION, orientation);
     if (p == 0) TIFFSetField(t.get(), TIFFTAG_IMAGEDESCRIPTION, desc.c_str());
     if (nz * nt > 1) {
       TIFFSetField(t.get(), TIFFTAG_SUBFILETYPE, uint32_t{FILETYPE_PAGE});

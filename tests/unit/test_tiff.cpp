@@ -48,6 +48,7 @@ struct PageSpec {
   uint32_t rows = 3;
   std::string description;  // on the first page
   float xres = 0, yres = 0;
+  uint16_t orientation = 0;  // 0: no Orientation tag
 };
 
 // Writes `pages` pages of spec.w x spec.h samples, page p's samples `sample(p, x, y)`
@@ -70,6 +71,7 @@ void write_stack(const std::string& path, const char* mode, const PageSpec& s, i
     if (s.xres > 0) TIFFSetField(t, TIFFTAG_XRESOLUTION, s.xres), TIFFSetField(t, TIFFTAG_YRESOLUTION, s.yres);
     if (s.xres > 0) TIFFSetField(t, TIFFTAG_RESOLUTIONUNIT, RESUNIT_CENTIMETER);
     if (p == 0 && !s.description.empty()) TIFFSetField(t, TIFFTAG_IMAGEDESCRIPTION, s.description.c_str());
+    if (s.orientation) TIFFSetField(t, TIFFTAG_ORIENTATION, s.orientation);
     std::vector<uint8_t> page(std::size_t{s.w} * s.h * ss * s.spp);
     for (uint32_t y = 0; y < s.h; ++y)
       for (uint32_t x = 0; x < s.w; ++x) {
@@ -184,6 +186,34 @@ TEST(Tiff, ImageJHyperstackAndResolution) {
   auto one = mdt::read_tiff(dir + "/one.tif");
   ASSERT_TRUE(one.is_ok());
   EXPECT_EQ(one->dims(), (std::vector<uint64_t>{5, 4}));
+}
+
+// The Orientation tag is kept, not applied: the samples stay in stored order (as ImageJ and
+// tifffile read them), the tag becomes metadata and a written TIFF carries it again; the
+// default (1, top-left) adds nothing.
+TEST(Tiff, OrientationIsKeptNotApplied) {
+  const auto dir = mdt_test::temp_dir();
+  for (uint16_t orientation : {0, 1, 3, 6, 8}) {
+    SCOPED_TRACE(orientation);
+    PageSpec s;
+    s.format = SAMPLEFORMAT_INT;  // the pattern has negative samples
+    s.orientation = orientation;
+    write_stack(dir + "/o.tif", "w", s, 2, pattern);
+    auto r = mdt::read_tiff(dir + "/o.tif");
+    ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+    EXPECT_EQ(r->dims(), (std::vector<uint64_t>{5, 4, 2}));
+    for (uint64_t i = 0; i < 40; ++i) EXPECT_EQ(r->get(i), pattern(static_cast<int>(i / 20), i % 5, i / 5 % 4)) << i;
+    using Meta = std::vector<std::pair<std::string, std::string>>;
+    const Meta want = orientation > 1 ? Meta{{"tiff.orientation", std::to_string(orientation)}} : Meta{};
+    EXPECT_EQ(r->metadata(), want);
+    ASSERT_TRUE(mdt::write_tiff(*r, dir + "/back.tif").is_ok());
+    Writer rd(dir + "/back.tif", "r");
+    ASSERT_NE(rd.t, nullptr);
+    uint16_t got = 0;
+    const bool has = TIFFGetField(rd.t, TIFFTAG_ORIENTATION, &got);
+    EXPECT_EQ(has, orientation > 1);
+    if (has) EXPECT_EQ(got, orientation);
+  }
 }
 
 TEST(Tiff, WriterFilesReadByLibtiffAndRoundTrip) {

@@ -89,7 +89,9 @@ Status write_metaimage(const Volume& v, const std::string& path, const MetaImage
 // hyperstack description with frames=F > 1 (and one channel) makes x, y, z, t. Spacing: 1 /
 // XResolution and 1 / YResolution, ImageJ's spacing= (z) and finterval= (t); the unit
 // (ImageJ's unit=, else the ResolutionUnit) is the spatial axes' AxisInfo::unit. Placement
-// in space is not part of TIFF. libtiff's messages are never printed: its first error is
+// in space is not part of TIFF. The Orientation tag is not applied (the samples stay in stored
+// order, as ImageJ and tifffile read them); a value other than 1 becomes the metadata entry
+// "tiff.orientation", which write_tiff writes back. libtiff's messages are never printed: its first error is
 // part of ours. Errors: io_open, parse_error (not TIFF), unsupported (RGB or multi-channel
 // pages, other sample formats, pages of different sizes), corrupt_data, short_data,
 // limit_exceeded.
