@@ -7,6 +7,7 @@
 #include <deque>
 #include <limits>
 #include <memory>
+#include <type_traits>
 
 #include "internal/format.hpp"
 #include "internal/grid.hpp"
@@ -170,6 +171,9 @@ struct Encoder {
   LeafEvaluator eval{};
   std::vector<uint8_t> state;
   EncodeReport rep;
+  // Lossless floats holding a negative zero: a model's value compares equal to -0.0 but
+  // decodes as +0.0, so a leaf over such a sample would not be bit-exact (decoded_ok).
+  bool negative_zeros = false;
 
   Encoder(const Volume& vol, const EncodeOptions& opt, ProgressShare pr)
       : v(vol), o(opt), progress(pr), page_progress(pr.part(kProgressPruned, 1)) {}
@@ -196,14 +200,19 @@ struct Encoder {
     const bool linf = std::isinf(o.norm_q) || o.norm_q != 2;
     const double bound = w > 0 ? eps / w : std::numeric_limits<double>::infinity();
     if (std::isinf(bound)) return true;
+    if (negative_zeros && bound == 0 && holds_negative_zero(b)) return false;
     double a[256];
     if (ncoef == 1 && std::isinf(o.norm_q)) {
       // Sufficient without a scan: |decoded - x| <= |decoded - mean| + max |mean - x|. The
-      // stored error is a float (relative rounding < 2^-24): the margin covers it.
+      // stored error is a float (relative rounding < 2^-24): the margin covers it, except
+      // where the float error is subnormal or zero for a float volume (samples below float's
+      // range: f64 values of 1e-310 around 0 give an error of 0), and at a zero bound, where
+      // only the samples themselves can say (a lossless leaf over 0 and 1e-310 decodes 0).
       const double mean = tree.coefficients(i)[0];
       const double cval = quantize_coefficient(v.type(), quantize_coefficient(h.coef_type, mean));
       const double e = static_cast<double>(tree.node(i).error);
-      if ((e + std::fabs(cval - mean)) * (1 + 1e-6) <= bound) return true;
+      const bool float_rounding_ok = !is_float(v.type()) || (bound > 0 && e >= 1e-30);
+      if (float_rounding_ok && (e + std::fabs(cval - mean)) * (1 + 1e-6) <= bound) return true;
     }
     quantized(i, a);
     const OwnedRange r = owned_samples(tree.geometry(), b);
@@ -246,6 +255,21 @@ struct Encoder {
       if (!linf) ok = sse <= bound * bound * count;
       return ok;
     });
+  }
+
+  // Does the box own a sample that is -0.0 (floats only)?
+  bool holds_negative_zero(const NodeBox& b) const {
+    const OwnedRange r = owned_samples(tree.geometry(), b);
+    bool found = false;
+    dispatch_type(v.type(), [&]<class T>() {
+      if constexpr (std::is_floating_point_v<T>) {
+        const T* src = v.as<T>();
+        for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
+          for (uint64_t x = 0; !found && x < n; ++x) found = src[off + x] == 0 && std::signbit(src[off + x]);
+        });
+      }
+    });
+    return found;
   }
 
   // Adds the error of what a decoder reconstructs from leaf i (above the pages) to `err`.
@@ -504,6 +528,13 @@ struct Encoder {
     eval.out_type = v.type();
     for (int j = 0; j < k; ++j) eval.flat[static_cast<std::size_t>(j)] = v.dim(j) == 1;
 
+    if (eps == 0 && is_float(v.type())) dispatch_type(v.type(), [&]<class T>() {
+      if constexpr (std::is_floating_point_v<T>) {
+        const T* src = v.as<T>();
+        for (uint64_t i = 0, n = v.sample_count(); i < n && !negative_zeros; ++i)
+          negative_zeros = src[i] == 0 && std::signbit(src[i]);
+      }
+    });
     prune();
     if (o.max_nodes > 0 && kept_nodes() > o.max_nodes) MDT_RETURN_IF_ERROR(fit_budget());
     progress.at(kProgressPruned);

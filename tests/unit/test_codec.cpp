@@ -541,6 +541,47 @@ TEST(Codec, ConstantVolumeIsTinyAndExact) {
   EXPECT_EQ(0, std::memcmp(d.data(), v->data(), v->byte_size()));
 }
 
+// Lossless means bit-exact for floats too: negative zeros (which compare equal to +0 and so
+// passed the error test as leaves, decoding as +0) and values below float's range (an f64
+// 1e-310 beside 0 has a float nodal error of 0, so such a pair became a leaf decoding 0) come
+// back bit for bit, in constant runs and mixed, with every model, codec choice and effort.
+TEST(Codec, LosslessFloatsKeepNegativeZerosAndSubnormals) {
+  for (SampleType t : {SampleType::f32, SampleType::f64}) {
+    const double tiny = t == SampleType::f32 ? 1e-40 : 1e-310;  // subnormal in the type
+    std::vector<Volume> cases;
+    for (int pattern = 0; pattern < 3; ++pattern) {
+      Volume v = Volume::create(t, std::vector<uint64_t>{20, 18, 17}).value();
+      std::mt19937 rng(11 + pattern);
+      const double pick[4] = {-0.0, 0.0, tiny, 2.5};
+      for (uint64_t i = 0; i < v.sample_count(); ++i) {
+        double x = pattern == 0 ? -0.0 : pick[rng() % 4];
+        if (pattern == 2 && (i / 20) % 18 < 9) x = (i / 360) % 2 ? -0.0 : tiny;  // constant slabs
+        v.set(i, x);
+      }
+      cases.push_back(std::move(v));
+    }
+    for (std::size_t c = 0; c < cases.size(); ++c) {
+      const Volume& v = cases[c];
+      for (Model m : {Model::voxel_mean, Model::voxel_linear, Model::cell_linear})
+        for (mdt::CodecChoice codec : {mdt::CodecChoice::auto_select, mdt::CodecChoice::plain, mdt::CodecChoice::predictive})
+          for (mdt::Effort e : {mdt::Effort::fast, mdt::Effort::balanced}) {
+            SCOPED_TRACE(testing::Message() << mdt::sample_type_name(t) << " case " << c << " model " << static_cast<int>(m)
+                                            << " codec " << static_cast<int>(codec) << " effort " << mdt::effort_name(e));
+            mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+            o.model = m;
+            o.codec = codec;
+            o.effort = e;
+            o.page_height = 3;  // several pages, leaves inside them and above
+            auto r = mdt::encode(v, o);
+            ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+            const Volume d = decode_all(r->bytes);
+            ASSERT_EQ(d.byte_size(), v.byte_size());
+            EXPECT_EQ(0, std::memcmp(d.data(), v.data(), v.byte_size()));
+          }
+    }
+  }
+}
+
 // The report's errors are those of the decoded volume, also when whole subtrees above the
 // pages are leaves (half the volume is a ramp plus a checkerboard of +-1, the other half blobs).
 TEST(Codec, ReportedErrorsAreThoseOfTheDecodedVolume) {
