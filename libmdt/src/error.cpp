@@ -1,8 +1,31 @@
 #include "mdt/error.hpp"
 
+#include <algorithm>
+
 #include "mdt/version.hpp"
 
 namespace mdt {
+
+void Status::make_one_line(std::string& m) {
+  auto control = [](unsigned char c) { return c < 0x20 || c == 0x7f; };
+  if (std::none_of(m.begin(), m.end(), [&](char c) { return control(static_cast<unsigned char>(c)); })) return;
+  std::string out;
+  out.reserve(m.size() + 16);
+  for (const char ch : m) {
+    const auto c = static_cast<unsigned char>(ch);
+    if (c == '\n' || c == '\r' || c == '\t') {
+      out += ' ';
+    } else if (control(c)) {
+      static constexpr char kHex[] = "0123456789abcdef";
+      out += "\\x";
+      out += kHex[c >> 4];
+      out += kHex[c & 15];
+    } else {
+      out += ch;
+    }
+  }
+  m = std::move(out);
+}
 
 const char* error_name(Error e) noexcept {
   switch (e) {

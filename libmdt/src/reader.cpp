@@ -78,6 +78,7 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
   const SectionEntry* dat_s = nullptr;
   std::vector<SectionEntry> secs(h.section_count);
   uint64_t prev_end = h.section_table_offset + tsize;
+  uint64_t uncovered = h.section_table_offset - kHeaderSize;  // between the header and the table
   for (auto& s : secs) {
     s.type = tr.u32();
     s.flags = tr.u32();
@@ -92,6 +93,7 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
     if (s.offset > file_size || s.size > file_size - s.offset)
       return {Error::truncated, "section of type " + num(s.type) + " ends at byte " + num(s.offset + s.size) +
                                     " but the file has " + num(file_size)};
+    uncovered += s.offset - prev_end;
     prev_end = s.offset + s.size;
     const SectionEntry** slot = s.type == kSectionTopNodes ? &top_s
                                 : s.type == kSectionPageIndex ? &idx_s
@@ -252,6 +254,7 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
   info.top_nodes = h.top_nodes;
   info.pages = h.pages;
   info.file_bytes = file_size;
+  info.uncovered_bytes = uncovered + (file_size - prev_end);
   uint64_t n = 1;
   for (int j = 0; j < h.rank; ++j) n *= h.dims[j];
   info.input_bytes = n * sample_size(h.type);
@@ -1130,18 +1133,29 @@ Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
   return out;
 }
 
+namespace {
+Status uncovered_status(const FileInfo& info) {
+  if (info.uncovered_bytes == 0) return Status::ok();
+  return {Error::corrupt_data, std::to_string(info.uncovered_bytes) + " of the file's " + std::to_string(info.file_bytes) +
+                                   " bytes lie outside the header, the section table and every section (bytes appended "
+                                   "to the file?)"};
+}
+}  // namespace
+
 Status check_memory(std::span<const uint8_t> bytes, const DecodeLimits& limits) {
   auto r = Reader::open_memory(bytes, limits);
   if (!r) return r.status();
   auto v = r->decode();
-  return v ? Status::ok() : v.status();
+  if (!v) return v.status();
+  return uncovered_status(r->info());
 }
 
 Status check_file(const std::string& path, const DecodeLimits& limits) {
   auto r = Reader::open(path, limits);
   if (!r) return r.status();
   auto v = r->decode();
-  return v ? Status::ok() : v.status();
+  if (!v) return v.status();
+  return uncovered_status(r->info());
 }
 
 }  // namespace mdt

@@ -48,7 +48,10 @@ struct UsageError {
   std::string what;
 };
 
-int fail(const std::string& msg, int code = kFailed) {
+// One line on stderr whatever the message holds (a path with a line break, say).
+int fail(std::string msg, int code = kFailed) {
+  for (auto& ch : msg)
+    if (ch == '\n' || ch == '\r') ch = ' ';
   std::fprintf(stderr, "mdtrender: %s\n", msg.c_str());
   return code;
 }
@@ -56,10 +59,7 @@ int fail(const std::string& msg, int code = kFailed) {
 // A CLI11 parse error as one line, status 1 (app.exit prints its message and a second
 // "Run with --help" line).
 int parse_failure(const CLI::ParseError& e) {
-  std::string what = e.what();
-  for (auto& ch : what)
-    if (ch == '\n') ch = ' ';
-  return fail(what + " (see --help)", kUsage);
+  return fail(std::string(e.what()) + " (see --help)", kUsage);
 }
 
 // Finite numbers >= 0 (> 0 with `positive`). CLI::NonNegativeNumber lets NaN through (no

@@ -96,6 +96,29 @@ TEST_P(Corruption, EveryTruncation) {
   }
 }
 
+// Bytes appended to a file lie in no section and under no checksum: check reports them (the
+// count and the file size, one line), while a reader ignores them and decodes the same volume.
+TEST_P(Corruption, AppendedBytesFailCheckButDecode) {
+  std::vector<uint8_t> decoded;
+  const auto good = make_file(GetParam(), decoded);
+  ASSERT_TRUE(mdt::check_memory(good).is_ok());
+  EXPECT_EQ(mdt::Reader::open_memory(good)->info().uncovered_bytes, 0u);
+  for (std::size_t extra : {1, 7, 300}) {
+    std::vector<uint8_t> bad = good;
+    bad.resize(good.size() + extra, 0x5A);
+    const mdt::Status st = mdt::check_memory(bad);
+    EXPECT_EQ(st.code(), mdt::Error::corrupt_data);
+    EXPECT_NE(st.message().find(std::to_string(extra) + " of the file's " + std::to_string(bad.size()) + " bytes"),
+              std::string::npos) << st.message();
+    auto r = mdt::Reader::open_memory(bad);
+    ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+    EXPECT_EQ(r->info().uncovered_bytes, extra);
+    auto d = r->decode();
+    ASSERT_TRUE(d.is_ok());
+    EXPECT_EQ(std::vector<uint8_t>(d->data(), d->data() + d->byte_size()), decoded);
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(
     Models, Corruption,
     ::testing::Values(Small{"mean_plain", mdt::Model::voxel_mean, mdt::SampleType::u8, 0, mdt::CodecChoice::plain},

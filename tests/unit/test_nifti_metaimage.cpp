@@ -436,6 +436,24 @@ TEST(MetaImage, HandWrittenMhaWithTransformAndByteOrder) {
   }
 }
 
+// A damaged header's bytes quoted in a message stay one printable line: line breaks and tabs
+// become spaces, other control characters \xNN escapes (a terminal escape sequence is not
+// passed through), for every Status the library makes.
+TEST(MetaImage, BinaryHeaderLinesGiveOnePrintablePrintedLine) {
+  const auto dir = mdt_test::temp_dir();
+  const std::string head = std::string("ObjectType = Image\nab\rcd\x1b[31mef\x07\tgh\n") + "NDims = 1\n";
+  write_bytes(dir + "/bin.mha", text_then(head, {}));
+  auto r = mdt::read_volume(dir + "/bin.mha");
+  ASSERT_FALSE(r.is_ok());
+  EXPECT_EQ(r.code(), Error::parse_error);
+  const std::string m = r.status().message();
+  for (char c : m) EXPECT_FALSE(static_cast<unsigned char>(c) < 0x20 || c == 0x7f) << static_cast<int>(c) << " in " << m;
+  EXPECT_NE(m.find("ab cd\\x1b[31mef\\x07 gh"), std::string::npos) << m;
+  const mdt::Status s(Error::corrupt_data, "one\ntwo\x7f");
+  EXPECT_EQ(s.message(), "one two\\x7f");
+  EXPECT_EQ(s.to_string(), "corrupt_data: one two\\x7f");
+}
+
 TEST(MetaImage, MhdWithDataFileHeaderSizeAndZlib) {
   const auto dir = mdt_test::temp_dir();
   const std::vector<uint8_t> data{10, 20, 30, 40, 50, 60};

@@ -229,6 +229,9 @@ struct FileInfo {
   uint64_t pages = 0;
   uint64_t file_bytes = 0;
   uint64_t input_bytes = 0;  // native bytes of the volume
+  // Bytes of the file in no section, the header or the section table (between them or after
+  // the last section): none in a file this library writes; check_file reports them.
+  uint64_t uncovered_bytes = 0;
   std::optional<SpaceFrame> frame;  // placement in physical space, when the file has one
   std::vector<std::pair<std::string, std::string>> metadata;  // key/value metadata, in order
   std::vector<AxisInfo> axes;  // per-axis descriptions, empty when the file has none
@@ -314,7 +317,9 @@ class Reader {
 };
 
 // Full verification shared by `mdtcodec check` and the fuzzers: header, every checksum,
-// every link, every page decoded, declared counts re-checked. ok() or the first problem.
+// every link, every page decoded, declared counts re-checked, and no byte outside the header,
+// the section table and the sections (corrupt_data: bytes appended to a file, say, which a
+// reader ignores). ok() or the first problem.
 Status check_file(const std::string& path, const DecodeLimits& limits = {});
 Status check_memory(std::span<const uint8_t> bytes, const DecodeLimits& limits = {});
 

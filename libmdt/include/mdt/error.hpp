@@ -42,7 +42,9 @@ const char* error_description(Error e) noexcept;
 class [[nodiscard]] Status {
  public:
   Status() = default;
-  Status(Error code, std::string message) : code_(code), message_(std::move(message)) {}
+  // The message is kept to one printable line: a message quoting a damaged file's bytes gets
+  // its line breaks and tabs as spaces and its other control characters as \xNN escapes.
+  Status(Error code, std::string message) : code_(code), message_(std::move(message)) { make_one_line(message_); }
   static Status ok() { return {}; }
 
   bool is_ok() const noexcept { return code_ == Error::ok; }
@@ -53,6 +55,7 @@ class [[nodiscard]] Status {
   const std::string& message() const noexcept { return message_; }
 
  private:
+  static void make_one_line(std::string& m);
   Error code_ = Error::ok;
   std::string message_;
 };
