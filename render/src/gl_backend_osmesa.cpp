@@ -51,6 +51,15 @@ class OsMesaBackend final : public GlBackend {
                                                 std::to_string(height) + " outside 1.." +
                                                 std::to_string(max_size())};
     }
+    // OSMesa addresses the float RGBA target with 32-bit offsets: at 2^27 pixels (2 GiB) and
+    // more it crashes (SIGSEGV in glFinish: 12000x12000), so such frames are refused.
+    if (static_cast<uint64_t>(width) * static_cast<uint64_t>(height) >= kMaxPixels) {
+      return {mdt::Error::invalid_argument, "image size " + std::to_string(width) + "x" + std::to_string(height) +
+                                                " needs " + std::to_string(uint64_t{16} * static_cast<uint64_t>(width) *
+                                                                           static_cast<uint64_t>(height) >> 20) +
+                                                " MiB of float RGBA; OSMesa renders under 2 GiB (fewer than " +
+                                                std::to_string(kMaxPixels) + " pixels, e.g. 11584x11584)"};
+    }
     // Same target already current: nothing to do (OSMesaMakeCurrent revalidates the
     // framebuffer, a per-frame cost worth skipping).
     if (width == width_ && height == height_ && OSMesaGetCurrentContext() == ctx_) return mdt::Status::ok();
@@ -66,6 +75,7 @@ class OsMesaBackend final : public GlBackend {
 
   const float* pixels() const override { return buffer_.data(); }
   int max_size() const override { return 16384; }  // OSMESA_MAX_WIDTH/HEIGHT (notes 1.2)
+  static constexpr uint64_t kMaxPixels = uint64_t{1} << 27;  // 2 GiB of 4 floats a pixel
 
   std::string describe() const override {
     const auto* r = reinterpret_cast<const char*>(glGetString(GL_RENDERER));

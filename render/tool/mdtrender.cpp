@@ -83,6 +83,10 @@ std::pair<int, int> parse_size(const std::string& s) {
   if (n == 1) h = w;
   else if (n != 3 || (x != 'x' && x != 'X')) throw UsageError{"--size: expected W or WxH, got \"" + s + "\""};
   if (w < 1 || h < 1 || w > 16384 || h > 16384) throw UsageError{"--size: " + s + " is outside 1..16384"};
+  // The renderer's float RGBA frame must stay under 2 GiB (OSMesa's 32-bit offsets).
+  if (static_cast<uint64_t>(w) * static_cast<uint64_t>(h) >= (uint64_t{1} << 27))
+    throw UsageError{"--size: " + s + " is " + std::to_string(static_cast<uint64_t>(w) * static_cast<uint64_t>(h)) +
+                     " pixels; the renderer draws fewer than 134217728 (2 GiB of float RGBA, e.g. 11584x11584)"};
   return {w, h};
 }
 

@@ -123,6 +123,9 @@ TEST_F(MdtrenderCli, BadInputIsOneLineAndNonZero) {
       {in + " -o " + out + " --view 30", 1, "--view"},
       {in + " -o " + out + " --size 0", 1, "--size"},
       {in + " -o " + out + " --size 20000", 1, "--size"},
+      // 2^27 pixels and more: OSMesa's float target passes 2 GiB and it crashed (12000 x 12000).
+      {in + " -o " + out + " --size 12000", 1, "134217728"},
+      {in + " -o " + out + " --size 16384x8192", 1, "134217728"},
       {in + " -o " + out + " --slice q=3", 1, "--slice"},
       {in + " -o " + out + " --slice z=99", 1, "--slice"},
       {in + " -o " + out + " --tf /nonexistent.tf", 2, "io_open"},

@@ -241,6 +241,22 @@ TEST_F(RendererTest, RendersAreBitIdentical) {
   EXPECT_EQ(std::memcmp(a.rgba.data(), c->rgba.data(), a.rgba.size() * sizeof(float)), 0);
 }
 
+// Frames of 2^27 pixels and more (2 GiB of float RGBA) are refused with invalid_argument
+// before anything is allocated: OSMesa's 32-bit offsets crashed at 12000 x 12000. The renderer
+// is usable afterwards.
+TEST_F(RendererTest, FramesOverTwoGibibytesAreRefused) {
+  const auto tf = render_test::blob_tf(5);
+  for (const auto [w, h] : {std::pair{12000, 12000}, std::pair{16384, 8192}}) {
+    const auto big = Camera::orthographic({w, h, 0, 0}, {0, 0, 0}, {4, 4, 2}, {1, 1, 1});
+    ASSERT_TRUE(big.is_ok());
+    const mdt::Status st = renderer_->begin_frame(big.value(), tf);
+    EXPECT_EQ(st.code(), mdt::Error::invalid_argument) << st.to_string();
+    EXPECT_NE(st.message().find("2 GiB"), std::string::npos) << st.message();
+  }
+  const auto cam = Camera::orthographic({32, 32, 0, 0}, {0, 0, 0}, {4, 4, 2}, {1, 1, 1}).value();
+  EXPECT_EQ(render(cam, tf, {}).width, 32);
+}
+
 // Compositing needs order: the same two boxes drawn front-to-back give a different (wrong)
 // image; back-to-front matches the depth-sorted reference.
 TEST_F(RendererTest, MisorderedPairGivesDifferentImage) {
