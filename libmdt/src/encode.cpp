@@ -79,12 +79,25 @@ namespace {
 
 enum : uint8_t { kHidden = 0, kInterior = 1, kLeaf = 2 };
 
+std::string internal_number(double x) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%g", x);
+  return b;
+}
+
 Status validate(const Volume& v, const EncodeOptions& o) {
   if (v.rank() < 1) return {Error::invalid_argument, "the volume is empty"};
   if (v.frame()) MDT_RETURN_IF_ERROR(check_space_frame(*v.frame(), v.rank()));
   MDT_RETURN_IF_ERROR(check_metadata(v.metadata()));
   MDT_RETURN_IF_ERROR(check_axis_info(v.axes(), v.rank()));
   MDT_RETURN_IF_ERROR(check_sample_info(v.sample_info()));
+  // The header's spacing must be positive and finite (format-spec §5): a spacing that is not
+  // positive or NaN (unknown) is written as 1; an infinite one would make a file no reader
+  // accepts (an NRRD space direction whose length overflows did), so it is refused.
+  for (std::size_t j = 0; j < v.spacing().size() && j < static_cast<std::size_t>(v.rank()); ++j)
+    if (std::isinf(v.spacing()[j]) && v.spacing()[j] > 0)
+      return {Error::invalid_argument, "spacing of axis " + std::to_string(j) + " is " +
+                                           internal_number(v.spacing()[j]) + ": a spacing must be finite"};
   if (!(o.error >= 0) || !std::isfinite(o.error))
     return {Error::invalid_argument, "error threshold must be finite and >= 0"};
   if (!(o.norm_q >= 1)) return {Error::invalid_argument, "norm exponent q must be >= 1 or inf"};

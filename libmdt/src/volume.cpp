@@ -100,7 +100,15 @@ double sample_type_max(SampleType t) noexcept {
 double direction_length(std::span<const double> d) noexcept {
   double s = 0;
   for (double x : d) s += x * x;
-  return std::sqrt(s);
+  if (std::isfinite(s) && s >= std::numeric_limits<double>::min()) return std::sqrt(s);
+  // The squares overflow (a component of 1e160) or underflow: the same length, scaled by the
+  // largest component (only these cases, so every other length stays bit for bit the sum's).
+  double m = 0;
+  for (double x : d) m = std::max(m, std::fabs(x));
+  if (!(m > 0) || !std::isfinite(m)) return std::sqrt(s);
+  double t = 0;
+  for (double x : d) t += (x / m) * (x / m);
+  return m * std::sqrt(t);
 }
 
 std::optional<std::pair<std::string, int>> canonical_space(std::string_view name) {

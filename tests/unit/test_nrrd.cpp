@@ -320,6 +320,28 @@ TEST(NrrdRead, SpaceFieldsGiveTheFrameAndTheSpacing) {
   // A volume without space fields has no frame.
   write_text(dir + "/n.nhdr", header("short", "5 4 3 2", 4, "endian: little\nencoding: raw\ndata file: s.raw\n"));
   EXPECT_FALSE(mdt::read_nrrd(dir + "/n.nhdr")->frame().has_value());
+
+  // Directions whose squares overflow (or underflow) still have their length: 1e160 was inf,
+  // and compress wrote a file its own reader refused. A length past the double range is
+  // refused by the encoder, not written.
+  write_text(dir + "/h.nhdr", header("short", "5 4 3 2", 4,
+                                     "space directions: (1e160,0) (0,1e-170) none none\n"
+                                     "endian: little\nencoding: raw\ndata file: s.raw\n"));
+  auto huge = mdt::read_nrrd(dir + "/h.nhdr");
+  ASSERT_TRUE(huge.is_ok()) << huge.status().to_string();
+  EXPECT_EQ(huge->spacing(), (std::vector<double>{1e160, 1e-170, 1, 1}));
+  auto enc = mdt::encode(*huge, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(enc.is_ok()) << enc.status().to_string();
+  EXPECT_TRUE(mdt::check_memory(enc->bytes).is_ok()) << mdt::check_memory(enc->bytes).to_string();
+  EXPECT_EQ(mdt::Reader::open_memory(enc->bytes)->info().spacing, huge->spacing());
+  write_text(dir + "/o.nhdr", header("short", "5 4 3 2", 4,
+                                     "space directions: (1.5e308,1.5e308) (0,1) none none\n"
+                                     "endian: little\nencoding: raw\ndata file: s.raw\n"));
+  auto over = mdt::read_nrrd(dir + "/o.nhdr");
+  ASSERT_TRUE(over.is_ok()) << over.status().to_string();
+  const auto refused = mdt::encode(*over, mdt::EncodeOptions::lossless());
+  EXPECT_EQ(refused.code(), Error::invalid_argument);
+  EXPECT_NE(refused.status().message().find("spacing of axis 0 is inf"), std::string::npos) << refused.status().message();
 }
 
 // NRRD "key:=value" lines are kept in order (a key may hold ':'; a "field: " before ":=" makes
