@@ -112,7 +112,8 @@ int run_compress(const CompressArgs& a) {
            {"dims", v.dims()},
            {"type", mdt::sample_type_name(v.type())},
            {"model", mdt::model_name(opt.model)},
-           {"error", opt.error},
+           {"error", number(r.error)},
+           {"requested_error", opt.error},
            {"norm", norm_name(opt.norm_q)},
            {"codec", a.codec},
            {"effort", a.effort},
@@ -141,7 +142,7 @@ int run_compress(const CompressArgs& a) {
         .add("in", a.in)
         .add("out", a.out)
         .add("model", mdt::model_name(opt.model))
-        .add("error", opt.error)
+        .add("error", r.error)
         .add("norm", norm_name(opt.norm_q))
         .add("input_bytes", r.input_bytes)
         .add("output_bytes", r.output_bytes)

@@ -1029,6 +1029,7 @@ struct Encoder {
     rep.ratio = rep.output_bytes ? static_cast<double>(rep.input_bytes) / static_cast<double>(rep.output_bytes) : 0;
     rep.sigma = h.sigma;
     rep.eps = eps;
+    rep.error = eps == o.error * h.sigma ? o.error : h.error;  // the option itself unless a budget raised it
     const uint64_t n = v.sample_count();
     rep.rmse = n ? static_cast<double>(std::sqrt(err.sse() / static_cast<long double>(n))) : 0;
     rep.max_abs_error = err.max_abs();

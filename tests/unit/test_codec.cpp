@@ -1594,6 +1594,10 @@ TEST(Codec, NodeBudgetIsRespectedAndReportsTheBoundItUsed) {
   EXPECT_LE(static_cast<double>(compare(v, d).max), e->report.eps);
   auto r = mdt::Reader::open_memory(e->bytes);
   EXPECT_DOUBLE_EQ(r->info().eps, e->report.eps);
+  // The report's threshold is the raised one the file holds, not the requested 0.001.
+  EXPECT_DOUBLE_EQ(e->report.error, r->info().error);
+  EXPECT_GT(e->report.error, 0.001);
+  EXPECT_EQ(full->report.error, 0.001);
 }
 }  // namespace
 
@@ -1610,6 +1614,10 @@ TEST(Codec, ByteBudgetIsRespected) {
   EXPECT_GT(e->report.eps, 0.0);
   Volume d = decode_all(e->bytes);
   EXPECT_LE(static_cast<double>(compare(v, d).max), e->report.eps);
+  // The report's threshold is the one the budget chose (the file's), not the requested 0.
+  EXPECT_GT(e->report.error, 0.0);
+  EXPECT_DOUBLE_EQ(e->report.error, mdt::Reader::open_memory(e->bytes)->info().error);
+  EXPECT_DOUBLE_EQ(e->report.error * e->report.sigma, e->report.eps);
   o.max_bytes = 100;  // below the smallest possible file
   auto bad = mdt::encode(v, o);
   ASSERT_FALSE(bad.is_ok());

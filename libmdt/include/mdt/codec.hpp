@@ -182,6 +182,9 @@ struct EncodeReport {
   double max_abs_error = 0;
   double sigma = 0;
   double eps = 0;                // absolute bound used = error * sigma
+  // The threshold used, relative to sigma (the file header's Error_Threshold): the requested
+  // EncodeOptions::error, or higher where max_nodes or max_bytes raised it.
+  double error = 0;
 };
 
 struct EncodeResult {
