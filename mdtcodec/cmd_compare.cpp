@@ -1,5 +1,6 @@
 // mdtcodec compare A B: error of B against A (volumes or .mdt files, decoded in full).
 #include <cmath>
+#include <cstring>
 #include <iostream>
 #include <memory>
 
@@ -64,13 +65,16 @@ int run_compare(const CompareArgs& args) {
   const double rmse_sigma = in_sigma(rmse);
   const double max_sigma = in_sigma(max_abs);
 
+  // Identical: no difference and, for one sample type, the same bytes (a -0.0 against +0.0
+  // is no difference but not identical).
+  const bool identical = max_abs == 0 && (A.type() != B.type() || std::memcmp(A.data(), B.data(), A.byte_size()) == 0);
   if (args.json) {
     // JSON has no infinity: a lossless match gives "psnr": null and "identical": true.
     print_json({{"a", args.a},
                 {"b", args.b},
                 {"dims", A.dims()},
                 {"samples", n},
-                {"identical", max_abs == 0},
+                {"identical", identical},
                 {"rmse", number(rmse)},
                 {"max_abs_error", number(max_abs)},
                 {"max_abs_error_index", worst},

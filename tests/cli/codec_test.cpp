@@ -354,6 +354,12 @@ TEST(CliCodec, CompareWithNonFiniteSamples) {
   EXPECT_EQ(same["rmse"], 0.0) << same.dump();
   EXPECT_EQ(same["max_abs_error"], 0.0) << same.dump();
   EXPECT_EQ(same["rmse_sigma"], 0.0) << same.dump();
+  // A negative zero against +0: no difference, but not identical (the bytes differ).
+  const auto pz = write_f32("pz.raw", {1, 0.0f, 3, 4}), nz = write_f32("nz.raw", {1, -0.0f, 3, 4});
+  const json zero = parse_json(cmp(pz, nz, true));
+  EXPECT_EQ(zero["max_abs_error"], 0.0) << zero.dump();
+  EXPECT_FALSE(zero["identical"].get<bool>()) << zero.dump();
+  EXPECT_TRUE(parse_json(cmp(nz, nz, true))["identical"].get<bool>());
 }
 
 TEST(CliCodec, InfoJsonOfAnMdtFile) {
