@@ -207,6 +207,9 @@ void add_view_json(json& j, const RenderOptions& o) {
   json f = json::array();
   for (const auto& x : v.focus) f.push_back(x ? json(*x) : json(nullptr));
   j["focus"] = f;
+  json fixed = json::array();  // axes drawn at one index: [axis, index] (a 4-D file's time step)
+  for (const auto& [axis, index] : o.traversal.fixed) fixed.push_back({axis, index});
+  j["fixed"] = fixed;
 }
 
 struct Setup {
@@ -245,6 +248,17 @@ mdt::Result<Setup> setup(const Common& c) {
     t.region = std::move(r.value());
   }
   if (auto st = apply_slices(info, slices, t); !st) throw UsageError{"--slice: " + st.message()};
+  // Axes past the three imaged ones that no --slice fixed are drawn at index 0: say so (a 4-D
+  // series otherwise silently showed its first time step).
+  for (const auto& [axis, index] : t.fixed) {
+    const bool asked = std::any_of(slices.begin(), slices.end(), [&](const auto& sl) { return sl.first == axis; });
+    if (!asked && !c.quiet) {
+      const std::string name = axis == 3 ? "t" : std::to_string(axis);
+      std::fprintf(stderr, "mdtrender: note: axis %d drawn at index %llu of %llu; --slice %s=K draws another\n", axis,
+                   static_cast<unsigned long long>(index),
+                   static_cast<unsigned long long>(info.dims[static_cast<std::size_t>(axis)]), name.c_str());
+    }
+  }
   // The view's own checks (zoom range, a focus inside the imaged domain) are usage errors.
   s.opt.fit_to_region = c.fit == "region";
   if (auto cam = camera_for_file(info, s.opt); !cam) {

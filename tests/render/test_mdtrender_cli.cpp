@@ -297,6 +297,14 @@ TEST_F(MdtrenderCli, SliceOf4dFile) {
   const auto in = file(mdt::SynthKind::blobs4d, {12, 12, 12, 4}, "t.mdt");
   auto r = run(in + " -o " + dir_ + "/t.png --size 48 --slice t=2 --json");
   ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_TRUE(r.err.empty()) << r.err;
+  EXPECT_NE(r.out.find("\"fixed\": [\n    [\n      3,\n      2\n    ]\n  ]"), std::string::npos) << r.out;
+  // Without --slice the first time step is drawn, with a note saying so (it was silent).
+  r = run(in + " -o " + dir_ + "/t0.png --size 48 --json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(r.err, "mdtrender: note: axis 3 drawn at index 0 of 4; --slice t=K draws another\n");
+  EXPECT_NE(r.out.find("\"fixed\": [\n    [\n      3,\n      0\n    ]\n  ]"), std::string::npos) << r.out;
+  EXPECT_TRUE(run(in + " -o " + dir_ + "/t0.png --size 48 -q").err.empty());
   r = run(in + " -o " + dir_ + "/t.png --size 48 --slice t=4");
   EXPECT_EQ(r.code, 1);
   // --slice before the input takes one value: the input stays the input.
