@@ -429,6 +429,10 @@ Status parse_header(std::FILE* f, const std::string& path, Header& h) {
     // "key:=value" (a key may hold ':' but not ":="), unless a "field: " comes first.
     const std::size_t kv = line.find(":=");
     if (kv != std::string::npos && kv > 0 && line.substr(0, kv).find(": ") == std::string::npos) {
+      // A carriage return or NUL inside the line (one ending it is gone already) can be kept
+      // neither here nor in an .mdt file: a malformed header, not a usage error later.
+      if (line.find_first_of(std::string("\r\0", 2)) != std::string::npos)
+        return parse_err(n, "key/value '" + line.substr(0, std::min<std::size_t>(kv, 32)) + "' holds a carriage return or NUL");
       h.key_values.emplace_back(line.substr(0, kv), line.substr(kv + 2));
       continue;
     }

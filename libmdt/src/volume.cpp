@@ -214,9 +214,12 @@ Status check_metadata(const std::vector<std::pair<std::string, std::string>>& m)
   for (std::size_t i = 0; i < m.size(); ++i) {
     const auto& [k, v] = m[i];
     if (k.empty()) return {Error::invalid_argument, "metadata entry " + std::to_string(i) + " has an empty key"};
-    if (!clean(k) || !clean(v) || k.find(":=") != std::string::npos)
+    if (!clean(k) || k.find(":=") != std::string::npos)
       return {Error::invalid_argument, "metadata entry " + std::to_string(i) + " ('" + k.substr(0, 32) +
                                            "') holds a line break, NUL or a ':=' in its key"};
+    if (!clean(v))
+      return {Error::invalid_argument, "metadata entry " + std::to_string(i) + " ('" + k.substr(0, 32) +
+                                           "') holds a line break or NUL in its value"};
   }
   return Status::ok();
 }

@@ -117,6 +117,10 @@ TEST(CliUsage, NegativeValuesOfUnsignedOptionsAreUsageErrors) {
   mdt_cli::write_text(dir + "/x.raw", std::string(64, '\0'));
   expect_usage_error(run(dir, {"compress", dir + "/x.raw", out, "--dims=-1,4", "--type", "u8"}), "--dims");
   expect_usage_error(run(dir, {"synth", "ramp", dir + "/t.nhdr", "--size=-4"}), "--size");
+  // NaN passed CLI11's range check and met the library's "0..10 (a fraction)" message.
+  const auto nan_budget = run(dir, {"compress", vol, out, "--page-budget", "nan"});
+  expect_usage_error(nan_budget, "--page-budget");
+  EXPECT_NE(nan_budget.err.find("percentage 0..1000"), std::string::npos) << nan_budget.err;
   EXPECT_FALSE(mdt_cli::exists(out));
   EXPECT_FALSE(mdt_cli::exists(dir + "/t.nhdr"));
 }

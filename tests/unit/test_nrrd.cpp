@@ -369,7 +369,12 @@ TEST(NrrdRead, KeyValuePairsAreKeptInOrder) {
   bad.set_metadata({{"a:=b", "c"}});
   EXPECT_EQ(mdt::write_nrrd(bad, dir + "/x.nhdr").code(), Error::invalid_argument);
   bad.set_metadata({{"note", "two\nlines"}});
-  EXPECT_EQ(mdt::write_nrrd(bad, dir + "/x.nhdr").code(), Error::invalid_argument);
+  const mdt::Status in_value = mdt::write_nrrd(bad, dir + "/x.nhdr");
+  EXPECT_EQ(in_value.code(), Error::invalid_argument);
+  // The message says where: the value (it used to say the key).
+  EXPECT_NE(in_value.message().find("('note') holds a line break or NUL in its value"), std::string::npos) << in_value.message();
+  bad.set_metadata({{"two\rlines", "x"}});
+  EXPECT_NE(mdt::write_nrrd(bad, dir + "/x.nhdr").message().find("in its key"), std::string::npos);
   EXPECT_FALSE(fs::exists(dir + "/x.nhdr"));
 }
 
@@ -585,6 +590,10 @@ TEST(NrrdRead, MalformedHeadersGiveExactErrors) {
       {"size overflow", header("uchar", "99999999999999999999999", 1, ok_tail), Error::parse_error, "line 4:"},
       {"no colon", header("uchar", "4", 1, "this is not a field\n"), Error::parse_error, "line 5: expected 'field: value'"},
       {"unknown field", header("uchar", "4", 1, "colour: blue\n"), Error::parse_error, "line 5: unknown field 'colour'"},
+      // A carriage return inside a key/value line: a malformed header here, not a usage error
+      // when the encoder refuses the metadata later (exit 1).
+      {"CR in a value", header("uchar", "4", 1, "note:=a\rb\n" + ok_tail), Error::parse_error,
+       "line 5: key/value 'note' holds a carriage return or NUL"},
       {"duplicate", header("uchar", "4", 1, "encoding: raw\nencoding: raw\n"), Error::parse_error, "line 6: duplicate"},
       {"ascii", header("uchar", "4", 1, "encoding: ascii\n\n1 2 3 4\n"), Error::unsupported, "line 5: encoding 'ascii'"},
       {"text", header("uchar", "4", 1, "encoding: text\n\n"), Error::unsupported, "encoding 'text'"},
