@@ -435,6 +435,9 @@ Status write_metaimage(const Volume& v, const std::string& path, const MetaImage
   }
   fs::path data = path;
   data.replace_extension(opt.compress ? ".zraw" : ".raw");
+  if (data.filename().string().find_first_of(std::string("\n\r\0", 3)) != std::string::npos)
+    return {Error::invalid_argument, "the data file name " + data.filename().string() +
+                                         " holds a line break: the header's ElementDataFile could not name it"};
   hd += "ElementDataFile = " + data.filename().string() + "\n";
   // Data first, then the header: both replace their files only once both are written.
   auto tmp_data = internal::write_temp_file(data.string(), samples);

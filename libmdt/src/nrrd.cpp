@@ -910,6 +910,9 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
     dp.replace_extension(opt.gzip ? ".raw.gz" : ".raw");
     if (dp == fs::path(path))
       return {Error::invalid_argument, "detached header " + path + " would overwrite its own data file"};
+    if (dp.filename().string().find_first_of(std::string("\n\r\0", 3)) != std::string::npos)
+      return {Error::invalid_argument, "the data file name " + dp.filename().string() +
+                                           " holds a line break: the header's 'data file' line could not name it"};
     hdr += "data file: " + dp.filename().string() + "\n";
     // Both files are written to temporaries before either is replaced, so a failure (a
     // header path that is a directory, a full disk) leaves neither file behind and an old

@@ -533,6 +533,14 @@ TEST(NrrdWrite, RefusesAFrameOrAxesThatDoNotFitTheVolume) {
 TEST(NrrdWrite, FailedDetachedWriteLeavesNoDataFile) {
   const std::string dir = mdt_test::temp_dir();
   const Volume v = noise(SampleType::u8, {4, 4}, 1);
+  // A name with a line break cannot be the header's 'data file' line (a header no reader could
+  // parse was written), for NRRD and MetaImage alike; nothing is written.
+  for (const std::string name : {"new\nline.nhdr", "cr\rname.mhd"}) {
+    const mdt::Status st = name.ends_with(".nhdr") ? mdt::write_nrrd(v, dir + "/" + name) : mdt::write_metaimage(v, dir + "/" + name);
+    EXPECT_EQ(st.code(), Error::invalid_argument) << name << ": " << st.to_string();
+    EXPECT_NE(st.message().find("holds a line break"), std::string::npos) << st.message();
+  }
+  EXPECT_TRUE(fs::is_empty(dir));
   fs::create_directory(dir + "/x.nhdr");
   const mdt::Status st = mdt::write_nrrd(v, dir + "/x.nhdr");
   EXPECT_EQ(st.code(), Error::io_write) << st.to_string();
