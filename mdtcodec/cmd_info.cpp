@@ -226,6 +226,7 @@ int info_mdt(const InfoArgs& a) {
         {"max", number(f.max)},
         {"mean", number(f.mean)},
         {"importance_weighted", f.importance_weighted},
+        {"bound_limited", f.bound_limited},
         {"cluster", f.cluster},
         {"root_height", f.root_height},
         {"record_height", f.record_height},
@@ -278,7 +279,8 @@ int info_mdt(const InfoArgs& a) {
        {"model", mdt::model_name(f.model)},
        {"inner_product", f.inner_product == mdt::InnerProduct::integral ? "integral" : "grid-sum"},
        {"norm", norm_name(f.norm_q)},
-       {"error", fmt(f.error) + " (eps " + fmt(f.eps) + " = error x sigma)"},
+       {"error", fmt(f.error) + " (eps " + fmt(f.eps) + " = error x sigma)" +
+                     (f.bound_limited ? ", only where the encoder was not limited (--region, --max-depth)" : "")},
        {"stats", "min " + fmt(f.min) + " max " + fmt(f.max) + " mean " + fmt(f.mean) + " sigma " +
                      fmt(f.sigma)},
        {"importance", f.importance_weighted ? "weighted" : "off"},

@@ -518,6 +518,8 @@ struct Encoder {
     h.record_height = std::min(o.record_height, h.page_height);
     h.prune_height = (o.model == Model::cell_linear && o.cluster == 125) ? 2 : 1;
     h.flags = (o.importance ? kHeaderFlagImportance : 0) | (centred ? kHeaderFlagCentred : 0);
+    // A region or depth limit makes leaves that may miss the bound: the file says so (version 2).
+    if (o.format_version >= 2 && (o.region || o.max_depth >= 0)) h.flags |= kHeaderFlagLimited;
     h.version = o.format_version;
     for (int j = 0; j < k; ++j) {
       h.dims[static_cast<std::size_t>(j)] = v.dim(j);

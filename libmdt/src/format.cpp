@@ -85,7 +85,7 @@ Status read_header(std::span<const uint8_t> bytes, const DecodeLimits& limits, H
   if (limits.verify_checksums && crc32(bytes.subspan(0, kHeaderSize - 4)) != stored_crc)
     return {Error::checksum_mismatch, "header checksum does not match"};
   h.flags = r.u32();
-  if (h.flags & ~(kHeaderFlagImportance | (h.version >= 2 ? kHeaderFlagCentred : 0u)))
+  if (h.flags & ~(kHeaderFlagImportance | (h.version >= 2 ? kHeaderFlagCentred | kHeaderFlagLimited : 0u)))
     return {Error::reserved_bits, "reserved header flag bits are set"};
   h.rank = r.u8();
   const uint8_t type = r.u8(), model = r.u8(), conv = r.u8(), ip = r.u8(), ct = r.u8();

@@ -247,6 +247,7 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
   info.mean = h.mean;
   info.importance_weighted = (h.flags & kHeaderFlagImportance) != 0;
   info.centred_tree = (h.flags & kHeaderFlagCentred) != 0;
+  info.bound_limited = (h.flags & kHeaderFlagLimited) != 0;
   info.cluster = h.prune_height == 2 ? 125 : 27;
   info.root_height = h.root_height;
   info.record_height = h.record_height;

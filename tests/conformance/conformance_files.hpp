@@ -106,6 +106,9 @@ inline std::vector<ValidCase> valid_cases() {
   v.back().options.centred_tree = true;
   add("mean-u8-lossless-origin-tree", K::blobs, {18, 11, 7}, SampleType::u8, Model::voxel_mean, 0, inf, C::predictive, 1, 3);
   v.back().options.centred_tree = false;
+  // Header flag 4 (limited pruning, spec §5): detail kept in a region only, leaves elsewhere.
+  add("mean-u8-region-limited-linf-0.01", K::blobs, {18, 11, 7}, SampleType::u8, Model::voxel_mean, 0.01, inf, C::auto_select, 1, 3);
+  v.back().options.region = mdt::Region{{0, 0, 0}, {9, 6, 4}};
   // Format version 1 (32-byte page index entries, 16-byte sample block headers, top records as
   // they are): the same cases written by a version 1 encoder, byte-identical to the files of
   // before version 2, so that readers keep reading them.
@@ -153,6 +156,7 @@ inline std::vector<InvalidCase> invalid_cases() {
   return {
       {"truncated-header", E::truncated, [](auto& b) { b.resize(100); }},
       {"v1-centred-flag", E::reserved_bits, [](auto& b) { b[12] |= 2; fix_header(b); }},
+      {"v1-limited-flag", E::reserved_bits, [](auto& b) { b[12] |= 4; fix_header(b); }},
       {"truncated-end", E::truncated, [](auto& b) { b.resize(b.size() - 1); }},
       {"bad-magic", E::bad_magic, [](auto& b) { b[0] = 'P'; }},
       {"future-version", E::unsupported_version, [](auto& b) { b[8] = 9; fix_header(b); }},

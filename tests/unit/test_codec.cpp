@@ -541,6 +541,30 @@ TEST(Codec, ConstantVolumeIsTinyAndExact) {
   EXPECT_EQ(0, std::memcmp(d.data(), v->data(), v->byte_size()));
 }
 
+// A file pruned with a region or a depth limit says that its bound holds only where the
+// encoder was not limited (header flag 4; it claimed the bound everywhere, and a decode missed
+// it by 248 on neghip); other files, and version 1 files (which cannot say), do not.
+TEST(Codec, RegionOrDepthLimitedFilesSaySo) {
+  const Volume v = make_blobs(SampleType::u8, {24, 20, 16});
+  auto limited = [&](const mdt::EncodeOptions& o) {
+    auto e = mdt::encode(v, o);
+    EXPECT_TRUE(e.is_ok()) << e.status().to_string();
+    return mdt::Reader::open_memory(e->bytes).value().info().bound_limited;
+  };
+  mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+  EXPECT_FALSE(limited(o));
+  mdt::EncodeOptions region = o;
+  region.region = mdt::Region{{0, 0, 0}, {8, 8, 8}};
+  EXPECT_TRUE(limited(region));
+  auto e = mdt::encode(v, region);
+  EXPECT_GT(compare(decode_all(e->bytes), v).max, 0) << "outside the region the bound does not hold";
+  mdt::EncodeOptions depth = o;
+  depth.max_depth = 1;
+  EXPECT_TRUE(limited(depth));
+  region.format_version = 1;
+  EXPECT_FALSE(limited(region));
+}
+
 // Lossless means bit-exact for floats too: negative zeros (which compare equal to +0 and so
 // passed the error test as leaves, decoding as +0) and values below float's range (an f64
 // 1e-310 beside 0 has a float nodal error of 0, so such a pair became a leaf decoding 0) come

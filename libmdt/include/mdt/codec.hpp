@@ -226,6 +226,9 @@ struct FileInfo {
   double eps = 0;         // absolute bound = error * sigma
   double sigma = 0, min = 0, max = 0, mean = 0;
   bool importance_weighted = false;
+  // The encoder kept detail only in a region or above a depth (EncodeOptions::region,
+  // max_depth): the bound holds there, not outside (header flag 4; version 1 files cannot say).
+  bool bound_limited = false;
   int cluster = 27;
   int root_height = 0, record_height = 0, page_height = 0;
   uint64_t top_nodes = 0;

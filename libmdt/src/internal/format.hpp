@@ -50,6 +50,8 @@ inline constexpr uint32_t kSectionFlagOptional = 1;
 inline constexpr uint8_t kRecordLeaf = 1;
 inline constexpr uint32_t kHeaderFlagImportance = 1;
 inline constexpr uint32_t kHeaderFlagCentred = 2;  // format version 2: centred BON lattice (§3.1)
+// Format version 2: the bound holds only where the encoder was not limited (a region, a depth).
+inline constexpr uint32_t kHeaderFlagLimited = 4;
 
 uint32_t crc32(std::span<const uint8_t> bytes) noexcept;
 
