@@ -53,6 +53,17 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
     if (e.get_exit_code() == 0) return finish_stdout(app.exit(e));  // --help, --version: stdout, status 0
+    // A first word that names no subcommand: say which (CLI11 says "A subcommand is required").
+    if (argc > 1 && argv[1][0] != '-' && app.get_subcommands().empty()) {
+      bool known = false;
+      for (const auto& cmd : commands) known = known || cmd.app->get_name() == argv[1];
+      if (!known) {
+        std::string names;
+        for (const auto& cmd : commands) names += (names.empty() ? "" : ", ") + cmd.app->get_name();
+        std::cerr << "mdtcodec: unknown subcommand '" << argv[1] << "' (one of " << names << "; see 'mdtcodec --help')\n";
+        return mdtcodec::kExitUsage;
+      }
+    }
     std::string what = e.what();
     for (auto& c : what)
       if (c == '\n') c = ' ';

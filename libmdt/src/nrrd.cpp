@@ -235,6 +235,9 @@ Status parse_field(const std::string& field, std::string_view value, std::size_t
     for (auto tok : split_ws(value)) {
       double d = 0;
       if (!parse_double(tok, d)) return parse_err(line, "spacing '" + std::string(tok) + "' is not a number");
+      // "nan" is NRRD's "unknown" (read as 1); a zero or infinite spacing is no spacing at all
+      // (it was replaced by 1 without a word).
+      if (d == 0 || std::isinf(d)) return parse_err(line, "spacing '" + std::string(tok) + "' is zero or infinite");
       h.spacings.push_back(d);
     }
     h.spacings_line = line;

@@ -30,6 +30,16 @@ TEST(CliUsage, HelpGoesToStdoutWithStatusZero) {
   }
 }
 
+// A first word that is no subcommand is named, with the ones there are (CLI11 said only "A
+// subcommand is required"); no word at all still says that one is required.
+TEST(CliUsage, UnknownSubcommandIsNamed) {
+  const auto dir = mdt_test::temp_dir();
+  const auto r = run(dir, {"bogus", "x.mdt"});
+  expect_usage_error(r, "unknown subcommand 'bogus'");
+  EXPECT_NE(r.err.find("one of compress, decompress, info, check, compare, report, synth, tree"), std::string::npos) << r.err;
+  expect_usage_error(run(dir, {}), "subcommand is required");
+}
+
 TEST(CliUsage, EverySubcommandHasHelp) {
   const auto dir = mdt_test::temp_dir();
   const std::vector<std::pair<std::string, std::string>> subs{

@@ -600,6 +600,10 @@ TEST(NrrdRead, MalformedHeadersGiveExactErrors) {
       {"unknown field", header("uchar", "4", 1, "colour: blue\n"), Error::parse_error, "line 5: unknown field 'colour'"},
       // A carriage return inside a key/value line: a malformed header here, not a usage error
       // when the encoder refuses the metadata later (exit 1).
+      {"zero spacing", header("uchar", "4 4", 2, "spacings: 1 0\n" + ok_tail), Error::parse_error,
+       "line 5: spacing '0' is zero or infinite"},
+      {"infinite spacing", header("uchar", "4 4", 2, "spacings: inf 1\n" + ok_tail), Error::parse_error,
+       "line 5: spacing 'inf' is zero or infinite"},
       {"CR in a value", header("uchar", "4", 1, "note:=a\rb\n" + ok_tail), Error::parse_error,
        "line 5: key/value 'note' holds a carriage return or NUL"},
       {"duplicate", header("uchar", "4", 1, "encoding: raw\nencoding: raw\n"), Error::parse_error, "line 6: duplicate"},
