@@ -51,20 +51,37 @@ class OsMesaBackend final : public GlBackend {
                                                 std::to_string(height) + " outside 1.." +
                                                 std::to_string(max_size())};
     }
-    // OSMesa addresses the float RGBA target with 32-bit offsets: at 2^27 pixels (2 GiB) and
-    // more it crashes (SIGSEGV in glFinish: 12000x12000), so such frames are refused.
-    if (static_cast<uint64_t>(width) * static_cast<uint64_t>(height) >= kMaxPixels) {
+    // OSMesa addresses the float RGBA target, its extents rounded up to llvmpipe's 64-pixel
+    // tiles, with 32-bit offsets: past 2^27 such pixels (2 GiB) it crashes (SIGSEGV in glFinish:
+    // 11585x11585, 16384x8193; 11584x11584 and 16384x8192 draw), so such frames are refused.
+    const auto tiles = [](int e) { return (static_cast<uint64_t>(e) + 63) / 64 * 64; };
+    if (tiles(width) * tiles(height) > kMaxPixels) {
       return {mdt::Error::invalid_argument, "image size " + std::to_string(width) + "x" + std::to_string(height) +
                                                 " needs " + std::to_string(uint64_t{16} * static_cast<uint64_t>(width) *
                                                                            static_cast<uint64_t>(height) >> 20) +
-                                                " MiB of float RGBA; OSMesa renders under 2 GiB (fewer than " +
-                                                std::to_string(kMaxPixels) + " pixels, e.g. 11584x11584)"};
+                                                " MiB of float RGBA; OSMesa renders at most 2 GiB (" +
+                                                std::to_string(kMaxPixels) + " pixels in whole 64-pixel tiles, e.g. "
+                                                "11584x11584 or 16384x8192)"};
     }
     // Same target already current: nothing to do (OSMesaMakeCurrent revalidates the
     // framebuffer, a per-frame cost worth skipping).
     if (width == width_ && height == height_ && OSMesaGetCurrentContext() == ctx_) return mdt::Status::ok();
     const std::size_t n = static_cast<std::size_t>(width) * static_cast<std::size_t>(height) * 4;
     if (buffer_.size() != n || width != width_) buffer_.assign(n, 0.0f);
+    // Mesa allocates as much again for a big frame and crashes when that allocation is refused
+    // (an address-space limit): make sure it can be had first, and fail cleanly otherwise.
+    if (n * sizeof(float) >= (std::size_t{256} << 20)) {
+      void* probe = std::malloc(n * sizeof(float));
+      if (!probe) {
+        buffer_.clear();
+        buffer_.shrink_to_fit();
+        width_ = height_ = 0;
+        return {mdt::Error::limit_exceeded, "out of memory for a " + std::to_string(width) + "x" +
+                                                std::to_string(height) + " frame (the renderer needs twice its " +
+                                                std::to_string(n * sizeof(float) >> 20) + " MiB)"};
+      }
+      std::free(probe);
+    }
     if (!OSMesaMakeCurrent(ctx_, buffer_.data(), GL_FLOAT, width, height)) {
       return {mdt::Error::unsupported, "OSMesaMakeCurrent failed for a GL_FLOAT target"};
     }

@@ -83,10 +83,13 @@ std::pair<int, int> parse_size(const std::string& s) {
   if (n == 1) h = w;
   else if (n != 3 || (x != 'x' && x != 'X')) throw UsageError{"--size: expected W or WxH, got \"" + s + "\""};
   if (w < 1 || h < 1 || w > 16384 || h > 16384) throw UsageError{"--size: " + s + " is outside 1..16384"};
-  // The renderer's float RGBA frame must stay under 2 GiB (OSMesa's 32-bit offsets).
-  if (static_cast<uint64_t>(w) * static_cast<uint64_t>(h) >= (uint64_t{1} << 27))
-    throw UsageError{"--size: " + s + " is " + std::to_string(static_cast<uint64_t>(w) * static_cast<uint64_t>(h)) +
-                     " pixels; the renderer draws fewer than 134217728 (2 GiB of float RGBA, e.g. 11584x11584)"};
+  // The renderer's float RGBA frame, in whole 64-pixel tiles, must stay within 2 GiB (OSMesa's
+  // 32-bit offsets; the backend checks the same).
+  const auto tiles = [](int e) { return (static_cast<uint64_t>(e) + 63) / 64 * 64; };
+  if (tiles(w) * tiles(h) > (uint64_t{1} << 27))
+    throw UsageError{"--size: " + s + " is " + std::to_string(tiles(w) * tiles(h)) +
+                     " pixels in whole 64-pixel tiles; the renderer draws at most 134217728 (2 GiB of float RGBA, "
+                     "e.g. 11584x11584 or 16384x8192)"};
   return {w, h};
 }
 

@@ -125,7 +125,8 @@ TEST_F(MdtrenderCli, BadInputIsOneLineAndNonZero) {
       {in + " -o " + out + " --size 20000", 1, "--size"},
       // 2^27 pixels and more: OSMesa's float target passes 2 GiB and it crashed (12000 x 12000).
       {in + " -o " + out + " --size 12000", 1, "134217728"},
-      {in + " -o " + out + " --size 16384x8192", 1, "134217728"},
+      {in + " -o " + out + " --size 11585", 1, "134217728"},
+      {in + " -o " + out + " --size 16384x8193", 1, "134217728"},
       {in + " -o " + out + " --slice q=3", 1, "--slice"},
       {in + " -o " + out + " --slice z=99", 1, "--slice"},
       {in + " -o " + out + " --tf /nonexistent.tf", 2, "io_open"},
@@ -223,14 +224,15 @@ TEST_F(MdtrenderCli, OutputMayNotOverwriteTheInput) {
   EXPECT_EQ(run("--size 8 " + in + " -o " + dir_ + "/o.png").code, 0);
 }
 
-// An allocation the system refuses (here a 16384^2 float image under a 3 GB address-space
-// limit) is a one-line failure with status 2, not an uncaught std::bad_alloc (abort, 134).
+// An allocation the system refuses (here an 11584^2 float image, 2 GiB, under a 3 GB
+// address-space limit) is a one-line failure with status 2, not an uncaught std::bad_alloc
+// (abort, 134). (16384^2 is now refused as a usage error: OSMesa cannot draw 2 GiB frames.)
 TEST_F(MdtrenderCli, OutOfMemoryIsOneLineFailure) {
   MDT_SKIP_UNDER_ADDRESS_LIMIT_IF_ASAN();
   const auto in = file(mdt::SynthKind::blobs, {4, 4, 4}, "b.mdt");
   const std::string err_path = dir_ + "/oom.txt";
   const std::string cmd = "ulimit -v 3000000 && env -u DISPLAY " + tool() + " " + in + " -o " + dir_ +
-                          "/big.png --size 16384 2>" + err_path + " >/dev/null";
+                          "/big.png --size 11584 2>" + err_path + " >/dev/null";
   const int st = std::system(("sh -c '" + cmd + "'").c_str());
   ASSERT_TRUE(WIFEXITED(st)) << st;
   std::ifstream e(err_path);

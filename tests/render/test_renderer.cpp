@@ -241,12 +241,12 @@ TEST_F(RendererTest, RendersAreBitIdentical) {
   EXPECT_EQ(std::memcmp(a.rgba.data(), c->rgba.data(), a.rgba.size() * sizeof(float)), 0);
 }
 
-// Frames of 2^27 pixels and more (2 GiB of float RGBA) are refused with invalid_argument
-// before anything is allocated: OSMesa's 32-bit offsets crashed at 12000 x 12000. The renderer
-// is usable afterwards.
+// Frames over 2^27 pixels in whole 64-pixel tiles (2 GiB of float RGBA) are refused with
+// invalid_argument before anything is allocated: OSMesa's 32-bit offsets crashed at 11585 x
+// 11585 and 16384 x 8193. The renderer is usable afterwards.
 TEST_F(RendererTest, FramesOverTwoGibibytesAreRefused) {
   const auto tf = render_test::blob_tf(5);
-  for (const auto [w, h] : {std::pair{12000, 12000}, std::pair{16384, 8192}}) {
+  for (const auto [w, h] : {std::pair{12000, 12000}, std::pair{11585, 11585}, std::pair{16384, 8193}}) {
     const auto big = Camera::orthographic({w, h, 0, 0}, {0, 0, 0}, {4, 4, 2}, {1, 1, 1});
     ASSERT_TRUE(big.is_ok());
     const mdt::Status st = renderer_->begin_frame(big.value(), tf);
