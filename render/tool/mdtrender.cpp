@@ -316,6 +316,14 @@ int run_render(int argc, char** argv) {
         throw UsageError{"--exr: writing " + out_exr + " would overwrite the input " + *in};
     }
     if (!out_exr.empty() && same(out_exr, out_png)) throw UsageError{"--exr: " + out_exr + " is also the PNG output"};
+    // The output is a PNG whatever its name: a name saying otherwise (x.jpg) is refused.
+    auto ext = [](const std::string& p) {
+      std::string e = std::filesystem::path(p).extension().string();
+      for (auto& ch : e) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+      return e;
+    };
+    if (ext(out_png) != ".png") throw UsageError{"--output: " + out_png + " must end in .png (the image is a PNG)"};
+    if (!out_exr.empty() && ext(out_exr) != ".exr") throw UsageError{"--exr: " + out_exr + " must end in .exr"};
     auto s = setup(c);
     if (!s) return fail(s.status().to_string());
     s->opt.traversal.error = error;

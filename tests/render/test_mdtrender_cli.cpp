@@ -124,6 +124,8 @@ TEST_F(MdtrenderCli, BadInputIsOneLineAndNonZero) {
       {in + " -o " + out + " --size 0", 1, "--size"},
       {in + " -o " + out + " --size 20000", 1, "--size"},
       // 2^27 pixels and more: OSMesa's float target passes 2 GiB and it crashed (12000 x 12000).
+      {in + " -o " + dir_ + "/o.jpg", 1, "must end in .png"},
+      {in + " -o " + out + " --exr " + dir_ + "/o.tif", 1, "must end in .exr"},
       {in + " -o " + out + " --size 12000", 1, "134217728"},
       {in + " -o " + out + " --size 11585", 1, "134217728"},
       {in + " -o " + out + " --size 16384x8193", 1, "134217728"},
