@@ -13,6 +13,7 @@
 #include "internal/grid.hpp"
 #include "internal/out_of_memory.hpp"
 #include "internal/page.hpp"
+#include "internal/text.hpp"
 #include "internal/threads.hpp"
 #include "internal/tree_builder.hpp"
 #include "mdt/codec.hpp"
@@ -79,12 +80,6 @@ namespace {
 
 enum : uint8_t { kHidden = 0, kInterior = 1, kLeaf = 2 };
 
-std::string internal_number(double x) {
-  char b[32];
-  std::snprintf(b, sizeof b, "%g", x);
-  return b;
-}
-
 Status validate(const Volume& v, const EncodeOptions& o) {
   if (v.rank() < 1) return {Error::invalid_argument, "the volume is empty"};
   if (v.frame()) MDT_RETURN_IF_ERROR(check_space_frame(*v.frame(), v.rank()));
@@ -97,7 +92,7 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   for (std::size_t j = 0; j < v.spacing().size() && j < static_cast<std::size_t>(v.rank()); ++j)
     if (std::isinf(v.spacing()[j]) && v.spacing()[j] > 0)
       return {Error::invalid_argument, "spacing of axis " + std::to_string(j) + " is " +
-                                           internal_number(v.spacing()[j]) + ": a spacing must be finite"};
+                                           internal::format_double(v.spacing()[j], 6) + ": a spacing must be finite"};
   if (!(o.error >= 0) || !std::isfinite(o.error))
     return {Error::invalid_argument, "error threshold must be finite and >= 0"};
   if (!(o.norm_q >= 1)) return {Error::invalid_argument, "norm exponent q must be >= 1 or inf"};
@@ -543,13 +538,7 @@ struct Encoder {
     eval.out_type = v.type();
     for (int j = 0; j < k; ++j) eval.flat[static_cast<std::size_t>(j)] = v.dim(j) == 1;
 
-    if (eps == 0 && is_float(v.type())) dispatch_type(v.type(), [&]<class T>() {
-      if constexpr (std::is_floating_point_v<T>) {
-        const T* src = v.as<T>();
-        for (uint64_t i = 0, n = v.sample_count(); i < n && !negative_zeros; ++i)
-          negative_zeros = src[i] == 0 && std::signbit(src[i]);
-      }
-    });
+    negative_zeros = eps == 0 && is_float(v.type()) && holds_negative_zero(tree.geometry().root_box());
     prune();
     if (o.max_nodes > 0 && kept_nodes() > o.max_nodes) MDT_RETURN_IF_ERROR(fit_budget());
     progress.at(kProgressPruned);

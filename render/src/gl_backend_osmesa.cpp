@@ -16,6 +16,28 @@
 
 namespace mdtrender {
 namespace {
+constexpr int kMaxFrameSide = 16384;                     // OSMESA_MAX_WIDTH/HEIGHT (notes 1.2)
+constexpr uint64_t kMaxFramePixels = uint64_t{1} << 27;  // 2 GiB of 4 floats a pixel
+}  // namespace
+
+mdt::Status check_osmesa_frame_size(int width, int height) {
+  const std::string size = std::to_string(width) + "x" + std::to_string(height);
+  if (width < 1 || height < 1 || width > kMaxFrameSide || height > kMaxFrameSide)
+    return {mdt::Error::invalid_argument, "image size " + size + " outside 1.." + std::to_string(kMaxFrameSide)};
+  // OSMesa addresses the float RGBA target, its extents rounded up to llvmpipe's 64-pixel
+  // tiles, with 32-bit offsets: past 2^27 such pixels (2 GiB) it crashes (SIGSEGV in glFinish:
+  // 11585x11585, 16384x8193; 11584x11584 and 16384x8192 draw).
+  const auto tiles = [](int e) { return (static_cast<uint64_t>(e) + 63) / 64 * 64; };
+  if (tiles(width) * tiles(height) > kMaxFramePixels)
+    return {mdt::Error::invalid_argument,
+            "image size " + size + " needs " +
+                std::to_string(uint64_t{16} * static_cast<uint64_t>(width) * static_cast<uint64_t>(height) >> 20) +
+                " MiB of float RGBA; OSMesa renders at most 2 GiB (" + std::to_string(kMaxFramePixels) +
+                " pixels in whole 64-pixel tiles, e.g. 11584x11584 or 16384x8192)"};
+  return mdt::Status::ok();
+}
+
+namespace {
 
 class OsMesaBackend final : public GlBackend {
  public:
@@ -46,23 +68,7 @@ class OsMesaBackend final : public GlBackend {
   }
 
   mdt::Status bind(int width, int height) override {
-    if (width < 1 || height < 1 || width > max_size() || height > max_size()) {
-      return {mdt::Error::invalid_argument, "image size " + std::to_string(width) + "x" +
-                                                std::to_string(height) + " outside 1.." +
-                                                std::to_string(max_size())};
-    }
-    // OSMesa addresses the float RGBA target, its extents rounded up to llvmpipe's 64-pixel
-    // tiles, with 32-bit offsets: past 2^27 such pixels (2 GiB) it crashes (SIGSEGV in glFinish:
-    // 11585x11585, 16384x8193; 11584x11584 and 16384x8192 draw), so such frames are refused.
-    const auto tiles = [](int e) { return (static_cast<uint64_t>(e) + 63) / 64 * 64; };
-    if (tiles(width) * tiles(height) > kMaxPixels) {
-      return {mdt::Error::invalid_argument, "image size " + std::to_string(width) + "x" + std::to_string(height) +
-                                                " needs " + std::to_string(uint64_t{16} * static_cast<uint64_t>(width) *
-                                                                           static_cast<uint64_t>(height) >> 20) +
-                                                " MiB of float RGBA; OSMesa renders at most 2 GiB (" +
-                                                std::to_string(kMaxPixels) + " pixels in whole 64-pixel tiles, e.g. "
-                                                "11584x11584 or 16384x8192)"};
-    }
+    if (mdt::Status st = check_osmesa_frame_size(width, height); !st) return st;
     // Same target already current: nothing to do (OSMesaMakeCurrent revalidates the
     // framebuffer, a per-frame cost worth skipping).
     if (width == width_ && height == height_ && OSMesaGetCurrentContext() == ctx_) return mdt::Status::ok();
@@ -91,8 +97,7 @@ class OsMesaBackend final : public GlBackend {
   }
 
   const float* pixels() const override { return buffer_.data(); }
-  int max_size() const override { return 16384; }  // OSMESA_MAX_WIDTH/HEIGHT (notes 1.2)
-  static constexpr uint64_t kMaxPixels = uint64_t{1} << 27;  // 2 GiB of 4 floats a pixel
+  int max_size() const override { return kMaxFrameSide; }
 
   std::string describe() const override {
     const auto* r = reinterpret_cast<const char*>(glGetString(GL_RENDERER));

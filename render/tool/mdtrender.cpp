@@ -32,6 +32,7 @@
 #include "mdt/codec.hpp"
 #include "mdt/traversal.hpp"
 #include "mdtrender/file_render.hpp"
+#include "mdtrender/gl_backend.hpp"
 #include "mdtrender/image.hpp"
 #include "mdtrender/image_difference.hpp"
 #include "mdtrender/renderer.hpp"
@@ -75,21 +76,15 @@ CLI::Validator finite_number(bool positive) {
       "");
 }
 
-// "W" or "WxH", 1..16384.
+// "W" or "WxH", within the back end's frame limits.
 std::pair<int, int> parse_size(const std::string& s) {
   int w = 0, h = 0;
   char x = 0, extra = 0;
   const int n = std::sscanf(s.c_str(), "%d%c%d%c", &w, &x, &h, &extra);
   if (n == 1) h = w;
   else if (n != 3 || (x != 'x' && x != 'X')) throw UsageError{"--size: expected W or WxH, got \"" + s + "\""};
-  if (w < 1 || h < 1 || w > 16384 || h > 16384) throw UsageError{"--size: " + s + " is outside 1..16384"};
-  // The renderer's float RGBA frame, in whole 64-pixel tiles, must stay within 2 GiB (OSMesa's
-  // 32-bit offsets; the backend checks the same).
-  const auto tiles = [](int e) { return (static_cast<uint64_t>(e) + 63) / 64 * 64; };
-  if (tiles(w) * tiles(h) > (uint64_t{1} << 27))
-    throw UsageError{"--size: " + s + " is " + std::to_string(tiles(w) * tiles(h)) +
-                     " pixels in whole 64-pixel tiles; the renderer draws at most 134217728 (2 GiB of float RGBA, "
-                     "e.g. 11584x11584 or 16384x8192)"};
+  // The back end's limits (OSMesa: 1..16384 a side, 2 GiB of float RGBA), as a usage error.
+  if (mdt::Status st = check_osmesa_frame_size(w, h); !st) throw UsageError{"--size: " + st.message()};
   return {w, h};
 }
 

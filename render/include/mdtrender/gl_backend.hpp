@@ -27,6 +27,12 @@ class GlBackend {
   virtual std::string describe() const = 0;
 };
 
+// The frames the OSMesa back end draws: width and height 1..16384 (OSMESA_MAX_WIDTH/HEIGHT),
+// and at most 2^27 pixels (2 GiB of float RGBA) with the extents rounded up to llvmpipe's
+// 64-pixel tiles: past that, OSMesa's 32-bit offsets crash it (11585 x 11585, 16384 x 8193).
+// ok() or invalid_argument naming the limit; bind() checks the same.
+mdt::Status check_osmesa_frame_size(int width, int height);
+
 // OSMesa (Mesa's off-screen Gallium front end, llvmpipe). Sets GALLIUM_DRIVER=llvmpipe in
 // the environment before creating the context unless the caller already set it, so output
 // is bit-reproducible (renderer-notes 1.5). The context is current on the creating thread;
