@@ -1,4 +1,5 @@
 // mdtcodec compress IN OUT.mdt: prune the BON tree of a volume (paper §5) and write .mdt.
+#include <map>
 #include <memory>
 
 #include "common.hpp"
@@ -30,6 +31,10 @@ struct CompressArgs {
   std::string entropy = mdt::entropy_name(mdt::EncodeOptions{}.entropy);
   unsigned threads = mdt::EncodeOptions{}.threads;
   bool json = false;
+  // Set by CLI11: whether the user gave these (the library caps them silently).
+  const CLI::Option* record_height_opt = nullptr;
+  const CLI::Option* cluster_opt = nullptr;
+  const CLI::Option* inner_product_opt = nullptr;
 };
 
 Json pages_by_codec(const mdt::EncodeReport& r) {
@@ -37,6 +42,48 @@ Json pages_by_codec(const mdt::EncodeReport& r) {
   for (std::size_t c = 0; c < r.pages_by_codec.size(); ++c)
     j[mdt::sample_codec_name(static_cast<mdt::SampleCodec>(c))] = r.pages_by_codec[c];
   return j;
+}
+
+// Where the encoder did not do what the options asked for, a line each: the library caps a page
+// height above the root, a record height above the page height, and keeps a chosen sample
+// codec only on the pages it applies to (the auto choice codes the others).
+std::vector<std::string> option_notes(const CompressArgs& a, const mdt::EncodeResult& enc) {
+  std::vector<std::string> out;
+  auto rd = mdt::Reader::open_memory(enc.bytes);
+  if (!rd) return out;  // cannot happen for the encoder's own bytes; the file was checked
+  const mdt::FileInfo& f = rd->info();
+  if (a.page_height > 0 && f.page_height != a.page_height)
+    out.push_back("--page-height " + std::to_string(a.page_height) + ": the tree's root height is " +
+                  std::to_string(f.root_height) + ", so the pages are rooted at height " +
+                  std::to_string(f.page_height));
+  if (a.record_height_opt && a.record_height_opt->count() > 0 && f.record_height != a.record_height)
+    out.push_back("--record-height " + std::to_string(a.record_height) + ": capped at the page height " +
+                  std::to_string(f.page_height));
+  if (a.codec != "auto") {
+    uint64_t pages = 0, other = 0;
+    std::map<std::string, uint64_t> used;
+    for (const mdt::PageStats& ps : rd->page_stats()) {
+      if (ps.retained_samples == 0) continue;  // nothing to code: any codec would do
+      ++pages;
+      const bool plain = ps.codec == mdt::SampleCodec::raw || ps.codec == mdt::SampleCodec::zlib ||
+                         ps.codec == mdt::SampleCodec::zstd || ps.codec == mdt::SampleCodec::lzma;
+      const bool match = a.codec == "plain"        ? plain
+                         : a.codec == "predictive" ? ps.codec == mdt::SampleCodec::predictive
+                                                   : ps.codec == mdt::SampleCodec::context;
+      if (!match) {
+        ++other;
+        ++used[mdt::sample_codec_name(ps.codec)];
+      }
+    }
+    if (other > 0) {
+      std::string mix;
+      for (const auto& [name, n] : used) mix += (mix.empty() ? "" : ", ") + name + " " + std::to_string(n);
+      const std::string why = a.codec == "context" ? " (it codes exact integer pages of at most 256 distinct values)" : "";
+      out.push_back("--codec " + a.codec + ": " + std::to_string(other) + " of " + std::to_string(pages) +
+                    " pages could not use it" + why + " and have the automatic choice: " + mix);
+    }
+  }
+  return out;
 }
 
 int run_compress(const CompressArgs& a) {
@@ -51,6 +98,10 @@ int run_compress(const CompressArgs& a) {
   if (!(a.error >= 0)) return usage_error("--error", "must be >= 0");
   // NaN passes CLI11's range check (every comparison with it is false).
   if (!(a.page_budget >= 0 && a.page_budget <= 1000)) return usage_error("--page-budget", "must be a percentage 0..1000");
+  if (a.cluster_opt && a.cluster_opt->count() > 0 && *model != mdt::Model::cell_linear)
+    return usage_error("--cluster", "applies to --model cell-linear only");
+  if (a.inner_product_opt && a.inner_product_opt->count() > 0 && *model == mdt::Model::cell_linear)
+    return usage_error("--inner-product", "applies to the voxel models only (the cell model integrates over each cell)");
   opt.model = *model;
   opt.inner_product = *ip;
   opt.norm_q = *q;
@@ -104,6 +155,8 @@ int run_compress(const CompressArgs& a) {
   if (auto s = mdt::write_file_atomic(a.out, enc->bytes); !s) return fail(a.out, s);
   progress.done();
   const mdt::EncodeReport& r = enc->report;
+  const std::vector<std::string> notes = option_notes(a, enc.value());
+  for (const std::string& n : notes) note(1, "note: " + n);
   const double secs = seconds_since(t0);
   const double bps = v.sample_count() ? 8.0 * static_cast<double>(r.output_bytes) /
                                             static_cast<double>(v.sample_count())
@@ -137,6 +190,7 @@ int run_compress(const CompressArgs& a) {
            {"max_abs_error", number(r.max_abs_error)},
            {"sigma", number(r.sigma)},
            {"eps", number(r.eps)},
+           {"notes", notes},
            {"seconds", secs}};
     print_json(j);
   } else {
@@ -179,7 +233,7 @@ Command add_compress(CLI::App& app) {
       ->capture_default_str();
   c->add_option("--norm", a->norm, "Norm of the bound: a number q >= 1 (2 = RMSE per leaf) or inf")
       ->capture_default_str();
-  c->add_option("--inner-product", a->inner_product, "Voxel models: grid-sum | integral")
+  a->inner_product_opt = c->add_option("--inner-product", a->inner_product, "Voxel models: grid-sum | integral")
       ->capture_default_str();
   c->add_option("--importance", a->importance,
                 "Importance transfer function file ('value importance' lines)");
@@ -192,14 +246,14 @@ Command add_compress(CLI::App& app) {
       ->capture_default_str();
   c->add_option("--max-bytes", a->max_bytes, "File size budget in bytes: raise the error threshold until the file fits (0 = none)")
       ->check(non_negative_integer());
-  c->add_option("--cluster", a->cluster, "Cell model cluster size: 27 or 125")
+  a->cluster_opt = c->add_option("--cluster", a->cluster, "Cell model cluster size: 27 or 125")
       ->check(CLI::IsMember({27, 125}))
       ->capture_default_str();
   c->add_option("--codec", a->codec,
                  "Retained-sample codec: auto | plain | predictive | context (exact integer pages of at most 256 values)")
       ->check(CLI::IsMember({"auto", "plain", "predictive", "context"}))
       ->capture_default_str();
-  c->add_option("--record-height", a->record_height, "Full node records for heights >= H")
+  a->record_height_opt = c->add_option("--record-height", a->record_height, "Full node records for heights >= H")
       ->capture_default_str();
   c->add_option("--lzma-preset", a->lzma_preset,
                 "Exactly coded pages also try LZMA2 at this preset, 0-9 (-1 = never: about 3x faster lossless encodes, 10-25 % larger on some volumes)")

@@ -236,9 +236,41 @@ TEST(CliCodec, ContextCodecOnALabelMap) {
   EXPECT_GT(a["pages_by_codec"].value("context", 0), 0) << a.dump();
   const std::string fvol = dir + "/labf.nhdr";
   ASSERT_EQ(run(dir, {"synth", "labels", fvol, "--size", "24", "--type", "f32", "-q"}).status, 0);
-  const json f = parse_json(run(dir, {"compress", fvol, dir + "/f.mdt", "--codec", "context", "--json"}));
+  const auto fr = run(dir, {"compress", fvol, dir + "/f.mdt", "--codec", "context", "--json"});
+  const json f = parse_json(fr);
   EXPECT_EQ(f["pages_by_codec"].value("context", 0), 0) << f.dump();
+  // ... and says so: on stderr and in the report's notes.
+  EXPECT_NE(fr.err.find("note: --codec context: 1 of 1 pages could not use it"), std::string::npos) << fr.err;
+  ASSERT_EQ(f["notes"].size(), 1u) << f.dump();
+  EXPECT_NE(f["notes"][0].get<std::string>().find("exact integer pages"), std::string::npos) << f.dump();
+  EXPECT_TRUE(e["notes"].empty()) << e.dump();
   EXPECT_EQ(parse_json(run(dir, {"compare", fvol, dir + "/f.mdt", "--json"}))["max_abs_error"].get<double>(), 0.0);
+}
+
+// Heights the tree cannot have are capped by the encoder, and the tool says what it used
+// instead of passing it over in silence; -q keeps stderr clean.
+TEST(CliCodec, CappedHeightsAreNoted) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "blobs", "20");  // 20^3: root height 5
+  const std::string out = dir + "/o.mdt";
+  auto r = run(dir, {"compress", vol, out, "--page-height", "9", "--json"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  json j = parse_json(r);
+  EXPECT_EQ(j["page_height"].get<int>(), 5);
+  EXPECT_NE(r.err.find("note: --page-height 9: the tree's root height is 5, so the pages are rooted at height 5"),
+            std::string::npos) << r.err;
+  ASSERT_EQ(j["notes"].size(), 1u) << j.dump();
+  r = run(dir, {"compress", vol, out, "--page-height", "3", "--record-height", "4", "-q", "--json"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_TRUE(r.err.empty()) << r.err;
+  j = parse_json(r);
+  ASSERT_EQ(j["notes"].size(), 1u) << j.dump();
+  EXPECT_EQ(j["notes"][0].get<std::string>(), "--record-height 4: capped at the page height 3");
+  EXPECT_EQ(parse_json(run(dir, {"info", out, "--json"}))["record_height"].get<int>(), 3);
+  // The default record height is capped as documented, without a note.
+  r = run(dir, {"compress", vol, out, "--page-height", "3", "--json"});
+  EXPECT_TRUE(parse_json(r)["notes"].empty()) << r.out;
+  EXPECT_EQ(r.err.find("note:"), std::string::npos) << r.err;
 }
 
 // -T/--threads encodes pages on worker threads; the file does not depend on the count.

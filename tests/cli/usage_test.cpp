@@ -80,6 +80,10 @@ TEST(CliUsage, BadOptionValuesNameTheOption) {
   expect_usage_error(run(dir, {"compress", vol, out, "--norm", "0.5"}), "--norm");
   expect_usage_error(run(dir, {"compress", vol, out, "--error=-1"}), "--error");
   expect_usage_error(run(dir, {"compress", vol, out, "--cluster", "8"}), "--cluster");
+  // Options of one model given with another (they used to be ignored).
+  expect_usage_error(run(dir, {"compress", vol, out, "--cluster", "125"}), "--cluster: invalid_argument: applies to --model cell-linear only");
+  expect_usage_error(run(dir, {"compress", vol, out, "--model", "voxel-linear", "--cluster", "27"}), "--cluster");
+  expect_usage_error(run(dir, {"compress", vol, out, "--model", "cell-linear", "--inner-product", "grid-sum"}), "--inner-product");
   expect_usage_error(run(dir, {"compress", vol, out, "--codec", "lzma"}), "--codec");
   expect_usage_error(run(dir, {"compress", vol, out, "--effort", "max"}), "--effort");
   expect_usage_error(run(dir, {"compress", vol, out, "--entropy", "huffman"}), "--entropy");
