@@ -288,6 +288,41 @@ TEST(VolumeStats, EightBitExtremesAreExactAcrossBlocks) {
   }
 }
 
+// Extreme f64 samples with full 53-bit significands: x = k * 2^80, k an integer of up to 50
+// bits, so the exact statistics follow from integer sums in 128 bits (n * sum k^2 - (sum k)^2),
+// an independent reference. Double sums of squares were up to ~1e-13 off here (the shared
+// sigma of ±1e30 data about 900 ulps); the result must be within 4 ulps.
+TEST(VolumeStats, ExtremeDoublesMatchExactIntegerSums) {
+  for (const uint64_t n : {uint64_t{1}, uint64_t{1023}, uint64_t{8415}, uint64_t{70001}}) {
+    Volume v = make(SampleType::f64, {n});
+    uint64_t seed = 11 + n;
+    __int128 s1 = 0;
+    unsigned __int128 s2 = 0;
+    for (uint64_t i = 0; i < n; ++i) {
+      // k in [2^48, 2^50): a mean far from zero, so E[x^2] - E[x]^2 cancels.
+      const int64_t k = (int64_t{1} << 48) + static_cast<int64_t>(uniform01(seed) * 3.0 * 0x1p48);
+      v.set(i, std::ldexp(static_cast<double>(k), 80));
+      ASSERT_EQ(v.get(i), std::ldexp(static_cast<double>(k), 80));
+      s1 += k;
+      s2 += static_cast<unsigned __int128>(static_cast<__int128>(k) * k);
+    }
+    const unsigned __int128 us1 = static_cast<unsigned __int128>(s1);
+    const unsigned __int128 num = n * s2 - us1 * us1;  // n^2 * variance / 2^160, exact
+    const long double sd = std::sqrt(static_cast<long double>(num)) / static_cast<long double>(n);
+    const double want_sd = static_cast<double>(std::ldexp(sd, 80));
+    const double want_mean = static_cast<double>(std::ldexp(static_cast<long double>(s1) / n, 80));
+    const auto st = mdt::compute_stats(v);
+    SCOPED_TRACE(n);
+    EXPECT_LE(std::fabs(st.mean - want_mean), 4 * std::ldexp(1.0, std::ilogb(want_mean) - 52));
+    if (n == 1) {
+      EXPECT_EQ(st.stddev, 0.0);
+    } else {
+      EXPECT_LE(std::fabs(st.stddev - want_sd), 4 * std::ldexp(1.0, std::ilogb(want_sd) - 52))
+          << st.stddev << " vs exact " << want_sd;
+    }
+  }
+}
+
 TEST(VolumeStats, KnownSmallCase) {
   Volume v = make(SampleType::u8, {8});
   const double x[] = {2, 4, 4, 4, 5, 5, 7, 9};  // population stddev exactly 2

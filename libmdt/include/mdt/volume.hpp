@@ -165,8 +165,8 @@ class Volume {
 
 // Population statistics over all samples, computed in one stable pass: 8- and 16-bit
 // integers from exact integer sums of the samples shifted by the first one (mean and
-// stddev rounded once); other types by blockwise two-pass moments merged pairwise in double
-// (no naive sum of squares).
+// stddev rounded once); other types by blockwise two-pass moments merged pairwise in long
+// double (no naive sum of squares): within a few ulps of the exact value.
 struct VolumeStats {
   double min = 0, max = 0, mean = 0, stddev = 0;  // stddev: population (ddof = 0)
   uint64_t count = 0;
