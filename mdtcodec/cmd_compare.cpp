@@ -16,6 +16,7 @@ struct CompareArgs {
 };
 
 int run_compare(const CompareArgs& args) {
+  if (auto s = check_raw_options_apply({args.a, args.b}, args.raw); !s) return fail("--dims", s, kExitUsage);
   auto va = load_volume(args.a, args.raw, /*allow_mdt=*/true);
   if (!va) return fail(args.a, va.status());
   auto vb = load_volume(args.b, args.raw, /*allow_mdt=*/true);

@@ -35,6 +35,7 @@ struct CompressArgs {
   const CLI::Option* record_height_opt = nullptr;
   const CLI::Option* cluster_opt = nullptr;
   const CLI::Option* inner_product_opt = nullptr;
+  const CLI::Option* centred_opt = nullptr;
 };
 
 Json pages_by_codec(const mdt::EncodeReport& r) {
@@ -88,6 +89,7 @@ std::vector<std::string> option_notes(const CompressArgs& a, const mdt::EncodeRe
 
 int run_compress(const CompressArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
+  if (auto s = check_raw_options_apply({a.in}, a.raw); !s) return fail("--dims", s, kExitUsage);
   mdt::EncodeOptions opt;
   auto model = parse_model_option(a.model);
   if (!model) return fail("--model", model.status(), kExitUsage);
@@ -98,6 +100,10 @@ int run_compress(const CompressArgs& a) {
   if (!(a.error >= 0)) return usage_error("--error", "must be >= 0");
   // NaN passes CLI11's range check (every comparison with it is false).
   if (!(a.page_budget >= 0 && a.page_budget <= 1000)) return usage_error("--page-budget", "must be a percentage 0..1000");
+  if (a.page_budget > 0 && a.page_height > 0)
+    return usage_error("--page-budget", "applies to the automatic page height only (not with --page-height)");
+  if (a.format_version < 2 && a.centred_opt && a.centred_opt->count() > 0 && a.centred_tree)
+    return usage_error("--centred-tree", "needs format version 2 (version 1 files hold the paper's tree)");
   if (a.cluster_opt && a.cluster_opt->count() > 0 && *model != mdt::Model::cell_linear)
     return usage_error("--cluster", "applies to --model cell-linear only");
   if (a.inner_product_opt && a.inner_product_opt->count() > 0 && *model == mdt::Model::cell_linear)
@@ -276,7 +282,7 @@ Command add_compress(CLI::App& app) {
                 "The .mdt format version to write: 2 (compact page index) or 1, for readers that predate version 2; the decoded volume is the same")
       ->check(CLI::Range(1, static_cast<int>(mdt::kFormatVersion)))
       ->capture_default_str();
-  c->add_flag("--centred-tree,!--plain-tree", a->centred_tree,
+  a->centred_opt = c->add_flag("--centred-tree,!--plain-tree", a->centred_tree,
               "Centre the BON tree on the volume (the default): each axis' first split falls at its half, so each 1/8 region is made of whole pages; --plain-tree: the paper's tree, split at powers of two from the origin (format version 1 files always are)");
   c->add_option("-T,--threads", a->threads,
                 "Threads for the tree build, pruning and page encodes (0 = one per hardware thread); the file is the same for any count")

@@ -337,7 +337,10 @@ Command add_info(CLI::App& app) {
   add_raw_options(c, a->raw);
   c->add_flag("--pages", a->pages, "Also list every page (codec, sizes, bits per sample)");
   c->add_flag("--json", a->json, "Print one JSON object on stdout");
-  return {c, [a] { return kind_of(a->file) == FileKind::mdt ? info_mdt(*a) : info_volume(*a); }};
+  return {c, [a] {
+    if (auto s = check_raw_options_apply({a->file}, a->raw); !s) return fail("--dims", s, kExitUsage);
+    return kind_of(a->file) == FileKind::mdt ? info_mdt(*a) : info_volume(*a);
+  }};
 }
 
 }  // namespace mdtcodec

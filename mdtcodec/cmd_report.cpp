@@ -31,6 +31,7 @@ mdt::CodecChoice codec_choice(const std::string& c) {
 }
 
 int run_report(const ReportArgs& a) {
+  if (auto s = check_raw_options_apply({a.in}, a.raw); !s) return fail("--dims", s, kExitUsage);
   std::vector<mdt::Model> models;
   for (const auto& m : a.models) {
     auto pm = parse_model_option(m);

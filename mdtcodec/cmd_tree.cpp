@@ -21,6 +21,7 @@ struct TreeArgs {
 };
 
 int run_tree(const TreeArgs& a) {
+  if (auto s = check_raw_options_apply({a.in}, a.raw); !s) return fail("--dims", s, kExitUsage);
   auto model = parse_model_option(a.model);
   if (!model) return fail("--model", model.status(), kExitUsage);
   auto ip = parse_inner_product(a.inner_product);

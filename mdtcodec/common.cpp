@@ -116,6 +116,17 @@ void add_raw_options(CLI::App* cmd, RawInput& raw) {
       ->group("Raw input");
 }
 
+mdt::Status check_raw_options_apply(const std::vector<std::string>& inputs, const RawInput& raw) {
+  if (raw.dims.empty() && raw.type.empty() && raw.endian == "little") return mdt::Status::ok();
+  for (const std::string& p : inputs) {
+    const FileKind k = kind_of(p);
+    if (k == FileKind::raw || (k == FileKind::unknown && !raw.dims.empty())) return mdt::Status::ok();
+  }
+  return mdt::Status(mdt::Error::invalid_argument,
+                     "--dims, --type and --endian apply to .raw inputs only (a volume with a header, or an .mdt file, "
+                     "is read by its own header)");
+}
+
 mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& raw, bool allow_mdt) {
   const FileKind kind = kind_of(path);
   if (kind == FileKind::raw || (!raw.dims.empty() && kind == FileKind::unknown)) {

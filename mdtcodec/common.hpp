@@ -78,6 +78,9 @@ void add_raw_options(CLI::App* cmd, RawInput& raw);
 
 // Reads a volume: .nhdr/.nrrd by header; .raw (or any name when --dims is given) as raw;
 // .mdt by decoding the whole file when allow_mdt. Messages do not repeat the path prefix.
+// invalid_argument when --dims, --type or --endian were given but none of `inputs` is read as
+// raw (a header-based volume or an .mdt file, whose own header they would silently lose to).
+mdt::Status check_raw_options_apply(const std::vector<std::string>& inputs, const RawInput& raw);
 mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& raw, bool allow_mdt);
 
 struct OutputOptions {

@@ -114,6 +114,11 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   if (o.codec != CodecChoice::auto_select && o.codec != CodecChoice::plain && o.codec != CodecChoice::predictive &&
       o.codec != CodecChoice::context)
     return {Error::invalid_argument, "unknown sample codec choice"};
+  // Version 1 headers cannot say that the bound holds only inside the region or above the
+  // depth (flag 4): such a file would claim its bound everywhere (lossless neghip restricted to
+  // a corner decoded with errors of 248).
+  if (o.format_version < 2 && (o.region || o.max_depth >= 0))
+    return {Error::invalid_argument, "a region or maximum depth needs format version 2, whose header records that the bound is limited"};
   if (o.region && (static_cast<int>(o.region->lo.size()) > v.rank() ||
                    o.region->lo.size() != o.region->hi.size()))
     return {Error::invalid_argument, "region has more axes than the volume"};

@@ -757,8 +757,7 @@ Status Walker::walk_page(uint64_t p, const NodeBox& root, int depth) {
     v.error = rec.error;
     v.importance = rec.importance;
     v.file_leaf = rec.leaf();
-    const bool exact_h1 = v.height == 1 && r.h.model == Model::voxel_linear && r.h.inner_product == InnerProduct::grid_sum;
-    if (exact_h1) v.file_leaf = true;
+    v.exact_model = v.height == 1 && r.h.model == Model::voxel_linear && r.h.inner_product == InnerProduct::grid_sum;
     if (ps->samples_loaded) v.page = ps.get();
     int dd = decide(v);
     if (dd == 0) return Status::ok();
@@ -819,7 +818,7 @@ Status Walker::walk_local(PageState& ps, std::size_t li, const NodeBox& box, int
   v.importance = 255;
   v.page = &ps;
   v.rebuilt = true;
-  v.file_leaf = v.height == 1 && r.h.model == Model::voxel_linear && r.h.inner_product == InnerProduct::grid_sum;
+  v.exact_model = v.height == 1 && r.h.model == Model::voxel_linear && r.h.inner_product == InnerProduct::grid_sum;
   const int d = decide(v);
   if (d == 0) return Status::ok();
   if (d == 3) v.from_grid = true;

@@ -97,7 +97,7 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
       std::array<double, 3> lo{}, hi{};
       draw_box(v, lo, hi);
       if (o.visible && !o.visible(lo, hi)) return 0;
-      if (v.sample_level || v.file_leaf) return 1;
+      if (v.sample_level || v.file_leaf || v.exact_model) return 1;
       if (max_depth >= 0 && v.depth >= max_depth) return 1;
       double e = m.cut_error(v, bound, false);
       if (o.use_importance) e *= v.importance / 255.0;

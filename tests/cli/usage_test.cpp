@@ -84,6 +84,21 @@ TEST(CliUsage, BadOptionValuesNameTheOption) {
   expect_usage_error(run(dir, {"compress", vol, out, "--cluster", "125"}), "--cluster: invalid_argument: applies to --model cell-linear only");
   expect_usage_error(run(dir, {"compress", vol, out, "--model", "voxel-linear", "--cluster", "27"}), "--cluster");
   expect_usage_error(run(dir, {"compress", vol, out, "--model", "cell-linear", "--inner-product", "grid-sum"}), "--inner-product");
+  // Options that the other options or the input make meaningless, also ignored before.
+  expect_usage_error(run(dir, {"compress", vol, out, "--format-version", "1", "--centred-tree"}), "--centred-tree: invalid_argument: needs format version 2");
+  expect_usage_error(run(dir, {"compress", vol, out, "--page-height", "3", "--page-budget", "10"}), "--page-budget");
+  expect_usage_error(run(dir, {"compress", vol, out, "--format-version", "1", "--region", "0:4,0:4,0:4"}), "needs format version 2");
+  expect_usage_error(run(dir, {"compress", vol, out, "--format-version", "1", "--max-depth", "2"}), "needs format version 2");
+  for (const std::vector<std::string>& raw : std::vector<std::vector<std::string>>{{"--dims", "4,4"}, {"--type", "u8"}, {"--endian", "big"}}) {
+    std::vector<std::string> c{"compress", vol, out};
+    c.insert(c.end(), raw.begin(), raw.end());
+    expect_usage_error(run(dir, c), "apply to .raw inputs only");
+    std::vector<std::string> i{"info", vol};
+    i.insert(i.end(), raw.begin(), raw.end());
+    expect_usage_error(run(dir, i), "apply to .raw inputs only");
+  }
+  EXPECT_EQ(run(dir, {"compress", vol, out, "--format-version", "1", "--plain-tree", "-q"}).status, 0);
+  std::remove(out.c_str());
   expect_usage_error(run(dir, {"compress", vol, out, "--codec", "lzma"}), "--codec");
   expect_usage_error(run(dir, {"compress", vol, out, "--effort", "max"}), "--effort");
   expect_usage_error(run(dir, {"compress", vol, out, "--entropy", "huffman"}), "--entropy");

@@ -493,6 +493,45 @@ TEST(Codec, CoarserThresholdDecodeMeetsItsBound) {
       }
 }
 
+// The same where rounding dominates: samples on a large offset (u32 near 3e9, f64 near 1e15,
+// sigma about 20 and 1.5), so the f32 coefficients of a stored record and the binary64
+// evaluation of a rebuilt model are off by more than the bound. Height-1 voxel-linear nodes,
+// which interpolate their samples in exact arithmetic, were drawn from their models anyway:
+// errors of 3.4 sigma (record height 1) and 0.17 sigma (default layout, rebuilt nodes) where
+// 0.1 sigma was asked. The decode must descend to the samples instead.
+TEST(Codec, CoarserDecodeOfLargeOffsetDataMeetsItsBound) {
+  struct Case { SampleType type; std::vector<uint64_t> dims; double offset; int record_height; };
+  for (const Case& c : {Case{SampleType::u32, {64}, 3e9, 1}, Case{SampleType::i32, {40, 9}, 2e9, 1},
+                        Case{SampleType::f64, {64}, 3e9, 1}, Case{SampleType::f64, {30, 30, 30}, 1e15, 4},
+                        Case{SampleType::f32, {24, 20, 18}, 1e7, 4}}) {
+    auto vol = Volume::create(c.type, c.dims);
+    ASSERT_TRUE(vol.is_ok());
+    Volume& v = vol.value();
+    std::mt19937_64 rng(3);
+    std::uniform_real_distribution<double> noise(0.0, 1.0);
+    for (uint64_t i = 0; i < v.sample_count(); ++i)
+      v.set(i, c.offset + std::round(20 * std::sin(0.7 * static_cast<double>(i))) + static_cast<double>(i % 17) +
+                   (mdt::is_float(c.type) ? noise(rng) : 0.0));
+    const double sigma = mdt::compute_stats(v).stddev;
+    for (Model model : {Model::voxel_linear, Model::voxel_mean}) {
+      for (double file_error : {0.0, 0.01}) {
+        mdt::EncodeOptions o = mdt::EncodeOptions::max_error(file_error, model);
+        o.record_height = c.record_height;
+        auto e = mdt::encode(v, o);
+        ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+        for (double t : {0.02, 0.1, 0.5}) {
+          mdt::DecodeOptions d;
+          d.error = t;
+          const Err err = compare(v, decode_all(e->bytes, d));
+          EXPECT_LE(static_cast<double>(err.max), t * sigma)
+              << mdt::sample_type_name(c.type) << " " << mdt::model_name(model) << " H=" << c.record_height
+              << " file error " << file_error << " t=" << t;
+        }
+      }
+    }
+  }
+}
+
 // The selective traversal over a lossy file: above the file's threshold, every node it draws
 // has a model within error * sigma of the original samples in its box, also the nodes rebuilt
 // from a page's decoded samples (mean model: the drawn value is the box's constant).
@@ -543,7 +582,7 @@ TEST(Codec, ConstantVolumeIsTinyAndExact) {
 
 // A file pruned with a region or a depth limit says that its bound holds only where the
 // encoder was not limited (header flag 4; it claimed the bound everywhere, and a decode missed
-// it by 248 on neghip); other files, and version 1 files (which cannot say), do not.
+// it by 248 on neghip); other files do not, and version 1 files, which cannot say, are refused.
 TEST(Codec, RegionOrDepthLimitedFilesSaySo) {
   const Volume v = make_blobs(SampleType::u8, {24, 20, 16});
   auto limited = [&](const mdt::EncodeOptions& o) {
@@ -561,8 +600,15 @@ TEST(Codec, RegionOrDepthLimitedFilesSaySo) {
   mdt::EncodeOptions depth = o;
   depth.max_depth = 1;
   EXPECT_TRUE(limited(depth));
-  region.format_version = 1;
-  EXPECT_FALSE(limited(region));
+  // Version 1 headers cannot say so: the encoder refuses to write such a file (it claimed its
+  // bound everywhere, and info showed "error 0" for a file that decodes 248 off).
+  for (mdt::EncodeOptions v1 : {region, depth}) {
+    v1.format_version = 1;
+    const auto r = mdt::encode(v, v1);
+    ASSERT_FALSE(r.is_ok());
+    EXPECT_EQ(r.status().code(), mdt::Error::invalid_argument);
+    EXPECT_NE(r.status().message().find("needs format version 2"), std::string::npos) << r.status().message();
+  }
 }
 
 // Lossless means bit-exact for floats too: negative zeros (which compare equal to +0 and so

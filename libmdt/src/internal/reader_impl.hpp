@@ -37,6 +37,10 @@ struct NodeView {
   double error = 0;
   uint8_t importance = 255;
   bool file_leaf = false;        // cannot descend: the file stores no detail below
+  // A height-1 voxel-linear node of the grid-sum model: in exact arithmetic its 2^k
+  // coefficients interpolate its samples, so a view may draw it as it is; a decode may not,
+  // since stored (f32) and evaluated coefficients round (§8: descend unless within the bound).
+  bool exact_model = false;
   bool sample_level = false;     // height 0: a single voxel (voxel models) or cell (cell model)
   bool from_grid = false;        // emit the decoded page samples rather than the model
   bool rebuilt = false;          // a node of a page tree rebuilt from the decoded samples
