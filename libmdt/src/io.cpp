@@ -159,7 +159,8 @@ Result<std::string> internal::write_temp_file(const std::string& path, std::span
   if (path.empty()) return Status{Error::invalid_argument, "empty output path"};
   // Refuse to rename over a device, FIFO or directory (e.g. /dev/full as root).
   struct stat st{};
-  if (::stat(path.c_str(), &st) == 0 && !S_ISREG(st.st_mode))
+  const bool replaces = ::stat(path.c_str(), &st) == 0;
+  if (replaces && !S_ISREG(st.st_mode))
     return Status{Error::io_write, "cannot write " + path + ": not a regular file"};
 
   const fs::path target(path);
@@ -181,6 +182,13 @@ Result<std::string> internal::write_temp_file(const std::string& path, std::span
     if (fd < 0 && errno != EEXIST) return write_error(errno, "cannot create a temporary file for", path);
   }
   if (fd < 0) return Status{Error::io_write, "cannot create a unique temporary file for " + path};
+  // A file replaced keeps its permissions and, where the owner may set it, its group (as
+  // sed -i and editors do): a 0600 volume of patient data must not become world-readable.
+  // Before any byte is written; set-id bits are not carried over.
+  if (replaces) {
+    (void)::fchown(fd, static_cast<uid_t>(-1), st.st_gid);
+    (void)::fchmod(fd, st.st_mode & 0777);
+  }
 
   auto fail = [&](int err, const char* what) {
     if (fd >= 0) ::close(fd);

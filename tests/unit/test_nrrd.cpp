@@ -793,6 +793,42 @@ TEST(AtomicWrite, ReplacesAndLeavesNoTemporary) {
   EXPECT_TRUE(no_temp_files(dir));
 }
 
+// A replaced file keeps its permission bits (a 0600 file became 0644 under umask 022) and its
+// group where the writer may keep it (the current group, always); a new file follows the umask.
+// Set-id bits are not carried over. The NRRD pair writer goes through the same path.
+TEST(AtomicWrite, ReplacedFileKeepsItsMode) {
+  const std::string dir = mdt_test::temp_dir();
+  const std::string p = dir + "/out.bin";
+  const mode_t old_mask = ::umask(022);
+  const std::vector<uint8_t> a = {1, 2, 3};
+  ASSERT_TRUE(mdt::write_file_atomic(p, a).is_ok());
+  struct stat st{};
+  ASSERT_EQ(::stat(p.c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 07777, 0644u);
+  for (const mode_t m : {mode_t{0600}, mode_t{0640}, mode_t{0444}, mode_t{04755}}) {
+    ASSERT_EQ(::chmod(p.c_str(), m), 0);
+    ASSERT_TRUE(mdt::write_file_atomic(p, a).is_ok());
+    ASSERT_EQ(::stat(p.c_str(), &st), 0);
+    EXPECT_EQ(st.st_mode & 07777, m & 0777) << std::oct << m;
+    EXPECT_EQ(st.st_gid, ::getegid());
+  }
+  ASSERT_EQ(::chmod(p.c_str(), 0600), 0);
+  const std::string hdr = dir + "/v.nhdr";
+  auto v = mdt::Volume::create(mdt::SampleType::u8, std::vector<uint64_t>{4, 3, 2});
+  ASSERT_TRUE(v.is_ok());
+  ASSERT_TRUE(mdt::write_nrrd(*v, hdr, {}).is_ok());
+  const std::string raw = dir + "/v.raw";
+  ASSERT_EQ(::chmod(hdr.c_str(), 0600), 0);
+  ASSERT_EQ(::chmod(raw.c_str(), 0600), 0);
+  ASSERT_TRUE(mdt::write_nrrd(*v, hdr, {}).is_ok());
+  ASSERT_EQ(::stat(hdr.c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 0777, 0600u);
+  ASSERT_EQ(::stat(raw.c_str(), &st), 0);
+  EXPECT_EQ(st.st_mode & 0777, 0600u);
+  ::umask(old_mask);
+  EXPECT_TRUE(no_temp_files(dir));
+}
+
 TEST(AtomicWrite, MissingDirectoryAndNonRegularTargets) {
   const std::string dir = mdt_test::temp_dir();
   const std::vector<uint8_t> a = {1, 2, 3};
