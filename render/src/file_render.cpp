@@ -78,11 +78,13 @@ mdt::Status apply_slices(const mdt::FileInfo& info, const std::vector<std::pair<
   }
   // Fewer than 3 axes in the file: the missing imaged axes are flat (extent 1).
   for (int a = info.rank; imaged.size() < 3; ++a) imaged.push_back(a);
-  // Axes beyond the third unsliced one that nobody fixed: fix them at 0.
+  // Axes beyond the third unsliced one that nobody fixed: fix them at their first index in the
+  // region (0 without one: a 4-D region of t 5:9 drew t = 0, outside it, as a black image).
   for (int a = 0; a < info.rank; ++a) {
     const bool used = std::find(imaged.begin(), imaged.end(), a) != imaged.end() ||
                       std::any_of(t.fixed.begin(), t.fixed.end(), [&](auto& f) { return f.first == a; });
-    if (!used) t.fixed.push_back({a, 0});
+    const auto ua = static_cast<std::size_t>(a);
+    if (!used) t.fixed.push_back({a, t.region && ua < t.region->lo.size() ? t.region->lo[ua] : 0});
   }
   std::sort(imaged.begin(), imaged.end());
   std::sort(t.fixed.begin(), t.fixed.end());

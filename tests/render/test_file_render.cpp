@@ -373,6 +373,16 @@ TEST_F(FileRenderTest, SliceArgumentsAreChecked) {
   EXPECT_EQ(t.imaged_axes, (std::array<int, 3>{0, 1, 3}));
   ASSERT_EQ(t.fixed.size(), 1u);
   EXPECT_EQ(t.fixed[0], (std::pair<int, uint64_t>{2, 4}));
+  // No --slice: the fourth axis is drawn at its first index in the region (it drew t = 0,
+  // outside a region of t 2:4, and so nothing).
+  mdt::TraversalOptions tq;
+  tq.region = mdt::Region{{0, 0, 0, 2}, {8, 8, 8, 4}};
+  ASSERT_TRUE(apply_slices(info, {}, tq).is_ok());
+  ASSERT_EQ(tq.fixed.size(), 1u);
+  EXPECT_EQ(tq.fixed[0], (std::pair<int, uint64_t>{3, 2}));
+  mdt::TraversalOptions tn;
+  ASSERT_TRUE(apply_slices(info, {}, tn).is_ok());
+  EXPECT_EQ(tn.fixed[0], (std::pair<int, uint64_t>{3, 0}));
   info.rank = 3;
   info.dims = {8, 8, 8};
   mdt::TraversalOptions t3;
