@@ -19,16 +19,14 @@ int run_check(const CheckArgs& a) {
   for (const auto& f : a.files) {
     const mdt::Status s = mdt::check_file(f);
     if (s.is_ok()) {
-      if (verbosity() >= 1) std::cout << f << ": ok\n";
+      if (verbosity() >= 1) std::cout << printable(f) << ": ok\n";
     } else {
       ++bad;
       // The library names the file in some messages too: say it once.
       std::string msg = s.message();
       if (msg.size() > f.size() + 2 && msg.compare(0, f.size(), f) == 0 && msg.compare(f.size(), 2, ": ") == 0)
         msg.erase(0, f.size() + 2);
-      std::string line = f + ": " + mdt::error_name(s.code()) + (msg.empty() ? "" : ": " + msg);
-      std::replace(line.begin(), line.end(), '\n', ' ');
-      std::cout << line << '\n';
+      std::cout << printable(f + ": " + mdt::error_name(s.code()) + (msg.empty() ? "" : ": " + msg)) << '\n';
     }
   }
   std::cout << std::flush;

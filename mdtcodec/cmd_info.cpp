@@ -27,7 +27,7 @@ void print_lines(const std::vector<std::pair<std::string, std::string>>& rows) {
   std::size_t w = 0;
   for (const auto& r : rows) w = std::max(w, r.first.size());
   for (const auto& r : rows)
-    std::cout << r.first << ':' << std::string(w + 1 - r.first.size(), ' ') << r.second << '\n';
+    std::cout << r.first << ':' << std::string(w + 1 - r.first.size(), ' ') << printable(r.second) << '\n';
 }
 
 std::string spacing_text(const std::vector<double>& sp) {

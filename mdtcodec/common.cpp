@@ -60,6 +60,12 @@ bool same_file(const fs::path& a, const fs::path& b) {
 int verbosity() { return g_verbosity.load(); }
 void set_verbosity(int v) { g_verbosity.store(v); }
 
+std::string printable(const std::string& text) {
+  // The library's one-line rule (mdt::Status): line breaks and tabs become spaces, other
+  // control characters \xHH, so a file name cannot move the cursor or retitle the terminal.
+  return mdt::Status(mdt::Error::invalid_argument, text).message();
+}
+
 void print_error(const std::string& subject, const mdt::Status& s) {
   Progress::done_active();
   // The library names the file in its messages too: say it once ("x.nhdr: code: line 5: ...",
@@ -68,10 +74,8 @@ void print_error(const std::string& subject, const mdt::Status& s) {
   if (!subject.empty() && msg.size() > subject.size() + 2 && msg.compare(0, subject.size(), subject) == 0 &&
       msg.compare(subject.size(), 2, ": ") == 0)
     msg.erase(0, subject.size() + 2);
-  std::string line = "mdtcodec: " + subject + ": " + mdt::error_name(s.code()) + (msg.empty() ? "" : ": " + msg);
-  // One line, whatever the message holds.
-  std::replace(line.begin(), line.end(), '\n', ' ');
-  std::cerr << line << '\n';
+  // One line, whatever the subject and message hold.
+  std::cerr << printable("mdtcodec: " + subject + ": " + mdt::error_name(s.code()) + (msg.empty() ? "" : ": " + msg)) << '\n';
 }
 
 int fail(const std::string& subject, const mdt::Status& s, int code) {
@@ -85,7 +89,7 @@ int usage_error(const std::string& option, const std::string& message) {
 }
 
 void note(int level, const std::string& line) {
-  if (verbosity() >= level) std::cerr << "mdtcodec: " << line << '\n';
+  if (verbosity() >= level) std::cerr << printable("mdtcodec: " + line) << '\n';
 }
 
 // ---- Volumes ---------------------------------------------------------------------------
@@ -290,7 +294,7 @@ void print_json(const Json& j) { std::cout << j.dump(2) << '\n' << std::flush; }
 
 Summary& Summary::add(const std::string& key, const std::string& value) {
   if (!line_.empty()) line_ += ' ';
-  line_ += key + '=' + value;
+  line_ += key + '=' + printable(value);
   return *this;
 }
 
@@ -310,7 +314,9 @@ std::atomic<Progress*> g_active_progress{nullptr};
 }  // namespace
 
 Progress::Progress(uint64_t work_bytes) : t0_(std::chrono::steady_clock::now()) {
-  enabled_ = work_bytes >= kProgressMinBytes && verbosity() >= 1 && ::isatty(STDERR_FILENO) == 1;
+  // -v: a line per stage with the time since the start, instead of the live line.
+  verbose_ = verbosity() >= 2;
+  enabled_ = !verbose_ && work_bytes >= kProgressMinBytes && verbosity() >= 1 && ::isatty(STDERR_FILENO) == 1;
   if (!enabled_) return;
   g_active_progress.store(this);
   thread_ = std::thread([this] { loop(); });
@@ -319,6 +325,10 @@ Progress::Progress(uint64_t work_bytes) : t0_(std::chrono::steady_clock::now()) 
 Progress::~Progress() { done(); }
 
 void Progress::done() {
+  if (verbose_ && !finished_) {
+    finished_ = true;
+    std::fprintf(stderr, "mdtcodec: %7.3f s  done\n", seconds_since(t0_));
+  }
   if (!enabled_) return;
   Progress* self = this;
   g_active_progress.compare_exchange_strong(self, nullptr);
@@ -335,6 +345,7 @@ void Progress::done_active() {
 }
 
 void Progress::stage(const std::string& label) {
+  if (verbose_) std::fprintf(stderr, "mdtcodec: %7.3f s  %s\n", seconds_since(t0_), printable(label).c_str());
   if (!enabled_) return;
   std::lock_guard<std::mutex> lock(mutex_);
   label_ = label;

@@ -31,6 +31,8 @@ inline constexpr int kExitFailure = 2;  // an input, output or library error
 int verbosity();
 void set_verbosity(int v);
 
+// `text` with line breaks and tabs as spaces and other control characters as \xHH.
+std::string printable(const std::string& text);
 // "mdtcodec: <subject>: <status>" on stderr, one line, printed even with -q.
 void print_error(const std::string& subject, const mdt::Status& s);
 // print_error, then return the exit status: `code`, or by default 1 (usage) for
@@ -154,6 +156,8 @@ class Progress {
  private:
   void loop();
   bool enabled_ = false;
+  bool verbose_ = false;   // -v: stage lines instead of the live line
+  bool finished_ = false;  // the verbose "done" line was printed
   std::mutex mutex_;
   std::condition_variable wake_;
   bool stop_ = false;

@@ -196,6 +196,44 @@ TEST(CliUsage, QuietAndVerboseAreAcceptedAfterTheSubcommand) {
   r = run(dir, {"synth", "ramp", dir + "/c.nhdr", "--size", "4", "-v"});
   EXPECT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(r.err_lines().size(), 1u) << r.err;
+  // -v adds a line per stage with the time since the start (it added nothing before).
+  r = run(dir, {"compress", dir + "/c.nhdr", dir + "/c.mdt", "-v"});
+  EXPECT_EQ(r.status, 0) << r.err;
+  const auto lines = r.err_lines();
+  ASSERT_EQ(lines.size(), 5u) << r.err;
+  EXPECT_NE(lines[0].find(" s  reading " + dir + "/c.nhdr"), std::string::npos) << lines[0];
+  EXPECT_NE(lines[1].find(" s  encoding "), std::string::npos) << lines[1];
+  EXPECT_NE(lines[2].find(" s  writing " + dir + "/c.mdt"), std::string::npos) << lines[2];
+  EXPECT_NE(lines[3].find(" s  done"), std::string::npos) << lines[3];
+  EXPECT_EQ(lines[4].rfind("in=", 0), 0u) << lines[4];
+  r = run(dir, {"decompress", dir + "/c.mdt", dir + "/d.nhdr", "-v"});
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err_lines().size(), 4u) << r.err;
+  EXPECT_TRUE(run(dir, {"compress", dir + "/c.nhdr", dir + "/c.mdt", "-q"}).err.empty());
+}
+
+// A file name's control characters never reach the terminal raw: an escape sequence in a name
+// (which could retitle the terminal or colour what follows) is shown as \xHH, on stderr and
+// in check's report on stdout.
+TEST(CliUsage, ControlCharactersInNamesAreEscaped) {
+  const auto dir = mdt_test::temp_dir();
+  auto r = run(dir, {"synth", "ramp", dir + "/a.nhdr", "--size", "4", "-q"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  const std::string evil = dir + "/e\x1b]0;pwned\x07.mdt";
+  r = run(dir, {"compress", dir + "/a.nhdr", evil});
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.err.find('\x1b'), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("e\\x1b]0;pwned\\x07.mdt"), std::string::npos) << r.err;
+  r = run(dir, {"check", evil, "-v"});
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(r.out.find('\x1b'), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("\\x07.mdt: ok"), std::string::npos) << r.out;
+  r = run(dir, {"info", evil});
+  EXPECT_EQ(r.out.find('\x07'), std::string::npos) << r.out;
+  r = run(dir, {"compress", dir + "/no\x1b[31m.nhdr", dir + "/x.mdt"});
+  EXPECT_EQ(r.status, 2);
+  EXPECT_EQ(r.err.find('\x1b'), std::string::npos) << r.err;
+  ASSERT_EQ(r.err_lines().size(), 1u) << r.err;
 }
 
 }  // namespace
