@@ -244,7 +244,7 @@ Command add_compress(CLI::App& app) {
   c->add_option("--importance", a->importance,
                 "Importance transfer function file ('value importance' lines)");
   c->add_option("--region", a->region,
-                "Keep detail only in x0:x1,y0:y1,... (half-open sample ranges)");
+                "Keep detail only in x0:x1,y0:y1,... (half-open sample ranges; axes left out: their whole extent)");
   c->add_option("--max-depth", a->max_depth, "Nodes at this depth become leaves (-1 = no limit)")
       ->capture_default_str();
   c->add_option("--max-nodes", a->max_nodes, "Node budget: raise the bound until the pruned tree keeps at most N nodes (0 = none)")

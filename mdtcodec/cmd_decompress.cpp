@@ -141,7 +141,7 @@ Command add_decompress(CLI::App& app) {
                 "Coarser error relative to sigma: nodes whose model is within it of the original are "
                 "evaluated from it, so the output keeps the file's bound at this error (< 0 = the file's own)")
       ->capture_default_str();
-  c->add_option("--region", a->region, "Decode only x0:x1,y0:y1,... (half-open sample ranges)");
+  c->add_option("--region", a->region, "Decode only x0:x1,y0:y1,... (half-open sample ranges; axes left out: their whole extent)");
   c->add_option("--max-depth", a->max_depth,
                 "Nodes at this depth are evaluated from their model (-1 = none)")
       ->capture_default_str();

@@ -88,6 +88,13 @@ int usage_error(const std::string& option, const std::string& message) {
   return fail(option, mdt::Status(mdt::Error::invalid_argument, message), kExitUsage);
 }
 
+std::string HelpFormatter::make_option_opts(const CLI::Option* opt) const {
+  std::string out = CLI::Formatter::make_option_opts(opt);
+  if (!opt->get_allow_extra_args())
+    if (const auto at = out.find(" ..."); at != std::string::npos) out.erase(at, 4);
+  return out;
+}
+
 void note(int level, const std::string& line) {
   if (verbosity() >= level) std::cerr << printable("mdtcodec: " + line) << '\n';
 }

@@ -43,6 +43,13 @@ int usage_error(const std::string& option, const std::string& message);
 // A message line on stderr shown when verbosity() >= level.
 void note(int level, const std::string& line);
 
+// CLI11's help, but an option that takes one comma-separated list (allow_extra_args false) is
+// shown without CLI11's "..." (which reads as "several words").
+class HelpFormatter : public CLI::Formatter {
+ public:
+  std::string make_option_opts(const CLI::Option* opt) const override;
+};
+
 // A subcommand: its CLI11 app and what to run when it was chosen. Arguments live in the
 // closure, so `run` owns them.
 struct Command {

@@ -35,6 +35,8 @@ int main(int argc, char** argv) {
       "mdtcodec: compress volumes into .mdt files of pruned multi-dimensional BON trees\n"
       "(Wilhelms & Van Gelder 1994), and decode, inspect and verify them.",
       "mdtcodec"};
+  // Before the subcommands, which take the formatter they are created with.
+  app.formatter(std::make_shared<mdtcodec::HelpFormatter>());
   app.require_subcommand(1);
   app.fallthrough();  // -q / -v also after the subcommand name
   app.set_version_flag("--version", std::string("mdtcodec ") + mdt::version_string());
@@ -65,9 +67,10 @@ int main(int argc, char** argv) {
       }
     }
     std::string what = e.what();
-    for (auto& c : what)
-      if (c == '\n') c = ' ';
-    std::cerr << "mdtcodec: " << what << " (see 'mdtcodec --help')\n";
+    // A list given as several words: lists are one comma-separated argument.
+    if (what.find("not expected") != std::string::npos)
+      what += " (a list is one comma-separated argument, such as --dims 64,64,32)";
+    std::cerr << mdtcodec::printable("mdtcodec: " + what + " (see 'mdtcodec --help')") << "\n";
     return mdtcodec::kExitUsage;
   }
   mdtcodec::set_verbosity(quiet ? 0 : 1 + verbose);

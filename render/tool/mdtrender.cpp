@@ -181,7 +181,7 @@ struct Common {
     app.add_flag("--importance", importance, "weight nodal errors by the stored importance");
     app.add_option("--coverage", coverage, "pixel coverage weighting: nodes smaller than P pixels count less")
         ->check(finite_number(false));
-    app.add_option("--region", region, "region restrict x0:x1,y0:y1,z0:z1 (half-open sample ranges)");
+    app.add_option("--region", region, "region restrict x0:x1,y0:y1,z0:z1[,t0:t1...] (half-open sample ranges; axes left out: their whole extent)");
     app.add_option("--slice", slices, "fix a dimension: DIM=VALUE with DIM x, y, z, t or an index (repeatable)")
         ->allow_extra_args(false);  // one value per --slice: never the input after it
     app.add_option("--max-depth", max_depth, "tree depth traversal never exceeds (-1: none)")

@@ -183,6 +183,17 @@ TEST(CliUsage, ListOptionsBeforeThePositionalsTakeOneArgument) {
   EXPECT_EQ(r.status, 0) << r.err;
   // Two values after one --slice: the second is an unexpected argument, a usage error.
   expect_usage_error(run(dir, {"decompress", "--slice", "t=2", "z=1", dir + "/s.mdt", dir + "/e.nhdr"}));
+  // ... which says how a list is written; and the help shows no "..." (several words) for them.
+  expect_usage_error(run(dir, {"report", dir + "/r.nhdr", "--errors", "0.05", "0.1"}), "one comma-separated argument");
+  for (const std::string sub : {"report", "synth", "compress", "decompress"}) {
+    r = run(dir, {sub, "--help"});
+    for (const std::string opt : {"--dims UINT", "--size UINT", "--errors FLOAT", "--models TEXT", "--slice TEXT", "--codec TEXT"})
+      if (const auto at = r.out.find(opt); at != std::string::npos) {
+        const std::string line = r.out.substr(at, r.out.find('\n', at) - at);
+        const std::string spec = line.substr(0, line.find("  "));  // the option, before its description
+        EXPECT_EQ(spec.find(" ..."), std::string::npos) << sub << ": " << line;
+      }
+  }
 }
 
 TEST(CliUsage, QuietAndVerboseAreAcceptedAfterTheSubcommand) {
