@@ -60,6 +60,12 @@ int run_decompress(const DecompressArgs& a) {
 
   mdt::DecodeOptions opt;
   opt.error = a.error;
+  // The threshold the output keeps: the file's own where --error is finer (a decode cannot add
+  // detail the encoder pruned), which is said.
+  const double delivered = a.error > info.error ? a.error : info.error;
+  if (a.error >= 0 && a.error < info.error)
+    note(1, "note: --error " + fmt(a.error) + " is finer than the file's bound " + fmt(info.error) +
+                "; the output keeps the file's bound");
   opt.max_depth = a.max_depth;
   opt.threads = a.threads;
   if (!a.region.empty()) {
@@ -112,6 +118,7 @@ int run_decompress(const DecompressArgs& a) {
                 {"pages_decoded", st.pages_decoded},
                 {"pages", info.pages},
                 {"nodes_visited", st.nodes_visited},
+                {"error", number(delivered)},
                 {"seconds", secs}});
   } else {
     Summary()

@@ -280,7 +280,8 @@ int info_mdt(const InfoArgs& a) {
        {"inner_product", f.inner_product == mdt::InnerProduct::integral ? "integral" : "grid-sum"},
        {"norm", norm_name(f.norm_q)},
        {"error", fmt(f.error) + " (eps " + fmt(f.eps) + " = error x sigma)" +
-                     (f.bound_limited ? ", only where the encoder was not limited (--region, --max-depth)" : "")},
+                     (f.bound_limited ? ", only where the encoder was not limited (--region, --max-depth)" : "") +
+                     (f.importance_weighted ? ", weighted by importance: samples of importance w are within eps / w" : "")},
        {"stats", "min " + fmt(f.min) + " max " + fmt(f.max) + " mean " + fmt(f.mean) + " sigma " +
                      fmt(f.sigma)},
        {"importance", f.importance_weighted ? "weighted" : "off"},

@@ -18,7 +18,13 @@ struct TreeArgs {
   std::string norm = "2";
   std::string importance;
   bool json = false;
+  // Set by CLI11: whether the user gave these (an .mdt input supplies its own otherwise).
+  const CLI::Option* model_opt = nullptr;
+  const CLI::Option* inner_product_opt = nullptr;
+  const CLI::Option* norm_opt = nullptr;
 };
+
+bool given(const CLI::Option* o) { return o && o->count() > 0; }
 
 int run_tree(const TreeArgs& a) {
   if (auto s = check_raw_options_apply({a.in}, a.raw); !s) return fail("--dims", s, kExitUsage);
@@ -28,6 +34,17 @@ int run_tree(const TreeArgs& a) {
   if (!ip) return fail("--inner-product", ip.status(), kExitUsage);
   auto q = parse_norm(a.norm);
   if (!q) return fail("--norm", q.status(), kExitUsage);
+  // An .mdt file: the tree of its decoded samples with the file's model, inner product and
+  // norm, unless the options say otherwise (it showed the default mean / L2 tree).
+  bool centred = false;  // an .mdt file's lattice (the paper's for a volume)
+  if (kind_of(a.in) == FileKind::mdt) {
+    auto r = mdt::Reader::open(a.in);
+    if (!r) return fail(a.in, r.status());
+    if (!given(a.model_opt)) *model = r->info().model;
+    if (!given(a.inner_product_opt)) *ip = r->info().inner_product;
+    if (!given(a.norm_opt)) *q = r->info().norm_q;
+    centred = r->info().centred_tree;
+  }
   std::optional<mdt::ImportanceFunction> tf;
   if (!a.importance.empty()) {
     auto loaded = mdt::ImportanceFunction::load(a.importance);
@@ -43,6 +60,8 @@ int run_tree(const TreeArgs& a) {
   opt.inner_product = *ip;
   opt.norm_q = *q;
   opt.importance = tf ? &*tf : nullptr;
+  if (centred)
+    opt.pads = mdt::BonGeometry::centred_pads(v.dims(), *model == mdt::Model::cell_linear ? mdt::Convention::cell : mdt::Convention::voxel);
   const auto t0 = std::chrono::steady_clock::now();
   mdt::Result<mdt::BonTree> built = mdt::Status();
   {
@@ -63,7 +82,9 @@ int run_tree(const TreeArgs& a) {
                     {"height", l.height},
                     {"nodes", l.nodes},
                     {"max_error", number(l.max_error)},
-                    {"mean_error", number(l.mean_error)}});
+                    {"mean_error", number(l.mean_error)},
+                    {"max_weighted_error", number(l.max_weighted_error)},
+                    {"mean_weighted_error", number(l.mean_weighted_error)}});
     print_json({{"input", a.in},
                 {"dims", v.dims()},
                 {"model", mdt::model_name(t.model())},
@@ -90,13 +111,15 @@ int run_tree(const TreeArgs& a) {
                    .str()
             << '\n';
   char buf[160];
-  std::snprintf(buf, sizeof buf, "%5s %6s %12s %14s %14s\n", "depth", "height", "nodes",
-                "max_error", "mean_error");
+  // With an importance function, also the weighted errors its pruning compares with the bound.
+  const bool weighted = tf.has_value();
+  std::snprintf(buf, sizeof buf, weighted ? "%5s %6s %12s %14s %14s %14s %14s\n" : "%5s %6s %12s %14s %14s\n", "depth",
+                "height", "nodes", "max_error", "mean_error", "max_weighted", "mean_weighted");
   std::cout << buf;
   for (const auto& l : levels) {
-    std::snprintf(buf, sizeof buf, "%5d %6d %12llu %14s %14s\n", root - l.height, l.height,
-                  static_cast<unsigned long long>(l.nodes), fmt(l.max_error).c_str(),
-                  fmt(l.mean_error).c_str());
+    std::snprintf(buf, sizeof buf, weighted ? "%5d %6d %12llu %14s %14s %14s %14s\n" : "%5d %6d %12llu %14s %14s\n",
+                  root - l.height, l.height, static_cast<unsigned long long>(l.nodes), fmt(l.max_error).c_str(),
+                  fmt(l.mean_error).c_str(), fmt(l.max_weighted_error).c_str(), fmt(l.mean_weighted_error).c_str());
     std::cout << buf;
   }
   return kExitOk;
@@ -110,12 +133,12 @@ Command add_tree(CLI::App& app) {
       "tree", "Build a volume's full BON tree and print nodes and nodal error per level");
   c->add_option("IN", a->in, "Input volume (" + std::string(kVolumeNames) + ", .raw) or .mdt file")->required();
   add_raw_options(c, a->raw);
-  c->add_option("--model", a->model, "Node model: mean | voxel-linear | cell-linear")
+  a->model_opt = c->add_option("--model", a->model, "Node model: mean | voxel-linear | cell-linear (an .mdt file: its own)")
       ->capture_default_str();
-  c->add_option("--inner-product", a->inner_product, "Voxel models: grid-sum | integral")
+  a->inner_product_opt = c->add_option("--inner-product", a->inner_product, "Voxel models: grid-sum | integral (an .mdt file: its own)")
       ->capture_default_str();
-  c->add_option("--norm", a->norm, "Nodal error norm: q >= 1 or inf")->capture_default_str();
-  c->add_option("--importance", a->importance, "Importance transfer function file");
+  a->norm_opt = c->add_option("--norm", a->norm, "Nodal error norm: q >= 1 or inf (an .mdt file: its own)")->capture_default_str();
+  c->add_option("--importance", a->importance, "Importance transfer function file: adds the errors weighted by node importance");
   c->add_flag("--json", a->json, "Print one JSON object on stdout");
   return {c, [a] { return run_tree(*a); }};
 }

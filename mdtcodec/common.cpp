@@ -287,6 +287,7 @@ CLI::Validator non_negative_integer() {
 std::string fmt(double x) {
   if (std::isnan(x)) return "nan";
   if (std::isinf(x)) return x > 0 ? "inf" : "-inf";
+  if (x == 0) x = 0.0;  // no "-0" in a space direction or an origin
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.6g", x);
   return buf;

@@ -49,15 +49,19 @@ std::vector<LevelSummary> BonTree::level_summary() const {
   for (std::size_t i = 0; i < nodes_.size();) {
     LevelSummary s;
     s.height = nodes_[i].height;
-    double sum = 0;
+    double sum = 0, wsum = 0;
     std::size_t j = i;
     for (; j < nodes_.size() && nodes_[j].height == nodes_[i].height; ++j) {
       const double e = nodes_[j].error;
+      const double we = e * (nodes_[j].importance / 255.0);
       s.max_error = std::max(s.max_error, e);
+      s.max_weighted_error = std::max(s.max_weighted_error, we);
       sum += e;
+      wsum += we;
     }
     s.nodes = j - i;
     s.mean_error = sum / static_cast<double>(s.nodes);
+    s.mean_weighted_error = wsum / static_cast<double>(s.nodes);
     out.push_back(s);
     i = j;
   }

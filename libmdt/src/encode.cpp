@@ -544,11 +544,14 @@ struct Encoder {
     for (int j = 0; j < k; ++j) eval.flat[static_cast<std::size_t>(j)] = v.dim(j) == 1;
 
     negative_zeros = eps == 0 && is_float(v.type()) && holds_negative_zero(tree.geometry().root_box());
+    const double eps_requested = eps;
     prune();
     if (o.max_nodes > 0 && kept_nodes() > o.max_nodes) MDT_RETURN_IF_ERROR(fit_budget());
     progress.at(kProgressPruned);
     h.eps = eps;
-    h.error = h.sigma > 0 ? eps / h.sigma : o.error;
+    // The threshold as requested (0.1, not 0.1 * sigma / sigma = 0.10000000000000002), unless
+    // the node budget raised the bound.
+    h.error = eps == eps_requested || !(h.sigma > 0) ? o.error : eps / h.sigma;
     leaves_exact = !o.importance && !o.region && o.max_depth < 0 &&
                    (eps == 0 || (!is_float(v.type()) && eps < 1 && o.norm_q != 2));
     // A layout changes the report and the node states (unpruned pages): the finer layouts of

@@ -658,4 +658,53 @@ TEST(CliCodec, TreeLevelSummary) {
   }
 }
 
+// tree of an .mdt file describes the file's tree: its model, norm and lattice (it built the
+// default mean L2 tree of the plain lattice), so its node count is the file's unpruned count.
+// --importance adds the weighted errors (it changed nothing before): 0 where the weights are.
+TEST(CliCodec, TreeOfAFileAndWithImportance) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "blobs", "24");
+  const std::string mdt = dir + "/v.mdt";
+  ASSERT_EQ(run(dir, {"compress", vol, mdt, "--model", "voxel-linear", "--norm", "inf", "-q"}).status, 0);
+  const json f = parse_json(run(dir, {"tree", mdt, "--json"}));
+  EXPECT_EQ(f["model"], "voxel-linear");
+  EXPECT_EQ(f["norm"], "inf");
+  const json same = parse_json(run(dir, {"tree", vol, "--model", "voxel-linear", "--norm", "inf", "--json"}));
+  EXPECT_EQ(f["levels"].size(), same["levels"].size());
+  EXPECT_EQ(parse_json(run(dir, {"tree", mdt, "--model", "mean", "--json"}))["model"], "mean");
+  mdt_cli::write_text(dir + "/zero.tf", "0 0\n1e9 0\n");
+  const json w = parse_json(run(dir, {"tree", vol, "--importance", dir + "/zero.tf", "--json"}));
+  for (const auto& l : w["levels"]) {
+    EXPECT_EQ(l["max_weighted_error"].get<double>(), 0.0);
+    EXPECT_GE(l["max_error"].get<double>(), 0.0);
+  }
+  EXPECT_GT(w["levels"][0]["max_error"].get<double>(), 0.0);
+  const auto text = run(dir, {"tree", vol, "--importance", dir + "/zero.tf"});
+  EXPECT_NE(text.out.find("max_weighted"), std::string::npos) << text.out;
+}
+
+// decompress --error finer than the file's bound decodes at the file's bound and says so; the
+// threshold kept is in --json. The file stores the threshold as requested (0.1, not
+// eps / sigma = 0.10000000000000002), and info qualifies an importance-weighted bound.
+TEST(CliCodec, FinerDecodeIsNotedAndThresholdIsStoredAsRequested) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "blobs", "24");
+  const std::string mdt = dir + "/v.mdt";
+  const json c = parse_json(run(dir, {"compress", vol, mdt, "--error", "0.1", "--json"}));
+  EXPECT_EQ(c["error"].get<double>(), 0.1);
+  EXPECT_EQ(parse_json(run(dir, {"info", mdt, "--json"}))["error"].get<double>(), 0.1);
+  auto r = run(dir, {"decompress", mdt, dir + "/d.nhdr", "--error", "0.01", "--json"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find("note: --error 0.01 is finer than the file's bound 0.1; the output keeps the file's bound"),
+            std::string::npos) << r.err;
+  EXPECT_EQ(parse_json(r)["error"].get<double>(), 0.1);
+  r = run(dir, {"decompress", mdt, dir + "/d.nhdr", "--error", "0.5", "--json"});
+  EXPECT_EQ(r.err.find("note:"), std::string::npos) << r.err;
+  EXPECT_EQ(parse_json(r)["error"].get<double>(), 0.5);
+  mdt_cli::write_text(dir + "/i.tf", "0 0\n1e9 1\n");
+  ASSERT_EQ(run(dir, {"compress", vol, dir + "/w.mdt", "--error", "0.1", "--importance", dir + "/i.tf", "-q"}).status, 0);
+  r = run(dir, {"info", dir + "/w.mdt"});
+  EXPECT_NE(r.out.find("weighted by importance: samples of importance w are within eps / w"), std::string::npos) << r.out;
+}
+
 }  // namespace

@@ -139,6 +139,10 @@ struct LevelSummary {
   uint64_t nodes = 0;
   double max_error = 0;   // max nodal error over the level
   double mean_error = 0;  // mean nodal error over the level
+  // The same of error x importance / 255, what importance-weighted pruning compares with the
+  // bound (equal to the above for a tree built without an importance function).
+  double max_weighted_error = 0;
+  double mean_weighted_error = 0;
 };
 
 namespace detail {
