@@ -12,10 +12,24 @@ namespace {
 
 struct CheckArgs {
   std::vector<std::string> files;
+  bool json = false;
 };
 
 int run_check(const CheckArgs& a) {
   int bad = 0;
+  if (a.json) {
+    Json files = Json::array();
+    for (const auto& f : a.files) {
+      const mdt::Status s = mdt::check_file(f);
+      if (!s.is_ok()) ++bad;
+      files.push_back({{"file", f},
+                       {"ok", s.is_ok()},
+                       {"error", s.is_ok() ? Json(nullptr) : Json(mdt::error_name(s.code()))},
+                       {"message", s.is_ok() ? Json(nullptr) : Json(s.message())}});
+    }
+    print_json({{"files", files}, {"bad", bad}});
+    return std::min(bad, 125);
+  }
   for (const auto& f : a.files) {
     const mdt::Status s = mdt::check_file(f);
     if (s.is_ok()) {
@@ -41,6 +55,7 @@ Command add_check(CLI::App& app) {
       "check",
       "Verify .mdt files completely (checksums, links, every page); exit status = bad files");
   c->add_option("FILE", a->files, "Files to verify")->required();
+  c->add_flag("--json", a->json, "Print one JSON object: a row per file (ok, error, message) and the bad count");
   return {c, [a] { return run_check(*a); }};
 }
 

@@ -49,12 +49,20 @@ struct UsageError {
   std::string what;
 };
 
-// One line on stderr whatever the message holds (a path with a line break, say).
-int fail(std::string msg, int code = kFailed) {
-  for (auto& ch : msg)
-    if (ch == '\n' || ch == '\r') ch = ' ';
-  std::fprintf(stderr, "mdtrender: %s\n", msg.c_str());
+// One line on stderr whatever the message holds (a path with a line break, say): the library's
+// rule (mdt::Status), line breaks as spaces and other control characters as \xHH.
+int fail(const std::string& msg, int code = kFailed) {
+  std::fprintf(stderr, "%s\n", mdt::Status(mdt::Error::invalid_argument, "mdtrender: " + msg).message().c_str());
   return code;
+}
+
+// "mdtrender: <file>: <error_name>: <message>", as mdtcodec, naming the file once.
+int fail_on(const std::string& subject, const mdt::Status& st) {
+  std::string msg = st.message();
+  if (msg.size() > subject.size() + 2 && msg.compare(0, subject.size(), subject) == 0 &&
+      msg.compare(subject.size(), 2, ": ") == 0)
+    msg.erase(0, subject.size() + 2);
+  return fail(subject + ": " + mdt::error_name(st.code()) + (msg.empty() ? "" : ": " + msg));
 }
 
 // A CLI11 parse error as one line, status 1 (app.exit prints its message and a second
@@ -217,7 +225,8 @@ struct Setup {
 
 // Opens the file and builds RenderOptions. Throws UsageError for bad option values; returns
 // a failed Result for unreadable input.
-mdt::Result<Setup> setup(const Common& c) {
+mdt::Result<Setup> setup(const Common& c, std::string& subject) {
+  subject = c.input;
   auto [w, h] = parse_size(c.size);
   auto [az, el] = parse_view(c.view);
   std::vector<std::pair<int, uint64_t>> slices;
@@ -231,7 +240,9 @@ mdt::Result<Setup> setup(const Common& c) {
   s.opt.view.focus = focus;
   if (!c.tf_path.empty()) {
     auto tf = TransferFunction::load(c.tf_path);
+    subject = c.tf_path;
     if (!tf) return tf.status();
+    subject = c.input;
     s.opt.tf = std::move(tf.value());
   }
   const mdt::FileInfo& info = s.reader.info();
@@ -319,8 +330,9 @@ int run_render(int argc, char** argv) {
     };
     if (ext(out_png) != ".png") throw UsageError{"--output: " + out_png + " must end in .png (the image is a PNG)"};
     if (!out_exr.empty() && ext(out_exr) != ".exr") throw UsageError{"--exr: " + out_exr + " must end in .exr"};
-    auto s = setup(c);
-    if (!s) return fail(s.status().to_string());
+    std::string subject;
+    auto s = setup(c, subject);
+    if (!s) return fail_on(subject, s.status());
     s->opt.traversal.error = error;
     auto renderer = Renderer::create();
     if (!renderer) return fail(renderer.status().to_string());
@@ -333,7 +345,7 @@ int run_render(int argc, char** argv) {
       cal.traversal.max_depth = std::max(1, s->reader.info().root_height - 2);
       if (s->opt.traversal.max_depth >= 0) cal.traversal.max_depth = std::min(cal.traversal.max_depth, s->opt.traversal.max_depth);
       auto r = render_file(*renderer, s->reader, cal);
-      if (!r) return fail(r.status().to_string());
+      if (!r) return fail_on(c.input, r.status());
       calibration_ms_per_node = r->stats.render_ms / static_cast<double>(std::max<uint64_t>(1, r->stats.nodes_drawn));
       s->opt.traversal.time_budget_ms = budget;
       s->opt.traversal.cost_per_node_ms = calibration_ms_per_node;
@@ -342,7 +354,7 @@ int run_render(int argc, char** argv) {
     // time traversal and drawing only, as the sweep does.
     if (frames > 1) s->opt.traversal.keep_page_cache = true;
     auto r = render_file(*renderer, s->reader, s->opt);
-    if (!r) return fail(r.status().to_string());
+    if (!r) return fail_on(c.input, r.status());
     const double cold_ms = r->stats.render_ms;
     const uint64_t cold_bytes = r->stats.bytes_read, cold_pages = r->stats.pages_decoded;
     if (frames > 1) {
@@ -350,7 +362,7 @@ int run_render(int argc, char** argv) {
       std::vector<double> ms;
       RenderResult f;
       for (int i = 0; i < frames; ++i) {
-        if (auto st = render_file(*renderer, s->reader, s->opt, f); !st) return fail(st.to_string());
+        if (auto st = render_file(*renderer, s->reader, s->opt, f); !st) return fail_on(c.input, st);
         ms.push_back(f.stats.render_ms);
       }
       std::sort(ms.begin(), ms.end());
@@ -368,19 +380,19 @@ int run_render(int argc, char** argv) {
       std::error_code ec;
       const auto st = std::filesystem::status(*p, ec);
       if (std::filesystem::exists(st) && !std::filesystem::is_regular_file(st))
-        return fail(mdt::Status(mdt::Error::io_write, "cannot write " + *p + ": not a regular file").to_string());
+        return fail_on(*p, mdt::Status(mdt::Error::io_write, "not a regular file"));
       std::filesystem::path dir = std::filesystem::path(*p).parent_path();
       if (dir.empty()) dir = ".";
       if (!std::filesystem::is_directory(dir, ec))
-        return fail(mdt::Status(mdt::Error::io_write, "cannot write " + *p + ": " + dir.string() + " is not a directory").to_string());
+        return fail_on(*p, mdt::Status(mdt::Error::io_write, std::filesystem::exists(dir, ec) ? dir.string() + " is not a directory" : "no such directory " + dir.string()));
     }
     std::error_code ec;
     const bool png_existed = std::filesystem::exists(out_png, ec);
-    if (auto st = write_png(out_png, img8); !st) return fail(st.to_string());
+    if (auto st = write_png(out_png, img8); !st) return fail_on(out_png, st);
     if (!out_exr.empty()) {
       if (auto st = write_exr(out_exr, r->image); !st) {
         if (!png_existed) std::filesystem::remove(out_png, ec);
-        return fail(st.to_string());
+        return fail_on(out_exr, st);
       }
     }
     const RenderStats& st = r->stats;
@@ -443,9 +455,9 @@ int run_diff(int argc, char** argv) {
     return parse_failure(e);
   }
   auto ia = read_png_rgb(a);
-  if (!ia) return fail(ia.status().to_string());
+  if (!ia) return fail_on(a, ia.status());
   auto ib = read_png_rgb(b);
-  if (!ib) return fail(ib.status().to_string());
+  if (!ib) return fail_on(b, ib.status());
   auto d = image_difference(*ia, *ib);
   if (!d) return fail(d.status().to_string());
   if (as_json) {
@@ -482,8 +494,9 @@ int run_sweep(int argc, char** argv) {
     return parse_failure(e);
   }
   try {
-    auto s = setup(c);
-    if (!s) return fail(s.status().to_string());
+    std::string subject;
+    auto s = setup(c, subject);
+    if (!s) return fail_on(subject, s.status());
     auto renderer = Renderer::create();
     if (!renderer) return fail(renderer.status().to_string());
     renderer->set_opacity_mode(c.opacity == "per-vertex" ? OpacityMode::per_vertex : OpacityMode::per_fragment);
@@ -505,7 +518,7 @@ int run_sweep(int argc, char** argv) {
       std::fputs("\r\033[K", stderr);
       std::fflush(stderr);
     }
-    if (!levels) return fail(levels.status().to_string());
+    if (!levels) return fail_on(c.input, levels.status());
     if (c.json) {
       json j;
       j["input"] = c.input;

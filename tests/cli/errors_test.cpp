@@ -1,6 +1,7 @@
 // Failures are one line "mdtcodec: <file>: <error_name>: ..." with a non-zero status; failed
 // writes leave nothing behind; inputs are never modified; `check` counts bad files.
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -325,6 +326,17 @@ TEST(CliErrors, CheckMixedGoodAndBad) {
   const auto q = run(dir, {"check", "-q", good, junk});
   EXPECT_EQ(q.status, 1);
   EXPECT_EQ(q.out.find(": ok"), std::string::npos) << q.out;
+  // --json: one object, a row per file, the same status.
+  const auto j = run(dir, {"check", good, junk, "--json"});
+  EXPECT_EQ(j.status, 1);
+  const auto o = nlohmann::json::parse(j.out);
+  ASSERT_EQ(o["files"].size(), 2u) << j.out;
+  EXPECT_EQ(o["bad"], 1);
+  EXPECT_EQ(o["files"][0]["file"], good);
+  EXPECT_TRUE(o["files"][0]["ok"].get<bool>());
+  EXPECT_TRUE(o["files"][0]["error"].is_null());
+  EXPECT_FALSE(o["files"][1]["ok"].get<bool>());
+  EXPECT_EQ(o["files"][1]["error"], "bad_magic") << j.out;
 }
 
 TEST(CliErrors, CorruptedFileIsReportedByCheckAndDecompress) {

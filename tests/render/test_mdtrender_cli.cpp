@@ -117,7 +117,7 @@ TEST_F(MdtrenderCli, RendersWithJsonSummary) {
 TEST_F(MdtrenderCli, BadInputIsOneLineAndNonZero) {
   const auto in = file(mdt::SynthKind::blobs, {12, 12, 12}, "b.mdt");
   const auto out = dir_ + "/o.png";
-  struct Case { std::string args; int code; const char* needle; };
+  struct Case { std::string args; int code; std::string needle; };
   const Case cases[] = {
       {in + " -o " + out + " --view 0,95", 1, "elevation"},
       {in + " -o " + out + " --view 30", 1, "--view"},
@@ -131,9 +131,11 @@ TEST_F(MdtrenderCli, BadInputIsOneLineAndNonZero) {
       {in + " -o " + out + " --size 16384x8193", 1, "134217728"},
       {in + " -o " + out + " --slice q=3", 1, "--slice"},
       {in + " -o " + out + " --slice z=99", 1, "--slice"},
-      {in + " -o " + out + " --tf /nonexistent.tf", 2, "io_open"},
-      {dir_ + "/missing.mdt -o " + out, 2, "io_open"},
+      // Failures name the file they are about, as mdtcodec's do (they named none).
+      {in + " -o " + out + " --tf /nonexistent.tf", 2, "mdtrender: /nonexistent.tf: io_open"},
+      {dir_ + "/missing.mdt -o " + out, 2, "mdtrender: " + dir_ + "/missing.mdt: io_open"},
       {"diff " + dir_ + "/missing.png " + dir_ + "/missing.png", 2, "PNG"},
+      {in + " -o /nonexistent/o.png", 2, "mdtrender: /nonexistent/o.png: io_write: no such directory /nonexistent"},
       // Option errors CLI11 finds are one line too (they were two, with a range up to
       // 1.8e308 spelled out), and NaN is no number: it used to pass as --coverage and
       // --time-budget, and to fail --error with status 2.
@@ -241,7 +243,8 @@ TEST_F(MdtrenderCli, OutOfMemoryIsOneLineFailure) {
   const std::string err((std::istreambuf_iterator<char>(e)), {});
   EXPECT_EQ(WEXITSTATUS(st), 2) << err;
   EXPECT_EQ(lines(err), 1) << err;
-  EXPECT_EQ(err.rfind("mdtrender: limit_exceeded: ", 0), 0u) << err;
+  // "mdtrender: <file>: <error>: <message>", as mdtcodec's (the file name was missing).
+  EXPECT_EQ(err.rfind("mdtrender: " + in + ": limit_exceeded: ", 0), 0u) << err;
   EXPECT_FALSE(std::filesystem::exists(dir_ + "/big.png"));
 }
 
