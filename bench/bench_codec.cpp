@@ -409,6 +409,35 @@ void register_thin() {
   }
 }
 
-const int registered = (register_all(), register_thin(), 0);
+// A long 1-D signal against a cube of the same sample count (102^3 = 1,061,208), voxel-linear
+// at 0.01 sigma: encode seconds of each and their ratio. The 1-D tree is binary, 21 levels
+// deep; its pages' record blocks are large and repetitive, where zlib level 9 took 3 of the
+// 4.3 s of the command (now level 6 from 64 KiB on: median 1.25 s in the library against the
+// cube's 0.36 s, 3.5x; it was about 9x).
+void register_long_signal() {
+  benchmark::RegisterBenchmark("BM_Codec_LongSignal/blobs_f32_1061208", [](benchmark::State& st) {
+    mdt::SynthOptions line, cube;
+    line.dims = {1, 1, 1061208};
+    cube.dims = {102, 102, 102};
+    auto a = mdt::synthesize(mdt::SynthKind::blobs, line);
+    auto b = mdt::synthesize(mdt::SynthKind::blobs, cube);
+    if (!a || !b) { st.SkipWithError("synthesis failed"); return; }
+    const mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.01, mdt::Model::voxel_linear);
+    for (auto _ : st) {
+      const auto t0 = std::chrono::steady_clock::now();
+      auto ea = mdt::encode(*a, o);
+      const auto t1 = std::chrono::steady_clock::now();
+      auto eb = mdt::encode(*b, o);
+      const auto t2 = std::chrono::steady_clock::now();
+      if (!ea || !eb) { st.SkipWithError("encode failed"); return; }
+      st.counters["line_seconds"] = std::chrono::duration<double>(t1 - t0).count();
+      st.counters["cube_seconds"] = std::chrono::duration<double>(t2 - t1).count();
+      st.counters["line_over_cube_seconds"] = st.counters["line_seconds"] / st.counters["cube_seconds"];
+      st.counters["line_ratio"] = ea->report.ratio;
+    }
+  })->Unit(benchmark::kMillisecond)->Iterations(1)->Repetitions(3);
+}
+
+const int registered = (register_all(), register_thin(), register_long_signal(), 0);
 
 }  // namespace

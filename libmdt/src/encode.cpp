@@ -770,7 +770,7 @@ struct Encoder {
     MDT_RETURN_IF_ERROR(w.coder.encode(in, po));
     out.rec_count = rec_count;
     out.rec_raw = static_cast<uint32_t>(recs.size());
-    if (rec_count > 0) out.rec_stored = zlib_deflate(recs.bytes(), o.effort == Effort::fast ? 6 : 9);
+    if (rec_count > 0) out.rec_stored = zlib_deflate(recs.bytes(), block_zlib_level(recs.bytes().size(), o.effort == Effort::fast));
     out.po = std::move(po);
     return Status::ok();
   }

@@ -453,7 +453,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
 
   ByteWriter b;
   std::vector<uint8_t> st;
-  if (!in.structure.empty()) st = zlib_deflate(in.structure, effort == Effort::fast ? 6 : 9);
+  if (!in.structure.empty()) st = zlib_deflate(in.structure, block_zlib_level(in.structure.size(), effort == Effort::fast));
   b.u8(static_cast<uint8_t>(codec));
   if (h_.version >= 2) {
     b.varint(st.size());

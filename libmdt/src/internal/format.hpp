@@ -294,6 +294,10 @@ inline OwnedRange owned_samples(const BonGeometry& g, const NodeBox& b,
 // Decompress helpers.
 Status zlib_inflate(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out);
 std::vector<uint8_t> zlib_deflate(std::span<const uint8_t> in, int level);
+// The zlib level for a page's record block or structure: 9, but 6 from 64 KiB on (level 9's
+// long match chains took 3 s on the repetitive record blocks of a long 1-D signal, for bytes
+// the lower level gives within 0.1 %), and 6 at Effort::fast.
+inline int block_zlib_level(std::size_t bytes, bool fast) { return fast || bytes >= (std::size_t{1} << 16) ? 6 : 9; }
 Status zstd_decompress(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out);
 std::vector<uint8_t> zstd_compress(std::span<const uint8_t> in, int level);
 // Highest Sample_Codec value of format-spec §7.3 (4: lzma).
