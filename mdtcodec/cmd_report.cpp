@@ -114,15 +114,17 @@ int run_report(const ReportArgs& a) {
       << "# paper%: (retained x 4 B + nodes x node_bytes) / (samples x 4 B), every node a record\n"
       << "# file%:  .mdt file bytes / native sample bytes (default layout)\n";
   char buf[256];
-  std::snprintf(buf, sizeof buf, "%-13s %6s %-10s %10s %10s %9s %11s %8s %10s %12s\n", "model",
-                "error", "codec", "nodes", "retained", "paper%", "file_bytes", "file%", "rmse/sig",
+  // nodes and retained samples are the paper accounting's (every node a record), not the file's
+  // (--json has both).
+  std::snprintf(buf, sizeof buf, "%-13s %6s %-10s %11s %14s %9s %11s %8s %10s %12s\n", "model",
+                "error", "codec", "paper_nodes", "paper_retained", "paper%", "file_bytes", "file%", "rmse/sig",
                 "maxabs/sig");
   std::cout << buf;
   for (const auto& r : rows) {
     auto pct = [](const Json& x) {
       return x.is_null() ? std::string("-") : fmt(100.0 * x.get<double>());
     };
-    std::snprintf(buf, sizeof buf, "%-13s %6s %-10s %10llu %10llu %9s %11llu %8s %10s %12s\n",
+    std::snprintf(buf, sizeof buf, "%-13s %6s %-10s %11llu %14llu %9s %11llu %8s %10s %12s\n",
                   r["model"].get<std::string>().c_str(), fmt(r["error"].get<double>()).c_str(),
                   r["codec"].get<std::string>().c_str(),
                   static_cast<unsigned long long>(r["paper_nodes"].get<uint64_t>()),

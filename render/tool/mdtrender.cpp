@@ -268,6 +268,11 @@ mdt::Result<Setup> setup(const Common& c, std::string& subject) {
                    static_cast<unsigned long long>(info.dims[static_cast<std::size_t>(axis)]), name.c_str());
     }
   }
+  // A constant volume draws as one uniform value, which the default transfer function maps to
+  // nothing: an empty image that is right, but said (it came without a word).
+  if (info.min == info.max && !c.quiet)
+    std::fprintf(stderr, "mdtrender: note: every sample is %.9g (a constant volume): the image shows no structure\n",
+                 info.min);
   // The view's own checks (zoom range, a focus inside the imaged domain) are usage errors.
   s.opt.fit_to_region = c.fit == "region";
   if (auto cam = camera_for_file(info, s.opt); !cam) {

@@ -300,6 +300,27 @@ TEST_F(MdtrenderCli, SweepJson) {
   EXPECT_LE(j["levels"][4]["nodes_drawn"].get<uint64_t>(), j["levels"][0]["nodes_drawn"].get<uint64_t>());
 }
 
+// A constant volume renders to nothing, which is right, and says why (it was silent); a 4-D
+// region whose time range leaves out 0 draws its own first step (it drew t = 0: black).
+TEST_F(MdtrenderCli, ConstantVolumeAndRegionTimeStepAreNoted) {
+  mdt::SynthOptions o;
+  o.dims = {8, 8, 8};
+  o.value = 5;
+  auto v = mdt::synthesize(mdt::SynthKind::constant, o);
+  ASSERT_TRUE(v.is_ok());
+  const std::string in = dir_ + "/c.mdt";
+  ASSERT_TRUE(mdt::encode_to_file(v.value(), mdt::EncodeOptions::lossless(), in).is_ok());
+  auto r = run(in + " -o " + dir_ + "/c.png --size 16");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(r.err, "mdtrender: note: every sample is 5 (a constant volume): the image shows no structure\n");
+  EXPECT_TRUE(run(in + " -o " + dir_ + "/c.png --size 16 -q").err.empty());
+  const auto t = file(mdt::SynthKind::blobs4d, {12, 12, 12, 8}, "t.mdt");
+  r = run(t + " -o " + dir_ + "/t.png --size 32 --region 0:12,0:12,0:12,5:7 --json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(r.err, "mdtrender: note: axis 3 drawn at index 5 of 8; --slice t=K draws another\n");
+  EXPECT_EQ(r.out.find("\"nodes_drawn\": 0,"), std::string::npos) << r.out;
+}
+
 TEST_F(MdtrenderCli, SliceOf4dFile) {
   const auto in = file(mdt::SynthKind::blobs4d, {12, 12, 12, 4}, "t.mdt");
   auto r = run(in + " -o " + dir_ + "/t.png --size 48 --slice t=2 --json");
