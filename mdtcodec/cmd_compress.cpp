@@ -134,6 +134,8 @@ int run_compress(const CompressArgs& a) {
     if (!tf) return fail(a.importance, tf.status());
     opt.importance = std::move(tf.value());
   }
+  if (kind_of(a.in) == FileKind::mdt)
+    return usage_error(a.in, "is an .mdt file: compress reads a volume (decompress it first to encode it again)");
   if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);
   // An .mdt file under a volume's name is a swapped or mistyped argument, and would pass for a
   // volume later.

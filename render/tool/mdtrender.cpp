@@ -296,7 +296,10 @@ int run_render(int argc, char** argv) {
   app.add_flag("--alpha", alpha, "write RGBA PNG (straight alpha) instead of RGB over black");
   app.add_option("--error", error, "model error threshold, relative to the data's standard deviation")
       ->check(finite_number(false));
-  app.add_option("--time-budget", budget, "allowed time in ms: picks the deepest level that fits")
+  app.add_option("--time-budget", budget,
+                 "allowed time in ms: picks the deepest level whose nodes fit at the per-node cost of a "
+                 "calibration frame (traversal and drawing; a first frame's page decodes and start-up come "
+                 "on top: --frames N times warm frames); 0 = no budget")
       ->check(finite_number(false));
   app.add_option("--frames", frames,
                  "N > 1: after the first (cold) frame, render N warm frames (decoded pages kept) and "
@@ -425,6 +428,8 @@ int run_render(int argc, char** argv) {
       if (budget > 0) {
         j["time_budget_ms"] = budget;
         j["cost_per_node_ms"] = calibration_ms_per_node;
+        // What the budget was spent on: the drawn nodes at the calibrated cost.
+        j["predicted_ms"] = calibration_ms_per_node * static_cast<double>(st.nodes_drawn);
       }
       j["renderer"] = renderer->describe();
       std::cout << j.dump(2) << "\n";

@@ -98,6 +98,8 @@ TEST(CliUsage, BadOptionValuesNameTheOption) {
     expect_usage_error(run(dir, i), "apply to .raw inputs only");
   }
   EXPECT_EQ(run(dir, {"compress", vol, out, "--format-version", "1", "--plain-tree", "-q"}).status, 0);
+  // An .mdt input is a usage error (it was a failure, status 2).
+  expect_usage_error(run(dir, {"compress", out, dir + "/again.mdt"}), "is an .mdt file");
   std::remove(out.c_str());
   expect_usage_error(run(dir, {"compress", vol, out, "--codec", "lzma"}), "--codec");
   expect_usage_error(run(dir, {"compress", vol, out, "--effort", "max"}), "--effort");
