@@ -173,7 +173,7 @@ struct Common {
   void add_to(CLI::App& app) {
     app.add_option("input", input, "input .mdt file")->required();
     app.add_option("--size", size, "image size W or WxH (pixels, default 512)");
-    app.add_option("--view", view, "view azimuth,elevation in degrees (default 30,20)");
+    app.add_option("--view", view, "view azimuth,elevation in degrees (default 30,20); at 0,0 the eye looks down -z with +x right and +y up, azimuth turns it about y towards +x, elevation raises it towards +y");
     app.add_option("--zoom", zoom,
                    "magnify the fitted view about the focus (0.01-1000, default 1); nodes off the image are clipped and their pages never decoded")
         ->check(finite_number(true))
