@@ -17,32 +17,24 @@ struct CheckArgs {
 
 int run_check(const CheckArgs& a) {
   int bad = 0;
-  if (a.json) {
-    Json files = Json::array();
-    for (const auto& f : a.files) {
-      const mdt::Status s = mdt::check_file(f);
-      if (!s.is_ok()) ++bad;
+  Json files = Json::array();
+  for (const auto& f : a.files) {
+    const mdt::Status s = mdt::check_file(f);
+    if (!s.is_ok()) ++bad;
+    if (a.json) {
       files.push_back({{"file", f},
                        {"ok", s.is_ok()},
                        {"error", s.is_ok() ? Json(nullptr) : Json(mdt::error_name(s.code()))},
                        {"message", s.is_ok() ? Json(nullptr) : Json(s.message())}});
-    }
-    print_json({{"files", files}, {"bad", bad}});
-    return std::min(bad, 125);
-  }
-  for (const auto& f : a.files) {
-    const mdt::Status s = mdt::check_file(f);
-    if (s.is_ok()) {
+    } else if (s.is_ok()) {
       if (verbosity() >= 1) std::cout << printable(f) << ": ok\n";
     } else {
-      ++bad;
       // The library names the file in some messages too: say it once.
-      std::string msg = s.message();
-      if (msg.size() > f.size() + 2 && msg.compare(0, f.size(), f) == 0 && msg.compare(f.size(), 2, ": ") == 0)
-        msg.erase(0, f.size() + 2);
+      const std::string msg = without_subject(f, s.message());
       std::cout << printable(f + ": " + mdt::error_name(s.code()) + (msg.empty() ? "" : ": " + msg)) << '\n';
     }
   }
+  if (a.json) print_json({{"files", files}, {"bad", bad}});
   std::cout << std::flush;
   return std::min(bad, 125);
 }

@@ -57,7 +57,7 @@ std::vector<std::string> option_notes(const CompressArgs& a, const mdt::EncodeRe
     out.push_back("--page-height " + std::to_string(a.page_height) + ": the tree's root height is " +
                   std::to_string(f.root_height) + ", so the pages are rooted at height " +
                   std::to_string(f.page_height));
-  if (a.record_height_opt && a.record_height_opt->count() > 0 && f.record_height != a.record_height)
+  if (given(a.record_height_opt) && f.record_height != a.record_height)
     out.push_back("--record-height " + std::to_string(a.record_height) + ": capped at the page height " +
                   std::to_string(f.page_height));
   if (a.codec != "auto") {
@@ -102,11 +102,11 @@ int run_compress(const CompressArgs& a) {
   if (!(a.page_budget >= 0 && a.page_budget <= 1000)) return usage_error("--page-budget", "must be a percentage 0..1000");
   if (a.page_budget > 0 && a.page_height > 0)
     return usage_error("--page-budget", "applies to the automatic page height only (not with --page-height)");
-  if (a.format_version < 2 && a.centred_opt && a.centred_opt->count() > 0 && a.centred_tree)
+  if (a.format_version < 2 && given(a.centred_opt) && a.centred_tree)
     return usage_error("--centred-tree", "needs format version 2 (version 1 files hold the paper's tree)");
-  if (a.cluster_opt && a.cluster_opt->count() > 0 && *model != mdt::Model::cell_linear)
+  if (given(a.cluster_opt) && *model != mdt::Model::cell_linear)
     return usage_error("--cluster", "applies to --model cell-linear only");
-  if (a.inner_product_opt && a.inner_product_opt->count() > 0 && *model == mdt::Model::cell_linear)
+  if (given(a.inner_product_opt) && *model == mdt::Model::cell_linear)
     return usage_error("--inner-product", "applies to the voxel models only (the cell model integrates over each cell)");
   opt.model = *model;
   opt.inner_product = *ip;

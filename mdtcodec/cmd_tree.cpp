@@ -24,8 +24,6 @@ struct TreeArgs {
   const CLI::Option* norm_opt = nullptr;
 };
 
-bool given(const CLI::Option* o) { return o && o->count() > 0; }
-
 int run_tree(const TreeArgs& a) {
   if (auto s = check_raw_options_apply({a.in}, a.raw); !s) return fail("--dims", s, kExitUsage);
   auto model = parse_model_option(a.model);

@@ -66,14 +66,18 @@ std::string printable(const std::string& text) {
   return mdt::Status(mdt::Error::invalid_argument, text).message();
 }
 
+std::string without_subject(const std::string& subject, std::string message) {
+  if (!subject.empty() && message.size() > subject.size() + 2 && message.compare(0, subject.size(), subject) == 0 &&
+      message.compare(subject.size(), 2, ": ") == 0)
+    message.erase(0, subject.size() + 2);
+  return message;
+}
+
 void print_error(const std::string& subject, const mdt::Status& s) {
   Progress::done_active();
   // The library names the file in its messages too: say it once ("x.nhdr: code: line 5: ...",
   // not "x.nhdr: code: x.nhdr: line 5: ...").
-  std::string msg = s.message();
-  if (!subject.empty() && msg.size() > subject.size() + 2 && msg.compare(0, subject.size(), subject) == 0 &&
-      msg.compare(subject.size(), 2, ": ") == 0)
-    msg.erase(0, subject.size() + 2);
+  const std::string msg = without_subject(subject, s.message());
   // One line, whatever the subject and message hold.
   std::cerr << printable("mdtcodec: " + subject + ": " + mdt::error_name(s.code()) + (msg.empty() ? "" : ": " + msg)) << '\n';
 }

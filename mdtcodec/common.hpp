@@ -33,6 +33,10 @@ void set_verbosity(int v);
 
 // `text` with line breaks and tabs as spaces and other control characters as \xHH.
 std::string printable(const std::string& text);
+// `message` without a leading "<subject>: " (the library names the file in some messages).
+std::string without_subject(const std::string& subject, std::string message);
+// Whether the user gave an option on the command line (not just its default).
+inline bool given(const CLI::Option* o) { return o && o->count() > 0; }
 // "mdtcodec: <subject>: <status>" on stderr, one line, printed even with -q.
 void print_error(const std::string& subject, const mdt::Status& s);
 // print_error, then return the exit status: `code`, or by default 1 (usage) for
@@ -85,11 +89,11 @@ struct RawInput {
 };
 void add_raw_options(CLI::App* cmd, RawInput& raw);
 
-// Reads a volume: .nhdr/.nrrd by header; .raw (or any name when --dims is given) as raw;
-// .mdt by decoding the whole file when allow_mdt. Messages do not repeat the path prefix.
 // invalid_argument when --dims, --type or --endian were given but none of `inputs` is read as
 // raw (a header-based volume or an .mdt file, whose own header they would silently lose to).
 mdt::Status check_raw_options_apply(const std::vector<std::string>& inputs, const RawInput& raw);
+// Reads a volume: .nhdr/.nrrd by header; .raw (or any name when --dims is given) as raw;
+// .mdt by decoding the whole file when allow_mdt. Messages do not repeat the path prefix.
 mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& raw, bool allow_mdt);
 
 struct OutputOptions {

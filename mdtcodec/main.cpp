@@ -62,7 +62,9 @@ int main(int argc, char** argv) {
       if (!known) {
         std::string names;
         for (const auto& cmd : commands) names += (names.empty() ? "" : ", ") + cmd.app->get_name();
-        std::cerr << "mdtcodec: unknown subcommand '" << argv[1] << "' (one of " << names << "; see 'mdtcodec --help')\n";
+        std::cerr << mdtcodec::printable("mdtcodec: unknown subcommand '" + std::string(argv[1]) + "' (one of " + names +
+                                         "; see 'mdtcodec --help')")
+                  << "\n";
         return mdtcodec::kExitUsage;
       }
     }
