@@ -621,7 +621,10 @@ struct Encoder {
     };
     EncodeResult one;
     MDT_RETURN_IF_ERROR(run_at(root, one));
-    const double limit = 1.15 * static_cast<double>(one.bytes.size());
+    // Pages never make a file larger than its input when one page does not (a 33x31 f32
+    // noise field: 4,036 bytes as one page, 4,387 in 6 pages, for an input of 4,092).
+    const double one_size = static_cast<double>(one.bytes.size()), native = static_cast<double>(v.byte_size());
+    const double limit = std::min(1.15 * one_size, std::max(one_size, native));
     for (int P = first; P < root; ++P) {
       MDT_RETURN_IF_ERROR(run_at(P, out));
       if (static_cast<double>(out.bytes.size()) > limit) continue;

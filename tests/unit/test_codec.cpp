@@ -342,6 +342,32 @@ TEST(Codec, AutomaticPagesCostAtMost15PercentOnSmallVolumes) {
   }
 }
 
+// Pages never make a file larger than its input when one page does not: small noise fields,
+// whose pages cost up to 15 % more than one page, are laid out as one page instead (a 33x31
+// f32 field was 4,387 bytes in 6 pages for an input of 4,092). Checked for every size of a
+// sweep whose one-page file fits in the input.
+TEST(Codec, PagesNeverMakeTheFileLargerThanItsInput) {
+  int checked = 0;
+  for (uint64_t nx = 24; nx <= 48; nx += 3)
+    for (uint64_t ny : {17u, 31u, 40u}) {
+      const std::vector<uint64_t> dims = {nx, ny};
+      Volume v = Volume::create(SampleType::f32, dims).value();
+      std::mt19937 rng(static_cast<unsigned>(nx * 100 + ny));
+      std::normal_distribution<float> noise(0, 1);
+      for (uint64_t i = 0; i < v.sample_count(); ++i) v.set(i, noise(rng));
+      mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+      auto a = mdt::encode(v, o);
+      o.page_height = 30;
+      auto one = mdt::encode(v, o);
+      ASSERT_TRUE(a.is_ok() && one.is_ok());
+      if (one->bytes.size() > v.byte_size()) continue;
+      ++checked;
+      EXPECT_LE(a->bytes.size(), v.byte_size()) << nx << "x" << ny << ": " << a->report.pages << " pages";
+      EXPECT_EQ(compare(v, decode_all(a->bytes)).max, 0.0L);
+    }
+  EXPECT_GE(checked, 10);  // the sweep still has sizes where one page fits
+}
+
 // Eight pages or more at the default height: one step finer is also laid out and kept when
 // its file is no larger (finer pages cost nothing then, and a region decode reads less).
 // Marschner-Lobb i16 96^3 at 0.01 sigma: 27 pages of 32^3, smaller than 8 of 64^3; a volume
