@@ -128,6 +128,7 @@ int info_volume(const InfoArgs& a) {
   auto vol = load_volume(a.file, a.raw, /*allow_mdt=*/false);
   if (!vol) return fail(a.file, vol.status());
   const mdt::Volume& v = vol.value();
+  if (a.pages) note(1, "note: --pages: " + a.file + " is a volume, not an .mdt file: it has no pages to list");
   const mdt::VolumeStats st = mdt::compute_stats(v);
   // NaN or Inf samples make the statistics NaN: say how many and where the first is (compress
   // refuses such a volume with the same words).

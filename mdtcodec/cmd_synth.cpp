@@ -14,7 +14,15 @@ struct SynthArgs {
   uint64_t seed = 1;
   double value = 0;
   bool gzip = false;
+  CLI::Option* seed_opt = nullptr;
+  CLI::Option* value_opt = nullptr;
 };
+
+// The kinds a seed changes (the others are pure functions of their extents and type).
+bool seeded(mdt::SynthKind k) {
+  return k == mdt::SynthKind::blobs || k == mdt::SynthKind::blobs4d || k == mdt::SynthKind::labels ||
+         k == mdt::SynthKind::noise;
+}
 
 int run_synth(const SynthArgs& a) {
   const auto kind = mdt::parse_synth_kind(a.kind);
@@ -27,6 +35,13 @@ int run_synth(const SynthArgs& a) {
   if (kind_of(a.out) != FileKind::volume && kind_of(a.out) != FileKind::raw)
     return usage_error(a.out, "the output must be " + std::string(kVolumeNames) + " or .raw");
   if (auto s = check_output_options(a.out, a.gzip); !s) return fail(a.gzip ? "--gzip" : a.out, s, kExitUsage);
+  // An option the kind does not use is said, not silently dropped.
+  if (given(a.seed_opt) && !seeded(*kind))
+    note(1, "note: --seed: " + std::string(mdt::synth_kind_name(*kind)) +
+                " has no seed (blobs, blobs4d, labels and noise have one); the volume is the same for every seed");
+  if (given(a.value_opt) && *kind != mdt::SynthKind::constant)
+    note(1, "note: --value: only 'constant' takes a value; " + std::string(mdt::synth_kind_name(*kind)) +
+                " does not use it");
   mdt::SynthOptions opt;
   opt.dims = a.size;
   // One extent means a cube: N^3, or N^4 for the 4-D time series.
@@ -49,14 +64,14 @@ int run_synth(const SynthArgs& a) {
   OutputOptions out;
   out.gzip = a.gzip;
   if (auto s = save_volume(vol.value(), a.out, out); !s) return fail(a.out, s);
-  Summary()
-      .add("kind", mdt::synth_kind_name(*kind))
+  Summary sum;
+  sum.add("kind", mdt::synth_kind_name(*kind))
       .add("out", a.out)
       .add("dims", dims_string(vol->dims()))
       .add("type", mdt::sample_type_name(vol->type()))
-      .add("bytes", uint64_t{vol->byte_size()})
-      .add("seed", a.seed)
-      .print();
+      .add("bytes", uint64_t{vol->byte_size()});
+  if (seeded(*kind)) sum.add("seed", a.seed);
+  sum.print();
   return kExitOk;
 }
 
@@ -77,8 +92,9 @@ Command add_synth(CLI::App& app) {
       ->required();
   c->add_option("--type", a->type, "Sample type: u8 i8 u16 i16 u32 i32 f32 f64")
       ->capture_default_str();
-  c->add_option("--seed", a->seed, "Seed of the seeded kinds")->capture_default_str();
-  c->add_option("--value", a->value, "constant: the value")->capture_default_str();
+  a->seed_opt = c->add_option("--seed", a->seed, "Seed of the seeded kinds: blobs, blobs4d, labels, noise")
+                    ->capture_default_str();
+  a->value_opt = c->add_option("--value", a->value, "constant: the value")->capture_default_str();
   c->add_flag("--gzip", a->gzip, "Compressed output: NRRD gzip encoding, MetaImage CompressedData, TIFF Deflate (for NIfTI, name it .nii.gz)");
   return {c, [a] { return run_synth(*a); }};
 }

@@ -247,7 +247,12 @@ mdt::Result<Setup> setup(const Common& c, std::string& subject) {
   }
   const mdt::FileInfo& info = s.reader.info();
   mdt::TraversalOptions& t = s.opt.traversal;
+  if (c.fit == "region" && c.region.empty()) throw UsageError{"--fit region: give the region with --region"};
   t.use_importance = c.importance;
+  // A file pruned without importance stores 255 in every node: the weights change nothing.
+  if (c.importance && !info.importance_weighted && !c.quiet)
+    std::fprintf(stderr, "mdtrender: note: the file stores no importance (it was compressed without --importance): "
+                         "--importance changes nothing\n");
   t.coverage_pixels = c.coverage;
   t.max_depth = c.max_depth;
   t.threads = c.threads;

@@ -273,6 +273,26 @@ TEST(CliCodec, CappedHeightsAreNoted) {
   EXPECT_EQ(r.err.find("note:"), std::string::npos) << r.err;
 }
 
+// synth options a kind does not use, and info --pages on a volume, are noted (they were
+// silently dropped); the summary gives a seed only for the kinds that have one.
+TEST(CliCodec, OptionsThatCannotActAreNoted) {
+  const auto dir = mdt_test::temp_dir();
+  auto r = run(dir, {"synth", "ramp", dir + "/r.nhdr", "--size", "8", "--seed", "4"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find("note: --seed: ramp has no seed"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("seed="), std::string::npos) << r.err;
+  r = run(dir, {"synth", "noise", dir + "/n.nhdr", "--size", "8", "--seed", "4"});
+  EXPECT_EQ(r.err.find("note:"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("seed=4"), std::string::npos) << r.err;
+  r = run(dir, {"synth", "blobs", dir + "/b.nhdr", "--size", "8", "--value", "3"});
+  EXPECT_NE(r.err.find("note: --value: only 'constant' takes a value"), std::string::npos) << r.err;
+  EXPECT_TRUE(run(dir, {"synth", "ramp", dir + "/r.nhdr", "--size", "8", "--seed", "4", "-q"}).err.empty());
+  r = run(dir, {"info", dir + "/r.nhdr", "--pages"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find("note: --pages: " + dir + "/r.nhdr is a volume, not an .mdt file"), std::string::npos) << r.err;
+  EXPECT_NE(r.out.find("kind:"), std::string::npos) << r.out;
+}
+
 // -T/--threads encodes pages on worker threads; the file does not depend on the count.
 TEST(CliCodec, ThreadsGiveTheSameFile) {
   const auto dir = mdt_test::temp_dir();

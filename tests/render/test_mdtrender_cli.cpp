@@ -321,6 +321,22 @@ TEST_F(MdtrenderCli, ConstantVolumeAndRegionTimeStepAreNoted) {
   EXPECT_EQ(r.out.find("\"nodes_drawn\": 0,"), std::string::npos) << r.out;
 }
 
+// Options that cannot act are said: --importance on a file pruned without importance (every
+// node stores 255) is a note, --fit region without a region a usage error (both were silent).
+TEST_F(MdtrenderCli, OptionsThatCannotActAreSaid) {
+  const auto in = file(mdt::SynthKind::blobs, {12, 12, 12}, "b.mdt");
+  auto r = run(in + " -o " + dir_ + "/b.png --size 16 --importance");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(r.err, "mdtrender: note: the file stores no importance (it was compressed without --importance): "
+                   "--importance changes nothing\n");
+  EXPECT_TRUE(run(in + " -o " + dir_ + "/b.png --size 16 --importance -q").err.empty());
+  r = run(in + " -o " + dir_ + "/f.png --size 16 --fit region");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_EQ(r.err, "mdtrender: --fit region: give the region with --region\n");
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/f.png"));
+  EXPECT_EQ(run(in + " -o " + dir_ + "/f.png --size 16 --fit region --region 0:6 -q").code, 0);
+}
+
 TEST_F(MdtrenderCli, SliceOf4dFile) {
   const auto in = file(mdt::SynthKind::blobs4d, {12, 12, 12, 4}, "t.mdt");
   auto r = run(in + " -o " + dir_ + "/t.png --size 48 --slice t=2 --json");
