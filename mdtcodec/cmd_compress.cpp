@@ -57,7 +57,7 @@ std::vector<std::string> option_notes(const CompressArgs& a, const mdt::EncodeRe
     out.push_back("--page-height " + std::to_string(a.page_height) + ": the tree's root height is " +
                   std::to_string(f.root_height) + ", so the pages are rooted at height " +
                   std::to_string(f.page_height));
-  if (given(a.record_height_opt) && f.record_height != a.record_height)
+  if (given(a.record_height_opt) && a.record_height > 0 && f.record_height != a.record_height)
     out.push_back("--record-height " + std::to_string(a.record_height) + ": capped at the page height " +
                   std::to_string(f.page_height));
   if (a.codec != "auto") {
@@ -261,8 +261,12 @@ Command add_compress(CLI::App& app) {
                  "Retained-sample codec: auto | plain | predictive | context (exact integer pages of at most 256 values)")
       ->check(CLI::IsMember({"auto", "plain", "predictive", "context"}))
       ->capture_default_str();
-  a->record_height_opt = c->add_option("--record-height", a->record_height, "Full node records for heights >= H")
-      ->capture_default_str();
+  a->record_height_opt =
+      c->add_option("--record-height", a->record_height,
+                    "Full node records for heights >= H (0 = automatic: 4, or only above the pages where records "
+                    "inside them would keep a small volume from finer pages)")
+          ->check(CLI::Range(0, 30))
+          ->capture_default_str();
   c->add_option("--lzma-preset", a->lzma_preset,
                 "Exactly coded pages also try LZMA2 at this preset, 0-9 (-1 = never: about 3x faster lossless encodes, 10-25 % larger on some volumes)")
       ->check(CLI::Range(-1, 9));

@@ -99,8 +99,8 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   if (o.cluster != 27 && o.cluster != 125)
     return {Error::invalid_argument, "cluster must be 27 or 125"};
   // The record height is capped at the page height (and both at the root height).
-  if (o.record_height < 1 || o.record_height > 30 || o.page_height < 0 || o.page_height > 30)
-    return {Error::invalid_argument, "need 1 <= record height <= 30 and 0 <= page height <= 30 (0 = automatic)"};
+  if (o.record_height < 0 || o.record_height > 30 || o.page_height < 0 || o.page_height > 30)
+    return {Error::invalid_argument, "need 0 <= record height <= 30 and 0 <= page height <= 30 (0 = automatic)"};
   if (o.format_version < 1 || o.format_version > kFormatVersion)
     return {Error::invalid_argument, "format version must be 1.." + std::to_string(kFormatVersion)};
   if (!(o.page_budget >= 0 && o.page_budget <= 10))
@@ -187,9 +187,12 @@ struct Encoder {
   // Lossless floats holding a negative zero: a model's value compares equal to -0.0 but
   // decodes as +0.0, so a leaf over such a sample would not be bit-exact (decoded_ok).
   bool negative_zeros = false;
+  // EncodeOptions::record_height, 0 (automatic) taken as kDefaultRecordHeight.
+  const int record_height;
 
   Encoder(const Volume& vol, const EncodeOptions& opt, ProgressShare pr)
-      : v(vol), o(opt), progress(pr), page_progress(pr.part(kProgressPruned, 1)) {}
+      : v(vol), o(opt), progress(pr), page_progress(pr.part(kProgressPruned, 1)),
+        record_height(opt.record_height == 0 ? kDefaultRecordHeight : opt.record_height) {}
 
   double weight(const TreeNode& n) const {
     return o.importance ? static_cast<double>(n.importance) / 255.0 : 1.0;
@@ -513,9 +516,9 @@ struct Encoder {
     h.coef_type = coefficient_type(o.model, v.type());
     h.root_height = g.root_height();
     int P = o.page_height;
-    if (P == 0) P = auto_page_height(g, o.record_height);
+    if (P == 0) P = auto_page_height(g, record_height);
     h.page_height = std::min(P, h.root_height);
-    h.record_height = std::min(o.record_height, h.page_height);
+    h.record_height = std::min(record_height, h.page_height);
     h.prune_height = (o.model == Model::cell_linear && o.cluster == 125) ? 2 : 1;
     h.flags = (o.importance ? kHeaderFlagImportance : 0) | (centred ? kHeaderFlagCentred : 0);
     // A region or depth limit makes leaves that may miss the bound: the file says so (version 2).
@@ -577,7 +580,7 @@ struct Encoder {
     std::vector<uint8_t> best_state = state;
     for (int P = h.page_height - 1; P >= 2; --P) {
       h.page_height = P;
-      h.record_height = std::min(o.record_height, P);
+      h.record_height = std::min(record_height, P);
       rep = base;
       state = state0;
       EncodeResult r;
@@ -611,10 +614,10 @@ struct Encoder {
     const int first = h.page_height, root = h.root_height;
     const ProgressShare pages = page_progress;
     int runs = 0;
-    auto run_at = [&](int P, EncodeResult& r) {
+    auto run_at = [&](int P, EncodeResult& r, bool records_above_pages = false) {
       page_progress = pages.run(runs++);
       h.page_height = P;
-      h.record_height = std::min(o.record_height, P);
+      h.record_height = records_above_pages ? P : std::min(record_height, P);
       rep = base;
       state = state0;
       return layout(r);
@@ -627,6 +630,19 @@ struct Encoder {
     const double limit = std::min(1.15 * one_size, std::max(one_size, native));
     for (int P = first; P < root; ++P) {
       MDT_RETURN_IF_ERROR(run_at(P, out));
+      // An automatic record height also tries these pages with records only above them
+      // (H = P) before coarser pages: in-page records cost more in eight small pages than in
+      // one (bolt lossless: 25,787 bytes in 8 pages with H = 4, 24,582 with H = 8 pages' own
+      // height, 21,849 as one page), and finer pages keep region decodes small.
+      bool above = false;
+      if (static_cast<double>(out.bytes.size()) > limit && o.record_height == 0 && h.record_height < P) {
+        EncodeResult r;
+        MDT_RETURN_IF_ERROR(run_at(P, r, true));
+        if (static_cast<double>(r.bytes.size()) <= limit) {
+          out = std::move(r);
+          above = true;
+        }
+      }
       if (static_cast<double>(out.bytes.size()) > limit) continue;
       if (P != first || P - 1 < 1) return Status::ok();
       const bool few = rep.pages < kFewPages;
@@ -634,7 +650,7 @@ struct Encoder {
       EncodeReport kept_rep = rep;
       std::vector<uint8_t> kept_state = state;
       EncodeResult finer;
-      MDT_RETURN_IF_ERROR(run_at(P - 1, finer));
+      MDT_RETURN_IF_ERROR(run_at(P - 1, finer, above));
       if (static_cast<double>(finer.bytes.size()) <= limit && (few || finer.bytes.size() <= out.bytes.size())) {
         out = std::move(finer);
         return Status::ok();

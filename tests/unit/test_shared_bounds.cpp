@@ -61,6 +61,39 @@ INSTANTIATE_TEST_SUITE_P(Volumes, SharedBounds,
                          ::testing::Values("ironProt", "neghip", "bolt", "embryo", "headsq_quarter",
                                            "HeadMRVolume", "hydrogen", "foot", "frogtissue_crop"));
 
+// The automatic record height: bolt's eight 64^3 pages cost more than the 15 % page budget
+// with records inside them (H = 4: 25,787 bytes against 21,849 as one page), so it used to be
+// one page, which a 1/8 region decode reads whole. With records only above the pages (H = P)
+// the eight pages fit the budget; an explicit --record-height 4 keeps the old layout.
+TEST(SharedData, AutomaticRecordHeightLetsBoltHavePages) {
+  MDT_REQUIRE_SHARED_DATA();
+  auto v = mdt::read_nrrd(mdt_test::shared_data_dir() + "/bolt.nhdr");
+  ASSERT_TRUE(v.is_ok()) << v.status().to_string();
+  mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+  auto a = mdt::encode(v.value(), o);
+  o.page_height = 30;
+  auto one = mdt::encode(v.value(), o);
+  o.page_height = 0;
+  o.record_height = 4;
+  auto four = mdt::encode(v.value(), o);
+  ASSERT_TRUE(a.is_ok() && one.is_ok() && four.is_ok());
+  const mdt::FileInfo fa = mdt::Reader::open_memory(a->bytes)->info();
+  EXPECT_EQ(a->report.pages, 8u);
+  EXPECT_EQ(fa.record_height, fa.page_height);
+  EXPECT_LE(static_cast<double>(a->bytes.size()), 1.15 * static_cast<double>(one->bytes.size()));
+  EXPECT_EQ(four->report.pages, 1u);
+  EXPECT_EQ(mdt::Reader::open_memory(four->bytes)->info().record_height, 4);
+  auto d = mdt::Reader::open_memory(a->bytes)->decode();
+  ASSERT_TRUE(d.is_ok()) << d.status().to_string();
+  EXPECT_EQ(std::memcmp(d->data(), v->data(), v->byte_size()), 0);
+  // A 1/8 region reads one page, not the file.
+  mdt::DecodeOptions r;
+  r.region = mdt::Region{{0, 0, 0}, {35, 61, 33}};  // [0, n/2) on every axis
+  auto rd = mdt::Reader::open_memory(a->bytes);
+  ASSERT_TRUE(rd->decode(r).is_ok());
+  EXPECT_LT(static_cast<double>(rd->stats().bytes_read), 0.3 * static_cast<double>(a->bytes.size()));
+}
+
 // The decode-oriented setting (symbol streams, no LZMA2) keeps the context codec only where
 // few samples are new values: on the noisy embryo scan, where balanced picks it for most
 // pages (and decodes about 2x slower for it), it leaves those pages to the faster decoders;

@@ -81,6 +81,10 @@ const char* effort_name(Effort e) noexcept;
 enum class Entropy : uint8_t { auto_select = 0, range = 1, streams = 2 };
 const char* entropy_name(Entropy e) noexcept;
 
+// The record height of EncodeOptions::record_height = 0. 4 by measurement: on the shared
+// volumes H = 3 files are 3-14 % larger (bench BM_Codec_RecordHeight).
+inline constexpr int kDefaultRecordHeight = 4;
+
 struct EncodeOptions {
   Model model = Model::voxel_mean;
   InnerProduct inner_product = InnerProduct::grid_sum;
@@ -102,10 +106,11 @@ struct EncodeOptions {
   uint64_t max_bytes = 0;
   int cluster = 27;                              // cell model: 27 (height 1) or 125 (height 2)
   CodecChoice codec = CodecChoice::auto_select;
-  // H: full node records for heights >= H (1 = every node, the paper). 4 by measurement:
-  // on the shared volumes H = 3 files are 3-14 % larger (bench BM_Codec_RecordHeight).
-  // Capped at the page height.
-  int record_height = 4;
+  // H: full node records for heights >= H (1 = every node, the paper), capped at the page
+  // height. 0 = automatic: kDefaultRecordHeight, except where the automatic page search
+  // (below) would reject a page height with records inside its pages: it then also tries those
+  // pages with records only above them (H = P) before coarser pages.
+  int record_height = 0;
   // P >= H: pages are subtrees rooted at height P. 0 = automatic: pages of about 2^18
   // samples (64^3 in 3-D, measured as the best size / random-access trade on our volumes):
   // from floor(18/k), P is raised while a page would hold fewer than 2^17 of the volume's
