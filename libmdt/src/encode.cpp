@@ -869,17 +869,9 @@ struct Encoder {
       c.entropy = o.entropy;
       return w;
     };
-    // One page, from the node states below its root (which only it changes): the pruned
-    // encode and, where allowed, the unpruned candidate. `removed`: the leaves it dropped.
-    auto encode_page = [&](const Item& pr, PageWork& w, PageBuilt& pb, uint64_t& removed) -> Status {
+    // Candidate B of a page: see encode_page.
+    auto try_unpruned_page = [&](const Item& pr, PageWork& w, PageBuilt& pb, uint64_t& removed) -> Status {
       PageCoder& coder = w.coder;
-      if (only_unpruned) removed += unprune(pr, nullptr);
-      MDT_RETURN_IF_ERROR(build_page(pr, w, pb));
-      // fast tries the unpruned page only where the context codec won: on label maps its
-      // raster pass codes uniform regions for almost nothing, cheaper than their leaves, and
-      // it is fast enough to run twice.
-      const bool context_retry = unprune_ok && o.effort == Effort::fast && pb.po.codec == SampleCodec::context;
-      if (!try_unpruned && !context_retry) return Status::ok();
       // Candidate B: the page without leaves below its root, every sample left to the
       // sample codec. Interpolating predictors do better on smooth fields than a leaf's
       // constant, and leaf bits and models cost bytes: keep whichever page is smaller.
@@ -907,6 +899,41 @@ struct Encoder {
         }
       }
       for (const auto& [i, st] : saved) state[i] = st;
+      return Status::ok();
+    };
+    // One page, from the node states below its root (which only it changes): the pruned
+    // encode and, where allowed, the unpruned candidate (B) and the exact context candidate
+    // (C). `removed`: the leaves it dropped.
+    auto encode_page = [&](const Item& pr, PageWork& w, PageBuilt& pb, uint64_t& removed) -> Status {
+      PageCoder& coder = w.coder;
+      if (only_unpruned) removed += unprune(pr, nullptr);
+      MDT_RETURN_IF_ERROR(build_page(pr, w, pb));
+      // fast tries the unpruned page only where the context codec won: on label maps its
+      // raster pass codes uniform regions for almost nothing, cheaper than their leaves, and
+      // it is fast enough to run twice.
+      const bool context_retry = unprune_ok && o.effort == Effort::fast && pb.po.codec == SampleCodec::context;
+      if (try_unpruned || context_retry) MDT_RETURN_IF_ERROR(try_unpruned_page(pr, w, pb, removed));
+      // Candidate C, lossy integer pages (a bound of 1 or more): the page as a lossless file
+      // codes it, every sample exact in the context codec. Exact samples meet any bound, and on a
+      // label map that is smaller than any lossy coding: frogtissue_crop was 57,232 bytes
+      // lossless but 122,378 at 0.3 sigma, where the predictor's bins of 3 labels cost more
+      // than the context codec's "equal to which neighbour".
+      if (unprune_ok && !is_float(h.type) && !(eps < 1) && o.codec == CodecChoice::auto_select &&
+          pb.po.codec != SampleCodec::context) {
+        std::vector<std::pair<std::size_t, uint8_t>> saved;
+        const uint64_t leaves_in_page = unprune(pr, &saved);
+        PageBuilt pc;
+        coder.only = SampleCodec::context;
+        const Status built = build_page(pr, w, pc);
+        coder.only.reset();
+        MDT_RETURN_IF_ERROR(built);
+        if (pc.po.codec == SampleCodec::context && pc.bytes() < pb.bytes()) {
+          pb = std::move(pc);
+          removed += leaves_in_page;
+          return Status::ok();
+        }
+        for (const auto& [i, st] : saved) state[i] = st;
+      }
       return Status::ok();
     };
     // Pages are independent: with threads, each worker takes the next page not yet taken.

@@ -331,6 +331,12 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
             SampleCodec::context) &&
       chosen.size() * 8 < unknown)
     search = false;
+  // Lossy integer pages (a bound of 1 or more) code with the context codec only when the
+  // encoder asks for it (its exact candidate, encode.cpp): it stores the samples exactly, which
+  // meets every bound. With fast's budget of new values, so that it gives up early on scans.
+  if (search && unknown > 0 && !exact && is_int && only && *only == SampleCodec::context)
+    offer(context_encode(h_.type, gdims, grid.data(), known.data(), unknown, nullptr, unknown / kContextFastNewShare),
+          SampleCodec::context);
   // best tries plain first (the predictor must beat it); the cheaper efforts try the
   // predictor first and plain only when a fast probe says it may win.
   if (search && unknown > 0 && want_lz && !searching) offer(plain_at(zstd_level), lz_codec);

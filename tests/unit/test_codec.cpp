@@ -368,6 +368,31 @@ TEST(Codec, PagesNeverMakeTheFileLargerThanItsInput) {
   EXPECT_GE(checked, 10);  // the sweep still has sizes where one page fits
 }
 
+// A looser bound never costs a label map more than its lossless file: lossy integer pages
+// also try the exact context-coded page, which meets any bound (a 96^3 label map was 7,468
+// bytes lossless but 16,378 at 0.3 sigma, where the predictor's bins of 3 labels lose).
+TEST(Codec, LooserBoundsNeverMakeALabelMapLarger) {
+  mdt::SynthOptions so;
+  so.dims = {96, 96, 96};
+  so.type = SampleType::u8;
+  const Volume v = mdt::synthesize(mdt::SynthKind::labels, so).value();
+  for (mdt::Effort effort : {mdt::Effort::fast, mdt::Effort::balanced}) {
+    mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+    o.effort = effort;
+    auto lossless = mdt::encode(v, o);
+    ASSERT_TRUE(lossless.is_ok());
+    for (double err : {0.3, 1.0, 2.0}) {
+      SCOPED_TRACE("error " + std::to_string(err));
+      o.error = err;
+      auto a = mdt::encode(v, o);
+      ASSERT_TRUE(a.is_ok());
+      ASSERT_GE(a->report.eps, 1.0);  // a lossy bound for integers
+      EXPECT_LE(a->bytes.size(), lossless->bytes.size() + lossless->bytes.size() / 100);
+      EXPECT_LE(compare(v, decode_all(a->bytes)).max, static_cast<long double>(a->report.eps));
+    }
+  }
+}
+
 // Eight pages or more at the default height: one step finer is also laid out and kept when
 // its file is no larger (finer pages cost nothing then, and a region decode reads less).
 // Marschner-Lobb i16 96^3 at 0.01 sigma: 27 pages of 32^3, smaller than 8 of 64^3; a volume
