@@ -302,9 +302,9 @@ int run_render(int argc, char** argv) {
   app.add_option("--error", error, "model error threshold, relative to the data's standard deviation")
       ->check(finite_number(false));
   app.add_option("--time-budget", budget,
-                 "allowed time in ms: picks the deepest level whose nodes fit at the per-node cost of a "
-                 "calibration frame (traversal and drawing; a first frame's page decodes and start-up come "
-                 "on top: --frames N times warm frames); 0 = no budget")
+                 "allowed time in ms: picks the deepest level that fits at a frame's fixed and per-node costs, "
+                 "measured on calibration frames (traversal and drawing; a first frame's page decodes and "
+                 "start-up come on top: --frames N times warm frames); 0 = no budget")
       ->check(finite_number(false));
   app.add_option("--frames", frames,
                  "N > 1: after the first (cold) frame, render N warm frames (decoded pages kept) and "
@@ -350,22 +350,53 @@ int run_render(int argc, char** argv) {
     auto renderer = Renderer::create();
     if (!renderer) return fail(renderer.status().to_string());
     renderer->set_opacity_mode(c.opacity == "per-vertex" ? OpacityMode::per_vertex : OpacityMode::per_fragment);
-    double calibration_ms_per_node = 0;
+    double calibration_ms_per_node = 0, calibration_fixed_ms = 0;
     if (budget > 0) {
-      // Calibrate the per-node cost on this machine with one frame at a moderate depth
-      // (it also serves as the warm-up frame), then let traversal pick the depth.
+      // Calibrate on this machine: a frame costs a fixed part (clearing, reading back the
+      // image) plus a part per drawn node. Two warm frames at different depths (after a cold
+      // one that decodes their pages) separate the two; a single frame's time over its few
+      // nodes charged the fixed part to them, 3-30x the real cost per node, and picked far too
+      // shallow a depth. The traversal then spends the budget less the fixed part on nodes.
+      // Deeper nodes are smaller and cost less each, so the estimate errs on the safe side for
+      // the levels below the calibrated ones (HeadMRVolume's finest level: 3.6x its real cost).
       RenderOptions cal = s->opt;
-      cal.traversal.max_depth = std::max(1, s->reader.info().root_height - 2);
-      if (s->opt.traversal.max_depth >= 0) cal.traversal.max_depth = std::min(cal.traversal.max_depth, s->opt.traversal.max_depth);
+      const int deep = std::max(1, s->reader.info().root_height - 2);
+      cal.traversal.max_depth = s->opt.traversal.max_depth >= 0 ? std::min(deep, s->opt.traversal.max_depth) : deep;
+      cal.traversal.keep_page_cache = false;
       auto r = render_file(*renderer, s->reader, cal);
       if (!r) return fail_on(c.input, r.status());
-      calibration_ms_per_node = r->stats.render_ms / static_cast<double>(std::max<uint64_t>(1, r->stats.nodes_drawn));
-      s->opt.traversal.time_budget_ms = budget;
-      s->opt.traversal.cost_per_node_ms = calibration_ms_per_node;
+      cal.traversal.keep_page_cache = true;
+      auto time_at = [&](int depth, double& ms, double& nodes) -> mdt::Status {
+        cal.traversal.max_depth = depth;
+        std::vector<double> t;
+        for (int i = 0; i < 3; ++i) {
+          auto f = render_file(*renderer, s->reader, cal);
+          if (!f) return f.status();
+          t.push_back(f->stats.render_ms);
+          nodes = static_cast<double>(f->stats.nodes_drawn);
+        }
+        std::sort(t.begin(), t.end());
+        ms = t[1];
+        return mdt::Status::ok();
+      };
+      double ms_deep = 0, n_deep = 0, ms_shallow = 0, n_shallow = 0;
+      const int deep_depth = cal.traversal.max_depth;
+      if (auto st = time_at(deep_depth, ms_deep, n_deep); !st) return fail_on(c.input, st);
+      if (auto st = time_at(std::max(0, deep_depth - 1), ms_shallow, n_shallow); !st) return fail_on(c.input, st);
+      if (n_deep > n_shallow && ms_deep > ms_shallow) {
+        calibration_ms_per_node = (ms_deep - ms_shallow) / (n_deep - n_shallow);
+        calibration_fixed_ms = std::max(0.0, ms_deep - calibration_ms_per_node * n_deep);
+      } else {
+        calibration_ms_per_node = ms_deep / std::max(1.0, n_deep);
+      }
+      // A budget below the fixed part draws depth 0 (what the traversal picks when nothing fits).
+      s->opt.traversal.time_budget_ms = std::max(budget - calibration_fixed_ms, 1e-9);
+      s->opt.traversal.cost_per_node_ms = std::max(calibration_ms_per_node, 1e-12);
     }
-    // With --frames the first (cold) frame keeps the pages it decodes, so the frames after it
-    // time traversal and drawing only, as the sweep does.
-    if (frames > 1) s->opt.traversal.keep_page_cache = true;
+    // The first frame is cold (the page cache dropped first, whatever calibration decoded);
+    // with --frames the frames after it keep its pages, so they time traversal and drawing only,
+    // as the sweep does.
+    s->opt.traversal.keep_page_cache = false;
     auto r = render_file(*renderer, s->reader, s->opt);
     if (!r) return fail_on(c.input, r.status());
     const double cold_ms = r->stats.render_ms;
@@ -374,6 +405,7 @@ int run_render(int argc, char** argv) {
       // The image is the last frame's (identical: rendering is deterministic).
       std::vector<double> ms;
       RenderResult f;
+      s->opt.traversal.keep_page_cache = true;
       for (int i = 0; i < frames; ++i) {
         if (auto st = render_file(*renderer, s->reader, s->opt, f); !st) return fail_on(c.input, st);
         ms.push_back(f.stats.render_ms);
@@ -433,8 +465,9 @@ int run_render(int argc, char** argv) {
       if (budget > 0) {
         j["time_budget_ms"] = budget;
         j["cost_per_node_ms"] = calibration_ms_per_node;
-        // What the budget was spent on: the drawn nodes at the calibrated cost.
-        j["predicted_ms"] = calibration_ms_per_node * static_cast<double>(st.nodes_drawn);
+        j["fixed_ms"] = calibration_fixed_ms;
+        // What the budget was spent on: the fixed part and the drawn nodes at the calibrated cost.
+        j["predicted_ms"] = calibration_fixed_ms + calibration_ms_per_node * static_cast<double>(st.nodes_drawn);
       }
       j["renderer"] = renderer->describe();
       std::cout << j.dump(2) << "\n";

@@ -92,6 +92,17 @@ TEST_F(MdtrenderCli, RendersWithJsonSummary) {
   r = run(in + " -o " + dir_ + "/budget.png --size 32 --time-budget 5 --json");
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_GE(nlohmann::json::parse(r.out)["max_depth_used"].get<int>(), 0);
+  // The calibration separates a frame's fixed part from its per-node cost, and the depth drawn
+  // is predicted to fit (or is the root's); with --frames the first frame is cold whatever the
+  // calibration decoded (it reported no pages).
+  r = run(in + " -o " + dir_ + "/budget.png --size 32 --time-budget 5 --frames 3 --json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto jb = nlohmann::json::parse(r.out);
+  EXPECT_GE(jb["fixed_ms"].get<double>(), 0.0);
+  EXPECT_GT(jb["cost_per_node_ms"].get<double>(), 0.0);
+  EXPECT_TRUE(jb["predicted_ms"].get<double>() <= 5.0 || jb["max_depth_used"].get<int>() == 0) << r.out;
+  EXPECT_GT(jb["pages_decoded"].get<uint64_t>(), 0u) << r.out;
+  EXPECT_GT(jb["bytes_read"].get<uint64_t>(), 0u) << r.out;
   // --zoom and --focus reach the JSON; a close-up of one corner decodes fewer bytes.
   r = run(in + " -o " + dir_ + "/z.png --size 64 --zoom 4 --focus 2,,3 --json");
   ASSERT_EQ(r.code, 0) << r.err;
