@@ -45,7 +45,7 @@ int main(int argc, char** argv) {
   }
   const std::string dir = argv[1];
   std::ostringstream valid_manifest, invalid_manifest;
-  valid_manifest << "# file fnv1a64-of-decoded-samples (little-endian, x fastest) dims type\n";
+  valid_manifest << "# file fnv1a64-of-decoded-samples (little-endian, x fastest)\n";
   for (const auto& c : mdt_conf::valid_cases()) {
     mdt::Volume v = synth(c.kind, c.dims, c.type);
     mdt_conf::apply_frame(c, v);
@@ -111,7 +111,7 @@ int main(int argc, char** argv) {
   row(96, 16, "Spacing[0..1] = 1.0, 1.0");
   row(160, 8, "Norm_Q = +inf");
   row(168, 16, "Error_Threshold = 0, Error_Bound = 0");
-  row(184, 32, "Sigma, Min = 1, Max = 9, Mean = 6.25");
+  row(184, 32, "Sigma, Min = 1, Max = 9, Mean = 6.375 (102 / 16)");
   row(216, 8, "Top_Node_Count = 1");
   row(224, 8, "Page_Count = 1");
   row(232, 8, "Section_Table_Offset = 256");
