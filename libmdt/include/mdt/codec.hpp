@@ -197,7 +197,10 @@ struct EncodeResult {
   EncodeReport report;
 };
 
-// Encodes a volume. Errors: invalid_argument (options), non_finite_sample.
+// Encodes a volume. Errors: invalid_argument (options), non_finite_sample, and unsupported
+// where a node's coefficients or nodal error exceed the float range they are stored in (f32,
+// format-spec errata E1): samples spanning more than about 3.4e38 (finite f32 data near both
+// limits under the L-infinity norm, f64 data beyond them), even for a lossless file.
 Result<EncodeResult> encode(const Volume& v, const EncodeOptions& opt);
 // Encodes and writes `path` atomically.
 Result<EncodeReport> encode_to_file(const Volume& v, const EncodeOptions& opt, const std::string& path);
