@@ -119,9 +119,7 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   // a corner decoded with errors of 248).
   if (o.format_version < 2 && (o.region || o.max_depth >= 0))
     return {Error::invalid_argument, "a region or maximum depth needs format version 2, whose header records that the bound is limited"};
-  if (o.region && (static_cast<int>(o.region->lo.size()) > v.rank() ||
-                   o.region->lo.size() != o.region->hi.size()))
-    return {Error::invalid_argument, "region has more axes than the volume"};
+  if (o.region) MDT_RETURN_IF_ERROR(check_region(*o.region, v.dims()));
   return Status::ok();
 }
 

@@ -966,13 +966,24 @@ Result<Region> Region::parse(std::string_view text, int rank) {
 Result<Region> Region::parse(std::string_view text, std::span<const uint64_t> dims) {
   auto r = parse(text, static_cast<int>(dims.size()));
   if (!r) return r;
-  static const char* const names[] = {"x", "y", "z", "t"};
-  for (std::size_t j = 0; j < r->lo.size(); ++j)
-    if (r->hi[j] > dims[j])
-      return Status(Error::invalid_argument, std::string("region ") + (j < 4 ? names[j] : ("axis " + num(j)).c_str()) +
-                                                 " range " + num(r->lo[j]) + ":" + num(r->hi[j]) +
-                                                 " exceeds the extent " + num(dims[j]));
+  MDT_RETURN_IF_ERROR(check_region(r.value(), dims));
   return r;
+}
+
+Status check_region(const Region& r, std::span<const uint64_t> dims) {
+  if (r.lo.size() != r.hi.size())
+    return {Error::invalid_argument, "region lo and hi differ in length (" + num(r.lo.size()) + " and " +
+                                         num(r.hi.size()) + "): they need one entry per axis"};
+  if (r.lo.size() > dims.size())
+    return {Error::invalid_argument, "region has " + num(r.lo.size()) + " axes, the volume " + num(dims.size())};
+  static const char* const names[] = {"x", "y", "z", "t"};
+  for (std::size_t j = 0; j < r.lo.size(); ++j) {
+    const std::string range = std::string("region ") + (j < 4 ? names[j] : "axis " + num(j)) + " range " +
+                              num(r.lo[j]) + ":" + num(r.hi[j]);
+    if (r.lo[j] >= r.hi[j]) return {Error::invalid_argument, range + " is empty"};
+    if (r.hi[j] > dims[j]) return {Error::invalid_argument, range + " exceeds the extent " + num(dims[j])};
+  }
+  return Status::ok();
 }
 
 Result<Volume> Reader::decode(const DecodeOptions& opt) {
@@ -988,10 +999,8 @@ Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
   std::array<uint64_t, kMaxDims> lo{}, hi{};
   for (int j = 0; j < kMaxDims; ++j) { lo[j] = 0; hi[j] = j < k ? m.h.dims[j] : 1; }
   if (opt.region) {
-    if (opt.region->lo.size() > static_cast<std::size_t>(k)) return Status(Error::invalid_argument, "region has more axes than the file");
+    MDT_RETURN_IF_ERROR(check_region(*opt.region, std::span<const uint64_t>(m.h.dims.data(), static_cast<std::size_t>(k))));
     for (std::size_t j = 0; j < opt.region->lo.size(); ++j) {
-      if (opt.region->lo[j] >= opt.region->hi[j] || opt.region->hi[j] > m.h.dims[j])
-        return Status(Error::invalid_argument, "region axis " + num(j) + " is empty or outside the volume");
       lo[j] = opt.region->lo[j];
       hi[j] = opt.region->hi[j];
     }

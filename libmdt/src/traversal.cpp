@@ -48,7 +48,7 @@ Status make_setup(const Reader::Impl& m, const TraversalOptions& o, Setup& s) {
   for (int j = 0; j < s.k; ++j)
     if (s.fixed[j]) { s.lo[j] = s.fixed_value[j]; s.hi[j] = s.fixed_value[j] + 1; }
   if (o.region) {
-    if (o.region->lo.size() > static_cast<std::size_t>(s.k)) return {Error::invalid_argument, "region has more axes than the file"};
+    MDT_RETURN_IF_ERROR(check_region(*o.region, std::span<const uint64_t>(m.h.dims.data(), static_cast<std::size_t>(s.k))));
     for (std::size_t j = 0; j < o.region->lo.size(); ++j) {
       s.lo[j] = std::max(s.lo[j], o.region->lo[j]);
       s.hi[j] = std::min(s.hi[j], o.region->hi[j]);

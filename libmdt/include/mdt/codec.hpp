@@ -26,7 +26,7 @@
 namespace mdt {
 
 // A k-D box of sample indices, half-open [lo, hi) per axis. Axes beyond the box's rank are
-// unrestricted.
+// unrestricted (an empty Region is the whole volume). lo and hi have one entry per axis.
 struct Region {
   std::vector<uint64_t> lo, hi;
   // Parses "x0:x1,y0:y1,..." (half-open sample ranges); parse_error names the bad part.
@@ -34,6 +34,11 @@ struct Region {
   // The same, and every range must lie inside the extents (invalid_argument names the axis).
   static Result<Region> parse(std::string_view text, std::span<const uint64_t> dims);
 };
+
+// The check every function taking a Region makes (encode, Reader::decode, traverse): ok() or
+// invalid_argument naming the first problem: lo and hi differ in length, the region has more
+// axes than `dims`, or an axis' range is empty or inverted (lo >= hi) or exceeds its extent.
+Status check_region(const Region& r, std::span<const uint64_t> dims);
 
 // How retained samples of a page are coded (per page; recorded in the page).
 enum class SampleCodec : uint8_t { raw = 0, zlib = 1, zstd = 2, predictive = 3, lzma = 4, context = 5 };
@@ -92,7 +97,7 @@ struct EncodeOptions {
   // the L-infinity-free criterion of the paper (reported, not promised).
   double norm_q = std::numeric_limits<double>::infinity();
   std::optional<ImportanceFunction> importance;  // weight nodal errors by node importance
-  std::optional<Region> region;                  // outside: nodes become leaves at once
+  std::optional<Region> region;                  // outside: nodes become leaves at once (check_region)
   int max_depth = -1;                            // nodes at this depth become leaves (-1: none)
   // Node budget (0: none): if the pruned tree keeps more nodes, the bound is raised (by
   // bisection) to the smallest that fits; the file records and the report returns that bound.
@@ -192,7 +197,8 @@ struct EncodeResult {
   EncodeReport report;
 };
 
-// Encodes a volume. Errors: invalid_argument (options), non_finite_sample.
+// Encodes a volume. Errors: invalid_argument (options, naming the bad one: an option out of its
+// documented range, a region check_region refuses), non_finite_sample.
 Result<EncodeResult> encode(const Volume& v, const EncodeOptions& opt);
 // Encodes and writes `path` atomically.
 Result<EncodeReport> encode_to_file(const Volume& v, const EncodeOptions& opt, const std::string& path);
@@ -264,7 +270,7 @@ struct DecodeOptions {
   // and models are rounded to the sample type (format-spec/mdt-format.md §8, §9). Files
   // pruned with importance weights compare the weighted error, and get no such bound.
   double error = -1;
-  std::optional<Region> region;  // decode only this box (output has the box's extents)
+  std::optional<Region> region;  // decode only this box (output has the box's extents; check_region)
   int max_depth = -1;            // nodes at this depth are evaluated from their model
   // 3-D slice of higher-dimensional data: fixed coordinates of some axes (axis, index);
   // the output drops those axes.

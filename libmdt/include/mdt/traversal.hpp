@@ -40,7 +40,8 @@ struct TraversalOptions {
   // 3. Pixel coverage weighting: nodes projecting to fewer than `coverage_pixels` pixels get
   //    their error scaled by (pixels / coverage_pixels). 0 = off. Needs projected_pixels.
   double coverage_pixels = 0;
-  // 4. Region restrict: only nodes intersecting this box of sample indices are visited.
+  // 4. Region restrict: only nodes intersecting this box of sample indices are visited. It
+  //    must lie inside the file (check_region: invalid_argument otherwise).
   std::optional<Region> region;
   // 5. Dimension restrict: the three imaged axes and the fixed index of every other axis.
   std::array<int, 3> imaged_axes{0, 1, 2};

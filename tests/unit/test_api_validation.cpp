@@ -1,0 +1,114 @@
+// Caller-supplied parameters of the public API are checked: a bad Region, option or Reader is
+// an invalid_argument naming the problem, never a crash, a silent rewrite or a silent default.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include "mdt/mdt.hpp"
+
+namespace {
+
+using mdt::Error;
+using mdt::Region;
+using mdt::SampleType;
+using mdt::Volume;
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+Volume blobs(std::vector<uint64_t> dims) {
+  mdt::SynthOptions o;
+  o.dims = std::move(dims);
+  o.type = SampleType::u8;
+  auto v = mdt::synthesize(mdt::SynthKind::blobs, o);
+  EXPECT_TRUE(v.is_ok()) << v.status().to_string();
+  return std::move(v.value());
+}
+
+std::vector<uint8_t> encoded(std::vector<uint64_t> dims) {
+  auto e = mdt::encode(blobs(std::move(dims)), mdt::EncodeOptions::lossless());
+  EXPECT_TRUE(e.is_ok()) << e.status().to_string();
+  return e.is_ok() ? std::move(e->bytes) : std::vector<uint8_t>{};
+}
+
+// A Status or Result: code and message.
+template <class S>
+::testing::AssertionResult refused(const S& s, const std::string& words) {
+  const mdt::Status st = [&] {
+    if constexpr (std::is_same_v<S, mdt::Status>) return s;
+    else return s.status();
+  }();
+  if (st.code() != Error::invalid_argument)
+    return ::testing::AssertionFailure() << "expected invalid_argument, got " << st.to_string();
+  if (st.message().find(words) == std::string::npos)
+    return ::testing::AssertionFailure() << "message '" << st.message() << "' lacks '" << words << "'";
+  return ::testing::AssertionSuccess();
+}
+
+mdt::Result<mdt::TraversalStats> traverse(mdt::Reader& r, const mdt::TraversalOptions& o) {
+  return mdt::traverse(r, o, [](const mdt::DrawNode&) {});
+}
+
+TEST(ApiRegion, LoAndHiOfDifferentLengthsAreRefusedEverywhere) {
+  const Volume v = blobs({12, 10, 8});
+  const auto bytes = encoded({12, 10, 8});
+  auto r = mdt::Reader::open_memory(bytes);
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  const std::vector<Region> bad = {{{0, 0, 1}, {3, 3}}, {{1}, {}}, {{1}, {2, 3}}, {{}, {4}}};
+  for (const Region& g : bad) {
+    const std::string what = std::to_string(g.lo.size()) + " and " + std::to_string(g.hi.size());
+    mdt::DecodeOptions d;
+    d.region = g;
+    EXPECT_TRUE(refused(r->decode(d), "lo and hi differ in length")) << what;
+    mdt::TraversalOptions t;
+    t.region = g;
+    EXPECT_TRUE(refused(traverse(*r, t), "lo and hi differ in length")) << what;
+    mdt::EncodeOptions e = mdt::EncodeOptions::lossless();
+    e.region = g;
+    EXPECT_TRUE(refused(mdt::encode(v, e), "lo and hi differ in length")) << what;
+  }
+}
+
+TEST(ApiRegion, EncodeAndTraversalRefuseTheRegionsDecodeRefuses) {
+  const Volume v = blobs({12, 10, 8});
+  const auto bytes = encoded({12, 10, 8});
+  auto r = mdt::Reader::open_memory(bytes);
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  const std::vector<std::pair<Region, std::string>> bad = {
+      {{{2}, {2}}, "region x range 2:2 is empty"},
+      {{{0, 5}, {12, 3}}, "region y range 5:3 is empty"},
+      {{{0, 0, 0}, {12, 10, 9}}, "region z range 0:9 exceeds the extent 8"},
+      {{{0, 0, 0, 0}, {1, 1, 1, 1}}, "region has 4 axes, the volume 3"},
+  };
+  for (const auto& [g, words] : bad) {
+    mdt::DecodeOptions d;
+    d.region = g;
+    EXPECT_TRUE(refused(r->decode(d), words));
+    mdt::TraversalOptions t;
+    t.region = g;
+    EXPECT_TRUE(refused(traverse(*r, t), words));
+    mdt::EncodeOptions e = mdt::EncodeOptions::lossless();
+    e.region = g;
+    EXPECT_TRUE(refused(mdt::encode(v, e), words));
+  }
+  // A region of fewer axes than the volume, and the whole volume, are fine everywhere.
+  for (const Region& g : {Region{{2}, {9}}, Region{{0, 0, 0}, {12, 10, 8}}, Region{}}) {
+    mdt::DecodeOptions d;
+    d.region = g;
+    EXPECT_TRUE(r->decode(d).is_ok());
+    mdt::TraversalOptions t;
+    t.region = g;
+    EXPECT_TRUE(traverse(*r, t).is_ok());
+    mdt::EncodeOptions e = mdt::EncodeOptions::lossless();
+    e.region = g;
+    EXPECT_TRUE(mdt::encode(v, e).is_ok());
+  }
+}
+
+}  // namespace
