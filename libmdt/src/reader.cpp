@@ -888,12 +888,18 @@ Result<Reader> Reader::open_memory_unguarded(std::span<const uint8_t> bytes, con
   return rd;
 }
 
-const FileInfo& Reader::info() const noexcept { return impl_->info; }
-DecodeStats Reader::stats() const noexcept { return impl_->stats; }
-void Reader::reset_stats() noexcept { impl_->stats = {}; }
+const FileInfo& Reader::info() const noexcept {
+  static const FileInfo no_file;
+  return impl_ ? impl_->info : no_file;
+}
+DecodeStats Reader::stats() const noexcept { return impl_ ? impl_->stats : DecodeStats{}; }
+void Reader::reset_stats() noexcept {
+  if (impl_) impl_->stats = {};
+}
 
 std::vector<PageStats> Reader::page_stats() const {
   std::vector<PageStats> out;
+  if (!impl_) return out;
   const Impl& m = *impl_;
   for (std::size_t p = 0; p < m.index.size(); ++p) {
     PageStats s;
@@ -987,6 +993,7 @@ Status check_region(const Region& r, std::span<const uint64_t> dims) {
 }
 
 Result<Volume> Reader::decode(const DecodeOptions& opt) {
+  if (!impl_) return Status(Error::invalid_argument, "the reader has no open file");
   auto r = out_of_memory_is_an_error("decoding", [&] { return decode_unguarded(opt); });
   if (!r && r.code() == Error::limit_exceeded) impl_->cache.clear();  // whatever a failed load left behind
   return r;

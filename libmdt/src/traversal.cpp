@@ -201,6 +201,7 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
 
 Result<TraversalStats> traverse(Reader& reader, const TraversalOptions& o,
                                 const std::function<void(const DrawNode&)>& draw) {
+  if (!reader.is_open()) return Status(Error::invalid_argument, "the reader has no open file");
   auto r = out_of_memory_is_an_error("traversing", [&] { return traverse_unguarded(reader, o, draw); });
   if (!r && r.code() == Error::limit_exceeded) reader.impl()->cache.clear();
   return r;

@@ -111,4 +111,29 @@ TEST(ApiRegion, EncodeAndTraversalRefuseTheRegionsDecodeRefuses) {
   }
 }
 
+TEST(ApiReader, UnopenedAndMovedFromReadersFailCleanly) {
+  const auto bytes = encoded({8, 8, 8});
+  auto opened = mdt::Reader::open_memory(bytes);
+  ASSERT_TRUE(opened.is_ok()) << opened.status().to_string();
+  mdt::Reader moved_to = std::move(opened.value());
+  mdt::Reader unopened;
+  for (mdt::Reader* r : {&unopened, &opened.value()}) {
+    EXPECT_FALSE(r->is_open());
+    EXPECT_TRUE(refused(r->decode(), "the reader has no open file"));
+    EXPECT_TRUE(refused(traverse(*r, {}), "the reader has no open file"));
+    EXPECT_EQ(r->info().rank, 0);
+    EXPECT_TRUE(r->info().dims.empty());
+    EXPECT_TRUE(r->page_stats().empty());
+    EXPECT_EQ(r->stats().bytes_read, 0u);
+    r->reset_stats();
+  }
+  // The Reader moved to works.
+  EXPECT_TRUE(moved_to.is_open());
+  EXPECT_EQ(moved_to.info().rank, 3);
+  EXPECT_TRUE(moved_to.decode().is_ok());
+  // Move-assigning an open reader into an unopened one opens it.
+  unopened = std::move(moved_to);
+  EXPECT_TRUE(unopened.decode().is_ok());
+}
+
 }  // namespace

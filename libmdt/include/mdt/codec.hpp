@@ -295,12 +295,19 @@ struct DecodeStats {
 // An open .mdt file. One Reader serves one thread at a time (it caches decoded pages and
 // reuses page buffers between calls); open one Reader per thread to run decodes in parallel.
 // One decode can also spread its pages over threads of its own (DecodeOptions::threads).
+//
+// A Reader has an open file when open() or open_memory() made it (or it was moved from one
+// that had). A default-constructed or moved-from Reader has none (is_open() is false), for a
+// holder that opens one later: decode() and traverse() on it fail with invalid_argument ("the
+// reader has no open file"), info() is an empty FileInfo (rank 0), stats() zero and
+// page_stats() empty. Move-assigning an open Reader to it makes it usable.
 class Reader {
  public:
   Reader();
   ~Reader();
   Reader(Reader&&) noexcept;
   Reader& operator=(Reader&&) noexcept;
+  bool is_open() const noexcept { return impl_ != nullptr; }
 
   // Opens a file read-only (pread). Reads and verifies the header, section table, top node
   // records and page index; pages are read only when needed.
@@ -309,6 +316,8 @@ class Reader {
   static Result<Reader> open_memory(std::span<const uint8_t> bytes, const DecodeLimits& limits = {});
 
   const FileInfo& info() const noexcept;
+  // Errors: invalid_argument for options outside their documented ranges (naming the option)
+  // or a Reader without a file; limit_exceeded, and the corruption codes of a damaged page.
   Result<Volume> decode(const DecodeOptions& opt = {});
   // Counters since open (cumulative across calls).
   DecodeStats stats() const noexcept;

@@ -82,7 +82,9 @@ struct TraversalStats {
   int max_depth_used = -1;   // after applying time_budget_ms
 };
 
-// Visits the file's tree; calls draw(node) for each drawn node, back to front.
+// Visits the file's tree; calls draw(node) for each drawn node, back to front. Errors:
+// invalid_argument for options outside their documented ranges (naming the option) or a
+// Reader without a file; limit_exceeded, and the corruption codes of a damaged page.
 Result<TraversalStats> traverse(Reader& reader, const TraversalOptions& opt,
                                 const std::function<void(const DrawNode&)>& draw);
 
