@@ -1016,6 +1016,12 @@ Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
   for (auto [axis, value] : opt.fixed) {
     if (axis < 0 || axis >= k || value >= m.h.dims[axis])
       return Status(Error::invalid_argument, "slice axis " + std::to_string(axis) + "=" + num(value) + " is outside the volume");
+    if (fixed[axis])
+      return Status(Error::invalid_argument, "axis " + std::to_string(axis) + " is fixed twice (at " + num(lo[axis]) + " and " +
+                                                 num(value) + ")");
+    if (value < lo[axis] || value >= hi[axis])  // the region's range on that axis
+      return Status(Error::invalid_argument, "fixed index " + num(value) + " is outside the region range " + num(lo[axis]) +
+                                                 ":" + num(hi[axis]) + " of axis " + std::to_string(axis));
     lo[axis] = value;
     hi[axis] = value + 1;
     fixed[axis] = true;

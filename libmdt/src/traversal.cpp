@@ -25,35 +25,46 @@ struct Setup {
 Status make_setup(const Reader::Impl& m, const TraversalOptions& o, Setup& s) {
   s.k = m.h.rank;
   for (int j = 0; j < kMaxDims; ++j) { s.lo[j] = 0; s.hi[j] = j < s.k ? m.h.dims[j] : 1; }
-  std::array<bool, kMaxDims> imaged{};
+  if (o.region) {
+    MDT_RETURN_IF_ERROR(check_region(*o.region, std::span<const uint64_t>(m.h.dims.data(), static_cast<std::size_t>(s.k))));
+    for (std::size_t j = 0; j < o.region->lo.size(); ++j) {
+      s.lo[j] = o.region->lo[j];
+      s.hi[j] = o.region->hi[j];
+    }
+  }
+  // Imaged axes are axes of the file, each once; a file of fewer than 3 axes images the
+  // missing ones (k..2) as flat.
+  const int imageable = std::max(s.k, 3);
+  std::array<bool, kMaxDims> imaged{}, listed{};
   for (int a = 0; a < 3; ++a) {
     const int ax = o.imaged_axes[a];
-    if (ax < 0 || ax >= kMaxDims) return {Error::invalid_argument, "imaged axis " + std::to_string(ax) + " is out of range"};
+    if (ax < 0 || ax >= imageable)
+      return {Error::invalid_argument, "imaged axis " + std::to_string(ax) + " is out of range 0.." + std::to_string(imageable - 1)};
+    if (listed[ax]) return {Error::invalid_argument, "imaged axis " + std::to_string(ax) + " is listed twice"};
+    listed[ax] = true;
     s.axes[a] = ax;
     s.axis_present[a] = ax < s.k;
-    if (ax < s.k) {
-      if (imaged[ax]) return {Error::invalid_argument, "imaged axis " + std::to_string(ax) + " is listed twice"};
-      imaged[ax] = true;
-    }
+    if (ax < s.k) imaged[ax] = true;
   }
   for (auto [axis, value] : o.fixed) {
     if (axis < 0 || axis >= s.k || value >= m.h.dims[axis])
       return {Error::invalid_argument, "fixed axis " + std::to_string(axis) + "=" + std::to_string(value) + " is outside the volume"};
     if (imaged[axis]) return {Error::invalid_argument, "axis " + std::to_string(axis) + " is both imaged and fixed"};
+    if (s.fixed[axis])
+      return {Error::invalid_argument, "axis " + std::to_string(axis) + " is fixed twice (at " +
+                                           std::to_string(s.fixed_value[axis]) + " and " + std::to_string(value) + ")"};
+    if (value < s.lo[axis] || value >= s.hi[axis])  // the region's range on that axis
+      return {Error::invalid_argument, "fixed index " + std::to_string(value) + " is outside the region range " +
+                                           std::to_string(s.lo[axis]) + ":" + std::to_string(s.hi[axis]) + " of axis " +
+                                           std::to_string(axis)};
     s.fixed[axis] = true;
     s.fixed_value[axis] = value;
   }
+  // Axes neither imaged nor fixed: at their first index (in the region).
   for (int j = 0; j < s.k; ++j)
-    if (!imaged[j] && !s.fixed[j]) { s.fixed[j] = true; s.fixed_value[j] = 0; }
+    if (!imaged[j] && !s.fixed[j]) { s.fixed[j] = true; s.fixed_value[j] = s.lo[j]; }
   for (int j = 0; j < s.k; ++j)
     if (s.fixed[j]) { s.lo[j] = s.fixed_value[j]; s.hi[j] = s.fixed_value[j] + 1; }
-  if (o.region) {
-    MDT_RETURN_IF_ERROR(check_region(*o.region, std::span<const uint64_t>(m.h.dims.data(), static_cast<std::size_t>(s.k))));
-    for (std::size_t j = 0; j < o.region->lo.size(); ++j) {
-      s.lo[j] = std::max(s.lo[j], o.region->lo[j]);
-      s.hi[j] = std::min(s.hi[j], o.region->hi[j]);
-    }
-  }
   if (!(o.error >= 0)) return {Error::invalid_argument, "error threshold must be >= 0"};
   return Status::ok();
 }

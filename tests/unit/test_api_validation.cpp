@@ -136,4 +136,69 @@ TEST(ApiReader, UnopenedAndMovedFromReadersFailCleanly) {
   EXPECT_TRUE(unopened.decode().is_ok());
 }
 
+TEST(ApiFixed, RepeatedAxesAndIndicesOutsideTheRegionAreRefused) {
+  const auto bytes = encoded({10, 9, 8, 5});
+  auto r = mdt::Reader::open_memory(bytes);
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  {
+    mdt::DecodeOptions d;
+    d.fixed = {{0, 1}, {0, 2}};
+    EXPECT_TRUE(refused(r->decode(d), "axis 0 is fixed twice"));
+    d.fixed = {{3, 4}};
+    d.region = Region{{0, 0, 0, 1}, {10, 9, 8, 3}};
+    EXPECT_TRUE(refused(r->decode(d), "index 4 is outside the region range 1:3 of axis 3"));
+    d.fixed = {{3, 7}};  // outside the volume
+    EXPECT_TRUE(refused(r->decode(d), "outside the volume"));
+    d.fixed = {{3, 2}};  // inside the region: fine
+    auto ok = r->decode(d);
+    ASSERT_TRUE(ok.is_ok()) << ok.status().to_string();
+    EXPECT_EQ(ok->dims(), (std::vector<uint64_t>{10, 9, 8}));
+  }
+  {
+    mdt::TraversalOptions t;
+    t.fixed = {{3, 1}, {3, 2}};
+    EXPECT_TRUE(refused(traverse(*r, t), "axis 3 is fixed twice"));
+    t.fixed = {{3, 4}};
+    t.region = Region{{0, 0, 0, 1}, {10, 9, 8, 3}};
+    EXPECT_TRUE(refused(traverse(*r, t), "index 4 is outside the region range 1:3 of axis 3"));
+    t.fixed = {{3, 2}};
+    EXPECT_TRUE(traverse(*r, t).is_ok());
+    // An axis neither imaged nor fixed is taken at its first index in the region (it was
+    // taken at 0, outside this region, and nothing was drawn).
+    t.fixed.clear();
+    uint64_t drawn = 0;
+    auto st = mdt::traverse(*r, t, [&](const mdt::DrawNode&) { ++drawn; });
+    ASSERT_TRUE(st.is_ok()) << st.status().to_string();
+    EXPECT_GT(drawn, 0u);
+  }
+}
+
+TEST(ApiTraversal, ImagedAxesMustBeDistinctAxesOfTheFile) {
+  const auto four = encoded({6, 5, 4, 3});
+  auto r4 = mdt::Reader::open_memory(four);
+  ASSERT_TRUE(r4.is_ok()) << r4.status().to_string();
+  for (const std::array<int, 3>& axes : {std::array<int, 3>{0, 1, 5}, std::array<int, 3>{-1, 1, 2},
+                                         std::array<int, 3>{0, 1, 4}}) {
+    mdt::TraversalOptions t;
+    t.imaged_axes = axes;
+    EXPECT_TRUE(refused(traverse(*r4, t), "is out of range")) << axes[0] << axes[1] << axes[2];
+  }
+  mdt::TraversalOptions t4;
+  t4.imaged_axes = {0, 3, 3};
+  EXPECT_TRUE(refused(traverse(*r4, t4), "is listed twice"));
+  t4.imaged_axes = {1, 2, 3};
+  EXPECT_TRUE(traverse(*r4, t4).is_ok());
+
+  // A file of fewer than 3 axes images the missing ones as flat: 0..2 are its axes, once each.
+  const auto two = encoded({6, 5});
+  auto r2 = mdt::Reader::open_memory(two);
+  ASSERT_TRUE(r2.is_ok()) << r2.status().to_string();
+  mdt::TraversalOptions t2;
+  EXPECT_TRUE(traverse(*r2, t2).is_ok());
+  t2.imaged_axes = {0, 2, 2};
+  EXPECT_TRUE(refused(traverse(*r2, t2), "is listed twice"));
+  t2.imaged_axes = {0, 1, 3};
+  EXPECT_TRUE(refused(traverse(*r2, t2), "is out of range"));
+}
+
 }  // namespace

@@ -273,7 +273,8 @@ struct DecodeOptions {
   std::optional<Region> region;  // decode only this box (output has the box's extents; check_region)
   int max_depth = -1;            // nodes at this depth are evaluated from their model
   // 3-D slice of higher-dimensional data: fixed coordinates of some axes (axis, index);
-  // the output drops those axes.
+  // the output drops those axes. Each axis at most once, at an index inside the volume and
+  // inside the region's range on that axis (invalid_argument otherwise).
   std::vector<std::pair<int, uint64_t>> fixed;
   // Threads for the page decodes: 1 = the calling thread only, 0 = one per hardware thread.
   // The samples, the counters and the first error are the same for every count. A decode

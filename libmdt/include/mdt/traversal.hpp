@@ -44,6 +44,11 @@ struct TraversalOptions {
   //    must lie inside the file (check_region: invalid_argument otherwise).
   std::optional<Region> region;
   // 5. Dimension restrict: the three imaged axes and the fixed index of every other axis.
+  //    Imaged axes are distinct axes 0..max(rank, 3) - 1 (a file of fewer than 3 axes images
+  //    the missing ones, rank..2, as flat). Each fixed axis appears once, is not imaged, and
+  //    its index lies inside the volume and inside the region's range on that axis; an axis
+  //    neither imaged nor fixed is fixed at its first index in the region (0 without one).
+  //    invalid_argument names the axis otherwise.
   std::array<int, 3> imaged_axes{0, 1, 2};
   std::vector<std::pair<int, uint64_t>> fixed;
   // 6. Tree depth that traversal never exceeds (-1: none).
