@@ -13,7 +13,6 @@
 #include "internal/grid.hpp"
 #include "internal/out_of_memory.hpp"
 #include "internal/page.hpp"
-#include "internal/text.hpp"
 #include "internal/threads.hpp"
 #include "internal/tree_builder.hpp"
 #include "mdt/codec.hpp"
@@ -86,13 +85,8 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   MDT_RETURN_IF_ERROR(check_metadata(v.metadata()));
   MDT_RETURN_IF_ERROR(check_axis_info(v.axes(), v.rank()));
   MDT_RETURN_IF_ERROR(check_sample_info(v.sample_info()));
-  // The header's spacing must be positive and finite (format-spec §5): a spacing that is not
-  // positive or NaN (unknown) is written as 1; an infinite one would make a file no reader
-  // accepts (an NRRD space direction whose length overflows did), so it is refused.
-  for (std::size_t j = 0; j < v.spacing().size() && j < static_cast<std::size_t>(v.rank()); ++j)
-    if (std::isinf(v.spacing()[j]) && v.spacing()[j] > 0)
-      return {Error::invalid_argument, "spacing of axis " + std::to_string(j) + " is " +
-                                           internal::format_double(v.spacing()[j], 6) + ": a spacing must be finite"};
+  // The header's spacing must be positive and finite (format-spec §5): Volume::set_spacing
+  // takes no other.
   if (!(o.error >= 0) || !std::isfinite(o.error))
     return {Error::invalid_argument, "error threshold must be finite and >= 0"};
   if (!(o.norm_q >= 1)) return {Error::invalid_argument, "norm exponent q must be >= 1 or inf"};
@@ -521,10 +515,7 @@ struct Encoder {
     h.version = o.format_version;
     for (int j = 0; j < k; ++j) {
       h.dims[static_cast<std::size_t>(j)] = v.dim(j);
-      h.spacing[static_cast<std::size_t>(j)] =
-          j < static_cast<int>(v.spacing().size()) && v.spacing()[static_cast<std::size_t>(j)] > 0
-              ? v.spacing()[static_cast<std::size_t>(j)]
-              : 1.0;
+      h.spacing[static_cast<std::size_t>(j)] = v.spacing()[static_cast<std::size_t>(j)];
     }
     h.norm_q = o.norm_q;
     h.error = o.error;

@@ -331,7 +331,9 @@ Result<Volume> read_metaimage(const std::string& path, const VolumeLimits& limit
     if (auto st = check_space_frame(fr, k); !st) return Status{Error::corrupt_data, path + ": " + st.message()};
     v.set_frame(std::move(fr));
   }
-  v.set_spacing(std::move(spacing));
+  // ElementSpacing values are positive and finite (read_header); a TransformMatrix row scaled
+  // by them can still have a length past the double range.
+  if (auto st = v.set_spacing(std::move(spacing)); !st) return Status{Error::corrupt_data, path + ": " + st.message()};
   if (auto st = check_metadata(h.extra); !st) return Status{Error::parse_error, path + ": " + st.message()};
   v.set_metadata(h.extra);
 

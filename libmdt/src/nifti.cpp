@@ -363,7 +363,7 @@ Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits) {
     for (int j = 0; j < std::min(k, 3); ++j)
       spacing[static_cast<std::size_t>(j)] = direction_length((*frame)->directions[static_cast<std::size_t>(j)]);
   }
-  vol.set_spacing(std::move(spacing));
+  if (auto st = vol.set_spacing(std::move(spacing)); !st) return Status{Error::corrupt_data, path + ": " + st.message()};
   vol.set_frame(std::move(frame.value()));
 
   // Axes: spatial, then time (the fourth axis), with their units.

@@ -499,6 +499,9 @@ Status parse_header(std::FILE* f, const std::string& path, Header& h) {
                                                 " values but the space dimension is " + std::to_string(sd));
       if (std::all_of(d.begin(), d.end(), [](double x) { return x == 0; }))
         return parse_err(h.directions_line, "direction of axis " + std::to_string(j) + " is zero");
+      // Its length is the axis' spacing, which must be finite (Volume::set_spacing).
+      if (!std::isfinite(direction_length(d)))
+        return parse_err(h.directions_line, "direction of axis " + std::to_string(j) + " is longer than the largest double");
       if (h.spacings_line != 0 && std::isfinite(h.spacings[j]))
         return parse_err(h.spacings_line, "axis " + std::to_string(j) + " has both a spacing and a space direction");
       if (h.axis_mins_line != 0 && !std::isnan(h.axis_mins[j]))  // as teem: the origin places it
@@ -693,13 +696,15 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
   if (!vol) return Status(vol.code(), path + ": " + vol.status().message());
   Volume& v = vol.value();
   if (!h.spacings.empty() || !h.directions.empty()) {
+    // An axis without a spacing ("nan": unknown, or no 'spacings' field) gets 1; a negative
+    // one (the axis runs backwards) its size. Zero and infinite spacings, and directions whose
+    // length overflows, were refused by parse_header.
     std::vector<double> sp = h.spacings;
     sp.resize(static_cast<std::size_t>(h.dimension), 1.0);
-    for (auto& s : sp)
-      if (!std::isfinite(s) || s == 0) s = 1.0;  // "nan" means unknown spacing
+    for (auto& s : sp) s = std::isnan(s) ? 1.0 : std::fabs(s);
     for (std::size_t j = 0; j < h.directions.size(); ++j)
       if (!h.directions[j].empty()) sp[j] = direction_length(h.directions[j]);
-    v.set_spacing(std::move(sp));
+    if (auto st = v.set_spacing(std::move(sp)); !st) return Status(Error::parse_error, path + ": " + st.message());
   }
   v.set_metadata(std::move(h.key_values));
   // Units and content were checked per line: only the old range (the later of its lines) is left.

@@ -1036,7 +1036,7 @@ Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
   std::vector<double> sp;
   for (int j = 0; j < k; ++j)
     if (!fixed[j]) sp.push_back(m.h.spacing[j]);
-  if (sp.size() == odims.size()) out.set_spacing(sp);
+  if (sp.size() == odims.size()) MDT_RETURN_IF_ERROR(out.set_spacing(std::move(sp)));  // the header's: checked at open
   out.set_metadata(m.info.metadata);
   out.set_sample_info(m.info.sample_info);
   if (!m.info.axes.empty()) {  // a slice drops its fixed axes' descriptions

@@ -209,7 +209,8 @@ Result<Volume> read_tiff(const std::string& path, const VolumeLimits& limits) {
     if (const double z = positive("spacing"); dims.size() >= 3 && z > 0) spacing[2] = z;
     if (const double f = positive("finterval"); dims.size() == 4 && f > 0) spacing[3] = f;
   }
-  v.set_spacing(spacing);
+  // Every entry is 1 or a positive finite value read above.
+  if (auto st = v.set_spacing(std::move(spacing)); !st) return Status{Error::corrupt_data, path + ": " + st.message()};
   // The Orientation tag (where row 0 and column 0 lie on a display) is kept, not applied: the
   // samples stay in stored order, as ImageJ, Fiji and tifffile read them, and write_tiff
   // writes the tag back.

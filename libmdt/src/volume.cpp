@@ -9,6 +9,7 @@
 #include <string>
 
 #include "internal/memory.hpp"
+#include "internal/text.hpp"
 
 namespace mdt {
 
@@ -323,6 +324,18 @@ void Volume::set(uint64_t i, double v) noexcept {
     case SampleType::f32: store(p, i, static_cast<float>(v)); return;
     case SampleType::f64: store(p, i, v); return;
   }
+}
+
+Status Volume::set_spacing(std::vector<double> s) {
+  if (s.size() != dims_.size())
+    return {Error::invalid_argument, "spacing has " + std::to_string(s.size()) + " values, the volume " +
+                                         std::to_string(dims_.size()) + " axes"};
+  for (std::size_t j = 0; j < s.size(); ++j)
+    if (!(s[j] > 0) || !std::isfinite(s[j]))
+      return {Error::invalid_argument, "spacing of axis " + std::to_string(j) + " is " + internal::format_double(s[j], 6) +
+                                           ": a spacing must be positive and finite"};
+  spacing_ = std::move(s);
+  return Status::ok();
 }
 
 uint64_t Volume::index(std::span<const uint64_t> coord) const noexcept {

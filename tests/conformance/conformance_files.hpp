@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <cstdlib>
 #include <cstring>
 #include <functional>
 #include <string>
@@ -43,7 +44,7 @@ inline void apply_frame(const ValidCase& c, mdt::Volume& v) {
   std::vector<double> sp(v.spacing());
   for (std::size_t j = 0; j < c.frame->directions.size() && j < sp.size(); ++j)
     if (!c.frame->directions[j].empty()) sp[j] = mdt::direction_length(c.frame->directions[j]);
-  v.set_spacing(sp);
+  if (!v.set_spacing(std::move(sp))) std::abort();  // the cases' frames have finite directions
 }
 
 inline std::vector<ValidCase> valid_cases() {

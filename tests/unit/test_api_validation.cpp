@@ -201,4 +201,25 @@ TEST(ApiTraversal, ImagedAxesMustBeDistinctAxesOfTheFile) {
   EXPECT_TRUE(refused(traverse(*r2, t2), "is out of range"));
 }
 
+TEST(VolumeSpacing, WrongCountNonPositiveAndNonFiniteSpacingsAreRefused) {
+  auto made = Volume::create(SampleType::u8, std::vector<uint64_t>{4, 3, 2});
+  ASSERT_TRUE(made.is_ok());
+  Volume v = std::move(made.value());
+  const std::vector<double> unit{1, 1, 1};
+  for (const std::vector<double>& bad : {std::vector<double>{2, 3}, std::vector<double>{2, 3, 4, 5},
+                                         std::vector<double>{}, std::vector<double>{2, 0, -1},
+                                         std::vector<double>{2, kNaN, 3}, std::vector<double>{2, kInf, 3},
+                                         std::vector<double>{-kInf, 1, 1}}) {
+    const mdt::Status st = v.set_spacing(bad);
+    EXPECT_EQ(st.code(), Error::invalid_argument) << st.to_string();
+    EXPECT_EQ(v.spacing(), unit) << "a refused spacing leaves the old one";
+  }
+  EXPECT_TRUE(refused(v.set_spacing({2, 3}), "spacing has 2 values, the volume 3 axes"));
+  EXPECT_TRUE(refused(v.set_spacing({2, 0, -1}), "spacing of axis 1 is 0: a spacing must be positive and finite"));
+  EXPECT_TRUE(refused(v.set_spacing({2, kNaN, 3}), "spacing of axis 1 is nan"));
+  EXPECT_TRUE(refused(v.set_spacing({2, kInf, 3}), "spacing of axis 1 is inf"));
+  EXPECT_TRUE(v.set_spacing({0.5, 2, 1e-300}).is_ok());
+  EXPECT_EQ(v.spacing(), (std::vector<double>{0.5, 2, 1e-300}));
+}
+
 }  // namespace

@@ -1370,7 +1370,7 @@ class SpaceFrameFile : public BadFile {
     frame = mdt::SpaceFrame{"left-posterior-superior", 3, {1, 2, 3}, {{0.5, 0, 0}, {0, 0, -2}, {0, 1.5, 0}},
                             {{1, 0, 0}, {0, 0, 1}, {0, -1, 0}}};
     v.set_frame(frame);
-    v.set_spacing({0.5, 2, 1.5});
+    ASSERT_TRUE(v.set_spacing({0.5, 2, 1.5}).is_ok());
     auto o = mdt::EncodeOptions::lossless();
     o.page_height = 3;
     auto e = mdt::encode(v, o);

@@ -191,7 +191,7 @@ TEST(Nifti, EveryTypeRoundTripsWithItsFrame) {
       f.directions = {{0.5, 0, 0}, {0, 0.75, 0}, {0, 0, 2}, {}};
       f.units = {"mm", "mm", "mm"};
       v.set_frame(f);
-      v.set_spacing({0.5, 0.75, 2, 3});
+      ASSERT_TRUE(v.set_spacing({0.5, 0.75, 2, 3}).is_ok());
       std::vector<mdt::AxisInfo> axes(4);
       axes[3].unit = "s";
       v.set_axes(axes);
@@ -255,7 +255,7 @@ TEST(Nifti, WrittenQformMatchesTheSform) {
       f.directions.push_back(d);
     }
     v.set_frame(f);
-    v.set_spacing(scale);
+    ASSERT_TRUE(v.set_spacing(scale).is_ok());
     const std::string path = dir + "/q" + std::to_string(n) + ".nii";
     ASSERT_TRUE(mdt::write_nifti(v, path).is_ok());
     auto bytes = slurp(path);
@@ -278,7 +278,7 @@ TEST(Nifti, WrittenQformMatchesTheSform) {
   f.origin = {0, 0, 0};
   f.directions = {{1, 0, 0}, {0.5, 1, 0}, {0, 0, 1}};
   v.set_frame(f);
-  v.set_spacing({1, std::sqrt(1.25), 1});
+  ASSERT_TRUE(v.set_spacing({1, std::sqrt(1.25), 1}).is_ok());
   ASSERT_TRUE(mdt::write_nifti(v, dir + "/shear.nii").is_ok());
   const auto b = slurp(dir + "/shear.nii");
   EXPECT_EQ(b[252] | b[253] << 8, 0);
@@ -331,7 +331,7 @@ TEST(Nifti, Version2ReadByHandAndWrittenForLongAxes) {
   EXPECT_EQ(r->metadata()[1].second, "100");
   // An extent over 32767: NIfTI-2, read back the same.
   Volume big = noise(SampleType::i16, {40000, 2});
-  big.set_spacing({0.125, 3});
+  ASSERT_TRUE(big.set_spacing({0.125, 3}).is_ok());
   ASSERT_TRUE(mdt::write_nifti(big, dir + "/long.nii.gz").is_ok());
   auto back = mdt::read_nifti(dir + "/long.nii.gz");
   ASSERT_TRUE(back.is_ok()) << back.status().to_string();
@@ -497,7 +497,7 @@ TEST(MetaImage, EveryTypeRoundTripsWithItsFrame) {
         f.origin = {1, 2, 3};
         f.directions = {{0.5, 0, 0}, {0, 0, 1.25}, {0, -2, 0}};
         v.set_frame(f);
-        v.set_spacing({0.5, 1.25, 2});
+        ASSERT_TRUE(v.set_spacing({0.5, 1.25, 2}).is_ok());
         v.set_metadata({{"Modality", "MET_MOD_MR"}, {"key with spaces", "dropped"}});
         const std::string path = dir + "/rt" + ext;
         mdt::MetaImageWriteOptions o;

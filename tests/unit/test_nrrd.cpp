@@ -72,7 +72,7 @@ TEST(NrrdRoundTrip, EveryTypeRawGzipDetachedAttached) {
       for (bool detached : {true, false}) {
         SCOPED_TRACE(std::string(mdt::sample_type_name(t)) + (gz ? " gzip" : " raw") + (detached ? " detached" : " attached"));
         Volume v = noise(t, {7, 5, 3});
-        v.set_spacing({0.5, 1.25, 3.0});
+        ASSERT_TRUE(v.set_spacing({0.5, 1.25, 3.0}).is_ok());
         const std::string path = dir + "/v_" + mdt::sample_type_name(t) + (gz ? "_gz" : "") + (detached ? ".nhdr" : ".nrrd");
         mdt::NrrdWriteOptions opt;
         opt.gzip = gz;
@@ -115,7 +115,7 @@ TEST(NrrdRoundTrip, RanksOneToEight) {
 TEST(NrrdRoundTrip, WrittenHeaderIsPlainNrrd0004) {
   const std::string dir = mdt_test::temp_dir();
   Volume v = noise(SampleType::u16, {4, 3});
-  v.set_spacing({3.2, 1.5});
+  ASSERT_TRUE(v.set_spacing({3.2, 1.5}).is_ok());
   ASSERT_TRUE(mdt::write_nrrd(v, dir + "/h.nhdr").is_ok());
   const auto b = slurp(dir + "/h.nhdr");
   const std::string text(b.begin(), b.end());
@@ -322,8 +322,8 @@ TEST(NrrdRead, SpaceFieldsGiveTheFrameAndTheSpacing) {
   EXPECT_FALSE(mdt::read_nrrd(dir + "/n.nhdr")->frame().has_value());
 
   // Directions whose squares overflow (or underflow) still have their length: 1e160 was inf,
-  // and compress wrote a file its own reader refused. A length past the double range is
-  // refused by the encoder, not written.
+  // and compress wrote a file its own reader refused. A length past the double range would be
+  // an infinite spacing, which no Volume holds: the header is refused.
   write_text(dir + "/h.nhdr", header("short", "5 4 3 2", 4,
                                      "space directions: (1e160,0) (0,1e-170) none none\n"
                                      "endian: little\nencoding: raw\ndata file: s.raw\n"));
@@ -338,10 +338,15 @@ TEST(NrrdRead, SpaceFieldsGiveTheFrameAndTheSpacing) {
                                      "space directions: (1.5e308,1.5e308) (0,1) none none\n"
                                      "endian: little\nencoding: raw\ndata file: s.raw\n"));
   auto over = mdt::read_nrrd(dir + "/o.nhdr");
-  ASSERT_TRUE(over.is_ok()) << over.status().to_string();
-  const auto refused = mdt::encode(*over, mdt::EncodeOptions::lossless());
-  EXPECT_EQ(refused.code(), Error::invalid_argument);
-  EXPECT_NE(refused.status().message().find("spacing of axis 0 is inf"), std::string::npos) << refused.status().message();
+  EXPECT_EQ(over.code(), Error::parse_error);
+  EXPECT_NE(over.status().message().find("line 5: direction of axis 0 is longer than the largest double"), std::string::npos)
+      << over.status().message();
+
+  // Spacings: "nan" (unknown) reads as 1, a negative one (the axis runs backwards) as its size.
+  write_text(dir + "/n.nhdr", header("short", "5 4 3 2", 4, "spacings: -0.5 nan 2 -3\nendian: little\nencoding: raw\ndata file: s.raw\n"));
+  auto neg = mdt::read_nrrd(dir + "/n.nhdr");
+  ASSERT_TRUE(neg.is_ok()) << neg.status().to_string();
+  EXPECT_EQ(neg->spacing(), (std::vector<double>{0.5, 1, 2, 3}));
 }
 
 // NRRD "key:=value" lines are kept in order (a key may hold ':'; a "field: " before ":=" makes

@@ -221,7 +221,7 @@ TEST(Tiff, WriterFilesReadByLibtiffAndRoundTrip) {
   for (SampleType t : kAllTypes) {
     for (bool deflate : {false, true}) {
       Volume v = noise(t, {6, 5, 4, 2});
-      v.set_spacing({0.5, 0.75, 3, 2});
+      ASSERT_TRUE(v.set_spacing({0.5, 0.75, 3, 2}).is_ok());
       std::vector<mdt::AxisInfo> axes(4);
       axes[0].unit = "um";
       v.set_axes(axes);

@@ -118,9 +118,13 @@ class Volume {
   std::size_t byte_size() const noexcept { return bytes_.size(); }
   SampleType type() const noexcept { return type_; }
 
-  // Physical spacing per axis (defaults to 1). Size equals rank().
+  // Physical spacing per axis (defaults to 1). Size equals rank(); every value is positive
+  // and finite.
   const std::vector<double>& spacing() const noexcept { return spacing_; }
-  void set_spacing(std::vector<double> s) { spacing_ = std::move(s); }
+  // Replaces the spacing, or fails with invalid_argument (naming the count or the first bad
+  // value) and keeps the old one: `s` needs rank() values, each positive and finite. Nothing
+  // is replaced by 1: a reader of a header without spacings decides what it stores.
+  Status set_spacing(std::vector<double> s);
   // Placement in physical space, when known (read from NRRD space fields, kept in .mdt
   // files). The caller keeps spacing() consistent: the length of each axis' direction.
   const std::optional<SpaceFrame>& frame() const noexcept { return frame_; }
