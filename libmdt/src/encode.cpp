@@ -105,6 +105,10 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   if (o.entropy != Entropy::auto_select && o.entropy != Entropy::range && o.entropy != Entropy::streams)
     return {Error::invalid_argument, "unknown entropy back end"};
   if (o.lzma_preset < -1 || o.lzma_preset > 9) return {Error::invalid_argument, "LZMA preset must be -1..9"};
+  if (o.zstd_level < 1 || o.zstd_level > 22)
+    return {Error::invalid_argument, "zstd level must be 1..22, not " + std::to_string(o.zstd_level)};
+  if (o.zlib_level < 0 || o.zlib_level > 9)
+    return {Error::invalid_argument, "zlib level must be 0..9, not " + std::to_string(o.zlib_level)};
   if (o.codec != CodecChoice::auto_select && o.codec != CodecChoice::plain && o.codec != CodecChoice::predictive &&
       o.codec != CodecChoice::context)
     return {Error::invalid_argument, "unknown sample codec choice"};

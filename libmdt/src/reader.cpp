@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 #include <deque>
 
@@ -1002,6 +1003,9 @@ Result<Volume> Reader::decode(const DecodeOptions& opt) {
 Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
   Impl& m = *impl_;
   const int k = m.h.rank;
+  if (!std::isfinite(opt.error))
+    return Status(Error::invalid_argument, "error threshold must be finite (< 0: the file's own)");
+  if (opt.max_depth < -1) return Status(Error::invalid_argument, "max depth must be >= 0 or -1");
   // Output box.
   std::array<uint64_t, kMaxDims> lo{}, hi{};
   for (int j = 0; j < kMaxDims; ++j) { lo[j] = 0; hi[j] = j < k ? m.h.dims[j] : 1; }

@@ -23,6 +23,15 @@ struct Setup {
 };
 
 Status make_setup(const Reader::Impl& m, const TraversalOptions& o, Setup& s) {
+  auto finite_non_negative = [](double x) { return x >= 0 && std::isfinite(x); };
+  if (!finite_non_negative(o.error)) return {Error::invalid_argument, "error threshold must be finite and >= 0"};
+  if (!finite_non_negative(o.coverage_pixels))
+    return {Error::invalid_argument, "coverage pixels must be finite and >= 0 (0: off)"};
+  if (!finite_non_negative(o.time_budget_ms))
+    return {Error::invalid_argument, "time budget must be finite and >= 0 ms (0: none)"};
+  if (!finite_non_negative(o.cost_per_node_ms))
+    return {Error::invalid_argument, "cost per node must be finite and >= 0 ms (0: unknown)"};
+  if (o.max_depth < -1) return {Error::invalid_argument, "max depth must be >= 0 or -1"};
   s.k = m.h.rank;
   for (int j = 0; j < kMaxDims; ++j) { s.lo[j] = 0; s.hi[j] = j < s.k ? m.h.dims[j] : 1; }
   if (o.region) {
@@ -65,7 +74,6 @@ Status make_setup(const Reader::Impl& m, const TraversalOptions& o, Setup& s) {
     if (!imaged[j] && !s.fixed[j]) { s.fixed[j] = true; s.fixed_value[j] = s.lo[j]; }
   for (int j = 0; j < s.k; ++j)
     if (s.fixed[j]) { s.lo[j] = s.fixed_value[j]; s.hi[j] = s.fixed_value[j] + 1; }
-  if (!(o.error >= 0)) return {Error::invalid_argument, "error threshold must be >= 0"};
   return Status::ok();
 }
 

@@ -201,6 +201,73 @@ TEST(ApiTraversal, ImagedAxesMustBeDistinctAxesOfTheFile) {
   EXPECT_TRUE(refused(traverse(*r2, t2), "is out of range"));
 }
 
+TEST(ApiOptions, DecodeDepthAndThresholdAreChecked) {
+  const auto bytes = encoded({8, 8, 8});
+  auto r = mdt::Reader::open_memory(bytes);
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  mdt::DecodeOptions d;
+  d.max_depth = -2;
+  EXPECT_TRUE(refused(r->decode(d), "max depth must be >= 0 or -1"));
+  mdt::EncodeOptions e = mdt::EncodeOptions::lossless();
+  e.max_depth = -7;
+  EXPECT_TRUE(refused(mdt::encode(blobs({8, 8, 8}), e), "max depth must be >= 0 or -1"));
+  d.max_depth = -1;
+  for (double bad : {kNaN, kInf, -kInf}) {
+    d.error = bad;
+    EXPECT_TRUE(refused(r->decode(d), "error threshold must be finite")) << bad;
+  }
+  for (double ok : {-1.0, -0.5, 0.0, 0.3}) {  // < 0: the file's own threshold
+    d.error = ok;
+    EXPECT_TRUE(r->decode(d).is_ok()) << ok;
+  }
+}
+
+TEST(ApiOptions, TraversalBudgetsAndWeightsAreChecked) {
+  const auto bytes = encoded({8, 8, 8});
+  auto r = mdt::Reader::open_memory(bytes);
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  for (double bad : {kNaN, -1.0, kInf}) {
+    mdt::TraversalOptions t;
+    t.time_budget_ms = bad;
+    EXPECT_TRUE(refused(traverse(*r, t), "time budget")) << bad;
+    t = {};
+    t.cost_per_node_ms = bad;
+    EXPECT_TRUE(refused(traverse(*r, t), "cost per node")) << bad;
+    t = {};
+    t.coverage_pixels = bad;
+    EXPECT_TRUE(refused(traverse(*r, t), "coverage")) << bad;
+    t = {};
+    t.error = bad;
+    EXPECT_TRUE(refused(traverse(*r, t), "error threshold")) << bad;
+  }
+  mdt::TraversalOptions t;
+  t.max_depth = -2;
+  EXPECT_TRUE(refused(traverse(*r, t), "max depth must be >= 0 or -1"));
+  t = {};
+  t.time_budget_ms = 5;
+  t.cost_per_node_ms = 0.001;
+  t.coverage_pixels = 2;
+  EXPECT_TRUE(traverse(*r, t).is_ok());
+}
+
+TEST(ApiOptions, EncoderLevelsMustBeInTheirRange) {
+  const Volume v = blobs({8, 8, 8});
+  for (int bad : {100, -100, 0, 23}) {
+    mdt::EncodeOptions e = mdt::EncodeOptions::lossless();
+    e.zstd_level = bad;
+    EXPECT_TRUE(refused(mdt::encode(v, e), "zstd level must be 1..22")) << bad;
+  }
+  for (int bad : {10, -1}) {
+    mdt::EncodeOptions e = mdt::EncodeOptions::lossless();
+    e.zlib_level = bad;
+    EXPECT_TRUE(refused(mdt::encode(v, e), "zlib level must be 0..9")) << bad;
+  }
+  mdt::EncodeOptions e = mdt::EncodeOptions::lossless();
+  e.zstd_level = 22;
+  e.zlib_level = 0;
+  EXPECT_TRUE(mdt::encode(v, e).is_ok());
+}
+
 TEST(VolumeSpacing, WrongCountNonPositiveAndNonFiniteSpacingsAreRefused) {
   auto made = Volume::create(SampleType::u8, std::vector<uint64_t>{4, 3, 2});
   ASSERT_TRUE(made.is_ok());

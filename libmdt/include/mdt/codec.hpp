@@ -86,6 +86,8 @@ const char* effort_name(Effort e) noexcept;
 enum class Entropy : uint8_t { auto_select = 0, range = 1, streams = 2 };
 const char* entropy_name(Entropy e) noexcept;
 
+// Every field has a documented range; encode() refuses a value outside it with
+// invalid_argument naming the field (and the range, for the numeric ones).
 struct EncodeOptions {
   Model model = Model::voxel_mean;
   InnerProduct inner_product = InnerProduct::grid_sum;
@@ -98,7 +100,7 @@ struct EncodeOptions {
   double norm_q = std::numeric_limits<double>::infinity();
   std::optional<ImportanceFunction> importance;  // weight nodal errors by node importance
   std::optional<Region> region;                  // outside: nodes become leaves at once (check_region)
-  int max_depth = -1;                            // nodes at this depth become leaves (-1: none)
+  int max_depth = -1;                            // nodes at this depth become leaves (-1: none; >= -1)
   // Node budget (0: none): if the pruned tree keeps more nodes, the bound is raised (by
   // bisection) to the smallest that fits; the file records and the report returns that bound.
   uint64_t max_nodes = 0;
@@ -140,8 +142,8 @@ struct EncodeOptions {
   // the origin, so that a half a little past one (66 = 64 + 2) touches the pages on both
   // sides. Format version 1 files always hold the paper's tree (the option is ignored).
   bool centred_tree = true;
-  int zlib_level = 6;      // plain codec back end levels
-  int zstd_level = 9;
+  int zlib_level = 6;      // plain codec back end levels: zlib 0..9, zstd 1..22 (the predictive
+  int zstd_level = 9;      // codec's zstd sections use the same level)
   bool prefer_zstd = true; // plain codec: zstd (true) or zlib (false) back end
   // Lossless pages also try LZMA2 (sample codec 4) at this preset, 0-9 (-1 = never). It wins
   // on piecewise-constant and symmetric volumes; it costs encode time, never decode accuracy.
@@ -269,9 +271,10 @@ struct DecodeOptions {
   // height are rebuilt from decoded samples (their errors count the file's own bound on top)
   // and models are rounded to the sample type (format-spec/mdt-format.md §8, §9). Files
   // pruned with importance weights compare the weighted error, and get no such bound.
+  // NaN and infinities are invalid_argument.
   double error = -1;
   std::optional<Region> region;  // decode only this box (output has the box's extents; check_region)
-  int max_depth = -1;            // nodes at this depth are evaluated from their model
+  int max_depth = -1;            // nodes at this depth are evaluated from their model (-1: none; >= -1)
   // 3-D slice of higher-dimensional data: fixed coordinates of some axes (axis, index);
   // the output drops those axes. Each axis at most once, at an index inside the volume and
   // inside the region's range on that axis (invalid_argument otherwise).
