@@ -98,6 +98,7 @@ int run_compress(const CompressArgs& a) {
   auto q = parse_norm(a.norm);
   if (!q) return fail("--norm", q.status(), kExitUsage);
   if (!(a.error >= 0)) return usage_error("--error", "must be >= 0");
+  if (a.max_depth < -1) return usage_error("--max-depth", "must be >= 0 or -1 (no limit)");
   // NaN passes CLI11's range check (every comparison with it is false).
   if (!(a.page_budget >= 0 && a.page_budget <= 1000)) return usage_error("--page-budget", "must be a percentage 0..1000");
   if (a.page_budget > 0 && a.page_height > 0)

@@ -80,6 +80,10 @@ TEST(CliUsage, BadOptionValuesNameTheOption) {
   expect_usage_error(run(dir, {"compress", vol, out, "--norm", "0.5"}), "--norm");
   expect_usage_error(run(dir, {"compress", vol, out, "--error=-1"}), "--error");
   expect_usage_error(run(dir, {"compress", vol, out, "--cluster", "8"}), "--cluster");
+  expect_usage_error(run(dir, {"compress", vol, out, "--max-depth", "-7"}), "--max-depth");
+  // A region outside the volume (the synthetic one is 16 samples a side) names the axis.
+  expect_usage_error(run(dir, {"compress", vol, out, "--region", "0:4,0:99"}), "--region: invalid_argument: region y range 0:99 exceeds the extent");
+  expect_usage_error(run(dir, {"compress", vol, out, "--region", "4:2"}), "--region");
   // Options of one model given with another (they used to be ignored).
   expect_usage_error(run(dir, {"compress", vol, out, "--cluster", "125"}), "--cluster: invalid_argument: applies to --model cell-linear only");
   expect_usage_error(run(dir, {"compress", vol, out, "--model", "voxel-linear", "--cluster", "27"}), "--cluster");
@@ -110,6 +114,9 @@ TEST(CliUsage, BadOptionValuesNameTheOption) {
   expect_usage_error(run(dir, {"decompress", out, dir + "/d.raw", "--threads", "x"}), "--threads");
   // NaN is no threshold (it used to decode silently at the file's own bound).
   expect_usage_error(run(dir, {"decompress", out, dir + "/d.raw", "--error", "nan"}), "--error");
+  // Neither is infinity, nor a depth below -1 (-2 decoded as -1 without a word).
+  expect_usage_error(run(dir, {"decompress", out, dir + "/d.raw", "--error", "inf"}), "--error");
+  expect_usage_error(run(dir, {"decompress", out, dir + "/d.raw", "--max-depth", "-2"}), "--max-depth");
   EXPECT_FALSE(mdt_cli::exists(dir + "/d.raw"));
   expect_usage_error(run(dir, {"synth", "teapot", dir + "/t.nhdr", "--size", "8"}), "teapot");
   expect_usage_error(run(dir, {"synth", "ramp", dir + "/t.nhdr", "--size", "8", "--type", "f16"}),
