@@ -13,7 +13,6 @@
 #include "internal/grid.hpp"
 #include "internal/out_of_memory.hpp"
 #include "internal/page.hpp"
-#include "internal/text.hpp"
 #include "internal/threads.hpp"
 #include "internal/tree_builder.hpp"
 #include "mdt/codec.hpp"
@@ -86,13 +85,8 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   MDT_RETURN_IF_ERROR(check_metadata(v.metadata()));
   MDT_RETURN_IF_ERROR(check_axis_info(v.axes(), v.rank()));
   MDT_RETURN_IF_ERROR(check_sample_info(v.sample_info()));
-  // The header's spacing must be positive and finite (format-spec §5): a spacing that is not
-  // positive or NaN (unknown) is written as 1; an infinite one would make a file no reader
-  // accepts (an NRRD space direction whose length overflows did), so it is refused.
-  for (std::size_t j = 0; j < v.spacing().size() && j < static_cast<std::size_t>(v.rank()); ++j)
-    if (std::isinf(v.spacing()[j]) && v.spacing()[j] > 0)
-      return {Error::invalid_argument, "spacing of axis " + std::to_string(j) + " is " +
-                                           internal::format_double(v.spacing()[j], 6) + ": a spacing must be finite"};
+  // The header's spacing must be positive and finite (format-spec §5): Volume::set_spacing
+  // takes no other.
   if (!(o.error >= 0) || !std::isfinite(o.error))
     return {Error::invalid_argument, "error threshold must be finite and >= 0"};
   if (!(o.norm_q >= 1)) return {Error::invalid_argument, "norm exponent q must be >= 1 or inf"};
@@ -111,6 +105,10 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   if (o.entropy != Entropy::auto_select && o.entropy != Entropy::range && o.entropy != Entropy::streams)
     return {Error::invalid_argument, "unknown entropy back end"};
   if (o.lzma_preset < -1 || o.lzma_preset > 9) return {Error::invalid_argument, "LZMA preset must be -1..9"};
+  if (o.zstd_level < 1 || o.zstd_level > 22)
+    return {Error::invalid_argument, "zstd level must be 1..22, not " + std::to_string(o.zstd_level)};
+  if (o.zlib_level < 0 || o.zlib_level > 9)
+    return {Error::invalid_argument, "zlib level must be 0..9, not " + std::to_string(o.zlib_level)};
   if (o.codec != CodecChoice::auto_select && o.codec != CodecChoice::plain && o.codec != CodecChoice::predictive &&
       o.codec != CodecChoice::context)
     return {Error::invalid_argument, "unknown sample codec choice"};
@@ -119,9 +117,7 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   // a corner decoded with errors of 248).
   if (o.format_version < 2 && (o.region || o.max_depth >= 0))
     return {Error::invalid_argument, "a region or maximum depth needs format version 2, whose header records that the bound is limited"};
-  if (o.region && (static_cast<int>(o.region->lo.size()) > v.rank() ||
-                   o.region->lo.size() != o.region->hi.size()))
-    return {Error::invalid_argument, "region has more axes than the volume"};
+  if (o.region) MDT_RETURN_IF_ERROR(check_region(*o.region, v.dims()));
   return Status::ok();
 }
 
@@ -526,10 +522,7 @@ struct Encoder {
     h.version = o.format_version;
     for (int j = 0; j < k; ++j) {
       h.dims[static_cast<std::size_t>(j)] = v.dim(j);
-      h.spacing[static_cast<std::size_t>(j)] =
-          j < static_cast<int>(v.spacing().size()) && v.spacing()[static_cast<std::size_t>(j)] > 0
-              ? v.spacing()[static_cast<std::size_t>(j)]
-              : 1.0;
+      h.spacing[static_cast<std::size_t>(j)] = v.spacing()[static_cast<std::size_t>(j)];
     }
     h.norm_q = o.norm_q;
     h.error = o.error;

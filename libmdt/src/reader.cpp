@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 #include <deque>
 
@@ -888,12 +889,18 @@ Result<Reader> Reader::open_memory_unguarded(std::span<const uint8_t> bytes, con
   return rd;
 }
 
-const FileInfo& Reader::info() const noexcept { return impl_->info; }
-DecodeStats Reader::stats() const noexcept { return impl_->stats; }
-void Reader::reset_stats() noexcept { impl_->stats = {}; }
+const FileInfo& Reader::info() const noexcept {
+  static const FileInfo no_file;
+  return impl_ ? impl_->info : no_file;
+}
+DecodeStats Reader::stats() const noexcept { return impl_ ? impl_->stats : DecodeStats{}; }
+void Reader::reset_stats() noexcept {
+  if (impl_) impl_->stats = {};
+}
 
 std::vector<PageStats> Reader::page_stats() const {
   std::vector<PageStats> out;
+  if (!impl_) return out;
   const Impl& m = *impl_;
   for (std::size_t p = 0; p < m.index.size(); ++p) {
     PageStats s;
@@ -966,16 +973,28 @@ Result<Region> Region::parse(std::string_view text, int rank) {
 Result<Region> Region::parse(std::string_view text, std::span<const uint64_t> dims) {
   auto r = parse(text, static_cast<int>(dims.size()));
   if (!r) return r;
-  static const char* const names[] = {"x", "y", "z", "t"};
-  for (std::size_t j = 0; j < r->lo.size(); ++j)
-    if (r->hi[j] > dims[j])
-      return Status(Error::invalid_argument, std::string("region ") + (j < 4 ? names[j] : ("axis " + num(j)).c_str()) +
-                                                 " range " + num(r->lo[j]) + ":" + num(r->hi[j]) +
-                                                 " exceeds the extent " + num(dims[j]));
+  MDT_RETURN_IF_ERROR(check_region(r.value(), dims));
   return r;
 }
 
+Status check_region(const Region& r, std::span<const uint64_t> dims) {
+  if (r.lo.size() != r.hi.size())
+    return {Error::invalid_argument, "region lo and hi differ in length (" + num(r.lo.size()) + " and " +
+                                         num(r.hi.size()) + "): they need one entry per axis"};
+  if (r.lo.size() > dims.size())
+    return {Error::invalid_argument, "region has " + num(r.lo.size()) + " axes, the volume " + num(dims.size())};
+  static const char* const names[] = {"x", "y", "z", "t"};
+  for (std::size_t j = 0; j < r.lo.size(); ++j) {
+    const std::string range = std::string("region ") + (j < 4 ? names[j] : "axis " + num(j)) + " range " +
+                              num(r.lo[j]) + ":" + num(r.hi[j]);
+    if (r.lo[j] >= r.hi[j]) return {Error::invalid_argument, range + " is empty"};
+    if (r.hi[j] > dims[j]) return {Error::invalid_argument, range + " exceeds the extent " + num(dims[j])};
+  }
+  return Status::ok();
+}
+
 Result<Volume> Reader::decode(const DecodeOptions& opt) {
+  if (!impl_) return Status(Error::invalid_argument, "the reader has no open file");
   auto r = out_of_memory_is_an_error("decoding", [&] { return decode_unguarded(opt); });
   if (!r && r.code() == Error::limit_exceeded) impl_->cache.clear();  // whatever a failed load left behind
   return r;
@@ -984,14 +1003,15 @@ Result<Volume> Reader::decode(const DecodeOptions& opt) {
 Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
   Impl& m = *impl_;
   const int k = m.h.rank;
+  if (!std::isfinite(opt.error))
+    return Status(Error::invalid_argument, "error threshold must be finite (< 0: the file's own)");
+  if (opt.max_depth < -1) return Status(Error::invalid_argument, "max depth must be >= 0 or -1");
   // Output box.
   std::array<uint64_t, kMaxDims> lo{}, hi{};
   for (int j = 0; j < kMaxDims; ++j) { lo[j] = 0; hi[j] = j < k ? m.h.dims[j] : 1; }
   if (opt.region) {
-    if (opt.region->lo.size() > static_cast<std::size_t>(k)) return Status(Error::invalid_argument, "region has more axes than the file");
+    MDT_RETURN_IF_ERROR(check_region(*opt.region, std::span<const uint64_t>(m.h.dims.data(), static_cast<std::size_t>(k))));
     for (std::size_t j = 0; j < opt.region->lo.size(); ++j) {
-      if (opt.region->lo[j] >= opt.region->hi[j] || opt.region->hi[j] > m.h.dims[j])
-        return Status(Error::invalid_argument, "region axis " + num(j) + " is empty or outside the volume");
       lo[j] = opt.region->lo[j];
       hi[j] = opt.region->hi[j];
     }
@@ -1000,6 +1020,12 @@ Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
   for (auto [axis, value] : opt.fixed) {
     if (axis < 0 || axis >= k || value >= m.h.dims[axis])
       return Status(Error::invalid_argument, "slice axis " + std::to_string(axis) + "=" + num(value) + " is outside the volume");
+    if (fixed[axis])
+      return Status(Error::invalid_argument, "axis " + std::to_string(axis) + " is fixed twice (at " + num(lo[axis]) + " and " +
+                                                 num(value) + ")");
+    if (value < lo[axis] || value >= hi[axis])  // the region's range on that axis
+      return Status(Error::invalid_argument, "fixed index " + num(value) + " is outside the region range " + num(lo[axis]) +
+                                                 ":" + num(hi[axis]) + " of axis " + std::to_string(axis));
     lo[axis] = value;
     hi[axis] = value + 1;
     fixed[axis] = true;
@@ -1014,7 +1040,7 @@ Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
   std::vector<double> sp;
   for (int j = 0; j < k; ++j)
     if (!fixed[j]) sp.push_back(m.h.spacing[j]);
-  if (sp.size() == odims.size()) out.set_spacing(sp);
+  if (sp.size() == odims.size()) MDT_RETURN_IF_ERROR(out.set_spacing(std::move(sp)));  // the header's: checked at open
   out.set_metadata(m.info.metadata);
   out.set_sample_info(m.info.sample_info);
   if (!m.info.axes.empty()) {  // a slice drops its fixed axes' descriptions

@@ -26,7 +26,7 @@
 namespace mdt {
 
 // A k-D box of sample indices, half-open [lo, hi) per axis. Axes beyond the box's rank are
-// unrestricted.
+// unrestricted (an empty Region is the whole volume). lo and hi have one entry per axis.
 struct Region {
   std::vector<uint64_t> lo, hi;
   // Parses "x0:x1,y0:y1,..." (half-open sample ranges); parse_error names the bad part.
@@ -34,6 +34,11 @@ struct Region {
   // The same, and every range must lie inside the extents (invalid_argument names the axis).
   static Result<Region> parse(std::string_view text, std::span<const uint64_t> dims);
 };
+
+// The check every function taking a Region makes (encode, Reader::decode, traverse): ok() or
+// invalid_argument naming the first problem: lo and hi differ in length, the region has more
+// axes than `dims`, or an axis' range is empty or inverted (lo >= hi) or exceeds its extent.
+Status check_region(const Region& r, std::span<const uint64_t> dims);
 
 // How retained samples of a page are coded (per page; recorded in the page).
 enum class SampleCodec : uint8_t { raw = 0, zlib = 1, zstd = 2, predictive = 3, lzma = 4, context = 5 };
@@ -85,6 +90,8 @@ const char* entropy_name(Entropy e) noexcept;
 // volumes H = 3 files are 3-14 % larger (bench BM_Codec_RecordHeight).
 inline constexpr int kDefaultRecordHeight = 4;
 
+// Every field has a documented range; encode() refuses a value outside it with
+// invalid_argument naming the field (and the range, for the numeric ones).
 struct EncodeOptions {
   Model model = Model::voxel_mean;
   InnerProduct inner_product = InnerProduct::grid_sum;
@@ -96,8 +103,8 @@ struct EncodeOptions {
   // the L-infinity-free criterion of the paper (reported, not promised).
   double norm_q = std::numeric_limits<double>::infinity();
   std::optional<ImportanceFunction> importance;  // weight nodal errors by node importance
-  std::optional<Region> region;                  // outside: nodes become leaves at once
-  int max_depth = -1;                            // nodes at this depth become leaves (-1: none)
+  std::optional<Region> region;                  // outside: nodes become leaves at once (check_region)
+  int max_depth = -1;                            // nodes at this depth become leaves (-1: none; >= -1)
   // Node budget (0: none): if the pruned tree keeps more nodes, the bound is raised (by
   // bisection) to the smallest that fits; the file records and the report returns that bound.
   uint64_t max_nodes = 0;
@@ -140,8 +147,8 @@ struct EncodeOptions {
   // the origin, so that a half a little past one (66 = 64 + 2) touches the pages on both
   // sides. Format version 1 files always hold the paper's tree (the option is ignored).
   bool centred_tree = true;
-  int zlib_level = 6;      // plain codec back end levels
-  int zstd_level = 9;
+  int zlib_level = 6;      // plain codec back end levels: zlib 0..9, zstd 1..22 (the predictive
+  int zstd_level = 9;      // codec's zstd sections use the same level)
   bool prefer_zstd = true; // plain codec: zstd (true) or zlib (false) back end
   // Lossless pages also try LZMA2 (sample codec 4) at this preset, 0-9 (-1 = never). It wins
   // on piecewise-constant and symmetric volumes; it costs encode time, never decode accuracy.
@@ -197,8 +204,9 @@ struct EncodeResult {
   EncodeReport report;
 };
 
-// Encodes a volume. Errors: invalid_argument (options), non_finite_sample, and unsupported
-// where a node's coefficients or nodal error exceed the float range they are stored in (f32,
+// Encodes a volume. Errors: invalid_argument (options, naming the bad one: an option out of its
+// documented range, a region check_region refuses), non_finite_sample, and unsupported where a
+// node's coefficients or nodal error exceed the float range they are stored in (f32,
 // format-spec errata E1): samples spanning more than about 3.4e38 (finite f32 data near both
 // limits under the L-infinity norm, f64 data beyond them), even for a lossless file.
 Result<EncodeResult> encode(const Volume& v, const EncodeOptions& opt);
@@ -271,11 +279,13 @@ struct DecodeOptions {
   // height are rebuilt from decoded samples (their errors count the file's own bound on top)
   // and models are rounded to the sample type (format-spec/mdt-format.md §8, §9). Files
   // pruned with importance weights compare the weighted error, and get no such bound.
+  // NaN and infinities are invalid_argument.
   double error = -1;
-  std::optional<Region> region;  // decode only this box (output has the box's extents)
-  int max_depth = -1;            // nodes at this depth are evaluated from their model
+  std::optional<Region> region;  // decode only this box (output has the box's extents; check_region)
+  int max_depth = -1;            // nodes at this depth are evaluated from their model (-1: none; >= -1)
   // 3-D slice of higher-dimensional data: fixed coordinates of some axes (axis, index);
-  // the output drops those axes.
+  // the output drops those axes. Each axis at most once, at an index inside the volume and
+  // inside the region's range on that axis (invalid_argument otherwise).
   std::vector<std::pair<int, uint64_t>> fixed;
   // Threads for the page decodes: 1 = the calling thread only, 0 = one per hardware thread.
   // The samples, the counters and the first error are the same for every count. A decode
@@ -297,12 +307,19 @@ struct DecodeStats {
 // An open .mdt file. One Reader serves one thread at a time (it caches decoded pages and
 // reuses page buffers between calls); open one Reader per thread to run decodes in parallel.
 // One decode can also spread its pages over threads of its own (DecodeOptions::threads).
+//
+// A Reader has an open file when open() or open_memory() made it (or it was moved from one
+// that had). A default-constructed or moved-from Reader has none (is_open() is false), for a
+// holder that opens one later: decode() and traverse() on it fail with invalid_argument ("the
+// reader has no open file"), info() is an empty FileInfo (rank 0), stats() zero and
+// page_stats() empty. Move-assigning an open Reader to it makes it usable.
 class Reader {
  public:
   Reader();
   ~Reader();
   Reader(Reader&&) noexcept;
   Reader& operator=(Reader&&) noexcept;
+  bool is_open() const noexcept { return impl_ != nullptr; }
 
   // Opens a file read-only (pread). Reads and verifies the header, section table, top node
   // records and page index; pages are read only when needed.
@@ -311,6 +328,8 @@ class Reader {
   static Result<Reader> open_memory(std::span<const uint8_t> bytes, const DecodeLimits& limits = {});
 
   const FileInfo& info() const noexcept;
+  // Errors: invalid_argument for options outside their documented ranges (naming the option)
+  // or a Reader without a file; limit_exceeded, and the corruption codes of a damaged page.
   Result<Volume> decode(const DecodeOptions& opt = {});
   // Counters since open (cumulative across calls).
   DecodeStats stats() const noexcept;

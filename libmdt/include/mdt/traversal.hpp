@@ -28,6 +28,8 @@ struct DrawNode {
   uint8_t importance = 255;
 };
 
+// traverse() refuses a numeric option that is NaN, infinite or negative (max_depth: below -1)
+// with invalid_argument naming it.
 struct TraversalOptions {
   // 1. Model error threshold, relative to sigma: draw a node when its (weighted) nodal
   //    error <= error * sigma. 0 = descend until a node with no error. Nodes rebuilt from a
@@ -40,9 +42,15 @@ struct TraversalOptions {
   // 3. Pixel coverage weighting: nodes projecting to fewer than `coverage_pixels` pixels get
   //    their error scaled by (pixels / coverage_pixels). 0 = off. Needs projected_pixels.
   double coverage_pixels = 0;
-  // 4. Region restrict: only nodes intersecting this box of sample indices are visited.
+  // 4. Region restrict: only nodes intersecting this box of sample indices are visited. It
+  //    must lie inside the file (check_region: invalid_argument otherwise).
   std::optional<Region> region;
   // 5. Dimension restrict: the three imaged axes and the fixed index of every other axis.
+  //    Imaged axes are distinct axes 0..max(rank, 3) - 1 (a file of fewer than 3 axes images
+  //    the missing ones, rank..2, as flat). Each fixed axis appears once, is not imaged, and
+  //    its index lies inside the volume and inside the region's range on that axis; an axis
+  //    neither imaged nor fixed is fixed at its first index in the region (0 without one).
+  //    invalid_argument names the axis otherwise.
   std::array<int, 3> imaged_axes{0, 1, 2};
   std::vector<std::pair<int, uint64_t>> fixed;
   // 6. Tree depth that traversal never exceeds (-1: none).
@@ -81,7 +89,9 @@ struct TraversalStats {
   int max_depth_used = -1;   // after applying time_budget_ms
 };
 
-// Visits the file's tree; calls draw(node) for each drawn node, back to front.
+// Visits the file's tree; calls draw(node) for each drawn node, back to front. Errors:
+// invalid_argument for options outside their documented ranges (naming the option) or a
+// Reader without a file; limit_exceeded, and the corruption codes of a damaged page.
 Result<TraversalStats> traverse(Reader& reader, const TraversalOptions& opt,
                                 const std::function<void(const DrawNode&)>& draw);
 
