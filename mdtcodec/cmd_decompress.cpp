@@ -78,8 +78,8 @@ int run_decompress(const DecompressArgs& a) {
     auto fixed = parse_slice(s, info);
     if (!fixed) return fail("--slice", fixed.status(), kExitUsage);
     const auto [axis, index] = fixed.value();
-    // The library lets a later entry for the same axis, or a fixed index outside the region's
-    // range on that axis, win silently: refuse both rather than guess.
+    // The library refuses a second entry for the same axis and a fixed index outside the
+    // region's range on that axis too; here the message quotes the --slice as given.
     for (const auto& [seen, at] : opt.fixed)
       if (seen == axis)
         return usage_error("--slice", "'" + s + "': axis " + std::to_string(axis) + " is already fixed at " +
