@@ -173,6 +173,7 @@ struct Header {
   uint64_t line_skip = 0;
   std::size_t type_line = 0, encoding_line = 0, data_file_line = 0, byte_skip_line = 0,
               line_skip_line = 0, endian_line = 0;
+  std::string type_text;  // the header's own spelling of the type, for messages
 };
 
 // Field names teem knows (nrrdField with its "equivalent" spellings) that carry nothing a
@@ -198,6 +199,7 @@ Status parse_type(std::string_view value, std::size_t line, Header& h) {
   if (!st || t == sample_type_name(*st)) return parse_err(line, "unknown type '" + t + "'");
   h.type = st;
   h.type_line = line;
+  h.type_text = t;
   return Status::ok();
 }
 
@@ -525,7 +527,7 @@ Status parse_header(std::FILE* f, const std::string& path, Header& h) {
     }
   }
   if (!h.endian && sample_size(*h.type) > 1)
-    return parse_err(h.type_line, "type '" + std::string(sample_type_name(*h.type)) +
+    return parse_err(h.type_line, "type '" + h.type_text +
                                       "' has more than one byte but the header has no 'endian' field");
   if (h.byte_skip == -1 && *h.encoding != Encoding::raw)
     return {Error::unsupported, "line " + std::to_string(h.byte_skip_line) + ": byte skip -1 needs raw encoding"};

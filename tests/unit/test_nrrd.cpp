@@ -198,6 +198,19 @@ TEST(NrrdRead, SixtyFourBitIntegersAreUnsupported) {
   }
 }
 
+// A multi-byte type without 'endian' is refused in the header's own words ("float", not our
+// internal "f32").
+TEST(NrrdRead, MissingEndianNamesTheHeadersType) {
+  const std::string dir = mdt_test::temp_dir();
+  for (const char* t : {"float", "unsigned short", "int"}) {
+    write_text(dir + "/x.nrrd", header(t, "2", 1, "encoding: raw\n\n") + std::string(8, '\0'));
+    auto r = mdt::read_nrrd(dir + "/x.nrrd");
+    EXPECT_EQ(r.code(), Error::parse_error) << t;
+    EXPECT_NE(r.status().message().find(std::string("type '") + t + "' has more than one byte"), std::string::npos)
+        << r.status().message();
+  }
+}
+
 TEST(NrrdRead, HeaderFeatures) {
   const std::string dir = mdt_test::temp_dir();
   Volume v = noise(SampleType::i16, {5, 4, 3}, 5);
