@@ -472,12 +472,15 @@ int run_render(int argc, char** argv) {
       j["renderer"] = renderer->describe();
       std::cout << j.dump(2) << "\n";
     } else if (!c.quiet) {
-      std::printf("render_ms=%.2f nodes_drawn=%llu nodes_visited=%llu triangles=%llu bytes_read=%llu file_bytes=%llu max_depth_used=%d\n",
+      // The --json fields that every frame has, in one line.
+      std::printf("render_ms=%.2f nodes_drawn=%llu nodes_visited=%llu triangles=%llu fragments=%llu bytes_read=%llu "
+                  "pages_decoded=%llu file_bytes=%llu max_depth_used=%d\n",
                   st.render_ms, static_cast<unsigned long long>(st.nodes_drawn),
                   static_cast<unsigned long long>(st.nodes_visited),
                   static_cast<unsigned long long>(st.frame.triangles),
-                  static_cast<unsigned long long>(st.bytes_read), static_cast<unsigned long long>(st.file_bytes),
-                  st.max_depth_used);
+                  static_cast<unsigned long long>(st.frame.fragments),
+                  static_cast<unsigned long long>(st.bytes_read), static_cast<unsigned long long>(st.pages_decoded),
+                  static_cast<unsigned long long>(st.file_bytes), st.max_depth_used);
     }
     return 0;
   } catch (const UsageError& e) {

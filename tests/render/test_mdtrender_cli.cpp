@@ -341,6 +341,10 @@ TEST_F(MdtrenderCli, OptionsThatCannotActAreSaid) {
   EXPECT_EQ(r.err, "mdtrender: note: the file stores no importance (it was compressed without --importance): "
                    "--importance changes nothing\n");
   EXPECT_TRUE(run(in + " -o " + dir_ + "/b.png --size 16 --importance -q").err.empty());
+  // The text summary (stdout) has the frame's fragments and page decodes, as --json does.
+  r = run(in + " -o " + dir_ + "/b.png --size 16");
+  EXPECT_NE(r.out.find(" fragments="), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(" pages_decoded="), std::string::npos) << r.out;
   r = run(in + " -o " + dir_ + "/f.png --size 16 --fit region");
   EXPECT_EQ(r.code, 1);
   EXPECT_EQ(r.err, "mdtrender: --fit region: give the region with --region\n");
