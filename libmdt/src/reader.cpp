@@ -615,20 +615,27 @@ double Reader::Impl::cut_error(const NodeView& v, double bound, bool rounding) c
   // S bounds every term a_i * b_i(x) of the evaluation (§4) over the node's box.
   const int k = h.rank;
   const int nc = eval.ncoef;
-  double s = 0;
+  // P: the same sum with every |a_i| taken as 1, for roundings that are absolute: an f32 below
+  // 2^-126 (subnormal) is a multiple of 2^-149, so rounding to it errs by up to 2^-150 whatever
+  // the value (subnormal f32 data: coefficients of 1e-41 are all subnormal).
+  double s = 0, p = 0;
   for (int i = 0; i < nc; ++i) {
-    double t = std::fabs(v.coef[i]);
+    double t = std::fabs(v.coef[i]), b = 1;
     for (int j = 0; j < k; ++j)
-      if (i & (1 << j)) t *= 0.5 * static_cast<double>(v.box.hi[j] - v.box.lo[j]);
+      if (i & (1 << j)) {
+        t *= 0.5 * static_cast<double>(v.box.hi[j] - v.box.lo[j]);
+        b *= 0.5 * static_cast<double>(v.box.hi[j] - v.box.lo[j]);
+      }
     s += t;
+    p += b;
   }
   const bool int_coef = !v.rebuilt && !is_float(h.coef_type);
   // Storing the coefficients: rounding to the sample type (narrow integer means), or to f32;
   // rebuilt ones are used as computed.
-  double m = v.rebuilt ? 0 : (int_coef ? 0.5 : 0x1p-23 * s);
+  double m = v.rebuilt ? 0 : (int_coef ? 0.5 : 0x1p-23 * s + 0x1p-150 * p);
   // Rounding the value to the sample type: an integer mean already is one.
   if (!is_float(h.type)) m += int_coef ? 0 : 0.5;
-  else m += (h.type == SampleType::f32 ? 0x1p-23 : 0x1p-52) * s;
+  else m += h.type == SampleType::f32 ? 0x1p-23 * s + 0x1p-150 : 0x1p-52 * s;
   // The binary64 evaluation itself.
   const double total = e + m + 0x1p-45 * s;
   // Integer samples decoded to integers: their L-infinity error is a whole number.

@@ -583,6 +583,40 @@ TEST(Codec, CoarserDecodeOfLargeOffsetDataMeetsItsBound) {
   }
 }
 
+// Subnormal f32 samples: rounding a model's value to f32 (and storing an f32 coefficient) has
+// an absolute error of up to 2^-150 there, not the relative 2^-24 of normal floats; a coarser
+// decode must allow for it. Without it, voxel-linear L-infinity at t = 2.559 was 1.0067x the
+// bound (subnormal slopes times the node's half extents). 300 thresholds from 0.02 to 7.
+TEST(Codec, CoarserDecodeOfSubnormalFloatsMeetsItsBound) {
+  const std::vector<uint64_t> dims = {24, 22, 20};
+  Volume v = Volume::create(SampleType::f32, dims).value();
+  std::mt19937 rng(11);
+  std::uniform_int_distribution<int> k(0, 40000);
+  for (uint64_t i = 0; i < v.sample_count(); ++i) {
+    const double smooth = 20000 + 15000 * std::sin(0.05 * static_cast<double>(i % 24)) * std::cos(0.07 * static_cast<double>(i / 24));
+    v.set(i, std::ldexp(std::round(smooth) + k(rng) % 7, -149));
+  }
+  const double sigma = mdt::compute_stats(v).stddev;
+  ASSERT_LT(sigma, 1e-40);
+  for (Model model : {Model::voxel_mean, Model::voxel_linear}) {
+    for (double q : {2.0, std::numeric_limits<double>::infinity()}) {
+      mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.01, model);
+      o.norm_q = q;
+      auto e = mdt::encode(v, o);
+      ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+      for (int ti = 0; ti < 300; ++ti) {
+        const double t = 0.02 * std::pow(1.02, ti);
+        mdt::DecodeOptions d;
+        d.error = t;
+        const Err err = compare(v, decode_all(e->bytes, d));
+        const long double got = q == 2 ? err.rms : err.max;
+        EXPECT_LE(got, static_cast<long double>(t * sigma))
+            << mdt::model_name(model) << " q=" << q << " t=" << t << " ratio " << static_cast<double>(got / (t * sigma));
+      }
+    }
+  }
+}
+
 // The selective traversal over a lossy file: above the file's threshold, every node it draws
 // has a model within error * sigma of the original samples in its box, also the nodes rebuilt
 // from a page's decoded samples (mean model: the drawn value is the box's constant).
