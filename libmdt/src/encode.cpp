@@ -625,8 +625,8 @@ struct Encoder {
       MDT_RETURN_IF_ERROR(run_at(P, out));
       // An automatic record height also tries these pages with records only above them
       // (H = P) before coarser pages: in-page records cost more in eight small pages than in
-      // one (bolt lossless: 25,787 bytes in 8 pages with H = 4, 24,582 with H = 8 pages' own
-      // height, 21,849 as one page), and finer pages keep region decodes small.
+      // one (bolt lossless: 25,787 bytes in 8 pages with H = 4, 24,582 with H = P = 6, 21,849
+      // as one page), and finer pages keep region decodes small.
       bool above = false;
       if (static_cast<double>(out.bytes.size()) > limit && o.record_height == 0 && h.record_height < P) {
         EncodeResult r;
