@@ -282,7 +282,12 @@ int info_mdt(const InfoArgs& a) {
        {"norm", norm_name(f.norm_q)},
        {"error", fmt(f.error) + " (eps " + fmt(f.eps) + " = error x sigma)" +
                      (f.bound_limited ? ", only where the encoder was not limited (--region, --max-depth)" : "") +
-                     (f.importance_weighted ? ", weighted by importance: samples of importance w are within eps / w" : "")},
+                     (!f.importance_weighted ? ""
+                      : std::isinf(f.norm_q)
+                          ? ", weighted by importance: samples of importance w are within eps / w"
+                          // An Lq nodal error bounds no single sample: only the leaf's norm.
+                          : ", weighted by importance: a leaf of importance w has its L" + fmt(f.norm_q) +
+                                " error within eps / w (no bound per sample)")},
        {"stats", "min " + fmt(f.min) + " max " + fmt(f.max) + " mean " + fmt(f.mean) + " sigma " +
                      fmt(f.sigma)},
        {"importance", f.importance_weighted ? "weighted" : "off"},

@@ -725,6 +725,13 @@ TEST(CliCodec, FinerDecodeIsNotedAndThresholdIsStoredAsRequested) {
   ASSERT_EQ(run(dir, {"compress", vol, dir + "/w.mdt", "--error", "0.1", "--importance", dir + "/i.tf", "-q"}).status, 0);
   r = run(dir, {"info", dir + "/w.mdt"});
   EXPECT_NE(r.out.find("weighted by importance: samples of importance w are within eps / w"), std::string::npos) << r.out;
+  // An L2 file promises no bound per sample: info says what holds (it gave the L-inf wording).
+  ASSERT_EQ(run(dir, {"compress", vol, dir + "/w2.mdt", "--error", "0.1", "--norm", "2", "--importance",
+                      dir + "/i.tf", "-q"}).status, 0);
+  r = run(dir, {"info", dir + "/w2.mdt"});
+  EXPECT_NE(r.out.find("weighted by importance: a leaf of importance w has its L2 error within eps / w (no bound per sample)"),
+            std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("samples of importance w are within"), std::string::npos) << r.out;
 }
 
 }  // namespace
