@@ -53,6 +53,9 @@ std::vector<std::string> option_notes(const CompressArgs& a, const mdt::EncodeRe
   auto rd = mdt::Reader::open_memory(enc.bytes);
   if (!rd) return out;  // cannot happen for the encoder's own bytes; the file was checked
   const mdt::FileInfo& f = rd->info();
+  if (!a.importance.empty() && !f.importance_weighted)
+    out.push_back("--importance: every sample's importance is 1 (the function is 1 from " + fmt(f.min) + " to " +
+                  fmt(f.max) + "): the file is encoded unweighted");
   if (a.page_height > 0 && f.page_height != a.page_height)
     out.push_back("--page-height " + std::to_string(a.page_height) + ": the tree's root height is " +
                   std::to_string(f.root_height) + ", so the pages are rooted at height " +

@@ -1080,8 +1080,28 @@ struct Encoder {
 }  // namespace
 
 namespace {
-Result<EncodeResult> encode_unguarded(const Volume& v, const EncodeOptions& opt) {
-  MDT_RETURN_IF_ERROR(validate(v, opt));
+// True if every sample's importance byte is 255 (weight 1): the function is above 254/255
+// over the data's whole range, so weighting would change no node's error.
+bool weighs_nothing(const ImportanceFunction& f, const Volume& v) {
+  const VolumeStats st = compute_stats(v);
+  double lowest = std::min(f(st.min), f(st.max));
+  for (const auto& p : f.points())
+    if (p.value > st.min && p.value < st.max) lowest = std::min(lowest, p.importance);
+  return ImportanceFunction::to_byte(lowest) == 255 && lowest * 255 > 254;
+}
+
+Result<EncodeResult> encode_unguarded(const Volume& v, const EncodeOptions& given) {
+  MDT_RETURN_IF_ERROR(validate(v, given));
+  // An importance function of 1 over the data's range asks for no pruning: the file is
+  // encoded unweighted (FileInfo::importance_weighted says so), with unpruned pages, which
+  // weighting turns off (a constant-1 function made files up to 14.6x larger).
+  EncodeOptions unweighted;
+  const bool drop = given.importance && weighs_nothing(*given.importance, v);
+  if (drop) {
+    unweighted = given;
+    unweighted.importance.reset();
+  }
+  const EncodeOptions& opt = drop ? unweighted : given;
   double reported = 0;
   const ProgressShare whole{&opt.progress, &reported, 0, 1};
   int runs = 0;

@@ -732,6 +732,16 @@ TEST(CliCodec, FinerDecodeIsNotedAndThresholdIsStoredAsRequested) {
   EXPECT_NE(r.out.find("weighted by importance: a leaf of importance w has its L2 error within eps / w (no bound per sample)"),
             std::string::npos) << r.out;
   EXPECT_EQ(r.out.find("samples of importance w are within"), std::string::npos) << r.out;
+  // A function of 1 over the data's range weighs nothing: the file is the unweighted one, with
+  // a note (weighting turned the unpruned pages off: up to 14.6x the bytes).
+  mdt_cli::write_text(dir + "/one.tf", "0 1\n1 1\n");
+  r = run(dir, {"compress", vol, dir + "/one.mdt", "--error", "0.1", "--model", "voxel-linear", "--importance",
+                dir + "/one.tf", "--json"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find("note: --importance: every sample's importance is 1"), std::string::npos) << r.err;
+  ASSERT_EQ(run(dir, {"compress", vol, dir + "/plain.mdt", "--error", "0.1", "--model", "voxel-linear", "-q"}).status, 0);
+  EXPECT_EQ(mdt_cli::file_hash(dir + "/one.mdt"), mdt_cli::file_hash(dir + "/plain.mdt"));
+  EXPECT_FALSE(parse_json(run(dir, {"info", dir + "/one.mdt", "--json"}))["importance_weighted"].get<bool>());
 }
 
 }  // namespace

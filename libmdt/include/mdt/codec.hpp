@@ -102,7 +102,9 @@ struct EncodeOptions {
   // decoded sample within eps). Other q >= 1 prune by the Lq nodal error but guarantee only
   // the L-infinity-free criterion of the paper (reported, not promised).
   double norm_q = std::numeric_limits<double>::infinity();
-  std::optional<ImportanceFunction> importance;  // weight nodal errors by node importance
+  // Weight nodal errors by node importance. A function of 1 over the data's whole range
+  // weighs nothing: the file is encoded unweighted (FileInfo::importance_weighted false).
+  std::optional<ImportanceFunction> importance;
   std::optional<Region> region;                  // outside: nodes become leaves at once (check_region)
   int max_depth = -1;                            // nodes at this depth become leaves (-1: none; >= -1)
   // Node budget (0: none): if the pruned tree keeps more nodes, the bound is raised (by
