@@ -644,9 +644,21 @@ struct Encoder {
       std::vector<uint8_t> kept_state = state;
       EncodeResult finer;
       MDT_RETURN_IF_ERROR(run_at(P - 1, finer, above));
-      if (static_cast<double>(finer.bytes.size()) <= limit && (few || finer.bytes.size() <= out.bytes.size())) {
+      auto take = [&](const EncodeResult& f) {
+        return static_cast<double>(f.bytes.size()) <= limit && (few || f.bytes.size() <= out.bytes.size());
+      };
+      if (take(finer)) {
         out = std::move(finer);
         return Status::ok();
+      }
+      // The finer step too may fit with records only above its pages (headsq_quarter at
+      // 0.3 sigma: 16 pages within the budget instead of 2, whose 1/8 region read 51-62 %).
+      if (!above && o.record_height == 0 && h.record_height < P - 1) {
+        MDT_RETURN_IF_ERROR(run_at(P - 1, finer, true));
+        if (take(finer)) {
+          out = std::move(finer);
+          return Status::ok();
+        }
       }
       h = kept_h;
       rep = std::move(kept_rep);

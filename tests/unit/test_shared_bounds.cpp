@@ -94,6 +94,29 @@ TEST(SharedData, AutomaticRecordHeightLetsBoltHavePages) {
   EXPECT_LT(static_cast<double>(rd->stats().bytes_read), 0.3 * static_cast<double>(a->bytes.size()));
 }
 
+// The one step finer that a layout of few pages also tries may have records only above its
+// pages too: headsq_quarter at 0.3 sigma got 2 pages (a 1/8 region read 51-62 % of the file);
+// it gets 16, within the 15 % of one page.
+TEST(SharedData, AutomaticRecordHeightAlsoServesTheFinerStep) {
+  MDT_REQUIRE_SHARED_DATA();
+  auto v = mdt::read_nrrd(mdt_test::shared_data_dir() + "/headsq_quarter.nhdr");
+  ASSERT_TRUE(v.is_ok()) << v.status().to_string();
+  mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.3);
+  auto a = mdt::encode(v.value(), o);
+  o.page_height = 30;
+  auto one = mdt::encode(v.value(), o);
+  ASSERT_TRUE(a.is_ok() && one.is_ok());
+  EXPECT_GE(a->report.pages, 8u);
+  EXPECT_LE(static_cast<double>(a->bytes.size()), 1.15 * static_cast<double>(one->bytes.size()));
+  const auto& d = v->dims();
+  mdt::DecodeOptions r;
+  r.region = mdt::Region{{0, 0, 0}, {d[0] / 2, d[1] / 2, d[2] / 2}};
+  auto rd = mdt::Reader::open_memory(a->bytes);
+  auto part = rd->decode(r);
+  ASSERT_TRUE(part.is_ok()) << part.status().to_string();
+  EXPECT_LT(static_cast<double>(rd->stats().bytes_read), 0.3 * static_cast<double>(a->bytes.size()));
+}
+
 // The decode-oriented setting (symbol streams, no LZMA2) keeps the context codec only where
 // few samples are new values: on the noisy embryo scan, where balanced picks it for most
 // pages (and decodes about 2x slower for it), it leaves those pages to the faster decoders;
