@@ -857,7 +857,10 @@ struct Encoder {
     // ---- pages ----
     ByteWriter index, data;
     const bool unprune_ok = !o.region && o.max_depth < 0 && !o.importance && o.max_nodes == 0 && o.try_unpruned_pages;
-    const bool try_unpruned = unprune_ok && o.effort != Effort::fast;
+    // fast skips the second encode for the mean model; a k-linear leaf costs 2^k coefficients,
+    // so there pruned pages alone were up to 25x balanced's file (headsq_quarter cell-linear
+    // at 1 sigma) and grew as the bound loosened.
+    const bool try_unpruned = unprune_ok && (o.effort != Effort::fast || h.model != Model::voxel_mean);
     // fast, float samples: one encode, of the unpruned page (the interpolating predictor wins
     // on smooth float fields, where leaves of constants cost the most; measured on the
     // generated and shared float volumes).

@@ -393,6 +393,26 @@ TEST(Codec, LooserBoundsNeverMakeALabelMapLarger) {
   }
 }
 
+// fast also tries the unpruned page for the k-linear models, whose leaves cost 2^k
+// coefficients: with pruned pages alone its files were up to 25x balanced's and grew as the
+// bound loosened (headsq_quarter cell-linear: 250,232 bytes at 1 sigma against 9,865).
+TEST(Codec, FastEffortStaysNearBalancedForLinearModels) {
+  const Volume v = make_blobs(SampleType::i16, {48, 44, 40});
+  for (Model model : {Model::voxel_linear, Model::cell_linear}) {
+    for (double err : {0.1, 1.0}) {
+      SCOPED_TRACE(std::string(mdt::model_name(model)) + " error " + std::to_string(err));
+      mdt::EncodeOptions o = mdt::EncodeOptions::max_error(err, model);
+      o.effort = mdt::Effort::fast;
+      auto fast = mdt::encode(v, o);
+      o.effort = mdt::Effort::balanced;
+      auto bal = mdt::encode(v, o);
+      ASSERT_TRUE(fast.is_ok() && bal.is_ok());
+      EXPECT_LE(static_cast<double>(fast->bytes.size()), 1.5 * static_cast<double>(bal->bytes.size()));
+      EXPECT_LE(compare(v, decode_all(fast->bytes)).max, static_cast<long double>(fast->report.eps));
+    }
+  }
+}
+
 // Eight pages or more at the default height: one step finer is also laid out and kept when
 // its file is no larger (finer pages cost nothing then, and a region decode reads less).
 // Marschner-Lobb i16 96^3 at 0.01 sigma: 27 pages of 32^3, smaller than 8 of 64^3; a volume
