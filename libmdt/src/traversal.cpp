@@ -103,12 +103,15 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
 
   // The walker's callbacks outlive this call (the walker is returned, then run): they take
   // the parameters by value and the counter by address, never references to this frame.
-  auto make_walker = [&](int max_depth, bool count_only, uint64_t& drawn_ref) {
+  // A counting pass stops walking once it has counted more than `limit` nodes (the budget's
+  // count; the deeper level then does not fit whatever the rest holds).
+  auto make_walker = [&](int max_depth, bool count_only, uint64_t& drawn_ref, uint64_t limit = UINT64_MAX) {
     uint64_t* const counter = &drawn_ref;
     Walker w{m, {}, {}, {}, true};
     for (int a = 0; a < 3; ++a)
       if (s.axis_present[a]) w.flip[s.axes[a]] = o.view_dir[a] > 0;
-    w.decide = [&, max_depth, count_only](const NodeView& v) -> int {
+    w.decide = [&, max_depth, count_only, counter, limit](const NodeView& v) -> int {
+      if (count_only && *counter > limit) return 0;
       OwnedRange r = owned_samples(m.geom, v.box);
       for (int j = 0; j < s.k; ++j) { r.lo[j] = std::max(r.lo[j], s.lo[j]); r.hi[j] = std::min(r.hi[j], s.hi[j]); }
       if (r.empty()) return 0;
@@ -184,17 +187,21 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
     };
     return w;
   };
-  auto run_pass = [&](int max_depth, bool count_only, uint64_t& drawn) -> Status {
-    return make_walker(max_depth, count_only, drawn).run();
+  auto run_pass = [&](int max_depth, bool count_only, uint64_t& drawn, uint64_t limit = UINT64_MAX) -> Status {
+    return make_walker(max_depth, count_only, drawn, limit).run();
   };
 
   int max_depth = o.max_depth;
   if (o.time_budget_ms > 0 && o.cost_per_node_ms > 0) {
     int chosen = 0;
+    // The most nodes that fit; a pass that counts more stops there (it cost as much as the
+    // whole next level: up to 8x the nodes of the level drawn).
+    const double fit = std::floor(o.time_budget_ms / o.cost_per_node_ms);
+    const uint64_t limit = fit >= 1e18 ? UINT64_MAX : static_cast<uint64_t>(fit);
     for (int d = 0; d <= m.h.root_height + 1; ++d) {
       if (max_depth >= 0 && d > max_depth) break;
       uint64_t n = 0;
-      MDT_RETURN_IF_ERROR(run_pass(d, true, n));
+      MDT_RETURN_IF_ERROR(run_pass(d, true, n, limit));
       if (static_cast<double>(n) * o.cost_per_node_ms > o.time_budget_ms && d > 0) break;
       chosen = d;
     }
