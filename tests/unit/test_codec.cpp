@@ -637,6 +637,40 @@ TEST(Codec, CoarserDecodeOfSubnormalFloatsMeetsItsBound) {
   }
 }
 
+// The time budget picks the deepest level whose drawn nodes x cost fit, with counting passes
+// that stop early once over the budget: checked against the node counts of plain depth-limited
+// traversals, for budgets on both sides of every level's count.
+TEST(Codec, TimeBudgetPicksTheDeepestLevelThatFits) {
+  const Volume v = make_blobs(SampleType::u8, {40, 36, 33});
+  auto e = mdt::encode(v, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(e.is_ok());
+  auto r = mdt::Reader::open_memory(e->bytes);
+  ASSERT_TRUE(r.is_ok());
+  const int root = r->info().root_height;
+  std::vector<uint64_t> count;
+  for (int d = 0; d <= root + 1; ++d) {
+    mdt::TraversalOptions to;
+    to.max_depth = d;
+    auto st = mdt::traverse(*r, to, [](const mdt::DrawNode&) {});
+    ASSERT_TRUE(st.is_ok());
+    count.push_back(st->nodes_drawn);
+  }
+  for (int d = 0; d <= root; ++d)
+    for (double budget : {static_cast<double>(count[d]), static_cast<double>(count[d]) + 0.5}) {
+      mdt::TraversalOptions to;
+      to.time_budget_ms = budget;
+      to.cost_per_node_ms = 1;
+      auto st = mdt::traverse(*r, to, [](const mdt::DrawNode&) {});
+      ASSERT_TRUE(st.is_ok());
+      int want = 0;
+      for (int k = 0; k <= root + 1; ++k)
+        if (static_cast<double>(count[k]) <= budget) want = k;
+        else break;
+      EXPECT_EQ(st->max_depth_used, want) << "budget " << budget;
+      EXPECT_EQ(st->nodes_drawn, count[want]);
+    }
+}
+
 // The selective traversal over a lossy file: above the file's threshold, every node it draws
 // has a model within error * sigma of the original samples in its box, also the nodes rebuilt
 // from a page's decoded samples (mean model: the drawn value is the box's constant).
