@@ -27,22 +27,32 @@ double lerp_segment(const ImportanceFunction::Point& a, const ImportanceFunction
   return std::clamp(y, std::min(a.importance, b.importance), std::max(a.importance, b.importance));
 }
 
-bool parse_number(std::string_view s, double& out) {
+// 1: a number; 0: not a number; -1: a number beyond the range of a double (1e400).
+int parse_number(std::string_view s, double& out) {
   if (!s.empty() && s.front() == '+') s.remove_prefix(1);
   const auto* end = s.data() + s.size();
   const auto r = std::from_chars(s.data(), end, out);
-  return !s.empty() && r.ec == std::errc() && r.ptr == end;
+  if (s.empty() || r.ptr != end) return 0;
+  if (r.ec == std::errc::result_out_of_range) return -1;
+  return r.ec == std::errc() ? 1 : 0;
+}
+
+// The shortest text that reads back as v (1e-07, not to_string's 0.000000).
+std::string shortest(double v) {
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, r.ptr);
 }
 
 Status check_point(const ImportanceFunction::Point& p, const ImportanceFunction::Point* prev,
                    const std::string& where) {
   if (!std::isfinite(p.value))
-    return {Error::invalid_argument, where + "value " + std::to_string(p.value) + " is not finite"};
+    return {Error::invalid_argument, where + "value " + shortest(p.value) + " is not finite"};
   if (!(p.importance >= 0.0 && p.importance <= 1.0))
-    return {Error::invalid_argument, where + "importance " + std::to_string(p.importance) + " is outside [0, 1]"};
+    return {Error::invalid_argument, where + "importance " + shortest(p.importance) + " is outside [0, 1]"};
   if (prev && !(p.value > prev->value))
-    return {Error::invalid_argument, where + "value " + std::to_string(p.value) +
-                                         " is not greater than the previous value " + std::to_string(prev->value)};
+    return {Error::invalid_argument, where + "value " + shortest(p.value) +
+                                         " is not greater than the previous value " + shortest(prev->value)};
   return Status::ok();
 }
 
@@ -84,7 +94,12 @@ Result<ImportanceFunction> ImportanceFunction::parse(std::string_view text) {
     if (n == 0) continue;
     const std::string where = "line " + std::to_string(line_no) + ": ";
     Point p{};
-    if (n != 2 || !parse_number(tok[0], p.value) || !parse_number(tok[1], p.importance))
+    const int value_ok = n == 2 ? parse_number(tok[0], p.value) : 0;
+    const int importance_ok = n == 2 ? parse_number(tok[1], p.importance) : 0;
+    if (value_ok < 0 || importance_ok < 0)
+      return {Error::parse_error, where + (value_ok < 0 ? "value '" + std::string(tok[0]) : "importance '" + std::string(tok[1])) +
+                                      "' is beyond the range of a double"};
+    if (value_ok == 0 || importance_ok == 0)
       return {Error::parse_error, where + "expected 'value importance', got '" +
                                       std::string(line.substr(0, 64)) + "'"};
     if (auto st = check_point(p, pts.empty() ? nullptr : &pts.back(), where); !st)

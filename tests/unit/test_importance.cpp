@@ -150,6 +150,14 @@ TEST(Importance, ParseTextFormat) {
   EXPECT_DOUBLE_EQ((*r)(50), 0.125);
 }
 
+// A comma may separate the two numbers (CSV), as the header says.
+TEST(Importance, ParseTakesCommaSeparatedPairs) {
+  auto r = ImportanceFunction::parse("0,0\n10, 1\n");
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  EXPECT_EQ(r->points().size(), 2u);
+  EXPECT_DOUBLE_EQ((*r)(5), 0.5);
+}
+
 TEST(Importance, ParseErrorsNameTheLine) {
   struct Case { const char* text; const char* part; };
   const Case cases[] = {
@@ -161,6 +169,11 @@ TEST(Importance, ParseErrorsNameTheLine) {
       {"0 0\n5 1\n4 0.5\n", "line 3: value 4"},
       {"0 -0.5\n", "line 1: importance"},
       {"nan 0.5\n", "line 1:"},
+      // Out of a double's range: said as such (it read as "expected 'value importance'").
+      {"0 0\n1e400 1\n", "line 2: value '1e400' is beyond the range of a double"},
+      {"0 1e-400\n", "line 1: importance '1e-400' is beyond the range of a double"},
+      // Values in their shortest form (to_string showed both as 0.000000).
+      {"0 0\n1e-7 0.5\n1e-8 1\n", "line 3: value 1e-08 is not greater than the previous value 1e-07"},
       {"", "no breakpoints"},
       {"# only comments\n\n", "no breakpoints"},
   };

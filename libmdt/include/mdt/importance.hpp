@@ -18,8 +18,8 @@ class ImportanceFunction {
   ImportanceFunction() = default;  // empty: importance 1 everywhere
   // Breakpoints must have strictly increasing values and importances in [0, 1].
   static Result<ImportanceFunction> from_points(std::vector<Point> points);
-  // Text format: one "value importance" pair per line, '#' starts a comment, blank lines
-  // ignored. parse_error names the offending line.
+  // Text format: one "value importance" pair per line, separated by white space or a comma
+  // (CSV), '#' starts a comment, blank lines ignored. parse_error names the offending line.
   static Result<ImportanceFunction> parse(std::string_view text);
   static Result<ImportanceFunction> load(const std::string& path);
 
