@@ -18,11 +18,6 @@ struct SynthArgs {
   CLI::Option* value_opt = nullptr;
 };
 
-// The kinds a seed changes (the others are pure functions of their extents and type).
-bool seeded(mdt::SynthKind k) {
-  return k == mdt::SynthKind::blobs || k == mdt::SynthKind::blobs4d || k == mdt::SynthKind::labels ||
-         k == mdt::SynthKind::noise;
-}
 
 int run_synth(const SynthArgs& a) {
   const auto kind = mdt::parse_synth_kind(a.kind);
@@ -36,7 +31,7 @@ int run_synth(const SynthArgs& a) {
     return usage_error(a.out, "the output must be " + std::string(kVolumeNames) + " or .raw");
   if (auto s = check_output_options(a.out, a.gzip); !s) return fail(a.gzip ? "--gzip" : a.out, s, kExitUsage);
   // An option the kind does not use is said, not silently dropped.
-  if (given(a.seed_opt) && !seeded(*kind))
+  if (given(a.seed_opt) && !mdt::synth_kind_is_seeded(*kind))
     note(1, "note: --seed: " + std::string(mdt::synth_kind_name(*kind)) +
                 " has no seed (blobs, blobs4d, labels and noise have one); the volume is the same for every seed");
   if (given(a.value_opt) && *kind != mdt::SynthKind::constant)
@@ -70,7 +65,7 @@ int run_synth(const SynthArgs& a) {
       .add("dims", dims_string(vol->dims()))
       .add("type", mdt::sample_type_name(vol->type()))
       .add("bytes", uint64_t{vol->byte_size()});
-  if (seeded(*kind)) sum.add("seed", a.seed);
+  if (mdt::synth_kind_is_seeded(*kind)) sum.add("seed", a.seed);
   sum.print();
   return kExitOk;
 }

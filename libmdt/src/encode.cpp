@@ -1102,7 +1102,7 @@ bool weighs_nothing(const ImportanceFunction& f, const Volume& v) {
   double lowest = std::min(f(st.min), f(st.max));
   for (const auto& p : f.points())
     if (p.value > st.min && p.value < st.max) lowest = std::min(lowest, p.importance);
-  return ImportanceFunction::to_byte(lowest) == 255 && lowest * 255 > 254;
+  return ImportanceFunction::to_byte(lowest) == 255;
 }
 
 Result<EncodeResult> encode_unguarded(const Volume& v, const EncodeOptions& given) {

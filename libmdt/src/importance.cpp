@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 
+#include "internal/text.hpp"
 #include "mdt/io.hpp"
 
 namespace mdt {
@@ -37,22 +38,16 @@ int parse_number(std::string_view s, double& out) {
   return r.ec == std::errc() ? 1 : 0;
 }
 
-// The shortest text that reads back as v (1e-07, not to_string's 0.000000).
-std::string shortest(double v) {
-  char buf[32];
-  const auto r = std::to_chars(buf, buf + sizeof buf, v);
-  return std::string(buf, r.ptr);
-}
 
 Status check_point(const ImportanceFunction::Point& p, const ImportanceFunction::Point* prev,
                    const std::string& where) {
   if (!std::isfinite(p.value))
-    return {Error::invalid_argument, where + "value " + shortest(p.value) + " is not finite"};
+    return {Error::invalid_argument, where + "value " + internal::shortest(p.value) + " is not finite"};
   if (!(p.importance >= 0.0 && p.importance <= 1.0))
-    return {Error::invalid_argument, where + "importance " + shortest(p.importance) + " is outside [0, 1]"};
+    return {Error::invalid_argument, where + "importance " + internal::shortest(p.importance) + " is outside [0, 1]"};
   if (prev && !(p.value > prev->value))
-    return {Error::invalid_argument, where + "value " + shortest(p.value) +
-                                         " is not greater than the previous value " + shortest(prev->value)};
+    return {Error::invalid_argument, where + "value " + internal::shortest(p.value) +
+                                         " is not greater than the previous value " + internal::shortest(prev->value)};
   return Status::ok();
 }
 

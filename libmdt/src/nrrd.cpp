@@ -38,6 +38,7 @@ constexpr std::size_t kMaxHeaderLines = 1 << 16;
 
 using internal::File;
 using internal::lower;
+using internal::shortest;
 using internal::split_ws;
 using internal::trim;
 
@@ -785,12 +786,6 @@ const char* nrrd_type_name(SampleType t) {
     case SampleType::f64: return "double";
   }
   return "unknown";
-}
-
-std::string shortest(double d) {
-  char buf[64];
-  const auto r = std::to_chars(buf, buf + sizeof buf, d);
-  return std::string(buf, r.ptr);
 }
 
 }  // namespace

@@ -251,6 +251,10 @@ const char* synth_kind_name(SynthKind k) noexcept {
   return "unknown";
 }
 
+bool synth_kind_is_seeded(SynthKind k) noexcept {
+  return k == SynthKind::blobs || k == SynthKind::noise || k == SynthKind::blobs4d || k == SynthKind::labels;
+}
+
 Result<Volume> synthesize(SynthKind kind, const SynthOptions& opt) {
   const std::size_t k = opt.dims.size();
   if (kind == SynthKind::blobs4d && k != 4)

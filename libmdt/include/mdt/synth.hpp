@@ -26,6 +26,8 @@ enum class SynthKind : uint8_t {
 
 std::optional<SynthKind> parse_synth_kind(std::string_view name) noexcept;  // "marschner-lobb", ...
 const char* synth_kind_name(SynthKind k) noexcept;
+// True for the kinds SynthOptions::seed changes (blobs, noise, blobs4d, labels).
+bool synth_kind_is_seeded(SynthKind k) noexcept;
 
 struct SynthOptions {
   std::vector<uint64_t> dims;             // sample extents; blobs4d needs 4 of them

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cctype>
+#include <charconv>
 #include <cstdio>
 #include <string>
 #include <string_view>
@@ -32,6 +33,13 @@ inline std::vector<std::string_view> split_ws(std::string_view s) {
     if (i > b) out.push_back(s.substr(b, i - b));
   }
   return out;
+}
+
+// The shortest text that reads back as v (1e-07, where to_string gives 0.000000).
+inline std::string shortest(double v) {
+  char buf[64];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  return std::string(buf, r.ptr);
 }
 
 // v with `digits` significant digits ("%.*g"), never "-0".
