@@ -940,6 +940,21 @@ struct Encoder {
           removed += leaves_in_page;
           return Status::ok();
         }
+        // The exact page in LZMA2, as a lossless file codes the volumes where LZ matches
+        // win (bolt at 0.02 sigma: 25,963 bytes in 8 lossy pages, 24,879 lossless).
+        if (o.lzma_preset >= 0 && o.effort != Effort::fast) {
+          coder.only = SampleCodec::lzma;
+          coder.lzma_beat = pb.bytes();
+          const Status lz = build_page(pr, w, pc);
+          coder.only.reset();
+          coder.lzma_beat = 0;
+          MDT_RETURN_IF_ERROR(lz);
+          if (pc.po.codec == SampleCodec::lzma && pc.bytes() < pb.bytes()) {
+            pb = std::move(pc);
+            removed += leaves_in_page;
+            return Status::ok();
+          }
+        }
         for (const auto& [i, st] : saved) state[i] = st;
       }
       return Status::ok();

@@ -419,6 +419,12 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     if (effort == Effort::fast || !close) offer_exact(std::move(probe), lz_codec);
     else offer_exact(plain_at(zstd_level), lz_codec);
   }
+  // The encoder's exact LZMA2 candidate of a lossy page (lzma_beat): LZMA2, about 2 MB/s,
+  // only where zstd -1 of the exact samples is under 1.4x the page to beat (on bolt at
+  // 0.02 sigma every page LZMA2 won had a ratio under 1.35; LZMA2 beats zstd -1 by 20-35 %
+  // where it wins).
+  const bool lossy_lzma = search && unknown > 0 && !exact && only && *only == SampleCodec::lzma && lzma_beat > 0 &&
+                          static_cast<double>(zstd_compress(raw, 1).size()) < 1.4 * static_cast<double>(lzma_beat);
   // Exact integer pages of at most 256 distinct values (label maps, segmentations) also try
   // the context codec: a fast raster pass that codes "equal to which neighbour", about half
   // the size of LZMA2 on tissue label maps. (fast tried it above, keeping it only where few
@@ -426,14 +432,15 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   // embryo: 12-75 % new, it would halve the decode speed.)
   // Exactly coded pages also try LZMA2: its longer matches and literal modelling beat zstd by
   // 10-25 % on piecewise-constant and mirror-symmetric volumes, and the predictor on some
-  // lossless floats. It is the slowest candidate (about 2 MB/s), so lossy pages skip it.
+  // lossless floats. It is the slowest candidate (about 2 MB/s), so lossy pages try it only
+  // as the encoder's exact candidate (lossy_lzma).
   // The decode-oriented setting (Entropy::streams) keeps fast's budget: the context codec
   // only where few samples are new values, so noisy scans keep their fast predictive decodes.
   if (search && context_ok && choice == CodecChoice::auto_select && !context_first)
     offer_exact(context_encode(h_.type, gdims, grid.data(), known.data(), unknown, nullptr,
                                entropy == Entropy::streams ? unknown / kContextFastNewShare : UINT64_MAX),
                 SampleCodec::context);
-  if (search && unknown > 0 && exact && lzma_preset >= 0 && effort != Effort::fast && choice != CodecChoice::predictive &&
+  if (search && unknown > 0 && (exact || lossy_lzma) && lzma_preset >= 0 && effort != Effort::fast && choice != CodecChoice::predictive &&
       (!only || *only == SampleCodec::lzma)) {
     offer_exact(lzma_compress(raw, ss, lzma_preset), SampleCodec::lzma);
     // best: where LZMA2 wins, its other literal-context and match-length settings too (0.3-2 %

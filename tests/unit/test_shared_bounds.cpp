@@ -117,6 +117,33 @@ TEST(SharedData, AutomaticRecordHeightAlsoServesTheFinerStep) {
   EXPECT_LT(static_cast<double>(rd->stats().bytes_read), 0.3 * static_cast<double>(a->bytes.size()));
 }
 
+// A bound that saves little costs no more than about the lossless file: lossy integer pages
+// also try their exact samples in LZMA2, as lossless pages do. bolt at 0.02 sigma (a bin of
+// 3 on a piecewise-constant volume, where LZMA2's matches beat the predictor) was 25,862
+// bytes with the mean model and 27,997 voxel-linear, against 24,582 and 24,879 lossless.
+TEST(SharedData, LooserBoundsCostAboutTheLosslessFileAtMost) {
+  MDT_REQUIRE_SHARED_DATA();
+  auto v = mdt::read_nrrd(mdt_test::shared_data_dir() + "/bolt.nhdr");
+  ASSERT_TRUE(v.is_ok()) << v.status().to_string();
+  for (mdt::Model model : {mdt::Model::voxel_mean, mdt::Model::voxel_linear}) {
+    SCOPED_TRACE(mdt::model_name(model));
+    mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+    o.model = model;
+    auto lossless = mdt::encode(v.value(), o);
+    ASSERT_TRUE(lossless.is_ok()) << lossless.status().to_string();
+    o.error = 0.02;
+    auto lossy = mdt::encode(v.value(), o);
+    ASSERT_TRUE(lossy.is_ok()) << lossy.status().to_string();
+    ASSERT_GE(lossy->report.eps, 1.0);  // a lossy bound for these integers
+    EXPECT_LE(static_cast<double>(lossy->bytes.size()), 1.03 * static_cast<double>(lossless->bytes.size()));
+    auto d = mdt::Reader::open_memory(lossy->bytes)->decode();
+    ASSERT_TRUE(d.is_ok()) << d.status().to_string();
+    double mx = 0;
+    for (uint64_t i = 0; i < v->sample_count(); ++i) mx = std::max(mx, std::fabs(d->get(i) - v->get(i)));
+    EXPECT_LE(mx, lossy->report.eps);
+  }
+}
+
 // The decode-oriented setting (symbol streams, no LZMA2) keeps the context codec only where
 // few samples are new values: on the noisy embryo scan, where balanced picks it for most
 // pages (and decodes about 2x slower for it), it leaves those pages to the faster decoders;

@@ -120,6 +120,9 @@ class PageCoder {
   // 1 or 3: the predictive codec uses only this payload mode (1 range coder, 3 streams);
   // anything else (0, or 2 = the first encode stored exactly) is no hint.
   int entropy_hint = 0;
+  // With `only` = lzma on a lossy page (the encoder's exact LZMA2 candidate): LZMA2 runs only
+  // where zstd -1 of the exact samples is under 1.4x this many bytes (0: never on lossy pages).
+  std::size_t lzma_beat = 0;
 
   Status encode(const PageInput& in, PageOutput& out);
   // Rebuilds the page grid from leaves and the coded samples. grid is created here.
