@@ -185,10 +185,13 @@ struct Encoder {
   bool negative_zeros = false;
   // EncodeOptions::record_height, 0 (automatic) taken as kDefaultRecordHeight.
   const int record_height;
+  // The effort pages are coded with: EncodeOptions::effort, except that best's page-height
+  // search lays its candidates out at balanced (see layout_auto).
+  Effort effort;
 
   Encoder(const Volume& vol, const EncodeOptions& opt, ProgressShare pr)
       : v(vol), o(opt), progress(pr), page_progress(pr.part(kProgressPruned, 1)),
-        record_height(opt.record_height == 0 ? kDefaultRecordHeight : opt.record_height) {}
+        record_height(opt.record_height == 0 ? kDefaultRecordHeight : opt.record_height), effort(opt.effort) {}
 
   double weight(const TreeNode& n) const {
     return o.importance ? static_cast<double>(n.importance) / 255.0 : 1.0;
@@ -600,7 +603,28 @@ struct Encoder {
   // larger, and the 1/8 region reads about 19 %), or when it is no larger (Marschner-Lobb
   // 96^3 at 0.01 sigma: 27 pages of 32^3, 1.8 % smaller than 8 of 64^3).
   // The report and node states are those of the layout kept.
+  // best searches the heights at balanced, then codes the layout it chose at best: its
+  // candidates are compared as balanced's are, so best is balanced's layout coded harder
+  // (best's own search could settle on finer pages that balanced's rejects, a larger file:
+  // neghip voxel-linear at 0.1 sigma was 14,630 bytes in 40 pages at best, 13,199 in 8 at
+  // balanced), and the search costs balanced's time.
   Status layout_auto(EncodeResult& out) {
+    if (o.effort != Effort::best) return layout_search(out);
+    const EncodeReport base = rep;
+    const std::vector<uint8_t> state0 = state;
+    const ProgressShare pages = page_progress;
+    effort = Effort::balanced;
+    page_progress = pages.part(0, 0.5);
+    const Status searched = layout_search(out);
+    effort = Effort::best;
+    MDT_RETURN_IF_ERROR(searched);
+    rep = base;
+    state = state0;
+    page_progress = pages.part(0.5, 1);
+    return layout(out);
+  }
+
+  Status layout_search(EncodeResult& out) {
     const EncodeReport base = rep;
     // A layout changes node states (unpruned pages): each starts afresh.
     const std::vector<uint8_t> state0 = state;
@@ -794,7 +818,7 @@ struct Encoder {
     MDT_RETURN_IF_ERROR(w.coder.encode(in, po));
     out.rec_count = rec_count;
     out.rec_raw = static_cast<uint32_t>(recs.size());
-    if (rec_count > 0) out.rec_stored = zlib_deflate(recs.bytes(), block_zlib_level(recs.bytes().size(), o.effort == Effort::fast));
+    if (rec_count > 0) out.rec_stored = zlib_deflate(recs.bytes(), block_zlib_level(recs.bytes().size(), effort == Effort::fast));
     out.po = std::move(po);
     return Status::ok();
   }
@@ -860,11 +884,11 @@ struct Encoder {
     // fast skips the second encode for the mean model; a k-linear leaf costs 2^k coefficients,
     // so there pruned pages alone were up to 25x balanced's file (headsq_quarter cell-linear
     // at 1 sigma) and grew as the bound loosened.
-    const bool try_unpruned = unprune_ok && (o.effort != Effort::fast || h.model != Model::voxel_mean);
+    const bool try_unpruned = unprune_ok && (effort != Effort::fast || h.model != Model::voxel_mean);
     // fast, float samples: one encode, of the unpruned page (the interpolating predictor wins
     // on smooth float fields, where leaves of constants cost the most; measured on the
     // generated and shared float volumes).
-    const bool only_unpruned = unprune_ok && o.effort == Effort::fast && is_float(h.type);
+    const bool only_unpruned = unprune_ok && effort == Effort::fast && is_float(h.type);
     auto new_work = [&] {
       auto w = std::make_unique<PageWork>(tree.geometry(), h, v, eval);
       PageCoder& c = w->coder;
@@ -873,7 +897,7 @@ struct Encoder {
       c.lzma_preset = o.lzma_preset;
       c.zlib_level = o.zlib_level;
       c.prefer_zstd = o.prefer_zstd;
-      c.effort = o.effort;
+      c.effort = effort;
       c.entropy = o.entropy;
       return w;
     };
@@ -891,7 +915,7 @@ struct Encoder {
         PageBuilt pu;
         const bool all_leaves = pb.po.retained == 0;
         if (!all_leaves) coder.only = pb.po.codec;
-        if (o.effort != Effort::best && !all_leaves) {
+        if (effort != Effort::best && !all_leaves) {
           coder.interp_hint = pb.po.interpolation;
           coder.entropy_hint = pb.po.predictive_mode;
         }
@@ -919,7 +943,7 @@ struct Encoder {
       // fast tries the unpruned page only where the context codec won: on label maps its
       // raster pass codes uniform regions for almost nothing, cheaper than their leaves, and
       // it is fast enough to run twice.
-      const bool context_retry = unprune_ok && o.effort == Effort::fast && pb.po.codec == SampleCodec::context;
+      const bool context_retry = unprune_ok && effort == Effort::fast && pb.po.codec == SampleCodec::context;
       if (try_unpruned || context_retry) MDT_RETURN_IF_ERROR(try_unpruned_page(pr, w, pb, removed));
       // Candidate C, lossy integer pages (a bound of 1 or more): the page as a lossless file
       // codes it, every sample exact in the context codec. Exact samples meet any bound, and on a
@@ -942,7 +966,7 @@ struct Encoder {
         }
         // The exact page in LZMA2, as a lossless file codes the volumes where LZ matches
         // win (bolt at 0.02 sigma: 25,963 bytes in 8 lossy pages, 24,879 lossless).
-        if (o.lzma_preset >= 0 && o.effort != Effort::fast) {
+        if (o.lzma_preset >= 0 && effort != Effort::fast) {
           coder.only = SampleCodec::lzma;
           coder.lzma_beat = pb.bytes();
           const Status lz = build_page(pr, w, pc);

@@ -514,6 +514,40 @@ TEST(Codec, FewPagesTakeOneStepFinerWithinTheBudget) {
   }
 }
 
+// best lays its page-height search out at balanced and codes the layout chosen at best: the
+// same pages as balanced, each coded at least as small (best's own search could keep finer
+// pages that balanced's rejected, and a larger file: neghip voxel-linear at 0.1 sigma was
+// 14,630 bytes in 40 pages at best, 13,199 in 8 at balanced).
+TEST(Codec, BestKeepsBalancedsLayoutAndIsNoLarger) {
+  mdt::SynthOptions so;
+  so.dims = {66, 60, 54};
+  so.type = SampleType::u8;
+  const Volume labels = mdt::synthesize(mdt::SynthKind::labels, so).value();
+  const Volume blobs = make_blobs(SampleType::u8, {66, 60, 54});
+  int cases = 0;
+  for (const Volume* v : {&labels, &blobs}) {
+    for (Model m : {Model::voxel_mean, Model::voxel_linear}) {
+      for (double err : {0.0, 0.1}) {
+        SCOPED_TRACE(std::string(mdt::model_name(m)) + " error " + std::to_string(err) + " volume " +
+                     std::to_string(cases / 4));
+        mdt::EncodeOptions o = mdt::EncodeOptions::max_error(err, m);
+        auto bal = mdt::encode(*v, o);
+        o.effort = mdt::Effort::best;
+        auto best = mdt::encode(*v, o);
+        ASSERT_TRUE(bal.is_ok() && best.is_ok());
+        const mdt::FileInfo fb = mdt::Reader::open_memory(bal->bytes)->info();
+        const mdt::FileInfo fx = mdt::Reader::open_memory(best->bytes)->info();
+        EXPECT_EQ(fx.page_height, fb.page_height);
+        EXPECT_EQ(fx.record_height, fb.record_height);
+        EXPECT_LE(best->bytes.size(), bal->bytes.size());
+        EXPECT_LE(compare(*v, decode_all(best->bytes)).max, static_cast<long double>(fx.eps));
+        cases++;
+      }
+    }
+  }
+  EXPECT_EQ(cases, 8);
+}
+
 TEST(Codec, SliceOf4DEqualsExtracted3D) {
   mdt::SynthOptions so;
   so.dims = {12, 10, 9, 5};

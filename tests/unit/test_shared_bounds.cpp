@@ -144,6 +144,21 @@ TEST(SharedData, LooserBoundsCostAboutTheLosslessFileAtMost) {
   }
 }
 
+// best codes balanced's page layout (its own search kept 40 pages of neghip voxel-linear at
+// 0.1 sigma, 14,630 bytes, where balanced's 8 pages take 13,199).
+TEST(SharedData, BestIsNoLargerThanBalancedOnNeghip) {
+  MDT_REQUIRE_SHARED_DATA();
+  auto v = mdt::read_nrrd(mdt_test::shared_data_dir() + "/neghip.nhdr");
+  ASSERT_TRUE(v.is_ok()) << v.status().to_string();
+  mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.1, mdt::Model::voxel_linear);
+  auto bal = mdt::encode(v.value(), o);
+  o.effort = mdt::Effort::best;
+  auto best = mdt::encode(v.value(), o);
+  ASSERT_TRUE(bal.is_ok() && best.is_ok());
+  EXPECT_EQ(best->report.pages, bal->report.pages);
+  EXPECT_LE(best->bytes.size(), bal->bytes.size());
+}
+
 // The decode-oriented setting (symbol streams, no LZMA2) keeps the context codec only where
 // few samples are new values: on the noisy embryo scan, where balanced picks it for most
 // pages (and decodes about 2x slower for it), it leaves those pages to the faster decoders;

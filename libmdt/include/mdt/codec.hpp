@@ -51,8 +51,11 @@ const char* sample_codec_name(SampleCodec c) noexcept;
 
 // How hard the encoder searches for a smaller file. Never changes what a decoder accepts,
 // the error bound, or the tree: only which per-page codec settings are tried.
-//   best     every page tries both interpolating predictors, plain zstd, LZMA2 (exact pages)
-//            and, when pruning allows, a second encode without leaves.
+//   best     every page tries both interpolating predictors, plain zstd, LZMA2 (exact pages,
+//            and a lossy integer page's exact candidate where a zstd -1 probe allows)
+//            and, when pruning allows, a second encode without leaves. The automatic page
+//            height is searched at balanced and the layout chosen coded at best: best has
+//            balanced's pages, each coded at least as hard.
 //   balanced (default) as best, but the unpruned second encode reuses the first one's
 //            predictor, lossy pages try plain zstd only when a zstd -1 probe comes within
 //            25 % of the predictive size, and lossless floats skip the zstd -19 stored
