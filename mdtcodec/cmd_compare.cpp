@@ -30,26 +30,37 @@ int run_compare(const CompareArgs& args) {
                                                               dims_string(A.dims())),
                 kExitFailure);
 
-  // Neumaier-compensated sum of squared differences: stays accurate over billions of samples.
   // Non-finite samples (compare reads any volume): equal values, infinities included, are no
   // difference; a NaN makes every error measure NaN (max_abs_error_index: the first NaN); an
   // infinite difference makes rmse and max_abs_error infinite.
-  double sum = 0, comp = 0, max_abs = 0;
+  double max_abs = 0;
   uint64_t worst = 0;
   const uint64_t n = A.sample_count();
-  for (uint64_t i = 0; i < n; ++i) {
+  auto diff = [&](uint64_t i) {
     const double x = A.get(i), y = B.get(i);
-    const double d = x == y ? 0.0 : y - x;
-    const double sq = d * d;
-    const double t = sum + sq;
-    if (std::isfinite(t)) comp += std::fabs(sum) >= sq ? (sum - t) + sq : (sq - t) + sum;
-    sum = t;
+    return x == y ? 0.0 : y - x;
+  };
+  for (uint64_t i = 0; i < n; ++i) {
+    const double d = diff(i);
     if (!std::isnan(max_abs) && (std::fabs(d) > max_abs || std::isnan(d))) {
       max_abs = std::fabs(d);
       worst = i;
     }
   }
-  const double rmse = n ? std::sqrt(std::isfinite(sum) ? (sum + comp) / static_cast<double>(n) : sum) : 0.0;
+  // RMS as max_abs * RMS(d / max_abs): squares of differences near 1e300 would overflow and
+  // of subnormal ones vanish. A Neumaier-compensated sum stays accurate over billions of samples.
+  double rmse = std::isfinite(max_abs) ? 0.0 : max_abs;
+  if (std::isfinite(max_abs) && max_abs > 0) {
+    double sum = 0, comp = 0;
+    for (uint64_t i = 0; i < n; ++i) {
+      const double r = diff(i) / max_abs;
+      const double sq = r * r;
+      const double t = sum + sq;
+      comp += std::fabs(sum) >= sq ? (sum - t) + sq : (sq - t) + sum;
+      sum = t;
+    }
+    rmse = max_abs * std::sqrt((sum + comp) / static_cast<double>(n));
+  }
   const mdt::VolumeStats st = mdt::compute_stats(A);
   const double peak = st.max - st.min;
   const double inf = std::numeric_limits<double>::infinity();

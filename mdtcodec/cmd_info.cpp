@@ -125,7 +125,7 @@ Json frame_json(const std::optional<mdt::SpaceFrame>& f) {
 }
 
 int info_volume(const InfoArgs& a) {
-  auto vol = load_volume(a.file, a.raw, /*allow_mdt=*/false);
+  auto vol = load_volume(a.file, a.raw, /*allow_mdt=*/true);
   if (!vol) return fail(a.file, vol.status());
   const mdt::Volume& v = vol.value();
   if (a.pages) note(1, "note: --pages: " + a.file + " is a volume, not an .mdt file: it has no pages to list");

@@ -8,6 +8,7 @@
 #include <cctype>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <iostream>
 
@@ -115,6 +116,14 @@ FileKind kind_of(const std::string& path) {
     default: break;
   }
   if (lower(fs::path(path).extension().string()) == ".mdt") return FileKind::mdt;
+  // Any other name: an .mdt file by its magic (format-spec/mdt-format.md §5, the first 8 bytes).
+  static constexpr unsigned char kMdtMagic[8] = {0x89, 'M', 'D', 'T', '\r', '\n', 0x1a, '\n'};
+  unsigned char head[8] = {};
+  if (std::FILE* f = std::fopen(path.c_str(), "rb")) {
+    const std::size_t got = std::fread(head, 1, sizeof head, f);
+    std::fclose(f);
+    if (got == sizeof head && std::memcmp(head, kMdtMagic, sizeof head) == 0) return FileKind::mdt;
+  }
   return FileKind::unknown;
 }
 
@@ -302,7 +311,11 @@ Json number(double x) {
   return x;
 }
 
-void print_json(const Json& j) { std::cout << j.dump(2) << '\n' << std::flush; }
+void print_json(const Json& j) {
+  // Text from files (names, NRRD content, NIfTI descrip) need not be UTF-8: invalid bytes
+  // print as U+FFFD rather than throwing.
+  std::cout << j.dump(2, ' ', false, Json::error_handler_t::replace) << '\n' << std::flush;
+}
 
 Summary& Summary::add(const std::string& key, const std::string& value) {
   if (!line_.empty()) line_ += ' ';

@@ -87,6 +87,10 @@ int main(int argc, char** argv) {
         mdtcodec::print_error(cmd.app->get_name(), mdt::Status(mdt::Error::limit_exceeded,
                                                                "out of memory (an allocation was refused)"));
         status = mdtcodec::kExitFailure;
+      } catch (const std::exception& e) {
+        // Nothing the tool calls is meant to throw: should something, one line and status 2.
+        std::cerr << mdtcodec::printable("mdtcodec: " + cmd.app->get_name() + ": internal error (a bug): " + e.what()) << "\n";
+        status = mdtcodec::kExitFailure;
       }
       break;
     }

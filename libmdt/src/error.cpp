@@ -7,21 +7,44 @@
 namespace mdt {
 
 void Status::make_one_line(std::string& m) {
+  // C0 controls and DEL; in UTF-8 also the C1 controls U+0080..U+009F (C2 80..C2 9F: U+009B
+  // is CSI, which moves the cursor as ESC [ does) and the line and paragraph separators
+  // U+2028, U+2029 (E2 80 A8, E2 80 A9).
   auto control = [](unsigned char c) { return c < 0x20 || c == 0x7f; };
-  if (std::none_of(m.begin(), m.end(), [&](char c) { return control(static_cast<unsigned char>(c)); })) return;
+  auto c1_at = [&](std::size_t i) {
+    return i + 1 < m.size() && static_cast<unsigned char>(m[i]) == 0xc2 && static_cast<unsigned char>(m[i + 1]) >= 0x80 &&
+           static_cast<unsigned char>(m[i + 1]) <= 0x9f;
+  };
+  auto separator_at = [&](std::size_t i) {
+    return i + 2 < m.size() && static_cast<unsigned char>(m[i]) == 0xe2 && static_cast<unsigned char>(m[i + 1]) == 0x80 &&
+           (static_cast<unsigned char>(m[i + 2]) == 0xa8 || static_cast<unsigned char>(m[i + 2]) == 0xa9);
+  };
+  bool any = false;
+  for (std::size_t i = 0; i < m.size() && !any; ++i)
+    any = control(static_cast<unsigned char>(m[i])) || c1_at(i) || separator_at(i);
+  if (!any) return;
+  static constexpr char kHex[] = "0123456789abcdef";
+  auto hex = [](std::string& out, unsigned char c) {
+    out += "\\x";
+    out += kHex[c >> 4];
+    out += kHex[c & 15];
+  };
   std::string out;
   out.reserve(m.size() + 16);
-  for (const char ch : m) {
-    const auto c = static_cast<unsigned char>(ch);
+  for (std::size_t i = 0; i < m.size(); ++i) {
+    const auto c = static_cast<unsigned char>(m[i]);
     if (c == '\n' || c == '\r' || c == '\t') {
       out += ' ';
     } else if (control(c)) {
-      static constexpr char kHex[] = "0123456789abcdef";
-      out += "\\x";
-      out += kHex[c >> 4];
-      out += kHex[c & 15];
+      hex(out, c);
+    } else if (c1_at(i)) {
+      hex(out, c);
+      hex(out, static_cast<unsigned char>(m[++i]));
+    } else if (separator_at(i)) {
+      out += ' ';
+      i += 2;
     } else {
-      out += ch;
+      out += m[i];
     }
   }
   m = std::move(out);

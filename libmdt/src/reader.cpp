@@ -605,8 +605,11 @@ void Walker::list_page(uint64_t p, const NodeBox& root, bool local) {
 }
 
 double Reader::Impl::cut_error(const NodeView& v, double bound, bool rounding) const {
-  // A stored error is an f32 rounding of the computed one.
-  double e = v.rebuilt ? v.error : v.error * (1 + 0x1p-23);
+  // A stored error, and a rebuilt one (TreeNode::error), is an f32 rounding of the computed
+  // one: relative below 2^-23, and absolute up to 2^-150 where it is subnormal or 0, whatever
+  // the sample type (f64 data of sigma 1e-50: every error rounds to 0, and a coarser decode
+  // took the root's mean for the volume).
+  double e = v.error * (1 + 0x1p-23) + 0x1p-150;
   // Rebuilt errors are against the decoded samples, each within Error_Bound of the original
   // (L2 files: RMS within it over every leaf), so the model is within their sum (Minkowski).
   // (Integer L-infinity files decode integers, so within floor(Error_Bound).)

@@ -470,7 +470,7 @@ int run_render(int argc, char** argv) {
         j["predicted_ms"] = calibration_fixed_ms + calibration_ms_per_node * static_cast<double>(st.nodes_drawn);
       }
       j["renderer"] = renderer->describe();
-      std::cout << j.dump(2) << "\n";
+      std::cout << j.dump(2, ' ', false, json::error_handler_t::replace) << "\n";  // non-UTF-8 text as U+FFFD
     } else if (!c.quiet) {
       // The --json fields that every frame has, in one line.
       std::printf("render_ms=%.2f nodes_drawn=%llu nodes_visited=%llu triangles=%llu fragments=%llu bytes_read=%llu "
@@ -518,7 +518,7 @@ int run_diff(int argc, char** argv) {
     j["level"] = d->level;
     j["pixels"] = d->pixels;
     j["mask"] = "non-black in either image";
-    std::cout << j.dump(2) << "\n";
+    std::cout << j.dump(2, ' ', false, json::error_handler_t::replace) << "\n";  // non-UTF-8 text as U+FFFD
   } else {
     std::printf("rme2=%.4f mae=%.0f level=%d pixels=%llu\n", d->rme2, d->mae, d->level,
                 static_cast<unsigned long long>(d->pixels));
@@ -591,7 +591,7 @@ int run_sweep(int argc, char** argv) {
                                {"bytes_fraction", static_cast<double>(l.bytes_read) /
                                                       static_cast<double>(std::max<uint64_t>(1, s->reader.info().file_bytes))}});
       }
-      std::cout << j.dump(2) << "\n";
+      std::cout << j.dump(2, ' ', false, json::error_handler_t::replace) << "\n";  // non-UTF-8 text as U+FFFD
     } else {
       std::printf("%-5s %-10s %-8s %10s %8s %9s %8s %8s %6s %12s %12s %12s %6s\n", "level", "error", "achieved",
                   "render_ms", "speedup", "cpu_ms", "cpu_spd", "rme2", "mae", "nodes_drawn", "fragments", "bytes_read",
@@ -634,6 +634,9 @@ int main(int argc, char** argv) {
     // The image, the GL context or a decode too large for the memory the system grants:
     // one line and status 2, as the library's own limit_exceeded, not an abort.
     return fail(mdt::Status(mdt::Error::limit_exceeded, "out of memory (an allocation was refused)").to_string());
+  } catch (const std::exception& e) {
+    // Nothing here is meant to throw: should something, one line and status 2.
+    return fail(std::string("internal error (a bug): ") + e.what());
   }
   // Output on stdout that did not all arrive (a full disk behind a redirection) is a failure.
   errno = 0;

@@ -414,6 +414,67 @@ TEST(CliCodec, CompareWithNonFiniteSamples) {
   EXPECT_TRUE(parse_json(cmp(nz, nz, true))["identical"].get<bool>());
 }
 
+// Text from files need not be UTF-8 (a Latin-1 NRRD content line, a NIfTI descrip): --json
+// prints such bytes as U+FFFD instead of aborting on nlohmann's exception (exit 134); text
+// output escapes C1 controls (U+009B is CSI) and turns U+2028 into a space.
+TEST(CliCodec, JsonAndTextOfNonUtf8AndC1Text) {
+  const auto dir = mdt_test::temp_dir();
+  std::ofstream(dir + "/d8.raw", std::ios::binary).write("\0\1\2\3\4\5\6\7", 8);
+  mdt_cli::write_text(dir + "/lat.nhdr",
+                      "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n"
+                      "content: Gr\xf6\xdf" "e \xc2\x9b" "31m X\xe2\x80\xa8Y\ndata file: d8.raw\n");
+  const std::string mdt = dir + "/lat.mdt";
+  const json c = parse_json(run(dir, {"compress", dir + "/lat.nhdr", mdt, "--json"}));
+  EXPECT_EQ(c["output_bytes"].get<uint64_t>(), std::filesystem::file_size(mdt));
+  for (const std::string& f : {dir + "/lat.nhdr", mdt}) {
+    const json j = parse_json(run(dir, {"info", f, "--json"}));
+    EXPECT_EQ(j["sample_info"]["content"].get<std::string>().find("Gr\xef\xbf\xbd\xef\xbf\xbd" "e"), 0u)
+        << j.dump(-1, ' ', false, json::error_handler_t::replace);
+  }
+  // A file name that is not UTF-8 (Latin-1 "n\xe9.mdt").
+  const std::string latin = dir + "/n\xe9.mdt";
+  const json n = parse_json(run(dir, {"compress", dir + "/lat.nhdr", latin, "--json"}));
+  EXPECT_NE(n["output"].get<std::string>().find("n\xef\xbf\xbd.mdt"), std::string::npos);
+  EXPECT_TRUE(mdt_cli::exists(latin));
+  for (const char* cmd : {"check", "tree"})
+    EXPECT_EQ(run(dir, {cmd, mdt, "--json"}).status, 0) << cmd;
+  const auto t = run(dir, {"info", mdt});
+  EXPECT_EQ(t.status, 0) << t.err;
+  EXPECT_NE(t.out.find("\\xc2\\x9b31m X Y"), std::string::npos) << t.out;
+  EXPECT_EQ(t.out.find("\xc2\x9b"), std::string::npos);
+  // An .mdt file is known by its magic whatever its name.
+  std::filesystem::copy_file(mdt, dir + "/copy.dat");
+  const auto i = run(dir, {"info", dir + "/copy.dat"});
+  EXPECT_EQ(i.status, 0) << i.err;
+  EXPECT_NE(i.out.find("kind:             mdt"), std::string::npos) << i.out;
+}
+
+// compare's RMS stays finite and nonzero at the ends of the f64 range: squares of differences
+// near 1e300 overflowed (rmse=inf, psnr=-inf) and of subnormal ones vanished (rmse=0 beside
+// "identical": false).
+TEST(CliCodec, CompareAtTheEndsOfTheDoubleRange) {
+  const auto dir = mdt_test::temp_dir();
+  auto write_f64 = [&](const std::string& name, std::vector<double> v) {
+    std::ofstream(dir + "/" + name, std::ios::binary)
+        .write(reinterpret_cast<const char*>(v.data()), static_cast<std::streamsize>(v.size() * 8));
+    return dir + "/" + name;
+  };
+  struct Case { std::vector<double> a, b; long double rmse; };
+  const double tiny = 4.9406564584124654e-324;  // the least subnormal
+  const std::vector<Case> cases{
+      {{1e300, -1e300, 3e300, 0}, {2e300, -1e300, 1e300, 0}, std::sqrt((1e300L * 1e300L + 4e600L) / 4)},
+      {{0, 3 * tiny, 0, 0}, {tiny, 0, 0, 0}, std::sqrt((1.0L + 9.0L) / 4) * tiny},
+  };
+  for (const Case& k : cases) {
+    const auto a = write_f64("a.raw", k.a), b = write_f64("b.raw", k.b);
+    const json c = parse_json(run(dir, {"compare", a, b, "--dims", "2,2", "--type", "f64", "--json"}));
+    ASSERT_TRUE(c["rmse"].is_number()) << c.dump();
+    EXPECT_NEAR(c["rmse"].get<double>() / static_cast<double>(k.rmse), 1.0, 1e-12) << c.dump();
+    EXPECT_TRUE(c["psnr"].is_number()) << c.dump();
+    EXPECT_FALSE(c["identical"].get<bool>());
+  }
+}
+
 TEST(CliCodec, InfoJsonOfAnMdtFile) {
   const auto dir = mdt_test::temp_dir();
   const auto vol = mdt_cli::synth_volume(dir, "marschner-lobb", "20");

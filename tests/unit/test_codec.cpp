@@ -671,6 +671,54 @@ TEST(Codec, CoarserDecodeOfSubnormalFloatsMeetsItsBound) {
   }
 }
 
+// f64 samples far below f32's range: their nodal errors round to f32 subnormals or to 0
+// (2^-150 absolutely), which a coarser decode must allow for: at sigma 1e-50 every stored
+// error was 0 and a decode at 0.05 sigma took the root's mean (3.7 sigma off). And an Lq bound
+// whose q-th power underflows binary64 is refused: at sigma 1e-170 under L2 the sums of
+// squared errors vanished and the volume was pruned to its mean (RMS 1.0 sigma at 0.05).
+TEST(Codec, TinyDoubleSamplesKeepTheirBounds) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> n(0, 1);
+  auto make = [&](double scale) {
+    const std::vector<uint64_t> dims = {16, 16, 16};
+    Volume v = Volume::create(SampleType::f64, dims).value();
+    for (uint64_t i = 0; i < v.sample_count(); ++i)
+      v.set(i, scale * (std::sin(0.3 * static_cast<double>(i % 16)) + 0.2 * n(rng)));
+    return v;
+  };
+  for (double scale : {1e-44, 1e-50, 1e-100}) {
+    const Volume v = make(scale);
+    const double sigma = mdt::compute_stats(v).stddev;
+    auto e = mdt::encode(v, mdt::EncodeOptions::lossless());
+    ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+    for (double t : {0.01, 0.05, 0.2, 1.0}) {
+      mdt::DecodeOptions d;
+      d.error = t;
+      const Err err = compare(v, decode_all(e->bytes, d));
+      EXPECT_LE(err.max, static_cast<long double>(t * sigma))
+          << "scale " << scale << " t=" << t << " ratio " << static_cast<double>(err.max / (t * sigma));
+    }
+  }
+  for (double scale : {1e-170, 1e-300}) {
+    const Volume v = make(scale);
+    mdt::EncodeOptions o = mdt::EncodeOptions::rms_error(0.05);
+    auto e = mdt::encode(v, o);
+    ASSERT_FALSE(e.is_ok()) << "scale " << scale;
+    EXPECT_EQ(e.status().code(), mdt::Error::unsupported);
+    EXPECT_NE(e.status().message().find("underflows"), std::string::npos) << e.status().message();
+    o.norm_q = std::numeric_limits<double>::infinity();  // L-infinity has no powers to underflow
+    auto m = mdt::encode(v, o);
+    ASSERT_TRUE(m.is_ok()) << m.status().to_string();
+    const double sigma = mdt::compute_stats(v).stddev;
+    EXPECT_LE(compare(v, decode_all(m->bytes)).max, static_cast<long double>(0.05 * sigma));
+  }
+  // L2 at sigma 1e-100: eps^2 of 1e-203 is well inside binary64.
+  const Volume ok = make(1e-100);
+  auto e = mdt::encode(ok, mdt::EncodeOptions::rms_error(0.05));
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  EXPECT_LE(compare(ok, decode_all(e->bytes)).rms, static_cast<long double>(0.05 * mdt::compute_stats(ok).stddev));
+}
+
 // The time budget picks the deepest level whose drawn nodes x cost fit, with counting passes
 // that stop early once over the budget: checked against the node counts of plain depth-limited
 // traversals, for budgets on both sides of every level's count.
