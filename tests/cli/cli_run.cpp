@@ -55,7 +55,7 @@ Run run(const std::string& scratch_dir, const std::vector<std::string>& args) {
 uint64_t file_hash(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
   if (!f) return 0;
-  uint64_t h = 1469598103934665603ull;
+  uint64_t h = 0xcbf29ce484222325ull;
   char buf[1 << 14];
   while (f.read(buf, sizeof buf) || f.gcount() > 0) {
     for (std::streamsize i = 0; i < f.gcount(); ++i) {

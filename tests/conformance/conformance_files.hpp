@@ -16,7 +16,7 @@ namespace mdt_conf {
 
 // FNV-1a 64 of the decoded sample bytes (little-endian, x fastest): the recorded hash.
 inline uint64_t fnv1a64(const uint8_t* p, std::size_t n) {
-  uint64_t h = 1469598103934665603ull;
+  uint64_t h = 0xcbf29ce484222325ull;  // FNV-1a 64: offset basis, prime 0x100000001b3
   for (std::size_t i = 0; i < n; ++i) {
     h ^= p[i];
     h *= 1099511628211ull;

@@ -27,6 +27,16 @@ std::vector<std::pair<std::string, std::string>> manifest(const std::string& pat
   return out;
 }
 
+// The MANIFEST's hash is the published FNV-1a 64 (an outside decoder computes it from the
+// header line's constants): its test vectors "" and "a". Its offset basis once lacked a digit.
+TEST(Conformance, ManifestHashIsPublishedFnv1a64) {
+  EXPECT_EQ(mdt_conf::fnv1a64(nullptr, 0), 0xcbf29ce484222325ull);
+  const uint8_t a = 'a';
+  EXPECT_EQ(mdt_conf::fnv1a64(&a, 1), 0xaf63dc4c8601ec8cull);
+  const std::vector<uint8_t> constant(4096, 42);  // mean-u8-constant.mdt decodes to these
+  EXPECT_EQ(mdt_conf::fnv1a64(constant.data(), constant.size()), 0x7120dc316175a325ull);
+}
+
 TEST(Conformance, ValidFilesDecodeToRecordedHashes) {
   const auto m = manifest(spec_dir() + "/conformance/valid/MANIFEST");
   ASSERT_EQ(m.size(), mdt_conf::valid_cases().size());

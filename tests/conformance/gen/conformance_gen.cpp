@@ -45,7 +45,7 @@ int main(int argc, char** argv) {
   }
   const std::string dir = argv[1];
   std::ostringstream valid_manifest, invalid_manifest;
-  valid_manifest << "# file fnv1a64-of-decoded-samples (little-endian, x fastest)\n";
+  valid_manifest << "# file fnv1a64-of-decoded-samples: FNV-1a 64 (offset basis cbf29ce484222325, prime 100000001b3) over the decoded samples' bytes, little-endian, x fastest\n";
   for (const auto& c : mdt_conf::valid_cases()) {
     mdt::Volume v = synth(c.kind, c.dims, c.type);
     mdt_conf::apply_frame(c, v);
