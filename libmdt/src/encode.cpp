@@ -185,6 +185,9 @@ struct Encoder {
   bool negative_zeros = false;
   // EncodeOptions::record_height, 0 (automatic) taken as kDefaultRecordHeight.
   const int record_height;
+  // EncodeOptions::region and max_depth where they limit anything (set in run()).
+  bool limit_region = false;
+  int limit_depth = -1;
   // The effort pages are coded with: EncodeOptions::effort, except that best's page-height
   // search lays its candidates out at balanced (see layout_auto).
   Effort effort;
@@ -203,7 +206,7 @@ struct Encoder {
   }
 
   bool outside_region(const NodeBox& b) const {
-    if (!o.region) return false;
+    if (!limit_region) return false;
     const OwnedRange r = owned_samples(tree.geometry(), b);
     for (std::size_t j = 0; j < o.region->lo.size(); ++j)
       if (r.hi[j] <= o.region->lo[j] || r.lo[j] >= o.region->hi[j]) return true;
@@ -333,7 +336,7 @@ struct Encoder {
       // Nodes below the prune height have no leaf bit in the format (header Prune_Height):
       // they never become leaves, whatever the depth or region.
       if (n.height >= c) {
-        if (o.max_depth >= 0 && depth >= o.max_depth) leaf = true;
+        if (limit_depth >= 0 && depth >= limit_depth) leaf = true;
         else if (outside_region(b)) leaf = true;
         else {
           const double w = weight(n);
@@ -354,7 +357,7 @@ struct Encoder {
     // box only when they pass the error test (without region or depth limits, the test every
     // leaf needs first). Nodes at depth `defer_depth` go to `deferred` undecided.
     const BonGeometry& geo = tree.geometry();
-    const bool cheap_h1 = !o.region && o.max_depth < 0;
+    const bool cheap_h1 = !limit_region && limit_depth < 0;
     struct Todo { std::size_t index; NodeBox box; int depth; };
     auto walk = [&](std::vector<Todo>& stack, Acc& acc, int defer_depth, std::vector<Todo>* deferred) {
       while (!stack.empty()) {
@@ -529,8 +532,15 @@ struct Encoder {
     h.record_height = std::min(record_height, h.page_height);
     h.prune_height = (o.model == Model::cell_linear && o.cluster == 125) ? 2 : 1;
     h.flags = (o.importance ? kHeaderFlagImportance : 0) | (centred ? kHeaderFlagCentred : 0);
+    // Limits that act: a region short of the volume on some axis, a depth some node that may
+    // be a leaf (height >= prune height) reaches. (A whole-volume region or --max-depth 100
+    // limited nothing, yet flagged the file and turned unpruned pages off.)
+    if (o.region)
+      for (std::size_t j = 0; j < o.region->lo.size(); ++j)
+        limit_region = limit_region || o.region->lo[j] > 0 || o.region->hi[j] < v.dim(static_cast<int>(j));
+    if (o.max_depth >= 0 && o.max_depth <= h.root_height - h.prune_height) limit_depth = o.max_depth;
     // A region or depth limit makes leaves that may miss the bound: the file says so (version 2).
-    if (o.format_version >= 2 && (o.region || o.max_depth >= 0)) h.flags |= kHeaderFlagLimited;
+    if (o.format_version >= 2 && (limit_region || limit_depth >= 0)) h.flags |= kHeaderFlagLimited;
     h.version = o.format_version;
     for (int j = 0; j < k; ++j) {
       h.dims[static_cast<std::size_t>(j)] = v.dim(j);
@@ -560,7 +570,7 @@ struct Encoder {
     // The threshold as requested (0.1, not 0.1 * sigma / sigma = 0.10000000000000002), unless
     // the node budget raised the bound.
     h.error = eps == eps_requested || !(h.sigma > 0) ? o.error : eps / h.sigma;
-    leaves_exact = !o.importance && !o.region && o.max_depth < 0 &&
+    leaves_exact = !o.importance && !limit_region && limit_depth < 0 &&
                    (eps == 0 || (!is_float(v.type()) && eps < 1 && o.norm_q != 2));
     // A layout changes the report and the node states (unpruned pages): the finer layouts of
     // the page budget start from these, as layout_auto's do.
@@ -889,7 +899,7 @@ struct Encoder {
 
     // ---- pages ----
     ByteWriter index, data;
-    const bool unprune_ok = !o.region && o.max_depth < 0 && !o.importance && o.max_nodes == 0 && o.try_unpruned_pages;
+    const bool unprune_ok = !limit_region && limit_depth < 0 && !o.importance && o.max_nodes == 0 && o.try_unpruned_pages;
     // fast skips the second encode for the mean model; a k-linear leaf costs 2^k coefficients,
     // so there pruned pages alone were up to 25x balanced's file (headsq_quarter cell-linear
     // at 1 sigma) and grew as the bound loosened.

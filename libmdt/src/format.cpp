@@ -151,6 +151,22 @@ Status read_header(std::span<const uint8_t> bytes, const DecodeLimits& limits, H
       !(h.sigma >= 0 && std::isfinite(h.sigma)) || !std::isfinite(h.min) || !std::isfinite(h.max) ||
       !std::isfinite(h.mean))
     return {Error::corrupt_data, "a statistic in the header is negative, NaN or infinite"};
+  // The statistics describe one volume (values within rounding of the encoder's): Min <= Mean
+  // <= Max, a population Sigma at most half the range, and Error_Bound = Error_Threshold x
+  // Sigma (§5). A file that breaks them was altered, and a decoder's coarser cuts (B = t' x
+  // Sigma) or a renderer's ranges would silently follow the altered values.
+  {
+    const double scale = std::max(std::fabs(h.min), std::fabs(h.max));
+    const double slack = 1e-9 * scale;
+    if (!(h.min <= h.max)) return {Error::corrupt_data, "the header's Min is above its Max"};
+    if (h.mean < h.min - slack || h.mean > h.max + slack)
+      return {Error::corrupt_data, "the header's Mean lies outside [Min, Max]"};
+    if (h.sigma > 0.5 * (h.max - h.min) * (1 + 1e-9) + slack)
+      return {Error::corrupt_data, "the header's Sigma exceeds half the range Max - Min"};
+    const double want = h.error * h.sigma;
+    if (!(std::fabs(h.eps - want) <= 1e-9 * std::max(h.eps, want)))
+      return {Error::corrupt_data, "the header's Error_Bound is not Error_Threshold x Sigma"};
+  }
   h.top_nodes = r.u64();
   h.pages = r.u64();
   h.section_table_offset = r.u64();

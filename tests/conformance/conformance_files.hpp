@@ -145,6 +145,7 @@ inline uint32_t crc32_ref(const uint8_t* p, std::size_t n) {
 }
 inline void put32(std::vector<uint8_t>& b, std::size_t at, uint32_t v) { std::memcpy(b.data() + at, &v, 4); }
 inline void put64(std::vector<uint8_t>& b, std::size_t at, uint64_t v) { std::memcpy(b.data() + at, &v, 8); }
+inline void put_f64(std::vector<uint8_t>& b, std::size_t at, double x) { std::memcpy(b.data() + at, &x, 8); }
 inline void fix_header(std::vector<uint8_t>& b) { put32(b, 252, crc32_ref(b.data(), 252)); }
 inline void fix_table(std::vector<uint8_t>& b) {
   uint32_t n;
@@ -164,6 +165,11 @@ inline std::vector<InvalidCase> invalid_cases() {
       {"reserved-header-flag", E::reserved_bits, [](auto& b) { b[13] = 1; fix_header(b); }},
       {"reserved-header-byte", E::reserved_bits, [](auto& b) { b[27] = 1; fix_header(b); }},
       {"header-checksum", E::checksum_mismatch, [](auto& b) { b[190] ^= 0x40; }},
+      // Header statistics that cannot describe one volume (§5), their CRC fixed.
+      {"stats-min-above-max", E::corrupt_data, [](auto& b) { put_f64(b, 192, 1e300); fix_header(b); }},
+      {"stats-mean-outside", E::corrupt_data, [](auto& b) { put_f64(b, 208, -1); fix_header(b); }},
+      {"stats-sigma-over-range", E::corrupt_data, [](auto& b) { put_f64(b, 184, 1e6); fix_header(b); }},
+      {"stats-bound-not-threshold-sigma", E::corrupt_data, [](auto& b) { put_f64(b, 176, 1); fix_header(b); }},
       {"table-checksum", E::checksum_mismatch, [](auto& b) { b[256 + 8] ^= 1; }},
       {"page-checksum", E::checksum_mismatch, [](auto& b) { b[b.size() - 2] ^= 0x01; }},
       {"extent-overflow", E::size_overflow, [](auto& b) {

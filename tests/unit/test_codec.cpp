@@ -548,6 +548,38 @@ TEST(Codec, BestKeepsBalancedsLayoutAndIsNoLarger) {
   EXPECT_EQ(cases, 8);
 }
 
+// A region covering the whole volume and a depth no prunable node reaches limit nothing:
+// the file is the one without them, not flagged bound-limited (which also turned unpruned
+// pages off); a region short of the volume on one axis, or a reachable depth, is a limit.
+TEST(Codec, LimitsThatLimitNothingAreNoLimits) {
+  const Volume v = make_blobs(SampleType::u8, {30, 28, 26});
+  const mdt::EncodeOptions plain = mdt::EncodeOptions::max_error(0.05);
+  auto base = mdt::encode(v, plain);
+  ASSERT_TRUE(base.is_ok());
+  const int root = mdt::Reader::open_memory(base->bytes)->info().root_height;
+  auto limited = [&](const mdt::EncodeOptions& o) {
+    auto e = mdt::encode(v, o);
+    EXPECT_TRUE(e.is_ok()) << e.status().to_string();
+    if (!e) return std::pair{false, std::size_t{0}};
+    return std::pair{mdt::Reader::open_memory(e->bytes)->info().bound_limited, e->bytes.size()};
+  };
+  EXPECT_FALSE(mdt::Reader::open_memory(base->bytes)->info().bound_limited);
+  mdt::EncodeOptions o = plain;
+  o.region = mdt::Region{{0, 0, 0}, {30, 28, 26}};
+  EXPECT_EQ(limited(o), std::pair(false, base->bytes.size()));
+  o.region = mdt::Region{{0}, {30}};  // axes left out: their whole extent
+  EXPECT_EQ(limited(o), std::pair(false, base->bytes.size()));
+  o.region = mdt::Region{{0, 0, 0}, {30, 28, 25}};
+  EXPECT_TRUE(limited(o).first);
+  o = plain;
+  o.max_depth = 100;
+  EXPECT_EQ(limited(o), std::pair(false, base->bytes.size()));
+  o.max_depth = root;  // depth root: height 0, below the prune height
+  EXPECT_EQ(limited(o), std::pair(false, base->bytes.size()));
+  o.max_depth = root - 1;  // height-1 nodes may be leaves
+  EXPECT_TRUE(limited(o).first);
+}
+
 TEST(Codec, SliceOf4DEqualsExtracted3D) {
   mdt::SynthOptions so;
   so.dims = {12, 10, 9, 5};
