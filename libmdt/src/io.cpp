@@ -106,7 +106,7 @@ GzReader::~GzReader() {
   if (gz_) ::gzclose_r(static_cast<gzFile>(gz_));
 }
 
-Status GzReader::read(uint8_t* dst, uint64_t n, const std::string& part) {
+Status GzReader::read_part(uint8_t* dst, uint64_t n, const std::string& part, uint64_t before, uint64_t total) {
   gzFile gz = static_cast<gzFile>(gz_);
   uint64_t done = 0;
   while (done < n) {
@@ -124,8 +124,8 @@ Status GzReader::read(uint8_t* dst, uint64_t n, const std::string& part) {
       if (err == Z_BUF_ERROR || (err != Z_OK && err != Z_STREAM_END))
         return {Error::short_data, what_ + ": the gzip stream ends early, in " + part + " (" +
                                        std::string(msg ? msg : "unexpected end") + ")"};
-      return {Error::short_data, what_ + " ends in " + part + ": " + std::to_string(done) + " of " +
-                                     std::to_string(n) + " bytes are there"};
+      return {Error::short_data, what_ + " ends in " + part + ": " + std::to_string(before + done) + " of " +
+                                     std::to_string(total) + " bytes are there"};
     }
     done += static_cast<uint64_t>(got);
   }
@@ -134,10 +134,10 @@ Status GzReader::read(uint8_t* dst, uint64_t n, const std::string& part) {
 
 Status GzReader::skip(uint64_t n, const std::string& part) {
   uint8_t buf[1 << 14];
-  while (n > 0) {
-    const uint64_t m = std::min<uint64_t>(n, sizeof buf);
-    if (auto st = read(buf, m, part); !st) return st;
-    n -= m;
+  for (uint64_t done = 0; done < n;) {
+    const uint64_t m = std::min<uint64_t>(n - done, sizeof buf);
+    if (auto st = read_part(buf, m, part, done, n); !st) return st;
+    done += m;
   }
   return Status::ok();
 }

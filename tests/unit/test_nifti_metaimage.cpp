@@ -358,6 +358,8 @@ TEST(Nifti, HostileHeadersFailWithNamedErrors) {
       {"voxoff", [](Nifti& h) { h.put<float>(108, 100.0f); }, 8, Error::corrupt_data, "inside the 348-byte header"},
       {"voxnan", [](Nifti& h) { h.put<float>(108, std::nanf("")); }, 8, Error::corrupt_data, "vox_offset"},
       {"short", [](Nifti&) {}, 5, Error::short_data, "samples"},
+      // Data far short of vox_offset: the count is of the whole gap (it named a 16 KiB chunk).
+      {"voxfar", [](Nifti& h) { h.put<float>(108, 20000.0f); }, 1000, Error::short_data, "of 19652 bytes are there"},
       {"magic", [](Nifti& h) { std::memcpy(h.b.data() + 344, "abc\0", 4); }, 8, Error::parse_error, "magic"},
       {"size", [](Nifti& h) { h.put<int32_t>(0, 1234); }, 8, Error::parse_error, "sizeof_hdr"},
       {"nifti2", [](Nifti& h) { h.put<int32_t>(0, 540); }, 300, Error::parse_error, "no NIfTI-2 magic"},

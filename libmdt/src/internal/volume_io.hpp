@@ -61,11 +61,14 @@ class GzReader {
   // Exactly n bytes into dst: short_data when the (decompressed) file ends first, naming
   // `part` ("the header", "the samples") and how many bytes there were; corrupt_data for a
   // damaged gzip stream; io_read on a read error.
-  Status read(uint8_t* dst, uint64_t n, const std::string& part);
+  Status read(uint8_t* dst, uint64_t n, const std::string& part) { return read_part(dst, n, part, 0, n); }
   Status skip(uint64_t n, const std::string& part);  // reads and drops n bytes
 
  private:
   GzReader(void* gz, std::string what) : gz_(gz), what_(std::move(what)) {}
+  // read() of bytes [before, before + n) of a part of `total` bytes (skip's chunks): a short
+  // part says how many of the total were there.
+  Status read_part(uint8_t* dst, uint64_t n, const std::string& part, uint64_t before, uint64_t total);
   void* gz_ = nullptr;  // gzFile
   std::string what_;
 };
