@@ -712,6 +712,22 @@ struct Encoder {
   }
   static constexpr uint64_t kFewPages = 8;
 
+  // Share of the samples a page owns that equal their x neighbour (within its rows).
+  double repeat_share(const NodeBox& box) const {
+    const OwnedRange r = owned_samples(tree.geometry(), box);
+    if (r.empty() || r.hi[0] - r.lo[0] < 2) return 0;
+    uint64_t same = 0, pairs = 0;
+    dispatch_type(v.type(), [&]<class T>() {
+      const T* p = v.as<T>();
+      for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
+        for (uint64_t i = 1; i < n; ++i) same += p[off + i] == p[off + i - 1];
+        pairs += n - 1;
+      });
+    });
+    return pairs ? static_cast<double>(same) / static_cast<double>(pairs) : 0;
+  }
+  static constexpr double kFastContextRepeats = 0.95;
+
   // One page encoder's buffers and coder: one per thread, reused from page to page.
   struct PageWork {
     PageCoder coder;
@@ -969,8 +985,12 @@ struct Encoder {
       // label map that is smaller than any lossy coding: frogtissue_crop was 57,232 bytes
       // lossless but 122,378 at 0.3 sigma, where the predictor's bins of 3 labels cost more
       // than the context codec's "equal to which neighbour".
+      // fast tries it only on label-map-like pages, whose samples mostly repeat their x
+      // neighbour (where the context codec can win): on the embryo scan (84 % repeats) it
+      // never won, and made fast's 0.1 sigma encode 1.5x slower.
       if (unprune_ok && !is_float(h.type) && !(eps < 1) && o.codec == CodecChoice::auto_select &&
-          pb.po.codec != SampleCodec::context) {
+          pb.po.codec != SampleCodec::context &&
+          (effort != Effort::fast || repeat_share(pr.box) >= kFastContextRepeats)) {
         std::vector<std::pair<std::size_t, uint8_t>> saved;
         const uint64_t leaves_in_page = unprune(pr, &saved);
         PageBuilt pc;
