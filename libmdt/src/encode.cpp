@@ -495,13 +495,14 @@ struct Encoder {
     }
     eps = o.error * st.stddev;
     if (!std::isfinite(eps)) return {Error::invalid_argument, "error x sigma overflows"};
-    // Lq errors are sums of q-th powers in binary64: below its normal range (with 53 bits to
-    // spare) they lose their precision, then vanish, and a node's error reads as 0 (f64 noise
-    // of sigma 1e-170 under L2 at 0.05 sigma pruned to its mean: RMS 1.0 sigma).
-    if (eps > 0 && std::isfinite(o.norm_q) && std::pow(eps, o.norm_q) < 0x1p-969) {
+    // L2 errors come from sums of squares in binary64 (the divide-and-conquer of §4.3, not
+    // scaled as the other Lq norms are): below its normal range (with 53 bits to spare) they
+    // lose their precision, then vanish, and a node's error reads as 0 (f64 noise of sigma
+    // 1e-170 under L2 at 0.05 sigma pruned to its mean: RMS 1.0 sigma).
+    if (eps > 0 && o.norm_q == 2 && eps * eps < 0x1p-969) {
       char buf[200];
-      std::snprintf(buf, sizeof buf, "the bound %.6g (error x sigma) is too small for the L%g norm: its %g-th power underflows double precision; rescale the volume or use --norm inf",
-                    eps, o.norm_q, o.norm_q);
+      std::snprintf(buf, sizeof buf, "the bound %.6g (error x sigma) is too small for the L2 norm: its square underflows double precision; rescale the volume or use another norm",
+                    eps);
       return {Error::unsupported, buf};
     }
     TreeOptions to;

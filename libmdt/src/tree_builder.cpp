@@ -1304,8 +1304,9 @@ Status run_typed(BonTree& t, const Volume& v, const TreeOptions& opt, const Setu
     lq_bad = lq_bad || !ok;
   }
   if (lq_bad)
-    return {Error::unsupported, "an Lq nodal error exceeds the float range of the stored error "
-                                "(samples near the float limits); rescale the volume"};
+    return {Error::unsupported, "an Lq nodal error is not finite or exceeds the float range of the stored "
+                                "error (sample magnitudes near 1e38, or k-linear models of samples near "
+                                "double's least, 1e-300); rescale the volume"};
   if (opt.importance && !opt.importance->empty()) {
     const ImportanceFunction& f = *opt.importance;
     uint8_t table[256];

@@ -738,11 +738,23 @@ TEST(Codec, TinyDoubleSamplesKeepTheirBounds) {
     ASSERT_FALSE(e.is_ok()) << "scale " << scale;
     EXPECT_EQ(e.status().code(), mdt::Error::unsupported);
     EXPECT_NE(e.status().message().find("underflows"), std::string::npos) << e.status().message();
-    o.norm_q = std::numeric_limits<double>::infinity();  // L-infinity has no powers to underflow
-    auto m = mdt::encode(v, o);
-    ASSERT_TRUE(m.is_ok()) << m.status().to_string();
+    // L-infinity has no powers to underflow, and the other Lq norms are scaled by the
+    // largest residual: q = 3 holds its bound on the same volume.
     const double sigma = mdt::compute_stats(v).stddev;
-    EXPECT_LE(compare(v, decode_all(m->bytes)).max, static_cast<long double>(0.05 * sigma));
+    for (double q : {std::numeric_limits<double>::infinity(), 3.0}) {
+      o.norm_q = q;
+      auto m = mdt::encode(v, o);
+      ASSERT_TRUE(m.is_ok()) << m.status().to_string();
+      const Volume d = decode_all(m->bytes);
+      long double sum = 0, mx = 0;
+      for (uint64_t i = 0; i < v.sample_count(); ++i) {
+        const long double r = std::fabs(static_cast<long double>(d.get(i)) - static_cast<long double>(v.get(i))) / sigma;
+        sum += r * r * r;
+        mx = std::max(mx, r);
+      }
+      if (std::isinf(q)) EXPECT_LE(mx, 0.05L) << "scale " << scale;
+      else EXPECT_LE(std::cbrt(sum / static_cast<long double>(v.sample_count())), 0.05L) << "scale " << scale;
+    }
   }
   // L2 at sigma 1e-100: eps^2 of 1e-203 is well inside binary64.
   const Volume ok = make(1e-100);
