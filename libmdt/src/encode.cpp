@@ -92,6 +92,8 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   if (!(o.norm_q >= 1)) return {Error::invalid_argument, "norm exponent q must be >= 1 or inf"};
   if (o.cluster != 27 && o.cluster != 125)
     return {Error::invalid_argument, "cluster must be 27 or 125"};
+  if (o.cluster == 125 && o.model != Model::cell_linear)
+    return {Error::invalid_argument, "cluster 125 applies to the cell-linear model only (the voxel models have no clusters)"};
   // The record height is capped at the page height (and both at the root height).
   if (o.record_height < 0 || o.record_height > 30 || o.page_height < 0 || o.page_height > 30)
     return {Error::invalid_argument, "need 0 <= record height <= 30 and 0 <= page height <= 30 (0 = automatic)"};

@@ -131,6 +131,11 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
     } else if (s.type == kSectionSampleInfo) {
       if (!info.sample_info.empty()) return {Error::corrupt_data, "sample info section appears twice"};
       MDT_RETURN_IF_ERROR(read_sample_info(ob, info.sample_info));
+    } else if (s.type == kSectionImportance && (h.flags & kHeaderFlagImportance)) {
+      if (importance) return {Error::corrupt_data, "importance section appears twice"};
+      auto f = ImportanceFunction::parse(std::string_view(reinterpret_cast<const char*>(ob.data()), ob.size()));
+      if (!f) return {Error::corrupt_data, "importance section: " + f.status().message()};
+      importance = std::move(f.value());
     }
   }
 
@@ -651,6 +656,8 @@ Status Reader::Impl::build_local(PageState& ps) const {
   to.inner_product = h.inner_product;
   to.norm_q = h.norm_q;
   to.root_height = h.page_height;
+  // Importance-weighted files: the rebuilt nodes' importance from the decoded samples.
+  to.importance = importance ? &*importance : nullptr;
   // The page's subtree is one lattice cell of its height: the part of that cell before the
   // grid (nonzero only for pages at the low faces of a centred tree) is the local offset.
   for (int j = 0; j < h.rank; ++j)
@@ -826,7 +833,7 @@ Status Walker::walk_local(PageState& ps, std::size_t li, const NodeBox& box, int
   v.depth = depth;
   v.coef = ps.local->coefficients(li).data();
   v.error = n.error;
-  v.importance = 255;
+  v.importance = n.importance;  // 255 unless the file's importance function rebuilt it
   v.page = &ps;
   v.rebuilt = true;
   v.exact_model = v.height == 1 && r.h.model == Model::voxel_linear && r.h.inner_product == InnerProduct::grid_sum;

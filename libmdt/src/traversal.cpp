@@ -24,6 +24,8 @@ struct Setup {
 
 Status make_setup(const Reader::Impl& m, const TraversalOptions& o, Setup& s) {
   auto finite_non_negative = [](double x) { return x >= 0 && std::isfinite(x); };
+  for (double c : o.view_dir)
+    if (!std::isfinite(c)) return {Error::invalid_argument, "view direction must be finite (zero: index order)"};
   if (!finite_non_negative(o.error)) return {Error::invalid_argument, "error threshold must be finite and >= 0"};
   if (!finite_non_negative(o.coverage_pixels))
     return {Error::invalid_argument, "coverage pixels must be finite and >= 0 (0: off)"};
@@ -198,12 +200,17 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
     // whole next level: up to 8x the nodes of the level drawn).
     const double fit = std::floor(o.time_budget_ms / o.cost_per_node_ms);
     const uint64_t limit = fit >= 1e18 ? UINT64_MAX : static_cast<uint64_t>(fit);
+    uint64_t prev = 0;
     for (int d = 0; d <= m.h.root_height + 1; ++d) {
       if (max_depth >= 0 && d > max_depth) break;
       uint64_t n = 0;
       MDT_RETURN_IF_ERROR(run_pass(d, true, n, limit));
       if (static_cast<double>(n) * o.cost_per_node_ms > o.time_budget_ms && d > 0) break;
+      // A deeper limit that draws no more nodes limits nothing: the depth used is the one
+      // that already drew them (it was reported as root height + 1, below every node).
+      if (d > 0 && n == prev) break;
       chosen = d;
+      prev = n;
     }
     max_depth = chosen;
   }
@@ -228,6 +235,7 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
 Result<TraversalStats> traverse(Reader& reader, const TraversalOptions& o,
                                 const std::function<void(const DrawNode&)>& draw) {
   if (!reader.is_open()) return Status(Error::invalid_argument, "the reader has no open file");
+  if (!draw) return Status(Error::invalid_argument, "the draw callback is empty");
   auto r = out_of_memory_is_an_error("traversing", [&] { return traverse_unguarded(reader, o, draw); });
   if (!r && r.code() == Error::limit_exceeded) reader.impl()->cache.clear();
   return r;

@@ -88,6 +88,12 @@ mdt::Result<Image8> read_png_rgb(const std::string& path) {
     }
     return {mdt::Error::parse_error, "cannot read PNG " + path + ": " + msg};
   }
+  // 16-bit PNGs: libpng's simplified API takes them as linear light and converts them to
+  // 8-bit sRGB (a gamma curve), which would change every level; the metrics are of 8-bit images.
+  if (pi.format & PNG_FORMAT_FLAG_LINEAR) {
+    png_image_free(&pi);
+    return {mdt::Error::unsupported, "PNG " + path + " has 16-bit samples: the image metrics compare 8-bit images"};
+  }
   pi.format = PNG_FORMAT_RGBA;
   std::vector<uint8_t> rgba(PNG_IMAGE_SIZE(pi));
   if (!png_image_finish_read(&pi, nullptr, rgba.data(), 0, nullptr)) {

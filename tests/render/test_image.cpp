@@ -1,4 +1,5 @@
 #include <gtest/gtest.h>
+#include <png.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -102,6 +103,18 @@ TEST(ImageIo, PngRoundTripIsDeterministic) {
   EXPECT_EQ(read_png_rgb(dir + "/missing.png").is_ok(), false);
   std::ofstream(dir + "/junk.png") << "not a png";
   EXPECT_EQ(read_png_rgb(dir + "/junk.png").code(), mdt::Error::parse_error);
+  // A 16-bit PNG is refused: libpng's simplified reader would take it as linear light and
+  // gamma-convert it (a constant 100*257 read as 67 against an 8-bit 100: level 5).
+  png_image w{};
+  w.version = PNG_IMAGE_VERSION;
+  w.width = 1;
+  w.height = 1;
+  w.format = PNG_FORMAT_LINEAR_RGB;
+  const uint16_t px[3] = {100 * 257, 100 * 257, 100 * 257};
+  ASSERT_TRUE(png_image_write_to_file(&w, (dir + "/d16.png").c_str(), 0, px, 0, nullptr));
+  const auto d16 = read_png_rgb(dir + "/d16.png");
+  EXPECT_EQ(d16.code(), mdt::Error::unsupported) << d16.status().to_string();
+  EXPECT_NE(d16.status().message().find("16-bit"), std::string::npos);
 }
 
 TEST(ImageIo, ExrIsWritten) {

@@ -243,6 +243,17 @@ TEST(ApiOptions, TraversalBudgetsAndWeightsAreChecked) {
   mdt::TraversalOptions t;
   t.max_depth = -2;
   EXPECT_TRUE(refused(traverse(*r, t), "max depth must be >= 0 or -1"));
+  // A view direction that is not finite (negative components are directions, not errors),
+  // and an empty draw callback (it threw std::bad_function_call, an abort).
+  for (double bad : {kNaN, kInf, -kInf}) {
+    t = {};
+    t.view_dir = {0, bad, 1};
+    EXPECT_TRUE(refused(traverse(*r, t), "view direction must be finite")) << bad;
+  }
+  t = {};
+  t.view_dir = {-1, 0.5, -2};
+  EXPECT_TRUE(traverse(*r, t).is_ok());
+  EXPECT_TRUE(refused(mdt::traverse(*r, {}, nullptr), "the draw callback is empty"));
   t = {};
   t.time_budget_ms = 5;
   t.cost_per_node_ms = 0.001;
@@ -252,6 +263,14 @@ TEST(ApiOptions, TraversalBudgetsAndWeightsAreChecked) {
 
 TEST(ApiOptions, EncoderLevelsMustBeInTheirRange) {
   const Volume v = blobs({8, 8, 8});
+  {
+    // Clusters of 125 are the cell model's (the CLI's --cluster is a usage error without it).
+    mdt::EncodeOptions e = mdt::EncodeOptions::lossless();
+    e.cluster = 125;
+    EXPECT_TRUE(refused(mdt::encode(v, e), "cluster 125 applies to the cell-linear model only"));
+    e.model = mdt::Model::cell_linear;
+    EXPECT_TRUE(mdt::encode(v, e).is_ok());
+  }
   for (int bad : {100, -100, 0, 23}) {
     mdt::EncodeOptions e = mdt::EncodeOptions::lossless();
     e.zstd_level = bad;

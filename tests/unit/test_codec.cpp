@@ -580,6 +580,44 @@ TEST(Codec, LimitsThatLimitNothingAreNoLimits) {
   EXPECT_TRUE(limited(o).first);
 }
 
+// Nodes rebuilt from a page (below the record height) of an importance-weighted file get
+// their importance from the decoded samples with the file's importance function: they came
+// back as 255, so importance weighting acted on the stored records only and a traversal
+// depended on the record height (neghip at 0.3 sigma: 37,605 nodes at H = 4, 14,582 at H = 1).
+TEST(Codec, RebuiltNodesKeepTheirImportance) {
+  const Volume v = make_blobs(SampleType::u8, {40, 36, 33});
+  const auto f = mdt::ImportanceFunction::parse("0 0\n100 0.1\n200 1\n").value();
+  std::vector<uint64_t> drawn;
+  for (int H : {1, 4}) {
+    mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+    o.importance = f;
+    o.record_height = H;
+    auto e = mdt::encode(v, o);
+    ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+    auto r = mdt::Reader::open_memory(e->bytes);
+    ASSERT_TRUE(r.is_ok());
+    mdt::TraversalOptions to;
+    to.error = 0.3;
+    to.use_importance = true;
+    uint64_t checked = 0;
+    auto t = mdt::traverse(*r, to, [&](const mdt::DrawNode& n) {
+      if (n.height == 0) return;
+      // Brute force over the node's samples (lossless: decoded = original).
+      double mx = 0;
+      for (uint64_t z = static_cast<uint64_t>(std::ceil(n.lo[2] - 0.5)); z < n.hi[2] - 0.5 + 1e-9 && z < 33; ++z)
+        for (uint64_t y = static_cast<uint64_t>(std::ceil(n.lo[1] - 0.5)); y < n.hi[1] - 0.5 + 1e-9 && y < 36; ++y)
+          for (uint64_t x = static_cast<uint64_t>(std::ceil(n.lo[0] - 0.5)); x < n.hi[0] - 0.5 + 1e-9 && x < 40; ++x)
+            mx = std::max(mx, f(v.get(x + 40 * (y + 36 * z))));
+      EXPECT_EQ(n.importance, mdt::ImportanceFunction::to_byte(mx)) << "H=" << H << " height " << n.height;
+      checked++;
+    });
+    ASSERT_TRUE(t.is_ok()) << t.status().to_string();
+    EXPECT_GT(checked, 100u);
+    drawn.push_back(t->nodes_drawn);
+  }
+  EXPECT_EQ(drawn[0], drawn[1]);
+}
+
 TEST(Codec, SliceOf4DEqualsExtracted3D) {
   mdt::SynthOptions so;
   so.dims = {12, 10, 9, 5};
@@ -792,6 +830,10 @@ TEST(Codec, TimeBudgetPicksTheDeepestLevelThatFits) {
       for (int k = 0; k <= root + 1; ++k)
         if (static_cast<double>(count[k]) <= budget) want = k;
         else break;
+      // A deeper depth that draws no more nodes limits nothing: the depth used is the first
+      // that drew them (at most the root height: the deepest node is at depth root_height).
+      while (want > 0 && count[want - 1] == count[want]) --want;
+      EXPECT_LE(st->max_depth_used, root);
       EXPECT_EQ(st->max_depth_used, want) << "budget " << budget;
       EXPECT_EQ(st->nodes_drawn, count[want]);
     }

@@ -116,7 +116,7 @@ struct EncodeOptions {
   // Byte budget (0: none): if the file is larger, the error threshold is raised (bisection
   // over whole encodes, at most 16) to the smallest tried that fits; the report says which.
   uint64_t max_bytes = 0;
-  int cluster = 27;                              // cell model: 27 (height 1) or 125 (height 2)
+  int cluster = 27;  // cell model: 27 (height 1) or 125 (height 2); 125 with another model is refused
   CodecChoice codec = CodecChoice::auto_select;
   // H: full node records for heights >= H (1 = every node, the paper), capped at the page
   // height. 0 = automatic: kDefaultRecordHeight, except where the automatic page search

@@ -74,6 +74,9 @@ struct Reader::Impl {
   std::map<uint64_t, std::shared_ptr<detail::PageState>> cache;
   DecodeStats stats;
   detail::LeafEvaluator eval;
+  // An importance-weighted file's IMPORTANCE section: nodes rebuilt from a page get their
+  // importance from the decoded samples with it (without it, 255: full weight).
+  std::optional<ImportanceFunction> importance;
   detail::PageWorkspace ws;         // the calling thread's page buffers
   std::vector<Volume> spare_grids;  // released page grids, reused by the next pages
   // Parallel decode (DecodeOptions::threads): the pages a decode will need whole, in the
