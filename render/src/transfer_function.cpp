@@ -4,6 +4,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -60,6 +61,7 @@ mdt::Result<TransferFunction> TransferFunction::from_points(std::vector<Point> p
 mdt::Result<TransferFunction> TransferFunction::parse(std::string_view text) {
   std::vector<Point> pts;
   double scale = 1.0;
+  int scale_line = 0;
   int lineno = 0;
   std::size_t pos = 0;
   while (pos <= text.size()) {
@@ -77,7 +79,10 @@ mdt::Result<TransferFunction> TransferFunction::parse(std::string_view text) {
       if (toks.size() != 2 || !parse_double(toks[1], s) || !(s >= 0)) {
         return {mdt::Error::parse_error, where + "expected \"scale S\" with S >= 0"};
       }
+      if (scale_line != 0)
+        return {mdt::Error::parse_error, where + "a second \"scale\" line (the first is line " + std::to_string(scale_line) + ")"};
       scale = s;
+      scale_line = lineno;
       continue;
     }
     if (toks.size() != 5) {
@@ -101,12 +106,15 @@ mdt::Result<TransferFunction> TransferFunction::parse(std::string_view text) {
     pts.push_back({v[0], {static_cast<float>(v[1]), static_cast<float>(v[2]),
                           static_cast<float>(v[3]), static_cast<float>(v[4])}});
   }
-  if (pts.empty()) return {mdt::Error::parse_error, "line " + std::to_string(lineno) + ": no breakpoints"};
+  if (pts.empty()) return {mdt::Error::parse_error, "no breakpoints (lines \"value r g b tau\")"};
   for (auto& p : pts) p.s.tau = static_cast<float>(p.s.tau * scale);
   return from_points(std::move(pts));
 }
 
 mdt::Result<TransferFunction> TransferFunction::load(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec))
+    return {mdt::Error::io_open, "cannot open transfer function " + path + ": is a directory"};
   std::ifstream in(path, std::ios::binary);
   if (!in) return {mdt::Error::io_open, "cannot open transfer function " + path};
   std::ostringstream ss;

@@ -51,6 +51,8 @@ TEST(TransferFunction, ErrorsNameTheLine) {
       {"0 0 0 0 nan\n", "line 1: not a finite number"},
       {"scale -2\n", "line 1: expected \"scale S\""},
       {"# nothing\n\n", "no breakpoints"},
+      {"\n", "no breakpoints"},  // not "line 2": the file has one line
+      {"scale 2\n0 0 0 0 1\nscale 3\n", "line 3: a second \"scale\" line (the first is line 1)"},
   };
   for (const Case& c : cases) {
     auto tf = TransferFunction::parse(c.text);
@@ -62,6 +64,9 @@ TEST(TransferFunction, ErrorsNameTheLine) {
 
 TEST(TransferFunction, LoadNamesPathAndLine) {
   EXPECT_EQ(TransferFunction::load("/nonexistent/tf.txt").code(), mdt::Error::io_open);
+  const auto dir = TransferFunction::load(mdt_test::temp_dir());  // a directory: not a parse error
+  EXPECT_EQ(dir.code(), mdt::Error::io_open);
+  EXPECT_NE(dir.status().message().find("is a directory"), std::string::npos) << dir.status().message();
   const std::string p = mdt_test::temp_dir() + "/bad.tf";
   std::ofstream(p) << "0 0 0 0 0\n1 2\n";
   auto tf = TransferFunction::load(p);

@@ -20,6 +20,8 @@ namespace mdt {
 struct DrawNode {
   std::array<double, 3> lo{}, hi{};
   // Model values at the 8 box corners, corner c = (bit0: x hi, bit1: y hi, bit2: z hi).
+  // float, for drawing: i32/u32 samples beyond 2^24 in magnitude and f64 samples are rounded
+  // to float here (Reader::decode gives every sample exactly).
   std::array<float, 8> corner{};
   bool constant = false;  // mean model: every corner equals corner[0]
   int height = 0;         // 0 = a single voxel (mean) or cell (cell model)
