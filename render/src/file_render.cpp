@@ -262,6 +262,9 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
   // cached probes draw nothing, so the share may jump, and it ends at 1.
   std::vector<double> scan;  // the doubling scan's thresholds, 2^-10 .. max_error
   for (double e = std::ldexp(1.0, -10); e <= sw.max_error * (1 + 1e-12); e *= 2) scan.push_back(e);
+  // --max-error itself is the last threshold tried, power of two or not (0.1: the scan ended
+  // at 0.0625 and every level stopped there).
+  if (sw.max_error > 0 && (scan.empty() || scan.back() < sw.max_error * (1 - 1e-12))) scan.push_back(sw.max_error);
   const double total_frames = 1.0 + static_cast<double>(scan.size()) + 4.0 * sw.bisection_steps + 12.0 + 5.0 * (2 + std::max(1, sw.frames));
   double frames_done = 0, reported = 0;
   auto frame_done = [&](double n = 1) {

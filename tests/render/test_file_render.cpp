@@ -407,6 +407,24 @@ TEST_F(FileRenderTest, SliceArgumentsAreChecked) {
   EXPECT_TRUE(apply_slices(info, {{3, 2}}, t4).is_ok());
 }
 
+// --max-error that is not a power of two is itself tried: 0.1 ended the doubling scan at
+// 0.0625, so no level could take a threshold above it.
+TEST_F(FileRenderTest, SweepTriesItsMaxError) {
+  const auto v = synth(mdt::SynthKind::blobs, {32, 32, 32});
+  auto f = encode(v, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(f);
+  SweepOptions sw;
+  sw.frames = 1;
+  sw.bisection_steps = 2;
+  sw.max_error = 0.1;
+  auto levels = sweep(*renderer_, f->reader, options(64), sw);
+  ASSERT_TRUE(levels.is_ok()) << levels.status().to_string();
+  ASSERT_EQ(levels->size(), 5u);
+  EXPECT_GT((*levels)[4].error, 0.0625);  // level 4's bounds are loose: 0.1 sigma meets them here
+  EXPECT_LE((*levels)[4].error, 0.1);
+  EXPECT_LE((*levels)[4].achieved_level, 4);
+}
+
 // The Table 3 sweep: level 0 is the standard image; each level's threshold reaches at most
 // that level.
 TEST_F(FileRenderTest, SweepFindsErrorLevels) {
