@@ -30,8 +30,9 @@ struct DrawNode {
   uint8_t importance = 255;
 };
 
-// traverse() refuses a numeric option that is NaN, infinite or negative (max_depth: below -1)
-// with invalid_argument naming it.
+// traverse() refuses a numeric option that is NaN, infinite or negative (max_depth: below -1;
+// view_dir: any component not finite), and an empty draw callback, with invalid_argument
+// naming it.
 struct TraversalOptions {
   // 1. Model error threshold, relative to sigma: draw a node when its (weighted) nodal
   //    error <= error * sigma. 0 = descend until a node with no error. Nodes rebuilt from a
