@@ -70,7 +70,8 @@ std::vector<std::string> option_notes(const CompressArgs& a, const mdt::EncodeRe
       if (ps.retained_samples == 0) continue;  // nothing to code: any codec would do
       ++pages;
       const bool plain = ps.codec == mdt::SampleCodec::raw || ps.codec == mdt::SampleCodec::zlib ||
-                         ps.codec == mdt::SampleCodec::zstd || ps.codec == mdt::SampleCodec::lzma;
+                         ps.codec == mdt::SampleCodec::zstd || ps.codec == mdt::SampleCodec::lzma ||
+                         ps.codec == mdt::SampleCodec::rank;
       const bool match = a.codec == "plain"        ? plain
                          : a.codec == "predictive" ? ps.codec == mdt::SampleCodec::predictive
                                                    : ps.codec == mdt::SampleCodec::context;

@@ -54,6 +54,7 @@ const char* sample_codec_name(SampleCodec c) noexcept {
     case SampleCodec::predictive: return "predictive";
     case SampleCodec::lzma: return "lzma";
     case SampleCodec::context: return "context";
+    case SampleCodec::rank: return "rank";
   }
   return "unknown";
 }

@@ -2,6 +2,7 @@
 #include "internal/page.hpp"
 
 #include "internal/context_codec.hpp"
+#include "internal/rank_codec.hpp"
 
 #include <bit>
 #include <cmath>
@@ -449,6 +450,24 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     for (int var = 1; effort == Effort::best && codec == SampleCodec::lzma && var <= lzma_variants(ss); ++var)
       offer_exact(lzma_compress(raw, ss, lzma_preset, var), SampleCodec::lzma);
   }
+  // Exact float pages of few distinct values (floats written from decimal text, or converted
+  // from integers) also try the rank codec: each sample's index in the page's sorted palette
+  // of bit patterns, through LZMA2 (zstd at fast or without LZMA2). hydrogen, lossless: plain
+  // LZMA2 of the floats 78,707 B, ranks 66 KB.
+  if (search && unknown > 0 && !is_int && in.eps == 0 && choice != CodecChoice::predictive &&
+      (!only || *only == SampleCodec::rank)) {
+    const std::vector<uint64_t> pal = rank_palette(h_.type, raw, unknown);
+    if (!pal.empty() && lzma_preset >= 0 && effort != Effort::fast) {
+      constexpr uint8_t kLzma = static_cast<uint8_t>(SampleCodec::lzma);
+      offer_exact(rank_encode(h_.type, raw, unknown, pal, kLzma, lzma_preset), SampleCodec::rank);
+      const std::size_t w = pal.size() <= 256 ? 1 : 2;
+      for (int var = 1; effort == Effort::best && codec == SampleCodec::rank && var <= lzma_variants(w); ++var)
+        offer_exact(rank_encode(h_.type, raw, unknown, pal, kLzma, lzma_preset, var), SampleCodec::rank);
+    } else if (!pal.empty()) {
+      offer_exact(rank_encode(h_.type, raw, unknown, pal, static_cast<uint8_t>(SampleCodec::zstd), zstd_level),
+                  SampleCodec::rank);
+    }
+  }
   // What the decoder reconstructs for the samples this page owns globally (it copies these
   // rows of the page grid), against the original.
   const OwnedRange own = owned_samples(g_, in.root_box);
@@ -530,6 +549,10 @@ Status PageCoder::decode(const NodeBox& root, const PageLeaves& leaves, const Sa
       return Status::ok();
     case SampleCodec::lzma:
       MDT_RETURN_IF_ERROR(lzma_decompress(sb.payload, raw_size, raw));
+      restore_raw(grid, known, raw, ss);
+      return Status::ok();
+    case SampleCodec::rank:
+      MDT_RETURN_IF_ERROR(rank_decode(h_.type, sb.payload, unknown, raw));
       restore_raw(grid, known, raw, ss);
       return Status::ok();
     case SampleCodec::context: {

@@ -93,6 +93,11 @@ inline std::vector<ValidCase> valid_cases() {
   // 4-D one (neighbours along the fourth axis).
   add("context-u8-labels-lossless", K::labels, {24, 20, 18}, SampleType::u8, Model::voxel_mean, 0, inf, C::context, 2, 4);
   add("context-i16-4d-labels-lossless", K::labels, {10, 9, 8, 6}, SampleType::i16, Model::voxel_mean, 0, inf, C::context, 1, 3);
+  // Sample_Codec 6 (rank, spec §7.5): float label maps, lossless; LZMA2 inside (3-D f32) and
+  // zstd inside (4-D f64, LZMA2 off).
+  add("rank-f32-labels-lossless", K::labels, {24, 20, 18}, SampleType::f32, Model::voxel_mean, 0, inf, C::plain, 2, 4);
+  v.back().options.lzma_preset = 6;
+  add("rank-f64-4d-labels-lossless-zstd", K::labels, {10, 9, 8, 6}, SampleType::f64, Model::voxel_mean, 0, inf, C::plain, 1, 3);
   // The optional SPACE_FRAME, METADATA and AXES sections: a 4-D series whose time axis has no direction.
   add("mean-f32-4d-space-frame-metadata-axes", K::blobs4d, {6, 5, 4, 3}, SampleType::f32, Model::voxel_mean, 0, inf, C::auto_select, 1, 2);
   v.back().frame = mdt::SpaceFrame{"right-anterior-superior", 3, {-12.5, 30, 4.75}, {{-0.5, 0, 0}, {0, 0.5, 0}, {0, 0, 1.25}, {}},

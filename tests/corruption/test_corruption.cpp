@@ -147,13 +147,20 @@ TEST(CorruptionWithoutChecksums, EverySampleCodecSurvivesEveryByteChange) {
   // The context codec needs few distinct values: a label map.
   so.seed = 4;
   const auto labels = mdt::synthesize(mdt::SynthKind::labels, so).value();
-  const std::pair<mdt::CodecChoice, int> variants[] = {{mdt::CodecChoice::plain, 9},
-                                                       {mdt::CodecChoice::plain, -1},
-                                                       {mdt::CodecChoice::predictive, -1},
-                                                       {mdt::CodecChoice::context, -1}};
-  std::array<int, 6> codecs_seen{};
-  for (const auto& [choice, lzma] : variants) {
-    const mdt::Volume& v = choice == mdt::CodecChoice::context ? labels : mandel;
+  // The rank codec needs floats of few distinct values: the Mandelbrot bytes as f32 (lossless).
+  auto float_labels = mdt::Volume::create(mdt::SampleType::f32, mandel.dims()).value();
+  for (uint64_t i = 0; i < mandel.sample_count(); ++i) float_labels.as<float>()[i] = mandel.as<uint8_t>()[i];
+  struct Variant {
+    mdt::CodecChoice choice;
+    int lzma;
+    const mdt::Volume* v;
+  };
+  const Variant variants[] = {{mdt::CodecChoice::plain, 9, &mandel},        {mdt::CodecChoice::plain, -1, &mandel},
+                              {mdt::CodecChoice::predictive, -1, &mandel}, {mdt::CodecChoice::context, -1, &labels},
+                              {mdt::CodecChoice::plain, 9, &float_labels}, {mdt::CodecChoice::plain, -1, &float_labels}};
+  std::array<int, 7> codecs_seen{};
+  for (const auto& [choice, lzma, vp] : variants) {
+    const mdt::Volume& v = *vp;
     mdt::EncodeOptions o;
     o.codec = choice;
     o.lzma_preset = lzma;
@@ -178,6 +185,7 @@ TEST(CorruptionWithoutChecksums, EverySampleCodecSurvivesEveryByteChange) {
   EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::lzma)], 0);
   EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::predictive)], 0);
   EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::context)], 0);
+  EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::rank)], 0);
   EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::zstd)] +
                 codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::raw)], 0);
 }

@@ -41,9 +41,9 @@ struct Region {
 Status check_region(const Region& r, std::span<const uint64_t> dims);
 
 // How retained samples of a page are coded (per page; recorded in the page).
-enum class SampleCodec : uint8_t { raw = 0, zlib = 1, zstd = 2, predictive = 3, lzma = 4, context = 5 };
+enum class SampleCodec : uint8_t { raw = 0, zlib = 1, zstd = 2, predictive = 3, lzma = 4, context = 5, rank = 6 };
 // auto_select: the smallest of every codec that applies (per page). plain: zstd or zlib, and
-// LZMA2 on exact pages. predictive: the predictive codec only. context: the context codec
+// on exact pages LZMA2 and the rank codec (lossless float pages of few distinct values). predictive: the predictive codec only. context: the context codec
 // (exact integer pages of at most 256 distinct retained values: label maps, segmentations)
 // on every page it can code, the automatic choice on the others.
 enum class CodecChoice : uint8_t { auto_select = 0, plain = 1, predictive = 2, context = 3 };
@@ -192,7 +192,7 @@ struct EncodeReport {
   uint64_t retained_samples = 0; // samples stored (not represented by a leaf model)
   uint64_t pages = 0;
   int page_height = 0;           // the page height laid out (the automatic choice, if asked)
-  std::array<uint64_t, 6> pages_by_codec{};  // indexed by SampleCodec
+  std::array<uint64_t, 7> pages_by_codec{};  // indexed by SampleCodec
   uint64_t record_bytes = 0;     // bytes of node records (top + page record blocks, stored)
   double max_nodal_error = 0;    // over leaves, in data units
   double rmse = 0;               // of the decoded volume against the input
