@@ -88,6 +88,7 @@ Command add_synth(CLI::App& app) {
   c->add_option("--type", a->type, "Sample type: u8 i8 u16 i16 u32 i32 f32 f64")
       ->capture_default_str();
   a->seed_opt = c->add_option("--seed", a->seed, "Seed of the seeded kinds: blobs, blobs4d, labels, noise")
+                    ->check(non_negative_integer())
                     ->capture_default_str();
   a->value_opt = c->add_option("--value", a->value, "constant: the value")->capture_default_str();
   c->add_flag("--gzip", a->gzip, "Compressed output: NRRD gzip encoding, MetaImage CompressedData, TIFF Deflate (for NIfTI, name it .nii.gz)");

@@ -18,10 +18,12 @@ struct TreeArgs {
   std::string norm = "2";
   std::string importance;
   bool json = false;
+  bool centred_tree = mdt::EncodeOptions{}.centred_tree;  // compress's default lattice
   // Set by CLI11: whether the user gave these (an .mdt input supplies its own otherwise).
   const CLI::Option* model_opt = nullptr;
   const CLI::Option* inner_product_opt = nullptr;
   const CLI::Option* norm_opt = nullptr;
+  const CLI::Option* centred_opt = nullptr;
 };
 
 int run_tree(const TreeArgs& a) {
@@ -34,14 +36,17 @@ int run_tree(const TreeArgs& a) {
   if (!q) return fail("--norm", q.status(), kExitUsage);
   // An .mdt file: the tree of its decoded samples with the file's model, inner product and
   // norm, unless the options say otherwise (it showed the default mean / L2 tree).
-  bool centred = false;  // an .mdt file's lattice (the paper's for a volume)
+  // The lattice compress builds by default (centred) for a volume, the file's own for an .mdt
+  // file; --centred-tree / --plain-tree choose (a volume's tree used to be the paper's, not the
+  // one compress prunes).
+  bool centred = a.centred_tree;
   if (kind_of(a.in) == FileKind::mdt) {
     auto r = mdt::Reader::open(a.in);
     if (!r) return fail(a.in, r.status());
     if (!given(a.model_opt)) *model = r->info().model;
     if (!given(a.inner_product_opt)) *ip = r->info().inner_product;
     if (!given(a.norm_opt)) *q = r->info().norm_q;
-    centred = r->info().centred_tree;
+    if (!given(a.centred_opt)) centred = r->info().centred_tree;
   }
   std::optional<mdt::ImportanceFunction> tf;
   if (!a.importance.empty()) {
@@ -87,6 +92,7 @@ int run_tree(const TreeArgs& a) {
                 {"dims", v.dims()},
                 {"model", mdt::model_name(t.model())},
                 {"norm", norm_name(t.norm_q())},
+                {"lattice", centred ? "centred" : "plain"},
                 {"nodes", t.node_count()},
                 {"depth", root},
                 {"root_height", root},
@@ -101,6 +107,7 @@ int run_tree(const TreeArgs& a) {
             << " nodal error in data units\n"
             << Summary()
                    .add("model", mdt::model_name(t.model()))
+                   .add("lattice", centred ? "centred" : "plain")
                    .add("nodes", uint64_t{t.node_count()})
                    .add("depth", root)
                    .add("coefficients_per_node", t.coefficients_per_node())
@@ -136,6 +143,9 @@ Command add_tree(CLI::App& app) {
   a->inner_product_opt = c->add_option("--inner-product", a->inner_product, "Voxel models: grid-sum | integral (an .mdt file: its own)")
       ->capture_default_str();
   a->norm_opt = c->add_option("--norm", a->norm, "Nodal error norm: q >= 1 or inf (an .mdt file: its own)")->capture_default_str();
+  a->centred_opt = c->add_flag("--centred-tree,!--plain-tree", a->centred_tree,
+                               "The centred BON tree compress builds by default, or the paper's tree split at powers of two "
+                               "from the origin (an .mdt file: its own)");
   c->add_option("--importance", a->importance, "Importance transfer function file: adds the errors weighted by node importance");
   c->add_flag("--json", a->json, "Print one JSON object on stdout");
   return {c, [a] { return run_tree(*a); }};

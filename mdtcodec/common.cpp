@@ -6,6 +6,7 @@
 #include <atomic>
 #include <bit>
 #include <cctype>
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -290,6 +291,15 @@ CLI::Validator non_negative_integer() {
       [](std::string& v) -> std::string {
         const auto b = v.find_first_not_of(" \t");
         if (b != std::string::npos && v[b] == '-') return "Value " + v + ": must not be negative";
+        // Past 2^64 - 1 the parser saturated (2^64 became 18446744073709551615, silently).
+        const auto e = v.find_last_not_of(" \t");
+        uint64_t x = 0;
+        const char* first = b == std::string::npos ? v.data() : v.data() + b;
+        const char* last = e == std::string::npos ? v.data() : v.data() + e + 1;
+        if (*first == '+') ++first;
+        const auto [end, ec] = std::from_chars(first, last, x);
+        if (ec == std::errc::result_out_of_range) return "Value " + v + ": above the largest, 18446744073709551615";
+        if (ec != std::errc() || end != last) return "Value " + v + ": must be a whole number";
         return {};
       },
       "");

@@ -529,6 +529,17 @@ struct Encoder {
     h.convention = model_convention(o.model);
     h.inner_product = o.model == Model::cell_linear ? InnerProduct::integral : o.inner_product;
     h.coef_type = coefficient_type(o.model, v.type());
+    // A float32 coefficient beyond its range (a linear model's slope over samples spanning
+    // more than FLT_MAX: +-FLT_MAX side by side) would be clamped when stored, and the node's
+    // error, computed from the unclamped fit, would not bound the stored model: every sample of
+    // a coarser decode 0.35 sigma off. Refused as documented (codec.hpp, encode).
+    if (h.coef_type == SampleType::f32)
+      for (std::size_t i = 0; i < tree.node_count(); ++i)
+        for (double c : tree.coefficients(i))
+          if (!(std::fabs(c) <= static_cast<double>(std::numeric_limits<float>::max())))
+            return {Error::unsupported,
+                    "a model coefficient exceeds the float32 range it is stored in (samples spanning more than "
+                    "3.4e38); rescale the volume"};
     h.root_height = g.root_height();
     int P = o.page_height;
     if (P == 0) P = auto_page_height(g, record_height);

@@ -9,19 +9,37 @@ namespace mdt {
 void Status::make_one_line(std::string& m) {
   // C0 controls and DEL; in UTF-8 also the C1 controls U+0080..U+009F (C2 80..C2 9F: U+009B
   // is CSI, which moves the cursor as ESC [ does) and the line and paragraph separators
-  // U+2028, U+2029 (E2 80 A8, E2 80 A9).
+  // U+2028, U+2029 (E2 80 A8, E2 80 A9); and every byte that is not part of well-formed UTF-8
+  // (RFC 3629: no overlong forms, surrogates or values past U+10FFFF), since a lone 0x9B is
+  // CSI itself to a terminal in 8-bit mode, and a Latin-1 name is not text the terminal reads.
   auto control = [](unsigned char c) { return c < 0x20 || c == 0x7f; };
-  auto c1_at = [&](std::size_t i) {
-    return i + 1 < m.size() && static_cast<unsigned char>(m[i]) == 0xc2 && static_cast<unsigned char>(m[i + 1]) >= 0x80 &&
-           static_cast<unsigned char>(m[i + 1]) <= 0x9f;
+  auto at = [&](std::size_t i) -> unsigned char { return i < m.size() ? static_cast<unsigned char>(m[i]) : 0; };
+  auto cont = [&](std::size_t i) { return (at(i) & 0xc0) == 0x80; };
+  // The length of the well-formed UTF-8 sequence at i (1 for ASCII), 0 if there is none.
+  auto utf8_at = [&](std::size_t i) -> std::size_t {
+    const unsigned c = at(i), d = at(i + 1);
+    if (c < 0x80) return 1;
+    if (c >= 0xc2 && c <= 0xdf) return cont(i + 1) ? 2 : 0;
+    if (c >= 0xe0 && c <= 0xef) {
+      const bool ok2 = c == 0xe0 ? d >= 0xa0 && d <= 0xbf : c == 0xed ? d >= 0x80 && d <= 0x9f : cont(i + 1);
+      return ok2 && cont(i + 2) ? 3 : 0;
+    }
+    if (c >= 0xf0 && c <= 0xf4) {
+      const bool ok2 = c == 0xf0 ? d >= 0x90 && d <= 0xbf : c == 0xf4 ? d >= 0x80 && d <= 0x8f : cont(i + 1);
+      return ok2 && cont(i + 2) && cont(i + 3) ? 4 : 0;
+    }
+    return 0;
   };
+  auto c1_at = [&](std::size_t i) { return at(i) == 0xc2 && at(i + 1) >= 0x80 && at(i + 1) <= 0x9f; };
   auto separator_at = [&](std::size_t i) {
-    return i + 2 < m.size() && static_cast<unsigned char>(m[i]) == 0xe2 && static_cast<unsigned char>(m[i + 1]) == 0x80 &&
-           (static_cast<unsigned char>(m[i + 2]) == 0xa8 || static_cast<unsigned char>(m[i + 2]) == 0xa9);
+    return at(i) == 0xe2 && at(i + 1) == 0x80 && (at(i + 2) == 0xa8 || at(i + 2) == 0xa9);
   };
   bool any = false;
-  for (std::size_t i = 0; i < m.size() && !any; ++i)
-    any = control(static_cast<unsigned char>(m[i])) || c1_at(i) || separator_at(i);
+  for (std::size_t i = 0; i < m.size() && !any;) {
+    const std::size_t n = utf8_at(i);
+    any = n == 0 || control(at(i)) || c1_at(i) || separator_at(i);
+    i += n;
+  }
   if (!any) return;
   static constexpr char kHex[] = "0123456789abcdef";
   auto hex = [](std::string& out, unsigned char c) {
@@ -31,21 +49,22 @@ void Status::make_one_line(std::string& m) {
   };
   std::string out;
   out.reserve(m.size() + 16);
-  for (std::size_t i = 0; i < m.size(); ++i) {
+  for (std::size_t i = 0; i < m.size();) {
     const auto c = static_cast<unsigned char>(m[i]);
+    const std::size_t n = utf8_at(i);
     if (c == '\n' || c == '\r' || c == '\t') {
       out += ' ';
-    } else if (control(c)) {
+    } else if (n == 0 || control(c)) {
       hex(out, c);
     } else if (c1_at(i)) {
       hex(out, c);
-      hex(out, static_cast<unsigned char>(m[++i]));
+      hex(out, at(i + 1));
     } else if (separator_at(i)) {
       out += ' ';
-      i += 2;
     } else {
-      out += m[i];
+      out.append(m, i, n);
     }
+    i += n == 0 ? 1 : n;
   }
   m = std::move(out);
 }

@@ -146,6 +146,33 @@ Status GzReader::skip(uint64_t n, const std::string& part) {
 
 namespace {
 
+// The temporary files in progress, for remove_temporary_files() in a signal handler: fixed
+// slots (no allocation), a slot's state 0 free, 1 being filled, 2 live.
+constexpr int kTempSlots = 64;
+struct TempSlot {
+  std::atomic<int> state{0};
+  char path[4096];
+};
+TempSlot g_temps[kTempSlots];
+
+void track_temp(const std::string& p) noexcept {
+  if (p.size() >= sizeof(TempSlot::path)) return;
+  for (TempSlot& s : g_temps) {
+    int expect = 0;
+    if (!s.state.compare_exchange_strong(expect, 1, std::memory_order_acq_rel)) continue;
+    std::memcpy(s.path, p.c_str(), p.size() + 1);
+    s.state.store(2, std::memory_order_release);
+    return;
+  }
+}
+void untrack_temp(const std::string& p) noexcept {
+  for (TempSlot& s : g_temps)
+    if (s.state.load(std::memory_order_acquire) == 2 && p == s.path) {
+      s.state.store(0, std::memory_order_release);
+      return;
+    }
+}
+
 Status write_error(int err, const std::string& what, const std::string& path) {
   // EFBIG: past the process's file size limit (ulimit -f) or the file system's largest file.
   const Error code = (err == ENOSPC || err == EDQUOT || err == EFBIG) ? Error::no_space : Error::io_write;
@@ -182,6 +209,7 @@ Result<std::string> internal::write_temp_file(const std::string& path, std::span
     if (fd < 0 && errno != EEXIST) return write_error(errno, "cannot create a temporary file for", path);
   }
   if (fd < 0) return Status{Error::io_write, "cannot create a unique temporary file for " + path};
+  track_temp(tmp);
   // A file replaced keeps its permissions and, where the owner may set it, its group (as
   // sed -i and editors do): a 0600 volume of patient data must not become world-readable.
   // Before any byte is written; set-id bits are not carried over.
@@ -193,6 +221,7 @@ Result<std::string> internal::write_temp_file(const std::string& path, std::span
   auto fail = [&](int err, const char* what) {
     if (fd >= 0) ::close(fd);
     ::unlink(tmp.c_str());
+    untrack_temp(tmp);
     return write_error(err, what, path);
   };
   std::size_t done = 0;
@@ -216,9 +245,10 @@ Result<std::string> internal::write_temp_file(const std::string& path, std::span
 Status internal::commit_temp_file(const std::string& tmp, const std::string& path) {
   if (::rename(tmp.c_str(), path.c_str()) != 0) {
     const int err = errno;
-    ::unlink(tmp.c_str());
+    discard_temp_file(tmp);
     return write_error(err, "cannot rename a temporary file to", path);
   }
+  untrack_temp(tmp);
   // Best effort: make the rename itself durable.
   std::filesystem::path dir = std::filesystem::path(path).parent_path();
   if (dir.empty()) dir = ".";
@@ -228,6 +258,16 @@ Status internal::commit_temp_file(const std::string& tmp, const std::string& pat
     ::close(dfd);
   }
   return Status::ok();
+}
+
+void internal::discard_temp_file(const std::string& tmp) noexcept {
+  ::unlink(tmp.c_str());
+  untrack_temp(tmp);
+}
+
+void remove_temporary_files() noexcept {
+  for (TempSlot& s : g_temps)
+    if (s.state.load(std::memory_order_acquire) == 2) ::unlink(s.path);
 }
 
 Status write_file_atomic(const std::string& path, std::span<const uint8_t> bytes) {

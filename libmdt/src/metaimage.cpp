@@ -446,13 +446,11 @@ Status write_metaimage(const Volume& v, const std::string& path, const MetaImage
   if (!tmp_data) return tmp_data.status();
   auto tmp_head = internal::write_temp_file(path, std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(hd.data()), hd.size()));
   if (!tmp_head) {
-    std::error_code ec;
-    fs::remove(tmp_data.value(), ec);
+    internal::discard_temp_file(tmp_data.value());
     return tmp_head.status();
   }
   if (auto st = internal::commit_temp_file(tmp_data.value(), data.string()); !st) {
-    std::error_code ec;
-    fs::remove(tmp_head.value(), ec);
+    internal::discard_temp_file(tmp_head.value());
     return st;
   }
   return internal::commit_temp_file(tmp_head.value(), path);

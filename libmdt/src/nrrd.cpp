@@ -469,6 +469,16 @@ Status parse_header(std::FILE* f, const std::string& path, Header& h) {
     if (at != 0 && count != static_cast<std::size_t>(h.dimension))
       return parse_err(at, std::string(name) + " has " + std::to_string(count) + " values but dimension is " +
                                std::to_string(h.dimension));
+  // Colour and complex axes (NRRD kinds): their samples are channels of one value, not a
+  // spatial axis; modelled as one they would mix the channels in every node and bound.
+  for (std::size_t j = 0; j < h.kinds.size(); ++j) {
+    const std::string k = lower(h.kinds[j]);
+    if (k == "complex" || k == "3-color" || k == "rgb-color" || k == "hsv-color" || k == "xyz-color" ||
+        k == "4-color" || k == "rgba-color")
+      return {Error::unsupported, "line " + std::to_string(h.kinds_line) + ": axis " + std::to_string(j) + " has kind '" +
+                                      h.kinds[j] + "': colour and complex samples are not a scalar volume (split the "
+                                                   "channels into files of their own, e.g. with unu slice)"};
+  }
   // The space fields (NRRD: 'space' or 'space dimension' first, then per-axis directions).
   if (h.space_line != 0 && h.space_dimension_line != 0)
     return parse_err(h.space_dimension_line, "'space' and 'space dimension' are both given");
@@ -927,11 +937,11 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
     auto hdr_tmp = internal::write_temp_file(
         path, std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(hdr.data()), hdr.size()));
     if (!hdr_tmp) {
-      ::unlink(data_tmp.value().c_str());
+      internal::discard_temp_file(data_tmp.value());
       return hdr_tmp.status();
     }
     if (auto st = internal::commit_temp_file(data_tmp.value(), dp.string()); !st) {
-      ::unlink(hdr_tmp.value().c_str());
+      internal::discard_temp_file(hdr_tmp.value());
       return st;
     }
     return internal::commit_temp_file(hdr_tmp.value(), path);

@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cerrno>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <deque>
 
@@ -1183,6 +1184,35 @@ Status uncovered_status(const FileInfo& info) {
                                    " bytes lie outside the header, the section table and every section (bytes appended "
                                    "to the file?)"};
 }
+// The decoded samples against the header's statistics: a lossless file decodes to exactly
+// the Min and Max it declares, an L-infinity file within Error_Bound of them (spec §9). Checksums
+// cannot tell a forged record whose CRCs were recomputed (a leaf of 128 in a file of Max 12).
+Status range_status(const FileInfo& info, const Volume& v) {
+  if (info.bound_limited || v.sample_count() == 0) return Status::ok();
+  const bool exact = info.error == 0;
+  if (!exact && (!std::isinf(info.norm_q) || info.importance_weighted)) return Status::ok();
+  double lo = v.get(0), hi = lo;
+  dispatch_type(v.type(), [&]<class T>() {
+    const T* p = v.as<T>();
+    T a = p[0], b = p[0];
+    for (uint64_t i = 1; i < v.sample_count(); ++i) {
+      a = std::min(a, p[i]);
+      b = std::max(b, p[i]);
+    }
+    lo = static_cast<double>(a);
+    hi = static_cast<double>(b);
+  });
+  const double slack = exact ? 0.0 : info.eps * (1 + 1e-9) + 1e-12 * std::max(std::fabs(info.min), std::fabs(info.max));
+  if (exact ? (lo == info.min && hi == info.max) : (lo >= info.min - slack && hi <= info.max + slack)) return Status::ok();
+  char buf[240];
+  if (exact)
+    std::snprintf(buf, sizeof buf, "the samples decode to [%.17g, %.17g], but the lossless file's header declares Min %.17g "
+                  "and Max %.17g", lo, hi, info.min, info.max);
+  else
+    std::snprintf(buf, sizeof buf, "the samples decode to [%.17g, %.17g], farther than the L-infinity bound %.17g from the "
+                  "header's Min %.17g and Max %.17g", lo, hi, info.eps, info.min, info.max);
+  return {Error::corrupt_data, buf};
+}
 }  // namespace
 
 Status check_memory(std::span<const uint8_t> bytes, const DecodeLimits& limits) {
@@ -1190,6 +1220,7 @@ Status check_memory(std::span<const uint8_t> bytes, const DecodeLimits& limits) 
   if (!r) return r.status();
   auto v = r->decode();
   if (!v) return v.status();
+  MDT_RETURN_IF_ERROR(range_status(r->info(), v.value()));
   return uncovered_status(r->info());
 }
 
@@ -1198,6 +1229,7 @@ Status check_file(const std::string& path, const DecodeLimits& limits) {
   if (!r) return r.status();
   auto v = r->decode();
   if (!v) return v.status();
+  MDT_RETURN_IF_ERROR(range_status(r->info(), v.value()));
   return uncovered_status(r->info());
 }
 

@@ -1,6 +1,7 @@
 #include "mdtrender/file_render.hpp"
 
 #include <algorithm>
+#include <cstdio>
 #include <chrono>
 #include <cmath>
 #include <ctime>
@@ -139,6 +140,22 @@ mdt::Result<Camera> fitted_camera(const mdt::FileInfo& info, const mdt::Traversa
   model_domain(info.model, dims, lo, hi);
   for (int m = 0; m < 3; ++m) {
     if (!(hi[m] > lo[m])) hi[m] = lo[m] + 1;  // a cell model with extent 1 on an axis
+  }
+  // OpenGL draws in float32: a world extent (index extent x spacing) outside [1e-30, 1e30]
+  // would underflow or lose its precision there (spacings of 1e-40 drew a black image, 5e-324
+  // a view direction of infinities). Any positive spacing is legal in the file; the renderer
+  // says what it cannot draw.
+  for (int m = 0; m < 3; ++m) {
+    const int a = t.imaged_axes[static_cast<std::size_t>(m)];
+    const double e = (hi[m] - lo[m]) * sp[m];
+    if (a < info.rank && !(e >= 1e-30 && e <= 1e30)) {
+      char msg[200];
+      std::snprintf(msg, sizeof msg,
+                    "axis %d spans %g in world units (its spacing %g): the renderer draws extents of 1e-30 to 1e30 "
+                    "(float32); rescale the spacings",
+                    a, e, sp[m]);
+      return {mdt::Error::unsupported, msg};
+    }
   }
   for (int m = 0; fit && m < 3; ++m) {
     double r0 = 0, r1 = 0;

@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <cmath>
 #include <exception>
+#include <filesystem>
 #include <span>
 #include <string>
 #include <vector>
@@ -93,6 +94,18 @@ mdt::Result<Image8> read_png_rgb(const std::string& path) {
   if (pi.format & PNG_FORMAT_FLAG_LINEAR) {
     png_image_free(&pi);
     return {mdt::Error::unsupported, "PNG " + path + " has 16-bit samples: the image metrics compare 8-bit images"};
+  }
+  // Deflate inflates at most 1032:1, and every PNG row is a filter byte and at least one bit
+  // a pixel: a file too short for the size its header claims is refused before the buffer is
+  // allocated (a 74-byte file claiming 20000 x 20000 pixels cost 1.6 GB before failing).
+  std::error_code ec;
+  const uintmax_t file_bytes = std::filesystem::file_size(path, ec);
+  const double least_raw = static_cast<double>(pi.height) * (1.0 + std::ceil(static_cast<double>(pi.width) / 8.0));
+  if (!ec && static_cast<double>(file_bytes) * 1032.0 < least_raw) {
+    png_image_free(&pi);
+    return {mdt::Error::parse_error, "PNG " + path + " claims " + std::to_string(pi.width) + " x " +
+                                         std::to_string(pi.height) + " pixels, more than its " +
+                                         std::to_string(file_bytes) + " bytes can hold"};
   }
   pi.format = PNG_FORMAT_RGBA;
   std::vector<uint8_t> rgba(PNG_IMAGE_SIZE(pi));

@@ -30,6 +30,7 @@
 #endif
 
 #include "mdt/codec.hpp"
+#include "mdt/io.hpp"
 #include "mdt/traversal.hpp"
 #include "mdtrender/file_render.hpp"
 #include "mdtrender/gl_backend.hpp"
@@ -613,10 +614,19 @@ int run_sweep(int argc, char** argv) {
 
 }  // namespace
 
+// Ended by a signal (Ctrl-C, kill, a closed terminal or pipe): the temporary files of writes
+// in progress are removed first, then the signal takes its default course (exit status 128+N).
+extern "C" void on_ending_signal(int sig) {
+  mdt::remove_temporary_files();
+  std::signal(sig, SIG_DFL);
+  std::raise(sig);
+}
+
 int main(int argc, char** argv) {
   // A file size limit (ulimit -f) fails the write (EFBIG: one-line error, no temporary file
   // left) instead of ending the process with SIGXFSZ.
   std::signal(SIGXFSZ, SIG_IGN);
+  for (int sig : {SIGINT, SIGTERM, SIGHUP, SIGPIPE}) std::signal(sig, on_ending_signal);
 #if defined(__GLIBC__)
   // llvmpipe allocates and frees its binned scene memory every frame. With glibc's default
   // trim and mmap thresholds each frame hands megabytes back to the kernel and faults them in

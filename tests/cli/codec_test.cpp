@@ -422,7 +422,7 @@ TEST(CliCodec, JsonAndTextOfNonUtf8AndC1Text) {
   std::ofstream(dir + "/d8.raw", std::ios::binary).write("\0\1\2\3\4\5\6\7", 8);
   mdt_cli::write_text(dir + "/lat.nhdr",
                       "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n"
-                      "content: Gr\xf6\xdf" "e \xc2\x9b" "31m X\xe2\x80\xa8Y\ndata file: d8.raw\n");
+                      "content: Gr\xf6\xdf" "e \xc2\x9b" "31m X\xe2\x80\xa8Y \x9b" "2J \xe2\x82\xac\ndata file: d8.raw\n");
   const std::string mdt = dir + "/lat.mdt";
   const json c = parse_json(run(dir, {"compress", dir + "/lat.nhdr", mdt, "--json"}));
   EXPECT_EQ(c["output_bytes"].get<uint64_t>(), std::filesystem::file_size(mdt));
@@ -442,6 +442,12 @@ TEST(CliCodec, JsonAndTextOfNonUtf8AndC1Text) {
   EXPECT_EQ(t.status, 0) << t.err;
   EXPECT_NE(t.out.find("\\xc2\\x9b31m X Y"), std::string::npos) << t.out;
   EXPECT_EQ(t.out.find("\xc2\x9b"), std::string::npos);
+  // Bytes that are not UTF-8 are escaped too: a lone 0x9B is CSI to a terminal in 8-bit mode,
+  // and Latin-1 letters are not text a UTF-8 terminal reads; well-formed UTF-8 (the euro sign)
+  // is kept.
+  EXPECT_NE(t.out.find("Gr\\xf6\\xdfe"), std::string::npos) << t.out;
+  EXPECT_NE(t.out.find("Y \\x9b2J \xe2\x82\xac"), std::string::npos) << t.out;
+  for (char ch : t.out) EXPECT_NE(static_cast<unsigned char>(ch), 0x9bu);
   // An .mdt file is known by its magic whatever its name.
   std::filesystem::copy_file(mdt, dir + "/copy.dat");
   const auto i = run(dir, {"info", dir + "/copy.dat"});
@@ -753,6 +759,20 @@ TEST(CliCodec, TreeOfAFileAndWithImportance) {
   const json same = parse_json(run(dir, {"tree", vol, "--model", "voxel-linear", "--norm", "inf", "--json"}));
   EXPECT_EQ(f["levels"].size(), same["levels"].size());
   EXPECT_EQ(parse_json(run(dir, {"tree", mdt, "--model", "mean", "--json"}))["model"], "mean");
+  // A volume's tree is the one compress builds by default (the centred lattice: its node count
+  // is the file's), and --plain-tree gives the paper's; the file's lattice unless told.
+  EXPECT_EQ(same["lattice"], "centred");
+  EXPECT_EQ(f["lattice"], "centred");
+  EXPECT_EQ(same["nodes"], f["nodes"]);
+  const json paper = parse_json(run(dir, {"tree", vol, "--model", "voxel-linear", "--plain-tree", "--json"}));
+  EXPECT_EQ(paper["lattice"], "plain");
+  EXPECT_NE(paper["nodes"], same["nodes"]);
+  const std::string pmdt = dir + "/p.mdt";
+  ASSERT_EQ(run(dir, {"compress", vol, pmdt, "--model", "voxel-linear", "--plain-tree", "-q"}).status, 0);
+  const json pf = parse_json(run(dir, {"tree", pmdt, "--json"}));
+  EXPECT_EQ(pf["lattice"], "plain");
+  EXPECT_EQ(pf["nodes"], paper["nodes"]);
+  EXPECT_EQ(parse_json(run(dir, {"tree", pmdt, "--centred-tree", "--json"}))["nodes"], same["nodes"]);
   mdt_cli::write_text(dir + "/zero.tf", "0 0\n1e9 0\n");
   const json w = parse_json(run(dir, {"tree", vol, "--importance", dir + "/zero.tf", "--json"}));
   for (const auto& l : w["levels"]) {

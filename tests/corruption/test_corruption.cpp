@@ -3,6 +3,7 @@
 // or the decoded volume is identical to the intact file's — never a crash, a hang, or
 // different data reported as fine.
 #include <gtest/gtest.h>
+#include <zlib.h>
 
 #include <array>
 #include <cstring>
@@ -192,6 +193,56 @@ TEST(CorruptionWithoutChecksums, EverySampleCodecSurvivesEveryByteChange) {
 
 TEST(CorruptionWithoutChecksums, DefaultLimitsVerifyChecksums) {
   EXPECT_TRUE(mdt::DecodeLimits{}.verify_checksums);
+}
+
+}  // namespace
+
+namespace {
+
+// A forged record whose checksums were recomputed decodes without any error, but a lossless
+// file must decode to exactly the Min and Max its header declares, and an L-infinity file to
+// within its bound of them: check_memory reports the forgery (before, `check` said ok and 128
+// samples of a file of Max 12 decoded to 128).
+TEST(CorruptionForged, LeafOutsideTheHeaderRangeFailsCheck) {
+  mdt::Volume v = mdt::Volume::create(mdt::SampleType::u8, std::vector<uint64_t>{32, 32, 32}).value();
+  for (uint64_t z = 0; z < 6; ++z)
+    for (uint64_t y = 0; y < 6; ++y)
+      for (uint64_t x = 0; x < 6; ++x) v.as<uint8_t>()[x + 32 * (y + 32 * z)] = static_cast<uint8_t>(2 * (x + y + z));
+  for (double err : {0.0, 0.01}) {
+    SCOPED_TRACE(err);
+    mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err) : mdt::EncodeOptions::lossless();
+    o.format_version = 1;  // top records stored as they are
+    o.page_height = 3;
+    o.record_height = 2;
+    o.try_unpruned_pages = false;
+    auto good = mdt::encode(v, o).value().bytes;
+    ASSERT_TRUE(mdt::check_memory(good).is_ok());
+    // TOP_NODES is the first section: offset, size and CRC at 256 + 8, + 16, + 24.
+    uint64_t off = 0, size = 0;
+    std::memcpy(&off, good.data() + 256 + 8, 8);
+    std::memcpy(&size, good.data() + 256 + 16, 8);
+    const std::size_t rec = 12 + 1;  // u8 mean records
+    std::size_t forged = 0;
+    for (std::size_t at = off; at + rec <= off + size; at += rec)
+      if ((good[at + 5] & 1) && good[at + 12] == 0) {  // a leaf of the zero background
+        good[at + 12] = 128;
+        forged++;
+        break;
+      }
+    ASSERT_EQ(forged, 1u);
+    const uint32_t crc = static_cast<uint32_t>(crc32(0, good.data() + off, static_cast<uInt>(size)));
+    std::memcpy(good.data() + 256 + 24, &crc, 4);
+    uint32_t sections = 0;
+    std::memcpy(&sections, good.data() + 240, 4);
+    const uint32_t tcrc = static_cast<uint32_t>(crc32(0, good.data() + 256, sections * 32));
+    std::memcpy(good.data() + 256 + sections * 32, &tcrc, 4);
+    auto r = mdt::Reader::open_memory(good);
+    ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+    ASSERT_TRUE(r->decode().is_ok());  // no checksum or structure rule is broken
+    const mdt::Status s = mdt::check_memory(good);
+    EXPECT_EQ(s.code(), mdt::Error::corrupt_data) << s.to_string();
+    EXPECT_NE(s.message().find("Max 30"), std::string::npos) << s.message();
+  }
 }
 
 }  // namespace

@@ -361,6 +361,30 @@ TEST_F(FileRenderTest, SliceOf4dEqualsExtracted3d) {
   EXPECT_LT(d.rms, 0.05);
 }
 
+// Any positive spacing is legal in a file, but OpenGL draws in float32: a world extent
+// outside [1e-30, 1e30] is refused with a message naming the axis (spacings of 1e-40 drew a
+// black image, 5e-324 failed on a view direction of infinities); within it, the same image as
+// spacing 1 (the view is fitted to the box).
+TEST_F(FileRenderTest, SpacingsBeyondFloatRangeAreRefused) {
+  mdt::FileInfo info;
+  info.rank = 3;
+  info.dims = {8, 8, 8};
+  mdt::TraversalOptions t;
+  ViewSpec view;
+  for (const std::vector<double>& sp : std::vector<std::vector<double>>{{1, 5e-324, 1}, {1e-40, 1e-40, 1e-40}, {1e300, 1, 1}}) {
+    info.spacing = sp;
+    const auto c = camera_for_file(info, t, view);
+    EXPECT_EQ(c.code(), mdt::Error::unsupported) << sp[0] << " " << sp[1];
+    EXPECT_NE(c.status().message().find("world units"), std::string::npos) << c.status().message();
+  }
+  info.spacing = {1, 1, 1};
+  const double ppu = camera_for_file(info, t, view)->pixels_per_unit();
+  info.spacing = {1e-25, 1e-25, 1e-25};
+  const auto small = camera_for_file(info, t, view);
+  ASSERT_TRUE(small.is_ok()) << small.status().to_string();
+  EXPECT_NEAR(small->pixels_per_unit() * 1e-25 / ppu, 1.0, 1e-9);
+}
+
 TEST_F(FileRenderTest, SliceArgumentsAreChecked) {
   mdt::FileInfo info;
   info.rank = 4;

@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 #include <png.h>
+#include <zlib.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -115,6 +116,41 @@ TEST(ImageIo, PngRoundTripIsDeterministic) {
   const auto d16 = read_png_rgb(dir + "/d16.png");
   EXPECT_EQ(d16.code(), mdt::Error::unsupported) << d16.status().to_string();
   EXPECT_NE(d16.status().message().find("16-bit"), std::string::npos);
+}
+
+// A PNG whose header claims more pixels than its bytes can inflate to (deflate: at most
+// 1032:1) is refused before its buffer is allocated (74 bytes claiming 20000 x 20000 cost
+// 1.6 GB); a real image that compresses about as far as deflate allows still reads.
+TEST(ImageIo, PngTooShortForItsSizeIsRefused) {
+  const std::string dir = mdt_test::temp_dir();
+  auto chunk = [](std::string& out, const char* type, const std::string& data) {
+    auto be32 = [&](uint32_t v) { for (int i = 3; i >= 0; --i) out.push_back(static_cast<char>(v >> (8 * i))); };
+    be32(static_cast<uint32_t>(data.size()));
+    const std::string td = std::string(type) + data;
+    out += td;
+    be32(static_cast<uint32_t>(crc32(0, reinterpret_cast<const Bytef*>(td.data()), static_cast<uInt>(td.size()))));
+  };
+  std::string ihdr;
+  for (uint32_t v : {20000u, 20000u})
+    for (int i = 3; i >= 0; --i) ihdr.push_back(static_cast<char>(v >> (8 * i)));
+  ihdr += std::string("\x08\x02\x00\x00\x00", 5);  // 8-bit RGB
+  std::string zeros(1000, '\0'), idat(compressBound(1000), '\0');
+  uLongf n = static_cast<uLongf>(idat.size());
+  ASSERT_EQ(compress(reinterpret_cast<Bytef*>(idat.data()), &n, reinterpret_cast<const Bytef*>(zeros.data()), 1000), Z_OK);
+  idat.resize(n);
+  std::string png("\x89PNG\r\n\x1a\n", 8);
+  chunk(png, "IHDR", ihdr);
+  chunk(png, "IDAT", idat);
+  chunk(png, "IEND", "");
+  std::ofstream(dir + "/big.png", std::ios::binary) << png;
+  const auto r = read_png_rgb(dir + "/big.png");
+  EXPECT_EQ(r.code(), mdt::Error::parse_error) << r.status().to_string();
+  EXPECT_NE(r.status().message().find("20000 x 20000"), std::string::npos) << r.status().message();
+  Image8 black{2000, 1500, 3, std::vector<uint8_t>(2000 * 1500 * 3, 0)};
+  ASSERT_TRUE(write_png(dir + "/black.png", black).is_ok());
+  const auto b = read_png_rgb(dir + "/black.png");
+  ASSERT_TRUE(b.is_ok()) << b.status().to_string();
+  EXPECT_EQ(b->data, black.data);
 }
 
 TEST(ImageIo, ExrIsWritten) {

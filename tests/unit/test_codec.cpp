@@ -1,6 +1,7 @@
 // Encode/decode round trips, error guarantees, partial decode and bad input for .mdt.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <cstring>
 #include <stdexcept>
@@ -1041,6 +1042,36 @@ TEST(Codec, HugeDoubleSamplesAreRefusedWithTheirMagnitude) {
   auto e = mdt::encode(ok, mdt::EncodeOptions::lossless());
   ASSERT_TRUE(e.is_ok()) << e.status().to_string();
   EXPECT_EQ(compare(ok, decode_all(e->bytes)).max, 0.0L);
+}
+
+// Samples spanning more than FLT_MAX (+-FLT_MAX side by side): a linear model's slope leaves
+// the float32 range of the stored coefficients. The encoder refuses it (before, the slope was
+// clamped when stored while the node's error came from the unclamped fit, so a coarser decode
+// put every sample 0.35 sigma off). The mean model's coefficients stay in range: its coarser
+// decodes keep their bound.
+TEST(Codec, LinearSlopesBeyondTheFloatRangeAreRefused) {
+  const float big = std::numeric_limits<float>::max();
+  Volume f = Volume::create(SampleType::f32, std::vector<uint64_t>{2, 2, 4}).value();
+  for (uint64_t i = 0; i < f.sample_count(); ++i) f.as<float>()[i] = std::array<float, 4>{big, -big, 0, 1}[i % 4];
+  Volume d = Volume::create(SampleType::f64, std::vector<uint64_t>{2, 2, 4}).value();
+  for (uint64_t i = 0; i < d.sample_count(); ++i) d.as<double>()[i] = std::array<double, 4>{3e38, -3e38, 0, 1}[i % 4];
+  for (const Volume* v : {&f, &d})
+    for (Model m : {Model::voxel_linear, Model::cell_linear})
+      for (double err : {0.0, 0.05}) {
+        mdt::EncodeOptions o = err > 0 ? mdt::EncodeOptions::max_error(err, m) : mdt::EncodeOptions::lossless(m);
+        auto e = mdt::encode(*v, o);
+        ASSERT_FALSE(e.is_ok()) << sample_type_name(v->type()) << " " << static_cast<int>(m);
+        EXPECT_EQ(e.code(), mdt::Error::unsupported);
+        EXPECT_NE(e.status().message().find("float32 range"), std::string::npos) << e.status().message();
+      }
+  auto e = mdt::encode(f, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  const double sigma = e->report.sigma;
+  for (double t : {0.05, 0.5}) {
+    mdt::DecodeOptions o;
+    o.error = t;
+    EXPECT_LE(static_cast<double>(compare(f, decode_all(e->bytes, o)).max), t * sigma) << t;
+  }
 }
 
 TEST(Codec, NaNSampleIsRejectedWithItsIndex) {

@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <csignal>
 #include <cerrno>
 #include <future>
 #include <chrono>
@@ -20,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "internal/volume_io.hpp"
 #include "mdt/codec.hpp"
 #include "mdt/io.hpp"
 #include "mdt/synth.hpp"
@@ -625,6 +627,13 @@ TEST(NrrdRead, MalformedHeadersGiveExactErrors) {
       {"CR in a value", header("uchar", "4", 1, "note:=a\rb\n" + ok_tail), Error::parse_error,
        "line 5: key/value 'note' holds a carriage return or NUL"},
       {"duplicate", header("uchar", "4", 1, "encoding: raw\nencoding: raw\n"), Error::parse_error, "line 6: duplicate"},
+      // Colour and complex axes are channels, not a spatial axis (README: refused).
+      {"RGB kind", header("uchar", "3 4 4", 3, "kinds: RGB-color domain domain\n" + ok_tail), Error::unsupported,
+       "line 5: axis 0 has kind 'RGB-color'"},
+      {"complex kind", header("float", "2 4", 2, "kinds: complex domain\n" + ok_tail), Error::unsupported,
+       "axis 0 has kind 'complex'"},
+      {"rgba kind last", header("uchar", "4 4 4", 3, "kinds: domain domain rgba-color\n" + ok_tail), Error::unsupported,
+       "axis 2 has kind 'rgba-color'"},
       {"ascii", header("uchar", "4", 1, "encoding: ascii\n\n1 2 3 4\n"), Error::unsupported, "line 5: encoding 'ascii'"},
       {"text", header("uchar", "4", 1, "encoding: text\n\n"), Error::unsupported, "encoding 'text'"},
       {"txt", header("uchar", "4", 1, "encoding: txt\n\n"), Error::unsupported, "encoding 'txt'"},
@@ -809,6 +818,53 @@ TEST(AtomicWrite, ReplacesAndLeavesNoTemporary) {
   ASSERT_TRUE(mdt::write_file_atomic(p, {}).is_ok());
   EXPECT_TRUE(slurp(p).empty());
   EXPECT_TRUE(no_temp_files(dir));
+}
+
+// remove_temporary_files() (the tools' signal handlers call it) removes the temporary files of
+// writes in progress and nothing else: Ctrl-C during a write left a 16 MiB hidden temporary
+// beside the output. A child process ended by SIGTERM in the middle of a two-file write, with
+// the tools' handler, leaves neither temporary nor output.
+extern "C" void remove_and_die(int sig) {
+  mdt::remove_temporary_files();
+  std::signal(sig, SIG_DFL);
+  std::raise(sig);
+}
+
+TEST(AtomicWrite, TemporariesOfWritesInProgressCanBeRemoved) {
+  const std::string dir = mdt_test::temp_dir();
+  const std::vector<uint8_t> a(1000, 7);
+  auto t1 = mdt::internal::write_temp_file(dir + "/one.bin", a);
+  auto t2 = mdt::internal::write_temp_file(dir + "/two.bin", a);
+  ASSERT_TRUE(t1.is_ok() && t2.is_ok());
+  ASSERT_TRUE(mdt::internal::commit_temp_file(t1.value(), dir + "/one.bin").is_ok());
+  EXPECT_FALSE(no_temp_files(dir));
+  mdt::remove_temporary_files();
+  EXPECT_TRUE(no_temp_files(dir));
+  EXPECT_EQ(slurp(dir + "/one.bin"), a);  // a committed output stays
+  EXPECT_FALSE(std::filesystem::exists(dir + "/two.bin"));
+  // Slots are reused: many writes later it still tracks them.
+  for (int i = 0; i < 200; ++i) ASSERT_TRUE(mdt::write_file_atomic(dir + "/one.bin", a).is_ok());
+  auto t3 = mdt::internal::write_temp_file(dir + "/three.bin", a);
+  ASSERT_TRUE(t3.is_ok());
+  mdt::remove_temporary_files();
+  EXPECT_TRUE(no_temp_files(dir));
+  const pid_t pid = ::fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    std::signal(SIGTERM, remove_and_die);
+    auto d = mdt::internal::write_temp_file(dir + "/v.raw", a);
+    auto h = mdt::internal::write_temp_file(dir + "/v.nhdr", a);
+    if (!d || !h) ::_exit(3);
+    std::raise(SIGTERM);
+    ::_exit(4);
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFSIGNALED(status)) << status;
+  EXPECT_EQ(WTERMSIG(status), SIGTERM);
+  EXPECT_TRUE(no_temp_files(dir));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/v.raw"));
+  EXPECT_FALSE(std::filesystem::exists(dir + "/v.nhdr"));
 }
 
 // A replaced file keeps its permission bits (a 0600 file became 0644 under umask 022) and its

@@ -67,7 +67,8 @@ const char* sample_codec_name(SampleCodec c) noexcept;
 //            plain zstd at level 1 only when it beats the predictor, the context codec only
 //            where at most 1 retained sample in 16 is a new value (its slow decode case). Encodes several times
 //            faster; files up to 1.5x larger on smooth integer data at large bounds and
-//            up to 3.6x on lossless floats that LZMA2 compresses well (mirror symmetry).
+//            on lossless floats that LZMA2 compresses well (mirror symmetry; hydrogen's
+//            rank-coded page through zstd: 1.52x).
 // Effort also picks the predictive entropy back end unless EncodeOptions::entropy says (below).
 // bench/bench_speed.cpp measures each (bench/results/speed_library.md).
 enum class Effort : uint8_t { fast = 0, balanced = 1, best = 2 };

@@ -79,5 +79,7 @@ class GzReader {
 // returns its name. commit_temp_file: renames it over `path` (removing it on failure).
 Result<std::string> write_temp_file(const std::string& path, std::span<const uint8_t> bytes);
 Status commit_temp_file(const std::string& tmp, const std::string& path);
+// Removes a temporary file of write_temp_file that will not be committed.
+void discard_temp_file(const std::string& tmp) noexcept;
 
 }  // namespace mdt::internal
