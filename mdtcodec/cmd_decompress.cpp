@@ -64,9 +64,12 @@ int run_decompress(const DecompressArgs& a) {
   // The threshold the output keeps: the file's own where --error is finer (a decode cannot add
   // detail the encoder pruned), which is said.
   const double delivered = a.error > info.error ? a.error : info.error;
-  if (a.error >= 0 && a.error < info.error)
-    note(1, "note: --error " + fmt(a.error) + " is finer than the file's bound " + fmt(info.error) +
-                "; the output keeps the file's bound");
+  std::vector<std::string> notes;  // also the `notes` list of --json, as compress has
+  if (a.error >= 0 && a.error < info.error) {
+    notes.push_back("--error " + fmt(a.error) + " is finer than the file's bound " + fmt(info.error) +
+                    "; the output keeps the file's bound");
+    note(1, "note: " + notes.back());
+  }
   opt.max_depth = a.max_depth;
   opt.threads = a.threads;
   if (!a.region.empty()) {
@@ -120,6 +123,7 @@ int run_decompress(const DecompressArgs& a) {
                 {"pages", info.pages},
                 {"nodes_visited", st.nodes_visited},
                 {"error", number(delivered)},
+                {"notes", notes},
                 {"seconds", secs}});
   } else {
     Summary()

@@ -188,7 +188,7 @@ Result<std::string> internal::write_temp_file(const std::string& path, std::span
   struct stat st{};
   const bool replaces = ::stat(path.c_str(), &st) == 0;
   if (replaces && !S_ISREG(st.st_mode))
-    return Status{Error::io_write, "cannot write " + path + ": not a regular file"};
+    return Status{Error::io_write, "cannot write " + path + (S_ISDIR(st.st_mode) ? ": is a directory" : ": not a regular file")};
 
   const fs::path target(path);
   fs::path dir = target.parent_path();

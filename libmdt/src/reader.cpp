@@ -57,7 +57,7 @@ Status Reader::Impl::load(std::span<const uint8_t>) {
     MDT_RETURN_IF_ERROR(read_at(0, file_size, head));
     if (head.empty() || std::memcmp(head.data(), kMagic.data(), head.size()) != 0)
       return {Error::bad_magic, "the file does not start with the .mdt magic"};
-    return {Error::truncated, "the file has only " + num(file_size) + " bytes"};
+    return {Error::truncated, "the file has only " + num(file_size) + (file_size == 1 ? " byte" : " bytes")};
   }
   MDT_RETURN_IF_ERROR(read_at(0, std::min<uint64_t>(file_size, kHeaderSize), head));
   MDT_RETURN_IF_ERROR(read_header(head, limits, h));

@@ -267,7 +267,8 @@ mdt::Result<Setup> setup(const Common& c, std::string& subject) {
   // series otherwise silently showed its first time step).
   for (const auto& [axis, index] : t.fixed) {
     const bool asked = std::any_of(slices.begin(), slices.end(), [&](const auto& sl) { return sl.first == axis; });
-    if (!asked && !c.quiet) {
+    // An axis of extent 1 has no other index to draw: nothing to say.
+    if (!asked && !c.quiet && info.dims[static_cast<std::size_t>(axis)] > 1) {
       const std::string name = axis == 3 ? "t" : std::to_string(axis);
       std::fprintf(stderr, "mdtrender: note: axis %d drawn at index %llu of %llu; --slice %s=K draws another\n", axis,
                    static_cast<unsigned long long>(index),

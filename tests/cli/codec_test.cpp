@@ -799,9 +799,12 @@ TEST(CliCodec, FinerDecodeIsNotedAndThresholdIsStoredAsRequested) {
   EXPECT_NE(r.err.find("note: --error 0.01 is finer than the file's bound 0.1; the output keeps the file's bound"),
             std::string::npos) << r.err;
   EXPECT_EQ(parse_json(r)["error"].get<double>(), 0.1);
+  ASSERT_EQ(parse_json(r)["notes"].size(), 1u);  // as compress --json lists its notes
+  EXPECT_EQ(parse_json(r)["notes"][0], "--error 0.01 is finer than the file's bound 0.1; the output keeps the file's bound");
   r = run(dir, {"decompress", mdt, dir + "/d.nhdr", "--error", "0.5", "--json"});
   EXPECT_EQ(r.err.find("note:"), std::string::npos) << r.err;
   EXPECT_EQ(parse_json(r)["error"].get<double>(), 0.5);
+  EXPECT_TRUE(parse_json(r)["notes"].empty());
   mdt_cli::write_text(dir + "/i.tf", "0 0\n1e9 1\n");
   ASSERT_EQ(run(dir, {"compress", vol, dir + "/w.mdt", "--error", "0.1", "--importance", dir + "/i.tf", "-q"}).status, 0);
   r = run(dir, {"info", dir + "/w.mdt"});

@@ -912,7 +912,9 @@ TEST(AtomicWrite, MissingDirectoryAndNonRegularTargets) {
   EXPECT_NE(st.message().find(std::strerror(ENOENT)), std::string::npos) << st.message();
   // A directory in the way: rename cannot replace it, and the temporary is removed.
   fs::create_directories(dir + "/adir");
-  EXPECT_EQ(mdt::write_file_atomic(dir + "/adir", a).code(), Error::io_write);
+  const mdt::Status ds = mdt::write_file_atomic(dir + "/adir", a);
+  EXPECT_EQ(ds.code(), Error::io_write);
+  EXPECT_NE(ds.message().find("adir: is a directory"), std::string::npos) << ds.message();
   EXPECT_TRUE(fs::is_directory(dir + "/adir"));
   EXPECT_TRUE(no_temp_files(dir));
   EXPECT_EQ(mdt::write_file_atomic("", a).code(), Error::invalid_argument);
