@@ -444,7 +444,11 @@ Status zstd_decompress(std::span<const uint8_t> in, std::size_t expected, std::v
   // Frames written by this library declare their content size; check it before allocating.
   const unsigned long long declared = ZSTD_getFrameContentSize(in.data(), in.size());
   if (declared == ZSTD_CONTENTSIZE_ERROR) return {Error::corrupt_data, "zstd frame header is invalid"};
-  if (declared != ZSTD_CONTENTSIZE_UNKNOWN && declared != expected)
+  // Spec §10: a frame must declare its content size (every encoder of this library writes it),
+  // so that a hostile frame cannot make a decoder allocate a size it never checked.
+  if (declared == ZSTD_CONTENTSIZE_UNKNOWN)
+    return {Error::corrupt_data, "zstd frame does not declare its content size (expected " + num(expected) + " bytes)"};
+  if (declared != expected)
     return {Error::corrupt_data, "zstd frame declares " + num(declared) + " bytes, expected " + num(expected)};
   out.resize(expected);
   const std::size_t rc = ZSTD_decompress(out.data(), expected, in.data(), in.size());

@@ -3,6 +3,8 @@
 #include "mdt/io.hpp"
 
 #include <fcntl.h>
+#include <pthread.h>
+#include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
 #include <zlib.h>
@@ -242,14 +244,9 @@ Result<std::string> internal::write_temp_file(const std::string& path, std::span
   return tmp;
 }
 
-Status internal::commit_temp_file(const std::string& tmp, const std::string& path) {
-  if (::rename(tmp.c_str(), path.c_str()) != 0) {
-    const int err = errno;
-    discard_temp_file(tmp);
-    return write_error(err, "cannot rename a temporary file to", path);
-  }
-  untrack_temp(tmp);
-  // Best effort: make the rename itself durable.
+namespace {
+// Best effort: make a rename durable.
+void sync_dir_of(const std::string& path) {
   std::filesystem::path dir = std::filesystem::path(path).parent_path();
   if (dir.empty()) dir = ".";
   const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
@@ -257,6 +254,40 @@ Status internal::commit_temp_file(const std::string& tmp, const std::string& pat
     (void)::fsync(dfd);
     ::close(dfd);
   }
+}
+Status rename_temp(const std::string& tmp, const std::string& path) {
+  if (::rename(tmp.c_str(), path.c_str()) != 0) {
+    const int err = errno;
+    internal::discard_temp_file(tmp);
+    return write_error(err, "cannot rename a temporary file to", path);
+  }
+  untrack_temp(tmp);
+  return Status::ok();
+}
+}  // namespace
+
+Status internal::commit_temp_file(const std::string& tmp, const std::string& path) {
+  if (Status st = rename_temp(tmp, path); !st) return st;
+  sync_dir_of(path);
+  return Status::ok();
+}
+
+Status internal::commit_temp_pair(const std::string& tmp_data, const std::string& data, const std::string& tmp_head,
+                                  const std::string& head) {
+  // The two renames back to back with the ending signals held: a Ctrl-C between them left the
+  // new data file beside the old header (a header describing other data). The signal arrives
+  // once both are renamed (the tools' handler then has no temporary to remove).
+  sigset_t hold, old;
+  sigemptyset(&hold);
+  for (int sig : {SIGINT, SIGTERM, SIGHUP, SIGPIPE, SIGQUIT}) sigaddset(&hold, sig);
+  const bool held = ::pthread_sigmask(SIG_BLOCK, &hold, &old) == 0;
+  Status st = rename_temp(tmp_data, data);
+  if (st) st = rename_temp(tmp_head, head);
+  else discard_temp_file(tmp_head);
+  if (held) ::pthread_sigmask(SIG_SETMASK, &old, nullptr);
+  if (!st) return st;
+  sync_dir_of(head);
+  if (std::filesystem::path(data).parent_path() != std::filesystem::path(head).parent_path()) sync_dir_of(data);
   return Status::ok();
 }
 

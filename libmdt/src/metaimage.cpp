@@ -449,11 +449,7 @@ Status write_metaimage(const Volume& v, const std::string& path, const MetaImage
     internal::discard_temp_file(tmp_data.value());
     return tmp_head.status();
   }
-  if (auto st = internal::commit_temp_file(tmp_data.value(), data.string()); !st) {
-    internal::discard_temp_file(tmp_head.value());
-    return st;
-  }
-  return internal::commit_temp_file(tmp_head.value(), path);
+  return internal::commit_temp_pair(tmp_data.value(), data.string(), tmp_head.value(), path);
 }
 
 }  // namespace mdt

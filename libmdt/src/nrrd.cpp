@@ -940,11 +940,7 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
       internal::discard_temp_file(data_tmp.value());
       return hdr_tmp.status();
     }
-    if (auto st = internal::commit_temp_file(data_tmp.value(), dp.string()); !st) {
-      internal::discard_temp_file(hdr_tmp.value());
-      return st;
-    }
-    return internal::commit_temp_file(hdr_tmp.value(), path);
+    return internal::commit_temp_pair(data_tmp.value(), dp.string(), hdr_tmp.value(), path);
   }
   hdr += "\n";
   std::vector<uint8_t> all;

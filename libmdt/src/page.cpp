@@ -450,22 +450,25 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     for (int var = 1; effort == Effort::best && codec == SampleCodec::lzma && var <= lzma_variants(ss); ++var)
       offer_exact(lzma_compress(raw, ss, lzma_preset, var), SampleCodec::lzma);
   }
-  // Exact float pages of few distinct values (floats written from decimal text, or converted
-  // from integers) also try the rank codec: each sample's index in the page's sorted palette
-  // of bit patterns, through LZMA2 (zstd at fast or without LZMA2). hydrogen, lossless: plain
-  // LZMA2 of the floats 78,707 B, ranks 66 KB.
-  if (search && unknown > 0 && !is_int && in.eps == 0 && choice != CodecChoice::predictive &&
-      (!only || *only == SampleCodec::rank)) {
+  // Float pages of few distinct values (floats written from decimal text, or converted from
+  // integers) also try the rank codec: each sample's index in the page's sorted palette of bit
+  // patterns, through zstd and LZMA2 (zstd only at fast or without LZMA2). hydrogen, lossless:
+  // LZMA2 of the floats 78,707 B, ranks 68,546 B. Lossy pages too (not at fast): their exact
+  // samples meet any bound, and a bound must not make the file larger than lossless does (hydrogen
+  // rounded to 2 decimals, f64: 6,140 B lossless, 20,349 B at 0.001 sigma before).
+  if (search && unknown > 0 && !is_int && (in.eps == 0 || effort != Effort::fast) &&
+      choice != CodecChoice::predictive && (!only || *only == SampleCodec::rank)) {
     const std::vector<uint64_t> pal = rank_palette(h_.type, raw, unknown);
-    if (!pal.empty() && lzma_preset >= 0 && effort != Effort::fast) {
-      constexpr uint8_t kLzma = static_cast<uint8_t>(SampleCodec::lzma);
-      offer_exact(rank_encode(h_.type, raw, unknown, pal, kLzma, lzma_preset), SampleCodec::rank);
-      const std::size_t w = pal.size() <= 256 ? 1 : 2;
-      for (int var = 1; effort == Effort::best && codec == SampleCodec::rank && var <= lzma_variants(w); ++var)
-        offer_exact(rank_encode(h_.type, raw, unknown, pal, kLzma, lzma_preset, var), SampleCodec::rank);
-    } else if (!pal.empty()) {
+    if (!pal.empty()) {
       offer_exact(rank_encode(h_.type, raw, unknown, pal, static_cast<uint8_t>(SampleCodec::zstd), zstd_level),
                   SampleCodec::rank);
+      if (lzma_preset >= 0 && effort != Effort::fast) {
+        constexpr uint8_t kLzma = static_cast<uint8_t>(SampleCodec::lzma);
+        offer_exact(rank_encode(h_.type, raw, unknown, pal, kLzma, lzma_preset), SampleCodec::rank);
+        const std::size_t w = pal.size() <= 256 ? 1 : 2;
+        for (int var = 1; effort == Effort::best && codec == SampleCodec::rank && var <= lzma_variants(w); ++var)
+          offer_exact(rank_encode(h_.type, raw, unknown, pal, kLzma, lzma_preset, var), SampleCodec::rank);
+      }
     }
   }
   // What the decoder reconstructs for the samples this page owns globally (it copies these

@@ -64,7 +64,10 @@ Status rebuild(std::span<const uint8_t> body, uint64_t pcount, uint64_t count, s
   uint64_t key = 0;
   for (uint64_t i = 0; i < pcount; ++i) {
     const uint64_t d = r.varint();
-    if (!r.ok()) return {Error::corrupt_data, "rank palette entry " + std::to_string(i) + " is not a varint within its bytes"};
+    if (!r.ok())
+      return {Error::corrupt_data, "rank palette entry " + std::to_string(i) +
+                                       (r.remaining() == 0 ? " runs past the palette's declared bytes"
+                                                           : " is not a varint in shortest form")};
     constexpr uint64_t kMax = static_cast<uint64_t>(static_cast<U>(~U{0}));
     // key_0 = d, key_i = key_{i-1} + d + 1: each must stay within the key space.
     if (i == 0 ? d > kMax : (key == kMax || d > kMax - key - 1))
@@ -130,7 +133,10 @@ Status rank_decode(SampleType type, std::span<const uint8_t> payload, uint64_t c
   const uint8_t inner = r.u8();
   const uint64_t pcount = r.varint();
   const uint64_t pbytes = r.varint();
-  if (!r.ok()) return {Error::truncated, "rank payload ends inside its header"};
+  if (!r.ok())
+    return r.pos() >= payload.size()
+               ? Status{Error::truncated, "rank payload ends inside its header"}
+               : Status{Error::corrupt_data, "rank payload header holds a varint that is not in shortest form"};
   if (inner != static_cast<uint8_t>(SampleCodec::zstd) && inner != static_cast<uint8_t>(SampleCodec::lzma))
     return {Error::corrupt_data, "rank payload's inner codec " + std::to_string(inner) + " is not 2 (zstd) or 4 (lzma)"};
   if (pcount == 0 || pcount > count)

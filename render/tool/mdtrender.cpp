@@ -283,6 +283,9 @@ mdt::Result<Setup> setup(const Common& c, std::string& subject) {
   // The view's own checks (zoom range, a focus inside the imaged domain) are usage errors.
   s.opt.fit_to_region = c.fit == "region";
   if (auto cam = camera_for_file(info, s.opt); !cam) {
+    // What the file holds (spacings beyond float32's range) is the file's failure (status 2,
+    // named as every file error); the view's own checks are usage errors.
+    if (cam.code() == mdt::Error::unsupported) return cam.status();
     throw UsageError{(c.focus.empty() ? "view: " : "--focus: ") + cam.status().message()};
   }
   return s;

@@ -184,6 +184,20 @@ TEST_F(MdtrenderCli, BadInputIsOneLineAndNonZero) {
   const auto r = run(in + " -o " + out);
   EXPECT_EQ(r.code, 2) << r.err;
   EXPECT_EQ(lines(r.err), 1) << r.err;
+  // Spacings beyond what the float32 renderer draws are the file's failure (status 2, named,
+  // `unsupported`), not a usage error.
+  {
+    mdt::SynthOptions o;
+    o.dims = {8, 8, 8};
+    auto v = mdt::synthesize(mdt::SynthKind::blobs, o).value();
+    ASSERT_TRUE(v.set_spacing({9e-32, 1, 1}).is_ok());
+    const std::string tiny = dir_ + "/tiny.mdt";
+    ASSERT_TRUE(mdt::encode_to_file(v, mdt::EncodeOptions::lossless(), tiny).is_ok());
+    const auto s = run(tiny + " -o " + out);
+    EXPECT_EQ(s.code, 2) << s.err;
+    EXPECT_EQ(lines(s.err), 1) << s.err;
+    EXPECT_NE(s.err.find("mdtrender: " + tiny + ": unsupported: axis 0 spans"), std::string::npos) << s.err;
+  }
   // A TF parse error names the line.
   std::ofstream(dir_ + "/bad.tf") << "0 0 0 0 0\n1 1 1\n";
   const auto in2 = file(mdt::SynthKind::blobs, {12, 12, 12}, "c.mdt");

@@ -867,6 +867,33 @@ TEST(AtomicWrite, TemporariesOfWritesInProgressCanBeRemoved) {
   EXPECT_FALSE(std::filesystem::exists(dir + "/v.nhdr"));
 }
 
+// A data file and its header are committed as a pair (commit_temp_pair: the two renames with
+// the ending signals held, so Ctrl-C cannot leave the new data beside the old header); when the
+// data file cannot be renamed, the header keeps its old content and no temporary is left.
+TEST(AtomicWrite, PairCommitKeepsTheOldHeaderWhenTheDataFails) {
+  const std::string dir = mdt_test::temp_dir();
+  const std::vector<uint8_t> oldh = {'o', 'l', 'd'}, d(5000, 1), h = {'n', 'e', 'w'};
+  ASSERT_TRUE(mdt::write_file_atomic(dir + "/v.nhdr", oldh).is_ok());
+  auto td = mdt::internal::write_temp_file(dir + "/v.raw", d);
+  auto th = mdt::internal::write_temp_file(dir + "/v.nhdr", h);
+  ASSERT_TRUE(td.is_ok() && th.is_ok());
+  ASSERT_TRUE(mdt::internal::commit_temp_pair(td.value(), dir + "/v.raw", th.value(), dir + "/v.nhdr").is_ok());
+  EXPECT_EQ(slurp(dir + "/v.raw"), d);
+  EXPECT_EQ(slurp(dir + "/v.nhdr"), h);
+  // A directory (not empty) where the data file goes, made after the temporaries were written.
+  td = mdt::internal::write_temp_file(dir + "/w.raw", d);
+  th = mdt::internal::write_temp_file(dir + "/v.nhdr", oldh);
+  ASSERT_TRUE(td.is_ok() && th.is_ok());
+  fs::create_directories(dir + "/w.raw/x");
+  const mdt::Status st = mdt::internal::commit_temp_pair(td.value(), dir + "/w.raw", th.value(), dir + "/v.nhdr");
+  EXPECT_EQ(st.code(), Error::io_write) << st.to_string();
+  EXPECT_EQ(slurp(dir + "/v.nhdr"), h);  // untouched
+  EXPECT_TRUE(no_temp_files(dir));
+  // Nothing left tracked for a signal handler to remove: the outputs stay.
+  mdt::remove_temporary_files();
+  EXPECT_EQ(slurp(dir + "/v.raw"), d);
+}
+
 // A replaced file keeps its permission bits (a 0600 file became 0644 under umask 022) and its
 // group where the writer may keep it (the current group, always); a new file follows the umask.
 // Set-id bits are not carried over. The NRRD pair writer goes through the same path.

@@ -186,6 +186,15 @@ TEST(RankCodec, RefusesHostilePayloads) {
     return v;
   };
   EXPECT_EQ(code(with_header(3, 20, 40)), Error::corrupt_data);   // inner codec 3
+  {
+    // Palette_Count 20 spelt in two bytes (0x94 0x00): not shortest form, not a truncation.
+    std::vector<uint8_t> nm = with_header(kZstd, 20, 40);
+    nm.erase(nm.begin() + 1);
+    nm.insert(nm.begin() + 1, {0x94, 0x00});
+    const mdt::Status st = rank_decode(SampleType::f32, nm, 200, out);
+    EXPECT_EQ(st.code(), Error::corrupt_data) << st.to_string();
+    EXPECT_NE(st.message().find("shortest form"), std::string::npos) << st.message();
+  }
   EXPECT_EQ(code(with_header(kZstd, 0, 0)), Error::corrupt_data);  // empty palette
   EXPECT_EQ(code(with_header(kZstd, 20, 19)), Error::corrupt_data);   // under a byte per value
   EXPECT_EQ(code(with_header(kZstd, 20, 101)), Error::corrupt_data);  // over 5 bytes per f32 key
@@ -268,11 +277,50 @@ TEST(RankCodec, EncoderUsesItOnLosslessFloatsOfFewValues) {
   mdt::EncodeOptions pred = mdt::EncodeOptions::lossless();
   pred.codec = mdt::CodecChoice::predictive;
   EXPECT_EQ(rank_pages(mdt::encode(v, pred)->bytes), 0u);
-  // A bound: never (the codec stores samples exactly; the predictor meets the bound for less).
-  EXPECT_EQ(rank_pages(mdt::encode(v, mdt::EncodeOptions::max_error(0.01))->bytes), 0u);
+  // A bound: its exact samples meet any bound, so a lossy page tries it too (not at fast), and a
+  // tight bound no longer makes the file larger than lossless (hydrogen rounded to 2 decimals,
+  // f64: 6,140 B lossless, 20,349 B at 0.001 sigma before). Rounded to 10^-2 here.
+  for (uint64_t i = 0; i < v.sample_count(); ++i) f[i] = std::round(f[i] * 100.0f) / 100.0f;
+  const auto lossless = mdt::encode(v, mdt::EncodeOptions::lossless()).value().bytes;
+  const auto tight = mdt::encode(v, mdt::EncodeOptions::max_error(0.001));
+  ASSERT_TRUE(tight.is_ok());
+  EXPECT_GT(rank_pages(tight->bytes), 0u);
+  EXPECT_LE(tight->bytes.size(), lossless.size() + 64);
+  EXPECT_EQ(decoded(tight->bytes), std::vector<uint8_t>(v.data(), v.data() + v.byte_size()));  // stored exactly
+  mdt::EncodeOptions fast_lossy = mdt::EncodeOptions::max_error(0.001);
+  fast_lossy.effort = mdt::Effort::fast;
+  EXPECT_EQ(rank_pages(mdt::encode(v, fast_lossy)->bytes), 0u);
   // Noise: every value distinct, no palette.
   mdt::Volume n = mdt::synthesize(mdt::SynthKind::noise, so).value();
   EXPECT_EQ(rank_pages(mdt::encode(n, mdt::EncodeOptions::lossless())->bytes), 0u);
+}
+
+}  // namespace
+
+namespace {
+
+// Spec §7.3 / §10: a zstd frame (codec 2, and the rank codec's inner stream) must declare its
+// content size; one without it was accepted and decoded.
+TEST(ZstdFrames, WithoutContentSizeAreRefused) {
+  const std::vector<uint8_t> data(4000, 42);
+  ZSTD_CCtx* cc = ZSTD_createCCtx();
+  ASSERT_NE(cc, nullptr);
+  ZSTD_CCtx_setParameter(cc, ZSTD_c_contentSizeFlag, 0);
+  std::vector<uint8_t> frame(ZSTD_compressBound(data.size()));
+  const std::size_t n = ZSTD_compress2(cc, frame.data(), frame.size(), data.data(), data.size());
+  ZSTD_freeCCtx(cc);
+  ASSERT_FALSE(ZSTD_isError(n));
+  frame.resize(n);
+  ASSERT_EQ(ZSTD_getFrameContentSize(frame.data(), frame.size()), ZSTD_CONTENTSIZE_UNKNOWN);
+  std::vector<uint8_t> out;
+  const mdt::Status st = mdt::detail::zstd_decompress(frame, data.size(), out);
+  EXPECT_EQ(st.code(), mdt::Error::corrupt_data);
+  EXPECT_NE(st.message().find("does not declare its content size"), std::string::npos) << st.message();
+  // The library's own frames declare it.
+  const auto own = mdt::detail::zstd_compress(data, 3);
+  EXPECT_EQ(ZSTD_getFrameContentSize(own.data(), own.size()), data.size());
+  ASSERT_TRUE(mdt::detail::zstd_decompress(own, data.size(), out).is_ok());
+  EXPECT_EQ(out, data);
 }
 
 }  // namespace

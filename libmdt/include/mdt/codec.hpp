@@ -42,8 +42,9 @@ Status check_region(const Region& r, std::span<const uint64_t> dims);
 
 // How retained samples of a page are coded (per page; recorded in the page).
 enum class SampleCodec : uint8_t { raw = 0, zlib = 1, zstd = 2, predictive = 3, lzma = 4, context = 5, rank = 6 };
-// auto_select: the smallest of every codec that applies (per page). plain: zstd or zlib, and
-// on exact pages LZMA2 and the rank codec (lossless float pages of few distinct values). predictive: the predictive codec only. context: the context codec
+// auto_select: the smallest of every codec that applies (per page). plain: zstd or zlib,
+// LZMA2 on exact pages, and the rank codec on float pages of few distinct values (it stores
+// them exactly, so lossy pages may use it too). predictive: the predictive codec only. context: the context codec
 // (exact integer pages of at most 256 distinct retained values: label maps, segmentations)
 // on every page it can code, the automatic choice on the others.
 enum class CodecChoice : uint8_t { auto_select = 0, plain = 1, predictive = 2, context = 3 };

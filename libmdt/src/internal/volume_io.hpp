@@ -79,6 +79,12 @@ class GzReader {
 // returns its name. commit_temp_file: renames it over `path` (removing it on failure).
 Result<std::string> write_temp_file(const std::string& path, std::span<const uint8_t> bytes);
 Status commit_temp_file(const std::string& tmp, const std::string& path);
+// Commits a data file and then its header (a detached NRRD or MetaImage pair) with SIGINT,
+// SIGTERM, SIGHUP, SIGPIPE and SIGQUIT held between the two renames, so that a signal cannot
+// leave the new data beside the old header. On failure the temporaries not yet renamed are
+// removed. (A power cut or SIGKILL between the renames still can.)
+Status commit_temp_pair(const std::string& tmp_data, const std::string& data, const std::string& tmp_head,
+                        const std::string& head);
 // Removes a temporary file of write_temp_file that will not be committed.
 void discard_temp_file(const std::string& tmp) noexcept;
 
