@@ -78,6 +78,21 @@ mdt::Status write_png(const std::string& path, const Image8& img) {
   return mdt::write_file_atomic(path, bytes);
 }
 
+mdt::Result<std::pair<uint32_t, uint32_t>> png_size(const std::string& path) {
+  png_image pi{};
+  pi.version = PNG_IMAGE_VERSION;
+  if (!png_image_begin_read_from_file(&pi, path.c_str())) {
+    std::string msg = pi.message;
+    png_image_free(&pi);
+    if (msg.find("open") != std::string::npos || msg.find("No such") != std::string::npos)
+      return {mdt::Error::io_open, "cannot open PNG " + path + ": " + msg};
+    return {mdt::Error::parse_error, "cannot read PNG " + path + ": " + msg};
+  }
+  const std::pair<uint32_t, uint32_t> wh{pi.width, pi.height};
+  png_image_free(&pi);
+  return wh;
+}
+
 mdt::Result<Image8> read_png_rgb(const std::string& path) {
   png_image pi{};
   pi.version = PNG_IMAGE_VERSION;

@@ -510,6 +510,17 @@ int run_diff(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return parse_failure(e);
   }
+  // Sizes first: two images that cannot be compared are not decoded (an 8000 x 8000 PNG beside
+  // a small one cost 490 MB before "image sizes differ").
+  auto sa = png_size(a);
+  if (!sa) return fail_on(a, sa.status());
+  auto sb = png_size(b);
+  if (!sb) return fail_on(b, sb.status());
+  if (*sa != *sb)
+    return fail(mdt::Status(mdt::Error::invalid_argument,
+                            "image sizes differ: " + std::to_string(sa->first) + "x" + std::to_string(sa->second) + " vs " +
+                                std::to_string(sb->first) + "x" + std::to_string(sb->second))
+                    .to_string());
   auto ia = read_png_rgb(a);
   if (!ia) return fail_on(a, ia.status());
   auto ib = read_png_rgb(b);

@@ -145,6 +145,12 @@ TEST(ImageIo, PngTooShortForItsSizeIsRefused) {
   std::ofstream(dir + "/big.png", std::ios::binary) << png;
   const auto r = read_png_rgb(dir + "/big.png");
   EXPECT_EQ(r.code(), mdt::Error::parse_error) << r.status().to_string();
+  // Its header alone is read by png_size (mdtrender diff compares sizes before decoding).
+  const auto sz = png_size(dir + "/big.png");
+  ASSERT_TRUE(sz.is_ok()) << sz.status().to_string();
+  EXPECT_EQ(sz->first, 20000u);
+  EXPECT_EQ(sz->second, 20000u);
+  EXPECT_EQ(png_size(dir + "/missing.png").code(), mdt::Error::io_open);
   EXPECT_NE(r.status().message().find("20000 x 20000"), std::string::npos) << r.status().message();
   Image8 black{2000, 1500, 3, std::vector<uint8_t>(2000 * 1500 * 3, 0)};
   ASSERT_TRUE(write_png(dir + "/black.png", black).is_ok());

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <utility>
 #include <string>
 #include <vector>
 
@@ -34,6 +35,9 @@ mdt::Status write_png(const std::string& path, const Image8& img);
 // Reads any 8-bit-convertible PNG as RGB composited over black.
 // Errors: io_open, parse_error (not a PNG / corrupt).
 mdt::Result<Image8> read_png_rgb(const std::string& path);
+// The width and height a PNG's header declares, nothing decoded (so that two images of
+// different sizes are told apart before either is read whole). Errors as read_png_rgb.
+mdt::Result<std::pair<uint32_t, uint32_t>> png_size(const std::string& path);
 // Float RGBA OpenEXR (32-bit float channels R G B A, premultiplied as EXR expects, ZIP).
 // Errors: io_write.
 mdt::Status write_exr(const std::string& path, const FloatImage& img);
