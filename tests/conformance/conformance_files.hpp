@@ -137,7 +137,9 @@ struct InvalidCase {
   std::string name;
   mdt::Error expected;
   std::function<void(std::vector<uint8_t>&)> mutate;
-  uint16_t base_version = 1;  // the base file's format version (1: fixed fields, patched in place)
+  // The base file: 1 or 2, the format version of the u8 base (1: fixed fields, patched in place);
+  // 3, the version 1 rank base (rank_base_options), whose pages hold rank payloads.
+  uint16_t base_version = 1;
 };
 
 inline uint32_t crc32_ref(const uint8_t* p, std::size_t n) {
@@ -156,6 +158,33 @@ inline void fix_table(std::vector<uint8_t>& b) {
   uint32_t n;
   std::memcpy(&n, b.data() + 240, 4);
   put32(b, 256 + n * 32, crc32_ref(b.data() + 256, n * 32));
+}
+
+// Applies `f` to the payload of the first rank page (Sample_Codec 6) of a version 1 file and
+// fixes that page's Samples_CRC, the PAGE_INDEX section's CRC and the table's CRC. Version 1:
+// sections TOP_NODES, PAGE_INDEX, PAGE_DATA first; 32-byte index entries; 16-byte sample block
+// headers (§7.2), the payload after the structure.
+inline void mutate_rank_payload(std::vector<uint8_t>& b, const std::function<void(uint8_t*)>& f) {
+  uint64_t idx_off, idx_size, data_off;
+  std::memcpy(&idx_off, b.data() + 256 + 32 + 8, 8);
+  std::memcpy(&idx_size, b.data() + 256 + 32 + 16, 8);
+  std::memcpy(&data_off, b.data() + 256 + 64 + 8, 8);
+  for (uint64_t e = idx_off; e + 32 <= idx_off + idx_size; e += 32) {
+    uint64_t page_off;
+    uint32_t rec_stored, samp_stored, struct_stored;
+    std::memcpy(&page_off, b.data() + e, 8);
+    std::memcpy(&rec_stored, b.data() + e + 8, 4);
+    std::memcpy(&samp_stored, b.data() + e + 16, 4);
+    uint8_t* sb = b.data() + data_off + page_off + rec_stored;
+    std::memcpy(&struct_stored, sb + 4, 4);
+    if (sb[0] != 6) continue;
+    f(sb + 16 + struct_stored);
+    put32(b, e + 28, crc32_ref(sb, samp_stored));
+    put32(b, 256 + 32 + 24, crc32_ref(b.data() + idx_off, idx_size));
+    fix_table(b);
+    return;
+  }
+  std::abort();  // the rank base has rank pages
 }
 
 inline std::vector<InvalidCase> invalid_cases() {
@@ -209,7 +238,24 @@ inline std::vector<InvalidCase> invalid_cases() {
          b[off] = 0;  // Records_Stored of page 0 (a one-byte varint in the base file)
          put32(b, 256 + 32 + 24, crc32_ref(b.data() + off, size));
          fix_table(b); }, 2},
+      // The rank codec (§7.5), its CRCs fixed: an inner codec other than zstd or LZMA2, and an
+      // empty palette.
+      {"rank-inner-codec", E::corrupt_data, [](auto& b) { mutate_rank_payload(b, [](uint8_t* p) { p[0] = 3; }); }, 3},
+      {"rank-palette-count-zero", E::corrupt_data, [](auto& b) { mutate_rank_payload(b, [](uint8_t* p) { p[1] = 0; }); }, 3},
   };
+}
+
+// The rank base (base_version 3): a 24x20x18 f32 label map, lossless, plain codecs with LZMA2,
+// H = 2, P = 4, format version 1: pages of Sample_Codec 6.
+inline mdt::EncodeOptions rank_base_options() {
+  mdt::EncodeOptions o;
+  o.format_version = 1;
+  o.record_height = 2;
+  o.page_height = 4;
+  o.codec = mdt::CodecChoice::plain;
+  o.lzma_preset = 6;
+  o.try_unpruned_pages = false;
+  return o;
 }
 
 // The base file for the invalid cases: 12x10x8 u8 blobs, lossless, mean, H=2, P=3, in the

@@ -62,8 +62,10 @@ int main(int argc, char** argv) {
   }
   {
     mdt::Volume v = synth(mdt::SynthKind::blobs, {12, 10, 8}, mdt::SampleType::u8);
-    const std::vector<uint8_t> base[3] = {{}, mdt::encode(v, mdt_conf::invalid_base_options(1)).value().bytes,
-                                          mdt::encode(v, mdt_conf::invalid_base_options(2)).value().bytes};
+    mdt::Volume labels = synth(mdt::SynthKind::labels, {24, 20, 18}, mdt::SampleType::f32);
+    const std::vector<uint8_t> base[4] = {{}, mdt::encode(v, mdt_conf::invalid_base_options(1)).value().bytes,
+                                          mdt::encode(v, mdt_conf::invalid_base_options(2)).value().bytes,
+                                          mdt::encode(labels, mdt_conf::rank_base_options()).value().bytes};
     invalid_manifest << "# file expected-error\n";
     for (const auto& c : mdt_conf::invalid_cases()) {
       auto b = base[c.base_version];
