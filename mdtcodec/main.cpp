@@ -27,20 +27,14 @@ int finish_stdout(int status) {
 
 }  // namespace
 
-// Ended by a signal (Ctrl-C, kill, a closed terminal or pipe): the temporary files of writes
-// in progress are removed first, then the signal takes its default course (exit status 128+N).
-extern "C" void on_ending_signal(int sig) {
-  mdt::remove_temporary_files();
-  std::signal(sig, SIG_DFL);
-  std::raise(sig);
-}
-
 int main(int argc, char** argv) {
   // Past a file size limit (ulimit -f) the kernel sends SIGXFSZ, whose default action ends the
   // process and leaves the temporary output behind. Ignored, the write fails with EFBIG and the
   // usual one-line error follows, with the temporary file removed.
   std::signal(SIGXFSZ, SIG_IGN);
-  for (int sig : {SIGINT, SIGTERM, SIGHUP, SIGPIPE}) std::signal(sig, on_ending_signal);
+  // Ended by a signal (Ctrl-C, kill, a closed terminal or pipe), the temporaries of writes in
+  // progress are removed first.
+  mdt::remove_temporary_files_on_signals();
   CLI::App app{
       "mdtcodec: compress volumes into .mdt files of pruned multi-dimensional BON trees\n"
       "(Wilhelms & Van Gelder 1994), and decode, inspect and verify them.",

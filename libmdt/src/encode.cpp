@@ -532,8 +532,9 @@ struct Encoder {
     // A float32 coefficient beyond its range (a linear model's slope over samples spanning
     // more than FLT_MAX: +-FLT_MAX side by side) would be clamped when stored, and the node's
     // error, computed from the unclamped fit, would not bound the stored model: every sample of
-    // a coarser decode 0.35 sigma off. Refused as documented (codec.hpp, encode).
-    if (h.coef_type == SampleType::f32)
+    // a coarser decode 0.35 sigma off. Refused as documented (codec.hpp, encode). A mean lies
+    // within [Min, Max], checked above: only the linear models need the pass over every node.
+    if (h.coef_type == SampleType::f32 && ncoef > 1)
       for (std::size_t i = 0; i < tree.node_count(); ++i)
         for (double c : tree.coefficients(i))
           if (!(std::fabs(c) <= static_cast<double>(std::numeric_limits<float>::max())))

@@ -301,6 +301,18 @@ void remove_temporary_files() noexcept {
     if (s.state.load(std::memory_order_acquire) == 2) ::unlink(s.path);
 }
 
+namespace {
+void remove_and_end(int sig) {
+  remove_temporary_files();
+  ::signal(sig, SIG_DFL);
+  ::raise(sig);
+}
+}  // namespace
+
+void remove_temporary_files_on_signals() noexcept {
+  for (int sig : {SIGINT, SIGTERM, SIGHUP, SIGPIPE}) ::signal(sig, remove_and_end);
+}
+
 Status write_file_atomic(const std::string& path, std::span<const uint8_t> bytes) {
   auto tmp = internal::write_temp_file(path, bytes);
   if (!tmp) return tmp.status();

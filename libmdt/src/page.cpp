@@ -460,14 +460,13 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
       choice != CodecChoice::predictive && (!only || *only == SampleCodec::rank)) {
     const std::vector<uint64_t> pal = rank_palette(h_.type, raw, unknown);
     if (!pal.empty()) {
-      offer_exact(rank_encode(h_.type, raw, unknown, pal, static_cast<uint8_t>(SampleCodec::zstd), zstd_level),
-                  SampleCodec::rank);
+      const RankBody body = rank_body(h_.type, raw, unknown, pal);
+      offer_exact(rank_encode(body, static_cast<uint8_t>(SampleCodec::zstd), zstd_level), SampleCodec::rank);
       if (lzma_preset >= 0 && effort != Effort::fast) {
         constexpr uint8_t kLzma = static_cast<uint8_t>(SampleCodec::lzma);
-        offer_exact(rank_encode(h_.type, raw, unknown, pal, kLzma, lzma_preset), SampleCodec::rank);
-        const std::size_t w = pal.size() <= 256 ? 1 : 2;
-        for (int var = 1; effort == Effort::best && codec == SampleCodec::rank && var <= lzma_variants(w); ++var)
-          offer_exact(rank_encode(h_.type, raw, unknown, pal, kLzma, lzma_preset, var), SampleCodec::rank);
+        offer_exact(rank_encode(body, kLzma, lzma_preset), SampleCodec::rank);
+        for (int var = 1; effort == Effort::best && codec == SampleCodec::rank && var <= lzma_variants(body.index_width); ++var)
+          offer_exact(rank_encode(body, kLzma, lzma_preset, var), SampleCodec::rank);
       }
     }
   }

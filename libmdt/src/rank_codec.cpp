@@ -27,14 +27,42 @@ U from_key(U key) {
 
 std::size_t index_width(uint64_t palette_count) { return palette_count <= 256 ? 1 : palette_count <= 65536 ? 2 : 4; }
 
+// Whether `keys` hold more than `limit` distinct values, by an open-addressing set that stops
+// at the first value past the limit: a page of many distinct values (most lossy float pages,
+// smooth or noisy) is turned down without sorting it (a sort cost 17 % of a lossy 128^3 f32
+// encode).
+bool more_distinct_than(const std::vector<uint64_t>& keys, uint64_t limit) {
+  std::size_t cap = 16;
+  while (cap < 2 * (limit + 1)) cap <<= 1;
+  constexpr uint64_t kEmpty = ~uint64_t{0};  // a key of its own is counted apart
+  std::vector<uint64_t> table(cap, kEmpty);
+  bool saw_empty = false;
+  uint64_t n = 0;
+  for (uint64_t k : keys) {
+    if (k == kEmpty) {
+      if (!saw_empty && ++n > limit) return true;
+      saw_empty = true;
+      continue;
+    }
+    std::size_t i = static_cast<std::size_t>((k * 0x9E3779B97F4A7C15ull) >> 20) & (cap - 1);
+    while (table[i] != kEmpty && table[i] != k) i = (i + 1) & (cap - 1);
+    if (table[i] == k) continue;
+    table[i] = k;
+    if (++n > limit) return true;
+  }
+  return false;
+}
+
+// The sorted distinct keys, or empty when there are more than `limit`.
 template <class U>
-std::vector<uint64_t> palette_of(std::span<const uint8_t> raw, uint64_t count) {
+std::vector<uint64_t> palette_of(std::span<const uint8_t> raw, uint64_t count, uint64_t limit) {
   std::vector<uint64_t> keys(count);
   for (uint64_t i = 0; i < count; ++i) {
     U b;
     std::memcpy(&b, raw.data() + i * sizeof(U), sizeof(U));
     keys[i] = order_key(b);
   }
+  if (more_distinct_than(keys, limit)) return {};
   std::sort(keys.begin(), keys.end());
   keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
   return keys;
@@ -95,32 +123,37 @@ Status rebuild(std::span<const uint8_t> body, uint64_t pcount, uint64_t count, s
 
 std::vector<uint64_t> rank_palette(SampleType type, std::span<const uint8_t> raw, uint64_t count) {
   if ((type != SampleType::f32 && type != SampleType::f64) || count == 0) return {};
-  std::vector<uint64_t> p = type == SampleType::f32 ? palette_of<uint32_t>(raw, count) : palette_of<uint64_t>(raw, count);
-  if (p.size() > kRankMaxPalette || p.size() * kRankMinRepeat > count) return {};
-  return p;
+  const uint64_t limit = std::min<uint64_t>(kRankMaxPalette, count / kRankMinRepeat);
+  return type == SampleType::f32 ? palette_of<uint32_t>(raw, count, limit) : palette_of<uint64_t>(raw, count, limit);
 }
 
-std::vector<uint8_t> rank_encode(SampleType type, std::span<const uint8_t> raw, uint64_t count,
-                                 const std::vector<uint64_t>& palette, uint8_t inner, int level, int variant) {
-  if (palette.empty() || count == 0) return {};
+RankBody rank_body(SampleType type, std::span<const uint8_t> raw, uint64_t count, const std::vector<uint64_t>& palette) {
+  RankBody b;
+  if (palette.empty() || count == 0) return b;
   // Indices first, so that they sit aligned to their width (LZMA2's position bits), then the
   // palette.
-  std::vector<uint8_t> body;
-  if (type == SampleType::f32) write_indices<uint32_t>(raw, count, palette, body);
-  else write_indices<uint64_t>(raw, count, palette, body);
+  if (type == SampleType::f32) write_indices<uint32_t>(raw, count, palette, b.bytes);
+  else write_indices<uint64_t>(raw, count, palette, b.bytes);
   ByteWriter pw;
   for (std::size_t i = 0; i < palette.size(); ++i) pw.varint(i == 0 ? palette[0] : palette[i] - palette[i - 1] - 1);
-  const uint64_t pbytes = pw.size();
-  body.insert(body.end(), pw.bytes().begin(), pw.bytes().end());
+  b.bytes.insert(b.bytes.end(), pw.bytes().begin(), pw.bytes().end());
+  b.palette_count = palette.size();
+  b.palette_bytes = pw.size();
+  b.index_width = index_width(palette.size());
+  return b;
+}
+
+std::vector<uint8_t> rank_encode(const RankBody& body, uint8_t inner, int level, int variant) {
+  if (body.palette_count == 0) return {};
   std::vector<uint8_t> stream;
-  if (inner == static_cast<uint8_t>(SampleCodec::zstd)) stream = zstd_compress(body, level);
-  else if (inner == static_cast<uint8_t>(SampleCodec::lzma)) stream = lzma_compress(body, index_width(palette.size()), level, variant);
+  if (inner == static_cast<uint8_t>(SampleCodec::zstd)) stream = zstd_compress(body.bytes, level);
+  else if (inner == static_cast<uint8_t>(SampleCodec::lzma)) stream = lzma_compress(body.bytes, body.index_width, level, variant);
   else return {};
   if (stream.empty()) return {};
   ByteWriter b;
   b.u8(inner);
-  b.varint(palette.size());
-  b.varint(pbytes);
+  b.varint(body.palette_count);
+  b.varint(body.palette_bytes);
   b.raw(stream.data(), stream.size());
   return std::move(b.bytes());
 }

@@ -78,32 +78,31 @@ mdt::Status write_png(const std::string& path, const Image8& img) {
   return mdt::write_file_atomic(path, bytes);
 }
 
-mdt::Result<std::pair<uint32_t, uint32_t>> png_size(const std::string& path) {
-  png_image pi{};
+namespace {
+// Reads a PNG's header into `pi` (freed on failure): io_open or parse_error.
+mdt::Status begin_read(png_image& pi, const std::string& path) {
+  pi = png_image{};
   pi.version = PNG_IMAGE_VERSION;
-  if (!png_image_begin_read_from_file(&pi, path.c_str())) {
-    std::string msg = pi.message;
-    png_image_free(&pi);
-    if (msg.find("open") != std::string::npos || msg.find("No such") != std::string::npos)
-      return {mdt::Error::io_open, "cannot open PNG " + path + ": " + msg};
-    return {mdt::Error::parse_error, "cannot read PNG " + path + ": " + msg};
-  }
+  if (png_image_begin_read_from_file(&pi, path.c_str())) return mdt::Status::ok();
+  std::string msg = pi.message;
+  png_image_free(&pi);
+  if (msg.find("open") != std::string::npos || msg.find("No such") != std::string::npos)
+    return {mdt::Error::io_open, "cannot open PNG " + path + ": " + msg};
+  return {mdt::Error::parse_error, "cannot read PNG " + path + ": " + msg};
+}
+}  // namespace
+
+mdt::Result<std::pair<uint32_t, uint32_t>> png_size(const std::string& path) {
+  png_image pi;
+  if (mdt::Status st = begin_read(pi, path); !st) return st;
   const std::pair<uint32_t, uint32_t> wh{pi.width, pi.height};
   png_image_free(&pi);
   return wh;
 }
 
 mdt::Result<Image8> read_png_rgb(const std::string& path) {
-  png_image pi{};
-  pi.version = PNG_IMAGE_VERSION;
-  if (!png_image_begin_read_from_file(&pi, path.c_str())) {
-    std::string msg = pi.message;
-    png_image_free(&pi);
-    if (msg.find("open") != std::string::npos || msg.find("No such") != std::string::npos) {
-      return {mdt::Error::io_open, "cannot open PNG " + path + ": " + msg};
-    }
-    return {mdt::Error::parse_error, "cannot read PNG " + path + ": " + msg};
-  }
+  png_image pi;
+  if (mdt::Status st = begin_read(pi, path); !st) return st;
   // 16-bit PNGs: libpng's simplified API takes them as linear light and converts them to
   // 8-bit sRGB (a gamma curve), which would change every level; the metrics are of 8-bit images.
   if (pi.format & PNG_FORMAT_FLAG_LINEAR) {

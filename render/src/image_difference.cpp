@@ -23,12 +23,17 @@ uint8_t channel(const Image8& im, std::size_t pixel, std::size_t c) {
 }
 }  // namespace
 
+mdt::Status same_size(uint64_t aw, uint64_t ah, uint64_t bw, uint64_t bh) {
+  if (aw == bw && ah == bh) return mdt::Status::ok();
+  return {mdt::Error::invalid_argument, "image sizes differ: " + std::to_string(aw) + "x" + std::to_string(ah) + " vs " +
+                                            std::to_string(bw) + "x" + std::to_string(bh)};
+}
+
 mdt::Result<ImageDifference> image_difference(const Image8& a, const Image8& b) {
-  if (a.width != b.width || a.height != b.height) {
-    return {mdt::Error::invalid_argument, "image sizes differ: " + std::to_string(a.width) + "x" +
-                                              std::to_string(a.height) + " vs " +
-                                              std::to_string(b.width) + "x" + std::to_string(b.height)};
-  }
+  if (mdt::Status st = same_size(static_cast<uint64_t>(a.width), static_cast<uint64_t>(a.height),
+                                 static_cast<uint64_t>(b.width), static_cast<uint64_t>(b.height));
+      !st)
+    return st;
   for (const Image8* im : {&a, &b}) {
     if ((im->channels != 3 && im->channels != 4) ||
         im->data.size() != static_cast<std::size_t>(im->width) * im->height * im->channels) {

@@ -516,11 +516,7 @@ int run_diff(int argc, char** argv) {
   if (!sa) return fail_on(a, sa.status());
   auto sb = png_size(b);
   if (!sb) return fail_on(b, sb.status());
-  if (*sa != *sb)
-    return fail(mdt::Status(mdt::Error::invalid_argument,
-                            "image sizes differ: " + std::to_string(sa->first) + "x" + std::to_string(sa->second) + " vs " +
-                                std::to_string(sb->first) + "x" + std::to_string(sb->second))
-                    .to_string());
+  if (mdt::Status st = same_size(sa->first, sa->second, sb->first, sb->second); !st) return fail(st.to_string());
   auto ia = read_png_rgb(a);
   if (!ia) return fail_on(a, ia.status());
   auto ib = read_png_rgb(b);
@@ -629,19 +625,13 @@ int run_sweep(int argc, char** argv) {
 
 }  // namespace
 
-// Ended by a signal (Ctrl-C, kill, a closed terminal or pipe): the temporary files of writes
-// in progress are removed first, then the signal takes its default course (exit status 128+N).
-extern "C" void on_ending_signal(int sig) {
-  mdt::remove_temporary_files();
-  std::signal(sig, SIG_DFL);
-  std::raise(sig);
-}
-
 int main(int argc, char** argv) {
   // A file size limit (ulimit -f) fails the write (EFBIG: one-line error, no temporary file
   // left) instead of ending the process with SIGXFSZ.
   std::signal(SIGXFSZ, SIG_IGN);
-  for (int sig : {SIGINT, SIGTERM, SIGHUP, SIGPIPE}) std::signal(sig, on_ending_signal);
+  // Ended by a signal (Ctrl-C, kill, a closed terminal or pipe), the temporaries of writes in
+  // progress are removed first.
+  mdt::remove_temporary_files_on_signals();
 #if defined(__GLIBC__)
   // llvmpipe allocates and frees its binned scene memory every frame. With glibc's default
   // trim and mmap thresholds each frame hands megabytes back to the kernel and faults them in

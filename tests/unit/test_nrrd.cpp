@@ -823,12 +823,7 @@ TEST(AtomicWrite, ReplacesAndLeavesNoTemporary) {
 // remove_temporary_files() (the tools' signal handlers call it) removes the temporary files of
 // writes in progress and nothing else: Ctrl-C during a write left a 16 MiB hidden temporary
 // beside the output. A child process ended by SIGTERM in the middle of a two-file write, with
-// the tools' handler, leaves neither temporary nor output.
-extern "C" void remove_and_die(int sig) {
-  mdt::remove_temporary_files();
-  std::signal(sig, SIG_DFL);
-  std::raise(sig);
-}
+// the tools' handler (remove_temporary_files_on_signals), leaves neither temporary nor output.
 
 TEST(AtomicWrite, TemporariesOfWritesInProgressCanBeRemoved) {
   const std::string dir = mdt_test::temp_dir();
@@ -851,7 +846,7 @@ TEST(AtomicWrite, TemporariesOfWritesInProgressCanBeRemoved) {
   const pid_t pid = ::fork();
   ASSERT_GE(pid, 0);
   if (pid == 0) {
-    std::signal(SIGTERM, remove_and_die);
+    mdt::remove_temporary_files_on_signals();
     auto d = mdt::internal::write_temp_file(dir + "/v.raw", a);
     auto h = mdt::internal::write_temp_file(dir + "/v.nhdr", a);
     if (!d || !h) ::_exit(3);

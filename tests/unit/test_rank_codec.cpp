@@ -22,6 +22,7 @@ namespace {
 
 using mdt::SampleType;
 using mdt::detail::rank_decode;
+using mdt::detail::rank_body;
 using mdt::detail::rank_encode;
 using mdt::detail::rank_palette;
 constexpr uint8_t kZstd = 2, kLzma = 4;
@@ -112,7 +113,7 @@ TEST(RankCodec, RoundTripsEveryBitPatternAtEveryIndexWidth) {
     }
     ASSERT_EQ(pal.size(), distinct);
     for (uint8_t inner : {kZstd, kLzma}) {
-      const auto payload = rank_encode(SampleType::f32, raw, count, pal, inner, inner == kZstd ? 3 : 6);
+      const auto payload = rank_encode(rank_body(SampleType::f32, raw, count, pal), inner, inner == kZstd ? 3 : 6);
       ASSERT_FALSE(payload.empty());
       std::vector<uint8_t> back;
       ASSERT_TRUE(rank_decode(SampleType::f32, payload, count, back).is_ok());
@@ -137,7 +138,7 @@ TEST(RankCodec, F64KeepsSignedZerosNaNsAndSubnormals) {
   ASSERT_EQ(pal.size(), specials.size());
   EXPECT_TRUE(std::is_sorted(pal.begin(), pal.end()));
   for (uint8_t inner : {kZstd, kLzma}) {
-    const auto payload = rank_encode(SampleType::f64, raw, bits.size(), pal, inner, 5);
+    const auto payload = rank_encode(rank_body(SampleType::f64, raw, bits.size(), pal), inner, 5);
     std::vector<uint8_t> back;
     ASSERT_TRUE(rank_decode(SampleType::f64, payload, bits.size(), back).is_ok());
     EXPECT_EQ(back, raw);
@@ -160,7 +161,7 @@ TEST(RankCodec, RefusesHostilePayloads) {
   const auto bits = f32_samples(20, 200, 9);
   const auto raw = bytes_of(bits);
   const auto pal = rank_palette(SampleType::f32, raw, bits.size());
-  const auto good = rank_encode(SampleType::f32, raw, bits.size(), pal, kZstd, 3);
+  const auto good = rank_encode(rank_body(SampleType::f32, raw, bits.size(), pal), kZstd, 3);
   std::vector<uint8_t> out;
   auto code = [&](const std::vector<uint8_t>& p, uint64_t count = 200, SampleType t = SampleType::f32) {
     return rank_decode(t, p, count, out).code();

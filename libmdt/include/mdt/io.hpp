@@ -131,10 +131,13 @@ Status write_file_atomic(const std::string& path, std::span<const uint8_t> bytes
 
 // Removes the temporary files of every write of this process still in progress (up to 64 at
 // a time are tracked; a path over 4095 bytes is not), so that a signal handler can clean up
-// before the process ends: async-signal-safe (only unlink(2)), never throws. The tools call it
-// on SIGINT, SIGTERM, SIGHUP and SIGPIPE. The outputs themselves are untouched: each still
-// holds its old content, or does not exist.
+// before the process ends: async-signal-safe (only unlink(2)), never throws. The outputs
+// themselves are untouched: each still holds its old content, or does not exist.
 void remove_temporary_files() noexcept;
+// For programs (the tools call it first thing): SIGINT, SIGTERM, SIGHUP and SIGPIPE, ending
+// the process as by default (status 128 + N), call remove_temporary_files() first. A library
+// never calls it for you: signal dispositions belong to the program.
+void remove_temporary_files_on_signals() noexcept;
 
 // Reads a whole file. io_open / io_read on failure; limit_exceeded over max_bytes.
 Result<std::vector<uint8_t>> read_file(const std::string& path, uint64_t max_bytes = uint64_t{1} << 40);

@@ -26,11 +26,18 @@ constexpr std::size_t kRankMinRepeat = 4;
 // values than the limits above).
 std::vector<uint64_t> rank_palette(SampleType type, std::span<const uint8_t> raw, uint64_t count);
 
+// The bytes the inner stream codes (§7.5): the index of each of the `count` samples of `raw`
+// in `palette`, then the palette's varints. Built once per page for every inner codec tried.
+struct RankBody {
+  std::vector<uint8_t> bytes;
+  uint64_t palette_count = 0, palette_bytes = 0;
+  std::size_t index_width = 1;  // W of §7.5
+};
+RankBody rank_body(SampleType type, std::span<const uint8_t> raw, uint64_t count, const std::vector<uint64_t>& palette);
+
 // The payload: inner codec `inner` (SampleCodec zstd = 2 at `level`, or lzma = 4 at preset
-// `level`, lzma_compress's `variant`) over the indices of the samples of `raw` and the
-// palette. Empty on failure.
-std::vector<uint8_t> rank_encode(SampleType type, std::span<const uint8_t> raw, uint64_t count,
-                                 const std::vector<uint64_t>& palette, uint8_t inner, int level, int variant = 0);
+// `level`, lzma_compress's `variant`) over a body. Empty on failure.
+std::vector<uint8_t> rank_encode(const RankBody& body, uint8_t inner, int level, int variant = 0);
 
 // Rebuilds the raw layout of `count` samples from a payload; corrupt_data / truncated
 // name what is wrong with it; it inflates to at most 14 bytes a sample.

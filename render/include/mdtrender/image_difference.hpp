@@ -28,5 +28,8 @@ int error_level(double rme2, double mae) noexcept;
 // Both images must have the same size (invalid_argument otherwise). RGBA inputs are
 // composited over black first (colour * alpha / 255, rounded).
 mdt::Result<ImageDifference> image_difference(const Image8& a, const Image8& b);
+// ok() when two images of these sizes can be compared, else the invalid_argument
+// image_difference gives ("image sizes differ: AxB vs CxD").
+mdt::Status same_size(uint64_t aw, uint64_t ah, uint64_t bw, uint64_t bh);
 
 }  // namespace mdtrender
