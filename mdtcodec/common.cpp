@@ -305,6 +305,26 @@ CLI::Validator non_negative_integer() {
       "");
 }
 
+std::string empty_list_item(const CLI::App& cmd, int argc, const char* const* argv) {
+  for (const CLI::Option* opt : cmd.get_options()) {
+    if (opt->get_delimiter() != ',') continue;
+    for (const std::string& name : opt->get_lnames()) {
+      const std::string flag = "--" + name;
+      for (int i = 1; i < argc; ++i) {
+        const std::string a = argv[i];
+        if (a == "--") break;  // the rest are positionals
+        std::string v;
+        if (a == flag && i + 1 < argc) v = argv[++i];
+        else if (a.rfind(flag + "=", 0) == 0) v = a.substr(flag.size() + 1);
+        else continue;
+        if (v.empty() || v.front() == ',' || v.back() == ',' || v.find(",,") != std::string::npos)
+          return flag + ": the list '" + v + "' has an empty item";
+      }
+    }
+  }
+  return {};
+}
+
 // ---- Output helpers --------------------------------------------------------------------
 
 std::string fmt(double x) {

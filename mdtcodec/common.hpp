@@ -123,6 +123,10 @@ std::string dims_string(std::span<const uint64_t> dims);                      //
 // value with a minus sign is refused ("Value -1: must not be negative").
 CLI::Validator non_negative_integer();
 
+// CLI11 drops the empty items of a comma-separated list (--dims 11,,17,13 became 11,17,13):
+// the first list option of `cmd` in argv with an empty item, as a usage message; "" if none.
+std::string empty_list_item(const CLI::App& cmd, int argc, const char* const* argv);
+
 // ---- Output helpers ------------------------------------------------------------------------
 
 std::string fmt(double x);       // shortest of %.6g; "inf" / "nan" spelled out

@@ -79,6 +79,12 @@ int main(int argc, char** argv) {
     std::cerr << mdtcodec::printable("mdtcodec: " + what + " (see 'mdtcodec --help')") << "\n";
     return mdtcodec::kExitUsage;
   }
+  for (const auto& cmd : commands)
+    if (cmd.app->parsed())
+      if (const std::string bad = mdtcodec::empty_list_item(*cmd.app, argc, argv); !bad.empty()) {
+        std::cerr << mdtcodec::printable("mdtcodec: " + bad + " (see 'mdtcodec --help')") << "\n";
+        return mdtcodec::kExitUsage;
+      }
   mdtcodec::set_verbosity(quiet ? 0 : 1 + verbose);
   int status = mdtcodec::kExitUsage;  // stays so only if no subcommand ran (require_subcommand(1))
   for (const auto& cmd : commands)

@@ -29,6 +29,16 @@ static constexpr double kBalancedMultiSlack = 1.03;
 // two for a neighbour hit). Tissue label maps: under 1 in 20 on every page.
 static constexpr uint64_t kContextFastNewShare = 16;
 
+// balanced codes a page with LZMA2 at the asked preset only where LZMA2 at preset 1 (a
+// probe, about 8x faster, kept where it wins) comes within this factor of the page's best so
+// far. Over every page of the shared volumes and the generated mandelbrot256 and
+// marschner-lobb64, lossless: preset 9 was at most 1.23x smaller than preset 1, and on no page
+// where preset 9 won was the probe 1.15x or more the best (embryo's were at most 1.12x), so
+// at 1.15 no file grew while 42 % of embryo's samples, every mandelbrot page and 84-100 % of
+// the small scans' skipped the full LZMA2 encode.
+static constexpr double kLzmaProbeSlack = 1.15;
+static constexpr int kLzmaProbePreset = 1;
+
 static_assert(std::endian::native == std::endian::little, "mdt assumes a little-endian host");
 
 OwnedRange page_grid_range(const BonGeometry& g, const NodeBox& root) {
@@ -443,7 +453,17 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
                 SampleCodec::context);
   if (search && unknown > 0 && (exact || lossy_lzma) && lzma_preset >= 0 && effort != Effort::fast && choice != CodecChoice::predictive &&
       (!only || *only == SampleCodec::lzma)) {
-    offer_exact(lzma_compress(raw, ss, lzma_preset), SampleCodec::lzma);
+    // A preset 1 probe first (kept if it wins); balanced codes the asked preset only where the
+    // probe comes close enough to the best so far that it may win. best always does, and tries
+    // the probe too, so that its page is never the larger.
+    bool full = true;
+    if (lzma_preset > kLzmaProbePreset) {
+      std::vector<uint8_t> probe = lzma_compress(raw, ss, kLzmaProbePreset);
+      full = effort == Effort::best ||
+             (!probe.empty() && static_cast<double>(probe.size()) < kLzmaProbeSlack * static_cast<double>(chosen_size()));
+      offer_exact(std::move(probe), SampleCodec::lzma);
+    }
+    if (full) offer_exact(lzma_compress(raw, ss, lzma_preset), SampleCodec::lzma);
     // best: where LZMA2 wins, its other literal-context and match-length settings too (0.3-2 %
     // of such pages: embryo's six LZMA2 pages make the file 0.55 % smaller; each costs one more
     // LZMA2 encode, the slowest candidate: balanced would take 1.5x as long on embryo).

@@ -163,6 +163,25 @@ TEST(CliUsage, NegativeValuesOfUnsignedOptionsAreUsageErrors) {
   EXPECT_FALSE(mdt_cli::exists(dir + "/t.nhdr"));
 }
 
+// CLI11 drops a list's empty items: --dims 11,,17,13 read a 3-D 11x17x13 volume, --size 6,,4
+// wrote a 6x4 one. Every list option refuses them, whatever the spelling.
+TEST(CliUsage, EmptyListItemsAreUsageErrors) {
+  const auto dir = mdt_test::temp_dir();
+  mdt_cli::write_text(dir + "/x.raw", std::string(11 * 17 * 13, '\0'));
+  const std::string out = dir + "/x.mdt";
+  for (const std::string dims : {"11,,17,13", ",11,17,13", "11,17,13,"}) {
+    expect_usage_error(run(dir, {"compress", dir + "/x.raw", out, "--dims", dims, "--type", "u8"}), "empty item");
+    expect_usage_error(run(dir, {"compress", dir + "/x.raw", out, "--dims=" + dims, "--type", "u8"}), "--dims");
+  }
+  expect_usage_error(run(dir, {"synth", "ramp", dir + "/t.nhdr", "--size", "6,,4"}), "--size");
+  expect_usage_error(run(dir, {"report", dir + "/x.raw", "--dims", "11,17,13", "--type", "u8", "--errors", "0,,0.1"}),
+                     "--errors");
+  EXPECT_FALSE(mdt_cli::exists(out));
+  EXPECT_FALSE(mdt_cli::exists(dir + "/t.nhdr"));
+  // The same lists without the empty item work.
+  EXPECT_EQ(run(dir, {"compress", dir + "/x.raw", out, "--dims", "11,17,13", "--type", "u8", "-q"}).status, 0);
+}
+
 TEST(CliUsage, RawInputNeedsDimsAndType) {
   const auto dir = mdt_test::temp_dir();
   mdt_cli::write_text(dir + "/x.raw", std::string(64, '\0'));

@@ -61,8 +61,10 @@ const char* sample_codec_name(SampleCodec c) noexcept;
 //            predictor, lossy pages try plain zstd only when a zstd -1 probe comes within
 //            25 % of the predictive size, and lossless floats skip the zstd -19 stored
 //            fallback (LZMA2 covers it); a symbol-stream predictive page is kept unless the
-//            range coder's is more than 3 % smaller (faster decodes). Sizes within 1.5 % of
-//            best on every shared volume (0.3 % on embryo), encodes up to 2x faster.
+//            range coder's is more than 3 % smaller (faster decodes); LZMA2 runs at the
+//            asked preset only where a preset 1 probe is within 15 % of the page's best so
+//            far. Sizes within 1.5 % of best on every shared volume (0.3 % on embryo),
+//            encodes up to 2x faster.
 //   fast     one predictor chosen by a cost estimate on a subsample, one encode per page
 //            (float samples: of the unpruned page, integers: of the pruned one), no LZMA2,
 //            plain zstd at level 1 only when it beats the predictor, the context codec only
