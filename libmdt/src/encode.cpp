@@ -931,7 +931,9 @@ struct Encoder {
 
     // ---- pages ----
     ByteWriter index, data;
-    const bool unprune_ok = !limit_region && limit_depth < 0 && !o.importance && o.max_nodes == 0 && o.try_unpruned_pages;
+    // A node budget the whole tree fits in limits nothing: unpruned pages cannot break it.
+    const bool node_budget = o.max_nodes > 0 && tree.node_count() > o.max_nodes;
+    const bool unprune_ok = !limit_region && limit_depth < 0 && !o.importance && !node_budget && o.try_unpruned_pages;
     // fast skips the second encode for the mean model; a k-linear leaf costs 2^k coefficients,
     // so there pruned pages alone were up to 25x balanced's file (headsq_quarter cell-linear
     // at 1 sigma) and grew as the bound loosened.

@@ -107,12 +107,15 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
   // the parameters by value and the counter by address, never references to this frame.
   // A counting pass stops walking once it has counted more than `limit` nodes (the budget's
   // count; the deeper level then does not fit whatever the rest holds).
-  auto make_walker = [&](int max_depth, bool count_only, uint64_t& drawn_ref, uint64_t limit = UINT64_MAX) {
+  // held_back (counting passes, optional): counts the nodes the depth limit stopped that the
+  // other criteria would have refined (none: a deeper limit draws the same nodes).
+  auto make_walker = [&](int max_depth, bool count_only, uint64_t& drawn_ref, uint64_t limit = UINT64_MAX,
+                         uint64_t* held_back = nullptr) {
     uint64_t* const counter = &drawn_ref;
     Walker w{m, {}, {}, {}, true};
     for (int a = 0; a < 3; ++a)
       if (s.axis_present[a]) w.flip[s.axes[a]] = o.view_dir[a] > 0;
-    w.decide = [&, max_depth, count_only, counter, limit](const NodeView& v) -> int {
+    w.decide = [&, max_depth, count_only, counter, limit, held_back](const NodeView& v) -> int {
       if (count_only && *counter > limit) return 0;
       OwnedRange r = owned_samples(m.geom, v.box);
       for (int j = 0; j < s.k; ++j) { r.lo[j] = std::max(r.lo[j], s.lo[j]); r.hi[j] = std::min(r.hi[j], s.hi[j]); }
@@ -122,14 +125,20 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
       draw_box(v, lo, hi);
       if (o.visible && !o.visible(lo, hi)) return 0;
       if (v.sample_level || v.file_leaf || v.exact_model) return 1;
-      if (max_depth >= 0 && v.depth >= max_depth) return 1;
+      const bool at_limit = max_depth >= 0 && v.depth >= max_depth;
+      if (at_limit && held_back == nullptr) return 1;
       double e = m.cut_error(v, bound, false);
       if (o.use_importance) e *= v.importance / 255.0;
       if (o.coverage_pixels > 0 && o.projected_pixels) {
         const double px = o.projected_pixels(lo, hi);
         if (px < o.coverage_pixels) e *= std::max(0.0, px) / o.coverage_pixels;
       }
-      return e <= bound ? 1 : 2;
+      const bool refine = !(e <= bound);
+      if (at_limit) {
+        if (refine) ++*held_back;
+        return 1;
+      }
+      return refine ? 2 : 1;
     };
     w.emit = [&, counter, count_only](const NodeView& v) {
       ++*counter;
@@ -189,8 +198,9 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
     };
     return w;
   };
-  auto run_pass = [&](int max_depth, bool count_only, uint64_t& drawn, uint64_t limit = UINT64_MAX) -> Status {
-    return make_walker(max_depth, count_only, drawn, limit).run();
+  auto run_pass = [&](int max_depth, bool count_only, uint64_t& drawn, uint64_t limit = UINT64_MAX,
+                      uint64_t* held_back = nullptr) -> Status {
+    return make_walker(max_depth, count_only, drawn, limit, held_back).run();
   };
 
   int max_depth = o.max_depth;
@@ -200,17 +210,16 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
     // whole next level: up to 8x the nodes of the level drawn).
     const double fit = std::floor(o.time_budget_ms / o.cost_per_node_ms);
     const uint64_t limit = fit >= 1e18 ? UINT64_MAX : static_cast<uint64_t>(fit);
-    uint64_t prev = 0;
     for (int d = 0; d <= m.h.root_height + 1; ++d) {
       if (max_depth >= 0 && d > max_depth) break;
-      uint64_t n = 0;
-      MDT_RETURN_IF_ERROR(run_pass(d, true, n, limit));
+      uint64_t n = 0, held_back = 0;
+      MDT_RETURN_IF_ERROR(run_pass(d, true, n, limit, &held_back));
       if (static_cast<double>(n) * o.cost_per_node_ms > o.time_budget_ms && d > 0) break;
-      // A deeper limit that draws no more nodes limits nothing: the depth used is the one
-      // that already drew them (it was reported as root height + 1, below every node).
-      if (d > 0 && n == prev) break;
       chosen = d;
-      prev = n;
+      // A depth that held no node back draws what every deeper one does: it is the depth used
+      // (it was reported as root height + 1, below every node). Not "as many nodes as the
+      // depth before": in a region one node a level can be drawn at every depth, each finer.
+      if (held_back == 0) break;
     }
     max_depth = chosen;
   }

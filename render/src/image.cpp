@@ -11,7 +11,10 @@
 #include <OpenEXR/ImfStdIO.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
+#include <cstdio>
+#include <cstring>
 #include <exception>
 #include <filesystem>
 #include <span>
@@ -100,9 +103,48 @@ mdt::Result<std::pair<uint32_t, uint32_t>> png_size(const std::string& path) {
   return wh;
 }
 
+namespace {
+// A PNG's bytes without its gAMA chunks. libpng's simplified API converts the levels of a file
+// whose gamma is not sRGB's (gAMA 1.0: linear light) to sRGB, and the image metrics are of the
+// stored 8-bit levels: a linear-light file identical to another scored level 5 against it.
+// Chunks are self-delimiting and checksummed one by one, so the rest stays a valid PNG.
+void strip_gamma(std::vector<uint8_t>& b) {
+  std::size_t p = 8;  // past the signature
+  while (p + 12 <= b.size()) {
+    const uint32_t len = (uint32_t{b[p]} << 24) | (uint32_t{b[p + 1]} << 16) | (uint32_t{b[p + 2]} << 8) | b[p + 3];
+    if (len > b.size() - p - 12) return;  // libpng reports the damage
+    const std::string type(b.begin() + static_cast<std::ptrdiff_t>(p + 4), b.begin() + static_cast<std::ptrdiff_t>(p + 8));
+    if (type == "IDAT" || type == "IEND") return;  // gAMA must come before IDAT
+    if (type == "gAMA") {
+      b.erase(b.begin() + static_cast<std::ptrdiff_t>(p), b.begin() + static_cast<std::ptrdiff_t>(p + 12 + len));
+      continue;
+    }
+    p += 12 + len;
+  }
+}
+}  // namespace
+
 mdt::Result<Image8> read_png_rgb(const std::string& path) {
-  png_image pi;
-  if (mdt::Status st = begin_read(pi, path); !st) return st;
+  std::vector<uint8_t> bytes;
+  {
+    std::error_code ec;
+    if (std::filesystem::is_directory(path, ec)) return {mdt::Error::io_open, "cannot open PNG " + path + ": is a directory"};
+    std::FILE* f = std::fopen(path.c_str(), "rb");
+    if (!f) return {mdt::Error::io_open, "cannot open PNG " + path + ": " + std::strerror(errno)};
+    uint8_t buf[65536];
+    for (std::size_t n; (n = std::fread(buf, 1, sizeof buf, f)) > 0;) bytes.insert(bytes.end(), buf, buf + n);
+    const bool bad = std::ferror(f) != 0;
+    std::fclose(f);
+    if (bad) return {mdt::Error::io_read, "cannot read PNG " + path};
+  }
+  strip_gamma(bytes);
+  png_image pi{};
+  pi.version = PNG_IMAGE_VERSION;
+  if (!png_image_begin_read_from_memory(&pi, bytes.data(), bytes.size())) {
+    std::string msg = pi.message;
+    png_image_free(&pi);
+    return {mdt::Error::parse_error, "cannot read PNG " + path + ": " + msg};
+  }
   // 16-bit PNGs: libpng's simplified API takes them as linear light and converts them to
   // 8-bit sRGB (a gamma curve), which would change every level; the metrics are of 8-bit images.
   if (pi.format & PNG_FORMAT_FLAG_LINEAR) {
@@ -112,10 +154,9 @@ mdt::Result<Image8> read_png_rgb(const std::string& path) {
   // Deflate inflates at most 1032:1, and every PNG row is a filter byte and at least one bit
   // a pixel: a file too short for the size its header claims is refused before the buffer is
   // allocated (a 74-byte file claiming 20000 x 20000 pixels cost 1.6 GB before failing).
-  std::error_code ec;
-  const uintmax_t file_bytes = std::filesystem::file_size(path, ec);
+  const uintmax_t file_bytes = bytes.size();
   const double least_raw = static_cast<double>(pi.height) * (1.0 + std::ceil(static_cast<double>(pi.width) / 8.0));
-  if (!ec && static_cast<double>(file_bytes) * 1032.0 < least_raw) {
+  if (static_cast<double>(file_bytes) * 1032.0 < least_raw) {
     png_image_free(&pi);
     return {mdt::Error::parse_error, "PNG " + path + " claims " + std::to_string(pi.width) + " x " +
                                          std::to_string(pi.height) + " pixels, more than its " +

@@ -118,6 +118,55 @@ TEST(ImageIo, PngRoundTripIsDeterministic) {
   EXPECT_NE(d16.status().message().find("16-bit"), std::string::npos);
 }
 
+// A gAMA chunk other than sRGB's made libpng's simplified reader convert the levels (an 8-bit
+// file marked linear, gAMA 1.0, read 100 as 170): the metrics are of the stored levels, so a
+// file with gAMA 1.0 or 0.45455 reads its bytes as they are and scores level 0 against the
+// same pixels without the chunk.
+TEST(ImageIo, PngGammaDoesNotChangeTheLevels) {
+  const std::string dir = mdt_test::temp_dir();
+  auto chunk = [](std::string& out, const char* type, const std::string& data) {
+    auto be32 = [&](uint32_t v) { for (int i = 3; i >= 0; --i) out.push_back(static_cast<char>(v >> (8 * i))); };
+    be32(static_cast<uint32_t>(data.size()));
+    const std::string td = std::string(type) + data;
+    out += td;
+    be32(static_cast<uint32_t>(crc32(0, reinterpret_cast<const Bytef*>(td.data()), static_cast<uInt>(td.size()))));
+  };
+  auto be32s = [](uint32_t v) {
+    std::string o;
+    for (int i = 3; i >= 0; --i) o.push_back(static_cast<char>(v >> (8 * i)));
+    return o;
+  };
+  std::string rows;  // 4 x 4 RGB (100, 50, 25), filter byte 0 per row
+  for (int y = 0; y < 4; ++y) {
+    rows.push_back('\0');
+    for (int x = 0; x < 4; ++x) rows += std::string("\x64\x32\x19", 3);
+  }
+  std::string idat(compressBound(static_cast<uLong>(rows.size())), '\0');
+  uLongf n = static_cast<uLongf>(idat.size());
+  ASSERT_EQ(compress(reinterpret_cast<Bytef*>(idat.data()), &n, reinterpret_cast<const Bytef*>(rows.data()),
+                     static_cast<uLong>(rows.size())), Z_OK);
+  idat.resize(n);
+  const std::string ihdr = be32s(4) + be32s(4) + std::string("\x08\x02\x00\x00\x00", 5);
+  for (uint32_t gamma : {0u, 100000u, 45455u, 20000u}) {
+    SCOPED_TRACE("gAMA " + std::to_string(gamma));
+    std::string png("\x89PNG\r\n\x1a\n", 8);
+    chunk(png, "IHDR", ihdr);
+    if (gamma) chunk(png, "gAMA", be32s(gamma));
+    chunk(png, "IDAT", idat);
+    chunk(png, "IEND", "");
+    const std::string path = dir + "/g" + std::to_string(gamma) + ".png";
+    std::ofstream(path, std::ios::binary) << png;
+    const auto r = read_png_rgb(path);
+    ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+    ASSERT_EQ(r->data.size(), 48u);
+    for (std::size_t i = 0; i < 48; i += 3) {
+      EXPECT_EQ(r->data[i], 100);
+      EXPECT_EQ(r->data[i + 1], 50);
+      EXPECT_EQ(r->data[i + 2], 25);
+    }
+  }
+}
+
 // A PNG whose header claims more pixels than its bytes can inflate to (deflate: at most
 // 1032:1) is refused before its buffer is allocated (74 bytes claiming 20000 x 20000 cost
 // 1.6 GB); a real image that compresses about as far as deflate allows still reads.

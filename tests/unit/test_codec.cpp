@@ -579,6 +579,20 @@ TEST(Codec, LimitsThatLimitNothingAreNoLimits) {
   EXPECT_EQ(limited(o), std::pair(false, base->bytes.size()));
   o.max_depth = root - 1;  // height-1 nodes may be leaves
   EXPECT_TRUE(limited(o).first);
+  // A node budget the whole tree fits in limits nothing either. It used to turn unpruned
+  // pages off: neghip with a 5,000-byte budget took 0.47 sigma alone, 1.67 sigma beside a node
+  // budget of 100,000 (its whole tree: 46,425 nodes). The same file with or without it.
+  o = plain;
+  o.max_nodes = 2 * v.sample_count();  // a BON tree has fewer nodes than twice its samples
+  auto loose = mdt::encode(v, o);
+  ASSERT_TRUE(loose.is_ok());
+  EXPECT_EQ(loose->bytes, base->bytes);
+  o.max_bytes = base->bytes.size() / 2;
+  mdt::EncodeOptions bytes_only = plain;
+  bytes_only.max_bytes = o.max_bytes;
+  auto both = mdt::encode(v, o), bytes = mdt::encode(v, bytes_only);
+  ASSERT_TRUE(both.is_ok() && bytes.is_ok());
+  EXPECT_EQ(both->bytes, bytes->bytes);
 }
 
 // Nodes rebuilt from a page (below the record height) of an importance-weighted file get
@@ -803,41 +817,60 @@ TEST(Codec, TinyDoubleSamplesKeepTheirBounds) {
 }
 
 // The time budget picks the deepest level whose drawn nodes x cost fit, with counting passes
-// that stop early once over the budget: checked against the node counts of plain depth-limited
-// traversals, for budgets on both sides of every level's count.
+// that stop early once over the budget: checked against plain depth-limited traversals, for
+// budgets on both sides of every level's count, over the whole volume and in a region of one
+// node a level (the first orthant of the centred tree: 1 node at depths 0 and 1, so "no more
+// nodes than the depth before" must not be read as "nothing deeper to draw"; mdtrender's
+// --time-budget with --region drew the root alone).
 TEST(Codec, TimeBudgetPicksTheDeepestLevelThatFits) {
-  const Volume v = make_blobs(SampleType::u8, {40, 36, 33});
+  const Volume v = make_blobs(SampleType::u8, {40, 36, 32});
   auto e = mdt::encode(v, mdt::EncodeOptions::lossless());
   ASSERT_TRUE(e.is_ok());
   auto r = mdt::Reader::open_memory(e->bytes);
   ASSERT_TRUE(r.is_ok());
   const int root = r->info().root_height;
-  std::vector<uint64_t> count;
-  for (int d = 0; d <= root + 1; ++d) {
-    mdt::TraversalOptions to;
-    to.max_depth = d;
-    auto st = mdt::traverse(*r, to, [](const mdt::DrawNode&) {});
-    ASSERT_TRUE(st.is_ok());
-    count.push_back(st->nodes_drawn);
-  }
-  for (int d = 0; d <= root; ++d)
-    for (double budget : {static_cast<double>(count[d]), static_cast<double>(count[d]) + 0.5}) {
+  using Drawn = std::vector<std::pair<std::array<double, 3>, std::array<double, 3>>>;
+  for (int with_region = 0; with_region < 2; ++with_region) {
+    SCOPED_TRACE(with_region ? "region" : "whole volume");
+    std::optional<mdt::Region> region;
+    if (with_region) region = mdt::Region{{0, 0, 0}, {20, 18, 16}};
+    std::vector<uint64_t> count;
+    std::vector<Drawn> nodes;
+    for (int d = 0; d <= root + 1; ++d) {
       mdt::TraversalOptions to;
-      to.time_budget_ms = budget;
-      to.cost_per_node_ms = 1;
-      auto st = mdt::traverse(*r, to, [](const mdt::DrawNode&) {});
+      to.max_depth = d;
+      to.region = region;
+      Drawn drawn;
+      auto st = mdt::traverse(*r, to, [&](const mdt::DrawNode& n) { drawn.emplace_back(n.lo, n.hi); });
       ASSERT_TRUE(st.is_ok());
-      int want = 0;
-      for (int k = 0; k <= root + 1; ++k)
-        if (static_cast<double>(count[k]) <= budget) want = k;
-        else break;
-      // A deeper depth that draws no more nodes limits nothing: the depth used is the first
-      // that drew them (at most the root height: the deepest node is at depth root_height).
-      while (want > 0 && count[want - 1] == count[want]) --want;
-      EXPECT_LE(st->max_depth_used, root);
-      EXPECT_EQ(st->max_depth_used, want) << "budget " << budget;
-      EXPECT_EQ(st->nodes_drawn, count[want]);
+      count.push_back(st->nodes_drawn);
+      nodes.push_back(drawn);
     }
+    if (with_region) {
+      ASSERT_EQ(count[0], 1u);
+      ASSERT_EQ(count[1], 1u) << "the region should be one node at depth 1";
+      ASSERT_NE(nodes[0], nodes[1]);
+    }
+    for (int d = 0; d <= root; ++d)
+      for (double budget : {static_cast<double>(count[d]), static_cast<double>(count[d]) + 0.5}) {
+        mdt::TraversalOptions to;
+        to.region = region;
+        to.time_budget_ms = budget;
+        to.cost_per_node_ms = 1;
+        auto st = mdt::traverse(*r, to, [](const mdt::DrawNode&) {});
+        ASSERT_TRUE(st.is_ok());
+        int want = 0;
+        for (int k = 0; k <= root + 1; ++k)
+          if (static_cast<double>(count[k]) <= budget) want = k;
+          else break;
+        // A deeper depth that draws the same nodes limits nothing: the depth used is the first
+        // that drew them (at most the root height: the deepest node is at depth root_height).
+        while (want > 0 && nodes[want - 1] == nodes[want]) --want;
+        EXPECT_LE(st->max_depth_used, root);
+        EXPECT_EQ(st->max_depth_used, want) << "budget " << budget;
+        EXPECT_EQ(st->nodes_drawn, count[want]);
+      }
+  }
 }
 
 // The selective traversal over a lossy file: above the file's threshold, every node it draws
