@@ -77,9 +77,10 @@ int run_compare(const CompareArgs& args) {
   const double rmse_sigma = in_sigma(rmse);
   const double max_sigma = in_sigma(max_abs);
 
-  // Identical: no difference and, for one sample type, the same bytes (a -0.0 against +0.0
-  // is no difference but not identical).
-  const bool identical = max_abs == 0 && (A.type() != B.type() || std::memcmp(A.data(), B.data(), A.byte_size()) == 0);
+  // Identical: for one sample type, the same bytes (a -0.0 against +0.0 is no difference but
+  // not identical; NaNs of the same bits are identical, though no difference is defined);
+  // across types, no difference.
+  const bool identical = A.type() == B.type() ? std::memcmp(A.data(), B.data(), A.byte_size()) == 0 : max_abs == 0;
   if (args.json) {
     // JSON has no infinity: a lossless match gives "psnr": null and "identical": true.
     print_json({{"a", args.a},

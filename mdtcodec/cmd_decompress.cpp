@@ -49,8 +49,7 @@ int run_decompress(const DecompressArgs& a) {
   const auto t0 = std::chrono::steady_clock::now();
   if (!std::isfinite(a.error)) return usage_error("--error", "must be a finite number (< 0: the file's own bound)");
   if (a.max_depth < -1) return usage_error("--max-depth", "must be >= 0 or -1 (none)");
-  if (kind_of(a.out) != FileKind::volume && kind_of(a.out) != FileKind::raw)
-    return usage_error(a.out, "the output must be " + std::string(kVolumeNames) + " or .raw");
+  if (const std::string why = output_volume_problem(a.out); !why.empty()) return usage_error(a.out, why);
   if (auto s = check_output_options(a.out, a.gzip); !s) return fail(a.gzip ? "--gzip" : a.out, s, kExitUsage);
   if (a.endian == "big" && kind_of(a.out) != FileKind::raw)
     return usage_error("--endian", "applies to .raw outputs; volume files are little-endian and say so in their header");

@@ -39,7 +39,7 @@ int run_report(const ReportArgs& a) {
     models.push_back(*pm);
   }
   for (double e : a.errors)
-    if (!(e >= 0)) return usage_error("--errors", "every error must be >= 0");
+    if (!(e >= 0)) return usage_error("--errors", "every error must be a number >= 0");
 
   auto vol = load_volume(a.in, a.raw, /*allow_mdt=*/false);
   if (!vol) return fail(a.in, vol.status());

@@ -305,6 +305,15 @@ CLI::Validator non_negative_integer() {
       "");
 }
 
+std::string output_volume_problem(const std::string& out) {
+  if (kind_of(out) == FileKind::volume || kind_of(out) == FileKind::raw) return {};
+  // ".nhdr" alone is read as a hidden file without an extension: say so.
+  const std::string name = std::filesystem::path(out).filename().string();
+  if (!name.empty() && name[0] == '.' && (kind_of("x" + name) == FileKind::volume || kind_of("x" + name) == FileKind::raw))
+    return "the output name is only an extension: give it a name before " + name + " (out" + name + ")";
+  return "the output must be " + std::string(kVolumeNames) + " or .raw";
+}
+
 std::string empty_list_item(const CLI::App& cmd, int argc, const char* const* argv) {
   for (const CLI::Option* opt : cmd.get_options()) {
     if (opt->get_delimiter() != ',') continue;

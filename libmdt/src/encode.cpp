@@ -1230,7 +1230,9 @@ Result<EncodeResult> encode_unguarded(const Volume& v, const EncodeOptions& give
   if (opt.max_bytes == 0 || r.bytes.size() <= opt.max_bytes) return finished(std::move(r));
   // Byte budget: bisection on the relative threshold over whole encodes.
   const double sigma = r.report.sigma;
-  if (!(sigma > 0)) return Status(Error::invalid_argument, "byte budget cannot be met: the volume is constant");
+  if (!(sigma > 0))  // constant: every bound gives this file
+    return Status(Error::invalid_argument, "byte budget " + std::to_string(opt.max_bytes) + " is below the smallest file (" +
+                                               std::to_string(r.bytes.size()) + " bytes; the volume is constant)");
   EncodeOptions o = opt;
   double lo = std::max(opt.error, 1e-6), hi = std::max(lo * 2, (compute_stats(v).max - compute_stats(v).min) / sigma);
   o.error = hi;

@@ -104,7 +104,7 @@ std::pair<double, double> parse_view(const std::string& s) {
   if (std::sscanf(s.c_str(), "%lf%c%lf%c", &az, &comma, &el, &extra) != 3 || comma != ',') {
     throw UsageError{"--view: expected AZ,EL in degrees, got \"" + s + "\""};
   }
-  if (!std::isfinite(az) || std::fabs(az) > 3600) throw UsageError{"--view: azimuth out of range"};
+  if (!std::isfinite(az) || std::fabs(az) > 3600) throw UsageError{"--view: azimuth must be a finite number of degrees within [-3600, 3600]"};
   if (!(el >= -90 && el <= 90)) throw UsageError{"--view: elevation must be in [-90, 90]"};
   return {az, el};
 }

@@ -389,7 +389,8 @@ TEST(CliCodec, CompareWithNonFiniteSamples) {
   };
   for (const auto& [a, b] : {std::pair{fin, has_nan}, std::pair{has_nan, fin}, std::pair{has_nan, has_nan}}) {
     const json c = parse_json(cmp(a, b, true));
-    EXPECT_FALSE(c["identical"].get<bool>()) << a << " " << b;
+    // The same bytes are identical, NaNs included (their difference is still undefined).
+    EXPECT_EQ(c["identical"].get<bool>(), a == b) << a << " " << b;
     for (const char* k : {"rmse", "max_abs_error", "psnr", "rmse_sigma", "max_abs_error_sigma"})
       EXPECT_TRUE(c[k].is_null()) << k << " of " << a << " against " << b << ": " << c.dump();
     const auto t = cmp(a, b, false);

@@ -178,6 +178,10 @@ TEST(CliUsage, EmptyListItemsAreUsageErrors) {
                      "--errors");
   EXPECT_FALSE(mdt_cli::exists(out));
   EXPECT_FALSE(mdt_cli::exists(dir + "/t.nhdr"));
+  // A bare extension as the output name says so (it read as a hidden file of no extension).
+  const auto bare = run(dir, {"synth", "ramp", dir + "/.nhdr", "--size", "4"});
+  expect_usage_error(bare, "only an extension");
+  EXPECT_FALSE(mdt_cli::exists(dir + "/.nhdr"));
   // The same lists without the empty item work.
   EXPECT_EQ(run(dir, {"compress", dir + "/x.raw", out, "--dims", "11,17,13", "--type", "u8", "-q"}).status, 0);
 }
