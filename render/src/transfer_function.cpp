@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <limits>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -60,6 +61,8 @@ mdt::Result<TransferFunction> TransferFunction::from_points(std::vector<Point> p
 
 mdt::Result<TransferFunction> TransferFunction::parse(std::string_view text) {
   std::vector<Point> pts;
+  std::vector<double> taus;  // as written, with their lines: the scale may come after them
+  std::vector<int> lines;
   double scale = 1.0;
   int scale_line = 0;
   int lineno = 0;
@@ -103,11 +106,18 @@ mdt::Result<TransferFunction> TransferFunction::parse(std::string_view text) {
     if (!pts.empty() && !(v[0] > pts.back().value)) {
       return {mdt::Error::parse_error, where + "values must strictly increase"};
     }
-    pts.push_back({v[0], {static_cast<float>(v[1]), static_cast<float>(v[2]),
-                          static_cast<float>(v[3]), static_cast<float>(v[4])}});
+    pts.push_back({v[0], {static_cast<float>(v[1]), static_cast<float>(v[2]), static_cast<float>(v[3]), 0.0f}});
+    taus.push_back(v[4]);
+    lines.push_back(lineno);
   }
   if (pts.empty()) return {mdt::Error::parse_error, "no breakpoints (lines \"value r g b tau\")"};
-  for (auto& p : pts) p.s.tau = static_cast<float>(p.s.tau * scale);
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    const double t = taus[i] * scale;
+    if (!(t <= static_cast<double>(std::numeric_limits<float>::max())))
+      return {mdt::Error::parse_error, "line " + std::to_string(lines[i]) + ": tau" +
+                                           (scale != 1.0 ? " x scale" : "") + " is beyond a float's range"};
+    pts[i].s.tau = static_cast<float>(t);
+  }
   return from_points(std::move(pts));
 }
 

@@ -53,6 +53,9 @@ TEST(TransferFunction, ErrorsNameTheLine) {
       {"# nothing\n\n", "no breakpoints"},
       {"\n", "no breakpoints"},  // not "line 2": the file has one line
       {"scale 2\n0 0 0 0 1\nscale 3\n", "line 3: a second \"scale\" line (the first is line 1)"},
+      // tau, or tau x scale, past a float's range names its line (it said "breakpoint 1").
+      {"0 0 0 0 1\n1 1 1 1 1e300\n", "line 2: tau is beyond a float's range"},
+      {"0 0 0 0 1\n# x\n1 1 1 1 1e30\nscale 1e300\n", "line 1: tau x scale is beyond a float's range"},
   };
   for (const Case& c : cases) {
     auto tf = TransferFunction::parse(c.text);
