@@ -118,19 +118,21 @@ TEST(ImageIo, PngRoundTripIsDeterministic) {
   EXPECT_NE(d16.status().message().find("16-bit"), std::string::npos);
 }
 
+// Appends a PNG chunk (length, type, data, CRC) to `out`.
+static void chunk(std::string& out, const char* type, const std::string& data) {
+  auto be32 = [&](uint32_t v) { for (int i = 3; i >= 0; --i) out.push_back(static_cast<char>(v >> (8 * i))); };
+  be32(static_cast<uint32_t>(data.size()));
+  const std::string td = std::string(type) + data;
+  out += td;
+  be32(static_cast<uint32_t>(crc32(0, reinterpret_cast<const Bytef*>(td.data()), static_cast<uInt>(td.size()))));
+}
+
 // A gAMA chunk other than sRGB's made libpng's simplified reader convert the levels (an 8-bit
 // file marked linear, gAMA 1.0, read 100 as 170): the metrics are of the stored levels, so a
 // file with gAMA 1.0 or 0.45455 reads its bytes as they are and scores level 0 against the
 // same pixels without the chunk.
 TEST(ImageIo, PngGammaDoesNotChangeTheLevels) {
   const std::string dir = mdt_test::temp_dir();
-  auto chunk = [](std::string& out, const char* type, const std::string& data) {
-    auto be32 = [&](uint32_t v) { for (int i = 3; i >= 0; --i) out.push_back(static_cast<char>(v >> (8 * i))); };
-    be32(static_cast<uint32_t>(data.size()));
-    const std::string td = std::string(type) + data;
-    out += td;
-    be32(static_cast<uint32_t>(crc32(0, reinterpret_cast<const Bytef*>(td.data()), static_cast<uInt>(td.size()))));
-  };
   auto be32s = [](uint32_t v) {
     std::string o;
     for (int i = 3; i >= 0; --i) o.push_back(static_cast<char>(v >> (8 * i)));
@@ -172,13 +174,6 @@ TEST(ImageIo, PngGammaDoesNotChangeTheLevels) {
 // 1.6 GB); a real image that compresses about as far as deflate allows still reads.
 TEST(ImageIo, PngTooShortForItsSizeIsRefused) {
   const std::string dir = mdt_test::temp_dir();
-  auto chunk = [](std::string& out, const char* type, const std::string& data) {
-    auto be32 = [&](uint32_t v) { for (int i = 3; i >= 0; --i) out.push_back(static_cast<char>(v >> (8 * i))); };
-    be32(static_cast<uint32_t>(data.size()));
-    const std::string td = std::string(type) + data;
-    out += td;
-    be32(static_cast<uint32_t>(crc32(0, reinterpret_cast<const Bytef*>(td.data()), static_cast<uInt>(td.size()))));
-  };
   std::string ihdr;
   for (uint32_t v : {20000u, 20000u})
     for (int i = 3; i >= 0; --i) ihdr.push_back(static_cast<char>(v >> (8 * i)));
