@@ -29,6 +29,8 @@ Status make_setup(const Reader::Impl& m, const TraversalOptions& o, Setup& s) {
   if (!finite_non_negative(o.error)) return {Error::invalid_argument, "error threshold must be finite and >= 0"};
   if (!finite_non_negative(o.coverage_pixels))
     return {Error::invalid_argument, "coverage pixels must be finite and >= 0 (0: off)"};
+  if (o.coverage_pixels > 0 && !o.projected_pixels)
+    return {Error::invalid_argument, "coverage pixels need projected_pixels (the projected area of a box)"};
   if (!finite_non_negative(o.time_budget_ms))
     return {Error::invalid_argument, "time budget must be finite and >= 0 ms (0: none)"};
   if (!finite_non_negative(o.cost_per_node_ms))

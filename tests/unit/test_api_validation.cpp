@@ -258,7 +258,26 @@ TEST(ApiOptions, TraversalBudgetsAndWeightsAreChecked) {
   t.time_budget_ms = 5;
   t.cost_per_node_ms = 0.001;
   t.coverage_pixels = 2;
+  // Coverage weighting without the projected area it needs was silently off.
+  EXPECT_TRUE(refused(traverse(*r, t), "coverage pixels need projected_pixels"));
+  t.projected_pixels = [](const std::array<double, 3>& lo, const std::array<double, 3>& hi) {
+    return (hi[0] - lo[0]) * (hi[1] - lo[1]);
+  };
   EXPECT_TRUE(traverse(*r, t).is_ok());
+}
+
+// Result's operator* works on temporaries and const results as value() does (it had only the
+// lvalue form: `return *mdt::synthesize(k, so);` did not compile).
+TEST(ApiOptions, ResultDereferencesLikeValue) {
+  auto make = [] { return mdt::Result<std::vector<int>>(std::vector<int>{1, 2, 3}); };
+  const std::vector<int> moved = *make();
+  EXPECT_EQ(moved.size(), 3u);
+  const mdt::Result<std::vector<int>> c = make();
+  const std::vector<int>& ref = *c;
+  EXPECT_EQ(&ref, &c.value());
+  mdt::Result<std::vector<int>> m = make();
+  std::vector<int> taken = *std::move(m);
+  EXPECT_EQ(taken, (std::vector<int>{1, 2, 3}));
 }
 
 TEST(ApiOptions, EncoderLevelsMustBeInTheirRange) {

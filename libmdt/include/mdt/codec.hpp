@@ -215,9 +215,10 @@ struct EncodeResult {
 
 // Encodes a volume. Errors: invalid_argument (options, naming the bad one: an option out of its
 // documented range, a region check_region refuses), non_finite_sample, and unsupported where a
-// node's coefficients or nodal error exceed the float range they are stored in (f32,
-// format-spec errata E1): samples spanning more than about 3.4e38 (finite f32 data near both
-// limits under the L-infinity norm, f64 data beyond them), even for a lossless file.
+// node's coefficients would exceed the float range they are stored in (f32, format-spec errata
+// E1), even for a lossless file: f64 samples beyond about 3.4e38, and a linear model's slope
+// over samples spanning more than that (f32 data at both limits side by side). The mean
+// model codes any finite f32 data (a mean lies within [Min, Max]).
 Result<EncodeResult> encode(const Volume& v, const EncodeOptions& opt);
 // Encodes and writes `path` atomically.
 Result<EncodeReport> encode_to_file(const Volume& v, const EncodeOptions& opt, const std::string& path);

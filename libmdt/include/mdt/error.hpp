@@ -76,6 +76,8 @@ class [[nodiscard]] Result {
   T* operator->() { return &std::get<T>(v_); }
   const T* operator->() const { return &std::get<T>(v_); }
   T& operator*() & { return std::get<T>(v_); }
+  const T& operator*() const& { return std::get<T>(v_); }
+  T&& operator*() && { return std::get<T>(std::move(v_)); }
   Status status() const { return is_ok() ? Status::ok() : std::get<Status>(v_); }
   Error code() const { return is_ok() ? Error::ok : std::get<Status>(v_).code(); }
 

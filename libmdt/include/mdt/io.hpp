@@ -101,7 +101,11 @@ struct TiffWriteOptions {
 };
 // Writes a 2-D, 3-D (pages along z) or 4-D (an ImageJ hyperstack, frames along t) volume as
 // a TIFF stack (BigTIFF past 4 GB) with an ImageJ description giving the shape, z spacing and
-// unit, atomically. Errors: unsupported (1 or more than 4 axes), those of write_file_atomic.
+// unit, atomically. read_tiff gives back the samples exactly, but not always the same shape or
+// spacing: trailing axes of extent 1 are dropped (x, y, 1 reads as x, y; x, y, z, 1 as x, y, z),
+// and the x and y spacings pass through TIFF's resolution tags, which libtiff takes as
+// float32 (1.5 reads as 1.4999999552965178). Errors: unsupported (1 or more than 4 axes),
+// those of write_file_atomic.
 Status write_tiff(const Volume& v, const std::string& path, const TiffWriteOptions& opt = {});
 
 // Headerless raw samples, x fastest. The file size must equal the declared size exactly.

@@ -31,8 +31,8 @@ struct DrawNode {
 };
 
 // traverse() refuses a numeric option that is NaN, infinite or negative (max_depth: below -1;
-// view_dir: any component not finite), and an empty draw callback, with invalid_argument
-// naming it.
+// view_dir: any component not finite), coverage weighting without projected_pixels, and an
+// empty draw callback, with invalid_argument naming it.
 struct TraversalOptions {
   // 1. Model error threshold, relative to sigma: draw a node when its (weighted) nodal
   //    error <= error * sigma. 0 = descend until a node with no error. Nodes rebuilt from a
@@ -43,7 +43,8 @@ struct TraversalOptions {
   // 2. Importance weighting: nodal error is multiplied by importance/255 first.
   bool use_importance = false;
   // 3. Pixel coverage weighting: nodes projecting to fewer than `coverage_pixels` pixels get
-  //    their error scaled by (pixels / coverage_pixels). 0 = off. Needs projected_pixels.
+  //    their error scaled by (pixels / coverage_pixels). 0 = off. Needs projected_pixels; an
+  //    area it gives below 0 counts as 0 pixels, a NaN one as unweighted.
   double coverage_pixels = 0;
   // 4. Region restrict: only nodes intersecting this box of sample indices are visited. It
   //    must lie inside the file (check_region: invalid_argument otherwise).
