@@ -123,11 +123,11 @@ std::string dims_string(std::span<const uint64_t> dims);                      //
 // value with a minus sign is refused ("Value -1: must not be negative").
 CLI::Validator non_negative_integer();
 
-// CLI11 drops the empty items of a comma-separated list (--dims 11,,17,13 became 11,17,13):
-// the first list option of `cmd` in argv with an empty item, as a usage message; "" if none.
 // "" when `out` names a volume or .raw output; else the usage message saying why not.
 std::string output_volume_problem(const std::string& out);
 
+// CLI11 drops the empty items of a comma-separated list (--dims 11,,17,13 became 11,17,13):
+// the first list option of `cmd` in argv with an empty item, as a usage message; "" if none.
 std::string empty_list_item(const CLI::App& cmd, int argc, const char* const* argv);
 
 // ---- Output helpers ------------------------------------------------------------------------

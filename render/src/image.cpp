@@ -11,10 +11,7 @@
 #include <OpenEXR/ImfStdIO.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
-#include <cstdio>
-#include <cstring>
 #include <exception>
 #include <filesystem>
 #include <span>
@@ -125,18 +122,9 @@ void strip_gamma(std::vector<uint8_t>& b) {
 }  // namespace
 
 mdt::Result<Image8> read_png_rgb(const std::string& path) {
-  std::vector<uint8_t> bytes;
-  {
-    std::error_code ec;
-    if (std::filesystem::is_directory(path, ec)) return {mdt::Error::io_open, "cannot open PNG " + path + ": is a directory"};
-    std::FILE* f = std::fopen(path.c_str(), "rb");
-    if (!f) return {mdt::Error::io_open, "cannot open PNG " + path + ": " + std::strerror(errno)};
-    uint8_t buf[65536];
-    for (std::size_t n; (n = std::fread(buf, 1, sizeof buf, f)) > 0;) bytes.insert(bytes.end(), buf, buf + n);
-    const bool bad = std::ferror(f) != 0;
-    std::fclose(f);
-    if (bad) return {mdt::Error::io_read, "cannot read PNG " + path};
-  }
+  auto read = mdt::read_file(path);
+  if (!read) return {read.code(), "PNG: " + read.status().message()};
+  std::vector<uint8_t> bytes = std::move(read).value();
   strip_gamma(bytes);
   png_image pi{};
   pi.version = PNG_IMAGE_VERSION;
