@@ -6,6 +6,10 @@
 // Paper accounting (Wilhelms & Van Gelder 1994, Table 2): every data value is 4 bytes and a
 // node is 12 bytes plus 4 per coefficient (16 for the mean model, 44 for the trilinear ones
 // in 3-D), so  fraction = (retained_samples * 4 + nodes * node_bytes) / (samples * 4).
+// The cell model keeps its samples in clusters (pages here) whose boundary samples are shared,
+// so its retained count can exceed the sample count; the paper "either retains the entire
+// data, or retains clusters of 27 data points (in 3D), whichever is smaller" (section 8.1),
+// so the accounting takes the smaller of the two.
 #include <cstdio>
 #include <iostream>
 #include <memory>
@@ -59,7 +63,8 @@ int run_report(const ReportArgs& a) {
       auto rp = mdt::encode(v, paper);
       if (!rp) return fail(a.in, rp.status());
       const mdt::EncodeReport& P = rp->report;
-      const double paper_fraction = n ? (static_cast<double>(P.retained_samples) * 4.0 +
+      const uint64_t paper_retained = std::min(P.retained_samples, n);
+      const double paper_fraction = n ? (static_cast<double>(paper_retained) * 4.0 +
                                          static_cast<double>(P.nodes * node_bytes)) /
                                             (static_cast<double>(n) * 4.0)
                                       : 0.0;
@@ -75,7 +80,7 @@ int run_report(const ReportArgs& a) {
              {"error", e},
              {"codec", c},
              {"paper_nodes", P.nodes},
-             {"paper_retained_samples", P.retained_samples},
+             {"paper_retained_samples", paper_retained},
              {"node_bytes", node_bytes},
              {"paper_fraction", number(paper_fraction)},
              {"file_bytes", F.output_bytes},
@@ -103,7 +108,8 @@ int run_report(const ReportArgs& a) {
                 {"sigma", number(st.stddev)},
                 {"norm", "2"},
                 {"paper_accounting",
-                 "(retained_samples*4 + paper_nodes*node_bytes) / (samples*4), record_height 1"},
+                 "(paper_retained_samples*4 + paper_nodes*node_bytes) / (samples*4), record_height 1; "
+                 "paper_retained_samples: the cell model's clusters or the entire data, whichever is smaller"},
                 {"rows", rows}});
     return kExitOk;
   }
@@ -112,6 +118,8 @@ int run_report(const ReportArgs& a) {
       << ", " << n << " samples, sigma " << fmt(st.stddev)
       << "; L2 bound, error relative to sigma\n"
       << "# paper%: (retained x 4 B + nodes x node_bytes) / (samples x 4 B), every node a record\n"
+      << "# paper_retained: samples no leaf model represents (cell model: its clusters, which share\n"
+      << "#   boundary samples, or the entire data, whichever is smaller, as in the paper)\n"
       << "# file%:  .mdt file bytes / native sample bytes (default layout)\n";
   char buf[256];
   // nodes and retained samples are the paper accounting's (every node a record), not the file's

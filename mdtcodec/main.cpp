@@ -25,6 +25,17 @@ int finish_stdout(int status) {
   return status == 0 ? mdtcodec::kExitFailure : status;
 }
 
+// Whether `arg` (--name or --name=value) is an option of the program or of the subcommand
+// being parsed.
+bool known_option(CLI::App& app, const char* arg) {
+  std::string name(arg);
+  name = name.substr(0, name.find('='));
+  if (app.get_option_no_throw(name) != nullptr) return true;
+  for (CLI::App* sub : app.get_subcommands())
+    if (sub->get_option_no_throw(name) != nullptr) return true;
+  return false;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -73,9 +84,19 @@ int main(int argc, char** argv) {
       }
     }
     std::string what = e.what();
-    // A list given as several words: lists are one comma-separated argument.
-    if (what.find("not expected") != std::string::npos)
-      what += " (a list is one comma-separated argument, such as --dims 64,64,32)";
+    if (what.find("not expected") != std::string::npos) {
+      // An unknown option reaches CLI11 as an unexpected argument: name it as an option. Any
+      // other extra word is most often a list given as several words.
+      std::string unknown;
+      for (int i = 1; i < argc && unknown.empty(); ++i)
+        if (std::strncmp(argv[i], "--", 2) == 0 && argv[i][2] != 0 && !known_option(app, argv[i]))
+          unknown = argv[i];
+      if (!unknown.empty())
+        what = (app.get_subcommands().empty() ? std::string() : app.get_subcommands().back()->get_name() + ": ") +
+               "unknown option " + unknown.substr(0, unknown.find('='));
+      else
+        what += " (a list is one comma-separated argument, such as --dims 64,64,32)";
+    }
     std::cerr << mdtcodec::printable("mdtcodec: " + what + " (see 'mdtcodec --help')") << "\n";
     return mdtcodec::kExitUsage;
   }

@@ -67,9 +67,20 @@ int fail_on(const std::string& subject, const mdt::Status& st) {
 }
 
 // A CLI11 parse error as one line, status 1 (app.exit prints its message and a second
-// "Run with --help" line).
-int parse_failure(const CLI::ParseError& e) {
-  return fail(std::string(e.what()) + " (see --help)", kUsage);
+// "Run with --help" line). An unknown option reaches CLI11 as an unexpected argument: it is
+// named as an option.
+int parse_failure(const CLI::ParseError& e, const CLI::App& app, int argc, char** argv) {
+  std::string what = e.what();
+  if (what.find("not expected") != std::string::npos)
+    for (int i = 1; i < argc; ++i)
+      if (std::strncmp(argv[i], "--", 2) == 0 && argv[i][2] != 0) {
+        const std::string name = std::string(argv[i]).substr(0, std::string(argv[i]).find('='));
+        if (app.get_option_no_throw(name) == nullptr) {
+          what = "unknown option " + name;
+          break;
+        }
+      }
+  return fail(what + " (see --help)", kUsage);
 }
 
 // Finite numbers >= 0 (> 0 with `positive`). CLI::NonNegativeNumber lets NaN through (no
@@ -320,7 +331,7 @@ int run_render(int argc, char** argv) {
   } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    return parse_failure(e);
+    return parse_failure(e, app, argc, argv);
   }
   try {
     // Outputs that are the input (or one another) are refused before anything is written.
@@ -508,7 +519,7 @@ int run_diff(int argc, char** argv) {
   } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    return parse_failure(e);
+    return parse_failure(e, app, argc, argv);
   }
   // Sizes first: two images that cannot be compared are not decoded (an 8000 x 8000 PNG beside
   // a small one cost 490 MB before "image sizes differ").
@@ -554,7 +565,7 @@ int run_sweep(int argc, char** argv) {
   } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
-    return parse_failure(e);
+    return parse_failure(e, app, argc, argv);
   }
   try {
     std::string subject;

@@ -727,6 +727,27 @@ TEST(CliCodec, ReportHasARowPerModelErrorAndCodec) {
   EXPECT_NE(plain.out.find("paper%"), std::string::npos) << plain.out;
 }
 
+// The cell model's clusters share their boundary samples, so the encoder stores more samples
+// than the volume has where nothing prunes; the paper's accounting then takes the entire data
+// (section 8.1: "whichever is smaller"). Lossless noise prunes nothing: every model retains
+// exactly the sample count, and a 1x1x5 column (two clusters sharing a sample) too.
+TEST(CliCodec, ReportRetainsAtMostTheWholeData) {
+  const auto dir = mdt_test::temp_dir();
+  for (const std::string size : {"37,21,9", "1,1,5"}) {
+    SCOPED_TRACE(size);
+    const auto vol = dir + "/noise.nhdr";
+    auto r = run(dir, {"synth", "noise", vol, "--size", size, "-q"});
+    ASSERT_EQ(r.status, 0) << r.err;
+    const json j = parse_json(run(dir, {"report", vol, "--errors", "0,0.5", "--codec", "plain", "--json"}));
+    const uint64_t n = j["samples"].get<uint64_t>();
+    for (const auto& row : j["rows"]) {
+      SCOPED_TRACE(row.dump());
+      EXPECT_LE(row["paper_retained_samples"].get<uint64_t>(), n);
+      if (row["error"] == 0) EXPECT_EQ(row["paper_retained_samples"].get<uint64_t>(), n);
+    }
+  }
+}
+
 TEST(CliCodec, TreeLevelSummary) {
   const auto dir = mdt_test::temp_dir();
   const auto vol = mdt_cli::synth_volume(dir, "mandelbrot", "16");

@@ -217,6 +217,10 @@ TEST(CliUsage, ListOptionsBeforeThePositionalsTakeOneArgument) {
   expect_usage_error(run(dir, {"decompress", "--slice", "t=2", "z=1", dir + "/s.mdt", dir + "/e.nhdr"}));
   // ... which says how a list is written; and the help shows no "..." (several words) for them.
   expect_usage_error(run(dir, {"report", dir + "/r.nhdr", "--errors", "0.05", "0.1"}), "one comma-separated argument");
+  // An option the subcommand does not have is named as such, not taken for a list's words.
+  expect_usage_error(run(dir, {"report", dir + "/r.nhdr", "--codecs", "plain"}), "report: unknown option --codecs");
+  expect_usage_error(run(dir, {"report", dir + "/r.nhdr", "--codecs=plain"}), "report: unknown option --codecs");
+  expect_usage_error(run(dir, {"info", dir + "/s.mdt", "--error", "0.1"}), "info: unknown option --error");
   for (const std::string sub : {"report", "synth", "compress", "decompress"}) {
     r = run(dir, {sub, "--help"});
     for (const std::string opt : {"--dims UINT", "--size UINT", "--errors FLOAT", "--models TEXT", "--slice TEXT", "--codec TEXT"})

@@ -73,6 +73,15 @@ TEST_F(MdtrenderCli, HelpAndUsage) {
   EXPECT_EQ(run("diff --help").code, 0);
   EXPECT_EQ(run("sweep --help").code, 0);
   EXPECT_EQ(run("x.mdt -o y.png --bogus").code, 1);
+  // An option mdtrender does not have is named as one (CLI11 said "arguments were not
+  // expected: 1 --bogus"), in each of the three forms.
+  for (const char* args : {"x.mdt -o y.png --bogus 1", "diff a.png b.png --bogus=1", "sweep x.mdt --bogus"}) {
+    SCOPED_TRACE(args);
+    r = run(args);
+    EXPECT_EQ(r.code, 1);
+    EXPECT_EQ(lines(r.err), 1) << r.err;
+    EXPECT_NE(r.err.find("unknown option --bogus"), std::string::npos) << r.err;
+  }
 }
 
 TEST_F(MdtrenderCli, RendersWithJsonSummary) {
