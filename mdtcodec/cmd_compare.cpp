@@ -82,7 +82,8 @@ int run_compare(const CompareArgs& args) {
   // across types, no difference.
   const bool identical = A.type() == B.type() ? std::memcmp(A.data(), B.data(), A.byte_size()) == 0 : max_abs == 0;
   if (args.json) {
-    // JSON has no infinity: a lossless match gives "psnr": null and "identical": true.
+    // JSON has no infinity or NaN: a lossless match gives "psnr": "inf" and "identical": true, a
+    // NaN against a number "nan" (number() spells them as strings).
     print_json({{"a", args.a},
                 {"b", args.b},
                 {"dims", A.dims()},

@@ -346,7 +346,8 @@ std::string fmt(double x) {
 }
 
 Json number(double x) {
-  if (!std::isfinite(x)) return nullptr;
+  if (std::isnan(x)) return "nan";
+  if (std::isinf(x)) return x > 0 ? "inf" : "-inf";
   return x;
 }
 

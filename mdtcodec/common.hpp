@@ -133,7 +133,7 @@ std::string empty_list_item(const CLI::App& cmd, int argc, const char* const* ar
 // ---- Output helpers ------------------------------------------------------------------------
 
 std::string fmt(double x);       // shortest of %.6g; "inf" / "nan" spelled out
-Json number(double x);           // JSON has no inf or NaN: those become null
+Json number(double x);           // JSON has no inf or NaN: those become the strings "inf", "-inf", "nan"
 void print_json(const Json& j);  // stdout, indented, newline
 
 // One-line key=value summary, for stderr.

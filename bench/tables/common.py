@@ -82,10 +82,26 @@ def run(section, cmd, stdout_path=None, stdin_path=None, check=True):
     return "" if stdout_path else p.stdout.decode()
 
 
+NON_FINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
+TEXT_KEYS = {"input", "output", "a", "b", "in", "out", "file", "path", "name"}
+
+
+def _numbers(x, key=None):
+    """mdtcodec's JSON spells inf, -inf and NaN as strings (JSON has no number for them):
+    back to floats, but never in a field that holds text such as a file name."""
+    if isinstance(x, dict):
+        return {k: _numbers(v, k) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_numbers(v, key) for v in x]
+    if isinstance(x, str) and x in NON_FINITE and key not in TEXT_KEYS:
+        return NON_FINITE[x]
+    return x
+
+
 def run_json(section, cmd):
     txt = run(section, cmd)
     try:
-        return json.loads(txt)
+        return _numbers(json.loads(txt))
     except ValueError:
         die("no JSON from: %s\n%s" % (" ".join(map(str, cmd)), txt[:2000]))
 

@@ -95,7 +95,7 @@ TEST(CliCodec, LosslessRoundTripIsExact) {
     expect_keys(c, {"rmse", "max_abs_error", "psnr", "rmse_sigma", "max_abs_error_sigma"});
     EXPECT_EQ(c["max_abs_error"], 0.0);
     EXPECT_EQ(c["rmse"], 0.0);
-    EXPECT_TRUE(c["psnr"].is_null());  // infinite
+    EXPECT_EQ(c["psnr"], "inf");  // infinite: JSON has no number for it
     // compare also reads the .mdt directly.
     EXPECT_EQ(parse_json(run(dir, {"compare", vol, mdt, "--json"}))["max_abs_error"], 0.0);
   }
@@ -392,7 +392,7 @@ TEST(CliCodec, CompareWithNonFiniteSamples) {
     // The same bytes are identical, NaNs included (their difference is still undefined).
     EXPECT_EQ(c["identical"].get<bool>(), a == b) << a << " " << b;
     for (const char* k : {"rmse", "max_abs_error", "psnr", "rmse_sigma", "max_abs_error_sigma"})
-      EXPECT_TRUE(c[k].is_null()) << k << " of " << a << " against " << b << ": " << c.dump();
+      EXPECT_EQ(c[k], "nan") << k << " of " << a << " against " << b << ": " << c.dump();
     const auto t = cmp(a, b, false);
     EXPECT_NE(t.out.find("rmse=nan max_abs_error=nan psnr=nan rmse_sigma=nan max_abs_error_sigma=nan"),
               std::string::npos) << t.out;
@@ -401,6 +401,10 @@ TEST(CliCodec, CompareWithNonFiniteSamples) {
   for (const auto& [a, b] : {std::pair{fin, has_inf}, std::pair{has_inf, fin}}) {
     const auto t = cmp(a, b, false);
     EXPECT_EQ(t.out.find("rmse=inf max_abs_error=inf"), 0u) << a << " " << b << ": " << t.out;
+    // ... and JSON tells them from NaN (it printed null for all three).
+    const json c = parse_json(cmp(a, b, true));
+    EXPECT_EQ(c["rmse"], "inf") << c.dump();
+    EXPECT_EQ(c["max_abs_error"], "inf") << c.dump();
   }
   const json same = parse_json(cmp(has_inf, has_inf2, true));
   EXPECT_TRUE(same["identical"].get<bool>()) << same.dump();
