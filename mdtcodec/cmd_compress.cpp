@@ -1,4 +1,5 @@
 // mdtcodec compress IN OUT.mdt: prune the BON tree of a volume (paper §5) and write .mdt.
+#include <filesystem>
 #include <map>
 #include <memory>
 
@@ -146,6 +147,10 @@ int run_compress(const CompressArgs& a) {
   // volume later.
   if (kind_of(a.out) == FileKind::volume || kind_of(a.out) == FileKind::raw)
     return usage_error(a.out, "is a volume file name (" + std::string(kVolumeNames) + ", .raw); compress writes an .mdt file");
+  // ".mdt" alone is a hidden file without an extension, most likely a name left out.
+  if (const std::string name = std::filesystem::path(a.out).filename().string();
+      name.size() == 4 && name[0] == '.' && kind_of("x" + name) == FileKind::mdt)
+    return usage_error(a.out, "the output name is only an extension: give it a name before .mdt (out.mdt)");
   if (!a.importance.empty())
     if (auto s = check_distinct(a.importance, a.out); !s) return fail(a.out, s, kExitUsage);
 

@@ -395,8 +395,11 @@ Result<Volume> read_raw(const std::string& path, SampleType type, std::span<cons
     ::close(fd);
     const std::string msg = path + " holds " + std::to_string(size) + " bytes but " +
                             std::to_string(v.sample_count()) + " " + sample_type_name(type) +
-                            " samples need " + std::to_string(v.byte_size());
-    return {size < v.byte_size() ? Error::short_data : Error::invalid_argument, msg};
+                            " samples need " + std::to_string(v.byte_size()) +
+                            " (check the dimensions and sample type)";
+    // A raw file has no header: the dims and type are the caller's, and a file of any other
+    // size says they are wrong, whichever way (it was short_data when the file was smaller).
+    return {Error::invalid_argument, msg};
   }
   std::size_t done = 0;
   while (done < v.byte_size()) {

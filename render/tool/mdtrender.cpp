@@ -352,11 +352,17 @@ int run_render(int argc, char** argv) {
     }
     if (!out_exr.empty() && same(out_exr, out_png)) throw UsageError{"--exr: " + out_exr + " is also the PNG output"};
     // The output is a PNG whatever its name: a name saying otherwise (x.jpg) is refused.
-    auto ext = [](const std::string& p) {
-      std::string e = std::filesystem::path(p).extension().string();
+    auto lower = [](std::string e) {
       for (auto& ch : e) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
       return e;
     };
+    auto ext = [&](const std::string& p) { return lower(std::filesystem::path(p).extension().string()); };
+    // ".png" alone is a hidden file without an extension: say the name is missing.
+    auto bare = [&](const std::string& p, const char* e) { return lower(std::filesystem::path(p).filename().string()) == e; };
+    if (bare(out_png, ".png"))
+      throw UsageError{"--output: " + out_png + " is only an extension: give it a name before .png (out.png)"};
+    if (bare(out_exr, ".exr"))
+      throw UsageError{"--exr: " + out_exr + " is only an extension: give it a name before .exr (out.exr)"};
     if (ext(out_png) != ".png") throw UsageError{"--output: " + out_png + " must end in .png (the image is a PNG)"};
     if (!out_exr.empty() && ext(out_exr) != ".exr") throw UsageError{"--exr: " + out_exr + " must end in .exr"};
     std::string subject;

@@ -182,6 +182,12 @@ TEST(CliUsage, EmptyListItemsAreUsageErrors) {
   const auto bare = run(dir, {"synth", "ramp", dir + "/.nhdr", "--size", "4"});
   expect_usage_error(bare, "only an extension");
   EXPECT_FALSE(mdt_cli::exists(dir + "/.nhdr"));
+  // ... also for compress's .mdt output (it wrote a hidden ".mdt").
+  for (const std::string name : {"/.mdt", "/.MDT"}) {
+    expect_usage_error(run(dir, {"compress", dir + "/x.raw", dir + name, "--dims", "11,17,13", "--type", "u8"}),
+                       "only an extension");
+    EXPECT_FALSE(mdt_cli::exists(dir + name));
+  }
   // The same lists without the empty item work.
   EXPECT_EQ(run(dir, {"compress", dir + "/x.raw", out, "--dims", "11,17,13", "--type", "u8", "-q"}).status, 0);
 }

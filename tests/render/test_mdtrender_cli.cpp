@@ -82,6 +82,15 @@ TEST_F(MdtrenderCli, HelpAndUsage) {
     EXPECT_EQ(lines(r.err), 1) << r.err;
     EXPECT_NE(r.err.find("unknown option --bogus"), std::string::npos) << r.err;
   }
+  // A bare extension as an output name is a name left out (it would be a hidden file).
+  const std::string in = file(mdt::SynthKind::blobs, {8, 8, 8}, "b.mdt");
+  for (const std::string args : {" -o " + dir_ + "/.png", " -o " + dir_ + "/o.png --exr " + dir_ + "/.exr"}) {
+    r = run(in + args);
+    EXPECT_EQ(r.code, 1) << args;
+    EXPECT_NE(r.err.find("only an extension"), std::string::npos) << r.err;
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/.png"));
+  EXPECT_FALSE(std::filesystem::exists(dir_ + "/o.png"));
 }
 
 TEST_F(MdtrenderCli, RendersWithJsonSummary) {

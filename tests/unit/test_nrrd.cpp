@@ -776,7 +776,8 @@ TEST(RawIo, RoundTripBothEndiansAndSizeChecks) {
   }
   write_bytes(dir + "/s.raw", std::vector<uint8_t>(35));
   std::vector<uint64_t> dims = {9, 4};
-  EXPECT_EQ(mdt::read_raw(dir + "/s.raw", SampleType::u8, dims).code(), Error::short_data);
+  // A size either side of the declared one is the same error: the caller's dims or type.
+  EXPECT_EQ(mdt::read_raw(dir + "/s.raw", SampleType::u8, dims).code(), Error::invalid_argument);
   write_bytes(dir + "/s.raw", std::vector<uint8_t>(37));
   EXPECT_EQ(mdt::read_raw(dir + "/s.raw", SampleType::u8, dims).code(), Error::invalid_argument);
   EXPECT_EQ(mdt::read_raw(dir + "/none.raw", SampleType::u8, dims).code(), Error::io_open);

@@ -108,7 +108,8 @@ struct TiffWriteOptions {
 // those of write_file_atomic.
 Status write_tiff(const Volume& v, const std::string& path, const TiffWriteOptions& opt = {});
 
-// Headerless raw samples, x fastest. The file size must equal the declared size exactly.
+// Headerless raw samples, x fastest. The file size must equal the declared size exactly: a
+// file of any other size, smaller or larger, is invalid_argument (the dims or type are wrong).
 Result<Volume> read_raw(const std::string& path, SampleType type, std::span<const uint64_t> dims,
                         Endian endian = Endian::little, const VolumeLimits& limits = {});
 Status write_raw(const Volume& v, const std::string& path, Endian endian = Endian::little);
