@@ -15,6 +15,7 @@
 #include <string>
 
 #include "mdt/mdt.hpp"
+#include "peak_memory.hpp"
 
 namespace {
 
@@ -172,6 +173,7 @@ void register_all() {
         const auto& bytes = encoded(*p, 0.01, kConfigs[0]);
         if (bytes.empty()) { st.SkipWithError("encode failed"); return; }
         uint64_t drawn = 0;
+        mdt_bench::peak_reset();
         for (auto _ : st) {
           auto r = mdt::Reader::open_memory(bytes);
           if (!r) { st.SkipWithError(r.status().to_string().c_str()); return; }
@@ -184,6 +186,8 @@ void register_all() {
         }
         st.SetBytesProcessed(static_cast<int64_t>(st.iterations() * p->v.byte_size()));
         st.counters["nodes_drawn"] = static_cast<double>(drawn);
+        // Heap peak of a frame: the decoded pages are dropped as the walk leaves them.
+        st.counters["peak_MB"] = static_cast<double>(mdt_bench::peak_bytes()) / 1e6;
       })->Unit(benchmark::kMillisecond)->MinTime(1.0)->Repetitions(3)->ReportAggregatesOnly(true)->UseRealTime();
     }
   }

@@ -89,7 +89,8 @@ Result<File> open_regular_file(const std::string& path) {
 }
 
 Result<GzReader> GzReader::open(const std::string& path, const std::string& what) {
-  auto opened = open_regular_nowait(path);
+  uint64_t size = 0;
+  auto opened = open_regular_nowait(path, &size);
   if (!opened) return opened.status();
   gzFile gz = ::gzdopen(opened.value(), "rb");
   if (!gz) {
@@ -97,11 +98,20 @@ Result<GzReader> GzReader::open(const std::string& path, const std::string& what
     return {Error::io_open, "cannot open " + path + ": zlib could not start reading it"};
   }
   ::gzbuffer(gz, 1 << 17);
-  return GzReader(gz, what);
+  return GzReader(gz, what, size);
 }
 
-GzReader::GzReader(GzReader&& o) noexcept : gz_(o.gz_), what_(std::move(o.what_)) {
+GzReader::GzReader(GzReader&& o) noexcept : gz_(o.gz_), what_(std::move(o.what_)), file_size_(o.file_size_) {
   o.gz_ = nullptr;
+}
+
+std::optional<uint64_t> GzReader::plain_bytes_left() const {
+  gzFile gz = static_cast<gzFile>(gz_);
+  // gzdirect looks at the first bytes if nothing was read yet (it consumes none).
+  if (!gz || ::gzdirect(gz) != 1) return std::nullopt;
+  const z_off_t at = ::gztell(gz);
+  if (at < 0) return std::nullopt;
+  return file_size_ - std::min(file_size_, static_cast<uint64_t>(at));
 }
 
 GzReader::~GzReader() {

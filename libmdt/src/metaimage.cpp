@@ -63,6 +63,7 @@ struct Header {
   bool msb = false, compressed = false;
   int64_t header_size = 0;  // for a data file: bytes before the data (-1: the data end the file)
   std::string data_file;    // "LOCAL" or a file name
+  std::vector<double> element_size;  // ElementSize: the spacing where ElementSpacing is absent
   std::vector<std::pair<std::string, std::string>> extra;  // fields we do not interpret
 };
 
@@ -117,6 +118,14 @@ Result<Header> read_header(std::FILE* f, const std::string& what) {
     const auto eq = l.find('=');
     if (eq == std::string_view::npos) {
       if (line_no == 1) return Status{Error::parse_error, what + ": not a MetaImage header (no 'Key = Value' first line)"};
+      // Binary bytes where a field was due (a NUL, or a quarter of the bytes control codes):
+      // the samples began with no ElementDataFile line.
+      const auto controls = std::count_if(l.begin(), l.end(), [](char ch) {
+        const auto u = static_cast<unsigned char>(ch);
+        return (u < 0x20 && u != '\t' && u != '\r') || u == 0x7f;
+      });
+      if (l.find('\0') != std::string_view::npos || 4 * static_cast<std::size_t>(controls) >= l.size())
+        return parse_err(what, line_no, "binary data before any ElementDataFile line (the header must end with one)");
       return parse_err(what, line_no, "no '=' in '" + std::string(l.substr(0, 40)) + "'");
     }
     const std::string_view key = trim(l.substr(0, eq)), value = trim(l.substr(eq + 1));
@@ -194,8 +203,15 @@ Result<Header> read_header(std::FILE* f, const std::string& what) {
       h.data_file = std::string(value);
       if (h.data_file.empty()) return parse_err(what, line_no, "ElementDataFile is empty");
       break;
+    } else if (k == "elementsize") {
+      // The voxel's extent: MetaIO takes it as the spacing where ElementSpacing is not given.
+      if (!have_ndims) return parse_err(what, line_no, "ElementSize before NDims");
+      if (auto st = parse_numbers(what, line_no, key, value, static_cast<std::size_t>(h.ndims), h.element_size); !st)
+        return st;
+      for (double s : h.element_size)
+        if (!(s > 0)) return parse_err(what, line_no, "ElementSize values must be positive");
     } else if (k == "compresseddatasize" || k == "centerofrotation" || k == "anatomicalorientation" ||
-               k == "elementsize" || k == "elementmin" || k == "elementmax") {
+               k == "elementmin" || k == "elementmax") {
       // Derived or advisory: not kept (the writer derives what it writes).
     } else {
       if (key.empty() || key.find(":=") != std::string_view::npos) return parse_err(what, line_no, "bad key");
@@ -209,6 +225,7 @@ Result<Header> read_header(std::FILE* f, const std::string& what) {
       (!h.matrix.empty() && h.matrix.size() != n * n))
     return Status{Error::bound_violated, what + ": header fields disagree with NDims (a bug)"};
   if (!have_type) return Status{Error::parse_error, what + ": ElementType is required"};
+  if (h.spacing.empty()) h.spacing = h.element_size;
   return h;
 }
 
@@ -337,25 +354,38 @@ Result<Volume> read_metaimage(const std::string& path, const VolumeLimits& limit
   if (auto st = check_metadata(h.extra); !st) return Status{Error::parse_error, path + ": " + st.message()};
   v.set_metadata(h.extra);
 
-  const std::string what = lower(h.data_file) == "local" ? path : data_path(path, h.data_file);
+  const bool local = lower(h.data_file) == "local";
+  const std::string what = local ? path : data_path(path, h.data_file);
   File data;
   std::FILE* f = opened->get();
-  if (lower(h.data_file) != "local") {
+  // LOCAL data follows the header, which it may not overlap.
+  uint64_t data_start = 0;
+  if (local) {
+    const off_t at = ftello(f);
+    if (at < 0) return Status{Error::io_read, "cannot read " + what};
+    data_start = static_cast<uint64_t>(at);
+  } else {
     auto d = open_file(what);
     if (!d) return d.status();
     data = std::move(d.value());
     f = data.get();
-    if (h.header_size == -1 && !h.compressed) {
-      struct stat st{};
-      if (::fstat(::fileno(f), &st) != 0) return Status{Error::io_read, "cannot stat " + what};
-      const auto size = static_cast<uint64_t>(st.st_size);
-      if (size < v.byte_size())
-        return Status{Error::short_data, what + " holds " + std::to_string(size) + " bytes but " +
-                                             std::to_string(v.byte_size()) + " are expected"};
-      if (fseeko(f, static_cast<off_t>(size - v.byte_size()), SEEK_SET) != 0) return Status{Error::io_read, "cannot seek in " + what};
-    } else if (h.header_size > 0) {
-      if (fseeko(f, static_cast<off_t>(h.header_size), SEEK_SET) != 0) return Status{Error::io_read, "cannot seek in " + what};
-    }
+  }
+  // HeaderSize, as MetaIO reads it: the data start at that byte of the data file (for LOCAL,
+  // of the .mha itself), or for -1 end the file.
+  if (h.header_size == -1 && !h.compressed) {
+    struct stat st{};
+    if (::fstat(::fileno(f), &st) != 0) return Status{Error::io_read, "cannot stat " + what};
+    const auto size = static_cast<uint64_t>(st.st_size);
+    if (size < data_start + v.byte_size())
+      return Status{Error::short_data, what + " holds " + std::to_string(size - std::min(size, data_start)) + " data bytes" +
+                                           (local ? " after its header" : "") + " but " + std::to_string(v.byte_size()) +
+                                           " are expected"};
+    if (fseeko(f, static_cast<off_t>(size - v.byte_size()), SEEK_SET) != 0) return Status{Error::io_read, "cannot seek in " + what};
+  } else if (h.header_size > 0) {
+    if (static_cast<uint64_t>(h.header_size) < data_start)
+      return Status{Error::corrupt_data, what + ": HeaderSize " + std::to_string(h.header_size) +
+                                             " falls inside the header, which ends at byte " + std::to_string(data_start)};
+    if (fseeko(f, static_cast<off_t>(h.header_size), SEEK_SET) != 0) return Status{Error::io_read, "cannot seek in " + what};
   }
   if (h.compressed) {
     if (auto st = inflate_into(f, v.data(), v.byte_size(), what); !st) return st;

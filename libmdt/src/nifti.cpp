@@ -346,6 +346,33 @@ Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits) {
     return {Error::corrupt_data, path + ": vox_offset " + number(vox) + " lies inside the " + std::to_string(header_bytes) +
                                      "-byte header"};
 
+  // The data: after vox_offset in this file, or in the image file beside the header (name.img
+  // or name.img.gz), opened now so that a file too short for the declared samples is said
+  // before they are allocated (a 352-byte .nii declaring 32767 x 32767 x 8 took gigabytes).
+  std::optional<internal::GzReader> pair_data;
+  uint64_t before_data = static_cast<uint64_t>(vox) - (single ? header_bytes : 0);
+  if (!single) {
+    const std::string base = path.substr(0, path.size() - (ends_with(path, ".gz") ? 7 : 4));
+    std::string img = base + ".img";
+    std::error_code ec;
+    if (!fs::exists(img, ec) && fs::exists(base + ".img.gz", ec)) img = base + ".img.gz";
+    auto data = internal::GzReader::open(img, img);
+    if (!data) return data.status();
+    pair_data.emplace(std::move(data.value()));
+  }
+  internal::GzReader& data_in = single ? in : *pair_data;
+  {
+    uint64_t count = 1, need = 0;
+    bool overflow = false;
+    for (uint64_t n : dims) overflow = overflow || __builtin_mul_overflow(count, n, &count);
+    overflow = overflow || __builtin_mul_overflow(count, uint64_t{sample_size(tc->type)}, &need);
+    const auto left = data_in.plain_bytes_left();
+    if (!overflow && count <= limits.max_samples && left && (*left < before_data || *left - before_data < need))
+      return {Error::short_data, path + ": the " + std::to_string(count) + " " + sample_type_name(tc->type) + " samples need " +
+                                     std::to_string(need) + " bytes after vox_offset but the file holds " +
+                                     std::to_string(*left < before_data ? 0 : *left - before_data)};
+  }
+
   auto made = Volume::create(tc->type, dims, limits);
   if (!made) return made.status();
   Volume vol = std::move(made.value());
@@ -393,20 +420,8 @@ Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits) {
   vol.set_metadata(std::move(meta));
 
   const std::string part = "the " + std::to_string(vol.sample_count()) + " " + sample_type_name(vol.type()) + " samples";
-  if (single) {
-    if (auto st = in.skip(static_cast<uint64_t>(vox) - header_bytes, "the bytes before vox_offset"); !st) return st;
-    if (auto st = in.read(vol.data(), vol.byte_size(), part); !st) return st;
-  } else {
-    // The image file beside the header: name.img, or name.img.gz.
-    const std::string base = path.substr(0, path.size() - (ends_with(path, ".gz") ? 7 : 4));
-    std::string img = base + ".img";
-    std::error_code ec;
-    if (!fs::exists(img, ec) && fs::exists(base + ".img.gz", ec)) img = base + ".img.gz";
-    auto data = internal::GzReader::open(img, img);
-    if (!data) return data.status();
-    if (auto st = data->skip(static_cast<uint64_t>(vox), "the bytes before vox_offset"); !st) return st;
-    if (auto st = data->read(vol.data(), vol.byte_size(), part); !st) return st;
-  }
+  if (auto st = data_in.skip(before_data, "the bytes before vox_offset"); !st) return st;
+  if (auto st = data_in.read(vol.data(), vol.byte_size(), part); !st) return st;
   if (h.big != (std::endian::native == std::endian::big))
     internal::byte_swap_samples(vol.data(), vol.byte_size(), sample_size(vol.type()));
   return vol;

@@ -407,8 +407,17 @@ Result<bool> read_line(std::FILE* f, std::string& line, std::size_t line_no, con
   while ((c = std::fgetc(f)) != EOF) {
     any = true;
     if (c == '\n') break;
-    if (line.size() >= kMaxLineBytes)
+    if (line.size() >= kMaxLineBytes) {
+      // A comment of any length is skipped (the format sets no limit); other lines are kept
+      // and so bounded.
+      if (line[0] == '#') {
+        while ((c = std::fgetc(f)) != EOF && c != '\n') {}
+        line = "#";
+        if (std::ferror(f)) return {Error::io_read, "cannot read " + path};
+        return true;
+      }
       return parse_err(line_no, "line is longer than " + std::to_string(kMaxLineBytes) + " bytes");
+    }
     line += static_cast<char>(c);
   }
   if (std::ferror(f)) return {Error::io_read, "cannot read " + path};
@@ -421,6 +430,10 @@ Status parse_header(std::FILE* f, const std::string& path, Header& h) {
   auto first = read_line(f, line, 1, path);
   if (!first) return first.status();
   if (!first.value()) return parse_err(1, "empty file, expected the NRRD magic");
+  // A UTF-8 byte-order mark (an editor's) before the magic: name it, it is invisible when quoted.
+  if (line.compare(0, 3, "\xEF\xBB\xBF") == 0)
+    return parse_err(1, "the file starts with a UTF-8 byte-order mark before '" + line.substr(3, 32) +
+                            "' (a NRRD header is ASCII and starts with its magic: remove the mark)");
   if (line.size() != 8 || line.compare(0, 7, "NRRD000") != 0)
     return parse_err(1, "'" + line.substr(0, 32) + "' is not a NRRD magic (NRRD0001..NRRD0005)");
   if (line[7] < '1' || line[7] > '5')
@@ -704,6 +717,49 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
   if (h.byte_skip > 0 && static_cast<uint64_t>(h.byte_skip) > max_skip)
     return {Error::limit_exceeded, path + ": line " + std::to_string(h.byte_skip_line) + ": byte skip " +
                                        std::to_string(h.byte_skip) + " exceeds the limit of " + std::to_string(max_skip)};
+  File df;
+  std::FILE* f = hf.get();
+  std::string what = path;
+  if (!h.data_file.empty()) {
+    what = data_file_path(h, path);
+    // A header is untrusted: it must not point the reader at a FIFO or device that blocks,
+    // on open (hence no waiting there) or on read.
+    const int fd = internal::open_read_nowait(what);
+    if (fd < 0) return {Error::io_open, "cannot open data file " + what + " named by " + path + ": " + internal::errno_text(errno)};
+    struct stat st{};
+    if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+      ::close(fd);
+      return {Error::io_open, "data file " + what + " named by " + path + " is not a regular file"};
+    }
+    df.reset(::fdopen(fd, "rb"));
+    if (!df) {
+      const int err = errno;
+      ::close(fd);
+      return {Error::io_open, "cannot open data file " + what + " named by " + path + ": " + internal::errno_text(err)};
+    }
+    f = df.get();
+  }
+  if (auto st = skip_lines(f, h.line_skip, what); !st) return st;
+  // Raw data of a regular file: too few bytes for the declared samples is said before the
+  // volume is allocated (a 120-byte file declaring 512 x 512 x 1024 shorts took 530 MB first).
+  if (*h.encoding == Encoding::raw) {
+    uint64_t count = 1;
+    bool overflow = false;
+    for (uint64_t n : h.sizes) overflow = overflow || __builtin_mul_overflow(count, n, &count);
+    uint64_t need = 0;
+    overflow = overflow || __builtin_mul_overflow(count, uint64_t{sample_size(*h.type)}, &need);
+    struct stat fst{};
+    const off_t pos = ftello(f);
+    if (!overflow && count <= limits.max_samples && pos >= 0 && ::fstat(::fileno(f), &fst) == 0 && S_ISREG(fst.st_mode)) {
+      const auto size = static_cast<uint64_t>(fst.st_size), here = static_cast<uint64_t>(pos);
+      uint64_t avail = size > here ? size - here : 0;
+      if (h.byte_skip > 0) avail -= std::min(avail, static_cast<uint64_t>(h.byte_skip));
+      if (avail < need)
+        return {Error::short_data, what + " holds " + std::to_string(avail) + " data bytes but " + std::to_string(need) +
+                                       " are expected (" + std::to_string(count) + " " + sample_type_name(*h.type) +
+                                       " samples)"};
+    }
+  }
   // Limits are checked (by create) before the data are read or the volume allocated.
   auto vol = Volume::create(*h.type, h.sizes, limits);
   if (!vol) return Status(vol.code(), path + ": " + vol.status().message());
@@ -751,29 +807,6 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
     v.set_frame(std::move(fr));
   }
 
-  File df;
-  std::FILE* f = hf.get();
-  std::string what = path;
-  if (!h.data_file.empty()) {
-    what = data_file_path(h, path);
-    // A header is untrusted: it must not point the reader at a FIFO or device that blocks,
-    // on open (hence no waiting there) or on read.
-    const int fd = internal::open_read_nowait(what);
-    if (fd < 0) return {Error::io_open, "cannot open data file " + what + " named by " + path + ": " + internal::errno_text(errno)};
-    struct stat st{};
-    if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
-      ::close(fd);
-      return {Error::io_open, "data file " + what + " named by " + path + " is not a regular file"};
-    }
-    df.reset(::fdopen(fd, "rb"));
-    if (!df) {
-      const int err = errno;
-      ::close(fd);
-      return {Error::io_open, "cannot open data file " + what + " named by " + path + ": " + internal::errno_text(err)};
-    }
-    f = df.get();
-  }
-  if (auto st = skip_lines(f, h.line_skip, what); !st) return st;
   Status st = *h.encoding == Encoding::raw ? read_raw_data(f, h, v, what) : read_gzip_data(f, h, v, what);
   if (!st) return st;
   const Endian file_endian = h.endian.value_or(internal::host_endian());

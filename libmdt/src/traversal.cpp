@@ -235,7 +235,13 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
     uint64_t counted = 0;
     m.plan_by_dry_run(make_walker(max_depth, true, counted), nthreads);
   }
-  MDT_RETURN_IF_ERROR(run_pass(max_depth, false, drawn));
+  // The frame itself drops each page once its subtree is drawn (a depth-first walk never
+  // returns to it), unless the caller keeps the cache: a one-off frame then holds one page's
+  // samples and rebuilt tree at a time, not every page's (embryo 256^3, lossless: 290 MB of
+  // which Mesa 107 MB, pages the rest).
+  Walker frame = make_walker(max_depth, false, drawn);
+  frame.release_pages = !o.keep_page_cache;
+  MDT_RETURN_IF_ERROR(frame.run());
   ts.nodes_drawn = drawn;
   ts.bytes_read = m.stats.bytes_read - before.bytes_read;
   ts.pages_decoded = m.stats.pages_decoded - before.pages_decoded;

@@ -293,12 +293,12 @@ mdt::Result<std::vector<SweepLevel>> sweep(Renderer& renderer, mdt::Reader& read
       sw.progress(f);
     }
   };
-  if (auto st = render_file(renderer, reader, o, frame); !st) return st;  // cold; also a warm-up
+  if (auto st = render_file(renderer, reader, o, frame); !st) return st;  // cold (keeps no page)
   frame_done();
   const Image8 std8 = to_rgb8(frame.image);
 
-  // Probes and timed frames reuse the decoded pages (keep_page_cache): the threshold
-  // search and the warm frames cost traversal + drawing only, not re-decoding the file.
+  // Probes and timed frames reuse the decoded pages (keep_page_cache): after the first probe
+  // decodes them, the threshold search and the warm frames cost traversal + drawing only.
   o.traversal.keep_page_cache = true;
   struct Probe { int level; double rme2, mae; };
   std::map<double, Probe> probes;

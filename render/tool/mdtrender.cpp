@@ -384,10 +384,10 @@ int run_render(int argc, char** argv) {
       RenderOptions cal = s->opt;
       const int deep = std::max(1, s->reader.info().root_height - 2);
       cal.traversal.max_depth = s->opt.traversal.max_depth >= 0 ? std::min(deep, s->opt.traversal.max_depth) : deep;
-      cal.traversal.keep_page_cache = false;
+      // Untimed: decodes the pages the timed frames then reuse (keep_page_cache).
+      cal.traversal.keep_page_cache = true;
       auto r = render_file(*renderer, s->reader, cal);
       if (!r) return fail_on(c.input, r.status());
-      cal.traversal.keep_page_cache = true;
       auto time_at = [&](int depth, double& ms, double& nodes) -> mdt::Status {
         cal.traversal.max_depth = depth;
         std::vector<double> t;
@@ -415,9 +415,10 @@ int run_render(int argc, char** argv) {
       s->opt.traversal.time_budget_ms = std::max(budget - calibration_fixed_ms, 1e-9);
       s->opt.traversal.cost_per_node_ms = std::max(calibration_ms_per_node, 1e-12);
     }
-    // The first frame is cold (the page cache dropped first, whatever calibration decoded);
-    // with --frames the frames after it keep its pages, so they time traversal and drawing only,
-    // as the sweep does.
+    // The first frame is cold (the page cache dropped first, whatever calibration decoded, and
+    // each page once drawn); with --frames an untimed frame then decodes the pages again and
+    // keeps them, so the timed frames after it time traversal and drawing only, as the sweep
+    // does.
     s->opt.traversal.keep_page_cache = false;
     auto r = render_file(*renderer, s->reader, s->opt);
     if (!r) return fail_on(c.input, r.status());
@@ -428,6 +429,7 @@ int run_render(int argc, char** argv) {
       std::vector<double> ms;
       RenderResult f;
       s->opt.traversal.keep_page_cache = true;
+      if (auto st = render_file(*renderer, s->reader, s->opt, f); !st) return fail_on(c.input, st);  // warm-up
       for (int i = 0; i < frames; ++i) {
         if (auto st = render_file(*renderer, s->reader, s->opt, f); !st) return fail_on(c.input, st);
         ms.push_back(f.stats.render_ms);

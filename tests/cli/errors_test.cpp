@@ -6,7 +6,9 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstdint>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -189,6 +191,47 @@ TEST(CliErrors, OutOfMemoryIsOneLineFailure) {
     // The library reports it (the input named), not the tool's last-resort catch.
     EXPECT_NE(err.find(vol + ": limit_exceeded"), std::string::npos) << limit_kb << " kB: " << err;
     EXPECT_EQ(mdt_cli::list_dir(dir), before) << limit_kb;
+  }
+}
+
+// A tiny file declaring a huge volume (8 GiB of shorts, within the sample limit) is short_data
+// before anything is allocated: under a 1 GB address-space limit the tools said
+// "limit_exceeded: cannot allocate 8589934592 bytes" (and without one touched 530 MB for a
+// 512 MB declaration), for NRRD raw data (attached and detached) and uncompressed NIfTI.
+TEST(CliErrors, TinyFileDeclaringAHugeVolumeIsShortDataBeforeAllocating) {
+  MDT_SKIP_UNDER_ADDRESS_LIMIT_IF_ASAN();
+  const auto dir = mdt_test::temp_dir();
+  const std::string nrrd = "NRRD0004\ntype: ushort\ndimension: 3\nsizes: 2048 2048 1024\nendian: little\nencoding: raw\n";
+  mdt_cli::write_text(dir + "/a.nrrd", nrrd + "\n" + std::string(120, 'x'));
+  mdt_cli::write_text(dir + "/d.raw", std::string(120, 'x'));
+  mdt_cli::write_text(dir + "/d.nhdr", nrrd + "data file: d.raw\n");
+  // NIfTI-1, 348-byte header + 4 extension bytes, int16 2048 x 2048 x 1024, 120 data bytes.
+  std::string nii(352, '\0');
+  auto put = [&nii](std::size_t at, const void* p, std::size_t n) { std::memcpy(&nii[at], p, n); };
+  const int32_t hs = 348;
+  put(0, &hs, 4);
+  const int16_t dim[8] = {3, 2048, 2048, 1024, 1, 1, 1, 1};
+  put(40, dim, sizeof dim);
+  const int16_t datatype = 4, bitpix = 16;
+  put(70, &datatype, 2);
+  put(72, &bitpix, 2);
+  const float pixdim[8] = {1, 1, 1, 1, 1, 1, 1, 1}, vox = 352;
+  put(76, pixdim, sizeof pixdim);
+  put(108, &vox, 4);
+  put(344, "n+1\0", 4);
+  mdt_cli::write_text(dir + "/n.nii", nii + std::string(120, 'x'));
+  for (const std::string in : {"a.nrrd", "d.nhdr", "n.nii"}) {
+    const std::string tag = dir + "/.t";
+    const std::string cmd = "ulimit -v 1000000 && exec '" + mdt_cli::mdtcodec() + "' info '" + dir + "/" + in +
+                            "' </dev/null >'" + tag + ".out' 2>'" + tag + ".err'";
+    const int rc = std::system(cmd.c_str());
+    std::ifstream fe(tag + ".err");
+    const std::string err((std::istreambuf_iterator<char>(fe)), {});
+    ASSERT_TRUE(rc != -1 && WIFEXITED(rc)) << in;
+    EXPECT_EQ(WEXITSTATUS(rc), 2) << in << ": " << err;
+    EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << in << ": " << err;
+    EXPECT_NE(err.find("short_data"), std::string::npos) << in << ": " << err;
+    EXPECT_NE(err.find("8589934592"), std::string::npos) << in << ": " << err;  // the bytes expected
   }
 }
 

@@ -208,8 +208,11 @@ TEST_F(FileRenderTest, TraversalThreadsDrawTheSameNodesInTheSameOrder) {
         o.threads = t;
         auto rt = mdt::Reader::open_memory(f->bytes);
         ASSERT_TRUE(rt.is_ok());
-        for (bool warm : {false, true}) {  // warm: every page cached by the cold call
-          o.keep_page_cache = warm;
+        // A cold call (keep_page_cache false) keeps no page; the first warm call decodes them
+        // all again and keeps them; the second decodes none.
+        for (int pass = 0; pass < 3; ++pass) {
+          const bool warm = pass == 2;
+          o.keep_page_cache = pass > 0;
           std::vector<mdt::DrawNode> got;
           auto st = mdt::traverse(*rt, o, [&](const mdt::DrawNode& n) { got.push_back(n); });
           ASSERT_TRUE(st.is_ok()) << st.status().to_string();

@@ -359,7 +359,7 @@ TEST(Nifti, HostileHeadersFailWithNamedErrors) {
       {"voxnan", [](Nifti& h) { h.put<float>(108, std::nanf("")); }, 8, Error::corrupt_data, "vox_offset"},
       {"short", [](Nifti&) {}, 5, Error::short_data, "samples"},
       // Data far short of vox_offset: the count is of the whole gap (it named a 16 KiB chunk).
-      {"voxfar", [](Nifti& h) { h.put<float>(108, 20000.0f); }, 1000, Error::short_data, "of 19652 bytes are there"},
+      {"voxfar", [](Nifti& h) { h.put<float>(108, 20000.0f); }, 1000, Error::short_data, "need 8 bytes after vox_offset but the file holds 0"},
       {"magic", [](Nifti& h) { std::memcpy(h.b.data() + 344, "abc\0", 4); }, 8, Error::parse_error, "magic"},
       {"size", [](Nifti& h) { h.put<int32_t>(0, 1234); }, 8, Error::parse_error, "sizeof_hdr"},
       {"nifti2", [](Nifti& h) { h.put<int32_t>(0, 540); }, 300, Error::parse_error, "no NIfTI-2 magic"},
@@ -485,6 +485,62 @@ TEST(MetaImage, MhdWithDataFileHeaderSizeAndZlib) {
   auto c = mdt::read_volume(dir + "/c.mha");
   ASSERT_TRUE(c.is_ok()) << c.status().to_string();
   EXPECT_EQ(bytes_of(*c), data);
+}
+
+// HeaderSize in an .mha (LOCAL data) is read as MetaIO reads it: the byte of the file where
+// the data start, or -1 for data that end the file. The reader ignored it there and took the
+// bytes right after the header (7 bytes of junk read as samples, exit 0).
+TEST(MetaImage, MhaHonoursHeaderSizeLikeMetaIO) {
+  const auto dir = mdt_test::temp_dir();
+  const std::vector<uint8_t> data{10, 20, 30, 40, 50, 60};
+  const std::string fields = "NDims = 3\nDimSize = 1 2 3\nElementType = MET_UCHAR\n";
+  // -1: junk after the header, the samples last.
+  std::vector<uint8_t> junk{'g', 'a', 'r', 'b', 'a', 'g', 'e'};
+  junk.insert(junk.end(), data.begin(), data.end());
+  write_bytes(dir + "/m1.mha", text_then(fields + "HeaderSize = -1\nElementDataFile = LOCAL\n", junk));
+  auto a = mdt::read_volume(dir + "/m1.mha");
+  ASSERT_TRUE(a.is_ok()) << a.status().to_string();
+  EXPECT_EQ(bytes_of(*a), data);
+  // A byte offset from the start of the file, past the header.
+  const std::string head = "ObjectType = Image\n" + fields + "HeaderSize = 200\nElementDataFile = LOCAL\n";
+  std::vector<uint8_t> padded(200 - head.size(), 0);
+  padded.insert(padded.end(), data.begin(), data.end());
+  write_bytes(dir + "/m2.mha", text_then(head, padded));
+  auto b = mdt::read_volume(dir + "/m2.mha");
+  ASSERT_TRUE(b.is_ok()) << b.status().to_string();
+  EXPECT_EQ(bytes_of(*b), data);
+  // An offset inside the header, or -1 with fewer bytes after the header than the samples.
+  write_bytes(dir + "/m3.mha", text_then(fields + "HeaderSize = 10\nElementDataFile = LOCAL\n", data));
+  auto c = mdt::read_volume(dir + "/m3.mha");
+  EXPECT_EQ(c.code(), Error::corrupt_data);
+  EXPECT_NE(c.status().message().find("inside the header"), std::string::npos) << c.status().message();
+  write_bytes(dir + "/m4.mha", text_then(fields + "HeaderSize = -1\nElementDataFile = LOCAL\n", {1, 2, 3}));
+  auto d = mdt::read_volume(dir + "/m4.mha");
+  EXPECT_EQ(d.code(), Error::short_data) << d.status().to_string();
+}
+
+// ElementSize is the spacing where ElementSpacing is absent (MetaIO); ElementSpacing wins.
+// A header whose ElementDataFile line is missing says so, not "no '=' in <sample bytes>".
+TEST(MetaImage, ElementSizeIsTheSpacingWithoutElementSpacing) {
+  const auto dir = mdt_test::temp_dir();
+  const std::vector<uint8_t> data{10, 20, 30, 40, 50, 60};
+  const std::string fields = "NDims = 3\nDimSize = 1 2 3\nElementType = MET_UCHAR\n";
+  write_bytes(dir + "/s.mha", text_then(fields + "ElementSize = 0.5 0.75 2\nElementDataFile = LOCAL\n", data));
+  auto a = mdt::read_volume(dir + "/s.mha");
+  ASSERT_TRUE(a.is_ok()) << a.status().to_string();
+  EXPECT_EQ(a->spacing(), (std::vector<double>{0.5, 0.75, 2}));
+  write_bytes(dir + "/t.mha",
+              text_then(fields + "ElementSpacing = 1 1.5 3\nElementSize = 0.5 0.75 2\nElementDataFile = LOCAL\n", data));
+  auto b = mdt::read_volume(dir + "/t.mha");
+  ASSERT_TRUE(b.is_ok()) << b.status().to_string();
+  EXPECT_EQ(b->spacing(), (std::vector<double>{1, 1.5, 3}));
+  write_bytes(dir + "/u.mha", text_then(fields + "ElementSize = 0 1 1\nElementDataFile = LOCAL\n", data));
+  EXPECT_EQ(mdt::read_volume(dir + "/u.mha").code(), Error::parse_error);
+  write_bytes(dir + "/v.mha", text_then(fields, {0x00, 0x80, 0xb1, 0x0a, 0x01}));
+  auto c = mdt::read_volume(dir + "/v.mha");
+  EXPECT_EQ(c.code(), Error::parse_error);
+  EXPECT_NE(c.status().message().find("binary data before any ElementDataFile line"), std::string::npos)
+      << c.status().message();
 }
 
 TEST(MetaImage, EveryTypeRoundTripsWithItsFrame) {

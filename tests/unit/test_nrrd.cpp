@@ -601,6 +601,9 @@ TEST(NrrdRead, MalformedHeadersGiveExactErrors) {
       {"spacings count", header("uchar", "4 4", 2, "spacings: 1\nencoding: raw\n\n"), Error::parse_error,
        "line 5: spacings has 1 values but dimension is 2"},
       {"bad magic", "NRRX0004\ntype: uchar\n", Error::parse_error, "line 1:"},
+      // An editor's byte-order mark is named (quoted, it is invisible: "'NRRD0004' is not a magic").
+      {"byte-order mark", "\xEF\xBB\xBFNRRD0004\ntype: uchar\n", Error::parse_error,
+       "line 1: the file starts with a UTF-8 byte-order mark before 'NRRD0004'"},
       {"empty", "", Error::parse_error, "line 1:"},
       {"future version", "NRRD0009\ntype: uchar\n", Error::unsupported, "line 1:"},
       {"no type", "NRRD0004\ndimension: 1\nsizes: 4\nencoding: raw\n\n", Error::parse_error, "no 'type'"},
@@ -680,6 +683,21 @@ TEST(NrrdRead, MalformedHeadersGiveExactErrors) {
     EXPECT_NE(r.status().message().find(c.message_part), std::string::npos)
         << c.name << ": '" << r.status().message() << "' lacks '" << c.message_part << "'";
   }
+}
+
+// A comment line has no length limit (the format sets none); other lines stay bounded.
+TEST(NrrdRead, CommentsOfAnyLengthAreSkipped) {
+  const auto dir = mdt_test::temp_dir();
+  const std::string comment = "# " + std::string(200000, 'c') + "\n";
+  std::string text = "NRRD0004\n" + comment + "type: uchar\ndimension: 1\nsizes: 3\n" + comment + "encoding: raw\n\n";
+  text += std::string("\x01\x02\x03", 3);
+  write_text(dir + "/c.nrrd", text);
+  auto v = mdt::read_nrrd(dir + "/c.nrrd");
+  ASSERT_TRUE(v.is_ok()) << v.status().to_string();
+  EXPECT_EQ(bytes_of(*v), (std::vector<uint8_t>{1, 2, 3}));
+  write_text(dir + "/k.nrrd", "NRRD0004\ntype: uchar\ndimension: 1\nsizes: 3\nencoding: raw\ncontent: " +
+                                  std::string(200000, 'k') + "\n\n\x01\x02\x03");
+  EXPECT_EQ(mdt::read_nrrd(dir + "/k.nrrd").code(), Error::parse_error);
 }
 
 TEST(NrrdRead, ShortDataSaysExpectedAndFound) {

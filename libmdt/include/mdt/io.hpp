@@ -60,13 +60,16 @@ Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits = 
 Status write_nifti(const Volume& v, const std::string& path);
 
 // MetaImage (ITK MetaIO: .mha with ElementDataFile = LOCAL, .mhd naming a data file beside
-// it; HeaderSize honoured, -1 = the data end the file): ElementType MET_UCHAR, MET_CHAR,
+// it; HeaderSize honoured as MetaIO does, for LOCAL data too: the byte of the file where the
+// data start, -1 = the data end the file): ElementType MET_UCHAR, MET_CHAR,
 // MET_USHORT, MET_SHORT, MET_UINT, MET_INT, MET_FLOAT, MET_DOUBLE, one channel, binary,
 // either byte order, raw or zlib CompressedData. Offset and TransformMatrix (row j: axis j's
-// direction; aliases Origin, Position, Rotation, Orientation) with ElementSpacing give
+// direction; aliases Origin, Position, Rotation, Orientation) with ElementSpacing (without
+// it, ElementSize, as MetaIO) give
 // Volume::frame() (3-D: "left-posterior-superior", ITK's world space; otherwise an unnamed
 // space of the volume's rank); fields it does not interpret (Modality, Comment, ...) become
-// metadata. Errors: io_open, parse_error (malformed or missing field, named with its line),
+// metadata, but for the derived ones it drops (CompressedDataSize, ElementMin, ElementMax,
+// CenterOfRotation, AnatomicalOrientation). Errors: io_open, parse_error (malformed or missing field, named with its line),
 // unsupported (LIST or numbered data files, ASCII data, other element types, several
 // channels), corrupt_data (damaged compressed data), short_data, limit_exceeded.
 Result<Volume> read_metaimage(const std::string& path, const VolumeLimits& limits = {});

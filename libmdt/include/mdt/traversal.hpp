@@ -71,11 +71,13 @@ struct TraversalOptions {
   // Zero vector = plain index order.
   std::array<double, 3> view_dir{0, 0, 0};
   // Keep the reader's decoded pages from earlier calls (and add this call's to them).
-  // false (default): the page cache is dropped first, so bytes_read / pages_decoded count
-  // everything this frame needs and memory stays bounded by one frame's pages. true: pages
-  // decoded by previous traversals are reused (a warm frame of an interactive viewer);
-  // bytes_read / pages_decoded then count only pages not cached yet, and the cache keeps
-  // every page decoded so far until a call with keep_page_cache = false.
+  // false (default): the page cache is dropped first, and each page again once the walk has
+  // left it, so bytes_read / pages_decoded count everything this frame needs, memory holds
+  // one page's samples and rebuilt tree at a time, and nothing stays cached after the call.
+  // true: pages decoded by previous traversals are reused (a warm frame of an interactive
+  // viewer) and this call's are kept; bytes_read / pages_decoded then count only pages not
+  // cached yet, and the cache keeps every page decoded so far until a call with
+  // keep_page_cache = false. (A viewer passes true from its first frame on.)
   bool keep_page_cache = false;
   // Threads for the page decodes (as DecodeOptions::threads: 1 = the calling thread only,
   // 0 = one per hardware thread). A first pass over the stored records lists the pages whose

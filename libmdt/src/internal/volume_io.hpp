@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -63,14 +64,18 @@ class GzReader {
   // damaged gzip stream; io_read on a read error.
   Status read(uint8_t* dst, uint64_t n, const std::string& part) { return read_part(dst, n, part, 0, n); }
   Status skip(uint64_t n, const std::string& part);  // reads and drops n bytes
+  // The bytes left in a file that is not gzip data (zlib reads it as it is), to check a
+  // declared size before allocating for it; nullopt for gzip data (its size is unknown).
+  std::optional<uint64_t> plain_bytes_left() const;
 
  private:
-  GzReader(void* gz, std::string what) : gz_(gz), what_(std::move(what)) {}
+  GzReader(void* gz, std::string what, uint64_t file_size) : gz_(gz), what_(std::move(what)), file_size_(file_size) {}
   // read() of bytes [before, before + n) of a part of `total` bytes (skip's chunks): a short
   // part says how many of the total were there.
   Status read_part(uint8_t* dst, uint64_t n, const std::string& part, uint64_t before, uint64_t total);
   void* gz_ = nullptr;  // gzFile
   std::string what_;
+  uint64_t file_size_ = 0;
 };
 
 // write_file_atomic in two steps, so that a writer of two files (a detached NRRD header and
