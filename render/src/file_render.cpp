@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <ctime>
+#include <limits>
 #include <map>
 
 #include "mdt/tree.hpp"
@@ -179,14 +180,25 @@ mdt::Result<Camera> camera_for_file(const mdt::FileInfo& info, const RenderOptio
 }
 
 TransferFunction default_tf_for_file(const mdt::FileInfo& info, const mdt::TraversalOptions& t) {
-  double diag2 = 0;
+  // The extent the opacity is scaled to: the imaged diagonal (the same for any region, so a
+  // region looks as it does in the whole), but at most 4x the thinnest drawn extent. A 2-D
+  // image, a slice or a thin slab is then drawn nearly opaque instead of nearly black (a
+  // 256^2 image, 1 unit thick against a diagonal of 362, reached 4 % opacity at its maximum).
+  double diag2 = 0, thinnest = std::numeric_limits<double>::infinity();
   for (int m = 0; m < 3; ++m) {
     const int a = t.imaged_axes[static_cast<std::size_t>(m)];
-    if (a < 0 || a >= info.rank) continue;
-    const double e = static_cast<double>(info.dims[static_cast<std::size_t>(a)]) * spacing_of(info, a);
+    if (a < 0 || a >= info.rank) {  // a missing axis: drawn 1 unit thick
+      thinnest = std::min(thinnest, 1.0);
+      continue;
+    }
+    const auto ua = static_cast<std::size_t>(a);
+    const double sp = spacing_of(info, a);
+    const double e = static_cast<double>(info.dims[ua]) * sp;
     diag2 += e * e;
+    const bool in_region = t.region && ua < t.region->lo.size() && t.region->hi[ua] > t.region->lo[ua];
+    thinnest = std::min(thinnest, in_region ? static_cast<double>(t.region->hi[ua] - t.region->lo[ua]) * sp : e);
   }
-  return TransferFunction::default_for(info.min, info.max, std::sqrt(diag2));
+  return TransferFunction::default_for(info.min, info.max, std::min(std::sqrt(diag2), 4 * thinnest));
 }
 
 mdt::Result<RenderResult> render_file(Renderer& renderer, mdt::Reader& reader, const RenderOptions& opt) {

@@ -120,6 +120,34 @@ TEST_F(FileRenderTest, StandardImageMatchesDenseGrid) {
   }
 }
 
+// The default transfer function's opacity scale: the imaged diagonal, or 4x the thinnest
+// drawn extent where smaller. A cube and a region of an eighth of it keep the diagonal (a
+// region looks as in the whole); a 2-D image or a one-sample slab gets 16 / 4 at its maximum,
+// so it is drawn nearly opaque: the 2-D image's brightest pixel was 50 of 255 with the
+// diagonal alone, now above 200.
+TEST_F(FileRenderTest, DefaultTransferFunctionOpacityFollowsTheThinnestExtent) {
+  const auto cube = encode(synth(mdt::SynthKind::blobs, {16, 16, 16}), mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(cube);
+  const mdt::FileInfo& ci = cube->reader.info();
+  auto tau_max = [](const mdt::FileInfo& info, const mdt::TraversalOptions& t) {
+    return default_tf_for_file(info, t)(info.max).tau;
+  };
+  mdt::TraversalOptions t;
+  EXPECT_FLOAT_EQ(tau_max(ci, t), static_cast<float>(16 / std::sqrt(3.0 * 16 * 16)));
+  t.region = mdt::Region{{0, 8, 0}, {8, 16, 8}};
+  EXPECT_FLOAT_EQ(tau_max(ci, t), static_cast<float>(16 / std::sqrt(3.0 * 16 * 16)));
+  t.region = mdt::Region{{0, 0, 5}, {16, 16, 6}};  // one z sample
+  EXPECT_FLOAT_EQ(tau_max(ci, t), 4.0f);
+  const auto flat = encode(synth(mdt::SynthKind::blobs, {64, 64}), mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(flat);
+  EXPECT_FLOAT_EQ(tau_max(flat->reader.info(), mdt::TraversalOptions{}), 4.0f);
+  const auto r = render(flat->reader, options(128, 30, 20));
+  float brightest = 0;
+  for (std::size_t i = 0; i + 3 < r.image.rgba.size(); i += 4)
+    brightest = std::max({brightest, r.image.rgba[i], r.image.rgba[i + 1], r.image.rgba[i + 2]});
+  EXPECT_GT(brightest, 200.0f / 255.0f);
+}
+
 // mdt::traverse hands nodes back to front for views in all 8 octants (mixed node sizes).
 TEST_F(FileRenderTest, TraverseOrderIsBackToFrontInAllOctants) {
   const auto v = synth(mdt::SynthKind::blobs, {14, 12, 10});
