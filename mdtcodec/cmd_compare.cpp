@@ -23,7 +23,17 @@ int run_compare(const CompareArgs& args) {
   if (!vb) return fail(args.b, vb.status());
   const mdt::Volume& A = va.value();
   const mdt::Volume& B = vb.value();
-  if (A.dims() != B.dims())
+  // Trailing axes of extent 1 hold no samples of their own (x runs fastest): a time step
+  // decoded as a one-step region (128x128x128x1) is the same array as the step decoded as a
+  // slice (128x128x128).
+  auto core = [](std::vector<uint64_t> d) {
+    while (d.size() > 1 && d.back() == 1) d.pop_back();
+    return d;
+  };
+  if (A.dims() != B.dims() && core(A.dims()) == core(B.dims()))
+    note(1, "note: dims " + dims_string(B.dims()) + " and " + dims_string(A.dims()) +
+                " differ only by trailing axes of extent 1: compared as the same samples");
+  else if (A.dims() != B.dims())
     return fail(args.b,
                 mdt::Status(mdt::Error::invalid_argument, "dims " + dims_string(B.dims()) +
                                                               " differ from " + args.a + "'s " +

@@ -1,4 +1,5 @@
 // mdtcodec compress IN OUT.mdt: prune the BON tree of a volume (paper §5) and write .mdt.
+#include <cmath>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -102,7 +103,7 @@ int run_compress(const CompressArgs& a) {
   if (!ip) return fail("--inner-product", ip.status(), kExitUsage);
   auto q = parse_norm(a.norm);
   if (!q) return fail("--norm", q.status(), kExitUsage);
-  if (!(a.error >= 0)) return usage_error("--error", "must be >= 0");
+  if (!(a.error >= 0) || !std::isfinite(a.error)) return usage_error("--error", "must be a finite number >= 0 (0 = lossless)");
   if (a.max_depth < -1) return usage_error("--max-depth", "must be >= 0 or -1 (no limit)");
   // NaN passes CLI11's range check (every comparison with it is false).
   if (!(a.page_budget >= 0 && a.page_budget <= 1000)) return usage_error("--page-budget", "must be a percentage 0..1000");
@@ -143,6 +144,7 @@ int run_compress(const CompressArgs& a) {
   if (kind_of(a.in) == FileKind::mdt)
     return usage_error(a.in, "is an .mdt file: compress reads a volume (decompress it first to encode it again)");
   if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);
+  if (auto s = check_output_path(a.out); !s) return fail(a.out, s);
   // An .mdt file under a volume's name is a swapped or mistyped argument, and would pass for a
   // volume later.
   if (kind_of(a.out) == FileKind::volume || kind_of(a.out) == FileKind::raw)

@@ -54,6 +54,7 @@ int run_decompress(const DecompressArgs& a) {
   if (a.endian == "big" && kind_of(a.out) != FileKind::raw)
     return usage_error("--endian", "applies to .raw outputs; volume files are little-endian and say so in their header");
   if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);
+  if (auto s = check_output_path(a.out); !s) return fail(a.out, s);
   auto reader = mdt::Reader::open(a.in);
   if (!reader) return fail(a.in, reader.status());
   const mdt::FileInfo& info = reader->info();
@@ -70,6 +71,13 @@ int run_decompress(const DecompressArgs& a) {
     note(1, "note: " + notes.back());
   }
   opt.max_depth = a.max_depth;
+  // A depth limit above the samples cuts wherever it reaches, whatever the error there: the
+  // output's error is then not the bound's (blobs4d at --max-depth 2: 4.8 sigma for 0.5).
+  if (a.max_depth >= 0 && a.max_depth < info.root_height) {
+    notes.push_back("--max-depth " + std::to_string(a.max_depth) + " cuts the tree at that depth whatever the error " +
+                    "there: the bound " + fmt(delivered) + " holds only where the depth limit did not stop the decode");
+    note(1, "note: " + notes.back());
+  }
   opt.threads = a.threads;
   if (!a.region.empty()) {
     auto region = mdt::Region::parse(a.region, info.dims);

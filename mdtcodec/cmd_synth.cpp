@@ -28,6 +28,7 @@ int run_synth(const SynthArgs& a) {
   const auto type = mdt::parse_sample_type(a.type);
   if (!type) return usage_error("--type", "unknown sample type '" + a.type + "'");
   if (const std::string why = output_volume_problem(a.out); !why.empty()) return usage_error(a.out, why);
+  if (auto s = check_output_path(a.out); !s) return fail(a.out, s);
   if (auto s = check_output_options(a.out, a.gzip); !s) return fail(a.gzip ? "--gzip" : a.out, s, kExitUsage);
   // An option the kind does not use is said, not silently dropped.
   if (given(a.seed_opt) && !mdt::synth_kind_is_seeded(*kind))

@@ -250,6 +250,19 @@ mdt::Status check_distinct(const std::string& in, const std::string& out) {
   return {};
 }
 
+mdt::Status check_output_path(const std::string& out) {
+  std::error_code ec;
+  const auto st = fs::status(out, ec);
+  if (fs::exists(st) && fs::is_directory(st)) return {mdt::Error::io_write, "is a directory"};
+  if (fs::exists(st) && !fs::is_regular_file(st)) return {mdt::Error::io_write, "not a regular file"};
+  fs::path dir = fs::path(out).parent_path();
+  if (dir.empty()) dir = ".";
+  if (!fs::is_directory(dir, ec))
+    return {mdt::Error::io_write,
+            fs::exists(dir, ec) ? dir.string() + " is not a directory" : "no such directory " + dir.string()};
+  return {};
+}
+
 // ---- Option values ---------------------------------------------------------------------
 
 mdt::Result<double> parse_norm(const std::string& text) {

@@ -109,6 +109,10 @@ uint64_t input_size_hint(const std::string& path);
 // detached data file of either one (the .raw beside a .nhdr, or the file the input's
 // header names in 'data file').
 mdt::Status check_distinct(const std::string& in, const std::string& out);
+// io_write when `out` cannot be written at all: its directory is missing or not a directory,
+// or `out` is a directory or another non-regular file. Checked before the work, which could
+// take minutes, rather than when the output is written.
+mdt::Status check_output_path(const std::string& out);
 
 // ---- Option values -------------------------------------------------------------------------
 

@@ -365,9 +365,35 @@ int run_render(int argc, char** argv) {
       throw UsageError{"--exr: " + out_exr + " is only an extension: give it a name before .exr (out.exr)"};
     if (ext(out_png) != ".png") throw UsageError{"--output: " + out_png + " must end in .png (the image is a PNG)"};
     if (!out_exr.empty() && ext(out_exr) != ".exr") throw UsageError{"--exr: " + out_exr + " must end in .exr"};
+    // An output that cannot be written is said before the render (minutes at error 0 on a
+    // large file), and again before writing (the directory may go meanwhile).
+    mdt::Status bad_status;
+    auto unwritable_output = [&]() -> std::vector<const std::string*> {
+      for (const std::string* p : {&out_png, &out_exr}) {
+        if (p->empty()) continue;
+        std::error_code ec;
+        const auto st = std::filesystem::status(*p, ec);
+        if (std::filesystem::exists(st) && !std::filesystem::is_regular_file(st)) {
+          bad_status = mdt::Status(mdt::Error::io_write, "not a regular file");
+          return {p};
+        }
+        std::filesystem::path dir = std::filesystem::path(*p).parent_path();
+        if (dir.empty()) dir = ".";
+        if (!std::filesystem::is_directory(dir, ec)) {
+          bad_status = mdt::Status(mdt::Error::io_write, std::filesystem::exists(dir, ec) ? dir.string() + " is not a directory"
+                                                                                          : "no such directory " + dir.string());
+          return {p};
+        }
+      }
+      return {};
+    };
+    if (auto bad = unwritable_output(); !bad.empty()) return fail_on(*bad.front(), bad_status);
     std::string subject;
     auto s = setup(c, subject);
     if (!s) return fail_on(subject, s.status());
+    // What opening the file read (header, section table, top records, page index): part of
+    // what the frame needs, counted as mdtcodec decompress counts it.
+    const uint64_t open_bytes = s->reader.stats().bytes_read;
     s->opt.traversal.error = error;
     auto renderer = Renderer::create();
     if (!renderer) return fail(renderer.status().to_string());
@@ -381,8 +407,22 @@ int run_render(int argc, char** argv) {
       // shallow a depth. The traversal then spends the budget less the fixed part on nodes.
       // Deeper nodes are smaller and cost less each, so the estimate errs on the safe side for
       // the levels below the calibrated ones (HeadMRVolume's finest level: 3.6x its real cost).
+      // The calibration depths stay moderate whatever the volume's size: at most about 2^15
+      // nodes (depth 5 with three imaged axes; root height - 2, as before, on smaller trees).
+      // Two below the root of a 512^3 tree drew 2 million nodes per calibration frame, seven
+      // of them, and kept every page they decoded: 19 s and 1.2 GB for a 500 ms budget.
       RenderOptions cal = s->opt;
-      const int deep = std::max(1, s->reader.info().root_height - 2);
+      const mdt::FileInfo& fi = s->reader.info();
+      int imaged = 0;
+      for (int a : cal.traversal.imaged_axes) {
+        if (a < 0 || a >= fi.rank) continue;
+        const auto ua = static_cast<std::size_t>(a);
+        const uint64_t extent = cal.traversal.region && ua < cal.traversal.region->lo.size()
+                                    ? cal.traversal.region->hi[ua] - cal.traversal.region->lo[ua]
+                                    : fi.dims[ua];
+        imaged += extent > 1;
+      }
+      const int deep = std::max(1, std::min(fi.root_height - 2, 15 / std::max(1, imaged)));
       cal.traversal.max_depth = s->opt.traversal.max_depth >= 0 ? std::min(deep, s->opt.traversal.max_depth) : deep;
       // Untimed: decodes the pages the timed frames then reuse (keep_page_cache).
       cal.traversal.keep_page_cache = true;
@@ -423,6 +463,7 @@ int run_render(int argc, char** argv) {
     auto r = render_file(*renderer, s->reader, s->opt);
     if (!r) return fail_on(c.input, r.status());
     const double cold_ms = r->stats.render_ms;
+    r->stats.bytes_read += open_bytes;
     const uint64_t cold_bytes = r->stats.bytes_read, cold_pages = r->stats.pages_decoded;
     if (frames > 1) {
       // The image is the last frame's (identical: rendering is deterministic).
@@ -441,20 +482,28 @@ int run_render(int argc, char** argv) {
       r->stats = f.stats;
       r->image = std::move(f.image);
     }
+    // An empty image is written (it is the answer), but not silently (a constant volume has
+    // had its note already).
+    if (r->stats.frame.fragments == 0 && !c.quiet && s->reader.info().min != s->reader.info().max) {
+      const uint64_t drawn = r->stats.nodes_drawn;
+      if (drawn > 0 && r->stats.frame.boxes_transparent == drawn)
+        std::fprintf(stderr, "mdtrender: note: the image is empty: the transfer function makes %s %llu drawn "
+                             "box%s transparent%s\n",
+                     drawn == 1 ? "the" : "all", static_cast<unsigned long long>(drawn), drawn == 1 ? "" : "es",
+                     budget > 0 && r->stats.max_depth_used >= 0 && r->stats.max_depth_used <= 1
+                         ? " (the time budget allowed only the coarsest levels)" : "");
+      else if (drawn > 0)
+        std::fprintf(stderr, "mdtrender: note: the image is empty: no drawn box covers a pixel centre at %dx%d "
+                             "(a larger --size or --zoom shows them)\n",
+                     r->image.width, r->image.height);
+      else
+        std::fprintf(stderr, "mdtrender: note: the image is empty: no node was drawn (the region or clipping "
+                             "leaves nothing in view)\n");
+    }
     const Image8 img8 = alpha ? to_rgba8(r->image) : to_rgb8(r->image);
     // The PNG and the EXR are one output: check both paths before writing either, and take
     // a new PNG back when the EXR fails after all (an old PNG has been replaced by then).
-    for (const std::string* p : {&out_png, &out_exr}) {
-      if (p->empty()) continue;
-      std::error_code ec;
-      const auto st = std::filesystem::status(*p, ec);
-      if (std::filesystem::exists(st) && !std::filesystem::is_regular_file(st))
-        return fail_on(*p, mdt::Status(mdt::Error::io_write, "not a regular file"));
-      std::filesystem::path dir = std::filesystem::path(*p).parent_path();
-      if (dir.empty()) dir = ".";
-      if (!std::filesystem::is_directory(dir, ec))
-        return fail_on(*p, mdt::Status(mdt::Error::io_write, std::filesystem::exists(dir, ec) ? dir.string() + " is not a directory" : "no such directory " + dir.string()));
-    }
+    if (auto bad = unwritable_output(); !bad.empty()) return fail_on(*bad.front(), bad_status);
     std::error_code ec;
     const bool png_existed = std::filesystem::exists(out_png, ec);
     if (auto st = write_png(out_png, img8); !st) return fail_on(out_png, st);
@@ -579,6 +628,7 @@ int run_sweep(int argc, char** argv) {
     std::string subject;
     auto s = setup(c, subject);
     if (!s) return fail_on(subject, s.status());
+    const uint64_t open_bytes = s->reader.stats().bytes_read;  // counted in every level's reads
     auto renderer = Renderer::create();
     if (!renderer) return fail(renderer.status().to_string());
     renderer->set_opacity_mode(c.opacity == "per-vertex" ? OpacityMode::per_vertex : OpacityMode::per_fragment);
@@ -601,6 +651,7 @@ int run_sweep(int argc, char** argv) {
       std::fflush(stderr);
     }
     if (!levels) return fail_on(c.input, levels.status());
+    for (auto& l : *levels) l.bytes_read += open_bytes;
     if (c.json) {
       json j;
       j["input"] = c.input;

@@ -627,6 +627,15 @@ TEST(CliCodec, DecompressRegionAndSlice) {
       run(dir, {"decompress", dir + "/v.mdt", dir + "/s.raw", "--slice", "z=3", "--json"}));
   EXPECT_EQ(d["dims"], json({12, 12}));
   EXPECT_EQ(std::filesystem::file_size(dir + "/s.raw"), 12u * 12u * 4u);
+  // The same z step as a one-step region (12x12x1) and as a slice (12x12) compare as the same
+  // samples, with a note (compare refused them: "dims differ").
+  ASSERT_EQ(run(dir, {"decompress", dir + "/v.mdt", dir + "/z.nhdr", "--region", "0:12,0:12,3:4", "-q"}).status, 0);
+  ASSERT_EQ(run(dir, {"decompress", dir + "/v.mdt", dir + "/zs.nhdr", "--slice", "z=3", "-q"}).status, 0);
+  const auto same = run(dir, {"compare", dir + "/zs.nhdr", dir + "/z.nhdr", "--json"});
+  ASSERT_EQ(same.status, 0) << same.err;
+  EXPECT_TRUE(parse_json(same)["identical"].get<bool>());
+  EXPECT_NE(same.err.find("differ only by trailing axes of extent 1"), std::string::npos) << same.err;
+  EXPECT_EQ(run(dir, {"compare", dir + "/zs.nhdr", dir + "/r.nhdr"}).status, 2);  // 12x12 against 4x12x1
   const auto bad = run(dir, {"decompress", dir + "/v.mdt", dir + "/t.nhdr", "--slice", "z=12"});
   EXPECT_EQ(bad.status, 1);
   EXPECT_EQ(bad.err_lines().size(), 1u) << bad.err;
@@ -831,6 +840,18 @@ TEST(CliCodec, FinerDecodeIsNotedAndThresholdIsStoredAsRequested) {
   EXPECT_EQ(r.err.find("note:"), std::string::npos) << r.err;
   EXPECT_EQ(parse_json(r)["error"].get<double>(), 0.5);
   EXPECT_TRUE(parse_json(r)["notes"].empty());
+  // A depth limit above the samples breaks the bound where it cuts: said, with the measured
+  // error indeed above the bound (depth 1: the root's eight children); at the samples' depth
+  // (the root height) nothing is cut and nothing is said.
+  const int root_height = parse_json(run(dir, {"info", mdt, "--json"}))["root_height"].get<int>();
+  r = run(dir, {"decompress", mdt, dir + "/m.nhdr", "--error", "0.5", "--max-depth", "1", "--json"});
+  ASSERT_EQ(r.status, 0) << r.err;
+  ASSERT_EQ(parse_json(r)["notes"].size(), 1u) << r.out;
+  EXPECT_NE(parse_json(r)["notes"][0].get<std::string>().find("holds only where the depth limit did not stop"),
+            std::string::npos);
+  EXPECT_GT(parse_json(run(dir, {"compare", vol, dir + "/m.nhdr", "--json"}))["max_abs_error_sigma"].get<double>(), 0.5);
+  r = run(dir, {"decompress", mdt, dir + "/m.nhdr", "--max-depth", std::to_string(root_height), "--json"});
+  EXPECT_TRUE(parse_json(r)["notes"].empty()) << r.out;
   mdt_cli::write_text(dir + "/i.tf", "0 0\n1e9 1\n");
   ASSERT_EQ(run(dir, {"compress", vol, dir + "/w.mdt", "--error", "0.1", "--importance", dir + "/i.tf", "-q"}).status, 0);
   r = run(dir, {"info", dir + "/w.mdt"});

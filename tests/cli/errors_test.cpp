@@ -52,6 +52,24 @@ TEST(CliErrors, MissingInputIsOneLineNamingTheFile) {
   EXPECT_FALSE(mdt_cli::exists(dir + "/o.nhdr"));
 }
 
+// An output that cannot be written (its directory missing, or a directory itself) fails before
+// the work: compress, decompress and synth said "cannot create a temporary file" only after
+// encoding or decoding everything (seconds to minutes on a large volume).
+TEST(CliErrors, UnwritableOutputIsSaidBeforeTheWork) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir);
+  ASSERT_EQ(run(dir, {"compress", vol, dir + "/v.mdt", "-q"}).status, 0);
+  const std::string nodir = dir + "/nodir";
+  expect_failure(run(dir, {"compress", vol, nodir + "/o.mdt"}), nodir + "/o.mdt", "io_write: no such directory " + nodir);
+  expect_failure(run(dir, {"decompress", dir + "/v.mdt", nodir + "/o.nhdr"}), nodir + "/o.nhdr",
+                 "io_write: no such directory " + nodir);
+  expect_failure(run(dir, {"synth", "ramp", nodir + "/o.nhdr", "--size", "4"}), nodir + "/o.nhdr",
+                 "io_write: no such directory " + nodir);
+  std::filesystem::create_directory(dir + "/d.mdt");
+  expect_failure(run(dir, {"compress", vol, dir + "/d.mdt"}), dir + "/d.mdt", "io_write: is a directory");
+  EXPECT_FALSE(mdt_cli::exists(nodir));
+}
+
 TEST(CliErrors, MalformedNrrdHeader) {
   const auto dir = mdt_test::temp_dir();
   const std::string bad = dir + "/bad.nhdr";

@@ -79,6 +79,9 @@ TEST(CliUsage, BadOptionValuesNameTheOption) {
   expect_usage_error(run(dir, {"compress", vol, out, "--model", "cubic"}), "--model");
   expect_usage_error(run(dir, {"compress", vol, out, "--norm", "0.5"}), "--norm");
   expect_usage_error(run(dir, {"compress", vol, out, "--error=-1"}), "--error");
+  // NaN and infinity name the option and what it needs (inf was refused against the input).
+  expect_usage_error(run(dir, {"compress", vol, out, "--error", "nan"}), "--error: invalid_argument: must be a finite number");
+  expect_usage_error(run(dir, {"compress", vol, out, "--error", "inf"}), "--error: invalid_argument: must be a finite number");
   expect_usage_error(run(dir, {"compress", vol, out, "--cluster", "8"}), "--cluster");
   expect_usage_error(run(dir, {"compress", vol, out, "--max-depth", "-7"}), "--max-depth");
   // A region outside the volume (the synthetic one is 16 samples a side) names the axis.

@@ -82,6 +82,22 @@ TEST_F(MdtrenderCli, HelpAndUsage) {
     EXPECT_EQ(lines(r.err), 1) << r.err;
     EXPECT_NE(r.err.find("unknown option --bogus"), std::string::npos) << r.err;
   }
+  // An empty image is written with a note saying why: a transfer function that makes every
+  // box transparent, or an image too small to cover a pixel centre (both were silent).
+  {
+    const std::string tf = dir_ + "/clear.tf";
+    std::ofstream(tf) << "0 1 1 1 0\n1 1 1 1 0\n";
+    const std::string in8 = file(mdt::SynthKind::blobs, {8, 8, 8}, "e.mdt");
+    r = run(in8 + " -o " + dir_ + "/clear.png --tf " + tf);
+    EXPECT_EQ(r.code, 0) << r.err;
+    EXPECT_NE(r.err.find("note: the image is empty: the transfer function makes all"), std::string::npos) << r.err;
+    EXPECT_TRUE(std::filesystem::exists(dir_ + "/clear.png"));
+    r = run(in8 + " -o " + dir_ + "/thin.png --size 1x1000");
+    EXPECT_EQ(r.code, 0) << r.err;
+    EXPECT_NE(r.err.find("note: the image is empty: no drawn box covers a pixel centre at 1x1000"), std::string::npos)
+        << r.err;
+    EXPECT_TRUE(run(in8 + " -o " + dir_ + "/thin.png --size 1x1000 -q").err.empty());
+  }
   // A bare extension as an output name is a name left out (it would be a hidden file).
   const std::string in = file(mdt::SynthKind::blobs, {8, 8, 8}, "b.mdt");
   for (const std::string args : {" -o " + dir_ + "/.png", " -o " + dir_ + "/o.png --exr " + dir_ + "/.exr"}) {
@@ -102,6 +118,9 @@ TEST_F(MdtrenderCli, RendersWithJsonSummary) {
   for (const char* k : {"render_ms", "nodes_drawn", "bytes_read", "file_bytes", "fragments"}) EXPECT_TRUE(j.contains(k)) << k;
   EXPECT_GT(j["nodes_drawn"].get<int>(), 0);
   EXPECT_GT(j["fragments"].get<uint64_t>(), 0u);
+  // The whole view of a lossless file needs every byte of it, the open's header, tables and
+  // page index included, as mdtcodec decompress counts (they were left out).
+  EXPECT_EQ(j["bytes_read"].get<uint64_t>(), j["file_bytes"].get<uint64_t>()) << r.out;
   auto img = mdtrender::read_png_rgb(png);
   ASSERT_TRUE(img.is_ok());
   EXPECT_EQ(img->width, 64);
@@ -339,8 +358,10 @@ TEST_F(MdtrenderCli, SweepJson) {
       EXPECT_TRUE(e.contains(k)) << k;
     }
   }
-  // Coarser levels never draw more boxes than the standard image does.
+  // Coarser levels never draw more boxes than the standard image does; level 0 reads the
+  // whole file, the open's bytes included.
   EXPECT_LE(j["levels"][4]["nodes_drawn"].get<uint64_t>(), j["levels"][0]["nodes_drawn"].get<uint64_t>());
+  EXPECT_EQ(j["levels"][0]["bytes_read"].get<uint64_t>(), j["file_bytes"].get<uint64_t>()) << r.out;
 }
 
 // A constant volume renders to nothing, which is right, and says why (it was silent); a 4-D
