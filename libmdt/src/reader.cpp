@@ -1187,11 +1187,9 @@ Status uncovered_status(const FileInfo& info) {
 // The decoded samples against the header's statistics: a lossless file decodes to exactly
 // the Min and Max it declares, an L-infinity file within Error_Bound of them (spec §9). Checksums
 // cannot tell a forged record whose CRCs were recomputed (a leaf of 128 in a file of Max 12).
-Status range_status(const FileInfo& info, const Volume& v) {
-  if (info.bound_limited || v.sample_count() == 0) return Status::ok();
-  const bool exact = info.error == 0;
-  if (!exact && (!std::isinf(info.norm_q) || info.importance_weighted)) return Status::ok();
-  double lo = v.get(0), hi = lo;
+// The smallest and largest decoded sample of v (of a part of the volume), merged into lo, hi.
+void merge_range(const Volume& v, double& lo, double& hi) {
+  if (v.sample_count() == 0) return;
   dispatch_type(v.type(), [&]<class T>() {
     const T* p = v.as<T>();
     T a = p[0], b = p[0];
@@ -1199,9 +1197,15 @@ Status range_status(const FileInfo& info, const Volume& v) {
       a = std::min(a, p[i]);
       b = std::max(b, p[i]);
     }
-    lo = static_cast<double>(a);
-    hi = static_cast<double>(b);
+    lo = std::min(lo, static_cast<double>(a));
+    hi = std::max(hi, static_cast<double>(b));
   });
+}
+
+Status range_status(const FileInfo& info, double lo, double hi) {
+  if (info.bound_limited || !(lo <= hi)) return Status::ok();
+  const bool exact = info.error == 0;
+  if (!exact && (!std::isinf(info.norm_q) || info.importance_weighted)) return Status::ok();
   const double slack = exact ? 0.0 : info.eps * (1 + 1e-9) + 1e-12 * std::max(std::fabs(info.min), std::fabs(info.max));
   if (exact ? (lo == info.min && hi == info.max) : (lo >= info.min - slack && hi <= info.max + slack)) return Status::ok();
   char buf[240];
@@ -1213,24 +1217,60 @@ Status range_status(const FileInfo& info, const Volume& v) {
                   "header's Min %.17g and Max %.17g", lo, hi, info.eps, info.min, info.max);
   return {Error::corrupt_data, buf};
 }
+
+// Every page decoded, and the samples' range against the header. A volume of more than
+// kCheckSlabBytes is decoded in slabs of whole page rows along its last axis (each page once),
+// so verifying a file takes a slab's memory, not the volume's (512^3 f32: 533 MB before).
+constexpr uint64_t kCheckSlabBytes = uint64_t{64} << 20;
+
+Status check_reader(Reader& r) {
+  const FileInfo& info = r.info();
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  uint64_t count = 1;
+  for (uint64_t n : info.dims) count *= n;
+  const uint64_t bytes = count * sample_size(info.type);
+  const int j = info.rank - 1;
+  if (bytes <= kCheckSlabBytes || j < 0 || info.dims[static_cast<std::size_t>(j)] < 2) {
+    auto v = r.decode();
+    if (!v) return v.status();
+    merge_range(v.value(), lo, hi);
+  } else {
+    const auto uj = static_cast<std::size_t>(j);
+    const uint64_t extent = info.dims[uj], row_bytes = bytes / extent;
+    // Page rows along axis j: lattice cells [m 2^P - pad, (m + 1) 2^P - pad) (spec §3).
+    const uint64_t side = uint64_t{1} << std::min(info.page_height, 62);
+    const uint64_t pad = r.impl()->geom.pads()[uj] % side;
+    const uint64_t want = std::max<uint64_t>(1, kCheckSlabBytes / row_bytes);
+    DecodeOptions opt;
+    opt.region = Region{std::vector<uint64_t>(uj + 1, 0), info.dims};
+    for (uint64_t at = 0; at < extent;) {
+      // The page row boundary past `at`, then whole rows while the slab stays within `want`.
+      uint64_t end = (at + pad) / side * side + side - pad;
+      while (end < extent && end + side - at <= want) end += side;
+      end = std::min(end, extent);
+      opt.region->lo[uj] = at;
+      opt.region->hi[uj] = end;
+      auto v = r.decode(opt);
+      if (!v) return v.status();
+      merge_range(v.value(), lo, hi);
+      at = end;
+    }
+  }
+  MDT_RETURN_IF_ERROR(range_status(info, lo, hi));
+  return uncovered_status(info);
+}
 }  // namespace
 
 Status check_memory(std::span<const uint8_t> bytes, const DecodeLimits& limits) {
   auto r = Reader::open_memory(bytes, limits);
   if (!r) return r.status();
-  auto v = r->decode();
-  if (!v) return v.status();
-  MDT_RETURN_IF_ERROR(range_status(r->info(), v.value()));
-  return uncovered_status(r->info());
+  return check_reader(r.value());
 }
 
 Status check_file(const std::string& path, const DecodeLimits& limits) {
   auto r = Reader::open(path, limits);
   if (!r) return r.status();
-  auto v = r->decode();
-  if (!v) return v.status();
-  MDT_RETURN_IF_ERROR(range_status(r->info(), v.value()));
-  return uncovered_status(r->info());
+  return check_reader(r.value());
 }
 
 }  // namespace mdt

@@ -246,3 +246,29 @@ TEST(CorruptionForged, LeafOutsideTheHeaderRangeFailsCheck) {
 }
 
 }  // namespace
+
+// A volume over check's 64 MiB slab size is verified in slabs of whole page rows along its
+// last axis: every page is still decoded (damage in any third of the file is reported) and
+// the range check merges every slab (a lossless ramp's Min is in the first, its Max in the
+// last). check used to decode the whole volume at once (533 MB for 512^3 f32).
+TEST(CorruptionLarge, CheckVerifiesEveryPageInSlabs) {
+  mdt::SynthOptions so;
+  so.dims = {256, 256, 130};  // f64: 68 MB, over the slab size
+  so.type = mdt::SampleType::f64;
+  auto v = mdt::synthesize(mdt::SynthKind::ramp, so).value();
+  mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+  o.effort = mdt::Effort::fast;
+  o.page_height = 5;  // 5 page rows along z (with the centred tree's offset), several per slab
+  auto e = mdt::encode(v, o);
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  const std::vector<uint8_t>& good = e->bytes;
+  ASSERT_TRUE(mdt::check_memory(good).is_ok()) << mdt::check_memory(good).to_string();
+  const auto pages = mdt::Reader::open_memory(good)->page_stats();
+  ASSERT_GT(pages.size(), 8u);
+  for (double at : {0.3, 0.5, 0.7, 0.9}) {
+    std::vector<uint8_t> bad = good;
+    const std::size_t i = static_cast<std::size_t>(at * static_cast<double>(bad.size()));
+    bad[i] ^= 0x10;
+    EXPECT_FALSE(mdt::check_memory(bad).is_ok()) << "byte " << i << " of " << bad.size();
+  }
+}
