@@ -225,7 +225,9 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
     }
     max_depth = chosen;
   }
-  ts.max_depth_used = max_depth;
+  // A limit below the deepest nodes (the samples, at the root height) limits nothing: the
+  // deepest depth is reported, not the request (a request of 9 on a tree 8 deep said 9).
+  ts.max_depth_used = max_depth >= 0 ? std::min(max_depth, m.h.root_height) : max_depth;
   uint64_t drawn = 0;
   struct PlanReset {
     Reader::Impl& m;

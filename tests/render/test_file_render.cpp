@@ -194,6 +194,9 @@ TEST_F(FileRenderTest, LevelOfDetailDrawsFewerNodesAndReadsFewerBytes) {
   EXPECT_LT(shallow.stats.nodes_drawn, standard.stats.nodes_drawn);
   EXPECT_LT(shallow.stats.bytes_read, standard.stats.bytes_read);
   EXPECT_EQ(shallow.stats.max_depth_used, 2);
+  // A limit past the deepest nodes reports the root height (the samples' depth), not itself.
+  opt.traversal.max_depth = f->reader.info().root_height + 3;
+  EXPECT_EQ(render(f->reader, opt).stats.max_depth_used, f->reader.info().root_height);
 }
 
 // Page decodes on worker threads (TraversalOptions::threads) draw the same nodes in the same

@@ -92,7 +92,7 @@ struct TraversalStats {
   uint64_t nodes_drawn = 0;
   uint64_t bytes_read = 0;   // file bytes fetched during this traversal
   uint64_t pages_decoded = 0;
-  int max_depth_used = -1;   // the depth limit applied: max_depth, or the one time_budget_ms chose (the shallowest drawing its nodes)
+  int max_depth_used = -1;   // the depth limit applied: max_depth (at most the root height, the samples' depth), or the one time_budget_ms chose (the shallowest drawing its nodes)
 };
 
 // Visits the file's tree; calls draw(node) for each drawn node, back to front. Errors:
