@@ -257,11 +257,11 @@ Result<Volume> Volume::create(SampleType type, std::span<const uint64_t> dims,
   v.spacing_.assign(dims.size(), 1.0);
   v.count_ = count;
   try {
-    // Huge pages before the zero fill (the first touch): see advise_huge_pages.
+    // Zeroed by calloc, untouched (ZeroedAllocator); huge pages before the first touch, which
+    // is the caller's first write: see advise_huge_pages.
     const std::size_t bytes = static_cast<std::size_t>(count * ss);
-    v.bytes_.reserve(bytes);
+    v.bytes_.resize(bytes);
     detail::advise_huge_pages(v.bytes_.data(), bytes);
-    v.bytes_.assign(bytes, uint8_t{0});
   } catch (const std::bad_alloc&) {
     return {Error::limit_exceeded, "cannot allocate " + std::to_string(count * ss) + " bytes for " +
                                        std::to_string(count) + " samples"};

@@ -3,6 +3,7 @@
 // hand-computed frames; round trips of every sample type through the writers; hostile
 // headers with their error codes.
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 #include <zlib.h>
 
 #include <algorithm>
@@ -409,6 +410,25 @@ std::vector<uint8_t> text_then(const std::string& header, const std::vector<uint
   std::vector<uint8_t> out(header.begin(), header.end());
   out.insert(out.end(), data.begin(), data.end());
   return out;
+}
+
+// A gzipped file declaring a huge volume (8 GiB of int16) with a few bytes of data: its size is
+// unknown until inflated, so the volume is allocated first, but from untouched zeroed pages
+// (Volume's calloc storage): the read fails with short_data and the process's peak memory
+// grows by far less than the declaration (it zero-filled all 8 GiB first). Not under ASan,
+// whose allocator and shadow memory count differently.
+TEST(Nifti, GzipDeclaringAHugeVolumeCostsNoMemoryBeforeItsDataEnd) {
+  if (MDT_TEST_UNDER_ASAN) GTEST_SKIP() << "ASan's allocator and shadow memory distort the peak";
+  const auto dir = mdt_test::temp_dir();
+  Nifti h({2048, 2048, 1024}, 4, 16);
+  write_bytes(dir + "/huge.nii.gz", gzip(h.with(std::vector<uint8_t>(120, 7))));
+  rusage before{};
+  getrusage(RUSAGE_SELF, &before);
+  auto r = mdt::read_volume(dir + "/huge.nii.gz");
+  rusage after{};
+  getrusage(RUSAGE_SELF, &after);
+  EXPECT_EQ(r.code(), Error::short_data) << r.status().to_string();
+  EXPECT_LT(after.ru_maxrss - before.ru_maxrss, 256 * 1024) << "peak grew by " << (after.ru_maxrss - before.ru_maxrss) << " kB";
 }
 
 TEST(MetaImage, HandWrittenMhaWithTransformAndByteOrder) {

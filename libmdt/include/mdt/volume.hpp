@@ -5,6 +5,8 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <cstdlib>
+#include <new>
 #include <optional>
 #include <span>
 #include <string>
@@ -102,6 +104,29 @@ Status check_sample_info(const SampleInfo& s);
 // invalid_argument naming the first bad entry of Volume::metadata() (see there).
 Status check_metadata(const std::vector<std::pair<std::string, std::string>>& m);
 
+namespace detail {
+// Zeroed storage from calloc, whose value-initialisation is a no-op: a large volume's pages are
+// taken from the system untouched (calloc skips the memset of fresh pages) and cost memory only
+// once written, so a hostile header declaring gigabytes of gzip data costs next to nothing
+// before the data run out. Byte types only (calloc's zeros are their value-initialisation).
+template <class T>
+struct ZeroedAllocator {
+  using value_type = T;
+  ZeroedAllocator() noexcept = default;
+  template <class U> ZeroedAllocator(const ZeroedAllocator<U>&) noexcept {}
+  T* allocate(std::size_t n) {
+    void* p = std::calloc(n, sizeof(T));
+    if (p == nullptr) throw std::bad_alloc();
+    return static_cast<T*>(p);
+  }
+  void deallocate(T* p, std::size_t) noexcept { std::free(p); }
+  template <class U, class... A> void construct(U* p, A&&... a) {
+    if constexpr (sizeof...(A) != 0) ::new (static_cast<void*>(p)) U(std::forward<A>(a)...);
+  }
+  friend bool operator==(const ZeroedAllocator&, const ZeroedAllocator&) noexcept { return true; }
+};
+}  // namespace detail
+
 class Volume {
  public:
   Volume() = default;
@@ -164,7 +189,7 @@ class Volume {
   std::vector<AxisInfo> axes_;
   SampleInfo sample_info_;
   uint64_t count_ = 0;
-  std::vector<uint8_t> bytes_;
+  std::vector<uint8_t, detail::ZeroedAllocator<uint8_t>> bytes_;
 };
 
 // Population statistics over all samples, computed in one stable pass: 8- and 16-bit
