@@ -45,7 +45,7 @@ int main(int argc, char** argv) {
   }
   const std::string dir = argv[1];
   std::ostringstream valid_manifest, invalid_manifest;
-  valid_manifest << "# file fnv1a64-of-decoded-samples: FNV-1a 64 (offset basis cbf29ce484222325, prime 100000001b3) over the decoded samples' bytes, little-endian, x fastest\n";
+  valid_manifest << "# file fnv1a64-of-decoded-samples: FNV-1a 64 (offset basis cbf29ce484222325, prime 100000001b3) over the decoded samples' bytes, each sample at its Sample_Type width, little-endian, x fastest\n";
   for (const auto& c : mdt_conf::valid_cases()) {
     mdt::Volume v = synth(c.kind, c.dims, c.type);
     mdt_conf::apply_frame(c, v);
@@ -113,7 +113,7 @@ int main(int argc, char** argv) {
   row(96, 16, "Spacing[0..1] = 1.0, 1.0");
   row(160, 8, "Norm_Q = +inf");
   row(168, 16, "Error_Threshold = 0, Error_Bound = 0");
-  row(184, 32, "Sigma, Min = 1, Max = 9, Mean = 6.375 (102 / 16)");
+  row(184, 32, "Sigma = 2.4462982238476156 (the population standard deviation of the 16 samples), Min = 1, Max = 9, Mean = 6.375 (102 / 16)");
   row(216, 8, "Top_Node_Count = 1");
   row(224, 8, "Page_Count = 1");
   row(232, 8, "Section_Table_Offset = 256");
@@ -134,7 +134,7 @@ int main(int argc, char** argv) {
   md << "\n## TOP_NODES (§6.1): one zlib stream of the root record (height 2, the page root)\n\n";
   row(top_off, top_size,
       "zlib (level 9) of the 13-byte record: First_Child = 0 (page 0), Branch = 3 (splits x and y), Record_Flags = 0, "
-      "Importance = 255, Reserved = 0, Nodal_Error (f32), the mean rounded to u8");
+      "Importance = 255, Reserved = 0, Nodal_Error (f32) = 5.375 (max |g - 6.375|: the error is of the exact mean, before rounding, §4), the mean rounded to u8 = 6");
   // The index entry: three varints, then the two CRCs (Records_Stored > 0).
   auto varint_at = [&](std::size_t at, std::size_t& len) {
     uint64_t v = 0;
