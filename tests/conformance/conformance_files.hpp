@@ -115,6 +115,18 @@ inline std::vector<ValidCase> valid_cases() {
   // Header flag 4 (limited pruning, spec §5): detail kept in a region only, leaves elsewhere.
   add("mean-u8-region-limited-linf-0.01", K::blobs, {18, 11, 7}, SampleType::u8, Model::voxel_mean, 0.01, inf, C::auto_select, 1, 3);
   v.back().options.region = mdt::Region{{0, 0, 0}, {9, 6, 4}};
+  // Features an outside decoder written from the spec found no file for (hunt 11): clusters of
+  // 125 (Prune_Height 2), importance weighting (header flag 1 and the IMPORTANCE section),
+  // records down to H = 3 inside pages of height 5 (the implicit nodes' one breadth-first walk
+  // over several height-H records), a predictive page of rank 1, and lossless floats through
+  // the predictive codec (Float_Image).
+  add("cell-linear-u8-cluster125-linf-0.1", K::blobs, {19, 17, 15}, SampleType::u8, Model::cell_linear, 0.1, inf, C::auto_select, 2, 4);
+  v.back().options.cluster = 125;
+  add("mean-u8-importance-linf-0.2", K::blobs, {20, 18, 14}, SampleType::u8, Model::voxel_mean, 0.2, inf, C::auto_select, 1, 3);
+  v.back().options.importance = mdt::ImportanceFunction::from_points({{0, 0.25}, {128, 1}, {255, 1}}).value();
+  add("mean-u8-records-h3-p5-lossless", K::blobs, {40, 36, 33}, SampleType::u8, Model::voxel_mean, 0, inf, C::plain, 3, 5);
+  add("mean-f32-1d-linf-0.01-predictive", K::marschner_lobb, {300}, SampleType::f32, Model::voxel_mean, 0.01, inf, C::predictive, 1, 5);
+  add("mean-f32-lossless-predictive", K::blobs, {12, 10, 8}, SampleType::f32, Model::voxel_mean, 0, inf, C::predictive, 1, 3);
   // Format version 1 (32-byte page index entries, 16-byte sample block headers, top records as
   // they are): the same cases written by a version 1 encoder, byte-identical to the files of
   // before version 2, so that readers keep reading them.
