@@ -144,7 +144,6 @@ int run_compress(const CompressArgs& a) {
   if (kind_of(a.in) == FileKind::mdt)
     return usage_error(a.in, "is an .mdt file: compress reads a volume (decompress it first to encode it again)");
   if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);
-  if (auto s = check_output_path(a.out); !s) return fail(a.out, s);
   // An .mdt file under a volume's name is a swapped or mistyped argument, and would pass for a
   // volume later.
   if (kind_of(a.out) == FileKind::volume || kind_of(a.out) == FileKind::raw)
@@ -155,6 +154,7 @@ int run_compress(const CompressArgs& a) {
     return usage_error(a.out, "the output name is only an extension: give it a name before .mdt (out.mdt)");
   if (!a.importance.empty())
     if (auto s = check_distinct(a.importance, a.out); !s) return fail(a.out, s, kExitUsage);
+  if (auto s = check_output_path(a.out); !s) return fail(a.out, s);
 
   Progress progress(input_size_hint(a.in));
   progress.stage("reading " + a.in);

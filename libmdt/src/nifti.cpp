@@ -361,17 +361,13 @@ Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits) {
     pair_data.emplace(std::move(data.value()));
   }
   internal::GzReader& data_in = single ? in : *pair_data;
-  {
-    uint64_t count = 1, need = 0;
-    bool overflow = false;
-    for (uint64_t n : dims) overflow = overflow || __builtin_mul_overflow(count, n, &count);
-    overflow = overflow || __builtin_mul_overflow(count, uint64_t{sample_size(tc->type)}, &need);
-    const auto left = data_in.plain_bytes_left();
-    if (!overflow && count <= limits.max_samples && left && (*left < before_data || *left - before_data < need))
-      return {Error::short_data, path + ": the " + std::to_string(count) + " " + sample_type_name(tc->type) + " samples need " +
-                                     std::to_string(need) + " bytes after vox_offset but the file holds " +
-                                     std::to_string(*left < before_data ? 0 : *left - before_data)};
-  }
+  auto need = internal::volume_byte_size(tc->type, dims, limits);
+  if (!need) return need.status();
+  if (const auto left = data_in.plain_bytes_left(); left && (*left < before_data || *left - before_data < need.value()))
+    return {Error::short_data, path + ": the " + std::to_string(need.value() / sample_size(tc->type)) + " " +
+                                   sample_type_name(tc->type) + " samples need " + std::to_string(need.value()) +
+                                   " bytes after vox_offset but the file holds " +
+                                   std::to_string(*left < before_data ? 0 : *left - before_data)};
 
   auto made = Volume::create(tc->type, dims, limits);
   if (!made) return made.status();

@@ -742,25 +742,20 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
   if (auto st = skip_lines(f, h.line_skip, what); !st) return st;
   // Raw data of a regular file: too few bytes for the declared samples is said before the
   // volume is allocated (a 120-byte file declaring 512 x 512 x 1024 shorts took 530 MB first).
-  if (*h.encoding == Encoding::raw) {
-    uint64_t count = 1;
-    bool overflow = false;
-    for (uint64_t n : h.sizes) overflow = overflow || __builtin_mul_overflow(count, n, &count);
-    uint64_t need = 0;
-    overflow = overflow || __builtin_mul_overflow(count, uint64_t{sample_size(*h.type)}, &need);
-    struct stat fst{};
-    const off_t pos = ftello(f);
-    if (!overflow && count <= limits.max_samples && pos >= 0 && ::fstat(::fileno(f), &fst) == 0 && S_ISREG(fst.st_mode)) {
-      const auto size = static_cast<uint64_t>(fst.st_size), here = static_cast<uint64_t>(pos);
-      uint64_t avail = size > here ? size - here : 0;
-      if (h.byte_skip > 0) avail -= std::min(avail, static_cast<uint64_t>(h.byte_skip));
-      if (avail < need)
-        return {Error::short_data, what + " holds " + std::to_string(avail) + " data bytes but " + std::to_string(need) +
-                                       " are expected (" + std::to_string(count) + " " + sample_type_name(*h.type) +
-                                       " samples)"};
-    }
+  // Limits are checked before the data are read or the volume allocated.
+  auto need = internal::volume_byte_size(*h.type, h.sizes, limits);
+  if (!need) return Status(need.code(), path + ": " + need.status().message());
+  struct stat fst{};
+  const off_t pos = ftello(f);
+  if (*h.encoding == Encoding::raw && pos >= 0 && ::fstat(::fileno(f), &fst) == 0 && S_ISREG(fst.st_mode)) {
+    const auto size = static_cast<uint64_t>(fst.st_size), here = static_cast<uint64_t>(pos);
+    uint64_t avail = size > here ? size - here : 0;
+    if (h.byte_skip > 0) avail -= std::min(avail, static_cast<uint64_t>(h.byte_skip));
+    if (avail < need.value())
+      return {Error::short_data, what + " holds " + std::to_string(avail) + " data bytes but " + std::to_string(need.value()) +
+                                     " are expected (" + std::to_string(need.value() / sample_size(*h.type)) + " " +
+                                     sample_type_name(*h.type) + " samples)"};
   }
-  // Limits are checked (by create) before the data are read or the volume allocated.
   auto vol = Volume::create(*h.type, h.sizes, limits);
   if (!vol) return Status(vol.code(), path + ": " + vol.status().message());
   Volume& v = vol.value();

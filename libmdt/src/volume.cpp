@@ -10,6 +10,7 @@
 
 #include "internal/memory.hpp"
 #include "internal/text.hpp"
+#include "internal/volume_io.hpp"
 
 namespace mdt {
 
@@ -225,8 +226,8 @@ Status check_metadata(const std::vector<std::pair<std::string, std::string>>& m)
   return Status::ok();
 }
 
-Result<Volume> Volume::create(SampleType type, std::span<const uint64_t> dims,
-                              const VolumeLimits& limits) {
+Result<uint64_t> internal::volume_byte_size(SampleType type, std::span<const uint64_t> dims,
+                                            const VolumeLimits& limits) {
   if (sample_size(type) == 0)
     return {Error::invalid_argument, "unknown sample type " + std::to_string(static_cast<int>(type))};
   if (dims.empty() || dims.size() > static_cast<std::size_t>(kMaxDims))
@@ -251,6 +252,14 @@ Result<Volume> Volume::create(SampleType type, std::span<const uint64_t> dims,
   if (count > std::numeric_limits<uint64_t>::max() / ss ||
       count * ss > static_cast<uint64_t>(std::numeric_limits<std::ptrdiff_t>::max()))
     return {Error::size_overflow, "byte size of " + std::to_string(count) + " samples overflows"};
+  return count * ss;
+}
+
+Result<Volume> Volume::create(SampleType type, std::span<const uint64_t> dims,
+                              const VolumeLimits& limits) {
+  auto size = internal::volume_byte_size(type, dims, limits);
+  if (!size) return size.status();
+  const uint64_t count = size.value() / sample_size(type), ss = sample_size(type);
   Volume v;
   v.type_ = type;
   v.dims_.assign(dims.begin(), dims.end());

@@ -83,6 +83,22 @@ int parse_failure(const CLI::ParseError& e, const CLI::App& app, int argc, char*
   return fail(what + " (see --help)", kUsage);
 }
 
+// io_write when the output `path` (none if empty) cannot be written at all: it is not a
+// regular file, or its directory is missing or not a directory.
+mdt::Status output_problem(const std::string& path) {
+  if (path.empty()) return {};
+  std::error_code ec;
+  const auto st = std::filesystem::status(path, ec);
+  if (std::filesystem::exists(st) && !std::filesystem::is_regular_file(st))
+    return {mdt::Error::io_write, "not a regular file"};
+  std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  if (dir.empty()) dir = ".";
+  if (!std::filesystem::is_directory(dir, ec))
+    return {mdt::Error::io_write,
+            std::filesystem::exists(dir, ec) ? dir.string() + " is not a directory" : "no such directory " + dir.string()};
+  return {};
+}
+
 // Finite numbers >= 0 (> 0 with `positive`). CLI::NonNegativeNumber lets NaN through (no
 // comparison with NaN fails) and spells out a range up to 1.8e308 for inf.
 CLI::Validator finite_number(bool positive) {
@@ -367,27 +383,8 @@ int run_render(int argc, char** argv) {
     if (!out_exr.empty() && ext(out_exr) != ".exr") throw UsageError{"--exr: " + out_exr + " must end in .exr"};
     // An output that cannot be written is said before the render (minutes at error 0 on a
     // large file), and again before writing (the directory may go meanwhile).
-    mdt::Status bad_status;
-    auto unwritable_output = [&]() -> std::vector<const std::string*> {
-      for (const std::string* p : {&out_png, &out_exr}) {
-        if (p->empty()) continue;
-        std::error_code ec;
-        const auto st = std::filesystem::status(*p, ec);
-        if (std::filesystem::exists(st) && !std::filesystem::is_regular_file(st)) {
-          bad_status = mdt::Status(mdt::Error::io_write, "not a regular file");
-          return {p};
-        }
-        std::filesystem::path dir = std::filesystem::path(*p).parent_path();
-        if (dir.empty()) dir = ".";
-        if (!std::filesystem::is_directory(dir, ec)) {
-          bad_status = mdt::Status(mdt::Error::io_write, std::filesystem::exists(dir, ec) ? dir.string() + " is not a directory"
-                                                                                          : "no such directory " + dir.string());
-          return {p};
-        }
-      }
-      return {};
-    };
-    if (auto bad = unwritable_output(); !bad.empty()) return fail_on(*bad.front(), bad_status);
+    for (const std::string* p : {&out_png, &out_exr})
+      if (auto st = output_problem(*p); !st) return fail_on(*p, st);
     std::string subject;
     auto s = setup(c, subject);
     if (!s) return fail_on(subject, s.status());
@@ -503,7 +500,8 @@ int run_render(int argc, char** argv) {
     const Image8 img8 = alpha ? to_rgba8(r->image) : to_rgb8(r->image);
     // The PNG and the EXR are one output: check both paths before writing either, and take
     // a new PNG back when the EXR fails after all (an old PNG has been replaced by then).
-    if (auto bad = unwritable_output(); !bad.empty()) return fail_on(*bad.front(), bad_status);
+    for (const std::string* p : {&out_png, &out_exr})
+      if (auto st = output_problem(*p); !st) return fail_on(*p, st);
     std::error_code ec;
     const bool png_existed = std::filesystem::exists(out_png, ec);
     if (auto st = write_png(out_png, img8); !st) return fail_on(out_png, st);
