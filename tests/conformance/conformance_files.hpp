@@ -127,6 +127,14 @@ inline std::vector<ValidCase> valid_cases() {
   add("mean-u8-records-h3-p5-lossless", K::blobs, {40, 36, 33}, SampleType::u8, Model::voxel_mean, 0, inf, C::plain, 3, 5);
   add("mean-f32-1d-linf-0.01-predictive", K::marschner_lobb, {300}, SampleType::f32, Model::voxel_mean, 0.01, inf, C::predictive, 1, 5);
   add("mean-f32-lossless-predictive", K::blobs, {12, 10, 8}, SampleType::f32, Model::voxel_mean, 0, inf, C::predictive, 1, 3);
+  // Predictive payloads no file above has: mode 2 (stored, payload version 1) with a stored
+  // section (noise) and with a zstd section (lossless floats the predictor cannot beat), mode 3
+  // with Multi (payload version 3), and pages of rank 4.
+  add("mean-u8-lossless-predictive-stored", K::noise, {12, 12, 12}, SampleType::u8, Model::voxel_mean, 0, inf, C::predictive, 1, 3);
+  add("mean-f32-lossless-predictive-stored-zstd", K::marschner_lobb, {16, 16, 16}, SampleType::f32, Model::voxel_mean, 0, inf, C::predictive, 1, 4);
+  add("mean-u8-lossless-streams-multi", K::blobs, {40, 40, 40}, SampleType::u8, Model::voxel_mean, 0, inf, C::predictive, 2, 6);
+  v.back().options.try_unpruned_pages = true;  // as the encoder does by default: every sample coded
+  add("mean-f32-4d-linf-0.01-predictive", K::blobs4d, {8, 8, 8, 8}, SampleType::f32, Model::voxel_mean, 0.01, inf, C::predictive, 1, 3);
   // Format version 1 (32-byte page index entries, 16-byte sample block headers, top records as
   // they are): the same cases written by a version 1 encoder, byte-identical to the files of
   // before version 2, so that readers keep reading them.

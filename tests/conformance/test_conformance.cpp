@@ -3,6 +3,7 @@
 
 #include <array>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 #include "conformance_files.hpp"
@@ -142,6 +143,24 @@ TEST(Conformance, AnnotatedSampleMatchesFile) {
 }  // namespace
 
 // Every sample codec of format-spec §7.3 is exercised by at least one valid file.
+// The predictive payloads (predictive-codec.md §3, §4): modes 1, 2 and 3, the multi-axis order
+// in modes 1 and 3 (payload versions 4 and 3), and pages of ranks 1 to 4. Mode 0 is left out:
+// the encoder writes a page with nothing to code as raw samples of length 0.
+TEST(Conformance, ValidFilesCoverEveryPredictivePayloadKind) {
+  std::set<std::string> seen;
+  for (const auto& c : mdt_conf::valid_cases()) {
+    auto r = mdt::Reader::open(spec_dir() + "/conformance/valid/" + c.name + ".mdt");
+    ASSERT_TRUE(r.is_ok()) << c.name;
+    for (const auto& p : r->page_stats()) {
+      if (p.codec != mdt::SampleCodec::predictive) continue;
+      seen.insert("mode " + std::to_string(p.predictive_mode) + (p.predictive_multi_axis ? " multi" : ""));
+      seen.insert("rank " + std::to_string(c.dims.size()));
+    }
+  }
+  for (const char* want : {"mode 1", "mode 1 multi", "mode 2", "mode 3", "mode 3 multi", "rank 1", "rank 2", "rank 3", "rank 4"})
+    EXPECT_TRUE(seen.count(want)) << "no valid file has a predictive page of " << want;
+}
+
 TEST(Conformance, ValidFilesCoverEverySampleCodec) {
   std::array<int, std::tuple_size_v<decltype(mdt::EncodeReport::pages_by_codec)>> seen{};  // one per SampleCodec
   for (const auto& c : mdt_conf::valid_cases()) {
