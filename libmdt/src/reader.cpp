@@ -474,6 +474,58 @@ Status Reader::Impl::load_samples(uint64_t p, const NodeBox& root, PageState& ps
   return Status::ok();
 }
 
+uint64_t PageState::memory_bytes() const noexcept {
+  uint64_t b = sizeof(PageState) + grid.byte_size() + (local ? local->memory_bytes() : 0);
+  b += records.capacity() * sizeof(Record) + leaves.box.capacity() * sizeof(NodeBox) + leaves.coef.capacity() * sizeof(double);
+  for (const Record& rec : records) b += rec.coef.capacity() * sizeof(double);
+  return b + frontier.capacity() * sizeof(frontier[0]);
+}
+
+void Reader::Impl::drop_cache() {
+  cache.clear();
+  lru.clear();
+  lru_total = 0;
+}
+
+void Reader::Impl::touch_page(uint64_t p) {
+  auto it = cache.find(p);
+  if (it == cache.end()) return;
+  PageState& ps = *it->second;
+  if (ps.lru_stamp != 0) {
+    lru.erase({ps.lru_stamp, p});
+    lru_total -= ps.lru_bytes;
+  }
+  ps.lru_stamp = ++lru_clock;
+  ps.lru_bytes = ps.memory_bytes();
+  lru.emplace(ps.lru_stamp, p);
+  lru_total += ps.lru_bytes;
+  trim_cache();
+}
+
+void Reader::Impl::trim_cache() {
+  for (auto e = lru.begin(); e != lru.end() && lru_total > cache_budget;) {
+    auto it = cache.find(e->second);
+    if (it == cache.end() || it->second->lru_stamp != e->first) {  // stale: gone, or walked since
+      e = lru.erase(e);
+      continue;
+    }
+    if (it->second.use_count() > 1) {  // a walk holds it
+      ++e;
+      continue;
+    }
+    lru_total -= it->second->lru_bytes;
+    keep_spare(std::move(it->second->grid));
+    cache.erase(it);
+    e = lru.erase(e);
+  }
+}
+
+uint64_t Reader::Impl::cached_bytes() const {
+  uint64_t b = 0;
+  for (const auto& [p, ps] : cache) b += ps->memory_bytes();
+  return b;
+}
+
 void Reader::Impl::keep_spare(Volume&& grid) {
   // One spare per page a batch decodes at once (one, decoding on the calling thread).
   const std::size_t keep = plan.empty() ? 1 : 4 * static_cast<std::size_t>(plan_threads);
@@ -671,9 +723,17 @@ Status Reader::Impl::build_local(PageState& ps) const {
 }
 
 void Walker::release(uint64_t p) {
-  if (!release_pages) return;
+  if (dry_run_pages) return;
+  if (!release_pages) {
+    if (r.cache_budget > 0) r.touch_page(p);
+    return;
+  }
   auto it = r.cache.find(p);
   if (it == r.cache.end()) return;
+  if (it->second->lru_stamp != 0) {
+    r.lru.erase({it->second->lru_stamp, p});
+    r.lru_total -= it->second->lru_bytes;
+  }
   if (it->second.use_count() == 1) r.keep_spare(std::move(it->second->grid));
   r.cache.erase(it);
 }
@@ -916,6 +976,8 @@ void Reader::reset_stats() noexcept {
   if (impl_) impl_->stats = {};
 }
 
+uint64_t Reader::cached_bytes() const { return impl_ ? impl_->cached_bytes() : 0; }
+
 std::vector<PageStats> Reader::page_stats() const {
   std::vector<PageStats> out;
   if (!impl_) return out;
@@ -1014,7 +1076,7 @@ Status check_region(const Region& r, std::span<const uint64_t> dims) {
 Result<Volume> Reader::decode(const DecodeOptions& opt) {
   if (!impl_) return Status(Error::invalid_argument, "the reader has no open file");
   auto r = out_of_memory_is_an_error("decoding", [&] { return decode_unguarded(opt); });
-  if (!r && r.code() == Error::limit_exceeded) impl_->cache.clear();  // whatever a failed load left behind
+  if (!r && r.code() == Error::limit_exceeded) impl_->drop_cache();  // whatever a failed load left behind
   return r;
 }
 
@@ -1172,7 +1234,7 @@ Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
   if (nthreads > 1 && coarse) m.plan_by_dry_run(w, nthreads);
   MDT_RETURN_IF_ERROR(w.run());
   // Pages are cached per call only: drop them to bound memory.
-  m.cache.clear();
+  m.drop_cache();
   if (opt.progress) opt.progress(1);
   return out;
 }

@@ -89,7 +89,24 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
   Reader::Impl& m = *reader.impl();
   Setup s;
   MDT_RETURN_IF_ERROR(make_setup(m, o, s));
-  if (!o.keep_page_cache) m.cache.clear();
+  if (!o.keep_page_cache) m.drop_cache();
+  // The cache budget, for this call: pages cached by earlier calls join its order (in page
+  // order, older than any this call walks) and the cache is trimmed to it at once.
+  struct BudgetReset {
+    Reader::Impl& m;
+    ~BudgetReset() { m.cache_budget = 0; }
+  } budget_reset{m};
+  m.cache_budget = o.keep_page_cache ? o.page_cache_bytes : 0;
+  if (m.cache_budget > 0) {
+    for (auto& [p, ps] : m.cache)
+      if (ps->lru_stamp == 0) {
+        ps->lru_stamp = ++m.lru_clock;
+        ps->lru_bytes = ps->memory_bytes();
+        m.lru.emplace(ps->lru_stamp, p);
+        m.lru_total += ps->lru_bytes;
+      }
+    m.trim_cache();
+  }
   const DecodeStats before = m.stats;
   TraversalStats ts;
   const double bound = o.error * m.h.sigma;
@@ -256,7 +273,7 @@ Result<TraversalStats> traverse(Reader& reader, const TraversalOptions& o,
   if (!reader.is_open()) return Status(Error::invalid_argument, "the reader has no open file");
   if (!draw) return Status(Error::invalid_argument, "the draw callback is empty");
   auto r = out_of_memory_is_an_error("traversing", [&] { return traverse_unguarded(reader, o, draw); });
-  if (!r && r.code() == Error::limit_exceeded) reader.impl()->cache.clear();
+  if (!r && r.code() == Error::limit_exceeded) reader.impl()->drop_cache();
   return r;
 }
 

@@ -342,6 +342,11 @@ int run_render(int argc, char** argv) {
                  "N > 1: after the first (cold) frame, render N warm frames (decoded pages kept) and "
                  "report their median render_ms")
       ->check(CLI::Range(1, 10000));
+  double cache_mb = 0;
+  app.add_option("--cache-mb", cache_mb,
+                 "with --frames or --time-budget: the decoded pages kept between frames hold at most this many MiB "
+                 "(least recently drawn dropped first; a warm frame decodes again what it needs of them); 0 = no limit")
+      ->check(finite_number(false));
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -349,6 +354,13 @@ int run_render(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return parse_failure(e, app, argc, argv);
   }
+  // MiB to bytes; any positive amount is a limit of at least one byte.
+  const uint64_t cache_bytes = cache_mb <= 0 ? 0
+                               : cache_mb * 1048576.0 >= 1.8e19 ? UINT64_MAX
+                                                                : std::max<uint64_t>(1, static_cast<uint64_t>(cache_mb * 1048576.0));
+  if (cache_bytes > 0 && frames <= 1 && !(budget > 0) && !c.quiet)
+    std::fprintf(stderr, "mdtrender: note: --cache-mb limits the pages kept between frames: it has no effect "
+                         "without --frames or --time-budget\n");
   try {
     // Outputs that are the input (or one another) are refused before anything is written.
     auto same = [](const std::string& x, const std::string& y) {
@@ -423,6 +435,7 @@ int run_render(int argc, char** argv) {
       cal.traversal.max_depth = s->opt.traversal.max_depth >= 0 ? std::min(deep, s->opt.traversal.max_depth) : deep;
       // Untimed: decodes the pages the timed frames then reuse (keep_page_cache).
       cal.traversal.keep_page_cache = true;
+      cal.traversal.page_cache_bytes = cache_bytes;
       auto r = render_file(*renderer, s->reader, cal);
       if (!r) return fail_on(c.input, r.status());
       auto time_at = [&](int depth, double& ms, double& nodes) -> mdt::Status {
@@ -462,11 +475,13 @@ int run_render(int argc, char** argv) {
     const double cold_ms = r->stats.render_ms;
     r->stats.bytes_read += open_bytes;
     const uint64_t cold_bytes = r->stats.bytes_read, cold_pages = r->stats.pages_decoded;
+    uint64_t warm_pages = 0;
     if (frames > 1) {
       // The image is the last frame's (identical: rendering is deterministic).
       std::vector<double> ms;
       RenderResult f;
       s->opt.traversal.keep_page_cache = true;
+      s->opt.traversal.page_cache_bytes = cache_bytes;
       if (auto st = render_file(*renderer, s->reader, s->opt, f); !st) return fail_on(c.input, st);  // warm-up
       for (int i = 0; i < frames; ++i) {
         if (auto st = render_file(*renderer, s->reader, s->opt, f); !st) return fail_on(c.input, st);
@@ -475,6 +490,7 @@ int run_render(int argc, char** argv) {
       std::sort(ms.begin(), ms.end());
       f.stats.render_ms = ms.size() % 2 ? ms[ms.size() / 2] : 0.5 * (ms[ms.size() / 2 - 1] + ms[ms.size() / 2]);
       f.stats.bytes_read = cold_bytes;  // what the render needs of the file
+      warm_pages = f.stats.pages_decoded;
       f.stats.pages_decoded = cold_pages;
       r->stats = f.stats;
       r->image = std::move(f.image);
@@ -523,6 +539,9 @@ int run_render(int argc, char** argv) {
       if (frames > 1) {
         j["frames"] = frames;
         j["cold_ms"] = cold_ms;
+        j["warm_pages_decoded"] = warm_pages;  // the last warm frame's (0 unless --cache-mb dropped pages)
+        j["cached_bytes"] = s->reader.cached_bytes();
+        if (cache_mb > 0) j["cache_mb"] = cache_mb;
       }
       j["nodes_visited"] = st.nodes_visited;
       j["nodes_drawn"] = st.nodes_drawn;

@@ -140,6 +140,37 @@ TEST_F(MdtrenderCli, RendersWithJsonSummary) {
   EXPECT_TRUE(jb["predicted_ms"].get<double>() <= 5.0 || jb["max_depth_used"].get<int>() == 0) << r.out;
   EXPECT_GT(jb["pages_decoded"].get<uint64_t>(), 0u) << r.out;
   EXPECT_GT(jb["bytes_read"].get<uint64_t>(), 0u) << r.out;
+  // --cache-mb holds the pages kept between --frames to its budget: warm frames decode again
+  // what it dropped, and draw the same image as an unbounded cache; without --frames it is
+  // said to do nothing; a negative amount is a usage error.
+  {
+    const auto paged = dir_ + "/paged.mdt";
+    mdt::SynthOptions so;
+    so.dims = {20, 20, 20};
+    mdt::EncodeOptions eo = mdt::EncodeOptions::lossless();
+    eo.page_height = 3;  // 27 pages of 8^3
+    eo.record_height = 2;
+    ASSERT_TRUE(mdt::encode_to_file(mdt::synthesize(mdt::SynthKind::blobs, so).value(), eo, paged).is_ok());
+    r = run(paged + " -o " + dir_ + "/all.png --size 32 --frames 2 --json");
+    ASSERT_EQ(r.code, 0) << r.err;
+    const auto ja = nlohmann::json::parse(r.out);
+    EXPECT_EQ(ja["warm_pages_decoded"].get<uint64_t>(), 0u) << r.out;
+    const uint64_t all = ja["cached_bytes"].get<uint64_t>();
+    ASSERT_GT(all, 0u);
+    const double mb = static_cast<double>(all) / 3 / 1048576.0;
+    r = run(paged + " -o " + dir_ + "/third.png --size 32 --frames 2 --json --cache-mb " + std::to_string(mb));
+    ASSERT_EQ(r.code, 0) << r.err;
+    const auto jt = nlohmann::json::parse(r.out);
+    EXPECT_GT(jt["warm_pages_decoded"].get<uint64_t>(), 0u) << r.out;
+    EXPECT_LE(jt["cached_bytes"].get<uint64_t>(), static_cast<uint64_t>(mb * 1048576.0) + 1) << r.out;
+    auto ia = mdtrender::read_png_rgb(dir_ + "/all.png"), it = mdtrender::read_png_rgb(dir_ + "/third.png");
+    ASSERT_TRUE(ia.is_ok() && it.is_ok());
+    EXPECT_TRUE(ia->data == it->data) << "a bounded cache changed the image";
+    r = run(paged + " -o " + dir_ + "/one.png --size 32 --cache-mb 1");
+    EXPECT_EQ(r.code, 0) << r.err;
+    EXPECT_NE(r.err.find("--cache-mb"), std::string::npos) << r.err;
+    EXPECT_EQ(run(paged + " -o " + dir_ + "/neg.png --cache-mb -1").code, 1);
+  }
   // --zoom and --focus reach the JSON; a close-up of one corner decodes fewer bytes.
   r = run(in + " -o " + dir_ + "/z.png --size 64 --zoom 4 --focus 2,,3 --json");
   ASSERT_EQ(r.code, 0) << r.err;

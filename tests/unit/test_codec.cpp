@@ -9,6 +9,7 @@
 #include <fstream>
 #include <random>
 #include <thread>
+#include <tuple>
 
 #include "mdt/mdt.hpp"
 #include "test_support.hpp"
@@ -871,6 +872,64 @@ TEST(Codec, TimeBudgetPicksTheDeepestLevelThatFits) {
         EXPECT_EQ(st->nodes_drawn, count[want]);
       }
   }
+}
+
+// A viewer's page cache under a budget (TraversalOptions::page_cache_bytes): every frame draws
+// what an unbounded cache draws, the cache never holds more than the budget after a frame,
+// and a warm frame re-decodes what the budget dropped, and nothing when the budget holds all.
+TEST(Codec, PageCacheBudgetBoundsTheCacheAndDrawsTheSame) {
+  const Volume v = make_blobs(SampleType::u8, {40, 36, 32});
+  mdt::EncodeOptions eo = mdt::EncodeOptions::lossless();
+  eo.page_height = 3;  // 8^3 pages: many of them
+  eo.record_height = 2;
+  auto e = mdt::encode(v, eo);
+  ASSERT_TRUE(e.is_ok());
+  using Drawn = std::vector<std::tuple<std::array<double, 3>, std::array<double, 3>, std::array<float, 8>>>;
+  auto frame = [](mdt::Reader& r, uint64_t budget, unsigned threads, Drawn& drawn) {
+    mdt::TraversalOptions to;
+    to.keep_page_cache = true;
+    to.page_cache_bytes = budget;
+    to.threads = threads;
+    to.view_dir = {0.3, -0.5, 0.8};
+    drawn.clear();
+    auto st = mdt::traverse(r, to, [&](const mdt::DrawNode& n) { drawn.emplace_back(n.lo, n.hi, n.corner); });
+    EXPECT_TRUE(st.is_ok()) << st.status().message();
+    return st.is_ok() ? *st : mdt::TraversalStats{};
+  };
+  auto full = mdt::Reader::open_memory(e->bytes);
+  ASSERT_TRUE(full.is_ok());
+  Drawn want, got;
+  const mdt::TraversalStats cold = frame(*full, 0, 1, want);
+  const uint64_t all = full->cached_bytes();
+  ASSERT_GT(cold.pages_decoded, 8u);
+  ASSERT_GT(all, 0u);
+  EXPECT_EQ(frame(*full, 0, 1, got).pages_decoded, 0u) << "an unbounded warm frame decodes nothing";
+  EXPECT_EQ(got, want);
+  EXPECT_EQ(full->cached_bytes(), all);
+  for (unsigned threads : {1u, 2u}) {
+    SCOPED_TRACE(threads);
+    for (uint64_t budget : {all / 4, all / 2, all + 1}) {
+      SCOPED_TRACE(budget);
+      auto r = mdt::Reader::open_memory(e->bytes);
+      ASSERT_TRUE(r.is_ok());
+      for (int f = 0; f < 3; ++f) {
+        const mdt::TraversalStats st = frame(*r, budget, threads, got);
+        EXPECT_EQ(got, want) << "frame " << f;
+        EXPECT_LE(r->cached_bytes(), budget) << "frame " << f;
+        if (f == 0) EXPECT_EQ(st.pages_decoded, cold.pages_decoded);
+        else if (budget > all) EXPECT_EQ(st.pages_decoded, 0u);
+        else EXPECT_GT(st.pages_decoded, 0u) << "frame " << f << ": the budget dropped pages it needs";
+      }
+    }
+  }
+  // A budget that shrinks between frames trims the cache at once, before drawing.
+  auto r = mdt::Reader::open_memory(e->bytes);
+  ASSERT_TRUE(r.is_ok());
+  frame(*r, 0, 1, got);
+  EXPECT_EQ(r->cached_bytes(), all);
+  frame(*r, all / 3, 1, got);
+  EXPECT_EQ(got, want);
+  EXPECT_LE(r->cached_bytes(), all / 3);
 }
 
 // The selective traversal over a lossy file: above the file's threshold, every node it draws

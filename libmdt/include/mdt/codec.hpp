@@ -346,6 +346,9 @@ class Reader {
   void reset_stats() noexcept;
   // Per-page codec and sizes (reads nothing beyond the page index).
   std::vector<PageStats> page_stats() const;
+  // Bytes the decoded pages kept between traversals hold (TraversalOptions::keep_page_cache,
+  // page_cache_bytes): their samples, rebuilt trees and records. 0 without a file.
+  uint64_t cached_bytes() const;
 
   struct Impl;
   Impl* impl() noexcept { return impl_; }

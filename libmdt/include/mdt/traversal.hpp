@@ -79,6 +79,13 @@ struct TraversalOptions {
   // cached yet, and the cache keeps every page decoded so far until a call with
   // keep_page_cache = false. (A viewer passes true from its first frame on.)
   bool keep_page_cache = false;
+  // With keep_page_cache: the most bytes the cached pages (their samples, rebuilt trees and
+  // records) may hold, 0 = no limit. Each time the walk leaves a page, the pages walked least
+  // recently are dropped until the cache fits; a later frame that needs one decodes it again
+  // (counted in bytes_read and pages_decoded). The page being walked, and with threads the at
+  // most 4 x threads pages decoded ahead, are held over the budget. Reader::cached_bytes()
+  // gives what the cache holds. A viewer of volumes larger than its memory sets this.
+  uint64_t page_cache_bytes = 0;
   // Threads for the page decodes (as DecodeOptions::threads: 1 = the calling thread only,
   // 0 = one per hardware thread). A first pass over the stored records lists the pages whose
   // samples the traversal needs; they are then decoded side by side. The drawn nodes, their

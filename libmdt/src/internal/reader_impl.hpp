@@ -5,6 +5,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <set>
 #include <vector>
 
 #include "internal/format.hpp"
@@ -26,6 +27,11 @@ struct PageState {
   OwnedRange grid_range;                // global sample range of the grid
   std::optional<BonTree> local;         // rebuilt tree over the grid (for nodes below H)
   std::vector<std::pair<NodeBox, int>> frontier;  // first implicit level (box, height)
+  // Page cache budget (TraversalOptions::page_cache_bytes): the page's place in the
+  // least-recently-walked order (0: not in it) and the bytes counted for it there.
+  uint64_t lru_stamp = 0, lru_bytes = 0;
+  // The bytes the page holds: samples, rebuilt tree, records and leaves.
+  uint64_t memory_bytes() const noexcept;
 };
 
 // What the walker knows about a node.
@@ -72,6 +78,11 @@ struct Reader::Impl {
   std::vector<detail::PageIndexEntry> index;
   uint64_t page_data_offset = 0, page_data_size = 0;
   std::map<uint64_t, std::shared_ptr<detail::PageState>> cache;
+  // The cache's budget in bytes for this traversal (0: none), and the pages walked under it,
+  // least recently walked first ((stamp, page); an entry whose page is gone or was walked
+  // again since is stale and skipped), with the bytes they hold.
+  uint64_t cache_budget = 0, lru_clock = 0, lru_total = 0;
+  std::set<std::pair<uint64_t, uint64_t>> lru;
   DecodeStats stats;
   detail::LeafEvaluator eval;
   // An importance-weighted file's IMPORTANCE section: nodes rebuilt from a page get their
@@ -124,6 +135,14 @@ struct Reader::Impl {
   // error itself, in its order.
   void plan_by_dry_run(detail::Walker w, unsigned nthreads);
   void clear_plan();
+  // Empties the page cache.
+  void drop_cache();
+  // Page p (cached) was just walked: it becomes the most recent in the budget's order; then
+  // the least recently walked pages no walk holds are dropped until the cache fits the budget.
+  void touch_page(uint64_t p);
+  void trim_cache();
+  // The bytes every cached page holds.
+  uint64_t cached_bytes() const;
   // A released page grid back to the spares, and a spare's storage for an empty grid.
   void keep_spare(Volume&& grid);
   void take_spare(Volume& grid);
