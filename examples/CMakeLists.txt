@@ -3,8 +3,7 @@
 #   cmake --build build-example && build-example/roundtrip
 cmake_minimum_required(VERSION 3.25)
 project(mdt_examples LANGUAGES CXX)
-set(CMAKE_CXX_STANDARD 20)
-set(CMAKE_CXX_STANDARD_REQUIRED ON)
 find_package(mdt REQUIRED)
+# No CMAKE_CXX_STANDARD needed: mdt::mdt carries C++20 (its headers use it) to what links it.
 add_executable(roundtrip roundtrip.cpp)
 target_link_libraries(roundtrip PRIVATE mdt::mdt)

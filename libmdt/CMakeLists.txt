@@ -4,6 +4,8 @@ add_library(mdt::mdt ALIAS mdt)
 target_include_directories(mdt
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+# The public headers use C++20 (std::span, defaulted operator==): consumers of mdt::mdt get it.
+target_compile_features(mdt PUBLIC cxx_std_20)
 target_compile_options(mdt PRIVATE ${MDT_WARNINGS})
 target_link_libraries(mdt PRIVATE ZLIB::ZLIB TIFF::TIFF PkgConfig::ZSTD PkgConfig::LZMA htscodecs::htscodecs)
 target_compile_definitions(mdt PRIVATE MDT_VERSION_STRING="${PROJECT_VERSION}")

@@ -96,10 +96,10 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   if (o.cluster == 125 && o.model != Model::cell_linear)
     return {Error::invalid_argument, "cluster 125 applies to the cell-linear model only (the voxel models have no clusters)"};
   // The record height is capped at the page height (and both at the root height).
-  if (o.record_height < 0 || o.record_height > 30 || o.page_height < 0 || o.page_height > 30)
-    return {Error::invalid_argument, "need 0 <= record height <= 30 and 0 <= page height <= 30 (0 = automatic)"};
-  if (o.format_version < 1 || o.format_version > kFormatVersion)
-    return {Error::invalid_argument, "format version must be 1.." + std::to_string(kFormatVersion)};
+  if (o.record_height < 0 || o.record_height > 30)
+    return {Error::invalid_argument, "record height must be 0..30 (0 = automatic), not " + std::to_string(o.record_height)};
+  if (o.page_height < 0 || o.page_height > 30)
+    return {Error::invalid_argument, "page height must be 0..30 (0 = automatic), not " + std::to_string(o.page_height)};
   if (!(o.page_budget >= 0 && o.page_budget <= 10))
     return {Error::invalid_argument, "page budget must be 0..10 (a fraction of the file size)"};
   if (o.max_depth < -1) return {Error::invalid_argument, "max depth must be >= 0 or -1"};
@@ -107,7 +107,10 @@ Status validate(const Volume& v, const EncodeOptions& o) {
     return {Error::invalid_argument, "unknown encoder effort"};
   if (o.entropy != Entropy::auto_select && o.entropy != Entropy::range && o.entropy != Entropy::streams)
     return {Error::invalid_argument, "unknown entropy back end"};
-  if (o.lzma_preset < -1 || o.lzma_preset > 9) return {Error::invalid_argument, "LZMA preset must be -1..9"};
+  if (o.lzma_preset < -1 || o.lzma_preset > 9)
+    return {Error::invalid_argument, "LZMA preset must be -1..9, not " + std::to_string(o.lzma_preset)};
+  if (o.format_version < 1 || o.format_version > kFormatVersion)
+    return {Error::invalid_argument, "format version must be 1.." + std::to_string(kFormatVersion) + ", not " + std::to_string(o.format_version)};
   if (o.zstd_level < 1 || o.zstd_level > 22)
     return {Error::invalid_argument, "zstd level must be 1..22, not " + std::to_string(o.zstd_level)};
   if (o.zlib_level < 0 || o.zlib_level > 9)

@@ -947,6 +947,7 @@ Result<Reader> Reader::open_unguarded(const std::string& path, const DecodeLimit
   Reader rd;
   rd.impl_ = new Impl();
   rd.impl_->limits = limits;
+  if (path.empty()) return Status(Error::io_open, "the file name is empty");
   rd.impl_->fd = internal::open_read_nowait(path);  // a FIFO is refused below, not waited on
   if (rd.impl_->fd < 0) return Status(Error::io_open, path + ": " + std::strerror(errno));
   struct stat st {};
@@ -1265,9 +1266,11 @@ void merge_range(const Volume& v, double& lo, double& hi) {
 }
 
 Status range_status(const FileInfo& info, double lo, double hi) {
-  if (info.bound_limited || !(lo <= hi)) return Status::ok();
+  // Importance-weighted files have no bound, at threshold 0 neither (spec §9): a node of
+  // importance 0 is a leaf whatever its error.
+  if (info.bound_limited || info.importance_weighted || !(lo <= hi)) return Status::ok();
   const bool exact = info.error == 0;
-  if (!exact && (!std::isinf(info.norm_q) || info.importance_weighted)) return Status::ok();
+  if (!exact && !std::isinf(info.norm_q)) return Status::ok();
   const double slack = exact ? 0.0 : info.eps * (1 + 1e-9) + 1e-12 * std::max(std::fabs(info.min), std::fabs(info.max));
   if (exact ? (lo == info.min && hi == info.max) : (lo >= info.min - slack && hi <= info.max + slack)) return Status::ok();
   char buf[240];

@@ -304,6 +304,21 @@ TEST(ApiOptions, EncoderLevelsMustBeInTheirRange) {
   e.zstd_level = 22;
   e.zlib_level = 0;
   EXPECT_TRUE(mdt::encode(v, e).is_ok());
+  // Each refusal names the one option that is wrong and its value (hunt 12: the heights shared
+  // one message naming both, the LZMA preset and format version left the value out).
+  auto with = [&](auto set) {
+    mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+    set(o);
+    return mdt::encode(v, o);
+  };
+  EXPECT_TRUE(refused(with([](auto& o) { o.page_height = 99; }), "page height must be 0..30 (0 = automatic), not 99"));
+  EXPECT_TRUE(refused(with([](auto& o) { o.record_height = -1; }), "record height must be 0..30 (0 = automatic), not -1"));
+  EXPECT_TRUE(refused(with([](auto& o) { o.lzma_preset = 10; }), "LZMA preset must be -1..9, not 10"));
+  EXPECT_TRUE(refused(with([](auto& o) { o.format_version = 3; }), ", not 3"));
+  auto r = mdt::Reader::open("");
+  ASSERT_FALSE(r.is_ok());
+  EXPECT_EQ(r.code(), mdt::Error::io_open);
+  EXPECT_NE(r.status().message().find("the file name is empty"), std::string::npos) << r.status().to_string();
 }
 
 TEST(VolumeSpacing, WrongCountNonPositiveAndNonFiniteSpacingsAreRefused) {

@@ -81,6 +81,28 @@ TEST_P(CodecRoundTrip, LosslessIsBitExact) {
   }
 }
 
+// Importance weighting at threshold 0 (hunt 12): a node of importance 0 is a leaf whatever
+// its error, so the file is not lossless; the encoder says so in its report, and check
+// accepts the file it wrote (it held it to the lossless Min/Max rule: "corrupt_data").
+// Samples of importance 1 stay exact.
+TEST_P(CodecRoundTrip, ImportanceWeightedAtThresholdZeroPassesCheck) {
+  const Case& c = GetParam();
+  Volume v = make_blobs(c.type, c.dims);
+  const mdt::VolumeStats st = mdt::compute_stats(v);
+  const double mid = 0.5 * (st.min + st.max);
+  auto o = mdt::EncodeOptions::lossless(c.model);
+  o.page_height = 3;
+  // 0 below the middle of the range, 1 from it on.
+  o.importance = mdt::ImportanceFunction::from_points({{mid, 0.0}, {std::nextafter(mid, INFINITY), 1.0}}).value();
+  auto e = mdt::encode(v, o);
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  EXPECT_TRUE(mdt::check_memory(e->bytes).is_ok()) << mdt::check_memory(e->bytes).to_string();
+  Volume d = decode_all(e->bytes);
+  double worst = 0;
+  for (uint64_t i = 0; i < v.sample_count(); ++i) worst = std::max(worst, std::fabs(d.get(i) - v.get(i)));
+  EXPECT_EQ(e->report.max_abs_error, worst);
+}
+
 TEST_P(CodecRoundTrip, MaxNormBoundHoldsOnEverySample) {
   const Case& c = GetParam();
   Volume v = make_blobs(c.type, c.dims);

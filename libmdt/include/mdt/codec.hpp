@@ -215,17 +215,21 @@ struct EncodeResult {
 
 // Encodes a volume. Errors: invalid_argument (options, naming the bad one: an option out of its
 // documented range, a region check_region refuses), non_finite_sample, and unsupported where a
-// node's coefficients would exceed the float range they are stored in (f32, format-spec errata
-// E1), even for a lossless file: f64 samples beyond about 3.4e38, and a linear model's slope
-// over samples spanning more than that (f32 data at both limits side by side). The mean
-// model codes any finite f32 data (a mean lies within [Min, Max]).
+// node's coefficients or nodal error would exceed the float range they are stored in (f32,
+// format-spec errata E1), even for a lossless file: f64 samples beyond about 3.4e38, a linear
+// model's slope over samples spanning more than that, and an error over samples spanning more
+// (f32 data at both limits side by side). The mean model codes any finite f32 data whose
+// range Max - Min is within the float range (a mean lies within [Min, Max], its error within
+// Max - Min): data within +-1.7e38 always.
 Result<EncodeResult> encode(const Volume& v, const EncodeOptions& opt);
 // Encodes and writes `path` atomically.
 Result<EncodeReport> encode_to_file(const Volume& v, const EncodeOptions& opt, const std::string& path);
 
-// Decode limits (checked before any allocation). Defaults suit volumes up to 16 Gi samples.
+// Decode limits (checked before any allocation). Defaults suit volumes up to 16 Gi samples,
+// the most a Volume holds by default (VolumeLimits): what a default encode writes, a default
+// Reader reads.
 struct DecodeLimits {
-  uint64_t max_samples = uint64_t{1} << 32;  // 4 Gi samples: a file claiming more is refused
+  uint64_t max_samples = uint64_t{1} << 34;  // 16 Gi samples: a file claiming more is refused
   uint64_t max_extent = uint64_t{1} << 31;
   uint64_t max_nodes = uint64_t{1} << 32;
   uint64_t max_pages = uint64_t{1} << 24;

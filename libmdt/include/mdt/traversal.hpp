@@ -38,7 +38,11 @@ struct TraversalOptions {
   //    error <= error * sigma. 0 = descend until a node with no error. Nodes rebuilt from a
   //    lossy page's decoded samples count their error against those plus the part of the
   //    file's bound that error * sigma covers (format-spec/mdt-format.md §8), so above the
-  //    file's threshold a drawn node's model is within error * sigma of the original.
+  //    file's threshold a drawn node's model is within error * sigma of the original, as the
+  //    nodal errors measure it: of the model before its coefficients were stored. The stored
+  //    model adds its rounding on top (§8's `m`, which Reader::decode counts and traversal
+  //    does not): up to 0.5 for a mean stored at an integer sample type, a float rounding
+  //    otherwise. DrawNode::error is that nodal error.
   double error = 0;
   // 2. Importance weighting: nodal error is multiplied by importance/255 first.
   bool use_importance = false;

@@ -19,6 +19,7 @@
 #pragma once
 
 #include <array>
+#include <bit>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -82,17 +83,20 @@ class BonGeometry {
   NodeBox root_box() const noexcept;
 
   uint8_t branch(const NodeBox& box, int height) const noexcept;
-  static int child_count(uint8_t branch) noexcept { return 1 << __builtin_popcount(branch); }
+  static int child_count(uint8_t branch) noexcept { return 1 << std::popcount(branch); }
   NodeBox child(const NodeBox& box, int height, uint8_t branch, unsigned c) const noexcept;
   // Sample index range covered along axis j: voxel [lo, hi), cell [lo, hi] (flat: [0, 0]).
-  uint32_t sample_lo(const NodeBox& b, int j) const noexcept { return b.lo[j]; }
+  uint32_t sample_lo(const NodeBox& b, int j) const noexcept { return b.lo[static_cast<std::size_t>(j)]; }
   uint32_t sample_hi_inclusive(const NodeBox& b, int j) const noexcept;
   uint64_t sample_count(const NodeBox& b) const noexcept;
   // Units of lattice before the grid on each axis (all zero for the paper's tree).
   const std::array<uint32_t, kMaxDims>& pads() const noexcept { return pad_; }
   // Where a node of height h >= 1 with box b splits along axis j (its children's common face;
   // the axis is split when that lies strictly inside the box).
-  uint32_t split_at(const NodeBox& b, int j, int h) const noexcept { return split_point(b.lo[j], pad_[j], h); }
+  uint32_t split_at(const NodeBox& b, int j, int h) const noexcept {
+    const auto u = static_cast<std::size_t>(j);
+    return split_point(b.lo[u], pad_[u], h);
+  }
   // The same from a box's low end on one axis and that axis' offset (the tree builder's copy).
   static uint32_t split_point(uint32_t lo, uint32_t pad, int h) noexcept {
     const uint64_t cell = ((uint64_t{lo} + pad) >> h) << h;
