@@ -10,6 +10,8 @@
 #include <benchmark/benchmark.h>
 #include <zstd.h>
 
+#include <algorithm>
+#include <array>
 #include <limits>
 #include <map>
 #include <string>
@@ -188,6 +190,38 @@ void register_all() {
         st.counters["nodes_drawn"] = static_cast<double>(drawn);
         // Heap peak of a frame: the decoded pages are dropped as the walk leaves them.
         st.counters["peak_MB"] = static_cast<double>(mdt_bench::peak_bytes()) / 1e6;
+      })->Unit(benchmark::kMillisecond)->MinTime(1.0)->Repetitions(3)->ReportAggregatesOnly(true)->UseRealTime();
+    }
+    // A viewer's warm frames (keep_page_cache) at the file's own threshold, turning between
+    // four view directions: with every page kept (cache0) and with the cache held to a quarter
+    // of that (page_cache_bytes), which then decodes again each frame what it dropped.
+    for (const char* cache : {"cache0", "cache_quarter"}) {
+      const std::string name = "BM_Speed_WarmTraverse/" + nv.name + "/e0.01/" + cache;
+      const bool quarter = std::string(cache) == "cache_quarter";
+      benchmark::RegisterBenchmark(name.c_str(), [p, quarter](benchmark::State& st) {
+        const auto& bytes = encoded(*p, 0.01, kConfigs[0]);
+        if (bytes.empty()) { st.SkipWithError("encode failed"); return; }
+        auto r = mdt::Reader::open_memory(bytes);
+        if (!r) { st.SkipWithError(r.status().to_string().c_str()); return; }
+        mdt::TraversalOptions t;
+        t.error = 0.01;
+        t.keep_page_cache = true;
+        auto keep_nothing = [](const mdt::DrawNode& n) { benchmark::DoNotOptimize(&n); };
+        if (auto s = mdt::traverse(*r, t, keep_nothing); !s) { st.SkipWithError(s.status().to_string().c_str()); return; }
+        const uint64_t all = r->cached_bytes();
+        if (quarter) t.page_cache_bytes = std::max<uint64_t>(1, all / 4);
+        const std::array<std::array<double, 3>, 4> dirs{{{1, 0.2, 0.1}, {-0.3, 1, 0.2}, {-1, -0.2, 0.3}, {0.2, -1, -0.4}}};
+        uint64_t frames = 0, pages = 0;
+        for (auto _ : st) {
+          t.view_dir = dirs[frames++ % dirs.size()];
+          auto s = mdt::traverse(*r, t, keep_nothing);
+          if (!s) { st.SkipWithError(s.status().to_string().c_str()); return; }
+          pages += s->pages_decoded;
+        }
+        st.SetBytesProcessed(static_cast<int64_t>(st.iterations() * p->v.byte_size()));
+        st.counters["all_cached_MB"] = static_cast<double>(all) / 1e6;
+        st.counters["cached_MB"] = static_cast<double>(r->cached_bytes()) / 1e6;
+        st.counters["pages_per_frame"] = frames ? static_cast<double>(pages) / static_cast<double>(frames) : 0;
       })->Unit(benchmark::kMillisecond)->MinTime(1.0)->Repetitions(3)->ReportAggregatesOnly(true)->UseRealTime();
     }
   }

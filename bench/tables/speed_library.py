@@ -76,6 +76,17 @@ def main():
             allt = rows.get("BM_Speed_%s/%s/e0.01/coarse0.05/threads0" % (walk, v))
             if one and allt and one[0] > 0:
                 L.append("| %s | %s | %.1f | %.1f | %.2f× |" % (v, label, one[0], allt[0], allt[0] / one[0]))
+    L += ["", "## Warm frames under a page-cache budget", "",
+          "A viewer's warm frames of the `fast` 0.01σ file at 0.01σ (`keep_page_cache`), turning between four "
+          "view directions: every page kept, and the cache held to a quarter of that "
+          "(`page_cache_bytes`; the pages it dropped are decoded again each frame). Wall-time medians of 3.", "",
+          "| volume | cache | frame ms | cached MB | pages decoded per frame |", "|---|---|--:|--:|--:|"]
+    for v in vols:
+        for cache, label in (("cache0", "all pages"), ("cache_quarter", "a quarter")):
+            w = rows.get("BM_Speed_WarmTraverse/%s/e0.01/%s" % (v, cache))
+            if w:
+                L.append("| %s | %s | %.0f | %.1f | %.0f |" % (v, label, w[1]["real_time"], w[1]["cached_MB"],
+                                                              w[1]["pages_per_frame"]))
     with open(os.path.join(RESULTS, "speed_library.md"), "w") as f:
         f.write("\n".join(L) + "\n")
 
