@@ -487,7 +487,7 @@ void Reader::Impl::drop_cache() {
   lru_total = 0;
 }
 
-void Reader::Impl::touch_page(uint64_t p) {
+void Reader::Impl::touch_page(uint64_t p, bool trim) {
   auto it = cache.find(p);
   if (it == cache.end()) return;
   PageState& ps = *it->second;
@@ -499,7 +499,7 @@ void Reader::Impl::touch_page(uint64_t p) {
   ps.lru_bytes = ps.memory_bytes();
   lru.emplace(ps.lru_stamp, p);
   lru_total += ps.lru_bytes;
-  trim_cache();
+  if (trim) trim_cache();
 }
 
 void Reader::Impl::trim_cache() {

@@ -99,12 +99,7 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
   m.cache_budget = o.keep_page_cache ? o.page_cache_bytes : 0;
   if (m.cache_budget > 0) {
     for (auto& [p, ps] : m.cache)
-      if (ps->lru_stamp == 0) {
-        ps->lru_stamp = ++m.lru_clock;
-        ps->lru_bytes = ps->memory_bytes();
-        m.lru.emplace(ps->lru_stamp, p);
-        m.lru_total += ps->lru_bytes;
-      }
+      if (ps->lru_stamp == 0) m.touch_page(p, false);
     m.trim_cache();
   }
   const DecodeStats before = m.stats;

@@ -137,9 +137,10 @@ struct Reader::Impl {
   void clear_plan();
   // Empties the page cache.
   void drop_cache();
-  // Page p (cached) was just walked: it becomes the most recent in the budget's order; then
-  // the least recently walked pages no walk holds are dropped until the cache fits the budget.
-  void touch_page(uint64_t p);
+  // Page p (cached) was just walked: it becomes the most recent in the budget's order; then,
+  // with `trim`, the least recently walked pages no walk holds are dropped until the cache
+  // fits the budget.
+  void touch_page(uint64_t p, bool trim = true);
   void trim_cache();
   // The bytes every cached page holds.
   uint64_t cached_bytes() const;
