@@ -284,7 +284,7 @@ int info_mdt(const InfoArgs& a) {
                      (f.bound_limited ? ", only where the encoder was not limited (--region, --max-depth)" : "") +
                      (!f.importance_weighted ? ""
                       : std::isinf(f.norm_q)
-                          ? ", weighted by importance: samples of importance w are within eps / w"
+                          ? ", weighted by importance: samples of importance w are within eps / w (importance 0: no bound)"
                           // An Lq nodal error bounds no single sample: only the leaf's norm.
                           : ", weighted by importance: a leaf of importance w has its L" + fmt(f.norm_q) +
                                 " error within eps / w (no bound per sample)")},

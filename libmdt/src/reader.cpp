@@ -496,6 +496,7 @@ void Reader::Impl::touch_page(uint64_t p, bool trim) {
     lru_total -= ps.lru_bytes;
   }
   ps.lru_stamp = ++lru_clock;
+  ps.frame_stamp = frame_id;
   ps.lru_bytes = ps.memory_bytes();
   lru.emplace(ps.lru_stamp, p);
   lru_total += ps.lru_bytes;
@@ -503,20 +504,42 @@ void Reader::Impl::touch_page(uint64_t p, bool trim) {
 }
 
 void Reader::Impl::trim_cache() {
+  // Drops the page of entry e unless a walk holds it; false when it stays. Stale entries
+  // (the page gone, or walked again since) are erased on the way.
+  auto drop = [&](std::set<std::pair<uint64_t, uint64_t>>::iterator e) {
+    auto it = cache.find(e->second);
+    if (it != cache.end() && it->second->lru_stamp == e->first) {
+      if (it->second.use_count() > 1) return false;  // a walk holds it
+      lru_total -= it->second->lru_bytes;
+      keep_spare(std::move(it->second->grid));
+      cache.erase(it);
+    }
+    lru.erase(e);
+    return true;
+  };
+  // First the pages drawn in neither this traversal nor the last (a view that moved away
+  // from them), least recently drawn first.
   for (auto e = lru.begin(); e != lru.end() && lru_total > cache_budget;) {
     auto it = cache.find(e->second);
-    if (it == cache.end() || it->second->lru_stamp != e->first) {  // stale: gone, or walked since
-      e = lru.erase(e);
-      continue;
+    const bool stale = it == cache.end() || it->second->lru_stamp != e->first;
+    if (!stale && it->second->frame_stamp + 1 >= frame_id) break;  // every later entry is as recent
+    auto next = std::next(e);
+    drop(e);
+    e = next;
+  }
+  // Then the most recently drawn: a working set over the budget keeps a fixed part of itself
+  // cached and decodes only the rest again each frame. (Dropping the least recent would cycle
+  // through all of it: the depth-first walk meets its pages in about the same order every
+  // frame, so each would be dropped just before it is needed.)
+  while (lru_total > cache_budget && !lru.empty()) {
+    bool dropped = false;
+    for (auto e = std::prev(lru.end());;) {  // the newest entry no walk holds
+      const auto prev = e == lru.begin() ? lru.end() : std::prev(e);
+      if (drop(e)) { dropped = true; break; }
+      if (prev == lru.end()) break;
+      e = prev;
     }
-    if (it->second.use_count() > 1) {  // a walk holds it
-      ++e;
-      continue;
-    }
-    lru_total -= it->second->lru_bytes;
-    keep_spare(std::move(it->second->grid));
-    cache.erase(it);
-    e = lru.erase(e);
+    if (!dropped) break;  // every page left is held
   }
 }
 
@@ -1076,8 +1099,19 @@ Status check_region(const Region& r, std::span<const uint64_t> dims) {
 
 Result<Volume> Reader::decode(const DecodeOptions& opt) {
   if (!impl_) return Status(Error::invalid_argument, "the reader has no open file");
+  // A decode caches its pages for the call only: a viewer's pages (traverse with
+  // keep_page_cache) are set aside meanwhile and come back after, not dropped with them.
+  Impl& m = *impl_;
+  auto kept = std::move(m.cache);
+  auto kept_lru = std::move(m.lru);
+  const uint64_t kept_total = m.lru_total;
+  m.drop_cache();
   auto r = out_of_memory_is_an_error("decoding", [&] { return decode_unguarded(opt); });
-  if (!r && r.code() == Error::limit_exceeded) impl_->drop_cache();  // whatever a failed load left behind
+  m.drop_cache();
+  if (!r && r.code() == Error::limit_exceeded) return r;  // memory ran out: nothing is kept
+  m.cache = std::move(kept);
+  m.lru = std::move(kept_lru);
+  m.lru_total = kept_total;
   return r;
 }
 

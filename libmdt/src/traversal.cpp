@@ -97,6 +97,7 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
     ~BudgetReset() { m.cache_budget = 0; }
   } budget_reset{m};
   m.cache_budget = o.keep_page_cache ? o.page_cache_bytes : 0;
+  ++m.frame_id;
   if (m.cache_budget > 0) {
     for (auto& [p, ps] : m.cache)
       if (ps->lru_stamp == 0) m.touch_page(p, false);

@@ -952,6 +952,38 @@ TEST(Codec, PageCacheBudgetBoundsTheCacheAndDrawsTheSame) {
   frame(*r, all / 3, 1, got);
   EXPECT_EQ(got, want);
   EXPECT_LE(r->cached_bytes(), all / 3);
+  // A decode between frames keeps the viewer's pages (it dropped them all).
+  const uint64_t before = r->cached_bytes();
+  mdt::DecodeOptions region;
+  region.region = mdt::Region{{0, 0, 0}, {8, 8, 8}};
+  ASSERT_TRUE(r->decode(region).is_ok());
+  ASSERT_TRUE(r->decode().is_ok());
+  EXPECT_EQ(r->cached_bytes(), before);
+  // A budget just below the working set decodes again only about the part it cannot hold,
+  // not all of it (dropping the least recently drawn page would: each warm frame meets the
+  // pages in the order the last one did, so each would go just before it is needed), and so
+  // does a time budget's counting passes, each of which walks the pages again (hunt 13: 5
+  // decodes a page a frame).
+  for (const bool timed : {false, true}) {
+    SCOPED_TRACE(timed ? "time budget" : "no time budget");
+    auto rb = mdt::Reader::open_memory(e->bytes);
+    ASSERT_TRUE(rb.is_ok());
+    mdt::TraversalOptions to;
+    to.keep_page_cache = true;
+    to.page_cache_bytes = all / 10 * 9;
+    if (timed) {
+      to.time_budget_ms = 1e9;  // every depth fits: the frame is the whole tree
+      to.cost_per_node_ms = 1e-3;
+    }
+    uint64_t warm = 0;
+    for (int f = 0; f < 4; ++f) {
+      auto st = mdt::traverse(*rb, to, [](const mdt::DrawNode&) {});
+      ASSERT_TRUE(st.is_ok());
+      if (f > 0) warm = std::max(warm, st->pages_decoded);
+    }
+    // (A timed frame's counting passes each decode that part again.)
+    EXPECT_LE(warm, cold.pages_decoded / (timed ? 2 : 6)) << "of " << cold.pages_decoded << " pages";
+  }
 }
 
 // The selective traversal over a lossy file: above the file's threshold, every node it draws

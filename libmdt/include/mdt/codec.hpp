@@ -103,7 +103,8 @@ struct EncodeOptions {
   Model model = Model::voxel_mean;
   InnerProduct inner_product = InnerProduct::grid_sum;
   // Error threshold, relative to the data's population standard deviation sigma:
-  // the absolute bound is eps = error * sigma. 0 = lossless (bit-exact decode).
+  // the absolute bound is eps = error * sigma. 0 = lossless (bit-exact decode), unless
+  // `importance` weights the errors: nodes of importance 0 are then leaves at any threshold.
   double error = 0.0;
   // Norm of the bound: 2 (RMSE per leaf, hence global RMSE <= eps) or infinity (every
   // decoded sample within eps). Other q >= 1 prune by the Lq nodal error but guarantee only

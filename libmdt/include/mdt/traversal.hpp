@@ -84,11 +84,15 @@ struct TraversalOptions {
   // keep_page_cache = false. (A viewer passes true from its first frame on.)
   bool keep_page_cache = false;
   // With keep_page_cache: the most bytes the cached pages (their samples, rebuilt trees and
-  // records) may hold, 0 = no limit. Each time the walk leaves a page, the pages walked least
-  // recently are dropped until the cache fits; a later frame that needs one decodes it again
-  // (counted in bytes_read and pages_decoded). The page being walked, and with threads the at
-  // most 4 x threads pages decoded ahead, are held over the budget. Reader::cached_bytes()
-  // gives what the cache holds. A viewer of volumes larger than its memory sets this.
+  // records) may hold, 0 = no limit. Each time the walk leaves a page, pages are dropped until
+  // the cache fits: first those drawn in neither this call nor the previous one (the view
+  // moved away), least recently drawn first; then the most recently drawn, so that a working
+  // set over the budget keeps a fixed part of itself and a warm frame decodes again only the
+  // rest (counted in bytes_read and pages_decoded). With time_budget_ms, each counting pass
+  // that reaches the pages decodes that rest again too. The page being walked, and with
+  // threads the at most 4 x threads pages decoded ahead, are held over the budget.
+  // Reader::cached_bytes() gives what the cache holds (Reader::decode leaves it as it is).
+  // A viewer of volumes larger than its memory sets this.
   uint64_t page_cache_bytes = 0;
   // Threads for the page decodes (as DecodeOptions::threads: 1 = the calling thread only,
   // 0 = one per hardware thread). A first pass over the stored records lists the pages whose

@@ -30,6 +30,7 @@ struct PageState {
   // Page cache budget (TraversalOptions::page_cache_bytes): the page's place in the
   // least-recently-walked order (0: not in it) and the bytes counted for it there.
   uint64_t lru_stamp = 0, lru_bytes = 0;
+  uint64_t frame_stamp = 0;  // the traversal (Reader::Impl::frame_id) that last walked it
   // The bytes the page holds: samples, rebuilt tree, records and leaves.
   uint64_t memory_bytes() const noexcept;
 };
@@ -82,6 +83,7 @@ struct Reader::Impl {
   // least recently walked first ((stamp, page); an entry whose page is gone or was walked
   // again since is stale and skipped), with the bytes they hold.
   uint64_t cache_budget = 0, lru_clock = 0, lru_total = 0;
+  uint64_t frame_id = 0;  // counts traversals: pages walked in this one or the last are kept longest
   std::set<std::pair<uint64_t, uint64_t>> lru;
   DecodeStats stats;
   detail::LeafEvaluator eval;
