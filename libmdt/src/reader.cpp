@@ -1101,17 +1101,24 @@ Result<Volume> Reader::decode(const DecodeOptions& opt) {
   if (!impl_) return Status(Error::invalid_argument, "the reader has no open file");
   // A decode caches its pages for the call only: a viewer's pages (traverse with
   // keep_page_cache) are set aside meanwhile and come back after, not dropped with them.
-  Impl& m = *impl_;
-  auto kept = std::move(m.cache);
-  auto kept_lru = std::move(m.lru);
-  const uint64_t kept_total = m.lru_total;
-  m.drop_cache();
+  // (Also when a progress callback throws.)
+  struct SetAside {
+    Impl& m;
+    decltype(Impl::cache) cache;
+    decltype(Impl::lru) lru;
+    uint64_t total;
+    bool restore = true;
+    explicit SetAside(Impl& i) : m(i), cache(std::move(i.cache)), lru(std::move(i.lru)), total(i.lru_total) { m.drop_cache(); }
+    ~SetAside() {
+      m.drop_cache();
+      if (!restore) return;
+      m.cache = std::move(cache);
+      m.lru = std::move(lru);
+      m.lru_total = total;
+    }
+  } aside(*impl_);
   auto r = out_of_memory_is_an_error("decoding", [&] { return decode_unguarded(opt); });
-  m.drop_cache();
-  if (!r && r.code() == Error::limit_exceeded) return r;  // memory ran out: nothing is kept
-  m.cache = std::move(kept);
-  m.lru = std::move(kept_lru);
-  m.lru_total = kept_total;
+  if (!r && r.code() == Error::limit_exceeded) aside.restore = false;  // memory ran out: nothing is kept
   return r;
 }
 
