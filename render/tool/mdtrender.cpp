@@ -345,7 +345,8 @@ int run_render(int argc, char** argv) {
   double cache_mb = 0;
   app.add_option("--cache-mb", cache_mb,
                  "with --frames or --time-budget: the decoded pages kept between frames hold at most this many MiB "
-                 "(least recently drawn dropped first; a warm frame decodes again what it needs of them); 0 = no limit")
+                 "(pages the view no longer draws dropped first, then the most recently drawn; a warm frame decodes "
+                 "again what it needs of them); 0 = no limit")
       ->check(finite_number(false));
   try {
     app.parse(argc, argv);

@@ -27,8 +27,8 @@ struct PageState {
   OwnedRange grid_range;                // global sample range of the grid
   std::optional<BonTree> local;         // rebuilt tree over the grid (for nodes below H)
   std::vector<std::pair<NodeBox, int>> frontier;  // first implicit level (box, height)
-  // Page cache budget (TraversalOptions::page_cache_bytes): the page's place in the
-  // least-recently-walked order (0: not in it) and the bytes counted for it there.
+  // Page cache budget (TraversalOptions::page_cache_bytes): the page's place in the order
+  // of walking (Reader::Impl::lru; 0: not in it) and the bytes counted for it there.
   uint64_t lru_stamp = 0, lru_bytes = 0;
   uint64_t frame_stamp = 0;  // the traversal (Reader::Impl::frame_id) that last walked it
   // The bytes the page holds: samples, rebuilt tree, records and leaves.
@@ -79,9 +79,9 @@ struct Reader::Impl {
   std::vector<detail::PageIndexEntry> index;
   uint64_t page_data_offset = 0, page_data_size = 0;
   std::map<uint64_t, std::shared_ptr<detail::PageState>> cache;
-  // The cache's budget in bytes for this traversal (0: none), and the pages walked under it,
-  // least recently walked first ((stamp, page); an entry whose page is gone or was walked
-  // again since is stale and skipped), with the bytes they hold.
+  // The cache's budget in bytes for this traversal (0: none), and the pages walked under it
+  // in the order they were last walked ((stamp, page); an entry whose page is gone or was
+  // walked again since is stale and skipped), with the bytes they hold.
   uint64_t cache_budget = 0, lru_clock = 0, lru_total = 0;
   uint64_t frame_id = 0;  // counts traversals: pages walked in this one or the last are kept longest
   std::set<std::pair<uint64_t, uint64_t>> lru;
@@ -140,8 +140,9 @@ struct Reader::Impl {
   // Empties the page cache.
   void drop_cache();
   // Page p (cached) was just walked: it becomes the most recent in the budget's order; then,
-  // with `trim`, the least recently walked pages no walk holds are dropped until the cache
-  // fits the budget.
+  // with `trim`, trim_cache. trim_cache drops pages no walk holds until the cache fits the
+  // budget: those walked in neither this traversal nor the last first, oldest first, then the
+  // most recently walked (TraversalOptions::page_cache_bytes).
   void touch_page(uint64_t p, bool trim = true);
   void trim_cache();
   // The bytes every cached page holds.
