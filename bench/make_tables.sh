@@ -9,7 +9,8 @@
 # bench/aligned_reads.py (region and time-step reads through the command line; the last compares
 # the centred tree with the plain one); "lz" runs bench/orthant_lz.py (what splitting a volume
 # into halves and orthants costs xz -9e, no mdt involved); "zoom" runs bench/zoom_reads.py (what a
-# zoomed mdtrender frame decodes: the camera's clipping at work).
+# zoomed mdtrender frame decodes: the camera's clipping at work); "scaled" runs
+# bench/scaled_floats.py (float32 copies of the integer volumes, lossless).
 #
 # Usage: bench/make_tables.sh BUILD_DIR
 # Environment (optional):
@@ -51,7 +52,7 @@ REPS="${MDT_REPS:-3}"
 [ "$REPS" -ge 3 ] || die "MDT_REPS must be at least 3 (figures are medians of repeated runs)"
 NPROC="$(nproc)"
 JOBS="${MDT_JOBS:-$(( NPROC < 2 ? NPROC : 2 ))}"
-SECTIONS="${MDT_SECTIONS:-prepare table2 fourd rd fig5 table3 speed library random corners slices aligned lz zoom}"
+SECTIONS="${MDT_SECTIONS:-prepare table2 fourd rd fig5 table3 speed library random corners slices aligned lz zoom scaled}"
 export MDT_BUILD="$BUILD" MDT_DATA="$DATA" MDT_WORK="$WORK" MDT_RESULTS="$RESULTS" \
        MDT_REPS="$REPS" MDT_JOBS="$JOBS"
 NICE=()
@@ -96,6 +97,8 @@ for s in $SECTIONS; do
       || die "section '$s' failed"
   elif [ "$s" = lz ]; then  # what splitting a volume costs xz -9e: orthant_lz.md
     MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/orthant_lz.py" --write >/dev/null || die "section '$s' failed"
+  elif [ "$s" = scaled ]; then  # float copies of integer volumes: scaled_floats.md
+    MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/scaled_floats.py" "$BUILD" --write 2>/dev/null || die "section '$s' failed"
   elif [ "$s" = zoom ]; then  # close-up views: zoom_reads.md
     MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/zoom_reads.py" "$BUILD" --write >/dev/null || die "section '$s' failed"
   elif [ "$s" = slices ]; then  # 3-D views of a 4-D series: slice_reads.md

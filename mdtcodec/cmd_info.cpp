@@ -19,6 +19,11 @@ struct InfoArgs {
   bool json = false;
 };
 
+// A scaled page's integers (mdt-format.md §7.6): "u8 context", the integer type and codec.
+std::string scaled_label(const mdt::PageStats& p) {
+  return std::string(mdt::sample_type_name(p.scaled_type)) + " " + mdt::sample_codec_name(p.scaled_codec);
+}
+
 double bits_per(uint64_t bytes, uint64_t samples) {
   return samples ? 8.0 * static_cast<double>(bytes) / static_cast<double>(samples) : 0.0;
 }
@@ -187,7 +192,7 @@ int info_mdt(const InfoArgs& a) {
   uint64_t samples = 1;
   for (auto d : f.dims) samples *= d;
   if (f.dims.empty()) samples = 0;
-  std::map<std::string, uint64_t> mix, pmix;
+  std::map<std::string, uint64_t> mix, pmix, smix;
   uint64_t record_bytes = 0, sample_bytes = 0, retained = 0;
   for (const auto& p : pages) {
     ++mix[mdt::sample_codec_name(p.codec)];
@@ -195,6 +200,7 @@ int info_mdt(const InfoArgs& a) {
     if (p.predictive_mode == 2) ++pmix["exact"];
     if (p.predictive_mode == 3) ++pmix["rans_streams"];
     if (p.predictive_multi_axis) ++pmix["multi_axis"];
+    if (p.codec == mdt::SampleCodec::scaled) ++smix[scaled_label(p)];
     record_bytes += p.record_bytes;
     sample_bytes += p.sample_bytes;
     retained += p.retained_samples;
@@ -242,7 +248,8 @@ int info_mdt(const InfoArgs& a) {
         {"page_sample_bytes", sample_bytes},
         {"retained_samples", retained},
         {"codec_mix", mix},
-        {"predictive_modes", pmix}};
+        {"predictive_modes", pmix},
+        {"scaled_integers", smix}};
     if (a.pages) {
       Json list = Json::array();
       for (const auto& p : pages)
@@ -253,6 +260,12 @@ int info_mdt(const InfoArgs& a) {
                         {"retained_samples", p.retained_samples},
                         {"predictive_mode", p.predictive_mode},
                         {"predictive_multi_axis", p.predictive_multi_axis},
+                        {"scaled", p.codec != mdt::SampleCodec::scaled
+                                       ? Json(nullptr)
+                                       : Json{{"integer_type", mdt::sample_type_name(p.scaled_type)},
+                                              {"integer_codec", mdt::sample_codec_name(p.scaled_codec)},
+                                              {"scale", number(p.scaled_scale)},
+                                              {"divisor", number(p.scaled_divisor)}}},
                         {"bits_per_retained_sample",
                          number(bits_per(p.record_bytes + p.sample_bytes, p.retained_samples))}});
       j["page_list"] = std::move(list);
@@ -265,6 +278,9 @@ int info_mdt(const InfoArgs& a) {
     mix_text += (mix_text.empty() ? "" : " ") + name + "=" + std::to_string(n);
   for (const auto& [name, n] : pmix)
     pmix_text += (pmix_text.empty() ? "" : " ") + name + "=" + std::to_string(n);
+  std::string smix_text;
+  for (const auto& [name, n] : smix)
+    smix_text += (smix_text.empty() ? "" : " ") + name + "=" + std::to_string(n);
   std::vector<std::pair<std::string, std::string>> rows{{"file", a.file},
                                                         {"kind", "mdt"},
                                                         {"format_version", std::to_string(f.format_version)},
@@ -298,6 +314,7 @@ int info_mdt(const InfoArgs& a) {
        {"pages", std::to_string(f.pages)},
        {"codec_mix", mix_text.empty() ? "-" : mix_text},
        {"predictive_modes", pmix_text.empty() ? "-" : pmix_text},
+       {"scaled_integers", smix_text.empty() ? "-" : smix_text},
        {"file_bytes", std::to_string(f.file_bytes)},
        {"input_bytes", std::to_string(f.input_bytes)},
        {"ratio", fmt(ratio)},
@@ -311,6 +328,8 @@ int info_mdt(const InfoArgs& a) {
       if (p.predictive_mode == 2) codec += "/exact";
       if (p.predictive_mode == 3) codec += "/rans";
       if (p.predictive_multi_axis) codec += "+multi";
+      if (p.codec == mdt::SampleCodec::scaled)
+        codec += std::string("/") + mdt::sample_type_name(p.scaled_type) + "/" + mdt::sample_codec_name(p.scaled_codec);
       return codec;
     };
     int width = 5;  // "codec"

@@ -73,6 +73,8 @@ FILES = [
      "bound and page height (`bench/slice_reads.py`)"),
     ("orthant_lz.md", "lz", "what splitting a volume into halves and orthants costs `xz -9e`, no mdt "
      "involved (`bench/orthant_lz.py`)"),
+    ("scaled_floats.md", "scaled", "float32 copies of the integer volumes, lossless: the scaled codec "
+     "against the float codecs (`bench/scaled_floats.py`)"),
     ("zoom_reads.md", "zoom", "close-up views: the pages, bytes and nodes a zoomed `mdtrender` frame "
      "needs, the camera's clipping at work (`bench/zoom_reads.py`)"),
     ("fourd.md", "fourd", "one 4-D tree vs one 3-D tree per time step"),

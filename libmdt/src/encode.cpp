@@ -55,6 +55,7 @@ const char* sample_codec_name(SampleCodec c) noexcept {
     case SampleCodec::lzma: return "lzma";
     case SampleCodec::context: return "context";
     case SampleCodec::rank: return "rank";
+    case SampleCodec::scaled: return "scaled";
   }
   return "unknown";
 }

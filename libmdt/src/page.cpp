@@ -3,6 +3,7 @@
 
 #include "internal/context_codec.hpp"
 #include "internal/rank_codec.hpp"
+#include "internal/scaled_codec.hpp"
 
 #include <bit>
 #include <cmath>
@@ -280,34 +281,19 @@ uint64_t PageCoder::apply_leaves(const NodeBox& root, const PageLeaves& leaves, 
   return unknown;
 }
 
-Status PageCoder::encode(const PageInput& in, PageOutput& out) {
+// The codec search of one page grid of `type` (the page's own, or a scaled page's integers):
+// the smallest candidate into `out` (raw: none beat the raw layout). A lossy predictive winner
+// leaves its reconstruction in `grid`.
+void PageCoder::search_codecs(SampleType type, double eps, std::optional<SampleCodec> only_c, CodecChoice ch,
+                              Volume& grid, const std::vector<uint8_t>& known, uint64_t unknown,
+                              const std::vector<uint8_t>& raw, const std::array<uint64_t, kMaxDims>& gd,
+                              CodecPick& out) {
   const int k = g_.rank();
-  const OwnedRange pr = page_grid_range(g_, in.root_box);
-  std::array<uint64_t, kMaxDims> origin{}, gd{};
-  for (int j = 0; j < k; ++j) { origin[j] = pr.lo[j]; gd[j] = pr.hi[j] - pr.lo[j]; }
-  MDT_RETURN_IF_ERROR(reshape_volume(grid_, h_.type, std::span<const uint64_t>(gd.data(), static_cast<std::size_t>(k))));
-  Volume& grid = grid_;
-  const Strides gs = make_strides(gd.data(), k);
-  const Strides vs = make_strides(v_->dims().data(), k);
-  const std::size_t ss = sample_size(h_.type);
-  // Copy the original samples of the page.
-  std::array<uint64_t, kMaxDims> zero{};
-  for_each_row(pr, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off, uint64_t n) {
-    uint64_t vo = 0;
-    for (int j = 0; j < k; ++j) vo += c[j] * vs[j];
-    std::memcpy(grid.data() + off * ss, v_->data() + vo * ss, n * ss);
-  });
-  (void)zero;
-  std::vector<uint8_t>& known = scratch_.known;
-  const uint64_t unknown = apply_leaves(in.root_box, in.leaves, grid, known);
-
+  const std::size_t ss = sample_size(type);
   // Exactly coded pages: no error, or integers with a bound below 1.
-  const bool is_int = h_.type != SampleType::f32 && h_.type != SampleType::f64;
-  const bool exact = in.eps == 0 || (is_int && in.eps < 1);
+  const bool is_int = type != SampleType::f32 && type != SampleType::f64;
+  const bool exact = eps == 0 || (is_int && eps < 1);
   const bool searching = effort != Effort::best;  // cheaper candidate search (Effort)
-  std::vector<uint8_t>& raw = scratch_.raw;  // the raw layout, input of every plain codec and of LZMA2
-  raw.clear();
-  if (unknown > 0) raw_view(grid, known, ss, unknown, raw);
   std::vector<uint8_t> chosen;  // the winner's bytes; raw (the start) is `raw` itself
   SampleCodec codec = SampleCodec::raw;
   auto chosen_size = [&] { return codec == SampleCodec::raw ? raw.size() : chosen.size(); };
@@ -317,7 +303,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     codec = c;
     return true;
   };
-  const bool want_lz = !only || *only == SampleCodec::zstd || *only == SampleCodec::zlib;
+  const bool want_lz = !only_c || *only_c == SampleCodec::zstd || *only_c == SampleCodec::zlib;
   auto plain_at = [&](int zstd_lvl) {
     return prefer_zstd ? zstd_compress(raw, zstd_lvl) : zlib_deflate(raw, zlib_level);
   };
@@ -325,9 +311,9 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   const std::array<uint64_t, kMaxDims> gd64 = gd;
   const std::span<const uint64_t> gdims(gd64.data(), static_cast<std::size_t>(k));
   // CodecChoice::context: the context codec wherever it applies, nothing else tried there.
-  const bool context_ok = unknown > 0 && exact && is_int && (!only || *only == SampleCodec::context);
-  if (context_ok && choice == CodecChoice::context) {
-    std::vector<uint8_t> c = context_encode(h_.type, gdims, grid.data(), known.data(), unknown);
+  const bool context_ok = unknown > 0 && exact && is_int && (!only_c || *only_c == SampleCodec::context);
+  if (context_ok && ch == CodecChoice::context) {
+    std::vector<uint8_t> c = context_encode(type, gdims, grid.data(), known.data(), unknown);
     if (!c.empty()) {
       chosen = std::move(c);
       codec = SampleCodec::context;
@@ -336,17 +322,17 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   bool search = codec == SampleCodec::raw;
   // fast tries the context codec first: where it spends under 1 bit per sample (label maps)
   // nothing else could save more than that, and the predictor is not tried.
-  const bool context_first = search && context_ok && choice == CodecChoice::auto_select && effort == Effort::fast;
+  const bool context_first = search && context_ok && ch == CodecChoice::auto_select && effort == Effort::fast;
   if (context_first &&
-      offer(context_encode(h_.type, gdims, grid.data(), known.data(), unknown, nullptr, unknown / kContextFastNewShare),
+      offer(context_encode(type, gdims, grid.data(), known.data(), unknown, nullptr, unknown / kContextFastNewShare),
             SampleCodec::context) &&
       chosen.size() * 8 < unknown)
     search = false;
   // Lossy integer pages (a bound of 1 or more) code with the context codec only when the
   // encoder asks for it (its exact candidate, encode.cpp): it stores the samples exactly, which
   // meets every bound. With fast's budget of new values, so that it gives up early on scans.
-  if (search && unknown > 0 && !exact && is_int && only && *only == SampleCodec::context)
-    offer(context_encode(h_.type, gdims, grid.data(), known.data(), unknown, nullptr, unknown / kContextFastNewShare),
+  if (search && unknown > 0 && !exact && is_int && only_c && *only_c == SampleCodec::context)
+    offer(context_encode(type, gdims, grid.data(), known.data(), unknown, nullptr, unknown / kContextFastNewShare),
           SampleCodec::context);
   // best tries plain first (the predictor must beat it); the cheaper efforts try the
   // predictor first and plain only when a fast probe says it may win.
@@ -354,7 +340,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   std::size_t predictive_size = 0;
   int interpolation = 0, pmode = 0;
 #ifdef MDT_HAVE_PREDICTIVE
-  if (search && unknown > 0 && choice != CodecChoice::plain && (!only || *only == SampleCodec::predictive)) {
+  if (search && unknown > 0 && ch != CodecChoice::plain && (!only_c || *only_c == SampleCodec::predictive)) {
     // The predictor rewrites lossy samples with their reconstruction: it works on a copy
     // (reusing the previous page's storage), except exactly coded integers, which stay as they are.
     const bool keeps_input = is_int && exact;
@@ -390,22 +376,22 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
       pp.try_multi = false;
     }
     pp.screen_order1 = effort == Effort::fast;
-    const bool lossless_float = !is_int && in.eps == 0;
+    const bool lossless_float = !is_int && eps == 0;
     // The stored fallback (zstd of the exact samples) duplicates the plain candidates below;
     // for lossless floats it is zstd -19, which LZMA2 (when on) supersedes. With the predictive
     // codec forced neither follows, and the fallback is what keeps an unpredictable page small.
-    const bool plain_follows = choice != CodecChoice::predictive;
+    const bool plain_follows = ch != CodecChoice::predictive;
     if (effort == Effort::fast ||
         (searching && plain_follows && (!exact || (lossless_float && lzma_preset >= 0))))
       pp.try_stored_fallback = false;
-    std::vector<uint8_t> p = predictive_encode(h_.type, std::span<const uint32_t>(d32.data(), static_cast<std::size_t>(k)),
-                                               pgrid.data(), known.data(), in.eps, pp, &scratch_.state, unknown);
+    std::vector<uint8_t> p = predictive_encode(type, std::span<const uint32_t>(d32.data(), static_cast<std::size_t>(k)),
+                                               pgrid.data(), known.data(), eps, pp, &scratch_.state, unknown);
     predictive_size = p.size();
     if (auto info = predictive_peek(p); info) {
       pmode = info->mode;
       if (info->mode == 1 || info->mode == 3) interpolation = info->multi ? (info->interpolation == 3 ? 5 : 4) : info->interpolation;
     }
-    const bool forced = choice == CodecChoice::predictive;
+    const bool forced = ch == CodecChoice::predictive;
     if (forced || offer(std::move(p), SampleCodec::predictive)) {
       if (forced) { chosen = std::move(p); codec = SampleCodec::predictive; }
       if (!keeps_input) std::swap(grid, pgrid);
@@ -423,7 +409,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     interpolation = 0;
     pmode = 0;
   };
-  if (search && unknown > 0 && want_lz && searching && choice != CodecChoice::predictive) {
+  if (search && unknown > 0 && want_lz && searching && ch != CodecChoice::predictive) {
     std::vector<uint8_t> probe = prefer_zstd ? zstd_compress(raw, 1) : std::vector<uint8_t>{};
     const bool close = probe.empty() || predictive_size == 0 ||
                        static_cast<double>(probe.size()) < 1.25 * static_cast<double>(chosen_size());
@@ -434,7 +420,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   // only where zstd -1 of the exact samples is under 1.4x the page to beat (on bolt at
   // 0.02 sigma every page LZMA2 won had a ratio under 1.35; LZMA2 beats zstd -1 by 20-35 %
   // where it wins).
-  const bool lossy_lzma = search && unknown > 0 && !exact && only && *only == SampleCodec::lzma && lzma_beat > 0 &&
+  const bool lossy_lzma = search && unknown > 0 && !exact && only_c && *only_c == SampleCodec::lzma && lzma_beat > 0 &&
                           static_cast<double>(zstd_compress(raw, 1).size()) < 1.4 * static_cast<double>(lzma_beat);
   // Exact integer pages of at most 256 distinct values (label maps, segmentations) also try
   // the context codec: a fast raster pass that codes "equal to which neighbour", about half
@@ -447,12 +433,12 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   // as the encoder's exact candidate (lossy_lzma).
   // The decode-oriented setting (Entropy::streams) keeps fast's budget: the context codec
   // only where few samples are new values, so noisy scans keep their fast predictive decodes.
-  if (search && context_ok && choice == CodecChoice::auto_select && !context_first)
-    offer_exact(context_encode(h_.type, gdims, grid.data(), known.data(), unknown, nullptr,
+  if (search && context_ok && ch == CodecChoice::auto_select && !context_first)
+    offer_exact(context_encode(type, gdims, grid.data(), known.data(), unknown, nullptr,
                                entropy == Entropy::streams ? unknown / kContextFastNewShare : UINT64_MAX),
                 SampleCodec::context);
-  if (search && unknown > 0 && (exact || lossy_lzma) && lzma_preset >= 0 && effort != Effort::fast && choice != CodecChoice::predictive &&
-      (!only || *only == SampleCodec::lzma)) {
+  if (search && unknown > 0 && (exact || lossy_lzma) && lzma_preset >= 0 && effort != Effort::fast && ch != CodecChoice::predictive &&
+      (!only_c || *only_c == SampleCodec::lzma)) {
     // A preset 1 probe first (kept if it wins); balanced codes the asked preset only where the
     // probe comes close enough to the best so far that it may win. best always does, and tries
     // the probe too, so that its page is never the larger.
@@ -476,11 +462,11 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   // LZMA2 of the floats 78,707 B, ranks 68,546 B. Lossy pages too (not at fast): their exact
   // samples meet any bound, and a bound must not make the file larger than lossless does (hydrogen
   // rounded to 2 decimals, f64: 6,140 B lossless, 20,349 B at 0.001 sigma before).
-  if (search && unknown > 0 && !is_int && (in.eps == 0 || effort != Effort::fast) &&
-      choice != CodecChoice::predictive && (!only || *only == SampleCodec::rank)) {
-    const std::vector<uint64_t> pal = rank_palette(h_.type, raw, unknown);
+  if (search && unknown > 0 && !is_int && (eps == 0 || effort != Effort::fast) &&
+      ch != CodecChoice::predictive && (!only_c || *only_c == SampleCodec::rank)) {
+    const std::vector<uint64_t> pal = rank_palette(type, raw, unknown);
     if (!pal.empty()) {
-      const RankBody body = rank_body(h_.type, raw, unknown, pal);
+      const RankBody body = rank_body(type, raw, unknown, pal);
       offer_exact(rank_encode(body, static_cast<uint8_t>(SampleCodec::zstd), zstd_level), SampleCodec::rank);
       if (lzma_preset >= 0 && effort != Effort::fast) {
         constexpr uint8_t kLzma = static_cast<uint8_t>(SampleCodec::lzma);
@@ -490,6 +476,86 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
       }
     }
   }
+  out.bytes = std::move(chosen);
+  out.codec = codec;
+  out.interpolation = interpolation;
+  out.pmode = pmode;
+}
+
+Status PageCoder::encode(const PageInput& in, PageOutput& out) {
+  const int k = g_.rank();
+  const OwnedRange pr = page_grid_range(g_, in.root_box);
+  std::array<uint64_t, kMaxDims> origin{}, gd{};
+  for (int j = 0; j < k; ++j) { origin[j] = pr.lo[j]; gd[j] = pr.hi[j] - pr.lo[j]; }
+  MDT_RETURN_IF_ERROR(reshape_volume(grid_, h_.type, std::span<const uint64_t>(gd.data(), static_cast<std::size_t>(k))));
+  Volume& grid = grid_;
+  const Strides gs = make_strides(gd.data(), k);
+  const Strides vs = make_strides(v_->dims().data(), k);
+  const std::size_t ss = sample_size(h_.type);
+  // Copy the original samples of the page.
+  std::array<uint64_t, kMaxDims> zero{};
+  for_each_row(pr, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off, uint64_t n) {
+    uint64_t vo = 0;
+    for (int j = 0; j < k; ++j) vo += c[j] * vs[j];
+    std::memcpy(grid.data() + off * ss, v_->data() + vo * ss, n * ss);
+  });
+  (void)zero;
+  std::vector<uint8_t>& known = scratch_.known;
+  const uint64_t unknown = apply_leaves(in.root_box, in.leaves, grid, known);
+
+  const bool is_int = !is_float(h_.type);
+  const bool exact = in.eps == 0 || (is_int && in.eps < 1);
+  std::vector<uint8_t>& raw = scratch_.raw;  // the raw layout, input of every plain codec and of LZMA2
+  raw.clear();
+  if (unknown > 0) raw_view(grid, known, ss, unknown, raw);
+  // Float pages whose retained samples are all whole multiples of one step (integer scans
+  // stored as floats, text with a fixed number of decimals) also try the scaled codec: the
+  // integers k, exact, through the integer codecs. neghip converted to f32, lossless: 68,223
+  // bytes rank-coded, 43,982 as u8. Coded first, while `grid` still holds the exact samples
+  // (a lossy predictive candidate rewrites them).
+  const bool scaled_only = only && *only == SampleCodec::scaled;
+  std::vector<uint8_t> scaled;
+  // Only in the automatic choice (`plain` keeps the general-purpose codecs, `predictive` the
+  // predictor), and on a lossy page only where the bound is below the step (where the float
+  // quantizer's bins are at least a step wide, exact integers rarely win).
+  if (!is_int && unknown > 0 && h_.version >= 2 && (choice == CodecChoice::auto_select || choice == CodecChoice::context) &&
+      (!only || scaled_only)) {
+    const std::optional<ScaledStep> st = find_scaled_step(h_.type, raw, unknown);
+    if (st && (in.eps == 0 || in.eps < st->scale / st->divisor)) {
+      Volume& ig = scratch_.scaled;
+      MDT_RETURN_IF_ERROR(reshape_volume(ig, st->inner, std::span<const uint64_t>(gd.data(), static_cast<std::size_t>(k))));
+      scaled_to_integers(h_.type, grid, *st, ig);
+      std::vector<uint8_t>& iraw = scratch_.scaled_raw;
+      raw_view(ig, known, sample_size(st->inner), unknown, iraw);
+      CodecPick ip;
+      search_codecs(st->inner, 0, std::nullopt, CodecChoice::auto_select, ig, known, unknown, iraw, gd, ip);
+      Header hi = h_;
+      hi.type = st->inner;
+      hi.eps = 0;
+      if (ip.codec != SampleCodec::predictive || compact_predictive_payload(hi, unknown, ip.bytes)) {
+        const std::vector<uint8_t>& ipay = ip.codec == SampleCodec::raw ? iraw : ip.bytes;
+        ByteWriter w;
+        w.u8(static_cast<uint8_t>(st->inner));
+        w.f64(st->scale);
+        w.f64(st->divisor);
+        w.u8(static_cast<uint8_t>(ip.codec));
+        w.raw(ipay.data(), ipay.size());
+        scaled = std::move(w.bytes());
+      }
+    }
+  }
+  CodecPick pick;
+  if (!scaled_only) search_codecs(h_.type, in.eps, only, choice, grid, known, unknown, raw, gd, pick);
+  if (!scaled.empty() && scaled.size() < (pick.codec == SampleCodec::raw ? raw.size() : pick.bytes.size())) {
+    if (pick.codec == SampleCodec::predictive) restore_raw(grid, known, raw, ss);  // exact samples back
+    pick.bytes = std::move(scaled);
+    pick.codec = SampleCodec::scaled;
+    pick.interpolation = 0;
+    pick.pmode = 0;
+  }
+  std::vector<uint8_t> chosen = std::move(pick.bytes);
+  const SampleCodec codec = pick.codec;
+  const int interpolation = pick.interpolation, pmode = pick.pmode;
   // What the decoder reconstructs for the samples this page owns globally (it copies these
   // rows of the page grid), against the original.
   const OwnedRange own = owned_samples(g_, in.root_box);
@@ -550,48 +616,85 @@ Status PageCoder::decode(const NodeBox& root, const PageLeaves& leaves, const Sa
   if (unknown != sb.retained)
     return {Error::corrupt_data, "page declares " + std::to_string(sb.retained) + " retained samples, structure implies " +
                                      std::to_string(unknown)};
-  const std::size_t ss = sample_size(h_.type);
+  if (sb.codec != SampleCodec::scaled) return decode_samples(h_, sb.codec, sb.payload, grid, known, unknown, sc, gd);
+  // The scaled codec (format-spec §7.6): integers through an integer codec, then T(k * scale / divisor).
+  if (h_.version < 2) return {Error::corrupt_data, "scaled sample codec in a version 1 file"};
+  if (!is_float(h_.type)) return {Error::corrupt_data, "scaled sample codec in a file of integer samples"};
+  ByteReader r(sb.payload);
+  ScaledStep st;
+  const uint8_t inner = r.u8();
+  st.scale = r.f64();
+  st.divisor = r.f64();
+  const uint8_t inner_codec = r.u8();
+  if (!r.ok()) return {Error::truncated, "scaled page payload is shorter than its 18-byte head"};
+  if (!scaled_inner_type_ok(inner))
+    return {Error::corrupt_data, "scaled page: inner type " + std::to_string(inner) + " is not an integer type of 8 to 32 bits"};
+  if (!(std::isfinite(st.scale) && st.scale > 0)) return {Error::corrupt_data, "scaled page: the scale is not a positive finite number"};
+  if (!(std::isfinite(st.divisor) && st.divisor > 0))
+    return {Error::corrupt_data, "scaled page: the divisor is not a positive finite number"};
+  const auto ic = static_cast<SampleCodec>(inner_codec);
+  if (inner_codec > kSampleCodecMax || ic == SampleCodec::rank || ic == SampleCodec::scaled)
+    return {Error::corrupt_data, "scaled page: inner codec " + std::to_string(inner_codec) + " is not an integer codec"};
+  Header hi = h_;
+  hi.type = static_cast<SampleType>(inner);
+  hi.eps = 0;
+  Volume& ig = sc.scaled;
+  MDT_RETURN_IF_ERROR(reshape_volume(ig, hi.type, std::span<const uint64_t>(gd.data(), static_cast<std::size_t>(k))));
+  st.inner = hi.type;
+  scaled_to_integers(h_.type, grid, st, ig, &known);
+  MDT_RETURN_IF_ERROR(decode_samples(hi, ic, sb.payload.subspan(kScaledHeadBytes), ig, known, unknown, sc, gd));
+  return scaled_from_integers(ig, st, known, grid);
+}
+
+// One codec's samples into `grid`, a page grid of hh.type with `known` already filled.
+Status PageCoder::decode_samples(const Header& hh, SampleCodec codec, std::span<const uint8_t> payload_in, Volume& grid,
+                                 const std::vector<uint8_t>& known, uint64_t unknown, PageScratch& sc,
+                                 const std::array<uint64_t, kMaxDims>& gd) const {
+  const int k = g_.rank();
+  const std::size_t ss = sample_size(hh.type);
   const std::size_t raw_size = unknown * ss;
   std::vector<uint8_t>& raw = sc.raw;
-  switch (sb.codec) {
+  switch (codec) {
     case SampleCodec::raw: {
-      if (sb.payload.size() != raw_size)
-        return {Error::corrupt_data, "raw page payload has " + std::to_string(sb.payload.size()) + " bytes, expected " +
+      if (payload_in.size() != raw_size)
+        return {Error::corrupt_data, "raw page payload has " + std::to_string(payload_in.size()) + " bytes, expected " +
                                          std::to_string(raw_size)};
-      restore_raw(grid, known, sb.payload, ss);
+      restore_raw(grid, known, payload_in, ss);
       return Status::ok();
     }
     case SampleCodec::zlib:
-      MDT_RETURN_IF_ERROR(zlib_inflate(sb.payload, raw_size, raw));
+      MDT_RETURN_IF_ERROR(zlib_inflate(payload_in, raw_size, raw));
       restore_raw(grid, known, raw, ss);
       return Status::ok();
     case SampleCodec::zstd:
-      MDT_RETURN_IF_ERROR(zstd_decompress(sb.payload, raw_size, raw));
+      MDT_RETURN_IF_ERROR(zstd_decompress(payload_in, raw_size, raw));
       restore_raw(grid, known, raw, ss);
       return Status::ok();
     case SampleCodec::lzma:
-      MDT_RETURN_IF_ERROR(lzma_decompress(sb.payload, raw_size, raw));
+      MDT_RETURN_IF_ERROR(lzma_decompress(payload_in, raw_size, raw));
       restore_raw(grid, known, raw, ss);
       return Status::ok();
     case SampleCodec::rank:
-      MDT_RETURN_IF_ERROR(rank_decode(h_.type, sb.payload, unknown, raw));
+      MDT_RETURN_IF_ERROR(rank_decode(hh.type, payload_in, unknown, raw));
       restore_raw(grid, known, raw, ss);
       return Status::ok();
     case SampleCodec::context: {
       const std::array<uint64_t, kMaxDims> gd64 = gd;
-      return context_decode(h_.type, std::span<const uint64_t>(gd64.data(), static_cast<std::size_t>(k)), sb.payload,
+      return context_decode(hh.type, std::span<const uint64_t>(gd64.data(), static_cast<std::size_t>(k)), payload_in,
                             grid.data(), known.data(), unknown);
     }
+    case SampleCodec::scaled:
+      break;  // not inside itself (decode handles it)
     case SampleCodec::predictive: {
 #ifdef MDT_HAVE_PREDICTIVE
       std::array<uint32_t, kMaxDims> d32{};
       for (int j = 0; j < k; ++j) d32[j] = static_cast<uint32_t>(gd[j]);
-      std::span<const uint8_t> payload = sb.payload;
+      std::span<const uint8_t> payload = payload_in;
       if (h_.version >= 2) {
-        MDT_RETURN_IF_ERROR(expand_predictive_payload(h_, unknown, sb.payload, sc.payload));
+        MDT_RETURN_IF_ERROR(expand_predictive_payload(hh, unknown, payload_in, sc.payload));
         payload = sc.payload;
       }
-      return predictive_decode(h_.type, std::span<const uint32_t>(d32.data(), static_cast<std::size_t>(k)), payload,
+      return predictive_decode(hh.type, std::span<const uint32_t>(d32.data(), static_cast<std::size_t>(k)), payload,
                                grid.data(), known.data(), &sc.state, unknown);
 #else
       return {Error::unsupported, "predictive sample codec is not built in"};

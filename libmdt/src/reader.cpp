@@ -13,6 +13,7 @@
 
 #include "internal/out_of_memory.hpp"
 #include "internal/reader_impl.hpp"
+#include "internal/scaled_codec.hpp"
 #include "internal/volume_io.hpp"
 #include "internal/threads.hpp"
 
@@ -1034,6 +1035,14 @@ std::vector<PageStats> Reader::page_stats() const {
       const uint8_t flags = m.h.version >= 2 ? ph[2] : ph[3];
       s.predictive_mode = ph[1];
       s.predictive_multi_axis = (ph[0] == 3 || ph[0] == 4) && (flags & 8) != 0;  // versions 3, 4
+    }
+    if (s.codec == SampleCodec::scaled && header_bytes + struct_stored + kScaledHeadBytes <= e.samples_stored &&
+        const_cast<Impl&>(m).read_at(block_at + header_bytes + struct_stored, kScaledHeadBytes, ph)) {
+      // Inner_Type, Scale, Divisor, Inner_Codec (mdt-format.md §7.6); a damaged head shows as read.
+      s.scaled_type = static_cast<SampleType>(ph[0]);
+      std::memcpy(&s.scaled_scale, ph.data() + 1, 8);
+      std::memcpy(&s.scaled_divisor, ph.data() + 9, 8);
+      s.scaled_codec = static_cast<SampleCodec>(ph[17] <= kSampleCodecMax ? ph[17] : 0);
     }
   }
   return out;

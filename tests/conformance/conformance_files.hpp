@@ -2,6 +2,7 @@
 // generator (mdt_conformance_gen) and the test that checks the committed files.
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
@@ -33,10 +34,16 @@ struct ValidCase {
   std::optional<mdt::SpaceFrame> frame;  // written as a SPACE_FRAME section (spec §6.3)
   std::vector<std::pair<std::string, std::string>> metadata;  // a METADATA section (spec §6.4)
   std::vector<mdt::AxisInfo> axes;                             // an AXES section (spec §6.5)
+  int decimals = -1;  // >= 0: every sample, less `shift`, rounded to this many decimals (text-like floats)
+  double shift = 0;
 };
 
 // The volume of a valid case: its frame set, and each spatial axis' spacing its direction's length.
 inline void apply_frame(const ValidCase& c, mdt::Volume& v) {
+  if (c.decimals >= 0) {
+    const double scale = std::pow(10.0, c.decimals);
+    for (uint64_t i = 0; i < v.sample_count(); ++i) v.set(i, std::round((v.get(i) - c.shift) * scale) / scale);
+  }
   v.set_metadata(c.metadata);
   v.set_axes(c.axes);
   if (!c.frame) return;
@@ -98,6 +105,14 @@ inline std::vector<ValidCase> valid_cases() {
   add("rank-f32-labels-lossless", K::labels, {24, 20, 18}, SampleType::f32, Model::voxel_mean, 0, inf, C::plain, 2, 4);
   v.back().options.lzma_preset = 6;
   add("rank-f64-4d-labels-lossless-zstd", K::labels, {10, 9, 8, 6}, SampleType::f64, Model::voxel_mean, 0, inf, C::plain, 1, 3);
+  // Sample_Codec 7 (scaled, spec §7.6): whole numbers as f32 (a label map: integers through the
+  // context codec), and f64 text of three decimals, negative ones too (integers through the
+  // predictive codec, with a bound below the step); both in the automatic choice.
+  add("scaled-f32-labels-lossless", K::labels, {24, 20, 18}, SampleType::f32, Model::voxel_mean, 0, inf, C::auto_select, 2, 4);
+  add("scaled-f64-decimals-linf-0.001", K::marschner_lobb, {17, 15, 12}, SampleType::f64, Model::voxel_mean, 0.001, inf,
+      C::auto_select, 2, 3);
+  v.back().decimals = 3;
+  v.back().shift = 0.25;
   // The optional SPACE_FRAME, METADATA and AXES sections: a 4-D series whose time axis has no direction.
   add("mean-f32-4d-space-frame-metadata-axes", K::blobs4d, {6, 5, 4, 3}, SampleType::f32, Model::voxel_mean, 0, inf, C::auto_select, 1, 2);
   v.back().frame = mdt::SpaceFrame{"right-anterior-superior", 3, {-12.5, 30, 4.75}, {{-0.5, 0, 0}, {0, 0.5, 0}, {0, 0, 1.25}, {}},

@@ -65,6 +65,7 @@ TEST(Conformance, LosslessValidFilesEqualTheirSource) {
     o.value = 42;
     auto src = mdt::synthesize(c.kind, o);
     ASSERT_TRUE(src.is_ok());
+    mdt_conf::apply_frame(c, *src);  // and its decimals
     auto r = mdt::Reader::open(spec_dir() + "/conformance/valid/" + c.name + ".mdt");
     ASSERT_TRUE(r.is_ok());
     auto v = r->decode();
@@ -159,6 +160,28 @@ TEST(Conformance, ValidFilesCoverEveryPredictivePayloadKind) {
   }
   for (const char* want : {"mode 1", "mode 1 multi", "mode 2", "mode 3", "mode 3 multi", "rank 1", "rank 2", "rank 3", "rank 4"})
     EXPECT_TRUE(seen.count(want)) << "no valid file has a predictive page of " << want;
+}
+
+// The scaled codec's integers (spec §7.6) through the predictive and the context codec, in a
+// signed and an unsigned integer type.
+TEST(Conformance, ValidScaledFilesCoverTheirIntegerCodecsAndTypes) {
+  std::set<mdt::SampleCodec> codecs;
+  std::set<bool> signed_types;
+  for (const auto& c : mdt_conf::valid_cases()) {
+    auto r = mdt::Reader::open(spec_dir() + "/conformance/valid/" + c.name + ".mdt");
+    ASSERT_TRUE(r.is_ok()) << c.name;
+    for (const auto& p : r->page_stats()) {
+      if (p.codec != mdt::SampleCodec::scaled) continue;
+      codecs.insert(p.scaled_codec);
+      signed_types.insert(p.scaled_type == mdt::SampleType::i8 || p.scaled_type == mdt::SampleType::i16 ||
+                          p.scaled_type == mdt::SampleType::i32);
+      EXPECT_GT(p.scaled_scale, 0) << c.name;
+      EXPECT_GE(p.scaled_divisor, 1) << c.name;
+    }
+  }
+  EXPECT_TRUE(codecs.count(mdt::SampleCodec::predictive));
+  EXPECT_TRUE(codecs.count(mdt::SampleCodec::context));
+  EXPECT_EQ(signed_types.size(), 2u);
 }
 
 TEST(Conformance, ValidFilesCoverEverySampleCodec) {

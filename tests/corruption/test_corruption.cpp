@@ -148,7 +148,8 @@ TEST(CorruptionWithoutChecksums, EverySampleCodecSurvivesEveryByteChange) {
   // The context codec needs few distinct values: a label map.
   so.seed = 4;
   const auto labels = mdt::synthesize(mdt::SynthKind::labels, so).value();
-  // The rank codec needs floats of few distinct values: the Mandelbrot bytes as f32 (lossless).
+  // The rank codec needs floats of few distinct values: the Mandelbrot bytes as f32 (lossless);
+  // the scaled codec takes them too, as whole numbers.
   auto float_labels = mdt::Volume::create(mdt::SampleType::f32, mandel.dims()).value();
   for (uint64_t i = 0; i < mandel.sample_count(); ++i) float_labels.as<float>()[i] = mandel.as<uint8_t>()[i];
   struct Variant {
@@ -158,8 +159,10 @@ TEST(CorruptionWithoutChecksums, EverySampleCodecSurvivesEveryByteChange) {
   };
   const Variant variants[] = {{mdt::CodecChoice::plain, 9, &mandel},        {mdt::CodecChoice::plain, -1, &mandel},
                               {mdt::CodecChoice::predictive, -1, &mandel}, {mdt::CodecChoice::context, -1, &labels},
-                              {mdt::CodecChoice::plain, 9, &float_labels}, {mdt::CodecChoice::plain, -1, &float_labels}};
-  std::array<int, 7> codecs_seen{};
+                              {mdt::CodecChoice::plain, 9, &float_labels}, {mdt::CodecChoice::plain, -1, &float_labels},
+                              // The automatic choice codes the whole numbers as integers (scaled).
+                              {mdt::CodecChoice::auto_select, -1, &float_labels}};
+  std::array<int, std::tuple_size_v<decltype(mdt::EncodeReport::pages_by_codec)>> codecs_seen{};
   for (const auto& [choice, lzma, vp] : variants) {
     const mdt::Volume& v = *vp;
     mdt::EncodeOptions o;
@@ -187,6 +190,7 @@ TEST(CorruptionWithoutChecksums, EverySampleCodecSurvivesEveryByteChange) {
   EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::predictive)], 0);
   EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::context)], 0);
   EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::rank)], 0);
+  EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::scaled)], 0);
   EXPECT_GT(codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::zstd)] +
                 codecs_seen[static_cast<std::size_t>(mdt::SampleCodec::raw)], 0);
 }

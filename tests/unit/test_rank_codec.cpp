@@ -247,7 +247,9 @@ TEST(RankCodec, EncoderUsesItOnLosslessFloatsOfFewValues) {
   so.type = SampleType::f32;
   mdt::Volume v = mdt::synthesize(mdt::SynthKind::marschner_lobb, so).value();
   float* f = v.as<float>();
-  for (uint64_t i = 0; i < v.sample_count(); ++i) f[i] = std::round(f[i] * 1000.0f) / 1000.0f;
+  // Few distinct values that are no multiples of one step (those go to the scaled codec,
+  // test_scaled_codec.cpp): exponentials of thousandths.
+  for (uint64_t i = 0; i < v.sample_count(); ++i) f[i] = std::exp(std::round(f[i] * 1000.0f) / 1000.0f);
   auto rank_pages = [](const std::vector<uint8_t>& bytes) {
     uint64_t n = 0;
     for (const auto& ps : mdt::Reader::open_memory(bytes).value().page_stats()) n += ps.codec == mdt::SampleCodec::rank;
@@ -280,8 +282,9 @@ TEST(RankCodec, EncoderUsesItOnLosslessFloatsOfFewValues) {
   EXPECT_EQ(rank_pages(mdt::encode(v, pred)->bytes), 0u);
   // A bound: its exact samples meet any bound, so a lossy page tries it too (not at fast), and a
   // tight bound no longer makes the file larger than lossless (hydrogen rounded to 2 decimals,
-  // f64: 6,140 B lossless, 20,349 B at 0.001 sigma before). Rounded to 10^-2 here.
-  for (uint64_t i = 0; i < v.sample_count(); ++i) f[i] = std::round(f[i] * 100.0f) / 100.0f;
+  // f64: 6,140 B lossless, 20,349 B at 0.001 sigma before). Coarser here: exponentials of
+  // hundredths.
+  for (uint64_t i = 0; i < v.sample_count(); ++i) f[i] = std::exp(std::round(std::log(f[i]) * 100.0f) / 100.0f);
   const auto lossless = mdt::encode(v, mdt::EncodeOptions::lossless()).value().bytes;
   const auto tight = mdt::encode(v, mdt::EncodeOptions::max_error(0.001));
   ASSERT_TRUE(tight.is_ok());

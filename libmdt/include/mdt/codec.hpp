@@ -40,11 +40,13 @@ struct Region {
 // axes than `dims`, or an axis' range is empty or inverted (lo >= hi) or exceeds its extent.
 Status check_region(const Region& r, std::span<const uint64_t> dims);
 
-// How retained samples of a page are coded (per page; recorded in the page).
-enum class SampleCodec : uint8_t { raw = 0, zlib = 1, zstd = 2, predictive = 3, lzma = 4, context = 5, rank = 6 };
+// How retained samples of a page are coded (per page; recorded in the page). scaled: float
+// samples that are all whole multiples of one step, coded exactly as those integers by one of
+// the integer codecs (format version 2 files).
+enum class SampleCodec : uint8_t { raw = 0, zlib = 1, zstd = 2, predictive = 3, lzma = 4, context = 5, rank = 6, scaled = 7 };
 // auto_select: the smallest of every codec that applies (per page). plain: zstd or zlib,
 // LZMA2 on exact pages, and the rank codec on float pages of few distinct values (it stores
-// them exactly, so lossy pages may use it too). predictive: the predictive codec only. context: the context codec
+// them exactly, so lossy pages may use it too); not the scaled codec (auto_select only). predictive: the predictive codec only. context: the context codec
 // (exact integer pages of at most 256 distinct retained values: label maps, segmentations)
 // on every page it can code, the automatic choice on the others.
 enum class CodecChoice : uint8_t { auto_select = 0, plain = 1, predictive = 2, context = 3 };
@@ -197,7 +199,7 @@ struct EncodeReport {
   uint64_t retained_samples = 0; // samples stored (not represented by a leaf model)
   uint64_t pages = 0;
   int page_height = 0;           // the page height laid out (the automatic choice, if asked)
-  std::array<uint64_t, 7> pages_by_codec{};  // indexed by SampleCodec
+  std::array<uint64_t, 8> pages_by_codec{};  // indexed by SampleCodec
   uint64_t record_bytes = 0;     // bytes of node records (top + page record blocks, stored)
   double max_nodal_error = 0;    // over leaves, in data units
   double rmse = 0;               // of the decoded volume against the input
@@ -284,6 +286,11 @@ struct PageStats {
   int predictive_mode = 0;
   // Predictive pages coded in the multi-axis order (payload version 3, predictive-codec.md §5.2).
   bool predictive_multi_axis = false;
+  // Scaled pages (format-spec/mdt-format.md §7.6): the integers' type and codec, and their
+  // step: a sample is (k * scaled_scale) / scaled_divisor, rounded to the float type.
+  SampleType scaled_type = SampleType::u8;
+  SampleCodec scaled_codec = SampleCodec::raw;
+  double scaled_scale = 0, scaled_divisor = 0;
 };
 
 struct DecodeOptions {

@@ -300,8 +300,8 @@ std::vector<uint8_t> zlib_deflate(std::span<const uint8_t> in, int level);
 inline int block_zlib_level(std::size_t bytes, bool fast) { return fast || bytes >= (std::size_t{1} << 16) ? 6 : 9; }
 Status zstd_decompress(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out);
 std::vector<uint8_t> zstd_compress(std::span<const uint8_t> in, int level);
-// Highest Sample_Codec value of format-spec §7.3 (6: rank).
-constexpr uint8_t kSampleCodecMax = 6;
+// Highest Sample_Codec value of format-spec §7.3 (7: scaled).
+constexpr uint8_t kSampleCodecMax = 7;
 uint32_t lzma_dict_size(std::size_t raw_size);
 Status lzma_decompress(std::span<const uint8_t> in, std::size_t expected, std::vector<uint8_t>& out);
 // Raw LZMA2 at `preset` (0-9; 7-9 select xz's extreme variants), its literal context bits

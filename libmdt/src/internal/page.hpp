@@ -80,6 +80,8 @@ struct PageScratch {
   std::vector<uint8_t> state;  // predictive codec context state
   std::vector<uint8_t> payload;  // decoder: a version 2 predictive payload made whole again
   Volume trial;                // encoder: the predictive candidate's grid
+  Volume scaled;               // scaled codec: the page grid's integers
+  std::vector<uint8_t> scaled_raw;  // encoder: their raw layout
 };
 
 // Format version 2 stores a predictive payload (predictive-codec.md §3) without the header
@@ -132,6 +134,17 @@ class PageCoder {
                 Volume& grid, PageScratch* scratch = nullptr) const;
 
  private:
+  struct CodecPick {
+    std::vector<uint8_t> bytes;  // the payload (empty for raw: the raw layout itself)
+    SampleCodec codec = SampleCodec::raw;
+    int interpolation = 0, pmode = 0;  // as in PageOutput
+  };
+  void search_codecs(SampleType type, double eps, std::optional<SampleCodec> only_c, CodecChoice ch, Volume& grid,
+                     const std::vector<uint8_t>& known, uint64_t unknown, const std::vector<uint8_t>& raw,
+                     const std::array<uint64_t, kMaxDims>& gd, CodecPick& out);
+  Status decode_samples(const Header& hh, SampleCodec codec, std::span<const uint8_t> payload, Volume& grid,
+                        const std::vector<uint8_t>& known, uint64_t unknown, PageScratch& sc,
+                        const std::array<uint64_t, kMaxDims>& gd) const;
   // Fills grid values of leaves and the known mask; returns number of unknown samples.
   uint64_t apply_leaves(const NodeBox& root, const PageLeaves& leaves, Volume& grid,
                         std::vector<uint8_t>& known) const;
