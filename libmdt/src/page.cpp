@@ -620,6 +620,7 @@ Status PageCoder::decode(const NodeBox& root, const PageLeaves& leaves, const Sa
   // The scaled codec (format-spec §7.6): integers through an integer codec, then T(k * scale / divisor).
   if (h_.version < 2) return {Error::corrupt_data, "scaled sample codec in a version 1 file"};
   if (!is_float(h_.type)) return {Error::corrupt_data, "scaled sample codec in a file of integer samples"};
+  if (unknown == 0) return {Error::corrupt_data, "scaled sample codec in a page with no retained sample"};
   ByteReader r(sb.payload);
   ScaledStep st;
   const uint8_t inner = r.u8();

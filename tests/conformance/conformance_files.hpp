@@ -113,6 +113,12 @@ inline std::vector<ValidCase> valid_cases() {
       C::auto_select, 2, 3);
   v.back().decimals = 3;
   v.back().shift = 0.25;
+  // And hundredths with leaves inside the pages: known samples mapped to integers by a step
+  // of 1/100 (hunt 14: no file had them).
+  add("scaled-f32-decimals-leaves-lossless", K::blobs, {20, 16, 12}, SampleType::f32, Model::voxel_mean, 0, inf,
+      C::auto_select, 1, 3);
+  v.back().decimals = 2;
+  v.back().shift = 0.3;
   // The optional SPACE_FRAME, METADATA and AXES sections: a 4-D series whose time axis has no direction.
   add("mean-f32-4d-space-frame-metadata-axes", K::blobs4d, {6, 5, 4, 3}, SampleType::f32, Model::voxel_mean, 0, inf, C::auto_select, 1, 2);
   v.back().frame = mdt::SpaceFrame{"right-anterior-superior", 3, {-12.5, 30, 4.75}, {{-0.5, 0, 0}, {0, 0.5, 0}, {0, 0, 1.25}, {}},
