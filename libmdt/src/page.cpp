@@ -284,10 +284,18 @@ uint64_t PageCoder::apply_leaves(const NodeBox& root, const PageLeaves& leaves, 
 // The codec search of one page grid of `type` (the page's own, or a scaled page's integers):
 // the smallest candidate into `out` (raw: none beat the raw layout). A lossy predictive winner
 // leaves its reconstruction in `grid`.
-void PageCoder::search_codecs(SampleType type, double eps, std::optional<SampleCodec> only_c, CodecChoice ch,
+void PageCoder::search_codecs(SampleType type, double eps, std::optional<SampleCodec> only_opt, CodecChoice ch,
                               Volume& grid, const std::vector<uint8_t>& known, uint64_t unknown,
                               const std::vector<uint8_t>& raw, const std::array<uint64_t, kMaxDims>& gd,
                               CodecPick& out) {
+  // The optional as a plain value: tests like `!only_c || *only_c == c` then read no
+  // indeterminate byte (a disengaged optional's payload; memcheck saw branches on it).
+  struct OnlyCodec {
+    int v = -1;
+    explicit operator bool() const noexcept { return v >= 0; }
+    SampleCodec operator*() const noexcept { return static_cast<SampleCodec>(v); }
+  };
+  const OnlyCodec only_c{only_opt ? static_cast<int>(*only_opt) : -1};
   const int k = g_.rank();
   const std::size_t ss = sample_size(type);
   // Exactly coded pages: no error, or integers with a bound below 1.

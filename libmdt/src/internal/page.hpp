@@ -139,7 +139,7 @@ class PageCoder {
     SampleCodec codec = SampleCodec::raw;
     int interpolation = 0, pmode = 0;  // as in PageOutput
   };
-  void search_codecs(SampleType type, double eps, std::optional<SampleCodec> only_c, CodecChoice ch, Volume& grid,
+  void search_codecs(SampleType type, double eps, std::optional<SampleCodec> only_opt, CodecChoice ch, Volume& grid,
                      const std::vector<uint8_t>& known, uint64_t unknown, const std::vector<uint8_t>& raw,
                      const std::array<uint64_t, kMaxDims>& gd, CodecPick& out);
   Status decode_samples(const Header& hh, SampleCodec codec, std::span<const uint8_t> payload, Volume& grid,
