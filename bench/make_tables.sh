@@ -19,6 +19,7 @@
 #   MDT_REPS   repetitions of every timed figure, reported as the median (default 3, min 3)
 #   MDT_JOBS   parallel jobs for the untimed sections (default: nproc, at most 2)
 #   MDT_SECTIONS  subset to run, e.g. "prepare rd" (default: all; results are not wiped then)
+#   MDT_OLD_MDTCODEC  an mdtcodec from before the scaled codec: section "scaled" adds its column
 set -euo pipefail
 if [ $# -ne 1 ]; then
   echo "usage: bench/make_tables.sh BUILD_DIR" >&2
@@ -98,7 +99,8 @@ for s in $SECTIONS; do
   elif [ "$s" = lz ]; then  # what splitting a volume costs xz -9e: orthant_lz.md
     MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/orthant_lz.py" --write >/dev/null || die "section '$s' failed"
   elif [ "$s" = scaled ]; then  # float copies of integer volumes: scaled_floats.md
-    MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/scaled_floats.py" "$BUILD" --write 2>/dev/null || die "section '$s' failed"
+    MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/scaled_floats.py" "$BUILD" ${MDT_OLD_MDTCODEC:+--old "$MDT_OLD_MDTCODEC"} \
+      --write 2>/dev/null || die "section '$s' failed"
   elif [ "$s" = zoom ]; then  # close-up views: zoom_reads.md
     MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/zoom_reads.py" "$BUILD" --write >/dev/null || die "section '$s' failed"
   elif [ "$s" = slices ]; then  # 3-D views of a 4-D series: slice_reads.md

@@ -119,6 +119,14 @@ inline std::vector<ValidCase> valid_cases() {
       C::auto_select, 1, 3);
   v.back().decimals = 2;
   v.back().shift = 0.3;
+  // Noise in hundredths: integers that nothing predicts, stored by a plain inner codec (raw);
+  // and in tenths, 11 values as f64: through zstd.
+  add("scaled-f32-noise-decimals-lossless", K::noise, {12, 10, 9}, SampleType::f32, Model::voxel_mean, 0, inf,
+      C::auto_select, 1, 3);
+  v.back().decimals = 2;
+  add("scaled-f64-noise-tenths-lossless", K::noise, {16, 12, 10}, SampleType::f64, Model::voxel_mean, 0, inf,
+      C::auto_select, 1, 4);
+  v.back().decimals = 1;
   // The optional SPACE_FRAME, METADATA and AXES sections: a 4-D series whose time axis has no direction.
   add("mean-f32-4d-space-frame-metadata-axes", K::blobs4d, {6, 5, 4, 3}, SampleType::f32, Model::voxel_mean, 0, inf, C::auto_select, 1, 2);
   v.back().frame = mdt::SpaceFrame{"right-anterior-superior", 3, {-12.5, 30, 4.75}, {{-0.5, 0, 0}, {0, 0.5, 0}, {0, 0, 1.25}, {}},

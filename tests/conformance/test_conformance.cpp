@@ -162,8 +162,8 @@ TEST(Conformance, ValidFilesCoverEveryPredictivePayloadKind) {
     EXPECT_TRUE(seen.count(want)) << "no valid file has a predictive page of " << want;
 }
 
-// The scaled codec's integers (spec §7.6) through the predictive and the context codec, in a
-// signed and an unsigned integer type.
+// The scaled codec's integers (spec §7.6) through the predictive, context, raw and zstd codecs,
+// in a signed and an unsigned integer type.
 TEST(Conformance, ValidScaledFilesCoverTheirIntegerCodecsAndTypes) {
   std::set<mdt::SampleCodec> codecs;
   std::set<bool> signed_types;
@@ -179,8 +179,9 @@ TEST(Conformance, ValidScaledFilesCoverTheirIntegerCodecsAndTypes) {
       EXPECT_GE(p.scaled_divisor, 1) << c.name;
     }
   }
-  EXPECT_TRUE(codecs.count(mdt::SampleCodec::predictive));
-  EXPECT_TRUE(codecs.count(mdt::SampleCodec::context));
+  for (mdt::SampleCodec c : {mdt::SampleCodec::predictive, mdt::SampleCodec::context, mdt::SampleCodec::raw,
+                             mdt::SampleCodec::zstd})
+    EXPECT_TRUE(codecs.count(c)) << mdt::sample_codec_name(c);
   EXPECT_EQ(signed_types.size(), 2u);
 }
 
