@@ -519,7 +519,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   // Float pages whose retained samples are all whole multiples of one step (integer scans
   // stored as floats, text with a fixed number of decimals) also try the scaled codec: the
   // integers k, exact, through the integer codecs. neghip converted to f32, lossless: 68,223
-  // bytes rank-coded, 43,982 as u8. Coded first, while `grid` still holds the exact samples
+  // bytes rank-coded, 44,483 scaled (43,982 as u8). Coded first, while `grid` still holds the exact samples
   // (a lossy predictive candidate rewrites them).
   const bool scaled_only = only && *only == SampleCodec::scaled;
   std::vector<uint8_t> scaled;
