@@ -247,6 +247,42 @@ TEST(CliCodec, ContextCodecOnALabelMap) {
   EXPECT_EQ(parse_json(run(dir, {"compare", fvol, dir + "/f.mdt", "--json"}))["max_abs_error"].get<double>(), 0.0);
 }
 
+// Whole numbers stored as floats: the automatic choice codes them as integers (the scaled codec,
+// mdt-format.md §7.6), and info names the integers' type, codec and step, per file and per page.
+TEST(CliCodec, InfoShowsScaledPagesIntegers) {
+  const auto dir = mdt_test::temp_dir();
+  const std::string vol = dir + "/labf.nhdr";
+  ASSERT_EQ(run(dir, {"synth", "labels", vol, "--size", "24", "--type", "f32", "-q"}).status, 0);
+  const std::string mdt = dir + "/labf.mdt";
+  const json e = parse_json(run(dir, {"compress", vol, mdt, "--json"}));
+  const int scaled = e["pages_by_codec"].value("scaled", 0);
+  EXPECT_GT(scaled, 0) << e.dump();
+  const json i = parse_json(run(dir, {"info", mdt, "--json", "--pages"}));
+  EXPECT_EQ(i["codec_mix"].value("scaled", 0), scaled) << i.dump();
+  int listed = 0;
+  for (const auto& [k, n] : i["scaled_integers"].items()) {
+    EXPECT_EQ(k.rfind("u8 ", 0), 0u) << k;  // labels 0..12: u8 integers
+    listed += n.get<int>();
+  }
+  EXPECT_EQ(listed, scaled) << i.dump();
+  int pages = 0;
+  for (const auto& p : i["page_list"]) {
+    if (p["codec"] != "scaled") {
+      EXPECT_TRUE(p["scaled"].is_null()) << p.dump();
+      continue;
+    }
+    ++pages;
+    EXPECT_EQ(p["scaled"]["integer_type"], "u8") << p.dump();
+    EXPECT_EQ(p["scaled"]["scale"].get<double>(), 1.0) << p.dump();
+    EXPECT_EQ(p["scaled"]["divisor"].get<double>(), 1.0) << p.dump();
+  }
+  EXPECT_EQ(pages, scaled);
+  const auto text = run(dir, {"info", mdt, "--pages"});
+  EXPECT_NE(text.out.find("scaled_integers:"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("scaled/u8/"), std::string::npos) << text.out;
+  EXPECT_EQ(parse_json(run(dir, {"compare", vol, mdt, "--json"}))["max_abs_error"].get<double>(), 0.0);
+}
+
 // Heights the tree cannot have are capped by the encoder, and the tool says what it used
 // instead of passing it over in silence; -q keeps stderr clean.
 TEST(CliCodec, CappedHeightsAreNoted) {
