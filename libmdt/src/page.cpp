@@ -553,7 +553,10 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     }
   }
   CodecPick pick;
-  if (!scaled_only) search_codecs(h_.type, in.eps, only, choice, grid, known, unknown, raw, gd, pick);
+  // fast: a page of whole multiples skips the float codecs (on embryo as f32 they made the
+  // lossless encode 7x slower than the u8 volume's, to win 6 of 64 pages by a few percent).
+  const bool float_search = !scaled_only && !(effort == Effort::fast && !scaled.empty());
+  if (float_search) search_codecs(h_.type, in.eps, only, choice, grid, known, unknown, raw, gd, pick);
   if (!scaled.empty() && scaled.size() < (pick.codec == SampleCodec::raw ? raw.size() : pick.bytes.size())) {
     if (pick.codec == SampleCodec::predictive) restore_raw(grid, known, raw, ss);  // exact samples back
     pick.bytes = std::move(scaled);

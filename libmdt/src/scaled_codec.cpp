@@ -86,10 +86,17 @@ const std::array<ScaledStep, 26>& candidate_steps() {
 
 template <class T>
 std::optional<ScaledStep> find_step(const T* s, uint64_t count) {
+  // A step no wider than the float spacing at the page's largest magnitude is no step: every
+  // float of the top binade then lies on its lattice (all of [1, 2.72] in f32 are multiples of
+  // 10^-7 that way), so such steps are not taken.
+  T top = 0;
+  for (uint64_t i = 0; i < count; ++i) top = std::max(top, std::fabs(s[i]));
+  const double spacing = static_cast<double>(std::nextafter(top, std::numeric_limits<T>::infinity()) - top);
   // A screen on about 2048 samples spread over the page turns most steps down cheaply; the
   // survivor is then checked on every sample.
   const uint64_t stride = std::max<uint64_t>(1, count / 2048);
   for (ScaledStep st : candidate_steps()) {
+    if (!(st.scale / st.divisor > spacing)) break;  // the candidates only get finer
     if (!fit_all(s, count, stride, st, false).ok) continue;
     Fit f = fit_all(s, count, 1, st, true);
     if (!f.ok) continue;

@@ -123,6 +123,16 @@ TEST(ScaledCodec, FindsTheCoarsestStepThatGivesEverySample) {
   std::vector<float> smooth(5000);
   for (std::size_t i = 0; i < smooth.size(); ++i) smooth[i] = static_cast<float>(std::sin(0.01 * static_cast<double>(i)) * 1e-3);
   EXPECT_FALSE(step_of(smooth));
+  // Every f32 of [1, 2.72] is T(k / 10^7) for some k (the lattice is finer than the floats'
+  // spacing there): no step is taken that is not wider than that spacing.
+  std::vector<float> binade(5000);
+  std::uniform_real_distribution<float> unit(1.0f, 2.7f);
+  for (float& x : binade) x = unit(rng);
+  EXPECT_FALSE(step_of(binade));
+  for (float& x : binade) x = std::round(x * 1000.0f) / 1000.0f;  // thousandths are a step
+  s = step_of(binade);
+  ASSERT_TRUE(s);
+  EXPECT_EQ(s->divisor, 1000.0);
   std::vector<double> huge(100, 1e12);
   huge[7] = 1e12 + 1;  // whole numbers, but their k exceed 32 bits
   EXPECT_FALSE(step_of(huge));
