@@ -553,10 +553,13 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
     }
   }
   CodecPick pick;
-  // fast: a page of whole multiples skips the float codecs (on embryo as f32 they made the
-  // lossless encode 7x slower than the u8 volume's, to win 6 of 64 pages by a few percent).
-  const bool float_search = !scaled_only && !(effort == Effort::fast && !scaled.empty());
-  if (float_search) search_codecs(h_.type, in.eps, only, choice, grid, known, unknown, raw, gd, pick);
+  // fast: a page of whole multiples that fit 8 or 16 bits skips the float codecs (on embryo as
+  // f32 they made the lossless encode 7x slower than the u8 volume's, to win 6 of 64 pages by a
+  // few percent: the rank codec's sort, mostly). Wider integers keep them: fast's integer
+  // codecs code them worse than the rank codec's indices (hydrogen, multiples of 10^-6 as u32:
+  // 150,146 bytes, rank and zstd 104,403).
+  const bool fast_skip = effort == Effort::fast && !scaled.empty() && sample_size(static_cast<SampleType>(scaled[0])) <= 2;
+  if (!scaled_only && !fast_skip) search_codecs(h_.type, in.eps, only, choice, grid, known, unknown, raw, gd, pick);
   if (!scaled.empty() && scaled.size() < (pick.codec == SampleCodec::raw ? raw.size() : pick.bytes.size())) {
     if (pick.codec == SampleCodec::predictive) restore_raw(grid, known, raw, ss);  // exact samples back
     pick.bytes = std::move(scaled);
