@@ -127,6 +127,19 @@ inline std::vector<ValidCase> valid_cases() {
   add("scaled-f64-noise-tenths-lossless", K::noise, {16, 12, 10}, SampleType::f64, Model::voxel_mean, 0, inf,
       C::auto_select, 1, 4);
   v.back().decimals = 1;
+  // Integers wider than 16 bits: five decimals of [0, 1] as f64 (u32 inner), and five decimals of
+  // [-0.5, 0.5] as f32 (i32 inner); and tenths through LZMA2 inside (hunt 14's list).
+  add("scaled-f64-decimals5-lossless", K::marschner_lobb, {14, 12, 10}, SampleType::f64, Model::voxel_mean, 0, inf,
+      C::auto_select, 1, 3);
+  v.back().decimals = 5;
+  add("scaled-f32-signed-decimals5-lossless", K::marschner_lobb, {13, 11, 9}, SampleType::f32, Model::voxel_mean, 0, inf,
+      C::auto_select, 1, 3);
+  v.back().decimals = 5;
+  v.back().shift = 0.5;
+  add("scaled-f32-mandelbrot-tenths-lossless-lzma", K::mandelbrot, {32, 32, 32}, SampleType::f32, Model::voxel_mean, 0,
+      inf, C::auto_select, 2, 5);
+  v.back().options.lzma_preset = 6;
+  v.back().decimals = 1;
   // The optional SPACE_FRAME, METADATA and AXES sections: a 4-D series whose time axis has no direction.
   add("mean-f32-4d-space-frame-metadata-axes", K::blobs4d, {6, 5, 4, 3}, SampleType::f32, Model::voxel_mean, 0, inf, C::auto_select, 1, 2);
   v.back().frame = mdt::SpaceFrame{"right-anterior-superior", 3, {-12.5, 30, 4.75}, {{-0.5, 0, 0}, {0, 0.5, 0}, {0, 0, 1.25}, {}},

@@ -162,10 +162,12 @@ TEST(Conformance, ValidFilesCoverEveryPredictivePayloadKind) {
     EXPECT_TRUE(seen.count(want)) << "no valid file has a predictive page of " << want;
 }
 
-// The scaled codec's integers (spec §7.6) through the predictive, context, raw and zstd codecs,
-// in a signed and an unsigned integer type.
+// The scaled codec's integers (spec §7.6) through the predictive, context, raw, zstd and LZMA2
+// codecs, in every inner integer type but i8 (signed integers that fit 8 bits are rarer than
+// the u8 the encoder picks for them when none is negative).
 TEST(Conformance, ValidScaledFilesCoverTheirIntegerCodecsAndTypes) {
   std::set<mdt::SampleCodec> codecs;
+  std::set<mdt::SampleType> types;
   std::set<bool> signed_types;
   for (const auto& c : mdt_conf::valid_cases()) {
     auto r = mdt::Reader::open(spec_dir() + "/conformance/valid/" + c.name + ".mdt");
@@ -173,6 +175,7 @@ TEST(Conformance, ValidScaledFilesCoverTheirIntegerCodecsAndTypes) {
     for (const auto& p : r->page_stats()) {
       if (p.codec != mdt::SampleCodec::scaled) continue;
       codecs.insert(p.scaled_codec);
+      types.insert(p.scaled_type);
       signed_types.insert(p.scaled_type == mdt::SampleType::i8 || p.scaled_type == mdt::SampleType::i16 ||
                           p.scaled_type == mdt::SampleType::i32);
       EXPECT_GT(p.scaled_scale, 0) << c.name;
@@ -180,8 +183,11 @@ TEST(Conformance, ValidScaledFilesCoverTheirIntegerCodecsAndTypes) {
     }
   }
   for (mdt::SampleCodec c : {mdt::SampleCodec::predictive, mdt::SampleCodec::context, mdt::SampleCodec::raw,
-                             mdt::SampleCodec::zstd})
+                             mdt::SampleCodec::zstd, mdt::SampleCodec::lzma})
     EXPECT_TRUE(codecs.count(c)) << mdt::sample_codec_name(c);
+  for (mdt::SampleType t : {mdt::SampleType::u8, mdt::SampleType::u16, mdt::SampleType::i16, mdt::SampleType::u32,
+                            mdt::SampleType::i32})
+    EXPECT_TRUE(types.count(t)) << "no scaled page has inner integers of type " << mdt::sample_type_name(t);
   EXPECT_EQ(signed_types.size(), 2u);
 }
 
