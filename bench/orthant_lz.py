@@ -16,7 +16,7 @@ import os
 import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "tables"))
-from scriptrun import shared_data, write_results  # noqa: E402
+from scriptrun import nhdr_fields, shared_data, write_results  # noqa: E402
 
 TYPES = {"uchar": 1, "unsigned char": 1, "uint8": 1, "uint8_t": 1, "char": 1, "signed char": 1, "int8": 1,
          "short": 2, "int16": 2, "ushort": 2, "unsigned short": 2, "uint16": 2,
@@ -24,13 +24,7 @@ TYPES = {"uchar": 1, "unsigned char": 1, "uint8": 1, "uint8_t": 1, "char": 1, "s
 
 
 def read_nhdr(path):
-    fields = {}
-    with open(path, encoding="latin-1") as f:
-        for line in f:
-            line = line.strip()
-            if ":" in line and not line.startswith("#"):
-                k, v = line.split(":", 1)
-                fields[k.strip().lower()] = v.strip().lstrip("=").strip()
+    fields = nhdr_fields(path)
     if fields.get("encoding", "raw") != "raw":
         sys.exit("orthant_lz: %s: only raw encoding is supported" % path)
     dims = [int(x) for x in fields["sizes"].split()]

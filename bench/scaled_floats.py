@@ -16,21 +16,10 @@ import subprocess
 import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "tables"))
-from scriptrun import run, run_json, scratch, shared_data, write_results  # noqa: E402
+from scriptrun import nhdr_fields, run, run_json, scratch, shared_data, write_results  # noqa: E402
 
 CODES = {"uchar": "B", "unsigned char": "B", "uint8": "B", "uint8_t": "B", "signed char": "b", "int8": "b",
          "short": "h", "int16": "h", "ushort": "H", "unsigned short": "H", "uint16": "H"}
-
-
-def fields_of(path):
-    fields = {}
-    with open(path, encoding="latin-1") as f:
-        for line in f:
-            line = line.strip()
-            if ":" in line and not line.startswith("#"):
-                k, v = line.split(":", 1)
-                fields[k.strip().lower()] = v.strip().lstrip("=").strip()
-    return fields
 
 
 def size_of(mdtcodec, src, out, extra=()):
@@ -61,7 +50,7 @@ def main():
     rows = []
     for nhdr in sorted(f for f in os.listdir(data) if f.endswith(".nhdr")):
         path = os.path.join(data, nhdr)
-        fl = fields_of(path)
+        fl = nhdr_fields(path)
         dims = fl["sizes"].split()
         code = CODES.get(fl["type"].lower())
         if len(dims) != 3 or code is None or fl.get("encoding", "raw") != "raw":

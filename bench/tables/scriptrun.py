@@ -28,6 +28,18 @@ def shared_data():
     return os.environ.get("MDT_DATA", os.path.join(ROOT, "..", "shared", "data"))
 
 
+def nhdr_fields(path):
+    """The fields of a NRRD header, keys lower-cased (comment lines skipped)."""
+    fields = {}
+    with open(path, encoding="latin-1") as f:
+        for line in f:
+            line = line.strip()
+            if ":" in line and not line.startswith("#"):
+                k, v = line.split(":", 1)
+                fields[k.strip().lower()] = v.strip().lstrip("=").strip()
+    return fields
+
+
 def scratch(name):
     """A fresh scratch directory under $TMPDIR for one run of a script."""
     d = os.path.join(os.environ.get("TMPDIR", "/tmp"), "mdt-%s-%d" % (name, os.getpid()))
