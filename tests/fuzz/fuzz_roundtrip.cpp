@@ -28,6 +28,13 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (t == mdt::SampleType::f32)
     for (uint64_t i = 0; i < v.sample_count(); ++i)
       if (std::fabs(v.get(i)) > 1e30) v.set(i, 0);
+  // Half the f32 volumes as text-like numbers, k / 10^d (d = 0..3, |k| < 2^20), so the scaled
+  // sample codec (spec §7.6) sees pages on a lattice, and some just off it.
+  if (t == mdt::SampleType::f32 && (data[1] & 8u)) {
+    const double scale = std::pow(10.0, (data[1] >> 4) % 4);
+    for (uint64_t i = 0; i < v.sample_count(); ++i)
+      v.set(i, std::round(std::fmod(v.get(i), 1048576.0 / scale) * scale) / scale);
+  }
   mdt::EncodeOptions o;
   o.model = m;
   o.error = err;
@@ -40,10 +47,12 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (!r) std::abort();
   auto d = r->decode();
   if (!d) std::abort();
-  const double eps = e->report.eps;
-  for (uint64_t i = 0; i < v.sample_count(); ++i) {
-    const double diff = std::fabs(d->get(i) - v.get(i));
-    if (err == 0 ? diff != 0 : diff > eps) std::abort();
+  if (err == 0) {  // lossless is bit for bit (-0 included)
+    if (d->byte_size() != v.byte_size() || std::memcmp(d->data(), v.data(), v.byte_size()) != 0) std::abort();
+    return 0;
   }
+  const double eps = e->report.eps;
+  for (uint64_t i = 0; i < v.sample_count(); ++i)
+    if (std::fabs(d->get(i) - v.get(i)) > eps) std::abort();
   return 0;
 }
