@@ -71,12 +71,13 @@ std::vector<std::string> option_notes(const CompressArgs& a, const mdt::EncodeRe
     for (const mdt::PageStats& ps : rd->page_stats()) {
       if (ps.retained_samples == 0) continue;  // nothing to code: any codec would do
       ++pages;
-      const bool plain = ps.codec == mdt::SampleCodec::raw || ps.codec == mdt::SampleCodec::zlib ||
-                         ps.codec == mdt::SampleCodec::zstd || ps.codec == mdt::SampleCodec::lzma ||
-                         ps.codec == mdt::SampleCodec::rank;
+      // A scaled page codes its floats as integers by another codec: that one is what it used.
+      const mdt::SampleCodec c = ps.codec == mdt::SampleCodec::scaled ? ps.scaled_codec : ps.codec;
+      const bool plain = c == mdt::SampleCodec::raw || c == mdt::SampleCodec::zlib || c == mdt::SampleCodec::zstd ||
+                         c == mdt::SampleCodec::lzma || c == mdt::SampleCodec::rank;
       const bool match = a.codec == "plain"        ? plain
-                         : a.codec == "predictive" ? ps.codec == mdt::SampleCodec::predictive
-                                                   : ps.codec == mdt::SampleCodec::context;
+                         : a.codec == "predictive" ? c == mdt::SampleCodec::predictive
+                                                   : c == mdt::SampleCodec::context;
       if (!match) {
         ++other;
         ++used[mdt::sample_codec_name(ps.codec)];

@@ -219,7 +219,9 @@ TEST(CliCodec, EntropyStreamsMeetsTheBoundAndShowsInInfo) {
 }
 
 // --codec context on a label map: every page with samples is context-coded (info and the JSON
-// report say so), the decode is exact; a float volume falls back and stays exact.
+// report say so), the decode is exact; the same labels as floats are context-coded as the
+// integers they are (scaled pages, no note); a float volume of fractions falls back, says so,
+// and stays exact.
 TEST(CliCodec, ContextCodecOnALabelMap) {
   const auto dir = mdt_test::temp_dir();
   const std::string vol = dir + "/lab.nhdr";
@@ -234,13 +236,22 @@ TEST(CliCodec, ContextCodecOnALabelMap) {
   // The default (auto) picks it too.
   const json a = parse_json(run(dir, {"compress", vol, dir + "/auto.mdt", "--json"}));
   EXPECT_GT(a["pages_by_codec"].value("context", 0), 0) << a.dump();
-  const std::string fvol = dir + "/labf.nhdr";
-  ASSERT_EQ(run(dir, {"synth", "labels", fvol, "--size", "24", "--type", "f32", "-q"}).status, 0);
+  const std::string lvol = dir + "/labf.nhdr";
+  ASSERT_EQ(run(dir, {"synth", "labels", lvol, "--size", "24", "--type", "f32", "-q"}).status, 0);
+  const auto lr = run(dir, {"compress", lvol, dir + "/l.mdt", "--codec", "context", "--json"});
+  const json l = parse_json(lr);
+  EXPECT_EQ(l["pages_by_codec"].value("scaled", 0), 1) << l.dump();
+  EXPECT_EQ(parse_json(run(dir, {"info", dir + "/l.mdt", "--json"}))["scaled_integers"].value("u8 context", 0), 1);
+  EXPECT_TRUE(l["notes"].empty()) << l.dump();
+  EXPECT_EQ(lr.err.find("could not use it"), std::string::npos) << lr.err;
+  EXPECT_EQ(parse_json(run(dir, {"compare", lvol, dir + "/l.mdt", "--json"}))["max_abs_error"].get<double>(), 0.0);
+  const std::string fvol = dir + "/blobf.nhdr";
+  ASSERT_EQ(run(dir, {"synth", "blobs", fvol, "--size", "24", "--type", "f32", "-q"}).status, 0);
   const auto fr = run(dir, {"compress", fvol, dir + "/f.mdt", "--codec", "context", "--json"});
   const json f = parse_json(fr);
-  EXPECT_EQ(f["pages_by_codec"].value("context", 0), 0) << f.dump();
+  EXPECT_EQ(f["pages_by_codec"].value("context", 0) + f["pages_by_codec"].value("scaled", 0), 0) << f.dump();
   // ... and says so: on stderr and in the report's notes.
-  EXPECT_NE(fr.err.find("note: --codec context: 1 of 1 pages could not use it"), std::string::npos) << fr.err;
+  EXPECT_NE(fr.err.find("note: --codec context: 8 of 8 pages could not use it"), std::string::npos) << fr.err;
   ASSERT_EQ(f["notes"].size(), 1u) << f.dump();
   EXPECT_NE(f["notes"][0].get<std::string>().find("exact integer pages"), std::string::npos) << f.dump();
   EXPECT_TRUE(e["notes"].empty()) << e.dump();
