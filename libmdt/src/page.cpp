@@ -501,13 +501,11 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   const Strides vs = make_strides(v_->dims().data(), k);
   const std::size_t ss = sample_size(h_.type);
   // Copy the original samples of the page.
-  std::array<uint64_t, kMaxDims> zero{};
   for_each_row(pr, k, origin, gs, [&](const std::array<uint64_t, kMaxDims>& c, uint64_t off, uint64_t n) {
     uint64_t vo = 0;
     for (int j = 0; j < k; ++j) vo += c[j] * vs[j];
     std::memcpy(grid.data() + off * ss, v_->data() + vo * ss, n * ss);
   });
-  (void)zero;
   std::vector<uint8_t>& known = scratch_.known;
   const uint64_t unknown = apply_leaves(in.root_box, in.leaves, grid, known);
 
@@ -523,6 +521,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   // (a lossy predictive candidate rewrites them).
   const bool scaled_only = only && *only == SampleCodec::scaled;
   std::vector<uint8_t> scaled;
+  SampleType scaled_inner = SampleType::u8;  // the integers' type, when `scaled` is not empty
   // Only in the automatic choice (`plain` keeps the general-purpose codecs, `predictive` the
   // predictor), and on a lossy page only where the bound is below the step (where the float
   // quantizer's bins are at least a step wide, exact integers rarely win).
@@ -542,13 +541,9 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
       hi.eps = 0;
       if (ip.codec != SampleCodec::predictive || compact_predictive_payload(hi, unknown, ip.bytes)) {
         const std::vector<uint8_t>& ipay = ip.codec == SampleCodec::raw ? iraw : ip.bytes;
-        ByteWriter w;
-        w.u8(static_cast<uint8_t>(st->inner));
-        w.f64(st->scale);
-        w.f64(st->divisor);
-        w.u8(static_cast<uint8_t>(ip.codec));
-        w.raw(ipay.data(), ipay.size());
-        scaled = std::move(w.bytes());
+        write_scaled_head(*st, static_cast<uint8_t>(ip.codec), scaled);
+        scaled.insert(scaled.end(), ipay.begin(), ipay.end());
+        scaled_inner = st->inner;
       }
     }
   }
@@ -558,7 +553,7 @@ Status PageCoder::encode(const PageInput& in, PageOutput& out) {
   // few percent: the rank codec's sort, mostly). Wider integers keep them: fast's integer
   // codecs code them worse than the rank codec's indices (hydrogen, multiples of 10^-6 as u32:
   // 150,146 bytes, rank and zstd 104,403).
-  const bool fast_skip = effort == Effort::fast && !scaled.empty() && sample_size(static_cast<SampleType>(scaled[0])) <= 2;
+  const bool fast_skip = effort == Effort::fast && !scaled.empty() && sample_size(scaled_inner) <= 2;
   if (!scaled_only && !fast_skip) search_codecs(h_.type, in.eps, only, choice, grid, known, unknown, raw, gd, pick);
   if (!scaled.empty() && scaled.size() < (pick.codec == SampleCodec::raw ? raw.size() : pick.bytes.size())) {
     if (pick.codec == SampleCodec::predictive) restore_raw(grid, known, raw, ss);  // exact samples back
@@ -635,15 +630,13 @@ Status PageCoder::decode(const NodeBox& root, const PageLeaves& leaves, const Sa
   if (h_.version < 2) return {Error::corrupt_data, "scaled sample codec in a version 1 file"};
   if (!is_float(h_.type)) return {Error::corrupt_data, "scaled sample codec in a file of integer samples"};
   if (unknown == 0) return {Error::corrupt_data, "scaled sample codec in a page with no retained sample"};
-  ByteReader r(sb.payload);
-  ScaledStep st;
-  const uint8_t inner = r.u8();
-  st.scale = r.f64();
-  st.divisor = r.f64();
-  const uint8_t inner_codec = r.u8();
-  if (!r.ok()) return {Error::truncated, "scaled page payload is shorter than its 18-byte head"};
-  if (!scaled_inner_type_ok(inner))
-    return {Error::corrupt_data, "scaled page: inner type " + std::to_string(inner) + " is not an integer type of 8 to 32 bits"};
+  const std::optional<ScaledHead> head = read_scaled_head(sb.payload);
+  if (!head) return {Error::truncated, "scaled page payload is shorter than its 18-byte head"};
+  const ScaledStep& st = head->step;
+  const uint8_t inner_codec = head->inner_codec;
+  if (!scaled_inner_type_ok(head->inner_type))
+    return {Error::corrupt_data, "scaled page: inner type " + std::to_string(head->inner_type) +
+                                     " is not an integer type of 8 to 32 bits"};
   if (!(std::isfinite(st.scale) && st.scale > 0)) return {Error::corrupt_data, "scaled page: the scale is not a positive finite number"};
   if (!(std::isfinite(st.divisor) && st.divisor > 0))
     return {Error::corrupt_data, "scaled page: the divisor is not a positive finite number"};
@@ -651,11 +644,10 @@ Status PageCoder::decode(const NodeBox& root, const PageLeaves& leaves, const Sa
   if (inner_codec > kSampleCodecMax || ic == SampleCodec::rank || ic == SampleCodec::scaled)
     return {Error::corrupt_data, "scaled page: inner codec " + std::to_string(inner_codec) + " is not an integer codec"};
   Header hi = h_;
-  hi.type = static_cast<SampleType>(inner);
+  hi.type = st.inner;
   hi.eps = 0;
   Volume& ig = sc.scaled;
   MDT_RETURN_IF_ERROR(reshape_volume(ig, hi.type, std::span<const uint64_t>(gd.data(), static_cast<std::size_t>(k))));
-  st.inner = hi.type;
   scaled_to_integers(h_.type, grid, st, ig, &known);
   MDT_RETURN_IF_ERROR(decode_samples(hi, ic, sb.payload.subspan(kScaledHeadBytes), ig, known, unknown, sc, gd));
   return scaled_from_integers(ig, st, known, grid);
@@ -705,7 +697,7 @@ Status PageCoder::decode_samples(const Header& hh, SampleCodec codec, std::span<
       std::array<uint32_t, kMaxDims> d32{};
       for (int j = 0; j < k; ++j) d32[j] = static_cast<uint32_t>(gd[j]);
       std::span<const uint8_t> payload = payload_in;
-      if (h_.version >= 2) {
+      if (hh.version >= 2) {
         MDT_RETURN_IF_ERROR(expand_predictive_payload(hh, unknown, payload_in, sc.payload));
         payload = sc.payload;
       }

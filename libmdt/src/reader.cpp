@@ -1039,10 +1039,12 @@ std::vector<PageStats> Reader::page_stats() const {
     if (s.codec == SampleCodec::scaled && header_bytes + struct_stored + kScaledHeadBytes <= e.samples_stored &&
         const_cast<Impl&>(m).read_at(block_at + header_bytes + struct_stored, kScaledHeadBytes, ph)) {
       // Inner_Type, Scale, Divisor, Inner_Codec (mdt-format.md §7.6); a damaged head shows as read.
-      s.scaled_type = static_cast<SampleType>(ph[0]);
-      std::memcpy(&s.scaled_scale, ph.data() + 1, 8);
-      std::memcpy(&s.scaled_divisor, ph.data() + 9, 8);
-      s.scaled_codec = static_cast<SampleCodec>(ph[17] <= kSampleCodecMax ? ph[17] : 0);
+      if (const std::optional<ScaledHead> sh = read_scaled_head(ph)) {
+        s.scaled_type = sh->step.inner;
+        s.scaled_scale = sh->step.scale;
+        s.scaled_divisor = sh->step.divisor;
+        s.scaled_codec = static_cast<SampleCodec>(sh->inner_codec <= kSampleCodecMax ? sh->inner_codec : 0);
+      }
     }
   }
   return out;

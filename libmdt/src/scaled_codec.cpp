@@ -139,6 +139,27 @@ std::optional<ScaledStep> find_scaled_step(SampleType type, std::span<const uint
   return std::nullopt;
 }
 
+void write_scaled_head(const ScaledStep& st, uint8_t inner_codec, std::vector<uint8_t>& out) {
+  ByteWriter w;
+  w.u8(static_cast<uint8_t>(st.inner));
+  w.f64(st.scale);
+  w.f64(st.divisor);
+  w.u8(inner_codec);
+  out.insert(out.end(), w.bytes().begin(), w.bytes().end());
+}
+
+std::optional<ScaledHead> read_scaled_head(std::span<const uint8_t> payload) {
+  ByteReader r(payload);
+  ScaledHead h;
+  h.inner_type = r.u8();
+  h.step.scale = r.f64();
+  h.step.divisor = r.f64();
+  h.inner_codec = r.u8();
+  if (!r.ok()) return std::nullopt;
+  h.step.inner = static_cast<SampleType>(h.inner_type);
+  return h;
+}
+
 bool scaled_inner_type_ok(uint8_t code) noexcept {
   return code >= static_cast<uint8_t>(SampleType::u8) && code <= static_cast<uint8_t>(SampleType::i32);
 }

@@ -25,6 +25,17 @@ struct ScaledStep {
   double scale = 1, divisor = 1;
 };
 
+// The payload's head as stored: the step (inner type included) and the Inner_Codec byte.
+struct ScaledHead {
+  ScaledStep step;
+  uint8_t inner_type = 0, inner_codec = 0;  // the bytes as read (step.inner is inner_type as a type)
+};
+// Appends the head to `out` (the inner payload follows it).
+void write_scaled_head(const ScaledStep& st, uint8_t inner_codec, std::vector<uint8_t>& out);
+// The head of a payload of at least kScaledHeadBytes bytes; nullopt when it is shorter. Its
+// fields are not checked (the decoder does that, in the order §7.6 gives).
+std::optional<ScaledHead> read_scaled_head(std::span<const uint8_t> payload);
+
 // The value of integer k in binary64, before its rounding to the float type (§7.6).
 inline double scaled_value(int64_t k, const ScaledStep& st) noexcept {
   return static_cast<double>(k) * st.scale / st.divisor;
