@@ -10,7 +10,8 @@
 # the centred tree with the plain one); "lz" runs bench/orthant_lz.py (what splitting a volume
 # into halves and orthants costs xz -9e, no mdt involved); "zoom" runs bench/zoom_reads.py (what a
 # zoomed mdtrender frame decodes: the camera's clipping at work); "scaled" runs
-# bench/scaled_floats.py (float32 copies of the integer volumes, lossless).
+# bench/scaled_floats.py (float32 copies of the integer volumes, lossless); "decimals" runs
+# bench/decimal_text.py (volumes through three-decimal text, whose "-0.000" are -0, lossless).
 #
 # Usage: bench/make_tables.sh BUILD_DIR
 # Environment (optional):
@@ -19,7 +20,8 @@
 #   MDT_REPS   repetitions of every timed figure, reported as the median (default 3, min 3)
 #   MDT_JOBS   parallel jobs for the untimed sections (default: nproc, at most 2)
 #   MDT_SECTIONS  subset to run, e.g. "prepare rd" (default: all; results are not wiped then)
-#   MDT_OLD_MDTCODEC  an mdtcodec from before the scaled codec: section "scaled" adds its column
+#   MDT_OLD_MDTCODEC  an older mdtcodec: sections "scaled" (one from before the scaled codec) and
+#                     "decimals" (one from before its Signed_Zero) add its column
 set -euo pipefail
 if [ $# -ne 1 ]; then
   echo "usage: bench/make_tables.sh BUILD_DIR" >&2
@@ -53,7 +55,7 @@ REPS="${MDT_REPS:-3}"
 [ "$REPS" -ge 3 ] || die "MDT_REPS must be at least 3 (figures are medians of repeated runs)"
 NPROC="$(nproc)"
 JOBS="${MDT_JOBS:-$(( NPROC < 2 ? NPROC : 2 ))}"
-SECTIONS="${MDT_SECTIONS:-prepare table2 fourd rd fig5 table3 speed library random corners slices aligned lz zoom scaled}"
+SECTIONS="${MDT_SECTIONS:-prepare table2 fourd rd fig5 table3 speed library random corners slices aligned lz zoom scaled decimals}"
 export MDT_BUILD="$BUILD" MDT_DATA="$DATA" MDT_WORK="$WORK" MDT_RESULTS="$RESULTS" \
        MDT_REPS="$REPS" MDT_JOBS="$JOBS"
 NICE=()
@@ -100,6 +102,9 @@ for s in $SECTIONS; do
     MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/orthant_lz.py" --write >/dev/null || die "section '$s' failed"
   elif [ "$s" = scaled ]; then  # float copies of integer volumes: scaled_floats.md
     MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/scaled_floats.py" "$BUILD" ${MDT_OLD_MDTCODEC:+--old "$MDT_OLD_MDTCODEC"} \
+      --write 2>/dev/null || die "section '$s' failed"
+  elif [ "$s" = decimals ]; then  # volumes through decimal text: decimal_text.md
+    MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/decimal_text.py" "$BUILD" ${MDT_OLD_MDTCODEC:+--old "$MDT_OLD_MDTCODEC"} \
       --write 2>/dev/null || die "section '$s' failed"
   elif [ "$s" = zoom ]; then  # close-up views: zoom_reads.md
     MDT_SECTION=$s "${NICE[@]}" python3 "$ROOT/bench/zoom_reads.py" "$BUILD" --write >/dev/null || die "section '$s' failed"

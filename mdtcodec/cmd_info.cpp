@@ -265,7 +265,8 @@ int info_mdt(const InfoArgs& a) {
                                        : Json{{"integer_type", mdt::sample_type_name(p.scaled_type)},
                                               {"integer_codec", mdt::sample_codec_name(p.scaled_codec)},
                                               {"scale", number(p.scaled_scale)},
-                                              {"divisor", number(p.scaled_divisor)}}},
+                                              {"divisor", number(p.scaled_divisor)},
+                                              {"signed_zero", p.scaled_signed_zero}}},
                         {"bits_per_retained_sample",
                          number(bits_per(p.record_bytes + p.sample_bytes, p.retained_samples))}});
       j["page_list"] = std::move(list);

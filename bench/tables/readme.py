@@ -75,6 +75,8 @@ FILES = [
      "involved (`bench/orthant_lz.py`)"),
     ("scaled_floats.md", "scaled", "float32 copies of the integer volumes, lossless: the scaled codec "
      "against the float codecs (`bench/scaled_floats.py`)"),
+    ("decimal_text.md", "decimals", "volumes through three-decimal text, lossless: what storing -0 "
+     "(the scaled codec's Signed_Zero) saves (`bench/decimal_text.py`)"),
     ("zoom_reads.md", "zoom", "close-up views: the pages, bytes and nodes a zoomed `mdtrender` frame "
      "needs, the camera's clipping at work (`bench/zoom_reads.py`)"),
     ("fourd.md", "fourd", "one 4-D tree vs one 3-D tree per time step"),

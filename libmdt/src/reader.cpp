@@ -1043,6 +1043,7 @@ std::vector<PageStats> Reader::page_stats() const {
         s.scaled_type = sh->step.inner;
         s.scaled_scale = sh->step.scale;
         s.scaled_divisor = sh->step.divisor;
+        s.scaled_signed_zero = sh->step.signed_zero;
         s.scaled_codec = static_cast<SampleCodec>(sh->inner_codec <= kSampleCodecMax ? sh->inner_codec : 0);
       }
     }

@@ -16,17 +16,22 @@ namespace mdt::detail {
 namespace {
 
 // Whether `v` is exactly T((double(k) * scale) / divisor) for k = round_half_away(v * divisor /
-// scale) with |k| < 2^32 (and that value within T's range, as the decoder requires); widens
-// [kmin, kmax] to k.
+// scale) with |k| < 2^32 (and that value within T's range, as the decoder requires), or -0 (k = 0
+// on the negative side); widens [kmin, kmax] to k.
 template <class T>
 bool fits(T v, const ScaledStep& st, int64_t& kmin, int64_t& kmax) {
+  if (v == 0) {  // +0 or -0: k = 0 at every step
+    kmin = std::min<int64_t>(kmin, 0);
+    kmax = std::max<int64_t>(kmax, 0);
+    return true;
+  }
   const double x = round_half_away(static_cast<double>(v) * st.divisor / st.scale);
   if (!(std::fabs(x) < 4294967296.0)) return false;
   const int64_t k = static_cast<int64_t>(x);
   const double p = scaled_value(k, st);
   if (!(std::fabs(p) <= static_cast<double>(std::numeric_limits<T>::max()))) return false;
   const T y = static_cast<T>(p);
-  if (std::memcmp(&y, &v, sizeof(T)) != 0) return false;  // bit for bit: -0 is not 0 * step
+  if (std::memcmp(&y, &v, sizeof(T)) != 0) return false;  // bit for bit
   kmin = std::min(kmin, k);
   kmax = std::max(kmax, k);
   return true;
@@ -35,7 +40,13 @@ bool fits(T v, const ScaledStep& st, int64_t& kmin, int64_t& kmax) {
 struct Fit {
   bool ok = false;
   int64_t kmin = INT64_MAX, kmax = INT64_MIN;
-  uint64_t gcd = 0;  // of every |k|; computed only while above 1
+  uint64_t gcd = 0;                 // of every |k|; computed only while above 1
+  bool negative_zero = false;       // a sample is -0
+  bool negative = false, non_negative = false;  // a sample is below 0 or -0; one is +0 or above
+  // The range of the stored integers: k itself, or with a -0 in the page, k - 1 on the negative
+  // side (§7.6, Signed_Zero).
+  int64_t stored_min() const { return negative_zero ? std::min<int64_t>(kmin, 0) - 1 : kmin; }
+  int64_t stored_max() const { return negative_zero && !non_negative ? kmax - 1 : kmax; }
 };
 
 template <class T>
@@ -43,6 +54,10 @@ Fit fit_all(const T* s, uint64_t count, uint64_t stride, const ScaledStep& st, b
   Fit f;
   for (uint64_t i = 0; i < count; i += stride) {
     if (!fits(s[i], st, f.kmin, f.kmax)) return f;
+    const bool neg = std::signbit(s[i]);
+    f.negative |= neg;
+    f.non_negative |= !neg;
+    f.negative_zero |= neg && s[i] == 0;
     if (want_gcd && f.gcd != 1) {
       const double x = round_half_away(static_cast<double>(s[i]) * st.divisor / st.scale);
       f.gcd = std::gcd(f.gcd, static_cast<uint64_t>(std::fabs(x)));
@@ -50,6 +65,15 @@ Fit fit_all(const T* s, uint64_t count, uint64_t stride, const ScaledStep& st, b
   }
   f.ok = true;
   return f;
+}
+
+// The integer stored for v (§7.6): q = round_half_away(v * divisor / scale), less 1 on the
+// negative side (q < 0, or q = -0: the sign of v) with Signed_Zero, clamped to I's range.
+template <class I, class T>
+I stored_integer(T v, const ScaledStep& st) {
+  double q = round_half_away(static_cast<double>(v) * st.divisor / st.scale);
+  if (st.signed_zero && std::signbit(q)) q -= 1;
+  return quantize_to<I>(q);
 }
 
 std::optional<SampleType> inner_type(int64_t kmin, int64_t kmax) {
@@ -107,14 +131,16 @@ std::optional<ScaledStep> find_step(const T* s, uint64_t count) {
       coarse.scale = static_cast<double>(f.gcd) * st.scale;
       Fit g = fit_all(s, count, 1, coarse, false);
       if (g.ok) {
-        if (auto t = inner_type(g.kmin, g.kmax)) {
+        if (auto t = inner_type(g.stored_min(), g.stored_max())) {
           coarse.inner = *t;
+          coarse.signed_zero = g.negative_zero;
           return coarse;
         }
       }
     }
-    if (auto t = inner_type(f.kmin, f.kmax)) {
+    if (auto t = inner_type(f.stored_min(), f.stored_max())) {
       st.inner = *t;
+      st.signed_zero = f.negative_zero;
       return st;
     }
     return std::nullopt;  // a finer step only makes the k larger
@@ -141,7 +167,7 @@ std::optional<ScaledStep> find_scaled_step(SampleType type, std::span<const uint
 
 void write_scaled_head(const ScaledStep& st, uint8_t inner_codec, std::vector<uint8_t>& out) {
   ByteWriter w;
-  w.u8(static_cast<uint8_t>(st.inner));
+  w.u8(static_cast<uint8_t>(static_cast<uint8_t>(st.inner) | (st.signed_zero ? kScaledSignedZero : 0)));
   w.f64(st.scale);
   w.f64(st.divisor);
   w.u8(inner_codec);
@@ -151,7 +177,9 @@ void write_scaled_head(const ScaledStep& st, uint8_t inner_codec, std::vector<ui
 std::optional<ScaledHead> read_scaled_head(std::span<const uint8_t> payload) {
   ByteReader r(payload);
   ScaledHead h;
-  h.inner_type = r.u8();
+  const uint8_t t = r.u8();
+  h.inner_type = t & static_cast<uint8_t>(~kScaledSignedZero);
+  h.step.signed_zero = (t & kScaledSignedZero) != 0;
   h.step.scale = r.f64();
   h.step.divisor = r.f64();
   h.inner_codec = r.u8();
@@ -172,13 +200,8 @@ void scaled_to_integers(SampleType type, const Volume& grid, const ScaledStep& s
     dispatch_type(out.type(), [&]<class I>() {
       if constexpr (std::is_integral_v<I>) {
         I* o = out.as<I>();
-        if (!known_only) {
-          for (uint64_t i = 0; i < n; ++i) o[i] = quantize_to<I>(static_cast<double>(g[i]) * st.divisor / st.scale);
-          return;
-        }
-        const uint8_t* kn = known_only->data();
-        for (uint64_t i = 0; i < n; ++i)
-          o[i] = kn[i] ? quantize_to<I>(static_cast<double>(g[i]) * st.divisor / st.scale) : I{0};
+        const uint8_t* kn = known_only ? known_only->data() : nullptr;
+        for (uint64_t i = 0; i < n; ++i) o[i] = !kn || kn[i] ? stored_integer<I>(g[i], st) : I{0};
       }
     });
   };
@@ -197,7 +220,17 @@ Status scaled_from_integers(const Volume& ints, const ScaledStep& st, const std:
         constexpr double top = static_cast<double>(std::numeric_limits<T>::max());
         for (uint64_t i = 0; i < n; ++i) {
           if (known[i]) continue;
-          const double p = scaled_value(k[i], st);
+          int64_t m = k[i];  // the multiple of the step
+          if constexpr (std::is_signed_v<I>) {
+            if (st.signed_zero && m < 0) {  // Signed_Zero: -1 is -0, and below it k - 1
+              if (m == -1) {
+                g[i] = -T{0};
+                continue;
+              }
+              m += 1;
+            }
+          }
+          const double p = scaled_value(m, st);
           if (!(std::fabs(p) <= top)) {
             bad = true;
             return;

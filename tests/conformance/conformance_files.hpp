@@ -127,6 +127,12 @@ inline std::vector<ValidCase> valid_cases() {
   add("scaled-f64-noise-tenths-lossless", K::noise, {16, 12, 10}, SampleType::f64, Model::voxel_mean, 0, inf,
       C::auto_select, 1, 4);
   v.back().decimals = 1;
+  // Tenths of [-0.5, 0.5) as f64: the small negatives round to -0 ("-0.0"), a page of
+  // Signed_Zero (the leaves file above has a few -0 too, in f32).
+  add("scaled-f64-noise-tenths-negative-zeros-lossless", K::noise, {16, 12, 10}, SampleType::f64, Model::voxel_mean, 0,
+      inf, C::auto_select, 1, 4);
+  v.back().decimals = 1;
+  v.back().shift = 0.5;
   // Integers wider than 16 bits: five decimals of [0, 1] as f64 (u32 inner), and five decimals of
   // [-0.5, 0.5] as f32 (i32 inner); and tenths through LZMA2 inside (hunt 14's list).
   add("scaled-f64-decimals5-lossless", K::marschner_lobb, {14, 12, 10}, SampleType::f64, Model::voxel_mean, 0, inf,

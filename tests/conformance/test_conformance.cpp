@@ -163,12 +163,13 @@ TEST(Conformance, ValidFilesCoverEveryPredictivePayloadKind) {
 }
 
 // The scaled codec's integers (spec §7.6) through the predictive, context, raw, zstd and LZMA2
-// codecs, in every inner integer type but i8 (signed integers that fit 8 bits are rarer than
+// codecs, with -0 (Signed_Zero) in f32 and f64, in every inner integer type but i8 (signed integers that fit 8 bits are rarer than
 // the u8 the encoder picks for them when none is negative).
 TEST(Conformance, ValidScaledFilesCoverTheirIntegerCodecsAndTypes) {
   std::set<mdt::SampleCodec> codecs;
   std::set<mdt::SampleType> types;
   std::set<bool> signed_types;
+  std::set<mdt::SampleType> negative_zero_files;  // float types of files with a Signed_Zero page
   for (const auto& c : mdt_conf::valid_cases()) {
     auto r = mdt::Reader::open(spec_dir() + "/conformance/valid/" + c.name + ".mdt");
     ASSERT_TRUE(r.is_ok()) << c.name;
@@ -180,8 +181,12 @@ TEST(Conformance, ValidScaledFilesCoverTheirIntegerCodecsAndTypes) {
                           p.scaled_type == mdt::SampleType::i32);
       EXPECT_GT(p.scaled_scale, 0) << c.name;
       EXPECT_GE(p.scaled_divisor, 1) << c.name;
+      if (p.scaled_signed_zero) negative_zero_files.insert(c.type);
     }
   }
+  // Signed_Zero pages (-0), in f32 and f64 files.
+  EXPECT_TRUE(negative_zero_files.count(mdt::SampleType::f32));
+  EXPECT_TRUE(negative_zero_files.count(mdt::SampleType::f64));
   for (mdt::SampleCodec c : {mdt::SampleCodec::predictive, mdt::SampleCodec::context, mdt::SampleCodec::raw,
                              mdt::SampleCodec::zstd, mdt::SampleCodec::lzma})
     EXPECT_TRUE(codecs.count(c)) << mdt::sample_codec_name(c);

@@ -1,5 +1,6 @@
 // Target: encode -> decode round trip of a small volume built from the input; asserts the
-// L-infinity bound (and bit-exactness at error 0) on every sample, at every encoder effort.
+// L-infinity bound (and bit-exactness at error 0) on every sample, at every encoder effort; u8,
+// i16, u16, f32 and f64.
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -7,8 +8,10 @@
 #include "fuzz_common.hpp"
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size < 4) return 0;
-  const mdt::SampleType types[] = {mdt::SampleType::u8, mdt::SampleType::i16, mdt::SampleType::f32, mdt::SampleType::u16};
-  const mdt::SampleType t = types[data[0] % 4];
+  const mdt::SampleType types[] = {mdt::SampleType::u8, mdt::SampleType::i16, mdt::SampleType::f32, mdt::SampleType::u16,
+                                   mdt::SampleType::f64};
+  const mdt::SampleType t = types[data[0] % 5];
+  const bool is_float = t == mdt::SampleType::f32 || t == mdt::SampleType::f64;
   const mdt::Model m = static_cast<mdt::Model>(data[1] % 3);
   const double err = (data[2] % 5) * 0.05;
   const int k = 1 + data[3] % 3;
@@ -25,12 +28,13 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   std::memcpy(v.data(), data + 4, bytes);
   if (!mdt::check_finite(v)) return 0;
   // Keep float magnitudes sane so sigma * error stays finite.
-  if (t == mdt::SampleType::f32)
+  if (is_float)
     for (uint64_t i = 0; i < v.sample_count(); ++i)
       if (std::fabs(v.get(i)) > 1e30) v.set(i, 0);
-  // Half the f32 volumes as text-like numbers, k / 10^d (d = 0..3, |k| < 2^20), so the scaled
-  // sample codec (spec §7.6) sees pages on a lattice, and some just off it.
-  if (t == mdt::SampleType::f32 && (data[1] & 8u)) {
+  // Half the float volumes as text-like numbers, k / 10^d (d = 0..3, |k| < 2^20), so the scaled
+  // sample codec (spec §7.6) sees pages on a lattice, and some just off it; a small negative
+  // rounds to -0 ("-0.000", its Signed_Zero).
+  if (is_float && (data[1] & 8u)) {
     const double scale = std::pow(10.0, (data[1] >> 4) % 4);
     for (uint64_t i = 0; i < v.sample_count(); ++i)
       v.set(i, std::round(std::fmod(v.get(i), 1048576.0 / scale) * scale) / scale);

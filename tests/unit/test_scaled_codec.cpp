@@ -42,6 +42,7 @@ bool every_sample_is_a_multiple(const std::vector<T>& v, const mdt::detail::Scal
     default: return false;
   }
   for (T x : v) {
+    if (x == 0) continue;  // +0 and -0: k = 0 (-0 with signed_zero, checked by the caller)
     const long double kq = std::roundl(static_cast<long double>(x) * s.divisor / s.scale);
     if (kq < lo || kq > hi) return false;
     const double p = static_cast<double>(static_cast<int64_t>(kq)) * s.scale / s.divisor;  // binary64, spec §7.6
@@ -117,9 +118,30 @@ TEST(ScaledCodec, FindsTheCoarsestStepThatGivesEverySample) {
   EXPECT_EQ(d->divisor, 100.0);
   EXPECT_EQ(d->inner, SampleType::i16);
   EXPECT_TRUE(every_sample_is_a_multiple(micro, *d));
-  // No step: a -0 among whole numbers (T(0 * step) is +0), smooth floats, huge integers.
+  EXPECT_FALSE(s->signed_zero);
+  // A -0 among them (T(0 * step) is +0): Signed_Zero, whose stored integers go down to -1 (-0),
+  // so the k of 0..1800 / 6 need i16 where u16 held them.
   ints[4321] = -0.0f;
-  EXPECT_FALSE(step_of(ints));
+  s = step_of(ints);
+  ASSERT_TRUE(s);
+  EXPECT_EQ(s->scale, 6.0);
+  EXPECT_TRUE(s->signed_zero);
+  EXPECT_EQ(s->inner, SampleType::i16);
+  // Negated whole numbers 0..99 (a scan times -1: its zeros become -0): stored k - 1, -100 .. -1,
+  // i8; and a page of -0 alone: stored -1, i8.
+  std::vector<float> neg(5000);
+  for (float& x : neg) x = -static_cast<float>(small(rng) % 100);
+  neg[3] = -0.0f;
+  s = step_of(neg);
+  ASSERT_TRUE(s);
+  EXPECT_TRUE(s->signed_zero);
+  EXPECT_EQ(s->inner, SampleType::i8);  // stored -100 .. -1
+  std::vector<float> zeros(100, -0.0f);
+  s = step_of(zeros);
+  ASSERT_TRUE(s);
+  EXPECT_TRUE(s->signed_zero);
+  EXPECT_EQ(s->inner, SampleType::i8);
+  // No step: smooth floats, huge integers.
   std::vector<float> smooth(5000);
   for (std::size_t i = 0; i < smooth.size(); ++i) smooth[i] = static_cast<float>(std::sin(0.01 * static_cast<double>(i)) * 1e-3);
   EXPECT_FALSE(step_of(smooth));
@@ -218,15 +240,23 @@ TEST(ScaledCodec, DecimalDataAtTightBoundsIsStoredExactlyAndLooseBoundsLeaveIt) 
   so.dims = {36, 30, 28};
   so.type = SampleType::f32;
   mdt::Volume v = mdt::synthesize(mdt::SynthKind::blobs, so).value();
-  // Thousandths, negative ones included, as text with three decimals parses (+ 0 turns the
-  // -0 of a rounded small negative into +0: the codec does not take -0).
-  for (uint64_t i = 0; i < v.sample_count(); ++i)
-    v.as<float>()[i] = static_cast<float>(std::round(v.as<float>()[i] * 1000.0f - 400.0f)) / 1000.0f + 0.0f;
+  // Thousandths, negative ones included, as text with three decimals parses: a small negative
+  // rounds to -0 ("-0.000"), which Signed_Zero stores.
+  uint64_t negative_zeros = 0;
+  for (uint64_t i = 0; i < v.sample_count(); ++i) {
+    float& x = v.as<float>()[i];
+    x = std::round(x * 1000.0f - 400.0f) / 1000.0f;
+    negative_zeros += x == 0 && std::signbit(x);
+  }
+  ASSERT_GT(negative_zeros, 0u);
   const auto original = bytes_of(v);
   const double sigma = mdt::compute_stats(v).stddev;
   const auto lossless = mdt::encode(v, mdt::EncodeOptions::lossless()).value().bytes;
   EXPECT_GT(pages_with(lossless, mdt::SampleCodec::scaled), 0u);
-  EXPECT_EQ(bytes_of(mdt::Reader::open_memory(lossless).value().decode().value()), original);
+  EXPECT_EQ(bytes_of(mdt::Reader::open_memory(lossless).value().decode().value()), original);  // -0 too
+  uint64_t signed_zero_pages = 0;
+  for (const auto& ps : mdt::Reader::open_memory(lossless).value().page_stats()) signed_zero_pages += ps.scaled_signed_zero;
+  EXPECT_GT(signed_zero_pages, 0u);
   // A bound below the step (5e-4 absolute, under 0.001): exact integers win, within both norms.
   for (double q : {std::numeric_limits<double>::infinity(), 2.0}) {
     mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.0005 / sigma);
@@ -248,8 +278,8 @@ TEST(ScaledCodec, DecimalDataAtTightBoundsIsStoredExactlyAndLooseBoundsLeaveIt) 
   EXPECT_LT(loose.size(), lossless.size());
 }
 
-// Finds the scaled payload's 18-byte head in a one-page file of whole numbers: Inner_Type,
-// Scale 1.0, Divisor 1.0, Inner_Codec.
+// Finds the scaled payload's 18-byte head in a one-page file of whole numbers: Inner_Type (bit 7
+// Signed_Zero), Scale 1.0, Divisor 1.0, Inner_Codec.
 std::size_t head_of(const std::vector<uint8_t>& file) {
   const double one = 1.0;
   uint8_t pat[16];
@@ -257,7 +287,8 @@ std::size_t head_of(const std::vector<uint8_t>& file) {
   std::memcpy(pat + 8, &one, 8);
   std::size_t found = 0, n = 0;
   for (std::size_t i = 1; i + 17 <= file.size(); ++i)
-    if (std::memcmp(file.data() + i, pat, 16) == 0 && file[i - 1] >= 1 && file[i - 1] <= 6 && file[i + 16] <= 5) {
+    if (std::memcmp(file.data() + i, pat, 16) == 0 && (file[i - 1] & 0x7f) >= 1 && (file[i - 1] & 0x7f) <= 6 &&
+        file[i + 16] <= 5) {
       found = i - 1;
       ++n;
     }
@@ -296,6 +327,8 @@ TEST(ScaledCodec, RefusesHostilePayloadHeads) {
   };
   EXPECT_NE(with(0, {0}).find("inner type 0"), std::string::npos);
   EXPECT_NE(with(0, {7}).find("inner type 7"), std::string::npos);  // f32 is no integer type
+  EXPECT_NE(with(0, {0x87}).find("inner type 7"), std::string::npos);  // bit 7 is Signed_Zero
+  EXPECT_NE(with(0, {0x80}).find("inner type 0"), std::string::npos);
   EXPECT_NE(with(17, {6}).find("inner codec 6"), std::string::npos);  // rank
   EXPECT_NE(with(17, {7}).find("inner codec 7"), std::string::npos);  // itself
   for (double bad : {0.0, -1.0, std::numeric_limits<double>::infinity(), std::nan("")}) {
@@ -314,6 +347,49 @@ TEST(ScaledCodec, RefusesHostilePayloadHeads) {
   auto cut = good;
   cut.resize(at + 9);
   EXPECT_NE(decode_error(cut), "decoded");
+}
+
+// Signed_Zero through files, f32 and f64, against values made by hand: negated whole numbers (a
+// scan times -1, its zeros -0), the same with +0 and positives among them, and -0 inside
+// constant regions that become leaves (known samples, mapped to the stored integers too), at
+// every effort: bit for bit, and about the cost of the +0 twin (-0 turned to +0).
+TEST(ScaledCodec, NegativeZerosRoundTripBitForBit) {
+  mdt::SynthOptions so;
+  so.dims = {24, 20, 16};
+  so.type = SampleType::u8;
+  const mdt::Volume blobs = mdt::synthesize(mdt::SynthKind::blobs, so).value();
+  for (SampleType t : {SampleType::f32, SampleType::f64}) {
+    for (int variant = 0; variant < 3; ++variant) {
+      SCOPED_TRACE(std::string(mdt::sample_type_name(t)) + " variant " + std::to_string(variant));
+      mdt::Volume f = as_float(blobs, t, -1.0);  // variant 0: every zero is -0
+      uint64_t nz = 0;
+      for (uint64_t i = 0; i < f.sample_count(); ++i) {
+        if (variant == 1 && i % 7 == 0) f.set(i, -f.get(i) + (i % 3 == 0 ? 0.0 : 2.0));  // +0 and positives
+        if (variant == 2 && i % 11 == 0) f.set(i, 0.0);                               // +0 among -0
+        nz += f.get(i) == 0 && std::signbit(f.get(i));
+      }
+      ASSERT_GT(nz, 100u);
+      mdt::Volume twin = f;
+      for (uint64_t i = 0; i < twin.sample_count(); ++i)
+        if (twin.get(i) == 0) twin.set(i, 0.0);
+      const auto twin_file = mdt::encode(twin, mdt::EncodeOptions::lossless()).value().bytes;
+      for (mdt::Effort e : {mdt::Effort::fast, mdt::Effort::balanced, mdt::Effort::best}) {
+        SCOPED_TRACE(mdt::effort_name(e));
+        mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+        o.effort = e;
+        const auto file = mdt::encode(f, o).value().bytes;
+        const auto d = mdt::Reader::open_memory(file).value().decode();
+        ASSERT_TRUE(d.is_ok()) << d.status().to_string();
+        EXPECT_EQ(bytes_of(*d), bytes_of(f));
+        uint64_t sz = 0;
+        for (const auto& ps : mdt::Reader::open_memory(file).value().page_stats()) sz += ps.scaled_signed_zero;
+        EXPECT_GT(sz, 0u);
+        EXPECT_TRUE(mdt::check_memory(file).is_ok());
+        if (e == mdt::Effort::balanced)
+          EXPECT_LE(static_cast<double>(file.size()), 1.05 * static_cast<double>(twin_file.size()) + 64);
+      }
+    }
+  }
 }
 
 }  // namespace

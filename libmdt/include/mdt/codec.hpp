@@ -291,6 +291,8 @@ struct PageStats {
   SampleType scaled_type = SampleType::u8;
   SampleCodec scaled_codec = SampleCodec::raw;
   double scaled_scale = 0, scaled_divisor = 0;
+  // Signed_Zero: the page holds -0, stored as the integer -1 (the negative side's k less 1).
+  bool scaled_signed_zero = false;
 };
 
 struct DecodeOptions {
