@@ -16,8 +16,13 @@ Convention model_convention(Model m) noexcept {
 }
 
 int coefficient_count(Model m, int k) noexcept {
-  if (m == Model::voxel_mean) return 1;
-  return 1 << k;
+  if (k < 1 || k > kMaxDims) return 0;
+  switch (m) {
+    case Model::voxel_mean: return 1;
+    case Model::voxel_linear:
+    case Model::cell_linear: return 1 << k;
+  }
+  return 0;  // no such model
 }
 
 const char* model_name(Model m) noexcept {

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -11,6 +12,7 @@
 #include <vector>
 
 #include "cli_run.hpp"
+#include "mdt/mdt.hpp"
 #include "test_support.hpp"
 
 using mdt_cli::run;
@@ -286,12 +288,32 @@ TEST(CliCodec, InfoShowsScaledPagesIntegers) {
     EXPECT_EQ(p["scaled"]["integer_type"], "u8") << p.dump();
     EXPECT_EQ(p["scaled"]["scale"].get<double>(), 1.0) << p.dump();
     EXPECT_EQ(p["scaled"]["divisor"].get<double>(), 1.0) << p.dump();
+    EXPECT_EQ(p["scaled"]["signed_zero"], false) << p.dump();  // no -0 in the volume
   }
   EXPECT_EQ(pages, scaled);
   const auto text = run(dir, {"info", mdt, "--pages"});
   EXPECT_NE(text.out.find("scaled_integers:"), std::string::npos) << text.out;
   EXPECT_NE(text.out.find("scaled/u8/"), std::string::npos) << text.out;
   EXPECT_EQ(parse_json(run(dir, {"compare", vol, mdt, "--json"}))["max_abs_error"].get<double>(), 0.0);
+  // The labels times -1: every 0 becomes -0, stored by Signed_Zero (the integers -13 .. -1), and
+  // decoded bit for bit.
+  mdt::Volume neg = mdt::read_nrrd(vol).value();
+  for (uint64_t j = 0; j < neg.sample_count(); ++j) neg.as<float>()[j] = -neg.as<float>()[j];
+  const std::string nvol = dir + "/neg.nhdr", nmdt = dir + "/neg.mdt", back = dir + "/back.nhdr";
+  ASSERT_TRUE(mdt::write_nrrd(neg, nvol).is_ok());
+  ASSERT_EQ(run(dir, {"compress", nvol, nmdt, "-q"}).status, 0);
+  int signed_pages = 0;
+  const json ni = parse_json(run(dir, {"info", nmdt, "--json", "--pages"}));
+  for (const auto& p : ni["page_list"])
+    if (p["codec"] == "scaled") {
+      EXPECT_EQ(p["scaled"]["integer_type"], "i8") << p.dump();
+      signed_pages += p["scaled"]["signed_zero"].get<bool>();
+    }
+  EXPECT_GT(signed_pages, 0) << ni.dump();
+  ASSERT_EQ(run(dir, {"decompress", nmdt, back, "-q"}).status, 0);
+  const mdt::Volume b = mdt::read_nrrd(back).value();
+  ASSERT_EQ(b.byte_size(), neg.byte_size());
+  EXPECT_EQ(std::memcmp(b.data(), neg.data(), neg.byte_size()), 0);
 }
 
 // Heights the tree cannot have are capped by the encoder, and the tool says what it used

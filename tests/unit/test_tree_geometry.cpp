@@ -306,6 +306,11 @@ TEST(TreeGeometry, ModelNames) {
   EXPECT_EQ(mdt::coefficient_count(Model::voxel_mean, 3), 1);
   EXPECT_EQ(mdt::coefficient_count(Model::voxel_linear, 4), 16);
   EXPECT_EQ(mdt::coefficient_count(Model::cell_linear, 8), 256);
+  EXPECT_EQ(mdt::coefficient_count(Model::voxel_linear, 1), 2);
+  EXPECT_EQ(mdt::coefficient_count(static_cast<Model>(9), 3), 0);  // names no model
+  EXPECT_EQ(mdt::coefficient_count(Model::cell_linear, 0), 0);
+  EXPECT_EQ(mdt::coefficient_count(Model::cell_linear, 9), 0);
+  EXPECT_EQ(mdt::coefficient_count(Model::voxel_mean, 40), 0);
   EXPECT_EQ(mdt::model_convention(Model::cell_linear), Convention::cell);
 }
 

@@ -42,7 +42,9 @@ enum class Convention : uint8_t { voxel = 0, cell = 1 };
 enum class InnerProduct : uint8_t { grid_sum = 0, integral = 1 };
 
 Convention model_convention(Model m) noexcept;
-int coefficient_count(Model m, int k) noexcept;  // 1 for voxel_mean, 2^k for the k-linear models
+// 1 for voxel_mean, 2^k for the k-linear models; 0 for a value that names no model or a rank k
+// outside 1..kMaxDims.
+int coefficient_count(Model m, int k) noexcept;
 const char* model_name(Model m) noexcept;        // "mean", "voxel-linear", "cell-linear"
 std::optional<Model> parse_model(std::string_view s) noexcept;
 
