@@ -383,7 +383,11 @@ void PageCoder::search_codecs(SampleType type, double eps, std::optional<SampleC
       pp.interpolation = 0;
       pp.try_multi = false;
     }
-    pp.screen_order1 = effort == Effort::fast;
+    // Order-1 rANS of a symbol stream only where its entropy gain can pay for its tables
+    // (order1_may_pay): the order-1 table build was 15 % of a default encode (HeadMRVolume), and
+    // the screen turned down no section that would have won on any shared or generated volume
+    // at 0, 0.01 and 0.1 sigma (files byte-identical; CPU 3-35 % less). best still tries it always.
+    pp.screen_order1 = effort != Effort::best;
     const bool lossless_float = !is_int && eps == 0;
     // The stored fallback (zstd of the exact samples) duplicates the plain candidates below;
     // for lossless floats it is zstd -19, which LZMA2 (when on) supersedes. With the predictive
