@@ -1445,6 +1445,10 @@ std::vector<uint8_t> encode_predictive(SampleType type, const Geom& g, void* val
 
 }  // namespace
 
+// With both entropy back ends tried (entropy 2), symbol streams that come out this much larger
+// than the range coder on the first stencil are not tried on the others.
+constexpr double kStreamsHopeless = 1.15;
+
 // ---- public entry points ---------------------------------------------------------------------
 std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t> dims, void* values,
                                        const uint8_t* known, double eps, const PredictiveParams& p,
@@ -1503,22 +1507,33 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   };
   // `penalty` (>= 1): the candidate must be smaller by this factor (the multi-axis order
   // decodes about half as fast).
-  auto consider = [&](int interp, bool streams, double penalty = 1.0) {
+  // With entropy 2, the streams' first candidate tells how far they are from the range coder on
+  // this page; where they lose by more than kStreamsHopeless, the other stencils skip them.
+  bool streams_hopeless = false;
+  // Returns the candidate's size in bytes (0: not coded).
+  auto consider = [&](int interp, bool streams, double penalty = 1.0) -> std::size_t {
+    if (streams && streams_hopeless) return 0;
     if (keeps_input) {
       std::vector<uint8_t> other = encode_predictive(type, g, values, known, eps, interp, alpha_code, beta_code,
                                                      coded, zlevel, state_scratch, streams, p.screen_order1);
+      const std::size_t n = other.size();
       if (weight(other) * penalty < weight(out)) out = std::move(other);
-      return;
+      return n;
     }
     std::vector<uint8_t> trial = original;
     std::vector<uint8_t> other = encode_predictive(type, g, trial.data(), known, eps, interp, alpha_code, beta_code,
                                                    coded, zlevel, state_scratch, streams, p.screen_order1);
+    const std::size_t n = other.size();
     if (weight(other) * penalty < weight(out)) {
       out = std::move(other);
       std::memcpy(values, trial.data(), bytes);
     }
+    return n;
   };
-  if (entropy == 2) consider(first, true);
+  if (entropy == 2) {
+    const double range_size = static_cast<double>(out.size());
+    streams_hopeless = static_cast<double>(consider(first, true)) > kStreamsHopeless * range_size;
+  }
   // Highly compressible pages are where the range coder's neighbour contexts pay most.
   if (entropy == 3 && static_cast<double>(out.size()) * 8.0 < kStreamsRetryBits * static_cast<double>(coded))
     consider(first, false);
