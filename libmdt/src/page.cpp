@@ -388,6 +388,9 @@ void PageCoder::search_codecs(SampleType type, double eps, std::optional<SampleC
     // the screen turned down no section that would have won on any shared or generated volume
     // at 0, 0.01 and 0.1 sigma (files byte-identical; CPU 3-35 % less). best still tries it always.
     pp.screen_order1 = effort != Effort::best;
+    // And the symbol streams only on the stencils after the first if they came within 1.15x of
+    // the range coder there (the same files again, 0.79x the CPU time with the screen above).
+    pp.screen_streams = effort != Effort::best;
     const bool lossless_float = !is_int && eps == 0;
     // The stored fallback (zstd of the exact samples) duplicates the plain candidates below;
     // for lossless floats it is zstd -19, which LZMA2 (when on) supersedes. With the predictive

@@ -1445,8 +1445,8 @@ std::vector<uint8_t> encode_predictive(SampleType type, const Geom& g, void* val
 
 }  // namespace
 
-// With both entropy back ends tried (entropy 2), symbol streams that come out this much larger
-// than the range coder on the first stencil are not tried on the others.
+// With both entropy back ends tried (entropy 2) and screen_streams, symbol streams that come
+// out this much larger than the range coder on the first stencil are not tried on the others.
 constexpr double kStreamsHopeless = 1.15;
 
 // ---- public entry points ---------------------------------------------------------------------
@@ -1532,7 +1532,7 @@ std::vector<uint8_t> predictive_encode(SampleType type, std::span<const uint32_t
   };
   if (entropy == 2) {
     const double range_size = static_cast<double>(out.size());
-    streams_hopeless = static_cast<double>(consider(first, true)) > kStreamsHopeless * range_size;
+    streams_hopeless = static_cast<double>(consider(first, true)) > kStreamsHopeless * range_size && p.screen_streams;
   }
   // Highly compressible pages are where the range coder's neighbour contexts pay most.
   if (entropy == 3 && static_cast<double>(out.size()) * 8.0 < kStreamsRetryBits * static_cast<double>(coded))

@@ -45,6 +45,9 @@ struct PredictiveParams {
   double multi_slack = 1.0;
   bool try_stored_fallback = true;      // also try zstd of the raw samples (exact), keep the smaller
   bool screen_order1 = false;  // streams: order-1 rANS only where an entropy estimate says it may pay
+  // entropy 2: the symbol streams are tried on the other stencils only if on the first they
+  // came within 1.15x of the range coder
+  bool screen_streams = false;
   // zstd level of the stored fallback for lossless floats, whose bit patterns often repeat
   // exactly (symmetric fields) where LZ matching beats any predictor. 0 = use zstd_level.
   int float_lossless_stored_level = 19;
