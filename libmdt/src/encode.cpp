@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstring>
 #include <cstdio>
 #include <deque>
 #include <limits>
@@ -227,6 +228,30 @@ struct Encoder {
     if (std::isinf(bound)) return true;
     if (negative_zeros && bound == 0 && holds_negative_zero(b)) return false;
     double a[256];
+    // Lossless floats: what the decoder makes of the leaf must be every sample bit for bit. A
+    // value test passes a model of -0 over +0 samples (f32 [1e-45, 0, 0, 0, 0]: the mean of the
+    // zeros' node came out a tiny negative, -0 in f32, and the file decoded -0 for them; hunt 16).
+    if (bound == 0 && is_float(v.type())) {
+      quantized(i, a);
+      const OwnedRange r = owned_samples(tree.geometry(), b);
+      return dispatch_type(v.type(), [&]<class T>() -> bool {
+        if constexpr (std::is_floating_point_v<T>) {
+          const T* src = v.as<T>();
+          bool same = true;
+          for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>& c0, uint64_t off, uint64_t n) {
+            std::array<uint64_t, kMaxDims> c = c0;
+            for (uint64_t x = 0; same && x < n; ++x) {
+              c[0] = c0[0] + x;
+              const T y = static_cast<T>(eval(a, b, c));
+              same = std::memcmp(&y, src + off + x, sizeof(T)) == 0;
+            }
+          });
+          return same;
+        } else {
+          return false;
+        }
+      });
+    }
     if (ncoef == 1 && std::isinf(o.norm_q)) {
       // Sufficient without a scan: |decoded - x| <= |decoded - mean| + max |mean - x|. The
       // stored error is a float (relative rounding < 2^-24): the margin covers it, except

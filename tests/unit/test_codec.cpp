@@ -1068,7 +1068,8 @@ TEST(Codec, RegionOrDepthLimitedFilesSaySo) {
 // Lossless means bit-exact for floats too: negative zeros (which compare equal to +0 and so
 // passed the error test as leaves, decoding as +0) and values below float's range (an f64
 // 1e-310 beside 0 has a float nodal error of 0, so such a pair became a leaf decoding 0) come
-// back bit for bit, in constant runs and mixed, with every model, codec choice and effort.
+// back bit for bit, in constant runs and mixed, with every model, codec choice and effort; and
+// +0 beside the smallest subnormal, whose leaves' models can round to -0.
 TEST(Codec, LosslessFloatsKeepNegativeZerosAndSubnormals) {
   for (SampleType t : {SampleType::f32, SampleType::f64}) {
     const double tiny = t == SampleType::f32 ? 1e-40 : 1e-310;  // subnormal in the type
@@ -1084,6 +1085,17 @@ TEST(Codec, LosslessFloatsKeepNegativeZerosAndSubnormals) {
       }
       cases.push_back(std::move(v));
     }
+    // The smallest subnormal beside +0 (hunt 16: f32 [1e-45, 0, 0, 0, 0]; the zeros' node came
+    // out a tiny negative mean, -0 in the type, and they decoded as -0), 1-D and 3-D.
+    const double least = t == SampleType::f32 ? static_cast<double>(std::numeric_limits<float>::denorm_min())
+                                              : std::numeric_limits<double>::denorm_min();
+    Volume five = Volume::create(t, std::vector<uint64_t>{5}).value();
+    five.set(0, least);
+    for (uint64_t i = 1; i < 5; ++i) five.set(i, 0.0);
+    cases.push_back(std::move(five));
+    Volume sparse = Volume::create(t, std::vector<uint64_t>{20, 18, 17}).value();
+    for (uint64_t i = 0; i < sparse.sample_count(); ++i) sparse.set(i, i % 97 == 0 ? (i % 2 ? least : -least) : 0.0);
+    cases.push_back(std::move(sparse));
     for (std::size_t c = 0; c < cases.size(); ++c) {
       const Volume& v = cases[c];
       for (Model m : {Model::voxel_mean, Model::voxel_linear, Model::cell_linear})
