@@ -188,9 +188,6 @@ struct Encoder {
   LeafEvaluator eval{};
   std::vector<uint8_t> state;
   EncodeReport rep;
-  // Lossless floats holding a negative zero: a model's value compares equal to -0.0 but
-  // decodes as +0.0, so a leaf over such a sample would not be bit-exact (decoded_ok).
-  bool negative_zeros = false;
   // EncodeOptions::record_height, 0 (automatic) taken as kDefaultRecordHeight.
   const int record_height;
   // EncodeOptions::region and max_depth where they limit anything (set in run()).
@@ -226,11 +223,11 @@ struct Encoder {
     const bool linf = std::isinf(o.norm_q) || o.norm_q != 2;
     const double bound = w > 0 ? eps / w : std::numeric_limits<double>::infinity();
     if (std::isinf(bound)) return true;
-    if (negative_zeros && bound == 0 && holds_negative_zero(b)) return false;
     double a[256];
     // Lossless floats: what the decoder makes of the leaf must be every sample bit for bit. A
-    // value test passes a model of -0 over +0 samples (f32 [1e-45, 0, 0, 0, 0]: the mean of the
-    // zeros' node came out a tiny negative, -0 in f32, and the file decoded -0 for them; hunt 16).
+    // value test passes -0 against +0 either way: a +0 model over -0 samples, and a model of -0
+    // over +0 samples (f32 [1e-45, 0, 0, 0, 0]: the zeros' node mean came out a tiny negative,
+    // -0 in f32; hunt 16).
     if (bound == 0 && is_float(v.type())) {
       quantized(i, a);
       const OwnedRange r = owned_samples(tree.geometry(), b);
@@ -305,21 +302,6 @@ struct Encoder {
       if (!linf) ok = sse <= bound * bound * count;
       return ok;
     });
-  }
-
-  // Does the box own a sample that is -0.0 (floats only)?
-  bool holds_negative_zero(const NodeBox& b) const {
-    const OwnedRange r = owned_samples(tree.geometry(), b);
-    bool found = false;
-    dispatch_type(v.type(), [&]<class T>() {
-      if constexpr (std::is_floating_point_v<T>) {
-        const T* src = v.as<T>();
-        for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
-          for (uint64_t x = 0; !found && x < n; ++x) found = src[off + x] == 0 && std::signbit(src[off + x]);
-        });
-      }
-    });
-    return found;
   }
 
   // Adds the error of what a decoder reconstructs from leaf i (above the pages) to `err`.
@@ -606,7 +588,6 @@ struct Encoder {
     eval.out_type = v.type();
     for (int j = 0; j < k; ++j) eval.flat[static_cast<std::size_t>(j)] = v.dim(j) == 1;
 
-    negative_zeros = eps == 0 && is_float(v.type()) && holds_negative_zero(tree.geometry().root_box());
     const double eps_requested = eps;
     prune();
     if (o.max_nodes > 0 && kept_nodes() > o.max_nodes) MDT_RETURN_IF_ERROR(fit_budget());
