@@ -16,7 +16,7 @@ import subprocess
 import sys
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "tables"))
-from scriptrun import nhdr_fields, run, run_json, scratch, shared_data, write_results  # noqa: E402
+from scriptrun import command_line_old, nhdr_fields, run, run_json, scratch, shared_data, write_results  # noqa: E402
 
 CODES = {"uchar": "B", "unsigned char": "B", "uint8": "B", "uint8_t": "B", "signed char": "b", "int8": "b",
          "short": "h", "int16": "h", "ushort": "H", "unsigned short": "H", "uint16": "H"}
@@ -35,16 +35,7 @@ def exact(mdtcodec, mdt, raw_path, work):
 
 
 def main():
-    args = [a for a in sys.argv[1:] if a != "--write"]
-    write = len(args) < len(sys.argv) - 1
-    old = None
-    if "--old" in args:
-        i = args.index("--old")
-        old = args[i + 1]
-        del args[i:i + 2]
-    if len(args) != 1:
-        sys.exit(__doc__)
-    mdtcodec = os.path.join(args[0], "bin", "mdtcodec")
+    mdtcodec, old, write = command_line_old(__doc__)
     data = shared_data()
     work = scratch("scaled")
     rows = []

@@ -23,6 +23,23 @@ def command_line(doc):
     return args, len(args) < len(sys.argv) - 1, os.path.join(args[0], "bin", "mdtcodec")
 
 
+def command_line_old(doc):
+    """For scripts taking BUILD_DIR [--old OLD_MDTCODEC] [--write]: BUILD_DIR/bin/mdtcodec, the
+    old mdtcodec or None, and whether --write was given; exits with the script's doc otherwise."""
+    args = [a for a in sys.argv[1:] if a != "--write"]
+    write = len(args) < len(sys.argv) - 1
+    old = None
+    if "--old" in args:
+        i = args.index("--old")
+        if i + 1 >= len(args):
+            sys.exit(doc)
+        old = args[i + 1]
+        del args[i:i + 2]
+    if len(args) != 1:
+        sys.exit(doc)
+    return os.path.join(args[0], "bin", "mdtcodec"), old, write
+
+
 def shared_data():
     """$MDT_DATA, else ../shared/data beside the repository."""
     return os.environ.get("MDT_DATA", os.path.join(ROOT, "..", "shared", "data"))
