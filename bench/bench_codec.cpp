@@ -438,6 +438,41 @@ void register_long_signal() {
   })->Unit(benchmark::kMillisecond)->Iterations(1)->Repetitions(3);
 }
 
-const int registered = (register_all(), register_thin(), register_long_signal(), 0);
+// Writing a decoded volume (mdtcodec decompress): heap peak over the volume's bytes per output
+// format. The single-file writers built the header and the samples in one buffer, a second
+// copy of the volume (mdtcodec's .raw output made the same copy: a 512^3 u16 decode peaked at
+// 542 MB RSS, now 280 MB); they now write the two as parts, so the heap peak is the header
+// (and, for .nii.gz, the compressed bytes).
+void register_write() {
+  for (const char* ext : {".raw", ".nhdr", ".nrrd", ".nii", ".mha", ".mhd", ".nii.gz"}) {
+    const std::string name = std::string("BM_Io_Write/marschner_lobb_128/") + (ext + 1);
+    benchmark::RegisterBenchmark(name.c_str(), [ext](benchmark::State& st) {
+      mdt::SynthOptions so;
+      so.dims = {128, 128, 128};
+      so.type = mdt::SampleType::f32;
+      auto v = mdt::synthesize(mdt::SynthKind::marschner_lobb, so);
+      if (!v) { st.SkipWithError("synthesis failed"); return; }
+      const std::filesystem::path dir = std::filesystem::temp_directory_path() / "mdt_bench_write";
+      std::filesystem::create_directories(dir);
+      const std::string path = (dir / (std::string("v") + ext)).string();
+      mdt_bench::peak_reset();
+      for (auto _ : st) {
+        const std::string e = ext;
+        mdt::NrrdWriteOptions nrrd;
+        nrrd.detached = e == ".nhdr";
+        const mdt::Status s = e == ".raw"                      ? mdt::write_raw(*v, path)
+                              : e == ".nhdr" || e == ".nrrd"   ? mdt::write_nrrd(*v, path, nrrd)
+                              : e == ".mha" || e == ".mhd"     ? mdt::write_metaimage(*v, path)
+                                                               : mdt::write_nifti(*v, path);
+        if (!s) { st.SkipWithError(s.to_string().c_str()); return; }
+      }
+      st.SetBytesProcessed(static_cast<int64_t>(st.iterations() * v->byte_size()));
+      st.counters["peak_over_volume"] = static_cast<double>(mdt_bench::peak_bytes()) / static_cast<double>(v->byte_size());
+      std::filesystem::remove_all(dir);
+    })->Unit(benchmark::kMillisecond)->Iterations(3);
+  }
+}
+
+const int registered = (register_all(), register_thin(), register_long_signal(), register_write(), 0);
 
 }  // namespace

@@ -199,16 +199,7 @@ mdt::Status save_volume(const mdt::Volume& v, const std::string& path, const Out
     w.compress = opt.gzip;
     return mdt::write_metaimage(v, path, w);
   }
-  if (ext == ".raw") {
-    std::vector<uint8_t> bytes(v.data(), v.data() + v.byte_size());
-    const bool host_big = std::endian::native == std::endian::big;
-    const std::size_t width = mdt::sample_size(v.type());
-    if (host_big != (opt.endian == mdt::Endian::big) && width > 1)
-      for (std::size_t off = 0; off + width <= bytes.size(); off += width)
-        std::reverse(bytes.begin() + static_cast<std::ptrdiff_t>(off),
-                     bytes.begin() + static_cast<std::ptrdiff_t>(off + width));
-    return mdt::write_file_atomic(path, bytes);
-  }
+  if (ext == ".raw") return mdt::write_raw(v, path, opt.endian);
   return {mdt::Error::unsupported, "unknown output type '" + fs::path(path).extension().string() +
                                        "' (expected " + kVolumeNames + " or .raw)"};
 }

@@ -49,22 +49,36 @@ std::span<const uint8_t> samples_little_endian(const Volume& v, std::vector<uint
 std::string errno_text(int err) { return std::strerror(err); }
 
 Result<std::vector<uint8_t>> gzip_bytes(std::span<const uint8_t> in) {
+  const std::span<const uint8_t> parts[1] = {in};
+  return gzip_bytes(std::span<const std::span<const uint8_t>>(parts));
+}
+
+Result<std::vector<uint8_t>> gzip_bytes(std::span<const std::span<const uint8_t>> parts) {
   z_stream zs{};
   // windowBits 15 + 16: a gzip (RFC 1952) wrapper rather than zlib's.
   if (deflateInit2(&zs, Z_DEFAULT_COMPRESSION, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY) != Z_OK)
     return {Error::invalid_argument, "zlib deflateInit2 failed"};
   std::vector<uint8_t> out;
-  std::size_t pos = 0;
+  std::size_t part = 0, pos = 0;  // the next input byte: parts[part][pos]
+  auto skip_done = [&] {
+    while (part < parts.size() && pos == parts[part].size()) {
+      ++part;
+      pos = 0;
+    }
+  };
+  skip_done();
   uint8_t chunk[1 << 16];
   int rc = Z_OK;
   do {
-    if (zs.avail_in == 0 && pos < in.size()) {
+    if (zs.avail_in == 0 && part < parts.size()) {
+      const std::span<const uint8_t> in = parts[part];
       const std::size_t n = std::min<std::size_t>(in.size() - pos, std::size_t{1} << 30);
       zs.next_in = const_cast<Bytef*>(in.data() + pos);
       zs.avail_in = static_cast<uInt>(n);
       pos += n;
+      skip_done();
     }
-    const int flush = pos == in.size() ? Z_FINISH : Z_NO_FLUSH;
+    const int flush = part == parts.size() ? Z_FINISH : Z_NO_FLUSH;
     zs.next_out = chunk;
     zs.avail_out = sizeof chunk;
     rc = deflate(&zs, flush);
@@ -194,6 +208,12 @@ Status write_error(int err, const std::string& what, const std::string& path) {
 }  // namespace
 
 Result<std::string> internal::write_temp_file(const std::string& path, std::span<const uint8_t> bytes) {
+  const std::span<const uint8_t> parts[1] = {bytes};
+  return write_temp_file(path, std::span<const std::span<const uint8_t>>(parts));
+}
+
+Result<std::string> internal::write_temp_file(const std::string& path,
+                                              std::span<const std::span<const uint8_t>> parts) {
   namespace fs = std::filesystem;
   if (path.empty()) return Status{Error::invalid_argument, "empty output path"};
   // Refuse to rename over a device, FIFO or directory (e.g. /dev/full as root).
@@ -236,16 +256,18 @@ Result<std::string> internal::write_temp_file(const std::string& path, std::span
     untrack_temp(tmp);
     return write_error(err, what, path);
   };
-  std::size_t done = 0;
-  while (done < bytes.size()) {
-    const std::size_t n = std::min<std::size_t>(bytes.size() - done, std::size_t{1} << 30);
-    const ssize_t w = ::write(fd, bytes.data() + done, n);
-    if (w < 0) {
-      if (errno == EINTR) continue;
-      return fail(errno, "cannot write");
+  for (const std::span<const uint8_t> bytes : parts) {
+    std::size_t done = 0;
+    while (done < bytes.size()) {
+      const std::size_t n = std::min<std::size_t>(bytes.size() - done, std::size_t{1} << 30);
+      const ssize_t w = ::write(fd, bytes.data() + done, n);
+      if (w < 0) {
+        if (errno == EINTR) continue;
+        return fail(errno, "cannot write");
+      }
+      if (w == 0) return fail(ENOSPC, "cannot write");
+      done += static_cast<std::size_t>(w);
     }
-    if (w == 0) return fail(ENOSPC, "cannot write");
-    done += static_cast<std::size_t>(w);
   }
   if (::fsync(fd) != 0) return fail(errno, "cannot fsync");
   const int rc = ::close(fd);
@@ -327,6 +349,12 @@ Status write_file_atomic(const std::string& path, std::span<const uint8_t> bytes
   auto tmp = internal::write_temp_file(path, bytes);
   if (!tmp) return tmp.status();
   return internal::commit_temp_file(tmp.value(), path);
+}
+
+Status internal::write_file_atomic(const std::string& path, std::span<const std::span<const uint8_t>> parts) {
+  auto tmp = write_temp_file(path, parts);
+  if (!tmp) return tmp.status();
+  return commit_temp_file(tmp.value(), path);
 }
 
 int internal::open_read_nowait(const std::string& path) noexcept {

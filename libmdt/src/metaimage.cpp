@@ -459,11 +459,9 @@ Status write_metaimage(const Volume& v, const std::string& path, const MetaImage
   hd += std::string("ElementType = ") + type_name + "\n";
   if (ext == ".mha") {
     hd += "ElementDataFile = LOCAL\n";
-    std::vector<uint8_t> bytes;
-    bytes.reserve(hd.size() + samples.size());
-    bytes.assign(hd.begin(), hd.end());
-    bytes.insert(bytes.end(), samples.begin(), samples.end());
-    return write_file_atomic(path, bytes);
+    const std::span<const uint8_t> parts[2] = {
+        std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(hd.data()), hd.size()), samples};
+    return internal::write_file_atomic(path, parts);
   }
   fs::path data = path;
   data.replace_extension(opt.compress ? ".zraw" : ".raw");

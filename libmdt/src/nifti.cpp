@@ -525,10 +525,10 @@ Status write_nifti(const Volume& v, const std::string& path) {
   std::vector<uint8_t> bytes = std::move(h.b);
   std::vector<uint8_t> scratch;
   const auto samples = internal::samples_little_endian(v, scratch);
-  bytes.reserve(bytes.size() + samples.size());
-  bytes.insert(bytes.end(), samples.begin(), samples.end());
-  if (!gz) return write_file_atomic(path, bytes);
-  auto z = internal::gzip_bytes(bytes);
+  // Header and samples one after the other: no copy of the volume into one buffer.
+  const std::span<const uint8_t> parts[2] = {bytes, samples};
+  if (!gz) return internal::write_file_atomic(path, parts);
+  auto z = internal::gzip_bytes(parts);
   if (!z) return z.status();
   return write_file_atomic(path, z.value());
 }

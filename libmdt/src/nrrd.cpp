@@ -971,11 +971,10 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
     return internal::commit_temp_pair(data_tmp.value(), dp.string(), hdr_tmp.value(), path);
   }
   hdr += "\n";
-  std::vector<uint8_t> all;
-  all.reserve(hdr.size() + data.size());
-  all.insert(all.end(), hdr.begin(), hdr.end());
-  all.insert(all.end(), data.begin(), data.end());
-  return write_file_atomic(path, all);
+  // Header and samples written one after the other: no copy of the volume into one buffer.
+  const std::span<const uint8_t> parts[2] = {
+      std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(hdr.data()), hdr.size()), data};
+  return internal::write_file_atomic(path, parts);
 }
 
 }  // namespace mdt

@@ -839,6 +839,46 @@ TEST(AtomicWrite, ReplacesAndLeavesNoTemporary) {
   EXPECT_TRUE(no_temp_files(dir));
 }
 
+// The writers of single-file formats (.nrrd, .nii, .mha) write the header and the samples as
+// two parts rather than copying the volume into one buffer (a decode to .nrrd peaked at twice
+// the volume). The file, and the gzip stream over parts, equal those of the concatenation,
+// whatever the part boundaries, empty parts included.
+TEST(AtomicWrite, PartsWriteAndGzipAsTheirConcatenation) {
+  const std::string dir = mdt_test::temp_dir();
+  std::vector<uint8_t> all(200003);
+  uint32_t x = 12345;
+  for (auto& b : all) b = static_cast<uint8_t>((x = x * 1103515245u + 12345u) >> 24 & 0x0f);
+  auto gunzip = [](const std::vector<uint8_t>& z) {
+    z_stream zs{};
+    EXPECT_EQ(inflateInit2(&zs, 15 + 16), Z_OK);
+    std::vector<uint8_t> out(1 << 20);
+    zs.next_in = const_cast<Bytef*>(z.data());
+    zs.avail_in = static_cast<uInt>(z.size());
+    zs.next_out = out.data();
+    zs.avail_out = static_cast<uInt>(out.size());
+    EXPECT_EQ(inflate(&zs, Z_FINISH), Z_STREAM_END);
+    EXPECT_EQ(zs.avail_in, 0u);
+    out.resize(zs.total_out);
+    inflateEnd(&zs);
+    return out;
+  };
+  const std::span<const uint8_t> whole(all);
+  for (std::size_t cut : {std::size_t{0}, std::size_t{1}, std::size_t{352}, std::size_t{65536}, all.size()}) {
+    SCOPED_TRACE(cut);
+    const std::span<const uint8_t> parts[4] = {whole.first(cut), {}, whole.subspan(cut), {}};
+    ASSERT_TRUE(mdt::internal::write_file_atomic(dir + "/p.bin", parts).is_ok());
+    EXPECT_EQ(slurp(dir + "/p.bin"), all);
+    auto z = mdt::internal::gzip_bytes(parts);
+    ASSERT_TRUE(z.is_ok());
+    EXPECT_EQ(gunzip(z.value()), all);
+  }
+  const std::span<const uint8_t> none[2] = {};
+  auto z = mdt::internal::gzip_bytes(none);
+  ASSERT_TRUE(z.is_ok());
+  EXPECT_TRUE(gunzip(z.value()).empty());
+  EXPECT_TRUE(no_temp_files(dir));
+}
+
 // remove_temporary_files() (the tools' signal handlers call it) removes the temporary files of
 // writes in progress and nothing else: Ctrl-C during a write left a 16 MiB hidden temporary
 // beside the output. A child process ended by SIGTERM in the middle of a two-file write, with

@@ -26,6 +26,8 @@ void byte_swap_samples(uint8_t* data, std::size_t bytes, std::size_t width) noex
 
 // A gzip stream (RFC 1952) of `in`.
 Result<std::vector<uint8_t>> gzip_bytes(std::span<const uint8_t> in);
+// The same over the concatenation of parts (a header, then the samples), without copying them.
+Result<std::vector<uint8_t>> gzip_bytes(std::span<const std::span<const uint8_t>> parts);
 
 // The volume's samples in the requested byte order (a copy).
 std::vector<uint8_t> samples_in_order(const Volume& v, Endian endian);
@@ -87,6 +89,10 @@ class GzReader {
 // `path`, then the bytes in a new fsynced temporary file beside it (removed on failure);
 // returns its name. commit_temp_file: renames it over `path` (removing it on failure).
 Result<std::string> write_temp_file(const std::string& path, std::span<const uint8_t> bytes);
+// The same for a file made of parts written one after the other (a header, then the samples),
+// so that a writer need not first copy a whole volume into one buffer.
+Result<std::string> write_temp_file(const std::string& path, std::span<const std::span<const uint8_t>> parts);
+Status write_file_atomic(const std::string& path, std::span<const std::span<const uint8_t>> parts);
 Status commit_temp_file(const std::string& tmp, const std::string& path);
 // Commits a data file and then its header (a detached NRRD or MetaImage pair) with SIGINT,
 // SIGTERM, SIGHUP, SIGPIPE and SIGQUIT held between the two renames, so that a signal cannot
