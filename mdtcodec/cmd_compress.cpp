@@ -243,7 +243,7 @@ int run_compress(const CompressArgs& a) {
 Command add_compress(CLI::App& app) {
   auto a = std::make_shared<CompressArgs>();
   CLI::App* c =
-      app.add_subcommand("compress", "Encode a volume (" + std::string(kVolumeNames) + ", .raw) into an .mdt file");
+      app.add_subcommand("compress", "Encode a volume (" + std::string(kInputVolumeNames) + ", .raw) into an .mdt file");
   c->add_option("IN", a->in, "Input volume")->required();
   c->add_option("OUT", a->out, "Output .mdt file (written atomically)")->required();
   add_raw_options(c, a->raw);

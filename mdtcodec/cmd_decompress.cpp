@@ -116,6 +116,14 @@ int run_decompress(const DecompressArgs& a) {
     if (auto s = save_volume(vol.value(), a.out, out); !s) return fail(a.out, s);
   }
   const mdt::Volume& v = vol.value();
+  if (const mdt::VolumeFormat format = mdt::volume_format_of(a.out);
+      format != mdt::VolumeFormat::raw && !mdt::format_keeps_frame(v, format)) {
+    const auto& f = *v.frame();
+    notes.push_back(a.out + " cannot hold the volume's space frame (" +
+                    (f.space.empty() ? std::to_string(f.dimension) + "-D space" : "space " + f.space) +
+                    "): it keeps only the spacings; .nhdr or .nrrd keep the frame");
+    note(1, "note: " + notes.back());
+  }
   const mdt::DecodeStats st = reader->stats();
   const double secs = seconds_since(t0);
   if (a.json) {

@@ -360,7 +360,7 @@ Command add_info(CLI::App& app) {
   auto a = std::make_shared<InfoArgs>();
   CLI::App* c =
       app.add_subcommand("info", "Describe an .mdt file (header, sizes, codec mix) or a volume");
-  c->add_option("FILE", a->file, "An .mdt file, or a volume (" + std::string(kVolumeNames) + ", .raw)")->required();
+  c->add_option("FILE", a->file, "An .mdt file, or a volume (" + std::string(kInputVolumeNames) + ", .raw)")->required();
   add_raw_options(c, a->raw);
   c->add_flag("--pages", a->pages, "Also list every page (codec, sizes, bits per sample)");
   c->add_flag("--json", a->json, "Print one JSON object on stdout");

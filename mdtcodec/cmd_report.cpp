@@ -156,7 +156,7 @@ Command add_report(CLI::App& app) {
   CLI::App* c = app.add_subcommand("report",
                                    "The paper's Table 2 for a volume: models x error bounds, paper "
                                    "accounting and real file bytes");
-  c->add_option("IN", a->in, "Input volume (" + std::string(kVolumeNames) + ", .raw)")->required();
+  c->add_option("IN", a->in, "Input volume (" + std::string(kInputVolumeNames) + ", .raw)")->required();
   add_raw_options(c, a->raw);
   // Lists are one comma-separated argument each (allow_extra_args(false)), so that the input
   // after them is never taken for another list item.

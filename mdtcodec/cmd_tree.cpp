@@ -136,7 +136,7 @@ Command add_tree(CLI::App& app) {
   auto a = std::make_shared<TreeArgs>();
   CLI::App* c = app.add_subcommand(
       "tree", "Build a volume's full BON tree and print nodes and nodal error per level");
-  c->add_option("IN", a->in, "Input volume (" + std::string(kVolumeNames) + ", .raw) or .mdt file")->required();
+  c->add_option("IN", a->in, "Input volume (" + std::string(kInputVolumeNames) + ", .raw) or .mdt file")->required();
   add_raw_options(c, a->raw);
   a->model_opt = c->add_option("--model", a->model, "Node model: mean | voxel-linear | cell-linear (an .mdt file: its own)")
       ->capture_default_str();

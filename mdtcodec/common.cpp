@@ -173,10 +173,12 @@ mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& ra
   std::error_code ec;
   if (fs::is_directory(path, ec)) return mdt::Status(mdt::Error::io_open, "is a directory, not a volume file");
   if (!fs::exists(path, ec)) return mdt::Status(mdt::Error::io_open, "no such file");
+  if (lower(fs::path(path).extension().string()) == ".img")
+    return mdt::Status(mdt::Error::unsupported, "an .img file is the data of a NIfTI (or Analyze) pair: name its .hdr");
   return mdt::Status(
       mdt::Error::unsupported,
       "unknown input type '" + fs::path(path).extension().string() +
-          "' (expected " + kVolumeNames + (allow_mdt ? ", .mdt" : "") + ", or .raw with --dims and --type)");
+          "' (expected " + kInputVolumeNames + (allow_mdt ? ", .mdt" : "") + ", or .raw with --dims and --type)");
 }
 
 mdt::Status save_volume(const mdt::Volume& v, const std::string& path, const OutputOptions& opt) {

@@ -467,6 +467,16 @@ Status write_raw(const Volume& v, const std::string& path, Endian endian) {
   return write_file_atomic(path, bytes);
 }
 
+bool format_keeps_frame(const Volume& v, VolumeFormat format) noexcept {
+  if (!v.frame()) return true;
+  switch (format) {
+    case VolumeFormat::nrrd: return true;
+    case VolumeFormat::nifti: return nifti_keeps_frame(v);
+    case VolumeFormat::metaimage: return metaimage_keeps_frame(v);
+    default: return false;
+  }
+}
+
 VolumeFormat volume_format_of(const std::string& path) noexcept {
   std::string name;
   try {

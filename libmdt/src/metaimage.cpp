@@ -324,9 +324,12 @@ Result<Volume> read_metaimage(const std::string& path, const VolumeLimits& limit
   const Header& h = parsed.value();
   if (auto st = check_data_file_name(h, path); !st) return st;
 
-  auto made = Volume::create(*h.type, h.dims, limits);
-  if (!made) return made.status();
-  Volume v = std::move(made.value());
+  // The size first, the volume once the data are known to be there: a 100-byte file claiming
+  // 2000^3 floats reported a failed allocation of 32 GB, not a short file.
+  auto need_bytes = internal::volume_byte_size(*h.type, h.dims, limits);
+  if (!need_bytes) return need_bytes.status();
+  const uint64_t need = need_bytes.value();
+  std::optional<SpaceFrame> frame;
   const int k = h.ndims;
   std::vector<double> spacing = h.spacing.empty() ? std::vector<double>(static_cast<std::size_t>(k), 1.0) : h.spacing;
   if (!h.offset.empty() || !h.matrix.empty()) {
@@ -346,13 +349,9 @@ Result<Volume> read_metaimage(const std::string& path, const VolumeLimits& limit
       fr.directions.push_back(std::move(d));
     }
     if (auto st = check_space_frame(fr, k); !st) return Status{Error::corrupt_data, path + ": " + st.message()};
-    v.set_frame(std::move(fr));
+    frame = std::move(fr);
   }
-  // ElementSpacing values are positive and finite (read_header); a TransformMatrix row scaled
-  // by them can still have a length past the double range.
-  if (auto st = v.set_spacing(std::move(spacing)); !st) return Status{Error::corrupt_data, path + ": " + st.message()};
   if (auto st = check_metadata(h.extra); !st) return Status{Error::parse_error, path + ": " + st.message()};
-  v.set_metadata(h.extra);
 
   const bool local = lower(h.data_file) == "local";
   const std::string what = local ? path : data_path(path, h.data_file);
@@ -376,17 +375,38 @@ Result<Volume> read_metaimage(const std::string& path, const VolumeLimits& limit
     struct stat st{};
     if (::fstat(::fileno(f), &st) != 0) return Status{Error::io_read, "cannot stat " + what};
     const auto size = static_cast<uint64_t>(st.st_size);
-    if (size < data_start + v.byte_size())
+    if (size < data_start + need)
       return Status{Error::short_data, what + " holds " + std::to_string(size - std::min(size, data_start)) + " data bytes" +
-                                           (local ? " after its header" : "") + " but " + std::to_string(v.byte_size()) +
+                                           (local ? " after its header" : "") + " but " + std::to_string(need) +
                                            " are expected"};
-    if (fseeko(f, static_cast<off_t>(size - v.byte_size()), SEEK_SET) != 0) return Status{Error::io_read, "cannot seek in " + what};
+    if (fseeko(f, static_cast<off_t>(size - need), SEEK_SET) != 0) return Status{Error::io_read, "cannot seek in " + what};
+    data_start = size - need;
   } else if (h.header_size > 0) {
     if (static_cast<uint64_t>(h.header_size) < data_start)
       return Status{Error::corrupt_data, what + ": HeaderSize " + std::to_string(h.header_size) +
                                              " falls inside the header, which ends at byte " + std::to_string(data_start)};
     if (fseeko(f, static_cast<off_t>(h.header_size), SEEK_SET) != 0) return Status{Error::io_read, "cannot seek in " + what};
+    data_start = static_cast<uint64_t>(h.header_size);
   }
+  // Raw data: the file must hold them all (a regular file; a pipe is read to its end).
+  if (!h.compressed) {
+    struct stat st{};
+    if (::fstat(::fileno(f), &st) == 0 && S_ISREG(st.st_mode)) {
+      const auto size = static_cast<uint64_t>(st.st_size);
+      if (size < data_start || size - data_start < need)
+        return Status{Error::short_data, what + " holds " + std::to_string(size - std::min(size, data_start)) +
+                                             " data bytes" + (local ? " after its header" : "") + " but " +
+                                             std::to_string(need) + " are expected"};
+    }
+  }
+  auto made = Volume::create(*h.type, h.dims, limits);
+  if (!made) return made.status();
+  Volume v = std::move(made.value());
+  // ElementSpacing values are positive and finite (read_header); a TransformMatrix row scaled
+  // by them can still have a length past the double range.
+  if (auto st = v.set_spacing(std::move(spacing)); !st) return Status{Error::corrupt_data, path + ": " + st.message()};
+  if (frame) v.set_frame(std::move(*frame));
+  v.set_metadata(h.extra);
   if (h.compressed) {
     if (auto st = inflate_into(f, v.data(), v.byte_size(), what); !st) return st;
   } else if (auto st = read_exact(f, v.data(), v.byte_size(), what); !st) {
@@ -395,6 +415,13 @@ Result<Volume> read_metaimage(const std::string& path, const VolumeLimits& limit
   if ((h.msb ? Endian::big : Endian::little) != internal::host_endian())
     internal::byte_swap_samples(v.data(), v.byte_size(), sample_size(v.type()));
   return v;
+}
+
+bool metaimage_keeps_frame(const Volume& v) noexcept {
+  const auto& f = v.frame();
+  return !f || (f->dimension == v.rank() &&
+                std::all_of(f->directions.begin(), f->directions.end(), [](const auto& d) { return !d.empty(); }) &&
+                (f->space.empty() || f->space == kLps || f->space == kRas));
 }
 
 Status write_metaimage(const Volume& v, const std::string& path, const MetaImageWriteOptions& opt) {
@@ -421,9 +448,7 @@ Status write_metaimage(const Volume& v, const std::string& path, const MetaImage
   if (opt.compress) hd += "CompressedDataSize = " + std::to_string(samples.size()) + "\n";
   std::vector<double> spacing = v.spacing();
   // The frame: every axis spatial, in a space of the volume's rank (3-D: LPS, or RAS flipped).
-  if (const auto& f = v.frame(); f && f->dimension == k &&
-                                 std::all_of(f->directions.begin(), f->directions.end(), [](const auto& d) { return !d.empty(); }) &&
-                                 (f->space.empty() || f->space == kLps || f->space == kRas)) {
+  if (const auto& f = v.frame(); f && metaimage_keeps_frame(v)) {
     const bool ras = f->space == kRas;
     auto flip = [&](int r) { return ras && r < 2 ? -1.0 : 1.0; };
     std::string tm = "TransformMatrix =", off = "Offset =";

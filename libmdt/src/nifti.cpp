@@ -95,16 +95,19 @@ struct Fields {
   double slope = 0, inter = 0;
   int32_t xyzt_units = 0, intent_code = 0, qform_code = 0, sform_code = 0;
   double quatern[3]{}, qoffset[3]{}, srow[3][4]{};
-  std::string descrip, intent_name;
+  double intent_p[3]{}, cal_max = 0, cal_min = 0, toffset = 0;
+  std::string descrip, intent_name, aux_file;
 };
 
 // NIfTI-1 offsets (nifti1.h) and NIfTI-2 offsets (nifti2.h) of each field.
 struct Layout {
   std::size_t size, dim, datatype, bitpix, pixdim, vox_offset, slope, inter, xyzt, descrip, qform, sform, quatern,
-      qoffset, srow, intent_code, intent_name, magic;
+      qoffset, srow, intent_code, intent_name, magic, intent_p, cal_max, cal_min, toffset, aux_file;
 };
-constexpr Layout kV1{348, 40, 70, 72, 76, 108, 112, 116, 123, 148, 252, 254, 256, 268, 280, 68, 328, 344};
-constexpr Layout kV2{540, 16, 12, 14, 104, 168, 176, 184, 500, 240, 344, 348, 352, 376, 400, 504, 508, 4};
+constexpr Layout kV1{348, 40, 70, 72, 76, 108, 112, 116, 123, 148, 252, 254, 256, 268, 280, 68, 328, 344,
+                     56, 124, 128, 136, 228};
+constexpr Layout kV2{540, 16, 12, 14, 104, 168, 176, 184, 500, 240, 344, 348, 352, 376, 400, 504, 508, 4,
+                     80, 192, 200, 216, 320};
 
 Fields fields_of(const Bytes& h, int version) {
   Fields f;
@@ -131,8 +134,13 @@ Fields fields_of(const Bytes& h, int version) {
     f.qoffset[i] = real(L.qoffset + w * i);
     for (std::size_t c = 0; c < 4; ++c) f.srow[i][c] = real(L.srow + w * (4 * i + c));
   }
+  for (std::size_t i = 0; i < 3; ++i) f.intent_p[i] = real(L.intent_p + w * i);
+  f.cal_max = real(L.cal_max);
+  f.cal_min = real(L.cal_min);
+  f.toffset = real(L.toffset);
   f.descrip = h.text(L.descrip, 80);
   f.intent_name = h.text(L.intent_name, 16);
+  f.aux_file = h.text(L.aux_file, 24);
   return f;
 }
 
@@ -146,8 +154,11 @@ std::string clean(std::string s) {
   return s;
 }
 
-// Header floats in messages and metadata: nine digits are a float exactly.
-std::string number(double v) { return internal::format_double(v, 9); }
+// Header reals in messages and metadata: nine digits give a NIfTI-1 float exactly; a NIfTI-2
+// double, the shortest text that reads back as it.
+std::string number(double v, int version = 1) {
+  return version == 1 ? internal::format_double(v, 9) : internal::shortest(v == 0 ? 0.0 : v);
+}
 
 const char* space_unit(int code) {
   switch (code & 7) {
@@ -173,9 +184,11 @@ const char* time_unit(int code) {
 // header gives none (sform_code and qform_code 0: NIfTI's "method 1", spacing only).
 Result<std::optional<SpaceFrame>> frame_of(const Fields& h, int rank, const std::string& what) {
   const int spatial = std::min(rank, 3);
-  if (h.sform_code < 0 || h.sform_code > 4 || h.qform_code < 0 || h.qform_code > 4)
+  // Codes 1-5 name the space (5, NIFTI_XFORM_TEMPLATE_OTHER, came in 2019); a reader uses a
+  // transform whose code is above 0, as nifti1_io does, so a later code is read too.
+  if (h.sform_code < 0 || h.qform_code < 0)
     return Status{Error::corrupt_data, what + ": sform_code " + std::to_string(h.sform_code) + " / qform_code " +
-                                           std::to_string(h.qform_code) + " is not 0..4"};
+                                           std::to_string(h.qform_code) + " is negative"};
   if (h.sform_code == 0 && h.qform_code == 0) return std::optional<SpaceFrame>{};
   SpaceFrame f;
   f.space = kRas;
@@ -407,12 +420,30 @@ Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits) {
   vol.set_sample_info(std::move(info));
   // What the samples mean beyond their values: kept as metadata, written back by write_nifti.
   std::vector<std::pair<std::string, std::string>> meta;
-  if (std::isfinite(f.slope) && f.slope != 0 && std::isfinite(f.inter) && (f.slope != 1 || f.inter != 0)) {
-    meta.emplace_back("nifti.scl_slope", number(f.slope));
-    meta.emplace_back("nifti.scl_inter", number(f.inter));
+  // A valid slope with a non-finite intercept scales with intercept 0, as nifti1_io reads it.
+  const double inter = std::isfinite(f.inter) ? f.inter : 0.0;
+  if (std::isfinite(f.slope) && f.slope != 0 && (f.slope != 1 || inter != 0)) {
+    meta.emplace_back("nifti.scl_slope", number(f.slope, f.version));
+    meta.emplace_back("nifti.scl_inter", number(inter, f.version));
   }
   if (f.intent_code != 0) meta.emplace_back("nifti.intent_code", std::to_string(f.intent_code));
+  // The intent's parameters (a t statistic's degrees of freedom), whenever one is set.
+  for (int i = 0; i < 3; ++i)
+    if (f.intent_p[i] != 0 && std::isfinite(f.intent_p[i]))
+      meta.emplace_back("nifti.intent_p" + std::to_string(i + 1), number(f.intent_p[i], f.version));
   if (auto name = clean(f.intent_name); !name.empty()) meta.emplace_back("nifti.intent_name", name);
+  // The space the frame is in, when it is not the scanner's (2 aligned, 3 Talairach, 4 MNI-152,
+  // 5 another template): the code of the transform read, written back as the sform's and qform's.
+  if (vol.frame()) {
+    const int code = f.sform_code > 0 ? f.sform_code : f.qform_code;
+    if (code != 1) meta.emplace_back("nifti.xform_code", std::to_string(code));
+  }
+  if ((f.cal_min != 0 || f.cal_max != 0) && std::isfinite(f.cal_min) && std::isfinite(f.cal_max)) {
+    meta.emplace_back("nifti.cal_min", number(f.cal_min, f.version));
+    meta.emplace_back("nifti.cal_max", number(f.cal_max, f.version));
+  }
+  if (f.toffset != 0 && std::isfinite(f.toffset)) meta.emplace_back("nifti.toffset", number(f.toffset, f.version));
+  if (auto aux = clean(f.aux_file); !aux.empty()) meta.emplace_back("nifti.aux_file", aux);
   vol.set_metadata(std::move(meta));
 
   const std::string part = "the " + std::to_string(vol.sample_count()) + " " + sample_type_name(vol.type()) + " samples";
@@ -423,12 +454,67 @@ Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits) {
   return vol;
 }
 
+namespace {
+// Whether axis j is spatial to NIfTI: it has a space direction, or, without a frame, its kind
+// is "space", "domain" or not given.
+bool spatial_axis(const Volume& v, int j) {
+  if (const auto& f = v.frame()) return !f->directions[static_cast<std::size_t>(j)].empty();
+  if (v.axes().empty()) return true;
+  const std::string& kind = v.axes()[static_cast<std::size_t>(j)].kind;
+  return kind.empty() || kind == "space" || kind == "domain";
+}
+int leading_spatial_axes(const Volume& v) {
+  int lead = 0;
+  while (lead < v.rank() && spatial_axis(v, lead)) ++lead;
+  return lead;
+}
+}  // namespace
+
+bool nifti_keeps_frame(const Volume& v) noexcept {
+  const auto& f = v.frame();
+  if (!f) return true;
+  if (f->dimension != 3 || (f->space != kRas && f->space != kLps)) return false;
+  // The directions: those of the first one to three axes, none of the others.
+  const int spatial = std::min(leading_spatial_axes(v), 3);
+  for (int j = 0; j < v.rank(); ++j)
+    if (f->directions[static_cast<std::size_t>(j)].empty() != (j >= spatial)) return false;
+  return spatial > 0;
+}
+
 Status write_nifti(const Volume& v, const std::string& path) {
   if (v.rank() == 0) return {Error::invalid_argument, "cannot write an empty volume"};
   const bool gz = ends_with(path, ".nii.gz");
   if (!gz && !ends_with(path, ".nii"))
     return {Error::invalid_argument, path + ": a NIfTI file is written as .nii or .nii.gz"};
-  if (v.rank() > 7) return {Error::unsupported, "NIfTI holds at most 7 axes; this volume has " + std::to_string(v.rank())};
+  // NIfTI's dim[1..3] are space, dim[4] time, dim[5..7] anything else. The spatial axes (with a
+  // space direction; without a frame, of kind "space", "domain" or none) come first; fewer
+  // than three of them before a time or other axis are padded with extents of 1, so that a 4-D
+  // series sliced at one z keeps its time axis as dim[4] (it had become a z axis in mm).
+  const int rank = v.rank();
+  const int lead = leading_spatial_axes(v);
+  for (int j = lead; j < rank; ++j)
+    if (spatial_axis(v, j)) {
+      const std::string kind = v.axes().empty() ? std::string() : v.axes()[static_cast<std::size_t>(lead)].kind;
+      return {Error::unsupported, "NIfTI holds the spatial axes first, but axis " + std::to_string(lead) +
+                                      (kind.empty() ? std::string(" (no space direction)") : " (kind " + kind + ")") +
+                                      " comes before spatial axis " + std::to_string(j) +
+                                      ": write NRRD (.nhdr, .nrrd), which keeps any axis order"};
+    }
+  const int spatial = std::min(lead, 3);
+  const int pad = spatial < 3 && rank > spatial ? 3 - spatial : 0;
+  const int out_rank = rank + pad;
+  if (out_rank > 7)
+    return {Error::unsupported, "NIfTI holds at most 7 axes; this volume has " + std::to_string(rank) +
+                                    (pad ? " and needs " + std::to_string(pad) + " more to put its other axes after x, y, z" : "")};
+  auto slot = [&](int j) { return static_cast<std::size_t>(j < spatial ? j : j + pad); };  // dim[slot + 1]
+  std::array<int64_t, 7> out_dim;
+  std::array<double, 7> out_pixdim;
+  out_dim.fill(1);
+  out_pixdim.fill(1.0);
+  for (int j = 0; j < rank; ++j) {
+    out_dim[slot(j)] = static_cast<int64_t>(v.dim(j));
+    out_pixdim[slot(j)] = v.spacing()[static_cast<std::size_t>(j)];
+  }
   // NIfTI-1 when every extent fits its 16-bit dim[], else NIfTI-2.
   bool v2 = false;
   for (int j = 0; j < v.rank(); ++j) v2 = v2 || v.dim(j) > 32767;
@@ -447,17 +533,15 @@ Status write_nifti(const Volume& v, const std::string& path) {
   };
   h.put<int32_t>(0, v2 ? 540 : 348);
   if (!v2) h.b[38] = 'r';  // "regular", as nifti1.h asks for compatibility
-  put_int(L.dim, v.rank(), true);
-  for (std::size_t j = 0; j < 7; ++j)
-    put_int(L.dim + (v2 ? 8 : 2) * (j + 1), j < static_cast<std::size_t>(v.rank()) ? static_cast<int64_t>(v.dim(static_cast<int>(j))) : 1, true);
+  put_int(L.dim, out_rank, true);
+  for (std::size_t j = 0; j < 7; ++j) put_int(L.dim + (v2 ? 8 : 2) * (j + 1), out_dim[j], true);
   const TypeCode* tc = nullptr;
   for (const auto& t : kTypes)
     if (t.type == v.type()) tc = &t;
   h.put<int16_t>(L.datatype, tc->code);
   h.put<int16_t>(L.bitpix, tc->bits);
   put_real(L.pixdim, 1.0);  // qfac, set below with a qform
-  for (std::size_t j = 0; j < 7; ++j)
-    put_real(L.pixdim + w * (j + 1), j < static_cast<std::size_t>(v.rank()) ? v.spacing()[j] : 1.0);
+  for (std::size_t j = 0; j < 7; ++j) put_real(L.pixdim + w * (j + 1), out_pixdim[j]);
   if (v2) h.put<int64_t>(L.vox_offset, static_cast<int64_t>(kV2DataOffset));
   else h.put<float>(L.vox_offset, static_cast<float>(kV1DataOffset));
   // Units: the frame's (or the spatial axes') length unit and the time axis' unit.
@@ -470,54 +554,77 @@ Status write_nifti(const Volume& v, const std::string& path) {
   int units = 0;
   if (v.frame() && !v.frame()->units.empty()) units = unit_code(v.frame()->units[0]);
   else if (!v.axes().empty()) units = unit_code(v.axes()[0].unit);
-  if (v.rank() >= 4 && !v.axes().empty()) {
-    const std::string& t = v.axes()[3].unit;
+  if (const int t_axis = 3 - pad; t_axis < rank && !v.axes().empty()) {  // the axis at dim[4]
+    const std::string& t = v.axes()[static_cast<std::size_t>(t_axis)].unit;
     units |= t == "s" ? 8 : t == "ms" ? 16 : t == "us" ? 24 : t == "Hz" ? 32 : t == "ppm" ? 40 : t == "rad/s" ? 48 : 0;
   }
   if (v2) h.put<int32_t>(L.xyzt, units);
   else h.b[L.xyzt] = static_cast<uint8_t>(units);
-  // Scaling and intent kept from a NIfTI input.
+  // Scaling, intent, display range and the rest kept from a NIfTI input (read_nifti's keys).
+  int xform_code = 1;  // NIFTI_XFORM_SCANNER_ANAT
   for (const auto& [key, value] : v.metadata()) {
     char* end = nullptr;
-    if (key == "nifti.scl_slope") put_real(L.slope, std::strtod(value.c_str(), &end));
-    if (key == "nifti.scl_inter") put_real(L.inter, std::strtod(value.c_str(), &end));
+    const double real = std::strtod(value.c_str(), &end);
+    const bool is_real = end != value.c_str() && std::isfinite(real);
+    if (key == "nifti.scl_slope" && is_real) put_real(L.slope, real);
+    if (key == "nifti.scl_inter" && is_real) put_real(L.inter, real);
+    if (key == "nifti.cal_min" && is_real) put_real(L.cal_min, real);
+    if (key == "nifti.cal_max" && is_real) put_real(L.cal_max, real);
+    if (key == "nifti.toffset" && is_real) put_real(L.toffset, real);
+    for (int i = 0; i < 3; ++i)
+      if (key == "nifti.intent_p" + std::to_string(i + 1) && is_real) put_real(L.intent_p + w * static_cast<std::size_t>(i), real);
     if (key == "nifti.intent_code") put_int(L.intent_code, std::strtol(value.c_str(), &end, 10), false);
+    if (key == "nifti.xform_code") {
+      const long code = std::strtol(value.c_str(), &end, 10);
+      if (code >= 1 && code <= 32767) xform_code = static_cast<int>(code);
+    }
     if (key == "nifti.intent_name") std::memcpy(h.b.data() + L.intent_name, value.data(), std::min<std::size_t>(value.size(), 15));
+    if (key == "nifti.aux_file") std::memcpy(h.b.data() + L.aux_file, value.data(), std::min<std::size_t>(value.size(), 23));
   }
   const std::string& content = v.sample_info().content;
   std::memcpy(h.b.data() + L.descrip, content.data(), std::min<std::size_t>(content.size(), 79));
-  // The frame, when it is a 3-D RAS or LPS frame of the first three axes only: the sform
-  // (sform_code 1), and the qform too when the directions are orthogonal.
-  if (const auto& f = v.frame(); f && f->dimension == 3 && (f->space == kRas || f->space == kLps)) {
-    const int spatial = std::min(v.rank(), 3);
-    bool ok = true;
-    for (int j = 0; j < v.rank(); ++j) ok = ok && f->directions[static_cast<std::size_t>(j)].empty() == (j >= spatial);
-    if (ok) {
-      const double flip = f->space == kLps ? -1.0 : 1.0;  // LPS -> RAS: negate x and y
-      std::array<std::array<double, 3>, 3> unit{};        // unit[c]: axis c's direction in RAS
-      std::array<double, 3> len{1, 1, 1}, origin{};
-      for (std::size_t c = 0; c < 3; ++c) {
-        if (static_cast<int>(c) < spatial) {
-          const auto& d = f->directions[c];
-          len[c] = direction_length(d);
-          for (std::size_t r = 0; r < 3; ++r) unit[c][r] = (r < 2 ? flip : 1.0) * d[r] / len[c];
-        } else {
-          unit[c][c] = 1;  // a missing third axis: along z
+  // The frame, when it is a 3-D RAS or LPS frame of the spatial axes only: the sform
+  // (sform_code 1, or the code read_nifti kept), and the qform too when the directions are
+  // orthogonal.
+  if (const auto& f = v.frame(); f && nifti_keeps_frame(v)) {
+    const double flip = f->space == kLps ? -1.0 : 1.0;  // LPS -> RAS: negate x and y
+    std::array<std::array<double, 3>, 3> unit{};        // unit[c]: axis c's direction in RAS
+    std::array<double, 3> len{1, 1, 1}, origin{};
+    for (std::size_t c = 0; c < 3; ++c) {
+      if (static_cast<int>(c) < spatial) {
+        const auto& d = f->directions[c];
+        len[c] = direction_length(d);
+        for (std::size_t r = 0; r < 3; ++r) unit[c][r] = (r < 2 ? flip : 1.0) * d[r] / len[c];
+      } else {
+        // A missing axis (a 2-D slice of a 3-D frame): the unit vector along it orthogonal to
+        // the axes before it, so that an orthogonal slice keeps its qform (e_c when that is).
+        for (std::size_t e : {c, std::size_t{0}, std::size_t{1}, std::size_t{2}}) {
+          std::array<double, 3> u{};
+          u[e] = 1;
+          for (std::size_t i = 0; i < c; ++i) {
+            const double d = unit[i][0] * u[0] + unit[i][1] * u[1] + unit[i][2] * u[2];
+            for (std::size_t r = 0; r < 3; ++r) u[r] -= d * unit[i][r];
+          }
+          const double n = std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]);
+          if (n > 0.5) {
+            for (std::size_t r = 0; r < 3; ++r) unit[c][r] = u[r] / n;
+            break;
+          }
         }
       }
-      for (std::size_t r = 0; r < 3; ++r) origin[r] = f->origin.empty() ? 0.0 : (r < 2 ? flip : 1.0) * f->origin[r];
-      for (std::size_t r = 0; r < 3; ++r) {
-        for (std::size_t c = 0; c < 3; ++c) put_real(L.srow + w * (4 * r + c), unit[c][r] * len[c]);
-        put_real(L.srow + w * (4 * r + 3), origin[r]);
-      }
-      put_int(L.sform, 1, false);  // NIFTI_XFORM_SCANNER_ANAT
-      if (auto q = quaternion_of(unit)) {
-        for (std::size_t i = 0; i < 3; ++i) put_real(L.quatern + w * i, (*q)[i]);
-        for (std::size_t i = 0; i < 3; ++i) put_real(L.qoffset + w * i, origin[i]);
-        put_real(L.pixdim, (*q)[3]);  // qfac
-        for (std::size_t j = 0; j < static_cast<std::size_t>(spatial); ++j) put_real(L.pixdim + w * (j + 1), len[j]);
-        put_int(L.qform, 1, false);
-      }
+    }
+    for (std::size_t r = 0; r < 3; ++r) origin[r] = f->origin.empty() ? 0.0 : (r < 2 ? flip : 1.0) * f->origin[r];
+    for (std::size_t r = 0; r < 3; ++r) {
+      for (std::size_t c = 0; c < 3; ++c) put_real(L.srow + w * (4 * r + c), unit[c][r] * len[c]);
+      put_real(L.srow + w * (4 * r + 3), origin[r]);
+    }
+    put_int(L.sform, xform_code, false);
+    if (auto q = quaternion_of(unit)) {
+      for (std::size_t i = 0; i < 3; ++i) put_real(L.quatern + w * i, (*q)[i]);
+      for (std::size_t i = 0; i < 3; ++i) put_real(L.qoffset + w * i, origin[i]);
+      put_real(L.pixdim, (*q)[3]);  // qfac
+      for (std::size_t j = 0; j < static_cast<std::size_t>(spatial); ++j) put_real(L.pixdim + w * (j + 1), len[j]);
+      put_int(L.qform, xform_code, false);
     }
   }
   std::memcpy(h.b.data() + L.magic, v2 ? "n+2\0\r\n\032\n" : "n+1\0", v2 ? 8 : 4);

@@ -945,3 +945,44 @@ TEST(CliCodec, FinerDecodeIsNotedAndThresholdIsStoredAsRequested) {
 }
 
 }  // namespace
+
+// Outputs that cannot hold the volume's space frame say so (a NIfTI or MetaImage output of a
+// DWI NRRD's frame with its gradient axis first); NIfTI refuses the layout outright, since its
+// x, y, z come first, and a 4-D series sliced at one z keeps its time axis after x, y, 1.
+TEST(CliCodec, OutputsThatCannotHoldTheFrameSaySo) {
+  const auto dir = mdt_test::temp_dir();
+  std::string data(4 * 6 * 5 * 3 * 2, '\0');
+  for (std::size_t i = 0; i < data.size(); ++i) data[i] = static_cast<char>(i * 7);
+  std::ofstream(dir + "/dwi.nrrd", std::ios::binary)
+      << "NRRD0005\ntype: short\ndimension: 4\nspace: left-posterior-superior\nsizes: 4 6 5 3\n"
+         "space directions: none (-1.5,0,0) (0,-1.5,0) (0,0,2.5)\nkinds: list domain domain domain\n"
+         "endian: little\nencoding: raw\nspace origin: (100,120,-40)\n\n"
+      << data;
+  ASSERT_EQ(run(dir, {"compress", dir + "/dwi.nrrd", dir + "/dwi.mdt", "-q"}).status, 0);
+  const auto nii = run(dir, {"decompress", dir + "/dwi.mdt", dir + "/dwi.nii"});
+  EXPECT_EQ(nii.status, 2);
+  EXPECT_NE(nii.err.find("NIfTI holds the spatial axes first, but axis 0 (kind list)"), std::string::npos) << nii.err;
+  EXPECT_FALSE(std::filesystem::exists(dir + "/dwi.nii"));
+  const auto mha = run(dir, {"decompress", dir + "/dwi.mdt", dir + "/dwi.mha", "--json"});
+  EXPECT_EQ(mha.status, 0) << mha.err;
+  const json m = parse_json(mha);
+  ASSERT_EQ(m["notes"].size(), 1u) << m.dump();
+  EXPECT_NE(m["notes"][0].get<std::string>().find("cannot hold the volume's space frame (space left-posterior-superior)"),
+            std::string::npos) << m.dump();
+  EXPECT_NE(mha.err.find("note: "), std::string::npos) << mha.err;
+  const json back = parse_json(run(dir, {"decompress", dir + "/dwi.mdt", dir + "/back.nrrd", "--json"}));
+  EXPECT_TRUE(back["notes"].empty()) << back.dump();
+
+  // x, y, z, t with a frame, sliced at z = 1: a NIfTI of 6 x 5 x 1 x 3, its frame kept (no note).
+  std::ofstream(dir + "/series.nrrd", std::ios::binary)
+      << "NRRD0005\ntype: short\ndimension: 4\nspace: right-anterior-superior\nsizes: 6 5 3 4\n"
+         "space directions: (2,0,0) (0,2,0) (0,0,3) none\nkinds: space space space time\n"
+         "endian: little\nencoding: raw\n\n"
+      << data;
+  ASSERT_EQ(run(dir, {"compress", dir + "/series.nrrd", dir + "/series.mdt", "-q"}).status, 0);
+  const json s = parse_json(run(dir, {"decompress", dir + "/series.mdt", dir + "/slice.nii", "--slice", "z=1", "--json"}));
+  EXPECT_TRUE(s["notes"].empty()) << s.dump();
+  const json i = parse_json(run(dir, {"info", dir + "/slice.nii", "--json"}));
+  EXPECT_EQ(i["dims"], json::parse("[6, 5, 1, 4]")) << i.dump();
+  EXPECT_FALSE(i["space"].is_null()) << i.dump();
+}

@@ -404,6 +404,158 @@ TEST(Nifti, HostileHeadersFailWithNamedErrors) {
   EXPECT_FALSE(fs::exists(dir + "/w.nii"));
 }
 
+// NIfTI keeps x, y, z in dim[1..3] and time in dim[4]. A 4-D series sliced at one z (x, y, t:
+// two directions of a 3-D frame, then a time axis) is written as x, y, 1, t with its sform and
+// the time step in pixdim[4] (it was written as a 3-D file whose z was the time axis in mm,
+// without the frame). A spatial axis after a non-spatial one (a DWI NRRD with its gradient axis
+// first) cannot be written without moving samples: refused, naming the axis. NRRD keeps both.
+TEST(Nifti, OtherAxesGoAfterXyzPaddedWithExtentsOfOne) {
+  const auto dir = mdt_test::temp_dir();
+  Volume v = noise(SampleType::i16, {6, 5, 3});
+  mdt::SpaceFrame f;
+  f.space = "left-posterior-superior";
+  f.dimension = 3;
+  f.origin = {10, 20, 30};
+  f.directions = {{-2, 0, 0}, {0, 0, 3}, {}};  // an oblique-free coronal slice: x and z
+  ASSERT_TRUE(v.set_spacing({2, 3, 1.5}).is_ok());
+  v.set_frame(f);
+  std::vector<mdt::AxisInfo> axes(3);
+  axes[0].kind = axes[1].kind = "space";
+  axes[2].kind = "time";
+  axes[2].unit = "s";
+  v.set_axes(axes);
+  EXPECT_TRUE(mdt::format_keeps_frame(v, mdt::VolumeFormat::nifti));
+  ASSERT_TRUE(mdt::write_nifti(v, dir + "/xyt.nii").is_ok());
+  const auto bytes = slurp(dir + "/xyt.nii");
+  auto i16 = [&](std::size_t off) { int16_t x; std::memcpy(&x, bytes.data() + off, 2); return x; };
+  auto f32 = [&](std::size_t off) { float x; std::memcpy(&x, bytes.data() + off, 4); return x; };
+  EXPECT_EQ(i16(40), 4);  // dim[0]
+  EXPECT_EQ((std::array<int16_t, 4>{i16(42), i16(44), i16(46), i16(48)}), (std::array<int16_t, 4>{6, 5, 1, 3}));
+  EXPECT_EQ(f32(76 + 16), 1.5f);           // pixdim[4]: the time step
+  EXPECT_EQ(bytes[123] & 0x38, 8);         // xyzt_units: seconds
+  EXPECT_EQ(i16(254), 1);                  // sform_code
+  // The missing third direction: the unit normal of the two given (x and z): y, in RAS.
+  EXPECT_EQ((std::array<float, 4>{f32(280), f32(284), f32(288), f32(292)}), (std::array<float, 4>{2, 0, 0, -10}));
+  EXPECT_EQ((std::array<float, 4>{f32(296), f32(300), f32(304), f32(308)}), (std::array<float, 4>{0, 0, 1, -20}));
+  EXPECT_EQ((std::array<float, 4>{f32(312), f32(316), f32(320), f32(324)}), (std::array<float, 4>{0, 3, 0, 30}));
+  EXPECT_EQ(i16(252), 1);  // orthogonal: a qform too
+  auto back = mdt::read_nifti(dir + "/xyt.nii");
+  ASSERT_TRUE(back.is_ok()) << back.status().to_string();
+  EXPECT_EQ(back->dims(), (std::vector<uint64_t>{6, 5, 1, 3}));
+  EXPECT_EQ(std::memcmp(back->data(), v.data(), v.byte_size()), 0);
+  EXPECT_EQ(back->spacing()[3], 1.5);
+  EXPECT_EQ(back->axes()[3].kind, "time");
+  EXPECT_EQ(back->axes()[3].unit, "s");
+  ASSERT_TRUE(back->frame().has_value());
+  EXPECT_EQ(back->frame()->directions[0], (std::vector<double>{2, 0, 0}));   // LPS -> RAS
+  EXPECT_EQ(back->frame()->directions[1], (std::vector<double>{0, 0, 3}));
+  EXPECT_EQ(back->frame()->directions[2], (std::vector<double>{0, 1, 0}));
+  EXPECT_EQ(back->frame()->origin, (std::vector<double>{-10, -20, 30}));
+
+  // Gradient axis first (Slicer's DWI layout): refused, nothing written.
+  Volume dwi = noise(SampleType::i16, {4, 6, 5, 3});
+  mdt::SpaceFrame g = f;
+  g.directions = {{}, {-1.5, 0, 0}, {0, -1.5, 0}, {0, 0, 2.5}};
+  dwi.set_frame(g);
+  std::vector<mdt::AxisInfo> dwi_axes(4);
+  dwi_axes[0].kind = "list";
+  dwi.set_axes(dwi_axes);
+  EXPECT_FALSE(mdt::format_keeps_frame(dwi, mdt::VolumeFormat::nifti));
+  EXPECT_TRUE(mdt::format_keeps_frame(dwi, mdt::VolumeFormat::nrrd));
+  EXPECT_FALSE(mdt::format_keeps_frame(dwi, mdt::VolumeFormat::metaimage));
+  const auto st = mdt::write_nifti(dwi, dir + "/dwi.nii");
+  EXPECT_EQ(st.code(), Error::unsupported);
+  EXPECT_NE(st.message().find("axis 0 (kind list) comes before spatial axis 1"), std::string::npos) << st.to_string();
+  EXPECT_FALSE(fs::exists(dir + "/dwi.nii"));
+  // Without a frame the kinds decide; a raw volume (no axis information) is all space as before.
+  dwi.set_frame(std::nullopt);
+  EXPECT_EQ(mdt::write_nifti(dwi, dir + "/dwi.nii").code(), Error::unsupported);
+  dwi.set_axes({});
+  EXPECT_TRUE(mdt::write_nifti(dwi, dir + "/dwi.nii").is_ok());
+}
+
+// The header fields that say what the samples mean survive NIfTI -> volume -> NIfTI: the
+// intent's parameters (a t map's degrees of freedom were dropped beside its kept intent code),
+// the space code of the transform (an MNI-152 file came back as scanner coordinates), cal_min
+// / cal_max, toffset and aux_file; codes 5 (a template space, nifti1.h 2019) and above are
+// read, not refused as corrupt; a valid slope beside a NaN intercept scales with intercept 0
+// (it was dropped); NIfTI-2's double reals keep every digit in the metadata.
+TEST(Nifti, MeaningfulHeaderFieldsSurviveARoundTrip) {
+  const auto dir = mdt_test::temp_dir();
+  Nifti h({2, 2, 2}, 16, 32);
+  h.srow(0, 2, 0, 0, -90);
+  h.srow(1, 0, 2, 0, -126);
+  h.srow(2, 0, 0, 2, -72);
+  h.put<int16_t>(254, 4);  // sform_code: MNI-152
+  h.put<int16_t>(68, 3);   // intent_code: t statistic
+  h.put<float>(56, 12.0f); // intent_p1: degrees of freedom
+  std::memcpy(h.b.data() + 328, "tstat", 5);
+  h.put<float>(124, 5.0f);   // cal_max
+  h.put<float>(128, -5.0f);  // cal_min
+  h.put<float>(136, 0.5f);   // toffset
+  std::memcpy(h.b.data() + 228, "lut.txt", 7);
+  std::vector<uint8_t> data(32);
+  for (std::size_t i = 0; i < 8; ++i) {
+    const float x = static_cast<float>(i) - 3.5f;
+    std::memcpy(data.data() + 4 * i, &x, 4);
+  }
+  write_bytes(dir + "/t.nii", h.with(data));
+  auto r = mdt::read_nifti(dir + "/t.nii");
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  auto meta = [](const Volume& v, const std::string& key) {
+    for (const auto& [k, value] : v.metadata())
+      if (k == key) return value;
+    return std::string("(absent)");
+  };
+  EXPECT_EQ(meta(*r, "nifti.intent_code"), "3");
+  EXPECT_EQ(meta(*r, "nifti.intent_p1"), "12");
+  EXPECT_EQ(meta(*r, "nifti.intent_p2"), "(absent)");
+  EXPECT_EQ(meta(*r, "nifti.xform_code"), "4");
+  EXPECT_EQ(meta(*r, "nifti.cal_min"), "-5");
+  EXPECT_EQ(meta(*r, "nifti.cal_max"), "5");
+  EXPECT_EQ(meta(*r, "nifti.toffset"), "0.5");
+  EXPECT_EQ(meta(*r, "nifti.aux_file"), "lut.txt");
+  ASSERT_TRUE(mdt::write_nifti(*r, dir + "/back.nii").is_ok());
+  const auto out = slurp(dir + "/back.nii");
+  auto i16 = [&](std::size_t off) { int16_t x; std::memcpy(&x, out.data() + off, 2); return x; };
+  auto f32 = [&](std::size_t off) { float x; std::memcpy(&x, out.data() + off, 4); return x; };
+  EXPECT_EQ(i16(68), 3);
+  EXPECT_EQ(f32(56), 12.0f);
+  EXPECT_EQ(i16(254), 4);  // sform_code
+  EXPECT_EQ(i16(252), 4);  // qform_code: the same transform
+  EXPECT_EQ(f32(124), 5.0f);
+  EXPECT_EQ(f32(128), -5.0f);
+  EXPECT_EQ(f32(136), 0.5f);
+  EXPECT_EQ(std::string(reinterpret_cast<const char*>(out.data() + 228)), "lut.txt");
+  EXPECT_EQ(std::memcmp(out.data() + 352, data.data(), data.size()), 0);
+
+  // A scanner-space file has no xform key: its sform is written with code 1, as before.
+  h.put<int16_t>(254, 1);
+  write_bytes(dir + "/s.nii", h.with(data));
+  EXPECT_EQ(meta(mdt::read_nifti(dir + "/s.nii").value(), "nifti.xform_code"), "(absent)");
+  // Code 5 (template) and a later code: read with their transform.
+  for (int16_t code : {5, 9}) {
+    h.put<int16_t>(254, code);
+    write_bytes(dir + "/c.nii", h.with(data));
+    auto c = mdt::read_nifti(dir + "/c.nii");
+    ASSERT_TRUE(c.is_ok()) << code << ": " << c.status().to_string();
+    EXPECT_TRUE(c->frame().has_value());
+    EXPECT_EQ(meta(*c, "nifti.xform_code"), std::to_string(code));
+  }
+  h.put<int16_t>(254, -1);
+  write_bytes(dir + "/c.nii", h.with(data));
+  EXPECT_EQ(mdt::read_nifti(dir + "/c.nii").code(), Error::corrupt_data);
+  // Slope 2, intercept NaN: slope 2, intercept 0 (nifti1_io's reading).
+  h.put<int16_t>(254, 1);
+  h.put<float>(112, 2.0f);
+  h.put<float>(116, std::nanf(""));
+  write_bytes(dir + "/nan.nii", h.with(data));
+  auto n = mdt::read_nifti(dir + "/nan.nii");
+  ASSERT_TRUE(n.is_ok());
+  EXPECT_EQ(meta(*n, "nifti.scl_slope"), "2");
+  EXPECT_EQ(meta(*n, "nifti.scl_inter"), "0");
+}
+
 // ---- MetaImage ----------------------------------------------------------------------------
 
 std::vector<uint8_t> text_then(const std::string& header, const std::vector<uint8_t>& data) {
@@ -632,6 +784,12 @@ TEST(MetaImage, HostileHeadersFailWithNamedErrors) {
       {"missing", ok + "ElementDataFile = nothere.raw\n", 0, Error::io_open, "nothere.raw"},
       {"huge", "NDims = 3\nDimSize = 100000 100000 100000\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n", 4,
        Error::limit_exceeded, ""},
+      // Within the limits but far past the file: the short file is named before any allocation
+      // (it reported a failed 32 GB allocation, or on a larger machine allocated it first).
+      {"bigshort", "NDims = 3\nDimSize = 2000 2000 2000\nElementType = MET_FLOAT\nElementDataFile = LOCAL\n", 16,
+       Error::short_data, "holds 16 data bytes after its header but 32000000000 are expected"},
+      {"bigshortskip", "NDims = 3\nDimSize = 2000 2000 2000\nElementType = MET_FLOAT\nHeaderSize = 110\nElementDataFile = LOCAL\n",
+       16, Error::short_data, "holds 6 data bytes after its header but 32000000000"},
   };
   for (const auto& c : cases) {
     const std::string path = dir + "/" + c.name + ".mha";

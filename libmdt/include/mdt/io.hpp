@@ -41,22 +41,33 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
 // NIfTI-1 and NIfTI-2 (.nii, .nii.gz; a .hdr + .img pair, either gzipped): scalar u8, i8,
 // u16, i16, u32, i32, f32 and f64 samples, either byte order, 1-7 axes (trailing extents of
 // 1 past the third axis are dropped). The sform (else the qform; sform_code or qform_code >
-// 0) gives Volume::frame() in "right-anterior-superior" space for the first three axes, and
-// their spacings; otherwise pixdim gives the spacing (0 reads as 1). Axes 0-2 get kind
-// "space", axis 3 kind "time"; xyzt_units give the units, descrip SampleInfo::content, and
-// a non-trivial scl_slope / scl_inter and intent the metadata keys "nifti.scl_slope",
-// "nifti.scl_inter", "nifti.intent_code", "nifti.intent_name" (the samples are kept as
-// stored). Extensions are skipped. Errors: io_open, parse_error (not NIfTI: bad
-// sizeof_hdr or magic), unsupported (complex, RGB or 64-bit integer datatypes),
-// corrupt_data (bad dim, bitpix, vox_offset, transform), short_data, limit_exceeded.
+// 0, any code: 5, a template space, and later ones too) gives Volume::frame() in
+// "right-anterior-superior" space for the first three axes, and their spacings; otherwise
+// pixdim gives the spacing (0 reads as 1). Axes 0-2 get kind "space", axis 3 kind "time";
+// xyzt_units give the units, descrip SampleInfo::content. Metadata (the samples are kept as
+// stored): "nifti.scl_slope" and "nifti.scl_inter" for a non-trivial scaling (a valid slope
+// beside a non-finite intercept: intercept 0, as nifti1_io reads it), "nifti.intent_code",
+// "nifti.intent_p1".."p3" (those not 0), "nifti.intent_name", "nifti.xform_code" (the code of
+// the transform read when it is not 1, the scanner's: 2 aligned, 3 Talairach, 4 MNI-152, 5
+// template), "nifti.cal_min" and "nifti.cal_max", "nifti.toffset", "nifti.aux_file"; reals
+// with 9 significant digits from NIfTI-1 (a float exactly), the shortest exact text from
+// NIfTI-2. Extensions are skipped. Errors: io_open, parse_error (not NIfTI: bad sizeof_hdr or
+// magic), unsupported (complex, RGB or 64-bit integer datatypes), corrupt_data (bad dim,
+// bitpix, vox_offset, transform, a negative xform code), short_data, limit_exceeded.
 Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits = {});
 // Writes a single-file NIfTI (.nii, or gzipped .nii.gz by the name): NIfTI-1, or NIfTI-2
-// when an extent exceeds 32767; little-endian, no extensions. A 3-D RAS or LPS frame of the
-// first three axes is written, converted to RAS, as the sform (sform_code 1) and, when its
-// directions are orthogonal, also as the qform (qform_code 1); other frames are not
-// expressible and only the spacings (pixdim) are kept. Metadata keys of read_nifti are
-// written back. Errors: invalid_argument (another name), unsupported (more than 7 axes),
-// and those of write_file_atomic.
+// when an extent exceeds 32767; little-endian, no extensions. NIfTI's dim[1..3] are space and
+// dim[4] time: the spatial axes (those with a space direction; without a frame, of kind
+// "space", "domain" or none) come first, and fewer than three of them before another axis are
+// padded with extents of 1 (x, y, t is written as x, y, 1, t; the samples do not move). A 3-D
+// RAS or LPS frame of those axes is written, converted to RAS, as the sform (sform_code 1, or
+// "nifti.xform_code") and, when its directions are orthogonal, also as the qform (a missing
+// third direction is the unit normal of the others); other frames are not expressible
+// (nifti_keeps_frame) and only the spacings (pixdim) are kept. Metadata keys of read_nifti are
+// written back. Errors: invalid_argument (another name), unsupported (more than 7 axes with
+// the padding; a spatial axis after a non-spatial one, as in a DWI NRRD with its gradient axis
+// first, which NIfTI cannot hold without moving samples: write NRRD), and those of
+// write_file_atomic.
 Status write_nifti(const Volume& v, const std::string& path);
 
 // MetaImage (ITK MetaIO: .mha with ElementDataFile = LOCAL, .mhd naming a data file beside
@@ -127,6 +138,14 @@ enum class VolumeFormat : uint8_t {
   raw,        // .raw (headerless: needs dims and type)
 };
 VolumeFormat volume_format_of(const std::string& path) noexcept;
+
+// Whether a write in `format` keeps v's space frame (true for a volume without one). NRRD keeps
+// any frame; NIfTI a 3-D RAS or LPS frame of its one to three spatial axes, which come first;
+// MetaImage a frame of every axis in a space of the volume's rank (3-D: RAS or LPS); TIFF and
+// raw none. Where it is false the writer keeps only the spacings: a tool can say so.
+bool format_keeps_frame(const Volume& v, VolumeFormat format) noexcept;
+bool nifti_keeps_frame(const Volume& v) noexcept;
+bool metaimage_keeps_frame(const Volume& v) noexcept;
 
 // Reads a NRRD, NIfTI, MetaImage or TIFF file by its name. (Raw needs dims and type: use read_raw.)
 Result<Volume> read_volume(const std::string& path, const VolumeLimits& limits = {});
