@@ -458,7 +458,8 @@ namespace {
 // Whether axis j is spatial to NIfTI: it has a space direction, or, without a frame, its kind
 // is "space", "domain" or not given.
 bool spatial_axis(const Volume& v, int j) {
-  if (const auto& f = v.frame()) return !f->directions[static_cast<std::size_t>(j)].empty();
+  if (const auto& f = v.frame())
+    return static_cast<std::size_t>(j) < f->directions.size() && !f->directions[static_cast<std::size_t>(j)].empty();
   if (v.axes().empty()) return true;
   const std::string& kind = v.axes()[static_cast<std::size_t>(j)].kind;
   return kind.empty() || kind == "space" || kind == "domain";
@@ -473,11 +474,15 @@ int leading_spatial_axes(const Volume& v) {
 bool nifti_keeps_frame(const Volume& v) noexcept {
   const auto& f = v.frame();
   if (!f) return true;
-  if (f->dimension != 3 || (f->space != kRas && f->space != kLps)) return false;
+  if (f->dimension != 3 || (f->space != kRas && f->space != kLps) ||
+      f->directions.size() != static_cast<std::size_t>(v.rank()))
+    return false;
   // The directions: those of the first one to three axes, none of the others.
   const int spatial = std::min(leading_spatial_axes(v), 3);
   for (int j = 0; j < v.rank(); ++j)
-    if (f->directions[static_cast<std::size_t>(j)].empty() != (j >= spatial)) return false;
+    if (const auto& d = f->directions[static_cast<std::size_t>(j)]; d.empty() != (j >= spatial) || (!d.empty() && d.size() != 3))
+      return false;
+  if (!f->origin.empty() && f->origin.size() != 3) return false;
   return spatial > 0;
 }
 
