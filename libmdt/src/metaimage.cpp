@@ -419,8 +419,10 @@ Result<Volume> read_metaimage(const std::string& path, const VolumeLimits& limit
 
 bool metaimage_keeps_frame(const Volume& v) noexcept {
   const auto& f = v.frame();
-  return !f || (f->dimension == v.rank() && f->directions.size() == static_cast<std::size_t>(v.rank()) &&
-                std::all_of(f->directions.begin(), f->directions.end(), [](const auto& d) { return !d.empty(); }) &&
+  const auto k = static_cast<std::size_t>(v.rank());
+  return !f || (f->dimension == v.rank() && f->directions.size() == k &&
+                std::all_of(f->directions.begin(), f->directions.end(), [k](const auto& d) { return d.size() == k; }) &&
+                (f->origin.empty() || f->origin.size() == k) &&
                 (f->space.empty() || f->space == kLps || f->space == kRas));
 }
 

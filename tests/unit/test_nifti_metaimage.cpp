@@ -472,6 +472,24 @@ TEST(Nifti, OtherAxesGoAfterXyzPaddedWithExtentsOfOne) {
   EXPECT_EQ(mdt::write_nifti(dwi, dir + "/dwi.nii").code(), Error::unsupported);
   dwi.set_axes({});
   EXPECT_TRUE(mdt::write_nifti(dwi, dir + "/dwi.nii").is_ok());
+  // A malformed frame set through the API (fewer directions than axes, a short direction) is
+  // not written, rather than read past its end: spacings only (ASan would catch the read).
+  Volume odd = noise(SampleType::u8, {3, 3, 3});
+  mdt::SpaceFrame few = f;
+  few.directions = {{1, 0, 0}, {0, 1, 0}};
+  odd.set_frame(few);
+  EXPECT_FALSE(mdt::format_keeps_frame(odd, mdt::VolumeFormat::nifti));
+  EXPECT_FALSE(mdt::format_keeps_frame(odd, mdt::VolumeFormat::metaimage));
+  EXPECT_TRUE(mdt::write_nifti(odd, dir + "/odd.nii").is_ok());
+  EXPECT_TRUE(mdt::write_metaimage(odd, dir + "/odd.mha").is_ok());
+  few.directions = {{1, 0}, {0, 1, 0}, {0, 0, 1}};
+  odd.set_frame(few);
+  EXPECT_FALSE(mdt::format_keeps_frame(odd, mdt::VolumeFormat::nifti));
+  EXPECT_FALSE(mdt::format_keeps_frame(odd, mdt::VolumeFormat::metaimage));
+  EXPECT_TRUE(mdt::write_nifti(odd, dir + "/odd.nii").is_ok());
+  EXPECT_TRUE(mdt::write_metaimage(odd, dir + "/odd.mha").is_ok());
+  EXPECT_FALSE(mdt::read_nifti(dir + "/odd.nii")->frame().has_value());
+  EXPECT_FALSE(mdt::read_metaimage(dir + "/odd.mha")->frame().has_value());
 }
 
 // The header fields that say what the samples mean survive NIfTI -> volume -> NIfTI: the
