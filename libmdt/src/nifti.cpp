@@ -460,7 +460,7 @@ namespace {
 bool spatial_axis(const Volume& v, int j) {
   if (const auto& f = v.frame())
     return static_cast<std::size_t>(j) < f->directions.size() && !f->directions[static_cast<std::size_t>(j)].empty();
-  if (v.axes().empty()) return true;
+  if (v.axes().size() != static_cast<std::size_t>(v.rank())) return true;  // no axis information
   const std::string& kind = v.axes()[static_cast<std::size_t>(j)].kind;
   return kind.empty() || kind == "space" || kind == "domain";
 }
@@ -488,6 +488,7 @@ bool nifti_keeps_frame(const Volume& v) noexcept {
 
 Status write_nifti(const Volume& v, const std::string& path) {
   if (v.rank() == 0) return {Error::invalid_argument, "cannot write an empty volume"};
+  if (auto st = check_axis_info(v.axes(), v.rank()); !st) return st;
   const bool gz = ends_with(path, ".nii.gz");
   if (!gz && !ends_with(path, ".nii"))
     return {Error::invalid_argument, path + ": a NIfTI file is written as .nii or .nii.gz"};
