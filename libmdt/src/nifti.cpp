@@ -287,6 +287,32 @@ std::optional<std::array<double, 4>> quaternion_of(std::array<std::array<double,
   return std::array<double, 4>{b, c, d, qfac};
 }
 
+// The orthogonal matrix nearest to the one whose columns are `u` (its polar factor, by
+// Higham's iteration Q <- (Q + Q^-T) / 2), as nifti1_io's nifti_mat44_to_quatern makes the
+// qform of a sheared sform; nullopt for a (nearly) singular one.
+std::optional<std::array<std::array<double, 3>, 3>> nearest_rotation(std::array<std::array<double, 3>, 3> q) {
+  for (int it = 0; it < 100; ++it) {
+    // q[c][r]: column c. The cofactor matrix over the determinant is the inverse transposed.
+    auto m = [&](int r, int c) { return q[static_cast<std::size_t>(c)][static_cast<std::size_t>(r)]; };
+    const double det = m(0, 0) * (m(1, 1) * m(2, 2) - m(1, 2) * m(2, 1)) - m(0, 1) * (m(1, 0) * m(2, 2) - m(1, 2) * m(2, 0)) +
+                       m(0, 2) * (m(1, 0) * m(2, 1) - m(1, 1) * m(2, 0));
+    if (!(std::fabs(det) > 1e-9)) return std::nullopt;
+    std::array<std::array<double, 3>, 3> next{};
+    double change = 0;
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) {
+        const int r1 = (r + 1) % 3, r2 = (r + 2) % 3, c1 = (c + 1) % 3, c2 = (c + 2) % 3;
+        const double cof = m(r1, c1) * m(r2, c2) - m(r1, c2) * m(r2, c1);  // (Q^-T)[r][c] = cof / det
+        const double x = 0.5 * (m(r, c) + cof / det);
+        next[static_cast<std::size_t>(c)][static_cast<std::size_t>(r)] = x;
+        change = std::max(change, std::fabs(x - m(r, c)));
+      }
+    q = next;
+    if (change < 1e-15) break;
+  }
+  return q;
+}
+
 }  // namespace
 
 Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits) {
@@ -625,7 +651,12 @@ Status write_nifti(const Volume& v, const std::string& path) {
       put_real(L.srow + w * (4 * r + 3), origin[r]);
     }
     put_int(L.sform, xform_code, false);
-    if (auto q = quaternion_of(unit)) {
+    // A sheared sform gets the qform of its nearest rotation, as nifti1_io writes it: readers
+    // that take only a rigid qform (ITK) keep an orientation.
+    std::optional<std::array<double, 4>> q = quaternion_of(unit);
+    if (!q)
+      if (auto rot = nearest_rotation(unit)) q = quaternion_of(*rot);
+    if (q) {
       for (std::size_t i = 0; i < 3; ++i) put_real(L.quatern + w * i, (*q)[i]);
       for (std::size_t i = 0; i < 3; ++i) put_real(L.qoffset + w * i, origin[i]);
       put_real(L.pixdim, (*q)[3]);  // qfac

@@ -271,7 +271,10 @@ TEST(Nifti, WrittenQformMatchesTheSform) {
         EXPECT_NEAR(r->frame()->directions[j][c], f.directions[j][c], 2e-6) << "frame " << n << " axis " << j;
     EXPECT_EQ(r->frame()->origin, f.origin);
   }
-  // Directions that are not orthogonal have no qform: only the sform is written.
+  // Directions that are not orthogonal (a sheared sform): the qform is their nearest rotation
+  // (the polar factor, as nifti1_io writes it), with the axes' lengths in pixdim, so that a
+  // reader of the qform alone (ITK) keeps an orientation. For a shear in the x-y plane the
+  // polar factor is the rotation about z by atan2(m10 - m01, m00 + m11) of the unit columns.
   Volume v = noise(SampleType::u8, {2, 2, 2});
   mdt::SpaceFrame f;
   f.space = "right-anterior-superior";
@@ -281,12 +284,22 @@ TEST(Nifti, WrittenQformMatchesTheSform) {
   v.set_frame(f);
   ASSERT_TRUE(v.set_spacing({1, std::sqrt(1.25), 1}).is_ok());
   ASSERT_TRUE(mdt::write_nifti(v, dir + "/shear.nii").is_ok());
-  const auto b = slurp(dir + "/shear.nii");
-  EXPECT_EQ(b[252] | b[253] << 8, 0);
+  auto b = slurp(dir + "/shear.nii");
+  EXPECT_EQ(b[252] | b[253] << 8, 1);
   EXPECT_EQ(b[254] | b[255] << 8, 1);
   auto r = mdt::read_nifti(dir + "/shear.nii");
   ASSERT_TRUE(r.is_ok());
-  EXPECT_EQ(r->frame()->directions[1], (std::vector<double>{0.5, 1, 0}));
+  EXPECT_EQ(r->frame()->directions[1], (std::vector<double>{0.5, 1, 0}));  // the sform, exactly
+  b[254] = b[255] = 0;  // the qform alone
+  write_bytes(dir + "/shear.nii", b);
+  auto q = mdt::read_nifti(dir + "/shear.nii");
+  ASSERT_TRUE(q.is_ok() && q->frame().has_value());
+  const double len1 = std::sqrt(1.25), phi = std::atan2(0.0 - 0.5 / len1, 1.0 + 1.0 / len1);
+  const std::vector<std::vector<double>> want{
+      {std::cos(phi), std::sin(phi), 0}, {-std::sin(phi) * len1, std::cos(phi) * len1, 0}, {0, 0, 1}};
+  for (std::size_t j = 0; j < 3; ++j)
+    for (std::size_t c = 0; c < 3; ++c)
+      EXPECT_NEAR(q->frame()->directions[j][c], want[j][c], 2e-6) << "axis " << j << " component " << c;
 }
 
 // NIfTI-2: a header built by hand from nifti2.h's offsets (540 bytes, 64-bit dims, double

@@ -61,8 +61,8 @@ Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits = 
 // "space", "domain" or none) come first, and fewer than three of them before another axis are
 // padded with extents of 1 (x, y, t is written as x, y, 1, t; the samples do not move). A 3-D
 // RAS or LPS frame of those axes is written, converted to RAS, as the sform (sform_code 1, or
-// "nifti.xform_code") and, when its directions are orthogonal, also as the qform (a missing
-// third direction is the unit normal of the others); other frames are not expressible
+// "nifti.xform_code") and also as the qform (a missing third direction is the unit normal of
+// the others; a sheared frame's qform is its nearest rotation, as nifti1_io writes it); other frames are not expressible
 // (nifti_keeps_frame) and only the spacings (pixdim) are kept. Metadata keys of read_nifti are
 // written back. Errors: invalid_argument (another name), unsupported (more than 7 axes with
 // the padding; a spatial axis after a non-spatial one, as in a DWI NRRD with its gradient axis
