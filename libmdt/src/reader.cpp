@@ -691,7 +691,11 @@ double Reader::Impl::cut_error(const NodeView& v, double bound, bool rounding) c
   // one: relative below 2^-23, and absolute up to 2^-150 where it is subnormal or 0, whatever
   // the sample type (f64 data of sigma 1e-50: every error rounds to 0, and a coarser decode
   // took the root's mean for the volume).
-  double e = v.error * (1 + 0x1p-23) + 0x1p-150;
+  // For integer samples a nonzero error is far above that (the model is within double rounding
+  // of integers, whose differences are at least 1), so there a stored 0 is an exact node: at
+  // threshold 0 traversal stops at it and draws it as one box, the paper's "until a node with
+  // no error is found" (it refined every zero-error node to its samples, up to 10x the boxes).
+  double e = v.error * (1 + 0x1p-23) + (is_float(h.type) ? 0x1p-150 : 0.0);
   // Rebuilt errors are against the decoded samples, each within Error_Bound of the original
   // (L2 files: RMS within it over every leaf), so the model is within their sum (Minkowski).
   // (Integer L-infinity files decode integers, so within floor(Error_Bound).)

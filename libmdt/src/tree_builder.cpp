@@ -1343,7 +1343,10 @@ void reserve_huge(V& vec, std::size_t n) {
 }
 
 // Per-volume reference: the mean of up to 4096 evenly strided samples (running mean: no
-// overflow). Any value near the data does; it only conditions the arithmetic.
+// overflow). Any value near the data does; it only conditions the arithmetic. For integer
+// samples, the integer nearest it: every sample minus it is then an exact integer, so a node
+// of equal samples has exactly their value as its mean and error 0 (a fractional reference
+// left them an ulp off, 3.6e-15 for 21, and threshold 0 drew such a node as its samples).
 double reference_value(const Volume& v) {
   const uint64_t n = v.sample_count();
   const uint64_t m = std::min<uint64_t>(n, 4096);
@@ -1352,7 +1355,7 @@ double reference_value(const Volume& v) {
     const double x = v.get(i * n / m);
     mean += (x - mean) / static_cast<double>(i + 1);
   }
-  return mean;
+  return is_float(v.type()) ? mean : std::nearbyint(mean);
 }
 
 }  // namespace

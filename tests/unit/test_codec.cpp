@@ -656,6 +656,51 @@ TEST(Codec, RebuiltNodesKeepTheirImportance) {
   EXPECT_EQ(drawn[0], drawn[1]);
 }
 
+// Threshold 0 stops at nodes with no error (the paper, section 5: "until a node with no error
+// is found"): a lossless integer volume of 64 constant 8^3 blocks draws 64 boxes, each exactly
+// its block (the centred tree: a few more, its boxes straddle blocks). Every zero-error node
+// was refined to its samples (32,768 boxes): the error compared had an absolute slack of
+// 2^-150 for f32 rounding, needed only for float data (whose errors can underflow; there it
+// stays), and the builder's fractional per-volume reference left the mean of equal integers
+// an ulp off, an error of 3.6e-15 (an integer reference now). Every box drawn is exact.
+TEST(Codec, ThresholdZeroStopsAtNodesWithNoError) {
+  for (SampleType type : {SampleType::u8, SampleType::i32, SampleType::f32}) {
+    SCOPED_TRACE(mdt::sample_type_name(type));
+    const std::vector<uint64_t> dims{32, 32, 32};
+    auto v = Volume::create(type, dims);
+    ASSERT_TRUE(v.is_ok());
+    for (uint64_t z = 0; z < 32; ++z)
+      for (uint64_t y = 0; y < 32; ++y)
+        for (uint64_t x = 0; x < 32; ++x) v->set(x + 32 * (y + 32 * z), static_cast<double>((x / 8) + 4 * (y / 8) + 16 * (z / 8)));
+    for (int H : {1, 4})
+     for (bool centred : {false, true}) {
+      mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+      o.record_height = H;
+      o.centred_tree = centred;  // the paper's tree splits at multiples of 8: one node a block
+      auto e = mdt::encode(*v, o);
+      ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+      auto r = mdt::Reader::open_memory(e->bytes);
+      ASSERT_TRUE(r.is_ok());
+      mdt::TraversalOptions to;
+      to.error = 0;
+      uint64_t exact = 0;
+      auto t = mdt::traverse(*r, to, [&](const mdt::DrawNode& n) {
+        // Every box drawn covers samples of one value (brute force), whatever its size.
+        std::set<double> values;
+        for (uint64_t z = static_cast<uint64_t>(n.lo[2] + 0.5); z < n.hi[2]; ++z)
+          for (uint64_t y = static_cast<uint64_t>(n.lo[1] + 0.5); y < n.hi[1]; ++y)
+            for (uint64_t x = static_cast<uint64_t>(n.lo[0] + 0.5); x < n.hi[0]; ++x) values.insert(v->get(x + 32 * (y + 32 * z)));
+        exact += values.size() == 1;
+      });
+      ASSERT_TRUE(t.is_ok()) << t.status().to_string();
+      EXPECT_EQ(exact, t->nodes_drawn) << "H=" << H;
+      if (type == SampleType::f32) continue;  // the slack stays: float errors can underflow
+      if (!centred) EXPECT_EQ(t->nodes_drawn, 64u) << "H=" << H;
+      else EXPECT_LT(t->nodes_drawn, 32768u / 100) << "H=" << H;  // the centred lattice's boxes straddle blocks
+    }
+  }
+}
+
 TEST(Codec, SliceOf4DEqualsExtracted3D) {
   mdt::SynthOptions so;
   so.dims = {12, 10, 9, 5};
