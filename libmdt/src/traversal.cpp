@@ -45,10 +45,12 @@ Status make_setup(const Reader::Impl& m, const TraversalOptions& o, Setup& s) {
       s.hi[j] = o.region->hi[j];
     }
   }
-  // Imaged axes are axes of the file, each once; a file of fewer than 3 axes images the
-  // missing ones (k..2) as flat.
-  const int imageable = std::max(s.k, 3);
-  std::array<bool, kMaxDims> imaged{}, listed{};
+  // Imaged axes are axes of the file, each once, or flat ones (k..k+2), drawn one unit thick: a
+  // file of fewer than 3 axes images its missing ones so, and a slice of a cell-model file
+  // images its sliced axis so while fixing it at the slice (the cells' plane, not a slab).
+  const int imageable = s.k + 3;
+  std::array<bool, kMaxDims + 3> listed{};
+  std::array<bool, kMaxDims> imaged{};
   for (int a = 0; a < 3; ++a) {
     const int ax = o.imaged_axes[a];
     if (ax < 0 || ax >= imageable)

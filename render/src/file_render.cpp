@@ -89,6 +89,19 @@ mdt::Status apply_slices(const mdt::FileInfo& info, const std::vector<std::pair<
     if (!used) t.fixed.push_back({a, t.region && ua < t.region->lo.size() ? t.region->lo[ua] : 0});
   }
   std::sort(imaged.begin(), imaged.end());
+  // Cell model: a one-sample slab [K, K+1) is the slab of cells between planes K and K+1 (and
+  // past the last plane, none: an empty image), not plane K. The sliced axis is fixed at K
+  // instead, which evaluates the cells there, and a flat axis (past the file's, drawn one unit
+  // thick) is imaged in its place, as a 2-D cell file's third axis is.
+  if (model_convention(info.model) == mdt::Convention::cell) {
+    for (const auto& [axis, index] : slabs) {
+      int flat = info.rank;
+      while (std::find(imaged.begin(), imaged.end(), flat) != imaged.end()) ++flat;
+      *std::find(imaged.begin(), imaged.end(), axis) = flat;
+      t.fixed.push_back({axis, index});
+    }
+    slabs.clear();
+  }
   std::sort(t.fixed.begin(), t.fixed.end());
   t.imaged_axes = {imaged[0], imaged[1], imaged[2]};
   if (!slabs.empty()) {
@@ -120,7 +133,16 @@ bool region_extent(const mdt::FileInfo& info, const mdt::TraversalOptions& t, in
   if (a >= t.region->lo.size() || a >= info.dims.size()) return false;
   r0 = static_cast<double>(t.region->lo[a]);
   r1 = static_cast<double>(t.region->hi[a]);
-  if (model_convention(info.model) == mdt::Convention::cell) r1 = std::max(r1 - 1, r0 + 1);
+  if (model_convention(info.model) == mdt::Convention::cell) {
+    r1 = std::max(r1 - 1, r0 + 1);
+    // A region of the last sample alone: the last cell, not a box past the domain (which drew
+    // an empty image).
+    const double end = static_cast<double>(info.dims[a]) - 1;
+    if (r1 > end && end >= 1) {
+      r1 = end;
+      r0 = std::min(r0, end - 1);
+    }
+  }
   return true;
 }
 

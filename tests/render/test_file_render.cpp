@@ -395,6 +395,35 @@ TEST_F(FileRenderTest, SliceOf4dEqualsExtracted3d) {
   EXPECT_LT(d.rms, 0.05);
 }
 
+// A cell-model 3-D file sliced at z = K draws plane K: the render of that plane extracted as a
+// 2-D cell file (whose flat third axis is drawn one unit thick). It drew the slab of cells
+// between planes K and K+1, and at the last plane, past the cell domain, an empty image.
+TEST_F(FileRenderTest, CellModelSliceDrawsItsPlaneUpToTheLast) {
+  const auto v = synth(mdt::SynthKind::marschner_lobb, {16, 14, 12});
+  auto f3 = encode(v, mdt::EncodeOptions::lossless(mdt::Model::cell_linear));
+  ASSERT_TRUE(f3);
+  for (uint64_t K : {uint64_t{0}, uint64_t{5}, uint64_t{11}}) {
+    SCOPED_TRACE(K);
+    const uint64_t dims2[2] = {16, 14};
+    auto v2 = mdt::Volume::create(v.type(), dims2).value();
+    for (uint64_t i = 0; i < 16 * 14; ++i) v2.set(i, v.get(i + K * 16 * 14));
+    auto f2 = encode(v2, mdt::EncodeOptions::lossless(mdt::Model::cell_linear));
+    ASSERT_TRUE(f2);
+    auto o3 = options(96, 0, 0), o2 = options(96, 0, 0);  // looking along z
+    ASSERT_TRUE(apply_slices(f3->reader.info(), {{2, K}}, o3.traversal).is_ok());
+    EXPECT_EQ(o3.traversal.imaged_axes, (std::array<int, 3>{0, 1, 3}));  // z fixed, a flat axis imaged
+    ASSERT_EQ(o3.traversal.fixed.size(), 1u);
+    EXPECT_EQ(o3.traversal.fixed[0], (std::pair<int, uint64_t>{2, K}));
+    const auto tf = default_tf_for_file(f3->reader.info(), o3.traversal);
+    o3.tf = tf;
+    o2.tf = tf;
+    const auto a = render(f3->reader, o3), b = render(f2->reader, o2);
+    const auto d = diff8(a.image, b.image);
+    EXPECT_GT(d.pixels, 1000u);
+    EXPECT_LE(d.max, 1);
+  }
+}
+
 // Any positive spacing is legal in a file, but OpenGL draws in float32: a world extent
 // outside [1e-30, 1e30] is refused with a message naming the axis (spacings of 1e-40 drew a
 // black image, 5e-324 failed on a view direction of infinities); within it, the same image as

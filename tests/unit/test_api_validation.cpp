@@ -177,8 +177,9 @@ TEST(ApiTraversal, ImagedAxesMustBeDistinctAxesOfTheFile) {
   const auto four = encoded({6, 5, 4, 3});
   auto r4 = mdt::Reader::open_memory(four);
   ASSERT_TRUE(r4.is_ok()) << r4.status().to_string();
-  for (const std::array<int, 3>& axes : {std::array<int, 3>{0, 1, 5}, std::array<int, 3>{-1, 1, 2},
-                                         std::array<int, 3>{0, 1, 4}}) {
+  // Axes 0..3 are the file's, 4..6 flat ones (a cell-model slice images one in its axis' place).
+  for (const std::array<int, 3>& axes : {std::array<int, 3>{0, 1, 7}, std::array<int, 3>{-1, 1, 2},
+                                         std::array<int, 3>{0, 1, 40}}) {
     mdt::TraversalOptions t;
     t.imaged_axes = axes;
     EXPECT_TRUE(refused(traverse(*r4, t), "is out of range")) << axes[0] << axes[1] << axes[2];
@@ -188,8 +189,12 @@ TEST(ApiTraversal, ImagedAxesMustBeDistinctAxesOfTheFile) {
   EXPECT_TRUE(refused(traverse(*r4, t4), "is listed twice"));
   t4.imaged_axes = {1, 2, 3};
   EXPECT_TRUE(traverse(*r4, t4).is_ok());
+  t4.imaged_axes = {0, 6, 2};  // a flat axis where 1 would be; axis 1 and 3 at their first index
+  EXPECT_TRUE(traverse(*r4, t4).is_ok());
+  t4.imaged_axes = {0, 4, 4};
+  EXPECT_TRUE(refused(traverse(*r4, t4), "is listed twice"));
 
-  // A file of fewer than 3 axes images the missing ones as flat: 0..2 are its axes, once each.
+  // A file of fewer than 3 axes images the missing ones as flat (2..4 here), once each.
   const auto two = encoded({6, 5});
   auto r2 = mdt::Reader::open_memory(two);
   ASSERT_TRUE(r2.is_ok()) << r2.status().to_string();
@@ -198,6 +203,8 @@ TEST(ApiTraversal, ImagedAxesMustBeDistinctAxesOfTheFile) {
   t2.imaged_axes = {0, 2, 2};
   EXPECT_TRUE(refused(traverse(*r2, t2), "is listed twice"));
   t2.imaged_axes = {0, 1, 3};
+  EXPECT_TRUE(traverse(*r2, t2).is_ok());
+  t2.imaged_axes = {0, 1, 5};
   EXPECT_TRUE(refused(traverse(*r2, t2), "is out of range"));
 }
 

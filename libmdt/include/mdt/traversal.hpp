@@ -54,8 +54,10 @@ struct TraversalOptions {
   //    must lie inside the file (check_region: invalid_argument otherwise).
   std::optional<Region> region;
   // 5. Dimension restrict: the three imaged axes and the fixed index of every other axis.
-  //    Imaged axes are distinct axes 0..max(rank, 3) - 1 (a file of fewer than 3 axes images
-  //    the missing ones, rank..2, as flat). Each fixed axis appears once, is not imaged, and
+  //    Imaged axes are distinct axes 0..rank + 2: those from rank on are flat, drawn one unit
+  //    thick (a file of fewer than 3 axes images its missing ones so; a slice of a cell-model
+  //    file fixes the sliced axis and images a flat one in its place, to draw the plane of
+  //    samples rather than a slab of cells). Each fixed axis appears once, is not imaged, and
   //    its index lies inside the volume and inside the region's range on that axis; an axis
   //    neither imaged nor fixed is fixed at its first index in the region (0 without one).
   //    invalid_argument names the axis otherwise.
