@@ -7,6 +7,7 @@
 #include <limits>
 #include <vector>
 
+#include "mdt/codec.hpp"
 #include "mdt/volume.hpp"
 
 namespace {
@@ -104,6 +105,34 @@ TEST(VolumeCreate, RejectsBadRankAndZeroExtent) {
   ASSERT_TRUE(v.is_ok());
   EXPECT_EQ(v->rank(), 8);
   EXPECT_EQ(v->sample_count(), 256u);
+}
+
+// A moved-from volume is empty like a default one: the defaulted moves kept its sample count
+// with no storage behind it, and compute_stats (noexcept) or check_finite read past the end.
+TEST(VolumeCreate, MovedFromIsEmpty) {
+  const std::vector<uint64_t> dims{16, 16, 16};
+  for (int assign = 0; assign < 2; ++assign) {
+    auto v = Volume::create(SampleType::f32, dims).value();
+    v.set(7, 3.5);
+    mdt::SampleInfo info;
+    info.content = "moved";
+    v.set_sample_info(info);
+    Volume w;
+    if (assign) w = std::move(v);
+    else w = Volume(std::move(v));
+    EXPECT_EQ(w.sample_count(), 4096u);
+    EXPECT_EQ(w.get(7), 3.5);
+    EXPECT_EQ(w.sample_info().content, "moved");
+    EXPECT_EQ(v.rank(), 0);  // NOLINT(bugprone-use-after-move): the state a move leaves
+    EXPECT_EQ(v.sample_count(), 0u);
+    EXPECT_EQ(v.byte_size(), 0u);
+    EXPECT_TRUE(v.sample_info().empty());
+    EXPECT_EQ(mdt::compute_stats(v).count, 0u);
+    EXPECT_TRUE(mdt::check_finite(v).is_ok());
+    EXPECT_EQ(mdt::encode(v, mdt::EncodeOptions::lossless()).code(), mdt::Error::invalid_argument);
+    w = std::move(w);  // self-move leaves it whole
+    EXPECT_EQ(w.sample_count(), 4096u);
+  }
 }
 
 TEST(VolumeCreate, OverflowAndLimits) {

@@ -130,6 +130,16 @@ struct ZeroedAllocator {
 class Volume {
  public:
   Volume() = default;
+  Volume(const Volume&) = default;
+  Volume& operator=(const Volume&) = default;
+  // A moved-from volume is empty, as a default one (rank 0, no samples): the defaulted moves
+  // left its sample count behind with no storage, and compute_stats or check_finite on it read
+  // past the end (Result<Volume>::value() && moves out so).
+  Volume(Volume&& o) noexcept { take(o); }
+  Volume& operator=(Volume&& o) noexcept {
+    if (this != &o) take(o);
+    return *this;
+  }
 
   // A zero-filled volume. Fails with invalid_argument for k outside 1..8 or a zero extent,
   // size_overflow if the sample count or byte size overflows, limit_exceeded over `limits`.
@@ -181,6 +191,30 @@ class Volume {
   uint64_t index(std::span<const uint64_t> coord) const noexcept;
 
  private:
+  void take(Volume& o) noexcept {
+    type_ = o.type_;
+    dims_ = std::move(o.dims_);
+    spacing_ = std::move(o.spacing_);
+    frame_ = std::move(o.frame_);
+    metadata_ = std::move(o.metadata_);
+    axes_ = std::move(o.axes_);
+    sample_info_ = std::move(o.sample_info_);
+    count_ = o.count_;
+    bytes_ = std::move(o.bytes_);
+    o.type_ = SampleType::u8;
+    o.dims_.clear();
+    o.spacing_.clear();
+    o.frame_.reset();
+    o.metadata_.clear();
+    o.axes_.clear();
+    o.sample_info_.units.clear();
+    o.sample_info_.content.clear();
+    o.sample_info_.old_min.reset();
+    o.sample_info_.old_max.reset();
+    o.count_ = 0;
+    o.bytes_.clear();
+  }
+
   SampleType type_ = SampleType::u8;
   std::vector<uint64_t> dims_;
   std::vector<double> spacing_;
