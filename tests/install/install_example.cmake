@@ -42,4 +42,26 @@ message(STATUS "${step_output}")
 if(EXISTS "${prefix}/bin/mdtcodec")
   step("installed mdtcodec --version" "${prefix}/bin/mdtcodec" --version)
 endif()
+
+# Optional mdt support: with a dependency missing (no pkg-config files found),
+# find_package(mdt QUIET) leaves mdt_FOUND false and the consumer configures (it was a fatal
+# error from the REQUIRED inside mdtConfig.cmake); find_package(mdt REQUIRED) fails naming it.
+set(opt "${WORK_DIR}/optional")
+file(WRITE "${opt}/CMakeLists.txt" "cmake_minimum_required(VERSION 3.25)\nproject(optional_mdt LANGUAGES CXX)\n"
+     "find_package(mdt QUIET)\nmessage(STATUS \"mdt_FOUND=[\${mdt_FOUND}]\")\n")
+set(ENV{PKG_CONFIG_LIBDIR} "${opt}/no-pkgconfig")
+step("configure a project with optional mdt, libzstd missing" "${CMAKE_COMMAND}" -S "${opt}" -B "${opt}/build"
+     "-DCMAKE_PREFIX_PATH=${prefix}")
+if(NOT step_output MATCHES "mdt_FOUND=\\[0\\]")
+  message(FATAL_ERROR "install_example: find_package(mdt QUIET) without libzstd should leave mdt_FOUND false:\n${step_output}")
+endif()
+file(WRITE "${opt}/CMakeLists.txt" "cmake_minimum_required(VERSION 3.25)\nproject(required_mdt LANGUAGES CXX)\n"
+     "find_package(mdt REQUIRED)\n")
+execute_process(COMMAND "${CMAKE_COMMAND}" -S "${opt}" -B "${opt}/build2" "-DCMAKE_PREFIX_PATH=${prefix}"
+                RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE err)
+if(rc EQUAL 0 OR NOT err MATCHES "mdt needs libzstd")
+  message(FATAL_ERROR "install_example: find_package(mdt REQUIRED) without libzstd should fail naming it (${rc}):\n${err}")
+endif()
+message(STATUS "install_example: find_package(mdt) without libzstd: QUIET not found, REQUIRED fails naming it: ok")
+unset(ENV{PKG_CONFIG_LIBDIR})
 file(REMOVE_RECURSE "${WORK_DIR}")
