@@ -946,7 +946,20 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
   if (!si.units.empty()) hdr += "sample units: " + si.units + "\n";
   if (si.old_min) hdr += "old min: " + shortest(*si.old_min) + "\n";
   if (si.old_max) hdr += "old max: " + shortest(*si.old_max) + "\n";
-  for (const auto& [key, value] : v.metadata()) hdr += key + ":=" + value + "\n";
+  for (const auto& [key, value] : v.metadata()) {
+    if (key.starts_with('#'))  // it would be a comment line, dropped on reading
+      return {Error::invalid_argument, "metadata key '" + key + "' starts with '#', which NRRD reads as a comment line"};
+    hdr += key + ":=" + value + "\n";
+  }
+  // Every line within what a reader (this one: kMaxLineBytes) takes: a 70 KB value was
+  // written, then refused by read_nrrd.
+  for (std::size_t at = 0, line = 1; at < hdr.size(); ++line) {
+    const std::size_t end = hdr.find('\n', at);
+    if (end - at >= kMaxLineBytes - 1)
+      return {Error::invalid_argument, "NRRD header line " + std::to_string(line) + " would be " + std::to_string(end - at) +
+                                           " bytes; readers take lines of at most " + std::to_string(kMaxLineBytes - 2)};
+    at = end + 1;
+  }
 
   if (opt.detached) {
     fs::path dp(path);

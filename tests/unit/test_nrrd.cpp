@@ -136,6 +136,29 @@ TEST(NrrdRoundTrip, WrittenHeaderIsPlainNrrd0004) {
   EXPECT_EQ(bytes_of(*r), bytes_of(v));
 }
 
+// write_nrrd refuses what its reader could not give back: a metadata key starting with '#'
+// (written as a comment line, dropped on reading) and a header line past the reader's 64 KiB
+// line limit (a 70 KB value was written, then refused by read_nrrd). Just under it round-trips.
+TEST(NrrdRoundTrip, WriterRefusesWhatItsReaderCannotGiveBack) {
+  const std::string dir = mdt_test::temp_dir();
+  const std::vector<uint64_t> dims{3, 2};
+  auto v = Volume::create(SampleType::u8, dims).value();
+  v.set_metadata({{"#note", "x"}});
+  auto st = mdt::write_nrrd(v, dir + "/hash.nrrd");
+  EXPECT_EQ(st.code(), Error::invalid_argument);
+  EXPECT_NE(st.message().find("starts with '#'"), std::string::npos) << st.to_string();
+  EXPECT_FALSE(std::filesystem::exists(dir + "/hash.nrrd"));
+  v.set_metadata({{"long", std::string(70000, 'a')}});
+  st = mdt::write_nrrd(v, dir + "/long.nrrd");
+  EXPECT_EQ(st.code(), Error::invalid_argument);
+  EXPECT_NE(st.message().find("readers take lines of at most"), std::string::npos) << st.to_string();
+  v.set_metadata({{"long", std::string(65000, 'a')}});
+  ASSERT_TRUE(mdt::write_nrrd(v, dir + "/ok.nrrd").is_ok());
+  auto back = mdt::read_nrrd(dir + "/ok.nrrd");
+  ASSERT_TRUE(back.is_ok()) << back.status().to_string();
+  EXPECT_EQ(back->metadata(), v.metadata());
+}
+
 TEST(NrrdRead, BigEndianEveryType) {
   const std::string dir = mdt_test::temp_dir();
   const char* names[] = {"uchar", "signed char", "ushort", "short", "uint", "int", "float", "double"};

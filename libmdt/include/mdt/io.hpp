@@ -36,6 +36,8 @@ struct NrrdWriteOptions {
 // Writes `path` (.nhdr or .nrrd). For a detached header the data file is path with the
 // extension replaced by ".raw" (".raw.gz" when gzip). Both files written atomically (data
 // first). Samples are always written little-endian, so the bytes do not depend on the host.
+// invalid_argument for what read_nrrd could not give back: a metadata key starting with '#'
+// (a comment line to NRRD) or a header line of 65535 bytes or more (a long value or content).
 Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptions& opt = {});
 
 // NIfTI-1 and NIfTI-2 (.nii, .nii.gz; a .hdr + .img pair, either gzipped): scalar u8, i8,
