@@ -230,7 +230,10 @@ Result<EncodeReport> encode_to_file(const Volume& v, const EncodeOptions& opt, c
 
 // Decode limits (checked before any allocation). Defaults suit volumes up to 16 Gi samples,
 // the most a Volume holds by default (VolumeLimits): what a default encode writes, a default
-// Reader reads.
+// Reader reads. A file's size does not bound its volume (a constant volume compresses to a
+// few hundred bytes: a 374-byte file describes 2048^3 u8 samples, and decode() then
+// allocates and fills 8 GiB), so a service decoding untrusted files sets max_samples to what
+// it is willing to hold, or decodes regions (DecodeOptions::region) of a bounded size.
 struct DecodeLimits {
   uint64_t max_samples = uint64_t{1} << 34;  // 16 Gi samples: a file claiming more is refused
   uint64_t max_extent = uint64_t{1} << 31;
