@@ -471,8 +471,8 @@ bool format_keeps_frame(const Volume& v, VolumeFormat format) noexcept {
   if (!v.frame()) return true;
   switch (format) {
     case VolumeFormat::nrrd: return true;
-    case VolumeFormat::nifti: return nifti_keeps_frame(v);
-    case VolumeFormat::metaimage: return metaimage_keeps_frame(v);
+    case VolumeFormat::nifti: return internal::nifti_keeps_frame(v);
+    case VolumeFormat::metaimage: return internal::metaimage_keeps_frame(v);
     default: return false;
   }
 }

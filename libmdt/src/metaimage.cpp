@@ -369,18 +369,27 @@ Result<Volume> read_metaimage(const std::string& path, const VolumeLimits& limit
     data = std::move(d.value());
     f = data.get();
   }
+  // Raw data: the file must hold them all, checked before the volume is allocated (for a
+  // regular file; a pipe is read to its end).
+  uint64_t size = 0;
+  bool sized = false;
+  if (!h.compressed) {
+    struct stat st{};
+    if (::fstat(::fileno(f), &st) != 0) return Status{Error::io_read, "cannot stat " + what};
+    size = static_cast<uint64_t>(st.st_size);
+    sized = S_ISREG(st.st_mode);
+  }
+  auto short_data = [&] {
+    return Status{Error::short_data, what + " holds " + std::to_string(size - std::min(size, data_start)) + " data bytes" +
+                                         (local ? " after its header" : "") + " but " + std::to_string(need) +
+                                         " are expected"};
+  };
   // HeaderSize, as MetaIO reads it: the data start at that byte of the data file (for LOCAL,
   // of the .mha itself), or for -1 end the file.
   if (h.header_size == -1 && !h.compressed) {
-    struct stat st{};
-    if (::fstat(::fileno(f), &st) != 0) return Status{Error::io_read, "cannot stat " + what};
-    const auto size = static_cast<uint64_t>(st.st_size);
-    if (size < data_start + need)
-      return Status{Error::short_data, what + " holds " + std::to_string(size - std::min(size, data_start)) + " data bytes" +
-                                           (local ? " after its header" : "") + " but " + std::to_string(need) +
-                                           " are expected"};
-    if (fseeko(f, static_cast<off_t>(size - need), SEEK_SET) != 0) return Status{Error::io_read, "cannot seek in " + what};
+    if (size < data_start + need) return short_data();
     data_start = size - need;
+    if (fseeko(f, static_cast<off_t>(data_start), SEEK_SET) != 0) return Status{Error::io_read, "cannot seek in " + what};
   } else if (h.header_size > 0) {
     if (static_cast<uint64_t>(h.header_size) < data_start)
       return Status{Error::corrupt_data, what + ": HeaderSize " + std::to_string(h.header_size) +
@@ -388,17 +397,7 @@ Result<Volume> read_metaimage(const std::string& path, const VolumeLimits& limit
     if (fseeko(f, static_cast<off_t>(h.header_size), SEEK_SET) != 0) return Status{Error::io_read, "cannot seek in " + what};
     data_start = static_cast<uint64_t>(h.header_size);
   }
-  // Raw data: the file must hold them all (a regular file; a pipe is read to its end).
-  if (!h.compressed) {
-    struct stat st{};
-    if (::fstat(::fileno(f), &st) == 0 && S_ISREG(st.st_mode)) {
-      const auto size = static_cast<uint64_t>(st.st_size);
-      if (size < data_start || size - data_start < need)
-        return Status{Error::short_data, what + " holds " + std::to_string(size - std::min(size, data_start)) +
-                                             " data bytes" + (local ? " after its header" : "") + " but " +
-                                             std::to_string(need) + " are expected"};
-    }
-  }
+  if (sized && (size < data_start || size - data_start < need)) return short_data();
   auto made = Volume::create(*h.type, h.dims, limits);
   if (!made) return made.status();
   Volume v = std::move(made.value());
@@ -417,7 +416,7 @@ Result<Volume> read_metaimage(const std::string& path, const VolumeLimits& limit
   return v;
 }
 
-bool metaimage_keeps_frame(const Volume& v) noexcept {
+bool internal::metaimage_keeps_frame(const Volume& v) noexcept {
   const auto& f = v.frame();
   const auto k = static_cast<std::size_t>(v.rank());
   return !f || (f->dimension == v.rank() && f->directions.size() == k &&
@@ -450,7 +449,7 @@ Status write_metaimage(const Volume& v, const std::string& path, const MetaImage
   if (opt.compress) hd += "CompressedDataSize = " + std::to_string(samples.size()) + "\n";
   std::vector<double> spacing = v.spacing();
   // The frame: every axis spatial, in a space of the volume's rank (3-D: LPS, or RAS flipped).
-  if (const auto& f = v.frame(); f && metaimage_keeps_frame(v)) {
+  if (const auto& f = v.frame(); f && internal::metaimage_keeps_frame(v)) {
     const bool ras = f->space == kRas;
     auto flip = [&](int r) { return ras && r < 2 ? -1.0 : 1.0; };
     std::string tm = "TransformMatrix =", off = "Offset =";

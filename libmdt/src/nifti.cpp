@@ -497,7 +497,7 @@ int leading_spatial_axes(const Volume& v) {
 }
 }  // namespace
 
-bool nifti_keeps_frame(const Volume& v) noexcept {
+bool internal::nifti_keeps_frame(const Volume& v) noexcept {
   const auto& f = v.frame();
   if (!f) return true;
   if (f->dimension != 3 || (f->space != kRas && f->space != kLps) ||
@@ -618,7 +618,7 @@ Status write_nifti(const Volume& v, const std::string& path) {
   // The frame, when it is a 3-D RAS or LPS frame of the spatial axes only: the sform
   // (sform_code 1, or the code read_nifti kept), and the qform too when the directions are
   // orthogonal.
-  if (const auto& f = v.frame(); f && nifti_keeps_frame(v)) {
+  if (const auto& f = v.frame(); f && internal::nifti_keeps_frame(v)) {
     const double flip = f->space == kLps ? -1.0 : 1.0;  // LPS -> RAS: negate x and y
     std::array<std::array<double, 3>, 3> unit{};        // unit[c]: axis c's direction in RAS
     std::array<double, 3> len{1, 1, 1}, origin{};

@@ -146,8 +146,6 @@ VolumeFormat volume_format_of(const std::string& path) noexcept;
 // MetaImage a frame of every axis in a space of the volume's rank (3-D: RAS or LPS); TIFF and
 // raw none. Where it is false the writer keeps only the spacings: a tool can say so.
 bool format_keeps_frame(const Volume& v, VolumeFormat format) noexcept;
-bool nifti_keeps_frame(const Volume& v) noexcept;
-bool metaimage_keeps_frame(const Volume& v) noexcept;
 
 // Reads a NRRD, NIfTI, MetaImage or TIFF file by its name. (Raw needs dims and type: use read_raw.)
 Result<Volume> read_volume(const std::string& path, const VolumeLimits& limits = {});

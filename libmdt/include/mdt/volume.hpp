@@ -191,28 +191,16 @@ class Volume {
   uint64_t index(std::span<const uint64_t> coord) const noexcept;
 
  private:
-  void take(Volume& o) noexcept {
-    type_ = o.type_;
-    dims_ = std::move(o.dims_);
-    spacing_ = std::move(o.spacing_);
-    frame_ = std::move(o.frame_);
-    metadata_ = std::move(o.metadata_);
-    axes_ = std::move(o.axes_);
-    sample_info_ = std::move(o.sample_info_);
-    count_ = o.count_;
-    bytes_ = std::move(o.bytes_);
-    o.type_ = SampleType::u8;
-    o.dims_.clear();
-    o.spacing_.clear();
-    o.frame_.reset();
-    o.metadata_.clear();
-    o.axes_.clear();
-    o.sample_info_.units.clear();
-    o.sample_info_.content.clear();
-    o.sample_info_.old_min.reset();
-    o.sample_info_.old_max.reset();
-    o.count_ = 0;
-    o.bytes_.clear();
+  void take(Volume& o) noexcept {  // each member moved out, o's left as a default volume's
+    type_ = std::exchange(o.type_, SampleType::u8);
+    dims_ = std::exchange(o.dims_, {});
+    spacing_ = std::exchange(o.spacing_, {});
+    frame_ = std::exchange(o.frame_, std::nullopt);
+    metadata_ = std::exchange(o.metadata_, {});
+    axes_ = std::exchange(o.axes_, {});
+    sample_info_ = std::exchange(o.sample_info_, {});
+    count_ = std::exchange(o.count_, 0);
+    bytes_ = std::exchange(o.bytes_, {});
   }
 
   SampleType type_ = SampleType::u8;

@@ -24,6 +24,10 @@ Endian host_endian() noexcept;
 // Reverses the bytes of each `width`-byte sample in place (width 1: no-op).
 void byte_swap_samples(uint8_t* data, std::size_t bytes, std::size_t width) noexcept;
 
+// format_keeps_frame for NIfTI and MetaImage (the writers' own test of the frame).
+bool nifti_keeps_frame(const Volume& v) noexcept;
+bool metaimage_keeps_frame(const Volume& v) noexcept;
+
 // A gzip stream (RFC 1952) of `in`.
 Result<std::vector<uint8_t>> gzip_bytes(std::span<const uint8_t> in);
 // The same over the concatenation of parts (a header, then the samples), without copying them.
