@@ -1,6 +1,7 @@
 // mdtcodec compress IN OUT.mdt: prune the BON tree of a volume (paper §5) and write .mdt.
 #include <cmath>
 #include <filesystem>
+#include <limits>
 #include <map>
 #include <memory>
 
@@ -65,6 +66,16 @@ std::vector<std::string> option_notes(const CompressArgs& a, const mdt::EncodeRe
   if (given(a.record_height_opt) && a.record_height > 0 && f.record_height != a.record_height)
     out.push_back("--record-height " + std::to_string(a.record_height) + ": capped at the page height " +
                   std::to_string(f.page_height));
+  // Node records hold their models in float32 (spec §4): f64 data below its normal range loses
+  // its digits there, and below 1.4e-45 becomes 0. Decodes and error-bounded traversals never
+  // use such a record in place of what it stands for (its error plus the rounding misses any
+  // bound that small), but a depth-limited view draws it.
+  const double magnitude = std::max(std::fabs(f.min), std::fabs(f.max));
+  if (f.type == mdt::SampleType::f64 && magnitude > 0 && magnitude < static_cast<double>(std::numeric_limits<float>::min()))
+    out.push_back("the samples (largest magnitude " + fmt(magnitude) +
+                  ") are below float32's normal range, in which node records store their models: a depth-limited "
+                  "view (mdtrender --max-depth, --time-budget) draws coarse nodes with fewer digits, or as 0 below "
+                  "1.4e-45; decodes and error-bounded views are unaffected. Rescale the volume to keep them");
   if (a.codec != "auto") {
     uint64_t pages = 0, other = 0;
     std::map<std::string, uint64_t> used;

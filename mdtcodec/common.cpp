@@ -260,7 +260,7 @@ mdt::Status check_output_path(const std::string& out) {
 
 mdt::Result<double> parse_norm(const std::string& text) {
   const std::string t = lower(text);
-  if (t == "inf" || t == "infinity" || t == "max") return std::numeric_limits<double>::infinity();
+  if (t == "inf" || t == "+inf" || t == "infinity" || t == "+infinity" || t == "max") return std::numeric_limits<double>::infinity();
   try {
     std::size_t used = 0;
     const double q = std::stod(t, &used);

@@ -90,6 +90,10 @@ Result<BonGeometry> BonGeometry::create(std::span<const uint64_t> sample_dims, C
   }
   int h = 1;  // height-1 nodes hold up to 2 units per axis; the root is at least height 1
   while ((uint64_t{1} << h) < max_span) ++h;
+  // Large offsets ask for a root above every height the format holds.
+  if (h > kMaxRootHeight)
+    return {Error::invalid_argument, "lattice offsets need a root of height " + std::to_string(h) +
+                                         ", above the limit " + std::to_string(kMaxRootHeight)};
   if (root_height != 0) {
     if (root_height < h || root_height > kMaxRootHeight)
       return {Error::invalid_argument, "root height " + std::to_string(root_height) +

@@ -220,9 +220,16 @@ struct Encoder {
 
   // Would node i, as a leaf, reconstruct its owned samples within the bound?
   bool decoded_ok(std::size_t i, const NodeBox& b, double w) const {
-    const bool linf = std::isinf(o.norm_q) || o.norm_q != 2;
+    const bool linf = std::isinf(o.norm_q), l2 = o.norm_q == 2;
     const double bound = w > 0 ? eps / w : std::numeric_limits<double>::infinity();
     if (std::isinf(bound)) return true;
+    // Other finite q: the Lq error over the owned samples, as sum (|d| / bound)^q <= count, so
+    // that neither tiny nor huge errors leave double's range (bound > 0 here: a zero bound
+    // admits no error, which the L-infinity test says exactly). Every q was tested as
+    // L-infinity, so --norm 1 made the same file as --norm inf.
+    const bool lq = !linf && !l2 && bound > 0;
+    const double q = o.norm_q;
+    auto lq_term = [&](double d) { const double r = std::fabs(d) / bound; return q == 1 ? r : std::pow(r, q); };
     double a[256];
     // Lossless floats: what the decoder makes of the leaf must be every sample bit for bit. A
     // value test passes -0 against +0 either way: a +0 model over -0 samples, and a model of -0
@@ -272,18 +279,21 @@ struct Encoder {
         double lo = std::numeric_limits<double>::infinity(), hi = -lo;
         for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
           const T* p = src + off;
-          if (linf) {
+          if (linf || !(l2 || lq)) {
             T mn = p[0], mx = p[0];
             for (uint64_t x = 1; x < n; ++x) { mn = std::min(mn, p[x]); mx = std::max(mx, p[x]); }
             lo = std::min(lo, static_cast<double>(mn));
             hi = std::max(hi, static_cast<double>(mx));
-          } else {
+          } else if (l2) {
             for (uint64_t x = 0; x < n; ++x) { const double d = cval - static_cast<double>(p[x]); sse += d * d; }
+            count += static_cast<double>(n);
+          } else {
+            for (uint64_t x = 0; x < n; ++x) sse += lq_term(cval - static_cast<double>(p[x]));
             count += static_cast<double>(n);
           }
         });
-        if (linf) return cval - lo <= bound && hi - cval <= bound;
-        return sse <= bound * bound * count;
+        if (linf || !(l2 || lq)) return cval - lo <= bound && hi - cval <= bound;
+        return l2 ? sse <= bound * bound * count : sse <= count;
       }
       for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>& c0, uint64_t off, uint64_t n) {
         if (!ok) return;
@@ -291,15 +301,16 @@ struct Encoder {
         for (uint64_t x = 0; x < n; ++x) {
           c[0] = c0[0] + x;
           const double d = eval(a, b, c) - static_cast<double>(src[off + x]);
-          if (linf) {
+          if (linf || !(l2 || lq)) {
             if (!(std::fabs(d) <= bound)) { ok = false; return; }
           } else {
-            sse += d * d;
+            sse += l2 ? d * d : lq_term(d);
           }
         }
         count += static_cast<double>(n);
       });
-      if (!linf) ok = sse <= bound * bound * count;
+      if (l2) ok = sse <= bound * bound * count;
+      else if (lq) ok = sse <= count;
       return ok;
     });
   }
@@ -514,9 +525,9 @@ struct Encoder {
     // lose their precision, then vanish, and a node's error reads as 0 (f64 noise of sigma
     // 1e-170 under L2 at 0.05 sigma pruned to its mean: RMS 1.0 sigma).
     if (eps > 0 && o.norm_q == 2 && eps * eps < 0x1p-969) {
-      char buf[200];
-      std::snprintf(buf, sizeof buf, "the bound %.6g (error x sigma) is too small for the L2 norm: its square underflows double precision; rescale the volume or use another norm",
-                    eps);
+      char buf[256];
+      std::snprintf(buf, sizeof buf, "the bound %.6g (error x sigma) is below %.3g, the least the L2 norm takes: its errors are sums of squares in double, kept 53 bits clear of underflow; rescale the volume or use another norm",
+                    eps, std::sqrt(0x1p-969));
       return {Error::unsupported, buf};
     }
     TreeOptions to;
@@ -931,6 +942,14 @@ struct Encoder {
       top_count++;
     }
     if (enqueued > std::numeric_limits<uint32_t>::max()) return {Error::invalid_argument, "too many nodes"};
+    // A default Reader opens at most DecodeLimits::max_pages pages: a file with more is one it
+    // refuses, so the encode stops here, before coding them (--page-height 1 on 151 M samples
+    // coded 19 M pages for over 10 minutes).
+    if (page_roots.size() > DecodeLimits{}.max_pages)
+      return {Error::invalid_argument, "pages of height " + std::to_string(h.page_height) + " make " +
+                                           std::to_string(page_roots.size()) + " pages, above the " +
+                                           std::to_string(DecodeLimits{}.max_pages) +
+                                           " a default reader opens; choose a larger page height"};
     // Version 2 stores the top records as one zlib stream (format-spec §6.1).
     if (h.version >= 2) {
       std::vector<uint8_t> z = zlib_deflate(top.bytes(), 9);
@@ -1216,13 +1235,16 @@ Result<EncodeResult> encode_unguarded(const Volume& v, const EncodeOptions& give
   // An importance function of 1 over the data's range asks for no pruning: the file is
   // encoded unweighted (FileInfo::importance_weighted says so), with unpruned pages, which
   // weighting turns off (a constant-1 function made files up to 14.6x larger).
-  EncodeOptions unweighted;
+  EncodeOptions adjusted;
   const bool drop = given.importance && weighs_nothing(*given.importance, v);
-  if (drop) {
-    unweighted = given;
-    unweighted.importance.reset();
+  // An error of -0 is 0: the header and the report say 0, not -0.
+  const bool negative_zero = given.error == 0 && std::signbit(given.error);
+  if (drop || negative_zero) {
+    adjusted = given;
+    if (drop) adjusted.importance.reset();
+    adjusted.error = given.error == 0 ? 0.0 : given.error;
   }
-  const EncodeOptions& opt = drop ? unweighted : given;
+  const EncodeOptions& opt = drop || negative_zero ? adjusted : given;
   double reported = 0;
   const ProgressShare whole{&opt.progress, &reported, 0, 1};
   int runs = 0;

@@ -212,17 +212,39 @@ Result<std::string> internal::write_temp_file(const std::string& path, std::span
   return write_temp_file(path, std::span<const std::span<const uint8_t>>(parts));
 }
 
-Result<std::string> internal::write_temp_file(const std::string& path,
+namespace {
+// The file an output path names. A symbolic link is followed to the file it points to (through
+// links in turn, dangling or not), which the rename then replaces, keeping the link: renaming
+// over the link itself put the output in its place, so a link to /proc/self/fd/1, /dev/stdout
+// among them (run as root), became a regular file while the data never reached the stream.
+std::string output_target(const std::string& path) {
+  namespace fs = std::filesystem;
+  fs::path p(path);
+  for (int depth = 0; depth < 40; ++depth) {
+    struct stat lst{};
+    if (::lstat(p.c_str(), &lst) != 0 || !S_ISLNK(lst.st_mode)) break;
+    std::error_code ec;
+    const fs::path to = fs::read_symlink(p, ec);
+    if (ec) break;
+    p = to.is_absolute() ? to : p.parent_path() / to;
+  }
+  return p.string();
+}
+}  // namespace
+
+Result<std::string> internal::write_temp_file(const std::string& given,
                                               std::span<const std::span<const uint8_t>> parts) {
   namespace fs = std::filesystem;
-  if (path.empty()) return Status{Error::invalid_argument, "empty output path"};
-  // Refuse to rename over a device, FIFO or directory (e.g. /dev/full as root).
+  if (given.empty()) return Status{Error::invalid_argument, "empty output path"};
+  // Refuse to rename over a device, FIFO or directory (e.g. /dev/full as root, or a link to a
+  // pipe's or terminal's /proc/self/fd entry).
   struct stat st{};
-  const bool replaces = ::stat(path.c_str(), &st) == 0;
+  const bool replaces = ::stat(given.c_str(), &st) == 0;
   if (replaces && !S_ISREG(st.st_mode))
-    return Status{Error::io_write, "cannot write " + path + (S_ISDIR(st.st_mode) ? ": is a directory" : ": not a regular file")};
-
-  const fs::path target(path);
+    return Status{Error::io_write, "cannot write " + given + (S_ISDIR(st.st_mode) ? ": is a directory" : ": not a regular file")};
+  // Messages name the path as given; the temporary goes beside the file a link points to.
+  const std::string& path = given;
+  const fs::path target(output_target(given));
   fs::path dir = target.parent_path();
   if (dir.empty()) dir = ".";
   static std::atomic<unsigned> counter{0};
@@ -279,7 +301,7 @@ Result<std::string> internal::write_temp_file(const std::string& path,
 namespace {
 // Best effort: make a rename durable.
 void sync_dir_of(const std::string& path) {
-  std::filesystem::path dir = std::filesystem::path(path).parent_path();
+  std::filesystem::path dir = std::filesystem::path(output_target(path)).parent_path();
   if (dir.empty()) dir = ".";
   const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (dfd >= 0) {
@@ -288,7 +310,7 @@ void sync_dir_of(const std::string& path) {
   }
 }
 Status rename_temp(const std::string& tmp, const std::string& path) {
-  if (::rename(tmp.c_str(), path.c_str()) != 0) {
+  if (::rename(tmp.c_str(), output_target(path).c_str()) != 0) {
     const int err = errno;
     internal::discard_temp_file(tmp);
     return write_error(err, "cannot rename a temporary file to", path);
@@ -421,24 +443,33 @@ Result<std::vector<uint8_t>> read_file(const std::string& path, uint64_t max_byt
 
 Result<Volume> read_raw(const std::string& path, SampleType type, std::span<const uint64_t> dims,
                         Endian endian, const VolumeLimits& limits) {
-  // Create first: the limits are checked before anything is read or allocated.
-  auto vol = Volume::create(type, dims, limits);
-  if (!vol) return vol.status();
-  Volume& v = vol.value();
   uint64_t size = 0;
   auto opened = internal::open_regular_nowait(path, &size);
   if (!opened) return opened.status();
   const int fd = opened.value();
-  if (size != v.byte_size()) {
+  // The dims against the limits (and overflow), then against the file's size, both before the
+  // volume is allocated: dims of 65536 x 65536 x 4 f64 for a 1000-byte file said "cannot
+  // allocate 137438953472 bytes". A raw file has no header: the dims and type are the
+  // caller's, and a file of any other size says they are wrong, whichever way (it was
+  // short_data when the file was smaller).
+  auto need = internal::volume_byte_size(type, dims, limits);
+  if (!need) {
     ::close(fd);
-    const std::string msg = path + " holds " + std::to_string(size) + " bytes but " +
-                            std::to_string(v.sample_count()) + " " + sample_type_name(type) +
-                            " samples need " + std::to_string(v.byte_size()) +
-                            " (check the dimensions and sample type)";
-    // A raw file has no header: the dims and type are the caller's, and a file of any other
-    // size says they are wrong, whichever way (it was short_data when the file was smaller).
-    return {Error::invalid_argument, msg};
+    return need.status();
   }
+  if (size != need.value()) {
+    ::close(fd);
+    return {Error::invalid_argument, path + " holds " + std::to_string(size) + " bytes but " +
+                                         std::to_string(need.value() / sample_size(type)) + " " +
+                                         sample_type_name(type) + " samples need " + std::to_string(need.value()) +
+                                         " (check the dimensions and sample type)"};
+  }
+  auto vol = Volume::create(type, dims, limits);
+  if (!vol) {
+    ::close(fd);
+    return vol.status();
+  }
+  Volume& v = vol.value();
   std::size_t done = 0;
   while (done < v.byte_size()) {
     const std::size_t n = std::min<std::size_t>(v.byte_size() - done, std::size_t{1} << 30);

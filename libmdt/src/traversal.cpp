@@ -164,7 +164,7 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
       draw_box(v, d.lo, d.hi);
       d.height = v.height;
       d.depth = v.depth;
-      d.error = static_cast<float>(v.error);
+      d.error = v.error;
       d.importance = v.importance;
       if (v.sample_level && v.page) {
         const PageState& ps = *v.page;
@@ -181,7 +181,7 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
             }
             off += (c - ps.grid_range.lo[j]) * gs[j];
           }
-          return static_cast<float>(ps.grid.get(off));
+          return ps.grid.get(off);
         };
         if (!cell) {
           d.constant = true;
@@ -191,7 +191,7 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
         }
       } else if (m.h.model == Model::voxel_mean) {
         d.constant = true;
-        d.corner.fill(static_cast<float>(v.coef[0]));
+        d.corner.fill(v.coef[0]);
       } else {
         const NodeBox& b = v.box;
         for (unsigned c = 0; c < 8; ++c) {
@@ -208,7 +208,7 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
               if (s.axis_present[a] && s.axes[a] == j && (c >> a) & 1u) pos = b.hi[j];
             x[j] = pos - centre;
           }
-          d.corner[c] = static_cast<float>(eval_klinear(v.coef, s.k, x));
+          d.corner[c] = eval_klinear(v.coef, s.k, x);
         }
       }
       draw(d);

@@ -88,9 +88,14 @@ inline double lq_of(const Setup& s, const double* r, int n) noexcept {
   double m = 0;
   for (int i = 0; i < n; ++i) m = std::max(m, std::fabs(r[i]));
   if (s.q_inf || m == 0) return m;
+  // Where the largest is subnormal (f64 data near 1e-310) its reciprocal overflows, and 0 * inf
+  // made the error NaN: divide by it there.
   const double inv = 1.0 / m;
   double sum = 0;
-  for (int i = 0; i < n; ++i) sum += pow_q(s, std::fabs(r[i]) * inv);
+  if (std::isfinite(inv))
+    for (int i = 0; i < n; ++i) sum += pow_q(s, std::fabs(r[i]) * inv);
+  else
+    for (int i = 0; i < n; ++i) sum += pow_q(s, std::fabs(r[i]) / m);
   return m * std::pow(sum / n, 1.0 / s.q);
 }
 
@@ -985,6 +990,16 @@ inline double row_powsum(const Setup& s, const T* r, uint32_t n, double P, doubl
   return sum;
 }
 
+// The same divided by m, for an m whose reciprocal is not finite (subnormal).
+template <class T>
+inline double row_powsum_div(const Setup& s, const T* r, uint32_t n, double P, double Q, double x0,
+                             double m) noexcept {
+  double sum = 0;
+  for (uint32_t i = 0; i < n; ++i)
+    sum += pow_q(s, std::fabs(static_cast<double>(r[i]) - (P + Q * (x0 + static_cast<double>(i)))) / m);
+  return sum;
+}
+
 // Lq nodal errors of every node not already set by the builder: (mean over the node's
 // samples of |g - f|^q)^(1/q), q = inf: max |g - f| (§4.3). Scaled by the maximum so
 // |g - f|^q cannot overflow. Preorder, so a node's samples are still in cache for its
@@ -1118,7 +1133,10 @@ class LqPass {
     if (s_.q_inf || maxabs == 0) return maxabs;
     const double inv = 1.0 / maxabs;
     double sum = 0;
-    rows(a, lo, hi, x0, [&](const T* row, double P, double Q) { sum += row_powsum<T>(s_, row, n0, P, Q, xs, inv); });
+    if (std::isfinite(inv))
+      rows(a, lo, hi, x0, [&](const T* row, double P, double Q) { sum += row_powsum<T>(s_, row, n0, P, Q, xs, inv); });
+    else
+      rows(a, lo, hi, x0, [&](const T* row, double P, double Q) { sum += row_powsum_div<T>(s_, row, n0, P, Q, xs, maxabs); });
     return maxabs * std::pow(sum / static_cast<double>(count), 1.0 / s_.q);
   }
 
@@ -1304,8 +1322,8 @@ Status run_typed(BonTree& t, const Volume& v, const TreeOptions& opt, const Setu
     lq_bad = lq_bad || !ok;
   }
   if (lq_bad)
-    return {Error::unsupported, "an Lq nodal error is not finite or exceeds the float range of the stored "
-                                "error (sample magnitudes near 1e38, or k-linear models of samples near "
+    return {Error::unsupported, "a nodal error is not finite or exceeds the float32 range it is stored in "
+                                "(samples spanning more than about 3.4e38, or k-linear models of samples near "
                                 "double's least, 1e-300); rescale the volume"};
   if (opt.importance && !opt.importance->empty()) {
     const ImportanceFunction& f = *opt.importance;

@@ -277,7 +277,7 @@ mdt::Status render_file(Renderer& renderer, mdt::Reader& reader, const RenderOpt
           for (int m = 0; m < 3; ++m) w *= (k >> m) & 1 ? u[m] : 1 - u[m];
           acc += w * n.corner[static_cast<std::size_t>(k)];
         }
-        d.corner[static_cast<std::size_t>(corner)] = static_cast<float>(acc);
+        d.corner[static_cast<std::size_t>(corner)] = acc;
       }
     }
     renderer.draw(d);

@@ -38,10 +38,10 @@ mdt::Status for_each_grid_box(const mdt::Volume& v, mdt::Model model, const Vec3
         if (cell) {
           for (int c = 0; c < 8; ++c) {
             const int64_t idx = base + (c & 1) + ((c >> 1) & 1) * nx + ((c >> 2) & 1) * nxy;
-            node.corner[static_cast<std::size_t>(c)] = static_cast<float>(v.get(static_cast<uint64_t>(idx)));
+            node.corner[static_cast<std::size_t>(c)] = v.get(static_cast<uint64_t>(idx));
           }
         } else {
-          node.corner.fill(static_cast<float>(v.get(static_cast<uint64_t>(base))));
+          node.corner.fill(v.get(static_cast<uint64_t>(base)));
         }
         draw(node);
       }

@@ -164,12 +164,12 @@ mdt::Result<GLuint> link(const char* vs_src, const char* fs_src, bool silhouette
 }
 
 // Trilinear interpolation of the 8 corner values at box-normalised u (corner bit m = axis m hi).
-double trilinear(const std::array<float, 8>& c, const Vec3& u) noexcept {
+double trilinear(const std::array<double, 8>& c, const Vec3& u) noexcept {
   const double x = u[0], y = u[1], z = u[2];
-  const double c00 = c[0] + (c[1] - static_cast<double>(c[0])) * x;
-  const double c10 = c[2] + (c[3] - static_cast<double>(c[2])) * x;
-  const double c01 = c[4] + (c[5] - static_cast<double>(c[4])) * x;
-  const double c11 = c[6] + (c[7] - static_cast<double>(c[6])) * x;
+  const double c00 = c[0] + (c[1] - c[0]) * x;
+  const double c10 = c[2] + (c[3] - c[2]) * x;
+  const double c01 = c[4] + (c[5] - c[4]) * x;
+  const double c11 = c[6] + (c[7] - c[6]) * x;
   const double c0 = c00 + (c10 - c00) * y;
   const double c1 = c01 + (c11 - c01) * y;
   return c0 + (c1 - c0) * z;
@@ -345,7 +345,7 @@ void Renderer::draw(const mdt::DrawNode& node) {
   bool constant = node.constant;
   if (!constant) {
     constant = std::all_of(node.corner.begin() + 1, node.corner.end(),
-                           [&](float v) { return v == node.corner[0]; });
+                           [&](double v) { return v == node.corner[0]; });
   }
   std::array<TfSample, 10> vs;
   if (constant) {

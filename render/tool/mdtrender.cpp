@@ -18,6 +18,7 @@
 #include <cstring>
 #include <filesystem>
 #include <iostream>
+#include <limits>
 #include <new>
 #include <optional>
 #include <string>
@@ -405,6 +406,19 @@ int run_render(int argc, char** argv) {
     // what the frame needs, counted as mdtcodec decompress counts it.
     const uint64_t open_bytes = s->reader.stats().bytes_read;
     s->opt.traversal.error = error;
+    // Node records hold their models in float32 (format-spec §4): a depth-limited view of f64
+    // data below its normal range draws coarse nodes with fewer digits, or as 0.
+    {
+      const mdt::FileInfo& info = s->reader.info();
+      const double magnitude = std::max(std::fabs(info.min), std::fabs(info.max));
+      if ((c.max_depth >= 0 || budget > 0) && !c.quiet && info.type == mdt::SampleType::f64 && magnitude > 0 &&
+          magnitude < static_cast<double>(std::numeric_limits<float>::min()))
+        std::fprintf(stderr,
+                     "mdtrender: note: the samples (largest magnitude %.6g) are below float32's normal range, in "
+                     "which node records store their models: this depth-limited view draws coarse nodes with fewer "
+                     "digits, or as 0 below 1.4e-45; rescale the volume to keep them\n",
+                     magnitude);
+    }
     auto renderer = Renderer::create();
     if (!renderer) return fail(renderer.status().to_string());
     renderer->set_opacity_mode(c.opacity == "per-vertex" ? OpacityMode::per_vertex : OpacityMode::per_fragment);

@@ -986,3 +986,29 @@ TEST(CliCodec, OutputsThatCannotHoldTheFrameSaySo) {
   EXPECT_EQ(i["dims"], json::parse("[6, 5, 1, 4]")) << i.dump();
   EXPECT_FALSE(i["space"].is_null()) << i.dump();
 }
+
+// f64 data below float32's normal range: the node records' float32 models lose it, which a
+// depth-limited view shows, so compress says so (in --json's notes too); data of 1e-30 does not
+// need the note.
+TEST(CliCodec, DoublesBelowTheFloatRangeGetANote) {
+  const auto dir = mdt_test::temp_dir();
+  for (const auto& [name, scale] : {std::pair<std::string, double>{"tiny", 1e-300}, {"small", 1e-30}}) {
+    std::string data(4 * 4 * 4 * 8, '\0');
+    for (std::size_t i = 0; i < 64; ++i) {
+      const double x = scale * (1.0 + static_cast<double>(i % 7));
+      std::memcpy(&data[i * 8], &x, 8);
+    }
+    std::ofstream(dir + "/" + name + ".nrrd", std::ios::binary)
+        << "NRRD0004\ntype: double\ndimension: 3\nsizes: 4 4 4\nendian: little\nencoding: raw\n\n" << data;
+    const auto r = run(dir, {"compress", dir + "/" + name + ".nrrd", dir + "/" + name + ".mdt", "--json"});
+    ASSERT_EQ(r.status, 0) << r.err;
+    const json j = parse_json(r);
+    if (name == "tiny") {
+      ASSERT_EQ(j["notes"].size(), 1u) << j.dump();
+      EXPECT_NE(j["notes"][0].get<std::string>().find("below float32's normal range"), std::string::npos) << j.dump();
+      EXPECT_NE(r.err.find("note: "), std::string::npos) << r.err;
+    } else {
+      EXPECT_TRUE(j["notes"].empty()) << j.dump();
+    }
+  }
+}

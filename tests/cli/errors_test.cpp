@@ -251,6 +251,18 @@ TEST(CliErrors, TinyFileDeclaringAHugeVolumeIsShortDataBeforeAllocating) {
     EXPECT_NE(err.find("short_data"), std::string::npos) << in << ": " << err;
     EXPECT_NE(err.find("8589934592"), std::string::npos) << in << ": " << err;  // the bytes expected
   }
+  // A raw file has no header: dims that do not fit its size are named before the volume is
+  // allocated (they said "limit_exceeded: cannot allocate 8589934592 bytes").
+  const std::string tag = dir + "/.r";
+  const std::string cmd = "ulimit -v 1000000 && exec '" + mdt_cli::mdtcodec() + "' info '" + dir +
+                          "/d.raw' --dims 2048,2048,1024 --type u16 </dev/null >'" + tag + ".out' 2>'" + tag + ".err'";
+  const int rc = std::system(cmd.c_str());
+  std::ifstream fe(tag + ".err");
+  const std::string err((std::istreambuf_iterator<char>(fe)), {});
+  ASSERT_TRUE(rc != -1 && WIFEXITED(rc));
+  EXPECT_NE(WEXITSTATUS(rc), 0) << err;
+  EXPECT_EQ(std::count(err.begin(), err.end(), '\n'), 1) << err;
+  EXPECT_NE(err.find("holds 120 bytes but 4294967296 u16 samples need 8589934592"), std::string::npos) << err;
 }
 
 // Data on stdout that cannot be written (stdout on /dev/full, a disk that is full) fails the

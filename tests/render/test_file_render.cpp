@@ -424,6 +424,33 @@ TEST_F(FileRenderTest, CellModelSliceDrawsItsPlaneUpToTheLast) {
   }
 }
 
+// f64 data of any magnitude draws as the same data scaled to 1 would: node values reach the
+// transfer function in double (DrawNode::corner). They were float, so data near 1e-300
+// became 0 and drew black. Scaling by a power of two is exact, and the default transfer
+// function follows the file's range, so the images agree pixel for pixel.
+TEST_F(FileRenderTest, TinyDoublesDrawAsTheirScaledData) {
+  mdt::SynthOptions so;
+  so.dims = {20, 18, 16};
+  so.type = mdt::SampleType::f64;
+  const auto v = mdt::synthesize(mdt::SynthKind::marschner_lobb, so).value();
+  auto tiny = mdt::Volume::create(v.type(), v.dims()).value();
+  for (uint64_t i = 0; i < v.sample_count(); ++i) tiny.set(i, v.get(i) * 0x1p-900);
+  for (mdt::Model model : {mdt::Model::voxel_mean, mdt::Model::cell_linear}) {
+    auto a = encode(v, mdt::EncodeOptions::lossless(model));
+    auto b = encode(tiny, mdt::EncodeOptions::lossless(model));
+    ASSERT_TRUE(a && b);
+    const auto opt = options(96, 30, 20);
+    const auto ra = render(a->reader, opt), rb = render(b->reader, opt);
+    const auto d = diff8(ra.image, rb.image);
+    EXPECT_GT(d.pixels, 1000u) << mdt::model_name(model);
+    EXPECT_EQ(d.max, 0) << mdt::model_name(model);
+    const auto na = nodes_of(a->reader, opt), nb = nodes_of(b->reader, opt);
+    ASSERT_EQ(na.size(), nb.size());
+    for (std::size_t i = 0; i < na.size(); ++i)
+      for (int c = 0; c < 8; ++c) ASSERT_EQ(nb[i].corner[c], na[i].corner[c] * 0x1p-900) << i << " " << c;
+  }
+}
+
 // Any positive spacing is legal in a file, but OpenGL draws in float32: a world extent
 // outside [1e-30, 1e30] is refused with a message naming the axis (spacings of 1e-40 drew a
 // black image, 5e-324 failed on a view direction of infinities); within it, the same image as

@@ -55,6 +55,23 @@ mdt::Result<mdt::TraversalStats> traverse(mdt::Reader& r, const mdt::TraversalOp
   return mdt::traverse(r, o, [](const mdt::DrawNode&) {});
 }
 
+// A Result made from an ok Status holds no value: it is an error that says so. It was neither
+// (is_ok() false, code() Error::ok, status() ok), so a caller's `if (!r) return r.status();`
+// passed an ok Status on for a value that was never there.
+TEST(ApiResult, MadeFromAnOkStatusIsAnError) {
+  const mdt::Result<int> r = mdt::Status::ok();
+  EXPECT_FALSE(r.is_ok());
+  EXPECT_EQ(r.code(), Error::invalid_argument);
+  EXPECT_FALSE(r.status().is_ok());
+  EXPECT_NE(r.status().message().find("ok Status"), std::string::npos) << r.status().to_string();
+  const mdt::Result<int> e = mdt::Status(Error::truncated, "short");
+  EXPECT_EQ(e.code(), Error::truncated);
+  EXPECT_EQ(e.status().message(), "short");
+  const mdt::Result<int> v = 7;
+  ASSERT_TRUE(v.is_ok());
+  EXPECT_EQ(*v, 7);
+}
+
 TEST(ApiRegion, LoAndHiOfDifferentLengthsAreRefusedEverywhere) {
   const Volume v = blobs({12, 10, 8});
   const auto bytes = encoded({12, 10, 8});

@@ -858,7 +858,7 @@ TEST(Codec, TinyDoubleSamplesKeepTheirBounds) {
     auto e = mdt::encode(v, o);
     ASSERT_FALSE(e.is_ok()) << "scale " << scale;
     EXPECT_EQ(e.status().code(), mdt::Error::unsupported);
-    EXPECT_NE(e.status().message().find("underflows"), std::string::npos) << e.status().message();
+    EXPECT_NE(e.status().message().find("is below 1.42e-146, the least the L2 norm takes"), std::string::npos) << e.status().message();
     // L-infinity has no powers to underflow, and the other Lq norms are scaled by the
     // largest residual: q = 3 holds its bound on the same volume.
     const double sigma = mdt::compute_stats(v).stddev;
@@ -951,7 +951,7 @@ TEST(Codec, PageCacheBudgetBoundsTheCacheAndDrawsTheSame) {
   eo.record_height = 2;
   auto e = mdt::encode(v, eo);
   ASSERT_TRUE(e.is_ok());
-  using Drawn = std::vector<std::tuple<std::array<double, 3>, std::array<double, 3>, std::array<float, 8>>>;
+  using Drawn = std::vector<std::tuple<std::array<double, 3>, std::array<double, 3>, std::array<double, 8>>>;
   auto frame = [](mdt::Reader& r, uint64_t budget, unsigned threads, Drawn& drawn) {
     mdt::TraversalOptions to;
     to.keep_page_cache = true;
@@ -1245,6 +1245,71 @@ TEST(Codec, HugeDoubleSamplesAreRefusedWithTheirMagnitude) {
   auto e = mdt::encode(ok, mdt::EncodeOptions::lossless());
   ASSERT_TRUE(e.is_ok()) << e.status().to_string();
   EXPECT_EQ(compare(ok, decode_all(e->bytes)).max, 0.0L);
+}
+
+// A finite norm other than 2 bounds the Lq error (format-spec §9): brute force over the decoded
+// volume in long double, for q = 1, 1.5 and 3 and each model. Every such q had been pruned
+// by the L-infinity test, so --norm 1 wrote the --norm inf file; a looser norm now prunes more.
+TEST(Codec, LqBoundsHoldAndPruneMoreThanLinf) {
+  mdt::SynthOptions so;
+  so.dims = {24, 20, 18};
+  Volume v = mdt::synthesize(mdt::SynthKind::blobs, so).value();
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> noise(-0.02f, 0.02f);
+  for (uint64_t i = 0; i < v.sample_count(); ++i) v.set(i, v.get(i) + noise(rng));
+  const double sigma = mdt::compute_stats(v).stddev;
+  for (Model m : {Model::voxel_mean, Model::voxel_linear, Model::cell_linear}) {
+    mdt::EncodeOptions linf = mdt::EncodeOptions::max_error(0.3, m);
+    linf.codec = mdt::CodecChoice::plain;
+    auto ei = mdt::encode(v, linf);
+    ASSERT_TRUE(ei.is_ok()) << ei.status().to_string();
+    for (double q : {1.0, 1.5, 3.0}) {
+      mdt::EncodeOptions o = linf;
+      o.norm_q = q;
+      auto e = mdt::encode(v, o);
+      ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+      const Volume d = decode_all(e->bytes);
+      long double sum = 0;
+      for (uint64_t i = 0; i < v.sample_count(); ++i)
+        sum += std::pow(std::fabs(static_cast<long double>(d.get(i)) - static_cast<long double>(v.get(i))),
+                        static_cast<long double>(q));
+      const long double lq = std::pow(sum / static_cast<long double>(v.sample_count()), 1.0L / q);
+      EXPECT_LE(lq, static_cast<long double>(0.3 * sigma) * (1 + 1e-12L)) << model_name(m) << " q=" << q;
+      EXPECT_GT(lq, 0.0L) << model_name(m) << " q=" << q;
+      EXPECT_LT(e->bytes.size(), ei->bytes.size()) << model_name(m) << " q=" << q;
+    }
+  }
+  // Residuals below double's normal range (f64 near 1e-300): the Lq errors are divided by
+  // their largest residual, whose reciprocal overflows there; 0 * inf made them NaN and every
+  // encode at q = 1 failed, lossless too.
+  Volume tiny = Volume::create(SampleType::f64, std::vector<uint64_t>{6, 8, 6}).value();
+  for (uint64_t i = 0; i < tiny.sample_count(); ++i) tiny.set(i, static_cast<double>(i % 5) * 0x1p-1030);
+  mdt::EncodeOptions o = mdt::EncodeOptions::lossless();
+  o.norm_q = 1;
+  auto e = mdt::encode(tiny, o);
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  EXPECT_EQ(compare(tiny, decode_all(e->bytes)).max, 0.0L);
+}
+
+// The encode report's errors of f64 data near the bottom of double's range: their squares
+// underflow (1e-301^2), so the report sums such errors in long double. It said rmse 0 for
+// data near 1e-300 that a brute-force comparison puts at 7e-303.
+TEST(Codec, ReportedErrorsOfTinyAndLargeDoubles) {
+  for (double scale : {0x1p-1000, 0x1p-900, 0x1p-600, 1.0, 0x1p+100}) {
+    Volume v = Volume::create(SampleType::f64, std::vector<uint64_t>{20, 18, 16}).value();
+    uint64_t s = 7;
+    for (uint64_t i = 0; i < v.sample_count(); ++i) {
+      s = s * 6364136223846793005ull + 1442695040888963407ull;
+      v.as<double>()[i] = scale * (1.0 + static_cast<double>(s >> 11) * 0x1p-53);
+    }
+    auto e = mdt::encode(v, mdt::EncodeOptions::max_error(0.2));
+    ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+    const Err err = compare(v, decode_all(e->bytes));
+    ASSERT_GT(err.rms, 0.0L) << scale;
+    EXPECT_NEAR(e->report.rmse / static_cast<double>(err.rms), 1.0, 1e-9) << scale;
+    EXPECT_EQ(e->report.max_abs_error, static_cast<double>(err.max)) << scale;
+    EXPECT_LE(e->report.max_abs_error, e->report.eps) << scale;
+  }
 }
 
 // Samples spanning more than FLT_MAX (+-FLT_MAX side by side): a linear model's slope leaves

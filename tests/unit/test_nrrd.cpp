@@ -1027,6 +1027,38 @@ TEST(AtomicWrite, MissingDirectoryAndNonRegularTargets) {
   EXPECT_TRUE(fs::is_character_file("/dev/null"));
 }
 
+// An output that is a symbolic link replaces the file it points to and stays a link (through a
+// chain of links, and a dangling one creates its target). The rename replaced the link itself,
+// so a link to /proc/self/fd/1 (such as /dev/stdout) became a regular file holding the output
+// while the data never reached the stream; a link to a pipe's fd is now refused.
+TEST(AtomicWrite, SymbolicLinksKeepTheirPlaceAndTheirTarget) {
+  const std::string dir = mdt_test::temp_dir();
+  const std::vector<uint8_t> a = {1, 2, 3}, b = {4, 5};
+  ASSERT_TRUE(mdt::write_file_atomic(dir + "/real.bin", a).is_ok());
+  fs::create_directories(dir + "/sub");
+  fs::create_symlink("../real.bin", dir + "/sub/link1");
+  fs::create_symlink(dir + "/sub/link1", dir + "/link2");
+  ASSERT_TRUE(mdt::write_file_atomic(dir + "/link2", b).is_ok());
+  EXPECT_TRUE(fs::is_symlink(dir + "/link2"));
+  EXPECT_TRUE(fs::is_symlink(dir + "/sub/link1"));
+  EXPECT_EQ(slurp(dir + "/real.bin"), b);
+  fs::create_symlink("made.bin", dir + "/dangling");
+  ASSERT_TRUE(mdt::write_file_atomic(dir + "/dangling", a).is_ok());
+  EXPECT_TRUE(fs::is_symlink(dir + "/dangling"));
+  EXPECT_EQ(slurp(dir + "/made.bin"), a);
+  EXPECT_TRUE(no_temp_files(dir));
+  EXPECT_TRUE(no_temp_files(dir + "/sub"));
+  int fds[2];
+  ASSERT_EQ(::pipe(fds), 0);
+  fs::create_symlink("/proc/self/fd/" + std::to_string(fds[1]), dir + "/to_pipe");
+  const mdt::Status st = mdt::write_file_atomic(dir + "/to_pipe", a);
+  EXPECT_EQ(st.code(), Error::io_write);
+  EXPECT_NE(st.message().find("not a regular file"), std::string::npos) << st.message();
+  EXPECT_TRUE(fs::is_symlink(dir + "/to_pipe"));
+  ::close(fds[0]);
+  ::close(fds[1]);
+}
+
 // Runs `body` in a child with a private mount namespace and a tmpfs at `mnt`; returns the
 // child's exit code, or -1 if the mount could not be made (not root, no namespaces).
 template <class F>

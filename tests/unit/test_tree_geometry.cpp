@@ -223,6 +223,14 @@ TEST(TreeGeometry, EdgeShapesAndErrors) {
   auto g = BonGeometry::create(std::vector<uint64_t>{11, 4}, Convention::voxel, 6);
   ASSERT_TRUE(g.is_ok());
   EXPECT_EQ(g->root_height(), 6);
+  // Lattice offsets that need a root above height 32 (2^31 units and an offset of 2^32 - 1:
+  // height 33) are refused; they made a geometry no file can hold.
+  const std::vector<uint64_t> widest{uint64_t{1} << 31};
+  const std::vector<uint32_t> far{0xFFFFFFFFu}, near{uint32_t{1} << 30};
+  EXPECT_EQ(BonGeometry::create(widest, Convention::voxel, 0, far).code(), mdt::Error::invalid_argument);
+  auto tall = BonGeometry::create(widest, Convention::voxel, 0, near);
+  ASSERT_TRUE(tall.is_ok()) << tall.status().to_string();
+  EXPECT_EQ(tall->root_height(), 32);
   TreeOptions bad;
   bad.norm_q = 0.5;
   EXPECT_EQ(BonTree::build(ramp_volume({4, 4}), bad).code(), mdt::Error::invalid_argument);

@@ -108,9 +108,9 @@ struct EncodeOptions {
   // the absolute bound is eps = error * sigma. 0 = lossless (bit-exact decode), unless
   // `importance` weights the errors: nodes of importance 0 are then leaves at any threshold.
   double error = 0.0;
-  // Norm of the bound: 2 (RMSE per leaf, hence global RMSE <= eps) or infinity (every
-  // decoded sample within eps). Other q >= 1 prune by the Lq nodal error but guarantee only
-  // the L-infinity-free criterion of the paper (reported, not promised).
+  // Norm of the bound, q >= 1: infinity (every decoded sample within eps), or a finite q: the
+  // Lq error, (mean of |decoded - input|^q)^(1/q), over every leaf's owned samples is at most
+  // eps, hence over the volume too (2: RMSE). Retained samples are coded within eps each.
   double norm_q = std::numeric_limits<double>::infinity();
   // Weight nodal errors by node importance. A function of 1 over the data's whole range
   // weighs nothing: the file is encoded unweighted (FileInfo::importance_weighted false).
@@ -225,7 +225,9 @@ struct EncodeResult {
 // range Max - Min is within the float range (a mean lies within [Min, Max], its error within
 // Max - Min): data within +-1.7e38 always.
 Result<EncodeResult> encode(const Volume& v, const EncodeOptions& opt);
-// Encodes and writes `path` atomically.
+// Encodes and writes `path` atomically (a temporary file beside it, renamed over it): a failed
+// write leaves whatever `path` held before. Errors: those of encode, then io_open (the
+// directory cannot be written), io_write, no_space (the device is full).
 Result<EncodeReport> encode_to_file(const Volume& v, const EncodeOptions& opt, const std::string& path);
 
 // Decode limits (checked before any allocation). Defaults suit volumes up to 16 Gi samples,
@@ -349,7 +351,10 @@ class Reader {
   bool is_open() const noexcept { return impl_ != nullptr; }
 
   // Opens a file read-only (pread). Reads and verifies the header, section table, top node
-  // records and page index; pages are read only when needed.
+  // records and page index; pages are read only when needed. Errors: io_open, io_read;
+  // truncated, bad_magic, unsupported_version, reserved_bits, checksum_mismatch, bad_link,
+  // size_overflow, corrupt_data for a damaged or foreign file (format-spec §1 defines them);
+  // unsupported (a required section this library does not know); limit_exceeded (limits).
   static Result<Reader> open(const std::string& path, const DecodeLimits& limits = {});
   // Same over caller-owned memory, which must outlive the Reader.
   static Result<Reader> open_memory(std::span<const uint8_t> bytes, const DecodeLimits& limits = {});
@@ -367,6 +372,8 @@ class Reader {
   // page_cache_bytes): their samples, rebuilt trees and records. 0 without a file.
   uint64_t cached_bytes() const;
 
+  // The library's own access (traversal.cpp); Impl is declared only in its sources, so this is
+  // not an interface for callers.
   struct Impl;
   Impl* impl() noexcept { return impl_; }
 
@@ -382,7 +389,8 @@ class Reader {
 // Full verification shared by `mdtcodec check` and the fuzzers: header, every checksum,
 // every link, every page decoded, declared counts re-checked, and no byte outside the header,
 // the section table and the sections (corrupt_data: bytes appended to a file, say, which a
-// reader ignores). ok() or the first problem.
+// reader ignores). ok() or the first problem, with the error codes of Reader::open and
+// Reader::decode.
 Status check_file(const std::string& path, const DecodeLimits& limits = {});
 Status check_memory(std::span<const uint8_t> bytes, const DecodeLimits& limits = {});
 

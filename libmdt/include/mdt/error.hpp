@@ -65,7 +65,11 @@ template <class T>
 class [[nodiscard]] Result {
  public:
   Result(T value) : v_(std::move(value)) {}                    // NOLINT(implicit)
-  Result(Status status) : v_(std::move(status)) {}             // NOLINT(implicit)
+  // An ok Status carries no value: the Result it makes is an error (invalid_argument) that
+  // says so, never one that is neither a value nor an error.
+  Result(Status status)                                          // NOLINT(implicit)
+      : v_(status.is_ok() ? Status(Error::invalid_argument, "a Result was made from an ok Status, which holds no value")
+                          : std::move(status)) {}
   Result(Error code, std::string message) : v_(Status(code, std::move(message))) {}
 
   bool is_ok() const noexcept { return std::holds_alternative<T>(v_); }

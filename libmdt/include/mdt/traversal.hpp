@@ -19,14 +19,14 @@ namespace mdt {
 // cell model: the box spans sample positions (cell between samples p and p+1 is [p, p+1]).
 struct DrawNode {
   std::array<double, 3> lo{}, hi{};
-  // Model values at the 8 box corners, corner c = (bit0: x hi, bit1: y hi, bit2: z hi).
-  // float, for drawing: i32/u32 samples beyond 2^24 in magnitude and f64 samples are rounded
-  // to float here (Reader::decode gives every sample exactly).
-  std::array<float, 8> corner{};
+  // Model values at the 8 box corners, corner c = (bit0: x hi, bit1: y hi, bit2: z hi), in
+  // double: every sample value exactly, and a model's value without rounding to float, so
+  // f64 data of any magnitude (1e-300 as well as 1e+300) reaches the transfer function.
+  std::array<double, 8> corner{};
   bool constant = false;  // mean model: every corner equals corner[0]
   int height = 0;         // 0 = a single voxel (mean) or cell (cell model)
   int depth = 0;
-  float error = 0;        // nodal error in data units (0 for sample-level items)
+  double error = 0;       // nodal error in data units (0 for sample-level items)
   uint8_t importance = 255;
 };
 

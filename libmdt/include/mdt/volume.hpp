@@ -182,9 +182,10 @@ class Volume {
   template <class T> const T* as() const noexcept { return reinterpret_cast<const T*>(bytes_.data()); }
 
   // Sample at linear index i as double (exact for every type but u32/i32 > 2^53: none).
+  // Precondition of get and set: i < sample_count(), unchecked (as std::vector's operator[]).
   double get(uint64_t i) const noexcept;
   // Stores v rounded to nearest (ties away from zero) and clamped to the type's range for
-  // integer types; converted for float types.
+  // integer types (NaN stores 0); converted for float types.
   void set(uint64_t i, double v) noexcept;
 
   // Linear index of a k-D coordinate (x fastest).

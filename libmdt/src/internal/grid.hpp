@@ -175,6 +175,20 @@ struct ErrorSum {
           const double a = std::fabs(d);
           m = a > m ? a : m;
         }
+        // Errors whose squares leave double's range (f64 data near 1e-300, or 1e+300 and
+        // beyond, where d itself can overflow) are summed again in long double, whose
+        // exponent reaches 2^+-16382: their squares underflowed to 0 or overflowed to inf.
+        if (m != 0 && !(m >= 0x1p-450 && m <= 0x1p+450)) {
+          long double wide = 0, wm = 0;
+          for (uint64_t i = i0; i < i1; ++i) {
+            const long double d = static_cast<long double>(decoded(i)) - static_cast<long double>(original[i]);
+            wide += d * d;
+            wm = std::max(wm, std::fabs(d));
+          }
+          sse_ += wide;
+          max_ = std::max(max_, static_cast<double>(wm));
+          continue;
+        }
         sse_ += block;
         max_ = std::max(max_, m);
       }
