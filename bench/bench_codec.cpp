@@ -442,9 +442,10 @@ void register_long_signal() {
 // format. The single-file writers built the header and the samples in one buffer, a second
 // copy of the volume (mdtcodec's .raw output made the same copy: a 512^3 u16 decode peaked at
 // 542 MB RSS, now 280 MB); they now write the two as parts, so the heap peak is the header
-// (and, for .nii.gz, the compressed bytes).
+// (and, for .nii.gz, the compressed bytes). TIFF is built in memory by libtiff, then written
+// atomically: one copy of the volume.
 void register_write() {
-  for (const char* ext : {".raw", ".nhdr", ".nrrd", ".nii", ".mha", ".mhd", ".nii.gz"}) {
+  for (const char* ext : {".raw", ".nhdr", ".nrrd", ".nii", ".mha", ".mhd", ".nii.gz", ".tif"}) {
     const std::string name = std::string("BM_Io_Write/marschner_lobb_128/") + (ext + 1);
     benchmark::RegisterBenchmark(name.c_str(), [ext](benchmark::State& st) {
       mdt::SynthOptions so;
@@ -463,6 +464,7 @@ void register_write() {
         const mdt::Status s = e == ".raw"                      ? mdt::write_raw(*v, path)
                               : e == ".nhdr" || e == ".nrrd"   ? mdt::write_nrrd(*v, path, nrrd)
                               : e == ".mha" || e == ".mhd"     ? mdt::write_metaimage(*v, path)
+                              : e == ".tif"                    ? mdt::write_tiff(*v, path, {})
                                                                : mdt::write_nifti(*v, path);
         if (!s) { st.SkipWithError(s.to_string().c_str()); return; }
       }

@@ -1232,6 +1232,14 @@ bool weighs_nothing(const ImportanceFunction& f, const Volume& v) {
 
 Result<EncodeResult> encode_unguarded(const Volume& v, const EncodeOptions& given) {
   MDT_RETURN_IF_ERROR(validate(v, given));
+  // No file is smaller than its header and a section table of the three required sections
+  // (format-spec §5, §6): a budget below that is refused at once, not after two encodes (a
+  // 512^3 volume took 2 minutes to say --max-bytes 1 was too small).
+  constexpr uint64_t kLeastFile = 256 + 3 * 32 + 4;
+  if (given.max_bytes > 0 && given.max_bytes < kLeastFile)
+    return Status(Error::invalid_argument, "byte budget " + std::to_string(given.max_bytes) + " is below " +
+                                               std::to_string(kLeastFile) +
+                                               " bytes, the least any .mdt file takes (its header and section table)");
   // An importance function of 1 over the data's range asks for no pruning: the file is
   // encoded unweighted (FileInfo::importance_weighted says so), with unpruned pages, which
   // weighting turns off (a constant-1 function made files up to 14.6x larger).

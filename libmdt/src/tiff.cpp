@@ -300,8 +300,13 @@ Status write_tiff(const Volume& v, const std::string& path, const TiffWriteOptio
     if (r.t == v.type()) tr = &r;
   Messages msg;
   Options o(msg);
+  // The file in memory: the samples, and per page its directory and strip tables (a few
+  // hundred bytes, and 16 per strip of about 8 KiB). Reserved whole, since a vector that grows
+  // past its capacity holds two copies while it moves: 4 KiB of slack for 512 directories
+  // made a 512^3 decode to .tif peak at 3x the volume.
+  const uint64_t pages_total = nz * nt, page_bytes = v.byte_size() / std::max<uint64_t>(pages_total, 1);
   MemFile mem;
-  mem.bytes.reserve(v.byte_size() + 4096);
+  mem.bytes.reserve(v.byte_size() + pages_total * (1024 + 16 * (page_bytes / 8192 + 1)) + 65536);
   // BigTIFF once the file may pass 4 GiB.
   const bool big = v.byte_size() > (uint64_t{4000} << 20);
   Tiff t(TIFFClientOpenExt(path.c_str(), big ? "w8" : "w", &mem, mem_read, mem_write, mem_seek, mem_close, mem_size,

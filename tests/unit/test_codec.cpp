@@ -2294,10 +2294,22 @@ TEST(Codec, ByteBudgetIsRespected) {
   EXPECT_GT(e->report.error, 0.0);
   EXPECT_DOUBLE_EQ(e->report.error, mdt::Reader::open_memory(e->bytes)->info().error);
   EXPECT_DOUBLE_EQ(e->report.error * e->report.sigma, e->report.eps);
-  o.max_bytes = 100;  // below the smallest possible file
+  // Below a header and section table (356 bytes): refused at once, whatever the volume.
+  o.max_bytes = 100;
+  int calls = 0;
+  o.progress = [&](double) { ++calls; };
   auto bad = mdt::encode(v, o);
   ASSERT_FALSE(bad.is_ok());
   EXPECT_EQ(bad.code(), mdt::Error::invalid_argument);
+  EXPECT_NE(bad.status().message().find("is below 356 bytes, the least any .mdt file takes"), std::string::npos)
+      << bad.status().message();
+  EXPECT_EQ(calls, 0);  // no encode ran
+  // Above it but below this volume's smallest file: found by encoding.
+  o.max_bytes = 360;
+  auto small = mdt::encode(v, o);
+  ASSERT_FALSE(small.is_ok());
+  EXPECT_NE(small.status().message().find("is below the smallest file"), std::string::npos) << small.status().message();
+  EXPECT_GT(calls, 0);
 }
 }  // namespace
 
@@ -2849,7 +2861,7 @@ TEST(Codec, ProgressRisesToOneOnTheCallingThread) {
   }
   // A budget below the smallest file fails: progress never reaches 1.
   mdt::EncodeOptions o = mdt::EncodeOptions::max_error(0.01);
-  o.max_bytes = 100;
+  o.max_bytes = 360;
   double last = 0;
   o.progress = [&](double f) { last = f; };
   EXPECT_FALSE(mdt::encode(v, o).is_ok());
