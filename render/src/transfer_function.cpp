@@ -12,13 +12,19 @@
 namespace mdtrender {
 namespace {
 
-bool parse_double(std::string_view tok, double& out) {
+// A decimal number (strtod's hexadecimal "0x10" and "inf" / "nan" are not one), and why not.
+enum class Parsed { ok, not_a_number, out_of_range };
+Parsed parse_number(std::string_view tok, double& out) {
+  if (tok.empty() || tok.find_first_of("xXpP") != std::string_view::npos) return Parsed::not_a_number;
   std::string s(tok);
   char* end = nullptr;
   errno = 0;
   out = std::strtod(s.c_str(), &end);
-  return end == s.c_str() + s.size() && !s.empty() && errno != ERANGE && std::isfinite(out);
+  if (end != s.c_str() + s.size() || (!std::isfinite(out) && errno != ERANGE)) return Parsed::not_a_number;
+  if (errno == ERANGE || !std::isfinite(out)) return Parsed::out_of_range;  // 1e-400, 1e400
+  return Parsed::ok;
 }
+bool parse_double(std::string_view tok, double& out) { return parse_number(tok, out) == Parsed::ok; }
 
 std::vector<std::string_view> split_ws(std::string_view line) {
   std::vector<std::string_view> toks;
@@ -67,6 +73,8 @@ mdt::Result<TransferFunction> TransferFunction::parse(std::string_view text) {
   int scale_line = 0;
   int lineno = 0;
   std::size_t pos = 0;
+  // A UTF-8 byte order mark (some Windows editors write one) is not part of the first line.
+  if (text.substr(0, 3) == "\xEF\xBB\xBF") pos = 3;
   while (pos <= text.size()) {
     std::size_t nl = text.find('\n', pos);
     if (nl == std::string_view::npos) nl = text.size();
@@ -94,9 +102,13 @@ mdt::Result<TransferFunction> TransferFunction::parse(std::string_view text) {
     }
     double v[5];
     for (int k = 0; k < 5; ++k) {
-      if (!parse_double(toks[static_cast<std::size_t>(k)], v[k])) {
-        return {mdt::Error::parse_error, where + "not a finite number: \"" +
-                                             std::string(toks[static_cast<std::size_t>(k)]) + "\""};
+      const std::string tok(toks[static_cast<std::size_t>(k)]);
+      switch (parse_number(tok, v[k])) {
+        case Parsed::ok: break;
+        case Parsed::not_a_number:
+          return {mdt::Error::parse_error, where + "not a finite decimal number: \"" + tok + "\""};
+        case Parsed::out_of_range:
+          return {mdt::Error::parse_error, where + "\"" + tok + "\" is outside double's range (about 2.2e-308 to 1.8e308 in magnitude, or 0)"};
       }
     }
     for (int k = 1; k <= 3; ++k) {

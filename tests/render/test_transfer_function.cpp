@@ -44,11 +44,16 @@ TEST(TransferFunction, ErrorsNameTheLine) {
   struct Case { const char* text; const char* expect; };
   const Case cases[] = {
       {"0 0 0 0 0\n1 1 1 1\n", "line 2: expected 5 numbers"},
-      {"# c\n0 0 0 0 0\n1 1 x 1 1\n", "line 3: not a finite number: \"x\""},
+      {"# c\n0 0 0 0 0\n1 1 x 1 1\n", "line 3: not a finite decimal number: \"x\""},
+      // strtod's hexadecimal floats are not read as numbers (0x10 was 16).
+      {"0x10 0 0 0 0\n", "line 1: not a finite decimal number: \"0x10\""},
+      // Beyond double's range is said as such (1e-400 was "not a finite number").
+      {"1e-400 0 0 0 0\n", "line 1: \"1e-400\" is outside double's range"},
+      {"0 0 0 0 1e400\n", "line 1: \"1e400\" is outside double's range"},
       {"0 0 0 0 0\n5 1 1 1 1\n5 1 1 1 1\n", "line 3: values must strictly increase"},
       {"0 0 1.5 0 0\n", "line 1: colour outside [0, 1]"},
       {"0 0 0 0 -1\n", "line 1: tau must be >= 0"},
-      {"0 0 0 0 nan\n", "line 1: not a finite number"},
+      {"0 0 0 0 nan\n", "line 1: not a finite decimal number"},
       {"scale -2\n", "line 1: expected \"scale S\""},
       {"# nothing\n\n", "no breakpoints"},
       {"\n", "no breakpoints"},  // not "line 2": the file has one line
@@ -63,6 +68,15 @@ TEST(TransferFunction, ErrorsNameTheLine) {
     EXPECT_EQ(tf.code(), mdt::Error::parse_error);
     EXPECT_NE(tf.status().message().find(c.expect), std::string::npos) << tf.status().message();
   }
+}
+
+// A UTF-8 byte order mark before the first line (as some Windows editors save text) is skipped;
+// it made the first value "not a finite number".
+TEST(TransferFunction, ByteOrderMarkIsSkipped) {
+  auto tf = TransferFunction::parse("\xEF\xBB\xBF" "0 0 0 0 0\n1 1 1 1 2\n");
+  ASSERT_TRUE(tf.is_ok()) << tf.status().to_string();
+  EXPECT_FLOAT_EQ((*tf)(1).tau, 2.0f);
+  EXPECT_FALSE(TransferFunction::parse("0 0 0 0 0\n\xEF\xBB\xBF" "1 1 1 1 2\n").is_ok());  // only at the start
 }
 
 TEST(TransferFunction, LoadNamesPathAndLine) {

@@ -153,7 +153,9 @@ Result<Volume> read_volume(const std::string& path, const VolumeLimits& limits =
 // Writes bytes to a temporary file in the target's directory, fsyncs it and renames it over
 // `path`. On any failure (unwritable directory: io_write; disk full: no_space) the temporary
 // is removed and `path` is untouched. A `path` that exists but is not a regular file (a
-// directory, a device such as /dev/full) is refused with io_write and never replaced.
+// directory, a device such as /dev/full) is refused with io_write and never replaced. A
+// symbolic link is followed: the file it points to (through links in turn; created if
+// missing) is replaced, in its own directory, and the link stays.
 Status write_file_atomic(const std::string& path, std::span<const uint8_t> bytes);
 
 // Removes the temporary files of every write of this process still in progress (up to 64 at
