@@ -433,3 +433,15 @@ TEST(CliErrors, CorruptedFileIsReportedByCheckAndDecompress) {
 }
 
 }  // namespace
+
+// Extents synth cannot make are a bad --size whichever check refuses them: 0 (the option's own
+// check) and 2^32 - 1 (the volume limits, which said exit 2, a failure) both exit 1, in one line.
+TEST(CliErrors, SynthSizesOutOfRangeAreUsageErrors) {
+  const auto dir = mdt_test::temp_dir();
+  for (const std::string size : {"0", "4294967295", "8,0,8"}) {
+    const auto r = run(dir, {"synth", "blobs", dir + "/b.nhdr", "--size", size});
+    EXPECT_EQ(r.status, 1) << size << ": " << r.err;
+    EXPECT_EQ(r.err_lines().size(), 1u) << size << ": " << r.err;
+    EXPECT_FALSE(mdt_cli::exists(dir + "/b.nhdr")) << size;
+  }
+}
