@@ -54,19 +54,9 @@ int run_synth(const SynthArgs& a) {
     if (!std::isfinite(a.value) || !std::isfinite(got) || (!mdt::is_float(*type) && got != a.value))
       return usage_error("--value", fmt(a.value) + " is not a value of type " + mdt::sample_type_name(*type));
   }
-  // Extents the volume limits refuse are a bad --size, as 0 is (exit 1, not 2); running out of
-  // memory for a valid one stays a failure.
-  {
-    const mdt::VolumeLimits lim;
-    uint64_t count = 1;
-    for (uint64_t d : opt.dims) {
-      if (d > lim.max_extent)
-        return usage_error("--size", "extent " + std::to_string(d) + " exceeds the limit " + std::to_string(lim.max_extent));
-      if (d > 0 && count > lim.max_samples / d)
-        return usage_error("--size", "the volume's sample count exceeds the limit " + std::to_string(lim.max_samples));
-      count *= d;
-    }
-  }
+  // Extents a volume cannot have (zero, overflowing, over the limits) are a bad --size (exit 1,
+  // not 2); running out of memory for a valid one stays a failure.
+  if (auto need = mdt::volume_byte_size(*type, opt.dims); !need) return fail("--size", need.status(), kExitUsage);
   auto vol = mdt::synthesize(*kind, opt);
   // Extents the kind refuses (mandelbrot takes 2 or 3, blobs4d 4) are a bad --size too.
   if (!vol && vol.code() == mdt::Error::invalid_argument) return fail("--size", vol.status(), kExitUsage);

@@ -228,6 +228,7 @@ struct Encoder {
     // admits no error, which the L-infinity test says exactly). Every q was tested as
     // L-infinity, so --norm 1 made the same file as --norm inf.
     const bool lq = !linf && !l2 && bound > 0;
+    const bool each = !l2 && !lq;  // every sample within the bound (L-infinity, or a zero bound)
     const double q = o.norm_q;
     auto lq_term = [&](double d) { const double r = std::fabs(d) / bound; return q == 1 ? r : std::pow(r, q); };
     double a[256];
@@ -279,7 +280,7 @@ struct Encoder {
         double lo = std::numeric_limits<double>::infinity(), hi = -lo;
         for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>&, uint64_t off, uint64_t n) {
           const T* p = src + off;
-          if (linf || !(l2 || lq)) {
+          if (each) {
             T mn = p[0], mx = p[0];
             for (uint64_t x = 1; x < n; ++x) { mn = std::min(mn, p[x]); mx = std::max(mx, p[x]); }
             lo = std::min(lo, static_cast<double>(mn));
@@ -292,7 +293,7 @@ struct Encoder {
             count += static_cast<double>(n);
           }
         });
-        if (linf || !(l2 || lq)) return cval - lo <= bound && hi - cval <= bound;
+        if (each) return cval - lo <= bound && hi - cval <= bound;
         return l2 ? sse <= bound * bound * count : sse <= count;
       }
       for_each_row(r, k, zero, vstrides, [&](const std::array<uint64_t, kMaxDims>& c0, uint64_t off, uint64_t n) {
@@ -301,7 +302,7 @@ struct Encoder {
         for (uint64_t x = 0; x < n; ++x) {
           c[0] = c0[0] + x;
           const double d = eval(a, b, c) - static_cast<double>(src[off + x]);
-          if (linf || !(l2 || lq)) {
+          if (each) {
             if (!(std::fabs(d) <= bound)) { ok = false; return; }
           } else {
             sse += l2 ? d * d : lq_term(d);
@@ -945,11 +946,10 @@ struct Encoder {
     // A default Reader opens at most DecodeLimits::max_pages pages: a file with more is one it
     // refuses, so the encode stops here, before coding them (--page-height 1 on 151 M samples
     // coded 19 M pages for over 10 minutes).
-    if (page_roots.size() > DecodeLimits{}.max_pages)
+    if (const uint64_t most = DecodeLimits{}.max_pages; page_roots.size() > most)
       return {Error::invalid_argument, "pages of height " + std::to_string(h.page_height) + " make " +
                                            std::to_string(page_roots.size()) + " pages, above the " +
-                                           std::to_string(DecodeLimits{}.max_pages) +
-                                           " a default reader opens; choose a larger page height"};
+                                           std::to_string(most) + " a default reader opens; choose a larger page height"};
     // Version 2 stores the top records as one zlib stream (format-spec §6.1).
     if (h.version >= 2) {
       std::vector<uint8_t> z = zlib_deflate(top.bytes(), 9);
@@ -1235,7 +1235,7 @@ Result<EncodeResult> encode_unguarded(const Volume& v, const EncodeOptions& give
   // No file is smaller than its header and a section table of the three required sections
   // (format-spec §5, §6): a budget below that is refused at once, not after two encodes (a
   // 512^3 volume took 2 minutes to say --max-bytes 1 was too small).
-  constexpr uint64_t kLeastFile = 256 + 3 * 32 + 4;
+  constexpr uint64_t kLeastFile = kHeaderSize + 3 * kSectionEntrySize + 4;
   if (given.max_bytes > 0 && given.max_bytes < kLeastFile)
     return Status(Error::invalid_argument, "byte budget " + std::to_string(given.max_bytes) + " is below " +
                                                std::to_string(kLeastFile) +
@@ -1250,7 +1250,7 @@ Result<EncodeResult> encode_unguarded(const Volume& v, const EncodeOptions& give
   if (drop || negative_zero) {
     adjusted = given;
     if (drop) adjusted.importance.reset();
-    adjusted.error = given.error == 0 ? 0.0 : given.error;
+    if (negative_zero) adjusted.error = 0.0;
   }
   const EncodeOptions& opt = drop || negative_zero ? adjusted : given;
   double reported = 0;

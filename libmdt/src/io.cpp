@@ -232,19 +232,18 @@ std::string output_target(const std::string& path) {
 }
 }  // namespace
 
-Result<std::string> internal::write_temp_file(const std::string& given,
+Result<std::string> internal::write_temp_file(const std::string& path,
                                               std::span<const std::span<const uint8_t>> parts) {
   namespace fs = std::filesystem;
-  if (given.empty()) return Status{Error::invalid_argument, "empty output path"};
+  if (path.empty()) return Status{Error::invalid_argument, "empty output path"};
   // Refuse to rename over a device, FIFO or directory (e.g. /dev/full as root, or a link to a
   // pipe's or terminal's /proc/self/fd entry).
   struct stat st{};
-  const bool replaces = ::stat(given.c_str(), &st) == 0;
+  const bool replaces = ::stat(path.c_str(), &st) == 0;
   if (replaces && !S_ISREG(st.st_mode))
-    return Status{Error::io_write, "cannot write " + given + (S_ISDIR(st.st_mode) ? ": is a directory" : ": not a regular file")};
-  // Messages name the path as given; the temporary goes beside the file a link points to.
-  const std::string& path = given;
-  const fs::path target(output_target(given));
+    return Status{Error::io_write, "cannot write " + path + (S_ISDIR(st.st_mode) ? ": is a directory" : ": not a regular file")};
+  // The temporary goes beside the file a link points to (messages name the path as given).
+  const fs::path target(output_target(path));
   fs::path dir = target.parent_path();
   if (dir.empty()) dir = ".";
   static std::atomic<unsigned> counter{0};
@@ -301,7 +300,7 @@ Result<std::string> internal::write_temp_file(const std::string& given,
 namespace {
 // Best effort: make a rename durable.
 void sync_dir_of(const std::string& path) {
-  std::filesystem::path dir = std::filesystem::path(output_target(path)).parent_path();
+  std::filesystem::path dir = std::filesystem::path(path).parent_path();
   if (dir.empty()) dir = ".";
   const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (dfd >= 0) {
@@ -309,8 +308,9 @@ void sync_dir_of(const std::string& path) {
     ::close(dfd);
   }
 }
-Status rename_temp(const std::string& tmp, const std::string& path) {
-  if (::rename(tmp.c_str(), output_target(path).c_str()) != 0) {
+// Renames tmp over `target` (the file `path` names, output_target); messages name `path`.
+Status rename_temp(const std::string& tmp, const std::string& target, const std::string& path) {
+  if (::rename(tmp.c_str(), target.c_str()) != 0) {
     const int err = errno;
     internal::discard_temp_file(tmp);
     return write_error(err, "cannot rename a temporary file to", path);
@@ -321,8 +321,9 @@ Status rename_temp(const std::string& tmp, const std::string& path) {
 }  // namespace
 
 Status internal::commit_temp_file(const std::string& tmp, const std::string& path) {
-  if (Status st = rename_temp(tmp, path); !st) return st;
-  sync_dir_of(path);
+  const std::string target = output_target(path);
+  if (Status st = rename_temp(tmp, target, path); !st) return st;
+  sync_dir_of(target);
   return Status::ok();
 }
 
@@ -334,14 +335,16 @@ Status internal::commit_temp_pair(const std::string& tmp_data, const std::string
   sigset_t hold, old;
   sigemptyset(&hold);
   for (int sig : {SIGINT, SIGTERM, SIGHUP, SIGPIPE, SIGQUIT}) sigaddset(&hold, sig);
+  const std::string data_target = output_target(data), head_target = output_target(head);
   const bool held = ::pthread_sigmask(SIG_BLOCK, &hold, &old) == 0;
-  Status st = rename_temp(tmp_data, data);
-  if (st) st = rename_temp(tmp_head, head);
+  Status st = rename_temp(tmp_data, data_target, data);
+  if (st) st = rename_temp(tmp_head, head_target, head);
   else discard_temp_file(tmp_head);
   if (held) ::pthread_sigmask(SIG_SETMASK, &old, nullptr);
   if (!st) return st;
-  sync_dir_of(head);
-  if (std::filesystem::path(data).parent_path() != std::filesystem::path(head).parent_path()) sync_dir_of(data);
+  sync_dir_of(head_target);
+  if (std::filesystem::path(data_target).parent_path() != std::filesystem::path(head_target).parent_path())
+    sync_dir_of(data_target);
   return Status::ok();
 }
 
@@ -452,7 +455,7 @@ Result<Volume> read_raw(const std::string& path, SampleType type, std::span<cons
   // allocate 137438953472 bytes". A raw file has no header: the dims and type are the
   // caller's, and a file of any other size says they are wrong, whichever way (it was
   // short_data when the file was smaller).
-  auto need = internal::volume_byte_size(type, dims, limits);
+  auto need = volume_byte_size(type, dims, limits);
   if (!need) {
     ::close(fd);
     return need.status();

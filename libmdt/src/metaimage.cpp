@@ -326,7 +326,7 @@ Result<Volume> read_metaimage(const std::string& path, const VolumeLimits& limit
 
   // The size first, the volume once the data are known to be there: a 100-byte file claiming
   // 2000^3 floats reported a failed allocation of 32 GB, not a short file.
-  auto need_bytes = internal::volume_byte_size(*h.type, h.dims, limits);
+  auto need_bytes = volume_byte_size(*h.type, h.dims, limits);
   if (!need_bytes) return need_bytes.status();
   const uint64_t need = need_bytes.value();
   std::optional<SpaceFrame> frame;

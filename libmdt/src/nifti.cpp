@@ -400,7 +400,7 @@ Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits) {
     pair_data.emplace(std::move(data.value()));
   }
   internal::GzReader& data_in = single ? in : *pair_data;
-  auto need = internal::volume_byte_size(tc->type, dims, limits);
+  auto need = volume_byte_size(tc->type, dims, limits);
   if (!need) return need.status();
   if (const auto left = data_in.plain_bytes_left(); left && (*left < before_data || *left - before_data < need.value()))
     return {Error::short_data, path + ": the " + std::to_string(need.value() / sample_size(tc->type)) + " " +

@@ -743,7 +743,7 @@ Result<Volume> read_nrrd(const std::string& path, const VolumeLimits& limits) {
   // Raw data of a regular file: too few bytes for the declared samples is said before the
   // volume is allocated (a 120-byte file declaring 512 x 512 x 1024 shorts took 530 MB first).
   // Limits are checked before the data are read or the volume allocated.
-  auto need = internal::volume_byte_size(*h.type, h.sizes, limits);
+  auto need = volume_byte_size(*h.type, h.sizes, limits);
   if (!need) return Status(need.code(), path + ": " + need.status().message());
   struct stat fst{};
   const off_t pos = ftello(f);

@@ -91,11 +91,9 @@ inline double lq_of(const Setup& s, const double* r, int n) noexcept {
   // Where the largest is subnormal (f64 data near 1e-310) its reciprocal overflows, and 0 * inf
   // made the error NaN: divide by it there.
   const double inv = 1.0 / m;
+  const bool divide = !std::isfinite(inv);
   double sum = 0;
-  if (std::isfinite(inv))
-    for (int i = 0; i < n; ++i) sum += pow_q(s, std::fabs(r[i]) * inv);
-  else
-    for (int i = 0; i < n; ++i) sum += pow_q(s, std::fabs(r[i]) / m);
+  for (int i = 0; i < n; ++i) sum += pow_q(s, divide ? std::fabs(r[i]) / m : std::fabs(r[i]) * inv);
   return m * std::pow(sum / n, 1.0 / s.q);
 }
 
@@ -979,24 +977,16 @@ inline double row_maxabs(const T* r, uint32_t n, double P, double Q, double x0) 
   return m;
 }
 
-template <class T>
+// Sum of (|r_i - model_i| / m)^q over a row: by = 1 / m, multiplied (Divide false), or by = m
+// itself where its reciprocal is not finite (m subnormal), divided.
+template <bool Divide, class T>
 inline double row_powsum(const Setup& s, const T* r, uint32_t n, double P, double Q, double x0,
-                         double inv) noexcept {
+                         double by) noexcept {
   double sum = 0;
   for (uint32_t i = 0; i < n; ++i) {
     const double d = std::fabs(static_cast<double>(r[i]) - (P + Q * (x0 + static_cast<double>(i))));
-    sum += pow_q(s, d * inv);
+    sum += pow_q(s, Divide ? d / by : d * by);
   }
-  return sum;
-}
-
-// The same divided by m, for an m whose reciprocal is not finite (subnormal).
-template <class T>
-inline double row_powsum_div(const Setup& s, const T* r, uint32_t n, double P, double Q, double x0,
-                             double m) noexcept {
-  double sum = 0;
-  for (uint32_t i = 0; i < n; ++i)
-    sum += pow_q(s, std::fabs(static_cast<double>(r[i]) - (P + Q * (x0 + static_cast<double>(i)))) / m);
   return sum;
 }
 
@@ -1134,9 +1124,9 @@ class LqPass {
     const double inv = 1.0 / maxabs;
     double sum = 0;
     if (std::isfinite(inv))
-      rows(a, lo, hi, x0, [&](const T* row, double P, double Q) { sum += row_powsum<T>(s_, row, n0, P, Q, xs, inv); });
+      rows(a, lo, hi, x0, [&](const T* row, double P, double Q) { sum += row_powsum<false, T>(s_, row, n0, P, Q, xs, inv); });
     else
-      rows(a, lo, hi, x0, [&](const T* row, double P, double Q) { sum += row_powsum_div<T>(s_, row, n0, P, Q, xs, maxabs); });
+      rows(a, lo, hi, x0, [&](const T* row, double P, double Q) { sum += row_powsum<true, T>(s_, row, n0, P, Q, xs, maxabs); });
     return maxabs * std::pow(sum / static_cast<double>(count), 1.0 / s_.q);
   }
 

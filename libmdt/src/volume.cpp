@@ -226,8 +226,7 @@ Status check_metadata(const std::vector<std::pair<std::string, std::string>>& m)
   return Status::ok();
 }
 
-Result<uint64_t> internal::volume_byte_size(SampleType type, std::span<const uint64_t> dims,
-                                            const VolumeLimits& limits) {
+Result<uint64_t> volume_byte_size(SampleType type, std::span<const uint64_t> dims, const VolumeLimits& limits) {
   if (sample_size(type) == 0)
     return {Error::invalid_argument, "unknown sample type " + std::to_string(static_cast<int>(type))};
   if (dims.empty() || dims.size() > static_cast<std::size_t>(kMaxDims))
@@ -257,7 +256,7 @@ Result<uint64_t> internal::volume_byte_size(SampleType type, std::span<const uin
 
 Result<Volume> Volume::create(SampleType type, std::span<const uint64_t> dims,
                               const VolumeLimits& limits) {
-  auto size = internal::volume_byte_size(type, dims, limits);
+  auto size = volume_byte_size(type, dims, limits);
   if (!size) return size.status();
   const uint64_t count = size.value() / sample_size(type), ss = sample_size(type);
   Volume v;

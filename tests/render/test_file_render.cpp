@@ -58,6 +58,15 @@ class FileRenderTest : public ::testing::Test {
     return r.is_ok() ? std::move(r.value()) : RenderResult{};
   }
 
+  // Renders a with oa and b with ob under a's default transfer function (each file's own would
+  // differ where their data ranges do): the 8-bit difference of the two images.
+  static auto diff_under_tf_of_first(mdt::Reader& a, RenderOptions oa, mdt::Reader& b, RenderOptions ob) {
+    const auto tf = default_tf_for_file(a.info(), oa.traversal);
+    oa.tf = tf;
+    ob.tf = tf;
+    return diff8(render(a, oa).image, render(b, ob).image);
+  }
+
   static std::vector<mdt::DrawNode> nodes_of(mdt::Reader& reader, const RenderOptions& opt) {
     auto cam = camera_for_file(reader.info(), opt.traversal, opt.view).value();
     mdt::TraversalOptions t = opt.traversal;
@@ -383,13 +392,8 @@ TEST_F(FileRenderTest, SliceOf4dEqualsExtracted3d) {
   auto opt4 = options(128);
   ASSERT_TRUE(apply_slices(f4->reader.info(), {{3, K}}, opt4.traversal).is_ok());
   EXPECT_EQ(opt4.traversal.imaged_axes, (std::array<int, 3>{0, 1, 2}));
-  auto opt3 = options(128);
-  // Same colours: the 3-D file's data range differs from the 4-D one, so fix one TF.
-  const auto tf = default_tf_for_file(f4->reader.info(), opt4.traversal);
-  opt4.tf = tf;
-  opt3.tf = tf;
-  const auto a = render(f4->reader, opt4), b = render(f3->reader, opt3);
-  const auto d = diff8(a.image, b.image);
+  // Same colours: the 3-D file's data range differs from the 4-D one, so one TF for both.
+  const auto d = diff_under_tf_of_first(f4->reader, opt4, f3->reader, options(128));
   EXPECT_GT(d.pixels, 1000u);
   EXPECT_LE(d.max, 1);
   EXPECT_LT(d.rms, 0.05);
@@ -414,11 +418,7 @@ TEST_F(FileRenderTest, CellModelSliceDrawsItsPlaneUpToTheLast) {
     EXPECT_EQ(o3.traversal.imaged_axes, (std::array<int, 3>{0, 1, 3}));  // z fixed, a flat axis imaged
     ASSERT_EQ(o3.traversal.fixed.size(), 1u);
     EXPECT_EQ(o3.traversal.fixed[0], (std::pair<int, uint64_t>{2, K}));
-    const auto tf = default_tf_for_file(f3->reader.info(), o3.traversal);
-    o3.tf = tf;
-    o2.tf = tf;
-    const auto a = render(f3->reader, o3), b = render(f2->reader, o2);
-    const auto d = diff8(a.image, b.image);
+    const auto d = diff_under_tf_of_first(f3->reader, o3, f2->reader, o2);
     EXPECT_GT(d.pixels, 1000u);
     EXPECT_LE(d.max, 1);
   }

@@ -157,6 +157,11 @@ TEST(VolumeCreate, OverflowAndLimits) {
   // Default limits refuse a declared 2^40-sample volume before allocating anything.
   std::vector<uint64_t> big = {1u << 20, 1u << 20};
   EXPECT_EQ(Volume::create(SampleType::u8, big).code(), Error::limit_exceeded);
+  // volume_byte_size gives the same answers without allocating.
+  EXPECT_EQ(mdt::volume_byte_size(SampleType::u8, huge, open).code(), Error::size_overflow);
+  EXPECT_EQ(mdt::volume_byte_size(SampleType::u8, many, small).code(), Error::limit_exceeded);
+  EXPECT_EQ(mdt::volume_byte_size(SampleType::u8, big).code(), Error::limit_exceeded);
+  EXPECT_EQ(mdt::volume_byte_size(SampleType::f64, ok, small).value(), 8000u);
 }
 
 TEST(VolumeCreate, ZeroFilledWithUnitSpacing) {

@@ -39,6 +39,10 @@ struct VolumeLimits {
   uint64_t max_extent = uint64_t{1} << 31;    // per dimension
 };
 
+// The bytes Volume::create(type, dims, limits) would allocate, or the error it would give,
+// without allocating: for a caller (a reader, a tool) that checks dims before any work.
+Result<uint64_t> volume_byte_size(SampleType type, std::span<const uint64_t> dims, const VolumeLimits& limits = {});
+
 // Where the grid lies in physical space: NRRD's "space" (or "space dimension"), "space
 // origin" and "space directions". Sample (i_0, ..., i_{k-1}) sits at
 // origin + sum_j i_j * directions[j] (axes without a direction do not move it).

@@ -15,10 +15,6 @@
 
 namespace mdt::internal {
 
-// The byte size Volume::create(type, dims, limits) would allocate, or the error it would give:
-// for readers that check a declared size against the data before allocating.
-Result<uint64_t> volume_byte_size(SampleType type, std::span<const uint64_t> dims, const VolumeLimits& limits);
-
 Endian host_endian() noexcept;
 
 // Reverses the bytes of each `width`-byte sample in place (width 1: no-op).
