@@ -293,6 +293,7 @@ Command add_compress(CLI::App& app) {
           ->capture_default_str();
   c->add_option("--lzma-preset", a->lzma_preset,
                 "Exactly coded pages also try LZMA2 at this preset, 0-9 (-1 = never: about 3x faster lossless encodes, 10-25 % larger on some volumes)")
+      ->capture_default_str()
       ->check(CLI::Range(-1, 9));
   c->add_option("--effort", a->effort,
                 "Encoder search: fast | balanced | best (smaller files, slower encodes)")

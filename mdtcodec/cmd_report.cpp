@@ -60,6 +60,10 @@ int run_report(const ReportArgs& a) {
       progress.stage("report: " + what + " (paper accounting)");
       mdt::EncodeOptions paper = mdt::EncodeOptions::rms_error(e, m);
       paper.record_height = 1;
+      // The paper's accounting is of the pruned tree: its leaves as pruned, every page's
+      // (no page coded without its leaves, which the predictive codec would win on smooth data).
+      paper.codec = mdt::CodecChoice::plain;
+      paper.try_unpruned_pages = false;
       auto rp = mdt::encode(v, paper);
       if (!rp) return fail(a.in, rp.status());
       const mdt::EncodeReport& P = rp->report;

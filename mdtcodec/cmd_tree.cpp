@@ -15,7 +15,7 @@ struct TreeArgs {
   RawInput raw;
   std::string model = "mean";
   std::string inner_product = "grid-sum";
-  std::string norm = "2";
+  std::string norm = "inf";  // compress's default (it was 2: not the tree compress builds)
   std::string importance;
   bool json = false;
   bool centred_tree = mdt::EncodeOptions{}.centred_tree;  // compress's default lattice

@@ -170,6 +170,9 @@ mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& ra
     if (!reader) return reader.status();
     return reader->decode();
   }
+  if (kind == FileKind::mdt)  // a mistaken argument (exit 1), as compress says of its input
+    return mdt::Status(mdt::Error::invalid_argument, "is an .mdt file; this command reads a volume (" +
+                                                         std::string(kInputVolumeNames) + ", .raw)");
   std::error_code ec;
   if (fs::is_directory(path, ec)) return mdt::Status(mdt::Error::io_open, "is a directory, not a volume file");
   if (!fs::exists(path, ec)) return mdt::Status(mdt::Error::io_open, "no such file");

@@ -136,7 +136,7 @@ constexpr uint64_t kPageSearchSamples = uint64_t{1} << 21;
 // From floor(18/k) (64^3 in 3-D), P is raised while a page would hold fewer than 2^17 samples
 // of this volume, counted over its extents; at most root height - 1 (2 pages or more), at
 // least the record height. So 4-D gets 32^4 pages, not 16^4 (blobs4d 64^3 x 16 at 1 % RMS:
-// 0.59x the bytes; a time step of it still reads every page either way), and a thin axis (a
+// 0.72x the bytes, 0.57x at fast; a time step of it still reads every page either way), and a thin axis (a
 // slab of a few slices, a short series) does not shrink every page (a 1024x1024x6 u16 slab at
 // 0.01 sigma: 0.62x the bytes of 64x64x6 pages; bench BM_Codec_ThinVolume).
 int auto_page_height(const BonGeometry& g, int record_height) {

@@ -1190,6 +1190,25 @@ Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
       if (std::optional<double>& mn = axes.back().min; mn && lo[j] > 0) *mn += static_cast<double>(lo[j]) * m.h.spacing[j];
     }
     if (axes.size() == odims.size()) out.set_axes(std::move(axes));
+  } else if (!m.info.frame && k > 3) {
+    // Without axis descriptions or a frame, axes 0-2 are space and axis 3 time by position (as
+    // NIfTI numbers them and --slice t names them). A slice that drops a spatial axis but keeps
+    // axis 3 or beyond would move time into a spatial position (a z slice of a series written
+    // to NIfTI became x x y x t as three spatial axes), so its output says which axis is which.
+    bool drops_space = false, keeps_later = false;
+    for (int j = 0; j < k; ++j) {
+      if (j < 3 && fixed[j]) drops_space = true;
+      if (j >= 3 && !fixed[j]) keeps_later = true;
+    }
+    if (drops_space && keeps_later) {
+      std::vector<AxisInfo> axes;
+      for (int j = 0; j < k; ++j) {
+        if (fixed[j]) continue;
+        axes.emplace_back();
+        axes.back().kind = j < 3 ? "space" : j == 3 ? "time" : "list";
+      }
+      out.set_axes(std::move(axes));
+    }
   }
   if (m.info.frame) {
     // The output's first sample sits at origin + sum_j lo_j * direction_j; sliced axes go.

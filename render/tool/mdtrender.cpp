@@ -33,6 +33,7 @@
 #include "mdt/codec.hpp"
 #include "mdt/io.hpp"
 #include "mdt/traversal.hpp"
+#include "mdt/version.hpp"
 #include "mdtrender/file_render.hpp"
 #include "mdtrender/gl_backend.hpp"
 #include "mdtrender/image.hpp"
@@ -323,6 +324,7 @@ int run_render(int argc, char** argv) {
   CLI::App app{"Render an .mdt file with the coherent-projection reference renderer.\n"
                "Subcommands: 'mdtrender diff A.png B.png', 'mdtrender sweep IN.mdt'.",
                "mdtrender"};
+  app.set_version_flag("--version", std::string("mdtrender ") + mdt::version_string());
   Common c;
   c.add_to(app);
   std::string out_png, out_exr;
@@ -352,6 +354,8 @@ int run_render(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
+    return app.exit(e);
+  } catch (const CLI::CallForVersion& e) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
     return parse_failure(e, app, argc, argv);

@@ -809,6 +809,22 @@ TEST(CliCodec, ReportHasARowPerModelErrorAndCodec) {
   EXPECT_NE(plain.out.find("paper%"), std::string::npos) << plain.out;
 }
 
+// The paper's accounting counts the pruned tree's leaves as pruned: on a smooth volume a 5 %
+// RMS bound prunes, so fewer samples are retained than at 1 % and at 0 (it had said no pruning
+// at all at 5 %: its encode kept pages coded without their leaves, which win on smooth data).
+TEST(CliCodec, ReportPaperAccountingIsOfThePrunedTree) {
+  const auto dir = mdt_test::temp_dir();
+  const auto vol = mdt_cli::synth_volume(dir, "marschner-lobb", "32");
+  const json j = parse_json(run(dir, {"report", vol, "--models", "mean", "--errors", "0,0.01,0.05", "--codec", "plain", "--json"}));
+  const uint64_t n = j["samples"].get<uint64_t>();
+  ASSERT_EQ(j["rows"].size(), 3u) << j.dump();
+  std::vector<uint64_t> kept;
+  for (const auto& row : j["rows"]) kept.push_back(row["paper_retained_samples"].get<uint64_t>());
+  EXPECT_EQ(kept[0], n);
+  EXPECT_LE(kept[1], kept[0]);
+  EXPECT_LT(kept[2], kept[1]) << j.dump();
+}
+
 // The cell model's clusters share their boundary samples, so the encoder stores more samples
 // than the volume has where nothing prunes; the paper's accounting then takes the entire data
 // (section 8.1: "whichever is smaller"). Lossless noise prunes nothing: every model retains
@@ -863,6 +879,8 @@ TEST(CliCodec, TreeOfAFileAndWithImportance) {
   const json same = parse_json(run(dir, {"tree", vol, "--model", "voxel-linear", "--norm", "inf", "--json"}));
   EXPECT_EQ(f["levels"].size(), same["levels"].size());
   EXPECT_EQ(parse_json(run(dir, {"tree", mdt, "--model", "mean", "--json"}))["model"], "mean");
+  // A volume's default norm is compress's (L-infinity; it was L2).
+  EXPECT_EQ(parse_json(run(dir, {"tree", vol, "--json"}))["norm"], "inf");
   // A volume's tree is the one compress builds by default (the centred lattice: its node count
   // is the file's), and --plain-tree gives the paper's; the file's lattice unless told.
   EXPECT_EQ(same["lattice"], "centred");
@@ -985,6 +1003,29 @@ TEST(CliCodec, OutputsThatCannotHoldTheFrameSaySo) {
   const json i = parse_json(run(dir, {"info", dir + "/slice.nii", "--json"}));
   EXPECT_EQ(i["dims"], json::parse("[6, 5, 1, 4]")) << i.dump();
   EXPECT_FALSE(i["space"].is_null()) << i.dump();
+
+  // The same series with neither kinds nor a frame (as synth blobs4d writes): axis 3 is time by
+  // position, so its z slice is 6 x 5 x 1 x 4 too, with the same samples, and its NRRD says
+  // which axis is time. A t slice keeps x, y, z and adds no kinds.
+  std::ofstream(dir + "/bare.nrrd", std::ios::binary)
+      << "NRRD0005\ntype: short\ndimension: 4\nsizes: 6 5 3 4\nendian: little\nencoding: raw\n\n" << data;
+  ASSERT_EQ(run(dir, {"compress", dir + "/bare.nrrd", dir + "/bare.mdt", "-q"}).status, 0);
+  ASSERT_EQ(run(dir, {"decompress", dir + "/bare.mdt", dir + "/bare_z.nii", "--slice", "z=1", "-q"}).status, 0);
+  const json bz = parse_json(run(dir, {"info", dir + "/bare_z.nii", "--json"}));
+  EXPECT_EQ(bz["dims"], json::parse("[6, 5, 1, 4]")) << bz.dump();
+  ASSERT_EQ(run(dir, {"decompress", dir + "/bare.mdt", dir + "/bare_z.nrrd", "--slice", "z=1", "-q"}).status, 0);
+  std::ifstream zin(dir + "/bare_z.nrrd", std::ios::binary);
+  const std::string zh((std::istreambuf_iterator<char>(zin)), std::istreambuf_iterator<char>());
+  EXPECT_NE(zh.find("kinds: space space time\n"), std::string::npos) << zh.substr(0, 300);
+  // Sample (x, y, t) of the slice is sample (x, y, 1, t) of the series.
+  const std::string zs = zh.substr(zh.size() - 6 * 5 * 4 * 2);
+  for (std::size_t t = 0; t < 4; ++t)
+    for (std::size_t xy = 0; xy < 30; ++xy)
+      ASSERT_EQ(zs.substr((t * 30 + xy) * 2, 2), data.substr(((t * 3 + 1) * 30 + xy) * 2, 2)) << t << " " << xy;
+  ASSERT_EQ(run(dir, {"decompress", dir + "/bare.mdt", dir + "/bare_t.nrrd", "--slice", "t=2", "-q"}).status, 0);
+  std::ifstream tin(dir + "/bare_t.nrrd", std::ios::binary);
+  const std::string th((std::istreambuf_iterator<char>(tin)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(th.find("kinds:"), std::string::npos) << th.substr(0, 300);
 }
 
 // f64 data below float32's normal range: the node records' float32 models lose it, which a

@@ -107,6 +107,7 @@ TEST(CliUsage, BadOptionValuesNameTheOption) {
   EXPECT_EQ(run(dir, {"compress", vol, out, "--format-version", "1", "--plain-tree", "-q"}).status, 0);
   // An .mdt input is a usage error (it was a failure, status 2).
   expect_usage_error(run(dir, {"compress", out, dir + "/again.mdt"}), "is an .mdt file");
+  expect_usage_error(run(dir, {"report", out}), "is an .mdt file");  // was unsupported, status 2
   std::remove(out.c_str());
   expect_usage_error(run(dir, {"compress", vol, out, "--codec", "lzma"}), "--codec");
   expect_usage_error(run(dir, {"compress", vol, out, "--effort", "max"}), "--effort");

@@ -72,6 +72,10 @@ TEST_F(MdtrenderCli, HelpAndUsage) {
   EXPECT_EQ(run("").code, 1);
   EXPECT_EQ(run("diff --help").code, 0);
   EXPECT_EQ(run("sweep --help").code, 0);
+  // --version as mdtcodec's: stdout, status 0 (it said "input is required", status 1).
+  r = run("--version");
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(r.out.rfind("mdtrender ", 0), 0u) << r.out;
   EXPECT_EQ(run("x.mdt -o y.png --bogus").code, 1);
   // An option mdtrender does not have is named as one (CLI11 said "arguments were not
   // expected: 1 --bogus"), in each of the three forms.

@@ -314,7 +314,11 @@ struct DecodeOptions {
   int max_depth = -1;            // nodes at this depth are evaluated from their model (-1: none; >= -1)
   // 3-D slice of higher-dimensional data: fixed coordinates of some axes (axis, index);
   // the output drops those axes. Each axis at most once, at an index inside the volume and
-  // inside the region's range on that axis (invalid_argument otherwise).
+  // inside the region's range on that axis (invalid_argument otherwise). The output keeps the
+  // file's descriptions of the other axes; a file with neither axis descriptions nor a space
+  // frame numbers its axes by position (0-2 space, 3 time), and a slice that drops one of axes
+  // 0-2 but keeps axis 3 or beyond gets kinds saying so ("space", "time", then "list"), so a
+  // z slice of a series stays a time series (a NIfTI output: x x y x 1 x t).
   std::vector<std::pair<int, uint64_t>> fixed;
   // Threads for the page decodes: 1 = the calling thread only, 0 = one per hardware thread.
   // The samples, the counters and the first error are the same for every count. A decode
