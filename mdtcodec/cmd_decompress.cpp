@@ -20,7 +20,9 @@ struct DecompressArgs {
   bool json = false;
 };
 
-// "DIM=VALUE" with DIM an axis number or one of x, y, z, t.
+// "DIM=VALUE" with DIM an axis number or one of x, y, z, t (mdt::axis_named: by the file's axis
+// kinds and frame, by position when it has neither; t was always axis 3, which in a list-first
+// Slicer sequence cut a z plane).
 mdt::Result<std::pair<int, uint64_t>> parse_slice(const std::string& text,
                                                   const mdt::FileInfo& info) {
   const auto eq = text.find('=');
@@ -29,13 +31,12 @@ mdt::Result<std::pair<int, uint64_t>> parse_slice(const std::string& text,
   };
   if (eq == std::string::npos || eq == 0 || eq + 1 == text.size()) return bad("expected DIM=VALUE");
   const std::string dim = text.substr(0, eq), value = text.substr(eq + 1);
-  int axis = -1;
-  if (dim.size() == 1 && std::string("xyzt").find(dim[0]) != std::string::npos)
-    axis = static_cast<int>(std::string("xyzt").find(dim[0]));
-  else if (dim.find_first_not_of("0123456789") == std::string::npos && dim.size() < 3)
-    axis = std::stoi(dim);
-  if (axis < 0) return bad("DIM must be an axis number or x, y, z, t");
-  if (axis >= info.rank) return bad("the file has " + std::to_string(info.rank) + " axes");
+  const bool known = (dim.size() == 1 && std::string("xyzt").find(dim[0]) != std::string::npos) ||
+                     (dim.find_first_not_of("0123456789") == std::string::npos && dim.size() < 3);
+  if (!known) return bad("DIM must be an axis number or x, y, z, t");
+  const auto named = mdt::axis_named(info, dim);
+  if (!named) return bad(named.status().message());
+  const int axis = named.value();
   if (value.find_first_not_of("0123456789") != std::string::npos || value.size() > 19)
     return bad("VALUE must be a sample index");
   const uint64_t index = std::stoull(value);

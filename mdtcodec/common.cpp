@@ -174,6 +174,7 @@ mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& ra
     return mdt::Status(mdt::Error::invalid_argument, "is an .mdt file; this command reads a volume (" +
                                                          std::string(kInputVolumeNames) + ", .raw)");
   std::error_code ec;
+  if (path == "-") return mdt::Status(mdt::Error::invalid_argument, "standard input is not supported: name the volume file");
   if (fs::is_directory(path, ec)) return mdt::Status(mdt::Error::io_open, "is a directory, not a volume file");
   if (!fs::exists(path, ec)) return mdt::Status(mdt::Error::io_open, "no such file");
   if (lower(fs::path(path).extension().string()) == ".img")
@@ -315,6 +316,7 @@ CLI::Validator non_negative_integer() {
 }
 
 std::string output_volume_problem(const std::string& out) {
+  if (out == "-") return "standard output is not supported: name the volume file to write";
   if (kind_of(out) == FileKind::volume || kind_of(out) == FileKind::raw) return {};
   // ".nhdr" alone is read as a hidden file without an extension: say so.
   const std::string name = std::filesystem::path(out).filename().string();

@@ -434,6 +434,9 @@ Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits) {
   if (k >= 4) {
     axes[3].kind = "time";
     if (const char* u = time_unit(f.xyzt_units)) axes[3].unit = u;
+    // toffset is the time of the first volume: the time axis' first position, which a region
+    // decode moves (it was kept as metadata, unmoved, and a cropped series kept its old start).
+    if (f.toffset != 0 && std::isfinite(f.toffset)) axes[3].min = f.toffset;
   }
   if (!vol.frame()) {
     if (const char* u = space_unit(f.xyzt_units))
@@ -468,7 +471,8 @@ Result<Volume> read_nifti(const std::string& path, const VolumeLimits& limits) {
     meta.emplace_back("nifti.cal_min", number(f.cal_min, f.version));
     meta.emplace_back("nifti.cal_max", number(f.cal_max, f.version));
   }
-  if (f.toffset != 0 && std::isfinite(f.toffset)) meta.emplace_back("nifti.toffset", number(f.toffset, f.version));
+  if (f.toffset != 0 && std::isfinite(f.toffset) && k < 4)  // no time axis to hold it
+    meta.emplace_back("nifti.toffset", number(f.toffset, f.version));
   if (auto aux = clean(f.aux_file); !aux.empty()) meta.emplace_back("nifti.aux_file", aux);
   vol.set_metadata(std::move(meta));
 
@@ -547,6 +551,24 @@ Status write_nifti(const Volume& v, const std::string& path) {
     out_dim[slot(j)] = static_cast<int64_t>(v.dim(j));
     out_pixdim[slot(j)] = v.spacing()[static_cast<std::size_t>(j)];
   }
+  // The time unit of the axis at dim[4]: NIfTI's codes (s, ms, us, Hz, ppm, rad/s), their
+  // usual spellings, and minutes and hours in seconds (pixdim[4] and toffset scaled), which
+  // NIfTI has no code for (a series in minutes lost its unit).
+  int t_code = 0;
+  double t_scale = 1;
+  const int t_axis = 3 - pad;  // the axis at dim[4]
+  if (t_axis < rank && v.axes().size() == static_cast<std::size_t>(rank)) {
+    const std::string t = internal::lower(v.axes()[static_cast<std::size_t>(t_axis)].unit);
+    if (t == "s" || t == "sec" || t == "second" || t == "seconds") t_code = 8;
+    else if (t == "ms" || t == "msec") t_code = 16;
+    else if (t == "us" || t == "usec" || t == "\u00b5s") t_code = 24;
+    else if (t == "hz") t_code = 32;
+    else if (t == "ppm") t_code = 40;
+    else if (t == "rad/s") t_code = 48;
+    else if (t == "min" || t == "minute" || t == "minutes") t_code = 8, t_scale = 60;
+    else if (t == "h" || t == "hr" || t == "hour" || t == "hours") t_code = 8, t_scale = 3600;
+    out_pixdim[slot(t_axis)] *= t_scale;
+  }
   // NIfTI-1 when every extent fits its 16-bit dim[], else NIfTI-2.
   bool v2 = false;
   for (int j = 0; j < v.rank(); ++j) v2 = v2 || v.dim(j) > 32767;
@@ -586,12 +608,13 @@ Status write_nifti(const Volume& v, const std::string& path) {
   int units = 0;
   if (v.frame() && !v.frame()->units.empty()) units = unit_code(v.frame()->units[0]);
   else if (!v.axes().empty()) units = unit_code(v.axes()[0].unit);
-  if (const int t_axis = 3 - pad; t_axis < rank && !v.axes().empty()) {  // the axis at dim[4]
-    const std::string& t = v.axes()[static_cast<std::size_t>(t_axis)].unit;
-    units |= t == "s" ? 8 : t == "ms" ? 16 : t == "us" ? 24 : t == "Hz" ? 32 : t == "ppm" ? 40 : t == "rad/s" ? 48 : 0;
-  }
+  units |= t_code;
   if (v2) h.put<int32_t>(L.xyzt, units);
   else h.b[L.xyzt] = static_cast<uint8_t>(units);
+  // toffset: the time axis' first position (below, it overrides a "nifti.toffset" entry).
+  std::optional<double> toffset;
+  if (t_axis < rank && v.axes().size() == static_cast<std::size_t>(rank))
+    if (const auto& mn = v.axes()[static_cast<std::size_t>(t_axis)].min; mn && std::isfinite(*mn)) toffset = *mn * t_scale;
   // Scaling, intent, display range and the rest kept from a NIfTI input (read_nifti's keys).
   int xform_code = 1;  // NIFTI_XFORM_SCANNER_ANAT
   for (const auto& [key, value] : v.metadata()) {
@@ -613,6 +636,7 @@ Status write_nifti(const Volume& v, const std::string& path) {
     if (key == "nifti.intent_name") std::memcpy(h.b.data() + L.intent_name, value.data(), std::min<std::size_t>(value.size(), 15));
     if (key == "nifti.aux_file") std::memcpy(h.b.data() + L.aux_file, value.data(), std::min<std::size_t>(value.size(), 23));
   }
+  if (toffset) put_real(L.toffset, *toffset);
   const std::string& content = v.sample_info().content;
   std::memcpy(h.b.data() + L.descrip, content.data(), std::min<std::size_t>(content.size(), 79));
   // The frame, when it is a 3-D RAS or LPS frame of the spatial axes only: the sform

@@ -1414,4 +1414,49 @@ Status check_file(const std::string& path, const DecodeLimits& limits) {
   return check_reader(r.value());
 }
 
+bool axis_is_spatial(const FileInfo& info, int axis) noexcept {
+  if (axis < 0 || axis >= info.rank) return false;
+  const auto j = static_cast<std::size_t>(axis);
+  if (info.frame) return j < info.frame->directions.size() && !info.frame->directions[j].empty();
+  if (info.axes.size() == static_cast<std::size_t>(info.rank))
+    return info.axes[j].kind.empty() || info.axes[j].kind == "space" || info.axes[j].kind == "domain";
+  return axis < 3;
+}
+
+Result<int> axis_named(const FileInfo& info, std::string_view name) {
+  const std::string quoted = "'" + std::string(name) + "'";
+  if (!name.empty() && name.size() < 3 && name.find_first_not_of("0123456789") == std::string_view::npos) {
+    const int axis = std::stoi(std::string(name));
+    if (axis >= info.rank)
+      return Status(Error::invalid_argument, "axis " + std::to_string(axis) + ": the file has " + std::to_string(info.rank) + " axes");
+    return axis;
+  }
+  const bool described = info.axes.size() == static_cast<std::size_t>(info.rank);
+  auto kinds = [&] {
+    std::string k;
+    for (const auto& a : info.axes) k += (k.empty() ? "" : " ") + (a.kind.empty() ? std::string("-") : a.kind);
+    return k;
+  };
+  if (name == "t") {
+    if (described) {
+      for (int j = 0; j < info.rank; ++j)
+        if (info.axes[static_cast<std::size_t>(j)].kind == "time") return j;
+      return Status(Error::invalid_argument, "the file has no time axis (axis kinds: " + kinds() +
+                                                 "): name the axis by its number, 0.." + std::to_string(info.rank - 1));
+    }
+    if (info.rank > 3) return 3;
+    return Status(Error::invalid_argument, "t is axis 3, and the file has " + std::to_string(info.rank) + " axes");
+  }
+  if (name == "x" || name == "y" || name == "z") {
+    const int want = name[0] - 'x';
+    int seen = 0;
+    for (int j = 0; j < info.rank; ++j)
+      if (axis_is_spatial(info, j) && seen++ == want) return j;
+    return Status(Error::invalid_argument, std::string(name) + " is spatial axis " + std::to_string(want + 1) +
+                                               ", and the file has " + std::to_string(seen) + " spatial axes" +
+                                               (described ? " (axis kinds: " + kinds() + ")" : std::string()));
+  }
+  return Status(Error::invalid_argument, quoted + " names no axis: give x, y, z, t or an axis number");
+}
+
 }  // namespace mdt

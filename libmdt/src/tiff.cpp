@@ -223,7 +223,11 @@ Result<Volume> read_tiff(const std::string& path, const VolumeLimits& limits) {
     axes[j].kind = "space";
     axes[j].unit = unit;
   }
-  if (dims.size() == 4) axes[3].kind = "time";
+  if (dims.size() == 4) {
+    axes[3].kind = "time";
+    if (imagej)
+      if (std::string u = imagej_value(desc, "tunit"); !u.empty() && u.size() < 32) axes[3].unit = u;
+  }
   v.set_axes(std::move(axes));
 
   // The samples, page by page, strips or tiles, decoded (and byte-swapped) by libtiff.
@@ -285,7 +289,32 @@ Status write_tiff(const Volume& v, const std::string& path, const TiffWriteOptio
   for (int j = 0; j < 2; ++j)
     if (v.dim(j) > std::numeric_limits<uint32_t>::max())
       return {Error::unsupported, "TIFF pages are at most 2^32 - 1 samples wide"};
-  const uint64_t nz = v.rank() >= 3 ? v.dim(2) : 1, nt = v.rank() == 4 ? v.dim(3) : 1;
+  // Pages are x by y, stacked along z, then ImageJ frames along t. With axis descriptions, the
+  // axes must come in that order: x, y (and z) spatial (kind space, domain or none), then at
+  // most one other (time) axis, so a 2-D + time cine is frames of one slice (it was written as
+  // z slices in mm), and a list-first file is refused as NIfTI refuses it.
+  bool cine = false;  // x, y, t: frames of one slice
+  if (v.axes().size() == static_cast<std::size_t>(v.rank())) {
+    auto spatial = [&](int j) {
+      const std::string& k = v.axes()[static_cast<std::size_t>(j)].kind;
+      return k.empty() || k == "space" || k == "domain";
+    };
+    int lead = 0;
+    while (lead < v.rank() && spatial(lead)) ++lead;
+    for (int j = 0; j < v.rank(); ++j) {
+      // The axis out of place: a non-spatial one among x, y, or before a spatial one, or a
+      // second non-spatial one.
+      const int bad = j < 2 && !spatial(j) ? j : j > lead && spatial(j) ? lead : j > lead ? j : -1;
+      if (bad >= 0)
+        return {Error::unsupported,
+                "a TIFF stack holds x, y pages, then z and time; axis " + std::to_string(bad) + " (kind " +
+                    v.axes()[static_cast<std::size_t>(bad)].kind +
+                    ") cannot be placed there: write NRRD (.nhdr, .nrrd), which keeps any axis order"};
+    }
+    cine = v.rank() == 3 && lead == 2;
+  }
+  const uint64_t nz = v.rank() >= 3 && !cine ? v.dim(2) : 1, nt = v.rank() == 4 ? v.dim(3) : cine ? v.dim(2) : 1;
+  const int t_axis = v.rank() == 4 ? 3 : cine ? 2 : -1;
   if (nz * nt > 65535 * 16) return {Error::unsupported, "a TIFF stack of over a million pages"};
   struct TypeRow {
     SampleType t;
@@ -321,8 +350,14 @@ Status write_tiff(const Volume& v, const std::string& path, const TiffWriteOptio
   if (nt > 1) desc += "slices=" + std::to_string(nz) + "\nframes=" + std::to_string(nt) + "\nhyperstack=true\n";
   else if (nz > 1) desc += "slices=" + std::to_string(nz) + "\n";
   if (!unit.empty()) desc += "unit=" + unit + "\n";
-  if (v.rank() >= 3) desc += "spacing=" + internal::format_double(v.spacing()[2]) + "\n";
-  if (v.rank() == 4) desc += "finterval=" + internal::format_double(v.spacing()[3]) + "\n";
+  if (v.rank() >= 3 && !cine) desc += "spacing=" + internal::format_double(v.spacing()[2]) + "\n";
+  if (t_axis >= 0) {
+    desc += "finterval=" + internal::format_double(v.spacing()[static_cast<std::size_t>(t_axis)]) + "\n";
+    // ImageJ takes finterval in seconds unless tunit= says otherwise (a 1.5 ms interval read
+    // as 1.5 s).
+    std::string tunit = v.axes().size() == static_cast<std::size_t>(v.rank()) ? v.axes()[static_cast<std::size_t>(t_axis)].unit : "";
+    if (!tunit.empty() && tunit.find_first_of("\n\r=") == std::string::npos) desc += "tunit=" + tunit + "\n";
+  }
   desc += "loop=false\n";
   uint16_t orientation = ORIENTATION_TOPLEFT;  // kept by read_tiff from a TIFF input
   for (const auto& [key, value] : v.metadata())

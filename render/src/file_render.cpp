@@ -64,10 +64,16 @@ mdt::Status apply_slices(const mdt::FileInfo& info, const std::vector<std::pair<
     }
     sliced[static_cast<std::size_t>(axis)] = true;
   }
+  // The first three unsliced spatial axes (mdt::axis_is_spatial), then other unsliced axes: a
+  // list-first file (a Slicer sequence, a DWI) images its x, y, z and fixes the list axis (it
+  // imaged the list axis, x and y, with z fixed).
   std::vector<int> imaged;
-  for (int a = 0; a < info.rank && imaged.size() < 3; ++a) {
-    if (!sliced[static_cast<std::size_t>(a)]) imaged.push_back(a);
-  }
+  for (const bool spatial : {true, false})
+    for (int a = 0; a < info.rank && imaged.size() < 3; ++a)
+      if (!sliced[static_cast<std::size_t>(a)] && mdt::axis_is_spatial(info, a) == spatial &&
+          std::find(imaged.begin(), imaged.end(), a) == imaged.end())
+        imaged.push_back(a);
+  std::sort(imaged.begin(), imaged.end());
   t.fixed.clear();
   std::vector<std::pair<int, uint64_t>> slabs;  // sliced axes kept imaged as one-sample slabs
   for (const auto& s : slices) {

@@ -161,24 +161,21 @@ std::array<std::optional<double>, 3> parse_focus(const std::string& s) {
   return f;
 }
 
-// "t=5", "z=10" or "3=5".
-std::pair<int, uint64_t> parse_slice(const std::string& s) {
+// "t=5", "z=10" or "3=5": the axis name (mdt::axis_named maps it once the file is open) and
+// the index.
+std::pair<std::string, uint64_t> parse_slice(const std::string& s) {
   const auto eq = s.find('=');
   if (eq == std::string::npos || eq == 0 || eq + 1 == s.size()) {
     throw UsageError{"--slice: expected DIM=VALUE, got \"" + s + "\""};
   }
   const std::string dim = s.substr(0, eq), val = s.substr(eq + 1);
-  int axis = -1;
-  if (dim == "x") axis = 0;
-  else if (dim == "y") axis = 1;
-  else if (dim == "z") axis = 2;
-  else if (dim == "t") axis = 3;
-  else if (dim.find_first_not_of("0123456789") == std::string::npos && dim.size() < 3) axis = std::stoi(dim);
-  else throw UsageError{"--slice: dimension must be x, y, z, t or an index, got \"" + dim + "\""};
+  if (!(dim == "x" || dim == "y" || dim == "z" || dim == "t" ||
+        (dim.find_first_not_of("0123456789") == std::string::npos && dim.size() < 3)))
+    throw UsageError{"--slice: dimension must be x, y, z, t or an index, got \"" + dim + "\""};
   if (val.find_first_not_of("0123456789") != std::string::npos || val.size() > 18) {
     throw UsageError{"--slice: value must be a sample index, got \"" + val + "\""};
   }
-  return {axis, std::stoull(val)};
+  return {dim, std::stoull(val)};
 }
 
 // Options shared by render and sweep.
@@ -259,8 +256,8 @@ mdt::Result<Setup> setup(const Common& c, std::string& subject) {
   subject = c.input;
   auto [w, h] = parse_size(c.size);
   auto [az, el] = parse_view(c.view);
-  std::vector<std::pair<int, uint64_t>> slices;
-  for (const auto& s : c.slices) slices.push_back(parse_slice(s));
+  std::vector<std::pair<std::string, uint64_t>> named_slices;
+  for (const auto& s : c.slices) named_slices.push_back(parse_slice(s));
   const auto focus = c.focus.empty() ? std::array<std::optional<double>, 3>{} : parse_focus(c.focus);
   auto reader = mdt::Reader::open(c.input);
   if (!reader) return reader.status();
@@ -291,6 +288,12 @@ mdt::Result<Setup> setup(const Common& c, std::string& subject) {
     if (!r) throw UsageError{"--region: " + r.status().message()};
     t.region = std::move(r.value());
   }
+  std::vector<std::pair<int, uint64_t>> slices;
+  for (const auto& [dim, index] : named_slices) {
+    const auto axis = mdt::axis_named(info, dim);
+    if (!axis) throw UsageError{"--slice: " + dim + "=" + std::to_string(index) + ": " + axis.status().message()};
+    slices.push_back({axis.value(), index});
+  }
   if (auto st = apply_slices(info, slices, t); !st) throw UsageError{"--slice: " + st.message()};
   // Axes past the three imaged ones that no --slice fixed are drawn at index 0: say so (a 4-D
   // series otherwise silently showed its first time step).
@@ -298,7 +301,8 @@ mdt::Result<Setup> setup(const Common& c, std::string& subject) {
     const bool asked = std::any_of(slices.begin(), slices.end(), [&](const auto& sl) { return sl.first == axis; });
     // An axis of extent 1 has no other index to draw: nothing to say.
     if (!asked && !c.quiet && info.dims[static_cast<std::size_t>(axis)] > 1) {
-      const std::string name = axis == 3 ? "t" : std::to_string(axis);
+      const auto t_axis = mdt::axis_named(info, "t");
+      const std::string name = t_axis && t_axis.value() == axis ? "t" : std::to_string(axis);
       std::fprintf(stderr, "mdtrender: note: axis %d drawn at index %llu of %llu; --slice %s=K draws another\n", axis,
                    static_cast<unsigned long long>(index),
                    static_cast<unsigned long long>(info.dims[static_cast<std::size_t>(axis)]), name.c_str());

@@ -1028,6 +1028,42 @@ TEST(CliCodec, OutputsThatCannotHoldTheFrameSaySo) {
   EXPECT_EQ(th.find("kinds:"), std::string::npos) << th.substr(0, 300);
 }
 
+// --slice names axes by the file's kinds and frame: a Slicer sequence (list axis first) has
+// no t (it cut a z plane, exit 0), its z is axis 3; a 2-D + time cine's t is axis 2 (refused:
+// "the file has 3 axes").
+TEST(CliCodec, SliceAxisNamesFollowTheFilesKinds) {
+  const auto dir = mdt_test::temp_dir();
+  std::string data(5 * 6 * 4 * 3 * 2, '\0');
+  for (std::size_t i = 0; i < data.size(); i += 2) data[i] = static_cast<char>(i / 2);
+  std::ofstream(dir + "/seq.nrrd", std::ios::binary)
+      << "NRRD0005\ntype: ushort\ndimension: 4\nsizes: 5 6 4 3\nendian: little\nencoding: raw\n"
+         "space: left-posterior-superior\nspace directions: none (1,0,0) (0,1.5,0) (0,0,2)\n"
+         "kinds: list domain domain domain\n\n"
+      << data;
+  ASSERT_EQ(run(dir, {"compress", dir + "/seq.nrrd", dir + "/seq.mdt", "-q"}).status, 0);
+  const auto t = run(dir, {"decompress", dir + "/seq.mdt", dir + "/t.nrrd", "--slice", "t=1"});
+  EXPECT_EQ(t.status, 1) << t.err;
+  EXPECT_NE(t.err.find("no time axis (axis kinds: list domain domain domain)"), std::string::npos) << t.err;
+  EXPECT_FALSE(std::filesystem::exists(dir + "/t.nrrd"));
+  // z is axis 3 here: z=2 keeps 5 x 6 x 4, samples (l, x, y, 2).
+  ASSERT_EQ(run(dir, {"decompress", dir + "/seq.mdt", dir + "/z.nrrd", "--slice", "z=2", "-q"}).status, 0);
+  const json z = parse_json(run(dir, {"info", dir + "/z.nrrd", "--json"}));
+  EXPECT_EQ(z["dims"], json::parse("[5, 6, 4]")) << z.dump();
+  std::ifstream zin(dir + "/z.nrrd", std::ios::binary);
+  const std::string zf((std::istreambuf_iterator<char>(zin)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(zf.substr(zf.size() - 120 * 2), data.substr(2 * 120 * 2, 120 * 2));
+  // The cine: t = 2 is its third axis.
+  std::ofstream(dir + "/cine.nrrd", std::ios::binary)
+      << "NRRD0005\ntype: ushort\ndimension: 3\nsizes: 10 6 6\nendian: little\nencoding: raw\n"
+         "kinds: space space time\n\n"
+      << data.substr(0, 360 * 2);
+  ASSERT_EQ(run(dir, {"compress", dir + "/cine.nrrd", dir + "/cine.mdt", "-q"}).status, 0);
+  ASSERT_EQ(run(dir, {"decompress", dir + "/cine.mdt", dir + "/f3.nrrd", "--slice", "t=3", "-q"}).status, 0);
+  std::ifstream fin(dir + "/f3.nrrd", std::ios::binary);
+  const std::string ff((std::istreambuf_iterator<char>(fin)), std::istreambuf_iterator<char>());
+  EXPECT_EQ(ff.substr(ff.size() - 60 * 2), data.substr(3 * 60 * 2, 60 * 2));
+}
+
 // f64 data below float32's normal range: the node records' float32 models lose it, which a
 // depth-limited view shows, so compress says so (in --json's notes too); data of 1e-30 does not
 // need the note.

@@ -108,6 +108,11 @@ TEST(CliUsage, BadOptionValuesNameTheOption) {
   // An .mdt input is a usage error (it was a failure, status 2).
   expect_usage_error(run(dir, {"compress", out, dir + "/again.mdt"}), "is an .mdt file");
   expect_usage_error(run(dir, {"report", out}), "is an .mdt file");  // was unsupported, status 2
+  // "-" is no stream: compress wrote a file named "-".
+  expect_usage_error(run(dir, {"compress", vol, "-"}), "standard output is not supported");
+  EXPECT_FALSE(mdt_cli::exists("-"));  // the tool runs in this process's directory
+  expect_usage_error(run(dir, {"decompress", out, "-"}), "standard output is not supported");
+  expect_usage_error(run(dir, {"compress", "-", dir + "/in.mdt"}), "standard input is not supported");
   std::remove(out.c_str());
   expect_usage_error(run(dir, {"compress", vol, out, "--codec", "lzma"}), "--codec");
   expect_usage_error(run(dir, {"compress", vol, out, "--effort", "max"}), "--effort");

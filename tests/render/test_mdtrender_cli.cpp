@@ -440,6 +440,49 @@ TEST_F(MdtrenderCli, OptionsThatCannotActAreSaid) {
   EXPECT_EQ(run(in + " -o " + dir_ + "/f.png --size 16 --fit region --region 0:6 -q").code, 0);
 }
 
+// A list-first 4-D file (a Slicer sequence: kinds list space space space) images its three
+// spatial axes and fixes the list axis, and names it by number: it imaged the list axis, x and
+// y with z fixed, and said "--slice t=K", which cut z. Its first list entry draws as the 3-D
+// volume of those samples does.
+TEST_F(MdtrenderCli, ListFirstFileImagesItsSpatialAxes) {
+  mdt::SynthOptions o;
+  o.dims = {3, 12, 10, 8};
+  o.type = mdt::SampleType::f32;
+  auto v4 = mdt::synthesize(mdt::SynthKind::noise, o);
+  ASSERT_TRUE(v4.is_ok());
+  std::vector<mdt::AxisInfo> axes(4);
+  axes[0].kind = "list";
+  for (int j = 1; j < 4; ++j) axes[static_cast<std::size_t>(j)].kind = "space";
+  v4->set_axes(axes);
+  const std::vector<uint64_t> dims3{12, 10, 8};
+  auto v3 = mdt::Volume::create(mdt::SampleType::f32, dims3);
+  ASSERT_TRUE(v3.is_ok());
+  mdt::Volume& first = v3.value();
+  const mdt::Volume& series = v4.value();
+  float* out = first.as<float>();
+  const float* in = series.as<float>();
+  for (std::size_t i = 0; i < 12 * 10 * 8; ++i) out[i] = in[3 * i];
+  const std::string f4 = dir_ + "/seq.mdt", f3 = dir_ + "/first.mdt";
+  ASSERT_TRUE(mdt::encode_to_file(v4.value(), mdt::EncodeOptions::lossless(), f4).is_ok());
+  ASSERT_TRUE(mdt::encode_to_file(v3.value(), mdt::EncodeOptions::lossless(), f3).is_ok());
+  // One transfer function for both (the default spans each file's own range).
+  const std::string tf = dir_ + "/ramp.tf";
+  std::ofstream(tf) << "0 0 0 1 0\n1 1 0.5 0 8\n";
+  auto r = run(f4 + " -o " + dir_ + "/a.png --size 40 --tf " + tf + " --json");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_EQ(r.err, "mdtrender: note: axis 0 drawn at index 0 of 3; --slice 0=K draws another\n");
+  EXPECT_NE(r.out.find("\"fixed\": [\n    [\n      0,\n      0\n    ]\n  ]"), std::string::npos) << r.out;
+  ASSERT_EQ(run(f3 + " -o " + dir_ + "/b.png --size 40 --tf " + tf + " -q").code, 0);
+  std::ifstream a(dir_ + "/a.png", std::ios::binary), b(dir_ + "/b.png", std::ios::binary);
+  const std::string ia((std::istreambuf_iterator<char>(a)), {}), ib((std::istreambuf_iterator<char>(b)), {});
+  EXPECT_FALSE(ia.empty());
+  EXPECT_EQ(ia, ib);
+  r = run(f4 + " -o " + dir_ + "/c.png --size 40 --slice t=1");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("no time axis"), std::string::npos) << r.err;
+  EXPECT_EQ(run(f4 + " -o " + dir_ + "/c.png --size 40 --slice 0=1 -q").code, 0);
+}
+
 TEST_F(MdtrenderCli, SliceOf4dFile) {
   const auto in = file(mdt::SynthKind::blobs4d, {12, 12, 12, 4}, "t.mdt");
   auto r = run(in + " -o " + dir_ + "/t.png --size 48 --slice t=2 --json");

@@ -701,6 +701,57 @@ TEST(Codec, ThresholdZeroStopsAtNodesWithNoError) {
   }
 }
 
+// Axis names by the file's own description: position without one, kinds, then a frame's
+// directions (hand-made FileInfo; each case worked out from the rule in codec.hpp).
+TEST(Codec, AxisNamesFollowTheFilesAxes) {
+  auto named = [](const mdt::FileInfo& f, const char* n) {
+    const auto a = mdt::axis_named(f, n);
+    return a ? a.value() : -1;
+  };
+  mdt::FileInfo bare;
+  bare.rank = 4;
+  bare.dims = {4, 5, 6, 7};
+  EXPECT_EQ(named(bare, "x"), 0);
+  EXPECT_EQ(named(bare, "z"), 2);
+  EXPECT_EQ(named(bare, "t"), 3);
+  EXPECT_EQ(named(bare, "2"), 2);
+  EXPECT_FALSE(mdt::axis_is_spatial(bare, 3));
+  EXPECT_EQ(named(bare, "4"), -1);
+  EXPECT_EQ(named(bare, "w"), -1);
+  mdt::FileInfo three = bare;
+  three.rank = 3;
+  three.dims = {4, 5, 6};
+  EXPECT_EQ(named(three, "t"), -1);
+  // 2-D + time: t is axis 2, and there is no z.
+  mdt::FileInfo cine = three;
+  cine.axes.resize(3);
+  cine.axes[0].kind = "space";
+  cine.axes[1].kind = "space";
+  cine.axes[2].kind = "time";
+  EXPECT_EQ(named(cine, "t"), 2);
+  EXPECT_EQ(named(cine, "y"), 1);
+  const auto z = mdt::axis_named(cine, "z");
+  ASSERT_FALSE(z.is_ok());
+  EXPECT_EQ(z.status().code(), mdt::Error::invalid_argument);
+  EXPECT_NE(z.status().message().find("2 spatial axes"), std::string::npos) << z.status().message();
+  // A Slicer sequence: the list axis first, no space direction; x, y, z are axes 1-3, no t.
+  mdt::FileInfo seq = bare;
+  seq.axes.resize(4);
+  seq.axes[0].kind = "list";
+  for (int j = 1; j < 4; ++j) seq.axes[static_cast<std::size_t>(j)].kind = "domain";
+  seq.frame = mdt::SpaceFrame{};
+  seq.frame->dimension = 3;
+  seq.frame->directions = {{}, {1, 0, 0}, {0, 1.5, 0}, {0, 0, 2}};
+  EXPECT_FALSE(mdt::axis_is_spatial(seq, 0));
+  EXPECT_EQ(named(seq, "x"), 1);
+  EXPECT_EQ(named(seq, "z"), 3);
+  const auto t = mdt::axis_named(seq, "t");
+  ASSERT_FALSE(t.is_ok());
+  EXPECT_NE(t.status().message().find("no time axis (axis kinds: list domain domain domain)"), std::string::npos)
+      << t.status().message();
+  EXPECT_EQ(named(seq, "0"), 0);
+}
+
 TEST(Codec, SliceOf4DEqualsExtracted3D) {
   mdt::SynthOptions so;
   so.dims = {12, 10, 9, 5};

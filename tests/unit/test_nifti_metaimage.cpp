@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "mdt/codec.hpp"
 #include "mdt/io.hpp"
 #include "mdt/synth.hpp"
 #include "mdt/volume.hpp"
@@ -511,6 +512,57 @@ TEST(Nifti, OtherAxesGoAfterXyzPaddedWithExtentsOfOne) {
 // / cal_max, toffset and aux_file; codes 5 (a template space, nifti1.h 2019) and above are
 // read, not refused as corrupt; a valid slope beside a NaN intercept scales with intercept 0
 // (it was dropped); NIfTI-2's double reals keep every digit in the metadata.
+// A series' toffset is its time axis' first position (AxisInfo::min), so a decode of a time
+// range moves it as it moves a NRRD axis min: t 2:6 of a series starting at 3 s, 0.75 s apart,
+// starts at 4.5 s (it stayed 3, metadata no decode touched).
+TEST(Nifti, TimeOffsetIsTheTimeAxisStartAndMovesWithARegion) {
+  const auto dir = mdt_test::temp_dir();
+  Nifti h({4, 4, 3, 6}, 2, 8);  // u8
+  h.pixdim(4, 0.75f);
+  h.put<float>(136, 3.0f);  // toffset
+  h.b[123] = 2 | 8;         // mm, s
+  std::vector<uint8_t> data(4 * 4 * 3 * 6);
+  for (std::size_t i = 0; i < data.size(); ++i) data[i] = static_cast<uint8_t>(i * 5);
+  write_bytes(dir + "/s.nii", h.with(data));
+  auto r = mdt::read_nifti(dir + "/s.nii");
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  ASSERT_EQ(r->axes().size(), 4u);
+  ASSERT_TRUE(r->axes()[3].min.has_value());
+  EXPECT_EQ(*r->axes()[3].min, 3.0);
+  for (const auto& kv : r->metadata()) EXPECT_NE(kv.first, "nifti.toffset");
+  auto f32 = [](const std::vector<uint8_t>& b, std::size_t off) { float x; std::memcpy(&x, b.data() + off, 4); return x; };
+  ASSERT_TRUE(mdt::write_nifti(*r, dir + "/back.nii").is_ok());
+  EXPECT_EQ(f32(slurp(dir + "/back.nii"), 136), 3.0f);
+  auto e = mdt::encode(*r, mdt::EncodeOptions::lossless());
+  ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+  auto rd = mdt::Reader::open_memory(e->bytes);
+  ASSERT_TRUE(rd.is_ok()) << rd.status().to_string();
+  mdt::DecodeOptions d;
+  d.region = mdt::Region::parse("0:4,0:4,0:3,2:6", r->dims()).value();
+  auto part = rd->decode(d);
+  ASSERT_TRUE(part.is_ok()) << part.status().to_string();
+  ASSERT_TRUE(mdt::write_nifti(*part, dir + "/part.nii").is_ok());
+  const auto out = slurp(dir + "/part.nii");
+  EXPECT_EQ(f32(out, 136), 4.5f);
+  EXPECT_EQ(std::memcmp(out.data() + 352, data.data() + 2 * 48, 4 * 48), 0);
+  // Minutes, which NIfTI has no code for, are written in seconds: 1.5 min from 2 min is
+  // pixdim[4] 90 s, toffset 120 s (the unit was dropped, the numbers kept).
+  Volume m = std::move(r.value());
+  auto axes = m.axes();
+  axes[3].unit = "min";
+  axes[3].min = 2.0;
+  m.set_axes(axes);
+  ASSERT_TRUE(m.set_spacing({1, 1, 1, 1.5}).is_ok());
+  ASSERT_TRUE(mdt::write_nifti(m, dir + "/min.nii").is_ok());
+  const auto mo = slurp(dir + "/min.nii");
+  EXPECT_EQ(f32(mo, 76 + 4 * 4), 90.0f);  // pixdim[4]
+  EXPECT_EQ(f32(mo, 136), 120.0f);
+  EXPECT_EQ(mo[123] & 0x38, 8);  // seconds
+  auto back = mdt::read_nifti(dir + "/min.nii");
+  ASSERT_TRUE(back.is_ok());
+  EXPECT_EQ(back->axes()[3].unit, "s");
+}
+
 TEST(Nifti, MeaningfulHeaderFieldsSurviveARoundTrip) {
   const auto dir = mdt_test::temp_dir();
   Nifti h({2, 2, 2}, 16, 32);

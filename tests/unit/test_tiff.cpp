@@ -258,6 +258,53 @@ TEST(Tiff, WriterFilesReadByLibtiffAndRoundTrip) {
   EXPECT_FALSE(fs::exists(dir + "/x.tif"));
 }
 
+// Axis kinds place the axes: a 2-D + time cine is ImageJ frames of one slice, its interval in
+// its own unit (tunit=), and reads back as x, y, 1, t (it was written as z slices 40 mm apart);
+// a list-first or x, y, t, z volume is refused, as NIfTI refuses it.
+TEST(Tiff, TimeAxesAreFramesAndOtherOrdersAreRefused) {
+  const auto dir = mdt_test::temp_dir();
+  Volume cine = noise(SampleType::f32, {6, 5, 7});
+  ASSERT_TRUE(cine.set_spacing({0.5, 0.5, 40}).is_ok());
+  std::vector<mdt::AxisInfo> axes(3);
+  axes[0].kind = axes[1].kind = "space";
+  axes[0].unit = axes[1].unit = "mm";
+  axes[2].kind = "time";
+  axes[2].unit = "ms";
+  cine.set_axes(axes);
+  ASSERT_TRUE(mdt::write_tiff(cine, dir + "/c.tif").is_ok());
+  {
+    Writer rd(dir + "/c.tif", "r");
+    ASSERT_NE(rd.t, nullptr);
+    char* desc = nullptr;
+    ASSERT_TRUE(TIFFGetField(rd.t, TIFFTAG_IMAGEDESCRIPTION, &desc));
+    const std::string d = desc;
+    for (const char* part : {"images=7\n", "slices=1\n", "frames=7\n", "finterval=40\n", "tunit=ms\n", "unit=mm\n"})
+      EXPECT_NE(d.find(part), std::string::npos) << part << " in " << d;
+    EXPECT_EQ(d.find("spacing="), std::string::npos) << d;
+  }
+  auto r = mdt::read_tiff(dir + "/c.tif");
+  ASSERT_TRUE(r.is_ok()) << r.status().to_string();
+  EXPECT_EQ(r->dims(), (std::vector<uint64_t>{6, 5, 1, 7}));
+  EXPECT_EQ(bytes_of(*r), bytes_of(cine));
+  EXPECT_NEAR(r->spacing()[3], 40, 1e-12);
+  ASSERT_EQ(r->axes().size(), 4u);
+  EXPECT_EQ(r->axes()[3].kind, "time");
+  EXPECT_EQ(r->axes()[3].unit, "ms");
+  // The same axes in orders TIFF cannot hold.
+  for (const std::vector<std::string>& kinds : std::vector<std::vector<std::string>>{
+           {"list", "space", "space", "space"}, {"space", "space", "time", "space"}, {"space", "time", "space"},
+           {"space", "space", "time", "list"}}) {
+    Volume v = noise(SampleType::u8, std::vector<uint64_t>(kinds.size(), 3));
+    std::vector<mdt::AxisInfo> a(kinds.size());
+    for (std::size_t j = 0; j < kinds.size(); ++j) a[j].kind = kinds[j];
+    v.set_axes(a);
+    const auto st = mdt::write_tiff(v, dir + "/bad.tif");
+    EXPECT_EQ(st.code(), Error::unsupported) << kinds[0] << kinds[1] << kinds[2];
+    EXPECT_NE(st.message().find("write NRRD"), std::string::npos) << st.message();
+    EXPECT_FALSE(fs::exists(dir + "/bad.tif"));
+  }
+}
+
 TEST(Tiff, HostileFilesFailWithNamedErrors) {
   const auto dir = mdt_test::temp_dir();
   // RGB pages, 12-bit samples, complex floats, pages that differ.

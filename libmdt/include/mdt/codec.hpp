@@ -282,6 +282,16 @@ struct FileInfo {
   SampleInfo sample_info;      // what the samples are, empty when the file says nothing
 };
 
+// Whether axis j of the file is spatial: it has a space direction (a file with a frame), else
+// its kind is "space", "domain" or not given (a file with axis descriptions), else it is one of
+// the first three (a file that says nothing: axes 0-2 space, 3 time, by position).
+bool axis_is_spatial(const FileInfo& info, int axis) noexcept;
+// The axis a name means in the file, for options such as --slice: a number ("3") is that axis;
+// x, y and z are the first, second and third spatial axes (axis_is_spatial) and t the axis of
+// kind "time", or axis 3 in a file without axis descriptions. invalid_argument naming what
+// the file has when there is no such axis (a list-first DWI or Slicer sequence has no t).
+Result<int> axis_named(const FileInfo& info, std::string_view name);
+
 struct PageStats {
   uint64_t index = 0;
   SampleCodec codec = SampleCodec::raw;

@@ -51,7 +51,9 @@ Status write_nrrd(const Volume& v, const std::string& path, const NrrdWriteOptio
 // beside a non-finite intercept: intercept 0, as nifti1_io reads it), "nifti.intent_code",
 // "nifti.intent_p1".."p3" (those not 0), "nifti.intent_name", "nifti.xform_code" (the code of
 // the transform read when it is not 1, the scanner's: 2 aligned, 3 Talairach, 4 MNI-152, 5
-// template), "nifti.cal_min" and "nifti.cal_max", "nifti.toffset", "nifti.aux_file"; reals
+// template), "nifti.cal_min" and "nifti.cal_max", "nifti.toffset" (of a file without a time
+// axis: a series' toffset is its time axis' AxisInfo::min, which region decodes move and
+// write_nifti writes back), "nifti.aux_file"; reals
 // with 9 significant digits from NIfTI-1 (a float exactly), the shortest exact text from
 // NIfTI-2. Extensions are skipped. Errors: io_open, parse_error (not NIfTI: bad sizeof_hdr or
 // magic), unsupported (complex, RGB or 64-bit integer datatypes), corrupt_data (bad dim,
@@ -104,7 +106,8 @@ Status write_metaimage(const Volume& v, const std::string& path, const MetaImage
 // 16- or 32-bit integers or 32- or 64-bit floats. One page is a 2-D volume; an ImageJ
 // hyperstack description with frames=F > 1 (and one channel) makes x, y, z, t. Spacing: 1 /
 // XResolution and 1 / YResolution, ImageJ's spacing= (z) and finterval= (t); the unit
-// (ImageJ's unit=, else the ResolutionUnit) is the spatial axes' AxisInfo::unit. Placement
+// (ImageJ's unit=, else the ResolutionUnit) is the spatial axes' AxisInfo::unit, ImageJ's
+// tunit= the time axis'. Placement
 // in space is not part of TIFF. The Orientation tag is not applied (the samples stay in stored
 // order, as ImageJ and tifffile read them); a value other than 1 becomes the metadata entry
 // "tiff.orientation", which write_tiff writes back. libtiff's messages are never printed: its first error is
@@ -120,8 +123,11 @@ struct TiffWriteOptions {
 // unit, atomically. read_tiff gives back the samples exactly, but not always the same shape or
 // spacing: trailing axes of extent 1 are dropped (x, y, 1 reads as x, y; x, y, z, 1 as x, y, z),
 // and the x and y spacings pass through TIFF's resolution tags, which libtiff takes as
-// float32 (1.5 reads as 1.4999999552965178). Errors: unsupported (1 or more than 4 axes),
-// those of write_file_atomic.
+// float32 (1.5 reads as 1.4999999552965178). With axis descriptions the axes must be x, y
+// (and z) spatial (kind space, domain or none), then at most one other, written as frames
+// with its unit as tunit=: a 2-D + time volume (x, y, t) is frames of one slice and reads
+// back as x, y, 1, t. Errors: unsupported (1 or more than 4 axes, or axes in another order,
+// such as a list axis first: NRRD keeps any order), those of write_file_atomic.
 Status write_tiff(const Volume& v, const std::string& path, const TiffWriteOptions& opt = {});
 
 // Headerless raw samples, x fastest. The file size must equal the declared size exactly: a

@@ -45,7 +45,8 @@ struct RenderResult {
 };
 
 // Slice handling for `--slice`: turns (axis, index) pairs into the traversal's imaged axes
-// and fixed list. Imaged axes are the first three axes that are not fixed; when fewer than
+// and fixed list. Imaged axes are the first three spatial axes that are not fixed
+// (mdt::axis_is_spatial), then the first other ones not fixed; when fewer than
 // three remain (e.g. a slice of a 3-D file) the lowest sliced axes stay imaged and are
 // restricted to a one-sample slab through `region` instead.
 // Files of rank < 3 get flat extra axes (extent 1). Errors: invalid_argument (axis out of
