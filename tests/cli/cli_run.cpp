@@ -18,13 +18,14 @@ std::string quote(const std::string& s) {
   for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
   return q + "'";
 }
-std::string slurp(const std::string& path) {
+}  // namespace
+
+std::string read_file(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
   std::ostringstream ss;
   ss << f.rdbuf();
   return ss.str();
 }
-}  // namespace
 
 std::vector<std::string> Run::err_lines() const {
   std::vector<std::string> lines;
@@ -45,8 +46,8 @@ Run run(const std::string& scratch_dir, const std::vector<std::string>& args) {
   const int rc = std::system(cmd.c_str());
   Run r;
   r.status = (rc != -1 && WIFEXITED(rc)) ? WEXITSTATUS(rc) : -1;
-  r.out = slurp(tag + ".out");
-  r.err = slurp(tag + ".err");
+  r.out = read_file(tag + ".out");
+  r.err = read_file(tag + ".err");
   std::filesystem::remove(tag + ".out");
   std::filesystem::remove(tag + ".err");
   return r;

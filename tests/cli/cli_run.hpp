@@ -23,6 +23,7 @@ Run run(const std::string& scratch_dir, const std::vector<std::string>& args);
 // FNV-1a over a whole file's bytes (0 when it cannot be read), and existence.
 uint64_t file_hash(const std::string& path);
 bool exists(const std::string& path);
+std::string read_file(const std::string& path);  // a whole file's bytes ("" when unreadable)
 std::vector<std::string> list_dir(const std::string& dir);
 void write_text(const std::string& path, const std::string& text);
 

@@ -1014,8 +1014,7 @@ TEST(CliCodec, OutputsThatCannotHoldTheFrameSaySo) {
   const json bz = parse_json(run(dir, {"info", dir + "/bare_z.nii", "--json"}));
   EXPECT_EQ(bz["dims"], json::parse("[6, 5, 1, 4]")) << bz.dump();
   ASSERT_EQ(run(dir, {"decompress", dir + "/bare.mdt", dir + "/bare_z.nrrd", "--slice", "z=1", "-q"}).status, 0);
-  std::ifstream zin(dir + "/bare_z.nrrd", std::ios::binary);
-  const std::string zh((std::istreambuf_iterator<char>(zin)), std::istreambuf_iterator<char>());
+  const std::string zh = mdt_cli::read_file(dir + "/bare_z.nrrd");
   EXPECT_NE(zh.find("kinds: space space time\n"), std::string::npos) << zh.substr(0, 300);
   // Sample (x, y, t) of the slice is sample (x, y, 1, t) of the series.
   const std::string zs = zh.substr(zh.size() - 6 * 5 * 4 * 2);
@@ -1023,8 +1022,7 @@ TEST(CliCodec, OutputsThatCannotHoldTheFrameSaySo) {
     for (std::size_t xy = 0; xy < 30; ++xy)
       ASSERT_EQ(zs.substr((t * 30 + xy) * 2, 2), data.substr(((t * 3 + 1) * 30 + xy) * 2, 2)) << t << " " << xy;
   ASSERT_EQ(run(dir, {"decompress", dir + "/bare.mdt", dir + "/bare_t.nrrd", "--slice", "t=2", "-q"}).status, 0);
-  std::ifstream tin(dir + "/bare_t.nrrd", std::ios::binary);
-  const std::string th((std::istreambuf_iterator<char>(tin)), std::istreambuf_iterator<char>());
+  const std::string th = mdt_cli::read_file(dir + "/bare_t.nrrd");
   EXPECT_EQ(th.find("kinds:"), std::string::npos) << th.substr(0, 300);
 }
 
@@ -1049,8 +1047,7 @@ TEST(CliCodec, SliceAxisNamesFollowTheFilesKinds) {
   ASSERT_EQ(run(dir, {"decompress", dir + "/seq.mdt", dir + "/z.nrrd", "--slice", "z=2", "-q"}).status, 0);
   const json z = parse_json(run(dir, {"info", dir + "/z.nrrd", "--json"}));
   EXPECT_EQ(z["dims"], json::parse("[5, 6, 4]")) << z.dump();
-  std::ifstream zin(dir + "/z.nrrd", std::ios::binary);
-  const std::string zf((std::istreambuf_iterator<char>(zin)), std::istreambuf_iterator<char>());
+  const std::string zf = mdt_cli::read_file(dir + "/z.nrrd");
   EXPECT_EQ(zf.substr(zf.size() - 120 * 2), data.substr(2 * 120 * 2, 120 * 2));
   // The cine: t = 2 is its third axis.
   std::ofstream(dir + "/cine.nrrd", std::ios::binary)
@@ -1059,8 +1056,7 @@ TEST(CliCodec, SliceAxisNamesFollowTheFilesKinds) {
       << data.substr(0, 360 * 2);
   ASSERT_EQ(run(dir, {"compress", dir + "/cine.nrrd", dir + "/cine.mdt", "-q"}).status, 0);
   ASSERT_EQ(run(dir, {"decompress", dir + "/cine.mdt", dir + "/f3.nrrd", "--slice", "t=3", "-q"}).status, 0);
-  std::ifstream fin(dir + "/f3.nrrd", std::ios::binary);
-  const std::string ff((std::istreambuf_iterator<char>(fin)), std::istreambuf_iterator<char>());
+  const std::string ff = mdt_cli::read_file(dir + "/f3.nrrd");
   EXPECT_EQ(ff.substr(ff.size() - 60 * 2), data.substr(3 * 60 * 2, 60 * 2));
 }
 
