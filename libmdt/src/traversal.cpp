@@ -126,6 +126,25 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
   // count; the deeper level then does not fit whatever the rest holds).
   // held_back (counting passes, optional): counts the nodes the depth limit stopped that the
   // other criteria would have refined (none: a deeper limit draws the same nodes).
+  // TraversalOptions::progress: the share of the walked samples (region and slice) whose nodes
+  // the drawing pass has finished, drawn or skipped; owned sample ranges tile the volume, so
+  // it reaches 1 with the last node. Called when the whole percentage grows.
+  double progress_total = 1, progress_done = 0;
+  int progress_shown = -1;
+  for (int j = 0; j < s.k; ++j) progress_total *= static_cast<double>(s.hi[j] - s.lo[j]);
+  auto advance = [&](const NodeView& v) {
+    OwnedRange r = owned_samples(m.geom, v.box);
+    double n = 1;
+    for (int j = 0; j < s.k; ++j)
+      n *= static_cast<double>(std::max<int64_t>(0, static_cast<int64_t>(std::min(r.hi[j], s.hi[j])) -
+                                                        static_cast<int64_t>(std::max(r.lo[j], s.lo[j]))));
+    progress_done += n;
+    const int pct = static_cast<int>(std::min(99.0, 100.0 * progress_done / progress_total));
+    if (pct > progress_shown) {
+      progress_shown = pct;
+      o.progress(pct / 100.0);
+    }
+  };
   auto make_walker = [&](int max_depth, bool count_only, uint64_t& drawn_ref, uint64_t limit = UINT64_MAX,
                          uint64_t* held_back = nullptr) {
     uint64_t* const counter = &drawn_ref;
@@ -213,6 +232,12 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
       }
       draw(d);
     };
+    if (!count_only && o.progress)
+      w.decide = [inner = std::move(w.decide), &advance](const NodeView& v) -> int {
+        const int verdict = inner(v);
+        if (verdict != 2) advance(v);  // drawn or skipped: its samples are done
+        return verdict;
+      };
     return w;
   };
   auto run_pass = [&](int max_depth, bool count_only, uint64_t& drawn, uint64_t limit = UINT64_MAX,
@@ -259,6 +284,7 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
   Walker frame = make_walker(max_depth, false, drawn);
   frame.release_pages = !o.keep_page_cache;
   MDT_RETURN_IF_ERROR(frame.run());
+  if (o.progress) o.progress(1.0);
   ts.nodes_drawn = drawn;
   ts.bytes_read = m.stats.bytes_read - before.bytes_read;
   ts.pages_decoded = m.stats.pages_decoded - before.pages_decoded;

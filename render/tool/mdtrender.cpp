@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <chrono>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
@@ -493,7 +494,25 @@ int run_render(int argc, char** argv) {
     // keeps them, so the timed frames after it time traversal and drawing only, as the sweep
     // does.
     s->opt.traversal.keep_page_cache = false;
+    // A long frame (a 512^3 file at error 0 takes a minute) shows a progress line on a
+    // terminal (not with -q), from its first second on, erased before anything else prints.
+    const bool show = !c.quiet && ::isatty(STDERR_FILENO) == 1;
+    bool shown = false;
+    if (show) {
+      const auto started = std::chrono::steady_clock::now();
+      s->opt.traversal.progress = [&shown, started](double f) {
+        if (std::chrono::steady_clock::now() - started < std::chrono::seconds(1)) return;
+        shown = true;
+        std::fprintf(stderr, "\rmdtrender: drawing %3ld %%", std::lround(f * 100));
+        std::fflush(stderr);
+      };
+    }
     auto r = render_file(*renderer, s->reader, s->opt);
+    s->opt.traversal.progress = nullptr;
+    if (shown) {
+      std::fputs("\r\033[K", stderr);
+      std::fflush(stderr);
+    }
     if (!r) return fail_on(c.input, r.status());
     const double cold_ms = r->stats.render_ms;
     r->stats.bytes_read += open_bytes;

@@ -992,6 +992,90 @@ TEST(Codec, TimeBudgetPicksTheDeepestLevelThatFits) {
   }
 }
 
+// TraversalOptions::progress is the share of the walked samples whose nodes are done: each
+// report is the whole percentage of the samples of the nodes drawn so far and the one being
+// drawn (worked out here from the drawn boxes, clipped to the region), reports only grow, and
+// the last is 1 once every node is drawn. Whole volume, a region, a 4-D slice, two threads, a
+// time budget's counting passes (which report nothing), voxel models; the cell model's
+// reports grow to 1 too.
+TEST(Codec, TraversalProgressIsTheShareOfSamplesDone) {
+  struct Case {
+    const char* name;
+    std::vector<uint64_t> dims;
+    Model model;
+    double error;
+    std::optional<mdt::Region> region;
+    std::vector<std::pair<int, uint64_t>> fixed;
+    unsigned threads;
+    bool budget;
+  };
+  const std::vector<Case> cases = {
+      {"whole", {40, 36, 32}, Model::voxel_mean, 0, std::nullopt, {}, 1, false},
+      {"lossy linear", {40, 36, 32}, Model::voxel_linear, 0.05, std::nullopt, {}, 1, false},
+      {"region", {40, 36, 32}, Model::voxel_mean, 0, mdt::Region{{3, 5, 7}, {30, 20, 31}}, {}, 2, false},
+      {"4-D slice", {20, 18, 16, 6}, Model::voxel_mean, 0.01, std::nullopt, {{3, 4}}, 1, true},
+      {"cell", {24, 20, 18}, Model::cell_linear, 0.05, std::nullopt, {}, 1, false},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    const Volume v = make_blobs(SampleType::u8, c.dims);
+    auto eo = c.error > 0 ? mdt::EncodeOptions::max_error(c.error, c.model) : mdt::EncodeOptions::lossless(c.model);
+    auto e = mdt::encode(v, eo);
+    ASSERT_TRUE(e.is_ok()) << e.status().to_string();
+    auto r = mdt::Reader::open_memory(e->bytes);
+    ASSERT_TRUE(r.is_ok());
+    mdt::TraversalOptions to;
+    to.error = c.error > 0 ? 2 * c.error : 0;
+    to.region = c.region;
+    to.fixed = c.fixed;
+    to.threads = c.threads;
+    if (c.budget) {
+      to.time_budget_ms = 1e6;
+      to.cost_per_node_ms = 1;
+    }
+    std::array<uint64_t, 3> lo{0, 0, 0}, hi{c.dims[0], c.dims[1], c.dims[2]};
+    if (c.region)
+      for (std::size_t a = 0; a < 3; ++a) lo[a] = c.region->lo[a], hi[a] = c.region->hi[a];
+    const double total = static_cast<double>((hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]));
+    // Events in order: a progress report (>= 0) or a drawn node's clipped volume (< 0, negated).
+    std::vector<double> events;
+    to.progress = [&](double f) { events.push_back(f); };
+    auto st = mdt::traverse(*r, to, [&](const mdt::DrawNode& n) {
+      double vol = 1;
+      for (std::size_t a = 0; a < 3; ++a)
+        vol *= std::max(0.0, std::min(n.hi[a], static_cast<double>(hi[a])) - std::max(n.lo[a], static_cast<double>(lo[a])));
+      events.push_back(-vol - 1);  // -1 keeps an empty box apart from a report of 0
+    });
+    ASSERT_TRUE(st.is_ok()) << st.status().to_string();
+    ASSERT_FALSE(events.empty());
+    EXPECT_EQ(events.back(), 1.0);
+    double done = 0, last = -1;
+    uint64_t reports = 0;
+    for (std::size_t i = 0; i + 1 < events.size(); ++i) {
+      if (events[i] < 0) {
+        done -= events[i] + 1;
+        continue;
+      }
+      ++reports;
+      EXPECT_GT(events[i], last);
+      EXPECT_LT(events[i], 1.0);
+      last = events[i];
+      if (c.model == Model::cell_linear) continue;
+      // The node being decided is drawn next (no clipping callback: nothing is skipped whole).
+      ASSERT_LT(events[i + 1], 0) << i;
+      const double with_next = done - (events[i + 1] + 1);
+      EXPECT_EQ(events[i], std::floor(std::min(99.0, 100 * with_next / total)) / 100) << i;
+    }
+    if (c.model != Model::cell_linear) {
+      double all = 0;
+      for (double x : events)
+        if (x < 0) all -= x + 1;
+      EXPECT_EQ(all, total);
+    }
+    EXPECT_GE(reports, 10u);
+  }
+}
+
 // A viewer's page cache under a budget (TraversalOptions::page_cache_bytes): every frame draws
 // what an unbounded cache draws, the cache never holds more than the budget after a frame,
 // and a warm frame re-decodes what the budget dropped, and nothing when the budget holds all.

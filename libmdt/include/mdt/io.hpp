@@ -18,6 +18,9 @@ enum class Endian : uint8_t { little = 0, big = 1 };
 // Reads a .nhdr (with its detached data file) or an attached .nrrd. Errors: io_open,
 // parse_error (malformed header line, named), unsupported (encoding other than raw/gzip,
 // a type we do not keep), short_data (data file shorter than declared), limit_exceeded.
+// Data past what 'sizes' needs is not read and is no error (a data file holding one more time
+// step than sizes say reads as the steps it declares), as NRRD readers generally do; read_raw,
+// which has no header, refuses a file of the wrong size instead.
 // 'spacings' give Volume::spacing(); 'space' (or 'space dimension'), 'space directions' and
 // 'space origin' give Volume::frame(), and each spatial axis' spacing is its direction's
 // length; 'kinds', 'labels', 'units' and 'centerings' give Volume::axes(), and "key:=value"

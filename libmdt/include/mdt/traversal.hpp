@@ -102,6 +102,12 @@ struct TraversalOptions {
   // order and the counters are the same for every count; `visible` and `projected_pixels`
   // are called twice per node they judge (once by the listing pass), from the calling thread.
   unsigned threads = 1;
+  // Progress (optional), on the calling thread: the share of the walked samples (the region's,
+  // at the fixed indices) whose nodes the drawing pass has finished, drawn or skipped, as a
+  // whole percentage when it grows (0 <= f < 1), then 1 once the walk is done. For a progress
+  // line of a long frame; counting passes (time_budget_ms) and the listing pass of `threads`
+  // report nothing.
+  std::function<void(double)> progress;
 };
 
 struct TraversalStats {
