@@ -289,7 +289,7 @@ Command add_compress(CLI::App& app) {
       ->capture_default_str();
   a->record_height_opt =
       c->add_option("--record-height", a->record_height,
-                    "Full node records for heights >= H (0 = automatic: 4, or only above the pages where records "
+                    "Full node records for heights >= H (0 = automatic: 4, 8 for 2-D, 16 for 1-D, or only above the pages where records "
                     "inside them would keep a small volume from finer pages)")
           ->check(CLI::Range(0, 30))
           ->capture_default_str();

@@ -188,7 +188,7 @@ struct Encoder {
   LeafEvaluator eval{};
   std::vector<uint8_t> state;
   EncodeReport rep;
-  // EncodeOptions::record_height, 0 (automatic) taken as kDefaultRecordHeight.
+  // EncodeOptions::record_height, 0 (automatic) taken as default_record_height(rank).
   const int record_height;
   // EncodeOptions::region and max_depth where they limit anything (set in run()).
   bool limit_region = false;
@@ -199,7 +199,8 @@ struct Encoder {
 
   Encoder(const Volume& vol, const EncodeOptions& opt, ProgressShare pr)
       : v(vol), o(opt), progress(pr), page_progress(pr.part(kProgressPruned, 1)),
-        record_height(opt.record_height == 0 ? kDefaultRecordHeight : opt.record_height), effort(opt.effort) {}
+        record_height(opt.record_height == 0 ? default_record_height(vol.rank()) : opt.record_height),
+        effort(opt.effort) {}
 
   double weight(const TreeNode& n) const {
     return o.importance ? static_cast<double>(n.importance) / 255.0 : 1.0;

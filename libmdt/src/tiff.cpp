@@ -293,8 +293,9 @@ Status write_tiff(const Volume& v, const std::string& path, const TiffWriteOptio
   // axes must come in that order: x, y (and z) spatial (kind space, domain or none), then at
   // most one other (time) axis, so a 2-D + time cine is frames of one slice (it was written as
   // z slices in mm), and a list-first file is refused as NIfTI refuses it.
+  // A 2-D volume is one page whatever its axes are (an x by t kymograph is an image).
   bool cine = false;  // x, y, t: frames of one slice
-  if (v.axes().size() == static_cast<std::size_t>(v.rank())) {
+  if (v.rank() >= 3 && v.axes().size() == static_cast<std::size_t>(v.rank())) {
     auto spatial = [&](int j) {
       const std::string& k = v.axes()[static_cast<std::size_t>(j)].kind;
       return k.empty() || k == "space" || k == "domain";

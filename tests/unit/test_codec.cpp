@@ -752,6 +752,44 @@ TEST(Codec, AxisNamesFollowTheFilesAxes) {
   EXPECT_EQ(named(seq, "0"), 0);
 }
 
+// The automatic record height follows the rank (default_record_height): a record per 2^16
+// samples of a 1-D signal and a 2-D image, not per 16 or 256 (a 1-D signal at 0.1 sigma was
+// three quarters node records). The files hold their bound, are smaller than at H = 4, and
+// 3-D keeps H = 4.
+TEST(Codec, AutomaticRecordHeightFollowsTheRank) {
+  std::mt19937 rng(5);
+  std::normal_distribution<float> noise(0.0f, 0.05f);
+  for (const std::vector<uint64_t>& dims : std::vector<std::vector<uint64_t>>{{1 << 16}, {256, 256}, {40, 40, 40}}) {
+    SCOPED_TRACE(dims.size());
+    auto made = Volume::create(SampleType::f32, dims);
+    ASSERT_TRUE(made.is_ok());
+    Volume v = std::move(made.value());
+    float* x = v.as<float>();
+    for (std::size_t i = 0; i < v.sample_count(); ++i)
+      x[i] = std::sin(0.01f * static_cast<float>(i % 4093)) + 0.3f * std::sin(0.137f * static_cast<float>(i)) + noise(rng);
+    const int rank = static_cast<int>(dims.size());
+    EXPECT_EQ(mdt::default_record_height(rank), rank == 1 ? 16 : rank == 2 ? 8 : mdt::kDefaultRecordHeight);
+    auto o = mdt::EncodeOptions::max_error(0.1);
+    auto automatic = mdt::encode(v, o);
+    ASSERT_TRUE(automatic.is_ok()) << automatic.status().to_string();
+    o.record_height = 4;
+    auto four = mdt::encode(v, o);
+    ASSERT_TRUE(four.is_ok());
+    auto r = mdt::Reader::open_memory(automatic->bytes);
+    ASSERT_TRUE(r.is_ok());
+    // The automatic search may also keep records only above the pages (H = P).
+    const int H = r->info().record_height, P = r->info().page_height;
+    EXPECT_TRUE(H == std::min(mdt::default_record_height(rank), P) || H == P) << H << " " << P;
+    auto d = r->decode();
+    ASSERT_TRUE(d.is_ok());
+    double worst = 0;
+    for (std::size_t i = 0; i < v.sample_count(); ++i)
+      worst = std::max(worst, std::fabs(static_cast<double>(d->as<float>()[i]) - x[i]));
+    EXPECT_LE(worst, r->info().eps);
+    if (rank < 3) EXPECT_LT(static_cast<double>(automatic->bytes.size()), 0.8 * static_cast<double>(four->bytes.size()));
+  }
+}
+
 TEST(Codec, SliceOf4DEqualsExtracted3D) {
   mdt::SynthOptions so;
   so.dims = {12, 10, 9, 5};

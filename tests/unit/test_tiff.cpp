@@ -303,6 +303,13 @@ TEST(Tiff, TimeAxesAreFramesAndOtherOrdersAreRefused) {
     EXPECT_NE(st.message().find("write NRRD"), std::string::npos) << st.message();
     EXPECT_FALSE(fs::exists(dir + "/bad.tif"));
   }
+  // A 2-D volume is one page whatever its axes: an x by t kymograph is an image.
+  Volume kymo = noise(SampleType::u8, {8, 5});
+  std::vector<mdt::AxisInfo> ka(2);
+  ka[0].kind = "space";
+  ka[1].kind = "time";
+  kymo.set_axes(ka);
+  EXPECT_TRUE(mdt::write_tiff(kymo, dir + "/k.tif").is_ok());
 }
 
 TEST(Tiff, HostileFilesFailWithNamedErrors) {

@@ -95,9 +95,17 @@ const char* effort_name(Effort e) noexcept;
 enum class Entropy : uint8_t { auto_select = 0, range = 1, streams = 2 };
 const char* entropy_name(Entropy e) noexcept;
 
-// The record height of EncodeOptions::record_height = 0. 4 by measurement: on the shared
-// volumes H = 3 files are 3-14 % larger (bench BM_Codec_RecordHeight).
+// The record height of EncodeOptions::record_height = 0 for 3 or more axes. 4 by measurement:
+// on the shared volumes H = 3 files are 3-14 % larger (bench BM_Codec_RecordHeight).
 inline constexpr int kDefaultRecordHeight = 4;
+// The record height of EncodeOptions::record_height = 0 for a volume of `rank` axes: a record
+// per 2^(rank H) samples, which at H = 4 is a record per 16 samples of a 1-D signal and per
+// 256 of a 2-D image. So 16 for 1-D, 8 for 2-D, kDefaultRecordHeight above, by measurement: a
+// 200,000-sample f32 signal at 0.1 sigma was 264,863 bytes at H = 4, three quarters records
+// (44,944 at 16; zfp -a 192,151); a 256^2 slice of embryo lossless 17,418 at 4, 14,916 at 8.
+constexpr int default_record_height(int rank) noexcept {
+  return rank == 1 ? 16 : rank == 2 ? 8 : kDefaultRecordHeight;
+}
 
 // Every field has a documented range; encode() refuses a value outside it with
 // invalid_argument naming the field (and the range, for the numeric ones).
@@ -126,7 +134,7 @@ struct EncodeOptions {
   int cluster = 27;  // cell model: 27 (height 1) or 125 (height 2); 125 with another model is refused
   CodecChoice codec = CodecChoice::auto_select;
   // H: full node records for heights >= H (1 = every node, the paper), capped at the page
-  // height. 0 = automatic: kDefaultRecordHeight, except where the automatic page search
+  // height. 0 = automatic: default_record_height(rank), except where the automatic page search
   // (below) would reject a page height with records inside its pages: it then also tries those
   // pages with records only above them (H = P) before coarser pages.
   int record_height = 0;

@@ -130,7 +130,8 @@ struct TiffWriteOptions {
 // (and z) spatial (kind space, domain or none), then at most one other, written as frames
 // with its unit as tunit=: a 2-D + time volume (x, y, t) is frames of one slice and reads
 // back as x, y, 1, t. Errors: unsupported (1 or more than 4 axes, or axes in another order,
-// such as a list axis first: NRRD keeps any order), those of write_file_atomic.
+// such as a list axis first, in 3-D and 4-D: NRRD keeps any order), those of
+// write_file_atomic.
 Status write_tiff(const Volume& v, const std::string& path, const TiffWriteOptions& opt = {});
 
 // Headerless raw samples, x fastest. The file size must equal the declared size exactly: a
