@@ -56,6 +56,7 @@ int run_decompress(const DecompressArgs& a) {
     return usage_error("--endian", "applies to .raw outputs; volume files are little-endian and say so in their header");
   if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);
   if (auto s = check_output_path(a.out); !s) return fail(a.out, s);
+  if (a.in == "-") return usage_error(a.in, kNoStdio);
   auto reader = mdt::Reader::open(a.in);
   if (!reader) return fail(a.in, reader.status());
   const mdt::FileInfo& info = reader->info();

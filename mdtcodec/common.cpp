@@ -153,6 +153,7 @@ mdt::Status check_raw_options_apply(const std::vector<std::string>& inputs, cons
 }
 
 mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& raw, bool allow_mdt) {
+  if (path == "-") return mdt::Status(mdt::Error::invalid_argument, kNoStdio);
   const FileKind kind = kind_of(path);
   if (kind == FileKind::raw || (!raw.dims.empty() && kind == FileKind::unknown)) {
     if (raw.dims.empty() || raw.type.empty())
@@ -174,7 +175,6 @@ mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& ra
     return mdt::Status(mdt::Error::invalid_argument, "is an .mdt file; this command reads a volume (" +
                                                          std::string(kInputVolumeNames) + ", .raw)");
   std::error_code ec;
-  if (path == "-") return mdt::Status(mdt::Error::invalid_argument, "standard input is not supported: name the volume file");
   if (fs::is_directory(path, ec)) return mdt::Status(mdt::Error::io_open, "is a directory, not a volume file");
   if (!fs::exists(path, ec)) return mdt::Status(mdt::Error::io_open, "no such file");
   if (lower(fs::path(path).extension().string()) == ".img")
@@ -316,7 +316,7 @@ CLI::Validator non_negative_integer() {
 }
 
 std::string output_volume_problem(const std::string& out) {
-  if (out == "-") return "standard output is not supported: name the volume file to write";
+  if (out == "-") return kNoStdio;
   if (kind_of(out) == FileKind::volume || kind_of(out) == FileKind::raw) return {};
   // ".nhdr" alone is read as a hidden file without an extension: say so.
   const std::string name = std::filesystem::path(out).filename().string();

@@ -129,6 +129,14 @@ Status validate(const Volume& v, const EncodeOptions& o) {
   return Status::ok();
 }
 
+// Axes with more than one sample (at least 1): a 1 x N volume is a 1-D signal, N x N x 1 an
+// image, for the automatic record height (a 1 x 65537 walk was 3.1x the 1-D file).
+int effective_rank(const Volume& v) {
+  int r = 0;
+  for (int j = 0; j < v.rank(); ++j) r += v.dim(j) > 1;
+  return std::max(r, 1);
+}
+
 // Volumes up to this many samples get the page-height search of Encoder::layout_auto.
 constexpr uint64_t kPageSearchSamples = uint64_t{1} << 21;
 
@@ -199,7 +207,7 @@ struct Encoder {
 
   Encoder(const Volume& vol, const EncodeOptions& opt, ProgressShare pr)
       : v(vol), o(opt), progress(pr), page_progress(pr.part(kProgressPruned, 1)),
-        record_height(opt.record_height == 0 ? default_record_height(vol.rank()) : opt.record_height),
+        record_height(opt.record_height == 0 ? default_record_height(effective_rank(vol)) : opt.record_height),
         effort(opt.effort) {}
 
   double weight(const TreeNode& n) const {

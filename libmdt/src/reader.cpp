@@ -1181,34 +1181,32 @@ Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
   if (sp.size() == odims.size()) MDT_RETURN_IF_ERROR(out.set_spacing(std::move(sp)));  // the header's: checked at open
   out.set_metadata(m.info.metadata);
   out.set_sample_info(m.info.sample_info);
-  if (!m.info.axes.empty()) {  // a slice drops its fixed axes' descriptions
+  {
+    // A slice drops its fixed axes' descriptions.
     std::vector<AxisInfo> axes;
-    for (int j = 0; j < k; ++j) {
-      if (fixed[j]) continue;
-      axes.push_back(m.info.axes[static_cast<std::size_t>(j)]);
-      // A region starts lo samples further along: its first sample's position.
-      if (std::optional<double>& mn = axes.back().min; mn && lo[j] > 0) *mn += static_cast<double>(lo[j]) * m.h.spacing[j];
-    }
-    if (axes.size() == odims.size()) out.set_axes(std::move(axes));
-  } else if (!m.info.frame && k > 3) {
-    // Without axis descriptions or a frame, axes 0-2 are space and axis 3 time by position (as
-    // NIfTI numbers them and --slice t names them). A slice that drops a spatial axis but keeps
-    // axis 3 or beyond would move time into a spatial position (a z slice of a series written
-    // to NIfTI became x x y x t as three spatial axes), so its output says which axis is which.
-    bool drops_space = false, keeps_later = false;
-    for (int j = 0; j < k; ++j) {
-      if (j < 3 && fixed[j]) drops_space = true;
-      if (j >= 3 && !fixed[j]) keeps_later = true;
-    }
-    if (drops_space && keeps_later) {
-      std::vector<AxisInfo> axes;
+    if (!m.info.axes.empty())
       for (int j = 0; j < k; ++j) {
         if (fixed[j]) continue;
-        axes.emplace_back();
-        axes.back().kind = j < 3 ? "space" : j == 3 ? "time" : "list";
+        axes.push_back(m.info.axes[static_cast<std::size_t>(j)]);
+        // A region starts lo samples further along: its first sample's position.
+        if (std::optional<double>& mn = axes.back().min; mn && lo[j] > 0) *mn += static_cast<double>(lo[j]) * m.h.spacing[j];
       }
-      out.set_axes(std::move(axes));
+    // Without axis kinds or a frame, axes 0-2 are space and axis 3 time by position (as NIfTI
+    // numbers them and --slice t names them). A slice that drops a spatial axis but keeps axis
+    // 3 or beyond would move time into a spatial position (a z slice of a series written to
+    // NIfTI became x x y x t as three spatial axes), so its output says which axis is which,
+    // keeping whatever else the axes carry (units, labels).
+    auto role = [](int j) { return j < 3 ? "space" : j == 3 ? "time" : "list"; };
+    bool kinds = false, moves = false;  // moves: a kept axis lands where position means another role
+    for (const auto& a : m.info.axes) kinds = kinds || !a.kind.empty();
+    for (int j = 0, at = 0; j < k; ++j)
+      if (!fixed[j]) moves = moves || std::string_view(role(j)) != role(at++);
+    if (!m.info.frame && !kinds && k > 3 && moves) {
+      axes.resize(odims.size());
+      for (int j = 0, at = 0; j < k; ++j)
+        if (!fixed[j]) axes[static_cast<std::size_t>(at++)].kind = role(j);
     }
+    if (!axes.empty() && axes.size() == odims.size()) out.set_axes(std::move(axes));
   }
   if (m.info.frame) {
     // The output's first sample sits at origin + sum_j lo_j * direction_j; sliced axes go.
@@ -1414,12 +1412,24 @@ Status check_file(const std::string& path, const DecodeLimits& limits) {
   return check_reader(r.value());
 }
 
+namespace {
+// Whether the file gives any axis a kind (axis descriptions may carry only units or labels).
+bool has_kinds(const FileInfo& info) {
+  if (info.axes.size() != static_cast<std::size_t>(info.rank)) return false;
+  for (const auto& a : info.axes)
+    if (!a.kind.empty() && a.kind != "none" && a.kind != "???") return true;
+  return false;
+}
+}  // namespace
+
 bool axis_is_spatial(const FileInfo& info, int axis) noexcept {
   if (axis < 0 || axis >= info.rank) return false;
   const auto j = static_cast<std::size_t>(axis);
   if (info.frame) return j < info.frame->directions.size() && !info.frame->directions[j].empty();
-  if (info.axes.size() == static_cast<std::size_t>(info.rank))
-    return info.axes[j].kind.empty() || info.axes[j].kind == "space" || info.axes[j].kind == "domain";
+  if (has_kinds(info)) {
+    const std::string& k = info.axes[j].kind;
+    return k.empty() || k == "space" || k == "domain" || k == "none" || k == "???";
+  }
   return axis < 3;
 }
 
@@ -1431,7 +1441,7 @@ Result<int> axis_named(const FileInfo& info, std::string_view name) {
       return Status(Error::invalid_argument, "axis " + std::to_string(axis) + ": the file has " + std::to_string(info.rank) + " axes");
     return axis;
   }
-  const bool described = info.axes.size() == static_cast<std::size_t>(info.rank);
+  const bool described = has_kinds(info);
   auto kinds = [&] {
     std::string k;
     for (const auto& a : info.axes) k += (k.empty() ? "" : " ") + (a.kind.empty() ? std::string("-") : a.kind);
@@ -1444,7 +1454,11 @@ Result<int> axis_named(const FileInfo& info, std::string_view name) {
       return Status(Error::invalid_argument, "the file has no time axis (axis kinds: " + kinds() +
                                                  "): name the axis by its number, 0.." + std::to_string(info.rank - 1));
     }
-    if (info.rank > 3) return 3;
+    // By position: axis 3, unless the frame gives it a space direction.
+    if (info.rank > 3 && !axis_is_spatial(info, 3)) return 3;
+    if (info.rank > 3)
+      return Status(Error::invalid_argument, "the file has no time axis (axis 3 has a space direction): name the axis "
+                                             "by its number, 0.." + std::to_string(info.rank - 1));
     return Status(Error::invalid_argument, "t is axis 3, and the file has " + std::to_string(info.rank) + " axes");
   }
   if (name == "x" || name == "y" || name == "z") {

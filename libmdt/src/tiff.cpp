@@ -199,7 +199,7 @@ Result<Volume> read_tiff(const std::string& path, const VolumeLimits& limits) {
   // The ResolutionUnit names a unit only when there is a resolution to measure.
   if (xr > 0 || yr > 0) unit = res_unit == RESUNIT_CENTIMETER ? "cm" : res_unit == RESUNIT_INCH ? "in" : "";
   if (imagej) {
-    if (std::string u = imagej_value(desc, "unit"); !u.empty() && u.size() < 32) unit = u == "\\u00B5m" ? "um" : u;
+    if (std::string u = imagej_value(desc, "unit"); !u.empty() && u.size() < 256) unit = u == "\\u00B5m" ? "um" : u;
     // A positive finite number under `key`, else 0.
     auto positive = [&desc](const char* key) {
       const std::string text = imagej_value(desc, key);
@@ -226,7 +226,7 @@ Result<Volume> read_tiff(const std::string& path, const VolumeLimits& limits) {
   if (dims.size() == 4) {
     axes[3].kind = "time";
     if (imagej)
-      if (std::string u = imagej_value(desc, "tunit"); !u.empty() && u.size() < 32) axes[3].unit = u;
+      if (std::string u = imagej_value(desc, "tunit"); !u.empty() && u.size() < 256) axes[3].unit = u;
   }
   v.set_axes(std::move(axes));
 

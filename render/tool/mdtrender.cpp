@@ -255,6 +255,8 @@ struct Setup {
 // a failed Result for unreadable input.
 mdt::Result<Setup> setup(const Common& c, std::string& subject) {
   subject = c.input;
+  // "-" names no file and no stream, as in mdtcodec.
+  if (c.input == "-") throw UsageError{"-: standard input and output are not supported: name a file"};
   auto [w, h] = parse_size(c.size);
   auto [az, el] = parse_view(c.view);
   std::vector<std::pair<std::string, uint64_t>> named_slices;
@@ -390,6 +392,8 @@ int run_render(int argc, char** argv) {
         throw UsageError{"--exr: writing " + out_exr + " would overwrite the input " + *in};
     }
     if (!out_exr.empty() && same(out_exr, out_png)) throw UsageError{"--exr: " + out_exr + " is also the PNG output"};
+    for (const std::string* p : {&out_png, &out_exr})
+      if (*p == "-") throw UsageError{"-: standard input and output are not supported: name a file"};
     // The output is a PNG whatever its name: a name saying otherwise (x.jpg) is refused.
     auto lower = [](std::string e) {
       for (auto& ch : e) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));

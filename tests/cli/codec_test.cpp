@@ -1013,6 +1013,13 @@ TEST(CliCodec, OutputsThatCannotHoldTheFrameSaySo) {
   ASSERT_EQ(run(dir, {"decompress", dir + "/bare.mdt", dir + "/bare_z.nii", "--slice", "z=1", "-q"}).status, 0);
   const json bz = parse_json(run(dir, {"info", dir + "/bare_z.nii", "--json"}));
   EXPECT_EQ(bz["dims"], json::parse("[6, 5, 1, 4]")) << bz.dump();
+  // Units or labels without kinds describe no roles: the same (it wrote x x y x t as space).
+  std::ofstream(dir + "/units.nrrd", std::ios::binary)
+      << "NRRD0005\ntype: short\ndimension: 4\nsizes: 6 5 3 4\nendian: little\nencoding: raw\n"
+         "units: \"mm\" \"mm\" \"mm\" \"s\"\n\n" << data;
+  ASSERT_EQ(run(dir, {"compress", dir + "/units.nrrd", dir + "/units.mdt", "-q"}).status, 0);
+  ASSERT_EQ(run(dir, {"decompress", dir + "/units.mdt", dir + "/units_z.nii", "--slice", "z=1", "-q"}).status, 0);
+  EXPECT_EQ(parse_json(run(dir, {"info", dir + "/units_z.nii", "--json"}))["dims"], json::parse("[6, 5, 1, 4]"));
   ASSERT_EQ(run(dir, {"decompress", dir + "/bare.mdt", dir + "/bare_z.nrrd", "--slice", "z=1", "-q"}).status, 0);
   const std::string zh = mdt_cli::read_file(dir + "/bare_z.nrrd");
   EXPECT_NE(zh.find("kinds: space space time\n"), std::string::npos) << zh.substr(0, 300);

@@ -109,10 +109,13 @@ TEST(CliUsage, BadOptionValuesNameTheOption) {
   expect_usage_error(run(dir, {"compress", out, dir + "/again.mdt"}), "is an .mdt file");
   expect_usage_error(run(dir, {"report", out}), "is an .mdt file");  // was unsupported, status 2
   // "-" is no stream: compress wrote a file named "-".
-  expect_usage_error(run(dir, {"compress", vol, "-"}), "standard output is not supported");
+  expect_usage_error(run(dir, {"compress", vol, "-"}), "standard input and output are not supported");
   EXPECT_FALSE(mdt_cli::exists("-"));  // the tool runs in this process's directory
-  expect_usage_error(run(dir, {"decompress", out, "-"}), "standard output is not supported");
-  expect_usage_error(run(dir, {"compress", "-", dir + "/in.mdt"}), "standard input is not supported");
+  expect_usage_error(run(dir, {"decompress", out, "-"}), "standard input and output are not supported");
+  expect_usage_error(run(dir, {"compress", "-", dir + "/in.mdt"}), "standard input and output are not supported");
+  for (const std::vector<std::string>& c : std::vector<std::vector<std::string>>{
+           {"decompress", "-", dir + "/x.nhdr"}, {"check", "-"}, {"info", "-"}, {"tree", "-"}, {"compare", "-", out}})
+    expect_usage_error(run(dir, c), "standard input and output are not supported");
   std::remove(out.c_str());
   expect_usage_error(run(dir, {"compress", vol, out, "--codec", "lzma"}), "--codec");
   expect_usage_error(run(dir, {"compress", vol, out, "--effort", "max"}), "--effort");

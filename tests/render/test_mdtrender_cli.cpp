@@ -77,6 +77,10 @@ TEST_F(MdtrenderCli, HelpAndUsage) {
   EXPECT_EQ(r.code, 0) << r.err;
   EXPECT_EQ(r.out.rfind("mdtrender ", 0), 0u) << r.out;
   EXPECT_EQ(run("x.mdt -o y.png --bogus").code, 1);
+  // "-" is no stream here, as in mdtcodec (it tried to open a file named "-").
+  r = run("- -o y.png");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("standard input and output are not supported"), std::string::npos) << r.err;
   // An option mdtrender does not have is named as one (CLI11 said "arguments were not
   // expected: 1 --bogus"), in each of the three forms.
   for (const char* args : {"x.mdt -o y.png --bogus 1", "diff a.png b.png --bogus=1", "sweep x.mdt --bogus"}) {

@@ -1,6 +1,7 @@
 // Encode/decode round trips, error guarantees, partial decode and bad input for .mdt.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstring>
@@ -750,6 +751,46 @@ TEST(Codec, AxisNamesFollowTheFilesAxes) {
   EXPECT_NE(t.status().message().find("no time axis (axis kinds: list domain domain domain)"), std::string::npos)
       << t.status().message();
   EXPECT_EQ(named(seq, "0"), 0);
+  // Axis descriptions without kinds (units, labels only) name by position, as none do.
+  mdt::FileInfo units = bare;
+  units.axes.resize(4);
+  for (auto& a : units.axes) a.unit = "mm";
+  EXPECT_EQ(named(units, "t"), 3);
+  EXPECT_EQ(named(units, "z"), 2);
+  EXPECT_FALSE(mdt::axis_is_spatial(units, 3));
+  // A frame without kinds whose axis 3 has a space direction (axis 0 has none): no t, and
+  // x, y, z are axes 1-3 (t sliced axis 3 like z).
+  mdt::FileInfo nf = bare;
+  nf.frame = seq.frame;
+  EXPECT_EQ(named(nf, "x"), 1);
+  EXPECT_EQ(named(nf, "z"), 3);
+  const auto nt = mdt::axis_named(nf, "t");
+  ASSERT_FALSE(nt.is_ok());
+  EXPECT_NE(nt.status().message().find("no time axis"), std::string::npos) << nt.status().message();
+}
+
+// A slice of a file that describes no axes keeps the roles positions give them: a z slice of
+// x, y, z, t says space space time, a t slice of a 5-D volume says space space space list (its
+// axis 4 would otherwise move to time's place), and a t slice of 4-D needs no kinds.
+TEST(Codec, SlicesOfUndescribedFilesKeepTheirAxisRoles) {
+  for (const auto& [dims, fixed, want] : std::vector<std::tuple<std::vector<uint64_t>, std::pair<int, uint64_t>, std::vector<std::string>>>{
+           {{6, 5, 4, 3}, {2, 1}, {"space", "space", "time"}},
+           {{6, 5, 4, 3, 2}, {3, 1}, {"space", "space", "space", "list"}},
+           {{6, 5, 4, 3}, {3, 2}, {}}}) {
+    SCOPED_TRACE(dims.size());
+    const Volume v = make_blobs(SampleType::u8, dims);
+    auto e = mdt::encode(v, mdt::EncodeOptions::lossless());
+    ASSERT_TRUE(e.is_ok());
+    auto r = mdt::Reader::open_memory(e->bytes);
+    ASSERT_TRUE(r.is_ok());
+    mdt::DecodeOptions d;
+    d.fixed = {fixed};
+    auto out = r->decode(d);
+    ASSERT_TRUE(out.is_ok()) << out.status().to_string();
+    std::vector<std::string> kinds;
+    for (const auto& a : out->axes()) kinds.push_back(a.kind);
+    EXPECT_EQ(kinds, want);
+  }
 }
 
 // The automatic record height follows the rank (default_record_height): a record per 2^16
@@ -759,7 +800,7 @@ TEST(Codec, AxisNamesFollowTheFilesAxes) {
 TEST(Codec, AutomaticRecordHeightFollowsTheRank) {
   std::mt19937 rng(5);
   std::normal_distribution<float> noise(0.0f, 0.05f);
-  for (const std::vector<uint64_t>& dims : std::vector<std::vector<uint64_t>>{{1 << 16}, {256, 256}, {40, 40, 40}}) {
+  for (const std::vector<uint64_t>& dims : std::vector<std::vector<uint64_t>>{{1 << 16}, {1, 1 << 16}, {256, 256}, {256, 256, 1}, {40, 40, 40}}) {
     SCOPED_TRACE(dims.size());
     auto made = Volume::create(SampleType::f32, dims);
     ASSERT_TRUE(made.is_ok());
@@ -767,7 +808,8 @@ TEST(Codec, AutomaticRecordHeightFollowsTheRank) {
     float* x = v.as<float>();
     for (std::size_t i = 0; i < v.sample_count(); ++i)
       x[i] = std::sin(0.01f * static_cast<float>(i % 4093)) + 0.3f * std::sin(0.137f * static_cast<float>(i)) + noise(rng);
-    const int rank = static_cast<int>(dims.size());
+    // Axes of one sample do not count: 1 x N is a signal, N x N x 1 an image.
+    const int rank = static_cast<int>(std::count_if(dims.begin(), dims.end(), [](uint64_t n) { return n > 1; }));
     EXPECT_EQ(mdt::default_record_height(rank), rank == 1 ? 16 : rank == 2 ? 8 : mdt::kDefaultRecordHeight);
     auto o = mdt::EncodeOptions::max_error(0.1);
     auto automatic = mdt::encode(v, o);

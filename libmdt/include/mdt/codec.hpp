@@ -98,7 +98,8 @@ const char* entropy_name(Entropy e) noexcept;
 // The record height of EncodeOptions::record_height = 0 for 3 or more axes. 4 by measurement:
 // on the shared volumes H = 3 files are 3-14 % larger (bench BM_Codec_RecordHeight).
 inline constexpr int kDefaultRecordHeight = 4;
-// The record height of EncodeOptions::record_height = 0 for a volume of `rank` axes: a record
+// The record height of EncodeOptions::record_height = 0 for a volume of `rank` axes of more
+// than one sample (a 1 x N volume counts as 1-D): a record
 // per 2^(rank H) samples, which at H = 4 is a record per 16 samples of a 1-D signal and per
 // 256 of a 2-D image. So 16 for 1-D, 8 for 2-D, kDefaultRecordHeight above, by measurement: a
 // 200,000-sample f32 signal at 0.1 sigma was 264,863 bytes at H = 4, three quarters records
