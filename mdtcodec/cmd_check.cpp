@@ -16,8 +16,6 @@ struct CheckArgs {
 };
 
 int run_check(const CheckArgs& a) {
-  for (const auto& f : a.files)
-    if (f == "-") return usage_error(f, kNoStdio);
   int bad = 0;
   Json files = Json::array();
   for (const auto& f : a.files) {

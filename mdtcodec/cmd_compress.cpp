@@ -153,8 +153,6 @@ int run_compress(const CompressArgs& a) {
     if (!tf) return fail(a.importance, tf.status());
     opt.importance = std::move(tf.value());
   }
-  // "-" is not a stream here (it wrote a file named "-"): outputs are written atomically, by name.
-  if (a.out == "-") return usage_error(a.out, kNoStdio);
   if (kind_of(a.in) == FileKind::mdt)
     return usage_error(a.in, "is an .mdt file: compress reads a volume (decompress it first to encode it again)");
   if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);

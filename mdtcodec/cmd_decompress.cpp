@@ -31,9 +31,6 @@ mdt::Result<std::pair<int, uint64_t>> parse_slice(const std::string& text,
   };
   if (eq == std::string::npos || eq == 0 || eq + 1 == text.size()) return bad("expected DIM=VALUE");
   const std::string dim = text.substr(0, eq), value = text.substr(eq + 1);
-  const bool known = (dim.size() == 1 && std::string("xyzt").find(dim[0]) != std::string::npos) ||
-                     (dim.find_first_not_of("0123456789") == std::string::npos && dim.size() < 3);
-  if (!known) return bad("DIM must be an axis number or x, y, z, t");
   const auto named = mdt::axis_named(info, dim);
   if (!named) return bad(named.status().message());
   const int axis = named.value();
@@ -56,7 +53,6 @@ int run_decompress(const DecompressArgs& a) {
     return usage_error("--endian", "applies to .raw outputs; volume files are little-endian and say so in their header");
   if (auto s = check_distinct(a.in, a.out); !s) return fail(a.out, s, kExitUsage);
   if (auto s = check_output_path(a.out); !s) return fail(a.out, s);
-  if (a.in == "-") return usage_error(a.in, kNoStdio);
   auto reader = mdt::Reader::open(a.in);
   if (!reader) return fail(a.in, reader.status());
   const mdt::FileInfo& info = reader->info();

@@ -366,7 +366,6 @@ Command add_info(CLI::App& app) {
   c->add_flag("--json", a->json, "Print one JSON object on stdout");
   return {c, [a] {
     if (auto s = check_raw_options_apply({a->file}, a->raw); !s) return fail("--dims", s, kExitUsage);
-    if (a->file == "-") return usage_error(a->file, kNoStdio);
     return kind_of(a->file) == FileKind::mdt ? info_mdt(*a) : info_volume(*a);
   }};
 }

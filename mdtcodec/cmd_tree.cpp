@@ -40,7 +40,6 @@ int run_tree(const TreeArgs& a) {
   // file; --centred-tree / --plain-tree choose (a volume's tree used to be the paper's, not the
   // one compress prunes).
   bool centred = a.centred_tree;
-  if (a.in == "-") return usage_error(a.in, kNoStdio);
   if (kind_of(a.in) == FileKind::mdt) {
     auto r = mdt::Reader::open(a.in);
     if (!r) return fail(a.in, r.status());

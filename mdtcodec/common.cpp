@@ -153,7 +153,6 @@ mdt::Status check_raw_options_apply(const std::vector<std::string>& inputs, cons
 }
 
 mdt::Result<mdt::Volume> load_volume(const std::string& path, const RawInput& raw, bool allow_mdt) {
-  if (path == "-") return mdt::Status(mdt::Error::invalid_argument, kNoStdio);
   const FileKind kind = kind_of(path);
   if (kind == FileKind::raw || (!raw.dims.empty() && kind == FileKind::unknown)) {
     if (raw.dims.empty() || raw.type.empty())
@@ -316,7 +315,6 @@ CLI::Validator non_negative_integer() {
 }
 
 std::string output_volume_problem(const std::string& out) {
-  if (out == "-") return kNoStdio;
   if (kind_of(out) == FileKind::volume || kind_of(out) == FileKind::raw) return {};
   // ".nhdr" alone is read as a hidden file without an extension: say so.
   const std::string name = std::filesystem::path(out).filename().string();

@@ -79,7 +79,7 @@ FileKind kind_of(const std::string& path);
 inline constexpr const char* kVolumeNames = ".nhdr, .nrrd, .nii, .nii.gz, .mha, .mhd, .tif";
 // Inputs also: a NIfTI .hdr + .img pair, named by its .hdr (NIfTI is written as one file).
 // "-" names no file and no stream: inputs and outputs are named files (outputs are replaced
-// atomically), so "-" is refused wherever a file is named (compress wrote a file called "-").
+// atomically), so main.cpp refuses "-" as any positional argument.
 inline constexpr const char* kNoStdio = "standard input and output are not supported: name a file";
 inline constexpr const char* kInputVolumeNames = ".nhdr, .nrrd, .nii, .nii.gz, .hdr (+ .img), .mha, .mhd, .tif";
 // invalid_argument when --gzip (`gzip`) would be ignored by the output `path`: a .raw, or a

@@ -106,6 +106,14 @@ int main(int argc, char** argv) {
         std::cerr << mdtcodec::printable("mdtcodec: " + bad + " (see 'mdtcodec --help')") << "\n";
         return mdtcodec::kExitUsage;
       }
+  // "-" names no file and no stream (compress wrote a file named "-"): refused wherever a
+  // positional argument names one, before any command runs.
+  for (const auto& cmd : commands)
+    if (cmd.app->parsed())
+      for (const CLI::Option* opt : cmd.app->get_options())
+        if (opt->get_positional())
+          for (const std::string& r : opt->results())
+            if (r == "-") return mdtcodec::usage_error(r, mdtcodec::kNoStdio);
   mdtcodec::set_verbosity(quiet ? 0 : 1 + verbose);
   int status = mdtcodec::kExitUsage;  // stays so only if no subcommand ran (require_subcommand(1))
   for (const auto& cmd : commands)

@@ -491,8 +491,7 @@ bool spatial_axis(const Volume& v, int j) {
   if (const auto& f = v.frame())
     return static_cast<std::size_t>(j) < f->directions.size() && !f->directions[static_cast<std::size_t>(j)].empty();
   if (v.axes().size() != static_cast<std::size_t>(v.rank())) return true;  // no axis information
-  const std::string& kind = v.axes()[static_cast<std::size_t>(j)].kind;
-  return kind.empty() || kind == "space" || kind == "domain";
+  return internal::spatial_kind(v.axes()[static_cast<std::size_t>(j)].kind);
 }
 int leading_spatial_axes(const Volume& v) {
   int lead = 0;

@@ -1138,6 +1138,18 @@ Result<Volume> Reader::decode(const DecodeOptions& opt) {
   return r;
 }
 
+namespace {
+// Whether the file gives any axis a kind (axis descriptions may carry only units or labels):
+// otherwise axes have their roles by position (0-2 space, 3 time) or by the frame.
+bool has_kinds(const FileInfo& info) {
+  if (info.axes.size() != static_cast<std::size_t>(info.rank)) return false;
+  for (const auto& a : info.axes)
+    if (!a.kind.empty()) return true;
+  return false;
+}
+
+}  // namespace
+
 Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
   Impl& m = *impl_;
   const int k = m.h.rank;
@@ -1197,11 +1209,10 @@ Result<Volume> Reader::decode_unguarded(const DecodeOptions& opt) {
     // NIfTI became x x y x t as three spatial axes), so its output says which axis is which,
     // keeping whatever else the axes carry (units, labels).
     auto role = [](int j) { return j < 3 ? "space" : j == 3 ? "time" : "list"; };
-    bool kinds = false, moves = false;  // moves: a kept axis lands where position means another role
-    for (const auto& a : m.info.axes) kinds = kinds || !a.kind.empty();
+    bool moves = false;  // a kept axis lands where position means another role
     for (int j = 0, at = 0; j < k; ++j)
       if (!fixed[j]) moves = moves || std::string_view(role(j)) != role(at++);
-    if (!m.info.frame && !kinds && k > 3 && moves) {
+    if (!m.info.frame && !has_kinds(m.info) && k > 3 && moves) {
       axes.resize(odims.size());
       for (int j = 0, at = 0; j < k; ++j)
         if (!fixed[j]) axes[static_cast<std::size_t>(at++)].kind = role(j);
@@ -1412,24 +1423,11 @@ Status check_file(const std::string& path, const DecodeLimits& limits) {
   return check_reader(r.value());
 }
 
-namespace {
-// Whether the file gives any axis a kind (axis descriptions may carry only units or labels).
-bool has_kinds(const FileInfo& info) {
-  if (info.axes.size() != static_cast<std::size_t>(info.rank)) return false;
-  for (const auto& a : info.axes)
-    if (!a.kind.empty() && a.kind != "none" && a.kind != "???") return true;
-  return false;
-}
-}  // namespace
-
 bool axis_is_spatial(const FileInfo& info, int axis) noexcept {
   if (axis < 0 || axis >= info.rank) return false;
   const auto j = static_cast<std::size_t>(axis);
   if (info.frame) return j < info.frame->directions.size() && !info.frame->directions[j].empty();
-  if (has_kinds(info)) {
-    const std::string& k = info.axes[j].kind;
-    return k.empty() || k == "space" || k == "domain" || k == "none" || k == "???";
-  }
+  if (has_kinds(info)) return internal::spatial_kind(info.axes[j].kind);
   return axis < 3;
 }
 

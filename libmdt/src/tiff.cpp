@@ -296,10 +296,7 @@ Status write_tiff(const Volume& v, const std::string& path, const TiffWriteOptio
   // A 2-D volume is one page whatever its axes are (an x by t kymograph is an image).
   bool cine = false;  // x, y, t: frames of one slice
   if (v.rank() >= 3 && v.axes().size() == static_cast<std::size_t>(v.rank())) {
-    auto spatial = [&](int j) {
-      const std::string& k = v.axes()[static_cast<std::size_t>(j)].kind;
-      return k.empty() || k == "space" || k == "domain";
-    };
+    auto spatial = [&](int j) { return internal::spatial_kind(v.axes()[static_cast<std::size_t>(j)].kind); };
     int lead = 0;
     while (lead < v.rank() && spatial(lead)) ++lead;
     for (int j = 0; j < v.rank(); ++j) {

@@ -133,11 +133,13 @@ Result<TraversalStats> traverse_unguarded(Reader& reader, const TraversalOptions
   int progress_shown = -1;
   for (int j = 0; j < s.k; ++j) progress_total *= static_cast<double>(s.hi[j] - s.lo[j]);
   auto advance = [&](const NodeView& v) {
-    OwnedRange r = owned_samples(m.geom, v.box);
+    // The node's owned samples in the walked range, as decide clips them.
+    const OwnedRange r = owned_samples(m.geom, v.box);
     double n = 1;
-    for (int j = 0; j < s.k; ++j)
-      n *= static_cast<double>(std::max<int64_t>(0, static_cast<int64_t>(std::min(r.hi[j], s.hi[j])) -
-                                                        static_cast<int64_t>(std::max(r.lo[j], s.lo[j]))));
+    for (int j = 0; j < s.k; ++j) {
+      const uint64_t lo = std::max(r.lo[j], s.lo[j]), hi = std::min(r.hi[j], s.hi[j]);
+      n *= hi > lo ? static_cast<double>(hi - lo) : 0.0;
+    }
     progress_done += n;
     const int pct = static_cast<int>(std::min(99.0, 100.0 * progress_done / progress_total));
     if (pct > progress_shown) {

@@ -170,9 +170,6 @@ std::pair<std::string, uint64_t> parse_slice(const std::string& s) {
     throw UsageError{"--slice: expected DIM=VALUE, got \"" + s + "\""};
   }
   const std::string dim = s.substr(0, eq), val = s.substr(eq + 1);
-  if (!(dim == "x" || dim == "y" || dim == "z" || dim == "t" ||
-        (dim.find_first_not_of("0123456789") == std::string::npos && dim.size() < 3)))
-    throw UsageError{"--slice: dimension must be x, y, z, t or an index, got \"" + dim + "\""};
   if (val.find_first_not_of("0123456789") != std::string::npos || val.size() > 18) {
     throw UsageError{"--slice: value must be a sample index, got \"" + val + "\""};
   }

@@ -20,6 +20,12 @@ Endian host_endian() noexcept;
 // Reverses the bytes of each `width`-byte sample in place (width 1: no-op).
 void byte_swap_samples(uint8_t* data, std::size_t bytes, std::size_t width) noexcept;
 
+// Whether an axis of this AxisInfo::kind is spatial where no space direction says: kind
+// "space", "domain" or none (NIfTI's and TIFF's writers, mdt::axis_is_spatial).
+inline bool spatial_kind(const std::string& kind) noexcept {
+  return kind.empty() || kind == "space" || kind == "domain";
+}
+
 // format_keeps_frame for NIfTI and MetaImage (the writers' own test of the frame).
 bool nifti_keeps_frame(const Volume& v) noexcept;
 bool metaimage_keeps_frame(const Volume& v) noexcept;
