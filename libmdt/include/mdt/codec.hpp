@@ -102,8 +102,8 @@ inline constexpr int kDefaultRecordHeight = 4;
 // than one sample (a 1 x N volume counts as 1-D): a record
 // per 2^(rank H) samples, which at H = 4 is a record per 16 samples of a 1-D signal and per
 // 256 of a 2-D image. So 16 for 1-D, 8 for 2-D, kDefaultRecordHeight above, by measurement: a
-// 200,000-sample f32 signal at 0.1 sigma was 264,863 bytes at H = 4, three quarters records
-// (44,944 at 16; zfp -a 192,151); a 256^2 slice of embryo lossless 17,418 at 4, 14,916 at 8.
+// Marschner-Lobb signal of 200,000 samples (synth --size 200000,1,1) at 0.1 sigma is 6,387
+// bytes at H = 4, 747 at 16; a 256^2 slice of embryo lossless 17,418 at 4, 14,916 at 8.
 constexpr int default_record_height(int rank) noexcept {
   return rank == 1 ? 16 : rank == 2 ? 8 : kDefaultRecordHeight;
 }
